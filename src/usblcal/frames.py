@@ -1,0 +1,223 @@
+"""Frames, rotations and the USBL measurement model: the one convention of usblcal.
+
+This module implements ``shared/design/conventions.md`` (copied in ``docs/conventions.md``)
+and nothing else does: every other module that rotates a vector calls these functions.
+
+Frames
+    n  navigation: x East, y North, z Up (ENU) in a projected grid.
+    b  vessel body: x starboard, y forward (bow), z up; origin at the GNSS antenna.
+    t  transceiver: nominally b's axes, rotated by the misalignment C_bt.
+    c  course: x starboard of the reference course, y along it, z up.
+
+Rotations are right-handed and *active* (``rot_z(a) @ v`` turns v counter-clockwise
+about z by a). Names carry frames in the navlie style: ``C_nb`` maps a vector resolved
+in b to the same vector resolved in n; ``r_tb_n`` would be t relative to b, resolved in n.
+
+All functions are vectorised: angles of shape (N,) give matrices of shape (N, 3, 3),
+vectors of shape (N, 3); a scalar angle gives a single (3, 3) matrix. No Python loop runs
+over fixes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "CONVENTION",
+    "rot_x",
+    "rot_y",
+    "rot_z",
+    "attitude2C_nb",
+    "C_nb2attitude",
+    "misalignment2C_bt",
+    "C_bt2misalignment",
+    "georeference",
+    "predict_fix",
+    "levelled2raw",
+    "raw2levelled",
+    "wrap_deg",
+]
+
+#: One-line statement of the convention, written into every result and report.
+CONVENTION = (
+    "usblcal-1: n=ENU grid, b=(starboard, forward, up) at the GNSS antenna; "
+    "C_nb = Rz(-heading) Rx(pitch) Ry(roll), heading clockwise from grid north, "
+    "pitch bow-up +, roll starboard-down +; C_bt = Rz(alpha) Rx(beta) Ry(gamma) "
+    "(transceiver -> body), alpha counter-clockwise about up (opposite to heading), "
+    "beta bow-up +, gamma starboard-down +; fix r_t = C_bt^T (C_nb^T (T - p) - l_b)"
+)
+
+Array = NDArray[np.float64]
+
+
+def _basic(a: ArrayLike, degrees: bool) -> tuple[Array, Array, tuple[int, ...]]:
+    a = np.asarray(a, dtype=float)
+    if degrees:
+        a = np.deg2rad(a)
+    return np.cos(a), np.sin(a), a.shape
+
+
+def rot_x(a: ArrayLike, degrees: bool = False) -> Array:
+    """Active right-handed rotation about x by ``a``: [[1,0,0],[0,c,-s],[0,s,c]].
+
+    ``a`` scalar gives (3, 3); shape (N,) gives (N, 3, 3).
+    """
+    c, s, shape = _basic(a, degrees)
+    R = np.zeros(shape + (3, 3))
+    R[..., 0, 0] = 1.0
+    R[..., 1, 1] = c
+    R[..., 1, 2] = -s
+    R[..., 2, 1] = s
+    R[..., 2, 2] = c
+    return R
+
+
+def rot_y(a: ArrayLike, degrees: bool = False) -> Array:
+    """Active right-handed rotation about y by ``a``: [[c,0,s],[0,1,0],[-s,0,c]]."""
+    c, s, shape = _basic(a, degrees)
+    R = np.zeros(shape + (3, 3))
+    R[..., 1, 1] = 1.0
+    R[..., 0, 0] = c
+    R[..., 0, 2] = s
+    R[..., 2, 0] = -s
+    R[..., 2, 2] = c
+    return R
+
+
+def rot_z(a: ArrayLike, degrees: bool = False) -> Array:
+    """Active right-handed rotation about z by ``a``: [[c,-s,0],[s,c,0],[0,0,1]]."""
+    c, s, shape = _basic(a, degrees)
+    R = np.zeros(shape + (3, 3))
+    R[..., 2, 2] = 1.0
+    R[..., 0, 0] = c
+    R[..., 0, 1] = -s
+    R[..., 1, 0] = s
+    R[..., 1, 1] = c
+    return R
+
+
+def _zxy(a_z: ArrayLike, a_x: ArrayLike, a_y: ArrayLike, degrees: bool) -> Array:
+    """Rz(a_z) Rx(a_x) Ry(a_y), written out (one pass, no matrix products)."""
+    cz, sz, sh = _basic(a_z, degrees)
+    cx, sx, _ = _basic(a_x, degrees)
+    cy, sy, _ = _basic(a_y, degrees)
+    shape = np.broadcast_shapes(sh, np.shape(cx), np.shape(cy))
+    R = np.empty(shape + (3, 3))
+    R[..., 0, 0] = cz * cy - sz * sx * sy
+    R[..., 0, 1] = -sz * cx
+    R[..., 0, 2] = cz * sy + sz * sx * cy
+    R[..., 1, 0] = sz * cy + cz * sx * sy
+    R[..., 1, 1] = cz * cx
+    R[..., 1, 2] = sz * sy - cz * sx * cy
+    R[..., 2, 0] = -cx * sy
+    R[..., 2, 1] = sx
+    R[..., 2, 2] = cx * cy
+    return R
+
+
+def _zxy_angles(R: ArrayLike) -> tuple[Array, Array, Array]:
+    """Inverse of :func:`_zxy`: (a_z, a_x, a_y) in radians, a_x in [-pi/2, pi/2]."""
+    R = np.asarray(R, dtype=float)
+    a_x = np.arcsin(np.clip(R[..., 2, 1], -1.0, 1.0))
+    a_y = np.arctan2(-R[..., 2, 0], R[..., 2, 2])
+    a_z = np.arctan2(-R[..., 0, 1], R[..., 1, 1])
+    return a_z, a_x, a_y
+
+
+def attitude2C_nb(heading: ArrayLike, pitch: ArrayLike, roll: ArrayLike, degrees: bool = True) -> Array:
+    """Body -> navigation rotation: C_nb = Rz(-heading) Rx(pitch) Ry(roll).
+
+    heading clockwise from grid north, pitch bow-up positive, roll starboard-down
+    positive (b: starboard, forward, up; n: ENU). Angles in degrees unless
+    ``degrees=False``.
+    """
+    h = -np.asarray(heading, dtype=float)
+    return _zxy(h, pitch, roll, degrees)
+
+
+def C_nb2attitude(C_nb: ArrayLike, degrees: bool = True) -> tuple[Array, Array, Array]:
+    """(heading, pitch, roll) of C_nb = Rz(-heading) Rx(pitch) Ry(roll); heading in [0, 360)."""
+    a_z, a_x, a_y = _zxy_angles(C_nb)
+    h = np.mod(-a_z, 2 * np.pi)
+    if degrees:
+        return np.mod(np.rad2deg(h), 360.0), np.rad2deg(a_x), np.rad2deg(a_y)
+    return h, a_x, a_y
+
+
+def misalignment2C_bt(alpha: ArrayLike, beta: ArrayLike, gamma: ArrayLike, degrees: bool = True) -> Array:
+    """Transceiver -> body rotation: C_bt = Rz(alpha) Rx(beta) Ry(gamma).
+
+    alpha about up, counter-clockwise seen from above (opposite to heading's sense);
+    beta about starboard, bow up positive; gamma about forward, starboard down positive.
+    """
+    return _zxy(alpha, beta, gamma, degrees)
+
+
+def C_bt2misalignment(C_bt: ArrayLike, degrees: bool = True) -> tuple[Array, Array, Array]:
+    """(alpha, beta, gamma) of C_bt = Rz(alpha) Rx(beta) Ry(gamma); beta in [-90, 90]."""
+    a, b, g = _zxy_angles(C_bt)
+    if degrees:
+        return np.rad2deg(a), np.rad2deg(b), np.rad2deg(g)
+    return a, b, g
+
+
+def _apply(C: Array, v: Array) -> Array:
+    """C @ v for stacks: C (..., 3, 3), v (..., 3)."""
+    return np.einsum("...ij,...j->...i", C, v)
+
+
+def _apply_T(C: Array, v: Array) -> Array:
+    """C^T @ v for stacks."""
+    return np.einsum("...ji,...j->...i", C, v)
+
+
+def georeference(
+    p_n: ArrayLike, C_nb: ArrayLike, r_t: ArrayLike, lever_arm_b: ArrayLike = (0.0, 0.0, 0.0),
+    C_bt: ArrayLike | None = None,
+) -> Array:
+    """Transponder position in n from a fix: T_n = p_n + C_nb (l_b + C_bt r_t).
+
+    p_n: antenna position in n (N, 3); C_nb (N, 3, 3); r_t: fix in t (N, 3);
+    lever_arm_b: antenna -> transceiver in b (3,); C_bt: transceiver -> body (3, 3),
+    identity when None (no calibration applied).
+    """
+    r_t = np.asarray(r_t, dtype=float)
+    r_b = r_t if C_bt is None else _apply(np.asarray(C_bt, dtype=float), r_t)
+    return np.asarray(p_n, dtype=float) + _apply(np.asarray(C_nb, dtype=float), r_b + np.asarray(lever_arm_b, dtype=float))
+
+
+def predict_fix(
+    T_n: ArrayLike, p_n: ArrayLike, C_nb: ArrayLike, lever_arm_b: ArrayLike = (0.0, 0.0, 0.0),
+    C_bt: ArrayLike | None = None,
+) -> Array:
+    """The fix a transceiver measures, in t: r_t = C_bt^T (C_nb^T (T_n - p_n) - l_b).
+
+    T_n: transponder in n (3,) or (N, 3); p_n: antenna in n (N, 3); C_nb (N, 3, 3);
+    lever_arm_b (3,) in b; C_bt (3, 3) or identity when None.
+    """
+    d_n = np.asarray(T_n, dtype=float) - np.asarray(p_n, dtype=float)
+    r_b = _apply_T(np.asarray(C_nb, dtype=float), d_n) - np.asarray(lever_arm_b, dtype=float)
+    return r_b if C_bt is None else _apply_T(np.asarray(C_bt, dtype=float), r_b)
+
+
+def raw2levelled(r_t: ArrayLike, pitch: ArrayLike, roll: ArrayLike, degrees: bool = True) -> Array:
+    """Motion-compensate a raw fix: r_level = Rx(pitch) Ry(roll) r_t (head-up, levelled).
+
+    Resolves a transceiver-frame fix in the heading-aligned horizontal frame (x
+    starboard-horizontal, y forward-horizontal, z up), as USBL systems output with
+    "head-up" Cartesian fixes. pitch bow-up +, roll starboard-down +.
+    """
+    return _apply(_zxy(0.0, pitch, roll, degrees), np.asarray(r_t, dtype=float))
+
+
+def levelled2raw(r_level: ArrayLike, pitch: ArrayLike, roll: ArrayLike, degrees: bool = True) -> Array:
+    """Undo :func:`raw2levelled`: r_t = (Rx(pitch) Ry(roll))^T r_level."""
+    return _apply_T(_zxy(0.0, pitch, roll, degrees), np.asarray(r_level, dtype=float))
+
+
+def wrap_deg(a: ArrayLike) -> Array:
+    """Wrap angles in degrees to (-180, 180]."""
+    a = np.asarray(a, dtype=float)
+    w = np.mod(a + 180.0, 360.0) - 180.0
+    return np.where(w == -180.0, 180.0, w)
