@@ -12,3 +12,11 @@ The package is laid out like the pipeline:
 """
 
 __version__ = "0.1.0"
+
+from .api import Calibration, apply_calibration, calibrate, load_calibration  # noqa: E402
+from .estimate.seed import SeedEstimator, SeedResult  # noqa: E402
+from .frames import CONVENTION  # noqa: E402
+from .read.survey import Survey, SurveyError, read_survey, write_survey  # noqa: E402
+
+__all__ = ["__version__", "CONVENTION", "Calibration", "SeedEstimator", "SeedResult", "Survey", "SurveyError",
+           "apply_calibration", "calibrate", "load_calibration", "read_survey", "write_survey"]

@@ -1,1 +1,5 @@
-"""estimate."""
+"""Estimate: misalignment estimators (the seed's iterative line method; least squares)."""
+
+from .seed import ROLL_FROM, LineMoments, LineResult, SeedEstimator, SeedResult, line_moments, roll_increment
+
+__all__ = ["ROLL_FROM", "LineMoments", "LineResult", "SeedEstimator", "SeedResult", "line_moments", "roll_increment"]

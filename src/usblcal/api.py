@@ -1,0 +1,71 @@
+"""The Python API behind the CLI: calibrate a survey, apply a calibration, load results.
+
+>>> from usblcal import read_survey, calibrate
+>>> cal = calibrate(read_survey("survey.csv"), transponder_n=(163780.57, 2489603.35, -297.09))
+>>> cal.result.alpha_deg, cal.after.drms_m
+
+Angles are the misalignment of conventions.md (C_bt = Rz(alpha) Rx(beta) Ry(gamma),
+transceiver -> body, degrees); positions are in the survey's grid (frame n, U up).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from .estimate.seed import SeedEstimator, SeedResult
+from .frames import CONVENTION, misalignment2C_bt
+from .read.survey import Survey
+from .report.positioning import PositioningStats, positioning_stats
+
+__all__ = ["Calibration", "calibrate", "apply_calibration", "load_calibration"]
+
+
+@dataclass
+class Calibration:
+    """A fitted calibration with positioning before and after (fixes georeferenced with
+    no calibration, and with the estimate)."""
+
+    result: SeedResult
+    estimator: SeedEstimator
+    before: PositioningStats
+    after: PositioningStats
+
+    def to_dict(self) -> dict:
+        d = self.result.to_dict()
+        d["positioning"] = {"before": self.before.to_dict(), "after": self.after.to_dict()}
+        return d
+
+
+def calibrate(survey: Survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0), *, roll_from: str = "x",
+              tol_deg: float = 1e-3, max_iter: int = 50) -> Calibration:
+    """Estimate the misalignment of ``survey`` with the seed's line method (eqs 9-13)."""
+    est = SeedEstimator(roll_from=roll_from, tol_deg=tol_deg, max_iter=max_iter).fit(survey, transponder_n, lever_arm_b)
+    before = positioning_stats(survey, transponder_n, lever_arm_b, None)
+    after = positioning_stats(survey, transponder_n, lever_arm_b, est.C_bt_)
+    return Calibration(result=est.result_, estimator=est, before=before, after=after)
+
+
+def apply_calibration(survey: Survey, misalignment_deg, lever_arm_b=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Georeference every fix with the misalignment (alpha, beta, gamma) in degrees: the
+    transponder position of each fix in n, (N, 3)."""
+    from .report.positioning import georeference_survey
+    return georeference_survey(survey, lever_arm_b, misalignment2C_bt(*misalignment_deg))
+
+
+def load_calibration(path: str | os.PathLike) -> tuple[float, float, float]:
+    """(alpha, beta, gamma) in degrees from a result JSON written by ``usblcal calibrate``.
+
+    Refuses a file written in another convention."""
+    with open(path, encoding="utf-8") as fh:
+        d = json.load(fh)
+    try:
+        angles = (float(d["alpha_deg"]), float(d["beta_deg"]), float(d["gamma_deg"]))
+    except (KeyError, TypeError, ValueError):
+        raise ValueError(f"{path}: not a usblcal result (needs numeric alpha_deg, beta_deg, gamma_deg)") from None
+    if d.get("convention", CONVENTION) != CONVENTION:
+        raise ValueError(f"{path}: written in convention {d.get('convention')!r}, expected {CONVENTION!r}")
+    return angles

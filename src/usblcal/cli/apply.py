@@ -1,0 +1,43 @@
+"""``usblcal apply SURVEY --calibration RESULT.json``: georeference every fix with a calibration."""
+
+from __future__ import annotations
+
+import polars as pl
+
+from .._io import atomic_path
+from ..api import load_calibration
+from ..frames import misalignment2C_bt
+from ..read.survey import read_survey
+from ..report.positioning import georeference_survey, positioning_stats
+from ..report.tables import positioning_table
+from .calibrate import add_survey_args
+from ._args import triple
+
+
+def register(sub):
+    p = sub.add_parser("apply", help="georeference fixes with a calibration; positioning before/after",
+                       description=__doc__)
+    add_survey_args(p)
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--calibration", metavar="RESULT.json", help="a result written by usblcal calibrate --json")
+    g.add_argument("--angles", type=triple, metavar="A,B,G", help="alpha,beta,gamma in degrees (conventions.md)")
+    p.add_argument("--out", help="write the georeferenced transponder positions (CSV or Parquet)")
+    return p
+
+
+def run(args) -> int:
+    survey = read_survey(args.survey, levelled=args.levelled)
+    angles = load_calibration(args.calibration) if args.calibration else args.angles
+    C_bt = misalignment2C_bt(*angles)
+    before = positioning_stats(survey, args.transponder, args.lever_arm, None)
+    after = positioning_stats(survey, args.transponder, args.lever_arm, C_bt)
+    print(f"usblcal apply: alpha={angles[0]:.4f} beta={angles[1]:.4f} gamma={angles[2]:.4f} deg to {len(survey)} fixes")
+    print(positioning_table(before, after))
+    if args.out:
+        P = georeference_survey(survey, args.lever_arm, C_bt)
+        df = pl.DataFrame({"time": survey.time, "line": survey.line.astype(str), "easting": P[:, 0],
+                           "northing": P[:, 1], "height": P[:, 2]})
+        with atomic_path(args.out) as tmp:
+            df.write_parquet(tmp) if str(args.out).lower().endswith((".parquet", ".pq")) else df.write_csv(tmp)
+        print(f"wrote {args.out}")
+    return 0

@@ -1,0 +1,75 @@
+"""``usblcal demo``: simulate the seed's sea trial, calibrate it, print the tables, write figures.
+
+Eight lines L1-L8 pass a transponder at 297.09 m depth at the seed's Table 4 offsets d,
+with the Table 3 mean misalignment as truth and the seed's instrument accuracies
+(TrackLink 1500HA 0.25 deg and 0.20 m, Octans heading 0.1 deg and pitch/roll 0.01 deg,
+RTK GNSS 1-2 cm). The survey is calibrated with roll from X (eq 12), from Z (eq 13) and
+from both, as the seed's Tables 3 and 4 compare.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .._io import write_json_atomic
+from ..api import calibrate
+from ..read.survey import write_survey
+from ..report.figures import write_seed_figures
+from ..report.positioning import positioning_stats
+from ..report.tables import iteration_table, lines_table, positioning_table
+from ..simulate import seed_trial, simulate_survey
+
+
+def register(sub):
+    p = sub.add_parser("demo", help="simulate and calibrate the seed's sea trial", description=__doc__)
+    p.add_argument("--out", default="usblcal-demo", help="output folder (default: ./usblcal-demo)")
+    p.add_argument("--seed", type=int, default=2013, help="random seed of the simulation")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    return p
+
+
+def run(args) -> int:
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    sim = simulate_survey(seed_trial(), np.random.default_rng(args.seed))
+    s, t = sim.survey, sim.truth
+    T, lever = t["transponder_n"], t["lever_arm_b"]
+    cals = {rf: calibrate(s, T, lever, roll_from=rf) for rf in ("x", "z", "both")}
+    print("usblcal demo: the seed's sea trial, simulated (Chen 2013, Part II)")
+    print(f"  {len(s)} fixes on {len(s.line_labels)} lines; transponder {T[0]:.2f} E, {T[1]:.2f} N, {T[2]:.2f} U; "
+          f"lever arm {lever} m (body)")
+    print(f"  truth: alpha = {t['alpha_deg']:.4f}, beta = {t['beta_deg']:.4f}, gamma = {t['gamma_deg']:.4f} deg "
+          f"(the seed's Table 3 means)")
+    print()
+    print(iteration_table(cals["x"].result.lines[0]) + "   (cf. the seed's Table 2)")
+    print()
+    print(lines_table(cals["x"].result, "Per-line estimates, roll from X (eq 12)   (cf. the seed's Table 3)"))
+    print()
+    print(lines_table(cals["z"].result, "Per-line estimates, roll from Z (eq 13)   (cf. the seed's Table 4)"))
+    print()
+    print(lines_table(cals["both"].result, "Per-line estimates, roll from X and Z together"))
+    print()
+    after = {f"roll {k}": positioning_stats(s, T, lever, c.estimator.C_bt_) for k, c in cals.items()}
+    print(positioning_table(cals["x"].before, {"after, " + k: v for k, v in after.items()}))
+    print()
+    for k, c in cals.items():
+        err = np.subtract((c.result.alpha_deg, c.result.beta_deg, c.result.gamma_deg),
+                          (t["alpha_deg"], t["beta_deg"], t["gamma_deg"]))
+        print(f"  roll from {k:<4}: estimate - truth = {err[0]:+.4f}, {err[1]:+.4f}, {err[2]:+.4f} deg "
+              f"({sum(len(ln.warnings) for ln in c.result.lines)} line warnings)")
+    n_z = sum(1 for ln in cals["z"].result.lines if ln.warnings)
+    print(f"  roll from Z: {n_z} of {len(cals['z'].result.lines)} lines flagged ill-conditioned (|d| << |P_Tz|), "
+          f"as the seed's Table 4 found")
+    write_survey(s, out / "survey.csv")
+    write_json_atomic(out / "truth.json", t)
+    for k, c in cals.items():
+        write_json_atomic(out / f"result_roll_{k}.json", c.to_dict())
+    written = [] if args.no_figures else write_seed_figures(out, s, {k: c.estimator for k, c in cals.items()})
+    print()
+    print(f"wrote {out}/survey.csv, truth.json, result_roll_{{x,z,both}}.json" +
+          (f" and {len(written)} figures:" if written else ""))
+    for p in written:
+        print(f"  {p}")
+    return 0

@@ -1,0 +1,37 @@
+"""``usblcal simulate``: write a simulated survey table and its truth JSON."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._io import write_json_atomic
+from ..read.survey import write_survey
+from ..simulate import NOISE_FREE, Noise, seed_trial, simulate_survey
+from ._args import triple
+
+
+def register(sub):
+    p = sub.add_parser("simulate", help="simulate a survey with known truth", description=__doc__)
+    p.add_argument("--out", required=True, help="survey table to write (.csv or .parquet)")
+    p.add_argument("--truth", help="truth JSON to write (default: OUT with .truth.json)")
+    p.add_argument("--scenario", choices=["seed"], default="seed", help="the seed's sea trial (8 lines at 297 m)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (numpy Generator)")
+    p.add_argument("--misalignment", type=triple, metavar="A,B,G", help="true alpha,beta,gamma (deg)")
+    p.add_argument("--noise-free", action="store_true", help="no instrument noise")
+    p.add_argument("--outliers", type=float, default=0.0, metavar="FRACTION", help="fraction of gross outliers")
+    return p
+
+
+def run(args) -> int:
+    noise = NOISE_FREE if args.noise_free else Noise(outlier_fraction=args.outliers)
+    overrides = {"misalignment_deg": args.misalignment} if args.misalignment else {}
+    sim = simulate_survey(seed_trial(noise=noise, **overrides), np.random.default_rng(args.seed))
+    write_survey(sim.survey, args.out)
+    truth_path = args.truth or str(args.out).rsplit(".", 1)[0] + ".truth.json"
+    write_json_atomic(truth_path, sim.truth)
+    t = sim.truth
+    print(f"wrote {args.out} ({t['n_fixes']} fixes, {len(sim.survey.line_labels)} lines, {t['n_outliers']} outliers) "
+          f"and {truth_path}")
+    print(f"truth: alpha={t['alpha_deg']} beta={t['beta_deg']} gamma={t['gamma_deg']} deg; "
+          f"transponder {','.join(map(str, t['transponder_n']))}; lever arm {','.join(map(str, t['lever_arm_b']))}")
+    return 0

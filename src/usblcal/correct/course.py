@@ -1,0 +1,134 @@
+"""Reference course, heading deviation (seed eq 1) and cross-track correction (seed eq 8).
+
+For one line survey, from the antenna track, the attitude and the lever arm, compute the
+per-fix quantities the seed's estimator needs (steps 1-6 of conventions.md):
+
+- the transceiver track p_tr,i = p_i + C_nb,i l_b (frame n);
+- the reference course, the straight line fitted to the horizontal transceiver track by
+  orthogonal (total) least squares; theta is the direction of travel, clockwise from grid
+  north; course axes in n: y_c = (sin theta, cos theta, 0), x_c = (cos theta, -sin theta, 0);
+- the heading deviation dtheta_i = heading_i - theta wrapped to (-180, 180] (eq 1 matrix
+  Rz(-dtheta_i));
+- the cross-track error e_i = (h_i - B) . x_c (transceiver to starboard of the course
+  positive; eq 8 adds it to X) and the heave w_i = z_tr,i - mean(z_tr) (added to Z);
+- d = (B - T_h) . x_c (positive: the transponder lies to port) and P_Tz = T_z - mean(z_tr).
+
+The "levelling + course" matrix A_i = Rz(-dtheta_i) Rx(pitch_i) Ry(roll_i) maps a vector
+resolved in b to the course frame c, so the corrected fix is q_i = A_i C_bt r_t,i + o_i
+with o_i = (e_i, 0, w_i).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..frames import attitude2C_nb, wrap_deg
+
+__all__ = ["LineGeometry", "fit_course", "line_geometry", "corrected_fixes"]
+
+
+def fit_course(h_n: np.ndarray, time: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+    """Total-least-squares line through horizontal points h_n (N, 2) in n (E, N).
+
+    Returns (B, theta_deg): B the centroid (a point on the line, in n), theta the
+    direction of travel in degrees clockwise from grid north, in [0, 360). The direction
+    is the principal axis, oriented so that the points advance with ``time`` (row order
+    when None). Unlike regressing N on E (the seed's Y = X cot(theta) + b) it works for
+    north-south tracks.
+    """
+    B = h_n.mean(axis=0)
+    dh = h_n - B
+    w, v = np.linalg.eigh(dh.T @ dh)
+    u = v[:, 1]
+    t = np.arange(len(h_n), dtype=float) if time is None else np.asarray(time, dtype=float)
+    s = dh @ u
+    if np.dot(s - s.mean(), t - t.mean()) < 0:
+        u = -u
+    theta = float(np.mod(np.degrees(np.arctan2(u[0], u[1])), 360.0))
+    return B, theta
+
+
+@dataclass
+class LineGeometry:
+    """Per-line reference course and per-fix corrections, all in frame n or c as named.
+
+    B_n: point on the course (centroid of the horizontal transceiver track), (2,) in n.
+    theta_deg: course direction of travel, clockwise from grid north.
+    dtheta_deg: heading deviation per fix (heading - theta, wrapped), (N,).
+    cross_track_m: e_i, transceiver offset to starboard of the course, (N,).
+    heave_m: w_i, transceiver height minus its line mean, (N,).
+    d_m: signed offset of the course from the transponder (positive: transponder to port).
+    P_Tz_m: transponder height relative to the mean transceiver height (negative below).
+    A_cb: Rz(-dtheta) Rx(pitch) Ry(roll), body -> course frame, (N, 3, 3).
+    p_tr_n: transceiver positions in n, (N, 3).
+    """
+
+    B_n: np.ndarray
+    theta_deg: float
+    dtheta_deg: np.ndarray
+    cross_track_m: np.ndarray
+    heave_m: np.ndarray
+    d_m: float
+    P_Tz_m: float
+    A_cb: np.ndarray
+    p_tr_n: np.ndarray
+
+    @property
+    def offset_c(self) -> np.ndarray:
+        """o_i = (e_i, 0, w_i) in frame c, (N, 3): the eq 8 shift and its vertical twin."""
+        return np.column_stack([self.cross_track_m, np.zeros_like(self.cross_track_m), self.heave_m])
+
+    @property
+    def x_c_n(self) -> np.ndarray:
+        """Course x axis (starboard of the course) resolved in n."""
+        t = np.radians(self.theta_deg)
+        return np.array([np.cos(t), -np.sin(t), 0.0])
+
+    @property
+    def y_c_n(self) -> np.ndarray:
+        """Course y axis (direction of travel) resolved in n."""
+        t = np.radians(self.theta_deg)
+        return np.array([np.sin(t), np.cos(t), 0.0])
+
+
+def line_geometry(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.ndarray,
+                  T_n: np.ndarray, lever_arm_b: np.ndarray = np.zeros(3), time: np.ndarray | None = None,
+                  C_nb: np.ndarray | None = None) -> LineGeometry:
+    """Reference course and per-fix corrections of one line (conventions.md steps 1-6).
+
+    p_n: antenna positions in n (N, 3); heading/pitch/roll in degrees (conventions.md);
+    T_n: transponder in n (3,); lever_arm_b: antenna -> transceiver in b (3,).
+    """
+    lever = np.asarray(lever_arm_b, dtype=float)
+    if C_nb is None:
+        C_nb = attitude2C_nb(heading, pitch, roll)
+    p_tr = p_n + C_nb @ lever
+    h = p_tr[:, :2]
+    B, theta = fit_course(h, time)
+    t = np.radians(theta)
+    x_c = np.array([np.cos(t), -np.sin(t)])
+    e = (h - B) @ x_c
+    z_mean = float(p_tr[:, 2].mean())
+    w = p_tr[:, 2] - z_mean
+    T_n = np.asarray(T_n, dtype=float)
+    d = float((B - T_n[:2]) @ x_c)
+    P_Tz = float(T_n[2] - z_mean)
+    dtheta = wrap_deg(np.asarray(heading, dtype=float) - theta)
+    # body -> course: the attitude relative to the course, Rz(-dtheta) Rx(pitch) Ry(roll)
+    A = attitude2C_nb(dtheta, pitch, roll)
+    return LineGeometry(B_n=B, theta_deg=theta, dtheta_deg=dtheta, cross_track_m=e, heave_m=w, d_m=d,
+                        P_Tz_m=P_Tz, A_cb=A, p_tr_n=p_tr)
+
+
+def corrected_fixes(geom: LineGeometry, r_t: np.ndarray, C_bt: np.ndarray | None = None,
+                    cross_track: bool = True) -> np.ndarray:
+    """Corrected fixes in frame c: q_i = A_i C_bt r_t,i (+ o_i when ``cross_track``), (N, 3).
+
+    With ``C_bt=None`` no misalignment is applied (identity); with ``cross_track=False``
+    only levelling and the heading-deviation correction (eq 1) are applied.
+    """
+    r_b = r_t if C_bt is None else r_t @ np.asarray(C_bt).T
+    q = np.einsum("nij,nj->ni", geom.A_cb, r_b)
+    return q + geom.offset_c if cross_track else q

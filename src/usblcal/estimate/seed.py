@@ -1,0 +1,316 @@
+"""The seed's iterative line-survey estimator (Chen 2013, Part II, eqs 9-13).
+
+Per line (conventions.md, "The seed's line-survey estimator in this convention"):
+the fixes are levelled, turned onto the reference course (eq 1) and moved onto it
+(eq 8 and its vertical twin) by :mod:`usblcal.correct.course`; then, from
+alpha = beta = gamma = 0, each iteration takes
+
+- Delta alpha = arctan(dX/dY) = arccot(m_xy)                         (eq 10)
+- Delta beta  = -arctan(dZ/dY) = -arctan(m_yz)                        (eq 11)
+- Delta gamma from mean X (eq 12), mean Z (eq 13) or both,            (eqs 12, 13)
+
+each step using the fixes corrected with every estimate so far, and adds the
+increments (eq 9) until all three are below the tolerance (0.001 deg, as the seed).
+
+Speed: the corrected fix q_i = A_i C_bt r_i + o_i is linear in the nine entries of
+C_bt, so the means and (co)variances an iteration needs are quadratic forms of one
+30 x 30 moment matrix gathered per line in a single pass over the fixes (a BLAS
+product). Each iteration then costs the same whatever the number of fixes.
+
+Angles are the misalignment of conventions.md: C_bt = Rz(alpha) Rx(beta) Ry(gamma),
+transceiver -> body, in degrees.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ..correct.course import LineGeometry, line_geometry
+from ..frames import CONVENTION, misalignment2C_bt
+from ..read.survey import Survey
+
+__all__ = ["ROLL_FROM", "LineMoments", "LineResult", "SeedResult", "SeedEstimator", "line_moments", "roll_increment"]
+
+log = logging.getLogger(__name__)
+
+ROLL_FROM = ("x", "z", "both")
+METHOD = "seed-iterative"
+
+
+@dataclass
+class LineMoments:
+    """Sufficient statistics of one line: q_a = F_a . v_a(C) for a in (x, y, z).
+
+    mean: (30,) column means of F = [A (x) r (27 columns, a-major, then b, c) | o (3)];
+    cov: (30, 30) column covariance (population, divided by n).
+    """
+
+    n: int
+    mean: np.ndarray
+    cov: np.ndarray
+
+    @staticmethod
+    def coeff(C: np.ndarray, axis: int) -> np.ndarray:
+        v = np.zeros(30)
+        v[axis * 9:(axis + 1) * 9] = C.ravel()
+        v[27 + axis] = 1.0
+        return v
+
+    def stats(self, C: np.ndarray) -> tuple[float, float, float, float, float]:
+        """(mean X, mean Z, dX/dY, dZ/dY, var Y) of the fixes corrected with C = C_bt."""
+        vx, vy, vz = (self.coeff(C, a) for a in range(3))
+        Kvy = self.cov @ vy
+        var_y = float(vy @ Kvy)
+        return (float(self.mean @ vx), float(self.mean @ vz), float(vx @ Kvy) / var_y, float(vz @ Kvy) / var_y, var_y)
+
+
+def line_moments(geom: LineGeometry, r_t: np.ndarray) -> LineMoments:
+    """Gather the 30-column moments of one line in one pass over its fixes."""
+    n = len(r_t)
+    F = np.empty((n, 30))
+    F[:, :27] = (geom.A_cb[:, :, :, None] * r_t[:, None, None, :]).reshape(n, 27)
+    F[:, 27] = geom.cross_track_m
+    F[:, 28] = 0.0
+    F[:, 29] = geom.heave_m
+    mean = F.mean(axis=0)
+    F -= mean
+    cov = (F.T @ F) / n
+    return LineMoments(n=n, mean=mean, cov=cov)
+
+
+def _nearest_zero(p: float, c: float) -> float:
+    a = math.acos(c)
+    roots = [math.remainder(p + a, 2 * math.pi), math.remainder(p - a, 2 * math.pi)]
+    return min(roots, key=abs)
+
+
+def roll_increment(mean_x: float, mean_z: float, d: float, P_Tz: float, roll_from: str) -> tuple[float, float, bool]:
+    """Delta gamma (radians) from eq 12 (X), eq 13 (Z) or both; returns (dg, ratio, clipped).
+
+    eq 12: X = -d cos g - P_Tz sin g, g = p +- arccos(X/R), p = atan2(-P_Tz, -d);
+    eq 13: Z = -d sin g + P_Tz cos g, g = -p +- arccos(Z/R), p = atan2(d, P_Tz);
+    both:  g = atan2(Z, X) - atan2(P_Tz, -d). The root nearest zero is taken.
+    ``ratio`` is X/R or Z/R (nan for both); ``clipped`` says it was outside [-1, 1] and
+    was clipped to the nearest bound (the caller reports it: it is never silent).
+    """
+    R = math.hypot(d, P_Tz)
+    if roll_from == "both":
+        return math.remainder(math.atan2(mean_z, mean_x) - math.atan2(P_Tz, -d), 2 * math.pi), float("nan"), False
+    if roll_from == "x":
+        ratio, p = mean_x / R, math.atan2(-P_Tz, -d)
+    elif roll_from == "z":
+        ratio, p = mean_z / R, -math.atan2(d, P_Tz)
+    else:
+        raise ValueError(f"roll_from must be one of {ROLL_FROM}, got {roll_from!r}")
+    clipped = not (-1.0 <= ratio <= 1.0)
+    return _nearest_zero(p, min(1.0, max(-1.0, ratio))), ratio, clipped
+
+
+@dataclass
+class LineResult:
+    """The seed estimator's result on one line (angles in degrees, conventions.md).
+
+    history: one dict per iteration (k = 0 is the start) with the increments, the
+    running estimates and the statistics they came from (the seed's Table 2).
+    """
+
+    line: str
+    alpha_deg: float
+    beta_deg: float
+    gamma_deg: float
+    iterations: int
+    converged: bool
+    course_deg: float
+    d_m: float
+    P_Tz_m: float
+    n_fixes: int
+    roll_from: str
+    history: list[dict] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    gamma_sensitivity_deg_per_m: float = float("nan")
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["gamma_sensitivity_deg_per_m"] = _finite_or_none(self.gamma_sensitivity_deg_per_m)
+        return d
+
+
+def _finite_or_none(v: float) -> float | None:
+    return float(v) if v is not None and math.isfinite(v) else None
+
+
+@dataclass
+class SeedResult:
+    """Per-line results and their combination (the seed's Tables 3 and 4).
+
+    alpha_deg, beta_deg, gamma_deg: mean over the lines used; *_std_deg: their sample
+    standard deviation (None with one line); lines_used: labels in the mean.
+    """
+
+    alpha_deg: float
+    beta_deg: float
+    gamma_deg: float
+    alpha_std_deg: float | None
+    beta_std_deg: float | None
+    gamma_std_deg: float | None
+    lines: list[LineResult]
+    lines_used: list[str]
+    roll_from: str
+    tol_deg: float
+    max_iter: int
+    transponder_n: tuple[float, float, float]
+    lever_arm_b: tuple[float, float, float]
+    warnings: list[str] = field(default_factory=list)
+    method: str = METHOD
+    convention: str = CONVENTION
+
+    @property
+    def C_bt(self) -> np.ndarray:
+        """The combined estimate as a matrix, transceiver -> body."""
+        return misalignment2C_bt(self.alpha_deg, self.beta_deg, self.gamma_deg)
+
+    def to_dict(self) -> dict:
+        """The public JSON contract (docs/json-result.md)."""
+        from .. import __version__
+        return {
+            "alpha_deg": self.alpha_deg, "beta_deg": self.beta_deg, "gamma_deg": self.gamma_deg,
+            "method": self.method, "convention": self.convention, "roll_from": self.roll_from,
+            "std_deg": {"alpha": self.alpha_std_deg, "beta": self.beta_std_deg, "gamma": self.gamma_std_deg},
+            "lines_used": self.lines_used, "tol_deg": self.tol_deg, "max_iter": self.max_iter,
+            "transponder_n": list(self.transponder_n), "lever_arm_b": list(self.lever_arm_b),
+            "warnings": list(self.warnings), "usblcal_version": __version__,
+            "lines": [ln.to_dict() for ln in self.lines],
+        }
+
+
+class SeedEstimator:
+    """The seed's iterative estimator of heading, pitch and roll misalignment.
+
+    Parameters: ``roll_from`` 'x' (eq 12, the default as in the seed), 'z' (eq 13) or
+    'both'; ``tol_deg`` the stop criterion on all three increments; ``max_iter``;
+    ``ill_conditioned_ratio``: with roll from Z, a line where |P_Tz| exceeds this many
+    times |d| is reported as ill-conditioned (the seed's Table 4 finding).
+
+    Fitted attributes: ``result_`` (:class:`SeedResult`), ``misalignment_`` (alpha, beta,
+    gamma in degrees), ``C_bt_``, ``geometry_`` (label -> :class:`LineGeometry`).
+    """
+
+    def __init__(self, roll_from: str = "x", tol_deg: float = 1e-3, max_iter: int = 50,
+                 ill_conditioned_ratio: float = 5.0):
+        if roll_from not in ROLL_FROM:
+            raise ValueError(f"roll_from must be one of {ROLL_FROM}, got {roll_from!r}")
+        if not tol_deg > 0:
+            raise ValueError(f"tol_deg must be positive, got {tol_deg}")
+        if max_iter < 1:
+            raise ValueError(f"max_iter must be at least 1, got {max_iter}")
+        self.roll_from = roll_from
+        self.tol_deg = float(tol_deg)
+        self.max_iter = int(max_iter)
+        self.ill_conditioned_ratio = float(ill_conditioned_ratio)
+
+    def fit_line(self, label: str, geom: LineGeometry, moments: LineMoments) -> LineResult:
+        """Iterate eqs 9-13 on one line's moments."""
+        a = b = g = 0.0   # radians
+        d, P_Tz = geom.d_m, geom.P_Tz_m
+        history = [dict(k=0, d_alpha=None, d_beta=None, d_gamma=None, alpha=0.0, beta=0.0, gamma=0.0)]
+        warnings: list[str] = []
+        tol = math.radians(self.tol_deg)
+        converged = False
+        clipped_any = 0
+        k = 0
+        for k in range(1, self.max_iter + 1):
+            C = misalignment2C_bt(a, b, g, degrees=False)
+            _, _, m_xy_inv, _, _ = moments.stats(C)
+            da = math.atan(m_xy_inv)                      # eq 10: arccot(dY/dX) = arctan(dX/dY)
+            a += da
+            C = misalignment2C_bt(a, b, g, degrees=False)
+            _, _, _, m_yz, _ = moments.stats(C)
+            db = -math.atan(m_yz)                         # eq 11
+            b += db
+            C = misalignment2C_bt(a, b, g, degrees=False)
+            mx, mz, _, _, _ = moments.stats(C)
+            dg, ratio, clipped = roll_increment(mx, mz, d, P_Tz, self.roll_from)   # eq 12 / 13
+            clipped_any += clipped
+            g += dg
+            a, b, g = (math.remainder(v, 2 * math.pi) for v in (a, b, g))   # estimates stay in (-180, 180]
+            history.append(dict(k=k, d_alpha=math.degrees(da), d_beta=math.degrees(db), d_gamma=math.degrees(dg),
+                                alpha=math.degrees(a), beta=math.degrees(b), gamma=math.degrees(g),
+                                m_xy=(1.0 / m_xy_inv if m_xy_inv != 0 else math.inf), m_yz=m_yz,
+                                mean_x=mx, mean_z=mz, ratio=(ratio if math.isfinite(ratio) else None),
+                                clipped=bool(clipped)))
+            if max(abs(da), abs(db), abs(dg)) < tol:
+                converged = True
+                break
+        if clipped_any:
+            comp = "Z/R" if self.roll_from == "z" else "X/R"
+            eq = "13" if self.roll_from == "z" else "12"
+            warnings.append(f"line {label}: eq {eq} has no real root in {clipped_any} iteration(s): mean {comp} fell "
+                            f"outside [-1, 1] (noise, or a poor current estimate) and was clipped to the bound; gamma on this line is unreliable")
+        R = math.hypot(d, P_Tz)
+        mx, mz, _, _, _ = moments.stats(misalignment2C_bt(a, b, g, degrees=False))
+        if self.roll_from == "z":
+            sens = 1.0 / math.sqrt(max(R * R - mz * mz, 1e-300))
+        elif self.roll_from == "x":
+            sens = 1.0 / math.sqrt(max(R * R - mx * mx, 1e-300))
+        else:
+            sens = 1.0 / R
+        if self.roll_from == "z" and abs(P_Tz) > self.ill_conditioned_ratio * abs(d):
+            warnings.append(
+                f"line {label}: roll from Z (eq 13) is ill-conditioned: |d| = {abs(d):.2f} m is small against "
+                f"|P_Tz| = {abs(P_Tz):.2f} m, so 1 cm of error in mean Z moves gamma by "
+                f"{math.degrees(sens) * 0.01:.3f} deg (roll from X: {math.degrees(1 / math.sqrt(max(R * R - mx * mx, 1e-300))) * 0.01:.4f} deg); "
+                f"prefer roll from X (eq 12)")
+        if not converged:
+            warnings.append(f"line {label}: did not converge to {self.tol_deg:g} deg in {self.max_iter} iterations")
+        for w in warnings:
+            log.info(w)
+        return LineResult(line=label, alpha_deg=math.degrees(a), beta_deg=math.degrees(b), gamma_deg=math.degrees(g),
+                          iterations=k, converged=converged, course_deg=geom.theta_deg, d_m=d, P_Tz_m=P_Tz,
+                          n_fixes=moments.n, roll_from=self.roll_from, history=history, warnings=warnings,
+                          gamma_sensitivity_deg_per_m=math.degrees(sens))
+
+    def fit(self, survey: Survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0)) -> "SeedEstimator":
+        """Estimate the misalignment from every line of ``survey``.
+
+        transponder_n: the known transponder position (E, N, U) in n, U up (negative
+        below the surface); lever_arm_b: antenna -> transceiver in b.
+        """
+        T = np.asarray(transponder_n, dtype=float).reshape(3)
+        lever = np.asarray(lever_arm_b, dtype=float).reshape(3)
+        C_nb = survey.C_nb
+        results, geoms = [], {}
+        for label, idx in survey.line_indices().items():
+            geom = line_geometry(survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever,
+                                 time=survey.time[idx], C_nb=C_nb[idx])
+            geoms[label] = geom
+            results.append(self.fit_line(label, geom, line_moments(geom, survey.r_t[idx])))
+        self.geometry_ = geoms
+        self.result_ = combine_lines(results, self, tuple(T), tuple(lever))
+        self.misalignment_ = (self.result_.alpha_deg, self.result_.beta_deg, self.result_.gamma_deg)
+        self.C_bt_ = self.result_.C_bt
+        return self
+
+
+def combine_lines(results: list[LineResult], est: SeedEstimator, T: tuple, lever: tuple) -> SeedResult:
+    """Mean and sample standard deviation over the converged lines (Tables 3 and 4)."""
+    warnings = [w for r in results for w in r.warnings]
+    used = [r for r in results if r.converged]
+    if not used:
+        used = results
+        warnings.append("no line converged: the mean is over all lines and is not a calibration")
+    elif len(used) < len(results):
+        warnings.append("lines left out of the mean (not converged): "
+                        + ", ".join(r.line for r in results if not r.converged))
+    A = np.array([[r.alpha_deg, r.beta_deg, r.gamma_deg] for r in used])
+    mean = A.mean(axis=0)
+    std = A.std(axis=0, ddof=1) if len(used) > 1 else [None, None, None]
+    return SeedResult(alpha_deg=float(mean[0]), beta_deg=float(mean[1]), gamma_deg=float(mean[2]),
+                      alpha_std_deg=_finite_or_none(std[0]), beta_std_deg=_finite_or_none(std[1]),
+                      gamma_std_deg=_finite_or_none(std[2]), lines=results, lines_used=[r.line for r in used],
+                      roll_from=est.roll_from, tol_deg=est.tol_deg, max_iter=est.max_iter,
+                      transponder_n=tuple(float(v) for v in T), lever_arm_b=tuple(float(v) for v in lever),
+                      warnings=warnings)

@@ -1,0 +1,205 @@
+"""Simulated line surveys with known truth (frames and signs of conventions.md).
+
+A :class:`Scenario` describes the transponder, the true misalignment, the lever arm,
+vessel motion, the instruments' noise and the lines to run; :func:`simulate_survey`
+turns it into a :class:`~usblcal.read.survey.Survey` of recorded (noisy) data plus the
+truth, using only the generator it is given.
+
+Each line is run along ``course_deg`` (direction of travel, clockwise from grid north)
+with the transceiver passing the transponder at the signed offset ``offset_m`` (the
+seed's d: positive when the transponder lies to port). The track may wander across
+the course (a sinusoid), bow into an arc, and the vessel may crab (heading = track
+tangent + crab). Pitch, roll and heave follow waves with random phases.
+
+USBL noise follows conventions.md: sigma_range along the line of sight and
+sigma_angle (rad) times the slant range in each of the two directions across it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, replace
+
+import numpy as np
+
+from ..frames import attitude2C_nb, misalignment2C_bt, predict_fix
+from ..read.survey import Survey
+
+__all__ = ["LinePlan", "Noise", "Motion", "Scenario", "SimulatedSurvey", "simulate_survey", "usbl_noise",
+           "seed_trial", "SEED_TRANSPONDER_N", "SEED_MISALIGNMENT_DEG", "SEED_D_M", "NOISE_FREE"]
+
+#: The seed's transponder (TWD97/TM2, U up), its Table 3 mean misalignment and Table 4 offsets d.
+SEED_TRANSPONDER_N = (163780.57, 2489603.35, -297.09)
+SEED_MISALIGNMENT_DEG = (0.9908, 5.6575, 1.9697)
+SEED_D_M = (8.67, 3.71, 13.03, -7.56, 5.38, 5.33, 4.25, 16.99)
+#: Course directions chosen for the demo (the seed gives L1's 358.5 deg; its Figure 5 the rest).
+SEED_COURSES_DEG = (358.5, 180.0, 90.0, 270.0, 45.0, 225.0, 135.0, 315.0)
+
+
+@dataclass
+class LinePlan:
+    """One planned line: direction, signed pass distance, length, speed and track shape."""
+
+    label: str
+    course_deg: float
+    offset_m: float
+    half_length_m: float = 300.0
+    speed_mps: float = 1.5
+    wander_m: float = 0.0
+    wander_wavelength_m: float = 250.0
+    arc_sagitta_m: float = 0.0
+    crab_deg: float = 0.0
+
+
+@dataclass
+class Noise:
+    """One-sigma instrument noise (the seed's trial by default)."""
+
+    sigma_range_m: float = 0.20
+    sigma_angle_deg: float = 0.25
+    sigma_heading_deg: float = 0.10
+    sigma_pitch_deg: float = 0.01
+    sigma_roll_deg: float = 0.01
+    sigma_gnss_h_m: float = 0.01
+    sigma_gnss_v_m: float = 0.02
+    outlier_fraction: float = 0.0
+    outlier_min_m: float = 20.0
+    outlier_max_m: float = 100.0
+
+
+NOISE_FREE = Noise(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@dataclass
+class Motion:
+    """Wave-driven vessel motion: amplitudes (deg, m) and periods (s)."""
+
+    pitch_amp_deg: float = 1.5
+    pitch_period_s: float = 6.5
+    roll_amp_deg: float = 3.0
+    roll_period_s: float = 8.0
+    heave_amp_m: float = 0.5
+    heave_period_s: float = 7.0
+    heading_wander_deg: float = 0.5
+    heading_wander_period_s: float = 90.0
+
+
+@dataclass
+class Scenario:
+    """Everything a simulated survey needs. Angles in degrees, positions in n (ENU)."""
+
+    lines: list[LinePlan]
+    transponder_n: tuple[float, float, float] = SEED_TRANSPONDER_N
+    misalignment_deg: tuple[float, float, float] = SEED_MISALIGNMENT_DEG
+    lever_arm_b: tuple[float, float, float] = (3.5, -2.0, -7.0)
+    antenna_height_m: float = 3.0
+    fix_interval_s: float = 2.0
+    line_gap_s: float = 300.0
+    start_time_s: float = 1271736000.0   # 2010-04-20T04:00:00Z, the seed's trial month
+    noise: Noise = field(default_factory=Noise)
+    motion: Motion = field(default_factory=Motion)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class SimulatedSurvey:
+    """A simulated survey (the recorded data) and its truth."""
+
+    survey: Survey
+    truth: dict
+    outlier_mask: np.ndarray
+
+    def truth_json(self) -> dict:
+        return self.truth
+
+
+def usbl_noise(r_t: np.ndarray, sigma_range_m: float, sigma_angle_rad: float, rng: np.random.Generator) -> np.ndarray:
+    """Noise vectors (N, 3) in t with covariance s_r^2 u u^T + (rho s_a)^2 (I - u u^T)."""
+    rho = np.linalg.norm(r_t, axis=1)
+    u = r_t / rho[:, None]
+    ref = np.where(np.abs(u[:, 2:3]) < 0.9, np.array([[0.0, 0.0, 1.0]]), np.array([[1.0, 0.0, 0.0]]))
+    e1 = np.cross(u, ref)
+    e1 /= np.linalg.norm(e1, axis=1)[:, None]
+    e2 = np.cross(u, e1)
+    z = rng.standard_normal((len(r_t), 3))
+    return (sigma_range_m * z[:, :1] * u + (rho * sigma_angle_rad)[:, None] * (z[:, 1:2] * e1 + z[:, 2:3] * e2))
+
+
+def _line_truth(plan: LinePlan, sc: Scenario, t0: float, rng: np.random.Generator):
+    n = int(math.floor(2 * plan.half_length_m / (plan.speed_mps * sc.fix_interval_s))) + 1
+    t = t0 + sc.fix_interval_s * np.arange(n)
+    s = -plan.half_length_m + plan.speed_mps * (t - t0)
+    ph = rng.uniform(0, 2 * np.pi, 5)
+    k = 2 * np.pi / plan.wander_wavelength_m
+    u = s / plan.half_length_m
+    cross = (plan.offset_m + plan.wander_m * np.sin(k * s + ph[0]) + plan.arc_sagitta_m * (1 - u * u))
+    dcross = plan.wander_m * k * np.cos(k * s + ph[0]) - 2 * plan.arc_sagitta_m * u / plan.half_length_m
+    th = math.radians(plan.course_deg)
+    x_c = np.array([math.cos(th), -math.sin(th)])
+    y_c = np.array([math.sin(th), math.cos(th)])
+    T = np.asarray(sc.transponder_n, dtype=float)
+    h_tr = T[:2] + cross[:, None] * x_c + s[:, None] * y_c
+    m = sc.motion
+    heading = np.mod(plan.course_deg + np.degrees(np.arctan(dcross)) + plan.crab_deg
+                     + m.heading_wander_deg * np.sin(2 * np.pi * (t - t0) / m.heading_wander_period_s + ph[1]), 360.0)
+    pitch = m.pitch_amp_deg * np.sin(2 * np.pi * t / m.pitch_period_s + ph[2])
+    roll = m.roll_amp_deg * np.sin(2 * np.pi * t / m.roll_period_s + ph[3])
+    heave = m.heave_amp_m * np.sin(2 * np.pi * t / m.heave_period_s + ph[4])
+    C_nb = attitude2C_nb(heading, pitch, roll)
+    lever_n = C_nb @ np.asarray(sc.lever_arm_b, dtype=float)
+    p = np.empty((n, 3))
+    p[:, :2] = h_tr - lever_n[:, :2]
+    p[:, 2] = sc.antenna_height_m + heave
+    return t, p, heading, pitch, roll, C_nb
+
+
+def simulate_survey(scenario: Scenario, rng: np.random.Generator) -> SimulatedSurvey:
+    """Simulate ``scenario`` with the generator ``rng`` (the only source of randomness)."""
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError("rng must be a numpy.random.Generator (e.g. numpy.random.default_rng(seed))")
+    sc, nz = scenario, scenario.noise
+    C_bt = misalignment2C_bt(*sc.misalignment_deg)
+    T = np.asarray(sc.transponder_n, dtype=float)
+    parts = []
+    t0 = sc.start_time_s
+    for plan in sc.lines:
+        t, p, hd, pt, rl, C_nb = _line_truth(plan, sc, t0, rng)
+        r_t = predict_fix(T, p, C_nb, sc.lever_arm_b, C_bt)
+        parts.append((plan.label, t, p, hd, pt, rl, r_t))
+        t0 = t[-1] + sc.line_gap_s
+    label = np.concatenate([np.full(len(q[1]), q[0]) for q in parts])
+    t, p, hd, pt, rl, r_t = (np.concatenate([q[i] for q in parts]) for i in range(1, 7))
+    n = len(t)
+    if nz.sigma_range_m > 0 or nz.sigma_angle_deg > 0:
+        r_t = r_t + usbl_noise(r_t, nz.sigma_range_m, math.radians(nz.sigma_angle_deg), rng)
+    outliers = np.zeros(n, dtype=bool)
+    if nz.outlier_fraction > 0:
+        k = int(round(nz.outlier_fraction * n))
+        idx = rng.choice(n, size=k, replace=False)
+        direction = rng.standard_normal((k, 3))
+        direction /= np.linalg.norm(direction, axis=1)[:, None]
+        r_t[idx] += direction * rng.uniform(nz.outlier_min_m, nz.outlier_max_m, k)[:, None]
+        outliers[idx] = True
+    hd = np.mod(hd + nz.sigma_heading_deg * rng.standard_normal(n), 360.0)
+    pt = pt + nz.sigma_pitch_deg * rng.standard_normal(n)
+    rl = rl + nz.sigma_roll_deg * rng.standard_normal(n)
+    p = p + np.column_stack([nz.sigma_gnss_h_m * rng.standard_normal((n, 2)), nz.sigma_gnss_v_m * rng.standard_normal(n)])
+    survey = Survey(time=t, line=label, p_n=p, heading=hd, pitch=pt, roll=rl, r_t=r_t, source="<simulated>",
+                    time_is_utc=True, meta={"simulated": True})
+    truth = {
+        "alpha_deg": sc.misalignment_deg[0], "beta_deg": sc.misalignment_deg[1], "gamma_deg": sc.misalignment_deg[2],
+        "transponder_n": list(sc.transponder_n), "lever_arm_b": list(sc.lever_arm_b),
+        "n_fixes": int(n), "n_outliers": int(outliers.sum()), "scenario": sc.to_dict(),
+    }
+    return SimulatedSurvey(survey=survey, truth=truth, outlier_mask=outliers)
+
+
+def seed_trial(noise: Noise | None = None, **overrides) -> Scenario:
+    """The seed's sea trial: eight lines L1-L8 at the Table 4 offsets d over a transponder
+    at 297.09 m depth, the Table 3 mean misalignment, the seed's instrument accuracies."""
+    lines = [LinePlan(f"L{i + 1}", c, d, wander_m=4.0, crab_deg=(2.0 if i % 2 == 0 else -1.5))
+             for i, (c, d) in enumerate(zip(SEED_COURSES_DEG, SEED_D_M))]
+    sc = Scenario(lines=lines, noise=noise if noise is not None else Noise())
+    return replace(sc, **overrides) if overrides else sc
