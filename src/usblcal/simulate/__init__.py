@@ -1,7 +1,7 @@
 """Simulate: surveys with known truth, for tests, demos and survey design."""
 
-from .survey import (NOISE_FREE, SEED_D_M, SEED_MISALIGNMENT_DEG, SEED_TRANSPONDER_N, LinePlan, Motion, Noise,
-                     Scenario, SimulatedSurvey, seed_trial, simulate_survey, usbl_noise)
+from .survey import (NOISE_FREE, SEED_D_M, SEED_MISALIGNMENT_DEG, SEED_TRANSPONDER_N, CirclePlan, LinePlan, Motion, Noise,
+                     Scenario, StationPlan, box, cardinal_points, spin, SimulatedSurvey, seed_trial, simulate_survey, usbl_noise)
 
-__all__ = ["NOISE_FREE", "SEED_D_M", "SEED_MISALIGNMENT_DEG", "SEED_TRANSPONDER_N", "LinePlan", "Motion", "Noise",
-           "Scenario", "SimulatedSurvey", "seed_trial", "simulate_survey", "usbl_noise"]
+__all__ = ["NOISE_FREE", "SEED_D_M", "SEED_MISALIGNMENT_DEG", "SEED_TRANSPONDER_N", "CirclePlan", "LinePlan", "Motion", "Noise",
+           "Scenario", "StationPlan", "box", "cardinal_points", "spin", "SimulatedSurvey", "seed_trial", "simulate_survey", "usbl_noise"]

@@ -5,7 +5,9 @@ vessel motion, the instruments' noise and the lines to run; :func:`simulate_surv
 turns it into a :class:`~usblcal.read.survey.Survey` of recorded (noisy) data plus the
 truth, using only the generator it is given.
 
-Each line is run along ``course_deg`` (direction of travel, clockwise from grid north)
+Survey legs are lines (:class:`LinePlan`), circles (:class:`CirclePlan`) or stations
+held at several headings (:class:`StationPlan`: spins and cardinal points); :func:`box`,
+:func:`spin` and :func:`cardinal_points` build the usual patterns. Each line is run along ``course_deg`` (direction of travel, clockwise from grid north)
 with the transceiver passing the transponder at the signed offset ``offset_m`` (the
 seed's d: positive when the transponder lies to port). The track may wander across
 the course (a sinusoid), bow into an arc, and the vessel may crab (heading = track
@@ -25,7 +27,7 @@ import numpy as np
 from ..frames import attitude2C_nb, misalignment2C_bt, predict_fix
 from ..read.survey import Survey
 
-__all__ = ["LinePlan", "Noise", "Motion", "Scenario", "SimulatedSurvey", "simulate_survey", "usbl_noise",
+__all__ = ["LinePlan", "CirclePlan", "StationPlan", "spin", "cardinal_points", "box", "Noise", "Motion", "Scenario", "SimulatedSurvey", "simulate_survey", "usbl_noise",
            "seed_trial", "SEED_TRANSPONDER_N", "SEED_MISALIGNMENT_DEG", "SEED_D_M", "NOISE_FREE"]
 
 #: The seed's transponder (TWD97/TM2, U up), its Table 3 mean misalignment and Table 4 offsets d.
@@ -88,7 +90,7 @@ class Motion:
 class Scenario:
     """Everything a simulated survey needs. Angles in degrees, positions in n (ENU)."""
 
-    lines: list[LinePlan]
+    lines: list  # LinePlan, CirclePlan or StationPlan, run in order
     transponder_n: tuple[float, float, float] = SEED_TRANSPONDER_N
     misalignment_deg: tuple[float, float, float] = SEED_MISALIGNMENT_DEG
     lever_arm_b: tuple[float, float, float] = (3.5, -2.0, -7.0)
@@ -127,30 +129,108 @@ def usbl_noise(r_t: np.ndarray, sigma_range_m: float, sigma_angle_rad: float, rn
     return (sigma_range_m * z[:, :1] * u + (rho * sigma_angle_rad)[:, None] * (z[:, 1:2] * e1 + z[:, 2:3] * e2))
 
 
-def _line_truth(plan: LinePlan, sc: Scenario, t0: float, rng: np.random.Generator):
-    n = int(math.floor(2 * plan.half_length_m / (plan.speed_mps * sc.fix_interval_s))) + 1
-    t = t0 + sc.fix_interval_s * np.arange(n)
-    s = -plan.half_length_m + plan.speed_mps * (t - t0)
-    ph = rng.uniform(0, 2 * np.pi, 5)
-    k = 2 * np.pi / plan.wander_wavelength_m
-    u = s / plan.half_length_m
-    cross = (plan.offset_m + plan.wander_m * np.sin(k * s + ph[0]) + plan.arc_sagitta_m * (1 - u * u))
-    dcross = plan.wander_m * k * np.cos(k * s + ph[0]) - 2 * plan.arc_sagitta_m * u / plan.half_length_m
-    th = math.radians(plan.course_deg)
-    x_c = np.array([math.cos(th), -math.sin(th)])
-    y_c = np.array([math.sin(th), math.cos(th)])
-    T = np.asarray(sc.transponder_n, dtype=float)
-    h_tr = T[:2] + cross[:, None] * x_c + s[:, None] * y_c
+@dataclass
+class CirclePlan:
+    """Sail a circle of ``radius_m`` about a centre offset (E, N) from the transponder."""
+
+    label: str
+    radius_m: float = 150.0
+    center_en_m: tuple[float, float] = (0.0, 0.0)
+    speed_mps: float = 1.5
+    turns: float = 1.0
+    clockwise: bool = True
+    crab_deg: float = 0.0
+
+
+@dataclass
+class StationPlan:
+    """Hold station (DP) at an offset (E, N) from the transponder, turning through
+    ``headings_deg`` with ``fixes_per_heading`` fixes at each; the vessel drifts slowly
+    (``drift_m``). A spin check is a station at (0, 0); cardinal points are four."""
+
+    label: str
+    offset_en_m: tuple[float, float] = (0.0, 0.0)
+    headings_deg: tuple[float, ...] = (0.0, 90.0, 180.0, 270.0)
+    fixes_per_heading: int = 50
+    drift_m: float = 0.5
+
+
+def spin(label: str = "SPIN", headings_deg=(0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0),
+         fixes_per_heading: int = 50) -> StationPlan:
+    """A spin over the transponder: one station, several headings."""
+    return StationPlan(label, (0.0, 0.0), tuple(headings_deg), fixes_per_heading)
+
+
+def cardinal_points(offset_m: float, headings_deg=(0.0, 90.0, 180.0, 270.0), fixes_per_heading: int = 50,
+                    prefix: str = "CP") -> list[StationPlan]:
+    """Four stations north, east, south and west of the transponder at ``offset_m``, each
+    turning through ``headings_deg`` (Kongsberg APOS's pattern)."""
+    pts = {"N": (0.0, offset_m), "E": (offset_m, 0.0), "S": (0.0, -offset_m), "W": (-offset_m, 0.0)}
+    return [StationPlan(f"{prefix}{k}", v, tuple(headings_deg), fixes_per_heading) for k, v in pts.items()]
+
+
+def box(half_size_m: float, half_length_m: float | None = None, clockwise: bool = True, prefix: str = "B") -> list[LinePlan]:
+    """Four lines forming a box around the transponder, sailed in one sense."""
+    L = half_length_m if half_length_m is not None else half_size_m
+    courses = (0.0, 90.0, 180.0, 270.0) if clockwise else (0.0, 270.0, 180.0, 90.0)
+    # a clockwise box keeps the transponder to starboard: d = -half_size (transponder to starboard)
+    sign = -1.0 if clockwise else 1.0
+    return [LinePlan(f"{prefix}{i + 1}", c, sign * half_size_m, half_length_m=L) for i, c in enumerate(courses)]
+
+
+def _track(plan, sc: "Scenario", t0: float, rng: np.random.Generator):
+    """Horizontal transceiver track relative to the transponder (n, E N), heading, times."""
+    dt = sc.fix_interval_s
+    if isinstance(plan, LinePlan):
+        n = int(math.floor(2 * plan.half_length_m / (plan.speed_mps * dt))) + 1
+        t = t0 + dt * np.arange(n)
+        s = -plan.half_length_m + plan.speed_mps * (t - t0)
+        ph = rng.uniform(0, 2 * np.pi)
+        k = 2 * np.pi / plan.wander_wavelength_m
+        u = s / plan.half_length_m
+        cross = plan.offset_m + plan.wander_m * np.sin(k * s + ph) + plan.arc_sagitta_m * (1 - u * u)
+        dcross = plan.wander_m * k * np.cos(k * s + ph) - 2 * plan.arc_sagitta_m * u / plan.half_length_m
+        th = math.radians(plan.course_deg)
+        x_c, y_c = np.array([math.cos(th), -math.sin(th)]), np.array([math.sin(th), math.cos(th)])
+        h = cross[:, None] * x_c + s[:, None] * y_c
+        heading = plan.course_deg + np.degrees(np.arctan(dcross)) + plan.crab_deg
+    elif isinstance(plan, CirclePlan):
+        length = 2 * np.pi * plan.radius_m * plan.turns
+        n = int(math.floor(length / (plan.speed_mps * dt))) + 1
+        t = t0 + dt * np.arange(n)
+        sgn = -1.0 if plan.clockwise else 1.0
+        phi = sgn * plan.speed_mps * (t - t0) / plan.radius_m      # polar angle, counter-clockwise from east
+        h = np.asarray(plan.center_en_m) + plan.radius_m * np.column_stack([np.cos(phi), np.sin(phi)])
+        vel = sgn * np.column_stack([-np.sin(phi), np.cos(phi)])
+        heading = np.degrees(np.arctan2(vel[:, 0], vel[:, 1])) + plan.crab_deg
+    elif isinstance(plan, StationPlan):
+        m = plan.fixes_per_heading
+        n = m * len(plan.headings_deg)
+        t = t0 + dt * np.arange(n)
+        heading = np.repeat(np.asarray(plan.headings_deg, dtype=float), m)
+        ph = rng.uniform(0, 2 * np.pi, 2)
+        w = 2 * np.pi / max(n * dt, 1.0)
+        h = np.asarray(plan.offset_en_m) + plan.drift_m * np.column_stack(
+            [np.sin(w * (t - t0) + ph[0]), np.sin(1.7 * w * (t - t0) + ph[1])])
+    else:
+        raise TypeError(f"unknown survey plan {plan!r}")
+    return t, h, heading
+
+
+def _leg_truth(plan, sc: "Scenario", t0: float, rng: np.random.Generator):
+    t, h_rel, heading = _track(plan, sc, t0, rng)
+    n = len(t)
+    ph = rng.uniform(0, 2 * np.pi, 4)
     m = sc.motion
-    heading = np.mod(plan.course_deg + np.degrees(np.arctan(dcross)) + plan.crab_deg
-                     + m.heading_wander_deg * np.sin(2 * np.pi * (t - t0) / m.heading_wander_period_s + ph[1]), 360.0)
-    pitch = m.pitch_amp_deg * np.sin(2 * np.pi * t / m.pitch_period_s + ph[2])
-    roll = m.roll_amp_deg * np.sin(2 * np.pi * t / m.roll_period_s + ph[3])
-    heave = m.heave_amp_m * np.sin(2 * np.pi * t / m.heave_period_s + ph[4])
+    heading = np.mod(heading + m.heading_wander_deg * np.sin(2 * np.pi * (t - t0) / m.heading_wander_period_s + ph[0]), 360.0)
+    pitch = m.pitch_amp_deg * np.sin(2 * np.pi * t / m.pitch_period_s + ph[1])
+    roll = m.roll_amp_deg * np.sin(2 * np.pi * t / m.roll_period_s + ph[2])
+    heave = m.heave_amp_m * np.sin(2 * np.pi * t / m.heave_period_s + ph[3])
     C_nb = attitude2C_nb(heading, pitch, roll)
     lever_n = C_nb @ np.asarray(sc.lever_arm_b, dtype=float)
+    T = np.asarray(sc.transponder_n, dtype=float)
     p = np.empty((n, 3))
-    p[:, :2] = h_tr - lever_n[:, :2]
+    p[:, :2] = T[:2] + h_rel - lever_n[:, :2]
     p[:, 2] = sc.antenna_height_m + heave
     return t, p, heading, pitch, roll, C_nb
 
@@ -165,7 +245,7 @@ def simulate_survey(scenario: Scenario, rng: np.random.Generator) -> SimulatedSu
     parts = []
     t0 = sc.start_time_s
     for plan in sc.lines:
-        t, p, hd, pt, rl, C_nb = _line_truth(plan, sc, t0, rng)
+        t, p, hd, pt, rl, C_nb = _leg_truth(plan, sc, t0, rng)
         r_t = predict_fix(T, p, C_nb, sc.lever_arm_b, C_bt)
         parts.append((plan.label, t, p, hd, pt, rl, r_t))
         t0 = t[-1] + sc.line_gap_s
