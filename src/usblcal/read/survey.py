@@ -161,6 +161,11 @@ def _parse_time(col: pl.Series, path: str) -> tuple[np.ndarray, bool]:
     as_float = s.cast(pl.Float64, strict=False)
     if as_float.null_count() == 0:
         return as_float.to_numpy(), False
+    if as_float.null_count() < len(s) and not s.str.contains(r"^\d{4}-\d\d-\d\d").any():
+        r = int(np.flatnonzero(as_float.is_null().to_numpy())[0])
+        raise SurveyError(f"time {s[r]!r} is neither seconds nor an ISO-8601 date-time "
+                          f"(the other rows are seconds); {as_float.null_count()} such rows",
+                          path=path, row=r, column="time")
     # ISO-8601 with date; a trailing Z or an offset is converted to UTC; naive means UTC.
     iso = s.str.replace(r"Z$", "+00:00")
     has_tz = iso.str.contains(r"[+-]\d\d:?\d\d$")
