@@ -1,0 +1,331 @@
+"""From raw logs to the survey table (and the ping table): the ``usblcal ingest`` pipeline.
+
+1. read every log (:func:`usblcal.read.telegrams.read_logs`), counting bad lines;
+2. project GNSS positions (:mod:`.project`); heights ellipsoidal or above the geoid;
+3. for every USBL fix epoch, interpolate position, heading and attitude (:mod:`.interp`),
+   refusing epochs in a stream gap or outside a stream (counted by reason);
+4. true heading -> grid heading by the meridian convergence at the fix;
+5. undo what the USBL system applied, so fixes are raw transceiver-frame vectors:
+   levelled fixes with the pitch and roll the system used ($PSIMSNS when logged with the
+   fix, else the attitude stream at the fix epoch), north-up fixes also with its heading,
+   absolute fixes turned back into relative ones with the same navigation data, the lever
+   arm and the alignment the system applied (the estimate is then *relative to that
+   alignment*);
+6. split the survey into lines (:mod:`.lines`), automatically or by time windows.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+import polars as pl
+import pyproj
+
+from ..frames import attitude2C_nb, levelled2raw, misalignment2C_bt, predict_fix, rot_z
+from ..read.survey import SurveyError
+from ..read.telegrams import (FRAME_GEODETIC, FRAME_GRID, FRAME_LEVELLED, FRAME_NORTH_UP, FRAME_RAW, TELEGRAMS,
+                              IngestSummary, LogData, ReadSettings, read_logs)
+from .interp import bracket, interp_attitude, interp_heading, interp_linear
+from .lines import UNASSIGNED, LineSplit, line_table, split_lines, windows_lines
+from .project import Projector, ProjectionSpec, make_projector
+
+__all__ = ["IngestConfig", "IngestResult", "ingest", "ingest_data", "PING_COLUMNS"]
+
+PING_COLUMNS = ("transponder", "time_tx", "time_rx", "travel_time", "easting_tx", "northing_tx", "height_tx",
+                "heading_tx", "pitch_tx", "roll_tx", "easting_rx", "northing_rx", "height_rx", "heading_rx",
+                "pitch_rx", "roll_rx")
+
+_HEADING_ORDER = ("HDT", "PASHR", "PRDID", "EM3000")
+_ATTITUDE_ORDER = ("TSS1", "PASHR", "PRDID", "PHTRO", "EM3000")
+
+
+@dataclass
+class IngestConfig:
+    """Everything ``usblcal ingest`` needs besides the file names.
+
+    read: layout, policy, per-stream timing and reader options. projection: EPSG / UTM /
+    local TM. height: ``"ellipsoidal"`` (GGA altitude + geoid separation) or ``"geoid"``
+    (GGA altitude). position_source / heading_source / attitude_source: telegram names
+    (None: automatic, see docs). transponder: the transponder code to keep (None: the only
+    one). max_gap: default longest gap (s) of any stream around a fix (per stream:
+    ``read.streams[name].max_gap``). usbl_attitude_tol: how close (s) a $PSIMSNS record must
+    be to its fix. lines: ``"auto"`` (with ``split``), ``"none"`` (one line) or a windows
+    DataFrame (line, start, end). usbl_lever_arm / usbl_alignment: the lever arm (b, m)
+    and the alignment (alpha, beta, gamma, deg) the USBL system applied to its absolute
+    fixes. depth_datum_height: height (survey vertical frame) of the surface the USBL
+    depths are measured from. ping_turnaround: transponder turn-around (s) for time_tx.
+    """
+
+    read: ReadSettings = field(default_factory=ReadSettings)
+    projection: ProjectionSpec = field(default_factory=ProjectionSpec)
+    height: str = "ellipsoidal"
+    position_source: str | None = None
+    heading_source: str | None = None
+    attitude_source: str | None = None
+    transponder: str | None = None
+    max_gap: float = 2.0
+    usbl_attitude_tol: float = 0.05
+    lines: str | pl.DataFrame = "auto"
+    split: LineSplit = field(default_factory=LineSplit)
+    usbl_lever_arm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    usbl_alignment: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    depth_datum_height: float = 0.0
+    ping_turnaround: float = 0.0
+    em3000: list[tuple[str, float, float]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if self.height not in ("ellipsoidal", "geoid"):
+            raise ValueError(f"height must be 'ellipsoidal' or 'geoid', not {self.height!r}")
+
+
+@dataclass
+class IngestResult:
+    """survey: the survey table (DataFrame, documented columns, raw fixes); pings: the ping
+    table (or None); lines: the line table; track: every accepted fix with its label
+    (before leaving out off-line fixes); transponder: approximate position in n used for
+    the split; projector; summary."""
+
+    survey: pl.DataFrame
+    pings: pl.DataFrame | None
+    lines: pl.DataFrame
+    track: pl.DataFrame
+    transponder: np.ndarray
+    projector: Projector
+    summary: IngestSummary
+
+
+def _pick(tables: dict[str, pl.DataFrame], name: str | None, order, what: str) -> tuple[str, pl.DataFrame]:
+    if name is not None:
+        if name not in tables or tables[name].height == 0:
+            raise SurveyError(f"{what} source {name!r} has no records in these logs "
+                              f"(have: {sorted(k for k, v in tables.items() if v.height)})")
+        return name, tables[name]
+    have = [k for k in order if k in tables and tables[k].height >= 2]
+    if not have:
+        raise SurveyError(f"no {what} stream in these logs (looked for {list(order)}; "
+                          f"have: {sorted(k for k, v in tables.items() if v.height)})")
+    return have[0], tables[have[0]]
+
+
+def _refuse(ok: np.ndarray, why: np.ndarray, stream: str, times: np.ndarray, summary: IngestSummary) -> np.ndarray:
+    for code, word in ((1, "outside"), (2, "gap")):
+        m = ok & (why == code)
+        summary.add_refused(f"{word}:{stream}", times[m])
+    return ok & (why == 0)
+
+
+class _Nav:
+    """The chosen position, heading and attitude streams, interpolated at any epochs."""
+
+    def __init__(self, proj: Projector, t_pos, E, N, H, head_name, head, att_name, att, config: IngestConfig):
+        self.proj, self.t_pos, self.E, self.N, self.H = proj, t_pos, E, N, H
+        self.names = (config.position_source or "", head_name, att_name)
+        self.same = head_name == att_name
+        self.t_head, self.head = head.get_column("time").to_numpy(), head.get_column("heading").to_numpy()
+        self.t_att = att.get_column("time").to_numpy()
+        self.att = [att.get_column(c).to_numpy() for c in ("heading", "pitch", "roll")]
+        self.streams = ((head_name, self.t_head), (att_name, self.t_att))
+        self.config = config
+
+    def check(self, t: np.ndarray, pos_name: str, summary: IngestSummary | None) -> np.ndarray:
+        """Epochs interpolable from every stream (refusals counted in ``summary`` if given)."""
+        ok = np.ones(t.size, bool)
+        for name, ts in ((pos_name, self.t_pos),) + self.streams:
+            o, why = bracket(ts, t, self.config.read.stream(name).max_gap or self.config.max_gap)
+            ok = _refuse(ok, why, name, t, summary) if summary is not None else ok & o
+        return ok
+
+    def at(self, t: np.ndarray):
+        """(p (N, 3), true heading, grid heading, pitch, roll) at ``t``."""
+        p = np.column_stack([interp_linear(self.t_pos, v, t) for v in (self.E, self.N, self.H)])
+        if self.same:
+            hd, pitch, roll = interp_attitude(self.t_att, self.att[0], self.att[1], self.att[2], t)
+        else:
+            hd = interp_heading(self.t_head, self.head, t)
+            _, pitch, roll = interp_attitude(self.t_att, None, self.att[1], self.att[2], t)
+        lat, lon = self.proj.inverse(p[:, 0], p[:, 1])
+        return p, hd, self.proj.grid_heading(hd, lat, lon), pitch, roll
+
+
+def ingest(paths: list[str | os.PathLike], config: IngestConfig | None = None) -> IngestResult:
+    """Read raw logs and build the survey table (see the module docstring)."""
+    config = config or IngestConfig()
+    data = read_logs(paths, config.read)
+    if config.em3000:
+        from ..read.telegrams import read_em3000
+        parts = [read_em3000(p, start=s, rate=r, options=config.read.options, policy=config.read.policy,
+                             summary=data.summary) for p, s, r in config.em3000]
+        data.tables["EM3000"] = pl.concat(parts).sort("time")
+    return ingest_data(data, config)
+
+
+def ingest_data(data: LogData, config: IngestConfig) -> IngestResult:
+    """The alignment and geometry steps on logs already read."""
+    tables, summary = data.tables, data.summary
+    pos_name, pos = _pick(tables, config.position_source, ("GGA", "RMC"), "position")
+    lat, lon = pos.get_column("lat").to_numpy(), pos.get_column("lon").to_numpy()
+    proj = make_projector(config.projection, lat, lon)
+    E, N = proj.forward(lat, lon)
+    alt, sep = pos.get_column("alt").to_numpy(), pos.get_column("sep").to_numpy()
+    if config.height == "ellipsoidal":
+        if pos_name == "GGA" and np.isnan(sep).any():
+            raise SurveyError(f"height 'ellipsoidal' needs the GGA geoid separation, empty in "
+                              f"{int(np.isnan(sep).sum())} records: use height 'geoid'")
+        H = alt + np.nan_to_num(sep)
+    else:
+        H = alt
+    if pos_name == "RMC":
+        H = np.zeros_like(E)
+        summary.notes.append("positions from RMC: no height, antenna height set to 0")
+    t_pos = pos.get_column("time").to_numpy()
+
+    head_name, head = _pick(tables, config.heading_source, _HEADING_ORDER, "heading")
+    att_name, att = _pick(tables, config.attitude_source, _ATTITUDE_ORDER, "attitude")
+    if head.get_column("heading").is_nan().any():
+        raise SurveyError(f"heading source {head_name} has no heading field")
+
+    fixes = [v.with_columns(pl.lit(k).alias("telegram")) for k, v in tables.items()
+             if TELEGRAMS.get(k) is not None and TELEGRAMS[k].kind == "usbl" and v.height]
+    if not fixes:
+        raise SurveyError("no USBL fixes in these logs")
+    fx = pl.concat(fixes, how="diagonal_relaxed").sort("time")
+    tps = fx.get_column("tp").unique().sort().to_list()
+    if config.transponder is None and len(tps) > 1:
+        raise SurveyError(f"fixes of several transponders {tps}: choose one (--transponder)")
+    if config.transponder is not None:
+        other = fx.filter(pl.col("tp") != config.transponder)
+        summary.add_refused("other_transponder", other.get_column("time").to_numpy())
+        fx = fx.filter(pl.col("tp") == config.transponder)
+        if fx.height == 0:
+            raise SurveyError(f"no fixes of transponder {config.transponder!r} (have {tps})")
+    t = fx.get_column("time").to_numpy()
+    summary.fixes_in = t.size
+    nav = _Nav(proj, t_pos, E, N, H, head_name, head, att_name, att, config)
+    ok = nav.check(t, pos_name, summary)
+    fx = fx.filter(pl.Series(ok))
+    t = t[ok]
+    p, hd_true, heading, pitch, roll = nav.at(t)
+
+    r_t, valid = _raw_fixes(fx, t, p, hd_true, heading, pitch, roll, tables, proj, config, summary)
+    fx, t, p, heading, pitch, roll, r_t = (fx.filter(pl.Series(valid)), t[valid], p[valid], heading[valid],
+                                           pitch[valid], roll[valid], r_t[valid])
+    hd_true = hd_true[valid]
+    if t.size == 0:
+        raise SurveyError("no fix survived alignment: " + ", ".join(f"{k} {v}" for k, v in summary.refused.items()))
+
+    C = attitude2C_nb(heading, pitch, roll)
+    lever = np.asarray(config.usbl_lever_arm, float)
+    T_i = p + np.einsum("nij,nj->ni", C, r_t + lever)
+    T_apx = np.median(T_i, axis=0)
+    if isinstance(config.lines, pl.DataFrame):
+        labels = windows_lines(t, config.lines)
+    elif config.lines == "none":
+        labels = np.full(t.size, "L1", dtype=object)
+    elif config.lines == "auto":
+        labels = split_lines(t, p, T_apx, config.split, depth=float(T_apx[2] - np.median(p[:, 2])))
+    else:
+        raise ValueError(f"lines must be 'auto', 'none' or a windows table, not {config.lines!r}")
+    off = labels == UNASSIGNED
+    summary.add_refused("not_on_line", t[off])
+    track = pl.DataFrame({"time": t, "line": labels.astype(str), "easting": p[:, 0], "northing": p[:, 1],
+                          "height": p[:, 2], "heading": heading, "pitch": pitch, "roll": roll,
+                          "x": r_t[:, 0], "y": r_t[:, 1], "z": r_t[:, 2]})
+    survey = track.filter(~pl.Series(off))
+    summary.fixes_out = survey.height
+    lt = line_table(t, p, labels, T_apx)
+    pings = _pings(fx, t, nav, pos_name, config, summary)
+    summary.notes.append(f"projection: {proj.description}; heading {head_name}, attitude {att_name}, "
+                         f"position {pos_name}")
+    return IngestResult(survey, pings, lt, track, T_apx, proj, summary)
+
+
+def _system_attitude(fx: pl.DataFrame, t: np.ndarray, hd_true, pitch, roll, tables, tol):
+    """The attitude the USBL system applied: $PSIMSNS of the same transponder within tol s,
+    else the interpolated attitude streams."""
+    h, pt, rl = hd_true.copy(), pitch.copy(), roll.copy()
+    ns = tables.get("PSIMSNS")
+    if ns is not None and ns.height:
+        tn = ns.get_column("time").to_numpy()
+        tpn = ns.get_column("tp").to_numpy().astype(str)
+        tpf = fx.get_column("tp").to_numpy().astype(str)
+        for code in np.unique(tpf):
+            mf, mn = tpf == code, tpn == code
+            if not mn.any():
+                continue
+            tt = tn[mn]
+            j = np.clip(np.searchsorted(tt, t[mf]), 1, max(tt.size - 1, 1))
+            jj = np.where(np.abs(tt[np.minimum(j, tt.size - 1)] - t[mf]) < np.abs(tt[j - 1] - t[mf]),
+                          np.minimum(j, tt.size - 1), j - 1) if tt.size > 1 else np.zeros(mf.sum(), int)
+            close = np.abs(tt[jj] - t[mf]) <= tol
+            src = np.flatnonzero(mn)[jj]
+            idx = np.flatnonzero(mf)[close]
+            h[idx] = ns.get_column("heading").to_numpy()[src[close]]
+            pt[idx] = ns.get_column("pitch").to_numpy()[src[close]]
+            rl[idx] = ns.get_column("roll").to_numpy()[src[close]]
+    return h, pt, rl
+
+
+def _raw_fixes(fx, t, p, hd_true, heading, pitch, roll, tables, proj: Projector, config: IngestConfig,
+               summary: IngestSummary):
+    frame = fx.get_column("frame").to_numpy().astype(int)
+    v = np.column_stack([fx.get_column(c).to_numpy() for c in ("a", "b", "c")])
+    r_t = np.full_like(v, np.nan)
+    valid = np.ones(t.size, bool)
+    raw = frame == FRAME_RAW
+    r_t[raw] = v[raw]
+    comp = (frame == FRAME_LEVELLED) | (frame == FRAME_NORTH_UP)
+    if comp.any():
+        hs, ps, rs = _system_attitude(fx, t, hd_true, pitch, roll, tables, config.usbl_attitude_tol)
+        w = v.copy()
+        nu = frame == FRAME_NORTH_UP
+        if nu.any():
+            w[nu] = np.einsum("nij,nj->ni", rot_z(hs[nu], degrees=True), v[nu])
+        r_t[comp] = levelled2raw(w[comp], ps[comp], rs[comp])
+    absol = (frame == FRAME_GRID) | (frame == FRAME_GEODETIC)
+    if absol.any():
+        T = np.full_like(v, np.nan)
+        g = frame == FRAME_GEODETIC
+        if g.any():
+            e, n = proj.forward(v[g, 0], v[g, 1])
+            T[g] = np.column_stack([e, n, v[g, 2] + config.depth_datum_height])
+        u = frame == FRAME_GRID
+        if u.any():
+            epsg = config.read.options.psimssb_utm_epsg
+            tr = pyproj.Transformer.from_crs(pyproj.CRS.from_epsg(int(epsg)), proj.crs, always_xy=True)
+            e, n = tr.transform(v[u, 0], v[u, 1])
+            T[u] = np.column_stack([e, n, v[u, 2] + config.depth_datum_height])
+        C = attitude2C_nb(heading[absol], pitch[absol], roll[absol])
+        C_bt = misalignment2C_bt(*config.usbl_alignment)
+        r_t[absol] = predict_fix(T[absol], p[absol], C, config.usbl_lever_arm, C_bt)
+        summary.notes.append(f"{int(absol.sum())} absolute fixes turned back into relative ones with the same "
+                             f"navigation data: the estimate is relative to the alignment the USBL system applied "
+                             f"({config.usbl_alignment} deg, lever arm {config.usbl_lever_arm} m)")
+    bad = ~np.all(np.isfinite(r_t), axis=1)
+    summary.add_refused("not_finite", t[bad])
+    valid &= ~bad
+    return r_t, valid
+
+
+def _pings(fx: pl.DataFrame, t: np.ndarray, nav: _Nav, pos_name: str, config: IngestConfig,
+           summary: IngestSummary) -> pl.DataFrame | None:
+    """The ping table of fixes that carry a travel time (EvoLogics propagation time, one-way):
+    time_rx is the fix epoch, time_tx = time_rx - 2 travel_time - ping_turnaround."""
+    if "travel_time" not in fx.columns:
+        return None
+    tt = fx.get_column("travel_time").to_numpy()
+    m = np.isfinite(tt)
+    if not m.any():
+        return None
+    t_rx = t[m]
+    t_tx = t_rx - 2.0 * tt[m] - config.ping_turnaround
+    out = {"transponder": fx.get_column("tp").to_numpy().astype(str)[m], "time_tx": t_tx, "time_rx": t_rx,
+           "travel_time": tt[m]}
+    ok = nav.check(t_tx, pos_name, None) & nav.check(t_rx, pos_name, None)
+    for tag, tq in (("tx", t_tx), ("rx", t_rx)):
+        p, _, hd, pt, rl = nav.at(tq)
+        out.update({f"easting_{tag}": p[:, 0], f"northing_{tag}": p[:, 1], f"height_{tag}": p[:, 2],
+                    f"heading_{tag}": hd, f"pitch_{tag}": pt, f"roll_{tag}": rl})
+    summary.add_refused("ping_nav_gap", t_rx[~ok])
+    return pl.DataFrame(out).filter(pl.Series(ok)).select(list(PING_COLUMNS))

@@ -1,0 +1,184 @@
+"""Splitting a continuous survey into straight line runs, automatically or by time windows.
+
+Automatic: the course over ground of the vessel track (smoothed over ``window`` s) must
+stay within ``course_tol`` degrees of the run's median course, at a speed of at least
+``min_speed``; a run is kept as a line when it is at least ``min_length`` m long and passes
+the transponder: its closest approach is within ``max_offset`` m and the transponder's
+along-track position lies inside the run. Manual: a table of (line, start, end) windows.
+Either way :func:`line_table` says what was found and :func:`plot_lines` draws it.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+
+from .._io import atomic_path
+from ..frames import wrap_deg
+
+__all__ = ["LineSplit", "split_lines", "windows_lines", "read_windows", "line_table", "plot_lines",
+           "UNASSIGNED"]
+
+#: Label of fixes on no line (they are left out of the survey table, and counted).
+UNASSIGNED = ""
+
+
+@dataclass
+class LineSplit:
+    """Automatic splitting settings (see the module docstring)."""
+
+    window: float = 10.0
+    course_tol: float = 5.0
+    min_speed: float = 0.3
+    min_length: float = 50.0
+    max_offset: float | None = None
+    max_gap: float = 10.0
+    min_fixes: int = 10
+
+
+def _course(t: np.ndarray, p: np.ndarray, window: float) -> tuple[np.ndarray, np.ndarray]:
+    """Course over ground (deg clockwise from grid north) and speed (m/s), central difference
+    over +-window/2 seconds (interpolated track)."""
+    lo = np.clip(t - window / 2, t[0], t[-1])
+    hi = np.clip(t + window / 2, t[0], t[-1])
+    de = np.interp(hi, t, p[:, 0]) - np.interp(lo, t, p[:, 0])
+    dn = np.interp(hi, t, p[:, 1]) - np.interp(lo, t, p[:, 1])
+    dt = np.maximum(hi - lo, 1e-9)
+    return np.mod(np.rad2deg(np.arctan2(de, dn)), 360.0), np.hypot(de, dn) / dt
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) index pairs of the True runs of ``mask``."""
+    m = np.r_[False, mask, False].astype(np.int8)
+    d = np.diff(m)
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+
+
+def split_lines(t: np.ndarray, p: np.ndarray, transponder: np.ndarray, settings: LineSplit | None = None,
+                depth: float | None = None) -> np.ndarray:
+    """Line label per epoch ("L1", "L2", ...; UNASSIGNED off-line) from the track ``p`` (N, 2+).
+
+    ``transponder``: its approximate horizontal position; ``max_offset`` defaults to half
+    the water ``depth`` (the CASIUS rule for refraction) or 250 m.
+    """
+    s = settings or LineSplit()
+    t = np.asarray(t, float)
+    p = np.asarray(p, float)[:, :2]
+    labels = np.full(t.size, UNASSIGNED, dtype=object)
+    if t.size < 2:
+        return labels
+    max_off = s.max_offset if s.max_offset is not None else (0.5 * abs(depth) if depth else 250.0)
+    cog, speed = _course(t, p, s.window)
+    moving = speed >= s.min_speed
+    # break where the course turns quickly or where time jumps
+    dc = np.abs(wrap_deg(np.diff(cog)))
+    dt = np.diff(t)
+    brk = np.r_[True, (dc > s.course_tol) | (dt > s.max_gap) | ~moving[1:] | ~moving[:-1]]
+    seg = np.cumsum(brk)
+    k = 0
+    for sid in np.unique(seg[moving]):
+        idx = np.flatnonzero((seg == sid) & moving)
+        # trim the ends that deviate from the segment's median course
+        med = np.rad2deg(np.arctan2(np.median(np.sin(np.deg2rad(cog[idx]))), np.median(np.cos(np.deg2rad(cog[idx])))))
+        ok = np.abs(wrap_deg(cog[idx] - med)) <= s.course_tol
+        for a, b in _runs(ok):
+            run = idx[a:b]
+            if run.size < s.min_fixes:
+                continue
+            u = np.array([np.sin(np.deg2rad(med)), np.cos(np.deg2rad(med))])
+            along = (p[run] - p[run[0]]) @ u
+            length = float(along.max() - along.min())
+            tp_along = float((transponder[:2] - p[run[0]]) @ u)
+            x = np.array([u[1], -u[0]])
+            offset = float((transponder[:2] - p[run[0]]) @ x)
+            if length < s.min_length or abs(offset) > max_off or not (along.min() <= tp_along <= along.max()):
+                continue
+            k += 1
+            labels[run] = f"L{k}"
+    return labels
+
+
+def read_windows(path: str | os.PathLike) -> pl.DataFrame:
+    """A windows table (CSV with columns line, start, end; times as epoch seconds or ISO-8601 UTC)."""
+    from ..read.survey import _parse_time, SurveyError
+    p = Path(path)
+    try:
+        df = pl.read_csv(p, infer_schema=False, comment_prefix="#")
+    except (FileNotFoundError, pl.exceptions.PolarsError, OSError) as exc:
+        raise SurveyError(f"line windows cannot be read: {exc}", path=str(p)) from None
+    missing = [c for c in ("line", "start", "end") if c not in df.columns]
+    if missing:
+        raise SurveyError(f"line windows need columns line, start, end; missing {missing}", path=str(p))
+    start, _ = _parse_time(df.get_column("start"), str(p))
+    end, _ = _parse_time(df.get_column("end"), str(p))
+    bad = np.flatnonzero(end <= start)
+    if bad.size:
+        raise SurveyError("window end is not after its start", path=str(p), row=int(bad[0]), column="end")
+    return pl.DataFrame({"line": df.get_column("line").cast(pl.String), "start": start, "end": end})
+
+
+def windows_lines(t: np.ndarray, windows: pl.DataFrame) -> np.ndarray:
+    """Line label per epoch from manual (line, start, end) windows; overlapping windows are an error."""
+    t = np.asarray(t, float)
+    labels = np.full(t.size, UNASSIGNED, dtype=object)
+    taken = np.zeros(t.size, bool)
+    for lab, a, b in windows.select("line", "start", "end").iter_rows():
+        m = (t >= a) & (t <= b)
+        if (m & taken).any():
+            raise ValueError(f"line window {lab!r} ({a}..{b}) overlaps another window")
+        labels[m] = str(lab)
+        taken |= m
+    return labels
+
+
+def line_table(t: np.ndarray, p: np.ndarray, labels: np.ndarray, transponder: np.ndarray) -> pl.DataFrame:
+    """One row per line: start, end, fixes, course (deg, grid), length and offset (m) from the
+    transponder (positive: transponder to port)."""
+    rows = []
+    for lab in dict.fromkeys(x for x in labels if x != UNASSIGNED):
+        idx = np.flatnonzero(labels == lab)
+        h = p[idx, :2]
+        c = h.mean(axis=0)
+        w, v = np.linalg.eigh((h - c).T @ (h - c))
+        u = v[:, 1]
+        if (h[-1] - h[0]) @ u < 0:
+            u = -u
+        course = float(np.mod(np.rad2deg(np.arctan2(u[0], u[1])), 360.0))
+        along = (h - c) @ u
+        x = np.array([u[1], -u[0]])
+        rows.append({"line": str(lab), "start": float(t[idx[0]]), "end": float(t[idx[-1]]), "fixes": int(idx.size),
+                     "course": course, "length": float(np.ptp(along)),
+                     "offset": float((c - np.asarray(transponder[:2])) @ x)})
+    schema = {"line": pl.String, "start": pl.Float64, "end": pl.Float64, "fixes": pl.Int64, "course": pl.Float64,
+              "length": pl.Float64, "offset": pl.Float64}
+    return pl.DataFrame(rows, schema=schema)
+
+
+def plot_lines(path: str | os.PathLike, p: np.ndarray, labels: np.ndarray, transponder: np.ndarray,
+               title: str = "line split") -> Path:
+    """PNG of the track, coloured by line (grey: on no line), with the transponder."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(7, 7))
+    off = labels == UNASSIGNED
+    ax.plot(p[off, 0], p[off, 1], ".", color="0.75", ms=2, label="no line")
+    for lab in dict.fromkeys(x for x in labels if x != UNASSIGNED):
+        m = labels == lab
+        ax.plot(p[m, 0], p[m, 1], ".", ms=3, label=str(lab))
+        ax.annotate(str(lab), p[np.flatnonzero(m)[-1], :2])
+    ax.plot(transponder[0], transponder[1], "k^", ms=9, label="transponder (approx.)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("easting (m)")
+    ax.set_ylabel("northing (m)")
+    ax.set_title(title)
+    ax.legend(loc="best", fontsize=8)
+    p_out = Path(path)
+    with atomic_path(p_out) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return p_out

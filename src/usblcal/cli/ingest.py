@@ -1,0 +1,188 @@
+"""``usblcal ingest LOG [LOG...] --out SURVEY``: raw telegram logs -> the survey table.
+
+Reads GNSS, heading/attitude and USBL telegrams from logger files (docs/ingest.md),
+aligns them in time, projects them, undoes the USBL system's motion compensation and
+splits the survey into lines. Prints a summary of every bad line and refused fix.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import polars as pl
+
+from .._io import atomic_path
+from ..align.ingest import IngestConfig, ingest
+from ..align.lines import LineSplit, plot_lines, read_windows
+from ..align.project import ProjectionSpec
+from ..read.survey import SurveyError, survey_from_frame
+from ..read.telegrams import Convention, ReaderOptions, ReadSettings, StreamSettings
+from ._args import triple
+
+__all__ = ["register", "run", "config_from_args"]
+
+
+def _stream(text: str) -> tuple[str, dict]:
+    """NAME:key=value,key=value (keys: source, latency, max_gap)."""
+    try:
+        name, rest = text.split(":", 1)
+        kv = dict(item.split("=", 1) for item in rest.split(",") if item)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected NAME:source=logger,latency=0.02,max_gap=1, got {text!r}") from None
+    unknown = set(kv) - {"source", "latency", "max_gap"}
+    if unknown:
+        raise argparse.ArgumentTypeError(f"unknown stream setting(s) {sorted(unknown)} in {text!r}")
+    try:
+        return name, {"time_source": kv.get("source"), "latency": float(kv.get("latency", 0.0)),
+                      "max_gap": float(kv["max_gap"]) if "max_gap" in kv else None}
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"latency and max_gap must be numbers in {text!r}") from None
+
+
+def _convention(text: str) -> tuple[str, dict]:
+    """NAME:roll=tss|tate-bryant,roll_sign=-1,pitch_sign=-1,heave_sign=-1."""
+    try:
+        name, rest = text.split(":", 1)
+        kv = dict(item.split("=", 1) for item in rest.split(",") if item)
+        return name, {"roll_definition": kv.pop("roll", "tate-bryant"),
+                      **{k: float(v) for k, v in kv.items() if k in ("roll_sign", "pitch_sign", "heave_sign")}}
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected NAME:roll=tss,roll_sign=-1, got {text!r}") from None
+
+
+def _em3000(text: str) -> tuple[str, float, float]:
+    parts = text.rsplit(",", 2)
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"expected FILE,START_EPOCH_S,RATE_HZ, got {text!r}")
+    try:
+        return parts[0], float(parts[1]), float(parts[2])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected FILE,START_EPOCH_S,RATE_HZ, got {text!r}") from None
+
+
+def register(sub):
+    p = sub.add_parser("ingest", help="turn raw telegram logs into the survey table", description=__doc__,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("logs", nargs="+", metavar="LOG", help="logger files (text telegrams)")
+    p.add_argument("--out", required=True, help="survey table to write (.csv or .parquet)")
+    g = p.add_argument_group("logger")
+    g.add_argument("--layout", default="bare", help="bare, iso, navipac or regex:<pattern with (?P<time>) and "
+                   "(?P<sentence>)> (default bare)")
+    g.add_argument("--time-format", help="strptime format of a regex layout's time group (default ISO-8601)")
+    g.add_argument("--policy", choices=("raise", "warn", "skip"), default="warn", help="bad lines: raise, warn "
+                   "and skip (default), or skip")
+    g.add_argument("--stream", type=_stream, action="append", default=[], metavar="NAME:source=..,latency=..",
+                   help="per-telegram timing: source sentence|logger, latency s (subtracted), max_gap s")
+    g.add_argument("--date", help="YYYY-MM-DD for logs with no date at all")
+    g.add_argument("--em3000", type=_em3000, action="append", default=[], metavar="FILE,START,RATE",
+                   help="EM Attitude 3000 binary file, epoch of its first record, records per second")
+    g = p.add_argument_group("geometry")
+    m = g.add_mutually_exclusive_group()
+    m.add_argument("--epsg", type=int, help="project into this EPSG grid (e.g. 3826)")
+    m.add_argument("--utm", action="store_true", help="automatic WGS 84 UTM zone (default)")
+    m.add_argument("--local-tm", nargs="?", const="", metavar="LAT,LON",
+                   help="local transverse Mercator at LAT,LON (default the mean position)")
+    g.add_argument("--height", choices=("ellipsoidal", "geoid"), default="ellipsoidal",
+                   help="antenna heights: GGA altitude + geoid separation (default) or above the geoid")
+    g.add_argument("--max-gap", type=float, default=2.0, help="longest stream gap around a fix, s (default 2)")
+    g.add_argument("--position-source", help="GGA or RMC (default GGA if logged)")
+    g.add_argument("--heading-source", help="HDT, PASHR, PRDID, EM3000 (default: first logged)")
+    g.add_argument("--attitude-source", help="TSS1, PASHR, PRDID, PHTRO, EM3000 (default: first logged)")
+    g = p.add_argument_group("USBL")
+    g.add_argument("--transponder", help="transponder code to keep (needed when several are logged)")
+    g.add_argument("--convention", type=_convention, action="append", default=[], metavar="NAME:roll=..",
+                   help="attitude telegram signs: NAME:roll=tss|tate-bryant,roll_sign=-1,pitch_sign=-1")
+    g.add_argument("--psimssb-north-up", choices=("x-east", "x-north"), help="axes of $PSIMSSB north-up fixes "
+                   "(unconfirmed: required to use them)")
+    g.add_argument("--psimssb-utm-epsg", type=int, help="EPSG of $PSIMSSB UTM (U) fixes (required to use them)")
+    g.add_argument("--ptsax-frame", choices=("raw", "levelled"), help="$PTSAX fixes raw or levelled (required)")
+    g.add_argument("--ptsax-transceiver-depth", type=float, help="GAPS array depth, m (required for $PTSAX)")
+    g.add_argument("--evologics-axes", choices=("rfu", "frd"), help="USBLLONG device axes (required)")
+    g.add_argument("--usbl-lever-arm", type=triple, default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
+                   help="lever arm the USBL system applied to absolute fixes (b frame, m)")
+    g.add_argument("--usbl-alignment", type=triple, default=(0.0, 0.0, 0.0), metavar="A,B,G",
+                   help="alignment the USBL system applied to absolute fixes (deg, conventions.md)")
+    g.add_argument("--depth-datum-height", type=float, default=0.0, help="height of the USBL depth datum, m")
+    g.add_argument("--pings", help="write the ping table (travel-time telegrams) here")
+    g = p.add_argument_group("lines")
+    g.add_argument("--lines", default="auto", help="auto (default), none (one line) or a CSV of line,start,end")
+    g.add_argument("--course-tol", type=float, default=5.0, help="auto split: course tolerance, deg")
+    g.add_argument("--min-length", type=float, default=50.0, help="auto split: shortest line, m")
+    g.add_argument("--max-offset", type=float, help="auto split: farthest pass from the transponder, m "
+                   "(default half the depth)")
+    g.add_argument("--lines-table", help="line table CSV (default OUT with .lines.csv)")
+    g.add_argument("--lines-plot", help="line split PNG (default OUT with .lines.png)")
+    return p
+
+
+def config_from_args(args) -> IngestConfig:
+    """The :class:`IngestConfig` the command line describes."""
+    opts = ReaderOptions(conventions={n: Convention(**kw) for n, kw in args.convention},
+                         psimssb_north_up_axes=args.psimssb_north_up, psimssb_utm_epsg=args.psimssb_utm_epsg,
+                         ptsax_frame=args.ptsax_frame, ptsax_transceiver_depth=args.ptsax_transceiver_depth,
+                         evologics_axes=args.evologics_axes)
+    read = ReadSettings(layout=args.layout, time_format=args.time_format, policy=args.policy,
+                        streams={n: StreamSettings(**kw) for n, kw in args.stream}, options=opts, date=args.date)
+    if args.epsg is not None:
+        proj = ProjectionSpec("epsg", epsg=args.epsg)
+    elif args.local_tm is not None:
+        origin = None
+        if args.local_tm:
+            try:
+                la, lo = (float(v) for v in args.local_tm.split(","))
+            except ValueError:
+                raise ValueError(f"--local-tm expects LAT,LON, got {args.local_tm!r}") from None
+            origin = (la, lo)
+        proj = ProjectionSpec("local-tm", origin=origin)
+    else:
+        proj = ProjectionSpec("utm")
+    lines = args.lines if args.lines in ("auto", "none") else read_windows(args.lines)
+    return IngestConfig(read=read, projection=proj, height=args.height, position_source=args.position_source,
+                        heading_source=args.heading_source, attitude_source=args.attitude_source,
+                        transponder=args.transponder, max_gap=args.max_gap, lines=lines,
+                        split=LineSplit(course_tol=args.course_tol, min_length=args.min_length,
+                                        max_offset=args.max_offset),
+                        usbl_lever_arm=args.usbl_lever_arm, usbl_alignment=args.usbl_alignment,
+                        depth_datum_height=args.depth_datum_height, em3000=args.em3000)
+
+
+def _write_table(df: pl.DataFrame, path: Path) -> None:
+    with atomic_path(path) as tmp:
+        if path.suffix.lower() in (".parquet", ".pq"):
+            df.write_parquet(tmp)
+        else:
+            df.write_csv(tmp)
+
+
+def run(args) -> int:
+    cfg = config_from_args(args)
+    res = ingest(args.logs, cfg)
+    out = Path(args.out)
+    stem = out.with_suffix("")
+    lt = Path(args.lines_table) if args.lines_table else Path(f"{stem}.lines.csv")
+    lp = Path(args.lines_plot) if args.lines_plot else Path(f"{stem}.lines.png")
+    track = res.track
+    labels = track.get_column("line").to_numpy().astype(object)
+    p = track.select("easting", "northing").to_numpy()
+    _write_table(res.lines, lt)
+    plot_lines(lp, p, labels, res.transponder, title=f"line split: {out.name}")
+    print(f"usblcal ingest: {len(args.logs)} log(s)")
+    print(res.summary.format())
+    print()
+    print(res.lines)
+    print(f"approximate transponder (uncalibrated fixes): E {res.transponder[0]:.2f} N {res.transponder[1]:.2f} "
+          f"U {res.transponder[2]:.2f}")
+    try:
+        survey_from_frame(res.survey, source=str(out))
+    except SurveyError as exc:
+        raise SurveyError(f"the ingested survey is not usable, nothing written to {out} (see {lt}, {lp}): {exc}") from None
+    _write_table(res.survey, out)
+    print(f"wrote {out} ({res.survey.height} fixes), {lt}, {lp}")
+    if args.pings:
+        if res.pings is None:
+            print("no travel-time telegrams: no ping table written")
+        else:
+            _write_table(res.pings, Path(args.pings))
+            print(f"wrote {args.pings} ({res.pings.height} pings)")
+    return 0

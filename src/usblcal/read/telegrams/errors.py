@@ -1,0 +1,183 @@
+"""Error policy, the documented exception and the ingest summary of bad lines.
+
+Every line that cannot be used is counted under one *reason* (see :data:`REASONS`),
+with the first few (file, line number, excerpt) kept so the user can look at them.
+The error policy decides what else happens: ``"raise"`` raises :class:`LogError` on
+the first bad line, ``"warn"`` issues one :class:`LogWarning` per file and reason,
+``"skip"`` only counts.
+"""
+
+from __future__ import annotations
+
+import enum
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["ErrorPolicy", "LogError", "LogWarning", "IngestSummary", "REASONS", "FIRST_N"]
+
+#: How many example lines are kept per reason.
+FIRST_N = 5
+
+#: Every reason a line or a fix can be rejected for, with its meaning.
+REASONS = {
+    "checksum": "NMEA checksum does not match the sentence",
+    "no_checksum": "sentence has no *hh checksum (the telegram requires one)",
+    "truncated": "fewer fields than the telegram has",
+    "unknown": "not a known telegram (register it with register_telegram)",
+    "bad_field": "a field is not a number / not one of the allowed letters",
+    "missing_field": "a required field is empty",
+    "out_of_range": "a field is outside its valid range",
+    "layout": "the line does not match the logger layout (prefix missing or malformed)",
+    "bad_timestamp": "the logger time stamp cannot be read",
+    "no_time": "no time for this record (timeless telegram without a logger time stamp)",
+    "no_date": "no date for a time of day (no ZDA/RMC/dated telegram and no logger date or --date)",
+    "time_backwards": "time earlier than a previous record of the same stream and file",
+    "duplicate_time": "same time as the previous record of the same stream",
+    "invalid_status": "the device flags the record invalid (status V, quality 0, PHINF bit, ...)",
+    "needs_option": "an unconfirmed layout or frame: set the named option to use these records",
+    "unsupported": "a recognised but unsupported variant (e.g. $PSIMSSB polar fixes)",
+    "binary_sync": "bytes skipped in a binary stream to find the next record",
+}
+
+
+class ErrorPolicy(str, enum.Enum):
+    """What to do with a bad line: raise, warn (and skip), or skip (count only)."""
+
+    RAISE = "raise"
+    WARN = "warn"
+    SKIP = "skip"
+
+
+class LogError(ValueError):
+    """A raw log that cannot be read: names the file, the 1-based line number and the reason.
+
+    Attributes: ``path``, ``lineno`` (1-based, or None), ``reason`` (a key of
+    :data:`REASONS`), ``text`` (the offending line, shortened).
+    """
+
+    def __init__(self, message: str, *, path: str | None = None, lineno: int | None = None,
+                 reason: str | None = None, text: str | None = None):
+        self.path, self.lineno, self.reason, self.text = path, lineno, reason, text
+        where = ""
+        if path is not None:
+            where = f"{path}"
+            if lineno is not None:
+                where += f", line {lineno}"
+            where += ": "
+        tail = f" [{reason}]" if reason else ""
+        if text:
+            tail += f": {text!r}"
+        super().__init__(f"{where}{message}{tail}")
+
+
+class LogWarning(UserWarning):
+    """Issued under the ``"warn"`` policy, once per file and reason."""
+
+
+def _excerpt(text: str, n: int = 80) -> str:
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+@dataclass
+class IngestSummary:
+    """Counts of lines read, records kept per telegram, and bad lines / refused fixes by reason.
+
+    ``bad[reason]`` is the number of bad lines; ``examples[reason]`` the first
+    :data:`FIRST_N` as (file, line number, excerpt). ``refused`` counts fixes refused at
+    alignment (stream gaps, outside a stream's span, not on a line) the same way.
+    """
+
+    files: list[str] = field(default_factory=list)
+    lines: int = 0
+    blank: int = 0
+    records: dict[str, int] = field(default_factory=dict)
+    bad: dict[str, int] = field(default_factory=dict)
+    examples: dict[str, list[tuple[str, int, str]]] = field(default_factory=dict)
+    refused: dict[str, int] = field(default_factory=dict)
+    refused_examples: dict[str, list[float]] = field(default_factory=dict)
+    fixes_in: int = 0
+    fixes_out: int = 0
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def n_bad(self) -> int:
+        return int(sum(self.bad.values()))
+
+    def add_records(self, telegram: str, n: int) -> None:
+        if n:
+            self.records[telegram] = self.records.get(telegram, 0) + int(n)
+
+    def add_bad(self, reason: str, path: str, linenos: np.ndarray, texts: list[str] | None = None) -> None:
+        """Count the lines ``linenos`` (1-based) of ``path`` as bad for ``reason``."""
+        linenos = np.asarray(linenos)
+        if linenos.size == 0:
+            return
+        self.bad[reason] = self.bad.get(reason, 0) + int(linenos.size)
+        ex = self.examples.setdefault(reason, [])
+        order = np.argsort(linenos, kind="stable")[: FIRST_N]
+        for k in order:
+            if len(ex) >= FIRST_N:
+                break
+            ex.append((path, int(linenos[k]), _excerpt(texts[k]) if texts is not None else ""))
+
+    def add_refused(self, reason: str, times: np.ndarray) -> None:
+        times = np.asarray(times, dtype=float)
+        if times.size == 0:
+            return
+        self.refused[reason] = self.refused.get(reason, 0) + int(times.size)
+        ex = self.refused_examples.setdefault(reason, [])
+        ex.extend(float(t) for t in times[: max(0, FIRST_N - len(ex))])
+
+    def merge(self, other: "IngestSummary") -> None:
+        self.files += other.files
+        self.lines += other.lines
+        self.blank += other.blank
+        for k, v in other.records.items():
+            self.add_records(k, v)
+        for k, v in other.bad.items():
+            self.bad[k] = self.bad.get(k, 0) + v
+            ex = self.examples.setdefault(k, [])
+            ex.extend(other.examples.get(k, [])[: max(0, FIRST_N - len(ex))])
+        for k, v in other.refused.items():
+            self.refused[k] = self.refused.get(k, 0) + v
+        self.notes += other.notes
+
+    def format(self) -> str:
+        """A human-readable summary (the CLI prints it)."""
+        out = [f"files: {len(self.files)}   lines: {self.lines}   blank: {self.blank}   bad: {self.n_bad}"]
+        if self.records:
+            out.append("records kept per telegram:")
+            out += [f"  {k:<12} {v:>10}" for k, v in sorted(self.records.items())]
+        if self.bad:
+            out.append("bad lines by reason (first line numbers):")
+            for k, v in sorted(self.bad.items(), key=lambda kv: -kv[1]):
+                ex = ", ".join(f"{p.rsplit('/', 1)[-1]}:{n}" for p, n, _ in self.examples.get(k, []))
+                out.append(f"  {k:<15} {v:>8}   {ex}")
+        if self.fixes_in:
+            out.append(f"fixes: {self.fixes_in} read, {self.fixes_out} in the survey table")
+        if self.refused:
+            out.append("fixes refused by reason:")
+            out += [f"  {k:<28} {v:>8}" for k, v in sorted(self.refused.items(), key=lambda kv: -kv[1])]
+        out += [f"note: {n}" for n in self.notes]
+        return "\n".join(out)
+
+    __str__ = format
+
+
+def apply_policy(policy: ErrorPolicy, reason: str, path: str, linenos: np.ndarray, texts: list[str],
+                 summary: IngestSummary) -> None:
+    """Count bad lines in ``summary``; raise or warn as ``policy`` says."""
+    linenos = np.asarray(linenos)
+    if linenos.size == 0:
+        return
+    summary.add_bad(reason, path, linenos, texts)
+    if policy is ErrorPolicy.RAISE:
+        k = int(np.argmin(linenos))
+        raise LogError(REASONS.get(reason, reason), path=path, lineno=int(linenos[k]), reason=reason,
+                       text=_excerpt(texts[k]) if texts else None)
+    if policy is ErrorPolicy.WARN:
+        k = int(np.argmin(linenos))
+        warnings.warn(f"{path}: {linenos.size} line(s) skipped, {REASONS.get(reason, reason)} [{reason}], "
+                      f"first at line {int(linenos[k])}", LogWarning, stacklevel=3)

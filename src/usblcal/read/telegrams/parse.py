@@ -1,0 +1,489 @@
+"""Vectorised reading of logger files: framing, checksums, dispatch to the telegram tables, times.
+
+A file is read in chunks of whole lines. Per chunk, numpy finds the lines, the logger
+prefix, the ``*hh`` checksum (an XOR prefix scan: the XOR of any byte range is two
+look-ups) and the field counts; polars' CSV reader splits all fields at once; each
+telegram's rows are then parsed column by column through its field table. No Python
+loop runs over lines. Times of day get their dates from ZDA/RMC/dated telegrams (or
+the logger's date), with midnight rollover; each stream takes the sentence's time or
+the logger's, minus its latency.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+
+from .errors import ErrorPolicy, IngestSummary, LogError, apply_policy
+from .layouts import Layout, layout as _layout, parse_stamps
+from .tables import TELEGRAMS, ReaderOptions, Telegram, parse_fields
+
+__all__ = ["StreamSettings", "ReadSettings", "LogData", "read_logs", "read_log_text", "CHUNK_BYTES"]
+
+#: Default chunk size (bytes) of the reader.
+CHUNK_BYTES = 1 << 22
+
+_HEX = np.full(256, -1, dtype=np.int16)
+for _i, _c in enumerate(b"0123456789ABCDEF"):
+    _HEX[_c] = _i
+for _i, _c in enumerate(b"abcdef"):
+    _HEX[_c] = 10 + _i
+
+
+@dataclass
+class StreamSettings:
+    """Timing of one stream (one telegram name).
+
+    time_source: ``"sentence"`` (the telegram's own UTC time of day, dated from ZDA/RMC)
+    or ``"logger"`` (the logger's receive stamp); None picks the sentence's time when the
+    telegram has one, else the logger's. latency: seconds from measurement to the chosen
+    stamp; it is subtracted. max_gap: longest gap (s) allowed between the two samples a
+    USBL epoch is interpolated from (None: the ingest default).
+    """
+
+    time_source: str | None = None
+    latency: float = 0.0
+    max_gap: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.time_source not in (None, "sentence", "logger"):
+            raise ValueError(f"time_source must be 'sentence' or 'logger', not {self.time_source!r}")
+
+
+@dataclass
+class ReadSettings:
+    """How to read the logs: layout, error policy, per-stream timing, reader options.
+
+    date: ``YYYY-MM-DD`` of the first record, for logs that carry no date at all (no
+    ZDA/RMC, no dated telegram, no logger date); later midnights are detected as the time
+    of day going back by more than 12 h.
+    """
+
+    layout: str | Layout = "bare"
+    time_format: str | None = None
+    policy: ErrorPolicy | str = ErrorPolicy.WARN
+    streams: dict[str, StreamSettings] = field(default_factory=dict)
+    options: ReaderOptions = field(default_factory=ReaderOptions)
+    date: str | None = None
+    chunk_bytes: int = CHUNK_BYTES
+
+    def stream(self, name: str) -> StreamSettings:
+        return self.streams.get(name, StreamSettings())
+
+
+@dataclass
+class LogData:
+    """Records of every telegram read, by telegram name: polars DataFrames with ``time``
+    (UTC epoch seconds), ``file``, ``lineno`` and the telegram kind's canonical columns."""
+
+    tables: dict[str, pl.DataFrame]
+    summary: IngestSummary
+
+    def kind(self, kind: str) -> dict[str, pl.DataFrame]:
+        return {k: v for k, v in self.tables.items() if TELEGRAMS[k].kind == kind and v.height}
+
+
+# ----------------------------------------------------------------------------- per chunk
+
+def _name_expr(addr: pl.Expr) -> pl.Expr:
+    """Telegram name from the address column (null when unknown)."""
+    by_addr = [t.name for t in TELEGRAMS.values() if t.match == "address"]
+    talker = [t.name for t in TELEGRAMS.values() if t.match == "talker"]
+    literal = [t.name for t in TELEGRAMS.values() if t.match == "literal"]
+    body = addr.str.slice(1)
+    dollar = addr.str.starts_with("$") | addr.str.starts_with("!")
+    e = pl.when(dollar & body.is_in(by_addr)).then(body)
+    e = e.when(dollar & (body.str.len_bytes() == 5) & body.str.slice(2).is_in(talker)).then(body.str.slice(2))
+    e = e.when(addr.is_in(literal)).then(addr)
+    for t in TELEGRAMS.values():
+        if t.match == "lead":
+            e = e.when(addr.str.starts_with(t.lead)).then(pl.lit(t.name))
+    return e.otherwise(pl.lit(None, dtype=pl.String))
+
+
+class _Sink:
+    """Accumulates good records of one file, per telegram."""
+
+    def __init__(self) -> None:
+        self.parts: dict[str, list[dict]] = {}
+
+    def add(self, name: str, cols: dict) -> None:
+        self.parts.setdefault(name, []).append(cols)
+
+    def tables(self) -> dict[str, dict]:
+        out = {}
+        for name, parts in self.parts.items():
+            keys = parts[0].keys()
+            out[name] = {k: np.concatenate([p[k] for p in parts]) for k in keys}
+        return out
+
+
+def _texts(buf: bytes, starts: np.ndarray, ends: np.ndarray, idx: np.ndarray, linenos: np.ndarray) -> list[str]:
+    """Texts of the lines idx, decoded for the first few (by line number) only; others ''."""
+    out = [""] * len(idx)
+    for k in np.argsort(linenos[idx], kind="stable")[:5]:
+        i = idx[k]
+        out[k] = buf[starts[i]:ends[i]].decode("ascii", errors="replace")
+    return out
+
+
+def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSettings, path: str,
+                 sink: _Sink, summary: IngestSummary, policy: ErrorPolicy,
+                 logger_times: np.ndarray | None = None) -> None:
+    d = np.frombuffer(buf, dtype=np.uint8)
+    nl = np.flatnonzero(d == 10)
+    n = len(nl)
+    if n == 0:
+        return
+    starts = np.empty(n, dtype=np.int64)
+    starts[0] = 0
+    starts[1:] = nl[:-1] + 1
+    ends = nl.astype(np.int64)
+    cr = (ends > starts) & (d[np.maximum(ends - 1, 0)] == 13)
+    ends = ends - cr
+    linenos = first_lineno + np.arange(n)
+    blank = ends == starts
+    summary.lines += n
+    summary.blank += int(blank.sum())
+
+    # logger prefix: ends at the k-th space
+    k = lay.prefix_spaces
+    s0 = starts.copy()
+    layout_bad = np.zeros(n, bool)
+    if k > 0:
+        sp = np.flatnonzero(d == 32)
+        j = np.searchsorted(sp, starts) + (k - 1)
+        ok = j < len(sp)
+        pos = np.where(ok, sp[np.minimum(j, len(sp) - 1)] if len(sp) else 0, 0)
+        ok &= pos < ends
+        s0 = np.where(ok, pos + 1, starts)
+        layout_bad = ~ok & ~blank
+
+    # checksums: XOR of bytes s0+1 .. end-4 via a prefix scan
+    L = ends - s0
+    lead = d[np.minimum(s0, len(d) - 1)]
+    nmea = (L > 0) & ((lead == 36) | (lead == 33))
+    has_ck = nmea & (L >= 4) & (d[np.maximum(ends - 3, 0)] == 42)
+    h1 = _HEX[d[np.maximum(ends - 2, 0)]]
+    h2 = _HEX[d[np.maximum(ends - 1, 0)]]
+    has_ck &= (h1 >= 0) & (h2 >= 0)
+    cx = np.bitwise_xor.accumulate(d)
+    comp = cx[np.maximum(ends - 4, 0)] ^ cx[s0]
+    ck_ok = has_ck & ((h1 * 16 + h2) == comp)
+
+    # split all fields at once: checksum star and prefix separator become commas
+    names = [f"f{i}" for i in range(_N_COLS + 1)]
+    dummy = b"," * _N_COLS + b"\n"
+    b = np.empty(len(d) + len(dummy), dtype=np.uint8)
+    b[: len(dummy)] = np.frombuffer(dummy, np.uint8)
+    b[len(dummy):] = d
+    off = len(dummy)
+    b[off + ends[has_ck] - 3] = 44
+    if k > 0:
+        b[off + s0[~layout_bad & ~blank] - 1] = 44
+    b[off + ends[cr]] = 44
+    commas = np.zeros(len(d) + 1, dtype=np.int32)
+    np.cumsum(b[off:] == 44, out=commas[1:])
+    n_data = commas[ends] - commas[s0] - has_ck
+    df = pl.read_csv(b.tobytes(), has_header=False, separator=",", quote_char=None, infer_schema=False,
+                     truncate_ragged_lines=True, new_columns=names, encoding="utf8-lossy")
+    df = df.slice(1)
+    if df.height != n:  # pragma: no cover - would be a framing bug, not bad input
+        raise LogError(f"internal framing error: {df.height} rows for {n} lines", path=path,
+                       lineno=first_lineno)
+    pk = 1 if k > 0 else 0
+    addr = f"f{pk}"
+    tel = df.select(_name_expr(pl.col(addr)).alias("t")).get_column("t")
+    logger = np.full(n, np.nan) if logger_times is None else logger_times
+    stamp_bad = np.zeros(n, bool)
+    if k > 0:
+        logger = parse_stamps(df.get_column("f0"), lay)
+        stamp_bad = ~layout_bad & ~blank & ~np.isfinite(logger)
+
+    bad_sets: list[tuple[str, np.ndarray]] = [("layout", layout_bad), ("bad_timestamp", stamp_bad)]
+    usable = ~blank & ~layout_bad & ~stamp_bad
+    tel_np = tel.to_numpy()
+    known = usable & (tel.is_not_null().to_numpy())
+    bad_sets.append(("unknown", usable & ~known))
+    present = [t for t in tel.unique().drop_nulls().to_list()]
+    for name in present:
+        t = TELEGRAMS[name]
+        rows_mask = known & (tel_np == name)
+        reason_masks: dict[str, np.ndarray] = {}
+        if t.checksum:
+            reason_masks["no_checksum"] = rows_mask & ~has_ck
+            reason_masks["checksum"] = rows_mask & has_ck & ~ck_ok
+            rows_mask = rows_mask & ck_ok
+        if t.pattern is None:
+            trunc = rows_mask & (n_data < t.n_min)
+            reason_masks["truncated"] = trunc
+            rows_mask = rows_mask & ~trunc
+        idx = np.flatnonzero(rows_mask)
+        for r, m in reason_masks.items():
+            bad_sets.append((r, m))
+        if idx.size == 0:
+            continue
+        sub = df[idx]
+        if t.pattern is None:
+            nf = pl.Series("__nf", n_data[idx])
+            cols = [f"f{pk + 1 + j}" for j in range(len(t.fields))]
+            sub = sub.with_columns(nf).select(
+                [pl.when(pl.col("__nf") > j).then(pl.col(c)).otherwise(None).alias(c) for j, c in enumerate(cols)])
+            nomatch = np.zeros(idx.size, bool)
+        else:
+            g = sub.select(pl.col(addr).str.extract_groups(t.pattern).alias("g")).unnest("g")
+            nomatch = g.get_column(g.columns[0]).is_null().to_numpy()
+            sub = g
+        vals, fbad = parse_fields(sub, t)
+        fbad["bad_field"] = fbad["bad_field"] | nomatch
+        with np.errstate(invalid="ignore"):
+            out, cbad = t.convert(vals, settings.options, t)
+        reasons = list(fbad.items()) + list(cbad.items())
+        taken = np.zeros(idx.size, bool)
+        for r, m in reasons:
+            m = np.asarray(m, bool) & ~taken
+            taken |= m
+            full = np.zeros(n, bool)
+            full[idx[m]] = True
+            bad_sets.append((r, full))
+        keep = ~taken
+        rec = {kk: np.asarray(v)[keep] for kk, v in out.items()}
+        rec["lineno"] = linenos[idx[keep]]
+        rec["logger"] = logger[idx[keep]]
+        sink.add(name, rec)
+
+    merged: dict[str, np.ndarray] = {}
+    for r, m in bad_sets:
+        if m.any():
+            merged[r] = merged[r] | m if r in merged else m
+    for r, m in sorted(merged.items(), key=lambda kv: int(np.argmax(kv[1]))):
+        ii = np.flatnonzero(m)
+        apply_policy(policy, r, path, linenos[ii], _texts(buf, starts, ends, ii, linenos), summary)
+
+
+_N_COLS = 2 + max(len(t.fields) for t in TELEGRAMS.values()) + 2
+
+
+def _regex_to_bare(buf: bytes, first_lineno: int, lay: Layout, path: str, summary: IngestSummary,
+                   policy: ErrorPolicy) -> tuple[bytes, np.ndarray]:
+    """Apply a regex layout: returns (sentences joined by newlines, logger times)."""
+    lines = pl.Series("l", buf.decode("ascii", errors="replace").split("\n")[:-1])
+    g = lines.str.extract_groups(lay.regex)
+    sent = g.struct.field("sentence")
+    logger = parse_stamps(g.struct.field("time"), lay) if "(?P<time>" in lay.regex else np.full(len(lines), np.nan)
+    nonblank = (lines.str.strip_chars() != "").to_numpy()
+    bad = sent.is_null().to_numpy() & nonblank
+    linenos = first_lineno + np.arange(len(lines))
+    if bad.any():
+        ii = np.flatnonzero(bad)
+        apply_policy(policy, "layout", path, linenos[ii], [lines[int(i)] for i in ii], summary)
+    stamp_bad = ~bad & nonblank & ("(?P<time>" in lay.regex) & ~np.isfinite(logger)
+    if stamp_bad.any():
+        ii = np.flatnonzero(stamp_bad)
+        apply_policy(policy, "bad_timestamp", path, linenos[ii], [lines[int(i)] for i in ii], summary)
+    # bad lines become blank lines (already counted), so line numbers stay aligned
+    sent = pl.select(pl.when(pl.lit(pl.Series(bad | stamp_bad))).then(pl.lit("")).otherwise(sent.fill_null("")))
+    text = "\n".join(sent.to_series().to_list()) + "\n"
+    summary.blank -= int((bad | stamp_bad).sum())  # counted as bad, not blank
+    return text.encode("ascii", errors="replace"), logger
+
+
+# ----------------------------------------------------------------------------- times
+
+def _resolve_times(tables: dict[str, dict], settings: ReadSettings, path: str, summary: IngestSummary,
+                   policy: ErrorPolicy, has_logger: bool) -> dict[str, dict]:
+    """Give every record a UTC epoch time; flag no_time / no_date / backwards / duplicates."""
+    ref_line, ref_t = [], []
+    for name, c in tables.items():
+        m = np.isfinite(c["tod"]) & np.isfinite(c["day"])
+        ref_line.append(c["lineno"][m])
+        ref_t.append(c["day"][m] * 86400.0 + c["tod"][m])
+    ref_line = np.concatenate(ref_line) if ref_line else np.zeros(0, int)
+    ref_t = np.concatenate(ref_t) if ref_t else np.zeros(0)
+    o = np.argsort(ref_line, kind="stable")
+    ref_line, ref_t = ref_line[o], ref_t[o]
+    base_date = None
+    if settings.date is not None:
+        try:
+            base_date = float(np.datetime64(settings.date, "D").astype(np.int64)) * 86400.0
+        except ValueError:
+            raise ValueError(f"date {settings.date!r} is not YYYY-MM-DD") from None
+    out = {}
+    bad_all: list[tuple[str, np.ndarray]] = []
+    for name, c in tables.items():
+        t = TELEGRAMS[name]
+        st = settings.stream(name)
+        n = len(c["lineno"])
+        tod, day, logger = c["tod"], c["day"], c["logger"]
+        utc = np.where(np.isfinite(day), day * 86400.0 + tod, np.nan)
+        need = np.isfinite(tod) & ~np.isfinite(day)
+        if need.any():
+            if ref_line.size:
+                j = np.clip(np.searchsorted(ref_line, c["lineno"], side="right") - 1, 0, ref_line.size - 1)
+                ref = ref_t[j]
+            else:
+                ref = logger
+            cand = np.floor(ref / 86400.0) * 86400.0 + tod
+            cand -= 86400.0 * np.round((cand - ref) / 86400.0)
+            if not ref_line.size and base_date is not None:
+                back = np.zeros(n)
+                back[1:] = np.diff(tod) < -43200.0
+                alt = base_date + tod + 86400.0 * np.cumsum(back)
+                cand = np.where(np.isfinite(cand), cand, alt)
+            utc = np.where(need, cand, utc)
+        src = st.time_source or ("sentence" if t.time == "tod" else "logger")
+        if src == "sentence" and t.time == "tod":
+            time = utc
+            missing = ~np.isfinite(time)
+            reason = "no_date"
+        else:
+            time = logger - c["delay"]
+            missing = ~np.isfinite(time)
+            reason = "no_time"
+        time = time - st.latency
+        good = ~missing
+        if t.kind in ("usbl", "usbl_att", "angles"):
+            key = np.asarray(c["tp"]).astype(str)
+        else:
+            key = np.zeros(n, dtype="<U1")
+        back = np.zeros(n, bool)
+        dup = np.zeros(n, bool)
+        gi = np.flatnonzero(good)
+        if gi.size:
+            order = gi[np.lexsort((c["lineno"][gi], key[gi]))]
+            tt, kk = time[order], key[order]
+            first = np.r_[True, kk[1:] != kk[:-1]]
+            prevmax = _segmented_cummax_shift(tt, first)
+            back[order] = ~first & (tt < prevmax)
+            dup[order] = ~first & (tt == prevmax)
+        bad_all += [(reason, missing), ("time_backwards", back), ("duplicate_time", dup)]
+        keep = good & ~back & ~dup
+        for r, m in ((reason, missing), ("time_backwards", back), ("duplicate_time", dup)):
+            if m.any():
+                apply_policy(policy, r, path, c["lineno"][m], [""] * int(m.sum()), summary)
+        rec = {k: v[keep] for k, v in c.items() if k not in ("tod", "day", "delay", "logger")}
+        rec["time"] = time[keep]
+        out[name] = rec
+    return out
+
+
+def _segmented_cummax_shift(t: np.ndarray, first: np.ndarray) -> np.ndarray:
+    """Running maximum of the previous values within segments that start where ``first``."""
+    seg = np.cumsum(first) - 1
+    # offset each segment so a global running max does not leak across segments
+    span = (np.nanmax(t) - np.nanmin(t)) + 1.0 if t.size else 1.0
+    shifted = t + seg * span * 2.0
+    run = np.maximum.accumulate(shifted)
+    prev = np.empty_like(run)
+    prev[0] = -np.inf
+    prev[1:] = run[:-1]
+    return prev - seg * span * 2.0
+
+
+def _apply_phinf(tables: dict[str, dict], path: str, summary: IngestSummary, policy: ErrorPolicy) -> None:
+    """Octans $PHINF status: records of PHTRO (roll/pitch bits) and HDT (heading bit) after an
+    invalid status word, until the next word, are invalid."""
+    if "PHINF" not in tables:
+        return
+    st = tables["PHINF"]
+    ln, word = st["lineno"], st["word"].astype(np.int64)
+    for name, bits in (("PHTRO", 0b110), ("HDT", 0b001)):
+        if name not in tables:
+            continue
+        c = tables[name]
+        j = np.searchsorted(ln, c["lineno"], side="right") - 1
+        w = np.where(j >= 0, word[np.maximum(j, 0)], 0)
+        bad = (w & bits) != 0
+        if bad.any():
+            apply_policy(policy, "invalid_status", path, c["lineno"][bad], [""] * int(bad.sum()), summary)
+            tables[name] = {k: v[~bad] for k, v in c.items()}
+
+
+# ----------------------------------------------------------------------------- files
+
+def _read_chunks(path: Path, chunk_bytes: int):
+    """Yield (bytes ending in a newline, first line number) of whole lines."""
+    lineno = 1
+    rest = b""
+    with open(path, "rb") as f:
+        while True:
+            block = f.read(chunk_bytes)
+            if not block:
+                break
+            block = rest + block
+            cut = block.rfind(b"\n") + 1
+            if cut == 0:
+                rest = block
+                continue
+            chunk, rest = block[:cut], block[cut:]
+            yield chunk, lineno
+            lineno += chunk.count(b"\n")
+    if rest:
+        yield rest + b"\n", lineno
+
+
+def _read_one(chunks, path: str, settings: ReadSettings) -> tuple[dict[str, dict], IngestSummary]:
+    policy = ErrorPolicy(settings.policy)
+    lay = _layout(settings.layout, settings.time_format)
+    summary = IngestSummary(files=[path])
+    sink = _Sink()
+    for chunk, first in chunks:
+        if lay.regex is not None:
+            bare, logger = _regex_to_bare(chunk, first, lay, path, summary, policy)
+            _parse_chunk(bare, first, Layout("bare"), settings, path, sink, summary, policy, logger)
+        else:
+            _parse_chunk(chunk, first, lay, settings, path, sink, summary, policy)
+    tables = sink.tables()
+    _apply_phinf(tables, path, summary, policy)
+    tables = _resolve_times(tables, settings, path, summary, policy, lay.has_time)
+    for name, c in tables.items():
+        summary.add_records(name, len(c["time"]))
+    return tables, summary
+
+
+def _frames(per_file: list[tuple[str, dict[str, dict]]]) -> dict[str, pl.DataFrame]:
+    out: dict[str, list[pl.DataFrame]] = {}
+    for path, tables in per_file:
+        for name, c in tables.items():
+            cols = {"time": c["time"], "file": np.full(len(c["time"]), path), "lineno": c["lineno"]}
+            for k, v in c.items():
+                if k not in cols:
+                    cols[k] = v.astype(str) if v.dtype == object else v
+            out.setdefault(name, []).append(pl.DataFrame(cols))
+    return {k: pl.concat(v).sort("time", maintain_order=True) for k, v in out.items()}
+
+
+def read_logs(paths: list[str | os.PathLike] | str | os.PathLike, settings: ReadSettings | None = None) -> LogData:
+    """Read logger files (text telegram logs) into per-telegram tables, counting every bad line.
+
+    Files are only read. Raises :class:`LogError` (policy ``"raise"``) on the first bad
+    line, FileNotFoundError-derived LogError for a missing file.
+    """
+    settings = settings or ReadSettings()
+    if isinstance(paths, (str, os.PathLike)):
+        paths = [paths]
+    summary = IngestSummary()
+    per_file = []
+    for p in paths:
+        p = Path(p)
+        if not p.is_file():
+            raise LogError("file not found", path=str(p))
+        tables, s = _read_one(_read_chunks(p, settings.chunk_bytes), str(p), settings)
+        summary.merge(s)
+        per_file.append((str(p), tables))
+    return LogData(_frames(per_file), summary)
+
+
+def read_log_text(text: str | bytes, settings: ReadSettings | None = None, name: str = "<text>") -> LogData:
+    """Read a log given as text (tests, pipes): same as :func:`read_logs` on one file."""
+    settings = settings or ReadSettings()
+    data = text.encode("ascii", errors="replace") if isinstance(text, str) else text
+    if data and not data.endswith(b"\n"):
+        data += b"\n"
+    chunks = [(data, 1)] if data else []
+    tables, s = _read_one(iter(chunks), name, settings)
+    return LogData(_frames([(name, tables)]), s)

@@ -1,0 +1,580 @@
+"""Declarative telegram tables: one :class:`Telegram` per sentence, with its fields and conversion.
+
+A telegram is matched by its address (``$--GGA`` for any talker, ``$PSIMSSB`` for a
+proprietary sentence, ``USBLLONG`` for an EvoLogics notification, a leading ``:`` for
+TSS1), split on commas (or by a regular expression with one group per field for
+fixed-width telegrams), each field parsed by its kind and range-checked, and the
+converter turns the parsed fields into the *canonical* columns of its kind, with every
+sign and axis in the conventions.md frames:
+
+========  ==================================================================
+kind      canonical columns
+========  ==================================================================
+position  lat, lon (degrees, + north/east), alt (m above the geoid), sep (geoid
+          separation, m), quality
+date      (only tod and day: a date reference)
+heading   heading (degrees clockwise from true north)
+attitude  heading (NaN if absent), pitch (bow up +), roll (starboard down +,
+          Tate-Bryant), heave (m, up +)
+usbl      tp (transponder), a, b, c, frame (see FRAME_*), travel_time (s, NaN)
+usbl_att  tp, heading, pitch, roll (the attitude the USBL system applied)
+status    word (Octans $PHINF status bits)
+quality   sigma_lat, sigma_lon, sigma_alt (m)
+angles    tp, bearing, elevation (radians, as logged; not turned into fixes)
+========  ==================================================================
+
+Every converter also returns ``tod`` (seconds of day, NaN when the telegram has no
+time), ``day`` (days since 1970-01-01 when it carries a date, else NaN) and ``delay``
+(seconds between measurement and output, subtracted from the logger time).
+
+Proprietary telegrams are added with :func:`register_telegram` through the same table.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import polars as pl
+
+__all__ = [
+    "Field", "Telegram", "ReaderOptions", "Convention", "register_telegram", "TELEGRAMS", "telegram",
+    "parse_fields", "tss2tate_bryant", "tate_bryant2tss",
+    "FRAME_RAW", "FRAME_LEVELLED", "FRAME_NORTH_UP", "FRAME_GRID", "FRAME_GEODETIC",
+]
+
+#: usbl ``frame`` codes: what a, b, c are.
+FRAME_RAW = 0        # transceiver frame x starboard, y forward, z up (conventions.md t)
+FRAME_LEVELLED = 1   # head-up levelled: x starboard-horizontal, y forward-horizontal, z up
+FRAME_NORTH_UP = 2   # levelled and rotated by heading: x east, y north, z up (relative)
+FRAME_GRID = 3       # absolute: easting, northing in ReaderOptions.psimssb_utm_epsg, height (= -depth)
+FRAME_GEODETIC = 4   # absolute: latitude, longitude (degrees), height (= -depth)
+
+_KINDS = ("f", "i", "s", "hms", "lat", "lon", "hex", "date6", "signed")
+
+
+@dataclass(frozen=True)
+class Field:
+    """One field of a telegram.
+
+    kind: ``f`` float, ``i`` integer, ``s`` text (``choices`` restricts it), ``hms``
+    hhmmss.sss time of day (-> seconds), ``lat``/``lon`` ddmm.mmmm / dddmm.mmmm (->
+    degrees), ``hex`` hexadecimal integer, ``date6`` ddmmyy (-> days since 1970),
+    ``signed`` a number whose sign is a leading space, + or - (fixed-width telegrams).
+    ``lo``/``hi``: valid range after parsing (out_of_range otherwise).
+    """
+
+    name: str
+    kind: str = "f"
+    required: bool = False
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple[str, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in _KINDS:
+            raise ValueError(f"field {self.name!r}: kind {self.kind!r} is not one of {_KINDS}")
+
+
+@dataclass(frozen=True)
+class Convention:
+    """Sign and roll-definition settings of one attitude telegram (converted at the reader).
+
+    roll_sign / pitch_sign / heave_sign multiply the logged values *after* the
+    telegram's documented conversion into conventions.md (so the defaults are +1);
+    roll_definition is ``"tss"`` (roll measured from the horizontal,
+    roll_TSS = asin(sin(roll_TB) cos(pitch))) or ``"tate-bryant"`` (about the pitched
+    forward axis, the convention of C_nb).
+    """
+
+    roll_definition: str = "tate-bryant"
+    roll_sign: float = 1.0
+    pitch_sign: float = 1.0
+    heave_sign: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.roll_definition not in ("tss", "tate-bryant"):
+            raise ValueError(f"roll_definition must be 'tss' or 'tate-bryant', not {self.roll_definition!r}")
+
+
+#: Defaults per telegram: TSS1 is documented with TSS roll; the others Tate-Bryant.
+DEFAULT_CONVENTIONS = {"TSS1": Convention("tss")}
+
+
+@dataclass
+class ReaderOptions:
+    """Per-telegram settings of the readers, including every unconfirmed choice.
+
+    Unconfirmed items (field-notes.md) default to ``None``: records that need them are
+    counted under ``needs_option`` until the option is set.
+
+    conventions: telegram name -> :class:`Convention` (overrides DEFAULT_CONVENTIONS).
+    psimssb_north_up_axes: ``"x-east"`` or ``"x-north"`` for $PSIMSSB orientation N.
+    psimssb_utm_epsg: EPSG code of $PSIMSSB coordinate system U (absolute UTM) fixes.
+    ptsax_frame: ``"raw"`` or ``"levelled"``: whether $PTSAX X/Y/depth are motion-compensated.
+    ptsax_transceiver_depth: depth of the GAPS array (m, down +): z = -(depth - this).
+    evologics_axes: ``"rfu"`` (x right/starboard, y forward, z up) or ``"frd"`` (x
+    forward, y right, z down) for the USBLLONG device frame X, Y, Z.
+    tss_accept_settling: accept TSS1 records whose status letter is lower case (settling).
+    """
+
+    conventions: dict[str, Convention] = field(default_factory=dict)
+    psimssb_north_up_axes: str | None = None
+    psimssb_utm_epsg: int | None = None
+    ptsax_frame: str | None = None
+    ptsax_transceiver_depth: float | None = None
+    evologics_axes: str | None = None
+    tss_accept_settling: bool = False
+
+    def convention(self, name: str) -> Convention:
+        return self.conventions.get(name, DEFAULT_CONVENTIONS.get(name, Convention()))
+
+
+Converter = Callable[[dict, ReaderOptions, "Telegram"], tuple[dict, dict]]
+
+
+@dataclass(frozen=True)
+class Telegram:
+    """A telegram's declarative table.
+
+    name: registry key (``"GGA"``, ``"PSIMSSB"``, ...). kind: see the module docstring.
+    fields: the data fields after the address, in order. min_fields: how many must be
+    present (default all). match: ``"talker"`` (``$`` + any 2-letter talker + name),
+    ``"address"`` (``$`` + name), ``"literal"`` (name without ``$``, e.g. USBLLONG) or
+    ``"lead"`` (the line starts with ``lead``; ``pattern`` splits it). checksum: whether
+    ``*hh`` is required. time: ``"tod"`` (a time-of-day field), ``"none"`` (logger time).
+    """
+
+    name: str
+    kind: str
+    fields: tuple[Field, ...]
+    convert: Converter
+    min_fields: int | None = None
+    match: str = "talker"
+    checksum: bool = True
+    pattern: str | None = None
+    lead: str | None = None
+    time: str = "tod"
+    doc: str = ""
+
+    @property
+    def n_min(self) -> int:
+        return len(self.fields) if self.min_fields is None else self.min_fields
+
+
+#: The registry, name -> Telegram.
+TELEGRAMS: dict[str, Telegram] = {}
+
+
+def register_telegram(t: Telegram, *, replace: bool = False) -> Telegram:
+    """Add a telegram table to the registry (``replace=True`` to override a built-in)."""
+    if t.name in TELEGRAMS and not replace:
+        raise ValueError(f"telegram {t.name!r} is already registered (pass replace=True)")
+    if t.match == "lead" and (not t.lead or not t.pattern):
+        raise ValueError(f"telegram {t.name!r}: match='lead' needs lead and pattern")
+    if t.match not in ("talker", "address", "literal", "lead"):
+        raise ValueError(f"telegram {t.name!r}: match {t.match!r} unknown")
+    TELEGRAMS[t.name] = t
+    return t
+
+
+def telegram(name: str) -> Telegram:
+    try:
+        return TELEGRAMS[name]
+    except KeyError:
+        raise KeyError(f"unknown telegram {name!r}; known: {sorted(TELEGRAMS)}") from None
+
+
+# ----------------------------------------------------------------------------- field parsing
+
+def _days(y: np.ndarray, m: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Days since 1970-01-01 of (year, month, day) arrays, and a validity mask."""
+    ok = np.isfinite(y) & np.isfinite(m) & np.isfinite(d)
+    ok &= (m >= 1) & (m <= 12) & (d >= 1) & (d <= 31) & (y >= 1970) & (y <= 2200)
+    yy = np.where(ok, y, 1970).astype(np.int64)
+    mm = np.where(ok, m, 1).astype(np.int64)
+    dd = np.where(ok, d, 1).astype(np.int64)
+    month = (yy - 1970) * 12 + (mm - 1)
+    first = month.astype("datetime64[M]").astype("datetime64[D]").astype(np.int64)
+    nxt = (month + 1).astype("datetime64[M]").astype("datetime64[D]").astype(np.int64)
+    ok &= dd <= (nxt - first)
+    return np.where(ok, first + dd - 1, np.nan), ok
+
+
+def parse_fields(frame: pl.DataFrame, t: Telegram) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """Parse the string columns of ``frame`` (one per field of ``t``, in order) by kind.
+
+    Returns (values, bad) where values[name] is a numpy array (float with NaN for empty,
+    or object for text) and bad[reason] a boolean row mask for bad_field, missing_field
+    and out_of_range.
+    """
+    n = frame.height
+    bad = {"bad_field": np.zeros(n, bool), "missing_field": np.zeros(n, bool), "out_of_range": np.zeros(n, bool)}
+    vals: dict[str, np.ndarray] = {}
+    exprs = []
+    for k, f in enumerate(t.fields):
+        col = pl.col(frame.columns[k]).str.strip_chars(" ")
+        if f.kind in ("s",):
+            exprs.append(col.alias(f.name))
+        elif f.kind == "hex":
+            exprs.append(col.str.to_integer(base=16, strict=False).cast(pl.Float64).alias(f.name))
+        elif f.kind == "signed":
+            exprs.append(col.str.replace_all(" ", "", literal=True).cast(pl.Float64, strict=False).alias(f.name))
+        else:
+            exprs.append(col.cast(pl.Float64, strict=False).alias(f.name))
+        exprs.append(col.is_null().or_(col == "").alias(f"__empty{k}"))
+    out = frame.select(exprs)
+    for k, f in enumerate(t.fields):
+        empty = out.get_column(f"__empty{k}").fill_null(True).to_numpy()
+        s = out.get_column(f.name)
+        if f.kind == "s":
+            v = s.fill_null("").to_numpy().astype(object)
+            if f.choices is not None:
+                bad["bad_field"] |= ~empty & ~np.isin(v, list(f.choices))
+        else:
+            v = s.cast(pl.Float64).fill_null(np.nan).to_numpy().astype(float, copy=False)
+            notnum = ~empty & ~np.isfinite(v)
+            bad["bad_field"] |= notnum
+            if f.kind == "i":
+                bad["bad_field"] |= np.isfinite(v) & (v != np.round(v))
+            elif f.kind == "hms":
+                h = np.floor(v / 10000.0)
+                mi = np.floor(v / 100.0) - 100.0 * h
+                sec = v - 10000.0 * h - 100.0 * mi
+                bad["out_of_range"] |= np.isfinite(v) & ((v < 0) | (h > 23) | (mi > 59) | (sec >= 61))
+                v = 3600.0 * h + 60.0 * mi + sec
+            elif f.kind in ("lat", "lon"):
+                deg = np.floor(np.abs(v) / 100.0)
+                minutes = np.abs(v) - 100.0 * deg
+                bad["out_of_range"] |= np.isfinite(v) & ((minutes >= 60.0) | (v < 0)
+                                                        | (deg > (90 if f.kind == "lat" else 180)))
+                v = deg + minutes / 60.0
+            elif f.kind == "date6":
+                dd = np.floor(v / 10000.0)
+                mm = np.floor(v / 100.0) - 100.0 * dd
+                yy = v - 10000.0 * dd - 100.0 * mm
+                day, ok = _days(np.where(yy < 80, 2000 + yy, 1900 + yy), mm, dd)
+                bad["out_of_range"] |= np.isfinite(v) & ~ok
+                v = day
+            if f.lo is not None:
+                bad["out_of_range"] |= v < f.lo
+            if f.hi is not None:
+                bad["out_of_range"] |= v > f.hi
+        if f.required:
+            bad["missing_field"] |= empty
+        vals[f.name] = v
+    return vals, bad
+
+
+# ----------------------------------------------------------------------------- sign helpers
+
+def tss2tate_bryant(roll_tss: np.ndarray, pitch: np.ndarray) -> np.ndarray:
+    """Tate-Bryant roll (degrees) from TSS roll: roll_TB = asin(sin(roll_TSS) / cos(pitch))."""
+    s = np.sin(np.deg2rad(roll_tss)) / np.cos(np.deg2rad(pitch))
+    return np.rad2deg(np.arcsin(np.clip(s, -1.0, 1.0)))
+
+
+def tate_bryant2tss(roll_tb: np.ndarray, pitch: np.ndarray) -> np.ndarray:
+    """TSS roll (degrees) from Tate-Bryant roll: roll_TSS = asin(sin(roll_TB) cos(pitch))."""
+    return np.rad2deg(np.arcsin(np.sin(np.deg2rad(roll_tb)) * np.cos(np.deg2rad(pitch))))
+
+
+def _nan(n: int) -> np.ndarray:
+    return np.full(n, np.nan)
+
+
+def _attitude(c: dict, opts: ReaderOptions, t: Telegram, pitch, roll, heave, heading) -> dict:
+    """Apply the telegram's :class:`Convention` (signs, then TSS -> Tate-Bryant roll)."""
+    cv = opts.convention(t.name)
+    pitch = cv.pitch_sign * np.asarray(pitch, float)
+    roll = cv.roll_sign * np.asarray(roll, float)
+    if cv.roll_definition == "tss":
+        roll = tss2tate_bryant(roll, pitch)
+    n = len(pitch)
+    return {"heading": heading if heading is not None else _nan(n), "pitch": pitch, "roll": roll,
+            "heave": cv.heave_sign * heave if heave is not None else _nan(n)}
+
+
+def _time(c: dict, n: int, tod: str | None = "time", day: np.ndarray | None = None) -> dict:
+    return {"tod": c[tod] if tod else _nan(n), "day": day if day is not None else _nan(n), "delay": np.zeros(n)}
+
+
+def _hemi(v: np.ndarray, letter: np.ndarray, neg: str) -> np.ndarray:
+    return np.where(letter == neg, -v, v)
+
+
+# ----------------------------------------------------------------------------- converters
+
+def _gga(c, opts, t):
+    n = len(c["time"])
+    out = _time(c, n)
+    out.update(lat=_hemi(c["lat"], c["ns"], "S"), lon=_hemi(c["lon"], c["ew"], "W"), alt=c["alt"],
+               sep=np.where(np.isfinite(c["sep"]), c["sep"], np.nan), quality=c["quality"])
+    return out, {"invalid_status": c["quality"] == 0}
+
+
+def _rmc(c, opts, t):
+    n = len(c["time"])
+    out = _time(c, n, day=c["date"])
+    out.update(lat=_hemi(c["lat"], c["ns"], "S"), lon=_hemi(c["lon"], c["ew"], "W"), alt=_nan(n), sep=_nan(n),
+               quality=np.where(c["status"] == "A", 1.0, 0.0))
+    return out, {"invalid_status": c["status"] != "A"}
+
+
+def _zda(c, opts, t):
+    n = len(c["time"])
+    day, ok = _days(c["year"], c["month"], c["day"])
+    return _time(c, n, day=day), {"out_of_range": ~ok}
+
+
+def _gst(c, opts, t):
+    out = _time(c, len(c["time"]))
+    out.update(sigma_lat=c["sigma_lat"], sigma_lon=c["sigma_lon"], sigma_alt=c["sigma_alt"])
+    return out, {}
+
+
+def _hdt(c, opts, t):
+    out = _time(c, len(c["heading"]), tod=None)
+    out["heading"] = c["heading"]
+    return out, {}
+
+
+def _pashr(c, opts, t):
+    # Applanix/Hemisphere: roll + port up (= starboard down), pitch + bow up, heave + up.
+    out = _time(c, len(c["time"]))
+    out.update(_attitude(c, opts, t, c["pitch"], c["roll"], c["heave"], c["heading"]))
+    return out, {}
+
+
+def _prdid(c, opts, t):
+    # roll + heeling to starboard (= starboard down), pitch + bow up.
+    out = _time(c, len(c["pitch"]), tod=None)
+    out.update(_attitude(c, opts, t, c["pitch"], c["roll"], None, c["heading"]))
+    return out, {}
+
+
+def _tss1(c, opts, t):
+    # :aabbbb shhhhxsrrrr spppp; roll 0.01 deg + port up (= starboard down); pitch 0.01 deg + bow up;
+    # heave cm + up. Status letter lower case = settling.
+    n = len(c["roll"])
+    out = _time(c, n, tod=None)
+    out.update(_attitude(c, opts, t, c["pitch"] / 100.0, c["roll"] / 100.0, c["heave"] / 100.0, None))
+    status = c["status"].astype(str)
+    settling = np.char.islower(status) if n else np.zeros(0, bool)
+    return out, {"invalid_status": settling & (not opts.tss_accept_settling)}
+
+
+def _phtro(c, opts, t):
+    # Octans: pitch letter M = bow up, P = bow down; roll letter T = port up (starboard down), B = port down.
+    out = _time(c, len(c["pitch"]), tod=None)
+    pitch = np.where(c["pitch_dir"] == "P", -c["pitch"], c["pitch"])
+    roll = np.where(c["roll_dir"] == "B", -c["roll"], c["roll"])
+    out.update(_attitude(c, opts, t, pitch, roll, None, None))
+    return out, {}
+
+
+def _phinf(c, opts, t):
+    out = _time(c, len(c["word"]), tod=None)
+    out["word"] = c["word"]
+    return out, {}
+
+
+def _usbl_out(n, tp, a, b, cc, frame, travel=None):
+    return {"tp": tp, "a": a, "b": b, "c": cc, "frame": frame,
+            "travel_time": travel if travel is not None else _nan(n)}
+
+
+def _psimssb(c, opts, t):
+    n = len(c["time"])
+    out = _time(c, n)
+    cs, orient = c["coord"], c["orient"]
+    x, y, up = c["x"], c["y"], -c["depth"]
+    frame = np.full(n, FRAME_LEVELLED, dtype=float)
+    a, b = x.copy(), y.copy()
+    needs = np.zeros(n, bool)
+    unsupported = (cs == "P") | (cs == "R") | ((cs == "C") & (orient == "E"))
+    north = (cs == "C") & (orient == "N")
+    if north.any():
+        if opts.psimssb_north_up_axes is None:
+            needs |= north
+        elif opts.psimssb_north_up_axes == "x-east":
+            frame[north] = FRAME_NORTH_UP
+        elif opts.psimssb_north_up_axes == "x-north":
+            frame[north] = FRAME_NORTH_UP
+            a[north], b[north] = y[north], x[north]
+        else:
+            raise ValueError(f"psimssb_north_up_axes must be 'x-east' or 'x-north', not {opts.psimssb_north_up_axes!r}")
+    utm = cs == "U"
+    if utm.any():
+        if opts.psimssb_utm_epsg is None:
+            needs |= utm
+        frame[utm] = FRAME_GRID
+    out.update(_usbl_out(n, c["tp"], a, b, up, frame))
+    return out, {"invalid_status": c["status"] != "A", "unsupported": unsupported, "needs_option": needs}
+
+
+def _psimsns(c, opts, t):
+    n = len(c["time"])
+    out = _time(c, n)
+    att = _attitude(c, opts, t, c["pitch"], c["roll"], c["heave"], c["heading"])
+    out.update(tp=c["tp"], heading=att["heading"], pitch=att["pitch"], roll=att["roll"])
+    return out, {}
+
+
+def _dated(c):
+    day, ok = _days(c["year"], c["month"], c["day"])
+    return day, ok
+
+
+def _ptsax(c, opts, t):
+    # GAPS: X + forward, Y + starboard -> conventions x = Y (starboard), y = X (forward).
+    n = len(c["time"])
+    day, ok = _dated(c)
+    out = _time(c, n, day=day)
+    needs = np.full(n, opts.ptsax_frame is None or opts.ptsax_transceiver_depth is None)
+    frame = FRAME_LEVELLED if opts.ptsax_frame == "levelled" else FRAME_RAW
+    if opts.ptsax_frame not in (None, "raw", "levelled"):
+        raise ValueError(f"ptsax_frame must be 'raw' or 'levelled', not {opts.ptsax_frame!r}")
+    z = -(c["depth"] - (opts.ptsax_transceiver_depth or 0.0))
+    out.update(_usbl_out(n, c["id"], c["y"], c["x"], z, np.full(n, float(frame))))
+    return out, {"out_of_range": ~ok, "invalid_status": c["validity"] == "V", "needs_option": needs}
+
+
+def _ptsag(c, opts, t):
+    n = len(c["time"])
+    day, ok = _dated(c)
+    out = _time(c, n, day=day)
+    lat, lon = _hemi(c["lat"], c["ns"], "S"), _hemi(c["lon"], c["ew"], "W")
+    out.update(_usbl_out(n, c["id"], lat, lon, -c["depth"], np.full(n, float(FRAME_GEODETIC))))
+    return out, {"out_of_range": ~ok, "invalid_status": c["validity"] == "V", "not_a_fix": c["id"] == "0"}
+
+
+def _psonlld(c, opts, t):
+    n = len(c["time"])
+    out = _time(c, n)
+    out.update(_usbl_out(n, c["tp"], c["lat"], c["lon"], -c["depth"], np.full(n, float(FRAME_GEODETIC))))
+    return out, {"invalid_status": c["status"] != "A"}
+
+
+def _usbllong(c, opts, t):
+    n = len(c["x"])
+    out = _time(c, n, tod=None)
+    out["delay"] = c["current"] - c["measured"]
+    if opts.evologics_axes == "rfu":
+        a, b, cc = c["x"], c["y"], c["z"]
+    elif opts.evologics_axes == "frd":
+        a, b, cc = c["y"], c["x"], -c["z"]
+    elif opts.evologics_axes is None:
+        a, b, cc = c["x"], c["y"], c["z"]
+    else:
+        raise ValueError(f"evologics_axes must be 'rfu' or 'frd', not {opts.evologics_axes!r}")
+    out.update(_usbl_out(n, c["address"], a, b, cc, np.full(n, float(FRAME_RAW)), c["propagation_us"] * 1e-6))
+    return out, {"needs_option": np.full(n, opts.evologics_axes is None), "out_of_range": out["delay"] < 0}
+
+
+def _usblangles(c, opts, t):
+    n = len(c["lbearing"])
+    out = _time(c, n, tod=None)
+    out["delay"] = c["current"] - c["measured"]
+    out.update(tp=c["address"], bearing=c["lbearing"], elevation=c["lelevation"])
+    return out, {"out_of_range": out["delay"] < 0}
+
+
+# ----------------------------------------------------------------------------- the built-in tables
+
+F = Field
+_TIME = F("time", "hms", required=True)
+_LAT = (F("lat", "lat", required=True), F("ns", "s", required=True, choices=("N", "S")))
+_LON = (F("lon", "lon", required=True), F("ew", "s", required=True, choices=("E", "W")))
+_DMY = (F("day", "i", required=True, lo=1, hi=31), F("month", "i", required=True, lo=1, hi=12),
+        F("year", "i", required=True, lo=1970, hi=2200))
+_ANG = dict(lo=-180.0, hi=180.0)
+
+_BUILTIN = [
+    Telegram("GGA", "position", (
+        _TIME, *_LAT, *_LON, F("quality", "i", required=True, lo=0, hi=9), F("nsat", "i", lo=0),
+        F("hdop", "f", lo=0), F("alt", "f", required=True), F("alt_unit", "s", choices=("M",)), F("sep", "f"),
+        F("sep_unit", "s", choices=("M",)), F("age", "f"), F("station", "s")), _gga, min_fields=10,
+        doc="GNSS fix: UTC time, lat, lon, quality (0 invalid), altitude above the geoid, geoid separation"),
+    Telegram("RMC", "position", (
+        _TIME, F("status", "s", required=True, choices=("A", "V")), *_LAT, *_LON, F("sog", "f", lo=0),
+        F("cog", "f", lo=0, hi=360), F("date", "date6", required=True), F("magvar", "f"),
+        F("magvar_ew", "s", choices=("E", "W")), F("mode", "s")), _rmc, min_fields=9,
+        doc="GNSS position and date (ddmmyy); status V invalid"),
+    Telegram("ZDA", "date", (_TIME, *_DMY, F("zone_h", "i"), F("zone_m", "i")), _zda, min_fields=4,
+             doc="UTC date and time"),
+    Telegram("GST", "quality", (
+        _TIME, F("rms", "f", lo=0), F("smaj", "f", lo=0), F("smin", "f", lo=0), F("orient", "f"),
+        F("sigma_lat", "f", lo=0), F("sigma_lon", "f", lo=0), F("sigma_alt", "f", lo=0)), _gst,
+        doc="GNSS error statistics"),
+    Telegram("HDT", "heading", (F("heading", "f", required=True, lo=0, hi=360), F("true", "s", choices=("T",))),
+             _hdt, min_fields=1, time="none", doc="true heading"),
+    Telegram("PASHR", "attitude", (
+        _TIME, F("heading", "f", required=True, lo=0, hi=360), F("true", "s", choices=("T",)),
+        F("roll", "f", required=True, **_ANG), F("pitch", "f", required=True, lo=-90, hi=90), F("heave", "f"),
+        F("roll_acc", "f", lo=0), F("pitch_acc", "f", lo=0), F("heading_acc", "f", lo=0), F("gnss_flag", "i"),
+        F("imu_flag", "i")), _pashr, min_fields=6, match="address",
+        doc="attitude: roll + port up, pitch + bow up, heave + up, true heading"),
+    Telegram("PRDID", "attitude", (
+        F("pitch", "f", required=True, lo=-90, hi=90), F("roll", "f", required=True, **_ANG),
+        F("heading", "f", required=True, lo=0, hi=360)), _prdid, match="address", time="none",
+        doc="attitude: pitch + bow up, roll + heeling to starboard, heading"),
+    Telegram("TSS1", "attitude", (
+        F("sway_acc", "hex"), F("heave_acc", "hex"), F("heave", "signed", required=True),
+        F("status", "s", required=True), F("roll", "signed", required=True, lo=-9000, hi=9000),
+        F("pitch", "signed", required=True, lo=-9000, hi=9000)), _tss1, match="lead", lead=":",
+        pattern=r"^:([0-9A-Fa-f]{2})([0-9A-Fa-f]{4}) ([ +-]\d{4})([A-Za-z?])([ +-]\d{4}) ([ +-]\d{4})$",
+        checksum=False, time="none",
+        doc="TSS1 fixed width: heave cm + up, roll 0.01 deg + port up (TSS roll), pitch 0.01 deg + bow up"),
+    Telegram("PHTRO", "attitude", (
+        F("pitch", "f", required=True, lo=0, hi=90), F("pitch_dir", "s", required=True, choices=("M", "P")),
+        F("roll", "f", required=True, lo=0, hi=180), F("roll_dir", "s", required=True, choices=("B", "T"))),
+        _phtro, match="address", time="none",
+        doc="Octans roll/pitch: magnitudes with letters M bow up / P bow down, T port up / B port down"),
+    Telegram("PHINF", "status", (F("word", "hex", required=True),), _phinf, match="address", time="none",
+             doc="Octans status word: bit 0 heading, bit 1 roll, bit 2 pitch invalid"),
+    Telegram("PSIMSSB", "usbl", (
+        _TIME, F("tp", "s", required=True), F("status", "s", required=True, choices=("A", "V")), F("error", "s"),
+        F("coord", "s", required=True, choices=("C", "P", "U", "R")),
+        F("orient", "s", required=True, choices=("H", "N", "E")), F("filter", "s", choices=("M", "F", "P")),
+        F("x", "f", required=True), F("y", "f", required=True), F("depth", "f", required=True),
+        F("accuracy", "f", lo=0), F("info", "s"), F("add1", "s"), F("add2", "s")), _psimssb, min_fields=10,
+        match="address", doc="Kongsberg HiPAP/APOS fix: C+H levelled head-up (X starboard, Y forward, depth down)"),
+    Telegram("PSIMSNS", "usbl_att", (
+        _TIME, F("tp", "s", required=True), F("transceiver", "s"), F("transducer", "s"),
+        F("roll", "f", required=True, **_ANG), F("pitch", "f", required=True, lo=-90, hi=90), F("heave", "f"),
+        F("heading", "f", required=True, lo=0, hi=360)), _psimsns, min_fields=8, match="address",
+        doc="the roll, pitch and heading HiPAP used for a fix"),
+    Telegram("PTSAX", "usbl", (
+        F("frame_no", "i"), _TIME, *_DMY, F("id", "s", required=True), F("x", "f", required=True),
+        F("y", "f", required=True), F("validity", "s"), F("depth", "f", required=True), F("depth_validity", "s"),
+        F("sensor_depth", "f")), _ptsax, min_fields=10, match="address",
+        doc="Exail GAPS relative fix: X + forward, Y + starboard, depth down"),
+    Telegram("PTSAG", "usbl", (
+        F("frame_no", "i"), _TIME, *_DMY, F("id", "s", required=True), *_LAT, *_LON, F("validity", "s"),
+        F("depth", "f", required=True), F("depth_validity", "s"), F("sensor_depth", "f")), _ptsag, min_fields=13,
+        match="address", doc="Exail GAPS absolute fix (id 0 is the ship)"),
+    Telegram("PSONLLD", "usbl", (
+        _TIME, F("tp", "s", required=True), F("status", "s", required=True, choices=("A", "V")),
+        F("lat", "f", required=True, lo=-90, hi=90), F("lon", "f", required=True, lo=-180, hi=180),
+        F("depth", "f", required=True), F("major", "f"), F("minor", "f"), F("direction", "f"),
+        F("depth_error", "f"), F("opt1", "s"), F("opt2", "s"), F("opt3", "s"), F("opt4", "s")), _psonlld,
+        min_fields=6, match="address", doc="Sonardyne absolute fix, signed decimal degrees"),
+    Telegram("USBLLONG", "usbl", (
+        F("current", "f", required=True), F("measured", "f", required=True), F("address", "s", required=True),
+        F("x", "f", required=True), F("y", "f", required=True), F("z", "f", required=True), F("e", "f"),
+        F("n", "f"), F("u", "f"), F("roll", "f"), F("pitch", "f"), F("yaw", "f"),
+        F("propagation_us", "f", required=True, lo=0), F("rssi", "f"), F("integrity", "f"), F("accuracy", "f")),
+        _usbllong, min_fields=13, match="literal", checksum=False, time="none",
+        doc="EvoLogics fix in the device frame (X, Y, Z) and compensated (E, N, U); modem clock"),
+    Telegram("USBLANGLES", "angles", (
+        F("current", "f", required=True), F("measured", "f", required=True), F("address", "s", required=True),
+        F("lbearing", "f", required=True), F("lelevation", "f", required=True), F("bearing", "f"),
+        F("elevation", "f"), F("roll", "f"), F("pitch", "f"), F("yaw", "f"), F("rssi", "f"), F("integrity", "f"),
+        F("accuracy", "f")), _usblangles, min_fields=5, match="literal", checksum=False, time="none",
+        doc="EvoLogics bearing/elevation only (no range: kept, not turned into fixes)"),
+]
+for _t in _BUILTIN:
+    register_telegram(_t)
+del _t
