@@ -31,13 +31,14 @@ def _record_starts(d: np.ndarray) -> np.ndarray:
     if n >= 10:
         s, i = d[: n - 9], d[1: n - 8]
         cand[: n - 9] = ((s == 0) | ((s >= 0x90) & (s <= 0xAF))) & (i == 0x90)
-    # greedy walk vectorised by chains of stride 10: take a candidate, skip 10 bytes
+    idx = np.flatnonzero(cand)
+    # the common case, a clean file: every record at stride 10 from the first candidate
+    if idx.size:
+        grid = idx[0] + 10 * np.arange((n - idx[0]) // 10)
+        if np.all(cand[grid]):
+            return grid
     starts = []
     pos = 0
-    idx = np.flatnonzero(cand)
-    # the common case is a clean file: all records aligned at stride 10 from the first
-    if idx.size and np.array_equal(idx[::1][: (n - idx[0]) // 10], idx[0] + 10 * np.arange((n - idx[0]) // 10)):
-        return idx[0] + 10 * np.arange((n - idx[0]) // 10)
     while True:  # resynchronising walk over candidate records (not bytes)
         k = np.searchsorted(idx, pos)
         if k >= idx.size:
@@ -75,8 +76,7 @@ def read_em3000(path: str | os.PathLike, *, start: float, rate: float, options: 
     att = _attitude({}, options, t, rec["pitch"] / 100.0, rec["roll"] / 100.0, rec["heave"] / 100.0,
                     rec["heading"] / 100.0)
     summary.add_records("EM3000", len(rec))
-    k = np.round((st - (st[0] if st.size else 0)) / 10.0)
-    return pl.DataFrame({"time": start + k / rate, "file": np.full(len(rec), str(p)), "lineno": st + 1,
+    return pl.DataFrame({"time": start + np.arange(len(rec)) / rate, "file": np.full(len(rec), str(p)), "lineno": st + 1,
                          "heading": att["heading"], "pitch": att["pitch"], "roll": att["roll"], "heave": att["heave"]})
 
 

@@ -153,7 +153,8 @@ class IngestSummary:
         if self.bad:
             out.append("bad lines by reason (first line numbers):")
             for k, v in sorted(self.bad.items(), key=lambda kv: -kv[1]):
-                ex = ", ".join(f"{p.rsplit('/', 1)[-1]}:{n}" for p, n, _ in self.examples.get(k, []))
+                ex = ", ".join(f"{p.rsplit('/', 1)[-1]}:{n}"
+                               for p, n, _ in sorted(self.examples.get(k, []), key=lambda e: (e[0], e[1])))
                 out.append(f"  {k:<15} {v:>8}   {ex}")
         if self.fixes_in:
             out.append(f"fixes: {self.fixes_in} read, {self.fixes_out} in the survey table")
