@@ -51,11 +51,31 @@ def _course(t: np.ndarray, p: np.ndarray, window: float) -> tuple[np.ndarray, np
     return np.mod(np.rad2deg(np.arctan2(de, dn)), 360.0), np.hypot(de, dn) / dt
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """(start, stop) index pairs of the True runs of ``mask``."""
-    m = np.r_[False, mask, False].astype(np.int8)
-    d = np.diff(m)
-    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+def _straight_runs(t: np.ndarray, cog: np.ndarray, moving: np.ndarray, s: LineSplit) -> list[tuple[int, int]]:
+    """(start, stop) index ranges where the course stays within ``course_tol`` of the run's
+    running circular mean, moving, without time gaps. One pass over the fixes."""
+    runs = []
+    start = None
+    ss = cs = 0.0
+    c = np.deg2rad(cog)
+    for i in range(t.size):
+        if not moving[i]:
+            if start is not None:
+                runs.append((start, i))
+            start = None
+            continue
+        if start is not None:
+            ref = np.rad2deg(np.arctan2(ss, cs))
+            if abs(float(wrap_deg(cog[i] - ref))) > s.course_tol or t[i] - t[i - 1] > s.max_gap:
+                runs.append((start, i))
+                start = None
+        if start is None:
+            start, ss, cs = i, 0.0, 0.0
+        ss += np.sin(c[i])
+        cs += np.cos(c[i])
+    if start is not None:
+        runs.append((start, t.size))
+    return runs
 
 
 def split_lines(t: np.ndarray, p: np.ndarray, transponder: np.ndarray, settings: LineSplit | None = None,
@@ -74,31 +94,23 @@ def split_lines(t: np.ndarray, p: np.ndarray, transponder: np.ndarray, settings:
     max_off = s.max_offset if s.max_offset is not None else (0.5 * abs(depth) if depth else 250.0)
     cog, speed = _course(t, p, s.window)
     moving = speed >= s.min_speed
-    # break where the course turns quickly or where time jumps
-    dc = np.abs(wrap_deg(np.diff(cog)))
-    dt = np.diff(t)
-    brk = np.r_[True, (dc > s.course_tol) | (dt > s.max_gap) | ~moving[1:] | ~moving[:-1]]
-    seg = np.cumsum(brk)
     k = 0
-    for sid in np.unique(seg[moving]):
-        idx = np.flatnonzero((seg == sid) & moving)
-        # trim the ends that deviate from the segment's median course
-        med = np.rad2deg(np.arctan2(np.median(np.sin(np.deg2rad(cog[idx]))), np.median(np.cos(np.deg2rad(cog[idx])))))
-        ok = np.abs(wrap_deg(cog[idx] - med)) <= s.course_tol
-        for a, b in _runs(ok):
-            run = idx[a:b]
-            if run.size < s.min_fixes:
-                continue
-            u = np.array([np.sin(np.deg2rad(med)), np.cos(np.deg2rad(med))])
-            along = (p[run] - p[run[0]]) @ u
-            length = float(along.max() - along.min())
-            tp_along = float((transponder[:2] - p[run[0]]) @ u)
-            x = np.array([u[1], -u[0]])
-            offset = float((transponder[:2] - p[run[0]]) @ x)
-            if length < s.min_length or abs(offset) > max_off or not (along.min() <= tp_along <= along.max()):
-                continue
-            k += 1
-            labels[run] = f"L{k}"
+    for a, b in _straight_runs(t, cog, moving, s):
+        run = np.arange(a, b)
+        if run.size < s.min_fixes:
+            continue
+        c = np.deg2rad(cog[run])
+        med = np.arctan2(np.mean(np.sin(c)), np.mean(np.cos(c)))
+        u = np.array([np.sin(med), np.cos(med)])
+        x = np.array([u[1], -u[0]])
+        along = (p[run] - p[run[0]]) @ u
+        tp_along = float((transponder[:2] - p[run[0]]) @ u)
+        offset = float((transponder[:2] - p[run[0]]) @ x)
+        length = float(along.max() - along.min())
+        if length < s.min_length or abs(offset) > max_off or not (along.min() <= tp_along <= along.max()):
+            continue
+        k += 1
+        labels[run] = f"L{k}"
     return labels
 
 
