@@ -13,7 +13,7 @@ import numpy as np
 import polars as pl
 
 from usblcal.align.project import ProjectionSpec, make_projector
-from usblcal.frames import attitude2C_nb, misalignment2C_bt, predict_fix, raw2levelled
+from usblcal.frames import attitude2C_nb, georeference, misalignment2C_bt, predict_fix, raw2levelled, rot_z
 from usblcal.read.telegrams import writer as w
 
 T_N = np.array([163780.57, 2489603.35, -297.09])   # the seed's transponder, TWD97/TM2 (EPSG:3826)
@@ -36,10 +36,10 @@ class Leg:
         return self.t0 + 2 * self.half_length / self.speed
 
 
-def legs(t_start: float) -> list[Leg]:
+def legs(t_start: float, half_length: float = 300.0) -> list[Leg]:
     out, t = [], t_start
     for k, (c, d) in enumerate(((0.0, 8.0), (90.0, -12.0), (180.0, 5.0), (270.0, 15.0))):
-        leg = Leg(f"L{k + 1}", c, d, t)
+        leg = Leg(f"L{k + 1}", c, d, t, half_length)
         out.append(leg)
         t = leg.t1 + 120.0
     return out
@@ -68,10 +68,16 @@ def truth(t: np.ndarray, lg: list[Leg]) -> dict:
             "heave": heave, "C": C}
 
 
-def simulate_logs(tmp_path, *, attitude: str = "tss1", layout: str = "navipac", t_start: float = 1797206400.0 - 1500.0):
+def simulate_logs(tmp_path, *, attitude: str = "tss1", layout: str = "navipac", t_start: float = 1797206400.0 - 1500.0,
+                  usbl: str = "psimssb", roll_bias: float = 0.0, half_length: float = 300.0):
     """Write the logs; return (paths, truth survey DataFrame). Default start: 25 min before
-    2026-12-14T00:00Z, so the survey crosses midnight."""
-    lg = legs(t_start)
+    2026-12-14T00:00Z, so the survey crosses midnight.
+
+    usbl: ``psimssb`` (levelled head-up), ``north`` ($PSIMSSB north-up, x east),
+    ``psimsns`` (head-up with the system's attitude in $PSIMSNS), ``psonlld`` (absolute
+    lat/lon computed by a system that applied the true alignment and lever arm).
+    roll_bias: added to the attitude stream's roll (not to the system's own attitude)."""
+    lg = legs(t_start, half_length)
     proj = make_projector(ProjectionSpec("epsg", epsg=3826), np.array([22.5]), np.array([120.0]))
     C_bt = misalignment2C_bt(*MIS)
     rows = []
@@ -88,14 +94,29 @@ def simulate_logs(tmp_path, *, attitude: str = "tss1", layout: str = "navipac", 
         la, lo = proj.inverse(a["E"], a["N"])
         true_hd = np.mod(a["heading"] + proj.convergence(la, lo), 360.0)
         if attitude == "tss1":
-            att = list(zip(w.tss1(a["pitch"], a["roll"], a["heave"]), w.hdt(true_hd)))
+            att = list(zip(w.tss1(a["pitch"], a["roll"] + roll_bias, a["heave"]), w.hdt(true_hd)))
             lines_att += [(t, s) for t, pair in zip(ta, att) for s in pair]
         else:
             lines_att += list(zip(ta, w.pashr(ta, true_hd, a["pitch"], a["roll"], a["heave"])))
         f = truth(tf, lg)
         r_t = predict_fix(T_N, np.column_stack([f["E"], f["N"], f["H"]]), f["C"], LEVER, C_bt)
         lev = raw2levelled(r_t, f["pitch"], f["roll"])
-        lines_usbl += list(zip(tf, w.psimssb(tf, "B01", lev[:, 0], lev[:, 1], -lev[:, 2])))
+        fl, fo = proj.inverse(f["E"], f["N"])
+        f_true_hd = np.mod(f["heading"] + proj.convergence(fl, fo), 360.0)
+        if usbl in ("psimssb", "psimsns"):
+            lines_usbl += list(zip(tf, w.psimssb(tf, "B01", lev[:, 0], lev[:, 1], -lev[:, 2])))
+        if usbl == "psimsns":
+            lines_usbl += list(zip(tf, w.psimsns(tf, "B01", f_true_hd, f["pitch"], f["roll"], f["heave"])))
+        if usbl == "north":
+            nu = np.einsum("nij,nj->ni", rot_z(-f_true_hd, degrees=True), lev)
+            lines_usbl += list(zip(tf,
+                                   [w.sentence(f"PSIMSSB,{ts},B01,A,,C,N,M,{a:.3f},{b:.3f},{c:.3f},0.5,N,,")
+                                    for ts, a, b, c in zip(w.hhmmss(tf, 3), nu[:, 0], nu[:, 1], -nu[:, 2])]))
+        if usbl == "psonlld":
+            Tg = georeference(np.column_stack([f["E"], f["N"], f["H"]]), f["C"], r_t, LEVER, C_bt)
+            tl, tlo = proj.inverse(Tg[:, 0], Tg[:, 1])
+            lines_usbl += list(zip(tf, [w.sentence(f"PSONLLD,{ts},1101,A,{a:.9f},{b:.9f},{-c:.3f},1.0,0.8,45.0,0.5,,,,")
+                                        for ts, a, b, c in zip(w.hhmmss(tf, 3), tl, tlo, Tg[:, 2])]))
         lab = np.full(tf.size, L.label)
         rows.append(pl.DataFrame({"time": tf, "line": lab, "easting": f["E"], "northing": f["N"], "height": f["H"],
                                   "heading": f["heading"], "pitch": f["pitch"], "roll": f["roll"],
