@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import polars as pl
 
-__all__ = ["Layout", "LAYOUTS", "layout", "parse_stamps"]
+__all__ = ["Layout", "LAYOUTS", "layout", "parse_stamps", "fast_stamps"]
 
 
 @dataclass(frozen=True)
@@ -95,3 +95,59 @@ def parse_stamps(stamps: pl.Series, lay: Layout) -> np.ndarray:
         return t
     dt = s.str.to_datetime(fmt, strict=False, time_unit="us")
     return dt.dt.epoch("us").cast(pl.Float64).fill_null(np.nan).to_numpy() / 1e6
+
+
+# fixed-width stamps read straight from the bytes: (length, digit slices, separator positions)
+_ISO = {24: "YYYY-MM-DDTHH:mm:SS.fffZ", 23: "YYYY-MM-DDTHH:mm:SS.fff", 20: "YYYY-MM-DDTHH:mm:SSZ",
+        19: "YYYY-MM-DDTHH:mm:SS"}
+_NAVIPAC = "YYYY:MM:DD:HH:mm:SS.fff"
+
+
+def _template_parse(d: np.ndarray, start: np.ndarray, template: str, ok: np.ndarray) -> np.ndarray:
+    """Epoch seconds of stamps laid out as ``template`` (YYYY MM DD HH mm SS fff and literal
+    separators) starting at byte ``start``; NaN where not ``ok`` or not matching."""
+    out = np.full(start.size, np.nan)
+    if not ok.any():
+        return out
+    st = start[ok]
+    L = len(template)
+    M = d[st[:, None] + np.arange(L)].astype(np.int16)          # (n, L) bytes of the stamps
+    lit = np.array([i for i, ch in enumerate(template) if ch not in "YMDHmSf"])
+    dig = np.array([i for i, ch in enumerate(template) if ch in "YMDHmSf"])
+    good = np.all(M[:, lit] == np.array([ord(template[i]) for i in lit]), axis=1)
+    D = M - 48
+    good &= np.all((D[:, dig] >= 0) & (D[:, dig] <= 9), axis=1)
+
+    def num(field: str) -> np.ndarray:
+        i0 = template.index(field)
+        w = 10 ** np.arange(len(field) - 1, -1, -1)
+        return D[:, i0:i0 + len(field)] @ w
+    y, mo, da, hh, mi, ss = (num(f) for f in ("YYYY", "MM", "DD", "HH", "mm", "SS"))
+    frac = num("fff") / 1000.0 if "fff" in template else 0.0
+    good &= (mo >= 1) & (mo <= 12) & (da >= 1) & (da <= 31) & (hh <= 23) & (mi <= 59) & (ss <= 60)
+    month = np.where(good, (y - 1970) * 12 + mo - 1, 0).astype(np.int64)
+    first = month.astype("datetime64[M]").astype("datetime64[D]").astype(np.int64)
+    nxt = (month + 1).astype("datetime64[M]").astype("datetime64[D]").astype(np.int64)
+    good &= da <= nxt - first
+    t = (first + da - 1) * 86400.0 + hh * 3600.0 + mi * 60.0 + ss + frac
+    out[np.flatnonzero(ok)[good]] = t[good]
+    return out
+
+
+def fast_stamps(d: np.ndarray, line_start: np.ndarray, prefix_end: np.ndarray, lay: Layout) -> np.ndarray:
+    """Logger stamps read from the bytes for the common fixed-width forms (NaN elsewhere, for
+    :func:`parse_stamps` to try). ``prefix_end``: byte index of the space ending the prefix."""
+    out = np.full(line_start.size, np.nan)
+    if lay.name == "iso":
+        length = prefix_end - line_start
+        for n, tmpl in _ISO.items():
+            m = length == n
+            if m.any():
+                out[m] = _template_parse(d, line_start[m], tmpl, np.ones(int(m.sum()), bool))
+    elif lay.name == "navipac":
+        n = len(_NAVIPAC)
+        start = prefix_end - n
+        ok = (start >= line_start) & (start > 0)
+        ok &= d[np.maximum(start - 1, 0)] == 32
+        out = _template_parse(d, np.maximum(start, 0), _NAVIPAC, ok)
+    return out

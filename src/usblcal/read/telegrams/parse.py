@@ -19,7 +19,7 @@ import numpy as np
 import polars as pl
 
 from .errors import ErrorPolicy, IngestSummary, LogError, apply_policy
-from .layouts import Layout, layout as _layout, parse_stamps
+from .layouts import Layout, fast_stamps, layout as _layout, parse_stamps
 from .tables import TELEGRAMS, ReaderOptions, Telegram, parse_fields
 
 __all__ = ["StreamSettings", "ReadSettings", "LogData", "read_logs", "read_log_text", "CHUNK_BYTES"]
@@ -90,7 +90,7 @@ class LogData:
 # ----------------------------------------------------------------------------- per chunk
 
 def _name_expr(addr: pl.Expr) -> pl.Expr:
-    """Telegram name from the address column (null when unknown)."""
+    """Telegram code from the address column: index into list(TELEGRAMS), -1 when unknown."""
     by_addr = [t.name for t in TELEGRAMS.values() if t.match == "address"]
     talker = [t.name for t in TELEGRAMS.values() if t.match == "talker"]
     literal = [t.name for t in TELEGRAMS.values() if t.match == "literal"]
@@ -102,7 +102,9 @@ def _name_expr(addr: pl.Expr) -> pl.Expr:
     for t in TELEGRAMS.values():
         if t.match == "lead":
             e = e.when(addr.str.starts_with(t.lead)).then(pl.lit(t.name))
-    return e.otherwise(pl.lit(None, dtype=pl.String))
+    names = list(TELEGRAMS)
+    return e.otherwise(pl.lit(None, dtype=pl.String)).replace_strict(
+        names, list(range(len(names))), default=-1, return_dtype=pl.Int32)
 
 
 class _Sink:
@@ -186,9 +188,9 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
     if k > 0:
         b[off + s0[~layout_bad & ~blank] - 1] = 44
     b[off + ends[cr]] = 44
-    commas = np.zeros(len(d) + 1, dtype=np.int32)
-    np.cumsum(b[off:] == 44, out=commas[1:])
-    n_data = commas[ends] - commas[s0] - has_ck
+    # data fields = commas in the sentence (prefix separator and trailing CR excluded) - checksum
+    per_line = np.add.reduceat((b[off:] == 44).view(np.uint8), starts, dtype=np.int64)
+    n_data = per_line - (s0 > starts) - cr - has_ck
     df = pl.read_csv(b.tobytes(), has_header=False, separator=",", quote_char=None, infer_schema=False,
                      truncate_ragged_lines=True, new_columns=names, encoding="utf8-lossy")
     df = df.slice(1)
@@ -197,22 +199,25 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
                        lineno=first_lineno)
     pk = 1 if k > 0 else 0
     addr = f"f{pk}"
-    tel = df.select(_name_expr(pl.col(addr)).alias("t")).get_column("t")
+    tel = df.select(_name_expr(pl.col(addr)).alias("t")).get_column("t").to_numpy()
     logger = np.full(n, np.nan) if logger_times is None else logger_times
     stamp_bad = np.zeros(n, bool)
     if k > 0:
-        logger = parse_stamps(df.get_column("f0"), lay)
+        logger = fast_stamps(d, starts, s0 - 1, lay)
+        slow = ~np.isfinite(logger) & ~layout_bad & ~blank
+        if slow.any():
+            logger[slow] = parse_stamps(df.get_column("f0").filter(pl.Series(slow)), lay)
         stamp_bad = ~layout_bad & ~blank & ~np.isfinite(logger)
 
     bad_sets: list[tuple[str, np.ndarray]] = [("layout", layout_bad), ("bad_timestamp", stamp_bad)]
     usable = ~blank & ~layout_bad & ~stamp_bad
-    tel_np = tel.to_numpy()
-    known = usable & (tel.is_not_null().to_numpy())
+    known = usable & (tel >= 0)
     bad_sets.append(("unknown", usable & ~known))
-    present = [t for t in tel.unique().drop_nulls().to_list()]
-    for name in present:
+    names = list(TELEGRAMS)
+    for code in np.flatnonzero(np.bincount(tel[known], minlength=len(names))):
+        name = names[code]
         t = TELEGRAMS[name]
-        rows_mask = known & (tel_np == name)
+        rows_mask = known & (tel == code)
         reason_masks: dict[str, np.ndarray] = {}
         if t.checksum:
             reason_masks["no_checksum"] = rows_mask & ~has_ck
@@ -227,14 +232,18 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
             bad_sets.append((r, m))
         if idx.size == 0:
             continue
-        sub = df[idx]
         if t.pattern is None:
-            nf = pl.Series("__nf", n_data[idx])
             cols = [f"f{pk + 1 + j}" for j in range(len(t.fields))]
-            sub = sub.with_columns(nf).select(
-                [pl.when(pl.col("__nf") > j).then(pl.col(c)).otherwise(None).alias(c) for j, c in enumerate(cols)])
+            nf = n_data[idx]
+            sub = df.select(cols).filter(pl.Series(rows_mask))
+            short = [j for j in range(len(t.fields)) if (nf <= j).any()]
+            if short:   # fields past the end of a shorter sentence are empty (the checksum sits there)
+                sub = sub.with_columns(pl.Series("__nf", nf)).select(
+                    [pl.when(pl.col("__nf") > j).then(pl.col(c)).otherwise(None).alias(c) if j in short
+                     else pl.col(c) for j, c in enumerate(cols)])
             nomatch = np.zeros(idx.size, bool)
         else:
+            sub = df.select(addr).filter(pl.Series(rows_mask))
             g = sub.select(pl.col(addr).str.extract_groups(t.pattern).alias("g")).unnest("g")
             nomatch = g.get_column(g.columns[0]).is_null().to_numpy()
             sub = g

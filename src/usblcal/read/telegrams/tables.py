@@ -207,56 +207,39 @@ def parse_fields(frame: pl.DataFrame, t: Telegram) -> tuple[dict[str, np.ndarray
 
     Returns (values, bad) where values[name] is a numpy array (float with NaN for empty,
     or object for text) and bad[reason] a boolean row mask for bad_field, missing_field
-    and out_of_range.
+    and out_of_range. One polars pass casts every field; numpy does the rest.
     """
     n = frame.height
     bad = {"bad_field": np.zeros(n, bool), "missing_field": np.zeros(n, bool), "out_of_range": np.zeros(n, bool)}
     vals: dict[str, np.ndarray] = {}
-    exprs = []
+    num, text, empt = [], [], []
     for k, f in enumerate(t.fields):
-        col = pl.col(frame.columns[k]).str.strip_chars(" ")
-        if f.kind in ("s",):
-            exprs.append(col.alias(f.name))
-        elif f.kind == "hex":
-            exprs.append(col.str.to_integer(base=16, strict=False).cast(pl.Float64).alias(f.name))
-        elif f.kind == "signed":
-            exprs.append(col.str.replace_all(" ", "", literal=True).cast(pl.Float64, strict=False).alias(f.name))
-        else:
-            exprs.append(col.cast(pl.Float64, strict=False).alias(f.name))
-        exprs.append(col.is_null().or_(col == "").alias(f"__empty{k}"))
-    out = frame.select(exprs)
-    for k, f in enumerate(t.fields):
-        empty = out.get_column(f"__empty{k}").fill_null(True).to_numpy()
-        s = out.get_column(f.name)
+        col = pl.col(frame.columns[k])
+        if f.kind == "signed":
+            col = col.str.replace_all(" ", "", literal=True)
         if f.kind == "s":
-            v = s.fill_null("").to_numpy().astype(object)
+            text.append(col.fill_null("").alias(f.name))
+        elif f.kind == "hex":
+            num.append(col.str.to_integer(base=16, strict=False).cast(pl.Float64).fill_null(np.nan).alias(f.name))
+        else:
+            num.append(col.cast(pl.Float64, strict=False).fill_null(np.nan).alias(f.name))
+        empt.append((col.is_null() | (col == "")).alias(f"__e{k}"))
+    out = frame.select(num + empt + text)
+    fnum = [f for f in t.fields if f.kind != "s"]
+    N = out.select([f.name for f in fnum]).to_numpy().astype(float, copy=False) if fnum else np.zeros((n, 0))
+    E = out.select([f"__e{k}" for k in range(len(t.fields))]).to_numpy().astype(bool, copy=False)
+    j = 0
+    for k, f in enumerate(t.fields):
+        empty = E[:, k]
+        if f.kind == "s":
+            v = out.get_column(f.name).to_numpy().astype(object)
             if f.choices is not None:
                 bad["bad_field"] |= ~empty & ~np.isin(v, list(f.choices))
         else:
-            v = s.cast(pl.Float64).fill_null(np.nan).to_numpy().astype(float, copy=False)
-            notnum = ~empty & ~np.isfinite(v)
-            bad["bad_field"] |= notnum
-            if f.kind == "i":
-                bad["bad_field"] |= np.isfinite(v) & (v != np.round(v))
-            elif f.kind == "hms":
-                h = np.floor(v / 10000.0)
-                mi = np.floor(v / 100.0) - 100.0 * h
-                sec = v - 10000.0 * h - 100.0 * mi
-                bad["out_of_range"] |= np.isfinite(v) & ((v < 0) | (h > 23) | (mi > 59) | (sec >= 61))
-                v = 3600.0 * h + 60.0 * mi + sec
-            elif f.kind in ("lat", "lon"):
-                deg = np.floor(np.abs(v) / 100.0)
-                minutes = np.abs(v) - 100.0 * deg
-                bad["out_of_range"] |= np.isfinite(v) & ((minutes >= 60.0) | (v < 0)
-                                                        | (deg > (90 if f.kind == "lat" else 180)))
-                v = deg + minutes / 60.0
-            elif f.kind == "date6":
-                dd = np.floor(v / 10000.0)
-                mm = np.floor(v / 100.0) - 100.0 * dd
-                yy = v - 10000.0 * dd - 100.0 * mm
-                day, ok = _days(np.where(yy < 80, 2000 + yy, 1900 + yy), mm, dd)
-                bad["out_of_range"] |= np.isfinite(v) & ~ok
-                v = day
+            v = N[:, j]
+            j += 1
+            bad["bad_field"] |= ~empty & ~np.isfinite(v)
+            v = _by_kind(f, v, bad)
             if f.lo is not None:
                 bad["out_of_range"] |= v < f.lo
             if f.hi is not None:
@@ -265,6 +248,32 @@ def parse_fields(frame: pl.DataFrame, t: Telegram) -> tuple[dict[str, np.ndarray
             bad["missing_field"] |= empty
         vals[f.name] = v
     return vals, bad
+
+
+def _by_kind(f: Field, v: np.ndarray, bad: dict[str, np.ndarray]) -> np.ndarray:
+    """Interpret a parsed number by its field kind (time of day, ddmm, date), flagging ranges."""
+    fin = np.isfinite(v)
+    if f.kind == "i":
+        bad["bad_field"] |= fin & (v != np.round(v))
+    elif f.kind == "hms":
+        h = np.floor(v / 10000.0)
+        mi = np.floor(v / 100.0) - 100.0 * h
+        sec = v - 10000.0 * h - 100.0 * mi
+        bad["out_of_range"] |= fin & ((v < 0) | (h > 23) | (mi > 59) | (sec >= 61))
+        return 3600.0 * h + 60.0 * mi + sec
+    elif f.kind in ("lat", "lon"):
+        deg = np.floor(np.abs(v) / 100.0)
+        minutes = np.abs(v) - 100.0 * deg
+        bad["out_of_range"] |= fin & ((minutes >= 60.0) | (v < 0) | (deg > (90 if f.kind == "lat" else 180)))
+        return deg + minutes / 60.0
+    elif f.kind == "date6":
+        dd = np.floor(v / 10000.0)
+        mm = np.floor(v / 100.0) - 100.0 * dd
+        yy = v - 10000.0 * dd - 100.0 * mm
+        day, ok = _days(np.where(yy < 80, 2000 + yy, 1900 + yy), mm, dd)
+        bad["out_of_range"] |= fin & ~ok
+        return day
+    return v
 
 
 # ----------------------------------------------------------------------------- sign helpers
