@@ -105,27 +105,44 @@ _NAVIPAC = "YYYY:MM:DD:HH:mm:SS.fff"
 
 def _template_parse(d: np.ndarray, start: np.ndarray, template: str, ok: np.ndarray) -> np.ndarray:
     """Epoch seconds of stamps laid out as ``template`` (YYYY MM DD HH mm SS fff and literal
-    separators) starting at byte ``start``; NaN where not ``ok`` or not matching."""
+    separators) starting at byte ``start``; NaN where not ``ok`` or not matching.
+
+    Reads the stamp as little-endian 8-byte words through a byte-strided view of the
+    buffer: a handful of integer operations per stamp, no per-byte gather."""
     out = np.full(start.size, np.nan)
-    if not ok.any():
+    L = len(template)
+    nw = (L + 7) // 8
+    ok = ok & (start + 8 * nw <= len(d))
+    if not ok.any() or len(d) < 8:
         return out
     st = start[ok]
-    L = len(template)
-    M = d[st[:, None] + np.arange(L)].astype(np.int16)          # (n, L) bytes of the stamps
-    lit = np.array([i for i, ch in enumerate(template) if ch not in "YMDHmSf"])
-    dig = np.array([i for i, ch in enumerate(template) if ch in "YMDHmSf"])
-    good = np.all(M[:, lit] == np.array([ord(template[i]) for i in lit]), axis=1)
-    D = M - 48
-    good &= np.all((D[:, dig] >= 0) & (D[:, dig] <= 9), axis=1)
+    view = np.ndarray(shape=(len(d) - 7,), dtype="<u8", buffer=d, strides=(1,))
+    words = [view[st + 8 * q] for q in range(nw)]
+    good = np.ones(st.size, bool)
+    for q in range(nw):
+        mask = expect = 0
+        for j, ch in enumerate(template[8 * q: 8 * q + 8]):
+            if ch not in "YMDHmSf":
+                mask |= 0xFF << (8 * j)
+                expect |= ord(ch) << (8 * j)
+        if mask:
+            good &= (words[q] & np.uint64(mask)) == np.uint64(expect)
+
+    def digit(i: int) -> np.ndarray:
+        c = ((words[i // 8] >> np.uint64(8 * (i % 8))) & np.uint64(0xFF)).astype(np.int64) - 48
+        good[...] &= (c >= 0) & (c <= 9)
+        return c
 
     def num(field: str) -> np.ndarray:
         i0 = template.index(field)
-        w = 10 ** np.arange(len(field) - 1, -1, -1)
-        return D[:, i0:i0 + len(field)] @ w
+        v = np.zeros(st.size, np.int64)
+        for i in range(i0, i0 + len(field)):
+            v = v * 10 + digit(i)
+        return v
     y, mo, da, hh, mi, ss = (num(f) for f in ("YYYY", "MM", "DD", "HH", "mm", "SS"))
     frac = num("fff") / 1000.0 if "fff" in template else 0.0
     good &= (mo >= 1) & (mo <= 12) & (da >= 1) & (da <= 31) & (hh <= 23) & (mi <= 59) & (ss <= 60)
-    month = np.where(good, (y - 1970) * 12 + mo - 1, 0).astype(np.int64)
+    month = np.where(good, (y - 1970) * 12 + mo - 1, 0)
     first = month.astype("datetime64[M]").astype("datetime64[D]").astype(np.int64)
     nxt = (month + 1).astype("datetime64[M]").astype("datetime64[D]").astype(np.int64)
     good &= da <= nxt - first

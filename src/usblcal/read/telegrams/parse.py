@@ -133,6 +133,26 @@ def _texts(buf: bytes, starts: np.ndarray, ends: np.ndarray, idx: np.ndarray, li
     return out
 
 
+def _prefix_ends(d: np.ndarray, starts: np.ndarray, ends: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Start of the sentence after the k-th space of each line, and lines without k spaces.
+
+    Fast path for k = 1 (one fixed-width stamp): when the first line's stamp length puts a
+    space at the same offset of every line, no byte scan is needed (the stamp parser then
+    checks every character of the stamp)."""
+    if k == 1 and starts.size:
+        first = bytes(d[starts[0]:ends[0]]).find(b" ")
+        if first > 0:
+            pos = starts + first
+            if np.all((pos < ends) & (d[np.minimum(pos, len(d) - 1)] == 32)):
+                return pos + 1, np.zeros(starts.size, bool)
+    sp = np.flatnonzero(d == 32)
+    j = np.searchsorted(sp, starts) + (k - 1)
+    ok = j < len(sp)
+    pos = np.where(ok, sp[np.minimum(j, len(sp) - 1)] if len(sp) else 0, 0)
+    ok &= pos < ends
+    return np.where(ok, pos + 1, starts), ~ok
+
+
 def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSettings, path: str,
                  sink: _Sink, summary: IngestSummary, policy: ErrorPolicy,
                  logger_times: np.ndarray | None = None) -> None:
@@ -157,13 +177,8 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
     s0 = starts.copy()
     layout_bad = np.zeros(n, bool)
     if k > 0:
-        sp = np.flatnonzero(d == 32)
-        j = np.searchsorted(sp, starts) + (k - 1)
-        ok = j < len(sp)
-        pos = np.where(ok, sp[np.minimum(j, len(sp) - 1)] if len(sp) else 0, 0)
-        ok &= pos < ends
-        s0 = np.where(ok, pos + 1, starts)
-        layout_bad = ~ok & ~blank
+        s0, layout_bad = _prefix_ends(d, starts, ends, k)
+        layout_bad &= ~blank
 
     # checksums: XOR of bytes s0+1 .. end-4 via a prefix scan
     L = ends - s0
@@ -188,18 +203,21 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
     if k > 0:
         b[off + s0[~layout_bad & ~blank] - 1] = 44
     b[off + ends[cr]] = 44
-    # data fields = commas in the sentence (prefix separator and trailing CR excluded) - checksum
-    per_line = np.add.reduceat((b[off:] == 44).view(np.uint8), starts, dtype=np.int64)
-    n_data = per_line - (s0 > starts) - cr - has_ck
+    pk = 1 if k > 0 else 0
+    addr = f"f{pk}"
     df = pl.read_csv(b.tobytes(), has_header=False, separator=",", quote_char=None, infer_schema=False,
                      truncate_ragged_lines=True, new_columns=names, encoding="utf8-lossy")
     df = df.slice(1)
     if df.height != n:  # pragma: no cover - would be a framing bug, not bad input
         raise LogError(f"internal framing error: {df.height} rows for {n} lines", path=path,
                        lineno=first_lineno)
-    pk = 1 if k > 0 else 0
-    addr = f"f{pk}"
-    tel = df.select(_name_expr(pl.col(addr)).alias("t")).get_column("t").to_numpy()
+    # the last non-empty column is the checksum (when there is one): it gives the field count
+    # (trailing empty fields of a sentence without checksum count as absent)
+    last = pl.max_horizontal([pl.when(pl.col(c).is_not_null()).then(pl.lit(i, dtype=pl.Int32))
+                              for i, c in enumerate(names)]).fill_null(-1)
+    info = df.select(_name_expr(pl.col(addr)).alias("t"), last.alias("last"))
+    tel = info.get_column("t").to_numpy()
+    n_data = info.get_column("last").to_numpy() - pk - has_ck
     logger = np.full(n, np.nan) if logger_times is None else logger_times
     stamp_bad = np.zeros(n, bool)
     if k > 0:
@@ -355,17 +373,20 @@ def _resolve_times(tables: dict[str, dict], settings: ReadSettings, path: str, s
             reason = "no_time"
         time = time - st.latency
         good = ~missing
-        if t.kind in ("usbl", "usbl_att", "angles"):
-            key = np.asarray(c["tp"]).astype(str)
-        else:
-            key = np.zeros(n, dtype="<U1")
         back = np.zeros(n, bool)
         dup = np.zeros(n, bool)
-        gi = np.flatnonzero(good)
+        gi = np.flatnonzero(good)          # records are in line order already
         if gi.size:
-            order = gi[np.lexsort((c["lineno"][gi], key[gi]))]
-            tt, kk = time[order], key[order]
-            first = np.r_[True, kk[1:] != kk[:-1]]
+            if t.kind in ("usbl", "usbl_att", "angles"):
+                key = np.asarray(c["tp"]).astype(str)
+                order = gi[np.argsort(key[gi], kind="stable")]
+                kk = key[order]
+                first = np.r_[True, kk[1:] != kk[:-1]]
+            else:
+                order = gi
+                first = np.zeros(gi.size, bool)
+                first[0] = True
+            tt = time[order]
             prevmax = _segmented_cummax_shift(tt, first)
             back[order] = ~first & (tt < prevmax)
             dup[order] = ~first & (tt == prevmax)
@@ -458,11 +479,12 @@ def _frames(per_file: list[tuple[str, dict[str, dict]]]) -> dict[str, pl.DataFra
     out: dict[str, list[pl.DataFrame]] = {}
     for path, tables in per_file:
         for name, c in tables.items():
-            cols = {"time": c["time"], "file": np.full(len(c["time"]), path), "lineno": c["lineno"]}
+            cols = {"time": c["time"], "lineno": c["lineno"]}
             for k, v in c.items():
                 if k not in cols:
                     cols[k] = v.astype(str) if v.dtype == object else v
-            out.setdefault(name, []).append(pl.DataFrame(cols))
+            df = pl.DataFrame(cols).with_columns(pl.lit(path, dtype=pl.Categorical).alias("file"))
+            out.setdefault(name, []).append(df.select("time", "file", pl.exclude("time", "file")))
     return {k: pl.concat(v).sort("time", maintain_order=True) for k, v in out.items()}
 
 
