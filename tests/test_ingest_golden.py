@@ -202,3 +202,29 @@ def test_em3000_binary(tmp_path):
     assert _rows(df, "heading") == [359.99, 90.0, 359.99]
     assert s.bad == {"binary_sync": 1} and s.examples["binary_sync"][0][1] == 11   # byte offset 10, 1-based
     assert _rows(df, "time") == pytest.approx([100.0, 100.01, 100.02])
+
+
+def test_register_a_proprietary_telegram():
+    from usblcal.read.telegrams import TELEGRAMS, Field, Telegram, read_log_text, register_telegram
+
+    def convert(c, options, t):
+        n = len(c["time"])
+        return {"tod": c["time"], "day": np.full(n, np.nan), "delay": np.zeros(n), "heading": c["hdg"]}, \
+            {"invalid_status": c["ok"] != "A"}
+
+    t = Telegram("PXYZH", "heading", (Field("time", "hms", required=True), Field("hdg", "f", required=True, lo=0,
+                                                                                   hi=360), Field("ok", "s")),
+                 convert, match="address")
+    register_telegram(t)
+    try:
+        with pytest.raises(ValueError, match="already registered"):
+            register_telegram(t)
+        body = ["PXYZH,000001.00,12.5,A", "PXYZH,000002.00,400.0,A", "PXYZH,000003.00,13.0,V",
+                "GPZDA,000000.00,14,12,2026,00,00"]
+        text = "\n".join(f"${b}*{_xor(b):02X}" for b in body)
+        d = read_log_text(text, ReadSettings(policy="skip"))
+        assert _rows(d.tables["PXYZH"], "heading") == [12.5]
+        assert _rows(d.tables["PXYZH"], "time") == [MIDNIGHT + 1.0]
+        assert d.summary.bad == {"out_of_range": 1, "invalid_status": 1}
+    finally:
+        del TELEGRAMS["PXYZH"]

@@ -152,3 +152,22 @@ def test_cli_ingest_then_calibrate(tmp_path, capsys):
     rc = main(["ingest", str(bad), "--out", str(out2), "--layout", "navipac", "--policy", "raise"])
     err = capsys.readouterr().err
     assert rc == 2 and "bad.log, line 1" in err and not out2.exists()
+
+
+def test_geoid_heights_and_windows_via_cli(tmp_path, capsys):
+    from usblcal.cli import main
+    paths, truth = simulate_logs(tmp_path, half_length=120.0)
+    lines = truth.group_by("line", maintain_order=True).agg(pl.col("time").min().alias("start"),
+                                                             pl.col("time").max().alias("end"))
+    win = tmp_path / "windows.csv"
+    lines.write_csv(win)
+    out = tmp_path / "s.csv"
+    rc = main(["ingest", *map(str, paths), "--out", str(out), "--layout", "navipac", "--epsg", "3826",
+               "--height", "geoid", "--lines", str(win), "--policy", "raise"])
+    assert rc == 0, capsys.readouterr().err
+    df = pl.read_csv(out)
+    assert df.height == truth.height                          # windows keep every fix
+    j = truth.join(df, on="time", suffix="_i")
+    # geoid heights: GGA altitude only, the 20 m separation left out
+    np.testing.assert_allclose(j.get_column("height_i"), j.get_column("height") - 20.0, atol=1e-3)
+    assert (j.get_column("line") == j.get_column("line_i")).all()
