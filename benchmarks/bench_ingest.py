@@ -117,26 +117,23 @@ print(base * 1024, peak * 1024, arrays, sum(d.summary.records.values()), dt)
 
 
 def bench_memory(big_mb: float, chunk_mb: float) -> None:
-    lines = mixed_lines(200_000)
-    block = "\n".join(w.prefix(lines, np.round(1797206400.0 - 3600.0 + np.arange(len(lines)) / 132.0, 3), "iso")) + "\n"
+    n_block = 132 * 1500                                   # 25 minutes of data per block
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "big.log"
-        reps = max(1, int(round(big_mb * 2 ** 20 / len(block))))
-        # copies of the block, each moved on by whole days (ZDA, RMC and the logger dates) so
-        # that time never goes backwards
         with open(p, "w") as f:
-            for k in range(reps):
-                day = np.datetime64("2026-12-13") + k
-                nxt = day + 1
-                f.write(block.replace("2026-12-13T", f"{day}T").replace("2026-12-14T", f"{nxt}T")
-                        .replace(",13,12,2026,", f",{str(day)[8:10]},{str(day)[5:7]},{str(day)[:4]},")
-                        .replace(",14,12,2026,", f",{str(nxt)[8:10]},{str(nxt)[5:7]},{str(nxt)[:4]},")
-                        .replace(",131226,", f",{str(day)[8:10]}{str(day)[5:7]}{str(day)[2:4]},")
-                        .replace(",141226,", f",{str(nxt)[8:10]}{str(nxt)[5:7]}{str(nxt)[2:4]},"))
+            k = 0
+            while f.tell() < big_mb * 2 ** 20:                # consecutive blocks: time goes on
+                t0 = 1797206400.0 - 3600.0 + 1500.0 * k
+                lines = mixed_lines(n_block, t0=t0, seed=k)
+                f.write("\n".join(w.prefix(lines, np.round(t0 + np.arange(len(lines)) / 132.0, 3), "iso")) + "\n")
+                k += 1
         size = p.stat().st_size
         code = _CHILD.format(src=str(Path(__file__).resolve().parents[1] / "src"), path=str(p),
                              chunk=int(chunk_mb * 2 ** 20))
-        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+        if proc.returncode:
+            raise SystemExit(f"memory benchmark child failed:\n{proc.stderr[-2000:]}")
+        out = proc.stdout.split()
     base, peak, arrays, nrec, dt = int(out[0]), int(out[1]), int(out[2]), int(out[3]), float(out[4])
     print(f"large log: {size / 2 ** 20:.0f} MB, {nrec} records, read in {dt:.1f} s ({nrec / dt / 1e6:.2f} M/s), "
           f"chunks of {chunk_mb:g} MB")

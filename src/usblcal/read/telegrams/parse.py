@@ -117,10 +117,17 @@ class _Sink:
         self.parts.setdefault(name, []).append(cols)
 
     def tables(self) -> dict[str, dict]:
+        """Concatenated columns; a column absent from a part (all NaN there) is NaN-filled.
+        Parts are freed column by column, so the peak is about one copy of the records."""
         out = {}
-        for name, parts in self.parts.items():
-            keys = parts[0].keys()
-            out[name] = {k: np.concatenate([p[k] for p in parts]) for k in keys}
+        for name in list(self.parts):
+            parts = self.parts.pop(name)
+            keys = list(dict.fromkeys(k for p in parts for k in p))
+            sizes = [len(p["lineno"]) for p in parts]
+            cols = {}
+            for k in keys:
+                cols[k] = np.concatenate([p.pop(k) if k in p else np.full(n, np.nan) for p, n in zip(parts, sizes)])
+            out[name] = cols
         return out
 
 
@@ -278,9 +285,14 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
             full[idx[m]] = True
             bad_sets.append((r, full))
         keep = ~taken
-        rec = {kk: np.asarray(v)[keep] for kk, v in out.items()}
-        rec["lineno"] = linenos[idx[keep]]
-        rec["logger"] = logger[idx[keep]]
+        delay = out.pop("delay")
+        out["logger"] = logger[idx] - delay
+        rec = {"lineno": linenos[idx[keep]]}
+        for kk, v in out.items():
+            v = np.asarray(v)[keep]
+            if kk in ("tod", "day", "logger") and not np.isfinite(v).any():
+                continue          # all NaN: left out, NaN-filled when the parts are joined
+            rec[kk] = v
         sink.add(name, rec)
 
     merged: dict[str, np.ndarray] = {}
@@ -326,6 +338,8 @@ def _resolve_times(tables: dict[str, dict], settings: ReadSettings, path: str, s
     """Give every record a UTC epoch time; flag no_time / no_date / backwards / duplicates."""
     ref_line, ref_t = [], []
     for name, c in tables.items():
+        if "tod" not in c or "day" not in c:
+            continue
         m = np.isfinite(c["tod"]) & np.isfinite(c["day"])
         ref_line.append(c["lineno"][m])
         ref_t.append(c["day"][m] * 86400.0 + c["tod"][m])
@@ -345,7 +359,8 @@ def _resolve_times(tables: dict[str, dict], settings: ReadSettings, path: str, s
         t = TELEGRAMS[name]
         st = settings.stream(name)
         n = len(c["lineno"])
-        tod, day, logger = c["tod"], c["day"], c["logger"]
+        nan = np.full(n, np.nan)
+        tod, day, logger = c.pop("tod", nan), c.pop("day", nan), c.pop("logger", nan)
         utc = np.where(np.isfinite(day), day * 86400.0 + tod, np.nan)
         need = np.isfinite(tod) & ~np.isfinite(day)
         if need.any():
@@ -368,7 +383,7 @@ def _resolve_times(tables: dict[str, dict], settings: ReadSettings, path: str, s
             missing = ~np.isfinite(time)
             reason = "no_date"
         else:
-            time = logger - c["delay"]
+            time = logger
             missing = ~np.isfinite(time)
             reason = "no_time"
         time = time - st.latency
@@ -395,8 +410,11 @@ def _resolve_times(tables: dict[str, dict], settings: ReadSettings, path: str, s
         for r, m in ((reason, missing), ("time_backwards", back), ("duplicate_time", dup)):
             if m.any():
                 apply_policy(policy, r, path, c["lineno"][m], [""] * int(m.sum()), summary)
-        rec = {k: v[keep] for k, v in c.items() if k not in ("tod", "day", "delay", "logger")}
-        rec["time"] = time[keep]
+        all_kept = bool(keep.all())
+        rec = {"time": time if all_kept else time[keep]}
+        for k in list(c):
+            v = c.pop(k)
+            rec[k] = v if all_kept else v[keep]
         out[name] = rec
     return out
 
@@ -479,13 +497,20 @@ def _frames(per_file: list[tuple[str, dict[str, dict]]]) -> dict[str, pl.DataFra
     out: dict[str, list[pl.DataFrame]] = {}
     for path, tables in per_file:
         for name, c in tables.items():
-            cols = {"time": c["time"], "lineno": c["lineno"]}
-            for k, v in c.items():
-                if k not in cols:
-                    cols[k] = v.astype(str) if v.dtype == object else v
+            cols = [pl.Series("time", c.pop("time")), pl.Series("lineno", c.pop("lineno"))]
+            for k in list(c):
+                v = c.pop(k)
+                cols.append(pl.Series(k, v.astype(str) if v.dtype == object else v))
             df = pl.DataFrame(cols).with_columns(pl.lit(path, dtype=pl.Categorical).alias("file"))
             out.setdefault(name, []).append(df.select("time", "file", pl.exclude("time", "file")))
-    return {k: pl.concat(v).sort("time", maintain_order=True) for k, v in out.items()}
+    res = {}
+    for k in list(out):
+        parts = out.pop(k)
+        df = parts[0] if len(parts) == 1 else pl.concat(parts)
+        del parts
+        t = df.get_column("time").to_numpy()
+        res[k] = df if t.size < 2 or bool(np.all(t[1:] >= t[:-1])) else df.sort("time", maintain_order=True)
+    return res
 
 
 def read_logs(paths: list[str | os.PathLike] | str | os.PathLike, settings: ReadSettings | None = None) -> LogData:
