@@ -228,3 +228,16 @@ def test_register_a_proprietary_telegram():
         assert d.summary.bad == {"out_of_range": 1, "invalid_status": 1}
     finally:
         del TELEGRAMS["PXYZH"]
+
+
+@pytest.mark.parametrize("name,layout", [("gnss_bare.log", "bare"), ("attitude_iso.log", "iso"),
+                                         ("usbl_navipac.log", "navipac"), ("regex_layout.log", REGEX)])
+def test_small_chunks_read_the_same(name, layout):
+    opts = ReaderOptions(ptsax_frame="raw", ptsax_transceiver_depth=5.0, evologics_axes="frd")
+    whole = read_logs(LOGS / name, ReadSettings(layout=layout, policy="skip", options=opts))
+    for size in (1, 90, 257):
+        part = read_logs(LOGS / name, ReadSettings(layout=layout, policy="skip", options=opts, chunk_bytes=size))
+        assert part.summary.bad == whole.summary.bad and part.summary.records == whole.summary.records
+        assert part.summary.lines == whole.summary.lines
+        for k, df in whole.tables.items():
+            assert part.tables[k].equals(df), (k, size)

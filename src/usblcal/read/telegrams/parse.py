@@ -116,19 +116,6 @@ class _Sink:
     def add(self, name: str, cols: dict) -> None:
         self.parts.setdefault(name, []).append(cols)
 
-    def tables(self) -> dict[str, dict]:
-        """Concatenated columns; a column absent from a part (all NaN there) is NaN-filled.
-        Parts are freed column by column, so the peak is about one copy of the records."""
-        out = {}
-        for name in list(self.parts):
-            parts = self.parts.pop(name)
-            keys = list(dict.fromkeys(k for p in parts for k in p))
-            sizes = [len(p["lineno"]) for p in parts]
-            cols = {}
-            for k in keys:
-                cols[k] = np.concatenate([p.pop(k) if k in p else np.full(n, np.nan) for p, n in zip(parts, sizes)])
-            out[name] = cols
-        return out
 
 
 def _texts(buf: bytes, starts: np.ndarray, ends: np.ndarray, idx: np.ndarray, linenos: np.ndarray) -> list[str]:
@@ -333,90 +320,148 @@ def _regex_to_bare(buf: bytes, first_lineno: int, lay: Layout, path: str, summar
 
 # ----------------------------------------------------------------------------- times
 
-def _resolve_times(tables: dict[str, dict], settings: ReadSettings, path: str, summary: IngestSummary,
-                   policy: ErrorPolicy, has_logger: bool) -> dict[str, dict]:
-    """Give every record a UTC epoch time; flag no_time / no_date / backwards / duplicates."""
-    ref_line, ref_t = [], []
-    for name, c in tables.items():
-        if "tod" not in c or "day" not in c:
-            continue
-        m = np.isfinite(c["tod"]) & np.isfinite(c["day"])
-        ref_line.append(c["lineno"][m])
-        ref_t.append(c["day"][m] * 86400.0 + c["tod"][m])
-    ref_line = np.concatenate(ref_line) if ref_line else np.zeros(0, int)
-    ref_t = np.concatenate(ref_t) if ref_t else np.zeros(0)
-    o = np.argsort(ref_line, kind="stable")
-    ref_line, ref_t = ref_line[o], ref_t[o]
+_KEYED = ("usbl", "usbl_att", "angles")
+
+
+def _date_refs(parts: dict[str, list[dict]]) -> tuple[np.ndarray, np.ndarray]:
+    """(line numbers, epochs) of every record that carries both a time of day and a date."""
+    lines, times = [], []
+    for plist in parts.values():
+        for c in plist:
+            if "tod" in c and "day" in c:
+                m = np.isfinite(c["tod"]) & np.isfinite(c["day"])
+                lines.append(c["lineno"][m])
+                times.append(c["day"][m] * 86400.0 + c["tod"][m])
+    if not lines:
+        return np.zeros(0, np.int64), np.zeros(0)
+    ln, tt = np.concatenate(lines), np.concatenate(times)
+    o = np.argsort(ln, kind="stable")
+    return ln[o], tt[o]
+
+
+class _Clock:
+    """Per-stream state carried from one part of a file to the next."""
+
+    def __init__(self) -> None:
+        self.run_max = -np.inf       # running maximum of the times so far
+        self.last_tod = np.nan       # for --date: the previous time of day
+        self.days = 0                # for --date: midnights passed
+
+
+def _part_times(c: dict, t: Telegram, st: StreamSettings, refs: tuple[np.ndarray, np.ndarray],
+                base_date: float | None, clock: _Clock) -> tuple[np.ndarray, str]:
+    """UTC epoch (NaN where it cannot be had) of one part's records, and the reason for NaN."""
+    n = len(c["lineno"])
+    nan = np.full(n, np.nan)
+    tod, day, logger = c.pop("tod", nan), c.pop("day", nan), c.pop("logger", nan)
+    src = st.time_source or ("sentence" if t.time == "tod" else "logger")
+    if not (src == "sentence" and t.time == "tod"):
+        return logger - st.latency, "no_time"
+    utc = np.where(np.isfinite(day), day * 86400.0 + tod, np.nan)
+    need = np.isfinite(tod) & ~np.isfinite(day)
+    if need.any():
+        ref_line, ref_t = refs
+        if ref_line.size:
+            j = np.searchsorted(ref_line, c["lineno"], side="right")
+            j -= 1
+            np.clip(j, 0, ref_line.size - 1, out=j)
+            ref = ref_t[j]
+            del j
+        else:
+            ref = logger
+        # the day of the reference, then the nearest day (within 12 h) for the time of day
+        cand = ref / 86400.0
+        np.floor(cand, out=cand)
+        cand *= 86400.0
+        cand += tod
+        cand -= ref
+        cand /= 86400.0
+        shift = np.round(cand)
+        cand -= shift
+        cand *= 86400.0
+        cand += ref
+        del shift, ref
+        if not ref_line.size and base_date is not None:
+            prev = np.r_[clock.last_tod, tod[:-1]]
+            days = clock.days + np.cumsum(np.nan_to_num(tod - prev, nan=0.0) < -43200.0)
+            clock.days = int(days[-1]) if n else clock.days
+            clock.last_tod = tod[-1] if n else clock.last_tod
+            cand = np.where(np.isfinite(cand), cand, base_date + tod + 86400.0 * days)
+        utc = np.where(need, cand, utc)
+    return utc - st.latency, "no_date"
+
+
+def _resolve(parts: dict[str, list[dict]], settings: ReadSettings, path: str, summary: IngestSummary,
+             policy: ErrorPolicy) -> dict[str, list[dict]]:
+    """Give every record a UTC epoch time, part by part; flag no_time / no_date / backwards /
+    duplicates. Keeps each part's arrays (no concatenation: the peak memory stays ~1x)."""
+    refs = _date_refs(parts)
     base_date = None
     if settings.date is not None:
         try:
             base_date = float(np.datetime64(settings.date, "D").astype(np.int64)) * 86400.0
         except ValueError:
             raise ValueError(f"date {settings.date!r} is not YYYY-MM-DD") from None
-    out = {}
-    bad_all: list[tuple[str, np.ndarray]] = []
-    for name, c in tables.items():
+    out: dict[str, list[dict]] = {}
+    for name in list(parts):
         t = TELEGRAMS[name]
         st = settings.stream(name)
-        n = len(c["lineno"])
-        nan = np.full(n, np.nan)
-        tod, day, logger = c.pop("tod", nan), c.pop("day", nan), c.pop("logger", nan)
-        utc = np.where(np.isfinite(day), day * 86400.0 + tod, np.nan)
-        need = np.isfinite(tod) & ~np.isfinite(day)
-        if need.any():
-            if ref_line.size:
-                j = np.clip(np.searchsorted(ref_line, c["lineno"], side="right") - 1, 0, ref_line.size - 1)
-                ref = ref_t[j]
-            else:
-                ref = logger
-            cand = np.floor(ref / 86400.0) * 86400.0 + tod
-            cand -= 86400.0 * np.round((cand - ref) / 86400.0)
-            if not ref_line.size and base_date is not None:
-                back = np.zeros(n)
-                back[1:] = np.diff(tod) < -43200.0
-                alt = base_date + tod + 86400.0 * np.cumsum(back)
-                cand = np.where(np.isfinite(cand), cand, alt)
-            utc = np.where(need, cand, utc)
-        src = st.time_source or ("sentence" if t.time == "tod" else "logger")
-        if src == "sentence" and t.time == "tod":
-            time = utc
+        plist = parts.pop(name)
+        if t.kind in _KEYED and len(plist) > 1:      # small streams: one part, checked per transponder
+            keys = list(dict.fromkeys(k for p in plist for k in p))
+            sizes = [len(p["lineno"]) for p in plist]
+            plist = [{k: np.concatenate([p[k] if k in p else np.full(m, np.nan) for p, m in zip(plist, sizes)])
+                      for k in keys}]
+        clock = _Clock()
+        done = []
+        for c in plist:
+            time, reason = _part_times(c, t, st, refs, base_date, clock)
             missing = ~np.isfinite(time)
-            reason = "no_date"
-        else:
-            time = logger
-            missing = ~np.isfinite(time)
-            reason = "no_time"
-        time = time - st.latency
-        good = ~missing
-        back = np.zeros(n, bool)
-        dup = np.zeros(n, bool)
-        gi = np.flatnonzero(good)          # records are in line order already
-        if gi.size:
-            if t.kind in ("usbl", "usbl_att", "angles"):
-                key = np.asarray(c["tp"]).astype(str)
-                order = gi[np.argsort(key[gi], kind="stable")]
-                kk = key[order]
-                first = np.r_[True, kk[1:] != kk[:-1]]
-            else:
-                order = gi
-                first = np.zeros(gi.size, bool)
-                first[0] = True
-            tt = time[order]
-            prevmax = _segmented_cummax_shift(tt, first)
-            back[order] = ~first & (tt < prevmax)
-            dup[order] = ~first & (tt == prevmax)
-        bad_all += [(reason, missing), ("time_backwards", back), ("duplicate_time", dup)]
-        keep = good & ~back & ~dup
-        for r, m in ((reason, missing), ("time_backwards", back), ("duplicate_time", dup)):
-            if m.any():
-                apply_policy(policy, r, path, c["lineno"][m], [""] * int(m.sum()), summary)
-        all_kept = bool(keep.all())
-        rec = {"time": time if all_kept else time[keep]}
-        for k in list(c):
-            v = c.pop(k)
-            rec[k] = v if all_kept else v[keep]
-        out[name] = rec
+            back, dup = _order_checks(time, missing, c, t, clock)
+            for r, m in ((reason, missing), ("time_backwards", back), ("duplicate_time", dup)):
+                if m.any():
+                    apply_policy(policy, r, path, c["lineno"][m], [""] * int(m.sum()), summary)
+            keep = ~(missing | back | dup)
+            all_kept = bool(keep.all())
+            rec = {"time": time if all_kept else time[keep]}
+            for k in list(c):
+                v = c.pop(k)
+                rec[k] = v if all_kept else v[keep]
+            summary.add_records(name, len(rec["time"]))
+            done.append(rec)
+        out[name] = done
     return out
+
+
+def _order_checks(time: np.ndarray, missing: np.ndarray, c: dict, t: Telegram,
+                  clock: _Clock) -> tuple[np.ndarray, np.ndarray]:
+    """(time_backwards, duplicate_time) masks: against the running maximum of the earlier
+    records of the stream (per transponder for USBL streams)."""
+    n = time.size
+    back = np.zeros(n, bool)
+    dup = np.zeros(n, bool)
+    gi = np.flatnonzero(~missing)          # records are in line order already
+    if gi.size == 0:
+        return back, dup
+    if t.kind in _KEYED:
+        key = np.asarray(c["tp"]).astype(str)
+        order = gi[np.argsort(key[gi], kind="stable")]
+        kk = key[order]
+        first = np.r_[True, kk[1:] != kk[:-1]]
+        tt = time[order]
+        prevmax = _segmented_cummax_shift(tt, first)
+        back[order] = ~first & (tt < prevmax)
+        dup[order] = ~first & (tt == prevmax)
+        return back, dup
+    tt = time[gi] if gi.size < n else time
+    run = np.maximum.accumulate(tt)
+    prev = np.empty_like(run)
+    prev[0] = clock.run_max
+    prev[1:] = run[:-1]
+    clock.run_max = max(clock.run_max, float(run[-1]))
+    back[gi] = tt < prev
+    dup[gi] = tt == prev
+    return back, dup
 
 
 def _segmented_cummax_shift(t: np.ndarray, first: np.ndarray) -> np.ndarray:
@@ -432,26 +477,22 @@ def _segmented_cummax_shift(t: np.ndarray, first: np.ndarray) -> np.ndarray:
     return prev - seg * span * 2.0
 
 
-def _apply_phinf(tables: dict[str, dict], path: str, summary: IngestSummary, policy: ErrorPolicy) -> None:
+def _apply_phinf(parts: dict[str, list[dict]], path: str, summary: IngestSummary, policy: ErrorPolicy) -> None:
     """Octans $PHINF status: records of PHTRO (roll/pitch bits) and HDT (heading bit) after an
     invalid status word, until the next word, are invalid."""
-    if "PHINF" not in tables:
+    if "PHINF" not in parts:
         return
-    st = tables["PHINF"]
-    ln, word = st["lineno"], st["word"].astype(np.int64)
+    ln = np.concatenate([p["lineno"] for p in parts["PHINF"]])
+    word = np.concatenate([p["word"] for p in parts["PHINF"]]).astype(np.int64)
     for name, bits in (("PHTRO", 0b110), ("HDT", 0b001)):
-        if name not in tables:
-            continue
-        c = tables[name]
-        j = np.searchsorted(ln, c["lineno"], side="right") - 1
-        w = np.where(j >= 0, word[np.maximum(j, 0)], 0)
-        bad = (w & bits) != 0
-        if bad.any():
-            apply_policy(policy, "invalid_status", path, c["lineno"][bad], [""] * int(bad.sum()), summary)
-            tables[name] = {k: v[~bad] for k, v in c.items()}
+        for i, c in enumerate(parts.get(name, [])):
+            j = np.searchsorted(ln, c["lineno"], side="right") - 1
+            w = np.where(j >= 0, word[np.maximum(j, 0)], 0)
+            bad = (w & bits) != 0
+            if bad.any():
+                apply_policy(policy, "invalid_status", path, c["lineno"][bad], [""] * int(bad.sum()), summary)
+                parts[name][i] = {k: v[~bad] for k, v in c.items()}
 
-
-# ----------------------------------------------------------------------------- files
 
 def _read_chunks(path: Path, chunk_bytes: int):
     """Yield (bytes ending in a newline, first line number) of whole lines."""
@@ -474,7 +515,7 @@ def _read_chunks(path: Path, chunk_bytes: int):
         yield rest + b"\n", lineno
 
 
-def _read_one(chunks, path: str, settings: ReadSettings) -> tuple[dict[str, dict], IngestSummary]:
+def _read_one(chunks, path: str, settings: ReadSettings) -> tuple[dict[str, list[dict]], IngestSummary]:
     policy = ErrorPolicy(settings.policy)
     lay = _layout(settings.layout, settings.time_format)
     summary = IngestSummary(files=[path])
@@ -485,31 +526,30 @@ def _read_one(chunks, path: str, settings: ReadSettings) -> tuple[dict[str, dict
             _parse_chunk(bare, first, Layout("bare"), settings, path, sink, summary, policy, logger)
         else:
             _parse_chunk(chunk, first, lay, settings, path, sink, summary, policy)
-    tables = sink.tables()
-    _apply_phinf(tables, path, summary, policy)
-    tables = _resolve_times(tables, settings, path, summary, policy, lay.has_time)
-    for name, c in tables.items():
-        summary.add_records(name, len(c["time"]))
-    return tables, summary
+    _apply_phinf(sink.parts, path, summary, policy)
+    return _resolve(sink.parts, settings, path, summary, policy), summary
 
 
-def _frames(per_file: list[tuple[str, dict[str, dict]]]) -> dict[str, pl.DataFrame]:
+def _frames(per_file: list[tuple[str, dict[str, list[dict]]]]) -> dict[str, pl.DataFrame]:
+    """One DataFrame per telegram: the parts' numpy arrays are taken without copying (polars
+    chunks), sorted by time only if they are not already."""
     out: dict[str, list[pl.DataFrame]] = {}
     for path, tables in per_file:
-        for name, c in tables.items():
-            cols = [pl.Series("time", c.pop("time")), pl.Series("lineno", c.pop("lineno"))]
-            for k in list(c):
-                v = c.pop(k)
-                cols.append(pl.Series(k, v.astype(str) if v.dtype == object else v))
-            df = pl.DataFrame(cols).with_columns(pl.lit(path, dtype=pl.Categorical).alias("file"))
-            out.setdefault(name, []).append(df.select("time", "file", pl.exclude("time", "file")))
+        for name, plist in tables.items():
+            for c in plist:
+                cols = [pl.Series("time", c.pop("time")), pl.Series("lineno", c.pop("lineno"))]
+                for k in list(c):
+                    v = c.pop(k)
+                    cols.append(pl.Series(k, v.astype(str) if v.dtype == object else v))
+                df = pl.DataFrame(cols).with_columns(pl.lit(path, dtype=pl.Categorical).alias("file"))
+                out.setdefault(name, []).append(df.select("time", "file", pl.exclude("time", "file")))
     res = {}
     for k in list(out):
         parts = out.pop(k)
-        df = parts[0] if len(parts) == 1 else pl.concat(parts)
+        df = pl.concat(parts, how="diagonal_relaxed", rechunk=False) if len(parts) > 1 else parts[0]
         del parts
-        t = df.get_column("time").to_numpy()
-        res[k] = df if t.size < 2 or bool(np.all(t[1:] >= t[:-1])) else df.sort("time", maintain_order=True)
+        ok = df.select((pl.col("time").diff().fill_null(0.0) >= 0).all()).item()
+        res[k] = df if ok else df.sort("time", maintain_order=True)
     return res
 
 
