@@ -56,24 +56,35 @@ class LineGeometry:
 
     B_n: point on the course (centroid of the horizontal transceiver track), (2,) in n.
     theta_deg: course direction of travel, clockwise from grid north.
-    dtheta_deg: heading deviation per fix (heading - theta, wrapped), (N,).
+    heading_deg: vessel heading per fix (grid), (N,).
     cross_track_m: e_i, transceiver offset to starboard of the course, (N,).
     heave_m: w_i, transceiver height minus its line mean, (N,).
     d_m: signed offset of the course from the transponder (positive: transponder to port).
     P_Tz_m: transponder height relative to the mean transceiver height (negative below).
-    A_cb: Rz(-dtheta) Rx(pitch) Ry(roll), body -> course frame, (N, 3, 3).
+    A9: the body -> course matrices A_i = Rz(-dtheta_i) Rx(pitch_i) Ry(roll_i) stored
+        entry-major, (9, N): A9[3 a + b] is entry (a, b) of every fix (contiguous rows).
     p_tr_n: transceiver positions in n, (N, 3).
     """
 
     B_n: np.ndarray
     theta_deg: float
-    dtheta_deg: np.ndarray
+    heading_deg: np.ndarray
     cross_track_m: np.ndarray
     heave_m: np.ndarray
     d_m: float
     P_Tz_m: float
-    A_cb: np.ndarray
+    A9: np.ndarray
     p_tr_n: np.ndarray
+
+    @property
+    def dtheta_deg(self) -> np.ndarray:
+        """Heading deviation per fix, heading - theta wrapped to (-180, 180] (eq 1)."""
+        return wrap_deg(self.heading_deg - self.theta_deg)
+
+    @property
+    def A_cb(self) -> np.ndarray:
+        """Body -> course rotation of every fix, (N, 3, 3)."""
+        return self.A9.T.reshape(-1, 3, 3)
 
     @property
     def offset_c(self) -> np.ndarray:
@@ -94,32 +105,53 @@ class LineGeometry:
 
 
 def line_geometry(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.ndarray,
-                  T_n: np.ndarray, lever_arm_b: np.ndarray = np.zeros(3), time: np.ndarray | None = None,
-                  C_nb: np.ndarray | None = None) -> LineGeometry:
+                  T_n: np.ndarray, lever_arm_b: np.ndarray = np.zeros(3), time: np.ndarray | None = None) -> LineGeometry:
     """Reference course and per-fix corrections of one line (conventions.md steps 1-6).
 
     p_n: antenna positions in n (N, 3); heading/pitch/roll in degrees (conventions.md);
     T_n: transponder in n (3,); lever_arm_b: antenna -> transceiver in b (3,).
+    Written out entry by entry on contiguous arrays: this is the estimator's hot path.
     """
     lever = np.asarray(lever_arm_b, dtype=float)
-    if C_nb is None:
-        C_nb = attitude2C_nb(heading, pitch, roll)
-    p_tr = p_n + C_nb @ lever
+    heading = np.asarray(heading, dtype=float)
+    pr, rr, hr = np.radians(pitch), np.radians(roll), np.radians(heading)
+    cp, sp, cr, sr, ch, sh = np.cos(pr), np.sin(pr), np.cos(rr), np.sin(rr), np.cos(hr), np.sin(hr)
+    # M = Rx(pitch) Ry(roll), body -> levelled heading-aligned frame, by rows
+    M0 = (cr, None, sr)
+    M1 = (sp * sr, cp, -sp * cr)
+    M2 = (-cp * sr, sp, cp * cr)
+    p_tr = np.array(p_n, dtype=float)
+    if np.any(lever):
+        # C_nb l = Rz(-heading) (M l)
+        l0 = cr * lever[0] + sr * lever[2]
+        l1 = M1[0] * lever[0] + cp * lever[1] + M1[2] * lever[2]
+        l2 = M2[0] * lever[0] + sp * lever[1] + M2[2] * lever[2]
+        p_tr[:, 0] += ch * l0 + sh * l1
+        p_tr[:, 1] += ch * l1 - sh * l0
+        p_tr[:, 2] += l2
     h = p_tr[:, :2]
     B, theta = fit_course(h, time)
     t = np.radians(theta)
-    x_c = np.array([np.cos(t), -np.sin(t)])
-    e = (h - B) @ x_c
+    ct, st = np.cos(t), np.sin(t)
+    e = (h[:, 0] - B[0]) * ct - (h[:, 1] - B[1]) * st
     z_mean = float(p_tr[:, 2].mean())
     w = p_tr[:, 2] - z_mean
     T_n = np.asarray(T_n, dtype=float)
-    d = float((B - T_n[:2]) @ x_c)
+    d = float((B[0] - T_n[0]) * ct - (B[1] - T_n[1]) * st)
     P_Tz = float(T_n[2] - z_mean)
-    dtheta = wrap_deg(np.asarray(heading, dtype=float) - theta)
-    # body -> course: the attitude relative to the course, Rz(-dtheta) Rx(pitch) Ry(roll)
-    A = attitude2C_nb(dtheta, pitch, roll)
-    return LineGeometry(B_n=B, theta_deg=theta, dtheta_deg=dtheta, cross_track_m=e, heave_m=w, d_m=d,
-                        P_Tz_m=P_Tz, A_cb=A, p_tr_n=p_tr)
+    # A = Rz(-dtheta) M with dtheta = heading - theta (cos and sin by the difference formulas)
+    c = ch * ct + sh * st
+    s_ = sh * ct - ch * st
+    A9 = np.empty((9, len(heading)))
+    A9[0] = c * M0[0] + s_ * M1[0]
+    A9[1] = s_ * cp
+    A9[2] = c * M0[2] + s_ * M1[2]
+    A9[3] = c * M1[0] - s_ * M0[0]
+    A9[4] = c * cp
+    A9[5] = c * M1[2] - s_ * M0[2]
+    A9[6], A9[7], A9[8] = M2
+    return LineGeometry(B_n=B, theta_deg=theta, heading_deg=heading, cross_track_m=e, heave_m=w, d_m=d,
+                        P_Tz_m=P_Tz, A9=A9, p_tr_n=p_tr)
 
 
 def corrected_fixes(geom: LineGeometry, r_t: np.ndarray, C_bt: np.ndarray | None = None,

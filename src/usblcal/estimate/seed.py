@@ -69,17 +69,35 @@ class LineMoments:
 
 
 def line_moments(geom: LineGeometry, r_t: np.ndarray) -> LineMoments:
-    """Gather the 30-column moments of one line in one pass over its fixes."""
+    """Gather the 30-column moments of one line in one pass over its fixes.
+
+    F is built transposed (30 rows of N, contiguous): row 9 a + 3 b + c is A_ab r_c, rows
+    27-29 the offsets o. Only the covariances with the Y block are formed (all that eqs
+    10-11 need): cov is (30, 30) with the columns outside the Y block left at zero.
+    """
     n = len(r_t)
-    F = np.empty((n, 30))
-    F[:, :27] = (geom.A_cb[:, :, :, None] * r_t[:, None, None, :]).reshape(n, 27)
-    F[:, 27] = geom.cross_track_m
-    F[:, 28] = 0.0
-    F[:, 29] = geom.heave_m
-    mean = F.mean(axis=0)
-    F -= mean
-    cov = (F.T @ F) / n
+    rT = np.ascontiguousarray(r_t.T)
+    FT = np.empty((30, n))
+    np.multiply(geom.A9[:, None, :], rT[None, :, :], out=FT[:27].reshape(9, 3, n))
+    FT[27] = geom.cross_track_m
+    FT[28] = 0.0
+    FT[29] = geom.heave_m
+    mean = FT.mean(axis=1)
+    Fy = FT[_YCOLS] - mean[_YCOLS, None]          # centred Y block: cov = F^T Fy / n exactly
+    cov = np.zeros((30, 30))
+    cov[:, _YCOLS] = (FT @ Fy.T) / n
     return LineMoments(n=n, mean=mean, cov=cov)
+
+
+_YCOLS = np.r_[9:18, 28]
+
+
+def _C_bt(a: float, b: float, g: float) -> np.ndarray:
+    """C_bt = Rz(a) Rx(b) Ry(g) for scalar radians (a cheap path of frames.misalignment2C_bt)."""
+    ca, sa, cb, sb, cg, sg = math.cos(a), math.sin(a), math.cos(b), math.sin(b), math.cos(g), math.sin(g)
+    return np.array([[ca * cg - sa * sb * sg, -sa * cb, ca * sg + sa * sb * cg],
+                     [sa * cg + ca * sb * sg, ca * cb, sa * sg - ca * sb * cg],
+                     [-cb * sg, sb, cb * cg]])
 
 
 def _nearest_zero(p: float, c: float) -> float:
@@ -223,15 +241,15 @@ class SeedEstimator:
         clipped_any = 0
         k = 0
         for k in range(1, self.max_iter + 1):
-            C = misalignment2C_bt(a, b, g, degrees=False)
+            C = _C_bt(a, b, g)
             _, _, m_xy_inv, _, _ = moments.stats(C)
             da = math.atan(m_xy_inv)                      # eq 10: arccot(dY/dX) = arctan(dX/dY)
             a += da
-            C = misalignment2C_bt(a, b, g, degrees=False)
+            C = _C_bt(a, b, g)
             _, _, _, m_yz, _ = moments.stats(C)
             db = -math.atan(m_yz)                         # eq 11
             b += db
-            C = misalignment2C_bt(a, b, g, degrees=False)
+            C = _C_bt(a, b, g)
             mx, mz, _, _, _ = moments.stats(C)
             dg, ratio, clipped = roll_increment(mx, mz, d, P_Tz, self.roll_from)   # eq 12 / 13
             clipped_any += clipped
@@ -251,7 +269,7 @@ class SeedEstimator:
             warnings.append(f"line {label}: eq {eq} has no real root in {clipped_any} iteration(s): mean {comp} fell "
                             f"outside [-1, 1] (noise, or a poor current estimate) and was clipped to the bound; gamma on this line is unreliable")
         R = math.hypot(d, P_Tz)
-        mx, mz, _, _, _ = moments.stats(misalignment2C_bt(a, b, g, degrees=False))
+        mx, mz, _, _, _ = moments.stats(_C_bt(a, b, g))
         if self.roll_from == "z":
             sens = 1.0 / math.sqrt(max(R * R - mz * mz, 1e-300))
         elif self.roll_from == "x":
@@ -281,11 +299,10 @@ class SeedEstimator:
         """
         T = np.asarray(transponder_n, dtype=float).reshape(3)
         lever = np.asarray(lever_arm_b, dtype=float).reshape(3)
-        C_nb = survey.C_nb
         results, geoms = [], {}
-        for label, idx in survey.line_indices().items():
+        for label, idx in survey.line_selectors().items():
             geom = line_geometry(survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever,
-                                 time=survey.time[idx], C_nb=C_nb[idx])
+                                 time=survey.time[idx])
             geoms[label] = geom
             results.append(self.fit_line(label, geom, line_moments(geom, survey.r_t[idx])))
         self.geometry_ = geoms

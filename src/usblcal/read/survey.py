@@ -108,22 +108,36 @@ class Survey:
     @property
     def line_labels(self) -> list[str]:
         """Line labels in order of first appearance."""
-        _, first = np.unique(self.line, return_index=True)
-        return [str(self.line[i]) for i in sorted(first)]
+        return list(self.line_indices())
 
     def line_indices(self) -> dict[str, np.ndarray]:
         """Row indices of each line, in order of first appearance."""
-        labels, inverse = np.unique(self.line, return_inverse=True)
-        order = np.argsort(inverse, kind="stable")
-        counts = np.bincount(inverse, minlength=len(labels))
-        groups = np.split(order, np.cumsum(counts)[:-1])
-        out = {str(labels[k]): groups[k] for k in range(len(labels))}
-        return {lab: out[lab] for lab in self.line_labels}
+        return {k: (np.arange(v.start, v.stop) if isinstance(v, slice) else v) for k, v in self.line_selectors().items()}
+
+    def line_selectors(self) -> dict[str, slice | np.ndarray]:
+        """Rows of each line as a slice where they are contiguous (the usual case, no
+        copy when indexing), else an index array; in order of first appearance. Computed once."""
+        cached = self.meta.get("_line_groups")
+        if cached is not None and cached[0] == len(self.line):
+            return cached[1]
+        lab = self.line
+        if len(lab) == 0:
+            return {}
+        starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
+        ends = np.r_[starts[1:], len(lab)]
+        runs: dict[str, list[tuple[int, int]]] = {}
+        for a, b in zip(starts.tolist(), ends.tolist()):
+            runs.setdefault(str(lab[a]), []).append((a, b))
+        groups = {k: (slice(*v[0]) if len(v) == 1 else np.concatenate([np.arange(a, b) for a, b in v]))
+                  for k, v in runs.items()}
+        self.meta["_line_groups"] = (len(self.line), groups)
+        return groups
 
     def subset(self, idx: np.ndarray) -> "Survey":
         """The rows ``idx`` as a new Survey (same source and metadata)."""
+        meta = {k: v for k, v in self.meta.items() if not k.startswith("_")}
         return Survey(self.time[idx], self.line[idx], self.p_n[idx], self.heading[idx], self.pitch[idx],
-                      self.roll[idx], self.r_t[idx], self.source, self.time_is_utc, dict(self.meta))
+                      self.roll[idx], self.r_t[idx], self.source, self.time_is_utc, meta)
 
     def to_frame(self) -> pl.DataFrame:
         """The survey as a polars DataFrame with the documented columns (raw fixes)."""
@@ -262,14 +276,15 @@ def survey_from_frame(df: pl.DataFrame, *, source: str = "<memory>", levelled: b
 
 def _validate_lines(s: Survey, *, min_fixes: int, min_aspect: float) -> None:
     for lab, idx in s.line_indices().items():
+        rows = idx
         t = s.time[idx]
         dt = np.diff(t)
         if np.any(dt <= 0):
             k = int(np.flatnonzero(dt <= 0)[0])
             raise SurveyError(f"time {t[k + 1]!r} does not increase (previous fix of this line at {t[k]!r})",
-                              path=s.source, row=int(idx[k + 1]), column="time", line=lab)
-        if len(idx) < min_fixes:
-            raise SurveyError(f"only {len(idx)} fixes; a line needs at least {min_fixes} to fit",
+                              path=s.source, row=int(rows[k + 1]), column="time", line=lab)
+        if len(t) < min_fixes:
+            raise SurveyError(f"only {len(t)} fixes; a line needs at least {min_fixes} to fit",
                               path=s.source, line=lab)
         h = s.p_n[idx, :2] - s.p_n[idx, :2].mean(axis=0)
         w, v = np.linalg.eigh(h.T @ h)

@@ -1,0 +1,79 @@
+"""Benchmark: the seed's estimator end to end on 1,000,000 fixes (100 lines of 10,000).
+
+Run on demand:  python benchmarks/bench_seed.py [--lines 100] [--fixes 10000]
+
+Prints, measured in one run: fixes per second for reading the Parquet survey table, for
+estimating (course fit, corrections, moments, iterations), and the estimator's time as a
+ratio of one vectorised pass over all the fix arrays (a bound no estimator beats: each
+of the fix arrays read once and combined, e.g. x*cos(heading) + y*sin(pitch) + z*roll + ...).
+Goal: at least 2 million fixes per second for the estimator on a 2-core machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+
+from usblcal.estimate.seed import SeedEstimator  # noqa: E402
+from usblcal.read.survey import read_survey, write_survey  # noqa: E402
+from usblcal.simulate import LinePlan, Scenario, simulate_survey  # noqa: E402
+
+
+def best_of(fn, repeat):
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return min(times), out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--lines", type=int, default=100)
+    ap.add_argument("--fixes", type=int, default=10_000, help="fixes per line")
+    ap.add_argument("--repeat", type=int, default=3)
+    a = ap.parse_args()
+    rng = np.random.default_rng(0)
+    dt, v = 0.2, 1.5
+    half = (a.fixes - 1) * dt * v / 2
+    plans = [LinePlan(f"L{i + 1:03d}", float(rng.uniform(0, 360)), float(rng.uniform(-50, 50)), half_length_m=half,
+                      speed_mps=v, wander_m=5.0, crab_deg=2.0) for i in range(a.lines)]
+    sc = Scenario(lines=plans, fix_interval_s=dt, line_gap_s=60.0)
+    sim = simulate_survey(sc, rng)
+    n = len(sim.survey)
+    with tempfile.TemporaryDirectory() as d:
+        path = write_survey(sim.survey, Path(d) / "bench.parquet")
+        t_read, survey = best_of(lambda: read_survey(path), a.repeat)
+    est = SeedEstimator()
+    t_est, est = best_of(lambda: est.fit(survey, sc.transponder_n, sc.lever_arm_b), a.repeat)
+    s = survey
+    cols = (s.time, s.p_n[:, 0], s.p_n[:, 1], s.p_n[:, 2], s.heading, s.pitch, s.roll, s.r_t[:, 0], s.r_t[:, 1], s.r_t[:, 2])
+    cols = tuple(np.ascontiguousarray(c) for c in cols)
+
+    def one_pass():
+        acc = np.zeros(n)
+        for c in cols:
+            acc += c
+        return acc
+    t_pass, _ = best_of(one_pass, max(5, a.repeat))
+    conv = sum(ln.converged for ln in est.result_.lines)
+    print(f"fixes: {n:,} in {a.lines} lines; {conv} converged; mean iterations "
+          f"{np.mean([ln.iterations for ln in est.result_.lines]):.1f}")
+    print(f"read (Parquet -> validated Survey): {t_read * 1e3:8.1f} ms  {n / t_read / 1e6:6.2f} M fixes/s")
+    print(f"estimate (seed, roll from X):       {t_est * 1e3:8.1f} ms  {n / t_est / 1e6:6.2f} M fixes/s")
+    print(f"one vectorised pass over the 10 fix arrays: {t_pass * 1e3:8.2f} ms "
+          f"({t_pass / n * 1e9 * 1e6 / 1e6:.2f} ms per million fixes)")
+    print(f"estimator / one pass ratio: {t_est / t_pass:6.1f}")
+    print(f"goal >= 2 M fixes/s for the estimator: {'met' if n / t_est >= 2e6 else 'NOT met'}")
+
+
+if __name__ == "__main__":
+    main()
