@@ -71,3 +71,13 @@ def test_demo_prints_the_seed_tables_and_writes_figures(tmp_path, capsys):
     r = json.loads((tmp_path / "demo" / "result_roll_x.json").read_text())
     t = json.loads((tmp_path / "demo" / "truth.json").read_text())
     assert abs(r["gamma_deg"] - t["gamma_deg"]) < 0.05
+
+
+def test_simulate_options_reach_the_truth(tmp_path):
+    assert main(["simulate", "--out", str(tmp_path / "d.parquet"), "--depth", "1000", "--lever-arm=1,2,-3",
+                 "--misalignment=1,-2,3", "--noise-free", "--seed", "2"]) == 0
+    t = json.loads((tmp_path / "d.truth.json").read_text())
+    assert t["transponder_n"][2] == -1000 and t["lever_arm_b"] == [1, 2, -3] and t["gamma_deg"] == 3
+    from usblcal import calibrate, read_survey
+    cal = calibrate(read_survey(tmp_path / "d.parquet"), t["transponder_n"], t["lever_arm_b"], tol_deg=1e-9)
+    assert abs(cal.result.gamma_deg - 3) < 1e-6 and abs(cal.result.alpha_deg - 1) < 1e-6

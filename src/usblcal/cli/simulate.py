@@ -17,6 +17,8 @@ def register(sub):
     p.add_argument("--scenario", choices=["seed"], default="seed", help="the seed's sea trial (8 lines at 297 m)")
     p.add_argument("--seed", type=int, default=0, help="random seed (numpy Generator)")
     p.add_argument("--misalignment", type=triple, metavar="A,B,G", help="true alpha,beta,gamma (deg)")
+    p.add_argument("--depth", type=float, metavar="M", help="transponder depth below the sea surface (default 297.09)")
+    p.add_argument("--lever-arm", type=triple, metavar="X,Y,Z", help="antenna -> transceiver, body frame (m)")
     p.add_argument("--noise-free", action="store_true", help="no instrument noise")
     p.add_argument("--outliers", type=float, default=0.0, metavar="FRACTION", help="fraction of gross outliers")
     return p
@@ -24,7 +26,16 @@ def register(sub):
 
 def run(args) -> int:
     noise = NOISE_FREE if args.noise_free else Noise(outlier_fraction=args.outliers)
-    overrides = {"misalignment_deg": args.misalignment} if args.misalignment else {}
+    overrides = {}
+    if args.misalignment:
+        overrides["misalignment_deg"] = args.misalignment
+    if args.lever_arm:
+        overrides["lever_arm_b"] = args.lever_arm
+    if args.depth is not None:
+        if not args.depth > 0:
+            raise ValueError(f"--depth must be positive, got {args.depth}")
+        e, n, _ = seed_trial().transponder_n
+        overrides["transponder_n"] = (e, n, -args.depth)
     sim = simulate_survey(seed_trial(noise=noise, **overrides), np.random.default_rng(args.seed))
     write_survey(sim.survey, args.out)
     truth_path = args.truth or str(args.out).rsplit(".", 1)[0] + ".truth.json"
