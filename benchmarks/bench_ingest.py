@@ -111,8 +111,9 @@ t = time.perf_counter()
 d = read_logs({path!r}, ReadSettings(layout="iso", policy="raise", chunk_bytes={chunk}))
 dt = time.perf_counter() - t
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+now = int(open("/proc/self/statm").read().split()[1]) * resource.getpagesize()
 arrays = sum(df.estimated_size() for df in d.tables.values())
-print(base * 1024, peak * 1024, arrays, sum(d.summary.records.values()), dt)
+print(base * 1024, peak * 1024, arrays, sum(d.summary.records.values()), dt, now)
 """
 
 
@@ -134,12 +135,14 @@ def bench_memory(big_mb: float, chunk_mb: float) -> None:
         if proc.returncode:
             raise SystemExit(f"memory benchmark child failed:\n{proc.stderr[-2000:]}")
         out = proc.stdout.split()
-    base, peak, arrays, nrec, dt = int(out[0]), int(out[1]), int(out[2]), int(out[3]), float(out[4])
+    base, peak, arrays, nrec, dt, now = int(out[0]), int(out[1]), int(out[2]), int(out[3]), float(out[4]), int(out[5])
     print(f"large log: {size / 2 ** 20:.0f} MB, {nrec} records, read in {dt:.1f} s ({nrec / dt / 1e6:.2f} M/s), "
           f"chunks of {chunk_mb:g} MB")
     print(f"  parsed arrays     : {arrays / 2 ** 20:8.1f} MB")
     print(f"  peak RSS - base   : {(peak - base) / 2 ** 20:8.1f} MB  ({(peak - base) / arrays:.2f} x the parsed arrays; "
           f"goal < 2)")
+    print(f"  RSS at the end    : {(now - base) / 2 ** 20:8.1f} MB above base (holds the arrays; a figure below the "
+          f"arrays' size means the peak reading is not trustworthy)")
 
 
 def main() -> None:

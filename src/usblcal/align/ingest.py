@@ -121,7 +121,6 @@ class _Nav:
 
     def __init__(self, proj: Projector, t_pos, E, N, H, head_name, head, att_name, att, config: IngestConfig):
         self.proj, self.t_pos, self.E, self.N, self.H = proj, t_pos, E, N, H
-        self.names = (config.position_source or "", head_name, att_name)
         self.same = head_name == att_name
         self.t_head, self.head = head.get_column("time").to_numpy(), head.get_column("heading").to_numpy()
         self.t_att = att.get_column("time").to_numpy()

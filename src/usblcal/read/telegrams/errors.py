@@ -100,6 +100,7 @@ class IngestSummary:
     fixes_in: int = 0
     fixes_out: int = 0
     notes: list[str] = field(default_factory=list)
+    warned: set = field(default_factory=set, repr=False)
 
     @property
     def n_bad(self) -> int:
@@ -178,7 +179,8 @@ def apply_policy(policy: ErrorPolicy, reason: str, path: str, linenos: np.ndarra
         k = int(np.argmin(linenos))
         raise LogError(REASONS.get(reason, reason), path=path, lineno=int(linenos[k]), reason=reason,
                        text=_excerpt(texts[k]) if texts else None)
-    if policy is ErrorPolicy.WARN:
+    if policy is ErrorPolicy.WARN and (path, reason) not in summary.warned:
+        summary.warned.add((path, reason))
         k = int(np.argmin(linenos))
-        warnings.warn(f"{path}: {linenos.size} line(s) skipped, {REASONS.get(reason, reason)} [{reason}], "
-                      f"first at line {int(linenos[k])}", LogWarning, stacklevel=3)
+        warnings.warn(f"{path}: line(s) skipped, {REASONS.get(reason, reason)} [{reason}], first at line "
+                      f"{int(linenos[k])} (all counted in the ingest summary)", LogWarning, stacklevel=3)
