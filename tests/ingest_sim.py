@@ -96,7 +96,7 @@ def simulate_logs(tmp_path, *, attitude: str = "tss1", layout: str = "navipac", 
         if attitude == "tss1":
             att = list(zip(w.tss1(a["pitch"], a["roll"] + roll_bias, a["heave"]), w.hdt(true_hd)))
             lines_att += [(t, s) for t, pair in zip(ta, att) for s in pair]
-        else:
+        elif attitude == "pashr":
             lines_att += list(zip(ta, w.pashr(ta, true_hd, a["pitch"], a["roll"], a["heave"])))
         f = truth(tf, lg)
         r_t = predict_fix(T_N, np.column_stack([f["E"], f["N"], f["H"]]), f["C"], LEVER, C_bt)
@@ -122,6 +122,22 @@ def simulate_logs(tmp_path, *, attitude: str = "tss1", layout: str = "navipac", 
                                   "heading": f["heading"], "pitch": f["pitch"], "roll": f["roll"],
                                   "x": r_t[:, 0], "y": r_t[:, 1], "z": r_t[:, 2]}))
     paths = []
+    if attitude == "em3000":      # one binary file at 50 Hz over the whole survey (no times in it)
+        ta = np.round(np.arange(lg[0].t0, lg[-1].t1 + 1e-9, 0.02), 3)
+        a = truth(ta, lg)
+        hd = np.nan_to_num(a["heading"])
+        E, N = np.where(np.isfinite(a["E"]), a["E"], T_N[0]), np.where(np.isfinite(a["N"]), a["N"], T_N[1])
+        la, lo = proj.inverse(E, N)
+        true_hd = np.mod(hd + proj.convergence(la, lo), 360.0)
+        rec = np.zeros(ta.size, dtype=[("sync", "u1"), ("id", "u1"), ("roll", "<i2"), ("pitch", "<i2"),
+                                       ("heave", "<i2"), ("heading", "<u2")])
+        rec["sync"], rec["id"] = 0x90, 0x90
+        rec["roll"] = np.round(a["roll"] * 100)
+        rec["pitch"] = np.round(a["pitch"] * 100)
+        rec["heave"] = np.round(a["heave"] * 100)
+        rec["heading"] = np.round(true_hd * 100) % 36000
+        (tmp_path / "attitude.bin").write_bytes(rec.tobytes())
+        lines_att = [(ta[0], w.sentence("GPTXT,01,01,01,no attitude telegrams"))]
     for name, lines in (("gnss.log", lines_gnss), ("attitude.log", lines_att), ("usbl.log", lines_usbl)):
         ts = np.array([t for t, _ in lines])
         txt = w.prefix([s for _, s in lines], ts, layout) if layout != "bare" else [s for _, s in lines]

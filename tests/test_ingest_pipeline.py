@@ -171,3 +171,14 @@ def test_geoid_heights_and_windows_via_cli(tmp_path, capsys):
     # geoid heights: GGA altitude only, the 20 m separation left out
     np.testing.assert_allclose(j.get_column("height_i"), j.get_column("height") - 20.0, atol=1e-3)
     assert (j.get_column("line") == j.get_column("line_i")).all()
+
+
+def test_em3000_binary_as_heading_and_attitude(tmp_path):
+    paths, truth = simulate_logs(tmp_path, attitude="em3000", half_length=120.0)
+    start = float(truth.get_column("time").min()) - 1.0     # the first leg starts 1 s before its first fix
+    cfg = IngestConfig(read=ReadSettings(layout="navipac", policy="skip"), projection=EPSG, lines="none",
+                       em3000=[(str(tmp_path / "attitude.bin"), start, 50.0)])
+    res = ingest([paths[0], paths[2]], cfg)
+    assert "heading EM3000, attitude EM3000" in res.summary.notes[-1]
+    n, err = _fix_error(truth, res.survey)
+    assert n == truth.height and err < 0.06
