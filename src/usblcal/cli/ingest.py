@@ -75,6 +75,8 @@ def register(sub):
     g.add_argument("--stream", type=_stream, action="append", default=[], metavar="NAME:source=..,latency=..",
                    help="per-telegram timing: source sentence|logger, latency s (subtracted), max_gap s")
     g.add_argument("--date", help="YYYY-MM-DD for logs with no date at all")
+    g.add_argument("--chunk-mb", type=float, default=4.0, help="read files in chunks of this size (default 4 MB; "
+                   "larger is faster, smaller keeps the peak memory down)")
     g.add_argument("--em3000", type=_em3000, action="append", default=[], metavar="FILE,START,RATE",
                    help="EM Attitude 3000 binary file, epoch of its first record, records per second")
     g = p.add_argument_group("geometry")
@@ -123,7 +125,8 @@ def config_from_args(args) -> IngestConfig:
                          ptsax_frame=args.ptsax_frame, ptsax_transceiver_depth=args.ptsax_transceiver_depth,
                          evologics_axes=args.evologics_axes)
     read = ReadSettings(layout=args.layout, time_format=args.time_format, policy=args.policy,
-                        streams={n: StreamSettings(**kw) for n, kw in args.stream}, options=opts, date=args.date)
+                        streams={n: StreamSettings(**kw) for n, kw in args.stream}, options=opts, date=args.date,
+                        chunk_bytes=max(1, int(args.chunk_mb * 2 ** 20)))
     if args.epsg is not None:
         proj = ProjectionSpec("epsg", epsg=args.epsg)
     elif args.local_tm is not None:
