@@ -241,3 +241,14 @@ def test_small_chunks_read_the_same(name, layout):
         assert part.summary.lines == whole.summary.lines
         for k, df in whole.tables.items():
             assert part.tables[k].equals(df), (k, size)
+
+
+def test_iso_stamps_with_offsets_and_other_widths():
+    from usblcal.read.telegrams import read_log_text
+    hdt = f"$HEHDT,1.00,T*{_xor('HEHDT,1.00,T'):02X}"
+    text = "\n".join([f"2026-12-14T01:00:01.500+01:00 {hdt}",      # offset: 00:00:01.5 UTC
+                      f"2026-12-14T00:00:02Z {hdt}",                # no fraction
+                      f"2026-12-14T00:00:03.25 {hdt}",              # naive = UTC, 2 decimals
+                      f"2026-12-14T00:00:04.000Z {hdt}"])
+    d = read_log_text(text, ReadSettings(layout="iso", policy="raise"))
+    assert _rows(d.tables["HDT"], "time") == [MIDNIGHT + 1.5, MIDNIGHT + 2.0, MIDNIGHT + 3.25, MIDNIGHT + 4.0]

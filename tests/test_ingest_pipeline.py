@@ -145,6 +145,14 @@ def test_cli_ingest_then_calibrate(tmp_path, capsys):
                ",".join(map(str, LEVER))])
     text = capsys.readouterr().out
     assert rc == 0 and "alpha = 0.99" in text
+    # under the default policy (warn), bad lines are warned about on stderr, once per reason
+    noisy = tmp_path / "noisy.log"
+    noisy.write_text(paths[2].read_text() + "R1 9 2026:12:14:00:00:00.000 $GPGGA,1*00\n")
+    rc = main(["ingest", str(paths[0]), str(paths[1]), str(noisy), "--out", str(tmp_path / "n.csv"),
+               "--layout", "navipac", "--epsg", "3826"])
+    cap = capsys.readouterr()
+    assert rc == 0 and cap.err.count("usblcal ingest: warning:") == 1 and "[checksum]" in cap.err
+    assert "checksum" in cap.out and "noisy.log:" in cap.out
     # a broken file under --policy raise: error naming file and line, nothing written
     bad = tmp_path / "bad.log"
     bad.write_text("R1 1 2026:12:14:00:00:00.000 $GPGGA,1*00\n")

@@ -8,6 +8,8 @@ splits the survey into lines. Prints a summary of every bad line and refused fix
 from __future__ import annotations
 
 import argparse
+import sys
+import warnings
 from pathlib import Path
 
 import polars as pl
@@ -17,7 +19,7 @@ from ..align.ingest import IngestConfig, ingest
 from ..align.lines import LineSplit, plot_lines, read_windows
 from ..align.project import ProjectionSpec
 from ..read.survey import SurveyError, survey_from_frame
-from ..read.telegrams import Convention, ReaderOptions, ReadSettings, StreamSettings
+from ..read.telegrams import Convention, LogWarning, ReaderOptions, ReadSettings, StreamSettings
 from ._args import triple
 
 __all__ = ["register", "run", "config_from_args"]
@@ -160,7 +162,14 @@ def _write_table(df: pl.DataFrame, path: Path) -> None:
 
 def run(args) -> int:
     cfg = config_from_args(args)
-    res = ingest(args.logs, cfg)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", LogWarning)
+        res = ingest(args.logs, cfg)
+    for w in caught:
+        if issubclass(w.category, LogWarning):
+            print(f"usblcal ingest: warning: {w.message}", file=sys.stderr)
+        else:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     out = Path(args.out)
     stem = out.with_suffix("")
     lt = Path(args.lines_table) if args.lines_table else Path(f"{stem}.lines.csv")
