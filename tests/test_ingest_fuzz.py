@@ -58,3 +58,19 @@ def test_fuzz_raise_only_log_error(ls, layout):
         assert exc.reason is not None and exc.lineno is not None and exc.lineno >= 1
     else:
         assert d.summary.n_bad == 0
+
+
+def test_telegram_codes_lookup_and_expression_agree():
+    import numpy as np
+    import polars as pl
+
+    from usblcal.read.telegrams.parse import _name_expr, _telegram_codes
+    rng = np.random.default_rng(3)
+    known = ["$GPGGA", "$INHDT", "$PSIMSSB", "USBLLONG", ":00A0F0 -0012F", "$PASHR", "$GPPSIMSSB", "$PTSAX"]
+    junk = [f"$X{v}" for v in rng.integers(0, 10**9, 5000)]
+    addr = pl.Series("a", list(rng.choice(known + junk[:10], 300)) + junk + [None, ""])
+    expr = addr.to_frame().select(_name_expr(pl.col("a"))).to_series().fill_null(-1).to_numpy()
+    assert np.array_equal(_telegram_codes(addr), expr)               # > 4096 distinct: expression path
+    small = addr[:300]
+    assert np.array_equal(_telegram_codes(small), expr[:300])          # few distinct: one look-up each
+    assert (expr[:300] >= 0).sum() > 0 and (expr[300:] == -1).all()

@@ -107,6 +107,39 @@ def _name_expr(addr: pl.Expr) -> pl.Expr:
         names, list(range(len(names))), default=-1, return_dtype=pl.Int32)
 
 
+def _code_of(addr: str | None) -> int:
+    """Telegram code of one address (as :func:`_name_expr`)."""
+    if not addr:
+        return -1
+    names = list(TELEGRAMS)
+    if addr[0] in "$!":
+        body = addr[1:]
+        t = TELEGRAMS.get(body)
+        if t is not None and t.match == "address":
+            return names.index(body)
+        t = TELEGRAMS.get(body[2:]) if len(body) == 5 else None
+        if t is not None and t.match == "talker":
+            return names.index(body[2:])
+    t = TELEGRAMS.get(addr)
+    if t is not None and t.match == "literal":
+        return names.index(addr)
+    for i, t in enumerate(TELEGRAMS.values()):
+        if t.match == "lead" and addr.startswith(t.lead):
+            return i
+    return -1
+
+
+def _telegram_codes(addr: pl.Series) -> np.ndarray:
+    """Telegram code per row: the few distinct addresses of a chunk are looked up once each
+    (the polars expression :func:`_name_expr` when a chunk has very many)."""
+    u = addr.unique()
+    if len(u) > 4096:
+        return addr.to_frame("a").select(_name_expr(pl.col("a"))).to_series().fill_null(-1).to_numpy()
+    keys = [a for a in u.to_list() if a is not None]
+    codes = addr.replace_strict(keys, [_code_of(a) for a in keys], default=-1, return_dtype=pl.Int32).fill_null(-1)
+    return codes.to_numpy()
+
+
 class _Sink:
     """Accumulates good records of one file, per telegram."""
 
@@ -209,9 +242,8 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
     # (trailing empty fields of a sentence without checksum count as absent)
     last = pl.max_horizontal([pl.when(pl.col(c).is_not_null()).then(pl.lit(i, dtype=pl.Int32))
                               for i, c in enumerate(names)]).fill_null(-1)
-    info = df.select(_name_expr(pl.col(addr)).alias("t"), last.alias("last"))
-    tel = info.get_column("t").to_numpy()
-    n_data = info.get_column("last").to_numpy() - pk - has_ck
+    n_data = df.select(last.alias("last")).get_column("last").to_numpy() - pk - has_ck
+    tel = _telegram_codes(df.get_column(addr))
     logger = np.full(n, np.nan) if logger_times is None else logger_times
     stamp_bad = np.zeros(n, bool)
     if k > 0:
