@@ -277,21 +277,14 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
         if idx.size == 0:
             continue
         if t.pattern is None:
-            cols = [f"f{pk + 1 + j}" for j in range(len(t.fields))]
-            nf = n_data[idx]
-            sub = df.select(cols).filter(pl.Series(rows_mask))
-            short = [j for j in range(len(t.fields)) if (nf <= j).any()]
-            if short:   # fields past the end of a shorter sentence are empty (the checksum sits there)
-                sub = sub.with_columns(pl.Series("__nf", nf)).select(
-                    [pl.when(pl.col("__nf") > j).then(pl.col(c)).otherwise(None).alias(c) if j in short
-                     else pl.col(c) for j, c in enumerate(cols)])
+            vals, fbad = parse_fields(df, t, [f"f{pk + 1 + j}" for j in range(len(t.fields))], rows_mask,
+                                      n_data[idx])
             nomatch = np.zeros(idx.size, bool)
         else:
             sub = df.select(addr).filter(pl.Series(rows_mask))
             g = sub.select(pl.col(addr).str.extract_groups(t.pattern).alias("g")).unnest("g")
             nomatch = g.get_column(g.columns[0]).is_null().to_numpy()
-            sub = g
-        vals, fbad = parse_fields(sub, t)
+            vals, fbad = parse_fields(g, t)
         fbad["bad_field"] = fbad["bad_field"] | nomatch
         with np.errstate(invalid="ignore"):
             out, cbad = t.convert(vals, settings.options, t)

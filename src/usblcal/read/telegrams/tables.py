@@ -202,19 +202,34 @@ def _days(y: np.ndarray, m: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.n
     return np.where(ok, first + dd - 1, np.nan), ok
 
 
-def parse_fields(frame: pl.DataFrame, t: Telegram) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+def parse_fields(frame: pl.DataFrame, t: Telegram, columns: list[str] | None = None, rows: np.ndarray | None = None,
+                 n_fields: np.ndarray | None = None) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """Parse the string columns of ``frame`` (one per field of ``t``, in order) by kind.
 
-    Returns (values, bad) where values[name] is a numpy array (float with NaN for empty,
-    or object for text) and bad[reason] a boolean row mask for bad_field, missing_field
-    and out_of_range. One polars pass casts every field; numpy does the rest.
+    ``columns``: the frame's columns holding the fields (default the first ones); ``rows``:
+    a boolean mask of the rows to parse (default all); ``n_fields``: per parsed row, how
+    many fields the sentence has (later columns are taken as empty). Returns (values,
+    bad) where values[name] is a numpy array (float with NaN for empty, or object for
+    text) and bad[reason] a boolean row mask for bad_field, missing_field and
+    out_of_range. One polars query filters and casts every field; numpy does the rest.
     """
-    n = frame.height
+    columns = columns or frame.columns[: len(t.fields)]
+    q = frame.lazy()
+    if rows is not None:
+        q = q.filter(pl.Series(rows))
+    n = int(rows.sum()) if rows is not None else frame.height
+    short = set()
+    if n_fields is not None:
+        short = {j for j in range(len(t.fields)) if (n_fields <= j).any()}
+        if short:
+            q = q.with_columns(pl.Series("__nf", n_fields))
     bad = {"bad_field": np.zeros(n, bool), "missing_field": np.zeros(n, bool), "out_of_range": np.zeros(n, bool)}
     vals: dict[str, np.ndarray] = {}
     num, text, empt = [], [], []
     for k, f in enumerate(t.fields):
-        col = pl.col(frame.columns[k])
+        col = pl.col(columns[k])
+        if k in short:   # past the end of a shorter sentence (the checksum sits there): empty
+            col = pl.when(pl.col("__nf") > k).then(col).otherwise(None)
         if f.kind == "signed":
             col = col.str.replace_all(" ", "", literal=True)
         if f.kind == "s":
@@ -224,7 +239,7 @@ def parse_fields(frame: pl.DataFrame, t: Telegram) -> tuple[dict[str, np.ndarray
         else:
             num.append(col.cast(pl.Float64, strict=False).fill_null(np.nan).alias(f.name))
         empt.append((col.is_null() | (col == "")).alias(f"__e{k}"))
-    out = frame.select(num + empt + text)
+    out = q.select(num + empt + text).collect()
     fnum = [f for f in t.fields if f.kind != "s"]
     N = out.select([f.name for f in fnum]).to_numpy().astype(float, copy=False) if fnum else np.zeros((n, 0))
     E = out.select([f"__e{k}" for k in range(len(t.fields))]).to_numpy().astype(bool, copy=False)
