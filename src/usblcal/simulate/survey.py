@@ -100,6 +100,9 @@ class Scenario:
     start_time_s: float = 1271736000.0   # 2010-04-20T04:00:00Z, the seed's trial month
     noise: Noise = field(default_factory=Noise)
     motion: Motion = field(default_factory=Motion)
+    #: USBL-to-navigation latency (s): the fix stamped t was measured where the vessel was
+    #: at t + latency_s by the navigation and attitude streams (0: none).
+    latency_s: float = 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -178,12 +181,13 @@ def box(half_size_m: float, half_length_m: float | None = None, clockwise: bool 
     return [LinePlan(f"{prefix}{i + 1}", c, sign * half_size_m, half_length_m=L) for i, c in enumerate(courses)]
 
 
-def _track(plan, sc: "Scenario", t0: float, rng: np.random.Generator):
-    """Horizontal transceiver track relative to the transponder (n, E N), heading, times."""
+def _track(plan, sc: "Scenario", t0: float, rng: np.random.Generator, shift: float = 0.0):
+    """Horizontal transceiver track relative to the transponder (n, E N), heading, times
+    (the track evaluated ``shift`` seconds after each recorded epoch)."""
     dt = sc.fix_interval_s
     if isinstance(plan, LinePlan):
         n = int(math.floor(2 * plan.half_length_m / (plan.speed_mps * dt))) + 1
-        t = t0 + dt * np.arange(n)
+        t = t0 + dt * np.arange(n) + shift
         s = -plan.half_length_m + plan.speed_mps * (t - t0)
         ph = rng.uniform(0, 2 * np.pi)
         k = 2 * np.pi / plan.wander_wavelength_m
@@ -197,7 +201,7 @@ def _track(plan, sc: "Scenario", t0: float, rng: np.random.Generator):
     elif isinstance(plan, CirclePlan):
         length = 2 * np.pi * plan.radius_m * plan.turns
         n = int(math.floor(length / (plan.speed_mps * dt))) + 1
-        t = t0 + dt * np.arange(n)
+        t = t0 + dt * np.arange(n) + shift
         sgn = -1.0 if plan.clockwise else 1.0
         phi = sgn * plan.speed_mps * (t - t0) / plan.radius_m      # polar angle, counter-clockwise from east
         h = np.asarray(plan.center_en_m) + plan.radius_m * np.column_stack([np.cos(phi), np.sin(phi)])
@@ -208,6 +212,7 @@ def _track(plan, sc: "Scenario", t0: float, rng: np.random.Generator):
         n = m * len(plan.headings_deg)
         t = t0 + dt * np.arange(n)
         heading = np.repeat(np.asarray(plan.headings_deg, dtype=float), m)
+        t = t + shift
         ph = rng.uniform(0, 2 * np.pi, 2)
         w = 2 * np.pi / max(n * dt, 1.0)
         h = np.asarray(plan.offset_en_m) + plan.drift_m * np.column_stack(
@@ -217,8 +222,8 @@ def _track(plan, sc: "Scenario", t0: float, rng: np.random.Generator):
     return t, h, heading
 
 
-def _leg_truth(plan, sc: "Scenario", t0: float, rng: np.random.Generator):
-    t, h_rel, heading = _track(plan, sc, t0, rng)
+def _leg_truth(plan, sc: "Scenario", t0: float, rng: np.random.Generator, shift: float = 0.0):
+    t, h_rel, heading = _track(plan, sc, t0, rng, shift)
     n = len(t)
     ph = rng.uniform(0, 2 * np.pi, 4)
     m = sc.motion
@@ -245,8 +250,16 @@ def simulate_survey(scenario: Scenario, rng: np.random.Generator) -> SimulatedSu
     parts = []
     t0 = sc.start_time_s
     for plan in sc.lines:
+        state = rng.bit_generator.state
         t, p, hd, pt, rl, C_nb = _leg_truth(plan, sc, t0, rng)
-        r_t = predict_fix(T, p, C_nb, sc.lever_arm_b, C_bt)
+        if sc.latency_s:
+            # the same leg (same random phases) seen latency_s later: where the fix was measured
+            twin = np.random.Generator(type(rng.bit_generator)())
+            twin.bit_generator.state = state
+            _, p_f, _, _, _, C_nb_f = _leg_truth(plan, sc, t0, twin, sc.latency_s)
+            r_t = predict_fix(T, p_f, C_nb_f, sc.lever_arm_b, C_bt)
+        else:
+            r_t = predict_fix(T, p, C_nb, sc.lever_arm_b, C_bt)
         parts.append((plan.label, t, p, hd, pt, rl, r_t))
         t0 = t[-1] + sc.line_gap_s
     label = np.concatenate([np.full(len(q[1]), q[0]) for q in parts])
@@ -271,7 +284,7 @@ def simulate_survey(scenario: Scenario, rng: np.random.Generator) -> SimulatedSu
     truth = {
         "alpha_deg": sc.misalignment_deg[0], "beta_deg": sc.misalignment_deg[1], "gamma_deg": sc.misalignment_deg[2],
         "transponder_n": list(sc.transponder_n), "lever_arm_b": list(sc.lever_arm_b),
-        "n_fixes": int(n), "n_outliers": int(outliers.sum()), "scenario": sc.to_dict(),
+        "latency_s": float(sc.latency_s), "n_fixes": int(n), "n_outliers": int(outliers.sum()), "scenario": sc.to_dict(),
     }
     return SimulatedSurvey(survey=survey, truth=truth, outlier_mask=outliers)
 
