@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .estimate.lsq import LsqCalibrator, LsqResult
 from .estimate.seed import SeedEstimator, SeedResult
 from .frames import CONVENTION, misalignment2C_bt
 from .read.survey import Survey
@@ -29,8 +30,8 @@ class Calibration:
     """A fitted calibration with positioning before and after (fixes georeferenced with
     no calibration, and with the estimate)."""
 
-    result: SeedResult
-    estimator: SeedEstimator
+    result: SeedResult | LsqResult
+    estimator: SeedEstimator | LsqCalibrator
     before: PositioningStats
     after: PositioningStats
 
@@ -41,12 +42,31 @@ class Calibration:
 
 
 def calibrate(survey: Survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0), *, roll_from: str = "x",
-              tol_deg: float = 1e-3, max_iter: int = 50) -> Calibration:
-    """Estimate the misalignment of ``survey`` with the seed's line method (eqs 9-13)."""
+              tol_deg: float = 1e-3, max_iter: int = 50, method: str = "seed", **lsq_options) -> Calibration:
+    """Estimate the misalignment of ``survey`` with the seed's line method (eqs 9-13), or with
+    ``method="lsq"`` the joint least squares (``lsq_options``: :class:`LsqCalibrator` settings;
+    ``transponder_n`` is then the starting value unless the transponder is fixed)."""
+    if method == "lsq":
+        return _calibrate_lsq(survey, transponder_n, lever_arm_b, max_iter=max_iter, **lsq_options)
+    if method != "seed":
+        raise ValueError(f"method must be 'seed' or 'lsq', got {method!r}")
+    if lsq_options:
+        raise TypeError(f"options {sorted(lsq_options)} apply to method='lsq' only")
     est = SeedEstimator(roll_from=roll_from, tol_deg=tol_deg, max_iter=max_iter).fit(survey, transponder_n, lever_arm_b)
     before = positioning_stats(survey, transponder_n, lever_arm_b, None)
     after = positioning_stats(survey, transponder_n, lever_arm_b, est.C_bt_)
     return Calibration(result=est.result_, estimator=est, before=before, after=after)
+
+
+def _calibrate_lsq(survey: Survey, transponder_n, lever_arm_b, **options) -> Calibration:
+    """Joint least squares; positioning after uses the solved transponder, lever arm and
+    range scale, over the fixes it kept."""
+    est = LsqCalibrator(**options).fit(survey, transponder_n, lever_arm_b)
+    r = est.result_
+    before = positioning_stats(survey, transponder_n, lever_arm_b, None)
+    scaled = replace(survey, r_t=survey.r_t / r.range_scale)
+    after = positioning_stats(scaled, r.transponder_n, r.lever_arm_b, est.C_bt_, mask=r.used_mask)
+    return Calibration(result=r, estimator=est, before=before, after=after)
 
 
 def apply_calibration(survey: Survey, misalignment_deg, lever_arm_b=(0.0, 0.0, 0.0)) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""``usblcal calibrate SURVEY --transponder=E,N,U``: the seed's line-survey calibration."""
+"""``usblcal calibrate SURVEY --transponder=E,N,U``: the seed's line-survey calibration, or
+with ``--method lsq`` the joint least squares (docs/least-squares.md)."""
 
 from __future__ import annotations
 
@@ -30,11 +31,73 @@ def register(sub):
     p.add_argument("--max-iter", type=int, default=50, help="iteration limit per line")
     p.add_argument("--json", metavar="OUT", help="write the result (docs/json-result.md) to OUT")
     p.add_argument("--history", action="store_true", help="print every line's iteration history")
+    add_lsq_args(p)
     return p
+
+
+def add_lsq_args(p) -> None:
+    """Options of the joint least squares (also used by ``usblcal plan``)."""
+    from ..estimate.lsq import LOSSES
+    g = p.add_argument_group("joint least squares (--method lsq)")
+    g.add_argument("--method", choices=("seed", "lsq"), default="seed",
+                   help="seed: the seed's per-line method (default); lsq: joint least squares over all fixes")
+    g.add_argument("--transponder-sigma", type=triple, metavar="SE,SN,SU",
+                   help="lsq: a prior on the transponder position (1-sigma, m) about --transponder")
+    g.add_argument("--fix-transponder", action="store_true", help="lsq: hold the transponder at --transponder")
+    g.add_argument("--range-scale", action="store_true", help="lsq: estimate a range scale factor (sound-speed error)")
+    g.add_argument("--lever-arm-sigma", type=float, metavar="M",
+                   help="lsq: estimate the lever arm with this prior 1-sigma (m) about --lever-arm (weakly observable)")
+    g.add_argument("--latency", action="store_true", help="lsq: estimate a USBL-to-navigation latency (s)")
+    g.add_argument("--sigma-range", type=float, default=0.2, metavar="M", help="lsq: USBL range 1-sigma (m), default 0.2")
+    g.add_argument("--sigma-angle", type=float, default=0.25, metavar="DEG",
+                   help="lsq: USBL angular 1-sigma (deg), default 0.25")
+    g.add_argument("--loss", choices=LOSSES, default="huber", help="lsq: robust loss of the first stage (default huber)")
+    g.add_argument("--loss-scale", type=float, default=3.0, help="lsq: robust loss scale (fix Mahalanobis norm), default 3")
+    g.add_argument("--reject", type=float, default=4.0, metavar="K",
+                   help="lsq: reject fixes whose normalised range or angular residual exceeds K (default 4)")
+
+
+def lsq_options(args) -> dict:
+    """LsqCalibrator settings from the parsed options."""
+    if args.fix_transponder and args.transponder_sigma is not None:
+        from . import UsageError
+        raise UsageError("--fix-transponder and --transponder-sigma exclude each other")
+    mode = "fixed" if args.fix_transponder else ("prior" if args.transponder_sigma is not None else "free")
+    return dict(estimate_transponder=mode, transponder_sigma=args.transponder_sigma, range_scale=args.range_scale,
+                lever_arm=args.lever_arm_sigma is not None, lever_arm_sigma=args.lever_arm_sigma,
+                latency=args.latency, sigma_range_m=args.sigma_range, sigma_angle_deg=args.sigma_angle,
+                loss=args.loss, loss_scale=args.loss_scale, reject_sigma=args.reject)
+
+
+def _run_lsq(args, survey) -> int:
+    from ..report.lsq import correlation_table, parameter_table, residual_table
+    cal = calibrate(survey, args.transponder, args.lever_arm, method="lsq", max_iter=args.max_iter, **lsq_options(args))
+    r = cal.result
+    print(f"usblcal calibrate: {args.survey}: {len(survey)} fixes in {len(r.lines)} line(s), method {r.method}")
+    print()
+    print(parameter_table(r.parameters, r.sigma))
+    print(f"a-posteriori variance factor {r.variance_factor:.3f}, {r.iterations} iterations")
+    print()
+    print(correlation_table(r.correlation_names, r.correlation))
+    print()
+    print(residual_table(r.residuals, r.rejected, r.lines))
+    print()
+    print(f"Calibration: alpha = {r.alpha_deg:.4f} deg, beta = {r.beta_deg:.4f} deg, gamma = {r.gamma_deg:.4f} deg"
+          f"   [{r.convention.split(':')[0]}: see docs/conventions.md]")
+    print()
+    print(positioning_table(cal.before, cal.after))
+    for w in r.warnings:
+        print(f"warning: {w}")
+    if args.json:
+        write_json_atomic(args.json, cal.to_dict())
+        print(f"\nwrote {args.json}")
+    return 0
 
 
 def run(args) -> int:
     survey = read_survey(args.survey, levelled=args.levelled)
+    if getattr(args, "method", "seed") == "lsq":
+        return _run_lsq(args, survey)
     cal = calibrate(survey, args.transponder, args.lever_arm, roll_from=args.roll_from, tol_deg=args.tol,
                     max_iter=args.max_iter)
     r = cal.result

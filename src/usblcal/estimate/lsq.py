@@ -17,8 +17,10 @@ p_i (n), attitude (heading, pitch, roll)_i and the raw fix r_i measured in t:
   the vessel was tau seconds after the fix's time stamp.
 
 Weights: the residual measured - predicted of each fix (frame t) is whitened with the
-fix covariance Sigma = s_r^2 u u^T + (rho s_a)^2 (I - u u^T) (u, rho of the measured
-fix), whose inverse square root is u u^T / s_r + (I - u u^T) / (rho s_a).
+fix covariance Sigma = s_r^2 u u^T + (rho s_a)^2 (I - u u^T), whose inverse square root
+is u u^T / s_r + (I - u u^T) / (rho s_a). u and rho are the measured fix's in the robust
+stage and the predicted fix's (at the current estimate) in the final stage: the measured
+direction carries the angular noise and would bias the ranges (see FixBlock.set_whitener).
 
 Fit, in three stages (see docs/least-squares.md):
 
@@ -26,7 +28,8 @@ Fit, in three stages (see docs/least-squares.md):
    re-weighted normal equations; the loss acts on each fix's Mahalanobis norm
    m_i = |Sigma^(-1/2) e_i| (a chi with 3 degrees of freedom for a good fix);
 2. rejection: a fix whose range residual / s_r or angular residual / (rho s_a), both
-   divided by the robust a-posteriori scale, exceeds ``reject_sigma`` is rejected
+   divided by the robust a-posteriori scale (from the median squared norm, never below
+   0.1), exceeds ``reject_sigma`` is rejected
    (reason "range", "angle" or "range+angle"); fixes with non-finite values are
    rejected as "non_finite" before anything else;
 3. weighted least squares (no robust loss) on the kept fixes, from the robust solution,
@@ -138,6 +141,7 @@ class FixBlock:
         self.u, self.rho, sig_a = fix_whitener(self.r, self.sigma_range_m, self.sigma_angle_rad)
         self.inv_r = 1.0 / self.sigma_range_m
         self.inv_a = 1.0 / np.where(sig_a > 0, sig_a, np.inf)
+        self.rho_measured = self.rho.copy()
         if with_rates:
             self.v, self.w_deg = motion_rates(survey)
         else:
@@ -193,6 +197,17 @@ class FixBlock:
         dd = _mtv(dC, dT) - _mtv(C_nb, v)
         J[:, :, _I_TAU] = s * (dd @ C_bt)
         return r, J
+
+    def set_whitener(self, x: np.ndarray, idx: np.ndarray) -> None:
+        """Take u and rho of Sigma from the fixes predicted at ``x`` (rows ``idx``).
+
+        The measured direction carries the angular noise, and projecting the noise on it
+        biases the range residual by about |n_perp|^2 / rho (a systematic 1-2 cm at 300 m);
+        the predicted direction does not."""
+        pred, _ = self.predict(x, idx, jac=False)
+        u, rho, sig_a = fix_whitener(pred, self.sigma_range_m, self.sigma_angle_rad)
+        self.u[idx], self.rho[idx] = u, rho
+        self.inv_a[idx] = 1.0 / np.where(sig_a > 0, sig_a, np.inf)
 
     def residuals(self, x: np.ndarray, idx: np.ndarray, jac: bool = True, cols=None):
         """Whitened residuals (n, 3) of measured - predicted and their Jacobian (n, 3, P)."""
@@ -467,8 +482,7 @@ class LsqCalibrator:
         kept_local = kept[idx]
         s = zr ** 2 + za ** 2
         scale = math.sqrt(float(np.median(s[kept_local])) / _CHI2_3_MEDIAN) if kept_local.any() else 1.0
-        if not scale > 0:
-            scale = 1.0
+        scale = max(scale, 0.1) if math.isfinite(scale) else 1.0   # noise-free data: do not reject round-off
         bound = self.reject_sigma * scale
         reasons = np.full(blk.n, "", dtype=object)
         reasons[~finite] = "non_finite"
@@ -506,16 +520,20 @@ class LsqCalibrator:
             iters += k
         # stage 3: reject, refit by plain weighted least squares until the kept set is stable
         reasons = np.full(fb.n, "", dtype=object)
+        fin_idx = np.flatnonzero(finite)
         for _ in range(10):
+            fb.set_whitener(x, fin_idx)
             reasons, robust_scale = self._reject(fb, x, finite, kept)
             new_kept = reasons == ""
             if new_kept.sum() * 3 <= len(free):
                 raise ValueError(f"{survey.source}: rejection left only {int(new_kept.sum())} fixes")
             changed = not np.array_equal(new_kept, kept)
             kept = new_kept
+            x_prev = x
             x, k, conv = self._lm(blocks, [np.flatnonzero(kept)] + others, x, free, "linear")
             iters += k
-            if not changed:
+            moved = np.abs(fb.predict(x, fin_idx, jac=False)[0] - fb.predict(x_prev, fin_idx, jac=False)[0]).max()
+            if not changed and moved < 1e-3 * self.sigma_range_m:
                 break
         self._finish(survey, blocks, others, x, free, names, kept, reasons, iters, conv, transponder_n, lever_arm_b)
         return self
@@ -568,7 +586,7 @@ class LsqCalibrator:
         sigma = {nm: float(sig[j]) for j, nm in enumerate(names)}
         # residuals of the kept fixes, frame t
         e, _, _ = fb.components(x, np.flatnonzero(kept))
-        rho_k = fb.rho[kept]
+        rho_k = fb.rho_measured[kept]
         rms = np.sqrt((e ** 2).mean(axis=0)) if len(e) else np.full(3, np.nan)
         mean_rho = float(rho_k.mean()) if len(e) else float("nan")
         residuals = {"rms_m": dict(zip("xyz", map(float, rms))),
@@ -588,7 +606,7 @@ class LsqCalibrator:
                           "n_rejected": int((~k).sum()),
                           "rms_m": dict(zip("xyz", (float(v) for v in (np.sqrt((ek ** 2).mean(axis=0)) if len(ek)
                                                                        else np.full(3, np.nan))))),
-                          "mean_slant_range_m": float(fb.rho[idx][k].mean()) if k.any() else None})
+                          "mean_slant_range_m": float(fb.rho_measured[idx][k].mean()) if k.any() else None})
         for ln in lines:
             ln["rms_m"] = {a: (v if math.isfinite(v) else None) for a, v in ln["rms_m"].items()}
         warnings += self._warnings(names, sigma, corr, blocks)
