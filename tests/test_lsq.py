@@ -144,7 +144,7 @@ def test_single_straight_line_warns():
     sc, sim = _sim([LinePlan("L1", 30.0, 8.0, wander_m=2.0)], noise=Noise(), seed=9)
     est = LsqCalibrator().fit(sim.survey, sc.transponder_n, sc.lever_arm_b)
     w = " ".join(est.result_.warnings)
-    assert "not separable" in w and "gamma_deg" in w
+    assert "not separable" in w and "gamma_deg is not separable" in w
     assert "poorly determined" in w
     # eight lines in eight directions: no such warning
     sc, sim = _sim(seed_trial().lines, noise=Noise(), seed=9)

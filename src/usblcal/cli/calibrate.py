@@ -41,6 +41,15 @@ def add_lsq_args(p) -> None:
     g = p.add_argument_group("joint least squares (--method lsq)")
     g.add_argument("--method", choices=("seed", "lsq"), default="seed",
                    help="seed: the seed's per-line method (default); lsq: joint least squares over all fixes")
+    add_lsq_model_args(g)
+    g.add_argument("--loss", choices=LOSSES, default="huber", help="lsq: robust loss of the first stage (default huber)")
+    g.add_argument("--loss-scale", type=float, default=3.0, help="lsq: robust loss scale (fix Mahalanobis norm), default 3")
+    g.add_argument("--reject", type=float, default=4.0, metavar="K",
+                   help="lsq: reject fixes whose normalised range or angular residual exceeds K (default 4)")
+
+
+def add_lsq_model_args(g) -> None:
+    """Which parameters are free and the noise model (calibrate --method lsq, plan)."""
     g.add_argument("--transponder-sigma", type=triple, metavar="SE,SN,SU",
                    help="lsq: a prior on the transponder position (1-sigma, m) about --transponder")
     g.add_argument("--fix-transponder", action="store_true", help="lsq: hold the transponder at --transponder")
@@ -51,10 +60,6 @@ def add_lsq_args(p) -> None:
     g.add_argument("--sigma-range", type=float, default=0.2, metavar="M", help="lsq: USBL range 1-sigma (m), default 0.2")
     g.add_argument("--sigma-angle", type=float, default=0.25, metavar="DEG",
                    help="lsq: USBL angular 1-sigma (deg), default 0.25")
-    g.add_argument("--loss", choices=LOSSES, default="huber", help="lsq: robust loss of the first stage (default huber)")
-    g.add_argument("--loss-scale", type=float, default=3.0, help="lsq: robust loss scale (fix Mahalanobis norm), default 3")
-    g.add_argument("--reject", type=float, default=4.0, metavar="K",
-                   help="lsq: reject fixes whose normalised range or angular residual exceeds K (default 4)")
 
 
 def lsq_options(args) -> dict:
@@ -66,7 +71,8 @@ def lsq_options(args) -> dict:
     return dict(estimate_transponder=mode, transponder_sigma=args.transponder_sigma, range_scale=args.range_scale,
                 lever_arm=args.lever_arm_sigma is not None, lever_arm_sigma=args.lever_arm_sigma,
                 latency=args.latency, sigma_range_m=args.sigma_range, sigma_angle_deg=args.sigma_angle,
-                loss=args.loss, loss_scale=args.loss_scale, reject_sigma=args.reject)
+                loss=getattr(args, "loss", "huber"), loss_scale=getattr(args, "loss_scale", 3.0),
+                reject_sigma=getattr(args, "reject", 4.0))
 
 
 def _run_lsq(args, survey) -> int:

@@ -212,6 +212,8 @@ class FixBlock:
     def residuals(self, x: np.ndarray, idx: np.ndarray, jac: bool = True, cols=None):
         """Whitened residuals (n, 3) of measured - predicted and their Jacobian (n, 3, P)."""
         pred, J = self.predict(x, idx, jac, cols)
+        if J is not None and cols is not None:
+            J = J[:, :, cols]
         e = self.r[idx] - pred
         u, ia = self.u[idx], self.inv_a[idx]
         ew = _whiten(u, self.inv_r, ia, e)
@@ -247,7 +249,7 @@ class PriorBlock:
         r = ((x[self.index] - self.mean) / self.sigma)[:, None]
         J = np.zeros((self.n, 1, len(PARAM_NAMES)))
         J[np.arange(self.n), 0, self.index] = -1.0 / self.sigma   # residual = (mean - x)/sigma convention: -d/dx
-        return -r, J
+        return -r, (J if cols is None else J[:, :, cols])
 
 
 def _robust_rho(s: np.ndarray, loss: str, c: float) -> tuple[np.ndarray, np.ndarray]:
@@ -358,7 +360,7 @@ class LsqCalibrator:
     def __init__(self, estimate_transponder: str = "free", transponder_sigma=None, range_scale: bool = False,
                  lever_arm: bool = False, lever_arm_sigma=0.1, latency: bool = False, sigma_range_m: float = 0.2,
                  sigma_angle_deg: float = 0.25, loss: str = "huber", loss_scale: float = 3.0,
-                 reject_sigma: float = 4.0, max_iter: int = 50, tol: float = 1e-8, warn_sigma: dict | None = None,
+                 reject_sigma: float = 4.0, max_iter: int = 50, tol: float = 1e-7, warn_sigma: dict | None = None,
                  warn_correlation: float = 0.95, start_deg=(0.0, 0.0, 0.0)):
         if estimate_transponder not in TRANSPONDER_MODES:
             raise ValueError(f"estimate_transponder must be one of {TRANSPONDER_MODES}, got {estimate_transponder!r}")
@@ -437,13 +439,14 @@ class LsqCalibrator:
             sw = np.sqrt(wt)
             rs.append((r * sw[:, None]).ravel())
             if jac:
-                Js.append((J[:, :, free] * sw[:, None, None]).reshape(-1, len(free)))
+                Js.append((J * sw[:, None, None]).reshape(-1, len(free)))
         r = np.concatenate(rs)
         J = np.concatenate(Js) if jac else None
         return r, J, cost, s_fix
 
-    def _lm(self, blocks, items, x, free, loss):
+    def _lm(self, blocks, items, x, free, loss, tol=None):
         """Levenberg-Marquardt (IRLS for robust losses) from x; returns (x, iterations, converged)."""
+        tol = self.tol if tol is None else tol
         lam = 1e-6
         r, J, cost, _ = self._assemble(blocks, items, x, free, loss)
         for it in range(1, self.max_iter + 1):
@@ -471,7 +474,7 @@ class LsqCalibrator:
             x = x_new
             r, J, cost, _ = self._assemble(blocks, items, x, free, loss)
             lam = max(lam / 10.0, 1e-12)
-            if pred < self.tol:
+            if pred < tol:
                 return x, it, True
         return x, self.max_iter, False
 
@@ -516,25 +519,25 @@ class LsqCalibrator:
         x, iters, conv = x0, 0, True
         stages = ["linear"] if self.loss == "linear" else (["huber"] if self.loss == "huber" else ["huber", "cauchy"])
         for loss in stages:
-            x, k, conv = self._lm(blocks, [np.flatnonzero(kept)] + others, x, free, loss)
+            # the robust stages only prepare the rejection: a loose tolerance is enough
+            x, k, conv = self._lm(blocks, [np.flatnonzero(kept)] + others, x, free, loss, tol=max(self.tol, 1e-3))
             iters += k
         # stage 3: reject, refit by plain weighted least squares until the kept set is stable
         reasons = np.full(fb.n, "", dtype=object)
         fin_idx = np.flatnonzero(finite)
-        for _ in range(10):
+        for round_ in range(10):
+            # the whitener moves with x only to second order: once the kept set is stable
+            # after a weighted least-squares pass, the estimate is final
             fb.set_whitener(x, fin_idx)
             reasons, robust_scale = self._reject(fb, x, finite, kept)
             new_kept = reasons == ""
             if new_kept.sum() * 3 <= len(free):
                 raise ValueError(f"{survey.source}: rejection left only {int(new_kept.sum())} fixes")
-            changed = not np.array_equal(new_kept, kept)
+            if round_ > 0 and np.array_equal(new_kept, kept):
+                break
             kept = new_kept
-            x_prev = x
             x, k, conv = self._lm(blocks, [np.flatnonzero(kept)] + others, x, free, "linear")
             iters += k
-            moved = np.abs(fb.predict(x, fin_idx, jac=False)[0] - fb.predict(x_prev, fin_idx, jac=False)[0]).max()
-            if not changed and moved < 1e-3 * self.sigma_range_m:
-                break
         self._finish(survey, blocks, others, x, free, names, kept, reasons, iters, conv, transponder_n, lever_arm_b)
         return self
 
@@ -585,7 +588,8 @@ class LsqCalibrator:
         params = {nm: float(xo[PARAM_NAMES.index(nm)]) for nm in names}
         sigma = {nm: float(sig[j]) for j, nm in enumerate(names)}
         # residuals of the kept fixes, frame t
-        e, _, _ = fb.components(x, np.flatnonzero(kept))
+        e_all, _, _ = fb.components(x, np.arange(fb.n))
+        e = e_all[kept]
         rho_k = fb.rho_measured[kept]
         rms = np.sqrt((e ** 2).mean(axis=0)) if len(e) else np.full(3, np.nan)
         mean_rho = float(rho_k.mean()) if len(e) else float("nan")
@@ -598,7 +602,6 @@ class LsqCalibrator:
         rejected = {"total": int((~kept).sum()), "by_reason": by_reason, "bound_sigma": self.reject_sigma}
         # per-line summaries
         lines = []
-        e_all, _, _ = fb.components(x, np.arange(fb.n))
         for lab, idx in survey.line_indices().items():
             k = kept[idx]
             ek = e_all[idx][k]
@@ -661,10 +664,11 @@ class LsqCalibrator:
                 out.append(f"{nm} is poorly determined: 1-sigma {s:.4g} {unit} exceeds {bound:g} {unit}".rstrip())
         p = len(names)
         for i in range(p):
-            for j in range(i + 1, p):
-                if abs(corr[i, j]) > self.warn_correlation:
-                    out.append(f"{names[i]} and {names[j]} are not separable with this pattern (correlation "
-                               f"{corr[i, j]:+.3f}): add lines or headings in other directions, or fix one of them")
+            partners = [f"{names[j]} ({corr[i, j]:+.3f})" for j in range(i + 1, p)
+                        if abs(corr[i, j]) > self.warn_correlation]
+            if partners:
+                out.append(f"{names[i]} is not separable with this pattern from {', '.join(partners)} (correlation "
+                           f"above {self.warn_correlation:g}): add lines or headings in other directions, or fix one of them")
         if self.lever_arm:
             prior = None if self.lever_arm_sigma is None else np.broadcast_to(np.asarray(self.lever_arm_sigma, float), (3,))
             for k, nm in enumerate(PARAM_NAMES[7:10]):

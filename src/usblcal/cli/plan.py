@@ -1,0 +1,45 @@
+"""``usblcal plan --pattern seed --depth 300``: the Cramer-Rao bound of each parameter for a
+planned pattern, depth and noise model (docs/least-squares.md, "Survey design")."""
+
+from __future__ import annotations
+
+from .._io import write_json_atomic
+from ..design.plan import cramer_rao, crb_table, plan_scenario
+from ..estimate.lsq import LsqCalibrator
+from ._args import triple
+from .calibrate import add_lsq_model_args, lsq_options
+
+
+def register(sub):
+    p = sub.add_parser("plan", help="Cramer-Rao bound of the calibration for a planned pattern", description=__doc__)
+    p.add_argument("--pattern", action="append", metavar="SPEC",
+                   help="pattern (repeatable, combined): seed | line:COURSE,OFFSET[,HALF] | lines:N[,OFFSET[,HALF]] | "
+                        "circle:RADIUS[,TURNS] | spin[:FIXES] | cardinal:OFFSET[,FIXES] | box:HALF  (default: seed)")
+    p.add_argument("--depth", type=float, default=297.09, metavar="M", help="transponder depth below the surface (m)")
+    p.add_argument("--misalignment", type=triple, default=(0.9908, 5.6575, 1.9697), metavar="A,B,G",
+                   help="misalignment assumed for the bound (deg; it matters little)")
+    p.add_argument("--lever-arm", type=triple, default=(3.5, -2.0, -7.0), metavar="X,Y,Z", help="lever arm (b, m)")
+    p.add_argument("--fix-interval", type=float, metavar="S", help="seconds between fixes (default 2 s x depth/297 m)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the simulated vessel motion")
+    p.add_argument("--json", metavar="OUT", help="write the bound as JSON")
+    add_lsq_model_args(p.add_argument_group("parameters and noise model"))
+    return p
+
+
+def run(args) -> int:
+    patterns = args.pattern or ["seed"]
+    sc = plan_scenario(patterns, args.depth, misalignment_deg=args.misalignment, lever_arm_b=args.lever_arm,
+                       fix_interval_s=args.fix_interval)
+    crb = cramer_rao(sc, LsqCalibrator(**lsq_options(args)), seed=args.seed)
+    print(f"usblcal plan: {' + '.join(patterns)} at {args.depth:g} m depth, {len(sc.lines)} leg(s), {crb.n_fixes} fixes, "
+          f"noise {args.sigma_range:g} m / {args.sigma_angle:g} deg")
+    print()
+    print(crb_table(crb))
+    for w in crb.warnings:
+        print(f"warning: {w}")
+    if args.json:
+        d = crb.to_dict()
+        d["patterns"] = patterns
+        write_json_atomic(args.json, d)
+        print(f"\nwrote {args.json}")
+    return 0

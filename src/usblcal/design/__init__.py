@@ -1,0 +1,1 @@
+"""Design: survey planning (Cramer-Rao bounds) and Monte Carlo studies."""

@@ -1,0 +1,165 @@
+"""Survey design: the Cramer-Rao bound of each calibration parameter for a planned pattern.
+
+For a planned pattern (lines, circles, spins, cardinal points, boxes), a depth and a USBL
+noise model, the survey is simulated without noise (the vessel's motion is still drawn,
+from a seed), and the Fisher information of the joint least squares,
+J^T Sigma^-1 J at the truth (plus any priors), is inverted: its diagonal is the smallest
+variance any unbiased estimator can reach with those fixes and that noise model. The
+crew compares patterns before going to sea.
+
+Patterns are given as text specs (one or more, combined into one survey):
+
+=================================  =====================================================
+spec                               pattern
+=================================  =====================================================
+``seed``                           the seed's eight lines (courses 358.5, 180, 90, 270,
+                                   45, 225, 135, 315; offsets d of its Table 4, scaled by
+                                   depth / 297.09 m; half-length = depth)
+``line:COURSE,OFFSET[,HALF]``      one line: course (deg), signed offset d (m, + the
+                                   transponder to port), half-length (m, default depth)
+``lines:N[,OFFSET[,HALF]]``        N lines on courses 360/N apart, alternating offsets +-d
+``circle:RADIUS[,TURNS]``          a circle around the transponder
+``spin[:FIXES]``                   a spin over the transponder, 8 headings
+``cardinal:OFFSET[,FIXES]``        4 stations N, E, S, W at OFFSET, 4 headings each
+``box:HALF``                       four lines on a box of half-size HALF
+=================================  =====================================================
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..estimate.lsq import PARAM_NAMES, LsqCalibrator
+from ..simulate.survey import (NOISE_FREE, SEED_COURSES_DEG, SEED_D_M, SEED_MISALIGNMENT_DEG, CirclePlan, LinePlan, Noise,
+                               Scenario, box, cardinal_points, simulate_survey, spin)
+
+__all__ = ["SEED_DEPTH_M", "parse_pattern", "plan_scenario", "truth_vector", "CrbResult", "cramer_rao", "crb_table"]
+
+SEED_DEPTH_M = 297.09
+
+
+def _nums(text: str, spec: str, lo: int, hi: int) -> list[float]:
+    parts = [p for p in text.split(",") if p.strip()] if text else []
+    if not lo <= len(parts) <= hi:
+        raise ValueError(f"pattern {spec!r}: expected {lo}-{hi} comma-separated numbers after ':'")
+    try:
+        return [float(p) for p in parts]
+    except ValueError:
+        raise ValueError(f"pattern {spec!r}: not a number in {text!r}") from None
+
+
+def parse_pattern(spec: str, depth_m: float, prefix: str = "") -> list:
+    """Survey legs (LinePlan, CirclePlan, StationPlan) of one pattern spec (module docstring)."""
+    name, _, rest = spec.strip().partition(":")
+    name = name.lower()
+    scale = depth_m / SEED_DEPTH_M
+    if name == "seed":
+        _nums(rest, spec, 0, 0)
+        return [LinePlan(f"{prefix}L{i + 1}", c, d * scale, half_length_m=depth_m, wander_m=4.0 * scale,
+                         crab_deg=(2.0 if i % 2 == 0 else -1.5))
+                for i, (c, d) in enumerate(zip(SEED_COURSES_DEG, SEED_D_M))]
+    if name == "line":
+        v = _nums(rest, spec, 2, 3)
+        return [LinePlan(f"{prefix}L1", v[0], v[1], half_length_m=v[2] if len(v) > 2 else depth_m)]
+    if name == "lines":
+        v = _nums(rest, spec, 1, 3)
+        n = int(v[0])
+        if n < 1 or n != v[0]:
+            raise ValueError(f"pattern {spec!r}: the number of lines must be a positive integer")
+        off = v[1] if len(v) > 1 else 0.03 * depth_m
+        half = v[2] if len(v) > 2 else depth_m
+        return [LinePlan(f"{prefix}L{i + 1}", (360.0 * i / n) % 360.0, off * (1 if i % 2 == 0 else -1), half_length_m=half)
+                for i in range(n)]
+    if name == "circle":
+        v = _nums(rest, spec, 1, 2)
+        return [CirclePlan(f"{prefix}C1", v[0], turns=v[1] if len(v) > 1 else 1.0)]
+    if name == "spin":
+        v = _nums(rest, spec, 0, 1)
+        return [spin(f"{prefix}SPIN", fixes_per_heading=int(v[0]) if v else 50)]
+    if name == "cardinal":
+        v = _nums(rest, spec, 1, 2)
+        return cardinal_points(v[0], fixes_per_heading=int(v[1]) if len(v) > 1 else 50, prefix=f"{prefix}CP")
+    if name == "box":
+        v = _nums(rest, spec, 1, 1)
+        return box(v[0], prefix=f"{prefix}B")
+    raise ValueError(f"unknown pattern {spec!r}: use seed, line:, lines:, circle:, spin, cardinal:, box:")
+
+
+def plan_scenario(patterns, depth_m: float = SEED_DEPTH_M, noise: Noise | None = None,
+                  misalignment_deg=SEED_MISALIGNMENT_DEG, lever_arm_b=(3.5, -2.0, -7.0),
+                  fix_interval_s: float | None = None) -> Scenario:
+    """A scenario with the transponder at (0, 0, -depth) (local grid) and the given patterns.
+
+    fix_interval_s: default 2 s at the seed's depth, scaled with depth (so a line of
+    half-length = depth keeps about 200 fixes; deeper water also means slower pings)."""
+    if not depth_m > 0:
+        raise ValueError(f"depth must be positive, got {depth_m}")
+    specs = [patterns] if isinstance(patterns, str) else list(patterns)
+    legs = []
+    for k, sp in enumerate(specs):
+        legs += parse_pattern(sp, depth_m, prefix=(f"P{k + 1}" if len(specs) > 1 else ""))
+    dt = fix_interval_s if fix_interval_s is not None else 2.0 * depth_m / SEED_DEPTH_M
+    return Scenario(lines=legs, transponder_n=(0.0, 0.0, -float(depth_m)), misalignment_deg=tuple(misalignment_deg),
+                    lever_arm_b=tuple(lever_arm_b), fix_interval_s=dt, noise=noise if noise is not None else Noise())
+
+
+def truth_vector(sc: Scenario, range_scale: float = 1.0) -> np.ndarray:
+    """The full parameter vector (estimate.lsq.PARAM_NAMES, internal units) of a scenario."""
+    x = np.zeros(len(PARAM_NAMES))
+    x[:3] = np.deg2rad(sc.misalignment_deg)
+    x[3:6] = sc.transponder_n
+    x[6] = range_scale
+    x[7:10] = sc.lever_arm_b
+    x[10] = sc.latency_s
+    return x
+
+
+@dataclass
+class CrbResult:
+    """Cramer-Rao bound of the free parameters (output units: degrees for the angles)."""
+
+    names: list
+    sigma: dict
+    correlation: np.ndarray
+    n_fixes: int
+    warnings: list
+    settings: dict
+
+    def to_dict(self) -> dict:
+        return {"crb_sigma": dict(self.sigma), "correlation": {"names": list(self.names),
+                "matrix": [[float(v) for v in row] for row in self.correlation]},
+                "n_fixes": self.n_fixes, "warnings": list(self.warnings), "settings": self.settings}
+
+
+def cramer_rao(scenario: Scenario, calibrator: LsqCalibrator | None = None, seed: int = 0) -> CrbResult:
+    """The Cramer-Rao bound of ``calibrator``'s free parameters for ``scenario``'s pattern.
+
+    The noise model is the calibrator's (sigma_range_m, sigma_angle_deg); the scenario's
+    own noise is not used (the survey is simulated noise-free, motion drawn from ``seed``)."""
+    cal = calibrator if calibrator is not None else LsqCalibrator()
+    sc = replace(scenario, noise=NOISE_FREE)
+    sim = simulate_survey(sc, np.random.default_rng(seed))
+    A, names = cal.information(sim.survey, truth_vector(sc))
+    d = np.sqrt(np.where(np.diag(A) > 0, np.diag(A), 1.0))
+    cov = np.linalg.pinv(A / np.outer(d, d)) / np.outer(d, d)
+    conv = np.array([180.0 / math.pi if n in PARAM_NAMES[:3] else 1.0 for n in names])
+    cov = cov * np.outer(conv, conv)
+    sig = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = np.nan_to_num(cov / np.outer(sig, sig))
+    sigma = {n: float(s) for n, s in zip(names, sig)}
+    warnings = cal._warnings(names, sigma, corr, None)
+    return CrbResult(names=names, sigma=sigma, correlation=corr, n_fixes=len(sim.survey), warnings=warnings,
+                     settings={"sigma_range_m": cal.sigma_range_m, "sigma_angle_deg": cal.sigma_angle_deg,
+                               "free": names, "depth_m": -float(scenario.transponder_n[2])})
+
+
+def crb_table(crb: CrbResult, title: str | None = None) -> str:
+    """Plain-text table of the bound."""
+    rows = [title or f"Cramer-Rao bound (1-sigma), {crb.n_fixes} fixes", f"{'parameter':<18} {'CRB 1-sigma':>14}"]
+    for n in crb.names:
+        rows.append(f"{n:<18} {crb.sigma[n]:>14.6f}")
+    return "\n".join(rows)
