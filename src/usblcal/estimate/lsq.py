@@ -112,15 +112,6 @@ def fix_whitener(r_t: np.ndarray, sigma_range_m: float, sigma_angle_rad: float) 
     return u, rho, rho * sigma_angle_rad
 
 
-def _whiten(u: np.ndarray, inv_r: float, inv_a: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Sigma^(-1/2) v for v (N, 3) or (N, 3, P)."""
-    if v.ndim == 2:
-        along = np.einsum("ni,ni->n", u, v)
-        return u * (along * (inv_r - inv_a))[:, None] + v * inv_a[:, None]
-    along = np.einsum("ni,nip->np", u, v)
-    return u[:, :, None] * (along * (inv_r - inv_a)[:, None])[:, None, :] + v * inv_a[:, None, None]
-
-
 class FixBlock:
     """The USBL fixes as a residual block: whitened (measured - predicted) per fix.
 
@@ -148,54 +139,70 @@ class FixBlock:
             self.v, self.w_deg = np.zeros_like(self.p), np.zeros_like(self.att_deg)
         self.C_nb0 = attitude2C_nb(*self.att_deg.T)
         self.n = len(self.r)
+        self._cache = []
+
+    def _view(self, idx):
+        """Per-fix arrays of the rows ``idx`` (cached for the last index array used)."""
+        for key, view in self._cache:
+            if key is idx or (key is not None and idx is not None and len(key) == len(idx)
+                              and np.array_equal(key, idx)):
+                return view
+        sl = slice(None) if idx is None else idx
+        C_nbT = np.ascontiguousarray(np.transpose(self.C_nb0[sl], (0, 2, 1)))
+        p = self.p[sl]
+        u, ia = self.u[sl], self.inv_a[sl]
+        W = (u[:, :, None] * u[:, None, :]) * (self.inv_r - ia)[:, None, None] + np.eye(3) * ia[:, None, None]
+        view = {"p": p, "v": self.v[sl], "w": np.deg2rad(self.w_deg[sl]), "att": np.deg2rad(self.att_deg[sl]),
+                "C_nb": self.C_nb0[sl], "C_nbT": C_nbT, "C_nbT_p": np.matmul(C_nbT, p[:, :, None])[:, :, 0],
+                "r": self.r[sl], "W": W}
+        self._cache = [(idx, view)] + self._cache[:2]
+        return view
 
     def predict(self, x: np.ndarray, idx: np.ndarray | None = None, jac: bool = True, cols=None):
         """Predicted fixes (n, 3) in t and, with ``jac``, their Jacobian (n, 3, P) on PARAM_NAMES
-        (only the columns ``cols``, a set of indices, are filled when given; the rest are 0)."""
-        sl = slice(None) if idx is None else idx
+        (all P columns; with ``cols`` (indices) only those columns, in that order)."""
+        V = self._view(idx)
         a, b, g = x[_I_ANG]
         T, s, lev, tau = x[_I_T], x[_I_S], x[_I_L], x[_I_TAU]
-        p, v, w = self.p[sl], self.v[sl], np.deg2rad(self.w_deg[sl])
         if tau != 0.0:
-            att = np.deg2rad(self.att_deg[sl]) + tau * w
+            att = V["att"] + tau * V["w"]
             C_nb = attitude2C_nb(*att.T, degrees=False)
-            p = p + tau * v
+            p = V["p"] + tau * V["v"]
+            C_nbT = np.transpose(C_nb, (0, 2, 1))
+            dT = T - p                                   # n
+            d_b = _mtv(C_nb, dT) - lev                   # b
         else:
-            att = np.deg2rad(self.att_deg[sl])
-            C_nb = self.C_nb0[sl]
+            att, C_nb, C_nbT, p = V["att"], V["C_nb"], V["C_nbT"], V["p"]
+            d_b = C_nbT @ T - V["C_nbT_p"] - lev         # C_nb^T (T - p) - l, b
         Rz, Rx, Ry = rot_z(a), rot_x(b), rot_y(g)
         C_bt = Rz @ Rx @ Ry
-        dT = T - p                                   # n
-        d_b = _mtv(C_nb, dT) - lev                   # b
         q = d_b @ C_bt                               # C_bt^T d_b, t
         r = s * q
         if not jac:
             return r, None
         n = len(p)
-        J = np.zeros((n, 3, len(PARAM_NAMES)))
-        need = set(range(len(PARAM_NAMES))) if cols is None else set(int(c) for c in cols)
-        # angles: d(C_bt^T)/da = -C_bt^T K_z, /db = -Ry^T Rx^T K_x Rz^T, /dg = -Ry^T K_y Rx^T Rz^T
-        J[:, :, 0] = -s * ((d_b @ _KZ.T) @ C_bt)
-        dz = d_b @ Rz                                 # Rz^T d_b
-        J[:, :, 1] = -s * (((dz @ _KX.T) @ Rx) @ Ry)
-        dx = dz @ Rx                                  # Rx^T Rz^T d_b
-        J[:, :, 2] = -s * ((dx @ _KY.T) @ Ry)
-        # transponder: s C_bt^T C_nb^T
-        if need & {3, 4, 5}:
-            J[:, :, _I_T] = s * np.einsum("ji,nkj->nik", C_bt, C_nb)     # C_bt^T C_nb^T, (n, 3, 3)
-        J[:, :, _I_S] = q
-        J[:, :, _I_L] = -s * C_bt.T
-        if _I_TAU not in need:
-            return r, J
-        # latency: dC_nb/dtau = hdot dC/dh + pdot dC/dp + rdot dC/dr, dp/dtau = v
-        Rzh = rot_z(-att[:, 0])
-        Rxp = rot_x(att[:, 1])
-        Ryr = rot_y(att[:, 2])
-        dC = (-w[:, 0, None, None] * (_KZ @ C_nb)
-              + w[:, 1, None, None] * (Rzh @ _KX @ Rxp @ Ryr)
-              + w[:, 2, None, None] * (C_nb @ _KY))
-        dd = _mtv(dC, dT) - _mtv(C_nb, v)
-        J[:, :, _I_TAU] = s * (dd @ C_bt)
+        cols = list(range(len(PARAM_NAMES))) if cols is None else [int(c) for c in cols]
+        J = np.empty((n, 3, len(cols)))
+        for j, c in enumerate(cols):
+            if c == 0:      # d(C_bt^T)/da = -C_bt^T K_z
+                J[:, :, j] = -s * ((d_b @ _KZ.T) @ C_bt)
+            elif c == 1:    # d(C_bt^T)/db = -Ry^T Rx^T K_x Rz^T
+                J[:, :, j] = -s * ((((d_b @ Rz) @ _KX.T) @ Rx) @ Ry)
+            elif c == 2:    # d(C_bt^T)/dg = -Ry^T K_y Rx^T Rz^T
+                J[:, :, j] = -s * ((((d_b @ Rz) @ Rx) @ _KY.T) @ Ry)
+            elif c in (3, 4, 5):   # s C_bt^T C_nb^T, column c - 3
+                J[:, :, j] = s * (C_nbT[:, :, c - 3] @ C_bt)
+            elif c == _I_S:
+                J[:, :, j] = q
+            elif c in (7, 8, 9):   # -s C_bt^T
+                J[:, :, j] = -s * C_bt.T[:, c - 7]
+            else:           # latency: dC_nb/dtau = hdot dC/dh + pdot dC/dp + rdot dC/dr, dp/dtau = v
+                w = V["w"]
+                dC = (-w[:, 0, None, None] * (_KZ @ C_nb)
+                      + w[:, 1, None, None] * (rot_z(-att[:, 0]) @ _KX @ rot_x(att[:, 1]) @ rot_y(att[:, 2]))
+                      + w[:, 2, None, None] * (C_nb @ _KY))
+                dd = _mtv(dC, T - p) - _mtv(C_nb, V["v"])
+                J[:, :, j] = s * (dd @ C_bt)
         return r, J
 
     def set_whitener(self, x: np.ndarray, idx: np.ndarray) -> None:
@@ -208,16 +215,16 @@ class FixBlock:
         u, rho, sig_a = fix_whitener(pred, self.sigma_range_m, self.sigma_angle_rad)
         self.u[idx], self.rho[idx] = u, rho
         self.inv_a[idx] = 1.0 / np.where(sig_a > 0, sig_a, np.inf)
+        self._cache = []
 
     def residuals(self, x: np.ndarray, idx: np.ndarray, jac: bool = True, cols=None):
-        """Whitened residuals (n, 3) of measured - predicted and their Jacobian (n, 3, P)."""
+        """Whitened residuals (n, 3) of measured - predicted and their Jacobian (n, 3, P)
+        (P = all parameters, or the columns ``cols``)."""
         pred, J = self.predict(x, idx, jac, cols)
-        if J is not None and cols is not None:
-            J = J[:, :, cols]
-        e = self.r[idx] - pred
-        u, ia = self.u[idx], self.inv_a[idx]
-        ew = _whiten(u, self.inv_r, ia, e)
-        Jw = None if J is None else -_whiten(u, self.inv_r, ia, J)
+        V = self._view(idx)
+        W = V["W"]
+        ew = np.matmul(W, (V["r"] - pred)[:, :, None])[:, :, 0]
+        Jw = None if J is None else -np.matmul(W, J)
         return ew, Jw
 
     def components(self, x: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
