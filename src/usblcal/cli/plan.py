@@ -4,7 +4,7 @@ planned pattern, depth and noise model (docs/least-squares.md, "Survey design").
 from __future__ import annotations
 
 from .._io import write_json_atomic
-from ..design.plan import cramer_rao, crb_table, plan_scenario
+from ..design.plan import compare_patterns, cramer_rao, crb_table, plan_scenario
 from ..estimate.lsq import LsqCalibrator
 from ._args import triple
 from .calibrate import add_lsq_model_args, lsq_options
@@ -22,12 +22,21 @@ def register(sub):
     p.add_argument("--fix-interval", type=float, metavar="S", help="seconds between fixes (default 2 s x depth/297 m)")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulated vessel motion")
     p.add_argument("--json", metavar="OUT", help="write the bound as JSON")
+    p.add_argument("--compare", action="store_true",
+                   help="evaluate each --pattern on its own and print one Markdown table row per pattern")
     add_lsq_model_args(p.add_argument_group("parameters and noise model"))
     return p
 
 
 def run(args) -> int:
     patterns = args.pattern or ["seed"]
+    if args.compare:
+        print(f"Cramer-Rao bound (1-sigma; deg, m) at {args.depth:g} m depth, noise {args.sigma_range:g} m / "
+              f"{args.sigma_angle:g} deg\n")
+        print(compare_patterns(patterns, args.depth, LsqCalibrator(**lsq_options(args)), seed=args.seed,
+                               misalignment_deg=args.misalignment, lever_arm_b=args.lever_arm,
+                               fix_interval_s=args.fix_interval))
+        return 0
     sc = plan_scenario(patterns, args.depth, misalignment_deg=args.misalignment, lever_arm_b=args.lever_arm,
                        fix_interval_s=args.fix_interval)
     crb = cramer_rao(sc, LsqCalibrator(**lsq_options(args)), seed=args.seed)

@@ -7,7 +7,8 @@ J^T Sigma^-1 J at the truth (plus any priors), is inverted: its diagonal is the 
 variance any unbiased estimator can reach with those fixes and that noise model. The
 crew compares patterns before going to sea.
 
-Patterns are given as text specs (one or more, combined into one survey):
+Patterns are given as text specs (one or more, combined into one survey; ``A+B`` in one
+spec also combines A and B):
 
 =================================  =====================================================
 spec                               pattern
@@ -36,7 +37,8 @@ from ..estimate.lsq import PARAM_NAMES, LsqCalibrator
 from ..simulate.survey import (NOISE_FREE, SEED_COURSES_DEG, SEED_D_M, SEED_MISALIGNMENT_DEG, CirclePlan, LinePlan, Noise,
                                Scenario, box, cardinal_points, simulate_survey, spin)
 
-__all__ = ["SEED_DEPTH_M", "parse_pattern", "plan_scenario", "truth_vector", "CrbResult", "cramer_rao", "crb_table"]
+__all__ = ["SEED_DEPTH_M", "parse_pattern", "plan_scenario", "truth_vector", "CrbResult", "cramer_rao", "crb_table",
+           "compare_patterns"]
 
 SEED_DEPTH_M = 297.09
 
@@ -98,6 +100,7 @@ def plan_scenario(patterns, depth_m: float = SEED_DEPTH_M, noise: Noise | None =
     if not depth_m > 0:
         raise ValueError(f"depth must be positive, got {depth_m}")
     specs = [patterns] if isinstance(patterns, str) else list(patterns)
+    specs = [part for sp in specs for part in sp.split("+")]     # "spin+circle:150" combines two
     legs = []
     for k, sp in enumerate(specs):
         legs += parse_pattern(sp, depth_m, prefix=(f"P{k + 1}" if len(specs) > 1 else ""))
@@ -162,4 +165,18 @@ def crb_table(crb: CrbResult, title: str | None = None) -> str:
     rows = [title or f"Cramer-Rao bound (1-sigma), {crb.n_fixes} fixes", f"{'parameter':<18} {'CRB 1-sigma':>14}"]
     for n in crb.names:
         rows.append(f"{n:<18} {crb.sigma[n]:>14.6f}")
+    return "\n".join(rows)
+
+
+def compare_patterns(specs, depth_m: float = SEED_DEPTH_M, calibrator: LsqCalibrator | None = None, seed: int = 0,
+                     **scenario_kw) -> str:
+    """Markdown table: one row per pattern spec, the bound of every free parameter and the
+    number of warnings (poorly determined or inseparable parameters)."""
+    cal = calibrator if calibrator is not None else LsqCalibrator()
+    names = cal.free_names()
+    head = "| pattern | fixes | " + " | ".join(names) + " | warnings |"
+    rows = [head, "|---|---:|" + "---:|" * len(names) + "---:|"]
+    for sp in specs:
+        b = cramer_rao(plan_scenario(sp, depth_m, **scenario_kw), cal, seed=seed)
+        rows.append(f"| {sp} | {b.n_fixes} | " + " | ".join(f"{b.sigma[n]:.4f}" for n in names) + f" | {len(b.warnings)} |")
     return "\n".join(rows)
