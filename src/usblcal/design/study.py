@@ -86,11 +86,10 @@ def study_scenario(cfg: StudyConfig) -> Scenario:
 
 def _seed_estimates(survey, T, lever) -> dict:
     """The seed's estimator with roll from X, Z and both (line geometry computed once)."""
-    C_nb = survey.C_nb
     per_line = []
     for label, idx in survey.line_indices().items():
         geom = line_geometry(survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever,
-                             time=survey.time[idx], C_nb=C_nb[idx])
+                             time=survey.time[idx])
         per_line.append((label, geom, line_moments(geom, survey.r_t[idx])))
     out = {}
     for rf, name in zip(ROLL_FROM, SEED_METHODS):
