@@ -209,3 +209,34 @@ def test_cli_lsq_and_seed_paths(tmp_path, capsys):
     assert {"range_scale", "latency_s"} <= set(d["parameters"])
     assert main(["calibrate", str(path), f"--transponder={T}", "--method", "lsq", "--fix-transponder",
                  "--transponder-sigma=1,1,1"]) == 2
+
+
+def test_navigation_noise_in_fix_covariance():
+    """Heading, pitch/roll and GNSS sigmas add G S G^T + H S H^T to each fix's covariance:
+    checked against a Monte Carlo of perturbed attitude and antenna positions on one fix set."""
+    sc, sim = _sim(seed_trial().lines[:1], transponder_n=LOCAL_T)
+    s = sim.survey
+    nav = (0.5, 0.2, 0.3, 0.05, 0.05, 0.1)
+    fb = FixBlock(s, 0.2, 0.25, nav_sigma=nav)
+    x = _truth_vector(sc)
+    fb.set_nav_point(x)
+    idx = np.arange(len(s))
+    V = fb._view(idx)
+    Sigma = np.linalg.inv(np.matmul(np.transpose(V["W"], (0, 2, 1)), V["W"]))     # W = L^-1: Sigma = (W^T W)^-1
+    rng = np.random.default_rng(0)
+    draws = []
+    for _ in range(4000):
+        pert = dataclasses.replace(s, heading=s.heading + nav[0] * rng.standard_normal(len(s)),
+                                   pitch=s.pitch + nav[1] * rng.standard_normal(len(s)),
+                                   roll=s.roll + nav[2] * rng.standard_normal(len(s)),
+                                   p_n=s.p_n + np.array(nav[3:]) * rng.standard_normal((len(s), 3)))
+        draws.append(FixBlock(pert, 0.2, 0.25, with_rates=False).predict(x, idx[:5], jac=False)[0])
+    emp = np.cov(np.array(draws).reshape(4000, -1).T).reshape(5, 3, 5, 3)
+    usbl = FixBlock(s, 0.2, 0.25)._view(idx)["W"][:5]
+    S_usbl = np.linalg.inv(np.matmul(np.transpose(usbl, (0, 2, 1)), usbl))
+    for k in range(5):
+        np.testing.assert_allclose(emp[k, :, k, :], Sigma[k] - S_usbl[k], atol=0.05 * np.abs(Sigma[k] - S_usbl[k]).max())
+    # and the fit uses it: noise-free data still recovered exactly
+    est = LsqCalibrator(sigma_heading_deg=0.1, sigma_pitch_deg=0.01, sigma_roll_deg=0.01, sigma_gnss_h_m=0.01,
+                        sigma_gnss_v_m=0.02).fit(s, np.array(sc.transponder_n) + 1.0, sc.lever_arm_b)
+    np.testing.assert_allclose(est.misalignment_, sc.misalignment_deg, atol=1e-6)

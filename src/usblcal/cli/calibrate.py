@@ -60,6 +60,12 @@ def add_lsq_model_args(g) -> None:
     g.add_argument("--sigma-range", type=float, default=0.2, metavar="M", help="lsq: USBL range 1-sigma (m), default 0.2")
     g.add_argument("--sigma-angle", type=float, default=0.25, metavar="DEG",
                    help="lsq: USBL angular 1-sigma (deg), default 0.25")
+    g.add_argument("--sigma-heading", type=float, default=0.0, metavar="DEG",
+                   help="lsq: heading 1-sigma (deg) added to each fix's covariance (default 0: USBL noise only)")
+    g.add_argument("--sigma-pitch-roll", type=float, default=0.0, metavar="DEG",
+                   help="lsq: pitch and roll 1-sigma (deg) added to each fix's covariance (default 0)")
+    g.add_argument("--sigma-gnss", type=float, nargs=2, default=(0.0, 0.0), metavar=("H", "V"),
+                   help="lsq: GNSS horizontal and vertical 1-sigma (m) added to each fix's covariance (default 0 0)")
 
 
 def lsq_options(args) -> dict:
@@ -71,6 +77,8 @@ def lsq_options(args) -> dict:
     return dict(estimate_transponder=mode, transponder_sigma=args.transponder_sigma, range_scale=args.range_scale,
                 lever_arm=args.lever_arm_sigma is not None, lever_arm_sigma=args.lever_arm_sigma,
                 latency=args.latency, sigma_range_m=args.sigma_range, sigma_angle_deg=args.sigma_angle,
+                sigma_heading_deg=args.sigma_heading, sigma_pitch_deg=args.sigma_pitch_roll,
+                sigma_roll_deg=args.sigma_pitch_roll, sigma_gnss_h_m=args.sigma_gnss[0], sigma_gnss_v_m=args.sigma_gnss[1],
                 loss=getattr(args, "loss", "huber"), loss_scale=getattr(args, "loss_scale", 3.0),
                 reject_sigma=getattr(args, "reject", 4.0))
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import time
 
 from .._io import write_json_atomic, write_text_atomic
-from ..design.study import VARIATIONS, markdown_table, run_study, summarize
+from ..design.study import VARIATIONS, markdown_table, other_table, run_study, summarize
 
 
 def register(sub):
@@ -38,9 +38,13 @@ def run(args) -> int:
             dt = time.perf_counter() - t0
             title = f"{cfg.name} ({args.trials} trials, seed {cfg.seed}, {dt:.1f} s on {args.workers} process(es))"
             table = markdown_table(rows)
+            extra = other_table(res)
+            if extra:
+                table += "\n\nOther parameters of the least squares:\n\n" + extra
             print(f"### {title}\n\n{table}\n")
             md.append(f"### {cfg.name}\n\n{table}\n")
-            js[cfg.name] = {"variation": name, "trials": args.trials, "seed": cfg.seed, "rows": rows}
+            js[cfg.name] = {"variation": name, "trials": args.trials, "seed": cfg.seed, "rows": rows,
+                            "other": {m: {k: [float(x) for x in v] for k, v in d.items()} for m, d in res.other.items()}}
     if args.markdown:
         write_text_atomic(args.markdown, "\n".join(md))
         print(f"wrote {args.markdown}")

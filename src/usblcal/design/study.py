@@ -33,7 +33,7 @@ from ..simulate.survey import SEED_D_M, Noise, Scenario, seed_trial, simulate_su
 from .plan import SEED_DEPTH_M, cramer_rao
 
 __all__ = ["StudyConfig", "VARIATIONS", "study_scenario", "trial", "run_study", "StudyResult", "summarize",
-           "markdown_table", "ANGLES"]
+           "markdown_table", "other_table", "ANGLES"]
 
 ANGLES = ("alpha_deg", "beta_deg", "gamma_deg")
 SEED_METHODS = tuple(f"seed (roll from {r.upper() if r != 'both' else 'X,Z'})" for r in ROLL_FROM)
@@ -49,7 +49,9 @@ class StudyConfig:
     noise model is the same); outlier_fraction: gross outliers of 20-100 m; range_error:
     measured ranges are (1 + range_error) x true (a sound-speed error); latency_s: of the
     fixes against the navigation; transponder_error_m: horizontal error (random direction)
-    of the transponder position given to the estimators; lsq: (label, LsqCalibrator options).
+    of the transponder position given to the estimators; lsq: (label, LsqCalibrator options);
+    model_nav_noise: the least squares' noise model (and the Cramer-Rao bound) includes the
+    simulated heading, pitch, roll and GNSS noise, not only the USBL's.
     """
 
     name: str = "seed trial"
@@ -64,6 +66,17 @@ class StudyConfig:
     transponder_error_m: float = 0.0
     lsq: tuple = (("lsq", ()),)
     seed: int = 20130607
+    model_nav_noise: bool = True
+
+    def noise_model(self) -> dict:
+        """The least squares' noise model: the simulated USBL noise and, with
+        ``model_nav_noise``, the simulated heading, pitch, roll and GNSS noise too."""
+        d = dict(sigma_range_m=self.sigma_range_m, sigma_angle_deg=self.sigma_angle_deg)
+        if self.model_nav_noise:
+            nz = Noise()
+            d.update(sigma_heading_deg=nz.sigma_heading_deg, sigma_pitch_deg=nz.sigma_pitch_deg,
+                     sigma_roll_deg=nz.sigma_roll_deg, sigma_gnss_h_m=nz.sigma_gnss_h_m, sigma_gnss_v_m=nz.sigma_gnss_v_m)
+        return d
 
     def lsq_options(self) -> list[tuple[str, dict]]:
         return [(label, dict(opts)) for label, opts in self.lsq]
@@ -97,7 +110,7 @@ def _seed_estimates(survey, T, lever) -> dict:
         res = combine_lines([est.fit_line(lab, g, m) for lab, g, m in per_line], est, tuple(T), tuple(lever))
         n = len(res.lines_used)
         se = [np.nan if v is None else v / math.sqrt(n) for v in (res.alpha_std_deg, res.beta_std_deg, res.gamma_std_deg)]
-        out[name] = (np.array([res.alpha_deg, res.beta_deg, res.gamma_deg]), np.array(se, dtype=float), 0, 0)
+        out[name] = (np.array([res.alpha_deg, res.beta_deg, res.gamma_deg]), np.array(se, dtype=float), 0, 0, {})
     return out
 
 
@@ -118,17 +131,34 @@ def trial(i: int, cfg: StudyConfig, scenario: Scenario | None = None) -> dict:
     try:
         out = _seed_estimates(survey, T, lever)
     except (ValueError, np.linalg.LinAlgError):
-        out = {name: (nan3, nan3, 0, 0) for name in SEED_METHODS}
+        out = {name: (nan3, nan3, 0, 0, {}) for name in SEED_METHODS}
     for label, opts in cfg.lsq_options():
         try:
-            est = LsqCalibrator(sigma_range_m=cfg.sigma_range_m, sigma_angle_deg=cfg.sigma_angle_deg, **opts)
+            est = LsqCalibrator(**cfg.noise_model(), **opts)
             est.fit(survey, T, lever)
             r = est.result_
             missed = int((r.used_mask & sim.outlier_mask).sum())
             out[label] = (np.array(est.misalignment_), np.array([est.sigma_[a] for a in ANGLES]),
-                          r.rejected["total"], missed)
+                          r.rejected["total"], missed, _other_parameters(est, sc))
         except (ValueError, np.linalg.LinAlgError):
-            out[label] = (nan3, nan3, 0, 0)
+            out[label] = (nan3, nan3, 0, 0, {})
+    return out
+
+
+def _other_parameters(est: LsqCalibrator, sc: Scenario) -> dict:
+    """Errors of the non-angle parameters a trial estimated (value - truth): horizontal and
+    vertical transponder error (m), range scale - 1 (the truth is 1 + range_error, so the
+    caller subtracts), latency (s)."""
+    p = est.parameters_
+    out = {}
+    if "transponder_e_m" in p:
+        d = np.array(est.result_.transponder_n) - np.asarray(sc.transponder_n)
+        out["transponder_h_err_m"] = float(np.hypot(d[0], d[1]))
+        out["transponder_u_err_m"] = float(d[2])
+    if "range_scale" in p:
+        out["range_scale"] = p["range_scale"]
+    if "latency_s" in p:
+        out["latency_s"] = p["latency_s"]
     return out
 
 
@@ -149,6 +179,7 @@ class StudyResult:
     rejected: dict
     missed: dict
     crb: dict = field(default_factory=dict)
+    other: dict = field(default_factory=dict)
 
 
 def run_study(cfg: StudyConfig, n_trials: int, workers: int = 1, crb: bool = True) -> StudyResult:
@@ -168,7 +199,8 @@ def run_study(cfg: StudyConfig, n_trials: int, workers: int = 1, crb: bool = Tru
     sig = {m: np.array([r[1][m][1] for r in rows]) for m in methods}
     rej = {m: np.array([r[1][m][2] for r in rows]) for m in methods}
     missed = {m: np.array([r[1][m][3] for r in rows]) for m in methods}
-    res = StudyResult(cfg, n_trials, tuple(sc.misalignment_deg), est, sig, rej, missed)
+    other = {m: {k: np.array([r[1][m][4].get(k, np.nan) for r in rows]) for k in rows[0][1][m][4]} for m in methods}
+    res = StudyResult(cfg, n_trials, tuple(sc.misalignment_deg), est, sig, rej, missed, other=other)
     if crb:
         res.crb = study_crb(cfg, sc)
     return res
@@ -178,7 +210,7 @@ def study_crb(cfg: StudyConfig, sc: Scenario) -> dict:
     """Cramer-Rao bound of the angles for each method's parameter set (the seed's: the
     angles with the transponder known)."""
     out = {}
-    noise = dict(sigma_range_m=cfg.sigma_range_m, sigma_angle_deg=cfg.sigma_angle_deg)
+    noise = cfg.noise_model()
     seed_bound = cramer_rao(sc, LsqCalibrator(estimate_transponder="fixed", **noise), seed=cfg.seed)
     for m in SEED_METHODS:
         out[m] = np.array([seed_bound.sigma[a] for a in ANGLES])
@@ -207,6 +239,20 @@ def summarize(res: StudyResult) -> list[dict]:
                          "n_ok": int(ok.sum()), "rejected_mean": float(res.rejected[m][ok].mean()) if ok.any() else 0.0,
                          "outliers_kept": int(res.missed[m][ok].sum())})
     return rows
+
+
+def other_table(res: StudyResult) -> str:
+    """Markdown table of the other free parameters of the least squares: mean and SD over
+    trials (transponder errors in m; range scale; latency in s), with the truth."""
+    truth = {"transponder_h_err_m": "0 (size of the error)", "transponder_u_err_m": "0",
+             "range_scale": f"{1 + res.config.range_error:g}", "latency_s": f"{res.config.latency_s:g}"}
+    out = ["| method | parameter | truth | mean | SD |", "|---|---|---:|---:|---:|"]
+    for m, d in res.other.items():
+        for k, v in d.items():
+            v = v[np.isfinite(v)]
+            if len(v):
+                out.append(f"| {m} | {k} | {truth[k]} | {v.mean():.5f} | {v.std(ddof=1) if len(v) > 1 else float('nan'):.5f} |")
+    return "\n".join(out) if len(out) > 2 else ""
 
 
 def _fmt(v, f="{:.4f}") -> str:

@@ -121,7 +121,11 @@ class FixBlock:
     robust = True
     k = 3
 
-    def __init__(self, survey: Survey, sigma_range_m: float, sigma_angle_deg: float, with_rates: bool = True):
+    def __init__(self, survey: Survey, sigma_range_m: float, sigma_angle_deg: float, with_rates: bool = True,
+                 nav_sigma=None):
+        """nav_sigma: optional (heading, pitch, roll in deg; GNSS E, N, U in m) 1-sigmas of the
+        navigation and attitude, propagated into each fix's covariance (0 or None: the
+        USBL noise model alone)."""
         if not (sigma_range_m > 0 and sigma_angle_deg > 0):
             raise ValueError(f"sigma_range_m and sigma_angle_deg must be positive, got {sigma_range_m}, {sigma_angle_deg}")
         self.p = np.asarray(survey.p_n, dtype=float)
@@ -140,6 +144,39 @@ class FixBlock:
         self.C_nb0 = attitude2C_nb(*self.att_deg.T)
         self.n = len(self.r)
         self._cache = []
+        ns = np.zeros(6) if nav_sigma is None else np.asarray(nav_sigma, dtype=float).reshape(6)
+        if np.any(ns < 0) or not np.all(np.isfinite(ns)):
+            raise ValueError(f"navigation sigmas must be finite and >= 0, got {ns}")
+        self.var_att = np.deg2rad(ns[:3]) ** 2
+        self.var_gnss = ns[3:] ** 2
+        self.nav_noise = bool(np.any(ns > 0))
+        self.x_nav: np.ndarray | None = None
+
+    def set_nav_point(self, x: np.ndarray) -> None:
+        """The parameters at which the navigation noise is propagated into the fix covariance."""
+        self.x_nav = np.array(x, dtype=float)
+        self._cache = []
+
+    def _nav_covariance(self, sl, u, rho_a) -> np.ndarray:
+        """Full fix covariance (n, 3, 3) in t: USBL + G Sigma_att G^T + H Sigma_gnss H^T at x_nav,
+        G = d r / d(heading, pitch, roll), H = d r / d p = -s C_bt^T C_nb^T."""
+        x = self.x_nav
+        C_bt = misalignment2C_bt(*x[_I_ANG], degrees=False)
+        s = x[_I_S]
+        att = np.deg2rad(self.att_deg[sl])
+        C = self.C_nb0[sl]
+        dT = x[_I_T] - self.p[sl]
+        dCs = (-(_KZ @ C), rot_z(-att[:, 0]) @ _KX @ rot_x(att[:, 1]) @ rot_y(att[:, 2]), C @ _KY)
+        Sig = (self.sigma_range_m ** 2 - rho_a[:, None, None] ** 2) * (u[:, :, None] * u[:, None, :]) \
+            + np.eye(3) * (rho_a ** 2)[:, None, None]
+        for var, dC in zip(self.var_att, dCs):
+            if var > 0:
+                g = s * (_mtv(dC, dT) @ C_bt)
+                Sig = Sig + var * (g[:, :, None] * g[:, None, :])
+        if np.any(self.var_gnss > 0):
+            H = -s * np.matmul(C_bt.T, np.transpose(C, (0, 2, 1)))
+            Sig = Sig + np.matmul(H * self.var_gnss, np.transpose(H, (0, 2, 1)))
+        return Sig
 
     def _view(self, idx):
         """Per-fix arrays of the rows ``idx`` (cached for the last index array used)."""
@@ -151,7 +188,10 @@ class FixBlock:
         C_nbT = np.ascontiguousarray(np.transpose(self.C_nb0[sl], (0, 2, 1)))
         p = self.p[sl]
         u, ia = self.u[sl], self.inv_a[sl]
-        W = (u[:, :, None] * u[:, None, :]) * (self.inv_r - ia)[:, None, None] + np.eye(3) * ia[:, None, None]
+        if self.nav_noise and self.x_nav is not None:
+            W = np.linalg.inv(np.linalg.cholesky(self._nav_covariance(sl, u, 1.0 / ia)))
+        else:
+            W = (u[:, :, None] * u[:, None, :]) * (self.inv_r - ia)[:, None, None] + np.eye(3) * ia[:, None, None]
         view = {"p": p, "v": self.v[sl], "w": np.deg2rad(self.w_deg[sl]), "att": np.deg2rad(self.att_deg[sl]),
                 "C_nb": self.C_nb0[sl], "C_nbT": C_nbT, "C_nbT_p": np.matmul(C_nbT, p[:, :, None])[:, :, 0],
                 "r": self.r[sl], "W": W}
@@ -215,7 +255,7 @@ class FixBlock:
         u, rho, sig_a = fix_whitener(pred, self.sigma_range_m, self.sigma_angle_rad)
         self.u[idx], self.rho[idx] = u, rho
         self.inv_a[idx] = 1.0 / np.where(sig_a > 0, sig_a, np.inf)
-        self._cache = []
+        self.set_nav_point(x)
 
     def residuals(self, x: np.ndarray, idx: np.ndarray, jac: bool = True, cols=None):
         """Whitened residuals (n, 3) of measured - predicted and their Jacobian (n, 3, P)
@@ -350,6 +390,9 @@ class LsqCalibrator:
         None: no prior, rarely determinable).
     latency: estimate a USBL-to-navigation latency (s).
     sigma_range_m, sigma_angle_deg: the USBL noise model (conventions.md).
+    sigma_heading_deg, sigma_pitch_deg, sigma_roll_deg, sigma_gnss_h_m, sigma_gnss_v_m: optional
+        navigation and attitude noise, propagated into each fix's covariance (default 0:
+        the USBL model alone, as conventions.md).
     loss: "huber", "cauchy" or "linear"; loss_scale: its scale in units of the fix's
         Mahalanobis norm (a good fix has about sqrt(3)).
     reject_sigma: rejection bound on the normalised range and angular residuals.
@@ -368,7 +411,9 @@ class LsqCalibrator:
                  lever_arm: bool = False, lever_arm_sigma=0.1, latency: bool = False, sigma_range_m: float = 0.2,
                  sigma_angle_deg: float = 0.25, loss: str = "huber", loss_scale: float = 3.0,
                  reject_sigma: float = 4.0, max_iter: int = 50, tol: float = 1e-7, warn_sigma: dict | None = None,
-                 warn_correlation: float = 0.95, start_deg=(0.0, 0.0, 0.0)):
+                 warn_correlation: float = 0.95, start_deg=(0.0, 0.0, 0.0), sigma_heading_deg: float = 0.0,
+                 sigma_pitch_deg: float = 0.0, sigma_roll_deg: float = 0.0, sigma_gnss_h_m: float = 0.0,
+                 sigma_gnss_v_m: float = 0.0):
         if estimate_transponder not in TRANSPONDER_MODES:
             raise ValueError(f"estimate_transponder must be one of {TRANSPONDER_MODES}, got {estimate_transponder!r}")
         if estimate_transponder == "prior" and transponder_sigma is None:
@@ -397,6 +442,16 @@ class LsqCalibrator:
         self.warn_sigma = {**WARN_SIGMA, **(warn_sigma or {})}
         self.warn_correlation = float(warn_correlation)
         self.start_deg = tuple(float(v) for v in start_deg)
+        self.sigma_heading_deg = float(sigma_heading_deg)
+        self.sigma_pitch_deg = float(sigma_pitch_deg)
+        self.sigma_roll_deg = float(sigma_roll_deg)
+        self.sigma_gnss_h_m = float(sigma_gnss_h_m)
+        self.sigma_gnss_v_m = float(sigma_gnss_v_m)
+
+    def nav_sigma(self) -> tuple:
+        """(heading, pitch, roll deg; GNSS E, N, U m) 1-sigmas propagated into the fix covariance."""
+        return (self.sigma_heading_deg, self.sigma_pitch_deg, self.sigma_roll_deg,
+                self.sigma_gnss_h_m, self.sigma_gnss_h_m, self.sigma_gnss_v_m)
 
     # ----------------------------------------------------------------- set-up
     def free_names(self) -> list[str]:
@@ -421,7 +476,8 @@ class LsqCalibrator:
 
     def blocks(self, survey: Survey, transponder_n, lever_arm_b) -> list:
         """The residual blocks of this configuration: fixes, then the priors."""
-        out: list = [FixBlock(survey, self.sigma_range_m, self.sigma_angle_deg, with_rates=self.latency)]
+        out: list = [FixBlock(survey, self.sigma_range_m, self.sigma_angle_deg, with_rates=self.latency,
+                              nav_sigma=self.nav_sigma())]
         if self.estimate_transponder == "prior":
             sig = np.broadcast_to(np.asarray(self.transponder_sigma, dtype=float), (3,))
             out.append(PriorBlock(np.arange(3, 6), transponder_n, sig, "transponder prior"))
@@ -514,6 +570,7 @@ class LsqCalibrator:
         free = np.array([PARAM_NAMES.index(n) for n in names])
         blocks = self.blocks(survey, transponder_n, lever_arm_b)
         fb: FixBlock = blocks[0]
+        fb.set_nav_point(x0)
         arrays = np.column_stack([fb.p, fb.att_deg, fb.r])
         finite = np.all(np.isfinite(arrays), axis=1) & (fb.rho > 0)
         if self.latency:
@@ -558,6 +615,7 @@ class LsqCalibrator:
         names = self.free_names()
         free = np.array([PARAM_NAMES.index(n) for n in names])
         blocks = self.blocks(survey, T, lev)
+        blocks[0].set_nav_point(x_full)
         items = [np.arange(len(survey)) if mask is None else np.flatnonzero(mask)] + [np.arange(b.n) for b in blocks[1:]]
         _, J, _, _ = self._assemble(blocks, items, x_full, free, "linear")
         return J.T @ J, names
@@ -635,7 +693,7 @@ class LsqCalibrator:
                                         else [float(v) for v in np.broadcast_to(np.asarray(self.lever_arm_sigma, float), (3,))]),
                     "latency": self.latency, "sigma_range_m": self.sigma_range_m,
                     "sigma_angle_deg": self.sigma_angle_deg, "loss": self.loss, "loss_scale": self.loss_scale,
-                    "reject_sigma": self.reject_sigma}
+                    "reject_sigma": self.reject_sigma, "nav_sigma": list(self.nav_sigma())}
         self.x_ = x
         self.free_ = names
         self.result_ = LsqResult(
