@@ -276,7 +276,7 @@ _FREE_T = ("lsq", ())
 def _variations() -> dict[str, list[StudyConfig]]:
     v: dict[str, list[StudyConfig]] = {"seed": [StudyConfig()]}
     v["depth"] = [StudyConfig(name=f"depth {d:g} m", depth_m=float(d)) for d in (50, 100, 300, 1000, 2000)]
-    v["d_ratio"] = [StudyConfig(name=f"|d|/depth = {r:g}", d_ratio=r) for r in (0.0, 0.03, 0.1, 0.25, 0.5)]
+    v["d_ratio"] = [StudyConfig(name=f"offset d = {r:g} x depth", d_ratio=r) for r in (0.0, 0.03, 0.1, 0.25, 0.5)]
     v["angular_noise"] = [StudyConfig(name=f"angular noise {s:g} deg", sigma_angle_deg=s) for s in (0.1, 0.25, 0.5, 1.0)]
     v["outliers"] = [StudyConfig(name="5 % outliers of 20-100 m", outlier_fraction=0.05,
                                  lsq=(("lsq (huber)", ()), ("lsq (cauchy)", (("loss", "cauchy"),))))]
