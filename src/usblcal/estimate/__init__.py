@@ -3,3 +3,6 @@
 from .seed import ROLL_FROM, LineMoments, LineResult, SeedEstimator, SeedResult, line_moments, roll_increment
 
 __all__ = ["ROLL_FROM", "LineMoments", "LineResult", "SeedEstimator", "SeedResult", "line_moments", "roll_increment"]
+from .lsq import LsqCalibrator, LsqResult  # noqa: E402
+
+__all__ += ["LsqCalibrator", "LsqResult"]
