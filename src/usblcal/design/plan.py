@@ -154,7 +154,7 @@ def cramer_rao(scenario: Scenario, calibrator: LsqCalibrator | None = None, seed
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = np.nan_to_num(cov / np.outer(sig, sig))
     sigma = {n: float(s) for n, s in zip(names, sig)}
-    warnings = cal._warnings(names, sigma, corr, None)
+    warnings = cal.warnings_for(names, sigma, corr)
     return CrbResult(names=names, sigma=sigma, correlation=corr, n_fixes=len(sim.survey), warnings=warnings,
                      settings={"sigma_range_m": cal.sigma_range_m, "sigma_angle_deg": cal.sigma_angle_deg,
                                "free": names, "depth_m": -float(scenario.transponder_n[2])})

@@ -21,6 +21,9 @@ fix covariance Sigma = s_r^2 u u^T + (rho s_a)^2 (I - u u^T), whose inverse squa
 is u u^T / s_r + (I - u u^T) / (rho s_a). u and rho are the measured fix's in the robust
 stage and the predicted fix's (at the current estimate) in the final stage: the measured
 direction carries the angular noise and would bias the ranges (see FixBlock.set_whitener).
+Optionally the heading, pitch, roll and GNSS noise is propagated into each fix's
+covariance (Sigma + G S_att G^T + H S_gnss H^T); the fix is then whitened by the inverse
+Cholesky factor.
 
 Fit, in three stages (see docs/least-squares.md):
 
@@ -57,7 +60,7 @@ from ..frames import CONVENTION, attitude2C_nb, misalignment2C_bt, rot_x, rot_y,
 from ..read.survey import Survey
 
 __all__ = ["PARAM_NAMES", "LOSSES", "TRANSPONDER_MODES", "FixBlock", "PriorBlock", "LsqResult", "LsqCalibrator",
-           "motion_rates", "fix_whitener"]
+           "motion_rates", "fix_whitener", "WARN_SIGMA"]
 
 log = logging.getLogger(__name__)
 
@@ -74,10 +77,6 @@ _CHI2_3_MEDIAN = 2.365974   # median of a chi-square with 3 degrees of freedom
 _KX = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 _KY = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
 _KZ = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
-
-
-def _mv(C: np.ndarray, v: np.ndarray) -> np.ndarray:
-    return np.einsum("...ij,...j->...i", C, v)
 
 
 def _mtv(C: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -105,8 +104,8 @@ def motion_rates(survey: Survey) -> tuple[np.ndarray, np.ndarray]:
 
 
 def fix_whitener(r_t: np.ndarray, sigma_range_m: float, sigma_angle_rad: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(u, rho, ...) of the measured fixes: unit vectors u (N, 3) in t, slant ranges rho (N,)
-    and the across-track sigma rho * s_a (N,) used by Sigma^(-1/2) = u u^T/s_r + (I - u u^T)/(rho s_a)."""
+    """Unit vectors u (N, 3) in t, slant ranges rho (N,) and the across-line-of-sight sigma
+    rho * s_a (N,) of the fixes r_t, for Sigma^(-1/2) = u u^T/s_r + (I - u u^T)/(rho s_a)."""
     rho = np.linalg.norm(r_t, axis=1)
     u = r_t / np.where(rho > 0, rho, 1.0)[:, None]
     return u, rho, rho * sigma_angle_rad
@@ -677,7 +676,7 @@ class LsqCalibrator:
                           "mean_slant_range_m": float(fb.rho_measured[idx][k].mean()) if k.any() else None})
         for ln in lines:
             ln["rms_m"] = {a: (v if math.isfinite(v) else None) for a, v in ln["rms_m"].items()}
-        warnings += self._warnings(names, sigma, corr, blocks)
+        warnings += self.warnings_for(names, sigma, corr)
         if not conv:
             warnings.append(f"the least-squares iteration did not converge in {self.max_iter} iterations")
         if rejected["total"] > 0.2 * fb.n:
@@ -709,8 +708,9 @@ class LsqCalibrator:
         self.misalignment_ = (float(xo[0]), float(xo[1]), float(xo[2]))
         self.C_bt_ = self.result_.C_bt
 
-    def _warnings(self, names, sigma, corr, blocks) -> list[str]:
-        """Plain sentences for each poorly determined parameter."""
+    def warnings_for(self, names, sigma, corr) -> list[str]:
+        """Plain sentences for each poorly determined parameter (sigma above its bound, or
+        |correlation| above ``warn_correlation``), given output-unit sigmas and correlations."""
         out = []
         ws = self.warn_sigma
         for nm in names:
