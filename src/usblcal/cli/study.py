@@ -5,6 +5,7 @@ Cramer-Rao bound, and the coverage of the reported 1-sigma (docs/monte-carlo.md)
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 from .._io import write_json_atomic, write_text_atomic
 from ..design.study import VARIATIONS, markdown_table, other_table, run_study, summarize
@@ -17,6 +18,7 @@ def register(sub):
                    help="scenario set (repeatable; default: seed, the seed's sea trial; all: every set)")
     p.add_argument("--trials", type=int, default=200, help="trials per scenario (default 200)")
     p.add_argument("--workers", type=int, default=2, help="processes (default 2; results do not depend on it)")
+    p.add_argument("--seed", type=int, help="root seed of the trials (default 20130607, the docs' tables)")
     p.add_argument("--markdown", metavar="OUT", help="write the tables as Markdown")
     p.add_argument("--json", metavar="OUT", help="write the table rows as JSON")
     return p
@@ -32,6 +34,8 @@ def run(args) -> int:
     md, js = [], {}
     for name in names:
         for cfg in VARIATIONS[name]:
+            if args.seed is not None:
+                cfg = replace(cfg, seed=args.seed)
             t0 = time.perf_counter()
             res = run_study(cfg, args.trials, workers=args.workers)
             rows = summarize(res)
