@@ -182,7 +182,9 @@ def run(args) -> int:
     print(f"usblcal ingest: {len(args.logs)} log(s)")
     print(res.summary.format())
     print()
-    print(res.lines)
+    with pl.Config(tbl_rows=100, tbl_hide_dataframe_shape=True, float_precision=2):
+        print(res.lines.with_columns(pl.from_epoch(pl.col("start"), time_unit="s").alias("start"),
+                                     pl.from_epoch(pl.col("end"), time_unit="s").alias("end")))
     print(f"approximate transponder (uncalibrated fixes): E {res.transponder[0]:.2f} N {res.transponder[1]:.2f} "
           f"U {res.transponder[2]:.2f}")
     try:
