@@ -4,11 +4,12 @@ Run on demand (not a test):
 
     /work/venv/bin/python benchmarks/bench_ingest.py [--lines 2000000] [--big-mb 1024] [--chunk-mb 4]
 
-1. Writes a mixed log of ``--lines`` NMEA sentences (GGA, ZDA, RMC, GST at 10 Hz; HDT
-   and PASHR at 50 Hz; $PSIMSSB and $PSIMSNS at 1 Hz; valid checksums), then parses the
-   same lines with usblcal (checksums validated, every field parsed, dated, timed) and
-   with ``pynmea2.parse(line, check=True)``, in this one run, and prints sentences/s and
-   the ratio.
+1. Writes a mixed log of ``--lines`` NMEA sentences (GGA and ZDA at 10 Hz, RMC and GST
+   at 5 Hz, HDT and PASHR at 50 Hz, $PSIMSSB and $PSIMSNS at 1 Hz; valid checksums), then
+   parses the same sentences with usblcal (given with an ISO logger stamp, as HDT has no
+   time of its own; checksums validated, every field parsed, dated, timed) and with
+   ``pynmea2.parse(line, check=True)`` (the bare sentences), in this one run, and prints
+   sentences/s and the ratio.
 2. In a fresh subprocess, reads a log of ``--big-mb`` MB in chunks and prints the peak
    resident memory above the process's baseline next to the size of the parsed arrays.
 """
@@ -32,7 +33,7 @@ from usblcal.read.telegrams import writer as w  # noqa: E402
 
 
 def mixed_lines(n: int, t0: float = 1797206400.0 - 3600.0, seed: int = 1) -> list[str]:
-    """About n sentences: per second 10 x (GGA, ZDA, RMC, GST)... scaled to the mix below."""
+    """The first n sentences of the mix below (132 per second), in time order."""
     rng = np.random.default_rng(seed)
     # per second: 10 GGA + 10 ZDA + 5 RMC + 5 GST + 50 HDT + 50 PASHR + 1 PSIMSSB + 1 PSIMSNS = 132
     secs = max(1, int(np.ceil(n / 132)))
