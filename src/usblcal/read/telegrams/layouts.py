@@ -101,6 +101,8 @@ def parse_stamps(stamps: pl.Series, lay: Layout) -> np.ndarray:
 _ISO = {24: "YYYY-MM-DDTHH:mm:SS.fffZ", 23: "YYYY-MM-DDTHH:mm:SS.fff", 20: "YYYY-MM-DDTHH:mm:SSZ",
         19: "YYYY-MM-DDTHH:mm:SS"}
 _NAVIPAC = "YYYY:MM:DD:HH:mm:SS.fff"
+#: days since 1970-01-01 of the first of each month from January of year 0 to January 10000
+_MONTH_DAYS = (np.arange(10000 * 12 + 1) - 1970 * 12).astype("datetime64[M]").astype("datetime64[D]").astype(np.int64)
 
 
 def _template_parse(d: np.ndarray, start: np.ndarray, template: str, ok: np.ndarray) -> np.ndarray:
@@ -108,7 +110,9 @@ def _template_parse(d: np.ndarray, start: np.ndarray, template: str, ok: np.ndar
     separators) starting at byte ``start``; NaN where not ``ok`` or not matching.
 
     Reads the stamp as little-endian 8-byte words through a byte-strided view of the
-    buffer: a handful of integer operations per stamp, no per-byte gather."""
+    buffer and works on whole words (SWAR): one mask test for the separators, two for
+    "every digit byte is 0-9", one multiply-add turning each byte pair into its two-digit
+    value; a handful of integer operations per stamp, no per-byte gather."""
     out = np.full(start.size, np.nan)
     L = len(template)
     nw = (L + 7) // 8
@@ -117,35 +121,50 @@ def _template_parse(d: np.ndarray, start: np.ndarray, template: str, ok: np.ndar
         return out
     st = start[ok]
     view = np.ndarray(shape=(len(d) - 7,), dtype="<u8", buffer=d, strides=(1,))
-    words = [view[st + 8 * q] for q in range(nw)]
     good = np.ones(st.size, bool)
+    vals, pairs = [], []
+    u = np.uint64
     for q in range(nw):
-        mask = expect = 0
+        w = view[st + 8 * q]
+        mask = expect = dig = 0
         for j, ch in enumerate(template[8 * q: 8 * q + 8]):
-            if ch not in "YMDHmSf":
+            if ch in "YMDHmSf":
+                dig |= 0xFF << (8 * j)
+            else:
                 mask |= 0xFF << (8 * j)
                 expect |= ord(ch) << (8 * j)
         if mask:
-            good &= (words[q] & np.uint64(mask)) == np.uint64(expect)
+            good &= (w & u(mask)) == u(expect)
+        x = w & u(dig)
+        hi = u(dig & 0xF0F0F0F0F0F0F0F0)
+        thirty = u(dig & 0x3030303030303030)
+        good &= (x & hi) == thirty                             # every digit byte is 0x30-0x3F
+        good &= ((x + u(dig & 0x0606060606060606)) & hi) == thirty   # ... and at most 0x39
+        v = x - thirty                                          # digit values, one per byte
+        vals.append(v)
+        pairs.append(v * u(10) + (v >> u(8)))                   # byte j: 10 d_j + d_j+1
 
-    def digit(i: int) -> np.ndarray:
-        c = ((words[i // 8] >> np.uint64(8 * (i % 8))) & np.uint64(0xFF)).astype(np.int64) - 48
-        good[...] &= (c >= 0) & (c <= 9)
-        return c
+    def digits(i: int, k: int) -> np.ndarray:
+        """Value of the k digits at template offset i."""
+        acc = None
+        j = i
+        while j < i + k:
+            q, r = divmod(j, 8)
+            if j + 1 < i + k and r < 7:      # two digits in one word: one shift and mask
+                part, scale, j = (pairs[q] >> u(8 * r)) & u(0xFF), 100, j + 2
+            else:
+                part, scale, j = (vals[q] >> u(8 * r)) & u(0xFF), 10, j + 1
+            acc = part if acc is None else acc * u(scale) + part
+        return acc.astype(np.int64)
 
     def num(field: str) -> np.ndarray:
-        i0 = template.index(field)
-        v = np.zeros(st.size, np.int64)
-        for i in range(i0, i0 + len(field)):
-            v = v * 10 + digit(i)
-        return v
+        return digits(template.index(field), len(field))
     y, mo, da, hh, mi, ss = (num(f) for f in ("YYYY", "MM", "DD", "HH", "mm", "SS"))
     frac = num("fff") / 1000.0 if "fff" in template else 0.0
     good &= (mo >= 1) & (mo <= 12) & (da >= 1) & (da <= 31) & (hh <= 23) & (mi <= 59) & (ss <= 60)
-    month = np.where(good, (y - 1970) * 12 + mo - 1, 0)
-    first = month.astype("datetime64[M]").astype("datetime64[D]").astype(np.int64)
-    nxt = (month + 1).astype("datetime64[M]").astype("datetime64[D]").astype(np.int64)
-    good &= da <= nxt - first
+    month = np.where(good, y * 12 + mo - 1, 0)
+    first = _MONTH_DAYS[month]
+    good &= da <= _MONTH_DAYS[month + 1] - first
     t = (first + da - 1) * 86400.0 + hh * 3600.0 + mi * 60.0 + ss + frac
     out[np.flatnonzero(ok)[good]] = t[good]
     return out

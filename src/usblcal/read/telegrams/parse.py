@@ -160,6 +160,33 @@ def _texts(buf: bytes, starts: np.ndarray, ends: np.ndarray, idx: np.ndarray, li
     return out
 
 
+_LOW_BYTES = np.array([(1 << (8 * (r + 1))) - 1 for r in range(8)], dtype=np.uint64)
+
+
+def _xor_between(d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """XOR of the bytes d[lo+1 .. hi] (inclusive) for each pair, as int64.
+
+    An XOR prefix scan over the buffer read as little-endian 8-byte words (8 times fewer
+    elements than a byte scan): the XOR of bytes 0..i is the scan up to the previous word
+    XOR the low bytes of i's own word; the 8 byte lanes are folded at the end."""
+    nw = (len(d) + 7) // 8
+    pad = np.zeros(8 * nw, np.uint8)
+    pad[: len(d)] = d
+    w = pad.view("<u8")
+    scan = np.empty(nw + 1, np.uint64)
+    scan[0] = 0
+    np.bitwise_xor.accumulate(w, out=scan[1:])
+
+    def upto(i: np.ndarray) -> np.ndarray:
+        q, r = np.divmod(i, 8)
+        return scan[q] ^ (w[q] & _LOW_BYTES[r])
+    x = upto(lo) ^ upto(hi)
+    x ^= x >> np.uint64(32)
+    x ^= x >> np.uint64(16)
+    x ^= x >> np.uint64(8)
+    return (x & np.uint64(0xFF)).astype(np.int64)
+
+
 def _prefix_ends(d: np.ndarray, starts: np.ndarray, ends: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     """Start of the sentence after the k-th space of each line, and lines without k spaces.
 
@@ -215,8 +242,7 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
     h1 = _HEX[d[np.maximum(ends - 2, 0)]]
     h2 = _HEX[d[np.maximum(ends - 1, 0)]]
     has_ck &= (h1 >= 0) & (h2 >= 0)
-    cx = np.bitwise_xor.accumulate(d)
-    comp = cx[np.maximum(ends - 4, 0)] ^ cx[s0]
+    comp = _xor_between(d, s0, np.maximum(ends - 4, 0))
     ck_ok = has_ck & ((h1 * 16 + h2) == comp)
 
     # split all fields at once: checksum star and prefix separator become commas
@@ -230,10 +256,12 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
     if k > 0:
         b[off + s0[~layout_bad & ~blank] - 1] = 44
     b[off + ends[cr]] = 44
+    ascii_only = not (d >= 128).any()     # strict UTF-8 decoding is faster, and exact on ASCII
     pk = 1 if k > 0 else 0
     addr = f"f{pk}"
     df = pl.read_csv(b.tobytes(), has_header=False, separator=",", quote_char=None, infer_schema=False,
-                     truncate_ragged_lines=True, new_columns=names, encoding="utf8-lossy")
+                     truncate_ragged_lines=True, new_columns=names,
+                     encoding="utf8" if ascii_only else "utf8-lossy")
     df = df.slice(1)
     if df.height != n:  # pragma: no cover - would be a framing bug, not bad input
         raise LogError(f"internal framing error: {df.height} rows for {n} lines", path=path,
