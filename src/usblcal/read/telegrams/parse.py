@@ -20,7 +20,7 @@ import polars as pl
 
 from .errors import ErrorPolicy, IngestSummary, LogError, apply_policy
 from .layouts import Layout, fast_stamps, layout as _layout, parse_stamps
-from .tables import TELEGRAMS, ReaderOptions, Telegram, parse_fields
+from .tables import TELEGRAMS, CastColumns, ReaderOptions, Telegram, parse_fields
 
 __all__ = ["StreamSettings", "ReadSettings", "LogData", "read_logs", "read_log_text", "CHUNK_BYTES"]
 
@@ -256,7 +256,7 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
     if k > 0:
         b[off + s0[~layout_bad & ~blank] - 1] = 44
     b[off + ends[cr]] = 44
-    ascii_only = not (d >= 128).any()     # strict UTF-8 decoding is faster, and exact on ASCII
+    ascii_only = int(d.max(initial=0)) < 128     # strict UTF-8 decoding is faster, and exact on ASCII
     pk = 1 if k > 0 else 0
     addr = f"f{pk}"
     df = pl.read_csv(b.tobytes(), has_header=False, separator=",", quote_char=None, infer_schema=False,
@@ -268,9 +268,11 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
                        lineno=first_lineno)
     # the last non-empty column is the checksum (when there is one): it gives the field count
     # (trailing empty fields of a sentence without checksum count as absent)
-    last = pl.max_horizontal([pl.when(pl.col(c).is_not_null()).then(pl.lit(i, dtype=pl.Int32))
-                              for i, c in enumerate(names)]).fill_null(-1)
-    n_data = df.select(last.alias("last")).get_column("last").to_numpy() - pk - has_ck
+    null = np.ascontiguousarray(df.select(pl.all().is_null()).to_numpy().T)   # columns x rows
+    filled = ~null[::-1]
+    last = (len(names) - 1) - np.argmax(filled, axis=0)
+    last[~filled.any(axis=0)] = -1
+    n_data = last - pk - has_ck
     tel = _telegram_codes(df.get_column(addr))
     logger = np.full(n, np.nan) if logger_times is None else logger_times
     stamp_bad = np.zeros(n, bool)
@@ -286,6 +288,7 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
     known = usable & (tel >= 0)
     bad_sets.append(("unknown", usable & ~known))
     names = list(TELEGRAMS)
+    cast = CastColumns.of(df, df.columns[pk + 1:], null[pk + 1:])
     for code in np.flatnonzero(np.bincount(tel[known], minlength=len(names))):
         name = names[code]
         t = TELEGRAMS[name]
@@ -306,7 +309,7 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
             continue
         if t.pattern is None:
             vals, fbad = parse_fields(df, t, [f"f{pk + 1 + j}" for j in range(len(t.fields))], rows_mask,
-                                      n_data[idx])
+                                      n_data[idx], cast)
             nomatch = np.zeros(idx.size, bool)
         else:
             sub = df.select(addr).filter(pl.Series(rows_mask))
@@ -320,6 +323,8 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
         taken = np.zeros(idx.size, bool)
         for r, m in reasons:
             m = np.asarray(m, bool) & ~taken
+            if not m.any():
+                continue
             taken |= m
             full = np.zeros(n, bool)
             full[idx[m]] = True

@@ -40,7 +40,7 @@ import polars as pl
 
 __all__ = [
     "Field", "Telegram", "ReaderOptions", "Convention", "register_telegram", "TELEGRAMS", "telegram",
-    "parse_fields", "tss2tate_bryant", "tate_bryant2tss",
+    "parse_fields", "CastColumns", "tss2tate_bryant", "tate_bryant2tss",
     "FRAME_RAW", "FRAME_LEVELLED", "FRAME_NORTH_UP", "FRAME_GRID", "FRAME_GEODETIC",
 ]
 
@@ -202,8 +202,31 @@ def _days(y: np.ndarray, m: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.n
     return np.where(ok, first + dd - 1, np.nan), ok
 
 
+@dataclass(frozen=True)
+class CastColumns:
+    """Every column of a split chunk cast once, for :func:`parse_fields` to take rows from.
+
+    values[j]: column j cast to float (NaN where empty or not a number); empty[j]: the
+    field is empty (null); position: column name -> j. Telegrams share the split columns, so
+    one cast of the whole chunk replaces a filter and cast per telegram."""
+
+    values: np.ndarray
+    empty: np.ndarray
+    position: dict[str, int]
+
+    @classmethod
+    def of(cls, frame: pl.DataFrame, columns: list[str], null: np.ndarray | None = None) -> "CastColumns":
+        """Cast ``columns`` of ``frame``; ``null``: their is_null masks (columns x rows) if
+        already at hand. Empty fields must be null (as polars' CSV reader gives them)."""
+        values = frame.select([pl.col(c).cast(pl.Float64, strict=False) for c in columns]).to_numpy()
+        if null is None:
+            null = frame.select([pl.col(c).is_null() for c in columns]).to_numpy().T
+        return cls(np.ascontiguousarray(values.T, dtype=float), null, {c: j for j, c in enumerate(columns)})
+
+
 def parse_fields(frame: pl.DataFrame, t: Telegram, columns: list[str] | None = None, rows: np.ndarray | None = None,
-                 n_fields: np.ndarray | None = None) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+                 n_fields: np.ndarray | None = None, cast: CastColumns | None = None,
+                 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """Parse the string columns of ``frame`` (one per field of ``t``, in order) by kind.
 
     ``columns``: the frame's columns holding the fields (default the first ones); ``rows``:
@@ -212,6 +235,8 @@ def parse_fields(frame: pl.DataFrame, t: Telegram, columns: list[str] | None = N
     bad) where values[name] is a numpy array (float with NaN for empty, or object for
     text) and bad[reason] a boolean row mask for bad_field, missing_field and
     out_of_range. One polars query filters and casts every field; numpy does the rest.
+    ``cast``: the frame's columns already cast (:class:`CastColumns`): number fields are
+    then taken from it by row, and only the text fields are filtered and read.
     """
     columns = columns or frame.columns[: len(t.fields)]
     q = frame.lazy()
@@ -225,6 +250,8 @@ def parse_fields(frame: pl.DataFrame, t: Telegram, columns: list[str] | None = N
             q = q.with_columns(pl.Series("__nf", n_fields))
     bad = {"bad_field": np.zeros(n, bool), "missing_field": np.zeros(n, bool), "out_of_range": np.zeros(n, bool)}
     vals: dict[str, np.ndarray] = {}
+    if cast is not None and any(f.kind in ("hex", "signed") for f in t.fields):
+        cast = None      # those kinds need their own parse: the per-telegram query
     num, text, empt = [], [], []
     for k, f in enumerate(t.fields):
         col = pl.col(columns[k])
@@ -234,24 +261,42 @@ def parse_fields(frame: pl.DataFrame, t: Telegram, columns: list[str] | None = N
             col = col.str.replace_all(" ", "", literal=True)
         if f.kind == "s":
             text.append(col.fill_null("").alias(f.name))
+        elif cast is not None:
+            continue
         elif f.kind == "hex":
             num.append(col.str.to_integer(base=16, strict=False).cast(pl.Float64).fill_null(np.nan).alias(f.name))
         else:
             num.append(col.cast(pl.Float64, strict=False).fill_null(np.nan).alias(f.name))
         empt.append((col.is_null() | (col == "")).alias(f"__e{k}"))
-    out = q.select(num + empt + text).collect()
-    fnum = [f for f in t.fields if f.kind != "s"]
-    N = out.select([f.name for f in fnum]).to_numpy().astype(float, copy=False) if fnum else np.zeros((n, 0))
-    E = out.select([f"__e{k}" for k in range(len(t.fields))]).to_numpy().astype(bool, copy=False)
+    if cast is not None:
+        out = q.select(text + empt).collect() if text else pl.DataFrame()
+        ii = np.flatnonzero(rows) if rows is not None else np.arange(n)
+        E, N = [], []       # per field / per number field: rows of the telegram
+        for k, f in enumerate(t.fields):
+            if f.kind == "s":
+                E.append(out.get_column(f"__e{k}").to_numpy())
+                continue
+            c = cast.position[columns[k]]
+            N.append(cast.values[c].take(ii))
+            E.append(cast.empty[c].take(ii))
+            if k in short:
+                past = n_fields <= k
+                N[-1][past] = np.nan
+                E[-1][past] = True
+    else:
+        out = q.select(num + empt + text).collect()
+        fnum = [f for f in t.fields if f.kind != "s"]
+        N = out.select([f.name for f in fnum]).to_numpy().astype(float, copy=False).T if fnum else []
+        E = out.select([f"__e{k}" for k in range(len(t.fields))]).to_numpy().astype(bool, copy=False).T
     j = 0
     for k, f in enumerate(t.fields):
-        empty = E[:, k]
+        empty = E[k]
         if f.kind == "s":
             v = out.get_column(f.name).to_numpy().astype(object)
             if f.choices is not None:
                 bad["bad_field"] |= ~empty & ~np.isin(v, list(f.choices))
         else:
-            v = N[:, j]
+            v = N[j]
             j += 1
             bad["bad_field"] |= ~empty & ~np.isfinite(v)
             v = _by_kind(f, v, bad)
