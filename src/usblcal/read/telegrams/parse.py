@@ -268,10 +268,10 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
                        lineno=first_lineno)
     # the last non-empty column is the checksum (when there is one): it gives the field count
     # (trailing empty fields of a sentence without checksum count as absent)
-    null = np.ascontiguousarray(df.select(pl.all().is_null()).to_numpy().T)   # columns x rows
-    filled = ~null[::-1]
-    last = (len(names) - 1) - np.argmax(filled, axis=0)
-    last[~filled.any(axis=0)] = -1
+    null = [s.to_numpy() for s in df.select(pl.all().is_null()).get_columns()]
+    last = np.full(n, -1)
+    for i, m in enumerate(null):
+        last[~m] = i
     n_data = last - pk - has_ck
     tel = _telegram_codes(df.get_column(addr))
     logger = np.full(n, np.nan) if logger_times is None else logger_times

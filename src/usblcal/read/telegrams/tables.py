@@ -206,22 +206,23 @@ def _days(y: np.ndarray, m: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.n
 class CastColumns:
     """Every column of a split chunk cast once, for :func:`parse_fields` to take rows from.
 
-    values[j]: column j cast to float (NaN where empty or not a number); empty[j]: the
+    values[j]: column j (a numpy array) cast to float (NaN where empty or not a number); empty[j]: the
     field is empty (null); position: column name -> j. Telegrams share the split columns, so
     one cast of the whole chunk replaces a filter and cast per telegram."""
 
-    values: np.ndarray
-    empty: np.ndarray
+    values: list[np.ndarray]
+    empty: list[np.ndarray]
     position: dict[str, int]
 
     @classmethod
     def of(cls, frame: pl.DataFrame, columns: list[str], null: np.ndarray | None = None) -> "CastColumns":
         """Cast ``columns`` of ``frame``; ``null``: their is_null masks (columns x rows) if
         already at hand. Empty fields must be null (as polars' CSV reader gives them)."""
-        values = frame.select([pl.col(c).cast(pl.Float64, strict=False) for c in columns]).to_numpy()
+        values = [s.to_numpy() for s in
+                  frame.select([pl.col(c).cast(pl.Float64, strict=False) for c in columns]).get_columns()]
         if null is None:
-            null = frame.select([pl.col(c).is_null() for c in columns]).to_numpy().T
-        return cls(np.ascontiguousarray(values.T, dtype=float), null, {c: j for j, c in enumerate(columns)})
+            null = [s.to_numpy() for s in frame.select([pl.col(c).is_null() for c in columns]).get_columns()]
+        return cls(values, null, {c: j for j, c in enumerate(columns)})
 
 
 def parse_fields(frame: pl.DataFrame, t: Telegram, columns: list[str] | None = None, rows: np.ndarray | None = None,
