@@ -259,10 +259,12 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
     ascii_only = int(d.max(initial=0)) < 128     # strict UTF-8 decoding is faster, and exact on ASCII
     pk = 1 if k > 0 else 0
     addr = f"f{pk}"
-    df = pl.read_csv(b.tobytes(), has_header=False, separator=",", quote_char=None, infer_schema=False,
-                     truncate_ragged_lines=True, new_columns=names,
-                     encoding="utf8" if ascii_only else "utf8-lossy")
-    df = df.slice(1)
+    csv = dict(has_header=False, separator=",", quote_char=None, infer_schema=False, truncate_ragged_lines=True,
+               new_columns=names, encoding="utf8" if ascii_only else "utf8-lossy")
+    bb = b.tobytes()
+    del b
+    # the logger stamp (f0 with a prefix) is read from the bytes: its column is not split out
+    df = pl.read_csv(bb, columns=list(range(pk, len(names))), **csv).slice(1)
     if df.height != n:  # pragma: no cover - would be a framing bug, not bad input
         raise LogError(f"internal framing error: {df.height} rows for {n} lines", path=path,
                        lineno=first_lineno)
@@ -270,7 +272,7 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
     # (trailing empty fields of a sentence without checksum count as absent)
     null = [s.to_numpy() for s in df.select(pl.all().is_null()).get_columns()]
     last = np.full(n, -1)
-    for i, m in enumerate(null):
+    for i, m in enumerate(null, start=pk):
         last[~m] = i
     n_data = last - pk - has_ck
     tel = _telegram_codes(df.get_column(addr))
@@ -280,7 +282,8 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
         logger = fast_stamps(d, starts, s0 - 1, lay)
         slow = ~np.isfinite(logger) & ~layout_bad & ~blank
         if slow.any():
-            logger[slow] = parse_stamps(df.get_column("f0").filter(pl.Series(slow)), lay)
+            f0 = pl.read_csv(bb, columns=[0], **csv).slice(1).get_column("f0")
+            logger[slow] = parse_stamps(f0.filter(pl.Series(slow)), lay)
         stamp_bad = ~layout_bad & ~blank & ~np.isfinite(logger)
 
     bad_sets: list[tuple[str, np.ndarray]] = [("layout", layout_bad), ("bad_timestamp", stamp_bad)]
@@ -288,7 +291,7 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
     known = usable & (tel >= 0)
     bad_sets.append(("unknown", usable & ~known))
     names = list(TELEGRAMS)
-    cast = CastColumns.of(df, df.columns[pk + 1:], null[pk + 1:])
+    cast = CastColumns.of(df, df.columns[1:], null[1:])
     for code in np.flatnonzero(np.bincount(tel[known], minlength=len(names))):
         name = names[code]
         t = TELEGRAMS[name]
