@@ -2,7 +2,7 @@
 
 Run on demand (not a test):
 
-    /work/venv/bin/python benchmarks/bench_ingest.py [--lines 2000000] [--big-mb 1024] [--chunk-mb 4]
+    /work/venv/bin/python benchmarks/bench_ingest.py [--lines 2000000] [--big-mb 1024] [--chunk-mb 8]
 
 1. Writes a mixed log of ``--lines`` NMEA sentences (GGA and ZDA at 10 Hz, RMC and GST
    at 5 Hz, HDT and PASHR at 50 Hz, $PSIMSSB and $PSIMSNS at 1 Hz; valid checksums), then
@@ -149,7 +149,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--lines", type=int, default=2_000_000)
     ap.add_argument("--big-mb", type=float, default=1024.0)
-    ap.add_argument("--chunk-mb", type=float, default=4.0)
+    ap.add_argument("--chunk-mb", type=float, default=8.0)
     a = ap.parse_args()
     print(f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs")
     bench_speed(a.lines, a.chunk_mb)

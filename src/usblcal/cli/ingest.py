@@ -77,7 +77,7 @@ def register(sub):
     g.add_argument("--stream", type=_stream, action="append", default=[], metavar="NAME:source=..,latency=..",
                    help="per-telegram timing: source sentence|logger, latency s (subtracted), max_gap s")
     g.add_argument("--date", help="YYYY-MM-DD for logs with no date at all")
-    g.add_argument("--chunk-mb", type=float, default=4.0, help="read files in chunks of this size (default 4 MB; "
+    g.add_argument("--chunk-mb", type=float, default=8.0, help="read files in chunks of this size (default 8 MB; "
                    "larger is faster, smaller keeps the peak memory down)")
     g.add_argument("--em3000", type=_em3000, action="append", default=[], metavar="FILE,START,RATE",
                    help="EM Attitude 3000 binary file, epoch of its first record, records per second")

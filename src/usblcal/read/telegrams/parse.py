@@ -25,7 +25,7 @@ from .tables import TELEGRAMS, CastColumns, ReaderOptions, Telegram, parse_field
 __all__ = ["StreamSettings", "ReadSettings", "LogData", "read_logs", "read_log_text", "CHUNK_BYTES"]
 
 #: Default chunk size (bytes) of the reader.
-CHUNK_BYTES = 1 << 22
+CHUNK_BYTES = 1 << 23
 
 _HEX = np.full(256, -1, dtype=np.int16)
 for _i, _c in enumerate(b"0123456789ABCDEF"):
