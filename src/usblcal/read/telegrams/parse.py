@@ -12,6 +12,7 @@ the logger's, minus its latency.
 from __future__ import annotations
 
 import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -207,6 +208,16 @@ def _prefix_ends(d: np.ndarray, starts: np.ndarray, ends: np.ndarray, k: int) ->
     return np.where(ok, pos + 1, starts), ~ok
 
 
+_POOL: list[ThreadPoolExecutor] = []
+
+
+def _worker() -> ThreadPoolExecutor:
+    """The reader's one worker thread (created on first use)."""
+    if not _POOL:
+        _POOL.append(ThreadPoolExecutor(max_workers=1, thread_name_prefix="usblcal-ingest"))
+    return _POOL[0]
+
+
 def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSettings, path: str,
                  sink: _Sink, summary: IngestSummary, policy: ErrorPolicy,
                  logger_times: np.ndarray | None = None) -> None:
@@ -242,8 +253,11 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
     h1 = _HEX[d[np.maximum(ends - 2, 0)]]
     h2 = _HEX[d[np.maximum(ends - 1, 0)]]
     has_ck &= (h1 >= 0) & (h2 >= 0)
-    comp = _xor_between(d, s0, np.maximum(ends - 4, 0))
-    ck_ok = has_ck & ((h1 * 16 + h2) == comp)
+    # the checksum scan and the logger stamps (numpy, which releases the GIL) run in a worker
+    # thread while polars splits the fields
+    pool = _worker()
+    comp_f = pool.submit(_xor_between, d, s0, np.maximum(ends - 4, 0))
+    stamps_f = pool.submit(fast_stamps, d, starts, s0 - 1, lay) if k > 0 else None
 
     # split all fields at once: checksum star and prefix separator become commas
     names = [f"f{i}" for i in range(_N_COLS + 1)]
@@ -265,6 +279,7 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
     del b
     # the logger stamp (f0 with a prefix) is read from the bytes: its column is not split out
     df = pl.read_csv(bb, columns=list(range(pk, len(names))), **csv).slice(1)
+    ck_ok = has_ck & ((h1 * 16 + h2) == comp_f.result())
     if df.height != n:  # pragma: no cover - would be a framing bug, not bad input
         raise LogError(f"internal framing error: {df.height} rows for {n} lines", path=path,
                        lineno=first_lineno)
@@ -279,7 +294,7 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
     logger = np.full(n, np.nan) if logger_times is None else logger_times
     stamp_bad = np.zeros(n, bool)
     if k > 0:
-        logger = fast_stamps(d, starts, s0 - 1, lay)
+        logger = stamps_f.result()
         slow = ~np.isfinite(logger) & ~layout_bad & ~blank
         if slow.any():
             f0 = pl.read_csv(bb, columns=[0], **csv).slice(1).get_column("f0")
@@ -333,11 +348,12 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
             full[idx[m]] = True
             bad_sets.append((r, full))
         keep = ~taken
+        all_kept = not taken.any()
         delay = out.pop("delay")
         out["logger"] = logger[idx] - delay
-        rec = {"lineno": linenos[idx[keep]]}
+        rec = {"lineno": linenos[idx] if all_kept else linenos[idx[keep]]}
         for kk, v in out.items():
-            v = np.asarray(v)[keep]
+            v = np.asarray(v) if all_kept else np.asarray(v)[keep]
             if kk in ("tod", "day", "logger") and not np.isfinite(v).any():
                 continue          # all NaN: left out, NaN-filled when the parts are joined
             rec[kk] = v
