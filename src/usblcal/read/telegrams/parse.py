@@ -208,24 +208,27 @@ def _prefix_ends(d: np.ndarray, starts: np.ndarray, ends: np.ndarray, k: int) ->
     return np.where(ok, pos + 1, starts), ~ok
 
 
-_POOL: list[ThreadPoolExecutor] = []
+_POOLS: dict[str, ThreadPoolExecutor] = {}
 
 
-def _worker() -> ThreadPoolExecutor:
-    """The reader's one worker thread (created on first use)."""
-    if not _POOL:
-        _POOL.append(ThreadPoolExecutor(max_workers=1, thread_name_prefix="usblcal-ingest"))
-    return _POOL[0]
+def _worker(role: str) -> ThreadPoolExecutor:
+    """The reader's worker thread for ``role`` ("split": the next chunk's split, "checks":
+    checksums and stamps beside the split), created on first use."""
+    if role not in _POOLS:
+        _POOLS[role] = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"usblcal-ingest-{role}")
+    return _POOLS[role]
 
 
-def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSettings, path: str,
-                 sink: _Sink, summary: IngestSummary, policy: ErrorPolicy,
-                 logger_times: np.ndarray | None = None) -> None:
+def _split_chunk(buf: bytes, first_lineno: int, lay: Layout, path: str,
+                 logger_times: np.ndarray | None = None) -> dict | None:
+    """Framing, checksums, logger stamps, the field split and the casts of one chunk: numpy
+    and polars only, no summary or policy (so the next chunk's split can run in a worker
+    thread while this one's records are made)."""
     d = np.frombuffer(buf, dtype=np.uint8)
     nl = np.flatnonzero(d == 10)
     n = len(nl)
     if n == 0:
-        return
+        return None
     starts = np.empty(n, dtype=np.int64)
     starts[0] = 0
     starts[1:] = nl[:-1] + 1
@@ -234,8 +237,6 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
     ends = ends - cr
     linenos = first_lineno + np.arange(n)
     blank = ends == starts
-    summary.lines += n
-    summary.blank += int(blank.sum())
 
     # logger prefix: ends at the k-th space
     k = lay.prefix_spaces
@@ -255,7 +256,7 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
     has_ck &= (h1 >= 0) & (h2 >= 0)
     # the checksum scan and the logger stamps (numpy, which releases the GIL) run in a worker
     # thread while polars splits the fields
-    pool = _worker()
+    pool = _worker("checks")
     comp_f = pool.submit(_xor_between, d, s0, np.maximum(ends - 4, 0))
     stamps_f = pool.submit(fast_stamps, d, starts, s0 - 1, lay) if k > 0 else None
 
@@ -301,12 +302,28 @@ def _parse_chunk(buf: bytes, first_lineno: int, lay: Layout, settings: ReadSetti
             logger[slow] = parse_stamps(f0.filter(pl.Series(slow)), lay)
         stamp_bad = ~layout_bad & ~blank & ~np.isfinite(logger)
 
+    cast = CastColumns.of(df, df.columns[1:], null[1:])
+    return dict(buf=buf, n=n, starts=starts, ends=ends, linenos=linenos, blank=blank, layout_bad=layout_bad,
+                stamp_bad=stamp_bad, has_ck=has_ck, ck_ok=ck_ok, n_data=n_data, tel=tel, logger=logger, df=df,
+                cast=cast, pk=pk, addr=addr)
+
+
+def _chunk_records(c: dict | None, settings: ReadSettings, path: str, sink: _Sink, summary: IngestSummary,
+                   policy: ErrorPolicy) -> None:
+    """Each telegram's rows of a split chunk: fields parsed, converted, rejections counted."""
+    if c is None:
+        return
+    buf, n, starts, ends, linenos, blank = c["buf"], c["n"], c["starts"], c["ends"], c["linenos"], c["blank"]
+    layout_bad, stamp_bad, has_ck, ck_ok = c["layout_bad"], c["stamp_bad"], c["has_ck"], c["ck_ok"]
+    n_data, tel, logger, df, cast, pk, addr = (c["n_data"], c["tel"], c["logger"], c["df"], c["cast"], c["pk"],
+                                               c["addr"])
+    summary.lines += n
+    summary.blank += int(blank.sum())
     bad_sets: list[tuple[str, np.ndarray]] = [("layout", layout_bad), ("bad_timestamp", stamp_bad)]
     usable = ~blank & ~layout_bad & ~stamp_bad
     known = usable & (tel >= 0)
     bad_sets.append(("unknown", usable & ~known))
     names = list(TELEGRAMS)
-    cast = CastColumns.of(df, df.columns[1:], null[1:])
     for code in np.flatnonzero(np.bincount(tel[known], minlength=len(names))):
         name = names[code]
         t = TELEGRAMS[name]
@@ -597,12 +614,22 @@ def _read_one(chunks, path: str, settings: ReadSettings) -> tuple[dict[str, list
     lay = _layout(settings.layout, settings.time_format)
     summary = IngestSummary(files=[path])
     sink = _Sink()
-    for chunk, first in chunks:
-        if lay.regex is not None:
+    if lay.regex is not None:
+        for chunk, first in chunks:
             bare, logger = _regex_to_bare(chunk, first, lay, path, summary, policy)
-            _parse_chunk(bare, first, Layout("bare"), settings, path, sink, summary, policy, logger)
-        else:
-            _parse_chunk(chunk, first, lay, settings, path, sink, summary, policy)
+            _chunk_records(_split_chunk(bare, first, Layout("bare"), path, logger), settings, path, sink, summary,
+                           policy)
+    else:
+        # the split of chunk i+1 runs in a worker thread while chunk i's records are made
+        pool = _worker("split")
+        pending = None
+        for chunk, first in chunks:
+            nxt = pool.submit(_split_chunk, chunk, first, lay, path)
+            if pending is not None:
+                _chunk_records(pending.result(), settings, path, sink, summary, policy)
+            pending = nxt
+        if pending is not None:
+            _chunk_records(pending.result(), settings, path, sink, summary, policy)
     _apply_phinf(sink.parts, path, summary, policy)
     return _resolve(sink.parts, settings, path, summary, policy), summary
 
