@@ -2,9 +2,11 @@
 
 A file is read in chunks of whole lines. Per chunk, numpy finds the lines, the logger
 prefix, the ``*hh`` checksum (an XOR prefix scan: the XOR of any byte range is two
-look-ups) and the field counts; polars' CSV reader splits all fields at once; each
-telegram's rows are then parsed column by column through its field table. No Python
-loop runs over lines. Times of day get their dates from ZDA/RMC/dated telegrams (or
+look-ups) and the field counts; polars' CSV reader splits all fields at once and every
+number column is cast once; each telegram's rows are then taken from those columns
+through its field table. No Python loop runs over lines. The checksums and stamps run
+in a worker thread beside the split, and the next chunk's split beside this chunk's
+records. Times of day get their dates from ZDA/RMC/dated telegrams (or
 the logger's date), with midnight rollover; each stream takes the sentence's time or
 the logger's, minus its latency.
 """
