@@ -210,15 +210,17 @@ def _prefix_ends(d: np.ndarray, starts: np.ndarray, ends: np.ndarray, k: int) ->
     return np.where(ok, pos + 1, starts), ~ok
 
 
-_POOLS: dict[str, ThreadPoolExecutor] = {}
+_POOLS: dict[tuple[str, int], ThreadPoolExecutor] = {}
 
 
 def _worker(role: str) -> ThreadPoolExecutor:
     """The reader's worker thread for ``role`` ("split": the next chunk's split, "checks":
-    checksums and stamps beside the split), created on first use."""
-    if role not in _POOLS:
-        _POOLS[role] = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"usblcal-ingest-{role}")
-    return _POOLS[role]
+    checksums and stamps beside the split), created on first use in each process (a forked
+    child does not inherit the parent's threads, so it gets its own)."""
+    key = (role, os.getpid())
+    if key not in _POOLS:
+        _POOLS[key] = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"usblcal-ingest-{role}")
+    return _POOLS[key]
 
 
 def _split_chunk(buf: bytes, first_lineno: int, lay: Layout, path: str,
