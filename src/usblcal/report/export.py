@@ -1,0 +1,229 @@
+"""Values to enter: the misalignment in each target system's sign convention.
+
+usblcal's misalignment (conventions.md) is C_bt = Rz(alpha) Rx(beta) Ry(gamma), the
+rotation from the transceiver frame t to the vessel frame b (x starboard, y forward, z
+up): alpha about up (counter-clockwise seen from above, the opposite of a heading's
+sense), beta about starboard (bow up +), gamma about forward (starboard down +).
+
+Each target system is one :class:`VendorConvention` entry of :data:`VENDORS`, held as
+data: the vendor's vessel axes written in ours (``axes_in_b``), the rotation order and
+names of its three angles, per-angle signs, whether it wants the transceiver's
+orientation or the inverse (the correction), the convention written out in words, and
+whether the convention is confirmed, with the source. The conversion is exact (whole
+rotations, not small-angle sign flips):
+
+    C_v = M C_bt M^T        (M: rows are the vendor's axes resolved in b)
+    C_v = R_a1(v1) R_a2(v2) R_a3(v3)   (the vendor's order, active right-handed rotations
+                                         about the vendor's own axes)
+    value_k = sign_k * v_k
+
+and with ``inverse`` the decomposed matrix is C_v^T. A convention the field notes do not
+settle is marked ``confirmed=False`` and the value is given under the stated assumption.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..frames import misalignment2C_bt
+
+__all__ = ["VendorConvention", "ExportRow", "VENDORS", "DOUBLE_CORRECTION_WARNING", "vendor", "export_angles",
+           "export_table", "export_text"]
+
+#: Shown with every export: a correction applied twice doubles the error.
+DOUBLE_CORRECTION_WARNING = (
+    "Enter the correction in ONE place only: either the USBL system (e.g. APOS transducer alignment) or the "
+    "navigation software (e.g. Qinsy, NaviPac), never both. Applied in both, the misalignment is corrected twice "
+    "and the positioning error doubles (with opposite-sign conventions, it can cancel or double without warning)."
+)
+
+_B = np.eye(3)
+_FRD = np.array([[0.0, 1.0, 0.0],    # X forward  = b's y
+                 [1.0, 0.0, 0.0],    # Y starboard = b's x
+                 [0.0, 0.0, -1.0]])  # Z down     = -b's z
+
+
+@dataclass(frozen=True)
+class VendorConvention:
+    """One target system's angle convention, as data.
+
+    axes_in_b: 3x3, row k is the vendor's k-th vessel axis resolved in usblcal's b.
+    sequence: the vendor's rotation order as scipy intrinsic axes ("ZYX": R = Rz Ry Rx
+    about the vendor's own axes); names: the angle name of each factor, in that order.
+    signs: multiplied into each decomposed angle; inverse: decompose C_v^T (the vendor
+    wants the rotation vessel -> transceiver, i.e. the correction) instead of C_v.
+    """
+
+    key: str
+    system: str
+    enter_where: str
+    axes: str
+    convention: str
+    axes_in_b: tuple
+    sequence: str
+    names: tuple[str, str, str]
+    signs: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    inverse: bool = False
+    confirmed: bool = False
+    source: str = ""
+    assumption: str = ""
+
+    def matrix(self, C_bt: np.ndarray) -> np.ndarray:
+        """The rotation this system's three angles describe, in its own axes."""
+        M = np.asarray(self.axes_in_b, dtype=float)
+        C_v = M @ np.asarray(C_bt, dtype=float) @ M.T
+        return C_v.T if self.inverse else C_v
+
+    def convert(self, alpha_deg: float, beta_deg: float, gamma_deg: float) -> dict[str, float]:
+        """usblcal's (alpha, beta, gamma) in degrees -> {angle name: value in degrees}."""
+        C = self.matrix(misalignment2C_bt(alpha_deg, beta_deg, gamma_deg))
+        v = Rotation.from_matrix(C).as_euler(self.sequence, degrees=True)
+        return {n: float(s * x) + 0.0 for n, s, x in zip(self.names, self.signs, v)}
+
+
+_ORDER_HPR = ("heading", "pitch", "roll")
+
+VENDORS: tuple[VendorConvention, ...] = (
+    VendorConvention(
+        key="usblcal", system="usblcal (this report)",
+        enter_where="usblcal apply --calibration, or any tool reading usblcal's result JSON",
+        axes="x starboard, y forward, z up (vessel frame b)",
+        convention="C_bt = Rz(alpha) Rx(beta) Ry(gamma), transceiver -> vessel; alpha counter-clockwise about up "
+                   "(opposite to heading's sense), beta bow up +, gamma starboard down +",
+        axes_in_b=tuple(map(tuple, _B)), sequence="ZXY", names=("alpha", "beta", "gamma"),
+        confirmed=True, source="conventions.md (usblcal's own definition)"),
+    VendorConvention(
+        key="kongsberg", system="Kongsberg APOS / HiPAP",
+        enter_where="APOS: transducer alignment (roll, pitch, heading offsets of the transducer)",
+        axes="X forward, Y starboard, Z down; heading-pitch-roll order",
+        convention="transducer orientation in the vessel frame, C = Rz(heading) Ry(pitch) Rx(roll) about X forward, "
+                   "Y starboard, Z down: heading + clockwise seen from above, pitch + bow up, roll + starboard down",
+        axes_in_b=tuple(map(tuple, _FRD)), sequence="ZYX", names=_ORDER_HPR,
+        confirmed=False,
+        source="field-notes.md: Kongsberg uses X forward, Y starboard, Z down with heading-pitch-roll order "
+               "(axes and order confirmed)",
+        assumption="the field notes do not say whether APOS expects the transducer's orientation (transducer -> "
+                   "vessel) or its inverse (the correction); the orientation is assumed"),
+    VendorConvention(
+        key="sonardyne", system="Sonardyne (Ranger 2 / CASIUS)",
+        enter_where="Ranger 2: transceiver alignment (heading, pitch, roll) from the CASIUS result",
+        axes="X starboard, Y forward, Z up (assumed); heading-pitch-roll order (assumed)",
+        convention="transceiver orientation in the vessel frame like a vessel attitude: heading + clockwise, "
+                   "pitch + bow up, roll + starboard down, applied heading, then pitch, then roll",
+        axes_in_b=tuple(map(tuple, _B)), sequence="ZXY", names=_ORDER_HPR, signs=(-1.0, 1.0, 1.0),
+        confirmed=False, source="none: the field notes do not give Sonardyne's angle signs",
+        assumption="assumed the attitude-sensor convention (heading clockwise +, pitch bow up +, roll starboard "
+                   "down +) for the transceiver's orientation; check against a CASIUS report before use"),
+    VendorConvention(
+        key="qinsy", system="QPS Qinsy",
+        enter_where="Qinsy database setup: USBL system, transducer pitch/roll/heading correction",
+        axes="as APOS, with every angle's sign reversed",
+        convention="the APOS angles with opposite signs: heading + counter-clockwise, pitch + bow down, "
+                   "roll + starboard up, in the APOS order (a correction, not the orientation)",
+        axes_in_b=tuple(map(tuple, _FRD)), sequence="ZYX", names=_ORDER_HPR, signs=(-1.0, -1.0, -1.0),
+        confirmed=False,
+        source="field-notes.md: Qinsy's signs are the opposite of APOS's (second-hand)",
+        assumption="inherits the APOS entry's assumption (orientation, not correction) and takes 'opposite signs' "
+                   "literally, angle by angle in the APOS order; for angles of a few degrees this differs from "
+                   "the exact inverse rotation only in second-order terms (see docs/export.md)"),
+    VendorConvention(
+        key="eiva", system="EIVA NaviPac",
+        enter_where="NaviPac Config: USBL/HPR transducer offsets, heading/pitch/roll correction",
+        axes="X starboard, Y forward, Z up (Z up confirmed); angle signs assumed",
+        convention="transceiver orientation in the vessel frame like a vessel attitude: heading + clockwise, "
+                   "pitch + bow up, roll + starboard down, applied heading, then pitch, then roll",
+        axes_in_b=tuple(map(tuple, _B)), sequence="ZXY", names=_ORDER_HPR, signs=(-1.0, 1.0, 1.0),
+        confirmed=False,
+        source="field-notes.md: EIVA NaviPac uses Z up (NaviEdit Z down); the angle signs are not given",
+        assumption="assumed the attitude-sensor convention (heading clockwise +, pitch bow up +, roll starboard "
+                   "down +) for the transceiver's orientation; check against NaviPac's documentation before use"),
+)
+
+
+def vendor(key: str) -> VendorConvention:
+    """The entry of :data:`VENDORS` with this key."""
+    for v in VENDORS:
+        if v.key == key:
+            return v
+    raise KeyError(f"unknown target system {key!r}; known: {[v.key for v in VENDORS]}")
+
+
+@dataclass
+class ExportRow:
+    """The values to enter into one target system (degrees) and how sure we are of them."""
+
+    key: str
+    system: str
+    enter_where: str
+    values_deg: dict[str, float]
+    sigma_deg: dict[str, float | None]
+    axes: str
+    convention: str
+    confirmed: bool
+    source: str
+    assumption: str = ""
+    notes: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return {"key": self.key, "system": self.system, "enter_where": self.enter_where,
+                "values_deg": self.values_deg, "sigma_deg": self.sigma_deg, "axes": self.axes,
+                "convention": self.convention, "confirmed": self.confirmed, "source": self.source,
+                "assumption": self.assumption}
+
+
+def _jacobian(v: VendorConvention, x: np.ndarray, h: float = 1e-4) -> np.ndarray:
+    J = np.empty((3, 3))
+    for j in range(3):
+        dx = np.zeros(3)
+        dx[j] = h
+        hi = np.array(list(v.convert(*(x + dx)).values()))
+        lo = np.array(list(v.convert(*(x - dx)).values()))
+        J[:, j] = (hi - lo) / (2 * h)
+    return J
+
+
+def export_angles(alpha_deg: float, beta_deg: float, gamma_deg: float, cov_deg2=None,
+                  keys: list[str] | None = None) -> list[ExportRow]:
+    """The misalignment (usblcal's alpha, beta, gamma, degrees) for each target system.
+
+    cov_deg2: optional 3x3 covariance of (alpha, beta, gamma) in deg^2; each system's
+    1-sigma follows by first-order propagation through the exact conversion.
+    """
+    x = np.array([alpha_deg, beta_deg, gamma_deg], dtype=float)
+    cov = None if cov_deg2 is None else np.asarray(cov_deg2, dtype=float)
+    rows = []
+    for v in VENDORS if keys is None else [vendor(k) for k in keys]:
+        vals = v.convert(*x)
+        if cov is not None and np.all(np.isfinite(cov)):
+            J = _jacobian(v, x)
+            sig = np.sqrt(np.clip(np.diag(J @ cov @ J.T), 0.0, None))
+            sigma = {n: float(s) for n, s in zip(v.names, sig)}
+        else:
+            sigma = {n: None for n in v.names}
+        rows.append(ExportRow(key=v.key, system=v.system, enter_where=v.enter_where, values_deg=vals,
+                              sigma_deg=sigma, axes=v.axes, convention=v.convention, confirmed=v.confirmed,
+                              source=v.source, assumption=v.assumption))
+    return rows
+
+
+def export_table(result: dict) -> list[ExportRow]:
+    """Export rows for a result dict (usblcal's JSON contract), with sigmas when it has them."""
+    from .summary import angle_covariance
+    return export_angles(float(result["alpha_deg"]), float(result["beta_deg"]), float(result["gamma_deg"]),
+                         angle_covariance(result))
+
+
+def export_text(rows: list[ExportRow]) -> str:
+    """Plain-text 'values to enter' table for the terminal."""
+    out = ["Values to enter (degrees)", DOUBLE_CORRECTION_WARNING, ""]
+    for r in rows:
+        vals = ", ".join(f"{n} {v:+.4f}" for n, v in r.values_deg.items())
+        status = "confirmed" if r.confirmed else "UNCONFIRMED"
+        out.append(f"{r.system:<30} {vals}   [{status}]")
+        out.append(f"{'':<30} {r.convention}")
+        if r.assumption:
+            out.append(f"{'':<30} assumption: {r.assumption}")
+    return "\n".join(out)
