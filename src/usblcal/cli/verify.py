@@ -1,0 +1,75 @@
+"""``usblcal verify SURVEY --calibration RESULT.json``: spin and transit checks of a calibration.
+
+Spin stations (legs that stay within a small area while turning) and pairs of lines run
+on opposite courses are found automatically unless --spin / --transit name them. The
+transponder and lever arm come from the result JSON unless given. Exit code 0 when every
+check passes, 1 when any fails (or nothing could be checked), 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+from .._io import write_json_atomic
+from ..api import load_calibration
+from ..read.survey import read_survey
+from ..verify import VerifyThresholds, verify
+from ._args import triple
+
+
+def _pair(text: str) -> tuple[str, str]:
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) != 2 or not all(parts):
+        import argparse
+        raise argparse.ArgumentTypeError(f"expected two line labels A,B, got {text!r}")
+    return parts[0], parts[1]
+
+
+def register(sub):
+    p = sub.add_parser("verify", help="spin and transit checks of a calibration (pass/fail)", description=__doc__)
+    p.add_argument("survey", help="verification survey table (CSV or Parquet, docs/survey-table.md)")
+    p.add_argument("--calibration", required=True, metavar="RESULT.json", help="result written by usblcal calibrate --json")
+    p.add_argument("--transponder", type=triple, metavar="E,N,U", help="transponder in the grid, U up (default: the result's)")
+    p.add_argument("--lever-arm", type=triple, metavar="X,Y,Z", help="antenna -> transceiver in the body frame (default: the result's)")
+    p.add_argument("--levelled", action="store_true", help="x, y, z are levelled head-up fixes")
+    p.add_argument("--spin", action="append", metavar="LEG", help="leg to use as a spin check (repeatable)")
+    p.add_argument("--transit", action="append", type=_pair, metavar="A,B", help="pair of reciprocal lines (repeatable)")
+    g = p.add_argument_group("thresholds (defaults: docs/verify.md)")
+    for f in dataclasses.fields(VerifyThresholds):
+        kw = {"choices": ["mean", "known"]} if f.name == "reference" else {"type": type(f.default)}
+        g.add_argument("--" + f.name.replace("_", "-"), dest="th_" + f.name, default=f.default, **kw,
+                       help=f"default {f.default}")
+    p.add_argument("--json", metavar="OUT", help="write the checks as JSON")
+    p.add_argument("--report", metavar="OUT.html", help="write the HTML report with the verification")
+    return p
+
+
+def load_result(path) -> dict:
+    """A result JSON written by usblcal (convention checked by :func:`load_calibration`)."""
+    load_calibration(path)
+    with open(path, encoding="utf-8") as fh:
+        return json.load(fh)
+
+
+def run(args) -> int:
+    result = load_result(args.calibration)
+    angles = (result["alpha_deg"], result["beta_deg"], result["gamma_deg"])
+    T = args.transponder or result.get("transponder_n")
+    lever = args.lever_arm or result.get("lever_arm_b") or (0.0, 0.0, 0.0)
+    if T is None:
+        raise ValueError(f"{args.calibration}: no transponder_n in the result; give --transponder E,N,U")
+    th = VerifyThresholds(**{f.name: getattr(args, "th_" + f.name) for f in dataclasses.fields(VerifyThresholds)})
+    survey = read_survey(args.survey, levelled=args.levelled, min_aspect=0.0)
+    res = verify(survey, angles, T, lever, th, spin_legs=args.spin, transit_pairs=args.transit)
+    print(f"usblcal verify: {args.survey} ({len(survey)} fixes) with alpha={angles[0]:.4f} beta={angles[1]:.4f} "
+          f"gamma={angles[2]:.4f} deg from {args.calibration}")
+    print(res.table())
+    if args.json:
+        write_json_atomic(args.json, res.to_dict())
+        print(f"wrote {args.json}")
+    if args.report:
+        from ..report.html import write_report
+        write_report(args.report, result, survey, verification=res.to_dict())
+        print(f"wrote {args.report}")
+    return 0 if res.passed else 1

@@ -1,0 +1,345 @@
+"""Verification checks crews run before deciding whether to recalibrate.
+
+Both checks georeference every fix with the calibration under test,
+T_i = p_i + C_nb,i (l_b + C_bt r_t,i) in frame n (E, N, U), and look only at the
+horizontal position (E, N) the system would report for the transponder.
+
+Spin check (a station over the transponder, turning through several headings): a
+residual roll or pitch misalignment moves every fix by about depth x error in the
+vessel's own frame, so the fixes of each heading land on a circle around the true
+position. Measured: the share of fixes within ``spin_radius_pct`` % of their own slant
+range (plus ``surface_error_m``) of the spin's centre, and each heading's mean offset from
+that centre as % of slant range. The centre is the mean of the heading means (``reference
+="mean"``: the check does not need a surveyed transponder) or the transponder position of
+the calibration (``reference="known"``).
+
+Transit check (reciprocal lines over the transponder): per pair of lines run on opposite
+courses,
+- *lines agree*: the mean positions from the two directions; a roll or pitch error shifts
+  them in opposite directions;
+- *two sides agree*: the mean position from the fixes taken with the vessel on one side of
+  the transponder (along the first line's course) against those from the other side, both
+  lines pooled on each side so that roll and pitch errors cancel. A heading error turns the
+  fix about the transceiver by the error, whichever way the vessel is going, so it shifts
+  the fixes of the two sides across the track in opposite directions (a spin over the
+  transponder cannot see it: its horizontal offset is near zero).
+Each difference is measured as % of the mean slant range.
+
+Thresholds default to the practitioners' criteria quoted in field-notes.md (IMCA S 017,
+second-hand) where it gives one; see :class:`VerifyThresholds` and docs/verify.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ..correct.course import fit_course
+from ..frames import CONVENTION, misalignment2C_bt, wrap_deg
+from ..read.survey import Survey
+from ..report.positioning import georeference_survey
+
+__all__ = ["VerifyThresholds", "CheckResult", "VerifyResult", "verify", "classify_legs", "heading_groups",
+           "reciprocal_pairs", "spin_check", "transit_check"]
+
+KNOT = 1852.0 / 3600.0
+
+
+@dataclass(frozen=True)
+class VerifyThresholds:
+    """Acceptance criteria (and data selection) of the checks. Percentages are of slant range.
+
+    Defaults: spin_share_pct 95 and spin_radius_pct 0.3 (95 % of fixes within 0.3 % of
+    slant range plus the surface error) and spin_heading_mean_pct 0.2 (each heading's mean
+    within 0.2 %) are IMCA S 017 as quoted in field-notes.md; transit_min_extent_pct_depth
+    50 and transit_max_speed_kn 2 are its transit-line geometry (+-50 % of depth at <= 2 kn;
+    a shorter or faster line gives a warning, not a failure). transit_agree_pct 0.2 is
+    usblcal's choice (the notes give no transit tolerance): the heading-mean criterion.
+    surface_error_m 0: no allowance for the surface (GNSS, lever arm) error unless set.
+    """
+
+    spin_share_pct: float = 95.0
+    spin_radius_pct: float = 0.3
+    surface_error_m: float = 0.0
+    spin_heading_mean_pct: float = 0.2
+    transit_agree_pct: float = 0.2
+    transit_min_extent_pct_depth: float = 50.0
+    transit_max_speed_kn: float = 2.0
+    heading_gap_deg: float = 10.0
+    min_fixes_per_heading: int = 10
+    reciprocal_tol_deg: float = 20.0
+    station_max_extent_pct_depth: float = 10.0
+    reference: str = "mean"
+
+    def __post_init__(self):
+        if self.reference not in ("mean", "known"):
+            raise ValueError(f"reference must be 'mean' or 'known', got {self.reference!r}")
+        for name in ("spin_share_pct", "spin_radius_pct", "spin_heading_mean_pct", "transit_agree_pct"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.surface_error_m < 0:
+            raise ValueError(f"surface_error_m must not be negative, got {self.surface_error_m}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class CheckResult:
+    """One row of the pass/fail table: the measured figure against its threshold."""
+
+    check: str
+    subject: str
+    measured: float
+    threshold: float
+    unit: str
+    passed: bool
+    criterion: str
+    detail: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class VerifyResult:
+    """All checks of one verification; ``passed`` when every check passed (and there was one)."""
+
+    checks: list[CheckResult]
+    misalignment_deg: tuple[float, float, float]
+    transponder_n: tuple[float, float, float]
+    lever_arm_b: tuple[float, float, float]
+    thresholds: VerifyThresholds
+    legs: dict[str, str]
+    warnings: list[str] = field(default_factory=list)
+    convention: str = CONVENTION
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.checks) and all(c.passed for c in self.checks)
+
+    def to_dict(self) -> dict:
+        return {"passed": self.passed, "checks": [c.to_dict() for c in self.checks],
+                "alpha_deg": self.misalignment_deg[0], "beta_deg": self.misalignment_deg[1],
+                "gamma_deg": self.misalignment_deg[2], "transponder_n": list(self.transponder_n),
+                "lever_arm_b": list(self.lever_arm_b), "thresholds": self.thresholds.to_dict(), "legs": self.legs,
+                "warnings": list(self.warnings), "convention": self.convention}
+
+    def table(self) -> str:
+        """Plain-text pass/fail table."""
+        rows = ["Verification checks",
+                f"{'check':<26} {'leg(s)':<14} {'measured':>10} {'limit':>10} {'unit':<16} result"]
+        for c in self.checks:
+            rows.append(f"{c.check:<26} {c.subject:<14} {c.measured:>10.3f} {c.threshold:>10.3f} {c.unit:<16} "
+                        f"{'PASS' if c.passed else 'FAIL'}")
+        if not self.checks:
+            rows.append("(no spin station and no reciprocal line pair found: nothing to check)")
+        rows.append(f"overall: {'PASS' if self.passed else 'FAIL'}")
+        rows += [f"warning: {w}" for w in self.warnings]
+        return "\n".join(rows)
+
+
+def _transceiver_track(s: Survey, lever_arm_b) -> np.ndarray:
+    return s.p_n + np.einsum("nij,j->ni", s.C_nb, np.asarray(lever_arm_b, dtype=float))
+
+
+def classify_legs(survey: Survey, transponder_n, lever_arm_b, th: VerifyThresholds) -> dict[str, str]:
+    """{leg label: 'station' or 'line'}: a leg whose transceiver track spans less than
+    ``station_max_extent_pct_depth`` % of the water depth is a station (spin)."""
+    T = np.asarray(transponder_n, dtype=float)
+    out = {}
+    p_tr = _transceiver_track(survey, lever_arm_b)
+    for lab, idx in survey.line_indices().items():
+        h = p_tr[idx, :2] - p_tr[idx, :2].mean(axis=0)
+        extent = float(np.max(np.ptp(h @ np.linalg.eigh(h.T @ h)[1], axis=0))) if len(idx) > 1 else 0.0
+        depth = float(abs(T[2] - p_tr[idx, 2].mean()))
+        out[lab] = "station" if extent < th.station_max_extent_pct_depth / 100.0 * depth else "line"
+    return out
+
+
+def heading_groups(heading_deg: np.ndarray, gap_deg: float) -> np.ndarray:
+    """Group fixes by heading: sorted around the circle, a new group starts at each gap wider
+    than ``gap_deg``. Returns a group number per fix (0, 1, ... in order of mean heading)."""
+    h = np.mod(np.asarray(heading_deg, dtype=float), 360.0)
+    order = np.argsort(h)
+    hs = h[order]
+    cut_after = np.diff(np.concatenate([hs, hs[:1] + 360.0])) > gap_deg   # gap after sorted position k
+    groups = np.zeros(len(h), dtype=int)
+    if not cut_after.any():   # a continuous turn: one group
+        return groups
+    start = (int(np.flatnonzero(cut_after)[-1]) + 1) % len(hs)
+    rolled = np.roll(np.arange(len(hs)), -start)
+    groups[order[rolled]] = np.concatenate([[0], np.cumsum(cut_after[rolled][:-1])])
+    return groups
+
+
+def _circ_mean_deg(h: np.ndarray) -> float:
+    r = np.radians(h)
+    return float(np.mod(np.degrees(math.atan2(np.sin(r).mean(), np.cos(r).mean())), 360.0))
+
+
+def spin_check(survey: Survey, label: str, P_n: np.ndarray, transponder_n, th: VerifyThresholds
+               ) -> tuple[list[CheckResult], list[str]]:
+    """Spin check on one station leg; P_n: georeferenced fixes of the whole survey (N, 3)."""
+    idx = survey.line_indices()[label]
+    P = P_n[idx, :2]
+    rho = np.linalg.norm(survey.r_t[idx], axis=1)
+    groups = heading_groups(survey.heading[idx], th.heading_gap_deg)
+    warnings = []
+    heads = []
+    for g in np.unique(groups):
+        m = groups == g
+        if m.sum() < th.min_fixes_per_heading:
+            warnings.append(f"spin {label}: {int(m.sum())} fixes near heading {_circ_mean_deg(survey.heading[idx][m]):.0f} "
+                            f"deg are fewer than {th.min_fixes_per_heading}: left out of the heading means")
+            continue
+        heads.append((_circ_mean_deg(survey.heading[idx][m]), m))
+    heads.sort(key=lambda x: x[0])
+    if len(heads) < 2:
+        warnings.append(f"spin {label}: fewer than two headings with {th.min_fixes_per_heading}+ fixes; "
+                        f"not a spin, skipped")
+        return [], warnings
+    means = np.array([P[m].mean(axis=0) for _, m in heads])
+    centre = means.mean(axis=0) if th.reference == "mean" else np.asarray(transponder_n, dtype=float)[:2]
+    radial = np.linalg.norm(P - centre, axis=1)
+    limit = th.spin_radius_pct / 100.0 * rho + th.surface_error_m
+    share = 100.0 * float(np.mean(radial <= limit))
+    per_head = []
+    for (hdg, m), mu in zip(heads, means):
+        off = mu - centre
+        pct = 100.0 * float(np.hypot(*off)) / float(rho[m].mean())
+        per_head.append({"heading_deg": hdg, "n_fixes": int(m.sum()), "offset_e_m": float(off[0]),
+                         "offset_n_m": float(off[1]), "offset_m": float(np.hypot(*off)), "offset_pct": pct})
+    worst = max(per_head, key=lambda d: d["offset_pct"])
+    ref = "the mean of the heading means" if th.reference == "mean" else "the known transponder"
+    checks = [
+        CheckResult("spin: fixes within limit", label, share, th.spin_share_pct, "% of fixes", share >= th.spin_share_pct,
+                    f">= {th.spin_share_pct:g} % of fixes within {th.spin_radius_pct:g} % of slant range"
+                    + (f" + {th.surface_error_m:g} m" if th.surface_error_m else "") + f" of {ref}",
+                    {"n_fixes": int(len(idx)), "mean_slant_range_m": float(rho.mean()),
+                     "radius_95pct_m": float(np.percentile(radial, 95)), "centre_e_n": [float(c) for c in centre]}),
+        CheckResult("spin: heading means", label, worst["offset_pct"], th.spin_heading_mean_pct, "% of slant range",
+                    worst["offset_pct"] <= th.spin_heading_mean_pct,
+                    f"every heading's mean within {th.spin_heading_mean_pct:g} % of slant range of {ref}",
+                    {"headings": per_head, "worst_heading_deg": worst["heading_deg"]}),
+    ]
+    return checks, warnings
+
+
+def reciprocal_pairs(courses: dict[str, float], tol_deg: float) -> list[tuple[str, str]]:
+    """Pair lines run on opposite courses (within ``tol_deg`` of 180 deg apart), closest first;
+    each line is used once."""
+    cand = []
+    labels = list(courses)
+    for i, a in enumerate(labels):
+        for b in labels[i + 1:]:
+            dev = abs(float(wrap_deg(courses[a] - courses[b] - 180.0)))
+            if dev <= tol_deg:
+                cand.append((dev, a, b))
+    used: set[str] = set()
+    pairs = []
+    for _, a, b in sorted(cand):
+        if a not in used and b not in used:
+            pairs.append((a, b))
+            used |= {a, b}
+    return pairs
+
+
+def transit_check(survey: Survey, pair: tuple[str, str], P_n: np.ndarray, transponder_n, lever_arm_b,
+                  th: VerifyThresholds) -> tuple[list[CheckResult], list[str]]:
+    """Transit check on one pair of reciprocal lines."""
+    T = np.asarray(transponder_n, dtype=float)
+    ind = survey.line_indices()
+    p_tr = _transceiver_track(survey, lever_arm_b)
+    warnings, means, rhos, side_a, side_b, info = [], [], [], [], [], {}
+    y_ref = None
+    for lab in pair:
+        idx = ind[lab]
+        h = p_tr[idx, :2]
+        _, theta = fit_course(h, survey.time[idx])
+        y_c = np.array([math.sin(math.radians(theta)), math.cos(math.radians(theta))])
+        s = (h - T[:2]) @ y_c                     # along-course position of the transceiver past the transponder
+        y_ref = y_c if y_ref is None else y_ref
+        s_ref = (h - T[:2]) @ y_ref               # the same along the first line's course: the side
+        means.append(P_n[idx, :2].mean(axis=0))
+        rhos.append(np.linalg.norm(survey.r_t[idx], axis=1))
+        side_a.append(idx[s_ref < 0])
+        side_b.append(idx[s_ref > 0])
+        depth = float(abs(T[2] - p_tr[idx, 2].mean()))
+        reach = float(min(-s.min(), s.max()))
+        dt = np.diff(survey.time[idx])
+        speed = float(np.median(np.linalg.norm(np.diff(h, axis=0), axis=1) / dt)) if len(dt) else 0.0
+        info[lab] = {"course_deg": theta, "n_fixes": int(len(idx)), "reach_m": reach, "depth_m": depth,
+                     "speed_kn": speed / KNOT}
+        if reach < th.transit_min_extent_pct_depth / 100.0 * depth:
+            warnings.append(f"transit {lab}: runs only {reach:.0f} m either side of the transponder, less than "
+                            f"{th.transit_min_extent_pct_depth:g} % of the {depth:.0f} m depth")
+        if speed / KNOT > th.transit_max_speed_kn:
+            warnings.append(f"transit {lab}: median speed {speed / KNOT:.1f} kn exceeds {th.transit_max_speed_kn:g} kn")
+    rho = float(np.concatenate(rhos).mean())
+    d_lines = means[0] - means[1]
+    pct_lines = 100.0 * float(np.hypot(*d_lines)) / rho
+    subject = f"{pair[0]}/{pair[1]}"
+    checks = [CheckResult("transit: lines agree", subject, pct_lines, th.transit_agree_pct, "% of slant range",
+                          pct_lines <= th.transit_agree_pct,
+                          f"mean positions of the two directions within {th.transit_agree_pct:g} % of slant range",
+                          {"difference_e_m": float(d_lines[0]), "difference_n_m": float(d_lines[1]),
+                           "difference_m": float(np.hypot(*d_lines)), "mean_slant_range_m": rho, "lines": info})]
+    i_ahead, i_astern = np.concatenate(side_a), np.concatenate(side_b)
+    if min(len(i_ahead), len(i_astern)) >= th.min_fixes_per_heading:
+        d_aa = P_n[i_ahead, :2].mean(axis=0) - P_n[i_astern, :2].mean(axis=0)
+        pct_aa = 100.0 * float(np.hypot(*d_aa)) / rho
+        checks.append(CheckResult("transit: two sides agree", subject, pct_aa, th.transit_agree_pct,
+                                  "% of slant range", pct_aa <= th.transit_agree_pct,
+                                  f"mean positions from either side of the transponder (both directions pooled) within "
+                                  f"{th.transit_agree_pct:g} % of slant range",
+                                  {"difference_e_m": float(d_aa[0]), "difference_n_m": float(d_aa[1]),
+                                   "difference_m": float(np.hypot(*d_aa)), "n_side_a": int(len(i_ahead)),
+                                   "n_side_b": int(len(i_astern))}))
+    else:
+        warnings.append(f"transit {subject}: too few fixes on one side of the transponder ({len(i_ahead)} and "
+                        f"{len(i_astern)}): the lines do not pass over it; two-sides check skipped")
+    return checks, warnings
+
+
+def verify(survey: Survey, misalignment_deg, transponder_n, lever_arm_b=(0.0, 0.0, 0.0),
+           thresholds: VerifyThresholds | None = None, spin_legs: list[str] | None = None,
+           transit_pairs: list[tuple[str, str]] | None = None) -> VerifyResult:
+    """Run the spin and transit checks on ``survey`` with the calibration under test.
+
+    misalignment_deg: (alpha, beta, gamma) of conventions.md, degrees; transponder_n
+    (E, N, U) in n, U up; lever_arm_b antenna -> transceiver in b. Legs are found
+    automatically (stations are spins, lines on opposite courses are transit pairs) unless
+    ``spin_legs`` / ``transit_pairs`` name them.
+    """
+    th = thresholds or VerifyThresholds()
+    T = tuple(float(v) for v in np.asarray(transponder_n, dtype=float).reshape(3))
+    lever = tuple(float(v) for v in np.asarray(lever_arm_b, dtype=float).reshape(3))
+    ang = tuple(float(v) for v in misalignment_deg)
+    legs = classify_legs(survey, T, lever, th)
+    for lab in list(spin_legs or []) + [x for p in (transit_pairs or []) for x in p]:
+        if lab not in legs:
+            raise ValueError(f"{survey.source}: no leg {lab!r} in the survey (legs: {', '.join(legs)})")
+    P = georeference_survey(survey, lever, misalignment2C_bt(*ang))
+    checks: list[CheckResult] = []
+    warnings: list[str] = []
+    for lab in spin_legs if spin_legs is not None else [k for k, v in legs.items() if v == "station"]:
+        c, w = spin_check(survey, lab, P, T, th)
+        checks += c
+        warnings += w
+    if transit_pairs is None:
+        p_tr = _transceiver_track(survey, lever)
+        ind = survey.line_indices()
+        courses = {lab: fit_course(p_tr[ind[lab], :2], survey.time[ind[lab]])[1]
+                   for lab, kind in legs.items() if kind == "line"}
+        transit_pairs = reciprocal_pairs(courses, th.reciprocal_tol_deg)
+    for pair in transit_pairs:
+        c, w = transit_check(survey, tuple(pair), P, T, lever, th)
+        checks += c
+        warnings += w
+    if not checks:
+        warnings.append("no spin station and no reciprocal line pair found: nothing was checked")
+    return VerifyResult(checks=checks, misalignment_deg=ang, transponder_n=T, lever_arm_b=lever, thresholds=th,
+                        legs=legs, warnings=warnings)

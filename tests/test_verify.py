@@ -1,0 +1,119 @@
+"""Verification: a spin and reciprocal transit lines at 300 m depth pass with the exact
+calibration and fail with a 1 deg residual in any of the three angles."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from usblcal._io import write_json_atomic
+from usblcal.cli import main
+from usblcal.read.survey import write_survey
+from usblcal.simulate import LinePlan, Noise, Scenario, simulate_survey, spin
+from usblcal.verify import VerifyThresholds, heading_groups, reciprocal_pairs, verify
+
+T = (1000.0, 2000.0, -300.0)
+MIS = (1.2, -0.8, 2.5)
+# a HiPAP-class USBL: 0.05 deg and 0.1 m (with the seed's 0.25 deg, 95 % of fixes cannot be
+# within 0.3 % of slant range even with a perfect calibration: 2.45 x 0.25 deg = 1.07 %)
+NOISE = Noise(sigma_range_m=0.1, sigma_angle_deg=0.05, sigma_heading_deg=0.05)
+
+
+def scenario(mis=MIS):
+    lines = [spin(fixes_per_heading=50)] + [LinePlan(lab, c, 0.0, half_length_m=160.0, speed_mps=1.0)
+                                            for lab, c in (("N", 0.0), ("S", 180.0), ("E", 90.0), ("W", 270.0))]
+    return Scenario(lines=lines, transponder_n=T, misalignment_deg=mis, noise=NOISE)
+
+
+@pytest.fixture(scope="module")
+def sims():
+    sc = scenario()
+    return sc, [simulate_survey(sc, np.random.default_rng(100 + i)) for i in range(3)]
+
+
+def test_passes_with_exact_calibration(sims):
+    sc, runs = sims
+    for sim in runs:
+        r = verify(sim.survey, MIS, T, sc.lever_arm_b)
+        assert r.legs == {"SPIN": "station", "N": "line", "S": "line", "E": "line", "W": "line"}
+        names = [c.check for c in r.checks]
+        assert names.count("spin: fixes within limit") == 1 and names.count("transit: lines agree") == 2
+        assert names.count("transit: two sides agree") == 2
+        assert r.passed, r.table()
+        spin_share = next(c for c in r.checks if c.check == "spin: fixes within limit")
+        assert spin_share.measured >= 95.0
+        heads = next(c for c in r.checks if c.check == "spin: heading means").detail["headings"]
+        assert len(heads) == 8 and all(h["n_fixes"] == 50 for h in heads)
+
+
+@pytest.mark.parametrize("residual, failing", [
+    ((1.0, 0.0, 0.0), {"transit: two sides agree"}),                                       # heading
+    ((0.0, 1.0, 0.0), {"spin: fixes within limit", "spin: heading means", "transit: lines agree"}),   # pitch
+    ((0.0, 0.0, 1.0), {"spin: fixes within limit", "spin: heading means", "transit: lines agree"}),   # roll
+], ids=["alpha", "beta", "gamma"])
+def test_fails_with_one_degree_residual(sims, residual, failing):
+    sc, runs = sims
+    for sim in runs:
+        r = verify(sim.survey, np.add(MIS, residual), T, sc.lever_arm_b)
+        assert not r.passed
+        assert {c.check for c in r.checks if not c.passed} == failing, r.table()
+    # size of the effect: roll/pitch 1 deg at 300 m moves each heading's mean ~ 300 tan(1 deg) = 5.2 m
+    if residual[0] == 0.0:
+        worst = next(c for c in r.checks if c.check == "spin: heading means")
+        off = max(h["offset_m"] for h in worst.detail["headings"])
+        assert 4.5 < off < 6.0
+    else:   # heading 1 deg on +-160 m lines: sides differ by ~ 2 x mean|s| x 1 deg = 2.8 m
+        d = [c.detail["difference_m"] for c in r.checks if c.check == "transit: two sides agree"]
+        assert all(2.2 < x < 3.4 for x in d)
+
+
+def test_thresholds_settable(sims):
+    sc, runs = sims
+    s = runs[0].survey
+    assert not verify(s, MIS, T, sc.lever_arm_b, VerifyThresholds(spin_heading_mean_pct=0.001)).passed
+    # a 1 deg roll residual passes the share criterion once the allowance covers ~5.2 m of offset
+    loose = VerifyThresholds(surface_error_m=8.0, spin_heading_mean_pct=3.0, transit_agree_pct=5.0)
+    assert verify(s, np.add(MIS, (0, 0, 1.0)), T, sc.lever_arm_b, loose).passed
+    with pytest.raises(ValueError):
+        VerifyThresholds(reference="median")
+    r = verify(s, MIS, T, sc.lever_arm_b, VerifyThresholds(reference="known"))
+    assert r.passed
+
+
+def test_named_legs_and_unknown_leg(sims):
+    sc, runs = sims
+    s = runs[0].survey
+    r = verify(s, MIS, T, sc.lever_arm_b, spin_legs=["SPIN"], transit_pairs=[("N", "S")])
+    assert [c.subject for c in r.checks] == ["SPIN", "SPIN", "N/S", "N/S"]
+    with pytest.raises(ValueError, match="no leg 'X'"):
+        verify(s, MIS, T, sc.lever_arm_b, spin_legs=["X"])
+
+
+def test_heading_groups_and_pairs():
+    g = heading_groups(np.array([359.0, 1.0, 2.0, 44.0, 46.0, 90.0, 91.0, 180.0, 181.0, 179.0]), 10.0)
+    assert g[0] == g[1] == g[2] and g[3] == g[4] and g[5] == g[6] and g[7] == g[8] == g[9]
+    assert len(set(g)) == 4
+    assert (heading_groups(np.arange(0.0, 360.0, 2.0), 10.0) == 0).all()
+    assert reciprocal_pairs({"A": 0.0, "B": 178.0, "C": 90.0, "D": 275.0, "E": 45.0}, 20.0) == [("A", "B"), ("C", "D")]
+
+
+def test_cli_json_and_exit_codes(sims, tmp_path, capsys):
+    sc, runs = sims
+    survey = tmp_path / "verify.csv"
+    write_survey(runs[0].survey, survey)
+    good, bad = tmp_path / "good.json", tmp_path / "bad.json"
+    from usblcal.frames import CONVENTION
+    for path, ang in ((good, MIS), (bad, np.add(MIS, (0, 1.0, 0)))):
+        write_json_atomic(path, {"alpha_deg": ang[0], "beta_deg": ang[1], "gamma_deg": ang[2], "convention": CONVENTION,
+                                 "transponder_n": list(T), "lever_arm_b": list(sc.lever_arm_b), "lines": []})
+    out = tmp_path / "checks.json"
+    assert main(["verify", str(survey), "--calibration", str(good), "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["passed"] is True and len(d["checks"]) == 6 and d["thresholds"]["spin_share_pct"] == 95.0
+    assert "overall: PASS" in capsys.readouterr().out
+    assert main(["verify", str(survey), "--calibration", str(bad), "--json", str(out)]) == 1
+    assert json.loads(out.read_text())["passed"] is False
+    assert main(["verify", str(survey), "--calibration", str(bad), "--spin-heading-mean-pct", "3",
+                 "--spin-radius-pct", "3", "--transit-agree-pct", "5"]) == 0
