@@ -30,6 +30,7 @@ def register(sub):
     p.add_argument("--max-iter", type=int, default=50, help="iteration limit per line")
     p.add_argument("--json", metavar="OUT", help="write the result (docs/json-result.md) to OUT")
     p.add_argument("--history", action="store_true", help="print every line's iteration history")
+    p.add_argument("--report", metavar="OUT.html", help="write the HTML calibration report (docs/report.md)")
     return p
 
 
@@ -55,4 +56,8 @@ def run(args) -> int:
     if args.json:
         write_json_atomic(args.json, cal.to_dict())
         print(f"\nwrote {args.json}")
+    if args.report:
+        from ..report.html import write_report
+        write_report(args.report, cal.to_dict(), survey, source=str(args.json) if args.json else None)
+        print(f"wrote {args.report}")
     return 0

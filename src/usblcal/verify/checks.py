@@ -41,7 +41,7 @@ from ..frames import CONVENTION, misalignment2C_bt, wrap_deg
 from ..read.survey import Survey
 from ..report.positioning import georeference_survey
 
-__all__ = ["VerifyThresholds", "CheckResult", "VerifyResult", "verify", "classify_legs", "heading_groups",
+__all__ = ["VerifyThresholds", "CheckResult", "VerifyResult", "verify", "calibration_checks", "classify_legs", "heading_groups",
            "reciprocal_pairs", "spin_check", "transit_check"]
 
 KNOT = 1852.0 / 3600.0
@@ -343,3 +343,25 @@ def verify(survey: Survey, misalignment_deg, transponder_n, lever_arm_b=(0.0, 0.
         warnings.append("no spin station and no reciprocal line pair found: nothing was checked")
     return VerifyResult(checks=checks, misalignment_deg=ang, transponder_n=T, lever_arm_b=lever, thresholds=th,
                         legs=legs, warnings=warnings)
+
+
+def calibration_checks(result: dict, after_sd_enu_m=None) -> list[CheckResult]:
+    """Acceptance criteria on the calibration itself (field-notes.md, IMCA S 017 second-hand):
+    residual SD under 0.5 m (horizontal SD of the fixes georeferenced with the estimate),
+    misalignment under 2 deg (an installation check: a larger one suggests checking the
+    mounting), and any estimated scale factor within 0.95-1.05."""
+    checks = []
+    if after_sd_enu_m is not None:
+        sd = float(max(after_sd_enu_m[0], after_sd_enu_m[1]))
+        checks.append(CheckResult("calibration: residual SD", "all", sd, 0.5, "m", sd < 0.5,
+                                  "horizontal SD (larger of E, N) of the calibrated fixes under 0.5 m",
+                                  {"sd_enu_m": [float(v) for v in after_sd_enu_m]}))
+    worst = max(abs(float(result[k])) for k in ("alpha_deg", "beta_deg", "gamma_deg"))
+    checks.append(CheckResult("installation: misalignment", "all", worst, 2.0, "deg", worst < 2.0,
+                              "largest misalignment angle under 2 deg (else check the mounting)", {}))
+    for name in ("range_scale", "sound_speed_scale"):
+        v = (result.get("parameters") or {}).get(name)
+        if v is not None:
+            checks.append(CheckResult(f"calibration: {name}", "all", float(v), 1.05, "", 0.95 <= float(v) <= 1.05,
+                                      "scale factor within 0.95-1.05", {}))
+    return checks

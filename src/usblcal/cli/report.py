@@ -1,0 +1,45 @@
+"""``usblcal report RESULT.json --survey SURVEY``: the calibration report as one HTML file.
+
+The transponder and lever arm are taken from the result JSON (transponder_n,
+lever_arm_b) unless --transponder / --lever-arm are given. Without --survey the report
+has the summary, the values to enter and the tables, but no figures or data quality.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ._args import triple
+from .verify import load_result
+
+
+def register(sub):
+    p = sub.add_parser("report", help="write the HTML calibration report of a result JSON", description=__doc__)
+    p.add_argument("result", metavar="RESULT.json", help="result written by usblcal calibrate --json")
+    p.add_argument("--survey", help="the calibration survey table (for figures and data quality)")
+    p.add_argument("--transponder", type=triple, metavar="E,N,U", help="override the result's transponder_n")
+    p.add_argument("--lever-arm", type=triple, metavar="X,Y,Z", help="override the result's lever_arm_b")
+    p.add_argument("--levelled", action="store_true", help="the survey's x, y, z are levelled head-up fixes")
+    p.add_argument("--verification", metavar="CHECKS.json", help="checks written by usblcal verify --json")
+    p.add_argument("--out", metavar="OUT.html", help="report to write (default: RESULT with .html)")
+    return p
+
+
+def run(args) -> int:
+    from ..read.survey import read_survey
+    from ..report.html import write_report
+    result = load_result(args.result)
+    if args.transponder:
+        result["transponder_n"] = list(args.transponder)
+    if args.lever_arm:
+        result["lever_arm_b"] = list(args.lever_arm)
+    survey = read_survey(args.survey, levelled=args.levelled, min_aspect=0.0) if args.survey else None
+    verification = None
+    if args.verification:
+        with open(args.verification, encoding="utf-8") as fh:
+            verification = json.load(fh)
+    out = Path(args.out) if args.out else Path(args.result).with_suffix(".html")
+    write_report(out, result, survey, verification=verification, source=str(args.result))
+    print(f"wrote {out}")
+    return 0

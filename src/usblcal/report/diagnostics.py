@@ -1,0 +1,86 @@
+"""Diagnostic figures of a calibration: positioning residuals against heading, time and
+slant range, and the before/after scatter of the georeferenced transponder.
+
+A residual is the georeferenced transponder position of a fix minus the known transponder,
+in frame n (E, N, U), T_i - T = p_i + C_nb,i (l_b + C_bt r_t,i) - T. A misalignment left
+in the calibration shows as a pattern: roll or pitch as a sinusoid against heading, heading
+as a trend with horizontal offset, a range scale or sound-speed error against slant range,
+a drifting clock or transponder against time. Each function returns a fresh
+:class:`matplotlib.figure.Figure`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from ..read.survey import Survey
+from .positioning import georeference_survey
+
+__all__ = ["RESIDUAL_AGAINST", "residuals", "residuals_figure", "before_after_figure"]
+
+#: What residuals can be plotted against, with the axis label.
+RESIDUAL_AGAINST = {"heading": "heading (deg)", "time": "time since the first fix (s)",
+                    "slant_range": "slant range (m)"}
+
+
+def residuals(survey: Survey, transponder_n, lever_arm_b, C_bt: np.ndarray | None) -> np.ndarray:
+    """Residuals T_i - T of every fix in n (E, N, U), (N, 3), with calibration C_bt."""
+    return georeference_survey(survey, lever_arm_b, C_bt) - np.asarray(transponder_n, dtype=float)
+
+
+def _x(survey: Survey, against: str) -> np.ndarray:
+    if against == "heading":
+        return np.mod(survey.heading, 360.0)
+    if against == "time":
+        return survey.time - survey.time.min()
+    if against == "slant_range":
+        return np.linalg.norm(survey.r_t, axis=1)
+    raise ValueError(f"against must be one of {list(RESIDUAL_AGAINST)}, got {against!r}")
+
+
+def residuals_figure(survey: Survey, transponder_n, lever_arm_b, C_bt: np.ndarray | None, against: str,
+                     title: str | None = None) -> Figure:
+    """E, N and U residuals (rows) of every fix against heading, time or slant range, by line."""
+    x = _x(survey, against)
+    R = residuals(survey, transponder_n, lever_arm_b, C_bt)
+    fig = Figure(figsize=(10, 6.5))
+    axes = [fig.add_subplot(3, 1, i + 1) for i in range(3)]
+    for lab, idx in survey.line_indices().items():
+        for k, ax in enumerate(axes):
+            ax.plot(x[idx], R[idx, k], ".", ms=2, alpha=0.6, label=lab)
+    for ax, comp in zip(axes, ("East", "North", "Up")):
+        ax.axhline(0.0, color="k", lw=0.8)
+        ax.set_ylabel(f"{comp} residual (m)")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel(RESIDUAL_AGAINST[against])
+    if against == "heading":
+        for ax in axes:
+            ax.set_xlim(0, 360)
+            ax.set_xticks(range(0, 361, 45))
+    axes[0].legend(fontsize=7, ncol=8, markerscale=3, loc="upper right")
+    fig.suptitle(title or f"Residuals after calibration against {RESIDUAL_AGAINST[against].split(' (')[0]}")
+    fig.tight_layout()
+    return fig
+
+
+def before_after_figure(survey: Survey, transponder_n, lever_arm_b, C_bt: np.ndarray) -> Figure:
+    """Horizontal scatter of the georeferenced transponder before (no calibration) and after,
+    on the same axes, with each DRMS circle about the known transponder."""
+    before = residuals(survey, transponder_n, lever_arm_b, None)
+    after = residuals(survey, transponder_n, lever_arm_b, C_bt)
+    fig = Figure(figsize=(6.5, 6))
+    ax = fig.add_subplot()
+    t = np.linspace(0, 2 * np.pi, 200)
+    for R, colour, name in ((before, "tab:red", "before"), (after, "tab:blue", "after")):
+        drms = float(np.sqrt((R[:, 0] ** 2 + R[:, 1] ** 2).mean()))
+        ax.plot(R[:, 0], R[:, 1], ".", ms=2, alpha=0.4, color=colour, label=f"{name}: DRMS {drms:.2f} m")
+        ax.plot(drms * np.cos(t), drms * np.sin(t), "-", lw=1, color=colour)
+    ax.plot(0, 0, "k*", ms=12, label="known transponder")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("East of transponder (m)")
+    ax.set_ylabel("North of transponder (m)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, markerscale=3)
+    ax.set_title("Transponder positions before and after calibration")
+    return fig

@@ -1,0 +1,429 @@
+"""The calibration report: one self-contained HTML file a party chief attaches to the job.
+
+:func:`build_report` turns a result dict (usblcal's JSON contract: the seed method's
+``SeedResult.to_dict()`` with per-line history, or a least-squares result with ``sigma``
+and ``correlation``) and, optionally, the survey it came from into HTML; figures are PNGs
+embedded as base64 data URIs, the style sheet is inline and there is no script, font or
+link to fetch, so the file opens anywhere without network access.
+
+Sections: summary (angles with 1-sigma, method, convention, fixes used and rejected by
+reason, pass/fail of the checks), values to enter per target system, verification checks,
+positioning before/after, data quality, per-line table (the seed's Table 3), iteration
+history (Table 2), least-squares parameters, sigmas and correlations (when present),
+warnings and figures (the seed's Figures 5-12 and residuals against heading, time and
+slant range). See docs/report.md.
+"""
+
+from __future__ import annotations
+
+import base64
+import datetime as _dt
+import html
+import io
+import math
+import os
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+from .._io import write_text_atomic
+from ..correct.course import line_geometry
+from ..frames import misalignment2C_bt
+from ..read.survey import Survey
+from .diagnostics import RESIDUAL_AGAINST, before_after_figure, residuals_figure
+from .export import DOUBLE_CORRECTION_WARNING, export_table
+from .figures import corrections_figure, fixes_figure, iterations_figure, line_figure, tracks_figure
+from .positioning import positioning_stats
+from .summary import ANGLES, angle_sigmas, fix_accounting, is_least_squares
+
+__all__ = ["build_report", "write_report", "report_figures", "data_quality"]
+
+_CSS = """
+body{font-family:Helvetica,Arial,sans-serif;margin:2em auto;max-width:1150px;color:#1a1a1a;line-height:1.4}
+h1{border-bottom:3px solid #1f4e79;padding-bottom:.2em}h2{color:#1f4e79;border-bottom:1px solid #ccc;margin-top:2em}
+table{border-collapse:collapse;margin:.6em 0 1em 0;font-size:.88em}
+th,td{border:1px solid #bbb;padding:3px 7px;text-align:right;vertical-align:top}
+th{background:#e8eef5}td.l,th.l{text-align:left}
+.pass{background:#d9f2d9;font-weight:bold}.fail{background:#f8d0d0;font-weight:bold}
+.unconf{background:#fff1c6}.warn{background:#fff1c6;border-left:5px solid #e0a800;padding:.6em 1em;margin:1em 0}
+.big{font-size:1.25em}figure{margin:1.2em 0;page-break-inside:avoid}figure img{max-width:100%;border:1px solid #ddd}
+figcaption{font-size:.88em;color:#444}code{background:#f2f2f2;padding:0 3px}.small{font-size:.85em;color:#555}
+"""
+
+
+def _e(v) -> str:
+    return html.escape(str(v), quote=True)
+
+
+def _num(v, fmt="{:.4f}") -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return ""
+    if isinstance(v, bool):
+        return "yes" if v else "NO"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return fmt.format(float(v))
+    return _e(v)
+
+
+def _table(head: list[str], rows: list[list], left: int = 1, cls: list[str | None] | None = None) -> str:
+    """An HTML table; the first ``left`` columns are left-aligned; cells already HTML when
+    given as ``('html', text)``."""
+    def cell(tag, v, i, c=None):
+        klass = " ".join(x for x in ("l" if i < left else None, c) if x)
+        txt = v[1] if isinstance(v, tuple) and v and v[0] == "html" else (_num(v) if not isinstance(v, str) else _e(v))
+        return f"<{tag}{f' class={chr(34)}{klass}{chr(34)}' if klass else ''}>{txt}</{tag}>"
+    out = ["<table><tr>" + "".join(cell("th", h, i) for i, h in enumerate(head)) + "</tr>"]
+    for r, row in enumerate(rows):
+        c = cls[r] if cls else None
+        out.append("<tr>" + "".join(cell("td", v, i, c if i == len(row) - 1 else None) for i, v in enumerate(row))
+                   + "</tr>")
+    out.append("</table>")
+    return "\n".join(out)
+
+
+def _png(fig) -> str:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=85, bbox_inches="tight")
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+# ------------------------------------------------------------------------------- figures
+
+
+def _view(result: dict, survey: Survey):
+    """A fitted-estimator look-alike built from a result dict and its survey, as the seed
+    figures (figures.py) expect: geometry_ per line leg, result_, C_bt_."""
+    from ..verify import VerifyThresholds, classify_legs
+    T = np.asarray(result["transponder_n"], dtype=float)
+    lever = np.asarray(result.get("lever_arm_b") or (0.0, 0.0, 0.0), dtype=float)
+    kinds = classify_legs(survey, T, lever, VerifyThresholds())
+    C_nb = survey.C_nb
+    geoms = {lab: line_geometry(survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever,
+                                time=survey.time[idx], C_nb=C_nb[idx])
+             for lab, idx in survey.line_indices().items() if kinds[lab] == "line"}
+    lines = [SimpleNamespace(**{"iterations": len(ln.get("history") or []) - 1, **ln})
+             for ln in result.get("lines", []) if isinstance(ln, dict) and "line" in ln]
+    res = SimpleNamespace(transponder_n=tuple(T), lever_arm_b=tuple(lever), lines=lines,
+                          alpha_deg=result["alpha_deg"], beta_deg=result["beta_deg"], gamma_deg=result["gamma_deg"])
+    C = misalignment2C_bt(result["alpha_deg"], result["beta_deg"], result["gamma_deg"])
+    return SimpleNamespace(geometry_=geoms, result_=res, C_bt_=C, roll_from=result.get("roll_from", "x")), kinds
+
+
+def report_figures(result: dict, survey: Survey) -> list[tuple[str, str, object]]:
+    """[(id, caption, Figure)] of the report, in order."""
+    est, kinds = _view(result, survey)
+    T, lever, C = est.result_.transponder_n, est.result_.lever_arm_b, est.C_bt_
+    with_history = [ln.line for ln in est.result_.lines if len(getattr(ln, "history", None) or []) > 1
+                    and ln.line in est.geometry_]
+    line = with_history[0] if with_history else next(iter(est.geometry_), None)
+    figs = []
+    if est.geometry_:
+        figs.append(("fig05", "Figure 5. Survey tracks of the transceiver around the transponder, with each line's "
+                     "reference course (dashed).", tracks_figure(survey, est)))
+    figs.append(("fig06", "Figure 6. Raw fixes by line: transponder positions georeferenced with no calibration "
+                 "(E-N and E-U, relative to the known transponder).",
+                 fixes_figure(survey, est, None, "Raw USBL positioning (no calibration)")))
+    if line is not None:
+        figs += [("fig07", f"Figure 7. Line {line}: track and fitted course, heading against the course, "
+                  "cross-track error.", line_figure(survey, est, line)),
+                 ("fig08", f"Figure 8. Line {line}: the transponder in the transceiver frame, raw, after the "
+                  "heading-deviation correction (eq 1) and after the cross-track correction (eq 8).",
+                  corrections_figure(survey, est, [line])),
+                 ("fig09", "Figure 9. The same corrections for every line.",
+                  corrections_figure(survey, est, list(est.geometry_)))]
+    if line is not None and line in with_history:
+        figs.append(("fig10", f"Figure 10. The iterative fits of line {line} (X-Y plane: heading, eq 10; "
+                     "Y-Z plane: pitch, eq 11).", iterations_figure(survey, est, line)))
+    figs.append(("fig11", "Figure 11. Fixes georeferenced with the calibration (E-N and E-U).",
+                 fixes_figure(survey, est, C, f"Calibrated: alpha={est.result_.alpha_deg:.3f}, "
+                              f"beta={est.result_.beta_deg:.3f}, gamma={est.result_.gamma_deg:.3f} deg")))
+    figs.append(("fig12", "Figure 12. Before and after: horizontal scatter without and with the calibration, "
+                 "with each DRMS circle.", before_after_figure(survey, T, lever, C)))
+    for k, against in enumerate(RESIDUAL_AGAINST):
+        figs.append((f"res_{against}", f"Figure {13 + k}. Residuals (calibrated position minus known transponder) "
+                     f"against {RESIDUAL_AGAINST[against].split(' (')[0]}: a pattern here is a misalignment, "
+                     "scale or timing error left in the data.",
+                     residuals_figure(survey, T, lever, C, against)))
+    return figs
+
+
+# --------------------------------------------------------------------------- data quality
+
+
+def _mmm(a) -> tuple[float, float, float]:
+    a = np.asarray(a, dtype=float)
+    return float(a.min()), float(a.mean()), float(a.max())
+
+
+def data_quality(survey: Survey, gap_factor: float = 3.0) -> dict:
+    """Per leg: fixes, duration, median fix interval, gaps (intervals over ``gap_factor``
+    times the median), attitude and slant range min/mean/max; whole survey: the same."""
+    rho = np.linalg.norm(survey.r_t, axis=1)
+    legs = {}
+    for lab, idx in survey.line_indices().items():
+        t = survey.time[idx]
+        dt = np.diff(t)
+        med = float(np.median(dt)) if len(dt) else float("nan")
+        gaps = dt[dt > gap_factor * med] if len(dt) else dt
+        legs[lab] = {"n_fixes": int(len(idx)), "duration_s": float(t[-1] - t[0]), "median_interval_s": med,
+                     "n_gaps": int(len(gaps)), "max_gap_s": float(gaps.max()) if len(gaps) else 0.0,
+                     "pitch_deg": _mmm(survey.pitch[idx]), "roll_deg": _mmm(survey.roll[idx]),
+                     "heading_deg": _mmm(np.mod(survey.heading[idx], 360.0)), "slant_range_m": _mmm(rho[idx]),
+                     "antenna_height_m": _mmm(survey.p_n[idx, 2])}
+    return {"legs": legs, "n_fixes": int(len(survey)), "pitch_deg": _mmm(survey.pitch),
+            "roll_deg": _mmm(survey.roll), "slant_range_m": _mmm(rho), "antenna_height_m": _mmm(survey.p_n[:, 2]),
+            "gap_factor": gap_factor, "gnss_quality": survey.meta.get("gnss_quality")}
+
+
+# ------------------------------------------------------------------------------ sections
+
+
+def _checks_rows(checks: list[dict]) -> tuple[list[list], list[str]]:
+    rows, cls = [], []
+    for c in checks:
+        rows.append([c["check"], c["subject"], c["criterion"], f"{c['measured']:.3f} {c['unit']}",
+                     f"{c['threshold']:g}", "PASS" if c["passed"] else "FAIL"])
+        cls.append("pass" if c["passed"] else "fail")
+    return rows, cls
+
+
+def _summary(result: dict, checks: list[dict], source: str | None) -> str:
+    sig, how = angle_sigmas(result)
+    acc = fix_accounting(result)
+    labels = {"alpha_deg": "alpha (heading, about up)", "beta_deg": "beta (pitch, about starboard)",
+              "gamma_deg": "gamma (roll, about forward)"}
+    rows = [[labels[k], ("html", f"<span class=big>{float(result[k]):+.4f}</span>"),
+             "" if sig[k] is None else f"± {sig[k]:.4f}"] for k in ANGLES]
+    n_pass = sum(c["passed"] for c in checks)
+    verdict = ("no checks run" if not checks else
+               f"{n_pass} of {len(checks)} checks passed" + ("" if n_pass == len(checks) else " — see Checks"))
+    rej = acc["rejected"]
+    rej_txt = "none" if not rej else "; ".join(f"{n} {_e(r)}" for r, n in rej.items())
+    info = [["method", _e(result.get("method", "?")) + (f", roll from {_e(result['roll_from'])}"
+                                                         if result.get("roll_from") else "")],
+            ["convention", ("html", f"<code>{_e(result.get('convention', '?'))}</code>")],
+            ["1-sigma", how],
+            ["fixes", f"{acc['used']} used of {acc['total']}"],
+            ["rejected (by reason)", ("html", rej_txt)],
+            ["transponder (E, N, U)", ", ".join(f"{v:.2f}" for v in result.get("transponder_n", []))],
+            ["lever arm (x stbd, y fwd, z up)", ", ".join(f"{v:.3f}" for v in result.get("lever_arm_b", []))],
+            ["checks", ("html", f"<span class={'pass' if checks and n_pass == len(checks) else 'fail'}>"
+                                f"{_e(verdict)}</span>")]]
+    if source:
+        info.append(["result file", source])
+    return ("<h2 id=summary>Summary</h2>" + _table(["misalignment", "estimate (deg)", "1-sigma (deg)"], rows)
+            + _table(["", ""], info, left=2))
+
+
+def _values_to_enter(result: dict) -> str:
+    rows, cls = [], []
+    for r in export_table(result):
+        vals = "<br>".join(f"{_e(n)} <b>{v:+.4f}</b>" + ("" if r.sigma_deg.get(n) is None else
+                                                         f" ± {r.sigma_deg[n]:.4f}") for n, v in r.values_deg.items())
+        status = ("confirmed" if r.confirmed else "<b>UNCONFIRMED</b>") + f"<br><span class=small>{_e(r.source)}"
+        status += (f"<br>assumption: {_e(r.assumption)}" if r.assumption else "") + "</span>"
+        rows.append([r.system, r.enter_where, ("html", vals), r.axes, r.convention, ("html", status)])
+        cls.append(None if r.confirmed else "unconf")
+    return ("<h2 id=export>Values to enter</h2>"
+            f"<div class=warn><b>Warning.</b> {_e(DOUBLE_CORRECTION_WARNING)}</div>"
+            + _table(["target system", "where", "values (deg)", "axes", "convention assumed", "status"], rows, left=6,
+                     cls=cls)
+            + "<p class=small>Each row is the same calibration, converted exactly (as a whole rotation) to that "
+              "system's convention; 1-sigma propagated to first order. Where a vendor's convention is not confirmed "
+              "the value is given under the stated assumption: check one known case before entering it. "
+              "See docs/export.md.</p>")
+
+
+def _checks_section(checks: list[dict], verification: dict | None, auto: bool, warnings: list[str]) -> str:
+    out = ["<h2 id=checks>Checks</h2>"]
+    if verification is not None:
+        out.append("<p>Verification checks from <code>usblcal verify</code> (spin: fixes at several headings over "
+                   "the transponder; transit: reciprocal lines). Overall: <span class="
+                   + ("pass>PASS" if verification.get("passed") else "fail>FAIL") + "</span>.</p>")
+    elif auto:
+        out.append("<p>Spin and transit checks run on the calibration survey itself, where it has spin stations or "
+                   "reciprocal lines: the same data that made the calibration, so not an independent verification "
+                   "(run <code>usblcal verify</code> on a separate survey for sign-off).</p>")
+    if checks:
+        rows, cls = _checks_rows(checks)
+        out.append(_table(["check", "leg(s)", "criterion", "measured", "limit", "result"], rows, left=3, cls=cls))
+    else:
+        out.append("<p>No checks could be run.</p>")
+    out += [f"<div class=warn>{_e(w)}</div>" for w in warnings]
+    out.append("<p class=small>Criteria: IMCA S 017 as quoted in the practitioners' notes (spin: 95 % of fixes within "
+               "0.3 % of slant range plus the surface error, each heading's mean within 0.2 %; calibration residual "
+               "SD under 0.5 m; misalignment under 2°; scale factor 0.95-1.05); the transit tolerance 0.2 % is "
+               "usblcal's choice. See docs/verify.md.</p>")
+    return "\n".join(out)
+
+
+def _positioning(before: dict, after: dict) -> str:
+    rows = []
+    for i, ax in enumerate("ENU"):
+        rows.append([f"SD {ax} (m)", before["sd_enu_m"][i], after["sd_enu_m"][i]])
+    for i, ax in enumerate("ENU"):
+        rows.append([f"SD {ax} (% of slant range)", before["sd_pct_of_range"][i], after["sd_pct_of_range"][i]])
+    for i, ax in enumerate("ENU"):
+        rows.append([f"bias {ax} (m)", before["bias_enu_m"][i], after["bias_enu_m"][i]])
+    rows += [["DRMS (m)", before["drms_m"], after["drms_m"]], ["2DRMS (m)", before["two_drms_m"], after["two_drms_m"]],
+             ["DRMS (% of slant range)", before["drms_pct_of_range"], after["drms_pct_of_range"]],
+             ["mean slant range (m)", before["mean_slant_range_m"], after["mean_slant_range_m"]],
+             ["fixes", before["n_fixes"], after["n_fixes"]]]
+    rows = [[r[0]] + [_num(v, "{:.3f}") if not isinstance(v, int) else v for v in r[1:]] for r in rows]
+    return ("<h2 id=positioning>Positioning before and after</h2><p>Transponder positions of every fix, "
+            "georeferenced without and with the calibration, about the known transponder (frame n: E, N, U). "
+            "SD about the mean; DRMS and 2DRMS about the known position (bias included).</p>"
+            + _table(["", "before", "after"], rows))
+
+
+def _quality(q: dict) -> str:
+    def m3(t):
+        return f"{t[0]:.2f} / {t[1]:.2f} / {t[2]:.2f}"
+    rows = [[lab, d["n_fixes"], f"{d['duration_s']:.0f}", f"{d['median_interval_s']:.2f}", d["n_gaps"],
+             f"{d['max_gap_s']:.1f}", m3(d["heading_deg"]), m3(d["pitch_deg"]), m3(d["roll_deg"]),
+             m3(d["slant_range_m"])] for lab, d in q["legs"].items()]
+    rows.append(["all", q["n_fixes"], "", "", sum(d["n_gaps"] for d in q["legs"].values()), "", "",
+                 m3(q["pitch_deg"]), m3(q["roll_deg"]), m3(q["slant_range_m"])])
+    g = q.get("gnss_quality")
+    gnss = (f"GNSS quality: {_e(g)}." if g else
+            "GNSS quality: the survey table carries no fix-quality, HDOP or satellite columns "
+            f"(docs/survey-table.md), so none is reported; antenna height min / mean / max "
+            f"{m3(q['antenna_height_m'])} m.")
+    return ("<h2 id=quality>Data quality</h2>"
+            + _table(["leg", "fixes", "duration (s)", "median interval (s)", f"gaps (> {q['gap_factor']:g}× median)",
+                      "longest gap (s)", "heading min/mean/max (deg)", "pitch min/mean/max (deg)",
+                      "roll min/mean/max (deg)", "slant range min/mean/max (m)"], rows)
+            + f"<p>{gnss}</p>")
+
+
+_LINE_KEYS = ("line", "n_fixes", "d_m", "course_deg", "alpha_deg", "beta_deg", "gamma_deg", "iterations", "converged",
+              "P_Tz_m", "gamma_sensitivity_deg_per_m")
+
+
+def _lines(result: dict) -> str:
+    lines = [ln for ln in result.get("lines", []) if isinstance(ln, dict)]
+    if not lines:
+        return ""
+    keys = [k for k in _LINE_KEYS if any(k in ln for ln in lines)]
+    keys += sorted({k for ln in lines for k, v in ln.items()
+                    if k not in keys and isinstance(v, (int, float, str, bool)) and k != "roll_from"})
+    used = set(result.get("lines_used") or [ln.get("line") for ln in lines])
+    rows = [[ln.get(k) if k != "line" else str(ln.get(k)) + ("" if ln.get("line") in used else " (not used)")
+             for k in keys] for ln in lines]
+    mean = ["mean"] + [result.get(k) if k in ANGLES else None for k in keys[1:]]
+    rows.append(mean)
+    std = result.get("std_deg") or {}
+    if std:
+        rows.append(["std"] + [std.get(k[:-4]) if k in ANGLES else None for k in keys[1:]])
+    return ("<h2 id=lines>Per-line estimates</h2><p>The seed's Table 3 (degrees; d: the course's offset from the "
+            "transponder, positive with the transponder to port).</p>" + _table(keys, rows))
+
+
+def _history(result: dict) -> str:
+    lines = [ln for ln in result.get("lines", []) if isinstance(ln, dict) and ln.get("history")]
+    if not lines:
+        return ""
+    out = ["<h2 id=history>Iteration history</h2><p>The seed's Table 2, per line: increments of eqs 10-13 and the "
+           "running estimates (degrees).</p>"]
+    for i, ln in enumerate(lines):
+        rows = [[h.get("k"), h.get("d_alpha"), h.get("d_beta"), h.get("d_gamma"), h.get("alpha"), h.get("beta"),
+                 h.get("gamma")] for h in ln["history"]]
+        out.append(f"<details{' open' if i == 0 else ''}><summary>line {_e(ln['line'])}: {len(rows) - 1} iterations, "
+                   f"{'converged' if ln.get('converged') else 'NOT converged'}</summary>"
+                   + _table(["k", "Δalpha", "Δbeta", "Δgamma", "alpha", "beta", "gamma"], rows) + "</details>")
+    return "\n".join(out)
+
+
+def _least_squares(result: dict) -> str:
+    if not is_least_squares(result):
+        return ""
+    params, sig = result.get("parameters") or {}, result.get("sigma") or {}
+    names = list(params) or list(sig)
+    rows = [[n, params.get(n), sig.get(n)] for n in names]
+    out = ["<h2 id=lsq>Least-squares parameters</h2>", _table(["parameter", "estimate", "1-sigma"], rows)]
+    corr = result.get("correlation") or {}
+    if corr.get("names") and corr.get("matrix"):
+        cn = corr["names"]
+        M = np.asarray(corr["matrix"], dtype=float)
+        crow = [[n] + [("html", f"<span{' class=fail' if i != j and abs(M[i, j]) > 0.9 else ''}>{M[i, j]:+.3f}</span>")
+                       for j in range(len(cn))] for i, n in enumerate(cn)]
+        out += ["<h3>Correlations</h3><p class=small>|r| above 0.9 (marked) means the two parameters are poorly "
+                "separated by this survey's geometry.</p>", _table([""] + cn, crow)]
+    res = result.get("residuals") or {}
+    if res:
+        rr = [[f"RMS {k}", (res.get("rms_m") or {}).get(k), (res.get("rms_pct_slant_range") or {}).get(k)]
+              for k in (res.get("rms_m") or {})]
+        out += ["<h3>Residuals</h3>", _table(["", "m", "% of slant range"], rr),
+                f"<p>fixes used: {_e(res.get('n_used', ''))}</p>"]
+    return "\n".join(out)
+
+
+# -------------------------------------------------------------------------------- report
+
+
+def build_report(result: dict, survey: Survey | None = None, *, verification: dict | None = None,
+                 source: str | None = None, title: str | None = None, run_checks: bool = True) -> str:
+    """The report as one HTML string (see module docstring).
+
+    result: a usblcal result dict; survey: the survey it was computed from (figures, data
+    quality, positioning; without it the result's own ``positioning`` is used if present);
+    verification: a ``VerifyResult.to_dict()`` to include; otherwise, with ``run_checks``
+    and a survey, the spin and transit checks are run on the survey itself.
+    """
+    from .. import __version__
+    from ..verify import calibration_checks, verify
+    for k in ANGLES:
+        if not isinstance(result.get(k), (int, float)):
+            raise ValueError(f"not a usblcal result: {k} missing or not a number")
+    if survey is not None and result.get("transponder_n") is None:
+        raise ValueError("the result has no transponder_n: give the transponder position")
+    C = misalignment2C_bt(result["alpha_deg"], result["beta_deg"], result["gamma_deg"])
+    before = after = None
+    if survey is not None:
+        T, lever = result["transponder_n"], result.get("lever_arm_b") or (0.0, 0.0, 0.0)
+        before = positioning_stats(survey, T, lever, None).to_dict()
+        after = positioning_stats(survey, T, lever, C).to_dict()
+    elif isinstance(result.get("positioning"), dict):
+        before, after = result["positioning"].get("before"), result["positioning"].get("after")
+    checks = [c.to_dict() for c in calibration_checks(result, after["sd_enu_m"] if after else None)]
+    vwarn: list[str] = []
+    auto = False
+    if verification is not None:
+        checks += verification.get("checks", [])
+        vwarn = list(verification.get("warnings", []))
+    elif run_checks and survey is not None:
+        v = verify(survey, (result["alpha_deg"], result["beta_deg"], result["gamma_deg"]), result["transponder_n"],
+                   result.get("lever_arm_b") or (0.0, 0.0, 0.0))
+        checks += [c.to_dict() for c in v.checks]
+        vwarn = [w for w in v.warnings if not w.startswith("no spin station")]
+        auto = True
+    parts = [f"<h1>{_e(title or 'USBL calibration report')}</h1>",
+             f"<p class=small>usblcal {_e(__version__)} — written "
+             f"{_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}"
+             + (f" — survey {_e(survey.source)}, {len(survey)} fixes" if survey is not None else " — no survey given: "
+                "no figures or data quality") + "</p>",
+             _summary(result, checks, source), _values_to_enter(result), _checks_section(checks, verification, auto, vwarn)]
+    if before and after:
+        parts.append(_positioning(before, after))
+    if survey is not None:
+        parts.append(_quality(data_quality(survey)))
+    parts += [_lines(result), _history(result), _least_squares(result)]
+    warns = list(result.get("warnings") or [])
+    if warns:
+        parts.append("<h2 id=warnings>Warnings</h2>" + "".join(f"<div class=warn>{_e(w)}</div>" for w in warns))
+    if survey is not None:
+        parts.append("<h2 id=figures>Figures</h2>")
+        for fid, cap, fig in report_figures(result, survey):
+            parts.append(f"<figure id={fid}><img alt=\"{_e(cap)}\" src=\"{_png(fig)}\">"
+                         f"<figcaption>{_e(cap)}</figcaption></figure>")
+    return ("<!DOCTYPE html>\n<html lang=en><head><meta charset=utf-8>"
+            f"<title>{_e(title or 'USBL calibration report')}</title><style>{_CSS}</style></head><body>\n"
+            + "\n".join(p for p in parts if p) + "\n</body></html>\n")
+
+
+def write_report(path: str | os.PathLike, result: dict, survey: Survey | None = None, **kw) -> Path:
+    """Write :func:`build_report` to ``path`` whole or not at all."""
+    return write_text_atomic(path, build_report(result, survey, **kw))
