@@ -35,7 +35,7 @@ from .diagnostics import RESIDUAL_AGAINST, before_after_figure, residuals_figure
 from .export import DOUBLE_CORRECTION_WARNING, export_table
 from .figures import corrections_figure, fixes_figure, iterations_figure, line_figure, tracks_figure
 from .positioning import positioning_stats
-from .summary import ANGLES, angle_sigmas, fix_accounting, is_least_squares
+from .summary import ANGLES, angle_sigmas, circular_stats_deg, fix_accounting, is_least_squares
 
 __all__ = ["build_report", "write_report", "report_figures", "data_quality"]
 
@@ -160,7 +160,8 @@ def _mmm(a) -> tuple[float, float, float]:
 
 def data_quality(survey: Survey, gap_factor: float = 3.0) -> dict:
     """Per leg: fixes, duration, median fix interval, gaps (intervals over ``gap_factor``
-    times the median), attitude and slant range min/mean/max; whole survey: the same."""
+    times the median), heading circular mean and SD, pitch, roll, slant range and antenna
+    height min/mean/max; whole survey: the same."""
     rho = np.linalg.norm(survey.r_t, axis=1)
     legs = {}
     for lab, idx in survey.line_indices().items():
@@ -171,7 +172,7 @@ def data_quality(survey: Survey, gap_factor: float = 3.0) -> dict:
         legs[lab] = {"n_fixes": int(len(idx)), "duration_s": float(t[-1] - t[0]), "median_interval_s": med,
                      "n_gaps": int(len(gaps)), "max_gap_s": float(gaps.max()) if len(gaps) else 0.0,
                      "pitch_deg": _mmm(survey.pitch[idx]), "roll_deg": _mmm(survey.roll[idx]),
-                     "heading_deg": _mmm(np.mod(survey.heading[idx], 360.0)), "slant_range_m": _mmm(rho[idx]),
+                     "heading_deg": circular_stats_deg(survey.heading[idx]), "slant_range_m": _mmm(rho[idx]),
                      "antenna_height_m": _mmm(survey.p_n[idx, 2])}
     return {"legs": legs, "n_fixes": int(len(survey)), "pitch_deg": _mmm(survey.pitch),
             "roll_deg": _mmm(survey.roll), "slant_range_m": _mmm(rho), "antenna_height_m": _mmm(survey.p_n[:, 2]),
@@ -221,20 +222,22 @@ def _summary(result: dict, checks: list[dict], source: str | None) -> str:
 def _values_to_enter(result: dict) -> str:
     rows, cls = [], []
     for r in export_table(result):
-        vals = "<br>".join(f"{_e(n)} <b>{v:+.4f}</b>" + ("" if r.sigma_deg.get(n) is None else
-                                                         f" ± {r.sigma_deg[n]:.4f}") for n, v in r.values_deg.items())
+        cells = [("html", f"{_e(n)}<br><b>{v:+.4f}</b>" + ("" if r.sigma_deg.get(n) is None else
+                                                          f"<br><span class=small>± {r.sigma_deg[n]:.4f}</span>"))
+                 for n, v in r.values_deg.items()]
         status = ("confirmed" if r.confirmed else "<b>UNCONFIRMED</b>") + f"<br><span class=small>{_e(r.source)}"
         status += (f"<br>assumption: {_e(r.assumption)}" if r.assumption else "") + "</span>"
-        rows.append([r.system, r.enter_where, ("html", vals), r.axes, r.convention, ("html", status)])
+        rows.append([r.system, r.enter_where, *cells, ("html", f"{_e(r.axes)}<br>{_e(r.convention)}"),
+                     ("html", status)])
         cls.append(None if r.confirmed else "unconf")
     return ("<h2 id=export>Values to enter</h2>"
             f"<div class=warn><b>Warning.</b> {_e(DOUBLE_CORRECTION_WARNING)}</div>"
-            + _table(["target system", "where", "values (deg)", "axes", "convention assumed", "status"], rows, left=6,
-                     cls=cls)
+            + _table(["target system", "where to enter", "about the vertical", "about the athwartships axis",
+                      "about the fore-aft axis", "convention assumed", "status"], rows, left=7, cls=cls)
             + "<p class=small>Each row is the same calibration, converted exactly (as a whole rotation) to that "
-              "system's convention; 1-sigma propagated to first order. Where a vendor's convention is not confirmed "
-              "the value is given under the stated assumption: check one known case before entering it. "
-              "See docs/export.md.</p>")
+              "system's convention; values in degrees, 1-sigma propagated to first order. Where a vendor's "
+              "convention is not confirmed the value is given under the stated assumption: check it on one known "
+              "case before entering it. See docs/export.md.</p>")
 
 
 def _checks_section(checks: list[dict], verification: dict | None, auto: bool, warnings: list[str]) -> str:
@@ -252,7 +255,8 @@ def _checks_section(checks: list[dict], verification: dict | None, auto: bool, w
         out.append(_table(["check", "leg(s)", "criterion", "measured", "limit", "result"], rows, left=3, cls=cls))
     else:
         out.append("<p>No checks could be run.</p>")
-    out += [f"<div class=warn>{_e(w)}</div>" for w in warnings]
+    if warnings:
+        out.append("<div class=warn><ul>" + "".join(f"<li>{_e(w)}</li>" for w in warnings) + "</ul></div>")
     out.append("<p class=small>Criteria: IMCA S 017 as quoted in the practitioners' notes (spin: 95 % of fixes within "
                "0.3 % of slant range plus the surface error, each heading's mean within 0.2 %; calibration residual "
                "SD under 0.5 m; misalignment under 2°; scale factor 0.95-1.05); the transit tolerance 0.2 % is "
@@ -283,7 +287,7 @@ def _quality(q: dict) -> str:
     def m3(t):
         return f"{t[0]:.2f} / {t[1]:.2f} / {t[2]:.2f}"
     rows = [[lab, d["n_fixes"], f"{d['duration_s']:.0f}", f"{d['median_interval_s']:.2f}", d["n_gaps"],
-             f"{d['max_gap_s']:.1f}", m3(d["heading_deg"]), m3(d["pitch_deg"]), m3(d["roll_deg"]),
+             f"{d['max_gap_s']:.1f}", f"{d['heading_deg'][0]:.1f} / {d['heading_deg'][1]:.1f}", m3(d["pitch_deg"]), m3(d["roll_deg"]),
              m3(d["slant_range_m"])] for lab, d in q["legs"].items()]
     rows.append(["all", q["n_fixes"], "", "", sum(d["n_gaps"] for d in q["legs"].values()), "", "",
                  m3(q["pitch_deg"]), m3(q["roll_deg"]), m3(q["slant_range_m"])])
@@ -294,7 +298,7 @@ def _quality(q: dict) -> str:
             f"{m3(q['antenna_height_m'])} m.")
     return ("<h2 id=quality>Data quality</h2>"
             + _table(["leg", "fixes", "duration (s)", "median interval (s)", f"gaps (> {q['gap_factor']:g}× median)",
-                      "longest gap (s)", "heading min/mean/max (deg)", "pitch min/mean/max (deg)",
+                      "longest gap (s)", "heading mean / SD (deg)", "pitch min/mean/max (deg)",
                       "roll min/mean/max (deg)", "slant range min/mean/max (m)"], rows)
             + f"<p>{gnss}</p>")
 
@@ -413,7 +417,8 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
     parts += [_lines(result), _history(result), _least_squares(result)]
     warns = list(result.get("warnings") or [])
     if warns:
-        parts.append("<h2 id=warnings>Warnings</h2>" + "".join(f"<div class=warn>{_e(w)}</div>" for w in warns))
+        parts.append("<h2 id=warnings>Warnings</h2><div class=warn><ul>" + "".join(f"<li>{_e(w)}</li>" for w in warns)
+                     + "</ul></div>")
     if survey is not None:
         parts.append("<h2 id=figures>Figures</h2>")
         for fid, cap, fig in report_figures(result, survey):

@@ -40,6 +40,7 @@ from ..correct.course import fit_course
 from ..frames import CONVENTION, misalignment2C_bt, wrap_deg
 from ..read.survey import Survey
 from ..report.positioning import georeference_survey
+from ..report.summary import circular_stats_deg
 
 __all__ = ["VerifyThresholds", "CheckResult", "VerifyResult", "verify", "calibration_checks", "classify_legs", "heading_groups",
            "reciprocal_pairs", "spin_check", "transit_check"]
@@ -175,11 +176,6 @@ def heading_groups(heading_deg: np.ndarray, gap_deg: float) -> np.ndarray:
     return groups
 
 
-def _circ_mean_deg(h: np.ndarray) -> float:
-    r = np.radians(h)
-    return float(np.mod(np.degrees(math.atan2(np.sin(r).mean(), np.cos(r).mean())), 360.0))
-
-
 def spin_check(survey: Survey, label: str, P_n: np.ndarray, transponder_n, th: VerifyThresholds
                ) -> tuple[list[CheckResult], list[str]]:
     """Spin check on one station leg; P_n: georeferenced fixes of the whole survey (N, 3)."""
@@ -192,10 +188,10 @@ def spin_check(survey: Survey, label: str, P_n: np.ndarray, transponder_n, th: V
     for g in np.unique(groups):
         m = groups == g
         if m.sum() < th.min_fixes_per_heading:
-            warnings.append(f"spin {label}: {int(m.sum())} fixes near heading {_circ_mean_deg(survey.heading[idx][m]):.0f} "
+            warnings.append(f"spin {label}: {int(m.sum())} fixes near heading {circular_stats_deg(survey.heading[idx][m])[0]:.0f} "
                             f"deg are fewer than {th.min_fixes_per_heading}: left out of the heading means")
             continue
-        heads.append((_circ_mean_deg(survey.heading[idx][m]), m))
+        heads.append((circular_stats_deg(survey.heading[idx][m])[0], m))
     heads.sort(key=lambda x: x[0])
     if len(heads) < 2:
         warnings.append(f"spin {label}: fewer than two headings with {th.min_fixes_per_heading}+ fixes; "

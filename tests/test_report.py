@@ -1,0 +1,160 @@
+"""The HTML report: content against the result it reports, the least-squares sections when
+the keys are present, no survey, the CLI, data quality and residuals."""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import re
+
+import numpy as np
+import pytest
+
+from usblcal.api import calibrate
+from usblcal.cli import main
+from usblcal.frames import misalignment2C_bt
+from usblcal.read.survey import write_survey
+from usblcal.report.diagnostics import residuals
+from usblcal.report.export import DOUBLE_CORRECTION_WARNING, vendor
+from usblcal.report.html import build_report, data_quality, report_figures
+from usblcal.report.summary import angle_sigmas, circular_stats_deg, fix_accounting
+from usblcal.simulate import NOISE_FREE, seed_trial, simulate_survey
+
+
+@pytest.fixture(scope="module")
+def seed_case():
+    sim = simulate_survey(seed_trial(), np.random.default_rng(7))
+    t = sim.truth
+    cal = calibrate(sim.survey, t["transponder_n"], t["lever_arm_b"])
+    return sim, cal.to_dict()
+
+
+@pytest.fixture(scope="module")
+def seed_html(seed_case):
+    sim, result = seed_case
+    return build_report(result, sim.survey, source="result.json")
+
+
+def _lsq(result: dict) -> dict:
+    """A least-squares result per the JSON contract (values made up around the seed's)."""
+    d = copy.deepcopy(result)
+    d["method"] = "lsq"
+    d["lines"] = [{"line": ln["line"], "n_fixes": ln["n_fixes"]} for ln in d["lines"]]
+    d.pop("lines_used", None)
+    names = ["alpha_deg", "beta_deg", "gamma_deg", "range_scale"]
+    d["parameters"] = {"alpha_deg": d["alpha_deg"], "beta_deg": d["beta_deg"], "gamma_deg": d["gamma_deg"],
+                       "range_scale": 1.002}
+    d["sigma"] = {"alpha_deg": 0.0123, "beta_deg": 0.0045, "gamma_deg": 0.0067, "range_scale": 0.0004}
+    d["correlation"] = {"names": names, "matrix": [[1, 0.1, 0, 0], [0.1, 1, 0.95, 0], [0, 0.95, 1, 0], [0, 0, 0, 1]]}
+    d["residuals"] = {"rms_m": {"x": 1.1, "y": 1.2, "z": 0.3}, "rms_pct_slant_range": {"x": 0.33, "y": 0.36, "z": 0.09},
+                      "n_used": 1590}
+    d["rejected"] = {"total": 18, "by_reason": {"outlier > 3 sigma": 15, "attitude gap": 3}}
+    d["warnings"] = ["beta and gamma are correlated 0.95: poorly separated"]
+    return d
+
+
+def test_report_content_matches_result(seed_case, seed_html):
+    sim, result = seed_case
+    html = seed_html
+    assert html.startswith("<!DOCTYPE html>")
+    for sec in ("summary", "export", "checks", "positioning", "quality", "lines", "history", "figures"):
+        assert f"<h2 id={sec}>" in html
+    # self-contained: nothing fetched
+    assert not re.search(r"""(src|href)\s*=\s*["']?(https?:|//)""", html)
+    assert "<script" not in html and "<link" not in html
+    imgs = re.findall(r'<img [^>]*src="([^"]+)"', html)
+    assert len(imgs) == 11 and all(s.startswith("data:image/png;base64,") for s in imgs)
+    # the summary's numbers are the result's, with the seed's 1-sigma (SE of the mean of 8 lines)
+    for k in ("alpha_deg", "beta_deg", "gamma_deg"):
+        assert f"{result[k]:+.4f}" in html
+        se = result["std_deg"][k[:-4]] / math.sqrt(8)
+        assert f"± {se:.4f}" in html
+    # the values to enter are the converted ones, with the warning
+    k = vendor("kongsberg").convert(result["alpha_deg"], result["beta_deg"], result["gamma_deg"])
+    assert f"<b>{k['heading']:+.4f}</b>" in html and f"<b>{k['roll']:+.4f}</b>" in html
+    assert DOUBLE_CORRECTION_WARNING.split(":")[0] in html and html.count("UNCONFIRMED") == 4
+    # the seed's reciprocal lines are checked on the survey itself
+    assert "transit: lines agree" in html and "calibration: residual SD" in html
+    assert f"{1608} used of {1608}" in html
+
+
+def test_least_squares_sections(seed_case):
+    sim, result = seed_case
+    html = build_report(_lsq(result), None)
+    assert "<h2 id=lsq>" in html and "Correlations" in html and "range_scale" in html
+    assert "± 0.0123" in html and "least-squares 1-sigma" in html
+    assert "15 outlier &gt; 3 sigma; 3 attitude gap" in html and "1590 used of 1608" in html
+    assert "class=fail>+0.950" in html                     # a strong correlation is marked
+    assert "<h2 id=history>" not in html and "<h2 id=figures>" not in html   # no history, no survey
+    assert "calibration: range_scale" in html
+    assert "poorly separated" in html
+
+
+def test_least_squares_with_survey_has_no_iteration_figure(seed_case):
+    sim, result = seed_case
+    ids = [fid for fid, _, _ in report_figures(_lsq(result), sim.survey)]
+    assert "fig10" not in ids and "fig05" in ids and "res_heading" in ids
+
+
+def test_summary_helpers(seed_case):
+    _, result = seed_case
+    sig, how = angle_sigmas(result)
+    assert sig["beta_deg"] == pytest.approx(result["std_deg"]["beta"] / math.sqrt(8), rel=1e-9)
+    r = copy.deepcopy(result)
+    r["lines_used"] = [ln["line"] for ln in r["lines"]][1:]
+    acc = fix_accounting(r)
+    n0 = r["lines"][0]["n_fixes"]
+    assert acc["rejected"] == {"line left out of the mean (not converged)": n0} and acc["used"] == acc["total"] - n0
+    assert angle_sigmas(dict(result, lines=result["lines"][:1], lines_used=None))[0]["alpha_deg"] is None
+    m, sd = circular_stats_deg([359.0, 1.0, 3.0, 357.0])
+    assert min(m, 360 - m) < 1e-9 and 2.0 < sd < 2.5
+
+
+def test_bad_result_rejected():
+    with pytest.raises(ValueError, match="alpha_deg"):
+        build_report({"beta_deg": 1.0, "gamma_deg": 1.0})
+
+
+def test_data_quality_finds_gaps(seed_case):
+    sim, _ = seed_case
+    s = sim.survey
+    idx = s.line_indices()["L2"]
+    t = s.time.copy()
+    t[idx[50:]] += 100.0
+    s2 = type(s)(t, s.line, s.p_n, s.heading, s.pitch, s.roll, s.r_t, s.source, s.time_is_utc, dict(s.meta))
+    q = data_quality(s2)
+    assert q["legs"]["L2"]["n_gaps"] == 1 and q["legs"]["L2"]["max_gap_s"] == pytest.approx(102.0)
+    assert q["legs"]["L1"]["n_gaps"] == 0 and q["legs"]["L1"]["n_fixes"] == len(s.line_indices()["L1"])
+    mean_hdg, _ = circular_stats_deg(s.heading[s.line_indices()["L1"]])
+    assert abs(((q["legs"]["L1"]["heading_deg"][0] - 358.5) + 180) % 360 - 180) < 3.0
+    assert q["legs"]["L1"]["heading_deg"][0] == pytest.approx(mean_hdg)
+    lo, mean, hi = q["pitch_deg"]
+    assert lo == pytest.approx(s.pitch.min()) and hi == pytest.approx(s.pitch.max())
+
+
+def test_residuals_vanish_with_true_calibration():
+    sim = simulate_survey(seed_trial(noise=NOISE_FREE), np.random.default_rng(1))
+    t = sim.truth
+    C = misalignment2C_bt(t["alpha_deg"], t["beta_deg"], t["gamma_deg"])
+    assert np.abs(residuals(sim.survey, t["transponder_n"], t["lever_arm_b"], C)).max() < 1e-6
+    assert np.abs(residuals(sim.survey, t["transponder_n"], t["lever_arm_b"], None)).max() > 10.0
+
+
+def test_cli_calibrate_and_report(seed_case, tmp_path, capsys):
+    sim, _ = seed_case
+    t = sim.truth
+    survey = tmp_path / "s.csv"
+    write_survey(sim.survey, survey)
+    tr = ",".join(map(str, t["transponder_n"]))
+    la = ",".join(map(str, t["lever_arm_b"]))
+    rj = tmp_path / "r.json"
+    assert main(["calibrate", str(survey), f"--transponder={tr}", f"--lever-arm={la}", "--json", str(rj)]) == 0
+    assert main(["report", str(rj)]) == 0                    # no survey: summary and tables only
+    html = (tmp_path / "r.html").read_text()
+    assert "<h2 id=summary>" in html and "<figure" not in html
+    assert f"{json.loads(rj.read_text())['alpha_deg']:+.4f}" in html
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"alpha_deg": 1, "beta_deg": 2, "gamma_deg": 3, "convention": "other"}))
+    assert main(["report", str(bad)]) == 2
+    assert "convention" in capsys.readouterr().err
