@@ -100,9 +100,8 @@ def _view(result: dict, survey: Survey):
     T = np.asarray(result["transponder_n"], dtype=float)
     lever = np.asarray(result.get("lever_arm_b") or (0.0, 0.0, 0.0), dtype=float)
     kinds = classify_legs(survey, T, lever, VerifyThresholds())
-    C_nb = survey.C_nb
     geoms = {lab: line_geometry(survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever,
-                                time=survey.time[idx], C_nb=C_nb[idx])
+                                time=survey.time[idx])
              for lab, idx in survey.line_indices().items() if kinds[lab] == "line"}
     lines = [SimpleNamespace(**{"iterations": len(ln.get("history") or []) - 1, **ln})
              for ln in result.get("lines", []) if isinstance(ln, dict) and "line" in ln]
