@@ -127,8 +127,9 @@ VENDORS: tuple[VendorConvention, ...] = (
         confirmed=False,
         source="field-notes.md: Qinsy's signs are the opposite of APOS's (second-hand)",
         assumption="inherits the APOS entry's assumption (orientation, not correction) and takes 'opposite signs' "
-                   "literally, angle by angle in the APOS order; for angles of a few degrees this differs from "
-                   "the exact inverse rotation only in second-order terms (see docs/export.md)"),
+                   "literally, angle by angle in the APOS order; if Qinsy wants the exact inverse rotation "
+                   "instead, the values differ by products of the angles (0.02 deg at 1 deg, 0.16 deg at 3 deg; "
+                   "docs/export.md)"),
     VendorConvention(
         key="eiva", system="EIVA NaviPac",
         enter_where="NaviPac Config: USBL/HPR transducer offsets, heading/pitch/roll correction",
