@@ -28,6 +28,7 @@ def register(sub):
 
 def run(args) -> int:
     from ..read.survey import read_survey
+    from ..report.export import export_table, export_text
     from ..report.html import write_report
     result = load_result(args.result)
     if args.transponder:
@@ -41,5 +42,6 @@ def run(args) -> int:
             verification = json.load(fh)
     out = Path(args.out) if args.out else Path(args.result).with_suffix(".html")
     write_report(out, result, survey, verification=verification, source=str(args.result))
-    print(f"wrote {out}")
+    print(export_text(export_table(result)))
+    print(f"\nwrote {out}")
     return 0

@@ -85,6 +85,10 @@ class VendorConvention:
 
 
 _ORDER_HPR = ("heading", "pitch", "roll")
+_ATTITUDE_STYLE = ("transceiver orientation in the vessel frame like a vessel attitude: heading + clockwise, "
+                   "pitch + bow up, roll + starboard down, applied heading, then pitch, then roll")
+_ATTITUDE_ASSUMED = ("assumed the attitude-sensor convention (heading clockwise +, pitch bow up +, roll starboard "
+                     "down +) for the transceiver's orientation; ")
 
 VENDORS: tuple[VendorConvention, ...] = (
     VendorConvention(
@@ -111,12 +115,10 @@ VENDORS: tuple[VendorConvention, ...] = (
         key="sonardyne", system="Sonardyne (Ranger 2 / CASIUS)",
         enter_where="Ranger 2: transceiver alignment (heading, pitch, roll) from the CASIUS result",
         axes="X starboard, Y forward, Z up (assumed); heading-pitch-roll order (assumed)",
-        convention="transceiver orientation in the vessel frame like a vessel attitude: heading + clockwise, "
-                   "pitch + bow up, roll + starboard down, applied heading, then pitch, then roll",
+        convention=_ATTITUDE_STYLE,
         axes_in_b=tuple(map(tuple, _B)), sequence="ZXY", names=_ORDER_HPR, signs=(-1.0, 1.0, 1.0),
         confirmed=False, source="none: the field notes do not give Sonardyne's angle signs",
-        assumption="assumed the attitude-sensor convention (heading clockwise +, pitch bow up +, roll starboard "
-                   "down +) for the transceiver's orientation; check against a CASIUS report before use"),
+        assumption=_ATTITUDE_ASSUMED + "check against a CASIUS report before use"),
     VendorConvention(
         key="qinsy", system="QPS Qinsy",
         enter_where="Qinsy database setup: USBL system, transducer pitch/roll/heading correction",
@@ -134,13 +136,11 @@ VENDORS: tuple[VendorConvention, ...] = (
         key="eiva", system="EIVA NaviPac",
         enter_where="NaviPac Config: USBL/HPR transducer offsets, heading/pitch/roll correction",
         axes="X starboard, Y forward, Z up (Z up confirmed); angle signs assumed",
-        convention="transceiver orientation in the vessel frame like a vessel attitude: heading + clockwise, "
-                   "pitch + bow up, roll + starboard down, applied heading, then pitch, then roll",
+        convention=_ATTITUDE_STYLE,
         axes_in_b=tuple(map(tuple, _B)), sequence="ZXY", names=_ORDER_HPR, signs=(-1.0, 1.0, 1.0),
         confirmed=False,
         source="field-notes.md: EIVA NaviPac uses Z up (NaviEdit Z down); the angle signs are not given",
-        assumption="assumed the attitude-sensor convention (heading clockwise +, pitch bow up +, roll starboard "
-                   "down +) for the transceiver's orientation; check against NaviPac's documentation before use"),
+        assumption=_ATTITUDE_ASSUMED + "check against NaviPac's documentation before use"),
 )
 
 

@@ -282,7 +282,7 @@ def _positioning(before: dict, after: dict) -> str:
             + _table(["", "before", "after"], rows))
 
 
-def _quality(q: dict) -> str:
+def _quality(q: dict, source: str) -> str:
     def m3(t):
         return f"{t[0]:.2f} / {t[1]:.2f} / {t[2]:.2f}"
     rows = [[lab, d["n_fixes"], f"{d['duration_s']:.0f}", f"{d['median_interval_s']:.2f}", d["n_gaps"],
@@ -295,7 +295,7 @@ def _quality(q: dict) -> str:
             "GNSS quality: the survey table carries no fix-quality, HDOP or satellite columns "
             f"(docs/survey-table.md), so none is reported; antenna height min / mean / max "
             f"{m3(q['antenna_height_m'])} m.")
-    return ("<h2 id=quality>Data quality</h2>"
+    return (f"<h2 id=quality>Data quality</h2><p>Survey <code>{_e(source)}</code>.</p>"
             + _table(["leg", "fixes", "duration (s)", "median interval (s)", f"gaps (> {q['gap_factor']:g}× median)",
                       "longest gap (s)", "heading mean / SD (deg)", "pitch min/mean/max (deg)",
                       "roll min/mean/max (deg)", "slant range min/mean/max (m)"], rows)
@@ -412,7 +412,7 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
     if before and after:
         parts.append(_positioning(before, after))
     if survey is not None:
-        parts.append(_quality(data_quality(survey)))
+        parts.append(_quality(data_quality(survey), survey.source))
     parts += [_lines(result), _history(result), _least_squares(result)]
     warns = list(result.get("warnings") or [])
     if warns:

@@ -57,7 +57,8 @@ def angle_sigmas(result: dict) -> tuple[dict[str, float | None], str]:
     cov = angle_covariance(result)
     if cov is None:
         return {k: None for k in ANGLES}, "not available (one line only)"
-    sig = {k: float(math.sqrt(max(cov[i, i], 0.0))) for i, k in enumerate(ANGLES)}
+    sig = {k: (float(math.sqrt(max(cov[i, i], 0.0))) if math.isfinite(cov[i, i]) else None)
+           for i, k in enumerate(ANGLES)}
     if is_least_squares(result):
         return sig, "least-squares 1-sigma (from the normal equations)"
     return sig, (f"standard error of the mean of {len(_used_lines(result))} line estimates "
