@@ -25,7 +25,7 @@ from usblcal.cli import main
 CHROMIUM = os.environ.get("USBLCAL_CHROMIUM", "/usr/bin/chromium")
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
          "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--remote-debugging-pipe"]
+         "--disable-dev-shm-usage", "--remote-debugging-pipe"]
 EXPECTED_FIGURES = {"fig05", "fig06", "fig07", "fig08", "fig09", "fig10", "fig11", "fig12", "res_heading", "res_time",
                     "res_slant_range"}
 

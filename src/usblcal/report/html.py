@@ -306,23 +306,37 @@ _LINE_KEYS = ("line", "n_fixes", "d_m", "course_deg", "alpha_deg", "beta_deg", "
               "P_Tz_m", "gamma_sensitivity_deg_per_m")
 
 
+def _flat(ln: dict) -> dict:
+    """A line's scalar keys, with one level of nested scalars as 'key.sub' (e.g. rms_m.x)."""
+    out = {}
+    for k, v in ln.items():
+        if isinstance(v, dict):
+            out.update({f"{k}.{a}": b for a, b in v.items() if isinstance(b, (int, float, str, bool))})
+        elif isinstance(v, (int, float, str, bool)) and k != "roll_from":
+            out[k] = v
+    return out
+
+
 def _lines(result: dict) -> str:
-    lines = [ln for ln in result.get("lines", []) if isinstance(ln, dict)]
+    lines = [_flat(ln) for ln in result.get("lines", []) if isinstance(ln, dict)]
     if not lines:
         return ""
     keys = [k for k in _LINE_KEYS if any(k in ln for ln in lines)]
-    keys += sorted({k for ln in lines for k, v in ln.items()
-                    if k not in keys and isinstance(v, (int, float, str, bool)) and k != "roll_from"})
+    keys += sorted({k for ln in lines for k in ln if k not in keys})
     used = set(result.get("lines_used") or [ln.get("line") for ln in lines])
     rows = [[ln.get(k) if k != "line" else str(ln.get(k)) + ("" if ln.get("line") in used else " (not used)")
              for k in keys] for ln in lines]
-    mean = ["mean"] + [result.get(k) if k in ANGLES else None for k in keys[1:]]
-    rows.append(mean)
-    std = result.get("std_deg") or {}
-    if std:
-        rows.append(["std"] + [std.get(k[:-4]) if k in ANGLES else None for k in keys[1:]])
-    return ("<h2 id=lines>Per-line estimates</h2><p>The seed's Table 3 (degrees; d: the course's offset from the "
-            "transponder, positive with the transponder to port).</p>" + _table(keys, rows))
+    per_line_angles = any(k in keys for k in ANGLES)
+    if per_line_angles:
+        rows.append(["mean"] + [result.get(k) if k in ANGLES else None for k in keys[1:]])
+        std = result.get("std_deg") or {}
+        if std:
+            rows.append(["std"] + [std.get(k[:-4]) if k in ANGLES else None for k in keys[1:]])
+        intro = ("<h2 id=lines>Per-line estimates</h2><p>The seed's Table 3 (degrees; d: the course's offset from the "
+                 "transponder, positive with the transponder to port).</p>")
+    else:
+        intro = "<h2 id=lines>Per-leg summary</h2><p>What the result reports for each line or leg.</p>"
+    return intro + _table(keys, rows)
 
 
 def _history(result: dict) -> str:
@@ -347,6 +361,9 @@ def _least_squares(result: dict) -> str:
     names = list(params) or list(sig)
     rows = [[n, params.get(n), sig.get(n)] for n in names]
     out = ["<h2 id=lsq>Least-squares parameters</h2>", _table(["parameter", "estimate", "1-sigma"], rows)]
+    fit = [[k.replace("_", " "), result[k]] for k in ("variance_factor", "iterations", "converged") if k in result]
+    if fit:
+        out.append(_table(["fit", ""], fit))
     corr = result.get("correlation") or {}
     if corr.get("names") and corr.get("matrix"):
         cn = corr["names"]
