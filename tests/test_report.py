@@ -149,7 +149,10 @@ def test_cli_calibrate_and_report(seed_case, tmp_path, capsys):
     tr = ",".join(map(str, t["transponder_n"]))
     la = ",".join(map(str, t["lever_arm_b"]))
     rj = tmp_path / "r.json"
-    assert main(["calibrate", str(survey), f"--transponder={tr}", f"--lever-arm={la}", "--json", str(rj)]) == 0
+    rh = tmp_path / "calibrate.html"
+    assert main(["calibrate", str(survey), f"--transponder={tr}", f"--lever-arm={la}", "--json", str(rj),
+                 "--report", str(rh)]) == 0
+    assert rh.read_text().count('<img alt=') == 11
     assert main(["report", str(rj)]) == 0                    # no survey: summary and tables only
     html = (tmp_path / "r.html").read_text()
     assert "<h2 id=summary>" in html and "<figure" not in html

@@ -11,7 +11,7 @@ import pytest
 from usblcal._io import write_json_atomic
 from usblcal.cli import main
 from usblcal.read.survey import write_survey
-from usblcal.simulate import LinePlan, Noise, Scenario, simulate_survey, spin
+from usblcal.simulate import CirclePlan, LinePlan, Noise, Scenario, simulate_survey, spin
 from usblcal.verify import VerifyThresholds, heading_groups, reciprocal_pairs, verify
 
 T = (1000.0, 2000.0, -300.0)
@@ -117,3 +117,12 @@ def test_cli_json_and_exit_codes(sims, tmp_path, capsys):
     assert json.loads(out.read_text())["passed"] is False
     assert main(["verify", str(survey), "--calibration", str(bad), "--spin-heading-mean-pct", "3",
                  "--spin-radius-pct", "3", "--transit-agree-pct", "5"]) == 0
+
+
+def test_circle_is_neither_station_nor_line():
+    sc = scenario()
+    sc.lines.append(CirclePlan("C", radius_m=150.0))
+    sim = simulate_survey(sc, np.random.default_rng(3))
+    r = verify(sim.survey, MIS, T, sc.lever_arm_b)
+    assert r.legs["C"] == "other" and r.passed
+    assert all("C" not in c.subject.split("/") for c in r.checks)

@@ -58,6 +58,9 @@ class VerifyThresholds:
     50 and transit_max_speed_kn 2 are its transit-line geometry (+-50 % of depth at <= 2 kn;
     a shorter or faster line gives a warning, not a failure). transit_agree_pct 0.2 is
     usblcal's choice (the notes give no transit tolerance): the heading-mean criterion.
+    Data selection: heading_gap_deg and min_fixes_per_heading group a spin's fixes by
+    heading; reciprocal_tol_deg pairs lines; station_max_extent_pct_depth and
+    line_min_aspect tell stations and lines apart (:func:`classify_legs`).
     surface_error_m 0: no allowance for the surface (GNSS, lever arm) error unless set.
     """
 
@@ -72,6 +75,7 @@ class VerifyThresholds:
     min_fixes_per_heading: int = 10
     reciprocal_tol_deg: float = 20.0
     station_max_extent_pct_depth: float = 10.0
+    line_min_aspect: float = 3.0
     reference: str = "mean"
 
     def __post_init__(self):
@@ -147,16 +151,21 @@ def _transceiver_track(s: Survey, lever_arm_b) -> np.ndarray:
 
 
 def classify_legs(survey: Survey, transponder_n, lever_arm_b, th: VerifyThresholds) -> dict[str, str]:
-    """{leg label: 'station' or 'line'}: a leg whose transceiver track spans less than
-    ``station_max_extent_pct_depth`` % of the water depth is a station (spin)."""
+    """{leg label: 'station', 'line' or 'other'}: a leg whose transceiver track spans less than
+    ``station_max_extent_pct_depth`` % of the water depth is a station (spin); a leg whose
+    along-track extent is at least ``line_min_aspect`` times its across-track spread is a
+    line; anything else (a circle, a box sailed as one leg) is neither and is not checked."""
     T = np.asarray(transponder_n, dtype=float)
     out = {}
     p_tr = _transceiver_track(survey, lever_arm_b)
     for lab, idx in survey.line_indices().items():
         h = p_tr[idx, :2] - p_tr[idx, :2].mean(axis=0)
-        extent = float(np.max(np.ptp(h @ np.linalg.eigh(h.T @ h)[1], axis=0))) if len(idx) > 1 else 0.0
+        across, along = np.ptp(h @ np.linalg.eigh(h.T @ h)[1], axis=0) if len(idx) > 1 else (0.0, 0.0)
         depth = float(abs(T[2] - p_tr[idx, 2].mean()))
-        out[lab] = "station" if extent < th.station_max_extent_pct_depth / 100.0 * depth else "line"
+        if along < th.station_max_extent_pct_depth / 100.0 * depth:
+            out[lab] = "station"
+        else:
+            out[lab] = "line" if along >= th.line_min_aspect * across else "other"
     return out
 
 
