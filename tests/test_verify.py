@@ -125,4 +125,5 @@ def test_circle_is_neither_station_nor_line():
     sim = simulate_survey(sc, np.random.default_rng(3))
     r = verify(sim.survey, MIS, T, sc.lever_arm_b)
     assert r.legs["C"] == "other" and r.passed
+    assert any("legs not used by any check: C (other)" in w for w in r.warnings)
     assert all("C" not in c.subject.split("/") for c in r.checks)

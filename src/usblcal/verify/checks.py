@@ -235,7 +235,7 @@ def spin_check(survey: Survey, label: str, P_n: np.ndarray, transponder_n, th: V
 
 def reciprocal_pairs(courses: dict[str, float], tol_deg: float) -> list[tuple[str, str]]:
     """Pair lines run on opposite courses (within ``tol_deg`` of 180 deg apart), closest first;
-    each line is used once."""
+    each line is used once. Pairs are returned in the order of their first line."""
     cand = []
     labels = list(courses)
     for i, a in enumerate(labels):
@@ -249,7 +249,7 @@ def reciprocal_pairs(courses: dict[str, float], tol_deg: float) -> list[tuple[st
         if a not in used and b not in used:
             pairs.append((a, b))
             used |= {a, b}
-    return pairs
+    return sorted(pairs, key=lambda p: labels.index(p[0]))
 
 
 def transit_check(survey: Survey, pair: tuple[str, str], P_n: np.ndarray, transponder_n, lever_arm_b,
@@ -344,6 +344,11 @@ def verify(survey: Survey, misalignment_deg, transponder_n, lever_arm_b=(0.0, 0.
         c, w = transit_check(survey, tuple(pair), P, T, lever, th)
         checks += c
         warnings += w
+    checked = {x for c in checks for x in c.subject.split("/")}
+    unchecked = [lab for lab in legs if lab not in checked]
+    if unchecked and checks:
+        warnings.append("legs not used by any check: " + ", ".join(f"{lab} ({legs[lab]}"
+                        + (", no reciprocal line" if legs[lab] == "line" else "") + ")" for lab in unchecked))
     if not checks:
         warnings.append("no spin station and no reciprocal line pair found: nothing was checked")
     return VerifyResult(checks=checks, misalignment_deg=ang, transponder_n=T, lever_arm_b=lever, thresholds=th,
