@@ -127,3 +127,18 @@ def test_circle_is_neither_station_nor_line():
     assert r.legs["C"] == "other" and r.passed
     assert any("legs not used by any check: C (other)" in w for w in r.warnings)
     assert all("C" not in c.subject.split("/") for c in r.checks)
+
+
+def test_report_shows_spin_figure_and_checks(sims):
+    from usblcal.frames import CONVENTION
+    from usblcal.report.html import _checks_section, report_figures
+    sc, runs = sims
+    s = runs[0].survey
+    result = {"alpha_deg": MIS[0], "beta_deg": MIS[1], "gamma_deg": MIS[2], "convention": CONVENTION,
+              "transponder_n": list(T), "lever_arm_b": list(sc.lever_arm_b), "lines": []}
+    ids = [fid for fid, _, _ in report_figures(result, s)]
+    assert "spin_SPIN" in ids and "fig05" in ids
+    v = verify(s, np.add(MIS, (0, 1.0, 0)), T, sc.lever_arm_b).to_dict()
+    html = _checks_section(v["checks"], v, False, v["warnings"])
+    n_fail = sum(not c["passed"] for c in v["checks"])
+    assert n_fail == 4 and "class=fail>FAIL" in html and html.count("<td class=\"fail\">FAIL</td>") == n_fail

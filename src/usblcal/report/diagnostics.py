@@ -17,7 +17,7 @@ from matplotlib.figure import Figure
 from ..read.survey import Survey
 from .positioning import georeference_survey
 
-__all__ = ["RESIDUAL_AGAINST", "residuals", "residuals_figure", "before_after_figure"]
+__all__ = ["RESIDUAL_AGAINST", "residuals", "residuals_figure", "before_after_figure", "spin_figure"]
 
 #: What residuals can be plotted against, with the axis label.
 RESIDUAL_AGAINST = {"heading": "heading (deg)", "time": "time since the first fix (s)",
@@ -83,4 +83,38 @@ def before_after_figure(survey: Survey, transponder_n, lever_arm_b, C_bt: np.nda
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, markerscale=3)
     ax.set_title("Transponder positions before and after calibration")
+    return fig
+
+
+def spin_figure(survey: Survey, label: str, transponder_n, lever_arm_b, C_bt: np.ndarray | None,
+                radius_pct: float = 0.3, gap_deg: float = 10.0) -> Figure:
+    """A spin station: calibrated horizontal fixes coloured by heading, each heading's mean,
+    and the circle of ``radius_pct`` % of the mean slant range about the spin's centre (the
+    mean of the heading means), as the spin check measures them (docs/verify.md)."""
+    from ..verify import heading_groups
+    idx = survey.line_indices()[label]
+    P = georeference_survey(survey, lever_arm_b, C_bt)[idx, :2] - np.asarray(transponder_n, dtype=float)[:2]
+    groups = heading_groups(survey.heading[idx], gap_deg)
+    means = {g: P[groups == g].mean(axis=0) for g in np.unique(groups)}
+    centre = np.mean(list(means.values()), axis=0)
+    rho = float(np.linalg.norm(survey.r_t[idx], axis=1).mean())
+    fig = Figure(figsize=(6.5, 6))
+    ax = fig.add_subplot()
+    for g, mu in means.items():
+        m = groups == g
+        hdg = float(np.degrees(np.arctan2(np.sin(np.radians(survey.heading[idx][m])).mean(),
+                                          np.cos(np.radians(survey.heading[idx][m])).mean())) % 360.0)
+        (ln,) = ax.plot(P[m, 0], P[m, 1], ".", ms=3, alpha=0.5, label=f"{hdg:.0f} deg")
+        ax.plot(mu[0], mu[1], "o", ms=9, mec="k", color=ln.get_color())
+    t = np.linspace(0, 2 * np.pi, 200)
+    r = radius_pct / 100.0 * rho
+    ax.plot(centre[0] + r * np.cos(t), centre[1] + r * np.sin(t), "k--", lw=1,
+            label=f"{radius_pct:g} % of slant range ({r:.2f} m)")
+    ax.plot(0, 0, "k*", ms=10, label="known transponder")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("East of transponder (m)")
+    ax.set_ylabel("North of transponder (m)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    ax.set_title(f"Spin {label}: fixes by heading (dots), heading means (circles)")
     return fig

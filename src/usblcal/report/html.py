@@ -31,7 +31,7 @@ from .._io import write_text_atomic
 from ..correct.course import line_geometry
 from ..frames import misalignment2C_bt
 from ..read.survey import Survey
-from .diagnostics import RESIDUAL_AGAINST, before_after_figure, residuals_figure
+from .diagnostics import RESIDUAL_AGAINST, before_after_figure, residuals_figure, spin_figure
 from .export import DOUBLE_CORRECTION_WARNING, export_table
 from .figures import corrections_figure, fixes_figure, iterations_figure, line_figure, tracks_figure
 from .positioning import positioning_stats
@@ -141,6 +141,10 @@ def report_figures(result: dict, survey: Survey) -> list[tuple[str, str, object]
                               f"beta={est.result_.beta_deg:.3f}, gamma={est.result_.gamma_deg:.3f} deg")))
     figs.append(("fig12", "Figure 12. Before and after: horizontal scatter without and with the calibration, "
                  "with each DRMS circle.", before_after_figure(survey, T, lever, C)))
+    for lab in [k for k, v in kinds.items() if v == "station"]:
+        figs.append(("spin_" + "".join(c if c.isalnum() else "_" for c in lab), f"Spin {lab}: calibrated fixes by heading, each heading's mean and the 0.3 % of "
+                     "slant range circle about the spin's centre (the spin check of docs/verify.md).",
+                     spin_figure(survey, lab, T, lever, C)))
     for k, against in enumerate(RESIDUAL_AGAINST):
         figs.append((f"res_{against}", f"Figure {13 + k}. Residuals (calibrated position minus known transponder) "
                      f"against {RESIDUAL_AGAINST[against].split(' (')[0]}: a pattern here is a misalignment, "
@@ -438,7 +442,7 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
     if survey is not None:
         parts.append("<h2 id=figures>Figures</h2>")
         for fid, cap, fig in report_figures(result, survey):
-            parts.append(f"<figure id={fid}><img alt=\"{_e(cap)}\" src=\"{_png(fig)}\">"
+            parts.append(f"<figure id=\"{_e(fid)}\"><img alt=\"{_e(cap)}\" src=\"{_png(fig)}\">"
                          f"<figcaption>{_e(cap)}</figcaption></figure>")
     return ("<!DOCTYPE html>\n<html lang=en><head><meta charset=utf-8>"
             f"<title>{_e(title or 'USBL calibration report')}</title><style>{_CSS}</style></head><body>\n"
