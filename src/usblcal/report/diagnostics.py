@@ -16,6 +16,7 @@ from matplotlib.figure import Figure
 
 from ..read.survey import Survey
 from .positioning import georeference_survey
+from .summary import circular_stats_deg
 
 __all__ = ["RESIDUAL_AGAINST", "residuals", "residuals_figure", "before_after_figure", "spin_figure"]
 
@@ -64,6 +65,15 @@ def residuals_figure(survey: Survey, transponder_n, lever_arm_b, C_bt: np.ndarra
     return fig
 
 
+def _plan_view(ax) -> None:
+    """The known transponder at the origin of an equal-aspect E-N plot, labelled and gridded."""
+    ax.plot(0, 0, "k*", ms=10, label="known transponder")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("East of transponder (m)")
+    ax.set_ylabel("North of transponder (m)")
+    ax.grid(alpha=0.3)
+
+
 def before_after_figure(survey: Survey, transponder_n, lever_arm_b, C_bt: np.ndarray) -> Figure:
     """Horizontal scatter of the georeferenced transponder before (no calibration) and after,
     on the same axes, with each DRMS circle about the known transponder."""
@@ -76,11 +86,7 @@ def before_after_figure(survey: Survey, transponder_n, lever_arm_b, C_bt: np.nda
         drms = float(np.sqrt((R[:, 0] ** 2 + R[:, 1] ** 2).mean()))
         ax.plot(R[:, 0], R[:, 1], ".", ms=2, alpha=0.4, color=colour, label=f"{name}: DRMS {drms:.2f} m")
         ax.plot(drms * np.cos(t), drms * np.sin(t), "-", lw=1, color=colour)
-    ax.plot(0, 0, "k*", ms=12, label="known transponder")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("East of transponder (m)")
-    ax.set_ylabel("North of transponder (m)")
-    ax.grid(alpha=0.3)
+    _plan_view(ax)
     ax.legend(fontsize=8, markerscale=3)
     ax.set_title("Transponder positions before and after calibration")
     return fig
@@ -102,19 +108,14 @@ def spin_figure(survey: Survey, label: str, transponder_n, lever_arm_b, C_bt: np
     ax = fig.add_subplot()
     for g, mu in means.items():
         m = groups == g
-        hdg = float(np.degrees(np.arctan2(np.sin(np.radians(survey.heading[idx][m])).mean(),
-                                          np.cos(np.radians(survey.heading[idx][m])).mean())) % 360.0)
+        hdg = circular_stats_deg(survey.heading[idx][m])[0]
         (ln,) = ax.plot(P[m, 0], P[m, 1], ".", ms=3, alpha=0.5, label=f"{hdg:.0f} deg")
         ax.plot(mu[0], mu[1], "o", ms=9, mec="k", color=ln.get_color())
     t = np.linspace(0, 2 * np.pi, 200)
     r = radius_pct / 100.0 * rho
     ax.plot(centre[0] + r * np.cos(t), centre[1] + r * np.sin(t), "k--", lw=1,
             label=f"{radius_pct:g} % of slant range ({r:.2f} m)")
-    ax.plot(0, 0, "k*", ms=10, label="known transponder")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("East of transponder (m)")
-    ax.set_ylabel("North of transponder (m)")
-    ax.grid(alpha=0.3)
+    _plan_view(ax)
     ax.legend(fontsize=7, ncol=2)
     ax.set_title(f"Spin {label}: fixes by heading (dots), heading means (circles)")
     return fig
