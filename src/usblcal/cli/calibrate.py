@@ -28,9 +28,9 @@ def register(sub):
                    help="roll from mean X (eq 12, default), mean Z (eq 13) or both")
     p.add_argument("--tol", type=float, default=1e-3, metavar="DEG", help="stop when all increments are below (deg)")
     p.add_argument("--max-iter", type=int, default=50, help="iteration limit per line")
+    p.add_argument("--report", metavar="OUT.html", help="write the HTML calibration report (docs/report.md)")
     p.add_argument("--json", metavar="OUT", help="write the result (docs/json-result.md) to OUT")
     p.add_argument("--history", action="store_true", help="print every line's iteration history")
-    p.add_argument("--report", metavar="OUT.html", help="write the HTML calibration report (docs/report.md)")
     return p
 
 
