@@ -161,3 +161,22 @@ def test_cli_calibrate_and_report(seed_case, tmp_path, capsys):
     bad.write_text(json.dumps({"alpha_deg": 1, "beta_deg": 2, "gamma_deg": 3, "convention": "other"}))
     assert main(["report", str(bad)]) == 2
     assert "convention" in capsys.readouterr().err
+
+
+def test_range_scale_applied_in_positioning():
+    from dataclasses import replace
+    from usblcal.frames import CONVENTION
+    from usblcal.report.html import build_report
+    sim = simulate_survey(seed_trial(noise=NOISE_FREE), np.random.default_rng(2))
+    t = sim.truth
+    s = replace(sim.survey, r_t=sim.survey.r_t * 1.01)
+    res = {"alpha_deg": t["alpha_deg"], "beta_deg": t["beta_deg"], "gamma_deg": t["gamma_deg"], "method": "lsq",
+           "convention": CONVENTION, "transponder_n": t["transponder_n"], "lever_arm_b": t["lever_arm_b"],
+           "parameters": {"range_scale": 1.01}, "sigma": {"alpha_deg": 0.01, "beta_deg": 0.01, "gamma_deg": 0.01},
+           "lines": []}
+    C = misalignment2C_bt(t["alpha_deg"], t["beta_deg"], t["gamma_deg"])
+    assert np.abs(residuals(s, t["transponder_n"], t["lever_arm_b"], C, 1.01)).max() < 1e-6
+    html = build_report(res, s, run_checks=False, figures=False)
+    assert "and range scale 1.01000" in html
+    m = re.search(r"<td class=\"l\">DRMS \(m\)</td><td>([\d.]+)</td><td>([\d.]+)</td>", html)
+    assert float(m.group(1)) > 10 and float(m.group(2)) < 1e-3

@@ -142,3 +142,17 @@ def test_report_shows_spin_figure_and_checks(sims):
     html = _checks_section(v["checks"], v, False, v["warnings"])
     n_fail = sum(not c["passed"] for c in v["checks"])
     assert n_fail == 4 and "class=fail>FAIL" in html and html.count("<td class=\"fail\">FAIL</td>") == n_fail
+
+
+def test_range_scale_of_the_calibration_is_applied(sims):
+    """Fixes 1 % long (a sound-speed error): the two sides of a transit move apart along the
+    track (~2 x 80 m x 1 % = 1.6 m) and fail, unless the calibration's range scale is applied."""
+    from dataclasses import replace
+    sc, runs = sims
+    s = replace(runs[0].survey, r_t=runs[0].survey.r_t * 1.01)
+    r = verify(s, MIS, T, sc.lever_arm_b)
+    assert {c.check for c in r.checks if not c.passed} == {"transit: two sides agree"}
+    ok = verify(s, MIS, T, sc.lever_arm_b, range_scale=1.01)
+    assert ok.passed and ok.to_dict()["range_scale"] == 1.01
+    with pytest.raises(ValueError):
+        verify(s, MIS, T, sc.lever_arm_b, range_scale=0.0)

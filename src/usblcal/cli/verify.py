@@ -2,7 +2,7 @@
 
 Spin stations (legs that stay within a small area while turning) and pairs of lines run
 on opposite courses are found automatically unless --spin / --transit name them. The
-transponder and lever arm come from the result JSON unless given. Exit code 0 when every
+transponder, lever arm and any solved range scale come from the result JSON unless given. Exit code 0 when every
 check passes, 1 when any fails (or nothing could be checked), 2 on bad input.
 """
 
@@ -61,7 +61,9 @@ def run(args) -> int:
         raise ValueError(f"{args.calibration}: no transponder_n in the result; give --transponder E,N,U")
     th = VerifyThresholds(**{f.name: getattr(args, "th_" + f.name) for f in dataclasses.fields(VerifyThresholds)})
     survey = read_survey(args.survey, levelled=args.levelled, min_aspect=0.0)
-    res = verify(survey, angles, T, lever, th, spin_legs=args.spin, transit_pairs=args.transit)
+    from ..report.summary import range_scale
+    res = verify(survey, angles, T, lever, th, spin_legs=args.spin, transit_pairs=args.transit,
+                 range_scale=range_scale(result))
     print(f"usblcal verify: {args.survey} ({len(survey)} fixes) with alpha={angles[0]:.4f} beta={angles[1]:.4f} "
           f"gamma={angles[2]:.4f} deg from {args.calibration}")
     print(res.table())

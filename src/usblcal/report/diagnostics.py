@@ -11,6 +11,8 @@ a drifting clock or transponder against time. Each function returns a fresh
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -25,9 +27,12 @@ RESIDUAL_AGAINST = {"heading": "heading (deg)", "time": "time since the first fi
                     "slant_range": "slant range (m)"}
 
 
-def residuals(survey: Survey, transponder_n, lever_arm_b, C_bt: np.ndarray | None) -> np.ndarray:
-    """Residuals T_i - T of every fix in n (E, N, U), (N, 3), with calibration C_bt."""
-    return georeference_survey(survey, lever_arm_b, C_bt) - np.asarray(transponder_n, dtype=float)
+def residuals(survey: Survey, transponder_n, lever_arm_b, C_bt: np.ndarray | None,
+              range_scale: float = 1.0) -> np.ndarray:
+    """Residuals T_i - T of every fix in n (E, N, U), (N, 3), with calibration C_bt and the
+    fixes divided by ``range_scale`` (a solved range scale factor; 1: none)."""
+    s = survey if range_scale == 1.0 else replace(survey, r_t=survey.r_t / range_scale)
+    return georeference_survey(s, lever_arm_b, C_bt) - np.asarray(transponder_n, dtype=float)
 
 
 def _x(survey: Survey, against: str) -> np.ndarray:
@@ -41,10 +46,10 @@ def _x(survey: Survey, against: str) -> np.ndarray:
 
 
 def residuals_figure(survey: Survey, transponder_n, lever_arm_b, C_bt: np.ndarray | None, against: str,
-                     title: str | None = None) -> Figure:
+                     title: str | None = None, range_scale: float = 1.0) -> Figure:
     """E, N and U residuals (rows) of every fix against heading, time or slant range, by line."""
     x = _x(survey, against)
-    R = residuals(survey, transponder_n, lever_arm_b, C_bt)
+    R = residuals(survey, transponder_n, lever_arm_b, C_bt, range_scale)
     fig = Figure(figsize=(10, 6.5))
     axes = [fig.add_subplot(3, 1, i + 1) for i in range(3)]
     for lab, idx in survey.line_indices().items():
@@ -74,11 +79,12 @@ def _plan_view(ax) -> None:
     ax.grid(alpha=0.3)
 
 
-def before_after_figure(survey: Survey, transponder_n, lever_arm_b, C_bt: np.ndarray) -> Figure:
+def before_after_figure(survey: Survey, transponder_n, lever_arm_b, C_bt: np.ndarray,
+                        range_scale: float = 1.0) -> Figure:
     """Horizontal scatter of the georeferenced transponder before (no calibration) and after,
     on the same axes, with each DRMS circle about the known transponder."""
     before = residuals(survey, transponder_n, lever_arm_b, None)
-    after = residuals(survey, transponder_n, lever_arm_b, C_bt)
+    after = residuals(survey, transponder_n, lever_arm_b, C_bt, range_scale)
     fig = Figure(figsize=(6.5, 6))
     ax = fig.add_subplot()
     t = np.linspace(0, 2 * np.pi, 200)
@@ -93,13 +99,13 @@ def before_after_figure(survey: Survey, transponder_n, lever_arm_b, C_bt: np.nda
 
 
 def spin_figure(survey: Survey, label: str, transponder_n, lever_arm_b, C_bt: np.ndarray | None,
-                radius_pct: float = 0.3, gap_deg: float = 10.0) -> Figure:
+                radius_pct: float = 0.3, gap_deg: float = 10.0, range_scale: float = 1.0) -> Figure:
     """A spin station: calibrated horizontal fixes coloured by heading, each heading's mean,
     and the circle of ``radius_pct`` % of the mean slant range about the spin's centre (the
     mean of the heading means), as the spin check measures them (docs/verify.md)."""
     from ..verify import heading_groups
     idx = survey.line_indices()[label]
-    P = georeference_survey(survey, lever_arm_b, C_bt)[idx, :2] - np.asarray(transponder_n, dtype=float)[:2]
+    P = residuals(survey, transponder_n, lever_arm_b, C_bt, range_scale)[idx, :2]
     groups = heading_groups(survey.heading[idx], gap_deg)
     means = {g: P[groups == g].mean(axis=0) for g in np.unique(groups)}
     centre = np.mean(list(means.values()), axis=0)

@@ -22,6 +22,7 @@ import html
 import io
 import math
 import os
+from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -35,7 +36,7 @@ from .diagnostics import RESIDUAL_AGAINST, before_after_figure, residuals_figure
 from .export import DOUBLE_CORRECTION_WARNING, export_table
 from .figures import corrections_figure, fixes_figure, iterations_figure, line_figure, tracks_figure
 from .positioning import positioning_stats
-from .summary import ANGLES, angle_sigmas, circular_stats_deg, fix_accounting, is_least_squares
+from .summary import ANGLES, angle_sigmas, circular_stats_deg, fix_accounting, is_least_squares, range_scale
 
 __all__ = ["build_report", "write_report", "report_figures", "data_quality"]
 
@@ -115,6 +116,8 @@ def report_figures(result: dict, survey: Survey) -> list[tuple[str, str, object]
     """[(id, caption, Figure)] of the report, in order."""
     est, kinds = _view(result, survey)
     T, lever, C = est.result_.transponder_n, est.result_.lever_arm_b, est.C_bt_
+    k = range_scale(result)
+    scaled = survey if k == 1.0 else replace(survey, r_t=survey.r_t / k)
     with_history = [ln.line for ln in est.result_.lines if len(getattr(ln, "history", None) or []) > 1
                     and ln.line in est.geometry_]
     line = with_history[0] if with_history else next(iter(est.geometry_), None)
@@ -137,19 +140,19 @@ def report_figures(result: dict, survey: Survey) -> list[tuple[str, str, object]
         figs.append(("fig10", f"Figure 10. The iterative fits of line {line} (X-Y plane: heading, eq 10; "
                      "Y-Z plane: pitch, eq 11).", iterations_figure(survey, est, line)))
     figs.append(("fig11", "Figure 11. Fixes georeferenced with the calibration (E-N and E-U).",
-                 fixes_figure(survey, est, C, f"Calibrated: alpha={est.result_.alpha_deg:.3f}, "
+                 fixes_figure(scaled, est, C, f"Calibrated: alpha={est.result_.alpha_deg:.3f}, "
                               f"beta={est.result_.beta_deg:.3f}, gamma={est.result_.gamma_deg:.3f} deg")))
     figs.append(("fig12", "Figure 12. Before and after: horizontal scatter without and with the calibration, "
-                 "with each DRMS circle.", before_after_figure(survey, T, lever, C)))
+                 "with each DRMS circle.", before_after_figure(survey, T, lever, C, k)))
     for lab in [k for k, v in kinds.items() if v == "station"]:
         figs.append(("spin_" + "".join(c if c.isalnum() else "_" for c in lab), f"Spin {lab}: calibrated fixes by heading, each heading's mean and the 0.3 % of "
                      "slant range circle about the spin's centre (the spin check of docs/verify.md).",
-                     spin_figure(survey, lab, T, lever, C)))
-    for k, against in enumerate(RESIDUAL_AGAINST):
-        figs.append((f"res_{against}", f"Figure {13 + k}. Residuals (calibrated position minus known transponder) "
+                     spin_figure(survey, lab, T, lever, C, range_scale=k)))
+    for i, against in enumerate(RESIDUAL_AGAINST):
+        figs.append((f"res_{against}", f"Figure {13 + i}. Residuals (calibrated position minus known transponder) "
                      f"against {RESIDUAL_AGAINST[against].split(' (')[0]}: a pattern here is a misalignment, "
                      "scale or timing error left in the data.",
-                     residuals_figure(survey, T, lever, C, against)))
+                     residuals_figure(survey, T, lever, C, against, range_scale=k)))
     return figs
 
 
@@ -267,7 +270,7 @@ def _checks_section(checks: list[dict], verification: dict | None, auto: bool, w
     return "\n".join(out)
 
 
-def _positioning(before: dict, after: dict) -> str:
+def _positioning(before: dict, after: dict, note: str) -> str:
     rows = []
     for i, ax in enumerate("ENU"):
         rows.append([f"SD {ax} (m)", before["sd_enu_m"][i], after["sd_enu_m"][i]])
@@ -282,7 +285,8 @@ def _positioning(before: dict, after: dict) -> str:
     rows = [[r[0]] + [_num(v, "{:.3f}") if not isinstance(v, int) else v for v in r[1:]] for r in rows]
     return ("<h2 id=positioning>Positioning before and after</h2><p>Transponder positions of every fix, "
             "georeferenced without and with the calibration, about the known transponder (frame n: E, N, U). "
-            "SD about the mean; DRMS and 2DRMS about the known position (bias included).</p>"
+            "SD about the mean; DRMS and 2DRMS about the known position (bias included). "
+            f"After: {_e(note)}.</p>"
             + _table(["", "before", "after"], rows))
 
 
@@ -389,13 +393,15 @@ def _least_squares(result: dict) -> str:
 
 
 def build_report(result: dict, survey: Survey | None = None, *, verification: dict | None = None,
-                 source: str | None = None, title: str | None = None, run_checks: bool = True) -> str:
+                 source: str | None = None, title: str | None = None, run_checks: bool = True,
+                 figures: bool = True) -> str:
     """The report as one HTML string (see module docstring).
 
     result: a usblcal result dict; survey: the survey it was computed from (figures, data
     quality, positioning; without it the result's own ``positioning`` is used if present);
     verification: a ``VerifyResult.to_dict()`` to include; otherwise, with ``run_checks``
-    and a survey, the spin and transit checks are run on the survey itself.
+    and a survey, the spin and transit checks are run on the survey itself. ``figures=False``
+    leaves the figures out (faster; the tables are unchanged).
     """
     from .. import __version__
     from ..verify import calibration_checks, verify
@@ -406,12 +412,18 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
         raise ValueError("the result has no transponder_n: give the transponder position")
     C = misalignment2C_bt(result["alpha_deg"], result["beta_deg"], result["gamma_deg"])
     before = after = None
-    if survey is not None:
+    stored = result.get("positioning") if isinstance(result.get("positioning"), dict) else None
+    k = range_scale(result)
+    scaled = None if survey is None else (survey if k == 1.0 else replace(survey, r_t=survey.r_t / k))
+    if stored and (survey is None or (stored.get("before") or {}).get("n_fixes") == len(survey)):
+        before, after = stored.get("before"), stored.get("after")
+        pos_note = "as computed by the estimator when it made the calibration (stored in the result)"
+    elif survey is not None:
         T, lever = result["transponder_n"], result.get("lever_arm_b") or (0.0, 0.0, 0.0)
         before = positioning_stats(survey, T, lever, None).to_dict()
-        after = positioning_stats(survey, T, lever, C).to_dict()
-    elif isinstance(result.get("positioning"), dict):
-        before, after = result["positioning"].get("before"), result["positioning"].get("after")
+        after = positioning_stats(scaled, T, lever, C).to_dict()
+        pos_note = ("computed here from the survey with the result's angles" + (f" and range scale {k:.5f}"
+                    if k != 1.0 else "") + ", transponder and lever arm, over all fixes")
     checks = [c.to_dict() for c in calibration_checks(result, after["sd_enu_m"] if after else None)]
     vwarn: list[str] = []
     auto = False
@@ -420,7 +432,7 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
         vwarn = list(verification.get("warnings", []))
     elif run_checks and survey is not None:
         v = verify(survey, (result["alpha_deg"], result["beta_deg"], result["gamma_deg"]), result["transponder_n"],
-                   result.get("lever_arm_b") or (0.0, 0.0, 0.0))
+                   result.get("lever_arm_b") or (0.0, 0.0, 0.0), range_scale=k)
         checks += [c.to_dict() for c in v.checks]
         vwarn = [w for w in v.warnings if not w.startswith("no spin station")]
         auto = True
@@ -431,7 +443,7 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
                 "no figures or data quality") + "</p>",
              _summary(result, checks, source), _values_to_enter(result), _checks_section(checks, verification, auto, vwarn)]
     if before and after:
-        parts.append(_positioning(before, after))
+        parts.append(_positioning(before, after, pos_note))
     if survey is not None:
         parts.append(_quality(data_quality(survey), survey.source))
     parts += [_lines(result), _history(result), _least_squares(result)]
@@ -439,8 +451,12 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
     if warns:
         parts.append("<h2 id=warnings>Warnings</h2><div class=warn><ul>" + "".join(f"<li>{_e(w)}</li>" for w in warns)
                      + "</ul></div>")
-    if survey is not None:
+    if survey is not None and figures:
         parts.append("<h2 id=figures>Figures</h2>")
+        if result.get("latency_s"):
+            parts.append(f"<div class=warn>The result's latency ({float(result['latency_s']):.4f} s) is not applied in "
+                         "the figures and checks of this report: they use the angles, transponder, lever arm and range "
+                         "scale only.</div>")
         for fid, cap, fig in report_figures(result, survey):
             parts.append(f"<figure id=\"{_e(fid)}\"><img alt=\"{_e(cap)}\" src=\"{_png(fig)}\">"
                          f"<figcaption>{_e(cap)}</figcaption></figure>")

@@ -11,7 +11,8 @@ import math
 
 import numpy as np
 
-__all__ = ["ANGLES", "angle_sigmas", "angle_covariance", "circular_stats_deg", "fix_accounting", "is_least_squares"]
+__all__ = ["ANGLES", "angle_sigmas", "angle_covariance", "circular_stats_deg", "fix_accounting", "is_least_squares",
+           "range_scale"]
 
 ANGLES = ("alpha_deg", "beta_deg", "gamma_deg")
 
@@ -98,3 +99,11 @@ def circular_stats_deg(angles_deg) -> tuple[float, float]:
     R = min(1.0, math.hypot(c, s))
     mean = float(np.mod(np.degrees(math.atan2(s, c)), 360.0))
     return mean, (float(np.degrees(math.sqrt(-2.0 * math.log(R)))) if R > 0 else 180.0)
+
+
+def range_scale(result: dict) -> float:
+    """The result's solved range scale factor (fixes are divided by it), 1.0 when it has none."""
+    v = result.get("range_scale")
+    if v is None:
+        v = (result.get("parameters") or {}).get("range_scale")
+    return 1.0 if v is None else float(v)

@@ -32,7 +32,7 @@ second-hand) where it gives one; see :class:`VerifyThresholds` and docs/verify.m
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -119,6 +119,7 @@ class VerifyResult:
     thresholds: VerifyThresholds
     legs: dict[str, str]
     warnings: list[str] = field(default_factory=list)
+    range_scale: float = 1.0
     convention: str = CONVENTION
 
     @property
@@ -129,7 +130,8 @@ class VerifyResult:
         return {"passed": self.passed, "checks": [c.to_dict() for c in self.checks],
                 "alpha_deg": self.misalignment_deg[0], "beta_deg": self.misalignment_deg[1],
                 "gamma_deg": self.misalignment_deg[2], "transponder_n": list(self.transponder_n),
-                "lever_arm_b": list(self.lever_arm_b), "thresholds": self.thresholds.to_dict(), "legs": self.legs,
+                "lever_arm_b": list(self.lever_arm_b), "range_scale": self.range_scale,
+                "thresholds": self.thresholds.to_dict(), "legs": self.legs,
                 "warnings": list(self.warnings), "convention": self.convention}
 
     def table(self) -> str:
@@ -311,14 +313,19 @@ def transit_check(survey: Survey, pair: tuple[str, str], P_n: np.ndarray, transp
 
 def verify(survey: Survey, misalignment_deg, transponder_n, lever_arm_b=(0.0, 0.0, 0.0),
            thresholds: VerifyThresholds | None = None, spin_legs: list[str] | None = None,
-           transit_pairs: list[tuple[str, str]] | None = None) -> VerifyResult:
+           transit_pairs: list[tuple[str, str]] | None = None, range_scale: float = 1.0) -> VerifyResult:
     """Run the spin and transit checks on ``survey`` with the calibration under test.
 
     misalignment_deg: (alpha, beta, gamma) of conventions.md, degrees; transponder_n
     (E, N, U) in n, U up; lever_arm_b antenna -> transceiver in b. Legs are found
     automatically (stations are spins, lines on opposite courses are transit pairs) unless
-    ``spin_legs`` / ``transit_pairs`` name them.
+    ``spin_legs`` / ``transit_pairs`` name them. ``range_scale``: a solved range scale
+    factor of the calibration (every fix is divided by it; 1: none).
     """
+    if not range_scale > 0:
+        raise ValueError(f"range_scale must be positive, got {range_scale}")
+    if range_scale != 1.0:
+        survey = replace(survey, r_t=survey.r_t / range_scale)
     th = thresholds or VerifyThresholds()
     T = tuple(float(v) for v in np.asarray(transponder_n, dtype=float).reshape(3))
     lever = tuple(float(v) for v in np.asarray(lever_arm_b, dtype=float).reshape(3))
@@ -352,7 +359,7 @@ def verify(survey: Survey, misalignment_deg, transponder_n, lever_arm_b=(0.0, 0.
     if not checks:
         warnings.append("no spin station and no reciprocal line pair found: nothing was checked")
     return VerifyResult(checks=checks, misalignment_deg=ang, transponder_n=T, lever_arm_b=lever, thresholds=th,
-                        legs=legs, warnings=warnings)
+                        legs=legs, warnings=warnings, range_scale=float(range_scale))
 
 
 def calibration_checks(result: dict, after_sd_enu_m=None) -> list[CheckResult]:
