@@ -221,7 +221,8 @@ def export_text(rows: list[ExportRow]) -> str:
     """Plain-text 'values to enter' table for the terminal."""
     out = ["Values to enter (degrees)", DOUBLE_CORRECTION_WARNING, ""]
     for r in rows:
-        vals = ", ".join(f"{n} {v:+.4f}" for n, v in r.values_deg.items())
+        vals = ", ".join(f"{n} {v:+.4f}" + ("" if r.sigma_deg.get(n) is None else f" ± {r.sigma_deg[n]:.4f}")
+                         for n, v in r.values_deg.items())
         status = "confirmed" if r.confirmed else "UNCONFIRMED"
         out.append(f"{r.system:<30} {vals}   [{status}]")
         out.append(f"{'':<30} {r.convention}")
