@@ -71,12 +71,14 @@ def truth_in(key, a, b, g):
     raise KeyError(key)
 
 
-@pytest.fixture(scope="module", params=[TRUTH, LARGE], ids=["small", "large"])
+@pytest.fixture(scope="module", params=[(TRUTH, "seed"), (LARGE, "seed"), (LARGE, "lsq")],
+                ids=["small-seed", "large-seed", "large-lsq"])
 def estimated(request):
-    truth = request.param
+    truth, method = request.param
     sim = simulate_survey(seed_trial(noise=NOISE_FREE, misalignment_deg=truth), np.random.default_rng(5))
     t = sim.truth
-    cal = calibrate(sim.survey, t["transponder_n"], t["lever_arm_b"], tol_deg=1e-10, max_iter=200)
+    kw = dict(tol_deg=1e-10, max_iter=200) if method == "seed" else dict(method="lsq")
+    cal = calibrate(sim.survey, t["transponder_n"], t["lever_arm_b"], **kw)
     return truth, cal.to_dict()
 
 

@@ -180,3 +180,21 @@ def test_range_scale_applied_in_positioning():
     assert "and range scale 1.01000" in html
     m = re.search(r"<td class=\"l\">DRMS \(m\)</td><td>([\d.]+)</td><td>([\d.]+)</td>", html)
     assert float(m.group(1)) > 10 and float(m.group(2)) < 1e-3
+
+
+def test_cli_least_squares_report(seed_case, tmp_path):
+    """calibrate --method lsq --report: the least-squares sections, from the real estimator."""
+    sim, _ = seed_case
+    t = sim.truth
+    survey = tmp_path / "s.csv"
+    write_survey(sim.survey, survey)
+    rj, rh = tmp_path / "lsq.json", tmp_path / "lsq.html"
+    assert main(["calibrate", str(survey), "--transponder=" + ",".join(map(str, t["transponder_n"])),
+                 "--lever-arm=" + ",".join(map(str, t["lever_arm_b"])), "--method", "lsq", "--range-scale",
+                 "--json", str(rj), "--report", str(rh)]) == 0
+    result = json.loads(rj.read_text())
+    html = rh.read_text()
+    assert "<h2 id=lsq>" in html and "Correlations" in html and "least-squares 1-sigma" in html
+    assert f"± {result['sigma']['alpha_deg']:.4f}" in html
+    assert "calibration: range_scale" in html and "as computed by the estimator" in html
+    assert html.count("<img alt=") == 10              # no iteration history: no Figure 10
