@@ -31,9 +31,17 @@ def seed_case():
 
 
 @pytest.fixture(scope="module")
-def seed_html(seed_case):
+def seed_html(seed_case, tmp_path_factory):
+    """The report written by ``usblcal calibrate --json --report`` on the seed case's survey."""
     sim, result = seed_case
-    return build_report(result, sim.survey, source="result.json")
+    t = sim.truth
+    d = tmp_path_factory.mktemp("cal")
+    write_survey(sim.survey, d / "s.csv")
+    assert main(["calibrate", str(d / "s.csv"), "--transponder=" + ",".join(map(str, t["transponder_n"])),
+                 "--lever-arm=" + ",".join(map(str, t["lever_arm_b"])), "--json", str(d / "r.json"),
+                 "--report", str(d / "r.html")]) == 0
+    assert json.loads((d / "r.json").read_text())["alpha_deg"] == pytest.approx(result["alpha_deg"], abs=1e-9)
+    return (d / "r.html").read_text()
 
 
 def _lsq(result: dict) -> dict:
@@ -149,10 +157,7 @@ def test_cli_calibrate_and_report(seed_case, tmp_path, capsys):
     tr = ",".join(map(str, t["transponder_n"]))
     la = ",".join(map(str, t["lever_arm_b"]))
     rj = tmp_path / "r.json"
-    rh = tmp_path / "calibrate.html"
-    assert main(["calibrate", str(survey), f"--transponder={tr}", f"--lever-arm={la}", "--json", str(rj),
-                 "--report", str(rh)]) == 0
-    assert rh.read_text().count('<img alt=') == 11
+    assert main(["calibrate", str(survey), f"--transponder={tr}", f"--lever-arm={la}", "--json", str(rj)]) == 0
     assert main(["report", str(rj)]) == 0                    # no survey: summary and tables only
     html = (tmp_path / "r.html").read_text()
     assert "<h2 id=summary>" in html and "<figure" not in html
