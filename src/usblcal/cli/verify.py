@@ -26,6 +26,23 @@ def _pair(text: str) -> tuple[str, str]:
     return parts[0], parts[1]
 
 
+_HELP = {
+    "spin_share_pct": "spin: share of fixes that must lie within the radius, %",
+    "spin_radius_pct": "spin: radius, % of each fix's slant range",
+    "surface_error_m": "spin: surface (GNSS, lever arm) error added to the radius, m",
+    "spin_heading_mean_pct": "spin: largest heading-mean offset, % of slant range",
+    "transit_agree_pct": "transit: largest difference of mean positions, % of slant range",
+    "transit_min_extent_pct_depth": "transit: warn when a line reaches less than this % of depth either side",
+    "transit_max_speed_kn": "transit: warn above this speed, kn",
+    "heading_gap_deg": "spin: a new heading group starts at a heading gap wider than this",
+    "min_fixes_per_heading": "spin: fewest fixes for a heading mean",
+    "reciprocal_tol_deg": "transit: courses 180 deg apart within this tolerance pair up",
+    "station_max_extent_pct_depth": "a leg spanning less than this % of depth is a spin station",
+    "line_min_aspect": "a leg this many times longer than wide is a line",
+    "reference": "spin centre: mean of the heading means, or the known transponder",
+}
+
+
 def register(sub):
     p = sub.add_parser("verify", help="spin and transit checks of a calibration (pass/fail)", description=__doc__)
     p.add_argument("survey", help="verification survey table (CSV or Parquet, docs/survey-table.md)")
@@ -37,9 +54,13 @@ def register(sub):
     p.add_argument("--transit", action="append", type=_pair, metavar="A,B", help="pair of reciprocal lines (repeatable)")
     g = p.add_argument_group("thresholds (defaults: docs/verify.md)")
     for f in dataclasses.fields(VerifyThresholds):
-        kw = {"choices": ["mean", "known"]} if f.name == "reference" else {"type": type(f.default)}
+        if f.name == "reference":
+            kw = {"choices": ["mean", "known"]}
+        else:
+            unit = f.name.rsplit("_", 1)[-1]
+            kw = {"type": type(f.default), "metavar": unit.upper() if unit in ("pct", "m", "kn", "deg") else "N"}
         g.add_argument("--" + f.name.replace("_", "-"), dest="th_" + f.name, default=f.default, **kw,
-                       help=f"default {f.default}")
+                       help=f"{_HELP.get(f.name, '')} (default {f.default})")
     p.add_argument("--json", metavar="OUT", help="write the checks as JSON")
     p.add_argument("--report", metavar="OUT.html", help="write the HTML report with the verification")
     return p
