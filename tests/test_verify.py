@@ -156,3 +156,14 @@ def test_range_scale_of_the_calibration_is_applied(sims):
     assert ok.passed and ok.to_dict()["range_scale"] == 1.01
     with pytest.raises(ValueError):
         verify(s, MIS, T, sc.lever_arm_b, range_scale=0.0)
+
+
+@pytest.mark.parametrize("cmd", ["verify", "report"])
+def test_cli_help(cmd, capsys):
+    with pytest.raises(SystemExit) as e:
+        main([cmd, "--help"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    assert "RESULT.json" in out
+    if cmd == "verify":
+        assert "--spin-radius-pct PCT" in out and "(default 0.3)" in out

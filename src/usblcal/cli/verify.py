@@ -60,7 +60,7 @@ def register(sub):
             unit = f.name.rsplit("_", 1)[-1]
             kw = {"type": type(f.default), "metavar": unit.upper() if unit in ("pct", "m", "kn", "deg") else "N"}
         g.add_argument("--" + f.name.replace("_", "-"), dest="th_" + f.name, default=f.default, **kw,
-                       help=f"{_HELP.get(f.name, '')} (default {f.default})")
+                       help=f"{_HELP.get(f.name, '')} (default {f.default})".replace("%", "%%"))
     p.add_argument("--json", metavar="OUT", help="write the checks as JSON")
     p.add_argument("--report", metavar="OUT.html", help="write the HTML report with the verification")
     return p
