@@ -166,4 +166,5 @@ def test_cli_help(cmd, capsys):
     out = capsys.readouterr().out
     assert "RESULT.json" in out
     if cmd == "verify":
-        assert "--spin-radius-pct PCT" in out and "(default 0.3)" in out
+        import re
+        assert "--spin-radius-pct PCT" in out and re.search(r"\(default\s+0\.3\)", out)
