@@ -1,0 +1,449 @@
+"""Box-in: transponder positions from two-way travel times, by robust least squares.
+
+Model of one ping (frames of conventions.md; n = ENU grid, U up):
+
+    P_tx = p_tx + C_nb,tx l            transducer at transmit (antenna p, lever arm l in b)
+    P_rx = p_rx + C_nb,rx l            transducer at receive
+    t    = (tau(P_tx, T) + tau(T, P_rx)) / k + b
+
+tau is the one-way time of the sound-speed model (constant, harmonic mean or ray
+tracing, :mod:`usblcal.correct.soundspeed`) through the profile, T the transponder, k a
+sound-speed scale (the true speed is k times the profile) and b the transponder's
+travel-time bias (its turn-around delay plus any fixed electronic delay). Unknowns: every
+transponder's E, N, U; optionally b per transponder, k, and l.
+
+The fit is Gauss-Newton / trust-region (scipy.optimize.least_squares) on residuals
+normalised by the a-priori travel-time sigma, with a Huber or Cauchy loss; then one final
+rejection of the pings whose normalised residual exceeds ``reject_at`` (normalised by the
+larger of the a-priori sigma and the robust spread 1.4826 MAD of the residuals) and a refit
+on the rest. Covariance: sigma0^2 (J^T J)^-1 with sigma0^2 the a-posteriori variance factor.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ..correct.soundspeed import make_model, mean_slowness
+from ..frames import CONVENTION
+from ..read.pings import Pings
+from ..read.svp import SoundSpeedProfile
+
+__all__ = ["LOSSES", "BoxIn", "BoxInResult", "TransponderFix", "load_boxin_transponder"]
+
+log = logging.getLogger(__name__)
+
+LOSSES = ("linear", "huber", "cauchy")
+_DEFAULT_F_SCALE = {"linear": 1.0, "huber": 1.345, "cauchy": 2.385}
+METHOD = "boxin"
+
+
+@dataclass
+class TransponderFix:
+    """One solved transponder: position in n (E, N, U), 1-sigma (m), bias (s) and usage."""
+
+    id: str
+    transponder_n: tuple[float, float, float]
+    sigma_n_m: tuple[float, float, float]
+    depth_m: float
+    travel_time_bias_s: float | None
+    travel_time_bias_sigma_s: float | None
+    n_pings: int
+    n_used: int
+    rms_s: float
+    rms_m: float
+    horizontal_offset_m: tuple[float, float]
+
+    def to_dict(self) -> dict:
+        return {"id": self.id, "transponder_n": list(self.transponder_n), "sigma_n_m": list(self.sigma_n_m),
+                "depth_m": self.depth_m, "travel_time_bias_s": self.travel_time_bias_s,
+                "travel_time_bias_sigma_s": self.travel_time_bias_sigma_s, "n_pings": self.n_pings,
+                "n_used": self.n_used, "rms_s": self.rms_s, "rms_m": self.rms_m,
+                "horizontal_offset_m": {"min": self.horizontal_offset_m[0], "max": self.horizontal_offset_m[1]}}
+
+
+@dataclass
+class BoxInResult:
+    """A box-in: per-transponder fixes, the free parameters, their sigmas and correlation."""
+
+    transponders: list[TransponderFix]
+    parameters: dict
+    sigma: dict
+    correlation_names: list[str]
+    correlation: np.ndarray
+    sigma0: float
+    rms_s: float
+    rms_m: float
+    n_used: int
+    rejected: dict
+    sound_speed_scale: float
+    lever_arm_b: tuple[float, float, float]
+    surface_height_m: float
+    model: str
+    settings: dict
+    svp: dict
+    warnings: list[str] = field(default_factory=list)
+    converged: bool = True
+    method: str = METHOD
+    convention: str = CONVENTION
+
+    def transponder(self, transponder_id: str | None = None) -> TransponderFix:
+        """The fix of ``transponder_id`` (the only one when None and there is one)."""
+        return _pick(self.transponders, transponder_id, "this box-in")
+
+    def to_dict(self) -> dict:
+        """The box-in JSON (docs/box-in.md), in the least-squares contract's style."""
+        from .. import __version__
+        d = {
+            "method": self.method, "model": self.model, "convention": self.convention,
+            "transponders": [t.to_dict() for t in self.transponders],
+            "parameters": dict(self.parameters), "sigma": dict(self.sigma),
+            "correlation": {"names": list(self.correlation_names),
+                            "matrix": [[_num(v) for v in row] for row in self.correlation]},
+            "residuals": {"rms_s": self.rms_s, "rms_m": self.rms_m, "sigma0": self.sigma0, "n_used": self.n_used},
+            "rejected": self.rejected, "warnings": list(self.warnings), "converged": self.converged,
+            "sound_speed_scale": self.sound_speed_scale, "lever_arm_b": list(self.lever_arm_b),
+            "surface_height_m": self.surface_height_m, "svp": self.svp, "settings": self.settings,
+            "usblcal_version": __version__,
+        }
+        if len(self.transponders) == 1:
+            d["transponder_n"] = list(self.transponders[0].transponder_n)
+        return d
+
+
+def _num(v) -> float | None:
+    return float(v) if v is not None and math.isfinite(v) else None
+
+
+def _pick(items, transponder_id, where):
+    ids = [t["id"] if isinstance(t, dict) else t.id for t in items]
+    if transponder_id is None:
+        if len(items) != 1:
+            raise ValueError(f"{where} has {len(items)} transponders ({', '.join(ids)}): say which with a transponder id")
+        return items[0]
+    if transponder_id not in ids:
+        raise ValueError(f"{where} has no transponder {transponder_id!r}; it has {', '.join(ids)}")
+    return items[ids.index(transponder_id)]
+
+
+def load_boxin_transponder(path: str | os.PathLike, transponder_id: str | None = None) -> tuple[float, float, float]:
+    """(E, N, U) of a transponder from a box-in JSON written by ``usblcal boxin --json``.
+
+    With several transponders in the file, ``transponder_id`` picks one. Refuses a file
+    in another convention or that is not a box-in result."""
+    with open(path, encoding="utf-8") as fh:
+        try:
+            d = json.load(fh)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path}: not JSON ({exc})") from None
+    if not isinstance(d, dict) or d.get("method") != METHOD or not isinstance(d.get("transponders"), list):
+        raise ValueError(f"{path}: not a usblcal box-in result (needs method 'boxin' and a transponders list)")
+    if d.get("convention", CONVENTION) != CONVENTION:
+        raise ValueError(f"{path}: written in convention {d.get('convention')!r}, expected {CONVENTION!r}")
+    t = _pick(d["transponders"], transponder_id, str(path))
+    try:
+        E, N, U = (float(v) for v in t["transponder_n"])
+    except (KeyError, TypeError, ValueError):
+        raise ValueError(f"{path}: transponder {t.get('id')!r} has no numeric transponder_n [E, N, U]") from None
+    return E, N, U
+
+
+class BoxIn:
+    """Box-in estimator (settings here; :meth:`fit` solves; results in ``result_``).
+
+    model: 'constant', 'harmonic' or 'raytrace'; speed_mps: for 'constant' (default the
+    profile's harmonic mean); fit_bias: a travel-time bias per transponder (turn-around
+    delay); fit_scale: a sound-speed scale; fit_lever_arm: the lever arm (needs headings
+    spread round the compass); sigma_travel_time_s: a-priori two-way time sigma; loss:
+    'huber', 'cauchy' or 'linear', f_scale its threshold in sigmas (default 1.345 Huber,
+    2.385 Cauchy); reject_at: the normalised-residual bound of the final rejection
+    (None: no rejection); max_nfev: iteration limit; correlation_warn: |correlation| above
+    which a pair is reported as poorly separated.
+
+    Fitted: ``result_`` (:class:`BoxInResult`), ``transponders_n_`` {id: (E, N, U)},
+    ``covariance_`` (P, P), ``sigma_`` {name: 1-sigma}, ``used_`` (N,) bool mask,
+    ``reject_reason_`` (N,) str ('' where used), ``residuals_s_`` (N,).
+    """
+
+    def __init__(self, model: str = "raytrace", speed_mps: float | None = None, fit_bias: bool = False,
+                 fit_scale: bool = False, fit_lever_arm: bool = False, sigma_travel_time_s: float = 5e-5,
+                 loss: str = "huber", f_scale: float | None = None, reject_at: float | None = 4.0,
+                 max_nfev: int = 100, correlation_warn: float = 0.95, initial_n: dict | None = None):
+        if loss not in LOSSES:
+            raise ValueError(f"loss must be one of {LOSSES}, got {loss!r}")
+        if not sigma_travel_time_s > 0:
+            raise ValueError(f"sigma_travel_time_s must be positive, got {sigma_travel_time_s}")
+        if reject_at is not None and not reject_at > 0:
+            raise ValueError(f"reject_at must be positive or None, got {reject_at}")
+        self.model = model
+        self.speed_mps = speed_mps
+        self.fit_bias = bool(fit_bias)
+        self.fit_scale = bool(fit_scale)
+        self.fit_lever_arm = bool(fit_lever_arm)
+        self.sigma_travel_time_s = float(sigma_travel_time_s)
+        self.loss = loss
+        self.f_scale = float(f_scale) if f_scale is not None else _DEFAULT_F_SCALE[loss]
+        self.reject_at = None if reject_at is None else float(reject_at)
+        self.max_nfev = int(max_nfev)
+        self.correlation_warn = float(correlation_warn)
+        self.initial_n = dict(initial_n or {})
+
+    # ---- model ---------------------------------------------------------------------------
+    def _unpack(self, x):
+        m = self._m
+        T = x[:3 * m].reshape(m, 3)
+        o = 3 * m
+        bias = x[o:o + m] if self.fit_bias else np.zeros(m)
+        o += m if self.fit_bias else 0
+        k = x[o] if self.fit_scale else 1.0
+        o += 1 if self.fit_scale else 0
+        lever = x[o:o + 3] if self.fit_lever_arm else self._lever0
+        return T, bias, k, lever
+
+    def _predict(self, x, rows, jac: bool):
+        T, bias, k, lever = self._unpack(x)
+        j = self._tid[rows]
+        C_tx, C_rx = self._C_tx[rows], self._C_rx[rows]
+        P_tx = self._p_tx[rows] + np.einsum("nij,j->ni", C_tx, lever)
+        P_rx = self._p_rx[rows] + np.einsum("nij,j->ni", C_rx, lever)
+        d = self._sm.one_way(P_tx, T[j], self._surface)
+        u = self._sm.one_way(P_rx, T[j], self._surface)
+        tau = d.time_s + u.time_s
+        pred = tau / k + bias[j]
+        aux = (d, u, tau, k)
+        if not jac:
+            return pred, None, aux
+        m = self._m
+        n = len(rows)
+        J = np.zeros((n, len(x)))
+        r = np.arange(n)
+        gT = (d.grad_b_n + u.grad_b_n) / k
+        for c in range(3):
+            J[r, 3 * j + c] = gT[:, c]
+        o = 3 * m
+        if self.fit_bias:
+            J[r, o + j] = 1.0
+            o += m
+        if self.fit_scale:
+            J[:, o] = -tau / (k * k)
+            o += 1
+        if self.fit_lever_arm:
+            J[:, o:o + 3] = (np.einsum("ni,nij->nj", d.grad_a_n, C_tx) + np.einsum("ni,nij->nj", u.grad_a_n, C_rx)) / k
+        return pred, J, aux
+
+    def _names(self):
+        names = []
+        one = self._m == 1
+        for tid in self._ids:
+            sfx = "" if one else f"[{tid}]"
+            names += [f"transponder_e_m{sfx}", f"transponder_n_m{sfx}", f"transponder_u_m{sfx}"]
+        if self.fit_bias:
+            names += ["travel_time_bias_s" + ("" if one else f"[{tid}]") for tid in self._ids]
+        if self.fit_scale:
+            names.append("sound_speed_scale")
+        if self.fit_lever_arm:
+            names += ["lever_x_m", "lever_y_m", "lever_z_m"]
+        return names
+
+    # ---- start ---------------------------------------------------------------------------
+    def _start(self, pings: Pings, profile: SoundSpeedProfile | None) -> np.ndarray:
+        if profile is not None and len(profile) > 1:
+            c = float(1.0 / mean_slowness(profile, profile.depth_m[0], profile.depth_m[-1])[0])
+        else:
+            c = self.speed_mps or (float(profile.speed_mps[0]) if profile is not None else 1500.0)
+        x = []
+        for tid in self._ids:
+            if tid in self.initial_n:
+                x += list(np.asarray(self.initial_n[tid], dtype=float) - self._origin)
+                continue
+            rows = np.flatnonzero(self._tid == self._ids.index(tid))
+            P = 0.5 * (self._p_tx[rows] + np.einsum("nij,j->ni", self._C_tx[rows], self._lever0)
+                       + self._p_rx[rows] + np.einsum("nij,j->ni", self._C_rx[rows], self._lever0))
+            r = 0.5 * c * self._tt[rows]
+            Ph = P[:, :2]
+            A = 2.0 * (Ph - Ph.mean(axis=0))
+            b = (np.sum(Ph ** 2, axis=1) - np.mean(np.sum(Ph ** 2, axis=1))) - (r ** 2 - np.mean(r ** 2))
+            Th = np.linalg.lstsq(A, b, rcond=1e-6)[0] if np.ptp(Ph, axis=0).max() > 1.0 else Ph.mean(axis=0)
+            dh2 = np.sum((Ph - Th) ** 2, axis=1)
+            U = float(np.median(P[:, 2] - np.sqrt(np.maximum(r ** 2 - dh2, 0.0))))
+            x += [float(Th[0]), float(Th[1]), U]
+        if self.fit_bias:
+            x += [0.0] * self._m
+        if self.fit_scale:
+            x.append(1.0)
+        if self.fit_lever_arm:
+            x += list(self._lever0)
+        return np.asarray(x, dtype=float)
+
+    # ---- fit -----------------------------------------------------------------------------
+    def _solve(self, x0, rows, loss):
+        """Robust least squares from x0; with a robust loss, first at a loss threshold wide
+        enough for the starting residuals (continuation), then at ``f_scale``."""
+        s = self.sigma_travel_time_s
+        tt = self._tt[rows]
+
+        def fun(x):
+            return (tt - self._predict(x, rows, False)[0]) / s
+
+        def jac(x):
+            return -self._predict(x, rows, True)[1] / s
+
+        kw = dict(jac=jac, loss=loss, x_scale="jac", method="trf", ftol=1e-14, xtol=1e-12, gtol=1e-14)
+        nfev = 0
+        if loss != "linear":
+            r0 = fun(x0)
+            wide = 3.0 * 1.4826 * float(np.median(np.abs(r0 - np.median(r0))))
+            while wide > 10.0 * self.f_scale and nfev < self.max_nfev:
+                sol = least_squares(fun, x0, f_scale=wide, max_nfev=self.max_nfev - nfev, **kw)
+                x0, nfev = sol.x, nfev + sol.nfev
+                wide /= 30.0
+        sol = least_squares(fun, x0, f_scale=self.f_scale, max_nfev=max(self.max_nfev - nfev, 5), **kw)
+        sol.nfev += nfev
+        return sol
+
+    def fit(self, pings: Pings, svp: SoundSpeedProfile | None = None, lever_arm_b=(0.0, 0.0, 0.0),
+            surface_height: float = 0.0) -> "BoxIn":
+        """Solve the transponders of ``pings`` (antenna poses in n) through the profile ``svp``.
+
+        lever_arm_b: antenna -> transducer in b (x starboard, y forward, z up), m; the
+        starting value when the lever arm is free. surface_height: the grid height U of the
+        sea surface (depth = surface_height - U).
+        """
+        self._sm = make_model(self.model, svp, self.speed_mps)
+        self._ids = pings.transponder_ids
+        self._m = len(self._ids)
+        lookup = {tid: i for i, tid in enumerate(self._ids)}
+        self._tid = np.array([lookup[t] for t in pings.transponder], dtype=int)
+        self._origin = np.array([*np.mean(pings.p_tx[:, :2], axis=0), 0.0])
+        self._p_tx = pings.p_tx - self._origin
+        self._p_rx = pings.p_rx - self._origin
+        self._C_tx, self._C_rx = pings.C_nb_tx, pings.C_nb_rx
+        self._tt = np.asarray(pings.travel_time, dtype=float)
+        self._lever0 = np.asarray(lever_arm_b, dtype=float).reshape(3)
+        self._surface = float(surface_height)
+        n = len(pings)
+        names = self._names()
+        per_t = 3 + self.fit_bias
+        counts = np.bincount(self._tid, minlength=self._m)
+        for tid, cnt in zip(self._ids, counts):
+            if cnt < per_t + 2:
+                raise ValueError(f"{pings.source}: transponder {tid!r} has {cnt} pings; at least {per_t + 2} are needed")
+        if n < len(names) + 2:
+            raise ValueError(f"{pings.source}: {n} pings for {len(names)} unknowns")
+        x0 = self._start(pings, svp)
+        all_rows = np.arange(n)
+        sol = self._solve(x0, all_rows, self.loss)
+        reason = np.full(n, "", dtype=object)
+        pred, _, (d, u, _, _) = self._predict(sol.x, all_rows, False)
+        resid = self._tt - pred
+        reason[~(d.ok & u.ok)] = "no_eigenray"
+        if self.reject_at is not None:
+            spread = 1.4826 * float(np.median(np.abs(resid - np.median(resid))))
+            scale = max(self.sigma_travel_time_s, spread)
+            reason[(reason == "") & (np.abs(resid) > self.reject_at * scale)] = "residual"
+        used = reason == ""
+        for tid, i in lookup.items():
+            if used[self._tid == i].sum() < per_t + 2:
+                raise ValueError(f"{pings.source}: transponder {tid!r} keeps {int(used[self._tid == i].sum())} pings "
+                                 f"after rejection; too few to solve (check the data or raise reject_at)")
+        rows = np.flatnonzero(used)
+        if not used.all():
+            sol = self._solve(sol.x, rows, self.loss)
+        self._finish(pings, svp, sol, rows, used, reason, names)
+        return self
+
+    def _finish(self, pings, svp, sol, rows, used, reason, names):
+        x = sol.x
+        n = len(pings)
+        pred_all, _, (d_all, u_all, tau_all, k) = self._predict(x, np.arange(n), False)
+        resid = self._tt - pred_all
+        _, J, _ = self._predict(x, rows, True)
+        Jw = J / self.sigma_travel_time_s
+        rw = resid[rows] / self.sigma_travel_time_s
+        dof = max(len(rows) - len(x), 1)
+        sigma0 = float(math.sqrt(np.sum(rw ** 2) / dof))
+        U_, sv, Vt = np.linalg.svd(Jw, full_matrices=False)
+        warnings = []
+        rank_tol = sv[0] * 1e-10 if sv.size else 0.0
+        if np.any(sv <= rank_tol):
+            warnings.append("the geometry does not determine every unknown (rank-deficient normal equations): "
+                            "sigmas are pseudo-inverse values; add offsets, headings or fix parameters")
+        inv = np.where(sv > rank_tol, 1.0 / np.where(sv > 0, sv, 1.0) ** 2, 0.0)
+        cov = (Vt.T * inv) @ Vt * sigma0 ** 2
+        sig = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            corr = cov / np.outer(sig, sig)
+        corr[~np.isfinite(corr)] = np.nan
+        T, bias, k, lever = self._unpack(x)
+        T_abs = T + self._origin
+        straight = d_all.straight_m + u_all.straight_m
+        c_eff = straight / np.maximum(tau_all, 1e-300) * k
+        resid_m = resid * 0.5 * c_eff
+        params, sigmas = {}, {}
+        for i, name in enumerate(names):
+            val = x[i] + (self._origin[i % 3] if i < 3 * self._m else 0.0)
+            params[name] = float(val)
+            sigmas[name] = float(sig[i])
+        fixes = []
+        for j, tid in enumerate(self._ids):
+            sel = self._tid == j
+            use = sel & used
+            P = self._p_tx[sel] + np.einsum("nij,j->ni", self._C_tx[sel], lever)
+            hoff = np.hypot(*(P[:, :2] - T[j, :2]).T)
+            bsig = float(sig[3 * self._m + j]) if self.fit_bias else None
+            fixes.append(TransponderFix(
+                id=tid, transponder_n=tuple(float(v) for v in T_abs[j]), sigma_n_m=tuple(float(v) for v in sig[3 * j:3 * j + 3]),
+                depth_m=float(self._surface - T_abs[j, 2]), travel_time_bias_s=float(bias[j]) if self.fit_bias else None,
+                travel_time_bias_sigma_s=bsig, n_pings=int(sel.sum()), n_used=int(use.sum()),
+                rms_s=float(np.sqrt(np.mean(resid[use] ** 2))), rms_m=float(np.sqrt(np.mean(resid_m[use] ** 2))),
+                horizontal_offset_m=(float(hoff.min()), float(hoff.max()))))
+        cw = self.correlation_warn
+        for a in range(len(names)):
+            for b in range(a + 1, len(names)):
+                if np.isfinite(corr[a, b]) and abs(corr[a, b]) > cw:
+                    warnings.append(f"{names[a]} and {names[b]} are poorly separated (correlation {corr[a, b]:+.3f}): "
+                                    f"widen the pattern (offsets near the depth) or fix one of them")
+        if self.fit_scale and not 0.95 <= k <= 1.05:
+            warnings.append(f"sound-speed scale {k:.4f} is outside 0.95-1.05: check the profile and its units")
+        if self.fit_lever_arm:
+            hd = np.concatenate([pings.attitude_tx[:, 0], pings.attitude_rx[:, 0]])
+            R = abs(np.mean(np.exp(1j * np.radians(hd))))
+            if R > 0.7:
+                warnings.append(f"headings are concentrated (mean resultant length {R:.2f}): the lever arm is "
+                                f"poorly determined; sail headings round the compass")
+        if not sol.success or sol.status == 0:
+            warnings.append(f"the solver stopped before converging ({sol.message})")
+        if svp is not None and self.model != "constant":
+            deepest = float(max(self._surface - T_abs[:, 2].min(), 0.0))
+            if deepest > svp.depth_m[-1] + 1.0:
+                warnings.append(f"the profile ends at {svp.depth_m[-1]:g} m but a transponder is at {deepest:.1f} m: "
+                                f"the last speed was held constant below the profile")
+        for w in warnings:
+            log.info(w)
+        counts = {r: int((reason == r).sum()) for r in sorted(set(reason) - {""})}
+        self.used_ = used
+        self.reject_reason_ = reason.astype(str)
+        self.residuals_s_ = resid
+        self.covariance_ = cov
+        self.sigma_ = sigmas
+        self.transponders_n_ = {f.id: f.transponder_n for f in fixes}
+        svp_info = None
+        if svp is not None:
+            svp_info = {"source": svp.source, "n_samples": len(svp), "depth_range_m": [float(svp.depth_m[0]), float(svp.depth_m[-1])]}
+        self.result_ = BoxInResult(
+            transponders=fixes, parameters=params, sigma=sigmas, correlation_names=names, correlation=corr,
+            sigma0=sigma0, rms_s=float(np.sqrt(np.mean(resid[rows] ** 2))), rms_m=float(np.sqrt(np.mean(resid_m[rows] ** 2))),
+            n_used=int(len(rows)), rejected={"total": int((~used).sum()), "by_reason": counts},
+            sound_speed_scale=float(k), lever_arm_b=tuple(float(v) for v in lever), surface_height_m=self._surface,
+            model=self.model, svp=svp_info, warnings=warnings, converged=bool(sol.success and sol.status != 0),
+            settings={"model": self.model, "speed_mps": getattr(self._sm, "speed_mps", None), "fit_bias": self.fit_bias,
+                      "fit_scale": self.fit_scale, "fit_lever_arm": self.fit_lever_arm,
+                      "sigma_travel_time_s": self.sigma_travel_time_s, "loss": self.loss, "f_scale": self.f_scale,
+                      "reject_at": self.reject_at})
+        return self
