@@ -10,10 +10,15 @@ from ..report.tables import iteration_table, lines_table, positioning_table
 from ._args import triple
 
 
-def add_survey_args(p) -> None:
+def add_survey_args(p, transponder_from: bool = False) -> None:
     p.add_argument("survey", help="survey table (CSV or Parquet, see docs/survey-table.md)")
-    p.add_argument("--transponder", type=triple, required=True, metavar="E,N,U",
+    g = p.add_mutually_exclusive_group(required=True) if transponder_from else p
+    g.add_argument("--transponder", type=triple, required=not transponder_from, metavar="E,N,U",
                    help="known transponder position in the survey's grid, U up (negative below the surface)")
+    if transponder_from:
+        g.add_argument("--transponder-from", metavar="BOXIN.json",
+                       help="take the transponder position from a box-in result (usblcal boxin --json)")
+        p.add_argument("--transponder-id", metavar="ID", help="with --transponder-from: which transponder of the box-in")
     p.add_argument("--lever-arm", type=triple, default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
                    help="GNSS antenna -> transceiver in the body frame (x starboard, y forward, z up), m")
     p.add_argument("--levelled", action="store_true",
@@ -23,7 +28,7 @@ def add_survey_args(p) -> None:
 def register(sub):
     p = sub.add_parser("calibrate", help="estimate the transceiver misalignment from a line survey",
                        description=__doc__)
-    add_survey_args(p)
+    add_survey_args(p, transponder_from=True)
     p.add_argument("--roll-from", choices=ROLL_FROM, default="x",
                    help="roll from mean X (eq 12, default), mean Z (eq 13) or both")
     p.add_argument("--tol", type=float, default=1e-3, metavar="DEG", help="stop when all increments are below (deg)")
@@ -33,7 +38,17 @@ def register(sub):
     return p
 
 
+def resolve_transponder(args) -> tuple[float, float, float]:
+    """--transponder E,N,U, or the position from --transponder-from BOXIN.json [--transponder-id]."""
+    if getattr(args, "transponder_from", None):
+        from ..estimate.boxin import load_boxin_transponder
+        args.transponder = load_boxin_transponder(args.transponder_from, args.transponder_id)
+        print(f"transponder {', '.join(f'{v:.3f}' for v in args.transponder)} from the box-in {args.transponder_from}")
+    return args.transponder
+
+
 def run(args) -> int:
+    resolve_transponder(args)
     survey = read_survey(args.survey, levelled=args.levelled)
     cal = calibrate(survey, args.transponder, args.lever_arm, roll_from=args.roll_from, tol_deg=args.tol,
                     max_iter=args.max_iter)

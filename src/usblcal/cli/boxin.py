@@ -1,0 +1,72 @@
+"""``usblcal boxin PINGS --svp SVP.csv``: transponder positions from two-way travel times."""
+
+from __future__ import annotations
+
+from .._io import write_json_atomic
+from ..correct.soundspeed import MODELS
+from ..estimate.boxin import LOSSES, BoxIn
+from ..read.pings import read_pings
+from ..read.svp import read_svp
+from ._args import triple
+
+
+def register(sub):
+    p = sub.add_parser("boxin", help="box-in transponders from two-way travel times (docs/box-in.md)",
+                       description=__doc__)
+    p.add_argument("pings", help="ping table (CSV or Parquet, see docs/box-in.md)")
+    p.add_argument("--svp", metavar="SVP.csv", help="sound-velocity profile: depth (m, down), speed (m/s)")
+    p.add_argument("--lever-arm", type=triple, default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
+                   help="GNSS antenna -> transducer in the body frame (x starboard, y forward, z up), m")
+    p.add_argument("--surface-height", type=float, default=0.0, metavar="U",
+                   help="grid height U of the sea surface (default 0); depth = U - transponder U")
+    p.add_argument("--model", choices=MODELS, default="raytrace", help="sound-speed model (default raytrace)")
+    p.add_argument("--sound-speed", type=float, metavar="M/S",
+                   help="speed for --model constant (default: the profile's harmonic mean)")
+    p.add_argument("--turnaround", action="store_true", help="solve a travel-time bias (turn-around delay) per transponder")
+    p.add_argument("--scale", action="store_true", help="solve a sound-speed scale")
+    p.add_argument("--solve-lever-arm", action="store_true", help="solve the lever arm (needs headings all round)")
+    p.add_argument("--sigma", type=float, default=5e-5, metavar="S", help="a-priori two-way time sigma, s (default 5e-5)")
+    p.add_argument("--loss", choices=LOSSES, default="huber", help="robust loss (default huber)")
+    p.add_argument("--reject-at", type=float, default=4.0, metavar="K",
+                   help="reject pings whose normalised residual exceeds K (default 4; 0: no rejection)")
+    p.add_argument("--json", metavar="OUT", help="write the box-in result JSON to OUT")
+    return p
+
+
+def run(args) -> int:
+    from . import UsageError
+    if args.svp is None and not (args.model == "constant" and args.sound_speed):
+        raise UsageError("--svp is needed (or --model constant --sound-speed M/S)")
+    pings = read_pings(args.pings)
+    svp = read_svp(args.svp) if args.svp else None
+    est = BoxIn(model=args.model, speed_mps=args.sound_speed, fit_bias=args.turnaround, fit_scale=args.scale,
+                fit_lever_arm=args.solve_lever_arm, sigma_travel_time_s=args.sigma, loss=args.loss,
+                reject_at=args.reject_at or None)
+    r = est.fit(pings, svp, args.lever_arm, args.surface_height).result_
+    print(f"usblcal boxin: {args.pings}: {len(pings)} pings to {len(r.transponders)} transponder(s); model {r.model}"
+          + (f", profile {args.svp} ({len(svp)} samples)" if svp is not None else ""))
+    print()
+    head = f"{'transponder':<12} {'easting':>13} {'northing':>13} {'height':>10} {'sE mm':>7} {'sN mm':>7} {'sU mm':>7} " \
+           f"{'bias ms':>8} {'used':>9} {'rms us':>8} {'rms mm':>7}"
+    print(head)
+    print("-" * len(head))
+    for t in r.transponders:
+        b = f"{t.travel_time_bias_s * 1e3:8.3f}" if t.travel_time_bias_s is not None else f"{'-':>8}"
+        print(f"{t.id:<12} {t.transponder_n[0]:13.3f} {t.transponder_n[1]:13.3f} {t.transponder_n[2]:10.3f} "
+              f"{t.sigma_n_m[0] * 1e3:7.1f} {t.sigma_n_m[1] * 1e3:7.1f} {t.sigma_n_m[2] * 1e3:7.1f} {b} "
+              f"{t.n_used:>4}/{t.n_pings:<4} {t.rms_s * 1e6:8.1f} {t.rms_m * 1e3:7.1f}")
+    print()
+    if "sound_speed_scale" in r.parameters:
+        print(f"sound-speed scale {r.sound_speed_scale:.6f} +- {r.sigma['sound_speed_scale']:.6f}")
+    if "lever_x_m" in r.parameters:
+        print("lever arm (b) " + ", ".join(f"{r.parameters[k]:.3f} +- {r.sigma[k]:.3f}" for k in ("lever_x_m", "lever_y_m", "lever_z_m")) + " m")
+    rej = r.rejected
+    print(f"pings used {r.n_used}, rejected {rej['total']}"
+          + (" (" + ", ".join(f"{k}: {v}" for k, v in rej["by_reason"].items()) + ")" if rej["total"] else "")
+          + f"; residual RMS {r.rms_s * 1e6:.1f} us ({r.rms_m * 1e3:.1f} mm one-way range); sigma0 {r.sigma0:.3f}")
+    for w in r.warnings:
+        print(f"warning: {w}")
+    if args.json:
+        write_json_atomic(args.json, r.to_dict())
+        print(f"\nwrote {args.json}")
+    return 0
