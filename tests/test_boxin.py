@@ -216,3 +216,15 @@ def test_cli_errors_are_clean(tmp_path, capsys):
     assert "bad.csv" in err and "travel_time" in err
     assert main(["boxin", str(p)]) == 2
     assert "--svp" in capsys.readouterr().err
+
+
+def test_cli_simulate_pings_then_boxin(tmp_path, capsys):
+    pings, svp, out = tmp_path / "p.parquet", tmp_path / "svp.csv", tmp_path / "b.json"
+    assert main(["simulate-pings", "--out", str(pings), "--svp-out", str(svp), "--transponder", "100,200,-400",
+                 "--radii", "0,200,400,800", "--turnaround", "0.009", "--seed", "4"]) == 0
+    truth = json.loads((tmp_path / "p.truth.json").read_text())
+    assert main(["boxin", str(pings), "--svp", str(svp), "--lever-arm", "1.5,-2,-6", "--turnaround",
+                 "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert np.max(np.abs(np.subtract(d["transponder_n"], truth["transponders"][0]["transponder_n"]))) < 1e-3
+    assert abs(d["parameters"]["travel_time_bias_s"] - 0.009) < 1e-8

@@ -17,7 +17,7 @@ from .. import __version__
 __all__ = ["main", "build_parser", "COMMANDS"]
 
 #: Sub-command modules, in the order ``usblcal --help`` lists them.
-COMMANDS = ["demo", "calibrate", "simulate", "apply", "boxin"]
+COMMANDS = ["demo", "calibrate", "simulate", "apply", "boxin", "simulate_pings"]
 
 
 class UsageError(Exception):
