@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 
 from usblcal.cli import main
+from usblcal.correct.soundspeed import ConstantSpeed
 from usblcal.estimate.boxin import BoxIn, load_boxin_transponder
-from usblcal.read.pings import read_pings, write_pings
+from usblcal.read.pings import Pings, read_pings, write_pings
 from usblcal.read.survey import SurveyError, write_survey
+from usblcal.read.svp import SoundSpeedProfile
 from usblcal.simulate import NOISE_FREE, SEED_TRANSPONDER_N, seed_trial, simulate_survey
 from usblcal.simulate.pings import PingScenario, PingTransponder, layered_profile, simulate_pings
 
@@ -228,3 +230,26 @@ def test_cli_simulate_pings_then_boxin(tmp_path, capsys):
     d = json.loads(out.read_text())
     assert np.max(np.abs(np.subtract(d["transponder_n"], truth["transponders"][0]["transponder_n"]))) < 1e-3
     assert abs(d["parameters"]["travel_time_bias_s"] - 0.009) < 1e-8
+
+
+def test_pings_without_a_direct_ray_are_rejected_and_counted():
+    prof = SoundSpeedProfile(np.array([0.0, 100.0]), np.array([1480.0, 1530.0]))   # strong upward refraction
+    sc = PingScenario([PingTransponder("S", (0.0, 0.0, -60.0))], radii_m=(0.0, 50.0, 120.0), pings_per_circle=30)
+    sim = simulate_pings(sc, prof, np.random.default_rng(0))
+    far = sim.pings.subset(np.arange(3))
+    far.p_tx = far.p_tx + [1500.0, 0.0, 0.0]     # 1.5 km off: beyond the limiting ray at 60 m
+    far.p_rx = far.p_rx + [1500.0, 0.0, 0.0]
+    both = Pings(*(np.concatenate([getattr(sim.pings, f), getattr(far, f)]) for f in
+                   ("transponder", "time_tx", "time_rx", "travel_time", "p_tx", "attitude_tx", "p_rx", "attitude_rx")))
+    est = BoxIn(reject_at=None).fit(both, prof, sc.lever_arm_b)
+    assert est.result_.rejected == {"total": 3, "by_reason": {"no_eigenray": 3}}
+    assert np.max(np.abs(np.subtract(est.result_.transponders[0].transponder_n,
+                                     (0.0, 0.0, -60.0)))) < 1e-3
+
+
+def test_constant_model_recovers_in_uniform_water():
+    prof = SoundSpeedProfile.constant(1493.0)
+    sc = PingScenario([PingTransponder("C", (10.0, -20.0, -700.0), 0.005)], radii_m=(0.0, 400.0, 800.0))
+    sim = simulate_pings(sc, prof, np.random.default_rng(9), model=ConstantSpeed(1493.0))
+    r = BoxIn(model="constant", speed_mps=1493.0, fit_bias=True).fit(sim.pings, None, sc.lever_arm_b).result_
+    assert np.max(np.abs(np.subtract(r.transponders[0].transponder_n, (10.0, -20.0, -700.0)))) < 1e-3
