@@ -253,3 +253,14 @@ def test_constant_model_recovers_in_uniform_water():
     sim = simulate_pings(sc, prof, np.random.default_rng(9), model=ConstantSpeed(1493.0))
     r = BoxIn(model="constant", speed_mps=1493.0, fit_bias=True).fit(sim.pings, None, sc.lever_arm_b).result_
     assert np.max(np.abs(np.subtract(r.transponders[0].transponder_n, (10.0, -20.0, -700.0)))) < 1e-3
+
+
+def test_known_delay_is_subtracted(noise_free):
+    sim = noise_free
+    delays = {t["id"]: t["travel_time_bias_s"] for t in sim.truth["transponders"]}
+    r = BoxIn(fit_scale=True, bias_s=delays).fit(sim.pings, PROFILE, sim.truth["lever_arm_b"]).result_
+    for t in sim.truth["transponders"]:
+        assert np.max(np.abs(np.subtract(r.transponder(t["id"]).transponder_n, t["transponder_n"]))) < 1e-3
+    assert "travel_time_bias_s" not in " ".join(r.parameters)
+    with pytest.raises(ValueError, match="not in"):
+        BoxIn(bias_s={"NOPE": 0.01}).fit(sim.pings, PROFILE, sim.truth["lever_arm_b"])

@@ -23,6 +23,8 @@ def register(sub):
     p.add_argument("--sound-speed", type=float, metavar="M/S",
                    help="speed for --model constant (default: the profile's harmonic mean)")
     p.add_argument("--turnaround", action="store_true", help="solve a travel-time bias (turn-around delay) per transponder")
+    p.add_argument("--delay", type=float, default=0.0, metavar="S",
+                   help="known travel-time bias (turn-around delay), s: subtracted; the start value with --turnaround")
     p.add_argument("--scale", action="store_true", help="solve a sound-speed scale")
     p.add_argument("--solve-lever-arm", action="store_true", help="solve the lever arm (needs headings all round)")
     p.add_argument("--sigma", type=float, default=5e-5, metavar="S", help="a-priori two-way time sigma, s (default 5e-5)")
@@ -39,7 +41,7 @@ def run(args) -> int:
         raise UsageError("--svp is needed (or --model constant --sound-speed M/S)")
     pings = read_pings(args.pings)
     svp = read_svp(args.svp) if args.svp else None
-    est = BoxIn(model=args.model, speed_mps=args.sound_speed, fit_bias=args.turnaround, fit_scale=args.scale,
+    est = BoxIn(model=args.model, speed_mps=args.sound_speed, fit_bias=args.turnaround, fit_scale=args.scale, bias_s=args.delay,
                 fit_lever_arm=args.solve_lever_arm, sigma_travel_time_s=args.sigma, loss=args.loss,
                 reject_at=args.reject_at or None)
     r = est.fit(pings, svp, args.lever_arm, args.surface_height).result_
@@ -51,10 +53,12 @@ def run(args) -> int:
     print(head)
     print("-" * len(head))
     for t in r.transponders:
-        b = f"{t.travel_time_bias_s * 1e3:8.3f}" if t.travel_time_bias_s is not None else f"{'-':>8}"
+        b = f"{t.travel_time_bias_s * 1e3:7.3f}" + (" " if args.turnaround else "*")
         print(f"{t.id:<12} {t.transponder_n[0]:13.3f} {t.transponder_n[1]:13.3f} {t.transponder_n[2]:10.3f} "
               f"{t.sigma_n_m[0] * 1e3:7.1f} {t.sigma_n_m[1] * 1e3:7.1f} {t.sigma_n_m[2] * 1e3:7.1f} {b} "
               f"{t.n_used:>4}/{t.n_pings:<4} {t.rms_s * 1e6:8.1f} {t.rms_m * 1e3:7.1f}")
+    if not args.turnaround:
+        print("* travel-time bias given (--delay), not solved")
     print()
     if "sound_speed_scale" in r.parameters:
         print(f"sound-speed scale {r.sound_speed_scale:.6f} +- {r.sigma['sound_speed_scale']:.6f}")

@@ -40,6 +40,9 @@ def register(sub):
 
 def resolve_transponder(args) -> tuple[float, float, float]:
     """--transponder E,N,U, or the position from --transponder-from BOXIN.json [--transponder-id]."""
+    if getattr(args, "transponder_id", None) and not getattr(args, "transponder_from", None):
+        from . import UsageError
+        raise UsageError("--transponder-id goes with --transponder-from")
     if getattr(args, "transponder_from", None):
         from ..estimate.boxin import load_boxin_transponder
         args.transponder = load_boxin_transponder(args.transponder_from, args.transponder_id)

@@ -160,7 +160,9 @@ class BoxIn:
     model: 'constant', 'harmonic' or 'raytrace'; speed_mps: for 'constant' (default the
     profile's harmonic mean); fit_bias: a travel-time bias per transponder (turn-around
     delay); fit_scale: a sound-speed scale; fit_lever_arm: the lever arm (needs headings
-    spread round the compass); sigma_travel_time_s: a-priori two-way time sigma; loss:
+    spread round the compass); bias_s: the known travel-time bias (s; one value, or
+    {id: value}), subtracted when fit_bias is False and the starting value when True;
+    sigma_travel_time_s: a-priori two-way time sigma; loss:
     'huber', 'cauchy' or 'linear', f_scale its threshold in sigmas (default 1.345 Huber,
     2.385 Cauchy); reject_at: the normalised-residual bound of the final rejection
     (None: no rejection); max_nfev: iteration limit; correlation_warn: |correlation| above
@@ -174,7 +176,8 @@ class BoxIn:
     def __init__(self, model: str = "raytrace", speed_mps: float | None = None, fit_bias: bool = False,
                  fit_scale: bool = False, fit_lever_arm: bool = False, sigma_travel_time_s: float = 5e-5,
                  loss: str = "huber", f_scale: float | None = None, reject_at: float | None = 4.0,
-                 max_nfev: int = 100, correlation_warn: float = 0.95, initial_n: dict | None = None):
+                 max_nfev: int = 100, correlation_warn: float = 0.95, initial_n: dict | None = None,
+                 bias_s: float | dict = 0.0):
         if loss not in LOSSES:
             raise ValueError(f"loss must be one of {LOSSES}, got {loss!r}")
         if not sigma_travel_time_s > 0:
@@ -193,13 +196,14 @@ class BoxIn:
         self.max_nfev = int(max_nfev)
         self.correlation_warn = float(correlation_warn)
         self.initial_n = dict(initial_n or {})
+        self.bias_s = dict(bias_s) if isinstance(bias_s, dict) else float(bias_s)
 
     # ---- model ---------------------------------------------------------------------------
     def _unpack(self, x):
         m = self._m
         T = x[:3 * m].reshape(m, 3)
         o = 3 * m
-        bias = x[o:o + m] if self.fit_bias else np.zeros(m)
+        bias = x[o:o + m] if self.fit_bias else self._bias0
         o += m if self.fit_bias else 0
         k = x[o] if self.fit_scale else 1.0
         o += 1 if self.fit_scale else 0
@@ -265,7 +269,7 @@ class BoxIn:
             rows = np.flatnonzero(self._tid == self._ids.index(tid))
             P = 0.5 * (self._p_tx[rows] + np.einsum("nij,j->ni", self._C_tx[rows], self._lever0)
                        + self._p_rx[rows] + np.einsum("nij,j->ni", self._C_rx[rows], self._lever0))
-            r = 0.5 * c * self._tt[rows]
+            r = 0.5 * c * (self._tt[rows] - self._bias0[self._ids.index(tid)])
             Ph = P[:, :2]
             A = 2.0 * (Ph - Ph.mean(axis=0))
             b = (np.sum(Ph ** 2, axis=1) - np.mean(np.sum(Ph ** 2, axis=1))) - (r ** 2 - np.mean(r ** 2))
@@ -274,7 +278,7 @@ class BoxIn:
             U = float(np.median(P[:, 2] - np.sqrt(np.maximum(r ** 2 - dh2, 0.0))))
             x += [float(Th[0]), float(Th[1]), U]
         if self.fit_bias:
-            x += [0.0] * self._m
+            x += list(self._bias0)
         if self.fit_scale:
             x.append(1.0)
         if self.fit_lever_arm:
@@ -327,6 +331,13 @@ class BoxIn:
         self._tt = np.asarray(pings.travel_time, dtype=float)
         self._lever0 = np.asarray(lever_arm_b, dtype=float).reshape(3)
         self._surface = float(surface_height)
+        if isinstance(self.bias_s, dict):
+            unknown = sorted(set(self.bias_s) - set(self._ids))
+            if unknown:
+                raise ValueError(f"bias_s names transponder(s) {unknown} that are not in {pings.source}")
+            self._bias0 = np.array([float(self.bias_s.get(t, 0.0)) for t in self._ids])
+        else:
+            self._bias0 = np.full(self._m, self.bias_s)
         n = len(pings)
         names = self._names()
         per_t = 3 + self.fit_bias
@@ -399,7 +410,7 @@ class BoxIn:
             bsig = float(sig[3 * self._m + j]) if self.fit_bias else None
             fixes.append(TransponderFix(
                 id=tid, transponder_n=tuple(float(v) for v in T_abs[j]), sigma_n_m=tuple(float(v) for v in sig[3 * j:3 * j + 3]),
-                depth_m=float(self._surface - T_abs[j, 2]), travel_time_bias_s=float(bias[j]) if self.fit_bias else None,
+                depth_m=float(self._surface - T_abs[j, 2]), travel_time_bias_s=float(bias[j]),
                 travel_time_bias_sigma_s=bsig, n_pings=int(sel.sum()), n_used=int(use.sum()),
                 rms_s=float(np.sqrt(np.mean(resid[use] ** 2))), rms_m=float(np.sqrt(np.mean(resid_m[use] ** 2))),
                 horizontal_offset_m=(float(hoff.min()), float(hoff.max()))))
@@ -444,6 +455,7 @@ class BoxIn:
             model=self.model, svp=svp_info, warnings=warnings, converged=bool(sol.success and sol.status != 0),
             settings={"model": self.model, "speed_mps": getattr(self._sm, "speed_mps", None), "fit_bias": self.fit_bias,
                       "fit_scale": self.fit_scale, "fit_lever_arm": self.fit_lever_arm,
-                      "sigma_travel_time_s": self.sigma_travel_time_s, "loss": self.loss, "f_scale": self.f_scale,
+                      "sigma_travel_time_s": self.sigma_travel_time_s,
+                      "bias_s": self.bias_s, "loss": self.loss, "f_scale": self.f_scale,
                       "reject_at": self.reject_at})
         return self
