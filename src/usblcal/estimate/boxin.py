@@ -35,7 +35,8 @@ from ..frames import CONVENTION
 from ..read.pings import Pings
 from ..read.svp import SoundSpeedProfile
 
-__all__ = ["LOSSES", "BoxIn", "BoxInResult", "TransponderFix", "load_boxin_transponder"]
+__all__ = ["LOSSES", "BoxIn", "BoxInResult", "TransponderFix", "PingObservations", "PingPartials",
+           "load_boxin_transponder"]
 
 log = logging.getLogger(__name__)
 
@@ -154,6 +155,67 @@ def load_boxin_transponder(path: str | os.PathLike, transponder_id: str | None =
     return E, N, U
 
 
+@dataclass
+class PingPartials:
+    """Partial derivatives of predicted two-way times (N,): d_T (N, 3) per m of the ping's
+    transponder (n), d_scale (N,) per unit of the sound-speed scale, d_lever (N, 3) per m of
+    the lever arm (b); the bias enters with 1. down, up: the one-way legs; tau: their sum (s)."""
+
+    down: object
+    up: object
+    tau: np.ndarray
+    d_T: np.ndarray | None = None
+    d_scale: np.ndarray | None = None
+    d_lever: np.ndarray | None = None
+
+
+class PingObservations:
+    """Pings prepared for prediction: the model t = (tau(P_tx, T) + tau(T, P_rx)) / k + b.
+
+    Positions are kept relative to ``origin`` (the mean antenna position, U = 0) so that
+    grid coordinates of 1e6 m lose no precision; transponder positions given to
+    :meth:`predict` are relative to it too. ``sound_model``: a model of
+    :mod:`usblcal.correct.soundspeed`.
+    """
+
+    def __init__(self, pings: Pings, sound_model, surface_height: float = 0.0, origin=None):
+        self.ids = pings.transponder_ids
+        lookup = {t: i for i, t in enumerate(self.ids)}
+        self.tid = np.array([lookup[t] for t in pings.transponder], dtype=int)
+        self.origin = (np.array([*np.mean(pings.p_tx[:, :2], axis=0), 0.0]) if origin is None
+                       else np.asarray(origin, dtype=float).reshape(3))
+        self.p_tx = pings.p_tx - self.origin
+        self.p_rx = pings.p_rx - self.origin
+        self.C_tx, self.C_rx = pings.C_nb_tx, pings.C_nb_rx
+        self.tt = np.asarray(pings.travel_time, dtype=float)
+        self.model = sound_model
+        self.surface = float(surface_height)
+        self.n = len(self.tt)
+
+    def transducers(self, lever_b, rows):
+        """Transducer positions at transmit and receive (relative to origin), (n, 3) each."""
+        return (self.p_tx[rows] + np.einsum("nij,j->ni", self.C_tx[rows], lever_b),
+                self.p_rx[rows] + np.einsum("nij,j->ni", self.C_rx[rows], lever_b))
+
+    def predict(self, T, bias, k: float, lever_b, rows, jac: bool = True):
+        """Predicted two-way times of ``rows`` (n,) and their :class:`PingPartials`.
+
+        T (m, 3): every transponder (relative to origin), in the order of ``ids``;
+        bias (m,) s; k the sound-speed scale; lever_b (3,) in b."""
+        j = self.tid[rows]
+        P_tx, P_rx = self.transducers(lever_b, rows)
+        d = self.model.one_way(P_tx, T[j], self.surface)
+        u = self.model.one_way(P_rx, T[j], self.surface)
+        tau = d.time_s + u.time_s
+        g = PingPartials(d, u, tau)
+        if jac:
+            g.d_T = (d.grad_b_n + u.grad_b_n) / k
+            g.d_scale = -tau / (k * k)
+            g.d_lever = (np.einsum("ni,nij->nj", d.grad_a_n, self.C_tx[rows])
+                         + np.einsum("ni,nij->nj", u.grad_a_n, self.C_rx[rows])) / k
+        return tau / k + np.asarray(bias)[j], g
+
+
 class BoxIn:
     """Box-in estimator (settings here; :meth:`fit` solves; results in ``result_``).
 
@@ -212,33 +274,26 @@ class BoxIn:
 
     def _predict(self, x, rows, jac: bool):
         T, bias, k, lever = self._unpack(x)
-        j = self._tid[rows]
-        C_tx, C_rx = self._C_tx[rows], self._C_rx[rows]
-        P_tx = self._p_tx[rows] + np.einsum("nij,j->ni", C_tx, lever)
-        P_rx = self._p_rx[rows] + np.einsum("nij,j->ni", C_rx, lever)
-        d = self._sm.one_way(P_tx, T[j], self._surface)
-        u = self._sm.one_way(P_rx, T[j], self._surface)
-        tau = d.time_s + u.time_s
-        pred = tau / k + bias[j]
-        aux = (d, u, tau, k)
+        pred, g = self._obs.predict(T, bias, k, lever, rows, jac)
+        aux = (g.down, g.up, g.tau, k)
         if not jac:
             return pred, None, aux
         m = self._m
         n = len(rows)
+        j = self._tid[rows]
         J = np.zeros((n, len(x)))
         r = np.arange(n)
-        gT = (d.grad_b_n + u.grad_b_n) / k
         for c in range(3):
-            J[r, 3 * j + c] = gT[:, c]
+            J[r, 3 * j + c] = g.d_T[:, c]
         o = 3 * m
         if self.fit_bias:
             J[r, o + j] = 1.0
             o += m
         if self.fit_scale:
-            J[:, o] = -tau / (k * k)
+            J[:, o] = g.d_scale
             o += 1
         if self.fit_lever_arm:
-            J[:, o:o + 3] = (np.einsum("ni,nij->nj", d.grad_a_n, C_tx) + np.einsum("ni,nij->nj", u.grad_a_n, C_rx)) / k
+            J[:, o:o + 3] = g.d_lever
         return pred, J, aux
 
     def _names(self):
@@ -267,8 +322,8 @@ class BoxIn:
                 x += list(np.asarray(self.initial_n[tid], dtype=float) - self._origin)
                 continue
             rows = np.flatnonzero(self._tid == self._ids.index(tid))
-            P = 0.5 * (self._p_tx[rows] + np.einsum("nij,j->ni", self._C_tx[rows], self._lever0)
-                       + self._p_rx[rows] + np.einsum("nij,j->ni", self._C_rx[rows], self._lever0))
+            P_tx, P_rx = self._obs.transducers(self._lever0, rows)
+            P = 0.5 * (P_tx + P_rx)
             r = 0.5 * c * (self._tt[rows] - self._bias0[self._ids.index(tid)])
             Ph = P[:, :2]
             A = 2.0 * (Ph - Ph.mean(axis=0))
@@ -320,17 +375,11 @@ class BoxIn:
         sea surface (depth = surface_height - U).
         """
         self._sm = make_model(self.model, svp, self.speed_mps)
-        self._ids = pings.transponder_ids
-        self._m = len(self._ids)
+        self._obs = obs = PingObservations(pings, self._sm, surface_height)
+        self._ids, self._m, self._tid, self._origin, self._tt = obs.ids, len(obs.ids), obs.tid, obs.origin, obs.tt
         lookup = {tid: i for i, tid in enumerate(self._ids)}
-        self._tid = np.array([lookup[t] for t in pings.transponder], dtype=int)
-        self._origin = np.array([*np.mean(pings.p_tx[:, :2], axis=0), 0.0])
-        self._p_tx = pings.p_tx - self._origin
-        self._p_rx = pings.p_rx - self._origin
-        self._C_tx, self._C_rx = pings.C_nb_tx, pings.C_nb_rx
-        self._tt = np.asarray(pings.travel_time, dtype=float)
         self._lever0 = np.asarray(lever_arm_b, dtype=float).reshape(3)
-        self._surface = float(surface_height)
+        self._surface = obs.surface
         if isinstance(self.bias_s, dict):
             unknown = sorted(set(self.bias_s) - set(self._ids))
             if unknown:
@@ -405,7 +454,7 @@ class BoxIn:
         for j, tid in enumerate(self._ids):
             sel = self._tid == j
             use = sel & used
-            P = self._p_tx[sel] + np.einsum("nij,j->ni", self._C_tx[sel], lever)
+            P = self._obs.transducers(lever, np.flatnonzero(sel))[0]
             hoff = np.hypot(*(P[:, :2] - T[j, :2]).T)
             bsig = float(sig[3 * self._m + j]) if self.fit_bias else None
             fixes.append(TransponderFix(
