@@ -175,3 +175,22 @@ def test_svp_reads_and_is_left_untouched(tmp_path):
     prof = read_svp(p)
     assert prof.depth_m.tolist() == [0, 50, 400] and prof.speed_at(25.0) == pytest.approx(1529.25)
     assert prof.speed_at(1000.0) == 1490.0 and p.read_text() == text
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(1440.0, 1560.0), min_size=2, max_size=12), st.floats(1.0, 20.0), st.floats(30.0, 2500.0),
+       st.floats(0.0, 3.0))
+def test_eigenray_lands_or_says_it_cannot(speeds, za, zb, ratio):
+    depth = np.linspace(0.0, 2600.0, len(speeds))
+    prof = SoundSpeedProfile(depth, np.array(speeds))
+    X = ratio * (zb - za)
+    p, T, ok, _ = eigenray(prof, np.array([za]), np.array([zb]), np.array([X]))
+    x, t = ray_distance_time(prof, za, zb, p)
+    if ok[0]:
+        assert abs(x[0] - X) < 1e-6 and abs(t[0] - T[0]) < 1e-12
+        assert T[0] >= np.hypot(X, zb - za) / max(speeds) - 1e-12      # no faster than the fastest straight line
+    else:
+        assert x[0] < X       # even the limiting ray falls short
