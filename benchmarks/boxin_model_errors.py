@@ -58,6 +58,30 @@ def table2():
         print(f"{D:>8.0f} " + " ".join(f"{v:>10.1f}" for v in row))
 
 
+def table3():
+    """Thinning a dense cast (SoundSpeedProfile.thinned): samples kept and the worst one-way
+    range error against ray tracing through the full cast (offsets 0-2 x depth, depths 60-2000 m)."""
+    from usblcal.correct.soundspeed import RayTrace
+    from usblcal.read.svp import SoundSpeedProfile
+    z = np.arange(0.0, 2501.0, 1.0)
+    smooth = PROFILE.speed_at(z)
+    noisy = smooth + 0.05 * np.random.default_rng(1).standard_normal(len(z))
+    A = np.array([[k * d, 0.0, -6.0] for d in DEPTHS for k in (0.0, 0.5, 1.0, 2.0)])
+    B = np.array([[0.0, 0.0, -d] for d in DEPTHS for k in (0.0, 0.5, 1.0, 2.0)])
+    print("\nTable 3: thinning a 1 m cast (2501 samples): samples kept, worst one-way range error (mm)")
+    print(f"{'tol m/s':>8} {'smooth cast':>18} {'cast + 0.05 m/s noise':>24}")
+    for tol in (0.01, 0.05, 0.1, 0.2, 0.5):
+        cells = []
+        for c in (smooth, noisy):
+            cast = SoundSpeedProfile(z, c)
+            ref = RayTrace(cast).one_way(A, B).time_s
+            th = cast.thinned(tol)
+            err = np.max(np.abs(RayTrace(th).one_way(A, B).time_s - ref)) / mean_slowness(cast, 6.0, 1000.0)[0]
+            cells.append(f"{len(th):>6} {err * 1e3:>8.2f}")
+        print(f"{tol:>8g} {cells[0]:>18} {cells[1]:>24}")
+
+
 if __name__ == "__main__":
     table1()
     table2()
+    table3()

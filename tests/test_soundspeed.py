@@ -194,3 +194,12 @@ def test_eigenray_lands_or_says_it_cannot(speeds, za, zb, ratio):
         assert T[0] >= np.hypot(X, zb - za) / max(speeds) - 1e-12      # no faster than the fastest straight line
     else:
         assert x[0] < X       # even the limiting ray falls short
+
+
+def test_thinned_profile_stays_within_tolerance():
+    z = np.arange(0.0, 2001.0, 1.0)
+    cast = SoundSpeedProfile(z, smooth_c(z) + 0.03 * np.random.default_rng(0).standard_normal(len(z)))
+    th = cast.thinned(0.1)
+    assert 10 < len(th) < len(cast) and th.depth_m[0] == 0.0 and th.depth_m[-1] == 2000.0
+    assert np.max(np.abs(th.speed_at(z) - cast.speed_mps)) <= 0.1 + 1e-12
+    assert cast.thinned(0.0) is cast

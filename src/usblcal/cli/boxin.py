@@ -19,6 +19,8 @@ def register(sub):
                    help="GNSS antenna -> transducer in the body frame (x starboard, y forward, z up), m")
     p.add_argument("--surface-height", type=float, default=0.0, metavar="U",
                    help="grid height U of the sea surface (default 0); depth = U - transponder U")
+    p.add_argument("--svp-thin", type=float, default=0.0, metavar="M/S",
+                   help="thin the profile to the fewest samples within M/S of it (speeds up dense casts; docs/box-in.md)")
     p.add_argument("--model", choices=MODELS, default="raytrace", help="sound-speed model (default raytrace)")
     p.add_argument("--sound-speed", type=float, metavar="M/S",
                    help="speed for --model constant (default: the profile's harmonic mean)")
@@ -41,6 +43,10 @@ def run(args) -> int:
         raise UsageError("--svp is needed (or --model constant --sound-speed M/S)")
     pings = read_pings(args.pings)
     svp = read_svp(args.svp) if args.svp else None
+    if svp is not None and args.svp_thin > 0:
+        n0 = len(svp)
+        svp = svp.thinned(args.svp_thin)
+        print(f"profile thinned from {n0} to {len(svp)} samples (within {args.svp_thin:g} m/s)")
     est = BoxIn(model=args.model, speed_mps=args.sound_speed, fit_bias=args.turnaround, fit_scale=args.scale, bias_s=args.delay,
                 fit_lever_arm=args.solve_lever_arm, sigma_travel_time_s=args.sigma, loss=args.loss,
                 reject_at=args.reject_at or None)

@@ -63,6 +63,30 @@ class SoundSpeedProfile:
     def to_frame(self) -> pl.DataFrame:
         return pl.DataFrame({"depth": self.depth_m, "speed": self.speed_mps})
 
+    def thinned(self, tol_mps: float) -> "SoundSpeedProfile":
+        """The fewest samples (Douglas-Peucker) whose linear interpolation stays within
+        ``tol_mps`` of this profile at every sample: a dense cast (1 m bins) made fast to
+        ray-trace. The first and last samples are always kept."""
+        if not tol_mps > 0 or len(self) <= 2:
+            return self
+        z, c = self.depth_m, self.speed_mps
+        keep = np.zeros(len(z), dtype=bool)
+        keep[[0, -1]] = True
+        stack = [(0, len(z) - 1)]
+        while stack:
+            i, j = stack.pop()
+            if j - i < 2:
+                continue
+            seg = slice(i + 1, j)
+            line = c[i] + (c[j] - c[i]) * (z[seg] - z[i]) / (z[j] - z[i])
+            dev = np.abs(c[seg] - line)
+            k = int(np.argmax(dev))
+            if dev[k] > tol_mps:
+                m = i + 1 + k
+                keep[m] = True
+                stack += [(i, m), (m, j)]
+        return SoundSpeedProfile(z[keep], c[keep], source=f"{self.source} (thinned to {tol_mps:g} m/s)")
+
     @classmethod
     def constant(cls, speed_mps: float) -> "SoundSpeedProfile":
         """A uniform water column."""
