@@ -15,8 +15,8 @@ transponder's E, N, U; optionally b per transponder, k, and l.
 The fit is Gauss-Newton / trust-region (scipy.optimize.least_squares) on residuals
 normalised by the a-priori travel-time sigma, with a Huber or Cauchy loss; then one final
 rejection of the pings whose normalised residual exceeds ``reject_at`` (normalised by the
-larger of the a-priori sigma and the robust spread 1.4826 MAD of the residuals) and a refit
-on the rest. Covariance: sigma0^2 (J^T J)^-1 with sigma0^2 the a-posteriori variance factor.
+larger of the a-priori sigma and the robust spread 1.4826 MAD of the residuals) and a plain
+least-squares refit on the rest (with ``reject_at=None``, the robust fit is final). Covariance: sigma0^2 (J^T J)^-1 with sigma0^2 the a-posteriori variance factor.
 """
 
 from __future__ import annotations
@@ -413,7 +413,10 @@ class BoxIn:
                 raise ValueError(f"{pings.source}: transponder {tid!r} keeps {int(used[self._tid == i].sum())} pings "
                                  f"after rejection; too few to solve (check the data or raise reject_at)")
         rows = np.flatnonzero(used)
-        if not used.all():
+        if self.reject_at is not None and self.loss != "linear":
+            # after the rejection, plain least squares on the kept pings: the estimate the covariance describes
+            sol = self._solve(sol.x, rows, "linear")
+        elif not used.all():
             sol = self._solve(sol.x, rows, self.loss)
         self._finish(pings, svp, sol, rows, used, reason, names)
         return self
