@@ -341,19 +341,30 @@ class BoxIn:
         return np.asarray(x, dtype=float)
 
     # ---- fit -----------------------------------------------------------------------------
-    def _solve(self, x0, rows, loss):
+    def _solve(self, x0, rows, loss, tight: bool = True):
         """Robust least squares from x0; with a robust loss, first at a loss threshold wide
-        enough for the starting residuals (continuation), then at ``f_scale``."""
+        enough for the starting residuals (continuation), then at ``f_scale``. ``tight=False``:
+        looser stopping tolerances (a plain least-squares refit follows)."""
         s = self.sigma_travel_time_s
         tt = self._tt[rows]
 
+        cache: dict = {}
+
+        def evaluate(x):
+            # least_squares asks for the Jacobian at the point it just evaluated: trace the rays once
+            if cache.get("x") is None or not np.array_equal(cache["x"], x):
+                pred, J, _ = self._predict(x, rows, True)
+                cache.update(x=np.array(x, copy=True), r=(tt - pred) / s, J=-J / s)
+            return cache
+
         def fun(x):
-            return (tt - self._predict(x, rows, False)[0]) / s
+            return evaluate(x)["r"]
 
         def jac(x):
-            return -self._predict(x, rows, True)[1] / s
+            return evaluate(x)["J"]
 
-        kw = dict(jac=jac, loss=loss, x_scale="jac", method="trf", ftol=1e-14, xtol=1e-12, gtol=1e-14)
+        tol = dict(ftol=1e-14, xtol=1e-12, gtol=1e-14) if tight else dict(ftol=1e-10, xtol=1e-8, gtol=1e-10)
+        kw = dict(jac=jac, loss=loss, x_scale="jac", method="trf", **tol)
         nfev = 0
         if loss != "linear":
             r0 = fun(x0)
@@ -398,7 +409,8 @@ class BoxIn:
             raise ValueError(f"{pings.source}: {n} pings for {len(names)} unknowns")
         x0 = self._start(pings, svp)
         all_rows = np.arange(n)
-        sol = self._solve(x0, all_rows, self.loss)
+        refit = self.reject_at is not None and self.loss != "linear"
+        sol = self._solve(x0, all_rows, self.loss, tight=not refit)
         reason = np.full(n, "", dtype=object)
         pred, _, (d, u, _, _) = self._predict(sol.x, all_rows, False)
         resid = self._tt - pred
@@ -413,7 +425,7 @@ class BoxIn:
                 raise ValueError(f"{pings.source}: transponder {tid!r} keeps {int(used[self._tid == i].sum())} pings "
                                  f"after rejection; too few to solve (check the data or raise reject_at)")
         rows = np.flatnonzero(used)
-        if self.reject_at is not None and self.loss != "linear":
+        if refit:
             # after the rejection, plain least squares on the kept pings: the estimate the covariance describes
             sol = self._solve(sol.x, rows, "linear")
         elif not used.all():
