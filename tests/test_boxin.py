@@ -95,18 +95,21 @@ def test_outliers_are_rejected_and_counted():
 
 
 def test_monte_carlo_sigmas_are_honest():
-    """Seeded trials: the reported sigma of the deep transponder's depth matches the spread."""
+    """Seeded trials: the reported sigmas of the deep transponder's E and U and of its delay
+    match the spread of the estimates."""
     seeds = np.random.SeedSequence(2024).spawn(12)
     sc = scenario(sigma_travel_time_s=30e-6, pings_per_circle=25)
     sc.transponders = sc.transponders[:1]
+    truth = np.r_[sc.transponders[0].position_n[0], sc.transponders[0].position_n[2], sc.transponders[0].turnaround_s]
     errs, sig = [], []
     for s in seeds:
         sim = simulate_pings(sc, PROFILE, np.random.default_rng(s))
         r = BoxIn(fit_bias=True, fit_scale=True, sigma_travel_time_s=30e-6).fit(sim.pings, PROFILE, sc.lever_arm_b).result_
-        errs.append(r.transponders[0].transponder_n[2] + 1500.0)
-        sig.append(r.transponders[0].sigma_n_m[2])
-    ratio = np.std(errs, ddof=0) / np.mean(sig)
-    assert 0.5 < ratio < 1.6
+        f = r.transponders[0]
+        errs.append(np.r_[f.transponder_n[0], f.transponder_n[2], f.travel_time_bias_s] - truth)
+        sig.append([f.sigma_n_m[0], f.sigma_n_m[2], f.travel_time_bias_sigma_s])
+    ratio = np.sqrt(np.mean(np.square(errs), axis=0)) / np.mean(sig, axis=0)
+    assert np.all((0.5 < ratio) & (ratio < 1.6)), ratio
 
 
 def test_narrow_pattern_warns_depth_scale_correlation():

@@ -341,10 +341,11 @@ class BoxIn:
         return np.asarray(x, dtype=float)
 
     # ---- fit -----------------------------------------------------------------------------
-    def _solve(self, x0, rows, loss, tight: bool = True):
+    def _solve(self, x0, rows, loss):
         """Robust least squares from x0; with a robust loss, first at a loss threshold wide
-        enough for the starting residuals (continuation), then at ``f_scale``. ``tight=False``:
-        looser stopping tolerances (a plain least-squares refit follows)."""
+        enough for the starting residuals (continuation), then at ``f_scale``. The stopping
+        tolerances are tight on purpose: depth, bias and scale form a long narrow valley in
+        which looser ones stop early, far from the minimum (seen in the Monte Carlo test)."""
         s = self.sigma_travel_time_s
         tt = self._tt[rows]
 
@@ -363,8 +364,7 @@ class BoxIn:
         def jac(x):
             return evaluate(x)["J"]
 
-        tol = dict(ftol=1e-14, xtol=1e-12, gtol=1e-14) if tight else dict(ftol=1e-10, xtol=1e-8, gtol=1e-10)
-        kw = dict(jac=jac, loss=loss, x_scale="jac", method="trf", **tol)
+        kw = dict(jac=jac, loss=loss, x_scale="jac", method="trf", ftol=1e-14, xtol=1e-12, gtol=1e-14)
         nfev = 0
         if loss != "linear":
             r0 = fun(x0)
@@ -410,7 +410,7 @@ class BoxIn:
         x0 = self._start(pings, svp)
         all_rows = np.arange(n)
         refit = self.reject_at is not None and self.loss != "linear"
-        sol = self._solve(x0, all_rows, self.loss, tight=not refit)
+        sol = self._solve(x0, all_rows, self.loss)
         reason = np.full(n, "", dtype=object)
         pred, _, (d, u, _, _) = self._predict(sol.x, all_rows, False)
         resid = self._tt - pred
@@ -492,6 +492,10 @@ class BoxIn:
             if R > 0.7:
                 warnings.append(f"headings are concentrated (mean resultant length {R:.2f}): the lever arm is "
                                 f"poorly determined; sail headings round the compass")
+        n_rej = int((~used).sum())
+        if n_rej > 0.2 * n:
+            warnings.append(f"{n_rej} of {n} pings rejected (more than 20 %): check --sigma, the profile, the "
+                            f"lever arm and the data; a wrong model makes good pings look bad")
         if not sol.success or sol.status == 0:
             warnings.append(f"the solver stopped before converging ({sol.message})")
         if svp is not None and self.model != "constant":
