@@ -10,13 +10,9 @@ from ..read.svp import read_svp
 from ._args import triple
 
 
-def register(sub):
-    p = sub.add_parser("boxin", help="box-in transponders from two-way travel times (docs/box-in.md)",
-                       description=__doc__)
-    p.add_argument("pings", help="ping table (CSV or Parquet, see docs/box-in.md)")
+def add_sound_args(p) -> None:
+    """The travel-time model's options (usblcal boxin; calibrate --method lsq --pings)."""
     p.add_argument("--svp", metavar="SVP.csv", help="sound-velocity profile: depth (m, down), speed (m/s)")
-    p.add_argument("--lever-arm", type=triple, default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
-                   help="GNSS antenna -> transducer in the body frame (x starboard, y forward, z up), m")
     p.add_argument("--surface-height", type=float, default=0.0, metavar="U",
                    help="grid height U of the sea surface (default 0); depth = U - transponder U")
     p.add_argument("--svp-thin", type=float, default=0.0, metavar="M/S",
@@ -28,8 +24,30 @@ def register(sub):
     p.add_argument("--delay", type=float, default=0.0, metavar="S",
                    help="known travel-time bias (turn-around delay), s: subtracted; the start value with --turnaround")
     p.add_argument("--scale", action="store_true", help="solve a sound-speed scale")
-    p.add_argument("--solve-lever-arm", action="store_true", help="solve the lever arm (needs headings all round)")
     p.add_argument("--sigma", type=float, default=5e-5, metavar="S", help="a-priori two-way time sigma, s (default 5e-5)")
+
+
+def read_profile(args):
+    """The profile of --svp (thinned with --svp-thin), or None; checks that the model has what it needs."""
+    from . import UsageError
+    if args.svp is None and not (args.model == "constant" and args.sound_speed):
+        raise UsageError("--svp is needed (or --model constant --sound-speed M/S)")
+    svp = read_svp(args.svp) if args.svp else None
+    if svp is not None and args.svp_thin > 0:
+        n0 = len(svp)
+        svp = svp.thinned(args.svp_thin)
+        print(f"profile thinned from {n0} to {len(svp)} samples (within {args.svp_thin:g} m/s)")
+    return svp
+
+
+def register(sub):
+    p = sub.add_parser("boxin", help="box-in transponders from two-way travel times (docs/box-in.md)",
+                       description=__doc__)
+    p.add_argument("pings", help="ping table (CSV or Parquet, see docs/box-in.md)")
+    p.add_argument("--lever-arm", type=triple, default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
+                   help="GNSS antenna -> transducer in the body frame (x starboard, y forward, z up), m")
+    add_sound_args(p)
+    p.add_argument("--solve-lever-arm", action="store_true", help="solve the lever arm (needs headings all round)")
     p.add_argument("--loss", choices=LOSSES, default="huber", help="robust loss (default huber)")
     p.add_argument("--reject-at", type=float, default=4.0, metavar="K",
                    help="reject pings whose normalised residual exceeds K (default 4; 0: no rejection)")
@@ -38,15 +56,8 @@ def register(sub):
 
 
 def run(args) -> int:
-    from . import UsageError
-    if args.svp is None and not (args.model == "constant" and args.sound_speed):
-        raise UsageError("--svp is needed (or --model constant --sound-speed M/S)")
+    svp = read_profile(args)
     pings = read_pings(args.pings)
-    svp = read_svp(args.svp) if args.svp else None
-    if svp is not None and args.svp_thin > 0:
-        n0 = len(svp)
-        svp = svp.thinned(args.svp_thin)
-        print(f"profile thinned from {n0} to {len(svp)} samples (within {args.svp_thin:g} m/s)")
     est = BoxIn(model=args.model, speed_mps=args.sound_speed, fit_bias=args.turnaround, fit_scale=args.scale, bias_s=args.delay,
                 fit_lever_arm=args.solve_lever_arm, sigma_travel_time_s=args.sigma, loss=args.loss,
                 reject_at=args.reject_at or None)
