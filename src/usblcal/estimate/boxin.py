@@ -443,14 +443,16 @@ class BoxIn:
         rw = resid[rows] / self.sigma_travel_time_s
         dof = max(len(rows) - len(x), 1)
         sigma0 = float(math.sqrt(np.sum(rw ** 2) / dof))
-        U_, sv, Vt = np.linalg.svd(Jw, full_matrices=False)
+        D = np.linalg.norm(Jw, axis=0)                   # columns to unit norm: seconds, metres and
+        D = np.where(D > 0, D, 1.0)                      # a unitless scale differ by orders of magnitude
+        _, sv, Vt = np.linalg.svd(Jw / D, full_matrices=False)
         warnings = []
         rank_tol = sv[0] * 1e-10 if sv.size else 0.0
         if np.any(sv <= rank_tol):
             warnings.append("the geometry does not determine every unknown (rank-deficient normal equations): "
                             "sigmas are pseudo-inverse values; add offsets, headings or fix parameters")
         inv = np.where(sv > rank_tol, 1.0 / np.where(sv > 0, sv, 1.0) ** 2, 0.0)
-        cov = (Vt.T * inv) @ Vt * sigma0 ** 2
+        cov = (Vt.T * inv) @ Vt / np.outer(D, D) * sigma0 ** 2
         sig = np.sqrt(np.maximum(np.diag(cov), 0.0))
         with np.errstate(invalid="ignore", divide="ignore"):
             corr = cov / np.outer(sig, sig)
