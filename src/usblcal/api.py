@@ -58,10 +58,18 @@ def calibrate(survey: Survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0), *, rol
     return Calibration(result=est.result_, estimator=est, before=before, after=after)
 
 
-def _calibrate_lsq(survey: Survey, transponder_n, lever_arm_b, **options) -> Calibration:
+def _calibrate_lsq(survey: Survey, transponder_n, lever_arm_b, pings=None, svp=None, surface_height: float = 0.0,
+                   transponder_id: str | None = None, **options) -> Calibration:
     """Joint least squares; positioning after uses the solved transponder, lever arm and
-    range scale, over the fixes it kept."""
-    est = LsqCalibrator(**options).fit(survey, transponder_n, lever_arm_b)
+    range scale, over the fixes it kept. With ``pings`` (and ``svp``), the travel times of
+    transponder ``transponder_id`` enter the fit too (:class:`~usblcal.estimate.joint.JointCalibrator`;
+    its ping settings go in ``options``)."""
+    if pings is not None:
+        from .estimate.joint import JointCalibrator
+        est = JointCalibrator(**options).fit(survey, transponder_n, lever_arm_b, pings=pings, svp=svp,
+                                             surface_height=surface_height, transponder_id=transponder_id)
+    else:
+        est = LsqCalibrator(**options).fit(survey, transponder_n, lever_arm_b)
     r = est.result_
     before = positioning_stats(survey, transponder_n, lever_arm_b, None)
     scaled = replace(survey, r_t=survey.r_t / r.range_scale)

@@ -37,14 +37,36 @@ def register(sub):
     p.add_argument("--json", metavar="OUT", help="write the result (docs/json-result.md) to OUT")
     p.add_argument("--history", action="store_true", help="print every line's iteration history")
     add_lsq_args(p)
+    add_ping_args(p)
     return p
+
+
+def add_ping_args(p) -> None:
+    """calibrate --method lsq --pings: travel times in the joint fit (docs/box-in.md)."""
+    from .boxin import add_sound_args
+    g = p.add_argument_group("travel times in the joint least squares (--method lsq --pings)")
+    g.add_argument("--pings", metavar="PINGS", help="ping table of the survey's transponder (--transponder-id picks it "
+                                                     "when the table has several); needs --svp")
+    add_sound_args(g)
+
+
+def ping_options(args) -> dict:
+    """JointCalibrator settings and data from the parsed options (empty without --pings)."""
+    if not getattr(args, "pings", None):
+        return {}
+    from ..read.pings import read_pings
+    from .boxin import read_profile
+    return dict(pings=read_pings(args.pings), svp=read_profile(args), surface_height=args.surface_height,
+                transponder_id=args.transponder_id, sound_model=args.model, speed_mps=args.sound_speed,
+                fit_bias=args.turnaround, bias_s=args.delay, fit_sound_speed=args.scale,
+                sigma_travel_time_s=args.sigma, ping_loss=args.loss, ping_reject_at=args.reject)
 
 
 def resolve_transponder(args) -> tuple[float, float, float]:
     """--transponder E,N,U, or the position from --transponder-from BOXIN.json [--transponder-id]."""
-    if getattr(args, "transponder_id", None) and not getattr(args, "transponder_from", None):
+    if getattr(args, "transponder_id", None) and not (getattr(args, "transponder_from", None) or getattr(args, "pings", None)):
         from . import UsageError
-        raise UsageError("--transponder-id goes with --transponder-from")
+        raise UsageError("--transponder-id goes with --transponder-from or --pings")
     if getattr(args, "transponder_from", None):
         from ..estimate.boxin import load_boxin_transponder
         args.transponder = load_boxin_transponder(args.transponder_from, args.transponder_id)
@@ -102,7 +124,8 @@ def lsq_options(args) -> dict:
 
 def _run_lsq(args, survey) -> int:
     from ..report.lsq import correlation_table, parameter_table, residual_table
-    cal = calibrate(survey, args.transponder, args.lever_arm, method="lsq", max_iter=args.max_iter, **lsq_options(args))
+    cal = calibrate(survey, args.transponder, args.lever_arm, method="lsq", max_iter=args.max_iter, **lsq_options(args),
+                    **ping_options(args))
     r = cal.result
     print(f"usblcal calibrate: {args.survey}: {len(survey)} fixes in {len(r.lines)} line(s), method {r.method}")
     print()
@@ -112,6 +135,11 @@ def _run_lsq(args, survey) -> int:
     print(correlation_table(r.correlation_names, r.correlation))
     print()
     print(residual_table(r.residuals, r.rejected, r.lines))
+    if "pings" in r.residuals:
+        rp, jp = r.residuals["pings"], r.rejected["pings"]
+        print(f"travel times of {rp['transponder_id']}: {rp['n_used']} pings used, {jp['total']} rejected"
+              + (" (" + ", ".join(f"{k} {v}" for k, v in sorted(jp["by_reason"].items())) + ")" if jp["total"] else "")
+              + f", residual RMS {rp['rms_s'] * 1e6:.1f} us")
     print()
     print(f"Calibration: alpha = {r.alpha_deg:.4f} deg, beta = {r.beta_deg:.4f} deg, gamma = {r.gamma_deg:.4f} deg"
           f"   [{r.convention.split(':')[0]}: see docs/conventions.md]")
@@ -127,6 +155,9 @@ def _run_lsq(args, survey) -> int:
 
 def run(args) -> int:
     resolve_transponder(args)
+    if getattr(args, "pings", None) and getattr(args, "method", "seed") != "lsq":
+        from . import UsageError
+        raise UsageError("--pings needs --method lsq (the seed's method uses fixes only)")
     survey = read_survey(args.survey, levelled=args.levelled)
     if getattr(args, "method", "seed") == "lsq":
         return _run_lsq(args, survey)

@@ -7,3 +7,6 @@ __all__ = ["BoxIn", "BoxInResult", "load_boxin_transponder", "ROLL_FROM", "LineM
 from .lsq import LsqCalibrator, LsqResult  # noqa: E402
 
 __all__ += ["LsqCalibrator", "LsqResult"]
+from .joint import JointCalibrator, PingBlock  # noqa: E402
+
+__all__ += ["JointCalibrator", "PingBlock"]

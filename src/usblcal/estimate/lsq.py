@@ -66,7 +66,8 @@ log = logging.getLogger(__name__)
 
 #: The full parameter vector (internal units: radians for the three angles).
 PARAM_NAMES = ("alpha_deg", "beta_deg", "gamma_deg", "transponder_e_m", "transponder_n_m", "transponder_u_m",
-               "range_scale", "lever_x_m", "lever_y_m", "lever_z_m", "latency_s")
+               "range_scale", "lever_x_m", "lever_y_m", "lever_z_m", "latency_s",
+               "travel_time_bias_s", "sound_speed_scale")   # the last two: travel-time blocks (estimate/joint.py)
 _I_ANG, _I_T, _I_S, _I_L, _I_TAU = slice(0, 3), slice(3, 6), 6, slice(7, 10), 10
 LOSSES = ("huber", "cauchy", "linear")
 TRANSPONDER_MODES = ("free", "fixed", "prior")
@@ -235,6 +236,8 @@ class FixBlock:
                 J[:, :, j] = q
             elif c in (7, 8, 9):   # -s C_bt^T
                 J[:, :, j] = -s * C_bt.T[:, c - 7]
+            elif c != _I_TAU:   # travel-time parameters (estimate/joint.py): no effect on fixes
+                J[:, :, j] = 0.0
             else:           # latency: dC_nb/dtau = hdot dC/dh + pdot dC/dp + rdot dC/dr, dp/dtau = v
                 w = V["w"]
                 dC = (-w[:, 0, None, None] * (_KZ @ C_nb)
@@ -723,6 +726,8 @@ class LsqCalibrator:
                 bound, unit = ws["range_scale"], ""
             elif nm.startswith("lever"):
                 bound, unit = ws["lever_m"], "m"
+            elif nm == "sound_speed_scale":
+                bound, unit = ws["range_scale"], ""
             else:
                 bound, unit = ws["latency_s"], "s"
             if not s <= bound:

@@ -27,7 +27,8 @@ def parameter_table(parameters: dict, sigma: dict, title: str = "Estimated param
 def correlation_table(names: list, matrix) -> str:
     """The correlation matrix, two decimals."""
     short = [n.replace("transponder_", "T").replace("_deg", "").replace("_m", "").replace("lever_", "l")
-             .replace("range_scale", "scale").replace("latency_s", "tau") for n in names]
+             .replace("range_scale", "scale").replace("latency_s", "tau")
+             .replace("travel_time_bias_s", "tt_bias").replace("sound_speed_scale", "c_scale") for n in names]
     rows = ["Correlation", f"{'':<8}" + "".join(f"{s:>8}" for s in short)]
     for s, row in zip(short, matrix):
         rows.append(f"{s:<8}" + "".join(f"{v:>8.2f}" for v in row))
