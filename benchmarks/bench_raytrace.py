@@ -39,10 +39,11 @@ def scalar_loop(lay, za, zb, X):
 def main():
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 100_000
     z1m = np.arange(0.0, 1601.0, 1.0)
+    strong = layered_profile("strong")
     profiles = {
         "one gradient layer": layered_profile("linear"),
-        "strong layered (107 samples)": layered_profile("strong"),
-        "1 m CTD cast (1601 samples)": SoundSpeedProfile(z1m, layered_profile("strong").speed_at(z1m)),
+        f"strong layered ({len(strong)} samples)": strong,
+        f"1 m CTD cast ({len(z1m)} samples)": SoundSpeedProfile(z1m, strong.speed_at(z1m)),
     }
     print(f"{'profile':<30} {'pings':>8} {'vectorised/s':>13} {'loop/s':>9} {'ratio':>7} {'iters':>6} {'max |dX| m':>11}")
     for name, prof in profiles.items():
