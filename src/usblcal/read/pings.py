@@ -27,7 +27,7 @@ import polars as pl
 
 from .._io import atomic_path
 from ..frames import attitude2C_nb
-from .survey import _LIMITS, SurveyError, _numeric, _parse_time, _read_frame
+from .survey import SurveyError, _check_columns, _numeric, _parse_time, _read_frame
 
 __all__ = ["PING_COLUMNS", "POSE_TX", "POSE_RX", "Pings", "PingTableError", "read_pings", "pings_from_frame",
            "write_pings"]
@@ -97,34 +97,19 @@ class Pings:
 
 
 def _checked(df: pl.DataFrame, name: str, source: str) -> np.ndarray:
-    arr = _numeric(df, name, source)
-    base = name.rsplit("_", 1)[0]
-    if base in _LIMITS:
-        lo, hi = _LIMITS[base]
-        out = (arr < lo) | (arr > hi)
-        if out.any():
-            r = int(np.flatnonzero(out)[0])
-            raise SurveyError(f"{arr[r]} degrees is outside [{lo}, {hi}]", path=source, row=r, column=name)
-    return arr
+    """A pose column, with the survey table's limits of its angle (heading_tx -> heading)."""
+    return _numeric(df, name, source, limits=name.rsplit("_", 1)[0])
 
 
 def pings_from_frame(df: pl.DataFrame, *, source: str = "<memory>") -> Pings:
     """Validate a DataFrame with the documented columns; errors name source, row and column."""
     cols = list(df.columns)
-    unknown = [c for c in cols if c not in PING_COLUMNS]
-    if unknown:
-        raise SurveyError(f"unknown column(s) {unknown}; the ping table has {list(PING_COLUMNS)} "
-                          f"(time_rx and the *_rx pose optional)", path=source, column=unknown[0])
-    missing = [c for c in _REQUIRED if c not in cols]
-    if missing:
-        raise SurveyError(f"missing column(s) {missing}", path=source, column=missing[0])
+    _check_columns(df, PING_COLUMNS, _REQUIRED, source, "the ping table", "time_rx and the *_rx pose optional")
     rx_given = [c for c in POSE_RX if c in cols]
     if rx_given and len(rx_given) != len(POSE_RX):
         lack = [c for c in POSE_RX if c not in cols]
         raise SurveyError(f"the receive pose needs all of {list(POSE_RX)} or none; missing {lack}",
                           path=source, column=lack[0])
-    if df.height == 0:
-        raise SurveyError("the table has no rows", path=source)
     ids = df.get_column("transponder").cast(pl.String).str.strip_chars()
     null = (ids.is_null() | (ids == "")).to_numpy()
     if null.any():

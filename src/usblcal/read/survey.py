@@ -197,7 +197,8 @@ def _parse_time(col: pl.Series, path: str) -> tuple[np.ndarray, bool]:
     return dt.dt.epoch("us").cast(pl.Float64).to_numpy() / 1e6, True
 
 
-def _numeric(df: pl.DataFrame, name: str, path: str) -> np.ndarray:
+def _numeric(df: pl.DataFrame, name: str, path: str, limits: str | None = None) -> np.ndarray:
+    """Column ``name`` as finite floats; angle limits of ``_LIMITS[limits or name]`` when there are any."""
     col = df.get_column(name)
     if col.dtype.is_numeric():
         vals = col.cast(pl.Float64)
@@ -219,13 +220,27 @@ def _numeric(df: pl.DataFrame, name: str, path: str) -> np.ndarray:
         r = int(np.flatnonzero(nonfinite)[0])
         raise SurveyError(f"value {arr[r]} is NaN or infinite ({int(nonfinite.sum())} in this column)",
                           path=path, row=r, column=name)
-    if name in _LIMITS:
-        lo, hi = _LIMITS[name]
+    if (limits or name) in _LIMITS:
+        lo, hi = _LIMITS[limits or name]
         out = (arr < lo) | (arr > hi)
         if out.any():
             r = int(np.flatnonzero(out)[0])
             raise SurveyError(f"{arr[r]} degrees is outside [{lo}, {hi}]", path=path, row=r, column=name)
     return arr
+
+
+def _check_columns(df: pl.DataFrame, known, required, source: str, what: str, note: str) -> None:
+    """Refuse unknown and missing columns, and an empty table (errors name the column)."""
+    cols = list(df.columns)
+    unknown = [c for c in cols if c not in known]
+    if unknown:
+        raise SurveyError(f"unknown column(s) {unknown}; {what} has exactly {list(known)} ({note})",
+                          path=source, column=unknown[0])
+    missing = [c for c in required if c not in cols]
+    if missing:
+        raise SurveyError(f"missing column(s) {missing}", path=source, column=missing[0])
+    if df.height == 0:
+        raise SurveyError("the table has no rows", path=source)
 
 
 def survey_from_frame(df: pl.DataFrame, *, source: str = "<memory>", levelled: bool = False,
@@ -238,15 +253,7 @@ def survey_from_frame(df: pl.DataFrame, *, source: str = "<memory>", levelled: b
     extent is less than ``min_aspect`` times its cross-track spread (degenerate geometry).
     """
     cols = list(df.columns)
-    unknown = [c for c in cols if c not in SURVEY_COLUMNS]
-    if unknown:
-        raise SurveyError(f"unknown column(s) {unknown}; the survey table has exactly {list(SURVEY_COLUMNS)} "
-                          f"(line and height optional)", path=source, column=unknown[0])
-    missing = [c for c in REQUIRED_COLUMNS if c not in cols]
-    if missing:
-        raise SurveyError(f"missing column(s) {missing}", path=source, column=missing[0])
-    if df.height == 0:
-        raise SurveyError("the table has no rows", path=source)
+    _check_columns(df, SURVEY_COLUMNS, REQUIRED_COLUMNS, source, "the survey table", "line and height optional")
     time, is_utc = _parse_time(df.get_column("time"), source)
     if not np.all(np.isfinite(time)):
         r = int(np.flatnonzero(~np.isfinite(time))[0])

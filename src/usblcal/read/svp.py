@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from .survey import SurveyError, _numeric, _read_frame
+from .survey import SurveyError, _check_columns, _numeric, _read_frame
 
 __all__ = ["SVP_COLUMNS", "SPEED_LIMITS_MPS", "SoundSpeedProfile", "read_svp", "svp_from_frame"]
 
@@ -95,15 +95,7 @@ class SoundSpeedProfile:
 
 def svp_from_frame(df: pl.DataFrame, *, source: str = "<memory>") -> SoundSpeedProfile:
     """Validate a DataFrame with columns depth, speed; errors name the source, row and column."""
-    unknown = [c for c in df.columns if c not in SVP_COLUMNS]
-    if unknown:
-        raise SurveyError(f"unknown column(s) {unknown}; an SVP has exactly {list(SVP_COLUMNS)}", path=source,
-                          column=unknown[0])
-    missing = [c for c in SVP_COLUMNS if c not in df.columns]
-    if missing:
-        raise SurveyError(f"missing column(s) {missing}", path=source, column=missing[0])
-    if df.height < 1:
-        raise SurveyError("the profile has no rows", path=source)
+    _check_columns(df, SVP_COLUMNS, SVP_COLUMNS, source, "a sound-velocity profile", "depth m down, speed m/s")
     z = _numeric(df, "depth", source)
     c = _numeric(df, "speed", source)
     dz = np.diff(z)
