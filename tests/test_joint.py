@@ -100,3 +100,26 @@ def test_cli_calibrate_lsq_with_pings(tmp_path, capsys):
     assert d["residuals"]["pings"]["n_used"] == 120
     assert main(["calibrate", str(s), "--transponder", start, "--pings", str(p), "--svp", str(v)]) == 2
     assert "--method lsq" in capsys.readouterr().err
+
+
+def test_joint_monte_carlo_sigmas_are_honest():
+    """Seeded trials (two lines of the seed's trial and a box-in): the reported sigmas of the
+    transponder's easting and height, alpha and the delay match the spread of the estimates."""
+    from dataclasses import replace
+    sc0 = seed_trial(noise=Noise())
+    sc0 = replace(sc0, lines=sc0.lines[:2])
+    sc = PingScenario([PingTransponder("B01", SEED_TRANSPONDER_N, 0.01)], radii_m=(0.0, 150.0, 300.0, 450.0),
+                      pings_per_circle=20, lever_arm_b=LEVER, speed_scale=1.003, sigma_travel_time_s=3e-5)
+    errs, sig = [], []
+    names = ("transponder_e_m", "transponder_u_m", "alpha_deg", "travel_time_bias_s")
+    truth = (SEED_TRANSPONDER_N[0], SEED_TRANSPONDER_N[2], SEED_MISALIGNMENT_DEG[0], 0.01)
+    for s in np.random.SeedSequence(5).spawn(12):
+        a, b = s.spawn(2)
+        survey = simulate_survey(sc0, np.random.default_rng(a)).survey
+        sim = simulate_pings(sc, PROFILE, np.random.default_rng(b))
+        r = JointCalibrator(fit_bias=True, fit_sound_speed=True, sigma_travel_time_s=3e-5).fit(
+            survey, SEED_TRANSPONDER_N, LEVER, pings=sim.pings, svp=PROFILE).result_
+        errs.append([r.parameters[n] - t for n, t in zip(names, truth)])
+        sig.append([r.sigma[n] for n in names])
+    ratio = np.sqrt(np.mean(np.square(errs), axis=0)) / np.mean(sig, axis=0)
+    assert np.all((0.5 < ratio) & (ratio < 1.6)), ratio
