@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from .._io import write_json_atomic
 from ..correct.soundspeed import MODELS
 from ..estimate.boxin import LOSSES, BoxIn
 from ..read.pings import read_pings
 from ..read.svp import read_svp
 from ._args import triple
+from ._output import print_warnings_and_write_json
 
 
 def add_sound_args(p) -> None:
@@ -85,9 +85,5 @@ def run(args) -> int:
     print(f"pings used {r.n_used}, rejected {rej['total']}"
           + (" (" + ", ".join(f"{k}: {v}" for k, v in rej["by_reason"].items()) + ")" if rej["total"] else "")
           + f"; residual RMS {r.rms_s * 1e6:.1f} us ({r.rms_m * 1e3:.1f} mm one-way range); sigma0 {r.sigma0:.3f}")
-    for w in r.warnings:
-        print(f"warning: {w}")
-    if args.json:
-        write_json_atomic(args.json, r.to_dict())
-        print(f"\nwrote {args.json}")
+    print_warnings_and_write_json(args, r.warnings, r)
     return 0

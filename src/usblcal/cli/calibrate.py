@@ -4,11 +4,11 @@ with ``--method lsq`` the joint least squares (docs/least-squares.md)."""
 from __future__ import annotations
 
 from ..api import calibrate
-from .._io import write_json_atomic
 from ..estimate.seed import ROLL_FROM
 from ..read.survey import read_survey
 from ..report.tables import iteration_table, lines_table, positioning_table
 from ._args import triple
+from ._output import print_warnings_and_write_json
 
 
 def add_survey_args(p, transponder_from: bool = False) -> None:
@@ -141,16 +141,18 @@ def _run_lsq(args, survey) -> int:
         print(f"travel times of {rp['transponder_id']}: {rp['n_used']} pings used, {jp['total']} rejected"
               + (" (" + ", ".join(f"{k} {v}" for k, v in sorted(jp["by_reason"].items())) + ")" if jp["total"] else "")
               + f", residual RMS {rp['rms_s'] * 1e6:.1f} us")
+    return _finish(args, cal, survey, "Calibration")
+
+
+def _finish(args, cal, survey, title: str) -> int:
+    """The calibration line, positioning before/after, warnings, --json and --report."""
+    r = cal.result
     print()
-    print(f"Calibration: alpha = {r.alpha_deg:.4f} deg, beta = {r.beta_deg:.4f} deg, gamma = {r.gamma_deg:.4f} deg"
+    print(f"{title}: alpha = {r.alpha_deg:.4f} deg, beta = {r.beta_deg:.4f} deg, gamma = {r.gamma_deg:.4f} deg"
           f"   [{r.convention.split(':')[0]}: see docs/conventions.md]")
     print()
     print(positioning_table(cal.before, cal.after))
-    for w in r.warnings:
-        print(f"warning: {w}")
-    if args.json:
-        write_json_atomic(args.json, cal.to_dict())
-        print(f"\nwrote {args.json}")
+    print_warnings_and_write_json(args, r.warnings, cal)
     _write_report(args, cal, survey)
     return 0
 
@@ -181,15 +183,4 @@ def run(args) -> int:
             print(iteration_table(ln))
             print()
     print(lines_table(r))
-    print()
-    print(f"Calibration (mean over lines): alpha = {r.alpha_deg:.4f} deg, beta = {r.beta_deg:.4f} deg, "
-          f"gamma = {r.gamma_deg:.4f} deg   [{r.convention.split(':')[0]}: see docs/conventions.md]")
-    print()
-    print(positioning_table(cal.before, cal.after))
-    for w in r.warnings:
-        print(f"warning: {w}")
-    if args.json:
-        write_json_atomic(args.json, cal.to_dict())
-        print(f"\nwrote {args.json}")
-    _write_report(args, cal, survey)
-    return 0
+    return _finish(args, cal, survey, "Calibration (mean over lines)")
