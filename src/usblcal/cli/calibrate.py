@@ -4,17 +4,22 @@ with ``--method lsq`` the joint least squares (docs/least-squares.md)."""
 from __future__ import annotations
 
 from ..api import calibrate
-from .._io import write_json_atomic
 from ..estimate.seed import ROLL_FROM
 from ..read.survey import read_survey
 from ..report.tables import iteration_table, lines_table, positioning_table
 from ._args import triple
+from ._output import print_warnings_and_write_json
 
 
-def add_survey_args(p) -> None:
+def add_survey_args(p, transponder_from: bool = False) -> None:
     p.add_argument("survey", help="survey table (CSV or Parquet, see docs/survey-table.md)")
-    p.add_argument("--transponder", type=triple, required=True, metavar="E,N,U",
+    g = p.add_mutually_exclusive_group(required=True) if transponder_from else p
+    g.add_argument("--transponder", type=triple, required=not transponder_from, metavar="E,N,U",
                    help="known transponder position in the survey's grid, U up (negative below the surface)")
+    if transponder_from:
+        g.add_argument("--transponder-from", metavar="BOXIN.json",
+                       help="take the transponder position from a box-in result (usblcal boxin --json)")
+        p.add_argument("--transponder-id", metavar="ID", help="with --transponder-from: which transponder of the box-in")
     p.add_argument("--lever-arm", type=triple, default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
                    help="GNSS antenna -> transceiver in the body frame (x starboard, y forward, z up), m")
     p.add_argument("--levelled", action="store_true",
@@ -24,15 +29,50 @@ def add_survey_args(p) -> None:
 def register(sub):
     p = sub.add_parser("calibrate", help="estimate the transceiver misalignment from a line survey",
                        description=__doc__)
-    add_survey_args(p)
+    add_survey_args(p, transponder_from=True)
     p.add_argument("--roll-from", choices=ROLL_FROM, default="x",
                    help="roll from mean X (eq 12, default), mean Z (eq 13) or both")
     p.add_argument("--tol", type=float, default=1e-3, metavar="DEG", help="stop when all increments are below (deg)")
     p.add_argument("--max-iter", type=int, default=50, help="iteration limit per line")
+    p.add_argument("--report", metavar="OUT.html", help="write the HTML calibration report (docs/report.md)")
     p.add_argument("--json", metavar="OUT", help="write the result (docs/json-result.md) to OUT")
     p.add_argument("--history", action="store_true", help="print every line's iteration history")
     add_lsq_args(p)
+    add_ping_args(p)
     return p
+
+
+def add_ping_args(p) -> None:
+    """calibrate --method lsq --pings: travel times in the joint fit (docs/box-in.md)."""
+    from .boxin import add_sound_args
+    g = p.add_argument_group("travel times in the joint least squares (--method lsq --pings)")
+    g.add_argument("--pings", metavar="PINGS", help="ping table of the survey's transponder (--transponder-id picks it "
+                                                     "when the table has several); needs --svp")
+    add_sound_args(g)
+
+
+def ping_options(args) -> dict:
+    """JointCalibrator settings and data from the parsed options (empty without --pings)."""
+    if not getattr(args, "pings", None):
+        return {}
+    from ..read.pings import read_pings
+    from .boxin import read_profile
+    return dict(pings=read_pings(args.pings), svp=read_profile(args), surface_height=args.surface_height,
+                transponder_id=args.transponder_id, sound_model=args.model, speed_mps=args.sound_speed,
+                fit_bias=args.turnaround, bias_s=args.delay, fit_sound_speed=args.scale,
+                sigma_travel_time_s=args.sigma, ping_loss=args.loss, ping_reject_at=args.reject)
+
+
+def resolve_transponder(args) -> tuple[float, float, float]:
+    """--transponder E,N,U, or the position from --transponder-from BOXIN.json [--transponder-id]."""
+    if getattr(args, "transponder_id", None) and not (getattr(args, "transponder_from", None) or getattr(args, "pings", None)):
+        from . import UsageError
+        raise UsageError("--transponder-id goes with --transponder-from or --pings")
+    if getattr(args, "transponder_from", None):
+        from ..estimate.boxin import load_boxin_transponder
+        args.transponder = load_boxin_transponder(args.transponder_from, args.transponder_id)
+        print(f"transponder {', '.join(f'{v:.3f}' for v in args.transponder)} from the box-in {args.transponder_from}")
+    return args.transponder
 
 
 def add_lsq_args(p) -> None:
@@ -85,7 +125,8 @@ def lsq_options(args) -> dict:
 
 def _run_lsq(args, survey) -> int:
     from ..report.lsq import correlation_table, parameter_table, residual_table
-    cal = calibrate(survey, args.transponder, args.lever_arm, method="lsq", max_iter=args.max_iter, **lsq_options(args))
+    cal = calibrate(survey, args.transponder, args.lever_arm, method="lsq", max_iter=args.max_iter, **lsq_options(args),
+                    **ping_options(args))
     r = cal.result
     print(f"usblcal calibrate: {args.survey}: {len(survey)} fixes in {len(r.lines)} line(s), method {r.method}")
     print()
@@ -95,20 +136,40 @@ def _run_lsq(args, survey) -> int:
     print(correlation_table(r.correlation_names, r.correlation))
     print()
     print(residual_table(r.residuals, r.rejected, r.lines))
+    if "pings" in r.residuals:
+        rp, jp = r.residuals["pings"], r.rejected["pings"]
+        print(f"travel times of {rp['transponder_id']}: {rp['n_used']} pings used, {jp['total']} rejected"
+              + (" (" + ", ".join(f"{k} {v}" for k, v in sorted(jp["by_reason"].items())) + ")" if jp["total"] else "")
+              + f", residual RMS {rp['rms_s'] * 1e6:.1f} us")
+    return _finish(args, cal, survey, "Calibration")
+
+
+def _finish(args, cal, survey, title: str) -> int:
+    """The calibration line, positioning before/after, warnings, --json and --report."""
+    r = cal.result
     print()
-    print(f"Calibration: alpha = {r.alpha_deg:.4f} deg, beta = {r.beta_deg:.4f} deg, gamma = {r.gamma_deg:.4f} deg"
+    print(f"{title}: alpha = {r.alpha_deg:.4f} deg, beta = {r.beta_deg:.4f} deg, gamma = {r.gamma_deg:.4f} deg"
           f"   [{r.convention.split(':')[0]}: see docs/conventions.md]")
     print()
     print(positioning_table(cal.before, cal.after))
-    for w in r.warnings:
-        print(f"warning: {w}")
-    if args.json:
-        write_json_atomic(args.json, cal.to_dict())
-        print(f"\nwrote {args.json}")
+    print_warnings_and_write_json(args, r.warnings, cal)
+    _write_report(args, cal, survey)
     return 0
 
 
+def _write_report(args, cal, survey) -> None:
+    """--report OUT.html: the HTML calibration report (docs/report.md)."""
+    if getattr(args, "report", None):
+        from ..report.html import write_report
+        write_report(args.report, cal.to_dict(), survey, source=str(args.json) if args.json else None)
+        print(f"wrote {args.report}")
+
+
 def run(args) -> int:
+    resolve_transponder(args)
+    if getattr(args, "pings", None) and getattr(args, "method", "seed") != "lsq":
+        from . import UsageError
+        raise UsageError("--pings needs --method lsq (the seed's method uses fixes only)")
     survey = read_survey(args.survey, levelled=args.levelled)
     if getattr(args, "method", "seed") == "lsq":
         return _run_lsq(args, survey)
@@ -122,14 +183,4 @@ def run(args) -> int:
             print(iteration_table(ln))
             print()
     print(lines_table(r))
-    print()
-    print(f"Calibration (mean over lines): alpha = {r.alpha_deg:.4f} deg, beta = {r.beta_deg:.4f} deg, "
-          f"gamma = {r.gamma_deg:.4f} deg   [{r.convention.split(':')[0]}: see docs/conventions.md]")
-    print()
-    print(positioning_table(cal.before, cal.after))
-    for w in r.warnings:
-        print(f"warning: {w}")
-    if args.json:
-        write_json_atomic(args.json, cal.to_dict())
-        print(f"\nwrote {args.json}")
-    return 0
+    return _finish(args, cal, survey, "Calibration (mean over lines)")
