@@ -21,6 +21,7 @@ depth / 297.09 m, so every line keeps its 201 fixes).
 from __future__ import annotations
 
 import math
+import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 
@@ -189,7 +190,8 @@ def run_study(cfg: StudyConfig, n_trials: int, workers: int = 1, crb: bool = Tru
     sc = study_scenario(cfg)
     if workers > 1:
         parts = [(list(range(k, n_trials, workers * 4)), cfg, sc) for k in range(workers * 4)]
-        with ProcessPoolExecutor(max_workers=workers) as ex:
+        # forkserver: children do not inherit the parent's threads (polars' pool is not fork-safe)
+        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("forkserver")) as ex:
             rows = [r for part in ex.map(_chunk, parts) for r in part]
     else:
         rows = _chunk((list(range(n_trials)), cfg, sc))
