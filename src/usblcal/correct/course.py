@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..frames import attitude2C_nb, wrap_deg
+from ..frames import wrap_deg
 
 __all__ = ["LineGeometry", "fit_course", "line_geometry", "corrected_fixes"]
 
@@ -105,7 +105,7 @@ class LineGeometry:
 
 
 def line_geometry(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.ndarray,
-                  T_n: np.ndarray, lever_arm_b: np.ndarray = np.zeros(3), time: np.ndarray | None = None) -> LineGeometry:
+                  T_n: np.ndarray, lever_arm_b=(0.0, 0.0, 0.0), time: np.ndarray | None = None) -> LineGeometry:
     """Reference course and per-fix corrections of one line (conventions.md steps 1-6).
 
     p_n: antenna positions in n (N, 3); heading/pitch/roll in degrees (conventions.md);

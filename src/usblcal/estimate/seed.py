@@ -270,17 +270,14 @@ class SeedEstimator:
                             f"outside [-1, 1] (noise, or a poor current estimate) and was clipped to the bound; gamma on this line is unreliable")
         R = math.hypot(d, P_Tz)
         mx, mz, _, _, _ = moments.stats(_C_bt(a, b, g))
-        if self.roll_from == "z":
-            sens = 1.0 / math.sqrt(max(R * R - mz * mz, 1e-300))
-        elif self.roll_from == "x":
-            sens = 1.0 / math.sqrt(max(R * R - mx * mx, 1e-300))
-        else:
-            sens = 1.0 / R
+        # d gamma / d(mean component), rad per m: eq 12 from X, eq 13 from Z
+        sens_x = 1.0 / math.sqrt(max(R * R - mx * mx, 1e-300))
+        sens = {"x": sens_x, "z": 1.0 / math.sqrt(max(R * R - mz * mz, 1e-300)), "both": 1.0 / R}[self.roll_from]
         if self.roll_from == "z" and abs(P_Tz) > self.ill_conditioned_ratio * abs(d):
             warnings.append(
                 f"line {label}: roll from Z (eq 13) is ill-conditioned: |d| = {abs(d):.2f} m is small against "
                 f"|P_Tz| = {abs(P_Tz):.2f} m, so 1 cm of error in mean Z moves gamma by "
-                f"{math.degrees(sens) * 0.01:.3f} deg (roll from X: {math.degrees(1 / math.sqrt(max(R * R - mx * mx, 1e-300))) * 0.01:.4f} deg); "
+                f"{math.degrees(sens) * 0.01:.3f} deg (roll from X: {math.degrees(sens_x) * 0.01:.4f} deg); "
                 f"prefer roll from X (eq 12)")
         if not converged:
             warnings.append(f"line {label}: did not converge to {self.tol_deg:g} deg in {self.max_iter} iterations")

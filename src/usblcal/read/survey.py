@@ -70,7 +70,7 @@ class SurveyError(ValueError):
             where.append(f"column '{column}'")
         if line is not None:
             where.append(f"line '{line}'")
-        super().__init__(f"{': '.join([', '.join(where)] if where else [])}{': ' if where else ''}{message}")
+        super().__init__(f"{', '.join(where)}: {message}" if where else message)
 
 
 def _is_csv(path: str | None) -> bool:

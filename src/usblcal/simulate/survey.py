@@ -116,9 +116,6 @@ class SimulatedSurvey:
     truth: dict
     outlier_mask: np.ndarray
 
-    def truth_json(self) -> dict:
-        return self.truth
-
 
 def usbl_noise(r_t: np.ndarray, sigma_range_m: float, sigma_angle_rad: float, rng: np.random.Generator) -> np.ndarray:
     """Noise vectors (N, 3) in t with covariance s_r^2 u u^T + (rho s_a)^2 (I - u u^T)."""
