@@ -10,6 +10,9 @@ import pytest
 from usblcal.read.telegrams import (FRAME_GEODETIC, FRAME_LEVELLED, FRAME_RAW, LogError, LogWarning, ReaderOptions,
                                     ReadSettings, read_em3000, read_logs)
 
+#: every golden test runs on both reader engines (the compiled one and numpy/polars; conftest.py)
+pytestmark = pytest.mark.usefixtures("engine")
+
 LOGS = Path(__file__).parent / "data" / "logs"
 MIDNIGHT = float(np.datetime64("2026-12-14T00:00:00", "s").astype(np.int64))   # 2026-12-14T00:00Z
 REGEX = r"regex:^<(?P<time>[^>]*)>\|(?P<sentence>.*)$"

@@ -13,7 +13,9 @@ the logger's, minus its latency.
 
 from __future__ import annotations
 
+import functools
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,10 +24,25 @@ import numpy as np
 import polars as pl
 
 from .errors import ErrorPolicy, IngestSummary, LogError, apply_policy
-from .layouts import Layout, fast_stamps, layout as _layout, parse_stamps
-from .tables import TELEGRAMS, CastColumns, ReaderOptions, Telegram, parse_fields
+from .layouts import _ISO, _NAVIPAC, Layout, fast_stamps, layout as _layout, parse_stamps
+from .tables import TELEGRAMS, CastColumns, ReaderOptions, ScannedFields, Telegram, gather_text, parse_fields
 
-__all__ = ["StreamSettings", "ReadSettings", "LogData", "read_logs", "read_log_text", "CHUNK_BYTES"]
+try:  # the compiled splitter and caster (built at install; optional)
+    from . import _scan as _cscan
+except ImportError:  # pragma: no cover - depends on the installation
+    _cscan = None
+
+__all__ = ["StreamSettings", "ReadSettings", "LogData", "read_logs", "read_log_text", "CHUNK_BYTES",
+           "ENGINES", "compiled_available"]
+
+#: Reader engines: "compiled" (the C splitter and caster, _scan.c), "numpy" (numpy and
+#: polars only), "auto" (compiled when it was built at installation, else numpy).
+ENGINES = ("auto", "compiled", "numpy")
+
+
+def compiled_available() -> bool:
+    """Whether the compiled splitter and caster was built at installation."""
+    return _cscan is not None
 
 #: Default chunk size (bytes) of the reader.
 CHUNK_BYTES = 1 << 23
@@ -73,6 +90,18 @@ class ReadSettings:
     options: ReaderOptions = field(default_factory=ReaderOptions)
     date: str | None = None
     chunk_bytes: int = CHUNK_BYTES
+    engine: str = "auto"
+
+    def __post_init__(self) -> None:
+        if self.engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, not {self.engine!r}")
+        if self.engine == "compiled" and _cscan is None:
+            raise ValueError("engine 'compiled' asked for, but the compiled reader (_scan) was not built at "
+                             "installation (is a C compiler installed?); use engine='numpy' or 'auto'")
+
+    def compiled(self) -> bool:
+        """Whether this read uses the compiled splitter and caster."""
+        return self.engine == "compiled" or (self.engine == "auto" and _cscan is not None)
 
     def stream(self, name: str) -> StreamSettings:
         return self.streams.get(name, StreamSettings())
@@ -144,13 +173,39 @@ def _telegram_codes(addr: pl.Series) -> np.ndarray:
 
 
 class _Sink:
-    """Accumulates good records of one file, per telegram."""
+    """Accumulates good records of one file, per telegram: the small parts of consecutive
+    chunks are joined into parts of at least ``part_rows`` records (few parts keep the later
+    per-part work small; joining a few at a time keeps the memory peak low)."""
 
-    def __init__(self) -> None:
+    def __init__(self, part_rows: int = 1 << 18) -> None:
+        self.part_rows = part_rows
         self.parts: dict[str, list[dict]] = {}
+        self.small: dict[str, list[dict]] = {}
 
     def add(self, name: str, cols: dict) -> None:
-        self.parts.setdefault(name, []).append(cols)
+        small = self.small.setdefault(name, [])
+        small.append(cols)
+        if sum(len(c["lineno"]) for c in small) >= self.part_rows:
+            self._join(name)
+
+    def _join(self, name: str) -> None:
+        small = self.small.pop(name, [])
+        if not small:
+            return
+        if len(small) == 1:
+            self.parts.setdefault(name, []).append(small[0])
+            return
+        keys = list(dict.fromkeys(k for c in small for k in c))
+        sizes = [len(c["lineno"]) for c in small]
+        joined = {k: np.concatenate([c[k] if k in c else np.full(m, np.nan) for c, m in zip(small, sizes)])
+                  for k in keys}
+        self.parts.setdefault(name, []).append(joined)
+
+    def flush(self) -> dict[str, list[dict]]:
+        """Every part, the last small ones joined."""
+        for name in list(self.small):
+            self._join(name)
+        return self.parts
 
 
 
@@ -159,7 +214,7 @@ def _texts(buf: bytes, starts: np.ndarray, ends: np.ndarray, idx: np.ndarray, li
     out = [""] * len(idx)
     for k in np.argsort(linenos[idx], kind="stable")[:5]:
         i = idx[k]
-        out[k] = buf[starts[i]:ends[i]].decode("ascii", errors="replace")
+        out[k] = bytes(buf[starts[i]:ends[i]]).decode("ascii", errors="replace")
     return out
 
 
@@ -265,8 +320,9 @@ def _split_chunk(buf: bytes, first_lineno: int, lay: Layout, path: str,
     stamps_f = pool.submit(fast_stamps, d, starts, s0 - 1, lay) if k > 0 else None
 
     # split all fields at once: checksum star and prefix separator become commas
-    names = [f"f{i}" for i in range(_N_COLS + 1)]
-    dummy = b"," * _N_COLS + b"\n"
+    n_cols = 2 + _n_fields()    # the registry may have grown since import
+    names = [f"f{i}" for i in range(n_cols + 1)]
+    dummy = b"," * n_cols + b"\n"
     b = np.empty(len(d) + len(dummy), dtype=np.uint8)
     b[: len(dummy)] = np.frombuffer(dummy, np.uint8)
     b[len(dummy):] = d
@@ -275,7 +331,13 @@ def _split_chunk(buf: bytes, first_lineno: int, lay: Layout, path: str,
     if k > 0:
         b[off + s0[~layout_bad & ~blank] - 1] = 44
     b[off + ends[cr]] = 44
-    ascii_only = int(d.max(initial=0)) < 128     # strict UTF-8 decoding is faster, and exact on ASCII
+    # NUL and non-ASCII bytes read as "?" in fields (as in the compiled reader; no field of any
+    # telegram is valid with them); the checksums were taken on the bytes as they are
+    odd = (b == 0) | (b > 127)
+    odd[: len(dummy)] = False
+    if odd.any():
+        b[odd] = 63
+    ascii_only = True
     pk = 1 if k > 0 else 0
     addr = f"f{pk}"
     csv = dict(has_header=False, separator=",", quote_char=None, infer_schema=False, truncate_ragged_lines=True,
@@ -312,6 +374,211 @@ def _split_chunk(buf: bytes, first_lineno: int, lay: Layout, path: str,
                 cast=cast, pk=pk, addr=addr)
 
 
+def _n_fields() -> int:
+    """Data fields the compiled scanner keeps per line: the longest telegram's, plus two."""
+    return max(len(t.fields) for t in TELEGRAMS.values()) + 2
+
+
+def _specs() -> tuple[list, list, list, list]:
+    """The registry's address tables for the compiled scanner: (code, bytes) per match kind."""
+    out: dict[str, list] = {"address": [], "talker": [], "literal": [], "lead": []}
+    for code, t in enumerate(TELEGRAMS.values()):
+        out[t.match].append((code, (t.lead if t.match == "lead" else t.name).encode("ascii")))
+    return out["address"], out["talker"], out["literal"], out["lead"]
+
+
+class _ScanBuffers:
+    """Reusable per-field arrays of the compiled scanner, for the chunks of one read: fresh
+    arrays of this size cost page faults every chunk; a few sets are recycled instead."""
+
+    def __init__(self) -> None:
+        self.free: list[tuple] = []
+        self.lock = threading.Lock()
+
+    def take(self, n: int, nf: int) -> tuple:
+        """(values, packed, offset, length, ndata, line_of) with room for n lines of nf fields."""
+        with self.lock:
+            for i, b in enumerate(self.free):
+                if b[0].shape[0] == nf and b[0].shape[1] >= n:
+                    return self.free.pop(i)
+        cap = n + n // 4 + 16
+        return (np.empty((nf, cap), np.float64), np.empty((nf, cap), np.uint64), np.empty((nf, cap), np.uint32),
+                np.empty((nf, cap), np.uint16), np.empty(cap, np.int16), np.empty(cap, np.int64))
+
+    def give(self, c: dict | None) -> None:
+        """Take back a chunk's arrays once its records are made (nothing refers to them then)."""
+        if c is not None and "buffers" in c:
+            b = c.pop("buffers")
+            with self.lock:
+                if len(self.free) < 3:
+                    self.free.append(b)
+
+
+def _field_kinds(nf: int) -> tuple[bytes, bytes]:
+    """For the compiled scanner: each telegram's field count, and per (telegram, field) what
+    is read: 1 = the number (numeric kinds), 2 = the text (``s``, and ``hex``/``signed``,
+    which are parsed from their text)."""
+    per_code = bytes(min(len(t.fields), nf) for t in TELEGRAMS.values())
+    kinds = bytearray(len(TELEGRAMS) * nf)
+    for c, t in enumerate(TELEGRAMS.values()):
+        for j, f in enumerate(t.fields[:nf]):
+            kinds[c * nf + j] = 2 if f.kind in ("s", "hex", "signed") else 1
+    return per_code, bytes(kinds)
+
+
+def _stamp_templates(lay: Layout) -> tuple[int, list]:
+    """(stamp mode, templates) of a layout for the compiled scanner: 1 = the ISO forms by the
+    prefix's length, 2 = the NaviPac form ending at the prefix, 0 = none (numpy/polars)."""
+    if lay.name == "iso" and lay.prefix_spaces == 1:
+        return 1, [(0, tmpl.encode("ascii")) for tmpl in _ISO.values()]
+    if lay.name == "navipac":
+        return 2, [(0, _NAVIPAC.encode("ascii"))]
+    return 0, []
+
+
+def _scan_chunk(buf: bytes, first_lineno: int, lay: Layout, path: str, logger_times: np.ndarray | None = None,
+                buffers: _ScanBuffers | None = None) -> dict | None:
+    """What :func:`_split_chunk` gives, by the compiled scanner: framing, logger stamps,
+    checksums, telegram codes, the field split and the number casts in one C call (GIL
+    released), each telegram's lines side by side."""
+    n = _cscan.count_lines(buf)
+    if n == 0:
+        return None
+    nf = _n_fields()
+    ncodes = len(TELEGRAMS)
+    starts, ends, s0, aend = (np.empty(n, np.int64) for _ in range(4))
+    flags = np.empty(n, np.uint8)
+    code = np.empty(n, np.int16)
+    stamps = np.empty(n, np.float64)
+    counts = np.empty(ncodes, np.int64)
+    bufs = (buffers or _ScanBuffers()).take(n, nf)
+    vals, packed, off, flen, ndata, line_of = bufs
+    k = lay.prefix_spaces
+    mode, templates = _stamp_templates(lay)
+    per_code, kinds = _field_kinds(nf)
+    got = _cscan.scan(buf, k, n, vals.shape[1], nf, mode, ncodes, per_code, kinds, templates, *_specs(), starts, ends, s0, flags, code,
+                      stamps, counts, line_of, ndata, vals, packed, off, flen, aend)
+    if got != n:  # pragma: no cover - would be a framing bug, not bad input
+        raise LogError(f"internal framing error: {got} lines scanned of {n}", path=path, lineno=first_lineno)
+    d = np.frombuffer(buf, dtype=np.uint8)
+    blank = (flags & _cscan.FLAG_BLANK) != 0
+    layout_bad = (flags & _cscan.FLAG_LAYOUT_BAD) != 0
+    logger = np.full(n, np.nan) if logger_times is None else logger_times
+    stamp_bad = np.zeros(n, bool)
+    if k > 0:
+        good = ~layout_bad & ~blank
+        logger = stamps if mode else fast_stamps(d, starts, s0 - 1, lay)
+        slow = ~np.isfinite(logger) & good
+        if slow.any():
+            ii = np.flatnonzero(slow)
+            logger[slow] = parse_stamps(pl.Series(gather_text(d, starts[ii], s0[ii] - 1 - starts[ii])), lay)
+        stamp_bad = good & ~np.isfinite(logger)
+    return dict(buf=buf, n=n, starts=starts, ends=ends, s0=s0, aend=aend, first_lineno=first_lineno, blank=blank,
+                layout_bad=layout_bad, stamp_bad=stamp_bad, flags=flags, tel=code, logger=logger, counts=counts,
+                line_of=line_of, ndata=ndata, scanned=ScannedFields(d, vals, packed, off, flen), buffers=bufs)
+
+
+def _scanned_addresses(c: dict, idx: np.ndarray) -> pl.Series:
+    """The address text (up to the first comma, or the checksum star) of lines idx of a
+    scanned chunk: what the numpy path's address column holds."""
+    s0 = c["s0"][idx]
+    return pl.Series(gather_text(c["scanned"].data, s0, c["aend"][idx] - s0))
+
+
+def _convert_rows(t: Telegram, vals: dict, fbad: dict, idx: np.ndarray, linenos: np.ndarray, logger: np.ndarray,
+                  settings: ReadSettings, sink: _Sink) -> list[tuple[str, np.ndarray]]:
+    """Convert one telegram's parsed rows (lines idx of the chunk) into records for the sink;
+    returns the rejected lines, (reason, line indices), each line under its first reason."""
+    with np.errstate(invalid="ignore"):
+        out, cbad = t.convert(vals, settings.options, t)
+    rejected = []
+    taken = np.zeros(idx.size, bool)
+    for r, m in list(fbad.items()) + list(cbad.items()):
+        m = np.asarray(m, bool) & ~taken
+        if not m.any():
+            continue
+        taken |= m
+        rejected.append((r, idx[m]))
+    keep = ~taken
+    all_kept = not taken.any()
+    delay = out.pop("delay")
+    out["logger"] = logger[idx] - delay
+    rec = {"lineno": linenos[idx] if all_kept else linenos[idx[keep]]}
+    for kk, v in out.items():
+        v = np.asarray(v) if all_kept else np.asarray(v)[keep]
+        if kk in ("tod", "day", "logger") and not np.isfinite(v).any():
+            continue          # all NaN: left out, NaN-filled when the parts are joined
+        rec[kk] = v
+    sink.add(t.name, rec)
+    return rejected
+
+
+def _report_bad(bad: list[tuple[str, np.ndarray]], c: dict, linenos: np.ndarray, path: str, summary: IngestSummary,
+                policy: ErrorPolicy) -> None:
+    """Count (and raise or warn for) the rejected lines of a chunk, reason by reason in the
+    order of each reason's first line: (reason, line indices) pairs."""
+    merged: dict[str, list[np.ndarray]] = {}
+    for r, ii in bad:
+        if len(ii):
+            merged.setdefault(r, []).append(ii)
+    groups = []
+    for r, parts in merged.items():
+        ii = np.sort(np.concatenate(parts)) if len(parts) > 1 else np.asarray(parts[0])
+        groups.append((int(ii[0]), r, ii))
+    for _, r, ii in sorted(groups, key=lambda g: g[0]):
+        apply_policy(policy, r, path, linenos[ii], _texts(c["buf"], c["starts"], c["ends"], ii, linenos), summary)
+
+
+def _scanned_records(c: dict | None, settings: ReadSettings, path: str, sink: _Sink, summary: IngestSummary,
+                     policy: ErrorPolicy) -> None:
+    """:func:`_chunk_records` for a chunk from the compiled scanner: each telegram's lines are
+    one contiguous slice of the field arrays, so nothing is gathered unless lines are rejected."""
+    if c is None:
+        return
+    n, blank, layout_bad, stamp_bad, flags = c["n"], c["blank"], c["layout_bad"], c["stamp_bad"], c["flags"]
+    linenos = c["first_lineno"] + np.arange(n)
+    summary.lines += n
+    summary.blank += int(blank.sum())
+    usable = ~blank & ~layout_bad & ~stamp_bad
+    bad = [("layout", np.flatnonzero(layout_bad)), ("bad_timestamp", np.flatnonzero(stamp_bad)),
+           ("unknown", np.flatnonzero(usable & (c["tel"] < 0)))]
+    names = list(TELEGRAMS)
+    base = 0
+    for code, cnt in enumerate(c["counts"].tolist()):
+        if cnt == 0:
+            continue
+        region = slice(base, base + cnt)
+        base += cnt
+        t = TELEGRAMS[names[code]]
+        lines = np.array(c["line_of"][region])
+        ok = usable[lines]
+        if t.checksum:
+            fl = flags[lines]
+            has_ck = (fl & _cscan.FLAG_HAS_CK) != 0
+            ck_ok = (fl & _cscan.FLAG_CK_OK) != 0
+            bad.append(("no_checksum", lines[ok & ~has_ck]))
+            bad.append(("checksum", lines[ok & has_ck & ~ck_ok]))
+            ok &= ck_ok
+        if t.pattern is None:
+            trunc = ok & (c["ndata"][region] < t.n_min)
+            bad.append(("truncated", lines[trunc]))
+            ok &= ~trunc
+        if ok.all():
+            rows, idx = region, lines
+        else:
+            rows, idx = np.flatnonzero(ok) + region.start, lines[ok]
+        if idx.size == 0:
+            continue
+        if t.pattern is None:
+            vals, fbad = parse_fields(None, t, rows=rows, scanned=c["scanned"])
+        else:
+            g = _scanned_addresses(c, idx).str.extract_groups(t.pattern).struct.unnest()
+            vals, fbad = parse_fields(g, t)
+            fbad["bad_field"] = fbad["bad_field"] | g.get_column(g.columns[0]).is_null().to_numpy()
+        bad.extend(_convert_rows(t, vals, fbad, idx, linenos, c["logger"], settings, sink))
+    _report_bad(bad, c, linenos, path, summary, policy)
+
+
 def _chunk_records(c: dict | None, settings: ReadSettings, path: str, sink: _Sink, summary: IngestSummary,
                    policy: ErrorPolicy) -> None:
     """Each telegram's rows of a split chunk: fields parsed, converted, rejections counted."""
@@ -327,6 +594,7 @@ def _chunk_records(c: dict | None, settings: ReadSettings, path: str, sink: _Sin
     usable = ~blank & ~layout_bad & ~stamp_bad
     known = usable & (tel >= 0)
     bad_sets.append(("unknown", usable & ~known))
+    rejected: list[tuple[str, np.ndarray]] = []
     names = list(TELEGRAMS)
     for code in np.flatnonzero(np.bincount(tel[known], minlength=len(names))):
         name = names[code]
@@ -356,40 +624,8 @@ def _chunk_records(c: dict | None, settings: ReadSettings, path: str, sink: _Sin
             nomatch = g.get_column(g.columns[0]).is_null().to_numpy()
             vals, fbad = parse_fields(g, t)
         fbad["bad_field"] = fbad["bad_field"] | nomatch
-        with np.errstate(invalid="ignore"):
-            out, cbad = t.convert(vals, settings.options, t)
-        reasons = list(fbad.items()) + list(cbad.items())
-        taken = np.zeros(idx.size, bool)
-        for r, m in reasons:
-            m = np.asarray(m, bool) & ~taken
-            if not m.any():
-                continue
-            taken |= m
-            full = np.zeros(n, bool)
-            full[idx[m]] = True
-            bad_sets.append((r, full))
-        keep = ~taken
-        all_kept = not taken.any()
-        delay = out.pop("delay")
-        out["logger"] = logger[idx] - delay
-        rec = {"lineno": linenos[idx] if all_kept else linenos[idx[keep]]}
-        for kk, v in out.items():
-            v = np.asarray(v) if all_kept else np.asarray(v)[keep]
-            if kk in ("tod", "day", "logger") and not np.isfinite(v).any():
-                continue          # all NaN: left out, NaN-filled when the parts are joined
-            rec[kk] = v
-        sink.add(name, rec)
-
-    merged: dict[str, np.ndarray] = {}
-    for r, m in bad_sets:
-        if m.any():
-            merged[r] = merged[r] | m if r in merged else m
-    for r, m in sorted(merged.items(), key=lambda kv: int(np.argmax(kv[1]))):
-        ii = np.flatnonzero(m)
-        apply_policy(policy, r, path, linenos[ii], _texts(buf, starts, ends, ii, linenos), summary)
-
-
-_N_COLS = 2 + max(len(t.fields) for t in TELEGRAMS.values()) + 2
+        rejected.extend(_convert_rows(t, vals, fbad, idx, linenos, logger, settings, sink))
+    _report_bad([(r, np.flatnonzero(m)) for r, m in bad_sets] + rejected, c, linenos, path, summary, policy)
 
 
 def _regex_to_bare(buf: bytes, first_lineno: int, lay: Layout, path: str, summary: IngestSummary,
@@ -592,25 +828,47 @@ def _apply_phinf(parts: dict[str, list[dict]], path: str, summary: IngestSummary
                 parts[name][i] = {k: v[~bad] for k, v in c.items()}
 
 
+def _count_lines(buf) -> int:
+    if _cscan is not None:
+        return _cscan.count_lines(buf)
+    return int(np.count_nonzero(np.frombuffer(buf, np.uint8) == 10))
+
+
+#: Chunks a reader may have in use at once (being read, split, and made into records):
+#: the ring of read buffers is one larger.
+_IN_FLIGHT = 3
+
+
 def _read_chunks(path: Path, chunk_bytes: int):
-    """Yield (bytes ending in a newline, first line number) of whole lines."""
-    lineno = 1
+    """Yield chunks of whole lines of a file, each ending in a newline (the last one gets one).
+
+    The file is read into a ring of reusable buffers (no copy per chunk, no fresh pages): a
+    chunk (a memoryview) stays valid until ``_IN_FLIGHT`` more chunks have been yielded, which
+    :func:`_read_one`'s pipeline respects. A line longer than a chunk is carried over whole."""
+    ring: list[bytearray | None] = [None] * (_IN_FLIGHT + 1)
+    slot = 0
     rest = b""
     with open(path, "rb") as f:
         while True:
-            block = f.read(chunk_bytes)
-            if not block:
+            need = len(rest) + chunk_bytes
+            ba = ring[slot]
+            if ba is None or len(ba) < need:
+                ba = ring[slot] = bytearray(max(need, chunk_bytes))
+            mv = memoryview(ba)
+            mv[: len(rest)] = rest
+            got = f.readinto(mv[len(rest): need])
+            if not got:
                 break
-            block = rest + block
-            cut = block.rfind(b"\n") + 1
+            total = len(rest) + got
+            cut = ba.rfind(b"\n", 0, total) + 1
             if cut == 0:
-                rest = block
+                rest = bytes(mv[:total])
                 continue
-            chunk, rest = block[:cut], block[cut:]
-            yield chunk, lineno
-            lineno += chunk.count(b"\n")
+            rest = bytes(mv[cut:total])
+            yield mv[:cut]
+            slot = (slot + 1) % len(ring)
     if rest:
-        yield rest + b"\n", lineno
+        yield rest + b"\n"
 
 
 def _read_one(chunks, path: str, settings: ReadSettings) -> tuple[dict[str, list[dict]], IngestSummary]:
@@ -618,45 +876,72 @@ def _read_one(chunks, path: str, settings: ReadSettings) -> tuple[dict[str, list
     lay = _layout(settings.layout, settings.time_format)
     summary = IngestSummary(files=[path])
     sink = _Sink()
-    if lay.regex is not None:
-        for chunk, first in chunks:
-            bare, logger = _regex_to_bare(chunk, first, lay, path, summary, policy)
-            _chunk_records(_split_chunk(bare, first, Layout("bare"), path, logger), settings, path, sink, summary,
-                           policy)
+    buffers = _ScanBuffers()
+    compiled = settings.compiled()
+    if compiled:
+        split, records = functools.partial(_scan_chunk, buffers=buffers), _scanned_records
     else:
-        # the split of chunk i+1 runs in a worker thread while chunk i's records are made
+        split, records = _split_chunk, _chunk_records
+    lineno = 1
+
+    def finish(c: dict | None) -> None:
+        nonlocal lineno
+        if c is not None:
+            c["first_lineno"] = lineno       # chunks are finished in order
+            lineno += c["n"]
+        records(c, settings, path, sink, summary, policy)
+        buffers.give(c)
+
+    if lay.regex is not None:
+        for chunk in chunks:
+            first = lineno
+            bare, logger = _regex_to_bare(bytes(chunk), first, lay, path, summary, policy)
+            finish(split(bare, first, Layout("bare"), path, logger))
+    else:
+        # the split of chunk i+1 runs in a worker thread while chunk i's records are made (so at
+        # most _IN_FLIGHT chunks are in use: the one read, the one split, the one recorded)
         pool = _worker("split")
         pending = None
-        for chunk, first in chunks:
-            nxt = pool.submit(_split_chunk, chunk, first, lay, path)
+        counted = 1
+        for chunk in chunks:
+            first = counted
+            if not compiled:          # the numpy path numbers its lines when it splits
+                counted += _count_lines(chunk)
+            nxt = pool.submit(split, chunk, first, lay, path)
             if pending is not None:
-                _chunk_records(pending.result(), settings, path, sink, summary, policy)
+                finish(pending.result())
             pending = nxt
         if pending is not None:
-            _chunk_records(pending.result(), settings, path, sink, summary, policy)
-    _apply_phinf(sink.parts, path, summary, policy)
-    return _resolve(sink.parts, settings, path, summary, policy), summary
+            finish(pending.result())
+    parts = sink.flush()
+    _apply_phinf(parts, path, summary, policy)
+    return _resolve(parts, settings, path, summary, policy), summary
 
 
 def _frames(per_file: list[tuple[str, dict[str, list[dict]]]]) -> dict[str, pl.DataFrame]:
     """One DataFrame per telegram: the parts' numpy arrays are taken without copying (polars
-    chunks), sorted by time only if they are not already."""
+    chunks), sorted by time only if they are not already. (Within one file, the records of a
+    stream that is not keyed by transponder are in strictly increasing time already: the
+    records that are not were rejected as time_backwards or duplicate_time.)"""
     out: dict[str, list[pl.DataFrame]] = {}
     for path, tables in per_file:
+        file_col = pl.Series("file", [path], dtype=pl.Categorical)
         for name, plist in tables.items():
             for c in plist:
-                cols = [pl.Series("time", c.pop("time")), pl.Series("lineno", c.pop("lineno"))]
+                n = len(c["time"])
+                cols = [pl.Series("time", c.pop("time")), file_col.new_from_index(0, n),
+                        pl.Series("lineno", c.pop("lineno"))]
                 for k in list(c):
                     v = c.pop(k)
                     cols.append(pl.Series(k, v.astype(str) if v.dtype == object else v))
-                df = pl.DataFrame(cols).with_columns(pl.lit(path, dtype=pl.Categorical).alias("file"))
-                out.setdefault(name, []).append(df.select("time", "file", pl.exclude("time", "file")))
+                out.setdefault(name, []).append(pl.DataFrame(cols))
     res = {}
     for k in list(out):
         parts = out.pop(k)
         df = pl.concat(parts, how="diagonal_relaxed", rechunk=False) if len(parts) > 1 else parts[0]
         del parts
-        ok = df.select((pl.col("time").diff().fill_null(0.0) >= 0).all()).item()
+        ok = len(per_file) == 1 and TELEGRAMS[k].kind not in _KEYED
+        ok = ok or df.select((pl.col("time").diff().fill_null(0.0) >= 0).all()).item()
         res[k] = df if ok else df.sort("time", maintain_order=True)
     return res
 
@@ -688,6 +973,6 @@ def read_log_text(text: str | bytes, settings: ReadSettings | None = None, name:
     data = text.encode("ascii", errors="replace") if isinstance(text, str) else text
     if data and not data.endswith(b"\n"):
         data += b"\n"
-    chunks = [(data, 1)] if data else []
+    chunks = [data] if data else []
     tables, s = _read_one(iter(chunks), name, settings)
     return LogData(_frames([(name, tables)]), s)

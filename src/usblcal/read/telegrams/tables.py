@@ -40,7 +40,7 @@ import polars as pl
 
 __all__ = [
     "Field", "Telegram", "ReaderOptions", "Convention", "register_telegram", "TELEGRAMS", "telegram",
-    "parse_fields", "CastColumns", "tss2tate_bryant", "tate_bryant2tss",
+    "parse_fields", "CastColumns", "ScannedFields", "tss2tate_bryant", "tate_bryant2tss",
     "FRAME_RAW", "FRAME_LEVELLED", "FRAME_NORTH_UP", "FRAME_GRID", "FRAME_GEODETIC",
 ]
 
@@ -225,8 +225,110 @@ class CastColumns:
         return cls(values, null, {c: j for j, c in enumerate(columns)})
 
 
+def gather_text(data: np.ndarray, start: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """Texts data[start:start+length] (byte offsets into a chunk) as a numpy unicode array.
+
+    Vectorised (one gather at the widest text's width). Bytes that are not printable in
+    ASCII text (NUL and bytes >= 128) become ``?``, as no field of any telegram is valid
+    with them."""
+    n = len(start)
+    w = int(length.max(initial=0))
+    if n == 0 or w == 0:
+        return np.full(n, "", dtype="U1")
+    cols = np.arange(w)
+    pos = start.astype(np.int64)[:, None] + cols
+    inside = cols < length[:, None]
+    b = data[np.minimum(pos, len(data) - 1)]
+    b[(b == 0) | (b > 127)] = 63
+    b[~inside] = 0
+    return np.ascontiguousarray(b).view(f"S{w}").ravel().astype(f"U{w}")
+
+
+@dataclass(frozen=True)
+class ScannedFields:
+    """Fields of a chunk as split by the compiled scanner (``_scan.c``), for :func:`parse_fields`.
+
+    The scanner puts each telegram's lines side by side, in line order (so a telegram's
+    fields are a contiguous slice, not a gather). Column-major, one row per data field (0 =
+    the first after the address), one column per line of a known telegram: values[j, p]:
+    the field as a number (NaN where empty or not a number); packed[j, p]: its first 8
+    bytes (zero-padded, NUL and non-ASCII bytes read as ``?``); offset / length: where its
+    text is in ``data`` (the chunk's bytes; length 0: empty). Fields past the end of a
+    sentence are empty. ``rows`` below is a slice or an index array of columns; every result
+    is a copy (the arrays are reused for the next chunk)."""
+
+    data: np.ndarray
+    values: np.ndarray
+    packed: np.ndarray
+    offset: np.ndarray
+    length: np.ndarray
+
+    def number(self, j: int, rows) -> np.ndarray:
+        return np.array(self.values[j][rows])
+
+    def empty(self, j: int, rows) -> np.ndarray:
+        return self.length[j][rows] == 0
+
+    def text(self, j: int, rows) -> np.ndarray:
+        length = self.length[j][rows]
+        w = int(length.max(initial=0))
+        if w <= 8:       # bytes -> UCS-4 code points -> a unicode array, without a string cast
+            b = self.packed[j][rows].view(np.uint8).reshape(-1, 8)[:, : max(w, 1)]
+            return b.astype(np.uint32).view(f"U{max(w, 1)}").ravel()
+        return gather_text(self.data, np.asarray(self.offset[j][rows]), length)
+
+
+def _parse_scanned(scanned: ScannedFields, t: Telegram, rows: np.ndarray
+                   ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """:func:`parse_fields` on the compiled scanner's fields (rows: a slice or index array)."""
+    ii = rows
+    n = scanned.length[0][rows].shape[0]
+    bad = {"bad_field": np.zeros(n, bool), "missing_field": np.zeros(n, bool), "out_of_range": np.zeros(n, bool)}
+    vals: dict[str, np.ndarray] = {}
+    for k, f in enumerate(t.fields):
+        empty = scanned.empty(k, ii)
+        if f.kind == "s":
+            v = scanned.text(k, ii)
+        else:
+            if f.kind == "hex":
+                v = pl.Series(scanned.text(k, ii)).str.to_integer(base=16, strict=False).cast(pl.Float64)
+                v = v.fill_null(np.nan).to_numpy()
+            elif f.kind == "signed":
+                v = pl.Series(scanned.text(k, ii)).str.replace_all(" ", "", literal=True)
+                v = v.cast(pl.Float64, strict=False).fill_null(np.nan).to_numpy()
+            else:
+                v = scanned.number(k, ii)
+        vals[f.name] = _checked(f, v, empty, bad)
+    return vals, bad
+
+
+def _checked(f: Field, v: np.ndarray, empty: np.ndarray, bad: dict[str, np.ndarray]) -> np.ndarray:
+    """One field's values checked (choices, number, range, required; ``bad`` is updated) and
+    interpreted by kind."""
+    if f.kind == "s":
+        if f.choices is not None:
+            if len(f.choices) <= 4:
+                ok = v == f.choices[0]
+                for ch in f.choices[1:]:
+                    ok |= v == ch
+            else:
+                ok = np.isin(v, list(f.choices))
+            bad["bad_field"] |= ~empty & ~ok
+    else:
+        bad["bad_field"] |= ~empty & ~np.isfinite(v)
+        v = _by_kind(f, v, bad)
+        if f.lo is not None:
+            bad["out_of_range"] |= v < f.lo
+        if f.hi is not None:
+            bad["out_of_range"] |= v > f.hi
+    if f.required:
+        bad["missing_field"] |= empty
+    return v
+
+
 def parse_fields(frame: pl.DataFrame, t: Telegram, columns: list[str] | None = None, rows: np.ndarray | None = None,
                  n_fields: np.ndarray | None = None, cast: CastColumns | None = None,
+                 scanned: ScannedFields | None = None,
                  ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """Parse the string columns of ``frame`` (one per field of ``t``, in order) by kind.
 
@@ -238,7 +340,12 @@ def parse_fields(frame: pl.DataFrame, t: Telegram, columns: list[str] | None = N
     out_of_range. One polars query filters and casts every field; numpy does the rest.
     ``cast``: the frame's columns already cast (:class:`CastColumns`): number fields are
     then taken from it by row, and only the text fields are filtered and read.
+    ``scanned``: the chunk as split by the compiled scanner (:class:`ScannedFields`; then
+    ``frame`` and ``columns`` are unused, ``rows`` is a slice or index array of its columns,
+    and text values are numpy unicode arrays).
     """
+    if scanned is not None:
+        return _parse_scanned(scanned, t, slice(None) if rows is None else rows)
     columns = columns or frame.columns[: len(t.fields)]
     q = frame.lazy()
     if rows is not None:
@@ -291,23 +398,12 @@ def parse_fields(frame: pl.DataFrame, t: Telegram, columns: list[str] | None = N
         E = out.select([f"__e{k}" for k in range(len(t.fields))]).to_numpy().astype(bool, copy=False).T
     j = 0
     for k, f in enumerate(t.fields):
-        empty = E[k]
         if f.kind == "s":
             v = out.get_column(f.name).to_numpy().astype(object)
-            if f.choices is not None:
-                bad["bad_field"] |= ~empty & ~np.isin(v, list(f.choices))
         else:
             v = N[j]
             j += 1
-            bad["bad_field"] |= ~empty & ~np.isfinite(v)
-            v = _by_kind(f, v, bad)
-            if f.lo is not None:
-                bad["out_of_range"] |= v < f.lo
-            if f.hi is not None:
-                bad["out_of_range"] |= v > f.hi
-        if f.required:
-            bad["missing_field"] |= empty
-        vals[f.name] = v
+        vals[f.name] = _checked(f, v, E[k], bad)
     return vals, bad
 
 

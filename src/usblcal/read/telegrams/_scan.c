@@ -1,0 +1,754 @@
+/* usblcal.read.telegrams._scan: the compiled splitter and caster of the log reader.
+ *
+ * One call scans a chunk of whole lines (the chunk ends in '\n') and fills arrays that the
+ * caller allocated (numpy, through the buffer protocol; no numpy headers are needed):
+ *
+ *   starts, ends   int64 [n]  line start, end (a trailing '\r' excluded)
+ *   s0             int64 [n]  start of the sentence (after the logger prefix)
+ *   flags          uint8 [n]  FLAG_* below
+ *   ndata          int16 [n]  data fields after the address (trailing empty fields of a
+ *                             sentence without checksum are not counted)
+ *   code           int16 [n]  telegram code (index into the registry), -1 unknown
+ *   vals           float64 [n*nf]  field j of line i as a number (NaN: empty or not one)
+ *   off            uint32  [n*nf]  offset of field j in the chunk
+ *   flen           uint16  [n*nf]  its length in bytes (0: empty; capped at 65535)
+ *
+ * It does what the pure numpy/polars reader does, line by line in C: the k-th space ends the
+ * logger prefix; '$'/'!' sentences ending in '*hh' have the XOR checksum of the bytes
+ * between the lead and the star checked; fields split on commas (no quoting); numbers follow
+ * [+-]?(d+(.d*)?|.d+)([eE][+-]?d+)? and are correctly rounded (exact fast path, else strtod).
+ * The telegram is matched by its address against the spec tables the caller passes, in the
+ * order of the Python reader (address, talker, literal, then lead). The GIL is released while
+ * scanning.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#define HAVE_SSE2 1
+#endif
+
+#define FLAG_BLANK 1
+#define FLAG_LAYOUT_BAD 2
+#define FLAG_HAS_CK 4
+#define FLAG_CK_OK 8
+
+static const double P10[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
+                               1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
+
+static int hexval(unsigned char c) {
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    return -1;
+}
+
+static inline uint64_t load8(const unsigned char *p) {
+    uint64_t w;
+    memcpy(&w, p, 8);
+    return w;
+}
+
+/* The value of k (1..8) ASCII digits at the low bytes of w (first digit lowest), or -1 if
+ * one of them is not a digit: shifted up and padded with '0's, then the 8-digit SWAR
+ * reduction (three multiplies). */
+static inline int64_t digits8(uint64_t w, int k) {
+    uint64_t x;
+    w <<= 8 * (8 - k);
+    if (k < 8) w |= 0x3030303030303030ull & ((1ull << (8 * (8 - k))) - 1);
+    if ((w & 0xF0F0F0F0F0F0F0F0ull) != 0x3030303030303030ull ||
+        ((w + 0x0606060606060606ull) & 0xF0F0F0F0F0F0F0F0ull) != 0x3030303030303030ull)
+        return -1;
+    x = w - 0x3030303030303030ull;
+    x = x * 10 + (x >> 8);
+    x = (((x & 0x000000FF000000FFull) * (100 + (1000000ull << 32))) +
+         (((x >> 16) & 0x000000FF000000FFull) * (1 + (10000ull << 32)))) >> 32;
+    return (int64_t)x;
+}
+
+/* k (0..16) digits at p; -1 if not all digits. p[0..16) must be readable. */
+static inline int64_t digits16(const unsigned char *p, int k) {
+    int64_t hi, lo;
+    if (k == 0) return 0;
+    if (k <= 8) return digits8(load8(p), k);
+    hi = digits8(load8(p), k - 8);
+    lo = digits8(load8(p + k - 8), 8);
+    if (hi < 0 || lo < 0) return -1;
+    return hi * 100000000 + lo;
+}
+
+/* A decimal number filling exactly p[0..len); NaN when it is not one. */
+static double parse_num(const unsigned char *p, Py_ssize_t len) {
+    Py_ssize_t i = 0;
+    int neg = 0;
+    uint64_t m = 0;
+    int ndig = 0, frac = 0, intd = 0, fracd = 0, big = 0;
+    if (len <= 0) return NAN;
+    if (p[0] == '+' || p[0] == '-') {
+        neg = p[0] == '-';
+        i = 1;
+    }
+    while (i < len && p[i] >= '0' && p[i] <= '9') {
+        if (ndig < 19) {
+            m = m * 10 + (uint64_t)(p[i] - '0');
+            if (m) ndig++;
+        } else {
+            big = 1;
+        }
+        intd++;
+        i++;
+    }
+    if (i < len && p[i] == '.') {
+        i++;
+        while (i < len && p[i] >= '0' && p[i] <= '9') {
+            if (ndig < 19) {
+                m = m * 10 + (uint64_t)(p[i] - '0');
+                if (m) ndig++;
+                frac++;
+            } else {
+                big = 1;
+            }
+            fracd++;
+            i++;
+        }
+    }
+    if (intd + fracd == 0) return NAN;
+    if (i < len) {
+        /* exponent: validated here, converted by strtod */
+        if (p[i] != 'e' && p[i] != 'E') return NAN;
+        Py_ssize_t j = i + 1;
+        if (j < len && (p[j] == '+' || p[j] == '-')) j++;
+        if (j >= len) return NAN;
+        while (j < len && p[j] >= '0' && p[j] <= '9') j++;
+        if (j != len) return NAN;
+        big = 1;
+    }
+    if (!big && m < ((uint64_t)1 << 53) && frac <= 22) {
+        double v = (double)m / P10[frac];
+        return neg ? -v : v;
+    }
+    {
+        char tmp[128];
+        char *end;
+        double v;
+        if (len >= (Py_ssize_t)sizeof(tmp)) {
+            char *h = (char *)malloc((size_t)len + 1);
+            if (!h) return NAN;
+            memcpy(h, p, (size_t)len);
+            h[len] = 0;
+            v = strtod(h, &end);
+            free(h);
+            return v;
+        }
+        memcpy(tmp, p, (size_t)len);
+        tmp[len] = 0;
+        v = strtod(tmp, &end);
+        return v;
+    }
+}
+
+/* ---------------------------------------------------------------- telegram matching */
+
+typedef struct {
+    const unsigned char *s;
+    Py_ssize_t len;
+    int code;
+} Spec;
+
+typedef struct {
+    Spec *address, *talker, *literal, *lead;
+    Py_ssize_t n_address, n_talker, n_literal, n_lead;
+} Specs;
+
+#define CACHE 256
+typedef struct {
+    uint64_t w0, w1;
+    int len; /* -1: empty slot */
+    int code;
+} Slot;
+
+static int match_code(const Specs *sp, const unsigned char *a, Py_ssize_t len) {
+    Py_ssize_t i;
+    if (len > 0 && (a[0] == '$' || a[0] == '!')) {
+        const unsigned char *body = a + 1;
+        Py_ssize_t bl = len - 1;
+        for (i = 0; i < sp->n_address; i++)
+            if (sp->address[i].len == bl && memcmp(sp->address[i].s, body, (size_t)bl) == 0) return sp->address[i].code;
+        if (bl == 5)
+            for (i = 0; i < sp->n_talker; i++)
+                if (sp->talker[i].len == 3 && memcmp(sp->talker[i].s, body + 2, 3) == 0) return sp->talker[i].code;
+    }
+    for (i = 0; i < sp->n_literal; i++)
+        if (sp->literal[i].len == len && memcmp(sp->literal[i].s, a, (size_t)len) == 0) return sp->literal[i].code;
+    for (i = 0; i < sp->n_lead; i++)
+        if (sp->lead[i].len <= len && memcmp(sp->lead[i].s, a, (size_t)sp->lead[i].len) == 0) return sp->lead[i].code;
+    return -1;
+}
+
+/* The code of address a[0..len): addresses of up to 16 bytes are looked up in a small hash
+ * table keyed by their bytes (two words); a may be read up to 16 bytes on (avail: how many
+ * bytes from a are inside the buffer). */
+static int cached_code(const Specs *sp, Slot *cache, const unsigned char *a, Py_ssize_t len, Py_ssize_t avail) {
+    uint64_t w0 = 0, w1 = 0, h;
+    Slot *s;
+    if (len > 16 || len <= 0) return match_code(sp, a, len);
+    if (avail >= 16) {
+        w0 = load8(a);
+        w1 = load8(a + 8);
+        if (len < 8) {
+            w0 &= (1ull << (8 * len)) - 1;
+            w1 = 0;
+        } else if (len < 16) {
+            w1 &= len == 8 ? 0 : (1ull << (8 * (len - 8))) - 1;
+        }
+    } else {
+        memcpy(&w0, a, (size_t)(len < 8 ? len : 8));
+        if (len > 8) memcpy(&w1, a + 8, (size_t)(len - 8));
+    }
+    h = ((w0 * 0x9E3779B97F4A7C15ull) ^ (w1 * 0xC2B2AE3D27D4EB4Full) ^ (uint64_t)len) >> 56;
+    s = &cache[h % CACHE];
+    if (s->len == len && s->w0 == w0 && s->w1 == w1) return s->code;
+    s->len = (int)len;
+    s->w0 = w0;
+    s->w1 = w1;
+    s->code = match_code(sp, a, len);
+    return s->code;
+}
+
+/* Spec tables from a Python sequence of (code, bytes) pairs. */
+static int read_specs(PyObject *seq, Spec **out, Py_ssize_t *n) {
+    Py_ssize_t i, m;
+    PyObject *fast = PySequence_Fast(seq, "specs must be a sequence of (code, bytes)");
+    if (!fast) return -1;
+    m = PySequence_Fast_GET_SIZE(fast);
+    *out = (Spec *)PyMem_Calloc((size_t)(m ? m : 1), sizeof(Spec));
+    if (!*out) {
+        Py_DECREF(fast);
+        PyErr_NoMemory();
+        return -1;
+    }
+    for (i = 0; i < m; i++) {
+        PyObject *it = PySequence_Fast_GET_ITEM(fast, i);
+        int code;
+        char *s;
+        Py_ssize_t len;
+        if (!PyArg_ParseTuple(it, "iy#", &code, &s, &len)) {
+            Py_DECREF(fast);
+            return -1;
+        }
+        (*out)[i].s = (const unsigned char *)s; /* kept alive by the caller's tuple */
+        (*out)[i].len = len;
+        (*out)[i].code = code;
+    }
+    *n = m;
+    Py_DECREF(fast);
+    return 0;
+}
+
+/* ---------------------------------------------------------------- logger stamps */
+
+static const int MDAYS[12] = {31, 28, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31};
+
+/* days since 1970-01-01 of a civil date (proleptic Gregorian) */
+static int64_t days_from_civil(int64_t y, int64_t m, int64_t d) {
+    int64_t era, yoe, doy, doe;
+    y -= m <= 2;
+    era = (y >= 0 ? y : y - 399) / 400;
+    yoe = y - era * 400;
+    doy = (153 * (m + (m > 2 ? -3 : 9)) + 2) / 5 + d - 1;
+    doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    return era * 146097 + doe - 719468;
+}
+
+/* A stamp template (YYYY MM DD HH mm SS fff and literal separators), compiled once per call:
+ * where its literals and each field's digits are, so a stamp is read with fixed-count loops. */
+#define TMPL_MAX 64
+typedef struct {
+    int L, nlit, ndig;
+    int lit_pos[TMPL_MAX];
+    unsigned char lit_ch[TMPL_MAX];
+    int dig_pos[TMPL_MAX];
+    int start[7], count[7]; /* Y M D H m S f */
+    int nwords;             /* the same, per 8-byte word, for SWAR matching */
+    uint64_t lit_mask[TMPL_MAX / 8], lit_expect[TMPL_MAX / 8], dig_mask[TMPL_MAX / 8];
+    uint64_t dig_hi[TMPL_MAX / 8], dig_30[TMPL_MAX / 8], dig_06[TMPL_MAX / 8];
+} Tmpl;
+
+static int compile_tmpl(const unsigned char *t, Py_ssize_t L, Tmpl *out) {
+    static const char keys[7] = {'Y', 'M', 'D', 'H', 'm', 'S', 'f'};
+    Py_ssize_t i;
+    int f;
+    if (L <= 0 || L > TMPL_MAX) return -1;
+    memset(out, 0, sizeof(*out));
+    out->L = (int)L;
+    for (f = 0; f < 7; f++) out->start[f] = -1;
+    for (i = 0; i < L; i++) {
+        const char *kp = memchr(keys, t[i], 7);
+        if (!kp) {
+            out->lit_pos[out->nlit] = (int)i;
+            out->lit_ch[out->nlit++] = t[i];
+            continue;
+        }
+        f = (int)(kp - keys);
+        out->dig_pos[out->ndig++] = (int)i;
+        if (out->start[f] < 0) out->start[f] = (int)i;
+        if (out->start[f] + out->count[f] != i) return -1; /* a field's digits must be contiguous */
+        out->count[f]++;
+    }
+    for (f = 0; f < 6; f++)
+        if (out->count[f] == 0) return -1;
+    out->nwords = (int)((L + 7) / 8);
+    for (i = 0; i < L; i++) {
+        int w = (int)(i / 8), sh = (int)(8 * (i % 8));
+        if (memchr(keys, t[i], 7)) {
+            out->dig_mask[w] |= 0xFFull << sh;
+        } else {
+            out->lit_mask[w] |= 0xFFull << sh;
+            out->lit_expect[w] |= (uint64_t)t[i] << sh;
+        }
+    }
+    for (i = 0; i < out->nwords; i++) {
+        out->dig_hi[i] = out->dig_mask[i] & 0xF0F0F0F0F0F0F0F0ull;
+        out->dig_30[i] = out->dig_mask[i] & 0x3030303030303030ull;
+        out->dig_06[i] = out->dig_mask[i] & 0x0606060606060606ull;
+    }
+    return 0;
+}
+
+static inline int64_t tmpl_field(const unsigned char *p, const Tmpl *t, int f) {
+    const unsigned char *q = p + t->start[f];
+    switch (t->count[f]) {
+        case 1: return q[0] - '0';
+        case 2: return (q[0] - '0') * 10 + (q[1] - '0');
+        case 3: return (q[0] - '0') * 100 + (q[1] - '0') * 10 + (q[2] - '0');
+        case 4: return (q[0] - '0') * 1000 + (q[1] - '0') * 100 + (q[2] - '0') * 10 + (q[3] - '0');
+        default: {
+            int64_t v = 0;
+            int i;
+            for (i = 0; i < t->count[f]; i++) v = 10 * v + (q[i] - '0');
+            return v;
+        }
+    }
+}
+
+/* whether the stamp at p has the template's literals and digits where it says: word by word
+ * (SWAR) when the words are readable (wide), else byte by byte */
+static inline int tmpl_match(const unsigned char *p, const Tmpl *t, int wide) {
+    int i;
+    if (wide) {
+        for (i = 0; i < t->nwords; i++) {
+            uint64_t w = load8(p + 8 * i), x = w & t->dig_mask[i];
+            if ((w & t->lit_mask[i]) != t->lit_expect[i]) return 0;
+            if ((x & t->dig_hi[i]) != t->dig_30[i] || ((x + t->dig_06[i]) & t->dig_hi[i]) != t->dig_30[i]) return 0;
+        }
+        return 1;
+    }
+    for (i = 0; i < t->nlit; i++)
+        if (p[t->lit_pos[i]] != t->lit_ch[i]) return 0;
+    for (i = 0; i < t->ndig; i++)
+        if ((unsigned)(p[t->dig_pos[i]] - '0') > 9u) return 0;
+    return 1;
+}
+
+/* The stamp at p laid out as t; NaN if it does not match. The arithmetic is that of
+ * layouts._template_parse, in the same order (so both engines give the same doubles). */
+static double template_stamp(const unsigned char *p, const Tmpl *t, int wide) {
+    int64_t y, mo, da, hh, mi, ss;
+    int leap;
+    double frac;
+    if (!tmpl_match(p, t, wide)) return NAN;
+    y = tmpl_field(p, t, 0);
+    mo = tmpl_field(p, t, 1);
+    da = tmpl_field(p, t, 2);
+    hh = tmpl_field(p, t, 3);
+    mi = tmpl_field(p, t, 4);
+    ss = tmpl_field(p, t, 5);
+    if (mo < 1 || mo > 12 || da < 1 || da > 31 || hh > 23 || mi > 59 || ss > 60) return NAN;
+    leap = (y % 4 == 0 && y % 100 != 0) || y % 400 == 0;
+    if (da > MDAYS[mo - 1] + (mo == 2 && leap)) return NAN;
+    frac = t->count[6] ? (double)tmpl_field(p, t, 6) / P10[t->count[6]] : 0.0;
+    return (double)(days_from_civil(y, mo, 1) + da - 1) * 86400.0 + (double)hh * 3600.0 + (double)mi * 60.0 +
+           (double)ss + frac;
+}
+
+/* ---------------------------------------------------------------- the scan */
+
+static int get_buf(PyObject *o, Py_buffer *v, Py_ssize_t bytes, const char *name) {
+    if (PyObject_GetBuffer(o, v, PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS) < 0) return -1;
+    if (v->len < bytes) {
+        PyErr_Format(PyExc_ValueError, "%s: %zd bytes, %zd needed", name, v->len, bytes);
+        PyBuffer_Release(v);
+        return -1;
+    }
+    return 0;
+}
+
+/* the first min(len, 8) bytes of a field, zero-padded; NUL and non-ASCII bytes read as '?' */
+static inline uint64_t pack_text(const unsigned char *p, Py_ssize_t len, int wide) {
+    uint64_t w = 0, vm = len >= 8 ? ~0ull : (1ull << (8 * len)) - 1, x;
+    if (wide)
+        w = load8(p) & vm;
+    else
+        memcpy(&w, p, (size_t)(len < 8 ? len : 8));
+    x = w | ~vm;
+    if ((w & 0x8080808080808080ull) | ((x - 0x0101010101010101ull) & ~x & 0x8080808080808080ull)) {
+        int b, nb = len < 8 ? (int)len : 8;
+        for (b = 0; b < nb; b++) {
+            unsigned char c = (unsigned char)(w >> (8 * b));
+            if (c == 0 || c >= 128) w = (w & ~((uint64_t)0xFF << (8 * b))) | ((uint64_t)'?' << (8 * b));
+        }
+    }
+    return w;
+}
+
+/* A field's number. Fast path (16 bytes or fewer, at most 15 digits, no exponent, and 32
+ * readable bytes): SSE2 classifies the bytes, the digit runs before and after the point are
+ * reduced by digits16, and m / 10^f is exact-then-rounded. Else the validating parser. */
+static inline double field_number(const unsigned char *p, Py_ssize_t len, int wide) {
+#ifdef HAVE_SSE2
+    if (wide && len <= 16) {
+        __m128i v = _mm_loadu_si128((const __m128i *)p);
+        __m128i t = _mm_sub_epi8(v, _mm_set1_epi8('0'));
+        unsigned valid = (1u << len) - 1;
+        unsigned dig = (unsigned)_mm_movemask_epi8(_mm_cmpeq_epi8(_mm_min_epu8(t, _mm_set1_epi8(9)), t)) & valid;
+        unsigned dot = (unsigned)_mm_movemask_epi8(_mm_cmpeq_epi8(v, _mm_set1_epi8('.'))) & valid;
+        unsigned sign = (p[0] == '-' || p[0] == '+') ? 1u : 0u;
+        unsigned other = valid & ~dig & ~dot & ~sign;
+        if (other == 0 && (dot & (dot - 1)) == 0) {
+            int st = (int)sign, dp = dot ? __builtin_ctz(dot) : (int)len;
+            int ni = dp - st, nfr = dot ? (int)len - dp - 1 : 0;
+            if (ni + nfr > 0 && ni + nfr <= 15) {
+                int64_t iv = digits16(p + st, ni), fv = digits16(p + dp + 1, nfr);
+                if (iv >= 0 && fv >= 0) {
+                    double val = (double)(iv * (int64_t)P10[nfr] + fv);
+                    if (nfr) val /= P10[nfr];
+                    return p[0] == '-' ? -val : val;
+                }
+            }
+            if (ni + nfr == 0) return NAN;
+        } else if (!(valid & ((unsigned)_mm_movemask_epi8(_mm_cmpeq_epi8(v, _mm_set1_epi8('e'))) |
+                              (unsigned)_mm_movemask_epi8(_mm_cmpeq_epi8(v, _mm_set1_epi8('E')))))) {
+            return NAN; /* a character no number has */
+        }
+    }
+#endif
+    return parse_num(p, len);
+}
+
+/* one data field [fs, fend): where it is, and its number (kind KIND_NUMBER) or its packed
+ * text (KIND_TEXT); the other array is left as it was (it is not read for that field) */
+#define KIND_NUMBER 1
+#define KIND_TEXT 2
+static inline void put_field(const unsigned char *d, Py_ssize_t size, Py_ssize_t fs, Py_ssize_t fend, int kind,
+                             double *V, uint64_t *P, uint32_t *O, uint16_t *Lf) {
+    Py_ssize_t len = fend - fs;
+    int wide = fs + 32 <= size;
+    *O = (uint32_t)fs;
+    *Lf = (uint16_t)(len > 65535 ? 65535 : len);
+    if (kind == KIND_NUMBER)
+        *V = len ? field_number(d + fs, len, wide) : NAN;
+    else
+        *P = len ? pack_text(d + fs, len, wide) : 0;
+}
+
+/* the next comma in [from, fe), or fe */
+static inline Py_ssize_t next_comma(const unsigned char *d, Py_ssize_t from, Py_ssize_t fe, Py_ssize_t size) {
+#ifdef HAVE_SSE2
+    const __m128i comma = _mm_set1_epi8(',');
+    while (from < fe && from + 16 <= size) {
+        unsigned m = (unsigned)_mm_movemask_epi8(_mm_cmpeq_epi8(_mm_loadu_si128((const __m128i *)(d + from)), comma));
+        if (m) {
+            Py_ssize_t c = from + __builtin_ctz(m);
+            return c < fe ? c : fe;
+        }
+        from += 16;
+    }
+    if (from >= fe) return fe;
+#endif
+    while (from < fe && d[from] != ',') from++;
+    return from;
+}
+
+/* XOR of d[from..to) */
+static inline unsigned char xor_range(const unsigned char *d, Py_ssize_t from, Py_ssize_t to) {
+    uint64_t x = 0;
+    unsigned char r;
+    while (from + 8 <= to) {
+        x ^= load8(d + from);
+        from += 8;
+    }
+    x ^= x >> 32;
+    x ^= x >> 16;
+    x ^= x >> 8;
+    r = (unsigned char)x;
+    while (from < to) r ^= d[from++];
+    return r;
+}
+
+static PyObject *scan(PyObject *self, PyObject *args) {
+    Py_buffer buf;
+    int k, nf, stamp_mode, ncodes;
+    Py_ssize_t n, cap;
+    PyObject *o_address, *o_talker, *o_literal, *o_lead, *o_templates;
+    enum { NB = 14 };
+    PyObject *o[NB];
+    Py_buffer v[NB];
+    static const char *names[NB] = {"starts", "ends", "s0", "flags", "code", "stamps", "counts", "line_of",
+                                    "ndata", "vals", "packed", "off", "flen", "aend"};
+    Specs sp;
+    Spec *tmpl = NULL;
+    Py_ssize_t n_tmpl = 0;
+    Slot *cache = NULL;
+    Tmpl *ctm = NULL;
+    int i, nv = 0, ok = 0;
+    Py_ssize_t lines = 0;
+    const unsigned char *nfields_of = NULL, *kinds = NULL;
+    Py_ssize_t n_nfields = 0, n_kinds = 0;
+    (void)self;
+
+    memset(&sp, 0, sizeof(sp));
+    if (!PyArg_ParseTuple(args, "y*innniiy#y#OOOOOOOOOOOOOOOOOOO", &buf, &k, &n, &cap, &nf, &stamp_mode, &ncodes,
+                          &nfields_of, &n_nfields, &kinds, &n_kinds, &o_templates, &o_address, &o_talker, &o_literal, &o_lead, &o[0], &o[1], &o[2], &o[3],
+                          &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &o[10], &o[11], &o[12], &o[13]))
+        return NULL;
+    if (nf < 1 || n < 0 || cap < n || k < 0 || stamp_mode < 0 || stamp_mode > 2 || ncodes < 0 || ncodes > 32767 ||
+        n_nfields != ncodes || n_kinds != (Py_ssize_t)ncodes * nf) {
+        PyErr_SetString(PyExc_ValueError, "bad sizes");
+        PyBuffer_Release(&buf);
+        return NULL;
+    }
+    if (buf.len >= (Py_ssize_t)0xFFFFFFFF) {
+        PyErr_SetString(PyExc_ValueError, "chunk of 4 GiB or more");
+        PyBuffer_Release(&buf);
+        return NULL;
+    }
+    {
+        Py_ssize_t need[NB] = {8 * n, 8 * n, 8 * n, n, 2 * n, 8 * n, 8 * (Py_ssize_t)ncodes, 8 * n, 2 * n,
+                               8 * cap * nf, 8 * cap * nf, 4 * cap * nf, 2 * cap * nf, 8 * n};
+        for (i = 0; i < NB; i++) {
+            if (get_buf(o[i], &v[i], need[i], names[i]) < 0) goto done;
+            nv++;
+        }
+    }
+    if (read_specs(o_address, &sp.address, &sp.n_address) < 0 || read_specs(o_talker, &sp.talker, &sp.n_talker) < 0 ||
+        read_specs(o_literal, &sp.literal, &sp.n_literal) < 0 || read_specs(o_lead, &sp.lead, &sp.n_lead) < 0 ||
+        read_specs(o_templates, &tmpl, &n_tmpl) < 0)
+        goto done;
+    cache = (Slot *)PyMem_Malloc(CACHE * sizeof(Slot));
+    ctm = (Tmpl *)PyMem_Malloc(sizeof(Tmpl) * (size_t)(n_tmpl ? n_tmpl : 1));
+    if (!cache || !ctm) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    for (i = 0; i < CACHE; i++) cache[i].len = -1;
+    for (i = 0; i < n_tmpl; i++)
+        if (compile_tmpl(tmpl[i].s, tmpl[i].len, &ctm[i]) < 0) {
+            PyErr_Format(PyExc_ValueError, "stamp template %d is not of YYYY MM DD HH mm SS [f..] and separators", i);
+            goto done;
+        }
+
+    Py_BEGIN_ALLOW_THREADS {
+        const unsigned char *d = (const unsigned char *)buf.buf;
+        const Py_ssize_t size = buf.len;
+        int64_t *starts = (int64_t *)v[0].buf, *ends = (int64_t *)v[1].buf, *s0 = (int64_t *)v[2].buf;
+        uint8_t *flags = (uint8_t *)v[3].buf;
+        int16_t *code = (int16_t *)v[4].buf;
+        double *stamps = (double *)v[5].buf;
+        int64_t *counts = (int64_t *)v[6].buf, *line_of = (int64_t *)v[7].buf;
+        int16_t *ndata = (int16_t *)v[8].buf;
+        double *vals = (double *)v[9].buf;
+        uint64_t *packed = (uint64_t *)v[10].buf;
+        uint32_t *off = (uint32_t *)v[11].buf;
+        uint16_t *flen = (uint16_t *)v[12].buf;
+        int64_t *aend = (int64_t *)v[13].buf;
+        Py_ssize_t pos = 0, ii;
+        int c_;
+        /* pass 1: lines, prefix and stamp, checksum, telegram code */
+        for (c_ = 0; c_ < ncodes; c_++) counts[c_] = 0;
+        while (pos < size && lines < n) {
+            const unsigned char *nlp = (const unsigned char *)memchr(d + pos, '\n', (size_t)(size - pos));
+            Py_ssize_t st = pos, en = nlp ? (Py_ssize_t)(nlp - d) : size, s, fe, q, i_ = lines;
+            uint8_t fl = 0;
+            int cd = -1;
+            double stamp = NAN;
+            pos = en + 1;
+            if (en > st && d[en - 1] == '\r') en--;
+            starts[i_] = st;
+            ends[i_] = en;
+            s = st;
+            if (en == st) {
+                fl |= FLAG_BLANK;
+            } else if (k > 0) {
+                int spaces = 0;
+                q = st;
+                while (q < en) {
+                    const unsigned char *sp_ = (const unsigned char *)memchr(d + q, ' ', (size_t)(en - q));
+                    if (!sp_) break;
+                    q = (Py_ssize_t)(sp_ - d);
+                    if (++spaces == k) break;
+                    q++;
+                }
+                if (spaces == k) {
+                    s = q + 1;
+                    /* the stamp: mode 1 = template by the prefix's length from the line start;
+                     * mode 2 = the template's length ending at the prefix's last space */
+                    if (stamp_mode == 1) {
+                        Py_ssize_t plen = q - st, t;
+                        for (t = 0; t < n_tmpl; t++)
+                            if (tmpl[t].len == plen) {
+                                stamp = template_stamp(d + st, &ctm[t], st + 8 * ctm[t].nwords <= size);
+                                break;
+                            }
+                    } else if (stamp_mode == 2 && n_tmpl > 0) {
+                        Py_ssize_t L = tmpl[0].len, b = q - L;
+                        if (b >= st && b > 0 && d[b - 1] == ' ')
+                            stamp = template_stamp(d + b, &ctm[0], b + 8 * ctm[0].nwords <= size);
+                    }
+                } else {
+                    fl |= FLAG_LAYOUT_BAD;
+                }
+            }
+            s0[i_] = s;
+            stamps[i_] = stamp;
+            fe = en;
+            aend[i_] = s;
+            if (!(fl & (FLAG_BLANK | FLAG_LAYOUT_BAD))) {
+                Py_ssize_t L = en - s;
+                if (L >= 4 && (d[s] == '$' || d[s] == '!') && d[en - 3] == '*') {
+                    int h1 = hexval(d[en - 2]), h2 = hexval(d[en - 1]);
+                    if (h1 >= 0 && h2 >= 0) {
+                        fl |= FLAG_HAS_CK;
+                        if (xor_range(d, s + 1, en - 3) == (unsigned char)(h1 * 16 + h2)) fl |= FLAG_CK_OK;
+                        fe = en - 3;
+                    }
+                }
+                {
+                    const unsigned char *c = (const unsigned char *)memchr(d + s, ',', (size_t)(fe - s));
+                    Py_ssize_t ae = c ? (Py_ssize_t)(c - d) : fe;
+                    aend[i_] = ae;
+                    cd = cached_code(&sp, cache, d + s, ae - s, size - s);
+                    if (cd >= ncodes) cd = -1;
+                    if (cd >= 0) counts[cd]++;
+                }
+            }
+            flags[i_] = fl;
+            code[i_] = (int16_t)cd;
+            lines++;
+        }
+        /* pass 2: the lines of each telegram side by side (a counting sort), then their fields,
+         * telegram by telegram, so each field row is written in sequence */
+        {
+            int64_t *nx = (int64_t *)malloc(sizeof(int64_t) * (size_t)(ncodes ? ncodes : 1));
+            if (nx) {
+                int64_t acc = 0;
+                for (c_ = 0; c_ < ncodes; c_++) {
+                    nx[c_] = acc;
+                    acc += counts[c_];
+                }
+                for (ii = 0; ii < lines; ii++)
+                    if (code[ii] >= 0) line_of[nx[code[ii]]++] = ii;
+                acc = 0;
+                for (c_ = 0; c_ < ncodes; c_++) {
+                    int64_t p, pe = acc + counts[c_];
+                    int nfc = nfields_of[c_] < nf ? nfields_of[c_] : nf;
+                    for (p = acc; p < pe; p++) {
+                        Py_ssize_t li = (Py_ssize_t)line_of[p], fe, q;
+                        int j, cnt = 0, last = 0;
+                        fe = (flags[li] & FLAG_HAS_CK) ? ends[li] - 3 : ends[li];
+                        q = (Py_ssize_t)aend[li];
+                        while (q < fe) { /* d[q] == ',' : a field starts at q+1 */
+                            Py_ssize_t fs = q + 1, fend = next_comma(d, fs, fe, size);
+                            if (cnt < nfc) {
+                                Py_ssize_t at = (Py_ssize_t)cnt * cap + p;
+                                put_field(d, size, fs, fend, kinds[c_ * nf + cnt], vals + at, packed + at, off + at,
+                                          flen + at);
+                            }
+                            cnt++;
+                            if (fend > fs) last = cnt;
+                            q = fend;
+                        }
+                        for (j = cnt; j < nfc; j++) {
+                            Py_ssize_t at = (Py_ssize_t)j * cap + p;
+                            vals[at] = NAN;
+                            packed[at] = 0;
+                            off[at] = 0;
+                            flen[at] = 0;
+                        }
+                        {
+                            int nd = (flags[li] & FLAG_HAS_CK) ? cnt : last;
+                            ndata[p] = (int16_t)(nd > 32767 ? 32767 : nd);
+                        }
+                    }
+                    acc = pe;
+                }
+                free(nx);
+            } else {
+                lines = -1;
+            }
+        }
+    }
+    Py_END_ALLOW_THREADS
+    if (lines < 0) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    ok = 1;
+done:
+    PyMem_Free(cache);
+    PyMem_Free(ctm);
+    for (i = 0; i < nv; i++) PyBuffer_Release(&v[i]);
+    PyMem_Free(sp.address);
+    PyMem_Free(sp.talker);
+    PyMem_Free(sp.literal);
+    PyMem_Free(sp.lead);
+    PyMem_Free(tmpl);
+    PyBuffer_Release(&buf);
+    if (!ok) return NULL;
+    return PyLong_FromSsize_t(lines);
+}
+
+static PyObject *count_lines(PyObject *self, PyObject *args) {
+    Py_buffer buf;
+    (void)self;
+    Py_ssize_t count = 0;
+    if (!PyArg_ParseTuple(args, "y*", &buf)) return NULL;
+    Py_BEGIN_ALLOW_THREADS {
+        const unsigned char *d = (const unsigned char *)buf.buf, *e = d + buf.len, *p = d;
+        while (p < e && (p = (const unsigned char *)memchr(p, '\n', (size_t)(e - p))) != NULL) {
+            count++;
+            p++;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    PyBuffer_Release(&buf);
+    return PyLong_FromSsize_t(count);
+}
+
+static PyMethodDef methods[] = {
+    {"scan", scan, METH_VARARGS,
+     "scan(buf, prefix_spaces, n_lines, capacity, n_fields, stamp_mode, n_codes, fields_per_code, kinds, templates, address, talker, "
+     "literal, lead, starts, ends, s0, flags, code, stamps, counts, line_of, ndata, vals, packed, off, flen, aend)"
+     " -> lines scanned"},
+    {"count_lines", count_lines, METH_VARARGS, "count_lines(buf) -> number of newlines (GIL released)"},
+    {NULL, NULL, 0, NULL}};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_scan",
+                                    "Compiled line splitter and number caster of the telegram reader.", -1,
+                                    methods, NULL, NULL, NULL, NULL};
+
+PyMODINIT_FUNC PyInit__scan(void) {
+    PyObject *m = PyModule_Create(&module);
+    if (!m) return NULL;
+    if (PyModule_AddIntConstant(m, "FLAG_BLANK", FLAG_BLANK) < 0 ||
+        PyModule_AddIntConstant(m, "FLAG_LAYOUT_BAD", FLAG_LAYOUT_BAD) < 0 ||
+        PyModule_AddIntConstant(m, "FLAG_HAS_CK", FLAG_HAS_CK) < 0 ||
+        PyModule_AddIntConstant(m, "FLAG_CK_OK", FLAG_CK_OK) < 0) {
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}

@@ -1,0 +1,71 @@
+"""The compiled reader (``_scan.c``) and the numpy/polars reader give the same tables and the
+same ingest summary, line for line: on the golden logs, on fuzzed lines, and on numbers."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from usblcal.read.telegrams import ReaderOptions, ReadSettings, read_log_text, read_logs
+from usblcal.read.telegrams import writer as w
+from usblcal.read.telegrams.parse import compiled_available
+
+from test_ingest_fuzz import LAYOUTS, OPTS, lines
+
+pytestmark = pytest.mark.skipif(not compiled_available(), reason="the compiled reader (_scan) was not built")
+
+LOGS = Path(__file__).parent / "data" / "logs"
+REGEX = r"regex:^<(?P<time>[^>]*)>\|(?P<sentence>.*)$"
+GOLDEN = [("gnss_bare.log", "bare"), ("attitude_iso.log", "iso"), ("usbl_navipac.log", "navipac"),
+          ("regex_layout.log", REGEX)]
+
+
+def _same(a, b) -> None:
+    sa, sb = a.summary, b.summary
+    assert (sa.lines, sa.blank, sa.bad, sa.records) == (sb.lines, sb.blank, sb.bad, sb.records)
+    assert sa.examples == sb.examples
+    assert sorted(a.tables) == sorted(b.tables)
+    for k, df in a.tables.items():
+        assert df.equals(b.tables[k]), k
+
+
+@pytest.mark.parametrize("name,layout", GOLDEN)
+@pytest.mark.parametrize("chunk", [1 << 23, 97])
+def test_golden_logs_same_on_both_engines(name, layout, chunk):
+    opts = ReaderOptions(ptsax_frame="raw", ptsax_transceiver_depth=5.0, evologics_axes="frd")
+    got = [read_logs(LOGS / name, ReadSettings(layout=layout, policy="skip", options=opts, chunk_bytes=chunk,
+                                               engine=e)) for e in ("compiled", "numpy")]
+    assert got[0].summary.lines > 0
+    _same(*got)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(lines, st.sampled_from(LAYOUTS), st.booleans())
+def test_fuzzed_lines_same_on_both_engines(ls, layout, crlf):
+    text = (b"\r\n" if crlf else b"\n").join(ls)
+    _same(*[read_log_text(text, ReadSettings(layout=layout, policy="skip", options=OPTS, engine=e))
+            for e in ("compiled", "numpy")])
+
+
+NUMBERS = ["10.5", "-5", "+1", "1.", ".5", "-.5", "-0", "00012.50", "0.000000000000001", "123456789012345",
+           "1234567890123456", "123456789012345678901", "0.1234567890123456789", "9007199254740993",
+           "2230.00020735", "11959.99997300", "1e5", "1E+05", "2.5e-3", "1.7976931348623157e308",
+           "4.9e-324", "99999999.99999999"]
+NOT_NUMBERS = ["1.2.3", "--1", "1e", "e5", ".", "-", "+", "0x10", "1_000", " 1", "1 ", "1,5", "1d5", "inf",
+               "nan", "1e999"]
+
+
+@pytest.mark.parametrize("engine", ["compiled", "numpy"])
+def test_numbers_are_correctly_rounded_and_strict(engine):
+    """A number field is what Python's float() makes of it (correctly rounded, on both the
+    compiled fast path and its fallback); anything else is a bad_field."""
+    def gga(i: int, alt: str) -> str:
+        return w.sentence(f"GPGGA,0000{i:02d}.00,2230.00000000,N,12000.00000000,E,4,12,0.8,{alt},M,20.1,M,,")
+    zda = w.sentence("GPZDA,000000.00,14,12,2026,00,00")
+    text = "\n".join([zda] + [gga(i, x) for i, x in enumerate(NUMBERS + NOT_NUMBERS, start=1)])
+    d = read_log_text(text, ReadSettings(policy="skip", engine=engine))
+    alt = d.tables["GGA"].get_column("alt").to_numpy()
+    assert alt.tolist() == [float(x) for x in NUMBERS]            # exact equality of doubles
+    assert np.signbit(alt[NUMBERS.index("-0")])
+    assert d.summary.bad == {"bad_field": len(NOT_NUMBERS)}
