@@ -1,25 +1,23 @@
 /* usblcal.read.telegrams._scan: the compiled splitter and caster of the log reader.
  *
- * One call scans a chunk of whole lines (the chunk ends in '\n') and fills arrays that the
- * caller allocated (numpy, through the buffer protocol; no numpy headers are needed):
+ * scan() reads a chunk of whole lines (it ends in '\n') into arrays the caller allocated
+ * (numpy, through the buffer protocol; no numpy headers are needed), with the GIL released.
  *
- *   starts, ends   int64 [n]  line start, end (a trailing '\r' excluded)
- *   s0             int64 [n]  start of the sentence (after the logger prefix)
- *   flags          uint8 [n]  FLAG_* below
- *   ndata          int16 [n]  data fields after the address (trailing empty fields of a
- *                             sentence without checksum are not counted)
- *   code           int16 [n]  telegram code (index into the registry), -1 unknown
- *   vals           float64 [n*nf]  field j of line i as a number (NaN: empty or not one)
- *   off            uint32  [n*nf]  offset of field j in the chunk
- *   flen           uint16  [n*nf]  its length in bytes (0: empty; capped at 65535)
- *
- * It does what the pure numpy/polars reader does, line by line in C: the k-th space ends the
- * logger prefix; '$'/'!' sentences ending in '*hh' have the XOR checksum of the bytes
- * between the lead and the star checked; fields split on commas (no quoting); numbers follow
- * [+-]?(d+(.d*)?|.d+)([eE][+-]?d+)? and are correctly rounded (exact fast path, else strtod).
- * The telegram is matched by its address against the spec tables the caller passes, in the
- * order of the Python reader (address, talker, literal, then lead). The GIL is released while
- * scanning.
+ * Pass 1, per line i:  starts, ends (int64; a trailing '\r' excluded), s0 (the sentence's
+ *   start, after the logger prefix that ends at the k-th space), flags (FLAG_*), stamps
+ *   (float64 epoch seconds of the logger stamp, NaN where it is not of the templates), code
+ *   (int16: the telegram, by its address, as the Python registry matches it: address,
+ *   talker, literal, then lead; -1 unknown), aend (where the address ends). '$'/'!'
+ *   sentences ending in '*hh' have the XOR of the bytes between lead and star checked.
+ * Pass 2: the lines of each telegram are put side by side (a counting sort: counts per code,
+ *   line_of per position p), and telegram by telegram each line's data fields are split on
+ *   commas (no quoting) into column p of the (field x position) arrays: off, flen (where the
+ *   field is), vals (float64: numbers, for the telegram's numeric fields), packed (the first
+ *   8 bytes, for its text fields), ndata (the sentence's data fields; trailing empty ones
+ *   of a sentence without checksum not counted), emask / nmask (bit j: field j is empty /
+ *   is numeric and not a finite number).
+ * Numbers follow [+-]?(d+(.d*)?|.d+)([eE][+-]?d+)?; up to 15 digits without exponent they
+ * are m / 10^f of exact integers (so correctly rounded, like strtod, which does the rest).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -27,6 +25,10 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#if defined(__unix__) || defined(__APPLE__)
+#include <pthread.h>
+#define HAVE_PTHREAD 1
+#endif
 #if defined(__SSE2__)
 #include <emmintrin.h>
 #define HAVE_SSE2 1
@@ -225,7 +227,7 @@ static int read_specs(PyObject *seq, Spec **out, Py_ssize_t *n) {
     PyObject *fast = PySequence_Fast(seq, "specs must be a sequence of (code, bytes)");
     if (!fast) return -1;
     m = PySequence_Fast_GET_SIZE(fast);
-    *out = (Spec *)PyMem_Calloc((size_t)(m ? m : 1), sizeof(Spec));
+    *out = (Spec *)PyMem_RawCalloc((size_t)(m ? m : 1), sizeof(Spec));
     if (!*out) {
         Py_DECREF(fast);
         PyErr_NoMemory();
@@ -489,69 +491,113 @@ static inline unsigned char xor_range(const unsigned char *d, Py_ssize_t from, P
     return r;
 }
 
-static PyObject *scan(PyObject *self, PyObject *args) {
+/* Everything one scan needs, taken from the Python arguments while holding the GIL; the scan
+ * itself (run_state) uses no Python API, so it can run in a thread of its own. */
+enum { NB = 16 };
+typedef struct {
     Py_buffer buf;
+    int have_buf;
+    Py_buffer v[NB];
+    int nv;
+    PyObject *keep; /* the argument tuple: keeps the spec and template bytes alive */
+    Specs sp;
+    Spec *tmpl;
+    Py_ssize_t n_tmpl;
+    Slot *cache;
+    Tmpl *ctm;
+    const unsigned char *nfields_of, *kinds;
     int k, nf, stamp_mode, ncodes;
     Py_ssize_t n, cap;
-    PyObject *o_address, *o_talker, *o_literal, *o_lead, *o_templates;
-    enum { NB = 14 };
-    PyObject *o[NB];
-    Py_buffer v[NB];
-    static const char *names[NB] = {"starts", "ends", "s0", "flags", "code", "stamps", "counts", "line_of",
-                                    "ndata", "vals", "packed", "off", "flen", "aend"};
-    Specs sp;
-    Spec *tmpl = NULL;
-    Py_ssize_t n_tmpl = 0;
-    Slot *cache = NULL;
-    Tmpl *ctm = NULL;
-    int i, nv = 0, ok = 0;
-    Py_ssize_t lines = 0;
-    const unsigned char *nfields_of = NULL, *kinds = NULL;
-    Py_ssize_t n_nfields = 0, n_kinds = 0;
-    (void)self;
+    Py_ssize_t lines; /* the result; -1: out of memory */
+} ScanState;
 
-    memset(&sp, 0, sizeof(sp));
-    if (!PyArg_ParseTuple(args, "y*innniiy#y#OOOOOOOOOOOOOOOOOOO", &buf, &k, &n, &cap, &nf, &stamp_mode, &ncodes,
-                          &nfields_of, &n_nfields, &kinds, &n_kinds, &o_templates, &o_address, &o_talker, &o_literal, &o_lead, &o[0], &o[1], &o[2], &o[3],
-                          &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &o[10], &o[11], &o[12], &o[13]))
-        return NULL;
-    if (nf < 1 || n < 0 || cap < n || k < 0 || stamp_mode < 0 || stamp_mode > 2 || ncodes < 0 || ncodes > 32767 ||
-        n_nfields != ncodes || n_kinds != (Py_ssize_t)ncodes * nf) {
+static void state_release(ScanState *S) {
+    int i;
+    PyMem_RawFree(S->cache);
+    PyMem_RawFree(S->ctm);
+    for (i = 0; i < S->nv; i++) PyBuffer_Release(&S->v[i]);
+    S->nv = 0;
+    PyMem_RawFree(S->sp.address);
+    PyMem_RawFree(S->sp.talker);
+    PyMem_RawFree(S->sp.literal);
+    PyMem_RawFree(S->sp.lead);
+    PyMem_RawFree(S->tmpl);
+    S->cache = NULL;
+    S->ctm = NULL;
+    S->tmpl = NULL;
+    memset(&S->sp, 0, sizeof(S->sp));
+    if (S->have_buf) PyBuffer_Release(&S->buf);
+    S->have_buf = 0;
+    Py_CLEAR(S->keep);
+}
+
+static int state_setup(ScanState *S, PyObject *args) {
+    static const char *names[NB] = {"starts", "ends", "s0", "flags", "code", "stamps", "counts", "line_of",
+                                    "ndata", "vals", "packed", "off", "flen", "aend", "emask", "nmask"};
+    PyObject *o_address, *o_talker, *o_literal, *o_lead, *o_templates;
+    PyObject *o[NB];
+    Py_ssize_t n_nfields = 0, n_kinds = 0;
+    int i;
+    memset(S, 0, sizeof(*S));
+    if (!PyArg_ParseTuple(args, "y*innniiy#y#OOOOOOOOOOOOOOOOOOOOO", &S->buf, &S->k, &S->n, &S->cap, &S->nf,
+                          &S->stamp_mode, &S->ncodes, &S->nfields_of, &n_nfields, &S->kinds, &n_kinds, &o_templates,
+                          &o_address, &o_talker, &o_literal, &o_lead, &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6],
+                          &o[7], &o[8], &o[9], &o[10], &o[11], &o[12], &o[13], &o[14], &o[15]))
+        return -1;
+    S->have_buf = 1;
+    Py_INCREF(args);
+    S->keep = args;
+    if (S->nf < 1 || S->n < 0 || S->cap < S->n || S->k < 0 || S->stamp_mode < 0 || S->stamp_mode > 2 ||
+        S->ncodes < 0 || S->ncodes > 32767 || n_nfields != S->ncodes || n_kinds != (Py_ssize_t)S->ncodes * S->nf) {
         PyErr_SetString(PyExc_ValueError, "bad sizes");
-        PyBuffer_Release(&buf);
-        return NULL;
+        return -1;
     }
-    if (buf.len >= (Py_ssize_t)0xFFFFFFFF) {
+    if (S->buf.len >= (Py_ssize_t)0xFFFFFFFF) {
         PyErr_SetString(PyExc_ValueError, "chunk of 4 GiB or more");
-        PyBuffer_Release(&buf);
-        return NULL;
+        return -1;
     }
     {
-        Py_ssize_t need[NB] = {8 * n, 8 * n, 8 * n, n, 2 * n, 8 * n, 8 * (Py_ssize_t)ncodes, 8 * n, 2 * n,
-                               8 * cap * nf, 8 * cap * nf, 4 * cap * nf, 2 * cap * nf, 8 * n};
+        Py_ssize_t n = S->n, cap = S->cap, nf = S->nf;
+        Py_ssize_t need[NB] = {8 * n, 8 * n, 8 * n, n, 2 * n, 8 * n, 8 * (Py_ssize_t)S->ncodes, 8 * n, 2 * n,
+                               8 * cap * nf, 8 * cap * nf, 4 * cap * nf, 2 * cap * nf, 8 * n, 4 * cap, 4 * cap};
         for (i = 0; i < NB; i++) {
-            if (get_buf(o[i], &v[i], need[i], names[i]) < 0) goto done;
-            nv++;
+            if (get_buf(o[i], &S->v[i], need[i], names[i]) < 0) return -1;
+            S->nv++;
         }
     }
-    if (read_specs(o_address, &sp.address, &sp.n_address) < 0 || read_specs(o_talker, &sp.talker, &sp.n_talker) < 0 ||
-        read_specs(o_literal, &sp.literal, &sp.n_literal) < 0 || read_specs(o_lead, &sp.lead, &sp.n_lead) < 0 ||
-        read_specs(o_templates, &tmpl, &n_tmpl) < 0)
-        goto done;
-    cache = (Slot *)PyMem_Malloc(CACHE * sizeof(Slot));
-    ctm = (Tmpl *)PyMem_Malloc(sizeof(Tmpl) * (size_t)(n_tmpl ? n_tmpl : 1));
-    if (!cache || !ctm) {
+    if (read_specs(o_address, &S->sp.address, &S->sp.n_address) < 0 ||
+        read_specs(o_talker, &S->sp.talker, &S->sp.n_talker) < 0 ||
+        read_specs(o_literal, &S->sp.literal, &S->sp.n_literal) < 0 ||
+        read_specs(o_lead, &S->sp.lead, &S->sp.n_lead) < 0 || read_specs(o_templates, &S->tmpl, &S->n_tmpl) < 0)
+        return -1;
+    S->cache = (Slot *)PyMem_RawMalloc(CACHE * sizeof(Slot));
+    S->ctm = (Tmpl *)PyMem_RawMalloc(sizeof(Tmpl) * (size_t)(S->n_tmpl ? S->n_tmpl : 1));
+    if (!S->cache || !S->ctm) {
         PyErr_NoMemory();
-        goto done;
+        return -1;
     }
-    for (i = 0; i < CACHE; i++) cache[i].len = -1;
-    for (i = 0; i < n_tmpl; i++)
-        if (compile_tmpl(tmpl[i].s, tmpl[i].len, &ctm[i]) < 0) {
+    for (i = 0; i < CACHE; i++) S->cache[i].len = -1;
+    for (i = 0; i < S->n_tmpl; i++)
+        if (compile_tmpl(S->tmpl[i].s, S->tmpl[i].len, &S->ctm[i]) < 0) {
             PyErr_Format(PyExc_ValueError, "stamp template %d is not of YYYY MM DD HH mm SS [f..] and separators", i);
-            goto done;
+            return -1;
         }
+    return 0;
+}
 
-    Py_BEGIN_ALLOW_THREADS {
+/* The scan proper: no Python API (runs with the GIL released, in any thread). */
+static void run_state(ScanState *S) {
+    const Py_buffer buf = S->buf;
+    const int k = S->k, nf = S->nf, stamp_mode = S->stamp_mode, ncodes = S->ncodes;
+    const Py_ssize_t n = S->n, cap = S->cap, n_tmpl = S->n_tmpl;
+    const unsigned char *nfields_of = S->nfields_of, *kinds = S->kinds;
+    Py_buffer *v = S->v;
+    Specs sp = S->sp;
+    Spec *tmpl = S->tmpl;
+    Slot *cache = S->cache;
+    Tmpl *ctm = S->ctm;
+    Py_ssize_t lines = 0;
+    {
         const unsigned char *d = (const unsigned char *)buf.buf;
         const Py_ssize_t size = buf.len;
         int64_t *starts = (int64_t *)v[0].buf, *ends = (int64_t *)v[1].buf, *s0 = (int64_t *)v[2].buf;
@@ -565,6 +611,7 @@ static PyObject *scan(PyObject *self, PyObject *args) {
         uint32_t *off = (uint32_t *)v[11].buf;
         uint16_t *flen = (uint16_t *)v[12].buf;
         int64_t *aend = (int64_t *)v[13].buf;
+        uint32_t *emask = (uint32_t *)v[14].buf, *nmask = (uint32_t *)v[15].buf;
         Py_ssize_t pos = 0, ii;
         int c_;
         /* pass 1: lines, prefix and stamp, checksum, telegram code */
@@ -639,8 +686,9 @@ static PyObject *scan(PyObject *self, PyObject *args) {
             code[i_] = (int16_t)cd;
             lines++;
         }
-        /* pass 2: the lines of each telegram side by side (a counting sort), then their fields,
-         * telegram by telegram, so each field row is written in sequence */
+        /* pass 2, in line order (the chunk is read in sequence): each known line's fields go to
+         * the next column of its telegram, so each telegram's lines end up side by side (and the
+         * writes go to a few sequential streams per telegram) */
         {
             int64_t *nx = (int64_t *)malloc(sizeof(int64_t) * (size_t)(ncodes ? ncodes : 1));
             if (nx) {
@@ -649,41 +697,50 @@ static PyObject *scan(PyObject *self, PyObject *args) {
                     nx[c_] = acc;
                     acc += counts[c_];
                 }
-                for (ii = 0; ii < lines; ii++)
-                    if (code[ii] >= 0) line_of[nx[code[ii]]++] = ii;
-                acc = 0;
-                for (c_ = 0; c_ < ncodes; c_++) {
-                    int64_t p, pe = acc + counts[c_];
-                    int nfc = nfields_of[c_] < nf ? nfields_of[c_] : nf;
-                    for (p = acc; p < pe; p++) {
-                        Py_ssize_t li = (Py_ssize_t)line_of[p], fe, q;
-                        int j, cnt = 0, last = 0;
-                        fe = (flags[li] & FLAG_HAS_CK) ? ends[li] - 3 : ends[li];
-                        q = (Py_ssize_t)aend[li];
-                        while (q < fe) { /* d[q] == ',' : a field starts at q+1 */
-                            Py_ssize_t fs = q + 1, fend = next_comma(d, fs, fe, size);
-                            if (cnt < nfc) {
-                                Py_ssize_t at = (Py_ssize_t)cnt * cap + p;
-                                put_field(d, size, fs, fend, kinds[c_ * nf + cnt], vals + at, packed + at, off + at,
-                                          flen + at);
+                for (ii = 0; ii < lines; ii++) {
+                    const int cd = code[ii];
+                    Py_ssize_t p, fe, q;
+                    int j, cnt = 0, last = 0, nfc;
+                    uint32_t em = 0, nm = 0;
+                    const unsigned char *kd;
+                    if (cd < 0) continue;
+                    p = (Py_ssize_t)nx[cd]++;
+                    line_of[p] = ii;
+                    nfc = nfields_of[cd] < nf ? nfields_of[cd] : nf;
+                    kd = kinds + (Py_ssize_t)cd * nf;
+                    fe = (flags[ii] & FLAG_HAS_CK) ? ends[ii] - 3 : ends[ii];
+                    q = (Py_ssize_t)aend[ii];
+                    while (q < fe) { /* d[q] == ',' : a field starts at q+1 */
+                        Py_ssize_t fs = q + 1, fend = next_comma(d, fs, fe, size);
+                        if (cnt < nfc) {
+                            Py_ssize_t at = (Py_ssize_t)cnt * cap + p;
+                            int kind = kd[cnt];
+                            put_field(d, size, fs, fend, kind, vals + at, packed + at, off + at, flen + at);
+                            if (cnt < 32) {
+                                if (fend == fs)
+                                    em |= 1u << cnt;
+                                else if (kind == KIND_NUMBER && !isfinite(vals[at]))
+                                    nm |= 1u << cnt;
                             }
-                            cnt++;
-                            if (fend > fs) last = cnt;
-                            q = fend;
                         }
-                        for (j = cnt; j < nfc; j++) {
-                            Py_ssize_t at = (Py_ssize_t)j * cap + p;
-                            vals[at] = NAN;
-                            packed[at] = 0;
-                            off[at] = 0;
-                            flen[at] = 0;
-                        }
-                        {
-                            int nd = (flags[li] & FLAG_HAS_CK) ? cnt : last;
-                            ndata[p] = (int16_t)(nd > 32767 ? 32767 : nd);
-                        }
+                        cnt++;
+                        if (fend > fs) last = cnt;
+                        q = fend;
                     }
-                    acc = pe;
+                    for (j = cnt; j < nfc; j++) {
+                        Py_ssize_t at = (Py_ssize_t)j * cap + p;
+                        vals[at] = NAN;
+                        packed[at] = 0;
+                        off[at] = 0;
+                        flen[at] = 0;
+                        if (j < 32) em |= 1u << j;
+                    }
+                    emask[p] = em;
+                    nmask[p] = nm;
+                    {
+                        int nd = (flags[ii] & FLAG_HAS_CK) ? cnt : last;
+                        ndata[p] = (int16_t)(nd > 32767 ? 32767 : nd);
+                    }
                 }
                 free(nx);
             } else {
@@ -691,24 +748,103 @@ static PyObject *scan(PyObject *self, PyObject *args) {
             }
         }
     }
-    Py_END_ALLOW_THREADS
-    if (lines < 0) {
-        PyErr_NoMemory();
-        goto done;
+    S->lines = lines;
+}
+
+static PyObject *scan(PyObject *self, PyObject *args) {
+    ScanState S;
+    Py_ssize_t lines;
+    (void)self;
+    if (state_setup(&S, args) < 0) {
+        state_release(&S);
+        return NULL;
     }
-    ok = 1;
-done:
-    PyMem_Free(cache);
-    PyMem_Free(ctm);
-    for (i = 0; i < nv; i++) PyBuffer_Release(&v[i]);
-    PyMem_Free(sp.address);
-    PyMem_Free(sp.talker);
-    PyMem_Free(sp.literal);
-    PyMem_Free(sp.lead);
-    PyMem_Free(tmpl);
-    PyBuffer_Release(&buf);
-    if (!ok) return NULL;
+    Py_BEGIN_ALLOW_THREADS run_state(&S);
+    Py_END_ALLOW_THREADS
+    lines = S.lines;
+    state_release(&S);
+    if (lines < 0) return PyErr_NoMemory();
     return PyLong_FromSsize_t(lines);
+}
+
+/* ---------------------------------------------------------------- a scan in a thread of its own */
+
+typedef struct {
+    PyObject_HEAD
+    ScanState S;
+    int state; /* 0 set up, 1 running in its thread, 2 done */
+#ifdef HAVE_PTHREAD
+    pthread_t th;
+#endif
+} JobObject;
+
+#ifdef HAVE_PTHREAD
+static void *job_thread(void *arg) {
+    run_state(&((JobObject *)arg)->S);
+    return NULL;
+}
+#endif
+
+/* wait for the scan (GIL released while waiting; run here if no thread could be started,
+ * unless run is 0) and free what it held; idempotent */
+static void job_finish(JobObject *j, int run) {
+#ifdef HAVE_PTHREAD
+    if (j->state == 1) {
+        Py_BEGIN_ALLOW_THREADS pthread_join(j->th, NULL);
+        Py_END_ALLOW_THREADS
+        j->state = 2;
+    }
+#endif
+    if (j->state == 0 && run) {
+        Py_BEGIN_ALLOW_THREADS run_state(&j->S);
+        Py_END_ALLOW_THREADS
+    }
+    j->state = 2;
+    state_release(&j->S);
+}
+
+static PyObject *job_wait(JobObject *j, PyObject *unused) {
+    (void)unused;
+    job_finish(j, 1);
+    if (j->S.lines < 0) return PyErr_NoMemory();
+    return PyLong_FromSsize_t(j->S.lines);
+}
+
+static void job_dealloc(JobObject *j) {
+    job_finish(j, 0);
+    Py_TYPE(j)->tp_free((PyObject *)j);
+}
+
+static PyMethodDef job_methods[] = {
+    {"wait", (PyCFunction)job_wait, METH_NOARGS, "wait() -> lines scanned (waits for the scan's thread)"},
+    {NULL, NULL, 0, NULL}};
+
+static PyTypeObject JobType = {
+    PyVarObject_HEAD_INIT(NULL, 0)
+    .tp_name = "usblcal.read.telegrams._scan.Job",
+    .tp_basicsize = sizeof(JobObject),
+    .tp_dealloc = (destructor)job_dealloc,
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_doc = "A scan running in a thread of its own (from start()); wait() gives its result.",
+    .tp_methods = job_methods,
+};
+
+static PyObject *start(PyObject *self, PyObject *args) {
+    JobObject *j;
+    (void)self;
+    j = PyObject_New(JobObject, &JobType);
+    if (!j) return NULL;
+    j->state = 0;
+    j->S.lines = -1;
+    if (state_setup(&j->S, args) < 0) {
+        j->state = 2;
+        Py_DECREF(j); /* releases what was set up */
+        return NULL;
+    }
+#ifdef HAVE_PTHREAD
+    if (pthread_create(&j->th, NULL, job_thread, j) == 0) j->state = 1; /* else: run by wait() */
+#endif
+    return (PyObject *)j;
 }
 
 static PyObject *count_lines(PyObject *self, PyObject *args) {
@@ -731,9 +867,13 @@ static PyObject *count_lines(PyObject *self, PyObject *args) {
 static PyMethodDef methods[] = {
     {"scan", scan, METH_VARARGS,
      "scan(buf, prefix_spaces, n_lines, capacity, n_fields, stamp_mode, n_codes, fields_per_code, kinds, templates, address, talker, "
-     "literal, lead, starts, ends, s0, flags, code, stamps, counts, line_of, ndata, vals, packed, off, flen, aend)"
+     "literal, lead, starts, ends, s0, flags, code, stamps, counts, line_of, ndata, vals, packed, off, flen, aend, "
+     "emask, nmask)"
      " -> lines scanned"},
     {"count_lines", count_lines, METH_VARARGS, "count_lines(buf) -> number of newlines (GIL released)"},
+    {"start", start, METH_VARARGS,
+     "start(same arguments as scan) -> Job: the scan runs in a thread of its own (no GIL); Job.wait() gives "
+     "the lines scanned. The arrays must not be touched until then."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_scan",
@@ -741,7 +881,9 @@ static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_scan",
                                     methods, NULL, NULL, NULL, NULL};
 
 PyMODINIT_FUNC PyInit__scan(void) {
-    PyObject *m = PyModule_Create(&module);
+    PyObject *m;
+    if (PyType_Ready(&JobType) < 0) return NULL;
+    m = PyModule_Create(&module);
     if (!m) return NULL;
     if (PyModule_AddIntConstant(m, "FLAG_BLANK", FLAG_BLANK) < 0 ||
         PyModule_AddIntConstant(m, "FLAG_LAYOUT_BAD", FLAG_LAYOUT_BAD) < 0 ||

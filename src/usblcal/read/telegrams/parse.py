@@ -13,9 +13,9 @@ the logger's, minus its latency.
 
 from __future__ import annotations
 
-import functools
 import os
 import threading
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -177,7 +177,7 @@ class _Sink:
     chunks are joined into parts of at least ``part_rows`` records (few parts keep the later
     per-part work small; joining a few at a time keeps the memory peak low)."""
 
-    def __init__(self, part_rows: int = 1 << 18) -> None:
+    def __init__(self, part_rows: int = 1 << 15) -> None:
         self.part_rows = part_rows
         self.parts: dict[str, list[dict]] = {}
         self.small: dict[str, list[dict]] = {}
@@ -388,29 +388,36 @@ def _specs() -> tuple[list, list, list, list]:
 
 
 class _ScanBuffers:
-    """Reusable per-field arrays of the compiled scanner, for the chunks of one read: fresh
-    arrays of this size cost page faults every chunk; a few sets are recycled instead."""
+    """Reusable arrays of the compiled scanner, for the chunks of one read: fresh arrays of
+    this size cost page faults every chunk; a few sets are recycled instead."""
+
+    #: per line, then per (field, line of a known telegram), then per line of one
+    LINE = (("starts", np.int64), ("ends", np.int64), ("s0", np.int64), ("aend", np.int64),
+            ("flags", np.uint8), ("code", np.int16), ("stamps", np.float64))
+    FIELD = (("values", np.float64), ("packed", np.uint64), ("offset", np.uint32), ("length", np.uint16))
+    KNOWN = (("ndata", np.int16), ("line_of", np.int64), ("empty_bits", np.uint32), ("not_number_bits", np.uint32))
 
     def __init__(self) -> None:
-        self.free: list[tuple] = []
+        self.free: list[dict] = []
         self.lock = threading.Lock()
 
-    def take(self, n: int, nf: int) -> tuple:
-        """(values, packed, offset, length, ndata, line_of) with room for n lines of nf fields."""
+    def take(self, n: int, nf: int) -> dict:
+        """Arrays (by name, as LINE, FIELD, KNOWN) with room for n lines of nf fields."""
         with self.lock:
             for i, b in enumerate(self.free):
-                if b[0].shape[0] == nf and b[0].shape[1] >= n:
+                if b["values"].shape[0] == nf and b["values"].shape[1] >= n:
                     return self.free.pop(i)
         cap = n + n // 4 + 16
-        return (np.empty((nf, cap), np.float64), np.empty((nf, cap), np.uint64), np.empty((nf, cap), np.uint32),
-                np.empty((nf, cap), np.uint16), np.empty(cap, np.int16), np.empty(cap, np.int64))
+        out = {k: np.empty(cap, t) for k, t in self.LINE + self.KNOWN}
+        out.update({k: np.empty((nf, cap), t) for k, t in self.FIELD})
+        return out
 
     def give(self, c: dict | None) -> None:
         """Take back a chunk's arrays once its records are made (nothing refers to them then)."""
         if c is not None and "buffers" in c:
             b = c.pop("buffers")
             with self.lock:
-                if len(self.free) < 3:
+                if len(self.free) < _IN_FLIGHT:
                     self.free.append(b)
 
 
@@ -436,46 +443,52 @@ def _stamp_templates(lay: Layout) -> tuple[int, list]:
     return 0, []
 
 
-def _scan_chunk(buf: bytes, first_lineno: int, lay: Layout, path: str, logger_times: np.ndarray | None = None,
-                buffers: _ScanBuffers | None = None) -> dict | None:
-    """What :func:`_split_chunk` gives, by the compiled scanner: framing, logger stamps,
-    checksums, telegram codes, the field split and the number casts in one C call (GIL
-    released), each telegram's lines side by side."""
+def _scan_start(buf, lay: Layout, buffers: _ScanBuffers, logger_times: np.ndarray | None = None) -> dict | None:
+    """Start the compiled scan of a chunk in a thread of its own (C, no GIL): framing, logger
+    stamps, checksums, telegram codes, then each telegram's lines side by side with their
+    fields split and numbers cast. :func:`_scan_finish` waits for it."""
     n = _cscan.count_lines(buf)
     if n == 0:
         return None
     nf = _n_fields()
-    ncodes = len(TELEGRAMS)
-    starts, ends, s0, aend = (np.empty(n, np.int64) for _ in range(4))
-    flags = np.empty(n, np.uint8)
-    code = np.empty(n, np.int16)
-    stamps = np.empty(n, np.float64)
-    counts = np.empty(ncodes, np.int64)
-    bufs = (buffers or _ScanBuffers()).take(n, nf)
-    vals, packed, off, flen, ndata, line_of = bufs
-    k = lay.prefix_spaces
+    b = buffers.take(n, nf)
     mode, templates = _stamp_templates(lay)
-    per_code, kinds = _field_kinds(nf)
-    got = _cscan.scan(buf, k, n, vals.shape[1], nf, mode, ncodes, per_code, kinds, templates, *_specs(), starts, ends, s0, flags, code,
-                      stamps, counts, line_of, ndata, vals, packed, off, flen, aend)
+    counts = np.empty(len(TELEGRAMS), np.int64)
+    job = _cscan.start(buf, lay.prefix_spaces, n, b["values"].shape[1], nf, mode, len(TELEGRAMS), *_field_kinds(nf),
+                       templates, *_specs(), b["starts"], b["ends"], b["s0"], b["flags"], b["code"], b["stamps"],
+                       counts, b["line_of"], b["ndata"], b["values"], b["packed"], b["offset"], b["length"],
+                       b["aend"], b["empty_bits"], b["not_number_bits"])
+    return dict(job=job, buf=buf, n=n, lay=lay, counts=counts, buffers=b, logger_times=logger_times)
+
+
+def _scan_finish(c: dict | None) -> dict | None:
+    """Wait for a scan started by :func:`_scan_start`; the chunk's masks and logger times."""
+    if c is None:
+        return None
+    n, lay, b = c["n"], c["lay"], c["buffers"]
+    got = c.pop("job").wait()
     if got != n:  # pragma: no cover - would be a framing bug, not bad input
-        raise LogError(f"internal framing error: {got} lines scanned of {n}", path=path, lineno=first_lineno)
-    d = np.frombuffer(buf, dtype=np.uint8)
+        raise LogError(f"internal framing error: {got} lines scanned of {n}")
+    d = np.frombuffer(c["buf"], dtype=np.uint8)
+    starts, ends, s0, flags = b["starts"][:n], b["ends"][:n], b["s0"][:n], b["flags"][:n]
     blank = (flags & _cscan.FLAG_BLANK) != 0
     layout_bad = (flags & _cscan.FLAG_LAYOUT_BAD) != 0
-    logger = np.full(n, np.nan) if logger_times is None else logger_times
+    logger = np.full(n, np.nan) if c["logger_times"] is None else c["logger_times"]
     stamp_bad = np.zeros(n, bool)
-    if k > 0:
+    if lay.prefix_spaces > 0:
         good = ~layout_bad & ~blank
-        logger = stamps if mode else fast_stamps(d, starts, s0 - 1, lay)
+        logger = b["stamps"][:n] if _stamp_templates(lay)[0] else fast_stamps(d, starts, s0 - 1, lay)
         slow = ~np.isfinite(logger) & good
         if slow.any():
             ii = np.flatnonzero(slow)
             logger[slow] = parse_stamps(pl.Series(gather_text(d, starts[ii], s0[ii] - 1 - starts[ii])), lay)
         stamp_bad = good & ~np.isfinite(logger)
-    return dict(buf=buf, n=n, starts=starts, ends=ends, s0=s0, aend=aend, first_lineno=first_lineno, blank=blank,
-                layout_bad=layout_bad, stamp_bad=stamp_bad, flags=flags, tel=code, logger=logger, counts=counts,
-                line_of=line_of, ndata=ndata, scanned=ScannedFields(d, vals, packed, off, flen), buffers=bufs)
+    c.update(starts=starts, ends=ends, s0=s0, aend=b["aend"][:n], blank=blank, layout_bad=layout_bad,
+             stamp_bad=stamp_bad, flags=flags, tel=b["code"][:n], logger=logger, line_of=b["line_of"],
+             ndata=b["ndata"],
+             scanned=ScannedFields(d, b["values"], b["packed"], b["offset"], b["length"], b["empty_bits"],
+                                   b["not_number_bits"]))
+    return c
 
 
 def _scanned_addresses(c: dict, idx: np.ndarray) -> pl.Series:
@@ -503,10 +516,10 @@ def _convert_rows(t: Telegram, vals: dict, fbad: dict, idx: np.ndarray, linenos:
     all_kept = not taken.any()
     delay = out.pop("delay")
     out["logger"] = logger[idx] - delay
-    rec = {"lineno": linenos[idx] if all_kept else linenos[idx[keep]]}
+    rec = {"lineno": linenos[0] + (idx if all_kept else idx[keep])}     # linenos: consecutive
     for kk, v in out.items():
         v = np.asarray(v) if all_kept else np.asarray(v)[keep]
-        if kk in ("tod", "day", "logger") and not np.isfinite(v).any():
+        if kk in ("tod", "day", "logger") and v.size and np.isnan(v[0]) and not np.isfinite(v).any():
             continue          # all NaN: left out, NaN-filled when the parts are joined
         rec[kk] = v
     sink.add(t.name, rec)
@@ -584,7 +597,7 @@ def _chunk_records(c: dict | None, settings: ReadSettings, path: str, sink: _Sin
     """Each telegram's rows of a split chunk: fields parsed, converted, rejections counted."""
     if c is None:
         return
-    buf, n, starts, ends, linenos, blank = c["buf"], c["n"], c["starts"], c["ends"], c["linenos"], c["blank"]
+    n, linenos, blank = c["n"], c["linenos"], c["blank"]
     layout_bad, stamp_bad, has_ck, ck_ok = c["layout_bad"], c["stamp_bad"], c["has_ck"], c["ck_ok"]
     n_data, tel, logger, df, cast, pk, addr = (c["n_data"], c["tel"], c["logger"], c["df"], c["cast"], c["pk"],
                                                c["addr"])
@@ -788,6 +801,9 @@ def _order_checks(time: np.ndarray, missing: np.ndarray, c: dict, t: Telegram,
         dup[order] = ~first & (tt == prevmax)
         return back, dup
     tt = time[gi] if gi.size < n else time
+    if tt[0] > clock.run_max and (tt.size == 1 or bool(np.all(tt[1:] > tt[:-1]))):
+        clock.run_max = float(tt[-1])        # strictly increasing: nothing backwards or repeated
+        return back, dup
     run = np.maximum.accumulate(tt)
     prev = np.empty_like(run)
     prev[0] = clock.run_max
@@ -834,9 +850,11 @@ def _count_lines(buf) -> int:
     return int(np.count_nonzero(np.frombuffer(buf, np.uint8) == 10))
 
 
-#: Chunks a reader may have in use at once (being read, split, and made into records):
+#: Chunks the compiled reader scans ahead of the one it makes records of.
+_SCANS_AHEAD = 2
+#: Chunks a reader may have in use at once (being read, scanned or split, made into records):
 #: the ring of read buffers is one larger.
-_IN_FLIGHT = 3
+_IN_FLIGHT = _SCANS_AHEAD + 2
 
 
 def _read_chunks(path: Path, chunk_bytes: int):
@@ -878,10 +896,7 @@ def _read_one(chunks, path: str, settings: ReadSettings) -> tuple[dict[str, list
     sink = _Sink()
     buffers = _ScanBuffers()
     compiled = settings.compiled()
-    if compiled:
-        split, records = functools.partial(_scan_chunk, buffers=buffers), _scanned_records
-    else:
-        split, records = _split_chunk, _chunk_records
+    records = _scanned_records if compiled else _chunk_records
     lineno = 1
 
     def finish(c: dict | None) -> None:
@@ -896,18 +911,29 @@ def _read_one(chunks, path: str, settings: ReadSettings) -> tuple[dict[str, list
         for chunk in chunks:
             first = lineno
             bare, logger = _regex_to_bare(bytes(chunk), first, lay, path, summary, policy)
-            finish(split(bare, first, Layout("bare"), path, logger))
+            if compiled:
+                finish(_scan_finish(_scan_start(bare, Layout("bare"), buffers, logger)))
+            else:
+                finish(_split_chunk(bare, first, Layout("bare"), path, logger))
+    elif compiled:
+        # the next _SCANS_AHEAD chunks are scanned in C threads of their own (both cores) while
+        # chunk i's records are made: at most _IN_FLIGHT chunks are in use (read, scanned, recorded)
+        pending: deque = deque()
+        for chunk in chunks:
+            pending.append(_scan_start(chunk, lay, buffers))
+            if len(pending) > _SCANS_AHEAD:
+                finish(_scan_finish(pending.popleft()))
+        while pending:
+            finish(_scan_finish(pending.popleft()))
     else:
-        # the split of chunk i+1 runs in a worker thread while chunk i's records are made (so at
-        # most _IN_FLIGHT chunks are in use: the one read, the one split, the one recorded)
+        # the split of chunk i+1 runs in a worker thread while chunk i's records are made
         pool = _worker("split")
         pending = None
         counted = 1
         for chunk in chunks:
             first = counted
-            if not compiled:          # the numpy path numbers its lines when it splits
-                counted += _count_lines(chunk)
-            nxt = pool.submit(split, chunk, first, lay, path)
+            counted += _count_lines(chunk)
+            nxt = pool.submit(_split_chunk, chunk, first, lay, path)
             if pending is not None:
                 finish(pending.result())
             pending = nxt

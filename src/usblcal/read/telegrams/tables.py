@@ -254,14 +254,17 @@ class ScannedFields:
     the field as a number (NaN where empty or not a number); packed[j, p]: its first 8
     bytes (zero-padded, NUL and non-ASCII bytes read as ``?``); offset / length: where its
     text is in ``data`` (the chunk's bytes; length 0: empty). Fields past the end of a
-    sentence are empty. ``rows`` below is a slice or an index array of columns; every result
-    is a copy (the arrays are reused for the next chunk)."""
+    sentence are empty. empty_bits / not_number_bits[p]: bit j set where field j (j < 32) is
+    empty / is a numeric field holding no finite number. ``rows`` below is a slice or an
+    index array of columns; every result is a copy (the arrays are reused for the next chunk)."""
 
     data: np.ndarray
     values: np.ndarray
     packed: np.ndarray
     offset: np.ndarray
     length: np.ndarray
+    empty_bits: np.ndarray
+    not_number_bits: np.ndarray
 
     def number(self, j: int, rows) -> np.ndarray:
         return np.array(self.values[j][rows])
@@ -278,33 +281,42 @@ class ScannedFields:
         return gather_text(self.data, np.asarray(self.offset[j][rows]), length)
 
 
-def _parse_scanned(scanned: ScannedFields, t: Telegram, rows: np.ndarray
-                   ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """:func:`parse_fields` on the compiled scanner's fields (rows: a slice or index array)."""
-    ii = rows
+_NUMERIC = ("f", "i", "hms", "lat", "lon", "date6")
+
+
+def _parse_scanned(scanned: ScannedFields, t: Telegram, rows) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """:func:`parse_fields` on the compiled scanner's fields (rows: a slice or index array).
+    bad_field (for numeric fields) and missing_field are taken for the first 32 fields at
+    once from the scanner's bit masks; the rest field by field."""
     n = scanned.length[0][rows].shape[0]
-    bad = {"bad_field": np.zeros(n, bool), "missing_field": np.zeros(n, bool), "out_of_range": np.zeros(n, bool)}
+    numeric = sum(1 << k for k, f in enumerate(t.fields[:32]) if f.kind in _NUMERIC)
+    required = sum(1 << k for k, f in enumerate(t.fields[:32]) if f.required)
+    bad = {"bad_field": (scanned.not_number_bits[rows] & numeric) != 0 if numeric else np.zeros(n, bool),
+           "missing_field": (scanned.empty_bits[rows] & required) != 0 if required else np.zeros(n, bool),
+           "out_of_range": np.zeros(n, bool)}
     vals: dict[str, np.ndarray] = {}
     for k, f in enumerate(t.fields):
-        empty = scanned.empty(k, ii)
+        masked = k < 32 and f.kind in _NUMERIC
+        empty = None if masked else scanned.empty(k, rows)
         if f.kind == "s":
-            v = scanned.text(k, ii)
+            v = scanned.text(k, rows)
+        elif f.kind == "hex":
+            v = pl.Series(scanned.text(k, rows)).str.to_integer(base=16, strict=False).cast(pl.Float64)
+            v = v.fill_null(np.nan).to_numpy()
+        elif f.kind == "signed":
+            v = pl.Series(scanned.text(k, rows)).str.replace_all(" ", "", literal=True)
+            v = v.cast(pl.Float64, strict=False).fill_null(np.nan).to_numpy()
         else:
-            if f.kind == "hex":
-                v = pl.Series(scanned.text(k, ii)).str.to_integer(base=16, strict=False).cast(pl.Float64)
-                v = v.fill_null(np.nan).to_numpy()
-            elif f.kind == "signed":
-                v = pl.Series(scanned.text(k, ii)).str.replace_all(" ", "", literal=True)
-                v = v.cast(pl.Float64, strict=False).fill_null(np.nan).to_numpy()
-            else:
-                v = scanned.number(k, ii)
-        vals[f.name] = _checked(f, v, empty, bad)
+            v = scanned.number(k, rows)
+        vals[f.name] = _checked(f, v, empty, bad, number_checked=masked, required_checked=k < 32)
     return vals, bad
 
 
-def _checked(f: Field, v: np.ndarray, empty: np.ndarray, bad: dict[str, np.ndarray]) -> np.ndarray:
+def _checked(f: Field, v: np.ndarray, empty: np.ndarray | None, bad: dict[str, np.ndarray],
+             number_checked: bool = False, required_checked: bool = False) -> np.ndarray:
     """One field's values checked (choices, number, range, required; ``bad`` is updated) and
-    interpreted by kind."""
+    interpreted by kind. ``number_checked`` / ``required_checked``: bad_field (not a number)
+    / missing_field were already flagged for this field (``empty`` is then not needed)."""
     if f.kind == "s":
         if f.choices is not None:
             if len(f.choices) <= 4:
@@ -315,13 +327,14 @@ def _checked(f: Field, v: np.ndarray, empty: np.ndarray, bad: dict[str, np.ndarr
                 ok = np.isin(v, list(f.choices))
             bad["bad_field"] |= ~empty & ~ok
     else:
-        bad["bad_field"] |= ~empty & ~np.isfinite(v)
+        if not number_checked:
+            bad["bad_field"] |= ~empty & ~np.isfinite(v)
         v = _by_kind(f, v, bad)
         if f.lo is not None:
             bad["out_of_range"] |= v < f.lo
         if f.hi is not None:
             bad["out_of_range"] |= v > f.hi
-    if f.required:
+    if f.required and not required_checked:
         bad["missing_field"] |= empty
     return v
 
