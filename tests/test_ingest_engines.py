@@ -69,3 +69,34 @@ def test_numbers_are_correctly_rounded_and_strict(engine):
     assert alt.tolist() == [float(x) for x in NUMBERS]            # exact equality of doubles
     assert np.signbit(alt[NUMBERS.index("-0")])
     assert d.summary.bad == {"bad_field": len(NOT_NUMBERS)}
+
+
+def test_last_reference_at_or_before_matches_searchsorted():
+    from usblcal.read.telegrams.parse import _last_at_or_before
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        allv = np.sort(rng.choice(10_000, size=int(rng.integers(1, 3000)), replace=False)) + int(rng.integers(0, 50))
+        m = rng.random(allv.size) < rng.random()
+        ref = allv[m]
+        lines = allv[~m] if rng.random() < 0.5 else np.sort(rng.choice(20_000, 500, replace=False))
+        if ref.size:
+            assert np.array_equal(_last_at_or_before(ref, lines), np.searchsorted(ref, lines, side="right") - 1)
+
+
+def test_changing_telegram_mix_across_big_chunks(tmp_path):
+    """Chunks larger than the scanner's block, with the telegram mix changing from chunk to
+    chunk (so the room guessed from the last chunk overflows and the scanner re-places):
+    still the same as the numpy reader."""
+    t = 1797206400.0 + np.arange(12_000) * 0.1
+    lat = np.full(t.size, 22.5)
+    lines = w.gga(t, lat, lat + 97.5, np.full(t.size, 10.0), np.full(t.size, 20.0))
+    hdt = w.hdt(np.mod(np.arange(t.size) * 0.01, 360.0))
+    zda = w.zda(t)
+    seq = lines[:6000] + [x for pair in zip(zda[:6000], hdt[:6000]) for x in pair] + lines[6000:] + hdt[6000:]
+    stamps = 1797206400.0 + np.arange(len(seq)) * 0.01
+    p = tmp_path / "mix.log"
+    p.write_text("\n".join(w.prefix(seq, stamps, "iso")) + "\n")
+    got = [read_logs(p, ReadSettings(layout="iso", policy="skip", chunk_bytes=300_000, engine=e))
+           for e in ("compiled", "numpy")]
+    assert got[0].summary.records == {"GGA": 12_000, "ZDA": 6_000, "HDT": 12_000}
+    _same(*got)

@@ -457,22 +457,28 @@ static inline void put_field(const unsigned char *d, Py_ssize_t size, Py_ssize_t
         *P = len ? pack_text(d + fs, len, wide) : 0;
 }
 
-/* the next comma in [from, fe), or fe */
-static inline Py_ssize_t next_comma(const unsigned char *d, Py_ssize_t from, Py_ssize_t fe, Py_ssize_t size) {
+/* the first byte ch in [from, to), or to (inlined: the spans are short, a libc call costs more) */
+static inline Py_ssize_t find_byte(const unsigned char *d, Py_ssize_t from, Py_ssize_t to, Py_ssize_t size,
+                                   unsigned char ch) {
 #ifdef HAVE_SSE2
-    const __m128i comma = _mm_set1_epi8(',');
-    while (from < fe && from + 16 <= size) {
-        unsigned m = (unsigned)_mm_movemask_epi8(_mm_cmpeq_epi8(_mm_loadu_si128((const __m128i *)(d + from)), comma));
+    const __m128i c16 = _mm_set1_epi8((char)ch);
+    while (from < to && from + 16 <= size) {
+        unsigned m = (unsigned)_mm_movemask_epi8(_mm_cmpeq_epi8(_mm_loadu_si128((const __m128i *)(d + from)), c16));
         if (m) {
             Py_ssize_t c = from + __builtin_ctz(m);
-            return c < fe ? c : fe;
+            return c < to ? c : to;
         }
         from += 16;
     }
-    if (from >= fe) return fe;
+    if (from >= to) return to;
 #endif
-    while (from < fe && d[from] != ',') from++;
+    while (from < to && d[from] != ch) from++;
     return from;
+}
+
+/* the next comma in [from, fe), or fe */
+static inline Py_ssize_t next_comma(const unsigned char *d, Py_ssize_t from, Py_ssize_t fe, Py_ssize_t size) {
+    return find_byte(d, from, fe, size, ',');
 }
 
 /* XOR of d[from..to) */
@@ -493,7 +499,7 @@ static inline unsigned char xor_range(const unsigned char *d, Py_ssize_t from, P
 
 /* Everything one scan needs, taken from the Python arguments while holding the GIL; the scan
  * itself (run_state) uses no Python API, so it can run in a thread of its own. */
-enum { NB = 16 };
+enum { NB = 18 };
 typedef struct {
     Py_buffer buf;
     int have_buf;
@@ -509,13 +515,19 @@ typedef struct {
     int k, nf, stamp_mode, ncodes;
     Py_ssize_t n, cap;
     Py_ssize_t lines; /* the result; -1: out of memory */
+    const int64_t *caps; /* capacity of each telegram's region (NULL: exact counts, two passes) */
+    int64_t *base;       /* where each telegram's region starts (output) */
+    int overflow;
 } ScanState;
+
+#define MAX_CODES 4096
 
 static void state_release(ScanState *S) {
     int i;
     PyMem_RawFree(S->cache);
     PyMem_RawFree(S->ctm);
-    for (i = 0; i < S->nv; i++) PyBuffer_Release(&S->v[i]);
+    for (i = 0; i < S->nv; i++)
+        if (S->v[i].obj) PyBuffer_Release(&S->v[i]);
     S->nv = 0;
     PyMem_RawFree(S->sp.address);
     PyMem_RawFree(S->sp.talker);
@@ -533,22 +545,24 @@ static void state_release(ScanState *S) {
 
 static int state_setup(ScanState *S, PyObject *args) {
     static const char *names[NB] = {"starts", "ends", "s0", "flags", "code", "stamps", "counts", "line_of",
-                                    "ndata", "vals", "packed", "off", "flen", "aend", "emask", "nmask"};
+                                    "ndata", "vals", "packed", "off", "flen", "aend", "emask", "nmask",
+                                    "caps", "base"};
     PyObject *o_address, *o_talker, *o_literal, *o_lead, *o_templates;
     PyObject *o[NB];
     Py_ssize_t n_nfields = 0, n_kinds = 0;
     int i;
     memset(S, 0, sizeof(*S));
-    if (!PyArg_ParseTuple(args, "y*innniiy#y#OOOOOOOOOOOOOOOOOOOOO", &S->buf, &S->k, &S->n, &S->cap, &S->nf,
+    if (!PyArg_ParseTuple(args, "y*innniiy#y#OOOOOOOOOOOOOOOOOOOOOOO", &S->buf, &S->k, &S->n, &S->cap, &S->nf,
                           &S->stamp_mode, &S->ncodes, &S->nfields_of, &n_nfields, &S->kinds, &n_kinds, &o_templates,
                           &o_address, &o_talker, &o_literal, &o_lead, &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6],
-                          &o[7], &o[8], &o[9], &o[10], &o[11], &o[12], &o[13], &o[14], &o[15]))
+                          &o[7], &o[8], &o[9], &o[10], &o[11], &o[12], &o[13], &o[14], &o[15], &o[16],
+                          &o[17]))
         return -1;
     S->have_buf = 1;
     Py_INCREF(args);
     S->keep = args;
     if (S->nf < 1 || S->n < 0 || S->cap < S->n || S->k < 0 || S->stamp_mode < 0 || S->stamp_mode > 2 ||
-        S->ncodes < 0 || S->ncodes > 32767 || n_nfields != S->ncodes || n_kinds != (Py_ssize_t)S->ncodes * S->nf) {
+        S->ncodes < 0 || S->ncodes > MAX_CODES || n_nfields != S->ncodes || n_kinds != (Py_ssize_t)S->ncodes * S->nf) {
         PyErr_SetString(PyExc_ValueError, "bad sizes");
         return -1;
     }
@@ -559,10 +573,21 @@ static int state_setup(ScanState *S, PyObject *args) {
     {
         Py_ssize_t n = S->n, cap = S->cap, nf = S->nf;
         Py_ssize_t need[NB] = {8 * n, 8 * n, 8 * n, n, 2 * n, 8 * n, 8 * (Py_ssize_t)S->ncodes, 8 * n, 2 * n,
-                               8 * cap * nf, 8 * cap * nf, 4 * cap * nf, 2 * cap * nf, 8 * n, 4 * cap, 4 * cap};
+                               8 * cap * nf, 8 * cap * nf, 4 * cap * nf, 2 * cap * nf, 8 * n, 4 * cap, 4 * cap,
+                               8 * (Py_ssize_t)S->ncodes, 8 * (Py_ssize_t)S->ncodes};
         for (i = 0; i < NB; i++) {
+            if (i == 16 && o[i] == Py_None) continue; /* caps: None = exact counts */
             if (get_buf(o[i], &S->v[i], need[i], names[i]) < 0) return -1;
-            S->nv++;
+            S->nv = i + 1;
+        }
+        S->base = (int64_t *)S->v[17].buf;
+        if (o[16] != Py_None) {
+            int64_t tot = 0, *caps = (int64_t *)S->v[16].buf;
+            for (i = 0; i < S->ncodes; i++) {
+                if (caps[i] < 0) break;
+                tot += caps[i];
+            }
+            if (i == S->ncodes && tot <= cap) S->caps = caps; /* else: exact counts */
         }
     }
     if (read_specs(o_address, &S->sp.address, &S->sp.n_address) < 0 ||
@@ -584,6 +609,71 @@ static int state_setup(ScanState *S, PyObject *args) {
         }
     return 0;
 }
+
+/* where pass 2 writes: the chunk, its per-line arrays and the (field x position) arrays */
+typedef struct {
+    const unsigned char *d;
+    Py_ssize_t size, cap;
+    int nf;
+    const int64_t *ends;
+    const uint8_t *flags;
+    const int64_t *aend;
+    const unsigned char *nfields_of, *kinds;
+    double *vals;
+    uint64_t *packed;
+    uint32_t *off;
+    uint16_t *flen;
+    uint32_t *emask, *nmask;
+    int16_t *ndata;
+    int64_t *line_of;
+} PlaceCtx;
+
+/* pass 2 for line ii of telegram cd: its data fields into column p */
+static inline void place_line(const PlaceCtx *X, Py_ssize_t ii, Py_ssize_t p, int cd) {
+    const unsigned char *d = X->d;
+    const Py_ssize_t size = X->size, cap = X->cap;
+    const int nf = X->nf;
+    const int nfc = X->nfields_of[cd] < nf ? X->nfields_of[cd] : nf;
+    const unsigned char *kd = X->kinds + (Py_ssize_t)cd * nf;
+    Py_ssize_t fe = (X->flags[ii] & FLAG_HAS_CK) ? X->ends[ii] - 3 : X->ends[ii], q = (Py_ssize_t)X->aend[ii];
+    int j, cnt = 0, last = 0;
+    uint32_t em = 0, nm = 0;
+    X->line_of[p] = ii;
+    while (q < fe) { /* d[q] == ',' : a field starts at q+1 */
+        Py_ssize_t fs = q + 1, fend = next_comma(d, fs, fe, size);
+        if (cnt < nfc) {
+            Py_ssize_t at = (Py_ssize_t)cnt * cap + p;
+            int kind = kd[cnt];
+            put_field(d, size, fs, fend, kind, X->vals + at, X->packed + at, X->off + at, X->flen + at);
+            if (cnt < 32) {
+                if (fend == fs)
+                    em |= 1u << cnt;
+                else if (kind == KIND_NUMBER && !isfinite(X->vals[at]))
+                    nm |= 1u << cnt;
+            }
+        }
+        cnt++;
+        if (fend > fs) last = cnt;
+        q = fend;
+    }
+    for (j = cnt; j < nfc; j++) {
+        Py_ssize_t at = (Py_ssize_t)j * cap + p;
+        X->vals[at] = NAN;
+        X->packed[at] = 0;
+        X->off[at] = 0;
+        X->flen[at] = 0;
+        if (j < 32) em |= 1u << j;
+    }
+    X->emask[p] = em;
+    X->nmask[p] = nm;
+    {
+        int nd = (X->flags[ii] & FLAG_HAS_CK) ? cnt : last;
+        X->ndata[p] = (int16_t)(nd > 32767 ? 32767 : nd);
+    }
+}
+
+/* lines a block of pass 1 has before its pass 2 (so the block's lines are re-read from L2) */
+#define BLOCK_BYTES (192 * 1024)
 
 /* The scan proper: no Python API (runs with the GIL released, in any thread). */
 static void run_state(ScanState *S) {
@@ -614,11 +704,35 @@ static void run_state(ScanState *S) {
         uint32_t *emask = (uint32_t *)v[14].buf, *nmask = (uint32_t *)v[15].buf;
         Py_ssize_t pos = 0, ii;
         int c_;
-        /* pass 1: lines, prefix and stamp, checksum, telegram code */
+        /* pass 1: lines, prefix and stamp, checksum, telegram code; with capacities per telegram
+         * given (caps), each block of BLOCK_BYTES gets its pass 2 at once, while it is in cache */
+        PlaceCtx X0 = {d, size, cap, nf, ends, flags, aend, nfields_of, kinds, vals, packed, off, flen,
+                       emask, nmask, ndata, line_of};
+        int64_t nxb[MAX_CODES];
+        Py_ssize_t placed = 0, block_start = 0;
+        S->overflow = 0;
         for (c_ = 0; c_ < ncodes; c_++) counts[c_] = 0;
+        if (S->caps) {
+            int64_t acc = 0;
+            for (c_ = 0; c_ < ncodes; c_++) {
+                S->base[c_] = nxb[c_] = acc;
+                acc += S->caps[c_];
+            }
+        }
         while (pos < size && lines < n) {
-            const unsigned char *nlp = (const unsigned char *)memchr(d + pos, '\n', (size_t)(size - pos));
-            Py_ssize_t st = pos, en = nlp ? (Py_ssize_t)(nlp - d) : size, s, fe, q, i_ = lines;
+            if (S->caps && !S->overflow && pos - block_start >= BLOCK_BYTES) {
+                for (; placed < lines; placed++) {
+                    int cd = code[placed];
+                    if (cd < 0) continue;
+                    if (nxb[cd] >= S->base[cd] + S->caps[cd]) {
+                        S->overflow = 1;
+                        break;
+                    }
+                    place_line(&X0, placed, (Py_ssize_t)nxb[cd]++, cd);
+                }
+                block_start = pos;
+            }
+            Py_ssize_t st = pos, en = find_byte(d, pos, size, size, '\n'), s, fe, q, i_ = lines;
             uint8_t fl = 0;
             int cd = -1;
             double stamp = NAN;
@@ -633,9 +747,8 @@ static void run_state(ScanState *S) {
                 int spaces = 0;
                 q = st;
                 while (q < en) {
-                    const unsigned char *sp_ = (const unsigned char *)memchr(d + q, ' ', (size_t)(en - q));
-                    if (!sp_) break;
-                    q = (Py_ssize_t)(sp_ - d);
+                    q = find_byte(d, q, en, size, ' ');
+                    if (q >= en) break;
                     if (++spaces == k) break;
                     q++;
                 }
@@ -674,8 +787,7 @@ static void run_state(ScanState *S) {
                     }
                 }
                 {
-                    const unsigned char *c = (const unsigned char *)memchr(d + s, ',', (size_t)(fe - s));
-                    Py_ssize_t ae = c ? (Py_ssize_t)(c - d) : fe;
+                    Py_ssize_t ae = next_comma(d, s, fe, size);
                     aend[i_] = ae;
                     cd = cached_code(&sp, cache, d + s, ae - s, size - s);
                     if (cd >= ncodes) cd = -1;
@@ -686,66 +798,42 @@ static void run_state(ScanState *S) {
             code[i_] = (int16_t)cd;
             lines++;
         }
-        /* pass 2, in line order (the chunk is read in sequence): each known line's fields go to
-         * the next column of its telegram, so each telegram's lines end up side by side (and the
-         * writes go to a few sequential streams per telegram) */
+        if (S->caps && !S->overflow)
+            for (; placed < lines; placed++) {
+                int cd = code[placed];
+                if (cd < 0) continue;
+                if (nxb[cd] >= S->base[cd] + S->caps[cd]) {
+                    S->overflow = 1;
+                    break;
+                }
+                place_line(&X0, placed, (Py_ssize_t)nxb[cd]++, cd);
+            }
+        /* pass 2 */
         {
-            int64_t *nx = (int64_t *)malloc(sizeof(int64_t) * (size_t)(ncodes ? ncodes : 1));
-            if (nx) {
+            PlaceCtx X = {d, size, cap, nf, ends, flags, aend, nfields_of, kinds, vals, packed, off, flen,
+                          emask, nmask, ndata, line_of};
+            int exact = S->caps == NULL, overflow = 0;
+            int64_t *nx = (int64_t *)malloc(sizeof(int64_t) * (size_t)(ncodes ? ncodes : 1)), *base = S->base;
+            if (!nx) {
+                S->lines = -1;
+                return;
+            }
+            (void)ii;
+            /* with caps, the lines were placed block by block during pass 1, in regions of those
+             * capacities; if one overflowed, all are placed again, in regions of the exact counts */
+            if (!exact) overflow = S->overflow;
+            if (exact || overflow) {
                 int64_t acc = 0;
+                Py_ssize_t li;
                 for (c_ = 0; c_ < ncodes; c_++) {
+                    base[c_] = acc;
                     nx[c_] = acc;
                     acc += counts[c_];
                 }
-                for (ii = 0; ii < lines; ii++) {
-                    const int cd = code[ii];
-                    Py_ssize_t p, fe, q;
-                    int j, cnt = 0, last = 0, nfc;
-                    uint32_t em = 0, nm = 0;
-                    const unsigned char *kd;
-                    if (cd < 0) continue;
-                    p = (Py_ssize_t)nx[cd]++;
-                    line_of[p] = ii;
-                    nfc = nfields_of[cd] < nf ? nfields_of[cd] : nf;
-                    kd = kinds + (Py_ssize_t)cd * nf;
-                    fe = (flags[ii] & FLAG_HAS_CK) ? ends[ii] - 3 : ends[ii];
-                    q = (Py_ssize_t)aend[ii];
-                    while (q < fe) { /* d[q] == ',' : a field starts at q+1 */
-                        Py_ssize_t fs = q + 1, fend = next_comma(d, fs, fe, size);
-                        if (cnt < nfc) {
-                            Py_ssize_t at = (Py_ssize_t)cnt * cap + p;
-                            int kind = kd[cnt];
-                            put_field(d, size, fs, fend, kind, vals + at, packed + at, off + at, flen + at);
-                            if (cnt < 32) {
-                                if (fend == fs)
-                                    em |= 1u << cnt;
-                                else if (kind == KIND_NUMBER && !isfinite(vals[at]))
-                                    nm |= 1u << cnt;
-                            }
-                        }
-                        cnt++;
-                        if (fend > fs) last = cnt;
-                        q = fend;
-                    }
-                    for (j = cnt; j < nfc; j++) {
-                        Py_ssize_t at = (Py_ssize_t)j * cap + p;
-                        vals[at] = NAN;
-                        packed[at] = 0;
-                        off[at] = 0;
-                        flen[at] = 0;
-                        if (j < 32) em |= 1u << j;
-                    }
-                    emask[p] = em;
-                    nmask[p] = nm;
-                    {
-                        int nd = (flags[ii] & FLAG_HAS_CK) ? cnt : last;
-                        ndata[p] = (int16_t)(nd > 32767 ? 32767 : nd);
-                    }
-                }
-                free(nx);
-            } else {
-                lines = -1;
+                for (li = 0; li < lines; li++)
+                    if (code[li] >= 0) place_line(&X, li, (Py_ssize_t)nx[code[li]]++, code[li]);
             }
+            free(nx);
         }
     }
     S->lines = lines;
@@ -868,7 +956,7 @@ static PyMethodDef methods[] = {
     {"scan", scan, METH_VARARGS,
      "scan(buf, prefix_spaces, n_lines, capacity, n_fields, stamp_mode, n_codes, fields_per_code, kinds, templates, address, talker, "
      "literal, lead, starts, ends, s0, flags, code, stamps, counts, line_of, ndata, vals, packed, off, flen, aend, "
-     "emask, nmask)"
+     "emask, nmask, caps or None, base)"
      " -> lines scanned"},
     {"count_lines", count_lines, METH_VARARGS, "count_lines(buf) -> number of newlines (GIL released)"},
     {"start", start, METH_VARARGS,

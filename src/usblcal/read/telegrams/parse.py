@@ -400,6 +400,18 @@ class _ScanBuffers:
     def __init__(self) -> None:
         self.free: list[dict] = []
         self.lock = threading.Lock()
+        self.share: np.ndarray | None = None      # each telegram's share of the last chunk's lines
+
+    def capacities(self, n: int, ncodes: int) -> np.ndarray | None:
+        """Room per telegram for the scanner to place a chunk's lines block by block (from the
+        last chunk's shares, with a margin); None: count first (the scanner falls back to that
+        by itself when a telegram overflows its room)."""
+        if self.share is None or self.share.size != ncodes:
+            return None
+        return np.ceil(self.share * (1.1 * n)).astype(np.int64) + np.where(self.share > 0, 64, 0)
+
+    def learn(self, counts: np.ndarray, n: int) -> None:
+        self.share = counts / max(n, 1)
 
     def take(self, n: int, nf: int) -> dict:
         """Arrays (by name, as LINE, FIELD, KNOWN) with room for n lines of nf fields."""
@@ -453,12 +465,14 @@ def _scan_start(buf, lay: Layout, buffers: _ScanBuffers, logger_times: np.ndarra
     nf = _n_fields()
     b = buffers.take(n, nf)
     mode, templates = _stamp_templates(lay)
-    counts = np.empty(len(TELEGRAMS), np.int64)
-    job = _cscan.start(buf, lay.prefix_spaces, n, b["values"].shape[1], nf, mode, len(TELEGRAMS), *_field_kinds(nf),
+    ncodes = len(TELEGRAMS)
+    counts, base = np.empty(ncodes, np.int64), np.empty(ncodes, np.int64)
+    job = _cscan.start(buf, lay.prefix_spaces, n, b["values"].shape[1], nf, mode, ncodes, *_field_kinds(nf),
                        templates, *_specs(), b["starts"], b["ends"], b["s0"], b["flags"], b["code"], b["stamps"],
                        counts, b["line_of"], b["ndata"], b["values"], b["packed"], b["offset"], b["length"],
-                       b["aend"], b["empty_bits"], b["not_number_bits"])
-    return dict(job=job, buf=buf, n=n, lay=lay, counts=counts, buffers=b, logger_times=logger_times)
+                       b["aend"], b["empty_bits"], b["not_number_bits"], buffers.capacities(n, ncodes), base)
+    return dict(job=job, buf=buf, n=n, lay=lay, counts=counts, base=base, buffers=b, logger_times=logger_times,
+                pool=buffers)
 
 
 def _scan_finish(c: dict | None) -> dict | None:
@@ -469,6 +483,7 @@ def _scan_finish(c: dict | None) -> dict | None:
     got = c.pop("job").wait()
     if got != n:  # pragma: no cover - would be a framing bug, not bad input
         raise LogError(f"internal framing error: {got} lines scanned of {n}")
+    c.pop("pool").learn(c["counts"], n)
     d = np.frombuffer(c["buf"], dtype=np.uint8)
     starts, ends, s0, flags = b["starts"][:n], b["ends"][:n], b["s0"][:n], b["flags"][:n]
     blank = (flags & _cscan.FLAG_BLANK) != 0
@@ -556,12 +571,10 @@ def _scanned_records(c: dict | None, settings: ReadSettings, path: str, sink: _S
     bad = [("layout", np.flatnonzero(layout_bad)), ("bad_timestamp", np.flatnonzero(stamp_bad)),
            ("unknown", np.flatnonzero(usable & (c["tel"] < 0)))]
     names = list(TELEGRAMS)
-    base = 0
-    for code, cnt in enumerate(c["counts"].tolist()):
+    for code, (cnt, start) in enumerate(zip(c["counts"].tolist(), c["base"].tolist())):
         if cnt == 0:
             continue
-        region = slice(base, base + cnt)
-        base += cnt
+        region = slice(start, start + cnt)
         t = TELEGRAMS[names[code]]
         lines = np.array(c["line_of"][region])
         ok = usable[lines]
@@ -686,6 +699,25 @@ def _date_refs(parts: dict[str, list[dict]]) -> tuple[np.ndarray, np.ndarray]:
     return ln[o], tt[o]
 
 
+def _last_at_or_before(ref_line: np.ndarray, lines: np.ndarray) -> np.ndarray:
+    """Index of the last of the (sorted, distinct) ref_line at or before each of the (sorted)
+    lines, -1 where none: ``searchsorted(ref_line, lines, "right") - 1``. Where the lines are
+    dense in their span, a running count of the references over the span is faster."""
+    if lines.size == 0:
+        return np.zeros(0, np.int64)
+    lo, hi = int(lines[0]), int(lines[-1])
+    span = hi - lo + 1
+    if span > 4 * lines.size + 4096:
+        return np.searchsorted(ref_line, lines, side="right") - 1
+    a, b = np.searchsorted(ref_line, [lo, hi + 1])
+    mark = np.zeros(span, np.int64)
+    mark[ref_line[a:b] - lo] = 1
+    np.cumsum(mark, out=mark)
+    j = mark[lines - lo]
+    j += a - 1
+    return j
+
+
 class _Clock:
     """Per-stream state carried from one part of a file to the next."""
 
@@ -709,8 +741,7 @@ def _part_times(c: dict, t: Telegram, st: StreamSettings, refs: tuple[np.ndarray
     if need.any():
         ref_line, ref_t = refs
         if ref_line.size:
-            j = np.searchsorted(ref_line, c["lineno"], side="right")
-            j -= 1
+            j = _last_at_or_before(ref_line, c["lineno"])
             np.clip(j, 0, ref_line.size - 1, out=j)
             ref = ref_t[j]
             del j
