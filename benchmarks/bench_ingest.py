@@ -73,8 +73,10 @@ def mixed_lines(n: int, t0: float = 1797206400.0 - 3600.0, seed: int = 1) -> lis
     return out[:n]
 
 
-def bench_speed(n: int, chunk_mb: float) -> None:
+def bench_speed(n: int, chunk_mb: float, repeat: int, engine: str) -> None:
     lines = mixed_lines(n)
+    import pynmea2
+    segments = [lines[i: i + 250_000] for i in range(0, len(lines), 250_000)]
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "mixed.log"
         # our reader gets the lines with an ISO logger stamp (HDT carries no time of its own);
@@ -82,23 +84,33 @@ def bench_speed(n: int, chunk_mb: float) -> None:
         stamps = np.round(1797206400.0 - 3600.0 + np.arange(len(lines)) * (1 / 132.0), 3)
         p.write_text("\n".join(w.prefix(lines, stamps, "iso")) + "\n")
         size = p.stat().st_size
-        settings = ReadSettings(layout="iso", policy="raise", chunk_bytes=int(chunk_mb * 2 ** 20))
+        settings = ReadSettings(layout="iso", policy="raise", chunk_bytes=int(chunk_mb * 2 ** 20), engine=engine)
         read_logs(p, settings)  # warm-up (imports, page cache)
-        t = time.perf_counter()
-        data = read_logs(p, settings)
-        ours = time.perf_counter() - t
+        ours, theirs = [], [[] for _ in segments]
+        # interleaved: each repeat times our whole read, then pynmea2 on the same lines in
+        # segments; the best of the repeats is kept for each (for pynmea2, per segment), so a
+        # passing slowdown of the machine does not decide the ratio
+        for _ in range(repeat):
+            t = time.perf_counter()
+            data = read_logs(p, settings)
+            ours.append(time.perf_counter() - t)
+            for k, seg in enumerate(segments):
+                t = time.perf_counter()
+                for ln in seg:
+                    pynmea2.parse(ln, check=True)
+                theirs[k].append(time.perf_counter() - t)
     n_rec = sum(data.summary.records.values())
     assert data.summary.n_bad == 0 and n_rec == len(lines), (data.summary.format(), n_rec, len(lines))
-    import pynmea2
-    t = time.perf_counter()
-    for ln in lines:
-        pynmea2.parse(ln, check=True)
-    theirs = time.perf_counter() - t
-    print(f"mixed log: {len(lines)} sentences, {size / 2 ** 20:.1f} MB, chunks of {chunk_mb:g} MB")
-    print(f"  usblcal read_logs : {ours:8.3f} s  {len(lines) / ours / 1e6:8.3f} M sentences/s "
-          f"(ISO logger prefix, checksums validated, all fields parsed, dated and timed)")
-    print(f"  pynmea2.parse     : {theirs:8.3f} s  {len(lines) / theirs / 1e6:8.3f} M sentences/s (check=True)")
-    print(f"  ratio             : {theirs / ours:8.1f} x")
+    best_ours, best_theirs = min(ours), sum(min(t) for t in theirs)
+    med_ours, med_theirs = float(np.median(ours)), sum(float(np.median(t)) for t in theirs)
+    print(f"mixed log: {len(lines)} sentences, {size / 2 ** 20:.1f} MB, chunks of {chunk_mb:g} MB, engine {engine}, "
+          f"best and median of {repeat} interleaved runs")
+    print(f"  usblcal read_logs : best {best_ours:7.3f} s  {len(lines) / best_ours / 1e6:7.3f} M sentences/s   "
+          f"median {med_ours:7.3f} s  (ISO logger prefix, checksums validated, all fields parsed, dated, timed)")
+    print(f"  pynmea2.parse     : best {best_theirs:7.3f} s  {len(lines) / best_theirs / 1e6:7.3f} M sentences/s   "
+          f"median {med_theirs:7.3f} s  (check=True)")
+    print(f"  ratio             : best {best_theirs / best_ours:7.1f} x   median {med_theirs / med_ours:7.1f} x "
+          f"(goal: 20 x)")
 
 
 _CHILD = r"""
@@ -150,9 +162,12 @@ def main() -> None:
     ap.add_argument("--lines", type=int, default=2_000_000)
     ap.add_argument("--big-mb", type=float, default=1024.0)
     ap.add_argument("--chunk-mb", type=float, default=8.0)
+    ap.add_argument("--repeat", type=int, default=3, help="interleaved runs of each reader (best and median shown)")
+    ap.add_argument("--engine", default="auto", choices=["auto", "compiled", "numpy"])
     a = ap.parse_args()
     print(f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs")
-    bench_speed(a.lines, a.chunk_mb)
+    if a.lines > 0:
+        bench_speed(a.lines, a.chunk_mb, a.repeat, a.engine)
     if a.big_mb > 0:
         bench_memory(a.big_mb, a.chunk_mb)
 

@@ -719,6 +719,19 @@ static void run_state(ScanState *S) {
                 acc += S->caps[c_];
             }
         }
+        {
+            /* the lines first: if there are more than the arrays have room for, nothing is
+             * scanned and the count is the result (the caller retries with room enough) */
+            Py_ssize_t count = 0, q0 = 0;
+            while (q0 < size) {
+                q0 = find_byte(d, q0, size, size, '\n') + 1;
+                count++;
+            }
+            if (count > n) {
+                S->lines = count;
+                return;
+            }
+        }
         while (pos < size && lines < n) {
             if (S->caps && !S->overflow && pos - block_start >= BLOCK_BYTES) {
                 for (; placed < lines; placed++) {
@@ -954,14 +967,15 @@ static PyObject *count_lines(PyObject *self, PyObject *args) {
 
 static PyMethodDef methods[] = {
     {"scan", scan, METH_VARARGS,
-     "scan(buf, prefix_spaces, n_lines, capacity, n_fields, stamp_mode, n_codes, fields_per_code, kinds, templates, address, talker, "
+     "scan(buf, prefix_spaces, n_lines (room), capacity, n_fields, stamp_mode, n_codes, fields_per_code, kinds, templates, address, talker, "
      "literal, lead, starts, ends, s0, flags, code, stamps, counts, line_of, ndata, vals, packed, off, flen, aend, "
      "emask, nmask, caps or None, base)"
      " -> lines scanned"},
     {"count_lines", count_lines, METH_VARARGS, "count_lines(buf) -> number of newlines (GIL released)"},
     {"start", start, METH_VARARGS,
      "start(same arguments as scan) -> Job: the scan runs in a thread of its own (no GIL); Job.wait() gives "
-     "the lines scanned. The arrays must not be touched until then."},
+     "the lines scanned. The arrays must not be touched until then. A result above n_lines (the room of the "
+     "arrays) means the chunk has that many lines and nothing was scanned."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_scan",

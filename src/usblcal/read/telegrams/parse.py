@@ -401,6 +401,7 @@ class _ScanBuffers:
         self.free: list[dict] = []
         self.lock = threading.Lock()
         self.share: np.ndarray | None = None      # each telegram's share of the last chunk's lines
+        self.bytes_per_line: float | None = None
 
     def capacities(self, n: int, ncodes: int) -> np.ndarray | None:
         """Room per telegram for the scanner to place a chunk's lines block by block (from the
@@ -410,8 +411,16 @@ class _ScanBuffers:
             return None
         return np.ceil(self.share * (1.1 * n)).astype(np.int64) + np.where(self.share > 0, 64, 0)
 
-    def learn(self, counts: np.ndarray, n: int) -> None:
+    def learn(self, counts: np.ndarray, n: int, size: int) -> None:
         self.share = counts / max(n, 1)
+        self.bytes_per_line = size / max(n, 1)
+
+    def room(self, buf) -> int:
+        """Lines to make room for in a chunk: from the last chunk's line length, with a margin
+        (a chunk with more lines is scanned again); the first chunk's lines are counted."""
+        if self.bytes_per_line is None:
+            return _cscan.count_lines(buf) + 1
+        return int(len(buf) / (0.9 * self.bytes_per_line)) + 64
 
     def take(self, n: int, nf: int) -> dict:
         """Arrays (by name, as LINE, FIELD, KNOWN) with room for n lines of nf fields."""
@@ -419,7 +428,7 @@ class _ScanBuffers:
             for i, b in enumerate(self.free):
                 if b["values"].shape[0] == nf and b["values"].shape[1] >= n:
                     return self.free.pop(i)
-        cap = n + n // 4 + 16
+        cap = n
         out = {k: np.empty(cap, t) for k, t in self.LINE + self.KNOWN}
         out.update({k: np.empty((nf, cap), t) for k, t in self.FIELD})
         return out
@@ -455,15 +464,16 @@ def _stamp_templates(lay: Layout) -> tuple[int, list]:
     return 0, []
 
 
-def _scan_start(buf, lay: Layout, buffers: _ScanBuffers, logger_times: np.ndarray | None = None) -> dict | None:
+def _scan_start(buf, lay: Layout, buffers: _ScanBuffers, logger_times: np.ndarray | None = None,
+                room: int | None = None) -> dict | None:
     """Start the compiled scan of a chunk in a thread of its own (C, no GIL): framing, logger
     stamps, checksums, telegram codes, then each telegram's lines side by side with their
     fields split and numbers cast. :func:`_scan_finish` waits for it."""
-    n = _cscan.count_lines(buf)
-    if n == 0:
+    if len(buf) == 0:
         return None
     nf = _n_fields()
-    b = buffers.take(n, nf)
+    b = buffers.take(room or buffers.room(buf), nf)
+    n = b["values"].shape[1]            # the room: the scanner counts the lines itself
     mode, templates = _stamp_templates(lay)
     ncodes = len(TELEGRAMS)
     counts, base = np.empty(ncodes, np.int64), np.empty(ncodes, np.int64)
@@ -481,9 +491,15 @@ def _scan_finish(c: dict | None) -> dict | None:
         return None
     n, lay, b = c["n"], c["lay"], c["buffers"]
     got = c.pop("job").wait()
-    if got != n:  # pragma: no cover - would be a framing bug, not bad input
-        raise LogError(f"internal framing error: {got} lines scanned of {n}")
-    c.pop("pool").learn(c["counts"], n)
+    pool = c.pop("pool")
+    if got > n:                         # more lines than room: scan again with room enough
+        pool.give(c)
+        c = _scan_start(c["buf"], lay, pool, c["logger_times"], room=got)
+        n, b = c["n"], c["buffers"]
+        got = c.pop("job").wait()
+        c.pop("pool")
+    c["n"] = n = got
+    pool.learn(c["counts"], n, len(c["buf"]))
     d = np.frombuffer(c["buf"], dtype=np.uint8)
     starts, ends, s0, flags = b["starts"][:n], b["ends"][:n], b["s0"][:n], b["flags"][:n]
     blank = (flags & _cscan.FLAG_BLANK) != 0
