@@ -14,8 +14,10 @@
  *   commas (no quoting) into column p of the (field x position) arrays: off, flen (where the
  *   field is), vals (float64: numbers, for the telegram's numeric fields), packed (the first
  *   8 bytes, for its text fields), ndata (the sentence's data fields; trailing empty ones
- *   of a sentence without checksum not counted), emask / nmask (bit j: field j is empty /
- *   is numeric and not a finite number).
+ *   of a sentence without checksum not counted), and bit masks for the first 32 fields:
+ *   empty, bad (not a number, not whole, not one of the choices) and out of range. Each
+ *   field is read as its FieldSpec says: numbers converted as tables._by_kind converts them
+ *   (hhmmss, ddmm), ranges checked.
  * Numbers follow [+-]?(d+(.d*)?|.d+)([eE][+-]?d+)?; up to 15 digits without exponent they
  * are m / 10^f of exact integers (so correctly rounded, like strtod, which does the rest).
  */
@@ -32,6 +34,12 @@
 #if defined(__SSE2__)
 #include <emmintrin.h>
 #define HAVE_SSE2 1
+#endif
+
+#if defined(__GNUC__)
+#define ALWAYS_INLINE inline __attribute__((always_inline))
+#else
+#define ALWAYS_INLINE inline
 #endif
 
 #define FLAG_BLANK 1
@@ -275,6 +283,13 @@ typedef struct {
     unsigned char lit_ch[TMPL_MAX];
     int dig_pos[TMPL_MAX];
     int start[7], count[7]; /* Y M D H m S f */
+    int plen;               /* bytes before the seconds (all of Y M D H m): 0 = no reuse */
+    int nslit, nsdig;       /* literals and digits from plen on */
+    int slit_pos[TMPL_MAX], sdig_pos[TMPL_MAX];
+    unsigned char slit_ch[TMPL_MAX];
+    int have_last;          /* the last valid stamp's first plen bytes, and their part of the time */
+    unsigned char last[TMPL_MAX];
+    double last_a;
     int nwords;             /* the same, per 8-byte word, for SWAR matching */
     uint64_t lit_mask[TMPL_MAX / 8], lit_expect[TMPL_MAX / 8], dig_mask[TMPL_MAX / 8];
     uint64_t dig_hi[TMPL_MAX / 8], dig_30[TMPL_MAX / 8], dig_06[TMPL_MAX / 8];
@@ -313,6 +328,17 @@ static int compile_tmpl(const unsigned char *t, Py_ssize_t L, Tmpl *out) {
             out->lit_expect[w] |= (uint64_t)t[i] << sh;
         }
     }
+    out->plen = out->start[5];
+    for (f = 0; f < 5; f++)
+        if (out->start[f] + out->count[f] > out->plen) out->plen = 0;
+    if (out->count[6] && out->start[6] < out->start[5]) out->plen = 0;
+    for (i = 0; i < out->nlit; i++)
+        if (out->lit_pos[i] >= out->plen) {
+            out->slit_pos[out->nslit] = out->lit_pos[i];
+            out->slit_ch[out->nslit++] = out->lit_ch[i];
+        }
+    for (i = 0; i < out->ndig; i++)
+        if (out->dig_pos[i] >= out->plen) out->sdig_pos[out->nsdig++] = out->dig_pos[i];
     for (i = 0; i < out->nwords; i++) {
         out->dig_hi[i] = out->dig_mask[i] & 0xF0F0F0F0F0F0F0F0ull;
         out->dig_30[i] = out->dig_mask[i] & 0x3030303030303030ull;
@@ -357,11 +383,22 @@ static inline int tmpl_match(const unsigned char *p, const Tmpl *t, int wide) {
 }
 
 /* The stamp at p laid out as t; NaN if it does not match. The arithmetic is that of
- * layouts._template_parse, in the same order (so both engines give the same doubles). */
-static double template_stamp(const unsigned char *p, const Tmpl *t, int wide) {
+ * layouts._template_parse, in the same order (so both engines give the same doubles). A stamp
+ * that starts like the last valid one (same date, hour and minute) reuses that part. */
+static double template_stamp(const unsigned char *p, Tmpl *t, int wide) {
     int64_t y, mo, da, hh, mi, ss;
-    int leap;
-    double frac;
+    int leap, i;
+    double frac, a;
+    if (t->have_last && memcmp(p, t->last, (size_t)t->plen) == 0) {
+        for (i = 0; i < t->nslit; i++)
+            if (p[t->slit_pos[i]] != t->slit_ch[i]) return NAN;
+        for (i = 0; i < t->nsdig; i++)
+            if ((unsigned)(p[t->sdig_pos[i]] - '0') > 9u) return NAN;
+        ss = tmpl_field(p, t, 5);
+        if (ss > 60) return NAN;
+        frac = t->count[6] ? (double)tmpl_field(p, t, 6) / P10[t->count[6]] : 0.0;
+        return t->last_a + (double)ss + frac;
+    }
     if (!tmpl_match(p, t, wide)) return NAN;
     y = tmpl_field(p, t, 0);
     mo = tmpl_field(p, t, 1);
@@ -373,8 +410,13 @@ static double template_stamp(const unsigned char *p, const Tmpl *t, int wide) {
     leap = (y % 4 == 0 && y % 100 != 0) || y % 400 == 0;
     if (da > MDAYS[mo - 1] + (mo == 2 && leap)) return NAN;
     frac = t->count[6] ? (double)tmpl_field(p, t, 6) / P10[t->count[6]] : 0.0;
-    return (double)(days_from_civil(y, mo, 1) + da - 1) * 86400.0 + (double)hh * 3600.0 + (double)mi * 60.0 +
-           (double)ss + frac;
+    a = (double)(days_from_civil(y, mo, 1) + da - 1) * 86400.0 + (double)hh * 3600.0 + (double)mi * 60.0;
+    if (t->plen > 0) {
+        memcpy(t->last, p, (size_t)t->plen);
+        t->last_a = a;
+        t->have_last = 1;
+    }
+    return a + (double)ss + frac;
 }
 
 /* ---------------------------------------------------------------- the scan */
@@ -410,7 +452,7 @@ static inline uint64_t pack_text(const unsigned char *p, Py_ssize_t len, int wid
 /* A field's number. Fast path (16 bytes or fewer, at most 15 digits, no exponent, and 32
  * readable bytes): SSE2 classifies the bytes, the digit runs before and after the point are
  * reduced by digits16, and m / 10^f is exact-then-rounded. Else the validating parser. */
-static inline double field_number(const unsigned char *p, Py_ssize_t len, int wide) {
+static ALWAYS_INLINE double field_number(const unsigned char *p, Py_ssize_t len, int wide) {
 #ifdef HAVE_SSE2
     if (wide && len <= 16) {
         __m128i v = _mm_loadu_si128((const __m128i *)p);
@@ -441,20 +483,77 @@ static inline double field_number(const unsigned char *p, Py_ssize_t len, int wi
     return parse_num(p, len);
 }
 
-/* one data field [fs, fend): where it is, and its number (kind KIND_NUMBER) or its packed
- * text (KIND_TEXT); the other array is left as it was (it is not read for that field) */
-#define KIND_NUMBER 1
-#define KIND_TEXT 2
-static inline void put_field(const unsigned char *d, Py_ssize_t size, Py_ssize_t fs, Py_ssize_t fend, int kind,
-                             double *V, uint64_t *P, uint32_t *O, uint16_t *Lf) {
+/* What the scanner does with one field of one telegram (Python builds these from the field
+ * tables, _field_specs): the kind, its range, and the allowed texts. */
+#define KIND_NONE 0
+#define KIND_NUMBER 1 /* f: a number */
+#define KIND_TEXT 2   /* s (and hex, signed: parsed in Python from the text) */
+#define KIND_INT 3    /* i: a whole number */
+#define KIND_HMS 4    /* hhmmss.sss -> seconds of day */
+#define KIND_LAT 5    /* ddmm.mmmm -> degrees */
+#define KIND_LON 6    /* dddmm.mmmm -> degrees */
+#define KIND_RAW 7    /* a number, converted and range-checked in Python (date6; fields past 32) */
+typedef struct {
+    uint8_t kind, nchoices, clen[4], pad[2];
+    double lo, hi;      /* NaN: no bound */
+    uint64_t choice[4]; /* packed as pack_text packs (nchoices = 0: not checked here) */
+} FieldSpec;
+
+/* one data field [fs, fend): where it is, and its number or its packed text by its kind (the
+ * other array is left as it was: it is not read for that field); *bad and *range get the
+ * field's bit when it is not valid (not a number, not whole, not a choice) / out of range.
+ * The conversions are those of tables._by_kind, operation for operation. */
+static ALWAYS_INLINE void put_field(const unsigned char *d, Py_ssize_t size, Py_ssize_t fs, Py_ssize_t fend,
+                             const FieldSpec *fsp, uint32_t bit, double *V, uint64_t *P, uint32_t *O, uint16_t *Lf,
+                             uint32_t *bad, uint32_t *range) {
     Py_ssize_t len = fend - fs;
     int wide = fs + 32 <= size;
-    *O = (uint32_t)fs;
-    *Lf = (uint16_t)(len > 65535 ? 65535 : len);
-    if (kind == KIND_NUMBER)
-        *V = len ? field_number(d + fs, len, wide) : NAN;
-    else
-        *P = len ? pack_text(d + fs, len, wide) : 0;
+    const int kind = fsp->kind;
+    if (kind == KIND_TEXT || kind == KIND_RAW || kind == KIND_NONE) { /* where it is: only read for these */
+        *O = (uint32_t)fs;
+        *Lf = (uint16_t)(len > 65535 ? 65535 : len);
+    }
+    if (kind == KIND_TEXT) {
+        uint64_t w = len ? pack_text(d + fs, len, wide) : 0;
+        *P = w;
+        if (len && fsp->nchoices) {
+            int c, hit = 0;
+            for (c = 0; c < fsp->nchoices; c++) hit |= fsp->clen[c] == len && fsp->choice[c] == w;
+            if (!hit) *bad |= bit;
+        }
+        return;
+    }
+    {
+        double v = len ? field_number(d + fs, len, wide) : NAN;
+        if (!isfinite(v)) {
+            *V = v;
+            if (len) *bad |= bit;
+            return;
+        }
+        switch (kind) {
+            case KIND_INT:
+                if (v != floor(v)) *bad |= bit;
+                break;
+            case KIND_HMS: {
+                double h = floor(v / 10000.0), mi = floor(v / 100.0) - 100.0 * h;
+                double sec = v - 10000.0 * h - 100.0 * mi;
+                if (v < 0 || h > 23 || mi > 59 || sec >= 61) *range |= bit;
+                v = 3600.0 * h + 60.0 * mi + sec;
+                break;
+            }
+            case KIND_LAT:
+            case KIND_LON: {
+                double a = fabs(v), deg = floor(a / 100.0), minutes = a - 100.0 * deg;
+                if (minutes >= 60.0 || v < 0 || deg > (kind == KIND_LAT ? 90 : 180)) *range |= bit;
+                v = deg + minutes / 60.0;
+                break;
+            }
+            default:
+                break;
+        }
+        if (v < fsp->lo || v > fsp->hi) *range |= bit; /* false for a NaN bound */
+        *V = v;
+    }
 }
 
 /* the first byte ch in [from, to), or to (inlined: the spans are short, a libc call costs more) */
@@ -499,7 +598,7 @@ static inline unsigned char xor_range(const unsigned char *d, Py_ssize_t from, P
 
 /* Everything one scan needs, taken from the Python arguments while holding the GIL; the scan
  * itself (run_state) uses no Python API, so it can run in a thread of its own. */
-enum { NB = 18 };
+enum { NB = 19 };
 typedef struct {
     Py_buffer buf;
     int have_buf;
@@ -511,7 +610,8 @@ typedef struct {
     Py_ssize_t n_tmpl;
     Slot *cache;
     Tmpl *ctm;
-    const unsigned char *nfields_of, *kinds;
+    const unsigned char *nfields_of;
+    const FieldSpec *specs;
     int k, nf, stamp_mode, ncodes;
     Py_ssize_t n, cap;
     Py_ssize_t lines; /* the result; -1: out of memory */
@@ -545,24 +645,27 @@ static void state_release(ScanState *S) {
 
 static int state_setup(ScanState *S, PyObject *args) {
     static const char *names[NB] = {"starts", "ends", "s0", "flags", "code", "stamps", "counts", "line_of",
-                                    "ndata", "vals", "packed", "off", "flen", "aend", "emask", "nmask",
-                                    "caps", "base"};
+                                    "ndata", "vals", "packed", "off", "flen", "aend", "empty_bits", "bad_bits",
+                                    "caps", "base", "range_bits"};
     PyObject *o_address, *o_talker, *o_literal, *o_lead, *o_templates;
     PyObject *o[NB];
-    Py_ssize_t n_nfields = 0, n_kinds = 0;
+    Py_ssize_t n_nfields = 0, n_specs = 0;
+    const char *specs_bytes = NULL;
     int i;
     memset(S, 0, sizeof(*S));
-    if (!PyArg_ParseTuple(args, "y*innniiy#y#OOOOOOOOOOOOOOOOOOOOOOO", &S->buf, &S->k, &S->n, &S->cap, &S->nf,
-                          &S->stamp_mode, &S->ncodes, &S->nfields_of, &n_nfields, &S->kinds, &n_kinds, &o_templates,
+    if (!PyArg_ParseTuple(args, "y*innniiy#y#OOOOOOOOOOOOOOOOOOOOOOOO", &S->buf, &S->k, &S->n, &S->cap, &S->nf,
+                          &S->stamp_mode, &S->ncodes, &S->nfields_of, &n_nfields, &specs_bytes, &n_specs, &o_templates,
                           &o_address, &o_talker, &o_literal, &o_lead, &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6],
                           &o[7], &o[8], &o[9], &o[10], &o[11], &o[12], &o[13], &o[14], &o[15], &o[16],
-                          &o[17]))
+                          &o[17], &o[18]))
         return -1;
     S->have_buf = 1;
+    S->specs = (const FieldSpec *)specs_bytes;
     Py_INCREF(args);
     S->keep = args;
     if (S->nf < 1 || S->n < 0 || S->cap < S->n || S->k < 0 || S->stamp_mode < 0 || S->stamp_mode > 2 ||
-        S->ncodes < 0 || S->ncodes > MAX_CODES || n_nfields != S->ncodes || n_kinds != (Py_ssize_t)S->ncodes * S->nf) {
+        S->ncodes < 0 || S->ncodes > MAX_CODES || n_nfields != S->ncodes ||
+        n_specs != (Py_ssize_t)S->ncodes * S->nf * (Py_ssize_t)sizeof(FieldSpec) || ((uintptr_t)specs_bytes % 8) != 0) {
         PyErr_SetString(PyExc_ValueError, "bad sizes");
         return -1;
     }
@@ -574,7 +677,7 @@ static int state_setup(ScanState *S, PyObject *args) {
         Py_ssize_t n = S->n, cap = S->cap, nf = S->nf;
         Py_ssize_t need[NB] = {8 * n, 8 * n, 8 * n, n, 2 * n, 8 * n, 8 * (Py_ssize_t)S->ncodes, 8 * n, 2 * n,
                                8 * cap * nf, 8 * cap * nf, 4 * cap * nf, 2 * cap * nf, 8 * n, 4 * cap, 4 * cap,
-                               8 * (Py_ssize_t)S->ncodes, 8 * (Py_ssize_t)S->ncodes};
+                               8 * (Py_ssize_t)S->ncodes, 8 * (Py_ssize_t)S->ncodes, 4 * cap};
         for (i = 0; i < NB; i++) {
             if (i == 16 && o[i] == Py_None) continue; /* caps: None = exact counts */
             if (get_buf(o[i], &S->v[i], need[i], names[i]) < 0) return -1;
@@ -618,12 +721,13 @@ typedef struct {
     const int64_t *ends;
     const uint8_t *flags;
     const int64_t *aend;
-    const unsigned char *nfields_of, *kinds;
+    const unsigned char *nfields_of;
+    const FieldSpec *specs;
     double *vals;
     uint64_t *packed;
     uint32_t *off;
     uint16_t *flen;
-    uint32_t *emask, *nmask;
+    uint32_t *emask, *bmask, *rmask;
     int16_t *ndata;
     int64_t *line_of;
 } PlaceCtx;
@@ -634,38 +738,41 @@ static inline void place_line(const PlaceCtx *X, Py_ssize_t ii, Py_ssize_t p, in
     const Py_ssize_t size = X->size, cap = X->cap;
     const int nf = X->nf;
     const int nfc = X->nfields_of[cd] < nf ? X->nfields_of[cd] : nf;
-    const unsigned char *kd = X->kinds + (Py_ssize_t)cd * nf;
+    const FieldSpec *fsp = X->specs + (Py_ssize_t)cd * nf;
     Py_ssize_t fe = (X->flags[ii] & FLAG_HAS_CK) ? X->ends[ii] - 3 : X->ends[ii], q = (Py_ssize_t)X->aend[ii];
     int j, cnt = 0, last = 0;
-    uint32_t em = 0, nm = 0;
+    uint32_t em = 0, bm = 0, rm = 0, scratch = 0;
     X->line_of[p] = ii;
     while (q < fe) { /* d[q] == ',' : a field starts at q+1 */
         Py_ssize_t fs = q + 1, fend = next_comma(d, fs, fe, size);
         if (cnt < nfc) {
             Py_ssize_t at = (Py_ssize_t)cnt * cap + p;
-            int kind = kd[cnt];
-            put_field(d, size, fs, fend, kind, X->vals + at, X->packed + at, X->off + at, X->flen + at);
-            if (cnt < 32) {
-                if (fend == fs)
-                    em |= 1u << cnt;
-                else if (kind == KIND_NUMBER && !isfinite(X->vals[at]))
-                    nm |= 1u << cnt;
-            }
+            uint32_t bit = cnt < 32 ? 1u << cnt : 0;
+            put_field(d, size, fs, fend, &fsp[cnt], bit, X->vals + at, X->packed + at, X->off + at, X->flen + at,
+                      bit ? &bm : &scratch, bit ? &rm : &scratch);
+            if (fend == fs) em |= bit;
         }
         cnt++;
         if (fend > fs) last = cnt;
         q = fend;
     }
-    for (j = cnt; j < nfc; j++) {
+    for (j = cnt; j < nfc; j++) { /* past the end of the sentence: empty */
         Py_ssize_t at = (Py_ssize_t)j * cap + p;
-        X->vals[at] = NAN;
-        X->packed[at] = 0;
-        X->off[at] = 0;
-        X->flen[at] = 0;
+        int kind = fsp[j].kind;
+        if (kind == KIND_TEXT) {
+            X->packed[at] = 0;
+        } else {
+            X->vals[at] = NAN;
+        }
+        if (kind == KIND_TEXT || kind == KIND_RAW || kind == KIND_NONE) {
+            X->off[at] = 0;
+            X->flen[at] = 0;
+        }
         if (j < 32) em |= 1u << j;
     }
     X->emask[p] = em;
-    X->nmask[p] = nm;
+    X->bmask[p] = bm;
+    X->rmask[p] = rm;
     {
         int nd = (X->flags[ii] & FLAG_HAS_CK) ? cnt : last;
         X->ndata[p] = (int16_t)(nd > 32767 ? 32767 : nd);
@@ -680,7 +787,8 @@ static void run_state(ScanState *S) {
     const Py_buffer buf = S->buf;
     const int k = S->k, nf = S->nf, stamp_mode = S->stamp_mode, ncodes = S->ncodes;
     const Py_ssize_t n = S->n, cap = S->cap, n_tmpl = S->n_tmpl;
-    const unsigned char *nfields_of = S->nfields_of, *kinds = S->kinds;
+    const unsigned char *nfields_of = S->nfields_of;
+    const FieldSpec *specs = S->specs;
     Py_buffer *v = S->v;
     Specs sp = S->sp;
     Spec *tmpl = S->tmpl;
@@ -701,13 +809,13 @@ static void run_state(ScanState *S) {
         uint32_t *off = (uint32_t *)v[11].buf;
         uint16_t *flen = (uint16_t *)v[12].buf;
         int64_t *aend = (int64_t *)v[13].buf;
-        uint32_t *emask = (uint32_t *)v[14].buf, *nmask = (uint32_t *)v[15].buf;
+        uint32_t *emask = (uint32_t *)v[14].buf, *bmask = (uint32_t *)v[15].buf, *rmask = (uint32_t *)v[18].buf;
         Py_ssize_t pos = 0, ii;
         int c_;
         /* pass 1: lines, prefix and stamp, checksum, telegram code; with capacities per telegram
          * given (caps), each block of BLOCK_BYTES gets its pass 2 at once, while it is in cache */
-        PlaceCtx X0 = {d, size, cap, nf, ends, flags, aend, nfields_of, kinds, vals, packed, off, flen,
-                       emask, nmask, ndata, line_of};
+        PlaceCtx X0 = {d, size, cap, nf, ends, flags, aend, nfields_of, specs, vals, packed, off, flen,
+                       emask, bmask, rmask, ndata, line_of};
         int64_t nxb[MAX_CODES];
         Py_ssize_t placed = 0, block_start = 0;
         S->overflow = 0;
@@ -823,8 +931,8 @@ static void run_state(ScanState *S) {
             }
         /* pass 2 */
         {
-            PlaceCtx X = {d, size, cap, nf, ends, flags, aend, nfields_of, kinds, vals, packed, off, flen,
-                          emask, nmask, ndata, line_of};
+            PlaceCtx X = {d, size, cap, nf, ends, flags, aend, nfields_of, specs, vals, packed, off, flen,
+                          emask, bmask, rmask, ndata, line_of};
             int exact = S->caps == NULL, overflow = 0;
             int64_t *nx = (int64_t *)malloc(sizeof(int64_t) * (size_t)(ncodes ? ncodes : 1)), *base = S->base;
             if (!nx) {
@@ -967,9 +1075,9 @@ static PyObject *count_lines(PyObject *self, PyObject *args) {
 
 static PyMethodDef methods[] = {
     {"scan", scan, METH_VARARGS,
-     "scan(buf, prefix_spaces, n_lines (room), capacity, n_fields, stamp_mode, n_codes, fields_per_code, kinds, templates, address, talker, "
+     "scan(buf, prefix_spaces, n_lines (room), capacity, n_fields, stamp_mode, n_codes, fields_per_code, field_specs, templates, address, talker, "
      "literal, lead, starts, ends, s0, flags, code, stamps, counts, line_of, ndata, vals, packed, off, flen, aend, "
-     "emask, nmask, caps or None, base)"
+     "empty_bits, bad_bits, caps or None, base, range_bits)"
      " -> lines scanned"},
     {"count_lines", count_lines, METH_VARARGS, "count_lines(buf) -> number of newlines (GIL released)"},
     {"start", start, METH_VARARGS,

@@ -14,6 +14,7 @@ the logger's, minus its latency.
 from __future__ import annotations
 
 import os
+import struct
 import threading
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
@@ -395,7 +396,8 @@ class _ScanBuffers:
     LINE = (("starts", np.int64), ("ends", np.int64), ("s0", np.int64), ("aend", np.int64),
             ("flags", np.uint8), ("code", np.int16), ("stamps", np.float64))
     FIELD = (("values", np.float64), ("packed", np.uint64), ("offset", np.uint32), ("length", np.uint16))
-    KNOWN = (("ndata", np.int16), ("line_of", np.int64), ("empty_bits", np.uint32), ("not_number_bits", np.uint32))
+    KNOWN = (("ndata", np.int16), ("line_of", np.int64), ("empty_bits", np.uint32), ("bad_bits", np.uint32),
+             ("range_bits", np.uint32))
 
     def __init__(self) -> None:
         self.free: list[dict] = []
@@ -442,16 +444,38 @@ class _ScanBuffers:
                     self.free.append(b)
 
 
-def _field_kinds(nf: int) -> tuple[bytes, bytes]:
-    """For the compiled scanner: each telegram's field count, and per (telegram, field) what
-    is read: 1 = the number (numeric kinds), 2 = the text (``s``, and ``hex``/``signed``,
-    which are parsed from their text)."""
+_C_KINDS = {"f": 1, "s": 2, "hex": 2, "signed": 2, "i": 3, "hms": 4, "lat": 5, "lon": 6, "date6": 7}
+
+
+def _pack(text: str) -> int:
+    """A text as the scanner packs it: its first 8 bytes, little-endian."""
+    return int.from_bytes(text.encode("ascii")[:8].ljust(8, b"\0"), "little")
+
+
+def _field_specs(nf: int) -> tuple[bytes, bytes]:
+    """For the compiled scanner: each telegram's field count, and per (telegram, field) its
+    FieldSpec (see _scan.c): the kind, lo/hi, and up to 4 choices of up to 8 bytes. Fields
+    from the 33rd on, and what the C side does not do (date6, hex, signed, longer choice
+    lists), are left to :func:`tables.parse_fields`'s checks (kind 7 / no choices)."""
     per_code = bytes(min(len(t.fields), nf) for t in TELEGRAMS.values())
-    kinds = bytearray(len(TELEGRAMS) * nf)
-    for c, t in enumerate(TELEGRAMS.values()):
-        for j, f in enumerate(t.fields[:nf]):
-            kinds[c * nf + j] = 2 if f.kind in ("s", "hex", "signed") else 1
-    return per_code, bytes(kinds)
+    out = bytearray()
+    nan = float("nan")
+    for t in TELEGRAMS.values():
+        for j in range(nf):
+            f = t.fields[j] if j < len(t.fields) else None
+            kind = 0 if f is None else _C_KINDS[f.kind]
+            if f is not None and j >= 32 and kind != 2:
+                kind = 7
+            in_c = f is not None and kind not in (0, 7) and f.kind not in ("hex", "signed")
+            lo = f.lo if in_c and f.lo is not None else nan
+            hi = f.hi if in_c and f.hi is not None else nan
+            choices = list(f.choices) if in_c and f.kind == "s" and f.choices else []
+            if len(choices) > 4 or any(len(ch) > 8 or not ch.isascii() for ch in choices):
+                choices = []
+            packed = [_pack(ch) for ch in choices] + [0] * (4 - len(choices))
+            lens = [len(ch) for ch in choices] + [0] * (4 - len(choices))
+            out += struct.pack("<BB4B2xdd4Q", kind, len(choices), *lens, lo, hi, *packed)
+    return per_code, bytes(out)
 
 
 def _stamp_templates(lay: Layout) -> tuple[int, list]:
@@ -477,10 +501,11 @@ def _scan_start(buf, lay: Layout, buffers: _ScanBuffers, logger_times: np.ndarra
     mode, templates = _stamp_templates(lay)
     ncodes = len(TELEGRAMS)
     counts, base = np.empty(ncodes, np.int64), np.empty(ncodes, np.int64)
-    job = _cscan.start(buf, lay.prefix_spaces, n, b["values"].shape[1], nf, mode, ncodes, *_field_kinds(nf),
+    job = _cscan.start(buf, lay.prefix_spaces, n, b["values"].shape[1], nf, mode, ncodes, *_field_specs(nf),
                        templates, *_specs(), b["starts"], b["ends"], b["s0"], b["flags"], b["code"], b["stamps"],
                        counts, b["line_of"], b["ndata"], b["values"], b["packed"], b["offset"], b["length"],
-                       b["aend"], b["empty_bits"], b["not_number_bits"], buffers.capacities(n, ncodes), base)
+                       b["aend"], b["empty_bits"], b["bad_bits"], buffers.capacities(n, ncodes), base,
+                       b["range_bits"])
     return dict(job=job, buf=buf, n=n, lay=lay, counts=counts, base=base, buffers=b, logger_times=logger_times,
                 pool=buffers)
 
@@ -518,7 +543,7 @@ def _scan_finish(c: dict | None) -> dict | None:
              stamp_bad=stamp_bad, flags=flags, tel=b["code"][:n], logger=logger, line_of=b["line_of"],
              ndata=b["ndata"],
              scanned=ScannedFields(d, b["values"], b["packed"], b["offset"], b["length"], b["empty_bits"],
-                                   b["not_number_bits"]))
+                                   b["bad_bits"], b["range_bits"]))
     return c
 
 

@@ -254,8 +254,10 @@ class ScannedFields:
     the field as a number (NaN where empty or not a number); packed[j, p]: its first 8
     bytes (zero-padded, NUL and non-ASCII bytes read as ``?``); offset / length: where its
     text is in ``data`` (the chunk's bytes; length 0: empty). Fields past the end of a
-    sentence are empty. empty_bits / not_number_bits[p]: bit j set where field j (j < 32) is
-    empty / is a numeric field holding no finite number. ``rows`` below is a slice or an
+    sentence are empty. empty_bits / bad_bits / range_bits[p]: bit j set where field j (j <
+    32) is empty / is not valid (not a number, not whole, not one of the choices) / is out
+    of range; numeric fields (f, i, hms, lat, lon) below 32 are converted and checked by the
+    scanner already, as :func:`_by_kind` and the field's lo/hi say. ``rows`` below is a slice or an
     index array of columns; every result is a copy (the arrays are reused for the next chunk)."""
 
     data: np.ndarray
@@ -264,7 +266,11 @@ class ScannedFields:
     offset: np.ndarray
     length: np.ndarray
     empty_bits: np.ndarray
-    not_number_bits: np.ndarray
+    bad_bits: np.ndarray
+    range_bits: np.ndarray
+
+    # offset and length are kept for text fields and the fields the scanner does not convert
+    # (date6, and every field from the 33rd on); the others have their empty bit only
 
     def number(self, j: int, rows) -> np.ndarray:
         return np.array(self.values[j][rows])
@@ -281,34 +287,50 @@ class ScannedFields:
         return gather_text(self.data, np.asarray(self.offset[j][rows]), length)
 
 
-_NUMERIC = ("f", "i", "hms", "lat", "lon", "date6")
+_IN_C = ("f", "i", "hms", "lat", "lon")     # converted and checked by the scanner (fields below 32)
+
+
+def _c_choices(f: Field) -> bool:
+    """Whether the scanner checks this text field's choices (up to 4, of up to 8 ASCII bytes)."""
+    return bool(f.choices) and len(f.choices) <= 4 and all(len(c) <= 8 and c.isascii() for c in f.choices)
 
 
 def _parse_scanned(scanned: ScannedFields, t: Telegram, rows) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """:func:`parse_fields` on the compiled scanner's fields (rows: a slice or index array).
-    bad_field (for numeric fields) and missing_field are taken for the first 32 fields at
-    once from the scanner's bit masks; the rest field by field."""
+    The first 32 fields come converted and checked (bit masks for bad_field, missing_field,
+    out_of_range), but for date6, hex and signed fields and long choice lists, which are
+    finished here as in the numpy path."""
     n = scanned.length[0][rows].shape[0]
-    numeric = sum(1 << k for k, f in enumerate(t.fields[:32]) if f.kind in _NUMERIC)
-    required = sum(1 << k for k, f in enumerate(t.fields[:32]) if f.required)
-    bad = {"bad_field": (scanned.not_number_bits[rows] & numeric) != 0 if numeric else np.zeros(n, bool),
+    f32 = t.fields[:32]
+    allbits = (1 << len(f32)) - 1
+    required = sum(1 << k for k, f in enumerate(f32) if f.required)
+    bad = {"bad_field": (scanned.bad_bits[rows] & allbits) != 0,
            "missing_field": (scanned.empty_bits[rows] & required) != 0 if required else np.zeros(n, bool),
-           "out_of_range": np.zeros(n, bool)}
+           "out_of_range": (scanned.range_bits[rows] & allbits) != 0}
     vals: dict[str, np.ndarray] = {}
     for k, f in enumerate(t.fields):
-        masked = k < 32 and f.kind in _NUMERIC
-        empty = None if masked else scanned.empty(k, rows)
-        if f.kind == "s":
+        in_c = k < 32
+        if f.kind in _IN_C:
+            v = scanned.number(k, rows)
+            if in_c:
+                vals[f.name] = v
+                continue
+        elif f.kind == "s":
             v = scanned.text(k, rows)
+            if in_c and (f.choices is None or _c_choices(f)):
+                vals[f.name] = v
+                continue
         elif f.kind == "hex":
             v = pl.Series(scanned.text(k, rows)).str.to_integer(base=16, strict=False).cast(pl.Float64)
             v = v.fill_null(np.nan).to_numpy()
         elif f.kind == "signed":
             v = pl.Series(scanned.text(k, rows)).str.replace_all(" ", "", literal=True)
             v = v.cast(pl.Float64, strict=False).fill_null(np.nan).to_numpy()
-        else:
+        else:                                     # date6: the number is in, the rest here
             v = scanned.number(k, rows)
-        vals[f.name] = _checked(f, v, empty, bad, number_checked=masked, required_checked=k < 32)
+        number_checked = in_c and f.kind == "date6"
+        empty = None if number_checked else scanned.empty(k, rows)
+        vals[f.name] = _checked(f, v, empty, bad, number_checked=number_checked, required_checked=in_c)
     return vals, bad
 
 
