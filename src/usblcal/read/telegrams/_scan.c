@@ -63,16 +63,13 @@ static inline uint64_t load8(const unsigned char *p) {
     return w;
 }
 
-/* The value of k (1..8) ASCII digits at the low bytes of w (first digit lowest), or -1 if
- * one of them is not a digit: shifted up and padded with '0's, then the 8-digit SWAR
- * reduction (three multiplies). */
-static inline int64_t digits8(uint64_t w, int k) {
+/* The value of k (1..8) ASCII digits at the low bytes of w (first digit lowest; the bytes
+ * are known to be digits): shifted up and padded with '0's, then the 8-digit SWAR reduction
+ * (three multiplies). */
+static inline int64_t digits8_known(uint64_t w, int k) {
     uint64_t x;
     w <<= 8 * (8 - k);
     if (k < 8) w |= 0x3030303030303030ull & ((1ull << (8 * (8 - k))) - 1);
-    if ((w & 0xF0F0F0F0F0F0F0F0ull) != 0x3030303030303030ull ||
-        ((w + 0x0606060606060606ull) & 0xF0F0F0F0F0F0F0F0ull) != 0x3030303030303030ull)
-        return -1;
     x = w - 0x3030303030303030ull;
     x = x * 10 + (x >> 8);
     x = (((x & 0x000000FF000000FFull) * (100 + (1000000ull << 32))) +
@@ -80,15 +77,11 @@ static inline int64_t digits8(uint64_t w, int k) {
     return (int64_t)x;
 }
 
-/* k (0..16) digits at p; -1 if not all digits. p[0..16) must be readable. */
-static inline int64_t digits16(const unsigned char *p, int k) {
-    int64_t hi, lo;
+/* k (0..16) digits known to be digits at p (p[0..16) readable) */
+static inline int64_t digits16_known(const unsigned char *p, int k) {
     if (k == 0) return 0;
-    if (k <= 8) return digits8(load8(p), k);
-    hi = digits8(load8(p), k - 8);
-    lo = digits8(load8(p + k - 8), 8);
-    if (hi < 0 || lo < 0) return -1;
-    return hi * 100000000 + lo;
+    if (k <= 8) return digits8_known(load8(p), k);
+    return digits8_known(load8(p), k - 8) * 100000000 + digits8_known(load8(p + k - 8), 8);
 }
 
 /* A decimal number filling exactly p[0..len); NaN when it is not one. */
@@ -465,13 +458,11 @@ static ALWAYS_INLINE double field_number(const unsigned char *p, Py_ssize_t len,
         if (other == 0 && (dot & (dot - 1)) == 0) {
             int st = (int)sign, dp = dot ? __builtin_ctz(dot) : (int)len;
             int ni = dp - st, nfr = dot ? (int)len - dp - 1 : 0;
-            if (ni + nfr > 0 && ni + nfr <= 15) {
-                int64_t iv = digits16(p + st, ni), fv = digits16(p + dp + 1, nfr);
-                if (iv >= 0 && fv >= 0) {
-                    double val = (double)(iv * (int64_t)P10[nfr] + fv);
-                    if (nfr) val /= P10[nfr];
-                    return p[0] == '-' ? -val : val;
-                }
+            if (ni + nfr > 0 && ni + nfr <= 15) { /* every other byte is a digit (checked above) */
+                int64_t iv = digits16_known(p + st, ni), fv = digits16_known(p + dp + 1, nfr);
+                double val = (double)(iv * (int64_t)P10[nfr] + fv);
+                if (nfr) val /= P10[nfr];
+                return p[0] == '-' ? -val : val;
             }
             if (ni + nfr == 0) return NAN;
         } else if (!(valid & ((unsigned)_mm_movemask_epi8(_mm_cmpeq_epi8(v, _mm_set1_epi8('e'))) |

@@ -930,7 +930,8 @@ _IN_FLIGHT = _SCANS_AHEAD + 2
 
 
 def _read_chunks(path: Path, chunk_bytes: int):
-    """Yield chunks of whole lines of a file, each ending in a newline (the last one gets one).
+    """Yield chunks of whole lines of a file, each ending in a newline (the last one gets one):
+    the first of 1 MiB (or ``chunk_bytes`` if less), each next twice the last, up to ``chunk_bytes``.
 
     The file is read into a ring of reusable buffers (no copy per chunk, no fresh pages): a
     chunk (a memoryview) stays valid until ``_IN_FLIGHT`` more chunks have been yielded, which
@@ -938,12 +939,14 @@ def _read_chunks(path: Path, chunk_bytes: int):
     ring: list[bytearray | None] = [None] * (_IN_FLIGHT + 1)
     slot = 0
     rest = b""
+    size = min(chunk_bytes, 1 << 20)      # small first chunks: the pipeline fills sooner
     with open(path, "rb") as f:
         while True:
-            need = len(rest) + chunk_bytes
+            need = len(rest) + size
+            size = min(2 * size, chunk_bytes)
             ba = ring[slot]
             if ba is None or len(ba) < need:
-                ba = ring[slot] = bytearray(max(need, chunk_bytes))
+                ba = ring[slot] = bytearray(need)
             mv = memoryview(ba)
             mv[: len(rest)] = rest
             got = f.readinto(mv[len(rest): need])
