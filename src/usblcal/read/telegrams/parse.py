@@ -571,7 +571,9 @@ def _convert_rows(t: Telegram, vals: dict, fbad: dict, idx: np.ndarray, linenos:
     keep = ~taken
     all_kept = not taken.any()
     delay = out.pop("delay")
-    out["logger"] = logger[idx] - delay
+    out["logger"] = logger[idx]                        # a new array (a gather)
+    if not (np.ndim(delay) == 0 and delay == 0):
+        out["logger"] -= delay
     rec = {"lineno": linenos[0] + (idx if all_kept else idx[keep])}     # linenos: consecutive
     for kk, v in out.items():
         v = np.asarray(v) if all_kept else np.asarray(v)[keep]

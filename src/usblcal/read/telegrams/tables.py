@@ -25,7 +25,8 @@ angles    tp, bearing, elevation (radians, as logged; not turned into fixes)
 
 Every converter also returns ``tod`` (seconds of day, NaN when the telegram has no
 time), ``day`` (days since 1970-01-01 when it carries a date, else NaN) and ``delay``
-(seconds between measurement and output, subtracted from the logger time).
+(seconds between measurement and output, subtracted from the logger time: an array, or a
+scalar such as 0.0).
 
 Proprietary telegrams are added with :func:`register_telegram` through the same table.
 """
@@ -498,7 +499,7 @@ def _attitude(c: dict, opts: ReaderOptions, t: Telegram, pitch, roll, heave, hea
 
 
 def _time(c: dict, n: int, tod: str | None = "time", day: np.ndarray | None = None) -> dict:
-    return {"tod": c[tod] if tod else _nan(n), "day": day if day is not None else _nan(n), "delay": np.zeros(n)}
+    return {"tod": c[tod] if tod else _nan(n), "day": day if day is not None else _nan(n), "delay": 0.0}
 
 
 def _hemi(v: np.ndarray, letter: np.ndarray, neg: str) -> np.ndarray:
