@@ -589,7 +589,7 @@ static inline unsigned char xor_range(const unsigned char *d, Py_ssize_t from, P
 
 /* Everything one scan needs, taken from the Python arguments while holding the GIL; the scan
  * itself (run_state) uses no Python API, so it can run in a thread of its own. */
-enum { NB = 19 };
+enum { NB = 20 };
 typedef struct {
     Py_buffer buf;
     int have_buf;
@@ -637,18 +637,18 @@ static void state_release(ScanState *S) {
 static int state_setup(ScanState *S, PyObject *args) {
     static const char *names[NB] = {"starts", "ends", "s0", "flags", "code", "stamps", "counts", "line_of",
                                     "ndata", "vals", "packed", "off", "flen", "aend", "empty_bits", "bad_bits",
-                                    "caps", "base", "range_bits"};
+                                    "caps", "base", "range_bits", "known_flags"};
     PyObject *o_address, *o_talker, *o_literal, *o_lead, *o_templates;
     PyObject *o[NB];
     Py_ssize_t n_nfields = 0, n_specs = 0;
     const char *specs_bytes = NULL;
     int i;
     memset(S, 0, sizeof(*S));
-    if (!PyArg_ParseTuple(args, "y*innniiy#y#OOOOOOOOOOOOOOOOOOOOOOOO", &S->buf, &S->k, &S->n, &S->cap, &S->nf,
+    if (!PyArg_ParseTuple(args, "y*innniiy#y#OOOOOOOOOOOOOOOOOOOOOOOOO", &S->buf, &S->k, &S->n, &S->cap, &S->nf,
                           &S->stamp_mode, &S->ncodes, &S->nfields_of, &n_nfields, &specs_bytes, &n_specs, &o_templates,
                           &o_address, &o_talker, &o_literal, &o_lead, &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6],
                           &o[7], &o[8], &o[9], &o[10], &o[11], &o[12], &o[13], &o[14], &o[15], &o[16],
-                          &o[17], &o[18]))
+                          &o[17], &o[18], &o[19]))
         return -1;
     S->have_buf = 1;
     S->specs = (const FieldSpec *)specs_bytes;
@@ -668,7 +668,7 @@ static int state_setup(ScanState *S, PyObject *args) {
         Py_ssize_t n = S->n, cap = S->cap, nf = S->nf;
         Py_ssize_t need[NB] = {8 * n, 8 * n, 8 * n, n, 2 * n, 8 * n, 8 * (Py_ssize_t)S->ncodes, 8 * n, 2 * n,
                                8 * cap * nf, 8 * cap * nf, 4 * cap * nf, 2 * cap * nf, 8 * n, 4 * cap, 4 * cap,
-                               8 * (Py_ssize_t)S->ncodes, 8 * (Py_ssize_t)S->ncodes, 4 * cap};
+                               8 * (Py_ssize_t)S->ncodes, 8 * (Py_ssize_t)S->ncodes, 4 * cap, cap};
         for (i = 0; i < NB; i++) {
             if (i == 16 && o[i] == Py_None) continue; /* caps: None = exact counts */
             if (get_buf(o[i], &S->v[i], need[i], names[i]) < 0) return -1;
@@ -721,6 +721,7 @@ typedef struct {
     uint32_t *emask, *bmask, *rmask;
     int16_t *ndata;
     int64_t *line_of;
+    uint8_t *kflags; /* the line's flags, per position */
 } PlaceCtx;
 
 /* pass 2 for line ii of telegram cd: its data fields into column p */
@@ -734,6 +735,7 @@ static inline void place_line(const PlaceCtx *X, Py_ssize_t ii, Py_ssize_t p, in
     int j, cnt = 0, last = 0;
     uint32_t em = 0, bm = 0, rm = 0, scratch = 0;
     X->line_of[p] = ii;
+    X->kflags[p] = X->flags[ii];
     while (q < fe) { /* d[q] == ',' : a field starts at q+1 */
         Py_ssize_t fs = q + 1, fend = next_comma(d, fs, fe, size);
         if (cnt < nfc) {
@@ -801,12 +803,13 @@ static void run_state(ScanState *S) {
         uint16_t *flen = (uint16_t *)v[12].buf;
         int64_t *aend = (int64_t *)v[13].buf;
         uint32_t *emask = (uint32_t *)v[14].buf, *bmask = (uint32_t *)v[15].buf, *rmask = (uint32_t *)v[18].buf;
+        uint8_t *kflags = (uint8_t *)v[19].buf;
         Py_ssize_t pos = 0, ii;
         int c_;
         /* pass 1: lines, prefix and stamp, checksum, telegram code; with capacities per telegram
          * given (caps), each block of BLOCK_BYTES gets its pass 2 at once, while it is in cache */
         PlaceCtx X0 = {d, size, cap, nf, ends, flags, aend, nfields_of, specs, vals, packed, off, flen,
-                       emask, bmask, rmask, ndata, line_of};
+                       emask, bmask, rmask, ndata, line_of, kflags};
         int64_t nxb[MAX_CODES];
         Py_ssize_t placed = 0, block_start = 0;
         S->overflow = 0;
@@ -923,7 +926,7 @@ static void run_state(ScanState *S) {
         /* pass 2 */
         {
             PlaceCtx X = {d, size, cap, nf, ends, flags, aend, nfields_of, specs, vals, packed, off, flen,
-                          emask, bmask, rmask, ndata, line_of};
+                          emask, bmask, rmask, ndata, line_of, kflags};
             int exact = S->caps == NULL, overflow = 0;
             int64_t *nx = (int64_t *)malloc(sizeof(int64_t) * (size_t)(ncodes ? ncodes : 1)), *base = S->base;
             if (!nx) {
@@ -1068,7 +1071,7 @@ static PyMethodDef methods[] = {
     {"scan", scan, METH_VARARGS,
      "scan(buf, prefix_spaces, n_lines (room), capacity, n_fields, stamp_mode, n_codes, fields_per_code, field_specs, templates, address, talker, "
      "literal, lead, starts, ends, s0, flags, code, stamps, counts, line_of, ndata, vals, packed, off, flen, aend, "
-     "empty_bits, bad_bits, caps or None, base, range_bits)"
+     "empty_bits, bad_bits, caps or None, base, range_bits, known_flags)"
      " -> lines scanned"},
     {"count_lines", count_lines, METH_VARARGS, "count_lines(buf) -> number of newlines (GIL released)"},
     {"start", start, METH_VARARGS,

@@ -397,7 +397,7 @@ class _ScanBuffers:
             ("flags", np.uint8), ("code", np.int16), ("stamps", np.float64))
     FIELD = (("values", np.float64), ("packed", np.uint64), ("offset", np.uint32), ("length", np.uint16))
     KNOWN = (("ndata", np.int16), ("line_of", np.int64), ("empty_bits", np.uint32), ("bad_bits", np.uint32),
-             ("range_bits", np.uint32))
+             ("range_bits", np.uint32), ("known_flags", np.uint8))
 
     def __init__(self) -> None:
         self.free: list[dict] = []
@@ -505,7 +505,7 @@ def _scan_start(buf, lay: Layout, buffers: _ScanBuffers, logger_times: np.ndarra
                        templates, *_specs(), b["starts"], b["ends"], b["s0"], b["flags"], b["code"], b["stamps"],
                        counts, b["line_of"], b["ndata"], b["values"], b["packed"], b["offset"], b["length"],
                        b["aend"], b["empty_bits"], b["bad_bits"], buffers.capacities(n, ncodes), base,
-                       b["range_bits"])
+                       b["range_bits"], b["known_flags"])
     return dict(job=job, buf=buf, n=n, lay=lay, counts=counts, base=base, buffers=b, logger_times=logger_times,
                 pool=buffers)
 
@@ -541,7 +541,7 @@ def _scan_finish(c: dict | None) -> dict | None:
         stamp_bad = good & ~np.isfinite(logger)
     c.update(starts=starts, ends=ends, s0=s0, aend=b["aend"][:n], blank=blank, layout_bad=layout_bad,
              stamp_bad=stamp_bad, flags=flags, tel=b["code"][:n], logger=logger, line_of=b["line_of"],
-             ndata=b["ndata"],
+             ndata=b["ndata"], known_flags=b["known_flags"],
              scanned=ScannedFields(d, b["values"], b["packed"], b["offset"], b["length"], b["empty_bits"],
                                    b["bad_bits"], b["range_bits"]))
     return c
@@ -606,11 +606,12 @@ def _scanned_records(c: dict | None, settings: ReadSettings, path: str, sink: _S
     one contiguous slice of the field arrays, so nothing is gathered unless lines are rejected."""
     if c is None:
         return
-    n, blank, layout_bad, stamp_bad, flags = c["n"], c["blank"], c["layout_bad"], c["stamp_bad"], c["flags"]
+    n, blank, layout_bad, stamp_bad = c["n"], c["blank"], c["layout_bad"], c["stamp_bad"]
     linenos = c["first_lineno"] + np.arange(n)
     summary.lines += n
     summary.blank += int(blank.sum())
     usable = ~blank & ~layout_bad & ~stamp_bad
+    any_stamp_bad = bool(stamp_bad.any())       # else every line of a known telegram is usable
     bad = [("layout", np.flatnonzero(layout_bad)), ("bad_timestamp", np.flatnonzero(stamp_bad)),
            ("unknown", np.flatnonzero(usable & (c["tel"] < 0)))]
     names = list(TELEGRAMS)
@@ -620,9 +621,9 @@ def _scanned_records(c: dict | None, settings: ReadSettings, path: str, sink: _S
         region = slice(start, start + cnt)
         t = TELEGRAMS[names[code]]
         lines = np.array(c["line_of"][region])
-        ok = usable[lines]
+        ok = usable[lines] if any_stamp_bad else np.ones(cnt, bool)
         if t.checksum:
-            fl = flags[lines]
+            fl = c["known_flags"][region]
             has_ck = (fl & _cscan.FLAG_HAS_CK) != 0
             ck_ok = (fl & _cscan.FLAG_CK_OK) != 0
             bad.append(("no_checksum", lines[ok & ~has_ck]))
@@ -775,12 +776,17 @@ def _part_times(c: dict, t: Telegram, st: StreamSettings, refs: tuple[np.ndarray
     """UTC epoch (NaN where it cannot be had) of one part's records, and the reason for NaN."""
     n = len(c["lineno"])
     nan = np.full(n, np.nan)
+    dated = "day" in c          # a part without a day column has no date on any record
     tod, day, logger = c.pop("tod", nan), c.pop("day", nan), c.pop("logger", nan)
     src = st.time_source or ("sentence" if t.time == "tod" else "logger")
     if not (src == "sentence" and t.time == "tod"):
-        return logger - st.latency, "no_time"
-    utc = np.where(np.isfinite(day), day * 86400.0 + tod, np.nan)
-    need = np.isfinite(tod) & ~np.isfinite(day)
+        return (logger - st.latency if st.latency else logger), "no_time"
+    if dated:
+        utc = np.where(np.isfinite(day), day * 86400.0 + tod, np.nan)
+        need = np.isfinite(tod) & ~np.isfinite(day)
+    else:
+        utc = nan
+        need = np.isfinite(tod)
     if need.any():
         ref_line, ref_t = refs
         if ref_line.size:
@@ -808,8 +814,10 @@ def _part_times(c: dict, t: Telegram, st: StreamSettings, refs: tuple[np.ndarray
             clock.days = int(days[-1]) if n else clock.days
             clock.last_tod = tod[-1] if n else clock.last_tod
             cand = np.where(np.isfinite(cand), cand, base_date + tod + 86400.0 * days)
-        utc = np.where(need, cand, utc)
-    return utc - st.latency, "no_date"
+        utc = np.where(need, cand, utc) if dated else cand   # undated: cand is NaN where tod is
+    if st.latency:
+        utc = utc - st.latency
+    return utc, "no_date"
 
 
 def _resolve(parts: dict[str, list[dict]], settings: ReadSettings, path: str, summary: IngestSummary,

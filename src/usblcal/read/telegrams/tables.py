@@ -489,13 +489,19 @@ def _nan(n: int) -> np.ndarray:
 def _attitude(c: dict, opts: ReaderOptions, t: Telegram, pitch, roll, heave, heading) -> dict:
     """Apply the telegram's :class:`Convention` (signs, then TSS -> Tate-Bryant roll)."""
     cv = opts.convention(t.name)
-    pitch = cv.pitch_sign * np.asarray(pitch, float)
-    roll = cv.roll_sign * np.asarray(roll, float)
+    pitch = np.asarray(pitch, float)
+    roll = np.asarray(roll, float)
+    if cv.pitch_sign != 1.0:
+        pitch = cv.pitch_sign * pitch
+    if cv.roll_sign != 1.0:
+        roll = cv.roll_sign * roll
     if cv.roll_definition == "tss":
         roll = tss2tate_bryant(roll, pitch)
     n = len(pitch)
+    if heave is not None and cv.heave_sign != 1.0:
+        heave = cv.heave_sign * heave
     return {"heading": heading if heading is not None else _nan(n), "pitch": pitch, "roll": roll,
-            "heave": cv.heave_sign * heave if heave is not None else _nan(n)}
+            "heave": heave if heave is not None else _nan(n)}
 
 
 def _time(c: dict, n: int, tod: str | None = "time", day: np.ndarray | None = None) -> dict:
@@ -512,7 +518,7 @@ def _gga(c, opts, t):
     n = len(c["time"])
     out = _time(c, n)
     out.update(lat=_hemi(c["lat"], c["ns"], "S"), lon=_hemi(c["lon"], c["ew"], "W"), alt=c["alt"],
-               sep=np.where(np.isfinite(c["sep"]), c["sep"], np.nan), quality=c["quality"])
+               sep=c["sep"], quality=c["quality"])
     return out, {"invalid_status": c["quality"] == 0}
 
 
