@@ -571,13 +571,17 @@ static inline Py_ssize_t next_comma(const unsigned char *d, Py_ssize_t from, Py_
     return find_byte(d, from, fe, size, ',');
 }
 
-/* XOR of d[from..to) */
-static inline unsigned char xor_range(const unsigned char *d, Py_ssize_t from, Py_ssize_t to) {
+/* XOR of d[from..to) (size: the buffer's, for the last word's read) */
+static inline unsigned char xor_range(const unsigned char *d, Py_ssize_t from, Py_ssize_t to, Py_ssize_t size) {
     uint64_t x = 0;
     unsigned char r;
     while (from + 8 <= to) {
         x ^= load8(d + from);
         from += 8;
+    }
+    if (from < to && from + 8 <= size) { /* the last 1..7 bytes, masked from one word */
+        x ^= load8(d + from) & ((1ull << (8 * (to - from))) - 1);
+        from = to;
     }
     x ^= x >> 32;
     x ^= x >> 16;
@@ -821,20 +825,18 @@ static void run_state(ScanState *S) {
                 acc += S->caps[c_];
             }
         }
-        {
-            /* the lines first: if there are more than the arrays have room for, nothing is
-             * scanned and the count is the result (the caller retries with room enough) */
-            Py_ssize_t count = 0, q0 = 0;
-            while (q0 < size) {
-                q0 = find_byte(d, q0, size, size, '\n') + 1;
-                count++;
-            }
-            if (count > n) {
+        while (pos < size) {
+            if (lines == n) {
+                /* more lines than the arrays have room for: the result is the count of lines
+                 * (the caller scans again with room enough) */
+                Py_ssize_t count = lines;
+                while (pos < size) {
+                    pos = find_byte(d, pos, size, size, '\n') + 1;
+                    count++;
+                }
                 S->lines = count;
                 return;
             }
-        }
-        while (pos < size && lines < n) {
             if (S->caps && !S->overflow && pos - block_start >= BLOCK_BYTES) {
                 for (; placed < lines; placed++) {
                     int cd = code[placed];
@@ -897,7 +899,7 @@ static void run_state(ScanState *S) {
                     int h1 = hexval(d[en - 2]), h2 = hexval(d[en - 1]);
                     if (h1 >= 0 && h2 >= 0) {
                         fl |= FLAG_HAS_CK;
-                        if (xor_range(d, s + 1, en - 3) == (unsigned char)(h1 * 16 + h2)) fl |= FLAG_CK_OK;
+                        if (xor_range(d, s + 1, en - 3, size) == (unsigned char)(h1 * 16 + h2)) fl |= FLAG_CK_OK;
                         fe = en - 3;
                     }
                 }
