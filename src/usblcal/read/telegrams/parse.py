@@ -404,6 +404,14 @@ class _ScanBuffers:
         self.lock = threading.Lock()
         self.share: np.ndarray | None = None      # each telegram's share of the last chunk's lines
         self.bytes_per_line: float | None = None
+        self._tables: tuple | None = None          # (nf, scanner tables) of this read
+
+    def tables(self, nf: int) -> tuple:
+        """The registry's field specs and address tables for the scanner, built once per read
+        (for the registry as it is at the read's first chunk)."""
+        if self._tables is None or self._tables[0] != nf:
+            self._tables = (nf, (_field_specs(nf), _specs()))
+        return self._tables[1]
 
     def capacities(self, n: int, ncodes: int) -> np.ndarray | None:
         """Room per telegram for the scanner to place a chunk's lines block by block (from the
@@ -501,8 +509,9 @@ def _scan_start(buf, lay: Layout, buffers: _ScanBuffers, logger_times: np.ndarra
     mode, templates = _stamp_templates(lay)
     ncodes = len(TELEGRAMS)
     counts, base = np.empty(ncodes, np.int64), np.empty(ncodes, np.int64)
-    job = _cscan.start(buf, lay.prefix_spaces, n, b["values"].shape[1], nf, mode, ncodes, *_field_specs(nf),
-                       templates, *_specs(), b["starts"], b["ends"], b["s0"], b["flags"], b["code"], b["stamps"],
+    tables = buffers.tables(nf)
+    job = _cscan.start(buf, lay.prefix_spaces, n, b["values"].shape[1], nf, mode, ncodes, *tables[0],
+                       templates, *tables[1], b["starts"], b["ends"], b["s0"], b["flags"], b["code"], b["stamps"],
                        counts, b["line_of"], b["ndata"], b["values"], b["packed"], b["offset"], b["length"],
                        b["aend"], b["empty_bits"], b["bad_bits"], buffers.capacities(n, ncodes), base,
                        b["range_bits"], b["known_flags"])
