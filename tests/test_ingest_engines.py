@@ -100,3 +100,13 @@ def test_changing_telegram_mix_across_big_chunks(tmp_path):
            for e in ("compiled", "numpy")]
     assert got[0].summary.records == {"GGA": 12_000, "ZDA": 6_000, "HDT": 12_000}
     _same(*got)
+
+
+@pytest.mark.parametrize("engine", ["compiled", "numpy"])
+def test_commas_in_a_logger_prefix_do_not_split_fields(engine):
+    """Found by the fuzz test: a comma in the logger's prefix is the logger's, not a field
+    separator (the numpy reader used to shift every field of such a line)."""
+    zda = w.sentence("GPZDA,000001.00,14,12,2026,00,00")
+    d = read_log_text(f",R3 1 2026:12:14:00:00:01.000 {zda}\n", ReadSettings(layout="navipac", policy="skip",
+                                                                            engine=engine))
+    assert d.summary.records == {"ZDA": 1} and d.summary.n_bad == 0

@@ -49,6 +49,13 @@
 
 static const double P10[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
                                1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
+static const int64_t I10[16] = {1LL, 10LL, 100LL, 1000LL, 10000LL, 100000LL, 1000000LL, 10000000LL,
+                                100000000LL, 1000000000LL, 10000000000LL, 100000000000LL, 1000000000000LL,
+                                10000000000000LL, 100000000000000LL, 1000000000000000LL};
+/* '0' in the low 8-k bytes: the padding of k digits shifted up to the top of a word */
+static const uint64_t PAD0[9] = {0x3030303030303030ull, 0x30303030303030ull, 0x303030303030ull, 0x3030303030ull,
+                                 0x30303030ull,         0x303030ull,         0x3030ull,         0x30ull,
+                                 0x0ull};
 
 static int hexval(unsigned char c) {
     if (c >= '0' && c <= '9') return c - '0';
@@ -68,8 +75,7 @@ static inline uint64_t load8(const unsigned char *p) {
  * (three multiplies). */
 static inline int64_t digits8_known(uint64_t w, int k) {
     uint64_t x;
-    w <<= 8 * (8 - k);
-    if (k < 8) w |= 0x3030303030303030ull & ((1ull << (8 * (8 - k))) - 1);
+    w = (w << (8 * (8 - k))) | PAD0[k];
     x = w - 0x3030303030303030ull;
     x = x * 10 + (x >> 8);
     x = (((x & 0x000000FF000000FFull) * (100 + (1000000ull << 32))) +
@@ -375,6 +381,18 @@ static inline int tmpl_match(const unsigned char *p, const Tmpl *t, int wide) {
     return 1;
 }
 
+/* whether p and q agree in their first n bytes (n <= 24 word by word when wide) */
+static inline int same_prefix(const unsigned char *p, const unsigned char *q, int n, int wide) {
+    if (wide && n <= 24) {
+        uint64_t diff = 0;
+        int i;
+        for (i = 0; i + 8 <= n; i += 8) diff |= load8(p + i) ^ load8(q + i);
+        if (i < n) diff |= (load8(p + i) ^ load8(q + i)) & ((1ull << (8 * (n - i))) - 1);
+        return diff == 0;
+    }
+    return memcmp(p, q, (size_t)n) == 0;
+}
+
 /* The stamp at p laid out as t; NaN if it does not match. The arithmetic is that of
  * layouts._template_parse, in the same order (so both engines give the same doubles). A stamp
  * that starts like the last valid one (same date, hour and minute) reuses that part. */
@@ -382,7 +400,7 @@ static double template_stamp(const unsigned char *p, Tmpl *t, int wide) {
     int64_t y, mo, da, hh, mi, ss;
     int leap, i;
     double frac, a;
-    if (t->have_last && memcmp(p, t->last, (size_t)t->plen) == 0) {
+    if (t->have_last && same_prefix(p, t->last, t->plen, wide)) {
         for (i = 0; i < t->nslit; i++)
             if (p[t->slit_pos[i]] != t->slit_ch[i]) return NAN;
         for (i = 0; i < t->nsdig; i++)
@@ -460,7 +478,7 @@ static ALWAYS_INLINE double field_number(const unsigned char *p, Py_ssize_t len,
             int ni = dp - st, nfr = dot ? (int)len - dp - 1 : 0;
             if (ni + nfr > 0 && ni + nfr <= 15) { /* every other byte is a digit (checked above) */
                 int64_t iv = digits16_known(p + st, ni), fv = digits16_known(p + dp + 1, nfr);
-                double val = (double)(iv * (int64_t)P10[nfr] + fv);
+                double val = (double)(iv * I10[nfr] + fv);
                 if (nfr) val /= P10[nfr];
                 return p[0] == '-' ? -val : val;
             }
@@ -485,7 +503,7 @@ static ALWAYS_INLINE double field_number(const unsigned char *p, Py_ssize_t len,
 #define KIND_LON 6    /* dddmm.mmmm -> degrees */
 #define KIND_RAW 7    /* a number, converted and range-checked in Python (date6; fields past 32) */
 typedef struct {
-    uint8_t kind, nchoices, clen[4], pad[2];
+    uint8_t kind, nchoices, clen[4], pad[2]; /* pad[0]: keep where the field is (set by state_setup) */
     double lo, hi;      /* NaN: no bound */
     uint64_t choice[4]; /* packed as pack_text packs (nchoices = 0: not checked here) */
 } FieldSpec;
@@ -500,7 +518,7 @@ static ALWAYS_INLINE void put_field(const unsigned char *d, Py_ssize_t size, Py_
     Py_ssize_t len = fend - fs;
     int wide = fs + 32 <= size;
     const int kind = fsp->kind;
-    if (kind == KIND_TEXT || kind == KIND_RAW || kind == KIND_NONE) { /* where it is: only read for these */
+    if (fsp->pad[0]) { /* where it is: kept for text and unconverted fields only */
         *O = (uint32_t)fs;
         *Lf = (uint16_t)(len > 65535 ? 65535 : len);
     }
@@ -606,7 +624,7 @@ typedef struct {
     Slot *cache;
     Tmpl *ctm;
     const unsigned char *nfields_of;
-    const FieldSpec *specs;
+    FieldSpec *specs; /* a copy, with pad[0] set */
     int k, nf, stamp_mode, ncodes;
     Py_ssize_t n, cap;
     Py_ssize_t lines; /* the result; -1: out of memory */
@@ -629,6 +647,8 @@ static void state_release(ScanState *S) {
     PyMem_RawFree(S->sp.literal);
     PyMem_RawFree(S->sp.lead);
     PyMem_RawFree(S->tmpl);
+    PyMem_RawFree(S->specs);
+    S->specs = NULL;
     S->cache = NULL;
     S->ctm = NULL;
     S->tmpl = NULL;
@@ -655,12 +675,11 @@ static int state_setup(ScanState *S, PyObject *args) {
                           &o[17], &o[18], &o[19]))
         return -1;
     S->have_buf = 1;
-    S->specs = (const FieldSpec *)specs_bytes;
     Py_INCREF(args);
     S->keep = args;
     if (S->nf < 1 || S->n < 0 || S->cap < S->n || S->k < 0 || S->stamp_mode < 0 || S->stamp_mode > 2 ||
         S->ncodes < 0 || S->ncodes > MAX_CODES || n_nfields != S->ncodes ||
-        n_specs != (Py_ssize_t)S->ncodes * S->nf * (Py_ssize_t)sizeof(FieldSpec) || ((uintptr_t)specs_bytes % 8) != 0) {
+        n_specs != (Py_ssize_t)S->ncodes * S->nf * (Py_ssize_t)sizeof(FieldSpec)) {
         PyErr_SetString(PyExc_ValueError, "bad sizes");
         return -1;
     }
@@ -693,6 +712,16 @@ static int state_setup(ScanState *S, PyObject *args) {
         read_specs(o_literal, &S->sp.literal, &S->sp.n_literal) < 0 ||
         read_specs(o_lead, &S->sp.lead, &S->sp.n_lead) < 0 || read_specs(o_templates, &S->tmpl, &S->n_tmpl) < 0)
         return -1;
+    S->specs = (FieldSpec *)PyMem_RawMalloc((size_t)n_specs + 1);
+    if (!S->specs) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    memcpy(S->specs, specs_bytes, (size_t)n_specs);
+    for (i = 0; i < S->ncodes * S->nf; i++) {
+        int kd = S->specs[i].kind;
+        S->specs[i].pad[0] = kd == KIND_TEXT || kd == KIND_RAW || kd == KIND_NONE;
+    }
     S->cache = (Slot *)PyMem_RawMalloc(CACHE * sizeof(Slot));
     S->ctm = (Tmpl *)PyMem_RawMalloc(sizeof(Tmpl) * (size_t)(S->n_tmpl ? S->n_tmpl : 1));
     if (!S->cache || !S->ctm) {
@@ -761,7 +790,7 @@ static inline void place_line(const PlaceCtx *X, Py_ssize_t ii, Py_ssize_t p, in
         } else {
             X->vals[at] = NAN;
         }
-        if (kind == KIND_TEXT || kind == KIND_RAW || kind == KIND_NONE) {
+        if (fsp[j].pad[0]) {
             X->off[at] = 0;
             X->flen[at] = 0;
         }

@@ -330,6 +330,12 @@ def _split_chunk(buf: bytes, first_lineno: int, lay: Layout, path: str,
     off = len(dummy)
     b[off + ends[has_ck] - 3] = 44
     if k > 0:
+        # commas inside a logger prefix are the logger's, not field separators
+        cpos = np.flatnonzero(d == 44)
+        if cpos.size:
+            line = np.searchsorted(starts, cpos, side="right") - 1
+            inside = cpos < s0[line] - 1
+            b[off + cpos[inside]] = 59
         b[off + s0[~layout_bad & ~blank] - 1] = 44
     b[off + ends[cr]] = 44
     # NUL and non-ASCII bytes read as "?" in fields (as in the compiled reader; no field of any
