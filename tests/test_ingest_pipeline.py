@@ -190,3 +190,18 @@ def test_em3000_binary_as_heading_and_attitude(tmp_path):
     assert "heading EM3000, attitude EM3000" in res.summary.notes[-1]
     n, err = _fix_error(truth, res.survey)
     assert n == truth.height and err < 0.06
+
+
+def test_cli_ingest_engines_give_the_same_table(tmp_path):
+    from usblcal.cli import main
+    from usblcal.read.telegrams import compiled_available
+    if not compiled_available():
+        pytest.skip("the compiled reader (_scan) was not built")
+    paths, _ = simulate_logs(tmp_path, half_length=60.0)
+    outs = []
+    for engine in ("compiled", "numpy"):
+        out = tmp_path / f"survey-{engine}.parquet"
+        assert main(["ingest", *map(str, paths), "--out", str(out), "--layout", "navipac", "--epsg", "3826",
+                     "--policy", "raise", "--engine", engine]) == 0
+        outs.append(pl.read_parquet(out))
+    assert outs[0].height > 100 and outs[0].equals(outs[1])

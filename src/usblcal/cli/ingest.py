@@ -19,7 +19,7 @@ from ..align.ingest import IngestConfig, ingest
 from ..align.lines import LineSplit, plot_lines, read_windows
 from ..align.project import ProjectionSpec
 from ..read.survey import SurveyError, survey_from_frame
-from ..read.telegrams import Convention, LogWarning, ReaderOptions, ReadSettings, StreamSettings
+from ..read.telegrams import ENGINES, Convention, LogWarning, ReaderOptions, ReadSettings, StreamSettings
 from ._args import triple
 
 __all__ = ["register", "run", "config_from_args"]
@@ -79,6 +79,9 @@ def register(sub):
     g.add_argument("--date", help="YYYY-MM-DD for logs with no date at all")
     g.add_argument("--chunk-mb", type=float, default=8.0, help="read files in chunks of this size (default 8 MB; "
                    "larger is faster, smaller keeps the peak memory down)")
+    g.add_argument("--engine", choices=ENGINES, default="auto",
+                   help="reader: compiled (the C splitter, built at installation), numpy (numpy/polars only; "
+                        "same results, slower) or auto (compiled when built; default)")
     g.add_argument("--em3000", type=_em3000, action="append", default=[], metavar="FILE,START,RATE",
                    help="EM Attitude 3000 binary file, epoch of its first record, records per second")
     g = p.add_argument_group("geometry")
@@ -128,7 +131,7 @@ def config_from_args(args) -> IngestConfig:
                          evologics_axes=args.evologics_axes)
     read = ReadSettings(layout=args.layout, time_format=args.time_format, policy=args.policy,
                         streams={n: StreamSettings(**kw) for n, kw in args.stream}, options=opts, date=args.date,
-                        chunk_bytes=max(1, int(args.chunk_mb * 2 ** 20)))
+                        chunk_bytes=max(1, int(args.chunk_mb * 2 ** 20)), engine=args.engine)
     if args.epsg is not None:
         proj = ProjectionSpec("epsg", epsg=args.epsg)
     elif args.local_tm is not None:

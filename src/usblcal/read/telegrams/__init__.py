@@ -1,4 +1,5 @@
-"""Raw survey logs: logger layouts, declarative telegram tables, vectorised parsing.
+"""Raw survey logs: logger layouts, declarative telegram tables, vectorised parsing (a compiled
+splitter and caster where it was built at installation, numpy/polars otherwise).
 
 See ``docs/ingest.md`` for every telegram, its sign conversion and what is unconfirmed.
 """
@@ -6,13 +7,14 @@ See ``docs/ingest.md`` for every telegram, its sign conversion and what is uncon
 from .em3000 import read_em3000
 from .errors import REASONS, ErrorPolicy, IngestSummary, LogError, LogWarning
 from .layouts import LAYOUTS, Layout, layout
-from .parse import LogData, ReadSettings, StreamSettings, read_log_text, read_logs
+from .parse import ENGINES, LogData, ReadSettings, StreamSettings, compiled_available, read_log_text, read_logs
 from .tables import (FRAME_GEODETIC, FRAME_GRID, FRAME_LEVELLED, FRAME_NORTH_UP, FRAME_RAW, TELEGRAMS, Convention,
                      Field, ReaderOptions, Telegram, register_telegram, tate_bryant2tss, telegram, tss2tate_bryant)
 
 __all__ = [
     "REASONS", "ErrorPolicy", "IngestSummary", "LogError", "LogWarning", "LAYOUTS", "Layout", "layout",
-    "LogData", "ReadSettings", "StreamSettings", "read_log_text", "read_logs", "read_em3000",
+    "ENGINES", "LogData", "ReadSettings", "StreamSettings", "compiled_available", "read_log_text", "read_logs",
+    "read_em3000",
     "FRAME_GEODETIC", "FRAME_GRID", "FRAME_LEVELLED", "FRAME_NORTH_UP", "FRAME_RAW", "TELEGRAMS", "Convention",
     "Field", "ReaderOptions", "Telegram", "register_telegram", "tate_bryant2tss", "telegram", "tss2tate_bryant",
 ]
