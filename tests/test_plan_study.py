@@ -11,7 +11,7 @@ from usblcal.design.plan import cramer_rao, parse_pattern, plan_scenario, truth_
 from usblcal.design.study import (ANGLES, VARIATIONS, StudyConfig, StudyResult, markdown_table, run_study,
                                   study_scenario, summarize, trial)
 from usblcal.estimate.lsq import LsqCalibrator
-from usblcal.simulate import NOISE_FREE, LinePlan, Noise, seed_trial, simulate_survey, usbl_noise
+from usblcal.simulate import NOISE_FREE, seed_trial, simulate_survey, usbl_noise
 
 
 def test_parse_patterns():
