@@ -381,18 +381,6 @@ static inline int tmpl_match(const unsigned char *p, const Tmpl *t, int wide) {
     return 1;
 }
 
-/* whether p and q agree in their first n bytes (n <= 24 word by word when wide) */
-static inline int same_prefix(const unsigned char *p, const unsigned char *q, int n, int wide) {
-    if (wide && n <= 24) {
-        uint64_t diff = 0;
-        int i;
-        for (i = 0; i + 8 <= n; i += 8) diff |= load8(p + i) ^ load8(q + i);
-        if (i < n) diff |= (load8(p + i) ^ load8(q + i)) & ((1ull << (8 * (n - i))) - 1);
-        return diff == 0;
-    }
-    return memcmp(p, q, (size_t)n) == 0;
-}
-
 /* The stamp at p laid out as t; NaN if it does not match. The arithmetic is that of
  * layouts._template_parse, in the same order (so both engines give the same doubles). A stamp
  * that starts like the last valid one (same date, hour and minute) reuses that part. */
@@ -400,7 +388,7 @@ static double template_stamp(const unsigned char *p, Tmpl *t, int wide) {
     int64_t y, mo, da, hh, mi, ss;
     int leap, i;
     double frac, a;
-    if (t->have_last && same_prefix(p, t->last, t->plen, wide)) {
+    if (t->have_last && memcmp(p, t->last, (size_t)t->plen) == 0) {
         for (i = 0; i < t->nslit; i++)
             if (p[t->slit_pos[i]] != t->slit_ch[i]) return NAN;
         for (i = 0; i < t->nsdig; i++)
