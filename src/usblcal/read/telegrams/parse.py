@@ -846,22 +846,39 @@ def _resolve(parts: dict[str, list[dict]], settings: ReadSettings, path: str, su
             base_date = float(np.datetime64(settings.date, "D").astype(np.int64)) * 86400.0
         except ValueError:
             raise ValueError(f"date {settings.date!r} is not YYYY-MM-DD") from None
-    out: dict[str, list[dict]] = {}
-    for name in list(parts):
-        t = TELEGRAMS[name]
-        st = settings.stream(name)
+    names = list(parts)
+    streams = {}
+    for name in names:
         plist = parts.pop(name)
-        if t.kind in _KEYED and len(plist) > 1:      # small streams: one part, checked per transponder
+        if TELEGRAMS[name].kind in _KEYED and len(plist) > 1:   # small streams: one part, checked per transponder
             keys = list(dict.fromkeys(k for p in plist for k in p))
             sizes = [len(p["lineno"]) for p in plist]
             plist = [{k: np.concatenate([p[k] if k in p else np.full(m, np.nan) for p, m in zip(plist, sizes)])
                       for k in keys}]
-        clock = _Clock()
-        done = []
-        for c in plist:
+        streams[name] = plist
+
+    def times(name: str) -> list[tuple]:
+        """(part, time, reason, missing, backwards, duplicate) of each part of one stream
+        (numpy only, so streams are timed in two threads; the counting below is in order)."""
+        t, st, clock = TELEGRAMS[name], settings.stream(name), _Clock()
+        res = []
+        for c in streams[name]:
             time, reason = _part_times(c, t, st, refs, base_date, clock)
             missing = ~np.isfinite(time)
             back, dup = _order_checks(time, missing, c, t, clock)
+            res.append((c, time, reason, missing, back, dup))
+        return res
+
+    # the largest streams first, spread over the worker and this thread
+    order = sorted(names, key=lambda n: -sum(len(c["lineno"]) for c in streams[n]))
+    pool = _worker("resolve")
+    futures = {n: pool.submit(times, n) for n in order[::2]}
+    timed = {n: times(n) for n in order[1::2]}
+    timed.update({n: f.result() for n, f in futures.items()})
+    out: dict[str, list[dict]] = {}
+    for name in names:                       # counted, raised and warned in the streams' order
+        done = []
+        for c, time, reason, missing, back, dup in timed.pop(name):
             for r, m in ((reason, missing), ("time_backwards", back), ("duplicate_time", dup)):
                 if m.any():
                     apply_policy(policy, r, path, c["lineno"][m], [""] * int(m.sum()), summary)
