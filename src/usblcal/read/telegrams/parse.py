@@ -570,9 +570,12 @@ def _scanned_addresses(c: dict, idx: np.ndarray) -> pl.Series:
 
 
 def _convert_rows(t: Telegram, vals: dict, fbad: dict, idx: np.ndarray, linenos: np.ndarray, logger: np.ndarray,
-                  settings: ReadSettings, sink: _Sink) -> list[tuple[str, np.ndarray]]:
+                  settings: ReadSettings, sink: _Sink, reused: np.ndarray | None = None
+                  ) -> list[tuple[str, np.ndarray]]:
     """Convert one telegram's parsed rows (lines idx of the chunk) into records for the sink;
-    returns the rejected lines, (reason, line indices), each line under its first reason."""
+    returns the rejected lines, (reason, line indices), each line under its first reason.
+    ``reused``: an array the parsed values may be views of (the scanner's, reused for the
+    next chunk): a record column that still is one is copied."""
     with np.errstate(invalid="ignore"):
         out, cbad = t.convert(vals, settings.options, t)
     rejected = []
@@ -592,6 +595,8 @@ def _convert_rows(t: Telegram, vals: dict, fbad: dict, idx: np.ndarray, linenos:
     rec = {"lineno": linenos[0] + (idx if all_kept else idx[keep])}     # linenos: consecutive
     for kk, v in out.items():
         v = np.asarray(v) if all_kept else np.asarray(v)[keep]
+        if all_kept and reused is not None and np.may_share_memory(v, reused):
+            v = v.copy()
         if kk in ("tod", "day", "logger") and v.size and np.isnan(v[0]) and not np.isfinite(v).any():
             continue          # all NaN: left out, NaN-filled when the parts are joined
         rec[kk] = v
@@ -660,7 +665,7 @@ def _scanned_records(c: dict | None, settings: ReadSettings, path: str, sink: _S
             g = _scanned_addresses(c, idx).str.extract_groups(t.pattern).struct.unnest()
             vals, fbad = parse_fields(g, t)
             fbad["bad_field"] = fbad["bad_field"] | g.get_column(g.columns[0]).is_null().to_numpy()
-        bad.extend(_convert_rows(t, vals, fbad, idx, linenos, c["logger"], settings, sink))
+        bad.extend(_convert_rows(t, vals, fbad, idx, linenos, c["logger"], settings, sink, c["scanned"].values))
     _report_bad(bad, c, linenos, path, summary, policy)
 
 

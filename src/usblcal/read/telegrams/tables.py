@@ -259,7 +259,8 @@ class ScannedFields:
     32) is empty / is not valid (not a number, not whole, not one of the choices) / is out
     of range; numeric fields (f, i, hms, lat, lon) below 32 are converted and checked by the
     scanner already, as :func:`_by_kind` and the field's lo/hi say. ``rows`` below is a slice or an
-    index array of columns; every result is a copy (the arrays are reused for the next chunk)."""
+    index array of columns. The arrays are reused for the next chunk: what is kept must be
+    copied (``number`` gives views)."""
 
     data: np.ndarray
     values: np.ndarray
@@ -274,7 +275,9 @@ class ScannedFields:
     # (date6, and every field from the 33rd on); the others have their empty bit only
 
     def number(self, j: int, rows) -> np.ndarray:
-        return np.array(self.values[j][rows])
+        """Field j's numbers: a view where rows is a slice (the caller copies what it keeps:
+        the arrays are reused for the next chunk), else a copy."""
+        return self.values[j][rows]
 
     def empty(self, j: int, rows) -> np.ndarray:
         return self.length[j][rows] == 0
