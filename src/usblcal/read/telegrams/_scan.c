@@ -796,6 +796,22 @@ static inline void place_line(const PlaceCtx *X, Py_ssize_t ii, Py_ssize_t p, in
 /* lines a block of pass 1 has before its pass 2 (so the block's lines are re-read from L2) */
 #define BLOCK_BYTES (192 * 1024)
 
+/* pass 2 for lines [from, to) in the regions of S->caps (nxb: each telegram's next column);
+ * sets S->overflow, and stops, at the first line its region has no room for */
+static Py_ssize_t place_block(const PlaceCtx *X, ScanState *S, const int16_t *code, int64_t *nxb, Py_ssize_t from,
+                              Py_ssize_t to) {
+    for (; from < to; from++) {
+        int cd = code[from];
+        if (cd < 0) continue;
+        if (nxb[cd] >= S->base[cd] + S->caps[cd]) {
+            S->overflow = 1;
+            break;
+        }
+        place_line(X, from, (Py_ssize_t)nxb[cd]++, cd);
+    }
+    return from;
+}
+
 /* The scan proper: no Python API (runs with the GIL released, in any thread). */
 static void run_state(ScanState *S) {
     const Py_buffer buf = S->buf;
@@ -855,15 +871,7 @@ static void run_state(ScanState *S) {
                 return;
             }
             if (S->caps && !S->overflow && pos - block_start >= BLOCK_BYTES) {
-                for (; placed < lines; placed++) {
-                    int cd = code[placed];
-                    if (cd < 0) continue;
-                    if (nxb[cd] >= S->base[cd] + S->caps[cd]) {
-                        S->overflow = 1;
-                        break;
-                    }
-                    place_line(&X0, placed, (Py_ssize_t)nxb[cd]++, cd);
-                }
+                placed = place_block(&X0, S, code, nxb, placed, lines);
                 block_start = pos;
             }
             Py_ssize_t st = pos, en = find_byte(d, pos, size, size, '\n'), s, fe, q, i_ = lines;
@@ -932,16 +940,7 @@ static void run_state(ScanState *S) {
             code[i_] = (int16_t)cd;
             lines++;
         }
-        if (S->caps && !S->overflow)
-            for (; placed < lines; placed++) {
-                int cd = code[placed];
-                if (cd < 0) continue;
-                if (nxb[cd] >= S->base[cd] + S->caps[cd]) {
-                    S->overflow = 1;
-                    break;
-                }
-                place_line(&X0, placed, (Py_ssize_t)nxb[cd]++, cd);
-            }
+        if (S->caps && !S->overflow) placed = place_block(&X0, S, code, nxb, placed, lines);
         /* pass 2 */
         {
             PlaceCtx X = {d, size, cap, nf, ends, flags, aend, nfields_of, specs, vals, packed, off, flen,
