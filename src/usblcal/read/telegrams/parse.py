@@ -1,14 +1,22 @@
-"""Vectorised reading of logger files: framing, checksums, dispatch to the telegram tables, times.
+"""Reading logger files: framing, checksums, dispatch to the telegram tables, times.
 
-A file is read in chunks of whole lines. Per chunk, numpy finds the lines, the logger
-prefix, the ``*hh`` checksum (an XOR prefix scan: the XOR of any byte range is two
-look-ups) and the field counts; polars' CSV reader splits all fields at once and every
-number column is cast once; each telegram's rows are then taken from those columns
-through its field table. No Python loop runs over lines. The checksums and stamps run
-in a worker thread beside the split, and the next chunk's split beside this chunk's
-records. Times of day get their dates from ZDA/RMC/dated telegrams (or
-the logger's date), with midnight rollover; each stream takes the sentence's time or
-the logger's, minus its latency.
+A file is read in chunks of whole lines (a ring of reused buffers). Two engines split a
+chunk, with the same results (tests/test_ingest_engines.py):
+
+- compiled (``_scan.c``; ``_scan_start`` / ``_scan_finish`` / ``_scanned_records``): one
+  C scan per chunk in a thread of its own, without the GIL, finds the lines, the logger
+  stamps, the checksums and the telegrams, and puts each telegram's lines side by side
+  with their fields split, numbers cast, converted and checked; two chunks are scanned
+  ahead of the one whose records Python makes;
+- numpy (``_split_chunk`` / ``_chunk_records``): numpy finds the lines, the logger prefix,
+  the ``*hh`` checksum (an XOR prefix scan: the XOR of any byte range is two look-ups) and
+  the field counts; polars' CSV reader splits all fields at once and every number column
+  is cast once; the next chunk's split runs in a worker thread.
+
+Either way no Python loop runs over lines: each telegram's rows are taken through its
+field table (:func:`tables.parse_fields`) and converter. Times of day get their dates from
+ZDA/RMC/dated telegrams (or the logger's date), with midnight rollover; each stream takes
+the sentence's time or the logger's, minus its latency.
 """
 
 from __future__ import annotations
