@@ -587,15 +587,21 @@ def _convert_rows(t: Telegram, vals: dict, fbad: dict, idx: np.ndarray, linenos:
     with np.errstate(invalid="ignore"):
         out, cbad = t.convert(vals, settings.options, t)
     rejected = []
-    taken = np.zeros(idx.size, bool)
+    taken = None                     # lines already rejected (under an earlier reason)
     for r, m in list(fbad.items()) + list(cbad.items()):
-        m = np.asarray(m, bool) & ~taken
+        m = np.asarray(m, bool)
         if not m.any():
             continue
-        taken |= m
+        if taken is None:
+            taken = m.copy()
+        else:
+            m = m & ~taken
+            if not m.any():
+                continue
+            taken |= m
         rejected.append((r, idx[m]))
-    keep = ~taken
-    all_kept = not taken.any()
+    all_kept = taken is None
+    keep = None if all_kept else ~taken
     delay = out.pop("delay")
     out["logger"] = logger[idx]                        # a new array (a gather)
     if not (np.ndim(delay) == 0 and delay == 0):

@@ -291,6 +291,28 @@ class ScannedFields:
         return gather_text(self.data, np.asarray(self.offset[j][rows]), length)
 
 
+class _Fields(dict):
+    """A telegram's parsed fields, by name, for its converter: some are made only when asked
+    for (the text fields the scanner checked already; most converters use few of them)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._later: dict[str, tuple] = {}
+
+    def later(self, name: str, make, *args) -> None:
+        self._later[name] = (make, args)
+
+    def __missing__(self, name: str):
+        if name not in self._later:
+            raise KeyError(name)
+        make, args = self._later.pop(name)
+        v = self[name] = make(*args)
+        return v
+
+    def __contains__(self, name) -> bool:
+        return dict.__contains__(self, name) or name in self._later
+
+
 _IN_C = ("f", "i", "hms", "lat", "lon")     # converted and checked by the scanner (fields below 32)
 
 
@@ -311,7 +333,7 @@ def _parse_scanned(scanned: ScannedFields, t: Telegram, rows) -> tuple[dict[str,
     bad = {"bad_field": (scanned.bad_bits[rows] & allbits) != 0,
            "missing_field": (scanned.empty_bits[rows] & required) != 0 if required else np.zeros(n, bool),
            "out_of_range": (scanned.range_bits[rows] & allbits) != 0}
-    vals: dict[str, np.ndarray] = {}
+    vals = _Fields()
     for k, f in enumerate(t.fields):
         in_c = k < 32
         if f.kind in _IN_C:
@@ -320,10 +342,10 @@ def _parse_scanned(scanned: ScannedFields, t: Telegram, rows) -> tuple[dict[str,
                 vals[f.name] = v
                 continue
         elif f.kind == "s":
-            v = scanned.text(k, rows)
             if in_c and (f.choices is None or _c_choices(f)):
-                vals[f.name] = v
+                vals.later(f.name, scanned.text, k, rows)      # checked already: made if a converter asks
                 continue
+            v = scanned.text(k, rows)
         elif f.kind == "hex":
             v = pl.Series(scanned.text(k, rows)).str.to_integer(base=16, strict=False).cast(pl.Float64)
             v = v.fill_null(np.nan).to_numpy()
