@@ -615,7 +615,7 @@ typedef struct {
     FieldSpec *specs; /* a copy, with pad[0] set */
     int k, nf, stamp_mode, ncodes;
     Py_ssize_t n, cap;
-    Py_ssize_t lines; /* the result; -1: out of memory */
+    Py_ssize_t lines; /* the result: lines scanned (more than n: the count, nothing scanned) */
     const int64_t *caps; /* capacity of each telegram's region (NULL: exact counts, two passes) */
     int64_t *base;       /* where each telegram's region starts (output) */
     int overflow;
@@ -841,7 +841,7 @@ static void run_state(ScanState *S) {
         int64_t *aend = (int64_t *)v[13].buf;
         uint32_t *emask = (uint32_t *)v[14].buf, *bmask = (uint32_t *)v[15].buf, *rmask = (uint32_t *)v[18].buf;
         uint8_t *kflags = (uint8_t *)v[19].buf;
-        Py_ssize_t pos = 0, ii;
+        Py_ssize_t pos = 0;
         int c_;
         /* pass 1: lines, prefix and stamp, checksum, telegram code; with capacities per telegram
          * given (caps), each block of BLOCK_BYTES gets its pass 2 at once, while it is in cache */
@@ -941,32 +941,18 @@ static void run_state(ScanState *S) {
             lines++;
         }
         if (S->caps && !S->overflow) placed = place_block(&X0, S, code, nxb, placed, lines);
-        /* pass 2 */
-        {
-            PlaceCtx X = {d, size, cap, nf, ends, flags, aend, nfields_of, specs, vals, packed, off, flen,
-                          emask, bmask, rmask, ndata, line_of, kflags};
-            int exact = S->caps == NULL, overflow = 0;
-            int64_t *nx = (int64_t *)malloc(sizeof(int64_t) * (size_t)(ncodes ? ncodes : 1)), *base = S->base;
-            if (!nx) {
-                S->lines = -1;
-                return;
+        /* pass 2: with caps, the lines were placed block by block during pass 1, in regions of
+         * those capacities; without, or if one overflowed, all are placed here, in regions of
+         * the exact counts */
+        if (!S->caps || S->overflow) {
+            int64_t acc = 0;
+            Py_ssize_t li;
+            for (c_ = 0; c_ < ncodes; c_++) {
+                S->base[c_] = nxb[c_] = acc;
+                acc += counts[c_];
             }
-            (void)ii;
-            /* with caps, the lines were placed block by block during pass 1, in regions of those
-             * capacities; if one overflowed, all are placed again, in regions of the exact counts */
-            if (!exact) overflow = S->overflow;
-            if (exact || overflow) {
-                int64_t acc = 0;
-                Py_ssize_t li;
-                for (c_ = 0; c_ < ncodes; c_++) {
-                    base[c_] = acc;
-                    nx[c_] = acc;
-                    acc += counts[c_];
-                }
-                for (li = 0; li < lines; li++)
-                    if (code[li] >= 0) place_line(&X, li, (Py_ssize_t)nx[code[li]]++, code[li]);
-            }
-            free(nx);
+            for (li = 0; li < lines; li++)
+                if (code[li] >= 0) place_line(&X0, li, (Py_ssize_t)nxb[code[li]]++, code[li]);
         }
     }
     S->lines = lines;
@@ -984,7 +970,6 @@ static PyObject *scan(PyObject *self, PyObject *args) {
     Py_END_ALLOW_THREADS
     lines = S.lines;
     state_release(&S);
-    if (lines < 0) return PyErr_NoMemory();
     return PyLong_FromSsize_t(lines);
 }
 
@@ -1027,7 +1012,6 @@ static void job_finish(JobObject *j, int run) {
 static PyObject *job_wait(JobObject *j, PyObject *unused) {
     (void)unused;
     job_finish(j, 1);
-    if (j->S.lines < 0) return PyErr_NoMemory();
     return PyLong_FromSsize_t(j->S.lines);
 }
 
@@ -1056,7 +1040,6 @@ static PyObject *start(PyObject *self, PyObject *args) {
     j = PyObject_New(JobObject, &JobType);
     if (!j) return NULL;
     j->state = 0;
-    j->S.lines = -1;
     if (state_setup(&j->S, args) < 0) {
         j->state = 2;
         Py_DECREF(j); /* releases what was set up */

@@ -529,8 +529,8 @@ def _scan_start(buf, lay: Layout, buffers: _ScanBuffers, logger_times: np.ndarra
                        counts, b["line_of"], b["ndata"], b["values"], b["packed"], b["offset"], b["length"],
                        b["aend"], b["empty_bits"], b["bad_bits"], buffers.capacities(n, ncodes), base,
                        b["range_bits"], b["known_flags"])
-    return dict(job=job, buf=buf, n=n, lay=lay, counts=counts, base=base, buffers=b, logger_times=logger_times,
-                pool=buffers)
+    return dict(job=job, buf=buf, n=n, lay=lay, stamp_mode=mode, counts=counts, base=base, buffers=b,
+                logger_times=logger_times, pool=buffers)
 
 
 def _scan_finish(c: dict | None) -> dict | None:
@@ -549,21 +549,21 @@ def _scan_finish(c: dict | None) -> dict | None:
     c["n"] = n = got
     pool.learn(c["counts"], n, len(c["buf"]))
     d = np.frombuffer(c["buf"], dtype=np.uint8)
-    starts, ends, s0, flags = b["starts"][:n], b["ends"][:n], b["s0"][:n], b["flags"][:n]
+    starts, s0, flags = b["starts"][:n], b["s0"][:n], b["flags"][:n]
     blank = (flags & _cscan.FLAG_BLANK) != 0
     layout_bad = (flags & _cscan.FLAG_LAYOUT_BAD) != 0
     logger = np.full(n, np.nan) if c["logger_times"] is None else c["logger_times"]
     stamp_bad = np.zeros(n, bool)
     if lay.prefix_spaces > 0:
         good = ~layout_bad & ~blank
-        logger = b["stamps"][:n] if _stamp_templates(lay)[0] else fast_stamps(d, starts, s0 - 1, lay)
+        logger = b["stamps"][:n] if c["stamp_mode"] else fast_stamps(d, starts, s0 - 1, lay)
         slow = ~np.isfinite(logger) & good
         if slow.any():
             ii = np.flatnonzero(slow)
             logger[slow] = parse_stamps(pl.Series(gather_text(d, starts[ii], s0[ii] - 1 - starts[ii])), lay)
         stamp_bad = good & ~np.isfinite(logger)
-    c.update(starts=starts, ends=ends, s0=s0, aend=b["aend"][:n], blank=blank, layout_bad=layout_bad,
-             stamp_bad=stamp_bad, flags=flags, tel=b["code"][:n], logger=logger, line_of=b["line_of"],
+    c.update(starts=starts, ends=b["ends"][:n], s0=s0, aend=b["aend"][:n], blank=blank, layout_bad=layout_bad,
+             stamp_bad=stamp_bad, tel=b["code"][:n], logger=logger, line_of=b["line_of"],
              ndata=b["ndata"], known_flags=b["known_flags"],
              scanned=ScannedFields(d, b["values"], b["packed"], b["offset"], b["length"], b["empty_bits"],
                                    b["bad_bits"], b["range_bits"]))
