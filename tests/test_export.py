@@ -64,7 +64,7 @@ def truth_in(key, a, b, g):
         return {"alpha": a, "beta": b, "gamma": g}
     if key == "kongsberg":
         return hpr_frd(C)
-    if key == "qinsy":           # field notes: Qinsy's signs are the opposite of APOS's
+    if key == "qinsy":           # docs/field-reference.md: Qinsy's signs are the opposite of APOS's
         return {k: -v for k, v in hpr_frd(C).items()}
     if key in ("sonardyne", "eiva"):   # stated assumption: the attitude-sensor convention
         return hpr_attitude(C)

@@ -1,7 +1,7 @@
 """Frames, rotations and the USBL measurement model: the one convention of usblcal.
 
-This module implements ``shared/design/conventions.md`` (copied in ``docs/conventions.md``)
-and nothing else does: every other module that rotates a vector calls these functions.
+This module implements ``docs/conventions.md`` and nothing else does: every other
+module that rotates a vector calls these functions.
 
 Frames
     n  navigation: x East, y North, z Up (ENU) in a projected grid.

@@ -17,8 +17,8 @@ rotations, not small-angle sign flips):
                                          about the vendor's own axes)
     value_k = sign_k * v_k
 
-and with ``inverse`` the decomposed matrix is C_v^T. A convention the field notes do not
-settle is marked ``confirmed=False`` and the value is given under the stated assumption.
+and with ``inverse`` the decomposed matrix is C_v^T. A convention no public source settles
+(docs/field-reference.md) is marked ``confirmed=False`` and the value is given under the stated assumption.
 """
 
 from __future__ import annotations
@@ -107,9 +107,9 @@ VENDORS: tuple[VendorConvention, ...] = (
                    "Y starboard, Z down: heading + clockwise seen from above, pitch + bow up, roll + starboard down",
         axes_in_b=tuple(map(tuple, _FRD)), sequence="ZYX", names=_ORDER_HPR,
         confirmed=False,
-        source="field-notes.md: Kongsberg uses X forward, Y starboard, Z down with heading-pitch-roll order "
-               "(axes and order confirmed)",
-        assumption="the field notes do not say whether APOS expects the transducer's orientation (transducer -> "
+        source="docs/field-reference.md: Kongsberg uses X forward, Y starboard, Z down with heading-pitch-roll "
+               "order (axes and order confirmed)",
+        assumption="no public source says whether APOS expects the transducer's orientation (transducer -> "
                    "vessel) or its inverse (the correction); the orientation is assumed"),
     VendorConvention(
         key="sonardyne", system="Sonardyne (Ranger 2 / CASIUS)",
@@ -117,7 +117,7 @@ VENDORS: tuple[VendorConvention, ...] = (
         axes="X starboard, Y forward, Z up (assumed); heading-pitch-roll order (assumed)",
         convention=_ATTITUDE_STYLE,
         axes_in_b=tuple(map(tuple, _B)), sequence="ZXY", names=_ORDER_HPR, signs=(-1.0, 1.0, 1.0),
-        confirmed=False, source="none: the field notes do not give Sonardyne's angle signs",
+        confirmed=False, source="none: no public source found gives Sonardyne's angle signs",
         assumption=_ATTITUDE_ASSUMED + "check against a CASIUS report before use"),
     VendorConvention(
         key="qinsy", system="QPS Qinsy",
@@ -127,7 +127,7 @@ VENDORS: tuple[VendorConvention, ...] = (
                    "roll + starboard up, in the APOS order (a correction, not the orientation)",
         axes_in_b=tuple(map(tuple, _FRD)), sequence="ZYX", names=_ORDER_HPR, signs=(-1.0, -1.0, -1.0),
         confirmed=False,
-        source="field-notes.md: Qinsy's signs are the opposite of APOS's (second-hand)",
+        source="docs/field-reference.md: Qinsy's signs are the opposite of APOS's (second-hand)",
         assumption="inherits the APOS entry's assumption (orientation, not correction) and takes 'opposite signs' "
                    "literally, angle by angle in the APOS order; if Qinsy wants the exact inverse rotation "
                    "instead, the values differ by products of the angles (0.02 deg at 1 deg, 0.16 deg at 3 deg; "
@@ -139,7 +139,7 @@ VENDORS: tuple[VendorConvention, ...] = (
         convention=_ATTITUDE_STYLE,
         axes_in_b=tuple(map(tuple, _B)), sequence="ZXY", names=_ORDER_HPR, signs=(-1.0, 1.0, 1.0),
         confirmed=False,
-        source="field-notes.md: EIVA NaviPac uses Z up (NaviEdit Z down); the angle signs are not given",
+        source="docs/field-reference.md: EIVA NaviPac uses Z up (NaviEdit Z down); the angle signs are not given",
         assumption=_ATTITUDE_ASSUMED + "check against NaviPac's documentation before use"),
 )
 

@@ -25,7 +25,7 @@ courses,
   transponder cannot see it: its horizontal offset is near zero).
 Each difference is measured as % of the mean slant range.
 
-Thresholds default to the practitioners' criteria quoted in field-notes.md (IMCA S 017,
+Thresholds default to the practitioners' criteria quoted in docs/field-reference.md (IMCA S 017,
 second-hand) where it gives one; see :class:`VerifyThresholds` and docs/verify.md.
 """
 
@@ -54,7 +54,7 @@ class VerifyThresholds:
 
     Defaults: spin_share_pct 95 and spin_radius_pct 0.3 (95 % of fixes within 0.3 % of
     slant range plus the surface error) and spin_heading_mean_pct 0.2 (each heading's mean
-    within 0.2 %) are IMCA S 017 as quoted in field-notes.md; transit_min_extent_pct_depth
+    within 0.2 %) are IMCA S 017 as quoted in docs/field-reference.md; transit_min_extent_pct_depth
     50 and transit_max_speed_kn 2 are its transit-line geometry (+-50 % of depth at <= 2 kn;
     a shorter or faster line gives a warning, not a failure). transit_agree_pct 0.2 is
     usblcal's choice (the notes give no transit tolerance): the heading-mean criterion.
@@ -363,7 +363,7 @@ def verify(survey: Survey, misalignment_deg, transponder_n, lever_arm_b=(0.0, 0.
 
 
 def calibration_checks(result: dict, after_sd_enu_m=None) -> list[CheckResult]:
-    """Acceptance criteria on the calibration itself (field-notes.md, IMCA S 017 second-hand):
+    """Acceptance criteria on the calibration itself (docs/field-reference.md, IMCA S 017 second-hand):
     residual SD under 0.5 m (horizontal SD of the fixes georeferenced with the estimate),
     misalignment under 2 deg (an installation check: a larger one suggests checking the
     mounting), and any estimated scale factor within 0.95-1.05."""

@@ -107,7 +107,7 @@ DEFAULT_CONVENTIONS = {"TSS1": Convention("tss")}
 class ReaderOptions:
     """Per-telegram settings of the readers, including every unconfirmed choice.
 
-    Unconfirmed items (field-notes.md) default to ``None``: records that need them are
+    Unconfirmed items (docs/field-reference.md) default to ``None``: records that need them are
     counted under ``needs_option`` until the option is set.
 
     conventions: telegram name -> :class:`Convention` (overrides DEFAULT_CONVENTIONS).
