@@ -173,10 +173,9 @@ def line_table(t: np.ndarray, p: np.ndarray, labels: np.ndarray, transponder: np
 def plot_lines(path: str | os.PathLike, p: np.ndarray, labels: np.ndarray, transponder: np.ndarray,
                title: str = "line split") -> Path:
     """PNG of the track, coloured by line (grey: on no line), with the transponder."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(7, 7))
+    from matplotlib.figure import Figure   # a fresh figure: no pyplot state, no backend switch
+    fig = Figure(figsize=(7, 7))
+    ax = fig.subplots()
     off = labels == UNASSIGNED
     ax.plot(p[off, 0], p[off, 1], ".", color="0.75", ms=2, label="no line")
     for lab in dict.fromkeys(x for x in labels if x != UNASSIGNED):
@@ -192,5 +191,4 @@ def plot_lines(path: str | os.PathLike, p: np.ndarray, labels: np.ndarray, trans
     p_out = Path(path)
     with atomic_path(p_out) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
     return p_out
