@@ -172,7 +172,9 @@ def test_bad_svp_names_file_row_column(tmp_path, text, row, column, words):
 def test_svp_reads_and_is_left_untouched(tmp_path):
     text = "depth,speed\n# a comment\n0,1530\n50,1528.5\n400,1490\n"
     p = write(tmp_path, "svp.csv", text)
-    prof = read_svp(p)
+    with pytest.raises(SurveyError, match="comment_prefix='#'"):
+        read_svp(p)                              # no comment lines unless asked for
+    prof = read_svp(p, comment_prefix="#")
     assert prof.depth_m.tolist() == [0, 50, 400] and prof.speed_at(25.0) == pytest.approx(1529.25)
     assert prof.speed_at(1000.0) == 1490.0 and p.read_text() == text
 

@@ -27,15 +27,22 @@ import polars as pl
 
 from .._io import atomic_path
 from ..frames import attitude2C_nb
-from .survey import SurveyError, _check_columns, _numeric, _parse_time, _read_frame
+from ._table import Label, Number, SurveyError, Table, Time, check_rows, frame_table, num, open_table, \
+    read_columns, row_problem
+from .survey import _spec
 
-__all__ = ["PING_COLUMNS", "POSE_TX", "POSE_RX", "Pings", "PingTableError", "read_pings", "pings_from_frame",
-           "write_pings"]
+__all__ = ["PING_COLUMNS", "POSE_TX", "POSE_RX", "TRAVEL_TIME_MAX_S", "Pings", "PingTableError", "read_pings",
+           "pings_from_frame", "write_pings"]
 
 POSE_TX = ("easting_tx", "northing_tx", "height_tx", "heading_tx", "pitch_tx", "roll_tx")
 POSE_RX = ("easting_rx", "northing_rx", "height_rx", "heading_rx", "pitch_rx", "roll_rx")
 PING_COLUMNS = ("transponder", "time_tx", "time_rx", "travel_time") + POSE_TX + POSE_RX
 _REQUIRED = ("transponder", "time_tx", "travel_time") + POSE_TX
+#: Longest plausible two-way travel time (s): 20 km and back at 1350 m/s.
+TRAVEL_TIME_MAX_S = 30.0
+PING_SPECS = {"transponder": Label("transponder id"), "time_tx": Time(), "time_rx": Time(),
+              "travel_time": Number(0.0, TRAVEL_TIME_MAX_S, "s", what="travel time", lo_open=True),
+              **{c: _spec(c.rsplit("_", 1)[0], what=c) for c in POSE_TX + POSE_RX}}
 
 #: The reader's errors are survey-table errors (same file/row/column wording).
 PingTableError = SurveyError
@@ -96,58 +103,45 @@ class Pings:
         return pl.DataFrame(cols)
 
 
-def _checked(df: pl.DataFrame, name: str, source: str) -> np.ndarray:
-    """A pose column, with the survey table's limits of its angle (heading_tx -> heading)."""
-    return _numeric(df, name, source, limits=name.rsplit("_", 1)[0])
-
-
 def pings_from_frame(df: pl.DataFrame, *, source: str = "<memory>") -> Pings:
     """Validate a DataFrame with the documented columns; errors name source, row and column."""
-    cols = list(df.columns)
-    _check_columns(df, PING_COLUMNS, _REQUIRED, source, "the ping table", "time_rx and the *_rx pose optional")
+    return _pings(frame_table(df, source))
+
+
+def _pings(t: Table) -> Pings:
+    cols = list(t.schema)
     rx_given = [c for c in POSE_RX if c in cols]
-    if rx_given and len(rx_given) != len(POSE_RX):
+    if rx_given and len(rx_given) != len(POSE_RX) and not [c for c in cols if c not in PING_SPECS]:
         lack = [c for c in POSE_RX if c not in cols]
         raise SurveyError(f"the receive pose needs all of {list(POSE_RX)} or none; missing {lack}",
-                          path=source, column=lack[0])
-    ids = df.get_column("transponder").cast(pl.String).str.strip_chars()
-    null = (ids.is_null() | (ids == "")).to_numpy()
-    if null.any():
-        r = int(np.flatnonzero(null)[0])
-        raise SurveyError("empty transponder id", path=source, row=r, column="transponder")
-    t_tx, is_utc = _parse_time(df.get_column("time_tx"), source)
-    if "time_rx" in cols:
-        t_rx, _ = _parse_time(df.get_column("time_rx"), source)
+                          path=t.source, column=lack[0])
+    got = read_columns(t, PING_SPECS, required=_REQUIRED, what="the ping table",
+                       note="time_rx and the *_rx pose optional")
+    v, n = got.values, got.height
+    t_tx, is_utc = v["time_tx"], got.utc["time_tx"]
+    if "time_rx" in v:
+        t_rx = v["time_rx"]
+        if got.utc["time_rx"] != is_utc:
+            kinds = {True: "ISO-8601 date-times", False: "seconds"}
+            raise SurveyError(f"time_rx holds {kinds[got.utc['time_rx']]} but time_tx holds {kinds[is_utc]}: give "
+                              f"both the same way", path=t.source, column="time_rx")
+        check_rows(t, [row_problem(t_rx < t_tx, "before the transmit epoch", "time_rx",
+                                   lambda r: f"receive epoch {num(t_rx[r])} is before the transmit epoch "
+                                             f"{num(t_tx[r])}")])
     else:
-        t_rx = np.full(df.height, np.nan)
-    for name, t in (("time_tx", t_tx), ("time_rx", t_rx if "time_rx" in cols else t_tx)):
-        bad = ~np.isfinite(t)
-        if bad.any():
-            r = int(np.flatnonzero(bad)[0])
-            raise SurveyError("time is NaN or infinite", path=source, row=r, column=name)
-    tt = _numeric(df, "travel_time", source)
-    bad = tt <= 0
-    if bad.any():
-        r = int(np.flatnonzero(bad)[0])
-        raise SurveyError(f"travel time {tt[r]} s is not positive ({int(bad.sum())} such rows)", path=source,
-                          row=r, column="travel_time")
-    if "time_rx" in cols:
-        bad = t_rx < t_tx
-        if bad.any():
-            r = int(np.flatnonzero(bad)[0])
-            raise SurveyError(f"receive epoch {t_rx[r]!r} is before the transmit epoch {t_tx[r]!r}", path=source,
-                              row=r, column="time_rx")
-    tx = np.column_stack([_checked(df, c, source) for c in POSE_TX])
-    rx = np.column_stack([_checked(df, c, source) for c in POSE_RX]) if rx_given else tx.copy()
-    return Pings(transponder=ids.to_numpy().astype(str), time_tx=t_tx, time_rx=t_rx, travel_time=tt,
-                 p_tx=tx[:, :3], attitude_tx=tx[:, 3:], p_rx=rx[:, :3], attitude_rx=rx[:, 3:], source=source,
+        t_rx = np.full(n, np.nan)
+    tx = np.column_stack([v[c] for c in POSE_TX])
+    rx = np.column_stack([v[c] for c in POSE_RX]) if rx_given else tx.copy()
+    return Pings(transponder=v["transponder"], time_tx=t_tx, time_rx=t_rx, travel_time=v["travel_time"],
+                 p_tx=tx[:, :3], attitude_tx=tx[:, 3:], p_rx=rx[:, :3], attitude_rx=rx[:, 3:], source=t.source,
                  meta={"time_is_utc": is_utc, "receive_pose_given": bool(rx_given)})
 
 
-def read_pings(path: str | os.PathLike) -> Pings:
-    """Read and validate a ping table (CSV or Parquet); the file is only read."""
-    p = Path(path)
-    return pings_from_frame(_read_frame(p), source=str(p))
+def read_pings(path: str | os.PathLike, *, comment_prefix: str | None = None) -> Pings:
+    """Read and validate a ping table (CSV or Parquet). ``path`` is exactly one file (never
+    a glob pattern), only read; ``comment_prefix``: CSV lines starting with it are comments
+    (default None: every line is data)."""
+    return _pings(open_table(path, comment_prefix=comment_prefix))
 
 
 def write_pings(pings: Pings, path: str | os.PathLike) -> Path:

@@ -32,12 +32,17 @@ import numpy as np
 import polars as pl
 
 from .._io import atomic_path
+from .._text import quoted
 from ..frames import attitude2C_nb, levelled2raw
+from ._table import (Label, Number, SurveyError, Table, Time, check_rows, frame_table, num, open_table,
+                     read_columns, row_problem)
 
 __all__ = [
     "SURVEY_COLUMNS",
     "REQUIRED_COLUMNS",
     "OPTIONAL_COLUMNS",
+    "SURVEY_LIMITS",
+    "SLANT_RANGE_LIMITS_M",
     "SurveyError",
     "Survey",
     "read_survey",
@@ -48,33 +53,28 @@ __all__ = [
 REQUIRED_COLUMNS = ("time", "easting", "northing", "heading", "pitch", "roll", "x", "y", "z")
 OPTIONAL_COLUMNS = ("line", "height")
 SURVEY_COLUMNS = ("time", "line", "easting", "northing", "height", "heading", "pitch", "roll", "x", "y", "z")
-_NUMERIC = ("easting", "northing", "height", "heading", "pitch", "roll", "x", "y", "z")
-_LIMITS = {"heading": (-360.0, 720.0), "pitch": (-90.0, 90.0), "roll": (-180.0, 180.0)}
+
+_GRID = "a grid coordinate this large is no position on Earth (a unit or column mix-up?)"
+#: Plausible values of the survey's numeric columns: name -> (low, high, unit); docs/survey-table.md.
+SURVEY_LIMITS = {
+    "easting": (-1e8, 1e8, "m"), "northing": (-1e8, 1e8, "m"), "height": (-1e4, 1e4, "m"),
+    "heading": (-360.0, 720.0, "degrees"), "pitch": (-90.0, 90.0, "degrees"), "roll": (-180.0, 180.0, "degrees"),
+    "x": (-2e4, 2e4, "m"), "y": (-2e4, 2e4, "m"), "z": (-2e4, 2e4, "m"),
+}
+#: Plausible length of a raw fix (slant range from the transceiver to the transponder), m.
+SLANT_RANGE_LIMITS_M = (0.01, 2e4)
+_HINTS = {"easting": _GRID, "northing": _GRID, "height": "an antenna height this far from the sea surface",
+          "x": "a USBL fix component beyond 20 km", "y": "a USBL fix component beyond 20 km",
+          "z": "a USBL fix component beyond 20 km"}
 
 
-class SurveyError(ValueError):
-    """A survey table that cannot be used, with where: file, row, column, line label.
-
-    ``row`` is the 0-based data row (the file line is ``row + 2`` for a CSV with header).
-    """
-
-    def __init__(self, message: str, *, path: str | None = None, row: int | None = None,
-                 column: str | None = None, line: str | None = None):
-        self.path, self.row, self.column, self.line = path, row, column, line
-        where = []
-        if path is not None:
-            where.append(str(path))
-        if row is not None:
-            where.append(f"row {row + 1} (file line {row + 2})" if _is_csv(path) else f"row {row + 1}")
-        if column is not None:
-            where.append(f"column '{column}'")
-        if line is not None:
-            where.append(f"line '{line}'")
-        super().__init__(f"{', '.join(where)}: {message}" if where else message)
+def _spec(name: str, limits: dict = SURVEY_LIMITS, what: str | None = None) -> Number:
+    lo, hi, unit = limits[name]
+    return Number(lo, hi, unit, what=what or name, hint=_HINTS.get(name, ""))
 
 
-def _is_csv(path: str | None) -> bool:
-    return path is not None and not str(path).lower().endswith((".parquet", ".pq"))
+SURVEY_SPECS = {"time": Time(), "line": Label("line label"),
+                **{c: _spec(c) for c in SURVEY_COLUMNS if c not in ("time", "line")}}
 
 
 @dataclass
@@ -96,6 +96,8 @@ class Survey:
     source: str = "<memory>"
     time_is_utc: bool = False
     meta: dict = field(default_factory=dict)
+    # (the line array it was computed from, a copy of its labels, the groups): see line_selectors
+    _groups: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     def __len__(self) -> int:
         return len(self.time)
@@ -116,11 +118,14 @@ class Survey:
 
     def line_selectors(self) -> dict[str, slice | np.ndarray]:
         """Rows of each line as a slice where they are contiguous (the usual case, no
-        copy when indexing), else an index array; in order of first appearance. Computed once."""
-        cached = self.meta.get("_line_groups")
-        if cached is not None and cached[0] == len(self.line):
-            return cached[1]
+        copy when indexing), else an index array; in order of first appearance.
+
+        Kept between calls only while ``line`` is the same array holding the same labels
+        (a new array from ``dataclasses.replace`` or an edit in place is grouped anew)."""
         lab = self.line
+        cached = self._groups
+        if cached is not None and cached[0] is lab and np.array_equal(cached[1], lab):
+            return cached[2]
         if len(lab) == 0:
             return {}
         starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
@@ -130,7 +135,7 @@ class Survey:
             runs.setdefault(str(lab[a]), []).append((a, b))
         groups = {k: (slice(*v[0]) if len(v) == 1 else np.concatenate([np.arange(a, b) for a, b in v]))
                   for k, v in runs.items()}
-        self.meta["_line_groups"] = (len(self.line), groups)
+        self._groups = (lab, np.array(lab, copy=True), groups)
         return groups
 
     def subset(self, idx: np.ndarray) -> "Survey":
@@ -149,173 +154,84 @@ class Survey:
         })
 
 
-def _read_frame(path: Path) -> pl.DataFrame:
-    suffix = path.suffix.lower()
-    try:
-        if suffix in (".parquet", ".pq"):
-            return pl.read_parquet(path)
-        # Read everything as text first: number parsing errors are then ours to report by row.
-        return pl.read_csv(path, infer_schema=False, comment_prefix="#")
-    except FileNotFoundError:
-        raise SurveyError("file not found", path=str(path)) from None
-    except (pl.exceptions.PolarsError, OSError) as exc:
-        raise SurveyError(f"cannot be read as {'Parquet' if suffix in ('.parquet', '.pq') else 'CSV'}: {exc}",
-                          path=str(path)) from None
-
-
-def _parse_time(col: pl.Series, path: str) -> tuple[np.ndarray, bool]:
-    if col.dtype.is_numeric():
-        return col.cast(pl.Float64).to_numpy(), False
-    if col.dtype == pl.Datetime or col.dtype == pl.Date:
-        dt = col.cast(pl.Datetime("us"))
-        if getattr(col.dtype, "time_zone", None):
-            dt = col.dt.convert_time_zone("UTC").dt.replace_time_zone(None).cast(pl.Datetime("us"))
-        return dt.dt.epoch("us").cast(pl.Float64).to_numpy() / 1e6, True
-    s = col.cast(pl.String).str.strip_chars()
-    as_float = s.cast(pl.Float64, strict=False)
-    if as_float.null_count() == 0:
-        return as_float.to_numpy(), False
-    if as_float.null_count() < len(s) and not s.str.contains(r"^\d{4}-\d\d-\d\d").any():
-        r = int(np.flatnonzero(as_float.is_null().to_numpy())[0])
-        raise SurveyError(f"time {s[r]!r} is neither seconds nor an ISO-8601 date-time "
-                          f"(the other rows are seconds); {as_float.null_count()} such rows",
-                          path=path, row=r, column="time")
-    # ISO-8601 with date; a trailing Z or an offset is converted to UTC; naive means UTC.
-    iso = s.str.replace(r"Z$", "+00:00")
-    has_tz = iso.str.contains(r"[+-]\d\d:?\d\d$")
-    parsed_tz = iso.str.to_datetime("%Y-%m-%dT%H:%M:%S%.f%z", strict=False, time_unit="us")
-    naive = iso.str.replace(" ", "T").str.to_datetime("%Y-%m-%dT%H:%M:%S%.f", strict=False, time_unit="us")
-    if parsed_tz.dtype != pl.Datetime("us"):
-        parsed_tz = parsed_tz.dt.convert_time_zone("UTC").dt.replace_time_zone(None)
-    dt = pl.select(pl.when(has_tz).then(parsed_tz).otherwise(naive)).to_series()
-    bad = dt.is_null().to_numpy()
-    if bad.any():
-        r = int(np.flatnonzero(bad)[0])
-        raise SurveyError(f"time {s[r]!r} is neither seconds nor an ISO-8601 date-time "
-                          f"(e.g. 2010-04-20T03:15:02.5Z); {int(bad.sum())} such rows",
-                          path=path, row=r, column="time")
-    return dt.dt.epoch("us").cast(pl.Float64).to_numpy() / 1e6, True
-
-
-def _numeric(df: pl.DataFrame, name: str, path: str, limits: str | None = None) -> np.ndarray:
-    """Column ``name`` as finite floats; angle limits of ``_LIMITS[limits or name]`` when there are any."""
-    col = df.get_column(name)
-    if col.dtype.is_numeric():
-        vals = col.cast(pl.Float64)
-        null = vals.is_null().to_numpy()
-        if null.any():
-            r = int(np.flatnonzero(null)[0])
-            raise SurveyError(f"empty value ({int(null.sum())} empty in this column)", path=path, row=r, column=name)
-    else:
-        txt = col.cast(pl.String).str.strip_chars()
-        vals = txt.cast(pl.Float64, strict=False)
-        bad = vals.is_null().to_numpy()
-        if bad.any():
-            r = int(np.flatnonzero(bad)[0])
-            raise SurveyError(f"{txt[r]!r} is not a number ({int(bad.sum())} non-numeric in this column)",
-                              path=path, row=r, column=name)
-    arr = vals.to_numpy().astype(float, copy=False)
-    nonfinite = ~np.isfinite(arr)
-    if nonfinite.any():
-        r = int(np.flatnonzero(nonfinite)[0])
-        raise SurveyError(f"value {arr[r]} is NaN or infinite ({int(nonfinite.sum())} in this column)",
-                          path=path, row=r, column=name)
-    if (limits or name) in _LIMITS:
-        lo, hi = _LIMITS[limits or name]
-        out = (arr < lo) | (arr > hi)
-        if out.any():
-            r = int(np.flatnonzero(out)[0])
-            raise SurveyError(f"{arr[r]} degrees is outside [{lo}, {hi}]", path=path, row=r, column=name)
-    return arr
-
-
-def _check_columns(df: pl.DataFrame, known, required, source: str, what: str, note: str) -> None:
-    """Refuse unknown and missing columns, and an empty table (errors name the column)."""
-    cols = list(df.columns)
-    unknown = [c for c in cols if c not in known]
-    if unknown:
-        raise SurveyError(f"unknown column(s) {unknown}; {what} has exactly {list(known)} ({note})",
-                          path=source, column=unknown[0])
-    missing = [c for c in required if c not in cols]
-    if missing:
-        raise SurveyError(f"missing column(s) {missing}", path=source, column=missing[0])
-    if df.height == 0:
-        raise SurveyError("the table has no rows", path=source)
-
-
 def survey_from_frame(df: pl.DataFrame, *, source: str = "<memory>", levelled: bool = False,
                       min_fixes: int = 10, min_aspect: float = 3.0) -> Survey:
     """Validate a DataFrame with the documented columns and build a :class:`Survey`.
 
     Raises :class:`SurveyError` naming the source, row and column for: missing or unknown
-    columns, non-numeric, empty, NaN or out-of-range values, times not increasing within
-    a line, a line with fewer than ``min_fixes`` fixes, and a line whose along-track
-    extent is less than ``min_aspect`` times its cross-track spread (degenerate geometry).
+    columns, non-numeric, empty, NaN, infinite or implausible values (SURVEY_LIMITS,
+    SLANT_RANGE_LIMITS_M; every such row counted by column and reason), times not
+    increasing within a line, a line with fewer than ``min_fixes`` fixes, and a line whose
+    along-track extent is less than ``min_aspect`` times its cross-track spread.
     """
-    cols = list(df.columns)
-    _check_columns(df, SURVEY_COLUMNS, REQUIRED_COLUMNS, source, "the survey table", "line and height optional")
-    time, is_utc = _parse_time(df.get_column("time"), source)
-    if not np.all(np.isfinite(time)):
-        r = int(np.flatnonzero(~np.isfinite(time))[0])
-        raise SurveyError("time is NaN or infinite", path=source, row=r, column="time")
-    vals = {c: _numeric(df, c, source) for c in _NUMERIC if c in cols}
-    if "height" not in vals:
-        vals["height"] = np.zeros(df.height)
-    if "line" in cols:
-        lab = df.get_column("line").cast(pl.String).str.strip_chars()
-        null = (lab.is_null() | (lab == "")).to_numpy()
-        if null.any():
-            r = int(np.flatnonzero(null)[0])
-            raise SurveyError("empty line label", path=source, row=r, column="line")
-        line = lab.to_numpy().astype(str)
-    else:
-        line = np.full(df.height, "L1")
-    r_t = np.column_stack([vals["x"], vals["y"], vals["z"]])
+    return _survey(frame_table(df, source), levelled=levelled, min_fixes=min_fixes, min_aspect=min_aspect)
+
+
+def _survey(t: Table, *, levelled: bool, min_fixes: int, min_aspect: float) -> Survey:
+    cols = read_columns(t, SURVEY_SPECS, required=REQUIRED_COLUMNS, what="the survey table",
+                        note="line and height optional")
+    v, n = cols.values, cols.height
+    r_t = np.column_stack([v["x"], v["y"], v["z"]])
+    rng = np.sqrt(np.einsum("ij,ij->i", r_t, r_t))
+    lo, hi = SLANT_RANGE_LIMITS_M
+    check_rows(t, [
+        row_problem(rng < lo, "fix of zero length" if not rng.any() else "fix shorter than 1 cm", "x",
+                    lambda r: f"the fix (x, y, z) = ({num(r_t[r, 0])}, {num(r_t[r, 1])}, {num(r_t[r, 2])}) m is "
+                              f"{num(rng[r])} m from the transceiver; a USBL fix is at least {num(lo)} m away "
+                              f"(a zero fix is a missing fix: remove the row)"),
+        row_problem(rng > hi, "fix longer than 20 km", "x",
+                    lambda r: f"the fix (x, y, z) is {num(round(float(rng[r]), 3))} m from the transceiver, beyond "
+                              f"the plausible {num(hi)} m"),
+    ])
     if levelled:
-        r_t = levelled2raw(r_t, vals["pitch"], vals["roll"])
-    survey = Survey(time=time, line=line,
-                    p_n=np.column_stack([vals["easting"], vals["northing"], vals["height"]]),
-                    heading=vals["heading"], pitch=vals["pitch"], roll=vals["roll"], r_t=r_t,
-                    source=source, time_is_utc=is_utc, meta={"levelled_input": levelled})
-    _validate_lines(survey, min_fixes=min_fixes, min_aspect=min_aspect)
+        r_t = levelled2raw(r_t, v["pitch"], v["roll"])
+    height = v.get("height", np.zeros(n))
+    line = v["line"] if "line" in v else np.full(n, "L1")
+    survey = Survey(time=v["time"], line=line, p_n=np.column_stack([v["easting"], v["northing"], height]),
+                    heading=v["heading"], pitch=v["pitch"], roll=v["roll"], r_t=r_t, source=t.source,
+                    time_is_utc=cols.utc["time"], meta={"levelled_input": levelled})
+    _validate_lines(survey, t, min_fixes=min_fixes, min_aspect=min_aspect)
     return survey
 
 
-def _validate_lines(s: Survey, *, min_fixes: int, min_aspect: float) -> None:
+def _validate_lines(s: Survey, t: Table, *, min_fixes: int, min_aspect: float) -> None:
     for lab, idx in s.line_indices().items():
         rows = idx
-        t = s.time[idx]
-        dt = np.diff(t)
+        tt = s.time[idx]
+        dt = np.diff(tt)
         if np.any(dt <= 0):
-            k = int(np.flatnonzero(dt <= 0)[0])
-            raise SurveyError(f"time {t[k + 1]!r} does not increase (previous fix of this line at {t[k]!r})",
-                              path=s.source, row=int(rows[k + 1]), column="time", line=lab)
-        if len(t) < min_fixes:
-            raise SurveyError(f"only {len(t)} fixes; a line needs at least {min_fixes} to fit",
-                              path=s.source, line=lab)
+            bad = np.flatnonzero(dt <= 0)
+            k = int(bad[0])
+            more = f"; {bad.size} such fixes in this line" if bad.size > 1 else ""
+            raise t.error(f"time {num(tt[k + 1])} does not increase (previous fix of this line at {num(tt[k])}"
+                          f"{', ' + t.where(int(rows[k])) if t.kind == 'csv' else ''}){more}",
+                          row=int(rows[k + 1]), column="time", line=lab)
+        if len(tt) < min_fixes:
+            raise t.error(f"only {len(tt)} fixes; a line needs at least {min_fixes} to fit", line=lab)
         h = s.p_n[idx, :2] - s.p_n[idx, :2].mean(axis=0)
-        w, v = np.linalg.eigh(h.T @ h)
-        along = h @ v[:, 1]
-        across = h @ v[:, 0]
+        w, vec = np.linalg.eigh(h.T @ h)
+        along = h @ vec[:, 1]
+        across = h @ vec[:, 0]
         extent = float(np.ptp(along))
         spread = float(np.ptp(across))
         if extent < min_aspect * spread or extent == 0.0:
-            raise SurveyError(
+            raise t.error(
                 f"degenerate geometry: along-track extent {extent:.2f} m is less than {min_aspect:g} times the "
                 f"cross-track spread {spread:.2f} m; a line survey must run straight-ish over the transponder",
-                path=s.source, line=lab)
+                line=lab)
 
 
 def read_survey(path: str | os.PathLike, *, levelled: bool = False, min_fixes: int = 10,
-                min_aspect: float = 3.0) -> Survey:
+                min_aspect: float = 3.0, comment_prefix: str | None = None) -> Survey:
     """Read and validate a survey table from CSV or Parquet (see module docstring).
 
-    The file is only read, never modified. ``levelled=True``: x, y, z are levelled
-    head-up fixes and are turned back into raw transceiver-frame fixes.
+    ``path`` is exactly one file (never a glob pattern); it is only read, never modified.
+    ``levelled=True``: x, y, z are levelled head-up fixes and are turned back into raw
+    transceiver-frame fixes. ``comment_prefix``: CSV lines starting with it are comments
+    (default None: every line is data, so a line label such as ``#3`` is kept).
     """
-    p = Path(path)
-    df = _read_frame(p)
-    return survey_from_frame(df, source=str(p), levelled=levelled, min_fixes=min_fixes, min_aspect=min_aspect)
+    t = open_table(path, comment_prefix=comment_prefix)
+    return _survey(t, levelled=levelled, min_fixes=min_fixes, min_aspect=min_aspect)
 
 
 def write_survey(survey: Survey, path: str | os.PathLike) -> Path:

@@ -20,13 +20,17 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from .survey import SurveyError, _check_columns, _numeric, _read_frame
+from ._table import Number, Table, frame_table, num, open_table, read_columns
 
-__all__ = ["SVP_COLUMNS", "SPEED_LIMITS_MPS", "SoundSpeedProfile", "read_svp", "svp_from_frame"]
+__all__ = ["SVP_COLUMNS", "SPEED_LIMITS_MPS", "DEPTH_LIMITS_M", "SoundSpeedProfile", "read_svp", "svp_from_frame"]
 
 SVP_COLUMNS = ("depth", "speed")
 #: Plausible sound speeds in sea water (m/s); values outside are refused as a unit or column mix-up.
 SPEED_LIMITS_MPS = (1350.0, 1800.0)
+#: Plausible depths (m, positive down): a little above the sea surface to below the deepest trench.
+DEPTH_LIMITS_M = (-100.0, 12000.0)
+SVP_SPECS = {"depth": Number(*DEPTH_LIMITS_M, "m", what="depth"),
+             "speed": Number(*SPEED_LIMITS_MPS, "m/s", what="speed", hint="not a sound speed in sea water")}
 
 
 @dataclass(frozen=True)
@@ -95,25 +99,26 @@ class SoundSpeedProfile:
 
 def svp_from_frame(df: pl.DataFrame, *, source: str = "<memory>") -> SoundSpeedProfile:
     """Validate a DataFrame with columns depth, speed; errors name the source, row and column."""
-    _check_columns(df, SVP_COLUMNS, SVP_COLUMNS, source, "a sound-velocity profile", "depth m down, speed m/s")
-    z = _numeric(df, "depth", source)
-    c = _numeric(df, "speed", source)
+    return _svp(frame_table(df, source))
+
+
+def _svp(t: Table) -> SoundSpeedProfile:
+    got = read_columns(t, SVP_SPECS, required=SVP_COLUMNS, what="a sound-velocity profile",
+                       note="depth m down, speed m/s")
+    z, c = got.values["depth"], got.values["speed"]
     dz = np.diff(z)
     if np.any(dz <= 0):
-        r = int(np.flatnonzero(dz <= 0)[0]) + 1
-        raise SurveyError(f"depth {z[r]} m does not increase (previous row {z[r - 1]} m); sort the profile and "
-                          f"drop repeated depths (a down- and an up-cast must be separate files)",
-                          path=source, row=r, column="depth")
-    lo, hi = SPEED_LIMITS_MPS
-    bad = (c < lo) | (c > hi)
-    if bad.any():
-        r = int(np.flatnonzero(bad)[0])
-        raise SurveyError(f"speed {c[r]} m/s is outside the plausible range [{lo:g}, {hi:g}] m/s for sea water",
-                          path=source, row=r, column="speed")
-    return SoundSpeedProfile(z, c, source=source)
+        bad = np.flatnonzero(dz <= 0)
+        r = int(bad[0]) + 1
+        more = f" ({bad.size} such rows)" if bad.size > 1 else ""
+        raise t.error(f"depth {num(z[r])} m does not increase (previous row {num(z[r - 1])} m){more}; sort the "
+                      f"profile and drop repeated depths (a down- and an up-cast must be separate files)",
+                      row=r, column="depth")
+    return SoundSpeedProfile(z, c, source=t.source)
 
 
-def read_svp(path: str | os.PathLike) -> SoundSpeedProfile:
-    """Read and validate a sound-velocity profile (CSV or Parquet); the file is only read."""
-    p = Path(path)
-    return svp_from_frame(_read_frame(p), source=str(p))
+def read_svp(path: str | os.PathLike, *, comment_prefix: str | None = None) -> SoundSpeedProfile:
+    """Read and validate a sound-velocity profile (CSV or Parquet). ``path`` is exactly one
+    file (never a glob pattern), only read; ``comment_prefix``: CSV lines starting with it
+    are comments (default None: every line is data)."""
+    return _svp(open_table(path, comment_prefix=comment_prefix))
