@@ -114,23 +114,23 @@ def split_lines(t: np.ndarray, p: np.ndarray, transponder: np.ndarray, settings:
     return labels
 
 
-def read_windows(path: str | os.PathLike) -> pl.DataFrame:
-    """A windows table (CSV with columns line, start, end; times as epoch seconds or ISO-8601 UTC)."""
-    from ..read.survey import _parse_time, SurveyError
-    p = Path(path)
-    try:
-        df = pl.read_csv(p, infer_schema=False, comment_prefix="#")
-    except (FileNotFoundError, pl.exceptions.PolarsError, OSError) as exc:
-        raise SurveyError(f"line windows cannot be read: {exc}", path=str(p)) from None
-    missing = [c for c in ("line", "start", "end") if c not in df.columns]
-    if missing:
-        raise SurveyError(f"line windows need columns line, start, end; missing {missing}", path=str(p))
-    start, _ = _parse_time(df.get_column("start"), str(p))
-    end, _ = _parse_time(df.get_column("end"), str(p))
-    bad = np.flatnonzero(end <= start)
-    if bad.size:
-        raise SurveyError("window end is not after its start", path=str(p), row=int(bad[0]), column="end")
-    return pl.DataFrame({"line": df.get_column("line").cast(pl.String), "start": start, "end": end})
+def read_windows(path: str | os.PathLike, *, comment_prefix: str | None = None) -> pl.DataFrame:
+    """A windows table (CSV with columns line, start, end; times as epoch seconds or ISO-8601 UTC).
+
+    ``path`` is exactly one file (never a glob pattern); ``comment_prefix``: lines starting
+    with it are comments (default None: every line is data)."""
+    from ..read._table import Label, SurveyError, Time, check_rows, open_table, read_columns, row_problem
+    t = open_table(path, comment_prefix=comment_prefix)
+    cols = read_columns(t, {"line": Label("line label"), "start": Time(), "end": Time()},
+                        required=("line", "start", "end"), what="a line windows table", note="times of each line")
+    v = cols.values
+    if cols.utc["start"] != cols.utc["end"]:
+        raise SurveyError("start and end must both be seconds or both ISO-8601 date-times", path=t.source,
+                          column="end")
+    start, end = v["start"], v["end"]
+    check_rows(t, [row_problem(end <= start, "end not after start", "end",
+                               lambda r: "window end is not after its start")])
+    return pl.DataFrame({"line": v["line"], "start": start, "end": end})
 
 
 def windows_lines(t: np.ndarray, windows: pl.DataFrame) -> np.ndarray:

@@ -29,6 +29,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from .._text import printable
 from ..correct.course import LineGeometry, line_geometry
 from ..frames import CONVENTION, misalignment2C_bt
 from ..read.survey import Survey
@@ -65,6 +66,10 @@ class LineMoments:
         vx, vy, vz = (self.coeff(C, a) for a in range(3))
         Kvy = self.cov @ vy
         var_y = float(vy @ Kvy)
+        if not var_y > 0:
+            raise ValueError("the corrected fixes do not spread along the course (variance of Y is "
+                             f"{var_y:g} m^2): all fixes are one point (every x, y, z zero?), so eqs 10-11 have no "
+                             "slope to fit")
         return (float(self.mean @ vx), float(self.mean @ vz), float(vx @ Kvy) / var_y, float(vz @ Kvy) / var_y, var_y)
 
 
@@ -301,7 +306,10 @@ class SeedEstimator:
             geom = line_geometry(survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever,
                                  time=survey.time[idx])
             geoms[label] = geom
-            results.append(self.fit_line(label, geom, line_moments(geom, survey.r_t[idx])))
+            try:
+                results.append(self.fit_line(label, geom, line_moments(geom, survey.r_t[idx])))
+            except ValueError as exc:
+                raise ValueError(f"line {printable(label)}: {exc}") from None
         self.geometry_ = geoms
         self.result_ = combine_lines(results, self, tuple(T), tuple(lever))
         self.misalignment_ = (self.result_.alpha_deg, self.result_.beta_deg, self.result_.gamma_deg)

@@ -56,7 +56,10 @@ def positioning_stats(survey: Survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0)
     sd = err.std(axis=0, ddof=1) if len(err) > 1 else np.zeros(3)
     rms = np.sqrt((err ** 2).mean(axis=0))
     drms = float(np.hypot(rms[0], rms[1]))
-    r = float(rho.mean())
+    r = float(rho.mean()) if len(rho) else 0.0
+    if not r > 0:
+        raise ValueError(f"no fix to measure: the mean slant range of the {len(rho)} fixes is {r:g} m (every x, y, z "
+                         f"zero?); positioning statistics are relative to it")
     return PositioningStats(n_fixes=int(len(err)), bias_enu_m=tuple(map(float, bias)), sd_enu_m=tuple(map(float, sd)),
                             rms_enu_m=tuple(map(float, rms)), drms_m=drms, two_drms_m=2 * drms, mean_slant_range_m=r,
                             sd_pct_of_range=tuple(float(100 * v / r) for v in sd), drms_pct_of_range=100 * drms / r)

@@ -286,6 +286,9 @@ def transit_check(survey: Survey, pair: tuple[str, str], P_n: np.ndarray, transp
         if speed / KNOT > th.transit_max_speed_kn:
             warnings.append(f"transit {lab}: median speed {speed / KNOT:.1f} kn exceeds {th.transit_max_speed_kn:g} kn")
     rho = float(np.concatenate(rhos).mean())
+    if not rho > 0:
+        raise ValueError(f"transit {pair[0]}/{pair[1]}: the mean slant range of the fixes is {rho:g} m (every x, y, "
+                         f"z zero?); the transit check is relative to it")
     d_lines = means[0] - means[1]
     pct_lines = 100.0 * float(np.hypot(*d_lines)) / rho
     subject = f"{pair[0]}/{pair[1]}"
