@@ -13,7 +13,6 @@ file text escaped and cut (:func:`usblcal._text.printable`).
 from __future__ import annotations
 
 import csv
-import math
 import os
 import stat
 from dataclasses import dataclass, field
@@ -24,7 +23,8 @@ import polars as pl
 
 from .._text import printable, quoted, shown_list
 
-__all__ = ["SurveyError", "Problem", "Number", "Time", "Label", "Table", "open_table", "frame_table",
+__all__ = ["SurveyError", "Problem", "Number", "Time", "Label", "Table", "Columns", "open_table", "frame_table",
+           "read_columns", "row_problem", "check_rows", "scan_csv_structure", "labels_array", "num",
            "PARQUET_SUFFIXES", "MAX_EXAMPLES", "MAX_PROBLEMS", "MAX_LABEL_CHARS", "ISO_TIME_RANGE_S",
            "SECONDS_RANGE_S"]
 
@@ -128,16 +128,18 @@ class Table:
     comment_prefix: str | None = None
     header_line: int = 1
     header: tuple[str, ...] = ()
-    _lines: dict = field(default_factory=dict, repr=False)
+    _schema: dict | None = field(default=None, repr=False)
+    _lines: dict = field(default_factory=dict, repr=False)     # data row -> file line (None: not found)
 
     @property
     def schema(self) -> dict:
-        if "_schema" not in self._lines:
+        """Column name -> polars type (read from the header or the Parquet metadata)."""
+        if self._schema is None:
             try:
-                self._lines["_schema"] = dict(self.lf.collect_schema())
+                self._schema = dict(self.lf.collect_schema())
             except (pl.exceptions.PolarsError, OSError) as exc:
                 raise self._unreadable(exc) from None
-        return self._lines["_schema"]
+        return self._schema
 
     def _unreadable(self, exc: Exception) -> SurveyError:
         if self.kind == "csv":
@@ -155,8 +157,10 @@ class Table:
             return {}
         need = [r for r in rows if r not in self._lines]
         if need:
-            self._lines.update(scan_csv_structure(self, want=need, full=False).row_lines)
-        return {r: self._lines[r] for r in rows if r in self._lines}
+            found = scan_csv_structure(self, want=need, full=False).row_lines
+            self._lines.update({r: found.get(r) for r in need})
+            self._lines.update(found)
+        return {r: self._lines[r] for r in rows if self._lines.get(r) is not None}
 
     def error(self, message: str, *, row: int | None = None, column: str | None = None,
               line: str | None = None) -> SurveyError:
@@ -615,7 +619,7 @@ def read_columns(t: Table, specs: dict, *, required, what: str, note: str) -> Co
             raise t.problems_error(scan.problems, lead="is not a well-formed CSV table")
 
     problems: list[Problem] = []
-    pending: list[tuple] = []          # (column, reason, mask, detail maker) needing cell text
+    pending: list[tuple] = []          # (column, reason, mask, detail(row, cell text))
     values: dict = {}
     utc: dict = {}
     for c in present:
@@ -696,7 +700,7 @@ def read_columns(t: Table, specs: dict, *, required, what: str, note: str) -> Co
     found = [(c, reason, mask, fn) for c, reason, mask, fn in pending if mask.any()]
     if found:
         text_cols = [c for c, *_ in found if schema[c] == pl.String or isinstance(specs[c], Label)]
-        rows = [int(r) for _, _, m, _ in found[:MAX_PROBLEMS] for r in np.flatnonzero(m)[:MAX_EXAMPLES]]
+        rows = [int(r) for _, _, m, _ in found for r in np.flatnonzero(m)[:MAX_EXAMPLES]]
         cells = _raw_text(t, rows, text_cols) if text_cols else {}
         for c, reason, mask, fn in found:
             problems.append(row_problem(mask, reason, c, lambda r, c=c, fn=fn: fn(r, _strip(cells.get((r, c))))))

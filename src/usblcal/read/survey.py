@@ -32,7 +32,6 @@ import numpy as np
 import polars as pl
 
 from .._io import atomic_path
-from .._text import quoted
 from ..frames import attitude2C_nb, levelled2raw
 from ._table import (Label, Number, SurveyError, Table, Time, check_rows, frame_table, num, open_table,
                      read_columns, row_problem)
