@@ -545,3 +545,11 @@ def test_good_tables_still_round_trip(tmp_path, sim):
     for name in ("p2.csv", "p2.parquet"):
         back = read_pings(write_pings(pg, tmp_path / name))
         assert back.transponder_ids == ["A", "B"] and np.allclose(back.travel_time, pg.travel_time)
+
+
+def test_a_table_of_one_fix_lines_is_told_at_once(tmp_path, frame):
+    p = tmp_path / "lines.csv"
+    frame.with_columns(line=pl.format("L{}", pl.int_range(pl.len()))).write_csv(p)
+    with pytest.raises(SurveyError, match=r"only 1 fixes; .* \(1,608 of the 1,608 lines have fewer\)") as e:
+        read_survey(p)
+    assert e.value.line == "L0"

@@ -194,6 +194,16 @@ def _survey(t: Table, *, levelled: bool, min_fixes: int, min_aspect: float) -> S
 
 
 def _validate_lines(s: Survey, t: Table, *, min_fixes: int, min_aspect: float) -> None:
+    lab = s.line
+    starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])           # runs of one label (few, as a rule)
+    labels, first_run, inv = np.unique(lab[starts], return_index=True, return_inverse=True)
+    counts = np.bincount(inv, weights=np.diff(np.r_[starts, len(lab)])).astype(np.int64)
+    first = starts[first_run]
+    few = np.flatnonzero(counts < min_fixes)
+    if few.size:                       # before grouping: a table of a million one-fix lines is told at once
+        k = few[np.argmin(first[few])]
+        more = f" ({few.size:,} of the {labels.size:,} lines have fewer)" if few.size > 1 else ""
+        raise t.error(f"only {counts[k]} fixes; a line needs at least {min_fixes} to fit{more}", line=str(labels[k]))
     for lab, idx in s.line_indices().items():
         rows = idx
         tt = s.time[idx]
@@ -205,8 +215,6 @@ def _validate_lines(s: Survey, t: Table, *, min_fixes: int, min_aspect: float) -
             raise t.error(f"time {num(tt[k + 1])} does not increase (previous fix of this line at {num(tt[k])}"
                           f"{', ' + t.where(int(rows[k])) if t.kind == 'csv' else ''}){more}",
                           row=int(rows[k + 1]), column="time", line=lab)
-        if len(tt) < min_fixes:
-            raise t.error(f"only {len(tt)} fixes; a line needs at least {min_fixes} to fit", line=lab)
         h = s.p_n[idx, :2] - s.p_n[idx, :2].mean(axis=0)
         w, vec = np.linalg.eigh(h.T @ h)
         along = h @ vec[:, 1]
