@@ -553,3 +553,13 @@ def test_a_table_of_one_fix_lines_is_told_at_once(tmp_path, frame):
     with pytest.raises(SurveyError, match=r"only 1 fixes; .* \(1,608 of the 1,608 lines have fewer\)") as e:
         read_survey(p)
     assert e.value.line == "L0"
+
+
+def test_an_empty_column_name_and_an_all_null_parquet_column_are_explained(tmp_path):
+    with pytest.raises(SurveyError, match="empty column name"):
+        read_svp(_write(tmp_path / "tc.csv", "depth,speed,\n0,1500,\n10,1501,\n"))
+    p = tmp_path / "null.parquet"
+    pl.DataFrame({"depth": [0.0, 1.0], "speed": [None, None]}).write_parquet(p)
+    with pytest.raises(SurveyError, match=r"has type Null \(every value is empty\)") as e:
+        read_svp(p)
+    assert e.value.column == "speed"

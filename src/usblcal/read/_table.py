@@ -467,6 +467,8 @@ def _columns_error(t: Table, cols, known, required, what: str, note: str) -> Non
         if t.kind == "csv" and numeric >= max(1, len(cols) // 2):
             raise SurveyError(f"the first line {quoted(','.join(cols), 60)} looks like data, not a header: a CSV "
                               f"table starts with a line of column names ({','.join(known)})", path=t.source)
+        if any(not str(c).strip() for c in unknown):
+            hints.append("the header has an empty column name (a comma at the end of the header line?)")
         near = {c: c.strip().lower() for c in unknown if c.strip().lower() in known and c.strip().lower() != c}
         if near:
             hints.append("names are matched exactly (lower case, no spaces): "
@@ -506,7 +508,9 @@ def _kind_of(dtype) -> str:
 
 
 def _type_error(t: Table, c: str, dtype, need: str) -> SurveyError:
-    return SurveyError(f"has type {printable(dtype, 60)}; this column must hold {need}", path=t.source, column=c)
+    what = " (every value is empty)" if dtype == pl.Null else ""
+    return SurveyError(f"has type {printable(dtype, 60)}{what}; this column must hold {need}", path=t.source,
+                       column=c)
 
 
 def _exprs(t: Table, c: str, spec, dtype) -> list[pl.Expr]:
