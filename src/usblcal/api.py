@@ -16,6 +16,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from . import _check
 from .estimate.lsq import LsqCalibrator, LsqResult
 from .estimate.seed import SeedEstimator, SeedResult
 from .frames import CONVENTION, misalignment2C_bt
@@ -41,18 +42,29 @@ class Calibration:
         return d
 
 
-def calibrate(survey: Survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0), *, roll_from: str = "x",
-              tol_deg: float = 1e-3, max_iter: int = 50, method: str = "seed", **lsq_options) -> Calibration:
+def calibrate(survey: Survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0), *, roll_from: str | None = None,
+              tol_deg: float | None = None, max_iter: int = 50, method: str = "seed", **lsq_options) -> Calibration:
     """Estimate the misalignment of ``survey`` with the seed's line method (eqs 9-13), or with
     ``method="lsq"`` the joint least squares (``lsq_options``: :class:`LsqCalibrator` settings;
-    ``transponder_n`` is then the starting value unless the transponder is fixed)."""
+    ``transponder_n`` is then the starting value unless the transponder is fixed).
+
+    ``roll_from`` (default 'x') and ``tol_deg`` (default 1e-3) are the seed method's; giving
+    them with ``method="lsq"`` is an error, as is an lsq option with the seed method.
+    transponder_n (E, N, U in the survey's grid) and lever_arm_b (body frame, m) must be
+    finite and plausible (``usblcal._check``)."""
+    _check.choice("method", method, ("seed", "lsq"))
+    transponder_n = _check.vector("transponder_n", transponder_n, _check.POSITION_N)
+    lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)
     if method == "lsq":
+        given = [k for k, v in (("roll_from", roll_from), ("tol_deg", tol_deg)) if v is not None]
+        if given:
+            raise ValueError(f"{' and '.join(given)} apply to method='seed' only (the least squares' stop "
+                             "criterion is its option tol)")
         return _calibrate_lsq(survey, transponder_n, lever_arm_b, max_iter=max_iter, **lsq_options)
-    if method != "seed":
-        raise ValueError(f"method must be 'seed' or 'lsq', got {method!r}")
     if lsq_options:
         raise TypeError(f"options {sorted(lsq_options)} apply to method='lsq' only")
-    est = SeedEstimator(roll_from=roll_from, tol_deg=tol_deg, max_iter=max_iter).fit(survey, transponder_n, lever_arm_b)
+    est = SeedEstimator(roll_from="x" if roll_from is None else roll_from, tol_deg=1e-3 if tol_deg is None else tol_deg,
+                        max_iter=max_iter).fit(survey, transponder_n, lever_arm_b)
     before = positioning_stats(survey, transponder_n, lever_arm_b, None)
     after = positioning_stats(survey, transponder_n, lever_arm_b, est.C_bt_)
     return Calibration(result=est.result_, estimator=est, before=before, after=after)
@@ -81,19 +93,31 @@ def apply_calibration(survey: Survey, misalignment_deg, lever_arm_b=(0.0, 0.0, 0
     """Georeference every fix with the misalignment (alpha, beta, gamma) in degrees: the
     transponder position of each fix in n, (N, 3)."""
     from .report.positioning import georeference_survey
+    misalignment_deg = _check.vector("misalignment_deg", misalignment_deg, _check.ANGLE_DEG)
+    lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)
     return georeference_survey(survey, lever_arm_b, misalignment2C_bt(*misalignment_deg))
 
 
 def load_calibration(path: str | os.PathLike) -> tuple[float, float, float]:
     """(alpha, beta, gamma) in degrees from a result JSON written by ``usblcal calibrate``.
 
-    Refuses a file written in another convention."""
+    Refuses a file written in another convention, and angles that are not finite or not
+    plausible (``usblcal._check.ANGLE_DEG``)."""
     with open(path, encoding="utf-8") as fh:
-        d = json.load(fh)
+        try:
+            d = json.load(fh)
+        except ValueError as exc:
+            raise ValueError(f"{path}: not a JSON file ({exc})") from None
+    if not isinstance(d, dict):
+        raise ValueError(f"{path}: not a usblcal result (a JSON object with alpha_deg, beta_deg, gamma_deg)")
     try:
         angles = (float(d["alpha_deg"]), float(d["beta_deg"]), float(d["gamma_deg"]))
     except (KeyError, TypeError, ValueError):
         raise ValueError(f"{path}: not a usblcal result (needs numeric alpha_deg, beta_deg, gamma_deg)") from None
+    for k, v in zip(("alpha_deg", "beta_deg", "gamma_deg"), angles):
+        why = _check.ANGLE_DEG.problem(v)
+        if why is not None:
+            raise ValueError(f"{path}: {k} {why}, got {v!r}")
     if d.get("convention", CONVENTION) != CONVENTION:
         raise ValueError(f"{path}: written in convention {d.get('convention')!r}, expected {CONVENTION!r}")
     return angles

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from .._io import atomic_path
+from .._io import atomic_path, png_metadata
 from ..frames import wrap_deg
 
 __all__ = ["LineSplit", "split_lines", "windows_lines", "read_windows", "line_table", "plot_lines",
@@ -191,6 +191,6 @@ def plot_lines(path: str | os.PathLike, p: np.ndarray, labels: np.ndarray, trans
     ax.legend(loc="best", fontsize=8)
     p_out = Path(path)
     with atomic_path(p_out) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+        fig.savefig(tmp, dpi=110, format="png", metadata=png_metadata())
     plt.close(fig)
     return p_out

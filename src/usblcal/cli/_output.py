@@ -1,16 +1,68 @@
-"""Output helpers shared by the sub-commands."""
+"""Output helpers shared by the sub-commands: files through ``usblcal._io`` (whole or not at
+all, stamped with the run id), ``-`` to standard output for text outputs."""
 
 from __future__ import annotations
 
-from .._io import write_json_atomic
+import json
+import sys
 
-__all__ = ["print_warnings_and_write_json"]
+from .._io import stamped, write_json_atomic, write_table_atomic, write_text_atomic
+
+__all__ = ["print_warnings_and_write_json", "write_json", "write_text", "write_table", "shown", "set_data_stream"]
+
+_DATA = None
+
+
+def set_data_stream(stream) -> None:
+    """Where ``-`` outputs go (the real standard output; ``main`` sets it)."""
+    global _DATA
+    _DATA = stream
+
+
+def _stdout(path) -> bool:
+    return bool(getattr(path, "is_stdout", False))
+
+
+def _emit(text: str) -> None:
+    stream = _DATA if _DATA is not None else sys.stdout
+    stream.write(text)
+    stream.flush()
+
+
+def shown(path) -> str:
+    """How messages name an output: its path, or 'standard output' for '-'."""
+    return "standard output" if _stdout(path) else str(path)
+
+
+def write_json(path, obj, *, stamp: bool = True) -> None:
+    """``obj`` as JSON (stamped with the run id) to the file ``path`` or to standard output."""
+    if _stdout(path):
+        _emit(json.dumps(stamped(obj) if stamp else obj, indent=2, allow_nan=False) + "\n")
+    else:
+        write_json_atomic(path, obj, stamp=stamp)
+
+
+def write_text(path, text: str) -> None:
+    if _stdout(path):
+        _emit(text)
+    else:
+        write_text_atomic(path, text)
+
+
+def write_table(df, path) -> None:
+    """A table to CSV/Parquet by suffix (stamped, ``usblcal._io.write_table_atomic``) or, for
+    '-', CSV to standard output."""
+    if _stdout(path):
+        _emit(df.write_csv())
+    else:
+        write_table_atomic(df, path)
 
 
 def print_warnings_and_write_json(args, warnings: list[str], result) -> None:
-    """Print ``warnings`` and write ``result.to_dict()`` to ``--json`` (calibrate and boxin)."""
+    """Print ``warnings`` and write ``result`` (a dict, or ``result.to_dict()``) to ``--json``
+    (calibrate and boxin)."""
     for w in warnings:
         print(f"warning: {w}")
     if args.json:
-        write_json_atomic(args.json, result.to_dict())
-        print(f"\nwrote {args.json}")
+        write_json(args.json, result if isinstance(result, dict) else result.to_dict())
+        print(f"\nwrote {shown(args.json)}")

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import polars as pl
 
-from .._io import atomic_path
 from ..api import load_calibration
 from ..frames import misalignment2C_bt
 from ..read.survey import read_survey
 from ..report.positioning import georeference_survey, positioning_stats
 from ..report.tables import positioning_table
+from ._args import angles, input_file, output
+from ._output import shown, write_table
 from .calibrate import add_survey_args
-from ._args import triple
 
 
 def register(sub):
@@ -19,9 +19,10 @@ def register(sub):
                        description=__doc__)
     add_survey_args(p)
     g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--calibration", metavar="RESULT.json", help="a result written by usblcal calibrate --json")
-    g.add_argument("--angles", type=triple, metavar="A,B,G", help="alpha,beta,gamma in degrees (conventions.md)")
-    p.add_argument("--out", help="write the georeferenced transponder positions (CSV or Parquet)")
+    g.add_argument("--calibration", type=input_file, metavar="RESULT.json", help="a result written by usblcal calibrate --json")
+    g.add_argument("--angles", type=angles, metavar="A,B,G", help="alpha,beta,gamma in degrees (conventions.md)")
+    p.add_argument("--out", type=output(stdout=True, table=True),
+                   help="write the georeferenced transponder positions (CSV or Parquet; '-': CSV to standard output)")
     return p
 
 
@@ -37,7 +38,6 @@ def run(args) -> int:
         P = georeference_survey(survey, args.lever_arm, C_bt)
         df = pl.DataFrame({"time": survey.time, "line": survey.line.astype(str), "easting": P[:, 0],
                            "northing": P[:, 1], "height": P[:, 2]})
-        with atomic_path(args.out) as tmp:
-            df.write_parquet(tmp) if str(args.out).lower().endswith((".parquet", ".pq")) else df.write_csv(tmp)
-        print(f"wrote {args.out}")
+        write_table(df, args.out)
+        print(f"wrote {shown(args.out)}")
     return 0

@@ -2,29 +2,30 @@
 
 from __future__ import annotations
 
+from .. import _check
 from ..correct.soundspeed import MODELS
 from ..estimate.boxin import LOSSES, BoxIn
 from ..read.pings import read_pings
 from ..read.svp import read_svp
-from ._args import triple
+from ._args import input_file, lever_arm, number, output_text
 from ._output import print_warnings_and_write_json
 
 
 def add_sound_args(p) -> None:
     """The travel-time model's options (usblcal boxin; calibrate --method lsq --pings)."""
-    p.add_argument("--svp", metavar="SVP.csv", help="sound-velocity profile: depth (m, down), speed (m/s)")
-    p.add_argument("--surface-height", type=float, default=0.0, metavar="U",
+    p.add_argument("--svp", type=input_file, metavar="SVP.csv", help="sound-velocity profile: depth (m, down), speed (m/s)")
+    p.add_argument("--surface-height", type=number(_check.HEIGHT_M), default=0.0, metavar="U",
                    help="grid height U of the sea surface (default 0); depth = U - transponder U")
-    p.add_argument("--svp-thin", type=float, default=0.0, metavar="M/S",
+    p.add_argument("--svp-thin", type=number(_check.SOUND_SPEED_TOL_MPS), default=0.0, metavar="M/S",
                    help="thin the profile to the fewest samples within M/S of it (speeds up dense casts; docs/box-in.md)")
     p.add_argument("--model", choices=MODELS, default="raytrace", help="sound-speed model (default raytrace)")
-    p.add_argument("--sound-speed", type=float, metavar="M/S",
+    p.add_argument("--sound-speed", type=number(_check.SOUND_SPEED_MPS), metavar="M/S",
                    help="speed for --model constant (default: the profile's harmonic mean)")
     p.add_argument("--turnaround", action="store_true", help="solve a travel-time bias (turn-around delay) per transponder")
-    p.add_argument("--delay", type=float, default=0.0, metavar="S",
+    p.add_argument("--delay", type=number(_check.TIME_BIAS_S), default=0.0, metavar="S",
                    help="known travel-time bias (turn-around delay), s: subtracted; the start value with --turnaround")
     p.add_argument("--scale", action="store_true", help="solve a sound-speed scale")
-    p.add_argument("--sigma", type=float, default=5e-5, metavar="S", help="a-priori two-way time sigma, s (default 5e-5)")
+    p.add_argument("--sigma", type=number(_check.SIGMA_TIME_S), default=5e-5, metavar="S", help="a-priori two-way time sigma, s (default 5e-5)")
 
 
 def read_profile(args):
@@ -43,15 +44,15 @@ def read_profile(args):
 def register(sub):
     p = sub.add_parser("boxin", help="box-in transponders from two-way travel times (docs/box-in.md)",
                        description=__doc__)
-    p.add_argument("pings", help="ping table (CSV or Parquet, see docs/box-in.md)")
-    p.add_argument("--lever-arm", type=triple, default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
+    p.add_argument("pings", type=input_file, help="ping table (CSV or Parquet, see docs/box-in.md)")
+    p.add_argument("--lever-arm", type=lever_arm, default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
                    help="GNSS antenna -> transducer in the body frame (x starboard, y forward, z up), m")
     add_sound_args(p)
     p.add_argument("--solve-lever-arm", action="store_true", help="solve the lever arm (needs headings all round)")
     p.add_argument("--loss", choices=LOSSES, default="huber", help="robust loss (default huber)")
-    p.add_argument("--reject-at", type=float, default=4.0, metavar="K",
+    p.add_argument("--reject-at", type=number(_check.Range(0.0, _check.K_SIGMA.hi)), default=4.0, metavar="K",
                    help="reject pings whose normalised residual exceeds K (default 4; 0: no rejection)")
-    p.add_argument("--json", metavar="OUT", help="write the box-in result JSON to OUT")
+    p.add_argument("--json", type=output_text, metavar="OUT", help="write the box-in result JSON to OUT ('-': standard output)")
     return p
 
 

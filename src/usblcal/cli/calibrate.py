@@ -3,24 +3,25 @@ with ``--method lsq`` the joint least squares (docs/least-squares.md)."""
 
 from __future__ import annotations
 
+from .. import _check
 from ..api import calibrate
 from ..estimate.seed import ROLL_FROM
 from ..read.survey import read_survey
 from ..report.tables import iteration_table, lines_table, positioning_table
-from ._args import triple
-from ._output import print_warnings_and_write_json
+from ._args import input_file, integer, lever_arm, number, output_file, output_text, position, vector3
+from ._output import print_warnings_and_write_json, shown
 
 
 def add_survey_args(p, transponder_from: bool = False) -> None:
-    p.add_argument("survey", help="survey table (CSV or Parquet, see docs/survey-table.md)")
+    p.add_argument("survey", type=input_file, help="survey table (CSV or Parquet, see docs/survey-table.md)")
     g = p.add_mutually_exclusive_group(required=True) if transponder_from else p
-    g.add_argument("--transponder", type=triple, required=not transponder_from, metavar="E,N,U",
+    g.add_argument("--transponder", type=position, required=not transponder_from, metavar="E,N,U",
                    help="known transponder position in the survey's grid, U up (negative below the surface)")
     if transponder_from:
-        g.add_argument("--transponder-from", metavar="BOXIN.json",
+        g.add_argument("--transponder-from", type=input_file, metavar="BOXIN.json",
                        help="take the transponder position from a box-in result (usblcal boxin --json)")
         p.add_argument("--transponder-id", metavar="ID", help="with --transponder-from: which transponder of the box-in")
-    p.add_argument("--lever-arm", type=triple, default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
+    p.add_argument("--lever-arm", type=lever_arm, default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
                    help="GNSS antenna -> transceiver in the body frame (x starboard, y forward, z up), m")
     p.add_argument("--levelled", action="store_true",
                    help="x, y, z are levelled head-up fixes: undo the levelling with each row's pitch and roll")
@@ -30,25 +31,42 @@ def register(sub):
     p = sub.add_parser("calibrate", help="estimate the transceiver misalignment from a line survey",
                        description=__doc__)
     add_survey_args(p, transponder_from=True)
-    p.add_argument("--roll-from", choices=ROLL_FROM, default="x",
-                   help="roll from mean X (eq 12, default), mean Z (eq 13) or both")
-    p.add_argument("--tol", type=float, default=1e-3, metavar="DEG", help="stop when all increments are below (deg)")
-    p.add_argument("--max-iter", type=int, default=50, help="iteration limit per line")
-    p.add_argument("--report", metavar="OUT.html", help="write the HTML calibration report (docs/report.md)")
-    p.add_argument("--json", metavar="OUT", help="write the result (docs/json-result.md) to OUT")
-    p.add_argument("--history", action="store_true", help="print every line's iteration history")
-    add_lsq_args(p)
-    add_ping_args(p)
+    seed_only = [p.add_argument("--roll-from", choices=ROLL_FROM, help="seed method: roll from mean X (eq 12, "
+                                "default), mean Z (eq 13) or both"),
+                 p.add_argument("--tol", type=number(_check.TOL_DEG), metavar="DEG",
+                                help="seed method: stop when all increments are below (deg; default 0.001)")]
+    p.add_argument("--max-iter", type=integer(_check.ITERATIONS), default=50, help="iteration limit per line")
+    p.add_argument("--report", type=output_file, metavar="OUT.html", help="write the HTML calibration report (docs/report.md)")
+    p.add_argument("--json", type=output_text, metavar="OUT",
+                   help="write the result (docs/json-result.md) to OUT ('-': standard output)")
+    seed_only.append(p.add_argument("--history", action="store_true", help="print every line's iteration history"))
+    lsq_only = add_lsq_args(p)._group_actions + add_ping_args(p)._group_actions
+    p.set_defaults(_seed_only=[(a.option_strings[-1], a.dest, a.default) for a in seed_only],
+                   _lsq_only=[(a.option_strings[-1], a.dest, a.default) for a in lsq_only if a.dest != "method"])
     return p
 
 
-def add_ping_args(p) -> None:
-    """calibrate --method lsq --pings: travel times in the joint fit (docs/box-in.md)."""
+def check_method_options(args) -> None:
+    """Refuse an option of the other method (it would be silently ignored)."""
+    from . import UsageError
+    lsq = getattr(args, "method", "seed") == "lsq"
+    given = [opt for opt, dest, default in getattr(args, "_seed_only" if lsq else "_lsq_only", [])
+             if getattr(args, dest, default) != default]
+    if given:
+        if not lsq and "--pings" in given:
+            raise UsageError("--pings needs --method lsq (the seed's method uses fixes only)")
+        raise UsageError(f"{', '.join(given)}: only for --method {'seed' if lsq else 'lsq'} "
+                         f"(this run is --method {'lsq' if lsq else 'seed'})")
+
+
+def add_ping_args(p):
+    """calibrate --method lsq --pings: travel times in the joint fit (docs/box-in.md); returns the group."""
     from .boxin import add_sound_args
     g = p.add_argument_group("travel times in the joint least squares (--method lsq --pings)")
-    g.add_argument("--pings", metavar="PINGS", help="ping table of the survey's transponder (--transponder-id picks it "
-                                                     "when the table has several); needs --svp")
+    g.add_argument("--pings", type=input_file, metavar="PINGS", help="ping table of the survey's transponder "
+                   "(--transponder-id picks it when the table has several); needs --svp")
     add_sound_args(g)
+    return g
 
 
 def ping_options(args) -> dict:
@@ -75,36 +93,38 @@ def resolve_transponder(args) -> tuple[float, float, float]:
     return args.transponder
 
 
-def add_lsq_args(p) -> None:
-    """Options of the joint least squares (also used by ``usblcal plan``)."""
+def add_lsq_args(p):
+    """Options of the joint least squares (also used by ``usblcal plan``); returns the group."""
     from ..estimate.lsq import LOSSES
     g = p.add_argument_group("joint least squares (--method lsq)")
     g.add_argument("--method", choices=("seed", "lsq"), default="seed",
                    help="seed: the seed's per-line method (default); lsq: joint least squares over all fixes")
     add_lsq_model_args(g)
     g.add_argument("--loss", choices=LOSSES, default="huber", help="lsq: robust loss of the first stage (default huber)")
-    g.add_argument("--loss-scale", type=float, default=3.0, help="lsq: robust loss scale (fix Mahalanobis norm), default 3")
-    g.add_argument("--reject", type=float, default=4.0, metavar="K",
+    g.add_argument("--loss-scale", type=number(_check.K_SIGMA), default=3.0,
+                   help="lsq: robust loss scale (fix Mahalanobis norm), default 3")
+    g.add_argument("--reject", type=number(_check.K_SIGMA), default=4.0, metavar="K",
                    help="lsq: reject fixes whose normalised range or angular residual exceeds K (default 4)")
+    return g
 
 
 def add_lsq_model_args(g) -> None:
     """Which parameters are free and the noise model (calibrate --method lsq, plan)."""
-    g.add_argument("--transponder-sigma", type=triple, metavar="SE,SN,SU",
+    g.add_argument("--transponder-sigma", type=vector3(_check.PRIOR_SIGMA_M, "sigmas SE,SN,SU (m)"), metavar="SE,SN,SU",
                    help="lsq: a prior on the transponder position (1-sigma, m) about --transponder")
     g.add_argument("--fix-transponder", action="store_true", help="lsq: hold the transponder at --transponder")
     g.add_argument("--range-scale", action="store_true", help="lsq: estimate a range scale factor (sound-speed error)")
-    g.add_argument("--lever-arm-sigma", type=float, metavar="M",
+    g.add_argument("--lever-arm-sigma", type=number(_check.SIGMA_M), metavar="M",
                    help="lsq: estimate the lever arm with this prior 1-sigma (m) about --lever-arm (weakly observable)")
     g.add_argument("--latency", action="store_true", help="lsq: estimate a USBL-to-navigation latency (s)")
-    g.add_argument("--sigma-range", type=float, default=0.2, metavar="M", help="lsq: USBL range 1-sigma (m), default 0.2")
-    g.add_argument("--sigma-angle", type=float, default=0.25, metavar="DEG",
+    g.add_argument("--sigma-range", type=number(_check.SIGMA_M), default=0.2, metavar="M", help="lsq: USBL range 1-sigma (m), default 0.2")
+    g.add_argument("--sigma-angle", type=number(_check.SIGMA_ANGLE_DEG), default=0.25, metavar="DEG",
                    help="lsq: USBL angular 1-sigma (deg), default 0.25")
-    g.add_argument("--sigma-heading", type=float, default=0.0, metavar="DEG",
+    g.add_argument("--sigma-heading", type=number(_check.NAV_SIGMA_DEG), default=0.0, metavar="DEG",
                    help="lsq: heading 1-sigma (deg) added to each fix's covariance (default 0: USBL noise only)")
-    g.add_argument("--sigma-pitch-roll", type=float, default=0.0, metavar="DEG",
+    g.add_argument("--sigma-pitch-roll", type=number(_check.NAV_SIGMA_DEG), default=0.0, metavar="DEG",
                    help="lsq: pitch and roll 1-sigma (deg) added to each fix's covariance (default 0)")
-    g.add_argument("--sigma-gnss", type=float, nargs=2, default=(0.0, 0.0), metavar=("H", "V"),
+    g.add_argument("--sigma-gnss", type=number(_check.NAV_SIGMA_M), nargs=2, default=(0.0, 0.0), metavar=("H", "V"),
                    help="lsq: GNSS horizontal and vertical 1-sigma (m) added to each fix's covariance (default 0 0)")
 
 
@@ -145,31 +165,32 @@ def _run_lsq(args, survey) -> int:
 
 
 def _finish(args, cal, survey, title: str) -> int:
-    """The calibration line, positioning before/after, warnings, --json and --report."""
+    """The calibration line, positioning before/after, warnings, --json and --report (both
+    carry this run's id: the report shows the result the JSON holds)."""
+    from .._io import current_run_id
     r = cal.result
+    result = {**cal.to_dict(), "run_id": getattr(args, "run_id", None) or current_run_id()}
     print()
     print(f"{title}: alpha = {r.alpha_deg:.4f} deg, beta = {r.beta_deg:.4f} deg, gamma = {r.gamma_deg:.4f} deg"
           f"   [{r.convention.split(':')[0]}: see docs/conventions.md]")
     print()
     print(positioning_table(cal.before, cal.after))
-    print_warnings_and_write_json(args, r.warnings, cal)
-    _write_report(args, cal, survey)
+    print_warnings_and_write_json(args, r.warnings, result)
+    _write_report(args, result, survey)
     return 0
 
 
-def _write_report(args, cal, survey) -> None:
+def _write_report(args, result: dict, survey) -> None:
     """--report OUT.html: the HTML calibration report (docs/report.md)."""
     if getattr(args, "report", None):
         from ..report.html import write_report
-        write_report(args.report, cal.to_dict(), survey, source=str(args.json) if args.json else None)
+        write_report(args.report, result, survey, source=shown(args.json) if args.json else None)
         print(f"wrote {args.report}")
 
 
 def run(args) -> int:
+    check_method_options(args)
     resolve_transponder(args)
-    if getattr(args, "pings", None) and getattr(args, "method", "seed") != "lsq":
-        from . import UsageError
-        raise UsageError("--pings needs --method lsq (the seed's method uses fixes only)")
     survey = read_survey(args.survey, levelled=args.levelled)
     if getattr(args, "method", "seed") == "lsq":
         return _run_lsq(args, survey)

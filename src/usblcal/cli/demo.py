@@ -13,26 +13,36 @@ from pathlib import Path
 
 import numpy as np
 
-from .._io import write_json_atomic
+from .. import _check
+from .._io import write_json_atomic, write_table_atomic
 from ..api import calibrate
-from ..read.survey import write_survey
 from ..report.figures import write_seed_figures
 from ..report.positioning import positioning_stats
 from ..report.tables import iteration_table, lines_table, positioning_table
 from ..simulate import seed_trial, simulate_survey
+from ._args import integer, output_dir
+
+#: The files of the demo folder (besides the figures).
+FILES = ("survey.csv", "survey.csv.run.json", "truth.json", "result_roll_x.json", "result_roll_z.json",
+         "result_roll_both.json", "report.html")
 
 
 def register(sub):
     p = sub.add_parser("demo", help="simulate and calibrate the seed's sea trial", description=__doc__)
-    p.add_argument("--out", default="usblcal-demo", help="output folder (default: ./usblcal-demo)")
-    p.add_argument("--seed", type=int, default=2013, help="random seed of the simulation")
+    p.add_argument("--out", type=output_dir, default=output_dir("usblcal-demo"),
+                   help="output folder (default: ./usblcal-demo)")
+    p.add_argument("--seed", type=integer(_check.SEED), default=2013, help="random seed of the simulation")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     return p
 
 
+def paths(args):
+    """The demo folder's files are outputs too (checked before the run)."""
+    return [], [(f"--out {name}", str(Path(args.out) / name)) for name in FILES]
+
+
 def run(args) -> int:
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     sim = simulate_survey(seed_trial(), np.random.default_rng(args.seed))
     s, t = sim.survey, sim.truth
     T, lever = t["transponder_n"], t["lever_arm_b"]
@@ -62,7 +72,7 @@ def run(args) -> int:
     n_z = sum(1 for ln in cals["z"].result.lines if ln.warnings)
     print(f"  roll from Z: {n_z} of {len(cals['z'].result.lines)} lines flagged ill-conditioned (|d| << |P_Tz|), "
           f"as the seed's Table 4 found")
-    write_survey(s, out / "survey.csv")
+    write_table_atomic(s.to_frame(), out / "survey.csv")
     write_json_atomic(out / "truth.json", t)
     for k, c in cals.items():
         write_json_atomic(out / f"result_roll_{k}.json", c.to_dict())

@@ -14,15 +14,16 @@ from pathlib import Path
 
 import polars as pl
 
-from .._io import atomic_path
+from .._io import commit_outputs
 from ..align.ingest import IngestConfig, ingest
 from ..align.lines import LineSplit, plot_lines, read_windows
 from ..align.project import ProjectionSpec
 from ..read.survey import SurveyError, survey_from_frame
 from ..read.telegrams import ENGINES, Convention, LogWarning, ReaderOptions, ReadSettings, StreamSettings
-from ._args import triple
+from ._args import as_output, input_file, output_file, output_table, triple
+from ._output import write_table
 
-__all__ = ["register", "run", "config_from_args"]
+__all__ = ["register", "run", "config_from_args", "prepare", "paths"]
 
 
 def _stream(text: str) -> tuple[str, dict]:
@@ -66,8 +67,8 @@ def _em3000(text: str) -> tuple[str, float, float]:
 def register(sub):
     p = sub.add_parser("ingest", help="turn raw telegram logs into the survey table", description=__doc__,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("logs", nargs="+", metavar="LOG", help="logger files (text telegrams)")
-    p.add_argument("--out", required=True, help="survey table to write (.csv or .parquet)")
+    p.add_argument("logs", nargs="+", type=input_file, metavar="LOG", help="logger files (text telegrams)")
+    p.add_argument("--out", required=True, type=output_table, help="survey table to write (.csv or .parquet)")
     g = p.add_argument_group("logger")
     g.add_argument("--layout", default="bare", help="bare, iso, navipac or regex:<pattern with (?P<time>) and "
                    "(?P<sentence>)> (default bare)")
@@ -111,15 +112,15 @@ def register(sub):
     g.add_argument("--usbl-alignment", type=triple, default=(0.0, 0.0, 0.0), metavar="A,B,G",
                    help="alignment the USBL system applied to absolute fixes (deg, conventions.md)")
     g.add_argument("--depth-datum-height", type=float, default=0.0, help="height of the USBL depth datum, m")
-    g.add_argument("--pings", help="write the ping table (travel-time telegrams) here")
+    g.add_argument("--pings", type=output_table, help="write the ping table (travel-time telegrams) here")
     g = p.add_argument_group("lines")
     g.add_argument("--lines", default="auto", help="auto (default), none (one line) or a CSV of line,start,end")
     g.add_argument("--course-tol", type=float, default=5.0, help="auto split: course tolerance, deg")
     g.add_argument("--min-length", type=float, default=50.0, help="auto split: shortest line, m")
     g.add_argument("--max-offset", type=float, help="auto split: farthest pass from the transponder, m "
                    "(default half the depth)")
-    g.add_argument("--lines-table", help="line table CSV (default OUT with .lines.csv)")
-    g.add_argument("--lines-plot", help="line split PNG (default OUT with .lines.png)")
+    g.add_argument("--lines-table", type=output_table, help="line table CSV (default OUT with .lines.csv)")
+    g.add_argument("--lines-plot", type=output_file, help="line split PNG (default OUT with .lines.png)")
     return p
 
 
@@ -155,15 +156,24 @@ def config_from_args(args) -> IngestConfig:
                         depth_datum_height=args.depth_datum_height, em3000=args.em3000)
 
 
-def _write_table(df: pl.DataFrame, path: Path) -> None:
-    with atomic_path(path) as tmp:
-        if path.suffix.lower() in (".parquet", ".pq"):
-            df.write_parquet(tmp)
-        else:
-            df.write_csv(tmp)
+def prepare(args) -> None:
+    """The default line table and plot beside --out (outputs checked before the run)."""
+    stem = Path(args.out).with_suffix("")
+    if not args.lines_table:
+        args.lines_table = as_output(f"{stem}.lines.csv", output_table)
+    if not args.lines_plot:
+        args.lines_plot = as_output(f"{stem}.lines.png")
+
+
+def paths(args):
+    """Inputs the option types do not mark: a --lines CSV and --em3000 files."""
+    ins = [("--lines", args.lines)] if args.lines not in ("auto", "none") else []
+    return ins + [("--em3000", e[0]) for e in args.em3000], []
 
 
 def run(args) -> int:
+    if getattr(args, "lines_table", None) is None or getattr(args, "lines_plot", None) is None:
+        prepare(args)
     cfg = config_from_args(args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", LogWarning)
@@ -174,13 +184,11 @@ def run(args) -> int:
         else:
             warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     out = Path(args.out)
-    stem = out.with_suffix("")
-    lt = Path(args.lines_table) if args.lines_table else Path(f"{stem}.lines.csv")
-    lp = Path(args.lines_plot) if args.lines_plot else Path(f"{stem}.lines.png")
+    lt, lp = Path(args.lines_table), Path(args.lines_plot)
     track = res.track
     labels = track.get_column("line").to_numpy().astype(object)
     p = track.select("easting", "northing").to_numpy()
-    _write_table(res.lines, lt)
+    write_table(res.lines, lt)
     plot_lines(lp, p, labels, res.transponder, title=f"line split: {out.name}")
     print(f"usblcal ingest: {len(args.logs)} log(s)")
     print(res.summary.format())
@@ -193,13 +201,14 @@ def run(args) -> int:
     try:
         survey_from_frame(res.survey, source=str(out))
     except SurveyError as exc:
+        commit_outputs()      # the line table and plot are kept to show why
         raise SurveyError(f"the ingested survey is not usable, nothing written to {out} (see {lt}, {lp}): {exc}") from None
-    _write_table(res.survey, out)
+    write_table(res.survey, out)
     print(f"wrote {out} ({res.survey.height} fixes), {lt}, {lp}")
     if args.pings:
         if res.pings is None:
             print("no travel-time telegrams: no ping table written")
         else:
-            _write_table(res.pings, Path(args.pings))
+            write_table(res.pings, Path(args.pings))
             print(f"wrote {args.pings} ({res.pings.height} pings)")
     return 0

@@ -3,10 +3,11 @@ planned pattern, depth and noise model (docs/least-squares.md, "Survey design").
 
 from __future__ import annotations
 
-from .._io import write_json_atomic
+from .. import _check
 from ..design.plan import compare_patterns, cramer_rao, crb_table, plan_scenario
 from ..estimate.lsq import LsqCalibrator
-from ._args import triple
+from ._args import angles, integer, lever_arm, number, output_text
+from ._output import shown, write_json
 from .calibrate import add_lsq_model_args, lsq_options
 
 
@@ -15,13 +16,13 @@ def register(sub):
     p.add_argument("--pattern", action="append", metavar="SPEC",
                    help="pattern (repeatable, combined): seed | line:COURSE,OFFSET[,HALF] | lines:N[,OFFSET[,HALF]] | "
                         "circle:RADIUS[,TURNS] | spin[:FIXES] | cardinal:OFFSET[,FIXES] | box:HALF  (default: seed)")
-    p.add_argument("--depth", type=float, default=297.09, metavar="M", help="transponder depth below the surface (m)")
-    p.add_argument("--misalignment", type=triple, default=(0.9908, 5.6575, 1.9697), metavar="A,B,G",
+    p.add_argument("--depth", type=number(_check.DEPTH_M), default=297.09, metavar="M", help="transponder depth below the surface (m)")
+    p.add_argument("--misalignment", type=angles, default=(0.9908, 5.6575, 1.9697), metavar="A,B,G",
                    help="misalignment assumed for the bound (deg; it matters little)")
-    p.add_argument("--lever-arm", type=triple, default=(3.5, -2.0, -7.0), metavar="X,Y,Z", help="lever arm (b, m)")
-    p.add_argument("--fix-interval", type=float, metavar="S", help="seconds between fixes (default 2 s x depth/297 m)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulated vessel motion")
-    p.add_argument("--json", metavar="OUT", help="write the bound as JSON")
+    p.add_argument("--lever-arm", type=lever_arm, default=(3.5, -2.0, -7.0), metavar="X,Y,Z", help="lever arm (b, m)")
+    p.add_argument("--fix-interval", type=number(_check.FIX_INTERVAL_S), metavar="S", help="seconds between fixes (default 2 s x depth/297 m)")
+    p.add_argument("--seed", type=integer(_check.SEED), default=0, help="seed of the simulated vessel motion")
+    p.add_argument("--json", type=output_text, metavar="OUT", help="write the bound as JSON ('-': standard output)")
     p.add_argument("--compare", action="store_true",
                    help="evaluate each --pattern on its own and print one Markdown table row per pattern")
     add_lsq_model_args(p.add_argument_group("parameters and noise model"))
@@ -49,6 +50,6 @@ def run(args) -> int:
     if args.json:
         d = crb.to_dict()
         d["patterns"] = patterns
-        write_json_atomic(args.json, d)
-        print(f"\nwrote {args.json}")
+        write_json(args.json, d)
+        print(f"\nwrote {shown(args.json)}")
     return 0

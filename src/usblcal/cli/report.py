@@ -10,20 +10,26 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ._args import triple
+from ._args import as_output, input_file, lever_arm, output_file, position
 from .verify import load_result
 
 
 def register(sub):
     p = sub.add_parser("report", help="write the HTML calibration report of a result JSON", description=__doc__)
-    p.add_argument("result", metavar="RESULT.json", help="result written by usblcal calibrate --json")
-    p.add_argument("--survey", help="the calibration survey table (for figures and data quality)")
-    p.add_argument("--transponder", type=triple, metavar="E,N,U", help="override the result's transponder_n")
-    p.add_argument("--lever-arm", type=triple, metavar="X,Y,Z", help="override the result's lever_arm_b")
+    p.add_argument("result", type=input_file, metavar="RESULT.json", help="result written by usblcal calibrate --json")
+    p.add_argument("--survey", type=input_file, help="the calibration survey table (for figures and data quality)")
+    p.add_argument("--transponder", type=position, metavar="E,N,U", help="override the result's transponder_n")
+    p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", help="override the result's lever_arm_b")
     p.add_argument("--levelled", action="store_true", help="the survey's x, y, z are levelled head-up fixes")
-    p.add_argument("--verification", metavar="CHECKS.json", help="checks written by usblcal verify --json")
-    p.add_argument("--out", metavar="OUT.html", help="report to write (default: RESULT with .html)")
+    p.add_argument("--verification", type=input_file, metavar="CHECKS.json", help="checks written by usblcal verify --json")
+    p.add_argument("--out", type=output_file, metavar="OUT.html", help="report to write (default: RESULT with .html)")
     return p
+
+
+def prepare(args) -> None:
+    """The default report path, RESULT with .html (checked before the run like --out)."""
+    if not args.out:
+        args.out = as_output(Path(args.result).with_suffix(".html"))
 
 
 def run(args) -> int:
@@ -40,7 +46,9 @@ def run(args) -> int:
     if args.verification:
         with open(args.verification, encoding="utf-8") as fh:
             verification = json.load(fh)
-    out = Path(args.out) if args.out else Path(args.result).with_suffix(".html")
+    if not args.out:
+        prepare(args)
+    out = Path(args.out)
     write_report(out, result, survey, verification=verification, source=str(args.result))
     print(export_text(export_table(result)))
     print(f"\nwrote {out}")

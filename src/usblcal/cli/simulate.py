@@ -4,24 +4,34 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._io import write_json_atomic
-from ..read.survey import write_survey
+from .. import _check
+from .._io import write_json_atomic, write_table_atomic
 from ..simulate import NOISE_FREE, Noise, seed_trial, simulate_survey
-from ._args import triple
+from ._args import angles, as_output, integer, lever_arm, number, output_file, output_table
 
 
 def register(sub):
     p = sub.add_parser("simulate", help="simulate a survey with known truth", description=__doc__)
-    p.add_argument("--out", required=True, help="survey table to write (.csv or .parquet)")
-    p.add_argument("--truth", help="truth JSON to write (default: OUT with .truth.json)")
+    p.add_argument("--out", required=True, type=output_table, help="survey table to write (.csv or .parquet)")
+    p.add_argument("--truth", type=output_file, help="truth JSON to write (default: OUT with .truth.json)")
     p.add_argument("--scenario", choices=["seed"], default="seed", help="the seed's sea trial (8 lines at 297 m)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (numpy Generator)")
-    p.add_argument("--misalignment", type=triple, metavar="A,B,G", help="true alpha,beta,gamma (deg)")
-    p.add_argument("--depth", type=float, metavar="M", help="transponder depth below the sea surface (default 297.09)")
-    p.add_argument("--lever-arm", type=triple, metavar="X,Y,Z", help="antenna -> transceiver, body frame (m)")
+    p.add_argument("--seed", type=integer(_check.SEED), default=0, help="random seed (numpy Generator)")
+    p.add_argument("--misalignment", type=angles, metavar="A,B,G", help="true alpha,beta,gamma (deg)")
+    p.add_argument("--depth", type=number(_check.DEPTH_M), metavar="M", help="transponder depth below the sea surface (default 297.09)")
+    p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", help="antenna -> transceiver, body frame (m)")
     p.add_argument("--noise-free", action="store_true", help="no instrument noise")
-    p.add_argument("--outliers", type=float, default=0.0, metavar="FRACTION", help="fraction of gross outliers")
+    p.add_argument("--outliers", type=number(_check.FRACTION), default=0.0, metavar="FRACTION", help="fraction of gross outliers")
     return p
+
+
+def truth_path(out) -> str:
+    """The default truth JSON of a table OUT: OUT with .truth.json."""
+    return str(out).rsplit(".", 1)[0] + ".truth.json"
+
+
+def prepare(args) -> None:
+    if not args.truth:
+        args.truth = as_output(truth_path(args.out))
 
 
 def run(args) -> int:
@@ -37,12 +47,12 @@ def run(args) -> int:
         e, n, _ = seed_trial().transponder_n
         overrides["transponder_n"] = (e, n, -args.depth)
     sim = simulate_survey(seed_trial(noise=noise, **overrides), np.random.default_rng(args.seed))
-    write_survey(sim.survey, args.out)
-    truth_path = args.truth or str(args.out).rsplit(".", 1)[0] + ".truth.json"
-    write_json_atomic(truth_path, sim.truth)
+    write_table_atomic(sim.survey.to_frame(), args.out)
+    truth = args.truth or truth_path(args.out)
+    write_json_atomic(truth, sim.truth)
     t = sim.truth
     print(f"wrote {args.out} ({t['n_fixes']} fixes, {len(sim.survey.line_labels)} lines, {t['n_outliers']} outliers) "
-          f"and {truth_path}")
+          f"and {truth}")
     print(f"truth: alpha={t['alpha_deg']} beta={t['beta_deg']} gamma={t['gamma_deg']} deg; "
           f"transponder {','.join(map(str, t['transponder_n']))}; lever arm {','.join(map(str, t['lever_arm_b']))}")
     return 0

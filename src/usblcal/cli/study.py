@@ -7,8 +7,11 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
-from .._io import write_json_atomic, write_text_atomic
+from .. import _check
+from .._io import current_run_id
 from ..design.study import VARIATIONS, markdown_table, other_table, run_study, summarize
+from ._args import integer, output_text
+from ._output import shown, write_json, write_text
 
 
 def register(sub):
@@ -16,18 +19,18 @@ def register(sub):
                        description=__doc__)
     p.add_argument("--variation", action="append", choices=sorted(VARIATIONS) + ["all"],
                    help="scenario set (repeatable; default: seed, the seed's sea trial; all: every set)")
-    p.add_argument("--trials", type=int, default=200, help="trials per scenario (default 200)")
-    p.add_argument("--workers", type=int, default=2, help="processes (default 2; results do not depend on it)")
-    p.add_argument("--seed", type=int, help="root seed of the trials (default 20130607, the docs' tables)")
-    p.add_argument("--markdown", metavar="OUT", help="write the tables as Markdown")
-    p.add_argument("--json", metavar="OUT", help="write the table rows as JSON")
+    p.add_argument("--trials", type=integer(_check.Range(2, 10 ** 7)), default=200, help="trials per scenario (default 200)")
+    p.add_argument("--workers", type=integer(_check.Range(1, 1024)), default=2,
+                   help="processes (default 2; results do not depend on it)")
+    p.add_argument("--seed", type=integer(_check.SEED), help="root seed of the trials (default 20130607, the docs' tables)")
+    p.add_argument("--markdown", type=output_text, metavar="OUT", help="write the tables as Markdown ('-': standard output)")
+    p.add_argument("--json", type=output_text, metavar="OUT",
+                   help="write the table rows as JSON, one object per scenario ('-': standard output)")
     return p
 
 
 def run(args) -> int:
-    if args.trials < 2:
-        from . import UsageError
-        raise UsageError("--trials must be at least 2")
+    run_id = getattr(args, "run_id", None) or current_run_id()
     names = args.variation or ["seed"]
     if "all" in names:
         names = list(VARIATIONS)
@@ -48,13 +51,14 @@ def run(args) -> int:
             print(f"### {title}\n\n{table}\n")
             md.append(f"### {cfg.name}\n\n{table}\n")
             js[cfg.name] = {"variation": name, "trials": args.trials, "seed": cfg.seed, "rows": rows,
-                            "other": {m: {k: [float(x) for x in v] for k, v in d.items()} for m, d in res.other.items()}}
+                            "other": {m: {k: [float(x) for x in v] for k, v in d.items()} for m, d in res.other.items()},
+                            "run_id": run_id}
     if args.markdown:
-        write_text_atomic(args.markdown, "\n".join(md))
-        print(f"wrote {args.markdown}")
+        write_text(args.markdown, "\n".join(md) + (f"\n<!-- usblcal run id: {run_id} -->\n" if run_id else ""))
+        print(f"wrote {shown(args.markdown)}")
     if args.json:
-        write_json_atomic(args.json, _finite(js))
-        print(f"wrote {args.json}")
+        write_json(args.json, _finite(js), stamp=False)     # keys are scenarios: each has its run_id
+        print(f"wrote {shown(args.json)}")
     return 0
 
 

@@ -11,11 +11,12 @@ from __future__ import annotations
 import dataclasses
 import json
 
-from .._io import write_json_atomic
 from ..api import load_calibration
 from ..read.survey import read_survey
 from ..verify import VerifyThresholds, verify
-from ._args import triple
+from ..verify.checks import THRESHOLD_RANGES
+from ._args import input_file, integer, lever_arm, number, output_file, output_text, position
+from ._output import shown, write_json
 
 
 def _pair(text: str) -> tuple[str, str]:
@@ -45,10 +46,10 @@ _HELP = {
 
 def register(sub):
     p = sub.add_parser("verify", help="spin and transit checks of a calibration (pass/fail)", description=__doc__)
-    p.add_argument("survey", help="verification survey table (CSV or Parquet, docs/survey-table.md)")
-    p.add_argument("--calibration", required=True, metavar="RESULT.json", help="result written by usblcal calibrate --json")
-    p.add_argument("--transponder", type=triple, metavar="E,N,U", help="transponder in the grid, U up (default: the result's)")
-    p.add_argument("--lever-arm", type=triple, metavar="X,Y,Z", help="antenna -> transceiver in the body frame (default: the result's)")
+    p.add_argument("survey", type=input_file, help="verification survey table (CSV or Parquet, docs/survey-table.md)")
+    p.add_argument("--calibration", required=True, type=input_file, metavar="RESULT.json", help="result written by usblcal calibrate --json")
+    p.add_argument("--transponder", type=position, metavar="E,N,U", help="transponder in the grid, U up (default: the result's)")
+    p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", help="antenna -> transceiver in the body frame (default: the result's)")
     p.add_argument("--levelled", action="store_true", help="x, y, z are levelled head-up fixes")
     p.add_argument("--spin", action="append", metavar="LEG", help="leg to use as a spin check (repeatable)")
     p.add_argument("--transit", action="append", type=_pair, metavar="A,B", help="pair of reciprocal lines (repeatable)")
@@ -57,12 +58,13 @@ def register(sub):
         if f.name == "reference":
             kw = {"choices": ["mean", "known"]}
         else:
-            unit = f.name.rsplit("_", 1)[-1]
-            kw = {"type": type(f.default), "metavar": unit.upper() if unit in ("pct", "m", "kn", "deg") else "N"}
+            unit, rng = f.name.rsplit("_", 1)[-1], THRESHOLD_RANGES[f.name]
+            kw = {"type": integer(rng) if rng.integer else number(rng),
+                  "metavar": unit.upper() if unit in ("pct", "m", "kn", "deg") else "N"}
         g.add_argument("--" + f.name.replace("_", "-"), dest="th_" + f.name, default=f.default, **kw,
                        help=f"{_HELP.get(f.name, '')} (default {f.default})".replace("%", "%%"))
-    p.add_argument("--json", metavar="OUT", help="write the checks as JSON")
-    p.add_argument("--report", metavar="OUT.html", help="write the HTML report with the verification")
+    p.add_argument("--json", type=output_text, metavar="OUT", help="write the checks as JSON ('-': standard output)")
+    p.add_argument("--report", type=output_file, metavar="OUT.html", help="write the HTML report with the verification")
     return p
 
 
@@ -89,8 +91,8 @@ def run(args) -> int:
           f"gamma={angles[2]:.4f} deg from {args.calibration}")
     print(res.table())
     if args.json:
-        write_json_atomic(args.json, res.to_dict())
-        print(f"wrote {args.json}")
+        write_json(args.json, {**res.to_dict(), "result_run_id": result.get("run_id")})
+        print(f"wrote {shown(args.json)}")
     if args.report:
         from ..report.html import write_report
         write_report(args.report, result, survey, verification=res.to_dict())

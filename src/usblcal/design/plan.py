@@ -33,6 +33,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .. import _check
 from ..estimate.lsq import PARAM_NAMES, LsqCalibrator
 from ..simulate.survey import (NOISE_FREE, SEED_COURSES_DEG, SEED_D_M, SEED_MISALIGNMENT_DEG, CirclePlan, LinePlan, Noise,
                                Scenario, box, cardinal_points, simulate_survey, spin)
@@ -43,14 +44,28 @@ __all__ = ["SEED_DEPTH_M", "parse_pattern", "plan_scenario", "truth_vector", "Cr
 SEED_DEPTH_M = 297.09
 
 
-def _nums(text: str, spec: str, lo: int, hi: int) -> list[float]:
+def _nums(text: str, spec: str, lo: int, hi: int, ranges=()) -> list[float]:
+    """The numbers after ':' of a pattern spec, each finite and inside its range in ``ranges``
+    (a name and a Range per position)."""
     parts = [p for p in text.split(",") if p.strip()] if text else []
     if not lo <= len(parts) <= hi:
         raise ValueError(f"pattern {spec!r}: expected {lo}-{hi} comma-separated numbers after ':'")
     try:
-        return [float(p) for p in parts]
+        vals = [float(p) for p in parts]
     except ValueError:
         raise ValueError(f"pattern {spec!r}: not a number in {text!r}") from None
+    for i, v in enumerate(vals):
+        name, rng = ranges[i] if i < len(ranges) else ("value", _check.FINITE)
+        why = rng.problem(v)
+        if why is not None:
+            raise ValueError(f"pattern {spec!r}: {name} {why}, got {parts[i].strip()}")
+    return vals
+
+
+_COURSE = ("course", _check.ANGLE_DEG)
+_OFFSET = ("offset", _check.Range(-1e5, 1e5, unit="m"))
+_HALF = ("half-length", _check.DISTANCE_M)
+_FIXES = ("fixes", _check.Range(1, 100_000, integer=True))
 
 
 def parse_pattern(spec: str, depth_m: float, prefix: str = "") -> list:
@@ -64,10 +79,10 @@ def parse_pattern(spec: str, depth_m: float, prefix: str = "") -> list:
                          crab_deg=(2.0 if i % 2 == 0 else -1.5))
                 for i, (c, d) in enumerate(zip(SEED_COURSES_DEG, SEED_D_M))]
     if name == "line":
-        v = _nums(rest, spec, 2, 3)
+        v = _nums(rest, spec, 2, 3, (_COURSE, _OFFSET, _HALF))
         return [LinePlan(f"{prefix}L1", v[0], v[1], half_length_m=v[2] if len(v) > 2 else depth_m)]
     if name == "lines":
-        v = _nums(rest, spec, 1, 3)
+        v = _nums(rest, spec, 1, 3, (("the number of lines", _check.Range(1, 360, integer=True)), _OFFSET, _HALF))
         n = int(v[0])
         if n < 1 or n != v[0]:
             raise ValueError(f"pattern {spec!r}: the number of lines must be a positive integer")
@@ -76,16 +91,16 @@ def parse_pattern(spec: str, depth_m: float, prefix: str = "") -> list:
         return [LinePlan(f"{prefix}L{i + 1}", (360.0 * i / n) % 360.0, off * (1 if i % 2 == 0 else -1), half_length_m=half)
                 for i in range(n)]
     if name == "circle":
-        v = _nums(rest, spec, 1, 2)
+        v = _nums(rest, spec, 1, 2, (("radius", _check.DISTANCE_M), ("turns", _check.Range(0.0, 100.0, lo_open=True))))
         return [CirclePlan(f"{prefix}C1", v[0], turns=v[1] if len(v) > 1 else 1.0)]
     if name == "spin":
-        v = _nums(rest, spec, 0, 1)
+        v = _nums(rest, spec, 0, 1, (_FIXES,))
         return [spin(f"{prefix}SPIN", fixes_per_heading=int(v[0]) if v else 50)]
     if name == "cardinal":
-        v = _nums(rest, spec, 1, 2)
+        v = _nums(rest, spec, 1, 2, (("offset", _check.DISTANCE_M), _FIXES))
         return cardinal_points(v[0], fixes_per_heading=int(v[1]) if len(v) > 1 else 50, prefix=f"{prefix}CP")
     if name == "box":
-        v = _nums(rest, spec, 1, 1)
+        v = _nums(rest, spec, 1, 1, (("half-size", _check.DISTANCE_M),))
         return box(v[0], prefix=f"{prefix}B")
     raise ValueError(f"unknown pattern {spec!r}: use seed, line:, lines:, circle:, spin, cardinal:, box:")
 
@@ -97,8 +112,14 @@ def plan_scenario(patterns, depth_m: float = SEED_DEPTH_M, noise: Noise | None =
 
     fix_interval_s: default 2 s at the seed's depth, scaled with depth (so a line of
     half-length = depth keeps about 200 fixes; deeper water also means slower pings)."""
-    if not depth_m > 0:
-        raise ValueError(f"depth must be positive, got {depth_m}")
+    depth_m = _check.number("depth_m", depth_m, _check.DEPTH_M)
+    misalignment_deg = _check.vector("misalignment_deg", misalignment_deg, _check.ANGLE_DEG)
+    lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)
+    fix_interval_s = _check.optional_number("fix_interval_s", fix_interval_s, _check.FIX_INTERVAL_S)
+    if isinstance(patterns, str):
+        patterns = [patterns]
+    if not patterns or not all(isinstance(p, str) for p in patterns):
+        raise ValueError(f"patterns must be one or more pattern specs (strings), got {patterns!r}")
     specs = [patterns] if isinstance(patterns, str) else list(patterns)
     specs = [part for sp in specs for part in sp.split("+")]     # "spin+circle:150" combines two
     legs = []
@@ -142,6 +163,7 @@ def cramer_rao(scenario: Scenario, calibrator: LsqCalibrator | None = None, seed
 
     The noise model is the calibrator's (sigma_range_m, sigma_angle_deg); the scenario's
     own noise is not used (the survey is simulated noise-free, motion drawn from ``seed``)."""
+    seed = _check.integer("seed", seed, _check.SEED)
     cal = calibrator if calibrator is not None else LsqCalibrator()
     sc = replace(scenario, noise=NOISE_FREE)
     sim = simulate_survey(sc, np.random.default_rng(seed))

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .. import _check
 from ..correct.course import line_geometry
 from ..estimate.lsq import LsqCalibrator
 from ..estimate.seed import ROLL_FROM, SeedEstimator, combine_lines, line_moments
@@ -68,6 +69,28 @@ class StudyConfig:
     lsq: tuple = (("lsq", ()),)
     seed: int = 20130607
     model_nav_noise: bool = True
+
+    def __post_init__(self):
+        c = _check
+        if not isinstance(self.name, str):
+            raise ValueError(f"name must be a string, got {self.name!r}")
+        c.number("depth_m", self.depth_m, c.DEPTH_M)
+        c.optional_number("d_ratio", self.d_ratio, c.Range(0.0, 10.0))
+        c.integer("n_lines", self.n_lines, c.Range(1, len(SEED_D_M)))
+        c.number("sigma_range_m", self.sigma_range_m, c.SIGMA_M)
+        c.number("sigma_angle_deg", self.sigma_angle_deg, c.SIGMA_ANGLE_DEG)
+        c.number("outlier_fraction", self.outlier_fraction, c.FRACTION)
+        c.number("range_error", self.range_error, c.Range(-0.5, 0.5))
+        c.number("latency_s", self.latency_s, c.Range(-60.0, 60.0, unit="s"))
+        c.number("transponder_error_m", self.transponder_error_m, c.Range(0.0, 1e4, unit="m"))
+        c.integer("seed", self.seed, c.SEED)
+        c.flag("model_nav_noise", self.model_nav_noise)
+        try:
+            labels = [(str(label), dict(opts)) for label, opts in self.lsq]
+        except (TypeError, ValueError):
+            raise ValueError(f"lsq must be (label, options) pairs, got {self.lsq!r}") from None
+        for label, opts in labels:     # every least-squares configuration must be a valid LsqCalibrator
+            LsqCalibrator(**{**self.noise_model(), **opts})
 
     def noise_model(self) -> dict:
         """The least squares' noise model: the simulated USBL noise and, with
@@ -185,8 +208,9 @@ class StudyResult:
 
 def run_study(cfg: StudyConfig, n_trials: int, workers: int = 1, crb: bool = True) -> StudyResult:
     """Run trials 0..n_trials-1 of ``cfg`` on ``workers`` processes (same result as serial)."""
-    if n_trials < 2:
-        raise ValueError(f"a study needs at least 2 trials, got {n_trials}")
+    n_trials = _check.integer("n_trials", n_trials, _check.Range(2, 10 ** 7))
+    workers = _check.integer("workers", workers, _check.Range(1, 1024))
+    crb = _check.flag("crb", crb)
     sc = study_scenario(cfg)
     if workers > 1:
         parts = [(list(range(k, n_trials, workers * 4)), cfg, sc) for k in range(workers * 4)]

@@ -30,7 +30,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
-from ..correct.soundspeed import make_model, mean_slowness
+from .. import _check
+from ..correct.soundspeed import MODELS, make_model, mean_slowness
 from ..frames import CONVENTION
 from ..read.pings import Pings
 from ..read.svp import SoundSpeedProfile
@@ -240,25 +241,25 @@ class BoxIn:
                  loss: str = "huber", f_scale: float | None = None, reject_at: float | None = 4.0,
                  max_nfev: int = 100, correlation_warn: float = 0.95, initial_n: dict | None = None,
                  bias_s: float | dict = 0.0):
-        if loss not in LOSSES:
-            raise ValueError(f"loss must be one of {LOSSES}, got {loss!r}")
-        if not sigma_travel_time_s > 0:
-            raise ValueError(f"sigma_travel_time_s must be positive, got {sigma_travel_time_s}")
-        if reject_at is not None and not reject_at > 0:
-            raise ValueError(f"reject_at must be positive or None, got {reject_at}")
-        self.model = model
-        self.speed_mps = speed_mps
-        self.fit_bias = bool(fit_bias)
-        self.fit_scale = bool(fit_scale)
-        self.fit_lever_arm = bool(fit_lever_arm)
-        self.sigma_travel_time_s = float(sigma_travel_time_s)
-        self.loss = loss
-        self.f_scale = float(f_scale) if f_scale is not None else _DEFAULT_F_SCALE[loss]
-        self.reject_at = None if reject_at is None else float(reject_at)
-        self.max_nfev = int(max_nfev)
-        self.correlation_warn = float(correlation_warn)
-        self.initial_n = dict(initial_n or {})
-        self.bias_s = dict(bias_s) if isinstance(bias_s, dict) else float(bias_s)
+        c = _check
+        self.model = c.choice("model", model, MODELS)
+        self.speed_mps = c.optional_number("speed_mps", speed_mps, c.SOUND_SPEED_MPS)
+        self.fit_bias = c.flag("fit_bias", fit_bias)
+        self.fit_scale = c.flag("fit_scale", fit_scale)
+        self.fit_lever_arm = c.flag("fit_lever_arm", fit_lever_arm)
+        self.sigma_travel_time_s = c.number("sigma_travel_time_s", sigma_travel_time_s, c.SIGMA_TIME_S)
+        self.loss = c.choice("loss", loss, LOSSES)
+        self.f_scale = _DEFAULT_F_SCALE[loss] if f_scale is None else c.number("f_scale", f_scale, c.K_SIGMA)
+        self.reject_at = c.optional_number("reject_at", reject_at, c.K_SIGMA)
+        self.max_nfev = c.integer("max_nfev", max_nfev, c.ITERATIONS)
+        self.correlation_warn = c.number("correlation_warn", correlation_warn, c.CORRELATION)
+        if initial_n is not None and not isinstance(initial_n, dict):
+            raise ValueError(f"initial_n must be a dict {{transponder id: (E, N, U)}}, got {initial_n!r}")
+        self.initial_n = {k: c.vector(f"initial_n[{k!r}]", v, c.POSITION_N) for k, v in (initial_n or {}).items()}
+        if isinstance(bias_s, dict):
+            self.bias_s = {k: c.number(f"bias_s[{k!r}]", v, c.TIME_BIAS_S) for k, v in bias_s.items()}
+        else:
+            self.bias_s = c.number("bias_s", bias_s, c.TIME_BIAS_S)
 
     # ---- model ---------------------------------------------------------------------------
     def _unpack(self, x):
@@ -385,6 +386,8 @@ class BoxIn:
         starting value when the lever arm is free. surface_height: the grid height U of the
         sea surface (depth = surface_height - U).
         """
+        lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)
+        surface_height = _check.number("surface_height", surface_height, _check.HEIGHT_M)
         self._sm = make_model(self.model, svp, self.speed_mps)
         self._obs = obs = PingObservations(pings, self._sm, surface_height)
         self._ids, self._m, self._tid, self._origin, self._tt = obs.ids, len(obs.ids), obs.tid, obs.origin, obs.tt

@@ -22,10 +22,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..correct.soundspeed import make_model
+from .. import _check
+from ..correct.soundspeed import MODELS, make_model
 from ..read.pings import Pings
 from ..read.survey import Survey
 from ..read.svp import SoundSpeedProfile
+from .boxin import LOSSES as PING_LOSSES
 from .boxin import BoxIn, PingObservations
 from .lsq import PARAM_NAMES, LsqCalibrator
 
@@ -84,14 +86,15 @@ class JointCalibrator(LsqCalibrator):
                  bias_s: float = 0.0, fit_sound_speed: bool = False, sigma_travel_time_s: float = 5e-5,
                  ping_loss: str = "huber", ping_reject_at: float | None = 4.0, **lsq_settings):
         super().__init__(**lsq_settings)
-        self.sound_model = sound_model
-        self.speed_mps = speed_mps
-        self.fit_bias = bool(fit_bias)
-        self.bias_s = float(bias_s)
-        self.fit_sound_speed = bool(fit_sound_speed)
-        self.sigma_travel_time_s = float(sigma_travel_time_s)
-        self.ping_loss = ping_loss
-        self.ping_reject_at = ping_reject_at
+        c = _check
+        self.sound_model = c.choice("sound_model", sound_model, MODELS)
+        self.speed_mps = c.optional_number("speed_mps", speed_mps, c.SOUND_SPEED_MPS)
+        self.fit_bias = c.flag("fit_bias", fit_bias)
+        self.bias_s = c.number("bias_s", bias_s, c.TIME_BIAS_S)
+        self.fit_sound_speed = c.flag("fit_sound_speed", fit_sound_speed)
+        self.sigma_travel_time_s = c.number("sigma_travel_time_s", sigma_travel_time_s, c.SIGMA_TIME_S)
+        self.ping_loss = c.choice("ping_loss", ping_loss, PING_LOSSES)
+        self.ping_reject_at = c.optional_number("ping_reject_at", ping_reject_at, c.K_SIGMA)
         self._pings_block = None
         self._ping_start = (0.0, 1.0)
 

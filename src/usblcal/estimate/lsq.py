@@ -56,6 +56,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import _check
 from ..frames import CONVENTION, attitude2C_nb, misalignment2C_bt, rot_x, rot_y, rot_z
 from ..read.survey import Survey
 
@@ -380,6 +381,15 @@ def _to_output(x: np.ndarray) -> np.ndarray:
     return y
 
 
+def _sigmas(name: str, value, rng):
+    """None, one 1-sigma for all three components, or three (each inside ``rng``)."""
+    if value is None:
+        return None
+    if np.ndim(value) == 0:
+        return _check.number(name, value, rng)
+    return _check.vector(name, value, rng)
+
+
 class LsqCalibrator:
     """Joint least-squares USBL calibration (see the module docstring for the model).
 
@@ -416,39 +426,36 @@ class LsqCalibrator:
                  warn_correlation: float = 0.95, start_deg=(0.0, 0.0, 0.0), sigma_heading_deg: float = 0.0,
                  sigma_pitch_deg: float = 0.0, sigma_roll_deg: float = 0.0, sigma_gnss_h_m: float = 0.0,
                  sigma_gnss_v_m: float = 0.0):
-        if estimate_transponder not in TRANSPONDER_MODES:
-            raise ValueError(f"estimate_transponder must be one of {TRANSPONDER_MODES}, got {estimate_transponder!r}")
+        c = _check
+        self.estimate_transponder = c.choice("estimate_transponder", estimate_transponder, TRANSPONDER_MODES)
         if estimate_transponder == "prior" and transponder_sigma is None:
             raise ValueError("estimate_transponder='prior' needs transponder_sigma=(sE, sN, sU) in m")
-        if loss not in LOSSES:
-            raise ValueError(f"loss must be one of {LOSSES}, got {loss!r}")
-        if not loss_scale > 0:
-            raise ValueError(f"loss_scale must be positive, got {loss_scale}")
-        if not reject_sigma > 0:
-            raise ValueError(f"reject_sigma must be positive, got {reject_sigma}")
-        if max_iter < 1:
-            raise ValueError(f"max_iter must be at least 1, got {max_iter}")
-        self.estimate_transponder = estimate_transponder
-        self.transponder_sigma = transponder_sigma
-        self.range_scale = bool(range_scale)
-        self.lever_arm = bool(lever_arm)
-        self.lever_arm_sigma = lever_arm_sigma
-        self.latency = bool(latency)
-        self.sigma_range_m = float(sigma_range_m)
-        self.sigma_angle_deg = float(sigma_angle_deg)
-        self.loss = loss
-        self.loss_scale = float(loss_scale)
-        self.reject_sigma = float(reject_sigma)
-        self.max_iter = int(max_iter)
-        self.tol = float(tol)
-        self.warn_sigma = {**WARN_SIGMA, **(warn_sigma or {})}
-        self.warn_correlation = float(warn_correlation)
-        self.start_deg = tuple(float(v) for v in start_deg)
-        self.sigma_heading_deg = float(sigma_heading_deg)
-        self.sigma_pitch_deg = float(sigma_pitch_deg)
-        self.sigma_roll_deg = float(sigma_roll_deg)
-        self.sigma_gnss_h_m = float(sigma_gnss_h_m)
-        self.sigma_gnss_v_m = float(sigma_gnss_v_m)
+        self.transponder_sigma = _sigmas("transponder_sigma", transponder_sigma, c.PRIOR_SIGMA_M)
+        self.range_scale = c.flag("range_scale", range_scale)
+        self.lever_arm = c.flag("lever_arm", lever_arm)
+        self.lever_arm_sigma = _sigmas("lever_arm_sigma", lever_arm_sigma, c.SIGMA_M)
+        self.latency = c.flag("latency", latency)
+        self.sigma_range_m = c.number("sigma_range_m", sigma_range_m, c.SIGMA_M)
+        self.sigma_angle_deg = c.number("sigma_angle_deg", sigma_angle_deg, c.SIGMA_ANGLE_DEG)
+        self.loss = c.choice("loss", loss, LOSSES)
+        self.loss_scale = c.number("loss_scale", loss_scale, c.K_SIGMA)
+        self.reject_sigma = c.number("reject_sigma", reject_sigma, c.K_SIGMA)
+        self.max_iter = c.integer("max_iter", max_iter, c.ITERATIONS)
+        self.tol = c.number("tol", tol, c.TOL)
+        if warn_sigma is not None and not isinstance(warn_sigma, dict):
+            raise ValueError(f"warn_sigma must be a dict of {sorted(WARN_SIGMA)}, got {warn_sigma!r}")
+        unknown = sorted(set(warn_sigma or {}) - set(WARN_SIGMA))
+        if unknown:
+            raise ValueError(f"warn_sigma: unknown key(s) {unknown}; known: {sorted(WARN_SIGMA)}")
+        self.warn_sigma = {**WARN_SIGMA, **{k: c.number(f"warn_sigma[{k!r}]", v, c.POSITIVE)
+                                            for k, v in (warn_sigma or {}).items()}}
+        self.warn_correlation = c.number("warn_correlation", warn_correlation, c.CORRELATION)
+        self.start_deg = c.vector("start_deg", start_deg, c.ANGLE_DEG)
+        self.sigma_heading_deg = c.number("sigma_heading_deg", sigma_heading_deg, c.NAV_SIGMA_DEG)
+        self.sigma_pitch_deg = c.number("sigma_pitch_deg", sigma_pitch_deg, c.NAV_SIGMA_DEG)
+        self.sigma_roll_deg = c.number("sigma_roll_deg", sigma_roll_deg, c.NAV_SIGMA_DEG)
+        self.sigma_gnss_h_m = c.number("sigma_gnss_h_m", sigma_gnss_h_m, c.NAV_SIGMA_M)
+        self.sigma_gnss_v_m = c.number("sigma_gnss_v_m", sigma_gnss_v_m, c.NAV_SIGMA_M)
 
     def nav_sigma(self) -> tuple:
         """(heading, pitch, roll deg; GNSS E, N, U m) 1-sigmas propagated into the fix covariance."""
@@ -567,6 +574,8 @@ class LsqCalibrator:
         (prior) or the known position (fixed). lever_arm_b: antenna -> transceiver (b),
         the known value or the prior mean.
         """
+        transponder_n = _check.vector("transponder_n", transponder_n, _check.POSITION_N)
+        lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)
         x0 = self.start_vector(transponder_n, lever_arm_b)
         names = self.free_names()
         free = np.array([PARAM_NAMES.index(n) for n in names])

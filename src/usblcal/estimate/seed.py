@@ -29,6 +29,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from .. import _check
 from ..correct.course import LineGeometry, line_geometry
 from ..frames import CONVENTION, misalignment2C_bt
 from ..read.survey import Survey
@@ -219,16 +220,10 @@ class SeedEstimator:
 
     def __init__(self, roll_from: str = "x", tol_deg: float = 1e-3, max_iter: int = 50,
                  ill_conditioned_ratio: float = 5.0):
-        if roll_from not in ROLL_FROM:
-            raise ValueError(f"roll_from must be one of {ROLL_FROM}, got {roll_from!r}")
-        if not tol_deg > 0:
-            raise ValueError(f"tol_deg must be positive, got {tol_deg}")
-        if max_iter < 1:
-            raise ValueError(f"max_iter must be at least 1, got {max_iter}")
-        self.roll_from = roll_from
-        self.tol_deg = float(tol_deg)
-        self.max_iter = int(max_iter)
-        self.ill_conditioned_ratio = float(ill_conditioned_ratio)
+        self.roll_from = _check.choice("roll_from", roll_from, ROLL_FROM)
+        self.tol_deg = _check.number("tol_deg", tol_deg, _check.TOL_DEG)
+        self.max_iter = _check.integer("max_iter", max_iter, _check.ITERATIONS)
+        self.ill_conditioned_ratio = _check.number("ill_conditioned_ratio", ill_conditioned_ratio, _check.RATIO)
 
     def fit_line(self, label: str, geom: LineGeometry, moments: LineMoments) -> LineResult:
         """Iterate eqs 9-13 on one line's moments."""
@@ -294,8 +289,8 @@ class SeedEstimator:
         transponder_n: the known transponder position (E, N, U) in n, U up (negative
         below the surface); lever_arm_b: antenna -> transceiver in b.
         """
-        T = np.asarray(transponder_n, dtype=float).reshape(3)
-        lever = np.asarray(lever_arm_b, dtype=float).reshape(3)
+        T = np.array(_check.vector("transponder_n", transponder_n, _check.POSITION_N))
+        lever = np.array(_check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M))
         results, geoms = [], {}
         for label, idx in survey.line_selectors().items():
             geom = line_geometry(survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever,

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from .._io import atomic_path
+from .._io import atomic_path, png_metadata
 from ..correct.course import corrected_fixes
 from ..estimate.seed import SeedEstimator
 from ..frames import misalignment2C_bt
@@ -158,7 +158,7 @@ def iterations_figure(survey: Survey, est: SeedEstimator, label: str) -> Figure:
 
 def _save(fig: Figure, path: Path) -> Path:
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png", bbox_inches="tight")
+        fig.savefig(tmp, dpi=110, format="png", bbox_inches="tight", metadata=png_metadata())
     return path
 
 
@@ -166,8 +166,7 @@ def write_seed_figures(out_dir: str | Path, survey: Survey, results: dict[str, S
                        line: str | None = None) -> list[Path]:
     """Write the standard figure set of a seed calibration; ``results`` maps a name
     ('x', 'z', 'both') to a fitted estimator. Returns the paths written."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = Path(out_dir)            # created by the first write if missing
     first = next(iter(results.values()))
     line = line or next(iter(first.geometry_))
     paths = [_save(tracks_figure(survey, first), out / "fig05_tracks.png"),

@@ -28,7 +28,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .._io import write_text_atomic
+from .._io import current_run_id, write_text_atomic
 from ..correct.course import line_geometry
 from ..frames import misalignment2C_bt
 from ..read.survey import Survey
@@ -394,14 +394,17 @@ def _least_squares(result: dict) -> str:
 
 def build_report(result: dict, survey: Survey | None = None, *, verification: dict | None = None,
                  source: str | None = None, title: str | None = None, run_checks: bool = True,
-                 figures: bool = True) -> str:
+                 figures: bool = True, run_id: str | None = None) -> str:
     """The report as one HTML string (see module docstring).
 
     result: a usblcal result dict; survey: the survey it was computed from (figures, data
     quality, positioning; without it the result's own ``positioning`` is used if present);
     verification: a ``VerifyResult.to_dict()`` to include; otherwise, with ``run_checks``
     and a survey, the spin and transit checks are run on the survey itself. ``figures=False``
-    leaves the figures out (faster; the tables are unchanged).
+    leaves the figures out (faster; the tables are unchanged). ``run_id``: the run writing
+    the report (default: the current ``usblcal._io.run_scope``'s), in a meta tag
+    ``usblcal-run-id`` and on the page with the result's own ``run_id`` (the run that made
+    the result shown; also in the meta tag ``usblcal-result-run-id``).
     """
     from .. import __version__
     from ..verify import calibration_checks, verify
@@ -436,11 +439,16 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
         checks += [c.to_dict() for c in v.checks]
         vwarn = [w for w in v.warnings if not w.startswith("no spin station")]
         auto = True
+    run_id = run_id or current_run_id()
+    result_run = result.get("run_id") if isinstance(result.get("run_id"), str) else None
     parts = [f"<h1>{_e(title or 'USBL calibration report')}</h1>",
              f"<p class=small>usblcal {_e(__version__)} — written "
              f"{_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}"
              + (f" — survey {_e(survey.source)}, {len(survey)} fixes" if survey is not None else " — no survey given: "
                 "no figures or data quality") + "</p>",
+             f"<p class=small id=run>Run id of this report: <code>{_e(run_id or 'not recorded')}</code> — it shows the "
+             f"result of run <code>{_e(result_run or 'not recorded')}</code>"
+             + (" (written by the same run)" if result_run and result_run == run_id else "") + "</p>",
              _summary(result, checks, source), _values_to_enter(result), _checks_section(checks, verification, auto, vwarn)]
     if before and after:
         parts.append(_positioning(before, after, pos_note))
@@ -460,7 +468,9 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
         for fid, cap, fig in report_figures(result, survey):
             parts.append(f"<figure id=\"{_e(fid)}\"><img alt=\"{_e(cap)}\" src=\"{_png(fig)}\">"
                          f"<figcaption>{_e(cap)}</figcaption></figure>")
-    return ("<!DOCTYPE html>\n<html lang=en><head><meta charset=utf-8>"
+    meta = "".join(f'<meta name="{k}" content="{_e(v)}">' for k, v in (("usblcal-run-id", run_id),
+                                                                       ("usblcal-result-run-id", result_run)) if v)
+    return ("<!DOCTYPE html>\n<html lang=en><head><meta charset=utf-8>" + meta +
             f"<title>{_e(title or 'USBL calibration report')}</title><style>{_CSS}</style></head><body>\n"
             + "\n".join(p for p in parts if p) + "\n</body></html>\n")
 

@@ -36,16 +36,34 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
+from .._check import Range
 from ..correct.course import fit_course
 from ..frames import CONVENTION, misalignment2C_bt, wrap_deg
 from ..read.survey import Survey
 from ..report.positioning import georeference_survey
 from ..report.summary import circular_stats_deg
 
-__all__ = ["VerifyThresholds", "CheckResult", "VerifyResult", "verify", "calibration_checks", "classify_legs", "heading_groups",
+__all__ = ["THRESHOLD_RANGES", "VerifyThresholds", "CheckResult", "VerifyResult", "verify", "calibration_checks", "classify_legs", "heading_groups",
            "reciprocal_pairs", "spin_check", "transit_check"]
 
 KNOT = 1852.0 / 3600.0
+
+
+#: The allowed range of each numeric threshold of :class:`VerifyThresholds`.
+THRESHOLD_RANGES = {
+    "spin_share_pct": Range(0.0, 100.0, lo_open=True, unit="%"),
+    "spin_radius_pct": Range(0.0, 100.0, lo_open=True, unit="%"),
+    "surface_error_m": Range(0.0, 1000.0, unit="m"),
+    "spin_heading_mean_pct": Range(0.0, 100.0, lo_open=True, unit="%"),
+    "transit_agree_pct": Range(0.0, 100.0, lo_open=True, unit="%"),
+    "transit_min_extent_pct_depth": Range(0.0, 10000.0, unit="%"),
+    "transit_max_speed_kn": Range(0.0, 100.0, lo_open=True, unit="kn"),
+    "heading_gap_deg": Range(0.0, 360.0, lo_open=True, unit="deg"),
+    "min_fixes_per_heading": Range(1, 10 ** 9, integer=True),
+    "reciprocal_tol_deg": Range(0.0, 90.0, lo_open=True, unit="deg"),
+    "station_max_extent_pct_depth": Range(0.0, 10000.0, lo_open=True, unit="%"),
+    "line_min_aspect": Range(0.0, 1e6, unit=""),
+}
 
 
 @dataclass(frozen=True)
@@ -81,11 +99,8 @@ class VerifyThresholds:
     def __post_init__(self):
         if self.reference not in ("mean", "known"):
             raise ValueError(f"reference must be 'mean' or 'known', got {self.reference!r}")
-        for name in ("spin_share_pct", "spin_radius_pct", "spin_heading_mean_pct", "transit_agree_pct"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        if self.surface_error_m < 0:
-            raise ValueError(f"surface_error_m must not be negative, got {self.surface_error_m}")
+        for name, rng in THRESHOLD_RANGES.items():
+            rng.check(name, getattr(self, name))
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -1,0 +1,76 @@
+"""What the command line echoes from data, made safe for a terminal.
+
+Labels, file names, transponder codes and error messages come from the user's files: an
+ANSI escape sequence or a carriage return in one would otherwise reach the terminal and
+recolour, move the cursor, hide or overwrite text. :func:`printable` writes every
+control or format character (C0 and C1 controls including ESC, DEL, bidirectional
+overrides, zero-width characters, line and paragraph separators) as a visible
+``\\xNN`` / ``\\uNNNN`` escape. ``main`` routes everything the CLI prints through
+:class:`SanitizedStream`, so no printing path can forget it.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+import sys
+
+__all__ = ["printable", "SanitizedStream", "SanitizedStderrHandler"]
+
+
+def _escape(ch: str) -> str:
+    o = ord(ch)
+    if o < 0x100:
+        return f"\\x{o:02x}"
+    if o < 0x10000:
+        return f"\\u{o:04x}"
+    return f"\\U{o:08x}"
+
+
+def printable(text, newlines: bool = True) -> str:
+    """``text`` (any object, through ``str``) with every non-printable character escaped.
+
+    Tabs and spaces stay; newlines stay when ``newlines`` (the default; use False for a
+    single field such as a label, so it cannot start a fake line of output)."""
+    s = str(text)
+    if s.isprintable():
+        return s
+    keep = "\n\t" if newlines else "\t"
+    return "".join(ch if (ch.isprintable() or ch in keep or ch == " ") else _escape(ch) for ch in s)
+
+
+class SanitizedStream(io.TextIOBase):
+    """A text stream writing :func:`printable` text to ``raw``."""
+
+    def __init__(self, raw):
+        self.raw = raw
+
+    def write(self, s: str) -> int:
+        self.raw.write(printable(s))
+        return len(s)
+
+    def flush(self) -> None:
+        self.raw.flush()
+
+    def writable(self) -> bool:
+        return True
+
+    def isatty(self) -> bool:
+        return bool(getattr(self.raw, "isatty", lambda: False)())
+
+    def fileno(self) -> int:
+        return self.raw.fileno()
+
+    @property
+    def encoding(self):
+        return getattr(self.raw, "encoding", "utf-8")
+
+
+class SanitizedStderrHandler(logging.Handler):
+    """A logging handler writing :func:`printable` records to the current ``sys.stderr``."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            sys.stderr.write(printable(self.format(record)) + "\n")
+        except Exception:
+            self.handleError(record)
