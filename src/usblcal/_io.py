@@ -168,11 +168,15 @@ def _sweep_stale(target: Path) -> None:
 def _new_temporary(target: Path, mode: int | None) -> Path:
     while True:
         tmp = target.with_name(f".{target.name}.{os.getpid()}.{next(_COUNTER)}.part")
+        _LIVE.add(tmp)                  # registered before it exists: a signal in between cannot orphan it
         try:
             fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
         except FileExistsError:
+            _LIVE.discard(tmp)
             continue
-        _LIVE.add(tmp)
+        except BaseException:
+            _LIVE.discard(tmp)
+            raise
         try:
             if mode is not None:
                 os.fchmod(fd, mode)

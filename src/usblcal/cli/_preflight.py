@@ -30,7 +30,7 @@ __all__ = ["declared_paths", "check_paths"]
 def _label(action) -> str:
     if action.option_strings:
         return max(action.option_strings, key=len)
-    return str(action.metavar or action.dest).upper()
+    return str(action.metavar) if isinstance(action.metavar, str) else action.dest.upper()
 
 
 def _flatten(v):

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import io
 import logging
+import os
 import sys
 
 __all__ = ["printable", "SanitizedStream", "SanitizedStderrHandler"]
@@ -44,13 +45,34 @@ class SanitizedStream(io.TextIOBase):
 
     def __init__(self, raw):
         self.raw = raw
+        self.closed_by_reader = False
+
+    def _reader_gone(self) -> None:
+        """The reader of a pipe went away (``usblcal ... | head``): the messages stop, the
+        run goes on and still writes its files. The stream is pointed at /dev/null so the
+        interpreter's final flush does not complain."""
+        self.closed_by_reader = True
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, self.raw.fileno())
+            os.close(devnull)
+        except (OSError, AttributeError, ValueError, io.UnsupportedOperation):
+            pass
 
     def write(self, s: str) -> int:
-        self.raw.write(printable(s))
+        if not self.closed_by_reader:
+            try:
+                self.raw.write(printable(s))
+            except BrokenPipeError:
+                self._reader_gone()
         return len(s)
 
     def flush(self) -> None:
-        self.raw.flush()
+        if not self.closed_by_reader:
+            try:
+                self.raw.flush()
+            except BrokenPipeError:
+                self._reader_gone()
 
     def writable(self) -> bool:
         return True
