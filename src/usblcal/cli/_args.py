@@ -11,6 +11,7 @@ mark which arguments are read and which are written; ``main`` checks them all
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from collections.abc import Callable, Sequence
 
 from .. import _check
@@ -47,7 +48,7 @@ def number(rng: Range = FINITE) -> Callable[[str], float]:
 
 def integer(rng: Range = Range(integer=True)) -> Callable[[str], int]:
     """argparse type: a whole number inside ``rng``."""
-    return _scalar(rng, int, "expected a whole number", "integer")
+    return _scalar(dataclasses.replace(rng, integer=True), int, "expected a whole number", "integer")
 
 
 def vector3(rng: Range | Sequence[Range] = FINITE, what: str = "numbers") -> Callable[[str], tuple[float, float, float]]:

@@ -116,6 +116,8 @@ def plan_scenario(patterns, depth_m: float = SEED_DEPTH_M, noise: Noise | None =
     misalignment_deg = _check.vector("misalignment_deg", misalignment_deg, _check.ANGLE_DEG)
     lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)
     fix_interval_s = _check.optional_number("fix_interval_s", fix_interval_s, _check.FIX_INTERVAL_S)
+    if noise is not None and not isinstance(noise, Noise):
+        raise ValueError(f"noise must be a usblcal.simulate.Noise or None, got {noise!r}")
     if isinstance(patterns, str):
         patterns = [patterns]
     if not patterns or not all(isinstance(p, str) for p in patterns):

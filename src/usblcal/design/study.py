@@ -90,7 +90,10 @@ class StudyConfig:
         except (TypeError, ValueError):
             raise ValueError(f"lsq must be (label, options) pairs, got {self.lsq!r}") from None
         for label, opts in labels:     # every least-squares configuration must be a valid LsqCalibrator
-            LsqCalibrator(**{**self.noise_model(), **opts})
+            try:
+                LsqCalibrator(**{**self.noise_model(), **opts})
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"lsq configuration {label!r}: {exc}") from None
 
     def noise_model(self) -> dict:
         """The least squares' noise model: the simulated USBL noise and, with
