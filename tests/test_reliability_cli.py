@@ -442,6 +442,16 @@ def test_one_run_id_on_the_json_and_the_report_which_names_its_result(sim, tmp_p
     assert _io.run_id_of(out) != rid and f"it shows the result of run <code>{rid}</code>" in page
 
 
+def test_every_file_of_the_demo_has_the_one_run_id(tmp_path, capsys, no_figures):
+    d = tmp_path / "demo"
+    assert main(["demo", "--out", str(d), "--no-figures"]) == 0
+    ids = {p.name: _io.run_id_of(p) for p in d.iterdir() if not p.name.endswith(".run.json")}
+    assert set(ids) == {"survey.csv", "truth.json", "result_roll_x.json", "result_roll_z.json", "result_roll_both.json",
+                        "report.html"}
+    assert len(set(ids.values())) == 1 and None not in ids.values()
+    assert "(written by the same run)" in (d / "report.html").read_text()
+
+
 def test_tables_carry_the_run_id_without_changing_the_table(tmp_path, capsys):
     import polars as pl
     assert main(["simulate", "--out", str(tmp_path / "s.csv"), "--seed", "1"]) == 0
