@@ -25,10 +25,9 @@ import stat
 import subprocess
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from usblcal import _check, _io
+from usblcal import _io
 from usblcal.cli import build_parser, main
 from usblcal.cli._args import input_file, output_dir
 from usblcal.cli._sanitize import printable
@@ -398,6 +397,20 @@ def test_a_failing_run_replaces_none_of_its_outputs(sim, tmp_path, capsys, monke
                  str(tmp_path / "r.html")]) == 2
     assert "report broke" in capsys.readouterr().err
     assert (tmp_path / "r.json").read_text() == "old" and not (tmp_path / "r.html").exists()
+    assert not list(tmp_path.glob(".*.part"))
+
+
+def test_ingest_keeps_its_line_table_and_plot_when_the_survey_is_refused(tmp_path, capsys):
+    """The one deliberate partial set: the diagnostics are written, the survey is not."""
+    from ingest_sim import simulate_logs
+    logs, _ = simulate_logs(tmp_path, half_length=150.0)
+    out = tmp_path / "o.csv"
+    assert main(["ingest", *map(str, logs), "--layout", "navipac", "--epsg", "3826", "--out", str(out),
+                 "--lines", "none"]) == 2
+    assert "nothing written to" in capsys.readouterr().err
+    assert not out.exists()
+    rid = _io.run_id_of(tmp_path / "o.lines.csv")
+    assert rid and rid == _io.run_id_of(tmp_path / "o.lines.png")
     assert not list(tmp_path.glob(".*.part"))
 
 

@@ -172,8 +172,7 @@ def paths(args):
 
 
 def run(args) -> int:
-    if getattr(args, "lines_table", None) is None or getattr(args, "lines_plot", None) is None:
-        prepare(args)
+    prepare(args)          # (main has; a no-op then)
     cfg = config_from_args(args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", LogWarning)
