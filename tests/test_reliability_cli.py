@@ -720,9 +720,9 @@ def test_study_and_bound_runners_validate(sim):
 
 def test_printable_escapes_controls_and_keeps_text():
     assert printable("L1 ± 0.5 m\tok\n") == "L1 ± 0.5 m\tok\n"
-    assert printable("\x1b[31mred\x1b[0m\r") == "\\x1b[31mred\\x1b[0m\\x0d"
+    assert printable("\x1b[31mred\x1b[0m\r") == "\\x1b[31mred\\x1b[0m\\r"
     assert printable("a\u202eb\u200bc\x7f\x9b") == "a\\u202eb\\u200bc\\x7f\\x9b"
-    assert printable("two\nlines", newlines=False) == "two\\x0alines"
+    assert printable("two\nlines", newlines=False) == "two\\nlines"
 
 
 def test_labels_with_escape_codes_are_printed_escaped(sim, tmp_path, capsys):
