@@ -746,3 +746,35 @@ def test_argparse_errors_are_escaped_too(capsys):
         main(["calibrate", "s.csv", TP, "extra\x1b[31m"])
     err = capsys.readouterr().err
     assert "\x1b" not in err and "\\x1b[31m" in err
+
+
+# ---- tables with comment lines: refused unless the user names a comment prefix ----------------
+
+def test_comment_prefix_is_opt_in_for_every_table_command(sim, tmp_path, capsys):
+    """A '#' line is data unless --comment-prefix says otherwise (calibrate, apply, verify, report)."""
+    text = (sim / "s.csv").read_text()
+    commented = tmp_path / "c.csv"
+    commented.write_text("# logged by the survey computer\n" + text)
+    runs = {
+        "calibrate": ["calibrate", str(commented), TP, LA],
+        "apply": ["apply", str(commented), TP, LA, "--angles", "1,5,2"],
+        "verify": ["verify", str(commented), "--calibration", str(sim / "r.json")],
+        "report": ["report", str(sim / "r.json"), "--survey", str(commented), "--out", str(tmp_path / "r.html")],
+    }
+    for name, argv in runs.items():
+        assert main(argv) == 2, name
+        assert "comment" in capsys.readouterr().err, name
+        assert main(argv + ["--comment-prefix", "#"]) in (0, 1), name     # verify: 1 = a check failed
+        capsys.readouterr()
+
+
+def test_comment_prefix_reaches_the_profile_and_ping_readers(tmp_path, capsys):
+    pings, svp = tmp_path / "p.csv", tmp_path / "svp.csv"
+    assert main(["simulate-pings", "--out", str(pings), "--svp-out", str(svp), "--seed", "3"]) == 0
+    for f in (pings, svp):
+        f.write_text("# logged 2026-12-01\n" + f.read_text())
+    capsys.readouterr()
+    argv = ["boxin", str(pings), "--svp", str(svp)]
+    assert main(argv) == 2
+    assert "comment" in capsys.readouterr().err
+    assert main(argv + ["--comment-prefix", "#"]) == 0

@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 from .. import _check
 from .._check import FINITE, Range
 
-__all__ = ["number", "integer", "vector3", "triple", "position", "lever_arm", "angles", "InputPath", "OutputPath",
+__all__ = ["add_comment_arg", "comment_prefix", "number", "integer", "vector3", "triple", "position", "lever_arm", "angles", "InputPath", "OutputPath",
            "OutputDir", "input_file", "output", "output_file", "output_text", "output_table", "output_dir",
            "as_output"]
 
@@ -149,3 +149,18 @@ def as_output(path: str, like: Callable[[str], OutputPath] = output_file) -> Out
 def output_dir(text: str) -> OutputDir:
     """argparse type: a folder to write into."""
     return OutputDir(_nonempty(text))
+
+
+def add_comment_arg(p) -> None:
+    """--comment-prefix TEXT: lines of the input tables that start with TEXT are comments.
+
+    Off by default: a table's rows are data, and a line label like ``#3`` keeps its fixes
+    (docs/survey-table.md)."""
+    p.add_argument("--comment-prefix", metavar="TEXT", type=_nonempty,
+                   help="skip lines of the input tables (survey, pings, SVP, line windows) that start with TEXT "
+                        "(default: none; every row is data)")
+
+
+def comment_prefix(args) -> str | None:
+    """The --comment-prefix of the parsed options (None when the command has none or it is not given)."""
+    return getattr(args, "comment_prefix", None)

@@ -17,7 +17,6 @@ options and files:
 
 from __future__ import annotations
 
-import glob
 import os
 from pathlib import Path
 
@@ -70,9 +69,7 @@ def _stat(path: str):
 
 
 def _input_files(path: str) -> list[str]:
-    """The files an input names (a pattern that names no file is expanded, as a reader may)."""
-    if not os.path.exists(path) and glob.has_magic(path):
-        return sorted(glob.glob(path)) or [path]
+    """The files an input names: exactly that path (readers never expand patterns)."""
     return [path]
 
 

@@ -9,7 +9,7 @@ from ..frames import misalignment2C_bt
 from ..read.survey import read_survey
 from ..report.positioning import georeference_survey, positioning_stats
 from ..report.tables import positioning_table
-from ._args import angles, input_file, output
+from ._args import add_comment_arg, angles, comment_prefix, input_file, output
 from ._output import shown, write_table
 from .calibrate import add_survey_args
 
@@ -27,7 +27,7 @@ def register(sub):
 
 
 def run(args) -> int:
-    survey = read_survey(args.survey, levelled=args.levelled)
+    survey = read_survey(args.survey, levelled=args.levelled, comment_prefix=comment_prefix(args))
     angles = load_calibration(args.calibration) if args.calibration else args.angles
     C_bt = misalignment2C_bt(*angles)
     before = positioning_stats(survey, args.transponder, args.lever_arm, None)

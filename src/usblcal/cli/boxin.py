@@ -7,7 +7,7 @@ from ..correct.soundspeed import MODELS
 from ..estimate.boxin import LOSSES, BoxIn
 from ..read.pings import read_pings
 from ..read.svp import read_svp
-from ._args import input_file, lever_arm, number, output_text
+from ._args import add_comment_arg, comment_prefix, input_file, lever_arm, number, output_text
 from ._output import print_warnings_and_write_json
 
 
@@ -33,7 +33,7 @@ def read_profile(args):
     from . import UsageError
     if args.svp is None and not (args.model == "constant" and args.sound_speed):
         raise UsageError("--svp is needed (or --model constant --sound-speed M/S)")
-    svp = read_svp(args.svp) if args.svp else None
+    svp = read_svp(args.svp, comment_prefix=comment_prefix(args)) if args.svp else None
     if svp is not None and args.svp_thin > 0:
         n0 = len(svp)
         svp = svp.thinned(args.svp_thin)
@@ -53,12 +53,13 @@ def register(sub):
     p.add_argument("--reject-at", type=number(_check.Range(0.0, _check.K_SIGMA.hi)), default=4.0, metavar="K",
                    help="reject pings whose normalised residual exceeds K (default 4; 0: no rejection)")
     p.add_argument("--json", type=output_text, metavar="OUT", help="write the box-in result JSON to OUT ('-': standard output)")
+    add_comment_arg(p)
     return p
 
 
 def run(args) -> int:
     svp = read_profile(args)
-    pings = read_pings(args.pings)
+    pings = read_pings(args.pings, comment_prefix=comment_prefix(args))
     est = BoxIn(model=args.model, speed_mps=args.sound_speed, fit_bias=args.turnaround, fit_scale=args.scale, bias_s=args.delay,
                 fit_lever_arm=args.solve_lever_arm, sigma_travel_time_s=args.sigma, loss=args.loss,
                 reject_at=args.reject_at or None)

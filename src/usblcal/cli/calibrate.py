@@ -8,7 +8,8 @@ from ..api import calibrate
 from ..estimate.seed import ROLL_FROM
 from ..read.survey import read_survey
 from ..report.tables import iteration_table, lines_table, positioning_table
-from ._args import input_file, integer, lever_arm, number, output_file, output_text, position, vector3
+from ._args import (add_comment_arg, comment_prefix, input_file, integer, lever_arm, number, output_file, output_text,
+                    position, vector3)
 from ._output import print_warnings_and_write_json, shown
 
 
@@ -25,6 +26,7 @@ def add_survey_args(p, transponder_from: bool = False) -> None:
                    help="GNSS antenna -> transceiver in the body frame (x starboard, y forward, z up), m")
     p.add_argument("--levelled", action="store_true",
                    help="x, y, z are levelled head-up fixes: undo the levelling with each row's pitch and roll")
+    add_comment_arg(p)
 
 
 def register(sub):
@@ -75,7 +77,7 @@ def ping_options(args) -> dict:
         return {}
     from ..read.pings import read_pings
     from .boxin import read_profile
-    return dict(pings=read_pings(args.pings), svp=read_profile(args), surface_height=args.surface_height,
+    return dict(pings=read_pings(args.pings, comment_prefix=comment_prefix(args)), svp=read_profile(args), surface_height=args.surface_height,
                 transponder_id=args.transponder_id, sound_model=args.model, speed_mps=args.sound_speed,
                 fit_bias=args.turnaround, bias_s=args.delay, fit_sound_speed=args.scale,
                 sigma_travel_time_s=args.sigma, ping_loss=args.loss, ping_reject_at=args.reject)
@@ -191,7 +193,7 @@ def _write_report(args, result: dict, survey) -> None:
 def run(args) -> int:
     check_method_options(args)
     resolve_transponder(args)
-    survey = read_survey(args.survey, levelled=args.levelled)
+    survey = read_survey(args.survey, levelled=args.levelled, comment_prefix=comment_prefix(args))
     if getattr(args, "method", "seed") == "lsq":
         return _run_lsq(args, survey)
     cal = calibrate(survey, args.transponder, args.lever_arm, roll_from=args.roll_from, tol_deg=args.tol,

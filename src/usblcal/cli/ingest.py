@@ -20,7 +20,7 @@ from ..align.lines import LineSplit, plot_lines, read_windows
 from ..align.project import ProjectionSpec
 from ..read.survey import SurveyError, survey_from_frame
 from ..read.telegrams import ENGINES, Convention, LogWarning, ReaderOptions, ReadSettings, StreamSettings
-from ._args import as_output, input_file, output_file, output_table, triple
+from ._args import add_comment_arg, as_output, comment_prefix, input_file, output_file, output_table, triple
 from ._output import write_table
 
 __all__ = ["register", "run", "config_from_args", "prepare", "paths"]
@@ -121,6 +121,7 @@ def register(sub):
                    "(default half the depth)")
     g.add_argument("--lines-table", type=output_table, help="line table CSV (default OUT with .lines.csv)")
     g.add_argument("--lines-plot", type=output_file, help="line split PNG (default OUT with .lines.png)")
+    add_comment_arg(p)
     return p
 
 
@@ -146,7 +147,7 @@ def config_from_args(args) -> IngestConfig:
         proj = ProjectionSpec("local-tm", origin=origin)
     else:
         proj = ProjectionSpec("utm")
-    lines = args.lines if args.lines in ("auto", "none") else read_windows(args.lines)
+    lines = args.lines if args.lines in ("auto", "none") else read_windows(args.lines, comment_prefix=comment_prefix(args))
     return IngestConfig(read=read, projection=proj, height=args.height, position_source=args.position_source,
                         heading_source=args.heading_source, attitude_source=args.attitude_source,
                         transponder=args.transponder, max_gap=args.max_gap, lines=lines,

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ._args import as_output, input_file, lever_arm, output_file, position
+from ._args import add_comment_arg, as_output, comment_prefix, input_file, lever_arm, output_file, position
 from .verify import load_result
 
 
@@ -23,6 +23,7 @@ def register(sub):
     p.add_argument("--levelled", action="store_true", help="the survey's x, y, z are levelled head-up fixes")
     p.add_argument("--verification", type=input_file, metavar="CHECKS.json", help="checks written by usblcal verify --json")
     p.add_argument("--out", type=output_file, metavar="OUT.html", help="report to write (default: RESULT with .html)")
+    add_comment_arg(p)
     return p
 
 
@@ -41,7 +42,8 @@ def run(args) -> int:
         result["transponder_n"] = list(args.transponder)
     if args.lever_arm:
         result["lever_arm_b"] = list(args.lever_arm)
-    survey = read_survey(args.survey, levelled=args.levelled, min_aspect=0.0) if args.survey else None
+    survey = read_survey(args.survey, levelled=args.levelled, min_aspect=0.0,
+                         comment_prefix=comment_prefix(args)) if args.survey else None
     verification = None
     if args.verification:
         with open(args.verification, encoding="utf-8") as fh:

@@ -15,7 +15,7 @@ from ..api import load_calibration
 from ..read.survey import read_survey
 from ..verify import VerifyThresholds, verify
 from ..verify.checks import THRESHOLD_RANGES
-from ._args import input_file, integer, lever_arm, number, output_file, output_text, position
+from ._args import add_comment_arg, comment_prefix, input_file, integer, lever_arm, number, output_file, output_text, position
 from ._output import shown, write_json
 
 
@@ -65,6 +65,7 @@ def register(sub):
                        help=f"{_HELP.get(f.name, '')} (default {f.default})".replace("%", "%%"))
     p.add_argument("--json", type=output_text, metavar="OUT", help="write the checks as JSON ('-': standard output)")
     p.add_argument("--report", type=output_file, metavar="OUT.html", help="write the HTML report with the verification")
+    add_comment_arg(p)
     return p
 
 
@@ -83,7 +84,8 @@ def run(args) -> int:
     if T is None:
         raise ValueError(f"{args.calibration}: no transponder_n in the result; give --transponder E,N,U")
     th = VerifyThresholds(**{f.name: getattr(args, "th_" + f.name) for f in dataclasses.fields(VerifyThresholds)})
-    survey = read_survey(args.survey, levelled=args.levelled, min_aspect=0.0)
+    survey = read_survey(args.survey, levelled=args.levelled, min_aspect=0.0,
+                         comment_prefix=comment_prefix(args))
     from ..report.summary import range_scale
     res = verify(survey, angles, T, lever, th, spin_legs=args.spin, transit_pairs=args.transit,
                  range_scale=range_scale(result))
