@@ -42,7 +42,7 @@ sys.path.insert(0, sys.argv[1])
 from usblcal.read.survey import read_survey
 t0 = time.perf_counter()
 try:
-    s = read_survey(sys.argv[2], min_aspect=0.0)
+    s = read_survey(sys.argv[2])
     msg, ok = "", True
 except Exception as exc:
     msg, ok = f"{type(exc).__name__}: {exc}", False

@@ -372,7 +372,7 @@ def test_a_few_zero_fixes_are_refused_and_counted(tmp_path, frame):
 
 def test_estimators_and_statistics_refuse_zero_fixes_given_in_memory(sim):
     from usblcal.estimate.seed import SeedEstimator
-    from usblcal.report.positioning import positioning_stats
+    from usblcal.geometry import positioning_stats
     s = dataclasses.replace(sim.survey, r_t=np.zeros_like(sim.survey.r_t))
     tp = sim.truth["transponder_n"]
     with pytest.raises(ValueError, match="line L1: .*do not spread"):

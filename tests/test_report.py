@@ -18,7 +18,8 @@ from usblcal.read.survey import write_survey
 from usblcal.report.diagnostics import residuals
 from usblcal.report.export import DOUBLE_CORRECTION_WARNING, vendor
 from usblcal.report.html import build_report, data_quality, report_figures
-from usblcal.report.summary import angle_sigmas, circular_stats_deg, fix_accounting
+from usblcal.geometry import circular_stats_deg
+from usblcal.report.summary import angle_sigmas, fix_accounting
 from usblcal.simulate import NOISE_FREE, seed_trial, simulate_survey
 
 

@@ -21,7 +21,7 @@ __all__ = ["Range", "number", "integer", "optional_number", "vector", "choice", 
            "FINITE", "POSITIVE", "NON_NEGATIVE", "FRACTION", "CORRELATION", "ANGLE_DEG", "SIGMA_ANGLE_DEG",
            "NAV_SIGMA_DEG", "TOL_DEG", "LEVER_ARM_M", "GRID_M", "HEIGHT_M", "POSITION_N", "DEPTH_M",
            "SOUND_SPEED_MPS", "SOUND_SPEED_TOL_MPS", "SIGMA_M", "NAV_SIGMA_M", "PRIOR_SIGMA_M", "TIME_BIAS_S",
-           "SIGMA_TIME_S", "K_SIGMA", "RATIO", "ITERATIONS", "SEED", "TOL", "FIX_INTERVAL_S", "DISTANCE_M"]
+           "SIGMA_TIME_S", "K_SIGMA", "RATIO", "ASPECT", "ITERATIONS", "SEED", "TOL", "FIX_INTERVAL_S", "DISTANCE_M"]
 
 
 @dataclass(frozen=True)
@@ -101,6 +101,8 @@ SIGMA_TIME_S = Range(0.0, 10.0, lo_open=True, unit="s")
 FIX_INTERVAL_S = Range(0.01, 3600.0, unit="s")                   # seconds between fixes
 K_SIGMA = Range(0.0, 1000.0, lo_open=True)                       # a bound or scale in normalised residuals
 RATIO = Range(0.0, 1e6, lo_open=True)
+#: a track's length-to-width ratio (0: any shape)
+ASPECT = Range(0.0, 1e6)
 ITERATIONS = Range(1, 1_000_000, integer=True)
 SEED = Range(0, 2 ** 63 - 1, integer=True)
 TOL = Range(0.0, 1.0, lo_open=True)

@@ -21,7 +21,7 @@ from .estimate.lsq import LsqCalibrator, LsqResult
 from .estimate.seed import SeedEstimator, SeedResult
 from .frames import CONVENTION, misalignment2C_bt
 from .read.survey import Survey
-from .report.positioning import PositioningStats, positioning_stats
+from .geometry import PositioningStats, positioning_stats
 
 __all__ = ["Calibration", "calibrate", "apply_calibration", "load_calibration"]
 
@@ -92,7 +92,7 @@ def _calibrate_lsq(survey: Survey, transponder_n, lever_arm_b, pings=None, svp=N
 def apply_calibration(survey: Survey, misalignment_deg, lever_arm_b=(0.0, 0.0, 0.0)) -> np.ndarray:
     """Georeference every fix with the misalignment (alpha, beta, gamma) in degrees: the
     transponder position of each fix in n, (N, 3)."""
-    from .report.positioning import georeference_survey
+    from .geometry import georeference_survey
     misalignment_deg = _check.vector("misalignment_deg", misalignment_deg, _check.ANGLE_DEG)
     lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)
     return georeference_survey(survey, lever_arm_b, misalignment2C_bt(*misalignment_deg))

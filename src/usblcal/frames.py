@@ -37,6 +37,9 @@ __all__ = [
     "levelled2raw",
     "raw2levelled",
     "wrap_deg",
+    "rotate",
+    "rotate_T",
+    "course2C_nc",
 ]
 
 #: One-line statement of the convention, written into every result and report.
@@ -97,22 +100,29 @@ def rot_z(a: ArrayLike, degrees: bool = False) -> Array:
     return R
 
 
-def _zxy(a_z: ArrayLike, a_x: ArrayLike, a_y: ArrayLike, degrees: bool) -> Array:
-    """Rz(a_z) Rx(a_x) Ry(a_y), written out (one pass, no matrix products)."""
-    cz, sz, sh = _basic(a_z, degrees)
+def _zxy_entries(a_z: ArrayLike, a_x: ArrayLike, a_y: ArrayLike, degrees: bool) -> list:
+    """The nine entries of Rz(a_z) Rx(a_x) Ry(a_y), row by row, written out (no matrix products)."""
+    cz, sz, _ = _basic(a_z, degrees)
     cx, sx, _ = _basic(a_x, degrees)
     cy, sy, _ = _basic(a_y, degrees)
-    shape = np.broadcast_shapes(sh, np.shape(cx), np.shape(cy))
+    return [cz * cy - sz * sx * sy, -sz * cx, cz * sy + sz * sx * cy,
+            sz * cy + cz * sx * sy, cz * cx, sz * sy - cz * sx * cy,
+            -cx * sy, sx, cx * cy]
+
+
+def _zxy(a_z: ArrayLike, a_x: ArrayLike, a_y: ArrayLike, degrees: bool, entry_major: bool = False) -> Array:
+    """Rz(a_z) Rx(a_x) Ry(a_y) as (..., 3, 3), or entry-major (9, ...) when ``entry_major``
+    (entry (a, b) of every matrix contiguous at row 3 a + b)."""
+    e = _zxy_entries(a_z, a_x, a_y, degrees)
+    shape = np.broadcast_shapes(*(np.shape(v) for v in e))
+    if entry_major:
+        R9 = np.empty((9,) + shape)
+        for k, v in enumerate(e):
+            R9[k] = v
+        return R9
     R = np.empty(shape + (3, 3))
-    R[..., 0, 0] = cz * cy - sz * sx * sy
-    R[..., 0, 1] = -sz * cx
-    R[..., 0, 2] = cz * sy + sz * sx * cy
-    R[..., 1, 0] = sz * cy + cz * sx * sy
-    R[..., 1, 1] = cz * cx
-    R[..., 1, 2] = sz * sy - cz * sx * cy
-    R[..., 2, 0] = -cx * sy
-    R[..., 2, 1] = sx
-    R[..., 2, 2] = cx * cy
+    for k, v in enumerate(e):
+        R[..., k // 3, k % 3] = v
     return R
 
 
@@ -125,15 +135,17 @@ def _zxy_angles(R: ArrayLike) -> tuple[Array, Array, Array]:
     return a_z, a_x, a_y
 
 
-def attitude2C_nb(heading: ArrayLike, pitch: ArrayLike, roll: ArrayLike, degrees: bool = True) -> Array:
+def attitude2C_nb(heading: ArrayLike, pitch: ArrayLike, roll: ArrayLike, degrees: bool = True,
+                  entry_major: bool = False) -> Array:
     """Body -> navigation rotation: C_nb = Rz(-heading) Rx(pitch) Ry(roll).
 
     heading clockwise from grid north, pitch bow-up positive, roll starboard-down
     positive (b: starboard, forward, up; n: ENU). Angles in degrees unless
-    ``degrees=False``.
+    ``degrees=False``. ``entry_major``: the (9, N) layout of :func:`_zxy` (contiguous
+    entries, for estimators' hot loops) instead of (N, 3, 3).
     """
     h = -np.asarray(heading, dtype=float)
-    return _zxy(h, pitch, roll, degrees)
+    return _zxy(h, pitch, roll, degrees, entry_major)
 
 
 def C_nb2attitude(C_nb: ArrayLike, degrees: bool = True) -> tuple[Array, Array, Array]:
@@ -162,14 +174,27 @@ def C_bt2misalignment(C_bt: ArrayLike, degrees: bool = True) -> tuple[Array, Arr
     return a, b, g
 
 
-def _apply(C: Array, v: Array) -> Array:
-    """C @ v for stacks: C (..., 3, 3), v (..., 3)."""
-    return np.einsum("...ij,...j->...i", C, v)
+def rotate(C: ArrayLike, v: ArrayLike) -> Array:
+    """C @ v for stacks: C (..., 3, 3), v (..., 3) broadcast against each other.
+
+    With ``C = C_nb`` it resolves in n a vector given in b (``r_n = C_nb r_b``)."""
+    return np.einsum("...ij,...j->...i", np.asarray(C, dtype=float), np.asarray(v, dtype=float))
 
 
-def _apply_T(C: Array, v: Array) -> Array:
-    """C^T @ v for stacks."""
-    return np.einsum("...ji,...j->...i", C, v)
+def rotate_T(C: ArrayLike, v: ArrayLike) -> Array:
+    """C^T @ v for stacks: the inverse of :func:`rotate` (``r_b = C_nb^T r_n``)."""
+    return np.einsum("...ji,...j->...i", np.asarray(C, dtype=float), np.asarray(v, dtype=float))
+
+
+
+def course2C_nc(theta: ArrayLike, degrees: bool = True) -> Array:
+    """Course -> navigation rotation: C_nc = Rz(-theta).
+
+    theta: the course (direction of travel) clockwise from grid north. The course frame c
+    has x starboard of the course, y along it, z up; the columns of C_nc are those axes
+    resolved in n: x_c = (cos theta, -sin theta, 0), y_c = (sin theta, cos theta, 0).
+    """
+    return rot_z(-np.asarray(theta, dtype=float), degrees)
 
 
 def georeference(
@@ -183,8 +208,8 @@ def georeference(
     identity when None (no calibration applied).
     """
     r_t = np.asarray(r_t, dtype=float)
-    r_b = r_t if C_bt is None else _apply(np.asarray(C_bt, dtype=float), r_t)
-    return np.asarray(p_n, dtype=float) + _apply(np.asarray(C_nb, dtype=float), r_b + np.asarray(lever_arm_b, dtype=float))
+    r_b = r_t if C_bt is None else rotate(np.asarray(C_bt, dtype=float), r_t)
+    return np.asarray(p_n, dtype=float) + rotate(np.asarray(C_nb, dtype=float), r_b + np.asarray(lever_arm_b, dtype=float))
 
 
 def predict_fix(
@@ -197,8 +222,8 @@ def predict_fix(
     lever_arm_b (3,) in b; C_bt (3, 3) or identity when None.
     """
     d_n = np.asarray(T_n, dtype=float) - np.asarray(p_n, dtype=float)
-    r_b = _apply_T(np.asarray(C_nb, dtype=float), d_n) - np.asarray(lever_arm_b, dtype=float)
-    return r_b if C_bt is None else _apply_T(np.asarray(C_bt, dtype=float), r_b)
+    r_b = rotate_T(np.asarray(C_nb, dtype=float), d_n) - np.asarray(lever_arm_b, dtype=float)
+    return r_b if C_bt is None else rotate_T(np.asarray(C_bt, dtype=float), r_b)
 
 
 def raw2levelled(r_t: ArrayLike, pitch: ArrayLike, roll: ArrayLike, degrees: bool = True) -> Array:
@@ -208,12 +233,12 @@ def raw2levelled(r_t: ArrayLike, pitch: ArrayLike, roll: ArrayLike, degrees: boo
     starboard-horizontal, y forward-horizontal, z up), as USBL systems output with
     "head-up" Cartesian fixes. pitch bow-up +, roll starboard-down +.
     """
-    return _apply(_zxy(0.0, pitch, roll, degrees), np.asarray(r_t, dtype=float))
+    return rotate(_zxy(0.0, pitch, roll, degrees), np.asarray(r_t, dtype=float))
 
 
 def levelled2raw(r_level: ArrayLike, pitch: ArrayLike, roll: ArrayLike, degrees: bool = True) -> Array:
     """Undo :func:`raw2levelled`: r_t = (Rx(pitch) Ry(roll))^T r_level."""
-    return _apply_T(_zxy(0.0, pitch, roll, degrees), np.asarray(r_level, dtype=float))
+    return rotate_T(_zxy(0.0, pitch, roll, degrees), np.asarray(r_level, dtype=float))
 
 
 def wrap_deg(a: ArrayLike) -> Array:

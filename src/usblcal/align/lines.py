@@ -18,7 +18,8 @@ import numpy as np
 import polars as pl
 
 from .._io import atomic_path, png_metadata
-from ..frames import wrap_deg
+from ..frames import course2C_nc, wrap_deg
+from ..geometry import principal_axis
 
 __all__ = ["LineSplit", "split_lines", "windows_lines", "read_windows", "line_table", "plot_lines",
            "UNASSIGNED"]
@@ -153,17 +154,12 @@ def line_table(t: np.ndarray, p: np.ndarray, labels: np.ndarray, transponder: np
     rows = []
     for lab in dict.fromkeys(x for x in labels if x != UNASSIGNED):
         idx = np.flatnonzero(labels == lab)
-        h = p[idx, :2]
-        c = h.mean(axis=0)
-        w, v = np.linalg.eigh((h - c).T @ (h - c))
-        u = v[:, 1]
-        if (h[-1] - h[0]) @ u < 0:
-            u = -u
-        course = float(np.mod(np.rad2deg(np.arctan2(u[0], u[1])), 360.0))
-        along = (h - c) @ u
-        x = np.array([u[1], -u[0]])
+        ax = principal_axis(p[idx, :2], t[idx])
+        c = ax.centroid_n
+        course, along = ax.course_deg, ax.along_m
+        x = course2C_nc(course)[:2, 0]                  # starboard of the course
         rows.append({"line": str(lab), "start": float(t[idx[0]]), "end": float(t[idx[-1]]), "fixes": int(idx.size),
-                     "course": course, "length": float(np.ptp(along)),
+                     "course": course, "length": along,
                      "offset": float((c - np.asarray(transponder[:2])) @ x)})
     schema = {"line": pl.String, "start": pl.Float64, "end": pl.Float64, "fixes": pl.Int64, "course": pl.Float64,
               "length": pl.Float64, "offset": pl.Float64}

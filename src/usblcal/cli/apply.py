@@ -7,7 +7,7 @@ import polars as pl
 from ..api import load_calibration
 from ..frames import misalignment2C_bt
 from ..read.survey import read_survey
-from ..report.positioning import georeference_survey, positioning_stats
+from ..geometry import georeference_survey, positioning_stats
 from ..report.tables import positioning_table
 from ._args import add_comment_arg, angles, comment_prefix, input_file, output
 from ._output import shown, write_table

@@ -42,8 +42,7 @@ def run(args) -> int:
         result["transponder_n"] = list(args.transponder)
     if args.lever_arm:
         result["lever_arm_b"] = list(args.lever_arm)
-    survey = read_survey(args.survey, levelled=args.levelled, min_aspect=0.0,
-                         comment_prefix=comment_prefix(args)) if args.survey else None
+    survey = read_survey(args.survey, levelled=args.levelled, comment_prefix=comment_prefix(args)) if args.survey else None
     verification = None
     if args.verification:
         with open(args.verification, encoding="utf-8") as fh:

@@ -84,8 +84,7 @@ def run(args) -> int:
     if T is None:
         raise ValueError(f"{args.calibration}: no transponder_n in the result; give --transponder E,N,U")
     th = VerifyThresholds(**{f.name: getattr(args, "th_" + f.name) for f in dataclasses.fields(VerifyThresholds)})
-    survey = read_survey(args.survey, levelled=args.levelled, min_aspect=0.0,
-                         comment_prefix=comment_prefix(args))
+    survey = read_survey(args.survey, levelled=args.levelled, comment_prefix=comment_prefix(args))
     from ..report.summary import range_scale
     res = verify(survey, angles, T, lever, th, spin_legs=args.spin, transit_pairs=args.transit,
                  range_scale=range_scale(result))

@@ -24,7 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..frames import wrap_deg
+from ..frames import attitude2C_nb, course2C_nc, rotate, wrap_deg
+from ..geometry import TrackAxis, principal_axis
 
 __all__ = ["LineGeometry", "fit_course", "line_geometry", "corrected_fixes"]
 
@@ -33,21 +34,13 @@ def fit_course(h_n: np.ndarray, time: np.ndarray | None = None) -> tuple[np.ndar
     """Total-least-squares line through horizontal points h_n (N, 2) in n (E, N).
 
     Returns (B, theta_deg): B the centroid (a point on the line, in n), theta the
-    direction of travel in degrees clockwise from grid north, in [0, 360). The direction
-    is the principal axis, oriented so that the points advance with ``time`` (row order
-    when None). Unlike regressing N on E (the seed's Y = X cot(theta) + b) it works for
-    north-south tracks.
+    direction of travel in degrees clockwise from grid north, in [0, 360): the principal
+    axis of :func:`usblcal.geometry.principal_axis`, oriented so that the points advance
+    with ``time`` (row order when None). Unlike regressing N on E (the seed's
+    Y = X cot(theta) + b) it works for north-south tracks.
     """
-    B = h_n.mean(axis=0)
-    dh = h_n - B
-    w, v = np.linalg.eigh(dh.T @ dh)
-    u = v[:, 1]
-    t = np.arange(len(h_n), dtype=float) if time is None else np.asarray(time, dtype=float)
-    s = dh @ u
-    if np.dot(s - s.mean(), t - t.mean()) < 0:
-        u = -u
-    theta = float(np.mod(np.degrees(np.arctan2(u[0], u[1])), 360.0))
-    return B, theta
+    ax = principal_axis(h_n, time)
+    return ax.centroid_n, ax.course_deg
 
 
 @dataclass
@@ -64,6 +57,8 @@ class LineGeometry:
     A9: the body -> course matrices A_i = Rz(-dtheta_i) Rx(pitch_i) Ry(roll_i) stored
         entry-major, (9, N): A9[3 a + b] is entry (a, b) of every fix (contiguous rows).
     p_tr_n: transceiver positions in n, (N, 3).
+    axis: the principal axis of the horizontal transceiver track (its extents along and
+        across the course).
     """
 
     B_n: np.ndarray
@@ -75,6 +70,7 @@ class LineGeometry:
     P_Tz_m: float
     A9: np.ndarray
     p_tr_n: np.ndarray
+    axis: TrackAxis | None = None
 
     @property
     def dtheta_deg(self) -> np.ndarray:
@@ -94,14 +90,12 @@ class LineGeometry:
     @property
     def x_c_n(self) -> np.ndarray:
         """Course x axis (starboard of the course) resolved in n."""
-        t = np.radians(self.theta_deg)
-        return np.array([np.cos(t), -np.sin(t), 0.0])
+        return course2C_nc(self.theta_deg)[:, 0]
 
     @property
     def y_c_n(self) -> np.ndarray:
         """Course y axis (direction of travel) resolved in n."""
-        t = np.radians(self.theta_deg)
-        return np.array([np.sin(t), np.cos(t), 0.0])
+        return course2C_nc(self.theta_deg)[:, 1]
 
 
 def line_geometry(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.ndarray,
@@ -110,48 +104,28 @@ def line_geometry(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll:
 
     p_n: antenna positions in n (N, 3); heading/pitch/roll in degrees (conventions.md);
     T_n: transponder in n (3,); lever_arm_b: antenna -> transceiver in b (3,).
-    Written out entry by entry on contiguous arrays: this is the estimator's hot path.
+    The body -> course matrices are kept entry-major (contiguous per entry): this is the
+    estimator's hot path.
     """
     lever = np.asarray(lever_arm_b, dtype=float)
     heading = np.asarray(heading, dtype=float)
-    pr, rr, hr = np.radians(pitch), np.radians(roll), np.radians(heading)
-    cp, sp, cr, sr, ch, sh = np.cos(pr), np.sin(pr), np.cos(rr), np.sin(rr), np.cos(hr), np.sin(hr)
-    # M = Rx(pitch) Ry(roll), body -> levelled heading-aligned frame, by rows
-    M0 = (cr, None, sr)
-    M1 = (sp * sr, cp, -sp * cr)
-    M2 = (-cp * sr, sp, cp * cr)
     p_tr = np.array(p_n, dtype=float)
     if np.any(lever):
-        # C_nb l = Rz(-heading) (M l)
-        l0 = cr * lever[0] + sr * lever[2]
-        l1 = M1[0] * lever[0] + cp * lever[1] + M1[2] * lever[2]
-        l2 = M2[0] * lever[0] + sp * lever[1] + M2[2] * lever[2]
-        p_tr[:, 0] += ch * l0 + sh * l1
-        p_tr[:, 1] += ch * l1 - sh * l0
-        p_tr[:, 2] += l2
+        p_tr += rotate(attitude2C_nb(heading, pitch, roll), lever)      # C_nb l
     h = p_tr[:, :2]
-    B, theta = fit_course(h, time)
-    t = np.radians(theta)
-    ct, st = np.cos(t), np.sin(t)
-    e = (h[:, 0] - B[0]) * ct - (h[:, 1] - B[1]) * st
+    axis = principal_axis(h, time)
+    B, theta = axis.centroid_n, axis.course_deg
+    x_c = course2C_nc(theta)[:2, 0]
+    e = (h - B) @ x_c
     z_mean = float(p_tr[:, 2].mean())
     w = p_tr[:, 2] - z_mean
     T_n = np.asarray(T_n, dtype=float)
-    d = float((B[0] - T_n[0]) * ct - (B[1] - T_n[1]) * st)
+    d = float((B - T_n[:2]) @ x_c)
     P_Tz = float(T_n[2] - z_mean)
-    # A = Rz(-dtheta) M with dtheta = heading - theta (cos and sin by the difference formulas)
-    c = ch * ct + sh * st
-    s_ = sh * ct - ch * st
-    A9 = np.empty((9, len(heading)))
-    A9[0] = c * M0[0] + s_ * M1[0]
-    A9[1] = s_ * cp
-    A9[2] = c * M0[2] + s_ * M1[2]
-    A9[3] = c * M1[0] - s_ * M0[0]
-    A9[4] = c * cp
-    A9[5] = c * M1[2] - s_ * M0[2]
-    A9[6], A9[7], A9[8] = M2
+    # A = Rz(-dtheta) Rx(pitch) Ry(roll), dtheta = heading - theta: an attitude with the heading taken from the course
+    A9 = attitude2C_nb(heading - theta, pitch, roll, entry_major=True)
     return LineGeometry(B_n=B, theta_deg=theta, heading_deg=heading, cross_track_m=e, heave_m=w, d_m=d,
-                        P_Tz_m=P_Tz, A9=A9, p_tr_n=p_tr)
+                        P_Tz_m=P_Tz, A9=A9, p_tr_n=p_tr, axis=axis)
 
 
 def corrected_fixes(geom: LineGeometry, r_t: np.ndarray, C_bt: np.ndarray | None = None,
@@ -161,6 +135,6 @@ def corrected_fixes(geom: LineGeometry, r_t: np.ndarray, C_bt: np.ndarray | None
     With ``C_bt=None`` no misalignment is applied (identity); with ``cross_track=False``
     only levelling and the heading-deviation correction (eq 1) are applied.
     """
-    r_b = r_t if C_bt is None else r_t @ np.asarray(C_bt).T
-    q = np.einsum("nij,nj->ni", geom.A_cb, r_b)
+    r_b = r_t if C_bt is None else rotate(C_bt, r_t)
+    q = rotate(geom.A_cb, r_b)
     return q + geom.offset_c if cross_track else q

@@ -33,7 +33,7 @@ from .. import _check
 from .._text import printable
 from ..correct.course import LineGeometry, line_geometry
 from ..frames import CONVENTION, misalignment2C_bt
-from ..read.survey import Survey
+from ..read.survey import Survey, SurveyError
 
 __all__ = ["ROLL_FROM", "LineMoments", "LineResult", "SeedResult", "SeedEstimator", "line_moments", "roll_increment"]
 
@@ -99,11 +99,8 @@ _YCOLS = np.r_[9:18, 28]
 
 
 def _C_bt(a: float, b: float, g: float) -> np.ndarray:
-    """C_bt = Rz(a) Rx(b) Ry(g) for scalar radians (a cheap path of frames.misalignment2C_bt)."""
-    ca, sa, cb, sb, cg, sg = math.cos(a), math.sin(a), math.cos(b), math.sin(b), math.cos(g), math.sin(g)
-    return np.array([[ca * cg - sa * sb * sg, -sa * cb, ca * sg + sa * sb * cg],
-                     [sa * cg + ca * sb * sg, ca * cb, sa * sg - ca * sb * cg],
-                     [-cb * sg, sb, cb * cg]])
+    """C_bt = Rz(a) Rx(b) Ry(g) for radians (frames.misalignment2C_bt)."""
+    return misalignment2C_bt(a, b, g, degrees=False)
 
 
 def _nearest_zero(p: float, c: float) -> float:
@@ -217,18 +214,22 @@ class SeedEstimator:
     Parameters: ``roll_from`` 'x' (eq 12, the default as in the seed), 'z' (eq 13) or
     'both'; ``tol_deg`` the stop criterion on all three increments; ``max_iter``;
     ``ill_conditioned_ratio``: with roll from Z, a line where |P_Tz| exceeds this many
-    times |d| is reported as ill-conditioned (the seed's Table 4 finding).
+    times |d| is reported as ill-conditioned (the seed's Table 4 finding); ``min_aspect``:
+    the method needs line surveys, so a leg whose transceiver track is less than this many
+    times longer than it is wide (a spin, a circle, a station) is refused with its label
+    (least squares, ``method="lsq"``, takes any pattern).
 
     Fitted attributes: ``result_`` (:class:`SeedResult`), ``misalignment_`` (alpha, beta,
     gamma in degrees), ``C_bt_``, ``geometry_`` (label -> :class:`LineGeometry`).
     """
 
     def __init__(self, roll_from: str = "x", tol_deg: float = 1e-3, max_iter: int = 50,
-                 ill_conditioned_ratio: float = 5.0):
+                 ill_conditioned_ratio: float = 5.0, min_aspect: float = 3.0):
         self.roll_from = _check.choice("roll_from", roll_from, ROLL_FROM)
         self.tol_deg = _check.number("tol_deg", tol_deg, _check.TOL_DEG)
         self.max_iter = _check.integer("max_iter", max_iter, _check.ITERATIONS)
         self.ill_conditioned_ratio = _check.number("ill_conditioned_ratio", ill_conditioned_ratio, _check.RATIO)
+        self.min_aspect = _check.number("min_aspect", min_aspect, _check.ASPECT)
 
     def fit_line(self, label: str, geom: LineGeometry, moments: LineMoments) -> LineResult:
         """Iterate eqs 9-13 on one line's moments."""
@@ -301,6 +302,7 @@ class SeedEstimator:
             geom = line_geometry(survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever,
                                  time=survey.time[idx])
             geoms[label] = geom
+            self._check_line_shape(survey, label, geom)
             try:
                 results.append(self.fit_line(label, geom, line_moments(geom, survey.r_t[idx])))
             except ValueError as exc:
@@ -310,6 +312,18 @@ class SeedEstimator:
         self.misalignment_ = (self.result_.alpha_deg, self.result_.beta_deg, self.result_.gamma_deg)
         self.C_bt_ = self.result_.C_bt
         return self
+
+
+    def _check_line_shape(self, survey: Survey, label: str, geom: LineGeometry) -> None:
+        """The seed's method fits one straight course per line: refuse a leg that is not a line."""
+        ax = geom.axis
+        if ax is not None and (ax.along_m == 0.0 or ax.along_m < self.min_aspect * ax.across_m):
+            raise SurveyError(
+                f"not a line survey: the transceiver track runs {ax.along_m:.2f} m along its course and spreads "
+                f"{ax.across_m:.2f} m across it (less than {self.min_aspect:g} times); the seed's method needs "
+                f"straight-ish lines over the transponder. Spins, circles and stations calibrate with least "
+                f"squares (method 'lsq', usblcal calibrate --method lsq), or give this leg another label",
+                path=survey.source, line=label)
 
 
 def combine_lines(results: list[LineResult], est: SeedEstimator, T: tuple, lever: tuple) -> SeedResult:

@@ -154,19 +154,20 @@ class Survey:
 
 
 def survey_from_frame(df: pl.DataFrame, *, source: str = "<memory>", levelled: bool = False,
-                      min_fixes: int = 10, min_aspect: float = 3.0) -> Survey:
+                      min_fixes: int = 10) -> Survey:
     """Validate a DataFrame with the documented columns and build a :class:`Survey`.
 
     Raises :class:`SurveyError` naming the source, row and column for: missing or unknown
     columns, non-numeric, empty, NaN, infinite or implausible values (SURVEY_LIMITS,
     SLANT_RANGE_LIMITS_M; every such row counted by column and reason), times not
-    increasing within a line, a line with fewer than ``min_fixes`` fixes, and a line whose
-    along-track extent is less than ``min_aspect`` times its cross-track spread.
+    increasing within a line and a line with fewer than ``min_fixes`` fixes. The pattern's
+    geometry is not the table's business: each estimator checks what it needs (the seed's
+    method straight-ish lines, least squares nothing).
     """
-    return _survey(frame_table(df, source), levelled=levelled, min_fixes=min_fixes, min_aspect=min_aspect)
+    return _survey(frame_table(df, source), levelled=levelled, min_fixes=min_fixes)
 
 
-def _survey(t: Table, *, levelled: bool, min_fixes: int, min_aspect: float) -> Survey:
+def _survey(t: Table, *, levelled: bool, min_fixes: int) -> Survey:
     cols = read_columns(t, SURVEY_SPECS, required=REQUIRED_COLUMNS, what="the survey table",
                         note="line and height optional")
     v, n = cols.values, cols.height
@@ -189,11 +190,11 @@ def _survey(t: Table, *, levelled: bool, min_fixes: int, min_aspect: float) -> S
     survey = Survey(time=v["time"], line=line, p_n=np.column_stack([v["easting"], v["northing"], height]),
                     heading=v["heading"], pitch=v["pitch"], roll=v["roll"], r_t=r_t, source=t.source,
                     time_is_utc=cols.utc["time"], meta={"levelled_input": levelled})
-    _validate_lines(survey, t, min_fixes=min_fixes, min_aspect=min_aspect)
+    _validate_lines(survey, t, min_fixes=min_fixes)
     return survey
 
 
-def _validate_lines(s: Survey, t: Table, *, min_fixes: int, min_aspect: float) -> None:
+def _validate_lines(s: Survey, t: Table, *, min_fixes: int) -> None:
     lab = s.line
     starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])           # runs of one label (few, as a rule)
     labels, first_run, inv = np.unique(lab[starts], return_index=True, return_inverse=True)
@@ -215,21 +216,10 @@ def _validate_lines(s: Survey, t: Table, *, min_fixes: int, min_aspect: float) -
             raise t.error(f"time {num(tt[k + 1])} does not increase (previous fix of this line at {num(tt[k])}"
                           f"{', ' + t.where(int(rows[k])) if t.kind == 'csv' else ''}){more}",
                           row=int(rows[k + 1]), column="time", line=lab)
-        h = s.p_n[idx, :2] - s.p_n[idx, :2].mean(axis=0)
-        w, vec = np.linalg.eigh(h.T @ h)
-        along = h @ vec[:, 1]
-        across = h @ vec[:, 0]
-        extent = float(np.ptp(along))
-        spread = float(np.ptp(across))
-        if extent < min_aspect * spread or extent == 0.0:
-            raise t.error(
-                f"degenerate geometry: along-track extent {extent:.2f} m is less than {min_aspect:g} times the "
-                f"cross-track spread {spread:.2f} m; a line survey must run straight-ish over the transponder",
-                line=lab)
 
 
 def read_survey(path: str | os.PathLike, *, levelled: bool = False, min_fixes: int = 10,
-                min_aspect: float = 3.0, comment_prefix: str | None = None) -> Survey:
+                comment_prefix: str | None = None) -> Survey:
     """Read and validate a survey table from CSV or Parquet (see module docstring).
 
     ``path`` is exactly one file (never a glob pattern); it is only read, never modified.
@@ -238,7 +228,7 @@ def read_survey(path: str | os.PathLike, *, levelled: bool = False, min_fixes: i
     (default None: every line is data, so a line label such as ``#3`` is kept).
     """
     t = open_table(path, comment_prefix=comment_prefix)
-    return _survey(t, levelled=levelled, min_fixes=min_fixes, min_aspect=min_aspect)
+    return _survey(t, levelled=levelled, min_fixes=min_fixes)
 
 
 def write_survey(survey: Survey, path: str | os.PathLike) -> Path:

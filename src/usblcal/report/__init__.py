@@ -1,7 +1,6 @@
-"""Report: positioning statistics, text tables and figures of a calibration."""
+"""Report: text tables, figures, the HTML report and vendor export of a calibration
+(positioning statistics are :mod:`usblcal.geometry`'s)."""
 
-from .positioning import PositioningStats, georeference_survey, positioning_stats
 from .tables import iteration_table, lines_table, positioning_table
 
-__all__ = ["PositioningStats", "georeference_survey", "positioning_stats", "iteration_table", "lines_table",
-           "positioning_table"]
+__all__ = ["iteration_table", "lines_table", "positioning_table"]

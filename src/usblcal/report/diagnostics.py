@@ -17,8 +17,8 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..read.survey import Survey
-from .positioning import georeference_survey
-from .summary import circular_stats_deg
+from ..geometry import georeference_survey
+from ..geometry import circular_stats_deg
 
 __all__ = ["RESIDUAL_AGAINST", "residuals", "residuals_figure", "before_after_figure", "spin_figure"]
 

@@ -18,7 +18,7 @@ from ..correct.course import corrected_fixes
 from ..estimate.seed import SeedEstimator
 from ..frames import misalignment2C_bt
 from ..read.survey import Survey
-from .positioning import georeference_survey
+from ..geometry import georeference_survey
 
 __all__ = ["tracks_figure", "fixes_figure", "corrections_figure", "line_figure", "iterations_figure",
            "write_seed_figures"]

@@ -35,8 +35,9 @@ from ..read.survey import Survey
 from .diagnostics import RESIDUAL_AGAINST, before_after_figure, residuals_figure, spin_figure
 from .export import DOUBLE_CORRECTION_WARNING, export_table
 from .figures import corrections_figure, fixes_figure, iterations_figure, line_figure, tracks_figure
-from .positioning import positioning_stats
-from .summary import ANGLES, angle_sigmas, circular_stats_deg, fix_accounting, is_least_squares, range_scale
+from ..geometry import positioning_stats
+from ..geometry import circular_stats_deg
+from .summary import ANGLES, angle_sigmas, fix_accounting, is_least_squares, range_scale
 
 __all__ = ["build_report", "write_report", "report_figures", "data_quality"]
 

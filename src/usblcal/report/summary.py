@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-__all__ = ["ANGLES", "angle_sigmas", "angle_covariance", "circular_stats_deg", "fix_accounting", "is_least_squares",
+__all__ = ["ANGLES", "angle_sigmas", "angle_covariance", "fix_accounting", "is_least_squares",
            "range_scale"]
 
 ANGLES = ("alpha_deg", "beta_deg", "gamma_deg")
@@ -89,16 +89,6 @@ def fix_accounting(result: dict) -> dict:
                 + int(ln.get("n_fixes", 0))
     used = total - sum(by.values())
     return {"total": total, "used": used, "rejected": by}
-
-
-def circular_stats_deg(angles_deg) -> tuple[float, float]:
-    """(circular mean in [0, 360), circular standard deviation) of angles in degrees, e.g.
-    headings; the SD is sqrt(-2 ln R), R the mean resultant length."""
-    r = np.radians(np.asarray(angles_deg, dtype=float))
-    c, s = float(np.cos(r).mean()), float(np.sin(r).mean())
-    R = min(1.0, math.hypot(c, s))
-    mean = float(np.mod(np.degrees(math.atan2(s, c)), 360.0))
-    return mean, (float(np.degrees(math.sqrt(-2.0 * math.log(R)))) if R > 0 else 180.0)
 
 
 def range_scale(result: dict) -> float:

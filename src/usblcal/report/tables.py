@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..estimate.seed import LineResult, SeedResult
-from .positioning import PositioningStats
+from ..geometry import PositioningStats
 
 __all__ = ["iteration_table", "lines_table", "positioning_table"]
 

@@ -37,11 +37,9 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from .._check import Range
-from ..correct.course import fit_course
-from ..frames import CONVENTION, misalignment2C_bt, wrap_deg
+from ..frames import CONVENTION, course2C_nc, misalignment2C_bt, wrap_deg
+from ..geometry import circular_stats_deg, georeference_survey, principal_axis, transceiver_track
 from ..read.survey import Survey
-from ..report.positioning import georeference_survey
-from ..report.summary import circular_stats_deg
 
 __all__ = ["THRESHOLD_RANGES", "VerifyThresholds", "CheckResult", "VerifyResult", "verify", "calibration_checks", "classify_legs", "heading_groups",
            "reciprocal_pairs", "spin_check", "transit_check"]
@@ -163,10 +161,6 @@ class VerifyResult:
         return "\n".join(rows)
 
 
-def _transceiver_track(s: Survey, lever_arm_b) -> np.ndarray:
-    return s.p_n + np.einsum("nij,j->ni", s.C_nb, np.asarray(lever_arm_b, dtype=float))
-
-
 def classify_legs(survey: Survey, transponder_n, lever_arm_b, th: VerifyThresholds) -> dict[str, str]:
     """{leg label: 'station', 'line' or 'other'}: a leg whose transceiver track spans less than
     ``station_max_extent_pct_depth`` % of the water depth is a station (spin); a leg whose
@@ -174,10 +168,10 @@ def classify_legs(survey: Survey, transponder_n, lever_arm_b, th: VerifyThreshol
     line; anything else (a circle, a box sailed as one leg) is neither and is not checked."""
     T = np.asarray(transponder_n, dtype=float)
     out = {}
-    p_tr = _transceiver_track(survey, lever_arm_b)
+    p_tr = transceiver_track(survey, lever_arm_b)
     for lab, idx in survey.line_indices().items():
-        h = p_tr[idx, :2] - p_tr[idx, :2].mean(axis=0)
-        across, along = np.ptp(h @ np.linalg.eigh(h.T @ h)[1], axis=0) if len(idx) > 1 else (0.0, 0.0)
+        ax = principal_axis(p_tr[idx, :2])
+        along, across = ax.along_m, ax.across_m
         depth = float(abs(T[2] - p_tr[idx, 2].mean()))
         if along < th.station_max_extent_pct_depth / 100.0 * depth:
             out[lab] = "station"
@@ -274,14 +268,14 @@ def transit_check(survey: Survey, pair: tuple[str, str], P_n: np.ndarray, transp
     """Transit check on one pair of reciprocal lines."""
     T = np.asarray(transponder_n, dtype=float)
     ind = survey.line_indices()
-    p_tr = _transceiver_track(survey, lever_arm_b)
+    p_tr = transceiver_track(survey, lever_arm_b)
     warnings, means, rhos, side_a, side_b, info = [], [], [], [], [], {}
     y_ref = None
     for lab in pair:
         idx = ind[lab]
         h = p_tr[idx, :2]
-        _, theta = fit_course(h, survey.time[idx])
-        y_c = np.array([math.sin(math.radians(theta)), math.cos(math.radians(theta))])
+        theta = principal_axis(h, survey.time[idx]).course_deg
+        y_c = course2C_nc(theta)[:2, 1]
         s = (h - T[:2]) @ y_c                     # along-course position of the transceiver past the transponder
         y_ref = y_c if y_ref is None else y_ref
         s_ref = (h - T[:2]) @ y_ref               # the same along the first line's course: the side
@@ -360,9 +354,9 @@ def verify(survey: Survey, misalignment_deg, transponder_n, lever_arm_b=(0.0, 0.
         checks += c
         warnings += w
     if transit_pairs is None:
-        p_tr = _transceiver_track(survey, lever)
+        p_tr = transceiver_track(survey, lever)
         ind = survey.line_indices()
-        courses = {lab: fit_course(p_tr[ind[lab], :2], survey.time[ind[lab]])[1]
+        courses = {lab: principal_axis(p_tr[ind[lab], :2], survey.time[ind[lab]]).course_deg
                    for lab, kind in legs.items() if kind == "line"}
         transit_pairs = reciprocal_pairs(courses, th.reciprocal_tol_deg)
     for pair in transit_pairs:
