@@ -182,12 +182,14 @@ def test_the_ingest_line_table_default_is_checked_too(tmp_path, capsys):
     assert log.read_text() == "$GPGGA\n"
 
 
-def test_a_glob_pattern_input_is_compared_with_the_outputs(tmp_path, capsys):
+def test_a_glob_pattern_is_a_path_not_a_pattern(tmp_path, capsys):
+    """'*.log' names a file called '*.log' (there is none): nothing else is read or written."""
     (tmp_path / "a.log").write_text("x\n")
     (tmp_path / "b.log").write_text("y\n")
     assert main(["ingest", str(tmp_path / "*.log"), "--out", str(tmp_path / "b.log")]) == 2
-    assert "refusing to write --out" in capsys.readouterr().err
+    assert "not found" in capsys.readouterr().err
     assert (tmp_path / "b.log").read_text() == "y\n"
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["a.log", "b.log"]
 
 
 # ---- 2. the writer: links, non-regular targets, standard output -----------------------------------
