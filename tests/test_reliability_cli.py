@@ -405,10 +405,13 @@ def test_a_failing_run_replaces_none_of_its_outputs(sim, tmp_path, capsys, monke
 def test_ingest_keeps_its_line_table_and_plot_when_the_survey_is_refused(tmp_path, capsys):
     """The one deliberate partial set: the diagnostics are written, the survey is not."""
     from ingest_sim import simulate_logs
-    logs, _ = simulate_logs(tmp_path, half_length=150.0)
+    logs, truth = simulate_logs(tmp_path, half_length=150.0)
+    t0 = float(truth["time"][0])
+    windows = tmp_path / "w.csv"                     # a window of three fixes: a line too short to fit
+    windows.write_text(f"line,start,end\nW1,{t0 - 0.5},{t0 + 2.5}\n")
     out = tmp_path / "o.csv"
     assert main(["ingest", *map(str, logs), "--layout", "navipac", "--epsg", "3826", "--out", str(out),
-                 "--lines", "none"]) == 2
+                 "--lines", str(windows)]) == 2
     assert "nothing written to" in capsys.readouterr().err
     assert not out.exists()
     rid = _io.run_id_of(tmp_path / "o.lines.csv")
@@ -619,7 +622,8 @@ NAN, INF = float("nan"), float("inf")
 # (callable, {parameter: [bad values]}); every parameter of each must be listed
 BAD = {
     "SeedEstimator": (SeedEstimator, {"roll_from": ["nonsense", 1], "tol_deg": [-5, 0, NAN, INF, 10], "max_iter": [0, 2.5, NAN, "9"],
-                                      "ill_conditioned_ratio": [0, -1, NAN, INF]}),
+                                      "ill_conditioned_ratio": [0, -1, NAN, INF],
+                                      "min_aspect": [-1, NAN, INF]}),
     "LsqCalibrator": (LsqCalibrator, {
         "estimate_transponder": ["loose"], "transponder_sigma": [-1, (1, NAN, 1), (1, 2), "a"], "range_scale": ["yes"],
         "lever_arm": ["no", 1], "lever_arm_sigma": [0, NAN, (1, 1, INF)], "latency": ["true"],

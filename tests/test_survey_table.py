@@ -107,14 +107,18 @@ def test_too_few_fixes_says_how_many(tmp_path, good_csv):
     assert ei.value.line == "L2"
 
 
-def test_degenerate_geometry(tmp_path, sim):
+def test_a_blob_is_a_table_but_not_a_line_survey(tmp_path, sim):
+    """The reader takes any pattern; the seed's method refuses a leg that is not a line."""
+    from usblcal.estimate.seed import SeedEstimator
     s = sim.survey.subset(sim.survey.line_indices()["L1"][:50])
     # a vessel drifting in a tight blob instead of running a line
     rng = np.random.default_rng(0)
     s.p_n[:, :2] = s.p_n[0, :2] + rng.normal(0, 3, (50, 2))
-    with pytest.raises(SurveyError, match="degenerate geometry") as ei:
-        read_survey(write_survey(s, tmp_path / "blob.parquet"))
-    assert ei.value.line == "L1"
+    blob = read_survey(write_survey(s, tmp_path / "blob.parquet"))
+    assert len(blob) == 50
+    with pytest.raises(SurveyError, match="not a line survey") as ei:
+        SeedEstimator().fit(blob, sim.truth["transponder_n"], sim.truth["lever_arm_b"])
+    assert ei.value.line == "L1" and "blob.parquet" in str(ei.value) and "lsq" in str(ei.value)
 
 
 def test_empty_table_and_missing_file(tmp_path, good_csv):
