@@ -240,3 +240,27 @@ def test_navigation_noise_in_fix_covariance():
     est = LsqCalibrator(sigma_heading_deg=0.1, sigma_pitch_deg=0.01, sigma_roll_deg=0.01, sigma_gnss_h_m=0.01,
                         sigma_gnss_v_m=0.02).fit(s, np.array(sc.transponder_n) + 1.0, sc.lever_arm_b)
     np.testing.assert_allclose(est.misalignment_, sc.misalignment_deg, atol=1e-6)
+
+
+@pytest.mark.parametrize("pattern", ["spin", "circle:150", "cardinal:150"])
+def test_cli_lsq_solves_the_vendor_patterns(tmp_path, pattern):
+    """Spins, circles and cardinal stations are read as they are (the reader checks the
+    table, not the pattern) and least squares recovers the misalignment from each."""
+    from usblcal.cli import main
+    from usblcal.design.plan import plan_scenario
+    from usblcal.read.survey import write_survey
+    from usblcal.simulate.survey import NOISE_FREE, simulate_survey
+    sc = plan_scenario([pattern], noise=NOISE_FREE)
+    sim = simulate_survey(sc, np.random.default_rng(2))
+    path = write_survey(sim.survey, tmp_path / "s.parquet")
+    T, L = sim.truth["transponder_n"], sim.truth["lever_arm_b"]
+    out = tmp_path / "r.json"
+    argv = ["calibrate", str(path), "--method", "lsq", "--fix-transponder", f"--transponder={T[0]},{T[1]},{T[2]}",
+            f"--lever-arm={L[0]},{L[1]},{L[2]}", "--json", str(out)]
+    assert main(argv) == 0
+    import json
+    r = json.loads(out.read_text())
+    for k in ("alpha_deg", "beta_deg", "gamma_deg"):
+        assert abs(r[k] - sim.truth[k]) < 1e-4, (pattern, k, r[k], sim.truth[k])
+    # the seed's method refuses the same table, naming the leg
+    assert main(argv[:2] + argv[4:-2]) == 2
