@@ -121,7 +121,8 @@ def test_usbl_telegrams():
 def test_usbl_bad_lines_and_unconfirmed_options():
     s = _read("usbl_navipac.log", "navipac", ptsax_frame="raw", ptsax_transceiver_depth=5.0,
               evologics_axes="frd").summary
-    expected = {"invalid_status": [4], "unsupported": [5], "needs_option": [6], "not_a_fix": [9], "checksum": [13],
+    # line 4 (status V, error code E12) is counted under its code
+    expected = {"error_code:E12": [4], "unsupported": [5], "needs_option": [6], "not_a_fix": [9], "checksum": [13],
                 "unknown": [14], "layout": [15]}
     assert s.bad == {k: len(v) for k, v in expected.items()}
     for k, v in expected.items():

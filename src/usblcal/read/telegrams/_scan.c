@@ -430,19 +430,20 @@ static int get_buf(PyObject *o, Py_buffer *v, Py_ssize_t bytes, const char *name
     return 0;
 }
 
-/* the first min(len, 8) bytes of a field, zero-padded; NUL and non-ASCII bytes read as '?' */
+/* the first min(len, 8) bytes of a field, zero-padded; control bytes (below 0x20: NUL, CR, ESC,
+ * ...) and non-ASCII bytes read as '?' (as tables.gather_text and the numpy reader read them) */
 static inline uint64_t pack_text(const unsigned char *p, Py_ssize_t len, int wide) {
     uint64_t w = 0, vm = len >= 8 ? ~0ull : (1ull << (8 * len)) - 1, x;
     if (wide)
         w = load8(p) & vm;
     else
         memcpy(&w, p, (size_t)(len < 8 ? len : 8));
-    x = w | ~vm;
-    if ((w & 0x8080808080808080ull) | ((x - 0x0101010101010101ull) & ~x & 0x8080808080808080ull)) {
+    x = w | ~vm; /* the padding bytes 0xFF: neither below 0x20 nor (in w) at or above 0x80 */
+    if ((w & 0x8080808080808080ull) | ((x - 0x2020202020202020ull) & ~x & 0x8080808080808080ull)) {
         int b, nb = len < 8 ? (int)len : 8;
         for (b = 0; b < nb; b++) {
             unsigned char c = (unsigned char)(w >> (8 * b));
-            if (c == 0 || c >= 128) w = (w & ~((uint64_t)0xFF << (8 * b))) | ((uint64_t)'?' << (8 * b));
+            if (c < 0x20 || c >= 0x80) w = (w & ~((uint64_t)0xFF << (8 * b))) | ((uint64_t)'?' << (8 * b));
         }
     }
     return w;

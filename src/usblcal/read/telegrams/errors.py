@@ -15,10 +15,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["ErrorPolicy", "LogError", "LogWarning", "IngestSummary", "REASONS", "FIRST_N"]
+__all__ = ["ErrorPolicy", "LogError", "LogWarning", "IngestSummary", "REASONS", "FIRST_N", "MAX_CODES",
+           "reason_meaning", "printable"]
 
 #: How many example lines are kept per reason.
 FIRST_N = 5
+
+#: Reasons with a code (``error_code:NRy``): how many distinct codes of one family are
+#: counted apart; the codes after them are counted together under ``family:(other)``, so a
+#: log with many distinct codes cannot make the summary or the messages grow without bound.
+MAX_CODES = 16
 
 #: Every reason a line or a fix can be rejected for, with its meaning.
 REASONS = {
@@ -38,8 +44,32 @@ REASONS = {
     "invalid_status": "the device flags the record invalid (status V, quality 0, PHINF bit, ...)",
     "needs_option": "an unconfirmed layout or frame: set the named option to use these records",
     "unsupported": "a recognised but unsupported variant (e.g. $PSIMSSB polar fixes)",
+    "not_a_fix": "the record is not a transponder fix (e.g. $PTSAG id 0, the ship)",
     "binary_sync": "bytes skipped in a binary stream to find the next record",
+    "error_code": "the USBL system reports an error code for the fix (the code follows the colon)",
+    "filtered": "a filtered fix (not the measurement; accept with ReaderOptions.usbl_accept_filtered)",
+    "predicted": "a predicted fix (no measurement; accept with ReaderOptions.usbl_accept_predicted)",
+    "zero_fix": "a relative fix of exactly (0, 0, 0): the transceiver itself, not a measurement",
+    "unknown_transponder": "the USBL system reports a transponder it does not know (GAPS id -128 to -1)",
 }
+
+
+def reason_meaning(reason: str) -> str:
+    """What a reason means (a reason with a code, ``family:code``, by its family)."""
+    return REASONS.get(reason) or REASONS.get(reason.split(":", 1)[0], reason)
+
+
+def printable(text: object, limit: int | None = None) -> str:
+    """``text`` with every character that is not printable (control characters such as ESC
+    and CR, format characters such as bidirectional overrides) escaped as Python writes it
+    (``\\x1b``, ``\\r``, ``\\u202e``), so a line, a file name or a code echoed in a message
+    cannot carry terminal escapes; ``limit``: at most that many characters (then ``...``)."""
+    s = str(text)
+    if not s.isprintable():
+        s = "".join(ch if ch.isprintable() else ch.encode("unicode_escape").decode("ascii") for ch in s)
+    if limit is not None and len(s) > limit:
+        s = s[: max(limit - 3, 0)] + "..."
+    return s
 
 
 class ErrorPolicy(str, enum.Enum):
@@ -62,11 +92,11 @@ class LogError(ValueError):
         self.path, self.lineno, self.reason, self.text = path, lineno, reason, text
         where = ""
         if path is not None:
-            where = f"{path}"
+            where = printable(path)
             if lineno is not None:
                 where += f", line {lineno}"
             where += ": "
-        tail = f" [{reason}]" if reason else ""
+        tail = f" [{printable(reason)}]" if reason else ""
         if text:
             tail += f": {text!r}"
         super().__init__(f"{where}{message}{tail}")
@@ -110,11 +140,22 @@ class IngestSummary:
         if n:
             self.records[telegram] = self.records.get(telegram, 0) + int(n)
 
+    def reason_key(self, reason: str) -> str:
+        """The key ``reason`` is counted under: a reason with a code (``family:code``) beyond
+        the first :data:`MAX_CODES` codes of its family is counted as ``family:(other)``."""
+        if ":" not in reason or reason in self.bad:
+            return reason
+        family = reason.split(":", 1)[0] + ":"
+        if sum(1 for k in self.bad if k.startswith(family)) < MAX_CODES:
+            return reason
+        return family + "(other)"
+
     def add_bad(self, reason: str, path: str, linenos: np.ndarray, texts: list[str] | None = None) -> None:
         """Count the lines ``linenos`` (1-based) of ``path`` as bad for ``reason``."""
         linenos = np.asarray(linenos)
         if linenos.size == 0:
             return
+        reason = self.reason_key(reason)
         self.bad[reason] = self.bad.get(reason, 0) + int(linenos.size)
         ex = self.examples.setdefault(reason, [])
         order = np.argsort(linenos, kind="stable")[: FIRST_N]
@@ -137,10 +178,11 @@ class IngestSummary:
         self.blank += other.blank
         for k, v in other.records.items():
             self.add_records(k, v)
-        for k, v in other.bad.items():
+        for k0, v in other.bad.items():
+            k = self.reason_key(k0)
             self.bad[k] = self.bad.get(k, 0) + v
             ex = self.examples.setdefault(k, [])
-            ex.extend(other.examples.get(k, [])[: max(0, FIRST_N - len(ex))])
+            ex.extend(other.examples.get(k0, [])[: max(0, FIRST_N - len(ex))])
         for k, v in other.refused.items():
             self.refused[k] = self.refused.get(k, 0) + v
         self.notes += other.notes
@@ -154,15 +196,15 @@ class IngestSummary:
         if self.bad:
             out.append("bad lines by reason (first line numbers):")
             for k, v in sorted(self.bad.items(), key=lambda kv: -kv[1]):
-                ex = ", ".join(f"{p.rsplit('/', 1)[-1]}:{n}"
+                ex = ", ".join(f"{printable(p.rsplit('/', 1)[-1])}:{n}"
                                for p, n, _ in sorted(self.examples.get(k, []), key=lambda e: (e[0], e[1])))
-                out.append(f"  {k:<15} {v:>8}   {ex}")
+                out.append(f"  {printable(k):<15} {v:>8}   {ex}")
         if self.fixes_in:
             out.append(f"fixes: {self.fixes_in} read, {self.fixes_out} in the survey table")
         if self.refused:
             out.append("fixes refused by reason:")
-            out += [f"  {k:<28} {v:>8}" for k, v in sorted(self.refused.items(), key=lambda kv: -kv[1])]
-        out += [f"note: {n}" for n in self.notes]
+            out += [f"  {printable(k):<28} {v:>8}" for k, v in sorted(self.refused.items(), key=lambda kv: -kv[1])]
+        out += [f"note: {printable(n)}" for n in self.notes]
         return "\n".join(out)
 
     __str__ = format
@@ -175,12 +217,13 @@ def apply_policy(policy: ErrorPolicy, reason: str, path: str, linenos: np.ndarra
     if linenos.size == 0:
         return
     summary.add_bad(reason, path, linenos, texts)
+    reason = summary.reason_key(reason)
     if policy is ErrorPolicy.RAISE:
         k = int(np.argmin(linenos))
-        raise LogError(REASONS.get(reason, reason), path=path, lineno=int(linenos[k]), reason=reason,
+        raise LogError(reason_meaning(reason), path=path, lineno=int(linenos[k]), reason=reason,
                        text=_excerpt(texts[k]) if texts else None)
     if policy is ErrorPolicy.WARN and (path, reason) not in summary.warned:
         summary.warned.add((path, reason))
         k = int(np.argmin(linenos))
-        warnings.warn(f"{path}: line(s) skipped, {REASONS.get(reason, reason)} [{reason}], first at line "
-                      f"{int(linenos[k])} (all counted in the ingest summary)", LogWarning, stacklevel=3)
+        warnings.warn(f"{printable(path)}: line(s) skipped, {reason_meaning(reason)} [{printable(reason)}], first "
+                      f"at line {int(linenos[k])} (all counted in the ingest summary)", LogWarning, stacklevel=3)

@@ -346,9 +346,10 @@ def _split_chunk(buf: bytes, first_lineno: int, lay: Layout, path: str,
             b[off + cpos[inside]] = 59
         b[off + s0[~layout_bad & ~blank] - 1] = 44
     b[off + ends[cr]] = 44
-    # NUL and non-ASCII bytes read as "?" in fields (as in the compiled reader; no field of any
-    # telegram is valid with them); the checksums were taken on the bytes as they are
-    odd = (b == 0) | (b > 127)
+    # control bytes (NUL, a CR inside a line, ESC, ...) and non-ASCII bytes read as "?" in
+    # fields, as in the compiled reader (no field of any telegram is valid with them; polars
+    # would drop a CR before a comma); the checksums were taken on the bytes as they are
+    odd = ((b < 32) & (b != 10)) | (b > 127)
     odd[: len(dummy)] = False
     if odd.any():
         b[odd] = 63
@@ -372,6 +373,15 @@ def _split_chunk(buf: bytes, first_lineno: int, lay: Layout, path: str,
     for i, m in enumerate(null, start=pk):
         last[~m] = i
     n_data = last - pk - has_ck
+    # a line with more fields than the columns read lost its last ones (and its checksum field)
+    # to the ragged-line truncation: its field count is taken from its commas, as the compiled
+    # reader counts it (every field with a checksum, up to the last non-empty one without)
+    fe = np.where(has_ck, ends - 3, ends)
+    commas = np.flatnonzero(d == 44)
+    n_commas = np.searchsorted(commas, fe) - np.searchsorted(commas, s0)
+    over = np.flatnonzero(n_commas >= n_cols - pk)
+    for i in over:
+        n_data[i] = n_commas[i] if has_ck[i] else bytes(d[s0[i]:fe[i]]).rstrip(b",").count(b",")
     tel = _telegram_codes(df.get_column(addr))
     logger = np.full(n, np.nan) if logger_times is None else logger_times
     stamp_bad = np.zeros(n, bool)
@@ -966,6 +976,8 @@ def _apply_phinf(parts: dict[str, list[dict]], path: str, summary: IngestSummary
     if "PHINF" not in parts:
         return
     ln = np.concatenate([p["lineno"] for p in parts["PHINF"]])
+    if ln.size == 0:        # every status word was rejected (each counted): none applies
+        return
     word = np.concatenate([p["word"] for p in parts["PHINF"]]).astype(np.int64)
     for name, bits in (("PHTRO", 0b110), ("HDT", 0b001)):
         for i, c in enumerate(parts.get(name, [])):

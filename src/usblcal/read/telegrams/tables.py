@@ -39,6 +39,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import polars as pl
 
+from .checks import check_number
+from .errors import printable
+
 __all__ = [
     "Field", "Telegram", "ReaderOptions", "Convention", "register_telegram", "TELEGRAMS", "telegram",
     "parse_fields", "CastColumns", "ScannedFields", "tss2tate_bryant", "tate_bryant2tss",
@@ -97,6 +100,10 @@ class Convention:
     def __post_init__(self) -> None:
         if self.roll_definition not in ("tss", "tate-bryant"):
             raise ValueError(f"roll_definition must be 'tss' or 'tate-bryant', not {self.roll_definition!r}")
+        for name in ("roll_sign", "pitch_sign", "heave_sign"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or v not in (1, -1):
+                raise ValueError(f"{name} must be 1 or -1, not {v!r}")
 
 
 #: Defaults per telegram: TSS1 is documented with TSS roll; the others Tate-Bryant.
@@ -118,6 +125,9 @@ class ReaderOptions:
     evologics_axes: ``"rfu"`` (x right/starboard, y forward, z up) or ``"frd"`` (x
     forward, y right, z down) for the USBLLONG device frame X, Y, Z.
     tss_accept_settling: accept TSS1 records whose status letter is lower case (settling).
+    usbl_accept_filtered / usbl_accept_predicted: accept USBL fixes the system marks as
+    filtered (smoothed, lagging the measurement) / predicted (no measurement at all); by
+    default they are refused (``filtered`` / ``predicted``), see docs/ingest.md.
     """
 
     conventions: dict[str, Convention] = field(default_factory=dict)
@@ -127,6 +137,25 @@ class ReaderOptions:
     ptsax_transceiver_depth: float | None = None
     evologics_axes: str | None = None
     tss_accept_settling: bool = False
+    usbl_accept_filtered: bool = False
+    usbl_accept_predicted: bool = False
+
+    def __post_init__(self) -> None:
+        for name, allowed in (("psimssb_north_up_axes", ("x-east", "x-north")), ("ptsax_frame", ("raw", "levelled")),
+                              ("evologics_axes", ("rfu", "frd"))):
+            v = getattr(self, name)
+            if v is not None and v not in allowed:
+                raise ValueError(f"{name} must be one of {allowed} (or None), not {v!r}")
+        if self.psimssb_utm_epsg is not None:
+            self.psimssb_utm_epsg = int(check_number("psimssb_utm_epsg", self.psimssb_utm_epsg, "epsg"))
+        if self.ptsax_transceiver_depth is not None:
+            self.ptsax_transceiver_depth = check_number("ptsax_transceiver_depth", self.ptsax_transceiver_depth)
+        for name in ("tss_accept_settling", "usbl_accept_filtered", "usbl_accept_predicted"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be True or False, not {getattr(self, name)!r}")
+        for k, cv in self.conventions.items():
+            if not isinstance(cv, Convention):
+                raise ValueError(f"conventions[{k!r}] must be a Convention, not {cv!r}")
 
     def convention(self, name: str) -> Convention:
         return self.conventions.get(name, DEFAULT_CONVENTIONS.get(name, Convention()))
@@ -229,9 +258,9 @@ class CastColumns:
 def gather_text(data: np.ndarray, start: np.ndarray, length: np.ndarray) -> np.ndarray:
     """Texts data[start:start+length] (byte offsets into a chunk) as a numpy unicode array.
 
-    Vectorised (one gather at the widest text's width). Bytes that are not printable in
-    ASCII text (NUL and bytes >= 128) become ``?``, as no field of any telegram is valid
-    with them."""
+    Vectorised (one gather at the widest text's width). Control bytes (below 0x20: NUL, CR,
+    ESC, ...) and bytes >= 128 become ``?``, as no field of any telegram is valid with them
+    (and no text of a record carries a control character)."""
     n = len(start)
     w = int(length.max(initial=0))
     if n == 0 or w == 0:
@@ -240,7 +269,7 @@ def gather_text(data: np.ndarray, start: np.ndarray, length: np.ndarray) -> np.n
     pos = start.astype(np.int64)[:, None] + cols
     inside = cols < length[:, None]
     b = data[np.minimum(pos, len(data) - 1)]
-    b[(b == 0) | (b > 127)] = 63
+    b[(b < 32) | (b > 127)] = 63
     b[~inside] = 0
     return np.ascontiguousarray(b).view(f"S{w}").ravel().astype(f"U{w}")
 
@@ -253,7 +282,7 @@ class ScannedFields:
     fields are a contiguous slice, not a gather). Column-major, one row per data field (0 =
     the first after the address), one column per line of a known telegram: values[j, p]:
     the field as a number (NaN where empty or not a number); packed[j, p]: its first 8
-    bytes (zero-padded, NUL and non-ASCII bytes read as ``?``); offset / length: where its
+    bytes (zero-padded, control and non-ASCII bytes read as ``?``); offset / length: where its
     text is in ``data`` (the chunk's bytes; length 0: empty). Fields past the end of a
     sentence are empty. empty_bits / bad_bits / range_bits[p]: bit j set where field j (j <
     32) is empty / is not valid (not a number, not whole, not one of the choices) / is out
@@ -544,7 +573,9 @@ def _gga(c, opts, t):
     out = _time(c, n)
     out.update(lat=_hemi(c["lat"], c["ns"], "S"), lon=_hemi(c["lon"], c["ew"], "W"), alt=c["alt"],
                sep=c["sep"], quality=c["quality"])
-    return out, {"invalid_status": c["quality"] == 0}
+    # quality 0 invalid; 6 estimated (dead reckoning), 7 manual input, 8 simulator: not a measured position
+    q = c["quality"]
+    return out, {"invalid_status": (q == 0) | (q == 6) | (q == 7) | (q == 8)}
 
 
 def _rmc(c, opts, t):
@@ -552,7 +583,10 @@ def _rmc(c, opts, t):
     out = _time(c, n, day=c["date"])
     out.update(lat=_hemi(c["lat"], c["ns"], "S"), lon=_hemi(c["lon"], c["ew"], "W"), alt=_nan(n), sep=_nan(n),
                quality=np.where(c["status"] == "A", 1.0, 0.0))
-    return out, {"invalid_status": c["status"] != "A"}
+    # NMEA 2.3 mode: E estimated (dead reckoning), M manual, S simulator, N not valid
+    mode = c["mode"]
+    est = (mode == "E") | (mode == "M") | (mode == "S") | (mode == "N")
+    return out, {"invalid_status": (c["status"] != "A") | est}
 
 
 def _zda(c, opts, t):
@@ -613,6 +647,53 @@ def _phinf(c, opts, t):
     return out, {}
 
 
+def _error_codes(codes: np.ndarray) -> dict[str, np.ndarray]:
+    """``error_code:CODE`` masks of the records with a non-empty error code (one reason per
+    code, in sorted order; the code shown escaped and at most 12 characters)."""
+    codes = np.asarray(codes)
+    has = codes != ""
+    out: dict[str, np.ndarray] = {}
+    if not has.any():
+        return out
+    for code in np.unique(codes[has].astype(str)):
+        key = f"error_code:{printable(code, 12)}"
+        m = codes == code
+        out[key] = out[key] | m if key in out else m
+    return out
+
+
+def _filter_marks(marks: np.ndarray, opts: ReaderOptions) -> dict[str, np.ndarray]:
+    """``filtered`` (F) / ``predicted`` (P) masks of a USBL software-filter field (M: measured),
+    unless the options accept them."""
+    out = {}
+    if not opts.usbl_accept_filtered:
+        out["filtered"] = marks == "F"
+    if not opts.usbl_accept_predicted:
+        out["predicted"] = marks == "P"
+    return out
+
+
+def _zero(*vals: np.ndarray) -> np.ndarray:
+    """Records whose values are all exactly zero (a fix at the transceiver itself)."""
+    m = vals[0] == 0
+    for v in vals[1:]:
+        m = m & (v == 0)
+    return m
+
+
+def _gaps_checks(c: dict) -> dict[str, np.ndarray]:
+    """GAPS $PTSAX/$PTSAG: a depth validity 0 (no depth) is ``invalid_status``; ids -128 to -1
+    are transponders GAPS does not know (``unknown_transponder``). The position validity (one
+    bit per hydrophone) only has to be a hex digit: the manual says every position output is
+    valid (three hydrophones are enough)."""
+    ids = np.asarray(c["id"]).astype(str)
+    return {"invalid_status": np.asarray(c["depth_validity"]) == "0",
+            "unknown_transponder": np.char.startswith(ids, "-") if ids.size else np.zeros(0, bool)}
+
+
+_HEX_DIGITS = tuple("0123456789ABCDEFabcdef")
+
+
 def _usbl_out(n, tp, a, b, cc, frame, travel=None):
     return {"tp": tp, "a": a, "b": b, "c": cc, "frame": frame,
             "travel_time": travel if travel is not None else _nan(n)}
@@ -644,7 +725,12 @@ def _psimssb(c, opts, t):
             needs |= utm
         frame[utm] = FRAME_GRID
     out.update(_usbl_out(n, c["tp"], a, b, up, frame))
-    return out, {"invalid_status": c["status"] != "A", "unsupported": unsupported, "needs_option": needs}
+    bad = _error_codes(c["error"])
+    bad["invalid_status"] = c["status"] != "A"
+    bad.update(_filter_marks(c["filter"], opts))
+    bad["zero_fix"] = _zero(x, y, c["depth"])
+    bad.update(unsupported=unsupported, needs_option=needs)
+    return out, bad
 
 
 def _psimsns(c, opts, t):
@@ -671,7 +757,9 @@ def _ptsax(c, opts, t):
         raise ValueError(f"ptsax_frame must be 'raw' or 'levelled', not {opts.ptsax_frame!r}")
     z = -(c["depth"] - (opts.ptsax_transceiver_depth or 0.0))
     out.update(_usbl_out(n, c["id"], c["y"], c["x"], z, np.full(n, float(frame))))
-    return out, {"out_of_range": ~ok, "invalid_status": c["validity"] == "V", "needs_option": needs}
+    bad = {"out_of_range": ~ok, **_gaps_checks(c), "zero_fix": _zero(c["x"], c["y"], c["depth"])}
+    bad["needs_option"] = needs
+    return out, bad
 
 
 def _ptsag(c, opts, t):
@@ -680,14 +768,14 @@ def _ptsag(c, opts, t):
     out = _time(c, n, day=day)
     lat, lon = _hemi(c["lat"], c["ns"], "S"), _hemi(c["lon"], c["ew"], "W")
     out.update(_usbl_out(n, c["id"], lat, lon, -c["depth"], np.full(n, float(FRAME_GEODETIC))))
-    return out, {"out_of_range": ~ok, "invalid_status": c["validity"] == "V", "not_a_fix": c["id"] == "0"}
+    return out, {"out_of_range": ~ok, "not_a_fix": c["id"] == "0", **_gaps_checks(c)}
 
 
 def _psonlld(c, opts, t):
     n = len(c["time"])
     out = _time(c, n)
     out.update(_usbl_out(n, c["tp"], c["lat"], c["lon"], -c["depth"], np.full(n, float(FRAME_GEODETIC))))
-    return out, {"invalid_status": c["status"] != "A"}
+    return out, {"invalid_status": c["status"] != "A", "zero_fix": _zero(c["lat"], c["lon"], c["depth"])}
 
 
 def _usbllong(c, opts, t):
@@ -703,7 +791,9 @@ def _usbllong(c, opts, t):
     else:
         raise ValueError(f"evologics_axes must be 'rfu' or 'frd', not {opts.evologics_axes!r}")
     out.update(_usbl_out(n, c["address"], a, b, cc, np.full(n, float(FRAME_RAW)), c["propagation_us"] * 1e-6))
-    return out, {"needs_option": np.full(n, opts.evologics_axes is None), "out_of_range": out["delay"] < 0}
+    # a propagation time of 0 is no range (the ping table needs travel times > 0)
+    return out, {"out_of_range": (out["delay"] < 0) | (c["propagation_us"] <= 0), "zero_fix": _zero(c["x"], c["y"], c["z"]),
+                 "needs_option": np.full(n, opts.evologics_axes is None)}
 
 
 def _usblangles(c, opts, t):
@@ -723,6 +813,11 @@ _LON = (F("lon", "lon", required=True), F("ew", "s", required=True, choices=("E"
 _DMY = (F("day", "i", required=True, lo=1, hi=31), F("month", "i", required=True, lo=1, hi=12),
         F("year", "i", required=True, lo=1970, hi=2200))
 _ANG = dict(lo=-180.0, hi=180.0)
+# GAPS: the frame number is written "#nnnnn"; the position validity is one hex digit (a bit per
+# hydrophone), the depth validity 0 (none), 1 (calculated) or 2 (sensor)
+_GAPS_FRAME = F("frame_no", "s")
+_GAPS_VALIDITY = F("validity", "s", choices=_HEX_DIGITS)
+_GAPS_DEPTH_VALIDITY = F("depth_validity", "s", choices=("0", "1", "2"))
 
 _BUILTIN = [
     Telegram("GGA", "position", (
@@ -780,13 +875,13 @@ _BUILTIN = [
         F("heading", "f", required=True, lo=0, hi=360)), _psimsns, min_fields=8, match="address",
         doc="the roll, pitch and heading HiPAP used for a fix"),
     Telegram("PTSAX", "usbl", (
-        F("frame_no", "i"), _TIME, *_DMY, F("id", "s", required=True), F("x", "f", required=True),
-        F("y", "f", required=True), F("validity", "s"), F("depth", "f", required=True), F("depth_validity", "s"),
+        _GAPS_FRAME, _TIME, *_DMY, F("id", "s", required=True), F("x", "f", required=True),
+        F("y", "f", required=True), _GAPS_VALIDITY, F("depth", "f", required=True), _GAPS_DEPTH_VALIDITY,
         F("sensor_depth", "f")), _ptsax, min_fields=10, match="address",
         doc="Exail GAPS relative fix: X + forward, Y + starboard, depth down"),
     Telegram("PTSAG", "usbl", (
-        F("frame_no", "i"), _TIME, *_DMY, F("id", "s", required=True), *_LAT, *_LON, F("validity", "s"),
-        F("depth", "f", required=True), F("depth_validity", "s"), F("sensor_depth", "f")), _ptsag, min_fields=13,
+        _GAPS_FRAME, _TIME, *_DMY, F("id", "s", required=True), *_LAT, *_LON, _GAPS_VALIDITY,
+        F("depth", "f", required=True), _GAPS_DEPTH_VALIDITY, F("sensor_depth", "f")), _ptsag, min_fields=13,
         match="address", doc="Exail GAPS absolute fix (id 0 is the ship)"),
     Telegram("PSONLLD", "usbl", (
         _TIME, F("tp", "s", required=True), F("status", "s", required=True, choices=("A", "V")),

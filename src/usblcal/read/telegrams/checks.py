@@ -1,0 +1,102 @@
+"""Plausible ranges of the reader's and the ingest's numeric settings, checked where the
+settings are made (``ReadSettings``, ``StreamSettings``, ``ReaderOptions``, ``IngestConfig``)
+and by ``usblcal ingest`` for its options, from this one table.
+
+A setting outside its range is an error that names the setting and the range: a NaN, an
+infinity, a negative chunk size or gap is never taken silently (a zero chunk size used to
+read a file a byte at a time; a negative gap was ignored).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass
+
+__all__ = ["Limit", "LIMITS", "check_number", "check_vector"]
+
+
+@dataclass(frozen=True)
+class Limit:
+    """A closed (or, with ``lo_open`` / ``hi_open``, open) range of a finite number, in ``unit``;
+    ``integer``: whole numbers only."""
+
+    lo: float | None = None
+    hi: float | None = None
+    unit: str = ""
+    lo_open: bool = False
+    hi_open: bool = False
+    integer: bool = False
+
+    def describe(self) -> str:
+        u = f" {self.unit}" if self.unit else ""
+        kind = "a whole number" if self.integer else "a finite number"
+        if self.lo is not None and self.hi is not None:
+            a = "above" if self.lo_open else "from"
+            b = "below" if self.hi_open else "up to"
+            return f"{kind} {a} {self.lo:g} {b} {self.hi:g}{u}"
+        if self.lo is not None:
+            return f"{kind} {'above' if self.lo_open else 'of at least'} {self.lo:g}{u}"
+        if self.hi is not None:
+            return f"{kind} {'below' if self.hi_open else 'of at most'} {self.hi:g}{u}"
+        return kind + u
+
+    def check(self, name: str, value: object) -> float:
+        """``value`` as a float (an int for ``integer``) if it is in range, else ValueError naming ``name``."""
+        bad = ValueError(f"{name} must be {self.describe()}, not {value!r}")
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise bad
+        v = float(value)
+        if not math.isfinite(v) or (self.integer and v != math.floor(v)):
+            raise bad
+        if self.lo is not None and (v <= self.lo if self.lo_open else v < self.lo):
+            raise bad
+        if self.hi is not None and (v >= self.hi if self.hi_open else v > self.hi):
+            raise bad
+        return int(v) if self.integer else v
+
+
+#: Every numeric setting of the reader and the ingest, by name.
+LIMITS: dict[str, Limit] = {
+    # reader
+    "chunk_bytes": Limit(1, 1 << 30, "bytes", integer=True),
+    "chunk_mb": Limit(1 / 16, 1024, "MB"),           # the command line's --chunk-mb (chunk_bytes / 2**20)
+    "latency": Limit(-86400, 86400, "s"),
+    "max_gap": Limit(0, 86400, "s", lo_open=True),
+    "ptsax_transceiver_depth": Limit(-100, 12000, "m"),
+    "epsg": Limit(1, 999999, integer=True),
+    # ingest
+    "usbl_attitude_tol": Limit(0, 10, "s"),
+    "ping_turnaround": Limit(0, 10, "s"),
+    "depth_datum_height": Limit(-12000, 12000, "m"),
+    "lever_arm": Limit(-1000, 1000, "m"),
+    "alignment": Limit(-360, 360, "deg"),
+    "em3000_start": Limit(0, 7.3e9, "s (UTC epoch)"),
+    "em3000_rate": Limit(0, 10000, "Hz", lo_open=True),
+    "latitude": Limit(-90, 90, "deg"),
+    "longitude": Limit(-180, 360, "deg"),
+    # automatic line split (LineSplit)
+    "window": Limit(0, 3600, "s", lo_open=True),
+    "course_tol": Limit(0, 90, "deg", lo_open=True),
+    "min_speed": Limit(0, 100, "m/s"),
+    "min_length": Limit(0, 1e6, "m", lo_open=True),
+    "max_offset": Limit(0, 1e6, "m", lo_open=True),
+    "line_max_gap": Limit(0, 86400, "s", lo_open=True),
+    "min_fixes": Limit(2, 1e9, integer=True),
+}
+
+
+def check_number(name: str, value: object, key: str | None = None) -> float:
+    """``value`` checked against ``LIMITS[key or name]``; the error names ``name``."""
+    return LIMITS[key or name].check(name, value)
+
+
+def check_vector(name: str, value: object, key: str, n: int = 3) -> tuple[float, ...]:
+    """``n`` numbers, each checked against ``LIMITS[key]``; the error names ``name``."""
+    try:
+        items = tuple(value)  # type: ignore[arg-type]
+    except TypeError:
+        raise ValueError(f"{name} must be {n} numbers, not {value!r}") from None
+    if len(items) != n:
+        raise ValueError(f"{name} must be {n} numbers, not {value!r}")
+    return tuple(LIMITS[key].check(f"{name}[{i}]", v) for i, v in enumerate(items))
