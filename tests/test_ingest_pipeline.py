@@ -107,7 +107,7 @@ def test_pings_from_evologics(tmp_path):
     assert pings.columns[:4] == ["transponder", "time_tx", "time_rx", "travel_time"]
     assert pings.height == tf.size
     np.testing.assert_allclose(pings.get_column("time_rx"), tf, atol=1e-6)
-    np.testing.assert_allclose(pings.get_column("travel_time"), 0.134)
+    np.testing.assert_allclose(pings.get_column("travel_time"), 0.268)     # two-way: 2 x the logged 134000 us
     np.testing.assert_allclose(pings.get_column("time_tx"), tf - 0.268, atol=1e-6)
     # northing along the meridian at 1e-6 deg/s: about 0.1106 m/s from the origin
     np.testing.assert_allclose(pings.get_column("northing_rx"), (tf - t0) * 0.11062, rtol=2e-3)

@@ -401,3 +401,286 @@ def test_control_characters_never_reach_a_record_text(engine):
     d = _read("\n".join(lines).encode("ascii"), engine)
     tps = d.tables["PSIMSSB"].get_column("tp").to_list()
     assert tps == ["B?[2J1", "B?01"]
+
+
+# ----------------------------------------------------------------------------- 7. the ping table is two-way
+
+T_BOX = np.array([163780.57, 2489603.35, -800.0])    # the transponder, TWD97/TM2 (EPSG:3826)
+LEVER = np.array([1.5, -2.0, -6.0])
+TURNAROUND = 0.0125
+SPEED = 5.0
+
+
+def _spiral(t: np.ndarray, t0: float, r0: float = 250.0, k: float = 0.5):
+    """Antenna position, grid heading, pitch, roll of a vessel spiralling out from r0 at k m/s
+    round the transponder at SPEED m/s (smooth, so interpolation between samples is exact enough)."""
+    r = r0 + k * (t - t0)
+    w_ = SPEED / r
+    phi = (SPEED / k) * np.log(r / r0)
+    E, N = T_BOX[0] + r * np.sin(phi), T_BOX[1] + r * np.cos(phi)
+    dE, dN = k * np.sin(phi) + r * np.cos(phi) * w_, k * np.cos(phi) - r * np.sin(phi) * w_
+    heading = np.mod(np.degrees(np.arctan2(dE, dN)), 360.0)
+    pitch = 1.2 * np.sin(2 * np.pi * t / 7.0)
+    roll = 2.5 * np.sin(2 * np.pi * t / 9.0 + 0.4)
+    H = 3.0 + 0.4 * np.sin(2 * np.pi * t / 8.0)
+    return np.column_stack([E, N, H]), heading, pitch, roll
+
+
+def write_travel_time_log(path: Path, duration: float = 900.0):
+    """A survey log (GGA + ZDA 10 Hz, PASHR 10 Hz, EvoLogics USBLLONG every 5 s, ISO logger
+    stamps) of pings whose two-way times are ray traced through a linear profile with the
+    vessel moving during each round trip; USBLLONG logs the one-way propagation time (the
+    round trip less the turn-around, halved). Returns the profile."""
+    from usblcal.align.project import ProjectionSpec, make_projector
+    from usblcal.correct.soundspeed import RayTrace
+    from usblcal.frames import attitude2C_nb, predict_fix
+    from usblcal.simulate.pings import layered_profile
+    profile = layered_profile("linear", 1500.0)
+    model = RayTrace(profile)
+    proj = make_projector(ProjectionSpec("epsg", epsg=3826), np.array([22.5]), np.array([120.0]))
+    t0 = 1797206400.0
+    tn = np.round(t0 + np.arange(0.0, duration, 0.1), 3)
+    p, hd, pitch, roll = _spiral(tn, t0)
+    lat, lon = proj.inverse(p[:, 0], p[:, 1])
+    true_hd = np.mod(hd + proj.convergence(lat, lon), 360.0)
+    rows = [(t, s) for t, a, b in zip(tn, w.gga(tn, lat, lon, p[:, 2] - 20.0, np.full(tn.size, 20.0)), w.zda(tn))
+            for s in (a, b)]
+    rows += list(zip(tn + 0.001, w.pashr(tn, true_hd, pitch, roll, np.zeros(tn.size))))
+
+    def transducer(t):
+        pp, h, pt, rl = _spiral(t, t0)
+        C = attitude2C_nb(h, pt, rl)
+        return pp, C, pp + np.einsum("nij,j->ni", C, LEVER)
+    t_tx = t0 + np.arange(20.0, duration - 20.0, 5.0)
+    _, _, P_tx = transducer(t_tx)
+    down = model.one_way(P_tx, T_BOX, 0.0).time_s
+    tt = 2 * down + TURNAROUND
+    for _ in range(6):
+        _, _, P_rx = transducer(t_tx + tt)
+        tt = down + TURNAROUND + model.one_way(P_rx, T_BOX, 0.0).time_s
+    t_rx = t_tx + tt
+    p_rx, C_rx, _ = transducer(t_rx)
+    fix = predict_fix(T_BOX, p_rx, C_rx, LEVER)
+    stamp = np.round(t_rx + 0.25, 3)
+    prop_us = (tt - TURNAROUND) / 2 * 1e6
+    rows += [(s, f"USBLLONG,{100 + k + s - r:.6f},{100 + k:.6f},7,{x:.4f},{y:.4f},{z:.4f},0,0,0,0,0,0,{pu:.4f},-50,200,0.5")
+             for k, (s, r, (x, y, z), pu) in enumerate(zip(stamp, t_rx, fix, prop_us))]
+    rows.sort(key=lambda r: r[0])
+    path.write_text("\n".join(w.prefix([s for _, s in rows], np.array([t for t, _ in rows]), "iso")) + "\n")
+    return profile, t_tx, tt
+
+
+def test_ingested_pings_are_two_way_and_box_in_recovers_the_transponder(tmp_path):
+    """Simulated travel-time log -> ingest -> box-in: the ping table's travel_time is the
+    two-way time (it was the logged one-way time, so box-in halved every range)."""
+    from usblcal.align import IngestConfig, ProjectionSpec, ingest
+    from usblcal.estimate.boxin import BoxIn
+    from usblcal.read.pings import pings_from_frame
+    log = tmp_path / "evo.log"
+    profile, t_tx, tt = write_travel_time_log(log)
+    cfg = IngestConfig(read=ReadSettings(layout="iso", policy="raise", options=ReaderOptions(evologics_axes="rfu")),
+                       projection=ProjectionSpec("epsg", epsg=3826), lines="none", ping_turnaround=TURNAROUND)
+    res = ingest([log], cfg)
+    pings = pings_from_frame(res.pings, source="ingested")
+    assert len(pings) == t_tx.size
+    np.testing.assert_allclose(pings.travel_time, tt, atol=1e-8)            # two-way, turn-around included
+    np.testing.assert_allclose(pings.time_tx, t_tx, atol=2e-6)
+    r = BoxIn(model="raytrace", fit_bias=True).fit(pings, profile, LEVER).result_
+    f = r.transponder("7")
+    assert r.rejected["total"] == 0
+    np.testing.assert_allclose(f.transponder_n, T_BOX, atol=0.01)      # measured: 0.1 mm
+    assert abs(f.travel_time_bias_s - TURNAROUND) < 2e-6
+
+
+# ----------------------------------------------------------------------------- 4. files that are not text logs, files twice
+
+GGA_LINE = w.sentence("GPGGA,000001.00,2230.00000000,N,12000.00000000,E,4,12,0.8,10.000,M,20.000,M,,")
+
+
+def _cli(argv, capsys):
+    from usblcal.cli import main
+    try:
+        rc = main(argv)
+    except SystemExit as exc:
+        rc = exc.code
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+@pytest.mark.parametrize("kind", ["cr", "utf16", "utf16-nobom", "utf16be", "gzip"])
+def test_a_file_that_is_not_a_text_log_is_named_with_what_was_found(tmp_path, kind, capsys):
+    text = "\n".join([ZDA, GGA_LINE] * 50) + "\n"
+    data = {"cr": text.replace("\n", "\r").encode(), "utf16": text.encode("utf-16"),
+            "utf16-nobom": text.encode("utf-16-le"), "utf16be": text.encode("utf-16"),
+            "gzip": gzip.compress(text.encode())}[kind]
+    if kind == "utf16be":
+        data = b"\xfe\xff" + text.encode("utf-16-be")
+    p = tmp_path / f"gnss_{kind}.log"
+    p.write_bytes(data)
+    want = {"cr": "CR line endings", "utf16": "UTF-16", "utf16-nobom": "UTF-16", "utf16be": "UTF-16",
+            "gzip": "gzip"}[kind]
+    with pytest.raises(LogError, match=want) as exc:
+        read_logs(p, ReadSettings(policy="skip"))
+    assert str(p) in str(exc.value) and exc.value.path == str(p)
+    rc, out, err = _cli(["ingest", str(p), "--out", str(tmp_path / "s.csv")], capsys)
+    assert rc == 2 and want in err and p.name in err and "no USBL fixes" not in err
+
+
+def test_a_utf8_byte_order_mark_is_skipped_and_said(tmp_path):
+    p = tmp_path / "bom.log"
+    p.write_bytes(b"\xef\xbb\xbf" + (ZDA + "\n" + GGA_LINE + "\n").encode())
+    for e in ENGINES:
+        d = read_logs(p, ReadSettings(policy="raise", engine=e))
+        assert d.summary.records == {"ZDA": 1, "GGA": 1} and d.summary.n_bad == 0
+        assert any("byte-order mark" in n for n in d.summary.notes)
+
+
+def test_the_same_log_given_twice_is_named(tmp_path, capsys):
+    a = tmp_path / "usbl.log"
+    a.write_text(ZDA + "\n" + GGA_LINE + "\n")
+    (tmp_path / "sub").mkdir()
+    copy = tmp_path / "copy.log"
+    copy.write_bytes(a.read_bytes())
+    link = tmp_path / "link.log"
+    link.symlink_to(a)
+    for pair, said in (([a, a], "given twice"), ([a, tmp_path / "sub" / ".." / "usbl.log"], "the same file as"),
+                       ([a, link], "the same file as"), ([a, copy], "same bytes as")):
+        with pytest.raises(LogError, match=said) as exc:
+            read_logs(pair, ReadSettings(policy="skip"))
+        assert exc.value.path == str(pair[1])
+    rc, out, err = _cli(["ingest", str(a), str(a), "--out", str(tmp_path / "s.csv")], capsys)
+    assert rc == 2 and "usbl.log" in err and "given twice" in err
+    other = tmp_path / "other.log"                      # the same size, other bytes: fine
+    other.write_text(ZDA + "\n" + GGA_LINE.replace("10.000", "11.000") + "\n")
+    assert other.stat().st_size == a.stat().st_size
+    read_logs([a, other], ReadSettings(policy="skip"))
+
+
+# ----------------------------------------------------------------------------- 5. numeric settings checked
+
+def test_numeric_reader_settings_are_checked_where_they_are_made():
+    from usblcal.read.telegrams import Convention, StreamSettings
+    bad = [lambda: ReadSettings(chunk_bytes=0), lambda: ReadSettings(chunk_bytes=-5),
+           lambda: ReadSettings(chunk_bytes=float("nan")), lambda: ReadSettings(chunk_bytes=1.5),
+           lambda: ReadSettings(chunk_bytes=True), lambda: ReadSettings(date="2026-02-30"),
+           lambda: ReadSettings(date="14.12.2026"), lambda: ReadSettings(policy="ignore"),
+           lambda: ReadSettings(layout="nonsense"), lambda: ReadSettings(streams={"GPGGA": StreamSettings()}),
+           lambda: StreamSettings(max_gap=-1.0), lambda: StreamSettings(max_gap=0.0),
+           lambda: StreamSettings(max_gap=float("inf")), lambda: StreamSettings(latency=float("nan")),
+           lambda: StreamSettings(latency=1e7), lambda: ReaderOptions(ptsax_transceiver_depth=float("inf")),
+           lambda: ReaderOptions(psimssb_utm_epsg=0), lambda: ReaderOptions(psimssb_utm_epsg=32651.5),
+           lambda: ReaderOptions(evologics_axes="xyz"), lambda: ReaderOptions(ptsax_frame="up"),
+           lambda: ReaderOptions(usbl_accept_filtered="yes"), lambda: Convention(roll_sign=2.0),
+           lambda: Convention(pitch_sign=0.0)]
+    for make in bad:
+        with pytest.raises(ValueError):
+            make()
+    assert ReadSettings(chunk_bytes=97).chunk_bytes == 97           # small chunks stay possible (tests)
+
+
+def test_numeric_ingest_settings_are_checked_where_they_are_made():
+    from usblcal.align import IngestConfig
+    from usblcal.align.lines import LineSplit
+    bad = [dict(max_gap=-1.0), dict(max_gap=float("nan")), dict(usbl_attitude_tol=-0.1), dict(ping_turnaround=-1e-3),
+           dict(ping_turnaround=float("inf")), dict(depth_datum_height=float("nan")), dict(usbl_lever_arm=(0, 0, np.nan)),
+           dict(usbl_lever_arm=(1.0, 2.0)), dict(usbl_alignment=(0, 1e4, 0)), dict(split=LineSplit(course_tol=0.0)),
+           dict(split=LineSplit(min_length=-1.0)), dict(split=LineSplit(max_offset=float("nan"))),
+           dict(split=LineSplit(min_fixes=0)), dict(em3000=[("a.bin", 0.0, 0.0)]),
+           dict(em3000=[("a.bin", float("nan"), 50.0)]), dict(transponder=101)]
+    for kw in bad:
+        with pytest.raises(ValueError):
+            IngestConfig(**kw)
+    with pytest.raises(ValueError, match="max_gap"):
+        IngestConfig(max_gap=-1)
+
+
+@pytest.mark.parametrize("opt,value", [
+    ("--chunk-mb", "0"), ("--chunk-mb", "-1"), ("--chunk-mb", "nan"), ("--chunk-mb", "1e6"), ("--max-gap", "-1"),
+    ("--max-gap", "inf"), ("--epsg", "0"), ("--epsg", "3826.5"), ("--psimssb-utm-epsg", "-3"),
+    ("--ptsax-transceiver-depth", "nan"), ("--depth-datum-height", "1e9"), ("--course-tol", "0"),
+    ("--min-length", "-5"), ("--max-offset", "nan"), ("--usbl-lever-arm", "1,2,nan"), ("--usbl-alignment", "0,inf,0"),
+    ("--ping-turnaround", "-0.1"), ("--stream", "GGA:latency=nan"), ("--stream", "HDT:max_gap=-1"),
+    ("--stream", "GPGGA:latency=0.1"), ("--convention", "TSS1:roll_sign=2"), ("--convention", "PASHR:rol_sign=-1"),
+    ("--em3000", "a.bin,100,0"), ("--em3000", "a.bin,nan,50"), ("--date", "2026-02-30"), ("--local-tm", "95,120"),
+    ("--layout", "nonsense")])
+def test_cli_refuses_bad_numbers_naming_the_option(tmp_path, capsys, opt, value):
+    log = tmp_path / "a.log"
+    log.write_text(ZDA + "\n")
+    rc, out, err = _cli(["ingest", str(log), "--out", str(tmp_path / "s.csv"), f"{opt}={value}"], capsys)
+    assert rc == 2 and f"argument {opt}" in err, err
+    assert not (tmp_path / "s.csv").exists()
+
+
+def test_cli_convention_keeps_the_telegrams_roll_definition():
+    """--convention TSS1:roll_sign=-1 used to switch TSS1 to Tate-Bryant roll as well."""
+    from usblcal.cli.ingest import _convention
+    assert _convention("TSS1:roll_sign=-1")[1]["roll_definition"] == "tss"
+    assert _convention("PASHR:roll_sign=-1")[1]["roll_definition"] == "tate-bryant"
+    assert _convention("TSS1:roll=tate-bryant")[1]["roll_definition"] == "tate-bryant"
+
+
+# ----------------------------------------------------------------------------- 8. messages bounded and escaped
+
+def test_a_million_bad_lines_give_bounded_messages(tmp_path, capsys):
+    p = tmp_path / "bad.log"
+    bad = [w.sentence("GPGGA,000001.00,X"), "$GPGGA,1*00", "garbage", w.sentence("PSIMSSB,1,B01,A,Rej,C,H,M,1,2,3")]
+    p.write_text("\n".join(bad * 250_000) + "\n")
+    for policy in ("skip", "warn"):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            d = read_logs(p, ReadSettings(policy=policy))
+        assert d.summary.lines == 1_000_000 and d.summary.n_bad == 1_000_000
+        assert len(d.summary.format()) < 2000
+        assert all(len(ex) <= 5 for ex in d.summary.examples.values())
+        assert len(caught) <= len(d.summary.bad) and sum(len(str(x.message)) for x in caught) < 2000
+    with pytest.raises(LogError) as exc:
+        read_logs(p, ReadSettings(policy="raise"))
+    assert len(str(exc.value)) < 400
+    rc, out, err = _cli(["ingest", str(p), "--out", str(tmp_path / "s.csv")], capsys)
+    assert rc == 2 and len(err) < 3000 and len(out) < 3000
+
+
+def test_many_transponders_give_a_bounded_message(tmp_path):
+    from ingest_sim import simulate_logs
+    from usblcal.align import IngestConfig, ProjectionSpec, ingest
+    from usblcal.read.survey import SurveyError
+    paths, _ = simulate_logs(tmp_path, half_length=100.0)
+    lines = paths[2].read_text().splitlines()
+    out = []
+    for k, ln in enumerate(lines):          # every fix another transponder
+        head, body = ln.rsplit(" ", 1)
+        f = body[1:body.index("*")].split(",")
+        f[2] = f"T{k:05d}"
+        out.append(head + " " + w.sentence(",".join(f)))
+    paths[2].write_text("\n".join(out) + "\n")
+    cfg = IngestConfig(read=ReadSettings(layout="navipac", policy="raise"), projection=ProjectionSpec("epsg", epsg=3826))
+    with pytest.raises(SurveyError, match="several transponders") as exc:
+        ingest(paths, cfg)
+    assert len(str(exc.value)) < 400 and "more" in str(exc.value)
+
+
+def test_no_fixes_says_what_was_found(tmp_path):
+    from usblcal.align import IngestConfig, ProjectionSpec, ingest
+    from usblcal.read.survey import SurveyError
+    from ingest_sim import simulate_logs
+    paths, _ = simulate_logs(tmp_path, half_length=100.0)
+    with pytest.raises(SurveyError, match=r"no USBL fixes in these logs \(\d+ lines read; records kept: GGA"):
+        ingest(paths[:2], IngestConfig(read=ReadSettings(layout="navipac"), projection=ProjectionSpec("epsg", epsg=3826)))
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_messages_carry_no_control_characters(tmp_path, engine):
+    esc = "\x1b[31m"
+    p = tmp_path / f"evil{esc}\r.log"
+    p.write_bytes((ZDA + "\n" + f"$GPGGA,{esc}000001.00,2230.0,N*00\r\n" + _ssb(code=f"E{esc}", t="083702.000")
+                   + "\n").encode())
+    with pytest.raises(LogError) as exc:
+        read_logs(p, ReadSettings(policy="raise", engine=engine, options=OPTS))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        d = read_logs(p, ReadSettings(policy="warn", engine=engine, options=OPTS))
+    texts = [str(exc.value), d.summary.format()] + [str(c.message) for c in caught]
+    assert any("\\x1b" in t for t in texts)
+    for t in texts:
+        assert "\x1b" not in t and "\r" not in t, repr(t)
+    assert any(k.startswith("error_code:E") for k in d.summary.bad)

@@ -27,6 +27,8 @@ from ..frames import attitude2C_nb, levelled2raw, misalignment2C_bt, predict_fix
 from ..read.survey import SurveyError
 from ..read.telegrams import (FRAME_GEODETIC, FRAME_GRID, FRAME_LEVELLED, FRAME_NORTH_UP, FRAME_RAW, TELEGRAMS,
                               IngestSummary, LogData, ReadSettings, read_logs)
+from ..read.telegrams.checks import check_number, check_vector
+from ..read.telegrams.errors import printable
 from .interp import bracket, interp_attitude, interp_heading, interp_linear
 from .lines import UNASSIGNED, LineSplit, line_table, split_lines, windows_lines
 from .project import Projector, ProjectionSpec, make_projector
@@ -55,7 +57,10 @@ class IngestConfig:
     DataFrame (line, start, end). usbl_lever_arm / usbl_alignment: the lever arm (b, m)
     and the alignment (alpha, beta, gamma, deg) the USBL system applied to its absolute
     fixes. depth_datum_height: height (survey vertical frame) of the surface the USBL
-    depths are measured from. ping_turnaround: transponder turn-around (s) for time_tx.
+    depths are measured from. ping_turnaround: transponder turn-around (s): the ping table's
+    two-way travel_time is 2 x the logged one-way propagation time + ping_turnaround
+    (= time_rx - time_tx). Every number is checked against its plausible range
+    (:data:`usblcal.read.telegrams.checks.LIMITS`) when the config is made.
     """
 
     read: ReadSettings = field(default_factory=ReadSettings)
@@ -78,6 +83,25 @@ class IngestConfig:
     def __post_init__(self) -> None:
         if self.height not in ("ellipsoidal", "geoid"):
             raise ValueError(f"height must be 'ellipsoidal' or 'geoid', not {self.height!r}")
+        self.max_gap = check_number("max_gap", self.max_gap)
+        self.usbl_attitude_tol = check_number("usbl_attitude_tol", self.usbl_attitude_tol)
+        self.ping_turnaround = check_number("ping_turnaround", self.ping_turnaround)
+        self.depth_datum_height = check_number("depth_datum_height", self.depth_datum_height)
+        self.usbl_lever_arm = check_vector("usbl_lever_arm", self.usbl_lever_arm, "lever_arm")
+        self.usbl_alignment = check_vector("usbl_alignment", self.usbl_alignment, "alignment")
+        sp = self.split
+        for name, key in (("window", "window"), ("course_tol", "course_tol"), ("min_speed", "min_speed"),
+                          ("min_length", "min_length"), ("max_gap", "line_max_gap"), ("min_fixes", "min_fixes")):
+            check_number(f"split.{name}", getattr(sp, name), key)
+        if sp.max_offset is not None:
+            check_number("split.max_offset", sp.max_offset, "max_offset")
+        for i, item in enumerate(self.em3000):
+            if not (isinstance(item, tuple) and len(item) == 3):
+                raise ValueError(f"em3000[{i}] must be (file, start epoch s, rate Hz), not {item!r}")
+            check_number(f"em3000[{i}] start", item[1], "em3000_start")
+            check_number(f"em3000[{i}] rate", item[2], "em3000_rate")
+        if self.transponder is not None and not isinstance(self.transponder, str):
+            raise ValueError(f"transponder must be a text code, not {self.transponder!r}")
 
 
 @dataclass
@@ -188,17 +212,17 @@ def ingest_data(data: LogData, config: IngestConfig) -> IngestResult:
     fixes = [v.with_columns(pl.lit(k).alias("telegram")) for k, v in tables.items()
              if TELEGRAMS.get(k) is not None and TELEGRAMS[k].kind == "usbl" and v.height]
     if not fixes:
-        raise SurveyError("no USBL fixes in these logs")
+        raise SurveyError(f"no USBL fixes in these logs ({_found(summary)})")
     fx = pl.concat(fixes, how="diagonal_relaxed").sort("time")
     tps = fx.get_column("tp").unique().sort().to_list()
     if config.transponder is None and len(tps) > 1:
-        raise SurveyError(f"fixes of several transponders {tps}: choose one (--transponder)")
+        raise SurveyError(f"fixes of several transponders {_few(tps)}: choose one (--transponder)")
     if config.transponder is not None:
         other = fx.filter(pl.col("tp") != config.transponder)
         summary.add_refused("other_transponder", other.get_column("time").to_numpy())
         fx = fx.filter(pl.col("tp") == config.transponder)
         if fx.height == 0:
-            raise SurveyError(f"no fixes of transponder {config.transponder!r} (have {tps})")
+            raise SurveyError(f"no fixes of transponder {config.transponder!r} (have {_few(tps)})")
     t = fx.get_column("time").to_numpy()
     summary.fixes_in = t.size
     nav = _Nav(proj, t_pos, E, N, H, head_name, head, att_name, att, config)
@@ -238,6 +262,21 @@ def ingest_data(data: LogData, config: IngestConfig) -> IngestResult:
     summary.notes.append(f"projection: {proj.description}; heading {head_name}, attitude {att_name}, "
                          f"position {pos_name}")
     return IngestResult(survey, pings, lt, track, T_apx, proj, summary)
+
+
+def _few(items: list, n: int = 10) -> str:
+    """The first n items (escaped) and how many more: a message stays short however many there are."""
+    shown = ", ".join(repr(printable(x, 40)) for x in items[:n])
+    return f"[{shown}]" + (f" and {len(items) - n} more" if len(items) > n else "")
+
+
+def _found(summary: IngestSummary) -> str:
+    """What the logs gave instead: lines, records per telegram, bad lines by their commonest reasons."""
+    recs = ", ".join(f"{k} {v}" for k, v in sorted(summary.records.items())) or "none"
+    bad = sorted(summary.bad.items(), key=lambda kv: -kv[1])
+    why = ", ".join(f"{printable(k)} {v}" for k, v in bad[:5]) + (f", {len(bad) - 5} more reasons" if len(bad) > 5
+                                                                  else "")
+    return f"{summary.lines} lines read; records kept: {recs}; bad lines: {why or 'none'}"
 
 
 def _system_attitude(fx: pl.DataFrame, t: np.ndarray, hd_true, pitch, roll, tables, tol):
@@ -310,17 +349,20 @@ def _raw_fixes(fx, t, p, hd_true, heading, pitch, roll, tables, proj: Projector,
 def _pings(fx: pl.DataFrame, t: np.ndarray, nav: _Nav, pos_name: str, config: IngestConfig,
            summary: IngestSummary) -> pl.DataFrame | None:
     """The ping table of fixes that carry a travel time (EvoLogics propagation time, one-way):
-    time_rx is the fix epoch, time_tx = time_rx - 2 travel_time - ping_turnaround."""
+    time_rx is the fix epoch; the table's travel_time is two-way, as the ping table's contract
+    (docs/box-in.md) and box-in take it: 2 x the one-way time + ping_turnaround, and time_tx =
+    time_rx - travel_time."""
     if "travel_time" not in fx.columns:
         return None
-    tt = fx.get_column("travel_time").to_numpy()
-    m = np.isfinite(tt)
+    one_way = fx.get_column("travel_time").to_numpy()
+    m = np.isfinite(one_way)
     if not m.any():
         return None
+    two_way = 2.0 * one_way[m] + config.ping_turnaround
     t_rx = t[m]
-    t_tx = t_rx - 2.0 * tt[m] - config.ping_turnaround
+    t_tx = t_rx - two_way
     out = {"transponder": fx.get_column("tp").to_numpy().astype(str)[m], "time_tx": t_tx, "time_rx": t_rx,
-           "travel_time": tt[m]}
+           "travel_time": two_way}
     ok = nav.check(t_tx, pos_name, None) & nav.check(t_rx, pos_name, None)
     for tag, tq in (("tx", t_tx), ("rx", t_rx)):
         p, _, hd, pt, rl = nav.at(tq)

@@ -19,10 +19,47 @@ from ..align.ingest import IngestConfig, ingest
 from ..align.lines import LineSplit, plot_lines, read_windows
 from ..align.project import ProjectionSpec
 from ..read.survey import SurveyError, survey_from_frame
-from ..read.telegrams import ENGINES, Convention, LogWarning, ReaderOptions, ReadSettings, StreamSettings
+from ..read.telegrams import (ENGINES, TELEGRAMS, Convention, LogWarning, ReaderOptions, ReadSettings, StreamSettings,
+                              layout)
+from ..read.telegrams.checks import LIMITS, check_date, check_number
 from ._args import triple
 
 __all__ = ["register", "run", "config_from_args"]
+
+
+def _in_range(key: str):
+    """argparse type: a number in the library's plausible range LIMITS[key] (so a NaN, an
+    infinity, a zero chunk size or a negative gap is refused, naming the option)."""
+    lim = LIMITS[key]
+
+    def parse(text: str):
+        try:
+            return lim.check("value", float(text))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {lim.describe()}, got {text!r}") from None
+    parse.__name__ = key
+    return parse
+
+
+def _vector(key: str):
+    """argparse type: X,Y,Z, each in LIMITS[key]."""
+    lim = LIMITS[key]
+
+    def parse(text: str):
+        v = triple(text)
+        try:
+            return tuple(lim.check("value", x) for x in v)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"each of the three must be {lim.describe()}, got {text!r}") from None
+    parse.__name__ = key
+    return parse
+
+
+def _telegram_name(name: str, text: str) -> str:
+    if name not in TELEGRAMS and name != "EM3000":
+        raise argparse.ArgumentTypeError(f"{name!r} is not a telegram the reader knows (known: "
+                                         f"{', '.join(sorted(TELEGRAMS))}, EM3000; e.g. GGA, not GPGGA) in {text!r}")
+    return name
 
 
 def _stream(text: str) -> tuple[str, dict]:
@@ -32,25 +69,42 @@ def _stream(text: str) -> tuple[str, dict]:
         kv = dict(item.split("=", 1) for item in rest.split(",") if item)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected NAME:source=logger,latency=0.02,max_gap=1, got {text!r}") from None
+    _telegram_name(name, text)
     unknown = set(kv) - {"source", "latency", "max_gap"}
     if unknown:
         raise argparse.ArgumentTypeError(f"unknown stream setting(s) {sorted(unknown)} in {text!r}")
     try:
-        return name, {"time_source": kv.get("source"), "latency": float(kv.get("latency", 0.0)),
-                      "max_gap": float(kv["max_gap"]) if "max_gap" in kv else None}
+        kw = {"time_source": kv.get("source"), "latency": float(kv.get("latency", 0.0)),
+              "max_gap": float(kv["max_gap"]) if "max_gap" in kv else None}
     except ValueError:
         raise argparse.ArgumentTypeError(f"latency and max_gap must be numbers in {text!r}") from None
+    try:
+        StreamSettings(**kw)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{exc} in {text!r}") from None
+    return name, kw
 
 
 def _convention(text: str) -> tuple[str, dict]:
-    """NAME:roll=tss|tate-bryant,roll_sign=-1,pitch_sign=-1,heave_sign=-1."""
+    """NAME:roll=tss|tate-bryant,roll_sign=-1,pitch_sign=-1,heave_sign=-1 (roll: the telegram's
+    default definition when not given)."""
     try:
         name, rest = text.split(":", 1)
         kv = dict(item.split("=", 1) for item in rest.split(",") if item)
-        return name, {"roll_definition": kv.pop("roll", "tate-bryant"),
-                      **{k: float(v) for k, v in kv.items() if k in ("roll_sign", "pitch_sign", "heave_sign")}}
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected NAME:roll=tss,roll_sign=-1, got {text!r}") from None
+    _telegram_name(name, text)
+    unknown = set(kv) - {"roll", "roll_sign", "pitch_sign", "heave_sign"}
+    if unknown:
+        raise argparse.ArgumentTypeError(f"unknown convention setting(s) {sorted(unknown)} in {text!r} "
+                                         f"(roll, roll_sign, pitch_sign, heave_sign)")
+    try:
+        kw = {"roll_definition": kv.pop("roll", ReaderOptions().convention(name).roll_definition),
+              **{k: float(v) for k, v in kv.items()}}
+        Convention(**kw)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{exc} in {text!r}") from None
+    return name, kw
 
 
 def _em3000(text: str) -> tuple[str, float, float]:
@@ -58,9 +112,40 @@ def _em3000(text: str) -> tuple[str, float, float]:
     if len(parts) != 3:
         raise argparse.ArgumentTypeError(f"expected FILE,START_EPOCH_S,RATE_HZ, got {text!r}")
     try:
-        return parts[0], float(parts[1]), float(parts[2])
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected FILE,START_EPOCH_S,RATE_HZ, got {text!r}") from None
+        start, rate = float(parts[1]), float(parts[2])
+        check_number("START", start, "em3000_start")
+        check_number("RATE", rate, "em3000_rate")
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected FILE,START_EPOCH_S,RATE_HZ ({exc}), got {text!r}") from None
+    return parts[0], start, rate
+
+
+def _date(text: str) -> str:
+    try:
+        check_date("date", text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def _layout_spec(text: str) -> str:
+    try:
+        layout(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def _lat_lon(text: str) -> str:
+    """LAT,LON (degrees) or empty (the mean position)."""
+    if text:
+        try:
+            la, lo = (float(v) for v in text.split(","))
+            check_number("LAT", la, "latitude")
+            check_number("LON", lo, "longitude")
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"expected LAT,LON in degrees ({exc}), got {text!r}") from None
+    return text
 
 
 def register(sub):
@@ -69,15 +154,15 @@ def register(sub):
     p.add_argument("logs", nargs="+", metavar="LOG", help="logger files (text telegrams)")
     p.add_argument("--out", required=True, help="survey table to write (.csv or .parquet)")
     g = p.add_argument_group("logger")
-    g.add_argument("--layout", default="bare", help="bare, iso, navipac or regex:<pattern with (?P<time>) and "
+    g.add_argument("--layout", default="bare", type=_layout_spec, help="bare, iso, navipac or regex:<pattern with (?P<time>) and "
                    "(?P<sentence>)> (default bare)")
     g.add_argument("--time-format", help="strptime format of a regex layout's time group (default ISO-8601)")
     g.add_argument("--policy", choices=("raise", "warn", "skip"), default="warn", help="bad lines: raise, warn "
                    "and skip (default), or skip")
     g.add_argument("--stream", type=_stream, action="append", default=[], metavar="NAME:source=..,latency=..",
                    help="per-telegram timing: source sentence|logger, latency s (subtracted), max_gap s")
-    g.add_argument("--date", help="YYYY-MM-DD for logs with no date at all")
-    g.add_argument("--chunk-mb", type=float, default=8.0, help="read files in chunks of this size (default 8 MB; "
+    g.add_argument("--date", type=_date, help="YYYY-MM-DD for logs with no date at all")
+    g.add_argument("--chunk-mb", type=_in_range("chunk_mb"), default=8.0, help="read files in chunks of this size (default 8 MB; "
                    "larger is faster, smaller keeps the peak memory down)")
     g.add_argument("--engine", choices=ENGINES, default="auto",
                    help="reader: compiled (the C splitter, built at installation), numpy (numpy/polars only; "
@@ -86,13 +171,13 @@ def register(sub):
                    help="EM Attitude 3000 binary file, epoch of its first record, records per second")
     g = p.add_argument_group("geometry")
     m = g.add_mutually_exclusive_group()
-    m.add_argument("--epsg", type=int, help="project into this EPSG grid (e.g. 3826)")
+    m.add_argument("--epsg", type=_in_range("epsg"), help="project into this EPSG grid (e.g. 3826)")
     m.add_argument("--utm", action="store_true", help="automatic WGS 84 UTM zone (default)")
-    m.add_argument("--local-tm", nargs="?", const="", metavar="LAT,LON",
+    m.add_argument("--local-tm", nargs="?", const="", metavar="LAT,LON", type=_lat_lon,
                    help="local transverse Mercator at LAT,LON (default the mean position)")
     g.add_argument("--height", choices=("ellipsoidal", "geoid"), default="ellipsoidal",
                    help="antenna heights: GGA altitude + geoid separation (default) or above the geoid")
-    g.add_argument("--max-gap", type=float, default=2.0, help="longest stream gap around a fix, s (default 2)")
+    g.add_argument("--max-gap", type=_in_range("max_gap"), default=2.0, help="longest stream gap around a fix, s (default 2)")
     g.add_argument("--position-source", help="GGA or RMC (default GGA if logged)")
     g.add_argument("--heading-source", help="HDT, PASHR, PRDID, EM3000 (default: first logged)")
     g.add_argument("--attitude-source", help="TSS1, PASHR, PRDID, PHTRO, EM3000 (default: first logged)")
@@ -102,21 +187,29 @@ def register(sub):
                    help="attitude telegram signs: NAME:roll=tss|tate-bryant,roll_sign=-1,pitch_sign=-1")
     g.add_argument("--psimssb-north-up", choices=("x-east", "x-north"), help="axes of $PSIMSSB north-up fixes "
                    "(unconfirmed: required to use them)")
-    g.add_argument("--psimssb-utm-epsg", type=int, help="EPSG of $PSIMSSB UTM (U) fixes (required to use them)")
+    g.add_argument("--psimssb-utm-epsg", type=_in_range("epsg"), help="EPSG of $PSIMSSB UTM (U) fixes (required to use them)")
     g.add_argument("--ptsax-frame", choices=("raw", "levelled"), help="$PTSAX fixes raw or levelled (required)")
-    g.add_argument("--ptsax-transceiver-depth", type=float, help="GAPS array depth, m (required for $PTSAX)")
+    g.add_argument("--ptsax-transceiver-depth", type=_in_range("ptsax_transceiver_depth"), help="GAPS array depth, m (required for $PTSAX)")
     g.add_argument("--evologics-axes", choices=("rfu", "frd"), help="USBLLONG device axes (required)")
-    g.add_argument("--usbl-lever-arm", type=triple, default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
+    g.add_argument("--accept-filtered-fixes", action="store_true", help="use USBL fixes the system marks as "
+                   "filtered ($PSIMSSB F; refused by default: they lag and smooth the measurement)")
+    g.add_argument("--accept-predicted-fixes", action="store_true", help="use USBL fixes the system marks as "
+                   "predicted ($PSIMSSB P; refused by default: no measurement)")
+    g.add_argument("--usbl-lever-arm", type=_vector("lever_arm"), default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
                    help="lever arm the USBL system applied to absolute fixes (b frame, m)")
-    g.add_argument("--usbl-alignment", type=triple, default=(0.0, 0.0, 0.0), metavar="A,B,G",
+    g.add_argument("--usbl-alignment", type=_vector("alignment"), default=(0.0, 0.0, 0.0), metavar="A,B,G",
                    help="alignment the USBL system applied to absolute fixes (deg, conventions.md)")
-    g.add_argument("--depth-datum-height", type=float, default=0.0, help="height of the USBL depth datum, m")
+    g.add_argument("--depth-datum-height", type=_in_range("depth_datum_height"), default=0.0,
+                   help="height of the USBL depth datum, m")
     g.add_argument("--pings", help="write the ping table (travel-time telegrams) here")
+    g.add_argument("--ping-turnaround", type=_in_range("ping_turnaround"), default=0.0, metavar="S",
+                   help="transponder turn-around, s: the ping table's two-way travel time is 2 x the logged "
+                        "one-way time + this (default 0)")
     g = p.add_argument_group("lines")
     g.add_argument("--lines", default="auto", help="auto (default), none (one line) or a CSV of line,start,end")
-    g.add_argument("--course-tol", type=float, default=5.0, help="auto split: course tolerance, deg")
-    g.add_argument("--min-length", type=float, default=50.0, help="auto split: shortest line, m")
-    g.add_argument("--max-offset", type=float, help="auto split: farthest pass from the transponder, m "
+    g.add_argument("--course-tol", type=_in_range("course_tol"), default=5.0, help="auto split: course tolerance, deg")
+    g.add_argument("--min-length", type=_in_range("min_length"), default=50.0, help="auto split: shortest line, m")
+    g.add_argument("--max-offset", type=_in_range("max_offset"), help="auto split: farthest pass from the transponder, m "
                    "(default half the depth)")
     g.add_argument("--lines-table", help="line table CSV (default OUT with .lines.csv)")
     g.add_argument("--lines-plot", help="line split PNG (default OUT with .lines.png)")
@@ -128,12 +221,13 @@ def config_from_args(args) -> IngestConfig:
     opts = ReaderOptions(conventions={n: Convention(**kw) for n, kw in args.convention},
                          psimssb_north_up_axes=args.psimssb_north_up, psimssb_utm_epsg=args.psimssb_utm_epsg,
                          ptsax_frame=args.ptsax_frame, ptsax_transceiver_depth=args.ptsax_transceiver_depth,
-                         evologics_axes=args.evologics_axes)
+                         evologics_axes=args.evologics_axes, usbl_accept_filtered=args.accept_filtered_fixes,
+                         usbl_accept_predicted=args.accept_predicted_fixes)
     read = ReadSettings(layout=args.layout, time_format=args.time_format, policy=args.policy,
                         streams={n: StreamSettings(**kw) for n, kw in args.stream}, options=opts, date=args.date,
-                        chunk_bytes=max(1, int(args.chunk_mb * 2 ** 20)), engine=args.engine)
+                        chunk_bytes=int(args.chunk_mb * 2 ** 20), engine=args.engine)
     if args.epsg is not None:
-        proj = ProjectionSpec("epsg", epsg=args.epsg)
+        proj = ProjectionSpec("epsg", epsg=int(args.epsg))
     elif args.local_tm is not None:
         origin = None
         if args.local_tm:
@@ -152,7 +246,8 @@ def config_from_args(args) -> IngestConfig:
                         split=LineSplit(course_tol=args.course_tol, min_length=args.min_length,
                                         max_offset=args.max_offset),
                         usbl_lever_arm=args.usbl_lever_arm, usbl_alignment=args.usbl_alignment,
-                        depth_datum_height=args.depth_datum_height, em3000=args.em3000)
+                        depth_datum_height=args.depth_datum_height, em3000=args.em3000,
+                        ping_turnaround=args.ping_turnaround)
 
 
 def _write_table(df: pl.DataFrame, path: Path) -> None:

@@ -9,11 +9,13 @@ read a file a byte at a time; a negative gap was ignored).
 
 from __future__ import annotations
 
+import datetime
 import math
 import numbers
+import re
 from dataclasses import dataclass
 
-__all__ = ["Limit", "LIMITS", "check_number", "check_vector"]
+__all__ = ["Limit", "LIMITS", "check_number", "check_vector", "check_date"]
 
 
 @dataclass(frozen=True)
@@ -31,14 +33,13 @@ class Limit:
     def describe(self) -> str:
         u = f" {self.unit}" if self.unit else ""
         kind = "a whole number" if self.integer else "a finite number"
+        lo, hi = _fmt(self.lo), _fmt(self.hi)
         if self.lo is not None and self.hi is not None:
-            a = "above" if self.lo_open else "from"
-            b = "below" if self.hi_open else "up to"
-            return f"{kind} {a} {self.lo:g} {b} {self.hi:g}{u}"
+            return f"{kind} {'above' if self.lo_open else 'from'} {lo} {'below' if self.hi_open else 'up to'} {hi}{u}"
         if self.lo is not None:
-            return f"{kind} {'above' if self.lo_open else 'of at least'} {self.lo:g}{u}"
+            return f"{kind} {'above' if self.lo_open else 'of at least'} {lo}{u}"
         if self.hi is not None:
-            return f"{kind} {'below' if self.hi_open else 'of at most'} {self.hi:g}{u}"
+            return f"{kind} {'below' if self.hi_open else 'of at most'} {hi}{u}"
         return kind + u
 
     def check(self, name: str, value: object) -> float:
@@ -54,6 +55,10 @@ class Limit:
         if self.hi is not None and (v >= self.hi if self.hi_open else v > self.hi):
             raise bad
         return int(v) if self.integer else v
+
+
+def _fmt(v: float | None) -> str:
+    return "" if v is None else str(int(v)) if float(v).is_integer() and abs(v) < 1e12 else f"{v:g}"
 
 
 #: Every numeric setting of the reader and the ingest, by name.
@@ -100,3 +105,17 @@ def check_vector(name: str, value: object, key: str, n: int = 3) -> tuple[float,
     if len(items) != n:
         raise ValueError(f"{name} must be {n} numbers, not {value!r}")
     return tuple(LIMITS[key].check(f"{name}[{i}]", v) for i, v in enumerate(items))
+
+
+def check_date(name: str, text: object) -> float:
+    """Epoch seconds of the UTC midnight starting ``text`` (``YYYY-MM-DD``, 1970 to 2200), else
+    ValueError naming ``name``."""
+    if not isinstance(text, str) or not re.fullmatch(r"\d{4}-\d{2}-\d{2}", text):
+        raise ValueError(f"{name} {text!r} is not YYYY-MM-DD")
+    try:
+        day = datetime.date.fromisoformat(text)
+    except ValueError:
+        raise ValueError(f"{name} {text!r} is not a date (YYYY-MM-DD)") from None
+    if not 1970 <= day.year <= 2200:
+        raise ValueError(f"{name} {text!r} is not a date from 1970 to 2200")
+    return float((day - datetime.date(1970, 1, 1)).days) * 86400.0

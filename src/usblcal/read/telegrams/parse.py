@@ -32,8 +32,10 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
+from .checks import check_date, check_number
 from .errors import ErrorPolicy, IngestSummary, LogError, apply_policy
 from .layouts import _ISO, _NAVIPAC, Layout, fast_stamps, layout as _layout, parse_stamps
+from .sniff import HEAD_BYTES, check_distinct, check_text_log
 from .tables import TELEGRAMS, CastColumns, ReaderOptions, ScannedFields, Telegram, gather_text, parse_fields
 
 try:  # the compiled splitter and caster (built at install; optional)
@@ -81,6 +83,9 @@ class StreamSettings:
     def __post_init__(self) -> None:
         if self.time_source not in (None, "sentence", "logger"):
             raise ValueError(f"time_source must be 'sentence' or 'logger', not {self.time_source!r}")
+        self.latency = check_number("latency", self.latency)
+        if self.max_gap is not None:
+            self.max_gap = check_number("max_gap", self.max_gap)
 
 
 @dataclass
@@ -89,7 +94,9 @@ class ReadSettings:
 
     date: ``YYYY-MM-DD`` of the first record, for logs that carry no date at all (no
     ZDA/RMC, no dated telegram, no logger date); later midnights are detected as the time
-    of day going back by more than 12 h.
+    of day going back by more than 12 h. chunk_bytes: the largest chunk a file is read in
+    (1 byte to 1 GiB; small chunks are slow, tests use them). streams: by telegram name
+    (a registered telegram or ``EM3000``). Everything is checked when the settings are made.
     """
 
     layout: str | Layout = "bare"
@@ -102,6 +109,22 @@ class ReadSettings:
     engine: str = "auto"
 
     def __post_init__(self) -> None:
+        try:
+            self.policy = ErrorPolicy(self.policy)
+        except ValueError:
+            raise ValueError(f"policy must be one of {[e.value for e in ErrorPolicy]}, not {self.policy!r}") from None
+        _layout(self.layout, self.time_format)                     # an unknown layout or bad regex: now
+        self.chunk_bytes = int(check_number("chunk_bytes", self.chunk_bytes))
+        if self.date is not None:
+            check_date("date", self.date)
+        if not isinstance(self.options, ReaderOptions):
+            raise ValueError(f"options must be a ReaderOptions, not {self.options!r}")
+        for name, st in self.streams.items():
+            if name not in TELEGRAMS and name != "EM3000":
+                raise ValueError(f"stream {name!r} is not a telegram the reader knows (known: "
+                                 f"{', '.join(sorted(TELEGRAMS))}, EM3000); use the telegram's name, e.g. GGA, not GPGGA")
+            if not isinstance(st, StreamSettings):
+                raise ValueError(f"streams[{name!r}] must be a StreamSettings, not {st!r}")
         if self.engine not in ENGINES:
             raise ValueError(f"engine must be one of {ENGINES}, not {self.engine!r}")
         if self.engine == "compiled" and _cscan is None:
@@ -869,12 +892,7 @@ def _resolve(parts: dict[str, list[dict]], settings: ReadSettings, path: str, su
     """Give every record a UTC epoch time, part by part; flag no_time / no_date / backwards /
     duplicates. Keeps each part's arrays (no concatenation: the peak memory stays ~1x)."""
     refs = _date_refs(parts)
-    base_date = None
-    if settings.date is not None:
-        try:
-            base_date = float(np.datetime64(settings.date, "D").astype(np.int64)) * 86400.0
-        except ValueError:
-            raise ValueError(f"date {settings.date!r} is not YYYY-MM-DD") from None
+    base_date = None if settings.date is None else check_date("date", settings.date)
     names = list(parts)
     streams = {}
     for name in names:
@@ -1002,9 +1020,10 @@ _SCANS_AHEAD = 2
 _IN_FLIGHT = _SCANS_AHEAD + 2
 
 
-def _read_chunks(path: Path, chunk_bytes: int):
+def _read_chunks(path: Path, chunk_bytes: int, skip: int = 0):
     """Yield chunks of whole lines of a file, each ending in a newline (the last one gets one):
-    the first of 1 MiB (or ``chunk_bytes`` if less), each next twice the last, up to ``chunk_bytes``.
+    the first of 1 MiB (or ``chunk_bytes`` if less), each next twice the last, up to ``chunk_bytes``;
+    the first ``skip`` bytes of the file are left out.
 
     The file is read into a ring of reusable buffers (no copy per chunk, no fresh pages): a
     chunk (a memoryview) stays valid until ``_IN_FLIGHT`` more chunks have been yielded, which
@@ -1014,6 +1033,7 @@ def _read_chunks(path: Path, chunk_bytes: int):
     rest = b""
     size = min(chunk_bytes, 1 << 20)      # small first chunks: the pipeline fills sooner
     with open(path, "rb") as f:
+        f.seek(skip)                      # a byte-order mark (check_text_log)
         while True:
             need = len(rest) + size
             size = min(2 * size, chunk_bytes)
@@ -1124,18 +1144,26 @@ def read_logs(paths: list[str | os.PathLike] | str | os.PathLike, settings: Read
     """Read logger files (text telegram logs) into per-telegram tables, counting every bad line.
 
     Files are only read. Raises :class:`LogError` (policy ``"raise"``) on the first bad
-    line, FileNotFoundError-derived LogError for a missing file.
+    line, and whatever the policy for a missing file, a file given twice (by another name or
+    as a copy) and a file that is not a text log (UTF-16, CR line endings, gzip; the message
+    says how to convert it). A UTF-8 byte-order mark is skipped (a note says so).
     """
     settings = settings or ReadSettings()
     if isinstance(paths, (str, os.PathLike)):
         paths = [paths]
     summary = IngestSummary()
     per_file = []
+    paths = [Path(p) for p in paths]
     for p in paths:
-        p = Path(p)
         if not p.is_file():
             raise LogError("file not found", path=str(p))
-        tables, s = _read_one(_read_chunks(p, settings.chunk_bytes), str(p), settings)
+    check_distinct(paths)
+    for p in paths:
+        with open(p, "rb") as f:
+            skip = check_text_log(f.read(HEAD_BYTES), str(p))
+        tables, s = _read_one(_read_chunks(p, settings.chunk_bytes, skip), str(p), settings)
+        if skip:
+            s.notes.append(f"{p}: the UTF-8 byte-order mark at its start was skipped")
         summary.merge(s)
         per_file.append((str(p), tables))
     return LogData(_frames(per_file), summary)
