@@ -684,3 +684,58 @@ def test_messages_carry_no_control_characters(tmp_path, engine):
     for t in texts:
         assert "\x1b" not in t and "\r" not in t, repr(t)
     assert any(k.startswith("error_code:E") for k in d.summary.bad)
+
+
+# ----------------------------------------------------------------------------- 6. the compiled scanner's array sizes
+
+def _direct_scan(buf: bytes, n: int, cap: int, short: str | None = None, caps=None):
+    """The compiled scan of ``buf`` with room for n lines and a capacity of cap positions
+    (the reader passes n == cap); ``short``: that array sized n only."""
+    from usblcal.read.telegrams import parse
+    nf = parse._n_fields()
+    ncodes = len(TELEGRAMS)
+    B = parse._ScanBuffers
+    b = {k: np.zeros(n, t) for k, t in B.LINE}
+    b.update({k: np.zeros(cap if k != short else n, t) for k, t in B.KNOWN})
+    b.update({k: np.zeros((nf, cap), t) for k, t in B.FIELD})
+    counts, base = np.zeros(ncodes, np.int64), np.zeros(ncodes, np.int64)
+    specs, addr = B().tables(nf)
+    job = parse._cscan.start(buf, 0, n, cap, nf, 0, ncodes, *specs, [], *addr, b["starts"], b["ends"], b["s0"],
+                             b["flags"], b["code"], b["stamps"], counts, b["line_of"], b["ndata"], b["values"],
+                             b["packed"], b["offset"], b["length"], b["aend"], b["empty_bits"], b["bad_bits"], caps,
+                             base, b["range_bits"], b["known_flags"])
+    return job.wait(), b, counts, base
+
+
+@needs_both
+def test_scanner_arrays_per_position_are_sized_by_capacity():
+    """line_of and ndata are written at positions up to the capacity (the sum of the telegrams'
+    rooms), not only up to the number of lines: they must be that large, or the scan refuses."""
+    lines = [ZDA] + [_ssb(t=f"0837{k // 100:02d}.{k % 100:03d}") for k in range(200)]
+    buf = ("\n".join(lines) + "\n").encode()
+    n, cap = len(lines), 4 * len(lines)
+    names = list(TELEGRAMS)
+    caps = np.zeros(len(names), np.int64)       # a room before $PSIMSSB's: its positions start past n
+    caps[names.index("GGA")], caps[names.index("ZDA")], caps[names.index("PSIMSSB")] = 2 * n, 1, n
+    got, b, counts, base = _direct_scan(buf, n, cap, caps=caps)
+    assert got == n
+    code = names.index("PSIMSSB")
+    pos = base[code] + np.arange(counts[code])
+    assert pos.min() >= n                                               # written past the line count
+    assert np.array_equal(b["line_of"][pos], np.arange(1, n)) and (b["ndata"][pos] == 14).all()
+    for short in ("line_of", "ndata"):
+        with pytest.raises(ValueError, match=f"{short}: .* needed"):
+            _direct_scan(buf, n, cap, short=short, caps=caps)
+
+
+@needs_both
+def test_scanner_refuses_sizes_that_overflow():
+    """A capacity whose arrays' byte sizes overflow is refused (it wrapped to a small size)."""
+    from usblcal.read.telegrams import parse
+    nf = parse._n_fields()
+    ncodes = len(TELEGRAMS)
+    specs, addr = parse._ScanBuffers().tables(nf)
+    arr = [np.zeros(8, np.int64) for _ in range(20)]
+    for huge in ((1 << 63) // (8 * nf) + 1, (1 << 62) // nf):
+        with pytest.raises(ValueError, match="overflow"):
+            parse._cscan.scan(b"x\n", 0, 1, huge, nf, 0, ncodes, *specs, [], *addr, *arr[:16], None, *arr[17:])

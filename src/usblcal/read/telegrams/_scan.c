@@ -36,6 +36,15 @@
 #define HAVE_SSE2 1
 #endif
 
+/* Words are read little-endian (load8: the first byte in the lowest bits; the digit, text and
+ * checksum tricks depend on it). The extension is optional: where this fails to compile the
+ * numpy reader is used; a compiler without these macros gets the check at import (PyInit). */
+#if defined(__BYTE_ORDER__) && defined(__ORDER_LITTLE_ENDIAN__)
+#if __BYTE_ORDER__ != __ORDER_LITTLE_ENDIAN__
+#error "the compiled reader assumes a little-endian machine (usblcal then uses its numpy reader)"
+#endif
+#endif
+
 #if defined(__GNUC__)
 #define ALWAYS_INLINE inline __attribute__((always_inline))
 #else
@@ -623,6 +632,7 @@ typedef struct {
 } ScanState;
 
 #define MAX_CODES 4096
+#define MAX_FIELDS 4096
 
 static void state_release(ScanState *S) {
     int i;
@@ -666,10 +676,15 @@ static int state_setup(ScanState *S, PyObject *args) {
     S->have_buf = 1;
     Py_INCREF(args);
     S->keep = args;
-    if (S->nf < 1 || S->n < 0 || S->cap < S->n || S->k < 0 || S->stamp_mode < 0 || S->stamp_mode > 2 ||
-        S->ncodes < 0 || S->ncodes > MAX_CODES || n_nfields != S->ncodes ||
+    if (S->nf < 1 || S->nf > MAX_FIELDS || S->n < 0 || S->cap < S->n || S->k < 0 || S->stamp_mode < 0 ||
+        S->stamp_mode > 2 || S->ncodes < 0 || S->ncodes > MAX_CODES || n_nfields != S->ncodes ||
         n_specs != (Py_ssize_t)S->ncodes * S->nf * (Py_ssize_t)sizeof(FieldSpec)) {
         PyErr_SetString(PyExc_ValueError, "bad sizes");
+        return -1;
+    }
+    /* the largest product below, 8 * cap * nf bytes, must not overflow (nf <= MAX_FIELDS) */
+    if (S->cap > PY_SSIZE_T_MAX / 8 / S->nf) {
+        PyErr_SetString(PyExc_ValueError, "capacity too large: its arrays' sizes overflow");
         return -1;
     }
     if (S->buf.len >= (Py_ssize_t)0xFFFFFFFF) {
@@ -678,7 +693,10 @@ static int state_setup(ScanState *S, PyObject *args) {
     }
     {
         Py_ssize_t n = S->n, cap = S->cap, nf = S->nf;
-        Py_ssize_t need[NB] = {8 * n, 8 * n, 8 * n, n, 2 * n, 8 * n, 8 * (Py_ssize_t)S->ncodes, 8 * n, 2 * n,
+        /* per line (n): starts ends s0 flags code stamps aend; per position of a known telegram's
+         * line (cap: positions go up to the capacities' sum, not only up to n): line_of ndata
+         * and the masks and flags; per (field, position): vals packed off flen */
+        Py_ssize_t need[NB] = {8 * n, 8 * n, 8 * n, n, 2 * n, 8 * n, 8 * (Py_ssize_t)S->ncodes, 8 * cap, 2 * cap,
                                8 * cap * nf, 8 * cap * nf, 4 * cap * nf, 2 * cap * nf, 8 * n, 4 * cap, 4 * cap,
                                8 * (Py_ssize_t)S->ncodes, 8 * (Py_ssize_t)S->ncodes, 4 * cap, cap};
         for (i = 0; i < NB; i++) {
@@ -690,7 +708,7 @@ static int state_setup(ScanState *S, PyObject *args) {
         if (o[16] != Py_None) {
             int64_t tot = 0, *caps = (int64_t *)S->v[16].buf;
             for (i = 0; i < S->ncodes; i++) {
-                if (caps[i] < 0) break;
+                if (caps[i] < 0 || caps[i] > (int64_t)cap - tot) break; /* no sum past cap (nor overflow) */
                 tot += caps[i];
             }
             if (i == S->ncodes && tot <= cap) S->caps = caps; /* else: exact counts */
@@ -1088,6 +1106,15 @@ static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_scan",
 
 PyMODINIT_FUNC PyInit__scan(void) {
     PyObject *m;
+    {
+        const uint32_t one = 1;
+        unsigned char first;
+        memcpy(&first, &one, 1);
+        if (first != 1) { /* big-endian, and the compile-time check could not tell */
+            PyErr_SetString(PyExc_ImportError, "the compiled reader assumes a little-endian machine");
+            return NULL;
+        }
+    }
     if (PyType_Ready(&JobType) < 0) return NULL;
     m = PyModule_Create(&module);
     if (!m) return NULL;

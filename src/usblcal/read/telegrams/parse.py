@@ -372,8 +372,9 @@ def _split_chunk(buf: bytes, first_lineno: int, lay: Layout, path: str,
     # control bytes (NUL, a CR inside a line, ESC, ...) and non-ASCII bytes read as "?" in
     # fields, as in the compiled reader (no field of any telegram is valid with them; polars
     # would drop a CR before a comma); the checksums were taken on the bytes as they are
-    odd = ((b < 32) & (b != 10)) | (b > 127)
+    odd = (b < 32) | (b > 127)
     odd[: len(dummy)] = False
+    odd[off + nl] = False                       # the line ends
     if odd.any():
         b[odd] = 63
     ascii_only = True
@@ -399,12 +400,13 @@ def _split_chunk(buf: bytes, first_lineno: int, lay: Layout, path: str,
     # a line with more fields than the columns read lost its last ones (and its checksum field)
     # to the ragged-line truncation: its field count is taken from its commas, as the compiled
     # reader counts it (every field with a checksum, up to the last non-empty one without)
-    fe = np.where(has_ck, ends - 3, ends)
-    commas = np.flatnonzero(d == 44)
-    n_commas = np.searchsorted(commas, fe) - np.searchsorted(commas, s0)
-    over = np.flatnonzero(n_commas >= n_cols - pk)
-    for i in over:
-        n_data[i] = n_commas[i] if has_ck[i] else bytes(d[s0[i]:fe[i]]).rstrip(b",").count(b",")
+    if k > 0:           # the sentence's commas, from those found for the prefix
+        n_commas = np.searchsorted(cpos, ends) - np.searchsorted(cpos, s0)
+    else:               # the line's (no prefix; no comma after a checksum star)
+        n_commas = np.add.reduceat((d == 44).view(np.uint8), starts, dtype=np.int32)
+    for i in np.flatnonzero(n_commas >= n_cols - pk):
+        fe = ends[i] - 3 if has_ck[i] else ends[i]
+        n_data[i] = n_commas[i] if has_ck[i] else bytes(d[s0[i]:fe]).rstrip(b",").count(b",")
     tel = _telegram_codes(df.get_column(addr))
     logger = np.full(n, np.nan) if logger_times is None else logger_times
     stamp_bad = np.zeros(n, bool)
