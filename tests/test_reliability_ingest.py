@@ -586,7 +586,7 @@ def test_numeric_ingest_settings_are_checked_where_they_are_made():
            dict(usbl_lever_arm=(1.0, 2.0)), dict(usbl_alignment=(0, 1e4, 0)), dict(split=LineSplit(course_tol=0.0)),
            dict(split=LineSplit(min_length=-1.0)), dict(split=LineSplit(max_offset=float("nan"))),
            dict(split=LineSplit(min_fixes=0)), dict(em3000=[("a.bin", 0.0, 0.0)]),
-           dict(em3000=[("a.bin", float("nan"), 50.0)]), dict(transponder=101)]
+           dict(em3000=[("a.bin", float("nan"), 50.0)]), dict(transponder=101), dict(lines="auto-split")]
     for kw in bad:
         with pytest.raises(ValueError):
             IngestConfig(**kw)
@@ -602,7 +602,8 @@ def test_numeric_ingest_settings_are_checked_where_they_are_made():
     ("--ping-turnaround", "-0.1"), ("--stream", "GGA:latency=nan"), ("--stream", "HDT:max_gap=-1"),
     ("--stream", "GPGGA:latency=0.1"), ("--convention", "TSS1:roll_sign=2"), ("--convention", "PASHR:rol_sign=-1"),
     ("--em3000", "a.bin,100,0"), ("--em3000", "a.bin,nan,50"), ("--date", "2026-02-30"), ("--local-tm", "95,120"),
-    ("--layout", "nonsense")])
+    ("--layout", "nonsense"), ("--position-source", "GPGGA"), ("--heading-source", "GGA"),
+    ("--attitude-source", "HDT")])
 def test_cli_refuses_bad_numbers_naming_the_option(tmp_path, capsys, opt, value):
     log = tmp_path / "a.log"
     log.write_text(ZDA + "\n")

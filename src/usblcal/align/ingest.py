@@ -100,6 +100,8 @@ class IngestConfig:
                 raise ValueError(f"em3000[{i}] must be (file, start epoch s, rate Hz), not {item!r}")
             check_number(f"em3000[{i}] start", item[1], "em3000_start")
             check_number(f"em3000[{i}] rate", item[2], "em3000_rate")
+        if not (isinstance(self.lines, pl.DataFrame) or self.lines in ("auto", "none")):
+            raise ValueError(f"lines must be 'auto', 'none' or a windows table, not {self.lines!r}")
         if self.transponder is not None and not isinstance(self.transponder, str):
             raise ValueError(f"transponder must be a text code, not {self.transponder!r}")
 

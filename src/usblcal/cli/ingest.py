@@ -62,6 +62,17 @@ def _telegram_name(name: str, text: str) -> str:
     return name
 
 
+def _source(kinds: tuple[str, ...]):
+    """argparse type: the name of a telegram of one of ``kinds`` (or EM3000 for heading/attitude)."""
+    def parse(text: str) -> str:
+        ok = [n for n, t in TELEGRAMS.items() if t.kind in kinds] + (["EM3000"] if kinds != ("position",) else [])
+        if text not in ok:
+            raise argparse.ArgumentTypeError(f"{text!r} is not one of {', '.join(ok)}")
+        return text
+    parse.__name__ = "telegram"
+    return parse
+
+
 def _stream(text: str) -> tuple[str, dict]:
     """NAME:key=value,key=value (keys: source, latency, max_gap)."""
     try:
@@ -178,9 +189,9 @@ def register(sub):
     g.add_argument("--height", choices=("ellipsoidal", "geoid"), default="ellipsoidal",
                    help="antenna heights: GGA altitude + geoid separation (default) or above the geoid")
     g.add_argument("--max-gap", type=_in_range("max_gap"), default=2.0, help="longest stream gap around a fix, s (default 2)")
-    g.add_argument("--position-source", help="GGA or RMC (default GGA if logged)")
-    g.add_argument("--heading-source", help="HDT, PASHR, PRDID, EM3000 (default: first logged)")
-    g.add_argument("--attitude-source", help="TSS1, PASHR, PRDID, PHTRO, EM3000 (default: first logged)")
+    g.add_argument("--position-source", type=_source(("position",)), help="GGA or RMC (default GGA if logged)")
+    g.add_argument("--heading-source", type=_source(("heading", "attitude")), help="HDT, PASHR, PRDID, EM3000 (default: first logged)")
+    g.add_argument("--attitude-source", type=_source(("attitude",)), help="TSS1, PASHR, PRDID, PHTRO, EM3000 (default: first logged)")
     g = p.add_argument_group("USBL")
     g.add_argument("--transponder", help="transponder code to keep (needed when several are logged)")
     g.add_argument("--convention", type=_convention, action="append", default=[], metavar="NAME:roll=..",

@@ -242,11 +242,13 @@ class _Sink:
 
 
 def _texts(buf: bytes, starts: np.ndarray, ends: np.ndarray, idx: np.ndarray, linenos: np.ndarray) -> list[str]:
-    """Texts of the lines idx, decoded for the first few (by line number) only; others ''."""
+    """Texts of the lines idx, decoded for the first few (by line number) only; others ''.
+    At most the first 240 bytes of a line are decoded (an excerpt is 80 characters; a line can
+    be a whole file long)."""
     out = [""] * len(idx)
     for k in np.argsort(linenos[idx], kind="stable")[:5]:
         i = idx[k]
-        out[k] = bytes(buf[starts[i]:ends[i]]).decode("ascii", errors="replace")
+        out[k] = bytes(buf[starts[i]:min(ends[i], starts[i] + 240)]).decode("ascii", errors="replace")
     return out
 
 
@@ -404,9 +406,12 @@ def _split_chunk(buf: bytes, first_lineno: int, lay: Layout, path: str,
         n_commas = np.searchsorted(cpos, ends) - np.searchsorted(cpos, s0)
     else:               # the line's (no prefix; no comma after a checksum star)
         n_commas = np.add.reduceat((d == 44).view(np.uint8), starts, dtype=np.int32)
-    for i in np.flatnonzero(n_commas >= n_cols - pk):
-        fe = ends[i] - 3 if has_ck[i] else ends[i]
-        n_data[i] = n_commas[i] if has_ck[i] else bytes(d[s0[i]:fe]).rstrip(b",").count(b",")
+    over = n_commas >= n_cols - pk
+    if over.any():
+        n_data[over] = n_commas[over]
+        trailing = over & ~has_ck & (d[np.maximum(ends - 1, 0)] == 44)     # empty last fields: not counted
+        for i in np.flatnonzero(trailing):
+            n_data[i] = bytes(d[s0[i]:ends[i]]).rstrip(b",").count(b",")
     tel = _telegram_codes(df.get_column(addr))
     logger = np.full(n, np.nan) if logger_times is None else logger_times
     stamp_bad = np.zeros(n, bool)
