@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from ..correct.soundspeed import MODELS
-from ..estimate.boxin import LOSSES, BoxIn
+from ..estimate.boxin import BoxIn
 from ..read.pings import read_pings
 from ..read.svp import read_svp
-from ._args import triple
+from ._args import add_fit_args, fit_options, triple
 from ._output import print_warnings_and_write_json
 
 
@@ -24,7 +24,8 @@ def add_sound_args(p) -> None:
     p.add_argument("--delay", type=float, default=0.0, metavar="S",
                    help="known travel-time bias (turn-around delay), s: subtracted; the start value with --turnaround")
     p.add_argument("--scale", action="store_true", help="solve a sound-speed scale")
-    p.add_argument("--sigma", type=float, default=5e-5, metavar="S", help="a-priori two-way time sigma, s (default 5e-5)")
+    p.add_argument("--sigma-travel-time", "--sigma", dest="sigma_travel_time", type=float, default=5e-5, metavar="S",
+                   help="a-priori two-way time sigma, s (default 5e-5; also --sigma)")
 
 
 def read_profile(args):
@@ -48,9 +49,9 @@ def register(sub):
                    help="GNSS antenna -> transducer in the body frame (x starboard, y forward, z up), m")
     add_sound_args(p)
     p.add_argument("--solve-lever-arm", action="store_true", help="solve the lever arm (needs headings all round)")
-    p.add_argument("--loss", choices=LOSSES, default="huber", help="robust loss (default huber)")
-    p.add_argument("--reject-at", type=float, default=4.0, metavar="K",
-                   help="reject pings whose normalised residual exceeds K (default 4; 0: no rejection)")
+    add_fit_args(p, loss_scale_default="1.345 Huber, 2.385 Cauchy", reject_aliases=("--reject-at",))
+    p.add_argument("--max-iter", type=int, default=50, metavar="N",
+                   help="Levenberg-Marquardt iterations per solve (default 50)")
     p.add_argument("--json", metavar="OUT", help="write the box-in result JSON to OUT")
     return p
 
@@ -59,8 +60,8 @@ def run(args) -> int:
     svp = read_profile(args)
     pings = read_pings(args.pings)
     est = BoxIn(model=args.model, speed_mps=args.sound_speed, fit_bias=args.turnaround, fit_scale=args.scale, bias_s=args.delay,
-                fit_lever_arm=args.solve_lever_arm, sigma_travel_time_s=args.sigma, loss=args.loss,
-                reject_at=args.reject_at or None)
+                fit_lever_arm=args.solve_lever_arm, sigma_travel_time_s=args.sigma_travel_time, max_iter=args.max_iter,
+                **fit_options(args))
     r = est.fit(pings, svp, args.lever_arm, args.surface_height).result_
     print(f"usblcal boxin: {args.pings}: {len(pings)} pings to {len(r.transponders)} transponder(s); model {r.model}"
           + (f", profile {args.svp} ({len(svp)} samples)" if svp is not None else ""))

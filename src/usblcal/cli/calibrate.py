@@ -7,7 +7,7 @@ from ..api import calibrate
 from ..estimate.seed import ROLL_FROM
 from ..read.survey import read_survey
 from ..report.tables import iteration_table, lines_table, positioning_table
-from ._args import triple
+from ._args import add_fit_args, fit_options, triple
 from ._output import print_warnings_and_write_json
 
 
@@ -33,7 +33,8 @@ def register(sub):
     p.add_argument("--roll-from", choices=ROLL_FROM, default="x",
                    help="roll from mean X (eq 12, default), mean Z (eq 13) or both")
     p.add_argument("--tol", type=float, default=1e-3, metavar="DEG", help="stop when all increments are below (deg)")
-    p.add_argument("--max-iter", type=int, default=50, help="iteration limit per line")
+    p.add_argument("--max-iter", type=int, default=50,
+                   help="iteration limit per line (seed) or per least-squares solve (lsq), default 50")
     p.add_argument("--report", metavar="OUT.html", help="write the HTML calibration report (docs/report.md)")
     p.add_argument("--json", metavar="OUT", help="write the result (docs/json-result.md) to OUT")
     p.add_argument("--history", action="store_true", help="print every line's iteration history")
@@ -60,7 +61,7 @@ def ping_options(args) -> dict:
     return dict(pings=read_pings(args.pings), svp=read_profile(args), surface_height=args.surface_height,
                 transponder_id=args.transponder_id, sound_model=args.model, speed_mps=args.sound_speed,
                 fit_bias=args.turnaround, bias_s=args.delay, fit_sound_speed=args.scale,
-                sigma_travel_time_s=args.sigma, ping_loss=args.loss, ping_reject_at=args.reject)
+                sigma_travel_time_s=args.sigma_travel_time)
 
 
 def resolve_transponder(args) -> tuple[float, float, float]:
@@ -76,16 +77,13 @@ def resolve_transponder(args) -> tuple[float, float, float]:
 
 
 def add_lsq_args(p) -> None:
-    """Options of the joint least squares (also used by ``usblcal plan``)."""
-    from ..estimate.lsq import LOSSES
+    """Options of the joint least squares (``usblcal plan`` takes its model options)."""
     g = p.add_argument_group("joint least squares (--method lsq)")
     g.add_argument("--method", choices=("seed", "lsq"), default="seed",
                    help="seed: the seed's per-line method (default); lsq: joint least squares over all fixes")
     add_lsq_model_args(g)
-    g.add_argument("--loss", choices=LOSSES, default="huber", help="lsq: robust loss of the first stage (default huber)")
-    g.add_argument("--loss-scale", type=float, default=3.0, help="lsq: robust loss scale (fix Mahalanobis norm), default 3")
-    g.add_argument("--reject", type=float, default=4.0, metavar="K",
-                   help="lsq: reject fixes whose normalised range or angular residual exceeds K (default 4)")
+    add_fit_args(g, loss_scale_default="3, on the fixes' Mahalanobis norms", reject_aliases=("--reject",),
+                 what="lsq: ")
 
 
 def add_lsq_model_args(g) -> None:
@@ -119,8 +117,7 @@ def lsq_options(args) -> dict:
                 latency=args.latency, sigma_range_m=args.sigma_range, sigma_angle_deg=args.sigma_angle,
                 sigma_heading_deg=args.sigma_heading, sigma_pitch_deg=args.sigma_pitch_roll,
                 sigma_roll_deg=args.sigma_pitch_roll, sigma_gnss_h_m=args.sigma_gnss[0], sigma_gnss_v_m=args.sigma_gnss[1],
-                loss=getattr(args, "loss", "huber"), loss_scale=getattr(args, "loss_scale", 3.0),
-                reject_sigma=getattr(args, "reject", 4.0))
+                **(fit_options(args) if hasattr(args, "reject_sigma") else {}))
 
 
 def _run_lsq(args, survey) -> int:

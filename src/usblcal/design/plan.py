@@ -28,12 +28,12 @@ spec                               pattern
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..estimate.lsq import PARAM_NAMES, LsqCalibrator
+from ..estimate.backbone import invert_information, parameter_warnings, uncertainty
+from ..estimate.lsq import CORRELATION_ADVICE, LSQ_SPACE, LsqCalibrator
 from ..simulate.survey import (NOISE_FREE, SEED_COURSES_DEG, SEED_D_M, SEED_MISALIGNMENT_DEG, CirclePlan, LinePlan, Noise,
                                Scenario, box, cardinal_points, simulate_survey, spin)
 
@@ -110,8 +110,8 @@ def plan_scenario(patterns, depth_m: float = SEED_DEPTH_M, noise: Noise | None =
 
 
 def truth_vector(sc: Scenario, range_scale: float = 1.0) -> np.ndarray:
-    """The full parameter vector (estimate.lsq.PARAM_NAMES, internal units) of a scenario."""
-    x = np.zeros(len(PARAM_NAMES))
+    """The full parameter vector (estimate.lsq.LSQ_SPACE, internal units: radians) of a scenario."""
+    x = np.zeros(len(LSQ_SPACE))
     x[:3] = np.deg2rad(sc.misalignment_deg)
     x[3:6] = sc.transponder_n
     x[6] = range_scale
@@ -141,23 +141,24 @@ def cramer_rao(scenario: Scenario, calibrator: LsqCalibrator | None = None, seed
     """The Cramer-Rao bound of ``calibrator``'s free parameters for ``scenario``'s pattern.
 
     The noise model is the calibrator's (sigma_range_m, sigma_angle_deg); the scenario's
-    own noise is not used (the survey is simulated noise-free, motion drawn from ``seed``)."""
+    own noise is not used (the survey is simulated noise-free, motion drawn from ``seed``).
+    The bound, its correlations and its warnings come from the same path as a fit's
+    (:mod:`usblcal.estimate.backbone`), at a variance factor of 1."""
     cal = calibrator if calibrator is not None else LsqCalibrator()
     sc = replace(scenario, noise=NOISE_FREE)
     sim = simulate_survey(sc, np.random.default_rng(seed))
-    A, names = cal.information(sim.survey, truth_vector(sc))
-    d = np.sqrt(np.where(np.diag(A) > 0, np.diag(A), 1.0))
-    cov = np.linalg.pinv(A / np.outer(d, d)) / np.outer(d, d)
-    conv = np.array([180.0 / math.pi if n in PARAM_NAMES[:3] else 1.0 for n in names])
-    cov = cov * np.outer(conv, conv)
-    sig = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = np.nan_to_num(cov / np.outer(sig, sig))
-    sigma = {n: float(s) for n, s in zip(names, sig)}
-    warnings = cal.warnings_for(names, sigma, corr)
-    return CrbResult(names=names, sigma=sigma, correlation=corr, n_fixes=len(sim.survey), warnings=warnings,
-                     settings={"sigma_range_m": cal.sigma_range_m, "sigma_angle_deg": cal.sigma_angle_deg,
-                               "free": names, "depth_m": -float(scenario.transponder_n[2])})
+    x = truth_vector(sc)
+    A, names = cal.information(sim.survey, x)
+    cov, singular = invert_information(A)
+    free = cal.free_index()
+    unc = uncertainty(cov, LSQ_SPACE, free)
+    warnings = parameter_warnings(LSQ_SPACE, free, unc, singular=singular,
+                                  blocks=cal.blocks(sim.survey, x[3:6], x[7:10]), warn_sigma=cal.warn_sigma,
+                                  warn_correlation=cal.warn_correlation, advice=CORRELATION_ADVICE)
+    return CrbResult(names=names, sigma=unc.sigma, correlation=unc.correlation, n_fixes=len(sim.survey),
+                     warnings=warnings, settings={"sigma_range_m": cal.sigma_range_m,
+                                                  "sigma_angle_deg": cal.sigma_angle_deg, "free": names,
+                                                  "depth_m": -float(scenario.transponder_n[2])})
 
 
 def crb_table(crb: CrbResult, title: str | None = None) -> str:

@@ -12,11 +12,14 @@ sound-speed scale (the true speed is k times the profile) and b the transponder'
 travel-time bias (its turn-around delay plus any fixed electronic delay). Unknowns: every
 transponder's E, N, U; optionally b per transponder, k, and l.
 
-The fit is Gauss-Newton / trust-region (scipy.optimize.least_squares) on residuals
-normalised by the a-priori travel-time sigma, with a Huber or Cauchy loss; then one final
-rejection of the pings whose normalised residual exceeds ``reject_at`` (normalised by the
-larger of the a-priori sigma and the robust spread 1.4826 MAD of the residuals) and a plain
-least-squares refit on the rest (with ``reject_at=None``, the robust fit is final). Covariance: sigma0^2 (J^T J)^-1 with sigma0^2 the a-posteriori variance factor.
+The box-in is the estimation backbone (:mod:`usblcal.estimate.backbone`) with one block,
+:class:`PingBlock`: residuals normalised by the a-priori travel-time sigma; a robust fit
+(Huber, or Huber then Cauchy) whose threshold follows the robust spread of the residuals
+(1.4826 x their median absolute value, iterated with the fit); rejection of the pings whose
+normalised residual exceeds ``reject_sigma`` x that spread (reason "residual"; "no_eigenray"
+where the ray model has no direct path); plain least squares on the kept pings until the
+kept set is stable. Covariance: sigma0^2 (J^T J)^-1 with sigma0^2 the a-posteriori variance
+factor (with ``reject_sigma=None``: the robust fit is final, with its sandwich covariance).
 """
 
 from __future__ import annotations
@@ -25,24 +28,31 @@ import json
 import logging
 import math
 import os
+import warnings as _warnings
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
-from scipy.optimize import least_squares
 
-from ..correct.soundspeed import make_model, mean_slowness
+from ..correct.soundspeed import MODELS, make_model, mean_slowness
 from ..frames import CONVENTION
 from ..read.pings import Pings
 from ..read.svp import SoundSpeedProfile
+from . import _checks
+from .backbone import (LOSSES, FitOptions, Param, ParameterSpace, ResidualBlock, Solution, fit_warnings,
+                       rejection_counts, solve, uncertainty)
 
-__all__ = ["LOSSES", "BoxIn", "BoxInResult", "TransponderFix", "PingObservations", "PingPartials",
-           "load_boxin_transponder"]
+__all__ = ["LOSSES", "DEFAULT_LOSS_SCALE", "BoxIn", "BoxInResult", "TransponderFix", "PingObservations",
+           "PingPartials", "PingBlock", "load_boxin_transponder"]
 
 log = logging.getLogger(__name__)
 
-LOSSES = ("linear", "huber", "cauchy")
-_DEFAULT_F_SCALE = {"linear": 1.0, "huber": 1.345, "cauchy": 2.385}
+#: Box-in's loss thresholds when ``loss_scale`` is not given, in robust spreads (Huber at
+#: 1.345 and Cauchy at 2.385: 95 % efficiency for Gaussian residuals).
+DEFAULT_LOSS_SCALE = {"huber": 1.345, "cauchy": 2.385, "linear": 1.0}
 METHOD = "boxin"
+CORRELATION_ADVICE = "widen the pattern (offsets near the depth) or fix one of them"
+_UNSET = object()
 
 
 @dataclass
@@ -91,6 +101,7 @@ class BoxInResult:
     svp: dict
     warnings: list[str] = field(default_factory=list)
     converged: bool = True
+    robust_spread: float = float("nan")
     method: str = METHOD
     convention: str = CONVENTION
 
@@ -107,7 +118,8 @@ class BoxInResult:
             "parameters": dict(self.parameters), "sigma": dict(self.sigma),
             "correlation": {"names": list(self.correlation_names),
                             "matrix": [[_num(v) for v in row] for row in self.correlation]},
-            "residuals": {"rms_s": self.rms_s, "rms_m": self.rms_m, "sigma0": self.sigma0, "n_used": self.n_used},
+            "residuals": {"rms_s": self.rms_s, "rms_m": self.rms_m, "sigma0": _num(self.sigma0), "n_used": self.n_used,
+                          "robust_spread": _num(self.robust_spread)},
             "rejected": self.rejected, "warnings": list(self.warnings), "converged": self.converged,
             "sound_speed_scale": self.sound_speed_scale, "lever_arm_b": list(self.lever_arm_b),
             "surface_height_m": self.surface_height_m, "svp": self.svp, "settings": self.settings,
@@ -178,7 +190,7 @@ class PingObservations:
     :mod:`usblcal.correct.soundspeed`.
     """
 
-    def __init__(self, pings: Pings, sound_model, surface_height: float = 0.0, origin=None):
+    def __init__(self, pings: Pings, sound_model, surface_height: float = 0.0, origin: Sequence[float] | None = None):
         self.ids = pings.transponder_ids
         lookup = {t: i for i, t in enumerate(self.ids)}
         self.tid = np.array([lookup[t] for t in pings.transponder], dtype=int)
@@ -192,12 +204,13 @@ class PingObservations:
         self.surface = float(surface_height)
         self.n = len(self.tt)
 
-    def transducers(self, lever_b, rows):
+    def transducers(self, lever_b: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Transducer positions at transmit and receive (relative to origin), (n, 3) each."""
         return (self.p_tx[rows] + np.einsum("nij,j->ni", self.C_tx[rows], lever_b),
                 self.p_rx[rows] + np.einsum("nij,j->ni", self.C_rx[rows], lever_b))
 
-    def predict(self, T, bias, k: float, lever_b, rows, jac: bool = True):
+    def predict(self, T: np.ndarray, bias: np.ndarray, k: float, lever_b: np.ndarray, rows: np.ndarray,
+                jac: bool = True) -> tuple[np.ndarray, PingPartials]:
         """Predicted two-way times of ``rows`` (n,) and their :class:`PingPartials`.
 
         T (m, 3): every transponder (relative to origin), in the order of ``ids``;
@@ -216,7 +229,126 @@ class PingObservations:
         return tau / k + np.asarray(bias)[j], g
 
 
-class BoxIn:
+class PingBlock(ResidualBlock):
+    """Two-way travel times as a residual block: (n, 1) whitened residuals (measured -
+    predicted) / sigma and their Jacobian (n, 1, P) on the full parameter vector.
+
+    The columns of the unknowns in that vector: ``transponder_cols`` (m, 3) E, N, U of each
+    transponder of ``obs`` (in the order of ``obs.ids``), ``bias_cols`` (m,), ``scale_col``,
+    ``lever_cols`` (3,), out of ``n_params``; the transponder columns hold positions relative
+    to ``position_origin`` (n). The default is the least squares' layout (one transponder:
+    :data:`usblcal.estimate.lsq.LSQ_SPACE`, absolute positions), for the joint fit.
+    ``min_pings``: fewest pings a transponder must keep (else ValueError).
+
+    Predictions at the last parameter vector are kept, so that the rejection and the
+    covariance after a solve trace no ray again.
+    """
+
+    label = "pings"
+    noun = "pings"
+    robust = True
+    k = 1
+    reject_advice = ("check --sigma, the profile, the lever arm and the data; a wrong model makes good pings "
+                     "look bad")
+    bad_reason = "no_eigenray"
+
+    def __init__(self, obs: PingObservations, sigma_travel_time_s: float, *,
+                 transponder_cols: np.ndarray | None = None, bias_cols: Sequence[int] | None = None,
+                 scale_col: int | None = None, lever_cols: Sequence[int] | None = None, n_params: int | None = None,
+                 position_origin: Sequence[float] | None = None, min_pings: int = 0, source: str = ""):
+        m = len(obs.ids)
+        if transponder_cols is None:
+            if m != 1:
+                raise ValueError(f"the least squares' layout holds one transponder, got {obs.ids}")
+            from .lsq import LSQ_SPACE
+            idx = LSQ_SPACE.index
+            transponder_cols = [[idx("transponder_e_m"), idx("transponder_n_m"), idx("transponder_u_m")]]
+            bias_cols, scale_col = [idx("travel_time_bias_s")], idx("sound_speed_scale")
+            lever_cols, n_params = [idx("lever_x_m"), idx("lever_y_m"), idx("lever_z_m")], len(LSQ_SPACE)
+        self.obs = obs
+        self.sigma = _checks.positive("sigma_travel_time_s", sigma_travel_time_s)
+        self.t_cols = np.asarray(transponder_cols, dtype=int).reshape(m, 3)
+        self.b_cols = np.asarray(bias_cols, dtype=int).reshape(m)
+        self.k_col = int(scale_col)
+        self.l_cols = np.asarray(lever_cols, dtype=int).reshape(3)
+        self.n_params = int(n_params)
+        self.shift = (np.zeros(3) if position_origin is None else np.asarray(position_origin, dtype=float)) - obs.origin
+        self.min_pings = int(min_pings)
+        self.source = str(source)
+        self.n = obs.n
+        self._x = None
+
+    def _evaluate(self, x: np.ndarray, rows: np.ndarray):
+        """Predicted times and partials of ``rows`` at x (from the cache where traced at x)."""
+        if self._x is None or not np.array_equal(self._x, x):
+            self._x = np.array(x, dtype=float)
+            n = self.n
+            self._have = np.zeros(n, dtype=bool)
+            self._pred, self._ok = np.empty(n), np.ones(n, dtype=bool)
+            self._dT, self._dk, self._dl = np.empty((n, 3)), np.empty(n), np.empty((n, 3))
+        todo = rows[~self._have[rows]]
+        if len(todo):
+            T = x[self.t_cols] + self.shift
+            pred, g = self.obs.predict(T, x[self.b_cols], float(x[self.k_col]), x[self.l_cols], todo, True)
+            self._pred[todo], self._ok[todo] = pred, g.down.ok & g.up.ok
+            self._dT[todo], self._dk[todo], self._dl[todo] = g.d_T, g.d_scale, g.d_lever
+            self._have[todo] = True
+        return self._pred[rows], self._dT[rows], self._dk[rows], self._dl[rows], self._ok[rows]
+
+    def residuals(self, x: np.ndarray, idx: np.ndarray | None = None, jac: bool = True,
+                  cols: Sequence[int] | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+        rows = np.arange(self.n) if idx is None else np.asarray(idx, dtype=int)
+        pred, dT, dk, dl, _ = self._evaluate(x, rows)
+        r = ((self.obs.tt[rows] - pred) / self.sigma)[:, None]
+        if not jac:
+            return r, None
+        cols = np.arange(self.n_params) if cols is None else np.asarray(cols, dtype=int)
+        pos = np.full(self.n_params, -1)
+        pos[cols] = np.arange(len(cols))
+        n = len(rows)
+        J = np.zeros((n, 1, len(cols)))
+        j = self.obs.tid[rows]
+        s = -1.0 / self.sigma
+        at = np.arange(n)
+
+        def put(col_per_row, values):
+            c = pos[col_per_row]
+            use = c >= 0
+            J[at[use], 0, c[use]] = values[use]
+
+        for a in range(3):
+            put(self.t_cols[j, a], s * dT[:, a])
+            put(np.full(n, self.l_cols[a]), s * dl[:, a])
+        put(self.b_cols[j], np.full(n, s))
+        put(np.full(n, self.k_col), s * dk)
+        return r, J
+
+    def usable(self) -> np.ndarray:
+        o = self.obs
+        ok = (np.isfinite(o.tt) & (o.tt > 0) & np.all(np.isfinite(np.column_stack([o.p_tx, o.p_rx])), axis=1)
+              & np.all(np.isfinite(o.C_tx.reshape(-1, 9)), axis=1) & np.all(np.isfinite(o.C_rx.reshape(-1, 9)), axis=1))
+        return np.where(ok, "", "non_finite").astype(object)
+
+    def rejection_components(self, x: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, tuple[str, ...], int, np.ndarray]:
+        r, _ = self.residuals(x, idx, jac=False)
+        ok = self._evaluate(x, np.asarray(idx, dtype=int))[4]
+        return np.abs(r), ("residual",), 1, ~ok
+
+    def check_kept(self, kept: np.ndarray) -> None:
+        if self.min_pings <= 0:
+            return
+        counts = np.bincount(self.obs.tid[kept], minlength=len(self.obs.ids))
+        for tid, c in zip(self.obs.ids, counts):
+            if c < self.min_pings:
+                raise ValueError(f"{self.source}: transponder {tid!r} keeps {int(c)} pings after rejection; too few "
+                                 f"to solve (check the data or raise reject_sigma)")
+
+
+_RENAMED = {"f_scale": "loss_scale (now in robust spreads of the residuals)", "reject_at": "reject_sigma",
+            "max_nfev": "max_iter (Levenberg-Marquardt iterations per solve)", "correlation_warn": "warn_correlation"}
+
+
+class BoxIn(FitOptions):
     """Box-in estimator (settings here; :meth:`fit` solves; results in ``result_``).
 
     model: 'constant', 'harmonic' or 'raytrace'; speed_mps: for 'constant' (default the
@@ -224,160 +356,122 @@ class BoxIn:
     delay); fit_scale: a sound-speed scale; fit_lever_arm: the lever arm (needs headings
     spread round the compass); bias_s: the known travel-time bias (s; one value, or
     {id: value}), subtracted when fit_bias is False and the starting value when True;
-    sigma_travel_time_s: a-priori two-way time sigma; loss:
-    'huber', 'cauchy' or 'linear', f_scale its threshold in sigmas (default 1.345 Huber,
-    2.385 Cauchy); reject_at: the normalised-residual bound of the final rejection
-    (None: no rejection); max_nfev: iteration limit; correlation_warn: |correlation| above
-    which a pair is reported as poorly separated.
+    sigma_travel_time_s: a-priori two-way time sigma; initial_n: {id: (E, N, U)} starting
+    positions (default: a straight-line trilateration).
+
+    The fit's options have the names of every estimator (:class:`~usblcal.estimate.backbone.SolveSettings`):
+    loss ('huber', 'cauchy' or 'linear'); loss_scale, its threshold in robust spreads of the
+    residuals (default :data:`DEFAULT_LOSS_SCALE`); reject_sigma, the rejection bound in the
+    same units (None: no rejection, the robust fit is final); max_iter, tol, chunk_size;
+    warn_sigma (bounds of :data:`~usblcal.estimate.backbone.WARN_SIGMA`) and
+    warn_correlation (|correlation| above which a pair is reported). The former names
+    f_scale, reject_at, max_nfev and correlation_warn are accepted with a DeprecationWarning.
 
     Fitted: ``result_`` (:class:`BoxInResult`), ``transponders_n_`` {id: (E, N, U)},
     ``covariance_`` (P, P), ``sigma_`` {name: 1-sigma}, ``used_`` (N,) bool mask,
-    ``reject_reason_`` (N,) str ('' where used), ``residuals_s_`` (N,).
+    ``reject_reason_`` (N,) str ('' where used), ``residuals_s_`` (N,), ``solution_``.
     """
 
     def __init__(self, model: str = "raytrace", speed_mps: float | None = None, fit_bias: bool = False,
                  fit_scale: bool = False, fit_lever_arm: bool = False, sigma_travel_time_s: float = 5e-5,
-                 loss: str = "huber", f_scale: float | None = None, reject_at: float | None = 4.0,
-                 max_nfev: int = 100, correlation_warn: float = 0.95, initial_n: dict | None = None,
-                 bias_s: float | dict = 0.0):
-        if loss not in LOSSES:
-            raise ValueError(f"loss must be one of {LOSSES}, got {loss!r}")
-        if not sigma_travel_time_s > 0:
-            raise ValueError(f"sigma_travel_time_s must be positive, got {sigma_travel_time_s}")
-        if reject_at is not None and not reject_at > 0:
-            raise ValueError(f"reject_at must be positive or None, got {reject_at}")
-        self.model = model
-        self.speed_mps = speed_mps
-        self.fit_bias = bool(fit_bias)
-        self.fit_scale = bool(fit_scale)
-        self.fit_lever_arm = bool(fit_lever_arm)
-        self.sigma_travel_time_s = float(sigma_travel_time_s)
-        self.loss = loss
-        self.f_scale = float(f_scale) if f_scale is not None else _DEFAULT_F_SCALE[loss]
-        self.reject_at = None if reject_at is None else float(reject_at)
-        self.max_nfev = int(max_nfev)
-        self.correlation_warn = float(correlation_warn)
-        self.initial_n = dict(initial_n or {})
-        self.bias_s = dict(bias_s) if isinstance(bias_s, dict) else float(bias_s)
+                 loss: str = "huber", loss_scale: float | None = None, reject_sigma: float | None = 4.0,
+                 max_iter: int = 50, tol: float = 1e-7, warn_sigma: dict | None = None, warn_correlation: float = 0.95,
+                 initial_n: dict | None = None, bias_s: float | dict = 0.0, chunk_size: int | None = None, *,
+                 f_scale=_UNSET, reject_at=_UNSET, max_nfev=_UNSET, correlation_warn=_UNSET):
+        old = {"f_scale": f_scale, "reject_at": reject_at, "max_nfev": max_nfev, "correlation_warn": correlation_warn}
+        for name, value in old.items():
+            if value is not _UNSET:
+                _warnings.warn(f"BoxIn({name}=...) is deprecated; use {_RENAMED[name]}", DeprecationWarning, stacklevel=2)
+        loss_scale = loss_scale if f_scale is _UNSET else f_scale
+        reject_sigma = reject_sigma if reject_at is _UNSET else reject_at
+        max_iter = max_iter if max_nfev is _UNSET else max_nfev
+        warn_correlation = warn_correlation if correlation_warn is _UNSET else correlation_warn
+        self.model = _checks.choice("model", model, MODELS)
+        self.speed_mps = None if speed_mps is None else _checks.positive("speed_mps", speed_mps)
+        self.fit_bias = _checks.as_bool("fit_bias", fit_bias)
+        self.fit_scale = _checks.as_bool("fit_scale", fit_scale)
+        self.fit_lever_arm = _checks.as_bool("fit_lever_arm", fit_lever_arm)
+        self.sigma_travel_time_s = _checks.positive("sigma_travel_time_s", sigma_travel_time_s)
+        _checks.choice("loss", loss, LOSSES)
+        self._set_fit_options(loss=loss, loss_scale=DEFAULT_LOSS_SCALE[loss] if loss_scale is None else loss_scale,
+                              reject_sigma=reject_sigma, max_iter=max_iter, tol=tol, chunk_size=chunk_size,
+                              warn_sigma=warn_sigma, warn_correlation=warn_correlation)
+        self.initial_n = {str(k): _checks.vector(f"initial_n[{k!r}]", v, 3) for k, v in dict(initial_n or {}).items()}
+        if isinstance(bias_s, dict):
+            self.bias_s = {str(k): _checks.finite(f"bias_s[{k!r}]", v) for k, v in bias_s.items()}
+        else:
+            self.bias_s = _checks.finite("bias_s", bias_s)
 
-    # ---- model ---------------------------------------------------------------------------
-    def _unpack(self, x):
-        m = self._m
-        T = x[:3 * m].reshape(m, 3)
-        o = 3 * m
-        bias = x[o:o + m] if self.fit_bias else self._bias0
-        o += m if self.fit_bias else 0
-        k = x[o] if self.fit_scale else 1.0
-        o += 1 if self.fit_scale else 0
-        lever = x[o:o + 3] if self.fit_lever_arm else self._lever0
-        return T, bias, k, lever
-
-    def _predict(self, x, rows, jac: bool):
-        T, bias, k, lever = self._unpack(x)
-        pred, g = self._obs.predict(T, bias, k, lever, rows, jac)
-        aux = (g.down, g.up, g.tau, k)
-        if not jac:
-            return pred, None, aux
-        m = self._m
-        n = len(rows)
-        j = self._tid[rows]
-        J = np.zeros((n, len(x)))
-        r = np.arange(n)
-        for c in range(3):
-            J[r, 3 * j + c] = g.d_T[:, c]
-        o = 3 * m
-        if self.fit_bias:
-            J[r, o + j] = 1.0
-            o += m
-        if self.fit_scale:
-            J[:, o] = g.d_scale
-            o += 1
-        if self.fit_lever_arm:
-            J[:, o:o + 3] = g.d_lever
-        return pred, J, aux
-
-    def _names(self):
-        names = []
-        one = self._m == 1
+    # ---- parameters ----------------------------------------------------------------------
+    def _space(self) -> tuple[ParameterSpace, np.ndarray]:
+        """The full vector (transponders relative to the pings' origin, biases, scale, lever
+        arm) and the positions of the free parameters in it."""
+        m, one = self._m, self._m == 1
+        params, free = [], []
         for tid in self._ids:
             sfx = "" if one else f"[{tid}]"
-            names += [f"transponder_e_m{sfx}", f"transponder_n_m{sfx}", f"transponder_u_m{sfx}"]
-        if self.fit_bias:
-            names += ["travel_time_bias_s" + ("" if one else f"[{tid}]") for tid in self._ids]
+            for axis, o in zip("enu", self._origin):
+                free.append(len(params))
+                params.append(Param(f"transponder_{axis}_from_origin_m{sfx}", f"transponder_{axis}_m{sfx}",
+                                    offset=float(o), kind="transponder_m", unit="m"))
+        for tid in self._ids:
+            if self.fit_bias:
+                free.append(len(params))
+            params.append(Param("travel_time_bias_s" + ("" if one else f"[{tid}]"), kind="travel_time_bias_s", unit="s"))
         if self.fit_scale:
-            names.append("sound_speed_scale")
-        if self.fit_lever_arm:
-            names += ["lever_x_m", "lever_y_m", "lever_z_m"]
-        return names
+            free.append(len(params))
+        params.append(Param("sound_speed_scale", kind="sound_speed_scale"))
+        for axis in "xyz":
+            if self.fit_lever_arm:
+                free.append(len(params))
+            params.append(Param(f"lever_{axis}_m", kind="lever_m", unit="m"))
+        assert len(params) == 4 * m + 4
+        return ParameterSpace(params), np.array(free, dtype=int)
+
+    def _names(self) -> list[str]:
+        return [self._space_.outputs[i] for i in self._free]
 
     # ---- start ---------------------------------------------------------------------------
-    def _start(self, pings: Pings, profile: SoundSpeedProfile | None) -> np.ndarray:
+    def _start_full(self, profile: SoundSpeedProfile | None) -> np.ndarray:
         if profile is not None and len(profile) > 1:
             c = float(1.0 / mean_slowness(profile, profile.depth_m[0], profile.depth_m[-1])[0])
         else:
             c = self.speed_mps or (float(profile.speed_mps[0]) if profile is not None else 1500.0)
-        x = []
-        for tid in self._ids:
+        T = []
+        for j, tid in enumerate(self._ids):
             if tid in self.initial_n:
-                x += list(np.asarray(self.initial_n[tid], dtype=float) - self._origin)
+                T.append(np.asarray(self.initial_n[tid], dtype=float) - self._origin)
                 continue
-            rows = np.flatnonzero(self._tid == self._ids.index(tid))
+            rows = np.flatnonzero(self._tid == j)
             P_tx, P_rx = self._obs.transducers(self._lever0, rows)
             P = 0.5 * (P_tx + P_rx)
-            r = 0.5 * c * (self._tt[rows] - self._bias0[self._ids.index(tid)])
+            r = 0.5 * c * (self._tt[rows] - self._bias0[j])
             Ph = P[:, :2]
             A = 2.0 * (Ph - Ph.mean(axis=0))
             b = (np.sum(Ph ** 2, axis=1) - np.mean(np.sum(Ph ** 2, axis=1))) - (r ** 2 - np.mean(r ** 2))
             Th = np.linalg.lstsq(A, b, rcond=1e-6)[0] if np.ptp(Ph, axis=0).max() > 1.0 else Ph.mean(axis=0)
             dh2 = np.sum((Ph - Th) ** 2, axis=1)
             U = float(np.median(P[:, 2] - np.sqrt(np.maximum(r ** 2 - dh2, 0.0))))
-            x += [float(Th[0]), float(Th[1]), U]
-        if self.fit_bias:
-            x += list(self._bias0)
-        if self.fit_scale:
-            x.append(1.0)
-        if self.fit_lever_arm:
-            x += list(self._lever0)
-        return np.asarray(x, dtype=float)
+            T.append([float(Th[0]), float(Th[1]), U])
+        return np.concatenate([np.ravel(T), self._bias0, [1.0], self._lever0])
+
+    def _start(self, pings: Pings, profile: SoundSpeedProfile | None) -> np.ndarray:
+        """The starting values of the free parameters (of the fitted pings)."""
+        return self._start_full(profile)[self._free]
+
+    def _predict(self, x_free: np.ndarray, rows: np.ndarray, jac: bool) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        """Predicted two-way times of ``rows``, their Jacobian on the free parameters (or None)
+        and the mask of the pings the model has a path for."""
+        x = self._x_fixed.copy()
+        x[self._free] = x_free
+        rows = np.asarray(rows, dtype=int)
+        r, J = self._block.residuals(x, rows, jac, self._free)
+        s = self.sigma_travel_time_s
+        ok = ~self._block.rejection_components(x, rows)[3]
+        return self._tt[rows] - r[:, 0] * s, (None if J is None else -J[:, 0, :] * s), ok
 
     # ---- fit -----------------------------------------------------------------------------
-    def _solve(self, x0, rows, loss):
-        """Robust least squares from x0; with a robust loss, first at a loss threshold wide
-        enough for the starting residuals (continuation), then at ``f_scale``. The stopping
-        tolerances are tight on purpose: depth, bias and scale form a long narrow valley in
-        which looser ones stop early, far from the minimum (seen in the Monte Carlo test)."""
-        s = self.sigma_travel_time_s
-        tt = self._tt[rows]
-
-        cache: dict = {}
-
-        def evaluate(x):
-            # least_squares asks for the Jacobian at the point it just evaluated: trace the rays once
-            if cache.get("x") is None or not np.array_equal(cache["x"], x):
-                pred, J, _ = self._predict(x, rows, True)
-                cache.update(x=np.array(x, copy=True), r=(tt - pred) / s, J=-J / s)
-            return cache
-
-        def fun(x):
-            return evaluate(x)["r"]
-
-        def jac(x):
-            return evaluate(x)["J"]
-
-        kw = dict(jac=jac, loss=loss, x_scale="jac", method="trf", ftol=1e-14, xtol=1e-12, gtol=1e-14)
-        nfev = 0
-        if loss != "linear":
-            r0 = fun(x0)
-            wide = 3.0 * 1.4826 * float(np.median(np.abs(r0 - np.median(r0))))
-            while wide > 10.0 * self.f_scale and nfev < self.max_nfev:
-                sol = least_squares(fun, x0, f_scale=wide, max_nfev=self.max_nfev - nfev, **kw)
-                x0, nfev = sol.x, nfev + sol.nfev
-                wide /= 30.0
-        sol = least_squares(fun, x0, f_scale=self.f_scale, max_nfev=max(self.max_nfev - nfev, 5), **kw)
-        sol.nfev += nfev
-        return sol
-
-    def fit(self, pings: Pings, svp: SoundSpeedProfile | None = None, lever_arm_b=(0.0, 0.0, 0.0),
+    def fit(self, pings: Pings, svp: SoundSpeedProfile | None = None, lever_arm_b: Sequence[float] = (0.0, 0.0, 0.0),
             surface_height: float = 0.0) -> "BoxIn":
         """Solve the transponders of ``pings`` (antenna poses in n) through the profile ``svp``.
 
@@ -386,10 +480,9 @@ class BoxIn:
         sea surface (depth = surface_height - U).
         """
         self._sm = make_model(self.model, svp, self.speed_mps)
-        self._obs = obs = PingObservations(pings, self._sm, surface_height)
+        self._obs = obs = PingObservations(pings, self._sm, _checks.finite("surface_height", surface_height))
         self._ids, self._m, self._tid, self._origin, self._tt = obs.ids, len(obs.ids), obs.tid, obs.origin, obs.tt
-        lookup = {tid: i for i, tid in enumerate(self._ids)}
-        self._lever0 = np.asarray(lever_arm_b, dtype=float).reshape(3)
+        self._lever0 = np.asarray(_checks.vector("lever_arm_b", lever_arm_b, 3), dtype=float)
         self._surface = obs.surface
         if isinstance(self.bias_s, dict):
             unknown = sorted(set(self.bias_s) - set(self._ids))
@@ -399,6 +492,7 @@ class BoxIn:
         else:
             self._bias0 = np.full(self._m, self.bias_s)
         n = len(pings)
+        self._space_, self._free = self._space()
         names = self._names()
         per_t = 3 + self.fit_bias
         counts = np.bincount(self._tid, minlength=self._m)
@@ -407,125 +501,91 @@ class BoxIn:
                 raise ValueError(f"{pings.source}: transponder {tid!r} has {cnt} pings; at least {per_t + 2} are needed")
         if n < len(names) + 2:
             raise ValueError(f"{pings.source}: {n} pings for {len(names)} unknowns")
-        x0 = self._start(pings, svp)
-        all_rows = np.arange(n)
-        refit = self.reject_at is not None and self.loss != "linear"
-        sol = self._solve(x0, all_rows, self.loss)
-        reason = np.full(n, "", dtype=object)
-        pred, _, (d, u, _, _) = self._predict(sol.x, all_rows, False)
-        resid = self._tt - pred
-        reason[~(d.ok & u.ok)] = "no_eigenray"
-        if self.reject_at is not None:
-            spread = 1.4826 * float(np.median(np.abs(resid - np.median(resid))))
-            scale = max(self.sigma_travel_time_s, spread)
-            reason[(reason == "") & (np.abs(resid) > self.reject_at * scale)] = "residual"
-        used = reason == ""
-        for tid, i in lookup.items():
-            if used[self._tid == i].sum() < per_t + 2:
-                raise ValueError(f"{pings.source}: transponder {tid!r} keeps {int(used[self._tid == i].sum())} pings "
-                                 f"after rejection; too few to solve (check the data or raise reject_at)")
-        rows = np.flatnonzero(used)
-        if refit:
-            # after the rejection, plain least squares on the kept pings: the estimate the covariance describes
-            sol = self._solve(sol.x, rows, "linear")
-        elif not used.all():
-            sol = self._solve(sol.x, rows, self.loss)
-        self._finish(pings, svp, sol, rows, used, reason, names)
+        m = self._m
+        self._block = PingBlock(obs, self.sigma_travel_time_s, transponder_cols=np.arange(3 * m).reshape(m, 3),
+                                bias_cols=3 * m + np.arange(m), scale_col=4 * m, lever_cols=4 * m + 1 + np.arange(3),
+                                n_params=4 * m + 4, position_origin=obs.origin, min_pings=per_t + 2,
+                                source=str(pings.source))
+        x0 = self._start_full(svp)
+        self._x_fixed = x0.copy()
+        sol = solve([self._block], x0, self._free, self.solve_settings())
+        self._finish(pings, svp, sol)
         return self
 
-    def _finish(self, pings, svp, sol, rows, used, reason, names):
-        x = sol.x
-        n = len(pings)
-        pred_all, _, (d_all, u_all, tau_all, k) = self._predict(x, np.arange(n), False)
-        resid = self._tt - pred_all
-        _, J, _ = self._predict(x, rows, True)
-        Jw = J / self.sigma_travel_time_s
-        rw = resid[rows] / self.sigma_travel_time_s
-        dof = max(len(rows) - len(x), 1)
-        sigma0 = float(math.sqrt(np.sum(rw ** 2) / dof))
-        D = np.linalg.norm(Jw, axis=0)                   # columns to unit norm: seconds, metres and
-        D = np.where(D > 0, D, 1.0)                      # a unitless scale differ by orders of magnitude
-        _, sv, Vt = np.linalg.svd(Jw / D, full_matrices=False)
-        warnings = []
-        rank_tol = sv[0] * 1e-10 if sv.size else 0.0
-        if np.any(sv <= rank_tol):
-            warnings.append("the geometry does not determine every unknown (rank-deficient normal equations): "
-                            "sigmas are pseudo-inverse values; add offsets, headings or fix parameters")
-        inv = np.where(sv > rank_tol, 1.0 / np.where(sv > 0, sv, 1.0) ** 2, 0.0)
-        cov = (Vt.T * inv) @ Vt / np.outer(D, D) * sigma0 ** 2
-        sig = np.sqrt(np.maximum(np.diag(cov), 0.0))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            corr = cov / np.outer(sig, sig)
-        corr[~np.isfinite(corr)] = np.nan
-        T, bias, k, lever = self._unpack(x)
+    def _finish(self, pings: Pings, svp: SoundSpeedProfile | None, sol: Solution) -> None:
+        blk, space, x = self._block, self._space_, sol.x
+        n, m = len(pings), self._m
+        used, reason = sol.kept[0], sol.reasons[0]
+        rows = np.flatnonzero(used)
+        r_all, _ = blk.residuals(x, np.arange(n), jac=False)
+        resid = r_all[:, 0] * self.sigma_travel_time_s
+        unc = uncertainty(sol.covariance, space, sol.free)
+        names, sig = unc.names, unc.sigma
+        T = x[:3 * m].reshape(m, 3)
+        bias, k, lever = x[3 * m:4 * m], float(x[4 * m]), x[4 * m + 1:]
         T_abs = T + self._origin
-        straight = d_all.straight_m + u_all.straight_m
-        c_eff = straight / np.maximum(tau_all, 1e-300) * k
-        resid_m = resid * 0.5 * c_eff
-        params, sigmas = {}, {}
-        for i, name in enumerate(names):
-            val = x[i] + (self._origin[i % 3] if i < 3 * self._m else 0.0)
-            params[name] = float(val)
-            sigmas[name] = float(sig[i])
+        # residual as a one-way range: residual x (straight-line length / travel time) / 2
+        P_tx, P_rx = self._obs.transducers(lever, np.arange(n))
+        straight = np.linalg.norm(T[self._tid] - P_tx, axis=1) + np.linalg.norm(T[self._tid] - P_rx, axis=1)
+        tau = (self._tt - resid - bias[self._tid]) * k
+        resid_m = resid * 0.5 * straight / np.maximum(tau, 1e-300) * k
+        xo = space.to_output(x)
+        params = {nm: float(xo[i]) for nm, i in zip(names, sol.free)}
         fixes = []
         for j, tid in enumerate(self._ids):
             sel = self._tid == j
             use = sel & used
-            P = self._obs.transducers(lever, np.flatnonzero(sel))[0]
-            hoff = np.hypot(*(P[:, :2] - T[j, :2]).T)
-            bsig = float(sig[3 * self._m + j]) if self.fit_bias else None
+            hoff = np.hypot(*(P_tx[sel, :2] - T[j, :2]).T)
+            sfx = "" if m == 1 else f"[{tid}]"
             fixes.append(TransponderFix(
-                id=tid, transponder_n=tuple(float(v) for v in T_abs[j]), sigma_n_m=tuple(float(v) for v in sig[3 * j:3 * j + 3]),
+                id=tid, transponder_n=tuple(float(v) for v in T_abs[j]),
+                sigma_n_m=tuple(sig[f"transponder_{a}_m{sfx}"] for a in "enu"),
                 depth_m=float(self._surface - T_abs[j, 2]), travel_time_bias_s=float(bias[j]),
-                travel_time_bias_sigma_s=bsig, n_pings=int(sel.sum()), n_used=int(use.sum()),
-                rms_s=float(np.sqrt(np.mean(resid[use] ** 2))), rms_m=float(np.sqrt(np.mean(resid_m[use] ** 2))),
-                horizontal_offset_m=(float(hoff.min()), float(hoff.max()))))
-        cw = self.correlation_warn
-        for a in range(len(names)):
-            for b in range(a + 1, len(names)):
-                if np.isfinite(corr[a, b]) and abs(corr[a, b]) > cw:
-                    warnings.append(f"{names[a]} and {names[b]} are poorly separated (correlation {corr[a, b]:+.3f}): "
-                                    f"widen the pattern (offsets near the depth) or fix one of them")
-        if self.fit_scale and not 0.95 <= k <= 1.05:
-            warnings.append(f"sound-speed scale {k:.4f} is outside 0.95-1.05: check the profile and its units")
-        if self.fit_lever_arm:
-            hd = np.concatenate([pings.attitude_tx[:, 0], pings.attitude_rx[:, 0]])
-            R = abs(np.mean(np.exp(1j * np.radians(hd))))
-            if R > 0.7:
-                warnings.append(f"headings are concentrated (mean resultant length {R:.2f}): the lever arm is "
-                                f"poorly determined; sail headings round the compass")
-        n_rej = int((~used).sum())
-        if n_rej > 0.2 * n:
-            warnings.append(f"{n_rej} of {n} pings rejected (more than 20 %): check --sigma, the profile, the "
-                            f"lever arm and the data; a wrong model makes good pings look bad")
-        if not sol.success or sol.status == 0:
-            warnings.append(f"the solver stopped before converging ({sol.message})")
-        if svp is not None and self.model != "constant":
-            deepest = float(max(self._surface - T_abs[:, 2].min(), 0.0))
-            if deepest > svp.depth_m[-1] + 1.0:
-                warnings.append(f"the profile ends at {svp.depth_m[-1]:g} m but a transponder is at {deepest:.1f} m: "
-                                f"the last speed was held constant below the profile")
+                travel_time_bias_sigma_s=sig.get(f"travel_time_bias_s{sfx}"), n_pings=int(sel.sum()),
+                n_used=int(use.sum()), rms_s=float(np.sqrt(np.mean(resid[use] ** 2))),
+                rms_m=float(np.sqrt(np.mean(resid_m[use] ** 2))), horizontal_offset_m=(float(hoff.min()), float(hoff.max()))))
+        warnings = fit_warnings(sol, space, [blk], unc, warn_sigma=self.warn_sigma,
+                                warn_correlation=self.warn_correlation, advice=CORRELATION_ADVICE)
+        self.model_warnings_ = self._model_warnings(pings, svp, k, T_abs)
+        warnings += self.model_warnings_
         for w in warnings:
             log.info(w)
-        counts = {r: int((reason == r).sum()) for r in sorted(set(reason) - {""})}
         self.used_ = used
         self.reject_reason_ = reason.astype(str)
         self.residuals_s_ = resid
-        self.covariance_ = cov
-        self.sigma_ = sigmas
+        self.covariance_ = unc.covariance
+        self.sigma_ = sig
         self.transponders_n_ = {f.id: f.transponder_n for f in fixes}
+        self.solution_ = sol
         svp_info = None
         if svp is not None:
             svp_info = {"source": svp.source, "n_samples": len(svp), "depth_range_m": [float(svp.depth_m[0]), float(svp.depth_m[-1])]}
         self.result_ = BoxInResult(
-            transponders=fixes, parameters=params, sigma=sigmas, correlation_names=names, correlation=corr,
-            sigma0=sigma0, rms_s=float(np.sqrt(np.mean(resid[rows] ** 2))), rms_m=float(np.sqrt(np.mean(resid_m[rows] ** 2))),
-            n_used=int(len(rows)), rejected={"total": int((~used).sum()), "by_reason": counts},
-            sound_speed_scale=float(k), lever_arm_b=tuple(float(v) for v in lever), surface_height_m=self._surface,
-            model=self.model, svp=svp_info, warnings=warnings, converged=bool(sol.success and sol.status != 0),
+            transponders=fixes, parameters=params, sigma=sig, correlation_names=names, correlation=unc.correlation,
+            sigma0=sol.sigma0, rms_s=float(np.sqrt(np.mean(resid[rows] ** 2))),
+            rms_m=float(np.sqrt(np.mean(resid_m[rows] ** 2))), n_used=int(len(rows)),
+            rejected=rejection_counts(reason), sound_speed_scale=k, lever_arm_b=tuple(float(v) for v in lever),
+            surface_height_m=self._surface, model=self.model, svp=svp_info, warnings=warnings,
+            converged=sol.converged, robust_spread=float(sol.spread[0]),
             settings={"model": self.model, "speed_mps": getattr(self._sm, "speed_mps", None), "fit_bias": self.fit_bias,
                       "fit_scale": self.fit_scale, "fit_lever_arm": self.fit_lever_arm,
-                      "sigma_travel_time_s": self.sigma_travel_time_s,
-                      "bias_s": self.bias_s, "loss": self.loss, "f_scale": self.f_scale,
-                      "reject_at": self.reject_at})
-        return self
+                      "sigma_travel_time_s": self.sigma_travel_time_s, "bias_s": self.bias_s,
+                      **sol.settings.to_dict()})
+
+    def _model_warnings(self, pings: Pings, svp: SoundSpeedProfile | None, k: float, T_abs: np.ndarray) -> list[str]:
+        """The box-in's own checks: the scale's size, the headings for a free lever arm, the profile's depth."""
+        out = []
+        if self.fit_scale and not 0.95 <= k <= 1.05:
+            out.append(f"sound-speed scale {k:.4f} is outside 0.95-1.05: check the profile and its units")
+        if self.fit_lever_arm:
+            hd = np.concatenate([pings.attitude_tx[:, 0], pings.attitude_rx[:, 0]])
+            R = abs(np.mean(np.exp(1j * np.radians(hd))))
+            if R > 0.7:
+                out.append(f"headings are concentrated (mean resultant length {R:.2f}): the lever arm is "
+                           f"poorly determined; sail headings round the compass")
+        if svp is not None and self.model != "constant":
+            deepest = float(max(self._surface - T_abs[:, 2].min(), 0.0))
+            if deepest > svp.depth_m[-1] + 1.0:
+                out.append(f"the profile ends at {svp.depth_m[-1]:g} m but a transponder is at {deepest:.1f} m: "
+                           f"the last speed was held constant below the profile")
+        return out

@@ -25,27 +25,20 @@ Optionally the heading, pitch, roll and GNSS noise is propagated into each fix's
 covariance (Sigma + G S_att G^T + H S_gnss H^T); the fix is then whitened by the inverse
 Cholesky factor.
 
-Fit, in three stages (see docs/least-squares.md):
+The fit is the estimation backbone's (:mod:`usblcal.estimate.backbone`, docs/least-squares.md):
+a robust fit whose loss threshold follows the robust spread of the residuals; rejection of
+a fix whose range residual / s_r or angular residual / (rho s_a), divided by that spread,
+exceeds ``reject_sigma`` (reasons "range", "angle", "range+angle"; "non_finite" first);
+plain weighted least squares on the kept fixes until the kept set is stable. The 1-sigma
+of each parameter is from the covariance (J^T W J)^-1 scaled by the a-posteriori variance
+factor chi^2 / (m - p).
 
-1. a robust fit (Huber, or Huber then Cauchy) by Levenberg-Marquardt on iteratively
-   re-weighted normal equations; the loss acts on each fix's Mahalanobis norm
-   m_i = |Sigma^(-1/2) e_i| (a chi with 3 degrees of freedom for a good fix);
-2. rejection: a fix whose range residual / s_r or angular residual / (rho s_a), both
-   divided by the robust a-posteriori scale (from the median squared norm, never below
-   0.1), exceeds ``reject_sigma`` is rejected
-   (reason "range", "angle" or "range+angle"); fixes with non-finite values are
-   rejected as "non_finite" before anything else;
-3. weighted least squares (no robust loss) on the kept fixes, from the robust solution,
-   re-checking the rejection until the kept set no longer changes.
-
-The 1-sigma of each parameter is from the covariance (J^T W J)^-1 scaled by the
-a-posteriori variance factor chi^2 / (m - p).
-
-Extensibility: the objective is a list of residual blocks (:class:`FixBlock`, a USBL
-fix block; :class:`PriorBlock`, Gaussian priors). Each block returns whitened residuals
-(n_items, k) and their Jacobian (n_items, k, P) against the full parameter vector
-:data:`PARAM_NAMES` (internal units: radians for angles, m, s, unitless scale). Another
-observation type (e.g. acoustic ranges for a box-in) is one more block.
+Parameters: the full vector :data:`LSQ_SPACE` (:data:`PARAM_NAMES` are its internal names,
+whose suffixes are the internal units: radians for the angles, m, s, unitless scales;
+:data:`OUTPUT_NAMES` the names results are reported under: degrees for the angles). The
+objective is a list of residual blocks (:class:`FixBlock`, the USBL fixes;
+:class:`~usblcal.estimate.backbone.PriorBlock`, Gaussian priors; the travel times'
+:class:`~usblcal.estimate.boxin.PingBlock` in the joint fit).
 """
 
 from __future__ import annotations
@@ -53,26 +46,48 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 
 from ..frames import CONVENTION, attitude2C_nb, misalignment2C_bt, rot_x, rot_y, rot_z
 from ..read.survey import Survey
+from . import _checks
+from .backbone import (LOSSES, WARN_SIGMA, FitOptions, Param, ParameterSpace, PriorBlock, ResidualBlock, Solution,
+                       fit_warnings, normal_equations, rejection_counts, solve, uncertainty)
 
-__all__ = ["PARAM_NAMES", "LOSSES", "TRANSPONDER_MODES", "FixBlock", "PriorBlock", "LsqResult", "LsqCalibrator",
-           "motion_rates", "fix_whitener", "WARN_SIGMA"]
+__all__ = ["LSQ_SPACE", "PARAM_NAMES", "OUTPUT_NAMES", "LOSSES", "TRANSPONDER_MODES", "FixBlock", "PriorBlock",
+           "LsqResult", "LsqCalibrator", "motion_rates", "fix_whitener", "WARN_SIGMA"]
 
 log = logging.getLogger(__name__)
 
-#: The full parameter vector (internal units: radians for the three angles).
-PARAM_NAMES = ("alpha_deg", "beta_deg", "gamma_deg", "transponder_e_m", "transponder_n_m", "transponder_u_m",
-               "range_scale", "lever_x_m", "lever_y_m", "lever_z_m", "latency_s",
-               "travel_time_bias_s", "sound_speed_scale")   # the last two: travel-time blocks (estimate/joint.py)
+_DEG = 180.0 / math.pi
+#: The full parameter vector of the least squares (internal units in the names: radians for
+#: the three angles; output names in degrees). The last two belong to the travel-time
+#: block of the joint fit (estimate/joint.py).
+LSQ_SPACE = ParameterSpace((
+    Param("alpha_rad", "alpha_deg", _DEG, kind="angle_deg", unit="deg"),
+    Param("beta_rad", "beta_deg", _DEG, kind="angle_deg", unit="deg"),
+    Param("gamma_rad", "gamma_deg", _DEG, kind="angle_deg", unit="deg"),
+    Param("transponder_e_m", kind="transponder_m", unit="m"),
+    Param("transponder_n_m", kind="transponder_m", unit="m"),
+    Param("transponder_u_m", kind="transponder_m", unit="m"),
+    Param("range_scale", kind="range_scale"),
+    Param("lever_x_m", kind="lever_m", unit="m"),
+    Param("lever_y_m", kind="lever_m", unit="m"),
+    Param("lever_z_m", kind="lever_m", unit="m"),
+    Param("latency_s", kind="latency_s", unit="s"),
+    Param("travel_time_bias_s", kind="travel_time_bias_s", unit="s"),
+    Param("sound_speed_scale", kind="sound_speed_scale"),
+))
+#: Internal names of :data:`LSQ_SPACE` (the solver's units).
+PARAM_NAMES = LSQ_SPACE.names
+#: Output names of :data:`LSQ_SPACE` (results, JSON: degrees for the angles).
+OUTPUT_NAMES = LSQ_SPACE.outputs
 _I_ANG, _I_T, _I_S, _I_L, _I_TAU = slice(0, 3), slice(3, 6), 6, slice(7, 10), 10
-LOSSES = ("huber", "cauchy", "linear")
 TRANSPONDER_MODES = ("free", "fixed", "prior")
 METHOD = "lsq"
-_CHI2_3_MEDIAN = 2.365974   # median of a chi-square with 3 degrees of freedom
+CORRELATION_ADVICE = "add lines or headings in other directions, or fix one of them"
 
 # skew matrices of the unit axes: K_a v = e_a x v
 _KX = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
@@ -104,39 +119,46 @@ def motion_rates(survey: Survey) -> tuple[np.ndarray, np.ndarray]:
     return v, w
 
 
-def fix_whitener(r_t: np.ndarray, sigma_range_m: float, sigma_angle_rad: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def fix_whitener(r_t: np.ndarray, sigma_angle_rad: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Unit vectors u (N, 3) in t, slant ranges rho (N,) and the across-line-of-sight sigma
-    rho * s_a (N,) of the fixes r_t, for Sigma^(-1/2) = u u^T/s_r + (I - u u^T)/(rho s_a)."""
+    rho * s_a (N,) of the fixes r_t (frame t), for Sigma^(-1/2) = u u^T/s_r + (I - u u^T)/(rho s_a)."""
     rho = np.linalg.norm(r_t, axis=1)
     u = r_t / np.where(rho > 0, rho, 1.0)[:, None]
     return u, rho, rho * sigma_angle_rad
 
 
-class FixBlock:
-    """The USBL fixes as a residual block: whitened (measured - predicted) per fix.
+class FixBlock(ResidualBlock):
+    """The USBL fixes as a residual block: whitened (measured - predicted) per fix, frame t.
 
-    ``robust = True``: its items (fixes) take the robust loss and can be rejected.
+    ``robust = True``: its items (fixes) take the robust loss and can be rejected, for their
+    range or angular residual (reasons "range", "angle", "range+angle"); a fix with a
+    non-finite value or a zero range is unusable ("non_finite").
     """
 
+    label = "fixes"
+    noun = "fixes"
     robust = True
     k = 3
+    reject_advice = "check the noise model (--sigma-range, --sigma-angle), the transponder start and the data"
 
     def __init__(self, survey: Survey, sigma_range_m: float, sigma_angle_deg: float, with_rates: bool = True,
-                 nav_sigma=None):
+                 nav_sigma: Sequence[float] | None = None):
         """nav_sigma: optional (heading, pitch, roll in deg; GNSS E, N, U in m) 1-sigmas of the
         navigation and attitude, propagated into each fix's covariance (0 or None: the
         USBL noise model alone)."""
-        if not (sigma_range_m > 0 and sigma_angle_deg > 0):
-            raise ValueError(f"sigma_range_m and sigma_angle_deg must be positive, got {sigma_range_m}, {sigma_angle_deg}")
+        _checks.positive("sigma_range_m", sigma_range_m)
+        _checks.positive("sigma_angle_deg", sigma_angle_deg)
+        self.source = str(survey.source)
         self.p = np.asarray(survey.p_n, dtype=float)
         self.att_deg = np.column_stack([survey.heading, survey.pitch, survey.roll]).astype(float)
         self.r = np.asarray(survey.r_t, dtype=float)
         self.sigma_range_m = float(sigma_range_m)
         self.sigma_angle_rad = math.radians(sigma_angle_deg)
-        self.u, self.rho, sig_a = fix_whitener(self.r, self.sigma_range_m, self.sigma_angle_rad)
+        self.u, self.rho, sig_a = fix_whitener(self.r, self.sigma_angle_rad)
         self.inv_r = 1.0 / self.sigma_range_m
         self.inv_a = 1.0 / np.where(sig_a > 0, sig_a, np.inf)
         self.rho_measured = self.rho.copy()
+        self.with_rates = bool(with_rates)
         if with_rates:
             self.v, self.w_deg = motion_rates(survey)
         else:
@@ -198,7 +220,8 @@ class FixBlock:
         self._cache = [(idx, view)] + self._cache[:2]
         return view
 
-    def predict(self, x: np.ndarray, idx: np.ndarray | None = None, jac: bool = True, cols=None):
+    def predict(self, x: np.ndarray, idx: np.ndarray | None = None, jac: bool = True,
+                cols: Sequence[int] | None = None) -> tuple[np.ndarray, np.ndarray | None]:
         """Predicted fixes (n, 3) in t and, with ``jac``, their Jacobian (n, 3, P) on PARAM_NAMES
         (all P columns; with ``cols`` (indices) only those columns, in that order)."""
         V = self._view(idx)
@@ -254,12 +277,13 @@ class FixBlock:
         biases the range residual by about |n_perp|^2 / rho (a systematic 1-2 cm at 300 m);
         the predicted direction does not."""
         pred, _ = self.predict(x, idx, jac=False)
-        u, rho, sig_a = fix_whitener(pred, self.sigma_range_m, self.sigma_angle_rad)
+        u, rho, sig_a = fix_whitener(pred, self.sigma_angle_rad)
         self.u[idx], self.rho[idx] = u, rho
         self.inv_a[idx] = 1.0 / np.where(sig_a > 0, sig_a, np.inf)
         self.set_nav_point(x)
 
-    def residuals(self, x: np.ndarray, idx: np.ndarray, jac: bool = True, cols=None):
+    def residuals(self, x: np.ndarray, idx: np.ndarray | None = None, jac: bool = True,
+                  cols: Sequence[int] | None = None) -> tuple[np.ndarray, np.ndarray | None]:
         """Whitened residuals (n, 3) of measured - predicted and their Jacobian (n, 3, P)
         (P = all parameters, or the columns ``cols``)."""
         pred, J = self.predict(x, idx, jac, cols)
@@ -278,42 +302,21 @@ class FixBlock:
         across = np.linalg.norm(e - along[:, None] * u, axis=1)
         return e, np.abs(along) * self.inv_r, across * self.inv_a[idx]
 
+    # ---- backbone hooks (estimate.backbone.ResidualBlock)
+    def usable(self) -> np.ndarray:
+        """"non_finite" for a fix with a non-finite position, attitude, fix (or rate, with
+        the latency) or a zero range; "" for the others."""
+        ok = np.all(np.isfinite(np.column_stack([self.p, self.att_deg, self.r])), axis=1) & (self.rho_measured > 0)
+        if self.with_rates:
+            ok &= np.all(np.isfinite(self.v), axis=1) & np.all(np.isfinite(self.w_deg), axis=1)
+        return np.where(ok, "", "non_finite").astype(object)
 
-class PriorBlock:
-    """Gaussian priors: residual (x_j - mean_j) / sigma_j for the parameters ``index``."""
+    def prepare_final(self, x: np.ndarray, idx: np.ndarray) -> None:
+        self.set_whitener(x, idx)
 
-    robust = False
-    k = 1
-
-    def __init__(self, index, mean, sigma, label: str = "prior"):
-        self.index = np.atleast_1d(np.asarray(index, dtype=int))
-        self.mean = np.atleast_1d(np.asarray(mean, dtype=float))
-        self.sigma = np.atleast_1d(np.asarray(sigma, dtype=float))
-        if np.any(~(self.sigma > 0)):
-            raise ValueError(f"{label}: prior sigmas must be positive, got {self.sigma}")
-        self.label = label
-        self.n = len(self.index)
-
-    def residuals(self, x: np.ndarray, idx: np.ndarray | None = None, jac: bool = True, cols=None):
-        r = ((x[self.index] - self.mean) / self.sigma)[:, None]
-        J = np.zeros((self.n, 1, len(PARAM_NAMES)))
-        J[np.arange(self.n), 0, self.index] = -1.0 / self.sigma   # residual = (mean - x)/sigma convention: -d/dx
-        return -r, (J if cols is None else J[:, :, cols])
-
-
-def _robust_rho(s: np.ndarray, loss: str, c: float) -> tuple[np.ndarray, np.ndarray]:
-    """Robust cost rho(s) and weight rho'(s) of squared norms s (scipy's conventions)."""
-    if loss == "linear":
-        return s, np.ones_like(s)
-    if loss == "huber":
-        c2 = c * c
-        big = s > c2
-        rs = np.sqrt(np.where(big, s, c2))
-        return np.where(big, 2 * c * rs - c2, s), np.where(big, c / rs, 1.0)
-    if loss == "cauchy":
-        c2 = c * c
-        return c2 * np.log1p(s / c2), 1.0 / (1.0 + s / c2)
-    raise ValueError(f"loss must be one of {LOSSES}, got {loss!r}")
+    def rejection_components(self, x: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, tuple[str, ...], int, None]:
+        _, zr, za = self.components(x, idx)
+        return np.column_stack([zr, za]), ("range", "angle"), 3, None
 
 
 @dataclass
@@ -364,23 +367,21 @@ class LsqResult:
             "residuals": self.residuals, "rejected": self.rejected,
             "transponder_n": [float(v) for v in self.transponder_n], "lever_arm_b": [float(v) for v in self.lever_arm_b],
             "range_scale": float(self.range_scale), "latency_s": float(self.latency_s),
-            "variance_factor": float(self.variance_factor), "iterations": int(self.iterations),
+            "variance_factor": _num(self.variance_factor), "iterations": int(self.iterations),
             "converged": bool(self.converged), "settings": self.settings,
             "warnings": list(self.warnings), "usblcal_version": __version__, "lines": self.lines,
         }
 
 
-#: Default bounds above which a parameter's 1-sigma is reported as poorly determined.
-WARN_SIGMA = {"angle_deg": 0.05, "transponder_m": 0.5, "range_scale": 0.002, "lever_m": 0.5, "latency_s": 0.005}
+def _num(v) -> float | None:
+    return float(v) if v is not None and math.isfinite(v) else None
 
 
-def _to_output(x: np.ndarray) -> np.ndarray:
-    y = np.array(x, dtype=float)
-    y[_I_ANG] = np.rad2deg(y[_I_ANG])
-    return y
+def _sigma3(name: str, value) -> tuple[float, float, float] | None:
+    return None if value is None else _checks.vector(name, value, 3, positive_only=True, scalar_ok=True)
 
 
-class LsqCalibrator:
+class LsqCalibrator(FitOptions):
     """Joint least-squares USBL calibration (see the module docstring for the model).
 
     Parameters
@@ -395,172 +396,101 @@ class LsqCalibrator:
     sigma_heading_deg, sigma_pitch_deg, sigma_roll_deg, sigma_gnss_h_m, sigma_gnss_v_m: optional
         navigation and attitude noise, propagated into each fix's covariance (default 0:
         the USBL model alone, as conventions.md).
-    loss: "huber", "cauchy" or "linear"; loss_scale: its scale in units of the fix's
-        Mahalanobis norm (a good fix has about sqrt(3)).
-    reject_sigma: rejection bound on the normalised range and angular residuals.
-    max_iter, tol: Levenberg-Marquardt limits; stop when the step's predicted cost
-        decrease sqrt(d^T A d) is below ``tol`` (d in units of the formal sigmas).
+    loss: "huber", "cauchy" or "linear" (:data:`LOSSES`); loss_scale: its threshold in units of
+        the robust spread of the fixes' Mahalanobis norms (a good fix has about sqrt(3)).
+    reject_sigma: rejection bound on the normalised range and angular residuals, in units of
+        their robust spread (None: no rejection; the robust fit is then final).
+    max_iter, tol: Levenberg-Marquardt limits; stop when the step's size sqrt(d^T A d) is
+        below ``tol`` (d in units of the formal sigmas).
+    chunk_size: fixes per chunk when accumulating the normal equations (None: all at once;
+        a number bounds the memory of the Jacobian, same result).
     warn_sigma: overrides of :data:`WARN_SIGMA`; warn_correlation: |r| above which a
         pair of parameters is reported as not separable.
     start_deg: starting (alpha, beta, gamma).
 
     Fitted: ``result_`` (:class:`LsqResult`), ``parameters_`` / ``sigma_`` (dicts, output
     units), ``covariance_``, ``correlation_``, ``misalignment_``, ``C_bt_``, ``x_`` (full
-    internal vector), ``free_`` (names of the free parameters).
+    internal vector), ``free_`` (output names of the free parameters), ``solution_`` (the
+    backbone's :class:`~usblcal.estimate.backbone.Solution`).
     """
 
-    def __init__(self, estimate_transponder: str = "free", transponder_sigma=None, range_scale: bool = False,
-                 lever_arm: bool = False, lever_arm_sigma=0.1, latency: bool = False, sigma_range_m: float = 0.2,
-                 sigma_angle_deg: float = 0.25, loss: str = "huber", loss_scale: float = 3.0,
-                 reject_sigma: float = 4.0, max_iter: int = 50, tol: float = 1e-7, warn_sigma: dict | None = None,
-                 warn_correlation: float = 0.95, start_deg=(0.0, 0.0, 0.0), sigma_heading_deg: float = 0.0,
+    def __init__(self, estimate_transponder: str = "free", transponder_sigma: float | Sequence[float] | None = None,
+                 range_scale: bool = False, lever_arm: bool = False,
+                 lever_arm_sigma: float | Sequence[float] | None = 0.1, latency: bool = False,
+                 sigma_range_m: float = 0.2, sigma_angle_deg: float = 0.25, loss: str = "huber",
+                 loss_scale: float = 3.0, reject_sigma: float | None = 4.0, max_iter: int = 50, tol: float = 1e-7,
+                 warn_sigma: dict | None = None, warn_correlation: float = 0.95,
+                 start_deg: Sequence[float] = (0.0, 0.0, 0.0), sigma_heading_deg: float = 0.0,
                  sigma_pitch_deg: float = 0.0, sigma_roll_deg: float = 0.0, sigma_gnss_h_m: float = 0.0,
-                 sigma_gnss_v_m: float = 0.0):
-        if estimate_transponder not in TRANSPONDER_MODES:
-            raise ValueError(f"estimate_transponder must be one of {TRANSPONDER_MODES}, got {estimate_transponder!r}")
+                 sigma_gnss_v_m: float = 0.0, chunk_size: int | None = None):
+        self.estimate_transponder = _checks.choice("estimate_transponder", estimate_transponder, TRANSPONDER_MODES)
         if estimate_transponder == "prior" and transponder_sigma is None:
             raise ValueError("estimate_transponder='prior' needs transponder_sigma=(sE, sN, sU) in m")
-        if loss not in LOSSES:
-            raise ValueError(f"loss must be one of {LOSSES}, got {loss!r}")
-        if not loss_scale > 0:
-            raise ValueError(f"loss_scale must be positive, got {loss_scale}")
-        if not reject_sigma > 0:
-            raise ValueError(f"reject_sigma must be positive, got {reject_sigma}")
-        if max_iter < 1:
-            raise ValueError(f"max_iter must be at least 1, got {max_iter}")
-        self.estimate_transponder = estimate_transponder
+        _sigma3("transponder_sigma", transponder_sigma)
         self.transponder_sigma = transponder_sigma
-        self.range_scale = bool(range_scale)
-        self.lever_arm = bool(lever_arm)
+        self.range_scale = _checks.as_bool("range_scale", range_scale)
+        self.lever_arm = _checks.as_bool("lever_arm", lever_arm)
+        _sigma3("lever_arm_sigma", lever_arm_sigma)
         self.lever_arm_sigma = lever_arm_sigma
-        self.latency = bool(latency)
-        self.sigma_range_m = float(sigma_range_m)
-        self.sigma_angle_deg = float(sigma_angle_deg)
-        self.loss = loss
-        self.loss_scale = float(loss_scale)
-        self.reject_sigma = float(reject_sigma)
-        self.max_iter = int(max_iter)
-        self.tol = float(tol)
-        self.warn_sigma = {**WARN_SIGMA, **(warn_sigma or {})}
-        self.warn_correlation = float(warn_correlation)
-        self.start_deg = tuple(float(v) for v in start_deg)
-        self.sigma_heading_deg = float(sigma_heading_deg)
-        self.sigma_pitch_deg = float(sigma_pitch_deg)
-        self.sigma_roll_deg = float(sigma_roll_deg)
-        self.sigma_gnss_h_m = float(sigma_gnss_h_m)
-        self.sigma_gnss_v_m = float(sigma_gnss_v_m)
+        self.latency = _checks.as_bool("latency", latency)
+        self.sigma_range_m = _checks.positive("sigma_range_m", sigma_range_m)
+        self.sigma_angle_deg = _checks.positive("sigma_angle_deg", sigma_angle_deg)
+        self.sigma_heading_deg = _checks.nonnegative("sigma_heading_deg", sigma_heading_deg)
+        self.sigma_pitch_deg = _checks.nonnegative("sigma_pitch_deg", sigma_pitch_deg)
+        self.sigma_roll_deg = _checks.nonnegative("sigma_roll_deg", sigma_roll_deg)
+        self.sigma_gnss_h_m = _checks.nonnegative("sigma_gnss_h_m", sigma_gnss_h_m)
+        self.sigma_gnss_v_m = _checks.nonnegative("sigma_gnss_v_m", sigma_gnss_v_m)
+        self._set_fit_options(loss=loss, loss_scale=loss_scale, reject_sigma=reject_sigma, max_iter=max_iter, tol=tol,
+                              chunk_size=chunk_size, warn_sigma=warn_sigma, warn_correlation=warn_correlation)
+        self.start_deg = _checks.vector("start_deg", start_deg, 3)
 
-    def nav_sigma(self) -> tuple:
+    def nav_sigma(self) -> tuple[float, float, float, float, float, float]:
         """(heading, pitch, roll deg; GNSS E, N, U m) 1-sigmas propagated into the fix covariance."""
         return (self.sigma_heading_deg, self.sigma_pitch_deg, self.sigma_roll_deg,
                 self.sigma_gnss_h_m, self.sigma_gnss_h_m, self.sigma_gnss_v_m)
 
     # ----------------------------------------------------------------- set-up
     def free_names(self) -> list[str]:
-        names = list(PARAM_NAMES[:3])
+        """Output names of the free parameters (:data:`OUTPUT_NAMES`), in vector order."""
+        names = list(OUTPUT_NAMES[:3])
         if self.estimate_transponder != "fixed":
-            names += list(PARAM_NAMES[3:6])
+            names += list(OUTPUT_NAMES[3:6])
         if self.range_scale:
             names.append("range_scale")
         if self.lever_arm:
-            names += list(PARAM_NAMES[7:10])
+            names += list(OUTPUT_NAMES[7:10])
         if self.latency:
             names.append("latency_s")
         return names
 
-    def start_vector(self, transponder_n, lever_arm_b) -> np.ndarray:
-        x = np.zeros(len(PARAM_NAMES))
+    def free_index(self) -> np.ndarray:
+        """Positions of the free parameters in the full vector."""
+        return np.array([LSQ_SPACE.index(n) for n in self.free_names()], dtype=int)
+
+    def start_vector(self, transponder_n: Sequence[float], lever_arm_b: Sequence[float]) -> np.ndarray:
+        """The full starting vector (internal units)."""
+        x = np.zeros(len(LSQ_SPACE))
         x[_I_ANG] = np.deg2rad(self.start_deg)
-        x[_I_T] = np.asarray(transponder_n, dtype=float).reshape(3)
+        x[_I_T] = _checks.vector("transponder_n", transponder_n, 3)
         x[_I_S] = 1.0
-        x[_I_L] = np.asarray(lever_arm_b, dtype=float).reshape(3)
+        x[_I_L] = _checks.vector("lever_arm_b", lever_arm_b, 3)
         return x
 
-    def blocks(self, survey: Survey, transponder_n, lever_arm_b) -> list:
+    def blocks(self, survey: Survey, transponder_n: Sequence[float], lever_arm_b: Sequence[float]) -> list:
         """The residual blocks of this configuration: fixes, then the priors."""
         out: list = [FixBlock(survey, self.sigma_range_m, self.sigma_angle_deg, with_rates=self.latency,
                               nav_sigma=self.nav_sigma())]
         if self.estimate_transponder == "prior":
-            sig = np.broadcast_to(np.asarray(self.transponder_sigma, dtype=float), (3,))
-            out.append(PriorBlock(np.arange(3, 6), transponder_n, sig, "transponder prior"))
+            out.append(PriorBlock(np.arange(3, 6), transponder_n, _sigma3("transponder_sigma", self.transponder_sigma),
+                                  "transponder prior"))
         if self.lever_arm and self.lever_arm_sigma is not None:
-            sig = np.broadcast_to(np.asarray(self.lever_arm_sigma, dtype=float), (3,))
-            out.append(PriorBlock(np.arange(7, 10), lever_arm_b, sig, "lever-arm prior"))
+            out.append(PriorBlock(np.arange(7, 10), lever_arm_b, _sigma3("lever_arm_sigma", self.lever_arm_sigma),
+                                  "lever-arm prior", advice="measure the lever arm instead"))
         return out
 
-    # ----------------------------------------------------------------- solver
-    def _assemble(self, blocks, items, x, free, loss, jac=True):
-        """Stacked weighted residuals and Jacobian (free columns), robust cost, per-item s."""
-        rs, Js, cost, s_fix = [], [], 0.0, None
-        for blk, idx in zip(blocks, items):
-            r, J = blk.residuals(x, idx, jac, free)
-            s = np.einsum("nk,nk->n", r, r)
-            if blk.robust:
-                rho, wt = _robust_rho(s, loss, self.loss_scale)
-                s_fix = s
-            else:
-                rho, wt = s, np.ones_like(s)
-            cost += float(rho.sum())
-            sw = np.sqrt(wt)
-            rs.append((r * sw[:, None]).ravel())
-            if jac:
-                Js.append((J * sw[:, None, None]).reshape(-1, len(free)))
-        r = np.concatenate(rs)
-        J = np.concatenate(Js) if jac else None
-        return r, J, cost, s_fix
-
-    def _lm(self, blocks, items, x, free, loss, tol=None):
-        """Levenberg-Marquardt (IRLS for robust losses) from x; returns (x, iterations, converged)."""
-        tol = self.tol if tol is None else tol
-        lam = 1e-6
-        r, J, cost, _ = self._assemble(blocks, items, x, free, loss)
-        for it in range(1, self.max_iter + 1):
-            A = J.T @ J
-            g = J.T @ r
-            D = np.diag(A).copy()
-            D[D <= 0] = 1.0
-            accepted = False
-            for _ in range(30):
-                try:
-                    delta = -np.linalg.solve(A + lam * np.diag(D), g)
-                except np.linalg.LinAlgError:
-                    lam *= 10.0
-                    continue
-                x_new = x.copy()
-                x_new[free] += delta
-                _, _, cost_new, _ = self._assemble(blocks, items, x_new, free, loss, jac=False)
-                if cost_new <= cost or not np.isfinite(cost):
-                    accepted = True
-                    break
-                lam *= 10.0
-            if not accepted:
-                return x, it, True    # no descent possible: at the minimum to machine precision
-            pred = float(np.sqrt(max(delta @ A @ delta, 0.0)))
-            x = x_new
-            r, J, cost, _ = self._assemble(blocks, items, x, free, loss)
-            lam = max(lam / 10.0, 1e-12)
-            if pred < tol:
-                return x, it, True
-        return x, self.max_iter, False
-
-    def _reject(self, blk: FixBlock, x: np.ndarray, finite: np.ndarray, kept: np.ndarray):
-        """Per-fix rejection reasons at x ("" = kept) over the finite fixes."""
-        idx = np.flatnonzero(finite)
-        _, zr, za = blk.components(x, idx)
-        kept_local = kept[idx]
-        s = zr ** 2 + za ** 2
-        scale = math.sqrt(float(np.median(s[kept_local])) / _CHI2_3_MEDIAN) if kept_local.any() else 1.0
-        scale = max(scale, 0.1) if math.isfinite(scale) else 1.0   # noise-free data: do not reject round-off
-        bound = self.reject_sigma * scale
-        reasons = np.full(blk.n, "", dtype=object)
-        reasons[~finite] = "non_finite"
-        br, ba = zr > bound, za > bound
-        loc = np.where(br & ba, "range+angle", np.where(br, "range", np.where(ba, "angle", "")))
-        reasons[idx] = loc
-        return reasons, scale
-
     # -------------------------------------------------------------------- fit
-    def fit(self, survey: Survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0)) -> "LsqCalibrator":
+    def fit(self, survey: Survey, transponder_n: Sequence[float],
+            lever_arm_b: Sequence[float] = (0.0, 0.0, 0.0)) -> "LsqCalibrator":
         """Calibrate from every fix of ``survey``.
 
         transponder_n: (E, N, U) in n: the starting value (free), the prior mean
@@ -568,92 +498,40 @@ class LsqCalibrator:
         the known value or the prior mean.
         """
         x0 = self.start_vector(transponder_n, lever_arm_b)
-        names = self.free_names()
-        free = np.array([PARAM_NAMES.index(n) for n in names])
+        free = self.free_index()
         blocks = self.blocks(survey, transponder_n, lever_arm_b)
         fb: FixBlock = blocks[0]
         fb.set_nav_point(x0)
-        arrays = np.column_stack([fb.p, fb.att_deg, fb.r])
-        finite = np.all(np.isfinite(arrays), axis=1) & (fb.rho > 0)
-        if self.latency:
-            finite &= np.all(np.isfinite(fb.v), axis=1) & np.all(np.isfinite(fb.w_deg), axis=1)
-        if finite.sum() * 3 <= len(free):
-            raise ValueError(f"{survey.source}: only {int(finite.sum())} usable fixes for {len(free)} parameters")
-        others = [np.arange(b.n) for b in blocks[1:]]
-        # stage 1 and 2: robust fit on all finite fixes
-        kept = finite.copy()
-        x, iters, conv = x0, 0, True
-        stages = ["linear"] if self.loss == "linear" else (["huber"] if self.loss == "huber" else ["huber", "cauchy"])
-        for loss in stages:
-            # the robust stages only prepare the rejection: a loose tolerance is enough
-            x, k, conv = self._lm(blocks, [np.flatnonzero(kept)] + others, x, free, loss, tol=max(self.tol, 1e-3))
-            iters += k
-        # stage 3: reject, refit by plain weighted least squares until the kept set is stable
-        reasons = np.full(fb.n, "", dtype=object)
-        fin_idx = np.flatnonzero(finite)
-        for round_ in range(10):
-            # the whitener moves with x only to second order: once the kept set is stable
-            # after a weighted least-squares pass, the estimate is final
-            fb.set_whitener(x, fin_idx)
-            reasons, robust_scale = self._reject(fb, x, finite, kept)
-            new_kept = reasons == ""
-            if new_kept.sum() * 3 <= len(free):
-                raise ValueError(f"{survey.source}: rejection left only {int(new_kept.sum())} fixes")
-            if round_ > 0 and np.array_equal(new_kept, kept):
-                break
-            kept = new_kept
-            x, k, conv = self._lm(blocks, [np.flatnonzero(kept)] + others, x, free, "linear")
-            iters += k
-        self._finish(survey, blocks, others, x, free, names, kept, reasons, iters, conv, transponder_n, lever_arm_b)
+        n_usable = int((fb.usable() == "").sum())
+        if n_usable * 3 <= len(free):
+            raise ValueError(f"{survey.source}: only {n_usable} usable fixes for {len(free)} parameters")
+        sol = solve(blocks, x0, free, self.solve_settings())
+        self._finish(survey, blocks, sol)
         return self
 
-    def information(self, survey: Survey, x_full, transponder_n=None, lever_arm_b=None, mask=None) -> tuple[np.ndarray, list[str]]:
-        """Fisher information J^T W J (free parameters, internal units) at ``x_full``.
-
-        Priors are centred on transponder_n / lever_arm_b (default: x_full's)."""
+    def information(self, survey: Survey, x_full: np.ndarray, transponder_n: Sequence[float] | None = None,
+                    lever_arm_b: Sequence[float] | None = None,
+                    mask: np.ndarray | None = None) -> tuple[np.ndarray, list[str]]:
+        """Fisher information J^T W J (free parameters, internal units) at ``x_full`` and the
+        output names of its rows. Priors are centred on transponder_n / lever_arm_b (default:
+        x_full's); ``mask``: the fixes to use (default all)."""
         x_full = np.asarray(x_full, dtype=float)
         T = x_full[_I_T] if transponder_n is None else transponder_n
         lev = x_full[_I_L] if lever_arm_b is None else lever_arm_b
-        names = self.free_names()
-        free = np.array([PARAM_NAMES.index(n) for n in names])
+        free = self.free_index()
         blocks = self.blocks(survey, T, lev)
         blocks[0].set_nav_point(x_full)
         items = [np.arange(len(survey)) if mask is None else np.flatnonzero(mask)] + [np.arange(b.n) for b in blocks[1:]]
-        _, J, _, _ = self._assemble(blocks, items, x_full, free, "linear")
-        return J.T @ J, names
+        A, _, _, _ = normal_equations(blocks, items, x_full, free, self.chunk_size)
+        return A, self.free_names()
 
-    def _finish(self, survey, blocks, others, x, free, names, kept, reasons, iters, conv, T0, L0):
+    def _finish(self, survey: Survey, blocks: list, sol: Solution) -> None:
         fb: FixBlock = blocks[0]
-        items = [np.flatnonzero(kept)] + others
-        r, J, cost, _ = self._assemble(blocks, items, x, free, "linear")
-        m, p = len(r), len(free)
-        A = J.T @ J
-        dof = m - p
-        vf = float(r @ r) / dof if dof > 0 else float("nan")
-        warnings: list[str] = []
-        # scale columns to unit diagonal for a well-conditioned inverse
-        d = np.sqrt(np.where(np.diag(A) > 0, np.diag(A), 1.0))
-        As = A / np.outer(d, d)
-        w_eig = np.linalg.eigvalsh(As)
-        if w_eig[0] <= 1e-13 * w_eig[-1]:
-            warnings.append("the normal equations are singular: some parameters are not determined at all by this "
-                            "pattern (see the correlations); their sigmas are from a pseudo-inverse and meaningless")
-            Ainv = np.linalg.pinv(As) / np.outer(d, d)
-        else:
-            Ainv = np.linalg.inv(As) / np.outer(d, d)
-        cov_int = Ainv * (vf if np.isfinite(vf) else 1.0)
-        conv_scale = np.ones(p)
-        for j, nm in enumerate(names):
-            if nm in PARAM_NAMES[:3]:
-                conv_scale[j] = 180.0 / math.pi
-        cov = cov_int * np.outer(conv_scale, conv_scale)
-        sig = np.sqrt(np.maximum(np.diag(cov), 0.0))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            corr = cov / np.outer(sig, sig)
-        corr = np.where(np.isfinite(corr), corr, 0.0)
-        xo = _to_output(x)
-        params = {nm: float(xo[PARAM_NAMES.index(nm)]) for nm in names}
-        sigma = {nm: float(sig[j]) for j, nm in enumerate(names)}
+        x, kept, reasons = sol.x, sol.kept[0], sol.reasons[0]
+        unc = uncertainty(sol.covariance, LSQ_SPACE, sol.free)
+        names = unc.names
+        xo = LSQ_SPACE.to_output(x)
+        params = {nm: float(xo[i]) for nm, i in zip(names, sol.free)}
         # residuals of the kept fixes, frame t
         e_all, _, _ = fb.components(x, np.arange(fb.n))
         e = e_all[kept]
@@ -662,87 +540,43 @@ class LsqCalibrator:
         mean_rho = float(rho_k.mean()) if len(e) else float("nan")
         residuals = {"rms_m": dict(zip("xyz", map(float, rms))),
                      "rms_pct_slant_range": dict(zip("xyz", (float(100 * v / mean_rho) for v in rms))),
-                     "mean_slant_range_m": mean_rho, "n_used": int(kept.sum())}
-        by_reason: dict[str, int] = {}
-        for rsn in reasons[~kept]:
-            by_reason[str(rsn)] = by_reason.get(str(rsn), 0) + 1
-        rejected = {"total": int((~kept).sum()), "by_reason": by_reason, "bound_sigma": self.reject_sigma}
-        # per-line summaries
+                     "mean_slant_range_m": mean_rho, "n_used": int(kept.sum()), "robust_spread": float(sol.spread[0])}
+        rejected = {**rejection_counts(reasons), "bound_sigma": self.reject_sigma}
         lines = []
         for lab, idx in survey.line_indices().items():
             k = kept[idx]
             ek = e_all[idx][k]
-            lines.append({"line": lab, "n_fixes": int(len(idx)), "n_used": int(k.sum()),
-                          "n_rejected": int((~k).sum()),
-                          "rms_m": dict(zip("xyz", (float(v) for v in (np.sqrt((ek ** 2).mean(axis=0)) if len(ek)
-                                                                       else np.full(3, np.nan))))),
+            rms_l = np.sqrt((ek ** 2).mean(axis=0)) if len(ek) else np.full(3, np.nan)
+            lines.append({"line": lab, "n_fixes": int(len(idx)), "n_used": int(k.sum()), "n_rejected": int((~k).sum()),
+                          "rms_m": {a: (float(v) if math.isfinite(v) else None) for a, v in zip("xyz", rms_l)},
                           "mean_slant_range_m": float(fb.rho_measured[idx][k].mean()) if k.any() else None})
-        for ln in lines:
-            ln["rms_m"] = {a: (v if math.isfinite(v) else None) for a, v in ln["rms_m"].items()}
-        warnings += self.warnings_for(names, sigma, corr)
-        if not conv:
-            warnings.append(f"the least-squares iteration did not converge in {self.max_iter} iterations")
-        if rejected["total"] > 0.2 * fb.n:
-            warnings.append(f"{rejected['total']} of {fb.n} fixes rejected (more than 20 %): check the noise model "
-                            "(--sigma-range, --sigma-angle), the transponder start and the data")
+        warnings = fit_warnings(sol, LSQ_SPACE, blocks, unc, warn_sigma=self.warn_sigma,
+                                warn_correlation=self.warn_correlation, advice=CORRELATION_ADVICE)
         for w in warnings:
             log.info(w)
         settings = {"estimate_transponder": self.estimate_transponder,
-                    "transponder_sigma": (None if self.transponder_sigma is None
-                                          else [float(v) for v in np.broadcast_to(np.asarray(self.transponder_sigma, float), (3,))]),
+                    "transponder_sigma": _list3(self.transponder_sigma),
                     "range_scale": self.range_scale, "lever_arm": self.lever_arm,
-                    "lever_arm_sigma": (None if self.lever_arm_sigma is None
-                                        else [float(v) for v in np.broadcast_to(np.asarray(self.lever_arm_sigma, float), (3,))]),
+                    "lever_arm_sigma": _list3(self.lever_arm_sigma),
                     "latency": self.latency, "sigma_range_m": self.sigma_range_m,
-                    "sigma_angle_deg": self.sigma_angle_deg, "loss": self.loss, "loss_scale": self.loss_scale,
-                    "reject_sigma": self.reject_sigma, "nav_sigma": list(self.nav_sigma())}
+                    "sigma_angle_deg": self.sigma_angle_deg, **sol.settings.to_dict(), "nav_sigma": list(self.nav_sigma())}
         self.x_ = x
         self.free_ = names
+        self.solution_ = sol
         self.result_ = LsqResult(
-            alpha_deg=float(xo[0]), beta_deg=float(xo[1]), gamma_deg=float(xo[2]), parameters=params, sigma=sigma,
-            correlation_names=names, correlation=corr, covariance=cov, transponder_n=tuple(map(float, x[_I_T])),
-            lever_arm_b=tuple(map(float, x[_I_L])), range_scale=float(x[_I_S]), latency_s=float(x[_I_TAU]),
-            residuals=residuals, rejected=rejected, lines=lines, warnings=warnings, iterations=iters, converged=conv,
-            variance_factor=vf, used_mask=kept, reasons=reasons, settings=settings)
+            alpha_deg=float(xo[0]), beta_deg=float(xo[1]), gamma_deg=float(xo[2]), parameters=params,
+            sigma=unc.sigma, correlation_names=names, correlation=unc.correlation, covariance=unc.covariance,
+            transponder_n=tuple(map(float, x[_I_T])), lever_arm_b=tuple(map(float, x[_I_L])),
+            range_scale=float(x[_I_S]), latency_s=float(x[_I_TAU]), residuals=residuals, rejected=rejected,
+            lines=lines, warnings=warnings, iterations=sol.iterations, converged=sol.converged,
+            variance_factor=sol.variance_factor, used_mask=kept, reasons=reasons, settings=settings)
         self.parameters_ = params
-        self.sigma_ = sigma
-        self.covariance_ = cov
-        self.correlation_ = corr
+        self.sigma_ = unc.sigma
+        self.covariance_ = unc.covariance
+        self.correlation_ = unc.correlation
         self.misalignment_ = (float(xo[0]), float(xo[1]), float(xo[2]))
         self.C_bt_ = self.result_.C_bt
 
-    def warnings_for(self, names, sigma, corr) -> list[str]:
-        """Plain sentences for each poorly determined parameter (sigma above its bound, or
-        |correlation| above ``warn_correlation``), given output-unit sigmas and correlations."""
-        out = []
-        ws = self.warn_sigma
-        for nm in names:
-            s = sigma[nm]
-            if nm in PARAM_NAMES[:3]:
-                bound, unit = ws["angle_deg"], "deg"
-            elif nm.startswith("transponder"):
-                bound, unit = ws["transponder_m"], "m"
-            elif nm == "range_scale":
-                bound, unit = ws["range_scale"], ""
-            elif nm.startswith("lever"):
-                bound, unit = ws["lever_m"], "m"
-            elif nm == "sound_speed_scale":
-                bound, unit = ws["range_scale"], ""
-            else:
-                bound, unit = ws["latency_s"], "s"
-            if not s <= bound:
-                out.append(f"{nm} is poorly determined: 1-sigma {s:.4g} {unit} exceeds {bound:g} {unit}".rstrip())
-        p = len(names)
-        for i in range(p):
-            partners = [f"{names[j]} ({corr[i, j]:+.3f})" for j in range(i + 1, p)
-                        if abs(corr[i, j]) > self.warn_correlation]
-            if partners:
-                out.append(f"{names[i]} is not separable with this pattern from {', '.join(partners)} (correlation "
-                           f"above {self.warn_correlation:g}): add lines or headings in other directions, or fix one of them")
-        if self.lever_arm:
-            prior = None if self.lever_arm_sigma is None else np.broadcast_to(np.asarray(self.lever_arm_sigma, float), (3,))
-            for k, nm in enumerate(PARAM_NAMES[7:10]):
-                if prior is not None and sigma[nm] > 0.5 * prior[k]:
-                    out.append(f"{nm} is weakly observable: its 1-sigma {sigma[nm]:.3g} m is more than half its prior "
-                               f"{prior[k]:g} m, so the result mostly repeats the prior (measure the lever arm instead)")
-        return out
+
+def _list3(v) -> list[float] | None:
+    return None if v is None else [float(a) for a in np.broadcast_to(np.asarray(v, dtype=float), (3,))]

@@ -1,0 +1,734 @@
+"""One estimation backbone: robust least squares over residual blocks, for every estimator.
+
+The least-squares calibration (:mod:`usblcal.estimate.lsq`), the box-in
+(:mod:`usblcal.estimate.boxin`), the joint fit (:mod:`usblcal.estimate.joint`) and the
+survey design's Cramer-Rao bound (:mod:`usblcal.design.plan`) all go through this module,
+so that they share one path from a fit to its sigmas, correlations, rejection counts and
+warnings, and one set of option names (:class:`SolveSettings`).
+
+**Parameters.** A :class:`ParameterSpace` of :class:`Param`: each has its internal name,
+whose suffix is the internal unit (``alpha_rad``), and its output name and unit
+(``alpha_deg``; output = factor x internal + offset). Estimates and sigmas are reported
+under the output names; the solver works in internal units.
+
+**Objective.** A list of residual blocks (:class:`ResidualBlock`). A block holds ``n``
+items (a fix, a ping, a prior) of ``k`` whitened residuals each (residual / a-priori
+sigma, so that a good item's squared norm is a chi-square with k degrees of freedom) and
+returns them with their Jacobian against the full parameter vector, for any subset of its
+items. Robust blocks (``robust = True``: observations) take the robust loss and can be
+rejected item by item; the others (priors) always count in full. The normal equations
+A = sum J^T W J and g = sum J^T W r are accumulated block by block and, with
+``chunk_size``, a chunk of items at a time, so that no Jacobian of all items is ever held
+(memory of order P^2 for P unknowns, besides the blocks' own data).
+
+**Fit** (:func:`solve`):
+
+1. items a block cannot use (non-finite values) are set aside with the block's reason;
+2. robust stage: Levenberg-Marquardt on iteratively re-weighted normal equations with a
+   Huber loss (Cauchy: Huber first, then Cauchy from there) on each item's whitened norm.
+   The loss threshold is ``loss_scale`` x the *robust spread* of the block's residuals:
+   sqrt(median(squared norms) / median of chi-square(k)), i.e. 1.4826 x the median
+   absolute residual for k = 1, re-estimated after each solve until it changes by less
+   than 2 % (never below :data:`SCALE_FLOOR`, so that round-off in noise-free data is not
+   magnified). So the loss adapts to residuals larger (or smaller) than the a-priori
+   sigma says, and a wide first spread is the continuation from a poor start;
+3. rejection: an item whose normalised components (a block's own, e.g. range and angle
+   of a fix) exceed ``reject_sigma`` x the block's robust spread is rejected, with the
+   names of the components as its reason; an item the model cannot predict (a ping with
+   no eigenray) is rejected with the block's ``bad_reason``;
+4. plain weighted least squares on the kept items, from the robust solution, rejection
+   re-checked until the kept set no longer changes. Covariance sigma0^2 A^-1, sigma0^2 =
+   chi^2 / (m - P) the a-posteriori variance factor (m scalar residuals kept).
+
+With ``reject_sigma=None`` nothing is rejected for its size: the robust fit (at the
+data-scaled threshold) is the final estimate and its covariance is the sandwich
+H^-1 G H^-1 of the M-estimator (H the Hessian of the robust cost, G the outer product of
+its gradients), which stays honest when the residuals are not Gaussian.
+
+**Results**: :func:`uncertainty` (covariance, sigmas, correlations in output units),
+:func:`rejection_counts`, :func:`parameter_warnings` and :func:`fit_warnings`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from . import _checks
+
+__all__ = ["LOSSES", "SCALE_FLOOR", "WARN_SIGMA", "Param", "ParameterSpace", "ResidualBlock", "PriorBlock",
+           "SolveSettings", "FitOptions", "Solution", "Uncertainty", "solve", "normal_equations", "invert_information",
+           "uncertainty", "rejection_counts", "parameter_warnings", "fit_warnings", "robust_spread", "robust_rho"]
+
+#: The robust losses, in one order for every estimator ("linear": plain least squares).
+LOSSES = ("huber", "cauchy", "linear")
+#: The robust spread is never taken below this fraction of the a-priori sigma.
+SCALE_FLOOR = 0.1
+#: Eigenvalue ratio (of the unit-diagonal normal matrix) below which it is singular.
+SINGULAR_RATIO = 1e-13
+_MAX_SCALE_ROUNDS = 20
+_SCALE_STABLE = 0.02
+_MAX_REJECTION_ROUNDS = 10
+_RESOLVABLE = 1e-6      # a chi^2 decrease the cost need not resolve (a millionth of a sigma squared)
+
+#: Default bounds above which a parameter's 1-sigma (output units) is reported as poorly
+#: determined, by the parameter's kind.
+WARN_SIGMA = {"angle_deg": 0.05, "transponder_m": 0.5, "range_scale": 0.002, "sound_speed_scale": 0.002,
+              "lever_m": 0.5, "latency_s": 0.005, "travel_time_bias_s": 0.001}
+
+
+# --------------------------------------------------------------------------- parameters
+@dataclass(frozen=True)
+class Param:
+    """One unknown: internal ``name`` (suffix = internal unit), ``output`` name (suffix =
+    output unit) with output = factor x internal + offset; ``kind`` picks its bound in
+    :data:`WARN_SIGMA`; ``unit`` is the output unit in messages."""
+
+    name: str
+    output: str = ""
+    factor: float = 1.0
+    offset: float = 0.0
+    kind: str = ""
+    unit: str = ""
+
+    def __post_init__(self):
+        if not self.output:
+            object.__setattr__(self, "output", self.name)
+
+
+class ParameterSpace:
+    """The full parameter vector of a fit: an ordered tuple of :class:`Param`."""
+
+    def __init__(self, params: Sequence[Param]):
+        self.params = tuple(params)
+        self.names = tuple(p.name for p in self.params)
+        self.outputs = tuple(p.output for p in self.params)
+        if len(set(self.names)) != len(self.names) or len(set(self.outputs)) != len(self.outputs):
+            raise ValueError("parameter names must be unique")
+
+    def __len__(self) -> int:
+        return len(self.params)
+
+    def index(self, name: str) -> int:
+        """Position of a parameter by internal or output name."""
+        if name in self.names:
+            return self.names.index(name)
+        if name in self.outputs:
+            return self.outputs.index(name)
+        raise KeyError(f"no parameter {name!r}")
+
+    def to_output(self, x: np.ndarray) -> np.ndarray:
+        """The full vector ``x`` (internal units) in output units."""
+        f = np.array([p.factor for p in self.params])
+        o = np.array([p.offset for p in self.params])
+        return np.asarray(x, dtype=float) * f + o
+
+    def factors(self, free) -> np.ndarray:
+        return np.array([self.params[i].factor for i in free], dtype=float)
+
+
+# ------------------------------------------------------------------------------- blocks
+class ResidualBlock:
+    """Base of the residual blocks (module docstring). Subclasses set ``n``, ``k``,
+    ``robust`` and implement :meth:`residuals`; the other hooks have defaults.
+
+    ``label``: what the block is (messages); ``noun``: its items, plural ("fixes");
+    ``source``: the file its data came from (messages); ``reject_advice``: what to check
+    when many items are rejected; ``bad_reason``: the rejection reason of an item the
+    model cannot predict.
+    """
+
+    label = "observations"
+    noun = "items"
+    source = ""
+    robust = False
+    k = 1
+    n = 0
+    reject_advice = "check the noise model and the data"
+    bad_reason = "invalid"
+
+    def residuals(self, x: np.ndarray, idx: np.ndarray | None = None, jac: bool = True,
+                  cols: Sequence[int] | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+        """Whitened residuals (n, k) of the items ``idx`` (all when None) at the full vector
+        ``x`` and, with ``jac``, their Jacobian (n, k, P) on the columns ``cols`` (all when None)."""
+        raise NotImplementedError
+
+    def usable(self) -> np.ndarray:
+        """Per item, the reason it cannot be used at all ("" = usable)."""
+        return np.full(self.n, "", dtype=object)
+
+    def prepare_final(self, x: np.ndarray, idx: np.ndarray) -> None:
+        """Called at ``x`` before each rejection of the final stage (e.g. to re-linearise a whitener)."""
+
+    def rejection_components(self, x: np.ndarray, idx: np.ndarray
+                             ) -> tuple[np.ndarray, tuple[str, ...], int, np.ndarray | None]:
+        """(Z, names, dof, bad): normalised |components| (n, c) of the items ``idx`` tested
+        against the bound, the reason word of each component, the degrees of freedom of
+        sum(Z^2) for a good item, and a mask of items the model cannot predict (or None).
+        Default: the whitened norm, reason "residual"."""
+        r, _ = self.residuals(x, idx, jac=False)
+        return np.sqrt(np.einsum("nk,nk->n", r, r))[:, None], ("residual",), self.k, None
+
+    def check_kept(self, kept: np.ndarray) -> None:
+        """Raise ValueError if the kept items (bool mask) are too few for this block's unknowns."""
+
+    def priors(self) -> list[tuple[int, float, str]]:
+        """(parameter index, prior sigma (internal), advice) of parameters under a prior
+        that is worth a warning when the data add little to it."""
+        return []
+
+
+class PriorBlock(ResidualBlock):
+    """Gaussian priors: residual (mean_j - x_j) / sigma_j for the parameters ``index``.
+
+    ``advice``: when given, a parameter whose 1-sigma is more than half its prior's is
+    reported as weakly observable, with this advice."""
+
+    robust = False
+    k = 1
+    noun = "priors"
+
+    def __init__(self, index, mean, sigma, label: str = "prior", advice: str | None = None):
+        self.index = np.atleast_1d(np.asarray(index, dtype=int))
+        self.mean = np.atleast_1d(np.asarray(mean, dtype=float))
+        self.sigma = np.atleast_1d(np.asarray(sigma, dtype=float))
+        if not (len(self.index) == len(self.mean) == len(self.sigma)):
+            raise ValueError(f"{label}: index, mean and sigma must have the same length")
+        if np.any(~(self.sigma > 0)) or not np.all(np.isfinite(self.sigma)):
+            raise ValueError(f"{label}: prior sigmas must be finite and positive, got {self.sigma}")
+        if not np.all(np.isfinite(self.mean)):
+            raise ValueError(f"{label}: prior means must be finite, got {self.mean}")
+        self.label = label
+        self.advice = advice
+        self.n = len(self.index)
+
+    def residuals(self, x: np.ndarray, idx: np.ndarray | None = None, jac: bool = True,
+                  cols: Sequence[int] | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+        rows = np.arange(self.n) if idx is None else np.asarray(idx, dtype=int)
+        r = ((self.mean - x[self.index]) / self.sigma)[rows, None]
+        if not jac:
+            return r, None
+        J = np.zeros((len(rows), 1, len(x)))
+        J[np.arange(len(rows)), 0, self.index[rows]] = -1.0 / self.sigma[rows]
+        return r, (J if cols is None else J[:, :, list(cols)])
+
+    def priors(self) -> list[tuple[int, float, str]]:
+        if self.advice is None:
+            return []
+        return [(int(i), float(s), self.advice) for i, s in zip(self.index, self.sigma)]
+
+
+# ------------------------------------------------------------------------- robust loss
+def robust_rho(s: np.ndarray, loss: str, c: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Robust cost rho(s) of squared norms s at threshold c (scipy's conventions), its first
+    derivative (the IRLS weight) and its second derivative."""
+    if loss == "linear":
+        return s, np.ones_like(s), np.zeros_like(s)
+    c2 = c * c
+    if loss == "huber":
+        big = s > c2
+        rs = np.sqrt(np.where(big, s, c2))
+        return (np.where(big, 2 * c * rs - c2, s), np.where(big, c / rs, 1.0),
+                np.where(big, -0.5 * c / (rs * rs * rs), 0.0))
+    if loss == "cauchy":
+        z = 1.0 + s / c2
+        return c2 * np.log(z), 1.0 / z, -1.0 / (c2 * z * z)
+    raise ValueError(f"loss must be one of {LOSSES}, got {loss!r}")
+
+
+_CHI2_MEDIAN = {1: 0.45493642311957283, 2: 1.3862943611198906, 3: 2.3659738843753377}
+
+
+def _chi2_median(dof: int) -> float:
+    """Median of a chi-square with ``dof`` degrees of freedom."""
+    if dof in _CHI2_MEDIAN:
+        return _CHI2_MEDIAN[dof]
+    from scipy.special import gammaincinv
+    return float(2.0 * gammaincinv(0.5 * dof, 0.5))
+
+
+def robust_spread(s: np.ndarray, dof: int) -> float:
+    """Robust spread of items whose squared whitened norms are ``s`` (chi-square with
+    ``dof`` degrees of freedom times spread^2 for good items): sqrt(median(s) / median of
+    chi-square(dof)), 1.4826 x the median |residual| for dof = 1; never below
+    :data:`SCALE_FLOOR`; 1 when there are no items."""
+    s = np.asarray(s, dtype=float)
+    if s.size == 0:
+        return 1.0
+    v = math.sqrt(float(np.median(s)) / _chi2_median(dof))
+    return max(v, SCALE_FLOOR) if math.isfinite(v) else 1.0
+
+
+# --------------------------------------------------------------------------- settings
+@dataclass(frozen=True)
+class SolveSettings:
+    """The fit's options, one set of names for every estimator.
+
+    loss: one of :data:`LOSSES`; loss_scale: its threshold in units of the robust spread
+    of the residuals; reject_sigma: rejection bound in the same units (None: no rejection,
+    the robust fit is final); max_iter: Levenberg-Marquardt iterations per solve; tol: stop
+    when the step's size sqrt(d^T A d) (in formal sigmas) is below it; chunk_size: items
+    per chunk when accumulating the normal equations (None: a block at a time).
+    """
+
+    loss: str = "huber"
+    loss_scale: float = 3.0
+    reject_sigma: float | None = 4.0
+    max_iter: int = 50
+    tol: float = 1e-7
+    chunk_size: int | None = None
+    robust_tol: float = 1e-3
+
+    def __post_init__(self):
+        _checks.choice("loss", self.loss, LOSSES)
+        object.__setattr__(self, "loss_scale", _checks.positive("loss_scale", self.loss_scale))
+        if self.reject_sigma is not None:
+            object.__setattr__(self, "reject_sigma", _checks.positive("reject_sigma", self.reject_sigma))
+        object.__setattr__(self, "max_iter", _checks.positive_int("max_iter", self.max_iter))
+        object.__setattr__(self, "tol", _checks.positive("tol", self.tol))
+        if self.chunk_size is not None:
+            object.__setattr__(self, "chunk_size", _checks.positive_int("chunk_size", self.chunk_size))
+        object.__setattr__(self, "robust_tol", _checks.positive("robust_tol", self.robust_tol))
+
+    def to_dict(self) -> dict:
+        return {"loss": self.loss, "loss_scale": self.loss_scale, "reject_sigma": self.reject_sigma,
+                "max_iter": self.max_iter, "tol": self.tol, "chunk_size": self.chunk_size}
+
+
+class FitOptions:
+    """The fit options every estimator takes, by the same names (a mixin): loss, loss_scale,
+    reject_sigma, max_iter, tol, chunk_size (:class:`SolveSettings`), warn_sigma (overrides
+    of :data:`WARN_SIGMA`) and warn_correlation."""
+
+    def _set_fit_options(self, *, loss: str, loss_scale: float, reject_sigma: float | None, max_iter: int,
+                         tol: float, chunk_size: int | None, warn_sigma: dict | None, warn_correlation: float) -> None:
+        st = SolveSettings(loss=loss, loss_scale=loss_scale, reject_sigma=reject_sigma, max_iter=max_iter, tol=tol,
+                           chunk_size=chunk_size)
+        self.loss, self.loss_scale, self.reject_sigma = st.loss, st.loss_scale, st.reject_sigma
+        self.max_iter, self.tol, self.chunk_size = st.max_iter, st.tol, st.chunk_size
+        if warn_sigma is not None and not isinstance(warn_sigma, dict):
+            raise ValueError(f"warn_sigma must be a dict {{kind: bound}}, got {warn_sigma!r}")
+        unknown = sorted(set(warn_sigma or {}) - set(WARN_SIGMA))
+        if unknown:
+            raise ValueError(f"warn_sigma: unknown key(s) {unknown}; known: {sorted(WARN_SIGMA)}")
+        self.warn_sigma = {**WARN_SIGMA, **{k: _checks.positive(f"warn_sigma[{k!r}]", v)
+                                            for k, v in (warn_sigma or {}).items()}}
+        self.warn_correlation = _checks.fraction("warn_correlation", warn_correlation)
+
+    def solve_settings(self) -> SolveSettings:
+        """The backbone settings (checked again: the attributes may have been changed)."""
+        return SolveSettings(loss=self.loss, loss_scale=self.loss_scale, reject_sigma=self.reject_sigma,
+                             max_iter=self.max_iter, tol=self.tol, chunk_size=self.chunk_size)
+
+
+# --------------------------------------------------------------- normal equations
+@dataclass
+class _Pass:
+    """One evaluation of the objective at x: robust cost, normal equations (or None) and
+    the squared whitened norms of each block's items."""
+
+    cost: float
+    A: np.ndarray | None
+    g: np.ndarray | None
+    s: list
+    chi2: list
+
+
+def _chunks(idx: np.ndarray, size: int | None):
+    if size is None or len(idx) <= size:
+        yield 0, idx
+        return
+    for lo in range(0, len(idx), size):
+        yield lo, idx[lo:lo + size]
+
+
+def _accumulate(blocks, items, x, free, loss, scales, jac, chunk) -> _Pass:
+    P = len(free)
+    A = np.zeros((P, P)) if jac else None
+    g = np.zeros(P) if jac else None
+    cost, s_all, chi2 = 0.0, [], []
+    for b, blk in enumerate(blocks):
+        idx = items[b]
+        s_b = np.empty(len(idx))
+        c2 = 0.0
+        for lo, sel in _chunks(idx, chunk):
+            if len(sel) == 0:
+                continue
+            r, J = blk.residuals(x, sel, jac, free)
+            s = np.einsum("nk,nk->n", r, r)
+            s_b[lo:lo + len(sel)] = s
+            c2 += float(s.sum())
+            if blk.robust and loss != "linear":
+                rho, w, _ = robust_rho(s, loss, scales[b])
+            else:
+                rho, w = s, None
+            cost += float(rho.sum())
+            if jac:
+                Jf = J.reshape(-1, P)
+                if w is None:
+                    A += Jf.T @ Jf
+                    g += Jf.T @ r.ravel()
+                else:
+                    Jw = (J * w[:, None, None]).reshape(-1, P)
+                    A += Jw.T @ Jf
+                    g += Jw.T @ r.ravel()
+        s_all.append(s_b)
+        chi2.append(c2)
+    return _Pass(cost, A, g, s_all, chi2)
+
+
+def normal_equations(blocks: Sequence[ResidualBlock], items: Sequence[np.ndarray], x: np.ndarray,
+                     free: Sequence[int], chunk_size: int | None = None) -> tuple[np.ndarray, np.ndarray, float, int]:
+    """(A, g, chi^2, m) of plain least squares at ``x``: A = sum J^T J and g = sum J^T r over
+    the items ``items[b]`` of each block (free columns, internal units), the sum of squared
+    whitened residuals and their number."""
+    free = np.asarray(free, dtype=int)
+    p = _accumulate(blocks, [np.asarray(i, dtype=int) for i in items], np.asarray(x, dtype=float), free, "linear",
+                    None, True, chunk_size)
+    m = int(sum(len(i) * blk.k for blk, i in zip(blocks, items)))
+    return p.A, p.g, float(sum(p.chi2)), m
+
+
+def _sandwich(blocks, items, x, free, loss, scales, chunk) -> tuple[np.ndarray, np.ndarray, int]:
+    """H and G of the M-estimator at x: H = sum J^T (rho' I + 2 rho'' r r^T) J, G = sum
+    J^T rho'^2 r r^T J over the robust blocks' items (priors: J^T J in both), and the
+    number of robust items."""
+    P = len(free)
+    H, G, n_obs = np.zeros((P, P)), np.zeros((P, P)), 0
+    for b, blk in enumerate(blocks):
+        for _, sel in _chunks(items[b], chunk):
+            if len(sel) == 0:
+                continue
+            r, J = blk.residuals(x, sel, True, free)
+            if not blk.robust:
+                Jf = J.reshape(-1, P)
+                H += Jf.T @ Jf
+                G += Jf.T @ Jf
+                continue
+            n_obs += len(sel)
+            s = np.einsum("nk,nk->n", r, r)
+            _, d1, d2 = robust_rho(s, loss, scales[b]) if loss != "linear" else robust_rho(s, "linear", 1.0)
+            Jr = np.einsum("nkp,nk->np", J, r)
+            H += np.einsum("n,nkp,nkq->pq", d1, J, J) + 2.0 * (Jr * d2[:, None]).T @ Jr
+            G += (Jr * (d1 * d1)[:, None]).T @ Jr
+    return H, G, n_obs
+
+
+def invert_information(A: np.ndarray) -> tuple[np.ndarray, bool]:
+    """(A^-1, singular): the inverse of a normal matrix, scaled to unit diagonal for the
+    inversion; singular when its eigenvalue ratio is below :data:`SINGULAR_RATIO` (then
+    the pseudo-inverse)."""
+    A = np.asarray(A, dtype=float)
+    if A.size == 0:
+        return A.copy(), False
+    dg = np.diag(A)
+    d = np.sqrt(np.where(dg > 0, dg, 1.0))
+    As = A / np.outer(d, d)
+    As = 0.5 * (As + As.T)
+    w = np.linalg.eigvalsh(As)
+    singular = not (w[0] > SINGULAR_RATIO * w[-1])
+    inv = np.linalg.pinv(As) if singular else np.linalg.inv(As)
+    return inv / np.outer(d, d), singular
+
+
+# ----------------------------------------------------------------------- the solve
+@dataclass
+class Solution:
+    """A solved fit (internal units). ``kept``/``reasons``: per block, the kept mask and the
+    rejection reason of each item ("" = kept); ``information``: A at x over the kept items;
+    ``covariance``: of the free parameters (scaled by the variance factor, or the sandwich
+    when ``robust_final``); ``spread``: per robust block, the robust spread (in a-priori
+    sigmas) its last rejection bound was scaled by (None for priors); ``block_chi2``/``block_m``: per block, the sum of
+    squared whitened residuals of its kept items and their number of scalars."""
+
+    x: np.ndarray
+    free: np.ndarray
+    kept: list
+    reasons: list
+    information: np.ndarray
+    covariance: np.ndarray
+    variance_factor: float
+    n_residuals: int
+    singular: bool
+    robust_final: bool
+    spread: list
+    block_chi2: list
+    block_m: list
+    iterations: int
+    converged: bool
+    settings: SolveSettings = field(default_factory=SolveSettings)
+
+    @property
+    def sigma0(self) -> float:
+        return math.sqrt(self.variance_factor) if self.variance_factor >= 0 else float("nan")
+
+
+def _lm(blocks, items, x, free, loss, scales, settings: SolveSettings, tol: float):
+    """Levenberg-Marquardt (IRLS for robust losses) from x: (x, pass at x, iterations, converged).
+
+    A step is taken when it does not raise the cost; each trial's Jacobian is computed with
+    its residuals and kept when the step is taken. Converged when the next step's size
+    sqrt(d^T A d) (its predicted decrease of chi^2, squared) is below ``tol``, or when a
+    step that would lower chi^2 by less than :data:`_RESOLVABLE` fails: the cost no longer
+    resolves it (round-off, or a model evaluated to a tolerance, such as ray tracing)."""
+    chunk = settings.chunk_size
+    cur = _accumulate(blocks, items, x, free, loss, scales, True, chunk)
+    lam = 1e-6
+    for it in range(1, settings.max_iter + 1):
+        A, g = cur.A, cur.g
+        D = np.diag(A).copy()
+        D[D <= 0] = 1.0
+        for _ in range(30):
+            try:
+                delta = -np.linalg.solve(A + lam * np.diag(D), g)
+            except np.linalg.LinAlgError:
+                lam = max(lam * 10.0, 1e-3)
+                continue
+            step2 = max(float(delta @ A @ delta), 0.0)
+            if not math.isfinite(step2):
+                lam = max(lam * 10.0, 1e-3)
+                continue
+            if math.sqrt(step2) < tol:
+                return x, cur, it, True
+            x_new = x.copy()
+            x_new[free] += delta
+            trial = _accumulate(blocks, items, x_new, free, loss, scales, True, chunk)
+            if trial.cost <= cur.cost or not math.isfinite(cur.cost):
+                break
+            if step2 <= _RESOLVABLE:
+                return x, cur, it, True
+            lam = max(lam * 10.0, 1e-3)
+        else:
+            return x, cur, it, True       # no descent possible: at the minimum to machine precision
+        x, cur = x_new, trial
+        lam = max(lam / 10.0, 1e-12)
+    return x, cur, settings.max_iter, False
+
+
+def _spreads(blocks, s_list) -> list:
+    return [robust_spread(s, blk.k) if blk.robust else None for blk, s in zip(blocks, s_list)]
+
+
+def _combine(names: tuple[str, ...], over: np.ndarray) -> np.ndarray:
+    """Reason strings ("" or the '+'-joined names of the components over the bound), per row."""
+    c = len(names)
+    table = np.array(["+".join(nm for j, nm in enumerate(names) if code >> j & 1) for code in range(1 << c)],
+                     dtype=object)
+    return table[over.astype(int) @ (1 << np.arange(c))]
+
+
+def _check_enough(blocks, kept, P, when: str) -> None:
+    robust = [(blk, k) for blk, k in zip(blocks, kept) if blk.robust]
+    total = sum(int(k.sum()) * blk.k for blk, k in robust)
+    if total <= P:
+        src = next((blk.source for blk, _ in robust if blk.source), "")
+        what = ", ".join(f"{int(k.sum())} {blk.noun}" for blk, k in robust)
+        raise ValueError(f"{src + ': ' if src else ''}{when} only {what} for {P} parameters")
+
+
+def _reject(blocks, x, usable_idx, kept, static, bound_sigma):
+    """New reasons per block and the robust spread each block's bound was scaled by."""
+    out, spreads = [], []
+    for b, blk in enumerate(blocks):
+        reasons = static[b].copy()
+        if not blk.robust:
+            out.append(reasons)
+            spreads.append(None)
+            continue
+        idx = usable_idx[b]
+        Z, names, dof, bad = blk.rejection_components(x, idx)
+        good = kept[b][idx] if bad is None else kept[b][idx] & ~bad
+        spread = robust_spread(np.einsum("nc,nc->n", Z, Z)[good], dof)
+        loc = (_combine(names, Z > bound_sigma * spread) if bound_sigma is not None
+               else np.full(len(idx), "", dtype=object))
+        if bad is not None:
+            loc[bad] = blk.bad_reason
+        reasons[idx] = loc
+        out.append(reasons)
+        spreads.append(spread)
+    return out, spreads
+
+
+def solve(blocks: Sequence[ResidualBlock], x0: np.ndarray, free: Sequence[int],
+          settings: SolveSettings | None = None) -> Solution:
+    """Fit the free parameters (indices into the full vector ``x0``) to the blocks (module
+    docstring). Raises ValueError when too few items are usable or kept."""
+    st = settings if settings is not None else SolveSettings()
+    blocks = list(blocks)
+    x = np.array(x0, dtype=float)
+    free = np.asarray(free, dtype=int)
+    P = len(free)
+    static = [np.asarray(blk.usable(), dtype=object).copy() for blk in blocks]
+    usable_idx = [np.flatnonzero(r == "") for r in static]
+    kept = [r == "" for r in static]
+    _check_enough(blocks, kept, P, "usable:")
+    for blk, k in zip(blocks, kept):
+        blk.check_kept(k)
+    items = usable_idx
+    iters, conv = 0, True
+    scales = [None] * len(blocks)
+    loss = st.loss
+    # 1. robust stage, the loss threshold following the robust spread of the residuals
+    if loss != "linear":
+        first = _accumulate(blocks, items, x, free, "linear", None, False, st.chunk_size)
+        spreads = _spreads(blocks, first.s)
+        for stage in (("huber",) if loss == "huber" else ("huber", "cauchy")):
+            for _ in range(_MAX_SCALE_ROUNDS):
+                scales = [None if sp is None else st.loss_scale * sp for sp in spreads]
+                x, cur, k, conv = _lm(blocks, items, x, free, stage, scales, st, tol=max(st.tol, st.robust_tol))
+                iters += k
+                new = _spreads(blocks, cur.s)
+                stable = all(o is None or abs(nw / o - 1.0) <= _SCALE_STABLE for o, nw in zip(spreads, new))
+                spreads = new
+                if stable:
+                    break
+        scales = [None if sp is None else st.loss_scale * sp for sp in spreads]
+    robust_final = st.reject_sigma is None and loss != "linear"
+    reasons = static
+    # 2.-3. rejection and plain least squares on the kept items until the kept set is stable
+    for round_ in range(_MAX_REJECTION_ROUNDS):
+        for blk, idx in zip(blocks, usable_idx):
+            blk.prepare_final(x, idx)
+        new_reasons, rej_spread = _reject(blocks, x, usable_idx, kept, static, st.reject_sigma)
+        new_kept = [r == "" for r in new_reasons]
+        _check_enough(blocks, new_kept, P, "rejection left")
+        for blk, k in zip(blocks, new_kept):
+            blk.check_kept(k)
+        if round_ > 0 and all(np.array_equal(a, b) for a, b in zip(new_kept, kept)):
+            break
+        kept, reasons = new_kept, new_reasons
+        items = [np.flatnonzero(k) for k in kept]
+        if robust_final:
+            x, cur, k, conv = _lm(blocks, items, x, free, loss, scales, st, tol=st.tol)
+        else:
+            x, cur, k, conv = _lm(blocks, items, x, free, "linear", None, st, tol=st.tol)
+        iters += k
+    # 4. the covariance of the final estimate
+    final = _accumulate(blocks, items, x, free, "linear", None, True, st.chunk_size)
+    A = final.A
+    m = int(sum(len(i) * blk.k for blk, i in zip(blocks, items)))
+    dof = m - P
+    vf = float(sum(final.chi2)) / dof if dof > 0 else float("nan")
+    if robust_final:
+        H, G, n_obs = _sandwich(blocks, items, x, free, loss, scales, st.chunk_size)
+        Hinv, singular = invert_information(H)
+        corr = n_obs / (n_obs - P) if n_obs > P else 1.0
+        cov = Hinv @ (G * corr) @ Hinv
+    else:
+        Ainv, singular = invert_information(A)
+        cov = Ainv * (vf if math.isfinite(vf) else 1.0)
+    return Solution(x=x, free=free, kept=kept, reasons=reasons, information=A, covariance=cov, variance_factor=vf,
+                    n_residuals=m, singular=singular, robust_final=robust_final, spread=rej_spread,
+                    block_chi2=list(final.chi2), block_m=[len(i) * blk.k for blk, i in zip(blocks, items)],
+                    iterations=iters, converged=conv, settings=st)
+
+
+# --------------------------------------------------------------------------- results
+@dataclass
+class Uncertainty:
+    """Covariance (P, P), 1-sigma {output name: value} and correlation (P, P) of the free
+    parameters, in output units; ``names`` are their output names, in order."""
+
+    names: list
+    covariance: np.ndarray
+    sigma: dict
+    correlation: np.ndarray
+
+
+def uncertainty(covariance: np.ndarray, space: ParameterSpace, free: Sequence[int]) -> Uncertainty:
+    """An internal-unit covariance of the free parameters in output units, with sigmas and
+    correlations (0 where a sigma is 0)."""
+    f = space.factors(free)
+    cov = np.asarray(covariance, dtype=float) * np.outer(f, f)
+    sig = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(sig, sig)
+    corr = np.where(np.isfinite(corr), corr, 0.0)
+    names = [space.outputs[i] for i in free]
+    return Uncertainty(names=names, covariance=cov, sigma={n: float(s) for n, s in zip(names, sig)}, correlation=corr)
+
+
+def rejection_counts(reasons: np.ndarray) -> dict:
+    """{"total": rejected items, "by_reason": {reason: count}} of one block's reasons."""
+    reasons = np.asarray(reasons, dtype=object)
+    bad = reasons[reasons != ""]
+    by: dict[str, int] = {}
+    for r in bad:
+        by[str(r)] = by.get(str(r), 0) + 1
+    return {"total": int(len(bad)), "by_reason": dict(sorted(by.items()))}
+
+
+SINGULAR_WARNING = ("the normal equations are singular: some parameters are not determined at all by this pattern "
+                    "(see the correlations); their sigmas are from a pseudo-inverse and meaningless")
+
+
+def parameter_warnings(space: ParameterSpace, free: Sequence[int], unc: Uncertainty, *, singular: bool = False,
+                       blocks: Sequence[ResidualBlock] = (), warn_sigma: dict | None = None,
+                       warn_correlation: float = 0.95, advice: str = "fix one of them") -> list[str]:
+    """Plain sentences on how well the free parameters are determined: singular normal
+    equations; each 1-sigma above its kind's bound in ``warn_sigma``; each pair with
+    |correlation| above ``warn_correlation`` (with ``advice``); each parameter under a prior
+    (the blocks' :meth:`~ResidualBlock.priors`) whose 1-sigma is more than half the prior's."""
+    ws = {**WARN_SIGMA, **(warn_sigma or {})}
+    out = [SINGULAR_WARNING] if singular else []
+    names, sigma, corr = unc.names, unc.sigma, unc.correlation
+    for i, nm in zip(free, names):
+        par = space.params[i]
+        bound = ws.get(par.kind)
+        if bound is not None and not sigma[nm] <= bound:
+            out.append(f"{nm} is poorly determined: 1-sigma {sigma[nm]:.4g} {par.unit} exceeds {bound:g} {par.unit}"
+                       .rstrip())
+    p = len(names)
+    for i in range(p):
+        partners = [f"{names[j]} ({corr[i, j]:+.3f})" for j in range(i + 1, p) if abs(corr[i, j]) > warn_correlation]
+        if partners:
+            out.append(f"{names[i]} is not separable with this pattern from {', '.join(partners)} (correlation "
+                       f"above {warn_correlation:g}): {advice}")
+    pos = {int(j): n for j, n in zip(free, names)}
+    for blk in blocks:
+        for j, prior_sigma, adv in blk.priors():
+            if j not in pos:
+                continue
+            par = space.params[j]
+            s, ps = sigma[pos[j]], prior_sigma * abs(par.factor)
+            if s > 0.5 * ps:
+                out.append(f"{pos[j]} is weakly observable: its 1-sigma {s:.3g} {par.unit} is more than half its "
+                           f"prior {ps:g} {par.unit}, so the result mostly repeats the prior ({adv})")
+    return out
+
+
+#: sigma0 above this: the residuals are larger than the noise model says.
+SIGMA0_WARN = 2.0
+
+
+def fit_warnings(sol: Solution, space: ParameterSpace, blocks: Sequence[ResidualBlock], unc: Uncertainty, *,
+                 warn_sigma: dict | None = None, warn_correlation: float = 0.95,
+                 advice: str = "fix one of them") -> list[str]:
+    """:func:`parameter_warnings`, then the fit's own: not converged, more than 20 % of a
+    block's items rejected, residuals well above the noise model (sigma0 > 2), and robust
+    blocks whose residuals disagree with their noise models by different factors."""
+    out = parameter_warnings(space, sol.free, unc, singular=sol.singular, blocks=blocks, warn_sigma=warn_sigma,
+                             warn_correlation=warn_correlation, advice=advice)
+    if not sol.converged:
+        out.append(f"the least-squares iteration did not converge in {sol.settings.max_iter} iterations")
+    for blk, kept in zip(blocks, sol.kept):
+        n_rej = int((~kept).sum())
+        if blk.robust and n_rej > 0.2 * blk.n:
+            out.append(f"{n_rej} of {blk.n} {blk.noun} rejected (more than 20 %): {blk.reject_advice}")
+    s0 = sol.sigma0
+    if math.isfinite(s0) and s0 > SIGMA0_WARN:
+        out.append(f"the residuals are {s0:.2g} times the a-priori sigmas (sigma0 {s0:.3g}): the reported sigmas are "
+                   f"scaled by it and the robust loss and rejection by the residuals' own spread, but check the "
+                   f"noise model")
+    robust = [(blk, c, m) for blk, c, m in zip(blocks, sol.block_chi2, sol.block_m) if blk.robust and m > 0]
+    if len(robust) > 1:
+        f = {blk.label: math.sqrt(c / m) for blk, c, m in robust}
+        lo, hi = min(f.values()), max(f.values())
+        if lo > 0 and hi / lo > 2.0:
+            each = ", ".join(f"{lab} {v:.3g}" for lab, v in f.items())
+            out.append(f"the residuals over their a-priori sigmas differ between the observation types ({each} "
+                       f"RMS): their relative weights are off; rescale the a-priori sigmas")
+    return out
