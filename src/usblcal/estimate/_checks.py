@@ -11,7 +11,7 @@ __all__ = ["as_bool", "choice", "finite", "positive", "nonnegative", "positive_i
 
 
 def _number(name: str, value) -> float:
-    if isinstance(value, (bool, np.bool_)):
+    if isinstance(value, (bool, np.bool_, str, bytes)):
         raise ValueError(f"{name} must be a number, got {value!r}")
     try:
         v = float(value)

@@ -72,6 +72,7 @@ SINGULAR_RATIO = 1e-13
 _MAX_SCALE_ROUNDS = 20
 _SCALE_STABLE = 0.02
 _MAX_REJECTION_ROUNDS = 10
+_WEIGHTS_STABLE = 0.01
 _RESOLVABLE = 1e-6      # a chi^2 decrease the cost need not resolve (a millionth of a sigma squared)
 
 #: Default bounds above which a parameter's 1-sigma (output units) is reported as poorly
@@ -327,14 +328,16 @@ class FitOptions:
 # --------------------------------------------------------------- normal equations
 @dataclass
 class _Pass:
-    """One evaluation of the objective at x: robust cost, normal equations (or None) and
-    the squared whitened norms of each block's items."""
+    """One evaluation of the objective at x: robust cost, normal equations (or None), each
+    block's share of A (or None), the squared whitened norms of each block's items and
+    their unweighted sum per block."""
 
     cost: float
     A: np.ndarray | None
     g: np.ndarray | None
     s: list
     chi2: list
+    A_blocks: list | None = None
 
 
 def _chunks(idx: np.ndarray, size: int | None):
@@ -345,15 +348,19 @@ def _chunks(idx: np.ndarray, size: int | None):
         yield lo, idx[lo:lo + size]
 
 
-def _accumulate(blocks, items, x, free, loss, scales, jac, chunk) -> _Pass:
+def _accumulate(blocks, items, x, free, loss, scales, jac, chunk, wts=None) -> _Pass:
+    """Evaluate at x: the cost and (with ``jac``) the normal equations, each block's squared
+    norms weighted by ``wts[b]`` (1 when None) and its robust loss at threshold
+    ``scales[b]`` (in weighted units). ``s`` and ``chi2`` are unweighted."""
     P = len(free)
     A = np.zeros((P, P)) if jac else None
     g = np.zeros(P) if jac else None
-    cost, s_all, chi2 = 0.0, [], []
+    cost, s_all, chi2, A_blocks = 0.0, [], [], ([] if jac else None)
     for b, blk in enumerate(blocks):
         idx = items[b]
         s_b = np.empty(len(idx))
         c2 = 0.0
+        A_b = np.zeros((P, P)) if jac else None
         for lo, sel in _chunks(idx, chunk):
             if len(sel) == 0:
                 continue
@@ -361,23 +368,29 @@ def _accumulate(blocks, items, x, free, loss, scales, jac, chunk) -> _Pass:
             s = np.einsum("nk,nk->n", r, r)
             s_b[lo:lo + len(sel)] = s
             c2 += float(s.sum())
+            wb = 1.0 if wts is None else wts[b]
             if blk.robust and loss != "linear":
-                rho, w, _ = robust_rho(s, loss, scales[b])
+                rho, w, _ = robust_rho(wb * s, loss, scales[b])
+                w = w * wb
             else:
-                rho, w = s, None
+                rho, w = wb * s, (None if wb == 1.0 else np.full(len(s), wb))
             cost += float(rho.sum())
             if jac:
-                Jf = J.reshape(-1, P)
+                # sqrt-weighted J times itself: numpy takes the symmetric product (syrk), many
+                # times faster than the general one of two arrays
                 if w is None:
-                    A += Jf.T @ Jf
-                    g += Jf.T @ r.ravel()
+                    Jf, rf = J.reshape(-1, P), r.ravel()
                 else:
-                    Jw = (J * w[:, None, None]).reshape(-1, P)
-                    A += Jw.T @ Jf
-                    g += Jw.T @ r.ravel()
+                    sw = np.sqrt(w)
+                    Jf, rf = (J * sw[:, None, None]).reshape(-1, P), (r * sw[:, None]).ravel()
+                A_b += Jf.T @ Jf
+                g += Jf.T @ rf
+        if jac:
+            A += A_b
+            A_blocks.append(A_b)
         s_all.append(s_b)
         chi2.append(c2)
-    return _Pass(cost, A, g, s_all, chi2)
+    return _Pass(cost, A, g, s_all, chi2, A_blocks)
 
 
 def normal_equations(blocks: Sequence[ResidualBlock], items: Sequence[np.ndarray], x: np.ndarray,
@@ -392,7 +405,7 @@ def normal_equations(blocks: Sequence[ResidualBlock], items: Sequence[np.ndarray
     return p.A, p.g, float(sum(p.chi2)), m
 
 
-def _sandwich(blocks, items, x, free, loss, scales, chunk) -> tuple[np.ndarray, np.ndarray, int]:
+def _sandwich(blocks, items, x, free, loss, scales, chunk, wts) -> tuple[np.ndarray, np.ndarray, int]:
     """H and G of the M-estimator at x: H = sum J^T (rho' I + 2 rho'' r r^T) J, G = sum
     J^T rho'^2 r r^T J over the robust blocks' items (priors: J^T J in both), and the
     number of robust items."""
@@ -403,6 +416,7 @@ def _sandwich(blocks, items, x, free, loss, scales, chunk) -> tuple[np.ndarray, 
             if len(sel) == 0:
                 continue
             r, J = blk.residuals(x, sel, True, free)
+            r, J = r * math.sqrt(wts[b]), J * math.sqrt(wts[b])
             if not blk.robust:
                 Jf = J.reshape(-1, P)
                 H += Jf.T @ Jf
@@ -412,7 +426,8 @@ def _sandwich(blocks, items, x, free, loss, scales, chunk) -> tuple[np.ndarray, 
             s = np.einsum("nk,nk->n", r, r)
             _, d1, d2 = robust_rho(s, loss, scales[b]) if loss != "linear" else robust_rho(s, "linear", 1.0)
             Jr = np.einsum("nkp,nk->np", J, r)
-            H += np.einsum("n,nkp,nkq->pq", d1, J, J) + 2.0 * (Jr * d2[:, None]).T @ Jr
+            Js = (J * np.sqrt(d1)[:, None, None]).reshape(-1, P)      # rho' > 0
+            H += Js.T @ Js + 2.0 * (Jr * d2[:, None]).T @ Jr
             G += (Jr * (d1 * d1)[:, None]).T @ Jr
     return H, G, n_obs
 
@@ -441,8 +456,12 @@ class Solution:
     rejection reason of each item ("" = kept); ``information``: A at x over the kept items;
     ``covariance``: of the free parameters (scaled by the variance factor, or the sandwich
     when ``robust_final``); ``spread``: per robust block, the robust spread (in a-priori
-    sigmas) its last rejection bound was scaled by (None for priors); ``block_chi2``/``block_m``: per block, the sum of
-    squared whitened residuals of its kept items and their number of scalars."""
+    sigmas) its last rejection bound was scaled by (None for priors); ``block_weight``: the
+    factor each block's squared residuals were weighted by (1 / spread^2 for robust blocks
+    when there are several, else 1); ``block_sigma0``: per robust block, its residuals over
+    their a-priori sigmas (its variance component sqrt(chi^2_b / r_b), r_b its redundancy,
+    when there are several; else sigma0); ``block_chi2``/``block_m``: per block, the sum of
+    squared whitened residuals of its kept items (unweighted) and their number of scalars."""
 
     x: np.ndarray
     free: np.ndarray
@@ -455,6 +474,8 @@ class Solution:
     singular: bool
     robust_final: bool
     spread: list
+    block_weight: list
+    block_sigma0: list
     block_chi2: list
     block_m: list
     iterations: int
@@ -466,7 +487,7 @@ class Solution:
         return math.sqrt(self.variance_factor) if self.variance_factor >= 0 else float("nan")
 
 
-def _lm(blocks, items, x, free, loss, scales, settings: SolveSettings, tol: float):
+def _lm(blocks, items, x, free, loss, scales, wts, settings: SolveSettings, tol: float):
     """Levenberg-Marquardt (IRLS for robust losses) from x: (x, pass at x, iterations, converged).
 
     A step is taken when it does not raise the cost; each trial's Jacobian is computed with
@@ -475,7 +496,7 @@ def _lm(blocks, items, x, free, loss, scales, settings: SolveSettings, tol: floa
     step that would lower chi^2 by less than :data:`_RESOLVABLE` fails: the cost no longer
     resolves it (round-off, or a model evaluated to a tolerance, such as ray tracing)."""
     chunk = settings.chunk_size
-    cur = _accumulate(blocks, items, x, free, loss, scales, True, chunk)
+    cur = _accumulate(blocks, items, x, free, loss, scales, True, chunk, wts)
     lam = 1e-6
     for it in range(1, settings.max_iter + 1):
         A, g = cur.A, cur.g
@@ -495,7 +516,7 @@ def _lm(blocks, items, x, free, loss, scales, settings: SolveSettings, tol: floa
                 return x, cur, it, True
             x_new = x.copy()
             x_new[free] += delta
-            trial = _accumulate(blocks, items, x_new, free, loss, scales, True, chunk)
+            trial = _accumulate(blocks, items, x_new, free, loss, scales, True, chunk, wts)
             if trial.cost <= cur.cost or not math.isfinite(cur.cost):
                 break
             if step2 <= _RESOLVABLE:
@@ -506,6 +527,21 @@ def _lm(blocks, items, x, free, loss, scales, settings: SolveSettings, tol: floa
         x, cur = x_new, trial
         lam = max(lam / 10.0, 1e-12)
     return x, cur, settings.max_iter, False
+
+
+def _variance_components(blocks, items, cur: _Pass, wts) -> list:
+    """New weights of the robust blocks from their variance components at the pass ``cur``
+    (solved with weights ``wts``): sigma_b^2 = w_b chi^2_b / r_b relative to the weights used,
+    r_b = m_b - tr(A^-1 A_b) the block's redundancy; priors keep their weight 1."""
+    Ainv, _ = invert_information(cur.A)
+    out = []
+    for blk, idx, w, c2, A_b in zip(blocks, items, wts, cur.chi2, cur.A_blocks):
+        r_b = len(idx) * blk.k - float(np.sum(Ainv * A_b))      # tr(A^-1 A_b), both symmetric
+        if not blk.robust or r_b <= 0.5:
+            out.append(w)
+            continue
+        out.append(min(r_b / c2, 1.0 / SCALE_FLOOR ** 2) if c2 > 0 else 1.0 / SCALE_FLOOR ** 2)     # sigma_b never below SCALE_FLOOR
+    return out
 
 
 def _spreads(blocks, s_list) -> list:
@@ -569,60 +605,81 @@ def solve(blocks: Sequence[ResidualBlock], x0: np.ndarray, free: Sequence[int],
         blk.check_kept(k)
     items = usable_idx
     iters, conv = 0, True
-    scales = [None] * len(blocks)
     loss = st.loss
+    # observation types weighted by their own robust spread when there are several
+    several = sum(blk.robust for blk in blocks) > 1
+
+    def weighting(spreads):
+        wts = [1.0 / sp ** 2 if (several and sp is not None) else 1.0 for sp in spreads]
+        scales = [None if sp is None else st.loss_scale * sp * math.sqrt(w) for sp, w in zip(spreads, wts)]
+        return wts, scales
+
+    cur = _accumulate(blocks, items, x, free, "linear", None, False, st.chunk_size)
+    spreads = _spreads(blocks, cur.s)
+    wts, scales = weighting(spreads)
     # 1. robust stage, the loss threshold following the robust spread of the residuals
     if loss != "linear":
-        first = _accumulate(blocks, items, x, free, "linear", None, False, st.chunk_size)
-        spreads = _spreads(blocks, first.s)
         for stage in (("huber",) if loss == "huber" else ("huber", "cauchy")):
             for _ in range(_MAX_SCALE_ROUNDS):
-                scales = [None if sp is None else st.loss_scale * sp for sp in spreads]
-                x, cur, k, conv = _lm(blocks, items, x, free, stage, scales, st, tol=max(st.tol, st.robust_tol))
+                x, cur, k, conv = _lm(blocks, items, x, free, stage, scales, wts, st, tol=max(st.tol, st.robust_tol))
                 iters += k
                 new = _spreads(blocks, cur.s)
                 stable = all(o is None or abs(nw / o - 1.0) <= _SCALE_STABLE for o, nw in zip(spreads, new))
                 spreads = new
+                wts, scales = weighting(spreads)
                 if stable:
                     break
-        scales = [None if sp is None else st.loss_scale * sp for sp in spreads]
     robust_final = st.reject_sigma is None and loss != "linear"
-    reasons = static
-    # 2.-3. rejection and plain least squares on the kept items until the kept set is stable
+    reasons, rej_spread = static, spreads
+    # 2.-3. rejection and plain least squares on the kept items until the kept set (and, with
+    # several observation types, their weights: variance components) no longer change
+    weights_stable = True
     for round_ in range(_MAX_REJECTION_ROUNDS):
         for blk, idx in zip(blocks, usable_idx):
             blk.prepare_final(x, idx)
-        new_reasons, rej_spread = _reject(blocks, x, usable_idx, kept, static, st.reject_sigma)
+        new_reasons, new_spread = _reject(blocks, x, usable_idx, kept, static, st.reject_sigma)
         new_kept = [r == "" for r in new_reasons]
         _check_enough(blocks, new_kept, P, "rejection left")
         for blk, k in zip(blocks, new_kept):
             blk.check_kept(k)
-        if round_ > 0 and all(np.array_equal(a, b) for a, b in zip(new_kept, kept)):
+        if round_ > 0 and weights_stable and all(np.array_equal(a, b) for a, b in zip(new_kept, kept)):
             break
-        kept, reasons = new_kept, new_reasons
+        kept, reasons, rej_spread = new_kept, new_reasons, new_spread
         items = [np.flatnonzero(k) for k in kept]
         if robust_final:
-            x, cur, k, conv = _lm(blocks, items, x, free, loss, scales, st, tol=st.tol)
+            x, cur, k, conv = _lm(blocks, items, x, free, loss, scales, wts, st, tol=st.tol)
         else:
-            x, cur, k, conv = _lm(blocks, items, x, free, "linear", None, st, tol=st.tol)
+            x, cur, k, conv = _lm(blocks, items, x, free, "linear", None, wts, st, tol=st.tol)
+            if several:
+                new_wts = _variance_components(blocks, items, cur, wts)
+                weights_stable = all(abs(n / o - 1.0) <= _WEIGHTS_STABLE for n, o in zip(new_wts, wts))
+                wts_used, wts = wts, new_wts
         iters += k
+    if several and not robust_final:
+        wts = wts_used          # the covariance with the weights of the last solve
     # 4. the covariance of the final estimate
-    final = _accumulate(blocks, items, x, free, "linear", None, True, st.chunk_size)
+    final = _accumulate(blocks, items, x, free, "linear", None, True, st.chunk_size, wts)
     A = final.A
     m = int(sum(len(i) * blk.k for blk, i in zip(blocks, items)))
     dof = m - P
-    vf = float(sum(final.chi2)) / dof if dof > 0 else float("nan")
+    vf = float(sum(w * c for w, c in zip(wts, final.chi2))) / dof if dof > 0 else float("nan")
+    Ainv, singular = invert_information(A)
     if robust_final:
-        H, G, n_obs = _sandwich(blocks, items, x, free, loss, scales, st.chunk_size)
+        H, G, n_obs = _sandwich(blocks, items, x, free, loss, scales, st.chunk_size, wts)
         Hinv, singular = invert_information(H)
         corr = n_obs / (n_obs - P) if n_obs > P else 1.0
         cov = Hinv @ (G * corr) @ Hinv
     else:
-        Ainv, singular = invert_information(A)
         cov = Ainv * (vf if math.isfinite(vf) else 1.0)
+    block_s0 = []
+    for blk, idx, c2, A_b in zip(blocks, items, final.chi2, final.A_blocks):
+        r_b = len(idx) * blk.k - float(np.sum(Ainv * A_b))
+        block_s0.append(None if not blk.robust else (math.sqrt(c2 / r_b) if several and r_b > 0 else
+                                                      (math.sqrt(vf) if vf >= 0 else float("nan"))))
     return Solution(x=x, free=free, kept=kept, reasons=reasons, information=A, covariance=cov, variance_factor=vf,
                     n_residuals=m, singular=singular, robust_final=robust_final, spread=rej_spread,
-                    block_chi2=list(final.chi2), block_m=[len(i) * blk.k for blk, i in zip(blocks, items)],
+                    block_weight=list(wts), block_sigma0=block_s0, block_chi2=list(final.chi2),
+                    block_m=[len(i) * blk.k for blk, i in zip(blocks, items)],
                     iterations=iters, converged=conv, settings=st)
 
 
@@ -723,12 +780,11 @@ def fit_warnings(sol: Solution, space: ParameterSpace, blocks: Sequence[Residual
         out.append(f"the residuals are {s0:.2g} times the a-priori sigmas (sigma0 {s0:.3g}): the reported sigmas are "
                    f"scaled by it and the robust loss and rejection by the residuals' own spread, but check the "
                    f"noise model")
-    robust = [(blk, c, m) for blk, c, m in zip(blocks, sol.block_chi2, sol.block_m) if blk.robust and m > 0]
-    if len(robust) > 1:
-        f = {blk.label: math.sqrt(c / m) for blk, c, m in robust}
+    f = {blk.label: s for blk, s in zip(blocks, sol.block_sigma0) if blk.robust and s is not None and math.isfinite(s)}
+    if len(f) > 1:
         lo, hi = min(f.values()), max(f.values())
         if lo > 0 and hi / lo > 2.0:
             each = ", ".join(f"{lab} {v:.3g}" for lab, v in f.items())
-            out.append(f"the residuals over their a-priori sigmas differ between the observation types ({each} "
-                       f"RMS): their relative weights are off; rescale the a-priori sigmas")
+            out.append(f"the residuals over their a-priori sigmas differ between the observation types ({each}): "
+                       f"each type was weighted by its own variance, but check their a-priori sigmas")
     return out

@@ -137,7 +137,8 @@ class JointCalibrator(LsqCalibrator):
         R = self.result_
         R.residuals["pings"] = {"rms_s": float(np.sqrt(np.mean(res_s ** 2))) if len(res_s) else None,
                                 "n_used": int(kept.sum()), "transponder_id": transponder_id,
-                                "robust_spread": float(self.solution_.spread[b])}
+                                "robust_spread": float(self.solution_.spread[b]),
+                                "sigma0": self.solution_.block_sigma0[b]}
         R.rejected["pings"] = rejection_counts(reasons)
         R.settings.update({"pings": True, "sound_model": self.sound_model, "fit_bias": self.fit_bias,
                            "bias_s": self.bias_s, "fit_sound_speed": self.fit_sound_speed,

@@ -540,7 +540,8 @@ class LsqCalibrator(FitOptions):
         mean_rho = float(rho_k.mean()) if len(e) else float("nan")
         residuals = {"rms_m": dict(zip("xyz", map(float, rms))),
                      "rms_pct_slant_range": dict(zip("xyz", (float(100 * v / mean_rho) for v in rms))),
-                     "mean_slant_range_m": mean_rho, "n_used": int(kept.sum()), "robust_spread": float(sol.spread[0])}
+                     "mean_slant_range_m": mean_rho, "n_used": int(kept.sum()), "robust_spread": float(sol.spread[0]),
+                     "sigma0": _num(sol.block_sigma0[0])}
         rejected = {**rejection_counts(reasons), "bound_sigma": self.reject_sigma}
         lines = []
         for lab, idx in survey.line_indices().items():
