@@ -14,7 +14,7 @@ from scipy.optimize import least_squares
 from usblcal.cli import main
 from usblcal.correct.soundspeed import RayTrace
 from usblcal.design.plan import cramer_rao, plan_scenario
-from usblcal.estimate import backbone, boxin, joint, lsq
+from usblcal.estimate import backbone, boxin, lsq
 from usblcal.estimate.backbone import PriorBlock, SolveSettings, robust_spread
 from usblcal.estimate.boxin import BoxIn, PingBlock, PingObservations
 from usblcal.estimate.joint import JointCalibrator

@@ -29,7 +29,7 @@ def add_fit_args(g, *, loss_scale_default: str, reject_aliases: tuple[str, ...] 
                    help=f"{what}robust loss threshold, in robust spreads of the residuals (default {loss_scale_default})")
     g.add_argument("--reject-sigma", *reject_aliases, dest="reject_sigma", type=float, default=4.0, metavar="K",
                    help=f"{what}reject what exceeds K robust spreads of the residuals (default 4; 0: no rejection, the "
-                        f"robust fit is final)" + (f"; also {', '.join(reject_aliases)}" if reject_aliases else ""))
+                        f"robust fit is final)")
 
 
 def fit_options(args) -> dict:

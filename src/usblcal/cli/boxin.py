@@ -25,7 +25,7 @@ def add_sound_args(p) -> None:
                    help="known travel-time bias (turn-around delay), s: subtracted; the start value with --turnaround")
     p.add_argument("--scale", action="store_true", help="solve a sound-speed scale")
     p.add_argument("--sigma-travel-time", "--sigma", dest="sigma_travel_time", type=float, default=5e-5, metavar="S",
-                   help="a-priori two-way time sigma, s (default 5e-5; also --sigma)")
+                   help="a-priori two-way time sigma, s (default 5e-5)")
 
 
 def read_profile(args):

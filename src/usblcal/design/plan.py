@@ -29,6 +29,7 @@ spec                               pattern
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Sequence
 
 import numpy as np
 
@@ -90,9 +91,9 @@ def parse_pattern(spec: str, depth_m: float, prefix: str = "") -> list:
     raise ValueError(f"unknown pattern {spec!r}: use seed, line:, lines:, circle:, spin, cardinal:, box:")
 
 
-def plan_scenario(patterns, depth_m: float = SEED_DEPTH_M, noise: Noise | None = None,
-                  misalignment_deg=SEED_MISALIGNMENT_DEG, lever_arm_b=(3.5, -2.0, -7.0),
-                  fix_interval_s: float | None = None) -> Scenario:
+def plan_scenario(patterns: str | Sequence[str], depth_m: float = SEED_DEPTH_M, noise: Noise | None = None,
+                  misalignment_deg: Sequence[float] = SEED_MISALIGNMENT_DEG,
+                  lever_arm_b: Sequence[float] = (3.5, -2.0, -7.0), fix_interval_s: float | None = None) -> Scenario:
     """A scenario with the transponder at (0, 0, -depth) (local grid) and the given patterns.
 
     fix_interval_s: default 2 s at the seed's depth, scaled with depth (so a line of
@@ -169,8 +170,8 @@ def crb_table(crb: CrbResult, title: str | None = None) -> str:
     return "\n".join(rows)
 
 
-def compare_patterns(specs, depth_m: float = SEED_DEPTH_M, calibrator: LsqCalibrator | None = None, seed: int = 0,
-                     **scenario_kw) -> str:
+def compare_patterns(specs: Sequence[str], depth_m: float = SEED_DEPTH_M, calibrator: LsqCalibrator | None = None,
+                     seed: int = 0, **scenario_kw) -> str:
     """Markdown table: one row per pattern spec, the bound of every free parameter and the
     number of warnings (poorly determined or inseparable parameters)."""
     cal = calibrator if calibrator is not None else LsqCalibrator()

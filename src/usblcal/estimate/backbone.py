@@ -40,6 +40,15 @@ A = sum J^T W J and g = sum J^T W r are accumulated block by block and, with
    re-checked until the kept set no longer changes. Covariance sigma0^2 A^-1, sigma0^2 =
    chi^2 / (m - P) the a-posteriori variance factor (m scalar residuals kept).
 
+With several robust blocks (observation types: fixes and pings in the joint fit), one
+variance factor for all would keep their a-priori relative weights, wrong whenever one
+type's a-priori sigma is off. So each type is weighted by its own variance: 1 / spread^2 in
+the robust stage, then, in the final stage, by its variance component chi^2_b / r_b (r_b =
+m_b - tr(A^-1 A_b) its redundancy, A_b its share of the normal matrix; Helmert's
+estimate), re-solved until the weights change by less than 1 %. Priors keep their weight.
+A single robust block keeps its a-priori weights (the variance factor scales the
+covariance, and says how far the a-priori sigma is off).
+
 With ``reject_sigma=None`` nothing is rejected for its size: the robust fit (at the
 data-scaled threshold) is the final estimate and its covariance is the sandwich
 H^-1 G H^-1 of the M-estimator (H the Hessian of the robust cost, G the outer product of
@@ -556,13 +565,15 @@ def _combine(names: tuple[str, ...], over: np.ndarray) -> np.ndarray:
     return table[over.astype(int) @ (1 << np.arange(c))]
 
 
-def _check_enough(blocks, kept, P, when: str) -> None:
+def _check_enough(blocks, kept, P, rejected: bool) -> None:
+    """ValueError unless the robust blocks' kept items give more scalar residuals than unknowns."""
     robust = [(blk, k) for blk, k in zip(blocks, kept) if blk.robust]
     total = sum(int(k.sum()) * blk.k for blk, k in robust)
     if total <= P:
         src = next((blk.source for blk, _ in robust if blk.source), "")
         what = ", ".join(f"{int(k.sum())} {blk.noun}" for blk, k in robust)
-        raise ValueError(f"{src + ': ' if src else ''}{when} only {what} for {P} parameters")
+        raise ValueError(f"{src + ': ' if src else ''}" + (f"rejection left only {what}" if rejected else
+                                                             f"only {what} usable") + f" for {P} parameters")
 
 
 def _reject(blocks, x, usable_idx, kept, static, bound_sigma):
@@ -600,13 +611,13 @@ def solve(blocks: Sequence[ResidualBlock], x0: np.ndarray, free: Sequence[int],
     static = [np.asarray(blk.usable(), dtype=object).copy() for blk in blocks]
     usable_idx = [np.flatnonzero(r == "") for r in static]
     kept = [r == "" for r in static]
-    _check_enough(blocks, kept, P, "usable:")
+    _check_enough(blocks, kept, P, rejected=False)
     for blk, k in zip(blocks, kept):
         blk.check_kept(k)
     items = usable_idx
     iters, conv = 0, True
     loss = st.loss
-    # observation types weighted by their own robust spread when there are several
+    # several observation types: each weighted by its own robust spread, then variance component
     several = sum(blk.robust for blk in blocks) > 1
 
     def weighting(spreads):
@@ -639,7 +650,7 @@ def solve(blocks: Sequence[ResidualBlock], x0: np.ndarray, free: Sequence[int],
             blk.prepare_final(x, idx)
         new_reasons, new_spread = _reject(blocks, x, usable_idx, kept, static, st.reject_sigma)
         new_kept = [r == "" for r in new_reasons]
-        _check_enough(blocks, new_kept, P, "rejection left")
+        _check_enough(blocks, new_kept, P, rejected=True)
         for blk, k in zip(blocks, new_kept):
             blk.check_kept(k)
         if round_ > 0 and weights_stable and all(np.array_equal(a, b) for a, b in zip(new_kept, kept)):
