@@ -15,7 +15,7 @@ from usblcal.cli import main
 from usblcal.correct.soundspeed import RayTrace
 from usblcal.design.plan import cramer_rao, plan_scenario
 from usblcal.estimate import backbone, boxin, lsq
-from usblcal.estimate.backbone import PriorBlock, SolveSettings, robust_spread
+from usblcal.estimate.backbone import PriorBlock, SolveSettings, invert_information, robust_spread
 from usblcal.estimate.boxin import BoxIn, PingBlock, PingObservations
 from usblcal.estimate.joint import JointCalibrator
 from usblcal.estimate.lsq import LSQ_SPACE, OUTPUT_NAMES, PARAM_NAMES, LsqCalibrator
@@ -313,8 +313,21 @@ def test_cramer_rao_shares_the_fit_path():
     s0 = math.sqrt(est.solution_.variance_factor)
     for n in crb.names:
         assert est.sigma_[n] / s0 == pytest.approx(crb.sigma[n], rel=1e-3), n
-    one = cramer_rao(plan_scenario("line:30,8"), LsqCalibrator(range_scale=True, latency=True))
-    assert any("singular" in w or "not separable" in w for w in one.warnings)
+    one = cramer_rao(plan_scenario("line:30,8"))
+    assert any("gamma_deg is not separable" in w for w in one.warnings)
+
+
+def test_singular_normal_equations_are_said():
+    J = np.array([[1.0, 2.0, 0.0], [2.0, 4.0, 0.0], [0.0, 0.0, 3.0], [1.0, 2.0, 1.0]])   # column 2 = 2 x column 1
+    A = J.T @ J
+    inv, singular = invert_information(A)
+    assert singular
+    np.testing.assert_allclose(A @ inv @ A, A, atol=1e-9)          # a generalised inverse
+    inv, singular = invert_information(J[:, 1:].T @ J[:, 1:])
+    assert not singular
+    space = backbone.ParameterSpace([backbone.Param("a_m"), backbone.Param("b_m"), backbone.Param("c_m")])
+    unc = backbone.uncertainty(np.eye(3), space, [0, 1, 2])
+    assert backbone.parameter_warnings(space, [0, 1, 2], unc, singular=True)[0] == backbone.SINGULAR_WARNING
 
 
 # ---- command line -----------------------------------------------------------------------------
