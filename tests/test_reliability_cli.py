@@ -627,15 +627,17 @@ BAD = {
         "loss_scale": [0, NAN, INF], "reject_sigma": [0, -4, NAN], "max_iter": [0, NAN, 1.5], "tol": [0, NAN, -1],
         "warn_sigma": [{"angle_deg": NAN}, {"nope": 1}, "x"], "warn_correlation": [NAN, 1.5, -0.1],
         "start_deg": [(NAN, 0, 0), (0, 0), (1e4, 0, 0)], "sigma_heading_deg": [-1, NAN], "sigma_pitch_deg": [-1, INF],
-        "sigma_roll_deg": [NAN, 100], "sigma_gnss_h_m": [-1, NAN], "sigma_gnss_v_m": [INF, -0.1]}),
+        "sigma_roll_deg": [NAN, 100], "sigma_gnss_h_m": [-1, NAN], "sigma_gnss_v_m": [INF, -0.1],
+        "chunk_size": [0, 2.5, NAN]}),
     "JointCalibrator": (JointCalibrator, {
         "sound_model": ["sonar"], "speed_mps": [NAN, 0, 15.0, 1e5], "fit_bias": ["yes"], "bias_s": [NAN, 100],
-        "fit_sound_speed": [2], "sigma_travel_time_s": [0, NAN, -1], "ping_loss": ["l2"], "ping_reject_at": [0, NAN],
+        "fit_sound_speed": [2], "sigma_travel_time_s": [0, NAN, -1],
         "lsq_settings": [{"sigma_range_m": NAN}, {"bogus": 1}]}),
     "BoxIn": (BoxIn, {
         "model": ["sonar"], "speed_mps": [NAN, 10.0], "fit_bias": ["no"], "fit_scale": [1], "fit_lever_arm": ["x"],
-        "sigma_travel_time_s": [0, NAN], "loss": ["l2"], "f_scale": [0, NAN], "reject_at": [0, -1, NAN],
-        "max_nfev": [0, NAN], "correlation_warn": [NAN, 2], "initial_n": [{"T1": (NAN, 0, 0)}, [1, 2, 3]],
+        "sigma_travel_time_s": [0, NAN], "loss": ["l2"], "loss_scale": [0, NAN], "reject_sigma": [0, -1, NAN],
+        "max_iter": [0, NAN], "warn_correlation": [NAN, 2], "tol": [0, -1, NAN], "warn_sigma": [{"nope": 1}],
+        "chunk_size": [0, 2.5], "initial_n": [{"T1": (NAN, 0, 0)}, [1, 2, 3]],
         "bias_s": [NAN, {"T1": INF}, 1e3]}),
     "StudyConfig": (StudyConfig, {
         "name": [3], "depth_m": [0, NAN, -300, 1e6], "d_ratio": [NAN, -0.1], "n_lines": [0, 9, 2.5], "sigma_range_m": [0, NAN],

@@ -8,8 +8,8 @@ from ..api import calibrate
 from ..estimate.seed import ROLL_FROM
 from ..read.survey import read_survey
 from ..report.tables import iteration_table, lines_table, positioning_table
-from ._args import (add_comment_arg, comment_prefix, input_file, integer, lever_arm, number, output_file, output_text,
-                    position, vector3)
+from ._args import (add_comment_arg, add_fit_args, comment_prefix, fit_options, input_file, integer, lever_arm, number,
+                    output_file, output_text, position, vector3)
 from ._output import print_warnings_and_write_json, shown
 
 
@@ -37,7 +37,8 @@ def register(sub):
                                 "default), mean Z (eq 13) or both"),
                  p.add_argument("--tol", type=number(_check.TOL_DEG), metavar="DEG",
                                 help="seed method: stop when all increments are below (deg; default 0.001)")]
-    p.add_argument("--max-iter", type=integer(_check.ITERATIONS), default=50, help="iteration limit per line")
+    p.add_argument("--max-iter", type=integer(_check.ITERATIONS), default=50,
+                   help="iteration limit per line (seed) or per least-squares solve (lsq), default 50")
     p.add_argument("--report", type=output_file, metavar="OUT.html", help="write the HTML calibration report (docs/report.md)")
     p.add_argument("--json", type=output_text, metavar="OUT",
                    help="write the result (docs/json-result.md) to OUT ('-': standard output)")
@@ -80,7 +81,7 @@ def ping_options(args) -> dict:
     return dict(pings=read_pings(args.pings, comment_prefix=comment_prefix(args)), svp=read_profile(args), surface_height=args.surface_height,
                 transponder_id=args.transponder_id, sound_model=args.model, speed_mps=args.sound_speed,
                 fit_bias=args.turnaround, bias_s=args.delay, fit_sound_speed=args.scale,
-                sigma_travel_time_s=args.sigma, ping_loss=args.loss, ping_reject_at=args.reject)
+                sigma_travel_time_s=args.sigma_travel_time)
 
 
 def resolve_transponder(args) -> tuple[float, float, float]:
@@ -96,17 +97,13 @@ def resolve_transponder(args) -> tuple[float, float, float]:
 
 
 def add_lsq_args(p):
-    """Options of the joint least squares (also used by ``usblcal plan``); returns the group."""
-    from ..estimate.lsq import LOSSES
+    """Options of the joint least squares (``usblcal plan`` takes its model options); returns the group."""
     g = p.add_argument_group("joint least squares (--method lsq)")
     g.add_argument("--method", choices=("seed", "lsq"), default="seed",
                    help="seed: the seed's per-line method (default); lsq: joint least squares over all fixes")
     add_lsq_model_args(g)
-    g.add_argument("--loss", choices=LOSSES, default="huber", help="lsq: robust loss of the first stage (default huber)")
-    g.add_argument("--loss-scale", type=number(_check.K_SIGMA), default=3.0,
-                   help="lsq: robust loss scale (fix Mahalanobis norm), default 3")
-    g.add_argument("--reject", type=number(_check.K_SIGMA), default=4.0, metavar="K",
-                   help="lsq: reject fixes whose normalised range or angular residual exceeds K (default 4)")
+    add_fit_args(g, loss_scale_default="3, on the fixes' Mahalanobis norms", reject_aliases=("--reject",),
+                 what="lsq: ")
     return g
 
 
@@ -141,8 +138,7 @@ def lsq_options(args) -> dict:
                 latency=args.latency, sigma_range_m=args.sigma_range, sigma_angle_deg=args.sigma_angle,
                 sigma_heading_deg=args.sigma_heading, sigma_pitch_deg=args.sigma_pitch_roll,
                 sigma_roll_deg=args.sigma_pitch_roll, sigma_gnss_h_m=args.sigma_gnss[0], sigma_gnss_v_m=args.sigma_gnss[1],
-                loss=getattr(args, "loss", "huber"), loss_scale=getattr(args, "loss_scale", 3.0),
-                reject_sigma=getattr(args, "reject", 4.0))
+                **(fit_options(args) if hasattr(args, "reject_sigma") else {}))
 
 
 def _run_lsq(args, survey) -> int:
