@@ -128,7 +128,11 @@ def test_eq13_without_a_real_root_is_clipped_and_flagged():
 def test_roll_from_x_lines_carry_no_warning_in_seed_geometry():
     sim = simulate_survey(seed_trial(), np.random.default_rng(9))
     est = SeedEstimator(roll_from="x").fit(sim.survey, sim.truth["transponder_n"], sim.truth["lever_arm_b"])
-    assert not est.result_.warnings
+    assert not any(ln.warnings for ln in est.result_.lines)
+    # the seed's lines run 300 m either side at 297 m: balanced, but beyond half the depth, and
+    # no profile was given: the one warning is the refraction geometry's (docs/sound-speed.md)
+    assert len(est.result_.warnings) == 1 and "beyond 0.5 x the water depth" in est.result_.warnings[0]
+    assert not est.geometry_check_.unbalanced()
 
 
 def test_settings_are_validated():

@@ -32,6 +32,7 @@ __all__ = [
     "C_nb2attitude",
     "misalignment2C_bt",
     "C_bt2misalignment",
+    "misalignment_derivatives",
     "georeference",
     "predict_fix",
     "levelled2raw",
@@ -160,6 +161,22 @@ def C_bt2misalignment(C_bt: ArrayLike, degrees: bool = True) -> tuple[Array, Arr
     if degrees:
         return np.rad2deg(a), np.rad2deg(b), np.rad2deg(g)
     return a, b, g
+
+
+#: Generators of rot_x, rot_y, rot_z: d rot_k(a) / da = K_k rot_k(a) = rot_k(a) K_k.
+_KX = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+_KY = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
+_KZ = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+
+
+def misalignment_derivatives(alpha: ArrayLike, beta: ArrayLike, gamma: ArrayLike, degrees: bool = True) -> Array:
+    """d C_bt / d(alpha, beta, gamma) per radian, stacked on the first axis: (3, 3, 3) for
+    scalar angles. C_bt = Rz(alpha) Rx(beta) Ry(gamma) (transceiver -> body), so
+    dC/dalpha = K_z C, dC/dbeta = Rz(alpha) K_x Rx(beta) Ry(gamma), dC/dgamma = C K_y
+    with K the rotation generators. Angles in degrees unless ``degrees=False``."""
+    C = misalignment2C_bt(alpha, beta, gamma, degrees)
+    Rz = rot_z(alpha, degrees)
+    return np.stack([_KZ @ C, Rz @ _KX @ Rz.T @ C, C @ _KY])
 
 
 def _apply(C: Array, v: Array) -> Array:

@@ -34,7 +34,8 @@ import numpy as np
 from ..read.svp import SoundSpeedProfile
 
 __all__ = ["OneWay", "ConstantSpeed", "HarmonicMean", "RayTrace", "MODELS", "make_model", "layers_of",
-           "ray_distance_time", "eigenray", "mean_slowness", "straight_time"]
+           "ray_distance_time", "eigenray", "mean_slowness", "straight_time", "speed_gradient",
+           "mean_slowness_gradient"]
 
 MODELS = ("constant", "harmonic", "raytrace")
 _PAD_M = 1.0e5   # the constant-speed extensions above the first and below the last sample
@@ -65,6 +66,16 @@ def _speed(lay: Layers, z: np.ndarray) -> np.ndarray:
     """Sound speed at depths z (the layered profile, constant beyond its ends)."""
     k = np.clip(np.searchsorted(lay.top, z, side="right") - 1, 0, len(lay.top) - 1)
     return lay.c_top[k] + lay.grad[k] * (np.clip(z, lay.top[k], lay.bottom[k]) - lay.top[k])
+
+
+def speed_gradient(profile_or_layers, z) -> tuple[np.ndarray, np.ndarray]:
+    """Sound speed (m/s) and its depth gradient dc/dz (1/s) at depths z (positive down), (N,)
+    each: the layered profile, constant beyond its ends (gradient 0 there). At a sample depth
+    the gradient is the one of the layer below it."""
+    lay = _as_layers(profile_or_layers)
+    z = np.atleast_1d(np.asarray(z, dtype=float))
+    k = np.clip(np.searchsorted(lay.top, z, side="right") - 1, 0, len(lay.top) - 1)
+    return _speed(lay, z), lay.grad[k]
 
 
 def _spanned(lay: Layers, z1: np.ndarray, z2: np.ndarray) -> Layers:
@@ -159,6 +170,22 @@ def mean_slowness(profile_or_layers, z_a, z_b) -> np.ndarray:
     z1, z2 = np.minimum(z_a, z_b), np.maximum(z_a, z_b)
     z2e = np.where(z2 - z1 < 1e-3, z1 + 1e-3, z2)
     return _slowness_integral(*_boundaries(lay, z1, z2e)) / (z2e - z1)
+
+
+def mean_slowness_gradient(profile_or_layers, z_a, z_b) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The mean slowness m of :func:`mean_slowness` and its derivatives dm/dz_a, dm/dz_b (s/m^2):
+    m = (I(z_b) - I(z_a)) / (z_b - z_a) with I the slowness integral, so dm/dz_b =
+    (1/c(z_b) - m) / (z_b - z_a) and dm/dz_a = (m - 1/c(z_a)) / (z_b - z_a); 0 where the depths
+    are within 1 mm."""
+    lay = _as_layers(profile_or_layers)
+    z_a, z_b = np.broadcast_arrays(np.atleast_1d(np.asarray(z_a, dtype=float)), np.atleast_1d(np.asarray(z_b, dtype=float)))
+    m = mean_slowness(lay, z_a, z_b)
+    dz = z_b - z_a
+    thick = np.abs(dz) >= 1e-3
+    safe = np.where(thick, dz, 1.0)
+    dm_dzb = np.where(thick, (1.0 / _speed(lay, z_b) - m) / safe, 0.0)
+    dm_dza = np.where(thick, (m - 1.0 / _speed(lay, z_a)) / safe, 0.0)
+    return m, dm_dza, dm_dzb
 
 
 #: pings per block in :func:`eigenray` (keeps the (block, layers) arrays in cache)
@@ -283,13 +310,7 @@ class HarmonicMean:
         A, B, d, za, zb = _geometry(A_n, B_n, surface_height)
         D = np.linalg.norm(d, axis=1)
         u = d / np.maximum(D, 1e-300)[:, None]
-        m = mean_slowness(self.layers, za, zb)
-        dz = zb - za
-        thick = np.abs(dz) >= 1e-3
-        safe = np.where(thick, dz, 1.0)
-        # m = (I(zb) - I(za)) / (zb - za): dm/dzb = (1/c(zb) - m)/(zb - za), dm/dza = (m - 1/c(za))/(zb - za)
-        dm_dzb = np.where(thick, (1.0 / _speed(self.layers, zb) - m) / safe, 0.0)
-        dm_dza = np.where(thick, (m - 1.0 / _speed(self.layers, za)) / safe, 0.0)
+        m, dm_dza, dm_dzb = mean_slowness_gradient(self.layers, za, zb)
         up = np.array([0.0, 0.0, 1.0])
         gb = m[:, None] * u - (D * dm_dzb)[:, None] * up     # dz/dU = -1
         ga = -m[:, None] * u - (D * dm_dza)[:, None] * up

@@ -30,10 +30,12 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..correct.course import LineGeometry, line_geometry
-from ..frames import CONVENTION, misalignment2C_bt
+from ..correct.refraction import FixModel, GeometryCheck, geometry_check, straight_line_fixes
+from ..frames import CONVENTION, attitude2C_nb, misalignment2C_bt
 from ..read.survey import Survey
 
-__all__ = ["ROLL_FROM", "LineMoments", "LineResult", "SeedResult", "SeedEstimator", "line_moments", "roll_increment"]
+__all__ = ["ROLL_FROM", "LineMoments", "RefractedLine", "LineResult", "SeedResult", "SeedEstimator", "line_moments",
+           "roll_increment"]
 
 log = logging.getLogger(__name__)
 
@@ -90,6 +92,44 @@ def line_moments(geom: LineGeometry, r_t: np.ndarray) -> LineMoments:
 
 
 _YCOLS = np.r_[9:18, 28]
+
+
+class RefractedLine:
+    """The statistics of :meth:`LineMoments.stats` for fixes formed through a water column
+    (:class:`~usblcal.correct.refraction.FixModel`): each call turns every fix into its
+    straight-line equivalent with the C_bt given (the correction depends on it, so no moment
+    matrix can be gathered once) and forms q_i = A_i C_bt r_i + o_i from those.
+
+    Fixes without a straight-line equivalent are left out of that call's statistics;
+    ``rejected`` holds the counts by reason of the latest call.
+    """
+
+    def __init__(self, geom: LineGeometry, r_t: np.ndarray, C_nb: np.ndarray, transponder_n, model: FixModel):
+        self.geom, self.r_t, self.C_nb, self.model = geom, r_t, C_nb, model
+        self.T = np.asarray(transponder_n, dtype=float)
+        self.n = len(r_t)
+        self._A = geom.A_cb
+        self._o = geom.offset_c
+        self.rejected: dict[str, int] = {}
+
+    def corrected(self, C: np.ndarray) -> np.ndarray:
+        """q_i (N_ok, 3) in c of the fixes that have a straight-line equivalent under C."""
+        sl = straight_line_fixes(self.model, self.r_t, self.T, self.geom.p_tr_n, self.C_nb, C)
+        self.rejected = sl.rejected()
+        ok = sl.ok
+        return np.einsum("nij,nj->ni", self._A[ok], sl.r_t[ok] @ C.T) + self._o[ok]
+
+    def stats(self, C: np.ndarray) -> tuple[float, float, float, float, float]:
+        """(mean X, mean Z, dX/dY, dZ/dY, var Y), as :meth:`LineMoments.stats`."""
+        q = self.corrected(C)
+        if len(q) < 2:
+            raise ValueError(f"fewer than 2 fixes of {self.n} have a straight-line equivalent through the profile "
+                             f"({self.rejected}): the profile, depths or options do not fit these fixes")
+        mean = q.mean(axis=0)
+        dq = q - mean
+        var_y = float(dq[:, 1] @ dq[:, 1]) / len(q)
+        return (float(mean[0]), float(mean[2]), float(dq[:, 0] @ dq[:, 1]) / len(q) / var_y,
+                float(dq[:, 2] @ dq[:, 1]) / len(q) / var_y, var_y)
 
 
 def _C_bt(a: float, b: float, g: float) -> np.ndarray:
@@ -185,6 +225,9 @@ class SeedResult:
     warnings: list[str] = field(default_factory=list)
     method: str = METHOD
     convention: str = CONVENTION
+    #: the fix model used (:meth:`FixModel.describe`, None: straight lines) and the
+    #: refraction geometry check (:meth:`GeometryCheck.to_dict`); docs/sound-speed.md
+    sound_speed: dict | None = None
 
     @property
     def C_bt(self) -> np.ndarray:
@@ -201,7 +244,7 @@ class SeedResult:
             "lines_used": self.lines_used, "tol_deg": self.tol_deg, "max_iter": self.max_iter,
             "transponder_n": list(self.transponder_n), "lever_arm_b": list(self.lever_arm_b),
             "warnings": list(self.warnings), "usblcal_version": __version__,
-            "lines": [ln.to_dict() for ln in self.lines],
+            "lines": [ln.to_dict() for ln in self.lines], "sound_speed": self.sound_speed,
         }
 
 
@@ -213,12 +256,19 @@ class SeedEstimator:
     ``ill_conditioned_ratio``: with roll from Z, a line where |P_Tz| exceeds this many
     times |d| is reported as ill-conditioned (the seed's Table 4 finding).
 
+    ``refraction``: a :class:`~usblcal.correct.refraction.FixModel` when the fixes were formed
+    through a water column (a profile given): each fix is then turned into its straight-line
+    equivalent with the current misalignment inside the iteration (:class:`RefractedLine`);
+    None (default): the fixes are straight lines and the one-pass moments are used.
+
     Fitted attributes: ``result_`` (:class:`SeedResult`), ``misalignment_`` (alpha, beta,
-    gamma in degrees), ``C_bt_``, ``geometry_`` (label -> :class:`LineGeometry`).
+    gamma in degrees), ``C_bt_``, ``geometry_`` (label -> :class:`LineGeometry`),
+    ``geometry_check_`` (:class:`~usblcal.correct.refraction.GeometryCheck`: when ray bending
+    can bias the result; its warnings join the result's when no profile is given).
     """
 
     def __init__(self, roll_from: str = "x", tol_deg: float = 1e-3, max_iter: int = 50,
-                 ill_conditioned_ratio: float = 5.0):
+                 ill_conditioned_ratio: float = 5.0, refraction: FixModel | None = None):
         if roll_from not in ROLL_FROM:
             raise ValueError(f"roll_from must be one of {ROLL_FROM}, got {roll_from!r}")
         if not tol_deg > 0:
@@ -229,9 +279,12 @@ class SeedEstimator:
         self.tol_deg = float(tol_deg)
         self.max_iter = int(max_iter)
         self.ill_conditioned_ratio = float(ill_conditioned_ratio)
+        if refraction is not None and not isinstance(refraction, FixModel):
+            raise TypeError("refraction must be a usblcal.correct.refraction.FixModel (or None)")
+        self.refraction = refraction
 
-    def fit_line(self, label: str, geom: LineGeometry, moments: LineMoments) -> LineResult:
-        """Iterate eqs 9-13 on one line's moments."""
+    def fit_line(self, label: str, geom: LineGeometry, moments: LineMoments | RefractedLine) -> LineResult:
+        """Iterate eqs 9-13 on one line's moments (or its :class:`RefractedLine`)."""
         a = b = g = 0.0   # radians
         d, P_Tz = geom.d_m, geom.P_Tz_m
         history = [dict(k=0, d_alpha=None, d_beta=None, d_gamma=None, alpha=0.0, beta=0.0, gamma=0.0)]
@@ -301,9 +354,23 @@ class SeedEstimator:
             geom = line_geometry(survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever,
                                  time=survey.time[idx])
             geoms[label] = geom
-            results.append(self.fit_line(label, geom, line_moments(geom, survey.r_t[idx])))
+            if self.refraction is None:
+                results.append(self.fit_line(label, geom, line_moments(geom, survey.r_t[idx])))
+                continue
+            C_nb = attitude2C_nb(survey.heading[idx], survey.pitch[idx], survey.roll[idx])
+            line = RefractedLine(geom, survey.r_t[idx], C_nb, T, self.refraction)
+            res = self.fit_line(label, geom, line)
+            if line.rejected:
+                res.warnings.append(f"line {label}: {sum(line.rejected.values())} of {line.n} fixes have no straight-line "
+                                    f"equivalent through the profile and were left out of its estimate ("
+                                    + "; ".join(f"{v}: {k}" for k, v in line.rejected.items()) + ")")
+            results.append(res)
         self.geometry_ = geoms
         self.result_ = combine_lines(results, self, tuple(T), tuple(lever))
+        self.geometry_check_: GeometryCheck = geometry_check(geoms, T)
+        self.result_.warnings.extend(self.geometry_check_.warnings(profile_given=self.refraction is not None))
+        self.result_.sound_speed = {"model": None if self.refraction is None else self.refraction.describe(),
+                                    "geometry": self.geometry_check_.to_dict()}
         self.misalignment_ = (self.result_.alpha_deg, self.result_.beta_deg, self.result_.gamma_deg)
         self.C_bt_ = self.result_.C_bt
         return self

@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
+from ..correct.refraction import FixModel, predict_fixes
 from ..frames import attitude2C_nb, misalignment2C_bt, predict_fix
 from ..read.survey import Survey
 
@@ -40,7 +41,11 @@ SEED_COURSES_DEG = (358.5, 180.0, 90.0, 270.0, 45.0, 225.0, 135.0, 315.0)
 
 @dataclass
 class LinePlan:
-    """One planned line: direction, signed pass distance, length, speed and track shape."""
+    """One planned line: direction, signed pass distance, length, speed and track shape.
+
+    The line runs from ``start_m`` to ``end_m`` along the course, measured from the closest
+    approach to the transponder (negative: before it); by default from -half_length_m to
+    +half_length_m. Asymmetric extents (e.g. -400 to +800) are unbalanced lines."""
 
     label: str
     course_deg: float
@@ -51,6 +56,17 @@ class LinePlan:
     wander_wavelength_m: float = 250.0
     arc_sagitta_m: float = 0.0
     crab_deg: float = 0.0
+    start_m: float | None = None
+    end_m: float | None = None
+
+    @property
+    def extent_m(self) -> tuple[float, float]:
+        """(start, end) along the course from the closest approach, m."""
+        a = -self.half_length_m if self.start_m is None else float(self.start_m)
+        b = self.half_length_m if self.end_m is None else float(self.end_m)
+        if not b > a:
+            raise ValueError(f"line {self.label}: end_m ({b}) must exceed start_m ({a})")
+        return a, b
 
 
 @dataclass
@@ -103,9 +119,14 @@ class Scenario:
     #: USBL-to-navigation latency (s): the fix stamped t was measured where the vessel was
     #: at t + latency_s by the navigation and attitude streams (0: none).
     latency_s: float = 0.0
+    #: Fixes formed through a water column (ray bending, face speed, system speed;
+    #: docs/sound-speed.md); None: straight lines, the exact geometric vector.
+    refraction: FixModel | None = None
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        d = asdict(replace(self, refraction=None))
+        d["refraction"] = None if self.refraction is None else self.refraction.describe()
+        return d
 
 
 @dataclass
@@ -183,14 +204,16 @@ def _track(plan, sc: "Scenario", t0: float, rng: np.random.Generator, shift: flo
     (the track evaluated ``shift`` seconds after each recorded epoch)."""
     dt = sc.fix_interval_s
     if isinstance(plan, LinePlan):
-        n = int(math.floor(2 * plan.half_length_m / (plan.speed_mps * dt))) + 1
+        s0, s1 = plan.extent_m
+        half, mid = (s1 - s0) / 2, (s0 + s1) / 2
+        n = int(math.floor(2 * half / (plan.speed_mps * dt))) + 1
         t = t0 + dt * np.arange(n) + shift
-        s = -plan.half_length_m + plan.speed_mps * (t - t0)
+        s = s0 + plan.speed_mps * (t - t0)
         ph = rng.uniform(0, 2 * np.pi)
         k = 2 * np.pi / plan.wander_wavelength_m
-        u = s / plan.half_length_m
+        u = (s - mid) / half
         cross = plan.offset_m + plan.wander_m * np.sin(k * s + ph) + plan.arc_sagitta_m * (1 - u * u)
-        dcross = plan.wander_m * k * np.cos(k * s + ph) - 2 * plan.arc_sagitta_m * u / plan.half_length_m
+        dcross = plan.wander_m * k * np.cos(k * s + ph) - 2 * plan.arc_sagitta_m * u / half
         th = math.radians(plan.course_deg)
         x_c, y_c = np.array([math.cos(th), -math.sin(th)]), np.array([math.sin(th), math.cos(th)])
         h = cross[:, None] * x_c + s[:, None] * y_c
@@ -237,6 +260,16 @@ def _leg_truth(plan, sc: "Scenario", t0: float, rng: np.random.Generator, shift:
     return t, p, heading, pitch, roll, C_nb
 
 
+def _refracted_fixes(sc: "Scenario", label: str, T: np.ndarray, p: np.ndarray, C_nb: np.ndarray) -> np.ndarray:
+    """Fixes of one leg formed through ``sc.refraction`` (the transceiver at p + C_nb l)."""
+    p_tr = p + C_nb @ np.asarray(sc.lever_arm_b, dtype=float)
+    pred = predict_fixes(sc.refraction, T, p_tr, C_nb, sc.misalignment_deg)
+    if not pred.ok.all():
+        raise ValueError(f"leg {label}: {int((~pred.ok).sum())} of {len(p)} fixes have no direct ray through the profile "
+                         f"(a shadow zone or an impossible direction at the face); shorten the leg or change the profile")
+    return pred.r_t
+
+
 def simulate_survey(scenario: Scenario, rng: np.random.Generator) -> SimulatedSurvey:
     """Simulate ``scenario`` with the generator ``rng`` (the only source of randomness)."""
     if not isinstance(rng, np.random.Generator):
@@ -254,9 +287,12 @@ def simulate_survey(scenario: Scenario, rng: np.random.Generator) -> SimulatedSu
             twin = np.random.Generator(type(rng.bit_generator)())
             twin.bit_generator.state = state
             _, p_f, _, _, _, C_nb_f = _leg_truth(plan, sc, t0, twin, sc.latency_s)
+        else:
+            p_f, C_nb_f = p, C_nb
+        if sc.refraction is None:
             r_t = predict_fix(T, p_f, C_nb_f, sc.lever_arm_b, C_bt)
         else:
-            r_t = predict_fix(T, p, C_nb, sc.lever_arm_b, C_bt)
+            r_t = _refracted_fixes(sc, plan.label, T, p_f, C_nb_f)
         parts.append((plan.label, t, p, hd, pt, rl, r_t))
         t0 = t[-1] + sc.line_gap_s
     label = np.concatenate([np.full(len(q[1]), q[0]) for q in parts])
