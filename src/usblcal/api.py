@@ -16,6 +16,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .correct.refraction import FixModel, straight_line_survey
 from .estimate.lsq import LsqCalibrator, LsqResult
 from .estimate.seed import SeedEstimator, SeedResult
 from .frames import CONVENTION, misalignment2C_bt
@@ -42,19 +43,35 @@ class Calibration:
 
 
 def calibrate(survey: Survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0), *, roll_from: str = "x",
-              tol_deg: float = 1e-3, max_iter: int = 50, method: str = "seed", **lsq_options) -> Calibration:
+              tol_deg: float = 1e-3, max_iter: int = 50, method: str = "seed", refraction: FixModel | None = None,
+              **lsq_options) -> Calibration:
     """Estimate the misalignment of ``survey`` with the seed's line method (eqs 9-13), or with
     ``method="lsq"`` the joint least squares (``lsq_options``: :class:`LsqCalibrator` settings;
-    ``transponder_n`` is then the starting value unless the transponder is fixed)."""
+    ``transponder_n`` is then the starting value unless the transponder is fixed).
+
+    ``refraction``: how the USBL formed its fixes through the water column (a
+    :class:`~usblcal.correct.refraction.FixModel` with the sound-velocity profile;
+    docs/sound-speed.md); the seed method only, for now."""
+    if refraction is not None and method != "seed":
+        raise ValueError("the sound-speed model of the fixes (a profile for the fixes: --svp with the seed method) is "
+                         "not yet available with method 'lsq'; use the seed method, or run lsq without it (with "
+                         "pings, the profile serves their travel times)")
     if method == "lsq":
         return _calibrate_lsq(survey, transponder_n, lever_arm_b, max_iter=max_iter, **lsq_options)
     if method != "seed":
         raise ValueError(f"method must be 'seed' or 'lsq', got {method!r}")
     if lsq_options:
         raise TypeError(f"options {sorted(lsq_options)} apply to method='lsq' only")
-    est = SeedEstimator(roll_from=roll_from, tol_deg=tol_deg, max_iter=max_iter).fit(survey, transponder_n, lever_arm_b)
-    before = positioning_stats(survey, transponder_n, lever_arm_b, None)
-    after = positioning_stats(survey, transponder_n, lever_arm_b, est.C_bt_)
+    est = SeedEstimator(roll_from=roll_from, tol_deg=tol_deg, max_iter=max_iter,
+                        refraction=refraction).fit(survey, transponder_n, lever_arm_b)
+    if refraction is None:
+        before = positioning_stats(survey, transponder_n, lever_arm_b, None)
+        after = positioning_stats(survey, transponder_n, lever_arm_b, est.C_bt_)
+    else:   # both through the profile: the fixes' straight-line equivalents, without and with the estimate
+        straight, sl = straight_line_survey(refraction, survey, transponder_n, lever_arm_b, None)
+        before = positioning_stats(straight, transponder_n, lever_arm_b, None, mask=sl.ok)
+        straight, sl = straight_line_survey(refraction, survey, transponder_n, lever_arm_b, est.C_bt_)
+        after = positioning_stats(straight, transponder_n, lever_arm_b, est.C_bt_, mask=sl.ok)
     return Calibration(result=est.result_, estimator=est, before=before, after=after)
 
 

@@ -39,7 +39,44 @@ def register(sub):
     p.add_argument("--history", action="store_true", help="print every line's iteration history")
     add_lsq_args(p)
     add_ping_args(p)
+    add_fix_model_args(p.add_argument_group(
+        "sound speed of the fixes (seed method; docs/sound-speed.md)",
+        "--svp SVP.csv is the one profile: with the seed method the fixes are modelled through it (ray "
+        "bending, face speed, range speed); with --method lsq --pings it serves the travel times"))
     return p
+
+
+def add_fix_model_args(g) -> None:
+    """How the USBL formed its fixes through the water column (calibrate, simulate)."""
+    g.add_argument("--array-sound-speed", type=float, metavar="M/S",
+                   help="true sound speed at the transceiver's face (default: the profile at the transceiver's depth)")
+    g.add_argument("--usbl-sound-speed", type=float, metavar="M/S",
+                   help="the speed the USBL formed its ranges with (default: the harmonic mean between the transceiver's "
+                        "and the transponder's depths)")
+    g.add_argument("--usbl-array-sound-speed", type=float, metavar="M/S",
+                   help="the speed the USBL assumed at its face, when it differs from the true one (default: the true "
+                        "face speed; with --fixes-raytraced the profile at the transceiver's depth)")
+    g.add_argument("--fixes-raytraced", action="store_true",
+                   help="the USBL compensated ray bending itself (e.g. Kongsberg HiPAP with a profile entered): only "
+                        "the face-speed and range models apply")
+
+
+_FIX_OPTIONS = ("array_sound_speed", "usbl_sound_speed", "usbl_array_sound_speed", "fixes_raytraced")
+
+
+def fix_model(args, profile):
+    """The FixModel of the parsed options with ``profile`` (None without a profile; options
+    of the fix model without a profile are refused)."""
+    given = [f"--{k.replace('_', '-')}" for k in _FIX_OPTIONS if getattr(args, k, None)]
+    if profile is None:
+        if given:
+            from . import UsageError
+            raise UsageError(f"{', '.join(given)} need(s) --svp SVP.csv (the profile the fixes were formed through)")
+        return None
+    from ..correct.refraction import FixModel
+    return FixModel(profile, usbl_sound_speed_mps=args.usbl_sound_speed, array_sound_speed_mps=args.array_sound_speed,
+                    array_assumed_speed_mps=args.usbl_array_sound_speed, raytraced=args.fixes_raytraced,
+                    surface_height=getattr(args, "surface_height", 0.0))
 
 
 def add_ping_args(p) -> None:
@@ -125,6 +162,15 @@ def lsq_options(args) -> dict:
 
 def _run_lsq(args, survey) -> int:
     from ..report.lsq import correlation_table, parameter_table, residual_table
+    from . import UsageError
+    given = [f"--{k.replace('_', '-')}" for k in _FIX_OPTIONS if getattr(args, k, None)]
+    if given or (args.svp and not args.pings):
+        raise UsageError(f"{', '.join(given) or '--svp'}: the sound-speed model of the fixes is not yet available with "
+                         f"--method lsq (use the seed method for it); with --method lsq the profile serves only the "
+                         f"travel times of --pings")
+    if args.svp:
+        print("note: with --method lsq the profile serves the travel times of --pings; the fixes are still modelled as "
+              "straight lines (the fix model is the seed method's for now: docs/sound-speed.md)")
     cal = calibrate(survey, args.transponder, args.lever_arm, method="lsq", max_iter=args.max_iter, **lsq_options(args),
                     **ping_options(args))
     r = cal.result
@@ -173,14 +219,23 @@ def run(args) -> int:
     survey = read_survey(args.survey, levelled=args.levelled)
     if getattr(args, "method", "seed") == "lsq":
         return _run_lsq(args, survey)
+    profile = None
+    if args.svp:
+        from .boxin import read_profile
+        profile = read_profile(args)
     cal = calibrate(survey, args.transponder, args.lever_arm, roll_from=args.roll_from, tol_deg=args.tol,
-                    max_iter=args.max_iter)
+                    max_iter=args.max_iter, refraction=fix_model(args, profile))
     r = cal.result
-    print(f"usblcal calibrate: {args.survey}: {len(survey)} fixes in {len(r.lines)} line(s), method {r.method}")
+    print(f"usblcal calibrate: {args.survey}: {len(survey)} fixes in {len(r.lines)} line(s), method {r.method}"
+          + (f"; fixes through the profile {args.svp} ({len(profile)} samples)" if profile is not None else ""))
     print()
     if args.history:
         for ln in r.lines:
             print(iteration_table(ln))
             print()
     print(lines_table(r))
+    print()
+    print("Refraction geometry (docs/sound-speed.md): where ray bending can bias the result"
+          + (" (modelled here: the fixes went through the profile)" if profile is not None else ""))
+    print(cal.estimator.geometry_check_.table())
     return _finish(args, cal, survey, "Calibration (mean over lines)")

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from .._io import write_json_atomic
+from ..read.svp import read_svp
 from ..read.survey import write_survey
 from ..simulate import NOISE_FREE, Noise, seed_trial, simulate_survey
 from ._args import triple
+from .calibrate import add_fix_model_args, fix_model
 
 
 def register(sub):
@@ -21,7 +25,25 @@ def register(sub):
     p.add_argument("--lever-arm", type=triple, metavar="X,Y,Z", help="antenna -> transceiver, body frame (m)")
     p.add_argument("--noise-free", action="store_true", help="no instrument noise")
     p.add_argument("--outliers", type=float, default=0.0, metavar="FRACTION", help="fraction of gross outliers")
+    p.add_argument("--line-extent", type=_pair, metavar="START,END",
+                   help="run every line from START to END m along its course from the closest approach to the "
+                        "transponder (default -300,300; e.g. -400,800 for unbalanced lines)")
+    g = p.add_argument_group("fixes through a water column (docs/sound-speed.md)")
+    g.add_argument("--svp", metavar="SVP.csv", help="form the fixes through this sound-velocity profile (depth m down, "
+                                                    "speed m/s), as a USBL without ray-bending compensation does")
+    add_fix_model_args(g)
     return p
+
+
+def _pair(text: str) -> tuple[float, float]:
+    import argparse
+    try:
+        a, b = (float(v) for v in text.replace(" ", "").split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected two comma-separated numbers START,END, got {text!r}") from None
+    if not b > a:
+        raise argparse.ArgumentTypeError(f"END must exceed START, got {text!r}")
+    return a, b
 
 
 def run(args) -> int:
@@ -36,7 +58,13 @@ def run(args) -> int:
             raise ValueError(f"--depth must be positive, got {args.depth}")
         e, n, _ = seed_trial().transponder_n
         overrides["transponder_n"] = (e, n, -args.depth)
-    sim = simulate_survey(seed_trial(noise=noise, **overrides), np.random.default_rng(args.seed))
+    model = fix_model(args, read_svp(args.svp) if args.svp else None)
+    if model is not None:
+        overrides["refraction"] = model
+    sc = seed_trial(noise=noise, **overrides)
+    if args.line_extent:
+        sc.lines = [replace(ln, start_m=args.line_extent[0], end_m=args.line_extent[1]) for ln in sc.lines]
+    sim = simulate_survey(sc, np.random.default_rng(args.seed))
     write_survey(sim.survey, args.out)
     truth_path = args.truth or str(args.out).rsplit(".", 1)[0] + ".truth.json"
     write_json_atomic(truth_path, sim.truth)

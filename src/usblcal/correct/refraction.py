@@ -54,7 +54,8 @@ from ..read.svp import SPEED_LIMITS_MPS, SoundSpeedProfile
 from .soundspeed import Layers, eigenray, layers_of, mean_slowness_gradient, ray_distance_time, speed_gradient
 
 __all__ = ["FixModel", "PredictedFixes", "StraightLineFixes", "predict_fixes", "straight_line_fixes",
-           "INVERSE_REASONS", "GeometryLimits", "LineBalance", "GeometryCheck", "geometry_check"]
+           "INVERSE_REASONS", "GeometryLimits", "LineBalance", "GeometryCheck", "geometry_check",
+           "straight_line_survey"]
 
 #: Why a measured fix has no straight-line equivalent (:attr:`StraightLineFixes.reason`).
 INVERSE_REASONS = {
@@ -533,7 +534,7 @@ class GeometryCheck:
         unb = self.unbalanced()
         if unb:
             each = ", ".join(f"{ln.line} {100 * ln.past_fraction:.0f} % of fixes past it ({ln.before_m:.0f} m before, "
-                             f"{ln.past_m:.0f} m past)" for ln in unb)
+                             f"{ln.past_m:.0f} m past)" for ln in unb[:3]) + (f" and {len(unb) - 3} more" if len(unb) > 3 else "")
             out.append(f"{len(unb)} line(s) do not run as far before the transponder as past it: {each}. No "
                        f"sound-velocity profile was given: ray bending tilts an unbalanced line's fixes and biases "
                        f"pitch (and heading) with nothing to show it. Give the profile (--svp SVP.csv), or run each "
@@ -600,3 +601,17 @@ def geometry_check(lines, transponder_n, limits: GeometryLimits | None = None) -
         n_sum += n
     side = side_sum / depth_sum if depth_sum > 0 else 0.0
     return GeometryCheck(lines=out, side_fraction=side, limits=limits or GeometryLimits())
+
+
+def straight_line_survey(model: FixModel, survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0), C_bt=None):
+    """Every fix of ``survey`` (a :class:`~usblcal.read.survey.Survey`) turned into its
+    straight-line equivalent with the misalignment ``C_bt`` (3, 3; identity when None), the
+    transceiver at p + C_nb l_b: the survey with those fixes (rows without one keep NaN) and
+    the :class:`StraightLineFixes` (its ``ok`` is the mask of fixes that have one)."""
+    from dataclasses import replace
+
+    from ..frames import attitude2C_nb
+    C_nb = attitude2C_nb(survey.heading, survey.pitch, survey.roll)
+    p_tr = survey.p_n + C_nb @ np.asarray(lever_arm_b, dtype=float)
+    sl = straight_line_fixes(model, survey.r_t, transponder_n, p_tr, C_nb, np.eye(3) if C_bt is None else C_bt)
+    return replace(survey, r_t=sl.r_t), sl
