@@ -217,7 +217,7 @@ def _unit(k: int, n: int) -> np.ndarray:
     return g
 
 
-def _eigenray_gradients(model, sp, z_a, z_b, X, p, sgn, G_X, G_za, G_zb):
+def _eigenray_gradients(model, sp, z_a, z_b, p, sgn, G_X, G_za, G_zb):
     """Gradients of the eigenray's p and tau: dX/dp from the closed forms; at fixed p,
     dX/dz_b = s p c_b / q_b, dX/dz_a = -s p c_a / q_a; dtau = p dX + s (q_b/c_b dz_b - q_a/c_a dz_a)."""
     _, _, Xp = ray_distance_time(model.layers, z_a, z_b, p, derivative=True)
@@ -288,7 +288,7 @@ def predict_fixes(model: FixModel, transponder_n, p_tr_n, C_nb, misalignment_deg
     # --- derivatives, as gradients over the 10 base variables ---
     G_cf = sp.dcf_dza[:, None] * G_za + _unit(9, n)
     if need_ray:
-        G_p, G_tau = _eigenray_gradients(model, sp, z_a, z_b, Xh, p, sgn, G_X, G_za, G_zb)
+        G_p, G_tau = _eigenray_gradients(model, sp, z_a, z_b, p, sgn, G_X, G_za, G_zb)
     G_cr = sp.dcr[0][:, None] * G_za + sp.dcr[1][:, None] * G_zb
     G_e = np.zeros((n, 3, _NB))
     if not model.raytraced:
