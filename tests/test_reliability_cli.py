@@ -85,8 +85,9 @@ INPUTS = {
                {"result": "RESULT.json", "survey": "--survey", "checks": "--verification"}),
     "ingest": (["ingest", "{log1}", "{log2}", "--lines", "{lines}", "--em3000", "{em},0,50"],
                {"log1": "LOG", "log2": "LOG", "lines": "--lines", "em": "--em3000"}),
+    "simulate": (["simulate", "--svp", "{svp}"], {"svp": "--svp"}),
 }
-REQUIRED_OUT = {"ingest": "--out"}
+REQUIRED_OUT = {"ingest": "--out", "simulate": "--out"}
 
 
 def test_the_table_covers_every_input_option_of_every_command():
@@ -619,7 +620,7 @@ NAN, INF = float("nan"), float("inf")
 # (callable, {parameter: [bad values]}); every parameter of each must be listed
 BAD = {
     "SeedEstimator": (SeedEstimator, {"roll_from": ["nonsense", 1], "tol_deg": [-5, 0, NAN, INF, 10], "max_iter": [0, 2.5, NAN, "9"],
-                                      "ill_conditioned_ratio": [0, -1, NAN, INF]}),
+                                      "ill_conditioned_ratio": [0, -1, NAN, INF], "refraction": ["svp.csv", 1540.0]}),
     "LsqCalibrator": (LsqCalibrator, {
         "estimate_transponder": ["loose"], "transponder_sigma": [-1, (1, NAN, 1), (1, 2), "a"], "range_scale": ["yes"],
         "lever_arm": ["no", 1], "lever_arm_sigma": [0, NAN, (1, 1, INF)], "latency": ["true"],

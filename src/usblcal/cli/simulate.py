@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from .. import _check
 from .._io import write_json_atomic, write_table_atomic
+from ..read.svp import read_svp
 from ..simulate import NOISE_FREE, Noise, seed_trial, simulate_survey
-from ._args import angles, as_output, integer, lever_arm, number, output_file, output_table
+from ._args import add_comment_arg, angles, as_output, comment_prefix, input_file, integer, lever_arm, number, output_file, output_table
+from .calibrate import add_fix_model_args, fix_model
 
 
 def register(sub):
@@ -21,7 +25,30 @@ def register(sub):
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", help="antenna -> transceiver, body frame (m)")
     p.add_argument("--noise-free", action="store_true", help="no instrument noise")
     p.add_argument("--outliers", type=number(_check.FRACTION), default=0.0, metavar="FRACTION", help="fraction of gross outliers")
+    p.add_argument("--line-extent", type=_pair, metavar="START,END",
+                   help="run every line from START to END m along its course from the closest approach to the "
+                        "transponder (default -300,300; e.g. -400,800 for unbalanced lines)")
+    g = p.add_argument_group("fixes through a water column (docs/sound-speed.md)")
+    g.add_argument("--svp", type=input_file, metavar="SVP.csv", help="form the fixes through this sound-velocity "
+                   "profile (depth m down, speed m/s), as a USBL without ray-bending compensation does")
+    add_fix_model_args(g)
+    add_comment_arg(p)
     return p
+
+
+def _pair(text: str) -> tuple[float, float]:
+    import argparse
+    try:
+        a, b = (float(v) for v in text.replace(" ", "").split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected two comma-separated numbers START,END, got {text!r}") from None
+    for v in (a, b):
+        why = _check.DISTANCE_SIGNED_M.problem(v)
+        if why is not None:
+            raise argparse.ArgumentTypeError(f"{v:g} {why}, in {text!r}")
+    if not b > a:
+        raise argparse.ArgumentTypeError(f"END must exceed START, got {text!r}")
+    return a, b
 
 
 def truth_path(out) -> str:
@@ -46,7 +73,13 @@ def run(args) -> int:
             raise ValueError(f"--depth must be positive, got {args.depth}")
         e, n, _ = seed_trial().transponder_n
         overrides["transponder_n"] = (e, n, -args.depth)
-    sim = simulate_survey(seed_trial(noise=noise, **overrides), np.random.default_rng(args.seed))
+    model = fix_model(args, read_svp(args.svp, comment_prefix=comment_prefix(args)) if args.svp else None)
+    if model is not None:
+        overrides["refraction"] = model
+    sc = seed_trial(noise=noise, **overrides)
+    if args.line_extent:
+        sc.lines = [replace(ln, start_m=args.line_extent[0], end_m=args.line_extent[1]) for ln in sc.lines]
+    sim = simulate_survey(sc, np.random.default_rng(args.seed))
     write_table_atomic(sim.survey.to_frame(), args.out)
     truth = args.truth or truth_path(args.out)
     write_json_atomic(truth, sim.truth)
