@@ -58,7 +58,7 @@ def test_straight_line_models_are_biased_on_a_layered_profile(noise_free):
     """Harmonic mean with a free scale and bias still misses the deep transponder by more
     than ray tracing (what docs/box-in.md tabulates): the models differ, the test can fail."""
     sim = noise_free
-    r = BoxIn(model="harmonic", fit_bias=True, fit_scale=True, reject_at=None).fit(
+    r = BoxIn(model="harmonic", fit_bias=True, fit_scale=True, reject_sigma=None).fit(
         sim.pings, PROFILE, sim.truth["lever_arm_b"]).result_
     err = np.abs(np.subtract(r.transponder("DEEP").transponder_n, sim.truth["transponders"][0]["transponder_n"]))
     assert err.max() > 0.01
@@ -83,7 +83,7 @@ def test_jacobian_matches_finite_differences(noise_free):
 
 def test_outliers_are_rejected_and_counted():
     sim = simulate_pings(scenario(sigma_travel_time_s=20e-6, outlier_fraction=0.05), PROFILE, np.random.default_rng(5))
-    est = BoxIn(fit_bias=True, fit_scale=True, sigma_travel_time_s=20e-6, loss="cauchy", reject_at=4.0)
+    est = BoxIn(fit_bias=True, fit_scale=True, sigma_travel_time_s=20e-6, loss="cauchy", reject_sigma=4.0)
     r = est.fit(sim.pings, PROFILE, sim.truth["lever_arm_b"]).result_
     assert r.rejected["by_reason"].get("residual", 0) == sim.truth["n_outliers"] == r.rejected["total"]
     np.testing.assert_array_equal(~est.used_, sim.outlier_mask)
@@ -244,7 +244,7 @@ def test_pings_without_a_direct_ray_are_rejected_and_counted():
     far.p_rx = far.p_rx + [1500.0, 0.0, 0.0]
     both = Pings(*(np.concatenate([getattr(sim.pings, f), getattr(far, f)]) for f in
                    ("transponder", "time_tx", "time_rx", "travel_time", "p_tx", "attitude_tx", "p_rx", "attitude_rx")))
-    est = BoxIn(reject_at=None).fit(both, prof, sc.lever_arm_b)
+    est = BoxIn(reject_sigma=None).fit(both, prof, sc.lever_arm_b)
     assert est.result_.rejected == {"total": 3, "by_reason": {"no_eigenray": 3}}
     assert np.max(np.abs(np.subtract(est.result_.transponders[0].transponder_n,
                                      (0.0, 0.0, -60.0)))) < 1e-3

@@ -21,7 +21,8 @@ __all__ = ["Range", "number", "integer", "optional_number", "vector", "choice", 
            "FINITE", "POSITIVE", "NON_NEGATIVE", "FRACTION", "CORRELATION", "ANGLE_DEG", "SIGMA_ANGLE_DEG",
            "NAV_SIGMA_DEG", "TOL_DEG", "LEVER_ARM_M", "GRID_M", "HEIGHT_M", "POSITION_N", "DEPTH_M",
            "SOUND_SPEED_MPS", "SOUND_SPEED_TOL_MPS", "SIGMA_M", "NAV_SIGMA_M", "PRIOR_SIGMA_M", "TIME_BIAS_S",
-           "SIGMA_TIME_S", "K_SIGMA", "RATIO", "ASPECT", "ITERATIONS", "SEED", "TOL", "FIX_INTERVAL_S", "DISTANCE_M"]
+           "SIGMA_TIME_S", "K_SIGMA", "REJECT_SIGMA", "RATIO", "ASPECT", "ITERATIONS", "SEED", "TOL", "FIX_INTERVAL_S",
+           "DISTANCE_M", "DISTANCE_SIGNED_M"]
 
 
 @dataclass(frozen=True)
@@ -91,6 +92,7 @@ HEIGHT_M = Range(-12000.0, 10000.0, unit="m")                    # a grid height
 POSITION_N = (GRID_M, GRID_M, HEIGHT_M)                          # (E, N, U) in the survey's grid
 DEPTH_M = Range(0.0, 12000.0, lo_open=True, unit="m")
 DISTANCE_M = Range(0.0, 1e5, lo_open=True, unit="m")             # a planned radius, offset, half-length
+DISTANCE_SIGNED_M = Range(-1e5, 1e5, unit="m")                  # a signed along-track position
 SOUND_SPEED_MPS = Range(1000.0, 2000.0, unit="m/s")
 SOUND_SPEED_TOL_MPS = Range(0.0, 100.0, unit="m/s")
 SIGMA_M = Range(0.0, 1000.0, lo_open=True, unit="m")             # a 1-sigma in metres that must be > 0
@@ -100,6 +102,7 @@ TIME_BIAS_S = Range(-10.0, 10.0, unit="s")                       # a travel-time
 SIGMA_TIME_S = Range(0.0, 10.0, lo_open=True, unit="s")
 FIX_INTERVAL_S = Range(0.01, 3600.0, unit="s")                   # seconds between fixes
 K_SIGMA = Range(0.0, 1000.0, lo_open=True)                       # a bound or scale in normalised residuals
+REJECT_SIGMA = Range(0.0, 1000.0)                                # a rejection bound (0: no rejection)
 RATIO = Range(0.0, 1e6, lo_open=True)
 #: a track's length-to-width ratio (0: any shape)
 ASPECT = Range(0.0, 1e6)

@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from . import _check
+from .correct.refraction import FixModel, straight_line_survey
 from .estimate.lsq import LsqCalibrator, LsqResult
 from .estimate.seed import SeedEstimator, SeedResult
 from .frames import CONVENTION, misalignment2C_bt
@@ -43,7 +44,8 @@ class Calibration:
 
 
 def calibrate(survey: Survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0), *, roll_from: str | None = None,
-              tol_deg: float | None = None, max_iter: int = 50, method: str = "seed", **lsq_options) -> Calibration:
+              tol_deg: float | None = None, max_iter: int = 50, method: str = "seed", refraction: FixModel | None = None,
+              **lsq_options) -> Calibration:
     """Estimate the misalignment of ``survey`` with the seed's line method (eqs 9-13), or with
     ``method="lsq"`` the joint least squares (``lsq_options``: :class:`LsqCalibrator` settings;
     ``transponder_n`` is then the starting value unless the transponder is fixed).
@@ -51,10 +53,17 @@ def calibrate(survey: Survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0), *, rol
     ``roll_from`` (default 'x') and ``tol_deg`` (default 1e-3) are the seed method's; giving
     them with ``method="lsq"`` is an error, as is an lsq option with the seed method.
     transponder_n (E, N, U in the survey's grid) and lever_arm_b (body frame, m) must be
-    finite and plausible (``usblcal._check``)."""
+    finite and plausible (``usblcal._check``).
+    ``refraction``: how the USBL formed its fixes through the water column (a
+    :class:`~usblcal.correct.refraction.FixModel` with the sound-velocity profile;
+    docs/sound-speed.md); the seed method only, for now."""
     _check.choice("method", method, ("seed", "lsq"))
     transponder_n = _check.vector("transponder_n", transponder_n, _check.POSITION_N)
     lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)
+    if refraction is not None and method != "seed":
+        raise ValueError("the sound-speed model of the fixes (a profile for the fixes: --svp with the seed method) is "
+                         "not yet available with method 'lsq'; use the seed method, or run lsq without it (with "
+                         "pings, the profile serves their travel times)")
     if method == "lsq":
         given = [k for k, v in (("roll_from", roll_from), ("tol_deg", tol_deg)) if v is not None]
         if given:
@@ -64,9 +73,15 @@ def calibrate(survey: Survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0), *, rol
     if lsq_options:
         raise TypeError(f"options {sorted(lsq_options)} apply to method='lsq' only")
     est = SeedEstimator(roll_from="x" if roll_from is None else roll_from, tol_deg=1e-3 if tol_deg is None else tol_deg,
-                        max_iter=max_iter).fit(survey, transponder_n, lever_arm_b)
-    before = positioning_stats(survey, transponder_n, lever_arm_b, None)
-    after = positioning_stats(survey, transponder_n, lever_arm_b, est.C_bt_)
+                        max_iter=max_iter, refraction=refraction).fit(survey, transponder_n, lever_arm_b)
+    if refraction is None:
+        before = positioning_stats(survey, transponder_n, lever_arm_b, None)
+        after = positioning_stats(survey, transponder_n, lever_arm_b, est.C_bt_)
+    else:   # both through the profile: the fixes' straight-line equivalents, without and with the estimate
+        straight, sl = straight_line_survey(refraction, survey, transponder_n, lever_arm_b, None)
+        before = positioning_stats(straight, transponder_n, lever_arm_b, None, mask=sl.ok)
+        straight, sl = straight_line_survey(refraction, survey, transponder_n, lever_arm_b, est.C_bt_)
+        after = positioning_stats(straight, transponder_n, lever_arm_b, est.C_bt_, mask=sl.ok)
     return Calibration(result=est.result_, estimator=est, before=before, after=after)
 
 

@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 from .. import _check
 from .._check import FINITE, Range
 
-__all__ = ["add_comment_arg", "comment_prefix", "number", "integer", "vector3", "triple", "position", "lever_arm", "angles", "InputPath", "OutputPath",
+__all__ = ["add_comment_arg", "comment_prefix", "add_fit_args", "fit_options", "number", "integer", "vector3", "triple", "position", "lever_arm", "angles", "InputPath", "OutputPath",
            "OutputDir", "input_file", "output", "output_file", "output_text", "output_table", "output_dir",
            "as_output"]
 
@@ -164,3 +164,24 @@ def add_comment_arg(p) -> None:
 def comment_prefix(args) -> str | None:
     """The --comment-prefix of the parsed options (None when the command has none or it is not given)."""
     return getattr(args, "comment_prefix", None)
+
+
+def add_fit_args(g, *, loss_scale_default: str, reject_aliases: tuple[str, ...] = (), what: str = "") -> None:
+    """The fit options every estimator shares, by one set of names (docs/least-squares.md,
+    "How the fit runs"): --loss, --loss-scale, --reject-sigma (with the command's former
+    name as an alias)."""
+    from ..estimate.backbone import LOSSES
+    g.add_argument("--loss", choices=LOSSES, default="huber", help=f"{what}robust loss of the first stage (default huber)")
+    g.add_argument("--loss-scale", type=number(_check.K_SIGMA), default=None, metavar="K",
+                   help=f"{what}robust loss threshold, in robust spreads of the residuals (default {loss_scale_default})")
+    g.add_argument("--reject-sigma", *reject_aliases, dest="reject_sigma", type=number(_check.REJECT_SIGMA), default=4.0,
+                   metavar="K", help=f"{what}reject what exceeds K robust spreads of the residuals (default 4; 0: no "
+                                     f"rejection, the robust fit is final)")
+
+
+def fit_options(args) -> dict:
+    """Estimator settings of :func:`add_fit_args`' options (--reject-sigma 0: None, no rejection)."""
+    out = {"loss": args.loss, "reject_sigma": args.reject_sigma or None}
+    if args.loss_scale is not None:
+        out["loss_scale"] = args.loss_scale
+    return out

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from .. import _check
 from ..correct.soundspeed import MODELS
-from ..estimate.boxin import LOSSES, BoxIn
+from ..estimate.boxin import BoxIn
 from ..read.pings import read_pings
 from ..read.svp import read_svp
-from ._args import add_comment_arg, comment_prefix, input_file, lever_arm, number, output_text
+from ._args import (add_comment_arg, add_fit_args, comment_prefix, fit_options, input_file, integer, lever_arm, number,
+                    output_text)
 from ._output import print_warnings_and_write_json
 
 
@@ -25,7 +26,8 @@ def add_sound_args(p) -> None:
     p.add_argument("--delay", type=number(_check.TIME_BIAS_S), default=0.0, metavar="S",
                    help="known travel-time bias (turn-around delay), s: subtracted; the start value with --turnaround")
     p.add_argument("--scale", action="store_true", help="solve a sound-speed scale")
-    p.add_argument("--sigma", type=number(_check.SIGMA_TIME_S), default=5e-5, metavar="S", help="a-priori two-way time sigma, s (default 5e-5)")
+    p.add_argument("--sigma-travel-time", "--sigma", dest="sigma_travel_time", type=number(_check.SIGMA_TIME_S),
+                   default=5e-5, metavar="S", help="a-priori two-way time sigma, s (default 5e-5)")
 
 
 def read_profile(args):
@@ -49,9 +51,9 @@ def register(sub):
                    help="GNSS antenna -> transducer in the body frame (x starboard, y forward, z up), m")
     add_sound_args(p)
     p.add_argument("--solve-lever-arm", action="store_true", help="solve the lever arm (needs headings all round)")
-    p.add_argument("--loss", choices=LOSSES, default="huber", help="robust loss (default huber)")
-    p.add_argument("--reject-at", type=number(_check.Range(0.0, _check.K_SIGMA.hi)), default=4.0, metavar="K",
-                   help="reject pings whose normalised residual exceeds K (default 4; 0: no rejection)")
+    add_fit_args(p, loss_scale_default="1.345 Huber, 2.385 Cauchy", reject_aliases=("--reject-at",))
+    p.add_argument("--max-iter", type=integer(_check.ITERATIONS), default=50, metavar="N",
+                   help="Levenberg-Marquardt iterations per solve (default 50)")
     p.add_argument("--json", type=output_text, metavar="OUT", help="write the box-in result JSON to OUT ('-': standard output)")
     add_comment_arg(p)
     return p
@@ -61,8 +63,8 @@ def run(args) -> int:
     svp = read_profile(args)
     pings = read_pings(args.pings, comment_prefix=comment_prefix(args))
     est = BoxIn(model=args.model, speed_mps=args.sound_speed, fit_bias=args.turnaround, fit_scale=args.scale, bias_s=args.delay,
-                fit_lever_arm=args.solve_lever_arm, sigma_travel_time_s=args.sigma, loss=args.loss,
-                reject_at=args.reject_at or None)
+                fit_lever_arm=args.solve_lever_arm, sigma_travel_time_s=args.sigma_travel_time, max_iter=args.max_iter,
+                **fit_options(args))
     r = est.fit(pings, svp, args.lever_arm, args.surface_height).result_
     print(f"usblcal boxin: {args.pings}: {len(pings)} pings to {len(r.transponders)} transponder(s); model {r.model}"
           + (f", profile {args.svp} ({len(svp)} samples)" if svp is not None else ""))

@@ -8,8 +8,8 @@ from ..api import calibrate
 from ..estimate.seed import ROLL_FROM
 from ..read.survey import read_survey
 from ..report.tables import iteration_table, lines_table, positioning_table
-from ._args import (add_comment_arg, comment_prefix, input_file, integer, lever_arm, number, output_file, output_text,
-                    position, vector3)
+from ._args import (add_comment_arg, add_fit_args, comment_prefix, fit_options, input_file, integer, lever_arm, number,
+                    output_file, output_text, position, vector3)
 from ._output import print_warnings_and_write_json, shown
 
 
@@ -37,14 +37,20 @@ def register(sub):
                                 "default), mean Z (eq 13) or both"),
                  p.add_argument("--tol", type=number(_check.TOL_DEG), metavar="DEG",
                                 help="seed method: stop when all increments are below (deg; default 0.001)")]
-    p.add_argument("--max-iter", type=integer(_check.ITERATIONS), default=50, help="iteration limit per line")
+    p.add_argument("--max-iter", type=integer(_check.ITERATIONS), default=50,
+                   help="iteration limit per line (seed) or per least-squares solve (lsq), default 50")
     p.add_argument("--report", type=output_file, metavar="OUT.html", help="write the HTML calibration report (docs/report.md)")
     p.add_argument("--json", type=output_text, metavar="OUT",
                    help="write the result (docs/json-result.md) to OUT ('-': standard output)")
     seed_only.append(p.add_argument("--history", action="store_true", help="print every line's iteration history"))
+    seed_only += add_fix_model_args(p.add_argument_group(
+        "sound speed of the fixes (seed method; docs/sound-speed.md)",
+        "--svp SVP.csv is the one profile: with the seed method the fixes are modelled through it (ray "
+        "bending, face speed, range speed); with --method lsq --pings it serves the travel times"))
     lsq_only = add_lsq_args(p)._group_actions + add_ping_args(p)._group_actions
     p.set_defaults(_seed_only=[(a.option_strings[-1], a.dest, a.default) for a in seed_only],
-                   _lsq_only=[(a.option_strings[-1], a.dest, a.default) for a in lsq_only if a.dest != "method"])
+                   _lsq_only=[(a.option_strings[-1], a.dest, a.default) for a in lsq_only
+                              if a.dest not in ("method", "svp", "surface_height", "svp_thin")])
     return p
 
 
@@ -59,6 +65,47 @@ def check_method_options(args) -> None:
             raise UsageError("--pings needs --method lsq (the seed's method uses fixes only)")
         raise UsageError(f"{', '.join(given)}: only for --method {'seed' if lsq else 'lsq'} "
                          f"(this run is --method {'lsq' if lsq else 'seed'})")
+
+
+def add_ping_args(p):
+    """calibrate --method lsq --pings: travel times in the joint fit (docs/box-in.md); returns the group."""
+
+
+def add_fix_model_args(g) -> list:
+    """How the USBL formed its fixes through the water column (calibrate, simulate); returns the actions."""
+    speed = number(_check.SOUND_SPEED_MPS)
+    return [
+        g.add_argument("--array-sound-speed", type=speed, metavar="M/S",
+                       help="true sound speed at the transceiver's face (default: the profile at the transceiver's "
+                            "depth)"),
+        g.add_argument("--usbl-sound-speed", type=speed, metavar="M/S",
+                       help="the speed the USBL formed its ranges with (default: the harmonic mean between the "
+                            "transceiver's and the transponder's depths)"),
+        g.add_argument("--usbl-array-sound-speed", type=speed, metavar="M/S",
+                       help="the speed the USBL assumed at its face, when it differs from the true one (default: the "
+                            "true face speed; with --fixes-raytraced the profile at the transceiver's depth)"),
+        g.add_argument("--fixes-raytraced", action="store_true",
+                       help="the USBL compensated ray bending itself (e.g. Kongsberg HiPAP with a profile entered): "
+                            "only the face-speed and range models apply"),
+    ]
+
+
+_FIX_OPTIONS = ("array_sound_speed", "usbl_sound_speed", "usbl_array_sound_speed", "fixes_raytraced")
+
+
+def fix_model(args, profile):
+    """The FixModel of the parsed options with ``profile`` (None without a profile; options
+    of the fix model without a profile are refused)."""
+    given = [f"--{k.replace('_', '-')}" for k in _FIX_OPTIONS if getattr(args, k, None)]
+    if profile is None:
+        if given:
+            from . import UsageError
+            raise UsageError(f"{', '.join(given)} need(s) --svp SVP.csv (the profile the fixes were formed through)")
+        return None
+    from ..correct.refraction import FixModel
+    return FixModel(profile, usbl_sound_speed_mps=args.usbl_sound_speed, array_sound_speed_mps=args.array_sound_speed,
+                    array_assumed_speed_mps=args.usbl_array_sound_speed, raytraced=args.fixes_raytraced,
+                    surface_height=getattr(args, "surface_height", 0.0))
 
 
 def add_ping_args(p):
@@ -80,7 +127,7 @@ def ping_options(args) -> dict:
     return dict(pings=read_pings(args.pings, comment_prefix=comment_prefix(args)), svp=read_profile(args), surface_height=args.surface_height,
                 transponder_id=args.transponder_id, sound_model=args.model, speed_mps=args.sound_speed,
                 fit_bias=args.turnaround, bias_s=args.delay, fit_sound_speed=args.scale,
-                sigma_travel_time_s=args.sigma, ping_loss=args.loss, ping_reject_at=args.reject)
+                sigma_travel_time_s=args.sigma_travel_time)
 
 
 def resolve_transponder(args) -> tuple[float, float, float]:
@@ -96,17 +143,13 @@ def resolve_transponder(args) -> tuple[float, float, float]:
 
 
 def add_lsq_args(p):
-    """Options of the joint least squares (also used by ``usblcal plan``); returns the group."""
-    from ..estimate.lsq import LOSSES
+    """Options of the joint least squares (``usblcal plan`` takes its model options); returns the group."""
     g = p.add_argument_group("joint least squares (--method lsq)")
     g.add_argument("--method", choices=("seed", "lsq"), default="seed",
                    help="seed: the seed's per-line method (default); lsq: joint least squares over all fixes")
     add_lsq_model_args(g)
-    g.add_argument("--loss", choices=LOSSES, default="huber", help="lsq: robust loss of the first stage (default huber)")
-    g.add_argument("--loss-scale", type=number(_check.K_SIGMA), default=3.0,
-                   help="lsq: robust loss scale (fix Mahalanobis norm), default 3")
-    g.add_argument("--reject", type=number(_check.K_SIGMA), default=4.0, metavar="K",
-                   help="lsq: reject fixes whose normalised range or angular residual exceeds K (default 4)")
+    add_fit_args(g, loss_scale_default="3, on the fixes' Mahalanobis norms", reject_aliases=("--reject",),
+                 what="lsq: ")
     return g
 
 
@@ -141,12 +184,20 @@ def lsq_options(args) -> dict:
                 latency=args.latency, sigma_range_m=args.sigma_range, sigma_angle_deg=args.sigma_angle,
                 sigma_heading_deg=args.sigma_heading, sigma_pitch_deg=args.sigma_pitch_roll,
                 sigma_roll_deg=args.sigma_pitch_roll, sigma_gnss_h_m=args.sigma_gnss[0], sigma_gnss_v_m=args.sigma_gnss[1],
-                loss=getattr(args, "loss", "huber"), loss_scale=getattr(args, "loss_scale", 3.0),
-                reject_sigma=getattr(args, "reject", 4.0))
+                **(fit_options(args) if hasattr(args, "reject_sigma") else {}))
 
 
 def _run_lsq(args, survey) -> int:
     from ..report.lsq import correlation_table, parameter_table, residual_table
+    from . import UsageError
+    given = [f"--{k.replace('_', '-')}" for k in _FIX_OPTIONS if getattr(args, k, None)]
+    if given or (args.svp and not args.pings):
+        raise UsageError(f"{', '.join(given) or '--svp'}: the sound-speed model of the fixes is not yet available with "
+                         f"--method lsq (use the seed method for it); with --method lsq the profile serves only the "
+                         f"travel times of --pings")
+    if args.svp:
+        print("note: with --method lsq the profile serves the travel times of --pings; the fixes are still modelled as "
+              "straight lines (the fix model is the seed method's for now: docs/sound-speed.md)")
     cal = calibrate(survey, args.transponder, args.lever_arm, method="lsq", max_iter=args.max_iter, **lsq_options(args),
                     **ping_options(args))
     r = cal.result
@@ -196,14 +247,23 @@ def run(args) -> int:
     survey = read_survey(args.survey, levelled=args.levelled, comment_prefix=comment_prefix(args))
     if getattr(args, "method", "seed") == "lsq":
         return _run_lsq(args, survey)
+    profile = None
+    if args.svp:
+        from .boxin import read_profile
+        profile = read_profile(args)
     cal = calibrate(survey, args.transponder, args.lever_arm, roll_from=args.roll_from, tol_deg=args.tol,
-                    max_iter=args.max_iter)
+                    max_iter=args.max_iter, refraction=fix_model(args, profile))
     r = cal.result
-    print(f"usblcal calibrate: {args.survey}: {len(survey)} fixes in {len(r.lines)} line(s), method {r.method}")
+    print(f"usblcal calibrate: {args.survey}: {len(survey)} fixes in {len(r.lines)} line(s), method {r.method}"
+          + (f"; fixes through the profile {args.svp} ({len(profile)} samples)" if profile is not None else ""))
     print()
     if args.history:
         for ln in r.lines:
             print(iteration_table(ln))
             print()
     print(lines_table(r))
+    print()
+    print("Refraction geometry (docs/sound-speed.md): where ray bending can bias the result"
+          + (" (modelled here: the fixes went through the profile)" if profile is not None else ""))
+    print(cal.estimator.geometry_check_.table())
     return _finish(args, cal, survey, "Calibration (mean over lines)")
