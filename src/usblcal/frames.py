@@ -33,6 +33,7 @@ __all__ = [
     "misalignment2C_bt",
     "C_bt2misalignment",
     "misalignment_derivatives",
+    "attitude_derivatives",
     "georeference",
     "predict_fix",
     "levelled2raw",
@@ -189,6 +190,17 @@ def misalignment_derivatives(alpha: ArrayLike, beta: ArrayLike, gamma: ArrayLike
     C = misalignment2C_bt(alpha, beta, gamma, degrees)
     Rz = rot_z(alpha, degrees)
     return np.stack([_KZ @ C, Rz @ _KX @ Rz.T @ C, C @ _KY])
+
+
+def attitude_derivatives(heading: ArrayLike, pitch: ArrayLike, roll: ArrayLike, degrees: bool = True) -> Array:
+    """d C_nb / d(heading, pitch, roll) per radian, stacked on the first axis: (3, ..., 3, 3).
+
+    C_nb = Rz(-heading) Rx(pitch) Ry(roll) (body -> navigation), so dC/dheading = -K_z C,
+    dC/dpitch = Rz(-heading) K_x Rx(pitch) Ry(roll), dC/droll = C K_y. Angles in degrees
+    unless ``degrees=False``."""
+    C = attitude2C_nb(heading, pitch, roll, degrees)
+    d_pitch = rot_z(-np.asarray(heading, dtype=float), degrees) @ _KX @ rot_x(pitch, degrees) @ rot_y(roll, degrees)
+    return np.stack([-(_KZ @ C), d_pitch, C @ _KY])
 
 
 def rotate(C: ArrayLike, v: ArrayLike) -> Array:

@@ -51,14 +51,16 @@ from typing import Sequence
 import numpy as np
 
 from .. import _check
-from ..frames import CONVENTION, attitude2C_nb, misalignment2C_bt, rot_x, rot_y, rot_z
+from ..frames import (CONVENTION, attitude2C_nb, attitude_derivatives, misalignment2C_bt, misalignment_derivatives,
+                      rotate_T)
+from ..geometry import motion_rates
 from ..read.survey import Survey
 from . import _checks
 from .backbone import (LOSSES, WARN_SIGMA, FitOptions, Param, ParameterSpace, PriorBlock, ResidualBlock, Solution,
                        fit_warnings, normal_equations, rejection_counts, solve, uncertainty)
 
 __all__ = ["LSQ_SPACE", "PARAM_NAMES", "OUTPUT_NAMES", "LOSSES", "TRANSPONDER_MODES", "FixBlock", "PriorBlock",
-           "LsqResult", "LsqCalibrator", "motion_rates", "fix_whitener", "WARN_SIGMA"]
+           "LsqResult", "LsqCalibrator", "fix_whitener", "WARN_SIGMA"]
 
 log = logging.getLogger(__name__)
 
@@ -90,34 +92,7 @@ TRANSPONDER_MODES = ("free", "fixed", "prior")
 METHOD = "lsq"
 CORRELATION_ADVICE = "add lines or headings in other directions, or fix one of them"
 
-# skew matrices of the unit axes: K_a v = e_a x v
-_KX = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
-_KY = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
-_KZ = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
-
-
-def _mtv(C: np.ndarray, v: np.ndarray) -> np.ndarray:
-    return np.einsum("...ji,...j->...i", C, v)
-
-
-def motion_rates(survey: Survey) -> tuple[np.ndarray, np.ndarray]:
-    """Per-line finite-difference rates at the fix epochs (numpy.gradient within each line).
-
-    Returns (v_n, att_rate): the antenna velocity in n (N, 3), m/s, and the rates of
-    (heading, pitch, roll) (N, 3) in deg/s (heading unwrapped first). A line of one fix
-    has zero rates.
-    """
-    n = len(survey)
-    v = np.zeros((n, 3))
-    w = np.zeros((n, 3))
-    for _, idx in survey.line_indices().items():
-        if len(idx) < 2:
-            continue
-        t = survey.time[idx]
-        v[idx] = np.gradient(survey.p_n[idx], t, axis=0)
-        att = np.column_stack([np.unwrap(survey.heading[idx], period=360.0), survey.pitch[idx], survey.roll[idx]])
-        w[idx] = np.gradient(att, t, axis=0)
-    return v, w
+_mtv = rotate_T      # C^T v for stacks (frames)
 
 
 def fix_whitener(r_t: np.ndarray, sigma_angle_rad: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -186,10 +161,9 @@ class FixBlock(ResidualBlock):
         x = self.x_nav
         C_bt = misalignment2C_bt(*x[_I_ANG], degrees=False)
         s = x[_I_S]
-        att = np.deg2rad(self.att_deg[sl])
         C = self.C_nb0[sl]
         dT = x[_I_T] - self.p[sl]
-        dCs = (-(_KZ @ C), rot_z(-att[:, 0]) @ _KX @ rot_x(att[:, 1]) @ rot_y(att[:, 2]), C @ _KY)
+        dCs = attitude_derivatives(*self.att_deg[sl].T)
         Sig = (self.sigma_range_m ** 2 - rho_a[:, None, None] ** 2) * (u[:, :, None] * u[:, None, :]) \
             + np.eye(3) * (rho_a ** 2)[:, None, None]
         for var, dC in zip(self.var_att, dCs):
@@ -238,8 +212,8 @@ class FixBlock(ResidualBlock):
         else:
             att, C_nb, C_nbT, p = V["att"], V["C_nb"], V["C_nbT"], V["p"]
             d_b = C_nbT @ T - V["C_nbT_p"] - lev         # C_nb^T (T - p) - l, b
-        Rz, Rx, Ry = rot_z(a), rot_x(b), rot_y(g)
-        C_bt = Rz @ Rx @ Ry
+        C_bt = misalignment2C_bt(a, b, g, degrees=False)
+        dC_bt = misalignment_derivatives(a, b, g, degrees=False) if jac else None
         q = d_b @ C_bt                               # C_bt^T d_b, t
         r = s * q
         if not jac:
@@ -248,12 +222,8 @@ class FixBlock(ResidualBlock):
         cols = list(range(len(PARAM_NAMES))) if cols is None else [int(c) for c in cols]
         J = np.empty((n, 3, len(cols)))
         for j, c in enumerate(cols):
-            if c == 0:      # d(C_bt^T)/da = -C_bt^T K_z
-                J[:, :, j] = -s * ((d_b @ _KZ.T) @ C_bt)
-            elif c == 1:    # d(C_bt^T)/db = -Ry^T Rx^T K_x Rz^T
-                J[:, :, j] = -s * ((((d_b @ Rz) @ _KX.T) @ Rx) @ Ry)
-            elif c == 2:    # d(C_bt^T)/dg = -Ry^T K_y Rx^T Rz^T
-                J[:, :, j] = -s * ((((d_b @ Rz) @ Rx) @ _KY.T) @ Ry)
+            if c in (0, 1, 2):      # s (dC_bt / d angle)^T d_b
+                J[:, :, j] = s * (d_b @ dC_bt[c])
             elif c in (3, 4, 5):   # s C_bt^T C_nb^T, column c - 3
                 J[:, :, j] = s * (C_nbT[:, :, c - 3] @ C_bt)
             elif c == _I_S:
@@ -264,9 +234,8 @@ class FixBlock(ResidualBlock):
                 J[:, :, j] = 0.0
             else:           # latency: dC_nb/dtau = hdot dC/dh + pdot dC/dp + rdot dC/dr, dp/dtau = v
                 w = V["w"]
-                dC = (-w[:, 0, None, None] * (_KZ @ C_nb)
-                      + w[:, 1, None, None] * (rot_z(-att[:, 0]) @ _KX @ rot_x(att[:, 1]) @ rot_y(att[:, 2]))
-                      + w[:, 2, None, None] * (C_nb @ _KY))
+                dCs = attitude_derivatives(*att.T, degrees=False)
+                dC = w[:, 0, None, None] * dCs[0] + w[:, 1, None, None] * dCs[1] + w[:, 2, None, None] * dCs[2]
                 dd = _mtv(dC, T - p) - _mtv(C_nb, V["v"])
                 J[:, :, j] = s * (dd @ C_bt)
         return r, J
