@@ -30,7 +30,7 @@ import time
 from pathlib import Path
 
 
-def _few_figures(result, survey):
+def _few_figures(result, survey, *_):
     from matplotlib.figure import Figure
     fig = Figure(figsize=(4, 3))
     ax = fig.add_subplot()

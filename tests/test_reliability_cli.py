@@ -60,7 +60,7 @@ def _files(folder: Path) -> dict:
 def no_figures(monkeypatch):
     """The report without its figures (fast; how the report is written does not change)."""
     import usblcal.report.html as html
-    monkeypatch.setattr(html, "report_figures", lambda result, survey: [])
+    monkeypatch.setattr(html, "report_figures", lambda *a, **k: [])
 
 
 @pytest.fixture(scope="module")
@@ -281,7 +281,7 @@ def tiny_fs(tmp_path):
     d.mkdir()
     if shutil.which("mount") is None or os.geteuid() != 0:
         pytest.skip("cannot mount a tmpfs here")
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=32k", "tmpfs", str(d)], capture_output=True)
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=48k", "tmpfs", str(d)], capture_output=True)
     if r.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {r.stderr.decode().strip()}")
     try:
@@ -291,7 +291,7 @@ def tiny_fs(tmp_path):
 
 
 def test_disk_full_on_a_real_file_system(sim, tiny_fs, capsys, no_figures):
-    """The JSON (24 kB) fits, the report (25 kB) does not: neither is written."""
+    """The JSON (29 kB) fits, the report (25 kB) does not: neither is written."""
     old = tiny_fs / "r.json"
     old.write_text('{"old": true}\n')
     assert main(["calibrate", str(sim / "s.csv"), TP, LA, "--json", str(old), "--report", str(tiny_fs / "r.html")]) == 2
@@ -713,7 +713,7 @@ def test_calibrate_validates_its_options(sim):
     with pytest.raises(ValueError, match="lever_arm_b"):
         calibrate(s, T, (0.0, 1e7, 0.0), method="lsq")
     with pytest.raises(ValueError, match="misalignment_deg"):
-        __import__("usblcal").apply_calibration(s, (NAN, 0, 0))
+        __import__("usblcal").Calibration((NAN, 0, 0), T)
 
 
 def test_study_and_bound_runners_validate(sim):
@@ -787,3 +787,29 @@ def test_comment_prefix_reaches_the_profile_and_ping_readers(tmp_path, capsys):
     assert main(argv) == 2
     assert "comment" in capsys.readouterr().err
     assert main(argv + ["--comment-prefix", "#"]) == 0
+
+
+def test_a_signal_taken_by_another_thread_does_not_cut_the_renames(tmp_path, monkeypatch):
+    """A process-directed signal can land in a reader thread, whose C handler makes the main
+    thread run the Python handler whatever its mask: the handler then waits for the renames
+    (every output new) and the signal is raised again afterwards."""
+    import signal as _signal
+    from usblcal.cli import _signals
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    for f in (a, b):
+        f.write_text('{"old": true}\n')
+    raised, real_replace, calls = [], os.replace, []
+
+    def replace_then_signal(src, dst):
+        calls.append(dst)
+        real_replace(src, dst)
+        if len(calls) == 1:
+            _signals._handler(_signal.SIGTERM, None)      # as if delivered between the two renames
+    monkeypatch.setattr(_io.os, "replace", replace_then_signal)
+    monkeypatch.setattr(_io.os, "kill", lambda pid, sig: raised.append(sig))
+    with _io.run_scope() as rid:
+        _io.write_json_atomic(a, {"new": 1})
+        _io.write_json_atomic(b, {"new": 2})
+    assert json.loads(a.read_text())["new"] == 1 and json.loads(b.read_text())["new"] == 2
+    assert _io.run_id_of(a) == _io.run_id_of(b) == rid
+    assert raised == [_signal.SIGTERM] and len(calls) == 2

@@ -15,11 +15,11 @@ from usblcal.api import calibrate
 from usblcal.cli import main
 from usblcal.frames import misalignment2C_bt
 from usblcal.read.survey import write_survey
-from usblcal.report.diagnostics import residuals
 from usblcal.report.export import DOUBLE_CORRECTION_WARNING, vendor
 from usblcal.report.html import build_report, data_quality, report_figures
 from usblcal.geometry import circular_stats_deg
-from usblcal.report.summary import angle_sigmas, fix_accounting
+from usblcal.calibration import Calibration
+from usblcal.report.summary import fix_accounting
 from usblcal.simulate import NOISE_FREE, seed_trial, simulate_survey
 
 
@@ -48,6 +48,8 @@ def seed_html(seed_case, tmp_path_factory):
 def _lsq(result: dict) -> dict:
     """A least-squares result per the JSON contract (values made up around the seed's)."""
     d = copy.deepcopy(result)
+    d.pop("calibration", None)          # a version-1 result (the top-level keys only)
+    d.pop("result_version", None)
     d["method"] = "lsq"
     d["lines"] = [{"line": ln["line"], "n_fixes": ln["n_fixes"]} for ln in d["lines"]]
     d.pop("lines_used", None)
@@ -108,14 +110,16 @@ def test_least_squares_with_survey_has_no_iteration_figure(seed_case):
 
 def test_summary_helpers(seed_case):
     _, result = seed_case
-    sig, how = angle_sigmas(result)
-    assert sig["beta_deg"] == pytest.approx(result["std_deg"]["beta"] / math.sqrt(8), rel=1e-9)
+    cal = Calibration.from_dict(result)
+    assert cal.sigma("beta_deg") == pytest.approx(result["std_deg"]["beta"] / math.sqrt(8), rel=1e-9)
+    assert "standard error of the mean of 8 line estimates" in cal.covariance_source
     r = copy.deepcopy(result)
     r["lines_used"] = [ln["line"] for ln in r["lines"]][1:]
     acc = fix_accounting(r)
     n0 = r["lines"][0]["n_fixes"]
     assert acc["rejected"] == {"line left out of the mean (not converged)": n0} and acc["used"] == acc["total"] - n0
-    assert angle_sigmas(dict(result, lines=result["lines"][:1], lines_used=None))[0]["alpha_deg"] is None
+    one = {k: v for k, v in result.items() if k != "calibration"}
+    assert Calibration.from_dict(dict(one, lines=one["lines"][:1], lines_used=None)).sigma("alpha_deg") is None
     m, sd = circular_stats_deg([359.0, 1.0, 3.0, 357.0])
     assert min(m, 360 - m) < 1e-9 and 2.0 < sd < 2.5
 
@@ -123,6 +127,8 @@ def test_summary_helpers(seed_case):
 def test_bad_result_rejected():
     with pytest.raises(ValueError, match="alpha_deg"):
         build_report({"beta_deg": 1.0, "gamma_deg": 1.0})
+    with pytest.raises(ValueError, match="must be a finite number"):
+        build_report({"alpha_deg": float("nan"), "beta_deg": 1.0, "gamma_deg": 1.0})
 
 
 def test_data_quality_finds_gaps(seed_case):
@@ -145,9 +151,10 @@ def test_data_quality_finds_gaps(seed_case):
 def test_residuals_vanish_with_true_calibration():
     sim = simulate_survey(seed_trial(noise=NOISE_FREE), np.random.default_rng(1))
     t = sim.truth
-    C = misalignment2C_bt(t["alpha_deg"], t["beta_deg"], t["gamma_deg"])
-    assert np.abs(residuals(sim.survey, t["transponder_n"], t["lever_arm_b"], C)).max() < 1e-6
-    assert np.abs(residuals(sim.survey, t["transponder_n"], t["lever_arm_b"], None)).max() > 10.0
+    cal = Calibration((t["alpha_deg"], t["beta_deg"], t["gamma_deg"]), t["transponder_n"], t["lever_arm_b"])
+    T = np.asarray(t["transponder_n"])
+    assert np.abs(cal.georeference(sim.survey)[0] - T).max() < 1e-6
+    assert np.abs(cal.georeference(sim.survey, calibrated=False)[0] - T).max() > 10.0
 
 
 def test_cli_calibrate_and_report(seed_case, tmp_path, capsys):
@@ -180,10 +187,11 @@ def test_range_scale_applied_in_positioning():
            "convention": CONVENTION, "transponder_n": t["transponder_n"], "lever_arm_b": t["lever_arm_b"],
            "parameters": {"range_scale": 1.01}, "sigma": {"alpha_deg": 0.01, "beta_deg": 0.01, "gamma_deg": 0.01},
            "lines": []}
-    C = misalignment2C_bt(t["alpha_deg"], t["beta_deg"], t["gamma_deg"])
-    assert np.abs(residuals(s, t["transponder_n"], t["lever_arm_b"], C, 1.01)).max() < 1e-6
+    cal = Calibration.from_dict(res)
+    assert cal.range_scale == 1.01
+    assert np.abs(cal.georeference(s)[0] - np.asarray(t["transponder_n"])).max() < 1e-6
     html = build_report(res, s, run_checks=False, figures=False)
-    assert "and range scale 1.01000" in html
+    assert "range scale 1.01000" in html
     m = re.search(r"<td class=\"l\">DRMS \(m\)</td><td>([\d.]+)</td><td>([\d.]+)</td>", html)
     assert float(m.group(1)) > 10 and float(m.group(2)) < 1e-3
 

@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 
 import numpy as np
+
+from usblcal.calibration import Calibration
 import pytest
 
 from usblcal._io import write_json_atomic
@@ -36,7 +38,7 @@ def sims():
 def test_passes_with_exact_calibration(sims):
     sc, runs = sims
     for sim in runs:
-        r = verify(sim.survey, MIS, T, sc.lever_arm_b)
+        r = verify(sim.survey, Calibration(MIS, T, sc.lever_arm_b))
         assert r.legs == {"SPIN": "station", "N": "line", "S": "line", "E": "line", "W": "line"}
         names = [c.check for c in r.checks]
         assert names.count("spin: fixes within limit") == 1 and names.count("transit: lines agree") == 2
@@ -56,7 +58,7 @@ def test_passes_with_exact_calibration(sims):
 def test_fails_with_one_degree_residual(sims, residual, failing):
     sc, runs = sims
     for sim in runs:
-        r = verify(sim.survey, np.add(MIS, residual), T, sc.lever_arm_b)
+        r = verify(sim.survey, Calibration(np.add(MIS, residual), T, sc.lever_arm_b))
         assert not r.passed
         assert {c.check for c in r.checks if not c.passed} == failing, r.table()
     # size of the effect: roll/pitch 1 deg at 300 m moves each heading's mean ~ 300 tan(1 deg) = 5.2 m
@@ -72,23 +74,23 @@ def test_fails_with_one_degree_residual(sims, residual, failing):
 def test_thresholds_settable(sims):
     sc, runs = sims
     s = runs[0].survey
-    assert not verify(s, MIS, T, sc.lever_arm_b, VerifyThresholds(spin_heading_mean_pct=0.001)).passed
+    assert not verify(s, Calibration(MIS, T, sc.lever_arm_b), VerifyThresholds(spin_heading_mean_pct=0.001)).passed
     # a 1 deg roll residual passes the share criterion once the allowance covers ~5.2 m of offset
     loose = VerifyThresholds(surface_error_m=8.0, spin_heading_mean_pct=3.0, transit_agree_pct=5.0)
-    assert verify(s, np.add(MIS, (0, 0, 1.0)), T, sc.lever_arm_b, loose).passed
+    assert verify(s, Calibration(np.add(MIS, (0, 0, 1.0)), T, sc.lever_arm_b), loose).passed
     with pytest.raises(ValueError):
         VerifyThresholds(reference="median")
-    r = verify(s, MIS, T, sc.lever_arm_b, VerifyThresholds(reference="known"))
+    r = verify(s, Calibration(MIS, T, sc.lever_arm_b), VerifyThresholds(reference="known"))
     assert r.passed
 
 
 def test_named_legs_and_unknown_leg(sims):
     sc, runs = sims
     s = runs[0].survey
-    r = verify(s, MIS, T, sc.lever_arm_b, spin_legs=["SPIN"], transit_pairs=[("N", "S")])
+    r = verify(s, Calibration(MIS, T, sc.lever_arm_b), spin_legs=["SPIN"], transit_pairs=[("N", "S")])
     assert [c.subject for c in r.checks] == ["SPIN", "SPIN", "N/S", "N/S"]
     with pytest.raises(ValueError, match="no leg 'X'"):
-        verify(s, MIS, T, sc.lever_arm_b, spin_legs=["X"])
+        verify(s, Calibration(MIS, T, sc.lever_arm_b), spin_legs=["X"])
 
 
 def test_heading_groups_and_pairs():
@@ -123,7 +125,7 @@ def test_circle_is_neither_station_nor_line():
     sc = scenario()
     sc.lines.append(CirclePlan("C", radius_m=150.0))
     sim = simulate_survey(sc, np.random.default_rng(3))
-    r = verify(sim.survey, MIS, T, sc.lever_arm_b)
+    r = verify(sim.survey, Calibration(MIS, T, sc.lever_arm_b))
     assert r.legs["C"] == "other" and r.passed
     assert any("legs not used by any check: C (other)" in w for w in r.warnings)
     assert all("C" not in c.subject.split("/") for c in r.checks)
@@ -138,7 +140,7 @@ def test_report_shows_spin_figure_and_checks(sims):
               "transponder_n": list(T), "lever_arm_b": list(sc.lever_arm_b), "lines": []}
     ids = [fid for fid, _, _ in report_figures(result, s)]
     assert "spin_SPIN" in ids and "fig05" in ids
-    v = verify(s, np.add(MIS, (0, 1.0, 0)), T, sc.lever_arm_b).to_dict()
+    v = verify(s, Calibration(np.add(MIS, (0, 1.0, 0)), T, sc.lever_arm_b)).to_dict()
     html = _checks_section(v["checks"], v, False, v["warnings"])
     n_fail = sum(not c["passed"] for c in v["checks"])
     assert n_fail == 4 and "class=fail>FAIL" in html and html.count("<td class=\"fail\">FAIL</td>") == n_fail
@@ -150,12 +152,12 @@ def test_range_scale_of_the_calibration_is_applied(sims):
     from dataclasses import replace
     sc, runs = sims
     s = replace(runs[0].survey, r_t=runs[0].survey.r_t * 1.01)
-    r = verify(s, MIS, T, sc.lever_arm_b)
+    r = verify(s, Calibration(MIS, T, sc.lever_arm_b))
     assert {c.check for c in r.checks if not c.passed} == {"transit: two sides agree"}
-    ok = verify(s, MIS, T, sc.lever_arm_b, range_scale=1.01)
+    ok = verify(s, Calibration(MIS, T, sc.lever_arm_b, range_scale=1.01))
     assert ok.passed and ok.to_dict()["range_scale"] == 1.01
     with pytest.raises(ValueError):
-        verify(s, MIS, T, sc.lever_arm_b, range_scale=0.0)
+        verify(s, Calibration(MIS, T, sc.lever_arm_b, range_scale=0.0))
 
 
 @pytest.mark.parametrize("cmd", ["verify", "report"])

@@ -22,7 +22,8 @@ __all__ = ["Range", "number", "integer", "optional_number", "vector", "choice", 
            "NAV_SIGMA_DEG", "TOL_DEG", "LEVER_ARM_M", "GRID_M", "HEIGHT_M", "POSITION_N", "DEPTH_M",
            "SOUND_SPEED_MPS", "SOUND_SPEED_TOL_MPS", "SIGMA_M", "NAV_SIGMA_M", "PRIOR_SIGMA_M", "TIME_BIAS_S",
            "SIGMA_TIME_S", "K_SIGMA", "REJECT_SIGMA", "RATIO", "ASPECT", "ITERATIONS", "SEED", "TOL", "FIX_INTERVAL_S",
-           "DISTANCE_M", "DISTANCE_SIGNED_M"]
+           "DISTANCE_M", "DISTANCE_SIGNED_M", "RANGE_SCALE",
+           "LATENCY_S"]
 
 
 @dataclass(frozen=True)
@@ -107,6 +108,10 @@ RATIO = Range(0.0, 1e6, lo_open=True)
 #: a track's length-to-width ratio (0: any shape)
 ASPECT = Range(0.0, 1e6)
 ITERATIONS = Range(1, 1_000_000, integer=True)
+#: a solved range (sound-speed) scale factor: plausible within +-50 %
+RANGE_SCALE = Range(0.5, 1.5)
+#: a USBL-to-navigation latency, s
+LATENCY_S = Range(-10.0, 10.0, unit="s")
 SEED = Range(0, 2 ** 63 - 1, integer=True)
 TOL = Range(0.0, 1.0, lo_open=True)
 

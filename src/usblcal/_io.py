@@ -41,7 +41,7 @@ from typing import Any
 __all__ = ["OutputError", "check_output_target", "atomic_path", "write_text_atomic", "write_json_atomic",
            "write_table_atomic", "sidecar_path", "run_scope", "current_run_id", "new_run_id", "commit_outputs",
            "png_metadata", "run_id_of", "remove_temporaries", "live_temporaries", "stamped", "RUN_ID_KEY",
-           "SIDECAR_SUFFIX"]
+           "SIDECAR_SUFFIX", "signals_deferred"]
 
 #: The key of the run id in JSON objects and in Parquet key-value metadata (``usblcal_run_id``).
 RUN_ID_KEY = "run_id"
@@ -221,19 +221,44 @@ def _is_write_error(exc: BaseException) -> bool:
                                         ("os error" in str(exc) or "IO error" in str(exc)))
 
 
+_HOLDING: list[int] = []          # non-empty while a run renames its outputs; signals that arrived then
+_HOLD_DEPTH = [0]
+
+
+def signals_deferred(signum: int) -> bool:
+    """True (and ``signum`` is kept for later) while a run is renaming its outputs: a signal
+    handler calls this first and returns at once when it is True, so the set of renames is
+    never cut. The signal is raised again when the renames are done."""
+    if _HOLD_DEPTH[0] > 0:
+        _HOLDING.append(signum)
+        return True
+    return False
+
+
 @contextmanager
 def _signals_held() -> Iterator[None]:
-    """Hold SIGINT and SIGTERM (delivered afterwards) for the renames of a run."""
+    """Hold SIGINT and SIGTERM (delivered afterwards) for the renames of a run.
+
+    Two layers: the thread's signal mask, and a flag the Python-level handler checks
+    (:func:`signals_deferred`), because a process-directed signal may be taken by another
+    thread (the reader's), whose C handler then has the main thread run the Python handler
+    whatever its mask says."""
     sigs = {signal.SIGINT, signal.SIGTERM}
+    _HOLD_DEPTH[0] += 1
     try:
         old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
     except (AttributeError, OSError, ValueError):
-        yield
-        return
+        old = None
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        if old is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        _HOLD_DEPTH[0] -= 1
+        if _HOLD_DEPTH[0] == 0 and _HOLDING:
+            signum = _HOLDING[0]
+            _HOLDING.clear()
+            os.kill(os.getpid(), signum)
 
 
 # ---- runs ------------------------------------------------------------------------------------

@@ -1,8 +1,10 @@
 """The Python API behind the CLI: calibrate a survey, apply a calibration, load results.
 
 >>> from usblcal import read_survey, calibrate
->>> cal = calibrate(read_survey("survey.csv"), transponder_n=(163780.57, 2489603.35, -297.09))
->>> cal.result.alpha_deg, cal.after.drms_m
+>>> run = calibrate(read_survey("survey.csv"), transponder_n=(163780.57, 2489603.35, -297.09),
+...                 lever_arm_b=(3.5, -2.0, -7.0))
+>>> run.calibration.misalignment_deg, run.after.drms_m
+>>> run.calibration.georeference(read_survey("check.csv"))     # every fix, the whole calibration
 
 Angles are the misalignment of conventions.md (C_bt = Rz(alpha) Rx(beta) Ry(gamma),
 transceiver -> body, degrees); positions are in the survey's grid (frame n, U up).
@@ -10,42 +12,64 @@ transceiver -> body, degrees); positions are in the survey's grid (frame n, U up
 
 from __future__ import annotations
 
-import json
 import os
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from . import _check
-from .correct.refraction import FixModel, straight_line_survey
+from .calibration import RESULT_VERSION, Provenance
+from .calibration import Calibration as CalibrationValues
+from .correct.refraction import FixModel
 from .estimate.lsq import LsqCalibrator, LsqResult
 from .estimate.seed import SeedEstimator, SeedResult
-from .frames import CONVENTION, misalignment2C_bt
+from .geometry import PositioningStats
 from .read.survey import Survey
-from .geometry import PositioningStats, positioning_stats
 
-__all__ = ["Calibration", "calibrate", "apply_calibration", "load_calibration"]
+__all__ = ["CalibrationRun", "calibrate", "apply_calibration", "load_calibration"]
 
 
 @dataclass
-class Calibration:
-    """A fitted calibration with positioning before and after (fixes georeferenced with
-    no calibration, and with the estimate)."""
+class CalibrationRun:
+    """One fit of a survey: the estimator's result (per-line tables, residuals, ...), the fitted
+    estimator, the :class:`~usblcal.calibration.Calibration` it solved (what every consumer
+    applies), and positioning before (no calibration) and after (the whole calibration, on
+    the fixes the fit used)."""
 
     result: SeedResult | LsqResult
     estimator: SeedEstimator | LsqCalibrator
+    calibration: CalibrationValues
     before: PositioningStats
     after: PositioningStats
 
     def to_dict(self) -> dict:
+        """The result JSON (docs/json-result.md): the estimator's keys, positioning, and the
+        ``calibration`` block (``result_version`` 2)."""
         d = self.result.to_dict()
         d["positioning"] = {"before": self.before.to_dict(), "after": self.after.to_dict()}
+        d["calibration"] = self.calibration.to_dict()
+        d["result_version"] = RESULT_VERSION
         return d
+
+    def __repr__(self) -> str:
+        return (f"CalibrationRun({self.calibration!r}; DRMS {self.before.drms_m:.2f} m before, "
+                f"{self.after.drms_m:.2f} m after)")
+
+
+def _run(survey: Survey, est, cal: CalibrationValues, transponder_n, lever_arm_b, mask=None) -> CalibrationRun:
+    """Before: every fix as recorded, georeferenced with the given lever arm about the given
+    transponder; after: with the whole solved calibration about its transponder, over the
+    fixes the fit used (``mask``; None: all)."""
+    given = CalibrationValues(misalignment_deg=(0.0, 0.0, 0.0), transponder_n=transponder_n, lever_arm_b=lever_arm_b,
+                              provenance=cal.provenance)
+    before = given.positioning(survey, calibrated=False)
+    after = cal.positioning(survey, mask=mask)
+    return CalibrationRun(result=est.result_, estimator=est, calibration=cal, before=before, after=after)
 
 
 def calibrate(survey: Survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0), *, roll_from: str | None = None,
               tol_deg: float | None = None, max_iter: int = 50, method: str = "seed", refraction: FixModel | None = None,
-              **lsq_options) -> Calibration:
+              provenance: Provenance | None = None, **lsq_options) -> CalibrationRun:
     """Estimate the misalignment of ``survey`` with the seed's line method (eqs 9-13), or with
     ``method="lsq"`` the joint least squares (``lsq_options``: :class:`LsqCalibrator` settings;
     ``transponder_n`` is then the starting value unless the transponder is fixed).
@@ -69,26 +93,21 @@ def calibrate(survey: Survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0), *, rol
         if given:
             raise ValueError(f"{' and '.join(given)} apply to method='seed' only (the least squares' stop "
                              "criterion is its option tol)")
-        return _calibrate_lsq(survey, transponder_n, lever_arm_b, max_iter=max_iter, **lsq_options)
+        return _calibrate_lsq(survey, transponder_n, lever_arm_b, max_iter=max_iter, provenance=provenance,
+                              **lsq_options)
     if lsq_options:
         raise TypeError(f"options {sorted(lsq_options)} apply to method='lsq' only")
     est = SeedEstimator(roll_from="x" if roll_from is None else roll_from, tol_deg=1e-3 if tol_deg is None else tol_deg,
                         max_iter=max_iter, refraction=refraction).fit(survey, transponder_n, lever_arm_b)
-    if refraction is None:
-        before = positioning_stats(survey, transponder_n, lever_arm_b, None)
-        after = positioning_stats(survey, transponder_n, lever_arm_b, est.C_bt_)
-    else:   # both through the profile: the fixes' straight-line equivalents, without and with the estimate
-        straight, sl = straight_line_survey(refraction, survey, transponder_n, lever_arm_b, None)
-        before = positioning_stats(straight, transponder_n, lever_arm_b, None, mask=sl.ok)
-        straight, sl = straight_line_survey(refraction, survey, transponder_n, lever_arm_b, est.C_bt_)
-        after = positioning_stats(straight, transponder_n, lever_arm_b, est.C_bt_, mask=sl.ok)
-    return Calibration(result=est.result_, estimator=est, before=before, after=after)
+    cal = CalibrationValues.from_seed_result(est.result_, fix_model=refraction, provenance=provenance)
+    return _run(survey, est, cal, transponder_n, lever_arm_b)
 
 
 def _calibrate_lsq(survey: Survey, transponder_n, lever_arm_b, pings=None, svp=None, surface_height: float = 0.0,
-                   transponder_id: str | None = None, **options) -> Calibration:
-    """Joint least squares; positioning after uses the solved transponder, lever arm and
-    range scale, over the fixes it kept. With ``pings`` (and ``svp``), the travel times of
+                   transponder_id: str | None = None, provenance: Provenance | None = None,
+                   **options) -> CalibrationRun:
+    """Joint least squares; positioning after uses the whole solved calibration (transponder,
+    lever arm, range scale, latency), over the fixes it kept. With ``pings`` (and ``svp``), the travel times of
     transponder ``transponder_id`` enter the fit too (:class:`~usblcal.estimate.joint.JointCalibrator`;
     its ping settings go in ``options``)."""
     if pings is not None:
@@ -97,42 +116,23 @@ def _calibrate_lsq(survey: Survey, transponder_n, lever_arm_b, pings=None, svp=N
                                              surface_height=surface_height, transponder_id=transponder_id)
     else:
         est = LsqCalibrator(**options).fit(survey, transponder_n, lever_arm_b)
-    r = est.result_
-    before = positioning_stats(survey, transponder_n, lever_arm_b, None)
-    scaled = replace(survey, r_t=survey.r_t / r.range_scale)
-    after = positioning_stats(scaled, r.transponder_n, r.lever_arm_b, est.C_bt_, mask=r.used_mask)
-    return Calibration(result=r, estimator=est, before=before, after=after)
+    cal = CalibrationValues.from_lsq_result(est.result_, provenance=provenance)
+    return _run(survey, est, cal, transponder_n, lever_arm_b, mask=est.result_.used_mask)
 
 
-def apply_calibration(survey: Survey, misalignment_deg, lever_arm_b=(0.0, 0.0, 0.0)) -> np.ndarray:
-    """Georeference every fix with the misalignment (alpha, beta, gamma) in degrees: the
-    transponder position of each fix in n, (N, 3)."""
-    from .geometry import georeference_survey
-    misalignment_deg = _check.vector("misalignment_deg", misalignment_deg, _check.ANGLE_DEG)
-    lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)
-    return georeference_survey(survey, lever_arm_b, misalignment2C_bt(*misalignment_deg))
+def apply_calibration(survey: Survey, calibration: CalibrationValues | str | os.PathLike) -> np.ndarray:
+    """Georeference every fix of ``survey`` with the whole ``calibration`` (a
+    :class:`~usblcal.calibration.Calibration`, or the path of a result JSON): the
+    transponder position of each fix in n, (N, 3); NaN rows where a fix has no position
+    (through a sound-velocity profile, a fix with no straight-line equivalent)."""
+    cal = calibration if isinstance(calibration, CalibrationValues) else load_calibration(calibration)
+    P, ok = cal.georeference(survey)
+    P = np.array(P, dtype=float)
+    P[~ok] = np.nan
+    return P
 
 
-def load_calibration(path: str | os.PathLike) -> tuple[float, float, float]:
-    """(alpha, beta, gamma) in degrees from a result JSON written by ``usblcal calibrate``.
-
-    Refuses a file written in another convention, and angles that are not finite or not
-    plausible (``usblcal._check.ANGLE_DEG``)."""
-    with open(path, encoding="utf-8") as fh:
-        try:
-            d = json.load(fh)
-        except ValueError as exc:
-            raise ValueError(f"{path}: not a JSON file ({exc})") from None
-    if not isinstance(d, dict):
-        raise ValueError(f"{path}: not a usblcal result (a JSON object with alpha_deg, beta_deg, gamma_deg)")
-    try:
-        angles = (float(d["alpha_deg"]), float(d["beta_deg"]), float(d["gamma_deg"]))
-    except (KeyError, TypeError, ValueError):
-        raise ValueError(f"{path}: not a usblcal result (needs numeric alpha_deg, beta_deg, gamma_deg)") from None
-    for k, v in zip(("alpha_deg", "beta_deg", "gamma_deg"), angles):
-        why = _check.ANGLE_DEG.problem(v)
-        if why is not None:
-            raise ValueError(f"{path}: {k} {why}, got {v!r}")
-    if d.get("convention", CONVENTION) != CONVENTION:
-        raise ValueError(f"{path}: written in convention {d.get('convention')!r}, expected {CONVENTION!r}")
-    return angles
+def load_calibration(path: str | os.PathLike) -> CalibrationValues:
+    """The :class:`~usblcal.calibration.Calibration` of a result JSON written by ``usblcal
+    calibrate`` (refuses another convention and implausible values, naming the file)."""
+    return CalibrationValues.from_json(path)

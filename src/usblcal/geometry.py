@@ -14,10 +14,10 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .frames import attitude2C_nb, georeference, rotate
+from .frames import georeference, rotate
 from .read.survey import Survey
 
-__all__ = ["TrackAxis", "principal_axis", "transceiver_track", "motion_rates", "georeference_survey",
+__all__ = ["TrackAxis", "principal_axis", "transceiver_track", "motion_rates", "shifted_by_latency", "georeference_survey",
            "PositioningStats", "positioning_stats", "circular_stats_deg"]
 
 
@@ -93,27 +93,28 @@ def motion_rates(survey: Survey) -> tuple[np.ndarray, np.ndarray]:
     return v, w
 
 
-def georeference_survey(survey: Survey, lever_arm_b, C_bt: np.ndarray | None = None, *,
-                        range_scale: float = 1.0, latency_s: float = 0.0) -> np.ndarray:
-    """Transponder position of every fix in n, (N, 3): T_i = p(t_i + tau) + C_nb(t_i + tau) (l_b + C_bt r_t,i / s).
-
-    C_bt: transceiver -> body (None: no calibration); range_scale s: the fixes' ranges are
-    divided by it (docs/least-squares.md); latency_s tau: the navigation and attitude are
-    taken tau seconds after each fix's stamp, linearised within each line with
-    :func:`motion_rates` (tau = 0: as recorded).
-    """
-    if not (math.isfinite(range_scale) and range_scale > 0):
-        raise ValueError(f"range_scale must be finite and positive, got {range_scale!r}")
+def shifted_by_latency(survey: Survey, latency_s: float) -> Survey:
+    """The survey with its navigation and attitude taken ``latency_s`` seconds after each fix's
+    stamp: p(t + tau) = p + tau v, attitude(t + tau) = attitude + tau * rate, linearised within
+    each line with :func:`motion_rates` (the least-squares latency model, docs/least-squares.md)."""
     if not math.isfinite(latency_s):
         raise ValueError(f"latency_s must be finite, got {latency_s!r}")
-    r_t = survey.r_t if range_scale == 1.0 else survey.r_t / range_scale
     if latency_s == 0.0:
-        return georeference(survey.p_n, survey.C_nb, r_t, np.asarray(lever_arm_b, dtype=float), C_bt)
+        return survey
     v, w = motion_rates(survey)
-    p = survey.p_n + latency_s * v
-    C_nb = attitude2C_nb(survey.heading + latency_s * w[:, 0], survey.pitch + latency_s * w[:, 1],
-                         survey.roll + latency_s * w[:, 2])
-    return georeference(p, C_nb, r_t, np.asarray(lever_arm_b, dtype=float), C_bt)
+    tau = float(latency_s)
+    from dataclasses import replace
+    return replace(survey, p_n=survey.p_n + tau * v, heading=survey.heading + tau * w[:, 0],
+                   pitch=survey.pitch + tau * w[:, 1], roll=survey.roll + tau * w[:, 2])
+
+
+def georeference_survey(survey: Survey, lever_arm_b, C_bt: np.ndarray | None = None) -> np.ndarray:
+    """Transponder position of every fix in n, (N, 3): T_i = p_i + C_nb,i (l_b + C_bt r_t,i).
+
+    C_bt: transceiver -> body (None: no calibration). The whole calibration (range scale,
+    latency, the fixes' sound-speed model) is :meth:`usblcal.calibration.Calibration.georeference`.
+    """
+    return georeference(survey.p_n, survey.C_nb, survey.r_t, np.asarray(lever_arm_b, dtype=float), C_bt)
 
 
 @dataclass

@@ -101,8 +101,10 @@ def _main(argv, real_out, real_err) -> int:
     from ._preflight import check_paths
     from ._sanitize import SanitizedStderrHandler, SanitizedStream
     from ._signals import cleanup_on_signals
+    import shlex
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.command_line = "usblcal " + shlex.join(sys.argv[1:] if argv is None else list(argv))
     sub = args._parser
     _refuse_non_finite(sub, args)
     handler = SanitizedStderrHandler()

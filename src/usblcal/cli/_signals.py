@@ -14,7 +14,7 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-from .._io import remove_temporaries
+from .._io import remove_temporaries, signals_deferred
 
 __all__ = ["cleanup_on_signals", "SIGNALS"]
 
@@ -22,6 +22,8 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def _handler(signum, frame) -> None:
+    if signals_deferred(signum):       # a run is renaming its outputs: the signal is raised again after
+        return
     remove_temporaries()
     signal.signal(signum, signal.SIG_DFL)
     os.kill(os.getpid(), signum)

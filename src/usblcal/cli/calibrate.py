@@ -199,7 +199,7 @@ def _run_lsq(args, survey) -> int:
         print("note: with --method lsq the profile serves the travel times of --pings; the fixes are still modelled as "
               "straight lines (the fix model is the seed method's for now: docs/sound-speed.md)")
     cal = calibrate(survey, args.transponder, args.lever_arm, method="lsq", max_iter=args.max_iter, **lsq_options(args),
-                    **ping_options(args))
+                    **ping_options(args), provenance=provenance(args))
     r = cal.result
     print(f"usblcal calibrate: {args.survey}: {len(survey)} fixes in {len(r.lines)} line(s), method {r.method}")
     print()
@@ -241,6 +241,13 @@ def _write_report(args, result: dict, survey) -> None:
         print(f"wrote {args.report}")
 
 
+def provenance(args):
+    """Where this run's calibration comes from: the command line and its input files."""
+    from ..calibration import Provenance
+    return Provenance.now(command=getattr(args, "command_line", None),
+                          inputs={k: getattr(args, k, None) for k in ("survey", "svp", "pings", "transponder_from")})
+
+
 def run(args) -> int:
     check_method_options(args)
     resolve_transponder(args)
@@ -252,7 +259,7 @@ def run(args) -> int:
         from .boxin import read_profile
         profile = read_profile(args)
     cal = calibrate(survey, args.transponder, args.lever_arm, roll_from=args.roll_from, tol_deg=args.tol,
-                    max_iter=args.max_iter, refraction=fix_model(args, profile))
+                    max_iter=args.max_iter, refraction=fix_model(args, profile), provenance=provenance(args))
     r = cal.result
     print(f"usblcal calibrate: {args.survey}: {len(survey)} fixes in {len(r.lines)} line(s), method {r.method}"
           + (f"; fixes through the profile {args.svp} ({len(profile)} samples)" if profile is not None else ""))

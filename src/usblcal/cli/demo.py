@@ -76,7 +76,7 @@ def run(args) -> int:
     write_json_atomic(out / "truth.json", t)
     for k, c in cals.items():
         write_json_atomic(out / f"result_roll_{k}.json", c.to_dict())
-    written = [] if args.no_figures else write_seed_figures(out, s, {k: c.estimator for k, c in cals.items()})
+    written = [] if args.no_figures else write_seed_figures(out, s, cals)
     print()
     print(f"wrote {out}/survey.csv, truth.json, result_roll_{{x,z,both}}.json" +
           (f" and {len(written)} figures:" if written else ""))

@@ -70,26 +70,20 @@ def register(sub):
 
 
 def load_result(path) -> dict:
-    """A result JSON written by usblcal (convention checked by :func:`load_calibration`)."""
+    """A result JSON written by usblcal, as a dict (checked by :meth:`Calibration.from_json`)."""
     load_calibration(path)
     with open(path, encoding="utf-8") as fh:
         return json.load(fh)
 
 
 def run(args) -> int:
+    from .apply import calibration_of
+    cal = calibration_of(args)
     result = load_result(args.calibration)
-    angles = (result["alpha_deg"], result["beta_deg"], result["gamma_deg"])
-    T = args.transponder or result.get("transponder_n")
-    lever = args.lever_arm or result.get("lever_arm_b") or (0.0, 0.0, 0.0)
-    if T is None:
-        raise ValueError(f"{args.calibration}: no transponder_n in the result; give --transponder E,N,U")
     th = VerifyThresholds(**{f.name: getattr(args, "th_" + f.name) for f in dataclasses.fields(VerifyThresholds)})
     survey = read_survey(args.survey, levelled=args.levelled, comment_prefix=comment_prefix(args))
-    from ..report.summary import range_scale
-    res = verify(survey, angles, T, lever, th, spin_legs=args.spin, transit_pairs=args.transit,
-                 range_scale=range_scale(result))
-    print(f"usblcal verify: {args.survey} ({len(survey)} fixes) with alpha={angles[0]:.4f} beta={angles[1]:.4f} "
-          f"gamma={angles[2]:.4f} deg from {args.calibration}")
+    res = verify(survey, cal, th, spin_legs=args.spin, transit_pairs=args.transit)
+    print(f"usblcal verify: {args.survey} ({len(survey)} fixes) with {cal!r} from {args.calibration}")
     print(res.table())
     if args.json:
         write_json(args.json, {**res.to_dict(), "result_run_id": result.get("run_id")})

@@ -11,28 +11,17 @@ a drifting clock or transponder against time. Each function returns a fresh
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..read.survey import Survey
-from ..geometry import georeference_survey
 from ..geometry import circular_stats_deg
+from ..read.survey import Survey
 
-__all__ = ["RESIDUAL_AGAINST", "residuals", "residuals_figure", "before_after_figure", "spin_figure"]
+__all__ = ["RESIDUAL_AGAINST", "residuals_figure", "before_after_figure", "spin_figure"]
 
 #: What residuals can be plotted against, with the axis label.
 RESIDUAL_AGAINST = {"heading": "heading (deg)", "time": "time since the first fix (s)",
                     "slant_range": "slant range (m)"}
-
-
-def residuals(survey: Survey, transponder_n, lever_arm_b, C_bt: np.ndarray | None,
-              range_scale: float = 1.0) -> np.ndarray:
-    """Residuals T_i - T of every fix in n (E, N, U), (N, 3), with calibration C_bt and the
-    fixes divided by ``range_scale`` (a solved range scale factor; 1: none)."""
-    s = survey if range_scale == 1.0 else replace(survey, r_t=survey.r_t / range_scale)
-    return georeference_survey(s, lever_arm_b, C_bt) - np.asarray(transponder_n, dtype=float)
 
 
 def _x(survey: Survey, against: str) -> np.ndarray:
@@ -45,11 +34,13 @@ def _x(survey: Survey, against: str) -> np.ndarray:
     raise ValueError(f"against must be one of {list(RESIDUAL_AGAINST)}, got {against!r}")
 
 
-def residuals_figure(survey: Survey, transponder_n, lever_arm_b, C_bt: np.ndarray | None, against: str,
-                     title: str | None = None, range_scale: float = 1.0) -> Figure:
-    """E, N and U residuals (rows) of every fix against heading, time or slant range, by line."""
+def residuals_figure(survey: Survey, residuals_n: np.ndarray, against: str, title: str | None = None) -> Figure:
+    """E, N and U residuals (rows) of every fix against heading, time or slant range, by line.
+
+    residuals_n (N, 3): each fix's georeferenced transponder minus the known one, in n
+    (:meth:`usblcal.calibration.Calibration.georeference` minus ``transponder_n``)."""
     x = _x(survey, against)
-    R = residuals(survey, transponder_n, lever_arm_b, C_bt, range_scale)
+    R = np.asarray(residuals_n, dtype=float)
     fig = Figure(figsize=(10, 6.5))
     axes = [fig.add_subplot(3, 1, i + 1) for i in range(3)]
     for lab, idx in survey.line_indices().items():
@@ -79,12 +70,11 @@ def _plan_view(ax) -> None:
     ax.grid(alpha=0.3)
 
 
-def before_after_figure(survey: Survey, transponder_n, lever_arm_b, C_bt: np.ndarray,
-                        range_scale: float = 1.0) -> Figure:
+def before_after_figure(before_n: np.ndarray, after_n: np.ndarray) -> Figure:
     """Horizontal scatter of the georeferenced transponder before (no calibration) and after,
-    on the same axes, with each DRMS circle about the known transponder."""
-    before = residuals(survey, transponder_n, lever_arm_b, None)
-    after = residuals(survey, transponder_n, lever_arm_b, C_bt, range_scale)
+    on the same axes, with each DRMS circle about the known transponder; before_n, after_n
+    (N, 3): residuals in n (positions minus the known transponder)."""
+    before, after = np.asarray(before_n, dtype=float), np.asarray(after_n, dtype=float)
     fig = Figure(figsize=(6.5, 6))
     ax = fig.add_subplot()
     t = np.linspace(0, 2 * np.pi, 200)
@@ -98,14 +88,14 @@ def before_after_figure(survey: Survey, transponder_n, lever_arm_b, C_bt: np.nda
     return fig
 
 
-def spin_figure(survey: Survey, label: str, transponder_n, lever_arm_b, C_bt: np.ndarray | None,
-                radius_pct: float = 0.3, gap_deg: float = 10.0, range_scale: float = 1.0) -> Figure:
+def spin_figure(survey: Survey, label: str, residuals_n: np.ndarray, radius_pct: float = 0.3,
+                gap_deg: float = 10.0) -> Figure:
     """A spin station: calibrated horizontal fixes coloured by heading, each heading's mean,
     and the circle of ``radius_pct`` % of the mean slant range about the spin's centre (the
     mean of the heading means), as the spin check measures them (docs/verify.md)."""
     from ..verify import heading_groups
     idx = survey.line_indices()[label]
-    P = residuals(survey, transponder_n, lever_arm_b, C_bt, range_scale)[idx, :2]
+    P = np.asarray(residuals_n, dtype=float)[idx, :2]
     groups = heading_groups(survey.heading[idx], gap_deg)
     means = {g: P[groups == g].mean(axis=0) for g in np.unique(groups)}
     centre = np.mean(list(means.values()), axis=0)

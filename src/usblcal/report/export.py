@@ -210,11 +210,12 @@ def export_angles(alpha_deg: float, beta_deg: float, gamma_deg: float, cov_deg2=
     return rows
 
 
-def export_table(result: dict) -> list[ExportRow]:
-    """Export rows for a result dict (usblcal's JSON contract), with sigmas when it has them."""
-    from .summary import angle_covariance
-    return export_angles(float(result["alpha_deg"]), float(result["beta_deg"]), float(result["gamma_deg"]),
-                         angle_covariance(result))
+def export_table(calibration) -> list[ExportRow]:
+    """Export rows of a :class:`~usblcal.calibration.Calibration` (or a result dict, read as
+    one), with sigmas when it has a covariance."""
+    from ..calibration import Calibration
+    cal = calibration if isinstance(calibration, Calibration) else Calibration.from_dict(calibration)
+    return export_angles(*cal.misalignment_deg, cal.angle_covariance())
 
 
 def export_text(rows: list[ExportRow]) -> str:

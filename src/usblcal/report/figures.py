@@ -13,27 +13,52 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from dataclasses import dataclass
+
 from .._io import atomic_path, png_metadata
-from ..correct.course import corrected_fixes
-from ..estimate.seed import SeedEstimator
+from ..correct.course import LineGeometry, corrected_fixes, line_geometry
 from ..frames import misalignment2C_bt
 from ..read.survey import Survey
-from ..geometry import georeference_survey
 
-__all__ = ["tracks_figure", "fixes_figure", "corrections_figure", "line_figure", "iterations_figure",
-           "write_seed_figures"]
+__all__ = ["LineFigureData", "tracks_figure", "fixes_figure", "corrections_figure", "line_figure",
+           "iterations_figure", "write_seed_figures"]
+
+
+@dataclass(frozen=True)
+class LineFigureData:
+    """What the line figures draw: each line's reference geometry (steps 1-6 of docs/method.md,
+    :class:`~usblcal.correct.course.LineGeometry`), its per-line result where the seed's
+    method made one (the result JSON's line object: angles, ``history``, ``iterations``),
+    the transponder (n, U up) and the lever arm (b)."""
+
+    transponder_n: np.ndarray
+    lever_arm_b: np.ndarray
+    geometry: dict[str, LineGeometry]
+    lines: dict[str, dict]
+
+    @classmethod
+    def of(cls, survey: Survey, transponder_n, lever_arm_b, labels=None, line_results=()) -> "LineFigureData":
+        """Geometries of the legs ``labels`` of ``survey`` (default all) and the per-line
+        results ``line_results`` (dicts with a ``line`` key, e.g. a result JSON's ``lines``)."""
+        T, lever = np.asarray(transponder_n, dtype=float), np.asarray(lever_arm_b, dtype=float)
+        ind = survey.line_indices()
+        geoms = {lab: line_geometry(survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever,
+                                    time=survey.time[idx])
+                 for lab, idx in ind.items() if labels is None or lab in labels}
+        lines = {str(ln["line"]): ln for ln in line_results if isinstance(ln, dict) and "line" in ln}
+        return cls(transponder_n=T, lever_arm_b=lever, geometry=geoms, lines=lines)
 
 
 def _markers():
     return ["o", "s", "^", "v", "D", "<", ">", "P", "X", "*", "h", "p"]
 
 
-def tracks_figure(survey: Survey, est: SeedEstimator) -> Figure:
+def tracks_figure(data: LineFigureData) -> Figure:
     """Survey tracks (transceiver) around the transponder with each reference course (Fig 5)."""
-    T = np.asarray(est.result_.transponder_n)
+    T = data.transponder_n
     fig = Figure(figsize=(6.5, 6))
     ax = fig.add_subplot()
-    for k, (lab, g) in enumerate(est.geometry_.items()):
+    for k, (lab, g) in enumerate(data.geometry.items()):
         h = g.p_tr_n[:, :2] - T[:2]
         (ln,) = ax.plot(h[:, 0], h[:, 1], lw=1, label=lab)
         s = (g.p_tr_n[:, :2] - g.B_n) @ g.y_c_n[:2]
@@ -50,10 +75,10 @@ def tracks_figure(survey: Survey, est: SeedEstimator) -> Figure:
     return fig
 
 
-def fixes_figure(survey: Survey, est: SeedEstimator, C_bt: np.ndarray | None, title: str) -> Figure:
-    """Georeferenced transponder positions by line, E-N and E-U views (Figs 6, 11, 12)."""
-    T = np.asarray(est.result_.transponder_n)
-    P = georeference_survey(survey, est.result_.lever_arm_b, C_bt) - T
+def fixes_figure(survey: Survey, residuals_n: np.ndarray, title: str) -> Figure:
+    """Georeferenced transponder positions by line, E-N and E-U views, relative to the known
+    transponder (Figs 6, 11, 12); residuals_n (N, 3): positions minus the transponder, in n."""
+    P = np.asarray(residuals_n, dtype=float)
     fig = Figure(figsize=(11, 5))
     ax1, ax2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
     for k, (lab, idx) in enumerate(survey.line_indices().items()):
@@ -71,15 +96,15 @@ def fixes_figure(survey: Survey, est: SeedEstimator, C_bt: np.ndarray | None, ti
     return fig
 
 
-def corrections_figure(survey: Survey, est: SeedEstimator, lines: list[str] | None = None) -> Figure:
+def corrections_figure(survey: Survey, data: LineFigureData, lines: list[str] | None = None) -> Figure:
     """Transponder trajectories in the transceiver frame: raw, after heading deviation
     (eq 1, with levelling), after cross-track correction (eq 8) (Figs 8 and 9)."""
     idxs = survey.line_indices()
-    lines = lines or list(idxs)
+    lines = lines or list(data.geometry)
     fig = Figure(figsize=(12, 4.5))
     axes = [fig.add_subplot(1, 3, i + 1) for i in range(3)]
     for k, lab in enumerate(lines):
-        g, r = est.geometry_[lab], survey.r_t[idxs[lab]]
+        g, r = data.geometry[lab], survey.r_t[idxs[lab]]
         stages = (r, corrected_fixes(g, r, cross_track=False), corrected_fixes(g, r))
         for ax, q in zip(axes, stages):
             ax.plot(q[:, 0], q[:, 1], ".", ms=2, label=lab)
@@ -92,12 +117,12 @@ def corrections_figure(survey: Survey, est: SeedEstimator, lines: list[str] | No
     return fig
 
 
-def line_figure(survey: Survey, est: SeedEstimator, label: str) -> Figure:
+def line_figure(survey: Survey, data: LineFigureData, label: str) -> Figure:
     """One line: track and its fit, heading against the course, cross-track error (Fig 7)."""
-    g = est.geometry_[label]
+    g = data.geometry[label]
     idx = survey.line_indices()[label]
     t = survey.time[idx] - survey.time[idx][0]
-    T = np.asarray(est.result_.transponder_n)
+    T = data.transponder_n
     fig = Figure(figsize=(12, 4))
     a, b, c = (fig.add_subplot(1, 3, i + 1) for i in range(3))
     h = g.p_tr_n[:, :2] - T[:2]
@@ -122,16 +147,18 @@ def line_figure(survey: Survey, est: SeedEstimator, label: str) -> Figure:
     return fig
 
 
-def iterations_figure(survey: Survey, est: SeedEstimator, label: str) -> Figure:
+def iterations_figure(survey: Survey, data: LineFigureData, label: str) -> Figure:
     """The iterative fits on one line: X-Y and Y-Z planes at stages of iteration 1 and at
-    the end (Fig 10)."""
-    g = est.geometry_[label]
+    the end (Fig 10); needs the line's result with its ``history``."""
+    g = data.geometry[label]
     r = survey.r_t[survey.line_indices()[label]]
-    ln = next(x for x in est.result_.lines if x.line == label)
-    h1 = ln.history[1] if len(ln.history) > 1 else ln.history[0]
+    ln = data.lines[label]
+    hist = ln["history"]
+    h1 = hist[1] if len(hist) > 1 else hist[0]
     stages = [("(a) start", (0, 0, 0)), (f"(b) alpha={h1['alpha']:.2f}", (h1["alpha"], 0, 0)),
               (f"(c) +beta={h1['beta']:.2f}, gamma={h1['gamma']:.2f}", (h1["alpha"], h1["beta"], h1["gamma"])),
-              (f"(d) after {ln.iterations} iterations", (ln.alpha_deg, ln.beta_deg, ln.gamma_deg))]
+              (f"(d) after {ln.get('iterations', len(hist) - 1)} iterations",
+               (ln["alpha_deg"], ln["beta_deg"], ln["gamma_deg"]))]
     fig = Figure(figsize=(13, 6))
     for k, (title, ang) in enumerate(stages):
         q = corrected_fixes(g, r, misalignment2C_bt(*ang))
@@ -162,22 +189,27 @@ def _save(fig: Figure, path: Path) -> Path:
     return path
 
 
-def write_seed_figures(out_dir: str | Path, survey: Survey, results: dict[str, SeedEstimator],
-                       line: str | None = None) -> list[Path]:
-    """Write the standard figure set of a seed calibration; ``results`` maps a name
-    ('x', 'z', 'both') to a fitted estimator. Returns the paths written."""
+def write_seed_figures(out_dir: str | Path, survey: Survey, runs: dict, line: str | None = None) -> list[Path]:
+    """Write the standard figure set of a seed calibration; ``runs`` maps a name ('x', 'z',
+    'both') to a :class:`~usblcal.api.CalibrationRun`. Returns the paths written."""
     out = Path(out_dir)            # created by the first write if missing
-    first = next(iter(results.values()))
-    line = line or next(iter(first.geometry_))
-    paths = [_save(tracks_figure(survey, first), out / "fig05_tracks.png"),
-             _save(fixes_figure(survey, first, None, "Raw USBL positioning (no calibration)"), out / "fig06_raw_fixes.png"),
-             _save(line_figure(survey, first, line), out / f"fig07_line_{line}.png"),
-             _save(corrections_figure(survey, first, [line]), out / f"fig08_corrections_{line}.png"),
-             _save(corrections_figure(survey, first), out / "fig09_corrections_all.png"),
-             _save(iterations_figure(survey, first, line), out / f"fig10_iterations_{line}.png")]
-    for k, (name, est) in enumerate(results.items()):
-        eq = {"x": "eq 12 (X)", "z": "eq 13 (Z)", "both": "X and Z"}[est.roll_from]
-        paths.append(_save(fixes_figure(survey, est, est.C_bt_, f"Calibrated, roll from {eq}: alpha={est.result_.alpha_deg:.3f}, "
-                                        f"beta={est.result_.beta_deg:.3f}, gamma={est.result_.gamma_deg:.3f} deg"),
+    first = next(iter(runs.values()))
+    cal = first.calibration
+    T = np.asarray(cal.transponder_n, dtype=float)
+    data = LineFigureData.of(survey, T, cal.lever_arm_b, line_results=[ln.to_dict() for ln in first.result.lines])
+    line = line or next(iter(data.geometry))
+    raw = cal.georeference(survey, calibrated=False)[0] - T
+    paths = [_save(tracks_figure(data), out / "fig05_tracks.png"),
+             _save(fixes_figure(survey, raw, "Raw USBL positioning (no calibration)"), out / "fig06_raw_fixes.png"),
+             _save(line_figure(survey, data, line), out / f"fig07_line_{line}.png"),
+             _save(corrections_figure(survey, data, [line]), out / f"fig08_corrections_{line}.png"),
+             _save(corrections_figure(survey, data), out / "fig09_corrections_all.png"),
+             _save(iterations_figure(survey, data, line), out / f"fig10_iterations_{line}.png")]
+    for k, (name, run) in enumerate(runs.items()):
+        eq = {"x": "eq 12 (X)", "z": "eq 13 (Z)", "both": "X and Z"}[run.result.roll_from]
+        c = run.calibration
+        paths.append(_save(fixes_figure(survey, c.georeference(survey)[0] - T,
+                                        f"Calibrated, roll from {eq}: alpha={c.alpha_deg:.3f}, beta={c.beta_deg:.3f}, "
+                                        f"gamma={c.gamma_deg:.3f} deg"),
                            out / f"fig{11 + k}_calibrated_roll_{name}.png"))
     return paths

@@ -22,22 +22,18 @@ import html
 import io
 import math
 import os
-from dataclasses import replace
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 
 from .._io import current_run_id, write_text_atomic
-from ..correct.course import line_geometry
-from ..frames import misalignment2C_bt
+from ..calibration import Calibration
+from ..geometry import circular_stats_deg
 from ..read.survey import Survey
 from .diagnostics import RESIDUAL_AGAINST, before_after_figure, residuals_figure, spin_figure
 from .export import DOUBLE_CORRECTION_WARNING, export_table
-from .figures import corrections_figure, fixes_figure, iterations_figure, line_figure, tracks_figure
-from ..geometry import positioning_stats
-from ..geometry import circular_stats_deg
-from .summary import ANGLES, angle_sigmas, fix_accounting, is_least_squares, range_scale
+from .figures import LineFigureData, corrections_figure, fixes_figure, iterations_figure, line_figure, tracks_figure
+from .summary import ANGLES, fix_accounting
 
 __all__ = ["build_report", "write_report", "report_figures", "data_quality"]
 
@@ -95,66 +91,56 @@ def _png(fig) -> str:
 # ------------------------------------------------------------------------------- figures
 
 
-def _view(result: dict, survey: Survey):
-    """A fitted-estimator look-alike built from a result dict and its survey, as the seed
-    figures (figures.py) expect: geometry_ per line leg, result_, C_bt_."""
+def report_figures(result: dict, survey: Survey, cal: Calibration | None = None) -> list[tuple[str, str, object]]:
+    """[(id, caption, Figure)] of the report, in order. Positions are georeferenced with the
+    whole calibration (:meth:`Calibration.georeference`), as ``apply`` and ``verify`` do."""
     from ..verify import VerifyThresholds, classify_legs
-    T = np.asarray(result["transponder_n"], dtype=float)
-    lever = np.asarray(result.get("lever_arm_b") or (0.0, 0.0, 0.0), dtype=float)
-    kinds = classify_legs(survey, T, lever, VerifyThresholds())
-    geoms = {lab: line_geometry(survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever,
-                                time=survey.time[idx])
-             for lab, idx in survey.line_indices().items() if kinds[lab] == "line"}
-    lines = [SimpleNamespace(**{"iterations": len(ln.get("history") or []) - 1, **ln})
-             for ln in result.get("lines", []) if isinstance(ln, dict) and "line" in ln]
-    res = SimpleNamespace(transponder_n=tuple(T), lever_arm_b=tuple(lever), lines=lines,
-                          alpha_deg=result["alpha_deg"], beta_deg=result["beta_deg"], gamma_deg=result["gamma_deg"])
-    C = misalignment2C_bt(result["alpha_deg"], result["beta_deg"], result["gamma_deg"])
-    return SimpleNamespace(geometry_=geoms, result_=res, C_bt_=C, roll_from=result.get("roll_from", "x")), kinds
-
-
-def report_figures(result: dict, survey: Survey) -> list[tuple[str, str, object]]:
-    """[(id, caption, Figure)] of the report, in order."""
-    est, kinds = _view(result, survey)
-    T, lever, C = est.result_.transponder_n, est.result_.lever_arm_b, est.C_bt_
-    k = range_scale(result)
-    scaled = survey if k == 1.0 else replace(survey, r_t=survey.r_t / k)
-    with_history = [ln.line for ln in est.result_.lines if len(getattr(ln, "history", None) or []) > 1
-                    and ln.line in est.geometry_]
-    line = with_history[0] if with_history else next(iter(est.geometry_), None)
+    cal = cal or Calibration.from_dict(result)
+    T = np.asarray(cal.transponder_n, dtype=float)
+    kinds = classify_legs(survey, T, cal.lever_arm_b, VerifyThresholds())
+    data = LineFigureData.of(survey, T, cal.lever_arm_b, labels=[k for k, v in kinds.items() if v == "line"],
+                             line_results=result.get("lines") or [])
+    raw = cal.georeference(survey, calibrated=False)[0] - T
+    P, ok = cal.georeference(survey)
+    after = P - T
+    shown = survey if ok.all() else survey.subset(np.flatnonzero(ok))
+    after_shown = after[ok]
+    with_history = [lab for lab, ln in data.lines.items() if len(ln.get("history") or []) > 1 and lab in data.geometry]
+    line = with_history[0] if with_history else next(iter(data.geometry), None)
+    a, b, g = cal.misalignment_deg
     figs = []
-    if est.geometry_:
+    if data.geometry:
         figs.append(("fig05", "Figure 5. Survey tracks of the transceiver around the transponder, with each line's "
-                     "reference course (dashed).", tracks_figure(survey, est)))
+                     "reference course (dashed).", tracks_figure(data)))
     figs.append(("fig06", "Figure 6. Raw fixes by line: transponder positions georeferenced with no calibration "
                  "(E-N and E-U, relative to the known transponder).",
-                 fixes_figure(survey, est, None, "Raw USBL positioning (no calibration)")))
+                 fixes_figure(survey, raw, "Raw USBL positioning (no calibration)")))
     if line is not None:
         figs += [("fig07", f"Figure 7. Line {line}: track and fitted course, heading against the course, "
-                  "cross-track error.", line_figure(survey, est, line)),
+                  "cross-track error.", line_figure(survey, data, line)),
                  ("fig08", f"Figure 8. Line {line}: the transponder in the transceiver frame, raw, after the "
                   "heading-deviation correction (eq 1) and after the cross-track correction (eq 8).",
-                  corrections_figure(survey, est, [line])),
+                  corrections_figure(survey, data, [line])),
                  ("fig09", "Figure 9. The same corrections for every line.",
-                  corrections_figure(survey, est, list(est.geometry_)))]
+                  corrections_figure(survey, data, list(data.geometry)))]
     if line is not None and line in with_history:
         figs.append(("fig10", f"Figure 10. The iterative fits of line {line} (X-Y plane: heading, eq 10; "
-                     "Y-Z plane: pitch, eq 11).", iterations_figure(survey, est, line)))
+                     "Y-Z plane: pitch, eq 11).", iterations_figure(survey, data, line)))
     figs.append(("fig11", "Figure 11. Fixes georeferenced with the calibration (E-N and E-U).",
-                 fixes_figure(scaled, est, C, f"Calibrated: alpha={est.result_.alpha_deg:.3f}, "
-                              f"beta={est.result_.beta_deg:.3f}, gamma={est.result_.gamma_deg:.3f} deg")))
+                 fixes_figure(shown, after_shown, f"Calibrated: alpha={a:.3f}, beta={b:.3f}, gamma={g:.3f} deg")))
     figs.append(("fig12", "Figure 12. Before and after: horizontal scatter without and with the calibration, "
-                 "with each DRMS circle.", before_after_figure(survey, T, lever, C, k)))
+                 "with each DRMS circle.", before_after_figure(raw, after_shown)))
     for lab in [k for k, v in kinds.items() if v == "station"]:
-        figs.append(("spin_" + "".join(c if c.isalnum() else "_" for c in lab), f"Spin {lab}: calibrated fixes by heading, each heading's mean and the 0.3 % of "
+        figs.append(("spin_" + "".join(c if c.isalnum() else "_" for c in lab),
+                     f"Spin {lab}: calibrated fixes by heading, each heading's mean and the 0.3 % of "
                      "slant range circle about the spin's centre (the spin check of docs/verify.md).",
-                     spin_figure(survey, lab, T, lever, C, range_scale=k)))
+                     spin_figure(shown, lab, after_shown) if lab in shown.line_indices() else None))
     for i, against in enumerate(RESIDUAL_AGAINST):
         figs.append((f"res_{against}", f"Figure {13 + i}. Residuals (calibrated position minus known transponder) "
                      f"against {RESIDUAL_AGAINST[against].split(' (')[0]}: a pattern here is a misalignment, "
                      "scale or timing error left in the data.",
-                     residuals_figure(survey, T, lever, C, against, range_scale=k)))
-    return figs
+                     residuals_figure(shown, after_shown, against)))
+    return [f for f in figs if f[2] is not None]
 
 
 # --------------------------------------------------------------------------- data quality
@@ -198,8 +184,9 @@ def _checks_rows(checks: list[dict]) -> tuple[list[list], list[str]]:
     return rows, cls
 
 
-def _summary(result: dict, checks: list[dict], source: str | None) -> str:
-    sig, how = angle_sigmas(result)
+def _summary(result: dict, cal: Calibration, checks: list[dict], source: str | None) -> str:
+    sig = {k: cal.sigma(k) for k in ANGLES}
+    how = cal.covariance_source
     acc = fix_accounting(result)
     labels = {"alpha_deg": "alpha (heading, about up)", "beta_deg": "beta (pitch, about starboard)",
               "gamma_deg": "gamma (roll, about forward)"}
@@ -363,8 +350,8 @@ def _history(result: dict) -> str:
     return "\n".join(out)
 
 
-def _least_squares(result: dict) -> str:
-    if not is_least_squares(result):
+def _least_squares(result: dict, cal: Calibration) -> str:
+    if cal.method != "lsq":
         return ""
     params, sig = result.get("parameters") or {}, result.get("sigma") or {}
     names = list(params) or list(sig)
@@ -409,25 +396,22 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
     """
     from .. import __version__
     from ..verify import calibration_checks, verify
-    for k in ANGLES:
-        if not isinstance(result.get(k), (int, float)):
-            raise ValueError(f"not a usblcal result: {k} missing or not a number")
-    if survey is not None and result.get("transponder_n") is None:
+    cal = Calibration.from_dict(result, source="the result")
+    if survey is not None and cal.transponder_n is None:
         raise ValueError("the result has no transponder_n: give the transponder position")
-    C = misalignment2C_bt(result["alpha_deg"], result["beta_deg"], result["gamma_deg"])
     before = after = None
     stored = result.get("positioning") if isinstance(result.get("positioning"), dict) else None
-    k = range_scale(result)
-    scaled = None if survey is None else (survey if k == 1.0 else replace(survey, r_t=survey.r_t / k))
     if stored and (survey is None or (stored.get("before") or {}).get("n_fixes") == len(survey)):
         before, after = stored.get("before"), stored.get("after")
         pos_note = "as computed by the estimator when it made the calibration (stored in the result)"
     elif survey is not None:
-        T, lever = result["transponder_n"], result.get("lever_arm_b") or (0.0, 0.0, 0.0)
-        before = positioning_stats(survey, T, lever, None).to_dict()
-        after = positioning_stats(scaled, T, lever, C).to_dict()
-        pos_note = ("computed here from the survey with the result's angles" + (f" and range scale {k:.5f}"
-                    if k != 1.0 else "") + ", transponder and lever arm, over all fixes")
+        before = cal.positioning(survey, calibrated=False).to_dict()
+        after = cal.positioning(survey).to_dict()
+        pos_note = ("computed here from the survey with the whole calibration (angles, transponder, lever arm"
+                    + (f", range scale {cal.range_scale:.5f}" if cal.range_scale != 1.0 else "")
+                    + (f", latency {cal.latency_s:.4f} s" if cal.latency_s else "")
+                    + (", the fixes through the sound-velocity profile" if cal.fix_model is not None else "")
+                    + "), over all fixes")
     checks = [c.to_dict() for c in calibration_checks(result, after["sd_enu_m"] if after else None)]
     vwarn: list[str] = []
     auto = False
@@ -435,8 +419,7 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
         checks += verification.get("checks", [])
         vwarn = list(verification.get("warnings", []))
     elif run_checks and survey is not None:
-        v = verify(survey, (result["alpha_deg"], result["beta_deg"], result["gamma_deg"]), result["transponder_n"],
-                   result.get("lever_arm_b") or (0.0, 0.0, 0.0), range_scale=k)
+        v = verify(survey, cal)
         checks += [c.to_dict() for c in v.checks]
         vwarn = [w for w in v.warnings if not w.startswith("no spin station")]
         auto = True
@@ -450,23 +433,19 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
              f"<p class=small id=run>Run id of this report: <code>{_e(run_id or 'not recorded')}</code> — it shows the "
              f"result of run <code>{_e(result_run or 'not recorded')}</code>"
              + (" (written by the same run)" if result_run and result_run == run_id else "") + "</p>",
-             _summary(result, checks, source), _values_to_enter(result), _checks_section(checks, verification, auto, vwarn)]
+             _summary(result, cal, checks, source), _values_to_enter(result), _checks_section(checks, verification, auto, vwarn)]
     if before and after:
         parts.append(_positioning(before, after, pos_note))
     if survey is not None:
         parts.append(_quality(data_quality(survey), survey.source))
-    parts += [_lines(result), _history(result), _least_squares(result)]
+    parts += [_lines(result), _history(result), _least_squares(result, cal)]
     warns = list(result.get("warnings") or [])
     if warns:
         parts.append("<h2 id=warnings>Warnings</h2><div class=warn><ul>" + "".join(f"<li>{_e(w)}</li>" for w in warns)
                      + "</ul></div>")
     if survey is not None and figures:
         parts.append("<h2 id=figures>Figures</h2>")
-        if result.get("latency_s"):
-            parts.append(f"<div class=warn>The result's latency ({float(result['latency_s']):.4f} s) is not applied in "
-                         "the figures and checks of this report: they use the angles, transponder, lever arm and range "
-                         "scale only.</div>")
-        for fid, cap, fig in report_figures(result, survey):
+        for fid, cap, fig in report_figures(result, survey, cal):
             parts.append(f"<figure id=\"{_e(fid)}\"><img alt=\"{_e(cap)}\" src=\"{_png(fig)}\">"
                          f"<figcaption>{_e(cap)}</figcaption></figure>")
     meta = "".join(f'<meta name="{k}" content="{_e(v)}">' for k, v in (("usblcal-run-id", run_id),

@@ -33,13 +33,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .._check import Range
-from ..frames import CONVENTION, course2C_nc, misalignment2C_bt, wrap_deg
-from ..geometry import circular_stats_deg, georeference_survey, principal_axis, transceiver_track
+from ..frames import CONVENTION, course2C_nc, wrap_deg
+from ..geometry import circular_stats_deg, principal_axis, transceiver_track
 from ..read.survey import Survey
+
+if TYPE_CHECKING:
+    from ..calibration import Calibration
 
 __all__ = ["THRESHOLD_RANGES", "VerifyThresholds", "CheckResult", "VerifyResult", "verify", "calibration_checks", "classify_legs", "heading_groups",
            "reciprocal_pairs", "spin_check", "transit_check"]
@@ -323,32 +327,37 @@ def transit_check(survey: Survey, pair: tuple[str, str], P_n: np.ndarray, transp
     return checks, warnings
 
 
-def verify(survey: Survey, misalignment_deg, transponder_n, lever_arm_b=(0.0, 0.0, 0.0),
-           thresholds: VerifyThresholds | None = None, spin_legs: list[str] | None = None,
-           transit_pairs: list[tuple[str, str]] | None = None, range_scale: float = 1.0) -> VerifyResult:
+def verify(survey: Survey, calibration: Calibration, thresholds: VerifyThresholds | None = None,
+           spin_legs: list[str] | None = None, transit_pairs: list[tuple[str, str]] | None = None) -> VerifyResult:
     """Run the spin and transit checks on ``survey`` with the calibration under test.
 
-    misalignment_deg: (alpha, beta, gamma) of conventions.md, degrees; transponder_n
-    (E, N, U) in n, U up; lever_arm_b antenna -> transceiver in b. Legs are found
-    automatically (stations are spins, lines on opposite courses are transit pairs) unless
-    ``spin_legs`` / ``transit_pairs`` name them. ``range_scale``: a solved range scale
-    factor of the calibration (every fix is divided by it; 1: none).
+    calibration: a :class:`~usblcal.calibration.Calibration` with its transponder (n, U up);
+    every fix is georeferenced with all of it (:meth:`Calibration.georeference`: angles,
+    lever arm, range scale, latency, sound-speed model), exactly as ``apply`` and the
+    report do. Legs are found automatically (stations are spins, lines on opposite courses
+    are transit pairs) unless ``spin_legs`` / ``transit_pairs`` name them.
     """
-    if not range_scale > 0:
-        raise ValueError(f"range_scale must be positive, got {range_scale}")
+    if calibration.transponder_n is None:
+        raise ValueError("verification needs the transponder's position (the calibration has none: give it)")
+    th = thresholds or VerifyThresholds()
+    T = tuple(calibration.transponder_n)
+    lever = tuple(calibration.lever_arm_b)
+    ang = tuple(calibration.misalignment_deg)
+    range_scale = calibration.range_scale
+    P, ok = calibration.georeference(survey)
+    warnings_pre: list[str] = []
+    if not ok.all():
+        warnings_pre.append(f"{int((~ok).sum())} fixes have no position through the calibration's sound-velocity "
+                            f"profile and are not checked")
+        survey, P = survey.subset(np.flatnonzero(ok)), P[ok]
     if range_scale != 1.0:
         survey = replace(survey, r_t=survey.r_t / range_scale)
-    th = thresholds or VerifyThresholds()
-    T = tuple(float(v) for v in np.asarray(transponder_n, dtype=float).reshape(3))
-    lever = tuple(float(v) for v in np.asarray(lever_arm_b, dtype=float).reshape(3))
-    ang = tuple(float(v) for v in misalignment_deg)
     legs = classify_legs(survey, T, lever, th)
     for lab in list(spin_legs or []) + [x for p in (transit_pairs or []) for x in p]:
         if lab not in legs:
             raise ValueError(f"{survey.source}: no leg {lab!r} in the survey (legs: {', '.join(legs)})")
-    P = georeference_survey(survey, lever, misalignment2C_bt(*ang))
     checks: list[CheckResult] = []
-    warnings: list[str] = []
+    warnings: list[str] = list(warnings_pre)
     for lab in spin_legs if spin_legs is not None else [k for k, v in legs.items() if v == "station"]:
         c, w = spin_check(survey, lab, P, T, th)
         checks += c

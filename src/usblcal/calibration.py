@@ -1,0 +1,383 @@
+"""One calibration: everything a fit solved, applied to fixes the same way by every consumer.
+
+A :class:`Calibration` is what ``usblcal calibrate`` writes and what ``apply``, ``verify``,
+``report``, export and the Python API read back: the misalignment (``C_bt``, transceiver ->
+body, docs/conventions.md), the transponder, the lever arm, the range scale, the latency,
+the sound-speed model of the fixes, the covariance with named parameters, the method, the
+convention and where it came from (provenance). :meth:`Calibration.georeference` turns a
+survey's fixes into transponder positions with all of it; nothing else re-implements that.
+
+Frames: n = ENU grid (U up), b = (starboard, forward, up) at the GNSS antenna, t =
+transceiver. Angles in degrees at this interface.
+
+JSON: :meth:`Calibration.to_dict` is the ``calibration`` block of the result JSON
+(docs/json-result.md, ``result_version`` 2); :meth:`Calibration.from_dict` also reads a
+version-1 result (the top-level keys, no block).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from . import _check
+from .frames import CONVENTION, misalignment2C_bt
+from .geometry import PositioningStats, georeference_survey, positioning_stats, shifted_by_latency
+from .read.survey import Survey
+
+__all__ = ["RESULT_VERSION", "Provenance", "Calibration", "ANGLE_NAMES"]
+
+#: Version of the result JSON layout written by this usblcal (docs/json-result.md).
+RESULT_VERSION = 2
+#: The names of the three misalignment angles in ``parameter_names`` (output units: degrees).
+ANGLE_NAMES = ("alpha_deg", "beta_deg", "gamma_deg")
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """Where a calibration came from: usblcal's version, the run id stamped on every output of
+    the run that made it, the exact command (None from the Python API), the inputs by role
+    (e.g. ``{"survey": "s.csv", "svp": "cast.csv"}``) and the UTC time it was made (ISO-8601)."""
+
+    usblcal_version: str
+    run_id: str | None = None
+    command: str | None = None
+    inputs: dict[str, str] = field(default_factory=dict)
+    created_utc: str | None = None
+
+    def to_dict(self) -> dict:
+        return {"usblcal_version": self.usblcal_version, "run_id": self.run_id, "command": self.command,
+                "inputs": dict(self.inputs), "created_utc": self.created_utc}
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "Provenance":
+        d = d or {}
+        return cls(usblcal_version=str(d.get("usblcal_version", "?")), run_id=d.get("run_id"),
+                   command=d.get("command"), inputs={str(k): str(v) for k, v in (d.get("inputs") or {}).items()},
+                   created_utc=d.get("created_utc"))
+
+    @classmethod
+    def now(cls, *, command: str | None = None, inputs: dict[str, str] | None = None) -> "Provenance":
+        """This usblcal, the current run's id (``usblcal._io.current_run_id``) and the time now."""
+        from datetime import datetime, timezone
+
+        from . import __version__
+        from ._io import current_run_id
+        return cls(usblcal_version=__version__, run_id=current_run_id(), command=command,
+                   inputs={k: str(v) for k, v in (inputs or {}).items() if v is not None},
+                   created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"))
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """A USBL calibration (module docstring).
+
+    misalignment_deg: (alpha, beta, gamma), C_bt = Rz(alpha) Rx(beta) Ry(gamma), degrees;
+    transponder_n: (E, N, U) in the survey's grid, U up (None: not known to the calibration);
+    lever_arm_b: antenna -> transceiver in b, m; range_scale: the fixes' ranges are divided
+    by it (1: none); latency_s: the navigation and attitude are taken this long after each
+    fix's stamp (0: none); fix_model: how the USBL formed its fixes through the water column
+    (:class:`usblcal.correct.refraction.FixModel`, None: straight lines);
+    parameter_names / covariance: the named parameters of ``covariance`` (P, P) in output
+    units (deg, m, s; None: no covariance), ``covariance_source`` says how it was obtained;
+    method: the estimator (``seed-iterative`` or ``lsq``); convention: ``frames.CONVENTION``.
+    """
+
+    misalignment_deg: tuple[float, float, float]
+    transponder_n: tuple[float, float, float] | None
+    lever_arm_b: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    range_scale: float = 1.0
+    latency_s: float = 0.0
+    fix_model: Any = None
+    parameter_names: tuple[str, ...] = ANGLE_NAMES
+    covariance: np.ndarray | None = None
+    covariance_source: str = "none"
+    method: str = "given"
+    convention: str = CONVENTION
+    provenance: Provenance = field(default_factory=lambda: Provenance.now())
+
+    def __post_init__(self) -> None:
+        c = _check
+        object.__setattr__(self, "misalignment_deg", c.vector("misalignment_deg", self.misalignment_deg, c.ANGLE_DEG))
+        if self.transponder_n is not None:
+            object.__setattr__(self, "transponder_n", c.vector("transponder_n", self.transponder_n, c.POSITION_N))
+        object.__setattr__(self, "lever_arm_b", c.vector("lever_arm_b", self.lever_arm_b, c.LEVER_ARM_M))
+        object.__setattr__(self, "range_scale", c.number("range_scale", self.range_scale, c.RANGE_SCALE))
+        object.__setattr__(self, "latency_s", c.number("latency_s", self.latency_s, c.LATENCY_S))
+        if self.convention != CONVENTION:
+            raise ValueError(f"a calibration in convention {self.convention!r}; this usblcal reads {CONVENTION!r}")
+        if self.covariance is not None:
+            cov = np.asarray(self.covariance, dtype=float)
+            P = len(self.parameter_names)
+            if cov.shape != (P, P):
+                raise ValueError(f"covariance must be ({P}, {P}) for parameters {list(self.parameter_names)}, "
+                                 f"got shape {cov.shape}")
+            object.__setattr__(self, "covariance", cov)
+        if self.fix_model is not None:
+            from .correct.refraction import FixModel
+            if not isinstance(self.fix_model, FixModel):
+                raise ValueError("fix_model must be a usblcal.correct.refraction.FixModel (or None)")
+
+    # ------------------------------------------------------------------ values
+    @property
+    def C_bt(self) -> np.ndarray:
+        """Transceiver -> body rotation (3, 3)."""
+        return misalignment2C_bt(*self.misalignment_deg)
+
+    @property
+    def alpha_deg(self) -> float:
+        return self.misalignment_deg[0]
+
+    @property
+    def beta_deg(self) -> float:
+        return self.misalignment_deg[1]
+
+    @property
+    def gamma_deg(self) -> float:
+        return self.misalignment_deg[2]
+
+    def sigma(self, name: str) -> float | None:
+        """1-sigma of parameter ``name`` (output units), None when there is no covariance or
+        the parameter was not solved."""
+        if self.covariance is None or name not in self.parameter_names:
+            return None
+        i = self.parameter_names.index(name)
+        v = float(self.covariance[i, i])
+        return math.sqrt(v) if math.isfinite(v) and v >= 0 else None
+
+    def angle_covariance(self) -> np.ndarray | None:
+        """(3, 3) covariance of (alpha, beta, gamma), deg^2, or None."""
+        if self.covariance is None or not all(a in self.parameter_names for a in ANGLE_NAMES):
+            return None
+        ix = [self.parameter_names.index(a) for a in ANGLE_NAMES]
+        return self.covariance[np.ix_(ix, ix)]
+
+    def with_geometry(self, *, transponder_n=None, lever_arm_b=None) -> "Calibration":
+        """The same calibration about another transponder or lever arm (given values win)."""
+        return replace(self, transponder_n=self.transponder_n if transponder_n is None else tuple(transponder_n),
+                       lever_arm_b=self.lever_arm_b if lever_arm_b is None else tuple(lever_arm_b))
+
+    def __repr__(self) -> str:
+        a, b, g = self.misalignment_deg
+        extra = []
+        if self.range_scale != 1.0:
+            extra.append(f"range_scale={self.range_scale:.6f}")
+        if self.latency_s != 0.0:
+            extra.append(f"latency_s={self.latency_s:.4f}")
+        if self.fix_model is not None:
+            extra.append("through a sound-velocity profile")
+        return (f"Calibration({self.method}: alpha={a:.4f}, beta={b:.4f}, gamma={g:.4f} deg"
+                + (", " + ", ".join(extra) if extra else "") + ")")
+
+    # ------------------------------------------------------------ applying it
+    def georeference(self, survey: Survey, *, calibrated: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Transponder position of every fix of ``survey`` in n, (N, 3), and the mask (N,) of the
+        fixes that have one, with the whole calibration: the latency shifts the navigation and
+        attitude, the range scale divides the fixes, the fix model turns each fix into its
+        straight-line equivalent (through the profile; needs ``transponder_n`` for its depth),
+        then T_i = p_i + C_nb,i (l_b + C_bt r_i). ``calibrated=False``: the same fixes with no
+        misalignment, scale, latency or profile applied (the "before" of a report)."""
+        if not calibrated:
+            P = georeference_survey(survey, self.lever_arm_b, None)
+            return P, np.ones(len(survey), dtype=bool)
+        s = shifted_by_latency(survey, self.latency_s) if self.latency_s else survey
+        if self.range_scale != 1.0:
+            s = replace(s, r_t=s.r_t / self.range_scale)
+        ok = np.ones(len(survey), dtype=bool)
+        if self.fix_model is not None:
+            if self.transponder_n is None:
+                raise ValueError("this calibration's fixes go through a sound-velocity profile, which needs the "
+                                 "transponder's depth: give the transponder (--transponder E,N,U)")
+            from .correct.refraction import straight_line_survey
+            s, sl = straight_line_survey(self.fix_model, s, self.transponder_n, self.lever_arm_b, self.C_bt)
+            ok = np.asarray(sl.ok, dtype=bool)
+        return georeference_survey(s, self.lever_arm_b, self.C_bt), ok
+
+    def positioning(self, survey: Survey, *, calibrated: bool = True, transponder_n=None,
+                    mask: np.ndarray | None = None) -> PositioningStats:
+        """Scatter of the fixes georeferenced with (or, ``calibrated=False``, without) this
+        calibration about ``transponder_n`` (default the calibration's), over ``mask`` and the
+        fixes that have a position."""
+        T = self.transponder_n if transponder_n is None else tuple(transponder_n)
+        if T is None:
+            raise ValueError("positioning needs the transponder's position (--transponder E,N,U)")
+        P, ok = self.georeference(survey, calibrated=calibrated)
+        use = ok if mask is None else (ok & np.asarray(mask, dtype=bool))
+        return positioning_stats(survey, T, self.lever_arm_b, positions_n=P, mask=use)
+
+    # ------------------------------------------------------------------- JSON
+    def to_dict(self) -> dict:
+        """The ``calibration`` block of the result JSON (docs/json-result.md)."""
+        cov = None if self.covariance is None else [[_num(v) for v in row] for row in self.covariance]
+        return {
+            "misalignment_deg": list(self.misalignment_deg),
+            "transponder_n": None if self.transponder_n is None else list(self.transponder_n),
+            "lever_arm_b": list(self.lever_arm_b), "range_scale": self.range_scale, "latency_s": self.latency_s,
+            "sound_speed": None if self.fix_model is None else _fix_model_to_dict(self.fix_model),
+            "parameter_names": list(self.parameter_names), "covariance": cov,
+            "covariance_source": self.covariance_source, "method": self.method, "convention": self.convention,
+            "provenance": self.provenance.to_dict(),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict, *, source: str = "<memory>") -> "Calibration":
+        """From a result JSON object (version 2: its ``calibration`` block; version 1: the
+        top-level keys). Refuses another convention, and angles, positions, scales or
+        latencies that are not finite and plausible, naming ``source`` and the key."""
+        if not isinstance(d, dict):
+            raise ValueError(f"{source}: not a usblcal result (a JSON object with alpha_deg, beta_deg, gamma_deg)")
+        conv = d.get("convention", CONVENTION)
+        if conv != CONVENTION:
+            raise ValueError(f"{source}: written in convention {conv!r}, expected {CONVENTION!r}")
+        try:
+            if isinstance(d.get("calibration"), dict):
+                cal = cls._from_block(d["calibration"])
+                top = [d.get(k) for k in ANGLE_NAMES]
+                if any(v is not None for v in top):       # the flat keys must say the same as the block
+                    vals = tuple(_finite(v, k) for k, v in zip(ANGLE_NAMES, top))
+                    if max(abs(a - b) for a, b in zip(vals, cal.misalignment_deg)) > 1e-9:
+                        raise ValueError(f"alpha_deg, beta_deg, gamma_deg {vals} disagree with the calibration block's "
+                                         f"{cal.misalignment_deg}: the file was edited or mixed")
+                return cal
+            return cls._from_v1(d)
+        except (KeyError, TypeError, ValueError) as exc:
+            what = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+            if isinstance(exc, KeyError):
+                raise ValueError(f"{source}: not a usblcal result (missing {what!r})") from None
+            raise ValueError(f"{source}: {what}") from None
+
+    @classmethod
+    def _from_block(cls, c: dict) -> "Calibration":
+        cov = c.get("covariance")
+        return cls(misalignment_deg=tuple(_finite(v, "misalignment_deg") for v in c["misalignment_deg"]),
+                   transponder_n=None if c.get("transponder_n") is None else tuple(c["transponder_n"]),
+                   lever_arm_b=tuple(c.get("lever_arm_b") or (0.0, 0.0, 0.0)),
+                   range_scale=float(c.get("range_scale", 1.0)), latency_s=float(c.get("latency_s", 0.0)),
+                   fix_model=_fix_model_from_dict(c.get("sound_speed")),
+                   parameter_names=tuple(c.get("parameter_names") or ANGLE_NAMES),
+                   covariance=None if cov is None else np.array([[math.nan if v is None else float(v) for v in row]
+                                                                 for row in cov]),
+                   covariance_source=str(c.get("covariance_source", "none")), method=str(c.get("method", "?")),
+                   convention=str(c.get("convention", CONVENTION)), provenance=Provenance.from_dict(c.get("provenance")))
+
+    @classmethod
+    def _from_v1(cls, d: dict) -> "Calibration":
+        """A version-1 result: the angles, transponder, lever arm and (least squares) range
+        scale, latency, sigma and correlation at the top level."""
+        angles = tuple(_finite(d[k], k) for k in ANGLE_NAMES)
+        params = d.get("parameters") or {}
+        names, cov, how = _v1_covariance(d)
+        scale = d.get("range_scale", params.get("range_scale", 1.0))
+        return cls(misalignment_deg=angles, transponder_n=None if d.get("transponder_n") is None else
+                   tuple(d["transponder_n"]), lever_arm_b=tuple(d.get("lever_arm_b") or (0.0, 0.0, 0.0)),
+                   range_scale=float(1.0 if scale is None else scale),
+                   latency_s=float(d.get("latency_s", params.get("latency_s", 0.0)) or 0.0),
+                   parameter_names=names, covariance=cov, covariance_source=how, method=str(d.get("method", "?")),
+                   provenance=Provenance(usblcal_version=str(d.get("usblcal_version", "?")), run_id=d.get("run_id")))
+
+    @classmethod
+    def from_json(cls, path: str | os.PathLike) -> "Calibration":
+        """Read a result JSON written by ``usblcal calibrate --json`` (see :meth:`from_dict`)."""
+        with open(path, encoding="utf-8") as fh:
+            try:
+                d = json.load(fh)
+            except ValueError as exc:
+                raise ValueError(f"{path}: not a JSON file ({exc})") from None
+        return cls.from_dict(d, source=str(path))
+
+    # ------------------------------------------------------------- from fits
+    @classmethod
+    def from_seed_result(cls, result, *, fix_model=None, provenance: Provenance | None = None) -> "Calibration":
+        """From a :class:`~usblcal.estimate.seed.SeedResult`: the mean over the lines used; its
+        covariance is the sample covariance of those lines' estimates divided by their number
+        (the covariance of the mean), None with fewer than two lines."""
+        used = [ln for ln in result.lines if ln.line in set(result.lines_used)]
+        cov, how = None, "not available (one line only)"
+        if len(used) >= 2:
+            A = np.array([[ln.alpha_deg, ln.beta_deg, ln.gamma_deg] for ln in used])
+            cov = np.cov(A, rowvar=False, ddof=1) / len(used)
+            how = (f"standard error of the mean of {len(used)} line estimates "
+                   "(between-line standard deviation / sqrt(lines))")
+        return cls(misalignment_deg=(result.alpha_deg, result.beta_deg, result.gamma_deg),
+                   transponder_n=tuple(result.transponder_n), lever_arm_b=tuple(result.lever_arm_b),
+                   fix_model=fix_model, covariance=cov, covariance_source=how, method=result.method,
+                   provenance=provenance or Provenance.now())
+
+    @classmethod
+    def from_lsq_result(cls, result, *, fix_model=None, provenance: Provenance | None = None) -> "Calibration":
+        """From a least-squares result (:class:`~usblcal.estimate.lsq.LsqResult`): the solved
+        transponder, lever arm, range scale and latency, and the covariance of the free
+        parameters (output units)."""
+        names = tuple(result.correlation_names)
+        cov = np.asarray(result.covariance, dtype=float) if result.covariance is not None else None
+        if cov is not None and cov.shape != (len(names), len(names)):
+            names = tuple(result.parameters)
+        return cls(misalignment_deg=(result.alpha_deg, result.beta_deg, result.gamma_deg),
+                   transponder_n=tuple(result.transponder_n), lever_arm_b=tuple(result.lever_arm_b),
+                   range_scale=float(result.range_scale), latency_s=float(result.latency_s), fix_model=fix_model,
+                   parameter_names=names, covariance=cov,
+                   covariance_source="least-squares 1-sigma (from the normal equations, scaled by the a-posteriori "
+                                     "variance factor)", method=result.method, provenance=provenance or Provenance.now())
+
+
+def _num(v) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _finite(v, name: str) -> float:
+    if isinstance(v, (bool, str)) or v is None:
+        raise ValueError(f"{name} must be a finite number, got {v!r}")
+    x = float(v)
+    if not math.isfinite(x):
+        raise ValueError(f"{name} must be a finite number, got {v!r}")
+    return x
+
+
+def _v1_covariance(d: dict) -> tuple[tuple[str, ...], np.ndarray | None, str]:
+    """Names, covariance and its source from a version-1 result: least squares from
+    ``sigma`` and ``correlation``; the seed method from its lines (covariance of the mean)."""
+    sigma = d.get("sigma")
+    if isinstance(sigma, dict) and any(k in sigma for k in ANGLE_NAMES):
+        corr = d.get("correlation") or {}
+        names = tuple(corr.get("names") or [k for k in sigma])
+        s = np.array([math.nan if sigma.get(k) is None else float(sigma[k]) for k in names])
+        M = np.asarray(corr.get("matrix"), dtype=float) if corr.get("matrix") else np.eye(len(names))
+        return names, M * np.outer(s, s), "least-squares 1-sigma (from the normal equations)"
+    used = set(d.get("lines_used") or [ln.get("line") for ln in d.get("lines", [])])
+    lines = [ln for ln in d.get("lines", []) if isinstance(ln, dict) and ln.get("line") in used]
+    if len(lines) >= 2:
+        A = np.array([[float(ln[k]) for k in ANGLE_NAMES] for ln in lines])
+        return (ANGLE_NAMES, np.cov(A, rowvar=False, ddof=1) / len(lines),
+                f"standard error of the mean of {len(lines)} line estimates (between-line standard deviation / "
+                "sqrt(lines))")
+    return ANGLE_NAMES, None, "not available (one line only)"
+
+
+def _fix_model_to_dict(m) -> dict:
+    """A FixModel with its profile's samples, so the result JSON alone can apply it."""
+    return {**m.describe(), "depth_m": [float(v) for v in m.profile.depth_m],
+            "speed_mps": [float(v) for v in m.profile.speed_mps]}
+
+
+def _fix_model_from_dict(d: dict | None):
+    if not d:
+        return None
+    if "depth_m" not in d or "speed_mps" not in d:
+        raise ValueError("sound_speed has no profile samples (depth_m, speed_mps): the fix model cannot be applied")
+    from .correct.refraction import FixModel
+    import polars as pl
+
+    from .read.svp import svp_from_frame
+    prof = svp_from_frame(pl.DataFrame({"depth": [float(v) for v in d["depth_m"]],
+                                        "speed": [float(v) for v in d["speed_mps"]]}),
+                          source=str(d.get("profile", "<result JSON>")))
+    return FixModel(prof, usbl_sound_speed_mps=d.get("usbl_sound_speed_mps"),
+                    array_sound_speed_mps=d.get("array_sound_speed_mps"),
+                    array_assumed_speed_mps=d.get("array_assumed_speed_mps"), raytraced=bool(d.get("fixes_raytraced")),
+                    surface_height=float(d.get("surface_height", 0.0)))
