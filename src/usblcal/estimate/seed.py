@@ -33,7 +33,7 @@ from .. import _check
 from .._text import printable
 from ..correct.course import LineGeometry, line_geometry
 from ..correct.refraction import FixModel, GeometryCheck, geometry_check, straight_line_fixes
-from ..frames import CONVENTION, attitude2C_nb, misalignment2C_bt
+from ..frames import CONVENTION, C_bt2misalignment, attitude2C_nb, misalignment2C_bt, rotate, rotate_T
 from ..read.survey import Survey, SurveyError
 
 __all__ = ["ROLL_FROM", "LineMoments", "RefractedLine", "LineResult", "SeedResult", "SeedEstimator", "line_moments",
@@ -351,6 +351,12 @@ class SeedEstimator:
         T = np.array(_check.vector("transponder_n", transponder_n, _check.POSITION_N))
         lever = np.array(_check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M))
         results, geoms = [], {}
+        C0 = self.start_(survey, T, lever)
+        r_t = survey.r_t if C0 is None else rotate(C0, survey.r_t)   # turned by the closed form: a small rest
+        if C0 is not None and self.refraction is not None:
+            raise ValueError(f"{self.start_note_}; through a sound-velocity profile the face-speed model needs the "
+                             f"array's own axes, so the seed's method cannot run from there: use --method lsq, or "
+                             f"enter the mounting's nominal rotation and calibrate what is left")
         for label, idx in survey.line_selectors().items():
             geom = line_geometry(survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever,
                                  time=survey.time[idx])
@@ -358,7 +364,7 @@ class SeedEstimator:
             self._check_line_shape(survey, label, geom)
             try:
                 if self.refraction is None:
-                    results.append(self.fit_line(label, geom, line_moments(geom, survey.r_t[idx])))
+                    results.append(self.fit_line(label, geom, line_moments(geom, r_t[idx])))
                     continue
                 C_nb = attitude2C_nb(survey.heading[idx], survey.pitch[idx], survey.roll[idx])
                 line = RefractedLine(geom, survey.r_t[idx], C_nb, T, self.refraction)
@@ -372,6 +378,9 @@ class SeedEstimator:
             results.append(res)
         self.geometry_ = geoms
         self.result_ = combine_lines(results, self, tuple(T), tuple(lever))
+        if C0 is not None:
+            _compose(self.result_, C0)
+            self.result_.warnings.insert(0, self.start_note_)
         self.geometry_check_: GeometryCheck = geometry_check(geoms, T)
         self.result_.warnings.extend(self.geometry_check_.warnings(profile_given=self.refraction is not None))
         self.result_.sound_speed = {"model": None if self.refraction is None else self.refraction.describe(),
@@ -380,6 +389,34 @@ class SeedEstimator:
         self.C_bt_ = self.result_.C_bt
         return self
 
+
+    def start_(self, survey: Survey, T: np.ndarray, lever: np.ndarray) -> np.ndarray | None:
+        """The closed-form estimate, when the mounting is far from nominal (else None).
+
+        The closed form is the rotation C0 that best aligns every fix r_t with the geometric
+        vector to the transponder in b, g = C_nb^T (T - p) - l (Kabsch, by SVD); it holds for
+        any mounting (a transceiver turned round reads alpha near 180 deg). The seed's
+        increments assume a misalignment near zero (near 180 deg of heading, its pitch and
+        roll steps change sign and the iteration runs away), so when an angle of C0 is more
+        than 10 deg from zero the fixes are first turned by C0 and the seed's iteration
+        estimates the small rest C_res, C_bt = C_res C0; else (the usual case) None: the
+        iteration starts at zero, as the seed's does."""
+        C_nb = survey.C_nb
+        g = rotate_T(C_nb, T - survey.p_n) - lever                 # geometric vector to the transponder, b
+        H = survey.r_t.T @ g                                        # sum r_i g_i^T
+        U, _, Vt = np.linalg.svd(H)
+        D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
+        C0 = Vt.T @ D @ U.T                                         # g ~ C0 r: transceiver -> body
+        closed = tuple(float(v) for v in C_bt2misalignment(C0))
+        self.closed_form_deg_ = closed
+        if max(abs(v) for v in closed) <= 10.0:
+            return None
+        self.start_note_ = (f"the closed-form estimate (the rotation that best aligns the fixes with the geometric "
+                            f"vectors, by SVD) is alpha {closed[0]:.2f}, beta {closed[1]:.2f}, gamma {closed[2]:.2f} "
+                            f"deg, far from zero: the mounting is not the nominal one (turned round?), so the fixes "
+                            f"were turned by it first and each line's iteration (its history) estimates the small "
+                            f"rest; the angles reported are the whole misalignment")
+        return C0
 
     def _check_line_shape(self, survey: Survey, label: str, geom: LineGeometry) -> None:
         """The seed's method fits one straight course per line: refuse a leg that is not a line."""
@@ -391,6 +428,17 @@ class SeedEstimator:
                 f"straight-ish lines over the transponder. Spins, circles and stations calibrate with least "
                 f"squares (method 'lsq', usblcal calibrate --method lsq), or give this leg another label",
                 path=survey.source, line=label)
+
+
+def _compose(result: SeedResult, C0: np.ndarray) -> None:
+    """Turn a result estimated on fixes pre-turned by C0 into the whole misalignment:
+    C_bt = C_res C0, per line and for the mean (the mean and spread are those of the small
+    rests, so angles near +-180 deg cannot average to nonsense)."""
+    for ln in result.lines:
+        ln.alpha_deg, ln.beta_deg, ln.gamma_deg = (float(v) for v in C_bt2misalignment(
+            misalignment2C_bt(ln.alpha_deg, ln.beta_deg, ln.gamma_deg) @ C0))
+    result.alpha_deg, result.beta_deg, result.gamma_deg = (float(v) for v in C_bt2misalignment(
+        misalignment2C_bt(result.alpha_deg, result.beta_deg, result.gamma_deg) @ C0))
 
 
 def combine_lines(results: list[LineResult], est: SeedEstimator, T: tuple, lever: tuple) -> SeedResult:
