@@ -136,12 +136,19 @@ def test_row_numbers_count_file_lines_when_comments_are_skipped(tmp_path):
 
 @pytest.mark.parametrize("kind", READERS)
 @pytest.mark.parametrize("sep, name", [(";", "semicolon"), ("\t", "tab"), ("|", "vertical-bar")])
-def test_other_delimiters_are_named(tmp_path, sim, kind, sep, name):
-    read, text, _ = READERS[kind]
+def test_other_delimiters_are_sniffed_or_given(tmp_path, sim, kind, sep, name):
+    read, text, n = READERS[kind]
     p = _write(tmp_path / "d.csv", text(sim).replace(",", sep))
-    with pytest.raises(SurveyError, match=f"looks {name}-delimited; usblcal reads comma-separated") as e:
-        read(p)
-    assert "unknown column" not in str(e.value)
+    want = read(_write(tmp_path / "c.csv", text(sim)))
+    for delimiter in (None, sep, name):
+        got = read(p, delimiter=delimiter)
+        assert len(got) == n(sim)
+        for f in dataclasses.fields(want):
+            a, b = getattr(want, f.name), getattr(got, f.name)
+            if isinstance(a, np.ndarray):
+                assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), f.name
+    with pytest.raises(SurveyError, match="missing column"):      # a wrong delimiter given is not overridden
+        read(p, delimiter=",")
 
 
 @pytest.mark.parametrize("kind", READERS)
@@ -228,8 +235,8 @@ def test_a_header_of_data_or_duplicate_names_is_explained(tmp_path, frame):
     head, body = _csv(frame).split("\n", 1)
     with pytest.raises(SurveyError, match="'x' appears 2 times in the header"):
         read_survey(_write(tmp_path / "dup.csv", head.replace("roll", "x") + "\n" + body))
-    with pytest.raises(SurveyError, match="'Pitch' should be 'pitch'"):
-        read_survey(_write(tmp_path / "case.csv", head.replace("pitch", "Pitch") + "\n" + body))
+    case = read_survey(_write(tmp_path / "case.csv", head.replace("pitch", "Pitch") + "\n" + body))
+    assert np.array_equal(case.pitch, frame["pitch"].to_numpy()) and case.meta["reading"]["columns"]["pitch"] == "Pitch"
 
 
 @pytest.mark.parametrize("head, words", [(b"\x1f\x8b\x08\x00", "gzip"), (b"PK\x03\x04", "zip"),
@@ -432,7 +439,7 @@ def test_a_table_bad_everywhere_gives_a_short_message_with_counts(tmp_path, fram
 def test_a_header_of_many_names_gives_a_short_message(tmp_path):
     p = tmp_path / "wide.csv"
     p.write_text(",".join(f"c{k}" for k in range(5_000)) + "\n" + ",".join("1" * 5_000) + "\n")
-    with pytest.raises(SurveyError, match="unknown column") as e:
+    with pytest.raises(SurveyError, match="missing column") as e:
         read_survey(p)
     assert len(str(e.value)) < 2000 and "4990 more" in str(e.value)
     p.write_text(",".join(f"c{k}" for k in range(200_000)) + "\n" + ",".join("1" * 200_000) + "\n")
@@ -523,7 +530,7 @@ def test_cells_column_names_and_file_names_are_echoed_escaped(tmp_path, frame):
     assert not _has_control(str(e.value)) and "\\x1b]0;owned\\x07" in str(e.value)
     q = tmp_path / "h.csv"
     q.write_text(_csv(frame).replace("roll", "ro\x1b[8mll", 1))
-    with pytest.raises(SurveyError, match="unknown column") as e:
+    with pytest.raises(SurveyError, match="missing column") as e:
         read_survey(q)
     assert not _has_control(str(e.value))
     odd = tmp_path / "odd\x1b[31m.csv"
@@ -556,8 +563,10 @@ def test_a_table_of_one_fix_lines_is_told_at_once(tmp_path, frame):
 
 
 def test_an_empty_column_name_and_an_all_null_parquet_column_are_explained(tmp_path):
+    trailing = read_svp(_write(tmp_path / "tc.csv", "depth,speed,\n0,1500,\n10,1501,\n"))   # a delimiter at each end
+    assert len(trailing) == 2 and len(trailing.meta["reading"]["ignored_columns"]) == 1
     with pytest.raises(SurveyError, match="empty column name"):
-        read_svp(_write(tmp_path / "tc.csv", "depth,speed,\n0,1500,\n10,1501,\n"))
+        read_svp(_write(tmp_path / "tc2.csv", "depth,\n0,1500\n10,1501\n"))
     p = tmp_path / "null.parquet"
     pl.DataFrame({"depth": [0.0, 1.0], "speed": [None, None]}).write_parquet(p)
     with pytest.raises(SurveyError, match=r"has type Null \(every value is empty\)") as e:

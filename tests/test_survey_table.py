@@ -69,7 +69,7 @@ def test_levelled_fixes_are_turned_back_into_raw(tmp_path, sim):
 
 
 @pytest.mark.parametrize("edit,match,row,column", [
-    (lambda L: [L[0].replace(",roll,", ",rol,")] + L[1:], "unknown column", None, "rol"),
+    (lambda L: [L[0].replace(",roll,", ",rol,")] + L[1:], r"missing column.*perhaps 'rol' is roll", None, "roll"),
     (lambda L: [",".join(c for c in L[0].split(",") if c != "pitch")] +
      [",".join(v for i, v in enumerate(x.split(",")) if i != L[0].split(",").index("pitch")) for x in L[1:]],
      "missing column", None, "pitch"),

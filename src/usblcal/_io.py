@@ -40,8 +40,8 @@ from typing import Any
 
 __all__ = ["OutputError", "check_output_target", "atomic_path", "write_text_atomic", "write_json_atomic",
            "write_table_atomic", "sidecar_path", "run_scope", "current_run_id", "new_run_id", "commit_outputs",
-           "png_metadata", "run_id_of", "remove_temporaries", "live_temporaries", "stamped", "RUN_ID_KEY",
-           "SIDECAR_SUFFIX"]
+           "png_metadata", "run_id_of", "remove_temporaries", "live_temporaries", "stamped", "spooled",
+           "RUN_ID_KEY", "SIDECAR_SUFFIX"]
 
 #: The key of the run id in JSON objects and in Parquet key-value metadata (``usblcal_run_id``).
 RUN_ID_KEY = "run_id"
@@ -139,6 +139,22 @@ def remove_temporaries() -> None:
             except OSError:
                 pass
         _LIVE.discard(tmp)
+
+
+@contextmanager
+def spooled(stream, name: str = "stdin") -> Iterator[Path]:
+    """Copy the binary ``stream`` (e.g. ``sys.stdin.buffer``) into a private temporary file
+    (mode 0600, in the system's temporary folder) and yield its path; the file is removed
+    afterwards, and by :func:`remove_temporaries` if a signal ends the process first."""
+    import shutil
+    import tempfile
+    tmp = _new_temporary(Path(tempfile.gettempdir()) / f"usblcal-{name}", 0o600)
+    try:
+        with open(tmp, "wb") as fh:
+            shutil.copyfileobj(stream, fh, 1 << 20)
+        yield tmp
+    finally:
+        _discard(tmp)
 
 
 def _sweep_stale(target: Path) -> None:

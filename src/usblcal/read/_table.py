@@ -8,13 +8,25 @@ Python objects and a corrupt one does not blow up memory; only the rows that are
 are looked at again. Every problem found is counted by column and reason, and a message
 shows at most :data:`MAX_EXAMPLES` rows of each of at most :data:`MAX_PROBLEMS` kinds, with
 file text escaped and cut (:func:`usblcal._text.printable`).
+
+A table as a system exported it is read through a :class:`TableFormat`: its columns are
+found by name case-insensitively or through a mapping (canonical name -> the table's
+column), columns the table has beyond the known ones are kept aside and named, never
+refused; the delimiter is sniffed from the header (or given); decimal commas, times as a
+date and a time of day or in a given format, and angles in radians are converted here,
+once, so what leaves the reader is always the canonical table (docs/survey-table.md).
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import difflib
+import math
 import os
+import re
 import stat
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,10 +35,11 @@ import polars as pl
 
 from .._text import printable, quoted, shown_list
 
-__all__ = ["SurveyError", "Problem", "Number", "Time", "Label", "Table", "Columns", "open_table", "frame_table",
-           "read_columns", "row_problem", "check_rows", "scan_csv_structure", "labels_array", "num",
-           "PARQUET_SUFFIXES", "MAX_EXAMPLES", "MAX_PROBLEMS", "MAX_LABEL_CHARS", "ISO_TIME_RANGE_S",
-           "SECONDS_RANGE_S"]
+__all__ = ["SurveyError", "Problem", "Number", "Time", "Date", "Label", "Table", "TableFormat", "Columns",
+           "open_table", "opened_table", "frame_table", "read_columns", "resolve_columns", "reading_info", "row_problem", "check_rows",
+           "scan_csv_structure", "labels_array", "num", "PARQUET_SUFFIXES", "MAX_EXAMPLES", "MAX_PROBLEMS",
+           "MAX_LABEL_CHARS", "ISO_TIME_RANGE_S", "SECONDS_RANGE_S", "DELIMITERS", "ANGLE_UNITS",
+           "DEFAULT_DATE_TIME_FORMAT", "STDIN_SOURCE"]
 
 PARQUET_SUFFIXES = (".parquet", ".pq")
 #: Rows shown for one problem in a message.
@@ -40,7 +53,18 @@ SECONDS_RANGE_S = (-1e10, 1e10)
 #: Times given as ISO-8601 date-times: 1980-01-01 to 2100-01-01 UTC (epoch seconds).
 ISO_TIME_RANGE_S = (315532800.0, 4102444800.0)
 _HEAD_BYTES = 1 << 16
-_DELIMITERS = {";": "semicolon", "\t": "tab", "|": "vertical-bar"}
+#: The delimiters sniffed from a header, with their names (``TableFormat.delimiter`` takes either).
+DELIMITERS = {",": "comma", ";": "semicolon", "\t": "tab", "|": "vertical-bar"}
+_DELIMITER_NAMES = {"comma": ",", "semicolon": ";", "tab": "\t", "vertical-bar": "|", "pipe": "|"}
+#: Units of the columns in degrees (heading, pitch, roll) a table may give instead.
+ANGLE_UNITS = ("deg", "rad")
+#: The format of a date column and a time-of-day column joined by one space, when no
+#: ``time_format`` is given: ISO dates and 24-hour times, fraction of a second optional.
+DEFAULT_DATE_TIME_FORMAT = "%Y-%m-%d %H:%M:%S%.f"
+#: How a table read from standard input is named in messages.
+STDIN_SOURCE = "<stdin>"
+_DATE_DIRECTIVES = ("%Y", "%y", "%G", "%F", "%D", "%c", "%s", "%+")
+_TIME_OF_DAY = re.compile(r"^\d{1,2}:\d{2}(:\d{2}([.,]\d*)?)?$")
 
 
 class SurveyError(ValueError):
@@ -114,6 +138,91 @@ class Label:
     what: str
 
 
+@dataclass(frozen=True)
+class Date:
+    """A date column: with it, every :class:`Time` column of the table holds the time of day
+    on that row's date (the date and the time are parsed together, ``TableFormat.time_format``)."""
+
+
+@dataclass(frozen=True)
+class TableFormat:
+    """How a table was exported, so that it is read as the canonical table.
+
+    Every setting is a conversion made once, at the reader; what the reader returns is in
+    the documented columns, units and frames (docs/survey-table.md, "Tables as systems
+    export them"; docs/conventions.md).
+
+    ``columns``: canonical name -> the table's column name, for the columns named otherwise
+    (``{"heading": "Gyro", "time": "UTC"}``); names in the table are matched
+    case-insensitively and without surrounding spaces; an empty name says the table has no
+    such column (a column of that name is then not used). Canonical names not mapped are
+    looked up by their own name, case-insensitively. Default: none mapped.
+    ``delimiter``: the field delimiter of a CSV table, one character or a name (``comma``,
+    ``semicolon``, ``tab``, ``vertical-bar``); default None: sniffed from the header among
+    ``, ; tab |``.
+    ``decimal_comma``: numbers are written with ',' as the decimal point (``1,5``); needs a
+    delimiter other than the comma. Default False.
+    ``time_format``: how text times are written, in strftime/chrono directives
+    (``%d/%m/%Y %H:%M:%S%.f``; a Python ``.%f`` is read as ``%.f``, a fraction of any length);
+    with a date column, the format of the date and the time joined by one space. It must
+    hold a date. Times without a ``%z`` offset are UTC. Default None: seconds or ISO-8601
+    date-times (with a date column: ISO date and ``HH:MM:SS[.f]``, DEFAULT_DATE_TIME_FORMAT).
+    ``angle_units``: ``deg`` (default) or ``rad``, the unit of the columns the canonical table
+    has in degrees (heading, pitch, roll; their ``_tx``/``_rx`` forms in a ping table);
+    radians are converted to degrees.
+    ``keep_columns``: keep the values of the columns not used (``Columns.extra_frame``), so
+    that a command can carry them through to its outputs. Default False: they are named only.
+    """
+
+    columns: Mapping[str, str] = field(default_factory=dict)
+    delimiter: str | None = None
+    decimal_comma: bool = False
+    time_format: str | None = None
+    angle_units: str = "deg"
+    keep_columns: bool = False
+
+    def __post_init__(self):
+        cols = self.columns if self.columns is not None else {}
+        if not isinstance(cols, Mapping):
+            raise TypeError(f"columns must be a mapping of canonical name -> column name, got {cols!r}")
+        for k, v in cols.items():
+            if not isinstance(k, str) or not isinstance(v, str):
+                raise TypeError(f"columns must map names to names (text), got {k!r}: {v!r}")
+        object.__setattr__(self, "columns", dict(cols))
+        d = self.delimiter
+        if d is not None:
+            if not isinstance(d, str):
+                raise TypeError(f"delimiter must be one character or a name, got {d!r}")
+            d = _DELIMITER_NAMES.get(d.strip().lower(), d) if len(d) > 1 else d
+            if len(d) != 1 or d in ('"', "\n", "\r"):
+                raise ValueError(f"delimiter must be one character other than a quote or a line end, or one of "
+                                 f"{', '.join(sorted(_DELIMITER_NAMES))}; got {self.delimiter!r}")
+            object.__setattr__(self, "delimiter", d)
+        if not isinstance(self.decimal_comma, bool):
+            raise TypeError(f"decimal_comma must be True or False, got {self.decimal_comma!r}")
+        if self.decimal_comma and self.delimiter == ",":
+            raise ValueError("decimal_comma needs a delimiter other than the comma (a ';' or tab-delimited table)")
+        f = self.time_format
+        if f is not None:
+            if not isinstance(f, str) or not f.strip():
+                raise ValueError(f"time_format must be a non-empty strftime format, got {f!r}")
+            f = f.replace(".%f", "%.f")
+            if not any(x in f for x in _DATE_DIRECTIVES):
+                raise ValueError(f"time_format {f!r} holds no date (%Y, %y, %F, %D or %s): a time of day alone is "
+                                 f"ambiguous at midnight; give the date column as well (its format joined to the "
+                                 f"time's by one space)")
+            object.__setattr__(self, "time_format", f)
+        if self.angle_units not in ANGLE_UNITS:
+            raise ValueError(f"angle_units must be one of {', '.join(ANGLE_UNITS)}, got {self.angle_units!r}")
+        if not isinstance(self.keep_columns, bool):
+            raise TypeError(f"keep_columns must be True or False, got {self.keep_columns!r}")
+
+    @property
+    def angle_factor(self) -> float:
+        """Degrees per unit of the table's angles (1, or 180/pi for radians)."""
+        return 180.0 / math.pi if self.angle_units == "rad" else 1.0
+
+
 # --------------------------------------------------------------------------- opening
 
 @dataclass
@@ -128,6 +237,8 @@ class Table:
     comment_prefix: str | None = None
     header_line: int = 1
     header: tuple[str, ...] = ()
+    delimiter: str = ","
+    format: TableFormat = field(default_factory=TableFormat)
     _schema: dict | None = field(default=None, repr=False)
     _lines: dict = field(default_factory=dict, repr=False)     # data row -> file line (None: not found)
 
@@ -206,23 +317,55 @@ def _rows_text(t: Table, p: Problem) -> str:
     return f"{p.count:,} {'row' if p.count == 1 else 'rows'}: {shown}{more}"
 
 
-def frame_table(df: pl.DataFrame | pl.LazyFrame, source: str = "<memory>") -> Table:
-    """A DataFrame given in memory, validated like a file."""
-    return Table(lf=df.lazy(), source=str(source), kind="frame")
+def frame_table(df: pl.DataFrame | pl.LazyFrame, source: str = "<memory>",
+                table_format: TableFormat | None = None) -> Table:
+    """A DataFrame given in memory, validated like a file (``table_format``: its column
+    mapping, time format and angle units; the delimiter settings do not apply)."""
+    return Table(lf=df.lazy(), source=str(source), kind="frame", format=table_format or TableFormat())
 
 
-def open_table(path: str | os.PathLike, *, comment_prefix: str | None = None) -> Table:
+def _is_stream(source) -> bool:
+    return hasattr(source, "read") and not isinstance(source, (str, bytes, os.PathLike))
+
+
+@contextlib.contextmanager
+def opened_table(source, *, comment_prefix: str | None = None,
+                 table_format: TableFormat | None = None) -> Iterator[Table]:
+    """:func:`open_table` of a path, or of a binary stream (``sys.stdin.buffer``): the stream
+    is copied to a private temporary file, removed when the block ends, and named
+    :data:`STDIN_SOURCE` (or the stream's ``name`` when it is text) in messages. Parquet
+    is recognised in a stream by its ``PAR1`` mark."""
+    if not _is_stream(source):
+        yield open_table(source, comment_prefix=comment_prefix, table_format=table_format)
+        return
+    from .._io import spooled
+    name = getattr(source, "name", None)
+    shown = name if isinstance(name, str) and name != "<stdin>" else STDIN_SOURCE
+    with spooled(source) as tmp:
+        with open(tmp, "rb") as fh:
+            parquet = fh.read(4) == b"PAR1"
+        yield open_table(tmp, comment_prefix=comment_prefix, table_format=table_format, _source=shown,
+                         _parquet=parquet)
+
+
+def open_table(path: str | os.PathLike, *, comment_prefix: str | None = None, table_format: TableFormat | None = None,
+               _source: str | None = None, _parquet: bool | None = None) -> Table:
     """Open exactly the file ``path`` (CSV, or Parquet by the suffix .parquet / .pq).
 
-    Never a glob pattern; a directory, an empty file, a compressed or UTF-16 file, a header
-    delimited by another character than the comma and other unreadable files are refused
-    with a message that says what was found. ``comment_prefix``: lines starting with it are
-    comments (CSV only; default None: every line is data).
+    Never a glob pattern; a directory, an empty file, a compressed or UTF-16 file and other
+    unreadable files are refused with a message that says what was found. ``comment_prefix``:
+    lines starting with it are comments (CSV only; default None: every line is data).
+    ``table_format``: how the table was exported (:class:`TableFormat`: the delimiter,
+    sniffed from the header among ``, ; tab |`` unless given, the column mapping, ...).
     """
     if comment_prefix is not None and not (isinstance(comment_prefix, str) and 1 <= len(comment_prefix) <= 5):
         raise ValueError(f"comment_prefix must be None or a string of 1 to 5 characters, got {comment_prefix!r}")
+    fmt = table_format or TableFormat()
+    if not isinstance(fmt, TableFormat):
+        raise TypeError(f"table_format must be a TableFormat, got {fmt!r}")
     p = Path(path)
-    source = str(p)
+    source = str(p) if _source is None else _source
+    is_parquet = p.suffix.lower() in PARQUET_SUFFIXES if _parquet is None else _parquet
     try:
         st = os.stat(p)
     except FileNotFoundError:
@@ -238,7 +381,7 @@ def open_table(path: str | os.PathLike, *, comment_prefix: str | None = None) ->
     try:
         with open(p, "rb") as f:
             head = f.read(_HEAD_BYTES)
-            if p.suffix.lower() in PARQUET_SUFFIXES and st.st_size >= 8:
+            if is_parquet and st.st_size >= 8:
                 f.seek(-4, os.SEEK_END)
                 tail = f.read(4)
             else:
@@ -249,18 +392,22 @@ def open_table(path: str | os.PathLike, *, comment_prefix: str | None = None) ->
         raise SurveyError(f"cannot be read: {printable(exc.strerror or exc, 200)}", path=source) from None
     # Hand polars an absolute path with globbing off: no pattern, no '~' or URL reading.
     target = str(p.absolute())
-    if p.suffix.lower() in PARQUET_SUFFIXES:
+    if is_parquet:
         if not (head[:4] == b"PAR1" and tail == b"PAR1"):
             found = _what_is(head) or f"it starts with {printable(repr(head[:16]))}"
             raise SurveyError(f"is not a Parquet file ({found}); a name ending in .parquet or .pq is read as Parquet",
                               path=source)
         lf = pl.scan_parquet(target, glob=False, hive_partitioning=False)
-        return Table(lf=lf, source=source, kind="parquet", path=p)
-    eol, header_line, header = _sniff_csv(head, source, comment_prefix, complete=st.st_size <= len(head))
-    lf = pl.scan_csv(target, infer_schema=False, glob=False, comment_prefix=comment_prefix,
+        return Table(lf=lf, source=source, kind="parquet", path=p, format=fmt)
+    eol, header_line, header, delim = _sniff_csv(head, source, comment_prefix, complete=st.st_size <= len(head),
+                                                 delimiter=fmt.delimiter)
+    if fmt.decimal_comma and delim == ",":
+        raise SurveyError("decimal commas were asked for, but the table is comma-delimited: a ',' cannot be both the "
+                          "delimiter and the decimal point", path=source)
+    lf = pl.scan_csv(target, infer_schema=False, glob=False, comment_prefix=comment_prefix, separator=delim,
                      eol_char=eol.decode(), raise_if_empty=False)
     return Table(lf=lf, source=source, kind="csv", path=p, eol=eol, comment_prefix=comment_prefix,
-                 header_line=header_line, header=tuple(header))
+                 header_line=header_line, header=tuple(header), delimiter=delim, format=fmt)
 
 
 def _what_is(head: bytes) -> str | None:
@@ -285,13 +432,13 @@ def _what_is(head: bytes) -> str | None:
     return None
 
 
-def _sniff_csv(head: bytes, source: str, comment_prefix: str | None, *, complete: bool):
-    """Line end, header line number and header names, or a clear refusal."""
+def _sniff_csv(head: bytes, source: str, comment_prefix: str | None, *, complete: bool, delimiter: str | None = None):
+    """Line end, header line number, header names and delimiter, or a clear refusal."""
     if not head:
         raise SurveyError("the file is empty (a CSV table starts with a header line of column names)", path=source)
     found = _what_is(head)
     if found and not found.startswith("it is a Parquet"):
-        raise SurveyError(f"cannot be read as a CSV table: {found}; usblcal reads UTF-8 comma-separated tables",
+        raise SurveyError(f"cannot be read as a CSV table: {found}; usblcal reads UTF-8 delimited text tables",
                           path=source)
     if found:
         raise SurveyError(f"cannot be read as a CSV table: {found}", path=source)
@@ -316,15 +463,43 @@ def _sniff_csv(head: bytes, source: str, comment_prefix: str | None, *, complete
             raise SurveyError(f"file line {k} (the header) is not UTF-8 text (byte {exc.start + 1} is "
                               f"0x{raw[exc.start]:02X}); usblcal reads UTF-8 tables: save the file as UTF-8",
                               path=source) from None
-        names = next(csv.reader([text]))
-        if "," not in text:
-            for d, name in _DELIMITERS.items():
-                if text.count(d) >= 1:
-                    raise SurveyError(
-                        f"the header {quoted(text, 60)} looks {name}-delimited; usblcal reads comma-separated "
-                        f"tables: export it with ',' between fields and '.' as the decimal point", path=source)
-        return eol, k, names
+        following = []
+        for raw2 in lines[k:k + 20]:
+            raw2 = raw2.rstrip(b"\r")
+            if raw2.strip() and not (cp and raw2.startswith(cp)):
+                following.append(raw2.decode("utf-8", errors="replace"))
+        delim = delimiter if delimiter is not None else _sniff_delimiter(text, following, source)
+        names = next(csv.reader([text], delimiter=delim))
+        return eol, k, names, delim
     raise SurveyError("the file has no header line (only blank or comment lines)", path=source)
+
+
+def _fields(text: str, d: str) -> int:
+    return len(next(csv.reader([text], delimiter=d), []))
+
+
+def _sniff_delimiter(header: str, following: list[str], source: str) -> str:
+    """The delimiter among DELIMITERS that splits the header into the most fields, every
+    one of the next data lines into as many; the comma when none splits the header."""
+    fits = {}
+    for d in DELIMITERS:
+        n = _fields(header, d)
+        if n >= 2 and all(_fields(x, d) == n for x in following):
+            fits[d] = n
+    if not fits:
+        split = [d for d in DELIMITERS if _fields(header, d) >= 2]
+        if len(split) == 1 or not split:
+            return split[0] if split else ","
+        raise SurveyError(f"cannot tell the delimiter: the header {quoted(header, 60)} splits at "
+                          f"{' and at '.join(repr(d) for d in split)}, and the data lines below it agree with "
+                          f"neither; give the delimiter (delimiter=, --delimiter)", path=source)
+    best = max(fits.values())
+    top = [d for d, n in fits.items() if n == best]
+    if len(top) > 1:
+        raise SurveyError(f"cannot tell the delimiter: the header {quoted(header, 60)} splits into {best} fields at "
+                          f"{' and at '.join(repr(d) for d in top)}; give the delimiter (delimiter=, --delimiter)",
+                          path=source)
+    return top[0]
 
 
 # --------------------------------------------------------------------------- structure scan
@@ -402,7 +577,7 @@ def scan_csv_structure(t: Table, *, want, full: bool) -> _Scan:
                 if not full and len(row_lines) >= len(want):
                     break
             if full:
-                _check_record(rec, row, start, ncols, add, cp is None)
+                _check_record(rec, row, start, ncols, add, cp is None, t.delimiter)
             rec = None
     if full and rec is not None:
         add("unterminated quote", row + 1, start, f"a quoted field opened on file line {start} is never closed")
@@ -411,7 +586,7 @@ def scan_csv_structure(t: Table, *, want, full: bool) -> _Scan:
     return _Scan(row_lines, probs)
 
 
-def _check_record(rec: bytes, row: int, line: int, ncols: int, add, comments_off: bool) -> None:
+def _check_record(rec: bytes, row: int, line: int, ncols: int, add, comments_off: bool, delim: str = ",") -> None:
     try:
         text = rec.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -422,7 +597,7 @@ def _check_record(rec: bytes, row: int, line: int, ncols: int, add, comments_off
     if not text:
         add("blank line", row, line, "blank line (no fields): remove it")
         return
-    n = text.count(",") + 1 if '"' not in text else len(next(csv.reader([text]), []))
+    n = text.count(delim) + 1 if '"' not in text else len(next(csv.reader([text], delimiter=delim), []))
     if n != ncols:
         hint = ""
         if comments_off and text.lstrip().startswith("#"):
@@ -451,33 +626,102 @@ def check_rows(t: Table, problems) -> None:
         raise t.problems_error(found)
 
 
-def _columns_error(t: Table, cols, known, required, what: str, note: str) -> None:
+def _norm(name) -> str:
+    return str(name).strip().casefold()
+
+
+def resolve_columns(t: Table, specs: dict, required, *, what: str, note: str) -> tuple[dict[str, str], tuple[str, ...]]:
+    """Which column of ``t`` is each canonical column of ``specs``, and the table's other columns.
+
+    A name of ``t.format.columns`` (the mapping) is looked up first, exactly, else without
+    regard to case and surrounding spaces; every other canonical name by itself, the same
+    way. A table column serves one canonical name at most. Returns (canonical -> table
+    column, the columns not used, in the table's order); raises a :class:`SurveyError` for
+    a mapping that names no column or is ambiguous, and for a missing required column."""
+    cols = [str(c) for c in t.schema]
     if t.kind == "csv" and len(set(t.header)) != len(t.header):
         dup = next(c for c in t.header if t.header.count(c) > 1)
         raise SurveyError(f"column {quoted(dup)} appears {t.header.count(dup)} times in the header",
                           path=t.source, column=dup)
-    unknown = [c for c in cols if c not in known]
-    missing = [c for c in required if c not in cols]
-    if unknown:
-        hints = []
-        if t.kind == "csv" and t.comment_prefix is None and str(cols[0]).lstrip().startswith("#"):
-            hints.append("the first line starts with '#': if it is a comment, read the table with "
-                         "comment_prefix='#' (usblcal keeps every line unless told)")
-        numeric = sum(_is_number(c) for c in cols)
-        if t.kind == "csv" and numeric >= max(1, len(cols) // 2):
-            raise SurveyError(f"the first line {quoted(','.join(cols), 60)} looks like data, not a header: a CSV "
-                              f"table starts with a line of column names ({','.join(known)})", path=t.source)
-        if any(not str(c).strip() for c in unknown):
-            hints.append("the header has an empty column name (a comma at the end of the header line?)")
-        near = {c: c.strip().lower() for c in unknown if c.strip().lower() in known and c.strip().lower() != c}
-        if near:
-            hints.append("names are matched exactly (lower case, no spaces): "
-                         + ", ".join(f"{quoted(c)} should be {quoted(k)}" for c, k in list(near.items())[:5]))
-        hint = f"; {'; '.join(hints)}" if hints else ""
-        raise SurveyError(f"unknown column(s) {shown_list(unknown)}; {what} has exactly {list(known)} ({note}){hint}",
-                          path=t.source, column=unknown[0])
+    known = list(specs)
+    mapping = t.format.columns
+    bad = [k for k in mapping if k not in specs]
+    if bad:
+        near = difflib.get_close_matches(bad[0], known, n=1)
+        raise SurveyError(f"the column mapping names {shown_list(bad)}, which {'is' if len(bad) == 1 else 'are'} not "
+                          f"a column of {what} (its columns: {', '.join(known)})"
+                          + (f"; {quoted(bad[0])} may be {quoted(near[0])}" if near else ""), path=t.source)
+    sel: dict[str, str] = {}
+    owner: dict[str, str] = {}          # table column -> canonical name
+
+    def matches(name: str) -> list[str]:
+        free = [c for c in cols if c not in owner]
+        if name in free:
+            return [name]
+        return [c for c in free if _norm(c) == _norm(name)]
+
+    def take(k: str, hits: list[str], given: str) -> None:
+        if len(hits) > 1:
+            raise SurveyError(f"columns {shown_list(hits)} all match {quoted(given)} (names are matched whatever "
+                              f"their case): name the one that is {k} exactly in the column mapping", path=t.source,
+                              column=hits[0])
+        if hits:
+            sel[k] = hits[0]
+            owner[hits[0]] = k
+
+    for k, v in mapping.items():
+        if not v.strip():
+            continue                    # the table has no such column
+        hits = matches(v)
+        if not hits:
+            other = [c for c in cols if _norm(c) == _norm(v)]
+            why = (f"column {quoted(other[0])} is mapped to {owner[other[0]]} already" if other else
+                   f"the table has no such column (its columns: {shown_list(cols)})")
+            raise SurveyError(f"the column mapping {k}={quoted(v)}: {why}", path=t.source, column=v)
+        take(k, hits, v)
+    for k in known:
+        if k not in mapping:
+            take(k, matches(k), k)
+    missing = [k for k in required if k not in sel]
     if missing:
-        raise SurveyError(f"missing column(s) {missing}", path=t.source, column=missing[0])
+        _missing_error(t, cols, owner, missing, required, what, note)
+    return sel, tuple(c for c in cols if c not in owner)
+
+
+def _missing_error(t: Table, cols, owner, missing, required, what: str, note: str) -> None:
+    numeric = sum(_is_number(c) for c in cols)
+    if t.kind == "csv" and numeric >= max(1, len(cols) // 2):
+        raise SurveyError(f"the first line {quoted(t.delimiter.join(cols), 60)} looks like data, not a header: a CSV "
+                          f"table starts with a line of column names ({', '.join(required)})", path=t.source)
+    hints = []
+    if t.kind == "csv" and t.comment_prefix is None and cols and cols[0].lstrip().startswith("#"):
+        hints.append("the first line starts with '#': if it is a comment, read the table with "
+                     "comment_prefix='#' (usblcal keeps every line unless told)")
+    if any(not c.strip() for c in cols):
+        hints.append("the header has an empty column name (a delimiter at the end of the header line?)")
+    if t.kind == "csv" and len(cols) == 1 and t.format.delimiter is None:
+        hints.append(f"the header did not split at any of {', '.join(repr(d) for d in DELIMITERS)}: give the "
+                     f"delimiter")
+    free = [c for c in cols if c not in owner]
+    by_norm = {}
+    for c in free:
+        by_norm.setdefault(_norm(c), c)
+    near = {}
+    for m in missing:
+        got = difflib.get_close_matches(m, list(by_norm), n=1, cutoff=0.6)
+        if got and by_norm[got[0]] not in near.values():
+            near[m] = by_norm[got[0]]
+    if near:
+        pairs = list(near.items())[:5]
+        hints.append("perhaps " + ", ".join(f"{quoted(c)} is {m}" for m, c in pairs) + ": map "
+                     + ("it" if len(pairs) == 1 else "them") + " (--columns "
+                     + ",".join(f"{m}={printable(c)}" for m, c in pairs) + ")")
+    if free:
+        hints.append(f"the table's other columns: {shown_list(free)}")
+    hint = f"; {'; '.join(hints)}" if hints else ""
+    raise SurveyError(f"missing column(s) {missing}; {what} needs {', '.join(required)} ({note}; names are matched "
+                      f"whatever their case, other names are mapped with the column mapping){hint}",
+                      path=t.source, column=missing[0])
 
 
 def _is_number(s: str) -> bool:
@@ -502,6 +746,8 @@ def _kind_of(dtype) -> str:
         return "datetime"
     if dtype == pl.Date:
         return "date"
+    if dtype == pl.Time:
+        return "time"
     if dtype in (pl.Categorical,) or isinstance(dtype, (pl.Categorical, pl.Enum)):
         return "category"
     return "other"
@@ -513,23 +759,81 @@ def _type_error(t: Table, c: str, dtype, need: str) -> SurveyError:
                        column=c)
 
 
-def _exprs(t: Table, c: str, spec, dtype) -> list[pl.Expr]:
-    """Pass-1 expressions of one column: values and the flags the checks need."""
-    col = pl.col(c)
+def _text(src: str, fmt: TableFormat, *, numbers: bool) -> pl.Expr:
+    """A text column's cells, stripped; with decimal commas, ',' read as the decimal point."""
+    raw = pl.col(src).cast(pl.String).str.strip_chars()
+    return raw.str.replace(",", ".", literal=True) if numbers and fmt.decimal_comma else raw
+
+
+def _empty(src: str) -> pl.Expr:
+    raw = pl.col(src).cast(pl.String).str.strip_chars()
+    return raw.is_null() | (raw.str.len_bytes() == 0)
+
+
+def _time_mode(t: Table, c: str, src: str, dtype, date_src: str | None) -> str:
+    """How the time column ``c`` is read: 'date' (with the date column), 'format', or 'auto'
+    (seconds or ISO-8601 date-times)."""
     kind = _kind_of(dtype)
+    if date_src is not None:
+        dkind = _kind_of(t.schema[date_src])
+        if kind == "time" and dkind in ("date", "datetime"):
+            return "date"
+        if kind in ("text", "category") and dkind in ("text", "category", "date"):
+            return "date"
+        raise SurveyError(f"with the date column {quoted(date_src)} ({printable(t.schema[date_src], 40)}), this column "
+                          f"must hold times of day (text, or a Parquet time with a Parquet date), not "
+                          f"{printable(dtype, 40)}", path=t.source, column=src)
+    if t.format.time_format is not None and kind in ("text", "category"):
+        return "format"
+    if t.format.time_format is not None and kind == "number":
+        raise SurveyError(f"holds numbers, but a time format ({t.format.time_format!r}) was given: a time format is "
+                          f"for times written as text; numbers are read as seconds without it", path=t.source,
+                          column=src)
+    return "auto"
+
+
+def _parse_datetime(text: pl.Expr, fmt: str) -> pl.Expr:
+    """Epoch seconds of ``text`` in the chrono format ``fmt`` (UTC unless it holds %z); null
+    where a row does not match."""
+    if "%z" in fmt or "%:z" in fmt or "%#z" in fmt:
+        dt = text.str.to_datetime(fmt, strict=False, time_unit="us", time_zone="UTC").dt.replace_time_zone(None)
+    else:
+        dt = text.str.to_datetime(fmt, strict=False, time_unit="us")
+    return dt.dt.epoch("us").cast(pl.Float64) / 1e6
+
+
+def _exprs(t: Table, c: str, src: str, spec, dtype, date_src: str | None) -> list[pl.Expr]:
+    """Pass-1 expressions of canonical column ``c`` read from the table's column ``src``:
+    values (converted to the canonical unit) and the flags the checks need."""
+    col = pl.col(src)
+    kind = _kind_of(dtype)
+    fmt = t.format
     if isinstance(spec, Number):
+        factor = fmt.angle_factor if spec.unit == "degrees" else 1.0
         if kind == "text":
-            raw = col.str.strip_chars()
-            return [raw.cast(pl.Float64, strict=False).alias(f"v:{c}"),
-                    (raw.is_null() | (raw.str.len_bytes() == 0)).alias(f"n:{c}")]
+            return [(_text(src, fmt, numbers=True).cast(pl.Float64, strict=False) * factor).alias(f"v:{c}"),
+                    _empty(src).alias(f"n:{c}")]
         if kind == "number":
-            return [col.cast(pl.Float64).alias(f"v:{c}")]
-        raise _type_error(t, c, dtype, f"numbers ({spec.unit})")
+            return [(col.cast(pl.Float64) * factor).alias(f"v:{c}")]
+        raise _type_error(t, src, dtype, f"numbers ({'rad' if factor != 1.0 else spec.unit})")
+    if isinstance(spec, Date):
+        if kind in ("text", "category", "date", "datetime"):
+            return [_empty(src).alias(f"n:{c}")]
+        raise _type_error(t, src, dtype, "dates (text, or a Parquet date)")
     if isinstance(spec, Time):
-        if kind == "text":          # seconds; ISO-8601 date-times are parsed in a second pass if need be
-            raw = col.str.strip_chars()
-            return [raw.cast(pl.Float64, strict=False).alias(f"v:{c}"),
-                    (raw.is_null() | (raw.str.len_bytes() == 0)).alias(f"n:{c}")]
+        mode = _time_mode(t, c, src, dtype, date_src)
+        if mode == "date" and kind == "time":
+            day = pl.col(date_src).cast(pl.Datetime("us")).dt.epoch("us").cast(pl.Float64) / 1e6
+            return [(day + col.to_physical().cast(pl.Float64) / 1e9).alias(f"i:{c}"), col.is_null().alias(f"n:{c}")]
+        if mode in ("date", "format"):
+            text = _text(src, fmt, numbers=fmt.decimal_comma and "," not in (fmt.time_format or ""))
+            if mode == "date":
+                text = pl.col(date_src).cast(pl.String).str.strip_chars() + pl.lit(" ") + text
+            return [_parse_datetime(text, fmt.time_format or DEFAULT_DATE_TIME_FORMAT).alias(f"i:{c}"),
+                    _empty(src).alias(f"n:{c}")]
+        if kind in ("text", "category"):   # seconds; ISO-8601 date-times are parsed in a second pass if need be
+            return [_text(src, fmt, numbers=True).cast(pl.Float64, strict=False).alias(f"v:{c}"),
+                    _empty(src).alias(f"n:{c}")]
         if kind == "number":
             return [col.cast(pl.Float64).alias(f"v:{c}")]
         if kind in ("datetime", "date"):
@@ -537,18 +841,21 @@ def _exprs(t: Table, c: str, spec, dtype) -> list[pl.Expr]:
             if kind == "datetime" and getattr(dtype, "time_zone", None):
                 dt = dt.dt.convert_time_zone("UTC").dt.replace_time_zone(None)
             return [(dt.cast(pl.Datetime("us")).dt.epoch("us").cast(pl.Float64) / 1e6).alias(f"i:{c}")]
-        raise _type_error(t, c, dtype, "times: seconds (a number) or ISO-8601 date-times (text or a datetime)")
+        if kind == "time":
+            raise SurveyError("holds times of day without a date: give the date column as well (named 'date', or "
+                              "mapped to it); a time of day alone is ambiguous at midnight", path=t.source, column=src)
+        raise _type_error(t, src, dtype, "times: seconds (a number) or ISO-8601 date-times (text or a datetime)")
     if isinstance(spec, Label):
         if kind in ("text", "category") or dtype in _INTS:
             return [col.cast(pl.String).str.strip_chars().cast(pl.Categorical).alias(f"v:{c}")]
-        raise _type_error(t, c, dtype, f"text ({spec.what}s) or whole numbers")
+        raise _type_error(t, src, dtype, f"text ({spec.what}s) or whole numbers")
     raise TypeError(f"unknown column spec {spec!r}")
 
 
-def _iso_exprs(c: str) -> list[pl.Expr]:
+def _iso_exprs(src: str, c: str, fmt: TableFormat) -> list[pl.Expr]:
     """Epoch seconds of ISO-8601 date-times with a date (Z or an offset: converted to UTC;
     none: UTC), null where a row is not one; and whether a row starts with a date."""
-    raw = pl.col(c).str.strip_chars()
+    raw = _text(src, fmt, numbers=fmt.decimal_comma)
     iso = raw.str.replace(r"Z$", "+00:00")
     tz = iso.str.to_datetime("%Y-%m-%dT%H:%M:%S%.f%z", strict=False, time_unit="us",
                              time_zone="UTC").dt.replace_time_zone(None)
@@ -566,12 +873,13 @@ def _collect(t: Table, exprs: list[pl.Expr]) -> pl.DataFrame:
 
 
 def _raw_text(t: Table, rows, cols) -> dict:
-    """{(row, column): cell text} of a few rows of text columns (read again, streaming)."""
+    """{(row, column): cell text} of a few rows of the table's columns (read again, streaming)."""
     rows, cols = sorted(set(rows)), sorted(set(cols))
     if not rows or not cols:
         return {}
     try:
-        df = t.lf.with_row_index("_r").filter(pl.col("_r").is_in(rows)).select("_r", *cols).collect(engine="streaming")
+        df = (t.lf.with_row_index("_r").filter(pl.col("_r").is_in(rows))
+              .select("_r", *[pl.col(c).cast(pl.String) for c in cols]).collect(engine="streaming"))
     except (pl.exceptions.PolarsError, OSError) as exc:
         raise t._unreadable(exc) from None
     out = {}
@@ -583,24 +891,38 @@ def _raw_text(t: Table, rows, cols) -> dict:
 
 @dataclass
 class Columns:
-    """Validated columns: ``values`` name -> array (floats, or str for labels);
-    ``utc`` name -> True where a time column held ISO-8601 date-times; ``height`` rows."""
+    """Validated columns: ``values`` canonical name -> array (floats in the canonical units,
+    or str for labels); ``utc`` name -> True where a time column held date-times (converted
+    to UTC epoch seconds); ``height`` rows; ``sources`` canonical name -> the table's column
+    it was read from; ``extra`` the table's columns not used (in its order); ``extra_frame``
+    their values, as read, when ``TableFormat.keep_columns`` (else None); ``time_kinds`` how
+    each time column was written ('seconds', 'ISO-8601', 'datetime', 'date and time of day',
+    'format')."""
 
     values: dict
     utc: dict
     height: int
+    sources: dict = field(default_factory=dict)
+    extra: tuple[str, ...] = ()
+    extra_frame: pl.DataFrame | None = None
+    time_kinds: dict = field(default_factory=dict)
 
 
 def read_columns(t: Table, specs: dict, *, required, what: str, note: str) -> Columns:
-    """Check the columns of ``t`` against ``specs`` (name -> Number, Time or Label; the
-    known columns) and return them as arrays, or raise one error counting every problem."""
+    """Check the columns of ``t`` against ``specs`` (canonical name -> Number, Time, Date or
+    Label; the known columns), found and converted as ``t.format`` says, and return them as
+    arrays, or raise one error counting every problem. Columns of the table beyond the known
+    ones are not used, and named in ``Columns.extra``."""
     schema = t.schema
-    cols = list(schema)
-    _columns_error(t, cols, list(specs), required, what, note)
-    present = [c for c in specs if c in cols]
-    exprs = [e for c in present for e in _exprs(t, c, specs[c], schema[c])]
-    out = _collect(t, exprs)
-    n = out.height
+    sel, extra = resolve_columns(t, specs, required, what=what, note=note)
+    fmt = t.format
+    present = [c for c in specs if c in sel]
+    date_src = next((sel[c] for c in present if isinstance(specs[c], Date)), None)
+    exprs = [e for c in present for e in _exprs(t, c, sel[c], specs[c], schema[sel[c]], date_src)]
+    if fmt.keep_columns:
+        exprs += [pl.col(c).alias(f"x:{c}") for c in extra]
+    out = _collect(t, exprs) if exprs else t.lf.select(pl.len()).collect()
+    n = out.height if exprs else int(out.item())
     if n == 0:
         raise SurveyError("the table has no rows", path=t.source)
 
@@ -622,109 +944,182 @@ def read_columns(t: Table, specs: dict, *, required, what: str, note: str) -> Co
         if scan.problems:
             raise t.problems_error(scan.problems, lead="is not a well-formed CSV table")
 
-    problems: list[Problem] = []
-    pending: list[tuple] = []          # (column, reason, mask, detail(row, cell text))
+    # (table column, reason, mask, detail(row, cell), table columns the detail shows)
+    pending: list[tuple] = []
     values: dict = {}
     utc: dict = {}
+    kinds: dict = {}
     for c in present:
-        spec = specs[c]
-        nm = empty[c]
+        spec, src, nm = specs[c], sel[c], empty[c]
         if isinstance(spec, Number):
             s = out.get_column(f"v:{c}")
             v = s.to_numpy().astype(float, copy=False)
             cn = s.is_null().to_numpy()
             fin = np.isfinite(v)
-            pending += [(c, "empty value", nm, lambda r, txt: "empty value"),
-                        (c, "not a number", cn & ~nm, lambda r, txt: _not_a_number(txt)),
-                        (c, "NaN or infinite", ~cn & ~fin,
-                         lambda r, txt, v=v: f"value {printable(txt) if txt is not None else num(v[r])} is NaN or "
-                                             f"infinite")]
+            factor = fmt.angle_factor if spec.unit == "degrees" else 1.0
+
+            def shown(r, cell, v=v, sp=spec, src=src, factor=factor):
+                if factor == 1.0:
+                    return f"{num(v[r])} {sp.unit}"
+                given = cell(src)
+                given = printable(given) if isinstance(given, str) else num(v[r] / factor)
+                return f"{given} rad ({num(round(float(v[r]), 9))} {sp.unit})"
+            pending += [(src, "empty value", nm, lambda r, cell: "empty value", ()),
+                        (src, "not a number", cn & ~nm, lambda r, cell, src=src: _not_a_number(cell(src), fmt), (src,)),
+                        (src, "NaN or infinite", ~cn & ~fin,
+                         lambda r, cell, v=v, src=src: f"value {printable(cell(src)) if cell(src) is not None else num(v[r])}"
+                                                       f" is NaN or infinite", (src,))]
             if spec.lo_open:
                 low = fin & (v <= spec.lo)
-                pending.append((c, "not positive" if spec.lo == 0 else f"not above {num(spec.lo)}", low,
-                                lambda r, txt, v=v, sp=spec: f"{sp.what} {num(v[r])} {sp.unit} is not "
-                                + ("positive" if sp.lo == 0 else f"above {num(sp.lo)} {sp.unit}")))
+                pending.append((src, "not positive" if spec.lo == 0 else f"not above {num(spec.lo)}", low,
+                                lambda r, cell, sp=spec, shown=shown: f"{sp.what} {shown(r, cell)} is not "
+                                + ("positive" if sp.lo == 0 else f"above {num(sp.lo)} {sp.unit}"), (src,)))
                 out_r = fin & (v > spec.hi)
             else:
                 out_r = fin & ((v < spec.lo) | (v > spec.hi))
-            pending.append((c, "outside the plausible range", out_r,
-                            lambda r, txt, v=v, sp=spec: f"{sp.what} {num(v[r])} {sp.unit} is outside the plausible "
-                            f"range [{num(sp.lo)}, {num(sp.hi)}] {sp.unit}" + (f"; {sp.hint}" if sp.hint else "")))
+            pending.append((src, "outside the plausible range", out_r,
+                            lambda r, cell, sp=spec, shown=shown: f"{sp.what} {shown(r, cell)} is outside the plausible "
+                            f"range [{num(sp.lo)}, {num(sp.hi)}] {sp.unit}" + (f"; {sp.hint}" if sp.hint else ""),
+                            (src,)))
             values[c] = v
+        elif isinstance(spec, Date):
+            pending.append((src, "empty date", nm, lambda r, cell: "empty date", ()))
         elif isinstance(spec, Time):
+            pending.append((src, "empty value", nm, lambda r, cell: "empty value", ()))
+            mode = _time_mode(t, c, src, schema[src], date_src)
+            if mode in ("date", "format"):
+                iso = out.get_column(f"i:{c}")
+                ok = ~iso.is_null().to_numpy()
+                iso = iso.to_numpy().astype(float, copy=False)
+                f = fmt.time_format or DEFAULT_DATE_TIME_FORMAT
+                dn = empty.get(next((k for k in present if isinstance(specs[k], Date)), ""), np.zeros(n, bool))
+                if mode == "date":
+                    def detail(r, cell, src=src, f=f):
+                        return (f"date and time {quoted(f'{cell(date_src)} {cell(src)}')} do not match the format "
+                                f"{f!r} (the date column {quoted(date_src)}, then the time of day)"
+                                + ("" if fmt.time_format else "; give the time format of other dates"))
+                    needs = (date_src, src)
+                else:
+                    def detail(r, cell, src=src, f=f):
+                        return f"time {quoted(cell(src))} does not match the time format {f!r}"
+                    needs = (src,)
+                pending.append((src, "does not match the time format", ~ok & ~nm & ~dn, detail, needs))
+                lo, hi = ISO_TIME_RANGE_S
+                pending.append((src, "outside the plausible range", ok & ((iso < lo) | (iso >= hi)),
+                                lambda r, cell, src=src: f"time {quoted(cell(src))} is outside the plausible years "
+                                                         f"1980 to 2099", needs))
+                values[c], utc[c] = iso, True
+                kinds[c] = "date and time of day" if mode == "date" else "format"
+                continue
             v = flag(f"v:{c}")
             got = out
             if v is not None:
                 v = v.astype(float, copy=False)
                 cn = out.get_column(f"v:{c}").is_null().to_numpy()
-                if _kind_of(schema[c]) == "text" and (cn & ~nm).any():
-                    got = _collect(t, _iso_exprs(c))
+                if _kind_of(schema[src]) in ("text", "category") and (cn & ~nm).any():
+                    got = _collect(t, _iso_exprs(src, c, fmt))
             iso = got.get_column(f"i:{c}").to_numpy().astype(float, copy=False) if f"i:{c}" in got.columns else None
             if iso is not None:
                 iso_ok = ~got.get_column(f"i:{c}").is_null().to_numpy()
             date_like = got.get_column(f"d:{c}").to_numpy() if f"d:{c}" in got.columns else None
             use_iso = v is None or (date_like is not None and bool(date_like.any()))
-            pending.append((c, "empty value", nm, lambda r, txt: "empty value"))
             if not use_iso:
                 fin = np.isfinite(v)
-                pending += [(c, "neither seconds nor an ISO-8601 date-time", cn & ~nm,
-                             lambda r, txt: f"time {quoted(txt)} is neither seconds nor an ISO-8601 date-time "
-                                            f"(the other rows are seconds)"),
-                            (c, "NaN or infinite", ~cn & ~fin,
-                             lambda r, txt, v=v: f"time {printable(txt) if txt is not None else num(v[r])} is NaN "
-                                                 f"or infinite")]
+                pending += [(src, "neither seconds nor an ISO-8601 date-time", cn & ~nm,
+                             lambda r, cell, src=src: _not_a_time(cell(src), "(the other rows are seconds)"), (src,)),
+                            (src, "NaN or infinite", ~cn & ~fin,
+                             lambda r, cell, v=v, src=src: f"time {printable(cell(src)) if cell(src) is not None else num(v[r])}"
+                                                           f" is NaN or infinite", (src,))]
                 lo, hi = SECONDS_RANGE_S
-                pending.append((c, "outside the plausible range", fin & ((v < lo) | (v > hi)),
-                                lambda r, txt, v=v: f"time {num(v[r])} s is outside the plausible range [-1e10, 1e10] "
-                                                    f"s of seconds since an epoch (milliseconds or microseconds? give "
-                                                    f"seconds)"))
-                values[c], utc[c] = v, False
+                pending.append((src, "outside the plausible range", fin & ((v < lo) | (v > hi)),
+                                lambda r, cell, v=v: f"time {num(v[r])} s is outside the plausible range [-1e10, 1e10] "
+                                                     f"s of seconds since an epoch (milliseconds or microseconds? give "
+                                                     f"seconds)", ()))
+                values[c], utc[c], kinds[c] = v, False, "seconds"
             else:
                 bad = ~iso_ok & ~nm
                 if v is not None:
-                    pending += [(c, "seconds among ISO-8601 date-times", bad & ~cn,
-                                 lambda r, txt: f"time {quoted(txt)} is seconds, but other rows are ISO-8601 "
-                                                f"date-times: use one kind of time in a table"),
-                                (c, "neither seconds nor an ISO-8601 date-time", bad & cn,
-                                 lambda r, txt: f"time {quoted(txt)} is neither seconds nor an ISO-8601 date-time "
-                                                f"(e.g. 2010-04-20T03:15:02.5Z)")]
+                    pending += [(src, "seconds among ISO-8601 date-times", bad & ~cn,
+                                 lambda r, cell, src=src: f"time {quoted(cell(src))} is seconds, but other rows are "
+                                                          f"ISO-8601 date-times: use one kind of time in a table",
+                                 (src,)),
+                                (src, "neither seconds nor an ISO-8601 date-time", bad & cn,
+                                 lambda r, cell, src=src: _not_a_time(cell(src), "(e.g. 2010-04-20T03:15:02.5Z)"),
+                                 (src,))]
                 lo, hi = ISO_TIME_RANGE_S
-                pending.append((c, "outside the plausible range", iso_ok & ((iso < lo) | (iso >= hi)),
-                                lambda r, txt, iso=iso: f"time {quoted(txt) if txt is not None else num(iso[r])} is "
-                                                        f"outside the plausible years 1980 to 2099"))
+                pending.append((src, "outside the plausible range", iso_ok & ((iso < lo) | (iso >= hi)),
+                                lambda r, cell, iso=iso, src=src: f"time "
+                                f"{quoted(cell(src)) if cell(src) is not None else num(iso[r])} is outside the "
+                                f"plausible years 1980 to 2099", (src,)))
                 values[c], utc[c] = iso, True
+                kinds[c] = "ISO-8601" if v is not None else "datetime"
         else:
             s = out.get_column(f"v:{c}")
             long_ = (s.cast(pl.String).str.len_chars() > MAX_LABEL_CHARS).fill_null(False).to_numpy()
-            pending += [(c, f"empty {spec.what}", nm, lambda r, txt, sp=spec: f"empty {sp.what}"),
-                        (c, f"{spec.what} too long", long_,
-                         lambda r, txt, sp=spec: f"{sp.what} {quoted(txt, 40)} is {len(txt)} characters long; at "
-                                                 f"most {MAX_LABEL_CHARS} are accepted")]
+            pending += [(src, f"empty {spec.what}", nm, lambda r, cell, sp=spec: f"empty {sp.what}", ()),
+                        (src, f"{spec.what} too long", long_,
+                         lambda r, cell, sp=spec, src=src: f"{sp.what} {quoted(cell(src), 40)} is {len(cell(src))} "
+                                                           f"characters long; at most {MAX_LABEL_CHARS} are accepted",
+                         (src,))]
             values[c] = s
-    found = [(c, reason, mask, fn) for c, reason, mask, fn in pending if mask.any()]
+    found = [p for p in pending if p[2].any()]
     if found:
-        text_cols = [c for c, *_ in found if schema[c] == pl.String or isinstance(specs[c], Label)]
-        rows = [int(r) for _, _, m, _ in found for r in np.flatnonzero(m)[:MAX_EXAMPLES]]
-        cells = _raw_text(t, rows, text_cols) if text_cols else {}
-        for c, reason, mask, fn in found:
-            problems.append(row_problem(mask, reason, c, lambda r, c=c, fn=fn: fn(r, _strip(cells.get((r, c))))))
+        rows = [int(r) for _, _, m, _, _ in found for r in np.flatnonzero(m)[:MAX_EXAMPLES]]
+        texts = {sel[c] for c in present if isinstance(specs[c], (Label, Date))
+                 or _kind_of(schema[sel[c]]) in ("text", "category")}
+        cells = _raw_text(t, rows, {c for *_, needs in found for c in needs if c in texts})
+        problems = [row_problem(mask, reason, src, lambda r, fn=fn: fn(r, lambda col, r=r: _strip(cells.get((r, col)))))
+                    for src, reason, mask, fn, _ in found]
         raise t.problems_error(problems)
     for c in present:
         if isinstance(specs[c], Label):
             values[c] = labels_array(values[c])
-    return Columns(values=values, utc=utc, height=n)
+    extra_frame = None
+    if fmt.keep_columns:
+        extra_frame = out.select([pl.col(f"x:{c}").alias(c) for c in extra]) if extra else pl.DataFrame()
+    return Columns(values=values, utc=utc, height=n, sources=sel, extra=extra, extra_frame=extra_frame,
+                   time_kinds=kinds)
+
+
+def reading_info(t: Table, cols: Columns) -> dict:
+    """How a table was read, as plain JSON-able values: its kind, the delimiter (CSV), the
+    column each canonical name came from, the columns not used, how times were written
+    and the settings of ``t.format`` that converted it."""
+    fmt = t.format
+    info = {"kind": t.kind}
+    if t.kind == "csv":
+        info["delimiter"] = t.delimiter
+        info["decimal_comma"] = fmt.decimal_comma
+    info["columns"] = dict(cols.sources)
+    info["ignored_columns"] = list(cols.extra)
+    if cols.time_kinds:
+        info["time"] = dict(cols.time_kinds)
+    if fmt.time_format is not None:
+        info["time_format"] = fmt.time_format
+    info["angle_units"] = fmt.angle_units
+    return info
 
 
 def _strip(v):
     return v.strip() if isinstance(v, str) else v
 
 
-def _not_a_number(txt) -> str:
+def _not_a_time(txt, note: str) -> str:
+    if isinstance(txt, str) and _TIME_OF_DAY.match(txt):
+        return (f"time {quoted(txt)} is a time of day without a date: give the date column as well (named 'date', or "
+                f"mapped to it), or a time format holding the date; a time of day alone is ambiguous at midnight")
+    if isinstance(txt, str) and txt.count(",") == 1 and _is_number(txt.replace(",", ".")):
+        note += "; a decimal comma? the table is read with '.' as the decimal point unless decimal commas are asked for"
+    return f"time {quoted(txt)} is neither seconds nor an ISO-8601 date-time {note}"
+
+
+def _not_a_number(txt, fmt: TableFormat | None = None) -> str:
     if txt is None:
         return "empty value"
     msg = f"{quoted(txt)} is not a number"
-    if isinstance(txt, str) and txt.count(",") == 1 and _is_number(txt.replace(",", ".")):
-        msg += " (a decimal comma? usblcal reads '.' as the decimal point)"
+    if isinstance(txt, str) and txt.count(",") == 1 and _is_number(txt.replace(",", ".")) \
+            and not (fmt and fmt.decimal_comma):
+        msg += " (a decimal comma? the table is read with '.' as the decimal point unless decimal commas are asked for)"
     return msg
 
 

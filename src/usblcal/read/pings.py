@@ -8,27 +8,34 @@ column                                             unit     meaning
 transponder                                        text     transponder id
 time_tx                                            s        transmit epoch (seconds, or ISO-8601 UTC)
 time_rx                                            s        receive epoch (optional)
+date                                               date     optional: time_tx, time_rx are times of day
 travel_time                                        s        two-way travel time, > 0
 easting_tx, northing_tx, height_tx                 m        GNSS antenna position at transmit (n, U up)
 heading_tx, pitch_tx, roll_tx                      deg      attitude at transmit (conventions.md signs)
 easting_rx ... roll_rx                             m, deg   the same at receive (optional: all six or none;
                                                             without them the transmit values are used)
 =================================================  =======  ==============================================
+
+Columns named otherwise, extra columns, other delimiters, decimal commas, time formats and
+angles in radians are read as for the survey table (:func:`read_pings`' settings;
+docs/survey-table.md, "Tables as systems export them").
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 import polars as pl
 
 from .._io import atomic_path
 from ..frames import attitude2C_nb
-from ._table import Label, Number, SurveyError, Table, Time, check_rows, frame_table, num, open_table, \
-    read_columns, row_problem
+from ._table import Date, Label, Number, SurveyError, Table, TableFormat, Time, check_rows, frame_table, num, \
+    opened_table, read_columns, reading_info, row_problem
 from .survey import _spec
 
 __all__ = ["PING_COLUMNS", "POSE_TX", "POSE_RX", "TRAVEL_TIME_MAX_S", "Pings", "PingTableError", "read_pings",
@@ -40,7 +47,7 @@ PING_COLUMNS = ("transponder", "time_tx", "time_rx", "travel_time") + POSE_TX + 
 _REQUIRED = ("transponder", "time_tx", "travel_time") + POSE_TX
 #: Longest plausible two-way travel time (s): 20 km and back at 1350 m/s.
 TRAVEL_TIME_MAX_S = 30.0
-PING_SPECS = {"transponder": Label("transponder id"), "time_tx": Time(), "time_rx": Time(),
+PING_SPECS = {"transponder": Label("transponder id"), "time_tx": Time(), "time_rx": Time(), "date": Date(),
               "travel_time": Number(0.0, TRAVEL_TIME_MAX_S, "s", what="travel time", lo_open=True),
               **{c: _spec(c.rsplit("_", 1)[0], what=c) for c in POSE_TX + POSE_RX}}
 
@@ -103,20 +110,22 @@ class Pings:
         return pl.DataFrame(cols)
 
 
-def pings_from_frame(df: pl.DataFrame, *, source: str = "<memory>") -> Pings:
-    """Validate a DataFrame with the documented columns; errors name source, row and column."""
-    return _pings(frame_table(df, source))
+def pings_from_frame(df: pl.DataFrame, *, source: str = "<memory>", columns: Mapping[str, str] | None = None,
+                     time_format: str | None = None, angle_units: str = "deg") -> Pings:
+    """Validate a DataFrame with the documented columns; errors name source, row and column.
+    ``columns``, ``time_format``, ``angle_units``: as :func:`read_pings`."""
+    fmt = TableFormat(columns=columns or {}, time_format=time_format, angle_units=angle_units)
+    return _pings(frame_table(df, source, fmt))
 
 
 def _pings(t: Table) -> Pings:
-    cols = list(t.schema)
-    rx_given = [c for c in POSE_RX if c in cols]
-    if rx_given and len(rx_given) != len(POSE_RX) and not [c for c in cols if c not in PING_SPECS]:
-        lack = [c for c in POSE_RX if c not in cols]
+    got = read_columns(t, PING_SPECS, required=_REQUIRED, what="the ping table",
+                       note="time_rx, date and the *_rx pose optional")
+    rx_given = [c for c in POSE_RX if c in got.sources]
+    if rx_given and len(rx_given) != len(POSE_RX):
+        lack = [c for c in POSE_RX if c not in got.sources]
         raise SurveyError(f"the receive pose needs all of {list(POSE_RX)} or none; missing {lack}",
                           path=t.source, column=lack[0])
-    got = read_columns(t, PING_SPECS, required=_REQUIRED, what="the ping table",
-                       note="time_rx and the *_rx pose optional")
     v, n = got.values, got.height
     t_tx, is_utc = v["time_tx"], got.utc["time_tx"]
     if "time_rx" in v:
@@ -134,14 +143,24 @@ def _pings(t: Table) -> Pings:
     rx = np.column_stack([v[c] for c in POSE_RX]) if rx_given else tx.copy()
     return Pings(transponder=v["transponder"], time_tx=t_tx, time_rx=t_rx, travel_time=v["travel_time"],
                  p_tx=tx[:, :3], attitude_tx=tx[:, 3:], p_rx=rx[:, :3], attitude_rx=rx[:, 3:], source=t.source,
-                 meta={"time_is_utc": is_utc, "receive_pose_given": bool(rx_given)})
+                 meta={"time_is_utc": is_utc, "receive_pose_given": bool(rx_given), "reading": reading_info(t, got)})
 
 
-def read_pings(path: str | os.PathLike, *, comment_prefix: str | None = None) -> Pings:
+def read_pings(path: str | os.PathLike | BinaryIO, *, comment_prefix: str | None = None,
+               columns: Mapping[str, str] | None = None, delimiter: str | None = None, decimal_comma: bool = False,
+               time_format: str | None = None, angle_units: str = "deg") -> Pings:
     """Read and validate a ping table (CSV or Parquet). ``path`` is exactly one file (never
-    a glob pattern), only read; ``comment_prefix``: CSV lines starting with it are comments
-    (default None: every line is data)."""
-    return _pings(open_table(path, comment_prefix=comment_prefix))
+    a glob pattern) or a binary stream, only read; ``comment_prefix``: CSV lines starting
+    with it are comments (default None: every line is data). ``columns`` (canonical name ->
+    the table's column; default: by name, case-insensitively), ``delimiter`` (default:
+    sniffed), ``decimal_comma`` (default False), ``time_format`` (default: seconds or
+    ISO-8601) and ``angle_units`` (of the heading, pitch and roll columns: ``deg``, default,
+    or ``rad``) are as :func:`usblcal.read.survey.read_survey`'s. Other columns are not used
+    (named in ``meta["reading"]``)."""
+    fmt = TableFormat(columns=columns or {}, delimiter=delimiter, decimal_comma=decimal_comma,
+                      time_format=time_format, angle_units=angle_units)
+    with opened_table(path, comment_prefix=comment_prefix, table_format=fmt) as t:
+        return _pings(t)
 
 
 def write_pings(pings: Pings, path: str | os.PathLike) -> Path:

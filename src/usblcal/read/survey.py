@@ -5,7 +5,8 @@ Columns (names and units are part of the public contract, see docs/survey-table.
 =========  ==============================  =============================================
 column     unit                            meaning
 =========  ==============================  =============================================
-time       s (float) or ISO-8601 UTC       epoch of the fix
+time       s (float) or ISO-8601 UTC       epoch of the fix (with ``date``: time of day)
+date       date, optional                  the fix's date, when ``time`` is a time of day
 line       text, optional                  line label; without it the file is one line
 easting    m                               GNSS antenna easting (grid, frame n)
 northing   m                               GNSS antenna northing (grid, frame n)
@@ -20,21 +21,29 @@ x, y, z    m                               raw fix in the transceiver frame t
 ``levelled=True`` says x, y, z are motion-compensated (levelled, head-up) fixes; they are
 turned back into raw transceiver-frame fixes with the row's pitch and roll
 (:func:`usblcal.frames.levelled2raw`), so estimators always see raw fixes.
+
+A table as a system exported it (other column names, extra columns, another delimiter,
+decimal commas, a date and a time of day, angles in radians, fixes with z down or in
+other axes) is read through the reader's settings (``columns``, ``delimiter``,
+``decimal_comma``, ``time_format``, ``angle_units``, ``fix_axes``): each is converted here,
+once, into the columns above (docs/survey-table.md, "Tables as systems export them").
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 import polars as pl
 
 from .._io import atomic_path
 from ..frames import attitude2C_nb, levelled2raw
-from ._table import (Label, Number, SurveyError, Table, Time, check_rows, frame_table, num, open_table,
-                     read_columns, row_problem)
+from ._table import (Date, Label, Number, SurveyError, Table, TableFormat, Time, check_rows, frame_table, num,
+                     opened_table, read_columns, reading_info, row_problem)
 
 __all__ = [
     "SURVEY_COLUMNS",
@@ -42,6 +51,9 @@ __all__ = [
     "OPTIONAL_COLUMNS",
     "SURVEY_LIMITS",
     "SLANT_RANGE_LIMITS_M",
+    "FIX_AXES",
+    "FIX_AXIS_DIRECTIONS",
+    "parse_fix_axes",
     "SurveyError",
     "Survey",
     "read_survey",
@@ -50,7 +62,7 @@ __all__ = [
 ]
 
 REQUIRED_COLUMNS = ("time", "easting", "northing", "heading", "pitch", "roll", "x", "y", "z")
-OPTIONAL_COLUMNS = ("line", "height")
+OPTIONAL_COLUMNS = ("line", "height", "date")
 SURVEY_COLUMNS = ("time", "line", "easting", "northing", "height", "heading", "pitch", "roll", "x", "y", "z")
 
 _GRID = "a grid coordinate this large is no position on Earth (a unit or column mix-up?)"
@@ -72,8 +84,65 @@ def _spec(name: str, limits: dict = SURVEY_LIMITS, what: str | None = None) -> N
     return Number(lo, hi, unit, what=what or name, hint=_HINTS.get(name, ""))
 
 
-SURVEY_SPECS = {"time": Time(), "line": Label("line label"),
+SURVEY_SPECS = {"time": Time(), "date": Date(), "line": Label("line label"),
                 **{c: _spec(c) for c in SURVEY_COLUMNS if c not in ("time", "line")}}
+
+#: The canonical fix axes: the x, y, z columns measure along starboard, forward and up of
+#: the transceiver frame t (docs/conventions.md).
+FIX_AXES = ("starboard", "forward", "up")
+#: The directions a fix column may measure along: name -> (axis of t, sign). ``depth`` is
+#: ``down``: a fix whose z is the depth of the transponder below the transceiver.
+FIX_AXIS_DIRECTIONS = {"starboard": (0, 1.0), "port": (0, -1.0), "forward": (1, 1.0), "aft": (1, -1.0),
+                       "up": (2, 1.0), "down": (2, -1.0), "depth": (2, -1.0)}
+_AXIS_LETTERS = {"S": "starboard", "P": "port", "F": "forward", "A": "aft", "U": "up", "D": "down"}
+
+
+def parse_fix_axes(axes) -> tuple[str, str, str]:
+    """The directions the x, y, z columns of a table measure along, in the transceiver
+    frame t: three of FIX_AXIS_DIRECTIONS, one along each axis, given as a sequence of
+    names, a comma-separated text (``"starboard,forward,down"``) or three letters S/P,
+    F/A, U/D (``"SFD"``, ``"FSD"``). None: FIX_AXES (x starboard, y forward, z up).
+
+    Returns the three names (``depth`` kept as given); ValueError for anything else."""
+    if axes is None:
+        return FIX_AXES
+    if isinstance(axes, str):
+        text = axes.strip()
+        if "," not in text and len(text) == 3 and all(ch.upper() in _AXIS_LETTERS for ch in text):
+            names = [_AXIS_LETTERS[ch.upper()] for ch in text]
+        else:
+            names = [w.strip().lower() for w in text.split(",")]
+    else:
+        try:
+            names = [str(w).strip().lower() for w in axes]
+        except TypeError:
+            raise ValueError(f"fix_axes must be three directions, got {axes!r}") from None
+    if len(names) != 3 or any(w not in FIX_AXIS_DIRECTIONS for w in names):
+        raise ValueError(f"fix_axes must be three directions of {', '.join(FIX_AXIS_DIRECTIONS)} (the direction "
+                         f"each of the x, y, z columns measures along, e.g. 'starboard,forward,down'), or three "
+                         f"letters of S/P F/A U/D such as 'SFD'; got {axes!r}")
+    idx = [FIX_AXIS_DIRECTIONS[w][0] for w in names]
+    if sorted(idx) != [0, 1, 2]:
+        raise ValueError(f"fix_axes {','.join(names)}: each of the x, y, z columns must measure along a different "
+                         f"axis (one of starboard/port, one of forward/aft, one of up/down)")
+    return names[0], names[1], names[2]
+
+
+def _fixes_in_t(xyz: np.ndarray, axes: tuple[str, str, str]) -> np.ndarray:
+    """The fixes of the x, y, z columns (N, 3) in the transceiver frame t (x starboard, y
+    forward, z up), the columns measuring along ``axes``."""
+    if tuple(axes) == FIX_AXES:
+        return xyz
+    out = np.empty_like(xyz)
+    for k, name in enumerate(axes):
+        axis, sign = FIX_AXIS_DIRECTIONS[name]
+        out[:, axis] = sign * xyz[:, k]
+    return out
+
+
+def _table_format(columns, delimiter, decimal_comma, time_format, angle_units, keep_columns) -> TableFormat:
+    return TableFormat(columns=columns or {}, delimiter=delimiter, decimal_comma=decimal_comma,
+                       time_format=time_format, angle_units=angle_units, keep_columns=keep_columns)
 
 
 @dataclass
@@ -154,21 +223,28 @@ class Survey:
 
 
 def survey_from_frame(df: pl.DataFrame, *, source: str = "<memory>", levelled: bool = False,
-                      min_fixes: int = 10, min_aspect: float = 3.0) -> Survey:
+                      min_fixes: int = 10, min_aspect: float = 3.0,
+                      columns: Mapping[str, str] | None = None, time_format: str | None = None,
+                      angle_units: str = "deg", fix_axes=None, keep_columns: bool = False) -> Survey:
     """Validate a DataFrame with the documented columns and build a :class:`Survey`.
 
-    Raises :class:`SurveyError` naming the source, row and column for: missing or unknown
-    columns, non-numeric, empty, NaN, infinite or implausible values (SURVEY_LIMITS,
+    Raises :class:`SurveyError` naming the source, row and column for: missing columns,
+    non-numeric, empty, NaN, infinite or implausible values (SURVEY_LIMITS,
     SLANT_RANGE_LIMITS_M; every such row counted by column and reason), times not
     increasing within a line, a line with fewer than ``min_fixes`` fixes, and a line whose
-    along-track extent is less than ``min_aspect`` times its cross-track spread.
+    along-track extent is less than ``min_aspect`` times its cross-track spread. Other
+    columns are not used (named in ``meta["reading"]["ignored_columns"]``). ``columns``,
+    ``time_format``, ``angle_units``, ``fix_axes``, ``keep_columns``: as :func:`read_survey`.
     """
-    return _survey(frame_table(df, source), levelled=levelled, min_fixes=min_fixes, min_aspect=min_aspect)
+    fmt = _table_format(columns, None, False, time_format, angle_units, keep_columns)
+    return _survey(frame_table(df, source, fmt), levelled=levelled, min_fixes=min_fixes, min_aspect=min_aspect,
+                   fix_axes=fix_axes)
 
 
-def _survey(t: Table, *, levelled: bool, min_fixes: int, min_aspect: float) -> Survey:
+def _survey(t: Table, *, levelled: bool, min_fixes: int, min_aspect: float, fix_axes=None) -> Survey:
+    axes = parse_fix_axes(fix_axes)
     cols = read_columns(t, SURVEY_SPECS, required=REQUIRED_COLUMNS, what="the survey table",
-                        note="line and height optional")
+                        note="line, height and date optional")
     v, n = cols.values, cols.height
     r_t = np.column_stack([v["x"], v["y"], v["z"]])
     rng = np.sqrt(np.einsum("ij,ij->i", r_t, r_t))
@@ -182,13 +258,17 @@ def _survey(t: Table, *, levelled: bool, min_fixes: int, min_aspect: float) -> S
                     lambda r: f"the fix (x, y, z) is {num(round(float(rng[r]), 3))} m from the transceiver, beyond "
                               f"the plausible {num(hi)} m"),
     ])
+    r_t = _fixes_in_t(r_t, axes)
     if levelled:
         r_t = levelled2raw(r_t, v["pitch"], v["roll"])
     height = v.get("height", np.zeros(n))
     line = v["line"] if "line" in v else np.full(n, "L1")
+    meta = {"levelled_input": levelled, "reading": {**reading_info(t, cols), "fix_axes": list(axes)}}
+    if cols.extra_frame is not None:
+        meta["_extra_columns"] = cols.extra_frame        # row-aligned: not carried into a subset
     survey = Survey(time=v["time"], line=line, p_n=np.column_stack([v["easting"], v["northing"], height]),
                     heading=v["heading"], pitch=v["pitch"], roll=v["roll"], r_t=r_t, source=t.source,
-                    time_is_utc=cols.utc["time"], meta={"levelled_input": levelled})
+                    time_is_utc=cols.utc["time"], meta=meta)
     _validate_lines(survey, t, min_fixes=min_fixes, min_aspect=min_aspect)
     return survey
 
@@ -228,17 +308,37 @@ def _validate_lines(s: Survey, t: Table, *, min_fixes: int, min_aspect: float) -
                 line=lab)
 
 
-def read_survey(path: str | os.PathLike, *, levelled: bool = False, min_fixes: int = 10,
-                min_aspect: float = 3.0, comment_prefix: str | None = None) -> Survey:
+def read_survey(path: str | os.PathLike | BinaryIO, *, levelled: bool = False, min_fixes: int = 10,
+                min_aspect: float = 3.0, comment_prefix: str | None = None,
+                columns: Mapping[str, str] | None = None, delimiter: str | None = None, decimal_comma: bool = False,
+                time_format: str | None = None, angle_units: str = "deg", fix_axes=None,
+                keep_columns: bool = False) -> Survey:
     """Read and validate a survey table from CSV or Parquet (see module docstring).
 
-    ``path`` is exactly one file (never a glob pattern); it is only read, never modified.
-    ``levelled=True``: x, y, z are levelled head-up fixes and are turned back into raw
-    transceiver-frame fixes. ``comment_prefix``: CSV lines starting with it are comments
-    (default None: every line is data, so a line label such as ``#3`` is kept).
+    ``path`` is exactly one file (never a glob pattern), or a binary stream such as
+    ``sys.stdin.buffer`` (copied to a private temporary file while it is read); it is only
+    read, never modified. ``levelled=True``: x, y, z are levelled head-up fixes and are
+    turned back into raw transceiver-frame fixes. ``comment_prefix``: CSV lines starting
+    with it are comments (default None: every line is data, so a line label such as ``#3``
+    is kept).
+
+    How the table was exported (docs/survey-table.md; each converted here, once):
+    ``columns`` canonical name -> the table's column (``{"heading": "Gyro"}``; names are
+    matched case-insensitively; default: every column by its own name); ``delimiter`` (default
+    None: sniffed among ``, ; tab |``); ``decimal_comma`` (default False); ``time_format``
+    (strftime/chrono directives of text times, with a date; default None: seconds or
+    ISO-8601, or an ISO date column and a time-of-day column); ``angle_units`` of heading,
+    pitch and roll, ``deg`` (default) or ``rad``; ``fix_axes``, the directions of the x, y, z
+    columns in the transceiver frame (:func:`parse_fix_axes`; default starboard, forward,
+    up; e.g. ``"starboard,forward,down"`` for a z that is a depth). Columns the table has
+    beyond the documented ones are not used; they are named in ``meta["reading"]`` and,
+    with ``keep_columns=True``, kept as a DataFrame in ``meta["_extra_columns"]`` (row for
+    row; a subset drops it).
     """
-    t = open_table(path, comment_prefix=comment_prefix)
-    return _survey(t, levelled=levelled, min_fixes=min_fixes, min_aspect=min_aspect)
+    fmt = _table_format(columns, delimiter, decimal_comma, time_format, angle_units, keep_columns)
+    axes = parse_fix_axes(fix_axes)
+    with opened_table(path, comment_prefix=comment_prefix, table_format=fmt) as t:
+        return _survey(t, levelled=levelled, min_fixes=min_fixes, min_aspect=min_aspect, fix_axes=axes)
 
 
 def write_survey(survey: Survey, path: str | os.PathLike) -> Path:

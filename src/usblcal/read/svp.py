@@ -9,17 +9,23 @@ speed    m/s     sound speed at that depth (plausible sea water: 1350-1800)
 
 Between samples the speed is linear in depth (constant-gradient layers); above the
 first and below the last sample it is held constant (see docs/box-in.md).
+
+Columns named otherwise (``columns={"depth": "Depth (m)", "speed": "SV"}``), extra
+columns, other delimiters and decimal commas are read as for the survey table
+(docs/survey-table.md, "Tables as systems export them").
 """
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import BinaryIO
 
 import numpy as np
 import polars as pl
 
-from ._table import Number, Table, frame_table, num, open_table, read_columns
+from ._table import Number, Table, TableFormat, frame_table, num, opened_table, read_columns, reading_info
 
 __all__ = ["SVP_COLUMNS", "SPEED_LIMITS_MPS", "DEPTH_LIMITS_M", "SoundSpeedProfile", "read_svp", "svp_from_frame"]
 
@@ -35,11 +41,13 @@ SVP_SPECS = {"depth": Number(*DEPTH_LIMITS_M, "m", what="depth"),
 @dataclass(frozen=True)
 class SoundSpeedProfile:
     """A validated profile: ``depth_m`` (K,) strictly increasing, positive down from the
-    sea surface; ``speed_mps`` (K,). Linear between samples, constant outside them."""
+    sea surface; ``speed_mps`` (K,). Linear between samples, constant outside them.
+    ``meta``: how it was read (``meta["reading"]``, from a table)."""
 
     depth_m: np.ndarray
     speed_mps: np.ndarray
     source: str = "<memory>"
+    meta: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self):
         z = np.asarray(self.depth_m, dtype=float).reshape(-1)
@@ -96,9 +104,11 @@ class SoundSpeedProfile:
         return cls(np.array([0.0]), np.array([float(speed_mps)]), source=f"<constant {speed_mps} m/s>")
 
 
-def svp_from_frame(df: pl.DataFrame, *, source: str = "<memory>") -> SoundSpeedProfile:
-    """Validate a DataFrame with columns depth, speed; errors name the source, row and column."""
-    return _svp(frame_table(df, source))
+def svp_from_frame(df: pl.DataFrame, *, source: str = "<memory>",
+                   columns: Mapping[str, str] | None = None) -> SoundSpeedProfile:
+    """Validate a DataFrame with columns depth, speed (``columns``: canonical name -> the
+    frame's column); errors name the source, row and column."""
+    return _svp(frame_table(df, source, TableFormat(columns=columns or {})))
 
 
 def _svp(t: Table) -> SoundSpeedProfile:
@@ -113,11 +123,19 @@ def _svp(t: Table) -> SoundSpeedProfile:
         raise t.error(f"depth {num(z[r])} m does not increase (previous row {num(z[r - 1])} m){more}; sort the "
                       f"profile and drop repeated depths (a down- and an up-cast must be separate files)",
                       row=r, column="depth")
-    return SoundSpeedProfile(z, c, source=t.source)
+    return SoundSpeedProfile(z, c, source=t.source, meta={"reading": reading_info(t, got)})
 
 
-def read_svp(path: str | os.PathLike, *, comment_prefix: str | None = None) -> SoundSpeedProfile:
+def read_svp(path: str | os.PathLike | BinaryIO, *, comment_prefix: str | None = None,
+             columns: Mapping[str, str] | None = None, delimiter: str | None = None,
+             decimal_comma: bool = False) -> SoundSpeedProfile:
     """Read and validate a sound-velocity profile (CSV or Parquet). ``path`` is exactly one
-    file (never a glob pattern), only read; ``comment_prefix``: CSV lines starting with it
-    are comments (default None: every line is data)."""
-    return _svp(open_table(path, comment_prefix=comment_prefix))
+    file (never a glob pattern) or a binary stream, only read; ``comment_prefix``: CSV lines
+    starting with it are comments (default None: every line is data). ``columns`` (canonical
+    name -> the table's column; default: by name, case-insensitively), ``delimiter``
+    (default: sniffed) and ``decimal_comma`` (default False) are as
+    :func:`usblcal.read.survey.read_survey`'s; other columns are not used (named in
+    ``meta["reading"]``)."""
+    fmt = TableFormat(columns=columns or {}, delimiter=delimiter, decimal_comma=decimal_comma)
+    with opened_table(path, comment_prefix=comment_prefix, table_format=fmt) as t:
+        return _svp(t)
