@@ -29,7 +29,7 @@ import pytest
 
 from usblcal import _io
 from usblcal.cli import build_parser, main
-from usblcal.cli._args import input_file, output_dir
+from usblcal.cli._args import input_file, input_table, output_dir
 from usblcal.cli._sanitize import printable
 
 TP = "--transponder=163780.57,2489603.35,-297.09"
@@ -45,7 +45,7 @@ def _output_actions(name: str) -> list:
 
 
 def _input_actions(name: str) -> list:
-    return [a for a in _sub(name)._actions if a.type is input_file]
+    return [a for a in _sub(name)._actions if a.type in (input_file, input_table)]
 
 
 def _opt(a) -> str:
@@ -96,7 +96,7 @@ def test_the_table_covers_every_input_option_of_every_command():
         declared = {(a.metavar if isinstance(a.metavar, str) else a.dest.upper()) if not a.option_strings else _opt(a)
                     for a in _input_actions(cmd)}
         listed = set(INPUTS.get(cmd, ([], {}))[1].values()) - {"--lines", "--em3000"}   # those two: ingest.paths()
-        assert declared == listed, (cmd, declared, listed)
+        assert declared - {"--config"} == listed, (cmd, declared, listed)   # --config: test_job_file.py
 
 
 def _cases():

@@ -6,6 +6,15 @@ optionally ``prepare(args)`` (fills in default output paths derived from other o
 and ``paths(args)`` (inputs and outputs its options do not type). To add a command, add
 its module name to ``COMMANDS``.
 
+Every command also takes ``-v``/``--verbose`` (log progress), ``-q``/``--quiet`` (print
+only warnings and errors, on standard error; outputs are written as always) and
+``--version``, before or after the command's name, and ``--config JOB.toml`` (its settings
+and the job's metadata from a job file, ``cli._config``, docs/job-file.md; options on the
+command line override it). A value starting with a minus sign that is a number or a list
+of numbers is a value (``--lever-arm -3.5,2,-7``; ``cli._args.Parser``). A transponder
+given as a depth (``--transponder-depth E,N,D``) is turned into E,N,U here, before the
+command runs.
+
 :func:`main` makes every command safe in the same way: numeric options are finite and in
 range (``cli._args``), no output is an input or another output and every output can be
 written (``cli._preflight``), all before anything is read; the command runs in one
@@ -36,14 +45,28 @@ class UsageError(Exception):
     """A command-line argument that cannot be used (printed without a traceback)."""
 
 
+def _add_common_args(p, *, top: bool) -> None:
+    """--version, -v and -q: on the top-level parser (defaults False) and on every command's
+    (not set unless given, so either place works)."""
+    default = {} if top else {"default": argparse.SUPPRESS}
+    p.add_argument("--version", action="version", version=f"usblcal {__version__}")
+    p.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr", **default)
+    p.add_argument("-q", "--quiet", action="store_true",
+                   help="print only warnings and errors (on stderr); outputs are written as always", **default)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="usblcal", description="Calibrate USBL acoustic positioning systems.")
-    parser.add_argument("--version", action="version", version=f"usblcal {__version__}")
-    parser.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
+    from ._args import Parser, input_file
+    parser = Parser(prog="usblcal", description="Calibrate USBL acoustic positioning systems.")
+    _add_common_args(parser, top=True)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMANDS:
         mod = importlib.import_module(f".{name}", __name__)
         p = mod.register(sub)
+        _add_common_args(p, top=False)
+        p.add_argument("--config", type=input_file, metavar="JOB.toml",
+                       help="take this command's settings and the job's metadata from a job file (docs/job-file.md); "
+                            "options given here override it")
         p.set_defaults(_run=mod.run, _cmd=mod, _parser=p)
     return parser
 
@@ -68,7 +91,8 @@ def _refuse_non_finite(parser: argparse.ArgumentParser, args) -> None:
 
 def _expected_errors() -> tuple[type[BaseException], ...]:
     from ..read.survey import SurveyError
-    errors: list[type[BaseException]] = [SurveyError, UsageError, ValueError, OSError]
+    from ._config import ConfigError
+    errors: list[type[BaseException]] = [SurveyError, UsageError, ConfigError, ValueError, OSError]
     try:
         from polars.exceptions import PolarsError
         errors.append(PolarsError)
@@ -95,26 +119,67 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout, sys.stderr = real_out, real_err
 
 
+class _WarningsOnly:
+    """What ``-q`` leaves of the printed text: the lines that start with 'warning' go to
+    ``raw`` (standard error), the rest is dropped."""
+
+    def __init__(self, raw):
+        self.raw, self._line = raw, ""
+
+    def write(self, s: str) -> int:
+        text = self._line + s
+        *lines, self._line = text.split("\n")
+        for line in lines:
+            if line.lstrip().startswith(("warning", "WARNING")):
+                self.raw.write(line + "\n")
+        return len(s)
+
+    def flush(self) -> None:
+        self.raw.flush()
+
+    def isatty(self) -> bool:
+        return False
+
+    def fileno(self) -> int:
+        return self.raw.fileno()
+
+
 def _main(argv, real_out, real_err) -> int:
     from .._io import run_scope
     from . import _output
+    from ._args import transponder_from_depth
+    from ._config import ConfigError, parse_args
     from ._preflight import check_paths
     from ._sanitize import SanitizedStderrHandler, SanitizedStream
     from ._signals import cleanup_on_signals
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parse_args(parser, argv)
+    except ConfigError as exc:
+        print(f"usblcal: error: {exc}", file=sys.stderr)
+        return 2
     sub = args._parser
     _refuse_non_finite(sub, args)
+    if args.verbose and args.quiet:
+        sub.error("-v/--verbose and -q/--quiet exclude each other")
     handler = SanitizedStderrHandler()
     handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, handlers=[handler])
+    level = logging.INFO if args.verbose else (logging.ERROR if args.quiet else logging.WARNING)
+    logging.basicConfig(level=level, handlers=[handler])
     try:
+        note = transponder_from_depth(args)
         prepare = getattr(args._cmd, "prepare", None)
         if prepare is not None:
             prepare(args)
         check_paths(sub, args)
-        if any(getattr(getattr(args, a.dest, None), "is_stdout", False) for a in sub._actions):
+        if args.quiet:
+            sys.stdout = SanitizedStream(_WarningsOnly(real_err))
+        elif any(getattr(getattr(args, a.dest, None), "is_stdout", False) for a in sub._actions):
             sys.stdout = SanitizedStream(real_err)        # '-' is the data: the messages go to stderr
+        if args.config_settings:
+            print(f"settings from the job file {args.job['file']}: {', '.join(args.config_settings)}")
+        if note:
+            print(note)
         _output.set_data_stream(real_out)
         with cleanup_on_signals(), run_scope() as run_id:
             args.run_id = run_id

@@ -2,24 +2,53 @@
 
 Numbers: :func:`number`, :func:`integer` and :func:`vector3` refuse nan, inf and values
 outside the plausible range of their quantity (``usblcal._check``), so a bad option is an
-argparse error naming it (exit 2) before anything is read. Paths: :func:`input_file`,
-:func:`output_file`, :func:`output_text` (``-``: standard output) and :func:`output_dir`
-mark which arguments are read and which are written; ``main`` checks them all
-(``cli._preflight``) before the command runs.
+argparse error naming it (exit 2) before anything is read. A value that starts with a
+minus sign and is a number or a list of numbers (``--lever-arm -3.5,2,-7``) is a value,
+never taken for an option (:class:`Parser`). Paths: :func:`input_file`,
+:func:`input_table` (``-``: standard input), :func:`output_file`, :func:`output_text`
+(``-``: standard output) and :func:`output_dir` mark which arguments are read and which
+are written; ``main`` checks them all (``cli._preflight``) before the command runs.
+
+Tables as systems export them (docs/survey-table.md): :func:`add_table_args` adds the
+reader's settings (``--columns``, ``--delimiter``, ``--decimal-comma``, ``--time-format``,
+``--angle-units``, ``--fix-axes``, and the mappings of the ping and profile tables) and
+:func:`survey_reading`, :func:`ping_reading`, :func:`svp_reading` turn them into the
+readers' arguments: every conversion is the reader's, made once.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-from collections.abc import Callable, Sequence
+import re
+import sys
+from collections.abc import Callable, Mapping, Sequence
 
 from .. import _check
 from .._check import FINITE, Range
 
-__all__ = ["add_comment_arg", "comment_prefix", "add_fit_args", "fit_options", "number", "integer", "vector3", "triple", "position", "lever_arm", "angles", "InputPath", "OutputPath",
-           "OutputDir", "input_file", "output", "output_file", "output_text", "output_table", "output_dir",
-           "as_output"]
+__all__ = ["Parser", "add_comment_arg", "comment_prefix", "add_fit_args", "fit_options", "number", "integer",
+           "vector3", "triple", "position", "position_depth", "lever_arm", "angles", "InputPath", "OutputPath",
+           "OutputDir", "input_file", "input_table", "table_input", "output", "output_file", "output_text",
+           "output_table", "output_dir", "as_output", "column_map", "add_transponder_args", "transponder_from_depth",
+           "add_table_args", "add_ping_columns_arg", "survey_reading", "ping_reading", "svp_reading", "reading_note"]
+
+#: A value starting with '-' that is a number or a comma-separated list of numbers
+#: (``-3.5``, ``-3.5,2,-7``, ``-1e-3``, ``-inf``): argparse keeps it as a value.
+NEGATIVE_NUMBERS = re.compile(r"^-\s*(?:(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|inf|nan)"
+                              r"(?:\s*,\s*[-+]?\s*(?:(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|inf|nan))*$",
+                              re.IGNORECASE)
+
+
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser (and, through ``add_subparsers``, its sub-command parsers) that
+    takes a negative number or a list of numbers starting with one for a value, so that
+    ``--lever-arm -3.5,2,-7`` needs no ``=``. (argparse alone only knows a single plain
+    negative number.)"""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBERS
 
 
 def _bad(why: str, text: str) -> argparse.ArgumentTypeError:
@@ -83,6 +112,9 @@ position = vector3(_check.POSITION_N, "coordinates E,N,U")
 lever_arm = vector3(_check.LEVER_ARM_M, "lever-arm components X,Y,Z (m)")
 #: 'A,B,G' degrees.
 angles = vector3(_check.ANGLE_DEG, "angles A,B,G (deg)")
+#: 'E,N,D' in the survey's grid, D the depth below the sea surface (positive down).
+position_depth = vector3((_check.GRID_M, _check.GRID_M, _check.DEPTH_M),
+                         "coordinates E,N,D (D: depth below the sea surface, m, positive down)")
 
 
 # ---- paths --------------------------------------------------------------------------------------
@@ -116,6 +148,30 @@ def _nonempty(text: str) -> str:
 def input_file(text: str) -> InputPath:
     """argparse type: a file to read."""
     return InputPath(_nonempty(text))
+
+
+class StdinPath(InputPath):
+    """A table read from standard input ('-')."""
+
+    is_stdin = True
+
+
+def input_table(text: str) -> InputPath:
+    """argparse type: a table to read; '-' reads it from standard input (./- for a file
+    called '-')."""
+    return StdinPath(text) if text == "-" else InputPath(_nonempty(text))
+
+
+def table_input(path):
+    """What a reader is given for ``path``: the path, or standard input's bytes for '-'."""
+    if not getattr(path, "is_stdin", False):
+        return path
+    stream = sys.stdin
+    if stream is None or stream.isatty():
+        from . import UsageError
+        raise UsageError("'-' reads the table from standard input, but standard input is a terminal: pipe or "
+                         "redirect a table in (usblcal calibrate - ... < survey.csv)")
+    return getattr(stream, "buffer", stream)
 
 
 def output(stdout: bool = False, table: bool = False) -> Callable[[str], OutputPath]:
@@ -185,3 +241,200 @@ def fit_options(args) -> dict:
     if args.loss_scale is not None:
         out["loss_scale"] = args.loss_scale
     return out
+
+
+# ---- the transponder: a height or a depth ------------------------------------------------------
+
+def add_transponder_args(p, *, required: bool, transponder_from: bool = False, what: str = "") -> None:
+    """--transponder E,N,U or --transponder-depth E,N,D (and, for calibrate,
+    --transponder-from BOXIN.json): one of them, required or not. The depth is converted to
+    U at the command line's edge (:func:`transponder_from_depth`); the commands see E,N,U."""
+    g = p.add_mutually_exclusive_group(required=required)
+    g.add_argument("--transponder", type=position, metavar="E,N,U",
+                   help=f"{what}transponder position in the survey's grid, U up (negative below the surface)")
+    g.add_argument("--transponder-depth", type=position_depth, metavar="E,N,D",
+                   help=f"{what}the same with D the depth below the sea surface (positive down): U = sea surface "
+                        f"height - D (the sea surface at grid height 0, or --surface-height where the command has it)")
+    if transponder_from:
+        g.add_argument("--transponder-from", type=input_file, metavar="BOXIN.json",
+                       help="take the transponder position from a box-in result (usblcal boxin --json)")
+
+
+def transponder_from_depth(args) -> str | None:
+    """Turn --transponder-depth E,N,D into --transponder E,N,U in ``args`` (U = the sea
+    surface's grid height, --surface-height or 0, minus D); returns a note saying so, or None."""
+    end = getattr(args, "transponder_depth", None)
+    if end is None:
+        return None
+    surface = getattr(args, "surface_height", None) or 0.0
+    e, n, d = end
+    u = surface - d
+    why = _check.HEIGHT_M.problem(u)
+    if why is not None:
+        from . import UsageError
+        raise UsageError(f"--transponder-depth: the height {u:g} m (sea surface {surface:g} m - depth {d:g} m) {why}")
+    args.transponder = (e, n, u)
+    return (f"transponder {e:.3f}, {n:.3f} at depth {d:g} m below the sea surface (grid height {surface:g} m): "
+            f"U = {u:.3f} m")
+
+
+# ---- tables as systems export them -------------------------------------------------------------
+
+def column_map(known: Sequence[str], what: str) -> Callable[[str], dict]:
+    """argparse type: 'NAME=COLUMN,NAME=COLUMN' (a mapping in a job file) of canonical names
+    (``known``) to the table's column names; 'NAME=' says the table has no such column."""
+    known = tuple(known)
+
+    def parse(text) -> dict:
+        if isinstance(text, Mapping):
+            items = [(str(k), v) for k, v in text.items()]
+        else:
+            items = []
+            for part in str(text).split(","):
+                if not part.strip():
+                    continue
+                if "=" not in part:
+                    raise argparse.ArgumentTypeError(f"expected NAME=COLUMN pairs separated by commas (e.g. "
+                                                     f"time=Time,heading=Gyro), got {part.strip()!r} in {text!r}")
+                k, v = part.split("=", 1)
+                items.append((k.strip(), v.strip()))
+        out: dict[str, str] = {}
+        for k, v in items:
+            if k.lower() not in known:
+                raise argparse.ArgumentTypeError(f"{k!r} is not a column of {what} ({', '.join(known)})")
+            if not isinstance(v, str):
+                raise argparse.ArgumentTypeError(f"{k}: the column name must be text, got {v!r}")
+            if k.lower() in out:
+                raise argparse.ArgumentTypeError(f"{k.lower()} is mapped twice")
+            out[k.lower()] = v
+        return out
+    parse.__name__ = "column_map"
+    parse.mapping = True            # a job file may give a TOML table
+    return parse
+
+
+def _delimiter(text: str) -> str:
+    from ..read._table import TableFormat
+    try:
+        return TableFormat(delimiter=text).delimiter
+    except (TypeError, ValueError) as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _time_format(text: str) -> str:
+    from ..read._table import TableFormat
+    try:
+        return TableFormat(time_format=text).time_format
+    except (TypeError, ValueError) as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _fix_axes(text: str) -> tuple[str, str, str]:
+    from ..read.survey import parse_fix_axes
+    try:
+        return parse_fix_axes(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_ping_columns_arg(g) -> None:
+    """--ping-columns: the column mapping of a ping table a command reads besides its own."""
+    from ..read.pings import PING_SPECS
+    g.add_argument("--ping-columns", type=column_map(PING_SPECS, "the ping table"), metavar="NAME=COLUMN,...",
+                   help="columns of the ping table named otherwise, as --columns for the survey")
+
+
+def add_table_args(p, *, main: str | None = "survey", pings: bool = False, svp: bool = False) -> None:
+    """The readers' settings of a command's tables (docs/survey-table.md, "Tables as systems
+    export them"): ``main`` the table its --columns maps ('survey' or 'pings'; None: no
+    --columns), ``pings``: the command also reads a ping table (its --time-format and
+    --angle-units apply; --ping-columns is :func:`add_ping_columns_arg`), ``svp``:
+    --svp-columns for its profile."""
+    from ..read.pings import PING_SPECS
+    from ..read.survey import SURVEY_SPECS
+    from ..read.svp import SVP_SPECS
+    g = p.add_argument_group("tables as systems export them (docs/survey-table.md)")
+    if main is not None:
+        known, what = (SURVEY_SPECS, "the survey table") if main == "survey" else (PING_SPECS, "the ping table")
+        g.add_argument("--columns", type=column_map(known, what), metavar="NAME=COLUMN,...",
+                       help=f"columns of {what} named otherwise, e.g. time=UTC,heading=Gyro (names are matched "
+                            f"whatever their case; NAME= : the table has no such column); other columns are not used")
+    if svp:
+        g.add_argument("--svp-columns", type=column_map(SVP_SPECS, "a sound-velocity profile"),
+                       metavar="NAME=COLUMN,...", help="the same for the profile of --svp (depth, speed)")
+    g.add_argument("--delimiter", type=_delimiter, metavar="CHAR",
+                   help="field delimiter of the CSV tables: one character, or comma, semicolon, tab, vertical-bar "
+                        "(default: sniffed from the header)")
+    g.add_argument("--decimal-comma", action="store_true", help="numbers are written with a decimal comma (1,5)")
+    if main is not None or pings:
+        g.add_argument("--time-format", type=_time_format, metavar="FORMAT",
+                       help="how text times are written, strftime directives with a date, e.g. '%%d/%%m/%%Y "
+                            "%%H:%%M:%%S%%.f' (with a date column: of the date and the time joined by a space); UTC "
+                            "unless it has %%z (default: seconds or ISO-8601)")
+        g.add_argument("--angle-units", choices=("deg", "rad"), default="deg",
+                       help="unit of the heading, pitch and roll columns (default deg); radians are converted")
+    if main == "survey":
+        g.add_argument("--fix-axes", type=_fix_axes, metavar="AXES",
+                       help="what the x, y, z columns measure along, e.g. starboard,forward,down (z a depth) or "
+                            "FSD (x forward, y starboard, z down); default starboard,forward,up")
+
+
+def _common(args) -> dict:
+    return {"comment_prefix": comment_prefix(args), "delimiter": getattr(args, "delimiter", None),
+            "decimal_comma": bool(getattr(args, "decimal_comma", False))}
+
+
+def survey_reading(args, **extra) -> dict:
+    """read_survey's settings from the parsed options (``extra``: more, e.g. keep_columns)."""
+    return {**_common(args), "columns": getattr(args, "columns", None) or None,
+            "time_format": getattr(args, "time_format", None), "angle_units": getattr(args, "angle_units", "deg"),
+            "fix_axes": getattr(args, "fix_axes", None), **extra}
+
+
+def ping_reading(args, *, main: bool) -> dict:
+    """read_pings' settings (``main``: the ping table is the command's own, mapped by
+    --columns; else by --ping-columns)."""
+    cols = getattr(args, "columns" if main else "ping_columns", None)
+    return {**_common(args), "columns": cols or None, "time_format": getattr(args, "time_format", None),
+            "angle_units": getattr(args, "angle_units", "deg")}
+
+
+def svp_reading(args) -> dict:
+    """read_svp's settings."""
+    return {**_common(args), "columns": getattr(args, "svp_columns", None) or None}
+
+
+def reading_note(name: str, reading: dict | None) -> str | None:
+    """One line saying how a table was read when it was not the canonical table as written
+    (another delimiter, columns mapped or named otherwise, columns not used, conversions);
+    None when it was."""
+    if not reading:
+        return None
+    parts = []
+    d = reading.get("delimiter")
+    if d not in (None, ","):
+        parts.append(f"{_DELIM_NAMES.get(d, repr(d))}-delimited")
+    if reading.get("decimal_comma"):
+        parts.append("decimal commas")
+    named = {k: v for k, v in (reading.get("columns") or {}).items() if k != v}
+    if named:
+        parts.append("columns " + ", ".join(f"{k} <- {v!r}" for k, v in list(named.items())[:12])
+                     + (", ..." if len(named) > 12 else ""))
+    times = {k: v for k, v in (reading.get("time") or {}).items() if v in ("date and time of day", "format")}
+    if times:
+        fmt = reading.get("time_format")
+        parts.append("times " + ("from the date and time of day" if "date and time of day" in times.values() else "")
+                     + (f" in format {fmt!r}" if fmt else ""))
+    if reading.get("angle_units") == "rad":
+        parts.append("angles in radians, converted to degrees")
+    axes = reading.get("fix_axes")
+    if axes and list(axes) != ["starboard", "forward", "up"]:
+        parts.append(f"fixes along {','.join(axes)}, turned into starboard,forward,up")
+    ignored = reading.get("ignored_columns") or []
+    if ignored:
+        from .._text import shown_list
+        parts.append(f"{len(ignored)} column(s) not used: {shown_list(ignored)}")
+    return f"read {name}: " + "; ".join(parts) if parts else None
+
+
+_DELIM_NAMES = {";": "semicolon", "\t": "tab", "|": "vertical-bar"}

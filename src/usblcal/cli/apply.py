@@ -6,12 +6,11 @@ import polars as pl
 
 from ..api import load_calibration
 from ..frames import misalignment2C_bt
-from ..read.survey import read_survey
 from ..report.positioning import georeference_survey, positioning_stats
 from ..report.tables import positioning_table
-from ._args import add_comment_arg, angles, comment_prefix, input_file, output
+from ._args import angles, input_file, output
 from ._output import shown, write_table
-from .calibrate import add_survey_args
+from .calibrate import add_survey_args, read_survey_of
 
 
 def register(sub):
@@ -22,12 +21,34 @@ def register(sub):
     g.add_argument("--calibration", type=input_file, metavar="RESULT.json", help="a result written by usblcal calibrate --json")
     g.add_argument("--angles", type=angles, metavar="A,B,G", help="alpha,beta,gamma in degrees (conventions.md)")
     p.add_argument("--out", type=output(stdout=True, table=True),
-                   help="write the georeferenced transponder positions (CSV or Parquet; '-': CSV to standard output)")
+                   help="write the georeferenced transponder positions (CSV or Parquet; '-': CSV to standard output), "
+                        "with the survey's columns not used carried through after them")
     return p
 
 
+#: The columns of ``apply --out`` before the survey's own columns that were carried through.
+OUT_COLUMNS = ("time", "line", "easting", "northing", "height")
+
+
+def with_extra_columns(df: pl.DataFrame, survey) -> pl.DataFrame:
+    """``df`` (one row per fix of ``survey``) with the survey table's columns that were not
+    used appended as read; one whose name is taken is written as ``input_NAME``."""
+    extra = survey.meta.get("_extra_columns")
+    if extra is None or extra.width == 0 or extra.height != df.height:
+        return df
+    taken = set(df.columns)
+    renamed = {}
+    for c in extra.columns:
+        name = c
+        while name in taken:
+            name = f"input_{name}"
+        taken.add(name)
+        renamed[c] = name
+    return pl.concat([df, extra.rename(renamed)], how="horizontal")
+
+
 def run(args) -> int:
-    survey = read_survey(args.survey, levelled=args.levelled, comment_prefix=comment_prefix(args))
+    survey = read_survey_of(args, keep_columns=bool(args.out))
     angles = load_calibration(args.calibration) if args.calibration else args.angles
     C_bt = misalignment2C_bt(*angles)
     before = positioning_stats(survey, args.transponder, args.lever_arm, None)
@@ -36,8 +57,7 @@ def run(args) -> int:
     print(positioning_table(before, after))
     if args.out:
         P = georeference_survey(survey, args.lever_arm, C_bt)
-        df = pl.DataFrame({"time": survey.time, "line": survey.line.astype(str), "easting": P[:, 0],
-                           "northing": P[:, 1], "height": P[:, 2]})
-        write_table(df, args.out)
+        df = pl.DataFrame(dict(zip(OUT_COLUMNS, (survey.time, survey.line.astype(str), P[:, 0], P[:, 1], P[:, 2]))))
+        write_table(with_extra_columns(df, survey), args.out)
         print(f"wrote {shown(args.out)}")
     return 0

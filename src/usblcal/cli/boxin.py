@@ -7,8 +7,8 @@ from ..correct.soundspeed import MODELS
 from ..estimate.boxin import BoxIn
 from ..read.pings import read_pings
 from ..read.svp import read_svp
-from ._args import (add_comment_arg, add_fit_args, comment_prefix, fit_options, input_file, integer, lever_arm, number,
-                    output_text)
+from ._args import (add_comment_arg, add_fit_args, add_table_args, fit_options, input_file, integer, lever_arm, number,
+                    output_text, ping_reading, reading_note, svp_reading)
 from ._output import print_warnings_and_write_json
 
 
@@ -35,7 +35,10 @@ def read_profile(args):
     from . import UsageError
     if args.svp is None and not (args.model == "constant" and args.sound_speed):
         raise UsageError("--svp is needed (or --model constant --sound-speed M/S)")
-    svp = read_svp(args.svp, comment_prefix=comment_prefix(args)) if args.svp else None
+    svp = read_svp(args.svp, **svp_reading(args)) if args.svp else None
+    note = reading_note(str(args.svp), svp.meta.get("reading")) if svp is not None else None
+    if note:
+        print(note)
     if svp is not None and args.svp_thin > 0:
         n0 = len(svp)
         svp = svp.thinned(args.svp_thin)
@@ -56,12 +59,16 @@ def register(sub):
                    help="Levenberg-Marquardt iterations per solve (default 50)")
     p.add_argument("--json", type=output_text, metavar="OUT", help="write the box-in result JSON to OUT ('-': standard output)")
     add_comment_arg(p)
+    add_table_args(p, main="pings", svp=True)
     return p
 
 
 def run(args) -> int:
     svp = read_profile(args)
-    pings = read_pings(args.pings, comment_prefix=comment_prefix(args))
+    pings = read_pings(args.pings, **ping_reading(args, main=True))
+    note = reading_note(str(args.pings), pings.meta.get("reading"))
+    if note:
+        print(note)
     est = BoxIn(model=args.model, speed_mps=args.sound_speed, fit_bias=args.turnaround, fit_scale=args.scale, bias_s=args.delay,
                 fit_lever_arm=args.solve_lever_arm, sigma_travel_time_s=args.sigma_travel_time, max_iter=args.max_iter,
                 **fit_options(args))

@@ -8,31 +8,48 @@ from ..api import calibrate
 from ..estimate.seed import ROLL_FROM
 from ..read.survey import read_survey
 from ..report.tables import iteration_table, lines_table, positioning_table
-from ._args import (add_comment_arg, add_fit_args, comment_prefix, fit_options, input_file, integer, lever_arm, number,
-                    output_file, output_text, position, vector3)
+from ._args import (add_comment_arg, add_fit_args, add_ping_columns_arg, add_table_args, add_transponder_args,
+                    fit_options, input_file, input_table, integer, lever_arm, number, output_file, output_text,
+                    ping_reading, reading_note, survey_reading, table_input, vector3)
 from ._output import print_warnings_and_write_json, shown
 
 
-def add_survey_args(p, transponder_from: bool = False) -> None:
-    p.add_argument("survey", type=input_file, help="survey table (CSV or Parquet, see docs/survey-table.md)")
-    g = p.add_mutually_exclusive_group(required=True) if transponder_from else p
-    g.add_argument("--transponder", type=position, required=not transponder_from, metavar="E,N,U",
-                   help="known transponder position in the survey's grid, U up (negative below the surface)")
+def add_survey_args(p, transponder_from: bool = False, svp: bool = False) -> None:
+    """The survey table and its geometry (calibrate, apply): SURVEY ('-': standard input),
+    the transponder (E,N,U or E,N,D), the lever arm, --levelled and the reader's settings."""
+    p.add_argument("survey", type=input_table,
+                   help="survey table (CSV or Parquet, see docs/survey-table.md; '-': read it from standard input)")
+    add_transponder_args(p, required=True, transponder_from=transponder_from, what="known ")
     if transponder_from:
-        g.add_argument("--transponder-from", type=input_file, metavar="BOXIN.json",
-                       help="take the transponder position from a box-in result (usblcal boxin --json)")
         p.add_argument("--transponder-id", metavar="ID", help="with --transponder-from: which transponder of the box-in")
     p.add_argument("--lever-arm", type=lever_arm, default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
                    help="GNSS antenna -> transceiver in the body frame (x starboard, y forward, z up), m")
     p.add_argument("--levelled", action="store_true",
                    help="x, y, z are levelled head-up fixes: undo the levelling with each row's pitch and roll")
     add_comment_arg(p)
+    add_table_args(p, main="survey", svp=svp)
+
+
+def read_survey_of(args, **extra):
+    """The survey of the parsed options (SURVEY, '-': standard input; the reader's settings),
+    with a line saying how it was read when it was not the canonical table as written."""
+    survey = read_survey(table_input(args.survey), levelled=getattr(args, "levelled", False),
+                         **survey_reading(args, **extra))
+    note = reading_note(shown_input(args.survey), survey.meta.get("reading"))
+    if note:
+        print(note)
+    return survey
+
+
+def shown_input(path) -> str:
+    """How messages name an input: its path, or 'standard input' for '-'."""
+    return "standard input" if getattr(path, "is_stdin", False) else str(path)
 
 
 def register(sub):
     p = sub.add_parser("calibrate", help="estimate the transceiver misalignment from a line survey",
                        description=__doc__)
-    add_survey_args(p, transponder_from=True)
+    add_survey_args(p, transponder_from=True, svp=True)
     seed_only = [p.add_argument("--roll-from", choices=ROLL_FROM, help="seed method: roll from mean X (eq 12, "
                                 "default), mean Z (eq 13) or both"),
                  p.add_argument("--tol", type=number(_check.TOL_DEG), metavar="DEG",
@@ -65,10 +82,6 @@ def check_method_options(args) -> None:
             raise UsageError("--pings needs --method lsq (the seed's method uses fixes only)")
         raise UsageError(f"{', '.join(given)}: only for --method {'seed' if lsq else 'lsq'} "
                          f"(this run is --method {'lsq' if lsq else 'seed'})")
-
-
-def add_ping_args(p):
-    """calibrate --method lsq --pings: travel times in the joint fit (docs/box-in.md); returns the group."""
 
 
 def add_fix_model_args(g) -> list:
@@ -114,6 +127,7 @@ def add_ping_args(p):
     g = p.add_argument_group("travel times in the joint least squares (--method lsq --pings)")
     g.add_argument("--pings", type=input_file, metavar="PINGS", help="ping table of the survey's transponder "
                    "(--transponder-id picks it when the table has several); needs --svp")
+    add_ping_columns_arg(g)
     add_sound_args(g)
     return g
 
@@ -124,7 +138,11 @@ def ping_options(args) -> dict:
         return {}
     from ..read.pings import read_pings
     from .boxin import read_profile
-    return dict(pings=read_pings(args.pings, comment_prefix=comment_prefix(args)), svp=read_profile(args), surface_height=args.surface_height,
+    pings = read_pings(args.pings, **ping_reading(args, main=False))
+    note = reading_note(str(args.pings), pings.meta.get("reading"))
+    if note:
+        print(note)
+    return dict(pings=pings, svp=read_profile(args), surface_height=args.surface_height,
                 transponder_id=args.transponder_id, sound_model=args.model, speed_mps=args.sound_speed,
                 fit_bias=args.turnaround, bias_s=args.delay, fit_sound_speed=args.scale,
                 sigma_travel_time_s=args.sigma_travel_time)
@@ -201,7 +219,8 @@ def _run_lsq(args, survey) -> int:
     cal = calibrate(survey, args.transponder, args.lever_arm, method="lsq", max_iter=args.max_iter, **lsq_options(args),
                     **ping_options(args))
     r = cal.result
-    print(f"usblcal calibrate: {args.survey}: {len(survey)} fixes in {len(r.lines)} line(s), method {r.method}")
+    print(f"usblcal calibrate: {shown_input(args.survey)}: {len(survey)} fixes in {len(r.lines)} line(s), method "
+          f"{r.method}")
     print()
     print(parameter_table(r.parameters, r.sigma))
     print(f"a-posteriori variance factor {r.variance_factor:.3f}, {r.iterations} iterations")
@@ -222,7 +241,9 @@ def _finish(args, cal, survey, title: str) -> int:
     carry this run's id: the report shows the result the JSON holds)."""
     from .._io import current_run_id
     r = cal.result
-    result = {**cal.to_dict(), "run_id": getattr(args, "run_id", None) or current_run_id()}
+    result = {**cal.to_dict(), "job": getattr(args, "job", None) or {},
+              "survey_reading": {"source": survey.source, **survey.meta.get("reading", {})},
+              "run_id": getattr(args, "run_id", None) or current_run_id()}
     print()
     print(f"{title}: alpha = {r.alpha_deg:.4f} deg, beta = {r.beta_deg:.4f} deg, gamma = {r.gamma_deg:.4f} deg"
           f"   [{r.convention.split(':')[0]}: see docs/conventions.md]")
@@ -244,7 +265,7 @@ def _write_report(args, result: dict, survey) -> None:
 def run(args) -> int:
     check_method_options(args)
     resolve_transponder(args)
-    survey = read_survey(args.survey, levelled=args.levelled, comment_prefix=comment_prefix(args))
+    survey = read_survey_of(args)
     if getattr(args, "method", "seed") == "lsq":
         return _run_lsq(args, survey)
     profile = None
@@ -254,8 +275,8 @@ def run(args) -> int:
     cal = calibrate(survey, args.transponder, args.lever_arm, roll_from=args.roll_from, tol_deg=args.tol,
                     max_iter=args.max_iter, refraction=fix_model(args, profile))
     r = cal.result
-    print(f"usblcal calibrate: {args.survey}: {len(survey)} fixes in {len(r.lines)} line(s), method {r.method}"
-          + (f"; fixes through the profile {args.svp} ({len(profile)} samples)" if profile is not None else ""))
+    print(f"usblcal calibrate: {shown_input(args.survey)}: {len(survey)} fixes in {len(r.lines)} line(s), method "
+          f"{r.method}" + (f"; fixes through the profile {args.svp} ({len(profile)} samples)" if profile is not None else ""))
     print()
     if args.history:
         for ln in r.lines:

@@ -10,20 +10,23 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ._args import add_comment_arg, as_output, comment_prefix, input_file, lever_arm, output_file, position
+from ._args import (add_comment_arg, add_table_args, add_transponder_args, as_output, input_file, input_table, lever_arm,
+                    output_file)
 from .verify import load_result
 
 
 def register(sub):
     p = sub.add_parser("report", help="write the HTML calibration report of a result JSON", description=__doc__)
     p.add_argument("result", type=input_file, metavar="RESULT.json", help="result written by usblcal calibrate --json")
-    p.add_argument("--survey", type=input_file, help="the calibration survey table (for figures and data quality)")
-    p.add_argument("--transponder", type=position, metavar="E,N,U", help="override the result's transponder_n")
+    p.add_argument("--survey", type=input_table,
+                   help="the calibration survey table (for figures and data quality; '-': standard input)")
+    add_transponder_args(p, required=False, what="override the result's transponder_n: ")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", help="override the result's lever_arm_b")
     p.add_argument("--levelled", action="store_true", help="the survey's x, y, z are levelled head-up fixes")
     p.add_argument("--verification", type=input_file, metavar="CHECKS.json", help="checks written by usblcal verify --json")
     p.add_argument("--out", type=output_file, metavar="OUT.html", help="report to write (default: RESULT with .html)")
     add_comment_arg(p)
+    add_table_args(p, main="survey")
     return p
 
 
@@ -34,16 +37,15 @@ def prepare(args) -> None:
 
 
 def run(args) -> int:
-    from ..read.survey import read_survey
     from ..report.export import export_table, export_text
     from ..report.html import write_report
+    from .calibrate import read_survey_of
     result = load_result(args.result)
     if args.transponder:
         result["transponder_n"] = list(args.transponder)
     if args.lever_arm:
         result["lever_arm_b"] = list(args.lever_arm)
-    survey = read_survey(args.survey, levelled=args.levelled, min_aspect=0.0,
-                         comment_prefix=comment_prefix(args)) if args.survey else None
+    survey = read_survey_of(args, min_aspect=0.0) if args.survey else None
     verification = None
     if args.verification:
         with open(args.verification, encoding="utf-8") as fh:

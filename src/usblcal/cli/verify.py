@@ -12,11 +12,12 @@ import dataclasses
 import json
 
 from ..api import load_calibration
-from ..read.survey import read_survey
 from ..verify import VerifyThresholds, verify
 from ..verify.checks import THRESHOLD_RANGES
-from ._args import add_comment_arg, comment_prefix, input_file, integer, lever_arm, number, output_file, output_text, position
+from ._args import (add_comment_arg, add_table_args, add_transponder_args, input_file, input_table, integer, lever_arm,
+                    number, output_file, output_text)
 from ._output import shown, write_json
+from .calibrate import read_survey_of, shown_input
 
 
 def _pair(text: str) -> tuple[str, str]:
@@ -46,9 +47,10 @@ _HELP = {
 
 def register(sub):
     p = sub.add_parser("verify", help="spin and transit checks of a calibration (pass/fail)", description=__doc__)
-    p.add_argument("survey", type=input_file, help="verification survey table (CSV or Parquet, docs/survey-table.md)")
+    p.add_argument("survey", type=input_table,
+                   help="verification survey table (CSV or Parquet, docs/survey-table.md; '-': standard input)")
     p.add_argument("--calibration", required=True, type=input_file, metavar="RESULT.json", help="result written by usblcal calibrate --json")
-    p.add_argument("--transponder", type=position, metavar="E,N,U", help="transponder in the grid, U up (default: the result's)")
+    add_transponder_args(p, required=False, what="(default: the result's) ")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", help="antenna -> transceiver in the body frame (default: the result's)")
     p.add_argument("--levelled", action="store_true", help="x, y, z are levelled head-up fixes")
     p.add_argument("--spin", action="append", metavar="LEG", help="leg to use as a spin check (repeatable)")
@@ -66,6 +68,7 @@ def register(sub):
     p.add_argument("--json", type=output_text, metavar="OUT", help="write the checks as JSON ('-': standard output)")
     p.add_argument("--report", type=output_file, metavar="OUT.html", help="write the HTML report with the verification")
     add_comment_arg(p)
+    add_table_args(p, main="survey")
     return p
 
 
@@ -84,12 +87,11 @@ def run(args) -> int:
     if T is None:
         raise ValueError(f"{args.calibration}: no transponder_n in the result; give --transponder E,N,U")
     th = VerifyThresholds(**{f.name: getattr(args, "th_" + f.name) for f in dataclasses.fields(VerifyThresholds)})
-    survey = read_survey(args.survey, levelled=args.levelled, min_aspect=0.0,
-                         comment_prefix=comment_prefix(args))
+    survey = read_survey_of(args, min_aspect=0.0)
     from ..report.summary import range_scale
     res = verify(survey, angles, T, lever, th, spin_legs=args.spin, transit_pairs=args.transit,
                  range_scale=range_scale(result))
-    print(f"usblcal verify: {args.survey} ({len(survey)} fixes) with alpha={angles[0]:.4f} beta={angles[1]:.4f} "
+    print(f"usblcal verify: {shown_input(args.survey)} ({len(survey)} fixes) with alpha={angles[0]:.4f} beta={angles[1]:.4f} "
           f"gamma={angles[2]:.4f} deg from {args.calibration}")
     print(res.table())
     if args.json:

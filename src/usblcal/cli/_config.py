@@ -1,0 +1,311 @@
+"""The job file: ``usblcal COMMAND --config job.toml`` (docs/job-file.md).
+
+A TOML file (read with the standard library's ``tomllib``) holding the job's metadata in
+``[job]`` and, in a table named after each command (``[calibrate]``, ``[apply]``,
+``[verify]``, ...), that command's settings: every option of the command, by its long
+name without the dashes (``lever_arm`` or ``lever-arm``), and its positional arguments
+by name (``survey``). A repeat run is ``usblcal calibrate --config job.toml``; options on
+the command line override the file's (for a list option such as ``--spin``, the command
+line's list replaces the file's; an option of a group of alternatives such as
+``--transponder`` replaces the file's alternative).
+
+Every value goes through the same checks as on the command line (the option's type,
+range and choices), so a bad value is refused naming the file, the table and the key.
+Relative paths are taken from the job file's folder. A key the command does not have, a
+table that is no command, and a misspelt ``[job]`` field are refused, never ignored.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import difflib
+import os
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ._args import InputPath, OutputDir, OutputPath
+
+__all__ = ["ConfigError", "JobFile", "JOB_FIELDS", "SYSTEM_FIELDS", "load_job_file", "job_metadata", "setting_keys",
+           "parse_args"]
+
+#: The text fields of ``[job]`` (besides ``systems`` and ``extra``).
+JOB_FIELDS = ("vessel", "client", "project", "operator", "location", "date", "notes")
+#: The fields of one ``[[job.systems]]`` entry (``role`` required).
+SYSTEM_FIELDS = ("role", "model", "serial", "notes")
+#: Longest text of one metadata field.
+MAX_FIELD_CHARS = 500
+#: Options that are not settings of a job (help, version, the job file, how much is printed).
+NOT_SETTINGS = ("help", "version", "config", "verbose", "quiet")
+
+
+class ConfigError(Exception):
+    """A job file that cannot be used (printed without a traceback, exit status 2)."""
+
+
+@dataclass
+class JobFile:
+    """A loaded job file: ``job`` its metadata (:func:`job_metadata`), ``settings`` command
+    name -> {key: value as written}."""
+
+    path: Path
+    job: dict = field(default_factory=dict)
+    settings: dict = field(default_factory=dict)
+
+
+def _where(path, table: str | None = None, key: str | None = None) -> str:
+    s = str(path)
+    if table:
+        s += f": [{table}]"
+    if key:
+        s += f" {key}"
+    return s
+
+
+def _text(path, where: str, value) -> str:
+    if isinstance(value, bool) or not isinstance(value, (str, int, _dt.date, _dt.datetime, _dt.time)):
+        raise ConfigError(f"{where}: must be text, got {value!r}")
+    text = value.isoformat() if isinstance(value, (_dt.date, _dt.datetime, _dt.time)) else str(value)
+    text = text.strip()
+    if not text:
+        raise ConfigError(f"{where}: is empty")
+    if len(text) > MAX_FIELD_CHARS:
+        raise ConfigError(f"{where}: is {len(text)} characters long; at most {MAX_FIELD_CHARS} are accepted")
+    return text
+
+
+def _unknown(where: str, key: str, known) -> ConfigError:
+    near = difflib.get_close_matches(key, list(known), n=1)
+    return ConfigError(f"{where}: unknown key {key!r}" + (f" (did you mean {near[0]!r}?)" if near else "")
+                       + f"; known: {', '.join(known)}")
+
+
+def job_metadata(raw, path) -> dict:
+    """The ``[job]`` table checked: text fields of JOB_FIELDS (a TOML date is written as
+    ISO text), ``systems`` a list of tables of SYSTEM_FIELDS (``role`` required; a serial
+    may be a whole number), ``extra`` a table of any other text fields."""
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{_where(path)}: 'job' must be a table ([job])")
+    out: dict = {}
+    for k, v in raw.items():
+        where = _where(path, "job", k)
+        if k in JOB_FIELDS:
+            out[k] = _text(path, where, v)
+        elif k == "systems":
+            if not isinstance(v, list):
+                raise ConfigError(f"{where}: must be a list of tables ([[job.systems]] with role, model, serial)")
+            systems = []
+            for i, sysd in enumerate(v, start=1):
+                w = f"{_where(path, 'job')} systems entry {i}"
+                if not isinstance(sysd, dict):
+                    raise ConfigError(f"{w}: must be a table (role, model, serial), got {sysd!r}")
+                for sk in sysd:
+                    if sk not in SYSTEM_FIELDS:
+                        raise _unknown(w, sk, SYSTEM_FIELDS)
+                if "role" not in sysd:
+                    raise ConfigError(f"{w}: has no 'role' (what the system is: 'USBL transceiver', 'gyrocompass', ...)")
+                systems.append({sk: _text(path, f"{w} {sk}", sv) for sk, sv in sysd.items()})
+            out["systems"] = systems
+        elif k == "extra":
+            if not isinstance(v, dict):
+                raise ConfigError(f"{where}: must be a table of text fields ([job.extra])")
+            out["extra"] = {str(ek): _text(path, f"{where} {ek}", ev) for ek, ev in v.items()}
+        else:
+            raise _unknown(_where(path, "job"), k, JOB_FIELDS + ("systems", "extra"))
+    return out
+
+
+def load_job_file(path, commands) -> JobFile:
+    """Read and check the job file at ``path`` (``commands``: the command names it may have
+    tables for). The settings are kept as written; :func:`parse_args` checks them."""
+    p = Path(path)
+    try:
+        with open(p, "rb") as fh:
+            raw = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: job file not found") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{p}: is a directory, not a job file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not a valid TOML file: {exc}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{p}: not UTF-8 text (a TOML file is UTF-8)") from None
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot be read: {exc.strerror or exc}") from None
+    jf = JobFile(path=p)
+    for k, v in raw.items():
+        if k == "job":
+            jf.job = job_metadata(v, p)
+        elif k in commands:
+            if not isinstance(v, dict):
+                raise ConfigError(f"{_where(p)}: '{k}' must be a table ([{k}]) of that command's settings")
+            jf.settings[k] = v
+        elif isinstance(v, dict):
+            raise _unknown(f"{_where(p)} table [{k}]", k, ("job",) + tuple(commands))
+        else:
+            raise ConfigError(f"{_where(p)}: key {k!r} is outside a table: settings go in the table of their command "
+                              f"([calibrate], [apply], ...), metadata in [job]")
+    return jf
+
+
+def _key(action) -> str:
+    if action.option_strings:
+        return max(action.option_strings, key=len).lstrip("-").replace("-", "_")
+    return action.dest
+
+
+def setting_keys(sub: argparse.ArgumentParser) -> dict:
+    """key -> action of every setting of the command ``sub`` (its options by long name
+    without dashes, '-' written '_', and its positional arguments by name)."""
+    out = {}
+    for a in sub._actions:
+        if a.dest == argparse.SUPPRESS or a.dest.startswith("_") or a.dest in NOT_SETTINGS \
+                or isinstance(a, (argparse._HelpAction, argparse._VersionAction)):
+            continue
+        out[_key(a)] = a
+    return out
+
+
+def _as_text(where: str, value) -> str:
+    if isinstance(value, bool):
+        raise ConfigError(f"{where}: true/false is for a switch; this setting takes a value")
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        return value
+    if isinstance(value, (_dt.date, _dt.datetime, _dt.time)):
+        return value.isoformat()
+    if isinstance(value, list) and all(isinstance(x, (int, float, str)) and not isinstance(x, bool) for x in value):
+        return ",".join(repr(x) if not isinstance(x, str) else x for x in value)
+    raise ConfigError(f"{where}: cannot be {type(value).__name__} {value!r}")
+
+
+def _one(action, where: str, value, base: Path):
+    try:
+        if isinstance(value, dict) and getattr(action.type, "mapping", False):
+            out = action.type(value)
+        else:
+            text = _as_text(where, value)
+            out = action.type(text) if action.type is not None else text
+    except (argparse.ArgumentTypeError, ValueError, TypeError) as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    if action.choices is not None and out not in action.choices:
+        raise ConfigError(f"{where}: {out!r} is not one of {', '.join(map(repr, action.choices))}")
+    if isinstance(out, (InputPath, OutputPath, OutputDir)) and str(out) != "-" and not os.path.isabs(out):
+        out = type(out)(str(base / str(out)))
+    return out
+
+
+def _convert(action, where: str, value, base: Path):
+    """The value the option would have had on the command line, or ConfigError."""
+    if isinstance(action, (argparse._StoreTrueAction, argparse._StoreFalseAction)):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: is a switch: true or false, got {value!r}")
+        return action.const if value else not action.const
+    if isinstance(action, argparse._AppendAction) or action.nargs in ("+", "*"):
+        items = value if isinstance(value, list) else [value]
+        if action.nargs == "+" and not items:
+            raise ConfigError(f"{where}: needs at least one value")
+        return [_one(action, f"{where} entry {i}", x, base) for i, x in enumerate(items, start=1)]
+    if isinstance(action.nargs, int) and action.nargs > 1:
+        if not isinstance(value, list) or len(value) != action.nargs:
+            raise ConfigError(f"{where}: needs a list of {action.nargs} values, got {value!r}")
+        return [_one(action, f"{where} value {i}", x, base) for i, x in enumerate(value, start=1)]
+    return _one(action, where, value, base)
+
+
+class _Unset:
+    def __repr__(self) -> str:
+        return "<not given>"
+
+
+def _find(parser: argparse.ArgumentParser, argv: list[str]) -> tuple[str | None, str | None]:
+    """The command and the --config value of ``argv`` (before ``--``), or None."""
+    choices = parser._subparsers._group_actions[0].choices
+    k = 0
+    while k < len(argv) and argv[k].startswith("-") and argv[k] != "--":
+        k += 1
+    if k >= len(argv) or argv[k] not in choices:
+        return None, None
+    cmd, rest = argv[k], argv[k + 1:]
+    for i, tok in enumerate(rest):
+        if tok == "--":
+            break
+        if tok == "--config" and i + 1 < len(rest):
+            return cmd, rest[i + 1]
+        if tok.startswith("--config="):
+            return cmd, tok.split("=", 1)[1]
+    return cmd, None
+
+
+def parse_args(parser: argparse.ArgumentParser, argv: list[str] | None) -> argparse.Namespace:
+    """Parse ``argv`` as ``parser.parse_args`` does, with the settings of the job file of
+    ``--config`` (if given) under the command line's: ``args.job`` holds the file's
+    metadata (with ``file``, its path) and ``args.config_settings`` the keys it set."""
+    import sys
+    argv = list(sys.argv[1:] if argv is None else argv)
+    cmd, cfg = _find(parser, argv)
+    if cfg is None:
+        args = parser.parse_args(argv)
+        if getattr(args, "config", None):
+            raise ConfigError(f"give the job file as --config {args.config} (the option in full)")
+        args.job, args.config_settings = {}, []
+        return args
+    choices = parser._subparsers._group_actions[0].choices
+    sub = choices[cmd]
+    jf = load_job_file(cfg, tuple(choices))
+    base = jf.path.parent
+    keys = setting_keys(sub)
+    provided: dict = {}                         # dest -> (key, value)
+    for k, v in jf.settings.get(cmd, {}).items():
+        key = k.replace("-", "_")
+        if key not in keys:
+            raise _unknown(_where(jf.path, cmd), k, list(keys))
+        a = keys[key]
+        if a.dest in provided:
+            raise ConfigError(f"{_where(jf.path, cmd)}: {provided[a.dest][0]!r} and {k!r} are the same setting")
+        provided[a.dest] = (k, _convert(a, _where(jf.path, cmd, k), v, base))
+    groups = [g for g in sub._mutually_exclusive_groups if any(a.dest in provided for a in g._group_actions)]
+    for g in groups:
+        given = [provided[a.dest][0] for a in g._group_actions if a.dest in provided]
+        if len(given) > 1:
+            raise ConfigError(f"{_where(jf.path, cmd)}: {' and '.join(given)} exclude each other: give one")
+    unset = _Unset()
+    original = {}
+    watch = {a.dest for g in groups for a in g._group_actions} | set(provided)
+    for a in sub._actions:
+        if a.dest not in watch:
+            continue
+        original[a.dest] = (a.default, a.required, a.nargs)
+        a.default = None if isinstance(a, argparse._AppendAction) else unset
+        if a.dest in provided:
+            a.required = False
+            if not a.option_strings:
+                a.nargs = "?" if a.nargs is None else ("*" if a.nargs == "+" else a.nargs)
+    for g in groups:
+        g.required = False
+    try:
+        args = parser.parse_args(argv)
+    finally:
+        for a in sub._actions:
+            if a.dest in original:
+                a.default, a.required, a.nargs = original[a.dest]
+
+    def given(a) -> bool:
+        v = getattr(args, a.dest, unset)
+        return v is not None if isinstance(a, argparse._AppendAction) else v is not unset
+
+    overridden = {a.dest for g in groups if any(given(a) for a in g._group_actions) for a in g._group_actions}
+    used = []
+    for a in sub._actions:
+        if a.dest not in original or given(a):
+            continue
+        if a.dest in provided and a.dest not in overridden:
+            setattr(args, a.dest, provided[a.dest][1])
+            used.append(provided[a.dest][0])
+        else:
+            setattr(args, a.dest, original[a.dest][0])
+    args.job = {**jf.job, "file": str(jf.path)}
+    args.config_settings = used
+    return args
