@@ -32,17 +32,18 @@ OUT_COLUMNS = ("time", "line", "easting", "northing", "height")
 
 def with_extra_columns(df: pl.DataFrame, survey) -> pl.DataFrame:
     """``df`` (one row per fix of ``survey``) with the survey table's columns that were not
-    used appended as read; one whose name is taken is written as ``input_NAME``."""
+    used appended as read; one whose name is taken (whatever the case) is written as
+    ``input_NAME``."""
     extra = survey.meta.get("_extra_columns")
     if extra is None or extra.width == 0 or extra.height != df.height:
         return df
-    taken = set(df.columns)
+    taken = {c.casefold() for c in df.columns}
     renamed = {}
     for c in extra.columns:
         name = c
-        while name in taken:
+        while name.casefold() in taken:
             name = f"input_{name}"
-        taken.add(name)
+        taken.add(name.casefold())
         renamed[c] = name
     return pl.concat([df, extra.rename(renamed)], how="horizontal")
 
