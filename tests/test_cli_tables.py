@@ -237,3 +237,12 @@ def test_the_quoted_example(capsys):
     with pytest.raises(SystemExit):                # an unknown option is still an error
         parse_args(build_parser(), ["calibrate", "s.csv", "--transponder", TP, "-x1"])
     assert "unrecognized arguments" in capsys.readouterr().err
+
+
+def test_a_misspelt_optional_column_is_a_warning_line(sim, tmp_path, capsys):
+    p = tmp_path / "h.csv"
+    pl.read_csv(sim / "s.csv").rename({"height": "Heigth"}).write_csv(p)
+    assert main(["calibrate", str(p), f"--transponder={TP}"]) == 0
+    out = capsys.readouterr().out
+    assert "warning: " + str(p) + ": column 'Heigth' is not used, and height was not found" in out
+    assert "--columns height=Heigth" in out

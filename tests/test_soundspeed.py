@@ -159,7 +159,7 @@ def write(tmp_path, name, text):
     ("depth,speed\n0,1500\n10,1501\n10,1502\n", 2, "depth", "does not increase"),
     ("depth,speed\n0,1500\n10,15.01\n", 1, "speed", "plausible"),
     ("depth,speed\n0,1500\n10,abc\n", 1, "speed", "not a number"),
-    ("depth,velocity\n0,1500\n", None, "velocity", "unknown column"),
+    ("depth,velocity\n0,1500\n", None, "speed", "the table's other columns: ['velocity']"),
     ("depth\n0\n", None, "speed", "missing"),
 ])
 def test_bad_svp_names_file_row_column(tmp_path, text, row, column, words):

@@ -341,3 +341,17 @@ def test_ping_and_profile_tables_read_as_exported(tmp_path):
     q.write_text("Depth (m)\tSound Velocity (m/s)\tTemp\n0\t1530.1\t20\n50\t1528.5\t19\n")
     svp = read_svp(q, columns={"depth": "depth (m)", "speed": "Sound Velocity (m/s)"})
     assert np.allclose(svp.speed_mps, [1530.1, 1528.5]) and svp.meta["reading"]["ignored_columns"] == ["Temp"]
+
+
+def test_a_misspelt_optional_column_is_warned_never_dropped_silently(tmp_path, frame):
+    import warnings
+    from usblcal.read._table import ColumnWarning
+    p = tmp_path / "h.csv"
+    frame.rename({"height": "Heigth"}).write_csv(p)
+    with pytest.warns(ColumnWarning, match=r"column 'Heigth' is not used, and height was not found"):
+        s = read_survey(p)
+    assert s.meta["reading"]["near_misses"] == {"Heigth": "height"} and np.all(s.p_n[:, 2] == 0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        read_survey(p, columns={"height": ""})          # the table says it has none: no warning
+        assert np.array_equal(read_survey(p, columns={"height": "heigth"}).p_n[:, 2], frame["height"].to_numpy())

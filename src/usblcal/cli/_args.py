@@ -31,7 +31,8 @@ __all__ = ["Parser", "add_comment_arg", "comment_prefix", "add_fit_args", "fit_o
            "vector3", "triple", "position", "position_depth", "lever_arm", "angles", "InputPath", "OutputPath",
            "OutputDir", "input_file", "input_table", "table_input", "output", "output_file", "output_text",
            "output_table", "output_dir", "as_output", "column_map", "add_transponder_args", "transponder_from_depth",
-           "add_table_args", "add_ping_columns_arg", "survey_reading", "ping_reading", "svp_reading", "reading_note"]
+           "add_table_args", "add_ping_columns_arg", "survey_reading", "ping_reading", "svp_reading", "reading_note",
+           "read_table"]
 
 #: A value starting with '-' that is a number or a comma-separated list of numbers
 #: (``-3.5``, ``-3.5,2,-7``, ``-1e-3``, ``-inf``): argparse keeps it as a value.
@@ -402,6 +403,26 @@ def ping_reading(args, *, main: bool) -> dict:
 def svp_reading(args) -> dict:
     """read_svp's settings."""
     return {**_common(args), "columns": getattr(args, "svp_columns", None) or None}
+
+
+def read_table(reader: Callable, name: str, source, **settings):
+    """``reader(source, **settings)`` (read_survey, read_pings, read_svp), then print how the
+    table was read (:func:`reading_note`) and each column that looks like a misspelt
+    optional one (the reader's ColumnWarning) as a warning line."""
+    import warnings
+    from ..read._table import ColumnWarning
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ColumnWarning)
+        table = reader(source, **settings)
+    note = reading_note(name, getattr(table, "meta", {}).get("reading"))
+    if note:
+        print(note)
+    for w in caught:
+        if issubclass(w.category, ColumnWarning):
+            print(f"warning: {w.message}")
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return table
 
 
 def reading_note(name: str, reading: dict | None) -> str | None:

@@ -8,7 +8,7 @@ from ..estimate.boxin import BoxIn
 from ..read.pings import read_pings
 from ..read.svp import read_svp
 from ._args import (add_comment_arg, add_fit_args, add_table_args, fit_options, input_file, integer, lever_arm, number,
-                    output_text, ping_reading, reading_note, svp_reading)
+                    output_text, ping_reading, read_table, svp_reading)
 from ._output import print_warnings_and_write_json
 
 
@@ -35,10 +35,7 @@ def read_profile(args):
     from . import UsageError
     if args.svp is None and not (args.model == "constant" and args.sound_speed):
         raise UsageError("--svp is needed (or --model constant --sound-speed M/S)")
-    svp = read_svp(args.svp, **svp_reading(args)) if args.svp else None
-    note = reading_note(str(args.svp), svp.meta.get("reading")) if svp is not None else None
-    if note:
-        print(note)
+    svp = read_table(read_svp, str(args.svp), args.svp, **svp_reading(args)) if args.svp else None
     if svp is not None and args.svp_thin > 0:
         n0 = len(svp)
         svp = svp.thinned(args.svp_thin)
@@ -65,10 +62,7 @@ def register(sub):
 
 def run(args) -> int:
     svp = read_profile(args)
-    pings = read_pings(args.pings, **ping_reading(args, main=True))
-    note = reading_note(str(args.pings), pings.meta.get("reading"))
-    if note:
-        print(note)
+    pings = read_table(read_pings, str(args.pings), args.pings, **ping_reading(args, main=True))
     est = BoxIn(model=args.model, speed_mps=args.sound_speed, fit_bias=args.turnaround, fit_scale=args.scale, bias_s=args.delay,
                 fit_lever_arm=args.solve_lever_arm, sigma_travel_time_s=args.sigma_travel_time, max_iter=args.max_iter,
                 **fit_options(args))

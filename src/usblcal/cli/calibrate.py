@@ -10,7 +10,7 @@ from ..read.survey import read_survey
 from ..report.tables import iteration_table, lines_table, positioning_table
 from ._args import (add_comment_arg, add_fit_args, add_ping_columns_arg, add_table_args, add_transponder_args,
                     fit_options, input_file, input_table, integer, lever_arm, number, output_file, output_text,
-                    ping_reading, reading_note, survey_reading, table_input, vector3)
+                    ping_reading, read_table, survey_reading, table_input, vector3)
 from ._output import print_warnings_and_write_json, shown
 
 
@@ -33,12 +33,8 @@ def add_survey_args(p, transponder_from: bool = False, svp: bool = False) -> Non
 def read_survey_of(args, **extra):
     """The survey of the parsed options (SURVEY, '-': standard input; the reader's settings),
     with a line saying how it was read when it was not the canonical table as written."""
-    survey = read_survey(table_input(args.survey), levelled=getattr(args, "levelled", False),
-                         **survey_reading(args, **extra))
-    note = reading_note(shown_input(args.survey), survey.meta.get("reading"))
-    if note:
-        print(note)
-    return survey
+    return read_table(read_survey, shown_input(args.survey), table_input(args.survey),
+                      levelled=getattr(args, "levelled", False), **survey_reading(args, **extra))
 
 
 def shown_input(path) -> str:
@@ -138,10 +134,7 @@ def ping_options(args) -> dict:
         return {}
     from ..read.pings import read_pings
     from .boxin import read_profile
-    pings = read_pings(args.pings, **ping_reading(args, main=False))
-    note = reading_note(str(args.pings), pings.meta.get("reading"))
-    if note:
-        print(note)
+    pings = read_table(read_pings, str(args.pings), args.pings, **ping_reading(args, main=False))
     return dict(pings=pings, svp=read_profile(args), surface_height=args.surface_height,
                 transponder_id=args.transponder_id, sound_model=args.model, speed_mps=args.sound_speed,
                 fit_bias=args.turnaround, bias_s=args.delay, fit_sound_speed=args.scale,

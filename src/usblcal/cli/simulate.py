@@ -11,7 +11,7 @@ from .._io import write_json_atomic, write_table_atomic
 from ..read.svp import read_svp
 from ..simulate import NOISE_FREE, Noise, seed_trial, simulate_survey
 from ._args import (add_comment_arg, add_table_args, angles, as_output, input_file, integer, lever_arm, number,
-                    output_file, output_table, svp_reading)
+                    output_file, output_table, read_table, svp_reading)
 from .calibrate import add_fix_model_args, fix_model
 
 
@@ -75,7 +75,7 @@ def run(args) -> int:
             raise ValueError(f"--depth must be positive, got {args.depth}")
         e, n, _ = seed_trial().transponder_n
         overrides["transponder_n"] = (e, n, -args.depth)
-    model = fix_model(args, read_svp(args.svp, **svp_reading(args)) if args.svp else None)
+    model = fix_model(args, read_table(read_svp, str(args.svp), args.svp, **svp_reading(args)) if args.svp else None)
     if model is not None:
         overrides["refraction"] = model
     sc = seed_trial(noise=noise, **overrides)

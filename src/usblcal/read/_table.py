@@ -26,6 +26,7 @@ import math
 import os
 import re
 import stat
+import warnings
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,7 +36,7 @@ import polars as pl
 
 from .._text import printable, quoted, shown_list
 
-__all__ = ["SurveyError", "Problem", "Number", "Time", "Date", "Label", "Table", "TableFormat", "Columns",
+__all__ = ["SurveyError", "ColumnWarning", "near_misses", "Problem", "Number", "Time", "Date", "Label", "Table", "TableFormat", "Columns",
            "open_table", "opened_table", "frame_table", "read_columns", "resolve_columns", "reading_info", "row_problem", "check_rows",
            "scan_csv_structure", "labels_array", "num", "PARQUET_SUFFIXES", "MAX_EXAMPLES", "MAX_PROBLEMS",
            "MAX_LABEL_CHARS", "ISO_TIME_RANGE_S", "SECONDS_RANGE_S", "DELIMITERS", "ANGLE_UNITS",
@@ -688,6 +689,21 @@ def resolve_columns(t: Table, specs: dict, required, *, what: str, note: str) ->
     return sel, tuple(c for c in cols if c not in owner)
 
 
+class ColumnWarning(UserWarning):
+    """A column of the table that is not used but looks like a misspelt optional column."""
+
+
+def near_misses(extra, absent) -> dict[str, str]:
+    """{table column: canonical name} of the unused columns ``extra`` that look like a
+    misspelling of one of the canonical names ``absent`` (not found in the table)."""
+    out = {}
+    for c in extra:
+        got = difflib.get_close_matches(_norm(c), list(absent), n=1, cutoff=0.75)
+        if got:
+            out[c] = got[0]
+    return out
+
+
 def _missing_error(t: Table, cols, owner, missing, required, what: str, note: str) -> None:
     numeric = sum(_is_number(c) for c in cols)
     if t.kind == "csv" and numeric >= max(1, len(cols) // 2):
@@ -897,7 +913,8 @@ class Columns:
     it was read from; ``extra`` the table's columns not used (in its order); ``extra_frame``
     their values, as read, when ``TableFormat.keep_columns`` (else None); ``time_kinds`` how
     each time column was written ('seconds', 'ISO-8601', 'datetime', 'date and time of day',
-    'format')."""
+    'format'); ``near_misses`` unused columns that look like a missing optional one
+    (:func:`near_misses`; each also warned as a :class:`ColumnWarning`)."""
 
     values: dict
     utc: dict
@@ -906,6 +923,7 @@ class Columns:
     extra: tuple[str, ...] = ()
     extra_frame: pl.DataFrame | None = None
     time_kinds: dict = field(default_factory=dict)
+    near_misses: dict = field(default_factory=dict)
 
 
 def read_columns(t: Table, specs: dict, *, required, what: str, note: str) -> Columns:
@@ -917,6 +935,11 @@ def read_columns(t: Table, specs: dict, *, required, what: str, note: str) -> Co
     sel, extra = resolve_columns(t, specs, required, what=what, note=note)
     fmt = t.format
     present = [c for c in specs if c in sel]
+    near = near_misses(extra, [k for k in specs if k not in sel and k not in fmt.columns])
+    for c, k in near.items():
+        warnings.warn(ColumnWarning(f"{t.source}: column {quoted(c)} is not used, and {k} was not found: if it is "
+                                    f"{k}, map it (columns={{{k!r}: {printable(c)!r}}}; --columns {k}={printable(c)}); "
+                                    f"'{k}=' says the table has no {k}"), stacklevel=3)
     date_src = next((sel[c] for c in present if isinstance(specs[c], Date)), None)
     exprs = [e for c in present for e in _exprs(t, c, sel[c], specs[c], schema[sel[c]], date_src)]
     if fmt.keep_columns:
@@ -1078,7 +1101,7 @@ def read_columns(t: Table, specs: dict, *, required, what: str, note: str) -> Co
     if fmt.keep_columns:
         extra_frame = out.select([pl.col(f"x:{c}").alias(c) for c in extra]) if extra else pl.DataFrame()
     return Columns(values=values, utc=utc, height=n, sources=sel, extra=extra, extra_frame=extra_frame,
-                   time_kinds=kinds)
+                   time_kinds=kinds, near_misses=near)
 
 
 def reading_info(t: Table, cols: Columns) -> dict:
@@ -1092,6 +1115,8 @@ def reading_info(t: Table, cols: Columns) -> dict:
         info["decimal_comma"] = fmt.decimal_comma
     info["columns"] = dict(cols.sources)
     info["ignored_columns"] = list(cols.extra)
+    if cols.near_misses:
+        info["near_misses"] = dict(cols.near_misses)
     if cols.time_kinds:
         info["time"] = dict(cols.time_kinds)
     if fmt.time_format is not None:
