@@ -27,7 +27,7 @@ from collections.abc import Callable, Mapping, Sequence
 from .. import _check
 from .._check import FINITE, Range
 
-__all__ = ["Parser", "add_comment_arg", "comment_prefix", "add_fit_args", "fit_options", "number", "integer",
+__all__ = ["Parser", "NEGATIVE_NUMBERS", "StdinPath", "add_comment_arg", "comment_prefix", "add_fit_args", "fit_options", "number", "integer",
            "vector3", "triple", "position", "position_depth", "lever_arm", "angles", "InputPath", "OutputPath",
            "OutputDir", "input_file", "input_table", "table_input", "output", "output_file", "output_text",
            "output_table", "output_dir", "as_output", "column_map", "add_transponder_args", "transponder_from_depth",

@@ -27,7 +27,7 @@ from pathlib import Path
 
 from ._args import InputPath, OutputDir, OutputPath
 
-__all__ = ["ConfigError", "JobFile", "JOB_FIELDS", "SYSTEM_FIELDS", "load_job_file", "job_metadata", "setting_keys",
+__all__ = ["ConfigError", "JobFile", "JOB_FIELDS", "SYSTEM_FIELDS", "MAX_FIELD_CHARS", "NOT_SETTINGS", "load_job_file", "job_metadata", "setting_keys",
            "parse_args"]
 
 #: The text fields of ``[job]`` (besides ``systems`` and ``extra``).

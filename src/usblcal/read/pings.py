@@ -38,7 +38,7 @@ from ._table import Date, Label, Number, SurveyError, Table, TableFormat, Time, 
     opened_table, read_columns, reading_info, row_problem
 from .survey import _spec
 
-__all__ = ["PING_COLUMNS", "POSE_TX", "POSE_RX", "TRAVEL_TIME_MAX_S", "Pings", "PingTableError", "read_pings",
+__all__ = ["PING_COLUMNS", "PING_SPECS", "POSE_TX", "POSE_RX", "TRAVEL_TIME_MAX_S", "Pings", "PingTableError", "read_pings",
            "pings_from_frame", "write_pings"]
 
 POSE_TX = ("easting_tx", "northing_tx", "height_tx", "heading_tx", "pitch_tx", "roll_tx")

@@ -32,7 +32,7 @@ once, into the columns above (docs/survey-table.md, "Tables as systems export th
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO
@@ -50,6 +50,7 @@ __all__ = [
     "REQUIRED_COLUMNS",
     "OPTIONAL_COLUMNS",
     "SURVEY_LIMITS",
+    "SURVEY_SPECS",
     "SLANT_RANGE_LIMITS_M",
     "FIX_AXES",
     "FIX_AXIS_DIRECTIONS",
@@ -97,7 +98,7 @@ FIX_AXIS_DIRECTIONS = {"starboard": (0, 1.0), "port": (0, -1.0), "forward": (1, 
 _AXIS_LETTERS = {"S": "starboard", "P": "port", "F": "forward", "A": "aft", "U": "up", "D": "down"}
 
 
-def parse_fix_axes(axes) -> tuple[str, str, str]:
+def parse_fix_axes(axes: str | Sequence[str] | None) -> tuple[str, str, str]:
     """The directions the x, y, z columns of a table measure along, in the transceiver
     frame t: three of FIX_AXIS_DIRECTIONS, one along each axis, given as a sequence of
     names, a comma-separated text (``"starboard,forward,down"``) or three letters S/P,
@@ -140,7 +141,8 @@ def _fixes_in_t(xyz: np.ndarray, axes: tuple[str, str, str]) -> np.ndarray:
     return out
 
 
-def _table_format(columns, delimiter, decimal_comma, time_format, angle_units, keep_columns) -> TableFormat:
+def _table_format(columns: Mapping[str, str] | None, delimiter: str | None, decimal_comma: bool,
+                  time_format: str | None, angle_units: str, keep_columns: bool) -> TableFormat:
     return TableFormat(columns=columns or {}, delimiter=delimiter, decimal_comma=decimal_comma,
                        time_format=time_format, angle_units=angle_units, keep_columns=keep_columns)
 
@@ -225,7 +227,8 @@ class Survey:
 def survey_from_frame(df: pl.DataFrame, *, source: str = "<memory>", levelled: bool = False,
                       min_fixes: int = 10, min_aspect: float = 3.0,
                       columns: Mapping[str, str] | None = None, time_format: str | None = None,
-                      angle_units: str = "deg", fix_axes=None, keep_columns: bool = False) -> Survey:
+                      angle_units: str = "deg", fix_axes: str | Sequence[str] | None = None,
+                      keep_columns: bool = False) -> Survey:
     """Validate a DataFrame with the documented columns and build a :class:`Survey`.
 
     Raises :class:`SurveyError` naming the source, row and column for: missing columns,
@@ -241,7 +244,8 @@ def survey_from_frame(df: pl.DataFrame, *, source: str = "<memory>", levelled: b
                    fix_axes=fix_axes)
 
 
-def _survey(t: Table, *, levelled: bool, min_fixes: int, min_aspect: float, fix_axes=None) -> Survey:
+def _survey(t: Table, *, levelled: bool, min_fixes: int, min_aspect: float,
+            fix_axes: str | Sequence[str] | None = None) -> Survey:
     axes = parse_fix_axes(fix_axes)
     cols = read_columns(t, SURVEY_SPECS, required=REQUIRED_COLUMNS, what="the survey table",
                         note="line, height and date optional")
@@ -311,8 +315,8 @@ def _validate_lines(s: Survey, t: Table, *, min_fixes: int, min_aspect: float) -
 def read_survey(path: str | os.PathLike | BinaryIO, *, levelled: bool = False, min_fixes: int = 10,
                 min_aspect: float = 3.0, comment_prefix: str | None = None,
                 columns: Mapping[str, str] | None = None, delimiter: str | None = None, decimal_comma: bool = False,
-                time_format: str | None = None, angle_units: str = "deg", fix_axes=None,
-                keep_columns: bool = False) -> Survey:
+                time_format: str | None = None, angle_units: str = "deg",
+                fix_axes: str | Sequence[str] | None = None, keep_columns: bool = False) -> Survey:
     """Read and validate a survey table from CSV or Parquet (see module docstring).
 
     ``path`` is exactly one file (never a glob pattern), or a binary stream such as

@@ -27,7 +27,7 @@ import polars as pl
 
 from ._table import Number, Table, TableFormat, frame_table, num, opened_table, read_columns, reading_info
 
-__all__ = ["SVP_COLUMNS", "SPEED_LIMITS_MPS", "DEPTH_LIMITS_M", "SoundSpeedProfile", "read_svp", "svp_from_frame"]
+__all__ = ["SVP_COLUMNS", "SVP_SPECS", "SPEED_LIMITS_MPS", "DEPTH_LIMITS_M", "SoundSpeedProfile", "read_svp", "svp_from_frame"]
 
 SVP_COLUMNS = ("depth", "speed")
 #: Plausible sound speeds in sea water (m/s); values outside are refused as a unit or column mix-up.
