@@ -12,29 +12,32 @@ import polars as pl
 
 from ..api import load_calibration
 from ..calibration import Calibration
-from ..read.survey import read_survey
 from ..report.tables import positioning_table
-from ._args import add_comment_arg, angles, comment_prefix, input_file, lever_arm, output, position
+from ._args import (add_comment_arg, add_table_args, add_transponder_args, angles, input_file, input_table, lever_arm,
+                    output)
 from ._output import shown, write_table
+from .calibrate import read_survey_of
 
 
 def register(sub):
     p = sub.add_parser("apply", help="georeference fixes with a calibration; positioning before/after",
                        description=__doc__)
-    p.add_argument("survey", type=input_file, help="survey table (CSV or Parquet, see docs/survey-table.md)")
+    p.add_argument("survey", type=input_table,
+                   help="survey table (CSV or Parquet, see docs/survey-table.md; '-': read it from standard input)")
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--calibration", type=input_file, metavar="RESULT.json", help="a result written by usblcal calibrate --json")
     g.add_argument("--angles", type=angles, metavar="A,B,G", help="alpha,beta,gamma in degrees (conventions.md) "
                    "with --transponder and --lever-arm (no scale, latency or profile)")
-    p.add_argument("--transponder", type=position, metavar="E,N,U",
-                   help="transponder in the survey's grid, U up (default: the result's)")
+    add_transponder_args(p, required=False, what="(default: the result's) ")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z",
                    help="GNSS antenna -> transceiver in the body frame, m (default: the result's; 0,0,0 with --angles)")
     p.add_argument("--levelled", action="store_true",
                    help="x, y, z are levelled head-up fixes: undo the levelling with each row's pitch and roll")
     p.add_argument("--out", type=output(stdout=True, table=True),
-                   help="write the georeferenced transponder positions (CSV or Parquet; '-': CSV to standard output)")
+                   help="write the georeferenced transponder positions (CSV or Parquet; '-': CSV to standard output), "
+                        "with the survey's columns not used carried through after them")
     add_comment_arg(p)
+    add_table_args(p, main="survey")
     return p
 
 
@@ -59,20 +62,41 @@ def calibration_of(args, path_attr: str = "calibration") -> Calibration:
     return cal
 
 
+#: The columns of ``apply --out`` before the survey's own columns that were carried through.
+OUT_COLUMNS = ("time", "line", "easting", "northing", "height")
+
+
+def with_extra_columns(df: pl.DataFrame, survey) -> pl.DataFrame:
+    """``df`` (one row per fix of ``survey``) with the survey table's columns that were not
+    used appended as read; one whose name is taken (whatever the case) is written as
+    ``input_NAME``."""
+    extra = survey.meta.get("_extra_columns")
+    if extra is None or extra.width == 0 or extra.height != df.height:
+        return df
+    taken = {c.casefold() for c in df.columns}
+    renamed = {}
+    for c in extra.columns:
+        name = c
+        while name.casefold() in taken:
+            name = f"input_{name}"
+        taken.add(name.casefold())
+        renamed[c] = name
+    return pl.concat([df, extra.rename(renamed)], how="horizontal")
+
+
 def run(args) -> int:
     cal = calibration_of(args)
-    survey = read_survey(args.survey, levelled=args.levelled, comment_prefix=comment_prefix(args))
+    survey = read_survey_of(args, keep_columns=bool(args.out))
     before = cal.positioning(survey, calibrated=False)
     after = cal.positioning(survey)
     print(f"usblcal apply: {cal!r} to {len(survey)} fixes")
     print(positioning_table(before, after))
     if args.out:
         P, ok = cal.georeference(survey)
-        df = pl.DataFrame({"time": survey.time, "line": survey.line.astype(str), "easting": P[:, 0],
-                           "northing": P[:, 1], "height": P[:, 2]})
+        df = pl.DataFrame(dict(zip(OUT_COLUMNS, (survey.time, survey.line.astype(str), P[:, 0], P[:, 1], P[:, 2]))))
         if not ok.all():
             df = df.with_columns(pl.Series("has_position", ok))
             print(f"note: {int((~ok).sum())} fixes have no position through the profile (has_position false)")
-        write_table(df, args.out)
+        write_table(with_extra_columns(df, survey), args.out)
         print(f"wrote {shown(args.out)}")
     return 0
