@@ -353,15 +353,18 @@ def test_cli_calibrate_reject_alias(tmp_path, capsys):
     sc = seed_trial(noise=Noise(outlier_fraction=0.02))
     path = write_survey(simulate_survey(sc, np.random.default_rng(8)).survey, tmp_path / "s.csv")
     T = ",".join(map(str, sc.transponder_n))
+    L = ",".join(map(str, sc.lever_arm_b))
     res = {}
     for name, flags in (("old", ["--reject", "3.5"]), ("new", ["--reject-sigma", "3.5", "--loss-scale", "3"])):
         out = tmp_path / f"{name}.json"
-        assert main(["calibrate", str(path), f"--transponder={T}", "--method", "lsq", "--json", str(out)] + flags) == 0
+        assert main(["calibrate", str(path), f"--transponder={T}", f"--lever-arm={L}", "--method", "lsq", "--json",
+                     str(out)] + flags) == 0
         res[name] = json.loads(out.read_text())
     capsys.readouterr()
     assert res["old"]["parameters"] == res["new"]["parameters"]
     assert res["old"]["rejected"]["bound_sigma"] == 3.5 == res["old"]["settings"]["reject_sigma"]
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert main(["calibrate", str(path), f"--transponder={T}", "--method", "lsq", "--reject-sigma", "0"]) == 0
+        assert main(["calibrate", str(path), f"--transponder={T}", f"--lever-arm={L}", "--method", "lsq",
+                     "--reject-sigma", "0"]) == 0
     assert "rejected" in capsys.readouterr().out

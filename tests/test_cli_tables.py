@@ -159,7 +159,7 @@ def test_quiet_and_verbose_after_the_command(sim, tmp_path, capsys):
     cap = capsys.readouterr()
     assert json.loads(cap.out)["alpha_deg"] == _result(sim / "r.json")["alpha_deg"]     # only the data on stdout
     assert "Per-line" not in cap.err and "warning:" in cap.err                           # warnings still shown
-    assert main(["calibrate", str(sim / "s.csv"), f"--transponder={TP}", "--quiet"]) == 0
+    assert main(["calibrate", str(sim / "s.csv"), f"--transponder={TP}", f"--lever-arm={LA}", "--quiet"]) == 0
     cap = capsys.readouterr()
     assert cap.out == "" and "Per-line" not in cap.err
     with pytest.raises(SystemExit) as e:
@@ -242,7 +242,7 @@ def test_the_quoted_example(capsys):
 def test_a_misspelt_optional_column_is_a_warning_line(sim, tmp_path, capsys):
     p = tmp_path / "h.csv"
     pl.read_csv(sim / "s.csv").rename({"height": "Heigth"}).write_csv(p)
-    assert main(["calibrate", str(p), f"--transponder={TP}"]) == 0
+    assert main(["calibrate", str(p), f"--transponder={TP}", f"--lever-arm={LA}"]) == 0
     out = capsys.readouterr().out
     assert "warning: " + str(p) + ": column 'Heigth' is not used, and height was not found" in out
     assert "--columns height=Heigth" in out

@@ -330,7 +330,7 @@ def test_cli_refuses_fix_options_without_a_profile_and_lsq_with_one(tmp_path, ca
     assert main(["simulate", "--out", str(out), "--seed", "1", "--noise-free"]) == 0
     svp = tmp_path / "svp.csv"
     svp.write_text("depth,speed\n0,1540\n297.09,1500\n")
-    args = [str(out), "--transponder=163780.57,2489603.35,-297.09"]
+    args = [str(out), "--transponder=163780.57,2489603.35,-297.09", "--lever-arm=3.5,-2.0,-7.0"]
     capsys.readouterr()
     assert main(["calibrate", *args, "--array-sound-speed", "1540"]) == 2
     assert "--array-sound-speed need(s) --svp" in capsys.readouterr().err

@@ -364,7 +364,7 @@ def test_a_permission_error_while_writing_is_one_line(sim, tmp_path, capsys, mon
             raise PermissionError(errno.EACCES, "Permission denied", str(p))
         return real(p, *a, **k)
     monkeypatch.setattr(_io.os, "open", deny)
-    assert main(["calibrate", str(sim / "s.csv"), TP, "--json", str(tmp_path / "r.json")]) == 2
+    assert main(["calibrate", str(sim / "s.csv"), TP, LA, "--json", str(tmp_path / "r.json")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.endswith(f"cannot write {tmp_path / 'r.json'}: Permission denied") and len(err.splitlines()) == 1
 

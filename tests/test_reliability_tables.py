@@ -350,7 +350,7 @@ def zero_csv(tmp_path, frame):
 def result_json(tmp_path_factory, sim):
     d = tmp_path_factory.mktemp("res")
     write_survey(sim.survey, d / "s.csv")
-    assert main(["calibrate", str(d / "s.csv"), f"--transponder={T}", "--json", str(d / "r.json")]) == 0
+    assert main(["calibrate", str(d / "s.csv"), f"--transponder={T}", "--lever-arm=3.5,-2,-7", "--json", str(d / "r.json")]) == 0
     return d / "r.json"
 
 

@@ -114,3 +114,92 @@ def test_nominal_mounting_keeps_the_seeds_iteration(seed):
     assert (h[0]["alpha"], h[0]["beta"], h[0]["gamma"]) == (0.0, 0.0, 0.0)
     assert max(abs(v) for v in run.estimator.closed_form_deg_) < 10.0
     np.testing.assert_allclose(run.estimator.closed_form_deg_, sc.misalignment_deg, atol=0.1)
+
+
+# ---- the command line: wrong input refused naming the option, a non-calibration exits 3 --------
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory, seed):
+    from usblcal.read.survey import write_survey
+    sc, s = seed
+    d = tmp_path_factory.mktemp("sanity")
+    write_survey(s, d / "s.csv")
+    write_survey(dataclasses.replace(s, r_t=s.r_t * np.array([1.0, 1.0, -1.0])), d / "zdown.csv")
+    T = ",".join(map(str, sc.transponder_n))
+    return d, f"--transponder={T}", "--lever-arm=" + ",".join(map(str, sc.lever_arm_b))
+
+
+def test_cli_refuses_fixes_with_z_down_naming_the_option(files, capsys):
+    from usblcal.cli import main
+    d, tp, la = files
+    assert main(["calibrate", str(d / "zdown.csv"), tp, la]) == 2
+    err = capsys.readouterr().err
+    assert "[fixes-point-up]" in err and "--fix-axes" in err
+    assert main(["calibrate", str(d / "zdown.csv"), tp, la, "--fix-axes", "starboard,forward,down"]) == 0   # read right: accepted
+
+
+def test_cli_requires_a_lever_arm(files, capsys):
+    from usblcal.cli import main
+    d, tp, la = files
+    assert main(["calibrate", str(d / "s.csv"), tp]) == 2
+    assert "--lever-arm 0,0,0" in capsys.readouterr().err
+    assert main(["calibrate", str(d / "s.csv"), tp, "--lever-arm", "0,0,0"]) == 0
+
+
+def test_cli_correct_input_has_no_sanity_output(files, capsys):
+    from usblcal.cli import main
+    d, tp, la = files
+    assert main(["calibrate", str(d / "s.csv"), tp, la]) == 0
+    out = capsys.readouterr().out
+    assert "NOT A CALIBRATION" not in out and "[fixes-point-up]" not in out
+
+
+def test_cli_not_a_calibration_exits_3_and_says_so_first(files, tmp_path, capsys):
+    import json
+
+    from usblcal.cli import main
+    d, tp, la = files
+    rj, rh = tmp_path / "r.json", tmp_path / "r.html"
+    assert main(["calibrate", str(d / "s.csv"), tp, la, "--max-iter", "1", "--json", str(rj), "--report", str(rh)]) == 3
+    out = capsys.readouterr().out
+    assert out.splitlines()[0].startswith("NOT A CALIBRATION: [no-line-converged]")
+    r = json.loads(rj.read_text())
+    assert r["sanity"]["verdict"] == "not a calibration"
+    assert {f["code"] for f in r["sanity"]["findings"]} >= {"no-line-converged"}
+    html = rh.read_text()
+    assert "id=verdict" in html and html.index("NOT A CALIBRATION") < html.index("<h2 id=summary>")
+
+
+def test_cli_grid_heading_from_true(files, tmp_path, capsys):
+    """--crs and --heading-reference: unstated where the convergence matters is a warning;
+    'true' turns the headings to grid with the projection's convergence."""
+    from usblcal.cli import main
+    d, tp, la = files
+    assert main(["calibrate", str(d / "s.csv"), tp, la, "--crs", "3826"]) == 0
+    assert "[heading-reference]" in capsys.readouterr().out
+    assert main(["calibrate", str(d / "s.csv"), tp, la, "--crs", "3826", "--heading-reference", "grid"]) == 0
+    assert "[heading-reference]" not in capsys.readouterr().out
+    assert main(["calibrate", str(d / "s.csv"), tp, la, "--heading-reference", "true"]) == 2
+
+
+def test_cli_into_head_exits_0_and_writes_its_json(files, tmp_path):
+    """`usblcal calibrate ... | head -1`: the pipe closes after one line; the run ends quietly,
+    status 0, and still writes the JSON."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    d, tp, la = files
+    rj = tmp_path / "r.json"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parent.parent / "src"),
+                                                        os.environ.get("PYTHONPATH", "")])}
+    p1 = subprocess.Popen([sys.executable, "-m", "usblcal", "calibrate", str(d / "s.csv"), tp, la, "--history",
+                           "--json", str(rj)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+    p2 = subprocess.Popen(["head", "-1"], stdin=p1.stdout, stdout=subprocess.PIPE)
+    p1.stdout.close()
+    first = p2.communicate()[0].decode()
+    err = p1.stderr.read().decode()
+    assert p1.wait() == 0, err
+    assert first.startswith("usblcal calibrate:") and "Traceback" not in err and "BrokenPipe" not in err
+    assert json.loads(rj.read_text())["method"] == "seed-iterative"

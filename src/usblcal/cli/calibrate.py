@@ -22,8 +22,9 @@ def add_survey_args(p, transponder_from: bool = False, svp: bool = False) -> Non
     add_transponder_args(p, required=True, transponder_from=transponder_from, what="known ")
     if transponder_from:
         p.add_argument("--transponder-id", metavar="ID", help="with --transponder-from: which transponder of the box-in")
-    p.add_argument("--lever-arm", type=lever_arm, default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
-                   help="GNSS antenna -> transceiver in the body frame (x starboard, y forward, z up), m")
+    p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z",
+                   help="GNSS antenna -> transceiver in the body frame (x starboard, y forward, z up), m; required "
+                        "(--lever-arm 0,0,0 when the positions are already the transceiver's)")
     p.add_argument("--levelled", action="store_true",
                    help="x, y, z are levelled head-up fixes: undo the levelling with each row's pitch and roll")
     add_comment_arg(p)
@@ -56,6 +57,14 @@ def register(sub):
     p.add_argument("--json", type=output_text, metavar="OUT",
                    help="write the result (docs/json-result.md) to OUT ('-': standard output)")
     seed_only.append(p.add_argument("--history", action="store_true", help="print every line's iteration history"))
+    g = p.add_argument_group("sanity checks (docs/verify.md)")
+    g.add_argument("--range-factor", type=number(_check.Range(1.0, 100.0, lo_open=True)), default=1.2, metavar="K",
+                   help="refuse fixes whose median range differs from the distance to the transponder by more than a "
+                        "factor K (default 1.2)")
+    g.add_argument("--crs", type=integer(_check.Range(1024, 999999, integer=True)), metavar="EPSG",
+                   help="the survey grid's projection: the grid convergence there is computed and checked")
+    g.add_argument("--heading-reference", choices=("grid", "true"),
+                   help="the headings are grid (as the table needs) or true (turned to grid with --crs)")
     seed_only += add_fix_model_args(p.add_argument_group(
         "sound speed of the fixes (seed method; docs/sound-speed.md)",
         "--svp SVP.csv is the one profile: with the seed method the fixes are modelled through it (ray "
@@ -211,6 +220,7 @@ def _run_lsq(args, survey) -> int:
               "straight lines (the fix model is the seed method's for now: docs/sound-speed.md)")
     cal = calibrate(survey, args.transponder, args.lever_arm, method="lsq", max_iter=args.max_iter, **lsq_options(args),
                     **ping_options(args), provenance=provenance(args))
+    args.sanity = _result_findings(cal)
     r = cal.result
     print(f"usblcal calibrate: {shown_input(args.survey)}: {len(survey)} fixes in {len(r.lines)} line(s), method "
           f"{r.method}")
@@ -234,7 +244,12 @@ def _finish(args, cal, survey, title: str) -> int:
     carry this run's id: the report shows the result the JSON holds)."""
     from .._io import current_run_id
     r = cal.result
+    from ..verify.sanity import NOT_A_CALIBRATION_EXIT, errors
+    found = getattr(args, "sanity", [])
+    bad = errors(found)
     result = {**cal.to_dict(), "job": getattr(args, "job", None) or {},
+              "sanity": {"verdict": "not a calibration" if bad else "calibration",
+                         "findings": [f.to_dict() for f in found]},
               "survey_reading": {"source": survey.source, **survey.meta.get("reading", {})},
               "run_id": getattr(args, "run_id", None) or current_run_id()}
     print()
@@ -244,6 +259,10 @@ def _finish(args, cal, survey, title: str) -> int:
     print(positioning_table(cal.before, cal.after))
     print_warnings_and_write_json(args, r.warnings, result)
     _write_report(args, result, survey)
+    if bad:
+        print(f"\nNOT A CALIBRATION (exit status {NOT_A_CALIBRATION_EXIT}): "
+              + "; ".join(f.code for f in bad) + " (above)")
+        return NOT_A_CALIBRATION_EXIT
     return 0
 
 
@@ -262,10 +281,70 @@ def provenance(args):
                           inputs={k: getattr(args, k, None) for k in ("survey", "svp", "pings", "transponder_from")})
 
 
+def _checked_inputs(args, survey):
+    """The input sanity checks (usblcal.verify.sanity): errors refuse the run naming the
+    option to fix; warnings are printed. --heading-reference true with --crs turns the
+    headings to grid first."""
+    from . import UsageError
+    from ..verify.sanity import check_inputs, errors
+    if args.lever_arm is None:
+        raise UsageError("give the lever arm: --lever-arm X,Y,Z, the GNSS antenna to the transceiver in the body frame "
+                         "(x starboard, y forward, z up; m), or --lever-arm 0,0,0 when the positions are already the "
+                         "transceiver's (a lever arm left out biases roll, pitch and the transponder height)")
+    conv = None
+    if args.crs is not None:
+        survey, conv = _grid_headings(args, survey)
+    elif args.heading_reference == "true":
+        raise UsageError("--heading-reference true needs --crs EPSG (the projection whose convergence turns true "
+                         "headings into grid headings)")
+    found = check_inputs(survey, args.transponder, args.lever_arm, range_factor=args.range_factor,
+                         convergence_deg=conv, heading_reference=args.heading_reference)
+    bad = errors(found)
+    if bad:
+        raise UsageError("the inputs cannot be right: " + "; ".join(f"[{f.code}] {f.message}" for f in bad))
+    for f in found:
+        print(f"warning: [{f.code}] {f.message}")
+    return survey
+
+
+def _grid_headings(args, survey):
+    """(survey with grid headings, convergence in deg at the survey's centre) for --crs."""
+    import dataclasses
+
+    import numpy as np
+
+    from ..align.project import ProjectionSpec, make_projector
+    from . import UsageError
+    try:
+        proj = make_projector(ProjectionSpec("epsg", epsg=args.crs), np.array([0.0]), np.array([0.0]))
+        lat, lon = proj.inverse(survey.p_n[:, 0], survey.p_n[:, 1])
+        conv = proj.convergence(lat, lon)
+    except Exception as exc:     # pyproj's errors are many kinds; say which option
+        raise UsageError(f"--crs {args.crs}: cannot project the survey's positions ({exc})") from None
+    if not np.all(np.isfinite(conv)):
+        raise UsageError(f"--crs {args.crs}: the survey's eastings and northings are not in that projection")
+    c = float(np.mean(conv))
+    if args.heading_reference == "true":
+        survey = dataclasses.replace(survey, heading=proj.grid_heading(survey.heading, lat, lon))
+        print(f"headings turned from true to grid with the convergence of EPSG:{args.crs} (mean {c:+.3f} deg)")
+    return survey, c
+
+
+def _result_findings(cal) -> list:
+    """The result sanity checks; when one fails, say so first: the output is not a calibration."""
+    from ..verify.sanity import check_result, errors
+    found = check_result(cal)
+    bad = errors(found)
+    if bad:
+        print("NOT A CALIBRATION: " + "; ".join(f"[{f.code}] {f.message}" for f in bad))
+        print()
+    return found
+
+
 def run(args) -> int:
     check_method_options(args)
     resolve_transponder(args)
-    survey = read_survey_of(args)
+    survey = _checked_inputs(args, read_survey_of(args))
     if getattr(args, "method", "seed") == "lsq":
         return _run_lsq(args, survey)
     profile = None
@@ -274,6 +353,7 @@ def run(args) -> int:
         profile = read_profile(args)
     cal = calibrate(survey, args.transponder, args.lever_arm, roll_from=args.roll_from, tol_deg=args.tol,
                     max_iter=args.max_iter, refraction=fix_model(args, profile), provenance=provenance(args))
+    args.sanity = _result_findings(cal)
     r = cal.result
     print(f"usblcal calibrate: {shown_input(args.survey)}: {len(survey)} fixes in {len(r.lines)} line(s), method "
           f"{r.method}" + (f"; fixes through the profile {args.svp} ({len(profile)} samples)" if profile is not None else ""))

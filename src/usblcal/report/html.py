@@ -184,6 +184,17 @@ def _checks_rows(checks: list[dict]) -> tuple[list[list], list[str]]:
     return rows, cls
 
 
+def _verdict(result: dict) -> str:
+    """A banner above everything when the result's sanity checks say it is not a calibration."""
+    s = result.get("sanity") if isinstance(result.get("sanity"), dict) else {}
+    bad = [f for f in s.get("findings", []) if isinstance(f, dict) and f.get("severity") == "error"]
+    if s.get("verdict") != "not a calibration":
+        return ""
+    return ("<div class=fail id=verdict><h2>NOT A CALIBRATION</h2><p>Do not enter these values: the result's own "
+            "checks say it cannot be right.</p><ul>" + "".join(f"<li><b>{_e(f.get('code'))}</b>: {_e(f.get('message'))}"
+                                                               "</li>" for f in bad) + "</ul></div>")
+
+
 def _summary(result: dict, cal: Calibration, checks: list[dict], source: str | None) -> str:
     sig = {k: cal.sigma(k) for k in ANGLES}
     how = cal.covariance_source
@@ -433,6 +444,7 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
              f"<p class=small id=run>Run id of this report: <code>{_e(run_id or 'not recorded')}</code> — it shows the "
              f"result of run <code>{_e(result_run or 'not recorded')}</code>"
              + (" (written by the same run)" if result_run and result_run == run_id else "") + "</p>",
+             _verdict(result),
              _summary(result, cal, checks, source), _values_to_enter(result), _checks_section(checks, verification, auto, vwarn)]
     if before and after:
         parts.append(_positioning(before, after, pos_note))
