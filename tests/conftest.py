@@ -10,9 +10,9 @@ import pytest  # noqa: E402
 def engine(request, monkeypatch):
     """Run a test with each reader engine: "auto" resolves to the one named (the compiled one
     is skipped where it was not built)."""
-    from usblcal.read.telegrams import parse
-    if request.param == "compiled" and parse._cscan is None:
+    from usblcal.read.telegrams import engine_compiled
+    if request.param == "compiled" and engine_compiled._cscan is None:
         pytest.skip("the compiled reader (_scan) was not built")
     if request.param == "numpy":
-        monkeypatch.setattr(parse, "_cscan", None)
+        monkeypatch.setattr(engine_compiled, "_cscan", None)
     return request.param

@@ -72,7 +72,7 @@ def test_numbers_are_correctly_rounded_and_strict(engine):
 
 
 def test_last_reference_at_or_before_matches_searchsorted():
-    from usblcal.read.telegrams.parse import _last_at_or_before
+    from usblcal.read.telegrams.timing import _last_at_or_before
     rng = np.random.default_rng(7)
     for _ in range(300):
         allv = np.sort(rng.choice(10_000, size=int(rng.integers(1, 3000)), replace=False)) + int(rng.integers(0, 50))

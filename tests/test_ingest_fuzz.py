@@ -64,7 +64,7 @@ def test_telegram_codes_lookup_and_expression_agree():
     import numpy as np
     import polars as pl
 
-    from usblcal.read.telegrams.parse import _name_expr, _telegram_codes
+    from usblcal.read.telegrams.engine_numpy import _name_expr, _telegram_codes
     rng = np.random.default_rng(3)
     known = ["$GPGGA", "$INHDT", "$PSIMSSB", "USBLLONG", ":00A0F0 -0012F", "$PASHR", "$GPPSIMSSB", "$PTSAX"]
     junk = [f"$X{v}" for v in rng.integers(0, 10**9, 5000)]

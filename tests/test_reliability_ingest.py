@@ -87,7 +87,7 @@ def sentences_of_every_telegram() -> dict[str, list[str]]:
 
 @functools.lru_cache(maxsize=4)
 def _sentences(telegrams: tuple) -> dict[str, list[str]]:
-    from usblcal.read.telegrams.parse import _code_of
+    from usblcal.read.telegrams.engine_numpy import _code_of
     names = list(TELEGRAMS)
     out: dict[str, list[str]] = {n: [] for n in names}
     for s in _golden_sentences():
@@ -342,7 +342,7 @@ def test_fuzz_empty_and_missing_fields_of_every_telegram(tmp_path, layout):
 
 
 def TELEGRAMS_BY_LINE(s: str) -> str | None:
-    from usblcal.read.telegrams.parse import _code_of
+    from usblcal.read.telegrams.engine_numpy import _code_of
     code = _code_of(s.split(",", 1)[0].split("*", 1)[0])
     return list(TELEGRAMS)[code] if code >= 0 else None
 
@@ -692,20 +692,14 @@ def test_messages_carry_no_control_characters(tmp_path, engine):
 def _direct_scan(buf: bytes, n: int, cap: int, short: str | None = None, caps=None):
     """The compiled scan of ``buf`` with room for n lines and a capacity of cap positions
     (the reader passes n == cap); ``short``: that array sized n only."""
-    from usblcal.read.telegrams import parse
-    nf = parse._n_fields()
-    ncodes = len(TELEGRAMS)
-    B = parse._ScanBuffers
-    b = {k: np.zeros(n, t) for k, t in B.LINE}
-    b.update({k: np.zeros(cap if k != short else n, t) for k, t in B.KNOWN})
-    b.update({k: np.zeros((nf, cap), t) for k, t in B.FIELD})
-    counts, base = np.zeros(ncodes, np.int64), np.zeros(ncodes, np.int64)
-    specs, addr = B().tables(nf)
-    job = parse._cscan.start(buf, 0, n, cap, nf, 0, ncodes, *specs, [], *addr, b["starts"], b["ends"], b["s0"],
-                             b["flags"], b["code"], b["stamps"], counts, b["line_of"], b["ndata"], b["values"],
-                             b["packed"], b["offset"], b["length"], b["aend"], b["empty_bits"], b["bad_bits"], caps,
-                             base, b["range_bits"], b["known_flags"])
-    return job.wait(), b, counts, base
+    from usblcal.read.telegrams import engine_compiled as ec
+    from usblcal.read.telegrams.tables import n_fields
+    nf = n_fields()
+    arrays = ec.ScanArrays(n, cap, nf, len(TELEGRAMS), sizes=None if short is None else {short: n})
+    for name, _, _ in ec._cscan.ARRAYS:
+        getattr(arrays, name)[...] = 0
+    job = ec._cscan.start(ec.ScanJob(buf, 0, 0, [], n, cap, caps, ec.ScanTables.of_registry(nf), arrays))
+    return job.wait(), arrays, arrays.counts, arrays.base
 
 
 @needs_both
@@ -723,7 +717,7 @@ def test_scanner_arrays_per_position_are_sized_by_capacity():
     code = names.index("PSIMSSB")
     pos = base[code] + np.arange(counts[code])
     assert pos.min() >= n                                               # written past the line count
-    assert np.array_equal(b["line_of"][pos], np.arange(1, n)) and (b["ndata"][pos] == 14).all()
+    assert np.array_equal(b.line_of[pos], np.arange(1, n)) and (b.ndata[pos] == 14).all()
     for short in ("line_of", "ndata"):
         with pytest.raises(ValueError, match=f"{short}: .* needed"):
             _direct_scan(buf, n, cap, short=short, caps=caps)
@@ -732,11 +726,10 @@ def test_scanner_arrays_per_position_are_sized_by_capacity():
 @needs_both
 def test_scanner_refuses_sizes_that_overflow():
     """A capacity whose arrays' byte sizes overflow is refused (it wrapped to a small size)."""
-    from usblcal.read.telegrams import parse
-    nf = parse._n_fields()
-    ncodes = len(TELEGRAMS)
-    specs, addr = parse._ScanBuffers().tables(nf)
-    arr = [np.zeros(8, np.int64) for _ in range(20)]
+    from usblcal.read.telegrams import engine_compiled as ec
+    from usblcal.read.telegrams.tables import n_fields
+    nf = n_fields()
+    arrays = ec.ScanArrays(8, 8, nf, len(TELEGRAMS))
     for huge in ((1 << 63) // (8 * nf) + 1, (1 << 62) // nf):
         with pytest.raises(ValueError, match="overflow"):
-            parse._cscan.scan(b"x\n", 0, 1, huge, nf, 0, ncodes, *specs, [], *addr, *arr[:16], None, *arr[17:])
+            ec._cscan.scan(ec.ScanJob(b"x\n", 0, 0, [], 1, huge, None, ec.ScanTables.of_registry(nf), arrays))

@@ -1,20 +1,28 @@
 /* usblcal.read.telegrams._scan: the compiled splitter and caster of the log reader.
  *
- * scan() reads a chunk of whole lines (it ends in '\n') into arrays the caller allocated
- * (numpy, through the buffer protocol; no numpy headers are needed), with the GIL released.
+ * configure(...) takes, once at import (engine_compiled), the tables of rules.py: the codes
+ * Python gives the field operations (rules.SCANNER_OPS, by name), the limits of the hhmmss
+ * and ddmm conversions, the bits of the per-line flags and how many fields have mask bits.
+ *
+ * scan(job) / start(job) read a chunk of whole lines (it ends in '\n') into arrays the caller
+ * allocated (numpy, through the buffer protocol; no numpy headers are needed), with the GIL
+ * released. job is one object (engine_compiled.ScanJob) whose attributes are read once:
+ * buf, prefix_spaces, room, capacity, stamp_mode, templates, caps, tables (the registry:
+ * n_fields, fields_per_code, field_specs, address, talker, literal, lead) and arrays (one
+ * attribute per entry of ARRAYS below, exported as _scan.ARRAYS for Python to allocate).
  *
  * Pass 1, per line i:  starts, ends (int64; a trailing '\r' excluded), s0 (the sentence's
- *   start, after the logger prefix that ends at the k-th space), flags (FLAG_*), stamps
- *   (float64 epoch seconds of the logger stamp, NaN where it is not of the templates), code
- *   (int16: the telegram, by its address, as the Python registry matches it: address,
- *   talker, literal, then lead; -1 unknown), aend (where the address ends). '$'/'!'
- *   sentences ending in '*hh' have the XOR of the bytes between lead and star checked.
+ *   start, after the logger prefix that ends at the k-th space), flags (the configured
+ *   flags), stamps (float64 epoch seconds of the logger stamp, NaN where it is not of the
+ *   templates), code (int16: the telegram, by its address, as the Python registry matches it:
+ *   address, talker, literal, then lead; -1 unknown), aend (where the address ends).
+ *   '$'/'!' sentences ending in '*hh' have the XOR of the bytes between lead and star checked.
  * Pass 2: the lines of each telegram are put side by side (a counting sort: counts per code,
  *   line_of per position p), and telegram by telegram each line's data fields are split on
- *   commas (no quoting) into column p of the (field x position) arrays: off, flen (where the
- *   field is), vals (float64: numbers, for the telegram's numeric fields), packed (the first
- *   8 bytes, for its text fields), ndata (the sentence's data fields; trailing empty ones
- *   of a sentence without checksum not counted), and bit masks for the first 32 fields:
+ *   commas (no quoting) into column p of the (field x position) arrays: offset, length (where
+ *   the field is), values (float64: numbers, for the telegram's numeric fields), packed (the
+ *   first 8 bytes, for its text fields), ndata (the sentence's data fields; trailing empty
+ *   ones of a sentence without checksum not counted), and bit masks for the first 32 fields:
  *   empty, bad (not a number, not whole, not one of the choices) and out of range. Each
  *   field is read as its FieldSpec says: numbers converted as tables._by_kind converts them
  *   (hhmmss, ddmm), ranges checked.
@@ -51,10 +59,28 @@
 #define ALWAYS_INLINE inline
 #endif
 
-#define FLAG_BLANK 1
-#define FLAG_LAYOUT_BAD 2
-#define FLAG_HAS_CK 4
-#define FLAG_CK_OK 8
+/* ---------------------------------------------------------------- the tables Python gives */
+
+/* What the scanner does with a field: the operations of rules.SCANNER_OPS, by name. A field
+ * spec comes with Python's code for its operation; state_setup maps it to these. */
+enum { OP_NONE, OP_NUMBER, OP_TEXT, OP_WHOLE, OP_HMS, OP_DDMM, OP_RAW, N_OPS };
+static const char *const OP_NAMES[N_OPS] = {"none", "number", "text", "whole", "hms", "ddmm", "raw"};
+#define MAX_OP_CODES 64
+#define MASK_BITS 32 /* fields with a bit in the uint32 masks */
+#define MAX_CHOICES 4
+#define MAX_CHOICE_BYTES 8
+
+typedef struct {
+    int ready;
+    int n_codes;                 /* Python's operation codes: 0 .. n_codes - 1 */
+    uint8_t op_of[MAX_OP_CODES]; /* Python's code -> OP_* */
+    double hms_h, hms_m, hms_s;  /* hhmmss: the largest hour and minute, the bound of the seconds */
+    double ddmm_min;             /* ddmm: the bound of the minutes */
+    uint8_t blank, layout_bad, has_ck, ck_ok; /* the per-line flags */
+} Config;
+
+/* set by configure() (with the GIL); each scan takes a copy when it is set up */
+static Config CONFIG;
 
 static const double P10[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
                                1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
@@ -237,30 +263,49 @@ static int cached_code(const Specs *sp, Slot *cache, const unsigned char *a, Py_
     return s->code;
 }
 
-/* Spec tables from a Python sequence of (code, bytes) pairs. */
-static int read_specs(PyObject *seq, Spec **out, Py_ssize_t *n) {
-    Py_ssize_t i, m;
-    PyObject *fast = PySequence_Fast(seq, "specs must be a sequence of (code, bytes)");
+/* A spec table from a Python sequence of (code, bytes) pairs (with_code) or of bytes (code 0):
+ * one block, the Spec array followed by copies of the bytes (so nothing Python holds needs to
+ * stay alive, or unchanged, while a scan runs). */
+static int read_specs(PyObject *seq, Spec **out, Py_ssize_t *n, int with_code, const char *what) {
+    Py_ssize_t i, m, total = 0;
+    unsigned char *bytes;
+    PyObject *fast = PySequence_Fast(seq, what);
     if (!fast) return -1;
     m = PySequence_Fast_GET_SIZE(fast);
-    *out = (Spec *)PyMem_RawCalloc((size_t)(m ? m : 1), sizeof(Spec));
+    for (i = 0; i < m; i++) {
+        PyObject *it = PySequence_Fast_GET_ITEM(fast, i), *b = it;
+        if (with_code && (!PyTuple_Check(it) || PyTuple_GET_SIZE(it) != 2)) b = NULL;
+        else if (with_code) b = PyTuple_GET_ITEM(it, 1);
+        if (!b || !PyBytes_Check(b)) {
+            PyErr_Format(PyExc_TypeError, "%s: item %zd is not %s", what, i, with_code ? "(code, bytes)" : "bytes");
+            Py_DECREF(fast);
+            return -1;
+        }
+        total += PyBytes_GET_SIZE(b);
+    }
+    *out = (Spec *)PyMem_RawCalloc(1, (size_t)m * sizeof(Spec) + (size_t)total + 1);
     if (!*out) {
         Py_DECREF(fast);
         PyErr_NoMemory();
         return -1;
     }
+    bytes = (unsigned char *)(*out + m);
     for (i = 0; i < m; i++) {
         PyObject *it = PySequence_Fast_GET_ITEM(fast, i);
-        int code;
-        char *s;
-        Py_ssize_t len;
-        if (!PyArg_ParseTuple(it, "iy#", &code, &s, &len)) {
-            Py_DECREF(fast);
-            return -1;
+        PyObject *b = with_code ? PyTuple_GET_ITEM(it, 1) : it;
+        int code = 0;
+        if (with_code) {
+            code = (int)PyLong_AsLong(PyTuple_GET_ITEM(it, 0));
+            if (code == -1 && PyErr_Occurred()) {
+                Py_DECREF(fast);
+                return -1;
+            }
         }
-        (*out)[i].s = (const unsigned char *)s; /* kept alive by the caller's tuple */
-        (*out)[i].len = len;
+        (*out)[i].len = PyBytes_GET_SIZE(b);
         (*out)[i].code = code;
+        (*out)[i].s = bytes;
+        memcpy(bytes, PyBytes_AS_STRING(b), (size_t)(*out)[i].len);
+        bytes += (*out)[i].len;
     }
     *n = m;
     Py_DECREF(fast);
@@ -429,8 +474,14 @@ static double template_stamp(const unsigned char *p, Tmpl *t, int wide) {
 
 /* ---------------------------------------------------------------- the scan */
 
-static int get_buf(PyObject *o, Py_buffer *v, Py_ssize_t bytes, const char *name) {
+/* a writable C-contiguous array of items of itemsize bytes, of at least bytes bytes */
+static int get_buf(PyObject *o, Py_buffer *v, Py_ssize_t bytes, Py_ssize_t itemsize, const char *name) {
     if (PyObject_GetBuffer(o, v, PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS) < 0) return -1;
+    if (v->itemsize != itemsize) {
+        PyErr_Format(PyExc_ValueError, "%s: items of %zd bytes, %zd expected", name, v->itemsize, itemsize);
+        PyBuffer_Release(v);
+        return -1;
+    }
     if (v->len < bytes) {
         PyErr_Format(PyExc_ValueError, "%s: %zd bytes, %zd needed", name, v->len, bytes);
         PyBuffer_Release(v);
@@ -491,36 +542,34 @@ static ALWAYS_INLINE double field_number(const unsigned char *p, Py_ssize_t len,
 }
 
 /* What the scanner does with one field of one telegram (Python builds these from the field
- * tables, _field_specs): the kind, its range, and the allowed texts. */
-#define KIND_NONE 0
-#define KIND_NUMBER 1 /* f: a number */
-#define KIND_TEXT 2   /* s (and hex, signed: parsed in Python from the text) */
-#define KIND_INT 3    /* i: a whole number */
-#define KIND_HMS 4    /* hhmmss.sss -> seconds of day */
-#define KIND_LAT 5    /* ddmm.mmmm -> degrees */
-#define KIND_LON 6    /* dddmm.mmmm -> degrees */
-#define KIND_RAW 7    /* a number, converted and range-checked in Python (date6; fields past 32) */
+ * tables and rules.KINDS, engine_compiled._field_specs): the operation, its range, the
+ * largest degrees of a ddmm field, and the allowed texts. */
 typedef struct {
-    uint8_t kind, nchoices, clen[4], pad[2]; /* pad[0]: keep where the field is (set by state_setup) */
+    uint8_t kind;       /* Python's code of the operation; OP_* once state_setup has mapped it */
+    uint8_t nchoices, clen[MAX_CHOICES];
+    uint8_t keep;       /* keep where the field is (set by state_setup: text, raw and absent fields) */
+    uint8_t pad;
     double lo, hi;      /* NaN: no bound */
-    uint64_t choice[4]; /* packed as pack_text packs (nchoices = 0: not checked here) */
+    double deg_max;     /* ddmm: the largest degrees (90 for latitudes, 180 for longitudes) */
+    uint64_t choice[MAX_CHOICES]; /* packed as pack_text packs (nchoices = 0: not checked here) */
 } FieldSpec;
 
-/* one data field [fs, fend): where it is, and its number or its packed text by its kind (the
- * other array is left as it was: it is not read for that field); *bad and *range get the
+/* one data field [fs, fend): where it is, and its number or its packed text by its operation
+ * (the other array is left as it was: it is not read for that field); *bad and *range get the
  * field's bit when it is not valid (not a number, not whole, not a choice) / out of range.
- * The conversions are those of tables._by_kind, operation for operation. */
+ * The conversions are those of tables._by_kind, operation for operation, with the limits of
+ * the configuration (cf). */
 static ALWAYS_INLINE void put_field(const unsigned char *d, Py_ssize_t size, Py_ssize_t fs, Py_ssize_t fend,
-                             const FieldSpec *fsp, uint32_t bit, double *V, uint64_t *P, uint32_t *O, uint16_t *Lf,
-                             uint32_t *bad, uint32_t *range) {
+                                    const FieldSpec *fsp, const Config *cf, uint32_t bit, double *V, uint64_t *P,
+                                    uint32_t *O, uint16_t *Lf, uint32_t *bad, uint32_t *range) {
     Py_ssize_t len = fend - fs;
     int wide = fs + 32 <= size;
     const int kind = fsp->kind;
-    if (fsp->pad[0]) { /* where it is: kept for text and unconverted fields only */
+    if (fsp->keep) { /* where it is: kept for text and unconverted fields only */
         *O = (uint32_t)fs;
         *Lf = (uint16_t)(len > 65535 ? 65535 : len);
     }
-    if (kind == KIND_TEXT) {
+    if (kind == OP_TEXT) {
         uint64_t w = len ? pack_text(d + fs, len, wide) : 0;
         *P = w;
         if (len && fsp->nchoices) {
@@ -538,20 +587,19 @@ static ALWAYS_INLINE void put_field(const unsigned char *d, Py_ssize_t size, Py_
             return;
         }
         switch (kind) {
-            case KIND_INT:
+            case OP_WHOLE:
                 if (v != floor(v)) *bad |= bit;
                 break;
-            case KIND_HMS: {
+            case OP_HMS: {
                 double h = floor(v / 10000.0), mi = floor(v / 100.0) - 100.0 * h;
                 double sec = v - 10000.0 * h - 100.0 * mi;
-                if (v < 0 || h > 23 || mi > 59 || sec >= 61) *range |= bit;
+                if (v < 0 || h > cf->hms_h || mi > cf->hms_m || sec >= cf->hms_s) *range |= bit;
                 v = 3600.0 * h + 60.0 * mi + sec;
                 break;
             }
-            case KIND_LAT:
-            case KIND_LON: {
+            case OP_DDMM: {
                 double a = fabs(v), deg = floor(a / 100.0), minutes = a - 100.0 * deg;
-                if (minutes >= 60.0 || v < 0 || deg > (kind == KIND_LAT ? 90 : 180)) *range |= bit;
+                if (minutes >= cf->ddmm_min || v < 0 || deg > fsp->deg_max) *range |= bit;
                 v = deg + minutes / 60.0;
                 break;
             }
@@ -607,22 +655,48 @@ static inline unsigned char xor_range(const unsigned char *d, Py_ssize_t from, P
     return r;
 }
 
-/* Everything one scan needs, taken from the Python arguments while holding the GIL; the scan
- * itself (run_state) uses no Python API, so it can run in a thread of its own. */
-enum { NB = 20 };
+/* The arrays a scan writes, as attributes of job.arrays: name, extent (per line: room; per
+ * position of a known telegram's line: capacity; per (field, position): n_fields x capacity;
+ * per telegram: its count), item size and numpy type. Exported as _scan.ARRAYS. */
+enum { EXT_LINE, EXT_POSITION, EXT_FIELD, EXT_CODE };
+static const char *const EXT_NAMES[4] = {"line", "position", "field", "code"};
+typedef struct {
+    const char *name;
+    int extent, itemsize;
+    const char *dtype;
+} ArraySpec;
+enum { A_STARTS, A_ENDS, A_S0, A_AEND, A_FLAGS, A_CODE, A_STAMPS, A_VALUES, A_PACKED, A_OFFSET, A_LENGTH,
+       A_NDATA, A_LINE_OF, A_EMPTY, A_BAD, A_RANGE, A_KFLAGS, A_COUNTS, A_BASE, NA };
+static const ArraySpec ARRAYS[NA] = {
+    {"starts", EXT_LINE, 8, "<i8"},         {"ends", EXT_LINE, 8, "<i8"},
+    {"s0", EXT_LINE, 8, "<i8"},             {"aend", EXT_LINE, 8, "<i8"},
+    {"flags", EXT_LINE, 1, "u1"},           {"code", EXT_LINE, 2, "<i2"},
+    {"stamps", EXT_LINE, 8, "<f8"},         {"values", EXT_FIELD, 8, "<f8"},
+    {"packed", EXT_FIELD, 8, "<u8"},        {"offset", EXT_FIELD, 4, "<u4"},
+    {"length", EXT_FIELD, 2, "<u2"},        {"ndata", EXT_POSITION, 2, "<i2"},
+    {"line_of", EXT_POSITION, 8, "<i8"},    {"empty_bits", EXT_POSITION, 4, "<u4"},
+    {"bad_bits", EXT_POSITION, 4, "<u4"},   {"range_bits", EXT_POSITION, 4, "<u4"},
+    {"known_flags", EXT_POSITION, 1, "u1"}, {"counts", EXT_CODE, 8, "<i8"},
+    {"base", EXT_CODE, 8, "<i8"},
+};
+
+/* Everything one scan needs, taken from the job while holding the GIL; the scan itself
+ * (run_state) uses no Python API, so it can run in a thread of its own. */
 typedef struct {
     Py_buffer buf;
     int have_buf;
-    Py_buffer v[NB];
+    Py_buffer v[NA];
     int nv;
-    PyObject *keep; /* the argument tuple: keeps the spec and template bytes alive */
+    Py_buffer caps_buf;
+    int have_caps;
+    Config cf; /* the configuration when the scan was set up */
     Specs sp;
     Spec *tmpl;
     Py_ssize_t n_tmpl;
     Slot *cache;
     Tmpl *ctm;
-    const unsigned char *nfields_of;
-    FieldSpec *specs; /* a copy, with pad[0] set */
+    unsigned char *nfields_of; /* a copy: each telegram's field count */
+    FieldSpec *specs;          /* a copy, with kind mapped to OP_* and keep set */
     int k, nf, stamp_mode, ncodes;
     Py_ssize_t n, cap;
     Py_ssize_t lines; /* the result: lines scanned (more than n: the count, nothing scanned) */
@@ -641,45 +715,159 @@ static void state_release(ScanState *S) {
     for (i = 0; i < S->nv; i++)
         if (S->v[i].obj) PyBuffer_Release(&S->v[i]);
     S->nv = 0;
+    if (S->have_caps) PyBuffer_Release(&S->caps_buf);
+    S->have_caps = 0;
     PyMem_RawFree(S->sp.address);
     PyMem_RawFree(S->sp.talker);
     PyMem_RawFree(S->sp.literal);
     PyMem_RawFree(S->sp.lead);
     PyMem_RawFree(S->tmpl);
     PyMem_RawFree(S->specs);
+    PyMem_RawFree(S->nfields_of);
     S->specs = NULL;
+    S->nfields_of = NULL;
     S->cache = NULL;
     S->ctm = NULL;
     S->tmpl = NULL;
     memset(&S->sp, 0, sizeof(S->sp));
     if (S->have_buf) PyBuffer_Release(&S->buf);
     S->have_buf = 0;
-    Py_CLEAR(S->keep);
 }
 
-static int state_setup(ScanState *S, PyObject *args) {
-    static const char *names[NB] = {"starts", "ends", "s0", "flags", "code", "stamps", "counts", "line_of",
-                                    "ndata", "vals", "packed", "off", "flen", "aend", "empty_bits", "bad_bits",
-                                    "caps", "base", "range_bits", "known_flags"};
-    PyObject *o_address, *o_talker, *o_literal, *o_lead, *o_templates;
-    PyObject *o[NB];
-    Py_ssize_t n_nfields = 0, n_specs = 0;
-    const char *specs_bytes = NULL;
-    int i;
-    memset(S, 0, sizeof(*S));
-    if (!PyArg_ParseTuple(args, "y*innniiy#y#OOOOOOOOOOOOOOOOOOOOOOOOO", &S->buf, &S->k, &S->n, &S->cap, &S->nf,
-                          &S->stamp_mode, &S->ncodes, &S->nfields_of, &n_nfields, &specs_bytes, &n_specs, &o_templates,
-                          &o_address, &o_talker, &o_literal, &o_lead, &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6],
-                          &o[7], &o[8], &o[9], &o[10], &o[11], &o[12], &o[13], &o[14], &o[15], &o[16],
-                          &o[17], &o[18], &o[19]))
+/* obj.name as a C integer (-1 with an exception set on failure: check PyErr_Occurred) */
+static Py_ssize_t attr_ssize(PyObject *obj, const char *name) {
+    Py_ssize_t v;
+    PyObject *o = PyObject_GetAttrString(obj, name);
+    if (!o) return -1;
+    v = PyNumber_AsSsize_t(o, PyExc_OverflowError);
+    Py_DECREF(o);
+    return v;
+}
+
+/* obj.name, which must be bytes: a copy of it in *out (*len bytes) */
+static int attr_bytes(PyObject *obj, const char *name, unsigned char **out, Py_ssize_t *len) {
+    PyObject *o = PyObject_GetAttrString(obj, name);
+    if (!o) return -1;
+    if (!PyBytes_Check(o)) {
+        PyErr_Format(PyExc_TypeError, "tables.%s must be bytes", name);
+        Py_DECREF(o);
         return -1;
+    }
+    *len = PyBytes_GET_SIZE(o);
+    *out = (unsigned char *)PyMem_RawMalloc((size_t)*len + 1);
+    if (!*out) {
+        Py_DECREF(o);
+        PyErr_NoMemory();
+        return -1;
+    }
+    memcpy(*out, PyBytes_AS_STRING(o), (size_t)*len);
+    Py_DECREF(o);
+    return 0;
+}
+
+/* obj.name read as a spec table (read_specs) */
+static int attr_specs(PyObject *obj, const char *name, Spec **out, Py_ssize_t *n, int with_code) {
+    int r;
+    PyObject *o = PyObject_GetAttrString(obj, name);
+    if (!o) return -1;
+    r = read_specs(o, out, n, with_code, name);
+    Py_DECREF(o);
+    return r;
+}
+
+/* the registry's tables from job.tables */
+static int setup_tables(ScanState *S, PyObject *tables) {
+    Py_ssize_t n_nfields = 0, n_specs = 0, i;
+    unsigned char *specs_bytes = NULL;
+    S->nf = (int)attr_ssize(tables, "n_fields");
+    if (S->nf == -1 && PyErr_Occurred()) return -1;
+    if (attr_bytes(tables, "fields_per_code", &S->nfields_of, &n_nfields) < 0) return -1;
+    S->ncodes = (int)(n_nfields > MAX_CODES ? MAX_CODES + 1 : n_nfields);
+    if (S->nf < 1 || S->nf > MAX_FIELDS || S->ncodes > MAX_CODES) {
+        PyErr_Format(PyExc_ValueError, "tables: %d fields of %zd telegrams (at most %d of %d)", S->nf, n_nfields,
+                     MAX_FIELDS, MAX_CODES);
+        return -1;
+    }
+    if (attr_bytes(tables, "field_specs", &specs_bytes, &n_specs) < 0) return -1;
+    S->specs = (FieldSpec *)specs_bytes;
+    if (n_specs != (Py_ssize_t)S->ncodes * S->nf * (Py_ssize_t)sizeof(FieldSpec)) {
+        PyErr_Format(PyExc_ValueError, "tables.field_specs: %zd bytes, %zd expected (%d telegrams of %d fields)",
+                     n_specs, (Py_ssize_t)S->ncodes * S->nf * (Py_ssize_t)sizeof(FieldSpec), S->ncodes, S->nf);
+        return -1;
+    }
+    for (i = 0; i < (Py_ssize_t)S->ncodes * S->nf; i++) {
+        int code = S->specs[i].kind, op;
+        if (code >= S->cf.n_codes) {
+            PyErr_Format(PyExc_ValueError, "tables.field_specs: operation code %d not configured", code);
+            return -1;
+        }
+        op = S->cf.op_of[code];
+        if (S->specs[i].nchoices > MAX_CHOICES) {
+            PyErr_Format(PyExc_ValueError, "tables.field_specs: %d choices (at most %d)", S->specs[i].nchoices,
+                         MAX_CHOICES);
+            return -1;
+        }
+        S->specs[i].kind = (uint8_t)op;
+        S->specs[i].keep = op == OP_TEXT || op == OP_RAW || op == OP_NONE;
+    }
+    if (attr_specs(tables, "address", &S->sp.address, &S->sp.n_address, 1) < 0 ||
+        attr_specs(tables, "talker", &S->sp.talker, &S->sp.n_talker, 1) < 0 ||
+        attr_specs(tables, "literal", &S->sp.literal, &S->sp.n_literal, 1) < 0 ||
+        attr_specs(tables, "lead", &S->sp.lead, &S->sp.n_lead, 1) < 0)
+        return -1;
+    return 0;
+}
+
+/* the arrays from job.arrays, each checked against ARRAYS for its item size and length */
+static int setup_arrays(ScanState *S, PyObject *arrays) {
+    int i;
+    for (i = 0; i < NA; i++) {
+        const ArraySpec *a = &ARRAYS[i];
+        Py_ssize_t items = a->extent == EXT_LINE ? S->n : a->extent == EXT_POSITION ? S->cap
+                           : a->extent == EXT_FIELD ? S->cap * S->nf : (Py_ssize_t)S->ncodes;
+        PyObject *o = PyObject_GetAttrString(arrays, a->name);
+        int r;
+        if (!o) return -1;
+        r = get_buf(o, &S->v[i], items * a->itemsize, a->itemsize, a->name);
+        Py_DECREF(o);
+        if (r < 0) return -1;
+        S->nv = i + 1;
+    }
+    S->base = (int64_t *)S->v[A_BASE].buf;
+    return 0;
+}
+
+static int state_setup(ScanState *S, PyObject *job) {
+    PyObject *o;
+    int i, r;
+    memset(S, 0, sizeof(*S));
+    if (!CONFIG.ready) {
+        PyErr_SetString(PyExc_RuntimeError, "the scanner is not configured (engine_compiled calls configure())");
+        return -1;
+    }
+    S->cf = CONFIG;
+    o = PyObject_GetAttrString(job, "buf");
+    if (!o) return -1;
+    r = PyObject_GetBuffer(o, &S->buf, PyBUF_SIMPLE);
+    Py_DECREF(o);
+    if (r < 0) return -1;
     S->have_buf = 1;
-    Py_INCREF(args);
-    S->keep = args;
-    if (S->nf < 1 || S->nf > MAX_FIELDS || S->n < 0 || S->cap < S->n || S->k < 0 || S->stamp_mode < 0 ||
-        S->stamp_mode > 2 || S->ncodes < 0 || S->ncodes > MAX_CODES || n_nfields != S->ncodes ||
-        n_specs != (Py_ssize_t)S->ncodes * S->nf * (Py_ssize_t)sizeof(FieldSpec)) {
-        PyErr_SetString(PyExc_ValueError, "bad sizes");
+    S->k = (int)attr_ssize(job, "prefix_spaces");
+    if (S->k == -1 && PyErr_Occurred()) return -1;
+    S->n = attr_ssize(job, "room");
+    if (S->n == -1 && PyErr_Occurred()) return -1;
+    S->cap = attr_ssize(job, "capacity");
+    if (S->cap == -1 && PyErr_Occurred()) return -1;
+    S->stamp_mode = (int)attr_ssize(job, "stamp_mode");
+    if (S->stamp_mode == -1 && PyErr_Occurred()) return -1;
+    o = PyObject_GetAttrString(job, "tables");
+    if (!o) return -1;
+    r = setup_tables(S, o);
+    Py_DECREF(o);
+    if (r < 0) return -1;
+    if (S->n < 0 || S->cap < S->n || S->k < 0 || S->stamp_mode < 0 || S->stamp_mode > 2) {
+        PyErr_Format(PyExc_ValueError, "bad sizes: room %zd, capacity %zd, prefix_spaces %d, stamp_mode %d", S->n,
+                     S->cap, S->k, S->stamp_mode);
         return -1;
     }
     /* the largest product below, 8 * cap * nf bytes, must not overflow (nf <= MAX_FIELDS) */
@@ -691,44 +879,30 @@ static int state_setup(ScanState *S, PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "chunk of 4 GiB or more");
         return -1;
     }
-    {
-        Py_ssize_t n = S->n, cap = S->cap, nf = S->nf;
-        /* per line (n): starts ends s0 flags code stamps aend; per position of a known telegram's
-         * line (cap: positions go up to the capacities' sum, not only up to n): line_of ndata
-         * and the masks and flags; per (field, position): vals packed off flen */
-        Py_ssize_t need[NB] = {8 * n, 8 * n, 8 * n, n, 2 * n, 8 * n, 8 * (Py_ssize_t)S->ncodes, 8 * cap, 2 * cap,
-                               8 * cap * nf, 8 * cap * nf, 4 * cap * nf, 2 * cap * nf, 8 * n, 4 * cap, 4 * cap,
-                               8 * (Py_ssize_t)S->ncodes, 8 * (Py_ssize_t)S->ncodes, 4 * cap, cap};
-        for (i = 0; i < NB; i++) {
-            if (i == 16 && o[i] == Py_None) continue; /* caps: None = exact counts */
-            if (get_buf(o[i], &S->v[i], need[i], names[i]) < 0) return -1;
-            S->nv = i + 1;
-        }
-        S->base = (int64_t *)S->v[17].buf;
-        if (o[16] != Py_None) {
-            int64_t tot = 0, *caps = (int64_t *)S->v[16].buf;
+    o = PyObject_GetAttrString(job, "arrays");
+    if (!o) return -1;
+    r = setup_arrays(S, o);
+    Py_DECREF(o);
+    if (r < 0) return -1;
+    o = PyObject_GetAttrString(job, "caps");
+    if (!o) return -1;
+    if (o != Py_None) { /* None: exact counts */
+        r = get_buf(o, &S->caps_buf, 8 * (Py_ssize_t)S->ncodes, 8, "caps");
+        Py_DECREF(o);
+        if (r < 0) return -1;
+        S->have_caps = 1;
+        {
+            int64_t tot = 0, *caps = (int64_t *)S->caps_buf.buf;
             for (i = 0; i < S->ncodes; i++) {
-                if (caps[i] < 0 || caps[i] > (int64_t)cap - tot) break; /* no sum past cap (nor overflow) */
+                if (caps[i] < 0 || caps[i] > (int64_t)S->cap - tot) break; /* no sum past cap (nor overflow) */
                 tot += caps[i];
             }
-            if (i == S->ncodes && tot <= cap) S->caps = caps; /* else: exact counts */
+            if (i == S->ncodes && tot <= S->cap) S->caps = caps; /* else: exact counts */
         }
+    } else {
+        Py_DECREF(o);
     }
-    if (read_specs(o_address, &S->sp.address, &S->sp.n_address) < 0 ||
-        read_specs(o_talker, &S->sp.talker, &S->sp.n_talker) < 0 ||
-        read_specs(o_literal, &S->sp.literal, &S->sp.n_literal) < 0 ||
-        read_specs(o_lead, &S->sp.lead, &S->sp.n_lead) < 0 || read_specs(o_templates, &S->tmpl, &S->n_tmpl) < 0)
-        return -1;
-    S->specs = (FieldSpec *)PyMem_RawMalloc((size_t)n_specs + 1);
-    if (!S->specs) {
-        PyErr_NoMemory();
-        return -1;
-    }
-    memcpy(S->specs, specs_bytes, (size_t)n_specs);
-    for (i = 0; i < S->ncodes * S->nf; i++) {
-        int kd = S->specs[i].kind;
-        S->specs[i].pad[0] = kd == KIND_TEXT || kd == KIND_RAW || kd == KIND_NONE;
-    }
+    if (attr_specs(job, "templates", &S->tmpl, &S->n_tmpl, 0) < 0) return -1;
     S->cache = (Slot *)PyMem_RawMalloc(CACHE * sizeof(Slot));
     S->ctm = (Tmpl *)PyMem_RawMalloc(sizeof(Tmpl) * (size_t)(S->n_tmpl ? S->n_tmpl : 1));
     if (!S->cache || !S->ctm) {
@@ -754,6 +928,7 @@ typedef struct {
     const int64_t *aend;
     const unsigned char *nfields_of;
     const FieldSpec *specs;
+    const Config *cf;
     double *vals;
     uint64_t *packed;
     uint32_t *off;
@@ -771,7 +946,8 @@ static inline void place_line(const PlaceCtx *X, Py_ssize_t ii, Py_ssize_t p, in
     const int nf = X->nf;
     const int nfc = X->nfields_of[cd] < nf ? X->nfields_of[cd] : nf;
     const FieldSpec *fsp = X->specs + (Py_ssize_t)cd * nf;
-    Py_ssize_t fe = (X->flags[ii] & FLAG_HAS_CK) ? X->ends[ii] - 3 : X->ends[ii], q = (Py_ssize_t)X->aend[ii];
+    const int has_ck = (X->flags[ii] & X->cf->has_ck) != 0;
+    Py_ssize_t fe = has_ck ? X->ends[ii] - 3 : X->ends[ii], q = (Py_ssize_t)X->aend[ii];
     int j, cnt = 0, last = 0;
     uint32_t em = 0, bm = 0, rm = 0, scratch = 0;
     X->line_of[p] = ii;
@@ -780,8 +956,8 @@ static inline void place_line(const PlaceCtx *X, Py_ssize_t ii, Py_ssize_t p, in
         Py_ssize_t fs = q + 1, fend = next_comma(d, fs, fe, size);
         if (cnt < nfc) {
             Py_ssize_t at = (Py_ssize_t)cnt * cap + p;
-            uint32_t bit = cnt < 32 ? 1u << cnt : 0;
-            put_field(d, size, fs, fend, &fsp[cnt], bit, X->vals + at, X->packed + at, X->off + at, X->flen + at,
+            uint32_t bit = cnt < MASK_BITS ? 1u << cnt : 0;
+            put_field(d, size, fs, fend, &fsp[cnt], X->cf, bit, X->vals + at, X->packed + at, X->off + at, X->flen + at,
                       bit ? &bm : &scratch, bit ? &rm : &scratch);
             if (fend == fs) em |= bit;
         }
@@ -792,22 +968,22 @@ static inline void place_line(const PlaceCtx *X, Py_ssize_t ii, Py_ssize_t p, in
     for (j = cnt; j < nfc; j++) { /* past the end of the sentence: empty */
         Py_ssize_t at = (Py_ssize_t)j * cap + p;
         int kind = fsp[j].kind;
-        if (kind == KIND_TEXT) {
+        if (kind == OP_TEXT) {
             X->packed[at] = 0;
         } else {
             X->vals[at] = NAN;
         }
-        if (fsp[j].pad[0]) {
+        if (fsp[j].keep) {
             X->off[at] = 0;
             X->flen[at] = 0;
         }
-        if (j < 32) em |= 1u << j;
+        if (j < MASK_BITS) em |= 1u << j;
     }
     X->emask[p] = em;
     X->bmask[p] = bm;
     X->rmask[p] = rm;
     {
-        int nd = (X->flags[ii] & FLAG_HAS_CK) ? cnt : last;
+        int nd = has_ck ? cnt : last;
         X->ndata[p] = (int16_t)(nd > 32767 ? 32767 : nd);
     }
 }
@@ -847,24 +1023,27 @@ static void run_state(ScanState *S) {
     {
         const unsigned char *d = (const unsigned char *)buf.buf;
         const Py_ssize_t size = buf.len;
-        int64_t *starts = (int64_t *)v[0].buf, *ends = (int64_t *)v[1].buf, *s0 = (int64_t *)v[2].buf;
-        uint8_t *flags = (uint8_t *)v[3].buf;
-        int16_t *code = (int16_t *)v[4].buf;
-        double *stamps = (double *)v[5].buf;
-        int64_t *counts = (int64_t *)v[6].buf, *line_of = (int64_t *)v[7].buf;
-        int16_t *ndata = (int16_t *)v[8].buf;
-        double *vals = (double *)v[9].buf;
-        uint64_t *packed = (uint64_t *)v[10].buf;
-        uint32_t *off = (uint32_t *)v[11].buf;
-        uint16_t *flen = (uint16_t *)v[12].buf;
-        int64_t *aend = (int64_t *)v[13].buf;
-        uint32_t *emask = (uint32_t *)v[14].buf, *bmask = (uint32_t *)v[15].buf, *rmask = (uint32_t *)v[18].buf;
-        uint8_t *kflags = (uint8_t *)v[19].buf;
+        int64_t *starts = (int64_t *)v[A_STARTS].buf, *ends = (int64_t *)v[A_ENDS].buf, *s0 = (int64_t *)v[A_S0].buf;
+        uint8_t *flags = (uint8_t *)v[A_FLAGS].buf;
+        int16_t *code = (int16_t *)v[A_CODE].buf;
+        double *stamps = (double *)v[A_STAMPS].buf;
+        int64_t *counts = (int64_t *)v[A_COUNTS].buf, *line_of = (int64_t *)v[A_LINE_OF].buf;
+        int16_t *ndata = (int16_t *)v[A_NDATA].buf;
+        double *vals = (double *)v[A_VALUES].buf;
+        uint64_t *packed = (uint64_t *)v[A_PACKED].buf;
+        uint32_t *off = (uint32_t *)v[A_OFFSET].buf;
+        uint16_t *flen = (uint16_t *)v[A_LENGTH].buf;
+        int64_t *aend = (int64_t *)v[A_AEND].buf;
+        uint32_t *emask = (uint32_t *)v[A_EMPTY].buf, *bmask = (uint32_t *)v[A_BAD].buf;
+        uint32_t *rmask = (uint32_t *)v[A_RANGE].buf;
+        uint8_t *kflags = (uint8_t *)v[A_KFLAGS].buf;
+        const uint8_t F_BLANK = S->cf.blank, F_LAYOUT_BAD = S->cf.layout_bad, F_HAS_CK = S->cf.has_ck;
+        const uint8_t F_CK_OK = S->cf.ck_ok;
         Py_ssize_t pos = 0;
         int c_;
         /* pass 1: lines, prefix and stamp, checksum, telegram code; with capacities per telegram
          * given (caps), each block of BLOCK_BYTES gets its pass 2 at once, while it is in cache */
-        PlaceCtx X0 = {d, size, cap, nf, ends, flags, aend, nfields_of, specs, vals, packed, off, flen,
+        PlaceCtx X0 = {d, size, cap, nf, ends, flags, aend, nfields_of, specs, &S->cf, vals, packed, off, flen,
                        emask, bmask, rmask, ndata, line_of, kflags};
         int64_t nxb[MAX_CODES];
         Py_ssize_t placed = 0, block_start = 0;
@@ -903,7 +1082,7 @@ static void run_state(ScanState *S) {
             ends[i_] = en;
             s = st;
             if (en == st) {
-                fl |= FLAG_BLANK;
+                fl |= F_BLANK;
             } else if (k > 0) {
                 int spaces = 0;
                 q = st;
@@ -930,20 +1109,20 @@ static void run_state(ScanState *S) {
                             stamp = template_stamp(d + b, &ctm[0], b + 8 * ctm[0].nwords <= size);
                     }
                 } else {
-                    fl |= FLAG_LAYOUT_BAD;
+                    fl |= F_LAYOUT_BAD;
                 }
             }
             s0[i_] = s;
             stamps[i_] = stamp;
             fe = en;
             aend[i_] = s;
-            if (!(fl & (FLAG_BLANK | FLAG_LAYOUT_BAD))) {
+            if (!(fl & (F_BLANK | F_LAYOUT_BAD))) {
                 Py_ssize_t L = en - s;
                 if (L >= 4 && (d[s] == '$' || d[s] == '!') && d[en - 3] == '*') {
                     int h1 = hexval(d[en - 2]), h2 = hexval(d[en - 1]);
                     if (h1 >= 0 && h2 >= 0) {
-                        fl |= FLAG_HAS_CK;
-                        if (xor_range(d, s + 1, en - 3, size) == (unsigned char)(h1 * 16 + h2)) fl |= FLAG_CK_OK;
+                        fl |= F_HAS_CK;
+                        if (xor_range(d, s + 1, en - 3, size) == (unsigned char)(h1 * 16 + h2)) fl |= F_CK_OK;
                         fe = en - 3;
                     }
                 }
@@ -977,11 +1156,11 @@ static void run_state(ScanState *S) {
     S->lines = lines;
 }
 
-static PyObject *scan(PyObject *self, PyObject *args) {
+static PyObject *scan(PyObject *self, PyObject *job) {
     ScanState S;
     Py_ssize_t lines;
     (void)self;
-    if (state_setup(&S, args) < 0) {
+    if (state_setup(&S, job) < 0) {
         state_release(&S);
         return NULL;
     }
@@ -1053,13 +1232,13 @@ static PyTypeObject JobType = {
     .tp_methods = job_methods,
 };
 
-static PyObject *start(PyObject *self, PyObject *args) {
+static PyObject *start(PyObject *self, PyObject *job) {
     JobObject *j;
     (void)self;
     j = PyObject_New(JobObject, &JobType);
     if (!j) return NULL;
     j->state = 0;
-    if (state_setup(&j->S, args) < 0) {
+    if (state_setup(&j->S, job) < 0) {
         j->state = 2;
         Py_DECREF(j); /* releases what was set up */
         return NULL;
@@ -1087,25 +1266,114 @@ static PyObject *count_lines(PyObject *self, PyObject *args) {
     return PyLong_FromSsize_t(count);
 }
 
+/* configure(ops, hms_limits, ddmm_minutes, flags, mask_fields, choices_max, choice_bytes):
+ * the tables of rules.py (scanner_config()); scans set up later use them. */
+static PyObject *configure(PyObject *self, PyObject *args, PyObject *kw) {
+    static char *kwlist[] = {"ops", "hms_limits", "ddmm_minutes", "flags", "mask_fields", "choices_max",
+                             "choice_bytes", NULL};
+    static const char *const flag_names[4] = {"blank", "layout_bad", "has_checksum", "checksum_ok"};
+    PyObject *ops, *flags, *fast;
+    Config C;
+    Py_ssize_t i, nops;
+    int mask_fields, choices_max, choice_bytes, seen = 0;
+    uint8_t *flag_of[4];
+    (void)self;
+    memset(&C, 0, sizeof(C));
+    if (!PyArg_ParseTupleAndKeywords(args, kw, "O(ddd)dO!iii", kwlist, &ops, &C.hms_h, &C.hms_m, &C.hms_s,
+                                     &C.ddmm_min, &PyDict_Type, &flags, &mask_fields, &choices_max, &choice_bytes))
+        return NULL;
+    if (mask_fields != MASK_BITS || choices_max < 0 || choices_max > MAX_CHOICES || choice_bytes < 0 ||
+        choice_bytes > MAX_CHOICE_BYTES) {
+        PyErr_Format(PyExc_ValueError,
+                     "the scanner has mask bits for %d fields and room for %d choices of %d bytes; configured: %d, "
+                     "%d, %d", MASK_BITS, MAX_CHOICES, MAX_CHOICE_BYTES, mask_fields, choices_max, choice_bytes);
+        return NULL;
+    }
+    fast = PySequence_Fast(ops, "ops must be a sequence of operation names");
+    if (!fast) return NULL;
+    nops = PySequence_Fast_GET_SIZE(fast);
+    if (nops > MAX_OP_CODES) {
+        Py_DECREF(fast);
+        PyErr_Format(PyExc_ValueError, "%zd operation codes (at most %d)", nops, MAX_OP_CODES);
+        return NULL;
+    }
+    for (i = 0; i < nops; i++) {
+        const char *name = PyUnicode_AsUTF8(PySequence_Fast_GET_ITEM(fast, i));
+        int op;
+        if (!name) {
+            Py_DECREF(fast);
+            return NULL;
+        }
+        for (op = 0; op < N_OPS; op++)
+            if (strcmp(name, OP_NAMES[op]) == 0) break;
+        if (op == N_OPS) {
+            PyErr_Format(PyExc_ValueError, "the compiled scanner has no field operation %R",
+                         PySequence_Fast_GET_ITEM(fast, i));
+            Py_DECREF(fast);
+            return NULL;
+        }
+        C.op_of[i] = (uint8_t)op;
+    }
+    C.n_codes = (int)nops;
+    Py_DECREF(fast);
+    flag_of[0] = &C.blank;
+    flag_of[1] = &C.layout_bad;
+    flag_of[2] = &C.has_ck;
+    flag_of[3] = &C.ck_ok;
+    for (i = 0; i < 4; i++) {
+        PyObject *v = PyDict_GetItemString(flags, flag_names[i]); /* borrowed */
+        long b = v ? PyLong_AsLong(v) : -1;
+        if (b == -1 && PyErr_Occurred()) return NULL;
+        if (b <= 0 || b > 128 || (b & (b - 1)) || (seen & b)) {
+            PyErr_Format(PyExc_ValueError, "flags[%s] must be a bit of its own in a byte (1, 2, 4, ... 128)",
+                         flag_names[i]);
+            return NULL;
+        }
+        seen |= (int)b;
+        *flag_of[i] = (uint8_t)b;
+    }
+    C.ready = 1;
+    CONFIG = C;
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
-    {"scan", scan, METH_VARARGS,
-     "scan(buf, prefix_spaces, n_lines (room), capacity, n_fields, stamp_mode, n_codes, fields_per_code, field_specs, templates, address, talker, "
-     "literal, lead, starts, ends, s0, flags, code, stamps, counts, line_of, ndata, vals, packed, off, flen, aend, "
-     "empty_bits, bad_bits, caps or None, base, range_bits, known_flags)"
-     " -> lines scanned"},
+    {"configure", (PyCFunction)(void (*)(void))configure, METH_VARARGS | METH_KEYWORDS,
+     "configure(ops, hms_limits, ddmm_minutes, flags, mask_fields, choices_max, choice_bytes): the tables of "
+     "rules.py (rules.scanner_config()), for the scans set up after it"},
+    {"scan", scan, METH_O,
+     "scan(job) -> lines scanned. job: an object with the attributes buf, prefix_spaces, room, capacity, "
+     "stamp_mode, templates (bytes), caps (None or int64 per telegram), tables (n_fields, fields_per_code, "
+     "field_specs, address, talker, literal, lead) and arrays (one per entry of ARRAYS), read once"},
     {"count_lines", count_lines, METH_VARARGS, "count_lines(buf) -> number of newlines (GIL released)"},
-    {"start", start, METH_VARARGS,
-     "start(same arguments as scan) -> Job: the scan runs in a thread of its own (no GIL); Job.wait() gives "
-     "the lines scanned. The arrays must not be touched until then. A result above n_lines (the room of the "
-     "arrays) means the chunk has that many lines and nothing was scanned."},
+    {"start", start, METH_O,
+     "start(job) -> Job: scan(job) in a thread of its own (no GIL); Job.wait() gives the lines scanned. The "
+     "arrays must not be touched until then. A result above job.room (the room of the per-line arrays) means "
+     "the chunk has that many lines and nothing was scanned."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_scan",
                                     "Compiled line splitter and number caster of the telegram reader.", -1,
                                     methods, NULL, NULL, NULL, NULL};
 
+/* ARRAYS as a tuple of (name, extent, numpy dtype) */
+static PyObject *arrays_table(void) {
+    int i;
+    PyObject *t = PyTuple_New(NA);
+    if (!t) return NULL;
+    for (i = 0; i < NA; i++) {
+        PyObject *e = Py_BuildValue("(sss)", ARRAYS[i].name, EXT_NAMES[ARRAYS[i].extent], ARRAYS[i].dtype);
+        if (!e) {
+            Py_DECREF(t);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(t, i, e);
+    }
+    return t;
+}
+
 PyMODINIT_FUNC PyInit__scan(void) {
-    PyObject *m;
+    PyObject *m, *arrays;
     {
         const uint32_t one = 1;
         unsigned char first;
@@ -1118,10 +1386,13 @@ PyMODINIT_FUNC PyInit__scan(void) {
     if (PyType_Ready(&JobType) < 0) return NULL;
     m = PyModule_Create(&module);
     if (!m) return NULL;
-    if (PyModule_AddIntConstant(m, "FLAG_BLANK", FLAG_BLANK) < 0 ||
-        PyModule_AddIntConstant(m, "FLAG_LAYOUT_BAD", FLAG_LAYOUT_BAD) < 0 ||
-        PyModule_AddIntConstant(m, "FLAG_HAS_CK", FLAG_HAS_CK) < 0 ||
-        PyModule_AddIntConstant(m, "FLAG_CK_OK", FLAG_CK_OK) < 0) {
+    arrays = arrays_table();
+    if (!arrays || PyModule_AddObject(m, "ARRAYS", arrays) < 0) { /* stolen only on success */
+        Py_XDECREF(arrays);
+        Py_DECREF(m);
+        return NULL;
+    }
+    if (PyModule_AddIntConstant(m, "FIELD_SPEC_SIZE", (long)sizeof(FieldSpec)) < 0) {
         Py_DECREF(m);
         return NULL;
     }

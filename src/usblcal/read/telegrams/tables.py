@@ -41,10 +41,11 @@ import polars as pl
 
 from .checks import check_number
 from .errors import printable
+from .rules import DDMM_MINUTES, HMS_LIMITS, KINDS, MASK_FIELDS, SCANNER_CONVERTS, field_masks, scanner_choices
 
 __all__ = [
-    "Field", "Telegram", "ReaderOptions", "Convention", "register_telegram", "TELEGRAMS", "telegram",
-    "parse_fields", "CastColumns", "ScannedFields", "tss2tate_bryant", "tate_bryant2tss",
+    "Field", "Telegram", "ReaderOptions", "Convention", "register_telegram", "TELEGRAMS", "telegram", "n_fields",
+    "parse_fields", "parse_pattern", "CastColumns", "ScannedFields", "tss2tate_bryant", "tate_bryant2tss",
     "FRAME_RAW", "FRAME_LEVELLED", "FRAME_NORTH_UP", "FRAME_GRID", "FRAME_GEODETIC",
 ]
 
@@ -54,9 +55,6 @@ FRAME_LEVELLED = 1   # head-up levelled: x starboard-horizontal, y forward-horiz
 FRAME_NORTH_UP = 2   # levelled and rotated by heading: x east, y north, z up (relative)
 FRAME_GRID = 3       # absolute: easting, northing in ReaderOptions.psimssb_utm_epsg, height (= -depth)
 FRAME_GEODETIC = 4   # absolute: latitude, longitude (degrees), height (= -depth)
-
-_KINDS = ("f", "i", "s", "hms", "lat", "lon", "hex", "date6", "signed")
-
 
 @dataclass(frozen=True)
 class Field:
@@ -77,8 +75,8 @@ class Field:
     choices: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
-        if self.kind not in _KINDS:
-            raise ValueError(f"field {self.name!r}: kind {self.kind!r} is not one of {_KINDS}")
+        if self.kind not in KINDS:
+            raise ValueError(f"field {self.name!r}: kind {self.kind!r} is not one of {tuple(KINDS)}")
 
 
 @dataclass(frozen=True)
@@ -216,6 +214,12 @@ def telegram(name: str) -> Telegram:
         raise KeyError(f"unknown telegram {name!r}; known: {sorted(TELEGRAMS)}") from None
 
 
+def n_fields() -> int:
+    """Data fields the readers keep per line: the longest registered telegram's, plus two
+    (the registry may have grown since import: asked at each read)."""
+    return max(len(t.fields) for t in TELEGRAMS.values()) + 2
+
+
 # ----------------------------------------------------------------------------- field parsing
 
 def _days(y: np.ndarray, m: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -342,36 +346,32 @@ class _Fields(dict):
         return dict.__contains__(self, name) or name in self._later
 
 
-_IN_C = ("f", "i", "hms", "lat", "lon")     # converted and checked by the scanner (fields below 32)
-
-
-def _c_choices(f: Field) -> bool:
-    """Whether the scanner checks this text field's choices (up to 4, of up to 8 ASCII bytes)."""
-    return bool(f.choices) and len(f.choices) <= 4 and all(len(c) <= 8 and c.isascii() for c in f.choices)
-
-
 def _parse_scanned(scanned: ScannedFields, t: Telegram, rows) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """:func:`parse_fields` on the compiled scanner's fields (rows: a slice or index array).
-    The first 32 fields come converted and checked (bit masks for bad_field, missing_field,
-    out_of_range), but for date6, hex and signed fields and long choice lists, which are
-    finished here as in the numpy path."""
+    The first MASK_FIELDS fields come converted and checked as :data:`rules.KINDS` says (bit
+    masks for bad_field, missing_field, out_of_range), but for the kinds the scanner leaves
+    to Python (date6, hex, signed) and long choice lists, which are finished here as in the
+    numpy path."""
     n = scanned.length[0][rows].shape[0]
-    f32 = t.fields[:32]
-    allbits = (1 << len(f32)) - 1
-    required = sum(1 << k for k, f in enumerate(f32) if f.required)
-    bad = {"bad_field": (scanned.bad_bits[rows] & allbits) != 0,
-           "missing_field": (scanned.empty_bits[rows] & required) != 0 if required else np.zeros(n, bool),
-           "out_of_range": (scanned.range_bits[rows] & allbits) != 0}
+    fm = t.fields[:MASK_FIELDS]
+    allbits = (1 << len(fm)) - 1
+    required = sum(1 << k for k, f in enumerate(fm) if f.required)
+    bad = field_masks(n)
+    bad["bad_field"] = (scanned.bad_bits[rows] & allbits) != 0
+    if required:
+        bad["missing_field"] = (scanned.empty_bits[rows] & required) != 0
+    bad["out_of_range"] = (scanned.range_bits[rows] & allbits) != 0
     vals = _Fields()
     for k, f in enumerate(t.fields):
-        in_c = k < 32
-        if f.kind in _IN_C:
+        in_masks = k < MASK_FIELDS
+        op = KINDS[f.kind].scanner
+        if op in SCANNER_CONVERTS:
             v = scanned.number(k, rows)
-            if in_c:
+            if in_masks:
                 vals[f.name] = v
                 continue
         elif f.kind == "s":
-            if in_c and (f.choices is None or _c_choices(f)):
+            if in_masks and (f.choices is None or scanner_choices(f)):
                 vals.later(f.name, scanned.text, k, rows)      # checked already: made if a converter asks
                 continue
             v = scanned.text(k, rows)
@@ -381,11 +381,11 @@ def _parse_scanned(scanned: ScannedFields, t: Telegram, rows) -> tuple[dict[str,
         elif f.kind == "signed":
             v = pl.Series(scanned.text(k, rows)).str.replace_all(" ", "", literal=True)
             v = v.cast(pl.Float64, strict=False).fill_null(np.nan).to_numpy()
-        else:                                     # date6: the number is in, the rest here
+        else:                                     # raw (date6): the number is in, the rest here
             v = scanned.number(k, rows)
-        number_checked = in_c and f.kind == "date6"
+        number_checked = in_masks and op == "raw"
         empty = None if number_checked else scanned.empty(k, rows)
-        vals[f.name] = _checked(f, v, empty, bad, number_checked=number_checked, required_checked=in_c)
+        vals[f.name] = _checked(f, v, empty, bad, number_checked=number_checked, required_checked=in_masks)
     return vals, bad
 
 
@@ -446,7 +446,7 @@ def parse_fields(frame: pl.DataFrame, t: Telegram, columns: list[str] | None = N
         short = {j for j in range(len(t.fields)) if (n_fields <= j).any()}
         if short:
             q = q.with_columns(pl.Series("__nf", n_fields))
-    bad = {"bad_field": np.zeros(n, bool), "missing_field": np.zeros(n, bool), "out_of_range": np.zeros(n, bool)}
+    bad = field_masks(n)
     vals: dict[str, np.ndarray] = {}
     if cast is not None and any(f.kind in ("hex", "signed") for f in t.fields):
         cast = None      # those kinds need their own parse: the per-telegram query
@@ -497,23 +497,37 @@ def parse_fields(frame: pl.DataFrame, t: Telegram, columns: list[str] | None = N
     return vals, bad
 
 
+def parse_pattern(addresses: pl.Series, t: Telegram) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """:func:`parse_fields` for a telegram split by its ``pattern`` (fixed width, e.g. TSS1):
+    ``addresses`` holds the sentences (up to the first comma); one that does not match is
+    ``bad_field``."""
+    g = addresses.str.extract_groups(t.pattern).struct.unnest()
+    vals, bad = parse_fields(g, t)
+    bad["bad_field"] = bad["bad_field"] | g.get_column(g.columns[0]).is_null().to_numpy()
+    return vals, bad
+
+
 def _by_kind(f: Field, v: np.ndarray, bad: dict[str, np.ndarray]) -> np.ndarray:
-    """Interpret a parsed number by its field kind (time of day, ddmm, date), flagging ranges."""
+    """Interpret a parsed number by its field kind's conversion (:data:`rules.KINDS`: time of
+    day, ddmm, date), flagging ranges. The compiled scanner does the same (``_scan.c``
+    put_field), operation for operation."""
     fin = np.isfinite(v)
-    if f.kind == "i":
+    kind = KINDS[f.kind]
+    if kind.conversion == "whole":
         bad["bad_field"] |= fin & (v != np.round(v))
-    elif f.kind == "hms":
+    elif kind.conversion == "hms":
+        h_max, mi_max, sec_end = HMS_LIMITS
         h = np.floor(v / 10000.0)
         mi = np.floor(v / 100.0) - 100.0 * h
         sec = v - 10000.0 * h - 100.0 * mi
-        bad["out_of_range"] |= fin & ((v < 0) | (h > 23) | (mi > 59) | (sec >= 61))
+        bad["out_of_range"] |= fin & ((v < 0) | (h > h_max) | (mi > mi_max) | (sec >= sec_end))
         return 3600.0 * h + 60.0 * mi + sec
-    elif f.kind in ("lat", "lon"):
+    elif kind.conversion == "ddmm":
         deg = np.floor(np.abs(v) / 100.0)
         minutes = np.abs(v) - 100.0 * deg
-        bad["out_of_range"] |= fin & ((minutes >= 60.0) | (v < 0) | (deg > (90 if f.kind == "lat" else 180)))
+        bad["out_of_range"] |= fin & ((minutes >= DDMM_MINUTES) | (v < 0) | (deg > kind.degrees_max))
         return deg + minutes / 60.0
-    elif f.kind == "date6":
+    elif kind.conversion == "ddmmyy":
         dd = np.floor(v / 10000.0)
         mm = np.floor(v / 100.0) - 100.0 * dd
         yy = v - 10000.0 * dd - 100.0 * mm
