@@ -71,6 +71,20 @@ def test_numbers_are_correctly_rounded_and_strict(engine):
     assert d.summary.bad == {"bad_field": len(NOT_NUMBERS)}
 
 
+@pytest.mark.parametrize("spaces", [1, 2])
+def test_logger_stamps_with_commas_same_on_both_engines(spaces):
+    """A logger stamp with commas (a layout whose time format has them) is read from the text of
+    the prefix by both engines. The numpy reader used to read it with its commas turned into
+    the field split's ';', and counted every such line bad_timestamp."""
+    from usblcal.read.telegrams.layouts import Layout
+    lay = Layout("custom", prefix_spaces=spaces, time_format="%Y,%m,%dT%H:%M:%S")
+    lead = "R1,a " if spaces == 2 else ""
+    text = "\n".join(f"{lead}2026,12,14T01:02:{s:02d} {w.sentence(f'GPHDT,{40 + s}.0,T')}" for s in range(5))
+    got = [read_log_text(text, ReadSettings(layout=lay, policy="skip", engine=e)) for e in ("compiled", "numpy")]
+    assert got[0].summary.records == {"HDT": 5} and got[0].summary.bad == {}
+    _same(*got)
+
+
 def test_last_reference_at_or_before_matches_searchsorted():
     from usblcal.read.telegrams.timing import _last_at_or_before
     rng = np.random.default_rng(7)

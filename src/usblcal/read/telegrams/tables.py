@@ -41,7 +41,8 @@ import polars as pl
 
 from .checks import check_number
 from .errors import printable
-from .rules import DDMM_MINUTES, HMS_LIMITS, KINDS, MASK_FIELDS, SCANNER_CONVERTS, field_masks, scanner_choices
+from . import rules
+from .rules import KINDS, MASK_FIELDS, SCANNER_CONVERTS, field_masks, scanner_choices
 
 __all__ = [
     "Field", "Telegram", "ReaderOptions", "Convention", "register_telegram", "TELEGRAMS", "telegram", "n_fields",
@@ -512,11 +513,11 @@ def _by_kind(f: Field, v: np.ndarray, bad: dict[str, np.ndarray]) -> np.ndarray:
     day, ddmm, date), flagging ranges. The compiled scanner does the same (``_scan.c``
     put_field), operation for operation."""
     fin = np.isfinite(v)
-    kind = KINDS[f.kind]
+    kind = rules.KINDS[f.kind]            # the table as it is now (the scanner is configured from it)
     if kind.conversion == "whole":
         bad["bad_field"] |= fin & (v != np.round(v))
     elif kind.conversion == "hms":
-        h_max, mi_max, sec_end = HMS_LIMITS
+        h_max, mi_max, sec_end = rules.HMS_LIMITS
         h = np.floor(v / 10000.0)
         mi = np.floor(v / 100.0) - 100.0 * h
         sec = v - 10000.0 * h - 100.0 * mi
@@ -525,7 +526,7 @@ def _by_kind(f: Field, v: np.ndarray, bad: dict[str, np.ndarray]) -> np.ndarray:
     elif kind.conversion == "ddmm":
         deg = np.floor(np.abs(v) / 100.0)
         minutes = np.abs(v) - 100.0 * deg
-        bad["out_of_range"] |= fin & ((minutes >= DDMM_MINUTES) | (v < 0) | (deg > kind.degrees_max))
+        bad["out_of_range"] |= fin & ((minutes >= rules.DDMM_MINUTES) | (v < 0) | (deg > kind.degrees_max))
         return deg + minutes / 60.0
     elif kind.conversion == "ddmmyy":
         dd = np.floor(v / 10000.0)
