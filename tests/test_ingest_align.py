@@ -4,8 +4,10 @@ import numpy as np
 import polars as pl
 import pytest
 
-from usblcal.align import (LineSplit, ProjectionSpec, bracket, interp_attitude, interp_heading, line_table,
+from ingest_sim import RATE, build_track, track_plan
+from usblcal.align import (UNASSIGNED, LineSplit, ProjectionSpec, bracket, interp_attitude, interp_heading, line_table,
                            make_projector, plot_lines, split_lines, utm_epsg, windows_lines)
+from usblcal.align.lines import REASONS, split_track
 from usblcal.frames import attitude2C_nb
 
 
@@ -100,3 +102,104 @@ def test_manual_windows_and_plot(tmp_path):
         windows_lines(t, pl.DataFrame({"line": ["a", "b"], "start": [0.0, 50.0], "end": [100.0, 150.0]}))
     out = plot_lines(tmp_path / "split.png", p, lab, np.array([0.0, 0.0]))
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _fixes(wander: float, crab: float, seed: int = 12, gnss_sigma: float = 0.02):
+    """A simulated continuous survey (tests/ingest_sim.py) sampled at 1 Hz: (t, p, kind, run)."""
+    rng = np.random.default_rng(seed)
+    xy, kind, run, _ = build_track(track_plan(wander, crab, rng), rng)
+    i = np.arange(int(RATE), xy.shape[0] - int(RATE), int(RATE))
+    p = xy[i] + rng.normal(0.0, gnss_sigma, (i.size, 2))
+    return i / RATE, p, kind[i], run[i]
+
+
+def _kept(split, kind, run):
+    """Per pass: (fraction of its fixes on the line most of them are on, that line, fixes of that line off the pass by kind)."""
+    out = {}
+    for lab in dict.fromkeys(run[kind == "pass"]):
+        m = (kind == "pass") & (run == lab)
+        got, n = np.unique(split.labels[m].astype(str), return_counts=True)
+        line = str(got[np.argmax(n)])
+        extra = (split.labels == line) & ~m
+        out[str(lab)] = (n.max() / m.sum(), line, {str(k): int((extra & (kind == k)).sum()) for k in np.unique(kind[extra])})
+    return out
+
+
+@pytest.mark.parametrize("wander,crab", [(4.5, 2.0), (3.0, 10.0), (0.3, 6.0)], ids=["wandering", "crabbing", "calm"])
+@pytest.mark.parametrize("seed", [12, 31])
+def test_auto_split_keeps_every_fix_of_each_pass(wander, crab, seed):
+    """Issue 12: a 5 deg band on the course of each fix cut a wandering track to pieces
+    (it kept 28 of 1,600 pass fixes here). Passes between turns keep (nearly) all their fixes;
+    turns, the loiter and the runs that never pass the transponder are left out, each
+    counted with its reason."""
+    t, p, kind, run = _fixes(wander, crab, seed)
+    split = split_track(t, p, np.zeros(2), depth=-300.0)
+    kept = _kept(split, kind, run)
+    assert [v[1] for v in kept.values()] == [f"L{k}" for k in range(1, 9)]        # one line per pass, in order
+    assert set(split.labels) == {UNASSIGNED} | {f"L{k}" for k in range(1, 9)}
+    for lab, (frac, line, extra) in kept.items():
+        assert frac >= 0.99, (lab, frac)
+        assert set(extra) <= {"turn"} and extra.get("turn", 0) <= 0.08 * (run == lab).sum(), (lab, extra)
+    # the loiter, the transits between passes and the runs that never pass are on no line
+    for k, why in (("loiter", "loiter"), ("transit", "no_pass"), ("no_pass", "no_pass")):
+        m = kind == k
+        assert not (split.labels[m] != UNASSIGNED).any(), k
+        assert np.mean(split.reasons[m] == why) > 0.95, (k, np.unique(split.reasons[m], return_counts=True))
+    turn = kind == "turn"
+    assert np.mean(split.reasons[turn] == "turn") > 0.85
+    # every fix is on a line or left out with one reason; the counts add up
+    c = split.counts()
+    assert set(c) <= set(REASONS) and sum(c.values()) == int((split.labels == UNASSIGNED).sum())
+    assert ((split.labels == UNASSIGNED) == (split.reasons != "")).all()
+    seg = split.segments
+    assert seg.get_column("fixes").sum() == t.size
+    assert (seg.get_column("first").to_numpy()[1:] == seg.get_column("last").to_numpy()[:-1] + 1).all()
+    sc = split.segment_counts()
+    assert sc["line"] == 8 and sc["loiter"] == 1 and sc["no_pass"] >= 2 and sc["turn"] >= 9
+    assert "8 lines" in split.describe() and "slow (loiter)" in split.describe()
+
+
+def test_old_band_split_drops_wandering_passes():
+    """The measurement behind the issue, on this simulation: 5 deg of course at the scale
+    of the fixes is wander, not a turn (a turn_angle that small over 50 m cuts it too)."""
+    t, p, kind, run = _fixes(4.5, 2.0)
+    strict = split_track(t, p, np.zeros(2), LineSplit(turn_angle=5.0), depth=-300.0)
+    assert min(v[0] for v in _kept(strict, kind, run).values()) < 0.9
+
+
+def test_auto_split_curves_circles_and_short_stretches():
+    """A gently curved line is a line (the seed's method takes curved tracks); a circle too
+    wide to be a turn is 'curved'; a tight circle is a turn; a line shorter than
+    min_length is 'short'. (Gaps between fixes separate them.)"""
+    ds = 2.0
+    s = np.arange(-300.0, 300.0, ds)
+    arc = np.column_stack([10.0 + 20.0 * (1 - (s / 300.0) ** 2), s])          # 20 m sagitta over 600 m
+    th = np.arange(0, 2 * np.pi, ds / 250.0)
+    wide = np.column_stack([400 + 250 * np.cos(th), 250 * np.sin(th)])          # R 250 m: 23 deg per 2 x 50 m
+    th2 = np.arange(0, 2 * np.pi, ds / 30.0)
+    tight = np.column_stack([400 + 30 * np.cos(th2), 30 * np.sin(th2)])
+    stub = np.column_stack([np.full(20, -5.0), np.arange(20) * ds - 20.0])     # 38 m over the transponder
+    p = np.vstack([arc, wide, tight, stub])
+    t = np.arange(p.shape[0], dtype=float)
+    for k in np.cumsum([arc.shape[0], wide.shape[0], tight.shape[0]]):        # gaps of 100 s between them
+        t[k:] += 100.0
+    split = split_track(t, p, np.zeros(2), LineSplit(max_offset=100.0))
+    n1, n2, n3 = arc.shape[0], wide.shape[0], tight.shape[0]
+    assert np.mean(split.labels[:n1] == "L1") > 0.99 and set(split.labels) == {"L1", UNASSIGNED}
+    wide_why = split.reasons[n1 + 30:n1 + n2 - 30]
+    assert np.mean(wide_why == "curved") > 0.95
+    assert np.mean(split.reasons[n1 + n2 + 10:n1 + n2 + n3 - 10] == "turn") > 0.95
+    assert (split.reasons[-20:] == "short").all()
+    # none of it silently dropped
+    assert sum(split.counts().values()) + int((split.labels == "L1").sum()) == t.size
+
+
+def test_a_gap_in_the_fixes_ends_a_stretch():
+    s = np.arange(-300.0, 300.0, 2.0)
+    p = np.column_stack([np.full(s.size, 5.0), s])
+    t = np.arange(s.size, dtype=float)
+    t[s > 100] += 60.0                          # 60 s without fixes 100 m past the transponder
+    split = split_track(t, p, np.zeros(2), LineSplit(max_offset=100.0))
+    assert (split.labels[s <= 100] == "L1").all() and (split.reasons[s > 100] == "no_pass").all()
+    assert split.segments.get_column("status").to_list() == ["line", "no_pass"]
+    assert (split_track(t, p, np.zeros(2), LineSplit(max_offset=100.0, max_gap=100.0)).labels == "L1").all()

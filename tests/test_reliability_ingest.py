@@ -583,21 +583,29 @@ def test_numeric_ingest_settings_are_checked_where_they_are_made():
     from usblcal.align.lines import LineSplit
     bad = [dict(max_gap=-1.0), dict(max_gap=float("nan")), dict(usbl_attitude_tol=-0.1), dict(ping_turnaround=-1e-3),
            dict(ping_turnaround=float("inf")), dict(depth_datum_height=float("nan")), dict(usbl_lever_arm=(0, 0, np.nan)),
-           dict(usbl_lever_arm=(1.0, 2.0)), dict(usbl_alignment=(0, 1e4, 0)), dict(split=LineSplit(course_tol=0.0)),
-           dict(split=LineSplit(min_length=-1.0)), dict(split=LineSplit(max_offset=float("nan"))),
-           dict(split=LineSplit(min_fixes=0)), dict(em3000=[("a.bin", 0.0, 0.0)]),
+           dict(usbl_lever_arm=(1.0, 2.0)), dict(usbl_alignment=(0, 1e4, 0)), dict(split="auto"),
+           dict(em3000=[("a.bin", 0.0, 0.0)]),
            dict(em3000=[("a.bin", float("nan"), 50.0)]), dict(transponder=101), dict(lines="auto-split")]
     for kw in bad:
         with pytest.raises(ValueError):
             IngestConfig(**kw)
     with pytest.raises(ValueError, match="max_gap"):
         IngestConfig(max_gap=-1)
+    for kw in (dict(turn_angle=0.0), dict(turn_angle=180.0), dict(turn_length=0.0), dict(min_length=-1.0),
+               dict(max_offset=float("nan")), dict(min_fixes=0), dict(min_aspect=0.5), dict(window=float("inf"))):
+        with pytest.raises(ValueError, match=next(iter(kw))):
+            LineSplit(**kw)
+    split = LineSplit()
+    split.min_length = -1.0                  # changed after it was made: checked again by the config
+    with pytest.raises(ValueError, match="split.min_length"):
+        IngestConfig(split=split)
 
 
 @pytest.mark.parametrize("opt,value", [
     ("--chunk-mb", "0"), ("--chunk-mb", "-1"), ("--chunk-mb", "nan"), ("--chunk-mb", "1e6"), ("--max-gap", "-1"),
     ("--max-gap", "inf"), ("--epsg", "0"), ("--epsg", "3826.5"), ("--psimssb-utm-epsg", "-3"),
-    ("--ptsax-transceiver-depth", "nan"), ("--depth-datum-height", "1e9"), ("--course-tol", "0"),
+    ("--ptsax-transceiver-depth", "nan"), ("--depth-datum-height", "1e9"), ("--turn-angle", "0"),
+    ("--turn-angle", "180"), ("--turn-length", "0"), ("--min-speed", "-1"), ("--min-aspect", "0.5"),
     ("--min-length", "-5"), ("--max-offset", "nan"), ("--usbl-lever-arm", "1,2,nan"), ("--usbl-alignment", "0,inf,0"),
     ("--ping-turnaround", "-0.1"), ("--stream", "GGA:latency=nan"), ("--stream", "HDT:max_gap=-1"),
     ("--stream", "GPGGA:latency=0.1"), ("--convention", "TSS1:roll_sign=2"), ("--convention", "PASHR:rol_sign=-1"),

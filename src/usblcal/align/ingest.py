@@ -11,7 +11,9 @@
    absolute fixes turned back into relative ones with the same navigation data, the lever
    arm and the alignment the system applied (the estimate is then *relative to that
    alignment*);
-6. split the survey into lines (:mod:`.lines`), automatically or by time windows.
+6. split the survey into lines (:mod:`.lines`), automatically (passes over the transponder
+   between turns; every fix left out is counted ``not_on_line:REASON``, REASON one of
+   :data:`.lines.REASONS`) or by time windows (``not_on_line:no_window``).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from ..read.telegrams import (FRAME_GEODETIC, FRAME_GRID, FRAME_LEVELLED, FRAME_
 from ..read.telegrams.checks import check_number, check_vector
 from ..read.telegrams.errors import printable
 from .interp import bracket, interp_attitude, interp_heading, interp_linear
-from .lines import UNASSIGNED, LineSplit, line_table, split_lines, windows_lines
+from .lines import REASONS, UNASSIGNED, LineSplit, line_table, split_track, windows_lines
 from .project import Projector, ProjectionSpec, make_projector
 
 __all__ = ["IngestConfig", "IngestResult", "ingest", "ingest_data", "PING_COLUMNS"]
@@ -89,12 +91,9 @@ class IngestConfig:
         self.depth_datum_height = check_number("depth_datum_height", self.depth_datum_height)
         self.usbl_lever_arm = check_vector("usbl_lever_arm", self.usbl_lever_arm, "lever_arm")
         self.usbl_alignment = check_vector("usbl_alignment", self.usbl_alignment, "alignment")
-        sp = self.split
-        for name, key in (("window", "window"), ("course_tol", "course_tol"), ("min_speed", "min_speed"),
-                          ("min_length", "min_length"), ("max_gap", "line_max_gap"), ("min_fixes", "min_fixes")):
-            check_number(f"split.{name}", getattr(sp, name), key)
-        if sp.max_offset is not None:
-            check_number("split.max_offset", sp.max_offset, "max_offset")
+        if not isinstance(self.split, LineSplit):
+            raise ValueError(f"split must be a LineSplit, not {self.split!r}")
+        self.split.check("split.")
         for i, item in enumerate(self.em3000):
             if not (isinstance(item, tuple) and len(item) == 3):
                 raise ValueError(f"em3000[{i}] must be (file, start epoch s, rate Hz), not {item!r}")
@@ -246,14 +245,18 @@ def ingest_data(data: LogData, config: IngestConfig) -> IngestResult:
     T_apx = np.median(T_i, axis=0)
     if isinstance(config.lines, pl.DataFrame):
         labels = windows_lines(t, config.lines)
+        summary.add_refused("not_on_line:no_window", t[labels == UNASSIGNED])
     elif config.lines == "none":
         labels = np.full(t.size, "L1", dtype=object)
     elif config.lines == "auto":
-        labels = split_lines(t, p, T_apx, config.split, depth=float(T_apx[2] - np.median(p[:, 2])))
+        split = split_track(t, p, T_apx, config.split, depth=float(T_apx[2] - np.median(p[:, 2])))
+        labels = split.labels
+        for reason in REASONS:
+            summary.add_refused(f"not_on_line:{reason}", t[split.reasons == reason])
+        summary.notes.append(split.describe())
     else:
         raise ValueError(f"lines must be 'auto', 'none' or a windows table, not {config.lines!r}")
     off = labels == UNASSIGNED
-    summary.add_refused("not_on_line", t[off])
     track = pl.DataFrame({"time": t, "line": labels.astype(str), "easting": p[:, 0], "northing": p[:, 1],
                           "height": p[:, 2], "heading": heading, "pitch": pitch, "roll": roll,
                           "x": r_t[:, 0], "y": r_t[:, 1], "z": r_t[:, 2]})

@@ -1,117 +1,292 @@
-"""Splitting a continuous survey into straight line runs, automatically or by time windows.
+"""Splitting a continuous survey into line passes over the transponder, automatically or by time windows.
 
-Automatic: the course over ground of the vessel track (smoothed over ``window`` s) must
-stay within ``course_tol`` degrees of the run's median course, at a speed of at least
-``min_speed``; a run is kept as a line when it is at least ``min_length`` m long and passes
-the transponder: its closest approach is within ``max_offset`` m and the transponder's
-along-track position lies inside the run. Manual: a table of (line, start, end) windows.
-Either way :func:`line_table` says what was found and :func:`plot_lines` draws it.
+Automatic (:func:`split_track`, docs/ingest.md "Line splitting"): the track (grid E, N of
+the antenna at each fix) is cut where the vessel is slow (a loiter: under ``min_speed``
+over ``window`` s) or the fixes have a time gap (over ``max_gap`` s). In each moving run,
+a fix is in a *turn* when the course over ground changes by more than ``turn_angle``
+between the ``turn_length`` metres of track before it and the ``turn_length`` metres
+after it: a sustained change of course, not the few degrees of a wandering track. The
+stretches between turns are straight-line fits; each grows into the turn on either side
+while the track stays within the corridor it wandered in along the stretch (so the fixes
+at a pass's ends are kept). A stretch is a line when it has ``min_fixes`` fixes, runs at
+least ``min_length`` m, is straight at its own scale (along-track extent at least
+``min_aspect`` times its cross-track spread) and passes the transponder: its course line
+comes within ``max_offset`` m of it and the transponder's along-track position lies
+inside the stretch. Every other fix is left out with one reason (:data:`REASONS`).
+Manual: a table of (line, start, end) windows. Either way :func:`line_table` says what was
+found and :func:`plot_lines` draws it.
 """
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
 import polars as pl
 
+from .. import _check
+from .._check import Range
 from .._io import atomic_path, png_metadata
-from ..frames import wrap_deg
 
-__all__ = ["LineSplit", "split_lines", "windows_lines", "read_windows", "line_table", "plot_lines",
-           "UNASSIGNED"]
+__all__ = ["LineSplit", "SPLIT_RANGES", "REASONS", "TrackSplit", "split_track", "split_lines", "windows_lines",
+           "read_windows", "line_table", "plot_lines", "UNASSIGNED"]
 
 #: Label of fixes on no line (they are left out of the survey table, and counted).
 UNASSIGNED = ""
 
+#: Why a fix is on no line (automatic split), in the order they are decided:
+#: loiter: slower than ``min_speed``; turn: in a sustained change of course; short: a
+#: stretch between turns with fewer than ``min_fixes`` fixes or shorter than ``min_length``;
+#: curved: a stretch not straight at its own scale (aspect under ``min_aspect``);
+#: no_pass: a straight stretch that does not pass the transponder (too far off, or it
+#: ends before the transponder's along-track position or starts after it).
+REASONS = ("loiter", "turn", "short", "curved", "no_pass")
+
+#: Plausible range of every :class:`LineSplit` setting (checked when one is made; the
+#: command line's options use the same ranges).
+SPLIT_RANGES: dict[str, Range] = {
+    "window": Range(0.0, 3600.0, lo_open=True, unit="s"),
+    "turn_angle": Range(0.0, 180.0, lo_open=True, hi_open=True, unit="deg"),
+    "turn_length": Range(0.0, 1e5, lo_open=True, unit="m"),
+    "min_speed": Range(0.0, 100.0, unit="m/s"),
+    "min_length": Range(0.0, 1e6, lo_open=True, unit="m"),
+    "min_aspect": Range(1.0, 1e6, unit=""),
+    "max_offset": Range(0.0, 1e6, lo_open=True, unit="m"),
+    "max_gap": Range(0.0, 86400.0, lo_open=True, unit="s"),
+    "min_fixes": Range(2, 1e9, integer=True),
+}
+
 
 @dataclass
 class LineSplit:
-    """Automatic splitting settings (see the module docstring)."""
+    """Automatic splitting settings (the module docstring; docs/ingest.md).
+
+    window: s over which speed is measured; turn_angle (deg) and turn_length (m): a turn
+    is a change of course over ground of more than turn_angle between the turn_length m of
+    track before a fix and the turn_length m after it (wander of up to about
+    turn_length x tan(turn_angle) / 4 across the course, 7 m by default, is not a turn);
+    min_speed (m/s): slower is a loiter; min_length (m), min_fixes and min_aspect (along-
+    track extent over cross-track spread): the least a line has; max_offset (m): the
+    farthest a line's course passes from the transponder (None: half the water depth);
+    max_gap (s): a longer gap between fixes ends a run. Checked against
+    :data:`SPLIT_RANGES` when made (ValueError naming the setting).
+    """
 
     window: float = 10.0
-    course_tol: float = 5.0
+    turn_angle: float = 30.0
+    turn_length: float = 50.0
     min_speed: float = 0.3
     min_length: float = 50.0
+    min_aspect: float = 5.0
     max_offset: float | None = None
     max_gap: float = 10.0
     min_fixes: int = 10
 
+    def __post_init__(self) -> None:
+        self.check()
 
-def _course(t: np.ndarray, p: np.ndarray, window: float) -> tuple[np.ndarray, np.ndarray]:
-    """Course over ground (deg clockwise from grid north) and speed (m/s), central difference
-    over +-window/2 seconds (interpolated track)."""
+    def check(self, prefix: str = "") -> None:
+        """Every setting in its :data:`SPLIT_RANGES` range, else ValueError naming ``prefix + name``."""
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name == "max_offset":
+                setattr(self, f.name, _check.optional_number(prefix + f.name, v, SPLIT_RANGES[f.name]))
+            else:
+                setattr(self, f.name, SPLIT_RANGES[f.name].check(prefix + f.name, v))
+
+
+@dataclass
+class TrackSplit:
+    """The automatic split of a track: per fix its ``labels`` ("L1", "L2", ... in time
+    order; UNASSIGNED off-line) and ``reasons`` ("" on a line, else one of :data:`REASONS`);
+    ``segments``: one row per stretch the track was cut into (first and last fix index,
+    fixes, ``status`` "line" or the reason, ``label``, along-track ``length`` m,
+    ``offset`` m of its course from the transponder, ``aspect``); ``max_offset``: the
+    limit used (m)."""
+
+    labels: np.ndarray
+    reasons: np.ndarray
+    segments: pl.DataFrame
+    max_offset: float
+
+    def counts(self) -> dict[str, int]:
+        """Fixes left out, by reason (only reasons that occur); they add up to the fixes on no line."""
+        return {r: int(n) for r in REASONS if (n := int(np.count_nonzero(self.reasons == r)))}
+
+    def segment_counts(self) -> dict[str, int]:
+        """Stretches by status ("line" and the reasons that occur)."""
+        st = self.segments.get_column("status").to_list()
+        return {k: st.count(k) for k in ("line",) + REASONS if k in st}
+
+    def describe(self) -> str:
+        """One line for the ingest summary: lines found and what was left out, by reason."""
+        sc, fc = self.segment_counts(), self.counts()
+        words = {"loiter": "slow (loiter)", "turn": "in turns", "short": "on short stretches",
+                 "curved": "on curved stretches", "no_pass": "on stretches not passing the transponder"}
+        left = [f"{fc[r]} {words[r]} ({sc.get(r, 0)} stretch{'es' if sc.get(r, 0) != 1 else ''})" for r in fc]
+        return (f"automatic line split: {sc.get('line', 0)} lines (max offset {self.max_offset:.1f} m); fixes left out: "
+                + (", ".join(left) if left else "none"))
+
+
+def _speed(t: np.ndarray, p: np.ndarray, window: float) -> np.ndarray:
+    """Speed over ground (m/s): central difference over +-window/2 s of the interpolated track."""
     lo = np.clip(t - window / 2, t[0], t[-1])
     hi = np.clip(t + window / 2, t[0], t[-1])
     de = np.interp(hi, t, p[:, 0]) - np.interp(lo, t, p[:, 0])
     dn = np.interp(hi, t, p[:, 1]) - np.interp(lo, t, p[:, 1])
-    dt = np.maximum(hi - lo, 1e-9)
-    return np.mod(np.rad2deg(np.arctan2(de, dn)), 360.0), np.hypot(de, dn) / dt
+    return np.hypot(de, dn) / np.maximum(hi - lo, 1e-9)
 
 
-def _straight_runs(t: np.ndarray, cog: np.ndarray, moving: np.ndarray, s: LineSplit) -> list[tuple[int, int]]:
-    """(start, stop) index ranges where the course stays within ``course_tol`` of the run's
-    running circular mean, moving, without time gaps. One pass over the fixes."""
-    runs = []
-    start = None
-    ss = cs = 0.0
-    c = np.deg2rad(cog)
-    for i in range(t.size):
-        if not moving[i]:
-            if start is not None:
-                runs.append((start, i))
-            start = None
-            continue
-        if start is not None:
-            ref = np.rad2deg(np.arctan2(ss, cs))
-            if abs(float(wrap_deg(cog[i] - ref))) > s.course_tol or t[i] - t[i - 1] > s.max_gap:
-                runs.append((start, i))
-                start = None
-        if start is None:
-            start, ss, cs = i, 0.0, 0.0
-        ss += np.sin(c[i])
-        cs += np.cos(c[i])
-    if start is not None:
-        runs.append((start, t.size))
-    return runs
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) index ranges where ``mask`` is True."""
+    d = np.diff(np.r_[0, mask.astype(np.int8), 0])
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+
+
+def _courses(p: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per fix of one moving run (N, 2): (the angle, deg from 0 to 180, between the chord over
+    the ``length`` m of track before the fix and the chord over the ``length`` m after it;
+    the local course over ground, rad clockwise from grid north, of the chord from
+    length / 10 m before the fix to length / 10 m after it). Near the run's ends, where one
+    of the long chords is shorter than length / 4, the angle of the nearest fix with both
+    is used (0 when there is none)."""
+    s = np.r_[0.0, np.cumsum(np.hypot(*np.diff(p, axis=0).T))]
+
+    def at(q):
+        q = np.clip(q, 0.0, s[-1])
+        return np.column_stack([np.interp(q, s, p[:, 0]), np.interp(q, s, p[:, 1])])
+    b = p - at(s - length)
+    f = at(s + length) - p
+    ang = np.degrees(np.arctan2(np.abs(b[:, 0] * f[:, 1] - b[:, 1] * f[:, 0]), (b * f).sum(axis=1)))
+    c = at(s + length / 10) - at(s - length / 10)
+    local = np.arctan2(c[:, 0], c[:, 1])
+    ok = np.minimum(np.hypot(*b.T), np.hypot(*f.T)) >= length / 4
+    if not ok.any():
+        return np.zeros(len(p)), local
+    i = np.flatnonzero(ok)
+    k = np.arange(len(p))
+    after = i[np.clip(np.searchsorted(i, k), 0, i.size - 1)]
+    before = i[np.clip(np.searchsorted(i, k) - 1, 0, i.size - 1)]
+    return ang[np.where(np.abs(before - k) < np.abs(after - k), before, after)], local
+
+
+def _fit(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centre and unit direction (oriented with the row order) of the total-least-squares line through h (N, 2)."""
+    c = h.mean(axis=0)
+    u = np.linalg.eigh((h - c).T @ (h - c))[1][:, 1]
+    return c, (-u if (h[-1] - h[0]) @ u < 0 else u)
+
+
+def _grow(p: np.ndarray, course: np.ndarray, a: int, b: int, lo: int, hi: int, margin: float) -> tuple[int, int]:
+    """Grow the stretch [a, b) of p into [lo, hi) while the track advances along the
+    stretch's fitted line, stays in its corridor (1.25 x the stretch's largest distance from
+    the line + 0.5 m) and its local ``course`` (rad) stays within the stretch's largest
+    departure from the line's direction + ``margin`` (deg)."""
+    c, u = _fit(p[a:b])
+    x = np.array([u[1], -u[0]])
+    q = p[lo:hi] - c
+    res, along = np.abs(q @ x), q @ u
+    dev = np.abs(np.degrees(np.angle(np.exp(1j * (course[lo:hi] - np.arctan2(u[0], u[1]))))))
+    width = 1.25 * float(res[a - lo:b - lo].max()) + 0.5
+    turn = float(dev[a - lo:b - lo].max()) + margin
+    ok = (res <= width) & (dev <= turn)
+    j = b
+    while j < hi and ok[j - lo] and along[j - lo] > along[j - 1 - lo]:
+        j += 1
+    i = a
+    while i > lo and ok[i - 1 - lo] and along[i - 1 - lo] < along[i - lo]:
+        i -= 1
+    return i, j
+
+
+def _measure(h: np.ndarray, transponder: np.ndarray) -> tuple[float, float, float, bool]:
+    """(along-track length, offset of the course from the transponder (positive: transponder
+    to port), aspect, the transponder's along-track position inside) of one stretch."""
+    c, u = _fit(h)
+    x = np.array([u[1], -u[0]])
+    along, across = (h - c) @ u, (h - c) @ x
+    length, spread = float(np.ptp(along)), float(np.ptp(across))
+    tp = float((transponder - c) @ u)
+    return length, float((c - transponder) @ x), length / spread if spread > 0 else np.inf, \
+        bool(along.min() <= tp <= along.max())
+
+
+def split_track(t: np.ndarray, p: np.ndarray, transponder: np.ndarray, settings: LineSplit | None = None,
+                depth: float | None = None) -> TrackSplit:
+    """Split the track into lines, every other fix with its reason (module docstring).
+
+    t: fix times (s, increasing); p: antenna positions (N, 2+) in the grid (E, N first);
+    transponder: its approximate position (E, N first, same grid); ``max_offset`` defaults
+    to half the water ``depth`` (m; the refraction rule of thumb), or 250 m without one.
+    """
+    s = settings or LineSplit()
+    s.check("split.")
+    t = np.asarray(t, float)
+    p = np.asarray(p, float)[:, :2]
+    tp = np.asarray(transponder, float)[:2]
+    n = t.size
+    max_off = s.max_offset if s.max_offset is not None else (0.5 * abs(depth) if depth else 250.0)
+    labels = np.full(n, UNASSIGNED, dtype=object)
+    reasons = np.full(n, "", dtype=object)
+    rows: list[dict] = []
+
+    def segment(a: int, b: int, status: str, label: str = "", length=np.nan, offset=np.nan, aspect=np.nan):
+        rows.append({"first": a, "last": b - 1, "fixes": b - a, "status": status, "label": label,
+                     "length": float(length), "offset": float(offset), "aspect": float(aspect)})
+        if status == "line":
+            labels[a:b] = label
+        else:
+            reasons[a:b] = status
+
+    if n:
+        moving = _speed(t, p, s.window) >= s.min_speed if n > 1 else np.zeros(1, bool)
+        for a, b in _runs(~moving):
+            segment(a, b, "loiter")
+        cut = np.r_[False, np.diff(t) > s.max_gap]
+        course = np.zeros(n)
+        k = 0
+        for ra, rb in _runs(moving):
+            bounds = np.r_[ra, ra + np.flatnonzero(cut[ra + 1:rb]) + 1, rb]
+            for lo, hi in zip(bounds[:-1], bounds[1:]):
+                change, local = _courses(p[lo:hi], s.turn_length)
+                course[lo:hi] = local
+                turn = change > s.turn_angle
+                stretches = [(lo + a, lo + b) for a, b in _runs(~turn)]
+                grown, floor = [], lo
+                for m, (a, b) in enumerate(stretches):
+                    ceil = stretches[m + 1][0] if m + 1 < len(stretches) else hi
+                    a, b = _grow(p, course, a, b, floor, ceil, s.turn_angle / 6) if b - a >= 2 else (a, b)
+                    grown.append((a, b))
+                    floor = b
+                edge = lo
+                for a, b in grown:
+                    if a > edge:
+                        segment(edge, a, "turn")
+                    edge = b
+                    length, offset, aspect, inside = _measure(p[a:b], tp) if b - a >= 2 else (0.0, np.nan, np.nan, False)
+                    if b - a < s.min_fixes or length < s.min_length:
+                        segment(a, b, "short", length=length, offset=offset, aspect=aspect)
+                    elif aspect < s.min_aspect:
+                        segment(a, b, "curved", length=length, offset=offset, aspect=aspect)
+                    elif abs(offset) > max_off or not inside:
+                        segment(a, b, "no_pass", length=length, offset=offset, aspect=aspect)
+                    else:
+                        k += 1
+                        segment(a, b, "line", f"L{k}", length, offset, aspect)
+                if hi > edge:
+                    segment(edge, hi, "turn")
+    schema = {"first": pl.Int64, "last": pl.Int64, "fixes": pl.Int64, "status": pl.String, "label": pl.String,
+              "length": pl.Float64, "offset": pl.Float64, "aspect": pl.Float64}
+    seg = pl.DataFrame(rows, schema=schema).sort("first")
+    return TrackSplit(labels, reasons, seg, float(max_off))
 
 
 def split_lines(t: np.ndarray, p: np.ndarray, transponder: np.ndarray, settings: LineSplit | None = None,
                 depth: float | None = None) -> np.ndarray:
-    """Line label per epoch ("L1", "L2", ...; UNASSIGNED off-line) from the track ``p`` (N, 2+).
-
-    ``transponder``: its approximate horizontal position; ``max_offset`` defaults to half
-    the water ``depth`` (the CASIUS rule for refraction) or 250 m.
-    """
-    s = settings or LineSplit()
-    t = np.asarray(t, float)
-    p = np.asarray(p, float)[:, :2]
-    labels = np.full(t.size, UNASSIGNED, dtype=object)
-    if t.size < 2:
-        return labels
-    max_off = s.max_offset if s.max_offset is not None else (0.5 * abs(depth) if depth else 250.0)
-    cog, speed = _course(t, p, s.window)
-    moving = speed >= s.min_speed
-    k = 0
-    for a, b in _straight_runs(t, cog, moving, s):
-        run = np.arange(a, b)
-        if run.size < s.min_fixes:
-            continue
-        c = np.deg2rad(cog[run])
-        med = np.arctan2(np.mean(np.sin(c)), np.mean(np.cos(c)))
-        u = np.array([np.sin(med), np.cos(med)])
-        x = np.array([u[1], -u[0]])
-        along = (p[run] - p[run[0]]) @ u
-        tp_along = float((transponder[:2] - p[run[0]]) @ u)
-        offset = float((transponder[:2] - p[run[0]]) @ x)
-        length = float(along.max() - along.min())
-        if length < s.min_length or abs(offset) > max_off or not (along.min() <= tp_along <= along.max()):
-            continue
-        k += 1
-        labels[run] = f"L{k}"
-    return labels
+    """Line label per epoch ("L1", "L2", ...; UNASSIGNED off-line): :func:`split_track`'s labels."""
+    return split_track(t, p, transponder, settings, depth).labels
 
 
 def read_windows(path: str | os.PathLike, *, comment_prefix: str | None = None) -> pl.DataFrame:

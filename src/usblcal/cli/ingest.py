@@ -16,13 +16,14 @@ import polars as pl
 
 from .._io import commit_outputs
 from ..align.ingest import IngestConfig, ingest
-from ..align.lines import LineSplit, plot_lines, read_windows
+from ..align.lines import SPLIT_RANGES, LineSplit, plot_lines, read_windows
 from ..align.project import ProjectionSpec
 from ..read.survey import SurveyError, survey_from_frame
 from ..read.telegrams import (ENGINES, TELEGRAMS, Convention, LogWarning, ReaderOptions, ReadSettings, StreamSettings,
                               layout)
 from ..read.telegrams.checks import LIMITS, check_date, check_number
-from ._args import add_comment_arg, as_output, comment_prefix, input_file, output_file, output_table, triple
+from ._args import (add_comment_arg, as_output, comment_prefix, input_file, number, output_file, output_table,
+                    triple)
 from ._output import write_table
 
 __all__ = ["register", "run", "config_from_args", "prepare", "paths"]
@@ -219,10 +220,24 @@ def register(sub):
                         "one-way time + this (default 0)")
     g = p.add_argument_group("lines")
     g.add_argument("--lines", default="auto", help="auto (default), none (one line) or a CSV of line,start,end")
-    g.add_argument("--course-tol", type=_in_range("course_tol"), default=5.0, help="auto split: course tolerance, deg")
-    g.add_argument("--min-length", type=_in_range("min_length"), default=50.0, help="auto split: shortest line, m")
-    g.add_argument("--max-offset", type=_in_range("max_offset"), help="auto split: farthest pass from the transponder, m "
-                   "(default half the depth)")
+    d = LineSplit()
+    g.add_argument("--turn-angle", "--course-tol", dest="turn_angle", type=number(SPLIT_RANGES["turn_angle"]),
+                   default=d.turn_angle, metavar="DEG",
+                   help=f"auto split: a turn is a change of course over ground of more than DEG between the "
+                        f"--turn-length of track before a fix and after it (default {d.turn_angle:g}; --course-tol "
+                        f"is its former name, once a band around each fix's course)")
+    g.add_argument("--turn-length", type=number(SPLIT_RANGES["turn_length"]), default=d.turn_length, metavar="M",
+                   help=f"auto split: the track length over which a turn's change of course is measured, m (default "
+                        f"{d.turn_length:g}; wander across the course up to about M x tan(DEG) / 4 is not a turn)")
+    g.add_argument("--min-speed", type=number(SPLIT_RANGES["min_speed"]), default=d.min_speed, metavar="M/S",
+                   help=f"auto split: slower (over {d.window:g} s) is a loiter, m/s (default {d.min_speed:g})")
+    g.add_argument("--min-length", type=number(SPLIT_RANGES["min_length"]), default=d.min_length, metavar="M",
+                   help=f"auto split: shortest line, m (default {d.min_length:g})")
+    g.add_argument("--min-aspect", type=number(SPLIT_RANGES["min_aspect"]), default=d.min_aspect, metavar="R",
+                   help=f"auto split: least along-track extent over cross-track spread of a line (default "
+                        f"{d.min_aspect:g})")
+    g.add_argument("--max-offset", type=number(SPLIT_RANGES["max_offset"]), metavar="M",
+                   help="auto split: farthest a line's course passes from the transponder, m (default half the depth)")
     g.add_argument("--lines-table", type=output_table, help="line table CSV (default OUT with .lines.csv)")
     g.add_argument("--lines-plot", type=output_file, help="line split PNG (default OUT with .lines.png)")
     add_comment_arg(p)
@@ -256,8 +271,9 @@ def config_from_args(args) -> IngestConfig:
     return IngestConfig(read=read, projection=proj, height=args.height, position_source=args.position_source,
                         heading_source=args.heading_source, attitude_source=args.attitude_source,
                         transponder=args.transponder, max_gap=args.max_gap, lines=lines,
-                        split=LineSplit(course_tol=args.course_tol, min_length=args.min_length,
-                                        max_offset=args.max_offset),
+                        split=LineSplit(turn_angle=args.turn_angle, turn_length=args.turn_length,
+                                        min_speed=args.min_speed, min_length=args.min_length,
+                                        min_aspect=args.min_aspect, max_offset=args.max_offset),
                         usbl_lever_arm=args.usbl_lever_arm, usbl_alignment=args.usbl_alignment,
                         depth_datum_height=args.depth_datum_height, em3000=args.em3000,
                         ping_turnaround=args.ping_turnaround)
