@@ -270,7 +270,7 @@ def track_plan(wander: float, crab: float, rng: np.random.Generator) -> list:
     return plan
 
 
-def build_track(plan: list, rng: np.random.Generator, speed: float = 2.5):
+def build_track(plan: list, rng: np.random.Generator, speed: float = 2.5, turn_radius: float = TURN_R):
     """Dense samples (RATE Hz) of the planned track: positions (relative to the transponder,
     (n, 2)), kind ("pass", "turn", "transit", "loiter", "no_pass"), run label and crab per sample."""
     pts, kind, label, crab = [], [], [], []
@@ -290,7 +290,7 @@ def build_track(plan: list, rng: np.random.Generator, speed: float = 2.5):
         else:
             a, c_in = item[1], item[2]
         if here is not None:              # the turn onto it
-            parts, _ = _dubins(here, course, a, c_in)
+            parts, _ = _dubins(here, course, a, c_in, turn_radius)
             for k, length, f in parts:
                 s = np.arange(rest, length, speed / RATE)
                 if s.size:

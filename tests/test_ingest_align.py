@@ -167,31 +167,51 @@ def test_old_band_split_drops_wandering_passes():
     assert min(v[0] for v in _kept(strict, kind, run).values()) < 0.9
 
 
-def test_auto_split_curves_circles_and_short_stretches():
-    """A gently curved line is a line (the seed's method takes curved tracks); a circle too
-    wide to be a turn is 'curved'; a tight circle is a turn; a line shorter than
-    min_length is 'short'. (Gaps between fixes separate them.)"""
+def test_auto_split_curves_circles_zigzags_and_short_stretches():
+    """A gently curved line is a line (the seed's method takes curved tracks); a circle is
+    cut into arcs of turn_angle (a wide one, 250 m) or is all turn (a tight one, 30 m), and
+    far from the transponder none of it is a line; a zigzag is turns and short legs; a line shorter than
+    min_length is 'short'. (Gaps of 100 s between them make each its own run.)"""
     ds = 2.0
     s = np.arange(-300.0, 300.0, ds)
     arc = np.column_stack([10.0 + 20.0 * (1 - (s / 300.0) ** 2), s])          # 20 m sagitta over 600 m
     th = np.arange(0, 2 * np.pi, ds / 250.0)
-    wide = np.column_stack([400 + 250 * np.cos(th), 250 * np.sin(th)])          # R 250 m: 23 deg per 2 x 50 m
+    wide = np.column_stack([600 + 250 * np.cos(th), 250 * np.sin(th)])
     th2 = np.arange(0, 2 * np.pi, ds / 30.0)
     tight = np.column_stack([400 + 30 * np.cos(th2), 30 * np.sin(th2)])
+    z = np.arange(-100.0, 100.0, ds / 2)
+    zigzag = np.column_stack([25.0 * np.sin(2 * np.pi * z / 50.0), z])          # 200 m, 50 m across, 65 deg
     stub = np.column_stack([np.full(20, -5.0), np.arange(20) * ds - 20.0])     # 38 m over the transponder
-    p = np.vstack([arc, wide, tight, stub])
+    parts = [arc, wide, tight, zigzag, stub]
+    p = np.vstack(parts)
     t = np.arange(p.shape[0], dtype=float)
-    for k in np.cumsum([arc.shape[0], wide.shape[0], tight.shape[0]]):        # gaps of 100 s between them
+    ends = np.cumsum([len(x) for x in parts])
+    for k in ends[:-1]:
         t[k:] += 100.0
     split = split_track(t, p, np.zeros(2), LineSplit(max_offset=100.0))
-    n1, n2, n3 = arc.shape[0], wide.shape[0], tight.shape[0]
-    assert np.mean(split.labels[:n1] == "L1") > 0.99 and set(split.labels) == {"L1", UNASSIGNED}
-    wide_why = split.reasons[n1 + 30:n1 + n2 - 30]
-    assert np.mean(wide_why == "curved") > 0.95
-    assert np.mean(split.reasons[n1 + n2 + 10:n1 + n2 + n3 - 10] == "turn") > 0.95
-    assert (split.reasons[-20:] == "short").all()
+    first = np.r_[0, ends[:-1]]
+    part = lambda m: slice(first[m], ends[m])                                   # noqa: E731
+    assert np.mean(split.labels[part(0)] == "L1") > 0.99 and set(split.labels) == {"L1", UNASSIGNED}
+    assert set(split.reasons[part(1)]) <= {"no_pass", "turn", "short"} and np.mean(split.reasons[part(1)] == "no_pass") > 0.8
+    assert np.mean(split.reasons[part(2)][10:-10] == "turn") > 0.95
+    assert set(split.reasons[part(3)]) == {"turn", "short"}              # turns and the short legs between
+    assert (split.reasons[part(4)] == "short").all()
     # none of it silently dropped
     assert sum(split.counts().values()) + int((split.labels == "L1").sum()) == t.size
+
+
+def test_a_stretch_not_straight_enough_is_curved():
+    """A bend of 28 deg is no turn, so a V of two 200 m legs is one stretch; its aspect (8)
+    makes it a line by default (5), 'curved' when min_aspect asks for 10."""
+    leg = np.arange(0.0, 200.0, 2.0)
+    c = np.deg2rad(14.0)
+    v = np.vstack([np.column_stack([-leg[::-1] * np.sin(c), -leg[::-1] * np.cos(c)]),
+                   np.column_stack([-leg[1:] * np.sin(c), leg[1:] * np.cos(c)])])
+    t = np.arange(v.shape[0], dtype=float)
+    assert (split_track(t, v, np.array([-20.0, 0.0]), LineSplit(max_offset=100.0)).labels == "L1").all()
+    bent = split_track(t, v, np.array([-20.0, 0.0]), LineSplit(max_offset=100.0, min_aspect=10.0))
+    assert (bent.reasons == "curved").all() and bent.segment_counts() == {"curved": 1}
+    assert 7.0 < bent.segments.get_column("aspect")[0] < 9.0
 
 
 def test_a_gap_in_the_fixes_ends_a_stretch():
@@ -203,3 +223,45 @@ def test_a_gap_in_the_fixes_ends_a_stretch():
     assert (split.labels[s <= 100] == "L1").all() and (split.reasons[s > 100] == "no_pass").all()
     assert split.segments.get_column("status").to_list() == ["line", "no_pass"]
     assert (split_track(t, p, np.zeros(2), LineSplit(max_offset=100.0, max_gap=100.0)).labels == "L1").all()
+
+
+def test_split_track_refuses_bad_input_and_takes_tiny_tracks():
+    t = np.arange(30.0)
+    p = np.column_stack([np.zeros(30), 2.0 * t - 30])
+    with pytest.raises(ValueError, match="must not decrease"):
+        split_track(t[::-1], p, np.zeros(2))
+    with pytest.raises(ValueError, match="finite"):
+        split_track(t, np.where(t[:, None] == 3, np.nan, p), np.zeros(2))
+    with pytest.raises(ValueError, match="30 fix times but 29"):
+        split_track(t, p[:-1], np.zeros(2))
+    with pytest.raises(ValueError, match="split.turn_angle"):
+        bad = LineSplit()
+        bad.turn_angle = float("nan")
+        split_track(t, p, np.zeros(2), bad)
+    assert split_track(t[:0], p[:0], np.zeros(2)).segments.height == 0
+    one = split_track(t[:1], p[:1], np.zeros(2))
+    assert one.reasons.tolist() == ["short"] and one.counts() == {"short": 1}
+
+
+def test_a_wide_turn_is_cut_like_a_tight_one():
+    """A turn of 150 m radius changes course by only 19 deg within 50 m, so the chords do
+    not see it; the course of the stretch sweeping through 180 deg still cuts it (before,
+    the whole track was one stretch, not straight, and both passes were lost)."""
+    s = np.arange(-400.0, 400.0, 2.5)
+    a = np.column_stack([np.full(s.size, -150.0), s])                            # north, 150 m west
+    th = np.arange(0.0, np.pi, 2.5 / 150.0)[1:]
+    turn = np.column_stack([-150.0 * np.cos(th), 400.0 + 150.0 * np.sin(th)])    # to the east, clockwise
+    b = np.column_stack([np.full(s.size, 150.0), -s])                            # south, 150 m east
+    p = np.vstack([a, turn, b])
+    p = p + np.random.default_rng(3).normal(0.0, 0.05, p.shape)
+    t = np.arange(p.shape[0], dtype=float)
+    split = split_track(t, p, np.zeros(2), LineSplit(max_offset=200.0))
+    n = s.size
+    assert (split.labels[:n] == "L1").all() and (split.labels[-n:] == "L2").all()
+    # each pass takes in at most turn_angle (30 deg) of the turn next to it; the rest is cut
+    # into arcs of 30 deg, which do not pass the transponder
+    on_turn = split.labels[n:n + turn.shape[0]]
+    assert (on_turn == "L1").sum() <= 32 and (on_turn == "L2").sum() <= 32 and (on_turn == UNASSIGNED).sum() >= 120
+    assert set(split.reasons[n:n + turn.shape[0]]) <= {"", "turn", "no_pass"}
+    tab = line_table(t, p, split.labels, np.zeros(2))
+    np.testing.assert_allclose(tab.get_column("course").to_list(), [0.0, 180.0], atol=3.0)

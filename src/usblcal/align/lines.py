@@ -20,6 +20,7 @@ found and :func:`plot_lines` draws it.
 from __future__ import annotations
 
 import os
+from collections import deque
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -145,31 +146,72 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
 
 
-def _courses(p: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per fix of one moving run (N, 2): (the angle, deg from 0 to 180, between the chord over
-    the ``length`` m of track before the fix and the chord over the ``length`` m after it;
-    the local course over ground, rad clockwise from grid north, of the chord from
-    length / 10 m before the fix to length / 10 m after it). Near the run's ends, where one
-    of the long chords is shorter than length / 4, the angle of the nearest fix with both
-    is used (0 when there is none)."""
+def _courses(p: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per fix of one moving run (N, 2), from its track (distances along the track):
+
+    - the angle (deg, 0 to 180) between the chord over the ``length`` m of track before the
+      fix and the chord over the ``length`` m after it (near the run's ends, where one of
+      them is shorter than length / 4, the angle of the nearest fix with both; 0 when there
+      is none);
+    - the course over ground (rad clockwise from grid north) of the chord from length / 2 m
+      before the fix to length / 2 m after it;
+    - the local course, of the chord from length / 10 m before the fix to length / 10 m after it.
+    """
     s = np.r_[0.0, np.cumsum(np.hypot(*np.diff(p, axis=0).T))]
 
     def at(q):
         q = np.clip(q, 0.0, s[-1])
         return np.column_stack([np.interp(q, s, p[:, 0]), np.interp(q, s, p[:, 1])])
+
+    def course(d):
+        c = at(s + d) - at(s - d)
+        return np.arctan2(c[:, 0], c[:, 1])
     b = p - at(s - length)
     f = at(s + length) - p
     ang = np.degrees(np.arctan2(np.abs(b[:, 0] * f[:, 1] - b[:, 1] * f[:, 0]), (b * f).sum(axis=1)))
-    c = at(s + length / 10) - at(s - length / 10)
-    local = np.arctan2(c[:, 0], c[:, 1])
     ok = np.minimum(np.hypot(*b.T), np.hypot(*f.T)) >= length / 4
-    if not ok.any():
-        return np.zeros(len(p)), local
-    i = np.flatnonzero(ok)
-    k = np.arange(len(p))
-    after = i[np.clip(np.searchsorted(i, k), 0, i.size - 1)]
-    before = i[np.clip(np.searchsorted(i, k) - 1, 0, i.size - 1)]
-    return ang[np.where(np.abs(before - k) < np.abs(after - k), before, after)], local
+    if ok.any():
+        i = np.flatnonzero(ok)
+        k = np.arange(len(p))
+        after = i[np.clip(np.searchsorted(i, k), 0, i.size - 1)]
+        before = i[np.clip(np.searchsorted(i, k) - 1, 0, i.size - 1)]
+        ang = ang[np.where(np.abs(before - k) < np.abs(after - k), before, after)]
+    else:
+        ang = np.zeros(len(p))
+    return ang, course(length / 2), course(length / 10)
+
+
+def _plateaus(course: np.ndarray, tol: float) -> list[tuple[int, int]]:
+    """Index ranges (start, stop) of ``course`` (rad, unwrapped along a stretch) that each
+    stay within a band of ``tol`` rad: the longest such range first, then the longest in
+    what is left either side of it, and so on (ranges shorter than 2 fixes are not kept)."""
+    n = course.size
+    if n < 2:
+        return []
+    if np.ptp(course) <= tol:
+        return [(0, n)]
+    best, lo = (0, 0), 0
+    top: deque[int] = deque()        # indices of the window's decreasing maxima and increasing minima
+    bottom: deque[int] = deque()
+    for j in range(n):
+        while top and course[top[-1]] <= course[j]:
+            top.pop()
+        top.append(j)
+        while bottom and course[bottom[-1]] >= course[j]:
+            bottom.pop()
+        bottom.append(j)
+        while course[top[0]] - course[bottom[0]] > tol:
+            lo += 1
+            if top[0] < lo:
+                top.popleft()
+            if bottom[0] < lo:
+                bottom.popleft()
+        if j + 1 - lo > best[1] - best[0]:
+            best = (lo, j + 1)
+    a, b = best
+    if b - a < 2:
+        return []
+    return _plateaus(course[:a], tol) + [(a, b)] + [(b + x, b + y) for x, y in _plateaus(course[b:], tol)]
 
 
 def _fit(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -181,17 +223,15 @@ def _fit(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _grow(p: np.ndarray, course: np.ndarray, a: int, b: int, lo: int, hi: int, margin: float) -> tuple[int, int]:
     """Grow the stretch [a, b) of p into [lo, hi) while the track advances along the
-    stretch's fitted line, stays in its corridor (1.25 x the stretch's largest distance from
-    the line + 0.5 m) and its local ``course`` (rad) stays within the stretch's largest
-    departure from the line's direction + ``margin`` (deg)."""
+    stretch's fitted line, stays in its corridor (twice the stretch's largest distance from
+    the line + 1 m) and its local ``course`` (rad) departs from the line's direction by
+    no more than it did along the stretch + ``margin`` (deg)."""
     c, u = _fit(p[a:b])
     x = np.array([u[1], -u[0]])
     q = p[lo:hi] - c
     res, along = np.abs(q @ x), q @ u
     dev = np.abs(np.degrees(np.angle(np.exp(1j * (course[lo:hi] - np.arctan2(u[0], u[1]))))))
-    width = 1.25 * float(res[a - lo:b - lo].max()) + 0.5
-    turn = float(dev[a - lo:b - lo].max()) + margin
-    ok = (res <= width) & (dev <= turn)
+    ok = (res <= 2.0 * float(res[a - lo:b - lo].max()) + 1.0) & (dev <= float(dev[a - lo:b - lo].max()) + margin)
     j = b
     while j < hi and ok[j - lo] and along[j - lo] > along[j - 1 - lo]:
         j += 1
@@ -213,6 +253,24 @@ def _measure(h: np.ndarray, transponder: np.ndarray) -> tuple[float, float, floa
         bool(along.min() <= tp <= along.max())
 
 
+def _stretches(p: np.ndarray, s: LineSplit) -> list[tuple[int, int]]:
+    """The stretches (start, stop) between the turns of one moving run p (N, 2), grown to
+    their ends; the fixes between them are in turns (a single fix is a stretch)."""
+    if len(p) < 2:
+        return [(0, len(p))]
+    change, smooth, local = _courses(p, s.turn_length)
+    found = []
+    for a, b in _runs(change <= s.turn_angle):           # between turns; then cut at wide turns
+        found += [(a + x, a + y) for x, y in _plateaus(np.unwrap(smooth[a:b]), np.deg2rad(s.turn_angle))]
+    out, floor = [], 0
+    for m, (a, b) in enumerate(found):
+        ceil = found[m + 1][0] if m + 1 < len(found) else len(p)
+        a, b = _grow(p, local, a, b, floor, ceil, s.turn_angle / 6)
+        out.append((a, b))
+        floor = b
+    return out
+
+
 def split_track(t: np.ndarray, p: np.ndarray, transponder: np.ndarray, settings: LineSplit | None = None,
                 depth: float | None = None) -> TrackSplit:
     """Split the track into lines, every other fix with its reason (module docstring).
@@ -227,6 +285,13 @@ def split_track(t: np.ndarray, p: np.ndarray, transponder: np.ndarray, settings:
     p = np.asarray(p, float)[:, :2]
     tp = np.asarray(transponder, float)[:2]
     n = t.size
+    if p.shape[0] != n:
+        raise ValueError(f"{n} fix times but {p.shape[0]} positions")
+    if not (np.isfinite(t).all() and np.isfinite(p).all() and np.isfinite(tp).all()):
+        raise ValueError("fix times, positions and the transponder position must be finite")
+    if n > 1 and np.any(np.diff(t) < 0):
+        k = int(np.flatnonzero(np.diff(t) < 0)[0])
+        raise ValueError(f"fix times must not decrease (fix {k + 1} at {t[k + 1]} s follows one at {t[k]} s)")
     max_off = s.max_offset if s.max_offset is not None else (0.5 * abs(depth) if depth else 250.0)
     labels = np.full(n, UNASSIGNED, dtype=object)
     reasons = np.full(n, "", dtype=object)
@@ -241,42 +306,31 @@ def split_track(t: np.ndarray, p: np.ndarray, transponder: np.ndarray, settings:
             reasons[a:b] = status
 
     if n:
-        moving = _speed(t, p, s.window) >= s.min_speed if n > 1 else np.zeros(1, bool)
-        for a, b in _runs(~moving):
-            segment(a, b, "loiter")
-        cut = np.r_[False, np.diff(t) > s.max_gap]
-        course = np.zeros(n)
         k = 0
-        for ra, rb in _runs(moving):
-            bounds = np.r_[ra, ra + np.flatnonzero(cut[ra + 1:rb]) + 1, rb]
-            for lo, hi in zip(bounds[:-1], bounds[1:]):
-                change, local = _courses(p[lo:hi], s.turn_length)
-                course[lo:hi] = local
-                turn = change > s.turn_angle
-                stretches = [(lo + a, lo + b) for a, b in _runs(~turn)]
-                grown, floor = [], lo
-                for m, (a, b) in enumerate(stretches):
-                    ceil = stretches[m + 1][0] if m + 1 < len(stretches) else hi
-                    a, b = _grow(p, course, a, b, floor, ceil, s.turn_angle / 6) if b - a >= 2 else (a, b)
-                    grown.append((a, b))
-                    floor = b
-                edge = lo
-                for a, b in grown:
-                    if a > edge:
-                        segment(edge, a, "turn")
-                    edge = b
-                    length, offset, aspect, inside = _measure(p[a:b], tp) if b - a >= 2 else (0.0, np.nan, np.nan, False)
-                    if b - a < s.min_fixes or length < s.min_length:
-                        segment(a, b, "short", length=length, offset=offset, aspect=aspect)
+        gaps = np.flatnonzero(np.diff(t) > s.max_gap) + 1
+        for ga, gb in zip(np.r_[0, gaps], np.r_[gaps, n]):          # runs without time gaps
+            moving = _speed(t[ga:gb], p[ga:gb], s.window) >= s.min_speed if gb - ga > 1 else np.ones(1, bool)
+            for a, b in _runs(~moving):
+                segment(ga + a, ga + b, "loiter")
+            for a, b in _runs(moving):
+                edge = ga + a
+                for c, d in _stretches(p[ga + a:ga + b], s):
+                    c, d = ga + a + c, ga + a + d
+                    if c > edge:
+                        segment(edge, c, "turn")
+                    edge = d
+                    length, offset, aspect, inside = _measure(p[c:d], tp) if d - c >= 2 else (0.0, np.nan, np.nan, False)
+                    if d - c < s.min_fixes or length < s.min_length:
+                        segment(c, d, "short", length=length, offset=offset, aspect=aspect)
                     elif aspect < s.min_aspect:
-                        segment(a, b, "curved", length=length, offset=offset, aspect=aspect)
+                        segment(c, d, "curved", length=length, offset=offset, aspect=aspect)
                     elif abs(offset) > max_off or not inside:
-                        segment(a, b, "no_pass", length=length, offset=offset, aspect=aspect)
+                        segment(c, d, "no_pass", length=length, offset=offset, aspect=aspect)
                     else:
                         k += 1
-                        segment(a, b, "line", f"L{k}", length, offset, aspect)
-                if hi > edge:
-                    segment(edge, hi, "turn")
+                        segment(c, d, "line", f"L{k}", length, offset, aspect)
+                if ga + b > edge:
+                    segment(edge, ga + b, "turn")
     schema = {"first": pl.Int64, "last": pl.Int64, "fixes": pl.Int64, "status": pl.String, "label": pl.String,
               "length": pl.Float64, "offset": pl.Float64, "aspect": pl.Float64}
     seg = pl.DataFrame(rows, schema=schema).sort("first")
