@@ -265,3 +265,19 @@ def test_a_wide_turn_is_cut_like_a_tight_one():
     assert set(split.reasons[n:n + turn.shape[0]]) <= {"", "turn", "no_pass"}
     tab = line_table(t, p, split.labels, np.zeros(2))
     np.testing.assert_allclose(tab.get_column("course").to_list(), [0.0, 180.0], atol=3.0)
+
+
+def test_cli_line_options_reach_the_split(tmp_path):
+    """--turn-angle (and its former name --course-tol), --turn-length, --min-speed,
+    --min-length, --min-aspect and --max-offset set the LineSplit; defaults are LineSplit's."""
+    from usblcal.cli import build_parser
+    from usblcal.cli.ingest import config_from_args
+    log = tmp_path / "a.log"
+    log.write_text("\n")
+    base = ["ingest", str(log), "--out", str(tmp_path / "s.csv")]
+    assert config_from_args(build_parser().parse_args(base)).split == LineSplit()
+    args = build_parser().parse_args(base + ["--turn-angle", "20", "--turn-length", "80", "--min-speed", "0.5",
+                                             "--min-length", "120", "--min-aspect", "8", "--max-offset", "90"])
+    assert config_from_args(args).split == LineSplit(turn_angle=20.0, turn_length=80.0, min_speed=0.5,
+                                                     min_length=120.0, min_aspect=8.0, max_offset=90.0)
+    assert config_from_args(build_parser().parse_args(base + ["--course-tol", "12"])).split.turn_angle == 12.0

@@ -1,20 +1,23 @@
 """Splitting a continuous survey into line passes over the transponder, automatically or by time windows.
 
 Automatic (:func:`split_track`, docs/ingest.md "Line splitting"): the track (grid E, N of
-the antenna at each fix) is cut where the vessel is slow (a loiter: under ``min_speed``
-over ``window`` s) or the fixes have a time gap (over ``max_gap`` s). In each moving run,
-a fix is in a *turn* when the course over ground changes by more than ``turn_angle``
-between the ``turn_length`` metres of track before it and the ``turn_length`` metres
-after it: a sustained change of course, not the few degrees of a wandering track. The
-stretches between turns are straight-line fits; each grows into the turn on either side
-while the track stays within the corridor it wandered in along the stretch (so the fixes
-at a pass's ends are kept). A stretch is a line when it has ``min_fixes`` fixes, runs at
-least ``min_length`` m, is straight at its own scale (along-track extent at least
-``min_aspect`` times its cross-track spread) and passes the transponder: its course line
-comes within ``max_offset`` m of it and the transponder's along-track position lies
-inside the stretch. Every other fix is left out with one reason (:data:`REASONS`).
-Manual: a table of (line, start, end) windows. Either way :func:`line_table` says what was
-found and :func:`plot_lines` draws it.
+the antenna at each fix; its course over ground, never the heading) is cut where the
+fixes have a time gap (over ``max_gap`` s) and where the vessel is slow (a loiter: under
+``min_speed`` over ``window`` s). In each moving run, a fix is in a *turn* when the course
+changes by more than ``turn_angle`` between the ``turn_length`` metres of track before it
+and the ``turn_length`` metres after it: a sustained change of course, not the few
+degrees of a wandering track. A stretch between turns whose course (over
++-turn_length / 2) still spans more than ``turn_angle`` (a turn too wide for the chords)
+is cut into the longest pieces whose course stays within that band. Each stretch then
+grows into the turns either side while the track advances along its fitted line, stays in
+the corridor it wandered in and keeps the course it had (so the fixes at a pass's ends are
+kept). A stretch is a line when it has ``min_fixes`` fixes, runs at least ``min_length``
+m, is straight at its own scale (along-track extent at least ``min_aspect`` times its
+cross-track spread) and passes the transponder: its course line comes within
+``max_offset`` m of it and the transponder's along-track position lies inside the
+stretch. Every other fix is left out with one reason (:data:`REASONS`). Manual: a table of
+(line, start, end) windows. Either way :func:`line_table` says what was found and
+:func:`plot_lines` draws it.
 """
 
 from __future__ import annotations
