@@ -1,8 +1,14 @@
-"""A continuous simulated survey written out as telegram logs (for the ingest end-to-end tests).
+"""Simulated surveys written out as telegram logs (for the ingest end-to-end tests).
 
-Truth is a function of time (straight lines over the transponder, wave motion), so every
-stream is sampled at its own rate: GGA+ZDA at 10 Hz, TSS1+HDT or PASHR at 50 Hz, $PSIMSSB
-(levelled, head-up) at 1 Hz, each line prefixed by a logger stamp.
+:func:`simulate_logs`: truth is a function of time (straight lines over the transponder,
+wave motion), so every stream is sampled at its own rate: GGA+ZDA at 10 Hz, TSS1+HDT or
+PASHR at 50 Hz, $PSIMSSB (levelled, head-up) at 1 Hz, each line prefixed by a logger stamp.
+
+:func:`simulate_track_logs`: one continuous track (:func:`track_plan`, :func:`build_track`)
+of eight passes wandering across their courses with the vessel crabbing, joined by turns,
+with a loiter, transits and runs that never pass the transponder, sampled at 20 Hz
+(GNSS 10 Hz, fixes 1 Hz, optional USBL noise from a seeded generator); its truth says
+what every fix is (``kind``) for the line-split tests.
 """
 
 from __future__ import annotations
