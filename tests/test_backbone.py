@@ -229,7 +229,7 @@ def test_chunked_normal_equations_give_the_same_fit():
 def test_parameter_names_say_their_units():
     assert PARAM_NAMES[:3] == ("alpha_rad", "beta_rad", "gamma_rad")
     assert OUTPUT_NAMES[:3] == ("alpha_deg", "beta_deg", "gamma_deg")
-    assert all(n.endswith(("_rad", "_m", "_s", "_scale")) for n in PARAM_NAMES)
+    assert all(n.endswith(("_rad", "_m", "_s", "_mps", "_scale")) for n in PARAM_NAMES)
     sc = seed_trial()
     est = LsqCalibrator().fit(simulate_survey(sc, np.random.default_rng(0)).survey, sc.transponder_n, sc.lever_arm_b)
     np.testing.assert_allclose(np.rad2deg(est.x_[:3]), est.misalignment_, rtol=1e-15)

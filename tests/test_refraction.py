@@ -325,7 +325,7 @@ def test_cli_simulate_and_calibrate_through_a_profile(tmp_path, capsys):
     assert blind["beta_deg"] - truth["beta_deg"] > 0.5 and blind["sound_speed"]["model"] is None
 
 
-def test_cli_refuses_fix_options_without_a_profile_and_lsq_with_one(tmp_path, capsys):
+def test_cli_refuses_fix_options_without_a_profile(tmp_path, capsys):
     out = tmp_path / "s.csv"
     assert main(["simulate", "--out", str(out), "--seed", "1", "--noise-free"]) == 0
     svp = tmp_path / "svp.csv"
@@ -334,8 +334,13 @@ def test_cli_refuses_fix_options_without_a_profile_and_lsq_with_one(tmp_path, ca
     capsys.readouterr()
     assert main(["calibrate", *args, "--array-sound-speed", "1540"]) == 2
     assert "--array-sound-speed need(s) --svp" in capsys.readouterr().err
-    assert main(["calibrate", *args, "--method", "lsq", "--svp", str(svp)]) == 2
-    assert "not yet available with --method lsq" in capsys.readouterr().err
+    for method in ("seed", "lsq"):
+        assert main(["calibrate", *args, "--method", method, "--fixes-raytraced"]) == 2
+        assert "--fixes-raytraced need(s) --svp" in capsys.readouterr().err
+    assert main(["calibrate", *args, "--method", "lsq", "--solve-array-sound-speed"]) == 2
+    assert "--solve-array-sound-speed needs --svp" in capsys.readouterr().err
+    assert main(["calibrate", *args, "--svp", str(svp), "--solve-array-sound-speed"]) == 2
+    assert "--solve-array-sound-speed: only for --method lsq" in capsys.readouterr().err
     with pytest.raises(SystemExit) as ei:
         main(["calibrate", *args, "--svp", str(svp), "--usbl-sound-speed", "99"])
     assert ei.value.code == 2

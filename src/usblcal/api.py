@@ -56,20 +56,18 @@ def calibrate(survey: Survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0), *, rol
     finite and plausible (``usblcal._check``).
     ``refraction``: how the USBL formed its fixes through the water column (a
     :class:`~usblcal.correct.refraction.FixModel` with the sound-velocity profile;
-    docs/sound-speed.md); the seed method only, for now."""
+    docs/sound-speed.md), for either method; with ``method="lsq"`` and ``pings`` but no
+    ``svp``, its profile serves the travel times too."""
     _check.choice("method", method, ("seed", "lsq"))
     transponder_n = _check.vector("transponder_n", transponder_n, _check.POSITION_N)
     lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)
-    if refraction is not None and method != "seed":
-        raise ValueError("the sound-speed model of the fixes (a profile for the fixes: --svp with the seed method) is "
-                         "not yet available with method 'lsq'; use the seed method, or run lsq without it (with "
-                         "pings, the profile serves their travel times)")
     if method == "lsq":
         given = [k for k, v in (("roll_from", roll_from), ("tol_deg", tol_deg)) if v is not None]
         if given:
             raise ValueError(f"{' and '.join(given)} apply to method='seed' only (the least squares' stop "
                              "criterion is its option tol)")
-        return _calibrate_lsq(survey, transponder_n, lever_arm_b, max_iter=max_iter, **lsq_options)
+        return _calibrate_lsq(survey, transponder_n, lever_arm_b, max_iter=max_iter, refraction=refraction,
+                              **lsq_options)
     if lsq_options:
         raise TypeError(f"options {sorted(lsq_options)} apply to method='lsq' only")
     est = SeedEstimator(roll_from="x" if roll_from is None else roll_from, tol_deg=1e-3 if tol_deg is None else tol_deg,
@@ -93,14 +91,22 @@ def _calibrate_lsq(survey: Survey, transponder_n, lever_arm_b, pings=None, svp=N
     its ping settings go in ``options``)."""
     if pings is not None:
         from .estimate.joint import JointCalibrator
-        est = JointCalibrator(**options).fit(survey, transponder_n, lever_arm_b, pings=pings, svp=svp,
+        model = options.get("refraction")
+        est = JointCalibrator(**options).fit(survey, transponder_n, lever_arm_b, pings=pings,
+                                             svp=svp if svp is not None or model is None else model.profile,
                                              surface_height=surface_height, transponder_id=transponder_id)
     else:
         est = LsqCalibrator(**options).fit(survey, transponder_n, lever_arm_b)
     r = est.result_
-    before = positioning_stats(survey, transponder_n, lever_arm_b, None)
     scaled = replace(survey, r_t=survey.r_t / r.range_scale)
-    after = positioning_stats(scaled, r.transponder_n, r.lever_arm_b, est.C_bt_, mask=r.used_mask)
+    if est.fix_model_ is None:
+        before = positioning_stats(survey, transponder_n, lever_arm_b, None)
+        after = positioning_stats(scaled, r.transponder_n, r.lever_arm_b, est.C_bt_, mask=r.used_mask)
+    else:   # both through the profile (as the seed method's): the fixes' straight-line equivalents
+        straight, sl = straight_line_survey(est.fix_model_, survey, transponder_n, lever_arm_b, None)
+        before = positioning_stats(straight, transponder_n, lever_arm_b, None, mask=sl.ok)
+        straight, sl = straight_line_survey(est.fix_model_, scaled, r.transponder_n, r.lever_arm_b, est.C_bt_)
+        after = positioning_stats(straight, r.transponder_n, r.lever_arm_b, est.C_bt_, mask=r.used_mask & sl.ok)
     return Calibration(result=r, estimator=est, before=before, after=after)
 
 

@@ -43,11 +43,16 @@ def register(sub):
     p.add_argument("--json", type=output_text, metavar="OUT",
                    help="write the result (docs/json-result.md) to OUT ('-': standard output)")
     seed_only.append(p.add_argument("--history", action="store_true", help="print every line's iteration history"))
-    seed_only += add_fix_model_args(p.add_argument_group(
-        "sound speed of the fixes (seed method; docs/sound-speed.md)",
-        "--svp SVP.csv is the one profile: with the seed method the fixes are modelled through it (ray "
-        "bending, face speed, range speed); with --method lsq --pings it serves the travel times"))
-    lsq_only = add_lsq_args(p)._group_actions + add_ping_args(p)._group_actions
+    fix_group = p.add_argument_group(
+        "sound speed of the fixes (docs/sound-speed.md)",
+        "--svp SVP.csv is the one profile: the fixes are modelled through it (ray bending, face speed, range "
+        "speed) by either method, and with --method lsq --pings it serves the travel times too")
+    add_fix_model_args(fix_group)
+    solve_face = fix_group.add_argument(
+        "--solve-array-sound-speed", action="store_true",
+        help="lsq: solve the true sound speed at the transceiver's face (m/s; started at --array-sound-speed or "
+             "the profile's speed at the transceiver); needs --svp")
+    lsq_only = add_lsq_args(p)._group_actions + add_ping_args(p)._group_actions + [solve_face]
     p.set_defaults(_seed_only=[(a.option_strings[-1], a.dest, a.default) for a in seed_only],
                    _lsq_only=[(a.option_strings[-1], a.dest, a.default) for a in lsq_only
                               if a.dest not in ("method", "svp", "surface_height", "svp_thin")])
@@ -65,10 +70,6 @@ def check_method_options(args) -> None:
             raise UsageError("--pings needs --method lsq (the seed's method uses fixes only)")
         raise UsageError(f"{', '.join(given)}: only for --method {'seed' if lsq else 'lsq'} "
                          f"(this run is --method {'lsq' if lsq else 'seed'})")
-
-
-def add_ping_args(p):
-    """calibrate --method lsq --pings: travel times in the joint fit (docs/box-in.md); returns the group."""
 
 
 def add_fix_model_args(g) -> list:
@@ -118,13 +119,13 @@ def add_ping_args(p):
     return g
 
 
-def ping_options(args) -> dict:
-    """JointCalibrator settings and data from the parsed options (empty without --pings)."""
+def ping_options(args, profile) -> dict:
+    """JointCalibrator settings and data from the parsed options (empty without --pings);
+    ``profile``: the one profile of --svp (None: none)."""
     if not getattr(args, "pings", None):
         return {}
     from ..read.pings import read_pings
-    from .boxin import read_profile
-    return dict(pings=read_pings(args.pings, comment_prefix=comment_prefix(args)), svp=read_profile(args), surface_height=args.surface_height,
+    return dict(pings=read_pings(args.pings, comment_prefix=comment_prefix(args)), svp=profile, surface_height=args.surface_height,
                 transponder_id=args.transponder_id, sound_model=args.model, speed_mps=args.sound_speed,
                 fit_bias=args.turnaround, bias_s=args.delay, fit_sound_speed=args.scale,
                 sigma_travel_time_s=args.sigma_travel_time)
@@ -187,24 +188,33 @@ def lsq_options(args) -> dict:
                 **(fit_options(args) if hasattr(args, "reject_sigma") else {}))
 
 
+def _read_profile(args):
+    """The one profile of --svp (thinned with --svp-thin), None without it (and without --pings)."""
+    if not (args.svp or getattr(args, "pings", None)):
+        return None
+    from .boxin import read_profile
+    return read_profile(args)
+
+
 def _run_lsq(args, survey) -> int:
+    from ..estimate.backbone import VarianceTest
     from ..report.lsq import correlation_table, parameter_table, residual_table
     from . import UsageError
-    given = [f"--{k.replace('_', '-')}" for k in _FIX_OPTIONS if getattr(args, k, None)]
-    if given or (args.svp and not args.pings):
-        raise UsageError(f"{', '.join(given) or '--svp'}: the sound-speed model of the fixes is not yet available with "
-                         f"--method lsq (use the seed method for it); with --method lsq the profile serves only the "
-                         f"travel times of --pings")
-    if args.svp:
-        print("note: with --method lsq the profile serves the travel times of --pings; the fixes are still modelled as "
-              "straight lines (the fix model is the seed method's for now: docs/sound-speed.md)")
-    cal = calibrate(survey, args.transponder, args.lever_arm, method="lsq", max_iter=args.max_iter, **lsq_options(args),
-                    **ping_options(args))
+    profile = _read_profile(args)
+    model = fix_model(args, profile)
+    if args.solve_array_sound_speed and model is None:
+        raise UsageError("--solve-array-sound-speed needs --svp SVP.csv (the profile the fixes were formed through)")
+    cal = calibrate(survey, args.transponder, args.lever_arm, method="lsq", max_iter=args.max_iter, refraction=model,
+                    array_sound_speed=args.solve_array_sound_speed, **lsq_options(args), **ping_options(args, profile))
     r = cal.result
-    print(f"usblcal calibrate: {args.survey}: {len(survey)} fixes in {len(r.lines)} line(s), method {r.method}")
+    print(f"usblcal calibrate: {args.survey}: {len(survey)} fixes in {len(r.lines)} line(s), method {r.method}"
+          + (f"; fixes through the profile {args.svp} ({len(profile)} samples)" if model is not None else ""))
     print()
     print(parameter_table(r.parameters, r.sigma))
     print(f"a-posteriori variance factor {r.variance_factor:.3f}, {r.iterations} iterations")
+    vt = r.variance_test
+    print(VarianceTest(**{k: vt[k] for k in ("chi2", "dof", "variance_factor", "p_upper", "p_lower", "alpha",
+                                              "verdict")}).summary())
     print()
     print(correlation_table(r.correlation_names, r.correlation))
     print()
@@ -214,7 +224,15 @@ def _run_lsq(args, survey) -> int:
         print(f"travel times of {rp['transponder_id']}: {rp['n_used']} pings used, {jp['total']} rejected"
               + (" (" + ", ".join(f"{k} {v}" for k, v in sorted(jp["by_reason"].items())) + ")" if jp["total"] else "")
               + f", residual RMS {rp['rms_s'] * 1e6:.1f} us")
+    _print_geometry(cal.estimator.geometry_check_, model is not None)
     return _finish(args, cal, survey, "Calibration")
+
+
+def _print_geometry(check, profile_given: bool) -> None:
+    print()
+    print("Refraction geometry (docs/sound-speed.md): where ray bending can bias the result"
+          + (" (modelled here: the fixes went through the profile)" if profile_given else ""))
+    print(check.table())
 
 
 def _finish(args, cal, survey, title: str) -> int:
@@ -247,10 +265,7 @@ def run(args) -> int:
     survey = read_survey(args.survey, levelled=args.levelled, comment_prefix=comment_prefix(args))
     if getattr(args, "method", "seed") == "lsq":
         return _run_lsq(args, survey)
-    profile = None
-    if args.svp:
-        from .boxin import read_profile
-        profile = read_profile(args)
+    profile = _read_profile(args)
     cal = calibrate(survey, args.transponder, args.lever_arm, roll_from=args.roll_from, tol_deg=args.tol,
                     max_iter=args.max_iter, refraction=fix_model(args, profile))
     r = cal.result
@@ -262,8 +277,5 @@ def run(args) -> int:
             print(iteration_table(ln))
             print()
     print(lines_table(r))
-    print()
-    print("Refraction geometry (docs/sound-speed.md): where ray bending can bias the result"
-          + (" (modelled here: the fixes went through the profile)" if profile is not None else ""))
-    print(cal.estimator.geometry_check_.table())
+    _print_geometry(cal.estimator.geometry_check_, profile is not None)
     return _finish(args, cal, survey, "Calibration (mean over lines)")

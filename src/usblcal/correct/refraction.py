@@ -55,7 +55,7 @@ from .soundspeed import Layers, eigenray, layers_of, mean_slowness_gradient, ray
 
 __all__ = ["FixModel", "PredictedFixes", "StraightLineFixes", "predict_fixes", "straight_line_fixes",
            "INVERSE_REASONS", "GeometryLimits", "LineBalance", "GeometryCheck", "geometry_check",
-           "straight_line_survey"]
+           "straight_line_survey", "survey_geometry_check", "LINE_MIN_ASPECT"]
 
 #: Why a measured fix has no straight-line equivalent (:attr:`StraightLineFixes.reason`).
 INVERSE_REASONS = {
@@ -194,6 +194,9 @@ class PredictedFixes:
     d_transceiver (N, 3, 3): d r_t / d p_tr_n.
     d_misalignment (N, 3, 3): d r_t / d (alpha, beta, gamma), per radian.
     d_array_speed (N, 3): d r_t / d c_f, per m/s (at fixed positions).
+    d_attitude (N, 3, 3): d r_t / d w, per radian, for a small rotation w of the body frame
+        about its own axes, C_nb -> C_nb (I + [w]x), at a fixed transceiver position (what a
+        change of heading, pitch or roll does besides moving the transceiver).
     """
 
     r_t: np.ndarray
@@ -204,11 +207,20 @@ class PredictedFixes:
     d_transceiver: np.ndarray | None = None
     d_misalignment: np.ndarray | None = None
     d_array_speed: np.ndarray | None = None
+    d_attitude: np.ndarray | None = None
 
 
-# Derivatives are carried as gradients over the 10 base variables
-# (T_E, T_N, T_U, p_E, p_N, p_U, alpha, beta, gamma, c_f).
-_NB = 10
+# Derivatives are carried as gradients over the 13 base variables
+# (T_E, T_N, T_U, p_E, p_N, p_U, alpha, beta, gamma, c_f, w_x, w_y, w_z).
+_NB = 13
+
+
+def _skew(a: np.ndarray) -> np.ndarray:
+    """[a]x (N, 3, 3) of vectors a (N, 3): [a]x b = a x b."""
+    S = np.zeros(a.shape[:-1] + (3, 3))
+    S[..., 0, 1], S[..., 0, 2], S[..., 1, 2] = -a[..., 2], a[..., 1], -a[..., 0]
+    S[..., 1, 0], S[..., 2, 0], S[..., 2, 1] = a[..., 2], -a[..., 1], a[..., 0]
+    return S
 
 
 def _unit(k: int, n: int) -> np.ndarray:
@@ -309,6 +321,8 @@ def predict_fixes(model: FixModel, transponder_n, p_tr_n, C_nb, misalignment_deg
     dC = misalignment_derivatives(*misalignment_deg)               # (3, 3, 3) per radian
     e_b = np.einsum("nji,nj->ni", Cn, e)                           # C_nb^T e
     G_v[:, :, 6:9] += np.einsum("kji,nj->nik", dC, e_b)            # dC_k^T C_nb^T e
+    # body rotation: v -> C_bt^T (I - [w]x) C_nb^T e = v + C_bt^T [e_b]x w
+    G_v[:, :, 10:13] += np.einsum("ji,njk->nik", C_bt, _skew(e_b))
     G_cs = sp.dcs[0][:, None] * G_za + sp.dcs[1][:, None] * G_zb + sp.dcs[2][:, None] * _unit(9, n)
     G_k = (G_cs - k[:, None] * G_cf) / sp.c_f[:, None]
     G_m = np.empty((n, 3, _NB))
@@ -321,6 +335,7 @@ def predict_fixes(model: FixModel, transponder_n, p_tr_n, C_nb, misalignment_deg
     G_r[~ok] = np.nan
     out.d_transponder, out.d_transceiver = G_r[:, :, 0:3], G_r[:, :, 3:6]
     out.d_misalignment, out.d_array_speed = G_r[:, :, 6:9], G_r[:, :, 9]
+    out.d_attitude = G_r[:, :, 10:13]
     return out
 
 
@@ -496,6 +511,9 @@ class LineBalance:
     port_fraction: float
     max_offset_m: float
     depth_m: float
+    #: a straight leg (its balance and side are judged); False: a circle, station or turn,
+    #: of which only the offsets count
+    straight: bool = True
 
     @property
     def max_offset_fraction(self) -> float:
@@ -504,7 +522,7 @@ class LineBalance:
     def to_dict(self) -> dict:
         return {"line": self.line, "n_fixes": self.n_fixes, "past_fraction": self.past_fraction, "past_m": self.past_m,
                 "before_m": self.before_m, "port_fraction": self.port_fraction, "max_offset_m": self.max_offset_m,
-                "depth_m": self.depth_m, "max_offset_fraction": self.max_offset_fraction}
+                "depth_m": self.depth_m, "max_offset_fraction": self.max_offset_fraction, "straight": self.straight}
 
 
 @dataclass
@@ -518,7 +536,7 @@ class GeometryCheck:
     limits: GeometryLimits = field(default_factory=GeometryLimits)
 
     def unbalanced(self) -> list[LineBalance]:
-        return [ln for ln in self.lines if abs(ln.past_fraction - 0.5) > self.limits.max_imbalance]
+        return [ln for ln in self.lines if ln.straight and abs(ln.past_fraction - 0.5) > self.limits.max_imbalance]
 
     def far(self) -> list[LineBalance]:
         return [ln for ln in self.lines if ln.max_offset_fraction > self.limits.max_offset_fraction]
@@ -537,8 +555,8 @@ class GeometryCheck:
                              f"{ln.past_m:.0f} m past)" for ln in unb[:3]) + (f" and {len(unb) - 3} more" if len(unb) > 3 else "")
             out.append(f"{len(unb)} line(s) do not run as far before the transponder as past it: {each}. No "
                        f"sound-velocity profile was given: ray bending tilts an unbalanced line's fixes and biases "
-                       f"pitch (and heading) with nothing to show it. Give the profile (--svp SVP.csv), or run each "
-                       f"line equally far either side of the transponder")
+                       f"pitch (and heading) by far more than the fit's own spread shows. Give the profile (--svp "
+                       f"SVP.csv), or run each line equally far either side of the transponder")
         far = self.far()
         if far:
             worst = max(far, key=lambda ln: ln.max_offset_fraction)
@@ -561,7 +579,8 @@ class GeometryCheck:
         head = f"{'line':<10} {'fixes':>6} {'past %':>7} {'before m':>9} {'past m':>8} {'port %':>7} {'max off m':>10} {'x depth':>8}"
         rows = [head, "-" * len(head)]
         for ln in self.lines:
-            flag = (" unbalanced" if abs(ln.past_fraction - 0.5) > self.limits.max_imbalance else "") + \
+            flag = ("" if ln.straight else " (not a line)") + \
+                   (" unbalanced" if ln.straight and abs(ln.past_fraction - 0.5) > self.limits.max_imbalance else "") + \
                    (" far" if ln.max_offset_fraction > self.limits.max_offset_fraction else "")
             rows.append(f"{ln.line:<10} {ln.n_fixes:>6} {100 * ln.past_fraction:>7.0f} {ln.before_m:>9.0f} {ln.past_m:>8.0f} "
                         f"{100 * ln.port_fraction:>7.0f} {ln.max_offset_m:>10.0f} {ln.max_offset_fraction:>8.2f}{flag}")
@@ -578,14 +597,17 @@ class GeometryCheck:
                 "one_sided": self.one_sided()}
 
 
-def geometry_check(lines, transponder_n, limits: GeometryLimits | None = None) -> GeometryCheck:
+def geometry_check(lines, transponder_n, limits: GeometryLimits | None = None,
+                   straight: set | None = None) -> GeometryCheck:
     """The refraction geometry of lines: ``lines`` maps labels to
     :class:`~usblcal.correct.course.LineGeometry` (the seed estimator's ``geometry_``);
     transponder_n (3,) in n. Along-track positions are measured from the closest approach on
-    each line's fitted course; across-track ones along its starboard axis."""
+    each line's fitted course; across-track ones along its starboard axis. ``straight``: the
+    labels of the legs that are lines (None: all); the others count for their offsets only."""
     T = np.asarray(transponder_n, dtype=float).reshape(3)
     out, side_sum, depth_sum, n_sum = [], 0.0, 0.0, 0
     for label, g in lines.items():
+        is_line = straight is None or label in straight
         dh = g.p_tr_n[:, :2] - T[:2]
         s = dh @ g.y_c_n[:2]                       # along the course from the closest approach
         across = -(dh @ g.x_c_n[:2])               # the transponder's offset to starboard of the transceiver
@@ -595,12 +617,46 @@ def geometry_check(lines, transponder_n, limits: GeometryLimits | None = None) -
                                past_m=float(max(s.max(), 0.0)) if n else 0.0,
                                before_m=float(max(-s.min(), 0.0)) if n else 0.0,
                                port_fraction=float((across < 0).mean()) if n else float("nan"),
-                               max_offset_m=float(np.hypot(dh[:, 0], dh[:, 1]).max()) if n else 0.0, depth_m=float(depth)))
-        side_sum += float(across.sum())
-        depth_sum += depth * n
-        n_sum += n
+                               max_offset_m=float(np.hypot(dh[:, 0], dh[:, 1]).max()) if n else 0.0, depth_m=float(depth),
+                               straight=is_line))
+        if is_line:
+            side_sum += float(across.sum())
+            depth_sum += depth * n
+            n_sum += n
     side = side_sum / depth_sum if depth_sum > 0 else 0.0
     return GeometryCheck(lines=out, side_fraction=side, limits=limits or GeometryLimits())
+
+
+#: a leg is straight (a line) when its along-track extent is at least this many times its
+#: across-track one (the same aspect as the verification's line legs, docs/verify.md)
+LINE_MIN_ASPECT = 5.0
+
+
+def survey_geometry_check(survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0),
+                          limits: GeometryLimits | None = None) -> GeometryCheck:
+    """:func:`geometry_check` of every leg of ``survey`` (any pattern: the least squares'):
+    each leg's course fitted as the seed method's (course.line_geometry) about the transponder
+    ``transponder_n`` (n) with the transceiver at p + C_nb l_b; a leg counts as a line when its
+    transceiver track is at least :data:`LINE_MIN_ASPECT` times longer than wide, and only
+    lines are judged for their balance and side (every leg for its offsets)."""
+    from .course import line_geometry
+    T = np.asarray(transponder_n, dtype=float).reshape(3)
+    lever = np.asarray(lever_arm_b, dtype=float).reshape(3)
+    geoms, lines = {}, set()
+    finite = np.all(np.isfinite(np.column_stack([survey.p_n, survey.heading, survey.pitch, survey.roll, survey.time])),
+                    axis=1)
+    for label, idx in survey.line_indices().items():
+        idx = idx[finite[idx]]
+        if len(idx) < 2:
+            continue
+        g = line_geometry(survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever,
+                          time=survey.time[idx])
+        geoms[label] = g
+        h = g.p_tr_n[:, :2]
+        along, across = np.ptp(h @ g.y_c_n[:2]), np.ptp(h @ g.x_c_n[:2])
+        if along >= LINE_MIN_ASPECT * across:
+            lines.add(label)
+    return geometry_check(geoms, T, limits, straight=lines)
 
 
 def straight_line_survey(model: FixModel, survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0), C_bt=None):

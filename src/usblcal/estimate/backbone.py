@@ -54,6 +54,15 @@ data-scaled threshold) is the final estimate and its covariance is the sandwich
 H^-1 G H^-1 of the M-estimator (H the Hessian of the robust cost, G the outer product of
 its gradients), which stays honest when the residuals are not Gaussian.
 
+**Is the fit consistent with the stated noise?** Every solve tests the a-posteriori variance
+factor: if the noise model were right, chi^2 (the sum of the squared whitened residuals of the
+kept items, at their a-priori sigmas) would be a chi-square with m - P degrees of freedom. The
+test (:class:`VarianceTest`, :data:`VARIANCE_TEST_ALPHA`) gives the probability of a chi^2 at
+least as large (``p_upper``) and at most as small (``p_lower``); below the level, the fit is
+flagged in words (:func:`fit_warnings`) with the likely causes its blocks name
+(:attr:`ResidualBlock.misfit_causes`). With several observation types each is tested too, on
+its own chi^2_b and redundancy r_b.
+
 **Results**: :func:`uncertainty` (covariance, sigmas, correlations in output units),
 :func:`rejection_counts`, :func:`parameter_warnings` and :func:`fit_warnings`.
 """
@@ -70,7 +79,8 @@ from . import _checks
 
 __all__ = ["LOSSES", "SCALE_FLOOR", "WARN_SIGMA", "Param", "ParameterSpace", "ResidualBlock", "PriorBlock",
            "SolveSettings", "FitOptions", "Solution", "Uncertainty", "solve", "normal_equations", "invert_information",
-           "uncertainty", "rejection_counts", "parameter_warnings", "fit_warnings", "robust_spread", "robust_rho"]
+           "uncertainty", "rejection_counts", "parameter_warnings", "fit_warnings", "robust_spread", "robust_rho",
+           "VARIANCE_TEST_ALPHA", "VarianceTest", "variance_test", "variance_warnings"]
 
 #: The robust losses, in one order for every estimator ("linear": plain least squares).
 LOSSES = ("huber", "cauchy", "linear")
@@ -87,7 +97,7 @@ _RESOLVABLE = 1e-6      # a chi^2 decrease the cost need not resolve (a milliont
 #: Default bounds above which a parameter's 1-sigma (output units) is reported as poorly
 #: determined, by the parameter's kind.
 WARN_SIGMA = {"angle_deg": 0.05, "transponder_m": 0.5, "range_scale": 0.002, "sound_speed_scale": 0.002,
-              "lever_m": 0.5, "latency_s": 0.005, "travel_time_bias_s": 0.001}
+              "lever_m": 0.5, "latency_s": 0.005, "travel_time_bias_s": 0.001, "array_sound_speed_mps": 1.0}
 
 
 # --------------------------------------------------------------------------- parameters
@@ -159,6 +169,9 @@ class ResidualBlock:
     n = 0
     reject_advice = "check the noise model and the data"
     bad_reason = "invalid"
+    #: what can make this block's residuals larger than its noise model allows (words for the
+    #: chi-square flag of :func:`fit_warnings`; an estimator may set its own per instance)
+    misfit_causes: tuple = ("a noise model more optimistic than the data",)
 
     def residuals(self, x: np.ndarray, idx: np.ndarray | None = None, jac: bool = True,
                   cols: Sequence[int] | None = None) -> tuple[np.ndarray, np.ndarray | None]:
@@ -458,6 +471,69 @@ def invert_information(A: np.ndarray) -> tuple[np.ndarray, bool]:
     return inv / np.outer(d, d), singular
 
 
+# ------------------------------------------------------------------ the variance test
+#: Significance level of the chi-square test of the variance factor, each tail.
+VARIANCE_TEST_ALPHA = 1e-3
+
+
+@dataclass(frozen=True)
+class VarianceTest:
+    """The chi-square test of an a-posteriori variance factor (module docstring).
+
+    chi2: sum of the squared whitened residuals (a-priori sigmas) of the kept items; dof: its
+    degrees of freedom (m - P, or a type's redundancy r_b); variance_factor: chi2 / dof;
+    p_upper, p_lower: P(X >= chi2), P(X <= chi2) for X a chi-square with dof degrees of
+    freedom (None without redundancy); alpha: the level of each tail; verdict: "consistent",
+    "too_large" (p_upper < alpha: the residuals are larger than the noise model allows),
+    "too_small" (p_lower < alpha: the a-priori sigmas are pessimistic) or "no_redundancy".
+    """
+
+    chi2: float
+    dof: float
+    variance_factor: float
+    p_upper: float | None
+    p_lower: float | None
+    alpha: float
+    verdict: str
+
+    @property
+    def consistent(self) -> bool:
+        return self.verdict in ("consistent", "no_redundancy")
+
+    def summary(self) -> str:
+        """One line for the terminal."""
+        if self.verdict == "no_redundancy":
+            return "chi-square test of the variance factor: no redundancy (no more residuals than unknowns)"
+        word = {"consistent": "consistent with the stated noise",
+                "too_large": "INCONSISTENT: residuals larger than the stated noise allows",
+                "too_small": "INCONSISTENT: residuals smaller than the stated noise (sigmas pessimistic)"}[self.verdict]
+        return (f"chi-square test of the variance factor: {self.variance_factor:.4g} on {self.dof:.6g} degrees of "
+                f"freedom (chi-square {self.chi2:.6g}), P(larger) {_p(self.p_upper)}, P(smaller) "
+                f"{_p(self.p_lower)}, level {self.alpha:g}: {word}")
+
+    def to_dict(self) -> dict:
+        f = (lambda v: float(v) if v is not None and math.isfinite(v) else None)
+        return {"chi2": f(self.chi2), "dof": f(self.dof), "variance_factor": f(self.variance_factor),
+                "p_upper": f(self.p_upper), "p_lower": f(self.p_lower), "alpha": self.alpha, "verdict": self.verdict,
+                "consistent": self.consistent}
+
+
+def _p(v: float | None) -> str:
+    """'= 0.0123', '< 1e-300' or '= -' (no redundancy)."""
+    return "= -" if v is None else (f"= {v:.3g}" if v >= 1e-300 else "< 1e-300")
+
+
+def variance_test(chi2: float, dof: float, alpha: float = VARIANCE_TEST_ALPHA) -> VarianceTest:
+    """The chi-square test of chi2 on dof degrees of freedom at level ``alpha`` per tail."""
+    from scipy.special import gammainc, gammaincc
+    chi2, dof = float(chi2), float(dof)
+    if not (dof > 0.5 and math.isfinite(chi2)):
+        return VarianceTest(chi2, dof, float("nan"), None, None, alpha, "no_redundancy")
+    up, lo = float(gammaincc(0.5 * dof, 0.5 * chi2)), float(gammainc(0.5 * dof, 0.5 * chi2))
+    verdict = "too_large" if up < alpha else ("too_small" if lo < alpha else "consistent")
+    return VarianceTest(chi2, dof, chi2 / dof, up, lo, alpha, verdict)
+
+
 # ----------------------------------------------------------------------- the solve
 @dataclass
 class Solution:
@@ -470,7 +546,11 @@ class Solution:
     when there are several, else 1); ``block_sigma0``: per robust block, its residuals over
     their a-priori sigmas (its variance component sqrt(chi^2_b / r_b), r_b its redundancy,
     when there are several; else sigma0); ``block_chi2``/``block_m``: per block, the sum of
-    squared whitened residuals of its kept items (unweighted) and their number of scalars."""
+    squared whitened residuals of its kept items (unweighted) and their number of scalars;
+    ``block_redundancy``: per block, r_b = m_b - tr(A^-1 A_b); ``variance_test``: the
+    chi-square test of the a-priori-weighted residuals on m - P degrees of freedom
+    (:class:`VarianceTest`), ``block_variance_test``: per robust block, its own (chi^2_b on
+    r_b; None for priors)."""
 
     x: np.ndarray
     free: np.ndarray
@@ -490,6 +570,9 @@ class Solution:
     iterations: int
     converged: bool
     settings: SolveSettings = field(default_factory=SolveSettings)
+    block_redundancy: list = field(default_factory=list)
+    variance_test: VarianceTest | None = None
+    block_variance_test: list = field(default_factory=list)
 
     @property
     def sigma0(self) -> float:
@@ -682,16 +765,19 @@ def solve(blocks: Sequence[ResidualBlock], x0: np.ndarray, free: Sequence[int],
         cov = Hinv @ (G * corr) @ Hinv
     else:
         cov = Ainv * (vf if math.isfinite(vf) else 1.0)
-    block_s0 = []
+    block_s0, redundancy, block_tests = [], [], []
     for blk, idx, c2, A_b in zip(blocks, items, final.chi2, final.A_blocks):
         r_b = len(idx) * blk.k - float(np.sum(Ainv * A_b))
+        redundancy.append(r_b)
         block_s0.append(None if not blk.robust else (math.sqrt(c2 / r_b) if several and r_b > 0 else
                                                       (math.sqrt(vf) if vf >= 0 else float("nan"))))
+        block_tests.append(variance_test(c2, r_b) if blk.robust else None)
     return Solution(x=x, free=free, kept=kept, reasons=reasons, information=A, covariance=cov, variance_factor=vf,
                     n_residuals=m, singular=singular, robust_final=robust_final, spread=rej_spread,
                     block_weight=list(wts), block_sigma0=block_s0, block_chi2=list(final.chi2),
                     block_m=[len(i) * blk.k for blk, i in zip(blocks, items)],
-                    iterations=iters, converged=conv, settings=st)
+                    iterations=iters, converged=conv, settings=st, block_redundancy=redundancy,
+                    variance_test=variance_test(float(sum(final.chi2)), dof), block_variance_test=block_tests)
 
 
 # --------------------------------------------------------------------------- results
@@ -768,16 +854,39 @@ def parameter_warnings(space: ParameterSpace, free: Sequence[int], unc: Uncertai
     return out
 
 
-#: sigma0 above this: the residuals are larger than the noise model says.
-SIGMA0_WARN = 2.0
+def variance_warnings(sol: Solution, blocks: Sequence[ResidualBlock]) -> list[str]:
+    """The chi-square flag in words (:class:`VarianceTest`): a fit whose residuals are larger
+    than the stated noise allows, with the likely causes its blocks name, or smaller (the
+    a-priori sigmas pessimistic). Empty when the fit is consistent."""
+    vt = sol.variance_test
+    if vt is None or vt.consistent:
+        return []
+    per = [(blk, t) for blk, t in zip(blocks, sol.block_variance_test) if blk.robust and t is not None]
+    each = ""
+    if len(per) > 1:
+        each = " By type: " + "; ".join(f"{blk.label} {t.variance_factor:.3g} on {t.dof:.0f} ({t.verdict.replace('_', ' ')})"
+                                        for blk, t in per) + "."
+    head = (f"variance factor {vt.variance_factor:.3g} on {vt.dof:.0f} degrees of freedom (chi-square "
+            f"{vt.chi2:.4g}, p {_p(vt.p_upper if vt.verdict == 'too_large' else vt.p_lower)}, below {vt.alpha:g})")
+    if vt.verdict == "too_large":
+        bad = [blk for blk, t in per if t.verdict == "too_large"] or [blk for blk, _ in per]
+        causes = list(dict.fromkeys(c for blk in bad for c in blk.misfit_causes))
+        s0 = math.sqrt(vt.variance_factor)
+        return [f"the fit is inconsistent with the stated noise: {head}: the residuals are {s0:.3g} times the a-priori "
+                f"sigmas, more than noise of the stated size can give, so something the model leaves out is in the "
+                f"data and the estimates may be biased by more than their 1-sigma (which are scaled by the variance "
+                f"factor, but describe noise, not a bias).{each} Likely causes: " + "; ".join(causes)]
+    return [f"the residuals are smaller than the stated noise allows: {head}: the a-priori sigmas are pessimistic "
+            f"(the 1-sigmas are scaled by the variance factor, so they follow the data; a robust loss and rejection "
+            f"are scaled by the residuals' spread).{each} Check the noise model"]
 
 
 def fit_warnings(sol: Solution, space: ParameterSpace, blocks: Sequence[ResidualBlock], unc: Uncertainty, *,
                  warn_sigma: dict | None = None, warn_correlation: float = 0.95,
                  advice: str = "fix one of them") -> list[str]:
     """:func:`parameter_warnings`, then the fit's own: not converged, more than 20 % of a
-    block's items rejected, residuals well above the noise model (sigma0 > 2), and robust
-    blocks whose residuals disagree with their noise models by different factors."""
+    block's items rejected, the chi-square flag of the variance factor (:func:`variance_warnings`),
+    and robust blocks whose residuals disagree with their noise models by different factors."""
     out = parameter_warnings(space, sol.free, unc, singular=sol.singular, blocks=blocks, warn_sigma=warn_sigma,
                              warn_correlation=warn_correlation, advice=advice)
     if not sol.converged:
@@ -786,11 +895,7 @@ def fit_warnings(sol: Solution, space: ParameterSpace, blocks: Sequence[Residual
         n_rej = int((~kept).sum())
         if blk.robust and n_rej > 0.2 * blk.n:
             out.append(f"{n_rej} of {blk.n} {blk.noun} rejected (more than 20 %): {blk.reject_advice}")
-    s0 = sol.sigma0
-    if math.isfinite(s0) and s0 > SIGMA0_WARN:
-        out.append(f"the residuals are {s0:.2g} times the a-priori sigmas (sigma0 {s0:.3g}): the reported sigmas are "
-                   f"scaled by it and the robust loss and rejection by the residuals' own spread, but check the "
-                   f"noise model")
+    out += variance_warnings(sol, blocks)
     f = {blk.label: s for blk, s in zip(blocks, sol.block_sigma0) if blk.robust and s is not None and math.isfinite(s)}
     if len(f) > 1:
         lo, hi = min(f.values()), max(f.values())

@@ -45,13 +45,15 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import numpy as np
 
 from .. import _check
+from ..correct.refraction import FixModel, predict_fixes, survey_geometry_check
 from ..frames import CONVENTION, attitude2C_nb, misalignment2C_bt, rot_x, rot_y, rot_z
+from ..read.svp import SPEED_LIMITS_MPS
 from ..read.survey import Survey
 from . import _checks
 from .backbone import (LOSSES, WARN_SIGMA, FitOptions, Param, ParameterSpace, PriorBlock, ResidualBlock, Solution,
@@ -80,12 +82,14 @@ LSQ_SPACE = ParameterSpace((
     Param("latency_s", kind="latency_s", unit="s"),
     Param("travel_time_bias_s", kind="travel_time_bias_s", unit="s"),
     Param("sound_speed_scale", kind="sound_speed_scale"),
+    Param("array_sound_speed_mps", kind="array_sound_speed_mps", unit="m/s"),
 ))
 #: Internal names of :data:`LSQ_SPACE` (the solver's units).
 PARAM_NAMES = LSQ_SPACE.names
 #: Output names of :data:`LSQ_SPACE` (results, JSON: degrees for the angles).
 OUTPUT_NAMES = LSQ_SPACE.outputs
 _I_ANG, _I_T, _I_S, _I_L, _I_TAU = slice(0, 3), slice(3, 6), 6, slice(7, 10), 10
+_I_CF = LSQ_SPACE.index("array_sound_speed_mps")
 TRANSPONDER_MODES = ("free", "fixed", "prior")
 METHOD = "lsq"
 CORRELATION_ADVICE = "add lines or headings in other directions, or fix one of them"
@@ -128,12 +132,32 @@ def fix_whitener(r_t: np.ndarray, sigma_angle_rad: float) -> tuple[np.ndarray, n
     return u, rho, rho * sigma_angle_rad
 
 
+def _attitude_derivatives(att: np.ndarray, C_nb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """d C_nb / d(heading, pitch, roll) (each (n, 3, 3), per radian) at the attitudes ``att``
+    (n, 3) in radians, C_nb = Rz(-heading) Rx(pitch) Ry(roll) (frames.attitude2C_nb)."""
+    return (-(_KZ @ C_nb), rot_z(-att[:, 0]) @ _KX @ rot_x(att[:, 1]) @ rot_y(att[:, 2]), C_nb @ _KY)
+
+
+def _vee(S: np.ndarray) -> np.ndarray:
+    """The vector w (n, 3) of skew matrices S = [w]x (n, 3, 3)."""
+    return np.stack([S[:, 2, 1], S[:, 0, 2], S[:, 1, 0]], axis=-1)
+
+
 class FixBlock(ResidualBlock):
     """The USBL fixes as a residual block: whitened (measured - predicted) per fix, frame t.
 
     ``robust = True``: its items (fixes) take the robust loss and can be rejected, for their
     range or angular residual (reasons "range", "angle", "range+angle"); a fix with a
     non-finite value or a zero range is unusable ("non_finite").
+
+    ``refraction``: a :class:`~usblcal.correct.refraction.FixModel`: the fixes are predicted
+    as the USBL forms them through its water column (eigenray direction, face-speed scaling,
+    system range speed; docs/sound-speed.md) with the analytic derivatives of
+    :func:`~usblcal.correct.refraction.predict_fixes`, the transceiver at p + C_nb l. The
+    range scale multiplies that fix, and ``array_sound_speed_mps`` is the true face speed
+    when ``solve_array_speed`` (then one speed for every fix). A fix the model cannot predict
+    at the start (no direct eigenray, an impossible direction at the face) is unusable
+    ("no_eigenray"); steps that would leave a kept fix without one are refused by the fit.
     """
 
     label = "fixes"
@@ -141,14 +165,23 @@ class FixBlock(ResidualBlock):
     robust = True
     k = 3
     reject_advice = "check the noise model (--sigma-range, --sigma-angle), the transponder start and the data"
+    bad_reason = "no_eigenray"
 
     def __init__(self, survey: Survey, sigma_range_m: float, sigma_angle_deg: float, with_rates: bool = True,
-                 nav_sigma: Sequence[float] | None = None):
+                 nav_sigma: Sequence[float] | None = None, refraction: FixModel | None = None,
+                 solve_array_speed: bool = False):
         """nav_sigma: optional (heading, pitch, roll in deg; GNSS E, N, U in m) 1-sigmas of the
         navigation and attitude, propagated into each fix's covariance (0 or None: the
         USBL noise model alone)."""
         _checks.positive("sigma_range_m", sigma_range_m)
         _checks.positive("sigma_angle_deg", sigma_angle_deg)
+        if refraction is not None and not isinstance(refraction, FixModel):
+            raise ValueError("refraction must be a usblcal.correct.refraction.FixModel (or None)")
+        if solve_array_speed and refraction is None:
+            raise ValueError("solving the array-face sound speed needs the fix model (a sound-velocity profile)")
+        self.model = refraction
+        self.solve_array_speed = bool(solve_array_speed)
+        self._models: dict = {}
         self.source = str(survey.source)
         self.p = np.asarray(survey.p_n, dtype=float)
         self.att_deg = np.column_stack([survey.heading, survey.pitch, survey.roll]).astype(float)
@@ -174,24 +207,60 @@ class FixBlock(ResidualBlock):
         self.var_gnss = ns[3:] ** 2
         self.nav_noise = bool(np.any(ns > 0))
         self.x_nav: np.ndarray | None = None
+        self.x_start: np.ndarray | None = None
 
     def set_nav_point(self, x: np.ndarray) -> None:
         """The parameters at which the navigation noise is propagated into the fix covariance."""
         self.x_nav = np.array(x, dtype=float)
         self._cache = []
 
+    def set_start(self, x: np.ndarray) -> None:
+        """The starting parameters: the navigation-noise point, and (with a fix model) the
+        point at which :meth:`usable` tells which fixes the model can predict."""
+        self.x_start = np.array(x, dtype=float)
+        self.set_nav_point(x)
+
+    def model_at(self, x: np.ndarray) -> FixModel | None:
+        """The fix model at ``x``: the given one, with the face speed x's when it is solved
+        (None when that speed is not a plausible one: the fit then refuses the step)."""
+        if not self.solve_array_speed:
+            return self.model
+        c = float(x[_I_CF])
+        if c not in self._models:
+            lo, hi = SPEED_LIMITS_MPS
+            if not lo <= c <= hi:
+                return None
+            if len(self._models) > 8:
+                self._models.clear()
+            self._models[c] = replace(self.model, array_sound_speed_mps=c)
+        return self._models[c]
+
     def _nav_covariance(self, sl, u, rho_a) -> np.ndarray:
         """Full fix covariance (n, 3, 3) in t: USBL + G Sigma_att G^T + H Sigma_gnss H^T at x_nav,
-        G = d r / d(heading, pitch, roll), H = d r / d p = -s C_bt^T C_nb^T."""
+        G = d r / d(heading, pitch, roll), H = d r / d p (-s C_bt^T C_nb^T for straight fixes;
+        through the fix model's derivatives with one)."""
         x = self.x_nav
         C_bt = misalignment2C_bt(*x[_I_ANG], degrees=False)
         s = x[_I_S]
         att = np.deg2rad(self.att_deg[sl])
         C = self.C_nb0[sl]
-        dT = x[_I_T] - self.p[sl]
-        dCs = (-(_KZ @ C), rot_z(-att[:, 0]) @ _KX @ rot_x(att[:, 1]) @ rot_y(att[:, 2]), C @ _KY)
+        dCs = _attitude_derivatives(att, C)
         Sig = (self.sigma_range_m ** 2 - rho_a[:, None, None] ** 2) * (u[:, :, None] * u[:, None, :]) \
             + np.eye(3) * (rho_a ** 2)[:, None, None]
+        if self.model is not None:
+            pf = self._predict_model(x, sl, True, view=False)
+            if pf is not None:
+                lev = x[_I_L]
+                for var, dC in zip(self.var_att, dCs):
+                    if var > 0:
+                        g = s * (np.einsum("nij,nj->ni", pf.d_attitude, _vee(np.matmul(np.transpose(C, (0, 2, 1)), dC)))
+                                 + np.einsum("nij,nj->ni", pf.d_transceiver, dC @ lev))
+                        Sig = Sig + var * (g[:, :, None] * g[:, None, :])
+                if np.any(self.var_gnss > 0):
+                    H = s * pf.d_transceiver
+                    Sig = Sig + np.matmul(H * self.var_gnss, np.transpose(H, (0, 2, 1)))
+                return np.where(np.isfinite(Sig), Sig, np.eye(3) * (rho_a ** 2)[:, None, None])
+        dT = x[_I_T] - self.p[sl]
         for var, dC in zip(self.var_att, dCs):
             if var > 0:
                 g = s * (_mtv(dC, dT) @ C_bt)
@@ -221,17 +290,38 @@ class FixBlock(ResidualBlock):
         self._cache = [(idx, view)] + self._cache[:2]
         return view
 
+    def _navigation(self, V: dict, tau: float):
+        """(attitude (rad), C_nb, antenna p) at the fix epochs shifted by the latency tau."""
+        if tau == 0.0:
+            return V["att"], V["C_nb"], V["p"]
+        att = V["att"] + tau * V["w"]
+        return att, attitude2C_nb(*att.T, degrees=False), V["p"] + tau * V["v"]
+
+    def _predict_model(self, x: np.ndarray, idx, derivatives: bool, view: bool = True):
+        """predict_fixes of the rows ``idx`` at ``x`` (None when the model is undefined there);
+        ``view=False``: from the recorded navigation, without the latency (the view is being built)."""
+        model = self.model_at(x)
+        if model is None:
+            return None
+        if view:
+            _, C_nb, p = self._navigation(self._view(idx), x[_I_TAU])
+        else:
+            C_nb, p = self.C_nb0[idx], self.p[idx]
+        p_tr = p + np.einsum("nij,j->ni", C_nb, x[_I_L])
+        return predict_fixes(model, x[_I_T], p_tr, C_nb, np.degrees(x[_I_ANG]), derivatives=derivatives)
+
     def predict(self, x: np.ndarray, idx: np.ndarray | None = None, jac: bool = True,
                 cols: Sequence[int] | None = None) -> tuple[np.ndarray, np.ndarray | None]:
         """Predicted fixes (n, 3) in t and, with ``jac``, their Jacobian (n, 3, P) on PARAM_NAMES
-        (all P columns; with ``cols`` (indices) only those columns, in that order)."""
+        (all P columns; with ``cols`` (indices) only those columns, in that order). NaN where
+        the fix model cannot predict a fix."""
+        if self.model is not None:
+            return self._predict_refracted(x, idx, jac, cols)
         V = self._view(idx)
         a, b, g = x[_I_ANG]
         T, s, lev, tau = x[_I_T], x[_I_S], x[_I_L], x[_I_TAU]
         if tau != 0.0:
-            att = V["att"] + tau * V["w"]
-            C_nb = attitude2C_nb(*att.T, degrees=False)
-            p = V["p"] + tau * V["v"]
+            att, C_nb, p = self._navigation(V, tau)
             C_nbT = np.transpose(C_nb, (0, 2, 1))
             dT = T - p                                   # n
             d_b = _mtv(C_nb, dT) - lev                   # b
@@ -260,25 +350,66 @@ class FixBlock(ResidualBlock):
                 J[:, :, j] = q
             elif c in (7, 8, 9):   # -s C_bt^T
                 J[:, :, j] = -s * C_bt.T[:, c - 7]
-            elif c != _I_TAU:   # travel-time parameters (estimate/joint.py): no effect on fixes
+            elif c != _I_TAU:   # travel-time parameters (estimate/joint.py), the face speed: no effect on straight fixes
                 J[:, :, j] = 0.0
             else:           # latency: dC_nb/dtau = hdot dC/dh + pdot dC/dp + rdot dC/dr, dp/dtau = v
-                w = V["w"]
-                dC = (-w[:, 0, None, None] * (_KZ @ C_nb)
-                      + w[:, 1, None, None] * (rot_z(-att[:, 0]) @ _KX @ rot_x(att[:, 1]) @ rot_y(att[:, 2]))
-                      + w[:, 2, None, None] * (C_nb @ _KY))
+                dC = self._latency_rotation(V, att, C_nb)
                 dd = _mtv(dC, T - p) - _mtv(C_nb, V["v"])
                 J[:, :, j] = s * (dd @ C_bt)
         return r, J
 
+    @staticmethod
+    def _latency_rotation(V: dict, att: np.ndarray, C_nb: np.ndarray) -> np.ndarray:
+        """d C_nb / d tau = hdot dC/dh + pdot dC/dp + rdot dC/dr (n, 3, 3)."""
+        w = V["w"]
+        dh, dp, dr = _attitude_derivatives(att, C_nb)
+        return w[:, 0, None, None] * dh + w[:, 1, None, None] * dp + w[:, 2, None, None] * dr
+
+    def _predict_refracted(self, x: np.ndarray, idx, jac: bool, cols) -> tuple[np.ndarray, np.ndarray | None]:
+        """:meth:`predict` through the fix model (class docstring)."""
+        V = self._view(idx)
+        n = len(V["p"])
+        pf = self._predict_model(x, idx, jac)
+        if pf is None:
+            nan = np.full((n, 3), np.nan)
+            return nan, (None if not jac else np.full((n, 3, len(PARAM_NAMES) if cols is None else len(cols)), np.nan))
+        s = x[_I_S]
+        r = s * pf.r_t
+        if not jac:
+            return r, None
+        cols = list(range(len(PARAM_NAMES))) if cols is None else [int(c) for c in cols]
+        J = np.zeros((n, 3, len(cols)))
+        att, C_nb, _ = self._navigation(V, x[_I_TAU])
+        for j, c in enumerate(cols):
+            if c <= 2:
+                J[:, :, j] = s * pf.d_misalignment[:, :, c]
+            elif c <= 5:
+                J[:, :, j] = s * pf.d_transponder[:, :, c - 3]
+            elif c == _I_S:
+                J[:, :, j] = pf.r_t
+            elif c <= 9:           # p_tr = p + C_nb l
+                J[:, :, j] = s * np.einsum("nij,nj->ni", pf.d_transceiver, C_nb[:, :, c - 7])
+            elif c == _I_TAU:      # p_tr moves by v + dC/dtau l; the body turns by vee(C_nb^T dC/dtau)
+                dC = self._latency_rotation(V, att, C_nb)
+                dp = V["v"] + np.einsum("nij,j->ni", dC, x[_I_L])
+                omega = _vee(np.matmul(np.transpose(C_nb, (0, 2, 1)), dC))
+                J[:, :, j] = s * (np.einsum("nij,nj->ni", pf.d_transceiver, dp)
+                                  + np.einsum("nij,nj->ni", pf.d_attitude, omega))
+            elif c == _I_CF:
+                J[:, :, j] = s * pf.d_array_speed
+        return r, J
+
     def set_whitener(self, x: np.ndarray, idx: np.ndarray) -> None:
-        """Take u and rho of Sigma from the fixes predicted at ``x`` (rows ``idx``).
+        """Take u and rho of Sigma from the fixes predicted at ``x`` (rows ``idx``; a fix the
+        model cannot predict keeps its former ones).
 
         The measured direction carries the angular noise, and projecting the noise on it
         biases the range residual by about |n_perp|^2 / rho (a systematic 1-2 cm at 300 m);
         the predicted direction does not."""
         pred, _ = self.predict(x, idx, jac=False)
-        u, rho, sig_a = fix_whitener(pred, self.sigma_angle_rad)
+        good = np.all(np.isfinite(pred), axis=1) & (np.linalg.norm(np.nan_to_num(pred), axis=1) > 0)
+        idx = np.asarray(idx)[good]
+        u, rho, sig_a = fix_whitener(pred[good], self.sigma_angle_rad)
         self.u[idx], self.rho[idx] = u, rho
         self.inv_a[idx] = 1.0 / np.where(sig_a > 0, sig_a, np.inf)
         self.set_nav_point(x)
@@ -306,18 +437,29 @@ class FixBlock(ResidualBlock):
     # ---- backbone hooks (estimate.backbone.ResidualBlock)
     def usable(self) -> np.ndarray:
         """"non_finite" for a fix with a non-finite position, attitude, fix (or rate, with
-        the latency) or a zero range; "" for the others."""
+        the latency) or a zero range; with a fix model, "no_eigenray" for one it cannot
+        predict at the start (:meth:`set_start`); "" for the others."""
         ok = np.all(np.isfinite(np.column_stack([self.p, self.att_deg, self.r])), axis=1) & (self.rho_measured > 0)
         if self.with_rates:
             ok &= np.all(np.isfinite(self.v), axis=1) & np.all(np.isfinite(self.w_deg), axis=1)
-        return np.where(ok, "", "non_finite").astype(object)
+        out = np.where(ok, "", "non_finite").astype(object)
+        if self.model is not None and self.x_start is not None and ok.any():
+            idx = np.flatnonzero(ok)
+            pred, _ = self.predict(self.x_start, idx, jac=False)
+            out[idx[~np.all(np.isfinite(pred), axis=1)]] = self.bad_reason
+        return out
 
     def prepare_final(self, x: np.ndarray, idx: np.ndarray) -> None:
         self.set_whitener(x, idx)
 
-    def rejection_components(self, x: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, tuple[str, ...], int, None]:
+    def rejection_components(self, x: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, tuple[str, ...], int,
+                                                                            np.ndarray | None]:
         _, zr, za = self.components(x, idx)
-        return np.column_stack([zr, za]), ("range", "angle"), 3, None
+        Z = np.column_stack([zr, za])
+        if self.model is None:
+            return Z, ("range", "angle"), 3, None
+        bad = ~np.all(np.isfinite(Z), axis=1)
+        return np.where(bad[:, None], 0.0, Z), ("range", "angle"), 3, bad
 
 
 @dataclass
@@ -352,6 +494,12 @@ class LsqResult:
     settings: dict = field(default_factory=dict)
     method: str = METHOD
     convention: str = CONVENTION
+    #: the chi-square test of the variance factor (backbone.VarianceTest.to_dict, with
+    #: ``by_type`` per observation type when there are several)
+    variance_test: dict | None = None
+    #: the fix model (FixModel.describe, None: straight lines), the solved face speed and the
+    #: refraction geometry check (docs/sound-speed.md)
+    sound_speed: dict | None = None
 
     @property
     def C_bt(self) -> np.ndarray:
@@ -368,8 +516,9 @@ class LsqResult:
             "residuals": self.residuals, "rejected": self.rejected,
             "transponder_n": [float(v) for v in self.transponder_n], "lever_arm_b": [float(v) for v in self.lever_arm_b],
             "range_scale": float(self.range_scale), "latency_s": float(self.latency_s),
-            "variance_factor": _num(self.variance_factor), "iterations": int(self.iterations),
-            "converged": bool(self.converged), "settings": self.settings,
+            "variance_factor": _num(self.variance_factor), "variance_test": self.variance_test,
+            "iterations": int(self.iterations), "converged": bool(self.converged), "settings": self.settings,
+            "sound_speed": self.sound_speed,
             "warnings": list(self.warnings), "usblcal_version": __version__, "lines": self.lines,
         }
 
@@ -417,11 +566,19 @@ class LsqCalibrator(FitOptions):
     warn_sigma: overrides of :data:`WARN_SIGMA`; warn_correlation: |r| above which a
         pair of parameters is reported as not separable.
     start_deg: starting (alpha, beta, gamma).
+    refraction: a :class:`~usblcal.correct.refraction.FixModel`: the fixes are predicted as the
+        USBL forms them through that sound-velocity profile (docs/sound-speed.md); None:
+        straight lines (the geometric vector).
+    array_sound_speed: solve the true sound speed at the array face (m/s, one for all fixes;
+        needs ``refraction``), started at the model's ``array_sound_speed_mps`` or the
+        profile's speed at the mean transceiver depth.
 
     Fitted: ``result_`` (:class:`LsqResult`), ``parameters_`` / ``sigma_`` (dicts, output
     units), ``covariance_``, ``correlation_``, ``misalignment_``, ``C_bt_``, ``x_`` (full
     internal vector), ``free_`` (output names of the free parameters), ``solution_`` (the
-    backbone's :class:`~usblcal.estimate.backbone.Solution`).
+    backbone's :class:`~usblcal.estimate.backbone.Solution`), ``fix_model_`` (the fix model at
+    the solution: the solved face speed in it; None without one), ``geometry_check_`` (the
+    refraction geometry, :class:`~usblcal.correct.refraction.GeometryCheck`).
     """
 
     def __init__(self, estimate_transponder: str = "free", transponder_sigma: float | Sequence[float] | None = None,
@@ -432,7 +589,8 @@ class LsqCalibrator(FitOptions):
                  warn_sigma: dict | None = None, warn_correlation: float = 0.95,
                  start_deg: Sequence[float] = (0.0, 0.0, 0.0), sigma_heading_deg: float = 0.0,
                  sigma_pitch_deg: float = 0.0, sigma_roll_deg: float = 0.0, sigma_gnss_h_m: float = 0.0,
-                 sigma_gnss_v_m: float = 0.0, chunk_size: int | None = None):
+                 sigma_gnss_v_m: float = 0.0, chunk_size: int | None = None, refraction: FixModel | None = None,
+                 array_sound_speed: bool = False):
         c = _check
         self.estimate_transponder = c.choice("estimate_transponder", estimate_transponder, TRANSPONDER_MODES)
         if estimate_transponder == "prior" and transponder_sigma is None:
@@ -452,6 +610,14 @@ class LsqCalibrator(FitOptions):
         self._set_fit_options(loss=loss, loss_scale=loss_scale, reject_sigma=reject_sigma, max_iter=max_iter, tol=tol,
                               chunk_size=chunk_size, warn_sigma=warn_sigma, warn_correlation=warn_correlation)
         self.start_deg = c.vector("start_deg", start_deg, c.ANGLE_DEG)
+        if refraction is not None and not isinstance(refraction, FixModel):
+            raise ValueError("refraction must be a usblcal.correct.refraction.FixModel (or None)")
+        self.refraction = refraction
+        self.array_sound_speed = c.flag("array_sound_speed", array_sound_speed)
+        if self.array_sound_speed and refraction is None:
+            raise ValueError("array_sound_speed=True (--solve-array-sound-speed) needs the fix model: a sound-velocity "
+                             "profile (refraction=FixModel(profile), --svp SVP.csv)")
+        self._cf_start: float | None = None
 
     def nav_sigma(self) -> tuple[float, float, float, float, float, float]:
         """(heading, pitch, roll deg; GNSS E, N, U m) 1-sigmas propagated into the fix covariance."""
@@ -470,6 +636,8 @@ class LsqCalibrator(FitOptions):
             names += list(OUTPUT_NAMES[7:10])
         if self.latency:
             names.append("latency_s")
+        if self.array_sound_speed:
+            names.append("array_sound_speed_mps")
         return names
 
     def free_index(self) -> np.ndarray:
@@ -483,12 +651,58 @@ class LsqCalibrator(FitOptions):
         x[_I_T] = _checks.vector("transponder_n", transponder_n, 3)
         x[_I_S] = 1.0
         x[_I_L] = _checks.vector("lever_arm_b", lever_arm_b, 3)
+        if self.refraction is not None:
+            x[_I_CF] = self.refraction.array_sound_speed_mps or self._cf_start or 0.0
         return x
+
+    def face_speed_start(self, survey: Survey, lever_arm_b: Sequence[float]) -> float | None:
+        """The face speed the fit starts from (solved) or holds: the model's, or the profile's
+        speed at the mean transceiver depth (None without a fix model)."""
+        m = self.refraction
+        if m is None:
+            return None
+        if m.array_sound_speed_mps is not None:
+            return m.array_sound_speed_mps
+        C_nb = attitude2C_nb(survey.heading, survey.pitch, survey.roll)
+        u = survey.p_n[:, 2] + (C_nb @ np.asarray(lever_arm_b, dtype=float))[:, 2]
+        u = u[np.isfinite(u)]
+        return float(m.profile.speed_at(m.surface_height - float(u.mean()))) if u.size else None
+
+    def misfit_causes(self) -> list[str]:
+        """What can make the fixes' residuals larger than the noise model allows, given what
+        this configuration leaves out (the words of the chi-square flag)."""
+        out = []
+        if self.refraction is None:
+            out.append("refraction: no sound-velocity profile was given (--svp SVP.csv), and fixes bend with the "
+                       "water's sound speed (docs/sound-speed.md; the residuals against horizontal offset show it)")
+        else:
+            out.append("a profile that is not the water's, or fixes the USBL ray-traced itself (--fixes-raytraced) "
+                       "taken as uncompensated or the other way round")
+            if not self.array_sound_speed:
+                out.append("a wrong array-face sound speed (--array-sound-speed, or solve it: "
+                           "--solve-array-sound-speed)")
+        if not self.range_scale:
+            out.append("a range (sound-speed) scale error (--range-scale)")
+        if not self.latency:
+            out.append("a latency between the USBL and the navigation (--latency)")
+        if self.estimate_transponder == "fixed":
+            out.append("a wrong transponder position (it is held by --fix-transponder)")
+        if not self.lever_arm:
+            out.append("a wrong lever arm (--lever-arm)")
+        if not any(self.nav_sigma()):
+            out.append("heading, attitude or GNSS noise left out of the noise model (--sigma-heading, "
+                       "--sigma-pitch-roll, --sigma-gnss)")
+        if self.reject_sigma is None:
+            out.append("outliers (nothing is rejected: --reject-sigma 0)")
+        out.append("--sigma-range / --sigma-angle smaller than the USBL's real noise")
+        return out
 
     def blocks(self, survey: Survey, transponder_n: Sequence[float], lever_arm_b: Sequence[float]) -> list:
         """The residual blocks of this configuration: fixes, then the priors."""
-        out: list = [FixBlock(survey, self.sigma_range_m, self.sigma_angle_deg, with_rates=self.latency,
-                              nav_sigma=self.nav_sigma())]
+        fb = FixBlock(survey, self.sigma_range_m, self.sigma_angle_deg, with_rates=self.latency,
+                      nav_sigma=self.nav_sigma(), refraction=self.refraction, solve_array_speed=self.array_sound_speed)
+        fb.misfit_causes = tuple(self.misfit_causes())
+        out: list = [fb]
         if self.estimate_transponder == "prior":
             out.append(PriorBlock(np.arange(3, 6), transponder_n, _sigma3("transponder_sigma", self.transponder_sigma),
                                   "transponder prior"))
@@ -508,14 +722,19 @@ class LsqCalibrator(FitOptions):
         """
         transponder_n = _check.vector("transponder_n", transponder_n, _check.POSITION_N)
         lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)
+        self._cf_start = self.face_speed_start(survey, lever_arm_b)
         x0 = self.start_vector(transponder_n, lever_arm_b)
         free = self.free_index()
         blocks = self.blocks(survey, transponder_n, lever_arm_b)
         fb: FixBlock = blocks[0]
-        fb.set_nav_point(x0)
-        n_usable = int((fb.usable() == "").sum())
+        fb.set_start(x0)
+        usable = fb.usable()
+        n_usable = int((usable == "").sum())
         if n_usable * 3 <= len(free):
-            raise ValueError(f"{survey.source}: only {n_usable} usable fixes for {len(free)} parameters")
+            no_ray = int((usable == fb.bad_reason).sum())
+            raise ValueError(f"{survey.source}: only {n_usable} usable fixes for {len(free)} parameters"
+                             + (f" ({no_ray} fixes have no eigenray through the profile at the start: check the "
+                                f"profile, its depths, --surface-height and the transponder start)" if no_ray else ""))
         sol = solve(blocks, x0, free, self.solve_settings())
         self._finish(survey, blocks, sol)
         return self
@@ -531,7 +750,7 @@ class LsqCalibrator(FitOptions):
         lev = x_full[_I_L] if lever_arm_b is None else lever_arm_b
         free = self.free_index()
         blocks = self.blocks(survey, T, lev)
-        blocks[0].set_nav_point(x_full)
+        blocks[0].set_start(x_full)
         items = [np.arange(len(survey)) if mask is None else np.flatnonzero(mask)] + [np.arange(b.n) for b in blocks[1:]]
         A, _, _, _ = normal_equations(blocks, items, x_full, free, self.chunk_size)
         return A, self.free_names()
@@ -564,14 +783,25 @@ class LsqCalibrator(FitOptions):
                           "mean_slant_range_m": float(fb.rho_measured[idx][k].mean()) if k.any() else None})
         warnings = fit_warnings(sol, LSQ_SPACE, blocks, unc, warn_sigma=self.warn_sigma,
                                 warn_correlation=self.warn_correlation, advice=CORRELATION_ADVICE)
+        self.geometry_check_ = survey_geometry_check(survey, x[_I_T], x[_I_L])
+        warnings += self.geometry_check_.warnings(profile_given=self.refraction is not None)
         for w in warnings:
             log.info(w)
+        self.fix_model_ = fb.model_at(x)
+        sound_speed = {"model": None if self.fix_model_ is None else self.fix_model_.describe(),
+                       "array_sound_speed_solved": self.array_sound_speed,
+                       "geometry": self.geometry_check_.to_dict()}
+        vtest = sol.variance_test.to_dict()
+        robust = [(blk, t) for blk, t in zip(blocks, sol.block_variance_test) if blk.robust and t is not None]
+        if len(robust) > 1:
+            vtest["by_type"] = {blk.label: t.to_dict() for blk, t in robust}
         settings = {"estimate_transponder": self.estimate_transponder,
                     "transponder_sigma": _list3(self.transponder_sigma),
                     "range_scale": self.range_scale, "lever_arm": self.lever_arm,
                     "lever_arm_sigma": _list3(self.lever_arm_sigma),
                     "latency": self.latency, "sigma_range_m": self.sigma_range_m,
-                    "sigma_angle_deg": self.sigma_angle_deg, **sol.settings.to_dict(), "nav_sigma": list(self.nav_sigma())}
+                    "sigma_angle_deg": self.sigma_angle_deg, **sol.settings.to_dict(), "nav_sigma": list(self.nav_sigma()),
+                    "array_sound_speed": self.array_sound_speed}
         self.x_ = x
         self.free_ = names
         self.solution_ = sol
@@ -581,7 +811,8 @@ class LsqCalibrator(FitOptions):
             transponder_n=tuple(map(float, x[_I_T])), lever_arm_b=tuple(map(float, x[_I_L])),
             range_scale=float(x[_I_S]), latency_s=float(x[_I_TAU]), residuals=residuals, rejected=rejected,
             lines=lines, warnings=warnings, iterations=sol.iterations, converged=sol.converged,
-            variance_factor=sol.variance_factor, used_mask=kept, reasons=reasons, settings=settings)
+            variance_factor=sol.variance_factor, used_mask=kept, reasons=reasons, settings=settings,
+            variance_test=vtest, sound_speed=sound_speed)
         self.parameters_ = params
         self.sigma_ = unc.sigma
         self.covariance_ = unc.covariance

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 __all__ = ["parameter_table", "correlation_table", "residual_table"]
 
-_UNITS = {"deg": "deg", "_m": "m", "_s": "s"}
+_UNITS = {"deg": "deg", "_mps": "m/s", "_m": "m", "_s": "s"}
 
 
 def _unit(name: str) -> str:
@@ -28,7 +28,8 @@ def correlation_table(names: list, matrix) -> str:
     """The correlation matrix, two decimals."""
     short = [n.replace("transponder_", "T").replace("_deg", "").replace("_m", "").replace("lever_", "l")
              .replace("range_scale", "scale").replace("latency_s", "tau")
-             .replace("travel_time_bias_s", "tt_bias").replace("sound_speed_scale", "c_scale") for n in names]
+             .replace("travel_time_bias_s", "tt_bias").replace("array_sound_speed_mps", "c_face")
+             .replace("sound_speed_scale", "c_scale") for n in names]
     rows = ["Correlation", f"{'':<8}" + "".join(f"{s:>8}" for s in short)]
     for s, row in zip(short, matrix):
         rows.append(f"{s:<8}" + "".join(f"{v:>8.2f}" for v in row))
