@@ -629,7 +629,7 @@ BAD = {
         "warn_sigma": [{"angle_deg": NAN}, {"nope": 1}, "x"], "warn_correlation": [NAN, 1.5, -0.1],
         "start_deg": [(NAN, 0, 0), (0, 0), (1e4, 0, 0)], "sigma_heading_deg": [-1, NAN], "sigma_pitch_deg": [-1, INF],
         "sigma_roll_deg": [NAN, 100], "sigma_gnss_h_m": [-1, NAN], "sigma_gnss_v_m": [INF, -0.1],
-        "chunk_size": [0, 2.5, NAN]}),
+        "chunk_size": [0, 2.5, NAN], "refraction": ["svp.csv", 1540.0], "array_sound_speed": ["yes", 1, True]}),
     "JointCalibrator": (JointCalibrator, {
         "sound_model": ["sonar"], "speed_mps": [NAN, 0, 15.0, 1e5], "fit_bias": ["yes"], "bias_s": [NAN, 100],
         "fit_sound_speed": [2], "sigma_travel_time_s": [0, NAN, -1],

@@ -27,7 +27,7 @@ FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-
          "--disable-background-networking", "--disable-component-update", "--disable-sync",
          "--disable-dev-shm-usage", "--remote-debugging-pipe"]
 EXPECTED_FIGURES = {"fig05", "fig06", "fig07", "fig08", "fig09", "fig10", "fig11", "fig12", "res_heading", "res_time",
-                    "res_slant_range"}
+                    "res_slant_range", "res_offset_depth"}
 
 pytestmark = pytest.mark.skipif(not (os.path.exists(CHROMIUM) and os.access(CHROMIUM, os.X_OK)),
                                 reason=f"Debian chromium not installed at {CHROMIUM} (apt-get install -y chromium)")

@@ -1,11 +1,14 @@
-"""Diagnostic figures of a calibration: positioning residuals against heading, time and
-slant range, and the before/after scatter of the georeferenced transponder.
+"""Diagnostic figures of a calibration: positioning residuals against heading, time, slant
+range and horizontal offset over depth, and the before/after scatter of the georeferenced
+transponder.
 
 A residual is the georeferenced transponder position of a fix minus the known transponder,
 in frame n (E, N, U), T_i - T = p_i + C_nb,i (l_b + C_bt r_t,i) - T. A misalignment left
 in the calibration shows as a pattern: roll or pitch as a sinusoid against heading, heading
 as a trend with horizontal offset, a range scale or sound-speed error against slant range,
-a drifting clock or transponder against time. Each function returns a fresh
+a drifting clock or transponder against time, refraction (ray bending left out of the
+fit) as a trend against the horizontal offset over the depth: the farther the fix, the more
+its ray bends, so the residuals grow with it. Each function returns a fresh
 :class:`matplotlib.figure.Figure`.
 """
 
@@ -16,15 +19,27 @@ from dataclasses import replace
 import numpy as np
 from matplotlib.figure import Figure
 
+from ..frames import attitude2C_nb
 from ..read.survey import Survey
 from .positioning import georeference_survey
 from .summary import circular_stats_deg
 
-__all__ = ["RESIDUAL_AGAINST", "residuals", "residuals_figure", "before_after_figure", "spin_figure"]
+__all__ = ["RESIDUAL_AGAINST", "RESIDUAL_HINT", "residuals", "residuals_figure", "before_after_figure", "spin_figure",
+           "offset_over_depth"]
 
 #: What residuals can be plotted against, with the axis label.
 RESIDUAL_AGAINST = {"heading": "heading (deg)", "time": "time since the first fix (s)",
-                    "slant_range": "slant range (m)"}
+                    "slant_range": "slant range (m)",
+                    "offset_depth": "horizontal offset / depth (transceiver to transponder)"}
+#: What a pattern against each means (figure captions).
+RESIDUAL_HINT = {
+    "heading": "a sinusoid here is a roll or pitch misalignment left in the data",
+    "time": "a drift here is a clock, a latency or a transponder that moved",
+    "slant_range": "a trend here is a range scale (sound-speed) error",
+    "offset_depth": "refraction shows as a trend here: the farther the fix, the more its ray bends (the fixes are "
+                    "georeferenced as straight lines, so with a profile given the trend is the ray bending the fit "
+                    "modelled, and without one it is what the fit left out)",
+}
 
 
 def residuals(survey: Survey, transponder_n, lever_arm_b, C_bt: np.ndarray | None,
@@ -35,7 +50,20 @@ def residuals(survey: Survey, transponder_n, lever_arm_b, C_bt: np.ndarray | Non
     return georeference_survey(s, lever_arm_b, C_bt) - np.asarray(transponder_n, dtype=float)
 
 
-def _x(survey: Survey, against: str) -> np.ndarray:
+def offset_over_depth(survey: Survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Per fix, the horizontal distance transceiver -> transponder over the transponder's depth
+    below the transceiver (n frame; the transceiver at p + C_nb l_b), (N,); inf where the
+    transponder is not below the transceiver."""
+    C_nb = attitude2C_nb(survey.heading, survey.pitch, survey.roll)
+    d = np.asarray(transponder_n, dtype=float) - (survey.p_n + C_nb @ np.asarray(lever_arm_b, dtype=float))
+    depth = -d[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(depth > 0, np.hypot(d[:, 0], d[:, 1]) / depth, np.inf)
+
+
+def _x(survey: Survey, against: str, transponder_n=None, lever_arm_b=(0.0, 0.0, 0.0)) -> np.ndarray:
+    if against == "offset_depth":
+        return offset_over_depth(survey, transponder_n, lever_arm_b)
     if against == "heading":
         return np.mod(survey.heading, 360.0)
     if against == "time":
@@ -47,8 +75,9 @@ def _x(survey: Survey, against: str) -> np.ndarray:
 
 def residuals_figure(survey: Survey, transponder_n, lever_arm_b, C_bt: np.ndarray | None, against: str,
                      title: str | None = None, range_scale: float = 1.0) -> Figure:
-    """E, N and U residuals (rows) of every fix against heading, time or slant range, by line."""
-    x = _x(survey, against)
+    """E, N and U residuals (rows) of every fix against heading, time, slant range or horizontal
+    offset over depth (:data:`RESIDUAL_AGAINST`), by line."""
+    x = _x(survey, against, transponder_n, lever_arm_b)
     R = residuals(survey, transponder_n, lever_arm_b, C_bt, range_scale)
     fig = Figure(figsize=(10, 6.5))
     axes = [fig.add_subplot(3, 1, i + 1) for i in range(3)]

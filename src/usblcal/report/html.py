@@ -32,7 +32,7 @@ from .._io import current_run_id, write_text_atomic
 from ..correct.course import line_geometry
 from ..frames import misalignment2C_bt
 from ..read.survey import Survey
-from .diagnostics import RESIDUAL_AGAINST, before_after_figure, residuals_figure, spin_figure
+from .diagnostics import RESIDUAL_AGAINST, RESIDUAL_HINT, before_after_figure, residuals_figure, spin_figure
 from .export import DOUBLE_CORRECTION_WARNING, export_table
 from .figures import corrections_figure, fixes_figure, iterations_figure, line_figure, tracks_figure
 from .positioning import positioning_stats
@@ -150,8 +150,7 @@ def report_figures(result: dict, survey: Survey) -> list[tuple[str, str, object]
                      spin_figure(survey, lab, T, lever, C, range_scale=k)))
     for i, against in enumerate(RESIDUAL_AGAINST):
         figs.append((f"res_{against}", f"Figure {13 + i}. Residuals (calibrated position minus known transponder) "
-                     f"against {RESIDUAL_AGAINST[against].split(' (')[0]}: a pattern here is a misalignment, "
-                     "scale or timing error left in the data.",
+                     f"against {RESIDUAL_AGAINST[against].split(' (')[0]}: {RESIDUAL_HINT[against]}.",
                      residuals_figure(survey, T, lever, C, against, range_scale=k)))
     return figs
 
@@ -362,6 +361,16 @@ def _history(result: dict) -> str:
     return "\n".join(out)
 
 
+def _variance_test_text(vt: dict) -> str:
+    """The chi-square test of the variance factor in words (docs/least-squares.md)."""
+    words = {"consistent": "consistent with the stated noise", "no_redundancy": "no redundancy",
+             "too_large": "INCONSISTENT: residuals larger than the stated noise allows (see the warnings)",
+             "too_small": "INCONSISTENT: residuals smaller than the stated noise (sigmas pessimistic)"}
+    p = {k: ("-" if vt.get(k) is None else f"{vt[k]:.3g}") for k in ("p_upper", "p_lower")}
+    return (f"chi-square {_num(vt.get('chi2'), '{:.6g}')} on {_num(vt.get('dof'), '{:.6g}')} degrees of freedom, "
+            f"P(larger) {p['p_upper']}, P(smaller) {p['p_lower']}: {words.get(vt.get('verdict'), vt.get('verdict'))}")
+
+
 def _least_squares(result: dict) -> str:
     if not is_least_squares(result):
         return ""
@@ -370,6 +379,8 @@ def _least_squares(result: dict) -> str:
     rows = [[n, params.get(n), sig.get(n)] for n in names]
     out = ["<h2 id=lsq>Least-squares parameters</h2>", _table(["parameter", "estimate", "1-sigma"], rows)]
     fit = [[k.replace("_", " "), result[k]] for k in ("variance_factor", "iterations", "converged") if k in result]
+    if isinstance(result.get("variance_test"), dict):
+        fit.append(["variance test", _variance_test_text(result["variance_test"])])
     if fit:
         out.append(_table(["fit", ""], fit))
     corr = result.get("correlation") or {}
