@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 from .. import _check
 from .._check import FINITE, Range
 
-__all__ = ["add_comment_arg", "comment_prefix", "add_fit_args", "fit_options", "number", "integer", "vector3", "triple", "position", "lever_arm", "angles", "InputPath", "OutputPath",
+__all__ = ["add_comment_arg", "comment_prefix", "add_fit_args", "fit_options", "number", "integer", "vector3", "line_extent", "triple", "position", "lever_arm", "angles", "InputPath", "OutputPath",
            "OutputDir", "input_file", "output", "output_file", "output_text", "output_table", "output_dir",
            "as_output"]
 
@@ -49,6 +49,21 @@ def number(rng: Range = FINITE) -> Callable[[str], float]:
 def integer(rng: Range = Range(integer=True)) -> Callable[[str], int]:
     """argparse type: a whole number inside ``rng``."""
     return _scalar(dataclasses.replace(rng, integer=True), int, "expected a whole number", "integer")
+
+
+def line_extent(text: str) -> tuple[float, float]:
+    """argparse type: 'START,END' (m along a line from its closest approach; END > START)."""
+    try:
+        a, b = (float(v) for v in text.replace(" ", "").split(","))
+    except ValueError:
+        raise _bad("expected two comma-separated numbers START,END", text) from None
+    for v in (a, b):
+        why = _check.DISTANCE_SIGNED_M.problem(v)
+        if why is not None:
+            raise _bad(f"{v:g} {why}", text)
+    if not b > a:
+        raise _bad("END must exceed START", text)
+    return a, b
 
 
 def vector3(rng: Range | Sequence[Range] = FINITE, what: str = "numbers") -> Callable[[str], tuple[float, float, float]]:

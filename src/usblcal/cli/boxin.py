@@ -89,5 +89,6 @@ def run(args) -> int:
     print(f"pings used {r.n_used}, rejected {rej['total']}"
           + (" (" + ", ".join(f"{k}: {v}" for k, v in rej["by_reason"].items()) + ")" if rej["total"] else "")
           + f"; residual RMS {r.rms_s * 1e6:.1f} us ({r.rms_m * 1e3:.1f} mm one-way range); sigma0 {r.sigma0:.3f}")
+    print(est.solution_.variance_test.summary())
     print_warnings_and_write_json(args, r.warnings, r)
     return 0

@@ -10,7 +10,8 @@ from .. import _check
 from .._io import write_json_atomic, write_table_atomic
 from ..read.svp import read_svp
 from ..simulate import NOISE_FREE, Noise, seed_trial, simulate_survey
-from ._args import add_comment_arg, angles, as_output, comment_prefix, input_file, integer, lever_arm, number, output_file, output_table
+from ._args import (add_comment_arg, angles, as_output, comment_prefix, input_file, integer, lever_arm, line_extent, number,
+                    output_file, output_table)
 from .calibrate import add_fix_model_args, fix_model
 
 
@@ -25,7 +26,7 @@ def register(sub):
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", help="antenna -> transceiver, body frame (m)")
     p.add_argument("--noise-free", action="store_true", help="no instrument noise")
     p.add_argument("--outliers", type=number(_check.FRACTION), default=0.0, metavar="FRACTION", help="fraction of gross outliers")
-    p.add_argument("--line-extent", type=_pair, metavar="START,END",
+    p.add_argument("--line-extent", type=line_extent, metavar="START,END",
                    help="run every line from START to END m along its course from the closest approach to the "
                         "transponder (default -300,300; e.g. -400,800 for unbalanced lines)")
     g = p.add_argument_group("fixes through a water column (docs/sound-speed.md)")
@@ -34,21 +35,6 @@ def register(sub):
     add_fix_model_args(g)
     add_comment_arg(p)
     return p
-
-
-def _pair(text: str) -> tuple[float, float]:
-    import argparse
-    try:
-        a, b = (float(v) for v in text.replace(" ", "").split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected two comma-separated numbers START,END, got {text!r}") from None
-    for v in (a, b):
-        why = _check.DISTANCE_SIGNED_M.problem(v)
-        if why is not None:
-            raise argparse.ArgumentTypeError(f"{v:g} {why}, in {text!r}")
-    if not b > a:
-        raise argparse.ArgumentTypeError(f"END must exceed START, got {text!r}")
-    return a, b
 
 
 def truth_path(out) -> str:

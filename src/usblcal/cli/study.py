@@ -1,6 +1,8 @@
 """``usblcal study``: seeded Monte Carlo trials comparing the seed's estimator (roll from X,
 Z, both) with the joint least squares: bias, SD, RMSE of each angle against the
-Cramer-Rao bound, and the coverage of the reported 1-sigma (docs/monte-carlo.md)."""
+Cramer-Rao bound, and the coverage of the reported 1-sigma (docs/monte-carlo.md).
+``usblcal study --systematic [NAME[=SIZE] ...]``: each systematic error in turn on the
+planned pattern, the bias of each method without and with the matching unknown solved."""
 
 from __future__ import annotations
 
@@ -10,7 +12,8 @@ from dataclasses import replace
 from .. import _check
 from .._io import current_run_id
 from ..design.study import VARIATIONS, markdown_table, other_table, run_study, summarize
-from ._args import integer, output_text
+from ..design.systematic import SYSTEMATIC_ERRORS
+from ._args import integer, line_extent, number, output_text
 from ._output import shown, write_json, write_text
 
 
@@ -26,11 +29,69 @@ def register(sub):
     p.add_argument("--markdown", type=output_text, metavar="OUT", help="write the tables as Markdown ('-': standard output)")
     p.add_argument("--json", type=output_text, metavar="OUT",
                    help="write the table rows as JSON, one object per scenario ('-': standard output)")
+    g = p.add_argument_group("systematic errors (--systematic; docs/monte-carlo.md)")
+    g.add_argument("--systematic", nargs="*", metavar="NAME[=SIZE]",
+                   help="simulate the planned pattern with each systematic error in turn (alone: all at their default "
+                        "sizes; names: " + ", ".join(f"{e.name} ({e.size:g}{' ' + e.unit if e.unit else ''})"
+                                                     for e in SYSTEMATIC_ERRORS.values()) + ")")
+    g.add_argument("--pattern", action="append", metavar="SPEC",
+                   help="with --systematic: the planned pattern, as usblcal plan takes it (repeatable; default seed)")
+    g.add_argument("--depth", type=number(_check.DEPTH_M), metavar="M",
+                   help="with --systematic: transponder depth (m, default 297.09; the pattern scales with it)")
+    g.add_argument("--line-extent", type=line_extent, metavar="START,END",
+                   help="with --systematic: run every line from START to END m along its course from the closest "
+                        "approach (e.g. -400,800: unbalanced lines)")
     return p
+
+
+def _run_systematic(args, run_id) -> int:
+    from ..design.plan import SEED_DEPTH_M, plan_scenario
+    from ..design.systematic import SystematicConfig, parse_systematic, run_systematic, systematic_table
+    from ..simulate.survey import LinePlan
+    from . import UsageError
+    if args.variation:
+        raise UsageError("--systematic and --variation are separate studies: give one of them")
+    try:
+        errors = parse_systematic(args.systematic)
+        patterns = args.pattern or ["seed"]
+        sc = plan_scenario(patterns, args.depth if args.depth is not None else SEED_DEPTH_M)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if args.line_extent:
+        sc.lines = [replace(ln, start_m=args.line_extent[0], end_m=args.line_extent[1]) if isinstance(ln, LinePlan)
+                    else ln for ln in sc.lines]
+    cfg = SystematicConfig(scenario=sc, errors=errors, **({"seed": args.seed} if args.seed is not None else {}))
+    t0 = time.perf_counter()
+    res = run_systematic(cfg, args.trials, workers=args.workers)
+    dt = time.perf_counter() - t0
+    where = " + ".join(patterns) + f" at {-sc.transponder_n[2]:g} m" + (
+        f", lines {args.line_extent[0]:+g} to {args.line_extent[1]:+g} m" if args.line_extent else "")
+    title = (f"Systematic errors: {where} ({args.trials} trials, seed {cfg.seed}, {dt:.1f} s on {args.workers} "
+             f"process(es)); bias = mean error (deg) +- its standard error; flagged: the least squares' chi-square "
+             f"test of its variance factor at p < 0.001")
+    table = systematic_table(res)
+    print(f"### {title}\n\n{table}\n")
+    if args.markdown:
+        write_text(args.markdown, f"### {title}\n\n{table}\n" + (f"\n<!-- usblcal run id: {run_id} -->\n" if run_id else ""))
+        print(f"wrote {shown(args.markdown)}")
+    if args.json:
+        write_json(args.json, _finite({"patterns": patterns, "depth_m": -float(sc.transponder_n[2]),
+                                       "line_extent_m": list(args.line_extent) if args.line_extent else None,
+                                       "trials": args.trials, "seed": cfg.seed, "rows": res.rows(), "run_id": run_id}),
+                   stamp=False)
+        print(f"wrote {shown(args.json)}")
+    return 0
 
 
 def run(args) -> int:
     run_id = getattr(args, "run_id", None) or current_run_id()
+    if args.systematic is not None:
+        return _run_systematic(args, run_id)
+    given = [opt for opt, v in (("--pattern", args.pattern), ("--depth", args.depth), ("--line-extent", args.line_extent))
+             if v is not None]
+    if given:
+        from . import UsageError
+        raise UsageError(f"{', '.join(given)}: only with --systematic")
     names = args.variation or ["seed"]
     if "all" in names:
         names = list(VARIATIONS)

@@ -103,6 +103,8 @@ class BoxInResult:
     robust_spread: float = float("nan")
     method: str = METHOD
     convention: str = CONVENTION
+    #: the chi-square test of the variance factor (backbone.VarianceTest.to_dict)
+    variance_test: dict | None = None
 
     def transponder(self, transponder_id: str | None = None) -> TransponderFix:
         """The fix of ``transponder_id`` (the only one when None and there is one)."""
@@ -119,7 +121,8 @@ class BoxInResult:
                             "matrix": [[_num(v) for v in row] for row in self.correlation]},
             "residuals": {"rms_s": self.rms_s, "rms_m": self.rms_m, "sigma0": _num(self.sigma0), "n_used": self.n_used,
                           "robust_spread": _num(self.robust_spread)},
-            "rejected": self.rejected, "warnings": list(self.warnings), "converged": self.converged,
+            "rejected": self.rejected, "variance_test": self.variance_test, "warnings": list(self.warnings),
+            "converged": self.converged,
             "sound_speed_scale": self.sound_speed_scale, "lever_arm_b": list(self.lever_arm_b),
             "surface_height_m": self.surface_height_m, "svp": self.svp, "settings": self.settings,
             "usblcal_version": __version__,
@@ -250,6 +253,10 @@ class PingBlock(ResidualBlock):
     reject_advice = ("check --sigma, the profile, the lever arm and the data; a wrong model makes good pings "
                      "look bad")
     bad_reason = "no_eigenray"
+    misfit_causes = ("a profile that is not the water's, or a sound-speed error (--scale)",
+                     "a turn-around delay not solved (--turnaround) or wrong (--delay)",
+                     "a transponder that moved, or a wrong lever arm", "multipath or late replies",
+                     "--sigma-travel-time smaller than the real timing noise")
 
     def __init__(self, obs: PingObservations, sigma_travel_time_s: float, *,
                  transponder_cols: np.ndarray | None = None, bias_cols: Sequence[int] | None = None,
@@ -556,7 +563,7 @@ class BoxIn(FitOptions):
             rms_m=float(np.sqrt(np.mean(resid_m[rows] ** 2))), n_used=int(len(rows)),
             rejected=rejection_counts(reason), sound_speed_scale=k, lever_arm_b=tuple(float(v) for v in lever),
             surface_height_m=self._surface, model=self.model, svp=svp_info, warnings=warnings,
-            converged=sol.converged, robust_spread=float(sol.spread[0]),
+            converged=sol.converged, robust_spread=float(sol.spread[0]), variance_test=sol.variance_test.to_dict(),
             settings={"model": self.model, "speed_mps": getattr(self._sm, "speed_mps", None), "fit_bias": self.fit_bias,
                       "fit_scale": self.fit_scale, "fit_lever_arm": self.fit_lever_arm,
                       "sigma_travel_time_s": self.sigma_travel_time_s, "bias_s": self.bias_s,
