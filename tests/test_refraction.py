@@ -179,6 +179,21 @@ def test_derivatives_match_finite_differences(kw):
 
 
 @pytest.mark.parametrize("kw", VARIANTS, ids=lambda kw: ",".join(kw) or "default")
+def test_attitude_derivative_matches_finite_differences(kw):
+    """d r_t / d w for a rotation of the body frame about its own axes, C_nb (I + [w]x)."""
+    from scipy.spatial.transform import Rotation
+    T, P, C_nb = _random_geometry(n=30, seed=2)
+    model = FixModel(LAYERED, tol_m=1e-12, **kw)
+    an = predict_fixes(model, T, P, C_nb, MIS, derivatives=True).d_attitude
+    for k in range(3):
+        w = np.zeros(3)
+        w[k] = 1e-6
+        fd = (predict_fixes(model, T, P, C_nb @ Rotation.from_rotvec(w).as_matrix(), MIS).r_t
+              - predict_fixes(model, T, P, C_nb @ Rotation.from_rotvec(-w).as_matrix(), MIS).r_t) / 2e-6
+        assert np.abs(fd - an[:, :, k]).max() < 1e-7 * np.abs(an[:, :, k]).max(), k
+
+
+@pytest.mark.parametrize("kw", VARIANTS, ids=lambda kw: ",".join(kw) or "default")
 def test_inverse_returns_the_straight_line_vector(kw):
     T, P, C_nb = _random_geometry(n=60, seed=5)
     model = FixModel(LAYERED, **kw)

@@ -16,6 +16,13 @@ p_i (n), attitude (heading, pitch, roll)_i and the raw fix r_i measured in t:
   that line at the fix epochs. tau > 0: the fix was measured where the navigation says
   the vessel was tau seconds after the fix's time stamp.
 
+With a sound-velocity profile (``refraction``: a :class:`~usblcal.correct.refraction.FixModel`,
+docs/sound-speed.md) the bracket is replaced by the fix the USBL forms through the water
+column from T to the transceiver p + C_nb l (eigenray direction, array-face speed, range
+speed), times s, with the analytic derivatives of
+:func:`~usblcal.correct.refraction.predict_fixes`; the true array-face speed
+(``array_sound_speed_mps``) can then be an unknown too.
+
 Weights: the residual measured - predicted of each fix (frame t) is whitened with the
 fix covariance Sigma = s_r^2 u u^T + (rho s_a)^2 (I - u u^T), whose inverse square root
 is u u^T / s_r + (I - u u^T) / (rho s_a). u and rho are the measured fix's in the robust
@@ -31,7 +38,8 @@ a fix whose range residual / s_r or angular residual / (rho s_a), divided by tha
 exceeds ``reject_sigma`` (reasons "range", "angle", "range+angle"; "non_finite" first);
 plain weighted least squares on the kept fixes until the kept set is stable. The 1-sigma
 of each parameter is from the covariance (J^T W J)^-1 scaled by the a-posteriori variance
-factor chi^2 / (m - p).
+factor chi^2 / (m - p), and the chi-square test of that factor says whether the fit is
+consistent with the stated noise (``result_.variance_test``).
 
 Parameters: the full vector :data:`LSQ_SPACE` (:data:`PARAM_NAMES` are its internal names,
 whose suffixes are the internal units: radians for the angles, m, s, unitless scales;
