@@ -197,7 +197,6 @@ def _read_profile(args):
 
 
 def _run_lsq(args, survey) -> int:
-    from ..estimate.backbone import VarianceTest
     from ..report.lsq import correlation_table, parameter_table, residual_table
     from . import UsageError
     profile = _read_profile(args)
@@ -212,9 +211,7 @@ def _run_lsq(args, survey) -> int:
     print()
     print(parameter_table(r.parameters, r.sigma))
     print(f"a-posteriori variance factor {r.variance_factor:.3f}, {r.iterations} iterations")
-    vt = r.variance_test
-    print(VarianceTest(**{k: vt[k] for k in ("chi2", "dof", "variance_factor", "p_upper", "p_lower", "alpha",
-                                              "verdict")}).summary())
+    print(cal.estimator.solution_.variance_test.summary())
     print()
     print(correlation_table(r.correlation_names, r.correlation))
     print()
