@@ -99,6 +99,19 @@ def test_least_squares_sections(seed_case):
     assert "poorly separated" in html
 
 
+def test_least_squares_variance_test_row(seed_case):
+    """The chi-square test in words; a result JSON's odd values are shown as text, escaped."""
+    _, result = seed_case
+    d = _lsq(result)
+    d["variance_test"] = {"chi2": 52100.0, "dof": 4812.0, "variance_factor": 10.8, "p_upper": 0.0, "p_lower": 1.0,
+                          "alpha": 0.001, "verdict": "too_large", "consistent": False}
+    html = build_report(d, None)
+    assert "variance test" in html and "INCONSISTENT: residuals larger" in html and "on 4812 degrees" in html
+    d["variance_test"] = {"chi2": "<b>x</b>", "dof": None, "p_upper": [1], "verdict": "<script>"}
+    html = build_report(d, None)
+    assert "&lt;script&gt;" in html and "<script" not in html and "&lt;b&gt;x" in html
+
+
 def test_least_squares_with_survey_has_no_iteration_figure(seed_case):
     sim, result = seed_case
     ids = [fid for fid, _, _ in report_figures(_lsq(result), sim.survey)]

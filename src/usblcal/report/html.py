@@ -366,9 +366,13 @@ def _variance_test_text(vt: dict) -> str:
     words = {"consistent": "consistent with the stated noise", "no_redundancy": "no redundancy",
              "too_large": "INCONSISTENT: residuals larger than the stated noise allows (see the warnings)",
              "too_small": "INCONSISTENT: residuals smaller than the stated noise (sigmas pessimistic)"}
-    p = {k: ("-" if vt.get(k) is None else f"{vt[k]:.3g}") for k in ("p_upper", "p_lower")}
-    return (f"chi-square {_num(vt.get('chi2'), '{:.6g}')} on {_num(vt.get('dof'), '{:.6g}')} degrees of freedom, "
-            f"P(larger) {p['p_upper']}, P(smaller) {p['p_lower']}: {words.get(vt.get('verdict'), vt.get('verdict'))}")
+    def g(k, fmt):      # plain text: the table escapes the cell
+        v = vt.get(k)
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+        return fmt.format(float(v)) if ok else ("-" if v is None else str(v))
+    return (f"chi-square {g('chi2', '{:.6g}')} on {g('dof', '{:.6g}')} degrees of freedom, P(larger) "
+            f"{g('p_upper', '{:.3g}')}, P(smaller) {g('p_lower', '{:.3g}')}: "
+            f"{words.get(vt.get('verdict'), str(vt.get('verdict')))}")
 
 
 def _least_squares(result: dict) -> str:
