@@ -179,6 +179,21 @@ def test_derivatives_match_finite_differences(kw):
 
 
 @pytest.mark.parametrize("kw", VARIANTS, ids=lambda kw: ",".join(kw) or "default")
+def test_attitude_derivative_matches_finite_differences(kw):
+    """d r_t / d w for a rotation of the body frame about its own axes, C_nb (I + [w]x)."""
+    from scipy.spatial.transform import Rotation
+    T, P, C_nb = _random_geometry(n=30, seed=2)
+    model = FixModel(LAYERED, tol_m=1e-12, **kw)
+    an = predict_fixes(model, T, P, C_nb, MIS, derivatives=True).d_attitude
+    for k in range(3):
+        w = np.zeros(3)
+        w[k] = 1e-6
+        fd = (predict_fixes(model, T, P, C_nb @ Rotation.from_rotvec(w).as_matrix(), MIS).r_t
+              - predict_fixes(model, T, P, C_nb @ Rotation.from_rotvec(-w).as_matrix(), MIS).r_t) / 2e-6
+        assert np.abs(fd - an[:, :, k]).max() < 1e-7 * np.abs(an[:, :, k]).max(), k
+
+
+@pytest.mark.parametrize("kw", VARIANTS, ids=lambda kw: ",".join(kw) or "default")
 def test_inverse_returns_the_straight_line_vector(kw):
     T, P, C_nb = _random_geometry(n=60, seed=5)
     model = FixModel(LAYERED, **kw)
@@ -325,7 +340,7 @@ def test_cli_simulate_and_calibrate_through_a_profile(tmp_path, capsys):
     assert blind["beta_deg"] - truth["beta_deg"] > 0.5 and blind["sound_speed"]["model"] is None
 
 
-def test_cli_refuses_fix_options_without_a_profile_and_lsq_with_one(tmp_path, capsys):
+def test_cli_refuses_fix_options_without_a_profile(tmp_path, capsys):
     out = tmp_path / "s.csv"
     assert main(["simulate", "--out", str(out), "--seed", "1", "--noise-free"]) == 0
     svp = tmp_path / "svp.csv"
@@ -334,8 +349,13 @@ def test_cli_refuses_fix_options_without_a_profile_and_lsq_with_one(tmp_path, ca
     capsys.readouterr()
     assert main(["calibrate", *args, "--array-sound-speed", "1540"]) == 2
     assert "--array-sound-speed need(s) --svp" in capsys.readouterr().err
-    assert main(["calibrate", *args, "--method", "lsq", "--svp", str(svp)]) == 2
-    assert "not yet available with --method lsq" in capsys.readouterr().err
+    for method in ("seed", "lsq"):
+        assert main(["calibrate", *args, "--method", method, "--fixes-raytraced"]) == 2
+        assert "--fixes-raytraced need(s) --svp" in capsys.readouterr().err
+    assert main(["calibrate", *args, "--method", "lsq", "--solve-array-sound-speed"]) == 2
+    assert "--solve-array-sound-speed needs --svp" in capsys.readouterr().err
+    assert main(["calibrate", *args, "--svp", str(svp), "--solve-array-sound-speed"]) == 2
+    assert "--solve-array-sound-speed: only for --method lsq" in capsys.readouterr().err
     with pytest.raises(SystemExit) as ei:
         main(["calibrate", *args, "--svp", str(svp), "--usbl-sound-speed", "99"])
     assert ei.value.code == 2

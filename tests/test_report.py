@@ -75,7 +75,7 @@ def test_report_content_matches_result(seed_case, seed_html):
     assert not re.search(r"""(src|href)\s*=\s*["']?(https?:|//)""", html)
     assert "<script" not in html and "<link" not in html
     imgs = re.findall(r'<img [^>]*src="([^"]+)"', html)
-    assert len(imgs) == 11 and all(s.startswith("data:image/png;base64,") for s in imgs)
+    assert len(imgs) == 12 and all(s.startswith("data:image/png;base64,") for s in imgs)
     # the summary's numbers are the result's, with the seed's 1-sigma (SE of the mean of 8 lines)
     for k in ("alpha_deg", "beta_deg", "gamma_deg"):
         assert f"{result[k]:+.4f}" in html
@@ -100,6 +100,19 @@ def test_least_squares_sections(seed_case):
     assert "<h2 id=history>" not in html and "<h2 id=figures>" not in html   # no history, no survey
     assert "calibration: range_scale" in html
     assert "poorly separated" in html
+
+
+def test_least_squares_variance_test_row(seed_case):
+    """The chi-square test in words; a result JSON's odd values are shown as text, escaped."""
+    _, result = seed_case
+    d = _lsq(result)
+    d["variance_test"] = {"chi2": 52100.0, "dof": 4812.0, "variance_factor": 10.8, "p_upper": 0.0, "p_lower": 1.0,
+                          "alpha": 0.001, "verdict": "too_large", "consistent": False}
+    html = build_report(d, None)
+    assert "variance test" in html and "INCONSISTENT: residuals larger" in html and "on 4812 degrees" in html
+    d["variance_test"] = {"chi2": "<b>x</b>", "dof": None, "p_upper": [1], "verdict": "<script>"}
+    html = build_report(d, None)
+    assert "&lt;script&gt;" in html and "<script" not in html and "&lt;b&gt;x" in html
 
 
 def test_least_squares_with_survey_has_no_iteration_figure(seed_case):
@@ -211,4 +224,4 @@ def test_cli_least_squares_report(seed_case, tmp_path):
     assert "<h2 id=lsq>" in html and "Correlations" in html and "least-squares 1-sigma" in html
     assert f"± {result['sigma']['alpha_deg']:.4f}" in html
     assert "calibration: range_scale" in html and "as computed by the estimator" in html
-    assert html.count("<img alt=") == 10              # no iteration history: no Figure 10
+    assert html.count("<img alt=") == 11              # no iteration history: no Figure 10

@@ -80,20 +80,18 @@ def calibrate(survey: Survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0), *, rol
     finite and plausible (``usblcal._check``).
     ``refraction``: how the USBL formed its fixes through the water column (a
     :class:`~usblcal.correct.refraction.FixModel` with the sound-velocity profile;
-    docs/sound-speed.md); the seed method only, for now."""
+    docs/sound-speed.md), for either method; with ``method="lsq"`` and ``pings`` but no
+    ``svp``, its profile serves the travel times too."""
     _check.choice("method", method, ("seed", "lsq"))
     transponder_n = _check.vector("transponder_n", transponder_n, _check.POSITION_N)
     lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)
-    if refraction is not None and method != "seed":
-        raise ValueError("the sound-speed model of the fixes (a profile for the fixes: --svp with the seed method) is "
-                         "not yet available with method 'lsq'; use the seed method, or run lsq without it (with "
-                         "pings, the profile serves their travel times)")
     if method == "lsq":
         given = [k for k, v in (("roll_from", roll_from), ("tol_deg", tol_deg)) if v is not None]
         if given:
             raise ValueError(f"{' and '.join(given)} apply to method='seed' only (the least squares' stop "
                              "criterion is its option tol)")
         return _calibrate_lsq(survey, transponder_n, lever_arm_b, max_iter=max_iter, provenance=provenance,
+                              refraction=refraction,
                               **lsq_options)
     if lsq_options:
         raise TypeError(f"options {sorted(lsq_options)} apply to method='lsq' only")
@@ -112,11 +110,13 @@ def _calibrate_lsq(survey: Survey, transponder_n, lever_arm_b, pings=None, svp=N
     its ping settings go in ``options``)."""
     if pings is not None:
         from .estimate.joint import JointCalibrator
-        est = JointCalibrator(**options).fit(survey, transponder_n, lever_arm_b, pings=pings, svp=svp,
+        model = options.get("refraction")
+        est = JointCalibrator(**options).fit(survey, transponder_n, lever_arm_b, pings=pings,
+                                             svp=svp if svp is not None or model is None else model.profile,
                                              surface_height=surface_height, transponder_id=transponder_id)
     else:
         est = LsqCalibrator(**options).fit(survey, transponder_n, lever_arm_b)
-    cal = CalibrationValues.from_lsq_result(est.result_, provenance=provenance)
+    cal = CalibrationValues.from_lsq_result(est.result_, fix_model=est.fix_model_, provenance=provenance)
     return _run(survey, est, cal, transponder_n, lever_arm_b, mask=est.result_.used_mask)
 
 

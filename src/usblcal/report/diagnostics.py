@@ -1,11 +1,14 @@
-"""Diagnostic figures of a calibration: positioning residuals against heading, time and
-slant range, and the before/after scatter of the georeferenced transponder.
+"""Diagnostic figures of a calibration: positioning residuals against heading, time, slant
+range and horizontal offset over depth, and the before/after scatter of the georeferenced
+transponder.
 
 A residual is the georeferenced transponder position of a fix minus the known transponder,
 in frame n (E, N, U), T_i - T = p_i + C_nb,i (l_b + C_bt r_t,i) - T. A misalignment left
 in the calibration shows as a pattern: roll or pitch as a sinusoid against heading, heading
 as a trend with horizontal offset, a range scale or sound-speed error against slant range,
-a drifting clock or transponder against time. Each function returns a fresh
+a drifting clock or transponder against time, refraction (ray bending left out of the
+fit) as a trend against the horizontal offset over the depth: the farther the fix, the more
+its ray bends, so the residuals grow with it. Each function returns a fresh
 :class:`matplotlib.figure.Figure`.
 """
 
@@ -14,17 +17,42 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..geometry import circular_stats_deg
+from ..geometry import circular_stats_deg, transceiver_track
 from ..read.survey import Survey
 
-__all__ = ["RESIDUAL_AGAINST", "residuals_figure", "before_after_figure", "spin_figure"]
+__all__ = ["RESIDUAL_AGAINST", "RESIDUAL_HINT", "residuals_figure", "before_after_figure", "spin_figure",
+           "offset_over_depth"]
 
 #: What residuals can be plotted against, with the axis label.
 RESIDUAL_AGAINST = {"heading": "heading (deg)", "time": "time since the first fix (s)",
-                    "slant_range": "slant range (m)"}
+                    "slant_range": "slant range (m)",
+                    "offset_depth": "horizontal offset / depth (transceiver to transponder)"}
+#: What a pattern against each means (figure captions).
+RESIDUAL_HINT = {
+    "heading": "a sinusoid here is a roll or pitch misalignment left in the data",
+    "time": "a drift here is a clock, a latency or a transponder that moved",
+    "slant_range": "a trend here is a range scale (sound-speed) error",
+    "offset_depth": "refraction shows as a trend here: the farther the fix, the more its ray bends (with the "
+                    "calibration's sound-velocity profile applied the trend should be gone; without one it is what "
+                    "the fit left out)",
+}
 
 
-def _x(survey: Survey, against: str) -> np.ndarray:
+def offset_over_depth(survey: Survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Per fix, the horizontal distance transceiver -> transponder over the transponder's depth
+    below the transceiver (n frame; the transceiver at p + C_nb l_b), (N,); inf where the
+    transponder is not below the transceiver."""
+    d = np.asarray(transponder_n, dtype=float) - transceiver_track(survey, lever_arm_b)
+    depth = -d[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(depth > 0, np.hypot(d[:, 0], d[:, 1]) / depth, np.inf)
+
+
+def _x(survey: Survey, against: str, transponder_n=None, lever_arm_b=(0.0, 0.0, 0.0)) -> np.ndarray:
+    if against == "offset_depth":
+        if transponder_n is None:
+            raise ValueError("residuals against offset / depth need the transponder")
+        return offset_over_depth(survey, transponder_n, lever_arm_b)
     if against == "heading":
         return np.mod(survey.heading, 360.0)
     if against == "time":
@@ -34,12 +62,15 @@ def _x(survey: Survey, against: str) -> np.ndarray:
     raise ValueError(f"against must be one of {list(RESIDUAL_AGAINST)}, got {against!r}")
 
 
-def residuals_figure(survey: Survey, residuals_n: np.ndarray, against: str, title: str | None = None) -> Figure:
-    """E, N and U residuals (rows) of every fix against heading, time or slant range, by line.
+def residuals_figure(survey: Survey, residuals_n: np.ndarray, against: str, title: str | None = None, *,
+                     transponder_n=None, lever_arm_b=(0.0, 0.0, 0.0)) -> Figure:
+    """E, N and U residuals (rows) of every fix against heading, time, slant range or horizontal
+    offset over depth (:data:`RESIDUAL_AGAINST`; the last needs ``transponder_n`` and
+    ``lever_arm_b``), by line.
 
     residuals_n (N, 3): each fix's georeferenced transponder minus the known one, in n
     (:meth:`usblcal.calibration.Calibration.georeference` minus ``transponder_n``)."""
-    x = _x(survey, against)
+    x = _x(survey, against, transponder_n, lever_arm_b)
     R = np.asarray(residuals_n, dtype=float)
     fig = Figure(figsize=(10, 6.5))
     axes = [fig.add_subplot(3, 1, i + 1) for i in range(3)]

@@ -30,7 +30,7 @@ from .._io import current_run_id, write_text_atomic
 from ..calibration import Calibration
 from ..geometry import circular_stats_deg
 from ..read.survey import Survey
-from .diagnostics import RESIDUAL_AGAINST, before_after_figure, residuals_figure, spin_figure
+from .diagnostics import RESIDUAL_AGAINST, RESIDUAL_HINT, before_after_figure, residuals_figure, spin_figure
 from .export import DOUBLE_CORRECTION_WARNING, export_table
 from .figures import LineFigureData, corrections_figure, fixes_figure, iterations_figure, line_figure, tracks_figure
 from .summary import ANGLES, fix_accounting
@@ -137,9 +137,8 @@ def report_figures(result: dict, survey: Survey, cal: Calibration | None = None)
                      spin_figure(shown, lab, after_shown) if lab in shown.line_indices() else None))
     for i, against in enumerate(RESIDUAL_AGAINST):
         figs.append((f"res_{against}", f"Figure {13 + i}. Residuals (calibrated position minus known transponder) "
-                     f"against {RESIDUAL_AGAINST[against].split(' (')[0]}: a pattern here is a misalignment, "
-                     "scale or timing error left in the data.",
-                     residuals_figure(shown, after_shown, against)))
+                     f"against {RESIDUAL_AGAINST[against].split(' (')[0]}: {RESIDUAL_HINT[against]}.",
+                     residuals_figure(shown, after_shown, against, transponder_n=T, lever_arm_b=cal.lever_arm_b)))
     return [f for f in figs if f[2] is not None]
 
 
@@ -361,6 +360,20 @@ def _history(result: dict) -> str:
     return "\n".join(out)
 
 
+def _variance_test_text(vt: dict) -> str:
+    """The chi-square test of the variance factor in words (docs/least-squares.md)."""
+    words = {"consistent": "consistent with the stated noise", "no_redundancy": "no redundancy",
+             "too_large": "INCONSISTENT: residuals larger than the stated noise allows (see the warnings)",
+             "too_small": "INCONSISTENT: residuals smaller than the stated noise (sigmas pessimistic)"}
+    def g(k, fmt):      # plain text: the table escapes the cell
+        v = vt.get(k)
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+        return fmt.format(float(v)) if ok else ("-" if v is None else str(v))
+    return (f"chi-square {g('chi2', '{:.6g}')} on {g('dof', '{:.6g}')} degrees of freedom, P(larger) "
+            f"{g('p_upper', '{:.3g}')}, P(smaller) {g('p_lower', '{:.3g}')}: "
+            f"{words.get(vt.get('verdict'), str(vt.get('verdict')))}")
+
+
 def _least_squares(result: dict, cal: Calibration) -> str:
     if cal.method != "lsq":
         return ""
@@ -369,6 +382,8 @@ def _least_squares(result: dict, cal: Calibration) -> str:
     rows = [[n, params.get(n), sig.get(n)] for n in names]
     out = ["<h2 id=lsq>Least-squares parameters</h2>", _table(["parameter", "estimate", "1-sigma"], rows)]
     fit = [[k.replace("_", " "), result[k]] for k in ("variance_factor", "iterations", "converged") if k in result]
+    if isinstance(result.get("variance_test"), dict):
+        fit.append(["variance test", _variance_test_text(result["variance_test"])])
     if fit:
         out.append(_table(["fit", ""], fit))
     corr = result.get("correlation") or {}

@@ -20,8 +20,8 @@ transceiver, fixes r_t):
 
 After estimating (:func:`check_result`): ``no-line-converged``, ``lines-disagree`` (the
 per-line estimates spread far beyond what the noise allows), ``worse-after`` (DRMS after
-the calibration is worse than before), ``not-consistent`` (a least-squares fit whose
-residuals fail the chi-square test of the stated noise). Any of these makes the output
+the calibration is worse than before); and a warning ``not-consistent`` (a least-squares fit
+whose residuals fail the chi-square test of the stated noise). Any error makes the output
 NOT A CALIBRATION: ``usblcal calibrate`` says so at the top and exits with status 3
 (docs/verify.md).
 """
@@ -172,11 +172,14 @@ def check_result(run, *, spread_factor: float = 10.0, spread_floor_deg: float = 
                                + f", where the noise allows about {allowed:.3f} deg: a sign or axis slipped in the "
                                f"inputs, a wrong transponder, or a mounting the method did not find", None))
     vt = getattr(r, "variance_test", None)
-    if isinstance(vt, dict) and vt.get("flagged"):
-        out.append(Finding("not-consistent", "error",
-                           f"the residuals are not consistent with the stated noise (chi-square p = "
-                           f"{vt.get('p_value', float('nan')):.2g}): {vt.get('message', 'a model is missing')}", None))
-    if run.after.drms_m > run.before.drms_m:
+    if isinstance(vt, dict) and vt.get("verdict") == "too_large":
+        p = vt.get("p_upper")
+        out.append(Finding("not-consistent", "warning",
+                           "the residuals are larger than the stated noise allows (chi-square test of the variance "
+                           "factor" + (f", P = {p:.2g}" if isinstance(p, (int, float)) else "") + "): a model is "
+                           "missing (refraction, a range scale, latency, a lever arm) or the noise is understated; "
+                           "the sigmas are scaled by the data, the angles may be biased (see the warnings)", None))
+    if run.after.drms_m > 1.01 * run.before.drms_m + 0.005:      # beyond rounding and noise
         out.append(Finding("worse-after", "error",
                            f"positioning is worse after the calibration (DRMS {run.after.drms_m:.2f} m) than before "
                            f"({run.before.drms_m:.2f} m): do not enter it", None))
