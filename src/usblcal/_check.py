@@ -23,7 +23,7 @@ __all__ = ["Range", "number", "integer", "optional_number", "vector", "choice", 
            "SOUND_SPEED_MPS", "SOUND_SPEED_TOL_MPS", "SIGMA_M", "NAV_SIGMA_M", "PRIOR_SIGMA_M", "TIME_BIAS_S",
            "SIGMA_TIME_S", "K_SIGMA", "REJECT_SIGMA", "RATIO", "ASPECT", "ITERATIONS", "SEED", "TOL", "FIX_INTERVAL_S",
            "DISTANCE_M", "DISTANCE_SIGNED_M", "RANGE_SCALE",
-           "LATENCY_S"]
+           "LATENCY_S", "COUNT", "UNIT_FRACTION"]
 
 
 @dataclass(frozen=True)
@@ -108,6 +108,10 @@ RATIO = Range(0.0, 1e6, lo_open=True)
 #: a track's length-to-width ratio (0: any shape)
 ASPECT = Range(0.0, 1e6)
 ITERATIONS = Range(1, 1_000_000, integer=True)
+#: a count of items (at least 1)
+COUNT = Range(1, 10 ** 12, integer=True)
+#: a fraction above 0 and at most 1
+UNIT_FRACTION = Range(0.0, 1.0, lo_open=True)
 #: a solved range (sound-speed) scale factor: plausible within +-50 %
 RANGE_SCALE = Range(0.5, 1.5)
 #: a USBL-to-navigation latency, s

@@ -49,7 +49,7 @@ from functools import cached_property
 
 import numpy as np
 
-from ..frames import misalignment2C_bt, misalignment_derivatives
+from ..frames import misalignment2C_bt, misalignment_derivatives, rotate, rotate_T
 from ..read.svp import SPEED_LIMITS_MPS, SoundSpeedProfile
 from .soundspeed import Layers, eigenray, layers_of, mean_slowness_gradient, ray_distance_time, speed_gradient
 
@@ -284,7 +284,7 @@ def predict_fixes(model: FixModel, transponder_n, p_tr_n, C_nb, misalignment_deg
         D = np.linalg.norm(d, axis=1)
         e = d / np.maximum(D, 1e-300)[:, None]
         R = D if sp.c_r is None else sp.c_r * tau
-    v = np.einsum("nji,nj->ni", M, e)
+    v = rotate_T(M, e)
     k = sp.c_s / sp.c_f
     h2 = v[:, 0] ** 2 + v[:, 1] ** 2
     w2 = 1.0 - k * k * h2
@@ -319,7 +319,7 @@ def predict_fixes(model: FixModel, transponder_n, p_tr_n, C_nb, misalignment_deg
         G_R = np.einsum("ni,nij->nj", e, G_d) if sp.c_r is None else sp.c_r[:, None] * G_tau
     G_v = np.einsum("nji,njk->nik", M, G_e)
     dC = misalignment_derivatives(*misalignment_deg)               # (3, 3, 3) per radian
-    e_b = np.einsum("nji,nj->ni", Cn, e)                           # C_nb^T e
+    e_b = rotate_T(Cn, e)                                          # C_nb^T e
     G_v[:, :, 6:9] += np.einsum("kji,nj->nik", dC, e_b)            # dC_k^T C_nb^T e
     # body rotation: v -> C_bt^T (I - [w]x) C_nb^T e = v + C_bt^T [e_b]x w
     G_v[:, :, 10:13] += np.einsum("ji,njk->nik", C_bt, _skew(e_b))
@@ -444,7 +444,7 @@ def straight_line_fixes(model: FixModel, r_t, transponder_n, p_tr_n, C_nb, C_bt)
     reason = np.zeros(n, dtype=int)
     reason[~(h2 < 1.0)] = 1
     v = np.column_stack([vh, np.where(mvec[:, 2] < 0, -1.0, 1.0) * np.sqrt(np.maximum(1.0 - h2, 0.0))])
-    e = np.einsum("nij,nj->ni", M, v)                       # n, unit, toward the transponder
+    e = rotate(M, v)                                        # n, unit, toward the transponder
     reason[(reason == 0) & ~(e[:, 2] * sgn < 0)] = 2
     out = np.full((n, 3), np.nan)
     if model.raytraced:
@@ -466,7 +466,7 @@ def straight_line_fixes(model: FixModel, r_t, transponder_n, p_tr_n, C_nb, C_bt)
         X, _ = ray_distance_time(model.layers, z_a, z_e, p)
         d_n = np.column_stack([X[:, None] * u_h, -sgn * h])
     good = reason == 0
-    out[good] = np.einsum("nji,nj->ni", M[good], d_n[good])
+    out[good] = rotate_T(M[good], d_n[good])
     return StraightLineFixes(r_t=out, ok=good, reason=reason)
 
 
@@ -668,6 +668,6 @@ def straight_line_survey(model: FixModel, survey, transponder_n, lever_arm_b=(0.
 
     from ..frames import attitude2C_nb
     C_nb = attitude2C_nb(survey.heading, survey.pitch, survey.roll)
-    p_tr = survey.p_n + C_nb @ np.asarray(lever_arm_b, dtype=float)
+    p_tr = survey.p_n + rotate(C_nb, np.asarray(lever_arm_b, dtype=float))
     sl = straight_line_fixes(model, survey.r_t, transponder_n, p_tr, C_nb, np.eye(3) if C_bt is None else C_bt)
     return replace(survey, r_t=sl.r_t), sl

@@ -75,7 +75,8 @@ from typing import Sequence
 
 import numpy as np
 
-from . import _checks
+from .. import _check
+
 
 __all__ = ["LOSSES", "SCALE_FLOOR", "WARN_SIGMA", "Param", "ParameterSpace", "ResidualBlock", "PriorBlock",
            "SolveSettings", "FitOptions", "Solution", "Uncertainty", "solve", "normal_equations", "invert_information",
@@ -306,15 +307,15 @@ class SolveSettings:
     robust_tol: float = 1e-3
 
     def __post_init__(self):
-        _checks.choice("loss", self.loss, LOSSES)
-        object.__setattr__(self, "loss_scale", _checks.positive("loss_scale", self.loss_scale))
+        _check.choice("loss", self.loss, LOSSES)
+        object.__setattr__(self, "loss_scale", _check.number("loss_scale", self.loss_scale, _check.POSITIVE))
         if self.reject_sigma is not None:
-            object.__setattr__(self, "reject_sigma", _checks.positive("reject_sigma", self.reject_sigma))
-        object.__setattr__(self, "max_iter", _checks.positive_int("max_iter", self.max_iter))
-        object.__setattr__(self, "tol", _checks.positive("tol", self.tol))
+            object.__setattr__(self, "reject_sigma", _check.number("reject_sigma", self.reject_sigma, _check.POSITIVE))
+        object.__setattr__(self, "max_iter", _check.integer("max_iter", self.max_iter, _check.COUNT))
+        object.__setattr__(self, "tol", _check.number("tol", self.tol, _check.POSITIVE))
         if self.chunk_size is not None:
-            object.__setattr__(self, "chunk_size", _checks.positive_int("chunk_size", self.chunk_size))
-        object.__setattr__(self, "robust_tol", _checks.positive("robust_tol", self.robust_tol))
+            object.__setattr__(self, "chunk_size", _check.integer("chunk_size", self.chunk_size, _check.COUNT))
+        object.__setattr__(self, "robust_tol", _check.number("robust_tol", self.robust_tol, _check.POSITIVE))
 
     def to_dict(self) -> dict:
         return {"loss": self.loss, "loss_scale": self.loss_scale, "reject_sigma": self.reject_sigma,
@@ -337,9 +338,9 @@ class FitOptions:
         unknown = sorted(set(warn_sigma or {}) - set(WARN_SIGMA))
         if unknown:
             raise ValueError(f"warn_sigma: unknown key(s) {unknown}; known: {sorted(WARN_SIGMA)}")
-        self.warn_sigma = {**WARN_SIGMA, **{k: _checks.positive(f"warn_sigma[{k!r}]", v)
+        self.warn_sigma = {**WARN_SIGMA, **{k: _check.number(f"warn_sigma[{k!r}]", v, _check.POSITIVE)
                                             for k, v in (warn_sigma or {}).items()}}
-        self.warn_correlation = _checks.fraction("warn_correlation", warn_correlation)
+        self.warn_correlation = _check.number("warn_correlation", warn_correlation, _check.UNIT_FRACTION)
 
     def solve_settings(self) -> SolveSettings:
         """The backbone settings (checked again: the attributes may have been changed)."""

@@ -38,7 +38,6 @@ from ..correct.soundspeed import MODELS, make_model, mean_slowness
 from ..frames import CONVENTION
 from ..read.pings import Pings
 from ..read.svp import SoundSpeedProfile
-from . import _checks
 from .backbone import (LOSSES, FitOptions, Param, ParameterSpace, ResidualBlock, Solution, fit_warnings,
                        rejection_counts, solve, uncertainty)
 
@@ -272,7 +271,7 @@ class PingBlock(ResidualBlock):
             bias_cols, scale_col = [idx("travel_time_bias_s")], idx("sound_speed_scale")
             lever_cols, n_params = [idx("lever_x_m"), idx("lever_y_m"), idx("lever_z_m")], len(LSQ_SPACE)
         self.obs = obs
-        self.sigma = _checks.positive("sigma_travel_time_s", sigma_travel_time_s)
+        self.sigma = _check.number("sigma_travel_time_s", sigma_travel_time_s, _check.POSITIVE)
         self.t_cols = np.asarray(transponder_cols, dtype=int).reshape(m, 3)
         self.b_cols = np.asarray(bias_cols, dtype=int).reshape(m)
         self.k_col = int(scale_col)
@@ -477,9 +476,9 @@ class BoxIn(FitOptions):
         lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)
         surface_height = _check.number("surface_height", surface_height, _check.HEIGHT_M)
         self._sm = make_model(self.model, svp, self.speed_mps)
-        self._obs = obs = PingObservations(pings, self._sm, _checks.finite("surface_height", surface_height))
+        self._obs = obs = PingObservations(pings, self._sm, _check.number("surface_height", surface_height))
         self._ids, self._m, self._tid, self._origin, self._tt = obs.ids, len(obs.ids), obs.tid, obs.origin, obs.tt
-        self._lever0 = np.asarray(_checks.vector("lever_arm_b", lever_arm_b, 3), dtype=float)
+        self._lever0 = np.asarray(_check.vector("lever_arm_b", lever_arm_b), dtype=float)
         self._surface = obs.surface
         if isinstance(self.bias_s, dict):
             unknown = sorted(set(self.bias_s) - set(self._ids))

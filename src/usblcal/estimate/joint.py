@@ -31,7 +31,6 @@ from ..correct.soundspeed import MODELS, make_model
 from ..read.pings import Pings
 from ..read.survey import Survey
 from ..read.svp import SoundSpeedProfile
-from . import _checks
 from .backbone import rejection_counts
 from .boxin import BoxIn, PingBlock, PingObservations
 from .lsq import LSQ_SPACE, LsqCalibrator

@@ -65,7 +65,6 @@ from ..frames import (CONVENTION, attitude2C_nb, attitude_derivatives, misalignm
 from ..geometry import motion_rates
 from ..read.svp import SPEED_LIMITS_MPS
 from ..read.survey import Survey
-from . import _checks
 from .backbone import (LOSSES, WARN_SIGMA, FitOptions, Param, ParameterSpace, PriorBlock, ResidualBlock, Solution,
                        fit_warnings, normal_equations, rejection_counts, solve, uncertainty)
 
@@ -157,8 +156,8 @@ class FixBlock(ResidualBlock):
         """nav_sigma: optional (heading, pitch, roll in deg; GNSS E, N, U in m) 1-sigmas of the
         navigation and attitude, propagated into each fix's covariance (0 or None: the
         USBL noise model alone)."""
-        _checks.positive("sigma_range_m", sigma_range_m)
-        _checks.positive("sigma_angle_deg", sigma_angle_deg)
+        _check.number("sigma_range_m", sigma_range_m, _check.POSITIVE)
+        _check.number("sigma_angle_deg", sigma_angle_deg, _check.POSITIVE)
         if refraction is not None and not isinstance(refraction, FixModel):
             raise ValueError("refraction must be a usblcal.correct.refraction.FixModel (or None)")
         if solve_array_speed and refraction is None:
@@ -507,7 +506,12 @@ def _num(v) -> float | None:
 
 
 def _sigma3(name: str, value) -> tuple[float, float, float] | None:
-    return None if value is None else _checks.vector(name, value, 3, positive_only=True, scalar_ok=True)
+    if value is None:
+        return None
+    if np.ndim(value) == 0:
+        v = _check.number(name, value, _check.POSITIVE)
+        return v, v, v
+    return _check.vector(name, value, _check.POSITIVE)
 
 
 def _sigmas(name: str, value, rng):
@@ -627,9 +631,9 @@ class LsqCalibrator(FitOptions):
         """The full starting vector (internal units)."""
         x = np.zeros(len(LSQ_SPACE))
         x[_I_ANG] = np.deg2rad(self.start_deg)
-        x[_I_T] = _checks.vector("transponder_n", transponder_n, 3)
+        x[_I_T] = _check.vector("transponder_n", transponder_n)
         x[_I_S] = 1.0
-        x[_I_L] = _checks.vector("lever_arm_b", lever_arm_b, 3)
+        x[_I_L] = _check.vector("lever_arm_b", lever_arm_b)
         if self.refraction is not None:
             x[_I_CF] = self.refraction.array_sound_speed_mps or self._cf_start or 0.0
         return x

@@ -1,4 +1,4 @@
-"""Read: survey tables (and, later, raw telegram logs) into validated arrays."""
+"""Read: survey, ping and sound-velocity tables, and raw telegram logs (:mod:`.telegrams`), into validated arrays."""
 
 from ._table import ColumnWarning, Problem, TableFormat
 from .pings import Pings, read_pings, write_pings

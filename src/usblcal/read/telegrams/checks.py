@@ -80,14 +80,6 @@ LIMITS: dict[str, Limit] = {
     "em3000_rate": Limit(0, 10000, "Hz", lo_open=True),
     "latitude": Limit(-90, 90, "deg"),
     "longitude": Limit(-180, 360, "deg"),
-    # automatic line split (LineSplit)
-    "window": Limit(0, 3600, "s", lo_open=True),
-    "course_tol": Limit(0, 90, "deg", lo_open=True),
-    "min_speed": Limit(0, 100, "m/s"),
-    "min_length": Limit(0, 1e6, "m", lo_open=True),
-    "max_offset": Limit(0, 1e6, "m", lo_open=True),
-    "line_max_gap": Limit(0, 86400, "s", lo_open=True),
-    "min_fixes": Limit(2, 1e9, integer=True),
 }
 
 
