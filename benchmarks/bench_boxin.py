@@ -14,11 +14,17 @@ samples). Printed, each the best and the median of N rounds, the two ways altern
    without ``--exact-rays`` (and, with ``--before DIR``, of another tree's ``usblcal``, run
    from DIR/src by this interpreter);
 3. the whole process of ``usblcal --version`` (this tree, and DIR's).
+
+Whole processes are timed by the wall clock and by their CPU time (user + system, from the
+child's resource usage: the steadier figure on a shared machine); the load average is
+printed before and after.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -48,16 +54,22 @@ def campaign():
     return prof, sc, simulate_pings(sc, prof, np.random.default_rng(1))
 
 
-def cli(tree: Path, *args: str) -> float:
-    """Wall time of one whole ``usblcal`` process of ``tree`` (its src/ first on the path)."""
+def cli(tree: Path, *args: str) -> tuple[float, float]:
+    """Wall and CPU time of one whole ``usblcal`` process of ``tree`` (its src/ first on the path)."""
     code = (f"import sys; sys.path.insert(0, {str(tree / 'src')!r}); sys.argv[0] = 'usblcal'; "
             "from usblcal.cli import main; sys.exit(main())")
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     out = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True)
     dt = time.perf_counter() - t
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if out.returncode != 0:
         raise SystemExit(f"usblcal {' '.join(args)} ({tree}) failed:\n{out.stderr}")
-    return dt
+    return dt, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+
+
+def load() -> str:
+    return "load average " + ", ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 def row(name: str, times: list[float], ref: float | None = None) -> str:
@@ -72,6 +84,7 @@ def main():
     ap.add_argument("--rounds", type=int, default=3)
     a = ap.parse_args()
     prof, sc, sim = campaign()
+    print(load())
     print(f"campaign: {len(sim.pings)} pings to {len(sc.transponders)} transponders, profile {len(prof)} samples "
           f"to {prof.depth_m[-1]:g} m")
 
@@ -123,18 +136,23 @@ def main():
         if a.before:
             runs = {f"before: usblcal boxin ({a.before})": (a.before, base), **runs,
                     "before: usblcal --version": (a.before, ["--version"])}
-        times = {k: [] for k in runs}
+        times: dict[str, list[float]] = {k: [] for k in runs}
+        cpus: dict[str, list[float]] = {k: [] for k in runs}
         for _ in range(a.rounds):
             for k, (tree, args) in runs.items():
-                times[k].append(cli(tree, *args))
-    print(f"\n2. whole processes ({a.rounds} rounds, alternated)")
-    print(f"{'':<46} {'best s':>8} {'median s':>8} {'speed-up':>10}")
-    ref = min(times[next(iter(runs))])
-    for k in runs:
-        print(row(k, times[k], ref if "boxin" in k and k != next(iter(runs)) else None))
-    if a.before:
-        print(row("usblcal --version against before", times["usblcal --version"],
-                  min(times["before: usblcal --version"])))
+                wall, cpu = cli(tree, *args)
+                times[k].append(wall)
+                cpus[k].append(cpu)
+    for what, got in (("wall", times), ("CPU (user + system)", cpus)):
+        print(f"\n2. whole processes, {what} ({a.rounds} rounds, alternated)")
+        print(f"{'':<46} {'best s':>8} {'median s':>8} {'speed-up':>10}")
+        ref = min(got[next(iter(runs))])
+        for k in runs:
+            print(row(k, got[k], ref if "boxin" in k and k != next(iter(runs)) else None))
+        if a.before:
+            print(row("usblcal --version against before", got["usblcal --version"],
+                      min(got["before: usblcal --version"])))
+    print(load())
 
 
 if __name__ == "__main__":

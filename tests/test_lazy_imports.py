@@ -98,3 +98,91 @@ def test_type_checking_imports_name_the_lazy_exports(package):
                 typed.update({a.name: "." * imp.level + (imp.module or "") for a in imp.names})
     assert typed == mod._EXPORTS
     assert set(mod.__all__) - {"__version__"} == set(mod._EXPORTS)
+
+
+# ------------------------------------------------- what one command's run imports (issue 14)
+def _modules_after(code: str, names) -> list[str]:
+    """Which of ``names`` (modules) a fresh interpreter holds after running ``code``."""
+    probe = f"{code}\nimport sys\nprint('MODS:' + ','.join(m for m in {list(names)!r} if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    return [m for m in out.stdout.strip().splitlines()[-1].removeprefix("MODS:").split(",") if m]
+
+
+def _run(argv: list[str]) -> str:
+    return (f"import contextlib, io\nfrom usblcal.cli import main\nwith contextlib.redirect_stdout(io.StringIO()):\n"
+            f"    try:\n        rc = main({argv!r})\n    except SystemExit as e:\n        rc = e.code\n"
+            f"assert rc == 0, rc")
+
+
+def _other_commands(mine: str | None) -> list[str]:
+    from usblcal.cli import COMMANDS
+    return [f"usblcal.cli.{m}" for m in COMMANDS if m != mine]
+
+
+NOT_FOR_BOXIN = ("scipy", "matplotlib", "pyproj", "dask", "tqdm", "usblcal.estimate.seed", "usblcal.read.telegrams",
+                 "usblcal.design", "usblcal.geometry", "usblcal.correct.course", "usblcal.report.html",
+                 "usblcal.report.figures")
+
+
+@pytest.fixture(scope="module")
+def boxin_files(tmp_path_factory):
+    import numpy as np
+
+    from usblcal.read.pings import write_pings
+    from usblcal.simulate.pings import PingScenario, PingTransponder, layered_profile, simulate_pings
+    d = tmp_path_factory.mktemp("boxin")
+    prof = layered_profile("strong", 600.0)
+    sc = PingScenario([PingTransponder("T1", (0.0, 0.0, -500.0), 0.01)], radii_m=(0.0, 300.0), pings_per_circle=24)
+    sim = simulate_pings(sc, prof, np.random.default_rng(4))
+    pings, svp = write_pings(sim.pings, d / "pings.csv"), d / "svp.csv"
+    prof.to_frame().write_csv(svp)
+    return [str(pings), "--svp", str(svp), "--turnaround"]
+
+
+def test_a_boxin_run_imports_neither_scipy_figures_progress_bars_nor_other_commands(boxin_files, tmp_path):
+    """`usblcal boxin` builds its own parser only (cli._commands) and tests the variance factor
+    with usblcal._special: none of scipy, matplotlib, pyproj, dask, tqdm (no terminal: no
+    bar), the other commands' modules or the rooms they need is loaded, also with --json."""
+    other = _other_commands("boxin")
+    for extra in ([], ["--json", str(tmp_path / "r.json")]):
+        got = _modules_after(_run(["boxin", *boxin_files, *extra]), [*NOT_FOR_BOXIN, *other])
+        assert got == [], extra
+    assert (tmp_path / "r.json").stat().st_size > 0
+
+
+def test_help_and_version_import_no_command_module():
+    other = _other_commands(None)
+    assert _modules_after(_run(["--version"]), [*HEAVY, *other]) == []
+    assert _modules_after(_run(["--help"]), [*HEAVY, *other]) == []
+    assert _modules_after(_run(["boxin", "--help"]), [*NOT_FOR_BOXIN, *_other_commands("boxin")]) == []
+
+
+def test_the_one_command_parser_is_the_full_parsers():
+    """Built for one command, the parser gives the same ``usblcal --help`` (every command with
+    its help line) and the same ``usblcal SUB --help`` and defaults as the parser of all."""
+    from usblcal.cli import COMMANDS, build_parser
+    from usblcal.cli._commands import TABLE
+    full = build_parser()
+    subs = full._subparsers._group_actions[0]
+    assert [(a.dest, a.help) for a in subs._choices_actions] == [TABLE[m] for m in COMMANDS]
+    assert build_parser([]).format_help() == full.format_help()
+    for mod in COMMANDS:
+        name = TABLE[mod][0]
+        one = build_parser([mod])
+        assert one.format_help() == full.format_help()
+        mine = one._subparsers._group_actions[0].choices[name]
+        theirs = subs.choices[name]
+        assert mine.format_help() == theirs.format_help(), name
+        def actions(p):
+            return [(a.dest, a.option_strings, repr(a.default), a.required) for a in p._actions]
+        assert actions(mine) == actions(theirs) and mine._defaults.keys() == theirs._defaults.keys(), name
+
+
+@pytest.mark.parametrize("argv, mod", [(["boxin", "x"], "boxin"), (["-v", "boxin"], "boxin"),
+                                       (["-q", "-v", "plan"], "plan"), (["--", "simulate-pings"], "simulate_pings"),
+                                       (["--help"], None), ([], None), (["bogus", "boxin"], None),
+                                       (["convention-check"], "convention_check")])
+def test_the_command_is_found_as_the_top_level_parser_finds_it(argv, mod):
+    from usblcal.cli._commands import command_of
+    assert command_of(argv) == mod

@@ -1,10 +1,12 @@
 """The ``usblcal`` command line: a thin layer over the Python API.
 
 Each sub-command lives in its own module here with two functions, ``register(sub)``
-(adds its parser) and ``run(args)`` (calls the API, prints, returns an exit code), and
-optionally ``prepare(args)`` (fills in default output paths derived from other options)
-and ``paths(args)`` (inputs and outputs its options do not type). To add a command, add
-its module name to ``COMMANDS``.
+(adds its parser, ``cli._commands.add_command``) and ``run(args)`` (calls the API, prints,
+returns an exit code), and optionally ``prepare(args)`` (fills in default output paths
+derived from other options) and ``paths(args)`` (inputs and outputs its options do not
+type). To add a command, add its module, name and one-line help to ``cli._commands.TABLE``.
+A run imports its own command's module only: the others are listed in ``usblcal --help``
+from that table (:func:`build_parser` with ``commands``).
 
 Every command also takes ``-v``/``--verbose`` (log progress), ``-q``/``--quiet`` (print
 only warnings and errors, on standard error; outputs are written as always) and
@@ -31,9 +33,11 @@ import importlib
 import logging
 import math
 import sys
+from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
 from .. import __version__
+from ._commands import TABLE, command_of
 
 if TYPE_CHECKING:
     from ._config import JobFile
@@ -41,8 +45,7 @@ if TYPE_CHECKING:
 __all__ = ["main", "build_parser", "COMMANDS", "UsageError"]
 
 #: Sub-command modules, in the order ``usblcal --help`` lists them.
-COMMANDS = ["demo", "calibrate", "simulate", "apply", "plan", "study", "ingest", "boxin", "simulate_pings", "verify",
-            "report", "export", "convention_check", "batch"]
+COMMANDS = list(TABLE)
 
 
 class UsageError(Exception):
@@ -59,13 +62,22 @@ def _add_common_args(p, *, top: bool) -> None:
                    help="print only warnings and errors (on stderr); outputs are written as always", **default)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``usblcal`` argument parser with every command (``COMMANDS``) and its options."""
+def build_parser(commands: Iterable[str] | None = None) -> argparse.ArgumentParser:
+    """The ``usblcal`` argument parser with every command (``COMMANDS``) and its options.
+
+    ``commands``: the modules of the commands to build in full (None: all); every other
+    command is there with its name and help line only (``usblcal --help`` is the same),
+    and its module is not imported. A run builds the parser of its own command only."""
     from ._args import Parser, input_file
+    full = set(COMMANDS if commands is None else commands)
     parser = Parser(prog="usblcal", description="Calibrate USBL acoustic positioning systems.")
     _add_common_args(parser, top=True)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMANDS:
+        if name not in full:
+            stub = sub.add_parser(TABLE[name][0], help=TABLE[name][1], add_help=False)
+            stub.set_defaults(_stub=True)
+            continue
         mod = importlib.import_module(f".{name}", __name__)
         p = mod.register(sub)
         _add_common_args(p, top=False)
@@ -175,9 +187,14 @@ def _main(argv: list[str] | None, real_out, real_err, job: JobFile | None = None
     from ._preflight import check_paths
     from ._sanitize import SanitizedStderrHandler, SanitizedStream
     from ._signals import cleanup_on_signals
-    parser = parser if parser is not None else build_parser()
+    if parser is None:
+        mod = command_of(sys.argv[1:] if argv is None else list(argv))
+        parser = build_parser([mod] if mod else [])
     try:
         args = parse_args(parser, argv, job=job)
+        if getattr(args, "_stub", False):    # (a command chosen otherwise than command_of saw: parse in full)
+            parser = build_parser()
+            args = parse_args(parser, argv, job=job)
     except ConfigError as exc:
         print(f"usblcal: error: {exc}", file=sys.stderr)
         return 2

@@ -2,8 +2,8 @@
 
 A bar is drawn with ``tqdm`` on the real standard error (``main`` sets it with
 :func:`set_stream`) only when that is a terminal and the command was not given ``-q``;
-otherwise :func:`bar` is a bar that draws nothing, so a log file or a pipe never gets
-carriage returns. The library never draws: its long functions take a ``progress(n)``
+otherwise :func:`bar` is a bar that draws nothing (and tqdm is not imported), so a log
+file or a pipe never gets carriage returns. The library never draws: its long functions take a ``progress(n)``
 callback, and the command passes ``bar.update``.
 """
 
@@ -39,11 +39,25 @@ def enabled(args=None) -> bool:
         return False
 
 
+class _NoBar:
+    """What :func:`bar` gives when no bar is drawn: counts the steps, draws nothing, and
+    needs no tqdm (a command on a pipe or a log file does not import it)."""
+
+    def __init__(self, total: int | None) -> None:
+        self.total, self.n = total, 0
+
+    def update(self, n: int = 1) -> None:
+        self.n += n
+
+
 @contextmanager
 def bar(args, total: int | None, desc: str, unit: str = "it", *, unit_scale: bool = False) -> Iterator:
-    """A tqdm bar of ``total`` steps (``bar.update(n)``), disabled unless :func:`enabled`."""
+    """A tqdm bar of ``total`` steps (``bar.update(n)``) when :func:`enabled`, else a
+    :class:`_NoBar`."""
+    if not enabled(args):
+        yield _NoBar(total)
+        return
     from tqdm import tqdm
-    on = enabled(args)
-    with tqdm(total=total, desc=desc, unit=unit, unit_scale=unit_scale, file=_stream() if on else None,
-              disable=not on, leave=False, dynamic_ncols=True) as t:
+    with tqdm(total=total, desc=desc, unit=unit, unit_scale=unit_scale, file=_stream(), leave=False,
+              dynamic_ncols=True) as t:
         yield t

@@ -20,6 +20,7 @@ from ._args import (
     lever_arm,
     output,
 )
+from ._commands import add_command
 from ._output import shown, write_table
 
 if TYPE_CHECKING:
@@ -29,8 +30,7 @@ if TYPE_CHECKING:
 
 
 def register(sub):
-    p = sub.add_parser("apply", help="georeference fixes with a calibration; positioning before/after",
-                       description=__doc__)
+    p = add_command(sub, __name__, description=__doc__)
     p.add_argument("survey", type=input_table,
                    help="survey table (CSV or Parquet, see docs/survey-table.md; '-': read it from standard input)")
     g = p.add_mutually_exclusive_group(required=True)

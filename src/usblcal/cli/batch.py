@@ -29,6 +29,7 @@ from ..batch import (
     write_summary_figure,
 )
 from ._args import add_engine_args, as_output, input_file, output_dir, output_file, output_table
+from ._commands import add_command
 from ._config import JobFile
 from ._output import write_table
 from ._progress import bar
@@ -53,8 +54,7 @@ def _parser():
 
 
 def register(sub):
-    p = sub.add_parser("batch", help="calibrate every survey of a manifest: results, reports, one summary",
-                       description=__doc__)
+    p = add_command(sub, __name__, description=__doc__)
     p.add_argument("manifest", type=input_file, metavar="MANIFEST",
                    help="the surveys: a CSV table (a row per survey, a column per calibrate setting), a TOML file "
                         "([[survey]] entries) or a folder of job files (docs/batch.md)")

@@ -18,6 +18,7 @@ from ._args import (
     read_table,
     svp_reading,
 )
+from ._commands import add_command
 from ._output import print_warnings_and_write_json
 from ._progress import bar
 
@@ -58,8 +59,7 @@ def read_profile(args):
 
 
 def register(sub):
-    p = sub.add_parser("boxin", help="box-in transponders from two-way travel times (docs/box-in.md)",
-                       description=__doc__)
+    p = add_command(sub, __name__, description=__doc__)
     p.add_argument("pings", type=input_file, help="ping table (CSV or Parquet, see docs/box-in.md)")
     p.add_argument("--lever-arm", type=lever_arm, default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
                    help="GNSS antenna -> transducer in the body frame (x starboard, y forward, z up), m")

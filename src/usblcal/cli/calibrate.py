@@ -31,6 +31,7 @@ from ._args import (
     thresholds_of,
     vector3,
 )
+from ._commands import add_command
 from ._output import print_warnings_and_write_json, shown
 
 
@@ -66,8 +67,7 @@ def shown_input(path) -> str:
 
 
 def register(sub):
-    p = sub.add_parser("calibrate", help="estimate the transceiver misalignment from a line survey",
-                       description=__doc__)
+    p = add_command(sub, __name__, description=__doc__)
     add_survey_args(p, transponder_from=True, svp=True)
     seed_only = [p.add_argument("--roll-from", choices=ROLL_FROM, help="seed method: roll from mean X (eq 12, "
                                 "default), mean Z (eq 13) or both"),

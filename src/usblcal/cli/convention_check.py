@@ -36,6 +36,7 @@ from ._args import (
     read_table,
     survey_reading,
 )
+from ._commands import add_command
 from ._output import shown, write_json
 
 #: Exit status when the surveys cannot decide the convention.
@@ -66,8 +67,7 @@ def entered_values(text: str) -> dict[str, float]:
 def register(sub):
     from ..report.conventions import K_SIGMA
     from ..report.export import system_keys
-    p = sub.add_parser("convention-check", help="settle a target system's alignment sign convention from a zero and "
-                       "a deliberate-offset survey", description=__doc__)
+    p = add_command(sub, __name__, description=__doc__)
     p.add_argument("--system", required=True, choices=system_keys(), metavar="SYSTEM",
                    help=f"the system the offset was entered in ({', '.join(system_keys())})")
     p.add_argument("--zero", required=True, type=input_file, metavar="ZERO.csv",

@@ -14,6 +14,7 @@ from pathlib import Path
 from .. import _check
 from .._io import write_json_atomic, write_table_atomic
 from ._args import integer, output_dir
+from ._commands import add_command
 
 #: The files of the demo folder (besides the figures).
 FILES = ("survey.csv", "survey.csv.run.json", "truth.json", "result_roll_x.json", "result_roll_z.json",
@@ -21,7 +22,7 @@ FILES = ("survey.csv", "survey.csv.run.json", "truth.json", "result_roll_x.json"
 
 
 def register(sub):
-    p = sub.add_parser("demo", help="simulate and calibrate the seed's sea trial", description=__doc__)
+    p = add_command(sub, __name__, description=__doc__)
     p.add_argument("--out", type=output_dir, default=output_dir("usblcal-demo"),
                    help="output folder (default: ./usblcal-demo)")
     p.add_argument("--seed", type=integer(_check.SEED), default=2013, help="random seed of the simulation")

@@ -12,6 +12,7 @@ said so on the first line and exits with status 3 (docs/verify.md).
 from __future__ import annotations
 
 from ._args import input_file, output_text
+from ._commands import add_command
 from ._output import shown, write_json
 
 
@@ -39,8 +40,7 @@ def conventions_block(local: dict) -> dict:
 
 def register(sub):
     from ..report.export import system_keys
-    p = sub.add_parser("export", help="the values to enter in each target system (APOS, Sonardyne, Qinsy, NaviPac)",
-                       description=__doc__)
+    p = add_command(sub, __name__, description=__doc__)
     p.add_argument("result", type=input_file, metavar="RESULT.json", help="result written by usblcal calibrate --json")
     p.add_argument("--system", action="append", choices=system_keys(), metavar="SYSTEM",
                    help=f"only this target system (repeatable; one of {', '.join(system_keys())}); default: all")

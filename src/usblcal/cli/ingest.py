@@ -17,6 +17,7 @@ from .._io import commit_outputs
 from ..align.lines import SPLIT_RANGES, LineSplit
 from ..read.telegrams import ENGINES
 from ._args import add_comment_arg, as_output, comment_prefix, input_file, number, output_file, output_table, triple
+from ._commands import add_command
 from ._output import write_table
 from ._progress import bar
 
@@ -168,7 +169,7 @@ def _lat_lon(text: str) -> str:
 
 
 def register(sub):
-    p = sub.add_parser("ingest", help="turn raw telegram logs into the survey table", description=__doc__,
+    p = add_command(sub, __name__, description=__doc__,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("logs", nargs="+", type=input_file, metavar="LOG", help="logger files (text telegrams)")
     p.add_argument("--out", required=True, type=output_table, help="survey table to write (.csv or .parquet)")

@@ -5,12 +5,13 @@ from __future__ import annotations
 
 from .. import _check
 from ._args import angles, integer, lever_arm, number, output_text
+from ._commands import add_command
 from ._output import shown, write_json
 from .calibrate import add_lsq_model_args
 
 
 def register(sub):
-    p = sub.add_parser("plan", help="Cramer-Rao bound of the calibration for a planned pattern", description=__doc__)
+    p = add_command(sub, __name__, description=__doc__)
     p.add_argument("--pattern", action="append", metavar="SPEC",
                    help="pattern (repeatable, combined): seed | line:COURSE,OFFSET[,HALF] | lines:N[,OFFSET[,HALF]] | "
                         "circle:RADIUS[,TURNS] | spin[:FIXES] | cardinal:OFFSET[,FIXES] | box:HALF  (default: seed)")

@@ -28,11 +28,12 @@ from ._args import (
     output_file,
     thresholds_of,
 )
+from ._commands import add_command
 from .export import add_conventions_arg
 
 
 def register(sub):
-    p = sub.add_parser("report", help="write the HTML calibration report of a result JSON", description=__doc__)
+    p = add_command(sub, __name__, description=__doc__)
     p.add_argument("result", type=input_file, metavar="RESULT.json", help="result written by usblcal calibrate --json")
     p.add_argument("--survey", type=input_table,
                    help="the calibration survey table (for figures and data quality; '-': standard input)")

@@ -21,11 +21,12 @@ from ._args import (
     read_table,
     svp_reading,
 )
+from ._commands import add_command
 from .calibrate import add_fix_model_args
 
 
 def register(sub):
-    p = sub.add_parser("simulate", help="simulate a survey with known truth", description=__doc__)
+    p = add_command(sub, __name__, description=__doc__)
     p.add_argument("--out", required=True, type=output_table, help="survey table to write (.csv or .parquet)")
     p.add_argument("--truth", type=output_file, help="truth JSON to write (default: OUT with .truth.json)")
     p.add_argument("--scenario", choices=["seed"], default="seed", help="the seed's sea trial (8 lines at 297 m)")

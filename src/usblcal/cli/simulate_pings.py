@@ -7,6 +7,7 @@ import argparse
 from .. import _check
 from .._io import write_json_atomic, write_table_atomic
 from ._args import as_output, integer, lever_arm, number, output_file, output_table, position
+from ._commands import add_command
 
 _RADIUS = _check.Range(0.0, 1e5, unit="m")
 
@@ -27,7 +28,7 @@ def _radii(text: str) -> tuple[float, ...]:
 
 
 def register(sub):
-    p = sub.add_parser("simulate-pings", help="simulate box-in pings with known truth", description=__doc__)
+    p = add_command(sub, __name__, description=__doc__)
     p.add_argument("--out", required=True, type=output_table, help="ping table to write (.csv or .parquet)")
     p.add_argument("--svp-out", required=True, type=output_table,
                    help="sound-velocity profile to write (CSV: depth, speed)")

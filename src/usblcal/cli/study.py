@@ -14,13 +14,13 @@ from .._io import current_run_id
 from ..design.study import VARIATIONS
 from ..design.systematic import SYSTEMATIC_ERRORS
 from ._args import add_engine_args, integer, line_extent, number, output_text
+from ._commands import add_command
 from ._output import shown, write_json, write_text
 from ._progress import bar
 
 
 def register(sub):
-    p = sub.add_parser("study", help="Monte Carlo comparison of the seed's method and the least squares",
-                       description=__doc__)
+    p = add_command(sub, __name__, description=__doc__)
     p.add_argument("--variation", action="append", choices=sorted(VARIATIONS) + ["all"],
                    help="scenario set (repeatable; default: seed, the seed's sea trial; all: every set)")
     p.add_argument("--trials", type=integer(_check.Range(2, 10 ** 7)), default=200,

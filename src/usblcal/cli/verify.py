@@ -24,6 +24,7 @@ from ._args import (
     output_text,
     thresholds_of,
 )
+from ._commands import add_command
 from ._output import shown, write_json
 
 
@@ -36,7 +37,7 @@ def _pair(text: str) -> tuple[str, str]:
 
 
 def register(sub):
-    p = sub.add_parser("verify", help="spin and transit checks of a calibration (pass/fail)", description=__doc__)
+    p = add_command(sub, __name__, description=__doc__)
     p.add_argument("survey", type=input_table,
                    help="verification survey table (CSV or Parquet, docs/survey-table.md; '-': standard input)")
     p.add_argument("--calibration", required=True, type=input_file, metavar="RESULT.json",

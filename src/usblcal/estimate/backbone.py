@@ -76,6 +76,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import _check
+from .._special import gamma_median, regularized_gamma
 from .._types import Indices
 
 __all__ = ["LOSSES", "SCALE_FLOOR", "WARN_SIGMA", "Param", "ParameterSpace", "ResidualBlock", "PriorBlock",
@@ -280,8 +281,7 @@ def _chi2_median(dof: int) -> float:
     """Median of a chi-square with ``dof`` degrees of freedom."""
     if dof in _CHI2_MEDIAN:
         return _CHI2_MEDIAN[dof]
-    from scipy.special import gammaincinv
-    return float(2.0 * gammaincinv(0.5 * dof, 0.5))
+    return 2.0 * gamma_median(0.5 * dof)
 
 
 def robust_spread(s: np.ndarray, dof: int) -> float:
@@ -555,12 +555,12 @@ def _p(v: float | None) -> str:
 
 
 def variance_test(chi2: float, dof: float, alpha: float = VARIANCE_TEST_ALPHA) -> VarianceTest:
-    """The chi-square test of chi2 on dof degrees of freedom at level ``alpha`` per tail."""
-    from scipy.special import gammainc, gammaincc
+    """The chi-square test of chi2 on dof degrees of freedom at level ``alpha`` per tail (both
+    tails by ``usblcal._special``, which needs no scipy)."""
     chi2, dof = float(chi2), float(dof)
     if not (dof > 0.5 and math.isfinite(chi2)):
         return VarianceTest(chi2, dof, float("nan"), None, None, alpha, "no_redundancy")
-    up, lo = float(gammaincc(0.5 * dof, 0.5 * chi2)), float(gammainc(0.5 * dof, 0.5 * chi2))
+    lo, up = regularized_gamma(0.5 * dof, 0.5 * chi2)
     verdict = "too_large" if up < alpha else ("too_small" if lo < alpha else "consistent")
     return VarianceTest(chi2, dof, chi2 / dof, up, lo, alpha, verdict)
 
