@@ -120,9 +120,9 @@ def _other_commands(mine: str | None) -> list[str]:
     return [f"usblcal.cli.{m}" for m in COMMANDS if m != mine]
 
 
-NOT_FOR_BOXIN = ("scipy", "matplotlib", "pyproj", "dask", "tqdm", "usblcal.estimate.seed", "usblcal.read.telegrams",
-                 "usblcal.design", "usblcal.geometry", "usblcal.correct.course", "usblcal.report.html",
-                 "usblcal.report.figures")
+NOT_FOR_BOXIN = ("polars", "scipy", "matplotlib", "pyproj", "dask", "tqdm", "usblcal.estimate.seed",
+                 "usblcal.read.telegrams", "usblcal.design", "usblcal.geometry", "usblcal.correct.course",
+                 "usblcal.report.html", "usblcal.report.figures")
 
 
 @pytest.fixture(scope="module")
@@ -141,9 +141,10 @@ def boxin_files(tmp_path_factory):
 
 
 def test_a_boxin_run_imports_neither_scipy_figures_progress_bars_nor_other_commands(boxin_files, tmp_path):
-    """`usblcal boxin` builds its own parser only (cli._commands) and tests the variance factor
-    with usblcal._special: none of scipy, matplotlib, pyproj, dask, tqdm (no terminal: no
-    bar), the other commands' modules or the rooms they need is loaded, also with --json."""
+    """`usblcal boxin` builds its own parser only (cli._commands), reads its plain CSV tables
+    without polars (read._table) and tests the variance factor with usblcal._special: none of
+    polars, scipy, matplotlib, pyproj, dask, tqdm (no terminal: no bar), the other commands'
+    modules or the rooms they need is loaded, also with --json."""
     other = _other_commands("boxin")
     for extra in ([], ["--json", str(tmp_path / "r.json")]):
         got = _modules_after(_run(["boxin", *boxin_files, *extra]), [*NOT_FOR_BOXIN, *other])

@@ -12,7 +12,7 @@ import sys
 import types
 from collections.abc import Callable, Mapping
 
-__all__ = ["lazy_exports"]
+__all__ = ["lazy_exports", "lazy_module"]
 
 
 class _Package(types.ModuleType):
@@ -47,3 +47,19 @@ def lazy_exports(package: str, where: Mapping[str, str]) -> tuple[Callable[[str]
         return sorted(set(vars(sys.modules[package])) | set(where))
 
     return __getattr__, __dir__
+
+
+class _LazyModule(types.ModuleType):
+    """A stand-in for a module not imported yet: the first attribute looked up imports it,
+    and every look-up reads the module's attribute as it is then."""
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(importlib.import_module(self.__name__), name)
+
+
+def lazy_module(name: str) -> types.ModuleType:
+    """``name`` (polars), imported when one of its attributes is first used: a module can
+    then name ``pl.DataFrame`` in code that runs only on some paths (a CSV table read without
+    polars, usblcal.read._table) and not pay the import on the others."""
+    module = sys.modules.get(name)
+    return module if module is not None else _LazyModule(name)

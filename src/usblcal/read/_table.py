@@ -15,6 +15,13 @@ column), columns the table has beyond the known ones are kept aside and named, n
 refused; the delimiter is sniffed from the header (or given); decimal commas, times as a
 date and a time of day or in a given format, and angles in radians are converted here,
 once, so what leaves the reader is always the canonical table (docs/survey-table.md).
+
+A plain CSV table of at most :data:`PLAIN_CSV_MAX_BYTES` (no quote, no carriage return, no
+blank line, one header line, numbers written plainly, seconds for times, no decimal commas
+or time format) whose every value passes the checks is read without polars, so a command
+reading small tables does not import it (``usblcal boxin``; docs/benchmarks.md); every
+other table, and any table with a problem to report, is read by polars as above, so the
+values and the messages are the same either way (tests/test_reader_plain.py).
 """
 
 from __future__ import annotations
@@ -27,14 +34,20 @@ import os
 import re
 import stat
 import warnings
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import polars as pl
 
+from .._lazy import lazy_module
 from .._text import printable, quoted, shown_list
+
+if TYPE_CHECKING:
+    import polars as pl
+else:
+    pl = lazy_module("polars")
 
 __all__ = ["SurveyError", "ColumnWarning", "near_misses", "Problem", "Number", "Time", "Date", "Label", "Table",
            "TableFormat", "Columns", "open_table", "opened_table", "frame_table", "read_columns", "resolve_columns",
@@ -64,6 +77,14 @@ ANGLE_UNITS = ("deg", "rad")
 DEFAULT_DATE_TIME_FORMAT = "%Y-%m-%d %H:%M:%S%.f"
 #: How a table read from standard input is named in messages.
 STDIN_SOURCE = "<stdin>"
+#: The largest plain CSV table read without polars (module docstring), bytes (about 7,000
+#: pings): beyond it importing polars and reading with it is the faster.
+PLAIN_CSV_MAX_BYTES = 2 << 20
+_PLAIN_CSV = True                  # False: every table by polars (tests compare the two ways)
+# a number as polars and Python's float read it alike (tests/test_reader_plain.py): ASCII
+# digits, one optional point, an optional exponent; no space, underscore, nan or inf
+_NUMBER = r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?"
+_PLAIN_NUMBERS = re.compile(f"{_NUMBER}(?:\n{_NUMBER})*\\Z")     # a column's cells joined by line ends
 _DATE_DIRECTIVES = ("%Y", "%y", "%G", "%F", "%D", "%c", "%s", "%+")
 _TIME_OF_DAY = re.compile(r"^\d{1,2}:\d{2}(:\d{2}([.,]\d*)?)?$")
 
@@ -228,9 +249,10 @@ class TableFormat:
 
 @dataclass
 class Table:
-    """A table opened for reading: a lazy frame and where its rows came from."""
+    """A table opened for reading: a lazy frame (made on first use: a plain CSV table is read
+    without one) and where its rows came from."""
 
-    lf: pl.LazyFrame
+    make_lf: Callable[[], pl.LazyFrame]
     source: str
     kind: str                       # "csv", "parquet" or "frame"
     path: Path | None = None
@@ -242,6 +264,19 @@ class Table:
     format: TableFormat = field(default_factory=TableFormat)
     _schema: dict | None = field(default=None, repr=False)
     _lines: dict = field(default_factory=dict, repr=False)     # data row -> file line (None: not found)
+    _lf: Any = field(default=None, repr=False)
+    _names: tuple[str, ...] | None = field(default=None, repr=False)   # column names known without polars
+
+    @property
+    def lf(self) -> pl.LazyFrame:
+        """The table as a polars LazyFrame."""
+        if self._lf is None:
+            self._lf = self.make_lf()
+        return self._lf
+
+    def column_names(self) -> list[str]:
+        """The table's column names, in its order."""
+        return list(self._names) if self._names is not None else [str(c) for c in self.schema]
 
     @property
     def schema(self) -> dict:
@@ -322,7 +357,7 @@ def frame_table(df: pl.DataFrame | pl.LazyFrame, source: str = "<memory>",
                 table_format: TableFormat | None = None) -> Table:
     """A DataFrame given in memory, validated like a file (``table_format``: its column
     mapping, time format and angle units; the delimiter settings do not apply)."""
-    return Table(lf=df.lazy(), source=str(source), kind="frame", format=table_format or TableFormat())
+    return Table(make_lf=df.lazy, source=str(source), kind="frame", format=table_format or TableFormat())
 
 
 def _is_stream(source) -> bool:
@@ -399,15 +434,17 @@ def open_table(path: str | os.PathLike, *, comment_prefix: str | None = None, ta
             raise SurveyError(f"is not a Parquet file ({found}); a name ending in .parquet or .pq is read as Parquet",
                               path=source)
         lf = pl.scan_parquet(target, glob=False, hive_partitioning=False)
-        return Table(lf=lf, source=source, kind="parquet", path=p, format=fmt)
+        return Table(make_lf=lambda: lf, source=source, kind="parquet", path=p, format=fmt)
     eol, header_line, header, delim = _sniff_csv(head, source, comment_prefix, complete=st.st_size <= len(head),
                                                  delimiter=fmt.delimiter)
     if fmt.decimal_comma and delim == ",":
         raise SurveyError("decimal commas were asked for, but the table is comma-delimited: a ',' cannot be both the "
                           "delimiter and the decimal point", path=source)
-    lf = pl.scan_csv(target, infer_schema=False, glob=False, comment_prefix=comment_prefix, separator=delim,
-                     eol_char=eol.decode(), raise_if_empty=False)
-    return Table(lf=lf, source=source, kind="csv", path=p, eol=eol, comment_prefix=comment_prefix,
+
+    def scan():
+        return pl.scan_csv(target, infer_schema=False, glob=False, comment_prefix=comment_prefix, separator=delim,
+                           eol_char=eol.decode(), raise_if_empty=False)
+    return Table(make_lf=scan, source=source, kind="csv", path=p, eol=eol, comment_prefix=comment_prefix,
                  header_line=header_line, header=tuple(header), delimiter=delim, format=fmt)
 
 
@@ -640,7 +677,7 @@ def resolve_columns(t: Table, specs: dict, required, *, what: str, note: str) ->
     way. A table column serves one canonical name at most. Returns (canonical -> table
     column, the columns not used, in the table's order); raises a :class:`SurveyError` for
     a mapping that names no column or is ambiguous, and for a missing required column."""
-    cols = [str(c) for c in t.schema]
+    cols = t.column_names()
     if t.kind == "csv" and len(set(t.header)) != len(t.header):
         dup = next(c for c in t.header if t.header.count(c) > 1)
         raise SurveyError(f"column {quoted(dup)} appears {t.header.count(dup)} times in the header",
@@ -749,7 +786,8 @@ def _is_number(s: str) -> bool:
     return True
 
 
-_INTS = (pl.Int8, pl.Int16, pl.Int32, pl.Int64, pl.UInt8, pl.UInt16, pl.UInt32, pl.UInt64)
+def _is_int(dtype) -> bool:
+    return dtype in (pl.Int8, pl.Int16, pl.Int32, pl.Int64, pl.UInt8, pl.UInt16, pl.UInt32, pl.UInt64)
 
 
 def _kind_of(dtype) -> str:
@@ -865,7 +903,7 @@ def _exprs(t: Table, c: str, src: str, spec, dtype, date_src: str | None) -> lis
                               "mapped to it); a time of day alone is ambiguous at midnight", path=t.source, column=src)
         raise _type_error(t, src, dtype, "times: seconds (a number) or ISO-8601 date-times (text or a datetime)")
     if isinstance(spec, Label):
-        if kind in ("text", "category") or dtype in _INTS:
+        if kind in ("text", "category") or _is_int(dtype):
             return [col.cast(pl.String).str.strip_chars().cast(pl.Categorical).alias(f"v:{c}")]
         raise _type_error(t, src, dtype, f"text ({spec.what}s) or whole numbers")
     raise TypeError(f"unknown column spec {spec!r}")
@@ -929,20 +967,96 @@ class Columns:
     near_misses: dict = field(default_factory=dict)
 
 
+def _plain_cells(t: Table) -> dict[str, list[str]] | None:
+    """The columns of a plain CSV table (the module's docstring: no quote, carriage return or
+    byte-order mark, UTF-8, only comment lines before the header, every row as many fields
+    as the header, names unique and not empty), each a list of its cells; else None."""
+    fmt = t.format
+    if (not _PLAIN_CSV or t.kind != "csv" or t.path is None or t.eol != b"\n" or fmt.keep_columns
+            or fmt.decimal_comma or fmt.time_format is not None):
+        return None
+    try:
+        if os.stat(t.path).st_size > PLAIN_CSV_MAX_BYTES:
+            return None
+        data = t.path.read_bytes()
+    except OSError:
+        return None
+    if b'"' in data or b"\r" in data or data.startswith(b"\xef\xbb\xbf"):
+        return None
+    try:
+        lines = data.decode("utf-8").split("\n")
+    except UnicodeDecodeError:
+        return None
+    if lines[-1] == "":
+        lines.pop()
+    cp, k = t.comment_prefix, t.header_line - 1
+    if len(lines) <= k or not all(cp and line.startswith(cp) for line in lines[:k]):
+        return None
+    names = lines[k].split(t.delimiter)
+    if names != list(t.header) or len(set(names)) != len(names) or not all(names):
+        return None
+    rows = [line.split(t.delimiter) for line in lines[k + 1:] if not (cp and line.startswith(cp))]
+    if not rows or any(len(r) != len(names) for r in rows):
+        return None
+    return dict(zip(names, map(list, zip(*rows))))
+
+
+def _plain_values(cells: dict[str, list[str]], t: Table, specs: dict, sel: dict[str, str],
+                  present: list[str]) -> tuple[dict, dict, int] | None:
+    """(values, time kinds, rows) of the columns of a plain CSV table when every value is
+    written plainly and passes every check of :func:`read_columns`; else None (the table is
+    then read by polars, which reports what is wrong)."""
+    fmt = t.format
+    if any(isinstance(specs[c], Date) for c in present):
+        return None
+    values: dict = {}
+    kinds: dict = {}
+    for c in present:
+        spec, col = specs[c], cells[sel[c]]
+        if isinstance(spec, Label):
+            if not all(x and not x[0].isspace() and not x[-1].isspace() and len(x) <= MAX_LABEL_CHARS for x in col):
+                return None
+            values[c] = np.array(col, dtype=str)
+            continue
+        if not isinstance(spec, (Number, Time)) or not _PLAIN_NUMBERS.match("\n".join(col)):
+            return None
+        v = np.array([float(x) for x in col])
+        if isinstance(spec, Number):
+            v = v * (fmt.angle_factor if spec.unit == "degrees" else 1.0)
+            lo, hi = spec.lo, spec.hi
+            if not np.isfinite(v).all() or ((v <= lo) if spec.lo_open else (v < lo)).any() or (v > hi).any():
+                return None
+        else:
+            lo, hi = SECONDS_RANGE_S
+            if not np.isfinite(v).all() or ((v < lo) | (v > hi)).any():
+                return None
+            kinds[c] = "seconds"
+        values[c] = v
+    return values, kinds, len(next(iter(cells.values())))
+
+
 def read_columns(t: Table, specs: dict, *, required, what: str, note: str) -> Columns:
     """Check the columns of ``t`` against ``specs`` (canonical name -> Number, Time, Date or
     Label; the known columns), found and converted as ``t.format`` says, and return them as
     arrays, or raise one error counting every problem. Columns of the table beyond the known
-    ones are not used, and named in ``Columns.extra``."""
-    schema = t.schema
+    ones are not used, and named in ``Columns.extra``. A plain CSV table whose values pass
+    is read without polars (:func:`_plain_cells`), with the same result."""
+    plain_cells = _plain_cells(t)
+    if plain_cells is not None:
+        t._names = tuple(plain_cells)
     sel, extra = resolve_columns(t, specs, required, what=what, note=note)
     fmt = t.format
     present = [c for c in specs if c in sel]
     near = near_misses(extra, [k for k in specs if k not in sel and k not in fmt.columns])
+    plain = _plain_values(plain_cells, t, specs, sel, present) if plain_cells is not None else None
     for c, k in near.items():
         warnings.warn(ColumnWarning(f"{t.source}: column {quoted(c)} is not used, and {k} was not found: if it is "
                                     f"{k}, map it (columns={{{k!r}: {printable(c)!r}}}; --columns {k}={printable(c)}); "
                                     f"'{k}=' says the table has no {k}"), stacklevel=3)
+    if plain is not None:
+        return Columns(values=plain[0], utc=dict.fromkeys(plain[1], False), height=plain[2], sources=sel, extra=extra,
+                       time_kinds=plain[1], near_misses=near)
+    schema = t.schema
     date_src = next((sel[c] for c in present if isinstance(specs[c], Date)), None)
     exprs = [e for c in present for e in _exprs(t, c, sel[c], specs[c], schema[sel[c]], date_src)]
     if fmt.keep_columns:

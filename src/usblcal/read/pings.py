@@ -27,12 +27,12 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO
+from typing import TYPE_CHECKING, BinaryIO
 
 import numpy as np
-import polars as pl
 
 from .._io import atomic_path
+from .._lazy import lazy_module
 from .._text import printable, shown_list
 from ..frames import attitude2C_nb
 from ._table import (
@@ -52,6 +52,11 @@ from ._table import (
     row_problem,
 )
 from .survey import _spec
+
+if TYPE_CHECKING:
+    import polars as pl
+else:
+    pl = lazy_module("polars")
 
 __all__ = ["PING_COLUMNS", "PING_SPECS", "POSE_TX", "POSE_RX", "TRAVEL_TIME_MAX_S", "Pings", "PingTableError",
            "read_pings", "pings_from_frame", "write_pings"]

@@ -35,12 +35,12 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO
+from typing import TYPE_CHECKING, BinaryIO
 
 import numpy as np
-import polars as pl
 
 from .._io import atomic_path
+from .._lazy import lazy_module
 from .._text import printable
 from ..frames import attitude2C_nb, levelled2raw
 from ._table import (
@@ -59,6 +59,11 @@ from ._table import (
     reading_info,
     row_problem,
 )
+
+if TYPE_CHECKING:
+    import polars as pl
+else:
+    pl = lazy_module("polars")
 
 __all__ = [
     "SURVEY_COLUMNS",

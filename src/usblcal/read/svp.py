@@ -20,14 +20,19 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import BinaryIO
+from typing import TYPE_CHECKING, BinaryIO
 
 import numpy as np
-import polars as pl
 from numpy.typing import ArrayLike
 
+from .._lazy import lazy_module
 from .._text import printable
 from ._table import Number, Table, TableFormat, frame_table, num, opened_table, read_columns, reading_info
+
+if TYPE_CHECKING:
+    import polars as pl
+else:
+    pl = lazy_module("polars")
 
 __all__ = ["SVP_COLUMNS", "SVP_SPECS", "SPEED_LIMITS_MPS", "DEPTH_LIMITS_M", "SoundSpeedProfile", "read_svp",
            "svp_from_frame"]
