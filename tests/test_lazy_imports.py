@@ -181,9 +181,32 @@ def test_the_one_command_parser_is_the_full_parsers():
 
 
 @pytest.mark.parametrize("argv, mod", [(["boxin", "x"], "boxin"), (["-v", "boxin"], "boxin"),
-                                       (["-q", "-v", "plan"], "plan"), (["--", "simulate-pings"], "simulate_pings"),
+                                       (["-q", "-v", "plan"], "plan"), (["--", "simulate-pings"], None),
                                        (["--help"], None), ([], None), (["bogus", "boxin"], None),
                                        (["convention-check"], "convention_check")])
 def test_the_command_is_found_as_the_top_level_parser_finds_it(argv, mod):
     from usblcal.cli._commands import command_of
     assert command_of(argv) == mod
+
+
+@pytest.mark.parametrize("argv", [["plan"], ["-v", "plan"], ["-q", "study"], ["--verb", "study", "--trials", "3"],
+                                  ["-q", "-v", "demo", "--seed", "5"], ["--", "demo"], ["-v", "--", "plan"],
+                                  ["-", "plan"], ["-5", "plan"], ["bogus"], [], ["plan", "--no-such-option"],
+                                  ["-x", "plan"], ["--versio"], ["PLAN"]])
+def test_the_one_command_parser_parses_as_the_full_parser(argv, capsys):
+    """The command that command_of finds is the one argparse runs, and with its parser alone
+    every command line gives what the full parser gives: the same arguments or the same error."""
+    from usblcal.cli import build_parser
+    from usblcal.cli._commands import command_of
+
+    def outcome(parser):
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as e:
+            return ("exit", e.code, capsys.readouterr())
+        return ("args", {k: repr(v) for k, v in vars(args).items() if not k.startswith("_")}, capsys.readouterr())
+    mod = command_of(argv)
+    full = outcome(build_parser())
+    assert outcome(build_parser([mod] if mod else [])) == full
+    if full[0] == "args":
+        assert mod is not None and full[1]["command"] == repr(build_parser([mod]).parse_args(argv).command)

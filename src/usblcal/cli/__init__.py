@@ -75,8 +75,9 @@ def build_parser(commands: Iterable[str] | None = None) -> argparse.ArgumentPars
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMANDS:
         if name not in full:
-            stub = sub.add_parser(TABLE[name][0], help=TABLE[name][1], add_help=False)
-            stub.set_defaults(_stub=True)
+            # listed only: argparse takes as the command the word command_of takes, so a run
+            # never lands in one of these
+            sub.add_parser(TABLE[name][0], help=TABLE[name][1], add_help=False)
             continue
         mod = importlib.import_module(f".{name}", __name__)
         p = mod.register(sub)
@@ -192,9 +193,6 @@ def _main(argv: list[str] | None, real_out, real_err, job: JobFile | None = None
         parser = build_parser([mod] if mod else [])
     try:
         args = parse_args(parser, argv, job=job)
-        if getattr(args, "_stub", False):    # (a command chosen otherwise than command_of saw: parse in full)
-            parser = build_parser()
-            args = parse_args(parser, argv, job=job)
     except ConfigError as exc:
         print(f"usblcal: error: {exc}", file=sys.stderr)
         return 2

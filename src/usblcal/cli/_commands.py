@@ -43,11 +43,10 @@ def add_command(sub, module: str, **kwargs) -> argparse.ArgumentParser:
 def command_of(argv: list[str]) -> str | None:
     """The module of the command that ``argv`` runs, or None (no command, or not one of
     :data:`TABLE`'s): the first word that is not an option, as the top-level parser takes
-    it (its options, ``--version``, ``-v``, ``-q`` and ``-h``, take no value)."""
+    it (its options, ``--version``, ``-v``, ``-q`` and ``-h``, take no value; a ``--`` is
+    taken as the command's name, and refused)."""
     names = {name: mod for mod, (name, _) in TABLE.items()}
-    for i, tok in enumerate(argv):
-        if tok == "--":
-            return names.get(argv[i + 1]) if i + 1 < len(argv) else None
-        if not tok.startswith("-") or tok == "-":
+    for tok in argv:
+        if not tok.startswith("-") or tok in ("-", "--"):
             return names.get(tok)
     return None
