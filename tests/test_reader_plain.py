@@ -126,7 +126,7 @@ def test_a_value_to_report_is_reported_as_polars_reading_reports_it(ping_text, t
 
 
 @pytest.mark.parametrize("change", ["crlf", "bom", "quotes", "blank", "short", "long", "dup", "empty_name",
-                                    "no_rows", "trailing_delim", "latin1"])
+                                    "no_rows", "trailing_delim", "latin1", "nul"])
 def test_tables_that_are_not_plain_are_read_by_polars_alike(ping_text, tmp_path, monkeypatch, change):
     lines = ping_text.rstrip("\n").split("\n")
     text: str | bytes = {
@@ -141,6 +141,7 @@ def test_tables_that_are_not_plain_are_read_by_polars_alike(ping_text, tmp_path,
         "no_rows": lines[0] + "\n",
         "trailing_delim": "\n".join([lines[0] + ",", *(x + "," for x in lines[1:])]),
         "latin1": ("\n".join([lines[0] + ",note", *(x + ",caf\xe9" for x in lines[1:])])).encode("latin-1"),
+        "nul": "\n".join([lines[0], *lines[1:3], lines[3].replace("T1", "T1\x00", 1), *lines[4:]]),
     }[change]
     _check(monkeypatch, read_pings, _write(tmp_path, text), plain=False)
 

@@ -968,8 +968,8 @@ class Columns:
 
 
 def _plain_cells(t: Table) -> dict[str, list[str]] | None:
-    """The columns of a plain CSV table (the module's docstring: no quote, carriage return or
-    byte-order mark, UTF-8, only comment lines before the header, every row as many fields
+    """The columns of a plain CSV table (the module's docstring: no quote, carriage return, NUL
+    or byte-order mark, UTF-8, only comment lines before the header, every row as many fields
     as the header, names unique and not empty), each a list of its cells; else None."""
     fmt = t.format
     if (not _PLAIN_CSV or t.kind != "csv" or t.path is None or t.eol != b"\n" or fmt.keep_columns
@@ -981,7 +981,7 @@ def _plain_cells(t: Table) -> dict[str, list[str]] | None:
         data = t.path.read_bytes()
     except OSError:
         return None
-    if b'"' in data or b"\r" in data or data.startswith(b"\xef\xbb\xbf"):
+    if b'"' in data or b"\r" in data or b"\x00" in data or data.startswith(b"\xef\xbb\xbf"):
         return None
     try:
         lines = data.decode("utf-8").split("\n")
