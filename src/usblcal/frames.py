@@ -31,6 +31,8 @@ __all__ = [
     "rot_y",
     "rot_z",
     "attitude2C_nb",
+    "attitude_sincos",
+    "sincos2C_nb9",
     "C_nb2attitude",
     "misalignment2C_bt",
     "C_bt2misalignment",
@@ -114,9 +116,39 @@ def _zxy_entries(a_z: ArrayLike, a_x: ArrayLike, a_y: ArrayLike, degrees: bool) 
     cz, sz, _ = _basic(a_z, degrees)
     cx, sx, _ = _basic(a_x, degrees)
     cy, sy, _ = _basic(a_y, degrees)
+    return _zxy_from_sincos(cz, sz, cx, sx, cy, sy)
+
+
+def _zxy_from_sincos(cz, sz, cx, sx, cy, sy) -> list:
+    """The nine entries of Rz Rx Ry, row by row, from the cosines and sines of its angles."""
     return [cz * cy - sz * sx * sy, -sz * cx, cz * sy + sz * sx * cy,
             sz * cy + cz * sx * sy, cz * cx, sz * sy - cz * sx * cy,
             -cx * sy, sx, cx * cy]
+
+
+def attitude_sincos(heading: ArrayLike, pitch: ArrayLike, roll: ArrayLike, degrees: bool = True) -> Array:
+    """(cos, sin) of the three angles of C_nb = Rz(-heading) Rx(pitch) Ry(roll), stacked
+    (6, N): cos(-heading), sin(-heading), cos(pitch), sin(pitch), cos(roll), sin(roll). Six
+    numbers a fix instead of nine, from which :func:`sincos2C_nb9` forms the matrices
+    without trigonometry (estimators that keep every fix's rotation between passes)."""
+    h = -np.asarray(heading, dtype=float)
+    out = []
+    for a in (h, pitch, roll):
+        c, s, _ = _basic(a, degrees)
+        out += [c, s]
+    return np.stack(np.broadcast_arrays(*out))
+
+
+def sincos2C_nb9(sc: ArrayLike) -> Array:
+    """The entry-major matrices C_nb (9, N) (entry (a, b) at row 3 a + b) of the cosines and
+    sines :func:`attitude_sincos` (6, N): the same doubles as ``attitude2C_nb(...,
+    entry_major=True)`` of those angles (the same products, in the same order)."""
+    sc = np.asarray(sc, dtype=float)
+    e = _zxy_from_sincos(*sc)
+    R9 = np.empty((9,) + sc.shape[1:])
+    for k, v in enumerate(e):
+        R9[k] = v
+    return R9
 
 
 def _zxy(a_z: ArrayLike, a_x: ArrayLike, a_y: ArrayLike, degrees: bool, entry_major: bool = False) -> Array:

@@ -84,7 +84,7 @@ def motion_rates(survey: Survey) -> tuple[np.ndarray, np.ndarray]:
     n = len(survey)
     v = np.zeros((n, 3))
     w = np.zeros((n, 3))
-    for _, idx in survey.line_indices().items():
+    for _, idx in survey.iter_line_indices():
         if len(idx) < 2:
             continue
         t = survey.time[idx]

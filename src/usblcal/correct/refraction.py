@@ -629,27 +629,36 @@ def geometry_check(lines: Mapping[str, LineGeometry], transponder_n: Vector, lim
     each line's fitted course; across-track ones along its starboard axis. ``straight``: the
     labels of the legs that are lines (None: all); the others count for their offsets only."""
     T = np.asarray(transponder_n, dtype=float).reshape(3)
-    out, side_sum, depth_sum, n_sum = [], 0.0, 0.0, 0
-    for label, g in lines.items():
-        is_line = straight is None or label in straight
-        dh = g.p_tr_n[:, :2] - T[:2]
-        s = dh @ g.y_c_n[:2]                       # along the course from the closest approach
-        across = -(g.cross_track_m + g.d_m)        # the transponder's offset to starboard: -(dh . x_c) = -(e + d)
-        depth = -g.P_Tz_m
-        n = len(s)
-        out.append(LineBalance(line=str(label), n_fixes=n, past_fraction=float((s > 0).mean()) if n else float("nan"),
-                               past_m=float(max(s.max(), 0.0)) if n else 0.0,
-                               before_m=float(max(-s.min(), 0.0)) if n else 0.0,
-                               port_fraction=float((across < 0).mean()) if n else float("nan"),
-                               max_offset_m=float(np.hypot(dh[:, 0], dh[:, 1]).max()) if n else 0.0,
-                               depth_m=float(depth),
-                               straight=is_line))
-        if is_line:
-            side_sum += float(across.sum())
-            depth_sum += depth * n
-            n_sum += n
+    return _balanced([_line_balance(label, g, T, straight is None or label in straight)
+                      for label, g in lines.items()], limits)
+
+
+def _line_balance(label, g: LineGeometry, T: np.ndarray, is_line: bool) -> tuple[LineBalance, float]:
+    """One leg's :class:`LineBalance` and the sum of its fixes' offsets to starboard of the
+    transponder (m), from its geometry ``g`` about the transponder T (n)."""
+    dh = g.p_tr_n[:, :2] - T[:2]
+    s = dh @ g.y_c_n[:2]                       # along the course from the closest approach
+    across = -(g.cross_track_m + g.d_m)        # the transponder's offset to starboard: -(dh . x_c) = -(e + d)
+    depth = -g.P_Tz_m
+    n = len(s)
+    return LineBalance(line=str(label), n_fixes=n, past_fraction=float((s > 0).mean()) if n else float("nan"),
+                       past_m=float(max(s.max(), 0.0)) if n else 0.0,
+                       before_m=float(max(-s.min(), 0.0)) if n else 0.0,
+                       port_fraction=float((across < 0).mean()) if n else float("nan"),
+                       max_offset_m=float(np.hypot(dh[:, 0], dh[:, 1]).max()) if n else 0.0,
+                       depth_m=float(depth),
+                       straight=is_line), float(across.sum())
+
+
+def _balanced(legs: list[tuple[LineBalance, float]], limits: GeometryLimits | None) -> GeometryCheck:
+    """The check of the legs' balances (:func:`_line_balance`): the side fraction over the lines."""
+    side_sum, depth_sum = 0.0, 0.0
+    for ln, across_sum in legs:
+        if ln.straight:
+            side_sum += across_sum
+            depth_sum += ln.depth_m * ln.n_fixes
     side = side_sum / depth_sum if depth_sum > 0 else 0.0
-    return GeometryCheck(lines=out, side_fraction=side, limits=limits or GeometryLimits())
+    return GeometryCheck(lines=[ln for ln, _ in legs], side_fraction=side, limits=limits or GeometryLimits())
 
 
 #: a leg is straight (a line) when its along-track extent is at least this many times its
@@ -664,28 +673,25 @@ def survey_geometry_check(survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0),
     ``transponder_n`` (n) with the transceiver at p + C_nb l_b; a leg counts as a line when its
     transceiver track is at least :data:`LINE_MIN_ASPECT` times longer than wide, and only
     lines are judged for their balance and side (every leg for its offsets)."""
-    from dataclasses import replace
-
     from .course import line_geometry
     T = np.asarray(transponder_n, dtype=float).reshape(3)
     lever = np.asarray(lever_arm_b, dtype=float).reshape(3)
-    geoms, lines = {}, set()
+    legs = []
     finite = np.all(np.isfinite(survey.p_n), axis=1)       # column by column: no copy of all fixes' columns
     for a in (survey.heading, survey.pitch, survey.roll, survey.time):
         finite &= np.isfinite(a)
-    for label, idx in survey.line_indices().items():
+    for label, idx in survey.iter_line_indices():
         idx = idx[finite[idx]]
         if len(idx) < 2:
             continue
         g = line_geometry(survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever,
                           time=survey.time[idx])
-        # keep what the check reads (course, offsets, transceiver track), not each fix's matrices
-        geoms[label] = g = replace(g, A9=np.empty((9, 0)), C_nb9=None, heading_deg=np.empty(0), heave_m=np.empty(0))
         h = g.p_tr_n[:, :2]
         along, across = np.ptp(h @ g.y_c_n[:2]), np.ptp(h @ g.x_c_n[:2])
-        if along >= LINE_MIN_ASPECT * across:
-            lines.add(label)
-    return geometry_check(geoms, T, limits, straight=lines)
+        # each leg is judged as it comes: no leg's per-fix arrays are kept for the next
+        legs.append(_line_balance(label, g, T, bool(along >= LINE_MIN_ASPECT * across)))
+        del g, h
+    return _balanced(legs, limits)
 
 
 def straight_line_survey(model: FixModel, survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0), C_bt=None):

@@ -131,7 +131,7 @@ def study_scenario(cfg: StudyConfig) -> Scenario:
 def _seed_estimates(survey, T, lever) -> dict:
     """The seed's estimator with roll from X, Z and both (line geometry computed once)."""
     per_line = []
-    for label, idx in survey.line_indices().items():
+    for label, idx in survey.iter_line_indices():
         geom = line_geometry(survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever,
                              time=survey.time[idx])
         per_line.append((label, geom, line_moments(geom, survey.r_t[idx])))

@@ -289,11 +289,26 @@ def robust_spread(s: np.ndarray, dof: int) -> float:
     ``dof`` degrees of freedom times spread^2 for good items): sqrt(median(s) / median of
     chi-square(dof)), 1.4826 x the median |residual| for dof = 1; never below
     :data:`SCALE_FLOOR`; 1 when there are no items."""
-    s = np.asarray(s, dtype=float)
+    return _spread_in_place(np.array(s, dtype=float), dof)
+
+
+def _spread_in_place(s: np.ndarray, dof: int) -> float:
+    """:func:`robust_spread` of the float array ``s``, which it reorders (no copy of all items)."""
     if s.size == 0:
         return 1.0
-    v = math.sqrt(float(np.median(s)) / _chi2_median(dof))
+    v = math.sqrt(_median_in_place(s) / _chi2_median(dof))
     return max(v, SCALE_FLOOR) if math.isfinite(v) else 1.0
+
+
+def _median_in_place(a: np.ndarray) -> float:
+    """np.median of the float array ``a`` (NaN if it holds one), partitioning ``a`` itself: the
+    same selection and the same mean of the middle two as numpy's, without its copy."""
+    half = a.size // 2
+    kth = [half] if a.size % 2 else [half - 1, half]
+    a.partition(kth + [a.size - 1])
+    if np.isnan(a[-1]):
+        return float("nan")
+    return float(np.mean(a[kth[0]:half + 1]))
 
 
 # --------------------------------------------------------------------------- settings
@@ -362,8 +377,8 @@ class FitOptions:
 @dataclass
 class _Pass:
     """One evaluation of the objective at x: robust cost, normal equations (or None), each
-    block's share of A (or None), the squared whitened norms of each block's items and
-    their unweighted sum per block."""
+    block's share of A (or None), the squared whitened norms of each block's items (None
+    when the pass was told not to keep them) and their unweighted sum per block."""
 
     cost: float
     A: np.ndarray | None
@@ -404,24 +419,26 @@ def _products(J: np.ndarray, r: np.ndarray, w: np.ndarray | None) -> tuple[np.nd
     return Jf @ Jf.T, Jf @ rf
 
 
-def _accumulate(blocks, items, x, free, loss, scales, jac, chunk, wts=None) -> _Pass:
+def _accumulate(blocks, items, x, free, loss, scales, jac, chunk, wts=None, keep_s: bool = True) -> _Pass:
     """Evaluate at x: the cost and (with ``jac``) the normal equations, each block's squared
     norms weighted by ``wts[b]`` (1 when None) and its robust loss at threshold
-    ``scales[b]`` (in weighted units). ``s`` and ``chi2`` are unweighted."""
+    ``scales[b]`` (in weighted units). ``s`` and ``chi2`` are unweighted; ``keep_s=False``:
+    the squared norms of the items are not kept (only what the robust spread needs them for)."""
     P = len(free)
     A, g = np.zeros((P, P)), np.zeros(P)       # returned only with ``jac``
     cost, s_all, chi2 = 0.0, [], []
     A_blocks: list[np.ndarray] = []
     for b, blk in enumerate(blocks):
         idx = items[b]
-        s_b = np.empty(len(idx))
+        s_b = np.empty(len(idx)) if keep_s else None
         c2 = 0.0
         A_b = np.zeros((P, P))
         for lo, sel in _chunks(idx, chunk):
             if len(sel) == 0:
                 continue
             s, products = blk.normal_terms(x, sel, free, jac)
-            s_b[lo:lo + len(sel)] = s
+            if s_b is not None:
+                s_b[lo:lo + len(sel)] = s
             c2 += float(s.sum())
             wb = 1.0 if wts is None else wts[b]
             w: np.ndarray | None
@@ -610,16 +627,20 @@ class Solution:
         return math.sqrt(self.variance_factor) if self.variance_factor >= 0 else float("nan")
 
 
-def _lm(blocks, items, x, free, loss, scales, wts, settings: SolveSettings, tol: float):
+def _lm(blocks, items, x, free, loss, scales, wts, settings: SolveSettings, tol: float, keep_s: bool = False):
     """Levenberg-Marquardt (IRLS for robust losses) from x: (x, pass at x, iterations, converged).
 
     A step is taken when it does not raise the cost; each trial's Jacobian is computed with
     its residuals and kept when the step is taken. Converged when the next step's size
-    sqrt(d^T A d) (its predicted decrease of chi^2, squared) is below ``tol``, or when a
+    sqrt(d^T A d) (its predicted decrease of chi^2, squared) is below ``tol``, when a
     step that would lower chi^2 by less than :data:`_RESOLVABLE` fails: the cost no longer
-    resolves it (round-off, or a model evaluated to a tolerance, such as ray tracing)."""
+    resolves it (round-off, or a model evaluated to a tolerance, such as ray tracing), or
+    when the step rounds to nothing in every parameter (x + d == x in doubles: with many
+    items the formal sigmas can be below a parameter's resolution, and the iteration would
+    otherwise repeat the same pass until ``max_iter``). ``keep_s``: the passes keep the items'
+    squared norms (for the robust spread)."""
     chunk = settings.chunk_size
-    cur = _accumulate(blocks, items, x, free, loss, scales, True, chunk, wts)
+    cur = _accumulate(blocks, items, x, free, loss, scales, True, chunk, wts, keep_s)
     lam = 1e-6
     for it in range(1, settings.max_iter + 1):
         A, g, _ = cur.normal()
@@ -639,7 +660,11 @@ def _lm(blocks, items, x, free, loss, scales, wts, settings: SolveSettings, tol:
                 return x, cur, it, True
             x_new = x.copy()
             x_new[free] += delta
-            trial = _accumulate(blocks, items, x_new, free, loss, scales, True, chunk, wts)
+            if np.array_equal(x_new, x):
+                # the step is below the resolution of the parameters' doubles (a transponder at
+                # 2.5e6 m moves by 4.7e-10 m at least): x, and so the pass, would not change
+                return x, cur, it, True
+            trial = _accumulate(blocks, items, x_new, free, loss, scales, True, chunk, wts, keep_s)
             if trial.cost <= cur.cost or not math.isfinite(cur.cost):
                 break
             if step2 <= _RESOLVABLE:
@@ -670,14 +695,45 @@ def _variance_components(blocks, items, cur: _Pass, wts) -> list:
 
 
 def _spreads(blocks, s_list) -> list:
-    return [robust_spread(s, blk.k) if blk.robust else None for blk, s in zip(blocks, s_list)]
+    """The robust spread of each robust block's squared norms ``s_list[b]``, which it reorders."""
+    return [_spread_in_place(s, blk.k) if blk.robust else None for blk, s in zip(blocks, s_list)]
 
 
-def _combine(names: tuple[str, ...], over: np.ndarray) -> np.ndarray:
-    """Reason strings ("" or the '+'-joined names of the components over the bound), per row."""
+def _index(mask: np.ndarray) -> np.ndarray:
+    """The rows where ``mask`` is true, as 32-bit indices when they fit (half the memory of a
+    fit's per-item index arrays)."""
+    idx = np.flatnonzero(mask)
+    return idx.astype(np.int32) if len(mask) < 2 ** 31 else idx
+
+
+def _reason_codes(reasons: np.ndarray) -> tuple[list[str], np.ndarray]:
+    """A block's reasons (object array, "" = usable) as (words, codes): codes (uint8, one a
+    row) index the words, 0 being ""."""
+    reasons = np.asarray(reasons, dtype=object)
+    empty = reasons == ""
+    codes = np.zeros(len(reasons), dtype=np.uint8)
+    words = [""]
+    if not empty.all():
+        for w in sorted({str(v) for v in reasons[~empty]}):
+            codes[reasons == w] = _word_code(words, w)
+    return words, codes
+
+
+def _word_code(words: list[str], word: str) -> int:
+    """The code of ``word`` in ``words`` (appended when new)."""
+    if word not in words:
+        if len(words) >= 255:
+            raise ValueError(f"more than 255 distinct rejection reasons ({word!r})")
+        words.append(word)
+    return words.index(word)
+
+
+def _combine(names: tuple[str, ...], over: np.ndarray, words: list[str]) -> np.ndarray:
+    """Reason codes in ``words`` (0: "", else the '+'-joined names of the components over the
+    bound), per row (uint8)."""
     c = len(names)
-    table = np.array(["+".join(nm for j, nm in enumerate(names) if code >> j & 1) for code in range(1 << c)],
-                     dtype=object)
+    table = np.array([_word_code(words, "+".join(nm for j, nm in enumerate(names) if code >> j & 1))
+                      for code in range(1 << c)], dtype=np.uint8)
     code = np.zeros(len(over), dtype=np.uint8)          # one byte a row (c <= 8 components)
     for j in range(c):
         code |= over[:, j].astype(np.uint8) << j
@@ -695,8 +751,9 @@ def _check_enough(blocks, kept, P, rejected: bool) -> None:
                                                              f"only {what} usable") + f" for {P} parameters")
 
 
-def _reject(blocks, x, usable_idx, kept, static, bound_sigma):
-    """New reasons per block and the robust spread each block's bound was scaled by."""
+def _reject(blocks, x, usable_idx, kept, static, words, bound_sigma, chunk):
+    """New reason codes per block (in ``words[b]``, see :func:`_reason_codes`) and the robust
+    spread each block's bound was scaled by."""
     out: list[np.ndarray] = []
     spreads: list[float | None] = []
     for b, blk in enumerate(blocks):
@@ -708,11 +765,19 @@ def _reject(blocks, x, usable_idx, kept, static, bound_sigma):
         idx = usable_idx[b]
         Z, names, dof, bad = blk.rejection_components(x, idx)
         good = kept[b][idx] if bad is None else kept[b][idx] & ~bad
-        spread = robust_spread(np.einsum("nc,nc->n", Z, Z)[good], dof)
-        loc = (_combine(names, Z > bound_sigma * spread) if bound_sigma is not None
-               else np.full(len(idx), "", dtype=object))
+        s = np.empty(int(good.sum()))        # the good items' sum(Z^2), a chunk at a time
+        at, step = 0, max(chunk or len(idx), 1)
+        for lo in range(0, len(idx), step):
+            Zc = Z[lo:lo + step]
+            sq = np.einsum("nc,nc->n", Zc, Zc)[good[lo:lo + step]]
+            s[at:at + len(sq)] = sq
+            at += len(sq)
+        spread = _spread_in_place(s, dof)
+        del s
+        loc = (_combine(names, Z > bound_sigma * spread, words[b]) if bound_sigma is not None
+               else np.zeros(len(idx), dtype=np.uint8))
         if bad is not None:
-            loc[bad] = blk.bad_reason
+            loc[bad] = _word_code(words[b], blk.bad_reason)
         reasons[idx] = loc
         out.append(reasons)
         spreads.append(spread)
@@ -728,9 +793,11 @@ def solve(blocks: Sequence[ResidualBlock], x0: np.ndarray, free: Indices,
     x = np.array(x0, dtype=float)
     free = np.asarray(free, dtype=int)
     P = len(free)
-    static = [np.asarray(blk.usable(), dtype=object).copy() for blk in blocks]
-    usable_idx = [np.flatnonzero(r == "") for r in static]
-    kept = [r == "" for r in static]
+    # per item, the fit keeps a byte of reason code (static: why it cannot be used at all), a
+    # kept flag and 4-byte indices: the reasons become words only in the Solution
+    words, static = map(list, zip(*(_reason_codes(blk.usable()) for blk in blocks)))
+    usable_idx = [_index(c == 0) for c in static]
+    kept = [c == 0 for c in static]
     _check_enough(blocks, kept, P, rejected=False)
     for blk, k in zip(blocks, kept):
         blk.check_kept(k)
@@ -745,16 +812,17 @@ def solve(blocks: Sequence[ResidualBlock], x0: np.ndarray, free: Indices,
         scales = [None if sp is None else st.loss_scale * sp * math.sqrt(w) for sp, w in zip(spreads, wts)]
         return wts, scales
 
-    cur = _accumulate(blocks, items, x, free, "linear", None, False, st.chunk_size)
-    spreads = _spreads(blocks, cur.s)
+    spreads = _spreads(blocks, _accumulate(blocks, items, x, free, "linear", None, False, st.chunk_size).s)
     wts, scales = weighting(spreads)
     # 1. robust stage, the loss threshold following the robust spread of the residuals
     if loss != "linear":
         for stage in (("huber",) if loss == "huber" else ("huber", "cauchy")):
             for _ in range(_MAX_SCALE_ROUNDS):
-                x, cur, k, conv = _lm(blocks, items, x, free, stage, scales, wts, st, tol=max(st.tol, st.robust_tol))
+                x, cur, k, conv = _lm(blocks, items, x, free, stage, scales, wts, st, tol=max(st.tol, st.robust_tol),
+                                      keep_s=True)
                 iters += k
                 new = _spreads(blocks, cur.s)
+                cur.s = []
                 stable = all(o is None or abs(nw / o - 1.0) <= _SCALE_STABLE for o, nw in zip(spreads, new))
                 spreads = new
                 wts, scales = weighting(spreads)
@@ -768,15 +836,18 @@ def solve(blocks: Sequence[ResidualBlock], x0: np.ndarray, free: Indices,
     for round_ in range(_MAX_REJECTION_ROUNDS):
         for blk, idx in zip(blocks, usable_idx):
             blk.prepare_final(x, idx)
-        new_reasons, new_spread = _reject(blocks, x, usable_idx, kept, static, st.reject_sigma)
-        new_kept = [r == "" for r in new_reasons]
+        items = []              # (rebuilt from the kept set below)
+        new_reasons, new_spread = _reject(blocks, x, usable_idx, kept, static, words, st.reject_sigma, st.chunk_size)
+        new_kept = [r == 0 for r in new_reasons]
         _check_enough(blocks, new_kept, P, rejected=True)
         for blk, k in zip(blocks, new_kept):
             blk.check_kept(k)
         if round_ > 0 and weights_stable and all(np.array_equal(a, b) for a, b in zip(new_kept, kept)):
+            items = [_index(k) for k in kept]
             break
         kept, reasons, rej_spread = new_kept, new_reasons, new_spread
-        items = [np.flatnonzero(k) for k in kept]
+        del new_kept, new_reasons
+        items = [_index(k) for k in kept]
         if robust_final:
             x, cur, k, conv = _lm(blocks, items, x, free, loss, scales, wts, st, tol=st.tol)
         else:
@@ -809,6 +880,7 @@ def solve(blocks: Sequence[ResidualBlock], x0: np.ndarray, free: Indices,
         block_s0.append(None if not blk.robust else (math.sqrt(c2 / r_b) if several and r_b > 0 else
                                                       (math.sqrt(vf) if vf >= 0 else float("nan"))))
         block_tests.append(variance_test(c2, r_b) if blk.robust else None)
+    reasons = [np.array(w, dtype=object)[c] for w, c in zip(words, reasons)]
     return Solution(x=x, free=free, kept=kept, reasons=reasons, information=A, covariance=cov, variance_factor=vf,
                     n_residuals=m, singular=singular, robust_final=robust_final, spread=rej_spread,
                     block_weight=list(wts), block_sigma0=block_s0, block_chi2=list(final.chi2),

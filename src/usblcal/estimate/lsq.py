@@ -66,9 +66,11 @@ from ..frames import (
     CONVENTION,
     attitude2C_nb,
     attitude_derivatives,
+    attitude_sincos,
     misalignment2C_bt,
     misalignment_derivatives,
     rotate_T,
+    sincos2C_nb9,
 )
 from ..geometry import motion_rates
 from ..read.survey import Survey
@@ -203,31 +205,6 @@ class FixBlock(ResidualBlock):
         self._models: dict = {}
         self.source = str(survey.source)
         self.chunk_size = None if chunk_size is None else _check.integer("chunk_size", chunk_size, _check.COUNT)
-        # the survey's own arrays (no copies); per fix the block adds its body -> navigation
-        # rotations (entry-major, 9 per fix), the whitener (u, 1 / (rho s_a)) and the measured
-        # slant ranges: 13 floats a fix, besides the rates when the latency is solved
-        self.p = np.asarray(survey.p_n, dtype=float)
-        self.hpr_deg = tuple(np.asarray(a, dtype=float) for a in (survey.heading, survey.pitch, survey.roll))
-        self.r = np.asarray(survey.r_t, dtype=float)
-        self.n = len(self.r)
-        self.sigma_range_m = float(sigma_range_m)
-        self.sigma_angle_rad = math.radians(sigma_angle_deg)
-        self.u = np.empty((self.n, 3))
-        self.inv_a = np.empty(self.n)
-        self.rho_measured = np.empty(self.n)
-        self.C_nb9 = np.empty((9, self.n))
-        for sl in self._slices():
-            u, rho, sig_a = fix_whitener(self.r[sl], self.sigma_angle_rad)
-            self.u[sl], self.rho_measured[sl] = u, rho
-            self.inv_a[sl] = 1.0 / np.where(sig_a > 0, sig_a, np.inf)
-            h, pt, rl = (a[sl] for a in self.hpr_deg)
-            self.C_nb9[:, sl] = attitude2C_nb(h, pt, rl, entry_major=True)
-        self.inv_r = 1.0 / self.sigma_range_m
-        self.with_rates = bool(with_rates)
-        self.v: np.ndarray | None
-        self.w_deg: np.ndarray | None
-        self.v, self.w_deg = motion_rates(survey) if with_rates else (None, None)
-        self._cache: list[tuple[np.ndarray | None, dict]] = []
         ns = np.zeros(6) if nav_sigma is None else np.asarray(nav_sigma, dtype=float).reshape(6)
         if np.any(ns < 0) or not np.all(np.isfinite(ns)):
             raise ValueError(f"navigation sigmas must be finite and >= 0, got {ns}")
@@ -236,6 +213,36 @@ class FixBlock(ResidualBlock):
         self.nav_noise = bool(np.any(ns > 0))
         self.x_nav: np.ndarray | None = None
         self.x_start: np.ndarray | None = None
+        # the survey's own arrays (no copies); per fix the block adds the cosines and sines of
+        # its attitude (6 a fix: the body -> navigation rotations are formed from them a block
+        # at a time, the same doubles as attitude2C_nb, no trigonometry per pass)
+        self.p = np.asarray(survey.p_n, dtype=float)
+        self.hpr_deg = tuple(np.asarray(a, dtype=float) for a in (survey.heading, survey.pitch, survey.roll))
+        self.r = np.asarray(survey.r_t, dtype=float)
+        self.n = len(self.r)
+        self.sigma_range_m = float(sigma_range_m)
+        self.sigma_angle_rad = math.radians(sigma_angle_deg)
+        self.sincos = np.empty((6, self.n))
+        for sl in self._slices():
+            self.sincos[:, sl] = attitude_sincos(*(a[sl] for a in self.hpr_deg))
+        self.inv_r = 1.0 / self.sigma_range_m
+        self.with_rates = bool(with_rates)
+        # The whitener (u, 1 / (rho s_a)) of each fix: straight fixes without latency and
+        # navigation noise (the short cut of normal_terms) form it a block at a time, from the
+        # measured fixes or, after set_whitener(x), from the fixes predicted at ``_wx``; the
+        # other cases keep it per fix (4 floats a fix), set_whitener updating it in place.
+        self._lean = refraction is None and not self.nav_noise and not self.with_rates
+        self._wx: np.ndarray | None = None
+        self._u: np.ndarray | None = None
+        self._ia: np.ndarray | None = None
+        if not self._lean:
+            self._u, self._ia = np.empty((self.n, 3)), np.empty(self.n)
+            for sl in self._slices():
+                self._u[sl], self._ia[sl] = self._measured_whitener(sl)
+        self.v: np.ndarray | None
+        self.w_deg: np.ndarray | None
+        self.v, self.w_deg = motion_rates(survey) if with_rates else (None, None)
+        self._cache: list[tuple[np.ndarray | None, dict]] = []
 
     def _slices(self):
         """Contiguous row slices of at most ``chunk_size`` fixes covering the block."""
@@ -252,10 +259,45 @@ class FixBlock(ResidualBlock):
         """(heading, pitch, roll) in degrees of the rows ``sl``, (n, 3)."""
         return np.column_stack([a[sl] for a in self.hpr_deg])
 
+    def C_nb9(self, sl) -> np.ndarray:
+        """Recorded body -> navigation rotations C_nb of the rows ``sl``, entry-major (9, n)."""
+        return sincos2C_nb9(self.sincos[:, sl])
+
     def C_nb(self, sl) -> np.ndarray:
         """Recorded body -> navigation rotations C_nb of the rows ``sl``, (n, 3, 3)."""
-        C9 = self.C_nb9[:, sl]
-        return np.ascontiguousarray(C9.T).reshape(-1, 3, 3)
+        return np.ascontiguousarray(self.C_nb9(sl).T).reshape(-1, 3, 3)
+
+    def _measured_whitener(self, sl) -> tuple[np.ndarray, np.ndarray]:
+        """(u (n, 3), 1 / (rho s_a) (n,)) of the measured fixes of the rows ``sl``."""
+        u, _, sig_a = fix_whitener(self.r[sl], self.sigma_angle_rad)
+        return u, 1.0 / np.where(sig_a > 0, sig_a, np.inf)
+
+    def _predicted_whitener(self, pred: np.ndarray, u: np.ndarray, ia: np.ndarray) -> np.ndarray:
+        """Overwrite u and ia (n, 3), (n,) with those of the predicted fixes ``pred`` (n, 3) where
+        those are finite and not zero; the mask of those rows."""
+        good = np.all(np.isfinite(pred), axis=1) & (np.linalg.norm(np.nan_to_num(pred), axis=1) > 0)
+        if good.all():
+            u[:], _, sig_a = fix_whitener(pred, self.sigma_angle_rad)
+            ia[:] = 1.0 / np.where(sig_a > 0, sig_a, np.inf)
+        else:
+            u[good], _, sig_a = fix_whitener(pred[good], self.sigma_angle_rad)
+            ia[good] = 1.0 / np.where(sig_a > 0, sig_a, np.inf)
+        return good
+
+    def _whitener(self, sel, parts: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(u (n, 3) in t, 1 / (rho s_a) (n,)) of the whitener of the rows ``sel`` (class notes
+        in __init__); ``parts``: _straight_parts of those rows at ``_wx``, when at hand."""
+        if self._u is not None and self._ia is not None:
+            return self._u[sel], self._ia[sel]
+        u, ia = self._measured_whitener(sel)
+        if self._wx is not None:
+            q = (parts if parts is not None else self._straight_parts(self._wx, sel))[3]
+            self._predicted_whitener(self._wx[_I_S] * np.column_stack(q), u, ia)
+        return u, ia
+
+    def slant_ranges(self, sel) -> np.ndarray:
+        """Measured slant ranges |r_t| (m) of the rows ``sel``."""
+        return np.linalg.norm(self.r[sel], axis=1)
 
     def _rates(self, sl) -> tuple[np.ndarray, np.ndarray]:
         """(antenna velocity m/s in n, attitude rates rad/s) of the rows ``sl`` (zeros without rates)."""
@@ -336,7 +378,7 @@ class FixBlock(ResidualBlock):
         C_nb = self.C_nb(sl)
         C_nbT = np.ascontiguousarray(np.transpose(C_nb, (0, 2, 1)))
         p = self.p[sl]
-        u, ia = self.u[sl], self.inv_a[sl]
+        u, ia = self._whitener(sl)
         if self.nav_noise and self.x_nav is not None:
             W = np.linalg.inv(np.linalg.cholesky(self._nav_covariance(sl, u, 1.0 / ia)))
         else:
@@ -464,14 +506,15 @@ class FixBlock(ResidualBlock):
         The measured direction carries the angular noise, and projecting the noise on it
         biases the range residual by about |n_perp|^2 / rho (a systematic 1-2 cm at 300 m);
         the predicted direction does not."""
-        for _, sel in self._chunks(idx):
-            pred, _ = self.predict(x, sel, jac=False)
-            good = np.all(np.isfinite(pred), axis=1) & (np.linalg.norm(np.nan_to_num(pred), axis=1) > 0)
-            sel = sel[good]
-            u, _, sig_a = fix_whitener(pred[good], self.sigma_angle_rad)
-            self.u[sel] = u
-            self.inv_a[sel] = 1.0 / np.where(sig_a > 0, sig_a, np.inf)
-            self._cache = []
+        if self._u is None or self._ia is None:     # formed a block at a time from x (_whitener)
+            self._wx = np.array(x, dtype=float)
+        else:
+            for _, sel in self._chunks(idx):
+                pred, _ = self.predict(x, sel, jac=False)
+                u, ia = self._u[sel], self._ia[sel]
+                self._predicted_whitener(pred, u, ia)
+                self._u[sel], self._ia[sel] = u, ia
+                self._cache = []
         self.set_nav_point(x)
 
     def residuals(self, x: np.ndarray, idx: np.ndarray | None = None, jac: bool = True,
@@ -482,18 +525,20 @@ class FixBlock(ResidualBlock):
             return self._straight_residuals(x, np.asarray(idx), jac, cols)
         return self._general_residuals(x, idx, jac, cols)
 
-    def _straight_parts(self, x: np.ndarray, idx: np.ndarray) -> tuple:
+    def _straight_parts(self, x: np.ndarray, idx, C9: np.ndarray | None = None,
+                        p: np.ndarray | None = None, with_q: bool = True) -> tuple:
         """(C_nb entry-major (9, n), d_b = C_nb^T (T - p) - l as 3 arrays (b), C_bt, q = C_bt^T d_b
-        as 3 arrays (t)) of the rows ``idx`` at ``x`` (no latency)."""
+        as 3 arrays (t); None without ``with_q``) of the rows ``idx`` at ``x`` (no latency);
+        ``C9``, ``p`` (3, n): those rows' rotations and antenna positions, when at hand."""
         T, lev = x[_I_T], x[_I_L]
         idx = _as_slice(idx)
-        C9 = self.C_nb9[:, idx]
-        p = self.p[idx].T
+        C9 = self.C_nb9(idx) if C9 is None else C9
+        p = self.p[idx].T if p is None else p
         dT = [T[j] - p[j] for j in range(3)]
         d_b = [C9[i] * dT[0] + C9[3 + i] * dT[1] + C9[6 + i] * dT[2] - lev[i] for i in range(3)]
         al, be, ga = x[_I_ANG]
         C_bt = misalignment2C_bt(al, be, ga, degrees=False)
-        q = [C_bt[0, k] * d_b[0] + C_bt[1, k] * d_b[1] + C_bt[2, k] * d_b[2] for k in range(3)]
+        q = [C_bt[0, k] * d_b[0] + C_bt[1, k] * d_b[1] + C_bt[2, k] * d_b[2] for k in range(3)] if with_q else None
         return C9, d_b, C_bt, q
 
     def _straight_residuals(self, x: np.ndarray, idx: np.ndarray, jac: bool, cols) -> tuple[np.ndarray,
@@ -507,8 +552,8 @@ class FixBlock(ResidualBlock):
         a, b, g = x[_I_ANG]
         s = x[_I_S]
         C9, d_b, C_bt, q = self._straight_parts(x, idx)
-        r, u = self.r[idx].T, self.u[idx].T
-        ia = self.inv_a[idx]
+        u, ia = self._whitener(idx)
+        r, u = self.r[idx].T, u.T
         aw = self.inv_r - ia
 
         def whiten(v):      # W v for v = 3 components (arrays or scalars), (n, 3)
@@ -557,9 +602,15 @@ class FixBlock(ResidualBlock):
             return super().normal_terms(x, idx, cols, jac)
         idx = _as_slice(np.asarray(idx))
         s = x[_I_S]
-        C9, d_b, C_bt, _ = self._straight_parts(x, idx)
-        r, u = self.r[idx].T, self.u[idx].T
-        ia = self.inv_a[idx]
+        wx = self._wx
+        p = self.p[idx].T
+        C9, d_b, C_bt, q = parts = self._straight_parts(x, idx, None, p, with_q=wx is not None)
+        if wx is None:
+            u, ia = self._whitener(idx)
+        else:       # from the fixes predicted at wx (often x itself: the first pass after set_whitener)
+            u, ia = self._whitener(idx, parts if np.array_equal(wx, x) else self._straight_parts(wx, idx, C9, p))
+        del p, q, parts
+        r, u = self.r[idx].T, u.T
         a2 = ia * ia
         beta = self.inv_r * self.inv_r - a2
         # in b: e_b = C_bt r - s d_b, u_b = C_bt u
@@ -618,20 +669,22 @@ class FixBlock(ResidualBlock):
         e = np.empty((len(idx), 3))
         return (e, *self._normalised(x, idx, e))
 
-    def _normalised(self, x: np.ndarray, idx: np.ndarray, e: np.ndarray | None = None) -> tuple[np.ndarray,
-                                                                                              np.ndarray]:
+    def _normalised(self, x: np.ndarray, idx: np.ndarray, e: np.ndarray | None = None,
+                    Z: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Normalised range and angular residuals (n,) of the rows ``idx`` (and the raw residuals
-        into ``e`` (n, 3) when given), a block of ``chunk_size`` fixes at a time."""
+        into ``e`` (n, 3) when given), a block of ``chunk_size`` fixes at a time; ``Z`` (n, 2):
+        the array whose columns they are (else new ones)."""
         idx = np.asarray(idx)
-        zr, za = np.empty(len(idx)), np.empty(len(idx))
+        Z = np.empty((len(idx), 2)) if Z is None else Z
+        zr, za = Z[:, 0], Z[:, 1]
         for lo, sel in self._chunks(idx):
             pred, _ = self.predict(x, sel, jac=False)
             ek = self.r[sel] - pred
-            u = self.u[sel]
+            u, ia = self._whitener(sel)
             along = np.einsum("ni,ni->n", u, ek)
             across = np.linalg.norm(ek - along[:, None] * u, axis=1)
             hi = lo + len(sel)
-            zr[lo:hi], za[lo:hi] = np.abs(along) * self.inv_r, across * self.inv_a[sel]
+            zr[lo:hi], za[lo:hi] = np.abs(along) * self.inv_r, across * ia
             if e is not None:
                 e[lo:hi] = ek
         return zr, za
@@ -644,7 +697,7 @@ class FixBlock(ResidualBlock):
         ok = np.empty(self.n, dtype=bool)
         for sl in self._slices():
             k = np.all(np.isfinite(np.column_stack([self.p[sl], self.att_deg(sl), self.r[sl]])), axis=1)
-            k &= self.rho_measured[sl] > 0
+            k &= self.slant_ranges(sl) > 0
             if self.v is not None and self.w_deg is not None:       # with the rates (the latency)
                 k &= np.all(np.isfinite(self.v[sl]), axis=1) & np.all(np.isfinite(self.w_deg[sl]), axis=1)
             ok[sl] = k
@@ -661,7 +714,8 @@ class FixBlock(ResidualBlock):
 
     def rejection_components(self, x: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, tuple[str, ...], int,
                                                                             np.ndarray | None]:
-        Z = np.column_stack(self._normalised(x, idx))
+        Z = np.empty((len(idx), 2))
+        self._normalised(x, idx, Z=Z)           # zr, za side by side (no copy)
         if self.model is None:
             return Z, ("range", "angle"), 3, None
         bad = ~np.all(np.isfinite(Z), axis=1)
@@ -953,9 +1007,9 @@ class LsqCalibrator(FitOptions):
         fb: FixBlock = blocks[0]
         fb.set_start(x0)
         usable = fb.usable()
-        n_usable = int((usable == "").sum())
+        n_usable, no_ray = int((usable == "").sum()), int((usable == fb.bad_reason).sum())
+        del usable          # (one pointer a fix: not held through the fit)
         if n_usable * 3 <= len(free):
-            no_ray = int((usable == fb.bad_reason).sum())
             raise ValueError(f"{survey.source}: only {n_usable} usable fixes for {len(free)} parameters"
                              + (f" ({no_ray} fixes have no eigenray through the profile at the start: check the "
                                 f"profile, its depths, --surface-height and the transponder start)" if no_ray else ""))
@@ -989,16 +1043,21 @@ class LsqCalibrator(FitOptions):
         params = {nm: float(xo[i]) for nm, i in zip(names, sol.free)}
         # residuals of the kept fixes, frame t, line by line (one line's residuals at a time)
         lines, sq_sum, n_kept = [], np.zeros(3), int(kept.sum())
-        for lab, idx in survey.line_indices().items():
+        rho_kept, at = np.empty(n_kept), 0       # the kept fixes' slant ranges, line by line
+        for lab, idx in survey.iter_line_indices():
             k = kept[idx]
             ek = fb.components(x, idx[k])[0]
             sq_sum += (ek ** 2).sum(axis=0)
             rms_l = np.sqrt((ek ** 2).mean(axis=0)) if len(ek) else np.full(3, np.nan)
+            rho_l = fb.slant_ranges(idx[k])
             lines.append({"line": lab, "n_fixes": int(len(idx)), "n_used": int(k.sum()), "n_rejected": int((~k).sum()),
                           "rms_m": {a: (float(v) if math.isfinite(v) else None) for a, v in zip("xyz", rms_l)},
-                          "mean_slant_range_m": float(fb.rho_measured[idx][k].mean()) if k.any() else None})
+                          "mean_slant_range_m": float(rho_l.mean()) if k.any() else None})
+            rho_kept[at:at + len(rho_l)] = rho_l
+            at += len(rho_l)
         rms = np.sqrt(sq_sum / n_kept) if n_kept else np.full(3, np.nan)
-        mean_rho = float(fb.rho_measured[kept].mean()) if n_kept else float("nan")
+        mean_rho = float(rho_kept.mean()) if n_kept else float("nan")
+        del rho_kept
         residuals = {"rms_m": dict(zip("xyz", map(float, rms))),
                      "rms_pct_slant_range": dict(zip("xyz", (float(100 * v / mean_rho) for v in rms))),
                      "mean_slant_range_m": mean_rho, "n_used": int(kept.sum()), "robust_spread": float(sol.spread[0]),

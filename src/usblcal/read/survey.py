@@ -32,7 +32,7 @@ once, into the columns above (docs/survey-table.md, "Tables as systems export th
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO
@@ -181,7 +181,7 @@ class Survey:
     source: str = "<memory>"
     time_is_utc: bool = False
     meta: dict = field(default_factory=dict)
-    # (the line array it was computed from, a copy of its labels, the groups): see line_selectors
+    # (the line array it was computed from, its run starts, their labels, the groups): see line_selectors
     _groups: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     def __len__(self) -> int:
@@ -200,33 +200,41 @@ class Survey:
     @property
     def line_labels(self) -> list[str]:
         """Line labels in order of first appearance."""
-        return list(self.line_indices())
+        return list(self.line_selectors())
 
     def line_indices(self) -> dict[str, np.ndarray]:
         """Row indices of each line, in order of first appearance."""
-        return {k: (np.arange(v.start, v.stop) if isinstance(v, slice) else v)
-                for k, v in self.line_selectors().items()}
+        return dict(self.iter_line_indices())
+
+    def iter_line_indices(self) -> Iterator[tuple[str, np.ndarray]]:
+        """(label, row indices) of each line, in order of first appearance, one line's index
+        array at a time (a pass over a large survey holds one line's, not every line's)."""
+        for k, v in self.line_selectors().items():
+            yield k, (np.arange(v.start, v.stop) if isinstance(v, slice) else v)
 
     def line_selectors(self) -> dict[str, slice | np.ndarray]:
         """Rows of each line as a slice where they are contiguous (the usual case, no
         copy when indexing), else an index array; in order of first appearance.
 
         Kept between calls only while ``line`` is the same array holding the same labels
-        (a new array from ``dataclasses.replace`` or an edit in place is grouped anew)."""
+        (a new array from ``dataclasses.replace`` or an edit in place is grouped anew): the
+        runs of equal labels and the label of each run are checked each call (they fix every
+        label), so no copy of the labels is kept."""
         lab = self.line
-        cached = self._groups
-        if cached is not None and cached[0] is lab and np.array_equal(cached[1], lab):
-            return cached[2]
         if len(lab) == 0:
             return {}
         starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
+        heads = [str(v) for v in lab[starts]]
+        cached = self._groups
+        if cached is not None and cached[0] is lab and np.array_equal(cached[1], starts) and cached[2] == heads:
+            return cached[3]
         ends = np.r_[starts[1:], len(lab)]
         runs: dict[str, list[tuple[int, int]]] = {}
-        for a, b in zip(starts.tolist(), ends.tolist()):
-            runs.setdefault(str(lab[a]), []).append((a, b))
+        for a, b, k in zip(starts.tolist(), ends.tolist(), heads):
+            runs.setdefault(k, []).append((a, b))
         groups = {k: (slice(*v[0]) if len(v) == 1 else np.concatenate([np.arange(a, b) for a, b in v]))
                   for k, v in runs.items()}
-        self._groups = (lab, np.array(lab, copy=True), groups)
+        self._groups = (lab, starts, heads, groups)
         return groups
 
     def subset(self, idx: np.ndarray) -> Survey:
@@ -308,7 +316,7 @@ def _validate_lines(s: Survey, t: Table, *, min_fixes: int) -> None:
         k = few[np.argmin(first[few])]
         more = f" ({few.size:,} of the {labels.size:,} lines have fewer)" if few.size > 1 else ""
         raise t.error(f"only {counts[k]} fixes; a line needs at least {min_fixes} to fit{more}", line=str(labels[k]))
-    for label, idx in s.line_indices().items():
+    for label, idx in s.iter_line_indices():
         rows = idx
         tt = s.time[idx]
         dt = np.diff(tt)

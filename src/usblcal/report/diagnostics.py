@@ -75,7 +75,7 @@ def residuals_figure(survey: Survey, residuals_n: np.ndarray, against: str, titl
     R = np.asarray(residuals_n, dtype=float)
     fig = Figure(figsize=(10, 7.5))
     axes = [fig.add_subplot(3, 1, i + 1) for i in range(3)]
-    for lab, idx in survey.line_indices().items():
+    for lab, idx in survey.iter_line_indices():
         for k, ax in enumerate(axes):
             ax.plot(x[idx], R[idx, k], ".", ms=2, alpha=0.6, label=lab)
     for k, (ax, comp) in enumerate(zip(axes, ("East", "North", "Up"))):

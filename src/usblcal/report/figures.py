@@ -131,7 +131,7 @@ def fixes_figure(survey: Survey, residuals_n: np.ndarray, title: str) -> Figure:
     P = np.asarray(residuals_n, dtype=float)
     fig = Figure(figsize=(MAX_WIDTH_IN, 4.8))
     ax1, ax2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
-    for k, (lab, idx) in enumerate(survey.line_indices().items()):
+    for k, (lab, idx) in enumerate(survey.iter_line_indices()):
         m = _markers()[k % 12]
         ax1.plot(P[idx, 0], P[idx, 1], m, ms=2.5, alpha=0.6, label=lab)
         ax2.plot(P[idx, 0], P[idx, 2], m, ms=2.5, alpha=0.6, label=lab)

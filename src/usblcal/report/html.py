@@ -183,7 +183,7 @@ def data_quality(survey: Survey, gap_factor: float = 3.0) -> dict:
     height min/mean/max; whole survey: the same."""
     rho = np.linalg.norm(survey.r_t, axis=1)
     legs = {}
-    for lab, idx in survey.line_indices().items():
+    for lab, idx in survey.iter_line_indices():
         t = survey.time[idx]
         dt = np.diff(t)
         med = float(np.median(dt)) if len(dt) else float("nan")

@@ -208,7 +208,7 @@ def classify_legs(survey: Survey, transponder_n: Vector, lever_arm_b: Vector, th
     T = np.asarray(transponder_n, dtype=float)
     out = {}
     p_tr = transceiver_track(survey, lever_arm_b)
-    for lab, idx in survey.line_indices().items():
+    for lab, idx in survey.iter_line_indices():
         ax = principal_axis(p_tr[idx, :2])
         along, across = ax.along_m, ax.across_m
         depth = float(abs(T[2] - p_tr[idx, 2].mean()))
