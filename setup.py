@@ -1,8 +1,10 @@
-"""Build hook for the one compiled part: the telegram reader's line splitter and number caster.
+"""Build hook for the compiled parts: the telegram reader's line splitter and number caster,
+and the least squares' pass over straight fixes.
 
-Everything else is in pyproject.toml. The extension is optional: where it cannot be built
-(no C compiler), usblcal installs without it and the reader uses its numpy/polars path
-(same results, slower; see docs/ingest.md).
+Everything else is in pyproject.toml. The extensions are optional: where they cannot be built
+(no C compiler), usblcal installs without them and the reader uses its numpy/polars path,
+the least squares its numpy path (same results, slower; see docs/ingest.md and
+docs/least-squares.md).
 """
 
 import sys
@@ -19,6 +21,12 @@ setup(
             ["src/usblcal/read/telegrams/_scan.c"],
             extra_compile_args=FLAGS,
             optional=True,
-        )
+        ),
+        Extension(
+            "usblcal.estimate._normal",
+            ["src/usblcal/estimate/_normal.c"],
+            extra_compile_args=FLAGS,
+            optional=True,
+        ),
     ]
 )

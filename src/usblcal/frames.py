@@ -143,11 +143,23 @@ def sincos2C_nb9(sc: ArrayLike) -> Array:
     """The entry-major matrices C_nb (9, N) (entry (a, b) at row 3 a + b) of the cosines and
     sines :func:`attitude_sincos` (6, N): the same doubles as ``attitude2C_nb(...,
     entry_major=True)`` of those angles (the same products, in the same order)."""
-    sc = np.asarray(sc, dtype=float)
-    e = _zxy_from_sincos(*sc)
-    R9 = np.empty((9,) + sc.shape[1:])
-    for k, v in enumerate(e):
-        R9[k] = v
+    cz, sz, cx, sx, cy, sy = np.asarray(sc, dtype=float)
+    R9 = np.empty((9,) + np.shape(cz))
+    t = np.empty(np.shape(cz))
+    szsx, czsx = sz * sx, cz * sx           # (the left-to-right products of _zxy_from_sincos)
+    np.multiply(cz, cy, out=R9[0])
+    R9[0] -= np.multiply(szsx, sy, out=t)
+    np.negative(np.multiply(sz, cx, out=R9[1]), out=R9[1])
+    np.multiply(cz, sy, out=R9[2])
+    R9[2] += np.multiply(szsx, cy, out=t)
+    np.multiply(sz, cy, out=R9[3])
+    R9[3] += np.multiply(czsx, sy, out=t)
+    np.multiply(cz, cx, out=R9[4])
+    np.multiply(sz, sy, out=R9[5])
+    R9[5] -= np.multiply(czsx, cy, out=t)
+    np.negative(np.multiply(cx, sy, out=R9[6]), out=R9[6])
+    R9[7] = sx
+    np.multiply(cx, cy, out=R9[8])
     return R9
 
 

@@ -127,6 +127,10 @@ METHOD = "lsq"
 CORRELATION_ADVICE = "add lines or headings in other directions, or fix one of them"
 
 _mtv = rotate_T      # C^T v for stacks (frames)
+try:        # the compiled pass over straight fixes (optional: without it the numpy path, same results)
+    from . import _normal as _cnormal
+except ImportError:         # pragma: no cover - not built (no C compiler at installation)
+    _cnormal = None
 #: Fixes per block when the least squares accumulates its normal equations (and in every other
 #: pass over the fixes): the memory of the fit is of order this many fixes times the unknowns,
 #: besides a few numbers per fix (docs/least-squares.md, Memory and speed).
@@ -136,7 +140,8 @@ DEFAULT_CHUNK = 16384
 def fix_whitener(r_t: np.ndarray, sigma_angle_rad: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Unit vectors u (N, 3) in t, slant ranges rho (N,) and the across-line-of-sight sigma
     rho * s_a (N,) of the fixes r_t (frame t), for Sigma^(-1/2) = u u^T/s_r + (I - u u^T)/(rho s_a)."""
-    rho = np.linalg.norm(r_t, axis=1)
+    x, y, z = r_t[:, 0], r_t[:, 1], r_t[:, 2]
+    rho = np.sqrt(x * x + y * y + z * z)          # np.linalg.norm(r_t, axis=1), the same doubles, faster
     u = r_t / np.where(rho > 0, rho, 1.0)[:, None]
     return u, rho, rho * sigma_angle_rad
 
@@ -239,6 +244,8 @@ class FixBlock(ResidualBlock):
             self._u, self._ia = np.empty((self.n, 3)), np.empty(self.n)
             for sl in self._slices():
                 self._u[sl], self._ia[sl] = self._measured_whitener(sl)
+        self._c_memo: dict[bytes, np.ndarray] = {}
+        self._c_consts = np.array([self.sigma_angle_rad, self.inv_r])
         self.v: np.ndarray | None
         self.w_deg: np.ndarray | None
         self.v, self.w_deg = motion_rates(survey) if with_rates else (None, None)
@@ -272,27 +279,24 @@ class FixBlock(ResidualBlock):
         u, _, sig_a = fix_whitener(self.r[sl], self.sigma_angle_rad)
         return u, 1.0 / np.where(sig_a > 0, sig_a, np.inf)
 
-    def _predicted_whitener(self, pred: np.ndarray, u: np.ndarray, ia: np.ndarray) -> np.ndarray:
-        """Overwrite u and ia (n, 3), (n,) with those of the predicted fixes ``pred`` (n, 3) where
-        those are finite and not zero; the mask of those rows."""
-        good = np.all(np.isfinite(pred), axis=1) & (np.linalg.norm(np.nan_to_num(pred), axis=1) > 0)
-        if good.all():
-            u[:], _, sig_a = fix_whitener(pred, self.sigma_angle_rad)
-            ia[:] = 1.0 / np.where(sig_a > 0, sig_a, np.inf)
-        else:
-            u[good], _, sig_a = fix_whitener(pred[good], self.sigma_angle_rad)
-            ia[good] = 1.0 / np.where(sig_a > 0, sig_a, np.inf)
-        return good
+    def _predicted_whitener(self, pred: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(u (n, 3), 1 / (rho s_a) (n,), good) of the predicted fixes ``pred`` (n, 3); good: the
+        rows where those are finite and not zero (the others' u and ia are not to be used)."""
+        u, rho, sig_a = fix_whitener(pred, self.sigma_angle_rad)
+        return u, 1.0 / np.where(sig_a > 0, sig_a, np.inf), np.isfinite(rho) & (rho > 0)
 
     def _whitener(self, sel, parts: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(u (n, 3) in t, 1 / (rho s_a) (n,)) of the whitener of the rows ``sel`` (class notes
         in __init__); ``parts``: _straight_parts of those rows at ``_wx``, when at hand."""
         if self._u is not None and self._ia is not None:
             return self._u[sel], self._ia[sel]
-        u, ia = self._measured_whitener(sel)
-        if self._wx is not None:
-            q = (parts if parts is not None else self._straight_parts(self._wx, sel))[3]
-            self._predicted_whitener(self._wx[_I_S] * np.column_stack(q), u, ia)
+        if self._wx is None:
+            return self._measured_whitener(sel)
+        q = (parts if parts is not None else self._straight_parts(self._wx, sel))[3]
+        u, ia, good = self._predicted_whitener(self._wx[_I_S] * np.column_stack(q))
+        if not good.all():          # (a fix predicted at the transceiver itself: its measured one)
+            bad = ~good
+            u[bad], ia[bad] = (a[bad] for a in self._measured_whitener(sel))
         return u, ia
 
     def slant_ranges(self, sel) -> np.ndarray:
@@ -511,9 +515,8 @@ class FixBlock(ResidualBlock):
         else:
             for _, sel in self._chunks(idx):
                 pred, _ = self.predict(x, sel, jac=False)
-                u, ia = self._u[sel], self._ia[sel]
-                self._predicted_whitener(pred, u, ia)
-                self._u[sel], self._ia[sel] = u, ia
+                u, ia, good = self._predicted_whitener(pred)
+                self._u[sel[good]], self._ia[sel[good]] = u[good], ia[good]
                 self._cache = []
         self.set_nav_point(x)
 
@@ -601,6 +604,8 @@ class FixBlock(ResidualBlock):
         if self.model is not None or self.nav_noise or x[_I_TAU] != 0.0 or (jac and _I_TAU in cols):
             return super().normal_terms(x, idx, cols, jac)
         idx = _as_slice(np.asarray(idx))
+        if self._compiled():
+            return self._compiled_terms(x, idx, cols, jac)
         s = x[_I_S]
         wx = self._wx
         p = self.p[idx].T
@@ -654,6 +659,62 @@ class FixBlock(ResidualBlock):
             return A, g
         return sq, products
 
+    # ---- the compiled pass (_normal.c) over straight fixes without latency and navigation noise
+    def _compiled(self) -> bool:
+        """Whether this block's short cut runs compiled: the extension is built, the whitener is
+        formed a block at a time (no latency, navigation noise or fix model) and the survey's
+        arrays are contiguous doubles."""
+        return (_cnormal is not None and self._lean and self.p.flags.c_contiguous and self.r.flags.c_contiguous
+                and self.p.dtype == np.float64 and self.r.dtype == np.float64)
+
+    def _c_params(self, x: np.ndarray) -> np.ndarray:
+        """T, l, s, C_bt (row-major) and the angle vectors G (3 x 3) of ``x`` for the compiled
+        pass (those of the numpy short cut), kept for the last few ``x`` (one per chunk call)."""
+        key = np.asarray(x, dtype=float).tobytes()
+        got = self._c_memo.get(key)
+        if got is None:
+            al, be, ga = x[_I_ANG]
+            C_bt = misalignment2C_bt(al, be, ga, degrees=False)
+            out: list[np.ndarray] = [x[_I_T], x[_I_L], x[_I_S:_I_S + 1], C_bt.ravel()]
+            out += [x[_I_S] * _vee((C_bt @ D.T)[None])[0] for D in misalignment_derivatives(al, be, ga, degrees=False)]
+            if len(self._c_memo) > 8:
+                self._c_memo.clear()
+            got = self._c_memo[key] = np.concatenate(out).astype(float)
+        return got
+
+    def _c_rows(self, idx) -> tuple[np.ndarray | None, int, int]:
+        """(rows or None, lo, n) of ``idx`` (a slice of rows or an index array) for _normal.straight."""
+        if isinstance(idx, slice):
+            return None, int(idx.start), int(idx.stop - idx.start)
+        rows = np.ascontiguousarray(idx)
+        if rows.dtype not in (np.int32, np.int64):
+            rows = rows.astype(np.int64)
+        return rows, 0, len(rows)
+
+    def _c_call(self, mode: int, x: np.ndarray, idx, cols=None, w=None, o1=None, o2=None, o3=None) -> None:
+        rows, lo, n = self._c_rows(idx)
+        wx = None if self._wx is None else self._c_params(self._wx)
+        assert _cnormal is not None
+        _cnormal.straight(mode, self.sincos, self.p, self.r, rows, lo, n, self._c_params(x), wx, self._c_consts,
+                          cols, w, o1, o2, o3)
+
+    def _compiled_terms(self, x: np.ndarray, idx, cols: list[int], jac: bool):
+        """:meth:`normal_terms` by the compiled pass: the same squared norms as the numpy short
+        cut (the same products in the same order), the same per-fix factors of the normal
+        equations summed in another order (round-off)."""
+        n = self._c_rows(idx)[2]
+        sq = np.empty(n)
+        self._c_call(0, x, idx, o1=sq)
+        if not jac:
+            return sq, None
+        c = np.array(cols, dtype=np.int64)
+
+        def products(w):
+            A, g = np.zeros((len(c), len(c))), np.zeros(len(c))
+            self._c_call(1, x, idx, c, None if w is None else np.ascontiguousarray(w, dtype=float), A, g)
+            return A, g
+        return sq, products
+
     def _general_residuals(self, x, idx, jac, cols):
         """:meth:`residuals` through :meth:`predict` and the full whitener of each fix."""
         pred, J = self.predict(x, idx, jac, cols)
@@ -677,6 +738,13 @@ class FixBlock(ResidualBlock):
         idx = np.asarray(idx)
         Z = np.empty((len(idx), 2)) if Z is None else Z
         zr, za = Z[:, 0], Z[:, 1]
+        if self._compiled() and x[_I_TAU] == 0.0:
+            for lo, sel in self._chunks(idx):
+                hi = lo + len(sel)
+                a, b = np.empty(len(sel)), np.empty(len(sel))
+                self._c_call(2, x, _as_slice(sel), o1=None if e is None else e[lo:hi], o2=a, o3=b)
+                zr[lo:hi], za[lo:hi] = a, b
+            return zr, za
         for lo, sel in self._chunks(idx):
             pred, _ = self.predict(x, sel, jac=False)
             ek = self.r[sel] - pred
