@@ -11,6 +11,7 @@
  *           (rho s_a)^2), beta = 1 / s_r^2 - a2 and e the residual in b, the sums of
  *           Ms^T Ms + w beta (u_b^T M)^T (u_b^T M) and -(Ms^T sqrt(w a2) e + w beta (u_b^T M)^T u_b^T e),
  *           a tile of fixes at a time in partial sums;
+ *   mode 3: mode 1 and, into out3 (n), mode 0's squared norms (one pass for both);
  *   mode 2: out1 (n x 3) the raw residuals measured - predicted in t (or None), out2, out3 (n)
  *           the normalised range and angular residuals.
  *
@@ -173,9 +174,13 @@ static void run(const Job *jb) {
         }
         double ue = ub[0] * e[0] + ub[1] * e[1] + ub[2] * e[2];
         double a2 = ia * ia, beta = ir2 - a2;
-        if (jb->mode == 0) {
-            jb->o1[i] = a2 * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) + beta * ue * ue;
-            continue;
+        if (jb->mode != 1) {
+            double sq = a2 * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) + beta * ue * ue;
+            if (jb->mode == 0) {
+                jb->o1[i] = sq;
+                continue;
+            }
+            jb->o3[i] = sq;
         }
         double w1 = jb->w ? jb->w[i] * a2 : a2, w2 = jb->w ? jb->w[i] * beta : beta, sw1 = sqrt(w1);
         const Py_ssize_t t = i % TILE;
@@ -248,7 +253,7 @@ static void run(const Job *jb) {
             }
         }
     }
-    if (jb->mode == 1) {        /* added to the caller's arrays, A symmetric */
+    if (jb->mode == 1 || jb->mode == 3) {        /* added to the caller's arrays, A symmetric */
         for (Py_ssize_t a = 0; a < P; a++) {
             for (Py_ssize_t b = a; b < P; b++) {
                 jb->o1[a * P + b] += A[a * P + b];
@@ -274,8 +279,8 @@ static PyObject *straight(PyObject *Py_UNUSED(self), PyObject *args) {
     memset(&b1, 0, sizeof(Buf)); memset(&b2, 0, sizeof(Buf)); memset(&b3, 0, sizeof(Buf));
     PyObject *result = NULL;
     Py_ssize_t P = 0, N = 0, rsize = 0;
-    if (mode < 0 || mode > 2) {
-        PyErr_SetString(PyExc_ValueError, "mode must be 0, 1 or 2");
+    if (mode < 0 || mode > 3) {
+        PyErr_SetString(PyExc_ValueError, "mode must be 0, 1, 2 or 3");
         goto done;
     }
     if (n < 0 || lo < 0) {
@@ -302,7 +307,7 @@ static PyObject *straight(PyObject *Py_UNUSED(self), PyObject *args) {
         PyErr_SetString(PyExc_IndexError, "rows beyond the survey");
         goto done;
     }
-    if (get_buf(o_par, &par, 0, mode == 1 ? 25 : 16, 8, "params") < 0 || !par.held) {
+    if (get_buf(o_par, &par, 0, (mode == 1 || mode == 3) ? 25 : 16, 8, "params") < 0 || !par.held) {
         if (!PyErr_Occurred()) PyErr_SetString(PyExc_TypeError, "params is required");
         goto done;
     }
@@ -311,7 +316,7 @@ static PyObject *straight(PyObject *Py_UNUSED(self), PyObject *args) {
         if (!PyErr_Occurred()) PyErr_SetString(PyExc_TypeError, "consts is required");
         goto done;
     }
-    if (mode == 1) {
+    if (mode == 1 || mode == 3) {
         if (get_buf(o_cols, &cols, 0, 0, 8, "cols") < 0 || !cols.held) {
             if (!PyErr_Occurred()) PyErr_SetString(PyExc_TypeError, "cols is required");
             goto done;
@@ -324,6 +329,10 @@ static PyObject *straight(PyObject *Py_UNUSED(self), PyObject *args) {
         if (get_buf(o_w, &w, 0, n, 8, "w") < 0) goto done;
         if (get_buf(o1, &b1, 1, P * P, 8, "A") < 0 || get_buf(o2, &b2, 1, P, 8, "g") < 0 || !b1.held || !b2.held) {
             if (!PyErr_Occurred()) PyErr_SetString(PyExc_TypeError, "A and g are required");
+            goto done;
+        }
+        if (mode == 3 && (get_buf(o3, &b3, 1, n, 8, "sq") < 0 || !b3.held)) {
+            if (!PyErr_Occurred()) PyErr_SetString(PyExc_TypeError, "sq is required");
             goto done;
         }
     } else if (mode == 0) {

@@ -180,12 +180,15 @@ class ResidualBlock:
         ``x`` and, with ``jac``, their Jacobian (n, k, P) on the columns ``cols`` (all when None)."""
         raise NotImplementedError
 
-    def normal_terms(self, x: np.ndarray, idx: np.ndarray, cols: Sequence[int], jac: bool = True):
+    def normal_terms(self, x: np.ndarray, idx: np.ndarray, cols: Sequence[int], jac: bool = True,
+                     weighted: bool = True):
         """(s, products) of the items ``idx`` at ``x``: their squared whitened norms (n,) and,
         with ``jac``, a function of per-item weights w ((n,) or None: 1) that returns
         (J^T diag(w) J, J^T diag(w) r) on the columns ``cols`` (None without ``jac``). The
         fit accumulates its normal equations from these, a chunk of items at a time; a block
-        may compute them without forming J (any orthonormal basis per item gives the same)."""
+        may compute them without forming J (any orthonormal basis per item gives the same).
+        ``weighted=False``: the products will be asked for with w = None (a block may then
+        form them in the same pass as the norms)."""
         r, J = self.residuals(x, idx, jac, cols)
         s = np.einsum("nk,nk->n", r, r)
         return s, (None if J is None else (lambda w: _products(J, r, w)))
@@ -193,6 +196,11 @@ class ResidualBlock:
     def usable(self) -> np.ndarray:
         """Per item, the reason it cannot be used at all ("" = usable)."""
         return np.full(self.n, "", dtype=object)
+
+    def usable_codes(self) -> tuple[list[str], np.ndarray]:
+        """:meth:`usable` as (words, codes): a byte per item indexing the words, 0 being "" (a
+        block with many items may give them directly, without an array of strings)."""
+        return _reason_codes(self.usable())
 
     def prepare_final(self, x: np.ndarray, idx: np.ndarray) -> None:
         """Called at ``x`` before each rejection of the final stage (e.g. to re-linearise a whitener)."""
@@ -436,11 +444,12 @@ def _accumulate(blocks, items, x, free, loss, scales, jac, chunk, wts=None, keep
         for lo, sel in _chunks(idx, chunk):
             if len(sel) == 0:
                 continue
-            s, products = blk.normal_terms(x, sel, free, jac)
+            wb = 1.0 if wts is None else wts[b]
+            weighted = (blk.robust and loss != "linear") or wb != 1.0
+            s, products = blk.normal_terms(x, sel, free, jac, weighted)
             if s_b is not None:
                 s_b[lo:lo + len(sel)] = s
             c2 += float(s.sum())
-            wb = 1.0 if wts is None else wts[b]
             w: np.ndarray | None
             if blk.robust and loss != "linear":
                 rho, w, _ = robust_rho(wb * s, loss, scales[b])
@@ -708,7 +717,7 @@ def _index(mask: np.ndarray) -> np.ndarray:
 
 def _reason_codes(reasons: np.ndarray) -> tuple[list[str], np.ndarray]:
     """A block's reasons (object array, "" = usable) as (words, codes): codes (uint8, one a
-    row) index the words, 0 being ""."""
+    row) index the words, 0 being "" (the words are copied: the fit appends its own)."""
     reasons = np.asarray(reasons, dtype=object)
     empty = reasons == ""
     codes = np.zeros(len(reasons), dtype=np.uint8)
@@ -795,7 +804,7 @@ def solve(blocks: Sequence[ResidualBlock], x0: np.ndarray, free: Indices,
     P = len(free)
     # per item, the fit keeps a byte of reason code (static: why it cannot be used at all), a
     # kept flag and 4-byte indices: the reasons become words only in the Solution
-    words, static = map(list, zip(*(_reason_codes(blk.usable()) for blk in blocks)))
+    words, static = map(list, zip(*(blk.usable_codes() for blk in blocks)))
     usable_idx = [_index(c == 0) for c in static]
     kept = [c == 0 for c in static]
     _check_enough(blocks, kept, P, rejected=False)

@@ -593,7 +593,8 @@ class FixBlock(ResidualBlock):
                 J[j, k] = -v
         return ew, np.transpose(J, (2, 1, 0))
 
-    def normal_terms(self, x: np.ndarray, idx: np.ndarray, cols: Sequence[int], jac: bool = True):
+    def normal_terms(self, x: np.ndarray, idx: np.ndarray, cols: Sequence[int], jac: bool = True,
+                     weighted: bool = True):
         """The backbone's chunk of normal equations (:meth:`ResidualBlock.normal_terms`). Straight
         fixes without latency and navigation noise take a short cut: in the body frame (the
         predicted fix is s C_bt^T d_b, and C_bt^T, the same rotation for every fix, changes no
@@ -605,7 +606,7 @@ class FixBlock(ResidualBlock):
             return super().normal_terms(x, idx, cols, jac)
         idx = _as_slice(np.asarray(idx))
         if self._compiled():
-            return self._compiled_terms(x, idx, cols, jac)
+            return self._compiled_terms(x, idx, cols, jac, weighted)
         s = x[_I_S]
         wx = self._wx
         p = self.p[idx].T
@@ -698,18 +699,24 @@ class FixBlock(ResidualBlock):
         _cnormal.straight(mode, self.sincos, self.p, self.r, rows, lo, n, self._c_params(x), wx, self._c_consts,
                           cols, w, o1, o2, o3)
 
-    def _compiled_terms(self, x: np.ndarray, idx, cols: list[int], jac: bool):
+    def _compiled_terms(self, x: np.ndarray, idx, cols: list[int], jac: bool, weighted: bool):
         """:meth:`normal_terms` by the compiled pass: the same squared norms as the numpy short
         cut (the same products in the same order), the same per-fix factors of the normal
         equations summed in another order (round-off)."""
         n = self._c_rows(idx)[2]
         sq = np.empty(n)
-        self._c_call(0, x, idx, o1=sq)
+        c = np.array(cols, dtype=np.int64)
+        if jac and not weighted:        # both in one pass: the products are asked for without weights
+            A1, g1 = np.zeros((len(c), len(c))), np.zeros(len(c))
+            self._c_call(3, x, idx, c, None, A1, g1, sq)
+        else:
+            self._c_call(0, x, idx, o1=sq)
         if not jac:
             return sq, None
-        c = np.array(cols, dtype=np.int64)
 
         def products(w):
+            if w is None and not weighted:
+                return A1, g1
             A, g = np.zeros((len(c), len(c))), np.zeros(len(c))
             self._c_call(1, x, idx, c, None if w is None else np.ascontiguousarray(w, dtype=float), A, g)
             return A, g
@@ -762,6 +769,12 @@ class FixBlock(ResidualBlock):
         """"non_finite" for a fix with a non-finite position, attitude, fix (or rate, with
         the latency) or a zero range; with a fix model, "no_eigenray" for one it cannot
         predict at the start (:meth:`set_start`); "" for the others."""
+        words, codes = self.usable_codes()
+        return np.array(words, dtype=object)[codes]      # shared strings: no text array of all fixes
+
+    def usable_codes(self) -> tuple[list[str], np.ndarray]:
+        """:meth:`usable` as (words, codes): a byte a fix, 0 = "" (usable), 1 = "non_finite",
+        2 = "no_eigenray"."""
         ok = np.empty(self.n, dtype=bool)
         for sl in self._slices():
             k = np.all(np.isfinite(np.column_stack([self.p[sl], self.att_deg(sl), self.r[sl]])), axis=1)
@@ -769,13 +782,12 @@ class FixBlock(ResidualBlock):
             if self.v is not None and self.w_deg is not None:       # with the rates (the latency)
                 k &= np.all(np.isfinite(self.v[sl]), axis=1) & np.all(np.isfinite(self.w_deg[sl]), axis=1)
             ok[sl] = k
-        out = np.full(self.n, "", dtype=object)      # shared strings: no text array of all fixes
-        out[~ok] = "non_finite"
+        codes = (~ok).astype(np.uint8)
         if self.model is not None and self.x_start is not None and ok.any():
             for _, sel in self._chunks(np.flatnonzero(ok)):
                 pred, _ = self.predict(self.x_start, sel, jac=False)
-                out[sel[~np.all(np.isfinite(pred), axis=1)]] = self.bad_reason
-        return out
+                codes[sel[~np.all(np.isfinite(pred), axis=1)]] = 2
+        return ["", "non_finite", self.bad_reason], codes
 
     def prepare_final(self, x: np.ndarray, idx: np.ndarray) -> None:
         self.set_whitener(x, idx)
@@ -1074,9 +1086,9 @@ class LsqCalibrator(FitOptions):
         blocks = self.blocks(survey, transponder_n, lever_arm_b)
         fb: FixBlock = blocks[0]
         fb.set_start(x0)
-        usable = fb.usable()
-        n_usable, no_ray = int((usable == "").sum()), int((usable == fb.bad_reason).sum())
-        del usable          # (one pointer a fix: not held through the fit)
+        _, codes = fb.usable_codes()
+        n_usable, no_ray = int((codes == 0).sum()), int((codes == 2).sum())
+        del codes
         if n_usable * 3 <= len(free):
             raise ValueError(f"{survey.source}: only {n_usable} usable fixes for {len(free)} parameters"
                              + (f" ({no_ray} fixes have no eigenray through the profile at the start: check the "
