@@ -49,6 +49,16 @@ def test_blocks_of_1000_give_the_dense_one_block_fit(kw):
         _same(fits[0], other)
 
 
+def _away_from_truth(sc) -> np.ndarray:
+    """A full parameter vector off the scenario's truth in every straight-fix parameter."""
+    x = np.zeros(len(PARAM_NAMES))
+    x[:3] = np.deg2rad(np.array(sc.misalignment_deg) + [0.4, -0.3, 0.2])
+    x[3:6] = np.array(sc.transponder_n) + [1.5, -2.0, 0.7]
+    x[6] = 1.003
+    x[7:10] = np.array(sc.lever_arm_b) + [0.05, -0.02, 0.03]
+    return x
+
+
 @pytest.mark.parametrize("free", [[0, 1, 2, 3, 4, 5], list(range(10)), [0, 1, 2, 6, 11, 12]],
                          ids=["angles+transponder", "with-scale-and-lever", "travel-time-columns"])
 def test_straight_short_cut_equals_the_jacobian_normal_equations(free):
@@ -58,11 +68,7 @@ def test_straight_short_cut_equals_the_jacobian_normal_equations(free):
     sc = seed_trial()
     survey = simulate_survey(sc, np.random.default_rng(2)).survey
     fb = FixBlock(survey, 0.2, 0.25, with_rates=False)
-    x = np.zeros(len(PARAM_NAMES))
-    x[:3] = np.deg2rad(np.array(sc.misalignment_deg) + [0.4, -0.3, 0.2])
-    x[3:6] = np.array(sc.transponder_n) + [1.5, -2.0, 0.7]
-    x[6] = 1.003
-    x[7:10] = np.array(sc.lever_arm_b) + [0.05, -0.02, 0.03]
+    x = _away_from_truth(sc)
     fb.set_start(x)
     idx = np.arange(3, len(survey), 2)
     w = np.random.default_rng(0).uniform(0.1, 1.0, len(idx))
@@ -160,11 +166,7 @@ def test_compiled_pass_equals_the_numpy_short_cut(monkeypatch):
     survey = simulate_survey(sc, np.random.default_rng(2)).survey
     fb = FixBlock(survey, 0.2, 0.25, with_rates=False)
     assert fb._compiled()
-    x = np.zeros(len(PARAM_NAMES))
-    x[:3] = np.deg2rad(np.array(sc.misalignment_deg) + [0.4, -0.3, 0.2])
-    x[3:6] = np.array(sc.transponder_n) + [1.5, -2.0, 0.7]
-    x[6] = 1.003
-    x[7:10] = np.array(sc.lever_arm_b) + [0.05, -0.02, 0.03]
+    x = _away_from_truth(sc)
     fb.set_start(x)
     idx = np.arange(3, len(survey), 2, dtype=np.int32)
     w = np.random.default_rng(0).uniform(0.1, 1.0, len(idx))
