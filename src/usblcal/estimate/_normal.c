@@ -4,7 +4,9 @@
  * out1, out2, out3), does for n fixes what FixBlock (estimate/lsq.py) does with numpy on its
  * short cut (straight fixes, no latency, no navigation noise), without per-fix temporaries:
  *
- *   mode 0: out1 (n)      the squared whitened norms of the residuals;
+ *   mode 0: out1 (n)      the squared whitened norms of the residuals; out2 (21 x n or None):
+ *           a scratch where each fix's intermediate results are kept for a mode 1 call on
+ *           the same fixes at the same point (out3 of that call), which then skips them;
  *   mode 1: out1 (P x P), out2 (P): J^T diag(w) W^2 J and J^T diag(w) W^2 e summed over the
  *           fixes (added to what the arrays hold), w (n) the per-fix weights or None (1): with
  *           Ms = sqrt(w a2) M (M (3 x P) the derivatives of the predicted fix in b, a2 = 1 /
@@ -38,6 +40,7 @@
 #define TILE 64         /* mode 1 sums its factors a tile of fixes at a time, */
 #define LANES 4         /* in this many partial sums (vectorisable without reassociation) */
 #define ROWS (5 * MAXP + 4)
+#define SCRATCH 21      /* doubles a fix mode 0 keeps for mode 1: C_nb, d_b, e, u_b, u_b.e, a2, beta */
 
 typedef struct {
     Py_buffer b;
@@ -128,10 +131,21 @@ static void run(const Job *jb) {
     memset(g, 0, sizeof(g));
     const Py_ssize_t n = jb->n;
     for (Py_ssize_t i = 0; i < jb->n; i++) {
+        double C[9], d[3], e[3], ub[3], ue, a2, beta;
+        if (jb->mode == 1 && jb->o3) {      /* the fix as mode 0 left it in the scratch */
+            const double *q = jb->o3 + SCRATCH * i;
+            memcpy(C, q, 9 * sizeof(double));
+            memcpy(d, q + 9, 3 * sizeof(double));
+            memcpy(e, q + 12, 3 * sizeof(double));
+            memcpy(ub, q + 15, 3 * sizeof(double));
+            ue = q[18];
+            a2 = q[19];
+            beta = q[20];
+        } else {
         Py_ssize_t j = jb->rows == NULL ? jb->lo + i
                        : (jb->rsize == 4 ? (Py_ssize_t)((const int32_t *)jb->rows)[i]
                                          : (Py_ssize_t)((const int64_t *)jb->rows)[i]);
-        double C[9], d[3], u[3], ia;
+        double u[3], ia;
         const double *pj = jb->p + 3 * j, *rj = jb->r + 3 * j;
         rotation(jb->sc, N, j, C);
         body_vector(C, pj, T, lev, d);
@@ -167,20 +181,31 @@ static void run(const Job *jb) {
             continue;
         }
         /* in b: e = C_bt r - s d_b, u_b = C_bt u */
-        double e[3], ub[3];
         for (int k = 0; k < 3; k++) {
             e[k] = Cbt[3 * k] * rj[0] + Cbt[3 * k + 1] * rj[1] + Cbt[3 * k + 2] * rj[2] - s * d[k];
             ub[k] = Cbt[3 * k] * u[0] + Cbt[3 * k + 1] * u[1] + Cbt[3 * k + 2] * u[2];
         }
-        double ue = ub[0] * e[0] + ub[1] * e[1] + ub[2] * e[2];
-        double a2 = ia * ia, beta = ir2 - a2;
+        ue = ub[0] * e[0] + ub[1] * e[1] + ub[2] * e[2];
+        a2 = ia * ia;
+        beta = ir2 - a2;
         if (jb->mode != 1) {
             double sq = a2 * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) + beta * ue * ue;
             if (jb->mode == 0) {
                 jb->o1[i] = sq;
+                if (jb->o2) {               /* keep the fix for mode 1 */
+                    double *q = jb->o2 + SCRATCH * i;
+                    memcpy(q, C, 9 * sizeof(double));
+                    memcpy(q + 9, d, 3 * sizeof(double));
+                    memcpy(q + 12, e, 3 * sizeof(double));
+                    memcpy(q + 15, ub, 3 * sizeof(double));
+                    q[18] = ue;
+                    q[19] = a2;
+                    q[20] = beta;
+                }
                 continue;
             }
             jb->o3[i] = sq;
+        }
         }
         double w1 = jb->w ? jb->w[i] * a2 : a2, w2 = jb->w ? jb->w[i] * beta : beta, sw1 = sqrt(w1);
         const Py_ssize_t t = i % TILE;
@@ -335,11 +360,13 @@ static PyObject *straight(PyObject *Py_UNUSED(self), PyObject *args) {
             if (!PyErr_Occurred()) PyErr_SetString(PyExc_TypeError, "sq is required");
             goto done;
         }
+        if (mode == 1 && get_buf(o3, &b3, 0, SCRATCH * n, 8, "scratch") < 0) goto done;
     } else if (mode == 0) {
         if (get_buf(o1, &b1, 1, n, 8, "sq") < 0 || !b1.held) {
             if (!PyErr_Occurred()) PyErr_SetString(PyExc_TypeError, "sq is required");
             goto done;
         }
+        if (get_buf(o2, &b2, 1, SCRATCH * n, 8, "scratch") < 0) goto done;
     } else {
         if (get_buf(o1, &b1, 1, 3 * n, 8, "e") < 0 || get_buf(o2, &b2, 1, n, 8, "zr") < 0 ||
             get_buf(o3, &b3, 1, n, 8, "za") < 0 || !b2.held || !b3.held) {

@@ -55,6 +55,7 @@ import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from types import ModuleType
 from typing import Self
 
 import numpy as np
@@ -127,10 +128,12 @@ METHOD = "lsq"
 CORRELATION_ADVICE = "add lines or headings in other directions, or fix one of them"
 
 _mtv = rotate_T      # C^T v for stacks (frames)
+_cnormal: ModuleType | None
 try:        # the compiled pass over straight fixes (optional: without it the numpy path, same results)
     from . import _normal as _cnormal
 except ImportError:         # pragma: no cover - not built (no C compiler at installation)
     _cnormal = None
+_SCRATCH = 21       # doubles a fix the compiled pass keeps between the norms and the products (_normal.c)
 #: Fixes per block when the least squares accumulates its normal equations (and in every other
 #: pass over the fixes): the memory of the fit is of order this many fixes times the unknowns,
 #: besides a few numbers per fix (docs/least-squares.md, Memory and speed).
@@ -245,6 +248,7 @@ class FixBlock(ResidualBlock):
             for sl in self._slices():
                 self._u[sl], self._ia[sl] = self._measured_whitener(sl)
         self._c_memo: dict[bytes, np.ndarray] = {}
+        self._scratch, self._scratch_owner = np.empty(0), object()
         self._c_consts = np.array([self.sigma_angle_rad, self.inv_r])
         self.v: np.ndarray | None
         self.w_deg: np.ndarray | None
@@ -706,9 +710,15 @@ class FixBlock(ResidualBlock):
         n = self._c_rows(idx)[2]
         sq = np.empty(n)
         c = np.array(cols, dtype=np.int64)
+        token = None
         if jac and not weighted:        # both in one pass: the products are asked for without weights
             A1, g1 = np.zeros((len(c), len(c))), np.zeros(len(c))
             self._c_call(3, x, idx, c, None, A1, g1, sq)
+        elif jac:       # the fixes' intermediate results kept (one block's scratch) for the products
+            if self._scratch.size < _SCRATCH * n:
+                self._scratch = np.empty(_SCRATCH * n)
+            token = self._scratch_owner = object()
+            self._c_call(0, x, idx, o1=sq, o2=self._scratch[:_SCRATCH * n])
         else:
             self._c_call(0, x, idx, o1=sq)
         if not jac:
@@ -718,7 +728,8 @@ class FixBlock(ResidualBlock):
             if w is None and not weighted:
                 return A1, g1
             A, g = np.zeros((len(c), len(c))), np.zeros(len(c))
-            self._c_call(1, x, idx, c, None if w is None else np.ascontiguousarray(w, dtype=float), A, g)
+            kept = self._scratch[:_SCRATCH * n] if token is not None and self._scratch_owner is token else None
+            self._c_call(1, x, idx, c, None if w is None else np.ascontiguousarray(w, dtype=float), A, g, kept)
             return A, g
         return sq, products
 
