@@ -102,20 +102,22 @@ class LineGeometry:
 
 
 def line_geometry(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.ndarray,
-                  T_n: np.ndarray, lever_arm_b: Vector = (0.0, 0.0, 0.0), time: np.ndarray | None = None
-                  ) -> LineGeometry:
+                  T_n: np.ndarray, lever_arm_b: Vector = (0.0, 0.0, 0.0), time: np.ndarray | None = None,
+                  matrices: bool = True) -> LineGeometry:
     """Reference course and per-fix corrections of one line (conventions.md steps 1-6).
 
     p_n: antenna positions in n (N, 3); heading/pitch/roll in degrees (conventions.md);
     T_n: transponder in n (3,); lever_arm_b: antenna -> transceiver in b (3,).
     The body -> course matrices are kept entry-major (contiguous per entry): this is the
-    estimator's hot path.
+    estimator's hot path. ``matrices=False``: the course, offsets and transceiver track only
+    (``A9`` empty, ``C_nb9`` None; the same values of the rest), for checks of the geometry.
     """
     lever = np.asarray(lever_arm_b, dtype=float)
     heading = np.asarray(heading, dtype=float)
-    C9 = attitude2C_nb9(heading, pitch, roll)                            # body -> n, entry-major
+    C9 = attitude2C_nb9(heading, pitch, roll) if matrices or np.any(lever) else None     # body -> n, entry-major
     p3 = np.array(np.asarray(p_n, dtype=float).T, order="C")             # (3, N): E, N, U rows
     if np.any(lever):
+        assert C9 is not None
         p3 += lever @ C9.reshape(3, 3, -1)                               # C_nb l, row a = sum_b C_ab l_b
     p_tr = p3.T                                                          # (N, 3), each coordinate contiguous
     axis = principal_axis(p_tr[:, :2], time)
@@ -129,9 +131,9 @@ def line_geometry(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll:
     d = float((B - T_n[:2]) @ x_c)
     P_Tz = float(T_n[2] - z_mean)
     # A = Rz(-dtheta) Rx(pitch) Ry(roll) with dtheta = heading - theta, = Rz(theta) C_nb
-    A9 = rot_z_compose9(theta, C9)
+    A9 = rot_z_compose9(theta, C9) if matrices and C9 is not None else np.empty((9, 0))
     return LineGeometry(B_n=B, theta_deg=theta, heading_deg=heading, cross_track_m=e, heave_m=w, d_m=d,
-                        P_Tz_m=P_Tz, A9=A9, p_tr_n=p_tr, axis=axis, C_nb9=C9)
+                        P_Tz_m=P_Tz, A9=A9, p_tr_n=p_tr, axis=axis, C_nb9=C9 if matrices else None)
 
 
 def corrected_fixes(geom: LineGeometry, r_t: np.ndarray, C_bt: np.ndarray | None = None,

@@ -685,7 +685,7 @@ def survey_geometry_check(survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0),
         if len(idx) < 2:
             continue
         g = line_geometry(survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever,
-                          time=survey.time[idx])
+                          time=survey.time[idx], matrices=False)
         h = g.p_tr_n[:, :2]
         along, across = np.ptp(h @ g.y_c_n[:2]), np.ptp(h @ g.x_c_n[:2])
         # each leg is judged as it comes: no leg's per-fix arrays are kept for the next

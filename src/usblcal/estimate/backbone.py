@@ -281,6 +281,18 @@ def robust_rho(s: np.ndarray, loss: str, c: float) -> tuple[np.ndarray, np.ndarr
     raise ValueError(f"loss must be one of {LOSSES}, got {loss!r}")
 
 
+def _rho_weight(s: np.ndarray, loss: str, c: float) -> tuple[np.ndarray, np.ndarray]:
+    """The first two of :func:`robust_rho` (the cost and the IRLS weight: the same doubles),
+    for the passes that do not need the second derivative."""
+    if loss == "huber":
+        c2 = c * c
+        big = s > c2
+        rs = np.sqrt(np.where(big, s, c2))
+        return np.where(big, 2 * c * rs - c2, s), np.where(big, c / rs, 1.0)
+    rho, w, _ = robust_rho(s, loss, c)
+    return rho, w
+
+
 _CHI2_MEDIAN = {1: 0.45493642311957283, 2: 1.3862943611198906, 3: 2.3659738843753377}
 
 
@@ -452,7 +464,7 @@ def _accumulate(blocks, items, x, free, loss, scales, jac, chunk, wts=None, keep
             c2 += float(s.sum())
             w: np.ndarray | None
             if blk.robust and loss != "linear":
-                rho, w, _ = robust_rho(wb * s, loss, scales[b])
+                rho, w = _rho_weight(wb * s, loss, scales[b])
                 w = w * wb
             else:
                 rho, w = wb * s, (None if wb == 1.0 else np.full(len(s), wb))

@@ -248,6 +248,7 @@ class FixBlock(ResidualBlock):
             for sl in self._slices():
                 self._u[sl], self._ia[sl] = self._measured_whitener(sl)
         self._c_memo: dict[bytes, np.ndarray] = {}
+        self._usable: tuple | None = None
         self._scratch, self._scratch_owner = np.empty(0), object()
         self._c_consts = np.array([self.sigma_angle_rad, self.inv_r])
         self.v: np.ndarray | None
@@ -785,10 +786,15 @@ class FixBlock(ResidualBlock):
 
     def usable_codes(self) -> tuple[list[str], np.ndarray]:
         """:meth:`usable` as (words, codes): a byte a fix, 0 = "" (usable), 1 = "non_finite",
-        2 = "no_eigenray"."""
+        2 = "no_eigenray". Kept for the start it was found at (the fit asks twice)."""
+        key = None if self.x_start is None or self.model is None else self.x_start.tobytes()
+        if self._usable is not None and self._usable[0] == key:
+            return list(self._usable[1]), self._usable[2].copy()
         ok = np.empty(self.n, dtype=bool)
         for sl in self._slices():
-            k = np.all(np.isfinite(np.column_stack([self.p[sl], self.att_deg(sl), self.r[sl]])), axis=1)
+            k = np.all(np.isfinite(self.p[sl]), axis=1) & np.all(np.isfinite(self.r[sl]), axis=1)
+            for a in self.hpr_deg:
+                k &= np.isfinite(a[sl])
             k &= self.slant_ranges(sl) > 0
             if self.v is not None and self.w_deg is not None:       # with the rates (the latency)
                 k &= np.all(np.isfinite(self.v[sl]), axis=1) & np.all(np.isfinite(self.w_deg[sl]), axis=1)
@@ -798,7 +804,8 @@ class FixBlock(ResidualBlock):
             for _, sel in self._chunks(np.flatnonzero(ok)):
                 pred, _ = self.predict(self.x_start, sel, jac=False)
                 codes[sel[~np.all(np.isfinite(pred), axis=1)]] = 2
-        return ["", "non_finite", self.bad_reason], codes
+        self._usable = (key, ["", "non_finite", self.bad_reason], codes)
+        return list(self._usable[1]), codes.copy()
 
     def prepare_final(self, x: np.ndarray, idx: np.ndarray) -> None:
         self.set_whitener(x, idx)
