@@ -55,6 +55,7 @@ import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from types import ModuleType
 from typing import Self
 
 import numpy as np
@@ -66,9 +67,11 @@ from ..frames import (
     CONVENTION,
     attitude2C_nb,
     attitude_derivatives,
+    attitude_sincos,
     misalignment2C_bt,
     misalignment_derivatives,
     rotate_T,
+    sincos2C_nb9,
 )
 from ..geometry import motion_rates
 from ..read.survey import Survey
@@ -125,6 +128,12 @@ METHOD = "lsq"
 CORRELATION_ADVICE = "add lines or headings in other directions, or fix one of them"
 
 _mtv = rotate_T      # C^T v for stacks (frames)
+_cnormal: ModuleType | None
+try:        # the compiled pass over straight fixes (optional: without it the numpy path, same results)
+    from . import _normal as _cnormal
+except ImportError:         # pragma: no cover - not built (no C compiler at installation)
+    _cnormal = None
+_SCRATCH = 21       # doubles a fix the compiled pass keeps between the norms and the products (_normal.c)
 #: Fixes per block when the least squares accumulates its normal equations (and in every other
 #: pass over the fixes): the memory of the fit is of order this many fixes times the unknowns,
 #: besides a few numbers per fix (docs/least-squares.md, Memory and speed).
@@ -134,7 +143,8 @@ DEFAULT_CHUNK = 16384
 def fix_whitener(r_t: np.ndarray, sigma_angle_rad: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Unit vectors u (N, 3) in t, slant ranges rho (N,) and the across-line-of-sight sigma
     rho * s_a (N,) of the fixes r_t (frame t), for Sigma^(-1/2) = u u^T/s_r + (I - u u^T)/(rho s_a)."""
-    rho = np.linalg.norm(r_t, axis=1)
+    x, y, z = r_t[:, 0], r_t[:, 1], r_t[:, 2]
+    rho = np.sqrt(x * x + y * y + z * z)          # np.linalg.norm(r_t, axis=1), the same doubles, faster
     u = r_t / np.where(rho > 0, rho, 1.0)[:, None]
     return u, rho, rho * sigma_angle_rad
 
@@ -203,31 +213,6 @@ class FixBlock(ResidualBlock):
         self._models: dict = {}
         self.source = str(survey.source)
         self.chunk_size = None if chunk_size is None else _check.integer("chunk_size", chunk_size, _check.COUNT)
-        # the survey's own arrays (no copies); per fix the block adds its body -> navigation
-        # rotations (entry-major, 9 per fix), the whitener (u, 1 / (rho s_a)) and the measured
-        # slant ranges: 13 floats a fix, besides the rates when the latency is solved
-        self.p = np.asarray(survey.p_n, dtype=float)
-        self.hpr_deg = tuple(np.asarray(a, dtype=float) for a in (survey.heading, survey.pitch, survey.roll))
-        self.r = np.asarray(survey.r_t, dtype=float)
-        self.n = len(self.r)
-        self.sigma_range_m = float(sigma_range_m)
-        self.sigma_angle_rad = math.radians(sigma_angle_deg)
-        self.u = np.empty((self.n, 3))
-        self.inv_a = np.empty(self.n)
-        self.rho_measured = np.empty(self.n)
-        self.C_nb9 = np.empty((9, self.n))
-        for sl in self._slices():
-            u, rho, sig_a = fix_whitener(self.r[sl], self.sigma_angle_rad)
-            self.u[sl], self.rho_measured[sl] = u, rho
-            self.inv_a[sl] = 1.0 / np.where(sig_a > 0, sig_a, np.inf)
-            h, pt, rl = (a[sl] for a in self.hpr_deg)
-            self.C_nb9[:, sl] = attitude2C_nb(h, pt, rl, entry_major=True)
-        self.inv_r = 1.0 / self.sigma_range_m
-        self.with_rates = bool(with_rates)
-        self.v: np.ndarray | None
-        self.w_deg: np.ndarray | None
-        self.v, self.w_deg = motion_rates(survey) if with_rates else (None, None)
-        self._cache: list[tuple[np.ndarray | None, dict]] = []
         ns = np.zeros(6) if nav_sigma is None else np.asarray(nav_sigma, dtype=float).reshape(6)
         if np.any(ns < 0) or not np.all(np.isfinite(ns)):
             raise ValueError(f"navigation sigmas must be finite and >= 0, got {ns}")
@@ -236,6 +221,40 @@ class FixBlock(ResidualBlock):
         self.nav_noise = bool(np.any(ns > 0))
         self.x_nav: np.ndarray | None = None
         self.x_start: np.ndarray | None = None
+        # the survey's own arrays (no copies); per fix the block adds the cosines and sines of
+        # its attitude (6 a fix: the body -> navigation rotations are formed from them a block
+        # at a time, the same doubles as attitude2C_nb, no trigonometry per pass)
+        self.p = np.asarray(survey.p_n, dtype=float)
+        self.hpr_deg = tuple(np.asarray(a, dtype=float) for a in (survey.heading, survey.pitch, survey.roll))
+        self.r = np.asarray(survey.r_t, dtype=float)
+        self.n = len(self.r)
+        self.sigma_range_m = float(sigma_range_m)
+        self.sigma_angle_rad = math.radians(sigma_angle_deg)
+        self.sincos = np.empty((6, self.n))
+        for sl in self._slices():
+            self.sincos[:, sl] = attitude_sincos(*(a[sl] for a in self.hpr_deg))
+        self.inv_r = 1.0 / self.sigma_range_m
+        self.with_rates = bool(with_rates)
+        # The whitener (u, 1 / (rho s_a)) of each fix: straight fixes without latency and
+        # navigation noise (the short cut of normal_terms) form it a block at a time, from the
+        # measured fixes or, after set_whitener(x), from the fixes predicted at ``_wx``; the
+        # other cases keep it per fix (4 floats a fix), set_whitener updating it in place.
+        self._lean = refraction is None and not self.nav_noise and not self.with_rates
+        self._wx: np.ndarray | None = None
+        self._u: np.ndarray | None = None
+        self._ia: np.ndarray | None = None
+        if not self._lean:
+            self._u, self._ia = np.empty((self.n, 3)), np.empty(self.n)
+            for sl in self._slices():
+                self._u[sl], self._ia[sl] = self._measured_whitener(sl)
+        self._c_memo: dict[bytes, np.ndarray] = {}
+        self._usable: tuple | None = None
+        self._scratch, self._scratch_owner = np.empty(0), object()
+        self._c_consts = np.array([self.sigma_angle_rad, self.inv_r])
+        self.v: np.ndarray | None
+        self.w_deg: np.ndarray | None
+        self.v, self.w_deg = motion_rates(survey) if with_rates else (None, None)
+        self._cache: list[tuple[np.ndarray | None, dict]] = []
 
     def _slices(self):
         """Contiguous row slices of at most ``chunk_size`` fixes covering the block."""
@@ -252,10 +271,42 @@ class FixBlock(ResidualBlock):
         """(heading, pitch, roll) in degrees of the rows ``sl``, (n, 3)."""
         return np.column_stack([a[sl] for a in self.hpr_deg])
 
+    def C_nb9(self, sl) -> np.ndarray:
+        """Recorded body -> navigation rotations C_nb of the rows ``sl``, entry-major (9, n)."""
+        return sincos2C_nb9(self.sincos[:, sl])
+
     def C_nb(self, sl) -> np.ndarray:
         """Recorded body -> navigation rotations C_nb of the rows ``sl``, (n, 3, 3)."""
-        C9 = self.C_nb9[:, sl]
-        return np.ascontiguousarray(C9.T).reshape(-1, 3, 3)
+        return np.ascontiguousarray(self.C_nb9(sl).T).reshape(-1, 3, 3)
+
+    def _measured_whitener(self, sl) -> tuple[np.ndarray, np.ndarray]:
+        """(u (n, 3), 1 / (rho s_a) (n,)) of the measured fixes of the rows ``sl``."""
+        u, _, sig_a = fix_whitener(self.r[sl], self.sigma_angle_rad)
+        return u, 1.0 / np.where(sig_a > 0, sig_a, np.inf)
+
+    def _predicted_whitener(self, pred: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(u (n, 3), 1 / (rho s_a) (n,), good) of the predicted fixes ``pred`` (n, 3); good: the
+        rows where those are finite and not zero (the others' u and ia are not to be used)."""
+        u, rho, sig_a = fix_whitener(pred, self.sigma_angle_rad)
+        return u, 1.0 / np.where(sig_a > 0, sig_a, np.inf), np.isfinite(rho) & (rho > 0)
+
+    def _whitener(self, sel, parts: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(u (n, 3) in t, 1 / (rho s_a) (n,)) of the whitener of the rows ``sel`` (class notes
+        in __init__); ``parts``: _straight_parts of those rows at ``_wx``, when at hand."""
+        if self._u is not None and self._ia is not None:
+            return self._u[sel], self._ia[sel]
+        if self._wx is None:
+            return self._measured_whitener(sel)
+        q = (parts if parts is not None else self._straight_parts(self._wx, sel))[3]
+        u, ia, good = self._predicted_whitener(self._wx[_I_S] * np.column_stack(q))
+        if not good.all():          # (a fix predicted at the transceiver itself: its measured one)
+            bad = ~good
+            u[bad], ia[bad] = (a[bad] for a in self._measured_whitener(sel))
+        return u, ia
+
+    def slant_ranges(self, sel) -> np.ndarray:
+        """Measured slant ranges |r_t| (m) of the rows ``sel``."""
+        return np.linalg.norm(self.r[sel], axis=1)
 
     def _rates(self, sl) -> tuple[np.ndarray, np.ndarray]:
         """(antenna velocity m/s in n, attitude rates rad/s) of the rows ``sl`` (zeros without rates)."""
@@ -336,7 +387,7 @@ class FixBlock(ResidualBlock):
         C_nb = self.C_nb(sl)
         C_nbT = np.ascontiguousarray(np.transpose(C_nb, (0, 2, 1)))
         p = self.p[sl]
-        u, ia = self.u[sl], self.inv_a[sl]
+        u, ia = self._whitener(sl)
         if self.nav_noise and self.x_nav is not None:
             W = np.linalg.inv(np.linalg.cholesky(self._nav_covariance(sl, u, 1.0 / ia)))
         else:
@@ -464,14 +515,14 @@ class FixBlock(ResidualBlock):
         The measured direction carries the angular noise, and projecting the noise on it
         biases the range residual by about |n_perp|^2 / rho (a systematic 1-2 cm at 300 m);
         the predicted direction does not."""
-        for _, sel in self._chunks(idx):
-            pred, _ = self.predict(x, sel, jac=False)
-            good = np.all(np.isfinite(pred), axis=1) & (np.linalg.norm(np.nan_to_num(pred), axis=1) > 0)
-            sel = sel[good]
-            u, _, sig_a = fix_whitener(pred[good], self.sigma_angle_rad)
-            self.u[sel] = u
-            self.inv_a[sel] = 1.0 / np.where(sig_a > 0, sig_a, np.inf)
-            self._cache = []
+        if self._u is None or self._ia is None:     # formed a block at a time from x (_whitener)
+            self._wx = np.array(x, dtype=float)
+        else:
+            for _, sel in self._chunks(idx):
+                pred, _ = self.predict(x, sel, jac=False)
+                u, ia, good = self._predicted_whitener(pred)
+                self._u[sel[good]], self._ia[sel[good]] = u[good], ia[good]
+                self._cache = []
         self.set_nav_point(x)
 
     def residuals(self, x: np.ndarray, idx: np.ndarray | None = None, jac: bool = True,
@@ -482,18 +533,20 @@ class FixBlock(ResidualBlock):
             return self._straight_residuals(x, np.asarray(idx), jac, cols)
         return self._general_residuals(x, idx, jac, cols)
 
-    def _straight_parts(self, x: np.ndarray, idx: np.ndarray) -> tuple:
+    def _straight_parts(self, x: np.ndarray, idx, C9: np.ndarray | None = None,
+                        p: np.ndarray | None = None, with_q: bool = True) -> tuple:
         """(C_nb entry-major (9, n), d_b = C_nb^T (T - p) - l as 3 arrays (b), C_bt, q = C_bt^T d_b
-        as 3 arrays (t)) of the rows ``idx`` at ``x`` (no latency)."""
+        as 3 arrays (t); None without ``with_q``) of the rows ``idx`` at ``x`` (no latency);
+        ``C9``, ``p`` (3, n): those rows' rotations and antenna positions, when at hand."""
         T, lev = x[_I_T], x[_I_L]
         idx = _as_slice(idx)
-        C9 = self.C_nb9[:, idx]
-        p = self.p[idx].T
+        C9 = self.C_nb9(idx) if C9 is None else C9
+        p = self.p[idx].T if p is None else p
         dT = [T[j] - p[j] for j in range(3)]
         d_b = [C9[i] * dT[0] + C9[3 + i] * dT[1] + C9[6 + i] * dT[2] - lev[i] for i in range(3)]
         al, be, ga = x[_I_ANG]
         C_bt = misalignment2C_bt(al, be, ga, degrees=False)
-        q = [C_bt[0, k] * d_b[0] + C_bt[1, k] * d_b[1] + C_bt[2, k] * d_b[2] for k in range(3)]
+        q = [C_bt[0, k] * d_b[0] + C_bt[1, k] * d_b[1] + C_bt[2, k] * d_b[2] for k in range(3)] if with_q else None
         return C9, d_b, C_bt, q
 
     def _straight_residuals(self, x: np.ndarray, idx: np.ndarray, jac: bool, cols) -> tuple[np.ndarray,
@@ -507,8 +560,8 @@ class FixBlock(ResidualBlock):
         a, b, g = x[_I_ANG]
         s = x[_I_S]
         C9, d_b, C_bt, q = self._straight_parts(x, idx)
-        r, u = self.r[idx].T, self.u[idx].T
-        ia = self.inv_a[idx]
+        u, ia = self._whitener(idx)
+        r, u = self.r[idx].T, u.T
         aw = self.inv_r - ia
 
         def whiten(v):      # W v for v = 3 components (arrays or scalars), (n, 3)
@@ -545,7 +598,8 @@ class FixBlock(ResidualBlock):
                 J[j, k] = -v
         return ew, np.transpose(J, (2, 1, 0))
 
-    def normal_terms(self, x: np.ndarray, idx: np.ndarray, cols: Sequence[int], jac: bool = True):
+    def normal_terms(self, x: np.ndarray, idx: np.ndarray, cols: Sequence[int], jac: bool = True,
+                     weighted: bool = True):
         """The backbone's chunk of normal equations (:meth:`ResidualBlock.normal_terms`). Straight
         fixes without latency and navigation noise take a short cut: in the body frame (the
         predicted fix is s C_bt^T d_b, and C_bt^T, the same rotation for every fix, changes no
@@ -556,10 +610,18 @@ class FixBlock(ResidualBlock):
         if self.model is not None or self.nav_noise or x[_I_TAU] != 0.0 or (jac and _I_TAU in cols):
             return super().normal_terms(x, idx, cols, jac)
         idx = _as_slice(np.asarray(idx))
+        if self._compiled():
+            return self._compiled_terms(x, idx, cols, jac, weighted)
         s = x[_I_S]
-        C9, d_b, C_bt, _ = self._straight_parts(x, idx)
-        r, u = self.r[idx].T, self.u[idx].T
-        ia = self.inv_a[idx]
+        wx = self._wx
+        p = self.p[idx].T
+        C9, d_b, C_bt, q = parts = self._straight_parts(x, idx, None, p, with_q=wx is not None)
+        if wx is None:
+            u, ia = self._whitener(idx)
+        else:       # from the fixes predicted at wx (often x itself: the first pass after set_whitener)
+            u, ia = self._whitener(idx, parts if np.array_equal(wx, x) else self._straight_parts(wx, idx, C9, p))
+        del p, q, parts
+        r, u = self.r[idx].T, u.T
         a2 = ia * ia
         beta = self.inv_r * self.inv_r - a2
         # in b: e_b = C_bt r - s d_b, u_b = C_bt u
@@ -603,6 +665,75 @@ class FixBlock(ResidualBlock):
             return A, g
         return sq, products
 
+    # ---- the compiled pass (_normal.c) over straight fixes without latency and navigation noise
+    def _compiled(self) -> bool:
+        """Whether this block's short cut runs compiled: the extension is built, the whitener is
+        formed a block at a time (no latency, navigation noise or fix model) and the survey's
+        arrays are contiguous doubles."""
+        return (_cnormal is not None and self._lean and self.p.flags.c_contiguous and self.r.flags.c_contiguous
+                and self.p.dtype == np.float64 and self.r.dtype == np.float64)
+
+    def _c_params(self, x: np.ndarray) -> np.ndarray:
+        """T, l, s, C_bt (row-major) and the angle vectors G (3 x 3) of ``x`` for the compiled
+        pass (those of the numpy short cut), kept for the last few ``x`` (one per chunk call)."""
+        key = np.asarray(x, dtype=float).tobytes()
+        got = self._c_memo.get(key)
+        if got is None:
+            al, be, ga = x[_I_ANG]
+            C_bt = misalignment2C_bt(al, be, ga, degrees=False)
+            out: list[np.ndarray] = [x[_I_T], x[_I_L], x[_I_S:_I_S + 1], C_bt.ravel()]
+            out += [x[_I_S] * _vee((C_bt @ D.T)[None])[0] for D in misalignment_derivatives(al, be, ga, degrees=False)]
+            if len(self._c_memo) > 8:
+                self._c_memo.clear()
+            got = self._c_memo[key] = np.concatenate(out).astype(float)
+        return got
+
+    def _c_rows(self, idx) -> tuple[np.ndarray | None, int, int]:
+        """(rows or None, lo, n) of ``idx`` (a slice of rows or an index array) for _normal.straight."""
+        if isinstance(idx, slice):
+            return None, int(idx.start), int(idx.stop - idx.start)
+        rows = np.ascontiguousarray(idx)
+        if rows.dtype not in (np.int32, np.int64):
+            rows = rows.astype(np.int64)
+        return rows, 0, len(rows)
+
+    def _c_call(self, mode: int, x: np.ndarray, idx, cols=None, w=None, o1=None, o2=None, o3=None) -> None:
+        rows, lo, n = self._c_rows(idx)
+        wx = None if self._wx is None else self._c_params(self._wx)
+        assert _cnormal is not None
+        _cnormal.straight(mode, self.sincos, self.p, self.r, rows, lo, n, self._c_params(x), wx, self._c_consts,
+                          cols, w, o1, o2, o3)
+
+    def _compiled_terms(self, x: np.ndarray, idx, cols: list[int], jac: bool, weighted: bool):
+        """:meth:`normal_terms` by the compiled pass: the same squared norms as the numpy short
+        cut (the same products in the same order), the same per-fix factors of the normal
+        equations summed in another order (round-off)."""
+        n = self._c_rows(idx)[2]
+        sq = np.empty(n)
+        c = np.array(cols, dtype=np.int64)
+        token = None
+        if jac and not weighted:        # both in one pass: the products are asked for without weights
+            A1, g1 = np.zeros((len(c), len(c))), np.zeros(len(c))
+            self._c_call(3, x, idx, c, None, A1, g1, sq)
+        elif jac:       # the fixes' intermediate results kept (one block's scratch) for the products
+            if self._scratch.size < _SCRATCH * n:
+                self._scratch = np.empty(_SCRATCH * n)
+            token = self._scratch_owner = object()
+            self._c_call(0, x, idx, o1=sq, o2=self._scratch[:_SCRATCH * n])
+        else:
+            self._c_call(0, x, idx, o1=sq)
+        if not jac:
+            return sq, None
+
+        def products(w):
+            if w is None and not weighted:
+                return A1, g1
+            A, g = np.zeros((len(c), len(c))), np.zeros(len(c))
+            kept = self._scratch[:_SCRATCH * n] if token is not None and self._scratch_owner is token else None
+            self._c_call(1, x, idx, c, None if w is None else np.ascontiguousarray(w, dtype=float), A, g, kept)
+            return A, g
+        return sq, products
+
     def _general_residuals(self, x, idx, jac, cols):
         """:meth:`residuals` through :meth:`predict` and the full whitener of each fix."""
         pred, J = self.predict(x, idx, jac, cols)
@@ -618,20 +749,29 @@ class FixBlock(ResidualBlock):
         e = np.empty((len(idx), 3))
         return (e, *self._normalised(x, idx, e))
 
-    def _normalised(self, x: np.ndarray, idx: np.ndarray, e: np.ndarray | None = None) -> tuple[np.ndarray,
-                                                                                              np.ndarray]:
+    def _normalised(self, x: np.ndarray, idx: np.ndarray, e: np.ndarray | None = None,
+                    Z: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Normalised range and angular residuals (n,) of the rows ``idx`` (and the raw residuals
-        into ``e`` (n, 3) when given), a block of ``chunk_size`` fixes at a time."""
+        into ``e`` (n, 3) when given), a block of ``chunk_size`` fixes at a time; ``Z`` (n, 2):
+        the array whose columns they are (else new ones)."""
         idx = np.asarray(idx)
-        zr, za = np.empty(len(idx)), np.empty(len(idx))
+        Z = np.empty((len(idx), 2)) if Z is None else Z
+        zr, za = Z[:, 0], Z[:, 1]
+        if self._compiled() and x[_I_TAU] == 0.0:
+            for lo, sel in self._chunks(idx):
+                hi = lo + len(sel)
+                a, b = np.empty(len(sel)), np.empty(len(sel))
+                self._c_call(2, x, _as_slice(sel), o1=None if e is None else e[lo:hi], o2=a, o3=b)
+                zr[lo:hi], za[lo:hi] = a, b
+            return zr, za
         for lo, sel in self._chunks(idx):
             pred, _ = self.predict(x, sel, jac=False)
             ek = self.r[sel] - pred
-            u = self.u[sel]
+            u, ia = self._whitener(sel)
             along = np.einsum("ni,ni->n", u, ek)
             across = np.linalg.norm(ek - along[:, None] * u, axis=1)
             hi = lo + len(sel)
-            zr[lo:hi], za[lo:hi] = np.abs(along) * self.inv_r, across * self.inv_a[sel]
+            zr[lo:hi], za[lo:hi] = np.abs(along) * self.inv_r, across * ia
             if e is not None:
                 e[lo:hi] = ek
         return zr, za
@@ -641,27 +781,39 @@ class FixBlock(ResidualBlock):
         """"non_finite" for a fix with a non-finite position, attitude, fix (or rate, with
         the latency) or a zero range; with a fix model, "no_eigenray" for one it cannot
         predict at the start (:meth:`set_start`); "" for the others."""
+        words, codes = self.usable_codes()
+        return np.array(words, dtype=object)[codes]      # shared strings: no text array of all fixes
+
+    def usable_codes(self) -> tuple[list[str], np.ndarray]:
+        """:meth:`usable` as (words, codes): a byte a fix, 0 = "" (usable), 1 = "non_finite",
+        2 = "no_eigenray". Kept for the start it was found at (the fit asks twice)."""
+        key = None if self.x_start is None or self.model is None else self.x_start.tobytes()
+        if self._usable is not None and self._usable[0] == key:
+            return list(self._usable[1]), self._usable[2].copy()
         ok = np.empty(self.n, dtype=bool)
         for sl in self._slices():
-            k = np.all(np.isfinite(np.column_stack([self.p[sl], self.att_deg(sl), self.r[sl]])), axis=1)
-            k &= self.rho_measured[sl] > 0
+            k = np.all(np.isfinite(self.p[sl]), axis=1) & np.all(np.isfinite(self.r[sl]), axis=1)
+            for a in self.hpr_deg:
+                k &= np.isfinite(a[sl])
+            k &= self.slant_ranges(sl) > 0
             if self.v is not None and self.w_deg is not None:       # with the rates (the latency)
                 k &= np.all(np.isfinite(self.v[sl]), axis=1) & np.all(np.isfinite(self.w_deg[sl]), axis=1)
             ok[sl] = k
-        out = np.full(self.n, "", dtype=object)      # shared strings: no text array of all fixes
-        out[~ok] = "non_finite"
+        codes = (~ok).astype(np.uint8)
         if self.model is not None and self.x_start is not None and ok.any():
             for _, sel in self._chunks(np.flatnonzero(ok)):
                 pred, _ = self.predict(self.x_start, sel, jac=False)
-                out[sel[~np.all(np.isfinite(pred), axis=1)]] = self.bad_reason
-        return out
+                codes[sel[~np.all(np.isfinite(pred), axis=1)]] = 2
+        self._usable = (key, ["", "non_finite", self.bad_reason], codes)
+        return list(self._usable[1]), codes.copy()
 
     def prepare_final(self, x: np.ndarray, idx: np.ndarray) -> None:
         self.set_whitener(x, idx)
 
     def rejection_components(self, x: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, tuple[str, ...], int,
                                                                             np.ndarray | None]:
-        Z = np.column_stack(self._normalised(x, idx))
+        Z = np.empty((len(idx), 2))
+        self._normalised(x, idx, Z=Z)           # zr, za side by side (no copy)
         if self.model is None:
             return Z, ("range", "angle"), 3, None
         bad = ~np.all(np.isfinite(Z), axis=1)
@@ -952,10 +1104,10 @@ class LsqCalibrator(FitOptions):
         blocks = self.blocks(survey, transponder_n, lever_arm_b)
         fb: FixBlock = blocks[0]
         fb.set_start(x0)
-        usable = fb.usable()
-        n_usable = int((usable == "").sum())
+        _, codes = fb.usable_codes()
+        n_usable, no_ray = int((codes == 0).sum()), int((codes == 2).sum())
+        del codes
         if n_usable * 3 <= len(free):
-            no_ray = int((usable == fb.bad_reason).sum())
             raise ValueError(f"{survey.source}: only {n_usable} usable fixes for {len(free)} parameters"
                              + (f" ({no_ray} fixes have no eigenray through the profile at the start: check the "
                                 f"profile, its depths, --surface-height and the transponder start)" if no_ray else ""))
@@ -989,16 +1141,21 @@ class LsqCalibrator(FitOptions):
         params = {nm: float(xo[i]) for nm, i in zip(names, sol.free)}
         # residuals of the kept fixes, frame t, line by line (one line's residuals at a time)
         lines, sq_sum, n_kept = [], np.zeros(3), int(kept.sum())
-        for lab, idx in survey.line_indices().items():
+        rho_kept, at = np.empty(n_kept), 0       # the kept fixes' slant ranges, line by line
+        for lab, idx in survey.iter_line_indices():
             k = kept[idx]
             ek = fb.components(x, idx[k])[0]
             sq_sum += (ek ** 2).sum(axis=0)
             rms_l = np.sqrt((ek ** 2).mean(axis=0)) if len(ek) else np.full(3, np.nan)
+            rho_l = fb.slant_ranges(idx[k])
             lines.append({"line": lab, "n_fixes": int(len(idx)), "n_used": int(k.sum()), "n_rejected": int((~k).sum()),
                           "rms_m": {a: (float(v) if math.isfinite(v) else None) for a, v in zip("xyz", rms_l)},
-                          "mean_slant_range_m": float(fb.rho_measured[idx][k].mean()) if k.any() else None})
+                          "mean_slant_range_m": float(rho_l.mean()) if k.any() else None})
+            rho_kept[at:at + len(rho_l)] = rho_l
+            at += len(rho_l)
         rms = np.sqrt(sq_sum / n_kept) if n_kept else np.full(3, np.nan)
-        mean_rho = float(fb.rho_measured[kept].mean()) if n_kept else float("nan")
+        mean_rho = float(rho_kept.mean()) if n_kept else float("nan")
+        del rho_kept
         residuals = {"rms_m": dict(zip("xyz", map(float, rms))),
                      "rms_pct_slant_range": dict(zip("xyz", (float(100 * v / mean_rho) for v in rms))),
                      "mean_slant_range_m": mean_rho, "n_used": int(kept.sum()), "robust_spread": float(sol.spread[0]),
