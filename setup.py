@@ -1,15 +1,16 @@
-"""Build hook for the one compiled part: the telegram reader's line splitter and number caster.
+"""Build hook for the compiled parts: the telegram reader's line splitter and number caster,
+and the seed estimator's per-fix loops.
 
-Everything else is in pyproject.toml. The extension is optional: where it cannot be built
-(no C compiler), usblcal installs without it and the reader uses its numpy/polars path
-(same results, slower; see docs/ingest.md).
+Everything else is in pyproject.toml. Both extensions are optional: where they cannot be built
+(no C compiler), usblcal installs without them and the reader and the seed estimator use their
+numpy/polars paths (same results, slower; see docs/ingest.md and docs/method.md, Speed).
 """
 
 import sys
 
 from setuptools import Extension, setup
 
-# no fused multiply-adds: the compiled reader must give the same doubles as numpy does
+# no fused multiply-adds: the compiled loops must give the same doubles as numpy does
 FLAGS = [] if sys.platform == "win32" else ["-ffp-contract=off"]
 
 setup(
@@ -19,6 +20,13 @@ setup(
             ["src/usblcal/read/telegrams/_scan.c"],
             extra_compile_args=FLAGS,
             optional=True,
-        )
+        ),
+        Extension(
+            "usblcal.correct._linepass",
+            ["src/usblcal/correct/_linepass.c"],
+            # and no errno from sqrt (its argument is never negative there): it vectorises
+            extra_compile_args=FLAGS + ([] if sys.platform == "win32" else ["-fno-math-errno"]),
+            optional=True,
+        ),
     ]
 )

@@ -18,7 +18,7 @@ from ._check import triple
 from .frames import georeference, rotate
 from .read.survey import Survey
 
-__all__ = ["TrackAxis", "principal_axis", "transceiver_track", "motion_rates", "shifted_by_latency",
+__all__ = ["TrackAxis", "principal_axis", "axis_direction", "transceiver_track", "motion_rates", "shifted_by_latency",
            "georeference_survey", "PositioningStats", "positioning_stats", "circular_stats_deg"]
 
 
@@ -56,17 +56,24 @@ def principal_axis(h_n: np.ndarray, time: np.ndarray | None = None) -> TrackAxis
     h = np.asarray(h_n, dtype=float)
     B = h.mean(axis=0)
     dh = h - B
-    _, v = np.linalg.eigh(dh.T @ dh)
-    u = v[:, 1]
     t = np.arange(len(h), dtype=float) if time is None else np.asarray(time, dtype=float)
+    u, course = axis_direction(dh.T @ dh, dh.T @ (t - t.mean()))
     s = dh @ u
-    if np.dot(s - s.mean(), t - t.mean()) < 0:
-        u = -u
-        s = -s
     across = dh @ np.array([u[1], -u[0]])
-    course = float(np.mod(np.degrees(np.arctan2(u[0], u[1])), 360.0))
     return TrackAxis(centroid_n=B, direction_n=u, course_deg=course,
                      along_m=float(np.ptp(s)) if len(s) else 0.0, across_m=float(np.ptp(across)) if len(s) else 0.0)
+
+
+def axis_direction(scatter: np.ndarray, with_time: np.ndarray) -> tuple[np.ndarray, float]:
+    """The principal axis of :func:`principal_axis` from the centred sums of a horizontal track
+    (frame n, E and N): ``scatter`` (2, 2), sum dh dh^T, and ``with_time`` (2,), sum dh (t - mean t).
+    Returns (u, course_deg): the unit direction in n, oriented so that the points advance with
+    time (s = dh . u grows with t), and that direction clockwise from grid north in [0, 360)."""
+    _, v = np.linalg.eigh(scatter)
+    u = v[:, 1]
+    if float(u @ with_time) < 0:       # sum (s - mean s)(t - mean t), as mean s is 0
+        u = -u
+    return u, float(np.mod(np.degrees(np.arctan2(u[0], u[1])), 360.0))
 
 
 def transceiver_track(survey: Survey, lever_arm_b) -> np.ndarray:

@@ -20,15 +20,31 @@ with o_i = (e_i, 0, w_i).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 
 from .._types import Vector
 from ..frames import attitude2C_nb9, course2C_nc, rot_z_compose9, rotate, wrap_deg
-from ..geometry import TrackAxis, principal_axis
+from ..geometry import TrackAxis, axis_direction, principal_axis
 
-__all__ = ["LineGeometry", "fit_course", "line_geometry", "corrected_fixes"]
+__all__ = ["LineGeometry", "LinePass", "fit_course", "line_geometry", "line_pass", "corrected_fixes",
+           "compiled_available"]
+
+_cpass: ModuleType | None      # the compiled per-fix loops (_linepass.c), None when not built
+try:  # built at install; optional (the numpy path gives the same numbers)
+    from . import _linepass
+    _cpass = _linepass
+except ImportError:  # pragma: no cover - depends on the installation
+    _cpass = None
+
+
+def compiled_available() -> bool:
+    """Whether the compiled per-fix loops of the line geometry and the seed estimator's
+    moments (``_linepass.c``) were built at installation (else the numpy path is used)."""
+    return _cpass is not None
 
 
 def fit_course(h_n: np.ndarray, time: np.ndarray | None = None) -> tuple[np.ndarray, float]:
@@ -111,6 +127,8 @@ def line_geometry(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll:
     The body -> course matrices are kept entry-major (contiguous per entry): this is the
     estimator's hot path.
     """
+    if _cpass is not None and len(heading):
+        return line_pass(p_n, heading, pitch, roll, T_n, lever_arm_b, time).geometry
     lever = np.asarray(lever_arm_b, dtype=float)
     heading = np.asarray(heading, dtype=float)
     C9 = attitude2C_nb9(heading, pitch, roll)                            # body -> n, entry-major
@@ -132,6 +150,65 @@ def line_geometry(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll:
     A9 = rot_z_compose9(theta, C9)
     return LineGeometry(B_n=B, theta_deg=theta, heading_deg=heading, cross_track_m=e, heave_m=w, d_m=d,
                         P_Tz_m=P_Tz, A9=A9, p_tr_n=p_tr, axis=axis, C_nb9=C9)
+
+
+@dataclass
+class LinePass:
+    """What the compiled loops (:func:`line_pass`) give of one line besides its geometry.
+
+    moment_sums: the raw sums of the seed estimator's moments (``_linepass.c``; None without
+    fixes), assembled by :func:`usblcal.estimate.seed.line_moments`; start_sum (3, 3): the
+    closed-form start's sum of r g^T over every ``kstep``-th fix (r in t, g in b; zeros without
+    fixes); balance: the refraction geometry check's sums of the line (fixes past the closest
+    approach, the largest and smallest distance past it, fixes with the transponder to port,
+    the sum of the transponder's offsets to starboard, the largest horizontal distance to it).
+    """
+
+    geometry: LineGeometry
+    moment_sums: np.ndarray | None
+    start_sum: np.ndarray
+    balance: tuple[int, float, float, int, float, float]
+
+
+def _f64(a) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=float)
+
+
+def line_pass(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.ndarray, T_n: np.ndarray,
+              lever_arm_b: Vector = (0.0, 0.0, 0.0), time: np.ndarray | None = None, r_t: np.ndarray | None = None,
+              kstep: int = 1) -> LinePass:
+    """:func:`line_geometry` through the compiled loops (:func:`compiled_available` must be
+    true), and with the fixes r_t (N, 3) in t also the sums the seed estimator takes of them
+    (:class:`LinePass`), in two loops over the line's fixes (docs/method.md, Speed)."""
+    if _cpass is None:
+        raise RuntimeError("the compiled per-fix loops were not built (is a C compiler installed?)")
+    heading = np.asarray(heading, dtype=float)
+    n = len(heading)
+    lever = np.asarray(lever_arm_b, dtype=float).reshape(3)
+    T = np.asarray(T_n, dtype=float).reshape(3)
+    t = np.arange(n, dtype=float) if time is None else time
+    r = None if r_t is None else _f64(r_t)
+    out = np.empty(23 * n)          # the geometry's per-fix arrays, one allocation
+    C9, A9, p3 = out[:9 * n].reshape(9, n), out[9 * n:18 * n].reshape(9, n), out[18 * n:21 * n].reshape(3, n)
+    e, w = out[21 * n:22 * n], out[22 * n:]
+    B_e, B_n, z_mean, sxx, sxy, syy, sxt, syt, *H = _cpass.attitude(
+        _f64(heading), _f64(pitch), _f64(roll), _f64(p_n), _f64(t), r, tuple(lever.tolist()), tuple(T.tolist()),
+        int(kstep), C9, p3)
+    B = np.array([B_e, B_n])
+    u, theta = axis_direction(np.array([[sxx, sxy], [sxy, syy]]), np.array([sxt, syt]))
+    C_nc = course2C_nc(theta)
+    x_c, y_c = C_nc[:2, 0], C_nc[:2, 1]
+    d = float((B - T[:2]) @ x_c)
+    c, s = math.cos(math.radians(theta)), math.sin(math.radians(theta))    # as rot_z_compose9
+    M = None if r is None else np.empty(_cpass.M_SIZE)
+    s_lo, s_hi, a_lo, a_hi, n_past, past_hi, past_lo, n_port, side, off2 = _cpass.course(
+        n, C9, p3, r, (B_e, B_n, z_mean, float(u[0]), float(u[1]), c, s, float(x_c[0]), float(x_c[1]),
+                       float(y_c[0]), float(y_c[1]), float(T[0]), float(T[1]), d), A9, e, w, M)
+    axis = TrackAxis(centroid_n=B, direction_n=u, course_deg=theta, along_m=s_hi - s_lo, across_m=a_hi - a_lo)
+    geom = LineGeometry(B_n=B, theta_deg=theta, heading_deg=heading, cross_track_m=e, heave_m=w, d_m=d,
+                        P_Tz_m=float(T[2] - z_mean), A9=A9, p_tr_n=p3.T, axis=axis, C_nb9=C9)
+    return LinePass(geometry=geom, moment_sums=M, start_sum=np.array(H).reshape(3, 3),
+                    balance=(int(n_past), past_hi, past_lo, int(n_port), side, math.sqrt(off2)))
 
 
 def corrected_fixes(geom: LineGeometry, r_t: np.ndarray, C_bt: np.ndarray | None = None,

@@ -59,7 +59,7 @@ from .soundspeed import Layers, eigenray, layers_of, mean_slowness_gradient, ray
 
 __all__ = ["FixModel", "PredictedFixes", "StraightLineFixes", "predict_fixes", "straight_line_fixes",
            "INVERSE_REASONS", "GeometryLimits", "LineBalance", "GeometryCheck", "geometry_check",
-           "straight_line_survey", "survey_geometry_check", "LINE_MIN_ASPECT"]
+           "line_balance_sums", "geometry_check_of", "straight_line_survey", "survey_geometry_check", "LINE_MIN_ASPECT"]
 
 #: Why a measured fix has no straight-line equivalent (:attr:`StraightLineFixes.reason`).
 INVERSE_REASONS = {
@@ -629,25 +629,45 @@ def geometry_check(lines: Mapping[str, LineGeometry], transponder_n: Vector, lim
     each line's fitted course; across-track ones along its starboard axis. ``straight``: the
     labels of the legs that are lines (None: all); the others count for their offsets only."""
     T = np.asarray(transponder_n, dtype=float).reshape(3)
-    out, side_sum, depth_sum, n_sum = [], 0.0, 0.0, 0
+    return geometry_check_of({label: line_balance_sums(g, T) for label, g in lines.items()}, lines, limits, straight)
+
+
+def line_balance_sums(g: LineGeometry, transponder_n: np.ndarray) -> tuple[int, float, float, int, float, float]:
+    """The sums :func:`geometry_check` takes of one line's fixes (as
+    :attr:`usblcal.correct.course.LinePass.balance`, which the compiled loops give): fixes past
+    the closest approach, the largest and smallest distance past it (m, along the course), fixes
+    with the transponder to port, the sum of the transponder's offsets to starboard (m) and the
+    largest horizontal distance transceiver-transponder (m); transponder_n (3,) in n."""
+    dh = g.p_tr_n[:, :2] - transponder_n[:2]
+    s = dh @ g.y_c_n[:2]                       # along the course from the closest approach
+    across = -(g.cross_track_m + g.d_m)        # the transponder's offset to starboard: -(dh . x_c) = -(e + d)
+    if not len(s):
+        return 0, 0.0, 0.0, 0, 0.0, 0.0
+    return (int((s > 0).sum()), float(s.max()), float(s.min()), int((across < 0).sum()), float(across.sum()),
+            float(np.hypot(dh[:, 0], dh[:, 1]).max()))
+
+
+def geometry_check_of(sums: Mapping[str, tuple[int, float, float, int, float, float]],
+                      lines: Mapping[str, LineGeometry], limits: GeometryLimits | None = None,
+                      straight: set | None = None) -> GeometryCheck:
+    """:func:`geometry_check` from each line's :func:`line_balance_sums` (``sums``, by label)
+    and its geometry (``lines``: its fixes and depth)."""
+    out, side_sum, depth_sum = [], 0.0, 0.0
     for label, g in lines.items():
         is_line = straight is None or label in straight
-        dh = g.p_tr_n[:, :2] - T[:2]
-        s = dh @ g.y_c_n[:2]                       # along the course from the closest approach
-        across = -(g.cross_track_m + g.d_m)        # the transponder's offset to starboard: -(dh . x_c) = -(e + d)
+        n_past, past_hi, past_lo, n_port, side, offset = sums[label]
         depth = -g.P_Tz_m
-        n = len(s)
-        out.append(LineBalance(line=str(label), n_fixes=n, past_fraction=float((s > 0).mean()) if n else float("nan"),
-                               past_m=float(max(s.max(), 0.0)) if n else 0.0,
-                               before_m=float(max(-s.min(), 0.0)) if n else 0.0,
-                               port_fraction=float((across < 0).mean()) if n else float("nan"),
-                               max_offset_m=float(np.hypot(dh[:, 0], dh[:, 1]).max()) if n else 0.0,
+        n = len(g.cross_track_m)
+        out.append(LineBalance(line=str(label), n_fixes=n, past_fraction=n_past / n if n else float("nan"),
+                               past_m=float(max(past_hi, 0.0)) if n else 0.0,
+                               before_m=float(max(-past_lo, 0.0)) if n else 0.0,
+                               port_fraction=n_port / n if n else float("nan"),
+                               max_offset_m=float(offset) if n else 0.0,
                                depth_m=float(depth),
                                straight=is_line))
         if is_line:
-            side_sum += float(across.sum())
+            side_sum += side
             depth_sum += depth * n
-            n_sum += n
     side = side_sum / depth_sum if depth_sum > 0 else 0.0
     return GeometryCheck(lines=out, side_fraction=side, limits=limits or GeometryLimits())
 

@@ -35,18 +35,21 @@ import numpy as np
 from .. import _check
 from .._text import printable
 from .._types import Vector
-from ..correct.course import LineGeometry, line_geometry
-from ..correct.refraction import FixModel, GeometryCheck, geometry_check, straight_line_fixes
+from ..correct import course
+from ..correct.course import LineGeometry, line_geometry, line_pass
+from ..correct.refraction import FixModel, GeometryCheck, geometry_check, geometry_check_of, straight_line_fixes
 from ..frames import CONVENTION, C_bt2misalignment, attitude2C_nb, misalignment2C_bt, rotate, rotate9_T, rotate_T
 from ..read.survey import Survey, SurveyError
 
 __all__ = ["ROLL_FROM", "LineMoments", "DirectLine", "RefractedLine", "LineResult", "SeedResult", "SeedEstimator",
-           "line_moments", "roll_increment"]
+           "line_moments", "moments_from_sums", "roll_increment"]
 
 log = logging.getLogger(__name__)
 
 ROLL_FROM = ("x", "z", "both")
 METHOD = "seed-iterative"
+#: about this many fixes of each line enter the closed-form start (every k-th, k = N // this)
+_START_FIXES = 500
 
 
 #: Rows of the per-line feature matrix F of :func:`line_moments` (each a product of the fix
@@ -80,14 +83,14 @@ class LineMoments:
         Q = np.zeros((5, 10, 10))
         Q[0:3, :, :9] = self.cov
         Q[3, 9], Q[4, 9] = self.mean[0], self.mean[2]
-        self._Q = Q.reshape(5, 100)
+        self._Q = Q
         self._u = np.ones(10)
 
     def stats(self, C: np.ndarray) -> tuple[float, float, float, float, float]:
         """(mean X, mean Z, dX/dY, dZ/dY, var Y) of the fixes corrected with C = C_bt."""
         u = self._u
         u[:9] = np.ravel(C)
-        cxy, cyy, czy, mx, mz = (self._Q @ np.multiply.outer(u, u).ravel()).tolist()
+        cxy, cyy, czy, mx, mz = ((self._Q @ u) @ u).tolist()
         return _slopes(mx, mz, cxy, czy, cyy)
 
 
@@ -107,6 +110,12 @@ def line_moments(geom: LineGeometry, r_t: np.ndarray) -> LineMoments:
     needed: 300 multiply-adds a fix, then nothing more per fix in any iteration.
     """
     n = len(r_t)
+    if course._cpass is not None and n:                                # the compiled loop (same sums)
+        M = np.empty(course._cpass.M_SIZE)
+        course._cpass.moments(n, np.ascontiguousarray(geom.A9), np.ascontiguousarray(geom.cross_track_m, dtype=float),
+                              np.ascontiguousarray(geom.heave_m, dtype=float),
+                              np.ascontiguousarray(r_t, dtype=float), M)
+        return moments_from_sums(n, M)
     rT = np.ascontiguousarray(np.asarray(r_t, dtype=float).T)          # (3, N)
     A = geom.A9
     F = np.empty((30, n))
@@ -119,7 +128,29 @@ def line_moments(geom: LineGeometry, r_t: np.ndarray) -> LineMoments:
     mean_y = (F[_FY] @ F[_F1]) / n                                      # means of A_yb r_c
     F[_FY] -= mean_y[:, None]                                           # centred: the product below is n cov
     G = F @ F[20:30].T                                                  # (30, 10): sum F_j (Y_k - mean), sum F_j
-    cov_jy, mean_j = G[:, :9] / n, G[:, 9] / n
+    return _assemble_moments(n, G[:, 9] / n, G[:, :9] / n, mean_y)
+
+
+def moments_from_sums(n: int, M: np.ndarray) -> LineMoments:
+    """:class:`LineMoments` from the compiled loop's sums (:attr:`~usblcal.correct.course.LinePass.moment_sums`):
+    for the 29 features F_j of :data:`_FX` ... (:data:`_F1` left out), sum F_j (Y_k - ref_k)
+    (for the Y features F_j only k >= j: the rest is their symmetric twin) and sum F_j, then
+    the 9 reference values ref_k (near the mean of Y_k, so nothing is lost to cancellation:
+    cov = sum F_j (Y_k - ref_k) / n - mean F_j (mean Y_k - ref_k))."""
+    G = M[:290].reshape(29, 10)
+    ref = M[290:299]
+    mean_j = G[:, 9] / n
+    mean_y = mean_j[_FY]
+    cov_jy = G[:, :9] / n - np.multiply.outer(mean_j, mean_y - ref)
+    yy = cov_jy[_FY]                           # Y with Y: the loop sums the upper triangle only
+    low = np.tril_indices(9, -1)
+    yy[low] = yy.T[low]
+    return _assemble_moments(n, mean_j, cov_jy, mean_y)
+
+
+def _assemble_moments(n: int, mean_j: np.ndarray, cov_jy: np.ndarray, mean_y: np.ndarray) -> LineMoments:
+    """:class:`LineMoments` from the feature means (the rows of :data:`_FX` ...) and their
+    covariances with the 9 Y features."""
     mean = np.zeros((3, 10))
     cov = np.zeros((3, 10, 9))
     mean[0, :9], mean[0, 9] = mean_j[_FX], mean_j[_FE]
@@ -418,12 +449,24 @@ class SeedEstimator:
         lever = np.array(_check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M))
         results, geoms = [], {}
         selectors = survey.line_selectors()
+        passes = {}         # the compiled loops' sums of each line (straight lines only)
+        compiled = self.refraction is None and course.compiled_available()
         for label, idx in selectors.items():
-            geom = line_geometry(survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever,
-                                 time=survey.time[idx])
+            args = (survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever)
+            n = len(survey.time[idx])
+            if compiled and n:
+                lp = passes[label] = line_pass(*args, time=survey.time[idx], r_t=survey.r_t[idx],
+                                               kstep=max(1, n // _START_FIXES))
+                geom = lp.geometry
+            else:
+                geom = line_geometry(*args, time=survey.time[idx])
             geoms[label] = geom
             self._check_line_shape(survey, label, geom)
-        C0 = self.start_(survey, T, lever, geoms, selectors)
+        if passes and len(passes) == len(selectors):
+            C0 = self._closed_form(sum((lp.start_sum for lp in passes.values()), np.zeros((3, 3))))
+        else:
+            passes = {}
+            C0 = self.start_(survey, T, lever, geoms, selectors)
         r_t = survey.r_t if C0 is None else rotate(C0, survey.r_t)   # turned by the closed form: a small rest
         if C0 is not None and self.refraction is not None:
             raise ValueError(f"{self.start_note_}; through a sound-velocity profile the face-speed model needs the "
@@ -433,7 +476,10 @@ class SeedEstimator:
             geom = geoms[label]
             try:
                 if self.refraction is None:
-                    results.append(self.fit_line(label, geom, line_moments(geom, r_t[idx])))
+                    sums = passes[label].moment_sums if label in passes and C0 is None else None
+                    mom = (line_moments(geom, r_t[idx]) if sums is None
+                           else moments_from_sums(len(geom.cross_track_m), sums))
+                    results.append(self.fit_line(label, geom, mom))
                     continue
                 C_nb = attitude2C_nb(survey.heading[idx], survey.pitch[idx], survey.roll[idx])
                 line = RefractedLine(geom, survey.r_t[idx], C_nb, T, self.refraction)
@@ -450,7 +496,8 @@ class SeedEstimator:
         if C0 is not None:
             _compose(self.result_, C0)
             self.result_.warnings.insert(0, self.start_note_)
-        self.geometry_check_: GeometryCheck = geometry_check(geoms, T)
+        self.geometry_check_: GeometryCheck = (geometry_check_of({k: lp.balance for k, lp in passes.items()}, geoms)
+                                               if passes else geometry_check(geoms, T))
         self.result_.warnings.extend(self.geometry_check_.warnings(profile_given=self.refraction is not None))
         self.result_.sound_speed = {"model": None if self.refraction is None else self.refraction.describe(),
                                     "geometry": self.geometry_check_.to_dict()}
@@ -478,9 +525,13 @@ class SeedEstimator:
             H = np.zeros((3, 3))
             for label, idx in selectors.items():      # every k-th fix is plenty to find the mounting
                 rows = np.arange(idx.start, idx.stop) if isinstance(idx, slice) else np.asarray(idx)
-                k = max(1, len(rows) // 500)
+                k = max(1, len(rows) // _START_FIXES)
                 g = rotate9_T(geoms[label].C_nb9[:, ::k], T - survey.p_n[rows[::k]]) - lever   # geometric vector, b
                 H += survey.r_t[rows[::k]].T @ g                                          # sum r_i g_i^T
+        return self._closed_form(H)
+
+    def _closed_form(self, H: np.ndarray) -> np.ndarray | None:
+        """:meth:`start_` from H = sum r_i g_i^T (r in t, g in b)."""
         U, _, Vt = np.linalg.svd(H)
         D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
         C0 = Vt.T @ D @ U.T                                         # g ~ C0 r: transceiver -> body

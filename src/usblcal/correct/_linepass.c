@@ -1,0 +1,565 @@
+/* usblcal.correct._linepass: the seed estimator's per-fix work on a line, in compiled loops.
+ *
+ * The numpy path (correct/course.line_geometry, estimate/seed.line_moments, the closed-form
+ * start and refraction.geometry_check) makes a dozen passes over each line's fixes, each
+ * through arrays as long as the line. Here one line is done in two loops over its fixes,
+ * block by block (NB fixes at a time, the blocks' arrays in the first-level cache):
+ *
+ * attitude(): per fix the sines and cosines of heading, pitch and roll (the polynomial of
+ *   frames.sincos_deg, operation for operation: the same doubles), the body -> n matrix
+ *   (frames.attitude2C_nb9's formulas, entry-major into C9), the transceiver position
+ *   p + C_nb l (into p3, (3, N)); the sums for the centroid of the track (about the first
+ *   fix, so large grid coordinates lose nothing) and the closed-form start's sum of r g^T
+ *   over every k-th fix (g = C_nb^T (T - p) - l, seed.SeedEstimator.start_).
+ *   Then, over the stored track, the centred scatter of the horizontal track and its
+ *   covariances with time (geometry.principal_axis; Python takes the 2 x 2 eigenvector).
+ * course(): given the course, per fix the body -> course matrix A = Rz(theta) C_nb (into
+ *   A9), the cross-track e and heave w, the extents of the track along and across its axis,
+ *   the refraction geometry check's counts, sums and extremes, and the seed's moments: the
+ *   sums of the 29 features (X block A_x. (x) r, Z block, e, w, Y block) and of their
+ *   products with the 9 Y features less a reference (the Y features of the mean fix turned
+ *   by the middle fix's matrix: near their mean, so the sums are as good as centred ones;
+ *   Python takes the covariances from them, seed._assemble_moments).
+ * moments(): the moments alone, from a line's stored A9, e, w and its fixes.
+ *
+ * Arrays come through the buffer protocol (numpy; no numpy headers), contiguous float64;
+ * the loops run with the GIL released. Build flags: -ffp-contract=off (no fused
+ * multiply-adds, so the doubles are those of numpy's separate products and sums).
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <string.h>
+
+#define NB 64      /* fixes per block */
+#define NF 29      /* features: X 0-8, Z 9-17, e 18, w 19, Y 20-28 */
+#define NY 9       /* Y features (the products are taken with these) */
+#define NL 4       /* lanes of the accumulators (independent partial sums, vectorisable) */
+#define M_SIZE (NF * (NY + 1) + NY) /* moments out: NF rows of (9 products, 1 sum), then the reference */
+
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+/* the same code compiled twice, for the machine's wide vectors when it has them: the lanes
+ * are explicit, so either version gives the same doubles */
+#define CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define CLONES
+#endif
+
+#if defined(__GNUC__)
+#define ALWAYS_INLINE inline __attribute__((always_inline))
+#else
+#define ALWAYS_INLINE inline
+#endif
+
+/* fdlibm's __kernel_sin coefficients, as frames._S */
+static const double S0 = -1.66666666666666324348e-01, S1 = 8.33333333332248946124e-03,
+                    S2 = -1.98412698298579493134e-04, S3 = 2.75573137070700676789e-06,
+                    S4 = -2.50507602534068634195e-08, S5 = 1.58969099521155010221e-10;
+static const double ROUND = 6755399441055744.0; /* 1.5 * 2^52: x + ROUND - ROUND rounds half to even */
+
+/* frames.sincos_deg up to the cosine, for doubles or lanes of them: k = rint(a / 90) (to
+ * nearest, ties to even, as numpy.rint), r = (a - 90 k) in radians, p = sin r (the polynomial,
+ * Horner, in frames._sincos_kernel's order) */
+#define SIN_REDUCED(a, k, r, z, p)                                                                                    \
+    do {                                                                                                              \
+        k = (a * (1.0 / 90.0) + ROUND) - ROUND;                                                                       \
+        r = k * -90.0;                                                                                                \
+        r += a;                                                                                                       \
+        r *= M_PI / 180.0;                                                                                            \
+        z = r * r;                                                                                                    \
+        p = z * S5;                                                                                                   \
+        p += S4, p *= z, p += S3, p *= z, p += S2, p *= z, p += S1, p *= z, p += S0, p *= z;                          \
+        p *= r;                                                                                                       \
+        p += r;                                                                                                       \
+    } while (0)
+
+/* (sin, cos) of a in degrees, as frames.sincos_deg gives them for an array whose angles are
+ * all finite and at most 1e9 degrees (its operations in its order) */
+static ALWAYS_INLINE void sincos_deg(double a, double *s_out, double *c_out) {
+    double k, r, z, p, s, c, sa, ca;
+    long q;
+    SIN_REDUCED(a, k, r, z, p);
+    s = p;
+    c = sqrt(1.0 - p * p);
+    q = (long)k & 3;
+    sa = (q & 1) ? c : s;
+    ca = (q & 1) ? s : c;
+    *s_out = (q & 2) ? -sa : sa;
+    *c_out = (q == 1 || q == 2) ? -ca : ca;
+}
+
+/* whether frames.sincos_deg takes the polynomial for the array a (N): every angle finite and at
+ * most 1e9 degrees (else it takes the library's sine and cosine for the whole array) */
+static int polynomial_ok(const double *a, Py_ssize_t n) {
+    Py_ssize_t i;
+    int ok = 1;
+    for (i = 0; i < n; i++) ok &= fabs(a[i]) <= 1e9;
+    return ok;
+}
+
+#if defined(__GNUC__)
+typedef double lanes __attribute__((vector_size(NL * sizeof(double))));
+typedef long long lmask __attribute__((vector_size(NL * sizeof(double))));
+static ALWAYS_INLINE lanes load4(const double *p) {
+    lanes x;
+    memcpy(&x, p, sizeof x);
+    return x;
+}
+static ALWAYS_INLINE lanes select4(lmask m, lanes a, lanes b) { /* m ? a : b, lane by lane */
+    return (lanes)(((lmask)a & m) | ((lmask)b & ~m));
+}
+/* sincos_deg of NL angles at once: the same operations lane by lane, so the same doubles */
+static ALWAYS_INLINE void sincos4(lanes a, lanes *s_out, lanes *c_out) {
+    lanes k, r, z, p, c, q, m, sa, ca;
+    int l;
+    SIN_REDUCED(a, k, r, z, p);
+    c = 1.0 - p * p;
+    for (l = 0; l < NL; l++) c[l] = sqrt(c[l]);
+    m = ((k * 0.25 - 0.375) + ROUND) - ROUND; /* floor(k / 4) for whole k */
+    q = k - 4.0 * m;                          /* k mod 4: 0, 1, 2, 3 */
+    sa = select4((q == 1.0) | (q == 3.0), c, p);
+    ca = select4((q == 1.0) | (q == 3.0), p, c);
+    *s_out = select4(q >= 2.0, -sa, sa);
+    *c_out = select4((q == 1.0) | (q == 2.0), -ca, ca);
+}
+#endif
+
+/* sincos_deg of a[0 .. m), m <= NB, into s and c (NB long; past m: those of 0) */
+static ALWAYS_INLINE void sincos_block(const double *a, Py_ssize_t m, int poly, double *s, double *c) {
+    Py_ssize_t i;
+    if (!poly) { /* as numpy.sin, numpy.cos of numpy.deg2rad(a) */
+        for (i = 0; i < NB; i++) {
+            const double r = (i < m ? a[i] : 0.0) * (M_PI / 180.0);
+            s[i] = sin(r);
+            c[i] = cos(r);
+        }
+        return;
+    }
+#if defined(__GNUC__)
+    {
+        double buf[NB];
+        memcpy(buf, a, (size_t)m * sizeof(double));
+        for (i = m; i < NB; i++) buf[i] = 0.0;
+        for (i = 0; i < NB; i += NL) {
+            lanes sv, cv;
+            sincos4(load4(buf + i), &sv, &cv);
+            memcpy(s + i, &sv, sizeof sv);
+            memcpy(c + i, &cv, sizeof cv);
+        }
+    }
+#else
+    for (i = 0; i < NB; i++) sincos_deg(i < m ? a[i] : 0.0, s + i, c + i);
+#endif
+}
+
+/* ---------------------------------------------------------------- buffers */
+
+typedef struct {
+    Py_buffer b[12];
+    int n;
+} Bufs;
+
+static void release(Bufs *B) {
+    int i;
+    for (i = 0; i < B->n; i++) PyBuffer_Release(&B->b[i]);
+    B->n = 0;
+}
+
+/* a C-contiguous float64 buffer of exactly count items (writable when asked) */
+static double *get(Bufs *B, PyObject *o, Py_ssize_t count, int writable, const char *name) {
+    Py_buffer *v = &B->b[B->n];
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(o, v, flags) < 0) return NULL;
+    B->n++;
+    if (v->itemsize != 8 || (v->format && strcmp(v->format, "d") != 0)) {
+        PyErr_Format(PyExc_TypeError, "%s: float64 items expected", name);
+        return NULL;
+    }
+    if (v->len != count * 8) {
+        PyErr_Format(PyExc_ValueError, "%s: %zd items, %zd expected", name, v->len / 8, count);
+        return NULL;
+    }
+    return (double *)v->buf;
+}
+
+static PyObject *tuple_of(const double *v, int k) {
+    int i;
+    PyObject *res = PyTuple_New(k);
+    if (!res) return NULL;
+    for (i = 0; i < k; i++) {
+        PyObject *x = PyFloat_FromDouble(v[i]);
+        if (!x) {
+            Py_DECREF(res);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(res, i, x);
+    }
+    return res;
+}
+
+/* ---------------------------------------------------------------- attitude */
+
+typedef struct {
+    const double *h, *pt, *rl, *p, *t, *r; /* heading, pitch, roll (N); p_n, r_t (N, 3); time (N) */
+    double *C9, *p3;                       /* out: (9, N), (3, N) */
+    double lever[3], T[3];
+    Py_ssize_t n, kstep;
+    double out[17]; /* B (3), Sxx, Sxy, Syy, Sxt, Syt, H (9, row-major: sum r_a g_b) */
+} Att;
+
+CLONES static void attitude_loop(Att *A) {
+    const Py_ssize_t n = A->n;
+    const double l0 = A->lever[0], l1 = A->lever[1], l2 = A->lever[2];
+    const int lever = l0 != 0.0 || l1 != 0.0 || l2 != 0.0;
+    double *C9 = A->C9, *p3 = A->p3;
+    double sp[3] = {0, 0, 0}, st = 0.0, H[9] = {0};
+    double p0[3] = {0, 0, 0}, t0 = A->t[0], B[3], tm, Sxx = 0, Sxy = 0, Syy = 0, Sxt = 0, Syt = 0;
+    Py_ssize_t i0, i, a, b;
+    const int poly_h = polynomial_ok(A->h, n), poly_p = polynomial_ok(A->pt, n), poly_r = polynomial_ok(A->rl, n);
+    for (i0 = 0; i0 < n; i0 += NB) {
+        const Py_ssize_t i1 = i0 + NB < n ? i0 + NB : n;
+        double bsp[3] = {0, 0, 0}, bst = 0.0;
+        double sh[NB], ch[NB], sx[NB], cx[NB], sy[NB], cy[NB], Cb[9][NB];
+        int j;
+        sincos_block(A->h + i0, i1 - i0, poly_h, sh, ch);
+        sincos_block(A->pt + i0, i1 - i0, poly_p, sx, cx);
+        sincos_block(A->rl + i0, i1 - i0, poly_r, sy, cy);
+        for (j = 0; j < NB; j++) { /* frames.attitude2C_nb9, its operations in its order */
+            const double sz = -sh[j], sxsy = sx[j] * sy[j], sxcy = sx[j] * cy[j];
+            Cb[0][j] = ch[j] * cy[j] - sz * sxsy;
+            Cb[1][j] = sh[j] * cx[j];
+            Cb[2][j] = ch[j] * sy[j] + sz * sxcy;
+            Cb[3][j] = sz * cy[j] + ch[j] * sxsy;
+            Cb[4][j] = ch[j] * cx[j];
+            Cb[5][j] = sz * sy[j] - ch[j] * sxcy;
+            Cb[6][j] = -(cx[j] * sy[j]);
+            Cb[7][j] = sx[j];
+            Cb[8][j] = cx[j] * cy[j];
+        }
+        for (a = 0; a < 9; a++) memcpy(C9 + a * n + i0, Cb[a], (size_t)(i1 - i0) * sizeof(double));
+        for (i = i0; i < i1; i++) {
+            double C[9], q[3];
+            for (a = 0; a < 9; a++) C[a] = Cb[a][i - i0];
+            for (a = 0; a < 3; a++) {
+                q[a] = A->p[3 * i + a];
+                if (lever) q[a] += (l0 * C[3 * a] + l1 * C[3 * a + 1]) + l2 * C[3 * a + 2];
+                p3[a * n + i] = q[a];
+            }
+            if (i == 0) p0[0] = q[0], p0[1] = q[1], p0[2] = q[2];
+            for (a = 0; a < 3; a++) bsp[a] += q[a] - p0[a];
+            bst += A->t[i] - t0;
+            if (A->r && i % A->kstep == 0) { /* the closed form's sample: H += r g^T */
+                double d[3], g[3];
+                for (a = 0; a < 3; a++) d[a] = A->T[a] - A->p[3 * i + a];
+                for (b = 0; b < 3; b++) g[b] = (C[b] * d[0] + C[3 + b] * d[1] + C[6 + b] * d[2]) - A->lever[b];
+                for (a = 0; a < 3; a++)
+                    for (b = 0; b < 3; b++) H[3 * a + b] += A->r[3 * i + a] * g[b];
+            }
+        }
+        for (a = 0; a < 3; a++) sp[a] += bsp[a];
+        st += bst;
+    }
+    for (a = 0; a < 3; a++) B[a] = p0[a] + sp[a] / (double)n;
+    tm = t0 + st / (double)n;
+    for (i = 0; i < n; i++) { /* centred scatter of the horizontal track, and with time */
+        const double x = p3[i] - B[0], y = p3[n + i] - B[1], dt = A->t[i] - tm;
+        Sxx += x * x;
+        Sxy += x * y;
+        Syy += y * y;
+        Sxt += x * dt;
+        Syt += y * dt;
+    }
+    A->out[0] = B[0], A->out[1] = B[1], A->out[2] = B[2];
+    A->out[3] = Sxx, A->out[4] = Sxy, A->out[5] = Syy, A->out[6] = Sxt, A->out[7] = Syt;
+    for (a = 0; a < 9; a++) A->out[8 + a] = H[a];
+}
+
+static PyObject *attitude(PyObject *self, PyObject *args) {
+    PyObject *oh, *opt, *orl, *op, *ot, *orr, *oC9, *op3;
+    Att A;
+    Bufs B = {.n = 0};
+    (void)self;
+    A.r = NULL;
+    if (!PyArg_ParseTuple(args, "OOOOOO(ddd)(ddd)nOO", &oh, &opt, &orl, &op, &ot, &orr, &A.lever[0], &A.lever[1],
+                          &A.lever[2], &A.T[0], &A.T[1], &A.T[2], &A.kstep, &oC9, &op3))
+        return NULL;
+    if (PyObject_GetBuffer(oh, &B.b[0], PyBUF_C_CONTIGUOUS) < 0) return NULL;
+    A.n = B.b[0].len / 8;
+    PyBuffer_Release(&B.b[0]);
+    if (A.n < 1 || A.kstep < 1) {
+        PyErr_SetString(PyExc_ValueError, "attitude: at least one fix and a step of at least 1 are needed");
+        return NULL;
+    }
+    if (!(A.h = get(&B, oh, A.n, 0, "heading")) || !(A.pt = get(&B, opt, A.n, 0, "pitch")) ||
+        !(A.rl = get(&B, orl, A.n, 0, "roll")) || !(A.p = get(&B, op, 3 * A.n, 0, "p_n")) ||
+        !(A.t = get(&B, ot, A.n, 0, "time")) || (orr != Py_None && !(A.r = get(&B, orr, 3 * A.n, 0, "r_t"))) ||
+        !(A.C9 = get(&B, oC9, 9 * A.n, 1, "C9")) || !(A.p3 = get(&B, op3, 3 * A.n, 1, "p3"))) {
+        release(&B);
+        return NULL;
+    }
+    Py_BEGIN_ALLOW_THREADS attitude_loop(&A);
+    Py_END_ALLOW_THREADS release(&B);
+    return tuple_of(A.out, 17);
+}
+
+/* ---------------------------------------------------------------- moments */
+
+/* the sums of one block's features F (NF x NB, zero past the block's fixes) and of their
+ * products with Yc (the Y features less the reference), into the lane accumulators P:
+ * lane l of P[j][k] sums the fixes i = l (mod NL) (P[j][NY]: the sums of F_j) */
+#if defined(__GNUC__)
+typedef lanes acc_t; /* acc_t P[NF][NY + 1]: lane l is P[j][k][l] */
+/* row j of the block's sums, the products with the Y features k0 .. NY - 1 only */
+static ALWAYS_INLINE void block_row(const double *f, double Yc[NY][NB], acc_t *P, const int k0) {
+    lanes acc[NY + 1];
+    int k, i;
+#pragma GCC unroll 10
+    for (k = k0; k <= NY; k++) acc[k] = P[k];
+    for (i = 0; i < NB; i += NL) {
+        const lanes x = load4(f + i);
+#pragma GCC unroll 9
+        for (k = k0; k < NY; k++) acc[k] += x * load4(&Yc[k][i]);
+        acc[NY] += x;
+    }
+#pragma GCC unroll 10
+    for (k = k0; k <= NY; k++) P[k] = acc[k];
+}
+static ALWAYS_INLINE void block_moments(double F[NF][NB], double Yc[NY][NB], acc_t P[NF][NY + 1]) {
+    int j;
+    for (j = 0; j < 20; j++) block_row(F[j], Yc, P[j], 0);
+    /* Y with Y: the upper triangle (the covariances are symmetric; Python fills the rest) */
+    block_row(F[20], Yc, P[20], 0);
+    block_row(F[21], Yc, P[21], 1);
+    block_row(F[22], Yc, P[22], 2);
+    block_row(F[23], Yc, P[23], 3);
+    block_row(F[24], Yc, P[24], 4);
+    block_row(F[25], Yc, P[25], 5);
+    block_row(F[26], Yc, P[26], 6);
+    block_row(F[27], Yc, P[27], 7);
+    block_row(F[28], Yc, P[28], 8);
+}
+#else
+typedef double acc_t[NL];
+static ALWAYS_INLINE void block_moments(double F[NF][NB], double Yc[NY][NB], acc_t P[NF][NY + 1]) {
+    int j, k, l, i;
+    for (j = 0; j < NF; j++)
+        for (i = 0; i < NB; i += NL)
+            for (l = 0; l < NL; l++) {
+                const double f = F[j][i + l];
+                for (k = j < 20 ? 0 : j - 20; k < NY; k++) P[j][k][l] += f * Yc[k][i + l];
+                P[j][NY][l] += f;
+            }
+}
+#endif
+
+/* the features of fix i (A9 entry-major, r row-major) into column c of the block */
+static ALWAYS_INLINE void features(double F[NF][NB], double Yc[NY][NB], const double *A, const double *r, double e,
+                            double w, const double *ref, int c) {
+    int b, k;
+    for (b = 0; b < 3; b++)
+        for (k = 0; k < 3; k++) {
+            F[3 * b + k][c] = A[b] * r[k];
+            F[9 + 3 * b + k][c] = A[6 + b] * r[k];
+            F[20 + 3 * b + k][c] = A[3 + b] * r[k];
+            Yc[3 * b + k][c] = F[20 + 3 * b + k][c] - ref[3 * b + k];
+        }
+    F[18][c] = e;
+    F[19][c] = w;
+}
+
+static void moments_out(acc_t P[NF][NY + 1], const double *ref, double *M) {
+    int j, k;
+    for (j = 0; j < NF; j++)
+        for (k = 0; k <= NY; k++) M[j * (NY + 1) + k] = (P[j][k][0] + P[j][k][1]) + (P[j][k][2] + P[j][k][3]);
+    for (k = 0; k < NY; k++) M[NF * (NY + 1) + k] = ref[k];
+}
+
+/* the reference of the Y features: the mean fix r (row-major) turned by the middle fix's Y row ay */
+static void reference(const double *ay, Py_ssize_t n, const double *r, double *ref) {
+    double rm[3] = {0, 0, 0};
+    Py_ssize_t i;
+    int b, k;
+    for (i = 0; i < n; i++)
+        for (k = 0; k < 3; k++) rm[k] += r[3 * i + k];
+    for (b = 0; b < 3; b++)
+        for (k = 0; k < 3; k++) ref[3 * b + k] = ay[b] * (rm[k] / (double)n);
+}
+
+/* the tail of a block (columns m .. NB - 1): zeros add nothing */
+static ALWAYS_INLINE void block_tail(double F[NF][NB], double Yc[NY][NB], int m) {
+    int a, c;
+    for (c = m; c < NB; c++) {
+        for (a = 0; a < NF; a++) F[a][c] = 0.0;
+        for (a = 0; a < NY; a++) Yc[a][c] = 0.0;
+    }
+}
+
+typedef struct {
+    const double *C9, *p3, *r, *A9in, *ein, *win; /* course(): C9, p3, r (or NULL); moments(): A9in, ein, win, r */
+    double *A9, *e, *w, *M;
+    double B0, B1, zm, u0, u1, c, s, xc0, xc1, yc0, yc1, T0, T1, d;
+    Py_ssize_t n;
+    double out[10]; /* smin, smax, amin, amax, n_past, sT_max, sT_min, n_port, across_sum, max_off2 */
+} Course;
+
+CLONES static void course_loop(Course *K) {
+    const Py_ssize_t n = K->n, mid = n / 2;
+    const double *C9 = K->C9, *p3 = K->p3, *r = K->r;
+    double *A9 = K->A9;
+    double smin = INFINITY, smax = -INFINITY, amin = INFINITY, amax = -INFINITY;
+    double sTmax = -INFINITY, sTmin = INFINITY, asum = 0.0, off2 = 0.0;
+    double F[NF][NB], Yc[NY][NB], ref[NY], ay[3];
+    acc_t P[NF][NY + 1];
+    Py_ssize_t npast = 0, nport = 0, i0, i;
+    int a, c = 0;
+    if (r) {
+        memset(P, 0, sizeof P);
+        for (a = 0; a < 3; a++) ay[a] = K->s * C9[a * n + mid] + K->c * C9[(3 + a) * n + mid]; /* A's Y row */
+        reference(ay, n, r, ref);
+    }
+    for (i0 = 0; i0 < n; i0 += NB) {
+        const Py_ssize_t i1 = i0 + NB < n ? i0 + NB : n;
+        for (i = i0, c = 0; i < i1; i++, c++) {
+            double A[9], x, y, e, w, across, sT, dx, dy, o2;
+            for (a = 0; a < 3; a++) { /* frames.rot_z_compose9 */
+                A[a] = K->c * C9[a * n + i] - K->s * C9[(3 + a) * n + i];
+                A[3 + a] = K->s * C9[a * n + i] + K->c * C9[(3 + a) * n + i];
+                A[6 + a] = C9[(6 + a) * n + i];
+            }
+            for (a = 0; a < 9; a++) A9[a * n + i] = A[a];
+            x = p3[i] - K->B0;
+            y = p3[n + i] - K->B1;
+            e = x * K->xc0;
+            e += y * K->xc1;
+            w = p3[2 * n + i] - K->zm;
+            K->e[i] = e;
+            K->w[i] = w;
+            { /* the principal axis' extents */
+                const double s = x * K->u0 + y * K->u1, t = x * K->u1 + y * -K->u0;
+                smin = s < smin ? s : smin;
+                smax = s > smax ? s : smax;
+                amin = t < amin ? t : amin;
+                amax = t > amax ? t : amax;
+            }
+            across = -(e + K->d); /* the refraction geometry check's */
+            nport += across < 0.0;
+            asum += across;
+            dx = p3[i] - K->T0;
+            dy = p3[n + i] - K->T1;
+            sT = dx * K->yc0 + dy * K->yc1;
+            npast += sT > 0.0;
+            sTmax = sT > sTmax ? sT : sTmax;
+            sTmin = sT < sTmin ? sT : sTmin;
+            o2 = dx * dx + dy * dy;
+            off2 = o2 > off2 ? o2 : off2;
+            if (r) features(F, Yc, A, r + 3 * i, e, w, ref, c);
+        }
+        if (r) {
+            block_tail(F, Yc, c);
+            block_moments(F, Yc, P);
+        }
+    }
+    if (r) moments_out(P, ref, K->M);
+    K->out[0] = smin, K->out[1] = smax, K->out[2] = amin, K->out[3] = amax;
+    K->out[4] = (double)npast, K->out[5] = sTmax, K->out[6] = sTmin, K->out[7] = (double)nport;
+    K->out[8] = asum, K->out[9] = off2;
+}
+
+/* the moments of a line from its A9 (entry-major), e, w and fixes r (row-major) */
+CLONES static void moments_loop(const double *A9, const double *e, const double *w, const double *r, Py_ssize_t n,
+                                double *M) {
+    double F[NF][NB], Yc[NY][NB], ref[NY], A[9], ay[3];
+    acc_t P[NF][NY + 1];
+    Py_ssize_t i0, i;
+    int a, c = 0;
+    memset(P, 0, sizeof P);
+    for (a = 0; a < 3; a++) ay[a] = A9[(3 + a) * n + n / 2];
+    reference(ay, n, r, ref);
+    for (i0 = 0; i0 < n; i0 += NB) {
+        const Py_ssize_t i1 = i0 + NB < n ? i0 + NB : n;
+        for (i = i0, c = 0; i < i1; i++, c++) {
+            for (a = 0; a < 9; a++) A[a] = A9[a * n + i];
+            features(F, Yc, A, r + 3 * i, e[i], w[i], ref, c);
+        }
+        block_tail(F, Yc, c);
+        block_moments(F, Yc, P);
+    }
+    moments_out(P, ref, M);
+}
+
+static PyObject *course(PyObject *self, PyObject *args) {
+    PyObject *oC9, *op3, *orr, *oA9, *oe, *ow, *oM;
+    Course K;
+    Bufs B = {.n = 0};
+    Py_ssize_t n;
+    (void)self;
+    if (!PyArg_ParseTuple(args, "nOOO(dddddddddddddd)OOOO", &n, &oC9, &op3, &orr, &K.B0, &K.B1, &K.zm, &K.u0, &K.u1,
+                          &K.c, &K.s, &K.xc0, &K.xc1, &K.yc0, &K.yc1, &K.T0, &K.T1, &K.d, &oA9, &oe, &ow, &oM))
+        return NULL;
+    if (n < 1) {
+        PyErr_SetString(PyExc_ValueError, "course: at least one fix is needed");
+        return NULL;
+    }
+    K.n = n;
+    K.r = NULL;
+    K.M = NULL;
+    if (!(K.C9 = get(&B, oC9, 9 * n, 0, "C9")) || !(K.p3 = get(&B, op3, 3 * n, 0, "p3")) ||
+        (orr != Py_None && !(K.r = get(&B, orr, 3 * n, 0, "r_t"))) || !(K.A9 = get(&B, oA9, 9 * n, 1, "A9")) ||
+        !(K.e = get(&B, oe, n, 1, "e")) || !(K.w = get(&B, ow, n, 1, "w")) ||
+        (orr != Py_None && !(K.M = get(&B, oM, M_SIZE, 1, "M")))) {
+        release(&B);
+        return NULL;
+    }
+    Py_BEGIN_ALLOW_THREADS course_loop(&K);
+    Py_END_ALLOW_THREADS release(&B);
+    return tuple_of(K.out, 10);
+}
+
+static PyObject *moments(PyObject *self, PyObject *args) {
+    PyObject *oA9, *oe, *ow, *orr, *oM;
+    Bufs B = {.n = 0};
+    const double *A9, *e, *w, *r;
+    double *M;
+    Py_ssize_t n;
+    (void)self;
+    if (!PyArg_ParseTuple(args, "nOOOOO", &n, &oA9, &oe, &ow, &orr, &oM)) return NULL;
+    if (n < 1) {
+        PyErr_SetString(PyExc_ValueError, "moments: at least one fix is needed");
+        return NULL;
+    }
+    if (!(A9 = get(&B, oA9, 9 * n, 0, "A9")) || !(e = get(&B, oe, n, 0, "e")) || !(w = get(&B, ow, n, 0, "w")) ||
+        !(r = get(&B, orr, 3 * n, 0, "r_t")) || !(M = get(&B, oM, M_SIZE, 1, "M"))) {
+        release(&B);
+        return NULL;
+    }
+    Py_BEGIN_ALLOW_THREADS moments_loop(A9, e, w, r, n, M);
+    Py_END_ALLOW_THREADS release(&B);
+    Py_RETURN_NONE;
+}
+
+static PyMethodDef methods[] = {
+    {"attitude", attitude, METH_VARARGS,
+     "attitude(heading, pitch, roll, p_n, time, r_t or None, lever, T, kstep, C9, p3) -> (B_E, B_N, B_U, Sxx, "
+     "Sxy, Syy, Sxt, Syt, H (9)): the body -> n matrices into C9 (9, N) and the transceiver track into p3 "
+     "(3, N); the centroid of the track, its centred scatter and covariances with time, and (r_t given) the "
+     "closed-form start's sum of r g^T over every kstep-th fix"},
+    {"course", course, METH_VARARGS,
+     "course(n, C9, p3, r_t or None, (B_E, B_N, z_mean, u_E, u_N, cos, sin, xc_E, xc_N, yc_E, yc_N, T_E, T_N, "
+     "d), A9, e, w, M) -> (s min, s max, across min, across max, n past, past max, past min, n port, across "
+     "sum, max offset^2): A = Rz(theta) C_nb into A9, e and w; the moments into M when r_t is given"},
+    {"moments", moments, METH_VARARGS, "moments(n, A9, e, w, r_t, M): the moments of a line into M"},
+    {NULL, NULL, 0, NULL}};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_linepass",
+                                    "Compiled per-fix loops of the seed estimator.", -1, methods,
+                                    NULL, NULL, NULL, NULL};
+
+PyMODINIT_FUNC PyInit__linepass(void) {
+    PyObject *m = PyModule_Create(&module);
+    if (!m) return NULL;
+    if (PyModule_AddIntConstant(m, "M_SIZE", M_SIZE) < 0 || PyModule_AddIntConstant(m, "N_FEATURES", NF) < 0) {
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}
