@@ -6,7 +6,10 @@ Prints, measured in one run: fixes per second for reading the Parquet survey tab
 estimating (course fit, corrections, moments, iterations), and the estimator's time as a
 ratio of one vectorised pass over all the fix arrays (a bound no estimator beats: each
 of the ten fix arrays read once and added into one accumulator), then where the
-estimator's time goes (the same public steps SeedEstimator.fit runs, timed one by one).
+estimator's time goes (the same public steps SeedEstimator.fit runs, timed one by one),
+and the same for the numpy path (the compiled loops of correct/_linepass.c switched off,
+as where they were not built), alternated round by round with the compiled one. Wall and
+CPU (process) time, best of the rounds.
 Goals: at least 2 million fixes per second for the estimator on a 2-core machine, and the
 estimator within 10 times one pass (issue 14).
 """
@@ -23,9 +26,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from usblcal.correct.course import line_geometry  # noqa: E402
-from usblcal.correct.refraction import geometry_check  # noqa: E402
-from usblcal.estimate.seed import SeedEstimator, line_moments  # noqa: E402
+from usblcal.correct import course  # noqa: E402
+from usblcal.correct.course import line_geometry, line_pass  # noqa: E402
+from usblcal.correct.refraction import geometry_check, geometry_check_of  # noqa: E402
+from usblcal.estimate.seed import SeedEstimator, line_moments, moments_from_sums  # noqa: E402
 from usblcal.read.survey import read_survey, write_survey  # noqa: E402
 from usblcal.simulate import LinePlan, Scenario, simulate_survey  # noqa: E402
 
@@ -37,6 +41,23 @@ def best_of(fn, repeat):
         out = fn()
         times.append(time.perf_counter() - t0)
     return min(times), out
+
+
+def clocked(fn):
+    """(wall s, CPU s of this process, result) of one call."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return time.perf_counter() - t0, time.process_time() - c0, out
+
+
+class numpy_path:
+    """Within the block, the numpy path (as where the compiled loops were not built)."""
+
+    def __enter__(self):
+        self.saved, course._cpass = course._cpass, None
+
+    def __exit__(self, *exc):
+        course._cpass = self.saved
 
 
 def main() -> None:
@@ -57,40 +78,78 @@ def main() -> None:
         path = write_survey(sim.survey, Path(d) / "bench.parquet")
         t_read, survey = best_of(lambda: read_survey(path), a.repeat)
     est = SeedEstimator()
-    t_est, est = best_of(lambda: est.fit(survey, sc.transponder_n, sc.lever_arm_b), a.repeat)
     s = survey
-    cols = (s.time, s.p_n[:, 0], s.p_n[:, 1], s.p_n[:, 2], s.heading, s.pitch, s.roll, s.r_t[:, 0], s.r_t[:, 1], s.r_t[:, 2])
-    cols = tuple(np.ascontiguousarray(c) for c in cols)
+    cols = tuple(np.ascontiguousarray(c) for c in (s.time, s.p_n[:, 0], s.p_n[:, 1], s.p_n[:, 2], s.heading, s.pitch,
+                                                   s.roll, s.r_t[:, 0], s.r_t[:, 1], s.r_t[:, 2]))
 
     def one_pass():
         acc = np.zeros(n)
         for c in cols:
             acc += c
         return acc
-    t_pass, _ = best_of(one_pass, max(5, a.repeat))
+
+    def fit():
+        return est.fit(survey, sc.transponder_n, sc.lever_arm_b)
+    runs: dict[str, list] = {"compiled": [], "numpy": [], "pass": []}
+    for _ in range(a.repeat):          # alternated, so that a change in the machine's load hits both
+        runs["pass"].append(min(clocked(one_pass)[:2] for _ in range(5)))
+        if course.compiled_available():
+            runs["compiled"].append(clocked(fit)[:2])
+        with numpy_path():
+            runs["numpy"].append(clocked(fit)[:2])
+    best = {k: (min(w for w, _ in v), min(c for _, c in v)) for k, v in runs.items() if v}
+    t_pass, c_pass = best["pass"]
+    t_est, c_est = best["compiled" if course.compiled_available() else "numpy"]
+    est.fit(survey, sc.transponder_n, sc.lever_arm_b)
     conv = sum(ln.converged for ln in est.result_.lines)
     print(f"fixes: {n:,} in {a.lines} lines; {conv} converged; mean iterations "
           f"{np.mean([ln.iterations for ln in est.result_.lines]):.1f}")
     print(f"read (Parquet -> validated Survey): {t_read * 1e3:8.1f} ms  {n / t_read / 1e6:6.2f} M fixes/s")
-    print(f"estimate (seed, roll from X):       {t_est * 1e3:8.1f} ms  {n / t_est / 1e6:6.2f} M fixes/s")
-    print(f"one vectorised pass over the 10 fix arrays: {t_pass * 1e3:8.2f} ms "
+    print(f"compiled loops: {'built' if course.compiled_available() else 'NOT built (the numpy path runs)'}; "
+          f"best of {a.repeat} rounds, wall (CPU)")
+    print(f"estimate (seed, roll from X):       {t_est * 1e3:8.1f} ms ({c_est * 1e3:.1f})  "
+          f"{n / t_est / 1e6:6.2f} M fixes/s")
+    print(f"one vectorised pass over the 10 fix arrays: {t_pass * 1e3:8.2f} ms ({c_pass * 1e3:.2f}) "
           f"({t_pass / n * 1e9 * 1e6 / 1e6:.2f} ms per million fixes)")
-    print(f"estimator / one pass ratio: {t_est / t_pass:6.1f}")
+    print(f"estimator / one pass ratio: {t_est / t_pass:6.1f} (CPU {c_est / c_pass:.1f})")
+    if course.compiled_available():
+        t_np, c_np = best["numpy"]
+        print(f"numpy path, same rounds:            {t_np * 1e3:8.1f} ms ({c_np * 1e3:.1f})  "
+              f"{n / t_np / 1e6:6.2f} M fixes/s; ratio {t_np / t_pass:.1f} (CPU {c_np / c_pass:.1f}); "
+              f"compiled / numpy {t_est / t_np:.2f} (CPU {c_est / c_np:.2f})")
     print(f"goal >= 2 M fixes/s for the estimator: {'met' if n / t_est >= 2e6 else 'NOT met'}")
     print(f"goal estimator within 10 x one pass: {'met' if t_est <= 10 * t_pass else 'NOT met'}")
     T, lever = np.asarray(sc.transponder_n), np.asarray(sc.lever_arm_b)
     sel = s.line_selectors()
-
-    def geometries():
-        return {k: line_geometry(s.p_n[i], s.heading[i], s.pitch[i], s.roll[i], T, lever, time=s.time[i])
-                for k, i in sel.items()}
-    t_geom, geoms = best_of(geometries, a.repeat)
-    t_mom, moms = best_of(lambda: {k: line_moments(geoms[k], s.r_t[i]) for k, i in sel.items()}, a.repeat)
-    t_iter, _ = best_of(lambda: [est.fit_line(k, geoms[k], moms[k]) for k in sel], a.repeat)
-    t_start, _ = best_of(lambda: est.start_(s, T, lever, geoms, sel), a.repeat)
-    t_check, _ = best_of(lambda: geometry_check(geoms, T), a.repeat)
-    t_rest = t_est - t_geom - t_mom - t_iter - t_start - t_check
-    print("where the estimator's time goes (x one pass): " + ", ".join(
+    if course.compiled_available():
+        def passes():
+            return {k: line_pass(s.p_n[i], s.heading[i], s.pitch[i], s.roll[i], T, lever, time=s.time[i], r_t=s.r_t[i],
+                                 kstep=max(1, len(s.time[i]) // 500)) for k, i in sel.items()}
+        t_lp, lps = best_of(passes, a.repeat)
+        geoms = {k: lp.geometry for k, lp in lps.items()}
+        t_mom, moms = best_of(lambda: {k: moments_from_sums(len(geoms[k].cross_track_m), lp.moment_sums)
+                                       for k, lp in lps.items()}, a.repeat)
+        t_iter, _ = best_of(lambda: [est.fit_line(k, geoms[k], moms[k]) for k in sel], a.repeat)
+        t_start, _ = best_of(lambda: est._closed_form(sum(lp.start_sum for lp in lps.values())), a.repeat)
+        t_check, _ = best_of(lambda: geometry_check_of({k: lp.balance for k, lp in lps.items()}, geoms), a.repeat)
+        t_rest = t_est - t_lp - t_mom - t_iter - t_start - t_check
+        print("where the estimator's time goes (x one pass): " + ", ".join(
+            f"{name} {t / t_pass:.1f}" for name, t in (
+                ("the compiled loops (attitude, course, corrections, moments, start and check sums)", t_lp),
+                ("moments from their sums", t_mom), ("iterations", t_iter), ("closed-form start", t_start),
+                ("refraction geometry check", t_check), ("the rest", t_rest))))
+    with numpy_path():
+        def geometries():
+            return {k: line_geometry(s.p_n[i], s.heading[i], s.pitch[i], s.roll[i], T, lever, time=s.time[i])
+                    for k, i in sel.items()}
+        t_geom, geoms = best_of(geometries, a.repeat)
+        t_mom, moms = best_of(lambda: {k: line_moments(geoms[k], s.r_t[i]) for k, i in sel.items()}, a.repeat)
+        t_iter, _ = best_of(lambda: [est.fit_line(k, geoms[k], moms[k]) for k in sel], a.repeat)
+        t_start, _ = best_of(lambda: est.start_(s, T, lever, geoms, sel), a.repeat)
+        t_check, _ = best_of(lambda: geometry_check(geoms, T), a.repeat)
+    t_np = best["numpy"][0]
+    t_rest = t_np - t_geom - t_mom - t_iter - t_start - t_check
+    print("the numpy path's time (x one pass): " + ", ".join(
         f"{name} {t / t_pass:.1f}" for name, t in (
             ("course, attitude and corrections", t_geom), ("moments", t_mom), ("iterations", t_iter),
             ("closed-form start", t_start), ("refraction geometry check", t_check), ("the rest", t_rest))))

@@ -69,11 +69,15 @@ def axis_direction(scatter: np.ndarray, with_time: np.ndarray) -> tuple[np.ndarr
     (frame n, E and N): ``scatter`` (2, 2), sum dh dh^T, and ``with_time`` (2,), sum dh (t - mean t).
     Returns (u, course_deg): the unit direction in n, oriented so that the points advance with
     time (s = dh . u grows with t), and that direction clockwise from grid north in [0, 360)."""
-    _, v = np.linalg.eigh(scatter)
-    u = v[:, 1]
-    if float(u @ with_time) < 0:       # sum (s - mean s)(t - mean t), as mean s is 0
-        u = -u
-    return u, float(np.mod(np.degrees(np.arctan2(u[0], u[1])), 360.0))
+    a, b, c = float(scatter[0][0]), float(scatter[0][1]), float(scatter[1][1])
+    h = math.hypot(0.5 * (a - c), b)            # the larger eigenvalue is (a + c) / 2 + h
+    # its eigenvector, from the larger diagonal entry (no cancellation); (0, 1) for a round cloud
+    ux, uy = ((0.5 * (a - c) + h, b) if a > c or (a == c and b != 0) else (b, 0.5 * (c - a) + h))
+    norm = math.hypot(ux, uy)
+    ux, uy = (ux / norm, uy / norm) if norm > 0 else (0.0, 1.0)
+    if ux * float(with_time[0]) + uy * float(with_time[1]) < 0:   # sum (s - mean s)(t - mean t), as mean s is 0
+        ux, uy = -ux, -uy
+    return np.array([ux, uy]), math.degrees(math.atan2(ux, uy)) % 360.0
 
 
 def transceiver_track(survey: Survey, lever_arm_b) -> np.ndarray:

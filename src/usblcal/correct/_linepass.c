@@ -98,6 +98,10 @@ static int polynomial_ok(const double *a, Py_ssize_t n) {
 }
 
 #if defined(__GNUC__)
+#if !defined(__clang__)
+/* the lanes never cross a call (every function taking them is inlined): no ABI to keep */
+#pragma GCC diagnostic ignored "-Wpsabi"
+#endif
 typedef double lanes __attribute__((vector_size(NL * sizeof(double))));
 typedef long long lmask __attribute__((vector_size(NL * sizeof(double))));
 static ALWAYS_INLINE lanes load4(const double *p) {
@@ -105,11 +109,11 @@ static ALWAYS_INLINE lanes load4(const double *p) {
     memcpy(&x, p, sizeof x);
     return x;
 }
-static ALWAYS_INLINE lanes select4(lmask m, lanes a, lanes b) { /* m ? a : b, lane by lane */
-    return (lanes)(((lmask)a & m) | ((lmask)b & ~m));
-}
-/* sincos_deg of NL angles at once: the same operations lane by lane, so the same doubles */
-static ALWAYS_INLINE void sincos4(lanes a, lanes *s_out, lanes *c_out) {
+/* m ? a : b, lane by lane (m: a comparison's lanes, all bits set or none) */
+#define SELECT4(m, a, b) ((lanes)(((lmask)(a) & (m)) | ((lmask)(b) & ~(m))))
+/* sincos_deg of the NL angles at ap: the same operations lane by lane, so the same doubles */
+static ALWAYS_INLINE void sincos4(const double *ap, lanes *s_out, lanes *c_out) {
+    const lanes a = load4(ap);
     lanes k, r, z, p, c, q, m, sa, ca;
     int l;
     SIN_REDUCED(a, k, r, z, p);
@@ -117,10 +121,10 @@ static ALWAYS_INLINE void sincos4(lanes a, lanes *s_out, lanes *c_out) {
     for (l = 0; l < NL; l++) c[l] = sqrt(c[l]);
     m = ((k * 0.25 - 0.375) + ROUND) - ROUND; /* floor(k / 4) for whole k */
     q = k - 4.0 * m;                          /* k mod 4: 0, 1, 2, 3 */
-    sa = select4((q == 1.0) | (q == 3.0), c, p);
-    ca = select4((q == 1.0) | (q == 3.0), p, c);
-    *s_out = select4(q >= 2.0, -sa, sa);
-    *c_out = select4((q == 1.0) | (q == 2.0), -ca, ca);
+    sa = SELECT4((q == 1.0) | (q == 3.0), c, p);
+    ca = SELECT4((q == 1.0) | (q == 3.0), p, c);
+    *s_out = SELECT4(q >= 2.0, -sa, sa);
+    *c_out = SELECT4((q == 1.0) | (q == 2.0), -ca, ca);
 }
 #endif
 
@@ -142,7 +146,7 @@ static ALWAYS_INLINE void sincos_block(const double *a, Py_ssize_t m, int poly, 
         for (i = m; i < NB; i++) buf[i] = 0.0;
         for (i = 0; i < NB; i += NL) {
             lanes sv, cv;
-            sincos4(load4(buf + i), &sv, &cv);
+            sincos4(buf + i, &sv, &cv);
             memcpy(s + i, &sv, sizeof sv);
             memcpy(c + i, &cv, sizeof cv);
         }
@@ -405,59 +409,74 @@ typedef struct {
 CLONES static void course_loop(Course *K) {
     const Py_ssize_t n = K->n, mid = n / 2;
     const double *C9 = K->C9, *p3 = K->p3, *r = K->r;
-    double *A9 = K->A9;
+    const double cth = K->c, sth = K->s;
     double smin = INFINITY, smax = -INFINITY, amin = INFINITY, amax = -INFINITY;
     double sTmax = -INFINITY, sTmin = INFINITY, asum = 0.0, off2 = 0.0;
-    double F[NF][NB], Yc[NY][NB], ref[NY], ay[3];
+    double F[NF][NB], Yc[NY][NB], Ab[9][NB], rT[3][NB], ref[NY], ay[3];
     acc_t P[NF][NY + 1];
-    Py_ssize_t npast = 0, nport = 0, i0, i;
-    int a, c = 0;
+    Py_ssize_t npast = 0, nport = 0, i0;
+    int a, b, k, j;
     if (r) {
         memset(P, 0, sizeof P);
-        for (a = 0; a < 3; a++) ay[a] = K->s * C9[a * n + mid] + K->c * C9[(3 + a) * n + mid]; /* A's Y row */
+        for (a = 0; a < 3; a++) ay[a] = sth * C9[a * n + mid] + cth * C9[(3 + a) * n + mid]; /* A's Y row */
         reference(ay, n, r, ref);
     }
     for (i0 = 0; i0 < n; i0 += NB) {
-        const Py_ssize_t i1 = i0 + NB < n ? i0 + NB : n;
-        for (i = i0, c = 0; i < i1; i++, c++) {
-            double A[9], x, y, e, w, across, sT, dx, dy, o2;
-            for (a = 0; a < 3; a++) { /* frames.rot_z_compose9 */
-                A[a] = K->c * C9[a * n + i] - K->s * C9[(3 + a) * n + i];
-                A[3 + a] = K->s * C9[a * n + i] + K->c * C9[(3 + a) * n + i];
-                A[6 + a] = C9[(6 + a) * n + i];
+        const int m = (int)(i0 + NB < n ? NB : n - i0);
+        const double *x0 = p3 + i0, *y0 = p3 + n + i0, *z0 = p3 + 2 * n + i0;
+        double *e = K->e + i0, *w = K->w + i0;
+        for (a = 0; a < 3; a++) { /* A = Rz(theta) C_nb, as frames.rot_z_compose9 */
+            const double *c0 = C9 + a * n + i0, *c1 = C9 + (3 + a) * n + i0, *c2 = C9 + (6 + a) * n + i0;
+            for (j = 0; j < m; j++) {
+                Ab[a][j] = cth * c0[j] - sth * c1[j];
+                Ab[3 + a][j] = sth * c0[j] + cth * c1[j];
+                Ab[6 + a][j] = c2[j];
             }
-            for (a = 0; a < 9; a++) A9[a * n + i] = A[a];
-            x = p3[i] - K->B0;
-            y = p3[n + i] - K->B1;
-            e = x * K->xc0;
-            e += y * K->xc1;
-            w = p3[2 * n + i] - K->zm;
-            K->e[i] = e;
-            K->w[i] = w;
-            { /* the principal axis' extents */
-                const double s = x * K->u0 + y * K->u1, t = x * K->u1 + y * -K->u0;
-                smin = s < smin ? s : smin;
-                smax = s > smax ? s : smax;
-                amin = t < amin ? t : amin;
-                amax = t > amax ? t : amax;
-            }
-            across = -(e + K->d); /* the refraction geometry check's */
+        }
+        for (a = 0; a < 9; a++) memcpy(K->A9 + a * n + i0, Ab[a], (size_t)m * sizeof(double));
+        for (j = 0; j < m; j++) { /* the cross-track e and the heave w (course.line_geometry) */
+            double ej = (x0[j] - K->B0) * K->xc0;
+            ej += (y0[j] - K->B1) * K->xc1;
+            e[j] = ej;
+            w[j] = z0[j] - K->zm;
+        }
+        for (j = 0; j < m; j++) {
+            const double x = x0[j] - K->B0, y = y0[j] - K->B1;
+            const double s = x * K->u0 + y * K->u1, t = x * K->u1 + y * -K->u0; /* the principal axis' extents */
+            const double across = -(e[j] + K->d);                              /* the refraction geometry check's */
+            const double dx = x0[j] - K->T0, dy = y0[j] - K->T1;
+            const double sT = dx * K->yc0 + dy * K->yc1, o2 = dx * dx + dy * dy;
+            smin = s < smin ? s : smin;
+            smax = s > smax ? s : smax;
+            amin = t < amin ? t : amin;
+            amax = t > amax ? t : amax;
             nport += across < 0.0;
             asum += across;
-            dx = p3[i] - K->T0;
-            dy = p3[n + i] - K->T1;
-            sT = dx * K->yc0 + dy * K->yc1;
             npast += sT > 0.0;
             sTmax = sT > sTmax ? sT : sTmax;
             sTmin = sT < sTmin ? sT : sTmin;
-            o2 = dx * dx + dy * dy;
             off2 = o2 > off2 ? o2 : off2;
-            if (r) features(F, Yc, A, r + 3 * i, e, w, ref, c);
         }
-        if (r) {
-            block_tail(F, Yc, c);
-            block_moments(F, Yc, P);
+        if (!r) continue;
+        for (j = 0; j < m; j++)
+            for (k = 0; k < 3; k++) rT[k][j] = r[3 * (i0 + j) + k];
+        for (j = m; j < NB; j++) { /* the block's tail: zeros add nothing */
+            for (a = 0; a < 9; a++) Ab[a][j] = 0.0;
+            for (k = 0; k < 3; k++) rT[k][j] = 0.0;
         }
+        for (b = 0; b < 3; b++) /* the features: X block A_xb r_k, Z block, Y block (and Y - ref) */
+            for (k = 0; k < 3; k++)
+                for (j = 0; j < NB; j++) {
+                    F[3 * b + k][j] = Ab[b][j] * rT[k][j];
+                    F[9 + 3 * b + k][j] = Ab[6 + b][j] * rT[k][j];
+                    F[20 + 3 * b + k][j] = Ab[3 + b][j] * rT[k][j];
+                }
+        for (k = 0; k < NY; k++)
+            for (j = 0; j < NB; j++) Yc[k][j] = j < m ? F[20 + k][j] - ref[k] : 0.0;
+        memcpy(F[18], e, (size_t)m * sizeof(double));
+        memcpy(F[19], w, (size_t)m * sizeof(double));
+        for (j = m; j < NB; j++) F[18][j] = F[19][j] = 0.0;
+        block_moments(F, Yc, P);
     }
     if (r) moments_out(P, ref, K->M);
     K->out[0] = smin, K->out[1] = smax, K->out[2] = amin, K->out[3] = amax;
@@ -537,6 +556,39 @@ static PyObject *moments(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* stats(Q, alpha, beta, gamma) -> the five quadratic forms u^T Q_l u of seed.LineMoments, u the
+ * entries of C_bt = Rz(alpha) Rx(beta) Ry(gamma) (radians; frames' formula) and 1 */
+static PyObject *stats(PyObject *self, PyObject *args) {
+    PyObject *oQ;
+    Bufs B = {.n = 0};
+    const double *Q;
+    double al, be, ga, u[10], out[5];
+    int l, i, j;
+    (void)self;
+    if (!PyArg_ParseTuple(args, "Oddd", &oQ, &al, &be, &ga)) return NULL;
+    if (!(Q = get(&B, oQ, 500, 0, "Q"))) {
+        release(&B);
+        return NULL;
+    }
+    {
+        const double cz = cos(al), sz = sin(al), cx = cos(be), sx = sin(be), cy = cos(ga), sy = sin(ga);
+        u[0] = cz * cy - sz * sx * sy, u[1] = -sz * cx, u[2] = cz * sy + sz * sx * cy;
+        u[3] = sz * cy + cz * sx * sy, u[4] = cz * cx, u[5] = sz * sy - cz * sx * cy;
+        u[6] = -cx * sy, u[7] = sx, u[8] = cx * cy, u[9] = 1.0;
+    }
+    for (l = 0; l < 5; l++) {
+        double acc = 0.0;
+        for (i = 0; i < 10; i++) {
+            double row = 0.0;
+            for (j = 0; j < 10; j++) row += Q[(l * 10 + i) * 10 + j] * u[j];
+            acc += row * u[i];
+        }
+        out[l] = acc;
+    }
+    release(&B);
+    return tuple_of(out, 5);
+}
+
 static PyMethodDef methods[] = {
     {"attitude", attitude, METH_VARARGS,
      "attitude(heading, pitch, roll, p_n, time, r_t or None, lever, T, kstep, C9, p3) -> (B_E, B_N, B_U, Sxx, "
@@ -548,6 +600,9 @@ static PyMethodDef methods[] = {
      "d), A9, e, w, M) -> (s min, s max, across min, across max, n past, past max, past min, n port, across "
      "sum, max offset^2): A = Rz(theta) C_nb into A9, e and w; the moments into M when r_t is given"},
     {"moments", moments, METH_VARARGS, "moments(n, A9, e, w, r_t, M): the moments of a line into M"},
+    {"stats", stats, METH_VARARGS,
+     "stats(Q, alpha, beta, gamma) -> the five quadratic forms u^T Q_l u (Q: 5 x 10 x 10), u the entries of "
+     "C_bt = Rz(alpha) Rx(beta) Ry(gamma) (radians) and 1"},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_linepass",

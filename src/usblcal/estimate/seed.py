@@ -83,14 +83,14 @@ class LineMoments:
         Q = np.zeros((5, 10, 10))
         Q[0:3, :, :9] = self.cov
         Q[3, 9], Q[4, 9] = self.mean[0], self.mean[2]
-        self._Q = Q
+        self._Q = Q.reshape(50, 10)
         self._u = np.ones(10)
 
     def stats(self, C: np.ndarray) -> tuple[float, float, float, float, float]:
         """(mean X, mean Z, dX/dY, dZ/dY, var Y) of the fixes corrected with C = C_bt."""
         u = self._u
         u[:9] = np.ravel(C)
-        cxy, cyy, czy, mx, mz = ((self._Q @ u) @ u).tolist()
+        cxy, cyy, czy, mx, mz = ((self._Q @ u).reshape(5, 10) @ u).tolist()
         return _slopes(mx, mz, cxy, czy, cyy)
 
 
@@ -141,24 +141,24 @@ def moments_from_sums(n: int, M: np.ndarray) -> LineMoments:
     ref = M[290:299]
     mean_j = G[:, 9] / n
     mean_y = mean_j[_FY]
-    cov_jy = G[:, :9] / n - np.multiply.outer(mean_j, mean_y - ref)
+    cov_jy = G[:, :9] / n
+    cov_jy -= np.multiply.outer(mean_j, mean_y - ref)
     yy = cov_jy[_FY]                           # Y with Y: the loop sums the upper triangle only
-    low = np.tril_indices(9, -1)
-    yy[low] = yy.T[low]
+    yy[_BELOW] = yy.T[_BELOW]
     return _assemble_moments(n, mean_j, cov_jy, mean_y)
+
+
+#: the feature rows of :class:`LineMoments`' axes X, Y and Z (features 0-9; 29: none, a zero)
+_AXIS_ROWS = np.array([[*range(0, 9), _FE], [*range(20, 29), 29], [*range(9, 18), _FW]])
+_BELOW = np.tril_indices(9, -1)
 
 
 def _assemble_moments(n: int, mean_j: np.ndarray, cov_jy: np.ndarray, mean_y: np.ndarray) -> LineMoments:
     """:class:`LineMoments` from the feature means (the rows of :data:`_FX` ...) and their
-    covariances with the 9 Y features."""
-    mean = np.zeros((3, 10))
-    cov = np.zeros((3, 10, 9))
-    mean[0, :9], mean[0, 9] = mean_j[_FX], mean_j[_FE]
+    covariances with the 9 Y features (29 rows or more; a row 29 is not read)."""
+    mean = np.concatenate([mean_j[:29], [0.0]])[_AXIS_ROWS]
     mean[1, :9] = mean_y
-    mean[2, :9], mean[2, 9] = mean_j[_FZ], mean_j[_FW]
-    cov[0, :9], cov[0, 9] = cov_jy[_FX], cov_jy[_FE]
-    cov[1, :9] = cov_jy[_FY]
-    cov[2, :9], cov[2, 9] = cov_jy[_FZ], cov_jy[_FW]
+    cov = np.concatenate([cov_jy[:29], np.zeros((1, 9))])[_AXIS_ROWS]
     return LineMoments(n=n, mean=mean, cov=cov)
 
 
@@ -225,6 +225,15 @@ class RefractedLine(DirectLine):
 def _C_bt(a: float, b: float, g: float) -> np.ndarray:
     """C_bt = Rz(a) Rx(b) Ry(g) for radians (frames.misalignment2C_bt)."""
     return misalignment2C_bt(a, b, g, degrees=False)
+
+
+def _stats_at(line: LineMoments | DirectLine, a: float, b: float, g: float) -> tuple[float, float, float, float, float]:
+    """``line.stats`` with C_bt of the angles (radians); for moments through the compiled loops'
+    quadratic forms where they were built (the same C_bt, the sums in another order)."""
+    if isinstance(line, LineMoments) and course._cpass is not None:
+        cxy, cyy, czy, mx, mz = course._cpass.stats(line._Q, a, b, g)
+        return _slopes(mx, mz, cxy, czy, cyy)
+    return line.stats(_C_bt(a, b, g))
 
 
 def _nearest_zero(p: float, c: float) -> float:
@@ -391,16 +400,13 @@ class SeedEstimator:
         clipped_any = 0
         k = 0
         for k in range(1, self.max_iter + 1):
-            C = _C_bt(a, b, g)
-            _, _, m_xy_inv, _, _ = moments.stats(C)
+            _, _, m_xy_inv, _, _ = _stats_at(moments, a, b, g)
             da = math.atan(m_xy_inv)                      # eq 10: arccot(dY/dX) = arctan(dX/dY)
             a += da
-            C = _C_bt(a, b, g)
-            _, _, _, m_yz, _ = moments.stats(C)
+            _, _, _, m_yz, _ = _stats_at(moments, a, b, g)
             db = -math.atan(m_yz)                         # eq 11
             b += db
-            C = _C_bt(a, b, g)
-            mx, mz, _, _, _ = moments.stats(C)
+            mx, mz, _, _, _ = _stats_at(moments, a, b, g)
             dg, ratio, clipped = roll_increment(mx, mz, d, P_Tz, self.roll_from)   # eq 12 / 13
             clipped_any += clipped
             g += dg
@@ -420,7 +426,7 @@ class SeedEstimator:
                             f"outside [-1, 1] (noise, or a poor current estimate) and was clipped to the bound; "
                             f"gamma on this line is unreliable")
         R = math.hypot(d, P_Tz)
-        mx, mz, _, _, _ = moments.stats(_C_bt(a, b, g))
+        mx, mz, _, _, _ = _stats_at(moments, a, b, g)
         # d gamma / d(mean component), rad per m: eq 12 from X, eq 13 from Z
         sens_x = 1.0 / math.sqrt(max(R * R - mx * mx, 1e-300))
         sens = {"x": sens_x, "z": 1.0 / math.sqrt(max(R * R - mz * mz, 1e-300)), "both": 1.0 / R}[self.roll_from]
