@@ -218,13 +218,14 @@ CLONES static void attitude_loop(Att *A) {
     double *C9 = A->C9, *p3 = A->p3;
     double sp[3] = {0, 0, 0}, st = 0.0, H[9] = {0};
     double p0[3] = {0, 0, 0}, t0 = A->t[0], B[3], tm, Sxx = 0, Sxy = 0, Syy = 0, Sxt = 0, Syt = 0;
-    Py_ssize_t i0, i, a, b;
+    Py_ssize_t i0, i, a, b, sample = 0;
     const int poly_h = polynomial_ok(A->h, n), poly_p = polynomial_ok(A->pt, n), poly_r = polynomial_ok(A->rl, n);
     for (i0 = 0; i0 < n; i0 += NB) {
         const Py_ssize_t i1 = i0 + NB < n ? i0 + NB : n;
         double bsp[3] = {0, 0, 0}, bst = 0.0;
-        double sh[NB], ch[NB], sx[NB], cx[NB], sy[NB], cy[NB], Cb[9][NB];
-        int j;
+        double sh[NB], ch[NB], sx[NB], cx[NB], sy[NB], cy[NB], Cb[9][NB], pb[3][NB];
+        const Py_ssize_t m = i1 - i0;
+        Py_ssize_t j;
         sincos_block(A->h + i0, i1 - i0, poly_h, sh, ch);
         sincos_block(A->pt + i0, i1 - i0, poly_p, sx, cx);
         sincos_block(A->rl + i0, i1 - i0, poly_r, sy, cy);
@@ -240,25 +241,25 @@ CLONES static void attitude_loop(Att *A) {
             Cb[7][j] = sx[j];
             Cb[8][j] = cx[j] * cy[j];
         }
-        for (a = 0; a < 9; a++) memcpy(C9 + a * n + i0, Cb[a], (size_t)(i1 - i0) * sizeof(double));
-        for (i = i0; i < i1; i++) {
-            double C[9], q[3];
-            for (a = 0; a < 9; a++) C[a] = Cb[a][i - i0];
-            for (a = 0; a < 3; a++) {
-                q[a] = A->p[3 * i + a];
-                if (lever) q[a] += (l0 * C[3 * a] + l1 * C[3 * a + 1]) + l2 * C[3 * a + 2];
-                p3[a * n + i] = q[a];
-            }
-            if (i == 0) p0[0] = q[0], p0[1] = q[1], p0[2] = q[2];
-            for (a = 0; a < 3; a++) bsp[a] += q[a] - p0[a];
-            bst += A->t[i] - t0;
-            if (A->r && i % A->kstep == 0) { /* the closed form's sample: H += r g^T */
-                double d[3], g[3];
-                for (a = 0; a < 3; a++) d[a] = A->T[a] - A->p[3 * i + a];
-                for (b = 0; b < 3; b++) g[b] = (C[b] * d[0] + C[3 + b] * d[1] + C[6 + b] * d[2]) - A->lever[b];
-                for (a = 0; a < 3; a++)
-                    for (b = 0; b < 3; b++) H[3 * a + b] += A->r[3 * i + a] * g[b];
-            }
+        for (a = 0; a < 9; a++) memcpy(C9 + a * n + i0, Cb[a], (size_t)m * sizeof(double));
+        for (j = 0; j < m; j++)
+            for (a = 0; a < 3; a++) pb[a][j] = A->p[3 * (i0 + j) + a];
+        if (lever) /* the transceiver: p + C_nb l */
+            for (a = 0; a < 3; a++)
+                for (j = 0; j < m; j++) pb[a][j] += (l0 * Cb[3 * a][j] + l1 * Cb[3 * a + 1][j]) + l2 * Cb[3 * a + 2][j];
+        for (a = 0; a < 3; a++) memcpy(p3 + a * n + i0, pb[a], (size_t)m * sizeof(double));
+        if (i0 == 0) p0[0] = pb[0][0], p0[1] = pb[1][0], p0[2] = pb[2][0];
+        for (j = 0; j < m; j++) {
+            for (a = 0; a < 3; a++) bsp[a] += pb[a][j] - p0[a];
+            bst += A->t[i0 + j] - t0;
+        }
+        for (; A->r && sample < i0 + m; sample += A->kstep) { /* the closed form's sample, every kstep-th fix */
+            const Py_ssize_t jj = sample - i0;
+            double d[3], g[3];
+            for (a = 0; a < 3; a++) d[a] = A->T[a] - A->p[3 * sample + a];
+            for (b = 0; b < 3; b++) g[b] = (Cb[b][jj] * d[0] + Cb[3 + b][jj] * d[1] + Cb[6 + b][jj] * d[2]) - A->lever[b];
+            for (a = 0; a < 3; a++) /* H += r g^T */
+                for (b = 0; b < 3; b++) H[3 * a + b] += A->r[3 * sample + a] * g[b];
         }
         for (a = 0; a < 3; a++) sp[a] += bsp[a];
         st += bst;
