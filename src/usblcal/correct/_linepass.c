@@ -45,6 +45,10 @@
 #define CLONES
 #endif
 
+#if defined(_MSC_VER) && !defined(restrict)
+#define restrict __restrict
+#endif
+
 #if defined(__GNUC__)
 #define ALWAYS_INLINE inline __attribute__((always_inline))
 #else
@@ -413,7 +417,7 @@ CLONES static void course_loop(Course *K) {
     const double cth = K->c, sth = K->s;
     double smin = INFINITY, smax = -INFINITY, amin = INFINITY, amax = -INFINITY;
     double sTmax = -INFINITY, sTmin = INFINITY, asum = 0.0, off2 = 0.0;
-    double F[NF][NB], Yc[NY][NB], Ab[9][NB], rT[3][NB], ref[NY], ay[3];
+    double F[NF][NB], Yc[NY][NB], rT[3][NB], ref[NY], ay[3];
     acc_t P[NF][NY + 1];
     Py_ssize_t npast = 0, nport = 0, i0;
     int a, b, k, j;
@@ -426,15 +430,17 @@ CLONES static void course_loop(Course *K) {
         const int m = (int)(i0 + NB < n ? NB : n - i0);
         const double *x0 = p3 + i0, *y0 = p3 + n + i0, *z0 = p3 + 2 * n + i0;
         double *e = K->e + i0, *w = K->w + i0;
+        double *Ab[9]; /* this block's A9 */
+        for (a = 0; a < 9; a++) Ab[a] = K->A9 + a * n + i0;
         for (a = 0; a < 3; a++) { /* A = Rz(theta) C_nb, as frames.rot_z_compose9 */
             const double *c0 = C9 + a * n + i0, *c1 = C9 + (3 + a) * n + i0, *c2 = C9 + (6 + a) * n + i0;
+            double *restrict x = Ab[a], *restrict y = Ab[3 + a], *restrict z = Ab[6 + a];
             for (j = 0; j < m; j++) {
-                Ab[a][j] = cth * c0[j] - sth * c1[j];
-                Ab[3 + a][j] = sth * c0[j] + cth * c1[j];
-                Ab[6 + a][j] = c2[j];
+                x[j] = cth * c0[j] - sth * c1[j];
+                y[j] = sth * c0[j] + cth * c1[j];
+                z[j] = c2[j];
             }
         }
-        for (a = 0; a < 9; a++) memcpy(K->A9 + a * n + i0, Ab[a], (size_t)m * sizeof(double));
         for (j = 0; j < m; j++) { /* the cross-track e and the heave w (course.line_geometry) */
             double ej = (x0[j] - K->B0) * K->xc0;
             ej += (y0[j] - K->B1) * K->xc1;
@@ -461,22 +467,18 @@ CLONES static void course_loop(Course *K) {
         if (!r) continue;
         for (j = 0; j < m; j++)
             for (k = 0; k < 3; k++) rT[k][j] = r[3 * (i0 + j) + k];
-        for (j = m; j < NB; j++) { /* the block's tail: zeros add nothing */
-            for (a = 0; a < 9; a++) Ab[a][j] = 0.0;
-            for (k = 0; k < 3; k++) rT[k][j] = 0.0;
-        }
         for (b = 0; b < 3; b++) /* the features: X block A_xb r_k, Z block, Y block (and Y - ref) */
-            for (k = 0; k < 3; k++)
-                for (j = 0; j < NB; j++) {
-                    F[3 * b + k][j] = Ab[b][j] * rT[k][j];
-                    F[9 + 3 * b + k][j] = Ab[6 + b][j] * rT[k][j];
-                    F[20 + 3 * b + k][j] = Ab[3 + b][j] * rT[k][j];
+            for (k = 0; k < 3; k++) {
+                const double *restrict ax = Ab[b], *restrict az = Ab[6 + b], *restrict ay_ = Ab[3 + b];
+                for (j = 0; j < m; j++) {
+                    F[3 * b + k][j] = ax[j] * rT[k][j];
+                    F[9 + 3 * b + k][j] = az[j] * rT[k][j];
+                    F[20 + 3 * b + k][j] = ay_[j] * rT[k][j];
+                    Yc[3 * b + k][j] = F[20 + 3 * b + k][j] - ref[3 * b + k];
                 }
-        for (k = 0; k < NY; k++)
-            for (j = 0; j < NB; j++) Yc[k][j] = j < m ? F[20 + k][j] - ref[k] : 0.0;
-        memcpy(F[18], e, (size_t)m * sizeof(double));
-        memcpy(F[19], w, (size_t)m * sizeof(double));
-        for (j = m; j < NB; j++) F[18][j] = F[19][j] = 0.0;
+            }
+        for (j = 0; j < m; j++) F[18][j] = e[j], F[19][j] = w[j];
+        block_tail(F, Yc, m); /* zeros past the line's end add nothing */
         block_moments(F, Yc, P);
     }
     if (r) moments_out(P, ref, K->M);
