@@ -19,12 +19,15 @@
  *   sums of the 29 features (X block A_x. (x) r, Z block, e, w, Y block) and of their
  *   products with the 9 Y features less a reference (the Y features of the mean fix turned
  *   by the middle fix's matrix: near their mean, so the sums are as good as centred ones;
- *   Python takes the covariances from them, seed._assemble_moments).
+ *   of Y with Y only the upper triangle; Python takes the covariances from them,
+ *   seed.moments_from_sums).
  * moments(): the moments alone, from a line's stored A9, e, w and its fixes.
+ * stats(): the iterations' five quadratic forms of the moments at one misalignment.
  *
  * Arrays come through the buffer protocol (numpy; no numpy headers), contiguous float64;
  * the loops run with the GIL released. Build flags: -ffp-contract=off (no fused
- * multiply-adds, so the doubles are those of numpy's separate products and sums).
+ * multiply-adds, so the doubles are those of numpy's separate products and sums) and
+ * -fno-math-errno (sqrt of lanes vectorises; its argument is never negative).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
