@@ -15,7 +15,10 @@ increments (eq 9) until all three are below the tolerance (0.001 deg, as the see
 Speed: the corrected fix q_i = A_i C_bt r_i + o_i is linear in the nine entries of
 C_bt, so the means and (co)variances an iteration needs are quadratic forms of per-line
 moments gathered in a single pass over the fixes (:func:`line_moments`, one BLAS
-product). Each iteration then costs the same whatever the number of fixes. Through a
+product). Each iteration then costs the same whatever the number of fixes. Where the
+compiled loops were built (``correct/_linepass.c``, :func:`usblcal.correct.course.line_pass`),
+a line's geometry, moments and the start's and geometry check's sums come from two loops
+over its fixes instead (the same numbers to a few units in the last place). Through a
 sound-velocity profile the fix is not linear in C_bt (its straight-line equivalent
 depends on it): :class:`RefractedLine` then evaluates every fix in every iteration.
 
@@ -107,10 +110,11 @@ def line_moments(geom: LineGeometry, r_t: np.ndarray) -> LineMoments:
 
     The 30 feature rows (:data:`_FX` ...) are formed once, N long and contiguous, and one
     BLAS product with the centred Y block and the ones row gives every covariance and sum
-    needed: 300 multiply-adds a fix, then nothing more per fix in any iteration.
+    needed: 300 multiply-adds a fix, then nothing more per fix in any iteration. Where the
+    compiled loops were built, one of them gathers the same sums (:func:`moments_from_sums`).
     """
     n = len(r_t)
-    if course._cpass is not None and n:                                # the compiled loop (same sums)
+    if course._cpass is not None and n:                                # the compiled loop
         M = np.empty(course._cpass.M_SIZE)
         course._cpass.moments(n, np.ascontiguousarray(geom.A9), np.ascontiguousarray(geom.cross_track_m, dtype=float),
                               np.ascontiguousarray(geom.heave_m, dtype=float),
