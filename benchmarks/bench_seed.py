@@ -8,7 +8,9 @@ ratio of one vectorised pass over all the fix arrays (a bound no estimator beats
 of the ten fix arrays read once and added into one accumulator), then where the
 estimator's time goes (the same public steps SeedEstimator.fit runs, timed one by one),
 and the same for the numpy path (the compiled loops of correct/_linepass.c switched off,
-as where they were not built), alternated round by round with the compiled one. Wall and
+as where they were not built), alternated round by round with the compiled one (and with
+the compiled one storing every fix's matrices, matrices=True, as before the fit stopped
+keeping them). Wall and
 CPU (process) time, best of the rounds.
 Goals: at least 2 million fixes per second for the estimator on a 2-core machine, and the
 estimator within 10 times one pass (issue 14).
@@ -29,6 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 from usblcal.correct import course  # noqa: E402
 from usblcal.correct.course import line_geometry, line_pass  # noqa: E402
 from usblcal.correct.refraction import geometry_check, geometry_check_of  # noqa: E402
+from usblcal.estimate import seed  # noqa: E402
 from usblcal.estimate.seed import SeedEstimator, line_moments, moments_from_sums  # noqa: E402
 from usblcal.read.survey import read_survey, write_survey  # noqa: E402
 from usblcal.simulate import LinePlan, Scenario, simulate_survey  # noqa: E402
@@ -90,11 +93,23 @@ def main() -> None:
 
     def fit():
         return est.fit(survey, sc.transponder_n, sc.lever_arm_b)
-    runs: dict[str, list] = {"compiled": [], "numpy": [], "pass": []}
+    def fit_stored():
+        """fit with the loops storing every fix's matrices (matrices=True: C_nb9 and A9 written)"""
+        lean = seed.line_pass
+
+        def stored(*args, **kw):
+            return lean(*args, **{**kw, "matrices": True})
+        seed.line_pass = stored
+        try:
+            return fit()
+        finally:
+            seed.line_pass = lean
+    runs: dict[str, list] = {"compiled": [], "stored": [], "numpy": [], "pass": []}
     for _ in range(a.repeat):          # alternated, so that a change in the machine's load hits both
         runs["pass"].append(min(clocked(one_pass)[:2] for _ in range(5)))
         if course.compiled_available():
             runs["compiled"].append(clocked(fit)[:2])
+            runs["stored"].append(clocked(fit_stored)[:2])
         with numpy_path():
             runs["numpy"].append(clocked(fit)[:2])
     best = {k: (min(w for w, _ in v), min(c for _, c in v)) for k, v in runs.items() if v}
@@ -113,6 +128,10 @@ def main() -> None:
           f"({t_pass / n * 1e9 * 1e6 / 1e6:.2f} ms per million fixes)")
     print(f"estimator / one pass ratio: {t_est / t_pass:6.1f} (CPU {c_est / c_pass:.1f})")
     if course.compiled_available():
+        t_st, c_st = best["stored"]
+        print(f"the same, every fix's matrices stored: {t_st * 1e3:8.1f} ms ({c_st * 1e3:.1f}); ratio "
+              f"{t_st / t_pass:.1f} (CPU {c_st / c_pass:.1f}); lean / stored {t_est / t_st:.2f} "
+              f"(CPU {c_est / c_st:.2f})")
         t_np, c_np = best["numpy"]
         print(f"numpy path, same rounds:            {t_np * 1e3:8.1f} ms ({c_np * 1e3:.1f})  "
               f"{n / t_np / 1e6:6.2f} M fixes/s; ratio {t_np / t_pass:.1f} (CPU {c_np / c_pass:.1f}); "
@@ -124,7 +143,7 @@ def main() -> None:
     if course.compiled_available():
         def passes():
             return {k: line_pass(s.p_n[i], s.heading[i], s.pitch[i], s.roll[i], T, lever, time=s.time[i], r_t=s.r_t[i],
-                                 kstep=max(1, len(s.time[i]) // 500)) for k, i in sel.items()}
+                                 kstep=max(1, len(s.time[i]) // 500), matrices=False) for k, i in sel.items()}
         t_lp, lps = best_of(passes, a.repeat)
         geoms = {k: lp.geometry for k, lp in lps.items()}
         t_mom, moms = best_of(lambda: {k: moments_from_sums(len(geoms[k].cross_track_m), lp.moment_sums)

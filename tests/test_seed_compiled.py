@@ -166,6 +166,46 @@ def test_the_compiled_attitude_matrices_are_the_same_doubles():
         np.testing.assert_array_equal(g.geometry.C_nb9, attitude2C_nb9(h, p, r))
 
 
+def test_the_seed_fit_stores_no_matrices_and_makes_the_same_ones_on_first_read():
+    """line_pass(matrices=False) (the seed fit's call) keeps neither A9 nor C_nb9 per fix; read,
+    they are the doubles the loops store with matrices=True; the sums are the same; the
+    geometry pickles (a study's workers return it) and copies (dataclasses.replace)."""
+    import pickle
+    from dataclasses import fields
+
+    from usblcal.correct.course import LineGeometry
+    sc, s = _curved_noisy(seed=12)
+    T, lever = np.asarray(sc.transponder_n), np.asarray(sc.lever_arm_b)
+    est = SeedEstimator().fit(s, T, lever)
+    for label, idx in s.line_indices().items():
+        args = (s.p_n[idx], s.heading[idx], s.pitch[idx], s.roll[idx], T, lever)
+        full = line_pass(*args, time=s.time[idx], r_t=s.r_t[idx], kstep=7)
+        lean = line_pass(*args, time=s.time[idx], r_t=s.r_t[idx], kstep=7, matrices=False)
+        assert lean.geometry.__dict__["_A9"] is not None and not isinstance(lean.geometry.__dict__["_A9"], np.ndarray)
+        np.testing.assert_array_equal(lean.moment_sums, full.moment_sums)
+        np.testing.assert_array_equal(lean.start_sum, full.start_sum)
+        assert lean.balance == full.balance
+        copies = (est.geometry_[label], pickle.loads(pickle.dumps(lean.geometry)), replace(lean.geometry), lean.geometry)
+        for g in copies:
+            for f in fields(LineGeometry):
+                want, got = getattr(full.geometry, f.name), getattr(g, f.name)
+                if isinstance(want, np.ndarray):
+                    assert want.shape == got.shape and want.tobytes() == got.tobytes(), (label, f.name)
+                elif f.name == "axis":
+                    assert all(np.array_equal(getattr(want, a.name), getattr(got, a.name)) for a in fields(want))
+                else:
+                    assert want == got, (label, f.name)
+        assert isinstance(lean.geometry.__dict__["_A9"], np.ndarray)              # made once, then kept
+        assert lean.geometry.A_cb.tobytes() == full.geometry.A_cb.tobytes()
+    # made from the attitude as it was at the pass, not from arrays the caller changed since
+    h, p, r = s.heading.copy(), s.pitch.copy(), s.roll.copy()
+    g = line_pass(s.p_n, h, p, r, T, lever, time=s.time, matrices=False).geometry
+    want = attitude2C_nb9(h, p, r)
+    p += 1.0
+    r[:] = 0.0
+    np.testing.assert_array_equal(g.C_nb9, want)
+
+
 def test_line_geometry_takes_the_compiled_loops_and_refraction_keeps_its_path(numpy_path):
     """line_geometry (used by the least squares' checks and the design study) gives the same
     geometry either way; with a sound-velocity profile the estimator still evaluates every fix

@@ -14,7 +14,7 @@
  *   Then, over the stored track, the centred scatter of the horizontal track and its
  *   covariances with time (geometry.principal_axis; Python takes the 2 x 2 eigenvector).
  * course(): given the course, per fix the body -> course matrix A = Rz(theta) C_nb (into
- *   A9), the cross-track e and heave w, the extents of the track along and across its axis,
+ *   A9, or with A9 None only block by block, for the moments), the cross-track e and heave w, the extents of the track along and across its axis,
  *   the refraction geometry check's counts, sums and extremes, and the seed's moments: the
  *   sums of the 29 features (X block A_x. (x) r, Z block, e, w, Y block) and of their
  *   products with the 9 Y features less a reference (the Y features of the mean fix turned
@@ -420,7 +420,7 @@ CLONES static void course_loop(Course *K) {
     const double cth = K->c, sth = K->s;
     double smin = INFINITY, smax = -INFINITY, amin = INFINITY, amax = -INFINITY;
     double sTmax = -INFINITY, sTmin = INFINITY, asum = 0.0, off2 = 0.0;
-    double F[NF][NB], Yc[NY][NB], rT[3][NB], ref[NY], ay[3];
+    double F[NF][NB], Yc[NY][NB], rT[3][NB], ref[NY], ay[3], Aown[9][NB];
     acc_t P[NF][NY + 1];
     Py_ssize_t npast = 0, nport = 0, i0;
     int a, b, k, j;
@@ -433,8 +433,8 @@ CLONES static void course_loop(Course *K) {
         const int m = (int)(i0 + NB < n ? NB : n - i0);
         const double *x0 = p3 + i0, *y0 = p3 + n + i0, *z0 = p3 + 2 * n + i0;
         double *e = K->e + i0, *w = K->w + i0;
-        double *Ab[9]; /* this block's A9 */
-        for (a = 0; a < 9; a++) Ab[a] = K->A9 + a * n + i0;
+        double *Ab[9]; /* this block's A: into A9, or (A9 not asked for) only in the block's own buffer */
+        for (a = 0; a < 9; a++) Ab[a] = K->A9 ? K->A9 + a * n + i0 : Aown[a];
         for (a = 0; a < 3; a++) { /* A = Rz(theta) C_nb, as frames.rot_z_compose9 */
             const double *c0 = C9 + a * n + i0, *c1 = C9 + (3 + a) * n + i0, *c2 = C9 + (6 + a) * n + i0;
             double *restrict x = Ab[a], *restrict y = Ab[3 + a], *restrict z = Ab[6 + a];
@@ -528,8 +528,10 @@ static PyObject *course(PyObject *self, PyObject *args) {
     K.n = n;
     K.r = NULL;
     K.M = NULL;
+    K.A9 = NULL;
     if (!(K.C9 = get(&B, oC9, 9 * n, 0, "C9")) || !(K.p3 = get(&B, op3, 3 * n, 0, "p3")) ||
-        (orr != Py_None && !(K.r = get(&B, orr, 3 * n, 0, "r_t"))) || !(K.A9 = get(&B, oA9, 9 * n, 1, "A9")) ||
+        (orr != Py_None && !(K.r = get(&B, orr, 3 * n, 0, "r_t"))) ||
+        (oA9 != Py_None && !(K.A9 = get(&B, oA9, 9 * n, 1, "A9"))) ||
         !(K.e = get(&B, oe, n, 1, "e")) || !(K.w = get(&B, ow, n, 1, "w")) ||
         (orr != Py_None && !(K.M = get(&B, oM, M_SIZE, 1, "M")))) {
         release(&B);
@@ -604,7 +606,8 @@ static PyMethodDef methods[] = {
     {"course", course, METH_VARARGS,
      "course(n, C9, p3, r_t or None, (B_E, B_N, z_mean, u_E, u_N, cos, sin, xc_E, xc_N, yc_E, yc_N, T_E, T_N, "
      "d), A9, e, w, M) -> (s min, s max, across min, across max, n past, past max, past min, n port, across "
-     "sum, max offset^2): A = Rz(theta) C_nb into A9, e and w; the moments into M when r_t is given"},
+     "sum, max offset^2): A = Rz(theta) C_nb into A9 (A9 None: A not kept), e and w; the moments into M when "
+     "r_t is given"},
     {"moments", moments, METH_VARARGS, "moments(n, A9, e, w, r_t, M): the moments of a line into M"},
     {"stats", stats, METH_VARARGS,
      "stats(Q, alpha, beta, gamma) -> the five quadratic forms u^T Q_l u (Q: 5 x 10 x 10), u the entries of "

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from types import ModuleType
+from typing import overload
 
 import numpy as np
 
@@ -61,6 +62,53 @@ def fit_course(h_n: np.ndarray, time: np.ndarray | None = None) -> tuple[np.ndar
 
 
 @dataclass
+class _Later:
+    """A per-fix matrix field of :class:`LineGeometry` not stored yet: made on first read.
+    With ``attitude`` (heading, pitch, roll in degrees, (N,) each) the body -> n matrices
+    (:func:`~usblcal.frames.attitude2C_nb9`, the compiled loop's doubles), else the body ->
+    course matrices Rz(theta) C_nb of the geometry's own ``C_nb9``
+    (:func:`~usblcal.frames.rot_z_compose9`, the compiled loop's operations)."""
+
+    attitude: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def make(self, g: LineGeometry) -> np.ndarray:
+        if self.attitude is not None:
+            return attitude2C_nb9(*self.attitude)
+        C9 = g.C_nb9
+        assert C9 is not None
+        return rot_z_compose9(g.theta_deg, C9)
+
+
+class _PerFixMatrices:
+    """The ``A9`` and ``C_nb9`` fields of :class:`LineGeometry`: the array given, or one
+    made on first read (then kept) where :func:`line_pass` was asked not to store it."""
+
+    def __init__(self, required: bool):
+        self.required = required
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.key = "_" + name
+
+    @overload
+    def __get__(self, obj: None, owner: type | None = None) -> None: ...
+    @overload
+    def __get__(self, obj: LineGeometry, owner: type | None = None) -> np.ndarray: ...
+
+    def __get__(self, obj: LineGeometry | None, owner: type | None = None) -> np.ndarray | None:
+        if obj is None:             # the dataclass asks for the field's default
+            if self.required:
+                raise AttributeError(self.key[1:])
+            return None
+        v = obj.__dict__[self.key]
+        if isinstance(v, _Later):
+            v = obj.__dict__[self.key] = v.make(obj)
+        return v
+
+    def __set__(self, obj: LineGeometry, value: np.ndarray | _Later | None) -> None:
+        obj.__dict__[self.key] = value
+
+
+@dataclass
 class LineGeometry:
     """Per-line reference course and per-fix corrections, all in frame n or c as named.
 
@@ -77,6 +125,8 @@ class LineGeometry:
     axis: the principal axis of the horizontal transceiver track (its extents along and
         across the course).
     C_nb9: the body -> n matrices of every fix, entry-major (9, N).
+    (From the seed estimator, ``A9`` and ``C_nb9`` are made on first read: its fit needs
+    only their sums, :func:`line_pass` with ``matrices=False``; the same doubles.)
     """
 
     B_n: np.ndarray
@@ -86,10 +136,10 @@ class LineGeometry:
     heave_m: np.ndarray
     d_m: float
     P_Tz_m: float
-    A9: np.ndarray
-    p_tr_n: np.ndarray
+    A9: _PerFixMatrices = _PerFixMatrices(required=True)    # a descriptor field: required (no default)
+    p_tr_n: np.ndarray  # type: ignore[misc]  # (mypy takes A9's descriptor for a default)
     axis: TrackAxis | None = None
-    C_nb9: np.ndarray | None = None
+    C_nb9: _PerFixMatrices = _PerFixMatrices(required=False)
 
     @property
     def dtheta_deg(self) -> np.ndarray:
@@ -129,7 +179,7 @@ def line_geometry(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll:
     (``A9`` empty, ``C_nb9`` None; the same values of the rest), for checks of the geometry.
     """
     if _cpass is not None and len(heading):
-        g = line_pass(p_n, heading, pitch, roll, T_n, lever_arm_b, time).geometry
+        g = line_pass(p_n, heading, pitch, roll, T_n, lever_arm_b, time, matrices=matrices).geometry
         return g if matrices else replace(g, A9=np.empty((9, 0)), C_nb9=None)
     lever = np.asarray(lever_arm_b, dtype=float)
     heading = np.asarray(heading, dtype=float)
@@ -179,10 +229,12 @@ def _f64(a) -> np.ndarray:
 
 def line_pass(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.ndarray, T_n: np.ndarray,
               lever_arm_b: Vector = (0.0, 0.0, 0.0), time: np.ndarray | None = None, r_t: np.ndarray | None = None,
-              kstep: int = 1) -> LinePass:
+              kstep: int = 1, matrices: bool = True) -> LinePass:
     """:func:`line_geometry` through the compiled loops (:func:`compiled_available` must be
     true), and with the fixes r_t (N, 3) in t also the sums the seed estimator takes of them
-    (:class:`LinePass`), in two loops over the line's fixes (docs/method.md, Speed)."""
+    (:class:`LinePass`), in two loops over the line's fixes (docs/method.md, Speed).
+    ``matrices=False``: the loops do not store the per-fix matrices (18 of the 23 doubles a
+    fix); the geometry's ``C_nb9`` and ``A9`` are made on first read, the same doubles."""
     if _cpass is None:
         raise RuntimeError("the compiled per-fix loops were not built (is a C compiler installed?)")
     heading = np.asarray(heading, dtype=float)
@@ -191,12 +243,15 @@ def line_pass(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.
     T = np.asarray(T_n, dtype=float).reshape(3)
     t = np.arange(n, dtype=float) if time is None else time
     r = None if r_t is None else _f64(r_t)
-    out = np.empty(23 * n)          # the geometry's per-fix arrays, one allocation
-    C9, A9, p3 = out[:9 * n].reshape(9, n), out[9 * n:18 * n].reshape(9, n), out[18 * n:21 * n].reshape(3, n)
-    e, w = out[21 * n:22 * n], out[22 * n:]
+    out = np.empty((23 if matrices else 5) * n)      # the geometry's per-fix arrays, one allocation
+    p3, e, w = out[:3 * n].reshape(3, n), out[3 * n:4 * n], out[4 * n:5 * n]
+    C9 = out[5 * n:14 * n].reshape(9, n) if matrices else np.empty((9, n))     # else the loops' scratch
+    A9 = out[14 * n:].reshape(9, n) if matrices else None
+    h, pt, rl = _f64(heading), _f64(pitch), _f64(roll)
+    if not matrices:    # the attitude the matrices are made from on first read: a copy (the caller's may change)
+        h, pt, rl = h.copy(), pt.copy(), rl.copy()
     B_e, B_n, z_mean, sxx, sxy, syy, sxt, syt, *H = _cpass.attitude(
-        _f64(heading), _f64(pitch), _f64(roll), _f64(p_n), _f64(t), r, tuple(lever.tolist()), tuple(T.tolist()),
-        int(kstep), C9, p3)
+        h, pt, rl, _f64(p_n), _f64(t), r, tuple(lever.tolist()), tuple(T.tolist()), int(kstep), C9, p3)
     B = np.array([B_e, B_n])
     u, theta = axis_direction(np.array([[sxx, sxy], [sxy, syy]]), np.array([sxt, syt]))
     C_nc = course2C_nc(theta)
@@ -209,7 +264,8 @@ def line_pass(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.
                        float(y_c[0]), float(y_c[1]), float(T[0]), float(T[1]), d), A9, e, w, M)
     axis = TrackAxis(centroid_n=B, direction_n=u, course_deg=theta, along_m=s_hi - s_lo, across_m=a_hi - a_lo)
     geom = LineGeometry(B_n=B, theta_deg=theta, heading_deg=heading, cross_track_m=e, heave_m=w, d_m=d,
-                        P_Tz_m=float(T[2] - z_mean), A9=A9, p_tr_n=p3.T, axis=axis, C_nb9=C9)
+                        P_Tz_m=float(T[2] - z_mean), A9=_Later() if A9 is None else A9, p_tr_n=p3.T, axis=axis,
+                        C_nb9=C9 if matrices else _Later((h, pt, rl)))
     return LinePass(geometry=geom, moment_sums=M, start_sum=np.array(H).reshape(3, 3),
                     balance=(int(n_past), past_hi, past_lo, int(n_port), side, math.sqrt(off2)))
 

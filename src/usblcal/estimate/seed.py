@@ -466,7 +466,7 @@ class SeedEstimator:
             n = len(survey.time[idx])
             if compiled and n:
                 lp = passes[label] = line_pass(*args, time=survey.time[idx], r_t=survey.r_t[idx],
-                                               kstep=max(1, n // _START_FIXES))
+                                               kstep=max(1, n // _START_FIXES), matrices=False)
                 geom = lp.geometry
             else:
                 geom = line_geometry(*args, time=survey.time[idx])
