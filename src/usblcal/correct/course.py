@@ -66,17 +66,18 @@ class _Later:
     """A per-fix matrix field of :class:`LineGeometry` not stored yet: made on first read.
     With ``attitude`` (heading, pitch, roll in degrees, (N,) each) the body -> n matrices
     (:func:`~usblcal.frames.attitude2C_nb9`, the compiled loop's doubles), else the body ->
-    course matrices Rz(theta) C_nb of the geometry's own ``C_nb9``
+    course matrices Rz(theta_deg) C_nb of the geometry's own ``C_nb9``
     (:func:`~usblcal.frames.rot_z_compose9`, the compiled loop's operations)."""
 
     attitude: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    theta_deg: float = 0.0
 
     def make(self, g: LineGeometry) -> np.ndarray:
         if self.attitude is not None:
             return attitude2C_nb9(*self.attitude)
         C9 = g.C_nb9
         assert C9 is not None
-        return rot_z_compose9(g.theta_deg, C9)
+        return rot_z_compose9(self.theta_deg, C9)
 
 
 class _PerFixMatrices:
@@ -264,8 +265,8 @@ def line_pass(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.
                        float(y_c[0]), float(y_c[1]), float(T[0]), float(T[1]), d), A9, e, w, M)
     axis = TrackAxis(centroid_n=B, direction_n=u, course_deg=theta, along_m=s_hi - s_lo, across_m=a_hi - a_lo)
     geom = LineGeometry(B_n=B, theta_deg=theta, heading_deg=heading, cross_track_m=e, heave_m=w, d_m=d,
-                        P_Tz_m=float(T[2] - z_mean), A9=_Later() if A9 is None else A9, p_tr_n=p3.T, axis=axis,
-                        C_nb9=C9 if matrices else _Later((h, pt, rl)))
+                        P_Tz_m=float(T[2] - z_mean), A9=_Later(theta_deg=theta) if A9 is None else A9,
+                        p_tr_n=p3.T, axis=axis, C_nb9=C9 if matrices else _Later((h, pt, rl)))
     return LinePass(geometry=geom, moment_sums=M, start_sum=np.array(H).reshape(3, 3),
                     balance=(int(n_past), past_hi, past_lo, int(n_port), side, math.sqrt(off2)))
 
