@@ -19,6 +19,16 @@ DEG = 1e-9          # degrees: the angles and their sigmas
 REL = 1e-9          # the other parameters and sigmas, relative
 
 
+def _traced_peak(run, *args) -> int:
+    """The peak of the memory traced (bytes) while ``run(*args)`` runs."""
+    tracemalloc.start()
+    try:
+        run(*args)
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
 def _same(a, b) -> None:
     for k in a.parameters:
         tol = DEG if k.endswith("_deg") else REL * max(1.0, abs(a.parameters[k]))
@@ -100,12 +110,7 @@ def test_memory_does_not_grow_with_fixes_times_unknowns():
     survey = simulate_survey(sc, rng).survey
     n = len(survey)
     est = LsqCalibrator(range_scale=True, lever_arm=True, chunk_size=2000)
-    tracemalloc.start()
-    try:
-        est.fit(survey, sc.transponder_n, sc.lever_arm_b)
-        _, peak = tracemalloc.get_traced_memory()
-    finally:
-        tracemalloc.stop()
+    peak = _traced_peak(est.fit, survey, sc.transponder_n, sc.lever_arm_b)
     assert est.result_.rejected["total"] > 0
     assert peak / n < 450, peak / n
 
@@ -221,12 +226,7 @@ def test_fit_keeps_few_bytes_a_fix():
     for lines in (6, 12):
         sc, survey = _fixes(lines, 4200.0)
         est = LsqCalibrator(chunk_size=2000)
-        tracemalloc.start()
-        try:
-            est.fit(survey, sc.transponder_n, sc.lever_arm_b)
-            _, peak = tracemalloc.get_traced_memory()
-        finally:
-            tracemalloc.stop()
+        peak = _traced_peak(est.fit, survey, sc.transponder_n, sc.lever_arm_b)
         assert est.result_.rejected["total"] > 0.005 * len(survey)
         peaks.append(peak)
         sizes.append(len(survey))
