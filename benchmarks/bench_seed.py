@@ -6,12 +6,13 @@ Prints, measured in one run: fixes per second for reading the Parquet survey tab
 estimating (course fit, corrections, moments, iterations), and the estimator's time as a
 ratio of one vectorised pass over all the fix arrays (a bound no estimator beats: each
 of the ten fix arrays read once and added into one accumulator), then where the
-estimator's time goes (the same public steps SeedEstimator.fit runs, timed one by one),
-and the same for the numpy path (the compiled loops of correct/_linepass.c switched off,
-as where they were not built), alternated round by round with the compiled one (and with
-the compiled one storing every fix's matrices, matrices=True, as before the fit stopped
-keeping them). Wall and
-CPU (process) time, best of the rounds.
+estimator's time goes (the same public steps SeedEstimator.fit runs, timed one by one).
+The estimator and the pass are alternated round by round, by themselves; then, in rounds of
+their own, the numpy path (the compiled loops of correct/_linepass.c switched off, as where
+they were not built) and the compiled one storing every fix's matrices (matrices=True, as
+before the fit stopped keeping them), alternated: the numpy path's BLAS threads go on
+spinning after it and would slow whatever ran next. Wall and CPU (process) time, best of
+the rounds.
 Goals: at least 2 million fixes per second for the estimator on a 2-core machine, and the
 estimator within 10 times one pass (issue 14).
 """
@@ -105,11 +106,15 @@ def main() -> None:
         finally:
             seed.line_pass = lean
     runs: dict[str, list] = {"compiled": [], "stored": [], "numpy": [], "pass": []}
-    for _ in range(a.repeat):          # alternated, so that a change in the machine's load hits both
+    # first the estimator against one pass alone, alternated, so that a change in the machine's
+    # load hits both; the comparisons after, in rounds of their own: the numpy path's BLAS
+    # threads go on spinning after a product and would slow (and be counted against) whatever
+    # runs next
+    for _ in range(a.repeat):
         runs["pass"].append(min(clocked(one_pass)[:2] for _ in range(5)))
-        if course.compiled_available():
-            runs["compiled"].append(clocked(fit)[:2])
-            runs["stored"].append(clocked(fit_stored)[:2])
+        runs["compiled" if course.compiled_available() else "numpy"].append(clocked(fit)[:2])
+    for _ in range(a.repeat if course.compiled_available() else 0):
+        runs["stored"].append(clocked(fit_stored)[:2])
         with numpy_path():
             runs["numpy"].append(clocked(fit)[:2])
     best = {k: (min(w for w, _ in v), min(c for _, c in v)) for k, v in runs.items() if v}

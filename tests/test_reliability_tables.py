@@ -17,7 +17,7 @@ from usblcal._text import printable, quoted, shown_list
 from usblcal.cli import main
 from usblcal.read import read_pings, read_survey, read_svp, write_pings, write_survey
 from usblcal.read._table import MAX_EXAMPLES, MAX_PROBLEMS
-from usblcal.read.survey import SurveyError, survey_from_frame
+from usblcal.read.survey import SurveyError, _run_starts, survey_from_frame
 from usblcal.simulate import seed_trial, simulate_survey
 
 T = "163780.57,2489603.35,-297.09"
@@ -484,6 +484,24 @@ def test_line_groups_follow_an_edit_in_place(sim):
     n1 = len(s.line_indices()["L1"])
     s.line[:5] = "X"
     assert len(s.line_indices()["L1"]) == n1 - 5 and list(s.line_indices()["X"]) == [0, 1, 2, 3, 4]
+
+
+@pytest.mark.parametrize("width", [1, 2, 3, 4, 8])
+def test_line_runs_by_raw_code_points_equal_string_comparison(width):
+    """The runs of equal labels found from the labels' raw code points (8 or 4 bytes at a time)
+    are those numpy's string comparison finds: labels that differ only past a NUL, in the last
+    code point, in a code point beyond the BMP, views with a stride, object arrays."""
+    rng = np.random.default_rng(width)
+    alphabet = ["a", "ab", "L1", "L10", "\u00e9x", "a\x00b", "a\x00c", "", "L001", "\U0001F600", "X" * width,
+                "X" * (width - 1) + "Y"]
+    for _ in range(200):
+        lab = np.array([alphabet[i] for i in rng.integers(0, len(alphabet), size=int(rng.integers(1, 60)))],
+                       dtype=f"<U{width}")
+        for view in (lab, lab[::2], lab[1:], lab.astype(object)):
+            if len(view) == 0:
+                continue
+            want = np.flatnonzero(np.r_[True, view[1:] != view[:-1]])
+            assert np.array_equal(_run_starts(view), want), view
 
 
 def test_line_groups_are_not_kept_in_meta(sim):

@@ -167,6 +167,23 @@ def _table_format(columns: Mapping[str, str] | None, delimiter: str | None, deci
                        time_format=time_format, angle_units=angle_units, keep_columns=keep_columns)
 
 
+def _run_starts(lab: np.ndarray) -> np.ndarray:
+    """The rows where a run of equal labels begins (the first row always). Fixed-width text
+    (numpy's "U" arrays, NUL-padded to the width) is compared as its raw code points, eight
+    bytes at a time: the same verdict as comparing the strings, a few times faster than
+    numpy's string comparison (tests/test_reliability_tables.py)."""
+    n, size = len(lab), lab.dtype.itemsize
+    if n > 1 and lab.dtype.kind == "U" and lab.flags.c_contiguous and size > 0:
+        word = np.uint64 if size % 8 == 0 else np.uint32
+        raw = lab.view(word).reshape(n, -1)
+        diff = raw[1:, 0] != raw[:-1, 0]
+        for j in range(1, raw.shape[1]):
+            diff |= raw[1:, j] != raw[:-1, j]
+    else:
+        diff = lab[1:] != lab[:-1]
+    return np.flatnonzero(np.r_[True, diff])
+
+
 @dataclass
 class Survey:
     """A validated survey: arrays of one row per fix, grouped by line label.
@@ -228,7 +245,7 @@ class Survey:
         lab = self.line
         if len(lab) == 0:
             return {}
-        starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
+        starts = _run_starts(lab)
         heads = [str(v) for v in lab[starts]]
         cached = self._groups
         if cached is not None and cached[0] is lab and np.array_equal(cached[1], starts) and cached[2] == heads:
