@@ -121,6 +121,21 @@ static inline int whitener(const double *v, double sa, double *u, double *ia) {
     return isfinite(rho) && rho > 0;
 }
 
+/* sum over the m (a multiple of LANES) fixes of a tile of x0 y0 + x1 y1 + x2 y2 + u v, in LANES
+   partial sums added at the end (the order the results are pinned to) */
+static inline double tile_dot(Py_ssize_t m, const double *x0, const double *x1, const double *x2, const double *u,
+                              const double *y0, const double *y1, const double *y2, const double *v) {
+    double acc[LANES] = {0.0};
+    for (Py_ssize_t q = 0; q < m; q += LANES) {
+        for (int l = 0; l < LANES; l++) {
+            acc[l] += x0[q + l] * y0[q + l] + x1[q + l] * y1[q + l] + x2[q + l] * y2[q + l] + u[q + l] * v[q + l];
+        }
+    }
+    double sum = 0.0;
+    for (int l = 0; l < LANES; l++) sum += acc[l];
+    return sum;
+}
+
 static void run(const Job *jb) {
     const double *T = jb->par, *lev = jb->par + 3, s = jb->par[6], *Cbt = jb->par + 7, *G = jb->par + 16;
     const Py_ssize_t N = jb->N, P = jb->P;
@@ -250,31 +265,11 @@ static void run(const Job *jb) {
             }
             for (Py_ssize_t a = 0; a < P; a++) {
                 const double *x0 = tile[3 * a], *x1 = tile[3 * a + 1], *x2 = tile[3 * a + 2], *wu = tile[4 * P + a];
-                for (Py_ssize_t b = a; b < P; b++) {
-                    const double *y0 = tile[3 * b], *y1 = tile[3 * b + 1], *y2 = tile[3 * b + 2], *ub2 = tile[3 * P + b];
-                    double acc[LANES] = {0.0};
-                    for (Py_ssize_t q = 0; q < m; q += LANES) {
-                        for (int l = 0; l < LANES; l++) {
-                            acc[l] += x0[q + l] * y0[q + l] + x1[q + l] * y1[q + l] + x2[q + l] * y2[q + l]
-                                      + wu[q + l] * ub2[q + l];
-                        }
-                    }
-                    double sum = 0.0;
-                    for (int l = 0; l < LANES; l++) sum += acc[l];
-                    A[a * P + b] += sum;
-                }
-                const double *uma = tile[3 * P + a], *e0 = tile[5 * P], *e1 = tile[5 * P + 1], *e2 = tile[5 * P + 2],
-                             *wue = tile[5 * P + 3];
-                double acc[LANES] = {0.0};
-                for (Py_ssize_t q = 0; q < m; q += LANES) {
-                    for (int l = 0; l < LANES; l++) {
-                        acc[l] += x0[q + l] * e0[q + l] + x1[q + l] * e1[q + l] + x2[q + l] * e2[q + l]
-                                  + uma[q + l] * wue[q + l];
-                    }
-                }
-                double sum = 0.0;
-                for (int l = 0; l < LANES; l++) sum += acc[l];
-                g[a] -= sum;
+                for (Py_ssize_t b = a; b < P; b++)
+                    A[a * P + b] += tile_dot(m, x0, x1, x2, wu, tile[3 * b], tile[3 * b + 1], tile[3 * b + 2],
+                                             tile[3 * P + b]);
+                g[a] -= tile_dot(m, x0, x1, x2, tile[3 * P + a], tile[5 * P], tile[5 * P + 1], tile[5 * P + 2],
+                                 tile[5 * P + 3]);
             }
         }
     }

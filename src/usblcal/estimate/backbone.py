@@ -268,30 +268,36 @@ class PriorBlock(ResidualBlock):
 def robust_rho(s: np.ndarray, loss: str, c: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Robust cost rho(s) of squared norms s at threshold c (scipy's conventions), its first
     derivative (the IRLS weight) and its second derivative."""
+    rho, w = _rho_weight(s, loss, c)
     if loss == "linear":
-        return s, np.ones_like(s), np.zeros_like(s)
+        return rho, w, np.zeros_like(s)
     c2 = c * c
     if loss == "huber":
-        big = s > c2
-        rs = np.sqrt(np.where(big, s, c2))
-        return (np.where(big, 2 * c * rs - c2, s), np.where(big, c / rs, 1.0),
-                np.where(big, -0.5 * c / (rs * rs * rs), 0.0))
-    if loss == "cauchy":
-        z = 1.0 + s / c2
-        return c2 * np.log(z), 1.0 / z, -1.0 / (c2 * z * z)
-    raise ValueError(f"loss must be one of {LOSSES}, got {loss!r}")
+        big, rs = _huber_root(s, c2)
+        return rho, w, np.where(big, -0.5 * c / (rs * rs * rs), 0.0)
+    z = 1.0 + s / c2                                    # cauchy
+    return rho, w, -1.0 / (c2 * z * z)
 
 
 def _rho_weight(s: np.ndarray, loss: str, c: float) -> tuple[np.ndarray, np.ndarray]:
-    """The first two of :func:`robust_rho` (the cost and the IRLS weight: the same doubles),
-    for the passes that do not need the second derivative."""
+    """The first two of :func:`robust_rho`, the cost and the IRLS weight, for the passes that
+    do not need the second derivative."""
+    if loss == "linear":
+        return s, np.ones_like(s)
+    c2 = c * c
     if loss == "huber":
-        c2 = c * c
-        big = s > c2
-        rs = np.sqrt(np.where(big, s, c2))
+        big, rs = _huber_root(s, c2)
         return np.where(big, 2 * c * rs - c2, s), np.where(big, c / rs, 1.0)
-    rho, w, _ = robust_rho(s, loss, c)
-    return rho, w
+    if loss == "cauchy":
+        z = 1.0 + s / c2
+        return c2 * np.log(z), 1.0 / z
+    raise ValueError(f"loss must be one of {LOSSES}, got {loss!r}")
+
+
+def _huber_root(s: np.ndarray, c2: float) -> tuple[np.ndarray, np.ndarray]:
+    """(s > c^2, sqrt(max(s, c^2))): where the Huber loss is linear in the norm, and the norm there."""
+    big = s > c2
+    return big, np.sqrt(np.where(big, s, c2))
 
 
 _CHI2_MEDIAN = {1: 0.45493642311957283, 2: 1.3862943611198906, 3: 2.3659738843753377}
@@ -321,14 +327,9 @@ def _spread_in_place(s: np.ndarray, dof: int) -> float:
 
 
 def _median_in_place(a: np.ndarray) -> float:
-    """np.median of the float array ``a`` (NaN if it holds one), partitioning ``a`` itself: the
-    same selection and the same mean of the middle two as numpy's, without its copy."""
-    half = a.size // 2
-    kth = [half] if a.size % 2 else [half - 1, half]
-    a.partition(kth + [a.size - 1])
-    if np.isnan(a[-1]):
-        return float("nan")
-    return float(np.mean(a[kth[0]:half + 1]))
+    """np.median of the float array ``a`` (NaN if it holds one), partitioning ``a`` itself
+    (``overwrite_input``: no copy of all items)."""
+    return float(np.median(a, overwrite_input=True))
 
 
 # --------------------------------------------------------------------------- settings
