@@ -116,6 +116,7 @@ static ALWAYS_INLINE lanes load4(const double *p) {
     memcpy(&x, p, sizeof x);
     return x;
 }
+static ALWAYS_INLINE void store4(double *p, lanes x) { memcpy(p, &x, sizeof x); }
 /* m ? a : b, lane by lane (m: a comparison's lanes, all bits set or none) */
 #define SELECT4(m, a, b) ((lanes)(((lmask)(a) & (m)) | ((lmask)(b) & ~(m))))
 /* sincos_deg of the NL angles at ap: the same operations lane by lane, so the same doubles */
@@ -230,13 +231,34 @@ CLONES static void attitude_loop(Att *A) {
     for (i0 = 0; i0 < n; i0 += NB) {
         const Py_ssize_t i1 = i0 + NB < n ? i0 + NB : n;
         double bsp[3] = {0, 0, 0}, bst = 0.0;
-        double sh[NB], ch[NB], sx[NB], cx[NB], sy[NB], cy[NB], Cb[9][NB], pb[3][NB];
+        double sh[NB], ch[NB], sx[NB], cx[NB], sy[NB], cy[NB], Ct[9][NB], pt[3][NB];
         const Py_ssize_t m = i1 - i0;
+        const int full = m == NB; /* a whole block goes straight into C9 and p3, the last one through Ct, pt */
+        double *restrict Cb[9], *restrict pb[3];
         Py_ssize_t j;
+        for (a = 0; a < 9; a++) Cb[a] = full ? C9 + a * n + i0 : Ct[a];
+        for (a = 0; a < 3; a++) pb[a] = full ? p3 + a * n + i0 : pt[a];
         sincos_block(A->h + i0, i1 - i0, poly_h, sh, ch);
         sincos_block(A->pt + i0, i1 - i0, poly_p, sx, cx);
         sincos_block(A->rl + i0, i1 - i0, poly_r, sy, cy);
-        for (j = 0; j < NB; j++) { /* frames.attitude2C_nb9, its operations in its order */
+        j = 0;
+#if defined(__GNUC__)
+        for (; j < NB; j += NL) { /* frames.attitude2C_nb9, its operations in its order, lane by lane */
+            const lanes vsh = load4(sh + j), vch = load4(ch + j), vsx = load4(sx + j), vcx = load4(cx + j);
+            const lanes vsy = load4(sy + j), vcy = load4(cy + j);
+            const lanes sz = -vsh, sxsy = vsx * vsy, sxcy = vsx * vcy;
+            store4(Cb[0] + j, vch * vcy - sz * sxsy);
+            store4(Cb[1] + j, vsh * vcx);
+            store4(Cb[2] + j, vch * vsy + sz * sxcy);
+            store4(Cb[3] + j, sz * vcy + vch * sxsy);
+            store4(Cb[4] + j, vch * vcx);
+            store4(Cb[5] + j, sz * vsy - vch * sxcy);
+            store4(Cb[6] + j, -(vcx * vsy));
+            store4(Cb[7] + j, vsx);
+            store4(Cb[8] + j, vcx * vcy);
+        }
+#endif
+        for (; j < NB; j++) { /* frames.attitude2C_nb9, its operations in its order */
             const double sz = -sh[j], sxsy = sx[j] * sy[j], sxcy = sx[j] * cy[j];
             Cb[0][j] = ch[j] * cy[j] - sz * sxsy;
             Cb[1][j] = sh[j] * cx[j];
@@ -248,13 +270,23 @@ CLONES static void attitude_loop(Att *A) {
             Cb[7][j] = sx[j];
             Cb[8][j] = cx[j] * cy[j];
         }
-        for (a = 0; a < 9; a++) memcpy(C9 + a * n + i0, Cb[a], (size_t)m * sizeof(double));
+        if (!full)
+            for (a = 0; a < 9; a++) memcpy(C9 + a * n + i0, Cb[a], (size_t)m * sizeof(double));
         for (j = 0; j < m; j++)
             for (a = 0; a < 3; a++) pb[a][j] = A->p[3 * (i0 + j) + a];
         if (lever) /* the transceiver: p + C_nb l */
-            for (a = 0; a < 3; a++)
-                for (j = 0; j < m; j++) pb[a][j] += (l0 * Cb[3 * a][j] + l1 * Cb[3 * a + 1][j]) + l2 * Cb[3 * a + 2][j];
-        for (a = 0; a < 3; a++) memcpy(p3 + a * n + i0, pb[a], (size_t)m * sizeof(double));
+            for (a = 0; a < 3; a++) {
+                double *restrict q = pb[a];
+                const double *restrict c0 = Cb[3 * a], *restrict c1 = Cb[3 * a + 1], *restrict c2 = Cb[3 * a + 2];
+                j = 0;
+#if defined(__GNUC__)
+                for (; j + NL <= m; j += NL)
+                    store4(q + j, load4(q + j) + ((l0 * load4(c0 + j) + l1 * load4(c1 + j)) + l2 * load4(c2 + j)));
+#endif
+                for (; j < m; j++) q[j] += (l0 * c0[j] + l1 * c1[j]) + l2 * c2[j];
+            }
+        if (!full)
+            for (a = 0; a < 3; a++) memcpy(p3 + a * n + i0, pb[a], (size_t)m * sizeof(double));
         if (i0 == 0) p0[0] = pb[0][0], p0[1] = pb[1][0], p0[2] = pb[2][0];
         for (j = 0; j < m; j++) {
             for (a = 0; a < 3; a++) bsp[a] += pb[a][j] - p0[a];
@@ -273,7 +305,27 @@ CLONES static void attitude_loop(Att *A) {
     }
     for (a = 0; a < 3; a++) B[a] = p0[a] + sp[a] / (double)n;
     tm = t0 + st / (double)n;
-    for (i = 0; i < n; i++) { /* centred scatter of the horizontal track, and with time */
+    i = 0;
+#if defined(__GNUC__)
+    { /* centred scatter of the horizontal track, and with time: in NL lanes, then the rest */
+        const lanes zero = {0.0, 0.0, 0.0, 0.0};
+        lanes vxx = zero, vxy = zero, vyy = zero, vxt = zero, vyt = zero;
+        for (; i + NL <= n; i += NL) {
+            const lanes x = load4(p3 + i) - B[0], y = load4(p3 + n + i) - B[1], dt = load4(A->t + i) - tm;
+            vxx += x * x;
+            vxy += x * y;
+            vyy += y * y;
+            vxt += x * dt;
+            vyt += y * dt;
+        }
+        Sxx = (vxx[0] + vxx[1]) + (vxx[2] + vxx[3]);
+        Sxy = (vxy[0] + vxy[1]) + (vxy[2] + vxy[3]);
+        Syy = (vyy[0] + vyy[1]) + (vyy[2] + vyy[3]);
+        Sxt = (vxt[0] + vxt[1]) + (vxt[2] + vxt[3]);
+        Syt = (vyt[0] + vyt[1]) + (vyt[2] + vyt[3]);
+    }
+#endif
+    for (; i < n; i++) { /* centred scatter of the horizontal track, and with time */
         const double x = p3[i] - B[0], y = p3[n + i] - B[1], dt = A->t[i] - tm;
         Sxx += x * x;
         Sxy += x * y;
@@ -414,16 +466,143 @@ typedef struct {
     double out[10]; /* smin, smax, amin, amax, n_past, sT_max, sT_min, n_port, across_sum, max_off2 */
 } Course;
 
+/* the running extremes, counts and sum of course() over the line: NL lanes of partial results
+ * (fixes in groups of NL) and the scalars (the rest), combined at the end (extremes_done);
+ * extremes and counts come out the same in any order, the sum to its last units */
+typedef struct {
+    double smin, smax, amin, amax, sTmax, sTmin, asum, off2;
+    Py_ssize_t npast, nport;
+#if defined(__GNUC__)
+    lanes vsmin, vsmax, vamin, vamax, vsTmax, vsTmin, vasum, voff2;
+    lmask vnpast, vnport; /* minus the counts (a true comparison's lane is -1) */
+#endif
+} Extremes;
+
+static void extremes_init(Extremes *X) {
+    X->smin = X->amin = X->sTmin = INFINITY;
+    X->smax = X->amax = X->sTmax = -INFINITY;
+    X->asum = X->off2 = 0.0;
+    X->npast = X->nport = 0;
+#if defined(__GNUC__)
+    {
+        const lanes inf = {INFINITY, INFINITY, INFINITY, INFINITY}, zero = {0.0, 0.0, 0.0, 0.0};
+        const lmask none = {0, 0, 0, 0};
+        X->vsmin = X->vamin = X->vsTmin = inf;
+        X->vsmax = X->vamax = X->vsTmax = -inf;
+        X->vasum = X->voff2 = zero;
+        X->vnpast = X->vnport = none;
+    }
+#endif
+}
+
+static void extremes_done(Extremes *X) {
+#if defined(__GNUC__)
+    int l;
+    for (l = 0; l < NL; l++) {
+        X->smin = X->vsmin[l] < X->smin ? X->vsmin[l] : X->smin;
+        X->smax = X->vsmax[l] > X->smax ? X->vsmax[l] : X->smax;
+        X->amin = X->vamin[l] < X->amin ? X->vamin[l] : X->amin;
+        X->amax = X->vamax[l] > X->amax ? X->vamax[l] : X->amax;
+        X->sTmax = X->vsTmax[l] > X->sTmax ? X->vsTmax[l] : X->sTmax;
+        X->sTmin = X->vsTmin[l] < X->sTmin ? X->vsTmin[l] : X->sTmin;
+        X->off2 = X->voff2[l] > X->off2 ? X->voff2[l] : X->off2;
+        X->npast -= (Py_ssize_t)X->vnpast[l];
+        X->nport -= (Py_ssize_t)X->vnport[l];
+    }
+    X->asum += (X->vasum[0] + X->vasum[1]) + (X->vasum[2] + X->vasum[3]);
+#else
+    (void)X;
+#endif
+}
+
+/* A's X and Y rows (Rz(theta) of C's X and Y rows c0, c1) of a block's m fixes, as
+ * frames.rot_z_compose9: x = cos c0 - sin c1, y = sin c0 + cos c1 */
+static ALWAYS_INLINE void rot_rows(const double *restrict c0, const double *restrict c1, double cth, double sth,
+                                   int m, double *restrict x, double *restrict y) {
+    int j = 0;
+#if defined(__GNUC__)
+    for (; j + NL <= m; j += NL) {
+        const lanes a = load4(c0 + j), b = load4(c1 + j);
+        store4(x + j, cth * a - sth * b);
+        store4(y + j, sth * a + cth * b);
+    }
+#endif
+    for (; j < m; j++) {
+        x[j] = cth * c0[j] - sth * c1[j];
+        y[j] = sth * c0[j] + cth * c1[j];
+    }
+}
+
+/* the cross-track e and the heave w of a block's m fixes (course.line_geometry), and into X
+ * the track's extents along and across its axis and the refraction geometry check's counts,
+ * sum and extremes */
+static ALWAYS_INLINE void track_block(const double *restrict x0, const double *restrict y0, const double *restrict z0,
+                                      const Course *K, int m, double *restrict e, double *restrict w, Extremes *X) {
+    const double B0 = K->B0, B1 = K->B1, zm = K->zm, xc0 = K->xc0, xc1 = K->xc1, u0 = K->u0, u1 = K->u1, mu0 = -K->u0;
+    const double T0 = K->T0, T1 = K->T1, yc0 = K->yc0, yc1 = K->yc1, d = K->d;
+    int j = 0;
+#if defined(__GNUC__)
+    const lanes zero = {0.0, 0.0, 0.0, 0.0};
+    for (; j + NL <= m; j += NL) {
+        const lanes xv = load4(x0 + j), yv = load4(y0 + j), zv = load4(z0 + j);
+        const lanes x = xv - B0, y = yv - B1;
+        lanes ej = x * xc0;
+        ej += y * xc1;
+        store4(e + j, ej);
+        store4(w + j, zv - zm);
+        {
+            const lanes s = x * u0 + y * u1, t = x * u1 + y * mu0; /* the principal axis' extents */
+            const lanes across = -(ej + d);                        /* the refraction geometry check's */
+            const lanes dx = xv - T0, dy = yv - T1;
+            const lanes sT = dx * yc0 + dy * yc1, o2 = dx * dx + dy * dy;
+            X->vsmin = SELECT4(s < X->vsmin, s, X->vsmin);
+            X->vsmax = SELECT4(s > X->vsmax, s, X->vsmax);
+            X->vamin = SELECT4(t < X->vamin, t, X->vamin);
+            X->vamax = SELECT4(t > X->vamax, t, X->vamax);
+            X->vnport += across < zero;
+            X->vasum += across;
+            X->vnpast += sT > zero;
+            X->vsTmax = SELECT4(sT > X->vsTmax, sT, X->vsTmax);
+            X->vsTmin = SELECT4(sT < X->vsTmin, sT, X->vsTmin);
+            X->voff2 = SELECT4(o2 > X->voff2, o2, X->voff2);
+        }
+    }
+#endif
+    for (; j < m; j++) {
+        const double x = x0[j] - B0, y = y0[j] - B1;
+        double ej = x * xc0;
+        ej += y * xc1;
+        e[j] = ej;
+        w[j] = z0[j] - zm;
+        {
+            const double s = x * u0 + y * u1, t = x * u1 + y * mu0;
+            const double across = -(ej + d);
+            const double dx = x0[j] - T0, dy = y0[j] - T1;
+            const double sT = dx * yc0 + dy * yc1, o2 = dx * dx + dy * dy;
+            X->smin = s < X->smin ? s : X->smin;
+            X->smax = s > X->smax ? s : X->smax;
+            X->amin = t < X->amin ? t : X->amin;
+            X->amax = t > X->amax ? t : X->amax;
+            X->nport += across < 0.0;
+            X->asum += across;
+            X->npast += sT > 0.0;
+            X->sTmax = sT > X->sTmax ? sT : X->sTmax;
+            X->sTmin = sT < X->sTmin ? sT : X->sTmin;
+            X->off2 = o2 > X->off2 ? o2 : X->off2;
+        }
+    }
+}
+
 CLONES static void course_loop(Course *K) {
     const Py_ssize_t n = K->n, mid = n / 2;
     const double *C9 = K->C9, *p3 = K->p3, *r = K->r;
     const double cth = K->c, sth = K->s;
-    double smin = INFINITY, smax = -INFINITY, amin = INFINITY, amax = -INFINITY;
-    double sTmax = -INFINITY, sTmin = INFINITY, asum = 0.0, off2 = 0.0;
-    double F[NF][NB], Yc[NY][NB], rT[3][NB], ref[NY], ay[3], Aown[9][NB];
+    double F[NF][NB], Yc[NY][NB], rT[3][NB], ref[NY], ay[3], Aown[6][NB];
     acc_t P[NF][NY + 1];
-    Py_ssize_t npast = 0, nport = 0, i0;
+    Extremes X;
+    Py_ssize_t i0;
     int a, b, k, j;
+    extremes_init(&X);
     if (r) {
         memset(P, 0, sizeof P);
         for (a = 0; a < 3; a++) ay[a] = sth * C9[a * n + mid] + cth * C9[(3 + a) * n + mid]; /* A's Y row */
@@ -433,40 +612,14 @@ CLONES static void course_loop(Course *K) {
         const int m = (int)(i0 + NB < n ? NB : n - i0);
         const double *x0 = p3 + i0, *y0 = p3 + n + i0, *z0 = p3 + 2 * n + i0;
         double *e = K->e + i0, *w = K->w + i0;
-        double *Ab[9]; /* this block's A: into A9, or (A9 not asked for) only in the block's own buffer */
-        for (a = 0; a < 9; a++) Ab[a] = K->A9 ? K->A9 + a * n + i0 : Aown[a];
-        for (a = 0; a < 3; a++) { /* A = Rz(theta) C_nb, as frames.rot_z_compose9 */
-            const double *c0 = C9 + a * n + i0, *c1 = C9 + (3 + a) * n + i0, *c2 = C9 + (6 + a) * n + i0;
-            double *restrict x = Ab[a], *restrict y = Ab[3 + a], *restrict z = Ab[6 + a];
-            for (j = 0; j < m; j++) {
-                x[j] = cth * c0[j] - sth * c1[j];
-                y[j] = sth * c0[j] + cth * c1[j];
-                z[j] = c2[j];
-            }
+        const double *Ab[9]; /* this block's A: in A9, or (A9 not asked for) the block's own buffer */
+        for (a = 0; a < 3; a++) { /* A = Rz(theta) C_nb, as frames.rot_z_compose9 (its Z row is C's) */
+            double *ax = K->A9 ? K->A9 + a * n + i0 : Aown[a], *ay_ = K->A9 ? K->A9 + (3 + a) * n + i0 : Aown[3 + a];
+            rot_rows(C9 + a * n + i0, C9 + (3 + a) * n + i0, cth, sth, m, ax, ay_);
+            Ab[a] = ax, Ab[3 + a] = ay_, Ab[6 + a] = C9 + (6 + a) * n + i0;
+            if (K->A9) memcpy(K->A9 + (6 + a) * n + i0, Ab[6 + a], (size_t)m * sizeof(double));
         }
-        for (j = 0; j < m; j++) { /* the cross-track e and the heave w (course.line_geometry) */
-            double ej = (x0[j] - K->B0) * K->xc0;
-            ej += (y0[j] - K->B1) * K->xc1;
-            e[j] = ej;
-            w[j] = z0[j] - K->zm;
-        }
-        for (j = 0; j < m; j++) {
-            const double x = x0[j] - K->B0, y = y0[j] - K->B1;
-            const double s = x * K->u0 + y * K->u1, t = x * K->u1 + y * -K->u0; /* the principal axis' extents */
-            const double across = -(e[j] + K->d);                              /* the refraction geometry check's */
-            const double dx = x0[j] - K->T0, dy = y0[j] - K->T1;
-            const double sT = dx * K->yc0 + dy * K->yc1, o2 = dx * dx + dy * dy;
-            smin = s < smin ? s : smin;
-            smax = s > smax ? s : smax;
-            amin = t < amin ? t : amin;
-            amax = t > amax ? t : amax;
-            nport += across < 0.0;
-            asum += across;
-            npast += sT > 0.0;
-            sTmax = sT > sTmax ? sT : sTmax;
-            sTmin = sT < sTmin ? sT : sTmin;
-            off2 = o2 > off2 ? o2 : off2;
-        }
+        track_block(x0, y0, z0, K, m, e, w, &X);
         if (!r) continue;
         for (j = 0; j < m; j++)
             for (k = 0; k < 3; k++) rT[k][j] = r[3 * (i0 + j) + k];
@@ -485,9 +638,10 @@ CLONES static void course_loop(Course *K) {
         block_moments(F, Yc, P);
     }
     if (r) moments_out(P, ref, K->M);
-    K->out[0] = smin, K->out[1] = smax, K->out[2] = amin, K->out[3] = amax;
-    K->out[4] = (double)npast, K->out[5] = sTmax, K->out[6] = sTmin, K->out[7] = (double)nport;
-    K->out[8] = asum, K->out[9] = off2;
+    extremes_done(&X);
+    K->out[0] = X.smin, K->out[1] = X.smax, K->out[2] = X.amin, K->out[3] = X.amax;
+    K->out[4] = (double)X.npast, K->out[5] = X.sTmax, K->out[6] = X.sTmin, K->out[7] = (double)X.nport;
+    K->out[8] = X.asum, K->out[9] = X.off2;
 }
 
 /* the moments of a line from its A9 (entry-major), e, w and fixes r (row-major) */

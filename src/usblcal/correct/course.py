@@ -230,12 +230,15 @@ def _f64(a) -> np.ndarray:
 
 def line_pass(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.ndarray, T_n: np.ndarray,
               lever_arm_b: Vector = (0.0, 0.0, 0.0), time: np.ndarray | None = None, r_t: np.ndarray | None = None,
-              kstep: int = 1, matrices: bool = True) -> LinePass:
+              kstep: int = 1, matrices: bool = True, scratch: np.ndarray | None = None) -> LinePass:
     """:func:`line_geometry` through the compiled loops (:func:`compiled_available` must be
     true), and with the fixes r_t (N, 3) in t also the sums the seed estimator takes of them
     (:class:`LinePass`), in two loops over the line's fixes (docs/method.md, Speed).
     ``matrices=False``: the loops do not store the per-fix matrices (18 of the 23 doubles a
-    fix); the geometry's ``C_nb9`` and ``A9`` are made on first read, the same doubles."""
+    fix); the geometry's ``C_nb9`` and ``A9`` are made on first read, the same doubles.
+    ``scratch``: with ``matrices=False``, a contiguous float64 array of at least 9 N doubles the
+    loops may overwrite (the body -> n matrices between the two loops), so that a caller
+    going through many lines allocates it once; None: the loops allocate their own."""
     if _cpass is None:
         raise RuntimeError("the compiled per-fix loops were not built (is a C compiler installed?)")
     heading = np.asarray(heading, dtype=float)
@@ -246,7 +249,12 @@ def line_pass(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.
     r = None if r_t is None else _f64(r_t)
     out = np.empty((23 if matrices else 5) * n)      # the geometry's per-fix arrays, one allocation
     p3, e, w = out[:3 * n].reshape(3, n), out[3 * n:4 * n], out[4 * n:5 * n]
-    C9 = out[5 * n:14 * n].reshape(9, n) if matrices else np.empty((9, n))     # else the loops' scratch
+    if matrices:
+        C9 = out[5 * n:14 * n].reshape(9, n)
+    elif scratch is not None and scratch.dtype == np.float64 and scratch.flags.c_contiguous and scratch.size >= 9 * n:
+        C9 = scratch.reshape(-1)[:9 * n].reshape(9, n)                    # the caller's scratch
+    else:
+        C9 = np.empty((9, n))                                            # the loops' own scratch
     A9 = out[14 * n:].reshape(9, n) if matrices else None
     h, pt, rl = _f64(heading), _f64(pitch), _f64(roll)
     if not matrices:    # the attitude the matrices are made from on first read: a copy (the caller's may change)

@@ -45,7 +45,7 @@ from ..frames import CONVENTION, C_bt2misalignment, attitude2C_nb, misalignment2
 from ..read.survey import Survey, SurveyError
 
 __all__ = ["ROLL_FROM", "LineMoments", "DirectLine", "RefractedLine", "LineResult", "SeedResult", "SeedEstimator",
-           "line_moments", "moments_from_sums", "roll_increment"]
+           "line_moments", "moments_from_sums", "moments_of_sums", "roll_increment"]
 
 log = logging.getLogger(__name__)
 
@@ -80,21 +80,30 @@ class LineMoments:
     n: int
     mean: np.ndarray
     cov: np.ndarray
+    #: the five statistics as quadratic forms u^T Q u (cov X-Y, var Y, cov Z-Y, mean X, mean Z),
+    #: (50, 10): made from ``mean`` and ``cov`` when not given (:func:`_quadratic_forms`)
+    _Q: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
-        # the five statistics as quadratic forms u^T Q u: cov X-Y, var Y, cov Z-Y, mean X, mean Z
-        Q = np.zeros((5, 10, 10))
-        Q[0:3, :, :9] = self.cov
-        Q[3, 9], Q[4, 9] = self.mean[0], self.mean[2]
-        self._Q = Q.reshape(50, 10)
-        self._u = np.ones(10)
+        if self._Q is None:
+            self._Q = _quadratic_forms(self.mean[None], self.cov[None])[0]
 
     def stats(self, C: np.ndarray) -> tuple[float, float, float, float, float]:
         """(mean X, mean Z, dX/dY, dZ/dY, var Y) of the fixes corrected with C = C_bt."""
-        u = self._u
+        u = np.ones(10)
         u[:9] = np.ravel(C)
+        assert self._Q is not None
         cxy, cyy, czy, mx, mz = ((self._Q @ u).reshape(5, 10) @ u).tolist()
         return _slopes(mx, mz, cxy, czy, cyy)
+
+
+def _quadratic_forms(mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """The :class:`LineMoments` quadratic forms (L, 50, 10) of L lines' means (L, 3, 10) and
+    covariances (L, 3, 10, 9)."""
+    Q = np.zeros((len(mean), 5, 10, 10))
+    Q[:, 0:3, :, :9] = cov
+    Q[:, 3, 9], Q[:, 4, 9] = mean[:, 0], mean[:, 2]
+    return Q.reshape(-1, 50, 10)
 
 
 def _slopes(mx: float, mz: float, cxy: float, czy: float, var_y: float) -> tuple[float, float, float, float, float]:
@@ -132,7 +141,7 @@ def line_moments(geom: LineGeometry, r_t: np.ndarray) -> LineMoments:
     mean_y = (F[_FY] @ F[_F1]) / n                                      # means of A_yb r_c
     F[_FY] -= mean_y[:, None]                                           # centred: the product below is n cov
     G = F @ F[20:30].T                                                  # (30, 10): sum F_j (Y_k - mean), sum F_j
-    return _assemble_moments(n, G[:, 9] / n, G[:, :9] / n, mean_y)
+    return _assemble_moments([n], (G[:, 9] / n)[None], (G[:, :9] / n)[None], mean_y[None])[0]
 
 
 def moments_from_sums(n: int, M: np.ndarray) -> LineMoments:
@@ -141,15 +150,24 @@ def moments_from_sums(n: int, M: np.ndarray) -> LineMoments:
     (for the Y features F_j only k >= j: the rest is their symmetric twin) and sum F_j, then
     the 9 reference values ref_k (near the mean of Y_k, so nothing is lost to cancellation:
     cov = sum F_j (Y_k - ref_k) / n - mean F_j (mean Y_k - ref_k))."""
-    G = M[:290].reshape(29, 10)
-    ref = M[290:299]
-    mean_j = G[:, 9] / n
-    mean_y = mean_j[_FY]
-    cov_jy = G[:, :9] / n
-    cov_jy -= np.multiply.outer(mean_j, mean_y - ref)
-    yy = cov_jy[_FY]                           # Y with Y: the loop sums the upper triangle only
-    yy[_BELOW] = yy.T[_BELOW]
-    return _assemble_moments(n, mean_j, cov_jy, mean_y)
+    return moments_of_sums([n], np.asarray(M)[None])[0]
+
+
+def moments_of_sums(ns, M: np.ndarray) -> list[LineMoments]:
+    """:func:`moments_from_sums` of many lines at once: ``ns`` their numbers of fixes, ``M``
+    (L, M_SIZE) their sums, one row a line (the same doubles as one line at a time: every
+    step is taken entry by entry)."""
+    n = np.asarray(ns, dtype=float)
+    L = len(n)
+    G = M[:, :290].reshape(L, 29, 10)
+    ref = M[:, 290:299]
+    mean_j = G[:, :, 9] / n[:, None]
+    mean_y = mean_j[:, _FY]
+    cov_jy = G[:, :, :9] / n[:, None, None]
+    cov_jy -= mean_j[:, :, None] * (mean_y - ref)[:, None, :]
+    yy = cov_jy[:, _FY]                        # Y with Y: the loop sums the upper triangle only
+    yy[:, _BELOW[0], _BELOW[1]] = yy[:, _BELOW[1], _BELOW[0]]
+    return _assemble_moments(ns, mean_j, cov_jy, mean_y)
 
 
 #: the feature rows of :class:`LineMoments`' axes X, Y and Z (features 0-9; 29: none, a zero)
@@ -157,13 +175,16 @@ _AXIS_ROWS = np.array([[*range(0, 9), _FE], [*range(20, 29), 29], [*range(9, 18)
 _BELOW = np.tril_indices(9, -1)
 
 
-def _assemble_moments(n: int, mean_j: np.ndarray, cov_jy: np.ndarray, mean_y: np.ndarray) -> LineMoments:
-    """:class:`LineMoments` from the feature means (the rows of :data:`_FX` ...) and their
-    covariances with the 9 Y features (29 rows or more; a row 29 is not read)."""
-    mean = np.concatenate([mean_j[:29], [0.0]])[_AXIS_ROWS]
-    mean[1, :9] = mean_y
-    cov = np.concatenate([cov_jy[:29], np.zeros((1, 9))])[_AXIS_ROWS]
-    return LineMoments(n=n, mean=mean, cov=cov)
+def _assemble_moments(ns, mean_j: np.ndarray, cov_jy: np.ndarray, mean_y: np.ndarray) -> list[LineMoments]:
+    """:class:`LineMoments` of L lines from their feature means (L, 29 or more: the rows of
+    :data:`_FX` ...) and their covariances with the 9 Y features (L, 29 or more, 9; a row 29
+    is not read), and the means of Y (L, 9)."""
+    L = len(mean_j)
+    mean = np.concatenate([mean_j[:, :29], np.zeros((L, 1))], axis=1)[:, _AXIS_ROWS]
+    mean[:, 1, :9] = mean_y
+    cov = np.concatenate([cov_jy[:, :29], np.zeros((L, 1, 9))], axis=1)[:, _AXIS_ROWS]
+    Q = _quadratic_forms(mean, cov)
+    return [LineMoments(n=int(ns[i]), mean=mean[i], cov=cov[i], _Q=Q[i]) for i in range(L)]
 
 
 class DirectLine:
@@ -224,6 +245,11 @@ class RefractedLine(DirectLine):
         self.rejected = sl.rejected()
         ok = sl.ok
         return np.einsum("nij,nj->ni", self._A[ok], sl.r_t[ok] @ C.T) + self._o[ok]
+
+
+def _length(idx: slice | np.ndarray) -> int:
+    """The number of rows a line selector (:meth:`Survey.line_selectors`) picks."""
+    return len(range(*idx.indices(2**62))) if isinstance(idx, slice) else len(idx)
 
 
 def _C_bt(a: float, b: float, g: float) -> np.ndarray:
@@ -461,12 +487,14 @@ class SeedEstimator:
         selectors = survey.line_selectors()
         passes = {}         # the compiled loops' sums of each line (straight lines only)
         compiled = self.refraction is None and course.compiled_available()
+        # the loops' scratch between their two passes over a line: one for every line
+        scratch = np.empty(9 * max(map(_length, selectors.values()), default=0)) if compiled else None
         for label, idx in selectors.items():
             args = (survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever)
             n = len(survey.time[idx])
             if compiled and n:
                 lp = passes[label] = line_pass(*args, time=survey.time[idx], r_t=survey.r_t[idx],
-                                               kstep=max(1, n // _START_FIXES), matrices=False)
+                                               kstep=max(1, n // _START_FIXES), matrices=False, scratch=scratch)
                 geom = lp.geometry
             else:
                 geom = line_geometry(*args, time=survey.time[idx])
@@ -482,13 +510,15 @@ class SeedEstimator:
             raise ValueError(f"{self.start_note_}; through a sound-velocity profile the face-speed model needs the "
                              f"array's own axes, so the seed's method cannot run from there: use --method lsq, or "
                              f"enter the mounting's nominal rotation and calibrate what is left")
+        moments = {}    # the compiled loops' moments of every line, assembled at once
+        if passes and C0 is None:
+            moments = dict(zip(passes, moments_of_sums([len(geoms[k].cross_track_m) for k in passes],
+                                                       np.array([lp.moment_sums for lp in passes.values()]))))
         for label, idx in selectors.items():
             geom = geoms[label]
             try:
                 if self.refraction is None:
-                    sums = passes[label].moment_sums if label in passes and C0 is None else None
-                    mom = (line_moments(geom, r_t[idx]) if sums is None
-                           else moments_from_sums(len(geom.cross_track_m), sums))
+                    mom = moments[label] if label in moments else line_moments(geom, r_t[idx])
                     results.append(self.fit_line(label, geom, mom))
                     continue
                 C_nb = attitude2C_nb(survey.heading[idx], survey.pitch[idx], survey.roll[idx])
