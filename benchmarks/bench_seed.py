@@ -33,7 +33,7 @@ from usblcal.correct import course  # noqa: E402
 from usblcal.correct.course import line_geometry, line_pass  # noqa: E402
 from usblcal.correct.refraction import geometry_check, geometry_check_of  # noqa: E402
 from usblcal.estimate import seed  # noqa: E402
-from usblcal.estimate.seed import SeedEstimator, line_moments, moments_from_sums  # noqa: E402
+from usblcal.estimate.seed import SeedEstimator, line_moments, moments_of_sums  # noqa: E402
 from usblcal.read.survey import read_survey, write_survey  # noqa: E402
 from usblcal.simulate import LinePlan, Scenario, simulate_survey  # noqa: E402
 
@@ -147,12 +147,14 @@ def main() -> None:
     sel = s.line_selectors()
     if course.compiled_available():
         def passes():
+            scratch = np.empty(9 * max(len(s.time[i]) for i in sel.values()))
             return {k: line_pass(s.p_n[i], s.heading[i], s.pitch[i], s.roll[i], T, lever, time=s.time[i], r_t=s.r_t[i],
-                                 kstep=max(1, len(s.time[i]) // 500), matrices=False) for k, i in sel.items()}
+                                 kstep=max(1, len(s.time[i]) // 500), matrices=False, scratch=scratch)
+                    for k, i in sel.items()}
         t_lp, lps = best_of(passes, a.repeat)
         geoms = {k: lp.geometry for k, lp in lps.items()}
-        t_mom, moms = best_of(lambda: {k: moments_from_sums(len(geoms[k].cross_track_m), lp.moment_sums)
-                                       for k, lp in lps.items()}, a.repeat)
+        ns, sums = [len(g.cross_track_m) for g in geoms.values()], np.array([lp.moment_sums for lp in lps.values()])
+        t_mom, moms = best_of(lambda: dict(zip(lps, moments_of_sums(ns, sums))), a.repeat)
         t_iter, _ = best_of(lambda: [est.fit_line(k, geoms[k], moms[k]) for k in sel], a.repeat)
         t_start, _ = best_of(lambda: est._closed_form(sum(lp.start_sum for lp in lps.values())), a.repeat)
         t_check, _ = best_of(lambda: geometry_check_of({k: lp.balance for k, lp in lps.items()}, geoms), a.repeat)

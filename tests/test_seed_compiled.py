@@ -255,7 +255,7 @@ def test_the_compiled_loops_refuse_wrong_arrays():
     with pytest.raises(ValueError, match="at least one fix"):
         _linepass.attitude(*([np.zeros(0)] * 3), np.zeros((0, 3)), np.zeros(0), None, (0.0, 0.0, 0.0),
                            (0.0, 0.0, 0.0), 1, np.empty((9, 0)), np.empty((3, 0)))
-    assert math.isfinite(_linepass.M_SIZE) and _linepass.M_SIZE == 29 * 10 + 9
+    assert math.isfinite(_linepass.M_SIZE) and _linepass.M_SIZE == 29 + 2 * 9 + 3 * 6 * 6
 
 
 def test_a_line_of_one_fix_goes_through_both_paths_alike(numpy_path):

@@ -8,19 +8,19 @@
  * attitude(): per fix the sines and cosines of heading, pitch and roll (the polynomial of
  *   frames.sincos_deg, operation for operation: the same doubles), the body -> n matrix
  *   (frames.attitude2C_nb9's formulas, entry-major into C9), the transceiver position
- *   p + C_nb l (into p3, (3, N)); the sums for the centroid of the track (about the first
- *   fix, so large grid coordinates lose nothing) and the closed-form start's sum of r g^T
- *   over every k-th fix (g = C_nb^T (T - p) - l, seed.SeedEstimator.start_).
- *   Then, over the stored track, the centred scatter of the horizontal track and its
- *   covariances with time (geometry.principal_axis; Python takes the 2 x 2 eigenvector).
+ *   p + C_nb l (into p3, (3, N)), a copy of the attitude when asked; the sums for the
+ *   centroid of the track (about the first fix, so large grid coordinates lose nothing) and
+ *   the closed-form start's sum of r g^T over every k-th fix (g = C_nb^T (T - p) - l,
+ *   seed.SeedEstimator.start_). Then, over the stored track, the centred scatter of the
+ *   horizontal track and its covariances with time (geometry.principal_axis; Python takes
+ *   the 2 x 2 eigenvector).
  * course(): given the course, per fix the body -> course matrix A = Rz(theta) C_nb (into
- *   A9, or with A9 None only block by block, for the moments), the cross-track e and heave w, the extents of the track along and across its axis,
- *   the refraction geometry check's counts, sums and extremes, and the seed's moments: the
- *   sums of the 29 features (X block A_x. (x) r, Z block, e, w, Y block) and of their
- *   products with the 9 Y features less a reference (the Y features of the mean fix turned
- *   by the middle fix's matrix: near their mean, so the sums are as good as centred ones;
- *   of Y with Y only the upper triangle; Python takes the covariances from them,
- *   seed.moments_from_sums).
+ *   A9, or with A9 None only block by block, for the moments), the cross-track e and heave
+ *   w, the extents of the track along and across its axis, the refraction geometry check's
+ *   counts, sums and extremes, and the seed's moments: the sums of the 29 features (X block
+ *   A_x. (x) r, Z block, e, w, Y block), of e and w times the Y features, and of the pair
+ *   products that give the symmetric part of the second moments (see "moments" below;
+ *   Python takes the covariances from them, seed.moments_of_sums).
  * moments(): the moments alone, from a line's stored A9, e, w and its fixes.
  * stats(): the iterations' five quadratic forms of the moments at one misalignment.
  *
@@ -35,10 +35,7 @@
 #include <string.h>
 
 #define NB 64      /* fixes per block */
-#define NF 29      /* features: X 0-8, Z 9-17, e 18, w 19, Y 20-28 */
-#define NY 9       /* Y features (the products are taken with these) */
 #define NL 4       /* lanes of the accumulators (independent partial sums, vectorisable) */
-#define M_SIZE (NF * (NY + 1) + NY) /* moments out: NF rows of (9 products, 1 sum), then the reference */
 
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
 /* the same code compiled twice, for the machine's wide vectors when it has them: the lanes
@@ -119,20 +116,45 @@ static ALWAYS_INLINE lanes load4(const double *p) {
 static ALWAYS_INLINE void store4(double *p, lanes x) { memcpy(p, &x, sizeof x); }
 /* m ? a : b, lane by lane (m: a comparison's lanes, all bits set or none) */
 #define SELECT4(m, a, b) ((lanes)(((lmask)(a) & (m)) | ((lmask)(b) & ~(m))))
-/* sincos_deg of the NL angles at ap: the same operations lane by lane, so the same doubles */
+typedef unsigned long long umask __attribute__((vector_size(NL * sizeof(double))));
+/* sincos_deg of the NL angles at ap: the same operations lane by lane, so the same doubles.
+ * The quadrant q = k mod 4 is read off the rounding's bits: a * (1/90) + ROUND holds
+ * 2^51 + k in its fraction field, so its two lowest bits are k mod 4 (for any sign of k).
+ * (sin, cos) = (s, c), (c, -s), (-s, -c), (-c, s) for q = 0 .. 3: where the NL angles share
+ * one quadrant (pitch and roll, and mostly a line's heading) it is taken as a whole; else
+ * lane by lane, the swap by a mask and the signs by their bit. */
 static ALWAYS_INLINE void sincos4(const double *ap, lanes *s_out, lanes *c_out) {
     const lanes a = load4(ap);
-    lanes k, r, z, p, c, q, m, sa, ca;
+    const lanes kr = a * (1.0 / 90.0) + ROUND;
+    const umask q = (umask)kr & 3;
+    lanes k, r, z, p, c;
     int l;
-    SIN_REDUCED(a, k, r, z, p);
+    k = kr - ROUND;
+    r = k * -90.0;
+    r += a;
+    r *= M_PI / 180.0;
+    z = r * r;
+    p = z * S5;
+    p += S4, p *= z, p += S3, p *= z, p += S2, p *= z, p += S1, p *= z, p += S0, p *= z;
+    p *= r;
+    p += r;
     c = 1.0 - p * p;
     for (l = 0; l < NL; l++) c[l] = sqrt(c[l]);
-    m = ((k * 0.25 - 0.375) + ROUND) - ROUND; /* floor(k / 4) for whole k */
-    q = k - 4.0 * m;                          /* k mod 4: 0, 1, 2, 3 */
-    sa = SELECT4((q == 1.0) | (q == 3.0), c, p);
-    ca = SELECT4((q == 1.0) | (q == 3.0), p, c);
-    *s_out = SELECT4(q >= 2.0, -sa, sa);
-    *c_out = SELECT4((q == 1.0) | (q == 2.0), -ca, ca);
+    if (q[0] == q[1] && q[0] == q[2] && q[0] == q[3]) {
+        switch (q[0]) {
+        case 0: *s_out = p, *c_out = c; return;
+        case 1: *s_out = c, *c_out = -p; return;
+        case 2: *s_out = -p, *c_out = -c; return;
+        default: *s_out = -c, *c_out = p; return;
+        }
+    }
+    {
+        const lmask odd = -(lmask)(q & 1); /* all bits set where q is odd */
+        const umask s_sign = (q & 2) << 62, c_sign = ((q ^ (q >> 1)) & 1) << 63;
+        const lanes sa = SELECT4(odd, c, p), ca = SELECT4(odd, p, c);
+        *s_out = (lanes)((umask)sa ^ s_sign);
+        *c_out = (lanes)((umask)ca ^ c_sign);
+    }
 }
 #endif
 
@@ -213,7 +235,7 @@ static PyObject *tuple_of(const double *v, int k) {
 
 typedef struct {
     const double *h, *pt, *rl, *p, *t, *r; /* heading, pitch, roll (N); p_n, r_t (N, 3); time (N) */
-    double *C9, *p3;                       /* out: (9, N), (3, N) */
+    double *C9, *p3, *keep;                /* out: (9, N), (3, N); a copy of heading, pitch, roll (3, N) or NULL */
     double lever[3], T[3];
     Py_ssize_t n, kstep;
     double out[17]; /* B (3), Sxx, Sxy, Syy, Sxt, Syt, H (9, row-major: sum r_a g_b) */
@@ -241,6 +263,11 @@ CLONES static void attitude_loop(Att *A) {
         sincos_block(A->h + i0, i1 - i0, poly_h, sh, ch);
         sincos_block(A->pt + i0, i1 - i0, poly_p, sx, cx);
         sincos_block(A->rl + i0, i1 - i0, poly_r, sy, cy);
+        if (A->keep) {
+            memcpy(A->keep + i0, A->h + i0, (size_t)m * sizeof(double));
+            memcpy(A->keep + n + i0, A->pt + i0, (size_t)m * sizeof(double));
+            memcpy(A->keep + 2 * n + i0, A->rl + i0, (size_t)m * sizeof(double));
+        }
         j = 0;
 #if defined(__GNUC__)
         for (; j < NB; j += NL) { /* frames.attitude2C_nb9, its operations in its order, lane by lane */
@@ -339,13 +366,14 @@ CLONES static void attitude_loop(Att *A) {
 }
 
 static PyObject *attitude(PyObject *self, PyObject *args) {
-    PyObject *oh, *opt, *orl, *op, *ot, *orr, *oC9, *op3;
+    PyObject *oh, *opt, *orl, *op, *ot, *orr, *oC9, *op3, *okeep = Py_None;
     Att A;
     Bufs B = {.n = 0};
     (void)self;
     A.r = NULL;
-    if (!PyArg_ParseTuple(args, "OOOOOO(ddd)(ddd)nOO", &oh, &opt, &orl, &op, &ot, &orr, &A.lever[0], &A.lever[1],
-                          &A.lever[2], &A.T[0], &A.T[1], &A.T[2], &A.kstep, &oC9, &op3))
+    A.keep = NULL;
+    if (!PyArg_ParseTuple(args, "OOOOOO(ddd)(ddd)nOO|O", &oh, &opt, &orl, &op, &ot, &orr, &A.lever[0], &A.lever[1],
+                          &A.lever[2], &A.T[0], &A.T[1], &A.T[2], &A.kstep, &oC9, &op3, &okeep))
         return NULL;
     if (PyObject_GetBuffer(oh, &B.b[0], PyBUF_C_CONTIGUOUS) < 0) return NULL;
     A.n = B.b[0].len / 8;
@@ -357,7 +385,8 @@ static PyObject *attitude(PyObject *self, PyObject *args) {
     if (!(A.h = get(&B, oh, A.n, 0, "heading")) || !(A.pt = get(&B, opt, A.n, 0, "pitch")) ||
         !(A.rl = get(&B, orl, A.n, 0, "roll")) || !(A.p = get(&B, op, 3 * A.n, 0, "p_n")) ||
         !(A.t = get(&B, ot, A.n, 0, "time")) || (orr != Py_None && !(A.r = get(&B, orr, 3 * A.n, 0, "r_t"))) ||
-        !(A.C9 = get(&B, oC9, 9 * A.n, 1, "C9")) || !(A.p3 = get(&B, op3, 3 * A.n, 1, "p3"))) {
+        !(A.C9 = get(&B, oC9, 9 * A.n, 1, "C9")) || !(A.p3 = get(&B, op3, 3 * A.n, 1, "p3")) ||
+        (okeep != Py_None && !(A.keep = get(&B, okeep, 3 * A.n, 1, "attitude copy")))) {
         release(&B);
         return NULL;
     }
@@ -368,94 +397,148 @@ static PyObject *attitude(PyObject *self, PyObject *args) {
 
 /* ---------------------------------------------------------------- moments */
 
-/* the sums of one block's features F (NF x NB, zero past the block's fixes) and of their
- * products with Yc (the Y features less the reference), into the lane accumulators P:
- * lane l of P[j][k] sums the fixes i = l (mod NL) (P[j][NY]: the sums of F_j) */
+/* Of a line, with A_x, A_y, A_z the rows of a fix's body -> course matrix, r its fix, e and w
+ * its offsets (sums over the line's fixes):
+ *   the 29 feature sums: X_bk = A_x[b] r_k (entry 3 b + k), Z_bk, e, w, Y_bk (NS, in that order);
+ *   e Y_bk and w Y_bk (9 each);
+ *   for each pair p = {b, b'} (b <= b', PAIRS) and q = {k, k'}: with r_k r_k' and
+ *     X with Y: A_x[b] A_y[b'] + A_x[b'] A_y[b] (b < b'), A_x[b] A_y[b] (b = b');
+ *     Y with Y: A_y[b] A_y[b'];  Z with Y: as X with Y;
+ *   the sum of their product (U, 3 x 6 x 6).
+ * The second moments an iteration needs are symmetric forms in the entries of C_bt: the sum of
+ * X Y is sum over (b, k), (b', k') of A_x[b] A_y[b'] r_k r_k' C_bk C_b'k', and only the part of
+ * its kernel symmetric in (b, k) <-> (b', k') counts, which depends on the pairs {b, b'} and
+ * {k, k'} alone: 36 sums for each of X Y, Y Y and Z Y instead of 81, 45 and 81 (Python makes
+ * the covariances of them, seed.moments_of_sums). */
+#define NS 29    /* feature sums */
+#define NPAIR 6  /* unordered pairs of 0..2: 00 01 02 11 12 22 */
+#define NU (3 * NPAIR) /* pair rows: X with Y, Y with Y, Z with Y */
+#define M_SIZE (NS + 18 + NU * NPAIR) /* moments out: sums, e Y and w Y, U */
+
+static const int PAIRS[NPAIR][2] = {{0, 0}, {0, 1}, {0, 2}, {1, 1}, {1, 2}, {2, 2}};
+
 #if defined(__GNUC__)
-typedef lanes acc_t; /* acc_t P[NF][NY + 1]: lane l is P[j][k][l] */
-/* row j of the block's sums, the products with the Y features k0 .. NY - 1 only */
-static ALWAYS_INLINE void block_row(const double *f, double Yc[NY][NB], acc_t *P, const int k0) {
-    lanes acc[NY + 1];
-    int k, i;
-#pragma GCC unroll 10
-    for (k = k0; k <= NY; k++) acc[k] = P[k];
-    for (i = 0; i < NB; i += NL) {
-        const lanes x = load4(f + i);
-#pragma GCC unroll 9
-        for (k = k0; k < NY; k++) acc[k] += x * load4(&Yc[k][i]);
-        acc[NY] += x;
-    }
-#pragma GCC unroll 10
-    for (k = k0; k <= NY; k++) P[k] = acc[k];
-}
-static ALWAYS_INLINE void block_moments(double F[NF][NB], double Yc[NY][NB], acc_t P[NF][NY + 1]) {
-    int j;
-    for (j = 0; j < 20; j++) block_row(F[j], Yc, P[j], 0);
-    /* Y with Y: the upper triangle (the covariances are symmetric; Python fills the rest) */
-    block_row(F[20], Yc, P[20], 0);
-    block_row(F[21], Yc, P[21], 1);
-    block_row(F[22], Yc, P[22], 2);
-    block_row(F[23], Yc, P[23], 3);
-    block_row(F[24], Yc, P[24], 4);
-    block_row(F[25], Yc, P[25], 5);
-    block_row(F[26], Yc, P[26], 6);
-    block_row(F[27], Yc, P[27], 7);
-    block_row(F[28], Yc, P[28], 8);
-}
+typedef lanes acc_t; /* lane l sums the fixes i = l (mod NL) */
 #else
 typedef double acc_t[NL];
-static ALWAYS_INLINE void block_moments(double F[NF][NB], double Yc[NY][NB], acc_t P[NF][NY + 1]) {
-    int j, k, l, i;
-    for (j = 0; j < NF; j++)
-        for (i = 0; i < NB; i += NL)
-            for (l = 0; l < NL; l++) {
-                const double f = F[j][i + l];
-                for (k = j < 20 ? 0 : j - 20; k < NY; k++) P[j][k][l] += f * Yc[k][i + l];
-                P[j][NY][l] += f;
-            }
-}
 #endif
 
-/* the features of fix i (A9 entry-major, r row-major) into column c of the block */
-static ALWAYS_INLINE void features(double F[NF][NB], double Yc[NY][NB], const double *A, const double *r, double e,
-                            double w, const double *ref, int c) {
-    int b, k;
-    for (b = 0; b < 3; b++)
-        for (k = 0; k < 3; k++) {
-            F[3 * b + k][c] = A[b] * r[k];
-            F[9 + 3 * b + k][c] = A[6 + b] * r[k];
-            F[20 + 3 * b + k][c] = A[3 + b] * r[k];
-            Yc[3 * b + k][c] = F[20 + 3 * b + k][c] - ref[3 * b + k];
-        }
-    F[18][c] = e;
-    F[19][c] = w;
-}
+typedef struct {
+    acc_t s[NS], ey[9], wy[9], u[NU][NPAIR];
+} Acc;
 
-static void moments_out(acc_t P[NF][NY + 1], const double *ref, double *M) {
-    int j, k;
-    for (j = 0; j < NF; j++)
-        for (k = 0; k <= NY; k++) M[j * (NY + 1) + k] = (P[j][k][0] + P[j][k][1]) + (P[j][k][2] + P[j][k][3]);
-    for (k = 0; k < NY; k++) M[NF * (NY + 1) + k] = ref[k];
-}
-
-/* the reference of the Y features: the mean fix r (row-major) turned by the middle fix's Y row ay */
-static void reference(const double *ay, Py_ssize_t n, const double *r, double *ref) {
-    double rm[3] = {0, 0, 0};
-    Py_ssize_t i;
-    int b, k;
-    for (i = 0; i < n; i++)
-        for (k = 0; k < 3; k++) rm[k] += r[3 * i + k];
-    for (b = 0; b < 3; b++)
-        for (k = 0; k < 3; k++) ref[3 * b + k] = ay[b] * (rm[k] / (double)n);
-}
-
-/* the tail of a block (columns m .. NB - 1): zeros add nothing */
-static ALWAYS_INLINE void block_tail(double F[NF][NB], double Yc[NY][NB], int m) {
-    int a, c;
-    for (c = m; c < NB; c++) {
-        for (a = 0; a < NF; a++) F[a][c] = 0.0;
-        for (a = 0; a < NY; a++) Yc[a][c] = 0.0;
+/* one block of NB fixes (zeros past the line's end: they add nothing) into the sums P. A: the
+ * block's rows A_x (0-2), A_y (3-5), A_z (6-8), NB long each; rT, e, w: the fixes, offsets */
+static ALWAYS_INLINE void block_moments(const double *const A[9], double rT[3][NB], const double *e,
+                                        const double *w, Acc *P) {
+    double U[NU][NB], RR[NPAIR][NB];
+    int b, k, p, q, i;
+    for (p = 0; p < NPAIR; p++) { /* the pair rows */
+        const int b0 = PAIRS[p][0], b1 = PAIRS[p][1];
+        const double *restrict x0 = A[b0], *restrict x1 = A[b1], *restrict y0 = A[3 + b0], *restrict y1 = A[3 + b1];
+        const double *restrict z0 = A[6 + b0], *restrict z1 = A[6 + b1];
+        const double *restrict r0 = rT[b0], *restrict r1 = rT[b1];
+        if (b0 == b1)
+            for (i = 0; i < NB; i++) U[p][i] = x0[i] * y0[i], U[12 + p][i] = z0[i] * y0[i];
+        else
+            for (i = 0; i < NB; i++)
+                U[p][i] = x0[i] * y1[i] + x1[i] * y0[i], U[12 + p][i] = z0[i] * y1[i] + z1[i] * y0[i];
+        for (i = 0; i < NB; i++) U[6 + p][i] = y0[i] * y1[i], RR[p][i] = r0[i] * r1[i];
     }
+#if defined(__GNUC__)
+    for (b = 0; b < 3; b++) /* the feature sums, e Y and w Y */
+        for (k = 0; k < 3; k++) {
+            const int j = 3 * b + k;
+            lanes sx = P->s[j], sz = P->s[9 + j], sy = P->s[20 + j], ey = P->ey[j], wy = P->wy[j];
+            for (i = 0; i < NB; i += NL) {
+                const lanes rk = load4(rT[k] + i), y = load4(A[3 + b] + i) * rk;
+                sx += load4(A[b] + i) * rk;
+                sz += load4(A[6 + b] + i) * rk;
+                sy += y;
+                ey += load4(e + i) * y;
+                wy += load4(w + i) * y;
+            }
+            P->s[j] = sx, P->s[9 + j] = sz, P->s[20 + j] = sy, P->ey[j] = ey, P->wy[j] = wy;
+        }
+    {
+        lanes se = P->s[18], sw = P->s[19];
+        for (i = 0; i < NB; i += NL) se += load4(e + i), sw += load4(w + i);
+        P->s[18] = se, P->s[19] = sw;
+    }
+    for (p = 0; p < NU; p += 2) { /* U: two pair rows at a time with the six r r rows */
+        lanes a0[NPAIR], a1[NPAIR];
+#pragma GCC unroll 6
+        for (q = 0; q < NPAIR; q++) a0[q] = P->u[p][q], a1[q] = P->u[p + 1][q];
+        for (i = 0; i < NB; i += NL) {
+            const lanes f0 = load4(U[p] + i), f1 = load4(U[p + 1] + i);
+#pragma GCC unroll 6
+            for (q = 0; q < NPAIR; q++) {
+                const lanes rr = load4(RR[q] + i);
+                a0[q] += f0 * rr;
+                a1[q] += f1 * rr;
+            }
+        }
+#pragma GCC unroll 6
+        for (q = 0; q < NPAIR; q++) P->u[p][q] = a0[q], P->u[p + 1][q] = a1[q];
+    }
+#else
+    for (i = 0; i < NB; i++) {
+        const int l = i % NL;
+        for (b = 0; b < 3; b++)
+            for (k = 0; k < 3; k++) {
+                const int j = 3 * b + k;
+                const double y = A[3 + b][i] * rT[k][i];
+                P->s[j][l] += A[b][i] * rT[k][i];
+                P->s[9 + j][l] += A[6 + b][i] * rT[k][i];
+                P->s[20 + j][l] += y;
+                P->ey[j][l] += e[i] * y;
+                P->wy[j][l] += w[i] * y;
+            }
+        P->s[18][l] += e[i];
+        P->s[19][l] += w[i];
+        for (p = 0; p < NU; p++)
+            for (q = 0; q < NPAIR; q++) P->u[p][q][l] += U[p][i] * RR[q][i];
+    }
+#endif
+}
+
+/* the lanes of every sum added, into M (M_SIZE) */
+static void moments_out(const Acc *P, double *M) {
+    const acc_t *v = (const acc_t *)P;
+    int j;
+    for (j = 0; j < M_SIZE; j++) M[j] = (v[j][0] + v[j][1]) + (v[j][2] + v[j][3]);
+}
+
+/* the block's rows src[0..9) (m of NB fixes) as moments() reads them: where the block is
+ * whole, the rows themselves; else copies with zeros past m, in own */
+static ALWAYS_INLINE void block_rows(const double *const src[9], int m, double own[9][NB], const double *rows[9]) {
+    int a;
+    for (a = 0; a < 9; a++) {
+        if (m == NB) {
+            rows[a] = src[a];
+            continue;
+        }
+        memcpy(own[a], src[a], (size_t)m * sizeof(double));
+        memset(own[a] + m, 0, (size_t)(NB - m) * sizeof(double));
+        rows[a] = own[a];
+    }
+}
+
+/* the block's fixes r (row-major, m of them) into rT (3 x NB), with zeros past m */
+static ALWAYS_INLINE void fixes_block(const double *r, int m, double rT[3][NB]) {
+    int j, k;
+    for (j = 0; j < m; j++)
+        for (k = 0; k < 3; k++) rT[k][j] = r[3 * j + k];
+    for (k = 0; k < 3; k++)
+        for (j = m; j < NB; j++) rT[k][j] = 0.0;
+}
+
+/* e and w of a block (m fixes) with zeros past m: the rows themselves where the block is whole */
+static ALWAYS_INLINE const double *offsets_block(const double *v, int m, double own[NB]) {
+    if (m == NB) return v;
+    memcpy(own, v, (size_t)m * sizeof(double));
+    memset(own + m, 0, (size_t)(NB - m) * sizeof(double));
+    return own;
 }
 
 typedef struct {
@@ -594,25 +677,21 @@ static ALWAYS_INLINE void track_block(const double *restrict x0, const double *r
 }
 
 CLONES static void course_loop(Course *K) {
-    const Py_ssize_t n = K->n, mid = n / 2;
+    const Py_ssize_t n = K->n;
     const double *C9 = K->C9, *p3 = K->p3, *r = K->r;
     const double cth = K->c, sth = K->s;
-    double F[NF][NB], Yc[NY][NB], rT[3][NB], ref[NY], ay[3], Aown[6][NB];
-    acc_t P[NF][NY + 1];
+    double rT[3][NB], Aown[6][NB], pad[9][NB], eo[NB], wo[NB];
+    Acc P;
     Extremes X;
     Py_ssize_t i0;
-    int a, b, k, j;
+    int a;
     extremes_init(&X);
-    if (r) {
-        memset(P, 0, sizeof P);
-        for (a = 0; a < 3; a++) ay[a] = sth * C9[a * n + mid] + cth * C9[(3 + a) * n + mid]; /* A's Y row */
-        reference(ay, n, r, ref);
-    }
+    memset(&P, 0, sizeof P);
     for (i0 = 0; i0 < n; i0 += NB) {
         const int m = (int)(i0 + NB < n ? NB : n - i0);
         const double *x0 = p3 + i0, *y0 = p3 + n + i0, *z0 = p3 + 2 * n + i0;
         double *e = K->e + i0, *w = K->w + i0;
-        const double *Ab[9]; /* this block's A: in A9, or (A9 not asked for) the block's own buffer */
+        const double *Ab[9], *rows[9]; /* this block's A: in A9, or (A9 not asked for) the block's own buffer */
         for (a = 0; a < 3; a++) { /* A = Rz(theta) C_nb, as frames.rot_z_compose9 (its Z row is C's) */
             double *ax = K->A9 ? K->A9 + a * n + i0 : Aown[a], *ay_ = K->A9 ? K->A9 + (3 + a) * n + i0 : Aown[3 + a];
             rot_rows(C9 + a * n + i0, C9 + (3 + a) * n + i0, cth, sth, m, ax, ay_);
@@ -621,23 +700,11 @@ CLONES static void course_loop(Course *K) {
         }
         track_block(x0, y0, z0, K, m, e, w, &X);
         if (!r) continue;
-        for (j = 0; j < m; j++)
-            for (k = 0; k < 3; k++) rT[k][j] = r[3 * (i0 + j) + k];
-        for (b = 0; b < 3; b++) /* the features: X block A_xb r_k, Z block, Y block (and Y - ref) */
-            for (k = 0; k < 3; k++) {
-                const double *restrict ax = Ab[b], *restrict az = Ab[6 + b], *restrict ay_ = Ab[3 + b];
-                for (j = 0; j < m; j++) {
-                    F[3 * b + k][j] = ax[j] * rT[k][j];
-                    F[9 + 3 * b + k][j] = az[j] * rT[k][j];
-                    F[20 + 3 * b + k][j] = ay_[j] * rT[k][j];
-                    Yc[3 * b + k][j] = F[20 + 3 * b + k][j] - ref[3 * b + k];
-                }
-            }
-        for (j = 0; j < m; j++) F[18][j] = e[j], F[19][j] = w[j];
-        block_tail(F, Yc, m); /* zeros past the line's end add nothing */
-        block_moments(F, Yc, P);
+        fixes_block(r + 3 * i0, m, rT);
+        block_rows(Ab, m, pad, rows);
+        block_moments(rows, rT, offsets_block(e, m, eo), offsets_block(w, m, wo), &P);
     }
-    if (r) moments_out(P, ref, K->M);
+    if (r) moments_out(&P, K->M);
     extremes_done(&X);
     K->out[0] = X.smin, K->out[1] = X.smax, K->out[2] = X.amin, K->out[3] = X.amax;
     K->out[4] = (double)X.npast, K->out[5] = X.sTmax, K->out[6] = X.sTmin, K->out[7] = (double)X.nport;
@@ -647,23 +714,20 @@ CLONES static void course_loop(Course *K) {
 /* the moments of a line from its A9 (entry-major), e, w and fixes r (row-major) */
 CLONES static void moments_loop(const double *A9, const double *e, const double *w, const double *r, Py_ssize_t n,
                                 double *M) {
-    double F[NF][NB], Yc[NY][NB], ref[NY], A[9], ay[3];
-    acc_t P[NF][NY + 1];
-    Py_ssize_t i0, i;
-    int a, c = 0;
-    memset(P, 0, sizeof P);
-    for (a = 0; a < 3; a++) ay[a] = A9[(3 + a) * n + n / 2];
-    reference(ay, n, r, ref);
+    double rT[3][NB], pad[9][NB], eo[NB], wo[NB];
+    Acc P;
+    Py_ssize_t i0;
+    int a;
+    memset(&P, 0, sizeof P);
     for (i0 = 0; i0 < n; i0 += NB) {
-        const Py_ssize_t i1 = i0 + NB < n ? i0 + NB : n;
-        for (i = i0, c = 0; i < i1; i++, c++) {
-            for (a = 0; a < 9; a++) A[a] = A9[a * n + i];
-            features(F, Yc, A, r + 3 * i, e[i], w[i], ref, c);
-        }
-        block_tail(F, Yc, c);
-        block_moments(F, Yc, P);
+        const int m = (int)(i0 + NB < n ? NB : n - i0);
+        const double *src[9], *rows[9];
+        for (a = 0; a < 9; a++) src[a] = A9 + a * n + i0;
+        fixes_block(r + 3 * i0, m, rT);
+        block_rows(src, m, pad, rows);
+        block_moments(rows, rT, offsets_block(e + i0, m, eo), offsets_block(w + i0, m, wo), &P);
     }
-    moments_out(P, ref, M);
+    moments_out(&P, M);
 }
 
 static PyObject *course(PyObject *self, PyObject *args) {
@@ -753,10 +817,11 @@ static PyObject *stats(PyObject *self, PyObject *args) {
 
 static PyMethodDef methods[] = {
     {"attitude", attitude, METH_VARARGS,
-     "attitude(heading, pitch, roll, p_n, time, r_t or None, lever, T, kstep, C9, p3) -> (B_E, B_N, B_U, Sxx, "
-     "Sxy, Syy, Sxt, Syt, H (9)): the body -> n matrices into C9 (9, N) and the transceiver track into p3 "
-     "(3, N); the centroid of the track, its centred scatter and covariances with time, and (r_t given) the "
-     "closed-form start's sum of r g^T over every kstep-th fix"},
+     "attitude(heading, pitch, roll, p_n, time, r_t or None, lever, T, kstep, C9, p3[, keep]) -> (B_E, B_N, B_U, "
+     "Sxx, Sxy, Syy, Sxt, Syt, H (9)): the body -> n matrices into C9 (9, N) and the transceiver track into p3 "
+     "(3, N), and a copy of heading, pitch and roll into keep (3, N) when given; the centroid of the track, its "
+     "centred scatter and covariances with time, and (r_t given) the closed-form start's sum of r g^T over every "
+     "kstep-th fix"},
     {"course", course, METH_VARARGS,
      "course(n, C9, p3, r_t or None, (B_E, B_N, z_mean, u_E, u_N, cos, sin, xc_E, xc_N, yc_E, yc_N, T_E, T_N, "
      "d), A9, e, w, M) -> (s min, s max, across min, across max, n past, past max, past min, n port, across "
@@ -775,7 +840,7 @@ static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_linepass",
 PyMODINIT_FUNC PyInit__linepass(void) {
     PyObject *m = PyModule_Create(&module);
     if (!m) return NULL;
-    if (PyModule_AddIntConstant(m, "M_SIZE", M_SIZE) < 0 || PyModule_AddIntConstant(m, "N_FEATURES", NF) < 0) {
+    if (PyModule_AddIntConstant(m, "M_SIZE", M_SIZE) < 0 || PyModule_AddIntConstant(m, "N_FEATURES", NS) < 0) {
         Py_DECREF(m);
         return NULL;
     }

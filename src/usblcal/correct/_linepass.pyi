@@ -3,14 +3,14 @@ correct/course.py and estimate/seed.py use of them."""
 
 from typing import Any
 
-#: doubles of a moments buffer: 29 rows of (9 products, 1 sum), then the 9 reference values
+#: doubles of a moments buffer: 29 feature sums, e and w times the 9 Y features, 3 x 6 x 6 pair sums
 M_SIZE: int
 #: the features of a fix (X block, Z block, e, w, Y block)
 N_FEATURES: int
 
 def attitude(heading: Any, pitch: Any, roll: Any, p_n: Any, time: Any, r_t: Any,
              lever: tuple[float, float, float], T: tuple[float, float, float], kstep: int,
-             C9: Any, p3: Any) -> tuple[float, ...]: ...
+             C9: Any, p3: Any, keep: Any = None) -> tuple[float, ...]: ...
 def course(n: int, C9: Any, p3: Any, r_t: Any, scalars: tuple[float, ...], A9: Any, e: Any, w: Any,
            M: Any) -> tuple[float, ...]: ...
 def moments(n: int, A9: Any, e: Any, w: Any, r_t: Any, M: Any) -> None: ...

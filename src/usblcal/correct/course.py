@@ -247,7 +247,7 @@ def line_pass(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.
     T = np.asarray(T_n, dtype=float).reshape(3)
     t = np.arange(n, dtype=float) if time is None else time
     r = None if r_t is None else _f64(r_t)
-    out = np.empty((23 if matrices else 5) * n)      # the geometry's per-fix arrays, one allocation
+    out = np.empty((23 if matrices else 8) * n)      # the geometry's per-fix arrays, one allocation
     p3, e, w = out[:3 * n].reshape(3, n), out[3 * n:4 * n], out[4 * n:5 * n]
     if matrices:
         C9 = out[5 * n:14 * n].reshape(9, n)
@@ -256,11 +256,12 @@ def line_pass(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.
     else:
         C9 = np.empty((9, n))                                            # the loops' own scratch
     A9 = out[14 * n:].reshape(9, n) if matrices else None
-    h, pt, rl = _f64(heading), _f64(pitch), _f64(roll)
-    if not matrices:    # the attitude the matrices are made from on first read: a copy (the caller's may change)
-        h, pt, rl = h.copy(), pt.copy(), rl.copy()
+    # without the matrices, the attitude they are made from on first read: a copy the loop writes
+    # (the caller's arrays may change)
+    keep = None if matrices else out[5 * n:].reshape(3, n)
     B_e, B_n, z_mean, sxx, sxy, syy, sxt, syt, *H = _cpass.attitude(
-        h, pt, rl, _f64(p_n), _f64(t), r, tuple(lever.tolist()), tuple(T.tolist()), int(kstep), C9, p3)
+        _f64(heading), _f64(pitch), _f64(roll), _f64(p_n), _f64(t), r, tuple(lever.tolist()), tuple(T.tolist()),
+        int(kstep), C9, p3, keep)
     B = np.array([B_e, B_n])
     u, theta = axis_direction(np.array([[sxx, sxy], [sxy, syy]]), np.array([sxt, syt]))
     C_nc = course2C_nc(theta)
@@ -274,7 +275,7 @@ def line_pass(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.
     axis = TrackAxis(centroid_n=B, direction_n=u, course_deg=theta, along_m=s_hi - s_lo, across_m=a_hi - a_lo)
     geom = LineGeometry(B_n=B, theta_deg=theta, heading_deg=heading, cross_track_m=e, heave_m=w, d_m=d,
                         P_Tz_m=float(T[2] - z_mean), A9=_Later(theta_deg=theta) if A9 is None else A9,
-                        p_tr_n=p3.T, axis=axis, C_nb9=C9 if matrices else _Later((h, pt, rl)))
+                        p_tr_n=p3.T, axis=axis, C_nb9=C9 if keep is None else _Later((keep[0], keep[1], keep[2])))
     return LinePass(geometry=geom, moment_sums=M, start_sum=np.array(H).reshape(3, 3),
                     balance=(int(n_past), past_hi, past_lo, int(n_port), side, math.sqrt(off2)))
 

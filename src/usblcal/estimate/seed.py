@@ -73,8 +73,10 @@ class LineMoments:
     - cov(q_a, q_y) = u . (cov[a] @ C.ravel()),
 
     with mean (3, 10) the feature means and cov (3, 10, 9) the covariances of the features
-    of axis a with those of Y (population, divided by n). Every iteration then costs the
-    same whatever the number of fixes.
+    of axis a with those of Y (population, divided by n), their 9 x 9 part symmetrised
+    (entries (j, k) and (k, j) both the mean of the two: a quadratic form sees nothing
+    else, and the compiled loops gather only that, :func:`moments_of_sums`). Every
+    iteration then costs the same whatever the number of fixes.
     """
 
     n: int
@@ -141,48 +143,74 @@ def line_moments(geom: LineGeometry, r_t: np.ndarray) -> LineMoments:
     mean_y = (F[_FY] @ F[_F1]) / n                                      # means of A_yb r_c
     F[_FY] -= mean_y[:, None]                                           # centred: the product below is n cov
     G = F @ F[20:30].T                                                  # (30, 10): sum F_j (Y_k - mean), sum F_j
-    return _assemble_moments([n], (G[:, 9] / n)[None], (G[:, :9] / n)[None], mean_y[None])[0]
+    mean_j = G[:29, 9] / n
+    mean_j[_FY] = mean_y
+    cov = np.concatenate([G[:29, :9] / n, np.zeros((1, 9))])[_AXIS_ROWS]  # (3, 10, 9)
+    cov[:, :9] = 0.5 * (cov[:, :9] + cov[:, :9].transpose(0, 2, 1))     # symmetrised: as the quadratic forms see it
+    return _line_moments([n], mean_j[None], cov[None])[0]
 
 
 def moments_from_sums(n: int, M: np.ndarray) -> LineMoments:
-    """:class:`LineMoments` from the compiled loop's sums (:attr:`~usblcal.correct.course.LinePass.moment_sums`):
-    for the 29 features F_j of :data:`_FX` ... (:data:`_F1` left out), sum F_j (Y_k - ref_k)
-    (for the Y features F_j only k >= j: the rest is their symmetric twin) and sum F_j, then
-    the 9 reference values ref_k (near the mean of Y_k, so nothing is lost to cancellation:
-    cov = sum F_j (Y_k - ref_k) / n - mean F_j (mean Y_k - ref_k))."""
+    """:class:`LineMoments` from the compiled loop's sums of one line of ``n`` fixes
+    (:attr:`~usblcal.correct.course.LinePass.moment_sums`): :func:`moments_of_sums` of one."""
     return moments_of_sums([n], np.asarray(M)[None])[0]
 
 
 def moments_of_sums(ns, M: np.ndarray) -> list[LineMoments]:
-    """:func:`moments_from_sums` of many lines at once: ``ns`` their numbers of fixes, ``M``
-    (L, M_SIZE) their sums, one row a line (the same doubles as one line at a time: every
-    step is taken entry by entry)."""
+    """:class:`LineMoments` of many lines from the compiled loop's sums: ``ns`` their numbers
+    of fixes, ``M`` (L, M_SIZE) their sums, one row a line (the same doubles as one line at a
+    time: every step is taken entry by entry).
+
+    A row holds the sums of the 29 features (:data:`_FX` ...), of e and w times the 9 Y
+    features, and of the pair products U (3 x 6 x 6: X, Y, Z with Y; ``_linepass.c``): for each
+    unordered pair {b, b'} of rows of A and {k, k'} of entries of r the sum of
+    (A_ab A_yb' + A_ab' A_yb) r_k r_k' (once, A_ab A_yb r_k r_k', where b = b'; for Y with Y
+    A_yb A_yb' r_k r_k'). Half of that is the sum of the products of features (b, k) and
+    (b', k') symmetrised, which is all a quadratic form in the entries of C_bt sees; the
+    covariances are those sums / n less the products of the means (:class:`LineMoments`)."""
     n = np.asarray(ns, dtype=float)
+    M = np.asarray(M, dtype=float)
     L = len(n)
-    G = M[:, :290].reshape(L, 29, 10)
-    ref = M[:, 290:299]
-    mean_j = G[:, :, 9] / n[:, None]
+    mean_j = M[:, :29] / n[:, None]
+    ey, wy = M[:, 29:38] / n[:, None], M[:, 38:47] / n[:, None]
+    U = M[:, 47:155].reshape(L, 3, 36)
+    second = U[:, :, _PAIR_OF] * _PAIR_WEIGHT / n[:, None, None, None]     # (L, 3, 9, 9): sums / n
     mean_y = mean_j[:, _FY]
-    cov_jy = G[:, :, :9] / n[:, None, None]
-    cov_jy -= mean_j[:, :, None] * (mean_y - ref)[:, None, :]
-    yy = cov_jy[:, _FY]                        # Y with Y: the loop sums the upper triangle only
-    yy[:, _BELOW[0], _BELOW[1]] = yy[:, _BELOW[1], _BELOW[0]]
-    return _assemble_moments(ns, mean_j, cov_jy, mean_y)
+    cov = np.zeros((L, 3, 10, 9))
+    for ax, rows in enumerate((_FX, _FY, _FZ)):
+        m_a = mean_j[:, rows]
+        cov[:, ax, :9] = second[:, ax] - 0.5 * (m_a[:, :, None] * mean_y[:, None, :] + mean_y[:, :, None] * m_a[:, None, :])
+    cov[:, 0, 9] = ey - mean_j[:, _FE, None] * mean_y
+    cov[:, 2, 9] = wy - mean_j[:, _FW, None] * mean_y
+    return _line_moments(ns, mean_j, cov)
 
 
+def _pairs() -> tuple[np.ndarray, np.ndarray]:
+    """For features j = 3 b + k and j' = 3 b' + k' (9 x 9): the index p q of their pair sums in
+    U's 36 (p of {b, b'}, q of {k, k'}, pairs 00 01 02 11 12 22), and the weight that makes
+    those sums the symmetrised sums of products (1/2 where b != b', for X and Z with Y; 1 for Y)."""
+    pair = {(0, 0): 0, (0, 1): 1, (0, 2): 2, (1, 1): 3, (1, 2): 4, (2, 2): 5}
+    of = np.empty((9, 9), dtype=np.intp)
+    half = np.ones((3, 9, 9))
+    for j in range(9):
+        for jj in range(9):
+            (b, k), (bb, kk) = divmod(j, 3), divmod(jj, 3)
+            of[j, jj] = 6 * pair[min(b, bb), max(b, bb)] + pair[min(k, kk), max(k, kk)]
+            if b != bb:
+                half[0, j, jj] = half[2, j, jj] = 0.5
+    return of, half
+
+
+_PAIR_OF, _PAIR_WEIGHT = _pairs()
 #: the feature rows of :class:`LineMoments`' axes X, Y and Z (features 0-9; 29: none, a zero)
 _AXIS_ROWS = np.array([[*range(0, 9), _FE], [*range(20, 29), 29], [*range(9, 18), _FW]])
-_BELOW = np.tril_indices(9, -1)
 
 
-def _assemble_moments(ns, mean_j: np.ndarray, cov_jy: np.ndarray, mean_y: np.ndarray) -> list[LineMoments]:
-    """:class:`LineMoments` of L lines from their feature means (L, 29 or more: the rows of
-    :data:`_FX` ...) and their covariances with the 9 Y features (L, 29 or more, 9; a row 29
-    is not read), and the means of Y (L, 9)."""
+def _line_moments(ns, mean_j: np.ndarray, cov: np.ndarray) -> list[LineMoments]:
+    """:class:`LineMoments` of L lines from their feature means (L, 29: the rows of
+    :data:`_FX` ...) and the covariances of each axis' features with Y's (L, 3, 10, 9)."""
     L = len(mean_j)
     mean = np.concatenate([mean_j[:, :29], np.zeros((L, 1))], axis=1)[:, _AXIS_ROWS]
-    mean[:, 1, :9] = mean_y
-    cov = np.concatenate([cov_jy[:, :29], np.zeros((L, 1, 9))], axis=1)[:, _AXIS_ROWS]
     Q = _quadratic_forms(mean, cov)
     return [LineMoments(n=int(ns[i]), mean=mean[i], cov=cov[i], _Q=Q[i]) for i in range(L)]
 
