@@ -96,3 +96,23 @@ def test_attitude2C_nb9_is_attitude2C_nb_entry_major():
     h1 = rng.uniform(100, 110, 100)                          # one quadrant of heading, small pitch and roll
     np.testing.assert_allclose(attitude2C_nb9(h1, p[:100] / 9, r[:100] / 9),
                                attitude2C_nb(h1, p[:100] / 9, r[:100] / 9, entry_major=True), rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("start_m, end_m", [(-1500.0, 1500.0), (200.0, 3200.0)])
+def test_the_compiled_moments_keep_their_precision_in_deep_water_and_far_along(start_m, end_m):
+    """The compiled loops sum the second moments uncentred (only their symmetric part): at 3 km
+    depth, 800 m across and up to 3.2 km along the line, on one side of the transponder or
+    both, the statistics of any misalignment still equal the per-fix ones (which centre the
+    corrected fixes) to 1e-12, and the slopes to 1e-13 absolute (5e-12 deg)."""
+    plans = [LinePlan("deep", 63.0, 800.0, start_m=start_m, end_m=end_m, speed_mps=1.5, wander_m=5.0, crab_deg=3.0)]
+    sc = Scenario(lines=plans, misalignment_deg=(2.0, -1.0, 3.0), transponder_n=(512_345.0, 6_712_345.0, -3000.0),
+                  lever_arm_b=(1.0, 4.0, -6.0), fix_interval_s=0.2, motion=Motion(pitch_amp_deg=3, roll_amp_deg=5))
+    s = simulate_survey(sc, np.random.default_rng(7)).survey
+    idx = s.line_indices()["deep"]
+    assert len(idx) > 9000
+    g = line_geometry(s.p_n[idx], s.heading[idx], s.pitch[idx], s.roll[idx], sc.transponder_n, sc.lever_arm_b)
+    mom, direct = line_moments(g, s.r_t[idx]), DirectLine(g, s.r_t[idx])
+    for mis in [(0.0, 0.0, 0.0), (2.0, -1.0, 3.0), (2.0, 0.0, 3.0), (-20.0, 15.0, 10.0)]:
+        got, want = mom.stats(misalignment2C_bt(*mis)), direct.stats(misalignment2C_bt(*mis))
+        for k, (x, y) in enumerate(zip(got, want)):
+            assert x == pytest.approx(y, rel=1e-12, abs=1e-13 if k in (2, 3) else 1e-9), (mis, k, x, y)
