@@ -116,52 +116,64 @@ static ALWAYS_INLINE lanes load4(const double *p) {
 static ALWAYS_INLINE void store4(double *p, lanes x) { memcpy(p, &x, sizeof x); }
 /* m ? a : b, lane by lane (m: a comparison's lanes, all bits set or none) */
 #define SELECT4(m, a, b) ((lanes)(((lmask)(a) & (m)) | ((lmask)(b) & ~(m))))
-typedef unsigned long long umask __attribute__((vector_size(NL * sizeof(double))));
-/* sincos_deg of the NL angles at ap: the same operations lane by lane, so the same doubles.
+typedef unsigned long long ubits __attribute__((vector_size(NL * sizeof(double))));
+/* sincos_deg of NL angles, the same operations lane by lane (so the same doubles), for three
+ * sets of NL angles a[0..3) at once: their chains of dependent operations interleaved, so
+ * that the processor overlaps them.
  * The quadrant q = k mod 4 is read off the rounding's bits: a * (1/90) + ROUND holds
  * 2^51 + k in its fraction field, so its two lowest bits are k mod 4 (for any sign of k).
  * (sin, cos) = (s, c), (c, -s), (-s, -c), (-c, s) for q = 0 .. 3: where the NL angles share
  * one quadrant (pitch and roll, and mostly a line's heading) it is taken as a whole; else
  * lane by lane, the swap by a mask and the signs by their bit. */
-static ALWAYS_INLINE void sincos4(const double *ap, lanes *s_out, lanes *c_out) {
-    const lanes a = load4(ap);
-    const lanes kr = a * (1.0 / 90.0) + ROUND;
-    const umask q = (umask)kr & 3;
-    lanes k, r, z, p, c;
-    int l;
-    k = kr - ROUND;
-    r = k * -90.0;
-    r += a;
-    r *= M_PI / 180.0;
-    z = r * r;
-    p = z * S5;
-    p += S4, p *= z, p += S3, p *= z, p += S2, p *= z, p += S1, p *= z, p += S0, p *= z;
-    p *= r;
-    p += r;
-    c = 1.0 - p * p;
-    for (l = 0; l < NL; l++) c[l] = sqrt(c[l]);
-    if (q[0] == q[1] && q[0] == q[2] && q[0] == q[3]) {
-        switch (q[0]) {
-        case 0: *s_out = p, *c_out = c; return;
-        case 1: *s_out = c, *c_out = -p; return;
-        case 2: *s_out = -p, *c_out = -c; return;
-        default: *s_out = -c, *c_out = p; return;
-        }
+static ALWAYS_INLINE void sincos4x3(const lanes a[3], lanes s_out[3], lanes c_out[3]) {
+    static const double horner[5] = {S4, S3, S2, S1, S0}; /* p = z S5, then p += S, p *= z for each */
+    lanes kr[3], r[3], z[3], p[3], c[3];
+    ubits q[3];
+    int j, l, h;
+#pragma GCC unroll 3
+    for (j = 0; j < 3; j++) { /* r = (a - 90 k) in radians, k = rint(a / 90), q = k mod 4 */
+        kr[j] = a[j] * (1.0 / 90.0) + ROUND;
+        q[j] = (ubits)kr[j] & 3;
+        r[j] = (kr[j] - ROUND) * -90.0;
     }
-    {
-        const lmask odd = -(lmask)(q & 1); /* all bits set where q is odd */
-        const umask s_sign = (q & 2) << 62, c_sign = ((q ^ (q >> 1)) & 1) << 63;
-        const lanes sa = SELECT4(odd, c, p), ca = SELECT4(odd, p, c);
-        *s_out = (lanes)((umask)sa ^ s_sign);
-        *c_out = (lanes)((umask)ca ^ c_sign);
+#pragma GCC unroll 3
+    for (j = 0; j < 3; j++) r[j] += a[j], r[j] *= M_PI / 180.0, z[j] = r[j] * r[j], p[j] = z[j] * S5;
+#pragma GCC unroll 5
+    for (h = 0; h < 5; h++) {
+#pragma GCC unroll 3
+        for (j = 0; j < 3; j++) p[j] += horner[h], p[j] *= z[j];
+    }
+#pragma GCC unroll 3
+    for (j = 0; j < 3; j++) p[j] *= r[j], p[j] += r[j], c[j] = 1.0 - p[j] * p[j];
+#pragma GCC unroll 3
+    for (j = 0; j < 3; j++)
+        for (l = 0; l < NL; l++) c[j][l] = sqrt(c[j][l]);
+#pragma GCC unroll 3
+    for (j = 0; j < 3; j++) {
+        const ubits qj = q[j];
+        if (qj[0] == qj[1] && qj[0] == qj[2] && qj[0] == qj[3]) {
+            switch (qj[0]) {
+            case 0: s_out[j] = p[j], c_out[j] = c[j]; break;
+            case 1: s_out[j] = c[j], c_out[j] = -p[j]; break;
+            case 2: s_out[j] = -p[j], c_out[j] = -c[j]; break;
+            default: s_out[j] = -c[j], c_out[j] = p[j]; break;
+            }
+        } else {
+            const lmask odd = -(lmask)(qj & 1); /* all bits set where q is odd */
+            const ubits s_sign = (qj & 2) << 62, c_sign = ((qj ^ (qj >> 1)) & 1) << 63;
+            const lanes sa = SELECT4(odd, c[j], p[j]), ca = SELECT4(odd, p[j], c[j]);
+            s_out[j] = (lanes)((ubits)sa ^ s_sign);
+            c_out[j] = (lanes)((ubits)ca ^ c_sign);
+        }
     }
 }
 #endif
 
-/* sincos_deg of a[0 .. m), m <= NB, into s and c (NB long; past m: those of 0) */
+/* sincos_deg of a[0 .. m), m <= NB, into s and c (NB long; past m: those of 0), one angle
+ * at a time: as numpy.sin, numpy.cos of numpy.deg2rad(a) where poly is 0, else the polynomial */
 static ALWAYS_INLINE void sincos_block(const double *a, Py_ssize_t m, int poly, double *s, double *c) {
     Py_ssize_t i;
-    if (!poly) { /* as numpy.sin, numpy.cos of numpy.deg2rad(a) */
+    if (!poly) {
         for (i = 0; i < NB; i++) {
             const double r = (i < m ? a[i] : 0.0) * (M_PI / 180.0);
             s[i] = sin(r);
@@ -169,21 +181,33 @@ static ALWAYS_INLINE void sincos_block(const double *a, Py_ssize_t m, int poly, 
         }
         return;
     }
-#if defined(__GNUC__)
-    {
-        double buf[NB];
-        memcpy(buf, a, (size_t)m * sizeof(double));
-        for (i = m; i < NB; i++) buf[i] = 0.0;
-        for (i = 0; i < NB; i += NL) {
-            lanes sv, cv;
-            sincos4(buf + i, &sv, &cv);
-            memcpy(s + i, &sv, sizeof sv);
-            memcpy(c + i, &cv, sizeof cv);
-        }
-    }
-#else
     for (i = 0; i < NB; i++) sincos_deg(i < m ? a[i] : 0.0, s + i, c + i);
+}
+
+/* sincos_block of three angle arrays a[0..3) (heading, pitch, roll), into s[j] and c[j] */
+static ALWAYS_INLINE void sincos_blocks(const double *const a[3], Py_ssize_t m, const int poly[3], double *const s[3],
+                                        double *const c[3]) {
+#if defined(__GNUC__)
+    if (poly[0] && poly[1] && poly[2]) {
+        double buf[3][NB];
+        Py_ssize_t i;
+        int j;
+        for (j = 0; j < 3; j++) {
+            memcpy(buf[j], a[j], (size_t)m * sizeof(double));
+            for (i = m; i < NB; i++) buf[j][i] = 0.0;
+        }
+        for (i = 0; i < NB; i += NL) {
+            lanes av[3], sv[3], cv[3];
+            for (j = 0; j < 3; j++) av[j] = load4(buf[j] + i);
+            sincos4x3(av, sv, cv);
+            for (j = 0; j < 3; j++) store4(s[j] + i, sv[j]), store4(c[j] + i, cv[j]);
+        }
+        return;
+    }
 #endif
+    sincos_block(a[0], m, poly[0], s[0], c[0]);
+    sincos_block(a[1], m, poly[1], s[1], c[1]);
+    sincos_block(a[2], m, poly[2], s[2], c[2]);
 }
 
 /* ---------------------------------------------------------------- buffers */
@@ -249,7 +273,7 @@ CLONES static void attitude_loop(Att *A) {
     double sp[3] = {0, 0, 0}, st = 0.0, H[9] = {0};
     double p0[3] = {0, 0, 0}, t0 = A->t[0], B[3], tm, Sxx = 0, Sxy = 0, Syy = 0, Sxt = 0, Syt = 0;
     Py_ssize_t i0, i, a, b, sample = 0;
-    const int poly_h = polynomial_ok(A->h, n), poly_p = polynomial_ok(A->pt, n), poly_r = polynomial_ok(A->rl, n);
+    const int poly[3] = {polynomial_ok(A->h, n), polynomial_ok(A->pt, n), polynomial_ok(A->rl, n)};
     for (i0 = 0; i0 < n; i0 += NB) {
         const Py_ssize_t i1 = i0 + NB < n ? i0 + NB : n;
         double bsp[3] = {0, 0, 0}, bst = 0.0;
@@ -260,9 +284,11 @@ CLONES static void attitude_loop(Att *A) {
         Py_ssize_t j;
         for (a = 0; a < 9; a++) Cb[a] = full ? C9 + a * n + i0 : Ct[a];
         for (a = 0; a < 3; a++) pb[a] = full ? p3 + a * n + i0 : pt[a];
-        sincos_block(A->h + i0, i1 - i0, poly_h, sh, ch);
-        sincos_block(A->pt + i0, i1 - i0, poly_p, sx, cx);
-        sincos_block(A->rl + i0, i1 - i0, poly_r, sy, cy);
+        {
+            const double *const ang[3] = {A->h + i0, A->pt + i0, A->rl + i0};
+            double *const so[3] = {sh, sx, sy}, *const co[3] = {ch, cx, cy};
+            sincos_blocks(ang, i1 - i0, poly, so, co);
+        }
         if (A->keep) {
             memcpy(A->keep + i0, A->h + i0, (size_t)m * sizeof(double));
             memcpy(A->keep + n + i0, A->pt + i0, (size_t)m * sizeof(double));

@@ -179,7 +179,8 @@ def moments_of_sums(ns, M: np.ndarray) -> list[LineMoments]:
     cov = np.zeros((L, 3, 10, 9))
     for ax, rows in enumerate((_FX, _FY, _FZ)):
         m_a = mean_j[:, rows]
-        cov[:, ax, :9] = second[:, ax] - 0.5 * (m_a[:, :, None] * mean_y[:, None, :] + mean_y[:, :, None] * m_a[:, None, :])
+        outer = m_a[:, :, None] * mean_y[:, None, :]
+        cov[:, ax, :9] = second[:, ax] - 0.5 * (outer + outer.transpose(0, 2, 1))
     cov[:, 0, 9] = ey - mean_j[:, _FE, None] * mean_y
     cov[:, 2, 9] = wy - mean_j[:, _FW, None] * mean_y
     return _line_moments(ns, mean_j, cov)
