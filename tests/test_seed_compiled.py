@@ -206,6 +206,37 @@ def test_the_seed_fit_stores_no_matrices_and_makes_the_same_ones_on_first_read()
     np.testing.assert_array_equal(g.C_nb9, want)
 
 
+def test_the_loops_place_a_line_in_the_store_and_scratch_given():
+    """line_pass with the seed fit's one store for every line and one scratch: the geometry's
+    arrays are views of the store, its values and sums those of a line_pass of its own; a
+    store of another size or type, or a scratch too short, is refused or not used."""
+    from dataclasses import fields
+
+    from usblcal.correct.course import LineGeometry
+    sc, s = _curved_noisy(seed=13)
+    T, lever = np.asarray(sc.transponder_n), np.asarray(sc.lever_arm_b)
+    idx = s.line_indices()["B"]
+    n = len(idx)
+    args = (s.p_n[idx], s.heading[idx], s.pitch[idx], s.roll[idx], T, lever)
+    own = line_pass(*args, time=s.time[idx], r_t=s.r_t[idx], kstep=7, matrices=False)
+    store, scratch = np.full(8 * n + 16, np.nan), np.full(9 * n + 5, np.nan)
+    got = line_pass(*args, time=s.time[idx], r_t=s.r_t[idx], kstep=7, matrices=False, scratch=scratch,
+                    store=store[8:8 + 8 * n])
+    for f in fields(LineGeometry):
+        want, have = getattr(own.geometry, f.name), getattr(got.geometry, f.name)
+        if isinstance(want, np.ndarray):
+            assert want.tobytes() == have.tobytes(), f.name
+    for k in ("cross_track_m", "heave_m", "p_tr_n"):
+        assert np.shares_memory(getattr(got.geometry, k), store), k
+    assert np.isnan(store[:8]).all() and np.isnan(store[8 + 8 * n:]).all()     # nothing written outside its part
+    np.testing.assert_array_equal(got.moment_sums, own.moment_sums)
+    for bad in (np.empty(8 * n - 1), np.empty(8 * n, dtype=np.float32), np.empty((16 * n,))[::2]):
+        with pytest.raises(ValueError, match="store"):
+            line_pass(*args, time=s.time[idx], r_t=s.r_t[idx], matrices=False, store=bad)
+    short = line_pass(*args, time=s.time[idx], r_t=s.r_t[idx], kstep=7, matrices=False, scratch=np.empty(9 * n - 1))
+    np.testing.assert_array_equal(short.moment_sums, own.moment_sums)
+
+
 def test_line_geometry_takes_the_compiled_loops_and_refraction_keeps_its_path(numpy_path):
     """line_geometry (used by the least squares' checks and the design study) gives the same
     geometry either way; with a sound-velocity profile the estimator still evaluates every fix

@@ -230,7 +230,8 @@ def _f64(a) -> np.ndarray:
 
 def line_pass(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.ndarray, T_n: np.ndarray,
               lever_arm_b: Vector = (0.0, 0.0, 0.0), time: np.ndarray | None = None, r_t: np.ndarray | None = None,
-              kstep: int = 1, matrices: bool = True, scratch: np.ndarray | None = None) -> LinePass:
+              kstep: int = 1, matrices: bool = True, scratch: np.ndarray | None = None,
+              store: np.ndarray | None = None) -> LinePass:
     """:func:`line_geometry` through the compiled loops (:func:`compiled_available` must be
     true), and with the fixes r_t (N, 3) in t also the sums the seed estimator takes of them
     (:class:`LinePass`), in two loops over the line's fixes (docs/method.md, Speed).
@@ -238,7 +239,11 @@ def line_pass(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.
     fix); the geometry's ``C_nb9`` and ``A9`` are made on first read, the same doubles.
     ``scratch``: with ``matrices=False``, a contiguous float64 array of at least 9 N doubles the
     loops may overwrite (the body -> n matrices between the two loops), so that a caller
-    going through many lines allocates it once; None: the loops allocate their own."""
+    going through many lines allocates it once; None: the loops allocate their own.
+    ``store``: a contiguous float64 array of exactly 8 N doubles (23 N with ``matrices``) for the
+    geometry's per-fix arrays, so that a caller going through many lines can place them all
+    in one allocation (one large block is mapped in large pages: far fewer page faults than
+    a block a line); None: a new array."""
     if _cpass is None:
         raise RuntimeError("the compiled per-fix loops were not built (is a C compiler installed?)")
     heading = np.asarray(heading, dtype=float)
@@ -247,7 +252,14 @@ def line_pass(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.
     T = np.asarray(T_n, dtype=float).reshape(3)
     t = np.arange(n, dtype=float) if time is None else time
     r = None if r_t is None else _f64(r_t)
-    out = np.empty((23 if matrices else 8) * n)      # the geometry's per-fix arrays, one allocation
+    size = (23 if matrices else 8) * n
+    if store is None:
+        out = np.empty(size)                         # the geometry's per-fix arrays, one allocation
+    elif store.dtype == np.float64 and store.flags.c_contiguous and store.size == size:
+        out = store.reshape(size)
+    else:
+        raise ValueError(f"store: a contiguous float64 array of {size} doubles expected, got {store.dtype} "
+                         f"{store.shape}")
     p3, e, w = out[:3 * n].reshape(3, n), out[3 * n:4 * n], out[4 * n:5 * n]
     if matrices:
         C9 = out[5 * n:14 * n].reshape(9, n)

@@ -516,14 +516,19 @@ class SeedEstimator:
         selectors = survey.line_selectors()
         passes = {}         # the compiled loops' sums of each line (straight lines only)
         compiled = self.refraction is None and course.compiled_available()
-        # the loops' scratch between their two passes over a line: one for every line
-        scratch = np.empty(9 * max(map(_length, selectors.values()), default=0)) if compiled else None
+        # the loops' scratch between their two passes over a line (one for every line), and one
+        # store for every line's per-fix arrays (one mapping, in large pages)
+        lengths = [_length(idx) for idx in selectors.values()]
+        scratch = np.empty(9 * max(lengths, default=0)) if compiled else None
+        store, at = (np.empty(8 * sum(lengths)) if compiled else None), 0
         for label, idx in selectors.items():
             args = (survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever)
             n = len(survey.time[idx])
             if compiled and n:
                 lp = passes[label] = line_pass(*args, time=survey.time[idx], r_t=survey.r_t[idx],
-                                               kstep=max(1, n // _START_FIXES), matrices=False, scratch=scratch)
+                                               kstep=max(1, n // _START_FIXES), matrices=False, scratch=scratch,
+                                               store=None if store is None else store[at:at + 8 * n])
+                at += 8 * n
                 geom = lp.geometry
             else:
                 geom = line_geometry(*args, time=survey.time[idx])
