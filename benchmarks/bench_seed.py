@@ -98,7 +98,7 @@ def main() -> None:
         """fit with the loops storing every fix's matrices (matrices=True: C_nb9 and A9 written)"""
         lean = seed.line_pass
 
-        def stored(*args, **kw):
+        def stored(*args, store=None, **kw):     # (the fit's store is sized for the lean arrays: none)
             return lean(*args, **{**kw, "matrices": True})
         seed.line_pass = stored
         try:

@@ -341,7 +341,24 @@ CLONES static void attitude_loop(Att *A) {
         if (!full)
             for (a = 0; a < 3; a++) memcpy(p3 + a * n + i0, pb[a], (size_t)m * sizeof(double));
         if (i0 == 0) p0[0] = pb[0][0], p0[1] = pb[1][0], p0[2] = pb[2][0];
-        for (j = 0; j < m; j++) {
+        j = 0;
+#if defined(__GNUC__)
+        { /* the block's sums about the first fix, in NL lanes */
+            const lanes zero = {0.0, 0.0, 0.0, 0.0};
+            lanes v0 = zero, v1 = zero, v2 = zero, vt = zero;
+            for (; j + NL <= m; j += NL) {
+                v0 += load4(pb[0] + j) - p0[0];
+                v1 += load4(pb[1] + j) - p0[1];
+                v2 += load4(pb[2] + j) - p0[2];
+                vt += load4(A->t + i0 + j) - t0;
+            }
+            bsp[0] = (v0[0] + v0[1]) + (v0[2] + v0[3]);
+            bsp[1] = (v1[0] + v1[1]) + (v1[2] + v1[3]);
+            bsp[2] = (v2[0] + v2[1]) + (v2[2] + v2[3]);
+            bst = (vt[0] + vt[1]) + (vt[2] + vt[3]);
+        }
+#endif
+        for (; j < m; j++) {
             for (a = 0; a < 3; a++) bsp[a] += pb[a][j] - p0[a];
             bst += A->t[i0 + j] - t0;
         }
