@@ -55,6 +55,15 @@
 #define ALWAYS_INLINE inline
 #endif
 
+/* explicit vector lanes where the compiler has GCC's vector extensions (GCC, clang), else
+ * plain loops; -DLINEPASS_SCALAR builds the plain loops with those compilers too (to test
+ * that path: the same doubles where said, the sums to their last units) */
+#if defined(__GNUC__) && !defined(LINEPASS_SCALAR)
+#define LANES 1
+#else
+#define LANES 0
+#endif
+
 /* fdlibm's __kernel_sin coefficients, as frames._S */
 static const double S0 = -1.66666666666666324348e-01, S1 = 8.33333333332248946124e-03,
                     S2 = -1.98412698298579493134e-04, S3 = 2.75573137070700676789e-06,
@@ -101,7 +110,7 @@ static int polynomial_ok(const double *a, Py_ssize_t n) {
     return ok;
 }
 
-#if defined(__GNUC__)
+#if LANES
 #if !defined(__clang__)
 /* the lanes never cross a call (every function taking them is inlined): no ABI to keep */
 #pragma GCC diagnostic ignored "-Wpsabi"
@@ -187,7 +196,7 @@ static ALWAYS_INLINE void sincos_block(const double *a, Py_ssize_t m, int poly, 
 /* sincos_block of three angle arrays a[0..3) (heading, pitch, roll), into s[j] and c[j] */
 static ALWAYS_INLINE void sincos_blocks(const double *const a[3], Py_ssize_t m, const int poly[3], double *const s[3],
                                         double *const c[3]) {
-#if defined(__GNUC__)
+#if LANES
     if (poly[0] && poly[1] && poly[2]) {
         double buf[3][NB];
         Py_ssize_t i;
@@ -295,7 +304,7 @@ CLONES static void attitude_loop(Att *A) {
             memcpy(A->keep + 2 * n + i0, A->rl + i0, (size_t)m * sizeof(double));
         }
         j = 0;
-#if defined(__GNUC__)
+#if LANES
         for (; j < NB; j += NL) { /* frames.attitude2C_nb9, its operations in its order, lane by lane */
             const lanes vsh = load4(sh + j), vch = load4(ch + j), vsx = load4(sx + j), vcx = load4(cx + j);
             const lanes vsy = load4(sy + j), vcy = load4(cy + j);
@@ -332,7 +341,7 @@ CLONES static void attitude_loop(Att *A) {
                 double *restrict q = pb[a];
                 const double *restrict c0 = Cb[3 * a], *restrict c1 = Cb[3 * a + 1], *restrict c2 = Cb[3 * a + 2];
                 j = 0;
-#if defined(__GNUC__)
+#if LANES
                 for (; j + NL <= m; j += NL)
                     store4(q + j, load4(q + j) + ((l0 * load4(c0 + j) + l1 * load4(c1 + j)) + l2 * load4(c2 + j)));
 #endif
@@ -342,7 +351,7 @@ CLONES static void attitude_loop(Att *A) {
             for (a = 0; a < 3; a++) memcpy(p3 + a * n + i0, pb[a], (size_t)m * sizeof(double));
         if (i0 == 0) p0[0] = pb[0][0], p0[1] = pb[1][0], p0[2] = pb[2][0];
         j = 0;
-#if defined(__GNUC__)
+#if LANES
         { /* the block's sums about the first fix, in NL lanes */
             const lanes zero = {0.0, 0.0, 0.0, 0.0};
             lanes v0 = zero, v1 = zero, v2 = zero, vt = zero;
@@ -376,7 +385,7 @@ CLONES static void attitude_loop(Att *A) {
     for (a = 0; a < 3; a++) B[a] = p0[a] + sp[a] / (double)n;
     tm = t0 + st / (double)n;
     i = 0;
-#if defined(__GNUC__)
+#if LANES
     { /* centred scatter of the horizontal track, and with time: in NL lanes, then the rest */
         const lanes zero = {0.0, 0.0, 0.0, 0.0};
         lanes vxx = zero, vxy = zero, vyy = zero, vxt = zero, vyt = zero;
@@ -460,7 +469,7 @@ static PyObject *attitude(PyObject *self, PyObject *args) {
 
 static const int PAIRS[NPAIR][2] = {{0, 0}, {0, 1}, {0, 2}, {1, 1}, {1, 2}, {2, 2}};
 
-#if defined(__GNUC__)
+#if LANES
 typedef lanes acc_t; /* lane l sums the fixes i = l (mod NL) */
 #else
 typedef double acc_t[NL];
@@ -476,6 +485,9 @@ static ALWAYS_INLINE void block_moments(const double *const A[9], double rT[3][N
                                         const double *w, Acc *P) {
     double U[NU][NB], RR[NPAIR][NB];
     int b, k, p, q, i;
+#if !LANES
+    int l;
+#endif
     for (p = 0; p < NPAIR; p++) { /* the pair rows */
         const int b0 = PAIRS[p][0], b1 = PAIRS[p][1];
         const double *restrict x0 = A[b0], *restrict x1 = A[b1], *restrict y0 = A[3 + b0], *restrict y1 = A[3 + b1];
@@ -488,7 +500,7 @@ static ALWAYS_INLINE void block_moments(const double *const A[9], double rT[3][N
                 U[p][i] = x0[i] * y1[i] + x1[i] * y0[i], U[12 + p][i] = z0[i] * y1[i] + z1[i] * y0[i];
         for (i = 0; i < NB; i++) U[6 + p][i] = y0[i] * y1[i], RR[p][i] = r0[i] * r1[i];
     }
-#if defined(__GNUC__)
+#if LANES
     for (b = 0; b < 3; b++) /* the feature sums, e Y and w Y */
         for (k = 0; k < 3; k++) {
             const int j = 3 * b + k;
@@ -524,23 +536,29 @@ static ALWAYS_INLINE void block_moments(const double *const A[9], double rT[3][N
 #pragma GCC unroll 6
         for (q = 0; q < NPAIR; q++) P->u[p][q] = a0[q], P->u[p + 1][q] = a1[q];
     }
-#else
-    for (i = 0; i < NB; i++) {
-        const int l = i % NL;
-        for (b = 0; b < 3; b++)
-            for (k = 0; k < 3; k++) {
-                const int j = 3 * b + k;
-                const double y = A[3 + b][i] * rT[k][i];
-                P->s[j][l] += A[b][i] * rT[k][i];
-                P->s[9 + j][l] += A[6 + b][i] * rT[k][i];
-                P->s[20 + j][l] += y;
-                P->ey[j][l] += e[i] * y;
-                P->wy[j][l] += w[i] * y;
-            }
-        P->s[18][l] += e[i];
-        P->s[19][l] += w[i];
-        for (p = 0; p < NU; p++)
-            for (q = 0; q < NPAIR; q++) P->u[p][q][l] += U[p][i] * RR[q][i];
+#else /* the same loops over plain arrays of NL partial sums (a compiler may vectorise them) */
+    for (b = 0; b < 3; b++)
+        for (k = 0; k < 3; k++) {
+            const int j = 3 * b + k;
+            for (i = 0; i < NB; i += NL)
+                for (l = 0; l < NL; l++) {
+                    const double rk = rT[k][i + l], y = A[3 + b][i + l] * rk;
+                    P->s[j][l] += A[b][i + l] * rk;
+                    P->s[9 + j][l] += A[6 + b][i + l] * rk;
+                    P->s[20 + j][l] += y;
+                    P->ey[j][l] += e[i + l] * y;
+                    P->wy[j][l] += w[i + l] * y;
+                }
+        }
+    for (i = 0; i < NB; i += NL)
+        for (l = 0; l < NL; l++) P->s[18][l] += e[i + l], P->s[19][l] += w[i + l];
+    for (p = 0; p < NU; p++) {
+        double acc[NPAIR][NL];
+        memcpy(acc, P->u[p], sizeof acc);
+        for (i = 0; i < NB; i += NL)
+            for (q = 0; q < NPAIR; q++)
+                for (l = 0; l < NL; l++) acc[q][l] += U[p][i + l] * RR[q][i + l];
+        memcpy(P->u[p], acc, sizeof acc);
     }
 #endif
 }
@@ -598,7 +616,7 @@ typedef struct {
 typedef struct {
     double smin, smax, amin, amax, sTmax, sTmin, asum, off2;
     Py_ssize_t npast, nport;
-#if defined(__GNUC__)
+#if LANES
     lanes vsmin, vsmax, vamin, vamax, vsTmax, vsTmin, vasum, voff2;
     lmask vnpast, vnport; /* minus the counts (a true comparison's lane is -1) */
 #endif
@@ -609,7 +627,7 @@ static void extremes_init(Extremes *X) {
     X->smax = X->amax = X->sTmax = -INFINITY;
     X->asum = X->off2 = 0.0;
     X->npast = X->nport = 0;
-#if defined(__GNUC__)
+#if LANES
     {
         const lanes inf = {INFINITY, INFINITY, INFINITY, INFINITY}, zero = {0.0, 0.0, 0.0, 0.0};
         const lmask none = {0, 0, 0, 0};
@@ -622,7 +640,7 @@ static void extremes_init(Extremes *X) {
 }
 
 static void extremes_done(Extremes *X) {
-#if defined(__GNUC__)
+#if LANES
     int l;
     for (l = 0; l < NL; l++) {
         X->smin = X->vsmin[l] < X->smin ? X->vsmin[l] : X->smin;
@@ -646,7 +664,7 @@ static void extremes_done(Extremes *X) {
 static ALWAYS_INLINE void rot_rows(const double *restrict c0, const double *restrict c1, double cth, double sth,
                                    int m, double *restrict x, double *restrict y) {
     int j = 0;
-#if defined(__GNUC__)
+#if LANES
     for (; j + NL <= m; j += NL) {
         const lanes a = load4(c0 + j), b = load4(c1 + j);
         store4(x + j, cth * a - sth * b);
@@ -667,7 +685,7 @@ static ALWAYS_INLINE void track_block(const double *restrict x0, const double *r
     const double B0 = K->B0, B1 = K->B1, zm = K->zm, xc0 = K->xc0, xc1 = K->xc1, u0 = K->u0, u1 = K->u1, mu0 = -K->u0;
     const double T0 = K->T0, T1 = K->T1, yc0 = K->yc0, yc1 = K->yc1, d = K->d;
     int j = 0;
-#if defined(__GNUC__)
+#if LANES
     const lanes zero = {0.0, 0.0, 0.0, 0.0};
     for (; j + NL <= m; j += NL) {
         const lanes xv = load4(x0 + j), yv = load4(y0 + j), zv = load4(z0 + j);
