@@ -276,9 +276,9 @@ class RefractedLine(DirectLine):
         return np.einsum("nij,nj->ni", self._A[ok], sl.r_t[ok] @ C.T) + self._o[ok]
 
 
-def _length(idx: slice | np.ndarray) -> int:
-    """The number of rows a line selector (:meth:`Survey.line_selectors`) picks."""
-    return len(range(*idx.indices(2**62))) if isinstance(idx, slice) else len(idx)
+def _length(idx: slice | np.ndarray, n: int) -> int:
+    """The number of rows a line selector (:meth:`Survey.line_selectors`) picks of n."""
+    return len(range(*idx.indices(n))) if isinstance(idx, slice) else len(idx)
 
 
 def _C_bt(a: float, b: float, g: float) -> np.ndarray:
@@ -518,7 +518,7 @@ class SeedEstimator:
         compiled = self.refraction is None and course.compiled_available()
         # the loops' scratch between their two passes over a line (one for every line), and one
         # store for every line's per-fix arrays (one mapping, in large pages)
-        lengths = [_length(idx) for idx in selectors.values()]
+        lengths = [_length(idx, len(survey)) for idx in selectors.values()]
         scratch = np.empty(9 * max(lengths, default=0)) if compiled else None
         store, at = (np.empty(8 * sum(lengths)) if compiled else None), 0
         for label, idx in selectors.items():
