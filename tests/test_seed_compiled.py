@@ -304,7 +304,7 @@ def test_a_line_of_one_fix_goes_through_both_paths_alike(numpy_path):
 def test_the_compiled_quadratic_forms_are_line_moments_stats():
     """The iterations' statistics from the compiled quadratic forms (C_bt from the angles, as
     frames.misalignment2C_bt) equal LineMoments.stats for any misalignment."""
-    from usblcal.estimate.seed import _stats_at
+    from usblcal.estimate.seed import _stats_of
     from usblcal.frames import misalignment2C_bt
     sc, s = _curved_noisy(seed=6)
     idx = s.line_indices()["B"]
@@ -312,5 +312,5 @@ def test_the_compiled_quadratic_forms_are_line_moments_stats():
                       time=s.time[idx])
     mom = line_moments(g, s.r_t[idx])
     for a, b, c in np.radians(np.random.default_rng(4).uniform(-40, 40, (20, 3))):
-        got, want = _stats_at(mom, a, b, c), mom.stats(misalignment2C_bt(a, b, c, degrees=False))
+        got, want = _stats_of(mom)(a, b, c), mom.stats(misalignment2C_bt(a, b, c, degrees=False))
         assert got == pytest.approx(want, rel=1e-12, abs=1e-12)

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Self
 
@@ -286,19 +287,29 @@ def _C_bt(a: float, b: float, g: float) -> np.ndarray:
     return misalignment2C_bt(a, b, g, degrees=False)
 
 
-def _stats_at(line: LineMoments | DirectLine, a: float, b: float, g: float) -> tuple[float, float, float, float, float]:
-    """``line.stats`` with C_bt of the angles (radians); for moments through the compiled loops'
-    quadratic forms where they were built (the same C_bt, the sums in another order)."""
+_Stats = tuple[float, float, float, float, float]    # (mean X, mean Z, dX/dY, dZ/dY, var Y)
+
+
+def _stats_of(line: LineMoments | DirectLine) -> Callable[[float, float, float], _Stats]:
+    """``line.stats`` as a function of the angles of C_bt (radians); for moments through the
+    compiled loops' quadratic forms where they were built (the same C_bt, the sums in another
+    order)."""
     if isinstance(line, LineMoments) and course._cpass is not None:
-        cxy, cyy, czy, mx, mz = course._cpass.stats(line._Q, a, b, g)
-        return _slopes(mx, mz, cxy, czy, cyy)
-    return line.stats(_C_bt(a, b, g))
+        forms, Q = course._cpass.stats, line._Q
+
+        def compiled(a: float, b: float, g: float) -> _Stats:
+            cxy, cyy, czy, mx, mz = forms(Q, a, b, g)
+            return _slopes(mx, mz, cxy, czy, cyy)
+        return compiled
+    return lambda a, b, g: line.stats(_C_bt(a, b, g))
 
 
 def _nearest_zero(p: float, c: float) -> float:
+    """Of the roots p + arccos(c) and p - arccos(c) (wrapped to [-pi, pi]) the one nearest
+    zero (the first on a tie)."""
     a = math.acos(c)
-    roots = [math.remainder(p + a, 2 * math.pi), math.remainder(p - a, 2 * math.pi)]
-    return min(roots, key=abs)
+    r0, r1 = math.remainder(p + a, 2 * math.pi), math.remainder(p - a, 2 * math.pi)
+    return r0 if abs(r0) <= abs(r1) else r1
 
 
 def roll_increment(mean_x: float, mean_z: float, d: float, P_Tz: float, roll_from: str) -> tuple[float, float, bool]:
@@ -451,6 +462,7 @@ class SeedEstimator:
     def fit_line(self, label: str, geom: LineGeometry, moments: LineMoments | RefractedLine) -> LineResult:
         """Iterate eqs 9-13 on one line's moments (or its :class:`RefractedLine`)."""
         a = b = g = 0.0   # radians
+        stats_at = _stats_of(moments)
         d, P_Tz = geom.d_m, geom.P_Tz_m
         history = [dict(k=0, d_alpha=None, d_beta=None, d_gamma=None, alpha=0.0, beta=0.0, gamma=0.0)]
         warnings: list[str] = []
@@ -459,22 +471,23 @@ class SeedEstimator:
         clipped_any = 0
         k = 0
         for k in range(1, self.max_iter + 1):
-            _, _, m_xy_inv, _, _ = _stats_at(moments, a, b, g)
+            _, _, m_xy_inv, _, _ = stats_at(a, b, g)
             da = math.atan(m_xy_inv)                      # eq 10: arccot(dY/dX) = arctan(dX/dY)
             a += da
-            _, _, _, m_yz, _ = _stats_at(moments, a, b, g)
+            _, _, _, m_yz, _ = stats_at(a, b, g)
             db = -math.atan(m_yz)                         # eq 11
             b += db
-            mx, mz, _, _, _ = _stats_at(moments, a, b, g)
+            mx, mz, _, _, _ = stats_at(a, b, g)
             dg, ratio, clipped = roll_increment(mx, mz, d, P_Tz, self.roll_from)   # eq 12 / 13
             clipped_any += clipped
             g += dg
-            a, b, g = (math.remainder(v, 2 * math.pi) for v in (a, b, g))   # estimates stay in (-180, 180]
-            history.append(dict(k=k, d_alpha=math.degrees(da), d_beta=math.degrees(db), d_gamma=math.degrees(dg),
-                                alpha=math.degrees(a), beta=math.degrees(b), gamma=math.degrees(g),
-                                m_xy=(1.0 / m_xy_inv if m_xy_inv != 0 else math.inf), m_yz=m_yz,
-                                mean_x=mx, mean_z=mz, ratio=(ratio if math.isfinite(ratio) else None),
-                                clipped=bool(clipped)))
+            # estimates stay in (-180, 180]
+            a, b, g = math.remainder(a, 2 * math.pi), math.remainder(b, 2 * math.pi), math.remainder(g, 2 * math.pi)
+            history.append({"k": k, "d_alpha": math.degrees(da), "d_beta": math.degrees(db),
+                            "d_gamma": math.degrees(dg), "alpha": math.degrees(a), "beta": math.degrees(b),
+                            "gamma": math.degrees(g), "m_xy": (1.0 / m_xy_inv if m_xy_inv != 0 else math.inf),
+                            "m_yz": m_yz, "mean_x": mx, "mean_z": mz,
+                            "ratio": (ratio if math.isfinite(ratio) else None), "clipped": bool(clipped)})
             if max(abs(da), abs(db), abs(dg)) < tol:
                 converged = True
                 break
@@ -485,7 +498,7 @@ class SeedEstimator:
                             f"outside [-1, 1] (noise, or a poor current estimate) and was clipped to the bound; "
                             f"gamma on this line is unreliable")
         R = math.hypot(d, P_Tz)
-        mx, mz, _, _, _ = _stats_at(moments, a, b, g)
+        mx, mz, _, _, _ = stats_at(a, b, g)
         # d gamma / d(mean component), rad per m: eq 12 from X, eq 13 from Z
         sens_x = 1.0 / math.sqrt(max(R * R - mx * mx, 1e-300))
         sens = {"x": sens_x, "z": 1.0 / math.sqrt(max(R * R - mz * mz, 1e-300)), "both": 1.0 / R}[self.roll_from]
