@@ -14,11 +14,13 @@ EXTENSIONS = ("usblcal.read.telegrams._scan", "usblcal.estimate._normal", "usblc
 
 
 def _compiler() -> str | None:
+    """The C compiler Python builds extensions with, where it and Python's headers are here."""
     cc = (sysconfig.get_config_var("CC") or "cc").split()[0]
-    return shutil.which(cc)
+    headers = Path(sysconfig.get_paths()["include"]) / "Python.h"
+    return shutil.which(cc) if headers.exists() else None
 
 
-@pytest.mark.skipif(_compiler() is None, reason="no C compiler on the PATH: the numpy paths are expected")
+@pytest.mark.skipif(_compiler() is None, reason="no C compiler or no Python headers: the numpy paths are expected")
 @pytest.mark.parametrize("name", EXTENSIONS)
 def test_every_extension_was_built_where_a_compiler_is(name):
     try:
