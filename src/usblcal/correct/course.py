@@ -192,13 +192,13 @@ def line_geometry(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll:
     p_tr = p3.T                                                          # (N, 3), each coordinate contiguous
     axis = principal_axis(p_tr[:, :2], time)
     B, theta = axis.centroid_n, axis.course_deg
-    x_c = course2C_nc(theta)[:2, 0]
+    x_c = _course_axes(theta)[:2]
     e = (p3[0] - B[0]) * x_c[0]
     e += (p3[1] - B[1]) * x_c[1]                                         # (h - B) . x_c
     z_mean = float(p3[2].mean())
     w = p3[2] - z_mean
     T_n = np.asarray(T_n, dtype=float)
-    d = float((B - T_n[:2]) @ x_c)
+    d = _offset(float(B[0]), float(B[1]), float(T_n[0]), float(T_n[1]), x_c)
     P_Tz = float(T_n[2] - z_mean)
     # A = Rz(-dtheta) Rx(pitch) Ry(roll) with dtheta = heading - theta, = Rz(theta) C_nb
     A9 = rot_z_compose9(theta, C9) if matrices and C9 is not None else np.empty((9, 0))
@@ -222,6 +222,21 @@ class LinePass:
     moment_sums: np.ndarray | None
     start_sum: np.ndarray
     balance: tuple[int, float, float, int, float, float]
+
+
+def _course_axes(theta_deg: float) -> tuple[float, float, float, float]:
+    """The course axes x_c and y_c (their E and N components) in n, as the columns of
+    :func:`~usblcal.frames.course2C_nc` (C_nc = Rz(-theta)): x_c = (cos, -sin), y_c = (sin, cos)
+    of theta, the same doubles (cosine and sine of -theta in radians), as plain floats."""
+    r = math.radians(-theta_deg)
+    c, s = math.cos(r), math.sin(r)
+    return c, s, -s, c
+
+
+def _offset(B_e: float, B_n: float, T_e: float, T_n: float, x_c) -> float:
+    """d = (B - T_h) . x_c, the course's signed offset from the transponder (positive: the
+    transponder to port), both paths' one formula."""
+    return (B_e - T_e) * x_c[0] + (B_n - T_n) * x_c[1]
 
 
 def _f64(a) -> np.ndarray:
@@ -276,17 +291,16 @@ def line_pass(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.
         int(kstep), C9, p3, keep)
     B = np.array([B_e, B_n])
     u, theta = axis_direction(np.array([[sxx, sxy], [sxy, syy]]), np.array([sxt, syt]))
-    C_nc = course2C_nc(theta)
-    x_c, y_c = C_nc[:2, 0], C_nc[:2, 1]
-    d = float((B - T[:2]) @ x_c)
+    xc0, xc1, yc0, yc1 = _course_axes(theta)
+    T0, T1, T2 = T.tolist()
+    d = _offset(B_e, B_n, T0, T1, (xc0, xc1))
     c, s = math.cos(math.radians(theta)), math.sin(math.radians(theta))    # as rot_z_compose9
     M = None if r is None else np.empty(_cpass.M_SIZE)
     s_lo, s_hi, a_lo, a_hi, n_past, past_hi, past_lo, n_port, side, off2 = _cpass.course(
-        n, C9, p3, r, (B_e, B_n, z_mean, float(u[0]), float(u[1]), c, s, float(x_c[0]), float(x_c[1]),
-                       float(y_c[0]), float(y_c[1]), float(T[0]), float(T[1]), d), A9, e, w, M)
+        n, C9, p3, r, (B_e, B_n, z_mean, float(u[0]), float(u[1]), c, s, xc0, xc1, yc0, yc1, T0, T1, d), A9, e, w, M)
     axis = TrackAxis(centroid_n=B, direction_n=u, course_deg=theta, along_m=s_hi - s_lo, across_m=a_hi - a_lo)
     geom = LineGeometry(B_n=B, theta_deg=theta, heading_deg=heading, cross_track_m=e, heave_m=w, d_m=d,
-                        P_Tz_m=float(T[2] - z_mean), A9=_Later(theta_deg=theta) if A9 is None else A9,
+                        P_Tz_m=T2 - z_mean, A9=_Later(theta_deg=theta) if A9 is None else A9,
                         p_tr_n=p3.T, axis=axis, C_nb9=C9 if keep is None else _Later((keep[0], keep[1], keep[2])))
     return LinePass(geometry=geom, moment_sums=M, start_sum=np.array(H).reshape(3, 3),
                     balance=(int(n_past), past_hi, past_lo, int(n_port), side, math.sqrt(off2)))
