@@ -449,8 +449,9 @@ static PyObject *attitude(PyObject *self, PyObject *args) {
 
 /* ---------------------------------------------------------------- moments */
 
-/* Of a line, with A_x, A_y, A_z the rows of a fix's body -> course matrix, r its fix, e and w
- * its offsets (sums over the line's fixes):
+/* Of a line, with A_x, A_y, A_z the rows of a fix's body -> course matrix A = Rz(theta) C_nb
+ * (frame c: x starboard of the course, y along it, z up), r its fix (frame t), e and w its
+ * offsets in c (sums over the line's fixes):
  *   the 29 feature sums: X_bk = A_x[b] r_k (entry 3 b + k), Z_bk, e, w, Y_bk (NS, in that order);
  *   e Y_bk and w Y_bk (9 each);
  *   for each pair p = {b, b'} (b <= b', PAIRS) and q = {k, k'}: with r_k r_k' and
@@ -570,19 +571,19 @@ static void moments_out(const Acc *P, double *M) {
     for (j = 0; j < M_SIZE; j++) M[j] = (v[j][0] + v[j][1]) + (v[j][2] + v[j][3]);
 }
 
-/* the block's rows src[0..9) (m of NB fixes) as moments() reads them: where the block is
- * whole, the rows themselves; else copies with zeros past m, in own */
+/* one row of a block (m of NB fixes) with zeros past m, as the moments read it: the row itself
+ * where the block is whole, else a copy in own */
+static ALWAYS_INLINE const double *padded_row(const double *v, int m, double own[NB]) {
+    if (m == NB) return v;
+    memcpy(own, v, (size_t)m * sizeof(double));
+    memset(own + m, 0, (size_t)(NB - m) * sizeof(double));
+    return own;
+}
+
+/* the block's nine rows of A, src[0..9), padded_row by padded_row */
 static ALWAYS_INLINE void block_rows(const double *const src[9], int m, double own[9][NB], const double *rows[9]) {
     int a;
-    for (a = 0; a < 9; a++) {
-        if (m == NB) {
-            rows[a] = src[a];
-            continue;
-        }
-        memcpy(own[a], src[a], (size_t)m * sizeof(double));
-        memset(own[a] + m, 0, (size_t)(NB - m) * sizeof(double));
-        rows[a] = own[a];
-    }
+    for (a = 0; a < 9; a++) rows[a] = padded_row(src[a], m, own[a]);
 }
 
 /* the block's fixes r (row-major, m of them) into rT (3 x NB), with zeros past m */
@@ -594,16 +595,8 @@ static ALWAYS_INLINE void fixes_block(const double *r, int m, double rT[3][NB]) 
         for (j = m; j < NB; j++) rT[k][j] = 0.0;
 }
 
-/* e and w of a block (m fixes) with zeros past m: the rows themselves where the block is whole */
-static ALWAYS_INLINE const double *offsets_block(const double *v, int m, double own[NB]) {
-    if (m == NB) return v;
-    memcpy(own, v, (size_t)m * sizeof(double));
-    memset(own + m, 0, (size_t)(NB - m) * sizeof(double));
-    return own;
-}
-
 typedef struct {
-    const double *C9, *p3, *r, *A9in, *ein, *win; /* course(): C9, p3, r (or NULL); moments(): A9in, ein, win, r */
+    const double *C9, *p3, *r; /* C9, p3, r (or NULL: no moments) */
     double *A9, *e, *w, *M;
     double B0, B1, zm, u0, u1, c, s, xc0, xc1, yc0, yc1, T0, T1, d;
     Py_ssize_t n;
@@ -763,7 +756,7 @@ CLONES static void course_loop(Course *K) {
         if (!r) continue;
         fixes_block(r + 3 * i0, m, rT);
         block_rows(Ab, m, pad, rows);
-        block_moments(rows, rT, offsets_block(e, m, eo), offsets_block(w, m, wo), &P);
+        block_moments(rows, rT, padded_row(e, m, eo), padded_row(w, m, wo), &P);
     }
     if (r) moments_out(&P, K->M);
     extremes_done(&X);
@@ -786,7 +779,7 @@ CLONES static void moments_loop(const double *A9, const double *e, const double 
         for (a = 0; a < 9; a++) src[a] = A9 + a * n + i0;
         fixes_block(r + 3 * i0, m, rT);
         block_rows(src, m, pad, rows);
-        block_moments(rows, rT, offsets_block(e + i0, m, eo), offsets_block(w + i0, m, wo), &P);
+        block_moments(rows, rT, padded_row(e + i0, m, eo), padded_row(w + i0, m, wo), &P);
     }
     moments_out(&P, M);
 }

@@ -164,7 +164,8 @@ def moments_of_sums(ns, M: np.ndarray) -> list[LineMoments]:
 
     A row holds the sums of the 29 features (:data:`_FX` ...), of e and w times the 9 Y
     features, and of the pair products U (3 x 6 x 6: X, Y, Z with Y; ``_linepass.c``): for each
-    unordered pair {b, b'} of rows of A and {k, k'} of entries of r the sum of
+    unordered pair {b, b'} of entries of a row of A (body -> course, frame c) and {k, k'} of
+    entries of r (the fix, frame t) the sum of
     (A_ab A_yb' + A_ab' A_yb) r_k r_k' (once, A_ab A_yb r_k r_k', where b = b'; for Y with Y
     A_yb A_yb' r_k r_k'). Half of that is the sum of the products of features (b, k) and
     (b', k') symmetrised, which is all a quadratic form in the entries of C_bt sees; the
@@ -534,9 +535,8 @@ class SeedEstimator:
         lengths = [_length(idx, len(survey)) for idx in selectors.values()]
         scratch = np.empty(9 * max(lengths, default=0)) if compiled else None
         store, at = (np.empty(8 * sum(lengths)) if compiled else None), 0
-        for label, idx in selectors.items():
+        for (label, idx), n in zip(selectors.items(), lengths):
             args = (survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever)
-            n = len(survey.time[idx])
             if compiled and n:
                 lp = passes[label] = line_pass(*args, time=survey.time[idx], r_t=survey.r_t[idx],
                                                kstep=max(1, n // _START_FIXES), matrices=False, scratch=scratch,
