@@ -24,7 +24,7 @@ __all__ = ["Range", "number", "integer", "optional_number", "vector", "triple", 
            "SOUND_SPEED_MPS", "SOUND_SPEED_TOL_MPS", "SIGMA_M", "NAV_SIGMA_M", "PRIOR_SIGMA_M", "TIME_BIAS_S",
            "SIGMA_TIME_S", "K_SIGMA", "REJECT_SIGMA", "RATIO", "ASPECT", "ITERATIONS", "SEED", "TOL", "FIX_INTERVAL_S",
            "DISTANCE_M", "DISTANCE_SIGNED_M", "RANGE_SCALE",
-           "LATENCY_S", "COUNT", "UNIT_FRACTION"]
+           "LATENCY_S", "COUNT", "UNIT_FRACTION", "named_values"]
 
 
 @dataclass(frozen=True)
@@ -188,3 +188,36 @@ def flag(name: str, value) -> bool:
     if not isinstance(value, (bool, np.bool_)):
         raise ValueError(f"{name} must be True or False, got {value!r}")
     return bool(value)
+
+
+def named_values(name: str, text: str, names: Iterable[str], rng: Range = ANGLE_DEG,
+                 aliases: dict[str, str] | None = None) -> dict[str, float]:
+    """``'heading=1.5,pitch=-0.2,roll=0.3'`` -> {name: value}, each name one of ``names``
+    (or a key of ``aliases``, given under the name it stands for), each at most once, each
+    value a number inside ``rng``; a name left out is not in the result. ValueError naming
+    ``name``, the item and what was wrong."""
+    allowed = tuple(names)
+    alias = dict(aliases or {})
+    if not isinstance(text, str) or not text.strip():
+        raise ValueError(f"{name} must be NAME=VALUE items separated by commas (names: {', '.join(allowed)}), "
+                         f"got {text!r}")
+    out: dict[str, float] = {}
+    for item in text.split(","):
+        key, eq, val = (p.strip() for p in item.partition("="))
+        if not eq or not key:
+            raise ValueError(f"{name}: {item.strip()!r} is not NAME=VALUE (names: {', '.join(allowed)})")
+        k = alias.get(key.lower(), key.lower())
+        if k not in allowed:
+            known = ", ".join(allowed) + (f" (or {', '.join(alias)})" if alias else "")
+            raise ValueError(f"{name}: no angle named {key!r}; the names are {known}")
+        if k in out:
+            raise ValueError(f"{name}: {k} is given twice")
+        try:
+            v = float(val)
+        except ValueError:
+            raise ValueError(f"{name}: {key}={val!r} is not a number") from None
+        why = rng.problem(v)
+        if why is not None:
+            raise ValueError(f"{name}: {key} {why}, got {val!r}")
+        out[k] = v
+    return out

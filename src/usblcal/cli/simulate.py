@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 from .. import _check
 from .._io import write_json_atomic, write_table_atomic
+from ..simulate.names import FIXES_FORM_NAMES, NOISE_NAMES, PATTERNS
 from ._args import (
     add_comment_arg,
     add_table_args,
@@ -29,13 +28,39 @@ def register(sub):
     p = add_command(sub, __name__, description=__doc__)
     p.add_argument("--out", required=True, type=output_table, help="survey table to write (.csv or .parquet)")
     p.add_argument("--truth", type=output_file, help="truth JSON to write (default: OUT with .truth.json)")
-    p.add_argument("--scenario", choices=["seed"], default="seed", help="the seed's sea trial (8 lines at 297 m)")
+    p.add_argument("--scenario", choices=["seed"], default="seed",
+                   help="the seed's sea trial: its transponder, misalignment and lever arm (default)")
+    g = p.add_argument_group("the pattern sailed (docs/simulate.md, 'Field patterns')")
+    g.add_argument("--pattern", choices=PATTERNS, default="lines",
+                   help="lines: the seed's 8 lines; spin: one station over the transponder; cardinal: 4 stations "
+                        "N/E/S/W; box: 4 lines round the transponder; star: lines through it (default lines)")
+    g.add_argument("--size", type=number(_check.DISTANCE_M), metavar="M",
+                   help="the pattern's size: lines' and star's half-length (default 300 m x depth / 297.09 m, and "
+                        "the depth), the cardinal stations' offset and the box's half side (default depth / 2)")
+    g.add_argument("--headings", type=integer(_check.Range(2, 72)), metavar="N",
+                   help="headings of each station (spin 8, cardinal 4) or lines of a star (8)")
+    g.add_argument("--station-fixes", type=integer(_check.Range(2, 100_000)), metavar="N",
+                   help="fixes at each heading of a station (default 100)")
+    g = p.add_argument_group("what the system outputs")
+    g.add_argument("--current-alignment", metavar="heading=H,pitch=P,roll=R",
+                   help="the alignment entered in the USBL system (deg, in --current-system's convention): the "
+                        "system applies it to every fix before output; a name left out is 0")
+    g.add_argument("--current-system", default="usblcal", metavar="NAME",
+                   help="the convention of --current-alignment: usblcal (alpha,beta,gamma; heading,pitch,roll "
+                        "stand for them), kongsberg, sonardyne, qinsy, eiva (default usblcal)")
+    g.add_argument("--fixes", choices=FIXES_FORM_NAMES, default="raw",
+                   help="the fixes' form in the table: raw transceiver-frame x,y,z; levelled head-up x,y,z; "
+                        "north-up fix_east,fix_north,fix_up; or the transponder position fix_easting,fix_northing,"
+                        "fix_height (default raw)")
     p.add_argument("--seed", type=integer(_check.SEED), default=0, help="random seed (numpy Generator)")
     p.add_argument("--misalignment", type=angles, metavar="A,B,G", help="true alpha,beta,gamma (deg)")
     p.add_argument("--depth", type=number(_check.DEPTH_M), metavar="M",
                    help="transponder depth below the sea surface (default 297.09)")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", help="antenna -> transceiver, body frame (m)")
-    p.add_argument("--noise-free", action="store_true", help="no instrument noise")
+    p.add_argument("--noise", choices=NOISE_NAMES, default="field",
+                   help="instrument noise: field (a present-day survey spread), seed (the seed's trial) or none "
+                        "(default field; docs/simulate.md)")
+    p.add_argument("--noise-free", action="store_true", help="no instrument noise (the same as --noise none)")
     p.add_argument("--outliers", type=number(_check.FRACTION), default=0.0, metavar="FRACTION",
                    help="fraction of gross outliers")
     p.add_argument("--line-extent", type=line_extent, metavar="START,END",
@@ -60,36 +85,48 @@ def prepare(args) -> None:
         args.truth = as_output(truth_path(args.out))
 
 
+def _check_args(args) -> None:
+    """Settings that only make sense together, checked before anything is simulated."""
+    from ..simulate import alignment_values
+    if args.noise_free and args.noise not in ("field", "none"):
+        raise ValueError(f"--noise-free and --noise {args.noise} contradict each other")
+    if args.current_alignment is not None:
+        alignment_values(args.current_alignment, args.current_system)
+    elif args.current_system != "usblcal":
+        raise ValueError("--current-system says how to read --current-alignment: give the alignment too")
+
+
 def run(args) -> int:
     import numpy as np
 
     from ..read.svp import read_svp
-    from ..simulate import NOISE_FREE, Noise, seed_trial, simulate_survey
+    from ..simulate import field_output, field_scenario, simulate_survey
     from .calibrate import fix_model
-    noise = NOISE_FREE if args.noise_free else Noise(outlier_fraction=args.outliers)
+    _check_args(args)
     overrides = {}
     if args.misalignment:
         overrides["misalignment_deg"] = args.misalignment
     if args.lever_arm:
         overrides["lever_arm_b"] = args.lever_arm
-    if args.depth is not None:
-        if not args.depth > 0:
-            raise ValueError(f"--depth must be positive, got {args.depth}")
-        e, n, _ = seed_trial().transponder_n
-        overrides["transponder_n"] = (e, n, -args.depth)
     model = fix_model(args, read_table(read_svp, str(args.svp), args.svp, **svp_reading(args)) if args.svp else None)
     if model is not None:
         overrides["refraction"] = model
-    sc = seed_trial(noise=noise, **overrides)
-    if args.line_extent:
-        sc.lines = [replace(ln, start_m=args.line_extent[0], end_m=args.line_extent[1]) for ln in sc.lines]
+    sc = field_scenario(args.pattern, args.depth, size_m=args.size, headings=args.headings,
+                        station_fixes=args.station_fixes, noise="none" if args.noise_free else args.noise,
+                        line_extent_m=args.line_extent, outlier_fraction=args.outliers, **overrides)
     sim = simulate_survey(sc, np.random.default_rng(args.seed))
-    write_table_atomic(sim.survey.to_frame(), args.out)
+    out = field_output(sim, current_alignment=args.current_alignment, system=args.current_system, fixes=args.fixes)
+    write_table_atomic(out.table, args.out)
     truth = args.truth or truth_path(args.out)
-    write_json_atomic(truth, sim.truth)
-    t = sim.truth
-    print(f"wrote {args.out} ({t['n_fixes']} fixes, {len(sim.survey.line_labels)} lines, {t['n_outliers']} outliers) "
-          f"and {truth}")
+    write_json_atomic(truth, out.truth)
+    t = out.truth
+    print(f"wrote {args.out} ({t['n_fixes']} fixes, {len(sim.survey.line_labels)} legs of pattern {args.pattern}, "
+          f"{t['n_outliers']} outliers, {args.fixes} fixes) and {truth}")
     print(f"truth: alpha={t['alpha_deg']} beta={t['beta_deg']} gamma={t['gamma_deg']} deg; "
           f"transponder {','.join(map(str, t['transponder_n']))}; lever arm {','.join(map(str, t['lever_arm_b']))}")
+    if t["current_alignment"] is not None:
+        vals = ", ".join(f"{k}={v:g}" for k, v in t["current_alignment"]["values_deg"].items())
+        res = ", ".join(f"{v:.4f}" for v in t["residual_deg"])
+        print(f"the system applied {vals} ({t['current_alignment']['system']}); a calibration of these fixes "
+              f"should find alpha,beta,gamma = {res} deg")
     return 0

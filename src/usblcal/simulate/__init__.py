@@ -7,21 +7,32 @@ from .._lazy import lazy_exports
 #: each public name -> its module, imported on first use (usblcal._lazy)
 _EXPORTS = {"PingScenario": ".pings", "PingTransponder": ".pings", "SimulatedPings": ".pings", "layered_profile":
             ".pings", "simulate_pings": ".pings", "NOISE_FREE": ".survey", "SEED_D_M": ".survey",
-            "SEED_MISALIGNMENT_DEG": ".survey", "SEED_TRANSPONDER_N": ".survey", "CirclePlan": ".survey", "LinePlan":
-            ".survey", "Motion": ".survey", "Noise": ".survey", "Scenario": ".survey", "StationPlan": ".survey",
-            "box": ".survey", "cardinal_points": ".survey", "spin": ".survey", "SimulatedSurvey": ".survey",
-            "seed_trial": ".survey", "simulate_survey": ".survey", "system_applies": ".survey",
-            "usbl_noise": ".survey"}
+            "SEED_MISALIGNMENT_DEG": ".survey", "SEED_TRANSPONDER_N": ".survey", "CirclePlan": ".survey",
+            "LinePlan": ".survey", "Motion": ".survey", "Noise": ".survey", "Scenario":
+            ".survey", "StationPlan": ".survey", "box": ".survey", "cardinal_points": ".survey", "spin":
+            ".survey", "SimulatedSurvey": ".survey", "seed_trial": ".survey", "simulate_survey": ".survey",
+            "system_applies": ".survey", "usbl_noise": ".survey", "FIELD_NOISE": ".survey", "NOISE_PRESETS":
+            ".survey", "seed_lines": ".survey", "PATTERNS": ".patterns", "pattern": ".patterns",
+            "field_scenario": ".patterns", "spin_pattern": ".patterns", "star": ".patterns", "FIXES_FORMS":
+            ".system", "alignment_values": ".system", "current_rotation": ".system", "system_output":
+            ".system", "residual_misalignment": ".system", "fixes_table": ".system", "fix_columns":
+            ".system", "FieldOutput": ".system", "field_output": ".system"}
 
 __all__ = ["PingScenario", "PingTransponder", "SimulatedPings", "layered_profile", "simulate_pings", "NOISE_FREE",
-           "SEED_D_M", "SEED_MISALIGNMENT_DEG", "SEED_TRANSPONDER_N", "CirclePlan", "LinePlan", "Motion", "Noise",
-           "Scenario", "StationPlan", "box", "cardinal_points", "spin", "SimulatedSurvey", "seed_trial",
-           "simulate_survey", "system_applies", "usbl_noise"]
+           "SEED_D_M", "SEED_MISALIGNMENT_DEG", "SEED_TRANSPONDER_N", "CirclePlan", "LinePlan", "Motion",
+           "Noise", "Scenario", "StationPlan", "box", "cardinal_points", "spin", "SimulatedSurvey",
+           "seed_trial", "simulate_survey", "system_applies", "usbl_noise", "FIELD_NOISE", "NOISE_PRESETS",
+           "seed_lines", "PATTERNS", "pattern", "field_scenario", "spin_pattern", "star", "FIXES_FORMS",
+           "alignment_values", "current_rotation", "system_output", "residual_misalignment", "fixes_table",
+           "fix_columns", "FieldOutput", "field_output"]
 
 if TYPE_CHECKING:     # the same names for type checkers (tests/test_lazy_imports.py keeps the two equal)
+    from .patterns import PATTERNS, field_scenario, pattern, spin_pattern, star
     from .pings import PingScenario, PingTransponder, SimulatedPings, layered_profile, simulate_pings
     from .survey import (
+        FIELD_NOISE,
         NOISE_FREE,
+        NOISE_PRESETS,
         SEED_D_M,
         SEED_MISALIGNMENT_DEG,
         SEED_TRANSPONDER_N,
@@ -34,11 +45,23 @@ if TYPE_CHECKING:     # the same names for type checkers (tests/test_lazy_import
         StationPlan,
         box,
         cardinal_points,
+        seed_lines,
         seed_trial,
         simulate_survey,
         spin,
         system_applies,
         usbl_noise,
+    )
+    from .system import (
+        FIXES_FORMS,
+        FieldOutput,
+        alignment_values,
+        current_rotation,
+        field_output,
+        fix_columns,
+        fixes_table,
+        residual_misalignment,
+        system_output,
     )
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -30,10 +30,12 @@ import numpy as np
 from ..correct.refraction import FixModel, predict_fixes
 from ..frames import attitude2C_nb, misalignment2C_bt, predict_fix, rotate
 from ..read.survey import Survey
+from .names import NOISE_NAMES
 
 __all__ = ["LinePlan", "CirclePlan", "StationPlan", "spin", "cardinal_points", "box", "Noise", "Motion", "Scenario",
            "SimulatedSurvey", "simulate_survey", "usbl_noise", "seed_trial", "SEED_TRANSPONDER_N",
-           "SEED_MISALIGNMENT_DEG", "SEED_D_M", "NOISE_FREE", "system_applies"]
+           "SEED_MISALIGNMENT_DEG", "SEED_D_M", "NOISE_FREE", "FIELD_NOISE", "NOISE_PRESETS", "system_applies",
+           "seed_lines"]
 
 #: The seed's transponder (TWD97/TM2, U up), its Table 3 mean misalignment and Table 4 offsets d.
 SEED_TRANSPONDER_N = (163780.57, 2489603.35, -297.09)
@@ -90,6 +92,13 @@ class Noise:
 
 
 NOISE_FREE = Noise(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+#: A present-day survey spread (docs/simulate.md gives each value's reason): a high-accuracy
+#: USBL (0.15 deg, 0.15 m), a GNSS-aided INS heading (0.03 deg), a motion sensor (0.01 deg),
+#: PPP GNSS (0.05 m horizontal, 0.10 m vertical).
+FIELD_NOISE = Noise(sigma_range_m=0.15, sigma_angle_deg=0.15, sigma_heading_deg=0.03, sigma_pitch_deg=0.01,
+                    sigma_roll_deg=0.01, sigma_gnss_h_m=0.05, sigma_gnss_v_m=0.10)
+#: Named noise settings: ``field`` (FIELD_NOISE), ``seed`` (the seed's trial, Noise()), ``none``.
+NOISE_PRESETS = dict(zip(NOISE_NAMES, (FIELD_NOISE, Noise(), NOISE_FREE)))
 
 
 @dataclass
@@ -334,12 +343,19 @@ def simulate_survey(scenario: Scenario, rng: np.random.Generator) -> SimulatedSu
     return SimulatedSurvey(survey=survey, truth=truth, outlier_mask=outliers)
 
 
+def seed_lines(half_length_m: float = 300.0, scale: float = 1.0) -> list[LinePlan]:
+    """The seed's eight lines L1-L8: its courses, its offsets d times ``scale``, each run from
+    -half_length_m to +half_length_m (m) about the closest approach, wandering 4 m across the
+    course, the vessel crabbing (+2 deg on odd lines, -1.5 deg on even)."""
+    return [LinePlan(f"L{i + 1}", c, d * scale, half_length_m=half_length_m, wander_m=4.0,
+                     crab_deg=(2.0 if i % 2 == 0 else -1.5))
+            for i, (c, d) in enumerate(zip(SEED_COURSES_DEG, SEED_D_M))]
+
+
 def seed_trial(noise: Noise | None = None, **overrides: Any) -> Scenario:
     """The seed's sea trial: eight lines L1-L8 at the Table 4 offsets d over a transponder
     at 297.09 m depth, the Table 3 mean misalignment, the seed's instrument accuracies."""
-    lines = [LinePlan(f"L{i + 1}", c, d, wander_m=4.0, crab_deg=(2.0 if i % 2 == 0 else -1.5))
-             for i, (c, d) in enumerate(zip(SEED_COURSES_DEG, SEED_D_M))]
-    sc = Scenario(lines=lines, noise=noise if noise is not None else Noise())
+    sc = Scenario(lines=seed_lines(), noise=noise if noise is not None else Noise())
     return replace(sc, **overrides) if overrides else sc
 
 

@@ -1,0 +1,11 @@
+"""The names the simulated field surveys take (pure Python: the command line's options read
+them without importing numpy's users)."""
+
+__all__ = ["PATTERNS", "FIXES_FORM_NAMES", "NOISE_NAMES"]
+
+#: Field patterns (usblcal.simulate.patterns.pattern).
+PATTERNS = ("lines", "spin", "cardinal", "box", "star")
+#: Output forms of the fixes (usblcal.simulate.system.FIXES_FORMS).
+FIXES_FORM_NAMES = ("raw", "levelled", "north-up", "position")
+#: Named instrument noise (usblcal.simulate.survey.NOISE_PRESETS).
+NOISE_NAMES = ("field", "seed", "none")
