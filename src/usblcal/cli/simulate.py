@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from .. import _check
 from .._io import write_json_atomic, write_table_atomic
-from ..simulate.names import FIXES_FORM_NAMES, NOISE_NAMES, PATTERNS
+from ..simulate.names import FIXES_FORM_NAMES, NOISE_NAMES, PATTERNS, TELEGRAM_FAMILIES
 from ._args import (
     add_comment_arg,
     add_table_args,
@@ -66,6 +66,10 @@ def register(sub):
     p.add_argument("--line-extent", type=line_extent, metavar="START,END",
                    help="run every line from START to END m along its course from the closest approach to the "
                         "transponder (default -300,300; e.g. -400,800 for unbalanced lines)")
+    g.add_argument("--telegrams", choices=TELEGRAM_FAMILIES, metavar="FAMILY",
+                   help="also write the survey as a raw log that usblcal ingest reads: OUT with .log, and the legs "
+                        "as line windows, OUT with .windows.csv; FAMILY: " + ", ".join(TELEGRAM_FAMILIES) +
+                        " (docs/simulate.md gives each one's telegrams)")
     g = p.add_argument_group("fixes through a water column (docs/sound-speed.md)")
     g.add_argument("--svp", type=input_file, metavar="SVP.csv", help="form the fixes through this sound-velocity "
                    "profile (depth m down, speed m/s), as a USBL without ray-bending compensation does")
@@ -120,6 +124,12 @@ def run(args) -> int:
     truth = args.truth or truth_path(args.out)
     write_json_atomic(truth, out.truth)
     t = out.truth
+    if args.telegrams:
+        from ..simulate.telegrams import write_telegram_log
+        log_path = str(args.out).rsplit(".", 1)[0] + ".log"
+        log = write_telegram_log(log_path, out, args.telegrams)
+        print(f"wrote {log_path} ({len(log.lines)} lines, {args.telegrams}) and its line windows; read it with:\n"
+              f"  usblcal ingest {log_path} --out SURVEY.csv {' '.join(log.ingest_args)}")
     print(f"wrote {args.out} ({t['n_fixes']} fixes, {len(sim.survey.line_labels)} legs of pattern {args.pattern}, "
           f"{t['n_outliers']} outliers, {args.fixes} fixes) and {truth}")
     print(f"truth: alpha={t['alpha_deg']} beta={t['beta_deg']} gamma={t['gamma_deg']} deg; "

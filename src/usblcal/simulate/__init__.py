@@ -16,7 +16,8 @@ _EXPORTS = {"PingScenario": ".pings", "PingTransponder": ".pings", "SimulatedPin
             "field_scenario": ".patterns", "spin_pattern": ".patterns", "star": ".patterns", "FIXES_FORMS":
             ".system", "alignment_values": ".system", "current_rotation": ".system", "system_output":
             ".system", "residual_misalignment": ".system", "fixes_table": ".system", "fix_columns":
-            ".system", "FieldOutput": ".system", "field_output": ".system"}
+            ".system", "FieldOutput": ".system", "field_output": ".system",
+            "TelegramLog": ".telegrams", "telegram_log": ".telegrams", "write_telegram_log": ".telegrams"}
 
 __all__ = ["PingScenario", "PingTransponder", "SimulatedPings", "layered_profile", "simulate_pings", "NOISE_FREE",
            "SEED_D_M", "SEED_MISALIGNMENT_DEG", "SEED_TRANSPONDER_N", "CirclePlan", "LinePlan", "Motion",
@@ -24,7 +25,8 @@ __all__ = ["PingScenario", "PingTransponder", "SimulatedPings", "layered_profile
            "seed_trial", "simulate_survey", "system_applies", "usbl_noise", "FIELD_NOISE", "NOISE_PRESETS",
            "seed_lines", "PATTERNS", "pattern", "field_scenario", "spin_pattern", "star", "FIXES_FORMS",
            "alignment_values", "current_rotation", "system_output", "residual_misalignment", "fixes_table",
-           "fix_columns", "FieldOutput", "field_output"]
+           "fix_columns", "FieldOutput", "field_output",
+           "TelegramLog", "telegram_log", "write_telegram_log"]
 
 if TYPE_CHECKING:     # the same names for type checkers (tests/test_lazy_imports.py keeps the two equal)
     from .patterns import PATTERNS, field_scenario, pattern, spin_pattern, star
@@ -63,5 +65,6 @@ if TYPE_CHECKING:     # the same names for type checkers (tests/test_lazy_import
         residual_misalignment,
         system_output,
     )
+    from .telegrams import TelegramLog, telegram_log, write_telegram_log
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -1,7 +1,7 @@
 """The names the simulated field surveys take (pure Python: the command line's options read
 them without importing numpy's users)."""
 
-__all__ = ["PATTERNS", "FIXES_FORM_NAMES", "NOISE_NAMES"]
+__all__ = ["PATTERNS", "FIXES_FORM_NAMES", "NOISE_NAMES", "TELEGRAM_FAMILIES"]
 
 #: Field patterns (usblcal.simulate.patterns.pattern).
 PATTERNS = ("lines", "spin", "cardinal", "box", "star")
@@ -9,3 +9,5 @@ PATTERNS = ("lines", "spin", "cardinal", "box", "star")
 FIXES_FORM_NAMES = ("raw", "levelled", "north-up", "position")
 #: Named instrument noise (usblcal.simulate.survey.NOISE_PRESETS).
 NOISE_NAMES = ("field", "seed", "none")
+#: Raw-log families (usblcal.simulate.telegrams.FAMILY_STREAMS gives each one's streams).
+TELEGRAM_FAMILIES = ("psimssb", "psimssb-north", "ptsax", "ptsag", "psonlld", "usbllong")

@@ -13,8 +13,8 @@ import numpy as np
 
 from .tables import tate_bryant2tss
 
-__all__ = ["checksum", "sentence", "hhmmss", "ddmm", "gga", "zda", "hdt", "pashr", "tss1", "psimssb", "psimsns",
-           "prefix"]
+__all__ = ["checksum", "sentence", "hhmmss", "ddmm", "gga", "zda", "rmc", "hdt", "pashr", "prdid", "phtro", "tss1",
+           "psimssb", "psimsns", "ptsax", "ptsag", "psonlld", "usbllong", "prefix"]
 
 
 def checksum(body: str) -> str:
@@ -57,10 +57,22 @@ def gga(t, lat, lon, alt, sep, talker: str = "GP", quality: int = 4) -> list[str
             for ts, a, b, c, d, h, s in zip(hhmmss(t), la, ns, lo, ew, alt, sep)]
 
 
-def zda(t, talker: str = "GP") -> list[str]:
+def _dmy(t) -> list[str]:
+    """UTC epoch seconds -> 'dd,mm,yyyy' (the date fields of ZDA, $PTSAX and $PTSAG)."""
     days = np.floor(np.asarray(t, float) / 86400.0).astype("datetime64[D]")
-    ymd = [str(x) for x in days]
-    return [sentence(f"{talker}ZDA,{ts},{d[8:10]},{d[5:7]},{d[0:4]},00,00") for ts, d in zip(hhmmss(t), ymd)]
+    return [f"{d[8:10]},{d[5:7]},{d[0:4]}" for d in (str(x) for x in days)]
+
+
+def zda(t, talker: str = "GP") -> list[str]:
+    return [sentence(f"{talker}ZDA,{ts},{dmy},00,00") for ts, dmy in zip(hhmmss(t), _dmy(t))]
+
+
+def rmc(t, lat, lon, talker: str = "GP") -> list[str]:
+    """RMC with status A and mode D (differential): time, position and the date (ddmmyy)."""
+    la, ns = ddmm(lat, True)
+    lo, ew = ddmm(lon, False)
+    return [sentence(f"{talker}RMC,{ts},A,{a},{b},{c},{d},0.0,0.0,{dmy[0:2]}{dmy[3:5]}{dmy[8:10]},,,D")
+            for ts, a, b, c, d, dmy in zip(hhmmss(t), la, ns, lo, ew, _dmy(t))]
 
 
 def hdt(heading, talker: str = "HE") -> list[str]:
@@ -70,6 +82,17 @@ def hdt(heading, talker: str = "HE") -> list[str]:
 def pashr(t, heading, pitch, roll, heave) -> list[str]:
     return [sentence(f"PASHR,{ts},{h:.2f},T,{r:.2f},{p:.2f},{hv:.2f},0.01,0.01,0.02,2,1")
             for ts, h, r, p, hv in zip(hhmmss(t, 3), np.mod(heading, 360.0), roll, pitch, heave)]
+
+
+def prdid(heading, pitch, roll) -> list[str]:
+    """$PRDID pitch (+ bow up), roll (+ heeling to starboard), heading, 0.01 deg."""
+    return [sentence(f"PRDID,{p:.2f},{r:.2f},{h:.2f}") for p, r, h in zip(pitch, roll, np.mod(heading, 360.0))]
+
+
+def phtro(pitch, roll) -> list[str]:
+    """Octans $PHTRO: magnitudes with letters M bow up / P bow down, T port up / B port down."""
+    return [sentence(f"PHTRO,{abs(p):.3f},{'P' if p < 0 else 'M'},{abs(r):.3f},{'B' if r < 0 else 'T'}")
+            for p, r in zip(np.asarray(pitch, float), np.asarray(roll, float))]
 
 
 def tss1(pitch, roll, heave, status: str = "F") -> list[str]:
@@ -83,15 +106,44 @@ def tss1(pitch, roll, heave, status: str = "F") -> list[str]:
     return [f":00A0F0 {sg(hh)}{status}{sg(rr)} {sg(pp)}" for hh, rr, pp in zip(h, r, p)]
 
 
-def psimssb(t, tp: str, x, y, depth) -> list[str]:
-    """$PSIMSSB Cartesian head-up (C, H) levelled fixes: x starboard, y forward, depth down."""
-    return [sentence(f"PSIMSSB,{ts},{tp},A,,C,H,M,{a:.3f},{b:.3f},{c:.3f},0.5,N,,")
+def psimssb(t, tp: str, x, y, depth, orientation: str = "H", coordinates: str = "C") -> list[str]:
+    """$PSIMSSB fixes, measured (filter M): Cartesian (C) head-up (H) levelled, x starboard,
+    y forward; north-up (N), x east, y north; or UTM (U) easting, northing; depth down."""
+    return [sentence(f"PSIMSSB,{ts},{tp},A,,{coordinates},{orientation},M,{a:.3f},{b:.3f},{c:.3f},0.5,N,,")
             for ts, a, b, c in zip(hhmmss(t, 3), x, y, depth)]
 
 
 def psimsns(t, tp: str, heading, pitch, roll, heave) -> list[str]:
     return [sentence(f"PSIMSNS,{ts},{tp},1,1,{r:.3f},{p:.3f},{hv:.2f},{h:.3f},,,,")
             for ts, r, p, hv, h in zip(hhmmss(t, 3), roll, pitch, heave, np.mod(heading, 360.0))]
+
+
+def ptsax(t, tp: str, forward, starboard, depth, sensor_depth: float, first_frame: int = 1) -> list[str]:
+    """Exail GAPS $PTSAX relative fixes: X + forward, Y + starboard, depth down (m); the
+    array's depth ``sensor_depth``; frame numbers from ``first_frame``."""
+    return [sentence(f"PTSAX,#{first_frame + k},{ts},{dmy},{tp},{x:.3f},{y:.3f},F,{d:.3f},1,{sensor_depth:.2f}")
+            for k, (ts, dmy, x, y, d) in enumerate(zip(hhmmss(t, 3), _dmy(t), forward, starboard, depth))]
+
+
+def ptsag(t, tp: str, lat, lon, depth, first_frame: int = 1) -> list[str]:
+    """Exail GAPS $PTSAG absolute fixes: lat/lon ddmm.mmmmmmmm, depth down (m), no sensor depth."""
+    la, ns = ddmm(lat, True)
+    lo, ew = ddmm(lon, False)
+    return [sentence(f"PTSAG,#{first_frame + k},{ts},{dmy},{tp},{a},{b},{c},{e},F,{d:.3f},1,9999")
+            for k, (ts, dmy, a, b, c, e, d) in enumerate(zip(hhmmss(t, 3), _dmy(t), la, ns, lo, ew, depth))]
+
+
+def psonlld(t, tp: str, lat, lon, depth) -> list[str]:
+    """Sonardyne $PSONLLD absolute fixes: signed decimal degrees (9 decimals), depth down (m)."""
+    return [sentence(f"PSONLLD,{ts},{tp},A,{a:.9f},{b:.9f},{d:.3f},1.0,0.8,45.0,0.5,,,,")
+            for ts, a, b, d in zip(hhmmss(t, 3), lat, lon, depth)]
+
+
+def usbllong(current, measured, address: str, x, y, z, propagation_us) -> list[str]:
+    """EvoLogics USBLLONG (no $, no checksum): modem clock times (s), device-frame X, Y, Z (m),
+    compensated E, N, U and roll, pitch, yaw left 0, one-way propagation time (us)."""
+    return [f"USBLLONG,{c:.3f},{m:.3f},{address},{a:.4f},{b:.4f},{e:.4f},0,0,0,0,0,0,{p:.0f},-50,200,0.5"
+            for c, m, a, b, e, p in zip(current, measured, x, y, z, propagation_us)]
 
 
 def prefix(lines: list[str], t_logger, layout: str = "navipac", ident: str = "R1") -> list[str]:

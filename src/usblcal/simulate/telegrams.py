@@ -1,0 +1,194 @@
+"""A simulated survey written as a raw telegram log, in any USBL family ``usblcal ingest`` reads.
+
+:func:`telegram_log` turns a :class:`~usblcal.simulate.system.FieldOutput` (the fixes as the
+system outputs them, with its current alignment applied) into the lines of one logger file:
+GNSS, heading and attitude, and the USBL telegrams of one family (:data:`FAMILIES`), each
+line prefixed by a logger stamp. ``usblcal ingest`` of the log, with the options
+:attr:`TelegramLog.ingest_args` names, gives back the survey table of the output (its raw
+transceiver-frame fixes) within the telegrams' resolution; :attr:`TelegramLog.windows` (the
+line, start, end table of ``ingest --lines``) keeps the simulated legs as lines.
+
+Streams. The navigation is logged ``nav_per_fix`` times per fix interval: at each fix epoch
+the recorded (noisy) values of the survey, in between the values interpolated from the two
+fixes around (position linearly, heading along the shorter arc, pitch and roll linearly), so
+ingest's interpolation at a fix epoch gives back the recorded navigation exactly. Headings
+are written true (grid heading + the meridian convergence at the antenna), positions as WGS 84
+latitude and longitude of the ``epsg`` grid (the seed's TWD97 / TM2 by default). Telegrams
+with a time of their own are stamped by the logger 10 ms after it; those without (HDT, TSS1,
+$PRDID, $PHTRO, USBLLONG's modem clock) are stamped at the measurement, so no latency needs
+setting.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import polars as pl
+
+from .. import _check
+from .._io import write_table_atomic, write_text_atomic
+from ..frames import attitude2C_nb, georeference, raw2levelled, rot_z, rotate
+from ..read.telegrams import writer as w
+from .names import TELEGRAM_FAMILIES as FAMILIES
+from .system import FieldOutput
+
+__all__ = ["FAMILIES", "FAMILY_STREAMS", "TelegramLog", "telegram_log", "write_telegram_log", "windows_file"]
+
+#: Per family: (USBL telegrams, GNSS telegrams, heading and attitude telegrams).
+FAMILY_STREAMS: dict[str, tuple[str, str, str]] = dict(zip(FAMILIES, (
+    ("$PSIMSSB Cartesian head-up + $PSIMSNS", "GGA + ZDA", "HDT + TSS1"),
+    ("$PSIMSSB Cartesian north-up (x east) + $PSIMSNS", "GGA + ZDA", "$PASHR"),
+    ("$PTSAX (raw)", "GGA + ZDA", "HDT + $PHTRO"),
+    ("$PTSAG (absolute)", "GGA + ZDA", "$PRDID"),
+    ("$PSONLLD (absolute)", "GGA + ZDA", "HDT + TSS1"),
+    ("EvoLogics USBLLONG (device frame rfu)", "GGA + RMC", "$PASHR"),
+)))
+_SEP_M = 20.0          # geoid separation written in GGA (ingest adds it back: --height ellipsoidal)
+_DELAY_S = 0.010       # the logger's stamp after a telegram's own time
+_MODEM_DELAY_S = 0.250  # EvoLogics: current time - measurement time
+_SOUND_SPEED = 1500.0  # m/s: USBLLONG's one-way propagation time from the slant range
+
+
+@dataclass
+class TelegramLog:
+    """A simulated raw log: ``lines`` (the file's text lines, in time order), the ``family``,
+    ``windows`` (line, start, end: ``ingest --lines``), ``ingest_args`` (the options ``usblcal
+    ingest`` needs for this log, besides the files, ``--out`` and ``--lines``) and ``epsg``."""
+
+    family: str
+    lines: list[str]
+    windows: pl.DataFrame
+    ingest_args: list[str] = field(default_factory=list)
+    epsg: int = 3826
+
+    def __repr__(self) -> str:
+        return f"TelegramLog({self.family}, {len(self.lines)} lines, {self.windows.height} lines to ingest)"
+
+
+def _nav_samples(time: np.ndarray, line: np.ndarray, values: dict[str, np.ndarray], k: int):
+    """Navigation at the fix epochs and k - 1 times between each two fixes of a leg, interpolated."""
+    t_out, idx_a, frac = [], [], []
+    n = len(time)
+    for i in range(n):
+        t_out.append(time[i])
+        idx_a.append(i)
+        frac.append(0.0)
+        if i + 1 < n and line[i + 1] == line[i]:
+            for j in range(1, k):
+                t_out.append(time[i] + (time[i + 1] - time[i]) * j / k)
+                idx_a.append(i)
+                frac.append(j / k)
+    a = np.asarray(idx_a)
+    f = np.asarray(frac)
+    b = np.minimum(a + 1, n - 1)
+    out = {}
+    for name, v in values.items():
+        va, vb = v[a], v[b]
+        if name == "heading":
+            d = (vb - va + 180.0) % 360.0 - 180.0
+            out[name] = np.mod(va + f * d, 360.0)
+        else:
+            out[name] = va + (f[:, None] if v.ndim == 2 else f) * (vb - va)
+    return np.asarray(t_out), out
+
+
+def telegram_log(fo: FieldOutput, family: str, *, epsg: int = 3826, layout: str = "navipac", nav_per_fix: int = 4,
+                 array_depth_m: float = 4.0, transponder_code: str = "B01") -> TelegramLog:
+    """The raw log of ``fo`` in ``family`` (:data:`FAMILIES`, streams in :data:`FAMILY_STREAMS`).
+
+    epsg: the projected grid the survey's positions are in; layout: the logger's line
+    layout, ``navipac`` or ``iso`` (docs/ingest.md); nav_per_fix: navigation samples per
+    fix interval; array_depth_m: the GAPS array depth written in $PTSAX (ingest
+    ``--ptsax-transceiver-depth``); transponder_code: the transponder's code or address."""
+    from ..align.project import ProjectionSpec, make_projector  # here: importing simulate costs no pyproj
+    family = _check.choice("telegram family", family, FAMILIES)
+    layout = _check.choice("layout", layout, ("navipac", "iso"))
+    k = _check.integer("nav_per_fix", nav_per_fix, _check.Range(1, 100))
+    s = fo.output
+    lever = np.asarray(fo.truth["lever_arm_b"], dtype=float)
+    proj = make_projector(ProjectionSpec("epsg", epsg=int(epsg)), np.array([0.0]), np.array([0.0]))
+    tf = np.asarray(s.time, dtype=float)
+    tn, nav = _nav_samples(tf, np.asarray(s.line), {"p": s.p_n, "heading": s.heading, "pitch": s.pitch,
+                                                    "roll": s.roll}, k)
+    lat, lon = proj.inverse(nav["p"][:, 0], nav["p"][:, 1])
+    true_hd = np.mod(nav["heading"] + proj.convergence(lat, lon), 360.0)
+    heave = np.zeros(tn.size)
+    stamped: list[tuple[float, int, str]] = []       # (logger time, order, telegram)
+
+    def add(times, sentences, delay: float = _DELAY_S):
+        stamped.extend((float(t) + delay, len(stamped) + j, x) for j, (t, x) in enumerate(zip(times, sentences)))
+
+    usbl, gnss, att = FAMILY_STREAMS[family]
+    add(tn, w.gga(tn, lat, lon, nav["p"][:, 2] - _SEP_M, np.full(tn.size, _SEP_M)))
+    add(tn, w.rmc(tn, lat, lon) if "RMC" in gnss else w.zda(tn))
+    if "HDT" in att:
+        add(tn, w.hdt(true_hd), 0.0)
+    if "TSS1" in att:
+        add(tn, w.tss1(nav["pitch"], nav["roll"], heave), 0.0)
+    elif "PHTRO" in att:
+        add(tn, w.phtro(nav["pitch"], nav["roll"]), 0.0)
+    elif "PASHR" in att:
+        add(tn, w.pashr(tn, true_hd, nav["pitch"], nav["roll"], heave))
+    elif "PRDID" in att:
+        add(tn, w.prdid(true_hd, nav["pitch"], nav["roll"]), 0.0)
+
+    fl, fo_lon = proj.inverse(s.p_n[:, 0], s.p_n[:, 1])
+    f_true_hd = np.mod(s.heading + proj.convergence(fl, fo_lon), 360.0)
+    r = np.asarray(s.r_t, dtype=float)
+    args = ["--layout", layout, "--epsg", str(int(epsg))]
+    if family in ("psimssb", "psimssb-north"):
+        lev = raw2levelled(r, s.pitch, s.roll)
+        if family == "psimssb":
+            add(tf, w.psimssb(tf, transponder_code, lev[:, 0], lev[:, 1], -lev[:, 2]))
+        else:
+            nu = rotate(rot_z(-f_true_hd, degrees=True), lev)
+            add(tf, w.psimssb(tf, transponder_code, nu[:, 0], nu[:, 1], -nu[:, 2], orientation="N"))
+            args += ["--psimssb-north-up", "x-east"]
+        add(tf, w.psimsns(tf, transponder_code, f_true_hd, s.pitch, s.roll, np.zeros(tf.size)), 2 * _DELAY_S)
+    elif family == "ptsax":
+        add(tf, w.ptsax(tf, "1", r[:, 1], r[:, 0], array_depth_m - r[:, 2], array_depth_m))
+        args += ["--ptsax-frame", "raw", "--ptsax-transceiver-depth", f"{array_depth_m:g}"]
+    elif family == "usbllong":
+        clock = tf - tf[0] + 1000.0                  # the modem's clock: seconds since it started
+        rho = np.linalg.norm(r, axis=1)
+        add(tf, w.usbllong(clock + _MODEM_DELAY_S, clock, transponder_code, r[:, 0], r[:, 1], r[:, 2],
+                           rho / _SOUND_SPEED * 1e6), _MODEM_DELAY_S)
+        args += ["--evologics-axes", "rfu"]
+    else:                                            # absolute: the position the system computed
+        T = georeference(s.p_n, attitude2C_nb(s.heading, s.pitch, s.roll), r, lever)
+        tl, tlo = proj.inverse(T[:, 0], T[:, 1])
+        if family == "ptsag":
+            add(tf, w.ptsag(tf, "1", tl, tlo, -T[:, 2]))
+        else:
+            add(tf, w.psonlld(tf, transponder_code, tl, tlo, -T[:, 2]))
+        args += ["--usbl-lever-arm", ",".join(f"{v:g}" for v in lever)]
+    stamped.sort()
+    ts = np.array([x[0] for x in stamped])
+    text = w.prefix([x[2] for x in stamped], ts, layout)
+    labels = list(dict.fromkeys(np.asarray(s.line).tolist()))
+    line = np.asarray(s.line)
+    windows = pl.DataFrame({"line": labels, "start": [float(tf[line == lab].min()) - 0.5 for lab in labels],
+                            "end": [float(tf[line == lab].max()) + 0.5 for lab in labels]})
+    return TelegramLog(family=family, lines=text, windows=windows, ingest_args=args, epsg=int(epsg))
+
+
+def write_telegram_log(path: str | os.PathLike, fo: FieldOutput, family: str,
+                       windows_path: str | os.PathLike | None = None, **options: Any) -> TelegramLog:
+    """Write :func:`telegram_log` of ``fo`` to ``path`` (whole or not at all) and its line
+    windows to ``windows_path`` (default: ``path`` with ``.windows.csv``); ``options`` as
+    :func:`telegram_log`. Returns the log (its ``ingest_args`` end with ``--lines`` and the
+    windows file)."""
+    log = telegram_log(fo, family, **options)
+    wp = windows_path if windows_path is not None else windows_file(path)
+    write_text_atomic(path, "\n".join(log.lines) + "\n")
+    write_table_atomic(log.windows, wp)
+    log.ingest_args = [*log.ingest_args, "--lines", str(wp)]
+    return log
+
+
+def windows_file(path: str | os.PathLike) -> str:
+    """The default line-windows CSV beside a log: ``path`` with ``.windows.csv``."""
+    return str(path).rsplit(".", 1)[0] + ".windows.csv"
