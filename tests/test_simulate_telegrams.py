@@ -15,7 +15,7 @@ from usblcal.simulate import field_output, field_scenario, simulate_survey
 from usblcal.simulate.names import TELEGRAM_FAMILIES
 from usblcal.simulate.telegrams import FAMILY_STREAMS, telegram_log, write_telegram_log
 
-ABSOLUTE = ("ptsag", "psonlld")
+ABSOLUTE = ("ptsag", "psonlld", "psimssb-grid")
 DEPTH = 100.0
 
 

@@ -84,6 +84,20 @@ def truth_path(out) -> str:
     return str(out).rsplit(".", 1)[0] + ".truth.json"
 
 
+def log_path(out) -> str:
+    """The raw log of ``--telegrams`` beside a table OUT: OUT with .log."""
+    return str(out).rsplit(".", 1)[0] + ".log"
+
+
+def paths(args) -> tuple[list, list]:
+    """The outputs no option types: the raw log and its line windows (``--telegrams``)."""
+    if not args.telegrams:
+        return [], []
+    from ..simulate.telegrams import windows_file
+    log = log_path(args.out)
+    return [], [("--telegrams (log)", log), ("--telegrams (line windows)", windows_file(log))]
+
+
 def prepare(args) -> None:
     if not args.truth:
         args.truth = as_output(truth_path(args.out))
@@ -126,10 +140,10 @@ def run(args) -> int:
     t = out.truth
     if args.telegrams:
         from ..simulate.telegrams import write_telegram_log
-        log_path = str(args.out).rsplit(".", 1)[0] + ".log"
-        log = write_telegram_log(log_path, out, args.telegrams)
-        print(f"wrote {log_path} ({len(log.lines)} lines, {args.telegrams}) and its line windows; read it with:\n"
-              f"  usblcal ingest {log_path} --out SURVEY.csv {' '.join(log.ingest_args)}")
+        lp = log_path(args.out)
+        log = write_telegram_log(lp, out, args.telegrams)
+        print(f"wrote {lp} ({len(log.lines)} lines, {args.telegrams}) and its line windows; read it with:\n"
+              f"  usblcal ingest {lp} --out SURVEY.csv {' '.join(log.ingest_args)}")
     print(f"wrote {args.out} ({t['n_fixes']} fixes, {len(sim.survey.line_labels)} legs of pattern {args.pattern}, "
           f"{t['n_outliers']} outliers, {args.fixes} fixes) and {truth}")
     print(f"truth: alpha={t['alpha_deg']} beta={t['beta_deg']} gamma={t['gamma_deg']} deg; "

@@ -10,4 +10,4 @@ FIXES_FORM_NAMES = ("raw", "levelled", "north-up", "position")
 #: Named instrument noise (usblcal.simulate.survey.NOISE_PRESETS).
 NOISE_NAMES = ("field", "seed", "none")
 #: Raw-log families (usblcal.simulate.telegrams.FAMILY_STREAMS gives each one's streams).
-TELEGRAM_FAMILIES = ("psimssb", "psimssb-north", "ptsax", "ptsag", "psonlld", "usbllong")
+TELEGRAM_FAMILIES = ("psimssb", "psimssb-north", "psimssb-grid", "ptsax", "ptsag", "psonlld", "usbllong")

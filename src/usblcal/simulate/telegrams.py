@@ -41,6 +41,7 @@ __all__ = ["FAMILIES", "FAMILY_STREAMS", "TelegramLog", "telegram_log", "write_t
 FAMILY_STREAMS: dict[str, tuple[str, str, str]] = dict(zip(FAMILIES, (
     ("$PSIMSSB Cartesian head-up + $PSIMSNS", "GGA + ZDA", "HDT + TSS1"),
     ("$PSIMSSB Cartesian north-up (x east) + $PSIMSNS", "GGA + ZDA", "$PASHR"),
+    ("$PSIMSSB U (absolute, the survey's grid)", "GGA + ZDA", "HDT + $PHTRO"),
     ("$PTSAX (raw)", "GGA + ZDA", "HDT + $PHTRO"),
     ("$PTSAG (absolute)", "GGA + ZDA", "$PRDID"),
     ("$PSONLLD (absolute)", "GGA + ZDA", "HDT + TSS1"),
@@ -159,9 +160,12 @@ def telegram_log(fo: FieldOutput, family: str, *, epsg: int = 3826, layout: str 
         args += ["--evologics-axes", "rfu"]
     else:                                            # absolute: the position the system computed
         T = georeference(s.p_n, attitude2C_nb(s.heading, s.pitch, s.roll), r, lever)
-        tl, tlo = proj.inverse(T[:, 0], T[:, 1])
+        tl, tlo = proj.inverse(T[:, 0], T[:, 1])    # (not used by the grid form)
         if family == "ptsag":
             add(tf, w.ptsag(tf, "1", tl, tlo, -T[:, 2]))
+        elif family == "psimssb-grid":
+            add(tf, w.psimssb(tf, transponder_code, T[:, 0], T[:, 1], -T[:, 2], orientation="N", coordinates="U"))
+            args += ["--psimssb-utm-epsg", str(int(epsg))]
         else:
             add(tf, w.psonlld(tf, transponder_code, tl, tlo, -T[:, 2]))
         args += ["--usbl-lever-arm", ",".join(f"{v:g}" for v in lever)]
