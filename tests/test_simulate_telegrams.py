@@ -11,8 +11,9 @@ import pytest
 
 from usblcal import calibrate
 from usblcal.cli import main
-from usblcal.simulate import field_output, field_scenario, simulate_survey
-from usblcal.simulate.names import TELEGRAM_FAMILIES
+from usblcal.frames import C_bt2misalignment, misalignment2C_bt
+from usblcal.simulate import current_rotation, field_output, field_scenario, simulate_survey
+from usblcal.simulate.names import ATTITUDE_TELEGRAMS, TELEGRAM_FAMILIES
 from usblcal.simulate.telegrams import FAMILY_STREAMS, telegram_log, write_telegram_log
 
 ABSOLUTE = ("ptsag", "psonlld", "psimssb-grid")
@@ -30,8 +31,19 @@ def field():
 
 @pytest.mark.parametrize("family", TELEGRAM_FAMILIES)
 def test_every_family_ingests_to_the_simulated_survey_and_calibrates_to_the_truth(tmp_path, field, family):
+    _ingest_and_check(tmp_path, field, family)
+
+
+@pytest.mark.parametrize("attitude", ATTITUDE_TELEGRAMS)
+def test_every_attitude_telegram_ingests_and_calibrates(tmp_path, field, attitude):
+    # an absolute family: its fixes are turned back with the attitude the log holds
+    _ingest_and_check(tmp_path, field, "psonlld", attitude)
+
+
+def _ingest_and_check(tmp_path, field, family, attitude=None):
     sc, fo = field
-    log = write_telegram_log(tmp_path / f"{family}.log", fo, family)
+    log = write_telegram_log(tmp_path / f"{family}.log", fo, family, attitude=attitude)
+    assert ("--em3000" in log.ingest_args) == (attitude == "em3000")
     out = tmp_path / "survey.csv"
     assert main(["ingest", str(tmp_path / f"{family}.log"), "--out", str(out), *log.ingest_args]) == 0
     got = pl.read_csv(out)
@@ -62,8 +74,12 @@ def test_every_family_ingests_to_the_simulated_survey_and_calibrates_to_the_trut
     direct = calibrate(want, sc.transponder_n, sc.lever_arm_b).calibration
     # the ingested survey calibrates as the simulated one does, to the telegrams' resolution ...
     np.testing.assert_allclose(est, [direct.alpha_deg, direct.beta_deg, direct.gamma_deg], atol=0.01)
-    # ... and both find the residual within the seeded noise's bound
+    # ... and both find the residual within the seeded noise's bound: composed with the entered
+    # alignment, the true misalignment
     np.testing.assert_allclose(est, fo.truth["residual_deg"], atol=0.05)
+    C_e = current_rotation("heading=1.2,pitch=-0.4,roll=0.3", "kongsberg")
+    composed = np.array(C_bt2misalignment(misalignment2C_bt(*est) @ C_e), dtype=float)
+    np.testing.assert_allclose(composed, sc.misalignment_deg, atol=0.05)
 
 
 def test_the_log_names_its_streams_and_is_stamped_in_time_order(field):
@@ -74,12 +90,19 @@ def test_the_log_names_its_streams_and_is_stamped_in_time_order(field):
         assert stamps == sorted(stamps)
         usbl, gnss, att = FAMILY_STREAMS[family]
         body = "\n".join(log.lines)
-        for name in [x.strip().split(" ")[0].lstrip("$") for part in (usbl, gnss, att) for x in part.split("+")]:
-            name = {"EvoLogics": "USBLLONG", "TSS1": ":00A0F0 "}.get(name, name)
+        for name in [x.strip().split(" ")[0].lstrip("$").upper() for part in (usbl, gnss, att)
+                     for x in part.split("+")]:
+            name = {"EVOLOGICS": "USBLLONG", "TSS1": ":00A0F0 "}.get(name, name)
             assert name in body, (family, name)
         assert log.windows["line"].to_list() == list(dict.fromkeys(fo.output.line.tolist()))
     with pytest.raises(ValueError, match="telegram family must be one of"):
         telegram_log(fo, "hpr309")
+    with pytest.raises(ValueError, match="attitude telegrams must be one of"):
+        telegram_log(fo, "psimssb", attitude="hdt+em3000")
+    em = telegram_log(fo, "psimssb", attitude="em3000")
+    assert em.em3000 is not None and len(em.em3000) == 10 * (int((fo.output.time[-1] - fo.output.time[0]) * 2) + 1)
+    assert em.em3000_start == fo.output.time[0] and em.em3000_rate == 2.0
+    assert not any("TSS1" in ln or "HDT" in ln or ":00A0F0" in ln for ln in em.lines)
 
 
 def test_cli_writes_the_log_beside_the_table(tmp_path, capsys):
@@ -94,3 +117,23 @@ def test_cli_writes_the_log_beside_the_table(tmp_path, capsys):
     got, want = pl.read_csv(tmp_path / "in.csv"), pl.read_csv(out)
     assert got.height == want.height == 8 * 15
     np.testing.assert_allclose(got.select("x", "y", "z").to_numpy(), want.select("x", "y", "z").to_numpy(), atol=1e-4)
+
+
+def test_cli_em3000_attitude_and_what_does_not_fit(tmp_path, capsys):
+    out = tmp_path / "box.csv"
+    assert main(["simulate", "--out", str(out), "--pattern", "box", "--depth", "80", "--telegrams", "ptsax",
+                 "--attitude-telegrams", "em3000"]) == 0
+    text = capsys.readouterr().out
+    em = tmp_path / "box.em3000.bin"
+    assert em.exists() and f"--em3000 {em}," in text
+    args = text.split("--out SURVEY.csv ", 1)[1].splitlines()[0].split()
+    assert main(["ingest", str(tmp_path / "box.log"), "--out", str(tmp_path / "in.csv"), *args]) == 0
+    assert "heading EM3000, attitude EM3000" in capsys.readouterr().out
+    got, want = pl.read_csv(tmp_path / "in.csv"), pl.read_csv(out)
+    assert got.height == want.height
+    np.testing.assert_allclose(got.select("x", "y", "z").to_numpy(), want.select("x", "y", "z").to_numpy(), atol=1e-3)
+    assert main(["simulate", "--out", str(tmp_path / "x.csv"), "--attitude-telegrams", "pashr"]) != 0
+    assert "give --telegrams too" in capsys.readouterr().err
+    assert main(["simulate", "--out", str(tmp_path / "y.csv"), "--truth", str(tmp_path / "y.log"),
+                 "--telegrams", "psimssb"]) != 0
+    assert "the same file" in capsys.readouterr().err and not (tmp_path / "y.csv").exists()

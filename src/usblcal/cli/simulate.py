@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from .. import _check
 from .._io import write_json_atomic, write_table_atomic
-from ..simulate.names import FIXES_FORM_NAMES, NOISE_NAMES, PATTERNS, TELEGRAM_FAMILIES
+from ..simulate.names import ATTITUDE_TELEGRAMS, FIXES_FORM_NAMES, NOISE_NAMES, PATTERNS, TELEGRAM_FAMILIES
 from ._args import (
     add_comment_arg,
     add_table_args,
@@ -70,6 +70,9 @@ def register(sub):
                    help="also write the survey as a raw log that usblcal ingest reads: OUT with .log, and the legs "
                         "as line windows, OUT with .windows.csv; FAMILY: " + ", ".join(TELEGRAM_FAMILIES) +
                         " (docs/simulate.md gives each one's telegrams)")
+    g.add_argument("--attitude-telegrams", choices=ATTITUDE_TELEGRAMS, metavar="NAME",
+                   help="with --telegrams: the heading and attitude telegrams instead of the family's: "
+                        + ", ".join(ATTITUDE_TELEGRAMS) + " (em3000: a binary file, OUT with .em3000.bin)")
     g = p.add_argument_group("fixes through a water column (docs/sound-speed.md)")
     g.add_argument("--svp", type=input_file, metavar="SVP.csv", help="form the fixes through this sound-velocity "
                    "profile (depth m down, speed m/s), as a USBL without ray-bending compensation does")
@@ -93,9 +96,12 @@ def paths(args) -> tuple[list, list]:
     """The outputs no option types: the raw log and its line windows (``--telegrams``)."""
     if not args.telegrams:
         return [], []
-    from ..simulate.telegrams import windows_file
+    from ..simulate.telegrams import em3000_file, windows_file
     log = log_path(args.out)
-    return [], [("--telegrams (log)", log), ("--telegrams (line windows)", windows_file(log))]
+    out = [("--telegrams (log)", log), ("--telegrams (line windows)", windows_file(log))]
+    if args.attitude_telegrams == "em3000":
+        out.append(("--attitude-telegrams em3000", em3000_file(log)))
+    return [], out
 
 
 def prepare(args) -> None:
@@ -112,6 +118,8 @@ def _check_args(args) -> None:
         alignment_values(args.current_alignment, args.current_system)
     elif args.current_system != "usblcal":
         raise ValueError("--current-system says how to read --current-alignment: give the alignment too")
+    if args.attitude_telegrams and not args.telegrams:
+        raise ValueError("--attitude-telegrams says which attitude telegrams the raw log holds: give --telegrams too")
 
 
 def run(args) -> int:
@@ -141,7 +149,7 @@ def run(args) -> int:
     if args.telegrams:
         from ..simulate.telegrams import write_telegram_log
         lp = log_path(args.out)
-        log = write_telegram_log(lp, out, args.telegrams)
+        log = write_telegram_log(lp, out, args.telegrams, attitude=args.attitude_telegrams)
         print(f"wrote {lp} ({len(log.lines)} lines, {args.telegrams}) and its line windows; read it with:\n"
               f"  usblcal ingest {lp} --out SURVEY.csv {' '.join(log.ingest_args)}")
     print(f"wrote {args.out} ({t['n_fixes']} fixes, {len(sim.survey.line_labels)} legs of pattern {args.pattern}, "

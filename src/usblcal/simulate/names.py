@@ -1,7 +1,7 @@
 """The names the simulated field surveys take (pure Python: the command line's options read
 them without importing numpy's users)."""
 
-__all__ = ["PATTERNS", "FIXES_FORM_NAMES", "NOISE_NAMES", "TELEGRAM_FAMILIES"]
+__all__ = ["PATTERNS", "FIXES_FORM_NAMES", "NOISE_NAMES", "TELEGRAM_FAMILIES", "ATTITUDE_TELEGRAMS"]
 
 #: Field patterns (usblcal.simulate.patterns.pattern).
 PATTERNS = ("lines", "spin", "cardinal", "box", "star")
@@ -11,3 +11,5 @@ FIXES_FORM_NAMES = ("raw", "levelled", "north-up", "position")
 NOISE_NAMES = ("field", "seed", "none")
 #: Raw-log families (usblcal.simulate.telegrams.FAMILY_STREAMS gives each one's streams).
 TELEGRAM_FAMILIES = ("psimssb", "psimssb-north", "psimssb-grid", "ptsax", "ptsag", "psonlld", "usbllong")
+#: Heading and attitude telegrams a raw log can carry (each family has its own by default).
+ATTITUDE_TELEGRAMS = ("hdt+tss1", "pashr", "hdt+phtro", "prdid", "em3000")

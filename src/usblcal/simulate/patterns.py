@@ -130,4 +130,4 @@ def field_scenario(pattern_name: str = "lines", depth_m: float | None = None, *,
         a, b = line_extent_m
         legs = [replace(leg, start_m=a, end_m=b) if isinstance(leg, LinePlan) else leg for leg in legs]
     e, n, _ = SEED_TRANSPONDER_N
-    return replace(Scenario(lines=legs, noise=nz), transponder_n=(e, n, -depth), **overrides)
+    return replace(Scenario(lines=legs, noise=nz), **{"transponder_n": (e, n, -depth), **overrides})

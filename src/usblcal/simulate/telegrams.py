@@ -29,23 +29,26 @@ import numpy as np
 import polars as pl
 
 from .. import _check
-from .._io import write_table_atomic, write_text_atomic
+from .._io import atomic_path, write_table_atomic, write_text_atomic
 from ..frames import attitude2C_nb, georeference, raw2levelled, rot_z, rotate
 from ..read.telegrams import writer as w
+from .names import ATTITUDE_TELEGRAMS
 from .names import TELEGRAM_FAMILIES as FAMILIES
 from .system import FieldOutput
 
-__all__ = ["FAMILIES", "FAMILY_STREAMS", "TelegramLog", "telegram_log", "write_telegram_log", "windows_file"]
+__all__ = ["FAMILIES", "FAMILY_STREAMS", "TelegramLog", "telegram_log", "write_telegram_log", "windows_file",
+           "em3000_file"]
 
-#: Per family: (USBL telegrams, GNSS telegrams, heading and attitude telegrams).
+#: Per family: (its USBL telegrams, its GNSS telegrams, its heading and attitude telegrams by
+#: default: one of :data:`~usblcal.simulate.names.ATTITUDE_TELEGRAMS`).
 FAMILY_STREAMS: dict[str, tuple[str, str, str]] = dict(zip(FAMILIES, (
-    ("$PSIMSSB Cartesian head-up + $PSIMSNS", "GGA + ZDA", "HDT + TSS1"),
-    ("$PSIMSSB Cartesian north-up (x east) + $PSIMSNS", "GGA + ZDA", "$PASHR"),
-    ("$PSIMSSB U (absolute, the survey's grid)", "GGA + ZDA", "HDT + $PHTRO"),
-    ("$PTSAX (raw)", "GGA + ZDA", "HDT + $PHTRO"),
-    ("$PTSAG (absolute)", "GGA + ZDA", "$PRDID"),
-    ("$PSONLLD (absolute)", "GGA + ZDA", "HDT + TSS1"),
-    ("EvoLogics USBLLONG (device frame rfu)", "GGA + RMC", "$PASHR"),
+    ("$PSIMSSB Cartesian head-up + $PSIMSNS", "GGA + ZDA", "hdt+tss1"),
+    ("$PSIMSSB Cartesian north-up (x east) + $PSIMSNS", "GGA + ZDA", "pashr"),
+    ("$PSIMSSB U (absolute, the survey's grid)", "GGA + ZDA", "hdt+phtro"),
+    ("$PTSAX (raw)", "GGA + ZDA", "hdt+phtro"),
+    ("$PTSAG (absolute)", "GGA + ZDA", "prdid"),
+    ("$PSONLLD (absolute)", "GGA + ZDA", "hdt+tss1"),
+    ("EvoLogics USBLLONG (device frame rfu)", "GGA + RMC", "pashr"),
 )))
 _SEP_M = 20.0          # geoid separation written in GGA (ingest adds it back: --height ellipsoidal)
 _DELAY_S = 0.010       # the logger's stamp after a telegram's own time
@@ -57,13 +60,18 @@ _SOUND_SPEED = 1500.0  # m/s: USBLLONG's one-way propagation time from the slant
 class TelegramLog:
     """A simulated raw log: ``lines`` (the file's text lines, in time order), the ``family``,
     ``windows`` (line, start, end: ``ingest --lines``), ``ingest_args`` (the options ``usblcal
-    ingest`` needs for this log, besides the files, ``--out`` and ``--lines``) and ``epsg``."""
+    ingest`` needs for this log, besides the files, ``--out`` and ``--lines``) and ``epsg``.
+    With EM3000 attitude: ``em3000`` (the binary file's bytes), its first record's epoch
+    ``em3000_start`` (s) and ``em3000_rate`` (records per second)."""
 
     family: str
     lines: list[str]
     windows: pl.DataFrame
     ingest_args: list[str] = field(default_factory=list)
     epsg: int = 3826
+    em3000: bytes | None = None
+    em3000_start: float = 0.0
+    em3000_rate: float = 0.0
 
     def __repr__(self) -> str:
         return f"TelegramLog({self.family}, {len(self.lines)} lines, {self.windows.height} lines to ingest)"
@@ -96,14 +104,19 @@ def _nav_samples(time: np.ndarray, line: np.ndarray, values: dict[str, np.ndarra
     return np.asarray(t_out), out
 
 
-def telegram_log(fo: FieldOutput, family: str, *, epsg: int = 3826, layout: str = "navipac", nav_per_fix: int = 4,
-                 array_depth_m: float = 4.0, transponder_code: str = "B01") -> TelegramLog:
+def telegram_log(fo: FieldOutput, family: str, *, attitude: str | None = None, epsg: int = 3826,
+                 layout: str = "navipac", nav_per_fix: int = 4, array_depth_m: float = 4.0,
+                 transponder_code: str = "B01") -> TelegramLog:
     """The raw log of ``fo`` in ``family`` (:data:`FAMILIES`, streams in :data:`FAMILY_STREAMS`).
 
-    epsg: the projected grid the survey's positions are in; layout: the logger's line
-    layout, ``navipac`` or ``iso`` (docs/ingest.md); nav_per_fix: navigation samples per
-    fix interval; array_depth_m: the GAPS array depth written in $PTSAX (ingest
-    ``--ptsax-transceiver-depth``); transponder_code: the transponder's code or address."""
+    attitude: the heading and attitude telegrams instead of the family's (one of
+    :data:`~usblcal.simulate.names.ATTITUDE_TELEGRAMS`; ``em3000`` makes a binary file at
+    ``nav_per_fix`` records per fix interval over the whole survey, its records between legs
+    interpolated across the gap); epsg: the projected grid the survey's positions are in;
+    layout: the logger's line layout, ``navipac`` or ``iso`` (docs/ingest.md); nav_per_fix:
+    navigation samples per fix interval; array_depth_m: the GAPS array depth written in
+    $PTSAX (ingest ``--ptsax-transceiver-depth``); transponder_code: the transponder's code or
+    address."""
     from ..align.project import ProjectionSpec, make_projector  # here: importing simulate costs no pyproj
     family = _check.choice("telegram family", family, FAMILIES)
     layout = _check.choice("layout", layout, ("navipac", "iso"))
@@ -123,18 +136,20 @@ def telegram_log(fo: FieldOutput, family: str, *, epsg: int = 3826, layout: str 
         stamped.extend((float(t) + delay, len(stamped) + j, x) for j, (t, x) in enumerate(zip(times, sentences)))
 
     usbl, gnss, att = FAMILY_STREAMS[family]
+    att = att if attitude is None else _check.choice("attitude telegrams", attitude, ATTITUDE_TELEGRAMS)
     add(tn, w.gga(tn, lat, lon, nav["p"][:, 2] - _SEP_M, np.full(tn.size, _SEP_M)))
     add(tn, w.rmc(tn, lat, lon) if "RMC" in gnss else w.zda(tn))
-    if "HDT" in att:
+    if att.startswith("hdt+"):
         add(tn, w.hdt(true_hd), 0.0)
-    if "TSS1" in att:
+    if att.endswith("tss1"):
         add(tn, w.tss1(nav["pitch"], nav["roll"], heave), 0.0)
-    elif "PHTRO" in att:
+    elif att.endswith("phtro"):
         add(tn, w.phtro(nav["pitch"], nav["roll"]), 0.0)
-    elif "PASHR" in att:
+    elif att == "pashr":
         add(tn, w.pashr(tn, true_hd, nav["pitch"], nav["roll"], heave))
-    elif "PRDID" in att:
+    elif att == "prdid":
         add(tn, w.prdid(true_hd, nav["pitch"], nav["roll"]), 0.0)
+    em = _em3000(s, proj, k) if att == "em3000" else None
 
     fl, fo_lon = proj.inverse(s.p_n[:, 0], s.p_n[:, 1])
     f_true_hd = np.mod(s.heading + proj.convergence(fl, fo_lon), 360.0)
@@ -176,21 +191,52 @@ def telegram_log(fo: FieldOutput, family: str, *, epsg: int = 3826, layout: str 
     line = np.asarray(s.line)
     windows = pl.DataFrame({"line": labels, "start": [float(tf[line == lab].min()) - 0.5 for lab in labels],
                             "end": [float(tf[line == lab].max()) + 0.5 for lab in labels]})
-    return TelegramLog(family=family, lines=text, windows=windows, ingest_args=args, epsg=int(epsg))
+    log = TelegramLog(family=family, lines=text, windows=windows, ingest_args=args, epsg=int(epsg))
+    if em is not None:
+        log.em3000, log.em3000_start, log.em3000_rate = em
+    return log
+
+
+def _em3000(s, proj, k: int) -> tuple[bytes, float, float]:
+    """EM Attitude 3000 records from the first fix to the last, k per fix interval: the
+    recorded attitude at the fix epochs, interpolated between them (and across the gaps
+    between legs, where no fix needs it)."""
+    tf = np.asarray(s.time, dtype=float)
+    same = np.asarray(s.line)[1:] == np.asarray(s.line)[:-1]
+    steps = np.diff(tf)[same]
+    dt = float(np.median(steps)) if steps.size else 1.0
+    rate = k / dt
+    tg = tf[0] + np.arange(int(np.floor((tf[-1] - tf[0]) * rate + 1e-9)) + 1) / rate
+    e, n = np.interp(tg, tf, s.p_n[:, 0]), np.interp(tg, tf, s.p_n[:, 1])
+    la, lo = proj.inverse(e, n)
+    hd = np.interp(tg, tf, np.unwrap(np.asarray(s.heading, dtype=float), period=360.0))
+    true_hd = np.mod(hd + proj.convergence(la, lo), 360.0)
+    data = w.em3000(true_hd, np.interp(tg, tf, s.pitch), np.interp(tg, tf, s.roll), np.zeros(tg.size))
+    return data, float(tf[0]), rate
 
 
 def write_telegram_log(path: str | os.PathLike, fo: FieldOutput, family: str,
                        windows_path: str | os.PathLike | None = None, **options: Any) -> TelegramLog:
     """Write :func:`telegram_log` of ``fo`` to ``path`` (whole or not at all) and its line
-    windows to ``windows_path`` (default: ``path`` with ``.windows.csv``); ``options`` as
-    :func:`telegram_log`. Returns the log (its ``ingest_args`` end with ``--lines`` and the
-    windows file)."""
+    windows to ``windows_path`` (default: ``path`` with ``.windows.csv``), and with EM3000
+    attitude the binary file (:func:`em3000_file`); ``options`` as :func:`telegram_log`.
+    Returns the log (its ``ingest_args`` then name ``--lines`` and ``--em3000`` too)."""
     log = telegram_log(fo, family, **options)
     wp = windows_path if windows_path is not None else windows_file(path)
     write_text_atomic(path, "\n".join(log.lines) + "\n")
     write_table_atomic(log.windows, wp)
     log.ingest_args = [*log.ingest_args, "--lines", str(wp)]
+    if log.em3000 is not None:
+        ep = em3000_file(path)
+        with atomic_path(ep) as tmp:              # whole or not at all, as every output
+            tmp.write_bytes(log.em3000)
+        log.ingest_args += ["--em3000", f"{ep},{log.em3000_start!r},{log.em3000_rate!r}"]
     return log
+
+
+def em3000_file(path: str | os.PathLike) -> str:
+    """The EM Attitude 3000 binary file beside a log: ``path`` with ``.em3000.bin``."""
+    return str(path).rsplit(".", 1)[0] + ".em3000.bin"
 
 
 def windows_file(path: str | os.PathLike) -> str:

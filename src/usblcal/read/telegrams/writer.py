@@ -11,10 +11,11 @@ import operator
 
 import numpy as np
 
+from .em3000 import EM3000_RECORD
 from .tables import tate_bryant2tss
 
 __all__ = ["checksum", "sentence", "hhmmss", "ddmm", "gga", "zda", "rmc", "hdt", "pashr", "prdid", "phtro", "tss1",
-           "psimssb", "psimsns", "ptsax", "ptsag", "psonlld", "usbllong", "prefix"]
+           "psimssb", "psimsns", "ptsax", "ptsag", "psonlld", "usbllong", "em3000", "prefix"]
 
 
 def checksum(body: str) -> str:
@@ -144,6 +145,19 @@ def usbllong(current, measured, address: str, x, y, z, propagation_us) -> list[s
     compensated E, N, U and roll, pitch, yaw left 0, one-way propagation time (us)."""
     return [f"USBLLONG,{c:.3f},{m:.3f},{address},{a:.4f},{b:.4f},{e:.4f},0,0,0,0,0,0,{p:.0f},-50,200,0.5"
             for c, m, a, b, e, p in zip(current, measured, x, y, z, propagation_us)]
+
+
+def em3000(heading, pitch, roll, heave) -> bytes:
+    """Kongsberg EM Attitude 3000 binary records (sync and id 0x90): roll (+ port up) and pitch
+    (+ bow up) in 0.01 deg, heave in cm (+ up), heading in 0.01 deg (0 to 359.99)."""
+    n = len(np.asarray(heading))
+    rec = np.zeros(n, dtype=EM3000_RECORD)
+    rec["sync"], rec["id"] = 0x90, 0x90
+    rec["roll"] = np.round(np.asarray(roll, float) * 100)
+    rec["pitch"] = np.round(np.asarray(pitch, float) * 100)
+    rec["heave"] = np.round(np.asarray(heave, float) * 100)
+    rec["heading"] = np.round(np.mod(np.asarray(heading, float), 360.0) * 100).astype(np.int64) % 36000
+    return rec.tobytes()
 
 
 def prefix(lines: list[str], t_logger, layout: str = "navipac", ident: str = "R1") -> list[str]:
