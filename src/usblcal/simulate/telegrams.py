@@ -79,20 +79,13 @@ class TelegramLog:
 
 def _nav_samples(time: np.ndarray, line: np.ndarray, values: dict[str, np.ndarray], k: int):
     """Navigation at the fix epochs and k - 1 times between each two fixes of a leg, interpolated."""
-    t_out, idx_a, frac = [], [], []
     n = len(time)
-    for i in range(n):
-        t_out.append(time[i])
-        idx_a.append(i)
-        frac.append(0.0)
-        if i + 1 < n and line[i + 1] == line[i]:
-            for j in range(1, k):
-                t_out.append(time[i] + (time[i + 1] - time[i]) * j / k)
-                idx_a.append(i)
-                frac.append(j / k)
-    a = np.asarray(idx_a)
-    f = np.asarray(frac)
+    inside = np.r_[line[1:] == line[:-1], False]          # fix i is followed by a fix of its leg
+    count = np.where(inside, k, 1)
+    a = np.repeat(np.arange(n), count)
+    f = (np.arange(a.size) - np.repeat(np.cumsum(count) - count, count)) / k
     b = np.minimum(a + 1, n - 1)
+    t_out = time[a] + f * (time[b] - time[a])
     out = {}
     for name, v in values.items():
         va, vb = v[a], v[b]
@@ -101,7 +94,7 @@ def _nav_samples(time: np.ndarray, line: np.ndarray, values: dict[str, np.ndarra
             out[name] = np.mod(va + f * d, 360.0)
         else:
             out[name] = va + (f[:, None] if v.ndim == 2 else f) * (vb - va)
-    return np.asarray(t_out), out
+    return t_out, out
 
 
 def telegram_log(fo: FieldOutput, family: str, *, attitude: str | None = None, epsg: int = 3826,
