@@ -374,9 +374,11 @@ def _v1_covariance(d: dict) -> tuple[tuple[str, ...], np.ndarray | None, str]:
 
 
 def _fix_model_to_dict(m) -> dict:
-    """A FixModel with its profile's samples, so the result JSON alone can apply it."""
-    return {**m.describe(), "depth_m": [float(v) for v in m.profile.depth_m],
-            "speed_mps": [float(v) for v in m.profile.speed_mps]}
+    """A FixModel with the samples its models traced through (the profile's ``modelled``
+    form: itself, or thinned when it is long), so the result JSON alone applies it the same."""
+    used = m.profile.modelled
+    return {**m.describe(), "uniform": m.profile.uniform, "depth_m": [float(v) for v in used.depth_m],
+            "speed_mps": [float(v) for v in used.speed_mps]}
 
 
 def _fix_model_from_dict(d: dict | None):
@@ -387,11 +389,14 @@ def _fix_model_from_dict(d: dict | None):
     import polars as pl
 
     from .correct.refraction import FixModel
-    from .read.svp import svp_from_frame
+    from .read.svp import SoundSpeedProfile, svp_from_frame
     prof = svp_from_frame(pl.DataFrame({"depth": [float(v) for v in d["depth_m"]],
                                         "speed": [float(v) for v in d["speed_mps"]]}),
                           source=str(d.get("profile", "<result JSON>")))
+    if d.get("uniform"):
+        prof = SoundSpeedProfile(prof.depth_m, prof.speed_mps, source=prof.source, meta={"uniform": True})
     return FixModel(prof, usbl_sound_speed_mps=d.get("usbl_sound_speed_mps"),
+                    extend_profile=bool(d.get("extend_profile")),
                     array_sound_speed_mps=d.get("array_sound_speed_mps"),
                     array_assumed_speed_mps=d.get("array_assumed_speed_mps"), raytraced=bool(d.get("fixes_raytraced")),
                     surface_height=float(d.get("surface_height", 0.0)))

@@ -34,7 +34,8 @@ __all__ = ["Parser", "NEGATIVE_NUMBERS", "StdinPath", "add_comment_arg", "commen
            "lever_arm", "angles", "InputPath", "OutputPath", "OutputDir", "input_file", "input_table", "table_input",
            "output", "output_file", "output_text", "output_table", "output_dir", "as_output", "column_map",
            "add_transponder_args", "transponder_from_depth", "add_table_args", "add_ping_columns_arg", "survey_reading",
-           "ping_reading", "svp_reading", "reading_note", "read_table", "add_threshold_args", "thresholds_of",
+           "ping_reading", "svp_reading", "add_svp_extend_arg",
+           "reading_note", "read_table", "add_threshold_args", "thresholds_of",
            "add_meta_arg", "job_of", "add_engine_args", "scheduler_address"]
 
 #: A value starting with '-' that is a number or a comma-separated list of numbers
@@ -529,6 +530,15 @@ def ping_reading(args, *, main: bool) -> dict:
     cols = getattr(args, "columns" if main else "ping_columns", None)
     return {**_common(args), "columns": cols or None, "time_format": getattr(args, "time_format", None),
             "angle_units": getattr(args, "angle_units", "deg")}
+
+
+def add_svp_extend_arg(g) -> None:
+    """--svp-extend: hold the profile's end speeds beyond its depths (docs/sound-speed.md)."""
+    from ..read.svp import MAX_EXTRAPOLATION_M
+    g.add_argument("--svp-extend", action="store_true",
+                   help=f"hold the profile's first and last speeds beyond its ends (default: refuse a transceiver "
+                        f"or transponder more than {MAX_EXTRAPOLATION_M:g} m above or below the profile; "
+                        f"docs/sound-speed.md)")
 
 
 def svp_reading(args) -> dict:

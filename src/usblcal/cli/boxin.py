@@ -7,6 +7,7 @@ from ..correct.soundspeed import MODELS
 from ._args import (
     add_comment_arg,
     add_fit_args,
+    add_svp_extend_arg,
     add_table_args,
     fit_options,
     input_file,
@@ -32,6 +33,7 @@ def add_sound_args(p) -> None:
     p.add_argument("--svp-thin", type=number(_check.SOUND_SPEED_TOL_MPS), default=0.0, metavar="M/S",
                    help="thin the profile to the fewest samples within M/S of it "
                         "(speeds up dense casts; docs/box-in.md)")
+    add_svp_extend_arg(p)
     p.add_argument("--model", choices=MODELS, default="raytrace", help="sound-speed model (default raytrace)")
     p.add_argument("--sound-speed", type=number(_check.SOUND_SPEED_MPS), metavar="M/S",
                    help="speed for --model constant (default: the profile's harmonic mean)")
@@ -55,6 +57,14 @@ def read_profile(args):
         n0 = len(svp)
         svp = svp.thinned(args.svp_thin)
         print(f"profile thinned from {n0} to {len(svp)} samples (within {args.svp_thin:g} m/s)")
+    if svp is not None:
+        used = svp.modelled
+        if used is not svp:
+            print(f"profile {args.svp}: {len(svp)} samples modelled as {len(used)} (thinned within "
+                  f"{used.meta['thin_tol_mps']:g} m/s; docs/limits.md)")
+        if getattr(args, "svp_extend", False):
+            print(f"profile {args.svp}: its end speeds are held beyond {svp.depth_m[0]:g} and {svp.depth_m[-1]:g} m "
+                  f"deep where the fit needs them (--svp-extend)")
     return svp
 
 
@@ -85,7 +95,7 @@ def run(args) -> int:
     est = BoxIn(model=args.model, speed_mps=args.sound_speed, fit_bias=args.turnaround, fit_scale=args.scale,
                 bias_s=args.delay,
                 fit_lever_arm=args.solve_lever_arm, sigma_travel_time_s=args.sigma_travel_time, max_iter=args.max_iter,
-                ray_table=not args.exact_rays, **fit_options(args))
+                ray_table=not args.exact_rays, extend_profile=args.svp_extend, **fit_options(args))
     with bar(args, None, "box-in: pings modelled", "ping", unit_scale=True) as b:
         r = est.fit(pings, svp, args.lever_arm, args.surface_height, progress=b.update).result_
     print(f"usblcal boxin: {args.pings}: {len(pings)} pings to {len(r.transponders)} transponder(s); model {r.model}"

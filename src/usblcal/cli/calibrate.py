@@ -106,7 +106,7 @@ def register(sub):
     lsq_only = add_lsq_args(p)._group_actions + add_ping_args(p)._group_actions + [solve_face]
     p.set_defaults(_seed_only=[(a.option_strings[-1], a.dest, a.default) for a in seed_only],
                    _lsq_only=[(a.option_strings[-1], a.dest, a.default) for a in lsq_only
-                              if a.dest not in ("method", "svp", "surface_height", "svp_thin")])
+                              if a.dest not in ("method", "svp", "surface_height", "svp_thin", "svp_extend")])
     return p
 
 
@@ -157,7 +157,8 @@ def fix_model(args, profile):
     from ..correct.refraction import FixModel
     return FixModel(profile, usbl_sound_speed_mps=args.usbl_sound_speed, array_sound_speed_mps=args.array_sound_speed,
                     array_assumed_speed_mps=args.usbl_array_sound_speed, raytraced=args.fixes_raytraced,
-                    surface_height=getattr(args, "surface_height", 0.0))
+                    surface_height=getattr(args, "surface_height", 0.0),
+                    extend_profile=bool(getattr(args, "svp_extend", False)))
 
 
 def add_ping_args(p):

@@ -8,6 +8,7 @@ from .. import _check
 from .._io import write_json_atomic, write_table_atomic
 from ._args import (
     add_comment_arg,
+    add_svp_extend_arg,
     add_table_args,
     angles,
     as_output,
@@ -45,6 +46,7 @@ def register(sub):
     g.add_argument("--svp", type=input_file, metavar="SVP.csv", help="form the fixes through this sound-velocity "
                    "profile (depth m down, speed m/s), as a USBL without ray-bending compensation does")
     add_fix_model_args(g)
+    add_svp_extend_arg(g)
     add_comment_arg(p)
     add_table_args(p, main=None, svp=True)
     return p

@@ -99,6 +99,11 @@ class FixModel:
     raytraced: the system compensated ray bending itself (only the face and range models apply).
     surface_height: grid height U of the sea surface; depth = surface_height - U.
     tol_m: landing tolerance of the eigenray solver.
+    extend_profile: hold the profile's end speeds beyond its first and last samples for any
+        depth (default False: a transceiver or transponder more than
+        :data:`~usblcal.read.svp.MAX_EXTRAPOLATION_M` above or below the profile is refused
+        with a :class:`~usblcal.read.svp.ProfileError`). ``extended_m`` then records how far
+        the fixes reached beyond it (``above``, ``below``, m), for the result's warnings.
     """
 
     profile: SoundSpeedProfile
@@ -108,6 +113,10 @@ class FixModel:
     raytraced: bool = False
     surface_height: float = 0.0
     tol_m: float = 1e-9
+    extend_profile: bool = False
+    #: how far the fixes reached beyond the profile (m; kept by :meth:`check_depths`, shared
+    #: by the copies ``dataclasses.replace`` makes)
+    extended_m: dict = field(default_factory=lambda: {"above": 0.0, "below": 0.0}, compare=False, repr=False)
 
     def __post_init__(self):
         if not isinstance(self.profile, SoundSpeedProfile):
@@ -129,11 +138,43 @@ class FixModel:
     def layers(self) -> Layers:
         return layers_of(self.profile)
 
-    def describe(self) -> dict:
-        """The settings as plain values (for result JSON and reports)."""
+    def check_depths(self, z_a: np.ndarray, z_b: np.ndarray) -> None:
+        """Refuse transceiver depths ``z_a`` and transponder depths ``z_b`` (m, positive down)
+        the profile does not reach (:meth:`~usblcal.read.svp.SoundSpeedProfile.check_coverage`),
+        unless ``extend_profile``; with it, record how far they reach beyond it."""
+        above, below = self.profile.check_coverage(np.concatenate([np.ravel(z_a), np.ravel(z_b)]),
+                                                   extend=self.extend_profile,
+                                                   what="the transceiver and the transponder")
+        ext = self.extended_m
+        ext["above"], ext["below"] = max(ext["above"], above), max(ext["below"], below)
+
+    def extension_note(self) -> str | None:
+        """A sentence saying that, and how far, the profile was extended with its end speeds
+        (``extend_profile``) beyond :data:`~usblcal.read.svp.MAX_EXTRAPOLATION_M`; None when
+        it was not."""
+        from ..read.svp import MAX_EXTRAPOLATION_M
+        above, below = self.extended_m["above"], self.extended_m["below"]
+        if max(above, below) <= MAX_EXTRAPOLATION_M:
+            return None
         z = self.profile.depth_m
+        parts = ([f"the last sample's speed {self.profile.speed_mps[-1]:.2f} m/s held {below:.1f} m below its "
+                  f"end at {z[-1]:g} m"] if below > MAX_EXTRAPOLATION_M else []) + \
+                ([f"the first sample's speed {self.profile.speed_mps[0]:.2f} m/s held {above:.1f} m above its "
+                  f"start at {z[0]:g} m"] if above > MAX_EXTRAPOLATION_M else [])
+        return (f"sound-velocity profile {self.profile.source} extended as asked (--svp-extend): "
+                + " and ".join(parts) + "; the fixes there are modelled through water the cast did not measure")
+
+    def describe(self) -> dict:
+        """The settings as plain values (for result JSON and reports): the profile, how the
+        models traced it (``n_layers``, ``thin_tol_mps``: its thinned form, None when as
+        given) and whether and how far it was extended beyond its ends."""
+        z = self.profile.depth_m
+        used = self.profile.modelled
         return {"profile": self.profile.source, "n_samples": len(self.profile),
-                "depth_range_m": [float(z[0]), float(z[-1])],
+                "depth_range_m": [float(z[0]), float(z[-1])], "n_layers": len(used),
+                "thin_tol_mps": used.meta.get("thin_tol_mps") if used is not self.profile else None,
+                "extend_profile": self.extend_profile,
+                "extended_m": dict(self.extended_m) if self.extend_profile else None,
                 "usbl_sound_speed_mps": self.usbl_sound_speed_mps, "array_sound_speed_mps": self.array_sound_speed_mps,
                 "array_assumed_speed_mps": self.array_assumed_speed_mps, "fixes_raytraced": self.raytraced,
                 "surface_height": self.surface_height}
@@ -267,6 +308,7 @@ def predict_fixes(model: FixModel, transponder_n: ArrayLike, p_tr_n: ArrayLike, 
     d = T - P
     z_a = model.surface_height - P[:, 2]
     z_b = model.surface_height - T[:, 2]
+    model.check_depths(z_a, z_b)
     sgn = np.where(z_b >= z_a, 1.0, -1.0)
     sp = _speeds(model, z_a, z_b)
     ok = np.ones(n, dtype=bool)
@@ -367,12 +409,31 @@ class StraightLineFixes:
         return {INVERSE_REASONS[int(k)]: int(c) for k, c in zip(keys, counts)}
 
 
-def _max_speed_between(profile: SoundSpeedProfile, c1, c2, z1, z2) -> np.ndarray:
-    """The largest profile speed over [min(z1, z2), max(z1, z2)] given the end speeds c1, c2."""
+def _max_speed_between(lay: Layers, c1, c2, z1, z2) -> np.ndarray:
+    """The largest speed of the layers ``lay`` over [min(z1, z2), max(z1, z2)] given the end
+    speeds c1, c2 (N,): the largest sample speed strictly inside, by a sparse table of range
+    maxima over the samples (no (N, samples) array)."""
     lo, hi = np.minimum(z1, z2), np.maximum(z1, z2)
-    z, c = profile.depth_m, profile.speed_mps
-    inside = (z[None, :] > lo[:, None]) & (z[None, :] < hi[:, None])
-    return np.maximum(np.maximum(c1, c2), np.where(inside, c[None, :], -np.inf).max(axis=1))
+    z, c = lay.top[1:], lay.c_top[1:]                      # the sample depths and speeds
+    i = np.searchsorted(z, lo, side="right")               # first sample deeper than lo
+    j = np.searchsorted(z, hi, side="left")                # one past the last sample shallower than hi
+    out = np.maximum(c1, c2)
+    has = j > i
+    if not has.any():
+        return out
+    levels = [c]
+    while 2 ** len(levels) <= len(c):
+        prev, w = levels[-1], 2 ** (len(levels) - 1)
+        levels.append(np.maximum(prev[:-w], prev[w:]))
+    ii, jj = i[has], j[has]
+    k = np.floor(np.log2(jj - ii)).astype(int)
+    inner = np.empty(len(ii))
+    for lev in np.unique(k):
+        sel = k == lev
+        tab = levels[lev]
+        inner[sel] = np.maximum(tab[ii[sel]], tab[jj[sel] - 2 ** lev])
+    out[has] = np.maximum(out[has], inner)
+    return out
 
 
 def _depth_for_time(model: FixModel, z_a, p, tau, h0, sgn):
@@ -401,7 +462,7 @@ def _depth_for_time(model: FixModel, z_a, p, tau, h0, sgn):
     c_a, _ = speed_gradient(lay, z_a)
     z_e = z_a + sgn * h
     c_e, _ = speed_gradient(lay, z_e)
-    ok &= p * _max_speed_between(model.profile, c_a, c_e, z_a, z_e) < 1.0
+    ok &= p * _max_speed_between(lay, c_a, c_e, z_a, z_e) < 1.0
     return h, ok
 
 
@@ -445,6 +506,7 @@ def straight_line_fixes(model: FixModel, r_t: ArrayLike, transponder_n: ArrayLik
     M = Cn @ np.asarray(C_bt, dtype=float)
     z_a = model.surface_height - P[:, 2]
     z_b = model.surface_height - T[:, 2]
+    model.check_depths(z_a, z_b)
     sgn = np.where(z_b >= z_a, 1.0, -1.0)
     sp = _speeds(model, z_a, z_b)
     R = np.linalg.norm(r, axis=1)

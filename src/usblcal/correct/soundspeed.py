@@ -23,6 +23,10 @@ at once. Depth is positive down from the sea surface: z = surface_height - U.
   the eigenray: d tau / d X = p horizontally and d tau / d z = cos(theta) / c at either end.
 
 The profile is linear between samples and constant above the first and below the last.
+A profile of more than :data:`usblcal.read.svp.MAX_LAYERS` samples is traced through its
+thinned form (:attr:`~usblcal.read.svp.SoundSpeedProfile.modelled`, made once), and every
+per-ping array over the layers is formed in blocks of :data:`BLOCK` pings: memory and time
+grow with pings x at most that many layers, never with pings x samples (docs/sound-speed.md).
 """
 
 from __future__ import annotations
@@ -54,7 +58,10 @@ class Layers:
 
 
 def layers_of(profile: SoundSpeedProfile) -> Layers:
-    """The profile as constant-gradient layers, padded with constant-speed layers."""
+    """The profile as constant-gradient layers, padded with constant-speed layers: the
+    profile's :attr:`~usblcal.read.svp.SoundSpeedProfile.modelled` form (itself up to
+    :data:`~usblcal.read.svp.MAX_LAYERS` samples, else thinned once)."""
+    profile = profile.modelled
     z, c = profile.depth_m, profile.speed_mps
     top = np.concatenate([[min(-_PAD_M, z[0] - 1.0)], z])
     bottom = np.concatenate([z, [max(_PAD_M, z[-1] + 1.0)]])
@@ -163,9 +170,28 @@ def ray_distance_time(profile_or_layers, z_a, z_b, p, derivative: bool = False):
     Valid for p below 1 / (the largest speed between the depths): a ray that does not turn.
     """
     lay = _as_layers(profile_or_layers)
-    z_a, z_b, p = np.broadcast_arrays(*(np.atleast_1d(np.asarray(v, dtype=float)) for v in (z_a, z_b, p)))
-    x, t, dx = _Path(*_boundaries(lay, np.minimum(z_a, z_b), np.maximum(z_a, z_b))).sums(p, derivative, True)
-    return (x, t, dx) if derivative else (x, t)
+    z_a, z_b, p = np.broadcast_arrays(*(np.atleast_1d(np.asarray(v, dtype=float)).ravel() for v in (z_a, z_b, p)))
+
+    def block(za, zb, pb):
+        x, t, dx = _Path(*_boundaries(lay, np.minimum(za, zb), np.maximum(za, zb))).sums(pb, derivative, True)
+        return (x, t, dx) if derivative else (x, t)
+    return _in_blocks(block, _block_rows(lay), z_a, z_b, p)
+
+
+def _block_rows(lay: Layers) -> int:
+    """Pings per block for the layers ``lay``: :data:`BLOCK`, fewer for many layers, so that
+    a (block, layers) array holds at most :data:`BLOCK_CELLS` values (at least 256 rows)."""
+    return max(256, min(BLOCK, BLOCK_CELLS // max(len(lay.top), 1)))
+
+
+def _in_blocks(fn, rows: int, *arrays: np.ndarray):
+    """``fn(*arrays)`` (a tuple of (N,) arrays) evaluated on blocks of ``rows`` rows and
+    joined: the (block, layers) arrays inside stay bounded whatever N is."""
+    n = arrays[0].size
+    if n <= rows:
+        return fn(*arrays)
+    parts = [fn(*(a[i:i + rows] for a in arrays)) for i in range(0, n, rows)]
+    return tuple(np.concatenate([part[k] for part in parts]) for k in range(len(parts[0])))
 
 
 def mean_slowness(profile_or_layers, z_a, z_b) -> np.ndarray:
@@ -174,9 +200,10 @@ def mean_slowness(profile_or_layers, z_a, z_b) -> np.ndarray:
     lay = _as_layers(profile_or_layers)
     z_a, z_b = np.broadcast_arrays(np.atleast_1d(np.asarray(z_a, dtype=float)),
                                    np.atleast_1d(np.asarray(z_b, dtype=float)))
-    z1, z2 = np.minimum(z_a, z_b), np.maximum(z_a, z_b)
+    z1, z2 = np.minimum(z_a, z_b).ravel(), np.maximum(z_a, z_b).ravel()
     z2e = np.where(z2 - z1 < 1e-3, z1 + 1e-3, z2)
-    return _slowness_integral(*_boundaries(lay, z1, z2e)) / (z2e - z1)
+    return _in_blocks(lambda a, b: (_slowness_integral(*_boundaries(lay, a, b)) / (b - a),), _block_rows(lay),
+                      z1, z2e)[0]
 
 
 def mean_slowness_gradient(profile_or_layers, z_a, z_b) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -198,6 +225,8 @@ def mean_slowness_gradient(profile_or_layers, z_a, z_b) -> tuple[np.ndarray, np.
 
 #: pings per block in :func:`eigenray` (keeps the (block, layers) arrays in cache)
 BLOCK = 4096
+#: the most values of one (block, layers) array: blocks have fewer pings for many layers
+BLOCK_CELLS = 1 << 20
 
 
 def eigenray(profile_or_layers: SoundSpeedProfile | Layers, z_a: ArrayLike, z_b: ArrayLike, X: ArrayLike, *,
@@ -214,10 +243,10 @@ def eigenray(profile_or_layers: SoundSpeedProfile | Layers, z_a: ArrayLike, z_b:
     """
     lay = _as_layers(profile_or_layers)
     z_a, z_b, X = np.broadcast_arrays(*(np.atleast_1d(np.asarray(v, dtype=float)) for v in (z_a, z_b, X)))
-    n = z_a.size
-    if n > BLOCK:
-        out = [eigenray(lay, z_a[i:i + BLOCK], z_b[i:i + BLOCK], X[i:i + BLOCK], tol_m=tol_m, max_iter=max_iter)
-               for i in range(0, n, BLOCK)]
+    n, rows = z_a.size, _block_rows(lay)
+    if n > rows:
+        out = [eigenray(lay, z_a[i:i + rows], z_b[i:i + rows], X[i:i + rows], tol_m=tol_m, max_iter=max_iter)
+               for i in range(0, n, rows)]
         return (np.concatenate([o[0] for o in out]), np.concatenate([o[1] for o in out]),
                 np.concatenate([o[2] for o in out]), max(o[3] for o in out))
     z1, z2 = np.minimum(z_a, z_b), np.maximum(z_a, z_b)

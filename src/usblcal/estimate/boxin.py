@@ -387,7 +387,10 @@ class BoxIn(FitOptions):
     positions (default: a straight-line trilateration); ray_table: with 'raytrace', find the
     eigenrays by the profile's :class:`~usblcal.correct.soundspeed.RayTable` (within its
     documented error bound of the exact eigenray, the rays out of its range traced exactly;
-    the bound and that count are in ``result_.settings``), else trace every one exactly.
+    the bound and that count are in ``result_.settings``), else trace every one exactly;
+    extend_profile: hold the profile's end speeds beyond its ends (default False: a transducer
+    or solved transponder more than :data:`~usblcal.read.svp.MAX_EXTRAPOLATION_M` beyond the
+    profile is refused with a :class:`~usblcal.read.svp.ProfileError`; with it, a warning).
 
     The fit's options have the names of every estimator (:class:`~usblcal.estimate.backbone.SolveSettings`):
     loss ('huber', 'cauchy' or 'linear'); loss_scale, its threshold in robust spreads of the
@@ -406,9 +409,10 @@ class BoxIn(FitOptions):
                  loss: str = "huber", loss_scale: float | None = None, reject_sigma: float | None = 4.0,
                  max_iter: int = 50, tol: float = 1e-7, warn_sigma: dict | None = None, warn_correlation: float = 0.95,
                  initial_n: dict | None = None, bias_s: float | dict = 0.0, chunk_size: int | None = None,
-                 ray_table: bool = True):
+                 ray_table: bool = True, extend_profile: bool = False):
         c = _check
         self.ray_table = c.flag("ray_table", ray_table)
+        self.extend_profile = c.flag("extend_profile", extend_profile)
         self.model = c.choice("model", model, MODELS)
         self.speed_mps = c.optional_number("speed_mps", speed_mps, c.SOUND_SPEED_MPS)
         self.fit_bias = c.flag("fit_bias", fit_bias)
@@ -584,7 +588,7 @@ class BoxIn(FitOptions):
                 horizontal_offset_m=(float(hoff.min()), float(hoff.max()))))
         warnings = fit_warnings(sol, space, [blk], unc, warn_sigma=self.warn_sigma,
                                 warn_correlation=self.warn_correlation, advice=CORRELATION_ADVICE)
-        self.model_warnings_ = self._model_warnings(pings, svp, k, T_abs)
+        self.model_warnings_ = self._model_warnings(pings, svp, k, T_abs, P_tx, P_rx)
         warnings += self.model_warnings_
         for w in warnings:
             log.info(w)
@@ -621,8 +625,11 @@ class BoxIn(FitOptions):
         return {"ray_table": True, "ray_table_error_bound_s": table.error_bound_s,
                 "ray_table_exact_rays": table.n_exact}
 
-    def _model_warnings(self, pings: Pings, svp: SoundSpeedProfile | None, k: float, T_abs: np.ndarray) -> list[str]:
-        """The box-in's own checks: the scale's size, the headings for a free lever arm, the profile's depth."""
+    def _model_warnings(self, pings: Pings, svp: SoundSpeedProfile | None, k: float, T_abs: np.ndarray,
+                        P_tx: np.ndarray, P_rx: np.ndarray) -> list[str]:
+        """The box-in's own checks: the scale's size, the headings for a free lever arm, the
+        profile's depths (``P_tx``, ``P_rx``: the transducers relative to the origin; a gap
+        beyond the limit refused unless ``extend_profile``)."""
         out = []
         if self.fit_scale and not 0.95 <= k <= 1.05:
             out.append(f"sound-speed scale {k:.4f} is outside 0.95-1.05: check the profile and its units")
@@ -633,8 +640,16 @@ class BoxIn(FitOptions):
                 out.append(f"headings are concentrated (mean resultant length {R:.2f}): the lever arm is "
                            f"poorly determined; sail headings round the compass")
         if svp is not None and self.model != "constant":
-            deepest = float(max(self._surface - T_abs[:, 2].min(), 0.0))
-            if deepest > svp.depth_m[-1] + 1.0:
-                out.append(f"the profile ends at {svp.depth_m[-1]:g} m but a transponder is at {deepest:.1f} m: "
-                           f"the last speed was held constant below the profile")
+            depths = self._surface - np.concatenate([T_abs[:, 2], P_tx[:, 2] + self._origin[2],
+                                                     P_rx[:, 2] + self._origin[2]])
+            above, below = svp.check_coverage(depths, extend=self.extend_profile,
+                                              what="the transducers and the solved transponders")
+            if below > 1.0:
+                out.append(f"the profile ends at {svp.depth_m[-1]:g} m but a transponder is at "
+                           f"{svp.depth_m[-1] + below:.1f} m: the last speed was held constant below the profile"
+                           + (" (--svp-extend)" if self.extend_profile else ""))
+            if above > 1.0:
+                out.append(f"the profile starts at {svp.depth_m[0]:g} m but a transducer is at "
+                           f"{svp.depth_m[0] - above:.1f} m: the first speed was held constant above the profile"
+                           + (" (--svp-extend)" if self.extend_profile else ""))
         return out

@@ -586,6 +586,8 @@ class SeedEstimator:
         self.geometry_check_: GeometryCheck = (geometry_check_of({k: lp.balance for k, lp in passes.items()}, geoms)
                                                if passes else geometry_check(geoms, T))
         self.result_.warnings.extend(self.geometry_check_.warnings(profile_given=self.refraction is not None))
+        self.result_.warnings.extend([] if self.refraction is None else
+                                     [w for w in [self.refraction.extension_note()] if w])
         self.result_.sound_speed = {"model": None if self.refraction is None else self.refraction.describe(),
                                     "geometry": self.geometry_check_.to_dict()}
         self.misalignment_ = (self.result_.alpha_deg, self.result_.beta_deg, self.result_.gamma_deg)

@@ -20,6 +20,7 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import TYPE_CHECKING, BinaryIO
 
 import numpy as np
@@ -34,7 +35,8 @@ if TYPE_CHECKING:
 else:
     pl = lazy_module("polars")
 
-__all__ = ["SVP_COLUMNS", "SVP_SPECS", "SPEED_LIMITS_MPS", "DEPTH_LIMITS_M", "SoundSpeedProfile", "read_svp",
+__all__ = ["SVP_COLUMNS", "SVP_SPECS", "SPEED_LIMITS_MPS", "DEPTH_LIMITS_M", "MAX_SAMPLES", "MAX_LAYERS",
+           "THIN_TOL_MPS", "MAX_THIN_TOL_MPS", "MAX_EXTRAPOLATION_M", "ProfileError", "SoundSpeedProfile", "read_svp",
            "svp_from_frame"]
 
 SVP_COLUMNS = ("depth", "speed")
@@ -42,8 +44,52 @@ SVP_COLUMNS = ("depth", "speed")
 SPEED_LIMITS_MPS = (1350.0, 1800.0)
 #: Plausible depths (m, positive down): a little above the sea surface to below the deepest trench.
 DEPTH_LIMITS_M = (-100.0, 12000.0)
+#: The most samples a profile may have (a 1 cm cast to 12 km is 1.2 million); more are refused.
+MAX_SAMPLES = 2_000_000
+#: The most samples the sound-speed models trace through: a longer profile is thinned to at
+#: most this many (:attr:`SoundSpeedProfile.modelled`), so that no cost grows with samples x fixes.
+MAX_LAYERS = 500
+#: The first thinning tolerance (m/s) tried for a profile longer than :data:`MAX_LAYERS`; it is
+#: doubled until the thinned profile has at most :data:`MAX_LAYERS` samples.
+THIN_TOL_MPS = 0.001
+#: The largest thinning tolerance (m/s): a profile that needs more to fit in :data:`MAX_LAYERS`
+#: samples is refused (smooth or bin it first).
+MAX_THIN_TOL_MPS = 0.256
+#: How far (m) a depth the models need may lie above the first or below the last sample before
+#: the profile is refused, unless extending it with its end speeds is asked for.
+MAX_EXTRAPOLATION_M = 5.0
 SVP_SPECS = {"depth": Number(*DEPTH_LIMITS_M, "m", what="depth"),
              "speed": Number(*SPEED_LIMITS_MPS, "m/s", what="speed", hint="not a sound speed in sea water")}
+
+
+class ProfileError(ValueError):
+    """A profile that cannot serve as asked: too many samples, too rough to thin, or not
+    reaching the depths the models need (the message names the profile and the depths)."""
+
+
+def _douglas_peucker(z: np.ndarray, c: np.ndarray, tol_mps: float, cap: int | None = None) -> np.ndarray | None:
+    """The mask of the fewest samples (Douglas-Peucker) whose linear interpolation stays
+    within ``tol_mps`` of c(z) at every sample; None as soon as more than ``cap`` are kept."""
+    keep = np.zeros(len(z), dtype=bool)
+    keep[[0, -1]] = True
+    kept = 2
+    stack = [(0, len(z) - 1)]
+    while stack:
+        i, j = stack.pop()
+        if j - i < 2:
+            continue
+        seg = slice(i + 1, j)
+        line = c[i] + (c[j] - c[i]) * (z[seg] - z[i]) / (z[j] - z[i])
+        dev = np.abs(c[seg] - line)
+        k = int(np.argmax(dev))
+        if dev[k] > tol_mps:
+            m = i + 1 + k
+            keep[m] = True
+            kept += 1
+            if cap is not None and kept > cap:
+                return None
+            stack += [(i, m), (m, j)]
+    return keep
 
 
 @dataclass(frozen=True)
@@ -62,6 +108,9 @@ class SoundSpeedProfile:
         c = np.asarray(self.speed_mps, dtype=float).reshape(-1)
         if z.shape != c.shape or len(z) < 1:
             raise ValueError("a sound-speed profile needs depth and speed arrays of the same length (at least 1)")
+        if len(z) > MAX_SAMPLES:
+            raise ProfileError(f"{printable(self.source, 60)}: {len(z)} samples, more than the {MAX_SAMPLES} a "
+                               f"profile may have (docs/limits.md); bin it to fewer depths first")
         if not (np.all(np.isfinite(z)) and np.all(np.isfinite(c))):
             raise ValueError("sound-speed profile values must be finite")
         if np.any(np.diff(z) <= 0):
@@ -93,28 +142,73 @@ class SoundSpeedProfile:
         ray-trace. The first and last samples are always kept."""
         if not tol_mps > 0 or len(self) <= 2:
             return self
-        z, c = self.depth_m, self.speed_mps
-        keep = np.zeros(len(z), dtype=bool)
-        keep[[0, -1]] = True
-        stack = [(0, len(z) - 1)]
-        while stack:
-            i, j = stack.pop()
-            if j - i < 2:
-                continue
-            seg = slice(i + 1, j)
-            line = c[i] + (c[j] - c[i]) * (z[seg] - z[i]) / (z[j] - z[i])
-            dev = np.abs(c[seg] - line)
-            k = int(np.argmax(dev))
-            if dev[k] > tol_mps:
-                m = i + 1 + k
-                keep[m] = True
-                stack += [(i, m), (m, j)]
-        return SoundSpeedProfile(z[keep], c[keep], source=f"{self.source} (thinned to {tol_mps:g} m/s)")
+        keep = _douglas_peucker(self.depth_m, self.speed_mps, tol_mps)
+        assert keep is not None   # no cap
+        return self._subset(keep, tol_mps)
+
+    def _subset(self, keep: np.ndarray, tol_mps: float) -> SoundSpeedProfile:
+        return SoundSpeedProfile(self.depth_m[keep], self.speed_mps[keep],
+                                 source=f"{self.source} (thinned to {tol_mps:g} m/s)",
+                                 meta={"thinned_from": len(self), "thin_tol_mps": tol_mps})
+
+    @cached_property
+    def modelled(self) -> SoundSpeedProfile:
+        """The profile the sound-speed models trace through (computed once): this one when it
+        has at most :data:`MAX_LAYERS` samples, else thinned to at most that many at the first
+        tolerance of :data:`THIN_TOL_MPS`, doubled, ... up to :data:`MAX_THIN_TOL_MPS` that
+        gets there (``meta["thin_tol_mps"]``). The thinned speed is within that tolerance of
+        this profile at every depth (both are linear between samples). Raises
+        :class:`ProfileError` when even the largest tolerance keeps too many samples."""
+        if len(self) <= MAX_LAYERS:
+            return self
+        tol = THIN_TOL_MPS
+        while tol <= MAX_THIN_TOL_MPS * (1 + 1e-9):
+            keep = _douglas_peucker(self.depth_m, self.speed_mps, tol, cap=MAX_LAYERS)
+            if keep is not None:
+                return self._subset(keep, tol)
+            tol *= 2.0
+        raise ProfileError(f"{printable(self.source, 60)}: {len(self)} samples too rough to thin to {MAX_LAYERS} "
+                           f"layers within {MAX_THIN_TOL_MPS:g} m/s (docs/limits.md): it is noisier than a sound "
+                           f"speed varies; smooth the cast or average it in depth bins first")
+
+    @property
+    def uniform(self) -> bool:
+        """A uniform water column by construction (:meth:`constant`): it covers every depth."""
+        return bool(self.meta.get("uniform"))
+
+    def coverage_gaps(self, depth_m: ArrayLike) -> tuple[float, float]:
+        """How far (m, >= 0) the finite depths ``depth_m`` (positive down) reach above the
+        first sample and below the last (0, 0 for a :attr:`uniform` profile, or no depth)."""
+        z = np.asarray(depth_m, dtype=float).reshape(-1)
+        z = z[np.isfinite(z)]
+        if self.uniform or not z.size:
+            return 0.0, 0.0
+        return max(float(self.depth_m[0] - z.min()), 0.0), max(float(z.max() - self.depth_m[-1]), 0.0)
+
+    def check_coverage(self, depth_m: ArrayLike, *, extend: bool = False,
+                       what: str = "the fixes") -> tuple[float, float]:
+        """The :meth:`coverage_gaps` of ``depth_m``; raises :class:`ProfileError`, naming the
+        profile and the depths, when one is larger than :data:`MAX_EXTRAPOLATION_M` and
+        ``extend`` is False (with ``extend`` the end samples' speeds are held beyond them).
+        ``what``: whose depths, for the message."""
+        above, below = self.coverage_gaps(depth_m)
+        if not extend and max(above, below) > MAX_EXTRAPOLATION_M:
+            z = np.asarray(depth_m, dtype=float).reshape(-1)
+            z = z[np.isfinite(z)]
+            src, z0, z1 = printable(self.source, 80), self.depth_m[0], self.depth_m[-1]
+            span = f"one sample, at {z0:g} m" if len(self) == 1 else f"samples from {z0:g} to {z1:g} m deep"
+            where = (f"down to {z.max():.1f} m, {below:.1f} m below its last sample" if below >= above else
+                     f"up to {z.min():.1f} m, {above:.1f} m above its first sample")
+            raise ProfileError(f"sound-velocity profile {src} ({span}) does not reach the depths of {what}: they go "
+                               f"{where} (more than {MAX_EXTRAPOLATION_M:g} m, docs/limits.md). Give a cast that "
+                               f"covers the water column, or hold its end speeds beyond it with --svp-extend")
+        return above, below
 
     @classmethod
     def constant(cls, speed_mps: float) -> SoundSpeedProfile:
         """A uniform water column."""
-        return cls(np.array([0.0]), np.array([float(speed_mps)]), source=f"<constant {speed_mps} m/s>")
+        return cls(np.array([0.0]), np.array([float(speed_mps)]), source=f"<constant {speed_mps} m/s>",
+                   meta={"uniform": True})
 
 
 def svp_from_frame(df: pl.DataFrame, *, source: str = "<memory>",
