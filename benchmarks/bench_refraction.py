@@ -1,6 +1,7 @@
 """Monte Carlo: the seed's method and the least squares through a sound-velocity profile.
 
 Run: python benchmarks/bench_refraction.py [--trials 40] [--coverage-trials 200] [--seed 2024]
+     python benchmarks/bench_refraction.py --samples     (only the long-profile table, below)
 
 The seed's trial (8 lines at 297 m, the seed's offsets, misalignment and noise) with every
 line run from 400 m before to 800 m past the closest approach, its fixes formed through a
@@ -25,6 +26,14 @@ coverage of the least squares' 1-sigma with the profile given over ``--coverage-
 trials (68.3 % when the sigmas are right; required 60-76 %), and the time of one least
 squares with the profile on a 4,808-fix survey (the same lines, a fix every 4/3 s;
 goal: under 3 s).
+
+``--samples``: the cost of a long profile. A smooth layered cast to 320 m (mixed layer,
+thermocline, channel) sampled at 10^2 .. 10^6 depths, through which the seed trial's fixes
+are formed; per size, the thinning (samples kept, tolerance, time), then the seed method
+and the least squares with that profile (wall time, and the peak of Python's allocations by
+tracemalloc in a second run), and for sizes up to 10^4 one prediction of every fix through
+the profile as given (every sample a layer, the reference) beside the same through the
+thinned profile: time, peak and the largest difference of the fixes (mm, deg).
 """
 
 from __future__ import annotations
@@ -53,8 +62,8 @@ FACE_SPEED = float(PROFILE.speed_at(FACE_DEPTH_M)) * 1.01
 ANGLES = ("alpha_deg", "beta_deg", "gamma_deg")
 _NZ = Noise()
 #: the least squares' noise model: the simulated one (USBL, heading, attitude, GNSS)
-NAV = dict(sigma_heading_deg=_NZ.sigma_heading_deg, sigma_pitch_deg=_NZ.sigma_pitch_deg, sigma_roll_deg=_NZ.sigma_roll_deg,
-           sigma_gnss_h_m=_NZ.sigma_gnss_h_m, sigma_gnss_v_m=_NZ.sigma_gnss_v_m)
+NAV = dict(sigma_heading_deg=_NZ.sigma_heading_deg, sigma_pitch_deg=_NZ.sigma_pitch_deg,
+           sigma_roll_deg=_NZ.sigma_roll_deg, sigma_gnss_h_m=_NZ.sigma_gnss_h_m, sigma_gnss_v_m=_NZ.sigma_gnss_v_m)
 
 
 def scenario(model: FixModel, fix_interval_s: float | None = None):
@@ -159,12 +168,87 @@ def _timing() -> None:
           f"{'yes' if best < 3.0 else 'NO'})")
 
 
+def _cast_speed(z):
+    """A smooth layered cast: mixed layer into a thermocline, a channel, the pressure gradient."""
+    return 1500.0 + 25.0 * np.exp(-z / 150.0) + 0.016 * z - 12.0 * np.exp(-((z - 800.0) / 150.0) ** 2)
+
+
+def _measured(fn):
+    """(result, wall time s, tracemalloc peak MB): the time from one run, the peak from another."""
+    import tracemalloc
+    t0 = time.perf_counter()
+    out = fn()
+    dt = time.perf_counter() - t0
+    tracemalloc.start()
+    try:
+        fn()
+        peak = tracemalloc.get_traced_memory()[1] / 2 ** 20
+    finally:
+        tracemalloc.stop()
+    return out, dt, peak
+
+
+def _as_given(profile) -> FixModel:
+    """A FixModel tracing the profile as given (every sample a layer): the reference."""
+    from usblcal.correct.soundspeed import Layers
+    model = FixModel(profile)
+    z, c = profile.depth_m, profile.speed_mps
+    model.__dict__["layers"] = Layers(np.r_[-1e5, z], np.r_[z, 1e5], np.r_[c[0], c],
+                                      np.r_[0.0, np.diff(c) / np.diff(z), 0.0])
+    return model
+
+
+def _samples(a) -> None:
+    from usblcal.correct.refraction import predict_fixes
+    from usblcal.frames import attitude2C_nb
+    base = SoundSpeedProfile(np.linspace(0.0, 320.0, 321), _cast_speed(np.linspace(0.0, 320.0, 321)))
+    sc = replace(seed_trial(), refraction=FixModel(base))
+    survey = simulate_survey(sc, np.random.default_rng([a.seed, 0])).survey
+    C_nb = attitude2C_nb(survey.heading, survey.pitch, survey.roll)
+    p_tr = survey.p_n + np.einsum("nij,j->ni", C_nb, np.asarray(sc.lever_arm_b))
+    print(f"long profiles: the seed trial ({len(survey)} fixes, transponder at {-sc.transponder_n[2]:g} m) through "
+          f"a smooth cast to 320 m of K samples")
+    print(f"{'samples':>9} {'kept':>5} {'tol m/s':>8} {'thin s':>7} {'seed s':>7} {'seed MB':>8} {'lsq s':>7} "
+          f"{'lsq MB':>8} | {'given s':>8} {'given MB':>9} {'thinned s':>9} {'thinned MB':>10} {'d mm':>8} "
+          f"{'d deg':>8}")
+    for k in (10 ** 2, 10 ** 3, 10 ** 4, 10 ** 5, 10 ** 6):
+        z = np.linspace(0.0, 320.0, k)
+        c = _cast_speed(z)
+        t0 = time.perf_counter()
+        prof = SoundSpeedProfile(z, c, source=f"<cast of {k} samples>")
+        used = prof.modelled
+        thin_s = time.perf_counter() - t0
+        model = FixModel(prof)
+        _, seed_s, seed_mb = _measured(
+            lambda m=model: SeedEstimator(refraction=m).fit(survey, sc.transponder_n, sc.lever_arm_b))
+        _, lsq_s, lsq_mb = _measured(
+            lambda m=model: LsqCalibrator(refraction=m, **NAV).fit(survey, sc.transponder_n, sc.lever_arm_b))
+        tol = used.meta.get("thin_tol_mps")
+        row = (f"{k:>9} {len(used):>5} {'-' if tol is None else f'{tol:g}':>8} {thin_s:>7.2f} {seed_s:>7.2f} "
+               f"{seed_mb:>8.1f} {lsq_s:>7.2f} {lsq_mb:>8.1f} |")
+        if k <= 10 ** 4:
+            mis = sc.misalignment_deg
+            given = _as_given(prof)
+            full, dt_full, mb_full = _measured(lambda g=given, a=mis: predict_fixes(g, sc.transponder_n, p_tr, C_nb, a))
+            fast, dt_fast, mb_fast = _measured(lambda m=model, a=mis: predict_fixes(m, sc.transponder_n, p_tr, C_nb, a))
+            d = np.linalg.norm(full.r_t - fast.r_t, axis=1)
+            ang = np.degrees(np.arctan2(np.linalg.norm(np.cross(full.r_t, fast.r_t), axis=1),
+                                        np.sum(full.r_t * fast.r_t, axis=1)))
+            row += (f" {dt_full:>8.3f} {mb_full:>9.1f} {dt_fast:>9.3f} {mb_fast:>10.1f} {1e3 * np.nanmax(d):>8.4f} "
+                    f"{np.nanmax(ang):>8.1e}")
+        print(row, flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=40)
     ap.add_argument("--coverage-trials", type=int, default=200)
     ap.add_argument("--seed", type=int, default=2024)
+    ap.add_argument("--samples", action="store_true", help="only the long-profile table (samples 10^2 .. 10^6)")
     a = ap.parse_args()
+    if a.samples:
+        _samples(a)
+        return
     _mean_table(a)
     _coverage(a)
     _timing()

@@ -652,7 +652,7 @@ BAD = {
         "sigma_travel_time_s": [0, NAN], "loss": ["l2"], "loss_scale": [0, NAN], "reject_sigma": [0, -1, NAN],
         "max_iter": [0, NAN], "warn_correlation": [NAN, 2], "tol": [0, -1, NAN], "warn_sigma": [{"nope": 1}],
         "chunk_size": [0, 2.5], "initial_n": [{"T1": (NAN, 0, 0)}, [1, 2, 3]],
-        "bias_s": [NAN, {"T1": INF}, 1e3], "ray_table": ["yes"]}),
+        "bias_s": [NAN, {"T1": INF}, 1e3], "ray_table": ["yes"], "extend_profile": ["yes", 1]}),
     "StudyConfig": (StudyConfig, {
         "name": [3], "depth_m": [0, NAN, -300, 1e6], "d_ratio": [NAN, -0.1], "n_lines": [0, 9, 2.5], "sigma_range_m": [0, NAN],
         "sigma_angle_deg": [0, INF], "outlier_fraction": [-0.1, 1.5, NAN], "range_error": [NAN, 3], "latency_s": [NAN, 1e4],

@@ -55,9 +55,7 @@ def _as_given(profile):
 
 
 def _angle_deg(a, b):
-    ua = a / np.linalg.norm(a, axis=1)[:, None]
-    ub = b / np.linalg.norm(b, axis=1)[:, None]
-    return np.degrees(np.arccos(np.clip((ua * ub).sum(axis=1), -1.0, 1.0)))
+    return np.degrees(np.arctan2(np.linalg.norm(np.cross(a, b), axis=1), np.sum(a * b, axis=1)))
 
 
 # ---- thinning: bounded layers, the same fixes within the stated bound ------------------------

@@ -238,7 +238,8 @@ def eigenray(profile_or_layers: SoundSpeedProfile | Layers, z_a: ArrayLike, z_b:
     Returns (p, T, ok, iterations): ray parameter (s/m), travel time (s), ok False where no
     direct (non-turning) ray reaches X (a shadow zone, or two points at the same depth),
     where p and T are those of the limiting ray. Safeguarded Newton on X(p) - X = 0 in the
-    bracket [0, 1 / c_max), vectorised over pings (in blocks of :data:`BLOCK`); stops when
+    bracket [0, 1 / c_max), vectorised over pings (in blocks of :data:`BLOCK`, fewer when
+    the layers are many: at most :data:`BLOCK_CELLS` values per array); stops when
     |X(p) - X| <= tol_m (1 + X / 1000 m).
     """
     lay = _as_layers(profile_or_layers)
