@@ -193,6 +193,9 @@ def survey_dir(tmp_path_factory):
     assert main(["simulate", "--out", str(d / "s.csv"), "--seed", "4", "--svp", str(full)]) == 0
     (d / "short.csv").write_text("depth,speed\n0,1530\n25,1524\n50,1519\n")
     (d / "one.csv").write_text("depth,speed\n0,1520\n")
+    zr = np.linspace(0.0, 320.0, 20_000)
+    cr = smooth_c(zr) + np.random.default_rng(5).normal(0.0, 2.0, zr.size)
+    (d / "rough.csv").write_text("depth,speed\n" + "\n".join(f"{a:.4f},{b:.4f}" for a, b in zip(zr, cr)) + "\n")
     return d, json.loads((d / "s.truth.json").read_text())
 
 
@@ -210,6 +213,22 @@ def test_calibrate_refuses_a_profile_short_of_the_transponder_without_a_tracebac
     assert rc != 0 and "Traceback" not in err
     assert cast in err and "does not reach the depths of the transceiver and the transponder" in err
     assert "below its last sample" in err and "--svp-extend" in err
+
+
+@pytest.mark.parametrize("command", ["seed", "lsq", "boxin"])
+def test_a_profile_too_rough_to_thin_stops_the_command_clearly(survey_dir, tmp_path, capsys, command):
+    d, truth = survey_dir
+    if command == "boxin":
+        pings = tmp_path / "p.csv"
+        assert main(["simulate-pings", "--out", str(pings), "--svp-out", str(tmp_path / "v.csv"), "--seed", "3"]) == 0
+        argv = ["boxin", str(pings), "--svp", str(d / "rough.csv")]
+    else:
+        argv = ["calibrate", str(d / "s.csv"), *_args(truth), "--svp", str(d / "rough.csv"), "--method", command]
+    capsys.readouterr()
+    rc = main(argv)
+    err = capsys.readouterr().err
+    assert rc != 0 and "Traceback" not in err
+    assert "rough.csv: 20000 samples too rough to thin to 500 layers within 0.256 m/s" in err
 
 
 def test_calibrate_extends_only_when_asked_and_says_so_everywhere(survey_dir, capsys):
@@ -251,3 +270,19 @@ def test_boxin_refuses_a_profile_short_of_the_transponder(tmp_path, capsys):
     assert rc != 0 and "Traceback" not in err and "short.csv" in err and "below its last sample" in err
     assert main(["boxin", str(pings), "--svp", str(short), "--svp-extend"]) == 0
     assert "the last speed was held constant below the profile (--svp-extend)" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("profile, extend", [(SoundSpeedProfile.constant(1500.0), False),
+                                             (SoundSpeedProfile(np.array([0.0, 50.0]), np.array([1530.0, 1519.0])),
+                                              True), (dense(10_000), False)])
+def test_the_calibration_json_repeats_the_fits_model(profile, extend):
+    from usblcal.calibration import Calibration
+    model = FixModel(profile, extend_profile=extend)
+    cal = Calibration(misalignment_deg=(0.5, -0.2, 0.1), transponder_n=tuple(T_N), fix_model=model)
+    back = Calibration.from_dict({"calibration": json.loads(json.dumps(cal.to_dict()))})
+    m2 = back.fix_model
+    assert m2.extend_profile is extend and m2.profile.uniform is profile.uniform
+    assert len(m2.profile) == len(profile.modelled) <= MAX_LAYERS
+    P, C = _fixes(100)
+    a, b = predict_fixes(model, T_N, P, C), predict_fixes(m2, T_N, P, C)
+    np.testing.assert_allclose(b.r_t, a.r_t, rtol=0, atol=1e-9)
