@@ -286,3 +286,30 @@ def test_the_calibration_json_repeats_the_fits_model(profile, extend):
     P, C = _fixes(100)
     a, b = predict_fixes(model, T_N, P, C), predict_fixes(m2, T_N, P, C)
     np.testing.assert_allclose(b.r_t, a.r_t, rtol=0, atol=1e-9)
+
+
+def test_lsq_with_pings_refuses_a_short_profile_and_extends_when_asked(tmp_path, capsys):
+    from usblcal.read.pings import write_pings
+    from usblcal.read.survey import write_survey
+    from usblcal.simulate import NOISE_FREE, SEED_TRANSPONDER_N, seed_trial, simulate_survey
+    from usblcal.simulate.pings import PingScenario, PingTransponder, simulate_pings
+    lever = (3.5, -2.0, -7.0)
+    uniform = SoundSpeedProfile(np.array([0.0, 400.0]), np.array([1500.0, 1500.0]))
+    survey = simulate_survey(seed_trial(noise=NOISE_FREE), np.random.default_rng(0)).survey
+    sc = PingScenario([PingTransponder("B01", SEED_TRANSPONDER_N, 0.0)], radii_m=(0.0, 150.0, 300.0),
+                      pings_per_circle=20, lever_arm_b=lever, sigma_travel_time_s=0.0, outlier_fraction=0.0)
+    s, p, v = tmp_path / "s.csv", tmp_path / "p.csv", tmp_path / "short.csv"
+    write_survey(survey, s)
+    write_pings(simulate_pings(sc, uniform, np.random.default_rng(1)).pings, p)
+    v.write_text("depth,speed\n0,1500\n50,1500\n")       # the same water, measured to 50 m only
+    argv = ["calibrate", str(s), "--method", "lsq", "--transponder", ",".join(map(str, SEED_TRANSPONDER_N)),
+            "--lever-arm", ",".join(map(str, lever)), "--pings", str(p), "--svp", str(v), "--fixes-raytraced"]
+    capsys.readouterr()
+    assert main(argv) != 0
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "short.csv" in err and "below its last sample" in err
+    out = tmp_path / "cal.json"
+    assert main(argv + ["--svp-extend", "--json", str(out)]) == 0
+    r = json.loads(out.read_text())
+    assert any("extended as asked (--svp-extend)" in w for w in r["warnings"])
+    np.testing.assert_allclose(r["transponder_n"], SEED_TRANSPONDER_N, atol=1e-3)

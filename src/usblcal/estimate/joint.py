@@ -110,7 +110,9 @@ class JointCalibrator(LsqCalibrator):
         mine = pings.subset(np.flatnonzero(pings.transponder == transponder_id))
         box = BoxIn(model=self.sound_model, speed_mps=self.speed_mps, fit_bias=self.fit_bias, bias_s=self.bias_s,
                     fit_scale=self.fit_sound_speed, sigma_travel_time_s=self.sigma_travel_time_s, loss=self.loss,
-                    reject_sigma=self.reject_sigma, max_iter=self.max_iter).fit(mine, svp, lever_arm_b, surface_height)
+                    reject_sigma=self.reject_sigma, max_iter=self.max_iter,
+                    extend_profile=bool(getattr(self.refraction, "extend_profile", False))).fit(mine, svp, lever_arm_b,
+                                                                                                 surface_height)
         rb = box.result_
         self.boxin_ = box
         self._ping_start = (rb.transponders[0].travel_time_bias_s, rb.sound_speed_scale)
