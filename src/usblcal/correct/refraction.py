@@ -102,8 +102,9 @@ class FixModel:
     extend_profile: hold the profile's end speeds beyond its first and last samples for any
         depth (default False: a transceiver or transponder more than
         :data:`~usblcal.read.svp.MAX_EXTRAPOLATION_M` above or below the profile is refused
-        with a :class:`~usblcal.read.svp.ProfileError`). ``extended_m`` then records how far
-        the fixes reached beyond it (``above``, ``below``, m), for the result's warnings.
+        with a :class:`~usblcal.read.svp.ProfileError`). ``extended_m`` records how far
+        the fixes reached beyond it (``above``, ``below``, m; the largest over every use of
+        this model, not given by the caller), for the result's warnings.
     """
 
     profile: SoundSpeedProfile

@@ -201,7 +201,8 @@ class SoundSpeedProfile:
                      f"up to {z.min():.1f} m, {above:.1f} m above its first sample")
             raise ProfileError(f"sound-velocity profile {src} ({span}) does not reach the depths of {what}: they go "
                                f"{where} (more than {MAX_EXTRAPOLATION_M:g} m, docs/limits.md). Give a cast that "
-                               f"covers the water column, or hold its end speeds beyond it with --svp-extend")
+                               f"covers the water column, or hold its end speeds beyond it with --svp-extend "
+                               f"(calibrate, boxin, simulate; a result JSON keeps that choice for apply and verify)")
         return above, below
 
     @classmethod
