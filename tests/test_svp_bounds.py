@@ -313,3 +313,21 @@ def test_lsq_with_pings_refuses_a_short_profile_and_extends_when_asked(tmp_path,
     r = json.loads(out.read_text())
     assert any("extended as asked (--svp-extend)" in w for w in r["warnings"])
     np.testing.assert_allclose(r["transponder_n"], SEED_TRANSPONDER_N, atol=1e-3)
+
+
+@pytest.mark.parametrize("k", [1, 2, 6, 37, 500])
+def test_the_largest_speed_between_two_depths_equals_the_brute_force_one(k):
+    """The inverse's turning check takes the range maximum from a sparse table, not a
+    (fixes, samples) mask: the same numbers, exactly."""
+    from usblcal.correct.refraction import _max_speed_between
+    rng = np.random.default_rng(k)
+    z = np.unique(rng.uniform(0.0, 400.0, k))
+    c = rng.uniform(1480.0, 1540.0, len(z))
+    prof = SoundSpeedProfile(z, c)
+    z1, z2 = rng.uniform(-20.0, 420.0, 3000), rng.uniform(-20.0, 420.0, 3000)
+    z1[:50], z2[:50] = z[rng.integers(0, len(z), 50)], z[rng.integers(0, len(z), 50)]   # ends on samples
+    c1, c2 = prof.speed_at(z1), prof.speed_at(z2)
+    lo, hi = np.minimum(z1, z2), np.maximum(z1, z2)
+    inside = (z[None, :] > lo[:, None]) & (z[None, :] < hi[:, None])
+    want = np.maximum(np.maximum(c1, c2), np.where(inside, c[None, :], -np.inf).max(axis=1))
+    np.testing.assert_array_equal(_max_speed_between(layers_of(prof), c1, c2, z1, z2), want)
