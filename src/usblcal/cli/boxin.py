@@ -58,14 +58,20 @@ def read_profile(args):
         svp = svp.thinned(args.svp_thin)
         print(f"profile thinned from {n0} to {len(svp)} samples (within {args.svp_thin:g} m/s)")
     if svp is not None:
-        used = svp.modelled
-        if used is not svp:
-            print(f"profile {args.svp}: {len(svp)} samples modelled as {len(used)} (thinned within "
-                  f"{used.meta['thin_tol_mps']:g} m/s; docs/limits.md)")
-        if getattr(args, "svp_extend", False):
-            print(f"profile {args.svp}: its end speeds are held beyond {svp.depth_m[0]:g} and {svp.depth_m[-1]:g} m "
-                  f"deep where the fit needs them (--svp-extend)")
+        print_profile_notes(args, svp)
     return svp
+
+
+def print_profile_notes(args, svp) -> None:
+    """Say how the profile of --svp is modelled: thinned when long (docs/limits.md), and its
+    end speeds held beyond it with --svp-extend."""
+    used = svp.modelled
+    if used is not svp:
+        print(f"profile {args.svp}: {len(svp)} samples modelled as {len(used)} (thinned within "
+              f"{used.meta['thin_tol_mps']:g} m/s; docs/limits.md)")
+    if getattr(args, "svp_extend", False):
+        print(f"profile {args.svp}: its end speeds are held beyond {svp.depth_m[0]:g} and {svp.depth_m[-1]:g} m "
+              f"deep where the fixes need them (--svp-extend)")
 
 
 def register(sub):

@@ -79,7 +79,11 @@ def run(args) -> int:
             raise ValueError(f"--depth must be positive, got {args.depth}")
         e, n, _ = seed_trial().transponder_n
         overrides["transponder_n"] = (e, n, -args.depth)
-    model = fix_model(args, read_table(read_svp, str(args.svp), args.svp, **svp_reading(args)) if args.svp else None)
+    svp = read_table(read_svp, str(args.svp), args.svp, **svp_reading(args)) if args.svp else None
+    if svp is not None:
+        from .boxin import print_profile_notes
+        print_profile_notes(args, svp)
+    model = fix_model(args, svp)
     if model is not None:
         overrides["refraction"] = model
     sc = seed_trial(noise=noise, **overrides)
