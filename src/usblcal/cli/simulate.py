@@ -7,6 +7,7 @@ from .._io import write_json_atomic, write_table_atomic
 from ..simulate.names import ATTITUDE_TELEGRAMS, FIXES_FORM_NAMES, NOISE_NAMES, PATTERNS, TELEGRAM_FAMILIES
 from ._args import (
     add_comment_arg,
+    add_svp_extend_arg,
     add_table_args,
     angles,
     as_output,
@@ -77,6 +78,7 @@ def register(sub):
     g.add_argument("--svp", type=input_file, metavar="SVP.csv", help="form the fixes through this sound-velocity "
                    "profile (depth m down, speed m/s), as a USBL without ray-bending compensation does")
     add_fix_model_args(g)
+    add_svp_extend_arg(g)
     add_comment_arg(p)
     add_table_args(p, main=None, svp=True)
     return p
@@ -134,7 +136,11 @@ def run(args) -> int:
         overrides["misalignment_deg"] = args.misalignment
     if args.lever_arm:
         overrides["lever_arm_b"] = args.lever_arm
-    model = fix_model(args, read_table(read_svp, str(args.svp), args.svp, **svp_reading(args)) if args.svp else None)
+    svp = read_table(read_svp, str(args.svp), args.svp, **svp_reading(args)) if args.svp else None
+    if svp is not None:
+        from .boxin import print_profile_notes
+        print_profile_notes(args, svp)
+    model = fix_model(args, svp)
     if model is not None:
         overrides["refraction"] = model
     sc = field_scenario(args.pattern, args.depth, size_m=args.size, headings=args.headings,
