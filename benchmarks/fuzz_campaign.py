@@ -72,6 +72,8 @@ FAMILIES = ("tables", "parquet", "logs", "results")
 FAILURES = ("exit-code", "traceback", "abort", "timeout", "memory", "written-on-refusal",
             "leftover-temporary", "input-modified", "silent-refusal")
 MIB = 1 << 20
+#: the largest input a mutation makes (a table's repeated rows stop there): a case is sent through a pipe
+MAX_CASE_BYTES = 64 * MIB
 #: FAMILY:INDEX: the worker aborts on that case (tests/test_reliability_fuzz.py checks aborts are caught)
 SELFTEST_ABORT = "USBLCAL_FUZZ_ABORT_ON"
 PART = re.compile(r"^\..+\.\d+(\.\d+)?\.part$")
@@ -217,6 +219,7 @@ def _text_mutations(rng: np.random.Generator, b: bytes, *, table: bool) -> tuple
         return op, b"\n".join([b",".join(header)] + body)
     if op == "huge-rows":
         k = int(rng.choice([20, 200, 1000]))
+        k = max(1, min(k, MAX_CASE_BYTES // max(len(b), 1)))        # chained, they multiply: capped
         return f"{op}(x{k})", b"\n".join([lines[0]] + [ln for ln in body if ln] * k)
     if op == "header-only":
         return op, lines[0] + b"\n"
@@ -513,6 +516,19 @@ def _snapshot(d: Path) -> dict[str, bytes]:
     return {str(p.relative_to(d)): p.read_bytes() for p in d.rglob("*") if p.is_file()}
 
 
+def peak_rss_mib() -> float:
+    """This process's peak resident memory (MiB): VmHWM on Linux (ru_maxrss survives exec, so a
+    spawned worker would report its parent's), else ru_maxrss."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def run_case(case: Case, d: Path, time_limit: float) -> dict:
     """Run ``case`` in the folder ``d`` in this process; its outcome (exit, failures, output)."""
     from usblcal.cli import main
@@ -526,7 +542,7 @@ def run_case(case: Case, d: Path, time_limit: float) -> dict:
     code: object = None
     failures: list[str] = []
     error = ""
-    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    rss0 = peak_rss_mib()
     t0 = time.perf_counter()
     old = signal.signal(signal.SIGALRM, _on_alarm)
     signal.setitimer(signal.ITIMER_REAL, time_limit)
@@ -574,11 +590,11 @@ def run_case(case: Case, d: Path, time_limit: float) -> dict:
         failures.append("leftover-temporary")
     if any(after.get(n) != data for n, data in case.files.items()):
         failures.append("input-modified")
-    rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    # the worker's peak resident memory (KiB on Linux) and how much this case raised it
+    rss1 = peak_rss_mib()
+    # the worker's peak resident memory and how much this case raised it
     return dict(family=case.family, index=case.index, exit=code, failures=failures, error=error,
                 seconds=seconds, stdout=text_out[-2000:], stderr=text_err[-2000:], written=new,
-                peak_mib=rss1 / 1024, rise_mib=(rss1 - rss0) / 1024)
+                peak_mib=rss1, rise_mib=rss1 - rss0)
 
 
 def _worker(conn: Connection, scratch: str, memory_mib: int, time_limit: float, log: str) -> None:
