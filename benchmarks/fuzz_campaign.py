@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import io
 import json
 import multiprocessing as mp
@@ -150,9 +151,9 @@ def _text_mutations(rng: np.random.Generator, b: bytes, *, table: bool) -> tuple
             keep[0] = False                                  # the header too
         return op, b"\n".join(ln for ln, k in zip(lines, keep) if k)
     if op == "duplicate-lines":
-        i = rng.integers(0, n, size=int(rng.integers(1, 20)))
+        at = rng.integers(0, n, size=int(rng.integers(1, 20)))
         out = list(lines)
-        for j in sorted(i.tolist(), reverse=True):
+        for j in sorted(at.tolist(), reverse=True):
             out.insert(j, lines[j])
         return op, b"\n".join(out)
     if op == "shuffle-lines":
@@ -173,10 +174,10 @@ def _text_mutations(rng: np.random.Generator, b: bytes, *, table: bool) -> tuple
         return op, b"\n".join(out)
     if op == "extreme-number":
         v = EXTREMES[int(rng.integers(0, len(EXTREMES)))]
-        out = b
+        text = b
         for s, e in _numeric_spans(b, rng, int(rng.integers(1, 6))):
-            out = out[:s] + v + out[e:]
-        return f"{op}({v.decode('latin-1')!r})", out
+            text = text[:s] + v + text[e:]
+        return f"{op}({v.decode('latin-1')!r})", text
     if op == "encoding":
         kind = str(rng.choice(["bom", "utf-16", "utf-16-le", "cp1252", "nul", "crcrlf", "bare-cr", "latin1-name"]))
         if kind == "bom":
@@ -333,7 +334,7 @@ def _mutate_result(rng: np.random.Generator, base: Base) -> tuple[str, bytes]:
     p = paths[int(rng.integers(0, len(paths)))]
     where = "/".join(map(str, p))
     if op == "type":
-        kinds = [None, True, "1.0", "", [], {}, [1, 2], {"a": 1}, 10**30, -1, 0, "nan", "\x1b[31m"]
+        kinds: list[object] = [None, True, "1.0", "", [], {}, [1, 2], {"a": 1}, 10**30, -1, 0, "nan", "\x1b[31m"]
         v = kinds[int(rng.integers(0, len(kinds)))]
         obj = _set(obj, p, v)
         op = f"type({where}={v!r})"
@@ -354,15 +355,16 @@ def _mutate_result(rng: np.random.Generator, base: Base) -> tuple[str, bytes]:
         nums = [q for q in paths if isinstance(_get(obj, q), (int, float)) and not isinstance(_get(obj, q), bool)]
         if nums:
             q = nums[int(rng.integers(0, len(nums)))]
-            v = float(rng.choice([np.nan, np.inf, -np.inf, 1e308, -1e308, 5e-324]))
-            obj = _set(obj, q, v)
-            op = f"non-finite({'/'.join(map(str, q))}={v})"
+            x = float(rng.choice([np.nan, np.inf, -np.inf, 1e308, -1e308, 5e-324]))
+            obj = _set(obj, q, x)
+            op = f"non-finite({'/'.join(map(str, q))}={x})"
     elif op == "covariance":
         covs = [q for q in paths if "cov" in str(q[-1]).lower()]
         q = covs[int(rng.integers(0, len(covs)))] if covs else ("covariance",)
-        v = ([[1.0, 2.0, 3.0], [1.0, 2.0]], [1.0, 2.0], [], [[1.0] * 3] * 2, [[-1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]],
-             [[1.0] * 40] * 40, [[float("nan")] * 3] * 3, [[1e308] * 3] * 3, "[[1,0],[0,1]]")
-        val = v[int(rng.integers(0, len(v)))]
+        shapes: list[object] = [[[1.0, 2.0, 3.0], [1.0, 2.0]], [1.0, 2.0], [], [[1.0] * 3] * 2,
+                                [[-1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]], [[1.0] * 40] * 40,
+                                [[float("nan")] * 3] * 3, [[1e308] * 3] * 3, "[[1,0],[0,1]]"]
+        val = shapes[int(rng.integers(0, len(shapes)))]
         obj = _set(obj, q, val)
         op = f"covariance({'/'.join(map(str, q))}={json.dumps(val)[:40]})"
     elif op == "nesting":
@@ -448,7 +450,7 @@ def make_case(base: Base, family: str, index: int, seed: int) -> Case:
         muts = []
         for name in rng.choice(names, size=int(rng.integers(1, len(names) + 1)), replace=False).tolist():
             ref = base.logs[name]
-            m, files[name] = _changed(rng, ref, lambda ref=ref: _mutate_text(rng, ref, table=False))
+            m, files[name] = _changed(rng, ref, functools.partial(_mutate_text, rng, ref, table=False))
             muts.append(f"{name}:{m}")
         policy = str(rng.choice(["skip", "raise"]))
         out = str(rng.choice(["out/s.csv", "out/s.parquet"]))
@@ -482,7 +484,7 @@ def make_base(seed: int, work: Path, thin: int = 10) -> Base:
     cases small), its calibration and short raw logs of a simulated survey."""
     import polars as pl
     sys.path.insert(0, str(ROOT / "tests"))
-    from ingest_sim import simulate_logs
+    from ingest_sim import simulate_logs  # type: ignore[import-not-found]  # tests/, on the path only now
     work.mkdir(parents=True, exist_ok=True)
     _quiet_main(["simulate", "--out", str(work / "full.csv"), "--truth", str(work / "t.json"), "--seed", str(seed)])
     truth = json.loads((work / "t.json").read_text())

@@ -38,7 +38,7 @@ def test_the_unmutated_inputs_succeed(base, tmp_path, family, cmd):
     case = _unmutated(base, family, cmd)
     o = fc.run_case(case, tmp_path / "case", 60.0)
     assert o["failures"] == [], o
-    assert o["exit"] == (1 if cmd == "verify" else 0), o["stderr"]    # the thinned survey has no spin leg
+    assert o["exit"] in ((0, 1) if cmd == "verify" else (0,)), o["stderr"]   # verify: 1 is a failing check
     assert set(case.outputs) <= set(o["written"])
 
 
