@@ -13,7 +13,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import fuzz_campaign as fc  # noqa: E402
 
-COUNTS = {"tables": 200, "parquet": 30, "logs": 30, "results": 30}
+COUNTS = {"tables": 300, "parquet": 30, "logs": 30, "results": 100}
 SEED = 20
 
 
@@ -148,7 +148,7 @@ def test_a_dead_worker_is_an_abort_and_the_campaign_goes_on(base, tmp_path, monk
 
 
 def test_the_bounded_campaign_meets_the_goal(base, tmp_path):
-    """Issue 20's goal on 290 seeded cases (the campaign's full size: docs/reliability.md)."""
+    """Issue 20's goal on 460 seeded cases (the campaign's full size: docs/reliability.md)."""
     res = fc.run_campaign(base, COUNTS, seed=SEED, workers=1, memory_mib=4096, time_limit=30.0,
                           keep=tmp_path / "keep")
     assert len(res.outcomes) == sum(COUNTS.values())
