@@ -19,7 +19,8 @@ limit (``RLIMIT_AS``) and a time limit. Each run is classified (docs/reliability
   a traceback in what it printed;
 - ``abort``: the worker died (a signal, an abort of native code);
 - ``timeout``: over the time limit;
-- ``memory``: ``MemoryError`` or an allocation failure of native code under the limit;
+- ``memory``: ``MemoryError``, an allocation failure of native code under the limit, or a
+  refusal whose message is one;
 - ``written-on-refusal``: exit status 2 and an output (or any new file) exists;
 - ``leftover-temporary``: a ``.NAME.PID.N.part`` file left after the run;
 - ``input-modified``: an input file's bytes changed;
@@ -77,6 +78,7 @@ MIB = 1 << 20
 MAX_CASE_BYTES = 64 * MIB
 #: FAMILY:INDEX: the worker aborts on that case (tests/test_reliability_fuzz.py checks aborts are caught)
 SELFTEST_ABORT = "USBLCAL_FUZZ_ABORT_ON"
+OUT_OF_MEMORY = re.compile(r"memory allocation|Unable to allocate|out of memory|MemoryError|bad_alloc")
 PART = re.compile(r"^\..+\.\d+(\.\d+)?\.part$")
 NUMBER = re.compile(rb"-?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?")
 EXTREMES = [b"nan", b"NaN", b"inf", b"-inf", b"+Infinity", b"1e308", b"-1e308", b"1e309", b"-0", b"-0.0",
@@ -584,6 +586,8 @@ def run_case(case: Case, d: Path, time_limit: float) -> dict:
             failures.append("traceback")
         if status == REFUSAL and not text_err.strip():
             failures.append("silent-refusal")
+        if OUT_OF_MEMORY.search(text_err):
+            failures.append("memory")             # a refusal that is the memory limit, caught and printed
     after = _snapshot(d)
     new = sorted(set(after) - set(case.files))
     if code == REFUSAL and new:
@@ -737,7 +741,7 @@ def run_campaign(base: Base, counts: dict[str, int], *, seed: int = 0, workers: 
                     os.kill(s.proc.pid, signal.SIGKILL)
                 s.proc.join()
                 tail = Path(s.log).read_text(errors="replace")[-1000:] if os.path.exists(s.log) else ""
-                if dead == "abort" and re.search(r"memory allocation|out of memory|MemoryError|bad_alloc", tail):
+                if dead == "abort" and OUT_OF_MEMORY.search(tail):
                     dead = "memory"
                 record(s.case, dict(family=s.case.family, index=s.case.index, exit=s.proc.exitcode, failures=[dead],
                                     error=f"worker {dead} (exit {s.proc.exitcode}): {tail[-300:]}",

@@ -85,6 +85,7 @@ def _probe(tmp_path) -> fc.Case:
     ("raise", ["traceback"]),
     ("print-traceback", ["traceback"]),
     ("memory", ["memory"]),
+    ("refuse-out-of-memory", ["memory"]),     # the limit, caught and printed as a refusal
     ("write-then-refuse", ["written-on-refusal"]),
     ("part-left", ["leftover-temporary"]),
     ("modify-input", ["input-modified"]),
@@ -110,6 +111,9 @@ def test_the_harness_finds_each_failure_class(tmp_path, monkeypatch, behaviour, 
             return 2
         if behaviour == "memory":
             raise MemoryError
+        if behaviour == "refuse-out-of-memory":
+            print("usblcal calibrate: error: memory allocation of 4294967296 bytes failed", file=sys.stderr)
+            return 2
         if behaviour == "write-then-refuse":
             (d / "out" / "r.json").write_text("{}")
             print("usblcal calibrate: error: no", file=sys.stderr)
