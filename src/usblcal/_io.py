@@ -186,7 +186,8 @@ def _new_temporary(target: Path, mode: int | None) -> Path:
         tmp = target.with_name(f".{target.name}.{os.getpid()}.{next(_COUNTER)}.part")
         _LIVE.add(tmp)                  # registered before it exists: a signal in between cannot orphan it
         try:
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+            # created with its final mode (never wider for a moment; the umask may narrow it, fchmod sets it)
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666 if mode is None else mode & 0o777)
         except FileExistsError:
             _LIVE.discard(tmp)
             continue

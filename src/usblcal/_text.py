@@ -18,10 +18,27 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-__all__ = ["MAX_ECHO_CHARS", "printable", "quoted", "shown_list"]
+__all__ = ["MAX_ECHO_CHARS", "ZERO_WIDTH", "BLANKS", "stripped", "printable", "quoted", "shown_list"]
 
 #: Default bound on the characters of one echoed value.
 MAX_ECHO_CHARS = 80
+#: Characters that show nothing and are not white space: zero-width space, non-joiner and
+#: joiner, word joiner, byte-order mark (zero-width no-break space), Mongolian vowel separator.
+ZERO_WIDTH = "\u200b\u200c\u200d\u2060\ufeff\u180e"
+#: What is stripped from both ends of a field of a table or of a comma list: Unicode white
+#: space (what ``str.strip()`` strips) and :data:`ZERO_WIDTH`. A field of only these is empty.
+#: The one set both for Python and for polars' ``str.strip_chars``, so the two agree.
+BLANKS = ("\t\n\x0b\x0c\r\x1c\x1d\x1e\x1f \x85\xa0\u1680\u2000\u2001\u2002\u2003\u2004\u2005\u2006\u2007"
+          "\u2008\u2009\u200a\u2028\u2029\u202f\u205f\u3000" + ZERO_WIDTH)
+
+
+def stripped(text: str) -> str:
+    """``text`` without :data:`BLANKS` at either end (empty when it holds nothing visible).
+
+    >>> stripped(" \u200b L1\ufeff ")
+    'L1'
+    """
+    return text.strip(BLANKS)
 
 
 def _escape(ch: str) -> str:

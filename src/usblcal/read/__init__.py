@@ -5,18 +5,18 @@ from typing import TYPE_CHECKING
 from .._lazy import lazy_exports
 
 #: each public name -> its module, imported on first use (usblcal._lazy)
-_EXPORTS = {"Problem": "._table", "ColumnWarning": "._table", "TableFormat": "._table", "Pings": ".pings",
-            "read_pings": ".pings", "write_pings": ".pings", "SoundSpeedProfile": ".svp", "read_svp": ".svp",
-            "FIX_AXES": ".survey", "OPTIONAL_COLUMNS": ".survey", "REQUIRED_COLUMNS": ".survey", "SURVEY_COLUMNS":
-            ".survey", "Survey": ".survey", "SurveyError": ".survey", "parse_fix_axes": ".survey", "read_survey":
-            ".survey", "survey_from_frame": ".survey", "write_survey": ".survey"}
+_EXPORTS = {"Problem": "._table", "ColumnWarning": "._table", "TableFormat": "._table", "TableLimits": "._table",
+            "Pings": ".pings", "read_pings": ".pings", "write_pings": ".pings", "SoundSpeedProfile": ".svp",
+            "read_svp": ".svp", "FIX_AXES": ".survey", "OPTIONAL_COLUMNS": ".survey", "REQUIRED_COLUMNS": ".survey",
+            "SURVEY_COLUMNS": ".survey", "Survey": ".survey", "SurveyError": ".survey", "parse_fix_axes": ".survey",
+            "read_survey": ".survey", "survey_from_frame": ".survey", "write_survey": ".survey"}
 
-__all__ = ["Problem", "ColumnWarning", "TableFormat", "Pings", "read_pings", "write_pings", "SoundSpeedProfile",
-           "read_svp", "FIX_AXES", "OPTIONAL_COLUMNS", "REQUIRED_COLUMNS", "SURVEY_COLUMNS", "Survey", "SurveyError",
-           "parse_fix_axes", "read_survey", "survey_from_frame", "write_survey"]
+__all__ = ["Problem", "ColumnWarning", "TableFormat", "TableLimits", "Pings", "read_pings", "write_pings",
+           "SoundSpeedProfile", "read_svp", "FIX_AXES", "OPTIONAL_COLUMNS", "REQUIRED_COLUMNS", "SURVEY_COLUMNS",
+           "Survey", "SurveyError", "parse_fix_axes", "read_survey", "survey_from_frame", "write_survey"]
 
 if TYPE_CHECKING:     # the same names for type checkers (tests/test_lazy_imports.py keeps the two equal)
-    from ._table import ColumnWarning, Problem, TableFormat
+    from ._table import ColumnWarning, Problem, TableFormat, TableLimits
     from .pings import Pings, read_pings, write_pings
     from .survey import (
         FIX_AXES,

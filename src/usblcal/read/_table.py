@@ -42,7 +42,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._lazy import lazy_module
-from .._text import printable, quoted, shown_list
+from .._text import BLANKS, printable, quoted, shown_list, stripped
+from ._parquet import DEFAULT_LIMITS, ParquetProblem, TableLimits, check_parquet
 
 if TYPE_CHECKING:
     import polars as pl
@@ -53,7 +54,7 @@ __all__ = ["SurveyError", "ColumnWarning", "near_misses", "Problem", "Number", "
            "TableFormat", "Columns", "open_table", "opened_table", "frame_table", "read_columns", "resolve_columns",
            "reading_info", "row_problem", "check_rows", "scan_csv_structure", "labels_array", "num", "PARQUET_SUFFIXES",
            "MAX_EXAMPLES", "MAX_PROBLEMS", "MAX_LABEL_CHARS", "ISO_TIME_RANGE_S", "SECONDS_RANGE_S", "DELIMITERS",
-           "ANGLE_UNITS", "DEFAULT_DATE_TIME_FORMAT", "STDIN_SOURCE"]
+           "ANGLE_UNITS", "DEFAULT_DATE_TIME_FORMAT", "STDIN_SOURCE", "TableLimits", "DEFAULT_LIMITS"]
 
 PARQUET_SUFFIXES = (".parquet", ".pq")
 #: Rows shown for one problem in a message.
@@ -87,6 +88,12 @@ _NUMBER = r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?"
 _PLAIN_NUMBERS = re.compile(f"{_NUMBER}(?:\n{_NUMBER})*\\Z")     # a column's cells joined by line ends
 _DATE_DIRECTIVES = ("%Y", "%y", "%G", "%F", "%D", "%c", "%s", "%+")
 _TIME_OF_DAY = re.compile(r"^\d{1,2}:\d{2}(:\d{2}([.,]\d*)?)?$")
+
+
+def _polars_errors() -> tuple[type[BaseException], ...]:
+    """What polars raises on a file it cannot read: its errors, a panic of its Rust code
+    (``PanicException``, a BaseException), and OSError."""
+    return (pl.exceptions.PolarsError, pl.exceptions.PanicException, OSError)
 
 
 class SurveyError(ValueError):
@@ -266,6 +273,7 @@ class Table:
     _lines: dict = field(default_factory=dict, repr=False)     # data row -> file line (None: not found)
     _lf: Any = field(default=None, repr=False)
     _names: tuple[str, ...] | None = field(default=None, repr=False)   # column names known without polars
+    limits: TableLimits = DEFAULT_LIMITS
 
     @property
     def lf(self) -> pl.LazyFrame:
@@ -284,11 +292,11 @@ class Table:
         if self._schema is None:
             try:
                 self._schema = dict(self.lf.collect_schema())
-            except (pl.exceptions.PolarsError, OSError) as exc:
+            except _polars_errors() as exc:
                 raise self._unreadable(exc) from None
         return self._schema
 
-    def _unreadable(self, exc: Exception) -> SurveyError:
+    def _unreadable(self, exc: BaseException) -> SurveyError:
         if self.kind == "csv":
             scan = scan_csv_structure(self, want=(), full=True)
             if scan.problems:
@@ -365,14 +373,14 @@ def _is_stream(source) -> bool:
 
 
 @contextlib.contextmanager
-def opened_table(source, *, comment_prefix: str | None = None,
-                 table_format: TableFormat | None = None) -> Iterator[Table]:
+def opened_table(source, *, comment_prefix: str | None = None, table_format: TableFormat | None = None,
+                 limits: TableLimits | None = None) -> Iterator[Table]:
     """:func:`open_table` of a path, or of a binary stream (``sys.stdin.buffer``): the stream
     is copied to a private temporary file, removed when the block ends, and named
     :data:`STDIN_SOURCE` (or the stream's ``name`` when it is text) in messages. Parquet
     is recognised in a stream by its ``PAR1`` mark."""
     if not _is_stream(source):
-        yield open_table(source, comment_prefix=comment_prefix, table_format=table_format)
+        yield open_table(source, comment_prefix=comment_prefix, table_format=table_format, limits=limits)
         return
     from .._io import spooled
     name = getattr(source, "name", None)
@@ -380,12 +388,12 @@ def opened_table(source, *, comment_prefix: str | None = None,
     with spooled(source) as tmp:
         with open(tmp, "rb") as fh:
             parquet = fh.read(4) == b"PAR1"
-        yield open_table(tmp, comment_prefix=comment_prefix, table_format=table_format, _source=shown,
-                         _parquet=parquet)
+        yield open_table(tmp, comment_prefix=comment_prefix, table_format=table_format, limits=limits,
+                         _source=shown, _parquet=parquet)
 
 
 def open_table(path: str | os.PathLike, *, comment_prefix: str | None = None, table_format: TableFormat | None = None,
-               _source: str | None = None, _parquet: bool | None = None) -> Table:
+               limits: TableLimits | None = None, _source: str | None = None, _parquet: bool | None = None) -> Table:
     """Open exactly the file ``path`` (CSV, or Parquet by the suffix .parquet / .pq).
 
     Never a glob pattern; a directory, an empty file, a compressed or UTF-16 file and other
@@ -393,7 +401,13 @@ def open_table(path: str | os.PathLike, *, comment_prefix: str | None = None, ta
     lines starting with it are comments (CSV only; default None: every line is data).
     ``table_format``: how the table was exported (:class:`TableFormat`: the delimiter,
     sniffed from the header among ``, ; tab |`` unless given, the column mapping, ...).
+    ``limits``: the bounds on the file (:class:`TableLimits`; default :data:`DEFAULT_LIMITS`),
+    checked before its data are read: a Parquet file's footer (rows, columns, row groups,
+    sizes, every offset), a CSV file's line count and longest line.
     """
+    lim = DEFAULT_LIMITS if limits is None else limits
+    if not isinstance(lim, TableLimits):
+        raise TypeError(f"limits must be a TableLimits, got {lim!r}")
     if comment_prefix is not None and not (isinstance(comment_prefix, str) and 1 <= len(comment_prefix) <= 5):
         raise ValueError(f"comment_prefix must be None or a string of 1 to 5 characters, got {comment_prefix!r}")
     fmt = table_format or TableFormat()
@@ -433,19 +447,83 @@ def open_table(path: str | os.PathLike, *, comment_prefix: str | None = None, ta
             found = _what_is(head) or f"it starts with {printable(repr(head[:16]))}"
             raise SurveyError(f"is not a Parquet file ({found}); a name ending in .parquet or .pq is read as Parquet",
                               path=source)
-        lf = pl.scan_parquet(target, glob=False, hive_partitioning=False)
-        return Table(make_lf=lambda: lf, source=source, kind="parquet", path=p, format=fmt)
+        try:
+            check_parquet(p, st.st_size, lim)
+        except ParquetProblem as exc:
+            raise SurveyError(f"cannot be read as Parquet: {exc}", path=source) from None
+        except OSError as exc:
+            raise SurveyError(f"cannot be read: {printable(exc.strerror or exc, 200)}", path=source) from None
+
+        def scan_parquet():
+            try:
+                return pl.scan_parquet(target, glob=False, hive_partitioning=False)
+            except _polars_errors() as exc:
+                raise SurveyError(f"cannot be read as Parquet: {printable(str(exc).strip(), 200)}",
+                                  path=source) from None
+        return Table(make_lf=scan_parquet, source=source, kind="parquet", path=p, format=fmt, limits=lim)
     eol, header_line, header, delim = _sniff_csv(head, source, comment_prefix, complete=st.st_size <= len(head),
                                                  delimiter=fmt.delimiter)
     if fmt.decimal_comma and delim == ",":
         raise SurveyError("decimal commas were asked for, but the table is comma-delimited: a ',' cannot be both the "
                           "delimiter and the decimal point", path=source)
+    if len(header) > lim.max_columns:
+        raise SurveyError(f"the header has {len(header):,} columns, more than the {lim.max_columns:,} accepted "
+                          f"(TableLimits.max_columns)", path=source)
+    _check_csv_bounds(p, st.st_size, eol, header_line, lim, source)
+
+    double_cr = eol == b"\n" and b"\r\r\n" in head
 
     def scan():
-        return pl.scan_csv(target, infer_schema=False, glob=False, comment_prefix=comment_prefix, separator=delim,
-                           eol_char=eol.decode(), raise_if_empty=False)
+        lf = pl.scan_csv(target, infer_schema=False, glob=False, comment_prefix=comment_prefix, separator=delim,
+                         eol_char=eol.decode(), raise_if_empty=False)
+        if double_cr:       # polars takes one '\r' off a line end: '\r\r\n' is read as '\r\n' by taking the other
+            lf = lf.rename(lambda c: c.rstrip("\r"))
+            last = header[-1].rstrip("\r") if header else None
+            if last:
+                lf = lf.with_columns(pl.col(last).str.strip_chars_end("\r"))
+        return lf
     return Table(make_lf=scan, source=source, kind="csv", path=p, eol=eol, comment_prefix=comment_prefix,
-                 header_line=header_line, header=tuple(header), delimiter=delim, format=fmt)
+                 header_line=header_line, header=tuple(header), delimiter=delim, format=fmt, limits=lim)
+
+
+def _check_csv_bounds(path: Path, size: int, eol: bytes, header_line: int, lim: TableLimits, source: str) -> None:
+    """Refuse a CSV file with a line longer than ``lim.max_line_bytes`` or more data lines
+    than ``lim.max_rows``, in one pass of bounded memory over its bytes (a file too small
+    to break either is not read)."""
+    if size <= lim.max_line_bytes and size <= lim.max_rows:
+        return
+    end = eol[0]
+    lines = 0           # line ends seen
+    run = 0             # bytes of the current line so far
+    try:
+        with open(path, "rb") as f:
+            while True:
+                chunk = f.read(1 << 24)
+                if not chunk:
+                    break
+                idx = np.flatnonzero(np.frombuffer(chunk, np.uint8) == end)
+                if idx.size == 0:
+                    run += len(chunk)
+                else:
+                    lengths = np.diff(idx, prepend=-1) - 1
+                    lengths[0] += run
+                    long_ = np.flatnonzero(lengths > lim.max_line_bytes)
+                    if long_.size:
+                        run = int(lengths[long_[0]])
+                        lines += int(long_[0])
+                        break
+                    lines += int(idx.size)
+                    run = len(chunk) - 1 - int(idx[-1])
+                if run > lim.max_line_bytes:
+                    break
+                if lines - header_line > lim.max_rows:
+                    raise SurveyError(f"it has more than {lim.max_rows:,} lines of data, the most accepted "
+                                      f"(TableLimits.max_rows)", path=source)
+    except OSError as exc:
+        raise SurveyError(f"cannot be read: {printable(exc.strerror or exc, 200)}", path=source) from None
+    if run > lim.max_line_bytes:
+        raise SurveyError(f"file line {lines + 1:,} is longer than {lim.max_line_bytes:,} bytes, the most accepted "
+                          f"(TableLimits.max_line_bytes): is this a CSV table?", path=source)
 
 
 def _what_is(head: bytes) -> str | None:
@@ -483,7 +561,10 @@ def _sniff_csv(head: bytes, source: str, comment_prefix: str | None, *, complete
     if head.startswith(b"\xef\xbb\xbf"):
         head = head[3:]
     n, r = head.find(b"\n"), head.find(b"\r")
-    eol = b"\r" if r >= 0 and (n < 0 or r < n) and head[r + 1:r + 2] != b"\n" else b"\n"
+    k = r
+    while 0 <= k < len(head) and head[k] == 13:
+        k += 1                              # '\r\r\n' (CRLF converted twice) ends a line like '\r\n'
+    eol = b"\r" if r >= 0 and (n < 0 or r < n) and head[k:k + 1] != b"\n" else b"\n"
     lines = head.split(eol)
     if len(lines) == 1 and not complete:
         raise SurveyError(f"no line end in the first {len(head):,} bytes: this is not a CSV table with a header line",
@@ -507,13 +588,41 @@ def _sniff_csv(head: bytes, source: str, comment_prefix: str | None, *, complete
             if raw2.strip() and not (cp and raw2.startswith(cp)):
                 following.append(raw2.decode("utf-8", errors="replace"))
         delim = delimiter if delimiter is not None else _sniff_delimiter(text, following, source)
-        names = next(csv.reader([text], delimiter=delim))
+        try:
+            names = _split(text, delim)
+        except csv.Error as exc:
+            raise SurveyError(f"file line {k} (the header) is not a well-formed CSV line: it {_csv_reason(exc)}",
+                              path=source) from None
         return eol, k, names, delim
     raise SurveyError("the file has no header line (only blank or comment lines)", path=source)
 
 
+def _split(text: str, delim: str) -> list[str]:
+    """The fields of one CSV record (csv.Error if the csv module cannot split it, or a
+    quote is stray: ``strict``)."""
+    return next(csv.reader([text], delimiter=delim, strict=True), [])
+
+
+def _csv_reason(exc: csv.Error) -> str:
+    """What the csv module's error says, in the words of a message ("it ...")."""
+    text = str(exc)
+    if "NUL" in text:
+        return "holds a NUL byte (a binary file, or files joined with padding?)"
+    if "new-line" in text:
+        return ("holds a carriage return inside the line (a bare CR, or line ends of mixed kinds: save the file "
+                "with one kind of line end)")
+    if "field limit" in text:
+        return f"holds a field longer than {csv.field_size_limit():,} characters"
+    if "expected after" in text or "end of data" in text:
+        return "holds a stray '\"': a quoted field's closing quote is not followed by the delimiter or the line end"
+    return f"cannot be split into fields ({printable(text, 120)})"
+
+
 def _fields(text: str, d: str) -> int:
-    return len(next(csv.reader([text], delimiter=d), []))
+    try:
+        return len(_split(text, d))
+    except csv.Error:
+        return -1
 
 
 def _sniff_delimiter(header: str, following: list[str], source: str) -> str:
@@ -575,7 +684,7 @@ def scan_csv_structure(t: Table, *, want, full: bool) -> _Scan:
     row_lines: dict[int, int] = {}
     ncols = len(t.header)
     cp = t.comment_prefix.encode() if t.comment_prefix else None
-    strip_cr = t.eol == b"\n"
+    strip_cr = t.eol == b"\n"          # every '\r' before the '\n': '\r\r\n' ends a line as '\r\n' does
     kinds: dict[str, list] = {}
 
     def add(reason, row, line, detail):
@@ -599,7 +708,7 @@ def scan_csv_structure(t: Table, *, want, full: bool) -> _Scan:
         for line in _physical_lines(f, t.eol):
             lineno += 1
             if strip_cr and line.endswith(b"\r"):
-                line = line[:-1]
+                line = line.rstrip(b"\r")
             if rec is None:
                 if lineno <= t.header_line:
                     continue
@@ -636,7 +745,14 @@ def _check_record(rec: bytes, row: int, line: int, ncols: int, add, comments_off
     if not text:
         add("blank line", row, line, "blank line (no fields): remove it")
         return
-    n = text.count(delim) + 1 if '"' not in text else len(next(csv.reader([text], delimiter=delim), []))
+    try:
+        n = text.count(delim) + 1 if '"' not in text and "\r" not in text else len(_split(text, delim))
+    except csv.Error as exc:
+        span = rec.count(b"\n")
+        where = (f"the record of file lines {line} to {line + span} (joined by its quotes)" if span
+                 else f"file line {line}")
+        add("malformed line", row, line, f"{where} {_csv_reason(exc)}")
+        return
     if n != ncols:
         hint = ""
         if comments_off and text.lstrip().startswith("#"):
@@ -666,7 +782,7 @@ def check_rows(t: Table, problems) -> None:
 
 
 def _norm(name) -> str:
-    return str(name).strip().casefold()
+    return stripped(str(name)).casefold()
 
 
 def resolve_columns(t: Table, specs: dict, required, *, what: str, note: str) -> tuple[dict[str, str], tuple[str, ...]]:
@@ -709,7 +825,7 @@ def resolve_columns(t: Table, specs: dict, required, *, what: str, note: str) ->
             owner[hits[0]] = k
 
     for k, v in mapping.items():
-        if not v.strip():
+        if not stripped(v):
             continue                    # the table has no such column
         hits = matches(v)
         if not hits:
@@ -751,7 +867,7 @@ def _missing_error(t: Table, cols, owner, missing, required, what: str, note: st
     if t.kind == "csv" and t.comment_prefix is None and cols and cols[0].lstrip().startswith("#"):
         hints.append("the first line starts with '#': if it is a comment, read the table with "
                      "comment_prefix='#' (usblcal keeps every line unless told)")
-    if any(not c.strip() for c in cols):
+    if any(not stripped(c) for c in cols):
         hints.append("the header has an empty column name (a delimiter at the end of the header line?)")
     if t.kind == "csv" and len(cols) == 1 and t.format.delimiter is None:
         hints.append(f"the header did not split at any of {', '.join(repr(d) for d in DELIMITERS)}: give the "
@@ -816,12 +932,12 @@ def _type_error(t: Table, c: str, dtype, need: str) -> SurveyError:
 
 def _text(src: str, fmt: TableFormat, *, numbers: bool) -> pl.Expr:
     """A text column's cells, stripped; with decimal commas, ',' read as the decimal point."""
-    raw = pl.col(src).cast(pl.String).str.strip_chars()
+    raw = pl.col(src).cast(pl.String).str.strip_chars(BLANKS)
     return raw.str.replace(",", ".", literal=True) if numbers and fmt.decimal_comma else raw
 
 
 def _empty(src: str) -> pl.Expr:
-    raw = pl.col(src).cast(pl.String).str.strip_chars()
+    raw = pl.col(src).cast(pl.String).str.strip_chars(BLANKS)
     return raw.is_null() | (raw.str.len_bytes() == 0)
 
 
@@ -885,7 +1001,7 @@ def _exprs(t: Table, c: str, src: str, spec, dtype, date_src: str | None) -> lis
             text = _text(src, fmt, numbers=fmt.decimal_comma and "," not in (fmt.time_format or ""))
             if mode == "date":
                 assert date_src is not None  # _time_mode gives "date" only with a date column
-                text = pl.col(date_src).cast(pl.String).str.strip_chars() + pl.lit(" ") + text
+                text = pl.col(date_src).cast(pl.String).str.strip_chars(BLANKS) + pl.lit(" ") + text
             return [_parse_datetime(text, fmt.time_format or DEFAULT_DATE_TIME_FORMAT).alias(f"i:{c}"),
                     _empty(src).alias(f"n:{c}")]
         if kind in ("text", "category"):   # seconds; ISO-8601 date-times are parsed in a second pass if need be
@@ -904,7 +1020,7 @@ def _exprs(t: Table, c: str, src: str, spec, dtype, date_src: str | None) -> lis
         raise _type_error(t, src, dtype, "times: seconds (a number) or ISO-8601 date-times (text or a datetime)")
     if isinstance(spec, Label):
         if kind in ("text", "category") or _is_int(dtype):
-            return [col.cast(pl.String).str.strip_chars().cast(pl.Categorical).alias(f"v:{c}")]
+            return [col.cast(pl.String).str.strip_chars(BLANKS).cast(pl.Categorical).alias(f"v:{c}")]
         raise _type_error(t, src, dtype, f"text ({spec.what}s) or whole numbers")
     raise TypeError(f"unknown column spec {spec!r}")
 
@@ -925,7 +1041,7 @@ def _iso_exprs(src: str, c: str, fmt: TableFormat) -> list[pl.Expr]:
 def _collect(t: Table, exprs: list[pl.Expr]) -> pl.DataFrame:
     try:
         return t.lf.select(exprs).collect(engine="streaming")
-    except (pl.exceptions.PolarsError, OSError) as exc:
+    except _polars_errors() as exc:
         raise t._unreadable(exc) from None
 
 
@@ -937,7 +1053,7 @@ def _raw_text(t: Table, rows, cols) -> dict:
     try:
         df = (t.lf.with_row_index("_r").filter(pl.col("_r").is_in(rows))
               .select("_r", *[pl.col(c).cast(pl.String) for c in cols]).collect(engine="streaming"))
-    except (pl.exceptions.PolarsError, OSError) as exc:
+    except _polars_errors() as exc:
         raise t._unreadable(exc) from None
     out = {}
     for rec in df.iter_rows(named=True):
@@ -1014,7 +1130,7 @@ def _plain_values(cells: dict[str, list[str]], t: Table, specs: dict, sel: dict[
     for c in present:
         spec, col = specs[c], cells[sel[c]]
         if isinstance(spec, Label):
-            if not all(x and not x[0].isspace() and not x[-1].isspace() and len(x) <= MAX_LABEL_CHARS for x in col):
+            if not all(x and x == stripped(x) and len(x) <= MAX_LABEL_CHARS for x in col):
                 return None
             values[c] = np.array(col, dtype=str)
             continue
@@ -1250,7 +1366,7 @@ def reading_info(t: Table, cols: Columns) -> dict:
 
 
 def _strip(v):
-    return v.strip() if isinstance(v, str) else v
+    return stripped(v) if isinstance(v, str) else v
 
 
 def _not_a_time(txt, note: str) -> str:

@@ -42,6 +42,7 @@ from ._table import (
     SurveyError,
     Table,
     TableFormat,
+    TableLimits,
     Time,
     check_rows,
     frame_table,
@@ -176,18 +177,19 @@ def _pings(t: Table) -> Pings:
 
 def read_pings(path: str | os.PathLike | BinaryIO, *, comment_prefix: str | None = None,
                columns: Mapping[str, str] | None = None, delimiter: str | None = None, decimal_comma: bool = False,
-               time_format: str | None = None, angle_units: str = "deg") -> Pings:
+               time_format: str | None = None, angle_units: str = "deg",
+               limits: TableLimits | None = None) -> Pings:
     """Read and validate a ping table (CSV or Parquet). ``path`` is exactly one file (never
     a glob pattern) or a binary stream, only read; ``comment_prefix``: CSV lines starting
     with it are comments (default None: every line is data). ``columns`` (canonical name ->
     the table's column; default: by name, case-insensitively), ``delimiter`` (default:
     sniffed), ``decimal_comma`` (default False), ``time_format`` (default: seconds or
     ISO-8601) and ``angle_units`` (of the heading, pitch and roll columns: ``deg``, default,
-    or ``rad``) are as :func:`usblcal.read.survey.read_survey`'s. Other columns are not used
+    or ``rad``) and ``limits`` are as :func:`usblcal.read.survey.read_survey`'s. Other columns are not used
     (named in ``meta["reading"]``)."""
     fmt = TableFormat(columns=columns or {}, delimiter=delimiter, decimal_comma=decimal_comma,
                       time_format=time_format, angle_units=angle_units)
-    with opened_table(path, comment_prefix=comment_prefix, table_format=fmt) as t:
+    with opened_table(path, comment_prefix=comment_prefix, table_format=fmt, limits=limits) as t:
         return _pings(t)
 
 

@@ -50,6 +50,7 @@ from ._table import (
     SurveyError,
     Table,
     TableFormat,
+    TableLimits,
     Time,
     check_rows,
     frame_table,
@@ -355,7 +356,8 @@ def read_survey(path: str | os.PathLike | BinaryIO, *, levelled: bool = False, m
                 comment_prefix: str | None = None,
                 columns: Mapping[str, str] | None = None, delimiter: str | None = None, decimal_comma: bool = False,
                 time_format: str | None = None, angle_units: str = "deg",
-                fix_axes: str | Sequence[str] | None = None, keep_columns: bool = False) -> Survey:
+                fix_axes: str | Sequence[str] | None = None, keep_columns: bool = False,
+                limits: TableLimits | None = None) -> Survey:
     """Read and validate a survey table from CSV or Parquet (see module docstring).
 
     ``path`` is exactly one file (never a glob pattern), or a binary stream such as
@@ -376,11 +378,13 @@ def read_survey(path: str | os.PathLike | BinaryIO, *, levelled: bool = False, m
     up; e.g. ``"starboard,forward,down"`` for a z that is a depth). Columns the table has
     beyond the documented ones are not used; they are named in ``meta["reading"]`` and,
     with ``keep_columns=True``, kept as a DataFrame in ``meta["_extra_columns"]`` (row for
-    row; a subset drops it).
+    row; a subset drops it). ``limits``: the bounds on the file (:class:`TableLimits`: rows,
+    columns, a CSV line, a Parquet file's metadata and decompressed size; default
+    ``DEFAULT_LIMITS``, docs/limits.md), checked before its data are read.
     """
     fmt = _table_format(columns, delimiter, decimal_comma, time_format, angle_units, keep_columns)
     axes = parse_fix_axes(fix_axes)
-    with opened_table(path, comment_prefix=comment_prefix, table_format=fmt) as t:
+    with opened_table(path, comment_prefix=comment_prefix, table_format=fmt, limits=limits) as t:
         return _survey(t, levelled=levelled, min_fixes=min_fixes, fix_axes=axes)
 
 

@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike
 
 from .._lazy import lazy_module
 from .._text import printable
-from ._table import Number, Table, TableFormat, frame_table, num, opened_table, read_columns, reading_info
+from ._table import Number, Table, TableFormat, TableLimits, frame_table, num, opened_table, read_columns, reading_info
 
 if TYPE_CHECKING:
     import polars as pl
@@ -141,14 +141,14 @@ def _svp(t: Table) -> SoundSpeedProfile:
 
 def read_svp(path: str | os.PathLike | BinaryIO, *, comment_prefix: str | None = None,
              columns: Mapping[str, str] | None = None, delimiter: str | None = None,
-             decimal_comma: bool = False) -> SoundSpeedProfile:
+             decimal_comma: bool = False, limits: TableLimits | None = None) -> SoundSpeedProfile:
     """Read and validate a sound-velocity profile (CSV or Parquet). ``path`` is exactly one
     file (never a glob pattern) or a binary stream, only read; ``comment_prefix``: CSV lines
     starting with it are comments (default None: every line is data). ``columns`` (canonical
     name -> the table's column; default: by name, case-insensitively), ``delimiter``
-    (default: sniffed) and ``decimal_comma`` (default False) are as
+    (default: sniffed), ``decimal_comma`` (default False) and ``limits`` are as
     :func:`usblcal.read.survey.read_survey`'s; other columns are not used (named in
     ``meta["reading"]``)."""
     fmt = TableFormat(columns=columns or {}, delimiter=delimiter, decimal_comma=decimal_comma)
-    with opened_table(path, comment_prefix=comment_prefix, table_format=fmt) as t:
+    with opened_table(path, comment_prefix=comment_prefix, table_format=fmt, limits=limits) as t:
         return _svp(t)
