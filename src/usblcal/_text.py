@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-__all__ = ["MAX_ECHO_CHARS", "ZERO_WIDTH", "BLANKS", "stripped", "printable", "quoted", "shown_list"]
+__all__ = ["MAX_ECHO_CHARS", "ZERO_WIDTH", "BLANKS", "stripped", "comma_fields", "printable", "quoted", "shown_list"]
 
 #: Default bound on the characters of one echoed value.
 MAX_ECHO_CHARS = 80
@@ -39,6 +39,16 @@ def stripped(text: str) -> str:
     'L1'
     """
     return text.strip(BLANKS)
+
+
+def comma_fields(text: str, sep: str = ",") -> list[str]:
+    """The fields of a comma list (a command-line option), each :func:`stripped`: a field of
+    only spaces or zero-width characters is empty (``""``), as a blank one is.
+
+    >>> comma_fields("1, \u200b2,\u2060")
+    ['1', '2', '']
+    """
+    return [stripped(p) for p in text.split(sep)]
 
 
 def _escape(ch: str) -> str:

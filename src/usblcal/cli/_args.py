@@ -28,6 +28,7 @@ from typing import Any
 
 from .. import _check
 from .._check import FINITE, Range
+from .._text import comma_fields, stripped
 
 __all__ = ["Parser", "NEGATIVE_NUMBERS", "StdinPath", "add_comment_arg", "comment_prefix", "add_fit_args",
            "fit_options", "number", "integer", "vector3", "line_extent", "triple", "position", "position_depth",
@@ -87,7 +88,7 @@ def integer(rng: Range = Range(integer=True)) -> Callable[[str], int]:
 def line_extent(text: str) -> tuple[float, float]:
     """argparse type: 'START,END' (m along a line from its closest approach; END > START)."""
     try:
-        a, b = (float(v) for v in text.replace(" ", "").split(","))
+        a, b = (float(v) for v in comma_fields(text))
     except ValueError:
         raise _bad("expected two comma-separated numbers START,END", text) from None
     for v in (a, b):
@@ -105,7 +106,7 @@ def vector3(rng: Range | Sequence[Range] = FINITE,
     rngs = [rng] * 3 if isinstance(rng, Range) else list(rng)
 
     def parse(text: str) -> tuple[float, float, float]:
-        parts = text.replace(" ", "").split(",")
+        parts = comma_fields(text)
         if len(parts) != 3:
             raise _bad(f"expected three comma-separated {what}", text)
         vals = []
@@ -419,14 +420,14 @@ def column_map(known: Iterable[str], what: str) -> Callable[[str], dict]:
             items = [(str(k), v) for k, v in text.items()]
         else:
             items = []
-            for part in str(text).split(","):
-                if not part.strip():
+            for part in comma_fields(str(text)):
+                if not part:
                     continue
                 if "=" not in part:
                     raise argparse.ArgumentTypeError(f"expected NAME=COLUMN pairs separated by commas (e.g. "
-                                                     f"time=Time,heading=Gyro), got {part.strip()!r} in {text!r}")
+                                                     f"time=Time,heading=Gyro), got {part!r} in {text!r}")
                 k, v = part.split("=", 1)
-                items.append((k.strip(), v.strip()))
+                items.append((stripped(k), stripped(v)))
         out: dict[str, str] = {}
         for k, v in items:
             if k.lower() not in known:

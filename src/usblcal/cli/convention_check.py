@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 
 from .. import _check
+from .._text import comma_fields, stripped
 from ._args import (
     add_comment_arg,
     add_table_args,
@@ -46,9 +47,9 @@ UNDECIDED_EXIT = 3
 def entered_values(text: str) -> dict[str, float]:
     """argparse type: 'roll=3' or 'heading=4,pitch=5,roll=6' (degrees)."""
     out: dict[str, float] = {}
-    for part in text.split(","):
+    for part in comma_fields(text):
         name, eq, value = part.partition("=")
-        name = name.strip().lower()
+        name, value = stripped(name).lower(), stripped(value)
         if not eq or not name:
             raise argparse.ArgumentTypeError(f"expected NAME=DEG[,NAME=DEG...] (e.g. roll=3), got {text!r}")
         try:

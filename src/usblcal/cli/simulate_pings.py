@@ -6,6 +6,7 @@ import argparse
 
 from .. import _check
 from .._io import write_json_atomic, write_table_atomic
+from .._text import comma_fields
 from ._args import as_output, integer, lever_arm, number, output_file, output_table, position
 from ._commands import add_command
 
@@ -15,7 +16,7 @@ _RADIUS = _check.Range(0.0, 1e5, unit="m")
 def _radii(text: str) -> tuple[float, ...]:
     """argparse type: 'R1,R2,...' circle radii, m (0: over the transponder)."""
     out = []
-    for part in text.split(","):
+    for part in comma_fields(text):
         try:
             v = float(part)
         except ValueError:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 
+from .._text import comma_fields
 from ..verify import VerifyThresholds
 from ._args import (
     add_comment_arg,
@@ -29,7 +30,7 @@ from ._output import shown, write_json
 
 
 def _pair(text: str) -> tuple[str, str]:
-    parts = [p.strip() for p in text.split(",")]
+    parts = comma_fields(text)
     if len(parts) != 2 or not all(parts):
         import argparse
         raise argparse.ArgumentTypeError(f"expected two line labels A,B, got {text!r}")

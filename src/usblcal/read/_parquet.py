@@ -23,9 +23,9 @@ __all__ = ["TableLimits", "DEFAULT_LIMITS", "ParquetProblem", "check_parquet"]
 class TableLimits:
     """Bounds on a table file, checked before its data are read (docs/limits.md, "Tables").
 
-    ``max_rows``: data rows of a table (CSV or Parquet). Default 50,000,000: a fix costs the
-    least squares about 180 bytes (1.8 GB at 10 M fixes, docs/least-squares.md), so 5e7 fixes
-    take some 9 GB, and reading the table at most as much again, within a 24 GiB machine.
+    ``max_rows``: data rows of a table (CSV or Parquet). Default 50,000,000: reading a survey
+    table peaks at about 285 bytes a row, a least-squares run at about 180 bytes a fix
+    (docs/least-squares.md), so 5e7 rows take some 14 GB, within a 24 GiB machine.
     ``max_columns``: columns (Parquet leaf columns, CSV header fields). Default 10,000: a survey
     table has 17 known columns, a system's export some hundreds; polars keeps some kilobytes
     of state a column (and a row group), so 10,000 cost it at most some hundreds of MB.
@@ -33,7 +33,9 @@ class TableLimits:
     column chunks. Default 16 GiB.
     ``max_line_bytes``: the longest line of a CSV table, bytes. Default 1 MiB: a row of 500
     columns of 100 characters is 50 kB.
-    ``max_footer_bytes``: a Parquet file's metadata (footer). Default 64 MiB.
+    ``max_footer_bytes``: a Parquet file's metadata (footer). Default 8 MiB: some 100,000
+    column chunks (polars writes 70 to 170 bytes of metadata a chunk), decoded here in about
+    3 s of CPU at most (0.35 us a byte).
     ``max_row_groups``: row groups of a Parquet file. Default 100,000.
     """
 
@@ -41,7 +43,7 @@ class TableLimits:
     max_columns: int = 10_000
     max_uncompressed_bytes: int = 16 << 30
     max_line_bytes: int = 1 << 20
-    max_footer_bytes: int = 64 << 20
+    max_footer_bytes: int = 8 << 20
     max_row_groups: int = 100_000
 
     def __post_init__(self):
@@ -69,31 +71,38 @@ _MAX_FIXED_LEN = 1 << 20
 
 
 class _Reader:
-    """The Thrift compact protocol over a bytes buffer, every length bounded by the buffer."""
+    """The Thrift compact protocol over a bytes buffer, every length bounded by the buffer
+    (the hot paths inlined)."""
 
     def __init__(self, buf: bytes):
         self.buf, self.pos = buf, 0
 
-    def byte(self) -> int:
-        if self.pos >= len(self.buf):
-            raise ParquetProblem("its metadata end in the middle of a value")
-        b = self.buf[self.pos]
-        self.pos += 1
-        return b
+    def _end(self) -> ParquetProblem:
+        return ParquetProblem("its metadata end in the middle of a value")
 
     def varint(self) -> int:
+        buf, pos = self.buf, self.pos
         out = shift = 0
-        for _ in range(10):
-            b = self.byte()
-            out |= (b & 0x7F) << shift
-            if not b & 0x80:
-                return out
-            shift += 7
+        try:
+            for _ in range(10):
+                b = buf[pos]
+                pos += 1
+                out |= (b & 0x7F) << shift
+                if b < 0x80:
+                    self.pos = pos
+                    return out
+                shift += 7
+        except IndexError:
+            raise self._end() from None
         raise ParquetProblem("its metadata hold a number longer than 10 bytes")
 
-    def zigzag(self) -> int:
-        n = self.varint()
-        return (n >> 1) ^ -(n & 1)
+    def byte(self) -> int:
+        try:
+            b = self.buf[self.pos]
+        except IndexError:
+            raise self._end() from None
+        self.pos += 1
+        return b
 
     def count(self, n: int) -> int:
         if n > len(self.buf) - self.pos:
@@ -102,29 +111,32 @@ class _Reader:
         return n
 
     def value(self, t: int, depth: int):
-        if depth > _MAX_DEPTH:
-            raise ParquetProblem(f"its metadata nest deeper than {_MAX_DEPTH} levels")
-        if t in (_TRUE, _FALSE):
-            return t == _TRUE
-        if t == _BYTE:
-            return self.byte()
-        if t in (_I16, _I32, _I64):
-            return self.zigzag()
-        if t == _DOUBLE:
-            self.count(8)
-            self.pos += 8
-            return struct.unpack_from("<d", self.buf, self.pos - 8)[0]
+        if t == _I32 or t == _I64 or t == _I16:
+            n = self.varint()
+            return (n >> 1) ^ -(n & 1)
         if t == _BINARY:
             n = self.count(self.varint())
             self.pos += n
             return self.buf[self.pos - n:self.pos]
-        if t in (_LIST, _SET):
+        if t == _STRUCT:
+            return self.struct(depth + 1)
+        if depth > _MAX_DEPTH:
+            raise ParquetProblem(f"its metadata nest deeper than {_MAX_DEPTH} levels")
+        if t == _TRUE or t == _FALSE:
+            return t == _TRUE
+        if t == _BYTE:
+            return self.byte()
+        if t == _DOUBLE:
+            self.count(8)
+            self.pos += 8
+            return struct.unpack_from("<d", self.buf, self.pos - 8)[0]
+        if t == _LIST or t == _SET:
             h = self.byte()
             n, et = h >> 4, h & 0x0F
             if n == 15:
                 n = self.varint()
             self.count(n)
-            if et in (_TRUE, _FALSE):      # booleans of a list: one byte each
+            if et == _TRUE or et == _FALSE:      # booleans of a list: one byte each
                 return [self.byte() == 1 for _ in range(n)]
             return [self.value(et, depth + 1) for _ in range(n)]
         if t == _MAP:
@@ -133,20 +145,30 @@ class _Reader:
                 return []
             kv = self.byte()
             return [(self.value(kv >> 4, depth + 1), self.value(kv & 0x0F, depth + 1)) for _ in range(n)]
-        if t == _STRUCT:
-            return self.struct(depth + 1)
         raise ParquetProblem(f"its metadata hold an unknown type code {t}")
 
     def struct(self, depth: int = 0) -> dict:
+        if depth > _MAX_DEPTH:
+            raise ParquetProblem(f"its metadata nest deeper than {_MAX_DEPTH} levels")
         out: dict = {}
         last = 0
+        buf = self.buf
+        value = self.value
         while True:
-            h = self.byte()
+            try:
+                h = buf[self.pos]
+            except IndexError:
+                raise self._end() from None
+            self.pos += 1
             if h == _STOP:
                 return out
-            delta, t = h >> 4, h & 0x0F
-            fid = last + delta if delta else self.zigzag()
-            out[fid] = self.value(t, depth)
+            delta = h >> 4
+            if delta:
+                fid = last + delta
+            else:
+                n = self.varint()
+                fid = (n >> 1) ^ -(n & 1)
+            out[fid] = value(h & 0x0F, depth)
             last = fid
 
 

@@ -431,11 +431,6 @@ def open_table(path: str | os.PathLike, *, comment_prefix: str | None = None, ta
     try:
         with open(p, "rb") as f:
             head = f.read(_HEAD_BYTES)
-            if is_parquet and st.st_size >= 8:
-                f.seek(-4, os.SEEK_END)
-                tail = f.read(4)
-            else:
-                tail = b""
     except PermissionError:
         raise SurveyError("cannot be opened: permission denied", path=source) from None
     except OSError as exc:
@@ -443,7 +438,7 @@ def open_table(path: str | os.PathLike, *, comment_prefix: str | None = None, ta
     # Hand polars an absolute path with globbing off: no pattern, no '~' or URL reading.
     target = str(p.absolute())
     if is_parquet:
-        if not (head[:4] == b"PAR1" and tail == b"PAR1"):
+        if head[:4] != b"PAR1":             # a Parquet mark at the start: check_parquet says what else is wrong
             found = _what_is(head) or f"it starts with {printable(repr(head[:16]))}"
             raise SurveyError(f"is not a Parquet file ({found}); a name ending in .parquet or .pq is read as Parquet",
                               path=source)

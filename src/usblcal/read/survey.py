@@ -41,7 +41,7 @@ import numpy as np
 
 from .._io import atomic_path
 from .._lazy import lazy_module
-from .._text import printable
+from .._text import comma_fields, printable, stripped
 from ..frames import attitude2C_nb, levelled2raw
 from ._table import (
     Date,
@@ -129,14 +129,14 @@ def parse_fix_axes(axes: str | Sequence[str] | None) -> tuple[str, str, str]:
     if axes is None:
         return FIX_AXES
     if isinstance(axes, str):
-        text = axes.strip()
+        text = stripped(axes)
         if "," not in text and len(text) == 3 and all(ch.upper() in _AXIS_LETTERS for ch in text):
             names = [_AXIS_LETTERS[ch.upper()] for ch in text]
         else:
-            names = [w.strip().lower() for w in text.split(",")]
+            names = [w.lower() for w in comma_fields(text)]
     else:
         try:
-            names = [str(w).strip().lower() for w in axes]
+            names = [stripped(str(w)).lower() for w in axes]
         except TypeError:
             raise ValueError(f"fix_axes must be three directions, got {axes!r}") from None
     if len(names) != 3 or any(w not in FIX_AXIS_DIRECTIONS for w in names):
