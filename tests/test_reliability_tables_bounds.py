@@ -205,6 +205,7 @@ def _variants(text: str):
         "unterminated quote": (with_line(2, lambda r: r.replace(",", ',"', 1)), "never closed|stray"),
         "stray quotes on two rows": (with_line(1, lambda r: r.replace(",", ',"', 1), 3), "stray|never closed"),
         "bare CR in a line": (with_line(2, lambda r: r.replace(",", ",\r", 1) + "\r,1"), None),
+        "a bare CR in the header of a LF file": (text.replace(",", "\r,", 1).encode(), "file line 1 .*carriage return"),
         "CR-only line end in a LF file": (b.replace(b"\n", b"\r", 2).replace(b"\r", b"\n", 1), "carriage return"),
         "a BOM in the middle": (with_line(2, lambda r: "\ufeff" + r), None),
         "a field over the csv field limit": (with_line(2, lambda r: r.replace(",", ',"' + "7" * big + '",', 1)),

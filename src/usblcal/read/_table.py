@@ -87,6 +87,7 @@ _PLAIN_CSV = True                  # False: every table by polars (tests compare
 _NUMBER = r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?"
 _PLAIN_NUMBERS = re.compile(f"{_NUMBER}(?:\n{_NUMBER})*\\Z")     # a column's cells joined by line ends
 _DATE_DIRECTIVES = ("%Y", "%y", "%G", "%F", "%D", "%c", "%s", "%+")
+_BARE_CR = re.compile(rb"\r(?![\r\n])")         # the last CR of a run not followed by a LF
 _TIME_OF_DAY = re.compile(r"^\d{1,2}:\d{2}(:\d{2}([.,]\d*)?)?$")
 
 
@@ -555,11 +556,11 @@ def _sniff_csv(head: bytes, source: str, comment_prefix: str | None, *, complete
         raise SurveyError(f"cannot be read as a CSV table: {found}", path=source)
     if head.startswith(b"\xef\xbb\xbf"):
         head = head[3:]
-    n, r = head.find(b"\n"), head.find(b"\r")
-    k = r
-    while 0 <= k < len(head) and head[k] == 13:
-        k += 1                              # '\r\r\n' (CRLF converted twice) ends a line like '\r\n'
-    eol = b"\r" if r >= 0 and (n < 0 or r < n) and head[k:k + 1] != b"\n" else b"\n"
+    # CR alone ends the lines if bare CRs outnumber LFs: a run of CRs before a LF ('\r\n', and
+    # '\r\r\n' of a file converted to CRLF twice) is part of a LF line end, and a stray CR
+    # inside a line of a LF file does not make it a CR file
+    bare_cr = len(_BARE_CR.findall(head))
+    eol = b"\r" if bare_cr > head.count(b"\n") else b"\n"
     lines = head.split(eol)
     if len(lines) == 1 and not complete:
         raise SurveyError(f"no line end in the first {len(head):,} bytes: this is not a CSV table with a header line",
