@@ -174,7 +174,8 @@ def test_byte_flips_in_a_parquet_are_refused_or_read_never_an_abort(tmp_path, su
     assert r.returncode == 0, r.stderr[-3000:]
     ok, refused = map(int, r.stdout.split())
     assert ok + refused == 3 * n and refused > n        # most flips in the footer are caught
-    assert "Traceback" not in r.stderr and "PanicException" not in r.stderr
+    # nor a panic of polars' Rust code, which prints its own backtrace even when caught
+    assert "Traceback" not in r.stderr and "PanicException" not in r.stderr and "panicked" not in r.stderr
 
 
 def test_a_panic_of_polars_is_a_clear_error(tmp_path, survey_parquet, monkeypatch):

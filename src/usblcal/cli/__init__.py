@@ -113,8 +113,8 @@ def _expected_errors() -> tuple[type[BaseException], ...]:
     from ._config import ConfigError
     errors: list[type[BaseException]] = [SurveyError, UsageError, ConfigError, ValueError, OSError, DaskUnavailable]
     try:
-        from polars.exceptions import PolarsError
-        errors.append(PolarsError)
+        from polars.exceptions import PanicException, PolarsError
+        errors += [PolarsError, PanicException]       # a panic of polars' Rust code is a BaseException
     except ImportError:   # pragma: no cover
         pass
     return tuple(errors)
