@@ -289,6 +289,9 @@ def test_a_csv_of_more_rows_than_the_limit_is_refused(tmp_path, survey_csv):
         read_survey(p, limits=TableLimits(max_rows=299))
     with pytest.raises(SurveyError, match="more than 2 lines of data"):
         read_svp(io.BytesIO(SVP_CSV.encode()), limits=TableLimits(max_rows=2))
+    with pytest.raises(SurveyError, match="more than 2 lines of data"):        # the last without a line end
+        read_svp(io.BytesIO(SVP_CSV.rstrip("\n").encode()), limits=TableLimits(max_rows=2))
+    assert len(read_svp(io.BytesIO(SVP_CSV.rstrip("\n").encode()), limits=TableLimits(max_rows=3))) == 3
 
 
 def test_a_header_of_more_columns_than_the_limit_is_refused(tmp_path):

@@ -513,10 +513,14 @@ def _check_csv_bounds(path: Path, size: int, eol: bytes, header_line: int, lim: 
                 if run > lim.max_line_bytes:
                     break
                 if lines - header_line > lim.max_rows:
-                    raise SurveyError(f"it has more than {lim.max_rows:,} lines of data, the most accepted "
-                                      f"(TableLimits.max_rows)", path=source)
+                    break
     except OSError as exc:
         raise SurveyError(f"cannot be read: {printable(exc.strerror or exc, 200)}", path=source) from None
+    if run and run <= lim.max_line_bytes and lines - header_line <= lim.max_rows:
+        lines += 1                      # the last line, without a line end
+    if lines - header_line > lim.max_rows:
+        raise SurveyError(f"it has more than {lim.max_rows:,} lines of data, the most accepted "
+                          f"(TableLimits.max_rows)", path=source)
     if run > lim.max_line_bytes:
         raise SurveyError(f"file line {lines + 1:,} is longer than {lim.max_line_bytes:,} bytes, the most accepted "
                           f"(TableLimits.max_line_bytes): is this a CSV table?", path=source)
