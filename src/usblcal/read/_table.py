@@ -16,6 +16,15 @@ refused; the delimiter is sniffed from the header (or given); decimal commas, ti
 date and a time of day or in a given format, and angles in radians are converted here,
 once, so what leaves the reader is always the canonical table (docs/survey-table.md).
 
+Before its data are read, a file is checked against :class:`TableLimits` (docs/limits.md):
+a Parquet file's footer is decoded and bounded in Python (:mod:`._parquet`), so polars never
+allocates for a row count or a size a corrupt footer claims; a CSV file's line count and
+longest line are found in one bounded pass. Whatever polars still raises, a panic of its
+Rust code included, is a :class:`SurveyError` naming the file; so is every error of the
+csv module (NUL, a bare carriage return, a stray quote, an over-long field), with its line.
+Every field is stripped of white space and zero-width characters
+(:data:`usblcal._text.BLANKS`): a field of only these is empty.
+
 A plain CSV table of at most :data:`PLAIN_CSV_MAX_BYTES` (no quote, no carriage return, no
 blank line, one header line, numbers written plainly, seconds for times, no decimal commas
 or time format) whose every value passes the checks is read without polars, so a command
@@ -274,7 +283,6 @@ class Table:
     _lines: dict = field(default_factory=dict, repr=False)     # data row -> file line (None: not found)
     _lf: Any = field(default=None, repr=False)
     _names: tuple[str, ...] | None = field(default=None, repr=False)   # column names known without polars
-    limits: TableLimits = DEFAULT_LIMITS
 
     @property
     def lf(self) -> pl.LazyFrame:
@@ -456,7 +464,7 @@ def open_table(path: str | os.PathLike, *, comment_prefix: str | None = None, ta
             except _polars_errors() as exc:
                 raise SurveyError(f"cannot be read as Parquet: {printable(str(exc).strip(), 200)}",
                                   path=source) from None
-        return Table(make_lf=scan_parquet, source=source, kind="parquet", path=p, format=fmt, limits=lim)
+        return Table(make_lf=scan_parquet, source=source, kind="parquet", path=p, format=fmt)
     eol, header_line, header, delim = _sniff_csv(head, source, comment_prefix, complete=st.st_size <= len(head),
                                                  delimiter=fmt.delimiter)
     if fmt.decimal_comma and delim == ",":
@@ -479,7 +487,7 @@ def open_table(path: str | os.PathLike, *, comment_prefix: str | None = None, ta
                 lf = lf.with_columns(pl.col(last).str.strip_chars_end("\r"))
         return lf
     return Table(make_lf=scan, source=source, kind="csv", path=p, eol=eol, comment_prefix=comment_prefix,
-                 header_line=header_line, header=tuple(header), delimiter=delim, format=fmt, limits=lim)
+                 header_line=header_line, header=tuple(header), delimiter=delim, format=fmt)
 
 
 def _check_csv_bounds(path: Path, size: int, eol: bytes, header_line: int, lim: TableLimits, source: str) -> None:
