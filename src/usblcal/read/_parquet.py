@@ -26,9 +26,9 @@ class TableLimits:
     ``max_rows``: data rows of a table (CSV or Parquet). Default 50,000,000: reading a survey
     table peaks at about 285 bytes a row, a least-squares run at about 180 bytes a fix
     (docs/least-squares.md), so 5e7 rows take some 14 GB, within a 24 GiB machine.
-    ``max_columns``: columns (Parquet leaf columns, CSV header fields). Default 10,000: a survey
-    table has 17 known columns, a system's export some hundreds; polars keeps some kilobytes
-    of state a column (and a row group), so 10,000 cost it at most some hundreds of MB.
+    ``max_columns``: columns (Parquet leaf columns, CSV header fields). Default 10,000: the
+    survey table has 12 known columns, the ping table 17, a system's export some hundreds;
+    only the known columns are read (10,000 columns of 1,608 rows: a peak of 62 MB).
     ``max_uncompressed_bytes``: the decompressed size of a Parquet file's data, all its
     column chunks. Default 16 GiB.
     ``max_line_bytes``: the longest line of a CSV table, bytes. Default 1 MiB: a row of 500
