@@ -103,6 +103,7 @@ def survey_parquet(tmp_path_factory, survey_csv):
     ("max_row_groups", 2, "it has 3 row groups, more than the 2 accepted"),
     ("max_uncompressed_bytes", 5_000, "its data decompress to more than 5,000 bytes"),
     ("max_footer_bytes", 200, "its footer is"),
+    ("max_pages", 3, "it has more pages than the accepted"),
 ])
 def test_each_parquet_limit_is_a_setting(survey_parquet, survey_csv, limit, value, words):
     ref = read_survey(io.BytesIO(survey_csv.encode()))
@@ -129,6 +130,9 @@ def _footer_len(b: bytes) -> int:
     (lambda b: b[:-4] + b"PARE", "encrypted Parquet"),
     (lambda b: b[:8], "too short for a Parquet file"),
     (lambda b: b[:-8 - _footer_len(b)] + b"\xff" * _footer_len(b) + b[-8:], "its footer is corrupt"),
+    (lambda b: b[:4] + b"\xff" * 8 + b[12:], "its row group 1 has a corrupt page header at byte 4"),
+    (lambda b: b[:4] + b"\x15\x00\x15\xfe\xff\xff\xff\x0f" + b[12:],      # uncompressed size 2**31 - 1
+     "its row group 1 has a corrupt page header at byte 4: give a page's uncompressed size of 2,147,483,647, above"),
     (lambda b: b[:-8 - _footer_len(b)] + b[-8 - _footer_len(b):-8 - _footer_len(b) // 2] + b"\x00" *
      (_footer_len(b) - _footer_len(b) // 2) + b[-8:], "its footer is corrupt|its metadata|its schema|its row group"),
 ])

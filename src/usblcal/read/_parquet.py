@@ -6,8 +6,9 @@ process (no Python exception can catch that). So the footer is decoded here firs
 pure Python, with every length bounded by the bytes that hold it: the Thrift compact
 FileMetaData (magic bytes, footer length, schema, row groups, column chunks). The rows,
 the columns, the row groups, the values and the decompressed size are checked against
-:class:`TableLimits`, and every offset and size against the file's own size. A file that
-passes is handed to polars; what polars still refuses is caught by the caller.
+:class:`TableLimits`, and every offset and size against the file's own size. Then the
+header of every page (a few bytes each) is read and checked against its column chunk.
+A file that passes is handed to polars; what polars still refuses is caught by the caller.
 """
 
 from __future__ import annotations
@@ -37,6 +38,8 @@ class TableLimits:
     column chunks (polars writes 70 to 170 bytes of metadata a chunk), decoded here in about
     3 s of CPU at most (0.35 us a byte).
     ``max_row_groups``: row groups of a Parquet file. Default 100,000.
+    ``max_pages``: pages of a Parquet file, whose headers are read and checked. Default
+    1,000,000 (polars writes pages of about 1 MiB).
     """
 
     max_rows: int = 50_000_000
@@ -45,10 +48,11 @@ class TableLimits:
     max_line_bytes: int = 1 << 20
     max_footer_bytes: int = 8 << 20
     max_row_groups: int = 100_000
+    max_pages: int = 1_000_000
 
     def __post_init__(self):
         for name in ("max_rows", "max_columns", "max_uncompressed_bytes", "max_line_bytes", "max_footer_bytes",
-                     "max_row_groups"):
+                     "max_row_groups", "max_pages"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"TableLimits.{name} must be a whole number of at least 1, got {v!r}")
@@ -60,6 +64,10 @@ DEFAULT_LIMITS = TableLimits()
 
 class ParquetProblem(ValueError):
     """What is wrong with a Parquet file's footer (the message says it without the path)."""
+
+
+class _Short(ParquetProblem):
+    """The bytes being decoded ended inside a value."""
 
 
 # Thrift compact protocol type codes
@@ -78,7 +86,7 @@ class _Reader:
         self.buf, self.pos = buf, 0
 
     def _end(self) -> ParquetProblem:
-        return ParquetProblem("its metadata end in the middle of a value")
+        return _Short("its metadata end in the middle of a value")
 
     def varint(self) -> int:
         buf, pos = self.buf, self.pos
@@ -106,7 +114,7 @@ class _Reader:
 
     def count(self, n: int) -> int:
         if n > len(self.buf) - self.pos:
-            raise ParquetProblem(f"its metadata announce {n:,} items or bytes where only "
+            raise _Short(f"its metadata announce {n:,} items or bytes where only "
                                  f"{len(self.buf) - self.pos:,} bytes are left")
         return n
 
@@ -281,6 +289,7 @@ def check_parquet(path: str | os.PathLike, size: int, limits: TableLimits = DEFA
                              f"(TableLimits.max_row_groups)")
     total_rows = 0
     unpacked = 0
+    spans: list[tuple[int, int, int, int, int]] = []     # (row group, start, bytes, values, uncompressed)
     for g, rg in enumerate(groups, start=1):
         rg = _struct(rg, "a row group")
         g_rows = _int(rg, 3, f"row group {g}'s number of rows", hi=rows)
@@ -306,7 +315,7 @@ def check_parquet(path: str | os.PathLike, size: int, limits: TableLimits = DEFA
             small = _int(md, 7, "a column chunk's compressed size", hi=data_end)
             start = _int(md, 9, "a column chunk's data page offset", lo=4, hi=data_end)
             dic = _int(md, 11, "a column chunk's dictionary page offset", lo=0, hi=data_end, required=False)
-            assert big is not None and small is not None and start is not None
+            assert big is not None and small is not None and start is not None and values is not None
             if dic:
                 if dic < 4:
                     raise ParquetProblem(f"its row group {g} has a dictionary page offset {dic:,} inside the mark")
@@ -314,10 +323,65 @@ def check_parquet(path: str | os.PathLike, size: int, limits: TableLimits = DEFA
             if start + small > data_end:
                 raise ParquetProblem(f"its row group {g} has a column chunk of {small:,} bytes at byte {start:,}, past "
                                      f"the data's end at byte {data_end:,} (cut short, or corrupt)")
+            spans.append((g, start, small, values, big))
             unpacked += big
             if unpacked > limits.max_uncompressed_bytes:
                 raise ParquetProblem(f"its data decompress to more than {limits.max_uncompressed_bytes:,} bytes "
                                      f"(TableLimits.max_uncompressed_bytes)")
     if total_rows != rows:
         raise ParquetProblem(f"its row groups hold {total_rows:,} rows, its metadata say {rows:,}")
+    pages = 0
+    with open(path, "rb") as f:
+        for g, start, small, values, big in spans:
+            pages += _check_pages(f, g, start, small, values, big, limits.max_pages - pages)
     return rows
+
+
+_PAGE_WINDOWS = (4096, 1 << 16, 1 << 20)
+
+
+def _check_pages(f, g: int, start: int, length: int, values: int, unpacked: int, budget: int) -> int:
+    """Check the page headers of one column chunk (``length`` bytes at ``start``, ``values``
+    values, ``unpacked`` bytes decompressed, of row group ``g``): each page's sizes inside
+    the chunk, its values at most the chunk's, the data pages' values adding up to the
+    chunk's. Returns the number of pages; at most ``budget`` are read."""
+    end = start + length
+    pos = start
+    seen = pages = 0
+    while pos < end:
+        pages += 1
+        if pages > budget:
+            raise ParquetProblem("it has more pages than the accepted (TableLimits.max_pages)")
+        for window in _PAGE_WINDOWS:
+            f.seek(pos)
+            buf = f.read(min(window, end - pos))
+            r = _Reader(buf)
+            try:
+                h = r.struct()
+                break
+            except _Short:
+                if len(buf) < window:
+                    raise ParquetProblem(f"its row group {g} has a page header cut off by its column chunk's "
+                                         f"end at byte {end:,}") from None
+            except ParquetProblem as exc:
+                raise ParquetProblem(f"its row group {g} has a corrupt page header at byte {pos:,}: {exc}") from None
+        else:
+            raise ParquetProblem(f"its row group {g} has a page header longer than 1 MiB at byte {pos:,}")
+        try:
+            _int(h, 1, "a page's type", hi=3)
+            _int(h, 2, "a page's uncompressed size", hi=unpacked)
+            packed = _int(h, 3, "a page's compressed size", hi=end - pos - r.pos)
+            assert packed is not None
+            for fid in (5, 7, 8):          # data page, dictionary page, data page v2: values first
+                if h.get(fid) is not None:
+                    n = _int(_struct(h[fid], "a page header"), 1, "a page's number of values", hi=values)
+                    assert n is not None
+                    seen += n if fid != 7 else 0
+        except ParquetProblem as exc:
+            raise ParquetProblem(f"its row group {g} has a corrupt page header at byte {pos:,}: "
+                                 f"{str(exc).removeprefix('its metadata ')}") from None
+        pos += r.pos + packed
+    if seen != values:
+        raise ParquetProblem(f"its row group {g} has a column chunk whose pages hold {seen:,} values, its metadata "
+                             f"{values:,}")
+    return pages
