@@ -41,7 +41,7 @@ import numpy as np
 
 from .._io import atomic_path
 from .._lazy import lazy_module
-from .._text import printable
+from .._text import comma_fields, printable, stripped
 from ..frames import attitude2C_nb, levelled2raw
 from ._table import (
     Date,
@@ -50,6 +50,7 @@ from ._table import (
     SurveyError,
     Table,
     TableFormat,
+    TableLimits,
     Time,
     check_rows,
     frame_table,
@@ -128,14 +129,14 @@ def parse_fix_axes(axes: str | Sequence[str] | None) -> tuple[str, str, str]:
     if axes is None:
         return FIX_AXES
     if isinstance(axes, str):
-        text = axes.strip()
+        text = stripped(axes)
         if "," not in text and len(text) == 3 and all(ch.upper() in _AXIS_LETTERS for ch in text):
             names = [_AXIS_LETTERS[ch.upper()] for ch in text]
         else:
-            names = [w.strip().lower() for w in text.split(",")]
+            names = [w.lower() for w in comma_fields(text)]
     else:
         try:
-            names = [str(w).strip().lower() for w in axes]
+            names = [stripped(str(w)).lower() for w in axes]
         except TypeError:
             raise ValueError(f"fix_axes must be three directions, got {axes!r}") from None
     if len(names) != 3 or any(w not in FIX_AXIS_DIRECTIONS for w in names):
@@ -355,7 +356,8 @@ def read_survey(path: str | os.PathLike | BinaryIO, *, levelled: bool = False, m
                 comment_prefix: str | None = None,
                 columns: Mapping[str, str] | None = None, delimiter: str | None = None, decimal_comma: bool = False,
                 time_format: str | None = None, angle_units: str = "deg",
-                fix_axes: str | Sequence[str] | None = None, keep_columns: bool = False) -> Survey:
+                fix_axes: str | Sequence[str] | None = None, keep_columns: bool = False,
+                limits: TableLimits | None = None) -> Survey:
     """Read and validate a survey table from CSV or Parquet (see module docstring).
 
     ``path`` is exactly one file (never a glob pattern), or a binary stream such as
@@ -376,11 +378,13 @@ def read_survey(path: str | os.PathLike | BinaryIO, *, levelled: bool = False, m
     up; e.g. ``"starboard,forward,down"`` for a z that is a depth). Columns the table has
     beyond the documented ones are not used; they are named in ``meta["reading"]`` and,
     with ``keep_columns=True``, kept as a DataFrame in ``meta["_extra_columns"]`` (row for
-    row; a subset drops it).
+    row; a subset drops it). ``limits``: the bounds on the file (:class:`TableLimits`: rows,
+    columns, a CSV line, a Parquet file's metadata and decompressed size; default
+    ``DEFAULT_LIMITS``, docs/limits.md), checked before its data are read.
     """
     fmt = _table_format(columns, delimiter, decimal_comma, time_format, angle_units, keep_columns)
     axes = parse_fix_axes(fix_axes)
-    with opened_table(path, comment_prefix=comment_prefix, table_format=fmt) as t:
+    with opened_table(path, comment_prefix=comment_prefix, table_format=fmt, limits=limits) as t:
         return _survey(t, levelled=levelled, min_fixes=min_fixes, fix_axes=axes)
 
 
