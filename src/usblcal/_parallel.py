@@ -16,13 +16,26 @@ index (e.g. ``numpy.random.SeedSequence(seed, spawn_key=(i,))``), never from a s
 generator, so the serial run, the local processes and the cluster give the same results.
 
 ``progress(n)``, when given, is called in this process with the weight of each finished
-task (for a progress bar). ``on_error(index, exc)``, when given, turns a task that raised
-(or whose worker died) into a result; without it the first failure is raised.
+task (for a progress bar); ``on_result(index, result)`` with each task's result as it
+arrives. ``on_error(index, exc)``, when given, turns a task that raised (or whose worker
+died) into a result; without it the first failure is raised.
+
+**Nothing is left running.** When the caller is interrupted while tasks run (an exception
+in this process: KeyboardInterrupt, or the command line's ``Interrupted`` on SIGINT or
+SIGTERM), the local pool is stopped before the exception goes on: every worker process is
+sent SIGTERM (a usblcal command running there removes its temporaries and ends; its
+outputs are whole or absent), killed if it has not ended after :data:`STOP_SECONDS`, and
+the pool's forkserver and resource tracker are stopped, so no process of the run remains.
+The workers ignore SIGINT (a Ctrl-C reaches the whole process group): the parent stops
+them. On a Dask cluster the tasks not yet finished are cancelled (a task already running
+on a remote worker runs to its end there).
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import signal
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -33,10 +46,12 @@ from . import _check
 if TYPE_CHECKING:
     from ._types import Progress
 
-__all__ = ["run_tasks", "chunks", "task_chunks", "DaskUnavailable", "check_scheduler", "WORKERS"]
+__all__ = ["run_tasks", "chunks", "task_chunks", "DaskUnavailable", "check_scheduler", "WORKERS", "STOP_SECONDS"]
 
 #: Plausible numbers of local worker processes.
 WORKERS = _check.Range(1, 1024, integer=True)
+#: How long an interrupted run's workers have to end after SIGTERM before they are killed (s).
+STOP_SECONDS = 10.0
 
 
 class DaskUnavailable(ImportError):
@@ -65,7 +80,8 @@ def _client(scheduler):
 
 def run_tasks(fn: Callable[[Any], Any], items: Sequence, *, workers: int = 1, scheduler: str | None = None,
               progress: Progress | None = None, weights: Sequence[int] | None = None,
-              on_error: Callable[[int, BaseException], Any] | None = None) -> list:
+              on_error: Callable[[int, BaseException], Any] | None = None,
+              on_result: Callable[[int, Any], None] | None = None) -> list:
     """``[fn(item) for item in items]``, run by the engine the arguments choose (module
     docstring); ``fn`` must be a module-level function and the items picklable for the
     processes and the cluster. ``weights``: what each task counts for ``progress`` (1)."""
@@ -84,6 +100,8 @@ def run_tasks(fn: Callable[[Any], Any], items: Sequence, *, workers: int = 1, sc
             if on_error is None:
                 raise
             out[i] = on_error(i, exc)
+        if on_result is not None:
+            on_result(i, out[i])
         if progress is not None:
             progress(weights[i])
 
@@ -93,8 +111,12 @@ def run_tasks(fn: Callable[[Any], Any], items: Sequence, *, workers: int = 1, sc
             from dask.distributed import as_completed as dask_completed
             futures = client.map(fn, items, pure=False)
             index = {f.key: i for i, f in enumerate(futures)}
-            for f in dask_completed(futures):
-                done(index[f.key], f.result)
+            try:
+                for f in dask_completed(futures):
+                    done(index[f.key], f.result)
+            except BaseException:
+                client.cancel(futures)
+                raise
         finally:
             client.close()
         return out
@@ -116,26 +138,67 @@ def _pool_round(fn, items, pending: list[int], width: int, done, *, retry: bool)
     broken) and ``retry``: returns the tasks left; on one process (tasks run in order) the
     task running then is the first unfinished one: it is reported failed, not returned."""
     finished: set[int] = set()
-    with ProcessPoolExecutor(max_workers=min(width, len(pending)),
-                             mp_context=multiprocessing.get_context("forkserver")) as ex:
+    ex = ProcessPoolExecutor(max_workers=min(width, len(pending)), mp_context=multiprocessing.get_context("forkserver"),
+                             initializer=_ignore_sigint)
+    try:
         futures = {ex.submit(fn, items[i]): i for i in pending}
-        try:
-            for f in as_completed(futures):
-                i = futures[f]
-                exc = f.exception()
-                if isinstance(exc, BrokenProcessPool) and retry:
-                    break
-                done(i, f.result)
-                finished.add(i)
-        except BaseException:
-            for f in futures:
-                f.cancel()
-            raise
+        for f in as_completed(futures):
+            i = futures[f]
+            exc = f.exception()
+            if isinstance(exc, BrokenProcessPool) and retry:
+                break
+            done(i, f.result)
+            finished.add(i)
+    except BaseException:
+        _stop_pool(ex)
+        raise
+    ex.shutdown(wait=True)
     left = [i for i in pending if i not in finished]
     if left and width == 1:
         culprit = left.pop(0)
         done(culprit, _raiser(BrokenProcessPool(f"the worker process died while running task {culprit}")))
     return left
+
+
+def _ignore_sigint() -> None:
+    """A worker's start: SIGINT (Ctrl-C reaches the whole process group) is the parent's to handle."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop_pool(ex: ProcessPoolExecutor) -> None:
+    """Stop an interrupted pool now (module docstring): SIGTERM to its workers, SIGKILL to
+    those alive after STOP_SECONDS, then its forkserver and resource tracker."""
+    procs = list((getattr(ex, "_processes", None) or {}).values())
+    for p in procs:
+        try:
+            p.terminate()
+        except (OSError, ValueError):
+            pass
+    deadline = time.monotonic() + STOP_SECONDS
+    for p in procs:
+        try:
+            p.join(max(0.0, deadline - time.monotonic()))
+            if p.is_alive():
+                p.kill()
+                p.join(2.0)
+        except (OSError, ValueError, AssertionError):
+            pass
+    ex.shutdown(wait=False, cancel_futures=True)
+    _stop_helpers()
+
+
+def _stop_helpers() -> None:
+    """Stop the forkserver and the resource tracker this process started (if any); the next
+    pool starts new ones."""
+    from multiprocessing import forkserver, resource_tracker
+    for helper in (getattr(forkserver, "_forkserver", None), getattr(resource_tracker, "_resource_tracker", None)):
+        stop = getattr(helper, "_stop", None)
+        if stop is None:
+            continue
+        try:
+            stop()
+        except (OSError, ChildProcessError, ValueError, AttributeError, TypeError):
+            pass
 
 
 def _raiser(exc: BaseException):

@@ -167,23 +167,29 @@ def _failed_run(entries: Sequence[BatchEntry], todo: Sequence[int]):
 
 
 def run_batch(entries: Sequence[BatchEntry], run_one: Callable[[BatchEntry], SurveyOutcome], *, workers: int = 1,
-              scheduler: str | None = None, progress: Progress | None = None) -> list[SurveyOutcome]:
+              scheduler: str | None = None, progress: Progress | None = None,
+              on_outcome: Callable[[SurveyOutcome], None] | None = None) -> list[SurveyOutcome]:
     """Every entry's outcome, in the entries' order: ``run_one(entry)`` on ``workers`` local
     processes or on the Dask cluster of ``scheduler`` (``usblcal._parallel.run_tasks``);
-    an entry with an ``error`` is a failed survey without running. ``progress(1)`` is
-    called as each survey finishes."""
+    an entry with an ``error`` is a failed survey without running. ``progress(1)`` and
+    ``on_outcome(outcome)`` are called as each survey finishes (so a caller that is
+    interrupted knows which did). An interruption stops every worker process
+    (``usblcal._parallel``) and is raised."""
     entries = list(entries)
     out: dict[int, SurveyOutcome] = {}          # entry index -> its outcome
     todo = []
     for k, e in enumerate(entries):
         if e.error is not None:
             out[k] = SurveyOutcome.failed(e, e.error)
+            if on_outcome is not None:
+                on_outcome(out[k])
             if progress is not None:
                 progress(1)
         else:
             todo.append(k)
     done = run_tasks(run_one, [entries[k] for k in todo], workers=workers, scheduler=scheduler, progress=progress,
-                     on_error=_failed_run(entries, todo))
+                     on_error=_failed_run(entries, todo),
+                     on_result=None if on_outcome is None else lambda i, o: on_outcome(o))
     out.update(zip(todo, done, strict=True))
     return [out[k] for k in range(len(entries))]
 

@@ -23,7 +23,7 @@ from pathlib import Path
 from .._io import OutputError, check_output_target, sidecar_path
 from ._args import InputPath, OutputDir, OutputPath
 
-__all__ = ["declared_paths", "check_paths"]
+__all__ = ["declared_paths", "check_paths", "side_files"]
 
 
 def _label(action) -> str:
@@ -59,6 +59,13 @@ def declared_paths(parser, args) -> tuple[list[tuple[str, str]], list[tuple[str,
         inputs += list(extra_in)
         outputs += list(extra_out)
     return inputs, outputs
+
+
+def side_files(label: str, path: str) -> list[tuple[str, str]]:
+    """The files an output of ``label`` writes besides itself: a CSV table's run-stamp side file."""
+    if getattr(path, "table", False) and Path(path).suffix.lower() not in (".parquet", ".pq"):
+        return [(f"{label} (its run-stamp file)", str(sidecar_path(path)))]
+    return []
 
 
 def _stat(path: str):
@@ -105,9 +112,9 @@ def check_paths(parser, args) -> None:
         except OutputError as exc:
             raise OutputError(f"{label}: {exc}") from None
         files.append((label, p, str(target), _stat(str(target))))
-        if getattr(p, "table", False) and Path(p).suffix.lower() not in (".parquet", ".pq"):
-            side = sidecar_path(target)
-            files.append((f"{label} (its run-stamp file)", str(side), str(side), _stat(str(side))))
+        for side_label, side in side_files(label, p):       # (written beside the path given, as the writer does)
+            real = os.path.realpath(side)
+            files.append((side_label, real, real, _stat(real)))
     if len(to_stdout) > 1:
         raise UsageError(f"{' and '.join(to_stdout)} both go to standard output ('-'): give one of them a file name")
     for i, (l1, p1, t1, s1) in enumerate(files):

@@ -5,20 +5,31 @@ angles over time per vessel and system DIR/summary.png. A survey that fails is r
 with its error and the others go on. Runs on local processes (--workers, default: the
 number of CPUs) or on a Dask cluster (--scheduler ADDRESS), with the same results.
 
+Before anything runs, every output of every survey (its result, report, printed text,
+record, any other output its settings name, such as a PDF) is checked against every input
+of the batch (the manifest, the surveys, profiles, ping tables, ...) and every other
+output, through links and regardless of case; and it must lie under --out unless
+--allow-outside-out is given. ``--resume`` skips each survey whose record
+(DIR/NAME/batch-record.json) shows outputs that are whole and current: the same inputs'
+bytes, the same settings. SIGINT or SIGTERM stops every worker process, says what
+finished, and ends the command as killed by the signal (130, 143).
+
 Exit status: 0 when every survey gave a calibration; 1 when any survey failed; 3 when
 none failed but any result is not a calibration (its sanity errors are in the summary);
-2 when the batch itself cannot run (a manifest that cannot be used)."""
+2 when the batch itself cannot run (a manifest that cannot be used, outputs that collide)."""
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import os
+import sys
 import threading
 import time
 import traceback
 from contextlib import redirect_stderr, redirect_stdout
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from ..batch import (
@@ -34,11 +45,15 @@ from ._config import JobFile
 from ._output import write_table
 from ._progress import bar
 
-__all__ = ["register", "run", "paths", "run_survey", "SurveyJob", "SUMMARY", "FIGURE", "RESULT", "REPORT", "LOG"]
+__all__ = ["register", "run", "paths", "run_survey", "SurveyJob", "SUMMARY", "FIGURE", "RESULT", "REPORT", "LOG",
+           "RECORD"]
 
 #: The batch's outputs in --out: the summary table and figure; each survey's in --out/NAME/.
 SUMMARY, FIGURE = "summary.csv", "summary.png"
 RESULT, REPORT, LOG = "result.json", "report.html", "calibrate.txt"
+#: Each survey's record in --out/NAME/: its settings' and inputs' digests, its outputs' digests, its outcome.
+RECORD = "batch-record.json"
+_RECORD_KIND = "usblcal batch survey record"
 
 # One survey at a time in a process: a command's run (its outputs, what it prints) is the
 # process's; a Dask worker with several threads runs its surveys one after the other.
@@ -64,17 +79,27 @@ def register(sub):
     p.add_argument("--no-report", action="store_true",
                    help=f"do not write each survey's HTML report (the slow part: its figures); the result, the printed "
                         f"text ({LOG}) and the summary are written as always")
+    p.add_argument("--resume", action="store_true",
+                   help=f"skip each survey whose outputs are whole and current (its {RECORD}: the same inputs, the "
+                        f"same settings, its outputs' digests); run the others; the summary covers all")
+    p.add_argument("--allow-outside-out", action="store_true",
+                   help="let a survey's settings write outputs outside --out (e.g. a pdf elsewhere); without it such "
+                        "a batch is refused before anything runs")
     add_engine_args(p, workers_help="local processes (default: the number of CPUs; the results do not depend on it)")
     return p
 
 
 @dataclass(frozen=True)
 class SurveyJob:
-    """What :func:`run_survey` needs of a batch entry: the job (settings and metadata) and
-    whether to write the HTML report."""
+    """What :func:`run_survey` needs of a batch entry: the job (settings and metadata),
+    whether to write the HTML report, the input files its record digests, the outputs its
+    settings name besides the batch's own, and the digest of its resolved settings."""
 
     job: JobFile
     report: bool = True
+    inputs: tuple[str, ...] = ()
+    outputs: tuple[str, ...] = ()
+    settings: str = ""
 
 
 def paths(args):
@@ -84,37 +109,129 @@ def paths(args):
                 ("--out (its summary figure)", as_output(str(out / FIGURE), output_file))]
 
 
-def _same_file(a, b) -> bool:
-    try:
-        return os.path.samefile(a, b)
-    except OSError:
-        return os.path.realpath(a) == os.path.realpath(b)
+def _argv(entry) -> list[str]:
+    """The ``usblcal calibrate`` command line of an entry (its outputs in its folder)."""
+    out = Path(entry.out_dir)
+    report = ["--report", str(out / REPORT)] if entry.payload.report else []
+    return ["calibrate", "--json", str(out / RESULT), *report]
 
 
-def _inputs_of(entry) -> list[Path]:
-    """The manifest (or job file) and the survey table of an entry, as files."""
-    if entry.payload is None:
-        return []
-    jf = entry.payload.job if isinstance(entry.payload, SurveyJob) else entry.payload
-    base = jf.base if jf.base is not None else jf.path.parent
-    out = [jf.path]
-    if entry.survey and entry.survey != "-":
-        out.append(Path(entry.survey) if os.path.isabs(entry.survey) else base / entry.survey)
-    return out
-
-
-def _refuse_overwriting_inputs(entries, out: Path) -> None:
-    """No output of the batch (its summary, a survey's printed text) may be one of its inputs."""
+def _parsed(entry, parser):
+    """The entry's parsed options, or None when they cannot be parsed (the run then fails
+    with calibrate's own message, before it writes anything)."""
     from . import UsageError
-    ours = [out / SUMMARY, out / (SUMMARY + ".run.json"), out / FIGURE]
+    from ._config import ConfigError, parse_args
+    try:
+        with redirect_stderr(io.StringIO()), redirect_stdout(io.StringIO()):
+            args = parse_args(parser, _argv(entry), job=entry.payload.job)
+            prepare = getattr(args._cmd, "prepare", None)
+            if prepare is not None:
+                prepare(args)
+    except (SystemExit, ConfigError, UsageError, ValueError):
+        return None
+    return args
+
+
+def _settings_digest(entry) -> str:
+    """SHA-256 of what decides an entry's outputs besides its inputs' bytes: its settings as
+    written, its metadata, the folder its relative paths are taken from, the report switch
+    and the usblcal version."""
+    from .. import __version__
+    jf = entry.payload.job
+    base = jf.base if jf.base is not None else jf.path.parent
+    text = json.dumps({"settings": jf.settings, "job": jf.job, "base": str(Path(base).absolute()),
+                       "report": entry.payload.report, "name": entry.name, "usblcal": __version__},
+                      sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _key(path) -> str:
+    """How two paths are compared: resolved through links, regardless of case (a survey
+    'X' and a survey 'x' are one folder on a case-insensitive file system)."""
+    return os.path.realpath(path).casefold()
+
+
+def _inode(path):
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return st.st_dev, st.st_ino
+
+
+def _plan(entries, parser, out: Path, manifest, *, allow_outside: bool) -> None:
+    """Check every output of the batch against every input and every other output, and
+    that it lies under ``out`` (module docstring); raise UsageError naming every collision
+    (the entries and the path). Fills each runnable entry's payload with its inputs,
+    outputs and settings digest."""
+    from . import UsageError
+    from ._preflight import declared_paths, side_files
+    # (who, label, path) of every output and input
+    outputs: list[tuple[str, str, str]] = [("the batch", "--out (its summary table)", str(out / SUMMARY)),
+                                           ("the batch", "--out (its summary table's run-stamp file)",
+                                            str(out / (SUMMARY + ".run.json"))),
+                                           ("the batch", "--out (its summary figure)", str(out / FIGURE))]
+    inputs: list[tuple[str, str, str]] = [("the batch", "MANIFEST", str(manifest))]
     for e in entries:
-        for f in _inputs_of(e):
-            if not f.exists():
-                continue
-            for o in ours + [Path(e.out_dir) / LOG]:
-                if o.exists() and _same_file(o, f):
-                    raise UsageError(f"refusing to write {o}: it is the input {f} of {e.label}; input files are "
-                                     f"only read, give --out another folder")
+        if e.payload is None:
+            continue
+        own_out = [(e.label, LOG, str(Path(e.out_dir) / LOG)), (e.label, RECORD, str(Path(e.out_dir) / RECORD))]
+        args = _parsed(e, parser)
+        ins: list[str] = []
+        extra: list[str] = []
+        if args is not None:
+            declared_in, declared_out = declared_paths(args._parser, args)
+            for label, pth in declared_in:
+                if getattr(pth, "is_stdin", False) or str(pth) == "-":
+                    continue
+                inputs.append((e.label, label, str(pth)))
+                if label != "--config":        # the manifest: its entry's part is in the settings' digest
+                    ins.append(os.path.abspath(pth))
+            for label, pth in declared_out:
+                if getattr(pth, "is_stdout", False):
+                    continue
+                for lab, q in [(label, str(pth))] + side_files(label, pth):
+                    own_out.append((e.label, lab, q))
+                    if Path(q).name not in (RESULT, REPORT) or Path(q).parent != Path(e.out_dir):
+                        extra.append(os.path.abspath(q))
+        outputs += own_out
+        e.payload = replace(e.payload, inputs=tuple(dict.fromkeys(ins)), outputs=tuple(dict.fromkeys(extra)),
+                            settings=_settings_digest(e))
+    problems: list[str] = []
+    root = _key(out)
+    in_keys: dict[str, tuple[str, str, str]] = {}
+    in_nodes: dict[tuple, tuple[str, str, str]] = {}
+    for who, label, pth in inputs:
+        in_keys.setdefault(_key(pth), (who, label, pth))
+        node = _inode(pth)
+        if node is not None:
+            in_nodes.setdefault(node, (who, label, pth))
+    out_keys: dict[str, tuple[str, str, str]] = {}
+    for who, label, pth in outputs:
+        k = _key(pth)
+        if k != root and not k.startswith(root.rstrip(os.sep) + os.sep) and not allow_outside:
+            problems.append(f"{who}: {label} {pth} is outside --out {out} (give it a path under --out, or pass "
+                            f"--allow-outside-out)")
+        hit = in_keys.get(k) or in_nodes.get(_inode(pth) or ("", ""))
+        if hit is not None:
+            problems.append(f"refusing to write {label} {pth} of {who}: it is the input {hit[1]} {hit[2]} of "
+                            f"{hit[0]}; input files are only read")
+        other = out_keys.get(k)
+        if other is not None:
+            problems.append(f"{other[0]} ({other[1]}) and {who} ({label}) both write {pth}: give each its own path")
+        out_keys.setdefault(k, (who, label, pth))
+    for who, _label, pth in outputs:     # a folder on the way to an output that is some file of the batch
+        for parent in Path(os.path.realpath(pth)).parents:
+            k = str(parent).casefold()
+            clash = out_keys.get(k) or in_keys.get(k)
+            if clash is not None:
+                problems.append(f"{who} writes {pth} inside {clash[2]}, which is the file {clash[1]} of {clash[0]}: "
+                                f"rename the survey")
+                break
+    if problems:
+        shown = list(dict.fromkeys(problems))
+        more = f" (and {len(shown) - 5} more)" if len(shown) > 5 else ""
+        raise UsageError("the batch's outputs collide, nothing was run: " + "; ".join(shown[:5]) + more)
 
 
 def _error_line(text: str) -> str | None:
@@ -128,17 +245,82 @@ def _error_line(text: str) -> str | None:
 
 def run_survey(entry) -> SurveyOutcome:
     """Calibrate one survey of a batch (``usblcal calibrate`` with the entry's settings, its
-    outputs in the entry's folder); never raises for the survey's own faults."""
+    outputs in the entry's folder), then write its record; never raises for the survey's
+    own faults."""
     with _LOCK:
-        return _run_survey(entry)
+        inputs = _digests(entry.payload.inputs)
+        outcome, finished = _run_survey(entry)
+        if finished:
+            _write_record(entry, outcome, inputs)
+        return outcome
 
 
-def _run_survey(entry) -> SurveyOutcome:
-    from .._io import write_text_atomic
+def _sha256(path) -> str | None:
+    """SHA-256 of a file's bytes (None: it cannot be read)."""
+    h = hashlib.sha256()
+    try:
+        with open(path, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    except OSError:
+        return None
+    return h.hexdigest()
+
+
+def _digests(paths) -> dict[str, str | None]:
+    return {str(q): _sha256(q) for q in paths}
+
+
+def _outputs_of(entry) -> list[str]:
+    out = Path(entry.out_dir)
+    return [str(out / RESULT), str(out / REPORT), str(out / LOG), *entry.payload.outputs]
+
+
+def _write_record(entry, outcome: SurveyOutcome, inputs: dict) -> None:
+    """The survey's record, written last (its own run: whole or not at all). Without it a
+    rerun with --resume runs the survey again."""
+    from .._io import run_scope, write_json_atomic
+    outputs = {q: d for q, d in _digests(_outputs_of(entry)).items() if d is not None}
+    try:
+        with run_scope():
+            write_json_atomic(Path(entry.out_dir) / RECORD, {
+                "record": _RECORD_KIND, "settings_sha256": entry.payload.settings, "inputs": inputs,
+                "outputs": outputs, "outcome": {k: v for k, v in outcome.to_dict().items() if k != "seconds"}})
+    except OSError:
+        pass        # no record: the survey is run again on --resume
+
+
+def finished_outcome(entry) -> SurveyOutcome | None:
+    """The outcome an earlier run of the batch recorded for ``entry`` when its outputs are
+    whole and current (its record's settings digest is the entry's, every input has the
+    recorded bytes, every recorded output too); else None."""
+    if entry.payload is None or not entry.payload.settings:
+        return None
+    try:
+        with open(Path(entry.out_dir) / RECORD, encoding="utf-8") as fh:
+            rec = json.load(fh)
+        if not isinstance(rec, dict) or rec.get("record") != _RECORD_KIND \
+                or rec.get("settings_sha256") != entry.payload.settings:
+            return None
+        if rec.get("inputs") != _digests(entry.payload.inputs) or None in rec["inputs"].values():
+            return None
+        outputs = rec.get("outputs")
+        if not isinstance(outputs, dict) or not outputs or _digests(outputs) != outputs:
+            return None
+        fields = dict(rec["outcome"])
+        fields.update(index=entry.index, name=entry.name, label=entry.label)
+        return SurveyOutcome(**fields)
+    except (OSError, ValueError, TypeError, KeyError, AttributeError):
+        return None
+
+
+def _run_survey(entry) -> tuple[SurveyOutcome, bool]:
+    """(the outcome, whether calibrate ran to an exit status: its outputs are its answer)."""
+    from .._io import run_scope, write_text_atomic
     from . import _run_command
     out = Path(entry.out_dir)
     result, report, log = out / RESULT, out / REPORT, out / LOG
-    argv = ["calibrate", "--json", str(result)] + (["--report", str(report)] if entry.payload.report else [])
+    argv = _argv(entry)
     buf = io.StringIO()
     t0 = time.perf_counter()
     code: int | None = None
@@ -154,13 +336,14 @@ def _run_survey(entry) -> SurveyOutcome:
     dt = time.perf_counter() - t0
     text = buf.getvalue()
     try:
-        write_text_atomic(log, f"# usblcal batch: {entry.label} ({entry.name}): exit status "
-                               f"{code if code is not None else 'none (the run raised)'}\n{text}")
+        with run_scope():              # its own run: written now, also within a batch on one process
+            write_text_atomic(log, f"# usblcal batch: {entry.label} ({entry.name}): exit status "
+                                   f"{code if code is not None else 'none (the run raised)'}\n{text}")
     except OSError as exc:
-        return SurveyOutcome.failed(entry, f"{entry.label}: cannot write {log}: {exc}", seconds=dt)
+        return SurveyOutcome.failed(entry, f"{entry.label}: cannot write {log}: {exc}", seconds=dt), False
     if crash is not None:
         return SurveyOutcome.failed(entry, f"{entry.label}: usblcal failed: {crash} (traceback in {log})",
-                                    exit_status=1, log=str(log), seconds=dt)
+                                    exit_status=1, log=str(log), seconds=dt), False
     assert code is not None       # main returned or exited: it did not raise
     from ..verify.sanity import NOT_A_CALIBRATION_EXIT
     if code in (0, NOT_A_CALIBRATION_EXIT):
@@ -169,14 +352,14 @@ def _run_survey(entry) -> SurveyOutcome:
                 res = json.load(fh)
         except (OSError, ValueError) as exc:
             return SurveyOutcome.failed(entry, f"{entry.label}: calibrate ended with {code} but {result} cannot be "
-                                               f"read: {exc}", exit_status=1, log=str(log), seconds=dt)
+                                               f"read: {exc}", exit_status=1, log=str(log), seconds=dt), False
         return SurveyOutcome.from_result(entry, res, exit_status=code, result_path=str(result),
                                          report_path=str(report) if entry.payload.report else "", log=str(log),
-                                         seconds=dt)
+                                         seconds=dt), True
     msg = _error_line(text) or f"calibrate ended with exit status {code}"
     if entry.label not in msg:
         msg = f"{entry.label}: {msg}"
-    return SurveyOutcome.failed(entry, msg, exit_status=code, log=str(log), seconds=dt)
+    return SurveyOutcome.failed(entry, msg, exit_status=code, log=str(log), seconds=dt), True
 
 
 def _fmt(v, f: str = "{:.4f}") -> str:
@@ -194,27 +377,57 @@ def _print_summary(outcomes) -> None:
               f"{note}")
 
 
+def _say_interrupted(entries, done: dict, exc) -> None:
+    """What an interrupted batch leaves (on standard error): the surveys whose outputs are
+    whole and current, the others, and how to go on."""
+    fin = [e for e in entries if e.index in done or finished_outcome(e) is not None]
+    left = [e for e in entries if e.error is None and e not in fin]
+    names = ", ".join(e.name for e in fin[:20]) + (" ..." if len(fin) > 20 else "")
+    rest = ", ".join(e.name for e in left[:20]) + (" ..." if len(left) > 20 else "")
+    print(f"usblcal batch: interrupted by {exc.name}: every worker process stopped; {len(fin)} of {len(entries)} "
+          f"survey(s) finished, their outputs whole" + (f" ({names})" if fin else "") + f"; {len(left)} not finished"
+          + (f" ({rest}; what they wrote is whole, and they run again)" if left else "")
+          + "; no summary written. Run the same command with --resume to run only the unfinished surveys.",
+          file=sys.stderr, flush=True)
+
+
 def run(args) -> int:
     from ._manifest import read_manifest
+    from ._signals import Interrupted, interruptible
     entries = read_manifest(args.manifest, _parser())
     out = Path(args.out).absolute()      # the workers (maybe on other machines) write there
     for e in entries:
         e.out_dir = str(out / e.name)
         if e.payload is not None:
             e.payload = SurveyJob(e.payload, report=not args.no_report)
-    _refuse_overwriting_inputs(entries, out)
+    _plan(entries, _parser(), out, args.manifest, allow_outside=args.allow_outside_out)
+    done: dict[int, SurveyOutcome] = {}
+    if args.resume:
+        for e in entries:
+            o = finished_outcome(e)
+            if o is not None:
+                done[e.index] = o
+    todo = [e for e in entries if e.index not in done]
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     where = f"the Dask cluster at {args.scheduler}" if args.scheduler else f"{workers} process(es)"
-    print(f"usblcal batch: {args.manifest}: {len(entries)} survey(s) on {where}")
+    print(f"usblcal batch: {args.manifest}: {len(entries)} survey(s) on {where}"
+          + (f"; --resume: {len(done)} finished before (whole and current), {len(todo)} to run" if args.resume else ""))
     t0 = time.perf_counter()
-    with bar(args, len(entries), "batch", "survey") as b:
-        outcomes = run_batch(entries, run_survey, workers=workers, scheduler=args.scheduler, progress=b.update)
+    try:
+        with interruptible(), bar(args, len(todo), "batch", "survey") as b:
+            ran = run_batch(todo, run_survey, workers=workers, scheduler=args.scheduler, progress=b.update,
+                            on_outcome=lambda o: done.__setitem__(o.index, o))
+    except Interrupted as exc:
+        _say_interrupted(entries, done, exc)
+        raise
+    done.update((o.index, o) for o in ran)
+    outcomes = [done[e.index] for e in entries]
     dt = time.perf_counter() - t0
     print()
     _print_summary(outcomes)
     n = {s: sum(o.status == s for o in outcomes) for s in ("calibration", "not a calibration", "failed")}
     print(f"\n{n['calibration']} calibration(s), {n['not a calibration']} not a calibration, {n['failed']} failed, "
-          f"in {dt:.1f} s ({len(entries) / dt if dt > 0 else float('inf'):.2f} surveys/s)")
+          f"in {dt:.1f} s ({len(todo) / dt if dt > 0 else float('inf'):.2f} surveys/s)")
     write_table(summary_table(outcomes, relative_to=out), out / SUMMARY)
     write_summary_figure(outcomes, out / FIGURE)
     print(f"wrote {out / SUMMARY}, {out / FIGURE}")

@@ -2,11 +2,18 @@
 Z, both) with the joint least squares: bias, SD, RMSE of each angle against the
 Cramer-Rao bound, and the coverage of the reported 1-sigma (docs/monte-carlo.md).
 ``usblcal study --systematic [NAME[=SIZE] ...]``: each systematic error in turn on the
-planned pattern, the bias of each method without and with the matching unknown solved."""
+planned pattern, the bias of each method without and with the matching unknown solved.
+
+SIGINT or SIGTERM stops every worker process (``usblcal._parallel``), says which scenarios
+finished and how many trials of the running one, writes nothing (--markdown and --json
+are written whole at the end, or not at all) and ends the command as killed by the signal."""
 
 from __future__ import annotations
 
+import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import replace
 
 from .. import _check
@@ -65,8 +72,10 @@ def _run_systematic(args, run_id) -> int:
                     else ln for ln in sc.lines]
     cfg = SystematicConfig(scenario=sc, errors=errors, **({"seed": args.seed} if args.seed is not None else {}))
     t0 = time.perf_counter()
-    with bar(args, args.trials * len(cfg.errors), "study --systematic", "trial") as b:
-        res = run_systematic(cfg, args.trials, workers=args.workers, scheduler=args.scheduler, progress=b.update)
+    with _stopped_says("study --systematic", args.trials * len(cfg.errors), []) as count, \
+            bar(args, args.trials * len(cfg.errors), "study --systematic", "trial") as b:
+        res = run_systematic(cfg, args.trials, workers=args.workers, scheduler=args.scheduler,
+                             progress=_counting(b.update, count))
     dt = time.perf_counter() - t0
     where = " + ".join(patterns) + f" at {-sc.transponder_n[2]:g} m" + (
         f", lines {args.line_extent[0]:+g} to {args.line_extent[1]:+g} m" if args.line_extent else "")
@@ -105,13 +114,17 @@ def run(args) -> int:
     if "all" in names:
         names = list(VARIATIONS)
     md, js = [], {}
+    finished: list[str] = []
     for name in names:
         for cfg in VARIATIONS[name]:
             if args.seed is not None:
                 cfg = replace(cfg, seed=args.seed)
             t0 = time.perf_counter()
-            with bar(args, args.trials, f"study: {cfg.name}", "trial") as b:
-                res = run_study(cfg, args.trials, workers=args.workers, scheduler=args.scheduler, progress=b.update)
+            with _stopped_says(f"scenario {cfg.name}", args.trials, finished) as count, \
+                    bar(args, args.trials, f"study: {cfg.name}", "trial") as b:
+                res = run_study(cfg, args.trials, workers=args.workers, scheduler=args.scheduler,
+                                progress=_counting(b.update, count))
+            finished.append(cfg.name)
             rows = summarize(res)
             dt = time.perf_counter() - t0
             title = f"{cfg.name} ({args.trials} trials, seed {cfg.seed}, {dt:.1f} s on {_engine(args)})"
@@ -132,6 +145,31 @@ def run(args) -> int:
         write_json(args.json, _finite(js), stamp=False)     # keys are scenarios: each has its run_id
         print(f"wrote {shown(args.json)}")
     return 0
+
+
+def _counting(update, count: list[int]):
+    """A progress callback that also counts the trials done in ``count[0]``."""
+    def progress(n: int) -> None:
+        count[0] += n
+        update(n)
+    return progress
+
+
+@contextmanager
+def _stopped_says(what: str, total: int, finished: list[str]) -> Iterator[list[int]]:
+    """Run the trials interruptibly (``cli._signals``): on SIGINT or SIGTERM the workers are
+    stopped and standard error says what finished; yields the trials' counter."""
+    from ._signals import Interrupted, interruptible
+    count = [0]
+    try:
+        with interruptible():
+            yield count
+    except Interrupted as exc:
+        done = f"scenario(s) finished: {', '.join(finished)}; " if finished else ""
+        print(f"usblcal study: interrupted by {exc.name}: every worker process stopped; {done}{what}: {count[0]} of "
+              f"{total} trial(s) done; nothing written (the tables are written whole at the end)",
+              file=sys.stderr, flush=True)
+        raise
 
 
 def _engine(args) -> str:
