@@ -12,13 +12,20 @@ megabyte of text. Every message that echoes such text passes it through :func:`p
 'xxxxxxxxxx... (90 more characters)'
 >>> shown_list(["a", "b", "c"], max_items=2)
 "['a', 'b', ... (1 more)]"
+
+A text cell of a CSV table usblcal writes may hold text from the user's files (an error
+message, a name); :func:`formula_safe` keeps a spreadsheet from running it as a formula.
+
+>>> formula_safe("=SUM(A1:A9)"), formula_safe("-1.5"), formula_safe("-x")
+("'=SUM(A1:A9)", '-1.5', "'-x")
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterable
 
-__all__ = ["MAX_ECHO_CHARS", "printable", "quoted", "shown_list"]
+__all__ = ["MAX_ECHO_CHARS", "printable", "quoted", "shown_list", "formula_safe", "FORMULA_LEADS"]
 
 #: Default bound on the characters of one echoed value.
 MAX_ECHO_CHARS = 80
@@ -85,3 +92,17 @@ def shown_list(values: Iterable[object], max_items: int = 10, max_chars: int | N
     if len(vals) > max_items:
         shown.append(f"... ({len(vals) - max_items} more)")
     return "[" + ", ".join(shown) + "]"
+
+
+#: What a cell may not start with, or a spreadsheet takes it as a formula (OWASP's rule for CSV injection).
+FORMULA_LEADS = ("=", "+", "-", "@", "\t", "\r")
+_NUMBER = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
+
+
+def formula_safe(text: str) -> str:
+    """``text`` with a single quote in front when it starts with one of FORMULA_LEADS
+    (``=``, ``+``, ``-``, ``@``, tab, carriage return), so a spreadsheet shows it as text
+    instead of running it; a plain decimal number (``-1.5``, ``+2e3``) is left as it is."""
+    if text.startswith(FORMULA_LEADS) and not _NUMBER.fullmatch(text):
+        return "'" + text
+    return text

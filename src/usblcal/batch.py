@@ -209,10 +209,25 @@ def _relative(path: str, base) -> str:
     return os.path.relpath(p, b) if os.path.commonpath([p, b]) == b else path
 
 
+#: Longest error text in the summary table (the whole text is in the survey's log).
+MAX_ERROR_CHARS = 400
+
+
+def _cell(column: str, value: str) -> str:
+    """A text cell of the summary as written: control characters escaped (an error at most
+    MAX_ERROR_CHARS long), and never a formula (``usblcal._text.formula_safe``)."""
+    from ._text import formula_safe, printable
+    return formula_safe(printable(value, MAX_ERROR_CHARS if column == "error" else None))
+
+
 def summary_table(outcomes: Sequence[SurveyOutcome], relative_to: str | os.PathLike | None = None):
     """One row per survey (a polars DataFrame of :data:`SUMMARY_COLUMNS`; index 1-based);
     ``relative_to``: the folder the summary is in, to which the output paths are written
-    relative (so the folder can be moved whole)."""
+    relative (so the folder can be moved whole). Every text cell holds text from the
+    surveys' files escaped: control characters as ``\\x1b``, ``\\n``, ..., a leading
+    ``= + - @`` (or tab, carriage return) behind a single quote unless the cell is a plain
+    number, so a spreadsheet never runs a cell as a formula; an error is cut at
+    :data:`MAX_ERROR_CHARS` characters."""
     import polars as pl
     floats = {c for c in SUMMARY_COLUMNS if c.endswith(("_deg", "_m"))}
     ints = {"index", "exit_status", "n_fixes", "n_lines", "warnings"}
@@ -223,7 +238,8 @@ def summary_table(outcomes: Sequence[SurveyOutcome], relative_to: str | os.PathL
         d["index"] = o.index + 1
         for k in ("result", "report", "log"):
             d[k] = _relative(d[k], relative_to)
-        rows.append({c: d[c] if d[c] is not None or c in floats | ints else "" for c in SUMMARY_COLUMNS})
+        row = {c: d[c] if d[c] is not None or c in floats | ints else "" for c in SUMMARY_COLUMNS}
+        rows.append({c: _cell(c, v) if isinstance(v, str) else v for c, v in row.items()})
     return pl.DataFrame(rows, schema=schema, orient="row") if rows else pl.DataFrame(schema=schema)
 
 
@@ -238,14 +254,16 @@ def batch_exit_status(outcomes: Sequence[SurveyOutcome]) -> int:
 
 
 def _when(o: SurveyOutcome):
-    """The survey's date as a datetime (None when it has none or it is not ISO)."""
+    """The survey's date as a naive UTC datetime (a date at its midnight; None when it has
+    none or it is not ISO: the command line refuses such a date, docs/job-file.md)."""
     import datetime as dt
     if not o.date:
         return None
     try:
-        return dt.datetime.fromisoformat(o.date)
+        t = dt.datetime.fromisoformat(o.date)
     except ValueError:
         return None
+    return t.astimezone(dt.UTC).replace(tzinfo=None) if t.tzinfo is not None else t
 
 
 def write_summary_figure(outcomes: Sequence[SurveyOutcome], path: str | os.PathLike) -> str:

@@ -29,7 +29,7 @@ from ..report.job import JOB_FIELDS, MAX_FIELD_CHARS, SYSTEM_FIELDS, JobInfo
 from ._args import InputPath, OutputDir, OutputPath
 
 __all__ = ["ConfigError", "JobFile", "JOB_FIELDS", "SYSTEM_FIELDS", "MAX_FIELD_CHARS", "NOT_SETTINGS", "load_job_file",
-           "job_metadata", "setting_keys", "parse_args"]
+           "job_metadata", "setting_keys", "parse_args", "is_date_key", "is_time_key", "check_iso"]
 
 #: Options that are not settings of a job (help, version, the job file, how much is printed).
 NOT_SETTINGS = ("help", "version", "config", "verbose", "quiet")
@@ -72,13 +72,50 @@ def _unknown(where: str, key: str, known) -> ConfigError:
                        + f"; known: {', '.join(known)}")
 
 
+def is_date_key(key: str) -> bool:
+    """A ``[job]`` field that holds a date (``date``, ``*_date``: ISO date or date and time)."""
+    return key == "date" or key.endswith("_date")
+
+
+def is_time_key(key: str) -> bool:
+    """A ``[job]`` field that holds a time (``*_time``: ISO date and time, date, or time of day)."""
+    return key == "time" or key.endswith("_time")
+
+
+def check_iso(where: str, key: str, value) -> None:
+    """Refuse a date or time field (:func:`is_date_key`, :func:`is_time_key`) that is not ISO
+    8601 (``2021-04-20``, ``2021-04-20T10:30:00Z``; a time field also ``10:30``): ConfigError
+    naming ``where`` and the key. A TOML date, date-time or time is ISO already."""
+    date_key, time_key = is_date_key(key), is_time_key(key)
+    if not (date_key or time_key) or isinstance(value, (_dt.date, _dt.datetime)) \
+            or (time_key and isinstance(value, _dt.time)):
+        return
+    text = value.strip() if isinstance(value, str) else None
+    parsers = [_dt.date.fromisoformat, _dt.datetime.fromisoformat] + ([_dt.time.fromisoformat] if time_key else [])
+    for parse in parsers:
+        try:
+            if text:
+                parse(text)
+                return
+        except ValueError:
+            pass
+    from .._text import printable
+    want = "an ISO date (YYYY-MM-DD) or date and time (YYYY-MM-DDTHH:MM:SS)" + (", or a time (HH:MM:SS)"
+                                                                                if time_key else "")
+    raise ConfigError(f"{where} {key}: {printable(value)!s} is not {want}")
+
+
 def job_metadata(raw, path) -> dict:
     """The ``[job]`` table checked by :meth:`usblcal.report.job.JobInfo.from_dict`: the text
-    fields of JOB_FIELDS (a TOML date is written as ISO text), ``systems`` a list of tables
-    of SYSTEM_FIELDS (``role`` required; a serial may be a whole number), ``extra`` a table
-    of any other text fields; as a dict of the fields given."""
+    fields of JOB_FIELDS (a TOML date is written as ISO text; a date or time field,
+    :func:`check_iso`, must be ISO 8601), ``systems`` a list of tables of SYSTEM_FIELDS
+    (``role`` required; a serial may be a whole number), ``extra`` a table of any other
+    text fields; as a dict of the fields given."""
     if not isinstance(raw, dict):
         raise ConfigError(f"{_where(path)}: 'job' must be a table ([job])")
+    for k, v in raw.items():
+        if isinstance(k, str) and k in JOB_FIELDS:
+            check_iso(_where(path, "job"), k, v)
     try:
         return JobInfo.from_dict(raw, where=_where(path, "job")).to_dict()
     except ValueError as exc:

@@ -18,7 +18,8 @@ messages). It is one of:
   its file name.
 
 Relative paths are the manifest's folder's (a job file's own folder, in a folder of job
-files). A column or key that is no setting is refused for the whole manifest before
+files). A column or key that is no setting, a CSV table with a header and no rows, and two
+surveys whose names differ only in case are refused for the whole manifest before
 anything runs; a survey whose entry cannot be used (a bad value, a job file that does not
 load) is a failed survey, reported with its error, and the others run.
 """
@@ -88,6 +89,9 @@ def _read_csv(path: Path, known: dict) -> list[BatchEntry]:
         raise ConfigError(f"{path}: empty: a header row of settings (survey, transponder_depth, lever_arm, ...) and "
                           f"one row per survey are needed")
     head_line, head = rows[0]
+    if len(rows) == 1:
+        raise ConfigError(f"{path} line {head_line} (header): a header and no survey rows: nothing to run; add one row "
+                          f"per survey")
     cols = [c.strip() for c in head]
     meta = [c for c in cols if c.replace("-", "_") in META_COLUMNS]
     _check_keys(f"{path} line {head_line} (header)", [c for c in cols if c not in meta and c], known)
@@ -234,8 +238,12 @@ def read_manifest(path, parser) -> list[BatchEntry]:
         raise ConfigError(f"{p}: a manifest is a CSV table (.csv), a TOML file (.toml) or a folder of job files")
     by_name: dict[str, BatchEntry] = {}
     for j in jobs:
-        if j.name in by_name:
-            raise ConfigError(f"{j.label} and {by_name[j.name].label} have the same name {j.name!r}: one would "
-                              f"overwrite the other's results; give each survey its own name")
-        by_name[j.name] = j
+        key = j.name.casefold()         # 'X' and 'x' are one folder on a case-insensitive file system
+        if key in by_name:
+            other = by_name[key]
+            same = "the same name" if other.name == j.name else "names that differ only in case"
+            raise ConfigError(f"{j.label} and {other.label} have {same} {j.name!r}" +
+                              (f" and {other.name!r}" if other.name != j.name else "") +
+                              ": one would overwrite the other's results; give each survey its own name")
+        by_name[key] = j
     return jobs
