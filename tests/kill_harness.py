@@ -164,3 +164,25 @@ def main(spec_path: str) -> None:
 
 if __name__ == "__main__":
     main(sys.argv[1])
+
+
+def session_processes(sid: int) -> list[tuple[int, str]]:
+    """(pid, command line) of every live process of session ``sid`` (read from /proc;
+    zombies, which are only waiting to be reaped, are left out)."""
+    out = []
+    for name in os.listdir("/proc"):
+        if not name.isdigit():
+            continue
+        pid = int(name)
+        try:
+            if os.getsid(pid) != sid:
+                continue
+            with open(f"/proc/{pid}/stat") as fh:
+                state = fh.read().rsplit(")", 1)[1].split()[0]
+            if state == "Z":
+                continue
+            with open(f"/proc/{pid}/cmdline", "rb") as fh:
+                out.append((pid, fh.read().replace(b"\0", b" ").decode(errors="replace").strip()))
+        except (OSError, IndexError):
+            continue
+    return out

@@ -132,6 +132,32 @@ def _parsed(entry, parser):
     return args
 
 
+def _raw_paths(entry, parser) -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
+    """(inputs, outputs) of an entry whose options cannot be parsed, read from its settings
+    as written (the options typed as files to read or write), so that its paths are checked
+    all the same: a PDF refused here for want of a browser is a PDF on another machine."""
+    from ._config import setting_keys
+    from ._manifest import COMMAND
+    keys = setting_keys(parser._subparsers._group_actions[0].choices[COMMAND])
+    jf = entry.payload.job
+    base = Path(jf.base if jf.base is not None else jf.path.parent)
+    ins: list[tuple[str, str]] = [("--config", str(jf.path))]
+    outs: list[tuple[str, str]] = []
+    for k, v in jf.settings.get(COMMAND, {}).items():
+        a = keys.get(str(k).replace("-", "_"))
+        kind = getattr(getattr(a, "type", None), "__name__", "")
+        for x in v if isinstance(v, list) else [v]:
+            if not isinstance(x, str) or not x.strip() or x == "-":
+                continue
+            pth = x if os.path.isabs(x) else str(base / x)
+            label = max(a.option_strings, key=len) if a is not None and a.option_strings else str(k)
+            if kind in ("output", "pdf_output"):
+                outs.append((label, pth))
+            elif kind.startswith("input"):
+                ins.append((label, pth))
+    return ins, outs
+
+
 def _settings_digest(entry) -> str:
     """SHA-256 of what decides an entry's outputs besides its inputs' bytes: its settings as
     written, its metadata, the folder its relative paths are taken from, the report switch
@@ -175,25 +201,26 @@ def _plan(entries, parser, out: Path, manifest, *, allow_outside: bool) -> None:
     for e in entries:
         if e.payload is None:
             continue
-        own_out = [(e.label, LOG, str(Path(e.out_dir) / LOG)), (e.label, RECORD, str(Path(e.out_dir) / RECORD))]
+        own_out = [(e.label, "--json", str(Path(e.out_dir) / RESULT))] \
+            + ([(e.label, "--report", str(Path(e.out_dir) / REPORT))] if e.payload.report else []) \
+            + [(e.label, LOG, str(Path(e.out_dir) / LOG)), (e.label, RECORD, str(Path(e.out_dir) / RECORD))]
         args = _parsed(e, parser)
         ins: list[str] = []
         extra: list[str] = []
-        if args is not None:
-            declared_in, declared_out = declared_paths(args._parser, args)
-            for label, pth in declared_in:
-                if getattr(pth, "is_stdin", False) or str(pth) == "-":
-                    continue
-                inputs.append((e.label, label, str(pth)))
-                if label != "--config":        # the manifest: its entry's part is in the settings' digest
-                    ins.append(os.path.abspath(pth))
-            for label, pth in declared_out:
-                if getattr(pth, "is_stdout", False):
-                    continue
-                for lab, q in [(label, str(pth))] + side_files(label, pth):
-                    own_out.append((e.label, lab, q))
-                    if Path(q).name not in (RESULT, REPORT) or Path(q).parent != Path(e.out_dir):
-                        extra.append(os.path.abspath(q))
+        declared_in, declared_out = declared_paths(args._parser, args) if args is not None else _raw_paths(e, parser)
+        for label, pth in declared_in:
+            if getattr(pth, "is_stdin", False) or str(pth) == "-":
+                continue
+            inputs.append((e.label, label, str(pth)))
+            if label != "--config":        # the manifest: its entry's part is in the settings' digest
+                ins.append(os.path.abspath(pth))
+        for label, pth in declared_out:
+            if getattr(pth, "is_stdout", False):
+                continue
+            for lab, q in [(label, str(pth))] + side_files(label, pth):
+                own_out.append((e.label, lab, q))
+                if Path(q).name not in (RESULT, REPORT) or Path(q).parent != Path(e.out_dir):
+                    extra.append(os.path.abspath(q))
         outputs += own_out
         e.payload = replace(e.payload, inputs=tuple(dict.fromkeys(ins)), outputs=tuple(dict.fromkeys(extra)),
                             settings=_settings_digest(e))
@@ -207,6 +234,7 @@ def _plan(entries, parser, out: Path, manifest, *, allow_outside: bool) -> None:
         if node is not None:
             in_nodes.setdefault(node, (who, label, pth))
     out_keys: dict[str, tuple[str, str, str]] = {}
+    outputs = list({(who, label, _key(pth)): (who, label, pth) for who, label, pth in outputs}.values())
     for who, label, pth in outputs:
         k = _key(pth)
         if k != root and not k.startswith(root.rstrip(os.sep) + os.sep) and not allow_outside:
