@@ -329,3 +329,30 @@ def test_an_interrupted_study_stops_every_process(tmp_path):
 def _after(seconds: float):
     t0 = time.monotonic()
     return lambda: time.monotonic() - t0 > seconds
+
+
+def test_a_hard_link_to_an_input_is_refused(surveys, tmp_path, capsys):
+    src = tmp_path / "mine.csv"
+    src.write_bytes((surveys / "s0.csv").read_bytes())
+    out = tmp_path / "o"
+    (out / "b").mkdir(parents=True)
+    os.link(src, out / "b" / "calibrate.txt")            # where survey b's printed text goes
+    m = tmp_path / "m.csv"
+    m.write_text(_rows(("a", src, T, LEVER), ("b", surveys / "s1.csv", T, LEVER)))
+    _refused(capsys, ["batch", str(m), "--out", str(out)], "m.csv line 3", "calibrate.txt", "it is the input",
+             "mine.csv", "m.csv line 2")
+    assert src.read_bytes() == (surveys / "s0.csv").read_bytes()
+
+
+def test_out_inside_a_folder_of_job_files_is_no_collision(surveys, tmp_path, capsys):
+    d = tmp_path / "jobs"
+    d.mkdir()
+    (d / "a.toml").write_text(f'[calibrate]\nsurvey = "{surveys / "s0.csv"}"\ntransponder_depth = [{T}]\n'
+                              f'lever_arm = [3.5, -2.0, -7.0]\n')
+    assert main(["batch", str(d), "--out", str(d / "out"), "--workers", "1", "--no-report"]) == 0
+    assert pl.read_csv(d / "out" / "summary.csv")["status"].to_list() == ["calibration"]
+    capsys.readouterr()
+    (d / "b.toml").write_text(f'[calibrate]\nsurvey = "{surveys / "s1.csv"}"\ntransponder_depth = [{T}]\n'
+                              f'lever_arm = [3.5, -2.0, -7.0]\npdf = "a.toml"\n')
+    _refused(capsys, ["batch", str(d), "--out", str(d / "out2"), "--allow-outside-out"], "b.toml", "a.toml",
+             "it is the input")

@@ -197,7 +197,8 @@ def _plan(entries, parser, out: Path, manifest, *, allow_outside: bool) -> None:
                                            ("the batch", "--out (its summary table's run-stamp file)",
                                             str(out / (SUMMARY + ".run.json"))),
                                            ("the batch", "--out (its summary figure)", str(out / FIGURE))]
-    inputs: list[tuple[str, str, str]] = [("the batch", "MANIFEST", str(manifest))]
+    # (a folder of job files is no file to overwrite: each job file is its entry's --config)
+    inputs: list[tuple[str, str, str]] = [] if Path(manifest).is_dir() else [("the batch", "MANIFEST", str(manifest))]
     for e in entries:
         if e.payload is None:
             continue
@@ -408,7 +409,10 @@ def _print_summary(outcomes) -> None:
 def _say_interrupted(entries, done: dict, exc) -> None:
     """What an interrupted batch leaves (on standard error): the surveys whose outputs are
     whole and current, the others, and how to go on."""
-    fin = [e for e in entries if e.index in done or finished_outcome(e) is not None]
+    def finished(e) -> bool:           # what --resume would skip (only the unknown ones are hashed)
+        known = e.index in done and (Path(e.out_dir) / RECORD).is_file()
+        return e.error is None and (known or finished_outcome(e) is not None)
+    fin = [e for e in entries if finished(e)]
     left = [e for e in entries if e.error is None and e not in fin]
     names = ", ".join(e.name for e in fin[:20]) + (" ..." if len(fin) > 20 else "")
     rest = ", ".join(e.name for e in left[:20]) + (" ..." if len(left) > 20 else "")
