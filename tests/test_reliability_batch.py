@@ -226,10 +226,11 @@ def _env():
             "PYTHONPATH": os.pathsep.join([str(HERE.parent / "src"), os.environ.get("PYTHONPATH", "")])}
 
 
-def _interrupt(argv, cwd, sig, ready, timeout=120.0):
-    """Start ``python -m usblcal ARGV`` in its own session, send ``sig`` to it once
-    ``ready()`` (bounded), wait for it; (exit status, stdout, stderr, processes of its
-    session left a moment after it ended)."""
+def _interrupt(argv, cwd, sig, ready, timeout=120.0, group=False):
+    """Start ``python -m usblcal ARGV`` in its own session, send ``sig`` to it (``group``:
+    to its whole process group, as a terminal's Ctrl-C does) once ``ready()`` (bounded),
+    wait for it; (exit status, stdout, stderr, processes of its session left a moment
+    after it ended)."""
     p = subprocess.Popen([sys.executable, "-m", "usblcal", *argv], cwd=cwd, env=_env(), start_new_session=True,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -237,7 +238,10 @@ def _interrupt(argv, cwd, sig, ready, timeout=120.0):
         while not ready() and p.poll() is None and time.monotonic() - t0 < timeout:
             time.sleep(0.05)
         assert p.poll() is None, "the run ended before the signal: " + p.stderr.read()[-2000:]
-        p.send_signal(sig)
+        if group:
+            os.killpg(p.pid, sig)
+        else:
+            p.send_signal(sig)
         out, err = p.communicate(timeout=60)
     finally:
         if p.poll() is None:
@@ -268,11 +272,12 @@ def manifest(surveys):
     return m
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
-def test_an_interrupted_batch_stops_every_process_and_resume_finishes_it(manifest, tmp_path, sig):
+@pytest.mark.parametrize("sig,group", [(signal.SIGTERM, False), (signal.SIGINT, False), (signal.SIGINT, True)])
+def test_an_interrupted_batch_stops_every_process_and_resume_finishes_it(manifest, tmp_path, sig, group):
     out = tmp_path / "o"
     argv = ["batch", str(manifest), "--out", str(out), "--workers", "2", "--no-report"]
-    rc, _, err, left = _interrupt(argv, tmp_path, sig, lambda: bool(list(out.glob("*/batch-record.json"))))
+    rc, _, err, left = _interrupt(argv, tmp_path, sig, lambda: bool(list(out.glob("*/batch-record.json"))),
+                                  group=group)
     assert rc == -sig, (rc, err)
     assert left == [], left
     assert "Traceback" not in err
@@ -356,3 +361,18 @@ def test_out_inside_a_folder_of_job_files_is_no_collision(surveys, tmp_path, cap
                               f'lever_arm = [3.5, -2.0, -7.0]\npdf = "a.toml"\n')
     _refused(capsys, ["batch", str(d), "--out", str(d / "out2"), "--allow-outside-out"], "b.toml", "a.toml",
              "it is the input")
+
+
+def test_the_figure_refuses_a_date_it_cannot_place(tmp_path):
+    from usblcal.batch import BatchEntry, SurveyOutcome, write_summary_figure
+    res = {"alpha_deg": 1.0, "beta_deg": 2.0, "gamma_deg": 3.0, "sanity": {"verdict": "calibration"}}
+    good = SurveyOutcome.from_result(BatchEntry(0, "a", "m.csv line 2", meta={"date": "2021-03-01"}), res,
+                                     exit_status=0)
+    aware = SurveyOutcome.from_result(BatchEntry(1, "b", "m.csv line 3", meta={"date": "2021-04-01T10:00:00+02:00"}),
+                                      res, exit_status=0)
+    write_summary_figure([good, aware], tmp_path / "ok.png")          # a date and a zoned date-time, one axis
+    bad = SurveyOutcome.from_result(BatchEntry(2, "c", "m.csv line 4", meta={"date": "yesterday"}), res,
+                                    exit_status=0)
+    with pytest.raises(ValueError, match=r"m.csv line 4: date 'yesterday' is not an ISO date"):
+        write_summary_figure([good, bad], tmp_path / "bad.png")
+    assert not (tmp_path / "bad.png").exists()

@@ -270,11 +270,17 @@ def write_summary_figure(outcomes: Sequence[SurveyOutcome], path: str | os.PathL
     """The angles (alpha, beta, gamma with their 1-sigma) of every survey that gave a result,
     over its date (the manifest's order when a survey has no date), one line per vessel and
     system; a result that is not a calibration is drawn hollow. PNG, written whole or not
-    at all and stamped with the run id. Returns the path."""
+    at all and stamped with the run id. Returns the path. A date that is not ISO raises
+    ValueError naming the survey (it would reorder the figure without a word)."""
     from matplotlib.figure import Figure
 
     from ._io import atomic_path, png_metadata
     have = [o for o in outcomes if o.alpha_deg is not None]
+    not_iso = [o for o in have if o.date and _when(o) is None]
+    if not_iso:
+        from ._text import quoted
+        raise ValueError("; ".join(f"{o.label or o.name}: date {quoted(o.date)} is not an ISO date (YYYY-MM-DD)"
+                                   for o in not_iso[:5]) + ": the figure cannot place it in time")
     dated = bool(have) and all(_when(o) is not None for o in have)
     groups: dict[str, list[SurveyOutcome]] = {}
     for o in have:

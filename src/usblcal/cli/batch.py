@@ -275,8 +275,10 @@ def _error_line(text: str) -> str | None:
 def run_survey(entry) -> SurveyOutcome:
     """Calibrate one survey of a batch (``usblcal calibrate`` with the entry's settings, its
     outputs in the entry's folder), then write its record; never raises for the survey's
-    own faults."""
-    with _LOCK:
+    own faults. SIGTERM in a worker process removes the temporaries of whatever it is
+    writing (``cli._signals``), the survey's text and record as well as calibrate's."""
+    from ._signals import cleanup_on_signals
+    with _LOCK, cleanup_on_signals():
         inputs = _digests(entry.payload.inputs)
         outcome, finished = _run_survey(entry)
         if finished:
