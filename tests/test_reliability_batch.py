@@ -376,3 +376,11 @@ def test_the_figure_refuses_a_date_it_cannot_place(tmp_path):
     with pytest.raises(ValueError, match=r"m.csv line 4: date 'yesterday' is not an ISO date"):
         write_summary_figure([good, bad], tmp_path / "bad.png")
     assert not (tmp_path / "bad.png").exists()
+
+
+def test_meta_dates_on_the_command_line_are_iso_too(capsys):
+    with pytest.raises(SystemExit) as ei:          # argparse refuses it, as any bad option value
+        main(["calibrate", "s.csv", "--transponder-depth", T, "--lever-arm", LEVER, "--meta", "date=yesterday"])
+    assert ei.value.code == 2
+    err = capsys.readouterr().err
+    assert "argument --meta: date: yesterday is not an ISO date" in err and "Traceback" not in err

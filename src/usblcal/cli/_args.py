@@ -291,11 +291,15 @@ def thresholds_of(args, cls, *, prefix: str, stored: dict | None = None):
 
 
 def _meta_item(text: str) -> tuple[str, str]:
+    """--meta KEY=VALUE: a date or time field is ISO 8601 as in a job file (``cli._config.check_iso``)."""
     from ..report.job import parse_meta
+    from ._config import ConfigError, check_iso
     try:
-        return parse_meta(text)
-    except ValueError as exc:
+        key, value = parse_meta(text)
+        check_iso("", key, value)
+    except (ValueError, ConfigError) as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+    return key, value
 
 
 def add_meta_arg(p) -> None:

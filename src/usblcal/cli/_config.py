@@ -102,7 +102,7 @@ def check_iso(where: str, key: str, value) -> None:
     from .._text import printable
     want = "an ISO date (YYYY-MM-DD) or date and time (YYYY-MM-DDTHH:MM:SS)" + (", or a time (HH:MM:SS)"
                                                                                 if time_key else "")
-    raise ConfigError(f"{where} {key}: {printable(value)!s} is not {want}")
+    raise ConfigError(f"{where + ' ' if where else ''}{key}: {printable(value)!s} is not {want}")
 
 
 def job_metadata(raw, path) -> dict:
