@@ -384,3 +384,17 @@ def test_meta_dates_on_the_command_line_are_iso_too(capsys):
     assert ei.value.code == 2
     err = capsys.readouterr().err
     assert "argument --meta: date: yesterday is not an ISO date" in err and "Traceback" not in err
+
+
+def test_resume_runs_a_failed_survey_again(surveys, tmp_path, capsys):
+    m = tmp_path / "m.csv"
+    m.write_text(_rows(("a", "later.csv", T, LEVER)))
+    argv = ["batch", str(m), "--out", str(tmp_path / "o"), "--workers", "1", "--no-report", "--resume"]
+    assert main(argv) == 1
+    assert not (tmp_path / "o" / "a" / "batch-record.json").exists()
+    (tmp_path / "later.csv").write_bytes((surveys / "s0.csv").read_bytes())     # what it lacked, mended
+    capsys.readouterr()
+    assert main(argv) == 0
+    assert "--resume: 0 finished before (whole and current), 1 to run" in capsys.readouterr().out
+    assert main(argv) == 0
+    assert "--resume: 1 finished before (whole and current), 0 to run" in capsys.readouterr().out

@@ -346,7 +346,8 @@ def finished_outcome(entry) -> SurveyOutcome | None:
 
 
 def _run_survey(entry) -> tuple[SurveyOutcome, bool]:
-    """(the outcome, whether calibrate ran to an exit status: its outputs are its answer)."""
+    """(the outcome, whether it gave a result: a calibration or not, recorded for --resume; a
+    failure is not recorded, it runs again: what it lacked may have been mended since)."""
     from .._io import run_scope, write_text_atomic
     from . import _run_command
     out = Path(entry.out_dir)
@@ -390,7 +391,7 @@ def _run_survey(entry) -> tuple[SurveyOutcome, bool]:
     msg = _error_line(text) or f"calibrate ended with exit status {code}"
     if entry.label not in msg:
         msg = f"{entry.label}: {msg}"
-    return SurveyOutcome.failed(entry, msg, exit_status=code, log=str(log), seconds=dt), True
+    return SurveyOutcome.failed(entry, msg, exit_status=code, log=str(log), seconds=dt), False
 
 
 def _fmt(v, f: str = "{:.4f}") -> str:
