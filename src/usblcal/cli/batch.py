@@ -260,7 +260,7 @@ def _plan(entries, parser, out: Path, manifest, *, allow_outside: bool) -> None:
     if problems:
         shown = list(dict.fromkeys(problems))
         more = f" (and {len(shown) - 5} more)" if len(shown) > 5 else ""
-        raise UsageError("the batch's outputs collide, nothing was run: " + "; ".join(shown[:5]) + more)
+        raise UsageError("the batch would write where it must not, nothing was run: " + "; ".join(shown[:5]) + more)
 
 
 def _error_line(text: str) -> str | None:
