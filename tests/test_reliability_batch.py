@@ -272,10 +272,11 @@ def manifest(surveys):
     return m
 
 
-@pytest.mark.parametrize("sig,group", [(signal.SIGTERM, False), (signal.SIGINT, False), (signal.SIGINT, True)])
-def test_an_interrupted_batch_stops_every_process_and_resume_finishes_it(manifest, tmp_path, sig, group):
+@pytest.mark.parametrize("sig,group,workers", [(signal.SIGTERM, False, 2), (signal.SIGINT, False, 2),
+                                               (signal.SIGINT, True, 2), (signal.SIGINT, False, 1)])
+def test_an_interrupted_batch_stops_every_process_and_resume_finishes_it(manifest, tmp_path, sig, group, workers):
     out = tmp_path / "o"
-    argv = ["batch", str(manifest), "--out", str(out), "--workers", "2", "--no-report"]
+    argv = ["batch", str(manifest), "--out", str(out), "--workers", str(workers), "--no-report"]
     rc, _, err, left = _interrupt(argv, tmp_path, sig, lambda: bool(list(out.glob("*/batch-record.json"))),
                                   group=group)
     assert rc == -sig, (rc, err)
