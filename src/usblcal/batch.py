@@ -167,23 +167,29 @@ def _failed_run(entries: Sequence[BatchEntry], todo: Sequence[int]):
 
 
 def run_batch(entries: Sequence[BatchEntry], run_one: Callable[[BatchEntry], SurveyOutcome], *, workers: int = 1,
-              scheduler: str | None = None, progress: Progress | None = None) -> list[SurveyOutcome]:
+              scheduler: str | None = None, progress: Progress | None = None,
+              on_outcome: Callable[[SurveyOutcome], None] | None = None) -> list[SurveyOutcome]:
     """Every entry's outcome, in the entries' order: ``run_one(entry)`` on ``workers`` local
     processes or on the Dask cluster of ``scheduler`` (``usblcal._parallel.run_tasks``);
-    an entry with an ``error`` is a failed survey without running. ``progress(1)`` is
-    called as each survey finishes."""
+    an entry with an ``error`` is a failed survey without running. ``progress(1)`` and
+    ``on_outcome(outcome)`` are called as each survey finishes (so a caller that is
+    interrupted knows which did). An interruption stops every worker process
+    (``usblcal._parallel``) and is raised."""
     entries = list(entries)
     out: dict[int, SurveyOutcome] = {}          # entry index -> its outcome
     todo = []
     for k, e in enumerate(entries):
         if e.error is not None:
             out[k] = SurveyOutcome.failed(e, e.error)
+            if on_outcome is not None:
+                on_outcome(out[k])
             if progress is not None:
                 progress(1)
         else:
             todo.append(k)
     done = run_tasks(run_one, [entries[k] for k in todo], workers=workers, scheduler=scheduler, progress=progress,
-                     on_error=_failed_run(entries, todo))
+                     on_error=_failed_run(entries, todo),
+                     on_result=None if on_outcome is None else lambda i, o: on_outcome(o))
     out.update(zip(todo, done, strict=True))
     return [out[k] for k in range(len(entries))]
 
@@ -203,10 +209,25 @@ def _relative(path: str, base) -> str:
     return os.path.relpath(p, b) if os.path.commonpath([p, b]) == b else path
 
 
+#: Longest error text in the summary table (the whole text is in the survey's log).
+MAX_ERROR_CHARS = 400
+
+
+def _cell(column: str, value: str) -> str:
+    """A text cell of the summary as written: control characters escaped (an error at most
+    MAX_ERROR_CHARS long), and never a formula (``usblcal._text.formula_safe``)."""
+    from ._text import formula_safe, printable
+    return formula_safe(printable(value, MAX_ERROR_CHARS if column == "error" else None))
+
+
 def summary_table(outcomes: Sequence[SurveyOutcome], relative_to: str | os.PathLike | None = None):
     """One row per survey (a polars DataFrame of :data:`SUMMARY_COLUMNS`; index 1-based);
     ``relative_to``: the folder the summary is in, to which the output paths are written
-    relative (so the folder can be moved whole)."""
+    relative (so the folder can be moved whole). Every text cell holds text from the
+    surveys' files escaped: control characters as ``\\x1b``, ``\\n``, ..., a leading
+    ``= + - @`` (or tab, carriage return) behind a single quote unless the cell is a plain
+    number, so a spreadsheet never runs a cell as a formula; an error is cut at
+    :data:`MAX_ERROR_CHARS` characters."""
     import polars as pl
     floats = {c for c in SUMMARY_COLUMNS if c.endswith(("_deg", "_m"))}
     ints = {"index", "exit_status", "n_fixes", "n_lines", "warnings"}
@@ -217,7 +238,8 @@ def summary_table(outcomes: Sequence[SurveyOutcome], relative_to: str | os.PathL
         d["index"] = o.index + 1
         for k in ("result", "report", "log"):
             d[k] = _relative(d[k], relative_to)
-        rows.append({c: d[c] if d[c] is not None or c in floats | ints else "" for c in SUMMARY_COLUMNS})
+        row = {c: d[c] if d[c] is not None or c in floats | ints else "" for c in SUMMARY_COLUMNS}
+        rows.append({c: _cell(c, v) if isinstance(v, str) else v for c, v in row.items()})
     return pl.DataFrame(rows, schema=schema, orient="row") if rows else pl.DataFrame(schema=schema)
 
 
@@ -232,25 +254,33 @@ def batch_exit_status(outcomes: Sequence[SurveyOutcome]) -> int:
 
 
 def _when(o: SurveyOutcome):
-    """The survey's date as a datetime (None when it has none or it is not ISO)."""
+    """The survey's date as a naive UTC datetime (a date at its midnight; None when it has
+    none or it is not ISO: the command line refuses such a date, docs/job-file.md)."""
     import datetime as dt
     if not o.date:
         return None
     try:
-        return dt.datetime.fromisoformat(o.date)
+        t = dt.datetime.fromisoformat(o.date)
     except ValueError:
         return None
+    return t.astimezone(dt.UTC).replace(tzinfo=None) if t.tzinfo is not None else t
 
 
 def write_summary_figure(outcomes: Sequence[SurveyOutcome], path: str | os.PathLike) -> str:
     """The angles (alpha, beta, gamma with their 1-sigma) of every survey that gave a result,
     over its date (the manifest's order when a survey has no date), one line per vessel and
     system; a result that is not a calibration is drawn hollow. PNG, written whole or not
-    at all and stamped with the run id. Returns the path."""
+    at all and stamped with the run id. Returns the path. A date that is not ISO raises
+    ValueError naming the survey (it would reorder the figure without a word)."""
     from matplotlib.figure import Figure
 
     from ._io import atomic_path, png_metadata
     have = [o for o in outcomes if o.alpha_deg is not None]
+    not_iso = [o for o in have if o.date and _when(o) is None]
+    if not_iso:
+        from ._text import quoted
+        raise ValueError("; ".join(f"{o.label or o.name}: date {quoted(o.date)} is not an ISO date (YYYY-MM-DD)"
+                                   for o in not_iso[:5]) + ": the figure cannot place it in time")
     dated = bool(have) and all(_when(o) is not None for o in have)
     groups: dict[str, list[SurveyOutcome]] = {}
     for o in have:
