@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["ErrorPolicy", "LogError", "LogWarning", "IngestSummary", "REASONS", "FIRST_N", "MAX_CODES",
+__all__ = ["ErrorPolicy", "LogError", "LogWarning", "IngestSummary", "REASONS", "DECISIONS", "FIRST_N", "MAX_CODES",
            "reason_meaning", "printable"]
 
 #: How many example lines are kept per reason.
@@ -25,6 +25,13 @@ FIRST_N = 5
 #: counted apart; the codes after them are counted together under ``family:(other)``, so a
 #: log with many distinct codes cannot make the summary or the messages grow without bound.
 MAX_CODES = 16
+
+#: Decisions on records that are kept (counted apart from the rejections), with their meaning.
+DECISIONS = {
+    "clock_step": "a step of the clock (back, or forward by more than a minute) that the records after it "
+                  "confirm: kept",
+    "midnight_rollover": "a midnight passed by the time of day of a stream dated by --date (net, per file)",
+}
 
 #: Every reason a line or a fix can be rejected for, with its meaning.
 REASONS = {
@@ -39,7 +46,11 @@ REASONS = {
     "bad_timestamp": "the logger time stamp cannot be read",
     "no_time": "no time for this record (timeless telegram without a logger time stamp)",
     "no_date": "no date for a time of day (no ZDA/RMC/dated telegram and no logger date or --date)",
-    "time_backwards": "time earlier than a previous record of the same stream and file",
+    "time_backwards": "time earlier than the previous record of the stream, and the records after it continue "
+                      "from that one (a glitch)",
+    "time_jump": "time later than the records after it, or a jump forward they do not confirm (a glitch)",
+    "clock_overlap": "time at or after a clock step back that the records after it confirm (the stream "
+                     "keeps the new clock)",
     "duplicate_time": "same time as the previous record of the same stream",
     "invalid_status": "the device flags the record invalid (status V, quality 0, PHINF bit, ...)",
     "needs_option": "an unconfirmed layout or frame: set the named option to use these records",
@@ -129,6 +140,7 @@ class IngestSummary:
     refused_examples: dict[str, list[float]] = field(default_factory=dict)
     fixes_in: int = 0
     fixes_out: int = 0
+    decisions: dict[str, int] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
     warned: set = field(default_factory=set, repr=False)
 
@@ -140,6 +152,11 @@ class IngestSummary:
         """Count ``n`` records of ``telegram`` read."""
         if n:
             self.records[telegram] = self.records.get(telegram, 0) + int(n)
+
+    def add_decision(self, decision: str, n: int) -> None:
+        """Count ``n`` records kept by ``decision`` (a key of :data:`DECISIONS`)."""
+        if n:
+            self.decisions[decision] = self.decisions.get(decision, 0) + int(n)
 
     def reason_key(self, reason: str) -> str:
         """The key ``reason`` is counted under: a reason with a code (``family:code``) beyond
@@ -189,6 +206,8 @@ class IngestSummary:
             ex.extend(other.examples.get(k0, [])[: max(0, FIRST_N - len(ex))])
         for k, v in other.refused.items():
             self.refused[k] = self.refused.get(k, 0) + v
+        for k, v in other.decisions.items():
+            self.add_decision(k, v)
         self.notes += other.notes
 
     def format(self) -> str:
@@ -203,6 +222,9 @@ class IngestSummary:
                 ex = ", ".join(f"{printable(p.rsplit('/', 1)[-1])}:{n}"
                                for p, n, _ in sorted(self.examples.get(k, []), key=lambda e: (e[0], e[1])))
                 out.append(f"  {printable(k):<15} {v:>8}   {ex}")
+        if self.decisions:
+            out.append("time decisions (records kept):")
+            out += [f"  {k:<17} {v:>8}   {DECISIONS.get(k, '')}" for k, v in sorted(self.decisions.items())]
         if self.fixes_in:
             out.append(f"fixes: {self.fixes_in} read, {self.fixes_out} in the survey table")
         if self.refused:

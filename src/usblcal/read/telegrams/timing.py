@@ -1,6 +1,8 @@
 """Times of the records of one file: each stream's time source and latency, dates for times of
 day (ZDA/RMC/dated telegrams, the logger's date or ``--date``) with midnight rollover, and the
-order checks (``time_backwards``, ``duplicate_time``).
+order decisions (:func:`order_decisions`: a glitched stamp costs that record, told from a clock
+step by the records after it; ``time_backwards``, ``time_jump``, ``duplicate_time``,
+``clock_overlap``, and the kept ``clock_step``).
 
 Works on the :class:`records.Part` objects of a file, part by part (no concatenation: the
 peak memory stays about the records' size); half the streams are timed in a worker thread.
@@ -28,7 +30,9 @@ KEYED = ("usbl", "usbl_att", "angles")
 
 
 def _date_refs(parts: dict[str, list[Part]]) -> tuple[np.ndarray, np.ndarray]:
-    """(line numbers, epochs) of every record that carries both a time of day and a date."""
+    """(line numbers, epochs) of every record that carries both a time of day and a date, but
+    those out of line with the references around them (:func:`order_decisions`; the records
+    themselves are counted by their streams)."""
     lines, times = [], []
     for plist in parts.values():
         for p in plist:
@@ -40,7 +44,10 @@ def _date_refs(parts: dict[str, list[Part]]) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros(0, np.int64), np.zeros(0)
     ln, tt = np.concatenate(lines), np.concatenate(times)
     o = np.argsort(ln, kind="stable")
-    return ln[o], tt[o]
+    ln, tt = ln[o], tt[o]
+    code, _ = order_decisions(tt)            # a glitched reference (or a repeated one) dates nothing
+    ok = (code == KEEP) | (code == STEP)
+    return (ln, tt) if ok.all() else (ln[ok], tt[ok])
 
 
 def _last_at_or_before(ref_line: np.ndarray, lines: np.ndarray) -> np.ndarray:
@@ -63,12 +70,38 @@ def _last_at_or_before(ref_line: np.ndarray, lines: np.ndarray) -> np.ndarray:
 
 
 class _Clock:
-    """Per-stream state carried from one part of a file to the next."""
+    """Per-stream state carried from one part of a file to the next (``--date`` without
+    references: the time of day is unwrapped over the whole stream)."""
 
     def __init__(self) -> None:
-        self.run_max = -np.inf       # running maximum of the times so far
-        self.last_tod = np.nan       # for --date: the previous time of day
-        self.days = 0                # for --date: midnights passed
+        self.last_tod = np.nan       # the previous finite time of day
+        self.days = 0                # midnights passed (net)
+        self.anchored = False        # the first part's day 0 set on a record in line
+
+
+def _unwrapped_days(tod: np.ndarray, clock: _Clock) -> np.ndarray:
+    """Midnights passed at each record (``--date`` without a date reference in the file): the
+    time of day unwrapped, each step from the previous finite time of day taken within 12 h
+    (forwards over midnight: +1 day; backwards over it: -1 day). A glitched time of day (one
+    ``235959.00`` among ``0837..``) so steps there and back and costs no date; day 0 (the
+    ``--date``) is that of the first record in line with the records after it
+    (:func:`order_decisions`), so a glitch at the first record cannot shift the others' date."""
+    days = np.zeros(tod.size)
+    fin = np.isfinite(tod)
+    tf = tod[fin]
+    if tf.size == 0:
+        return days
+    d = np.diff(np.r_[clock.last_tod, tf])
+    step = (d < -43200.0).astype(np.int64) - (d > 43200.0)
+    df = clock.days + np.cumsum(step)
+    if not clock.anchored:
+        code, _ = order_decisions(tf + 86400.0 * df)
+        kept = np.flatnonzero(code == KEEP)
+        df -= df[kept[0]] if kept.size else 0
+        clock.anchored = True
+    clock.days, clock.last_tod = int(df[-1]), float(tf[-1])
+    days[fin] = df
+    return days
 
 
 def _part_times(p: Part, t: Telegram, st: StreamSettings, refs: tuple[np.ndarray, np.ndarray],
@@ -111,10 +144,7 @@ def _part_times(p: Part, t: Telegram, st: StreamSettings, refs: tuple[np.ndarray
         cand += ref
         del shift, ref
         if not ref_line.size and base_date is not None:
-            prev = np.r_[clock.last_tod, tod[:-1]]
-            days = clock.days + np.cumsum(np.nan_to_num(tod - prev, nan=0.0) < -43200.0)
-            clock.days = int(days[-1]) if n else clock.days
-            clock.last_tod = tod[-1] if n else clock.last_tod
+            days = _unwrapped_days(tod, clock)
             cand = np.where(np.isfinite(cand), cand, base_date + tod + 86400.0 * days)
         utc = np.where(need, cand, utc) if dated else cand   # undated: cand is NaN where tod is
     if st.latency:
@@ -124,8 +154,9 @@ def _part_times(p: Part, t: Telegram, st: StreamSettings, refs: tuple[np.ndarray
 
 def resolve(parts: dict[str, list[Part]], settings: ReadSettings, path: str, summary: IngestSummary,
             policy: ErrorPolicy) -> dict[str, list[Part]]:
-    """Give every record a UTC epoch time, part by part; flag no_time / no_date / backwards /
-    duplicates. Keeps each part's arrays (no concatenation: the peak memory stays ~1x)."""
+    """Give every record a UTC epoch time, part by part; flag no_time / no_date and the order
+    decisions (over the whole stream's times: only they are concatenated, so the peak memory
+    stays ~1x the records)."""
     refs = _date_refs(parts)
     base_date = None if settings.date is None else check_date("date", settings.date)
     names = list(parts)
@@ -136,17 +167,21 @@ def resolve(parts: dict[str, list[Part]], settings: ReadSettings, path: str, sum
             plist = [Part.join(plist)]
         streams[name] = plist
 
-    def times(name: str) -> list[tuple]:
-        """(part, time, reason, missing, backwards, duplicate) of each part of one stream
-        (numpy only, so streams are timed in two threads; the counting below is in order)."""
+    def times(name: str) -> tuple[list[tuple], int, int]:
+        """((part, time, reason, missing, order code) of each part, clock steps, midnights) of
+        one stream (numpy only, so streams are timed in two threads; the counting below is in
+        order)."""
         t, st, clock = TELEGRAMS[name], settings.stream(name), _Clock()
-        res = []
-        for p in streams[name]:
+        plist = streams[name]
+        tt, rr, mm = [], [], []
+        for p in plist:
             time, reason = _part_times(p, t, st, refs, base_date, clock)
-            missing = ~np.isfinite(time)
-            back, dup = _order_checks(time, missing, p, t, clock)
-            res.append((p, time, reason, missing, back, dup))
-        return res
+            tt.append(time)
+            rr.append(reason)
+            mm.append(~np.isfinite(time))
+        codes = _order_checks(tt, mm, plist, t) if plist else []
+        steps = sum(int(np.count_nonzero(c == STEP)) for c in codes)
+        return list(zip(plist, tt, rr, mm, codes)), steps, clock.days
 
     # the largest streams first, spread over the worker and this thread
     order = sorted(names, key=lambda n: -sum(len(p) for p in streams[n]))
@@ -157,11 +192,15 @@ def resolve(parts: dict[str, list[Part]], settings: ReadSettings, path: str, sum
     out: dict[str, list[Part]] = {}
     for name in names:                       # counted, raised and warned in the streams' order
         done = []
-        for p, time, reason, missing, back, dup in timed.pop(name):
-            for r, m in ((reason, missing), ("time_backwards", back), ("duplicate_time", dup)):
+        res, steps, days = timed.pop(name)
+        summary.add_decision("clock_step", steps)
+        summary.add_decision("midnight_rollover", max(days, 0))
+        for p, time, reason, missing, code in res:
+            bad = [(reason, missing)] + [(r, code == c) for c, r in ORDER_REASONS.items()]
+            for r, m in bad:
                 if m.any():
                     apply_policy(policy, r, path, p.lineno[m], [""] * int(m.sum()), summary)
-            keep = ~(missing | back | dup)
+            keep = ~missing & ((code == KEEP) | (code == STEP))
             if not keep.all():
                 p = p.take(keep, consume=True)
                 time = time[keep]
@@ -172,48 +211,126 @@ def resolve(parts: dict[str, list[Part]], settings: ReadSettings, path: str, sum
     return out
 
 
-def _order_checks(time: np.ndarray, missing: np.ndarray, p: Part, t: Telegram,
-                  clock: _Clock) -> tuple[np.ndarray, np.ndarray]:
-    """(time_backwards, duplicate_time) masks: against the running maximum of the earlier
-    records of the stream (per transponder for USBL streams)."""
-    n = time.size
-    back = np.zeros(n, bool)
-    dup = np.zeros(n, bool)
-    gi = np.flatnonzero(~missing)          # records are in line order already
-    if gi.size == 0:
-        return back, dup
-    if t.kind in KEYED:
-        key = np.asarray(p.columns["tp"]).astype(str)
-        order = gi[np.argsort(key[gi], kind="stable")]
-        kk = key[order]
-        first = np.r_[True, kk[1:] != kk[:-1]]
-        tt = time[order]
-        prevmax = _segmented_cummax_shift(tt, first)
-        back[order] = ~first & (tt < prevmax)
-        dup[order] = ~first & (tt == prevmax)
-        return back, dup
-    tt = time[gi] if gi.size < n else time
-    if tt[0] > clock.run_max and (tt.size == 1 or bool(np.all(tt[1:] > tt[:-1]))):
-        clock.run_max = float(tt[-1])        # strictly increasing: nothing backwards or repeated
-        return back, dup
-    run = np.maximum.accumulate(tt)
-    prev = np.empty_like(run)
-    prev[0] = clock.run_max
-    prev[1:] = run[:-1]
-    clock.run_max = max(clock.run_max, float(run[-1]))
-    back[gi] = tt < prev
-    dup[gi] = tt == prev
-    return back, dup
+#: Following records looked at to decide on a record out of line with the one before it.
+LOOKAHEAD = 4
+#: A step forward of more than this (s), and of more than :data:`SPACING` times the interval
+#: before it, must be confirmed by the records after it.
+JUMP_S = 60.0
+SPACING = 10.0
+
+#: Decision codes of :func:`order_decisions`, and the reason each is counted under.
+KEEP, STEP, DUPLICATE, BACKWARDS, JUMP, OVERLAP = range(6)
+ORDER_REASONS = {DUPLICATE: "duplicate_time", BACKWARDS: "time_backwards", JUMP: "time_jump",
+                 OVERLAP: "clock_overlap"}
 
 
-def _segmented_cummax_shift(t: np.ndarray, first: np.ndarray) -> np.ndarray:
-    """Running maximum of the previous values within segments that start where ``first``."""
-    seg = np.cumsum(first) - 1
-    # offset each segment so a global running max does not leak across segments
-    span = (np.nanmax(t) - np.nanmin(t)) + 1.0 if t.size else 1.0
-    shifted = t + seg * span * 2.0
-    run = np.maximum.accumulate(shifted)
-    prev = np.empty_like(run)
-    prev[0] = -np.inf
-    prev[1:] = run[:-1]
-    return prev - seg * span * 2.0
+def order_decisions(t: np.ndarray, window: int = LOOKAHEAD, jump: float = JUMP_S) -> tuple[np.ndarray, np.ndarray]:
+    """Decide on each time of a stream (finite, in record order) by the records that follow it.
+
+    Returns (code, step): per record :data:`KEEP`, :data:`STEP` (kept: a clock step, counted
+    ``clock_step``) or a rejection (:data:`ORDER_REASONS`), and the indices of the steps. The
+    kept times are strictly increasing. With L the last kept time, x this one and F the next
+    ``window`` times (whatever is decided on them):
+
+    - no L (the first record): ``time_jump`` if more of F lie before x than after it, or if F's
+      first is more than ``jump`` and :data:`SPACING` times F's own spacing after x; else kept;
+    - x == L: ``duplicate_time``;
+    - x > L: b = #F after x, a = #F between L and x (the records after go back to L's side).
+      A jump (more than ``jump`` and :data:`SPACING` times the interval before L) is kept if
+      b > a (counted ``clock_step``), else ``time_jump`` (a forward glitch; an unconfirmed jump
+      at the last record). Any other x is kept if b >= a, else ``time_jump``;
+    - x < L: b = #F between x and L (they continue from x), a = #F after L. If b > a, a clock
+      step back: kept, counted ``clock_step``, and the kept records before it at or after x are
+      ``clock_overlap`` (the stream stays increasing); else ``time_backwards`` (a backward glitch).
+
+    A record in line (L < x <= L + jump, every time of F after x) is kept without a look; a
+    glitch so costs that record, whatever the records around it.
+    """
+    t = np.asarray(t, float)
+    n = t.size
+    code = np.zeros(n, np.int8)
+    if n == 0:
+        return code, np.zeros(0, np.int64)
+    nxt = np.full(n, np.inf)                 # the smallest of the next `window` times
+    for k in range(1, window + 1):
+        if k < n:
+            np.minimum(nxt[:-k], t[k:], out=nxt[:-k])
+    clean = np.zeros(n, bool)
+    d = t[1:] - t[:-1]
+    clean[1:] = (d > 0) & (d <= jump) & (nxt[1:] > t[1:])
+    dirty = np.flatnonzero(~clean)
+    back = np.arange(n) - 1                  # the kept record before each kept one
+    steps: list[int] = []
+    last = -1
+    i = 0
+    while i < n:
+        if clean[i] and last == i - 1:       # in line: jump to the next record needing a look
+            k = int(np.searchsorted(dirty, i))
+            if k == dirty.size:
+                last = n - 1
+                break
+            last = int(dirty[k]) - 1
+            i = last + 1
+            continue
+        x = t[i]
+        f = t[i + 1:i + 1 + window]
+        keep = STEP_ = False
+        if last < 0:
+            a, b = int(np.count_nonzero(f < x)), int(np.count_nonzero(f > x))
+            far = f.size >= 2 and f[0] - x > max(jump, SPACING * float(np.max(np.abs(np.diff(f)))))
+            keep = b >= a and not far
+            reason = JUMP
+        else:
+            L = t[last]
+            if x == L:
+                reason = DUPLICATE
+            elif x > L:
+                b = int(np.count_nonzero(f > x))
+                a = int(np.count_nonzero((f > L) & (f < x)))
+                before = back[last]
+                STEP_ = before >= 0 and x - L > max(jump, SPACING * (L - t[before]))
+                keep = b > a if STEP_ else b >= a
+                reason = JUMP
+            else:
+                b = int(np.count_nonzero((f > x) & (f < L)))
+                a = int(np.count_nonzero(f > L))
+                keep = STEP_ = b > a
+                reason = BACKWARDS
+                if keep:
+                    while last >= 0 and t[last] >= x:
+                        code[last] = OVERLAP
+                        last = int(back[last])
+        if keep:
+            back[i] = last
+            last = i
+            if STEP_:
+                code[i] = STEP
+                steps.append(i)
+        else:
+            code[i] = reason
+        i += 1
+    return code, np.asarray(steps, np.int64)
+
+
+def _order_checks(times: list[np.ndarray], missing: list[np.ndarray], plist: list[Part],
+                  t: Telegram) -> list[np.ndarray]:
+    """The order decision code of every record of a stream's parts (:func:`order_decisions`;
+    per transponder for USBL streams), over the whole stream of the file: a glitch near the
+    end of one part is decided by the records at the start of the next. Missing times: KEEP
+    (they are counted by their own reason)."""
+    sizes = [x.size for x in times]
+    time = np.concatenate(times) if len(times) > 1 else times[0]
+    miss = np.concatenate(missing) if len(missing) > 1 else missing[0]
+    code = np.zeros(time.size, np.int8)
+    gi = np.flatnonzero(~miss)               # records are in line order already
+    if gi.size:
+        if t.kind in KEYED:
+            key = np.concatenate([np.asarray(p.columns["tp"]).astype(str) for p in plist])
+            order = gi[np.argsort(key[gi], kind="stable")]
+            kk = key[order]
+            cuts = np.flatnonzero(np.r_[True, kk[1:] != kk[:-1], True])
+            for a, b in zip(cuts[:-1], cuts[1:]):
+                code[order[a:b]] = order_decisions(time[order[a:b]])[0]
+        else:
+            code[gi] = order_decisions(time[gi] if gi.size < time.size else time)[0]
+    return np.split(code, np.cumsum(sizes)[:-1]) if len(sizes) > 1 else [code]
