@@ -2,7 +2,9 @@
  *
  * configure(...) takes, once at import (engine_compiled), the tables of rules.py: the codes
  * Python gives the field operations (rules.SCANNER_OPS, by name), the limits of the hhmmss
- * and ddmm conversions, the bits of the per-line flags and how many fields have mask bits.
+ * and ddmm conversions, the bits of the per-line flags, how many fields have mask bits and
+ * the longest line read (rules.MAX_LINE: a longer line gets no prefix, stamp, checksum or
+ * telegram, code -1; Python counts it line_too_long from its starts and ends).
  *
  * scan(job) / start(job) read a chunk of whole lines (it ends in '\n') into arrays the caller
  * allocated (numpy, through the buffer protocol; no numpy headers are needed), with the GIL
@@ -77,6 +79,7 @@ typedef struct {
     double hms_h, hms_m, hms_s;  /* hhmmss: the largest hour and minute, the bound of the seconds */
     double ddmm_min;             /* ddmm: the bound of the minutes */
     uint8_t blank, layout_bad, has_ck, ck_ok; /* the per-line flags */
+    Py_ssize_t max_line;         /* a longer line is not read (no prefix, checksum or telegram) */
 } Config;
 
 /* set by configure() (with the GIL); each scan takes a copy when it is set up */
@@ -1081,6 +1084,16 @@ static void run_state(ScanState *S) {
             starts[i_] = st;
             ends[i_] = en;
             s = st;
+            if (en - st > S->cf.max_line) {
+                /* too long (line_too_long, counted by Python from its length): not read */
+                s0[i_] = st;
+                stamps[i_] = NAN;
+                aend[i_] = st;
+                flags[i_] = 0;
+                code[i_] = -1;
+                lines++;
+                continue;
+            }
             if (en == st) {
                 fl |= F_BLANK;
             } else if (k > 0) {
@@ -1266,11 +1279,11 @@ static PyObject *count_lines(PyObject *self, PyObject *args) {
     return PyLong_FromSsize_t(count);
 }
 
-/* configure(ops, hms_limits, ddmm_minutes, flags, mask_fields, choices_max, choice_bytes):
+/* configure(ops, hms_limits, ddmm_minutes, flags, mask_fields, choices_max, choice_bytes, max_line):
  * the tables of rules.py (scanner_config()); scans set up later use them. */
 static PyObject *configure(PyObject *self, PyObject *args, PyObject *kw) {
     static char *kwlist[] = {"ops", "hms_limits", "ddmm_minutes", "flags", "mask_fields", "choices_max",
-                             "choice_bytes", NULL};
+                             "choice_bytes", "max_line", NULL};
     static const char *const flag_names[4] = {"blank", "layout_bad", "has_checksum", "checksum_ok"};
     PyObject *ops, *flags, *fast;
     Config C;
@@ -1279,9 +1292,14 @@ static PyObject *configure(PyObject *self, PyObject *args, PyObject *kw) {
     uint8_t *flag_of[4];
     (void)self;
     memset(&C, 0, sizeof(C));
-    if (!PyArg_ParseTupleAndKeywords(args, kw, "O(ddd)dO!iii", kwlist, &ops, &C.hms_h, &C.hms_m, &C.hms_s,
-                                     &C.ddmm_min, &PyDict_Type, &flags, &mask_fields, &choices_max, &choice_bytes))
+    if (!PyArg_ParseTupleAndKeywords(args, kw, "O(ddd)dO!iiin", kwlist, &ops, &C.hms_h, &C.hms_m, &C.hms_s,
+                                     &C.ddmm_min, &PyDict_Type, &flags, &mask_fields, &choices_max, &choice_bytes,
+                                     &C.max_line))
         return NULL;
+    if (C.max_line < 1) {
+        PyErr_Format(PyExc_ValueError, "max_line must be at least 1, not %zd", C.max_line);
+        return NULL;
+    }
     if (mask_fields != MASK_BITS || choices_max < 0 || choices_max > MAX_CHOICES || choice_bytes < 0 ||
         choice_bytes > MAX_CHOICE_BYTES) {
         PyErr_Format(PyExc_ValueError,
@@ -1339,7 +1357,7 @@ static PyObject *configure(PyObject *self, PyObject *args, PyObject *kw) {
 
 static PyMethodDef methods[] = {
     {"configure", (PyCFunction)(void (*)(void))configure, METH_VARARGS | METH_KEYWORDS,
-     "configure(ops, hms_limits, ddmm_minutes, flags, mask_fields, choices_max, choice_bytes): the tables of "
+     "configure(ops, hms_limits, ddmm_minutes, flags, mask_fields, choices_max, choice_bytes, max_line): the tables of "
      "rules.py (rules.scanner_config()), for the scans set up after it"},
     {"scan", scan, METH_O,
      "scan(job) -> lines scanned. job: an object with the attributes buf, prefix_spaces, room, capacity, "

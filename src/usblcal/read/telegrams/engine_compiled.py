@@ -40,6 +40,7 @@ from .rules import (
     scanner_final,
     scanner_op,
     sentence_rejections,
+    too_long,
 )
 from .tables import TELEGRAMS, ReaderOptions, ScannedFields, gather_text, n_fields, parse_fields, parse_pattern
 
@@ -332,11 +333,12 @@ def scan_finish(s: _Scan | None) -> ScannedChunk | None:
     layout_bad = (flags & FLAG_LAYOUT_BAD) != 0
     logger = np.full(n, np.nan) if s.logger_times is None else s.logger_times
     stamp_bad = np.zeros(n, bool)
+    long = too_long(starts, b.ends[:n])
     if lay.prefix_spaces > 0:
         logger = b.stamps[:n] if s.spec.stamp_mode else fast_stamps(d, starts, s0 - 1, lay)
-        stamp_bad = finish_stamps(d, starts, s0, logger, ~layout_bad & ~blank, lay)
+        stamp_bad = finish_stamps(d, starts, s0, logger, ~layout_bad & ~blank & ~long, lay)
     return ScannedChunk(buf=s.spec.buf, n=n, starts=starts, ends=b.ends[:n], blank=blank, layout_bad=layout_bad,
-                        stamp_bad=stamp_bad, tel=b.code[:n], logger=logger, s0=s0, aend=b.aend[:n],
+                        stamp_bad=stamp_bad, tel=b.code[:n], logger=logger, too_long=long, s0=s0, aend=b.aend[:n],
                         counts=b.counts, base=b.base, line_of=b.line_of, ndata=b.ndata, known_flags=b.known_flags,
                         scanned=ScannedFields(d, b.values, b.packed, b.offset, b.length, b.empty_bits, b.bad_bits,
                                               b.range_bits),
@@ -358,7 +360,7 @@ def scanned_records(c: ScannedChunk | None, options: ReaderOptions, path: str, s
     if c is None:
         return
     linenos = count_chunk(c, summary)
-    bad, usable = framing_rejections(c.blank, c.layout_bad, c.stamp_bad, c.tel)
+    bad, usable = framing_rejections(c.blank, c.layout_bad, c.stamp_bad, c.tel, c.too_long)
     any_stamp_bad = bool(c.stamp_bad.any())       # else every line of a known telegram is usable
     names = list(TELEGRAMS)
     for code, (cnt, start) in enumerate(zip(c.counts.tolist(), c.base.tolist())):

@@ -23,7 +23,7 @@ from .errors import ErrorPolicy, IngestSummary, LogError
 from .framing import Chunk, finish_stamps, worker
 from .layouts import Layout, fast_stamps
 from .records import Sink, convert_rows, count_chunk, report_bad
-from .rules import framing_rejections, sentence_rejections
+from .rules import framing_rejections, sentence_rejections, too_long
 from .tables import TELEGRAMS, CastColumns, ReaderOptions, n_fields, parse_fields, parse_pattern
 
 __all__ = ["SplitChunk", "NumpyEngine", "split_chunk", "chunk_records"]
@@ -169,6 +169,7 @@ def split_chunk(buf, lay: Layout, path: str, logger_times: np.ndarray | None = N
     cr = (ends > starts) & (d[np.maximum(ends - 1, 0)] == 13)
     ends = ends - cr
     blank = ends == starts
+    long = too_long(starts, ends)          # line_too_long: not read (no prefix, stamp or telegram)
 
     # logger prefix: ends at the k-th space
     k = lay.prefix_spaces
@@ -176,7 +177,7 @@ def split_chunk(buf, lay: Layout, path: str, logger_times: np.ndarray | None = N
     layout_bad = np.zeros(n, bool)
     if k > 0:
         s0, layout_bad = _prefix_ends(d, starts, ends, k)
-        layout_bad &= ~blank
+        layout_bad &= ~blank & ~long
 
     # checksums: XOR of bytes s0+1 .. end-4 via a prefix scan
     L = ends - s0
@@ -251,17 +252,19 @@ def split_chunk(buf, lay: Layout, path: str, logger_times: np.ndarray | None = N
         for r in np.flatnonzero(trailing):
             n_data[r] = bytes(d[s0[r]:ends[r]]).rstrip(b",").count(b",")
     tel = _telegram_codes(df.get_column(addr))
+    if long.any():
+        tel = np.where(long, -1, tel)
     logger = np.full(n, np.nan) if logger_times is None else logger_times
     stamp_bad = np.zeros(n, bool)
     if k > 0:
         assert stamps_f is not None  # submitted when k > 0
         logger = stamps_f.result()
-        stamp_bad = finish_stamps(d, starts, s0, logger, ~layout_bad & ~blank, lay)
+        stamp_bad = finish_stamps(d, starts, s0, logger, ~layout_bad & ~blank & ~long, lay)
 
     cast = CastColumns.of(df, df.columns[1:], null[1:])
     return SplitChunk(buf=buf, n=n, starts=starts, ends=ends, blank=blank, layout_bad=layout_bad,
-                      stamp_bad=stamp_bad, tel=tel, logger=logger, has_ck=has_ck, ck_ok=ck_ok, n_data=n_data,
-                      frame=df, cast=cast, pk=pk)
+                      stamp_bad=stamp_bad, tel=tel, logger=logger, too_long=long, has_ck=has_ck, ck_ok=ck_ok,
+                      n_data=n_data, frame=df, cast=cast, pk=pk)
 
 
 def chunk_records(c: SplitChunk | None, options: ReaderOptions, path: str, sink: Sink, summary: IngestSummary,
@@ -270,7 +273,7 @@ def chunk_records(c: SplitChunk | None, options: ReaderOptions, path: str, sink:
     if c is None:
         return
     linenos = count_chunk(c, summary)
-    bad, usable = framing_rejections(c.blank, c.layout_bad, c.stamp_bad, c.tel)
+    bad, usable = framing_rejections(c.blank, c.layout_bad, c.stamp_bad, c.tel, c.too_long)
     known = usable & (c.tel >= 0)
     names = list(TELEGRAMS)
     for code in np.flatnonzero(np.bincount(c.tel[known], minlength=len(names))):

@@ -42,6 +42,7 @@ REASONS = {
     "bad_field": "a field is not a number / not one of the allowed letters",
     "missing_field": "a required field is empty",
     "out_of_range": "a field is outside its valid range",
+    "line_too_long": "the line is longer than the longest line read (rules.MAX_LINE bytes): not read",
     "layout": "the line does not match the logger layout (prefix missing or malformed)",
     "bad_timestamp": "the logger time stamp cannot be read",
     "no_time": "no time for this record (timeless telegram without a logger time stamp)",

@@ -19,6 +19,7 @@ import polars as pl
 
 from .errors import ErrorPolicy, IngestSummary, apply_policy
 from .layouts import Layout, parse_stamps
+from .rules import MAX_LINE, too_long
 from .tables import gather_text
 
 __all__ = ["CHUNK_BYTES", "MAX_AHEAD", "IN_FLIGHT", "Chunk", "read_chunks", "worker", "finish_stamps",
@@ -54,6 +55,11 @@ class Chunk:
     tel: np.ndarray
     logger: np.ndarray
     first_lineno: int = 1
+    too_long: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.too_long is None:
+            self.too_long = too_long(self.starts, self.ends)
 
     def linenos(self) -> np.ndarray:
         return self.first_lineno + np.arange(self.n)
@@ -84,17 +90,23 @@ def line_texts(buf, starts: np.ndarray, ends: np.ndarray, idx: np.ndarray, linen
 
 def regex_to_bare(buf: bytes, first_lineno: int, lay: Layout, path: str, summary: IngestSummary,
                   policy: ErrorPolicy) -> tuple[bytes, np.ndarray]:
-    """Apply a regex layout: returns (sentences joined by newlines, logger times). Lines that
-    do not match (``layout``) or whose stamp cannot be read (``bad_timestamp``) are counted
-    here and become blank lines, so line numbers stay aligned."""
+    """Apply a regex layout: returns (sentences joined by newlines, logger times). Lines too
+    long to read (``line_too_long``), that do not match (``layout``) or whose stamp cannot be
+    read (``bad_timestamp``) are counted here and become blank lines, so line numbers stay
+    aligned."""
     assert lay.regex is not None  # a regex layout
     lines = pl.Series("l", buf.decode("ascii", errors="replace").split("\n")[:-1])
+    long = (lines.str.strip_suffix("\r").str.len_chars() > MAX_LINE).to_numpy()
+    linenos = first_lineno + np.arange(len(lines))
+    if long.any():
+        ii = np.flatnonzero(long)
+        apply_policy(policy, "line_too_long", path, linenos[ii], [lines[int(i)][:240] for i in ii], summary)
+        lines = pl.select(pl.when(pl.lit(pl.Series(long))).then(pl.lit("")).otherwise(pl.lit(lines))).to_series()
     g = lines.str.extract_groups(lay.regex)
     sent = g.struct.field("sentence")
     logger = parse_stamps(g.struct.field("time"), lay) if "(?P<time>" in lay.regex else np.full(len(lines), np.nan)
     nonblank = (lines.str.strip_chars() != "").to_numpy()
     bad = sent.is_null().to_numpy() & nonblank
-    linenos = first_lineno + np.arange(len(lines))
     if bad.any():
         ii = np.flatnonzero(bad)
         apply_policy(policy, "layout", path, linenos[ii], [lines[int(i)] for i in ii], summary)
@@ -105,7 +117,7 @@ def regex_to_bare(buf: bytes, first_lineno: int, lay: Layout, path: str, summary
     # bad lines become blank lines (already counted), so line numbers stay aligned
     shown = pl.select(pl.when(pl.lit(pl.Series(bad | stamp_bad))).then(pl.lit("")).otherwise(sent.fill_null("")))
     text = "\n".join(shown.to_series().to_list()) + "\n"
-    summary.blank -= int((bad | stamp_bad).sum())  # counted as bad, not blank
+    summary.blank -= int((bad | stamp_bad | long).sum())  # counted as bad, not blank
     return text.encode("ascii", errors="replace"), logger
 
 
@@ -131,10 +143,15 @@ def read_chunks(path: Path, chunk_bytes: int, skip: int = 0):
     The file is read into a ring of reusable buffers (no copy per chunk, no fresh pages): a
     chunk (a memoryview) stays valid until :data:`IN_FLIGHT` more chunks have been yielded,
     which the reader's pipeline (``parse._read_one``) respects. A line longer than a chunk is
-    carried over whole."""
+    carried over to the next; of a line longer than :data:`rules.MAX_LINE` only the first
+    MAX_LINE + 1 bytes are kept (the rest is read past, up to its newline), so the engines
+    count it ``line_too_long``: the memory stays bounded by the chunk size and the time linear
+    in the file's size, whatever its lines."""
+    keep = MAX_LINE + 1                   # what is kept of a line too long to read
     ring: list[bytearray | None] = [None] * (IN_FLIGHT + 1)
     slot = 0
-    rest = b""
+    rest = b""                            # the start of the line the last read ended in
+    dropping = False                      # reading past the rest of a line too long
     size = min(chunk_bytes, 1 << 20)      # small first chunks: the pipeline fills sooner
     with open(path, "rb") as f:
         f.seek(skip)                      # a byte-order mark (check_text_log)
@@ -150,12 +167,19 @@ def read_chunks(path: Path, chunk_bytes: int, skip: int = 0):
             if not got:
                 break
             total = len(rest) + got
+            if dropping:                  # the new bytes up to the line's end are left out
+                nl = ba.find(b"\n", len(rest), total)
+                if nl < 0:
+                    continue
+                tail = total - nl
+                ba[len(rest): len(rest) + tail] = ba[nl: total]
+                total = len(rest) + tail
+                dropping = False
             cut = ba.rfind(b"\n", 0, total) + 1
-            if cut == 0:
-                rest = bytes(mv[:total])
-                continue
-            rest = bytes(mv[cut:total])
-            yield mv[:cut]
-            slot = (slot + 1) % len(ring)
+            rest = bytes(mv[cut: min(total, cut + keep)])
+            dropping = total - cut > keep
+            if cut:
+                yield mv[:cut]
+                slot = (slot + 1) % len(ring)
     if rest:
         yield rest + b"\n"

@@ -25,7 +25,7 @@ if TYPE_CHECKING:  # pragma: no cover - annotations only
 __all__ = ["Kind", "KINDS", "SCANNER_OPS", "SCANNER_CONVERTS", "MASK_FIELDS", "CHOICES_MAX", "CHOICE_BYTES",
            "HMS_LIMITS", "DDMM_MINUTES", "FLAG_BLANK", "FLAG_LAYOUT_BAD", "FLAG_HAS_CK", "FLAG_CK_OK", "FLAGS",
            "LINE_REASONS", "FIELD_REASONS", "scanner_op", "scanner_final", "scanner_choices", "field_masks",
-           "framing_rejections", "sentence_rejections", "scanner_config"]
+           "framing_rejections", "sentence_rejections", "scanner_config", "MAX_LINE", "too_long"]
 
 
 @dataclass(frozen=True)
@@ -85,9 +85,14 @@ FLAG_CK_OK = 8        # ... whose checksum matches
 FLAGS = {"blank": FLAG_BLANK, "layout_bad": FLAG_LAYOUT_BAD, "has_checksum": FLAG_HAS_CK,
          "checksum_ok": FLAG_CK_OK}
 
+#: The longest line read (bytes, a trailing CR excluded); a longer one is ``line_too_long``,
+#: not read at all (the framing keeps only its first MAX_LINE + 1 bytes).
+MAX_LINE = 1 << 16
+
 #: The reasons a line is rejected for before its fields are read, in the order they are
-#: checked (:func:`framing_rejections`, then per telegram :func:`sentence_rejections`).
-LINE_REASONS = ("layout", "bad_timestamp", "unknown", "no_checksum", "checksum", "truncated")
+#: checked (:func:`framing_rejections`, then per telegram :func:`sentence_rejections`);
+#: ``line_too_long`` excludes every other reason (such a line is not read).
+LINE_REASONS = ("layout", "bad_timestamp", "unknown", "no_checksum", "checksum", "truncated", "line_too_long")
 #: The reasons a field is rejected for (:func:`field_masks`; the scanner's bad, empty (of a
 #: required field) and range bits), before the converter's own reasons.
 FIELD_REASONS = ("bad_field", "missing_field", "out_of_range")
@@ -120,14 +125,24 @@ def field_masks(n: int) -> dict[str, np.ndarray]:
     return {r: np.zeros(n, bool) for r in FIELD_REASONS}
 
 
-def framing_rejections(blank: np.ndarray, layout_bad: np.ndarray, stamp_bad: np.ndarray,
-                       tel: np.ndarray) -> tuple[list[tuple[str, np.ndarray]], np.ndarray]:
+def too_long(starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Lines longer than :data:`MAX_LINE` (``line_too_long``; neither engine reads them)."""
+    return (ends - starts) > MAX_LINE
+
+
+def framing_rejections(blank: np.ndarray, layout_bad: np.ndarray, stamp_bad: np.ndarray, tel: np.ndarray,
+                       long: np.ndarray | None = None) -> tuple[list[tuple[str, np.ndarray]], np.ndarray]:
     """The lines of a chunk rejected by their framing, as (reason, line indices) pairs (no
-    logger prefix, an unreadable logger stamp, an unknown telegram), and the usable lines' mask
-    (blank lines are neither)."""
+    logger prefix, an unreadable logger stamp, an unknown telegram; ``long``: lines too long
+    to read, which have none of the other marks), and the usable lines' mask (blank lines are
+    neither)."""
     usable = ~blank & ~layout_bad & ~stamp_bad
-    return [("layout", np.flatnonzero(layout_bad)), ("bad_timestamp", np.flatnonzero(stamp_bad)),
-            ("unknown", np.flatnonzero(usable & (tel < 0)))], usable
+    out = []
+    if long is not None and long.any():
+        usable &= ~long
+        out.append(("line_too_long", np.flatnonzero(long)))
+    return out + [("layout", np.flatnonzero(layout_bad)), ("bad_timestamp", np.flatnonzero(stamp_bad)),
+                  ("unknown", np.flatnonzero(usable & (tel < 0)))], usable
 
 
 def sentence_rejections(t: Telegram, ok: np.ndarray, has_ck: np.ndarray, ck_ok: np.ndarray,
@@ -150,4 +165,5 @@ def sentence_rejections(t: Telegram, ok: np.ndarray, has_ck: np.ndarray, ck_ok: 
 def scanner_config() -> dict:
     """The tables the compiled scanner is configured with at import (``_scan.configure``)."""
     return {"ops": SCANNER_OPS, "hms_limits": HMS_LIMITS, "ddmm_minutes": DDMM_MINUTES, "flags": FLAGS,
-            "mask_fields": MASK_FIELDS, "choices_max": CHOICES_MAX, "choice_bytes": CHOICE_BYTES}
+            "mask_fields": MASK_FIELDS, "choices_max": CHOICES_MAX, "choice_bytes": CHOICE_BYTES,
+            "max_line": MAX_LINE}
