@@ -234,3 +234,33 @@ def test_one_glitched_stamp_costs_one_record_end_to_end(tmp_path, telegram, stam
     assert sum(s.bad.get(r, 0) for r in ("time_jump", "time_backwards")) == 1, s.bad
     assert s.records[telegram] == clean.summary.records[telegram] - 1
     assert res.survey.height >= clean.survey.height - 1
+
+
+@pytest.mark.parametrize("policy", ["skip", "warn", "raise"])
+def test_usblcal_ingest_says_what_it_decided_without_a_traceback(tmp_path, capsys, policy):
+    """The command on logs with a glitched $PSIMSSB stamp and a 2 MB line in the GNSS log:
+    exit 0, both counted in the summary, the survey written (``raise``: exit 2 on the first
+    bad line, named)."""
+    from usblcal.cli import main
+    paths, _ = simulate_logs(tmp_path, layout="navipac", t_start=T0)
+    usbl = paths[2].read_text().splitlines()
+    k = len(usbl) // 3
+    head, body = usbl[k].split("$", 1)
+    f = body.split("*", 1)[0].split(",")
+    f[1] = "235900.000"
+    usbl[k] = head + w.sentence(",".join(f))
+    paths[2].write_text("\n".join(usbl) + "\n")
+    gnss = paths[0].read_bytes().split(b"\n")
+    gnss.insert(len(gnss) // 2, b"R1 1 2026:12:14:08:40:00.000 $GPGGA," + b"9," * (1 << 20))
+    paths[0].write_bytes(b"\n".join(gnss))
+    rc = main(["ingest", *map(str, paths), "--out", str(tmp_path / "s.csv"), "--layout", "navipac",
+               "--epsg", "3826", "--policy", policy])
+    cap = capsys.readouterr()
+    assert "Traceback" not in cap.out + cap.err
+    if policy == "raise":
+        assert rc == 2 and "line_too_long" in cap.err and "gnss.log, line" in cap.err
+        return
+    assert rc == 0, cap.err
+    assert "bad: 2" in cap.out and "line_too_long" in cap.out      # dated by the logger: 8.8 h back
+    assert "time_backwards" in cap.out
+    assert (tmp_path / "s.csv").is_file()

@@ -31,23 +31,32 @@ KEYED = ("usbl", "usbl_att", "angles")
 
 def _date_refs(parts: dict[str, list[Part]]) -> tuple[np.ndarray, np.ndarray]:
     """(line numbers, epochs) of every record that carries both a time of day and a date, but
-    those out of line with the references around them (:func:`order_decisions`; the records
-    themselves are counted by their streams)."""
+    those out of line with the other references of their stream (:func:`order_decisions`; a
+    repeated time is taken once; the records themselves are counted by their streams)."""
     lines, times = [], []
     for plist in parts.values():
+        sl, st = [], []
         for p in plist:
             if p.tod is not None and p.day is not None:
                 m = np.isfinite(p.tod) & np.isfinite(p.day)
-                lines.append(p.lineno[m])
-                times.append(p.day[m] * 86400.0 + p.tod[m])
+                sl.append(p.lineno[m])
+                st.append(p.day[m] * 86400.0 + p.tod[m])
+        if not sl:
+            continue
+        ln, tt = np.concatenate(sl), np.concatenate(st)
+        if tt.size == 0:
+            continue
+        new = np.r_[True, tt[1:] != tt[:-1]]    # a repeat (several transponders at one epoch) dates alike
+        ln, tt = ln[new], tt[new]
+        code, _ = order_decisions(tt)           # a glitched reference dates nothing
+        ok = (code == KEEP) | (code == STEP)
+        lines.append(ln[ok])
+        times.append(tt[ok])
     if not lines:
         return np.zeros(0, np.int64), np.zeros(0)
     ln, tt = np.concatenate(lines), np.concatenate(times)
     o = np.argsort(ln, kind="stable")
-    ln, tt = ln[o], tt[o]
-    code, _ = order_decisions(tt)            # a glitched reference (or a repeated one) dates nothing
-    ok = (code == KEEP) | (code == STEP)
-    return (ln, tt) if ok.all() else (ln[ok], tt[ok])
+    return ln[o], tt[o]
 
 
 def _last_at_or_before(ref_line: np.ndarray, lines: np.ndarray) -> np.ndarray:
@@ -251,15 +260,18 @@ def order_decisions(t: np.ndarray, window: int = LOOKAHEAD, jump: float = JUMP_S
     code = np.zeros(n, np.int8)
     if n == 0:
         return code, np.zeros(0, np.int64)
-    nxt = np.full(n, np.inf)                 # the smallest of the next `window` times
-    for k in range(1, window + 1):
-        if k < n:
-            np.minimum(nxt[:-k], t[k:], out=nxt[:-k])
-    clean = np.zeros(n, bool)
     d = t[1:] - t[:-1]
-    clean[1:] = (d > 0) & (d <= jump) & (nxt[1:] > t[1:])
+    clean = np.ones(n, bool)
+    clean[0] = False
+    if n > 1 and not (d.min() > 0 and d.max() <= jump):     # else every record but the first is in line
+        np.less_equal(d, jump, out=clean[1:])
+        clean[1:] &= d > 0                   # records not after the one before them need a look,
+        down = np.flatnonzero(d < 0) + 1     # and the `window` before one earlier than the one before
+        for k in range(1, window + 1):       # it (ties change none of the counts)
+            clean[down[down >= k] - k] = False
+    del d
     dirty = np.flatnonzero(~clean)
-    back = np.arange(n) - 1                  # the kept record before each kept one
+    back: dict[int, int] = {}                # the kept record before a kept one, where not the one before
     steps: list[int] = []
     last = -1
     i = 0
@@ -287,7 +299,7 @@ def order_decisions(t: np.ndarray, window: int = LOOKAHEAD, jump: float = JUMP_S
             elif x > L:
                 b = int(np.count_nonzero(f > x))
                 a = int(np.count_nonzero((f > L) & (f < x)))
-                before = back[last]
+                before = back.get(last, last - 1)
                 STEP_ = before >= 0 and x - L > max(jump, SPACING * (L - t[before]))
                 keep = b > a if STEP_ else b >= a
                 reason = JUMP
@@ -299,9 +311,10 @@ def order_decisions(t: np.ndarray, window: int = LOOKAHEAD, jump: float = JUMP_S
                 if keep:
                     while last >= 0 and t[last] >= x:
                         code[last] = OVERLAP
-                        last = int(back[last])
+                        last = back.get(last, last - 1)
         if keep:
-            back[i] = last
+            if last != i - 1:
+                back[i] = last
             last = i
             if STEP_:
                 code[i] = STEP
