@@ -130,3 +130,14 @@ def test_reading_past_a_long_line_keeps_the_memory_to_the_chunk(tmp_path):
     data = b"".join(chunks)
     assert data == good + b"x" * (MAX_LINE + 1) + b"\n" + good
     assert peak < 12 << 20, peak
+
+
+@pytest.mark.skipif(not compiled_available(), reason="the compiled reader (_scan) was not built")
+def test_the_scanner_refuses_a_longest_line_below_one():
+    from usblcal.read.telegrams import engine_compiled as ec
+    from usblcal.read.telegrams import rules
+    try:
+        with pytest.raises(ValueError, match="max_line"):
+            ec._cscan.configure(**{**rules.scanner_config(), "max_line": 0})
+    finally:
+        ec._cscan.configure(**rules.scanner_config())

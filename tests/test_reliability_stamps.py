@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from ingest_sim import simulate_logs
 
-from usblcal.read.telegrams import ReadSettings, read_log_text
+from usblcal.read.telegrams import ReaderOptions, ReadSettings, read_log_text
 from usblcal.read.telegrams import writer as w
 from usblcal.read.telegrams.parse import compiled_available
 from usblcal.read.telegrams.timing import BACKWARDS, DUPLICATE, JUMP, KEEP, LOOKAHEAD, OVERLAP, STEP, order_decisions
@@ -81,7 +81,12 @@ def _log(kind: str, tt: np.ndarray, tl: np.ndarray, zda_every: int = 10) -> tupl
             "PSIMSSB": lambda: w.psimssb(tt, "B01", np.full(n, 12.5), np.full(n, -3.25), np.full(n, 297.0)),
             "PASHR": lambda: w.pashr(tt, np.full(n, 45.0), np.full(n, 1.0), np.full(n, 2.0), np.zeros(n)),
             "HDT": lambda: w.hdt(np.full(n, 45.0)),
-            "ZDA": lambda: w.zda(tt)}[kind]()
+            "ZDA": lambda: w.zda(tt),
+            "PTSAX": lambda: [w.sentence(f"PTSAX,{k},{h},{z.split(',')[2]},{z.split(',')[3]},{z.split(',')[4]},3,"
+                                         "10.00,-4.00,1,250.00,1,248.0")
+                              for k, (h, z) in enumerate(zip(w.hhmmss(tt, 3), w.zda(tt)))],
+            "USBLLONG": lambda: [f"USBLLONG,{1000 + k + 0.5:.3f},{1000 + k:.3f},2,10.0000,-4.0000,250.0000,0,0,0,0,0,0,"
+                                 "170000,-50,200,0.5" for k in range(n)]}[kind]()
     lines, stamps = [], []
     for k in range(n):
         if zda_every and k % zda_every == 0 and kind != "ZDA":
@@ -101,7 +106,10 @@ SOURCES = {   # name: (telegram, where the glitch goes, ZDA every, ReadSettings 
     "HDT logger stamps": ("HDT", "logger", 0, {}),
     "GGA on logger stamps": ("GGA", "logger", 10, {"streams": {"GGA": {"source": "logger"}}}),
     "ZDA times": ("ZDA", "sentence", 0, {}),
+    "PTSAX own dates": ("PTSAX", "sentence", 0, {}),
+    "USBLLONG modem clock on logger stamps": ("USBLLONG", "logger", 0, {}),
 }
+DATED = ("ZDA", "PTSAX")
 GLITCHES = {"+3 h": 3 * 3600.0, "-3 h": -3 * 3600.0, "+20 min": 1200.0, "-1 day": -86400.0, "+1 day": 86400.0}
 WHERE = {"first": [0], "middle": [57], "last": [N - 1], "two in a row": [40, 41], "two apart": [20, 90]}
 
@@ -111,7 +119,8 @@ def _settings(extra: dict, engine: str) -> ReadSettings:
     extra = dict(extra)
     layout = extra.pop("layout", "iso")
     streams = {k: StreamSettings(time_source=v["source"]) for k, v in extra.pop("streams", {}).items()}
-    return ReadSettings(layout=layout, policy="skip", engine=engine, streams=streams, **extra)
+    opts = ReaderOptions(ptsax_frame="raw", ptsax_transceiver_depth=0.0, evologics_axes="rfu")
+    return ReadSettings(layout=layout, policy="skip", engine=engine, streams=streams, options=opts, **extra)
 
 
 def _read(source: str, tt, tl, engine):
@@ -129,7 +138,7 @@ def _read(source: str, tt, tl, engine):
 @pytest.mark.parametrize("source", list(SOURCES))
 def test_a_glitched_time_costs_that_record_only(source, glitch, where, engine):
     kind, place, _, extra = SOURCES[source]
-    if place == "sentence" and kind != "ZDA" and abs(GLITCHES[glitch]) == 86400.0:
+    if place == "sentence" and kind not in DATED and abs(GLITCHES[glitch]) == 86400.0:
         pytest.skip("a time of day without its date cannot be a day off")
     tt = T0 + np.arange(N, dtype=float)
     tl = tt + 0.01
@@ -144,7 +153,7 @@ def test_a_glitched_time_costs_that_record_only(source, glitch, where, engine):
     assert sorted(got.get_column("lineno").to_list()) == got.get_column("lineno").to_list()
     times = got.get_column("time").to_numpy()
     good = np.delete(np.arange(N, dtype=float), bad)
-    offset = 0.01 if place == "logger" else 0.0
+    offset = (0.01 if place == "logger" else 0.0) - (0.5 if kind == "USBLLONG" else 0.0)   # the modem's delay
     np.testing.assert_allclose(times, T0 + good + offset, atol=1e-6)
     s = d.summary
     assert sum(s.bad.get(r, 0) for r in ("time_jump", "time_backwards")) == len(bad), s.bad
