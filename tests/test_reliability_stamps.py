@@ -36,6 +36,9 @@ N = 120
     ([1, 2, 99, 100, 3, 4, 5, 6], [KEEP, KEEP, JUMP, JUMP, KEEP, KEEP, KEEP, KEEP]),
     ([1, 2, 3, -5, -4, 4, 5, 6], [KEEP, KEEP, KEEP, BACKWARDS, BACKWARDS, KEEP, KEEP, KEEP]),
     ([99, 99.5, 1, 2, 3, 4, 5], [JUMP, JUMP, KEEP, KEEP, KEEP, KEEP, KEEP]),
+    ([1, 2, 99, 99.5, 100, 3, 4, 5, 6, 7], [KEEP, KEEP] + [JUMP] * 3 + [KEEP] * 5),   # three in a row
+    ([1, 2, 3, -9, -8, -7, 4, 5, 6, 7, 8], [KEEP] * 3 + [BACKWARDS] * 3 + [KEEP] * 5),
+    ([1, 2, 99, 99.5, 100, 100.5, 3, 4, 5, 6, 7, 8], [KEEP, KEEP] + [OVERLAP] * 4 + [STEP] + [KEEP] * 5),  # four
     ([1, 2, 3, 1000, 1001, 1002, 1003, 1004], [KEEP, KEEP, KEEP, STEP, KEEP, KEEP, KEEP, KEEP]),   # step forward
     ([1000, 1001, 1002, 900, 901, 902, 903, 904], [OVERLAP] * 3 + [STEP] + [KEEP] * 4),          # step back
     ([1, 2, 2, 3], [KEEP, KEEP, DUPLICATE, KEEP]),

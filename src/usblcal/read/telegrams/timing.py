@@ -272,7 +272,6 @@ def order_decisions(t: np.ndarray, window: int = LOOKAHEAD, jump: float = JUMP_S
     del d
     dirty = np.flatnonzero(~clean)
     back: dict[int, int] = {}                # the kept record before a kept one, where not the one before
-    steps: list[int] = []
     last = -1
     i = 0
     while i < n:
@@ -318,11 +317,10 @@ def order_decisions(t: np.ndarray, window: int = LOOKAHEAD, jump: float = JUMP_S
             last = i
             if STEP_:
                 code[i] = STEP
-                steps.append(i)
         else:
             code[i] = reason
         i += 1
-    return code, np.asarray(steps, np.int64)
+    return code, np.flatnonzero(code == STEP)    # a step later overlapped by one back is not one
 
 
 def _order_checks(times: list[np.ndarray], missing: list[np.ndarray], plist: list[Part],
