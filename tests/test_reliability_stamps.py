@@ -105,6 +105,7 @@ SOURCES = {   # name: (telegram, where the glitch goes, ZDA every, ReadSettings 
     "PSIMSSB dated by ZDA": ("PSIMSSB", "sentence", 10, {}),
     "PASHR dated by ZDA": ("PASHR", "sentence", 10, {}),
     "GGA dated by the logger": ("GGA", "sentence", 0, {}),
+    "GGA dated by a glitched logger date": ("GGA", "logger date", 0, {}),
     "GGA dated by --date": ("GGA", "sentence", 0, {"layout": "bare", "date": "2026-12-14"}),
     "HDT logger stamps": ("HDT", "logger", 0, {}),
     "GGA on logger stamps": ("GGA", "logger", 10, {"streams": {"GGA": {"source": "logger"}}}),
@@ -150,6 +151,8 @@ def test_a_glitched_time_costs_that_record_only(source, glitch, where, engine):
         tt[bad] += GLITCHES[glitch]
     else:
         tl[bad] += GLITCHES[glitch]
+    if place == "logger date" and abs(GLITCHES[glitch]) < 43200:
+        bad = []                 # a stamp hours off still gives the time of day its right date
     kind, d = _read(source, tt, tl, engine)
     got = d.tables[kind]
     assert got.height == N - len(bad), d.summary.bad
