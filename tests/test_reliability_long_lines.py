@@ -25,8 +25,8 @@ REGEX = r"^<(?P<time>[0-9.]+)>\|(?P<sentence>.*)$"
 LONG_MB = 24
 
 
-def _lines(layout: str) -> list[bytes]:
-    t = T0 + np.arange(N, dtype=float)
+def _lines(layout: str, t0: float = T0) -> list[bytes]:
+    t = t0 + np.arange(N, dtype=float)
     s = w.gga(t, np.full(N, 22.5), np.full(N, 120.0), np.full(N, 10.0), np.full(N, 20.0))
     if layout == "bare":
         out = s
@@ -141,3 +141,15 @@ def test_the_scanner_refuses_a_longest_line_below_one():
             ec._cscan.configure(**{**rules.scanner_config(), "max_line": 0})
     finally:
         ec._cscan.configure(**rules.scanner_config())
+
+
+def test_the_progress_counts_every_byte_of_a_file_with_a_long_line(tmp_path):
+    """The progress bar reaches the file's size: the bytes read past a long line count too."""
+    good = b"\n".join(_lines("iso")) + b"\n"
+    p = tmp_path / "bar.log"
+    later = b"\n".join(_lines("iso", T0 + N))
+    p.write_bytes(b"\xef\xbb\xbf" + good + _long(5 << 20, b"$GPGGA,") + b"\n" + later)   # a BOM, no final newline
+    seen: list[int] = []
+    d = read_logs(p, ReadSettings(layout="iso", policy="skip", chunk_bytes=1 << 20), progress=seen.append)
+    assert sum(seen) == p.stat().st_size
+    assert d.summary.bad == {"line_too_long": 1} and d.summary.records == {"GGA": 2 * N}

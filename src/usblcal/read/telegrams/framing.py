@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
+from ..._types import Progress
 from .errors import ErrorPolicy, IngestSummary, apply_policy
 from .layouts import Layout, parse_stamps
 from .rules import MAX_LINE, too_long
@@ -135,7 +136,7 @@ def worker(role: str) -> ThreadPoolExecutor:
     return _POOLS[key]
 
 
-def read_chunks(path: Path, chunk_bytes: int, skip: int = 0):
+def read_chunks(path: Path, chunk_bytes: int, skip: int = 0, progress: Progress | None = None):
     """Yield chunks of whole lines of a file, each ending in a newline (the last one gets one):
     the first of 1 MiB (or ``chunk_bytes`` if less), each next twice the last, up to ``chunk_bytes``;
     the first ``skip`` bytes of the file are left out.
@@ -146,13 +147,17 @@ def read_chunks(path: Path, chunk_bytes: int, skip: int = 0):
     carried over to the next; of a line longer than :data:`rules.MAX_LINE` only the first
     MAX_LINE + 1 bytes are kept (the rest is read past, up to its newline), so the engines
     count it ``line_too_long``: the memory stays bounded by the chunk size and the time linear
-    in the file's size, whatever its lines."""
+    in the file's size, whatever its lines. ``progress(n)``, when given, is called with the
+    bytes skipped and then with the bytes of each read (so with every byte of the file, the
+    bytes read past a long line too)."""
     keep = MAX_LINE + 1                   # what is kept of a line too long to read
     ring: list[bytearray | None] = [None] * (IN_FLIGHT + 1)
     slot = 0
     rest = b""                            # the start of the line the last read ended in
     dropping = False                      # reading past the rest of a line too long
     size = min(chunk_bytes, 1 << 20)      # small first chunks: the pipeline fills sooner
+    if progress is not None and skip:
+        progress(skip)
     with open(path, "rb") as f:
         f.seek(skip)                      # a byte-order mark (check_text_log)
         while True:
@@ -166,6 +171,8 @@ def read_chunks(path: Path, chunk_bytes: int, skip: int = 0):
             got = f.readinto(mv[len(rest): need])
             if not got:
                 break
+            if progress is not None:
+                progress(got)
             total = len(rest) + got
             if dropping:                  # the new bytes up to the line's end are left out
                 nl = ba.find(b"\n", len(rest), total)

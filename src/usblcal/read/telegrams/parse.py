@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import os
 from collections import deque
-from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -133,22 +132,12 @@ def read_logs(paths: list[str | os.PathLike] | str | os.PathLike, settings: Read
     for p in files:
         with open(p, "rb") as f:
             skip = check_text_log(f.read(HEAD_BYTES), str(p))
-        chunks = read_chunks(p, settings.chunk_bytes, skip)
-        tables, s = _read_one(chunks if progress is None else _counted(chunks, progress, skip), str(p), settings)
+        tables, s = _read_one(read_chunks(p, settings.chunk_bytes, skip, progress), str(p), settings)
         if skip:
             s.notes.append(f"{p}: the UTF-8 byte-order mark at its start was skipped")
         summary.merge(s)
         per_file.append((str(p), tables))
     return LogData(_frames(per_file), summary)
-
-
-def _counted(chunks: Iterable[bytes], progress: Progress, skip: int = 0) -> Iterator[bytes]:
-    """The chunks as they are, calling ``progress`` with each one's size (and the skipped bytes first)."""
-    if skip:
-        progress(skip)
-    for c in chunks:
-        progress(len(c))
-        yield c
 
 
 def read_log_text(text: str | bytes, settings: ReadSettings | None = None, name: str = "<text>") -> LogData:
