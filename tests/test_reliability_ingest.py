@@ -741,3 +741,33 @@ def test_scanner_refuses_sizes_that_overflow():
     for huge in ((1 << 63) // (8 * nf) + 1, (1 << 62) // nf):
         with pytest.raises(ValueError, match="overflow"):
             ec._cscan.scan(ec.ScanJob(b"x\n", 0, 0, [], 1, huge, None, ec.ScanTables.of_registry(nf), arrays))
+
+
+@pytest.mark.parametrize("kind", ["epsg", "utm", "local-tm"])
+def test_a_projector_takes_no_epochs(kind):
+    """An ingest whose streams leave no common epoch reaches the projector with empty arrays:
+    every conversion gives empty arrays (pyproj alone refuses them: "must be same size")."""
+    from usblcal.align.project import ProjectionSpec, make_projector
+    proj = make_projector(ProjectionSpec(kind, epsg=3826 if kind == "epsg" else None),
+                          np.array([24.0, 24.01]), np.array([121.0, 121.01]))
+    none = np.zeros(0)
+    assert proj.convergence(none, none).shape == (0,)
+    assert proj.grid_heading(none, none, none).shape == (0,)
+    assert all(a.shape == (0,) for a in proj.inverse(none, none) + proj.forward(none, none))
+
+
+def test_a_refused_ingest_writes_nothing(tmp_path, capsys):
+    """A survey that cannot be used is refused, and none of the outputs (the survey, the line
+    table, its plot, their run stamps) is written: the console lists the lines found."""
+    from ingest_sim import simulate_logs
+
+    from usblcal.cli import main
+    paths, _ = simulate_logs(tmp_path, half_length=120.0)
+    usbl = [p for p in paths if "usbl" in p.name][0]
+    usbl.write_text("".join(ln for ln in usbl.read_text().splitlines(keepends=True)[:3]))  # 3 fixes: no line
+    out = tmp_path / "out"
+    out.mkdir()
+    rc = main(["ingest", *map(str, paths), "--out", str(out / "s.csv"), "--layout", "navipac", "--epsg", "3826"])
+    assert rc == 2
+    assert "nothing written" in capsys.readouterr().err
+    assert list(out.iterdir()) == []

@@ -65,7 +65,10 @@ class Projector:
 
     def convergence(self, lat: np.ndarray, lon: np.ndarray) -> np.ndarray:
         """pyproj meridian convergence (degrees): grid heading = true heading - this."""
-        f = self._proj.get_factors(np.asarray(lon, float), np.asarray(lat, float))
+        lon, lat = np.asarray(lon, float), np.asarray(lat, float)
+        if lat.size == 0:          # pyproj refuses empty arrays ("must be same size")
+            return np.zeros(lat.shape)
+        f = self._proj.get_factors(lon, lat)
         return np.asarray(f.meridian_convergence, float)
 
     def grid_heading(self, true_heading: np.ndarray, lat: np.ndarray, lon: np.ndarray) -> np.ndarray:

@@ -13,7 +13,6 @@ import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from .._io import commit_outputs
 from ..align.lines import SPLIT_RANGES, LineSplit
 from ..read.telegrams import ENGINES
 from ._args import add_comment_arg, as_output, comment_prefix, input_file, number, output_file, output_table, triple
@@ -358,9 +357,10 @@ def run(args) -> int:
     try:
         survey_from_frame(res.survey, source=str(out))
     except SurveyError as exc:
-        commit_outputs()      # the line table and plot are kept to show why
-        raise SurveyError(f"the ingested survey is not usable, nothing written to {out} "
-                          f"(see {lt}, {lp}): {exc}") from None
+        # A refusal writes nothing (the line table and plot are staged, not committed); the
+        # line table printed above shows the lines found.
+        raise SurveyError(f"the ingested survey is not usable: nothing written ({out}, {lt}, {lp}); "
+                          f"the lines found are listed above: {exc}") from None
     write_table(res.survey, out)
     print(f"wrote {out} ({res.survey.height} fixes), {lt}, {lp}")
     if args.pings:
