@@ -278,7 +278,9 @@ def test_cli_convention_check_saves_and_export_marks_confirmed(tables, capsys):
                                                                            for i in rec["inputs"])
     assert rec["inputs"][1]["entered_deg"] == COMBINED
     res = d / "r.json"
-    assert main(["calibrate", str(d / "zero.csv"), *geo, "--json", str(res), "--conventions", str(conv)]) == 0
+    # the zero survey's fixes are uncorrected: nothing was entered in the system
+    assert main(["calibrate", str(d / "zero.csv"), *geo, "--json", str(res), "--conventions", str(conv),
+                 "--current-alignment", "heading=0,pitch=0,roll=0"]) == 0
     out = capsys.readouterr().out
     assert "Values to enter" in out and "WARNING: Enter the correction in ONE place only" in out
     assert "confirmed on this system" in out and "UNCONFIRMED" in out
@@ -328,9 +330,10 @@ def test_cli_report_and_export_take_conventions(tables, capsys):
     assert main(["calibrate", str(d / "zero.csv"), *geo, "--json", str(res)]) == 0
     assert "local_conventions" not in json.loads(res.read_text())
     capsys.readouterr()
-    assert main(["export", str(res), "--system", "qinsy"]) == 0
+    zero = ["--current-alignment", "heading=0,pitch=0,roll=0"]
+    assert main(["export", str(res), "--system", "qinsy", *zero]) == 0
     assert "[UNCONFIRMED]" in capsys.readouterr().out
-    assert main(["export", str(res), "--system", "qinsy", "--conventions", str(conv)]) == 0
+    assert main(["export", str(res), "--system", "qinsy", "--conventions", str(conv), *zero]) == 0
     assert "[confirmed on this system (" in capsys.readouterr().out
     assert main(["report", str(res), "--out", str(d / "plain.html")]) == 0
     assert "confirmed on this system" not in (d / "plain.html").read_text()

@@ -28,14 +28,14 @@ import numpy as np
 
 from . import _check
 from ._types import Vector
-from .frames import CONVENTION, misalignment2C_bt
+from .frames import CONVENTION, compose_misalignment, composition_jacobian, misalignment2C_bt
 from .geometry import PositioningStats, georeference_survey, positioning_stats, shifted_by_latency
 from .read.survey import Survey
 
 if TYPE_CHECKING:
     from .correct.refraction import FixModel
 
-__all__ = ["RESULT_VERSION", "Provenance", "Calibration", "ANGLE_NAMES"]
+__all__ = ["RESULT_VERSION", "Provenance", "Calibration", "CurrentAlignment", "ANGLE_NAMES"]
 
 #: Version of the result JSON layout written by this usblcal (docs/json-result.md).
 RESULT_VERSION = 2
@@ -81,6 +81,50 @@ class Provenance:
 
 
 @dataclass(frozen=True)
+class CurrentAlignment:
+    """The alignment already entered in the USBL system when the survey was logged: the
+    system applied it to every fix, so a calibration of those fixes is a residual.
+
+    system: the key of the convention table it was given in (``report.export.VENDORS``,
+    e.g. ``kongsberg``); values_deg: the values as given, {that system's angle name: deg};
+    misalignment_deg: the same alignment in usblcal's convention (alpha, beta, gamma, deg),
+    converted at the edge (``report.export.current_alignment``); source: where it was given
+    (``--current-alignment``, a job file's ``[system]``). All zeros: the fixes are uncorrected."""
+
+    system: str
+    values_deg: dict[str, float]
+    misalignment_deg: tuple[float, float, float]
+    source: str = "given"
+
+    def __post_init__(self) -> None:
+        c = _check
+        object.__setattr__(self, "misalignment_deg", c.vector("current misalignment_deg", self.misalignment_deg,
+                                                              c.ANGLE_DEG))
+        object.__setattr__(self, "values_deg", {str(k): _finite(v, f"current alignment {k}")
+                                                for k, v in dict(self.values_deg).items()})
+
+    @property
+    def uncorrected(self) -> bool:
+        """True when nothing is entered in the system (all zeros): the fixes are raw."""
+        return all(v == 0.0 for v in self.misalignment_deg)
+
+    def to_dict(self) -> dict:
+        """The ``current_alignment`` of the calibration block (docs/json-result.md)."""
+        return {"system": self.system, "values_deg": dict(self.values_deg),
+                "misalignment_deg": list(self.misalignment_deg), "source": self.source}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> CurrentAlignment:
+        """The inverse of :meth:`to_dict`."""
+        if not isinstance(d, dict):
+            raise ValueError(f"current_alignment must be an object, got {d!r}")
+        return cls(system=str(d["system"]), values_deg=dict(d["values_deg"]),
+                   misalignment_deg=_check.triple([_finite(v, "current_alignment misalignment_deg")
+                                                   for v in d["misalignment_deg"]], "current_alignment"),
+                   source=str(d.get("source", "given")))
+
+
+@dataclass(frozen=True)
 class Calibration:
     """A USBL calibration (module docstring).
 
@@ -92,7 +136,10 @@ class Calibration:
     (:class:`usblcal.correct.refraction.FixModel`, None: straight lines);
     parameter_names / covariance: the named parameters of ``covariance`` (P, P) in output
     units (deg, m, s; None: no covariance), ``covariance_source`` says how it was obtained;
-    method: the estimator (``seed-iterative`` or ``lsq``); convention: ``frames.CONVENTION``.
+    method: the estimator (``seed-iterative`` or ``lsq``); convention: ``frames.CONVENTION``;
+    current_alignment: what the USBL system held when the fixes were logged
+    (:class:`CurrentAlignment`; None: not given, so the angles are a residual to compose with
+    whatever the system holds, :meth:`composed`).
     """
 
     misalignment_deg: tuple[float, float, float]
@@ -107,6 +154,7 @@ class Calibration:
     method: str = "given"
     convention: str = CONVENTION
     provenance: Provenance = field(default_factory=lambda: Provenance.now())
+    current_alignment: CurrentAlignment | None = None
 
     def __post_init__(self) -> None:
         c = _check
@@ -163,6 +211,27 @@ class Calibration:
             return None
         ix = [self.parameter_names.index(a) for a in ANGLE_NAMES]
         return self.covariance[np.ix_(ix, ix)]
+
+    def composed(self) -> Calibration:
+        """The calibration of the raw fixes: the misalignment a system must hold, C_new = C_res
+        C_cur (:func:`usblcal.frames.compose_misalignment`; this calibration's angles are the
+        residual C_res on fixes the system had turned by ``current_alignment`` C_cur), with its
+        covariance propagated through the composition (the current alignment is exact; the
+        other parameters unchanged). ``current_alignment`` of the result is None: it applies to
+        raw fixes. Refused without a current alignment."""
+        cur = self.current_alignment
+        if cur is None:
+            raise ValueError("the current alignment of the system is not given: the angles are a residual to compose "
+                             "with whatever the system holds (give it, e.g. --current-alignment heading=H,pitch=P,"
+                             "roll=R --current-system apos; all zeros when the fixes were uncorrected)")
+        new = compose_misalignment(self.misalignment_deg, cur.misalignment_deg)
+        cov = self.covariance
+        if cov is not None and all(a in self.parameter_names for a in ANGLE_NAMES):
+            J = np.eye(len(self.parameter_names))
+            ix = [self.parameter_names.index(a) for a in ANGLE_NAMES]
+            J[np.ix_(ix, ix)] = composition_jacobian(self.misalignment_deg, cur.misalignment_deg)
+            cov = J @ np.asarray(cov, dtype=float) @ J.T
+        return replace(self, misalignment_deg=new, covariance=cov, current_alignment=None)
 
     def with_geometry(self, *, transponder_n: Vector | None = None, lever_arm_b: Vector | None = None) -> Calibration:
         """The same calibration about another transponder (E, N, U in n, m) or lever arm (x
@@ -230,6 +299,8 @@ class Calibration:
             "parameter_names": list(self.parameter_names), "covariance": cov,
             "covariance_source": self.covariance_source, "method": self.method, "convention": self.convention,
             "provenance": self.provenance.to_dict(),
+            # the alignment already in the system (docs/json-result.md); null: the angles are a residual
+            "current_alignment": None if self.current_alignment is None else self.current_alignment.to_dict(),
         }
 
     @classmethod
@@ -273,7 +344,9 @@ class Calibration:
                                                                  for row in cov]),
                    covariance_source=str(c.get("covariance_source", "none")), method=str(c.get("method", "?")),
                    convention=str(c.get("convention", CONVENTION)),
-                   provenance=Provenance.from_dict(c.get("provenance")))
+                   provenance=Provenance.from_dict(c.get("provenance")),
+                   current_alignment=None if c.get("current_alignment") is None
+                   else CurrentAlignment.from_dict(c["current_alignment"]))
 
     @classmethod
     def _from_v1(cls, d: dict) -> Calibration:

@@ -51,6 +51,9 @@ __all__ = [
     "sincos_deg",
     "attitude2C_nb9",
     "course2C_nc",
+    "misalignment_rate_matrix",
+    "compose_misalignment",
+    "composition_jacobian",
 ]
 
 #: One-line statement of the convention, written into every result and report.
@@ -249,6 +252,37 @@ def misalignment_derivatives(alpha: ArrayLike, beta: ArrayLike, gamma: ArrayLike
     C = misalignment2C_bt(alpha, beta, gamma, degrees)
     Rz = rot_z(alpha, degrees)
     return np.stack([_KZ @ C, Rz @ _KX @ Rz.T @ C, C @ _KY])
+
+
+def misalignment_rate_matrix(alpha: ArrayLike, beta: ArrayLike, gamma: ArrayLike, degrees: bool = True) -> Array:
+    """S (3, 3): a small change d = (d alpha, d beta, d gamma) of the misalignment turns C_bt
+    by the small rotation vector w = S d (radians, resolved in b), C_bt(x + d) = (I + [w]x) C_bt(x)
+    to first order. C_bt = Rz(alpha) Rx(beta) Ry(gamma), so S's columns are the up axis,
+    Rz(alpha)'s starboard axis and Rz(alpha) Rx(beta)'s forward axis. Singular at beta = +-90 deg.
+    Angles in degrees unless ``degrees=False``; S is per radian."""
+    Rz = rot_z(alpha, degrees)
+    return np.column_stack([[0.0, 0.0, 1.0], Rz[:, 0], (Rz @ rot_x(beta, degrees))[:, 1]])
+
+
+def compose_misalignment(residual_deg: ArrayLike, current_deg: ArrayLike) -> tuple[float, float, float]:
+    """The misalignment a system must hold so that its fixes show none, (alpha, beta, gamma) in
+    degrees: C_new = C_res C_cur, with C_cur = C_bt(current_deg) the alignment the system applied
+    to its raw fixes (it outputs C_cur r_t) and C_res = C_bt(residual_deg) what a calibration of
+    those output fixes estimated (docs/conventions.md, "Composing with the alignment already in
+    the system"). Both in usblcal's convention, transceiver -> body; never the sum of the angles."""
+    C = misalignment2C_bt(*np.asarray(residual_deg, dtype=float)) @ misalignment2C_bt(*np.asarray(current_deg,
+                                                                                                   dtype=float))
+    a, b, g = C_bt2misalignment(C)
+    return float(a), float(b), float(g)
+
+
+def composition_jacobian(residual_deg: ArrayLike, current_deg: ArrayLike) -> Array:
+    """d new / d residual (3, 3) of :func:`compose_misalignment` (the current alignment is what
+    was typed in: exact). A change d of the residual turns C_new by w = S(residual) d (as C_res),
+    and w = S(new) d_new, so J = S(new)^-1 S(residual) (:func:`misalignment_rate_matrix`)."""
+    new = compose_misalignment(residual_deg, current_deg)
+    S_res = misalignment_rate_matrix(*np.asarray(residual_deg, dtype=float))
+    return np.asarray(np.linalg.solve(misalignment_rate_matrix(*new), S_res), dtype=np.float64)
 
 
 def attitude_derivatives(heading: ArrayLike, pitch: ArrayLike, roll: ArrayLike, degrees: bool = True) -> Array:

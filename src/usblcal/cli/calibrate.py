@@ -80,8 +80,9 @@ def register(sub):
     add_pdf_arg(p)
     p.add_argument("--json", type=output_text, metavar="OUT",
                    help="write the result (docs/json-result.md) to OUT ('-': standard output)")
-    from .export import add_conventions_arg
+    from .export import add_alignment_args, add_conventions_arg
     add_conventions_arg(p)
+    add_alignment_args(p)
     seed_only.append(p.add_argument("--history", action="store_true", help="print every line's iteration history"))
     add_meta_arg(p)
     g = p.add_argument_group("sanity checks (docs/verify.md)")
@@ -295,14 +296,23 @@ def _print_geometry(check, profile_given: bool) -> None:
 
 
 def _finish(args, cal, survey, title: str) -> int:
-    """The calibration line, positioning before/after, warnings, --json and --report (both
-    carry this run's id: the report shows the result the JSON holds)."""
+    """The calibration line, the alignment (current, residual, new), the values to enter,
+    positioning before/after, warnings, --json and --report (both carry this run's id: the
+    report shows the result the JSON holds), and the one verdict line."""
+    from dataclasses import replace
+
     from .._io import current_run_id
+    from ..report.alignment import alignment_block, alignment_text, verdict_line
+    from ..report.export import REQUIRE_DEG
     from ..report.tables import positioning_table
     r = cal.result
     from ..verify.sanity import NOT_A_CALIBRATION_EXIT, errors
     found = getattr(args, "sanity", [])
     bad = errors(found)
+    current = getattr(args, "current", None)
+    if current is not None:
+        cal.calibration = replace(cal.calibration, current_alignment=current)
+    require = REQUIRE_DEG if getattr(args, "require_deg", None) is None else float(args.require_deg)
     from ..verify import survey_fingerprint
     result = {**cal.to_dict(), "job": job_of(args),
               "sanity": {"verdict": "not a calibration" if bad else "calibration",
@@ -310,26 +320,40 @@ def _finish(args, cal, survey, title: str) -> int:
               "survey_reading": {"source": survey.source, **survey.meta.get("reading", {})},
               "survey_fingerprint": survey_fingerprint(survey), "thresholds": run_thresholds(args),
               "transponder_given": [float(v) for v in args.transponder],
-              "run_id": getattr(args, "run_id", None) or current_run_id()}
+              "run_id": getattr(args, "run_id", None) or current_run_id(),
+              "alignment": alignment_block(cal.calibration, require)}
     local = getattr(args, "local_conventions", None) or {}
     if local:
         from .export import conventions_block
         result["local_conventions"] = conventions_block(local)
     print()
     print(f"{title}: alpha = {r.alpha_deg:.4f} deg, beta = {r.beta_deg:.4f} deg, gamma = {r.gamma_deg:.4f} deg"
-          f"   [{r.convention.split(':')[0]}: see docs/conventions.md]")
+          f"   [{r.convention.split(':')[0]}: see docs/conventions.md]"
+          + ("" if current is not None else " (a residual: the current alignment is not given)"))
+    print()
+    print(alignment_text(result["alignment"]))
     print()
     from ..report.export import export_table, export_text
-    print(export_text(export_table(result), compact=True))
+    rows = export_table(result)
+    print(export_text(rows, compact=True))
     print()
     print(positioning_table(cal.before, cal.after))
+    from ..verify import CalibrationThresholds, calibration_checks
+    after = cal.after.to_dict()
+    qc = [c.to_dict() for c in calibration_checks(result, after["sd_enu_m"],
+                                                  thresholds_of(args, CalibrationThresholds, prefix="qc_"),
+                                                  after.get("mean_slant_range_m"))]
+    line, qc_failed = verdict_line(qc, [f.code for f in bad], rows, current)
+    result["verdict"] = {"line": line, "qc": qc, "qc_failed": qc_failed,
+                         "exit_status": NOT_A_CALIBRATION_EXIT if bad or qc_failed else 0}
     print_warnings_and_write_json(args, r.warnings, result)
     _write_report(args, result, survey)
     if bad:
         print(f"\nNOT A CALIBRATION (exit status {NOT_A_CALIBRATION_EXIT}): "
               + "; ".join(f.code for f in bad) + " (above)")
-        return NOT_A_CALIBRATION_EXIT
-    return 0
+    print()
+    print(line)
+    return NOT_A_CALIBRATION_EXIT if bad or qc_failed else 0
 
 
 def run_thresholds(args) -> dict:
@@ -421,9 +445,10 @@ def _result_findings(cal, args) -> list:
 def run(args) -> int:
     from ..api import calibrate
     from ..report.tables import iteration_table, lines_table
-    from .export import local_conventions
+    from .export import alignment_of, local_conventions
     check_method_options(args)
     args.local_conventions = local_conventions(args)
+    args.current = alignment_of(args, args.local_conventions)
     resolve_transponder(args)
     survey = _checked_inputs(args, read_survey_of(args, keep_columns=bool(getattr(args, "report", None))))
     if getattr(args, "method", "seed") == "lsq":

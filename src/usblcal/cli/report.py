@@ -29,7 +29,7 @@ from ._args import (
     thresholds_of,
 )
 from ._commands import add_command
-from .export import add_conventions_arg
+from .export import add_alignment_args, add_conventions_arg
 
 
 def register(sub):
@@ -44,6 +44,7 @@ def register(sub):
                    help="checks written by usblcal verify --json")
     p.add_argument("--out", type=output_file, metavar="OUT.html", help="report to write (default: RESULT with .html)")
     add_conventions_arg(p)
+    add_alignment_args(p)
     add_meta_arg(p)
     add_threshold_args(p.add_argument_group("calibration QC thresholds (docs/verify.md)"), CalibrationThresholds,
                        prefix="qc_", from_result=True)
@@ -63,6 +64,7 @@ def prepare(args) -> None:
 
 def run(args) -> int:
     from ..report._markup import block
+    from ..report.alignment import alignment_text
     from ..report.export import export_table, export_text
     from ..report.html import write_report
     from .calibrate import read_survey_of
@@ -72,6 +74,7 @@ def run(args) -> int:
     local = local_conventions(args)
     if local:
         result["local_conventions"] = {**(result.get("local_conventions") or {}), **conventions_block(local)}
+    _with_alignment(args, result)
     if args.transponder:
         result["transponder_n"] = list(args.transponder)
     if args.lever_arm:
@@ -93,6 +96,29 @@ def run(args) -> int:
     out = Path(args.out)
     write_report(out, result, survey, verification=verification, source=str(args.result), pdf=args.pdf,
                      command=getattr(args, "command_line", None))
+    print(alignment_text(result["alignment"]))
+    print()
     print(export_text(export_table(result)))
     print(f"\nwrote {out}" + (f", {args.pdf}" if args.pdf else ""))
     return 0
+
+
+def _with_alignment(args, result: dict) -> None:
+    """--current-alignment / --require-deg over the result's own (its calibration block's
+    ``current_alignment``, its ``alignment.require_deg``), and the ``alignment`` block again."""
+    from ..calibration import Calibration
+    from ..report._markup import block
+    from ..report.alignment import alignment_block
+    from ..report.conventions import conventions_from_result
+    from ..report.export import REQUIRE_DEG
+    from .export import alignment_of
+    cal = Calibration.from_dict(result, source=str(args.result))
+    current = alignment_of(args, conventions_from_result(result) if result.get("local_conventions") else None,
+                           cal.current_alignment)
+    if current is not cal.current_alignment:
+        from dataclasses import replace
+        cal = replace(cal, current_alignment=current)
+        if isinstance(result.get("calibration"), dict):
+            result["calibration"] = {**result["calibration"], "current_alignment": current.to_dict()}
+    require = args.require_deg if args.require_deg is not None else block(result, "alignment").get("require_deg")
+    result["alignment"] = alignment_block(cal, REQUIRE_DEG if require is None else float(require))

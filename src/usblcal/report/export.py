@@ -29,6 +29,7 @@ is then marked "confirmed on this system (date, file)".
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,7 +37,8 @@ import numpy as np
 from ..frames import misalignment2C_bt
 
 __all__ = ["VendorConvention", "ExportRow", "VENDORS", "VENDOR_ALIASES", "DOUBLE_CORRECTION_WARNING", "vendor",
-           "system_keys", "export_angles", "export_table", "export_text"]
+           "system_keys", "export_angles", "export_table", "export_text", "REQUIRE_DEG", "NOT_DETERMINED",
+           "determination", "RESIDUAL_NOTE", "convention_of"]
 
 #: Shown with every export: a correction applied twice doubles the error.
 DOUBLE_CORRECTION_WARNING = (
@@ -44,6 +46,30 @@ DOUBLE_CORRECTION_WARNING = (
     "navigation software (e.g. Qinsy, NaviPac), never both. Applied in both, the misalignment is corrected twice "
     "and the positioning error doubles (with opposite-sign conventions, it can cancel or double without warning)."
 )
+
+#: The job's accuracy requirement by default (1-sigma, deg): the "estimated angle accuracy"
+#: of a published APOS transducer-alignment report after calibration.
+REQUIRE_DEG = 0.05
+#: What a value the survey did not determine reads instead of a value to enter.
+NOT_DETERMINED = "not determined by this survey: keep the current value"
+#: Said wherever the values are residuals (the current alignment of the system not given).
+RESIDUAL_NOTE = ("these values are RESIDUALS, not values to enter: the fixes were already corrected by the alignment "
+                 "entered in the USBL system, so they must be composed with whatever the system holds; give it "
+                 "(--current-alignment heading=H,pitch=P,roll=R --current-system SYSTEM, or all zeros when the fixes "
+                 "were uncorrected) to get the values to enter")
+
+
+def determination(sigma_deg: float | None, require_deg: float) -> tuple[bool, str]:
+    """(determined, reason) of one value with 1-sigma ``sigma_deg`` (None: unknown) against
+    the requirement ``require_deg`` (1-sigma, deg): determined when the 1-sigma is known and at
+    most the requirement."""
+    if sigma_deg is None or not math.isfinite(sigma_deg):
+        return False, (f"its 1-sigma is unknown (no covariance: one line only?), so it cannot be shown to meet the "
+                       f"required {require_deg:g} deg")
+    if sigma_deg > require_deg:
+        return False, f"its 1-sigma {sigma_deg:.3f} deg exceeds the required {require_deg:g} deg"
+    return True, f"its 1-sigma {sigma_deg:.3f} deg is within the required {require_deg:g} deg"
+
 
 _B = np.eye(3)
 _FRD = np.array([[0.0, 1.0, 0.0],    # X forward  = b's y
@@ -193,7 +219,15 @@ def vendor(key: str) -> VendorConvention:
 
 @dataclass
 class ExportRow:
-    """The values to enter into one target system (degrees) and how sure we are of them."""
+    """The values for one target system (degrees) and how sure we are of them.
+
+    kind: ``new`` (the current alignment composed with the residual: values to enter),
+    ``residual`` (the current alignment not given: not values to enter) or ``values`` (the
+    angles as given to :func:`export_angles`). values_deg / sigma_deg: the new value (or the
+    residual, or the angles) and its 1-sigma; current_deg, residual_deg: the current
+    alignment and the residual in this system's convention (None when not known);
+    offered / reasons: per angle, whether the survey determined it to ``require_deg``
+    (None: no requirement applied) and why."""
 
     key: str
     system: str
@@ -208,18 +242,36 @@ class ExportRow:
     notes: list[str] = field(default_factory=list)
     #: set when the convention was confirmed on the crew's own system: {"date", "file", ...}
     confirmed_on: dict | None = None
+    kind: str = "values"
+    current_deg: dict[str, float] | None = None
+    residual_deg: dict[str, float] | None = None
+    offered: dict[str, bool] | None = None
+    reasons: dict[str, str] = field(default_factory=dict)
+    require_deg: float | None = None
 
     @property
     def status(self) -> str:
         """'confirmed on this system', 'confirmed' or 'UNCONFIRMED'."""
         return "confirmed on this system" if self.confirmed_on else ("confirmed" if self.confirmed else "UNCONFIRMED")
 
+    def enter(self, name: str) -> float | None:
+        """The value of angle ``name`` to enter, or None: the values are residuals, or the
+        survey did not determine it (keep the current value)."""
+        if self.kind == "residual" or (self.offered is not None and not self.offered.get(name, False)):
+            return None
+        return self.values_deg[name]
+
     def to_dict(self) -> dict:
         return {"key": self.key, "system": self.system, "enter_where": self.enter_where,
                 "values_deg": self.values_deg, "sigma_deg": self.sigma_deg, "axes": self.axes,
                 "convention": self.convention, "confirmed": self.confirmed, "status": self.status,
                 "confirmed_on": self.confirmed_on, "source": self.source, "assumption": self.assumption,
-                "notes": list(self.notes)}
+                "notes": list(self.notes),
+                # the current alignment, the residual and what to enter (docs/export.md)
+                "kind": self.kind, "current_deg": self.current_deg, "residual_deg": self.residual_deg,
+                "enter_deg": {n: self.enter(n) for n in self.values_deg}, "require_deg": self.require_deg,
+                "determined": None if self.offered is None else
+                {n: {"determined": self.offered[n], "reason": self.reasons.get(n, "")} for n in self.values_deg}}
 
 
 def _jacobian(v: VendorConvention, x: np.ndarray, h: float = 1e-4) -> np.ndarray:
@@ -234,7 +286,8 @@ def _jacobian(v: VendorConvention, x: np.ndarray, h: float = 1e-4) -> np.ndarray
 
 
 def export_angles(alpha_deg: float, beta_deg: float, gamma_deg: float, cov_deg2=None,
-                  keys: list[str] | None = None, local: dict | None = None) -> list[ExportRow]:
+                  keys: list[str] | None = None, local: dict | None = None,
+                  require_deg: float | None = None) -> list[ExportRow]:
     """The misalignment (usblcal's alpha, beta, gamma, degrees) for each target system
     (``keys``: these systems only, names or aliases; None: all).
 
@@ -242,6 +295,8 @@ def export_angles(alpha_deg: float, beta_deg: float, gamma_deg: float, cov_deg2=
     1-sigma follows by first-order propagation through the exact conversion.
     local: {system key: :class:`~usblcal.report.conventions.LocalConvention`}, conventions
     confirmed on the crew's own system; they replace the assumed entries and the row says so.
+    require_deg: the job's requirement (1-sigma, deg): each row says per angle whether its
+    1-sigma meets it (:func:`determination`); None: no verdict.
     """
     x = np.array([alpha_deg, beta_deg, gamma_deg], dtype=float)
     cov = None if cov_deg2 is None else np.asarray(cov_deg2, dtype=float)
@@ -261,7 +316,11 @@ def export_angles(alpha_deg: float, beta_deg: float, gamma_deg: float, cov_deg2=
         sigma = {n: sigma[n] for n in entry.names}
         row = ExportRow(key=v.key, system=v.system, enter_where=v.enter_where, values_deg=vals,
                         sigma_deg=sigma, axes=v.axes, convention=v.convention, confirmed=v.confirmed,
-                        source=v.source, assumption=v.assumption)
+                        source=v.source, assumption=v.assumption, require_deg=require_deg)
+        if require_deg is not None:
+            verdict = {n: determination(sigma[n], require_deg) for n in entry.names}
+            row.offered = {n: ok for n, (ok, _) in verdict.items()}
+            row.reasons = {n: why for n, (_, why) in verdict.items()}
         if here is not None:
             row.confirmed_on = here.stamp()
             if not here.matches(entry):
@@ -271,16 +330,52 @@ def export_angles(alpha_deg: float, beta_deg: float, gamma_deg: float, cov_deg2=
     return rows
 
 
-def export_table(calibration, *, keys: list[str] | None = None, local: dict | None = None) -> list[ExportRow]:
+def convention_of(key: str, local: dict | None = None) -> VendorConvention:
+    """The convention of system ``key`` (or alias): the one confirmed on the crew's own
+    system when ``local`` has it, else the entry of :data:`VENDORS`."""
+    entry = vendor(key)
+    here = (local or {}).get(entry.key)
+    return entry if here is None else here.convention
+
+
+def export_table(calibration, *, keys: list[str] | None = None, local: dict | None = None,
+                 require_deg: float | None = None, current=None) -> list[ExportRow]:
     """Export rows of a :class:`~usblcal.calibration.Calibration` (or a result dict, read as
     one), with sigmas when it has a covariance. A result dict's ``local_conventions`` (written
-    by ``calibrate --conventions``) are used, ``local`` on top of them (see :func:`export_angles`)."""
+    by ``calibrate --conventions``) are used, ``local`` on top of them (see :func:`export_angles`).
+
+    The calibration's angles are the residual on the fixes as logged. With its
+    ``current_alignment`` (or ``current``, a :class:`~usblcal.calibration.CurrentAlignment`,
+    over it) the rows are ``new``: the composition :meth:`Calibration.composed`, with the
+    current alignment and the residual in each system's convention beside it; without one they
+    are ``residual`` (not values to enter, :data:`RESIDUAL_NOTE`). require_deg: the job's
+    requirement (default: the result's ``alignment.require_deg``, else :data:`REQUIRE_DEG`)."""
+    from dataclasses import replace
+
     from ..calibration import Calibration
     cal = calibration if isinstance(calibration, Calibration) else Calibration.from_dict(calibration)
-    if isinstance(calibration, dict) and calibration.get("local_conventions"):
-        from .conventions import conventions_from_result
-        local = {**conventions_from_result(calibration), **(local or {})}
-    return export_angles(*cal.misalignment_deg, cal.angle_covariance(), keys=keys, local=local)
+    if isinstance(calibration, dict):
+        if calibration.get("local_conventions"):
+            from .conventions import conventions_from_result
+            local = {**conventions_from_result(calibration), **(local or {})}
+        if require_deg is None and isinstance(calibration.get("alignment"), dict):
+            require_deg = calibration["alignment"].get("require_deg")
+    require_deg = REQUIRE_DEG if require_deg is None else float(require_deg)
+    if current is not None:
+        cal = replace(cal, current_alignment=current)
+    cur = cal.current_alignment
+    final = cal if cur is None else cal.composed()
+    rows = export_angles(*final.misalignment_deg, final.angle_covariance(), keys=keys, local=local,
+                         require_deg=require_deg)
+    for row in rows:
+        conv, names = convention_of(row.key, local), list(row.values_deg)
+        residual = conv.convert(*cal.misalignment_deg)
+        row.residual_deg = {n: residual[n] for n in names}
+        row.kind = "residual" if cur is None else "new"
+        if cur is not None:
+            now = conv.convert(*cur.misalignment_deg)
+            row.current_deg = {n: now[n] for n in names}
+    return rows
 
 
 def _values(r: ExportRow) -> str:
@@ -288,15 +383,57 @@ def _values(r: ExportRow) -> str:
                      for n, v in r.values_deg.items())
 
 
+def _angle_new(r: ExportRow, n: str) -> str:
+    """One angle of a ``new`` row: current, residual, new with its 1-sigma, or not determined."""
+    cur = "" if r.current_deg is None else f"current {r.current_deg[n]:+.4f}, "
+    res = "" if r.residual_deg is None else f"residual {r.residual_deg[n]:+.4f}, "
+    sig = r.sigma_deg.get(n)
+    new = f"new {r.values_deg[n]:+.4f}" + ("" if sig is None else f" ± {sig:.4f}")
+    if r.enter(n) is None:
+        return f"{n}: {cur}{res}{new}: {NOT_DETERMINED.upper()} ({r.reasons.get(n, '')})"
+    return f"{n}: {cur}{res}{new}: ENTER {r.values_deg[n]:+.4f}"
+
+
+def _compact_new(r: ExportRow) -> str:
+    parts = []
+    for n, v in r.values_deg.items():
+        sig = r.sigma_deg.get(n)
+        was = "" if r.current_deg is None else f" (current {r.current_deg[n]:+.4f})"
+        if r.enter(n) is None:
+            parts.append(f"{n} KEEP CURRENT{was}, not determined"
+                         + ("" if sig is None else f" (± {sig:.4f})"))
+        else:
+            parts.append(f"{n} {v:+.4f}" + ("" if sig is None else f" ± {sig:.4f}") + was)
+    return ", ".join(parts)
+
+
 def export_text(rows: list[ExportRow], *, compact: bool = False) -> str:
     """Plain-text 'values to enter' table for the terminal; ``compact``: one line per system
-    (values and status; the conventions in words are in ``usblcal export``)."""
-    out = ["Values to enter (degrees; docs/export.md)", "WARNING: " + DOUBLE_CORRECTION_WARNING, ""]
+    (values and status; the conventions in words are in ``usblcal export``). Rows of kind
+    ``residual`` are headed as residuals, not values to enter; in rows of kind ``new`` each
+    angle shows the current value, the residual and the new value with its 1-sigma, and a value
+    the survey did not determine reads :data:`NOT_DETERMINED` with the reason."""
+    kind = rows[0].kind if rows else "values"
+    if kind == "residual":
+        out = ["Residuals in each system's convention (degrees; docs/export.md): NOT values to enter",
+               "NOTE: " + RESIDUAL_NOTE, ""]
+    elif kind == "new":
+        out = ["Values to enter (degrees; docs/export.md): the current alignment composed with the residual",
+               "WARNING: " + DOUBLE_CORRECTION_WARNING, ""]
+    else:
+        out = ["Values to enter (degrees; docs/export.md)", "WARNING: " + DOUBLE_CORRECTION_WARNING, ""]
     for r in rows:
         status = r.status
         if r.confirmed_on:
             status += f" ({r.confirmed_on.get('date', '?')}, {r.confirmed_on.get('file', '?')})"
-        out.append(f"{r.system:<30} {_values(r)}   [{status}]")
+        if r.kind == "new" and not compact:
+            out.append(f"{r.system:<30} [{status}]")
+            out += [f"{'':<4}{_angle_new(r, n)}" for n in r.values_deg]
+        elif r.kind == "new":
+            out.append(f"{r.system:<30} {_compact_new(r)}   [{status}]")
+        else:
+            label = "residual " if r.kind == "residual" else ""
+            out.append(f"{r.system:<30} {label}{_values(r)}   [{status}]")
         if compact:
             continue
         out.append(f"{'':<30} {r.convention}")

@@ -42,7 +42,7 @@ from ._markup import e as _e
 from ._markup import num as _num
 from ._markup import table as _table
 from .diagnostics import RESIDUAL_AGAINST, RESIDUAL_HINT, before_after_figure, residuals_figure, spin_figure
-from .export import DOUBLE_CORRECTION_WARNING, export_table
+from .export import DOUBLE_CORRECTION_WARNING, NOT_DETERMINED, REQUIRE_DEG, RESIDUAL_NOTE, export_table, vendor
 from .figures import (
     LineFigureData,
     corrections_figure,
@@ -256,12 +256,25 @@ def _summary(result: dict, cal: Calibration, verdicts: dict, source: str | None)
             + _table(["", ""], info, left=2))
 
 
+def _angle_cell(r, n: str) -> tuple[str, str]:
+    """One angle of an export row: the new value (or the residual) with its 1-sigma, the
+    current value and the residual beside it, or "not determined" with the reason."""
+    sig = r.sigma_deg.get(n)
+    txt = f"{_e(n)}<br><b>{r.values_deg[n]:+.4f}</b>" + ("" if sig is None else
+                                                       f"<br><span class=small>± {sig:.4f}</span>")
+    if r.kind == "new":
+        txt += (f"<br><span class=small>current {r.current_deg[n]:+.4f}, residual {r.residual_deg[n]:+.4f}</span>"
+                if r.current_deg is not None and r.residual_deg is not None else "")
+        if r.enter(n) is None:
+            txt += f"<br><b>{_e(NOT_DETERMINED)}</b><br><span class=small>{_e(r.reasons.get(n, ''))}</span>"
+    return ("html", txt)
+
+
 def _values_to_enter(result: dict) -> str:
     rows, cls = [], []
-    for r in export_table(result):
-        cells = [("html", f"{_e(n)}<br><b>{v:+.4f}</b>" + ("" if r.sigma_deg.get(n) is None else
-                                                          f"<br><span class=small>± {r.sigma_deg[n]:.4f}</span>"))
-                 for n, v in r.values_deg.items()]
+    table = export_table(result)
+    for r in table:
+        cells = [_angle_cell(r, n) for n in r.values_deg]
         status = ("<b>confirmed on this system</b>" if r.confirmed_on else
                   "confirmed" if r.confirmed else "<b>UNCONFIRMED</b>") + f"<br><span class=small>{_e(r.source)}"
         status += (f"<br>assumption: {_e(r.assumption)}" if r.assumption else "")
@@ -269,10 +282,19 @@ def _values_to_enter(result: dict) -> str:
         rows.append([r.system, r.enter_where, *cells, ("html", f"{_e(r.axes)}<br>{_e(r.convention)}"),
                      ("html", status)])
         cls.append(None if r.confirmed else "unconf")
-    return ("<h2 id=export>Values to enter</h2>"
-            f"<div class=warn><b>Warning.</b> {_e(DOUBLE_CORRECTION_WARNING)}</div>"
-            + _table(["target system", "where to enter", "about the vertical", "about the athwartships axis",
-                      "about the fore-aft axis", "convention assumed", "status"], rows, left=7, cls=cls)
+    residual = bool(table) and table[0].kind == "residual"
+    al = result.get("alignment") if isinstance(result.get("alignment"), dict) else None
+    head = ("<h2 id=export>Residuals (not values to enter)</h2>"
+            f"<div class=warn><b>Current alignment not given.</b> {_e(RESIDUAL_NOTE)}</div>" if residual else
+            "<h2 id=export>Values to enter</h2>"
+            + ("" if al is None or al.get("current") is None else
+               f"<p>New value = the current alignment of {_e(vendor(al['current']['system']).system)} "
+               f"({_e(', '.join(f'{k} {v:+g}' for k, v in al['current']['as_given_deg'].items()))} deg) composed "
+               "with the residual this survey measured, as rotations (not the sum of the angles). A value whose "
+               f"1-sigma exceeds the required {al.get('require_deg', REQUIRE_DEG):g} deg is not offered.</p>")
+            + f"<div class=warn><b>Warning.</b> {_e(DOUBLE_CORRECTION_WARNING)}</div>")
+    return (head + _table(["target system", "where to enter", "about the vertical", "about the athwartships axis",
+                           "about the fore-aft axis", "convention assumed", "status"], rows, left=7, cls=cls)
             + "<p class=small>Each row is the same calibration, converted exactly (as a whole rotation) to that "
               "system's convention; values in degrees, 1-sigma propagated to first order. Where a vendor's "
               "convention is not confirmed the value is given under the stated assumption: check it on one known "
