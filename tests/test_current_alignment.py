@@ -247,3 +247,23 @@ def test_cli_bad_current_alignment_and_qc_failure(tables, capsys):
                       "--residual-sd-pct", "0"])
     last = capsys.readouterr().out.strip().splitlines()[-1]
     assert rc == 3 and last.startswith("VERDICT: calibration QC FAILED (calibration: residual SD)")
+
+
+def test_job_file_system_table(tables, tmp_path, capsys):
+    d, geo, _ = tables
+    bare = d / "bare-job.json"
+    assert main(["calibrate", str(d / "apos.csv"), *geo, "--json", str(bare)]) == 0
+    job = tmp_path / "job.toml"
+    job.write_text('[system]\ncurrent_alignment = { heading = -3.0, pitch = 2.0, roll = -2.0 }\n'
+                   'current_system = "apos"\nrequire-deg = 0.05\n\n[export]\nsystem = ["apos"]\n')
+    capsys.readouterr()
+    assert main(["export", str(bare), "--config", str(job), "--json", str(tmp_path / "e.json")]) == 0
+    row = json.loads((tmp_path / "e.json").read_text())["values_to_enter"][0]
+    assert row["kind"] == "new" and row["current_deg"] == pytest.approx({"heading": -3, "pitch": 2, "roll": -2})
+    # the command line overrides [system]; a misspelt key is refused naming the table
+    capsys.readouterr()
+    assert main(["export", str(bare), "--config", str(job), "--current-alignment", "heading=0,pitch=0,roll=0"]) == 0
+    assert "current -3.0000" not in capsys.readouterr().out
+    job.write_text('[system]\ncurrent_alinment = "heading=1,pitch=0,roll=0"\n')
+    assert main(["export", str(bare), "--config", str(job)]) == 2
+    assert "[system]: unknown key 'current_alinment' (did you mean 'current_alignment'?)" in capsys.readouterr().err

@@ -1,7 +1,9 @@
 """The job file: ``usblcal COMMAND --config job.toml`` (docs/job-file.md).
 
 A TOML file (read with the standard library's ``tomllib``) holding the job's metadata in
-``[job]`` and, in a table named after each command (``[calibrate]``, ``[apply]``,
+``[job]``, what the USBL system holds in ``[system]`` (:data:`SYSTEM_KEYS`: the current
+alignment, its convention and the job's requirement, for the commands that have those
+options) and, in a table named after each command (``[calibrate]``, ``[apply]``,
 ``[verify]``, ...), that command's settings: every option of the command, by its long
 name without the dashes (``lever_arm`` or ``lever-arm``), and its positional arguments
 by name (``survey``). A repeat run is ``usblcal calibrate --config job.toml``; options on
@@ -28,8 +30,12 @@ from pathlib import Path
 from ..report.job import JOB_FIELDS, MAX_FIELD_CHARS, SYSTEM_FIELDS, JobInfo
 from ._args import InputPath, OutputDir, OutputPath
 
-__all__ = ["ConfigError", "JobFile", "JOB_FIELDS", "SYSTEM_FIELDS", "MAX_FIELD_CHARS", "NOT_SETTINGS", "load_job_file",
-           "job_metadata", "setting_keys", "parse_args"]
+__all__ = ["ConfigError", "JobFile", "JOB_FIELDS", "SYSTEM_FIELDS", "SYSTEM_KEYS", "MAX_FIELD_CHARS", "NOT_SETTINGS",
+           "load_job_file", "job_metadata", "setting_keys", "parse_args"]
+
+#: The keys of the ``[system]`` table: the alignment already in the USBL system and the job's
+#: requirement, for every command that has these options (calibrate, export, report).
+SYSTEM_KEYS = ("current_alignment", "current_system", "require_deg")
 
 #: Options that are not settings of a job (help, version, the job file, how much is printed).
 NOT_SETTINGS = ("help", "version", "config", "verbose", "quiet")
@@ -51,6 +57,8 @@ class JobFile:
     label: str | None = None
     #: The folder its relative paths are taken from (default: ``path``'s folder).
     base: Path | None = None
+    #: The ``[system]`` table: what the USBL system holds (:data:`SYSTEM_KEYS`), as written.
+    system: dict = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -106,16 +114,34 @@ def load_job_file(path, commands) -> JobFile:
     for k, v in raw.items():
         if k == "job":
             jf.job = job_metadata(v, p)
+        elif k == "system":
+            jf.system = _system_table(v, p)
         elif k in commands:
             if not isinstance(v, dict):
                 raise ConfigError(f"{_where(p)}: '{k}' must be a table ([{k}]) of that command's settings")
             jf.settings[k] = v
         elif isinstance(v, dict):
-            raise _unknown(f"{_where(p)} table [{k}]", k, ("job",) + tuple(commands))
+            raise _unknown(f"{_where(p)} table [{k}]", k, ("job", "system") + tuple(commands))
         else:
             raise ConfigError(f"{_where(p)}: key {k!r} is outside a table: settings go in the table of their command "
                               f"([calibrate], [apply], ...), metadata in [job]")
     return jf
+
+
+def _system_table(raw, path) -> dict:
+    """The ``[system]`` table checked for its keys (:data:`SYSTEM_KEYS`; values are checked by
+    each command's options in :func:`parse_args`)."""
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{_where(path)}: 'system' must be a table ([system]) of {', '.join(SYSTEM_KEYS)}")
+    out = {}
+    for k, v in raw.items():
+        key = k.replace("-", "_")
+        if key not in SYSTEM_KEYS:
+            raise _unknown(_where(path, "system"), k, SYSTEM_KEYS)
+        if key in out:
+            raise ConfigError(f"{_where(path, 'system')}: {k!r} given twice")
+        out[key] = v
+    return out
 
 
 def _key(action) -> str:
@@ -243,6 +269,10 @@ def parse_args(parser: argparse.ArgumentParser, argv: list[str] | None, job: Job
     name = jf.name
     keys = setting_keys(sub)
     provided: dict = {}                         # dest -> (key, value)
+    own = {k.replace("-", "_") for k in jf.settings.get(cmd, {})}
+    for k, v in jf.system.items():              # [system], under the command's own table
+        if k in keys and k not in own:
+            provided[keys[k].dest] = (k, _convert(keys[k], _where(name, "system", k), v, base))
     for k, v in jf.settings.get(cmd, {}).items():
         key = k.replace("-", "_")
         if key not in keys:
