@@ -267,3 +267,17 @@ def test_job_file_system_table(tables, tmp_path, capsys):
     job.write_text('[system]\ncurrent_alinment = "heading=1,pitch=0,roll=0"\n')
     assert main(["export", str(bare), "--config", str(job)]) == 2
     assert "[system]: unknown key 'current_alinment' (did you mean 'current_alignment'?)" in capsys.readouterr().err
+
+
+def test_the_installation_check_judges_the_mounting_not_the_residual():
+    from usblcal.report.alignment import mounting_view
+    from usblcal.verify import calibration_checks
+    cur = current_alignment("usblcal", {"alpha": 3.0, "beta": 2.5, "gamma": -2.5})
+    res = C_bt2misalignment(_C(0.5, 0.3, -0.2) @ _C(*cur.misalignment_deg).T)     # a small true mounting
+    cal = Calibration(misalignment_deg=tuple(map(float, res)), transponder_n=None, current_alignment=cur)
+    result = {"alpha_deg": cal.alpha_deg, "beta_deg": cal.beta_deg, "gamma_deg": cal.gamma_deg,
+              "alignment": alignment_block(cal)}
+    check = next(c for c in calibration_checks(result) if c.check == "installation: misalignment")
+    assert not check.passed                                   # the residual is over 2 deg
+    check = next(c for c in calibration_checks(mounting_view(result)) if c.check == "installation: misalignment")
+    assert check.passed and check.measured == pytest.approx(0.5, abs=1e-9)

@@ -302,7 +302,7 @@ def _finish(args, cal, survey, title: str) -> int:
     from dataclasses import replace
 
     from .._io import current_run_id
-    from ..report.alignment import alignment_block, alignment_text, verdict_line
+    from ..report.alignment import alignment_block, alignment_text, mounting_view, verdict_line
     from ..report.export import REQUIRE_DEG
     from ..report.tables import positioning_table
     r = cal.result
@@ -340,7 +340,7 @@ def _finish(args, cal, survey, title: str) -> int:
     print(positioning_table(cal.before, cal.after))
     from ..verify import CalibrationThresholds, calibration_checks
     after = cal.after.to_dict()
-    qc = [c.to_dict() for c in calibration_checks(result, after["sd_enu_m"],
+    qc = [c.to_dict() for c in calibration_checks(mounting_view(result), after["sd_enu_m"],
                                                   thresholds_of(args, CalibrationThresholds, prefix="qc_"),
                                                   after.get("mean_slant_range_m"))]
     line, qc_failed = verdict_line(qc, [f.code for f in bad], rows, current)

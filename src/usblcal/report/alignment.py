@@ -23,7 +23,8 @@ from ..calibration import Calibration, CurrentAlignment
 from ..frames import C_bt2misalignment
 from .export import NOT_DETERMINED, REQUIRE_DEG, RESIDUAL_NOTE, convention_of, determination, vendor
 
-__all__ = ["current_alignment", "parse_alignment", "alignment_block", "alignment_text", "verdict_line"]
+__all__ = ["current_alignment", "parse_alignment", "alignment_block", "alignment_text", "verdict_line",
+           "mounting_view"]
 
 _HPR = ("heading", "pitch", "roll")
 
@@ -144,14 +145,15 @@ def verdict_line(qc: list[dict], not_a_calibration: list[str], rows: list, curre
     fail it); not_a_calibration: the codes of the result checks that failed (docs/verify.md);
     rows: the export rows (:func:`~usblcal.report.export.export_table`); current: the current
     alignment (None: the values are residuals, nothing to enter)."""
+    npass = sum(bool(c.get("passed")) for c in qc)
     failed = [str(c.get("check", "?")) for c in qc if not c.get("passed") and not c.get("advisory")]
     advisory = [str(c.get("check", "?")) for c in qc if not c.get("passed") and c.get("advisory")]
     if not_a_calibration:
         return (f"VERDICT: NOT A CALIBRATION ({', '.join(not_a_calibration)}): enter nothing", bool(failed))
     if failed:
         return f"VERDICT: calibration QC FAILED ({', '.join(failed)}): enter nothing", True
-    qc_text = (f"calibration QC passed ({len(qc)} of {len(qc)} checks"
-               + (f"; advisory: {', '.join(advisory)}" if advisory else "") + ")")
+    qc_text = (f"calibration QC passed ({npass} of {len(qc)} checks passed"
+               + (f"; only advisory failed: {', '.join(advisory)}" if advisory else "") + ")")
     if current is None:
         return (f"VERDICT: {qc_text}; the values are RESIDUALS (current alignment not given): enter nothing until "
                 "it is given with --current-alignment", False)
@@ -164,3 +166,14 @@ def verdict_line(qc: list[dict], not_a_calibration: list[str], rows: list, curre
     if keep:
         what += f"; {', '.join(keep)}: {NOT_DETERMINED}"
     return f"VERDICT: {qc_text}; {what}", False
+
+
+def mounting_view(result: dict) -> dict:
+    """``result`` with the transceiver's mounting as its top-level angles (``alpha_deg``,
+    ``beta_deg``, ``gamma_deg``): the new value of its ``alignment`` block when the current
+    alignment is given (the residual alone says nothing of the mounting), else the result as
+    it is. For the calibration QC's installation check."""
+    new = (result.get("alignment") or {}).get("new_deg") if isinstance(result.get("alignment"), dict) else None
+    if not isinstance(new, dict):
+        return result
+    return {**result, **{f"{k}_deg": float(new[k]) for k in ("alpha", "beta", "gamma")}}

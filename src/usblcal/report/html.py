@@ -41,6 +41,7 @@ from ._markup import block
 from ._markup import e as _e
 from ._markup import num as _num
 from ._markup import table as _table
+from .alignment import mounting_view
 from .diagnostics import RESIDUAL_AGAINST, RESIDUAL_HINT, before_after_figure, residuals_figure, spin_figure
 from .export import DOUBLE_CORRECTION_WARNING, NOT_DETERMINED, REQUIRE_DEG, RESIDUAL_NOTE, export_table, vendor
 from .figures import (
@@ -238,6 +239,20 @@ def _summary(result: dict, cal: Calibration, verdicts: dict, source: str | None)
               "gamma_deg": "gamma (roll, about forward)"}
     rows = [[labels[k], ("html", f"<span class=big>{float(result[k]):+.4f}</span>"),
              "" if sig[k] is None else f"± {sig[k]:.4f}"] for k in ANGLES]
+    head = ["misalignment", "estimate (deg)", "1-sigma (deg)"]
+    al = block(result, "alignment")
+    if al.get("current") and isinstance(al.get("new_deg"), dict):       # old, residual and new side by side
+        cur, new, nsig = al["current"]["usblcal_deg"], al["new_deg"], al.get("new_sigma_deg") or {}
+        det = al.get("determined") or {}
+        head = ["misalignment", "current (deg)", "residual (deg)", "1-sigma (deg)", "new (deg)", "new 1-sigma (deg)",
+                "this survey"]
+        rows = [[r[0], f"{cur[k[:-4]]:+.4f}", r[1], r[2],
+                 ("html", f"<span class=big>{float(new[k[:-4]]):+.4f}</span>"),
+                 "" if nsig.get(k[:-4]) is None else f"± {nsig[k[:-4]]:.4f}",
+                 "determined" if (det.get(k[:-4]) or {}).get("determined") else NOT_DETERMINED]
+                for r, k in zip(rows, ANGLES)]
+    elif al and not al.get("current_given"):
+        rows.append(["", ("html", f"<b>{_e(RESIDUAL_NOTE)}</b>"), ""])
     rej = acc["rejected"]
     rej_txt = "none" if not rej else "; ".join(f"{n} {_e(r)}" for r, n in rej.items())
     info: list[list] = [["verification", _verdict_span(verdicts["verification"], "summary-verification")],
@@ -252,7 +267,7 @@ def _summary(result: dict, cal: Calibration, verdicts: dict, source: str | None)
             ["lever arm (x stbd, y fwd, z up)", ", ".join(f"{v:.3f}" for v in result.get("lever_arm_b", []))]]
     if source:
         info.append(["result file", source])
-    return ("<h2 id=summary>Summary</h2>" + _table(["misalignment", "estimate (deg)", "1-sigma (deg)"], rows)
+    return ("<h2 id=summary>Summary</h2>" + _table(head, rows, text=(6,) if len(head) == 7 else ())
             + _table(["", ""], info, left=2))
 
 
@@ -535,8 +550,9 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
     # calibration QC is of the calibration's own survey: the stored positioning, or the survey
     # given when it is that survey (not a separate verification survey)
     own = stored.get("after") if stored else (None if separate else after)
-    qc = [c.to_dict() for c in calibration_checks(result, own["sd_enu_m"] if own else None, thresholds,
-                                                      own.get("mean_slant_range_m") if own else None)]
+    # the installation check judges the mounting (the new value when the current alignment is known)
+    qc = [c.to_dict() for c in calibration_checks(mounting_view(result), own["sd_enu_m"] if own else None,
+                                                  thresholds, own.get("mean_slant_range_m") if own else None)]
     if verification is not None:
         vwarn = list(verification.get("warnings", []))
         if same:
