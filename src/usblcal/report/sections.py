@@ -223,10 +223,19 @@ def record_section(result: dict, cal: Calibration, job: JobInfo, survey, before:
     rows.append(["transducer offset forward, starboard, down (m)",
                  f"{ly:.3f}, {lx:.3f}, {-lz:.3f}" + (f" ± {ls[1]:.3f}, {ls[0]:.3f}, {ls[2]:.3f} (solved)" if solved
                                                      else " (given)")])
+    al = block(result, "alignment")
+    new, nsig = al.get("new_deg"), al.get("new_sigma_deg") or {}
     for label, k in (("roll alignment (deg)", "gamma_deg"), ("pitch alignment (deg)", "beta_deg"),
                      ("heading alignment (deg)", "alpha_deg")):
         s = cal.sigma(k)
-        rows.append([label, f"{float(result[k]):+.4f}" + ("" if s is None else f" ± {s:.4f} (1-sigma)")])
+        text = f"{float(result[k]):+.4f}" + ("" if s is None else f" ± {s:.4f} (1-sigma)")
+        if isinstance(new, dict):           # the mounting: the current alignment composed with the residual
+            ns = nsig.get(k[:-4])
+            text = (f"{float(new[k[:-4]]):+.4f}" + ("" if ns is None else f" ± {ns:.4f} (1-sigma)")
+                    + f"; residual {text}")
+        elif al and not al.get("current_given"):
+            text += " (a residual: the current alignment of the system is not given)"
+        rows.append([label, text])
     return ("<h2 id=record>Calibration record</h2>" + table(["", ""], rows, left=2)
             + "<p class=small>DRMS about the known transponder (before: no calibration; after: with it). The angle "
               "accuracy is the angle the DRMS subtends at the average slant range, atan(DRMS / range); accuracy as "
