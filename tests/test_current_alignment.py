@@ -281,3 +281,44 @@ def test_the_installation_check_judges_the_mounting_not_the_residual():
     assert not check.passed                                   # the residual is over 2 deg
     check = next(c for c in calibration_checks(mounting_view(result)) if c.check == "installation: misalignment")
     assert check.passed and check.measured == pytest.approx(0.5, abs=1e-9)
+
+
+@pytest.mark.parametrize("key", ["sonardyne", "eiva"])
+def test_cli_apply_with_the_composed_value_is_apply_of_the_truth(noise_free, tmp_path, key, capsys):
+    import polars as pl
+    sim, t = noise_free, noise_free.truth
+    entered = _values(key, (-2.0, 4.0, 1.0))
+    write_survey(sim.survey, tmp_path / "raw.csv")
+    write_survey(system_output(sim.survey, entered, key), tmp_path / "out.csv")
+    geo = [f"--transponder={','.join(map(str, t['transponder_n']))}",
+           f"--lever-arm={','.join(map(str, t['lever_arm_b']))}"]
+    cur = ["--current-alignment", ",".join(f"{k}={v}" for k, v in entered.items()), "--current-system", key]
+    assert main(["calibrate", str(tmp_path / "out.csv"), *geo, "--tol", "1e-9", "--json", str(tmp_path / "r.json"),
+                 *cur]) == 0
+    new = json.loads((tmp_path / "r.json").read_text())["alignment"]["new_deg"]
+    outs = {}
+    for name, ang in (("new", [new["alpha"], new["beta"], new["gamma"]]),
+                      ("truth", [t["alpha_deg"], t["beta_deg"], t["gamma_deg"]])):
+        assert main(["apply", str(tmp_path / "raw.csv"), "--angles", ",".join(f"{v:.12f}" for v in ang), *geo,
+                     "--out", str(tmp_path / f"{name}.csv")]) == 0
+        outs[name] = pl.read_csv(tmp_path / f"{name}.csv")
+    capsys.readouterr()
+    cols = [c for c in outs["new"].columns if outs["new"][c].dtype.is_float()]
+    assert cols
+    for c in cols:
+        np.testing.assert_allclose(outs["new"][c].to_numpy(), outs["truth"][c].to_numpy(), atol=1e-5)
+
+
+def test_cli_spin_only_verdict_keeps_heading(tmp_path, capsys):
+    sim = simulate_survey(Scenario(lines=[spin()], noise=Noise()), np.random.default_rng(5))
+    t = sim.truth
+    write_survey(sim.survey, tmp_path / "spin.csv")
+    rc = main(["calibrate", str(tmp_path / "spin.csv"), f"--transponder={','.join(map(str, t['transponder_n']))}",
+               f"--lever-arm={','.join(map(str, t['lever_arm_b']))}", "--method", "lsq", "--current-alignment",
+               "heading=0,pitch=0,roll=0", "--current-system", "apos", "--json", str(tmp_path / "r.json")])
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert rc == 0
+    assert "enter in Kongsberg APOS / HiPAP: pitch" in last and f"heading: {NOT_DETERMINED}" in last
+    assert "heading -" not in last and "heading +" not in last
+    al = json.loads((tmp_path / "r.json").read_text())["alignment"]
+    assert al["determined"]["alpha"]["determined"] is False and al["determined"]["beta"]["determined"] is True

@@ -69,13 +69,13 @@ def current_alignment(system: str, values_deg: dict[str, float], *, source: str 
         raise ValueError(f"the current alignment in {v.system}'s convention needs its three angles "
                          f"{', '.join(v.names)}" + (f"; no angle named {', '.join(map(repr, unknown))}" if unknown
                                                     else "") + (f"; missing {', '.join(missing)}" if missing else ""))
-    a, b, g = C_bt2misalignment(v.applied_rotation(vals))
+    a, b, g = (round(float(x), 12) + 0.0 for x in C_bt2misalignment(v.applied_rotation(vals)))   # no "-0.0000"
     return CurrentAlignment(system=vendor(system).key, values_deg={n: vals[n] for n in v.names},
-                            misalignment_deg=(float(a), float(b), float(g)), source=source)
+                            misalignment_deg=(a, b, g), source=source)
 
 
 def _angles(x) -> dict[str, float]:
-    return {n: float(v) for n, v in zip(("alpha", "beta", "gamma"), x)}
+    return {n: float(v) + 0.0 for n, v in zip(("alpha", "beta", "gamma"), x)}      # + 0.0: no "-0.0000"
 
 
 def _sigmas(cal: Calibration) -> dict[str, float | None]:
