@@ -97,9 +97,12 @@ def test_every_system_calibrate_compose_export_gives_the_truth(noise_free, key):
     truth = (t["alpha_deg"], t["beta_deg"], t["gamma_deg"])
     entered = _values(key, OLD)                          # what the crew typed, in the system's own convention
     out = system_output(sim.survey, entered, key)
-    run = calibrate(out, t["transponder_n"], t["lever_arm_b"], tol_deg=1e-9)   # iterated to the fixed point
     cur = current_alignment(key, entered)
-    cal = dataclasses.replace(run.calibration, current_alignment=cur)
+    run = calibrate(out, t["transponder_n"], t["lever_arm_b"], tol_deg=1e-9,    # iterated to the fixed point
+                    current_alignment=cur)
+    cal = run.calibration
+    assert run.to_dict()["calibration"]["current_alignment"] == cur.to_dict()
+    assert Calibration.from_dict(run.to_dict()).current_alignment == cur            # the JSON round trip
     # the fixes hold a residual far from the truth; the composition is the truth
     assert max(abs(a - b) for a, b in zip(cal.misalignment_deg, truth)) > 1.0
     np.testing.assert_allclose(cal.composed().misalignment_deg, truth, atol=1e-6)
@@ -140,7 +143,11 @@ def test_current_alignment_names_and_zeros():
     with pytest.raises(ValueError, match="no angle named 'yaw'"):
         current_alignment("apos", {"heading": 1.0, "pitch": 2.0, "yaw": 3.0})
     with pytest.raises(ValueError, match="alpha, beta, gamma"):
-        current_alignment("usblcal", {"heading": 1.0, "pitch": 0.0, "roll": 0.0})
+        current_alignment("usblcal", {"alpha": 1.0, "pitch": 0.0, "roll": 0.0})
+    # usblcal's own convention: heading, pitch, roll name alpha, beta, gamma (--current-system's default)
+    own = current_alignment("usblcal", {"heading": 3.0, "pitch": 2.0, "roll": -2.0})
+    assert own.misalignment_deg == pytest.approx(OLD, abs=1e-12)
+    assert own.values_deg == {"alpha": 3.0, "beta": 2.0, "gamma": -2.0}
     zero = current_alignment("usblcal", {"heading": 0, "pitch": 0, "roll": 0})      # zero is zero in any convention
     assert zero.uncorrected and zero.values_deg == {"alpha": 0.0, "beta": 0.0, "gamma": 0.0}
     apos = current_alignment("hipap", {"heading": 2.0, "pitch": 1.0, "roll": -1.0})

@@ -13,14 +13,14 @@ transceiver -> body, degrees); positions are in the survey's grid (frame n, U up
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from . import _check
 from ._types import Vector
-from .calibration import RESULT_VERSION, Provenance
+from .calibration import RESULT_VERSION, CurrentAlignment, Provenance
 from .calibration import Calibration as CalibrationValues
 from .correct.refraction import FixModel
 from .estimate.lsq import LsqCalibrator, LsqResult
@@ -72,7 +72,8 @@ def _run(survey: Survey, est, cal: CalibrationValues, transponder_n, lever_arm_b
 def calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector = (0.0, 0.0, 0.0), *,
               roll_from: str | None = None, tol_deg: float | None = None, max_iter: int = 50, method: str = "seed",
               refraction: FixModel | None = None,
-              provenance: Provenance | None = None, **lsq_options: Any) -> CalibrationRun:
+              provenance: Provenance | None = None, current_alignment: CurrentAlignment | None = None,
+              **lsq_options: Any) -> CalibrationRun:
     """Estimate the misalignment of ``survey`` with the seed's line method (eqs 9-13), or with
     ``method="lsq"`` the joint least squares (``lsq_options``: :class:`LsqCalibrator` settings;
     ``transponder_n`` is then the starting value unless the transponder is fixed).
@@ -84,7 +85,21 @@ def calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector = (0.0,
     ``refraction``: how the USBL formed its fixes through the water column (a
     :class:`~usblcal.correct.refraction.FixModel` with the sound-velocity profile;
     docs/sound-speed.md), for either method; with ``method="lsq"`` and ``pings`` but no
-    ``svp``, its profile serves the travel times too."""
+    ``svp``, its profile serves the travel times too.
+    ``current_alignment``: what the USBL system held when the fixes were logged
+    (:func:`usblcal.report.alignment.current_alignment`); the calibration's angles are then a
+    residual, and ``run.calibration.composed()`` the values to enter (docs/export.md)."""
+    run = _calibrate(survey, transponder_n, lever_arm_b, roll_from=roll_from, tol_deg=tol_deg, max_iter=max_iter,
+                     method=method, refraction=refraction, provenance=provenance, **lsq_options)
+    if current_alignment is not None:
+        run.calibration = replace(run.calibration, current_alignment=current_alignment)
+    return run
+
+
+def _calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector, *, roll_from: str | None,
+               tol_deg: float | None, max_iter: int, method: str, refraction: FixModel | None,
+               provenance: Provenance | None, **lsq_options: Any) -> CalibrationRun:
+    """:func:`calibrate` without the current alignment."""
     _check.choice("method", method, ("seed", "lsq"))
     transponder_n = _check.vector("transponder_n", transponder_n, _check.POSITION_N)
     lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)

@@ -264,7 +264,7 @@ def _run_lsq(args, survey) -> int:
         raise UsageError("--solve-array-sound-speed needs --svp SVP.csv (the profile the fixes were formed through)")
     cal = calibrate(survey, args.transponder, args.lever_arm, method="lsq", max_iter=args.max_iter, refraction=model,
                     array_sound_speed=args.solve_array_sound_speed, **lsq_options(args), **ping_options(args, profile),
-                    provenance=provenance(args))
+                    provenance=provenance(args), current_alignment=args.current)
     args.sanity = _result_findings(cal, args)
     r, est = cal.result, cal.estimator
     assert isinstance(r, LsqResult) and isinstance(est, LsqCalibrator)     # method="lsq"
@@ -299,8 +299,6 @@ def _finish(args, cal, survey, title: str) -> int:
     """The calibration line, the alignment (current, residual, new), the values to enter,
     positioning before/after, warnings, --json and --report (both carry this run's id: the
     report shows the result the JSON holds), and the one verdict line."""
-    from dataclasses import replace
-
     from .._io import current_run_id
     from ..report.alignment import alignment_block, alignment_text, mounting_view, verdict_line
     from ..report.export import REQUIRE_DEG
@@ -310,8 +308,6 @@ def _finish(args, cal, survey, title: str) -> int:
     found = getattr(args, "sanity", [])
     bad = errors(found)
     current = getattr(args, "current", None)
-    if current is not None:
-        cal.calibration = replace(cal.calibration, current_alignment=current)
     require = REQUIRE_DEG if getattr(args, "require_deg", None) is None else float(args.require_deg)
     from ..verify import survey_fingerprint
     result = {**cal.to_dict(), "job": job_of(args),
@@ -455,7 +451,8 @@ def run(args) -> int:
         return _run_lsq(args, survey)
     profile = _read_profile(args)
     cal = calibrate(survey, args.transponder, args.lever_arm, roll_from=args.roll_from, tol_deg=args.tol,
-                    max_iter=args.max_iter, refraction=fix_model(args, profile), provenance=provenance(args))
+                    max_iter=args.max_iter, refraction=fix_model(args, profile), provenance=provenance(args),
+                    current_alignment=args.current)
     args.sanity = _result_findings(cal, args)
     from ..estimate.seed import SeedResult
     r = cal.result

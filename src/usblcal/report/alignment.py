@@ -27,6 +27,7 @@ __all__ = ["current_alignment", "parse_alignment", "alignment_block", "alignment
            "mounting_view"]
 
 _HPR = ("heading", "pitch", "roll")
+_ABG = ("alpha", "beta", "gamma")
 
 
 def parse_alignment(text: str) -> dict[str, float]:
@@ -57,12 +58,14 @@ def current_alignment(system: str, values_deg: dict[str, float], *, source: str 
     :data:`~usblcal.report.export.VENDORS`), in usblcal's convention too. Each of the system's
     three angles must be given (none is taken as 0 silently); all zeros may be named heading,
     pitch, roll in any system (zero is zero in every convention): the fixes are uncorrected.
+    In usblcal's own convention heading, pitch, roll name alpha, beta, gamma (the angles about
+    up, starboard and forward; alpha is counter-clockwise, the opposite of a heading's sense).
     ``local``: conventions confirmed on the crew's own systems (as for the export); the
     system's confirmed convention converts the values when it is there."""
     v = convention_of(system, local)
     vals = {str(k).lower(): float(x) for k, x in values_deg.items()}
-    if vals and all(x == 0.0 for x in vals.values()) and set(vals) == set(_HPR):
-        vals = dict.fromkeys(v.names, 0.0)
+    if vals and set(vals) == set(_HPR) and (v.names == _ABG or all(x == 0.0 for x in vals.values())):
+        vals = {n: vals[h] for n, h in zip(v.names, _HPR)}
     unknown = sorted(set(vals) - set(v.names))
     missing = [n for n in v.names if n not in vals]
     if unknown or missing:
