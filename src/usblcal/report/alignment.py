@@ -165,7 +165,8 @@ def verdict_line(qc: list[dict], not_a_calibration: list[str], rows: list, curre
         return f"VERDICT: {qc_text}", False
     enter = [f"{n} {row.values_deg[n]:+.4f}" for n in row.values_deg if row.enter(n) is not None]
     keep = [n for n in row.values_deg if row.enter(n) is None]
-    what = (f"enter in {row.system}: {', '.join(enter)}" if enter else f"enter nothing in {row.system}")
+    where = ("usblcal's convention (each system's values are above)" if row.key == "usblcal" else row.system)
+    what = (f"enter in {where}: {', '.join(enter)}" if enter else f"enter nothing in {where}")
     if keep:
         what += f"; {', '.join(keep)}: {NOT_DETERMINED}"
     return f"VERDICT: {qc_text}; {what}", False
