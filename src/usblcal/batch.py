@@ -132,7 +132,8 @@ class SurveyOutcome:
         return cls(entry.index, entry.name, entry.label, status, exit_status,
                    error=None if status == "calibration" else
                    "; ".join(f"[{f.get('code')}] {f.get('message')}" for f in findings
-                             if f.get("severity") == "error") or "sanity errors",
+                             if f.get("severity") == "error")
+                   or str((result.get("verdict") or {}).get("line") or "sanity errors"),   # e.g. QC failed
                    survey=entry.survey, method=str(result.get("method", "")),
                    alpha_deg=_num(result.get("alpha_deg")), beta_deg=_num(result.get("beta_deg")),
                    gamma_deg=_num(result.get("gamma_deg")), sigma_alpha_deg=sig["alpha_deg"],
