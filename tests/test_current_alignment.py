@@ -338,3 +338,17 @@ def test_batch_outcome_of_a_failed_qc_says_which_check():
            "verdict": {"line": line, "qc_failed": True, "exit_status": 3}}
     o = SurveyOutcome.from_result(BatchEntry(0, "x", "m.csv line 2"), res, exit_status=3)
     assert o.status == "not a calibration" and o.error == line
+
+
+@pytest.mark.parametrize("key", [v.key for v in VENDORS])
+def test_a_kept_heading_leaves_pitch_and_roll_exact(key):
+    """Heading is the outermost factor of every convention: entering the new pitch and roll with
+    the current heading differs from the new rotation by a turn about the vertical only."""
+    v = vendor(key)
+    new, cur = (0.66, 5.66, 1.96), (3.0, 2.0, -2.0)
+    vals = v.convert(*new)
+    h = v.names[0] if v.names[0] in ("heading", "alpha") else None
+    assert h is not None
+    kept = {**vals, h: v.convert(*cur)[h]}
+    D = v.applied_rotation(kept) @ misalignment2C_bt(*new).T        # what is entered vs what should be
+    np.testing.assert_allclose(D @ [0, 0, 1], [0, 0, 1], atol=1e-12)  # a rotation about up
