@@ -135,7 +135,8 @@ def test_with_noise_the_composition_is_the_truth_to_the_noise(key):
 
 def test_current_alignment_names_and_zeros():
     assert parse_alignment("Heading=1.5, pitch=-0.2,roll=0.3") == {"heading": 1.5, "pitch": -0.2, "roll": 0.3}
-    for bad in ("heading", "heading=x", "heading=1,heading=2", "heading=400"):
+    assert parse_alignment("heading=270,pitch=0,roll=0")["heading"] == 270.0     # a turned transceiver
+    for bad in ("heading", "heading=x", "heading=1,heading=2", "heading=400", "heading=nan", "=1"):
         with pytest.raises(ValueError):
             parse_alignment(bad)
     with pytest.raises(ValueError, match="missing roll"):

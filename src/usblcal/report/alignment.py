@@ -45,8 +45,8 @@ def parse_alignment(text: str) -> dict[str, float]:
             v = float(value)
         except ValueError:
             raise ValueError(f"{name}={value.strip()!r}: not a number of degrees") from None
-        if not math.isfinite(v) or abs(v) > 180.0:
-            raise ValueError(f"{name}={value.strip()}: must be a finite angle within +-180 deg")
+        if not math.isfinite(v) or abs(v) > 360.0:
+            raise ValueError(f"{name}={value.strip()}: must be a finite angle within +-360 deg")
         out[name] = v
     return out
 
