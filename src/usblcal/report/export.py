@@ -415,8 +415,9 @@ def export_text(rows: list[ExportRow], *, compact: bool = False) -> str:
     the survey did not determine reads :data:`NOT_DETERMINED` with the reason."""
     kind = rows[0].kind if rows else "values"
     if kind == "residual":
-        out = ["Residuals in each system's convention (degrees; docs/export.md): NOT values to enter",
-               "NOTE: " + RESIDUAL_NOTE, ""]
+        out = ["Residuals in each system's convention (degrees; docs/export.md): NOT values to enter"
+               + (" (the current alignment is not given)" if compact else ""), *([] if compact else
+                                                                                ["NOTE: " + RESIDUAL_NOTE]), ""]
     elif kind == "new":
         out = ["Values to enter (degrees; docs/export.md): the current alignment composed with the residual",
                "WARNING: " + DOUBLE_CORRECTION_WARNING, ""]
