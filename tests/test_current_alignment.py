@@ -353,3 +353,17 @@ def test_a_kept_heading_leaves_pitch_and_roll_exact(key):
     kept = {**vals, h: v.convert(*cur)[h]}
     D = v.applied_rotation(kept) @ misalignment2C_bt(*new).T        # what is entered vs what should be
     np.testing.assert_allclose(D @ [0, 0, 1], [0, 0, 1], atol=1e-12)  # a rotation about up
+
+
+def test_cli_report_of_a_version_1_result_with_the_current_alignment(tables, capsys):
+    d, geo, _ = tables
+    res = d / "v2.json"
+    assert main(["calibrate", str(d / "apos.csv"), *geo, "--json", str(res)]) == 0
+    v1 = {k: v for k, v in json.loads(res.read_text()).items() if k not in ("calibration", "result_version",
+                                                                             "alignment", "verdict")}
+    (d / "v1.json").write_text(json.dumps(v1))
+    before = (d / "v1.json").read_text()
+    assert main(["report", str(d / "v1.json"), "--current-alignment", "heading=-3,pitch=2,roll=-2", "--current-system",
+                 "apos", "--out", str(d / "v1.html")]) == 0
+    assert "current -3.0000" in (d / "v1.html").read_text() and "ENTER" in capsys.readouterr().out
+    assert (d / "v1.json").read_text() == before                                       # the input is not modified

@@ -118,7 +118,8 @@ def _with_alignment(args, result: dict) -> None:
     if current is not cal.current_alignment:
         from dataclasses import replace
         cal = replace(cal, current_alignment=current)
-        if isinstance(result.get("calibration"), dict):
-            result["calibration"] = {**result["calibration"], "current_alignment": current.to_dict()}
+        # a version-1 result has no calibration block: the report reads the one made here (in memory only)
+        result["calibration"] = {**(result["calibration"] if isinstance(result.get("calibration"), dict)
+                                    else cal.to_dict()), "current_alignment": current.to_dict()}
     require = args.require_deg if args.require_deg is not None else block(result, "alignment").get("require_deg")
     result["alignment"] = alignment_block(cal, REQUIRE_DEG if require is None else float(require))
