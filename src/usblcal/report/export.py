@@ -38,7 +38,7 @@ from ..frames import misalignment2C_bt
 
 __all__ = ["VendorConvention", "ExportRow", "VENDORS", "VENDOR_ALIASES", "DOUBLE_CORRECTION_WARNING", "vendor",
            "system_keys", "export_angles", "export_table", "export_text", "REQUIRE_DEG", "NOT_DETERMINED",
-           "determination", "RESIDUAL_NOTE", "convention_of"]
+           "determination", "RESIDUAL_NOTE", "convention_of", "AFTER_ENTERING"]
 
 #: Shown with every export: a correction applied twice doubles the error.
 DOUBLE_CORRECTION_WARNING = (
@@ -52,6 +52,11 @@ DOUBLE_CORRECTION_WARNING = (
 REQUIRE_DEG = 0.05
 #: What a value the survey did not determine reads instead of a value to enter.
 NOT_DETERMINED = "not determined by this survey: keep the current value"
+#: What reveals a wrong value once it is entered (docs/verify.md): said with every value to enter.
+AFTER_ENTERING = ("after entering, check it with usblcal verify on a new survey: a wrong pitch or roll moves each "
+                  "heading's mean fixes of a spin over the transponder (about depth x error: 5.2 m per deg at 300 m); "
+                  "a wrong heading separates the two sides of reciprocal lines (about 2.8 m per deg on +-160 m lines), "
+                  "which a spin cannot see")
 #: Said wherever the values are residuals (the current alignment of the system not given).
 RESIDUAL_NOTE = ("these values are RESIDUALS, not values to enter: the fixes were already corrected by the alignment "
                  "entered in the USBL system, so they must be composed with whatever the system holds; give it "
@@ -442,6 +447,8 @@ def export_text(rows: list[ExportRow], *, compact: bool = False) -> str:
             out.append(f"{'':<30} assumption: {r.assumption}")
         for note in r.notes:
             out.append(f"{'':<30} note: {note}")
+    if kind == "new" and any(r.enter(n) is not None for r in rows for n in r.values_deg):
+        out.append(("" if compact else "\n") + "CHECK: " + AFTER_ENTERING)
     if compact and any(not r.confirmed for r in rows):
         out.append("UNCONFIRMED: the convention is assumed (usblcal export RESULT.json says which); settle it on your "
                    "system with usblcal convention-check before entering the value")

@@ -43,7 +43,15 @@ from ._markup import num as _num
 from ._markup import table as _table
 from .alignment import mounting_view
 from .diagnostics import RESIDUAL_AGAINST, RESIDUAL_HINT, before_after_figure, residuals_figure, spin_figure
-from .export import DOUBLE_CORRECTION_WARNING, NOT_DETERMINED, REQUIRE_DEG, RESIDUAL_NOTE, export_table, vendor
+from .export import (
+    AFTER_ENTERING,
+    DOUBLE_CORRECTION_WARNING,
+    NOT_DETERMINED,
+    REQUIRE_DEG,
+    RESIDUAL_NOTE,
+    export_table,
+    vendor,
+)
 from .figures import (
     LineFigureData,
     corrections_figure,
@@ -306,7 +314,8 @@ def _values_to_enter(result: dict) -> str:
                f"<p>New value = the current alignment of {_e(vendor(al['current']['system']).system)} "
                f"({_e(', '.join(f'{k} {v:+g}' for k, v in al['current']['as_given_deg'].items()))} deg) composed "
                "with the residual this survey measured, as rotations (not the sum of the angles). A value whose "
-               f"1-sigma exceeds the required {al.get('require_deg', REQUIRE_DEG):g} deg is not offered.</p>")
+               f"1-sigma exceeds the required {al.get('require_deg', REQUIRE_DEG):g} deg is not offered. "
+               f"<b>Check</b>: {_e(AFTER_ENTERING)}.</p>")
             + f"<div class=warn><b>Warning.</b> {_e(DOUBLE_CORRECTION_WARNING)}</div>")
     return (head + _table(["target system", "where to enter", "about the vertical", "about the athwartships axis",
                            "about the fore-aft axis", "convention assumed", "status"], rows, left=7, cls=cls)
