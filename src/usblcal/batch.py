@@ -132,8 +132,7 @@ class SurveyOutcome:
         return cls(entry.index, entry.name, entry.label, status, exit_status,
                    error=None if status == "calibration" else
                    "; ".join(f"[{f.get('code')}] {f.get('message')}" for f in findings
-                             if f.get("severity") == "error")
-                   or str(_verdict_line(result) or "sanity errors"),   # e.g. calibration QC failed
+                             if f.get("severity") == "error") or "sanity errors",
                    survey=entry.survey, method=str(result.get("method", "")),
                    alpha_deg=_num(result.get("alpha_deg")), beta_deg=_num(result.get("beta_deg")),
                    gamma_deg=_num(result.get("gamma_deg")), sigma_alpha_deg=sig["alpha_deg"],
@@ -220,12 +219,6 @@ def summary_table(outcomes: Sequence[SurveyOutcome], relative_to: str | os.PathL
             d[k] = _relative(d[k], relative_to)
         rows.append({c: d[c] if d[c] is not None or c in floats | ints else "" for c in SUMMARY_COLUMNS})
     return pl.DataFrame(rows, schema=schema, orient="row") if rows else pl.DataFrame(schema=schema)
-
-
-def _verdict_line(result: dict) -> str | None:
-    """The last line of ``usblcal calibrate`` stored in its result (``verdict.line``), or None."""
-    v = result.get("verdict")
-    return v.get("line") if isinstance(v, dict) else None
 
 
 def batch_exit_status(outcomes: Sequence[SurveyOutcome]) -> int:

@@ -298,7 +298,9 @@ def _print_geometry(check, profile_given: bool) -> None:
 def _finish(args, cal, survey, title: str) -> int:
     """The calibration line, the alignment (current, residual, new), the values to enter,
     positioning before/after, warnings, --json and --report (both carry this run's id: the
-    report shows the result the JSON holds), and the one verdict line."""
+    report shows the result the JSON holds), and the one verdict line. Exit status 3 when the
+    result is not a calibration; a failed calibration QC check is said on the verdict line (the
+    result is a calibration that failed an acceptance criterion: the exit status stays 0)."""
     from .._io import current_run_id
     from ..report.alignment import alignment_block, alignment_text, mounting_view, verdict_line
     from ..report.export import REQUIRE_DEG
@@ -341,7 +343,7 @@ def _finish(args, cal, survey, title: str) -> int:
                                                   after.get("mean_slant_range_m"))]
     line, qc_failed = verdict_line(qc, [f.code for f in bad], rows, current)
     result["verdict"] = {"line": line, "qc": qc, "qc_failed": qc_failed,
-                         "exit_status": NOT_A_CALIBRATION_EXIT if bad or qc_failed else 0}
+                         "exit_status": NOT_A_CALIBRATION_EXIT if bad else 0}
     print_warnings_and_write_json(args, r.warnings, result)
     _write_report(args, result, survey)
     if bad:
@@ -349,7 +351,7 @@ def _finish(args, cal, survey, title: str) -> int:
               + "; ".join(f.code for f in bad) + " (above)")
     print()
     print(line)
-    return NOT_A_CALIBRATION_EXIT if bad or qc_failed else 0
+    return NOT_A_CALIBRATION_EXIT if bad else 0
 
 
 def run_thresholds(args) -> dict:
