@@ -40,7 +40,7 @@ def seed_html(seed_case, tmp_path_factory):
     write_survey(sim.survey, d / "s.csv")
     assert main(["calibrate", str(d / "s.csv"), "--transponder=" + ",".join(map(str, t["transponder_n"])),
                  "--lever-arm=" + ",".join(map(str, t["lever_arm_b"])), "--json", str(d / "r.json"),
-                 "--report", str(d / "r.html"), "--current-alignment", "heading=0,pitch=0,roll=0"]) == 0
+                 "--report", str(d / "r.html")]) == 0
     assert json.loads((d / "r.json").read_text())["alpha_deg"] == pytest.approx(result["alpha_deg"], abs=1e-9)
     return (d / "r.html").read_text()
 

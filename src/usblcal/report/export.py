@@ -420,9 +420,9 @@ def export_text(rows: list[ExportRow], *, compact: bool = False) -> str:
     the survey did not determine reads :data:`NOT_DETERMINED` with the reason."""
     kind = rows[0].kind if rows else "values"
     if kind == "residual":
-        out = ["Residuals in each system's convention (degrees; docs/export.md): NOT values to enter"
-               + (" (the current alignment is not given)" if compact else ""), *([] if compact else
-                                                                                ["NOTE: " + RESIDUAL_NOTE]), ""]
+        out = ["Values to enter: NONE (the current alignment of the system is not given); the residuals in each "
+               "system's convention (degrees; docs/export.md), NOT values to enter:",
+               *([] if compact else ["NOTE: " + RESIDUAL_NOTE]), "WARNING: " + DOUBLE_CORRECTION_WARNING, ""]
     elif kind == "new":
         out = ["Values to enter (degrees; docs/export.md): the current alignment composed with the residual",
                "WARNING: " + DOUBLE_CORRECTION_WARNING, ""]

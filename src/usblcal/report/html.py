@@ -308,7 +308,8 @@ def _values_to_enter(result: dict) -> str:
     residual = bool(table) and table[0].kind == "residual"
     al = result.get("alignment") if isinstance(result.get("alignment"), dict) else None
     head = ("<h2 id=export>Residuals (not values to enter)</h2>"
-            f"<div class=warn><b>Current alignment not given.</b> {_e(RESIDUAL_NOTE)}</div>" if residual else
+            f"<div class=warn><b>Current alignment not given.</b> {_e(RESIDUAL_NOTE)}</div>"
+            f"<div class=warn><b>Warning.</b> {_e(DOUBLE_CORRECTION_WARNING)}</div>" if residual else
             "<h2 id=export>Values to enter</h2>"
             + ("" if al is None or al.get("current") is None else
                f"<p>New value = the current alignment of {_e(vendor(al['current']['system']).system)} "
