@@ -119,7 +119,7 @@ def test_every_system_calibrate_compose_export_gives_the_truth(noise_free, key):
     np.testing.assert_allclose(P_new, P_true, atol=1e-6)
 
 
-@pytest.mark.parametrize("key", ["kongsberg", "qinsy"])
+@pytest.mark.parametrize("key", [v.key for v in VENDORS])
 def test_with_noise_the_composition_is_the_truth_to_the_noise(key):
     sim = simulate_survey(_scenario(Noise()), np.random.default_rng(11))
     t = sim.truth
