@@ -248,6 +248,8 @@ class Calibration:
             extra.append(f"latency_s={self.latency_s:.4f}")
         if self.fix_model is not None:
             extra.append("through a sound-velocity profile")
+        if self.current_alignment is not None:
+            extra.append(f"residual to the {self.current_alignment.system} alignment in the system")
         return (f"Calibration({self.method}: alpha={a:.4f}, beta={b:.4f}, gamma={g:.4f} deg"
                 + (", " + ", ".join(extra) if extra else "") + ")")
 
