@@ -22,7 +22,7 @@ import numpy as np
 from usblcal.api import calibrate
 from usblcal.report.alignment import current_alignment
 from usblcal.report.export import VENDORS, export_table, vendor
-from usblcal.simulate import seed_trial, simulate_survey, system_output
+from usblcal.simulate import seed_trial, simulate_survey, system_applies
 
 #: The entered alignment, in each system's own names (heading/alpha, pitch/beta, roll/gamma).
 ENTERED = (-3.0, 2.0, -2.0)
@@ -34,7 +34,8 @@ def _trial(v, seed: int, entered_deg) -> tuple[list[float], list[float], list[fl
     t = sim.truth
     truth = vendor(v.key).convert(t["alpha_deg"], t["beta_deg"], t["gamma_deg"])
     entered = dict(zip(v.names, entered_deg))
-    run = calibrate(system_output(sim.survey, entered, v.key), t["transponder_n"], t["lever_arm_b"],
+    out = system_applies(sim.survey, vendor(v.key).applied_rotation(entered))   # the system turns every fix
+    run = calibrate(out, t["transponder_n"], t["lever_arm_b"],
                     current_alignment=current_alignment(v.key, entered))
     row = export_table(run.calibration, keys=[v.key])[0]
     err = [row.values_deg[n] - truth[n] for n in v.names]

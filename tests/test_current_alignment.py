@@ -1,8 +1,9 @@
 """The alignment already in the system: a simulated USBL system applies a current alignment in
-its own convention before it outputs fixes; the calibration of its output is a residual, and
-the composition (never the sum) gives the true mounting, for every system of the export
-table. A value the survey did not determine to the requirement is not offered; export refuses
-to give values to enter without the current alignment."""
+its own convention before it outputs fixes (the rotation built from the convention's
+definition); the calibration of its output is a residual, and the composition (never the sum)
+gives the true mounting, for every system of the export table. A value the survey did not
+determine to the requirement is not offered; export refuses to give values to enter without
+the current alignment."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import math
 import numpy as np
 import pytest
 from rotations import Rx, Ry, Rz
+from test_convention_check import system_rotation
 
 from usblcal.api import calibrate
 from usblcal.calibration import Calibration
@@ -26,9 +28,16 @@ from usblcal.frames import (
 from usblcal.read.survey import write_survey
 from usblcal.report.alignment import alignment_block, current_alignment, parse_alignment
 from usblcal.report.export import NOT_DETERMINED, VENDORS, export_table, export_text, vendor
-from usblcal.simulate import NOISE_FREE, Noise, Scenario, seed_trial, simulate_survey, spin, system_output
+from usblcal.simulate import NOISE_FREE, Noise, Scenario, seed_trial, simulate_survey, spin, system_applies
 
 OLD, TRUE = (3.0, 2.0, -2.0), (0.99, 5.66, 1.97)
+
+
+def system_output(survey, entered, key):
+    """The survey as system ``key`` outputs it with ``entered`` ({its angle name: deg}) in it:
+    every raw fix r_t becomes C_e r_t, C_e built here from the convention's definition
+    (test-local rotation matrices, tests/test_convention_check.py), not by the code under test."""
+    return system_applies(survey, system_rotation(vendor(key), entered))
 
 
 def _C(a, b, g):

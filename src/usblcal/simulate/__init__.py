@@ -11,12 +11,12 @@ _EXPORTS = {"PingScenario": ".pings", "PingTransponder": ".pings", "SimulatedPin
             ".survey", "Motion": ".survey", "Noise": ".survey", "Scenario": ".survey", "StationPlan": ".survey",
             "box": ".survey", "cardinal_points": ".survey", "spin": ".survey", "SimulatedSurvey": ".survey",
             "seed_trial": ".survey", "simulate_survey": ".survey", "system_applies": ".survey",
-            "system_output": ".system", "usbl_noise": ".survey"}
+            "usbl_noise": ".survey"}
 
 __all__ = ["PingScenario", "PingTransponder", "SimulatedPings", "layered_profile", "simulate_pings", "NOISE_FREE",
            "SEED_D_M", "SEED_MISALIGNMENT_DEG", "SEED_TRANSPONDER_N", "CirclePlan", "LinePlan", "Motion", "Noise",
            "Scenario", "StationPlan", "box", "cardinal_points", "spin", "SimulatedSurvey", "seed_trial",
-           "simulate_survey", "system_applies", "system_output", "usbl_noise"]
+           "simulate_survey", "system_applies", "usbl_noise"]
 
 if TYPE_CHECKING:     # the same names for type checkers (tests/test_lazy_imports.py keeps the two equal)
     from .pings import PingScenario, PingTransponder, SimulatedPings, layered_profile, simulate_pings
@@ -40,6 +40,5 @@ if TYPE_CHECKING:     # the same names for type checkers (tests/test_lazy_import
         system_applies,
         usbl_noise,
     )
-    from .system import system_output
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
