@@ -30,8 +30,8 @@ from pathlib import Path
 from ..report.job import JOB_FIELDS, MAX_FIELD_CHARS, SYSTEM_FIELDS, JobInfo
 from ._args import InputPath, OutputDir, OutputPath
 
-__all__ = ["ConfigError", "JobFile", "JOB_FIELDS", "SYSTEM_FIELDS", "SYSTEM_KEYS", "MAX_FIELD_CHARS", "NOT_SETTINGS",
-           "load_job_file", "job_metadata", "setting_keys", "parse_args"]
+__all__ = ["ConfigError", "JobFile", "JOB_FIELDS", "SYSTEM_FIELDS", "MAX_FIELD_CHARS", "NOT_SETTINGS", "load_job_file",
+           "job_metadata", "setting_keys", "parse_args"]
 
 #: The keys of the ``[system]`` table: the alignment already in the USBL system and the job's
 #: requirement, for every command that has these options (calibrate, export, report).
