@@ -29,7 +29,7 @@ import pytest
 
 from usblcal import _io
 from usblcal.cli import build_parser, main
-from usblcal.cli._args import input_file, input_table, output_dir
+from usblcal.cli._args import input_file, input_result, input_table, output_dir
 from usblcal.cli._sanitize import printable
 
 TP = "--transponder=163780.57,2489603.35,-297.09"
@@ -45,7 +45,7 @@ def _output_actions(name: str) -> list:
 
 
 def _input_actions(name: str) -> list:
-    return [a for a in _sub(name)._actions if a.type in (input_file, input_table)]
+    return [a for a in _sub(name)._actions if a.type in (input_file, input_table, input_result)]
 
 
 def _opt(a) -> str:

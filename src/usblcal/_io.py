@@ -28,6 +28,8 @@ import datetime as _dt
 import hashlib
 import itertools
 import json
+import logging
+import math
 import os
 import re
 import secrets
@@ -38,7 +40,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-__all__ = ["OutputError", "check_output_target", "atomic_path", "write_text_atomic", "write_json_atomic",
+__all__ = ["OutputError", "check_output_target", "atomic_path", "write_text_atomic", "write_json_atomic", "json_text",
            "write_table_atomic", "sidecar_path", "run_scope", "current_run_id", "new_run_id", "commit_outputs",
            "png_metadata", "run_id_of", "remove_temporaries", "live_temporaries", "stamped", "spooled",
            "RUN_ID_KEY", "SIDECAR_SUFFIX", "signals_deferred"]
@@ -412,11 +414,41 @@ def stamped(obj: Any) -> Any:
     return obj
 
 
+def _finite_or_null(obj: Any, where: str, found: list[str]) -> Any:
+    if isinstance(obj, float) and not math.isfinite(obj):
+        found.append(where or "the value")
+        return None
+    if isinstance(obj, dict):
+        return {k: _finite_or_null(v, f"{where}.{k}" if where else str(k), found) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite_or_null(v, f"{where}[{i}]", found) for i, v in enumerate(obj)]
+    return obj
+
+
+def json_text(obj: Any, *, stamp: bool = True, name: str = "JSON") -> str:
+    """``obj`` as indented JSON text (with ``stamp``, :func:`stamped`), as every JSON output
+    of usblcal is written, to a file or to standard output. A NaN or infinity is written as
+    null, as the HTML report shows it (an empty cell), and logged as a warning naming
+    ``name`` and the keys: the output is written, never lost to a non-finite value, and
+    never holds a literal JSON cannot read (a result reader refuses a null where a value is
+    needed, docs/json-result.md)."""
+    body = stamped(obj) if stamp else obj
+    try:
+        return json.dumps(body, indent=2, allow_nan=False) + "\n"
+    except ValueError:
+        pass
+    found: list[str] = []
+    clean = _finite_or_null(body, "", found)
+    shown = ", ".join(found[:10]) + (f", ... ({len(found) - 10} more)" if len(found) > 10 else "")
+    logging.getLogger(__name__).warning("%s: %d value(s) not finite, written as null: %s", name, len(found), shown)
+    return json.dumps(clean, indent=2, allow_nan=False) + "\n"
+
+
 def write_json_atomic(path: str | os.PathLike, obj: Any, *, stamp: bool = True) -> Path:
-    """Write ``obj`` as indented JSON to ``path`` whole or not at all (with ``stamp``, a dict
-    gets the current run id, :func:`stamped`; a caller whose keys are data stamps its
-    entries itself)."""
-    return write_text_atomic(path, json.dumps(stamped(obj) if stamp else obj, indent=2, allow_nan=False) + "\n")
+    """Write ``obj`` as indented JSON (:func:`json_text`) to ``path`` whole or not at all
+    (with ``stamp``, a dict gets the current run id, :func:`stamped`; a caller whose keys
+    are data stamps its entries itself)."""
+    return write_text_atomic(path, json_text(obj, stamp=stamp, name=str(path)))
 
 
 def sidecar_path(path: str | os.PathLike) -> Path:

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-__all__ = ["MAX_ECHO_CHARS", "printable", "quoted", "shown_list"]
+__all__ = ["MAX_ECHO_CHARS", "printable", "printable_lines", "quoted", "shown_list"]
 
 #: Default bound on the characters of one echoed value.
 MAX_ECHO_CHARS = 80
@@ -68,6 +68,18 @@ def printable(value: object, max_chars: int | None = MAX_ECHO_CHARS) -> str:
         out = "".join(c if c.isprintable() else _escape(c) for c in head[:keep])
         rest += len(head) - keep
     return f"{out}... ({rest} more characters)" if rest else out
+
+
+def printable_lines(value: object) -> str:
+    """``str(value)`` with every non-printable character escaped (:func:`printable`,
+    unbounded) except the newlines and tabs that lay out text: for whole lines of output
+    and multi-line text (a report's notes) alike. A NUL, ESC or bidirectional override
+    never reaches a terminal, an HTML page or a figure's text."""
+    s = value if isinstance(value, str) else str(value)
+    if s.isprintable():
+        return s
+    return "\n".join("\t".join(printable(part, max_chars=None) for part in line.split("\t"))
+                     for line in s.split("\n"))
 
 
 def quoted(value: object, max_chars: int | None = MAX_ECHO_CHARS) -> str:

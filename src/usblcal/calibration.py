@@ -17,7 +17,6 @@ version-1 result (the top-level keys, no block).
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import dataclass, field, replace
@@ -253,7 +252,7 @@ class Calibration:
                                          f"{cal.misalignment_deg}: the file was edited or mixed")
                 return cal
             return cls._from_v1(d)
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
             what = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
             if isinstance(exc, KeyError):
                 raise ValueError(f"{source}: not a usblcal result (missing {what!r})") from None
@@ -292,13 +291,13 @@ class Calibration:
 
     @classmethod
     def from_json(cls, path: str | os.PathLike) -> Calibration:
-        """Read a result JSON written by ``usblcal calibrate --json`` (see :meth:`from_dict`)."""
-        with open(path, encoding="utf-8") as fh:
-            try:
-                d = json.load(fh)
-            except ValueError as exc:
-                raise ValueError(f"{path}: not a JSON file ({exc})") from None
-        return cls.from_dict(d, source=str(path))
+        """Read a result JSON written by ``usblcal calibrate --json``, checked at the edge
+        against the result's schema (``usblcal._result.read_result``: size, depth, every
+        documented key) before :meth:`from_dict`. A path with a true ``is_stdin`` (the
+        command line's ``-``) is standard input."""
+        from ._result import read_result
+        d = read_result(path)
+        return cls.from_dict(d, source="standard input" if getattr(path, "is_stdin", False) else str(path))
 
     # ------------------------------------------------------------- from fits
     @classmethod

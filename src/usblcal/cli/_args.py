@@ -31,7 +31,8 @@ from .._check import FINITE, Range
 
 __all__ = ["Parser", "NEGATIVE_NUMBERS", "StdinPath", "add_comment_arg", "comment_prefix", "add_fit_args",
            "fit_options", "number", "integer", "vector3", "line_extent", "triple", "position", "position_depth",
-           "lever_arm", "angles", "InputPath", "OutputPath", "OutputDir", "input_file", "input_table", "table_input",
+           "lever_arm", "angles", "InputPath", "OutputPath", "OutputDir", "input_file", "input_table", "input_result",
+           "table_input",
            "output", "output_file", "output_text", "output_table", "output_dir", "as_output", "column_map",
            "add_transponder_args", "transponder_from_depth", "add_table_args", "add_ping_columns_arg", "survey_reading",
            "ping_reading", "svp_reading", "reading_note", "read_table", "add_threshold_args", "thresholds_of",
@@ -53,6 +54,26 @@ class Parser(argparse.ArgumentParser):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self._negative_number_matcher = NEGATIVE_NUMBERS
+
+    def parse_known_args(self, args=None, namespace=None):
+        """As argparse's, but a single-valued option (one stored value: not ``append``,
+        ``count`` or a flag), in any group, given twice is a usage error instead of the last
+        one silently winning (``--json a.json --json b.json``)."""
+        for action in self._actions:
+            if type(action) is argparse._StoreAction and action.option_strings:
+                action.__class__ = _StoreOnce
+        return super().parse_known_args(args, namespace)
+
+
+class _StoreOnce(argparse._StoreAction):
+    """``store``, refusing a second value for the same option (``--json a --json b``)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        seen = namespace.__dict__.setdefault("_given_options", set())
+        if self.dest in seen:
+            raise argparse.ArgumentError(self, "given twice: it takes one value (give it once)")
+        seen.add(self.dest)
+        super().__call__(parser, namespace, values, option_string)
 
 
 def _bad(why: str, text: str) -> argparse.ArgumentTypeError:
@@ -171,7 +192,7 @@ def input_file(text: str) -> InputPath:
 
 
 class StdinPath(InputPath):
-    """A table read from standard input ('-')."""
+    """An input (a table or a result JSON) read from standard input ('-')."""
 
     is_stdin = True
 
@@ -179,6 +200,12 @@ class StdinPath(InputPath):
 def input_table(text: str) -> InputPath:
     """argparse type: a table to read; '-' reads it from standard input (./- for a file
     called '-')."""
+    return StdinPath(text) if text == "-" else InputPath(_nonempty(text))
+
+
+def input_result(text: str) -> InputPath:
+    """argparse type: a result JSON to read (``calibrate --json``); '-' reads it from
+    standard input (./- for a file called '-'), as for a table."""
     return StdinPath(text) if text == "-" else InputPath(_nonempty(text))
 
 

@@ -3,10 +3,9 @@ all, stamped with the run id), ``-`` to standard output for text outputs."""
 
 from __future__ import annotations
 
-import json
 import sys
 
-from .._io import stamped, write_json_atomic, write_table_atomic, write_text_atomic
+from .._io import json_text, write_json_atomic, write_table_atomic, write_text_atomic
 
 __all__ = ["print_warnings_and_write_json", "write_json", "write_text", "write_table", "shown", "set_data_stream"]
 
@@ -24,8 +23,9 @@ def _stdout(path) -> bool:
 
 
 def _emit(text: str) -> None:
+    from ._sanitize import write_encodable
     stream = _DATA if _DATA is not None else sys.stdout
-    stream.write(text)
+    write_encodable(stream, text)
     stream.flush()
 
 
@@ -37,7 +37,7 @@ def shown(path) -> str:
 def write_json(path, obj, *, stamp: bool = True) -> None:
     """``obj`` as JSON (stamped with the run id) to the file ``path`` or to standard output."""
     if _stdout(path):
-        _emit(json.dumps(stamped(obj) if stamp else obj, indent=2, allow_nan=False) + "\n")
+        _emit(json_text(obj, stamp=stamp, name="standard output"))
     else:
         write_json_atomic(path, obj, stamp=stamp)
 

@@ -114,7 +114,12 @@ def check_paths(parser, args) -> None:
         for l2, p2, t2, s2 in files[i + 1:]:
             if t1 == t2 or (s1 is not None and s1 == s2):
                 raise UsageError(f"{l1} {p1} and {l2} {p2} are the same file: one run cannot write both there")
+    from_stdin = [label for label, p in inputs if getattr(p, "is_stdin", False)]
+    if len(from_stdin) > 1:
+        raise UsageError(f"{' and '.join(from_stdin)} both read standard input ('-'): give one of them a file name")
     for li, pi in inputs:
+        if getattr(pi, "is_stdin", False):
+            continue
         for f in _input_files(pi):
             real, ident = os.path.realpath(f), _stat(f)
             for lo, po, to, so in files:

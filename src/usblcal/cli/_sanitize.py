@@ -18,7 +18,7 @@ import sys
 
 from .. import _text
 
-__all__ = ["printable", "SanitizedStream", "SanitizedStderrHandler"]
+__all__ = ["printable", "write_encodable", "SanitizedStream", "SanitizedStderrHandler"]
 
 
 def printable(text, newlines: bool = True) -> str:
@@ -32,7 +32,18 @@ def printable(text, newlines: bool = True) -> str:
         return s
     if not newlines:
         return "\t".join(_text.printable(part, max_chars=None) for part in s.split("\t"))
-    return "\n".join(printable(line, newlines=False) for line in s.split("\n"))
+    return _text.printable_lines(s)
+
+
+def write_encodable(stream, text: str) -> None:
+    """Write ``text`` to ``stream``; a character that the stream's encoding cannot hold
+    (a label ``測線1`` on a cp1252 console) is written as a backslash escape (``\\u6e2c``),
+    never a codec error that would stop the run and lose its file outputs."""
+    try:
+        stream.write(text)
+    except UnicodeEncodeError:
+        enc = getattr(stream, "encoding", None) or "ascii"
+        stream.write(text.encode(enc, "backslashreplace").decode(enc, "replace"))
 
 
 class SanitizedStream(io.TextIOBase):
@@ -57,7 +68,7 @@ class SanitizedStream(io.TextIOBase):
     def write(self, s: str) -> int:
         if not self.closed_by_reader:
             try:
-                self.raw.write(printable(s))
+                write_encodable(self.raw, printable(s))
             except BrokenPipeError:
                 self._reader_gone()
         return len(s)
@@ -88,6 +99,6 @@ class SanitizedStderrHandler(logging.Handler):
 
     def emit(self, record: logging.LogRecord) -> None:
         try:
-            sys.stderr.write(printable(self.format(record)) + "\n")
+            write_encodable(sys.stderr, printable(self.format(record)) + "\n")
         except Exception:
             self.handleError(record)

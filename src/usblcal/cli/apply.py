@@ -15,7 +15,7 @@ from ._args import (
     add_table_args,
     add_transponder_args,
     angles,
-    input_file,
+    input_result,
     input_table,
     lever_arm,
     output,
@@ -34,8 +34,8 @@ def register(sub):
     p.add_argument("survey", type=input_table,
                    help="survey table (CSV or Parquet, see docs/survey-table.md; '-': read it from standard input)")
     g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--calibration", type=input_file, metavar="RESULT.json",
-                   help="a result written by usblcal calibrate --json")
+    g.add_argument("--calibration", type=input_result, metavar="RESULT.json",
+                   help="a result written by usblcal calibrate --json ('-': standard input)")
     g.add_argument("--angles", type=angles, metavar="A,B,G", help="alpha,beta,gamma in degrees (conventions.md) "
                    "with --transponder and --lever-arm (no scale, latency or profile)")
     add_transponder_args(p, required=False, what="(default: the result's) ")

@@ -11,7 +11,7 @@ said so on the first line and exits with status 3 (docs/verify.md).
 
 from __future__ import annotations
 
-from ._args import input_file, output_text
+from ._args import input_file, input_result, output_text
 from ._commands import add_command
 from ._output import shown, write_json
 
@@ -41,7 +41,8 @@ def conventions_block(local: dict) -> dict:
 def register(sub):
     from ..report.export import system_keys
     p = add_command(sub, __name__, description=__doc__)
-    p.add_argument("result", type=input_file, metavar="RESULT.json", help="result written by usblcal calibrate --json")
+    p.add_argument("result", type=input_result, metavar="RESULT.json",
+                   help="result written by usblcal calibrate --json ('-': standard input)")
     p.add_argument("--system", action="append", choices=system_keys(), metavar="SYSTEM",
                    help=f"only this target system (repeatable; one of {', '.join(system_keys())}); default: all")
     p.add_argument("--json", type=output_text, nargs="?", const=output_text("-"), metavar="OUT",
@@ -54,23 +55,25 @@ def run(args) -> int:
     from ..calibration import Calibration
     from ..report._markup import block
     from ..report.export import DOUBLE_CORRECTION_WARNING, export_table, export_text
+    from .calibrate import shown_input
     from .verify import load_result
     result = load_result(args.result)
-    a, b, g = Calibration.from_dict(result, source=str(args.result)).misalignment_deg
+    source = shown_input(args.result)
+    a, b, g = Calibration.from_dict(result, source=source).misalignment_deg
     rows = export_table(result, keys=args.system, local=local_conventions(args))
     sanity = block(result, "sanity")
     bad = sanity.get("verdict") == "not a calibration"
     if bad:
         codes = [str(f.get("code")) for f in sanity.get("findings", []) if isinstance(f, dict)
                  and f.get("severity") == "error"]
-        print(f"NOT A CALIBRATION: {args.result}: the result's own checks say it cannot be right "
+        print(f"NOT A CALIBRATION: {source}: the result's own checks say it cannot be right "
               f"({', '.join(codes) or 'see its sanity findings'}); do not enter these values")
-    print(f"usblcal export: {args.result}: alpha {a:+.4f}, beta {b:+.4f}, gamma {g:+.4f} deg (usblcal's convention, "
+    print(f"usblcal export: {source}: alpha {a:+.4f}, beta {b:+.4f}, gamma {g:+.4f} deg (usblcal's convention, "
           "docs/conventions.md)")
     print()
     print(export_text(rows))
     if args.json:
-        write_json(args.json, {"result": str(args.result), "convention": result.get("convention"),
+        write_json(args.json, {"result": source, "convention": result.get("convention"),
                                "misalignment_deg": {"alpha": a, "beta": b, "gamma": g},
                                "warning": DOUBLE_CORRECTION_WARNING,
                                "verdict": "not a calibration" if bad else "calibration",

@@ -22,6 +22,7 @@ from ._args import (
     add_transponder_args,
     as_output,
     input_file,
+    input_result,
     input_table,
     job_of,
     lever_arm,
@@ -34,7 +35,8 @@ from .export import add_conventions_arg
 
 def register(sub):
     p = add_command(sub, __name__, description=__doc__)
-    p.add_argument("result", type=input_file, metavar="RESULT.json", help="result written by usblcal calibrate --json")
+    p.add_argument("result", type=input_result, metavar="RESULT.json",
+                   help="result written by usblcal calibrate --json ('-': standard input)")
     p.add_argument("--survey", type=input_table,
                    help="the calibration survey table (for figures and data quality; '-': standard input)")
     add_transponder_args(p, required=False, what="override the result's transponder_n: ")
@@ -57,6 +59,9 @@ def register(sub):
 
 def prepare(args) -> None:
     """The default report path, RESULT with .html (checked before the run like --out)."""
+    if not args.out and getattr(args.result, "is_stdin", False):
+        from . import UsageError
+        raise UsageError("the result is read from standard input ('-'): give the report's name with --out OUT.html")
     if not args.out:
         args.out = as_output(Path(args.result).with_suffix(".html"))
 
@@ -65,7 +70,7 @@ def run(args) -> int:
     from ..report._markup import block
     from ..report.export import export_table, export_text
     from ..report.html import write_report
-    from .calibrate import read_survey_of
+    from .calibrate import read_survey_of, shown_input
     from .export import conventions_block, local_conventions
     from .verify import load_result
     result = load_result(args.result)
@@ -91,7 +96,7 @@ def run(args) -> int:
     if not args.out:
         prepare(args)
     out = Path(args.out)
-    write_report(out, result, survey, verification=verification, source=str(args.result), pdf=args.pdf,
+    write_report(out, result, survey, verification=verification, source=shown_input(args.result), pdf=args.pdf,
                      command=getattr(args, "command_line", None))
     print(export_text(export_table(result)))
     print(f"\nwrote {out}" + (f", {args.pdf}" if args.pdf else ""))

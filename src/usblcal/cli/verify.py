@@ -8,8 +8,6 @@ check passes, 1 when any fails (or nothing could be checked), 2 on bad input.
 
 from __future__ import annotations
 
-import json
-
 from ..verify import VerifyThresholds
 from ._args import (
     add_comment_arg,
@@ -17,7 +15,7 @@ from ._args import (
     add_table_args,
     add_threshold_args,
     add_transponder_args,
-    input_file,
+    input_result,
     input_table,
     lever_arm,
     output_file,
@@ -40,8 +38,8 @@ def register(sub):
     p = add_command(sub, __name__, description=__doc__)
     p.add_argument("survey", type=input_table,
                    help="verification survey table (CSV or Parquet, docs/survey-table.md; '-': standard input)")
-    p.add_argument("--calibration", required=True, type=input_file, metavar="RESULT.json",
-                   help="result written by usblcal calibrate --json")
+    p.add_argument("--calibration", required=True, type=input_result, metavar="RESULT.json",
+                   help="result written by usblcal calibrate --json ('-': standard input)")
     add_transponder_args(p, required=False, what="(default: the result's) ")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z",
                    help="antenna -> transceiver in the body frame (default: the result's)")
@@ -60,11 +58,14 @@ def register(sub):
 
 
 def load_result(path) -> dict:
-    """A result JSON written by usblcal, as a dict (checked by :meth:`Calibration.from_json`)."""
-    from ..api import load_calibration
-    load_calibration(path)
-    with open(path, encoding="utf-8") as fh:
-        return json.load(fh)
+    """A result JSON written by usblcal, as a dict, checked at the edge (its schema,
+    ``usblcal._result``) and as a calibration (:meth:`Calibration.from_dict`); ``-``
+    (``input_result``) is standard input."""
+    from .._result import read_result
+    from ..calibration import Calibration
+    result = read_result(path)
+    Calibration.from_dict(result, source="standard input" if getattr(path, "is_stdin", False) else str(path))
+    return result
 
 
 def run(args) -> int:

@@ -8,11 +8,16 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .._text import printable_lines
+
 __all__ = ["block", "e", "num", "table"]
 
 
 def e(v) -> str:
-    return html.escape(str(v), quote=True)
+    """``v`` as HTML text: escaped, and every control or format character from the input
+    (a NUL, ESC, bidirectional override in a label) shown as a visible escape
+    (``usblcal._text.printable_lines``), never written raw into the page."""
+    return html.escape(printable_lines(v), quote=True)
 
 
 def num(v, fmt="{:.4f}") -> str:

@@ -5,6 +5,9 @@ Before estimating (:func:`check_inputs`), on the survey, the transponder and the
 (frames of docs/conventions.md: n = ENU grid, U up; b = starboard, forward, up; t =
 transceiver, fixes r_t):
 
+- ``transponder-above-transceiver``: the transponder's height U is not below the
+  transceiver's mean height (between the antenna and the transceiver, or a lever arm's z
+  of the wrong sign): the fit's depth below the transceiver would be zero or negative.
 - ``fixes-point-up``: the fixes, turned into n with the attitude (no misalignment), point
   up while the transponder is below the transceiver: z positive down, or depths.
 - ``transponder-above-antenna``: the transponder's height U is above the GNSS antenna (a
@@ -144,6 +147,13 @@ def check_inputs(survey: Survey, transponder_n: Vector, lever_arm_b: Vector = (0
                            f"{antenna_u:+.2f} m){looks}; U is positive up, so a transponder {abs(T[2]):.0f} m down has "
                            f"U = {-abs(T[2]):.2f}: give --transponder E,N,{-abs(T[2]):g} (or its depth with "
                            f"--transponder-depth)", "--transponder"))
+    elif below >= 0.0:
+        out.append(Finding("transponder-above-transceiver", "error",
+                           f"the transponder's height U = {T[2]:+.2f} m is not below the transceiver (mean height "
+                           f"{z_tr:+.2f} m, the antenna's plus the lever arm): a USBL transponder lies below its "
+                           f"transceiver, and the fit's geometry (its depth below the transceiver) would not be "
+                           f"finite; check the transponder's U (positive up) and the lever arm's z (up)",
+                           "--transponder"))
     elif below < -1.0:
         up = d_n[:, 2] > 0
         if up.mean() > 0.5:

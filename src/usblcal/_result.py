@@ -1,0 +1,497 @@
+"""The result JSON checked at the edge: its size, its depth, and every documented key.
+
+A result file (``usblcal calibrate --json``, docs/json-result.md) is read by ``apply``,
+``verify``, ``report``, ``export`` and :func:`usblcal.load_calibration`. All of them read
+it through :func:`read_result`, which refuses, naming the file and the key:
+
+- a file larger than :data:`MAX_RESULT_BYTES`, or nested deeper than :data:`MAX_DEPTH`
+  (found by a scan of the bytes, before ``json.loads`` recurses);
+- text that is not UTF-8 or not JSON, ``NaN``/``Infinity`` literals, and a top level that
+  is not an object;
+- any key of :data:`SCHEMA` (one row per documented key: its type, shape, range, allowed
+  values) whose value breaks its rule, and the rules between keys (:data:`RELATIONS`:
+  ``parameter_names`` against the covariance's size; a covariance that is not symmetric or
+  not positive semi-definite).
+
+Keys not in the table are tolerated as they are (the contract lets new keys be added); the
+size and depth bounds hold for them too.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from . import _check
+from ._check import Range
+from ._text import printable
+
+__all__ = ["MAX_RESULT_BYTES", "MAX_DEPTH", "RESULT_VERSIONS", "METHODS", "SCHEMA", "RELATIONS", "Rule",
+           "ResultError", "read_result", "parse_result", "check_result", "json_depth"]
+
+#: The largest result file read, bytes (a result of 1,000 lines with their histories is a few MB).
+MAX_RESULT_BYTES = 64 * 1024 * 1024
+#: The deepest nesting of arrays and objects read (usblcal writes at most 6).
+MAX_DEPTH = 32
+#: The ``result_version`` values this usblcal reads.
+RESULT_VERSIONS = (1, 2)
+#: The estimators a result can come from (``method``; ``given``: angles given by hand).
+METHODS = ("seed-iterative", "lsq", "boxin", "given")
+
+_SIGMA = Range(0.0)                          # a 1-sigma or spread: finite, >= 0
+_COUNT = Range(0, integer=True)              # a count: a whole number >= 0
+
+
+class ResultError(ValueError):
+    """A result file that cannot be used: the message names the file and the key."""
+
+
+# ---- rules ------------------------------------------------------------------------------------
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _kind(v: Any) -> str:
+    if v is None:
+        return "null"
+    return {bool: "a boolean", str: "a string", list: "a list", dict: "an object"}.get(
+        type(v), "a number" if _is_number(v) else type(v).__name__)
+
+
+@dataclass(frozen=True)
+class Rule:
+    """What one key may hold.
+
+    kind: ``number``, ``string``, ``bool``, ``object``, ``list`` or ``vector`` (a list of
+    ``length`` numbers); null: None is allowed; range: the numbers' range (``_check.Range``,
+    or one per component of a vector); enum: the allowed values; items: for a list, the kind
+    of each item (``string``, ``number`` or ``object``); length: a list's or vector's length.
+    """
+
+    kind: str
+    null: bool = False
+    range: Range | tuple[Range, ...] | None = None
+    enum: tuple | None = None
+    items: str | None = None
+    length: int | None = None
+    null_items: bool = False
+
+    def problem(self, v: Any) -> str | None:
+        """Why ``v`` breaks this rule, or None."""
+        if v is None:
+            return None if self.null else "must have a value, got null"
+        if self.kind == "number":
+            return self._number(v, self.range if isinstance(self.range, Range) else None)
+        if self.kind == "string":
+            if not isinstance(v, str):
+                return f"must be a string, got {_kind(v)}"
+        elif self.kind == "bool":
+            if not isinstance(v, bool):
+                return f"must be true or false, got {_kind(v)}"
+        elif self.kind == "object":
+            if not isinstance(v, dict):
+                return f"must be an object, got {_kind(v)}"
+        elif self.kind in ("list", "vector"):
+            if not isinstance(v, list):
+                return f"must be a list, got {_kind(v)}"
+            if self.length is not None and len(v) != self.length:
+                return f"must have {self.length} values, got {len(v)}"
+            return self._items(v)
+        if self.enum is not None and v not in self.enum:
+            return f"must be one of {', '.join(repr(x) for x in self.enum)}, got {printable(repr(v))}"
+        return None
+
+    def _number(self, v: Any, rng: Range | None) -> str | None:
+        if not _is_number(v):
+            return f"must be a number, got {_kind(v)} {printable(repr(v), 40)}"
+        if not math.isfinite(float(v)):
+            return f"must be a finite number, got {v!r}"
+        if self.enum is not None and v not in self.enum:
+            return f"must be one of {', '.join(repr(x) for x in self.enum)}, got {v!r}"
+        return None if rng is None else rng.problem(v)
+
+    def _items(self, v: list) -> str | None:
+        kind = "number" if self.kind == "vector" else self.items
+        for i, x in enumerate(v):
+            if x is None and self.null_items:
+                continue
+            if kind == "number":
+                rng = self.range[i] if isinstance(self.range, tuple) else self.range
+                why = self._number(x, rng)
+            elif kind == "string":
+                why = None if isinstance(x, str) else f"must be a string, got {_kind(x)}"
+            elif kind == "object":
+                why = None if isinstance(x, dict) else f"must be an object, got {_kind(x)}"
+            else:
+                why = None
+            if why is not None:
+                return f"[{i}] {why}"
+        return None
+
+
+NUM = Rule("number")
+NUM_OR_NULL = Rule("number", null=True)
+SIGMA_OR_NULL = Rule("number", null=True, range=_SIGMA)
+COUNT = Rule("number", range=_COUNT)
+TEXT = Rule("string")
+TEXT_OR_NULL = Rule("string", null=True)
+FLAG = Rule("bool")
+OBJECT = Rule("object")
+OBJECT_OR_NULL = Rule("object", null=True)
+ANGLE = Rule("number", range=_check.ANGLE_DEG)
+ANGLE_OR_NULL = Rule("number", null=True, range=_check.ANGLE_DEG)
+TEXTS = Rule("list", items="string")
+OBJECTS = Rule("list", items="object")
+VEC3 = Rule("vector", length=3)
+VEC3_OR_NULL = Rule("vector", length=3, null=True, null_items=True)
+POSITION = Rule("vector", length=3, range=_check.POSITION_N)
+POSITION_OR_NULL = Rule("vector", length=3, null=True, range=_check.POSITION_N)
+LEVER_ARM = Rule("vector", length=3, range=_check.LEVER_ARM_M)
+ANGLES3 = Rule("vector", length=3, range=_check.ANGLE_DEG)
+LABEL = Rule("string")         # a line label is written as a string (docs/survey-table.md)
+
+_POSITIONING = (("n_fixes", COUNT), ("bias_enu_m", VEC3_OR_NULL), ("sd_enu_m", VEC3_OR_NULL),
+                ("rms_enu_m", VEC3_OR_NULL), ("drms_m", SIGMA_OR_NULL), ("two_drms_m", SIGMA_OR_NULL),
+                ("mean_slant_range_m", SIGMA_OR_NULL), ("sd_pct_of_range", VEC3_OR_NULL),
+                ("drms_pct_of_range", SIGMA_OR_NULL))
+
+#: One row per documented key of the result JSON (docs/json-result.md): (path, rule). A
+#: path's parts are keys; ``[]`` is each item of a list, ``{}`` each value of an object. A
+#: row is checked where its parent is present and of the parent's kind; keys are optional
+#: unless :data:`REQUIRED` names them.
+SCHEMA: tuple[tuple[str, Rule], ...] = (
+    ("result_version", Rule("number", enum=RESULT_VERSIONS)),
+    ("alpha_deg", ANGLE), ("beta_deg", ANGLE), ("gamma_deg", ANGLE),
+    ("method", Rule("string", enum=METHODS)),
+    ("convention", TEXT),
+    ("roll_from", Rule("string", null=True, enum=("x", "z", "both"))),
+    ("std_deg", OBJECT_OR_NULL),
+    ("std_deg.alpha", SIGMA_OR_NULL), ("std_deg.beta", SIGMA_OR_NULL), ("std_deg.gamma", SIGMA_OR_NULL),
+    ("lines_used", Rule("list", items="string")),
+    ("tol_deg", Rule("number", null=True, range=_SIGMA)),
+    ("max_iter", Rule("number", null=True, range=_COUNT)),
+    ("transponder_n", POSITION_OR_NULL),
+    ("transponder_given", POSITION_OR_NULL),
+    ("lever_arm_b", LEVER_ARM),
+    ("warnings", TEXTS),
+    ("lines", OBJECTS),
+    ("lines[].line", LABEL),
+    ("lines[].alpha_deg", ANGLE_OR_NULL), ("lines[].beta_deg", ANGLE_OR_NULL), ("lines[].gamma_deg", ANGLE_OR_NULL),
+    ("lines[].iterations", Rule("number", null=True, range=_COUNT)),
+    ("lines[].converged", Rule("bool", null=True)),
+    ("lines[].course_deg", NUM_OR_NULL), ("lines[].d_m", NUM_OR_NULL), ("lines[].P_Tz_m", NUM_OR_NULL),
+    ("lines[].n_fixes", Rule("number", null=True, range=_COUNT)),
+    ("lines[].roll_from", Rule("string", null=True, enum=("x", "z", "both"))),
+    ("lines[].warnings", TEXTS),
+    ("lines[].gamma_sensitivity_deg_per_m", NUM_OR_NULL),
+    ("lines[].history", OBJECTS),
+    *((f"lines[].history[].{k}", NUM_OR_NULL) for k in ("k", "d_alpha", "d_beta", "d_gamma", "alpha", "beta",
+                                                        "gamma", "m_xy", "m_yz", "mean_x", "mean_z", "ratio")),
+    ("lines[].history[].clipped", Rule("bool", null=True)),
+    ("positioning", OBJECT_OR_NULL),
+    ("positioning.before", OBJECT_OR_NULL), ("positioning.after", OBJECT_OR_NULL),
+    *((f"positioning.{w}.{k}", r) for w in ("before", "after") for k, r in _POSITIONING),
+    ("sound_speed", OBJECT_OR_NULL),
+    ("job", OBJECT_OR_NULL),
+    ("thresholds", OBJECT_OR_NULL),
+    ("thresholds.calibration", OBJECT_OR_NULL), ("thresholds.verify", OBJECT_OR_NULL),
+    ("thresholds.sanity", OBJECT_OR_NULL),
+    ("survey_fingerprint", OBJECT_OR_NULL),
+    ("survey_fingerprint.n_fixes", COUNT),
+    ("survey_fingerprint.first_time", NUM_OR_NULL), ("survey_fingerprint.last_time", NUM_OR_NULL),
+    ("survey_fingerprint.sha256", TEXT_OR_NULL), ("survey_fingerprint.sha256_time_position", TEXT_OR_NULL),
+    ("survey_fingerprint.path", TEXT_OR_NULL),
+    ("survey_reading", OBJECT_OR_NULL),
+    ("usblcal_version", TEXT_OR_NULL), ("run_id", TEXT_OR_NULL),
+    ("sanity", OBJECT_OR_NULL), ("sanity.verdict", TEXT_OR_NULL), ("sanity.findings", OBJECTS),
+    ("local_conventions", OBJECT_OR_NULL), ("local_conventions.{}", OBJECT),
+    # least squares (docs/least-squares.md) and version 1
+    ("parameters", OBJECT_OR_NULL), ("parameters.{}", Rule("number", null=True)),
+    ("sigma", OBJECT_OR_NULL), ("sigma.{}", SIGMA_OR_NULL),
+    ("correlation", OBJECT_OR_NULL), ("correlation.names", TEXTS),
+    ("correlation.matrix", Rule("list", null=True)),                   # its rows: RELATIONS
+    ("range_scale", Rule("number", null=True, range=_check.RANGE_SCALE)),
+    ("latency_s", Rule("number", null=True, range=_check.LATENCY_S)),
+    ("residuals", OBJECT_OR_NULL), ("rejected", OBJECT_OR_NULL), ("variance_test", OBJECT_OR_NULL),
+    # the calibration block (version 2)
+    ("calibration", OBJECT),
+    ("calibration.misalignment_deg", ANGLES3),
+    ("calibration.transponder_n", POSITION_OR_NULL),
+    ("calibration.lever_arm_b", LEVER_ARM),
+    ("calibration.range_scale", Rule("number", range=_check.RANGE_SCALE)),
+    ("calibration.latency_s", Rule("number", range=_check.LATENCY_S)),
+    ("calibration.sound_speed", OBJECT_OR_NULL),
+    ("calibration.sound_speed.depth_m", Rule("list", items="number")),
+    ("calibration.sound_speed.speed_mps", Rule("list", items="number", range=_check.SOUND_SPEED_MPS)),
+    ("calibration.sound_speed.usbl_sound_speed_mps", Rule("number", null=True, range=_check.SOUND_SPEED_MPS)),
+    ("calibration.sound_speed.array_sound_speed_mps", Rule("number", null=True, range=_check.SOUND_SPEED_MPS)),
+    ("calibration.sound_speed.array_assumed_speed_mps", Rule("number", null=True, range=_check.SOUND_SPEED_MPS)),
+    ("calibration.sound_speed.fixes_raytraced", Rule("bool", null=True)),
+    ("calibration.sound_speed.surface_height", NUM_OR_NULL),
+    ("calibration.parameter_names", Rule("list", items="string", null=True)),
+    ("calibration.covariance", Rule("list", null=True)),               # its rows: RELATIONS
+    ("calibration.covariance_source", TEXT),
+    ("calibration.method", Rule("string", enum=METHODS)),
+    ("calibration.convention", TEXT),
+    ("calibration.provenance", OBJECT_OR_NULL),
+    ("calibration.provenance.usblcal_version", TEXT_OR_NULL),
+    ("calibration.provenance.run_id", TEXT_OR_NULL),
+    ("calibration.provenance.command", TEXT_OR_NULL),
+    ("calibration.provenance.inputs", OBJECT_OR_NULL),
+    ("calibration.provenance.inputs.{}", TEXT_OR_NULL),
+    ("calibration.provenance.created_utc", TEXT_OR_NULL),
+)
+
+#: Keys a result must have: version 2 (with ``calibration``) its angles there; version 1
+#: (without) the top-level angles.
+REQUIRED_V2 = ("calibration.misalignment_deg",)
+REQUIRED_V1 = ("alpha_deg", "beta_deg", "gamma_deg")
+
+
+# ---- walking the table ------------------------------------------------------------------------
+
+def _at(doc: Any, parts: Sequence[str], where: str = "") -> list[tuple[str, Any]]:
+    """Every (path, value) that ``parts`` names in ``doc`` (``[]``: each list item, ``{}``:
+    each object value); a part whose parent is absent or of another kind names nothing."""
+    if not parts:
+        return [(where, doc)]
+    head, rest = parts[0], parts[1:]
+    out: list[tuple[str, Any]] = []
+    if head.endswith("[]"):
+        key = head[:-2]
+        v = doc.get(key) if isinstance(doc, dict) else None
+        if isinstance(v, list):
+            base = f"{where}.{key}" if where else key
+            for i, x in enumerate(v):
+                out += _at(x, rest, f"{base}[{i}]")
+        return out
+    if head == "{}":
+        if isinstance(doc, dict):
+            for k, x in doc.items():
+                out += _at(x, rest, f"{where}.{printable(k, 40)}" if where else printable(k, 40))
+        return out
+    if isinstance(doc, dict) and head in doc:
+        return _at(doc[head], rest, f"{where}.{head}" if where else head)
+    return out
+
+
+def _non_finite(doc: Any) -> tuple[str, float] | None:
+    """The path and value of the first NaN or infinity anywhere in ``doc`` (JSON's ``NaN``
+    and ``Infinity`` literals, which usblcal never writes), or None. Iterative: the depth is
+    bounded before parsing."""
+    todo: list[tuple[str, Any]] = [("", doc)]
+    while todo:
+        where, v = todo.pop()
+        if isinstance(v, float) and not math.isfinite(v):
+            return where or "the value", v
+        if isinstance(v, dict):
+            todo += [(f"{where}.{printable(k, 40)}" if where else printable(k, 40), x) for k, x in v.items()]
+        elif isinstance(v, list):
+            todo += [(f"{where}[{i}]", x) for i, x in enumerate(v)]
+    return None
+
+
+def _split(path: str) -> list[str]:
+    return path.split(".")
+
+
+def _matrix(v: Any, key: str, n: int | None, *, entries: Range | None = None) -> list[list[float]]:
+    """A list of ``n`` rows of ``n`` finite numbers (n None: square of any size)."""
+    if not isinstance(v, list):
+        raise ResultError(f"{key} must be a list of rows, got {_kind(v)}")
+    size = len(v) if n is None else n
+    if len(v) != size:
+        raise ResultError(f"{key} must have {size} rows (one per parameter name), got {len(v)}")
+    for i, row in enumerate(v):
+        if not isinstance(row, list) or len(row) != size:
+            got = f"{len(row)} values" if isinstance(row, list) else _kind(row)
+            raise ResultError(f"{key}[{i}] must be a list of {size} numbers, got {got}")
+        for j, x in enumerate(row):
+            if not _is_number(x) or not math.isfinite(float(x)):
+                raise ResultError(f"{key}[{i}][{j}] must be a finite number, got "
+                                  f"{_kind(x) if not _is_number(x) else repr(x)}")
+            if entries is not None and (why := entries.problem(x)) is not None:
+                raise ResultError(f"{key}[{i}][{j}] {why}")
+    return [[float(x) for x in row] for row in v]
+
+
+def _symmetric_psd(C: list[list[float]], key: str, names: Sequence[str] | None) -> None:
+    import numpy as np
+    A = np.asarray(C, dtype=float)
+    for i in range(len(A)):
+        if A[i, i] < 0:
+            who = f" ({printable(names[i], 40)})" if names and i < len(names) else ""
+            raise ResultError(f"{key}[{i}][{i}]{who}: a variance, negative ({A[i, i]:.6g})")
+    if A.size == 0:
+        return
+    scale = max(float(np.max(np.abs(A))), 1e-300)
+    asym = float(np.max(np.abs(A - A.T)))
+    if asym > 1e-9 * scale:
+        raise ResultError(f"{key}: not symmetric (max |C - C^T| = {asym:.3g})")
+    low = float(np.min(np.linalg.eigvalsh((A + A.T) / 2)))
+    if low < -1e-9 * scale:
+        raise ResultError(f"{key}: not positive semi-definite (smallest eigenvalue {low:.3g})")
+
+
+def _covariance(doc: dict) -> None:
+    cal = doc.get("calibration")
+    if not isinstance(cal, dict) or cal.get("covariance") is None:
+        return
+    names = cal.get("parameter_names")
+    if names is None:
+        names = ["alpha_deg", "beta_deg", "gamma_deg"]
+    if len(set(names)) != len(names):
+        raise ResultError("calibration.parameter_names: a name is given twice")
+    C = _matrix(cal["covariance"], "calibration.covariance", len(names))
+    _symmetric_psd(C, "calibration.covariance", names)
+
+
+def _correlation(doc: dict) -> None:
+    corr = doc.get("correlation")
+    if not isinstance(corr, dict) or corr.get("matrix") is None:
+        return
+    names = corr.get("names")
+    R = _matrix(corr["matrix"], "correlation.matrix", None if names is None else len(names),
+                entries=Range(-1.0 - 1e-9, 1.0 + 1e-9))
+    _symmetric_psd(R, "correlation.matrix", names)
+
+
+def _angles_agree(doc: dict) -> None:
+    cal = doc.get("calibration")
+    if not isinstance(cal, dict):
+        return
+    top = [doc.get(k) for k in REQUIRED_V1]
+    if all(v is None for v in top):
+        return
+    if any(v is None for v in top):
+        missing = [k for k, v in zip(REQUIRED_V1, top) if v is None]
+        raise ResultError(f"{', '.join(missing)}: missing beside the others (the file was edited)")
+    block = cal["misalignment_deg"]
+    if max(abs(float(a) - float(b)) for a, b in zip(top, block) if a is not None) > 1e-9:
+        raise ResultError(f"alpha_deg, beta_deg, gamma_deg {tuple(top)} disagree with the calibration block's "
+                          f"{tuple(block)}: the file was edited or mixed")
+
+
+def _version(doc: dict) -> None:
+    v = doc.get("result_version")
+    if v == 2 and not isinstance(doc.get("calibration"), dict):
+        raise ResultError("result_version 2 needs the calibration block (missing 'calibration')")
+
+
+#: Rules between keys, each raising :class:`ResultError` naming the key.
+RELATIONS: tuple[Callable[[dict], None], ...] = (_version, _covariance, _correlation, _angles_agree)
+
+
+def check_result(doc: Any, *, source: str = "<memory>") -> dict:
+    """``doc`` (a parsed result JSON) checked against :data:`SCHEMA` and :data:`RELATIONS`;
+    returned as it is. Raises :class:`ResultError` ``"{source}: {key}: {why}"``."""
+    if not isinstance(doc, dict):
+        raise ResultError(f"{source}: not a usblcal result (a JSON object with a calibration block), "
+                          f"got {_kind(doc)}")
+    for path, rule in SCHEMA:
+        for where, v in _at(doc, _split(path)):
+            why = rule.problem(v)
+            if why is not None:
+                raise ResultError(f"{source}: {where}{'' if why.startswith('[') else ' '}{why}")
+    required = REQUIRED_V2 if "calibration" in doc else REQUIRED_V1
+    for key in required:
+        if not _at(doc, _split(key)):
+            raise ResultError(f"{source}: not a usblcal result (missing {key!r})")
+    bad = _non_finite(doc)
+    if bad is not None:
+        raise ResultError(f"{source}: {bad[0]} must be a finite number, got {bad[1]!r} (a result never holds NaN "
+                          "or Infinity)")
+    try:
+        for relation in RELATIONS:
+            relation(doc)
+    except ResultError as exc:
+        raise ResultError(f"{source}: {exc}") from None
+    return doc
+
+
+# ---- reading ----------------------------------------------------------------------------------
+
+def json_depth(data: bytes, limit: int = MAX_DEPTH) -> int:
+    """The deepest nesting of arrays and objects in the JSON text ``data`` (brackets inside
+    strings not counted), scanning no further than a depth past ``limit``."""
+    depth = deepest = 0
+    in_str = esc = False
+    for b in data:
+        if in_str:
+            if esc:
+                esc = False
+            elif b == 0x5C:         # backslash
+                esc = True
+            elif b == 0x22:         # quote
+                in_str = False
+        elif b == 0x22:
+            in_str = True
+        elif b in (0x5B, 0x7B):     # [ {
+            depth += 1
+            if depth > deepest:
+                deepest = depth
+                if deepest > limit:
+                    return deepest
+        elif b in (0x5D, 0x7D):
+            depth -= 1
+    return deepest
+
+
+def parse_result(data: bytes, *, source: str) -> dict:
+    """The bytes of a result file, bounded (:data:`MAX_RESULT_BYTES`, :data:`MAX_DEPTH`),
+    parsed and checked (:func:`check_result`)."""
+    if len(data) > MAX_RESULT_BYTES:
+        raise ResultError(f"{source}: {len(data):,} bytes, larger than a result file can be "
+                          f"({MAX_RESULT_BYTES:,} bytes, docs/limits.md)")
+    depth = json_depth(data)
+    if depth > MAX_DEPTH:
+        raise ResultError(f"{source}: nested more than {MAX_DEPTH} deep: not a usblcal result (docs/limits.md)")
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ResultError(f"{source}: not UTF-8 text (byte {exc.start + 1})") from None
+    try:
+        doc = json.loads(text)
+    except ValueError as exc:
+        raise ResultError(f"{source}: not a JSON file ({printable(str(exc))})") from None
+    return check_result(doc, source=source)
+
+
+def _read_bytes(path: str | os.PathLike) -> bytes:
+    if getattr(path, "is_stdin", False):
+        stream = sys.stdin
+        if stream is None or stream.isatty():
+            raise ResultError("'-' reads the result from standard input, but standard input is a terminal: "
+                              "pipe or redirect a result JSON in")
+        raw = getattr(stream, "buffer", stream)
+        data = raw.read(MAX_RESULT_BYTES + 1)
+        return data.encode("utf-8") if isinstance(data, str) else data
+    with open(path, "rb") as fh:
+        return fh.read(MAX_RESULT_BYTES + 1)
+
+
+_STDIN_CACHE: dict[int, bytes] = {}
+
+
+def read_result(path: str | os.PathLike) -> dict:
+    """The result JSON at ``path`` checked (:func:`parse_result`); a path with a true
+    ``is_stdin`` (``cli._args.StdinPath``, the command line's ``-``) is standard input, read
+    once per process and kept, so two readers in one run see the same bytes. Raises
+    :class:`ResultError` (a ValueError) or OSError."""
+    stdin = bool(getattr(path, "is_stdin", False))
+    source = "standard input" if stdin else str(path)
+    if stdin:
+        key = id(sys.stdin)
+        if key not in _STDIN_CACHE:
+            _STDIN_CACHE.clear()
+            _STDIN_CACHE[key] = _read_bytes(path)
+        data = _STDIN_CACHE[key]
+    else:
+        data = _read_bytes(path)
+    return parse_result(data, source=source)

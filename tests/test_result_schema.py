@@ -1,0 +1,410 @@
+"""Result files checked at the edge (usblcal._result), and the CLI's output edges.
+
+- every command that reads a result JSON (apply, verify, report, export) and
+  ``usblcal.load_calibration`` refuse a tampered result with one line naming the file and
+  the key, exit 2, no traceback: any key of the schema given any wrong type, a covariance
+  that is negative, non-finite, not symmetric or not positive semi-definite, unknown
+  versions and methods, nesting past the bound, a file past the size bound;
+- ``-`` reads the result from standard input in every such command;
+- a single-valued option given twice is refused;
+- console text the stream cannot encode never loses a file output;
+- a control character in a label never reaches the HTML raw.
+"""
+
+from __future__ import annotations
+
+import copy
+import io
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from usblcal import _result, load_calibration
+from usblcal._result import SCHEMA, ResultError, check_result, json_depth, parse_result
+from usblcal.cli import main
+
+TP = "--transponder=163780.57,2489603.35,-297.09"
+LA = "--lever-arm=3.5,-2.0,-7.0"
+
+
+@pytest.fixture(scope="module")
+def sim(tmp_path_factory):
+    d = tmp_path_factory.mktemp("schema")
+    assert main(["simulate", "--out", str(d / "s.csv"), "--seed", "5"]) == 0
+    assert main(["calibrate", str(d / "s.csv"), TP, LA, "--json", str(d / "r.json")]) == 0
+    assert main(["calibrate", str(d / "s.csv"), TP, LA, "--method", "lsq", "--json", str(d / "l.json")]) == 0
+    return d
+
+
+@pytest.fixture
+def no_figures(monkeypatch):
+    import usblcal.report.html as html
+    monkeypatch.setattr(html, "report_figures", lambda *a, **k: [])
+
+
+def _set(doc: dict, path: str, value) -> None:
+    *parents, last = path.split(".")
+    d = doc
+    for p in parents:
+        d = d[p]
+    d[last] = value
+
+
+def _commands(sim: Path, result: Path, out: Path) -> list[list[str]]:
+    return [["apply", str(sim / "s.csv"), "--calibration", str(result)],
+            ["verify", str(sim / "s.csv"), "--calibration", str(result)],
+            ["report", str(result), "--out", str(out / "rep.html")],
+            ["export", str(result)]]
+
+
+# ---- the schema, key by key ----------------------------------------------------------------------
+
+# (key, bad value, what the message says)
+TAMPERED = [
+    ("result_version", 99, "result_version must be one of 1, 2"),
+    ("result_version", "2", "result_version must be a number"),
+    ("result_version", 0, "result_version must be one of"),
+    ("result_version", 2.5, "result_version must be one of"),
+    ("method", "magic", "method must be one of"),
+    ("calibration.method", "magic", "calibration.method must be one of"),
+    ("calibration.parameter_names", "abc", "calibration.parameter_names must be a list"),
+    ("calibration.parameter_names", ["alpha_deg", "beta_deg"], "calibration.covariance must have 2 rows"),
+    ("calibration.provenance", "me", "calibration.provenance must be an object"),
+    ("calibration.provenance", ["me"], "calibration.provenance must be an object"),
+    ("calibration.provenance.inputs", "s.csv", "calibration.provenance.inputs must be an object"),
+    ("calibration.misalignment_deg", [1, 2], "calibration.misalignment_deg must have 3 values"),
+    ("calibration.misalignment_deg", [1, "2", 3], "calibration.misalignment_deg[1] must be a number"),
+    ("calibration.lever_arm_b", [1, 2, 5000], "calibration.lever_arm_b[2]"),
+    ("calibration.range_scale", 3.0, "calibration.range_scale"),
+    ("calibration.latency_s", True, "calibration.latency_s must be a number"),
+    ("calibration.transponder_n", [[1], [2], [3]], "calibration.transponder_n[0] must be a number"),
+    ("transponder_n", [[1], [2], [3]], "transponder_n[0] must be a number"),
+    ("std_deg", "x", "std_deg must be an object"),
+    ("std_deg.alpha", "x", "std_deg.alpha must be a number"),
+    ("std_deg.beta", -1.0, "std_deg.beta"),
+    ("positioning", {"before": 1, "after": "x"}, "positioning.before must be an object"),
+    ("positioning.after.drms_m", "x", "positioning.after.drms_m must be a number"),
+    ("lines", {"L1": 1}, "lines must be a list"),
+    ("lines_used", "L1", "lines_used must be a list"),
+    ("warnings", [1], "warnings[0] must be a string"),
+    ("roll_from", "y", "roll_from must be one of"),
+    ("job", [], "job must be an object"),
+    ("calibration", [], "calibration must be an object"),
+]
+
+
+@pytest.mark.parametrize("key, value, says", TAMPERED, ids=[f"{k}={v!r}"[:40] for k, v, _ in TAMPERED])
+def test_a_tampered_key_is_refused_naming_it(sim, key, value, says):
+    doc = json.loads((sim / "r.json").read_text())
+    _set(doc, key, value)
+    with pytest.raises(ResultError, match="^r.json: ") as e:
+        check_result(doc, source="r.json")
+    assert says in str(e.value)
+
+
+def test_every_row_of_the_schema_refuses_a_value_of_another_kind(sim):
+    """The class: every key of the table, given a value of a kind its rule does not take."""
+    base = json.loads((sim / "l.json").read_text())
+    check_result(copy.deepcopy(base))                      # what usblcal writes passes
+    wrong = {"number": "x", "string": 1, "bool": "yes", "object": "x", "list": "x", "vector": "x"}
+    tried = 0
+    for path, rule in SCHEMA:
+        if "[]" in path or "{}" in path:
+            continue
+        doc = copy.deepcopy(base)
+        *parents, last = path.split(".")
+        d = doc
+        for p in parents:
+            d = d.setdefault(p, {}) if isinstance(d.get(p, {}), dict) else None
+            if d is None:
+                break
+        if d is None:
+            continue
+        d[last] = wrong[rule.kind]
+        with pytest.raises(ResultError) as e:
+            check_result(doc, source="x.json")
+        assert path in str(e.value), (path, str(e.value))
+        tried += 1
+    assert tried > 60
+
+
+def test_items_of_lists_and_values_of_objects_are_checked(sim):
+    doc = json.loads((sim / "r.json").read_text())
+    doc["lines"][3]["alpha_deg"] = "x"
+    with pytest.raises(ResultError, match=r"lines\[3\]\.alpha_deg must be a number"):
+        check_result(doc)
+    doc = json.loads((sim / "r.json").read_text())
+    doc["lines"][0]["history"][1]["m_xy"] = [1]
+    with pytest.raises(ResultError, match=r"lines\[0\]\.history\[1\]\.m_xy must be a number"):
+        check_result(doc)
+    doc = json.loads((sim / "l.json").read_text())
+    doc["sigma"]["alpha_deg"] = -0.1
+    with pytest.raises(ResultError, match=r"sigma\.alpha_deg"):
+        check_result(doc)
+
+
+# ---- the covariance ----------------------------------------------------------------------------
+
+def _cov_doc(sim, C) -> dict:
+    doc = json.loads((sim / "r.json").read_text())
+    doc["calibration"]["covariance"] = C
+    return doc
+
+
+def test_the_covariance_must_be_a_covariance(sim):
+    good = json.loads((sim / "r.json").read_text())["calibration"]["covariance"]
+    C = np.asarray(good)
+    neg = C.copy()
+    neg[1, 1] = -abs(neg[1, 1])
+    with pytest.raises(ResultError, match=r"calibration\.covariance\[1\]\[1\] \(beta_deg\): a variance, negative"):
+        check_result(_cov_doc(sim, neg.tolist()))
+    asym = C.copy()
+    asym[0, 2] += 1e-3
+    with pytest.raises(ResultError, match=r"calibration\.covariance: not symmetric \(max \|C - C\^T\| = 0\.001\)"):
+        check_result(_cov_doc(sim, asym.tolist()))
+    # symmetric, positive diagonal, but an eigenvalue below zero
+    bad = [[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    assert np.linalg.eigvalsh(bad).min() == pytest.approx(-1.0)
+    with pytest.raises(ResultError, match=r"calibration\.covariance: not positive semi-definite \(smallest "
+                                          r"eigenvalue -1\)"):
+        check_result(_cov_doc(sim, bad))
+    with pytest.raises(ResultError, match=r"calibration\.covariance\[0\]\[0\] must be a finite number"):
+        check_result(_cov_doc(sim, [[None, 0, 0], [0, 1, 0], [0, 0, 1]]))
+    with pytest.raises(ResultError, match=r"calibration\.covariance\[2\] must be a list of 3 numbers"):
+        check_result(_cov_doc(sim, [[1, 0, 0], [0, 1, 0], [0, 0]]))
+    # a rank-deficient covariance (two lines: rank 1) is a covariance
+    v = np.array([0.1, 0.2, -0.1])
+    check_result(_cov_doc(sim, np.outer(v, v).tolist()))
+
+
+@pytest.mark.parametrize("literal", ["NaN", "Infinity", "-Infinity"])
+def test_a_non_finite_value_anywhere_is_refused_naming_its_key(sim, literal):
+    text = (sim / "r.json").read_text()
+    doc = json.loads(text)
+    doc["calibration"]["covariance"][1][1] = "@@"
+    bad = json.dumps(doc).replace('"@@"', literal).encode()
+    with pytest.raises(ResultError, match=r"calibration\.covariance\[1\]\[1\] must be a finite number"):
+        parse_result(bad, source="r.json")
+    doc = json.loads(text)
+    doc["some_new_key"] = {"deep": [1, "@@"]}              # a key the table does not know: still checked
+    bad = json.dumps(doc).replace('"@@"', literal).encode()
+    with pytest.raises(ResultError, match=r"some_new_key\.deep\[1\] must be a finite number"):
+        parse_result(bad, source="r.json")
+
+
+def test_unknown_keys_are_tolerated(sim):
+    doc = json.loads((sim / "r.json").read_text())
+    doc["a_key_of_a_later_version"] = {"x": [1, 2, {"y": "z"}]}
+    assert check_result(doc) is doc
+
+
+# ---- depth and size ----------------------------------------------------------------------------
+
+def test_the_depth_scan_counts_brackets_outside_strings():
+    assert json_depth(b'{"a": [1, {"b": "[[[{{{"}]}') == 3
+    assert json_depth(b'{"a": "\\"[[["}') == 1
+    assert json_depth(b"[" * 1000 + b"]" * 1000, limit=10) == 11      # stops past the limit
+
+
+@pytest.mark.parametrize("key", ["calibration.provenance", "job", "some_new_key"])
+def test_a_result_nested_100000_deep_is_refused_before_parsing(sim, tmp_path, capsys, key, no_figures):
+    doc = json.loads((sim / "r.json").read_text())
+    _set(doc, key, "@@")
+    deep = "[" * 100_000 + "]" * 100_000
+    p = tmp_path / "deep.json"
+    p.write_text(json.dumps(doc).replace('"@@"', deep))
+    for argv in _commands(sim, p, tmp_path):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert f"deep.json: nested more than {_result.MAX_DEPTH} deep" in err and "Traceback" not in err
+    with pytest.raises(ValueError, match="nested more than"):
+        load_calibration(p)
+
+
+def test_a_file_past_the_size_bound_is_refused(sim, tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(_result, "MAX_RESULT_BYTES", 1000)
+    assert main(["export", str(sim / "r.json")]) == 2
+    err = capsys.readouterr().err
+    assert "r.json: " in err and "larger than a result file can be (1,000 bytes" in err
+
+
+def test_what_usblcal_writes_is_within_the_bounds(sim):
+    for name in ("r.json", "l.json"):
+        data = (sim / name).read_bytes()
+        assert json_depth(data) <= 8 < _result.MAX_DEPTH
+        assert len(data) < _result.MAX_RESULT_BYTES / 100
+
+
+# ---- every reader, through the CLI and the API -------------------------------------------------
+
+CLI_CASES = [
+    ("calibration.covariance.neg", "calibration.covariance[0][0] (alpha_deg): a variance, negative"),
+    ("result_version", "result_version must be one of 1, 2, got 99"),
+    ("calibration.parameter_names", "calibration.parameter_names must be a list, got a string"),
+    ("calibration.provenance", "calibration.provenance must be an object, got a string"),
+    ("std_deg", "std_deg must be an object, got a string"),
+    ("transponder_n", "transponder_n[0] must be a number, got a list"),
+]
+
+
+@pytest.mark.parametrize("case, says", CLI_CASES)
+def test_every_reader_refuses_a_tampered_result_in_one_line(sim, tmp_path, capsys, case, says, no_figures):
+    doc = json.loads((sim / "r.json").read_text())
+    if case == "calibration.covariance.neg":
+        doc["calibration"]["covariance"][0][0] *= -1
+    else:
+        _set(doc, case, {"result_version": 99, "calibration.parameter_names": "abc", "calibration.provenance": "me",
+                         "std_deg": "x", "transponder_n": [[1], [2], [3]]}[case])
+    p = tmp_path / "bad.json"
+    p.write_text(json.dumps(doc))
+    before = sorted(x.name for x in tmp_path.iterdir())
+    for argv in _commands(sim, p, tmp_path):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert f"bad.json: {says}" in err, (argv, err)
+        assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert sorted(x.name for x in tmp_path.iterdir()) == before          # nothing written
+    with pytest.raises(ValueError, match=re.escape(f"bad.json: {says}")):
+        load_calibration(p)
+
+
+def test_a_sound_result_reads_the_same_as_before(sim):
+    for name in ("r.json", "l.json"):
+        cal = load_calibration(sim / name)
+        doc = json.loads((sim / name).read_text())
+        assert cal.misalignment_deg == tuple(doc["calibration"]["misalignment_deg"])
+        assert cal.sigma("alpha_deg") == pytest.approx(doc["calibration"]["covariance"][0][0] ** 0.5)
+
+
+# ---- standard input ----------------------------------------------------------------------------
+
+def _run(args: list[str], stdin: bytes | None = None, env: dict | None = None, cwd=None):
+    import os
+    e = {**os.environ, **(env or {})}
+    return subprocess.run([sys.executable, "-m", "usblcal", *args], input=stdin, capture_output=True, env=e,
+                          cwd=cwd, timeout=120)
+
+
+def test_dash_reads_the_result_from_standard_input_in_every_reader(sim, tmp_path, monkeypatch, capsys, no_figures):
+    data = (sim / "r.json").read_bytes()
+    want = load_calibration(sim / "r.json").misalignment_deg
+
+    def feed():
+        from usblcal._result import _STDIN_CACHE
+        _STDIN_CACHE.clear()
+        monkeypatch.setattr(sys, "stdin", io.TextIOWrapper(io.BytesIO(data)))
+
+    for argv in (["apply", str(sim / "s.csv"), "--calibration", "-"],
+                 ["verify", str(sim / "s.csv"), "--calibration", "-", "--json", str(tmp_path / "v.json")],
+                 ["report", "-", "--out", str(tmp_path / "rep.html")],
+                 ["export", "-", "--json", str(tmp_path / "e.json")]):
+        feed()
+        rc = main(argv)
+        out = capsys.readouterr()
+        assert rc in (0, 1), (argv, out.err)          # verify: 1 when a check fails
+        assert "error" not in out.err
+    e = json.loads((tmp_path / "e.json").read_text())
+    assert e["result"] == "standard input"
+    assert (e["misalignment_deg"]["alpha"], e["misalignment_deg"]["beta"], e["misalignment_deg"]["gamma"]) == want
+    assert json.loads((tmp_path / "v.json").read_text())["result_run_id"] == json.loads(data)["run_id"]
+    # two inputs cannot both be standard input; the report needs a name for its output
+    feed()
+    assert main(["verify", "-", "--calibration", "-"]) == 2
+    assert "SURVEY and --calibration both read standard input" in capsys.readouterr().err
+    feed()
+    assert main(["report", "-"]) == 2
+    assert "give the report's name with --out" in capsys.readouterr().err
+
+
+def test_a_tampered_result_on_standard_input_is_named_so(sim):
+    doc = json.loads((sim / "r.json").read_text())
+    doc["method"] = "magic"
+    r = _run(["export", "-"], stdin=json.dumps(doc).encode())
+    assert r.returncode == 2
+    assert r.stderr.decode().strip() == ("usblcal export: error: standard input: method must be one of "
+                                         "'seed-iterative', 'lsq', 'boxin', 'given', got 'magic'")
+
+
+# ---- options given twice -----------------------------------------------------------------------
+
+def _single_valued(cmd: str) -> list[str]:
+    import argparse
+
+    from usblcal.cli import build_parser
+    sub = build_parser()._subparsers._group_actions[0].choices[cmd]
+    return [max(a.option_strings, key=len) for a in sub._actions
+            if type(a).__name__ == "_StoreOnce" or (isinstance(a, argparse._StoreAction) and a.option_strings
+                                                      and a.nargs not in ("*", "+"))]
+
+
+def test_every_single_valued_option_of_every_command_given_twice_is_refused(capsys):
+    from usblcal.cli import COMMANDS
+    from usblcal.cli._commands import TABLE
+    tried = 0
+    for mod in COMMANDS:
+        cmd = TABLE[mod][0]
+        for opt in _single_valued(cmd):
+            if opt == "--config":
+                continue
+            with pytest.raises(SystemExit) as e:
+                main([cmd, opt, "1", opt, "2"])
+            assert e.value.code == 2
+            err = capsys.readouterr().err
+            assert f"argument {opt}" in err, (cmd, opt, err)
+            tried += 1
+    assert tried > 100
+
+
+def test_json_given_twice_is_refused_and_nothing_is_written(sim, tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["export", str(sim / "r.json"), "--json", str(tmp_path / "a.json"), "--json", str(tmp_path / "b.json")])
+    assert "argument --json: given twice" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+# ---- the console's encoding never loses a file ---------------------------------------------------
+
+def test_a_label_the_console_cannot_encode_loses_no_output(sim, tmp_path):
+    import polars as pl
+    df = pl.read_csv(sim / "s.csv")
+    df = df.with_columns(pl.col("line").str.replace("L1", "測線1"))
+    df.write_csv(tmp_path / "u.csv")
+    for stream in ("stdout", "stderr"):
+        out = tmp_path / f"r_{stream}.json"
+        args = ["calibrate", str(tmp_path / "u.csv"), TP, LA, "--json", str(out)]
+        if stream == "stderr":
+            args.append("-q")
+        r = _run(args, env={"PYTHONIOENCODING": "cp1252"})
+        assert r.returncode == 0, r.stderr.decode("cp1252")
+        assert "測線1" in json.loads(out.read_text(encoding="utf-8"))["lines_used"]
+        text = (r.stdout + r.stderr).decode("cp1252")
+        assert "UnicodeEncodeError" not in text
+    assert "\\u6e2c\\u7dda1" in _run(["calibrate", str(tmp_path / "u.csv"), TP, LA],
+                                      env={"PYTHONIOENCODING": "cp1252"}).stdout.decode("cp1252")
+    # a table to standard output, on the same console
+    r = _run(["apply", str(tmp_path / "u.csv"), "--calibration", str(sim / "r.json"), "--out", "-"],
+             env={"PYTHONIOENCODING": "ascii"})
+    assert r.returncode == 0 and b"\\u6e2c\\u7dda1" in r.stdout
+
+
+# ---- control characters in the HTML --------------------------------------------------------------
+
+@pytest.mark.parametrize("ch", ["\x00", "\x1b", "\x07", "\x7f", "\x85", "\u202e", "\u200b"])
+def test_a_control_character_in_a_label_never_reaches_the_html_raw(sim, tmp_path, ch, no_figures):
+    import polars as pl
+    df = pl.read_csv(sim / "s.csv").with_columns(pl.col("line").str.replace("L2", f"L{ch}2"))
+    df.write_csv(tmp_path / "c.csv")
+    assert main(["calibrate", str(tmp_path / "c.csv"), TP, LA, "--json", str(tmp_path / "c.json"),
+                 "--report", str(tmp_path / "c.html")]) == 0
+    page = (tmp_path / "c.html").read_text(encoding="utf-8")
+    assert ch not in page
+    esc = "\\x" + f"{ord(ch):02x}" if ord(ch) < 0x100 else "\\u" + f"{ord(ch):04x}"
+    assert f"L{esc}2" in page
+    # the JSON keeps the label as it was read (json escapes it), and reads back
+    assert f"L{ch}2" in json.loads((tmp_path / "c.json").read_text())["lines_used"]
+    load_calibration(tmp_path / "c.json")
