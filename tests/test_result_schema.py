@@ -408,3 +408,41 @@ def test_a_control_character_in_a_label_never_reaches_the_html_raw(sim, tmp_path
     # the JSON keeps the label as it was read (json escapes it), and reads back
     assert f"L{ch}2" in json.loads((tmp_path / "c.json").read_text())["lines_used"]
     load_calibration(tmp_path / "c.json")
+
+
+# ---- non-finite values that could reach an output ------------------------------------------------
+
+def test_a_transponder_not_below_the_transceiver_is_refused_before_the_fit(tmp_path, capsys):
+    # a survey whose fixes agree with a transponder 2 m down, above the transceiver at about -4 m
+    assert main(["simulate", "--out", str(tmp_path / "sh.csv"), "--seed", "5", "--depth", "2"]) == 0
+    capsys.readouterr()
+    for extra in ([], ["--method", "lsq"]):
+        for out in (["--json", str(tmp_path / "sh.json")], ["--report", str(tmp_path / "sh.html")]):
+            rc = main(["calibrate", str(tmp_path / "sh.csv"), "--transponder=163780.57,2489603.35,-2", LA,
+                       *extra, *out])
+            err = capsys.readouterr().err
+            assert rc == 2 and "[transponder-above-transceiver]" in err and "mean height -3.99 m" in err, err
+    assert not (tmp_path / "sh.json").exists() and not (tmp_path / "sh.html").exists()
+    # 1 m deeper than the transceiver is a geometry (weak, but finite)
+    from usblcal.read.survey import read_survey
+    from usblcal.verify.sanity import check_inputs
+    s = read_survey(tmp_path / "sh.csv")
+    codes = {f.code for f in check_inputs(s, (163780.57, 2489603.35, -5.0), (3.5, -2.0, -7.0))}
+    assert "transponder-above-transceiver" not in codes
+
+
+def test_the_json_writers_write_a_non_finite_value_as_null_as_the_report_shows_it(tmp_path, caplog):
+    from usblcal._io import json_text, write_json_atomic
+    from usblcal.report._markup import num
+    obj = {"a": 1.5, "b": [float("inf"), 2.0], "c": {"d": float("nan")}}
+    with caplog.at_level("WARNING"):
+        text = json_text(obj, stamp=False, name="x.json")
+    assert json.loads(text) == {"a": 1.5, "b": [None, 2.0], "c": {"d": None}}
+    assert "x.json: 2 value(s) not finite, written as null: b[0], c.d" in caplog.text
+    write_json_atomic(tmp_path / "x.json", obj, stamp=False)
+    assert json.loads((tmp_path / "x.json").read_text())["b"] == [None, 2.0]
+    assert num(float("inf")) == num(None) == ""           # the report: an empty cell for both
+    # what a reader then makes of it: a null where a value is needed is refused, naming the key
+    doc = {"calibration": {"misalignment_deg": [1.0, None, 2.0]}}
+    with pytest.raises(ResultError, match=r"calibration\.misalignment_deg\[1\] must be a number, got null"):
+        check_result(doc)

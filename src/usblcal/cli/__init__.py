@@ -22,8 +22,12 @@ range (``cli._args``), no output is an input or another output and every output 
 written (``cli._preflight``), all before anything is read; the command runs in one
 ``usblcal._io.run_scope`` (outputs stamped with one run id, written together at the end
 or not at all); SIGINT and SIGTERM remove its temporaries (``cli._signals``); what it
-prints is made terminal-safe (``cli._sanitize``); a user error is one line naming the
-path or option and the cause, exit status 2, never a traceback.
+prints is made terminal-safe (``cli._sanitize``), and a character the console's encoding
+cannot hold is written as a backslash escape, so printing never fails a run; a
+single-valued option given twice is refused (``cli._args.Parser``); a result JSON is
+read through one checked reader (``usblcal._result``), ``-`` being standard input; a
+user error is one line naming the path or option and the cause, exit status 2, never a
+traceback.
 """
 
 from __future__ import annotations

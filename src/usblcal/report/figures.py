@@ -22,6 +22,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from .._io import atomic_path, png_metadata
+from .._text import printable
 from ..correct.course import LineGeometry, corrected_fixes, line_geometry
 from ..frames import misalignment2C_bt
 from ..read.survey import Survey
@@ -110,11 +111,11 @@ def tracks_figure(data: LineFigureData) -> Figure:
     ax = fig.add_subplot()
     for lab, g in data.geometry.items():
         h = g.p_tr_n[:, :2] - T[:2]
-        (ln,) = ax.plot(h[:, 0], h[:, 1], lw=1, label=lab)
+        (ln,) = ax.plot(h[:, 0], h[:, 1], lw=1, label=printable(lab))
         s = (g.p_tr_n[:, :2] - g.B_n) @ g.y_c_n[:2]
         ends = g.B_n - T[:2] + np.outer([s.min(), s.max()], g.y_c_n[:2])
         ax.plot(ends[:, 0], ends[:, 1], "--", lw=0.8, color=ln.get_color())
-        ax.annotate(lab, h[-1], fontsize=LEGEND_FONTSIZE, color=ln.get_color())
+        ax.annotate(printable(lab), h[-1], fontsize=LEGEND_FONTSIZE, color=ln.get_color())
     ax.plot(0, 0, "k*", ms=12, label="transponder")
     ax.set_aspect("equal")
     ax.set_xlabel("East of transponder (m)")
@@ -133,8 +134,8 @@ def fixes_figure(survey: Survey, residuals_n: np.ndarray, title: str) -> Figure:
     ax1, ax2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
     for k, (lab, idx) in enumerate(survey.iter_line_indices()):
         m = _markers()[k % 12]
-        ax1.plot(P[idx, 0], P[idx, 1], m, ms=2.5, alpha=0.6, label=lab)
-        ax2.plot(P[idx, 0], P[idx, 2], m, ms=2.5, alpha=0.6, label=lab)
+        ax1.plot(P[idx, 0], P[idx, 1], m, ms=2.5, alpha=0.6, label=printable(lab))
+        ax2.plot(P[idx, 0], P[idx, 2], m, ms=2.5, alpha=0.6, label=printable(lab))
     for ax, yl in ((ax1, "North (m)"), (ax2, "Up (m)")):
         ax.plot(0, 0, "k*", ms=14, mec="w")
         ax.set_xlabel("East (m)")
@@ -159,7 +160,7 @@ def corrections_figure(survey: Survey, data: LineFigureData, lines: list[str] | 
         g, r = data.geometry[lab], survey.r_t[idxs[lab]]
         stages = (r, corrected_fixes(g, r, cross_track=False), corrected_fixes(g, r))
         for ax, q in zip(axes, stages):
-            ax.plot(q[:, 0], q[:, 1], ".", ms=2, label=lab)
+            ax.plot(q[:, 0], q[:, 1], ".", ms=2, label=printable(lab))
     for ax, t in zip(axes, ("(a) raw fixes, frame t", "(b) heading deviation corrected",
                             "(c) and cross-track corrected")):
         ax.set_title(t, fontsize=LEGEND_FONTSIZE + 1)
@@ -209,7 +210,7 @@ def line_figure(survey: Survey, data: LineFigureData, label: str) -> Figure:
     c.set_title("(c) cross-track error", fontsize=LEGEND_FONTSIZE + 1)
     for ax in (a, b, c):
         ax.grid(alpha=0.3)
-    fig.suptitle(f"Line {label}")
+    fig.suptitle(f"Line {printable(label)}")
     fig.tight_layout()
     return fig
 
@@ -272,7 +273,7 @@ def iterations_figure(survey: Survey, data: LineFigureData, label: str) -> Figur
                 ax.set_xlabel("Y (m)")
                 ax.set_ylabel("Z (m)")
             ax.grid(alpha=0.3)
-    fig.suptitle(f"Iterative estimation, line {label}")
+    fig.suptitle(f"Iterative estimation, line {printable(label)}")
     fig.tight_layout()
     return fig
 
