@@ -446,3 +446,52 @@ def test_the_json_writers_write_a_non_finite_value_as_null_as_the_report_shows_i
     doc = {"calibration": {"misalignment_deg": [1.0, None, 2.0]}}
     with pytest.raises(ResultError, match=r"calibration\.misalignment_deg\[1\] must be a number, got null"):
         check_result(doc)
+
+
+def _key_paths(d: dict, where: str = "", depth: int = 2):
+    for k, v in d.items():
+        p = f"{where}.{k}" if where else k
+        yield p
+        if isinstance(v, dict) and depth > 1:
+            yield from _key_paths(v, p, depth - 1)
+
+
+@pytest.mark.parametrize("name", ["r.json", "l.json"])
+def test_report_and_export_of_any_key_given_any_type_never_trace_back(sim, tmp_path, capsys, name, no_figures):
+    """The class of 'report alone breaks on std_deg: "x"': every key two levels deep, deleted
+    or given a value of another kind, is read or refused in one line, never a traceback."""
+    base = json.loads((sim / name).read_text())
+    runs = 0
+    for path in _key_paths(base):
+        for value in ("del", "x", [1]):
+            doc = copy.deepcopy(base)
+            *parents, last = path.split(".")
+            d = doc
+            for p in parents:
+                d = d[p]
+            if value == "del":
+                del d[last]
+            else:
+                d[last] = value
+            p = tmp_path / "m.json"
+            p.write_text(json.dumps(doc))
+            for argv in (["report", str(p), "--out", str(tmp_path / "m.html")], ["export", str(p)]):
+                rc = main(argv)
+                err = capsys.readouterr().err
+                assert rc in (0, 3) or (rc == 2 and len(err.strip().splitlines()) == 1 and "m.json" in err), \
+                    (path, value, argv[0], rc, err)
+                runs += 1
+    assert runs > 200
+
+
+def test_the_verification_and_conventions_files_are_bounded_too(sim, tmp_path, capsys, no_figures):
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 50_000 + "]" * 50_000)
+    assert main(["report", str(sim / "r.json"), "--out", str(tmp_path / "x.html"), "--verification", str(deep)]) == 2
+    assert "deep.json: nested more than 32 deep: not a verification file of usblcal" in capsys.readouterr().err
+    assert main(["export", str(sim / "r.json"), "--conventions", str(deep)]) == 2
+    assert "deep.json: nested more than 32 deep: not a conventions file of usblcal" in capsys.readouterr().err
+    (tmp_path / "list.json").write_text("[1, 2]")
+    assert main(["report", str(sim / "r.json"), "--out", str(tmp_path / "x.html"), "--verification",
+                 str(tmp_path / "list.json")]) == 2
+    assert "list.json: not the checks of usblcal verify --json" in capsys.readouterr().err

@@ -32,7 +32,8 @@ from ._check import Range
 from ._text import printable
 
 __all__ = ["MAX_RESULT_BYTES", "MAX_DEPTH", "RESULT_VERSIONS", "METHODS", "SCHEMA", "RELATIONS", "Rule",
-           "ResultError", "read_result", "parse_result", "check_result", "json_depth"]
+           "ResultError", "read_result", "read_json", "parse_json", "parse_result", "check_result",
+           "json_depth"]
 
 #: The largest result file read, bytes (a result of 1,000 lines with their histories is a few MB).
 MAX_RESULT_BYTES = 64 * 1024 * 1024
@@ -71,7 +72,8 @@ class Rule:
     kind: ``number``, ``string``, ``bool``, ``object``, ``list`` or ``vector`` (a list of
     ``length`` numbers); null: None is allowed; range: the numbers' range (``_check.Range``,
     or one per component of a vector); enum: the allowed values; items: for a list, the kind
-    of each item (``string``, ``number`` or ``object``); length: a list's or vector's length.
+    of each item (``string``, ``number`` or ``object``); length: a list's or vector's length;
+    null_items: a list's items may be null; keys: the keys an object must have.
     """
 
     kind: str
@@ -81,6 +83,7 @@ class Rule:
     items: str | None = None
     length: int | None = None
     null_items: bool = False
+    keys: tuple[str, ...] = ()
 
     def problem(self, v: Any) -> str | None:
         """Why ``v`` breaks this rule, or None."""
@@ -97,6 +100,9 @@ class Rule:
         elif self.kind == "object":
             if not isinstance(v, dict):
                 return f"must be an object, got {_kind(v)}"
+            missing = [k for k in self.keys if k not in v]
+            if missing:
+                return f"must have the keys {', '.join(self.keys)}: missing {', '.join(missing)}"
         elif self.kind in ("list", "vector"):
             if not isinstance(v, list):
                 return f"must be a list, got {_kind(v)}"
@@ -149,17 +155,20 @@ ANGLE_OR_NULL = Rule("number", null=True, range=_check.ANGLE_DEG)
 TEXTS = Rule("list", items="string")
 OBJECTS = Rule("list", items="object")
 VEC3 = Rule("vector", length=3)
-VEC3_OR_NULL = Rule("vector", length=3, null=True, null_items=True)
 POSITION = Rule("vector", length=3, range=_check.POSITION_N)
 POSITION_OR_NULL = Rule("vector", length=3, null=True, range=_check.POSITION_N)
 LEVER_ARM = Rule("vector", length=3, range=_check.LEVER_ARM_M)
 ANGLES3 = Rule("vector", length=3, range=_check.ANGLE_DEG)
 LABEL = Rule("string")         # a line label is written as a string (docs/survey-table.md)
 
-_POSITIONING = (("n_fixes", COUNT), ("bias_enu_m", VEC3_OR_NULL), ("sd_enu_m", VEC3_OR_NULL),
-                ("rms_enu_m", VEC3_OR_NULL), ("drms_m", SIGMA_OR_NULL), ("two_drms_m", SIGMA_OR_NULL),
-                ("mean_slant_range_m", SIGMA_OR_NULL), ("sd_pct_of_range", VEC3_OR_NULL),
-                ("drms_pct_of_range", SIGMA_OR_NULL))
+SIGMA = Rule("number", range=_SIGMA)
+SIGMA3 = Rule("vector", length=3, range=_SIGMA)
+#: A positioning block (``geometry.PositioningStats.to_dict``): every key, finite numbers
+#: (the report computes with each; a value written null as not finite is refused here).
+_POSITIONING = (("n_fixes", COUNT), ("bias_enu_m", VEC3), ("sd_enu_m", SIGMA3), ("rms_enu_m", SIGMA3),
+                ("drms_m", SIGMA), ("two_drms_m", SIGMA), ("mean_slant_range_m", SIGMA),
+                ("sd_pct_of_range", SIGMA3), ("drms_pct_of_range", SIGMA))
+POSITIONING = Rule("object", keys=tuple(k for k, _ in _POSITIONING))
 
 #: One row per documented key of the result JSON (docs/json-result.md): (path, rule). A
 #: path's parts are keys; ``[]`` is each item of a list, ``{}`` each value of an object. A
@@ -176,7 +185,7 @@ SCHEMA: tuple[tuple[str, Rule], ...] = (
     ("lines_used", Rule("list", items="string")),
     ("tol_deg", Rule("number", null=True, range=_SIGMA)),
     ("max_iter", Rule("number", null=True, range=_COUNT)),
-    ("transponder_n", POSITION_OR_NULL),
+    ("transponder_n", POSITION),
     ("transponder_given", POSITION_OR_NULL),
     ("lever_arm_b", LEVER_ARM),
     ("warnings", TEXTS),
@@ -194,8 +203,8 @@ SCHEMA: tuple[tuple[str, Rule], ...] = (
     *((f"lines[].history[].{k}", NUM_OR_NULL) for k in ("k", "d_alpha", "d_beta", "d_gamma", "alpha", "beta",
                                                         "gamma", "m_xy", "m_yz", "mean_x", "mean_z", "ratio")),
     ("lines[].history[].clipped", Rule("bool", null=True)),
-    ("positioning", OBJECT_OR_NULL),
-    ("positioning.before", OBJECT_OR_NULL), ("positioning.after", OBJECT_OR_NULL),
+    ("positioning", Rule("object", null=True, keys=("before", "after"))),
+    ("positioning.before", POSITIONING), ("positioning.after", POSITIONING),
     *((f"positioning.{w}.{k}", r) for w in ("before", "after") for k, r in _POSITIONING),
     ("sound_speed", OBJECT_OR_NULL),
     ("job", OBJECT_OR_NULL),
@@ -218,7 +227,22 @@ SCHEMA: tuple[tuple[str, Rule], ...] = (
     ("correlation.matrix", Rule("list", null=True)),                   # its rows: RELATIONS
     ("range_scale", Rule("number", null=True, range=_check.RANGE_SCALE)),
     ("latency_s", Rule("number", null=True, range=_check.LATENCY_S)),
-    ("residuals", OBJECT_OR_NULL), ("rejected", OBJECT_OR_NULL), ("variance_test", OBJECT_OR_NULL),
+    ("residuals", OBJECT_OR_NULL),
+    ("residuals.rms_m", OBJECT), ("residuals.rms_m.{}", SIGMA_OR_NULL),
+    ("residuals.rms_pct_slant_range", OBJECT), ("residuals.rms_pct_slant_range.{}", SIGMA_OR_NULL),
+    ("residuals.mean_slant_range_m", SIGMA_OR_NULL), ("residuals.n_used", COUNT),
+    ("residuals.robust_spread", SIGMA_OR_NULL), ("residuals.sigma0", SIGMA_OR_NULL),
+    ("rejected", OBJECT_OR_NULL), ("rejected.total", COUNT), ("rejected.by_reason", OBJECT),
+    ("rejected.by_reason.{}", COUNT), ("rejected.bound_sigma", NUM_OR_NULL),
+    ("variance_test", OBJECT_OR_NULL),
+    *((f"variance_test.{k}", NUM_OR_NULL) for k in ("chi2", "dof", "variance_factor", "p_upper", "p_lower", "alpha")),
+    ("variance_test.verdict", TEXT_OR_NULL), ("variance_test.consistent", Rule("bool", null=True)),
+    ("variance_factor", SIGMA_OR_NULL), ("iterations", Rule("number", null=True, range=_COUNT)),
+    ("converged", Rule("bool", null=True)), ("settings", OBJECT_OR_NULL),
+    ("lines[].n_used", Rule("number", null=True, range=_COUNT)),
+    ("lines[].n_rejected", Rule("number", null=True, range=_COUNT)),
+    ("lines[].rms_m", OBJECT_OR_NULL), ("lines[].rms_m.{}", SIGMA_OR_NULL),
+    ("lines[].mean_slant_range_m", SIGMA_OR_NULL),
     # the calibration block (version 2)
     ("calibration", OBJECT),
     ("calibration.misalignment_deg", ANGLES3),
@@ -443,15 +467,17 @@ def json_depth(data: bytes, limit: int = MAX_DEPTH) -> int:
     return deepest
 
 
-def parse_result(data: bytes, *, source: str) -> dict:
-    """The bytes of a result file, bounded (:data:`MAX_RESULT_BYTES`, :data:`MAX_DEPTH`),
-    parsed and checked (:func:`check_result`)."""
+def parse_json(data: bytes, *, source: str, what: str = "a result file") -> Any:
+    """The bytes of a JSON input (a result, a verification, a conventions file) bounded
+    (:data:`MAX_RESULT_BYTES`, :data:`MAX_DEPTH`, checked before ``json.loads`` recurses),
+    decoded as UTF-8 and parsed; no NaN or infinity anywhere. Raises :class:`ResultError`
+    naming ``source``."""
     if len(data) > MAX_RESULT_BYTES:
-        raise ResultError(f"{source}: {len(data):,} bytes, larger than a result file can be "
+        raise ResultError(f"{source}: {len(data):,} bytes, larger than {what} can be "
                           f"({MAX_RESULT_BYTES:,} bytes, docs/limits.md)")
     depth = json_depth(data)
     if depth > MAX_DEPTH:
-        raise ResultError(f"{source}: nested more than {MAX_DEPTH} deep: not a usblcal result (docs/limits.md)")
+        raise ResultError(f"{source}: nested more than {MAX_DEPTH} deep: not {what} of usblcal (docs/limits.md)")
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -460,7 +486,25 @@ def parse_result(data: bytes, *, source: str) -> dict:
         doc = json.loads(text)
     except ValueError as exc:
         raise ResultError(f"{source}: not a JSON file ({printable(str(exc))})") from None
-    return check_result(doc, source=source)
+    bad = _non_finite(doc)
+    if bad is not None:
+        raise ResultError(f"{source}: {bad[0]} must be a finite number, got {bad[1]!r} (usblcal never writes NaN "
+                          "or Infinity)")
+    return doc
+
+
+def parse_result(data: bytes, *, source: str) -> dict:
+    """The bytes of a result file, bounded and parsed (:func:`parse_json`), then checked
+    (:func:`check_result`)."""
+    return check_result(parse_json(data, source=source), source=source)
+
+
+def read_json(path: str | os.PathLike, *, what: str) -> Any:
+    """A JSON input file other than a result (``what``: e.g. ``"a verification file"``),
+    bounded and parsed as a result is (:func:`parse_json`); standard input for a path with a
+    true ``is_stdin``."""
+    stdin = bool(getattr(path, "is_stdin", False))
+    return parse_json(_read_bytes(path), source="standard input" if stdin else str(path), what=what)
 
 
 def _read_bytes(path: str | os.PathLike) -> bytes:

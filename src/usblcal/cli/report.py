@@ -9,7 +9,6 @@ has the summary, the values to enter and the tables, but no figures or data qual
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from ..verify import CalibrationThresholds, VerifyThresholds
@@ -91,8 +90,10 @@ def run(args) -> int:
     survey = read_survey_of(args, keep_columns=True) if args.survey else None
     verification = None
     if args.verification:
-        with open(args.verification, encoding="utf-8") as fh:
-            verification = json.load(fh)
+        from .._result import read_json
+        verification = read_json(args.verification, what="a verification file")
+        if not isinstance(verification, dict):
+            raise ValueError(f"{args.verification}: not the checks of usblcal verify --json (a JSON object)")
     if not args.out:
         prepare(args)
     out = Path(args.out)

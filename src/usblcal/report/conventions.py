@@ -42,7 +42,6 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import itertools
-import json
 import math
 import os
 from dataclasses import dataclass, field, replace
@@ -491,11 +490,8 @@ def write_conventions(path: str | os.PathLike, conventions: list[LocalConvention
 def read_conventions(path: str | os.PathLike) -> dict[str, LocalConvention]:
     """{system key: LocalConvention} of a local conventions file; a file that is not one is
     refused naming the file and the field."""
-    try:
-        with open(path, encoding="utf-8") as fh:
-            doc = json.load(fh)
-    except ValueError as exc:
-        raise ValueError(f"{path}: not a JSON file ({exc})") from None
+    from .._result import read_json
+    doc = read_json(path, what="a conventions file")
     if not isinstance(doc, dict) or doc.get("format") != CONVENTIONS_FORMAT:
         got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
         raise ValueError(f"{path}: not a usblcal conventions file (format {got!r}, expected {CONVENTIONS_FORMAT!r}; "
