@@ -495,3 +495,15 @@ def test_the_verification_and_conventions_files_are_bounded_too(sim, tmp_path, c
     assert main(["report", str(sim / "r.json"), "--out", str(tmp_path / "x.html"), "--verification",
                  str(tmp_path / "list.json")]) == 2
     assert "list.json: not the checks of usblcal verify --json" in capsys.readouterr().err
+
+
+def test_the_api_refuses_a_transponder_not_below_the_transceiver_before_the_fit(tmp_path):
+    from usblcal import calibrate
+    from usblcal.read.survey import read_survey
+    assert main(["simulate", "--out", str(tmp_path / "sh.csv"), "--seed", "5", "--depth", "2"]) == 0
+    s = read_survey(tmp_path / "sh.csv")
+    for method in ("seed", "lsq"):
+        with pytest.raises(ValueError, match=r"^\[transponder-above-transceiver\] the transponder's height U = -2\.00"):
+            calibrate(s, (163780.57, 2489603.35, -2.0), (3.5, -2.0, -7.0), method=method)
+    run = calibrate(s, (163780.57, 2489603.35, -5.0), (3.5, -2.0, -7.0))       # 1 m below: finite
+    assert all(np.isfinite(run.calibration.misalignment_deg))

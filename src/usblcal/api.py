@@ -69,6 +69,15 @@ def _run(survey: Survey, est, cal: CalibrationValues, transponder_n, lever_arm_b
     return CalibrationRun(result=est.result_, estimator=est, calibration=cal, before=before, after=after)
 
 
+def _refuse_impossible_geometry(survey: Survey, transponder_n: Vector, lever_arm_b: Vector) -> None:
+    """Raise ValueError, before any fit, when the transponder is not below the transceiver
+    (``verify.sanity.IMPOSSIBLE_GEOMETRY``): no estimator's geometry is finite there."""
+    from .verify.sanity import IMPOSSIBLE_GEOMETRY, check_inputs
+    bad = [f for f in check_inputs(survey, transponder_n, lever_arm_b) if f.code in IMPOSSIBLE_GEOMETRY]
+    if bad:
+        raise ValueError(f"[{bad[0].code}] {bad[0].message}")
+
+
 def calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector = (0.0, 0.0, 0.0), *,
               roll_from: str | None = None, tol_deg: float | None = None, max_iter: int = 50, method: str = "seed",
               refraction: FixModel | None = None,
@@ -80,7 +89,8 @@ def calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector = (0.0,
     ``roll_from`` (default 'x') and ``tol_deg`` (default 1e-3) are the seed method's; giving
     them with ``method="lsq"`` is an error, as is an lsq option with the seed method.
     transponder_n (E, N, U in the survey's grid) and lever_arm_b (body frame, m) must be
-    finite and plausible (``usblcal._check``).
+    finite and plausible (``usblcal._check``), and the transponder below the transceiver
+    (ValueError before the fit otherwise).
     ``refraction``: how the USBL formed its fixes through the water column (a
     :class:`~usblcal.correct.refraction.FixModel` with the sound-velocity profile;
     docs/sound-speed.md), for either method; with ``method="lsq"`` and ``pings`` but no
@@ -88,6 +98,7 @@ def calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector = (0.0,
     _check.choice("method", method, ("seed", "lsq"))
     transponder_n = _check.vector("transponder_n", transponder_n, _check.POSITION_N)
     lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)
+    _refuse_impossible_geometry(survey, transponder_n, lever_arm_b)
     if method == "lsq":
         given = [k for k, v in (("roll_from", roll_from), ("tol_deg", tol_deg)) if v is not None]
         if given:

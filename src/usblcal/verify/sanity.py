@@ -112,6 +112,11 @@ class Finding:
         return f"{self.severity.upper()} [{self.code}]: {self.message}"
 
 
+#: The input findings whose geometry no fit can use: the fit's depth of the transponder below
+#: the transceiver would be zero or negative (``usblcal.api.calibrate`` refuses them too).
+IMPOSSIBLE_GEOMETRY = ("transponder-above-antenna", "transponder-above-transceiver")
+
+
 def errors(findings: list[Finding]) -> list[Finding]:
     """The findings of severity 'error'."""
     return [f for f in findings if f.severity == "error"]
