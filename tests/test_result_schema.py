@@ -384,6 +384,8 @@ def test_a_label_the_console_cannot_encode_loses_no_output(sim, tmp_path):
         assert "測線1" in json.loads(out.read_text(encoding="utf-8"))["lines_used"]
         text = (r.stdout + r.stderr).decode("cp1252")
         assert "UnicodeEncodeError" not in text
+        if stream == "stderr":                     # -q: the warnings alone, each once, escaped
+            assert r.stdout == b"" and text.count("warning: 8 line(s) (\\u6e2c\\u7dda1, L2") == 1, text
     assert "\\u6e2c\\u7dda1" in _run(["calibrate", str(tmp_path / "u.csv"), TP, LA],
                                       env={"PYTHONIOENCODING": "cp1252"}).stdout.decode("cp1252")
     # a table to standard output, on the same console
@@ -507,3 +509,23 @@ def test_the_api_refuses_a_transponder_not_below_the_transceiver_before_the_fit(
             calibrate(s, (163780.57, 2489603.35, -2.0), (3.5, -2.0, -7.0), method=method)
     run = calibrate(s, (163780.57, 2489603.35, -5.0), (3.5, -2.0, -7.0))       # 1 m below: finite
     assert all(np.isfinite(run.calibration.misalignment_deg))
+
+
+def test_a_strict_narrow_stream_in_process_gets_each_message_once_escaped(sim, tmp_path, monkeypatch):
+    """stdout and stderr both strict cp1252 (Python's own stderr is lenient; a wrapper, a
+    log capture or a batch's may not be): -q's warnings and the normal output alike."""
+    import polars as pl
+    pl.read_csv(sim / "s.csv").with_columns(pl.col("line").str.replace("L1", "測線1")).write_csv(tmp_path / "u.csv")
+    for quiet in (True, False):
+        bufs = {k: io.BytesIO() for k in ("out", "err")}
+        streams = {k: io.TextIOWrapper(b, encoding="cp1252", errors="strict", write_through=True)
+                   for k, b in bufs.items()}          # kept: a collected wrapper closes its buffer
+        monkeypatch.setattr(sys, "stdout", streams["out"])
+        monkeypatch.setattr(sys, "stderr", streams["err"])
+        out = tmp_path / f"q{quiet}.json"
+        rc = main(["calibrate", str(tmp_path / "u.csv"), TP, LA, "--json", str(out)] + (["-q"] if quiet else []))
+        monkeypatch.undo()
+        text = {k: b.getvalue().decode("cp1252") for k, b in bufs.items()}
+        assert rc == 0 and "測線1" in json.loads(out.read_text(encoding="utf-8"))["lines_used"], text
+        where = text["err"] if quiet else text["out"]
+        assert where.count("warning: 8 line(s) (\\u6e2c\\u7dda1, L2") == 1, where

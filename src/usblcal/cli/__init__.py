@@ -162,9 +162,10 @@ class _WarningsOnly:
     def write(self, s: str) -> int:
         text = self._line + s
         *lines, self._line = text.split("\n")
+        from ._sanitize import write_encodable
         for line in lines:
             if line.lstrip().startswith(("warning", "WARNING")):
-                self.raw.write(line + "\n")
+                write_encodable(self.raw, line + "\n")
         return len(s)
 
     def flush(self) -> None:
