@@ -529,3 +529,34 @@ def test_a_strict_narrow_stream_in_process_gets_each_message_once_escaped(sim, t
         assert rc == 0 and "測線1" in json.loads(out.read_text(encoding="utf-8"))["lines_used"], text
         where = text["err"] if quiet else text["out"]
         assert where.count("warning: 8 line(s) (\\u6e2c\\u7dda1, L2") == 1, where
+
+
+@pytest.mark.parametrize("data, says", [
+    (b"", "not a JSON file"),
+    (b"\xff\xfe{}", "not UTF-8 text (byte 1)"),
+    (b"[1, 2]", "not a usblcal result (a JSON object with a calibration block), got a list"),
+    (b'"x"', "got a string"),
+    (b"{}", "not a usblcal result (missing 'alpha_deg')"),
+    (b'{"calibration": {}}', "not a usblcal result (missing 'calibration.misalignment_deg')"),
+    (b'{"result_version": 2, "alpha_deg": 1, "beta_deg": 2, "gamma_deg": 3}', "result_version 2 needs the "
+                                                                               "calibration block"),
+])
+def test_a_file_that_is_no_result_is_refused_naming_why(data, says):
+    with pytest.raises(ResultError) as e:
+        parse_result(data, source="f.json")
+    assert str(e.value).startswith("f.json: ") and says in str(e.value)
+
+
+def test_a_bom_is_read(sim):
+    data = (sim / "r.json").read_bytes()
+    assert parse_result(b"\xef\xbb\xbf" + data, source="r.json")["run_id"] == json.loads(data)["run_id"]
+
+
+def test_standard_input_is_read_once_per_run(sim, tmp_path, monkeypatch, capsys):
+    """Two runs in one process each read their own standard input."""
+    for method in ("seed-iterative", "lsq"):
+        name = "r.json" if method == "seed-iterative" else "l.json"
+        monkeypatch.setattr(sys, "stdin", io.TextIOWrapper(io.BytesIO((sim / name).read_bytes())))
+        assert main(["export", "-", "--json", str(tmp_path / f"{name}.out")]) == 0
+        assert json.loads((tmp_path / f"{name}.out").read_text())["misalignment_deg"]["alpha"] == \
+            json.loads((sim / name).read_text())["alpha_deg"]

@@ -520,18 +520,20 @@ def _read_bytes(path: str | os.PathLike) -> bytes:
         return fh.read(MAX_RESULT_BYTES + 1)
 
 
-_STDIN_CACHE: dict[int, bytes] = {}
+_STDIN_CACHE: dict[tuple[int, str | None], bytes] = {}
 
 
 def read_result(path: str | os.PathLike) -> dict:
     """The result JSON at ``path`` checked (:func:`parse_result`); a path with a true
     ``is_stdin`` (``cli._args.StdinPath``, the command line's ``-``) is standard input, read
-    once per process and kept, so two readers in one run see the same bytes. Raises
+    once per run (``usblcal._io.current_run_id``) and kept, so two readers in one run (verify
+    reads the calibration and the result's keys) see the same bytes. Raises
     :class:`ResultError` (a ValueError) or OSError."""
     stdin = bool(getattr(path, "is_stdin", False))
     source = "standard input" if stdin else str(path)
     if stdin:
-        key = id(sys.stdin)
+        from ._io import current_run_id
+        key = (id(sys.stdin), current_run_id())
         if key not in _STDIN_CACHE:
             _STDIN_CACHE.clear()
             _STDIN_CACHE[key] = _read_bytes(path)
