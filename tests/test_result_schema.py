@@ -205,10 +205,33 @@ def test_unknown_keys_are_tolerated(sim):
 
 # ---- depth and size ----------------------------------------------------------------------------
 
-def test_the_depth_scan_counts_brackets_outside_strings():
+def test_the_depth_scan_counts_brackets_outside_strings(monkeypatch):
     assert json_depth(b'{"a": [1, {"b": "[[[{{{"}]}') == 3
     assert json_depth(b'{"a": "\\"[[["}') == 1
-    assert json_depth(b"[" * 1000 + b"]" * 1000, limit=10) == 11      # stops past the limit
+    assert json_depth(b'{"a": "\\\\", "b": [[1]]}') == 3          # an escaped backslash ends no string
+    assert json_depth(b"[" * 1000 + b"]" * 1000, limit=10) > 10
+    # random JSON with brackets, quotes and backslashes in its strings, scanned in tiny chunks
+    rng = np.random.default_rng(7)
+
+    def value(depth):
+        k = rng.integers(0, 4)
+        if depth > 6 or k == 0:
+            return "".join(rng.choice(list('[]{}"\\ax')) for _ in range(rng.integers(0, 6)))
+        if k == 1:
+            return [value(depth + 1) for _ in range(rng.integers(0, 3))]
+        return {value(7): value(depth + 1) for _ in range(rng.integers(0, 3))}
+
+    def true_depth(v):
+        if isinstance(v, list):
+            return 1 + max((true_depth(x) for x in v), default=0)
+        if isinstance(v, dict):
+            return 1 + max((true_depth(x) for x in v.values()), default=0)
+        return 0
+
+    monkeypatch.setattr(_result, "_CHUNK", 5)
+    for _ in range(500):
+        v = value(0)
+        assert json_depth(json.dumps(v).encode(), limit=10 ** 9) == true_depth(v), v
 
 
 @pytest.mark.parametrize("key", ["calibration.provenance", "job", "some_new_key"])
@@ -560,3 +583,23 @@ def test_standard_input_is_read_once_per_run(sim, tmp_path, monkeypatch, capsys)
         assert main(["export", "-", "--json", str(tmp_path / f"{name}.out")]) == 0
         assert json.loads((tmp_path / f"{name}.out").read_text())["misalignment_deg"]["alpha"] == \
             json.loads((sim / name).read_text())["alpha_deg"]
+
+
+@pytest.mark.parametrize("ch", ["\x00", "\x1b", "\x7f", "\x9b"])
+def test_a_control_character_in_a_label_never_reaches_a_csv_raw(sim, tmp_path, capsys, ch):
+    import polars as pl
+    df = pl.read_csv(sim / "s.csv").with_columns(pl.col("line").str.replace("L2", f"L{ch}2"))
+    df.write_csv(tmp_path / "c.csv")
+    esc = f"L\\x{ord(ch):02x}2"
+    assert main(["apply", str(tmp_path / "c.csv"), "--calibration", str(sim / "r.json"),
+                 "--out", str(tmp_path / "p.csv")]) == 0
+    text = (tmp_path / "p.csv").read_text(encoding="utf-8")
+    assert ch not in text and esc in text
+    # to standard output the same; Parquet keeps the label as read (a typed string)
+    capsys.readouterr()
+    assert main(["apply", str(tmp_path / "c.csv"), "--calibration", str(sim / "r.json"), "--out", "-"]) == 0
+    out = capsys.readouterr().out
+    assert ch not in out and esc in out
+    assert main(["apply", str(tmp_path / "c.csv"), "--calibration", str(sim / "r.json"),
+                 "--out", str(tmp_path / "p.parquet")]) == 0
+    assert f"L{ch}2" in set(pl.read_parquet(tmp_path / "p.parquet")["line"].to_list())

@@ -41,7 +41,8 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["OutputError", "check_output_target", "atomic_path", "write_text_atomic", "write_json_atomic", "json_text",
-           "write_table_atomic", "sidecar_path", "run_scope", "current_run_id", "new_run_id", "commit_outputs",
+           "write_table_atomic", "csv_safe", "sidecar_path", "run_scope", "current_run_id", "new_run_id",
+           "commit_outputs",
            "png_metadata", "run_id_of", "remove_temporaries", "live_temporaries", "stamped", "spooled",
            "RUN_ID_KEY", "SIDECAR_SUFFIX", "signals_deferred"]
 
@@ -467,11 +468,30 @@ def _sha256(path: Path) -> tuple[str, int]:
     return h.hexdigest(), n
 
 
+#: The control characters a CSV cell never holds raw (C0 but tab, newline and carriage
+#: return, which CSV quotes; DEL; C1): a NUL or ESC from an input's label.
+_CSV_CONTROL = "[\x00-\x08\x0b\x0c\x0e-\x1f\x7f-\x9f]"
+
+
+def csv_safe(df):
+    """``df`` with every control character of its text columns (:data:`_CSV_CONTROL`)
+    written as a visible escape (``usblcal._text.printable``: ``\\x00``), as the console
+    and the HTML report show it; columns without one are untouched (no copy of the data)."""
+    import polars as pl
+
+    from ._text import printable
+    fix = [c for c, t in df.schema.items() if t == pl.Utf8 and df[c].str.contains(_CSV_CONTROL).any()]
+    if not fix:
+        return df
+    return df.with_columns(pl.col(c).map_elements(lambda v: printable(v, max_chars=None), return_dtype=pl.Utf8)
+                           for c in fix)
+
+
 def write_table_atomic(df, path: str | os.PathLike) -> Path:
     """Write a polars DataFrame to CSV or Parquet (by suffix) whole or not at all, stamped
     with the current run id: Parquet key-value metadata ``usblcal_run_id``; for CSV the side
     file :func:`sidecar_path` (run id, size, SHA-256 of the table), so the table itself
-    keeps its contract."""
+    keeps its contract. CSV text passes through :func:`csv_safe`; Parquet keeps it as read."""
     p = Path(path)
     rid = current_run_id()
     parquet = p.suffix.lower() in (".parquet", ".pq")
@@ -479,7 +499,7 @@ def write_table_atomic(df, path: str | os.PathLike) -> Path:
         if parquet:
             df.write_parquet(tmp, metadata={_PARQUET_KEY: rid} if rid else None)
         else:
-            df.write_csv(tmp)
+            csv_safe(df).write_csv(tmp)
         digest = None if parquet or rid is None else _sha256(tmp)
     if digest is not None:
         from . import __version__

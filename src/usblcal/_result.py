@@ -305,10 +305,26 @@ def _at(doc: Any, parts: Sequence[str], where: str = "") -> list[tuple[str, Any]
     return out
 
 
+def _any_non_finite(doc: Any) -> bool:
+    todo = [doc]
+    while todo:
+        v = todo.pop()
+        if type(v) is float:
+            if v - v != 0.0:            # nan or +-inf
+                return True
+        elif type(v) is dict:
+            todo.extend(v.values())
+        elif type(v) is list:
+            todo.extend(v)
+    return False
+
+
 def _non_finite(doc: Any) -> tuple[str, float] | None:
     """The path and value of the first NaN or infinity anywhere in ``doc`` (JSON's ``NaN``
     and ``Infinity`` literals, which usblcal never writes), or None. Iterative: the depth is
     bounded before parsing."""
+    if not _any_non_finite(doc):
+        return None
     todo: list[tuple[str, Any]] = [("", doc)]
     while todo:
         where, v = todo.pop()
@@ -443,35 +459,49 @@ def check_result(doc: Any, *, source: str = "<memory>") -> dict:
 
 def json_depth(data: bytes, limit: int = MAX_DEPTH) -> int:
     """The deepest nesting of arrays and objects in the JSON text ``data`` (brackets inside
-    strings not counted), scanning no further than a depth past ``limit``."""
+    strings not counted; a quote after an odd run of backslashes is escaped), counted in
+    chunks with numpy, stopping at the first chunk that goes past ``limit``."""
+    import numpy as np
     depth = deepest = 0
-    in_str = esc = False
-    for b in data:
-        if in_str:
-            if esc:
-                esc = False
-            elif b == 0x5C:         # backslash
-                esc = True
-            elif b == 0x22:         # quote
-                in_str = False
-        elif b == 0x22:
-            in_str = True
-        elif b in (0x5B, 0x7B):     # [ {
-            depth += 1
-            if depth > deepest:
-                deepest = depth
-                if deepest > limit:
-                    return deepest
-        elif b in (0x5D, 0x7D):
-            depth -= 1
+    quotes = 0                      # real quotes so far: odd inside a string
+    run = 0                         # backslashes at the end of the previous chunk
+    for k in range(0, len(data), _CHUNK):
+        a = np.frombuffer(data, dtype=np.uint8, count=min(_CHUNK, len(data) - k), offset=k)
+        bs = a == 0x5C
+        last = np.maximum.accumulate(np.where(bs, -1, np.arange(a.size)))   # last non-backslash
+        q = np.flatnonzero(a == 0x22)
+        if q.size:
+            before = np.where(q > 0, last[np.maximum(q - 1, 0)], -1)
+            n_bs = np.where(q > 0, q - 1 - before, 0) + np.where(before < 0, run, 0)
+            real = q[n_bs % 2 == 0]
+        else:
+            real = q
+        opening = (a == 0x5B) | (a == 0x7B)
+        closing = (a == 0x5D) | (a == 0x7D)
+        b = np.flatnonzero(opening | closing)
+        if b.size:
+            inside = (np.searchsorted(real, b) + quotes) % 2 == 1
+            b = b[~inside]
+            step = np.where(opening[b], 1, -1)
+            if step.size:
+                levels = depth + np.cumsum(step, dtype=np.int64)
+                deepest = max(deepest, int(levels.max()))
+                depth = int(levels[-1])
+        quotes += int(real.size)
+        run = run + a.size if last[-1] < 0 else a.size - 1 - int(last[-1])
+        if deepest > limit:
+            break
     return deepest
 
 
-def parse_json(data: bytes, *, source: str, what: str = "a result file") -> Any:
+_CHUNK = 1 << 22
+
+
+def parse_json(data: bytes, *, source: str, what: str = "a result file", finite: bool = True) -> Any:
     """The bytes of a JSON input (a result, a verification, a conventions file) bounded
     (:data:`MAX_RESULT_BYTES`, :data:`MAX_DEPTH`, checked before ``json.loads`` recurses),
     decoded as UTF-8 and parsed; no NaN or infinity anywhere. Raises :class:`ResultError`
-    naming ``source``."""
+    naming ``source`` (``finite`` False: the caller checks finiteness itself)."""
     if len(data) > MAX_RESULT_BYTES:
         raise ResultError(f"{source}: {len(data):,} bytes, larger than {what} can be "
                           f"({MAX_RESULT_BYTES:,} bytes, docs/limits.md)")
@@ -484,9 +514,11 @@ def parse_json(data: bytes, *, source: str, what: str = "a result file") -> Any:
         raise ResultError(f"{source}: not UTF-8 text (byte {exc.start + 1})") from None
     try:
         doc = json.loads(text)
+    except RecursionError:          # only text that is no JSON gets past the scan so deep
+        raise ResultError(f"{source}: nested too deep: not {what} of usblcal (docs/limits.md)") from None
     except ValueError as exc:
         raise ResultError(f"{source}: not a JSON file ({printable(str(exc))})") from None
-    bad = _non_finite(doc)
+    bad = _non_finite(doc) if finite else None
     if bad is not None:
         raise ResultError(f"{source}: {bad[0]} must be a finite number, got {bad[1]!r} (usblcal never writes NaN "
                           "or Infinity)")
@@ -496,7 +528,7 @@ def parse_json(data: bytes, *, source: str, what: str = "a result file") -> Any:
 def parse_result(data: bytes, *, source: str) -> dict:
     """The bytes of a result file, bounded and parsed (:func:`parse_json`), then checked
     (:func:`check_result`)."""
-    return check_result(parse_json(data, source=source), source=source)
+    return check_result(parse_json(data, source=source, finite=False), source=source)   # check_result: finite
 
 
 def read_json(path: str | os.PathLike, *, what: str) -> Any:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import sys
 
-from .._io import json_text, write_json_atomic, write_table_atomic, write_text_atomic
+from .._io import csv_safe, json_text, write_json_atomic, write_table_atomic, write_text_atomic
 
 __all__ = ["print_warnings_and_write_json", "write_json", "write_text", "write_table", "shown", "set_data_stream"]
 
@@ -53,7 +53,7 @@ def write_table(df, path) -> None:
     """A table to CSV/Parquet by suffix (stamped, ``usblcal._io.write_table_atomic``) or, for
     '-', CSV to standard output."""
     if _stdout(path):
-        _emit(df.write_csv())
+        _emit(csv_safe(df).write_csv())
     else:
         write_table_atomic(df, path)
 

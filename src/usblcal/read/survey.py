@@ -39,7 +39,7 @@ from typing import TYPE_CHECKING, BinaryIO
 
 import numpy as np
 
-from .._io import atomic_path
+from .._io import atomic_path, csv_safe
 from .._lazy import lazy_module
 from .._text import printable
 from ..frames import attitude2C_nb, levelled2raw
@@ -392,5 +392,5 @@ def write_survey(survey: Survey, path: str | os.PathLike) -> Path:
         if p.suffix.lower() in (".parquet", ".pq"):
             df.write_parquet(tmp)
         else:
-            df.write_csv(tmp)
+            csv_safe(df).write_csv(tmp)
     return p
