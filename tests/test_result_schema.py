@@ -259,7 +259,7 @@ def test_a_file_past_the_size_bound_is_refused(sim, tmp_path, monkeypatch, capsy
 def test_what_usblcal_writes_is_within_the_bounds(sim):
     for name in ("r.json", "l.json"):
         data = (sim / name).read_bytes()
-        assert json_depth(data) <= 8 < _result.MAX_DEPTH
+        assert json_depth(data) == 5 < _result.MAX_DEPTH
         assert len(data) < _result.MAX_RESULT_BYTES / 100
 
 
@@ -603,3 +603,27 @@ def test_a_control_character_in_a_label_never_reaches_a_csv_raw(sim, tmp_path, c
     assert main(["apply", str(tmp_path / "c.csv"), "--calibration", str(sim / "r.json"),
                  "--out", str(tmp_path / "p.parquet")]) == 0
     assert f"L{ch}2" in set(pl.read_parquet(tmp_path / "p.parquet")["line"].to_list())
+
+
+DEEPER = [("job", {"vessel": 5}), ("job", {"systems": "x"}), ("job", {"systems": [1]}),
+          ("thresholds", {"calibration": {"residual_sd_m": "x"}}), ("thresholds", {"verify": {"reference": 5}}),
+          ("sanity", {"verdict": "not a calibration", "findings": [1]}), ("sanity", {"verdict": 5}),
+          ("sanity", {"verdict": "not a calibration", "findings": [{"code": [1], "severity": "error"}]}),
+          ("local_conventions", {"kongsberg": {"x": 1}}), ("local_conventions", {"kongsberg": 1}),
+          ("survey_fingerprint", {"n_fixes": -1}), ("survey_reading", "x"),
+          ("sound_speed", {"model": "x", "geometry": [1]}), ("lines", [{"line": "L1", "history": [1]}]),
+          ("lines", [{"line": 5}]), ("lines_used", [5]), ("warnings", "x"), ("transponder_given", [1, 2]),
+          ("run_id", 5), ("usblcal_version", [1])]
+
+
+@pytest.mark.parametrize("key, value", DEEPER, ids=[f"{k}={v!r}"[:40] for k, v in DEEPER])
+def test_values_deeper_in_a_block_never_trace_back(sim, tmp_path, capsys, key, value, no_figures):
+    doc = json.loads((sim / "r.json").read_text())
+    doc[key] = value
+    p = tmp_path / "d.json"
+    p.write_text(json.dumps(doc))
+    for argv in (["report", str(p), "--out", str(tmp_path / "d.html")], ["export", str(p)]):
+        rc = main(argv)
+        err = capsys.readouterr().err
+        assert rc in (0, 3) or (rc == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err), \
+            (argv[0], rc, err)

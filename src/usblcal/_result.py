@@ -37,7 +37,7 @@ __all__ = ["MAX_RESULT_BYTES", "MAX_DEPTH", "RESULT_VERSIONS", "METHODS", "SCHEM
 
 #: The largest result file read, bytes (a result of 1,000 lines with their histories is a few MB).
 MAX_RESULT_BYTES = 64 * 1024 * 1024
-#: The deepest nesting of arrays and objects read (usblcal writes at most 6).
+#: The deepest nesting of arrays and objects read (a seed or least-squares result nests 5 deep).
 MAX_DEPTH = 32
 #: The ``result_version`` values this usblcal reads.
 RESULT_VERSIONS = (1, 2)
