@@ -473,6 +473,22 @@ def test_the_json_writers_write_a_non_finite_value_as_null_as_the_report_shows_i
         check_result(doc)
 
 
+def _report_and_export_read_or_refuse(doc: dict, folder: Path, capsys, what) -> int:
+    """Write ``doc`` and run report and export on it: each reads it (exit 0, or 3 for a
+    result whose checks say it is no calibration) or refuses it in one line naming the
+    file (or "the result's" block), exit 2, never a traceback. The number of runs."""
+    p = folder / "m.json"
+    p.write_text(json.dumps(doc))
+    argvs = (["report", str(p), "--out", str(folder / "m.html")], ["export", str(p)])
+    for argv in argvs:
+        rc = main(argv)
+        err = capsys.readouterr().err
+        names = "m.json: " in err or "the result's " in err        # local_conventions: "the result's ..."
+        assert rc in (0, 3) or (rc == 2 and len(err.strip().splitlines()) == 1 and names
+                                and "Traceback" not in err), (what, argv[0], rc, err)
+    return len(argvs)
+
+
 def _key_paths(d: dict, where: str = "", depth: int = 2):
     for k, v in d.items():
         p = f"{where}.{k}" if where else k
@@ -498,14 +514,7 @@ def test_report_and_export_of_any_key_given_any_type_never_trace_back(sim, tmp_p
                 del d[last]
             else:
                 d[last] = value
-            p = tmp_path / "m.json"
-            p.write_text(json.dumps(doc))
-            for argv in (["report", str(p), "--out", str(tmp_path / "m.html")], ["export", str(p)]):
-                rc = main(argv)
-                err = capsys.readouterr().err
-                assert rc in (0, 3) or (rc == 2 and len(err.strip().splitlines()) == 1 and "m.json" in err), \
-                    (path, value, argv[0], rc, err)
-                runs += 1
+            runs += _report_and_export_read_or_refuse(doc, tmp_path, capsys, (path, value))
     assert runs > 200
 
 
@@ -620,10 +629,4 @@ DEEPER = [("job", {"vessel": 5}), ("job", {"systems": "x"}), ("job", {"systems":
 def test_values_deeper_in_a_block_never_trace_back(sim, tmp_path, capsys, key, value, no_figures):
     doc = json.loads((sim / "r.json").read_text())
     doc[key] = value
-    p = tmp_path / "d.json"
-    p.write_text(json.dumps(doc))
-    for argv in (["report", str(p), "--out", str(tmp_path / "d.html")], ["export", str(p)]):
-        rc = main(argv)
-        err = capsys.readouterr().err
-        assert rc in (0, 3) or (rc == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err), \
-            (argv[0], rc, err)
+    _report_and_export_read_or_refuse(doc, tmp_path, capsys, (key, value))

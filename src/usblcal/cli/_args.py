@@ -300,9 +300,11 @@ def add_threshold_args(g, cls, *, prefix: str, from_result: bool = False, skip: 
                        help=f"{hlp[f.name]} ({shown})".replace("%", "%%"))
 
 
-def thresholds_of(args, cls, *, prefix: str, stored: dict | None = None):
+def thresholds_of(args, cls, *, prefix: str, stored: dict | None = None, where: str = "thresholds"):
     """``cls`` from the parsed options of :func:`add_threshold_args`: each given option, else
-    ``stored`` (a result JSON's thresholds block), else the class default."""
+    ``stored`` (a result JSON's thresholds block), else the class default. ``where``: how an
+    error names the block (e.g. ``result.json: thresholds.calibration``; the options
+    themselves were checked by their types)."""
     import dataclasses
 
     from ..verify.thresholds import from_mapping
@@ -314,7 +316,7 @@ def thresholds_of(args, cls, *, prefix: str, stored: dict | None = None):
     try:
         return from_mapping(cls, vals)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"thresholds: {exc}") from None
+        raise ValueError(f"{where}: {exc}") from None
 
 
 def _meta_item(text: str) -> tuple[str, str]:

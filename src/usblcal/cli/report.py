@@ -80,13 +80,18 @@ def run(args) -> int:
         result["transponder_n"] = list(args.transponder)
     if args.lever_arm:
         result["lever_arm_b"] = list(args.lever_arm)
+    from ..report.job import JobInfo
+    source = shown_input(args.result)
+    JobInfo.from_dict(block(result, "job") or None, where=f"{source}: job")       # the file's own, named
     result["job"] = job_of(args, block(result, "job"))
     stored = block(result, "thresholds")
     result["thresholds"] = {**stored,
                             "calibration": thresholds_of(args, CalibrationThresholds, prefix="qc_",
-                                                         stored=stored.get("calibration")).to_dict(),
+                                                         stored=stored.get("calibration"),
+                                                         where=f"{source}: thresholds.calibration").to_dict(),
                             "verify": thresholds_of(args, VerifyThresholds, prefix="th_",
-                                                    stored=stored.get("verify")).to_dict()}
+                                                    stored=stored.get("verify"),
+                                                    where=f"{source}: thresholds.verify").to_dict()}
     survey = read_survey_of(args, keep_columns=True) if args.survey else None
     verification = None
     if args.verification:
