@@ -29,7 +29,7 @@ import pytest
 
 from usblcal import _io
 from usblcal.cli import build_parser, main
-from usblcal.cli._args import input_file, input_table, output_dir
+from usblcal.cli._args import input_file, input_result, input_table, output_dir
 from usblcal.cli._sanitize import printable
 
 TP = "--transponder=163780.57,2489603.35,-297.09"
@@ -45,7 +45,7 @@ def _output_actions(name: str) -> list:
 
 
 def _input_actions(name: str) -> list:
-    return [a for a in _sub(name)._actions if a.type in (input_file, input_table)]
+    return [a for a in _sub(name)._actions if a.type in (input_file, input_table, input_result)]
 
 
 def _opt(a) -> str:
@@ -412,8 +412,8 @@ def test_a_failing_run_replaces_none_of_its_outputs(sim, tmp_path, capsys, monke
     assert not list(tmp_path.glob(".*.part"))
 
 
-def test_ingest_keeps_its_line_table_and_plot_when_the_survey_is_refused(tmp_path, capsys):
-    """The one deliberate partial set: the diagnostics are written, the survey is not."""
+def test_ingest_writes_nothing_when_the_survey_is_refused(tmp_path, capsys):
+    """A refusal writes nothing, the line table and plot included: the console lists the lines."""
     from ingest_sim import simulate_logs
     logs, truth = simulate_logs(tmp_path, half_length=150.0)
     t0 = float(truth["time"][0])
@@ -422,10 +422,9 @@ def test_ingest_keeps_its_line_table_and_plot_when_the_survey_is_refused(tmp_pat
     out = tmp_path / "o.csv"
     assert main(["ingest", *map(str, logs), "--layout", "navipac", "--epsg", "3826", "--out", str(out),
                  "--lines", str(windows)]) == 2
-    assert "nothing written to" in capsys.readouterr().err
+    assert "nothing written" in capsys.readouterr().err
     assert not out.exists()
-    rid = _io.run_id_of(tmp_path / "o.lines.csv")
-    assert rid and rid == _io.run_id_of(tmp_path / "o.lines.png")
+    assert not (tmp_path / "o.lines.csv").exists() and not (tmp_path / "o.lines.png").exists()
     assert not list(tmp_path.glob(".*.part"))
 
 

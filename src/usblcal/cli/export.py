@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from ._args import input_file, output_text
+from ._args import input_file, input_result, output_text
 from ._commands import add_command
 from ._output import shown, write_json
 
@@ -96,7 +96,8 @@ def conventions_block(local: dict) -> dict:
 def register(sub):
     from ..report.export import system_keys
     p = add_command(sub, __name__, description=__doc__)
-    p.add_argument("result", type=input_file, metavar="RESULT.json", help="result written by usblcal calibrate --json")
+    p.add_argument("result", type=input_result, metavar="RESULT.json",
+                   help="result written by usblcal calibrate --json ('-': standard input)")
     p.add_argument("--system", action="append", choices=system_keys(), metavar="SYSTEM",
                    help=f"only this target system (repeatable; one of {', '.join(system_keys())}); default: all")
     p.add_argument("--json", type=output_text, nargs="?", const=output_text("-"), metavar="OUT",
@@ -112,10 +113,12 @@ def run(args) -> int:
     from ..report.alignment import alignment_block, alignment_text
     from ..report.export import DOUBLE_CORRECTION_WARNING, REQUIRE_DEG, RESIDUAL_NOTE, export_table, export_text
     from . import UsageError
+    from .calibrate import shown_input
     from .verify import load_result
     result = load_result(args.result)
+    source = shown_input(args.result)
     local = local_conventions(args)
-    stored = Calibration.from_dict(result, source=str(args.result))
+    stored = Calibration.from_dict(result, source=source)
     if isinstance(result.get("local_conventions"), dict):
         from ..report.conventions import conventions_from_result
         local = {**conventions_from_result(result), **local}
@@ -129,23 +132,23 @@ def run(args) -> int:
     if bad:
         codes = [str(f.get("code")) for f in sanity.get("findings", []) if isinstance(f, dict)
                  and f.get("severity") == "error"]
-        print(f"NOT A CALIBRATION: {args.result}: the result's own checks say it cannot be right "
+        print(f"NOT A CALIBRATION: {source}: the result's own checks say it cannot be right "
               f"({', '.join(codes) or 'see its sanity findings'}); do not enter these values")
     if current is None and not bad:
-        raise UsageError(f"{args.result}: the current alignment of the USBL system is not given, so its angles "
+        raise UsageError(f"{source}: the current alignment of the USBL system is not given, so its angles "
                          f"(alpha {a:+.4f}, beta {b:+.4f}, gamma {g:+.4f} deg) are a residual, not values to enter. "
                          "Give what the system holds: --current-alignment heading=H,pitch=P,roll=R --current-system "
                          "SYSTEM (heading=0,pitch=0,roll=0 when the fixes were uncorrected)")
     rows = export_table(result, keys=args.system, local=local, require_deg=require, current=current)
     ablock = alignment_block(cal, require)
-    print(f"usblcal export: {args.result}: residual alpha {a:+.4f}, beta {b:+.4f}, gamma {g:+.4f} deg (usblcal's "
+    print(f"usblcal export: {source}: residual alpha {a:+.4f}, beta {b:+.4f}, gamma {g:+.4f} deg (usblcal's "
           "convention, docs/conventions.md)")
     print()
     print(alignment_text(ablock))
     print()
     print(export_text(rows))
     if args.json:
-        write_json(args.json, {"result": str(args.result), "convention": result.get("convention"),
+        write_json(args.json, {"result": source, "convention": result.get("convention"),
                                "misalignment_deg": {"alpha": a, "beta": b, "gamma": g},
                                "warning": DOUBLE_CORRECTION_WARNING if current is not None else RESIDUAL_NOTE,
                                "verdict": "not a calibration" if bad else "calibration",

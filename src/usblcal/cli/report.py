@@ -9,7 +9,6 @@ has the summary, the values to enter and the tables, but no figures or data qual
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from ..verify import CalibrationThresholds, VerifyThresholds
@@ -22,6 +21,7 @@ from ._args import (
     add_transponder_args,
     as_output,
     input_file,
+    input_result,
     input_table,
     job_of,
     lever_arm,
@@ -34,7 +34,8 @@ from .export import add_alignment_args, add_conventions_arg
 
 def register(sub):
     p = add_command(sub, __name__, description=__doc__)
-    p.add_argument("result", type=input_file, metavar="RESULT.json", help="result written by usblcal calibrate --json")
+    p.add_argument("result", type=input_result, metavar="RESULT.json",
+                   help="result written by usblcal calibrate --json ('-': standard input)")
     p.add_argument("--survey", type=input_table,
                    help="the calibration survey table (for figures and data quality; '-': standard input)")
     add_transponder_args(p, required=False, what="override the result's transponder_n: ")
@@ -58,6 +59,9 @@ def register(sub):
 
 def prepare(args) -> None:
     """The default report path, RESULT with .html (checked before the run like --out)."""
+    if not args.out and getattr(args.result, "is_stdin", False):
+        from . import UsageError
+        raise UsageError("the result is read from standard input ('-'): give the report's name with --out OUT.html")
     if not args.out:
         args.out = as_output(Path(args.result).with_suffix(".html"))
 
@@ -67,7 +71,7 @@ def run(args) -> int:
     from ..report.alignment import alignment_text
     from ..report.export import export_table, export_text
     from ..report.html import write_report
-    from .calibrate import read_survey_of
+    from .calibrate import read_survey_of, shown_input
     from .export import conventions_block, local_conventions
     from .verify import load_result
     result = load_result(args.result)
@@ -79,22 +83,29 @@ def run(args) -> int:
         result["transponder_n"] = list(args.transponder)
     if args.lever_arm:
         result["lever_arm_b"] = list(args.lever_arm)
+    from ..report.job import JobInfo
+    source = shown_input(args.result)
+    JobInfo.from_dict(block(result, "job") or None, where=f"{source}: job")       # the file's own, named
     result["job"] = job_of(args, block(result, "job"))
     stored = block(result, "thresholds")
     result["thresholds"] = {**stored,
                             "calibration": thresholds_of(args, CalibrationThresholds, prefix="qc_",
-                                                         stored=stored.get("calibration")).to_dict(),
+                                                         stored=stored.get("calibration"),
+                                                         where=f"{source}: thresholds.calibration").to_dict(),
                             "verify": thresholds_of(args, VerifyThresholds, prefix="th_",
-                                                    stored=stored.get("verify")).to_dict()}
+                                                    stored=stored.get("verify"),
+                                                    where=f"{source}: thresholds.verify").to_dict()}
     survey = read_survey_of(args, keep_columns=True) if args.survey else None
     verification = None
     if args.verification:
-        with open(args.verification, encoding="utf-8") as fh:
-            verification = json.load(fh)
+        from .._result import read_json
+        verification = read_json(args.verification, what="a verification file")
+        if not isinstance(verification, dict):
+            raise ValueError(f"{args.verification}: not the checks of usblcal verify --json (a JSON object)")
     if not args.out:
         prepare(args)
     out = Path(args.out)
-    write_report(out, result, survey, verification=verification, source=str(args.result), pdf=args.pdf,
+    write_report(out, result, survey, verification=verification, source=shown_input(args.result), pdf=args.pdf,
                      command=getattr(args, "command_line", None))
     print(alignment_text(result["alignment"]))
     print()
