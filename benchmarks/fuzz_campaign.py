@@ -417,7 +417,9 @@ def _result_argv(cmd: str, base: Base) -> tuple[list[str], list[str], dict[str, 
     if cmd == "report":
         return ["report", "{d}/r.json", "--out", "{d}/out/r.html"], ["out/r.html"], {}
     if cmd == "export":
-        return ["export", "{d}/r.json", "--json", "{d}/out/e.json"], ["out/e.json"], {}
+        # the simulated fixes are uncorrected: nothing in the system (export refuses without it)
+        return (["export", "{d}/r.json", "--json", "{d}/out/e.json", "--current-alignment",
+                 "heading=0,pitch=0,roll=0"], ["out/e.json"], {})
     if cmd == "apply":
         return (["apply", "{d}/s.csv", base.la, "--calibration", "{d}/r.json", "--out", "{d}/out/a.csv"],
                 ["out/a.csv"], {"s.csv": base.csv})
