@@ -41,6 +41,7 @@ def run(args) -> int:
     from ..api import calibrate
     from ..estimate.seed import SeedResult
     from ..geometry import positioning_stats
+    from ..report.alignment import alignment_block, alignment_text, current_alignment
     from ..report.figures import write_seed_figures
     from ..report.tables import iteration_table, lines_table, positioning_table
     from ..simulate import seed_trial, simulate_survey
@@ -48,7 +49,11 @@ def run(args) -> int:
     sim = simulate_survey(seed_trial(), np.random.default_rng(args.seed))
     s, t = sim.survey, sim.truth
     T, lever = t["transponder_n"], t["lever_arm_b"]
-    cals = {rf: calibrate(s, T, lever, roll_from=rf) for rf in ("x", "z", "both")}
+    # the simulated system applies no alignment of its own: its fixes are uncorrected, so the
+    # residual the fit finds is the value to enter (docs/export.md)
+    held = current_alignment("usblcal", {"alpha": 0.0, "beta": 0.0, "gamma": 0.0},
+                             source="the simulated system holds no alignment")
+    cals = {rf: calibrate(s, T, lever, roll_from=rf, current_alignment=held) for rf in ("x", "z", "both")}
     seeds: dict[str, SeedResult] = {}
     for rf, c in cals.items():
         assert isinstance(c.result, SeedResult)     # calibrate's default method is the seed's
@@ -75,6 +80,8 @@ def run(args) -> int:
                           (t["alpha_deg"], t["beta_deg"], t["gamma_deg"]))
         print(f"  roll from {k:<4}: estimate - truth = {err[0]:+.4f}, {err[1]:+.4f}, {err[2]:+.4f} deg "
               f"({sum(len(ln.warnings) for ln in c.result.lines)} line warnings)")
+    print()
+    print(alignment_text(alignment_block(cals["x"].calibration)) + "   (roll from X)")
     n_z = sum(1 for ln in cals["z"].result.lines if ln.warnings)
     print(f"  roll from Z: {n_z} of {len(cals['z'].result.lines)} lines flagged ill-conditioned (|d| << |P_Tz|), "
           f"as the seed's Table 4 found")
@@ -89,7 +96,8 @@ def run(args) -> int:
     for p in written:
         print(f"  {p}")
     from ..report.html import write_report
-    write_report(out / "report.html", {**cals["x"].to_dict(), "run_id": getattr(args, "run_id", None),
+    write_report(out / "report.html", {**cals["x"].to_dict(), "alignment": alignment_block(cals["x"].calibration),
+                                       "run_id": getattr(args, "run_id", None),
                                        "job": getattr(args, "job", None) or {}}, s,
                  source=str(out / "result_roll_x.json"),
                  title="USBL calibration report: usblcal demo (the seed's sea trial, simulated)")
