@@ -19,7 +19,7 @@ def _calibrate(df):
 @pytest.mark.parametrize("attitude,layout", [("tss1", "navipac"), ("pashr", "iso")])
 def test_logs_calibrate_like_the_table(tmp_path, attitude, layout):
     paths, truth = simulate_logs(tmp_path, attitude=attitude, layout=layout)
-    res = ingest(paths, IngestConfig(read=ReadSettings(layout=layout, policy="raise"),
+    res = ingest(paths, IngestConfig(usbl_lever_arm=(0.0, 0.0, 0.0), read=ReadSettings(layout=layout, policy="raise"),
                                      projection=ProjectionSpec("epsg", epsg=3826)))
     s = res.survey
     assert res.summary.n_bad == 0
@@ -61,7 +61,8 @@ def test_wandering_track_through_usblcal_ingest(tmp_path, capsys, wander, crab, 
     from usblcal.cli import main
     paths, truth = simulate_track_logs(tmp_path, wander=wander, crab=crab, sigma_range=0.0, sigma_angle_deg=0.0)
     out = tmp_path / "survey.csv"
-    rc = main(["ingest", *map(str, paths), "--out", str(out), "--layout", "navipac", "--epsg", "3826",
+    rc = main(["ingest", "--usbl-lever-arm", "0,0,0",
+               *map(str, paths), "--out", str(out), "--layout", "navipac", "--epsg", "3826",
                "--policy", "raise", *extra])
     text = capsys.readouterr().out
     assert rc == 0
@@ -106,7 +107,8 @@ def test_wandering_track_with_noisy_fixes_calibrates_like_the_source_table(tmp_p
     estimate by less than its noise bound (the standard error of the mean over the lines;
     measured: at most 0.63 of it), where the 5 deg band moved alpha by 11 times that here."""
     paths, truth = simulate_track_logs(tmp_path, wander=4.5, crab=2.0, sigma_range=0.05, sigma_angle_deg=0.05)
-    res = ingest(paths, IngestConfig(read=ReadSettings(layout="navipac", policy="raise"),
+    res = ingest(paths, IngestConfig(usbl_lever_arm=(0.0, 0.0, 0.0),
+            read=ReadSettings(layout="navipac", policy="raise"),
                                      projection=ProjectionSpec("epsg", epsg=3826)))
     a_src, se = _calibrate_with_sd(truth.filter(pl.col("line") != "").select(SURVEY_COLUMNS))
     a_logs, _ = _calibrate_with_sd(res.survey)

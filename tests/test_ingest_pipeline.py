@@ -14,7 +14,8 @@ EPSG = ProjectionSpec("epsg", epsg=3826)
 
 
 def _cfg(**opts):
-    return IngestConfig(read=ReadSettings(layout="navipac", policy="raise", options=ReaderOptions(**opts)),
+    return IngestConfig(usbl_lever_arm=(0.0, 0.0, 0.0),
+            read=ReadSettings(layout="navipac", policy="raise", options=ReaderOptions(**opts)),
                         projection=EPSG, lines="none")
 
 
@@ -100,7 +101,8 @@ def test_pings_from_evologics(tmp_path):
     o = np.argsort(stamps, kind="stable")
     p = tmp_path / "evo.log"
     p.write_text("\n".join(w.prefix([lines[i] for i in o], np.asarray(stamps)[o], "iso")) + "\n")
-    cfg = IngestConfig(read=ReadSettings(layout="iso", policy="raise", options=ReaderOptions(evologics_axes="rfu")),
+    cfg = IngestConfig(usbl_lever_arm=(0.0, 0.0, 0.0),
+            read=ReadSettings(layout="iso", policy="raise", options=ReaderOptions(evologics_axes="rfu")),
                        projection=ProjectionSpec("local-tm", origin=(22.5, 120.0)), lines="none")
     res = ingest([p], cfg)
     pings = res.pings
@@ -124,7 +126,8 @@ def test_several_transponders_need_a_choice(tmp_path):
     paths[2].write_text("\n".join(txt + other) + "\n")
     with pytest.raises(SurveyError, match="several transponders"):
         ingest(paths, _cfg())
-    res = ingest(paths, IngestConfig(read=ReadSettings(layout="navipac", policy="raise"), projection=EPSG,
+    res = ingest(paths, IngestConfig(usbl_lever_arm=(0.0, 0.0, 0.0),
+            read=ReadSettings(layout="navipac", policy="raise"), projection=EPSG,
                                      transponder="B01", lines="none"))
     assert res.summary.refused == {"other_transponder": 5}
 
@@ -133,7 +136,8 @@ def test_cli_ingest_then_calibrate(tmp_path, capsys):
     from usblcal.cli import main
     paths, truth = simulate_logs(tmp_path, half_length=120.0)
     out = tmp_path / "survey.parquet"
-    rc = main(["ingest", *map(str, paths), "--out", str(out), "--layout", "navipac", "--epsg", "3826",
+    rc = main(["ingest", "--usbl-lever-arm", "0,0,0",
+               *map(str, paths), "--out", str(out), "--layout", "navipac", "--epsg", "3826",
                "--policy", "raise"])
     text = capsys.readouterr().out
     assert rc == 0 and out.exists()
@@ -148,7 +152,8 @@ def test_cli_ingest_then_calibrate(tmp_path, capsys):
     # under the default policy (warn), bad lines are warned about on stderr, once per reason
     noisy = tmp_path / "noisy.log"
     noisy.write_text(paths[2].read_text() + "R1 9 2026:12:14:00:00:00.000 $GPGGA,1*00\n")
-    rc = main(["ingest", str(paths[0]), str(paths[1]), str(noisy), "--out", str(tmp_path / "n.csv"),
+    rc = main(["ingest", "--usbl-lever-arm", "0,0,0",
+               str(paths[0]), str(paths[1]), str(noisy), "--out", str(tmp_path / "n.csv"),
                "--layout", "navipac", "--epsg", "3826"])
     cap = capsys.readouterr()
     assert rc == 0 and cap.err.count("usblcal ingest: warning:") == 1 and "[checksum]" in cap.err
@@ -170,7 +175,8 @@ def test_geoid_heights_and_windows_via_cli(tmp_path, capsys):
     win = tmp_path / "windows.csv"
     lines.write_csv(win)
     out = tmp_path / "s.csv"
-    rc = main(["ingest", *map(str, paths), "--out", str(out), "--layout", "navipac", "--epsg", "3826",
+    rc = main(["ingest", "--usbl-lever-arm", "0,0,0",
+               *map(str, paths), "--out", str(out), "--layout", "navipac", "--epsg", "3826",
                "--height", "geoid", "--lines", str(win), "--policy", "raise"])
     assert rc == 0, capsys.readouterr().err
     df = pl.read_csv(out)
@@ -184,7 +190,8 @@ def test_geoid_heights_and_windows_via_cli(tmp_path, capsys):
 def test_em3000_binary_as_heading_and_attitude(tmp_path):
     paths, truth = simulate_logs(tmp_path, attitude="em3000", half_length=120.0)
     start = float(truth.get_column("time").min()) - 1.0     # the first leg starts 1 s before its first fix
-    cfg = IngestConfig(read=ReadSettings(layout="navipac", policy="skip"), projection=EPSG, lines="none",
+    cfg = IngestConfig(usbl_lever_arm=(0.0, 0.0, 0.0),
+            read=ReadSettings(layout="navipac", policy="skip"), projection=EPSG, lines="none",
                        em3000=[(str(tmp_path / "attitude.bin"), start, 50.0)])
     res = ingest([paths[0], paths[2]], cfg)
     assert "heading EM3000, attitude EM3000" in res.summary.notes[-1]
@@ -201,7 +208,8 @@ def test_cli_ingest_engines_give_the_same_table(tmp_path):
     outs = []
     for engine in ("compiled", "numpy"):
         out = tmp_path / f"survey-{engine}.parquet"
-        assert main(["ingest", *map(str, paths), "--out", str(out), "--layout", "navipac", "--epsg", "3826",
+        assert main(["ingest", "--usbl-lever-arm", "0,0,0",
+                     *map(str, paths), "--out", str(out), "--layout", "navipac", "--epsg", "3826",
                      "--policy", "raise", "--engine", engine]) == 0
         outs.append(pl.read_parquet(out))
     assert outs[0].height > 100 and outs[0].equals(outs[1])

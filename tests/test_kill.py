@@ -40,6 +40,7 @@ def work(tmp_path_factory):
                                                 "--json", "r.json", "--report", "r.html"],
                       "targets": ["r.json", "r.html"]},
         "ingest": {"cwd": str(ing), "argv": ["ingest", *[p.name for p in logs], "--layout", "navipac", "--epsg", "3826",
+                                             "--usbl-lever-arm", "0,0,0",
                                              "--out", "o.csv"],
                    "targets": ["o.csv", "o.csv.run.json", "o.lines.csv", "o.lines.csv.run.json", "o.lines.png"]},
     }

@@ -57,7 +57,8 @@ def test_cli_bars_on_a_terminal_only(tmp_path, capsys, monkeypatch):
     boxin = ["boxin", str(pings), "--svp", str(svp), "--lever-arm", "3.5,-2,-7"]
     study = ["study", "--variation", "lines", "--trials", "2", "--workers", "1"]
     logs, _ = simulate_logs(tmp_path)
-    ingest = ["ingest", *map(str, logs), "--out", str(tmp_path / "s.csv"), "--layout", "navipac", "--epsg", "3826"]
+    ingest = ["ingest", *map(str, logs), "--out", str(tmp_path / "s.csv"), "--layout", "navipac", "--epsg", "3826",
+              "--usbl-lever-arm", "0,0,0"]
     for argv, words in ((boxin, "box-in"), (study, "study: "), (ingest, "reading logs")):
         assert main(argv) == 0
         err = capsys.readouterr().err

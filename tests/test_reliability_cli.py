@@ -420,7 +420,8 @@ def test_ingest_keeps_its_line_table_and_plot_when_the_survey_is_refused(tmp_pat
     windows = tmp_path / "w.csv"                     # a window of three fixes: a line too short to fit
     windows.write_text(f"line,start,end\nW1,{t0 - 0.5},{t0 + 2.5}\n")
     out = tmp_path / "o.csv"
-    assert main(["ingest", *map(str, logs), "--layout", "navipac", "--epsg", "3826", "--out", str(out),
+    assert main(["ingest", "--usbl-lever-arm", "0,0,0",
+                 *map(str, logs), "--layout", "navipac", "--epsg", "3826", "--out", str(out),
                  "--lines", str(windows)]) == 2
     assert "nothing written to" in capsys.readouterr().err
     assert not out.exists()

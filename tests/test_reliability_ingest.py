@@ -478,7 +478,8 @@ def test_ingested_pings_are_two_way_and_box_in_recovers_the_transponder(tmp_path
     from usblcal.read.pings import pings_from_frame
     log = tmp_path / "evo.log"
     profile, t_tx, tt = write_travel_time_log(log)
-    cfg = IngestConfig(read=ReadSettings(layout="iso", policy="raise", options=ReaderOptions(evologics_axes="rfu")),
+    cfg = IngestConfig(usbl_lever_arm=(0.0, 0.0, 0.0),
+            read=ReadSettings(layout="iso", policy="raise", options=ReaderOptions(evologics_axes="rfu")),
                        projection=ProjectionSpec("epsg", epsg=3826), lines="none", ping_turnaround=TURNAROUND)
     res = ingest([log], cfg)
     pings = pings_from_frame(res.pings, source="ingested")
@@ -662,7 +663,8 @@ def test_many_transponders_give_a_bounded_message(tmp_path):
         f[2] = f"T{k:05d}"
         out.append(head + " " + w.sentence(",".join(f)))
     paths[2].write_text("\n".join(out) + "\n")
-    cfg = IngestConfig(read=ReadSettings(layout="navipac", policy="raise"), projection=ProjectionSpec("epsg", epsg=3826))
+    cfg = IngestConfig(usbl_lever_arm=(0.0, 0.0, 0.0),
+            read=ReadSettings(layout="navipac", policy="raise"), projection=ProjectionSpec("epsg", epsg=3826))
     with pytest.raises(SurveyError, match="several transponders") as exc:
         ingest(paths, cfg)
     assert len(str(exc.value)) < 400 and "more" in str(exc.value)
@@ -674,7 +676,8 @@ def test_no_fixes_says_what_was_found(tmp_path):
     from ingest_sim import simulate_logs
     paths, _ = simulate_logs(tmp_path, half_length=100.0)
     with pytest.raises(SurveyError, match=r"no USBL fixes in these logs \(\d+ lines read; records kept: GGA"):
-        ingest(paths[:2], IngestConfig(read=ReadSettings(layout="navipac"), projection=ProjectionSpec("epsg", epsg=3826)))
+        ingest(paths[:2], IngestConfig(usbl_lever_arm=(0.0, 0.0, 0.0),
+                read=ReadSettings(layout="navipac"), projection=ProjectionSpec("epsg", epsg=3826)))
 
 
 @pytest.mark.parametrize("engine", ENGINES)

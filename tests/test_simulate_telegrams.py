@@ -112,7 +112,8 @@ def test_cli_writes_the_log_beside_the_table(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "usblcal ingest" in text and "--evologics-axes rfu" in text
     assert (tmp_path / "spin.log").exists() and (tmp_path / "spin.windows.csv").exists()
-    assert main(["ingest", str(tmp_path / "spin.log"), "--out", str(tmp_path / "in.csv"), "--epsg", "3826",
+    assert main(["ingest", "--usbl-lever-arm", "0,0,0",
+                 str(tmp_path / "spin.log"), "--out", str(tmp_path / "in.csv"), "--epsg", "3826",
                  "--layout", "navipac", "--evologics-axes", "rfu", "--lines", str(tmp_path / "spin.windows.csv")]) == 0
     got, want = pl.read_csv(tmp_path / "in.csv"), pl.read_csv(out)
     assert got.height == want.height == 8 * 15

@@ -42,6 +42,8 @@ __all__ = [
     "predict_fix",
     "levelled2raw",
     "raw2levelled",
+    "northup2raw",
+    "raw2northup",
     "wrap_deg",
     "rotate",
     "rotate_T",
@@ -443,6 +445,22 @@ def raw2levelled(r_t: ArrayLike, pitch: ArrayLike, roll: ArrayLike, degrees: boo
 def levelled2raw(r_level: ArrayLike, pitch: ArrayLike, roll: ArrayLike, degrees: bool = True) -> Array:
     """Undo :func:`raw2levelled`: r_t = (Rx(pitch) Ry(roll))^T r_level."""
     return rotate_T(_zxy(0.0, pitch, roll, degrees), np.asarray(r_level, dtype=float))
+
+
+def raw2northup(r_t: ArrayLike, heading: ArrayLike, pitch: ArrayLike, roll: ArrayLike,
+                degrees: bool = True) -> Array:
+    """A raw fix as a north-up fix: r_north = Rz(-heading) Rx(pitch) Ry(roll) r_t = C_nb r_t.
+
+    The levelled fix (:func:`raw2levelled`) turned by the row's heading: the vector from the
+    transceiver to the transponder resolved in n (grid east, grid north, up), as USBL systems
+    output "north-up" Cartesian fixes. heading clockwise from grid north."""
+    return rotate(attitude2C_nb(heading, pitch, roll, degrees), np.asarray(r_t, dtype=float))
+
+
+def northup2raw(r_north: ArrayLike, heading: ArrayLike, pitch: ArrayLike, roll: ArrayLike,
+                degrees: bool = True) -> Array:
+    """Undo :func:`raw2northup`: r_t = C_nb^T r_north (east, north, up -> transceiver frame t)."""
+    return rotate_T(attitude2C_nb(heading, pitch, roll, degrees), np.asarray(r_north, dtype=float))
 
 
 def wrap_deg(a: ArrayLike) -> Array:

@@ -67,9 +67,13 @@ class IngestConfig:
     one). max_gap: default longest gap (s) of any stream around a fix (per stream:
     ``read.streams[name].max_gap``). usbl_attitude_tol: how close (s) a $PSIMSNS record must
     be to its fix. lines: ``"auto"`` (with ``split``), ``"none"`` (one line) or a windows
-    DataFrame (line, start, end). usbl_lever_arm / usbl_alignment: the lever arm (b, m)
-    and the alignment (alpha, beta, gamma, deg) the USBL system applied to its absolute
-    fixes. depth_datum_height: height (survey vertical frame) of the surface the USBL
+    DataFrame (line, start, end). usbl_lever_arm: the lever arm (b, m) from the antenna to
+    the transceiver, as the USBL system applied it to its absolute fixes; required (None, the
+    default, refuses a log with USBL fixes, naming the telegrams: every fix needs it, an
+    absolute one to be turned back into a relative one, a relative one to place the
+    transponder for the line split; ``(0, 0, 0)`` given is accepted). usbl_alignment: the
+    alignment (alpha, beta, gamma, deg) the USBL system applied to its absolute fixes.
+    depth_datum_height: height (survey vertical frame) of the surface the USBL
     depths are measured from. ping_turnaround: transponder turn-around (s): the ping table's
     two-way travel_time is 2 x the logged one-way propagation time + ping_turnaround
     (= time_rx - time_tx). Every number is checked against its plausible range
@@ -87,7 +91,7 @@ class IngestConfig:
     usbl_attitude_tol: float = 0.05
     lines: str | pl.DataFrame = "auto"
     split: LineSplit = field(default_factory=LineSplit)
-    usbl_lever_arm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    usbl_lever_arm: tuple[float, float, float] | None = None
     usbl_alignment: tuple[float, float, float] = (0.0, 0.0, 0.0)
     depth_datum_height: float = 0.0
     ping_turnaround: float = 0.0
@@ -100,7 +104,8 @@ class IngestConfig:
         self.usbl_attitude_tol = check_number("usbl_attitude_tol", self.usbl_attitude_tol)
         self.ping_turnaround = check_number("ping_turnaround", self.ping_turnaround)
         self.depth_datum_height = check_number("depth_datum_height", self.depth_datum_height)
-        self.usbl_lever_arm = check_vector("usbl_lever_arm", self.usbl_lever_arm, "lever_arm")
+        if self.usbl_lever_arm is not None:
+            self.usbl_lever_arm = check_vector("usbl_lever_arm", self.usbl_lever_arm, "lever_arm")
         self.usbl_alignment = check_vector("usbl_alignment", self.usbl_alignment, "alignment")
         if not isinstance(self.split, LineSplit):
             raise ValueError(f"split must be a LineSplit, not {self.split!r}")
@@ -237,6 +242,8 @@ def ingest_data(data: LogData, config: IngestConfig) -> IngestResult:
         fx = fx.filter(pl.col("tp") == config.transponder)
         if fx.height == 0:
             raise SurveyError(f"no fixes of transponder {config.transponder!r} (have {_few(tps)})")
+    if config.usbl_lever_arm is None:
+        raise SurveyError(_NO_LEVER_ARM.format(telegrams=", ".join(_usbl_kinds(fx))))
     t = fx.get_column("time").to_numpy()
     summary.fixes_in = t.size
     nav = _Nav(proj, t_pos, E, N, H, head_name, head, att_name, att, config)
@@ -253,7 +260,7 @@ def ingest_data(data: LogData, config: IngestConfig) -> IngestResult:
         raise SurveyError("no fix survived alignment: " + ", ".join(f"{k} {v}" for k, v in summary.refused.items()))
 
     C = attitude2C_nb(heading, pitch, roll)
-    lever = np.asarray(config.usbl_lever_arm, float)
+    lever = np.asarray(_lever_arm(config), float)
     T_i = p + np.einsum("nij,nj->ni", C, r_t + lever)
     T_apx = np.median(T_i, axis=0)
     if isinstance(config.lines, pl.DataFrame):
@@ -280,6 +287,29 @@ def ingest_data(data: LogData, config: IngestConfig) -> IngestResult:
     summary.notes.append(f"projection: {proj.description}; heading {head_name}, attitude {att_name}, "
                          f"position {pos_name}")
     return IngestResult(survey, pings, lt, track, T_apx, proj, summary)
+
+
+_NO_LEVER_ARM = (
+    "give the transceiver's lever arm (--usbl-lever-arm X,Y,Z; IngestConfig.usbl_lever_arm): the GNSS antenna to "
+    "the transceiver in the body frame (x starboard, y forward, z up; m), as entered in the USBL system; "
+    "--usbl-lever-arm 0,0,0 when the positions are already the transceiver's. These logs hold USBL fixes "
+    "({telegrams}), and every fix needs it: an absolute fix (a position) is turned back into a fix relative to the "
+    "transceiver with it, and a relative fix places the transponder with it for the line split")
+
+
+def _lever_arm(config: IngestConfig) -> tuple[float, float, float]:
+    """The lever arm of ``config`` (ingest_data refuses a log with fixes when it is None)."""
+    assert config.usbl_lever_arm is not None
+    return config.usbl_lever_arm
+
+
+def _usbl_kinds(fx: pl.DataFrame) -> list[str]:
+    """'NAME relative' / 'NAME absolute' of the telegrams of the fixes ``fx``."""
+    out = []
+    for (name, frame), _ in fx.group_by(["telegram", "frame"], maintain_order=True):
+        kind = "absolute" if int(frame) in (FRAME_GRID, FRAME_GEODETIC) else "relative"
+        out.append(f"${name} {kind}" if not str(name).startswith("USBL") else f"{name} {kind}")
+    return sorted(set(out))
 
 
 def _few(items: list, n: int = 10) -> str:
@@ -355,7 +385,7 @@ def _raw_fixes(fx, t, p, hd_true, heading, pitch, roll, tables, proj: Projector,
             T[u] = np.column_stack([e, n, v[u, 2] + config.depth_datum_height])
         C = attitude2C_nb(heading[absol], pitch[absol], roll[absol])
         C_bt = misalignment2C_bt(*config.usbl_alignment)
-        r_t[absol] = predict_fix(T[absol], p[absol], C, config.usbl_lever_arm, C_bt)
+        r_t[absol] = predict_fix(T[absol], p[absol], C, _lever_arm(config), C_bt)
         summary.notes.append(f"{int(absol.sum())} absolute fixes turned back into relative ones with the same "
                              f"navigation data: the estimate is relative to the alignment the USBL system applied "
                              f"({config.usbl_alignment} deg, lever arm {config.usbl_lever_arm} m)")

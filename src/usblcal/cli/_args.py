@@ -33,7 +33,8 @@ __all__ = ["Parser", "NEGATIVE_NUMBERS", "StdinPath", "add_comment_arg", "commen
            "fit_options", "number", "integer", "vector3", "line_extent", "triple", "position", "position_depth",
            "lever_arm", "angles", "InputPath", "OutputPath", "OutputDir", "input_file", "input_table", "table_input",
            "output", "output_file", "output_text", "output_table", "output_dir", "as_output", "column_map",
-           "add_transponder_args", "transponder_from_depth", "add_table_args", "add_ping_columns_arg", "survey_reading",
+           "add_transponder_args", "transponder_from_depth", "add_table_args", "add_fixes_args", "fixes_reading",
+           "add_ping_columns_arg", "survey_reading",
            "ping_reading", "svp_reading", "reading_note", "read_table", "add_threshold_args", "thresholds_of",
            "add_meta_arg", "job_of", "add_engine_args", "scheduler_address"]
 
@@ -483,11 +484,12 @@ def add_table_args(p, *, main: str | None = "survey", pings: bool = False, svp: 
     --angle-units apply; --ping-columns is :func:`add_ping_columns_arg`), ``svp``:
     --svp-columns for its profile."""
     from ..read.pings import PING_SPECS
-    from ..read.survey import SURVEY_SPECS
+    from ..read.survey import FIX_FORM_SPECS, SURVEY_SPECS
     from ..read.svp import SVP_SPECS
     g = p.add_argument_group("tables as systems export them (docs/survey-table.md)")
     if main is not None:
-        known, what = (SURVEY_SPECS, "the survey table") if main == "survey" else (PING_SPECS, "the ping table")
+        known, what = ({**SURVEY_SPECS, **FIX_FORM_SPECS}, "the survey table") if main == "survey" else \
+            (PING_SPECS, "the ping table")
         g.add_argument("--columns", type=column_map(known, what), metavar="NAME=COLUMN,...",
                        help=f"columns of {what} named otherwise, e.g. time=UTC,heading=Gyro (names are matched "
                             f"whatever their case; NAME= : the table has no such column); other columns are not used")
@@ -511,6 +513,61 @@ def add_table_args(p, *, main: str | None = "survey", pings: bool = False, svp: 
                             "FSD (x forward, y starboard, z down); default starboard,forward,up")
 
 
+def _position_alignment(text: str) -> tuple[float, float, float]:
+    from ..read.survey import position_alignment
+    try:
+        return position_alignment(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_fixes_args(p, *, tables: str = "the survey's") -> None:
+    """The form of the survey table's fixes (docs/survey-table.md, "The fixes' form"):
+    --fixes raw|levelled|north-up|position, --levelled (another name for --fixes levelled),
+    and the position form's --position-lever-arm and --position-alignment. The reader turns
+    every form into raw fixes (:func:`survey_reading` passes them on)."""
+    from ..read.survey import FIXES_FORMS
+    g = p.add_argument_group("the form of the fixes (docs/survey-table.md)")
+    g.add_argument("--fixes", choices=FIXES_FORMS, metavar="FORM",
+                   help=f"what {tables} fixes are: raw (transceiver-frame x,y,z; default), levelled (head-up x,y,z: "
+                        f"pitch and roll removed), north-up (fix_east,fix_north,fix_up), position (the transponder "
+                        f"position the navigation software computed: fix_easting,fix_northing,fix_height, U up)")
+    g.add_argument("--levelled", action="store_true", help="another name for --fixes levelled")
+    g.add_argument("--position-lever-arm", type=lever_arm, metavar="X,Y,Z",
+                   help="--fixes position: the lever arm the navigation software used, antenna -> transceiver in the "
+                        "body frame, m (default: --lever-arm where the command has it)")
+    g.add_argument("--position-alignment", type=_position_alignment, metavar="heading=H,pitch=P,roll=R",
+                   help="--fixes position: the alignment the navigation software applied to the fixes, in usblcal's "
+                        "convention (heading, pitch, roll stand for alpha, beta, gamma; docs/conventions.md; a name "
+                        "left out is 0; default 0: the result is relative to that alignment)")
+
+
+def fixes_reading(args) -> dict:
+    """read_survey's fixes settings from :func:`add_fixes_args`' options (empty when the command
+    has none). --levelled with another --fixes is a usage error; --fixes position takes the
+    lever arm of --position-lever-arm, else --lever-arm, else is refused."""
+    if not hasattr(args, "fixes"):
+        return {}
+    from . import UsageError
+    form, levelled = args.fixes, bool(getattr(args, "levelled", False))
+    if levelled and form not in (None, "levelled"):
+        raise UsageError(f"--levelled is --fixes levelled: it contradicts --fixes {form} (give one)")
+    form = "levelled" if levelled else (form or "raw")
+    lever, align = getattr(args, "position_lever_arm", None), getattr(args, "position_alignment", None)
+    if form != "position":
+        given = [o for o, v in (("--position-lever-arm", lever), ("--position-alignment", align)) if v is not None]
+        if given:
+            raise UsageError(f"{' and '.join(given)} go with --fixes position (the fixes are {form} here)")
+        return {"fixes": form}
+    if lever is None:
+        lever = getattr(args, "lever_arm", None)
+    if lever is None:
+        raise UsageError("--fixes position needs the lever arm the navigation software used to compute the "
+                         "transponder positions: --position-lever-arm X,Y,Z (antenna -> transceiver, body frame, m; "
+                         "0,0,0 when it used none)")
+    return {"fixes": form, "position_lever_arm_b": lever, "position_alignment_deg": align}
+
+
 def _common(args) -> dict:
     return {"comment_prefix": comment_prefix(args), "delimiter": getattr(args, "delimiter", None),
             "decimal_comma": bool(getattr(args, "decimal_comma", False))}
@@ -520,7 +577,7 @@ def survey_reading(args, **extra) -> dict:
     """read_survey's settings from the parsed options (``extra``: more, e.g. keep_columns)."""
     return {**_common(args), "columns": getattr(args, "columns", None) or None,
             "time_format": getattr(args, "time_format", None), "angle_units": getattr(args, "angle_units", "deg"),
-            "fix_axes": getattr(args, "fix_axes", None), **extra}
+            "fix_axes": getattr(args, "fix_axes", None), **fixes_reading(args), **extra}
 
 
 def ping_reading(args, *, main: bool) -> dict:
@@ -580,6 +637,18 @@ def reading_note(name: str, reading: dict | None) -> str | None:
                      + (f" in format {fmt!r}" if fmt else ""))
     if reading.get("angle_units") == "rad":
         parts.append("angles in radians, converted to degrees")
+    fixes = reading.get("fixes") or {}
+    if fixes.get("form") not in (None, "raw"):
+        said = {"levelled": "levelled (head-up) fixes, levelling undone with each row's pitch and roll",
+                "north-up": "north-up fixes, turned back with each row's heading, pitch and roll"}
+        if fixes["form"] in said:
+            parts.append(said[fixes["form"]])
+        else:
+            a = fixes.get("alignment_deg") or {}
+            parts.append("transponder positions turned back into fixes with the lever arm "
+                         + ",".join(f"{v:g}" for v in fixes.get("lever_arm_b", ())) + " m and the alignment "
+                         + ",".join(f"{k}={v:g}" for k, v in a.items()) + " deg"
+                         + ("" if fixes.get("alignment") == "given" else " (not given: the system's output)"))
     axes = reading.get("fix_axes")
     if axes and list(axes) != ["starboard", "forward", "up"]:
         parts.append(f"fixes along {','.join(axes)}, turned into starboard,forward,up")

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 
 from ._args import (
     add_comment_arg,
+    add_fixes_args,
     add_table_args,
     add_transponder_args,
     angles,
@@ -41,8 +42,7 @@ def register(sub):
     add_transponder_args(p, required=False, what="(default: the result's) ")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z",
                    help="GNSS antenna -> transceiver in the body frame, m (default: the result's; 0,0,0 with --angles)")
-    p.add_argument("--levelled", action="store_true",
-                   help="x, y, z are levelled head-up fixes: undo the levelling with each row's pitch and roll")
+    add_fixes_args(p)
     p.add_argument("--out", type=output(stdout=True, table=True),
                    help="write the georeferenced transponder positions (CSV or Parquet; '-': CSV to standard output), "
                         "with the survey's columns not used carried through after them")

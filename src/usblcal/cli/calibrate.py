@@ -9,6 +9,7 @@ from ..verify import CalibrationThresholds, SanityThresholds, VerifyThresholds
 from ._args import (
     add_comment_arg,
     add_fit_args,
+    add_fixes_args,
     add_meta_arg,
     add_pdf_arg,
     add_ping_columns_arg,
@@ -37,7 +38,7 @@ from ._output import print_warnings_and_write_json, shown
 
 def add_survey_args(p, transponder_from: bool = False, svp: bool = False) -> None:
     """The survey table and its geometry (calibrate, apply): SURVEY ('-': standard input),
-    the transponder (E,N,U or E,N,D), the lever arm, --levelled and the reader's settings."""
+    the transponder (E,N,U or E,N,D), the lever arm, the fixes' form (--fixes) and the reader's settings."""
     p.add_argument("survey", type=input_table,
                    help="survey table (CSV or Parquet, see docs/survey-table.md; '-': read it from standard input)")
     add_transponder_args(p, required=True, transponder_from=transponder_from, what="known ")
@@ -47,8 +48,7 @@ def add_survey_args(p, transponder_from: bool = False, svp: bool = False) -> Non
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z",
                    help="GNSS antenna -> transceiver in the body frame (x starboard, y forward, z up), m; required "
                         "(--lever-arm 0,0,0 when the positions are already the transceiver's)")
-    p.add_argument("--levelled", action="store_true",
-                   help="x, y, z are levelled head-up fixes: undo the levelling with each row's pitch and roll")
+    add_fixes_args(p)
     add_comment_arg(p)
     add_table_args(p, main="survey", svp=svp)
 
@@ -57,8 +57,7 @@ def read_survey_of(args, **extra):
     """The survey of the parsed options (SURVEY, '-': standard input; the reader's settings),
     with a line saying how it was read when it was not the canonical table as written."""
     from ..read.survey import read_survey
-    return read_table(read_survey, shown_input(args.survey), table_input(args.survey),
-                      levelled=getattr(args, "levelled", False), **survey_reading(args, **extra))
+    return read_table(read_survey, shown_input(args.survey), table_input(args.survey), **survey_reading(args, **extra))
 
 
 def shown_input(path) -> str:
@@ -92,6 +91,9 @@ def register(sub):
                    help="the headings are grid (as the table needs) or true (turned to grid with --crs)")
     add_threshold_args(p.add_argument_group("calibration QC thresholds of the report (docs/verify.md)"),
                        CalibrationThresholds, prefix="qc_")
+    from ..verify.fixes_form import FormThresholds
+    add_threshold_args(p.add_argument_group("the check of the fixes' form (docs/survey-table.md)"), FormThresholds,
+                       prefix="ff_")
     add_threshold_args(p.add_argument_group("spin and transit checks of the report on the calibration survey "
                                             "(docs/verify.md)"), VerifyThresholds, prefix="th_")
     fix_group = p.add_argument_group(
@@ -310,6 +312,7 @@ def _finish(args, cal, survey, title: str) -> int:
               "survey_reading": {"source": survey.source, **survey.meta.get("reading", {})},
               "survey_fingerprint": survey_fingerprint(survey), "thresholds": run_thresholds(args),
               "transponder_given": [float(v) for v in args.transponder],
+              **({"fixes_form": args.fixes_form.to_dict()} if getattr(args, "fixes_form", None) else {}),
               "run_id": getattr(args, "run_id", None) or current_run_id()}
     local = getattr(args, "local_conventions", None) or {}
     if local:
@@ -381,7 +384,23 @@ def _checked_inputs(args, survey):
         raise UsageError("the inputs cannot be right: " + "; ".join(f"[{f.code}] {f.message}" for f in bad))
     for f in found:
         print(f"warning: [{f.code}] {f.message}")
+    _check_fixes_form(args, survey)
     return survey
+
+
+def _check_fixes_form(args, survey) -> None:
+    """Fit the survey as each form its table could be (usblcal.verify.fixes_form): kept in
+    ``args.fixes_form`` for the result's findings and JSON; said here."""
+    from ..verify.fixes_form import FormThresholds, check_fixes_form
+    chk = check_fixes_form(survey, args.transponder, args.lever_arm,
+                           thresholds=thresholds_of(args, FormThresholds, prefix="ff_"))
+    args.fixes_form = chk
+    print(f"fixes form: declared {chk.declared}, {chk.verdict}" + (f" ({chk.n_fixes} fixes fitted as "
+          f"{', '.join(chk.checked)} in {chk.seconds:.2f} s)" if chk.checked else ""))
+    if chk.fits:
+        print(chk.table())
+    if chk.verdict in ("wrong form", "cannot tell apart"):
+        print(("warning: " if chk.verdict != "wrong form" else "") + chk.message)
 
 
 def _grid_headings(args, survey):
@@ -411,6 +430,9 @@ def _result_findings(cal, args) -> list:
     """The result sanity checks; when one fails, say so first: the output is not a calibration."""
     from ..verify.sanity import check_result, errors
     found = check_result(cal, thresholds=thresholds_of(args, SanityThresholds, prefix="san_"))
+    form = getattr(args, "fixes_form", None)
+    if form is not None and form.finding() is not None:
+        found.append(form.finding())
     bad = errors(found)
     if bad:
         print("NOT A CALIBRATION: " + "; ".join(f"[{f.code}] {f.message}" for f in bad))

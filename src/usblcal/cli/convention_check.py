@@ -26,6 +26,7 @@ import argparse
 from .. import _check
 from ._args import (
     add_comment_arg,
+    add_fixes_args,
     add_table_args,
     add_transponder_args,
     input_file,
@@ -79,7 +80,7 @@ def register(sub):
     add_transponder_args(p, required=True, what="known ")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", required=True,
                    help="GNSS antenna -> transceiver in the body frame (x starboard, y forward, z up), m")
-    p.add_argument("--levelled", action="store_true", help="the tables' x, y, z are levelled head-up fixes")
+    add_fixes_args(p, tables="the tables'")
     p.add_argument("--method", choices=("seed", "lsq"), default="seed",
                    help="the estimator each survey is fitted with (default seed; lsq for patterns without lines)")
     p.add_argument("--k-sigma", type=number(_check.K_SIGMA), default=K_SIGMA, metavar="K",
@@ -96,7 +97,7 @@ def register(sub):
 def _fit(args, path):
     from ..api import calibrate
     from ..read.survey import read_survey
-    survey = read_table(read_survey, str(path), path, levelled=args.levelled, **survey_reading(args))
+    survey = read_table(read_survey, str(path), path, **survey_reading(args))
     run = calibrate(survey, args.transponder, args.lever_arm, method=args.method)
     from ..verify.sanity import check_result, errors
     from . import UsageError

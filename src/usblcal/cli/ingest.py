@@ -222,8 +222,11 @@ def register(sub):
                    "filtered ($PSIMSSB F; refused by default: they lag and smooth the measurement)")
     g.add_argument("--accept-predicted-fixes", action="store_true", help="use USBL fixes the system marks as "
                    "predicted ($PSIMSSB P; refused by default: no measurement)")
-    g.add_argument("--usbl-lever-arm", type=_vector("lever_arm"), default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
-                   help="lever arm the USBL system applied to absolute fixes (b frame, m)")
+    g.add_argument("--usbl-lever-arm", type=_vector("lever_arm"), metavar="X,Y,Z",
+                   help="GNSS antenna -> transceiver in the body frame (x starboard, y forward, z up), m, as "
+                        "entered in the USBL system; required (0,0,0 when the positions are already the "
+                        "transceiver's): absolute fixes are turned back with it, relative fixes place the transponder "
+                        "with it")
     g.add_argument("--usbl-alignment", type=_vector("alignment"), default=(0.0, 0.0, 0.0), metavar="A,B,G",
                    help="alignment the USBL system applied to absolute fixes (deg, conventions.md)")
     g.add_argument("--depth-datum-height", type=_in_range("depth_datum_height"), default=0.0,

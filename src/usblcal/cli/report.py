@@ -15,6 +15,7 @@ from pathlib import Path
 from ..verify import CalibrationThresholds, VerifyThresholds
 from ._args import (
     add_comment_arg,
+    add_fixes_args,
     add_meta_arg,
     add_pdf_arg,
     add_table_args,
@@ -39,7 +40,7 @@ def register(sub):
                    help="the calibration survey table (for figures and data quality; '-': standard input)")
     add_transponder_args(p, required=False, what="override the result's transponder_n: ")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", help="override the result's lever_arm_b")
-    p.add_argument("--levelled", action="store_true", help="the survey's x, y, z are levelled head-up fixes")
+    add_fixes_args(p)
     p.add_argument("--verification", type=input_file, metavar="CHECKS.json",
                    help="checks written by usblcal verify --json")
     p.add_argument("--out", type=output_file, metavar="OUT.html", help="report to write (default: RESULT with .html)")

@@ -13,6 +13,7 @@ import json
 from ..verify import VerifyThresholds
 from ._args import (
     add_comment_arg,
+    add_fixes_args,
     add_pdf_arg,
     add_table_args,
     add_threshold_args,
@@ -45,7 +46,7 @@ def register(sub):
     add_transponder_args(p, required=False, what="(default: the result's) ")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z",
                    help="antenna -> transceiver in the body frame (default: the result's)")
-    p.add_argument("--levelled", action="store_true", help="x, y, z are levelled head-up fixes")
+    add_fixes_args(p)
     p.add_argument("--spin", action="append", metavar="LEG", help="leg to use as a spin check (repeatable)")
     p.add_argument("--transit", action="append", type=_pair, metavar="A,B",
                    help="pair of reciprocal lines (repeatable)")

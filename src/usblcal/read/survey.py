@@ -18,9 +18,20 @@ x, y, z    m                               raw fix in the transceiver frame t
                                            (x starboard, y forward, z up)
 =========  ==============================  =============================================
 
-``levelled=True`` says x, y, z are motion-compensated (levelled, head-up) fixes; they are
-turned back into raw transceiver-frame fixes with the row's pitch and roll
-(:func:`usblcal.frames.levelled2raw`), so estimators always see raw fixes.
+The fixes come in one of four forms (``fixes=``, :data:`FIXES_FORMS`; docs/survey-table.md),
+each turned into raw transceiver-frame fixes here, so estimators always see raw fixes:
+
+- ``raw`` (default): x, y, z, the fix in the transceiver frame t;
+- ``levelled`` (head-up, motion-compensated; ``levelled=True`` is another name for it): x,
+  y, z with pitch and roll removed, undone with the row's pitch and roll
+  (:func:`usblcal.frames.levelled2raw`);
+- ``north-up``: fix_east, fix_north, fix_up, the levelled fix turned by the row's heading
+  (grid east, north, up), undone with the row's attitude (:func:`usblcal.frames.northup2raw`);
+- ``position``: fix_easting, fix_northing, fix_height, the transponder position navigation
+  software computed (grid, U up), turned back with the row's antenna position and attitude,
+  the lever arm and the alignment the software used (:func:`usblcal.frames.predict_fix`).
+
+A ``fix_form`` column (as ``usblcal simulate`` writes) must name the declared form in every row.
 
 A table as a system exported it (other column names, extra columns, another delimiter,
 decimal commas, a date and a time of day, angles in radians, fixes with z down or in
@@ -39,10 +50,12 @@ from typing import TYPE_CHECKING, BinaryIO
 
 import numpy as np
 
+from .. import _check
 from .._io import atomic_path
 from .._lazy import lazy_module
-from .._text import printable
-from ..frames import attitude2C_nb, levelled2raw
+from .._text import printable, quoted
+from .._types import Vector
+from ..frames import attitude2C_nb, levelled2raw, misalignment2C_bt, northup2raw, predict_fix
 from ._table import (
     Date,
     Label,
@@ -74,6 +87,11 @@ __all__ = [
     "SLANT_RANGE_LIMITS_M",
     "FIX_AXES",
     "FIX_AXIS_DIRECTIONS",
+    "FIXES_FORMS",
+    "FIX_FORM_COLUMNS",
+    "FIX_FORM_SPECS",
+    "fixes_form",
+    "position_alignment",
     "parse_fix_axes",
     "SurveyError",
     "Survey",
@@ -107,6 +125,45 @@ def _spec(name: str, limits: dict = SURVEY_LIMITS, what: str | None = None) -> N
 
 SURVEY_SPECS = {"time": Time(), "date": Date(), "line": Label("line label"),
                 **{c: _spec(c) for c in SURVEY_COLUMNS if c not in ("time", "line")}}
+
+#: The forms the fixes of a survey table come in (module docstring, docs/survey-table.md).
+FIXES_FORMS = ("raw", "levelled", "north-up", "position")
+#: The three columns that hold the fixes in each form (as ``usblcal simulate --fixes`` writes them).
+FIX_FORM_COLUMNS = {"raw": ("x", "y", "z"), "levelled": ("x", "y", "z"),
+                    "north-up": ("fix_east", "fix_north", "fix_up"),
+                    "position": ("fix_easting", "fix_northing", "fix_height")}
+_FIX_LIMITS = {"fix_east": (-2e4, 2e4, "m"), "fix_north": (-2e4, 2e4, "m"), "fix_up": (-2e4, 2e4, "m"),
+               "fix_easting": (-1e8, 1e8, "m"), "fix_northing": (-1e8, 1e8, "m"), "fix_height": (-2e4, 1e4, "m")}
+#: The columns of the forms other than raw, and ``fix_form`` (the form's name in each row).
+FIX_FORM_SPECS = {**{c: Number(lo, hi, unit, what=c, hint=_GRID if c in ("fix_easting", "fix_northing") else
+                               "a fix component beyond 20 km") for c, (lo, hi, unit) in _FIX_LIMITS.items()},
+                  "fix_form": Label("fixes form")}
+_FORM_NAMES = {"raw": "raw", "levelled": "levelled", "level": "levelled", "head-up": "levelled",
+               "headup": "levelled", "head_up": "levelled", "north-up": "north-up", "northup": "north-up",
+               "north_up": "north-up", "position": "position"}
+_FORM_SAYS = {"raw": "raw transceiver-frame x, y, z", "levelled": "levelled (head-up) x, y, z",
+              "north-up": "north-up fix_east, fix_north, fix_up",
+              "position": "transponder positions fix_easting, fix_northing, fix_height"}
+
+
+def fixes_form(form: str) -> str:
+    """The canonical name (one of :data:`FIXES_FORMS`) of a fixes form: its name whatever the
+    case, or ``head-up`` for levelled; ValueError naming the forms for anything else."""
+    key = str(form).strip().lower() if isinstance(form, str) else None
+    if key not in _FORM_NAMES:
+        raise ValueError(f"fixes must be one of {', '.join(FIXES_FORMS)} (the form of the table's fixes), "
+                         f"got {form!r}")
+    return _FORM_NAMES[key]
+
+
+def _form_specs(form: str) -> tuple[dict, tuple[str, ...]]:
+    """The column specs and the required columns of the survey table with fixes in ``form``."""
+    base = {k: v for k, v in SURVEY_SPECS.items() if k not in ("x", "y", "z")}
+    cols = FIX_FORM_COLUMNS[form]
+    specs = {**base, **{c: SURVEY_SPECS.get(c) or FIX_FORM_SPECS[c] for c in cols},
+             "fix_form": FIX_FORM_SPECS["fix_form"]}
+    required = tuple(c for c in REQUIRED_COLUMNS if c not in ("x", "y", "z")) + cols
+    return specs, required
 
 #: The canonical fix axes: the x, y, z columns measure along starboard, forward and up of
 #: the transceiver frame t (docs/conventions.md).
@@ -279,7 +336,9 @@ def survey_from_frame(df: pl.DataFrame, *, source: str = "<memory>", levelled: b
                       min_fixes: int = 10,
                       columns: Mapping[str, str] | None = None, time_format: str | None = None,
                       angle_units: str = "deg", fix_axes: str | Sequence[str] | None = None,
-                      keep_columns: bool = False) -> Survey:
+                      keep_columns: bool = False, fixes: str | None = None,
+                      position_lever_arm_b: Vector | None = None,
+                      position_alignment_deg: Vector | str | Mapping[str, float] | None = None) -> Survey:
     """Validate a DataFrame with the documented columns and build a :class:`Survey`.
 
     Raises :class:`SurveyError` naming the source, row and column for: missing columns,
@@ -289,35 +348,155 @@ def survey_from_frame(df: pl.DataFrame, *, source: str = "<memory>", levelled: b
     geometry is not the table's business: each estimator checks what it needs (the seed's
     method straight-ish lines, least squares nothing). Other columns are not used (named in
     ``meta["reading"]["ignored_columns"]``). ``columns``, ``time_format``, ``angle_units``,
-    ``fix_axes``, ``keep_columns``: as :func:`read_survey`.
+    ``fix_axes``, ``keep_columns``, ``fixes``, ``position_lever_arm_b``,
+    ``position_alignment_deg``: as :func:`read_survey`.
     """
     fmt = _table_format(columns, None, False, time_format, angle_units, keep_columns)
-    return _survey(frame_table(df, source, fmt), levelled=levelled, min_fixes=min_fixes, fix_axes=fix_axes)
+    form = _declared_form(fixes, levelled)
+    return _survey(frame_table(df, source, fmt), form=form, min_fixes=min_fixes, fix_axes=fix_axes,
+                   position=_position_setting(form, position_lever_arm_b, position_alignment_deg))
 
 
-def _survey(t: Table, *, levelled: bool, min_fixes: int, fix_axes: str | Sequence[str] | None = None) -> Survey:
+def _declared_form(fixes: str | None, levelled: bool) -> str:
+    """The form of ``fixes`` (None: raw), with ``levelled=True`` as another name for levelled."""
+    form = "raw" if fixes is None else fixes_form(fixes)
+    if levelled and fixes is not None and form != "levelled":
+        raise ValueError(f"levelled=True and fixes={fixes!r} contradict each other: give one (levelled=True is "
+                         f"fixes='levelled')")
+    return "levelled" if levelled else form
+
+
+def _position_setting(form: str, lever_arm_b: Vector | None,
+                      alignment_deg: Vector | str | Mapping[str, float] | None
+                      ) -> tuple[np.ndarray, np.ndarray, bool] | None:
+    """(lever arm, alignment alpha/beta/gamma, alignment given) of the position form; None for
+    the other forms (a position setting given with them is refused: it would not be used)."""
+    if form != "position":
+        given = [n for n, v in (("position_lever_arm_b", lever_arm_b), ("position_alignment_deg", alignment_deg))
+                 if v is not None]
+        if given:
+            raise ValueError(f"{' and '.join(given)} turn transponder positions back into fixes: they go with "
+                             f"fixes='position' (these fixes are {form})")
+        return None
+    if lever_arm_b is None:
+        raise ValueError("fixes='position' needs the lever arm the navigation software used to compute the "
+                         "transponder positions (position_lever_arm_b: antenna -> transceiver in the body frame, m; "
+                         "(0, 0, 0) when it used none)")
+    lever = np.array(_check.vector("position lever arm", lever_arm_b, _check.LEVER_ARM_M))
+    align = np.array(position_alignment(alignment_deg))
+    return lever, align, alignment_deg is not None
+
+
+#: The names of an alignment given as text: usblcal's alpha, beta, gamma, or heading, pitch, roll for them.
+_ALIGNMENT_NAMES = ("alpha", "beta", "gamma")
+_ALIGNMENT_ALIASES = {"heading": "alpha", "pitch": "beta", "roll": "gamma"}
+
+
+def position_alignment(value: Vector | str | Mapping[str, float] | None) -> tuple[float, float, float]:
+    """The alignment (alpha, beta, gamma, deg; usblcal's convention, docs/conventions.md) that
+    navigation software applied to the fixes of its transponder positions: three numbers,
+    ``"heading=H,pitch=P,roll=R"`` (heading, pitch and roll stand for alpha, beta, gamma; a
+    name left out is 0) or a mapping of those names; None: zero. ValueError naming what is
+    wrong."""
+    if value is None:
+        return 0.0, 0.0, 0.0
+    if isinstance(value, Mapping):
+        value = ",".join(f"{k}={v}" for k, v in value.items())
+    if isinstance(value, str):
+        vals = _check.named_values("position alignment", value, _ALIGNMENT_NAMES, _check.ANGLE_DEG,
+                                   _ALIGNMENT_ALIASES)
+        return vals.get("alpha", 0.0), vals.get("beta", 0.0), vals.get("gamma", 0.0)
+    return _check.vector("position alignment", value, _check.ANGLE_DEG)
+
+
+def _other_form(t: Table, form: str) -> str | None:
+    """A form whose fix columns the table has all of, when it lacks those of ``form``."""
+    have = {str(c).strip().casefold() for c in t.column_names()}
+    mapped = set(t.format.columns)
+    if any(c in mapped for c in FIX_FORM_COLUMNS[form]) or all(c in have for c in FIX_FORM_COLUMNS[form]):
+        return None
+    return next((f for f, cols in FIX_FORM_COLUMNS.items() if all(c in have for c in cols)), None)
+
+
+def _check_form_column(t: Table, form: str, v: dict) -> None:
+    """Every row's ``fix_form`` (when the table has it) names the declared form."""
+    if "fix_form" not in v:
+        return
+    said = np.array([_FORM_NAMES.get(str(x).strip().lower(), "?") for x in np.unique(v["fix_form"])])
+    if np.all(said == form):
+        return
+    labels = v["fix_form"]
+    canon = np.array([_FORM_NAMES.get(str(x).strip().lower(), "?") for x in labels])
+    bad = np.flatnonzero(canon != form)
+    r = int(bad[0])
+    what = (f"says {quoted(str(labels[r]))}" if canon[r] != "?" else
+            f"holds {quoted(str(labels[r]))}, which is no fixes form ({', '.join(FIXES_FORMS)})")
+    hint = (f": declare the form it says (fixes='{canon[r]}', --fixes {canon[r]})" if canon[r] != "?" else "")
+    raise t.error(f"the table's fix_form column {what} but the fixes were declared {form} "
+                  f"({bad.size:,} of {len(labels):,} rows disagree){hint}", row=r, column="fix_form")
+
+
+def _survey(t: Table, *, form: str, min_fixes: int, fix_axes: str | Sequence[str] | None = None,
+            position: tuple[np.ndarray, np.ndarray, bool] | None = None) -> Survey:
     axes = parse_fix_axes(fix_axes)
-    cols = read_columns(t, SURVEY_SPECS, required=REQUIRED_COLUMNS, what="the survey table",
+    if form in ("north-up", "position") and tuple(axes) != FIX_AXES:
+        raise ValueError(f"fix_axes says what x, y, z measure along in the transceiver frame; {form} fixes are "
+                         f"grid east, north and up ({', '.join(FIX_FORM_COLUMNS[form])}): leave fix_axes out")
+    cols_of = FIX_FORM_COLUMNS[form]
+    other = [k for k in t.format.columns if k in FIX_FORM_SPECS and k not in cols_of and k != "fix_form"]
+    if other:
+        owner = next(f for f, c in FIX_FORM_COLUMNS.items() if other[0] in c)
+        raise SurveyError(f"the column mapping names {other[0]}, a column of {owner} fixes, but the fixes were "
+                          f"declared {form}: declare fixes='{owner}' (--fixes {owner}) or map "
+                          f"{', '.join(cols_of)}", path=t.source)
+    seen = _other_form(t, form)
+    if seen is not None and seen != form:
+        raise SurveyError(f"the fixes were declared {form} ({', '.join(cols_of)}) but the table has "
+                          f"{', '.join(FIX_FORM_COLUMNS[seen])}: {_FORM_SAYS[seen]}? declare fixes='{seen}' "
+                          f"(--fixes {seen})", path=t.source, column=cols_of[0])
+    specs, required = _form_specs(form)
+    cols = read_columns(t, specs, required=required, what="the survey table",
                         note="line, height and date optional")
     v, n = cols.values, cols.height
-    r_t = np.column_stack([v["x"], v["y"], v["z"]])
+    _check_form_column(t, form, v)
+    raw_cols = np.column_stack([v[c] for c in cols_of])
+    info: dict = {"form": form, "columns": list(cols_of)}
+    if form == "position":
+        assert position is not None      # _position_setting gives it for the position form
+        lever, align, given = position
+        height = v.get("height", np.zeros(n))
+        p_n = np.column_stack([v["easting"], v["northing"], height])
+        C_nb = attitude2C_nb(v["heading"], v["pitch"], v["roll"])
+        r_t = predict_fix(raw_cols, p_n, C_nb, lever, misalignment2C_bt(*align))
+        info.update(lever_arm_b=lever.tolist(), alignment_deg=dict(zip(("alpha", "beta", "gamma"), align.tolist())),
+                    alignment=("given" if given else "zero (not given): the fixes are the system's output, and a "
+                               "calibration of them is relative to the alignment entered in it"))
+        check_col = cols_of[0]
+    else:
+        r_t = raw_cols
+        check_col = cols_of[0]
     rng = np.sqrt(np.einsum("ij,ij->i", r_t, r_t))
     lo, hi = SLANT_RANGE_LIMITS_M
+    what = "the fix" if form != "position" else "the transponder position (turned back into a fix)"
     check_rows(t, [
-        row_problem(rng < lo, "fix of zero length" if not rng.any() else "fix shorter than 1 cm", "x",
-                    lambda r: f"the fix (x, y, z) = ({num(r_t[r, 0])}, {num(r_t[r, 1])}, {num(r_t[r, 2])}) m is "
-                              f"{num(rng[r])} m from the transceiver; a USBL fix is at least {num(lo)} m away "
-                              f"(a zero fix is a missing fix: remove the row)"),
-        row_problem(rng > hi, "fix longer than 20 km", "x",
-                    lambda r: f"the fix (x, y, z) is {num(round(float(rng[r]), 3))} m from the transceiver, beyond "
-                              f"the plausible {num(hi)} m"),
+        row_problem(rng < lo, "fix of zero length" if not rng.any() else "fix shorter than 1 cm", check_col,
+                    lambda r: f"{what} ({', '.join(cols_of)}) = ({num(raw_cols[r, 0])}, {num(raw_cols[r, 1])}, "
+                              f"{num(raw_cols[r, 2])}) m is {num(rng[r])} m from the transceiver; a USBL fix is at "
+                              f"least {num(lo)} m away (a zero fix is a missing fix: remove the row)"),
+        row_problem(rng > hi, "fix longer than 20 km", check_col,
+                    lambda r: f"{what} ({', '.join(cols_of)}) is {num(round(float(rng[r]), 3))} m from the "
+                              f"transceiver, beyond the plausible {num(hi)} m"),
     ])
-    r_t = _fixes_in_t(r_t, axes)
-    if levelled:
+    if form in ("raw", "levelled"):
+        r_t = _fixes_in_t(r_t, axes)
+    if form == "levelled":
         r_t = levelled2raw(r_t, v["pitch"], v["roll"])
+    elif form == "north-up":
+        r_t = northup2raw(r_t, v["heading"], v["pitch"], v["roll"])
     height = v.get("height", np.zeros(n))
     line = v["line"] if "line" in v else np.full(n, "L1")
-    meta = {"levelled_input": levelled, "reading": {**reading_info(t, cols), "fix_axes": list(axes)}}
+    meta = {"levelled_input": form == "levelled",
+            "reading": {**reading_info(t, cols), "fix_axes": list(axes), "fixes": info}}
     if cols.extra_frame is not None:
         meta["_extra_columns"] = cols.extra_frame        # row-aligned: not carried into a subset
     survey = Survey(time=v["time"], line=line, p_n=np.column_stack([v["easting"], v["northing"], height]),
@@ -355,15 +534,26 @@ def read_survey(path: str | os.PathLike | BinaryIO, *, levelled: bool = False, m
                 comment_prefix: str | None = None,
                 columns: Mapping[str, str] | None = None, delimiter: str | None = None, decimal_comma: bool = False,
                 time_format: str | None = None, angle_units: str = "deg",
-                fix_axes: str | Sequence[str] | None = None, keep_columns: bool = False) -> Survey:
+                fix_axes: str | Sequence[str] | None = None, keep_columns: bool = False,
+                fixes: str | None = None, position_lever_arm_b: Vector | None = None,
+                position_alignment_deg: Vector | str | Mapping[str, float] | None = None) -> Survey:
     """Read and validate a survey table from CSV or Parquet (see module docstring).
 
     ``path`` is exactly one file (never a glob pattern), or a binary stream such as
     ``sys.stdin.buffer`` (copied to a private temporary file while it is read); it is only
-    read, never modified. ``levelled=True``: x, y, z are levelled head-up fixes and are
-    turned back into raw transceiver-frame fixes. ``comment_prefix``: CSV lines starting
+    read, never modified. ``comment_prefix``: CSV lines starting
     with it are comments (default None: every line is data, so a line label such as ``#3``
     is kept).
+
+    The form of the fixes (module docstring; docs/survey-table.md): ``fixes`` one of
+    :data:`FIXES_FORMS` (default None: raw; ``head-up`` is levelled); ``levelled=True`` is
+    another name for ``fixes="levelled"`` (a contradicting ``fixes`` is a ValueError). Every
+    form is turned into raw transceiver-frame fixes; ``meta["reading"]["fixes"]`` says how.
+    ``position``: ``position_lever_arm_b`` (required; antenna -> transceiver in the body frame,
+    m) and ``position_alignment_deg`` (alpha, beta, gamma in usblcal's convention, deg, or
+    ``"heading=H,pitch=P,roll=R"``, :func:`position_alignment`; default zero, said in
+    ``meta["reading"]["fixes"]``) are those the navigation software
+    used; the fixes are then C_e^T (C_nb^T (T - p) - l) with C_e the alignment's rotation.
 
     How the table was exported (docs/survey-table.md; each converted here, once):
     ``columns`` canonical name -> the table's column (``{"heading": "Gyro"}``; names are
@@ -373,15 +563,18 @@ def read_survey(path: str | os.PathLike | BinaryIO, *, levelled: bool = False, m
     ISO-8601, or an ISO date column and a time-of-day column); ``angle_units`` of heading,
     pitch and roll, ``deg`` (default) or ``rad``; ``fix_axes``, the directions of the x, y, z
     columns in the transceiver frame (:func:`parse_fix_axes`; default starboard, forward,
-    up; e.g. ``"starboard,forward,down"`` for a z that is a depth). Columns the table has
+    up; e.g. ``"starboard,forward,down"`` for a z that is a depth; raw and levelled fixes
+    only). Columns the table has
     beyond the documented ones are not used; they are named in ``meta["reading"]`` and,
     with ``keep_columns=True``, kept as a DataFrame in ``meta["_extra_columns"]`` (row for
     row; a subset drops it).
     """
     fmt = _table_format(columns, delimiter, decimal_comma, time_format, angle_units, keep_columns)
     axes = parse_fix_axes(fix_axes)
+    form = _declared_form(fixes, levelled)
+    position = _position_setting(form, position_lever_arm_b, position_alignment_deg)
     with opened_table(path, comment_prefix=comment_prefix, table_format=fmt) as t:
-        return _survey(t, levelled=levelled, min_fixes=min_fixes, fix_axes=axes)
+        return _survey(t, form=form, min_fixes=min_fixes, fix_axes=axes, position=position)
 
 
 def write_survey(survey: Survey, path: str | os.PathLike) -> Path:

@@ -176,7 +176,7 @@ def telegram_log(fo: FieldOutput, family: str, *, attitude: str | None = None, e
             args += ["--psimssb-utm-epsg", str(int(epsg))]
         else:
             add(tf, w.psonlld(tf, transponder_code, tl, tlo, -T[:, 2]))
-        args += ["--usbl-lever-arm", ",".join(f"{v:g}" for v in lever)]
+    args += ["--usbl-lever-arm", ",".join(f"{v:g}" for v in lever)]   # every family: ingest requires it
     stamped.sort()
     ts = np.array([x[0] for x in stamped])
     text = w.prefix([x[2] for x in stamped], ts, layout)

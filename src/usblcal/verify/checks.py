@@ -470,6 +470,21 @@ def verify(survey: Survey, calibration: Calibration, thresholds: VerifyThreshold
                         legs=legs, warnings=warnings, range_scale=float(range_scale), same_survey=same)
 
 
+def _form_row(form: dict) -> CheckResult:
+    """The QC row of the result's ``fixes_form`` block (usblcal.verify.fixes_form): measured,
+    the declared form's residual RMS over the best other form's; a wrong form fails, forms the
+    data cannot tell apart are amber (advisory)."""
+    figs = form.get("figures") or {}
+    mine = float((figs.get(form["declared"]) or {}).get("rms_m", float("nan")))
+    other = min((float(v["rms_m"]) for k, v in figs.items() if k != form["declared"]), default=float("nan"))
+    limit = float((form.get("thresholds") or {}).get("form_worse_factor", float("nan")))
+    return CheckResult("fixes: form", str(form["declared"]), mine / other if other > 0 else float("nan"), limit, "",
+                       form["verdict"] == "consistent",
+                       f"declared {form['declared']}: {form['verdict']}: {form.get('message', '')}",
+                       {"verdict": form["verdict"], "fits_form": form.get("fits_form")},
+                       "usblcal's choice (docs/survey-table.md)", advisory=form["verdict"] == "cannot tell apart")
+
+
 def calibration_checks(result: dict, after_sd_enu_m: Vector | None = None,
                        thresholds: CalibrationThresholds | None = None,
                        mean_slant_range_m: float | None = None) -> list[CheckResult]:
@@ -502,6 +517,9 @@ def calibration_checks(result: dict, after_sd_enu_m: Vector | None = None,
                               worst < th.misalignment_deg,
                               f"largest misalignment angle under {th.misalignment_deg:g} deg (else check the mounting)",
                               {}, src["misalignment_deg"], advisory=True))
+    form = result.get("fixes_form")
+    if isinstance(form, dict) and form.get("verdict") in ("consistent", "cannot tell apart", "wrong form"):
+        checks.append(_form_row(form))
     for name in ("range_scale", "sound_speed_scale"):
         v = (result.get("parameters") or {}).get(name)
         if v is not None:
