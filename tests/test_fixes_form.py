@@ -214,6 +214,10 @@ def test_a_calm_survey_cannot_tell_levelled_from_raw():
     # north-up read as head-up still follows the heading, which a line pattern turns through
     chk = check_fixes_form(_table_as(sim, "north-up", "levelled"), sc.transponder_n, sc.lever_arm_b)
     assert chk.verdict == "wrong form" and chk.fits_form == "north-up"
+    # raw fixes declared north-up: refused, and both forms the data cannot tell apart are named
+    chk = check_fixes_form(_table_as(sim, "raw", "north-up"), sc.transponder_n, sc.lever_arm_b)
+    assert chk.verdict == "wrong form" and chk.fits_form in ("raw", "levelled")
+    assert "--fixes raw" in chk.message and "--fixes levelled" in chk.message and "cannot tell" in chk.message
 
 
 def test_position_fixes_are_not_checked(moving):
@@ -331,3 +335,31 @@ def test_ingest_needs_the_lever_arm(tmp_path, capsys, family):
     assert main(["ingest", str(tmp_path / f"{family}.log"), "--out", str(out), *without,
                  "--usbl-lever-arm", "0,0,0"]) == 0
     assert out.exists()
+
+
+def test_batch_manifest_column_fixes(levelled_csv, tmp_path, capsys):
+    """A batch manifest's `fixes` column reaches each survey's calibrate; a wrong form is that
+    survey's exit status 3, and the batch's."""
+    m = tmp_path / "manifest.csv"
+    t = ",".join(map(str, SC_T))
+    m.write_text(f'name,survey,transponder,lever_arm,fixes,columns\nright,{levelled_csv},"{t}","3.5,-2,-7",levelled,\n'
+                 f'wrong,{levelled_csv},"{t}","3.5,-2,-7",raw,fix_form=\n')
+    out = tmp_path / "out"
+    assert main(["batch", str(m), "--out", str(out), "--workers", "1", "--no-report"]) == 3
+    capsys.readouterr()
+    right = json.loads(next((out / "right").glob("*.json")).read_text())
+    wrong = json.loads(next((out / "wrong").glob("*.json")).read_text())
+    assert right["fixes_form"]["verdict"] == "consistent"
+    assert wrong["fixes_form"]["verdict"] == "wrong form" and wrong["fixes_form"]["fits_form"] == "levelled"
+
+
+def test_position_alignment_left_out_is_said_in_the_provenance(tmp_path, capsys):
+    path = tmp_path / "pos.csv"
+    assert main(["simulate", "--out", str(path), "--fixes", "position", "--noise", "none"]) == 0
+    out = tmp_path / "r.json"
+    rc, cap = _calibrate([path, "--fixes", "position", "--json", out], tmp_path, capsys)
+    warned = [ln for ln in cap.out.lower().splitlines() if ln.startswith("warning") and "alignment" in ln
+              and "enter the correction" not in ln]
+    assert rc == 0 and not warned and not cap.err      # the zero alignment is said, not warned
+    said = json.loads(out.read_text())["calibration"]["provenance"]["inputs"]["fixes_form"]
+    assert said.startswith("position: ") and "not given, so zero" in said and "3.5,-2,-7" in said

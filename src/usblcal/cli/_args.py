@@ -639,16 +639,8 @@ def reading_note(name: str, reading: dict | None) -> str | None:
         parts.append("angles in radians, converted to degrees")
     fixes = reading.get("fixes") or {}
     if fixes.get("form") not in (None, "raw"):
-        said = {"levelled": "levelled (head-up) fixes, levelling undone with each row's pitch and roll",
-                "north-up": "north-up fixes, turned back with each row's heading, pitch and roll"}
-        if fixes["form"] in said:
-            parts.append(said[fixes["form"]])
-        else:
-            a = fixes.get("alignment_deg") or {}
-            parts.append("transponder positions turned back into fixes with the lever arm "
-                         + ",".join(f"{v:g}" for v in fixes.get("lever_arm_b", ())) + " m and the alignment "
-                         + ",".join(f"{k}={v:g}" for k, v in a.items()) + " deg"
-                         + ("" if fixes.get("alignment") == "given" else " (not given: the system's output)"))
+        from ..read.survey import describe_fixes
+        parts.append(describe_fixes(fixes))
     axes = reading.get("fix_axes")
     if axes and list(axes) != ["starboard", "forward", "up"]:
         parts.append(f"fixes along {','.join(axes)}, turned into starboard,forward,up")

@@ -305,6 +305,7 @@ def _finish(args, cal, survey, title: str) -> int:
     from ..verify.sanity import NOT_A_CALIBRATION_EXIT, errors
     found = getattr(args, "sanity", [])
     bad = errors(found)
+    _print_fixes_form(args)
     from ..verify import survey_fingerprint
     result = {**cal.to_dict(), "job": job_of(args),
               "sanity": {"verdict": "not a calibration" if bad else "calibration",
@@ -355,9 +356,11 @@ def _write_report(args, result: dict, survey) -> None:
 def provenance(args):
     """Where this run's calibration comes from: the command line and its input files."""
     from ..calibration import Provenance
-    return Provenance.now(command=getattr(args, "command_line", None),
-                          inputs={k: str(v) for k in ("survey", "svp", "pings", "transponder_from")
-                                  if (v := getattr(args, k, None)) is not None})
+    inputs = {k: str(v) for k in ("survey", "svp", "pings", "transponder_from")
+              if (v := getattr(args, k, None)) is not None}
+    if getattr(args, "fixes_said", None):
+        inputs["fixes_form"] = args.fixes_said      # how the fixes were read, when not raw
+    return Provenance.now(command=getattr(args, "command_line", None), inputs=inputs)
 
 
 def _checked_inputs(args, survey):
@@ -385,16 +388,27 @@ def _checked_inputs(args, survey):
     for f in found:
         print(f"warning: [{f.code}] {f.message}")
     _check_fixes_form(args, survey)
+    info = (survey.meta.get("reading") or {}).get("fixes") or {}
+    if info.get("form", "raw") != "raw":
+        from ..read.survey import describe_fixes
+        args.fixes_said = f"{info['form']}: {describe_fixes(info)}"
     return survey
 
 
 def _check_fixes_form(args, survey) -> None:
     """Fit the survey as each form its table could be (usblcal.verify.fixes_form): kept in
-    ``args.fixes_form`` for the result's findings and JSON; said here."""
+    ``args.fixes_form`` for the result's findings, the JSON and :func:`_print_fixes_form`."""
     from ..verify.fixes_form import FormThresholds, check_fixes_form
-    chk = check_fixes_form(survey, args.transponder, args.lever_arm,
-                           thresholds=thresholds_of(args, FormThresholds, prefix="ff_"))
-    args.fixes_form = chk
+    args.fixes_form = check_fixes_form(survey, args.transponder, args.lever_arm,
+                                       thresholds=thresholds_of(args, FormThresholds, prefix="ff_"))
+
+
+def _print_fixes_form(args) -> None:
+    """The form check's lines (after the run's first line, which says what the run is)."""
+    chk = getattr(args, "fixes_form", None)
+    if chk is None:
+        return
+    print()
     print(f"fixes form: declared {chk.declared}, {chk.verdict}" + (f" ({chk.n_fixes} fixes fitted as "
           f"{', '.join(chk.checked)} in {chk.seconds:.2f} s)" if chk.checked else ""))
     if chk.fits:

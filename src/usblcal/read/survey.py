@@ -91,6 +91,7 @@ __all__ = [
     "FIX_FORM_COLUMNS",
     "FIX_FORM_SPECS",
     "fixes_form",
+    "describe_fixes",
     "position_alignment",
     "parse_fix_axes",
     "SurveyError",
@@ -407,6 +408,24 @@ def position_alignment(value: Vector | str | Mapping[str, float] | None) -> tupl
                                    _ALIGNMENT_ALIASES)
         return vals.get("alpha", 0.0), vals.get("beta", 0.0), vals.get("gamma", 0.0)
     return _check.vector("position alignment", value, _check.ANGLE_DEG)
+
+
+def describe_fixes(info: Mapping) -> str:
+    """In words, how the fixes of ``meta["reading"]["fixes"]`` were turned into raw fixes."""
+    form = info.get("form", "raw")
+    if form == "raw":
+        return "raw transceiver-frame fixes, as read"
+    if form == "levelled":
+        return "levelled (head-up) fixes, levelling undone with each row's pitch and roll"
+    if form == "north-up":
+        return "north-up fixes, turned back with each row's heading, pitch and roll"
+    a = info.get("alignment_deg") or {}
+    return ("transponder positions turned back into fixes with the lever arm "
+            + ",".join(f"{v:g}" for v in info.get("lever_arm_b", ())) + " m and the alignment "
+            + ",".join(f"{k}={v:g}" for k, v in a.items()) + " deg"
+            + (" (given)" if info.get("alignment") == "given" else
+               " (not given, so zero: the fixes are the system's output, and the calibration is relative to the "
+               "alignment entered in it)"))
 
 
 def _other_form(t: Table, form: str) -> str | None:
