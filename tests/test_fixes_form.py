@@ -363,3 +363,16 @@ def test_position_alignment_left_out_is_said_in_the_provenance(tmp_path, capsys)
     assert rc == 0 and not warned and not cap.err      # the zero alignment is said, not warned
     said = json.loads(out.read_text())["calibration"]["provenance"]["inputs"]["fixes_form"]
     assert said.startswith("position: ") and "not given, so zero" in said and "3.5,-2,-7" in said
+
+
+def test_report_reads_the_survey_in_the_calibration_s_form(levelled_csv, tmp_path, capsys):
+    out = tmp_path / "r.json"
+    rc, _ = _calibrate([levelled_csv, "--fixes", "levelled", "--json", out], tmp_path, capsys)
+    assert rc == 0
+    assert main(["report", str(out), "--survey", str(levelled_csv), "--out", str(tmp_path / "r.html")]) == 0
+    assert "read as levelled, as the calibration read them" in capsys.readouterr().out
+    html = (tmp_path / "r.html").read_text()
+    assert "fixes: form" in html and "declared levelled: consistent" in html        # the Calibration QC row
+    assert main(["report", str(out), "--survey", str(levelled_csv), "--fixes", "raw",
+                 "--out", str(tmp_path / "r2.html")]) == 2
+    assert "the calibration read this survey's fixes as levelled" in capsys.readouterr().err

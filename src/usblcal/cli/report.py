@@ -62,6 +62,29 @@ def prepare(args) -> None:
         args.out = as_output(Path(args.result).with_suffix(".html"))
 
 
+def _fixes_of_result(args, result: dict) -> None:
+    """--survey is the calibration survey: read its fixes in the form the calibration read them
+    (said on the terminal) unless --fixes or --levelled is given; a form given that differs is
+    refused."""
+    from . import UsageError
+    info = (result.get("survey_reading") or {}).get("fixes") or {}
+    form = info.get("form")
+    given = args.fixes or ("levelled" if args.levelled else None)
+    if form is None or given == form:
+        return
+    if given is not None:
+        raise UsageError(f"--fixes {given}: the calibration read this survey's fixes as {form} "
+                         f"(survey_reading.fixes of {args.result}); give --fixes {form}, or leave it out")
+    args.fixes = form
+    if form == "position":
+        if args.position_lever_arm is None and info.get("lever_arm_b") is not None:
+            args.position_lever_arm = tuple(info["lever_arm_b"])
+        if args.position_alignment is None and info.get("alignment") == "given":
+            a = info.get("alignment_deg") or {}
+            args.position_alignment = (a.get("alpha", 0.0), a.get("beta", 0.0), a.get("gamma", 0.0))
+    print(f"the survey's fixes read as {form}, as the calibration read them ({args.result})")
+
+
 def run(args) -> int:
     from ..report._markup import block
     from ..report.export import export_table, export_text
@@ -84,6 +107,8 @@ def run(args) -> int:
                                                          stored=stored.get("calibration")).to_dict(),
                             "verify": thresholds_of(args, VerifyThresholds, prefix="th_",
                                                     stored=stored.get("verify")).to_dict()}
+    if args.survey:
+        _fixes_of_result(args, result)
     survey = read_survey_of(args, keep_columns=True) if args.survey else None
     verification = None
     if args.verification:

@@ -1,6 +1,7 @@
 """Verify: the spin and transit checks crews run before deciding whether to recalibrate,
 the calibration QC on the calibration itself, their thresholds with their sources
-(:mod:`.thresholds`), and the sanity checks of inputs and results (:mod:`.sanity`)."""
+(:mod:`.thresholds`), the sanity checks of inputs and results (:mod:`.sanity`), and whether
+the fixes fit their declared form (:mod:`.fixes_form`)."""
 
 from typing import TYPE_CHECKING
 
@@ -12,11 +13,13 @@ _EXPORTS = {"Finding": ".sanity", "check_inputs": ".sanity", "check_result": ".s
             "VerifyResult": ".checks", "VerifyThresholds": ".checks", "calibration_checks": ".checks",
             "classify_legs": ".checks", "heading_groups": ".checks", "reciprocal_pairs": ".checks",
             "same_survey": ".checks", "survey_fingerprint": ".checks", "verify": ".checks",
-            "CalibrationThresholds": ".thresholds", "sources": ".thresholds"}
+            "CalibrationThresholds": ".thresholds", "sources": ".thresholds", "FormCheck": ".fixes_form",
+            "FormThresholds": ".fixes_form", "check_fixes_form": ".fixes_form"}
 
 __all__ = ["Finding", "check_inputs", "check_result", "errors", "NOT_A_CALIBRATION_EXIT", "CheckResult", "VerifyResult",
            "VerifyThresholds", "CalibrationThresholds", "SanityThresholds", "sources", "calibration_checks",
-           "classify_legs", "heading_groups", "reciprocal_pairs", "same_survey", "survey_fingerprint", "verify"]
+           "classify_legs", "heading_groups", "reciprocal_pairs", "same_survey", "survey_fingerprint", "verify",
+           "FormCheck", "FormThresholds", "check_fixes_form"]
 
 if TYPE_CHECKING:     # the same names for type checkers (tests/test_lazy_imports.py keeps the two equal)
     from .checks import (
@@ -31,6 +34,7 @@ if TYPE_CHECKING:     # the same names for type checkers (tests/test_lazy_import
         survey_fingerprint,
         verify,
     )
+    from .fixes_form import FormCheck, FormThresholds, check_fixes_form
     from .sanity import NOT_A_CALIBRATION_EXIT, Finding, SanityThresholds, check_inputs, check_result, errors
     from .thresholds import CalibrationThresholds, sources
 
