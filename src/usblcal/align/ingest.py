@@ -388,7 +388,8 @@ def _raw_fixes(fx, t, p, hd_true, heading, pitch, roll, tables, proj: Projector,
         r_t[absol] = predict_fix(T[absol], p[absol], C, _lever_arm(config), C_bt)
         summary.notes.append(f"{int(absol.sum())} absolute fixes turned back into relative ones with the same "
                              f"navigation data: the estimate is relative to the alignment the USBL system applied "
-                             f"({config.usbl_alignment} deg, lever arm {config.usbl_lever_arm} m)")
+                             f"({config.usbl_alignment} deg, lever arm {config.usbl_lever_arm} m; depths from the "
+                             f"datum at height {config.depth_datum_height:g} m)")
     bad = ~np.all(np.isfinite(r_t), axis=1)
     summary.add_refused("not_finite", t[bad])
     valid &= ~bad
