@@ -147,6 +147,14 @@ def test_position_round_trip_calibrates_to_truth(tmp_path):
     assert abs(cal.alpha_deg - 2.0) < 1e-6 and abs(cal.beta_deg + 1.5) < 1e-6 and abs(cal.gamma_deg - 0.8) < 1e-6
 
 
+def test_north_up_in_x_y_z_columns():
+    _, sim = _sim()
+    df = field_output(sim, fixes="north-up").table.rename({"fix_east": "x", "fix_north": "y", "fix_up": "z"})
+    s = survey_from_frame(df, fixes="north-up")
+    assert np.allclose(s.r_t, sim.survey.r_t, atol=1e-9)
+    assert s.meta["reading"]["fixes"]["columns"] == ["x", "y", "z"]
+
+
 def test_survey_from_frame_takes_the_form():
     sc, sim = _sim()
     df = field_output(sim, fixes="north-up").table

@@ -437,6 +437,16 @@ def _other_form(t: Table, form: str) -> str | None:
     return next((f for f, cols in FIX_FORM_COLUMNS.items() if all(c in have for c in cols)), None)
 
 
+def _xyz_for_north_up(t: Table) -> bool:
+    """North-up fixes in x, y, z (east, north, up): the table has x, y, z and none of fix_east,
+    fix_north, fix_up (by name or mapping)."""
+    have = {str(c).strip().casefold() for c in t.column_names()}
+    mapped = set(t.format.columns)
+    nu = FIX_FORM_COLUMNS["north-up"]
+    return (not any(c in have or c in mapped for c in nu)
+            and all(c in have or c in mapped for c in FIX_FORM_COLUMNS["raw"]))
+
+
 def _check_form_column(t: Table, form: str, v: dict) -> None:
     """Every row's ``fix_form`` (when the table has it) names the declared form."""
     if "fix_form" not in v:
@@ -462,18 +472,20 @@ def _survey(t: Table, *, form: str, min_fixes: int, fix_axes: str | Sequence[str
         raise ValueError(f"fix_axes says what x, y, z measure along in the transceiver frame; {form} fixes are "
                          f"grid east, north and up ({', '.join(FIX_FORM_COLUMNS[form])}): leave fix_axes out")
     cols_of = FIX_FORM_COLUMNS[form]
+    if form == "north-up" and _xyz_for_north_up(t):
+        cols_of = FIX_FORM_COLUMNS["raw"]             # x, y, z are east, north, up
     other = [k for k in t.format.columns if k in FIX_FORM_SPECS and k not in cols_of and k != "fix_form"]
     if other:
         owner = next(f for f, c in FIX_FORM_COLUMNS.items() if other[0] in c)
         raise SurveyError(f"the column mapping names {other[0]}, a column of {owner} fixes, but the fixes were "
                           f"declared {form}: declare fixes='{owner}' (--fixes {owner}) or map "
                           f"{', '.join(cols_of)}", path=t.source)
-    seen = _other_form(t, form)
+    seen = _other_form(t, form) if cols_of == FIX_FORM_COLUMNS[form] else None
     if seen is not None and seen != form:
         raise SurveyError(f"the fixes were declared {form} ({', '.join(cols_of)}) but the table has "
                           f"{', '.join(FIX_FORM_COLUMNS[seen])}: {_FORM_SAYS[seen]}? declare fixes='{seen}' "
                           f"(--fixes {seen})", path=t.source, column=cols_of[0])
-    specs, required = _form_specs(form)
+    specs, required = _form_specs("raw" if cols_of == FIX_FORM_COLUMNS["raw"] else form)
     cols = read_columns(t, specs, required=required, what="the survey table",
                         note="line, height and date optional")
     v, n = cols.values, cols.height
