@@ -326,7 +326,8 @@ def test_job_file_key_fixes(levelled_csv, tmp_path, capsys):
 
 # ---- ingest: the transceiver's lever arm is never assumed ----------------------------------
 
-@pytest.mark.parametrize("family", ["psimssb", "ptsax", "ptsag"])
+@pytest.mark.parametrize("family", ["psimssb", "psimssb-north", "psimssb-grid", "ptsax", "ptsag", "psonlld",
+                                    "usbllong"])
 def test_ingest_needs_the_lever_arm(tmp_path, capsys, family):
     from usblcal.simulate.telegrams import write_telegram_log
     sc, sim = _sim(noise="seed", seed=2)
@@ -338,7 +339,7 @@ def test_ingest_needs_the_lever_arm(tmp_path, capsys, family):
     assert main(["ingest", str(tmp_path / f"{family}.log"), "--out", str(out), *without]) == 2
     err = capsys.readouterr().err
     assert "give the transceiver's lever arm (--usbl-lever-arm X,Y,Z" in err and not out.exists()
-    kind = "absolute" if family == "ptsag" else "relative"
+    kind = "absolute" if family in ("ptsag", "psonlld", "psimssb-grid") else "relative"
     assert kind in err
     assert main(["ingest", str(tmp_path / f"{family}.log"), "--out", str(out), *without,
                  "--usbl-lever-arm", "0,0,0"]) == 0
@@ -384,3 +385,10 @@ def test_report_reads_the_survey_in_the_calibration_s_form(levelled_csv, tmp_pat
     assert main(["report", str(out), "--survey", str(levelled_csv), "--fixes", "raw",
                  "--out", str(tmp_path / "r2.html")]) == 2
     assert "the calibration read this survey's fixes as levelled" in capsys.readouterr().err
+
+
+def test_convention_check_refuses_a_table_of_another_form(levelled_csv, tmp_path, capsys):
+    t = ",".join(map(str, SC_T))
+    rc = main(["convention-check", "--system", "usblcal", "--zero", str(levelled_csv), "--offset", str(levelled_csv),
+               "--entered", "heading=1", "--transponder", t, "--lever-arm", "3.5,-2,-7", "--columns", "fix_form="])
+    assert rc == 2 and "declare --fixes levelled" in capsys.readouterr().err

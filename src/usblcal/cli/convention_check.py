@@ -98,6 +98,13 @@ def _fit(args, path):
     from ..api import calibrate
     from ..read.survey import read_survey
     survey = read_table(read_survey, str(path), path, **survey_reading(args))
+    from ..verify.fixes_form import check_fixes_form
+    form = check_fixes_form(survey, args.transponder, args.lever_arm)
+    if form.refused:
+        from . import UsageError
+        raise UsageError(f"{path}: {form.message}")
+    if form.verdict == "cannot tell apart":
+        print(f"warning: {path}: {form.message}")
     run = calibrate(survey, args.transponder, args.lever_arm, method=args.method)
     from ..verify.sanity import check_result, errors
     from . import UsageError
