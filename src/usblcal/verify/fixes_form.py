@@ -9,12 +9,13 @@ misalignment cannot take that out, so the residuals follow the attitude.
 :func:`check_fixes_form` fits the survey as each form the table could be. Each fit is the
 rotation C (transceiver -> body, the misalignment) and the transponder T that bring the
 fixes closest to the geometry, T = p + C_nb (l + C r_t) (frames of docs/conventions.md),
-by alternating closed forms (Kabsch's SVD for C, the mean for T), with gross outliers left
-out. It compares the fits' residual RMS (a robust RMS: the median of the squared residuals
-scaled to an RMS, so outliers do not decide):
+by Gauss-Newton from Kabsch's closed-form rotation, with gross outliers left out. It
+compares the fits' residual RMS (a robust RMS: the median of the squared residuals scaled
+to an RMS, so outliers do not decide). How far two readings differ is the RMS left when one
+is fitted to the other's georeferenced fixes with the same freedom (a rotation, a shift):
 
 - ``wrong form``: another form's RMS is smaller than the declared one's by the factor
-  ``form_worse_factor``, and the two forms differ, beyond one constant rotation, by at least
+  ``form_worse_factor``, and the two readings differ by at least
   ``form_separation_factor`` times the best RMS. The check names the form the data fit.
 - ``cannot tell apart``: for some form the vessel moved too little (the two differ by less
   than ``form_separation_factor`` times the RMS), or the RMS do not differ by ``form_worse_factor``.
@@ -23,7 +24,7 @@ scaled to an RMS, so outliers do not decide):
 - ``not checked``: position fixes (the table holds positions, not vectors).
 
 The check costs a few fits of at most ``form_max_fixes`` fixes (an even subsample of a larger
-survey): milliseconds (docs/survey-table.md gives the figure on the demo survey).
+survey): about 0.1 s on the demo survey (docs/survey-table.md).
 """
 
 from __future__ import annotations
@@ -35,7 +36,18 @@ import numpy as np
 
 from .._check import Range
 from .._types import Vector
-from ..frames import C_bt2misalignment, attitude2C_nb, levelled2raw, northup2raw, raw2levelled, raw2northup, rotate
+from ..frames import (
+    C_bt2misalignment,
+    attitude2C_nb,
+    levelled2raw,
+    misalignment2C_bt,
+    misalignment_derivatives,
+    northup2raw,
+    raw2levelled,
+    raw2northup,
+    rotate,
+    rotate_T,
+)
 from ..geometry import circular_stats_deg
 from ..read.survey import Survey, fixes_form
 from .sanity import Finding
@@ -61,8 +73,8 @@ class FormThresholds:
                                   "refuse the declared fixes form when another form's residual RMS is smaller by "
                                   "this factor")
     form_separation_factor: float = setting(0.5, Range(0.0, 100.0, lo_open=True), USBLCAL,
-                                       "two forms are told apart only when their fixes differ, beyond one constant "
-                                       "rotation, by at least this many times the residual RMS")
+                                       "two forms are told apart only when their fixes differ, beyond a rotation "
+                                       "and a shift of the transponder, by this many times the residual RMS")
     form_max_fixes: int = setting(4000, Range(100, 10_000_000, integer=True), USBLCAL,
                              "the fixes the form check fits (an even subsample of a larger survey)")
 
@@ -74,8 +86,8 @@ class FormThresholds:
 class FormFit:
     """The fit of the survey read as ``form``: ``rms_m`` the robust residual RMS (m),
     ``misalignment_deg`` the fitted (alpha, beta, gamma), ``separation_m`` how far the fixes
-    read this way are from the declared ones beyond one constant rotation (RMS, m; 0 for the
-    declared form), ``outliers`` the fixes left out of the fit."""
+    read this way are from the declared ones beyond a rotation and a shift of the transponder
+    (RMS, m; 0 for the declared form), ``outliers`` the fixes left out of the fit."""
 
     form: str
     rms_m: float
@@ -163,10 +175,9 @@ def reinterpret_fixes(survey: Survey, declared: str, form: str) -> np.ndarray:
             "north-up": lambda v: northup2raw(v, h, p, ro)}[form](table)
 
 
-def _kabsch(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """The rotation R (3x3) minimising sum w |a - R b|^2 (rows of a and b)."""
-    M = (a * w[:, None]).T @ b
-    U, _, Vt = np.linalg.svd(M)
+def _kabsch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The rotation (3x3) minimising sum |a_i - C b_i|^2 over the rows (Kabsch's SVD)."""
+    U, _, Vt = np.linalg.svd(a.T @ b)
     d = np.sign(np.linalg.det(U @ Vt)) or 1.0
     return U @ np.diag([1.0, 1.0, d]) @ Vt
 
@@ -176,33 +187,53 @@ def _robust_rms(e2: np.ndarray) -> float:
     return float(np.sqrt(3.0 * np.median(e2) / _CHI2_3_MEDIAN)) if e2.size else float("nan")
 
 
-def _fit(r_t: np.ndarray, p_n: np.ndarray, C_nb: np.ndarray, lever: np.ndarray, T0: np.ndarray,
-         iterations: int = 30) -> tuple[float, np.ndarray, int]:
-    """(robust RMS, fitted C_bt, outliers) of T = p + C_nb (l + C_bt r_t), C_bt and T free."""
+def _solve(base: np.ndarray, C_nb: np.ndarray, r_t: np.ndarray, T0: np.ndarray, rounds: int = 3,
+           iterations: int = 12) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Least squares of T = base_i + C_nb,i C_bt r_i (n frame) over C_bt (alpha, beta, gamma)
+    and T, by Gauss-Newton from Kabsch's rotation with T at T0, in ``rounds``: after each but
+    the last, gross outliers (squared residual above 16 times the median) are left out. Returns (squared residual norms,
+    (alpha, beta, gamma) deg, the fixes used)."""
+    g_b = rotate_T(C_nb, T0 - base)                       # the fix the geometry wants, in b
+    ang = np.array(C_bt2misalignment(_kabsch(g_b, r_t)), dtype=float)
+    T = T0.astype(float).copy()
     w = np.ones(len(r_t))
-    T = T0.copy()
-    base = p_n + rotate(C_nb, lever)                      # the transceiver in n
-    C = np.eye(3)
-    for k in range(iterations):
-        g_b = np.einsum("nji,nj->ni", C_nb, T - base)     # C_nb^T (T - transceiver): the fix the geometry wants, b
-        C = _kabsch(g_b, r_t, w)
-        T_i = base + rotate(C_nb, rotate(C, r_t))
-        T_new = (T_i * w[:, None]).sum(axis=0) / w.sum()
-        e2 = np.einsum("ij,ij->i", T_i - T_new, T_i - T_new)
-        if k >= 3:                                        # leave gross outliers out once the fit has settled
+    for rnd in range(rounds):
+        for _ in range(iterations):
+            m = base + rotate(C_nb, rotate(misalignment2C_bt(*ang), r_t))
+            e = T - m
+            v = np.stack([rotate(C_nb, rotate(D, r_t)) for D in misalignment_derivatives(*ang)])   # de/dangle = -v
+            H = np.zeros((6, 6))
+            H[:3, :3] = w.sum() * np.eye(3)
+            H[:3, 3:] = -np.einsum("n,knj->jk", w, v)
+            H[3:, :3] = H[:3, 3:].T
+            H[3:, 3:] = np.einsum("n,knj,lnj->kl", w, v, v)
+            grad = np.concatenate([np.einsum("n,nj->j", w, e), -np.einsum("n,knj,nj->k", w, v, e)])
+            step = np.linalg.lstsq(H, -grad, rcond=1e-12)[0]
+            T += step[:3]
+            ang += np.degrees(step[3:])
+            if np.abs(step[:3]).max() < 1e-7 and np.degrees(np.abs(step[3:])).max() < 1e-8:
+                break
+        e = T - (base + rotate(C_nb, rotate(misalignment2C_bt(*ang), r_t)))
+        e2 = np.einsum("ij,ij->i", e, e)
+        if rnd < rounds - 1:
             w = (e2 <= 16.0 * np.median(e2) + 1e-12).astype(float)
-        if np.linalg.norm(T_new - T) < 1e-9:
-            T = T_new
-            break
-        T = T_new
-    return _robust_rms(e2), C, int((w == 0).sum())
+    return e2, ang, w
 
 
-def _separation(a: np.ndarray, b: np.ndarray) -> float:
-    """RMS of a - R b (m) after the best constant rotation R: how far two readings differ."""
-    R = _kabsch(a, b, np.ones(len(a)))
-    d = a - b @ R.T
-    return float(np.sqrt(np.mean(np.einsum("ij,ij->i", d, d))))
+def _fit(r_t: np.ndarray, p_n: np.ndarray, C_nb: np.ndarray, lever: np.ndarray, T0: np.ndarray
+         ) -> tuple[float, tuple[float, float, float], int]:
+    """(robust RMS, fitted (alpha, beta, gamma) deg, outliers) of T = p + C_nb (l + C_bt r_t)."""
+    e2, ang, w = _solve(p_n + rotate(C_nb, lever), C_nb, r_t, T0)
+    return _robust_rms(e2), (float(ang[0]), float(ang[1]), float(ang[2])), int((w == 0).sum())
+
+
+def _separation(r_f: np.ndarray, r_d: np.ndarray, C_nb: np.ndarray, misalignment_deg) -> float:
+    """How far reading ``r_f`` is from the fitted declared reading ``r_d`` (RMS, m) beyond what
+    the fit's own freedom (one rotation, a shift of the transponder) takes out: the fit of
+    C_nb C r_f + T to C_nb C_d r_d, noise-free up to the data they share."""
+    target = rotate(C_nb, rotate(misalignment2C_bt(*misalignment_deg), r_d))
+    e2, _, _ = _solve(-target, C_nb, r_f, np.zeros(3), rounds=1)
+    return float(np.sqrt(np.mean(e2)))
 
 
 def check_fixes_form(survey: Survey, transponder_n: Vector, lever_arm_b: Vector = (0.0, 0.0, 0.0),
@@ -230,12 +261,10 @@ def check_fixes_form(survey: Survey, transponder_n: Vector, lever_arm_b: Vector 
     lever = np.asarray(lever_arm_b, dtype=float)
     T0 = np.asarray(transponder_n, dtype=float)
     readings = {f: reinterpret_fixes(sub, declared, f) for f in FORM_CANDIDATES}
-    fits = []
-    for f, r in readings.items():
-        rms, C, out = _fit(r, sub.p_n, C_nb, lever, T0)
-        a, b, g = C_bt2misalignment(C)
-        fits.append(FormFit(f, rms, (float(a), float(b), float(g)),
-                            0.0 if f == declared else _separation(r, readings[declared]), out))
+    fitted = {f: _fit(r, sub.p_n, C_nb, lever, T0) for f, r in readings.items()}
+    fits = [FormFit(f, rms, ang, 0.0 if f == declared else
+                    _separation(readings[f], readings[declared], C_nb, fitted[declared][1]), out)
+            for f, (rms, ang, out) in fitted.items()]
     verdict, best, message = _decide(declared, fits, motion, th)
     return FormCheck(declared, FORM_CANDIDATES, verdict, best, fits, motion, len(idx), message, th,
                      _time.perf_counter() - t0)
@@ -273,7 +302,7 @@ def _decide(declared: str, fits: list[FormFit], motion: dict, th: FormThresholds
     why = []
     for f in alike:
         if f.form not in told:
-            why.append(f"{f.form} (the two readings differ by {f.separation_m:.2f} m beyond a constant misalignment, "
+            why.append(f"{f.form} (the two readings differ by {f.separation_m:.2f} m beyond a misalignment, "
                        f"under {th.form_separation_factor:g} times the residual RMS {noise:.2f} m: the vessel moved "
                        f"too little, {moved})")
         else:
