@@ -35,8 +35,8 @@ __all__ = ["Parser", "NEGATIVE_NUMBERS", "StdinPath", "add_comment_arg", "commen
            "lever_arm", "angles", "InputPath", "OutputPath", "OutputDir", "input_file", "input_table", "input_result",
            "table_input",
            "output", "output_file", "output_text", "output_table", "output_dir", "as_output", "column_map",
-           "add_transponder_args", "transponder_from_depth", "add_table_args", "add_ping_columns_arg", "survey_reading",
-           "ping_reading", "svp_reading", "add_svp_extend_arg",
+           "add_transponder_args", "transponder_from_depth", "add_table_args", "add_fixes_args", "fixes_reading",
+           "add_ping_columns_arg", "survey_reading", "ping_reading", "svp_reading", "add_svp_extend_arg",
            "reading_note", "read_table", "add_threshold_args", "thresholds_of",
            "add_meta_arg", "job_of", "add_engine_args", "scheduler_address"]
 
@@ -518,11 +518,12 @@ def add_table_args(p, *, main: str | None = "survey", pings: bool = False, svp: 
     --angle-units apply; --ping-columns is :func:`add_ping_columns_arg`), ``svp``:
     --svp-columns for its profile."""
     from ..read.pings import PING_SPECS
-    from ..read.survey import SURVEY_SPECS
+    from ..read.survey import FIX_FORM_SPECS, SURVEY_SPECS
     from ..read.svp import SVP_SPECS
     g = p.add_argument_group("tables as systems export them (docs/survey-table.md)")
     if main is not None:
-        known, what = (SURVEY_SPECS, "the survey table") if main == "survey" else (PING_SPECS, "the ping table")
+        known, what = ({**SURVEY_SPECS, **FIX_FORM_SPECS}, "the survey table") if main == "survey" else \
+            (PING_SPECS, "the ping table")
         g.add_argument("--columns", type=column_map(known, what), metavar="NAME=COLUMN,...",
                        help=f"columns of {what} named otherwise, e.g. time=UTC,heading=Gyro (names are matched "
                             f"whatever their case; NAME= : the table has no such column); other columns are not used")
@@ -546,6 +547,52 @@ def add_table_args(p, *, main: str | None = "survey", pings: bool = False, svp: 
                             "FSD (x forward, y starboard, z down); default starboard,forward,up")
 
 
+def add_fixes_args(p, *, tables: str = "the survey's") -> None:
+    """The form of the survey table's fixes (docs/survey-table.md, "The fixes' form"):
+    --fixes raw|levelled|north-up|position, --levelled (another name for --fixes levelled),
+    and the position form's --position-lever-arm. The reader turns every form into fixes in
+    the transceiver frame (:func:`survey_reading` passes them on). The position form keeps the
+    alignment the navigation software applied in them, as a USBL system's corrected fixes do:
+    --current-alignment says what it was, and the value to enter is composed from it."""
+    from ..read.survey import FIXES_FORMS
+    g = p.add_argument_group("the form of the fixes (docs/survey-table.md)")
+    g.add_argument("--fixes", choices=FIXES_FORMS, metavar="FORM",
+                   help=f"what {tables} fixes are: raw (transceiver-frame x,y,z; default), levelled (head-up x,y,z: "
+                        f"pitch and roll removed), north-up (fix_east,fix_north,fix_up), position (the transponder "
+                        f"position the navigation software computed: fix_easting,fix_northing,fix_height, U up)")
+    g.add_argument("--levelled", action="store_true", help="another name for --fixes levelled")
+    g.add_argument("--position-lever-arm", type=lever_arm, metavar="X,Y,Z",
+                   help="--fixes position: the lever arm the navigation software used, antenna -> transceiver in the "
+                        "body frame, m (default: --lever-arm where the command has it)")
+
+
+def fixes_reading(args) -> dict:
+    """read_survey's fixes settings from :func:`add_fixes_args`' options (empty when the command
+    has none). --levelled with another --fixes is a usage error; --fixes position takes the
+    lever arm of --position-lever-arm, else --lever-arm, else is refused."""
+    if not hasattr(args, "fixes"):
+        return {}
+    from . import UsageError
+    form, levelled = args.fixes, bool(getattr(args, "levelled", False))
+    if levelled and form not in (None, "levelled"):
+        raise UsageError(f"--levelled is --fixes levelled: it contradicts --fixes {form} (give one)")
+    form = "levelled" if levelled else (form or "raw")
+    lever = getattr(args, "position_lever_arm", None)
+    if form != "position":
+        if lever is not None:
+            raise UsageError(f"--position-lever-arm goes with --fixes position (the fixes are {form} here)")
+        return {"fixes": form}
+    if lever is None:
+        lever = getattr(args, "lever_arm", None)
+    if lever is None:
+        raise UsageError("--fixes position needs the lever arm the navigation software used to compute the "
+                         "transponder positions: --position-lever-arm X,Y,Z (antenna -> transceiver, body frame, m; "
+                         "0,0,0 when it used none)")
+    # the software's alignment stays in the fixes (a residual follows, composed with
+    # --current-alignment like any corrected fixes): it is not undone here
+    return {"fixes": form, "position_lever_arm_b": lever}
+
+
 def _common(args) -> dict:
     return {"comment_prefix": comment_prefix(args), "delimiter": getattr(args, "delimiter", None),
             "decimal_comma": bool(getattr(args, "decimal_comma", False))}
@@ -555,7 +602,7 @@ def survey_reading(args, **extra) -> dict:
     """read_survey's settings from the parsed options (``extra``: more, e.g. keep_columns)."""
     return {**_common(args), "columns": getattr(args, "columns", None) or None,
             "time_format": getattr(args, "time_format", None), "angle_units": getattr(args, "angle_units", "deg"),
-            "fix_axes": getattr(args, "fix_axes", None), **extra}
+            "fix_axes": getattr(args, "fix_axes", None), **fixes_reading(args), **extra}
 
 
 def ping_reading(args, *, main: bool) -> dict:
@@ -624,6 +671,10 @@ def reading_note(name: str, reading: dict | None) -> str | None:
                      + (f" in format {fmt!r}" if fmt else ""))
     if reading.get("angle_units") == "rad":
         parts.append("angles in radians, converted to degrees")
+    fixes = reading.get("fixes") or {}
+    if fixes.get("form") not in (None, "raw"):
+        from ..read.survey import describe_fixes
+        parts.append(describe_fixes(fixes))
     axes = reading.get("fix_axes")
     if axes and list(axes) != ["starboard", "forward", "up"]:
         parts.append(f"fixes along {','.join(axes)}, turned into starboard,forward,up")

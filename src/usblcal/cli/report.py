@@ -14,6 +14,7 @@ from pathlib import Path
 from ..verify import CalibrationThresholds, VerifyThresholds
 from ._args import (
     add_comment_arg,
+    add_fixes_args,
     add_meta_arg,
     add_pdf_arg,
     add_table_args,
@@ -40,7 +41,7 @@ def register(sub):
                    help="the calibration survey table (for figures and data quality; '-': standard input)")
     add_transponder_args(p, required=False, what="override the result's transponder_n: ")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", help="override the result's lever_arm_b")
-    p.add_argument("--levelled", action="store_true", help="the survey's x, y, z are levelled head-up fixes")
+    add_fixes_args(p)
     p.add_argument("--verification", type=input_file, metavar="CHECKS.json",
                    help="checks written by usblcal verify --json")
     p.add_argument("--out", type=output_file, metavar="OUT.html", help="report to write (default: RESULT with .html)")
@@ -64,6 +65,26 @@ def prepare(args) -> None:
         raise UsageError("the result is read from standard input ('-'): give the report's name with --out OUT.html")
     if not args.out:
         args.out = as_output(Path(args.result).with_suffix(".html"))
+
+
+def _fixes_of_result(args, result: dict) -> None:
+    """--survey is the calibration survey: read its fixes in the form the calibration read them
+    (said on the terminal) unless --fixes or --levelled is given; a form given that differs is
+    refused."""
+    from . import UsageError
+    info = (result.get("survey_reading") or {}).get("fixes") or {}
+    form = info.get("form")
+    given = args.fixes or ("levelled" if args.levelled else None)
+    if form is None or given == form:
+        return
+    if given is not None:
+        raise UsageError(f"--fixes {given}: the calibration read this survey's fixes as {form} "
+                         f"(survey_reading.fixes of {args.result}); give --fixes {form}, or leave it out")
+    args.fixes = form
+    if form == "position":
+        if args.position_lever_arm is None and info.get("lever_arm_b") is not None:
+            args.position_lever_arm = tuple(info["lever_arm_b"])
+    print(f"the survey's fixes read as {form}, as the calibration read them ({args.result})")
 
 
 def run(args) -> int:
@@ -95,6 +116,8 @@ def run(args) -> int:
                             "verify": thresholds_of(args, VerifyThresholds, prefix="th_",
                                                     stored=stored.get("verify"),
                                                     where=f"{source}: thresholds.verify").to_dict()}
+    if args.survey:
+        _fixes_of_result(args, result)
     survey = read_survey_of(args, keep_columns=True) if args.survey else None
     verification = None
     if args.verification:
