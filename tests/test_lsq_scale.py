@@ -9,7 +9,7 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from usblcal.estimate import lsq
+from usblcal.estimate import fixblock
 from usblcal.estimate.backbone import ResidualBlock
 from usblcal.estimate.lsq import DEFAULT_CHUNK, PARAM_NAMES, FixBlock, LsqCalibrator
 from usblcal.frames import attitude2C_nb, attitude_sincos, sincos2C_nb9
@@ -161,7 +161,7 @@ def test_a_step_below_the_parameters_resolution_ends_the_iteration():
     assert abs(sol.x[0] - 1e8) <= ulp
 
 
-@pytest.mark.skipif(lsq._cnormal is None, reason="the compiled pass was not built")
+@pytest.mark.skipif(fixblock._cnormal is None, reason="the compiled pass was not built")
 def test_compiled_pass_equals_the_numpy_short_cut(monkeypatch):
     """The compiled pass (_normal.c) against the numpy short cut on the same fixes, away from
     the truth, with the whitener from the measured and from predicted fixes: the same squared
@@ -181,7 +181,7 @@ def test_compiled_pass_equals_the_numpy_short_cut(monkeypatch):
         for free in ([0, 1, 2, 3, 4, 5], list(range(10)), [0, 1, 2, 6, 11, 12]):
             got = fb.normal_terms(x, idx, free), fb.rejection_components(x, idx)[0], fb.components(x, idx)[0]
             with monkeypatch.context() as m:
-                m.setattr(lsq, "_cnormal", None)
+                m.setattr(fixblock, "_cnormal", None)
                 assert not fb._compiled()
                 ref = fb.normal_terms(x, idx, free), fb.rejection_components(x, idx)[0], fb.components(x, idx)[0]
             assert np.array_equal(got[0][0], ref[0][0]) and np.array_equal(got[2], ref[2])
@@ -192,7 +192,7 @@ def test_compiled_pass_equals_the_numpy_short_cut(monkeypatch):
                 np.testing.assert_allclose(g1, g2, rtol=1e-13, atol=1e-13 * np.abs(g2).max())
     for kw in ({}, {"range_scale": True, "lever_arm": True}):
         fast = LsqCalibrator(**kw).fit(survey, sc.transponder_n, sc.lever_arm_b).result_
-        monkeypatch.setattr(lsq, "_cnormal", None)
+        monkeypatch.setattr(fixblock, "_cnormal", None)
         slow = LsqCalibrator(**kw).fit(survey, sc.transponder_n, sc.lever_arm_b).result_
         monkeypatch.undo()
         assert fast.rejected["total"] > 0

@@ -24,7 +24,7 @@ __all__ = ["Range", "number", "integer", "optional_number", "vector", "triple", 
            "SOUND_SPEED_MPS", "SOUND_SPEED_TOL_MPS", "SIGMA_M", "NAV_SIGMA_M", "PRIOR_SIGMA_M", "TIME_BIAS_S",
            "SIGMA_TIME_S", "K_SIGMA", "REJECT_SIGMA", "RATIO", "ASPECT", "ITERATIONS", "SEED", "TOL", "FIX_INTERVAL_S",
            "DISTANCE_M", "DISTANCE_SIGNED_M", "RANGE_SCALE",
-           "LATENCY_S", "COUNT", "UNIT_FRACTION", "named_values"]
+           "LATENCY_S", "COUNT", "UNIT_FRACTION", "named_values", "finite_or_none"]
 
 
 @dataclass(frozen=True)
@@ -135,6 +135,18 @@ def integer(name: str, value, rng: Range = Range(integer=True)) -> int:
 def optional_number(name: str, value, rng: Range = FINITE) -> float | None:
     """None, or :func:`number`."""
     return None if value is None else rng.check(name, value)
+
+
+def finite_or_none(value) -> float | None:
+    """``value`` as a float, or None when it is None, nan or infinite (a number a result
+    reports: JSON has no nan). A bool, a text or another non-number raises TypeError: a
+    slip in the caller, never turned into a number or into None."""
+    if value is None:
+        return None
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise TypeError(f"finite_or_none takes a number or None, got {type(value).__name__} {value!r}")
+    v = float(value)
+    return v if math.isfinite(v) else None
 
 
 @overload

@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import _check
+from ._check import finite_or_none
 from ._types import Vector
 from .frames import CONVENTION, misalignment2C_bt
 from .geometry import PositioningStats, georeference_survey, positioning_stats, shifted_by_latency
@@ -221,7 +222,7 @@ class Calibration:
     # ------------------------------------------------------------------- JSON
     def to_dict(self) -> dict:
         """The ``calibration`` block of the result JSON (docs/json-result.md)."""
-        cov = None if self.covariance is None else [[_num(v) for v in row] for row in self.covariance]
+        cov = None if self.covariance is None else [[finite_or_none(v) for v in row] for row in self.covariance]
         return {
             "misalignment_deg": list(self.misalignment_deg),
             "transponder_n": None if self.transponder_n is None else list(self.transponder_n),
@@ -337,11 +338,6 @@ class Calibration:
                    covariance_source="least-squares 1-sigma (from the normal equations, scaled by the a-posteriori "
                                      "variance factor)",
                    method=result.method, provenance=provenance or Provenance.now())
-
-
-def _num(v) -> float | None:
-    v = float(v)
-    return v if math.isfinite(v) else None
 
 
 def _finite(v, name: str) -> float:

@@ -76,6 +76,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import _check
+from .._check import finite_or_none
 from .._special import gamma_median, regularized_gamma
 from .._types import Indices
 
@@ -580,9 +581,7 @@ class VarianceTest:
                 f"{_p(self.p_lower)}, level {self.alpha:g}: {word}")
 
     def to_dict(self) -> dict:
-        def f(v):
-            return float(v) if v is not None and math.isfinite(v) else None
-
+        f = finite_or_none
         return {"chi2": f(self.chi2), "dof": f(self.dof), "variance_factor": f(self.variance_factor),
                 "p_upper": f(self.p_upper), "p_lower": f(self.p_lower), "alpha": self.alpha, "verdict": self.verdict,
                 "consistent": self.consistent}

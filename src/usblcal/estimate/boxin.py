@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -34,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import _check
+from .._check import finite_or_none
 from .._text import shown_list
 from .._types import Indices, Progress, Vector
 from ..correct.soundspeed import MODELS, OneWay, make_model, mean_slowness
@@ -135,9 +135,9 @@ class BoxInResult:
             "transponders": [t.to_dict() for t in self.transponders],
             "parameters": dict(self.parameters), "sigma": dict(self.sigma),
             "correlation": {"names": list(self.correlation_names),
-                            "matrix": [[_num(v) for v in row] for row in self.correlation]},
-            "residuals": {"rms_s": self.rms_s, "rms_m": self.rms_m, "sigma0": _num(self.sigma0), "n_used": self.n_used,
-                          "robust_spread": _num(self.robust_spread)},
+                            "matrix": [[finite_or_none(v) for v in row] for row in self.correlation]},
+            "residuals": {"rms_s": self.rms_s, "rms_m": self.rms_m, "sigma0": finite_or_none(self.sigma0),
+                          "n_used": self.n_used, "robust_spread": finite_or_none(self.robust_spread)},
             "rejected": self.rejected, "variance_test": self.variance_test, "warnings": list(self.warnings),
             "converged": self.converged,
             "sound_speed_scale": self.sound_speed_scale, "lever_arm_b": list(self.lever_arm_b),
@@ -149,8 +149,6 @@ class BoxInResult:
         return d
 
 
-def _num(v) -> float | None:
-    return float(v) if v is not None and math.isfinite(v) else None
 
 
 def _pick(items, transponder_id, where):
@@ -284,7 +282,7 @@ class PingBlock(ResidualBlock):
         if transponder_cols is None:
             if m != 1:
                 raise ValueError(f"the least squares' layout holds one transponder, got {obs.ids}")
-            from .lsq import LSQ_SPACE
+            from .fixblock import LSQ_SPACE
             idx = LSQ_SPACE.index
             transponder_cols = [[idx("transponder_e_m"), idx("transponder_n_m"), idx("transponder_u_m")]]
             bias_cols, scale_col = [idx("travel_time_bias_s")], idx("sound_speed_scale")

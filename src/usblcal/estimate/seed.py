@@ -37,6 +37,7 @@ from typing import Self
 import numpy as np
 
 from .. import _check
+from .._check import finite_or_none
 from .._text import printable
 from .._types import Vector
 from ..correct import course
@@ -367,12 +368,8 @@ class LineResult:
         """The line's estimate as plain JSON-able values (angles in deg, d and P_Tz in m; a
         non-finite sensitivity is None)."""
         d = asdict(self)
-        d["gamma_sensitivity_deg_per_m"] = _finite_or_none(self.gamma_sensitivity_deg_per_m)
+        d["gamma_sensitivity_deg_per_m"] = finite_or_none(self.gamma_sensitivity_deg_per_m)
         return d
-
-
-def _finite_or_none(v: float | None) -> float | None:
-    return float(v) if v is not None and math.isfinite(v) else None
 
 
 @dataclass
@@ -672,8 +669,8 @@ def combine_lines(results: list[LineResult], est: SeedEstimator, T: tuple, lever
     mean = A.mean(axis=0)
     std = A.std(axis=0, ddof=1) if len(used) > 1 else [None, None, None]
     return SeedResult(alpha_deg=float(mean[0]), beta_deg=float(mean[1]), gamma_deg=float(mean[2]),
-                      alpha_std_deg=_finite_or_none(std[0]), beta_std_deg=_finite_or_none(std[1]),
-                      gamma_std_deg=_finite_or_none(std[2]), lines=results, lines_used=[r.line for r in used],
+                      alpha_std_deg=finite_or_none(std[0]), beta_std_deg=finite_or_none(std[1]),
+                      gamma_std_deg=finite_or_none(std[2]), lines=results, lines_used=[r.line for r in used],
                       roll_from=est.roll_from, tol_deg=est.tol_deg, max_iter=est.max_iter,
                       transponder_n=_check.triple(T), lever_arm_b=_check.triple(lever),
                       warnings=warnings)
