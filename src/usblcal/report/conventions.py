@@ -54,7 +54,7 @@ from .. import _check
 from .._io import write_json_atomic
 from ..calibration import Calibration
 from ..frames import C_bt2misalignment
-from .export import VendorConvention, vendor
+from .vendors import VendorConvention, vendor
 
 __all__ = ["CONVENTIONS_FORMAT", "K_SIGMA", "P_FIT", "OffsetSurvey", "ConventionCheck", "LocalConvention",
            "candidate_family", "describe", "check_convention", "write_conventions", "read_conventions",
