@@ -14,51 +14,15 @@ scanner implements the same operations, in the same floating-point order, as
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
-
 import numpy as np
 
-if TYPE_CHECKING:  # pragma: no cover - annotations only
-    from .tables import Field, Telegram
+from .spec import KINDS, Field, Kind, Telegram
 
 __all__ = ["Kind", "KINDS", "SCANNER_OPS", "SCANNER_CONVERTS", "MASK_FIELDS", "CHOICES_MAX", "CHOICE_BYTES",
            "HMS_LIMITS", "DDMM_MINUTES", "FLAG_BLANK", "FLAG_LAYOUT_BAD", "FLAG_HAS_CK", "FLAG_CK_OK", "FLAGS",
            "LINE_REASONS", "FIELD_REASONS", "scanner_op", "scanner_final", "scanner_choices", "field_masks",
            "framing_rejections", "sentence_rejections", "scanner_config", "MAX_LINE", "too_long"]
 
-
-@dataclass(frozen=True)
-class Kind:
-    """How one field kind (``Field.kind``) is read.
-
-    conversion: what its text becomes: ``number`` (a float), ``whole`` (a whole number, else
-    bad_field), ``hms`` (hhmmss.sss -> seconds of day), ``ddmm`` ([d]ddmm.mmmm -> degrees, at
-    most ``degrees_max``), ``ddmmyy`` (-> days since 1970-01-01), ``hex`` (a hexadecimal
-    integer), ``signed`` (a number whose sign may be a space), ``text`` (as is; one of the
-    field's choices if it has them). scanner: what the compiled scanner does with such a field
-    among the first :data:`MASK_FIELDS` (one of :data:`SCANNER_OPS`): ``text`` keeps the text
-    (and checks short choice lists), ``raw`` parses the number and leaves its conversion to
-    Python, the others convert and check it as ``conversion`` says.
-    """
-
-    conversion: str
-    scanner: str
-    degrees_max: float | None = None
-
-
-#: Every field kind, by the name a :class:`tables.Field` gives.
-KINDS: dict[str, Kind] = {
-    "f": Kind("number", "number"),
-    "i": Kind("whole", "whole"),
-    "s": Kind("text", "text"),
-    "hms": Kind("hms", "hms"),
-    "lat": Kind("ddmm", "ddmm", 90.0),
-    "lon": Kind("ddmm", "ddmm", 180.0),
-    "hex": Kind("hex", "text"),
-    "date6": Kind("ddmmyy", "raw"),
-    "signed": Kind("signed", "text"),
-}
 
 #: The compiled scanner's field operations; a field spec's code is the index here (the
 #: scanner is told these names at import and maps them to what it implements).
