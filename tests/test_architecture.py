@@ -1,5 +1,7 @@
 """The package's rooms import each other in one direction only (docs/architecture.md): no
-import cycle between rooms, counting imports inside functions too."""
+import cycle between rooms, counting imports inside functions too; no import cycle between
+the modules of a room either (but the allow-listed ones of cli/, which may only shrink); and
+no Python module over MAX_MODULE_LINES lines."""
 
 from __future__ import annotations
 
@@ -42,6 +44,19 @@ def room_graph() -> dict[str, set[str]]:
     return graph
 
 
+def _reaches(graph: dict[str, set[str]], a: str, b: str) -> bool:
+    """Whether ``b`` is reached from ``a`` along the edges of ``graph``."""
+    seen, todo = set(), [a]
+    while todo:
+        x = todo.pop()
+        if x == b:
+            return True
+        if x not in seen:
+            seen.add(x)
+            todo += graph.get(x, ())
+    return False
+
+
 def test_no_import_cycle_between_rooms():
     graph = room_graph()
     try:
@@ -50,18 +65,124 @@ def test_no_import_cycle_between_rooms():
         raise AssertionError(f"import cycle between rooms: {exc.args[1]}") from None
 
     def reaches(a: str, b: str) -> bool:
-        seen, todo = set(), [a]
-        while todo:
-            x = todo.pop()
-            if x == b:
-                return True
-            if x not in seen:
-                seen.add(x)
-                todo += graph.get(x, ())
-        return False
+        return _reaches(graph, a, b)
     # the pipeline reads bottom up: nothing below imports what is above it
     ladder = ("frames", "read", "geometry", "correct", "estimate", "verify", "report", "cli")
     for i, low in enumerate(ladder):
         for high in ladder[i + 1:]:
             assert not reaches(low, high), f"{low} imports {high} (directly or not)"
     assert not reaches("calibration", "estimate") and not reaches("geometry", "calibration")
+
+
+# --------------------------------------------------------------------------- modules
+
+#: The longest Python module of src/ (lines): beyond it a module does more than one job.
+MAX_MODULE_LINES = 1100
+
+#: Import edges on a cycle between modules that are known and allowed, for now: the commands
+#: of cli/ import each other (apply -> calibrate -> export -> verify -> apply, calibrate) and
+#: the command-line package and its helpers import each other (cli/__init__ <-> _args,
+#: _preflight; _args <-> _config). They are to be taken apart when cli/ is refactored. The
+#: list may only shrink: a new edge on a cycle fails, and so does an edge listed here that is
+#: no longer on one (remove it from the list).
+ALLOWED_CYCLE_EDGES = frozenset({
+    ("usblcal.cli", "usblcal.cli._args"),
+    ("usblcal.cli", "usblcal.cli._config"),
+    ("usblcal.cli", "usblcal.cli._preflight"),
+    ("usblcal.cli._args", "usblcal.cli"),
+    ("usblcal.cli._args", "usblcal.cli._config"),
+    ("usblcal.cli._config", "usblcal.cli._args"),
+    ("usblcal.cli._preflight", "usblcal.cli"),
+    ("usblcal.cli._preflight", "usblcal.cli._args"),
+    ("usblcal.cli.apply", "usblcal.cli.calibrate"),
+    ("usblcal.cli.calibrate", "usblcal.cli.export"),
+    ("usblcal.cli.export", "usblcal.cli.verify"),
+    ("usblcal.cli.verify", "usblcal.cli.apply"),
+    ("usblcal.cli.verify", "usblcal.cli.calibrate"),
+})
+
+
+def _is_type_checking(node: ast.AST) -> bool:
+    return isinstance(node, ast.If) and ast.unparse(node.test) in ("TYPE_CHECKING", "typing.TYPE_CHECKING")
+
+
+def module_graph(root: Path = ROOT) -> dict[str, set[str]]:
+    """{module: modules of the package it imports}, from every import of every module (any
+    depth, inside functions and ``if TYPE_CHECKING:`` too). An imported name that is not a
+    module stands for the module it comes from; a compiled module counts by its ``.pyi``.
+    The ``if TYPE_CHECKING:`` block of a package's ``__init__`` is left out: it lists the
+    package's lazy exports (PEP 562, usblcal._lazy), which import nothing when it runs."""
+    top = root.name
+    files = {_module_of(p, root): p for p in root.rglob("*.py")}
+    known = set(files) | {_module_of(p, root) for p in root.rglob("*.pyi")}
+    graph: dict[str, set[str]] = {}
+    for mod, p in files.items():
+        pkg = mod if p.name == "__init__.py" else mod.rsplit(".", 1)[0]
+        tree = ast.parse(p.read_text(encoding="utf-8"))
+        skip: set[int] = set()
+        if p.name == "__init__.py":
+            for n in ast.walk(tree):
+                if _is_type_checking(n):
+                    skip.update(id(x) for b in n.body for x in ast.walk(b))
+        for node in ast.walk(tree):
+            if id(node) in skip:
+                continue
+            if isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = pkg.split(".")[: len(pkg.split(".")) - (node.level - 1)]
+                    target = ".".join(base + ([node.module] if node.module else []))
+                else:
+                    target = node.module or ""
+                names = [target + "." + a.name for a in node.names]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            else:
+                continue
+            for t in names:
+                while t and t not in known:
+                    t = t.rsplit(".", 1)[0] if "." in t else ""
+                if (t == top or t.startswith(top + ".")) and t != mod:
+                    graph.setdefault(mod, set()).add(t)
+    return graph
+
+
+def _module_of(p: Path, root: Path) -> str:
+    parts = list(p.relative_to(root.parent).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def cycle_edges(graph: dict[str, set[str]]) -> set[tuple[str, str]]:
+    """The edges (a, b) of ``graph`` that lie on a cycle: those where b reaches a."""
+    return {(a, b) for a, bs in graph.items() for b in bs if _reaches(graph, b, a)}
+
+
+def test_no_import_cycle_between_modules():
+    found = cycle_edges(module_graph())
+    new = sorted(found - ALLOWED_CYCLE_EDGES)
+    assert not new, f"import edges on a cycle between modules: {new}"
+    gone = sorted(ALLOWED_CYCLE_EDGES - found)
+    assert not gone, f"no longer on a cycle, remove them from ALLOWED_CYCLE_EDGES: {gone}"
+
+
+def test_the_cycle_check_finds_a_cycle_inside_a_room(tmp_path):
+    """The checker itself, on a package made for it: a cycle through a function's import and
+    a type-only import is found, a package's lazy TYPE_CHECKING block and a module that only
+    imports another are not cycles."""
+    pkg = tmp_path / "pkg"
+    (pkg / "room").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from .room.a import f\n")
+    (pkg / "room" / "__init__.py").write_text("")
+    (pkg / "room" / "a.py").write_text("from .. import __version__\ndef f():\n    from .b import g\n    return g\n")
+    (pkg / "room" / "b.py").write_text("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from .a import f\n")
+    (pkg / "room" / "c.py").write_text("from pkg.room import a\n")
+    g = module_graph(pkg)
+    assert g["pkg.room.c"] == {"pkg.room.a"} and "pkg" not in g
+    assert cycle_edges(g) == {("pkg.room.a", "pkg.room.b"), ("pkg.room.b", "pkg.room.a")}
+    (pkg / "room" / "b.py").write_text("X = 1\n")
+    assert cycle_edges(module_graph(pkg)) == set()
+
+
+def test_no_module_over_the_line_limit():
+    long_ = {str(p.relative_to(ROOT)): n for p in ROOT.rglob("*.py")
+             if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_MODULE_LINES}
+    assert not long_, f"modules over {MAX_MODULE_LINES} lines (split them along their jobs): {long_}"
