@@ -485,7 +485,7 @@ class SeedEstimator:
                             "d_gamma": math.degrees(dg), "alpha": math.degrees(a), "beta": math.degrees(b),
                             "gamma": math.degrees(g), "m_xy": (1.0 / m_xy_inv if m_xy_inv != 0 else math.inf),
                             "m_yz": m_yz, "mean_x": mx, "mean_z": mz,
-                            "ratio": (ratio if math.isfinite(ratio) else None), "clipped": bool(clipped)})
+                            "ratio": finite_or_none(ratio), "clipped": bool(clipped)})
             if max(abs(da), abs(db), abs(dg)) < tol:
                 converged = True
                 break
