@@ -25,8 +25,8 @@ class Kind:
     most ``degrees_max``), ``ddmmyy`` (-> days since 1970-01-01), ``hex`` (a hexadecimal
     integer), ``signed`` (a number whose sign may be a space), ``text`` (as is; one of the
     field's choices if it has them). scanner: what the compiled scanner does with such a field
-    among the first :data:`MASK_FIELDS` (one of :data:`SCANNER_OPS`): ``text`` keeps the text
-    (and checks short choice lists), ``raw`` parses the number and leaves its conversion to
+    among the first :data:`.rules.MASK_FIELDS` (one of :data:`.rules.SCANNER_OPS`): ``text`` keeps the
+    text (and checks short choice lists), ``raw`` parses the number and leaves its conversion to
     Python, the others convert and check it as ``conversion`` says.
     """
 
@@ -35,7 +35,7 @@ class Kind:
     degrees_max: float | None = None
 
 
-#: Every field kind, by the name a :class:`tables.Field` gives.
+#: Every field kind, by the name a :class:`Field` gives.
 KINDS: dict[str, Kind] = {
     "f": Kind("number", "number"),
     "i": Kind("whole", "whole"),
