@@ -12,35 +12,20 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent / "src" / "usblcal"
 
 
-def _module(p: Path) -> str:
-    parts = list(p.relative_to(ROOT.parent).with_suffix("").parts)
-    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
-
-
 def _room(module: str) -> str | None:
     parts = module.split(".")
     return parts[1] if len(parts) > 1 and not parts[1].startswith("__") else None
 
 
 def room_graph() -> dict[str, set[str]]:
-    """{room: rooms it imports}, from every ``from ... import`` of every module (any depth)."""
+    """{room: rooms it imports}, from every import of every module (any depth, the lazy
+    exports of a package's ``__init__`` included): :func:`module_graph` by room."""
     graph: dict[str, set[str]] = {}
-    for p in ROOT.rglob("*.py"):
-        mod = _module(p)
-        pkg = mod if p.name == "__init__.py" else mod.rsplit(".", 1)[0]
-        for node in ast.walk(ast.parse(p.read_text(encoding="utf-8"))):
-            if not isinstance(node, ast.ImportFrom):
-                continue
-            if node.level:
-                base = pkg.split(".")[: len(pkg.split(".")) - (node.level - 1)]
-                target = ".".join(base + ([node.module] if node.module else []))
-                names = [target + "." + a.name for a in node.names] if not node.module else [target]
-            else:
-                names = [node.module or ""]
-            for t in names:
-                a, b = _room(mod), _room(t) if t.startswith("usblcal.") else None
-                if a and b and a != b:
-                    graph.setdefault(a, set()).add(b)
+    for mod, targets in module_graph(lazy_exports=True).items():
+        for t in targets:
+            a, b = _room(mod), _room(t)
+            if a and b and a != b:
+                graph.setdefault(a, set()).add(b)
     return graph
 
 
@@ -106,12 +91,13 @@ def _is_type_checking(node: ast.AST) -> bool:
     return isinstance(node, ast.If) and ast.unparse(node.test) in ("TYPE_CHECKING", "typing.TYPE_CHECKING")
 
 
-def module_graph(root: Path = ROOT) -> dict[str, set[str]]:
+def module_graph(root: Path = ROOT, *, lazy_exports: bool = False) -> dict[str, set[str]]:
     """{module: modules of the package it imports}, from every import of every module (any
     depth, inside functions and ``if TYPE_CHECKING:`` too). An imported name that is not a
     module stands for the module it comes from; a compiled module counts by its ``.pyi``.
-    The ``if TYPE_CHECKING:`` block of a package's ``__init__`` is left out: it lists the
-    package's lazy exports (PEP 562, usblcal._lazy), which import nothing when it runs."""
+    The ``if TYPE_CHECKING:`` block of a package's ``__init__`` is left out unless
+    ``lazy_exports``: it lists the package's lazy exports (PEP 562, usblcal._lazy), which
+    import nothing when it runs."""
     top = root.name
     files = {_module_of(p, root): p for p in root.rglob("*.py")}
     known = set(files) | {_module_of(p, root) for p in root.rglob("*.pyi")}
@@ -120,7 +106,7 @@ def module_graph(root: Path = ROOT) -> dict[str, set[str]]:
         pkg = mod if p.name == "__init__.py" else mod.rsplit(".", 1)[0]
         tree = ast.parse(p.read_text(encoding="utf-8"))
         skip: set[int] = set()
-        if p.name == "__init__.py":
+        if p.name == "__init__.py" and not lazy_exports:
             for n in ast.walk(tree):
                 if _is_type_checking(n):
                     skip.update(id(x) for b in n.body for x in ast.walk(b))
