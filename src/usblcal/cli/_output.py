@@ -7,7 +7,8 @@ import sys
 
 from .._io import csv_safe, json_text, write_json_atomic, write_table_atomic, write_text_atomic
 
-__all__ = ["print_warnings_and_write_json", "write_json", "write_text", "write_table", "shown", "set_data_stream"]
+__all__ = ["print_warnings_and_write_json", "write_json", "write_text", "write_table", "shown", "shown_input",
+           "set_data_stream"]
 
 _DATA = None
 
@@ -32,6 +33,11 @@ def _emit(text: str) -> None:
 def shown(path) -> str:
     """How messages name an output: its path, or 'standard output' for '-'."""
     return "standard output" if _stdout(path) else str(path)
+
+
+def shown_input(path) -> str:
+    """How messages name an input: its path, or 'standard input' for '-'."""
+    return "standard input" if getattr(path, "is_stdin", False) else str(path)
 
 
 def write_json(path, obj, *, stamp: bool = True) -> None:

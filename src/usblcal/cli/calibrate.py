@@ -33,7 +33,7 @@ from ._args import (
     vector3,
 )
 from ._commands import add_command
-from ._output import print_warnings_and_write_json, shown
+from ._output import print_warnings_and_write_json, shown, shown_input
 
 
 def add_survey_args(p, transponder_from: bool = False, svp: bool = False) -> None:
@@ -58,11 +58,6 @@ def read_survey_of(args, **extra):
     with a line saying how it was read when it was not the canonical table as written."""
     from ..read.survey import read_survey
     return read_table(read_survey, shown_input(args.survey), table_input(args.survey), **survey_reading(args, **extra))
-
-
-def shown_input(path) -> str:
-    """How messages name an input: its path, or 'standard input' for '-'."""
-    return "standard input" if getattr(path, "is_stdin", False) else str(path)
 
 
 def register(sub):

@@ -113,7 +113,7 @@ def run(args) -> int:
     from ..report.alignment import alignment_block, alignment_text
     from ..report.export import DOUBLE_CORRECTION_WARNING, REQUIRE_DEG, RESIDUAL_NOTE, export_table, export_text
     from . import UsageError
-    from .calibrate import shown_input
+    from ._output import shown_input
     from .verify import load_result
     result = load_result(args.result)
     source = shown_input(args.result)

@@ -92,7 +92,8 @@ def run(args) -> int:
     from ..report.alignment import alignment_text
     from ..report.export import export_table, export_text
     from ..report.html import write_report
-    from .calibrate import read_survey_of, shown_input
+    from ._output import shown_input
+    from .calibrate import read_survey_of
     from .export import conventions_block, local_conventions
     from .verify import load_result
     result = load_result(args.result)

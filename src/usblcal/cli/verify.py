@@ -72,8 +72,9 @@ def load_result(path) -> dict:
 
 def run(args) -> int:
     from ..verify import verify
+    from ._output import shown_input
     from .apply import calibration_of
-    from .calibrate import read_survey_of, shown_input
+    from .calibrate import read_survey_of
     cal = calibration_of(args)
     result = load_result(args.calibration)
     th = thresholds_of(args, VerifyThresholds, prefix="th_")

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -46,7 +46,18 @@ from ..read.survey import Survey
 from .thresholds import USBLCAL, check_settings, setting
 
 if TYPE_CHECKING:
-    from ..api import CalibrationRun
+    from ..calibration import Calibration
+    from ..geometry import PositioningStats
+
+
+class CalibrationRun(Protocol):
+    """What :func:`check_result` reads of a fit (:class:`usblcal.api.CalibrationRun` has it;
+    named here, not imported: the API is a room above this one)."""
+
+    result: Any
+    calibration: Calibration
+    before: PositioningStats
+    after: PositioningStats
 
 __all__ = ["Finding", "SanityThresholds", "check_inputs", "check_result", "errors", "NOT_A_CALIBRATION_EXIT"]
 
