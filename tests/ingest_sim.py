@@ -79,10 +79,13 @@ def _waves(t: np.ndarray, hd: np.ndarray) -> dict:
     return {"heading": hd, "pitch": pitch, "roll": roll, "heave": heave, "C": attitude2C_nb(hd, pitch, roll)}
 
 
-def _nav_lines(proj, tg, g, ta, a, attitude: str, roll_bias: float = 0.0) -> tuple[list, list]:
-    """(stamp, sentence) lines: GGA+ZDA at tg (truth g), attitude at ta (truth a)."""
+def _nav_lines(proj, tg, g, ta, a, attitude: str, roll_bias: float = 0.0, gnss_quality: tuple = (12, 0.8)
+               ) -> tuple[list, list]:
+    """(stamp, sentence) lines: GGA+ZDA at tg (truth g), attitude at ta (truth a); GGA with
+    ``gnss_quality`` (satellites, HDOP)."""
     lat, lon = proj.inverse(g["E"], g["N"])
-    gl = list(zip(w.gga(tg, lat, lon, g["H"] - SEP, np.full(tg.size, SEP)), w.zda(tg)))
+    gl = list(zip(w.gga(tg, lat, lon, g["H"] - SEP, np.full(tg.size, SEP), satellites=gnss_quality[0],
+                        hdop=gnss_quality[1]), w.zda(tg)))
     gnss = [(t, s) for t, pair in zip(tg, gl) for s in pair]
     la, lo = proj.inverse(a["E"], a["N"])
     true_hd = np.mod(a["heading"] + proj.convergence(la, lo), 360.0)
@@ -108,14 +111,16 @@ def _write(tmp_path, layout: str, streams) -> list:
 
 
 def simulate_logs(tmp_path, *, attitude: str = "tss1", layout: str = "navipac", t_start: float = 1797206400.0 - 1500.0,
-                  usbl: str = "psimssb", roll_bias: float = 0.0, half_length: float = 300.0):
+                  usbl: str = "psimssb", roll_bias: float = 0.0, half_length: float = 300.0,
+                  gnss_quality: tuple = (12, 0.8)):
     """Write the logs; return (paths, truth survey DataFrame). Default start: 25 min before
     2026-12-14T00:00Z, so the survey crosses midnight.
 
     usbl: ``psimssb`` (levelled head-up), ``north`` ($PSIMSSB north-up, x east),
     ``psimsns`` (head-up with the system's attitude in $PSIMSNS), ``psonlld`` (absolute
     lat/lon computed by a system that applied the true alignment and lever arm).
-    roll_bias: added to the attitude stream's roll (not to the system's own attitude)."""
+    roll_bias: added to the attitude stream's roll (not to the system's own attitude).
+    gnss_quality: (satellites, HDOP) written in every GGA."""
     lg = legs(t_start, half_length)
     proj = make_projector(ProjectionSpec("epsg", epsg=3826), np.array([22.5]), np.array([120.0]))
     C_bt = misalignment2C_bt(*MIS)
@@ -125,7 +130,7 @@ def simulate_logs(tmp_path, *, attitude: str = "tss1", layout: str = "navipac", 
         tg = np.round(np.arange(L.t0, L.t1 + 1e-9, 0.1), 3)
         ta = np.round(np.arange(L.t0, L.t1 + 1e-9, 0.02), 3)
         tf = np.arange(np.ceil(L.t0) + 1.0, L.t1 - 1.0, 1.0)
-        gnss, att = _nav_lines(proj, tg, truth(tg, lg), ta, truth(ta, lg), attitude, roll_bias)
+        gnss, att = _nav_lines(proj, tg, truth(tg, lg), ta, truth(ta, lg), attitude, roll_bias, gnss_quality)
         lines_gnss += gnss
         lines_att += att
         f = truth(tf, lg)

@@ -3,8 +3,8 @@
 import numpy as np
 import polars as pl
 import pytest
-
 from ingest_sim import LEVER, MIS, T_N, simulate_logs
+
 from usblcal.align import IngestConfig, ProjectionSpec, ingest
 from usblcal.read.survey import SurveyError
 from usblcal.read.telegrams import ReaderOptions, ReadSettings
@@ -140,7 +140,8 @@ def test_cli_ingest_then_calibrate(tmp_path, capsys):
     assert (tmp_path / "survey.lines.csv").exists() and (tmp_path / "survey.lines.png").exists()
     assert "records kept per telegram" in text and "PSIMSSB" in text
     df = pl.read_parquet(out)
-    assert df.columns == ["time", "line", "easting", "northing", "height", "heading", "pitch", "roll", "x", "y", "z"]
+    assert df.columns == ["time", "line", "easting", "northing", "height", "heading", "pitch", "roll", "x", "y", "z",
+                          "hdop", "satellites"]
     rc = main(["calibrate", str(out), "--transponder", ",".join(map(str, T_N)), "--lever-arm",
                ",".join(map(str, LEVER))])
     text = capsys.readouterr().out

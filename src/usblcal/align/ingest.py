@@ -42,7 +42,7 @@ from ..read.telegrams import (
 )
 from ..read.telegrams.checks import check_number, check_vector
 from ..read.telegrams.errors import printable
-from .interp import bracket, interp_attitude, interp_heading, interp_linear
+from .interp import bracket, interp_attitude, interp_heading, interp_linear, interp_previous
 from .lines import REASONS, UNASSIGNED, LineSplit, line_table, split_track, windows_lines
 from .project import ProjectionSpec, Projector, make_projector
 
@@ -272,7 +272,7 @@ def ingest_data(data: LogData, config: IngestConfig) -> IngestResult:
     off = labels == UNASSIGNED
     track = pl.DataFrame({"time": t, "line": labels.astype(str), "easting": p[:, 0], "northing": p[:, 1],
                           "height": p[:, 2], "heading": heading, "pitch": pitch, "roll": roll,
-                          "x": r_t[:, 0], "y": r_t[:, 1], "z": r_t[:, 2]})
+                          "x": r_t[:, 0], "y": r_t[:, 1], "z": r_t[:, 2], **_gnss_quality(pos, t_pos, t)})
     survey = track.filter(~pl.Series(off))
     summary.fixes_out = survey.height
     lt = line_table(t, p, labels, T_apx)
@@ -280,6 +280,23 @@ def ingest_data(data: LogData, config: IngestConfig) -> IngestResult:
     summary.notes.append(f"projection: {proj.description}; heading {head_name}, attitude {att_name}, "
                          f"position {pos_name}")
     return IngestResult(survey, pings, lt, track, T_apx, proj, summary)
+
+
+#: The position stream's quality columns carried into the survey table (GGA's HDOP and satellites).
+GNSS_QUALITY_COLUMNS = ("hdop", "satellites")
+
+
+def _gnss_quality(pos: pl.DataFrame, t_pos: np.ndarray, t: np.ndarray) -> dict:
+    """{column: values at the fixes' epochs} of :data:`GNSS_QUALITY_COLUMNS` the position
+    stream has with at least one value (GGA; not RMC): each fix takes the last position
+    record's figure at or before it (HDOP and satellites hold until the next record)."""
+    out = {}
+    for c in GNSS_QUALITY_COLUMNS:
+        if c in pos.columns:
+            v = pos.get_column(c).cast(pl.Float64).to_numpy()
+            if np.isfinite(v).any():
+                out[c] = interp_previous(t_pos, v, t)
+    return out
 
 
 def _few(items: list, n: int = 10) -> str:

@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from ..frames import C_nb2attitude, attitude2C_nb
 
-__all__ = ["bracket", "interp_linear", "interp_heading", "interp_attitude"]
+__all__ = ["bracket", "interp_linear", "interp_previous", "interp_heading", "interp_attitude"]
 
 
 def bracket(t_src: np.ndarray, t: np.ndarray, max_gap: float) -> tuple[np.ndarray, np.ndarray]:
@@ -44,6 +44,16 @@ def interp_linear(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.nd
     if values.ndim == 1:
         return np.interp(t, t_src, values)
     return np.column_stack([np.interp(t, t_src, values[:, k]) for k in range(values.shape[1])])
+
+
+def interp_previous(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The value of the last sample at or before each epoch ``t`` (the first sample's before
+    it): a quality figure such as GGA's HDOP or satellite count, which holds until the next
+    record and is not interpolated."""
+    values = np.asarray(values, float)
+    j = np.clip(np.searchsorted(np.asarray(t_src, float), np.asarray(t, float), side="right") - 1, 0,
+                max(len(values) - 1, 0))
+    return values[j] if len(values) else np.full(np.shape(t), np.nan)
 
 
 def interp_heading(t_src: np.ndarray, heading: np.ndarray, t: np.ndarray) -> np.ndarray:

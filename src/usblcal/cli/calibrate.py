@@ -80,8 +80,9 @@ def register(sub):
     add_pdf_arg(p)
     p.add_argument("--json", type=output_text, metavar="OUT",
                    help="write the result (docs/json-result.md) to OUT ('-': standard output)")
-    from .export import add_conventions_arg
+    from .export import add_conventions_arg, add_system_arg
     add_conventions_arg(p)
+    add_system_arg(p)
     seed_only.append(p.add_argument("--history", action="store_true", help="print every line's iteration history"))
     add_meta_arg(p)
     g = p.add_argument_group("sanity checks (docs/verify.md)")
@@ -192,8 +193,8 @@ def resolve_transponder(args) -> tuple[float, float, float]:
         from . import UsageError
         raise UsageError("--transponder-id goes with --transponder-from or --pings")
     if getattr(args, "transponder_from", None):
-        from ..estimate.boxin import load_boxin_transponder
-        args.transponder = load_boxin_transponder(args.transponder_from, args.transponder_id)
+        from ..estimate.boxin import load_boxin_fix
+        args.transponder, args.transponder_given_sigma = load_boxin_fix(args.transponder_from, args.transponder_id)
         print(f"transponder {', '.join(f'{v:.3f}' for v in args.transponder)} from the box-in {args.transponder_from}")
     return args.transponder
 
@@ -311,17 +312,22 @@ def _finish(args, cal, survey, title: str) -> int:
               "survey_reading": {"source": survey.source, **survey.meta.get("reading", {})},
               "survey_fingerprint": survey_fingerprint(survey), "thresholds": run_thresholds(args),
               "transponder_given": [float(v) for v in args.transponder],
+              **({"transponder_given_sigma": list(sg)} if (sg := getattr(args, "transponder_given_sigma", None))
+                 else {}),
               "run_id": getattr(args, "run_id", None) or current_run_id()}
     local = getattr(args, "local_conventions", None) or {}
     if local:
         from .export import conventions_block
         result["local_conventions"] = conventions_block(local)
+    if getattr(args, "system", None):
+        result["export_systems"] = list(args.system)
     print()
     print(f"{title}: alpha = {r.alpha_deg:.4f} deg, beta = {r.beta_deg:.4f} deg, gamma = {r.gamma_deg:.4f} deg"
           f"   [{r.convention.split(':')[0]}: see docs/conventions.md]")
     print()
     from ..report.export import export_table, export_text
-    print(export_text(export_table(result), compact=True))
+    from .export import systems_of
+    print(export_text(export_table(result, keys=systems_of(args)), compact=True))
     print()
     print(positioning_table(cal.before, cal.after))
     print_warnings_and_write_json(args, r.warnings, result)

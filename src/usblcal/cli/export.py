@@ -2,7 +2,8 @@
 
 The calibration of a result JSON (``calibrate --json``) in the convention of each target
 system (docs/export.md), with its 1-sigma, whether the convention is confirmed and how;
-``--system`` limits it to some systems, ``--json`` writes the same machine-readable (to
+``--system`` limits it to some systems (default: those the result was made for, ``calibrate
+--system``), ``--json`` writes the same machine-readable (to
 standard output without a file name). ``--conventions FILE`` (from ``usblcal
 convention-check --save``) marks a system "confirmed on this system (date, file)" and uses
 the convention confirmed there. A result whose own checks say it is not a calibration is
@@ -24,6 +25,24 @@ def add_conventions_arg(p) -> None:
                         "(repeatable)")
 
 
+def add_system_arg(p, *, from_result: bool = False) -> None:
+    """--system SYSTEM (repeatable): the crew's own target systems, the only ones shown.
+    ``from_result``: without it, the systems the result was made for (its
+    ``export_systems``), else all."""
+    from ..report.export import system_keys
+    default = "the result's --system, else all" if from_result else "all"
+    p.add_argument("--system", action="append", choices=system_keys(), metavar="SYSTEM",
+                   help=f"only this target system in the values to enter (repeatable; one of "
+                        f"{', '.join(system_keys())}); default: {default}")
+
+
+def systems_of(args, result: dict | None = None) -> list[str] | None:
+    """The target systems to show: --system, else the result's ``export_systems``, else
+    None (all) (:func:`usblcal.report.export.shown_systems`)."""
+    from ..report.export import shown_systems
+    return shown_systems(result or {}, getattr(args, "system", None))
+
+
 def local_conventions(args) -> dict:
     """{system key: LocalConvention} of every --conventions file (a later file wins)."""
     from ..report.conventions import read_conventions
@@ -39,11 +58,9 @@ def conventions_block(local: dict) -> dict:
 
 
 def register(sub):
-    from ..report.export import system_keys
     p = add_command(sub, __name__, description=__doc__)
     p.add_argument("result", type=input_file, metavar="RESULT.json", help="result written by usblcal calibrate --json")
-    p.add_argument("--system", action="append", choices=system_keys(), metavar="SYSTEM",
-                   help=f"only this target system (repeatable; one of {', '.join(system_keys())}); default: all")
+    add_system_arg(p, from_result=True)
     p.add_argument("--json", type=output_text, nargs="?", const=output_text("-"), metavar="OUT",
                    help="write the values as JSON to OUT (no OUT or '-': standard output)")
     add_conventions_arg(p)
@@ -57,7 +74,7 @@ def run(args) -> int:
     from .verify import load_result
     result = load_result(args.result)
     a, b, g = Calibration.from_dict(result, source=str(args.result)).misalignment_deg
-    rows = export_table(result, keys=args.system, local=local_conventions(args))
+    rows = export_table(result, keys=systems_of(args, result), local=local_conventions(args))
     sanity = block(result, "sanity")
     bad = sanity.get("verdict") == "not a calibration"
     if bad:

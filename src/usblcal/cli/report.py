@@ -29,7 +29,7 @@ from ._args import (
     thresholds_of,
 )
 from ._commands import add_command
-from .export import add_conventions_arg
+from .export import add_conventions_arg, add_system_arg
 
 
 def register(sub):
@@ -44,6 +44,7 @@ def register(sub):
                    help="checks written by usblcal verify --json")
     p.add_argument("--out", type=output_file, metavar="OUT.html", help="report to write (default: RESULT with .html)")
     add_conventions_arg(p)
+    add_system_arg(p, from_result=True)
     add_meta_arg(p)
     add_threshold_args(p.add_argument_group("calibration QC thresholds (docs/verify.md)"), CalibrationThresholds,
                        prefix="qc_", from_result=True)
@@ -66,7 +67,7 @@ def run(args) -> int:
     from ..report.export import export_table, export_text
     from ..report.html import write_report
     from .calibrate import read_survey_of
-    from .export import conventions_block, local_conventions
+    from .export import conventions_block, local_conventions, systems_of
     from .verify import load_result
     result = load_result(args.result)
     local = local_conventions(args)
@@ -77,6 +78,8 @@ def run(args) -> int:
     if args.lever_arm:
         result["lever_arm_b"] = list(args.lever_arm)
     result["job"] = job_of(args, block(result, "job"))
+    if args.system:
+        result["export_systems"] = systems_of(args)
     stored = block(result, "thresholds")
     result["thresholds"] = {**stored,
                             "calibration": thresholds_of(args, CalibrationThresholds, prefix="qc_",
@@ -93,6 +96,6 @@ def run(args) -> int:
     out = Path(args.out)
     write_report(out, result, survey, verification=verification, source=str(args.result), pdf=args.pdf,
                      command=getattr(args, "command_line", None))
-    print(export_text(export_table(result)))
+    print(export_text(export_table(result, keys=systems_of(args, result))))
     print(f"\nwrote {out}" + (f", {args.pdf}" if args.pdf else ""))
     return 0

@@ -54,7 +54,7 @@ from .backbone import (
 )
 
 __all__ = ["LOSSES", "DEFAULT_LOSS_SCALE", "BoxIn", "BoxInResult", "TransponderFix", "PingObservations",
-           "PingPartials", "PingBlock", "load_boxin_transponder"]
+           "PingPartials", "PingBlock", "load_boxin_transponder", "load_boxin_fix"]
 
 log = logging.getLogger(__name__)
 
@@ -170,6 +170,14 @@ def load_boxin_transponder(path: str | os.PathLike, transponder_id: str | None =
 
     With several transponders in the file, ``transponder_id`` picks one. Refuses a file
     in another convention or that is not a box-in result."""
+    return load_boxin_fix(path, transponder_id)[0]
+
+
+def load_boxin_fix(path: str | os.PathLike, transponder_id: str | None = None
+                   ) -> tuple[tuple[float, float, float], tuple[float, float, float] | None]:
+    """((E, N, U), its 1-sigma (E, N, U) or None) of a transponder from a box-in JSON, as
+    :func:`load_boxin_transponder`; the 1-sigma is the box-in's ``sigma_n_m`` (None when it
+    is absent or not three finite numbers)."""
     with open(path, encoding="utf-8") as fh:
         try:
             d = json.load(fh)
@@ -184,7 +192,10 @@ def load_boxin_transponder(path: str | os.PathLike, transponder_id: str | None =
         E, N, U = (float(v) for v in t["transponder_n"])
     except (KeyError, TypeError, ValueError):
         raise ValueError(f"{path}: transponder {t.get('id')!r} has no numeric transponder_n [E, N, U]") from None
-    return E, N, U
+    sig = t.get("sigma_n_m")
+    ok = (isinstance(sig, list) and len(sig) == 3
+          and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in sig))
+    return (E, N, U), ((float(sig[0]), float(sig[1]), float(sig[2])) if ok else None)
 
 
 @dataclass

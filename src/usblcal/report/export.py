@@ -36,7 +36,7 @@ import numpy as np
 from ..frames import misalignment2C_bt
 
 __all__ = ["VendorConvention", "ExportRow", "VENDORS", "VENDOR_ALIASES", "DOUBLE_CORRECTION_WARNING", "vendor",
-           "system_keys", "export_angles", "export_table", "export_text"]
+           "system_keys", "export_angles", "export_table", "export_text", "shown_systems"]
 
 #: Shown with every export: a correction applied twice doubles the error.
 DOUBLE_CORRECTION_WARNING = (
@@ -236,7 +236,7 @@ def _jacobian(v: VendorConvention, x: np.ndarray, h: float = 1e-4) -> np.ndarray
 def export_angles(alpha_deg: float, beta_deg: float, gamma_deg: float, cov_deg2=None,
                   keys: list[str] | None = None, local: dict | None = None) -> list[ExportRow]:
     """The misalignment (usblcal's alpha, beta, gamma, degrees) for each target system
-    (``keys``: these systems only, names or aliases; None: all).
+    (``keys``: these systems only, names or aliases, each system once; None: all).
 
     cov_deg2: optional 3x3 covariance of (alpha, beta, gamma) in deg^2; each system's
     1-sigma follows by first-order propagation through the exact conversion.
@@ -247,7 +247,7 @@ def export_angles(alpha_deg: float, beta_deg: float, gamma_deg: float, cov_deg2=
     cov = None if cov_deg2 is None else np.asarray(cov_deg2, dtype=float)
     local = local or {}
     rows = []
-    for entry in VENDORS if keys is None else [vendor(k) for k in keys]:
+    for entry in VENDORS if keys is None else list({v.key: v for v in map(vendor, keys)}.values()):
         here = local.get(entry.key)
         v = entry if here is None else here.convention
         vals = v.convert(*x)
@@ -269,6 +269,15 @@ def export_angles(alpha_deg: float, beta_deg: float, gamma_deg: float, cov_deg2=
                                  f"({entry.convention}): these values follow the confirmed one")
         rows.append(row)
     return rows
+
+
+def shown_systems(result: dict, systems: list[str] | None = None) -> list[str] | None:
+    """The target systems to show (names or aliases): ``systems``, else the result's
+    ``export_systems`` (the crew's own systems, ``calibrate --system``), else None (all)."""
+    if systems:
+        return list(systems)
+    stored = result.get("export_systems") if isinstance(result, dict) else None
+    return [str(k) for k in stored] if isinstance(stored, list) and stored else None
 
 
 def export_table(calibration, *, keys: list[str] | None = None, local: dict | None = None) -> list[ExportRow]:

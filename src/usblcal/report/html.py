@@ -42,7 +42,7 @@ from ._markup import e as _e
 from ._markup import num as _num
 from ._markup import table as _table
 from .diagnostics import RESIDUAL_AGAINST, RESIDUAL_HINT, before_after_figure, residuals_figure, spin_figure
-from .export import DOUBLE_CORRECTION_WARNING, export_table
+from .export import DOUBLE_CORRECTION_WARNING, export_table, shown_systems
 from .figures import (
     LineFigureData,
     corrections_figure,
@@ -256,9 +256,9 @@ def _summary(result: dict, cal: Calibration, verdicts: dict, source: str | None)
             + _table(["", ""], info, left=2))
 
 
-def _values_to_enter(result: dict) -> str:
+def _values_to_enter(result: dict, systems: list[str] | None = None) -> str:
     rows, cls = [], []
-    for r in export_table(result):
+    for r in export_table(result, keys=shown_systems(result, systems)):
         cells = [("html", f"{_e(n)}<br><b>{v:+.4f}</b>" + ("" if r.sigma_deg.get(n) is None else
                                                           f"<br><span class=small>± {r.sigma_deg[n]:.4f}</span>"))
                  for n, v in r.values_deg.items()]
@@ -459,7 +459,7 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
                  figures: bool = True, run_id: str | None = None, job: JobInfo | dict | None = None,
                  thresholds: CalibrationThresholds | None = None,
                  verify_thresholds: VerifyThresholds | None = None, command: str | None = None,
-                 figure_files: dict | None = None) -> str:
+                 figure_files: dict | None = None, systems: list[str] | None = None) -> str:
     """The report as one HTML string (see module docstring).
 
     result: a usblcal result dict; survey: the survey it was computed from (figures, data
@@ -477,7 +477,8 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
     result's ``thresholds``, else the defaults). ``command``: the command writing the report
     (shown beside the one that made the result).
     ``figure_files``: a dict that receives each figure's PNG bytes under its file name
-    (``fig01-before-after.png``).
+    (``fig01-before-after.png``). ``systems``: the target systems whose values to enter are
+    shown (names or aliases; default: the result's ``export_systems``, else all).
     """
     from .. import __version__
     from ..verify import calibration_checks, verify
@@ -542,7 +543,7 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
              f"<p class=big id=headline>{_verdict_span(verdicts['verification'], 'headline-verification')[1]} "
              f"{_verdict_span(verdicts['qc'], 'headline-qc')[1]}</p>",
              sections.job_section(result, cal, job, written=written, version=__version__, command=command),
-             _summary(result, cal, verdicts, source), _values_to_enter(result),
+             _summary(result, cal, verdicts, source), _values_to_enter(result, systems),
              _checks_section(qc, ver, verdicts, auto, same, vwarn),
              sections.record_section(result, cal, job, survey, before, after)]
     if before and after:

@@ -105,15 +105,28 @@ def transponder_origin(result: dict, job: JobInfo, inputs: dict) -> tuple[str, s
         src = "solved by the calibration (least squares) with a prior about the given position"
     else:
         src = "given (surveyed), held fixed by the calibration"
+    given = given_sigma(result)
     if job.transponder_sigma is not None:
         sd = job.transponder_sigma
     elif len(nums := [v for v in solved if isinstance(v, (int, float))]) == 3:
         sd = "E {:.3f}, N {:.3f}, U {:.3f} m (solved)".format(*nums)
     elif isinstance(settings.get("transponder_sigma"), list):
         sd = "E {:.3f}, N {:.3f}, U {:.3f} m (the prior)".format(*settings["transponder_sigma"])
+    elif given is not None:
+        sd = "E {:.3f}, N {:.3f}, U {:.3f} m (the box-in's)".format(*given)
     else:
         sd = NOT_GIVEN
     return src, sd
+
+
+def given_sigma(result: dict) -> list[float] | None:
+    """The 1-sigma (E, N, U, m) of the transponder position given to the calibration, when
+    the result has it (``transponder_given_sigma``: from the box-in file it was read from)."""
+    v = result.get("transponder_given_sigma")
+    if isinstance(v, list) and len(v) == 3 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                   and math.isfinite(x) for x in v):
+        return [float(x) for x in v]
+    return None
 
 
 def job_section(result: dict, cal: Calibration, job: JobInfo, *, written: str, version: str,
@@ -200,9 +213,11 @@ def record_section(result: dict, cal: Calibration, job: JobInfo, survey, before:
     tn = result.get("transponder_n") or []
     settings = block(result, "settings")
     prior = settings.get("transponder_sigma")
+    boxin = given_sigma(result)
     sd_before = (f" ± {job.transponder_sigma}" if job.transponder_sigma is not None else
                  " ± " + ", ".join(_f(v) for v in prior) + " (the prior)" if isinstance(prior, list) and
-                 len(prior) == 3 else " (1-sigma not given)")
+                 len(prior) == 3 else " ± " + ", ".join(_f(v) for v in boxin) + " (the box-in's 1-sigma)"
+                 if boxin is not None else " (1-sigma not given)")
     rows.append(["transponder before (E, N, U, m)", ", ".join(_f(v) for v in given) + sd_before
                  if isinstance(given, list) else "not recorded (the position given to the calibration)"])
     rows.append(["transponder after (E, N, U, m)", ", ".join(_f(v) for v in tn)
@@ -242,12 +257,13 @@ def sensors_section(survey) -> str:
     def mmm(d, fmt="{:.2f}"):
         return " / ".join(fmt.format(d[k]) for k in ("min", "mean", "max")) + f" (SD {fmt.format(d['sd'])})"
 
-    def missing(key):
-        return ("html", f"<i class=small>{NOT_IN_DATA}</i>" + (f" <span class=small>({e(st[key + '_note'])})</span>"
-                                                               if st.get(key + "_note") else ""))
-    rows = [["GNSS HDOP min / mean / max", mmm(st["hdop"]) if st["hdop"] else missing("hdop")],
-            ["GNSS satellites min / mean / max", mmm(st["satellites"], "{:.1f}") if st["satellites"]
-             else missing("satellites")],
+    def note(key) -> str:
+        return f" <span class=small>({e(st[key + '_note'])})</span>" if st.get(key + "_note") else ""
+
+    def figure(key, fmt):
+        return ("html", (e(mmm(st[key], fmt)) if st[key] else f"<i class=small>{NOT_IN_DATA}</i>") + note(key))
+    rows = [["GNSS HDOP min / mean / max", figure("hdop", "{:.2f}")],
+            ["GNSS satellites min / mean / max", figure("satellites", "{:.1f}")],
             ["antenna height min / mean / max (m)", mmm(st["antenna_height_m"], "{:.3f}") if st["antenna_height_m"]
              else ("html", f"<i class=small>{NOT_IN_DATA}</i> <span class=small>(the table has no height "
                            "column: 0 assumed)</span>")],

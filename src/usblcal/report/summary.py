@@ -25,7 +25,7 @@ __all__ = ["ANGLES", "HDOP_COLUMNS", "SATELLITE_COLUMNS", "fix_accounting", "sen
 #: Names (any case) of a survey table's extra column read as GNSS HDOP.
 HDOP_COLUMNS = ("hdop",)
 #: Names (any case) of a survey table's extra column read as the number of satellites.
-SATELLITE_COLUMNS = ("satellites", "sats", "num_sats", "n_sats", "nsat", "satellites_used")
+SATELLITE_COLUMNS = ("satellites", "sats", "svs", "sv", "num_sats", "n_sats", "nsat", "numsv", "satellites_used")
 
 ANGLES = ("alpha_deg", "beta_deg", "gamma_deg")
 
@@ -58,22 +58,44 @@ def _mmm(a) -> dict:
     return {"min": float(a.min()), "mean": float(a.mean()), "max": float(a.max()), "sd": float(a.std())}
 
 
+def _numbers(frame, column: str, decimal_comma: bool) -> tuple[np.ndarray, list[int]]:
+    """(values, 1-based rows that hold text which is no number) of an extra column: a number
+    column as it is; a text column's cells stripped, ',' read as the decimal point when the
+    table was read with decimal commas or when the cell is a number with one comma and no
+    point (``0,9``: a delimiter cannot be inside a cell); an empty cell is a missing value."""
+    import polars as pl
+    col = frame[column]
+    if col.dtype.is_numeric():
+        return np.asarray(col.cast(pl.Float64).to_numpy(), dtype=np.float64), []
+    text = col.cast(pl.Utf8, strict=False).str.strip_chars()
+    comma = text.str.contains(r"^[+-]?\d*,\d+$")
+    fixed = pl.when(comma | pl.lit(decimal_comma)).then(text.str.replace(",", ".", literal=True)).otherwise(text)
+    num = pl.select(fixed.alias("v")).get_column("v").cast(pl.Float64, strict=False)
+    v = np.asarray(num.to_numpy(), dtype=np.float64)
+    given = (text.is_not_null() & (text != "")).to_numpy()
+    bad = np.flatnonzero(given & ~np.isfinite(v))
+    return v, [int(i) + 1 for i in bad]
+
+
 def _extra(survey: Survey, names: tuple[str, ...]) -> tuple[str | None, np.ndarray | None, str | None]:
-    """(column, finite values, why not) of the first extra column of ``names`` (any case)."""
+    """(column, finite values, why not or what was not read) of the first extra column of
+    ``names`` (any case). Cells that hold no number are counted in the note, by row."""
     frame = survey.meta.get("_extra_columns")
-    ignored = [str(c) for c in (survey.meta.get("reading") or {}).get("ignored_columns", [])]
+    reading = survey.meta.get("reading") or {}
+    ignored = [str(c) for c in reading.get("ignored_columns", [])]
     cols = list(frame.columns) if frame is not None and len(frame) == len(survey) else []
     for c in cols:
         if c.strip().lower() in names:
-            try:
-                assert frame is not None     # cols is empty without a frame
-                v = np.asarray(frame[c].cast(float, strict=False).to_numpy(), dtype=np.float64)
-            except Exception:           # a text column: polars' errors are many kinds
-                return c, None, f"column {c!r} does not hold numbers"
+            assert frame is not None     # cols is empty without a frame
+            v, bad = _numbers(frame, c, bool(reading.get("decimal_comma")))
             ok = np.isfinite(v)
             if not ok.any():
                 return c, None, f"column {c!r} holds no numbers"
-            return c, v[ok], None
+            note = None
+            if bad:
+                note = (f"column {c!r}: {len(bad)} of {len(v)} rows hold no number and are left out (rows "
+                        + ", ".join(map(str, bad[:5])) + (", ..." if len(bad) > 5 else "") + " of the table's data)")
+            return c, v[ok], note
     for c in ignored:
         if c.strip().lower() in names:
             return c, None, f"column {c!r} is in the table but was not kept (read it with keep_columns=True)"

@@ -11,7 +11,7 @@ sign and axis in the conventions.md frames:
 kind      canonical columns
 ========  ==================================================================
 position  lat, lon (degrees, + north/east), alt (m above the geoid), sep (geoid
-          separation, m), quality
+          separation, m), quality; GGA also hdop and satellites (NaN when empty)
 date      (only tod and day: a date reference)
 heading   heading (degrees clockwise from true north)
 attitude  heading (NaN if absent), pitch (bow up +), roll (starboard down +,
@@ -598,7 +598,7 @@ def _gga(c, opts, t):
     n = len(c["time"])
     out = _time(c, n)
     out.update(lat=_hemi(c["lat"], c["ns"], "S"), lon=_hemi(c["lon"], c["ew"], "W"), alt=c["alt"],
-               sep=c["sep"], quality=c["quality"])
+               sep=c["sep"], quality=c["quality"], hdop=c["hdop"], satellites=c["nsat"])
     # quality 0 invalid; 6 estimated (dead reckoning), 7 manual input, 8 simulator: not a measured position
     q = c["quality"]
     return out, {"invalid_status": (q == 0) | (q == 6) | (q == 7) | (q == 8)}
@@ -851,7 +851,8 @@ _BUILTIN = [
         _TIME, *_LAT, *_LON, F("quality", "i", required=True, lo=0, hi=9), F("nsat", "i", lo=0),
         F("hdop", "f", lo=0), F("alt", "f", required=True), F("alt_unit", "s", choices=("M",)), F("sep", "f"),
         F("sep_unit", "s", choices=("M",)), F("age", "f"), F("station", "s")), _gga, min_fields=10,
-        doc="GNSS fix: UTC time, lat, lon, quality (0 invalid), altitude above the geoid, geoid separation"),
+        doc="GNSS fix: UTC time, lat, lon, quality (0 invalid), satellites, HDOP, altitude above the geoid, geoid "
+            "separation"),
     Telegram("RMC", "position", (
         _TIME, F("status", "s", required=True, choices=("A", "V")), *_LAT, *_LON, F("sog", "f", lo=0),
         F("cog", "f", lo=0, hi=360), F("date", "date6", required=True), F("magvar", "f"),

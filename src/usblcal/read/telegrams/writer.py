@@ -51,10 +51,11 @@ def ddmm(deg: np.ndarray, lat: bool, decimals: int = 8) -> tuple[list[str], list
     return txt, list(hemi)
 
 
-def gga(t, lat, lon, alt, sep, talker: str = "GP", quality: int = 4) -> list[str]:
+def gga(t, lat, lon, alt, sep, talker: str = "GP", quality: int = 4, satellites: int = 12,
+        hdop: float = 0.8) -> list[str]:
     la, ns = ddmm(lat, True)
     lo, ew = ddmm(lon, False)
-    return [sentence(f"{talker}GGA,{ts},{a},{b},{c},{d},{quality},12,0.8,{h:.3f},M,{s:.3f},M,,")
+    return [sentence(f"{talker}GGA,{ts},{a},{b},{c},{d},{quality},{satellites},{hdop:g},{h:.3f},M,{s:.3f},M,,")
             for ts, a, b, c, d, h, s in zip(hhmmss(t), la, ns, lo, ew, alt, sep)]
 
 

@@ -1,0 +1,154 @@
+"""The calibration certificate (issue 21, section 4): GNSS quality through ingest and the
+survey table, the crew's own systems (--system), the box-in transponder's 1-sigma, the
+report's words, headers, limits and layout."""
+
+from __future__ import annotations
+
+import html as _html
+import re
+
+import numpy as np
+import polars as pl
+import pytest
+from ingest_sim import LEVER, T_N, simulate_logs
+
+from usblcal.align import IngestConfig, ProjectionSpec, ingest
+from usblcal.frames import CONVENTION
+from usblcal.read.survey import read_survey
+from usblcal.read.telegrams import ReadSettings
+from usblcal.report.html import build_report
+from usblcal.report.summary import sensor_statistics
+from usblcal.simulate import LinePlan, Noise, Scenario, simulate_survey
+
+T = (1000.0, 2000.0, -300.0)
+
+
+def _text(fragment: str) -> str:
+    """The visible text of an HTML fragment (no style sheet, no embedded images)."""
+    fragment = re.sub(r"<style>.*?</style>", "", fragment, flags=re.S)
+    return _html.unescape(re.sub(r"<[^>]+>", " ", fragment))
+
+
+def _row(page: str, label: str) -> str:
+    i = page.index(label)
+    return _text(page[i:page.index("</tr>", i)])
+
+
+@pytest.fixture(scope="module")
+def small():
+    sc = Scenario(lines=[LinePlan(lab, c, 0.0, half_length_m=150.0, speed_mps=1.5)
+                         for lab, c in (("N", 0.0), ("S", 180.0), ("E", 90.0), ("W", 270.0))],
+                  transponder_n=T, misalignment_deg=(0.8, -1.2, 0.5),
+                  noise=Noise(sigma_range_m=0.1, sigma_angle_deg=0.05))
+    return sc, simulate_survey(sc, rng=np.random.default_rng(7)).survey
+
+
+def _result(sc, **extra) -> dict:
+    a, b, g = sc.misalignment_deg
+    return {"alpha_deg": a, "beta_deg": b, "gamma_deg": g, "convention": CONVENTION, "transponder_n": list(T),
+            "lever_arm_b": list(sc.lever_arm_b), "lines": [], **extra}
+
+
+# ----------------------------------------------------------------- GNSS quality, the table
+
+
+def test_gga_hdop_and_satellites_survive_ingest_into_the_table_and_the_report(tmp_path, capsys):
+    from usblcal.cli import main
+    paths, _ = simulate_logs(tmp_path, half_length=120.0, gnss_quality=(12, 0.9))
+    res = ingest(paths, IngestConfig(read=ReadSettings(layout="navipac", policy="raise"),
+                                     projection=ProjectionSpec("epsg", epsg=3826), lines="none"))
+    df = res.survey
+    assert df.get_column("hdop").to_list() == [0.9] * df.height
+    assert df.get_column("satellites").to_list() == [12.0] * df.height
+    out = tmp_path / "survey.csv"
+    assert main(["ingest", *map(str, paths), "--out", str(out), "--layout", "navipac", "--epsg", "3826"]) == 0
+    assert {"hdop", "satellites"} <= set(pl.read_csv(out).columns)
+    report = tmp_path / "r.html"
+    assert main(["calibrate", str(out), "--transponder", ",".join(map(str, T_N)), "--lever-arm",
+                 ",".join(map(str, LEVER)), "--report", str(report)]) == 0
+    capsys.readouterr()
+    page = report.read_text()
+    assert "0.90 / 0.90 / 0.90" in _row(page, "GNSS HDOP min")
+    assert "12.0 / 12.0 / 12.0" in _row(page, "GNSS satellites min")
+
+
+def test_an_svs_column_and_decimal_commas_are_read(small, tmp_path):
+    sc, s = small
+    df = s.to_frame()
+    n = df.height
+    hdop = np.round(np.linspace(0.7, 1.3, n), 2)
+    sats = np.arange(n) % 5 + 9
+    # a semicolon table with decimal commas everywhere
+    (df.with_columns(pl.Series("HDOP", hdop), pl.Series("SVs", sats))
+     .with_columns(pl.col(pl.Float64).map_elements(lambda v: repr(v).replace(".", ","), return_dtype=pl.Utf8))
+     .write_csv(tmp_path / "dc.csv", separator=";"))
+    q = read_survey(tmp_path / "dc.csv", decimal_comma=True, keep_columns=True)
+    st = sensor_statistics(q)
+    assert st["hdop"]["min"] == pytest.approx(0.7) and st["hdop"]["max"] == pytest.approx(1.3)
+    assert st["hdop"]["mean"] == pytest.approx(hdop.mean())
+    assert st["satellites_column"] == "SVs" and st["satellites"]["mean"] == pytest.approx(sats.mean())
+    # a decimal-comma HDOP in a quoted cell of a point table, one row with no number: counted by row
+    cells = [f"{v:.2f}".replace(".", ",") for v in hdop]
+    cells[3] = "n/a"
+    df.with_columns(pl.Series("hdop", cells)).write_csv(tmp_path / "mixed.csv", quote_style="always")
+    q = read_survey(tmp_path / "mixed.csv", keep_columns=True)
+    st = sensor_statistics(q)
+    assert st["hdop"]["mean"] == pytest.approx(np.delete(hdop, 3).mean())
+    assert "1 of" in st["hdop_note"] and "rows 4" in st["hdop_note"]
+    page = build_report(_result(sc), q, figures=False)
+    assert "rows 4" in _row(page, "GNSS HDOP min")
+
+
+# ------------------------------------------------------------------- the crew's own systems
+
+
+def test_system_apos_shows_only_apos_in_console_report_and_export(small, tmp_path, capsys):
+    from usblcal.cli import main
+    sc, s = small
+    s.to_frame().write_csv(tmp_path / "s.csv")
+    others = ("Sonardyne", "QPS Qinsy", "EIVA NaviPac", "usblcal (this report)")
+    args = ["calibrate", str(tmp_path / "s.csv"), "--transponder", ",".join(map(str, T)), "--lever-arm",
+            ",".join(map(str, sc.lever_arm_b)), "--json", str(tmp_path / "r.json"), "--report",
+            str(tmp_path / "r.html"), "--system", "apos"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "APOS" in out and not any(o in out for o in others)
+    page = (tmp_path / "r.html").read_text()
+    vals = _text(page[page.index("<h2 id=export>"):page.index("<h2 id=checks>")])
+    assert "APOS" in vals and not any(o in vals for o in others)
+    # export and report of that result keep to the crew's systems; --system replaces them
+    assert main(["export", str(tmp_path / "r.json")]) == 0
+    out = capsys.readouterr().out
+    assert "APOS" in out and not any(o in out for o in others)
+    assert main(["report", str(tmp_path / "r.json"), "--out", str(tmp_path / "r2.html")]) == 0
+    out = capsys.readouterr().out
+    assert "APOS" in out and not any(o in out for o in others)
+    page = (tmp_path / "r2.html").read_text()
+    vals = _text(page[page.index("<h2 id=export>"):page.index("<h2 id=checks>")])
+    assert "APOS" in vals and not any(o in vals for o in others)
+    assert main(["export", str(tmp_path / "r.json"), "--system", "qinsy"]) == 0
+    out = capsys.readouterr().out
+    assert "QPS Qinsy" in out and "Kongsberg APOS" not in out
+
+
+# --------------------------------------------------------------- the box-in transponder's sigma
+
+
+def test_a_transponder_from_a_box_in_shows_its_one_sigma(small, tmp_path, capsys):
+    import json
+
+    from usblcal.cli import main
+    sc, s = small
+    s.to_frame().write_csv(tmp_path / "s.csv")
+    box = {"method": "boxin", "convention": CONVENTION,
+           "transponders": [{"id": "B01", "transponder_n": list(T), "sigma_n_m": [0.12, 0.1, 0.3]}]}
+    (tmp_path / "box.json").write_text(json.dumps(box))
+    assert main(["calibrate", str(tmp_path / "s.csv"), "--transponder-from", str(tmp_path / "box.json"),
+                 "--lever-arm", ",".join(map(str, sc.lever_arm_b)), "--json", str(tmp_path / "r.json"),
+                 "--report", str(tmp_path / "r.html")]) == 0
+    capsys.readouterr()
+    page = (tmp_path / "r.html").read_text()
+    row = _row(page, "transponder position 1-sigma")
+    assert "E 0.120, N 0.100, U 0.300 m" in row and "not given" not in row
+    assert "± 0.120, 0.100, 0.300" in _row(page, "transponder before")
+    assert json.loads((tmp_path / "r.json").read_text())["transponder_given_sigma"] == [0.12, 0.1, 0.3]
