@@ -152,3 +152,106 @@ def test_a_transponder_from_a_box_in_shows_its_one_sigma(small, tmp_path, capsys
     assert "E 0.120, N 0.100, U 0.300 m" in row and "not given" not in row
     assert "± 0.120, 0.100, 0.300" in _row(page, "transponder before")
     assert json.loads((tmp_path / "r.json").read_text())["transponder_given_sigma"] == [0.12, 0.1, 0.3]
+
+
+# ----------------------------------------------------------- a limit the job changed, everywhere
+
+
+@pytest.fixture(scope="module")
+def spun(tmp_path_factory):
+    """A calibration of a survey with a spin station and four lines, its job file setting the
+    spin radius to 1.2 % (default 0.3 %): (folder, survey, result, report page)."""
+    import json
+
+    from usblcal.cli import main
+    from usblcal.simulate import spin
+    d = tmp_path_factory.mktemp("spun")
+    sc = Scenario(lines=[spin(fixes_per_heading=40)] + [LinePlan(lab, c, 0.0, half_length_m=150.0, speed_mps=1.0)
+                                                        for lab, c in (("N", 0.0), ("S", 180.0), ("E", 90.0),
+                                                                       ("W", 270.0))],
+                  transponder_n=T, misalignment_deg=(0.8, -1.2, 0.5),
+                  noise=Noise(sigma_range_m=0.1, sigma_angle_deg=0.05, sigma_heading_deg=0.05))
+    s = simulate_survey(sc, rng=np.random.default_rng(3)).survey
+    s.to_frame().write_csv(d / "s.csv")
+    (d / "job.toml").write_text('[job]\nvessel = "MV Test Ship"\nproject = "Harbour job"\nclient = "Port Ltd"\n'
+                                'revision = "2"\n\n[calibrate]\nspin_radius_pct = 1.2\n')
+    assert main(["calibrate", "--config", str(d / "job.toml"), str(d / "s.csv"), "--transponder",
+                 ",".join(map(str, T)), "--lever-arm", ",".join(map(str, sc.lever_arm_b)), "--method", "lsq",
+                 "--json", str(d / "r.json"), "--report", str(d / "r.html")]) == 0
+    result = json.loads((d / "r.json").read_text())
+    return d, read_survey(d / "s.csv"), result, (d / "r.html").read_text()
+
+
+def test_a_limit_the_job_changed_is_shown_changed_in_the_table_the_caption_and_the_figure(spun):
+    from usblcal.report.html import report_figures
+    d, s, result, page = spun
+    assert result["thresholds"]["verify"]["spin_radius_pct"] == 1.2
+    assert result["thresholds"]["set_by"] == {"verify.spin_radius_pct": "the job file"}
+    checks = page[page.index("<h2 id=checks>"):page.index("<h2 id=record>")]
+    spin_row = _row(checks, "spin: fixes within limit")
+    assert "set by the job file: 1.2 %, default 0.3 % after IMCA S 017" in spin_row
+    assert "within 1.2 % of slant range" in spin_row
+    # a limit left at its default says so
+    assert "default 0.2 % (usblcal's choice)" in _row(checks, "transit: lines agree")
+    # the caption
+    cap = re.search(r"<figcaption>(Figure \d+\. Spin [^<]*)</figcaption>", page).group(1)
+    assert "1.2 % of slant range" in _html.unescape(cap) and "set by the job file" in _html.unescape(cap)
+    assert "0.3 % of slant range circle" not in page
+    # the figure draws the limit in force: its circle, from the figure's own data
+    figs = {fid: fig for fid, _, fig in report_figures(result, s)}
+    spin_fig = next(f for k, f in figs.items() if "-spin-" in k)
+    idx = s.line_indices()["SPIN"]
+    rho = float(np.linalg.norm(s.r_t[idx], axis=1).mean())
+    assert spin_fig.data["radius_pct"] == 1.2
+    assert spin_fig.data["radius_m"] == pytest.approx(0.012 * rho)
+    # and the circle drawn is that circle
+    (circle,) = [ln for ln in spin_fig.axes[0].lines if str(ln.get_label()).startswith("limit:")]
+    x, y = np.asarray(circle.get_xdata()), np.asarray(circle.get_ydata())
+    c = spin_fig.data["centre_e_n"]
+    assert np.hypot(x - c[0], y - c[1]) == pytest.approx(np.full(x.size, 0.012 * rho))
+    assert "set by the job file" in circle.get_label()
+
+
+def test_limits_carry_units_and_sensible_digits():
+    from usblcal.report.limits import limit_number, limit_text
+    assert [limit_number(v) for v in (1.69412, 0.3, 95.0, 2.0, 0.05, 1000.0, 12.3456, 0.000123)] == \
+        ["1.69", "0.3", "95", "2", "0.05", "1000", "12.3", "0.000123"]
+    assert limit_text({"threshold": 1.69412, "unit": "m"}) == "1.69 m"
+    assert limit_text({"threshold": 95.0, "unit": "% of fixes"}) == "95 % of fixes"
+    assert limit_text({"threshold": 1.05, "unit": "", "detail": {"min": 0.95, "max": 1.05}}) == "0.95-1.05"
+
+
+# ------------------------------------------------------------------- the certificate's frame
+
+
+def test_document_control_running_header_and_revision(spun):
+    d, s, result, page = spun
+    ctl = _text(page[page.index("<div id=document>"):page.index("</div>", page.index("<div id=document>"))])
+    assert result["run_id"] in ctl and "revision 2" in " ".join(ctl.split())
+    assert "MV Test Ship \u2014 Harbour job / Port Ltd" in ctl
+    css = page[page.index("<style>"):page.index("</style>")]
+    assert "@top-left" in css and "MV Test Ship" in css and "counter(pages)" in css
+    assert f"USBL calibration {result['run_id']} rev 2" in css
+
+
+_CODE_NAME = re.compile(r"^\w+_\w+$|^\w+(?:\.\w+)+$")
+
+
+def _visible(page: str) -> str:
+    return _text(re.sub(r'src="data:[^"]*"', "", page))
+
+
+@pytest.mark.parametrize("method", ["seed", "lsq"])
+def test_no_project_words_no_docs_pointers_no_code_names(small, spun, method):
+    from usblcal.api import calibrate
+    sc, s = small
+    run = calibrate(s, T, sc.lever_arm_b, method=method)
+    page = build_report(run.to_dict(), s, figures=True)
+    text = _visible(page)
+    for word in ("docs/", "seed", "second-hand", ".md"):
+        assert word not in text.lower(), (word, text[max(0, text.lower().index(word) - 80):][:160])
+    heads = [_text(h).strip() for h in re.findall(r"<th[^>]*>(.*?)</th>", page, flags=re.S)]
+    assert heads and not [h for h in heads if _CODE_NAME.search(h)], heads
+    assert "How to read this report" in text
+    if method == "seed":
+        assert "the line method (Chen 2013)" in text

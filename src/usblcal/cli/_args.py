@@ -35,7 +35,7 @@ __all__ = ["Parser", "NEGATIVE_NUMBERS", "StdinPath", "add_comment_arg", "commen
            "output", "output_file", "output_text", "output_table", "output_dir", "as_output", "column_map",
            "add_transponder_args", "transponder_from_depth", "add_table_args", "add_ping_columns_arg", "survey_reading",
            "ping_reading", "svp_reading", "add_svp_extend_arg",
-           "reading_note", "read_table", "add_threshold_args", "thresholds_of",
+           "reading_note", "read_table", "add_threshold_args", "thresholds_of", "threshold_origins",
            "add_meta_arg", "job_of", "add_engine_args", "scheduler_address"]
 
 #: A value starting with '-' that is a number or a comma-separated list of numbers
@@ -289,6 +289,25 @@ def thresholds_of(args, cls, *, prefix: str, stored: dict | None = None):
         return from_mapping(cls, vals)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"thresholds: {exc}") from None
+
+
+def threshold_origins(args, cls, *, prefix: str, group: str, stored: dict | None = None) -> dict[str, str]:
+    """Where each threshold of ``cls`` that this run set came from, as the result JSON's
+    ``thresholds.set_by`` (``{"verify.spin_radius_pct": "the job file"}``; the report
+    says it beside the limit): a key of the job file (``args.config_settings``), else an
+    option given on the command line (one whose value is not its default; with options
+    that default to None, any given). ``stored``: the result's own record, kept for the
+    thresholds this run did not set."""
+    import dataclasses
+    job_keys = {str(k).replace("-", "_") for k in getattr(args, "config_settings", None) or []}
+    out = {k: v for k, v in (stored or {}).items() if str(k).startswith(group + ".")}
+    for f in dataclasses.fields(cls):
+        v = getattr(args, prefix + f.name, None)
+        if f.name in job_keys:
+            out[f"{group}.{f.name}"] = "the job file"
+        elif v is not None and v != f.default:
+            out[f"{group}.{f.name}"] = "the command line"
+    return out
 
 
 def _meta_item(text: str) -> tuple[str, str]:

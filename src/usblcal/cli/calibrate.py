@@ -341,10 +341,14 @@ def _finish(args, cal, survey, title: str) -> int:
 
 def run_thresholds(args) -> dict:
     """The thresholds of this run as the result JSON's ``thresholds`` (docs/json-result.md):
-    ``calibration`` (QC), ``verify`` (spin, transit) and ``sanity``, every value."""
+    ``calibration`` (QC), ``verify`` (spin, transit) and ``sanity``, every value, and
+    ``set_by``: where each one this run set came from (the job file, the command line)."""
+    from ._args import threshold_origins
     return {"calibration": thresholds_of(args, CalibrationThresholds, prefix="qc_").to_dict(),
             "verify": thresholds_of(args, VerifyThresholds, prefix="th_").to_dict(),
-            "sanity": thresholds_of(args, SanityThresholds, prefix="san_").to_dict()}
+            "sanity": thresholds_of(args, SanityThresholds, prefix="san_").to_dict(),
+            "set_by": {**threshold_origins(args, CalibrationThresholds, prefix="qc_", group="calibration"),
+                       **threshold_origins(args, VerifyThresholds, prefix="th_", group="verify")}}
 
 
 def _write_report(args, result: dict, survey) -> None:

@@ -92,6 +92,6 @@ def run(args) -> int:
     write_report(out / "report.html", {**cals["x"].to_dict(), "run_id": getattr(args, "run_id", None),
                                        "job": getattr(args, "job", None) or {}}, s,
                  source=str(out / "result_roll_x.json"),
-                 title="USBL calibration report: usblcal demo (the seed's sea trial, simulated)")
+                 title="USBL calibration report: usblcal demo (Chen's 2013 sea trial, simulated)")
     print(f"wrote {out}/report.html (the calibration report, roll from X)")
     return 0

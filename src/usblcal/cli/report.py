@@ -26,6 +26,7 @@ from ._args import (
     job_of,
     lever_arm,
     output_file,
+    threshold_origins,
     thresholds_of,
 )
 from ._commands import add_command
@@ -81,11 +82,16 @@ def run(args) -> int:
     if args.system:
         result["export_systems"] = systems_of(args)
     stored = block(result, "thresholds")
+    set_by = block(stored, "set_by")
     result["thresholds"] = {**stored,
                             "calibration": thresholds_of(args, CalibrationThresholds, prefix="qc_",
                                                          stored=stored.get("calibration")).to_dict(),
                             "verify": thresholds_of(args, VerifyThresholds, prefix="th_",
-                                                    stored=stored.get("verify")).to_dict()}
+                                                    stored=stored.get("verify")).to_dict(),
+                            "set_by": {**threshold_origins(args, CalibrationThresholds, prefix="qc_",
+                                                           group="calibration", stored=set_by),
+                                       **threshold_origins(args, VerifyThresholds, prefix="th_", group="verify",
+                                                           stored=set_by)}}
     survey = read_survey_of(args, keep_columns=True) if args.survey else None
     verification = None
     if args.verification:

@@ -19,7 +19,7 @@ from matplotlib.figure import Figure
 
 from ..geometry import circular_stats_deg, transceiver_track
 from ..read.survey import Survey
-from .figures import LEGEND_FONTSIZE, MIN_SPAN_M, axis_limits, plan_limits
+from .figures import LEGEND_FONTSIZE, MIN_SPAN_M, ReportFigure, axis_limits, plan_limits
 
 __all__ = ["RESIDUAL_AGAINST", "RESIDUAL_HINT", "residuals_figure", "before_after_figure", "spin_figure",
            "offset_over_depth"]
@@ -73,7 +73,7 @@ def residuals_figure(survey: Survey, residuals_n: np.ndarray, against: str, titl
     (:meth:`usblcal.calibration.Calibration.georeference` minus ``transponder_n``)."""
     x = _x(survey, against, transponder_n, lever_arm_b)
     R = np.asarray(residuals_n, dtype=float)
-    fig = Figure(figsize=(10, 7.5))
+    fig = Figure(figsize=(10, 6.2))
     axes = [fig.add_subplot(3, 1, i + 1) for i in range(3)]
     for lab, idx in survey.iter_line_indices():
         for k, ax in enumerate(axes):
@@ -157,18 +157,23 @@ def before_after_figure(before_n: np.ndarray, after_n: np.ndarray) -> Figure:
 
 
 def spin_figure(survey: Survey, label: str, residuals_n: np.ndarray, radius_pct: float = 0.3,
-                gap_deg: float = 10.0) -> Figure:
+                gap_deg: float = 10.0, *, surface_error_m: float = 0.0, reference: str = "mean",
+                limit_note: str | None = None) -> ReportFigure:
     """A spin station: calibrated horizontal fixes coloured by heading, each heading's mean,
-    and the circle of ``radius_pct`` % of the mean slant range about the spin's centre (the
-    mean of the heading means), as the spin check measures them (docs/verify.md)."""
+    and the limit circle of the spin check in force (docs/verify.md): ``radius_pct`` % of
+    the mean slant range plus ``surface_error_m`` about the spin's centre (``reference``
+    'mean': the mean of the heading means; 'known': the known transponder), headings
+    grouped at gaps over ``gap_deg``. ``limit_note``: where the limit comes from, in the
+    legend (e.g. "set by the job file"). The figure's ``data`` holds what the circle is:
+    ``radius_pct``, ``surface_error_m``, ``mean_slant_range_m``, ``radius_m``, ``centre_e_n``."""
     from ..verify import heading_groups
     idx = survey.line_indices()[label]
     P = np.asarray(residuals_n, dtype=float)[idx, :2]
     groups = heading_groups(survey.heading[idx], gap_deg)
     means = {g: P[groups == g].mean(axis=0) for g in np.unique(groups)}
-    centre = np.mean(list(means.values()), axis=0)
+    centre = np.mean(list(means.values()), axis=0) if reference == "mean" else np.zeros(2)
     rho = float(np.linalg.norm(survey.r_t[idx], axis=1).mean())
-    fig = Figure(figsize=(6.5, 6))
+    fig = ReportFigure(figsize=(6.5, 6))
     ax = fig.add_subplot()
     for g, mu in means.items():
         m = groups == g
@@ -176,11 +181,15 @@ def spin_figure(survey: Survey, label: str, residuals_n: np.ndarray, radius_pct:
         (ln,) = ax.plot(P[m, 0], P[m, 1], ".", ms=3, alpha=0.5, label=f"{hdg:.0f} deg")
         ax.plot(mu[0], mu[1], "o", ms=9, mec="k", color=ln.get_color())
     t = np.linspace(0, 2 * np.pi, 200)
-    r = radius_pct / 100.0 * rho
+    r = radius_pct / 100.0 * rho + surface_error_m
+    what = f"{radius_pct:g} % of slant range" + (f" + {surface_error_m:g} m" if surface_error_m else "")
     ax.plot(centre[0] + r * np.cos(t), centre[1] + r * np.sin(t), "k--", lw=1,
-            label=f"{radius_pct:g} % of slant range ({r:.2f} m)")
+            label=f"limit: {what} ({r:.2f} m)" + (f", {limit_note}" if limit_note else ""))
     _plan_view(ax)
     plan_limits(ax, P, centre + r * np.column_stack([np.cos(t), np.sin(t)]), np.zeros((1, 2)))
     _legend(ax, ncol=2)
     ax.set_title(f"Spin {label}: fixes by heading (dots), heading means (circles)")
+    fig.data = {"radius_pct": float(radius_pct), "surface_error_m": float(surface_error_m),
+                "mean_slant_range_m": rho, "radius_m": float(r), "centre_e_n": [float(c) for c in centre],
+                "reference": reference}
     return fig

@@ -26,7 +26,7 @@ from ..correct.course import LineGeometry, corrected_fixes, line_geometry
 from ..frames import misalignment2C_bt
 from ..read.survey import Survey
 
-__all__ = ["LineFigureData", "tracks_figure", "fixes_figure", "corrections_figure", "line_figure",
+__all__ = ["ReportFigure", "LineFigureData", "tracks_figure", "fixes_figure", "corrections_figure", "line_figure",
            "iterations_figure", "profile_figure",
            "write_seed_figures", "png_bytes", "save_png", "axis_limits", "plan_limits",
            "MIN_SPAN_M", "MIN_SPAN_DEG",
@@ -44,6 +44,16 @@ MAX_WIDTH_IN = 10.0
 #: Width of the printed page's text column (A4 less 15 mm margins), in: a figure wider than
 #: this is scaled down to it in print, so its text shrinks by PRINT_WIDTH_IN / width.
 PRINT_WIDTH_IN = 180.0 / 25.4
+
+
+class ReportFigure(Figure):
+    """A figure with the numbers it draws that a reader must be able to trust, in ``data``
+    (e.g. the spin figure's limit circle: its radius, the limit in force), so that a test or
+    a caller reads them from the figure, not from its pixels."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.data: dict = {}
 
 
 def axis_limits(*values, min_span: float, pad: float = 0.05) -> tuple[float, float]:

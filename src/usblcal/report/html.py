@@ -35,9 +35,9 @@ from ..calibration import Calibration
 from ..geometry import circular_stats_deg
 from ..read.survey import Survey
 from ..verify.checks import VerifyThresholds
-from ..verify.thresholds import CalibrationThresholds
+from ..verify.thresholds import CalibrationThresholds, from_mapping
 from . import sections
-from ._markup import block
+from ._markup import block, method_words, prose
 from ._markup import e as _e
 from ._markup import num as _num
 from ._markup import table as _table
@@ -55,6 +55,7 @@ from .figures import (
     tracks_figure,
 )
 from .job import JobInfo
+from .limits import Limits, limit_text
 from .summary import ANGLES, fix_accounting
 
 if TYPE_CHECKING:
@@ -77,13 +78,17 @@ th{background:#e8eef5}td.l,th.l{text-align:left}
 figure img{display:block;max-width:100%;height:auto;border:1px solid #ddd}
 figcaption{font-size:.88em;color:#444}code{background:#f2f2f2;padding:0 3px}.small{font-size:.85em;color:#555}
 thead{display:table-header-group}tr{page-break-inside:avoid;break-inside:avoid}
-@page{size:A4;margin:15mm}
+th,td{overflow-wrap:normal;word-break:normal;hyphens:manual}td code{overflow-wrap:anywhere}
+#document table{font-size:.95em}#document td{min-width:9em}
 @media print{body{margin:0;max-width:none;font-size:10pt}
 h1,h2,h3{page-break-after:avoid;break-after:avoid}table{font-size:7.5pt;max-width:100%}
-th,td{padding:2px 3px}th,td.l{overflow-wrap:anywhere}th:first-child,td:first-child{overflow-wrap:normal}
-td:not(.l),td b,td .big{white-space:nowrap}
-figure{margin:0 0 4mm 0}figure img{max-height:225mm;width:auto;border:0}}
+th,td{padding:2px 3px}td:not(.l),td b,td .big{white-space:nowrap}
+figure{margin:0 0 3mm 0}figure img{max-height:%(fig_mm)smm;width:auto;border:0}
+#appendix{page-break-before:always;break-before:page}}
 """
+#: Tallest printed figure, mm: two figures with their captions share an A4 page (267 mm of
+#: text height within 15 mm margins).
+PRINT_FIGURE_MAX_MM = 118
 
 
 def _png(data: bytes) -> str:
@@ -93,15 +98,22 @@ def _png(data: bytes) -> str:
 # ------------------------------------------------------------------------------- figures
 
 
-def report_figures(result: dict, survey: Survey, cal: Calibration | None = None) -> list[tuple[str, str, Figure]]:
+def report_figures(result: dict, survey: Survey, cal: Calibration | None = None,
+                   limits: Limits | None = None) -> list[tuple[str, str, Figure]]:
     """[(id, caption, Figure)] of the report in reading order, numbered from 1: the id is
     :func:`figure_name` (``fig01-before-after``), the caption starts ``Figure 1.``. Positions
     are georeferenced with the whole calibration (:meth:`Calibration.georeference`), as
-    ``apply`` and ``verify`` do."""
-    from ..verify import VerifyThresholds, classify_legs
+    ``apply`` and ``verify`` do. ``limits``: the limits in force (default: the result's
+    ``thresholds``), drawn in the spin figures and named in their captions."""
+    from ..verify import classify_legs
     cal = cal or Calibration.from_dict(result)
+    if limits is None:
+        stored = block(result, "thresholds")
+        limits = Limits.of(from_mapping(CalibrationThresholds, stored.get("calibration")),
+                           from_mapping(VerifyThresholds, stored.get("verify")), block(stored, "set_by"))
+    th = limits.verify
     T = np.asarray(cal.transponder_n, dtype=float)
-    kinds = classify_legs(survey, T, cal.lever_arm_b, VerifyThresholds())
+    kinds = classify_legs(survey, T, cal.lever_arm_b, th)
     data = LineFigureData.of(survey, T, cal.lever_arm_b, labels=[k for k, v in kinds.items() if v == "line"],
                              line_results=result.get("lines") or [])
     raw = cal.georeference(survey, calibrated=False)[0] - T
@@ -115,14 +127,23 @@ def report_figures(result: dict, survey: Survey, cal: Calibration | None = None)
     figs = [("before-after", "Before and after: horizontal scatter of the transponder without and with the "
              "calibration, with each DRMS circle (a), and after alone at its own scale (b).",
              before_after_figure(raw, after_shown)),
-            ("calibrated", "Fixes georeferenced with the calibration, E-N and E-U (the seed's Figure 11).",
+            ("calibrated", "Fixes georeferenced with the calibration, E-N and E-U (as Chen 2013, Figure 11).",
              fixes_figure(shown, after_shown, f"Calibrated: alpha={a:.3f}, beta={b:.3f}, gamma={g:.3f} deg"))]
     stations = shown.line_indices()
+    where = limits.where("verify", "spin_radius_pct") or limits.where("verify", "surface_error_m")
+    circle = (f"{th.spin_radius_pct:g} % of slant range" + (f" plus {th.surface_error_m:g} m" if th.surface_error_m
+                                                            else ""))
+    centre = "the spin's centre (the mean of the heading means)" if th.reference == "mean" else \
+        "the known transponder"
     for lab in [k for k, v in kinds.items() if v == "station" and k in stations]:
         figs.append(("spin-" + _slug(lab),
-                     f"Spin {lab}: calibrated fixes by heading, each heading's mean and the 0.3 % of "
-                     "slant range circle about the spin's centre (the spin check of docs/verify.md).",
-                     spin_figure(shown, lab, after_shown)))
+                     f"Spin {lab}: calibrated fixes by heading, each heading's mean and the spin check's limit "
+                     f"circle, {circle} about {centre}: {limits.describe('verify', 'spin_radius_pct')}"
+                     + (f"; surface error {limits.describe('verify', 'surface_error_m')}" if th.surface_error_m
+                        else "") + ".",
+                     spin_figure(shown, lab, after_shown, th.spin_radius_pct, th.heading_gap_deg,
+                                 surface_error_m=th.surface_error_m, reference=th.reference,
+                                 limit_note=f"set by {where}" if where else None)))
     for against in RESIDUAL_AGAINST:
         figs.append((f"residuals-{against.replace('_', '-')}", "Residuals (calibrated position minus known "
                      f"transponder) against {RESIDUAL_AGAINST[against].split(' (')[0]}: {RESIDUAL_HINT[against]}.",
@@ -139,21 +160,21 @@ def report_figures(result: dict, survey: Survey, cal: Calibration | None = None)
                                     transceiver_depth_m=z_tr, transponder_depth_m=float(z0 - T[2]))))
     if data.geometry:
         figs.append(("tracks", "Survey tracks of the transceiver around the transponder, with each line's "
-                     "reference course (dashed) (the seed's Figure 5).", tracks_figure(data)))
+                     "reference course (dashed) (as Chen 2013, Figure 5).", tracks_figure(data)))
     figs.append(("raw", "Raw fixes by line: transponder positions georeferenced with no calibration "
-                 "(E-N and E-U, relative to the known transponder) (the seed's Figure 6).",
+                 "(E-N and E-U, relative to the known transponder) (as Chen 2013, Figure 6).",
                  fixes_figure(survey, raw, "Raw USBL positioning (no calibration)")))
     if line is not None:
         figs += [(f"line-{_slug(line)}", f"Line {line}: track and fitted course, heading deviation from the "
-                  "course, cross-track error (the seed's Figure 7).", line_figure(survey, data, line)),
+                  "course, cross-track error (as Chen 2013, Figure 7).", line_figure(survey, data, line)),
                  (f"corrections-{_slug(line)}", f"Line {line}: the transponder in the transceiver frame, raw, "
                   "after the heading-deviation correction (eq 1) and after the cross-track correction (eq 8) "
-                  "(the seed's Figure 8).", corrections_figure(survey, data, [line])),
-                 ("corrections-all", "The same corrections for every line (the seed's Figure 9).",
+                  "(as Chen 2013, Figure 8).", corrections_figure(survey, data, [line])),
+                 ("corrections-all", "The same corrections for every line (as Chen 2013, Figure 9).",
                   corrections_figure(survey, data, list(data.geometry)))]
     if line is not None and line in with_history:
         figs.append((f"iterations-{_slug(line)}", f"The iterative fits of line {line} (X-Y plane: heading, eq 10; "
-                     "Y-Z plane: pitch, eq 11) (the seed's Figure 10).", iterations_figure(survey, data, line)))
+                     "Y-Z plane: pitch, eq 11) (as Chen 2013, Figure 10).", iterations_figure(survey, data, line)))
     figs = [f for f in figs if f[2] is not None]
     return [(figure_name(n, kind), f"Figure {n}. {cap}", fig) for n, (kind, cap, fig) in enumerate(figs, 1)]
 
@@ -201,13 +222,16 @@ def data_quality(survey: Survey, gap_factor: float = 3.0) -> dict:
 # ------------------------------------------------------------------------------ sections
 
 
-def _checks_rows(checks: list[dict]) -> tuple[list[list], list[str]]:
+def _checks_rows(checks: list[dict], limits: Limits) -> tuple[list[list], list[str]]:
     rows, cls = [], []
     for c in checks:
         ok, adv = bool(c["passed"]), bool(c.get("advisory"))
-        rows.append([c["check"], c["subject"], c["criterion"], f"{c['measured']:.3f} {c['unit']}",
-                     f"{c['threshold']:g}", ("html", f"<span class=small>{_e(c.get('source') or 'not recorded')}"
-                                                     "</span>"),
+        unit = str(c.get("unit") or "")
+        measured = f"{c['measured']:.1f}" if unit == "% of fixes" else f"{c['measured']:.3f}"
+        source = limits.source(c) or prose(c.get("source") or "not recorded")
+        rows.append([prose(c["check"]), c["subject"], prose(c["criterion"]),
+                     measured + (f" {unit}" if unit else ""), limit_text(c),
+                     ("html", f"<span class=small>{_e(source)}</span>"),
                      "PASS" if ok else ("CHECK (advisory)" if adv else "FAIL")])
         cls.append("pass" if ok else ("unconf" if adv else "fail"))
     return rows, cls
@@ -230,6 +254,10 @@ def _verdict_span(v: tuple[str, str], id_: str) -> tuple[str, str]:
     return ("html", f"<span class={v[1]} id={id_}>{_e(v[0])}</span>")
 
 
+_ROLL_FROM = {"x": "the mean X of each line (eq 12)", "z": "the mean Z of each line (eq 13)",
+              "both": "the mean X and Z of each line (eqs 12 and 13)"}
+
+
 def _summary(result: dict, cal: Calibration, verdicts: dict, source: str | None) -> str:
     sig = {k: cal.sigma(k) for k in ANGLES}
     how = cal.covariance_source
@@ -242,10 +270,11 @@ def _summary(result: dict, cal: Calibration, verdicts: dict, source: str | None)
     rej_txt = "none" if not rej else "; ".join(f"{n} {_e(r)}" for r, n in rej.items())
     info: list[list] = [["verification", _verdict_span(verdicts["verification"], "summary-verification")],
             ["calibration QC", _verdict_span(verdicts["qc"], "summary-qc")],
-            ["method", _e(result.get("method", "?")) + (f", roll from {_e(result['roll_from'])}"
-                                                         if result.get("roll_from") else "")],
+            ["method", method_words(result.get("method"))
+             + (", roll from " + _ROLL_FROM.get(str(result["roll_from"]), str(result["roll_from"]))
+                if result.get("roll_from") else "")],
             ["convention", ("html", f"<code>{_e(result.get('convention', '?'))}</code>")],
-            ["1-sigma", how],
+            ["1-sigma", prose(how)],
             ["fixes", f"{acc['used']} used of {acc['total']}"],
             ["rejected (by reason)", ("html", rej_txt)],
             ["transponder (E, N, U)", ", ".join(f"{v:.2f}" for v in result.get("transponder_n", []))],
@@ -263,9 +292,9 @@ def _values_to_enter(result: dict, systems: list[str] | None = None) -> str:
                                                           f"<br><span class=small>± {r.sigma_deg[n]:.4f}</span>"))
                  for n, v in r.values_deg.items()]
         status = ("<b>confirmed on this system</b>" if r.confirmed_on else
-                  "confirmed" if r.confirmed else "<b>UNCONFIRMED</b>") + f"<br><span class=small>{_e(r.source)}"
-        status += (f"<br>assumption: {_e(r.assumption)}" if r.assumption else "")
-        status += "".join(f"<br>note: {_e(n)}" for n in r.notes) + "</span>"
+                  "confirmed" if r.confirmed else "<b>UNCONFIRMED</b>") + f"<br><span class=small>{_e(prose(r.source))}"
+        status += (f"<br>assumption: {_e(prose(r.assumption))}" if r.assumption else "")
+        status += "".join(f"<br>note: {_e(prose(n))}" for n in r.notes) + "</span>"
         rows.append([r.system, r.enter_where, *cells, ("html", f"{_e(r.axes)}<br>{_e(r.convention)}"),
                      ("html", status)])
         cls.append(None if r.confirmed else "unconf")
@@ -276,17 +305,17 @@ def _values_to_enter(result: dict, systems: list[str] | None = None) -> str:
             + "<p class=small>Each row is the same calibration, converted exactly (as a whole rotation) to that "
               "system's convention; values in degrees, 1-sigma propagated to first order. Where a vendor's "
               "convention is not confirmed the value is given under the stated assumption: check it on one known "
-              "case before entering it. See docs/export.md.</p>")
+              "case before entering it.</p>")
 
 
-def _check_table(checks: list[dict]) -> str:
-    rows, cls = _checks_rows(checks)
+def _check_table(checks: list[dict], limits: Limits) -> str:
+    rows, cls = _checks_rows(checks, limits)
     return _table(["check", "leg(s)", "criterion", "measured", "limit", "source of the limit", "result"], rows,
                   left=3, cls=cls, text=(5,))
 
 
 def _checks_section(qc: list[dict], ver: list[dict] | None, verdicts: dict, auto: bool, same_survey: str | None,
-                    warnings: list[str]) -> str:
+                    warnings: list[str], limits: Limits, ver_limits: Limits) -> str:
     out = ["<h2 id=checks>Checks</h2>", "<h3>Calibration QC</h3>",
            f"<p class=big>{_verdict_span(verdicts['qc'], 'checks-qc')[1]}</p>",
            "<p>Checks on the calibration survey itself: the acceptance criteria on the calibration (residual SD, "
@@ -297,22 +326,22 @@ def _checks_section(qc: list[dict], ver: list[dict] | None, verdicts: dict, auto
               f"({_e(same_survey)})" if same_survey else "")
            + ". The same data made the calibration, so this is quality control, not an independent "
              "verification.</p>"]
-    out.append(_check_table(qc) if qc else "<p>No check could be run.</p>")
+    out.append(_check_table(qc, limits) if qc else "<p>No check could be run.</p>")
     out += ["<h3>Verification</h3>", f"<p class=big>{_verdict_span(verdicts['verification'], 'checks-verification')[1]}"
             "</p>"]
     if ver is not None:
         out.append("<p>Checks of a separate verification survey by <code>usblcal verify</code> (spin: fixes at "
                    "several headings over the transponder; transit: reciprocal lines).</p>")
         if ver:
-            out.append(_check_table(ver))
+            out.append(_check_table(ver, ver_limits))
     else:
         out.append("<p>No separate verification survey was checked: run <code>usblcal verify</code> on one for "
                    "sign-off (<code>usblcal report --verification checks.json</code> puts it here).</p>")
     if warnings:
-        out.append("<div class=warn><ul>" + "".join(f"<li>{_e(w)}</li>" for w in warnings) + "</ul></div>")
-    out.append("<p class=small>Each limit is settable (the job file or the command's options) and its source is in "
-               "its row; amber rows are advisory (they ask for a look, they do not fail the calibration). See "
-               "docs/verify.md.</p>")
+        out.append("<div class=warn><ul>" + "".join(f"<li>{_e(prose(w))}</li>" for w in warnings) + "</ul></div>")
+    out.append("<p class=small>Each limit is settable for the job; its row says whether it is the default (and "
+               "where the default comes from) or was set for this job, and where. Amber rows are advisory: they ask "
+               "for a look, they do not fail the calibration. The appendix explains each check.</p>")
     return "\n".join(out)
 
 
@@ -385,8 +414,8 @@ def _lines(result: dict) -> str:
         std = result.get("std_deg") or {}
         if std:
             rows.append(["std"] + [std.get(k[:-4]) if k in ANGLES else None for k in keys[1:]])
-        intro = ("<h2 id=lines>Per-line estimates</h2><p>The seed's Table 3 (degrees; d: the course's offset from the "
-                 "transponder, positive with the transponder to port).</p>")
+        intro = ("<h2 id=lines>Per-line estimates</h2><p>As Chen (2013), Table 3 (degrees; d: the course's offset "
+                 "from the transponder, positive with the transponder to port).</p>")
     else:
         intro = "<h2 id=lines>Per-leg summary</h2><p>What the result reports for each line or leg.</p>"
     return intro + _table(keys, rows)
@@ -396,7 +425,7 @@ def _history(result: dict) -> str:
     lines = [ln for ln in result.get("lines", []) if isinstance(ln, dict) and ln.get("history")]
     if not lines:
         return ""
-    out = ["<h2 id=history>Iteration history</h2><p>The seed's Table 2, per line: increments of eqs 10-13 and the "
+    out = ["<h2 id=history>Iteration history</h2><p>As Chen (2013), Table 2, per line: increments of eqs 10-13 and the "
            "running estimates (degrees).</p>"]
     for i, ln in enumerate(lines):
         rows = [[h.get("k"), h.get("d_alpha"), h.get("d_beta"), h.get("d_gamma"), h.get("alpha"), h.get("beta"),
@@ -482,7 +511,6 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
     """
     from .. import __version__
     from ..verify import calibration_checks, verify
-    from ..verify.thresholds import from_mapping
     cal = Calibration.from_dict(result, source="the result")
     if survey is not None and cal.transponder_n is None:
         raise ValueError("the result has no transponder_n: give the transponder position")
@@ -527,11 +555,16 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
         qc += [c.to_dict() for c in v.checks]
         vwarn = [w for w in v.warnings if not w.startswith("no spin station")]
         auto = True
+    limits = Limits.of(thresholds, verify_thresholds, block(stored_th, "set_by"))
+    ver_limits = (Limits.of(None, verification.get("thresholds") if isinstance(verification.get("thresholds"), dict)
+                            else {}, block(verification, "thresholds_set_by"), unknown="the verification run")
+                  if verification is not None else limits)
     verdicts = sections.verdicts(qc, ver, why_not=None if not same else
                                  "the survey given as the verification is the calibration survey")
     run_id = run_id or current_run_id()
     written = _dt.datetime.now(_dt.UTC).strftime('%Y-%m-%d %H:%M UTC')
     result_run = result.get("run_id") if isinstance(result.get("run_id"), str) else None
+    doc = sections.Document(job, result_run or run_id, written[:10])
     parts = [f"<h1>{_e(title or 'USBL calibration report')}</h1>",
              f"<p class=small>usblcal {_e(__version__)} — written {_e(written)}"
              + (f" — survey {_e(survey.source)}, {len(survey)} fixes" if survey is not None else " — no survey given: "
@@ -539,12 +572,13 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
              f"<p class=small id=run>Run id of this report: <code>{_e(run_id or 'not recorded')}</code> — it shows the "
              f"result of run <code>{_e(result_run or 'not recorded')}</code>"
              + (" (written by the same run)" if result_run and result_run == run_id else "") + "</p>",
+             sections.document_section(doc),
              _verdict(result),
              f"<p class=big id=headline>{_verdict_span(verdicts['verification'], 'headline-verification')[1]} "
              f"{_verdict_span(verdicts['qc'], 'headline-qc')[1]}</p>",
              sections.job_section(result, cal, job, written=written, version=__version__, command=command),
              _summary(result, cal, verdicts, source), _values_to_enter(result, systems),
-             _checks_section(qc, ver, verdicts, auto, same, vwarn),
+             _checks_section(qc, ver, verdicts, auto, same, vwarn, limits, ver_limits),
              sections.record_section(result, cal, job, survey, before, after)]
     if before and after:
         parts.append(_positioning(before, after, pos_note))
@@ -554,22 +588,25 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
     parts += [_lines(result), _history(result), _least_squares(result, cal, thresholds.correlation_flag)]
     warns = list(result.get("warnings") or [])
     if warns:
-        parts.append("<h2 id=warnings>Warnings</h2><div class=warn><ul>" + "".join(f"<li>{_e(w)}</li>" for w in warns)
-                     + "</ul></div>")
+        parts.append("<h2 id=warnings>Warnings</h2><div class=warn><ul>"
+                     + "".join(f"<li>{_e(prose(w))}</li>" for w in warns) + "</ul></div>")
     if survey is not None and figures:
-        parts.append(_figures_section(result, survey, cal, figure_files))
+        parts.append(_figures_section(result, survey, cal, figure_files, limits))
+    parts.append(sections.appendix_section(limits))
     parts.append(sections.signoff_section(job))
     meta = "".join(f'<meta name="{k}" content="{_e(v)}">' for k, v in (("usblcal-run-id", run_id),
                                                                        ("usblcal-result-run-id", result_run)) if v)
+    css = _CSS.replace("%(fig_mm)s", f"{PRINT_FIGURE_MAX_MM:g}") + sections.page_rules(doc)
     return ("<!DOCTYPE html>\n<html lang=en><head><meta charset=utf-8>" + meta +
-            f"<title>{_e(title or 'USBL calibration report')}</title><style>{_CSS}</style></head><body>\n"
+            f"<title>{_e(title or 'USBL calibration report')}</title><style>{css}</style></head><body>\n"
             + "\n".join(p for p in parts if p) + "\n</body></html>\n")
 
 
-def _figures_section(result: dict, survey: Survey, cal: Calibration, files: dict | None) -> str:
+def _figures_section(result: dict, survey: Survey, cal: Calibration, files: dict | None,
+                     limits: Limits | None = None) -> str:
     """The figures, numbered in reading order; each ``<figure id>`` is its file's stem."""
     out = ["<h2 id=figures>Figures</h2>"]
-    for fid, cap, fig in report_figures(result, survey, cal):
+    for fid, cap, fig in report_figures(result, survey, cal, limits):
         data = png_bytes(fig, dpi=_DPI)
         if files is not None:
             files[f"{fid}.png"] = data

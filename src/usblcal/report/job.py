@@ -4,7 +4,8 @@
 (the vendors' own reports carry the same): the vessel, client, project and location; the
 USBL and transponder models and serial numbers; the weather and the problems met; the
 geodesy in and out; where the transponder position came from; the sound-velocity profile;
-and the sign-off (prepared by, checked by, client representative, each with a date).
+and the sign-off (prepared by, checked by, client representative, each with a date); the
+report's revision (its first issue is revision 0).
 
 Every field is text (at most :data:`MAX_FIELD_CHARS` characters, never empty), or absent.
 The report prints an absent field as "not given" rather than leaving it out, so that a
@@ -33,7 +34,8 @@ SYSTEM_FIELDS = ("role", "model", "serial", "notes")
 #: The text fields, by group, with the label the report prints.
 JOB_GROUPS: dict[str, tuple[tuple[str, str], ...]] = {
     "job": (("vessel", "vessel"), ("client", "client"), ("project", "project"), ("location", "location"),
-            ("date", "date of the calibration"), ("operator", "operator"), ("notes", "notes")),
+            ("date", "date of the calibration"), ("operator", "operator"), ("notes", "notes"),
+            ("revision", "revision of this report")),
     "equipment": (("usbl_model", "USBL model"), ("usbl_serial", "USBL serial number"),
                   ("transponder_model", "transponder model"), ("transponder_serial", "transponder serial number"),
                   ("transponder_source", "transponder position from"),
@@ -100,6 +102,7 @@ class JobInfo:
     date: str | None = None
     operator: str | None = None
     notes: str | None = None
+    revision: str | None = None
     usbl_model: str | None = None
     usbl_serial: str | None = None
     transponder_model: str | None = None

@@ -25,7 +25,11 @@ from .job import NOT_GIVEN, JobInfo
 from .summary import angle_accuracy, fix_accounting, sensor_statistics
 
 __all__ = ["NOT_IN_DATA", "verdicts", "job_section", "record_section", "sensors_section", "signoff_section",
-           "transponder_origin"]
+           "transponder_origin", "given_sigma", "Document", "document_section", "page_rules", "appendix_section",
+           "READING_GUIDE"]
+
+#: The revision of a report whose job gives none: its first issue.
+FIRST_ISSUE = "0"
 
 #: What the report prints for a figure the survey does not hold.
 NOT_IN_DATA = "not in the data"
@@ -129,6 +133,48 @@ def given_sigma(result: dict) -> list[float] | None:
     return None
 
 
+class Document:
+    """What identifies the printed report: its document number (the run id of the result it
+    certifies, else of the run writing it), revision (the job's ``revision``, else 0, the
+    first issue), issue date and the running header's vessel and job."""
+
+    def __init__(self, job: JobInfo, number: str | None, issued: str):
+        self.number = number or "not recorded"
+        self.revision = job.revision or FIRST_ISSUE
+        self.revision_given = job.revision is not None
+        self.issued = issued
+        self.vessel = job.vessel or "vessel not given"
+        self.job = " / ".join(v for v in (job.project, job.client) if v) or "job not given"
+
+
+def document_section(doc: Document) -> str:
+    """The document control block under the title: number, revision, issue date, vessel, job."""
+    rows: list[list] = [["document number", ("html", f"<code>{e(doc.number)}</code>")],
+                        ["revision", doc.revision + ("" if doc.revision_given else " (first issue)")],
+                        ["issue date", doc.issued], ["vessel and job (project / client)",
+                                                     f"{doc.vessel} \u2014 {doc.job}"]]
+    return "<div id=document>" + table(["document control", ""], rows, left=2) + "</div>"
+
+
+def _css_string(text: str) -> str:
+    """``text`` as a CSS string literal (quotes, backslashes and line ends escaped)."""
+    out = "".join(f"\\{ord(c):x} " if c in "\"\\\n\r<>" or ord(c) < 32 else c for c in str(text))
+    return f'"{out}"'
+
+
+def page_rules(doc: Document) -> str:
+    """The print style sheet's page boxes: the running header (vessel and job; the document
+    number and revision) and footer (issue date; page n of m) on every printed page."""
+    box = "font:7.5pt Helvetica,Arial,sans-serif;color:#444"
+    left = _css_string(f"{doc.vessel} \u2014 {doc.job}")
+    right = _css_string(f"USBL calibration {doc.number} rev {doc.revision}")
+    issued = _css_string(f"issued {doc.issued}")
+    return ("@page{size:A4;margin:15mm;"
+            f"@top-left{{content:{left};{box}}}@top-right{{content:{right};{box}}}"
+            f"@bottom-left{{content:{issued};{box}}}"
+            f'@bottom-right{{content:"page " counter(page) " of " counter(pages);{box}}}}}')
+
+
 def job_section(result: dict, cal: Calibration, job: JobInfo, *, written: str, version: str,
                 command: str | None = None) -> str:
     """Job and equipment: the job, the equipment (with the transponder's origin and the
@@ -170,8 +216,8 @@ def job_section(result: dict, cal: Calibration, job: JobInfo, *, written: str, v
             + "<h3>Geodesy</h3>" + table(["", ""], _rows(job, "geodesy"), left=2)
             + ("<h3>Further fields</h3>" + table(["", ""], extra, left=2) if extra else "")
             + "<h3>This report</h3>" + table(["", ""], made, left=2)
-            + "<p class=small>Fields come from the job file's <code>[job]</code> and <code>--meta KEY=VALUE</code> "
-              "(docs/job-file.md); a field not given says so.</p>")
+            + "<p class=small>Fields come from the job file's <code>[job]</code> table and the command's "
+              "<code>--meta KEY=VALUE</code>; a field not given says so.</p>")
 
 
 def _time(t: float, utc: bool) -> str:
@@ -246,8 +292,8 @@ def record_section(result: dict, cal: Calibration, job: JobInfo, survey, before:
             + "<p class=small>DRMS about the known transponder (before: no calibration; after: with it). The angle "
               "accuracy is the angle the DRMS subtends at the average slant range, atan(DRMS / range); accuracy as "
               "% of slant range is 100 DRMS / range. Offsets: the lever arm from the GNSS antenna to the "
-              "transceiver. Roll, pitch and heading alignment are usblcal's gamma, beta and alpha "
-              "(docs/conventions.md); the values to enter per system are under Values to enter.</p>")
+              "transceiver. Roll, pitch and heading alignment are usblcal's gamma, beta and alpha (the appendix "
+              "gives their axes and signs); the values to enter per system are under Values to enter.</p>")
 
 
 def sensors_section(survey) -> str:
@@ -272,7 +318,8 @@ def sensors_section(survey) -> str:
             ["heading circular mean / SD (deg)", "{:.1f} / {:.1f}".format(*st["heading_deg"])]]
     return ("<h2 id=sensors>Sensor statistics</h2>" + table(["", ""], rows, left=2)
             + "<p class=small>HDOP and satellites come from a column of the survey table named <code>hdop</code> or "
-              "<code>satellites</code> (also <code>sats</code>, <code>num_sats</code>, ...; docs/report.md).</p>")
+              "<code>satellites</code> (also <code>SVs</code>, <code>sats</code>, <code>num_sats</code>, ...), in any "
+              "case; decimal commas are read.</p>")
 
 
 def signoff_section(job: JobInfo) -> str:
@@ -284,3 +331,94 @@ def signoff_section(job: JobInfo) -> str:
                                      ("Checked by", "checked_by", "checked_date"),
                                      ("Client representative", "client_rep", "client_rep_date"))]
     return "<h2 id=signoff>Sign-off</h2>" + table(["", "name", "date", "signature"], rows, left=4)
+
+
+#: The appendix "How to read this report": (topic, what a reader needs to know), in words
+#: that need neither usblcal's documents nor its code.
+READING_GUIDE: tuple[tuple[str, str], ...] = (
+    ("This document",
+     "The document number is the run id of the calibration it reports. The same id is in the result file, so "
+     "report and result can be matched. The revision starts at 0 (the first issue); a later issue of the same "
+     "calibration keeps the number and raises the revision. Every printed page carries the vessel, the job, the "
+     "document number, the revision, the issue date and its page number."),
+    ("The angles",
+     "The misalignment is the rotation from the transceiver's axes to the vessel's axes (x starboard, y "
+     "forward, z up). Alpha turns about the vertical (counter-clockwise seen from above), beta about the "
+     "athwartships axis (bow up positive) and gamma about the fore-aft axis (starboard down positive); they "
+     "are applied in that order. Each target system uses its own axes and signs: the values to enter are the "
+     "same rotation converted exactly to each system."),
+    ("Enter them once",
+     "Enter the correction in the USBL system or in the navigation software, never in both. A yellow row "
+     "(a convention not confirmed) gives the value under the assumption stated in its row: check it on one "
+     "known case first."),
+    ("The line method (Chen 2013)",
+     "The vessel runs straight lines over the transponder. For each line the track's course is fitted, the "
+     "fixes are corrected for the heading's deviation from the course and for the cross-track offset, and the "
+     "three angles are found by iteration. The result is the mean over the lines; its 1-sigma is the "
+     "standard error of that mean (the lines' scatter over the square root of their number)."),
+    ("Least squares",
+     "All fixes are fitted at once, with the noise of the USBL stated in advance. The 1-sigma comes from the "
+     "fit's covariance. The variance test says whether the residuals agree with the stated noise."),
+    ("Positioning before and after",
+     "Every fix is turned into a transponder position without and with the calibration. SD is the scatter "
+     "about the mean position. Bias is the mean minus the known position. DRMS is the root mean square "
+     "horizontal distance from the known position (bias included); 2DRMS is twice that. The angle accuracy is "
+     "the angle the DRMS subtends at the mean slant range."),
+    ("Calibration QC and verification",
+     "Calibration QC checks the calibration on the survey that made it: quality control, not proof. "
+     "Verification checks it on a separate survey, and only that is reported as PASS or FAIL. Green passed, "
+     "red failed, amber is an advisory (a look at the mounting, not a failure), grey means none was run."),
+    ("Spin and transit checks",
+     "A spin is a station over the transponder turned through several headings: the calibrated fixes must "
+     "stay within a circle of a share of the slant range, and each heading's mean close to the centre. "
+     "Transit lines are run in opposite directions: their mean positions must agree."),
+    ("The residual figures",
+     "A residual is a calibrated position minus the known transponder. A sinusoid against heading is roll or "
+     "pitch left over. A trend with slant range is a sound-speed or range-scale error. A step or drift in time "
+     "is a clock, a latency or a transponder that moved. A trend with the offset over the depth is ray "
+     "bending."),
+    ("Words",
+     "A fix is one USBL position of the transponder. A leg is a labelled part of the survey; a line is a leg "
+     "run straight. The slant range is the distance from the transceiver to the transponder. The lever arm "
+     "is the offset from the GNSS antenna to the transceiver. \"Not given\" marks a field the job did not "
+     "fill; \"not in the data\" a figure the survey does not hold."),
+)
+
+
+def appendix_section(limits) -> str:
+    """The appendix "How to read this report": :data:`READING_GUIDE` and every limit of the
+    checks in force, with where it came from (:class:`usblcal.report.limits.Limits`)."""
+    from .limits import CHECK_LIMITS
+    out = ["<section id=appendix><h2 id=how-to-read>Appendix: How to read this report</h2>"
+           "<p>The sign-off follows this appendix.</p>"]
+    out += [f"<h3>{e(topic)}</h3><p>{e(text)}</p>" for topic, text in READING_GUIDE]
+    rows, seen = [], set()
+    for check, (group, names) in CHECK_LIMITS.items():
+        for n in names:
+            if (group, n) in seen:
+                continue
+            seen.add((group, n))
+            rows.append([check.split(":")[0], limit_words(group, n), limits.describe(group, n)])
+    out.append("<h3>The limits</h3><p>Each limit of the checks, as used here. A default after IMCA S 017 is "
+               "the practitioners' criterion as quoted in procedure notes; usblcal's own choices say so.</p>"
+               + table(["check", "limit", "value and where it comes from"], rows, left=3))
+    out.append("</section>")
+    return "\n".join(out)
+
+
+_LIMIT_WORDS = {
+    "residual_sd_m": "residual SD of the calibrated fixes, length",
+    "residual_sd_pct": "residual SD, share of the mean slant range (the larger limit applies)",
+    "misalignment_deg": "largest misalignment angle before the mounting should be checked",
+    "scale_min": "smallest range scale factor", "scale_max": "largest range scale factor",
+    "spin_share_pct": "share of a spin's fixes that must lie within the circle",
+    "spin_radius_pct": "radius of the spin circle, share of slant range",
+    "surface_error_m": "allowance for the surface (GNSS, lever arm) error, added to the radius",
+    "spin_heading_mean_pct": "largest offset of a heading's mean, share of slant range",
+    "transit_agree_pct": "largest difference of the mean positions, share of slant range",
+}
+
+
+def limit_words(group: str, name: str) -> str:
+    """A threshold in a reader's words."""
+    return _LIMIT_WORDS.get(name, name.replace("_", " "))
