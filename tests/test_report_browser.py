@@ -147,8 +147,21 @@ _LAYOUT_JS = """JSON.stringify((() => {
         .map(e => ({tag: e.tagName, head: e.parentElement.tagName === 'THEAD',
                     thead: e.tagName === 'TR' && e.closest('table').tHead ? R(e.closest('table').tHead) : null,
                     box: R(e)}));
+    const broken = [];          // words of table cells drawn on more than one line (a break at a hyphen is fine)
+    for (const cell of document.querySelectorAll('th,td')) {
+        const walk = document.createTreeWalker(cell, NodeFilter.SHOW_TEXT);
+        for (let n = walk.nextNode(); n; n = walk.nextNode()) {
+            if (n.parentElement.closest('code')) continue;
+            for (const m of n.data.matchAll(/[^\\s-]+/g)) {
+                const r = document.createRange();
+                r.setStart(n, m.index); r.setEnd(n, m.index + m[0].length);
+                const tops = new Set([...r.getClientRects()].filter(q => q.width > 0).map(q => Math.round(q.top)));
+                if (tops.size > 1) broken.push(m[0]);
+            }
+        }
+    }
     return {width: document.documentElement.clientWidth, scroll_width: document.documentElement.scrollWidth,
-            height: document.documentElement.scrollHeight, figs, text, atoms, wide};
+            height: document.documentElement.scrollHeight, figs, text, atoms, wide, broken};
 })())"""
 
 
@@ -315,6 +328,7 @@ def test_demo_report_in_chromium(demo_report, tmp_path):
     for where in ("screen", "print"):
         assert layout_faults(page[where]) == [], (where, layout_faults(page[where]))
     assert page["print"]["width"] == round(PRINT_W_PX)
+    assert page["print"]["broken"] == [], page["print"]["broken"]       # no word of a table broken over lines
     for f in page["print"]["figs"]:                       # each fits in a printed page
         assert f["box"][3] - f["box"][1] < PRINT_H_PX, f["id"]
     for p in (png, print_png):
@@ -339,7 +353,28 @@ def test_demo_report_pdf(demo_report, tmp_path):
     assert len(drawn) == len(EXPECTED_FIGURES) == len(set(drawn)), per_page
     boxes = re.findall(rb"/MediaBox\s*\[0 0 ([\d.]+) ([\d.]+)\]", data)
     assert len(boxes) == n and all(abs(float(w) - 595.3) < 1 and abs(float(h) - 841.9) < 1 for w, h in boxes)  # A4
+    # figures share pages: at most one page holds a single figure, none is left to a page of its own
+    with_figs = [p for p in per_page if p]
+    assert len(with_figs) <= math.ceil(len(EXPECTED_FIGURES) / 2) + 1, per_page
+    assert sum(len(p) == 1 for p in with_figs) <= 2, per_page
+    _certificate_pages(pdf, n, demo_report)
     _keep(pdf)
+
+
+def _certificate_pages(pdf: Path, n: int, html: Path) -> None:
+    """Every page of the PDF carries its number ("page k of n"), the running header (vessel
+    and job; the document number and revision) and the issue date (pdftotext, poppler)."""
+    if not shutil.which("pdftotext"):
+        pytest.skip("pdftotext (poppler-utils) is not installed")
+    m = re.search(r'name="usblcal-result-run-id" content="([^"]+)"', html.read_text())
+    number = m.group(1) if m else None
+    for k in range(1, n + 1):
+        text = subprocess.run(["pdftotext", "-f", str(k), "-l", str(k), "-layout", str(pdf), "-"],
+                              capture_output=True, text=True, check=True).stdout
+        assert f"page {k} of {n}" in text, (k, text[-300:])
+        assert "USBL calibration" in text and " rev " in text and "issued " in text, (k, text[:300])
+        if number:
+            assert number in text, (k, number)
 
 
 @pytest.fixture(scope="module")
@@ -379,6 +414,7 @@ def test_verification_report_layout_and_pdf(verification_report, tmp_path):
     assert errors == []
     ids = [f["id"] for f in page["screen"]["figs"]]
     assert ids[:3] == ["fig01-before-after", "fig02-calibrated", "fig03-spin-SPIN"] and len(ids) == 12, ids
+    assert page["print"]["broken"] == [], page["print"]["broken"]
     for n, f in enumerate(page["screen"]["figs"], 1):
         assert f["id"].startswith(f"fig{n:02d}-") and f["caption"].startswith(f"Figure {n}. ")
     for where in ("screen", "print"):
@@ -387,13 +423,14 @@ def test_verification_report_layout_and_pdf(verification_report, tmp_path):
     assert pdf_page_count(data) == predicted_pages(page["print"])
     drawn = [i for p in pdf_page_images(data) for i in p]
     assert len(drawn) == len(ids) == len(set(drawn))
+    _certificate_pages(pdf, pdf_page_count(data), html)
     _keep(png, print_png, pdf)
 
 
 def test_inspection_catches_a_broken_page(tmp_path):
     """The same inspection on a page with a console error, a thrown exception, an image that
-    does not decode, an external style sheet, a figure over the text and a figure wider than
-    the page: each is caught (the checks above can fail)."""
+    does not decode, an external style sheet, a figure over the text, a figure wider than
+    the page and a table word broken over lines: each is caught (the checks above can fail)."""
     import numpy as np
     from matplotlib.figure import Figure
 
@@ -407,6 +444,8 @@ def test_inspection_catches_a_broken_page(tmp_path):
                    "<p>text under a figure</p>"
                    f"<figure id=f2 style='position:relative;top:-40px'><img src='{img}'><figcaption>c</figcaption>"
                    f"</figure><figure id=f3><img src='{img}' style='width:3000px'><figcaption>w</figcaption></figure>"
+                   "<table style='width:40px'><tr><td style='overflow-wrap:anywhere'>legs</td><td "
+                   "style='overflow-wrap:anywhere;width:8px'>unbreakable</td></tr></table>"
                    "<script>console.error('boom'); undefinedFunction();</script></body></html>")
     page, errors, requests = inspect(bad, tmp_path / "profile", tmp_path / "bad.png", tmp_path / "bad-print.png")
     kinds = {e["method"] for e in errors}
@@ -417,27 +456,33 @@ def test_inspection_catches_a_broken_page(tmp_path):
     assert any("f2 overlaps P" in f for f in faults), faults
     assert any(f.startswith("figure f3 img spans") for f in faults) and any("page content" in f for f in faults)
     assert any("f1: image not shown" in f for f in faults)
+    assert "unbreakable" in page["screen"]["broken"]          # a word broken into letters is caught
 
 
 def test_page_prediction_and_pdf_pages(tmp_path):
-    """Three figures each 60 % of a printed page tall, with the report's style sheet: one per
-    page (kept whole), so 3 pages predicted and 3 printed; the PDF count and the per-page
+    """Three figures drawn 60 % of a printed page tall, with the report's style sheet: each
+    is printed at most PRINT_FIGURE_MAX_MM tall, so two share a page (kept whole) and the
+    third goes to the next: 2 pages predicted and 2 printed; the PDF count and the per-page
     images are read right."""
     import numpy as np
     from matplotlib.figure import Figure
 
     from usblcal.report.figures import png_bytes
-    from usblcal.report.html import _CSS
+    from usblcal.report.html import _CSS, PRINT_FIGURE_MAX_MM
     from usblcal.report.pdf import html2pdf
-    fig = Figure(figsize=(10, 10 * 0.6 * PRINT_H_PX / PRINT_W_PX))
-    fig.add_subplot().plot(np.arange(3))
-    img = "data:image/png;base64," + base64.b64encode(png_bytes(fig)).decode()
+    imgs = {}
+    for k in (1, 2, 3):             # three different images: the PDF keeps one object per image
+        fig = Figure(figsize=(10, 10 * 0.6 * PRINT_H_PX / PRINT_W_PX))
+        fig.add_subplot().plot(np.arange(3) * k)
+        imgs[k] = "data:image/png;base64," + base64.b64encode(png_bytes(fig)).decode()
     doc = tmp_path / "three.html"
     doc.write_text(f"<!DOCTYPE html><html><head><style>{_CSS}</style></head><body>"
-                   + "".join(f"<figure id=f{k}><img src='{img}'><figcaption>Figure {k}.</figcaption></figure>"
+                   + "".join(f"<figure id=f{k}><img src='{imgs[k]}'><figcaption>Figure {k}.</figcaption></figure>"
                              for k in (1, 2, 3)) + "</body></html>")
     page, _, _ = inspect(doc, tmp_path / "profile", tmp_path / "s.png", tmp_path / "p.png")
-    assert predicted_pages(page["print"]) == 3
+    for f in page["print"]["figs"]:
+        assert f["img"][3] - f["img"][1] <= PRINT_FIGURE_MAX_MM / 25.4 * 96 + 1, f
+    assert predicted_pages(page["print"]) == 2
     data = html2pdf(doc, tmp_path / "three.pdf").read_bytes()
-    assert pdf_page_count(data) == 3
-    assert [len(p) for p in pdf_page_images(data)] == [1, 1, 1]
+    assert pdf_page_count(data) == 2
+    assert [len(p) for p in pdf_page_images(data)] == [2, 1]

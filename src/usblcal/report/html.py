@@ -65,6 +65,10 @@ __all__ = ["build_report", "write_report", "report_figures", "figure_name", "dat
 
 _DPI = 100      # the embedded figures' resolution: 10 in wide = 1000 px
 
+#: Tallest printed figure, mm: two figures with their captions share an A4 page (267 mm of
+#: text height within 15 mm margins).
+PRINT_FIGURE_MAX_MM = 118
+
 _CSS = """
 body{font-family:Helvetica,Arial,sans-serif;margin:2em auto;max-width:1150px;color:#1a1a1a;line-height:1.4}
 h1{border-bottom:3px solid #1f4e79;padding-bottom:.2em}h2{color:#1f4e79;border-bottom:1px solid #ccc;margin-top:2em}
@@ -85,10 +89,7 @@ h1,h2,h3{page-break-after:avoid;break-after:avoid}table{font-size:7.5pt;max-widt
 th,td{padding:2px 3px}td:not(.l),td b,td .big{white-space:nowrap}
 figure{margin:0 0 3mm 0}figure img{max-height:%(fig_mm)smm;width:auto;border:0}
 #appendix{page-break-before:always;break-before:page}}
-"""
-#: Tallest printed figure, mm: two figures with their captions share an A4 page (267 mm of
-#: text height within 15 mm margins).
-PRINT_FIGURE_MAX_MM = 118
+""".replace("%(fig_mm)s", f"{PRINT_FIGURE_MAX_MM:g}")
 
 
 def _png(data: bytes) -> str:
@@ -596,7 +597,7 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
     parts.append(sections.signoff_section(job))
     meta = "".join(f'<meta name="{k}" content="{_e(v)}">' for k, v in (("usblcal-run-id", run_id),
                                                                        ("usblcal-result-run-id", result_run)) if v)
-    css = _CSS.replace("%(fig_mm)s", f"{PRINT_FIGURE_MAX_MM:g}") + sections.page_rules(doc)
+    css = _CSS + sections.page_rules(doc)
     return ("<!DOCTYPE html>\n<html lang=en><head><meta charset=utf-8>" + meta +
             f"<title>{_e(title or 'USBL calibration report')}</title><style>{css}</style></head><body>\n"
             + "\n".join(p for p in parts if p) + "\n</body></html>\n")
