@@ -255,3 +255,27 @@ def test_no_project_words_no_docs_pointers_no_code_names(small, spun, method):
     assert "How to read this report" in text
     if method == "seed":
         assert "the line method (Chen 2013)" in text
+
+
+# ------------------------------------------------------------------ the sound-velocity profile
+
+
+def test_the_profile_given_is_plotted_in_the_report_of_calibrate_and_of_report(small, tmp_path, capsys):
+    from usblcal.cli import main
+    sc, s = small
+    s.to_frame().write_csv(tmp_path / "s.csv")
+    pl.DataFrame({"depth": [0.0, 50.0, 150.0, 400.0], "speed": [1530.0, 1522.0, 1510.0, 1495.0]}).write_csv(
+        tmp_path / "cast-07.csv")
+    common = ["--transponder", ",".join(map(str, T)), "--lever-arm", ",".join(map(str, sc.lever_arm_b))]
+    assert main(["calibrate", str(tmp_path / "s.csv"), *common, "--svp", str(tmp_path / "cast-07.csv"), "--json",
+                 str(tmp_path / "r.json"), "--report", str(tmp_path / "r.html")]) == 0
+    assert main(["report", str(tmp_path / "r.json"), "--survey", str(tmp_path / "s.csv"), "--out",
+                 str(tmp_path / "again.html")]) == 0
+    capsys.readouterr()
+    for name in ("r.html", "again.html"):
+        page = (tmp_path / name).read_text()
+        m = re.search(r'<figure id="fig\d\d-sound-velocity-profile">.*?<figcaption>(.*?)</figcaption>', page, re.S)
+        assert m and "cast-07.csv" in m.group(1), name
+    assert main(["calibrate", str(tmp_path / "s.csv"), *common, "--report", str(tmp_path / "plain.html")]) == 0
+    capsys.readouterr()
+    assert "sound-velocity-profile" not in (tmp_path / "plain.html").read_text()
