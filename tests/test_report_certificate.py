@@ -279,3 +279,15 @@ def test_the_profile_given_is_plotted_in_the_report_of_calibrate_and_of_report(s
     assert main(["calibrate", str(tmp_path / "s.csv"), *common, "--report", str(tmp_path / "plain.html")]) == 0
     capsys.readouterr()
     assert "sound-velocity-profile" not in (tmp_path / "plain.html").read_text()
+
+
+def test_a_verification_limit_set_by_its_job_file_says_so(spun, tmp_path, capsys):
+    from usblcal.cli import main
+    d, s, result, _ = spun
+    (tmp_path / "verify.toml").write_text("[verify]\nspin_heading_mean_pct = 0.5\n")
+    main(["verify", "--config", str(tmp_path / "verify.toml"), str(d / "s.csv"), "--calibration", str(d / "r.json"),
+          "--report", str(tmp_path / "v.html")])
+    capsys.readouterr()
+    page = (tmp_path / "v.html").read_text()
+    ver = page[page.index("<h2 id=checks>"):page.index("<h2 id=record>")]     # the calibration survey: QC
+    assert "set by the job file: 0.5 %, default 0.2 % after IMCA S 017" in _row(ver, "spin: heading means")

@@ -369,7 +369,7 @@ def test_checks_name_their_sources(sound):
     page = build_report(_result(mis, sc.lever_arm_b), s, figures=False,
                         thresholds=CalibrationThresholds(residual_sd_m=0.3))
     assert "default 0.5 m after IMCA S 017" in page and "usblcal&#x27;s choice" in page
-    assert "set by the job's settings: 0.3 m, default 0.5 m after IMCA S 017" in page
+    assert "set by the job settings: 0.3 m, default 0.5 m after IMCA S 017" in page
     assert "under 0.3 m" in page
 
 

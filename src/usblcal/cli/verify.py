@@ -79,12 +79,15 @@ def run(args) -> int:
                  calibration_survey=result.get("survey_fingerprint"))
     print(f"usblcal verify: {shown_input(args.survey)} ({len(survey)} fixes) with {cal!r} from {args.calibration}")
     print(res.table())
+    from ._args import threshold_origins
+    checked = {**res.to_dict(), "result_run_id": result.get("run_id"),
+               "thresholds_set_by": threshold_origins(args, VerifyThresholds, prefix="th_", group="verify")}
     if args.json:
-        write_json(args.json, {**res.to_dict(), "result_run_id": result.get("run_id")})
+        write_json(args.json, checked)
         print(f"wrote {shown(args.json)}")
     if args.report or args.pdf:
         from ..report.html import write_report
-        write_report(args.report, result, survey, verification=res.to_dict(), pdf=args.pdf,
+        write_report(args.report, result, survey, verification=checked, pdf=args.pdf,
                      command=getattr(args, "command_line", None))
         print("wrote " + ", ".join(str(p) for p in (args.report, args.pdf) if p))
     return 0 if res.passed else 1

@@ -229,7 +229,7 @@ def _checks_rows(checks: list[dict], limits: Limits) -> tuple[list[list], list[s
         ok, adv = bool(c["passed"]), bool(c.get("advisory"))
         unit = str(c.get("unit") or "")
         measured = f"{c['measured']:.1f}" if unit == "% of fixes" else f"{c['measured']:.3f}"
-        source = limits.source(c) or prose(c.get("source") or "not recorded")
+        source = c.get("source_shown") or limits.source(c) or prose(c.get("source") or "not recorded")
         rows.append([prose(c["check"]), c["subject"], prose(c["criterion"]),
                      measured + (f" {unit}" if unit else ""), limit_text(c),
                      ("html", f"<span class=small>{_e(source)}</span>"),
@@ -316,7 +316,9 @@ def _check_table(checks: list[dict], limits: Limits) -> str:
 
 
 def _checks_section(qc: list[dict], ver: list[dict] | None, verdicts: dict, auto: bool, same_survey: str | None,
-                    warnings: list[str], limits: Limits, ver_limits: Limits) -> str:
+                    warnings: list[str], limits: Limits | None = None, ver_limits: Limits | None = None) -> str:
+    limits = limits or Limits()
+    ver_limits = ver_limits or limits
     out = ["<h2 id=checks>Checks</h2>", "<h3>Calibration QC</h3>",
            f"<p class=big>{_verdict_span(verdicts['qc'], 'checks-qc')[1]}</p>",
            "<p>Checks on the calibration survey itself: the acceptance criteria on the calibration (residual SD, "
@@ -543,12 +545,17 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
     # calibration QC is of the calibration's own survey: the stored positioning, or the survey
     # given when it is that survey (not a separate verification survey)
     own = stored.get("after") if stored else (None if separate else after)
+    limits = Limits.of(thresholds, verify_thresholds, block(stored_th, "set_by"))
+    ver_limits = (Limits.of(None, verification.get("thresholds") if isinstance(verification.get("thresholds"), dict)
+                            else {}, block(verification, "thresholds_set_by"), unknown="the verification run")
+                  if verification is not None else limits)
     qc = [c.to_dict() for c in calibration_checks(result, own["sd_enu_m"] if own else None, thresholds,
                                                       own.get("mean_slant_range_m") if own else None)]
     if verification is not None:
         vwarn = list(verification.get("warnings", []))
         if same:
-            qc += verification.get("checks", [])
+            # shown as QC, they keep the limits of the verification run that made them
+            qc += [{**c, "source_shown": ver_limits.source(c)} for c in verification.get("checks", [])]
         else:
             ver = list(verification.get("checks", []))
     elif run_checks and survey is not None:
@@ -556,10 +563,6 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
         qc += [c.to_dict() for c in v.checks]
         vwarn = [w for w in v.warnings if not w.startswith("no spin station")]
         auto = True
-    limits = Limits.of(thresholds, verify_thresholds, block(stored_th, "set_by"))
-    ver_limits = (Limits.of(None, verification.get("thresholds") if isinstance(verification.get("thresholds"), dict)
-                            else {}, block(verification, "thresholds_set_by"), unknown="the verification run")
-                  if verification is not None else limits)
     verdicts = sections.verdicts(qc, ver, why_not=None if not same else
                                  "the survey given as the verification is the calibration survey")
     run_id = run_id or current_run_id()

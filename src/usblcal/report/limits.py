@@ -6,7 +6,7 @@ limit the job changed reads "set by the job file: 1.2 %, default 0.3 % after IMC
 in the checks' source column, and the spin figure's caption and circle use the limit in
 force. Where a limit was set is the result's ``thresholds.set_by`` (``{"verify.spin_radius_pct":
 "the job file"}``, written by ``calibrate`` and ``report``); a limit that differs from its
-default with no record of where it was set reads "set by the job's settings".
+default with no record of where it was set reads "set by the job settings".
 
 Which thresholds a check uses is :data:`CHECK_LIMITS`, by the check's name.
 """
@@ -79,14 +79,14 @@ class Limits:
     calibration: CalibrationThresholds = dataclasses.field(default_factory=CalibrationThresholds)
     verify: VerifyThresholds = dataclasses.field(default_factory=VerifyThresholds)
     set_by: dict = dataclasses.field(default_factory=dict)
-    unknown: str = "the job's settings"
+    unknown: str = "the job settings"
     #: False when the thresholds in force are not known (a verification file without them):
     #: the rows then keep their own source text.
     known: bool = True
 
     @classmethod
     def of(cls, calibration: CalibrationThresholds | None, verify: VerifyThresholds | dict | None,
-           set_by: dict | None = None, unknown: str = "the job's settings") -> Limits:
+           set_by: dict | None = None, unknown: str = "the job settings") -> Limits:
         """From the thresholds objects (or a verification's ``thresholds`` dict; one that
         cannot be read gives Limits that are not ``known``)."""
         th = verify
