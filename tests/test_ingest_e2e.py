@@ -66,7 +66,7 @@ def test_wandering_track_through_usblcal_ingest(tmp_path, capsys, wander, crab, 
     text = capsys.readouterr().out
     assert rc == 0
     s = pl.read_csv(out)
-    assert s.columns == SURVEY_COLUMNS
+    assert s.columns == SURVEY_COLUMNS + ["hdop", "satellites"]          # GGA quality kept
     j = truth.join(s, on="time", how="left", suffix="_i")
     passes = j.filter(pl.col("kind") == "pass")
     kept = passes.group_by("line").agg((pl.col("line_i") == pl.col("line")).mean().alias("kept")).sort("line")
