@@ -173,7 +173,7 @@ def spin_figure(survey: Survey, label: str, residuals_n: np.ndarray, radius_pct:
     means = {g: P[groups == g].mean(axis=0) for g in np.unique(groups)}
     centre = np.mean(list(means.values()), axis=0) if reference == "mean" else np.zeros(2)
     rho = float(np.linalg.norm(survey.r_t[idx], axis=1).mean())
-    fig = ReportFigure(figsize=(6.5, 6))
+    fig = ReportFigure(figsize=(6.5, 6.8))
     ax = fig.add_subplot()
     for g, mu in means.items():
         m = groups == g
@@ -187,8 +187,9 @@ def spin_figure(survey: Survey, label: str, residuals_n: np.ndarray, radius_pct:
             label=f"limit: {what} ({r:.2f} m)" + (f", {limit_note}" if limit_note else ""))
     _plan_view(ax)
     plan_limits(ax, P, centre + r * np.column_stack([np.cos(t), np.sin(t)]), np.zeros((1, 2)))
-    _legend(ax, ncol=2)
+    _legend(ax, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.09))    # below: the circle stays clear
     ax.set_title(f"Spin {label}: fixes by heading (dots), heading means (circles)")
+    fig.tight_layout()
     fig.data = {"radius_pct": float(radius_pct), "surface_error_m": float(surface_error_m),
                 "mean_slant_range_m": rho, "radius_m": float(r), "centre_e_n": [float(c) for c in centre],
                 "reference": reference}
