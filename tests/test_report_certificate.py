@@ -94,9 +94,9 @@ def test_an_svs_column_and_decimal_commas_are_read(small, tmp_path):
     q = read_survey(tmp_path / "mixed.csv", keep_columns=True)
     st = sensor_statistics(q)
     assert st["hdop"]["mean"] == pytest.approx(np.delete(hdop, 3).mean())
-    assert "1 of" in st["hdop_note"] and "rows 4" in st["hdop_note"]
+    assert f"1 of {n} fixes" in st["hdop_note"] and f"fix 4 (time {q.time[3]:.3f} s)" in st["hdop_note"]
     page = build_report(_result(sc), q, figures=False)
-    assert "rows 4" in _row(page, "GNSS HDOP min")
+    assert f"fix 4 (time {q.time[3]:.3f} s)" in _row(page, "GNSS HDOP min")
 
 
 # ------------------------------------------------------------------- the crew's own systems

@@ -59,7 +59,7 @@ def _mmm(a) -> dict:
 
 
 def _numbers(frame, column: str, decimal_comma: bool) -> tuple[np.ndarray, list[int]]:
-    """(values, 1-based rows that hold text which is no number) of an extra column: a number
+    """(values, 1-based fixes whose cell holds text that is no number) of an extra column: a number
     column as it is; a text column's cells stripped, ',' read as the decimal point when the
     table was read with decimal commas or when the cell is a number with one comma and no
     point (``0,9``: a delimiter cannot be inside a cell); an empty cell is a missing value."""
@@ -93,8 +93,9 @@ def _extra(survey: Survey, names: tuple[str, ...]) -> tuple[str | None, np.ndarr
                 return c, None, f"column {c!r} holds no numbers"
             note = None
             if bad:
-                note = (f"column {c!r}: {len(bad)} of {len(v)} rows hold no number and are left out (rows "
-                        + ", ".join(map(str, bad[:5])) + (", ..." if len(bad) > 5 else "") + " of the table's data)")
+                at = ", ".join(f"{k} (time {float(survey.time[k - 1]):.3f} s)" for k in bad[:5])
+                note = (f"column {c!r}: {len(bad)} of {len(v)} fixes hold no number there and are left out: fix"
+                        + ("es " if len(bad) > 1 else " ") + at + (", ..." if len(bad) > 5 else ""))
             return c, v[ok], note
     for c in ignored:
         if c.strip().lower() in names:
