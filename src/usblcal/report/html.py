@@ -37,7 +37,7 @@ from ..read.survey import Survey
 from ..verify.checks import VerifyThresholds
 from ..verify.thresholds import CalibrationThresholds, from_mapping
 from . import sections
-from ._markup import block, method_words, prose
+from ._markup import block, method_words, prose, words
 from ._markup import e as _e
 from ._markup import num as _num
 from ._markup import table as _table
@@ -459,7 +459,7 @@ def _least_squares(result: dict, cal: Calibration, flag: float = 0.9) -> str:
         return ""
     params, sig = result.get("parameters") or {}, result.get("sigma") or {}
     names = list(params) or list(sig)
-    rows = [[n, params.get(n), sig.get(n)] for n in names]
+    rows = [[words(n), params.get(n), sig.get(n)] for n in names]      # names in words, with units
     out = ["<h2 id=lsq>Least-squares parameters</h2>", _table(["parameter", "estimate", "1-sigma"], rows)]
     fit = [[k.replace("_", " "), result[k]] for k in ("variance_factor", "iterations", "converged") if k in result]
     if isinstance(result.get("variance_test"), dict):
@@ -470,8 +470,8 @@ def _least_squares(result: dict, cal: Calibration, flag: float = 0.9) -> str:
     if corr.get("names") and corr.get("matrix"):
         cn = corr["names"]
         M = np.asarray(corr["matrix"], dtype=float)
-        crow = [[n] + [("html", f"<span{' class=fail' if i != j and abs(M[i, j]) > flag else ''}>{M[i, j]:+.3f}</span>")
-                       for j in range(len(cn))] for i, n in enumerate(cn)]
+        crow = [[words(n)] + [("html", f"<span{' class=fail' if i != j and abs(M[i, j]) > flag else ''}>"
+                                       f"{M[i, j]:+.3f}</span>") for j in range(len(cn))] for i, n in enumerate(cn)]
         out += [f"<h3>Correlations</h3><p class=small>|r| above {flag:g} (marked) means the two parameters are poorly "
                 "separated by this survey's geometry.</p>", _table([""] + cn, crow)]
     res = result.get("residuals") or {}
