@@ -34,9 +34,6 @@ CHECK_LIMITS: dict[str, tuple[str, tuple[str, ...]]] = {
     "transit: two sides agree": ("verify", ("transit_agree_pct",)),
 }
 
-_UNIT_WORDS = {"%": "%", "m": "m", "deg": "deg", "kn": "kn", "": ""}
-
-
 def limit_number(v: float) -> str:
     """A limit with sensible digits: at most three significant (1.69412 -> 1.69), whole
     numbers as they are (95, 1000), never in exponent form."""
@@ -120,7 +117,7 @@ class Limits:
         """One threshold in words: "default 0.3 % after IMCA S 017", or "set by the job
         file: 1.2 %, default 0.3 % after IMCA S 017"."""
         th = self._group(group)
-        unit = _UNIT_WORDS.get(ranges(th)[name].unit, ranges(th)[name].unit) if name in ranges(th) else ""
+        unit = ranges(th)[name].unit if name in ranges(th) else ""
         default = self.default(group, name)
         basis = default_basis(type(th), name)
         where = self.where(group, name)

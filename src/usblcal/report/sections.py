@@ -22,6 +22,7 @@ import math
 from ..calibration import Calibration
 from ._markup import block, e, table
 from .job import NOT_GIVEN, JobInfo
+from .limits import CHECK_LIMITS, Limits
 from .summary import angle_accuracy, fix_accounting, sensor_statistics
 
 __all__ = ["NOT_IN_DATA", "verdicts", "job_section", "record_section", "sensors_section", "signoff_section",
@@ -385,10 +386,9 @@ READING_GUIDE: tuple[tuple[str, str], ...] = (
 )
 
 
-def appendix_section(limits) -> str:
+def appendix_section(limits: Limits) -> str:
     """The appendix "How to read this report": :data:`READING_GUIDE` and every limit of the
     checks in force, with where it came from (:class:`usblcal.report.limits.Limits`)."""
-    from .limits import CHECK_LIMITS
     out = ["<section id=appendix><h2 id=how-to-read>Appendix: How to read this report</h2>"
            "<p>The sign-off follows this appendix.</p>"]
     out += [f"<h3>{e(topic)}</h3><p>{e(text)}</p>" for topic, text in READING_GUIDE]
@@ -398,7 +398,7 @@ def appendix_section(limits) -> str:
             if (group, n) in seen:
                 continue
             seen.add((group, n))
-            rows.append([check.split(":")[0], limit_words(group, n), limits.describe(group, n)])
+            rows.append([check.split(":")[0], limit_words(n), limits.describe(group, n)])
     out.append("<h3>The limits</h3><p>Each limit of the checks, as used here. A default after IMCA S 017 is "
                "the practitioners' criterion as quoted in procedure notes; usblcal's own choices say so.</p>"
                + table(["check", "limit", "value and where it comes from"], rows, left=3))
@@ -419,6 +419,6 @@ _LIMIT_WORDS = {
 }
 
 
-def limit_words(group: str, name: str) -> str:
+def limit_words(name: str) -> str:
     """A threshold in a reader's words."""
     return _LIMIT_WORDS.get(name, name.replace("_", " "))
