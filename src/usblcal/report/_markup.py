@@ -24,7 +24,7 @@ _NAMES = {
     "line": "line", "n_fixes": "fixes", "n_used": "fixes used", "n_rejected": "fixes rejected",
     "d": "offset d of the course", "course": "course", "alpha": "heading misalignment alpha",
     "beta": "pitch misalignment beta", "gamma": "roll misalignment gamma", "iterations": "iterations",
-    "converged": "converged", "p_tz": "transponder depth below the transceiver",
+    "converged": "converged", "p_tz": "transponder height above the transceiver",
     "gamma_sensitivity": "roll change per metre of offset", "mean_slant_range": "mean slant range",
     "rms": "residual RMS", "transponder_e": "transponder East", "transponder_n": "transponder North",
     "transponder_u": "transponder Up", "lever_x": "lever arm starboard", "lever_y": "lever arm forward",
