@@ -6,7 +6,9 @@ and ``correlation``) and, optionally, the survey it came from into HTML; figures
 embedded as base64 data URIs, the style sheet is inline and there is no script, font or
 link to fetch, so the file opens anywhere without network access.
 
-Sections: job and equipment (:mod:`.sections`, the metadata of :class:`~.job.JobInfo`),
+Sections: document control (number, revision, issue date, vessel and job; the print style
+sheet repeats them on every page with "page k of n"), job and equipment (:mod:`.sections`,
+the metadata of :class:`~.job.JobInfo`),
 summary (angles with 1-sigma, the headline: verification of a separate survey and
 calibration QC, method, convention, fixes used and rejected by reason), values to enter
 per target system, checks (calibration QC, verification: the words and colours of the
@@ -14,8 +16,10 @@ headline, from one function), the calibration record, positioning before/after, 
 quality, sensor statistics, per-line table (the seed's Table 3), iteration history (Table
 2), least-squares parameters, sigmas and correlations (when present), warnings, figures,
 numbered in reading order (before/after, calibrated fixes, spins, residuals, then the
-seed's Figures 5-10), and the sign-off. The style sheet has a print part (A4, figures and
-table rows kept whole, table heads repeated) for the PDF of :mod:`usblcal.report.pdf`.
+seed's Figures 5-10), the appendix "How to read this report" and the sign-off. The style
+sheet has a print part (A4, figures and table rows kept whole, table heads repeated, two
+figures to a page, words never broken) for the PDF of :mod:`usblcal.report.pdf`. Limits are
+shown as :mod:`.limits` says; text from elsewhere goes through :func:`._markup.prose`.
 See docs/report.md.
 """
 
