@@ -291,3 +291,18 @@ def test_a_verification_limit_set_by_its_job_file_says_so(spun, tmp_path, capsys
     page = (tmp_path / "v.html").read_text()
     ver = page[page.index("<h2 id=checks>"):page.index("<h2 id=record>")]     # the calibration survey: QC
     assert "set by the job file: 0.5 %, default 0.2 % after IMCA S 017" in _row(ver, "spin: heading means")
+
+
+def test_text_carried_in_from_the_result_loses_pointers_and_project_words():
+    result = {"alpha_deg": 0.5, "beta_deg": -0.3, "gamma_deg": 0.4, "convention": CONVENTION,
+              "transponder_n": list(T), "lever_arm_b": [0.0, 0.0, 0.0], "lines": [],
+              "method": "seed-iterative",
+              "warnings": ["line L3: eq 13 ill-conditioned (docs/method.md; as the seed's Table 4 found)"],
+              "sanity": {"verdict": "not a calibration", "findings": [
+                  {"severity": "error", "code": "fixes-point-up",
+                   "message": "fixes point up: read them with --fix-axes (docs/survey-table.md) or give z up"}]}}
+    text = _visible(build_report(result, figures=False))
+    assert "docs/" not in text and "seed" not in text.lower() and ".md" not in text
+    assert "eq 13 ill-conditioned (as Chen's (2013) Table 4 found)" in " ".join(text.split())
+    assert "read them with --fix-axes or give z up" in " ".join(text.split())
+    assert "the line method (Chen 2013)" in text

@@ -250,9 +250,9 @@ def _verdict(result: dict) -> str:
     bad = [f for f in s.get("findings", []) if isinstance(f, dict) and f.get("severity") == "error"]
     if s.get("verdict") != "not a calibration":
         return ""
+    items = "".join(f"<li><b>{_e(f.get('code'))}</b>: {_e(prose(f.get('message') or ''))}</li>" for f in bad)
     return ("<div class=fail id=verdict><h2>NOT A CALIBRATION</h2><p>Do not enter these values: the result's own "
-            "checks say it cannot be right.</p><ul>" + "".join(f"<li><b>{_e(f.get('code'))}</b>: {_e(f.get('message'))}"
-                                                               "</li>" for f in bad) + "</ul></div>")
+            "checks say it cannot be right.</p><ul>" + items + "</ul></div>")
 
 
 def _verdict_span(v: tuple[str, str], id_: str) -> tuple[str, str]:
