@@ -74,9 +74,10 @@ def register(sub):
     add_pdf_arg(p)
     p.add_argument("--json", type=output_text, metavar="OUT",
                    help="write the result (docs/json-result.md) to OUT ('-': standard output)")
-    from .export import add_alignment_args, add_conventions_arg
+    from .export import add_alignment_args, add_conventions_arg, add_system_arg
     add_conventions_arg(p)
     add_alignment_args(p)
+    add_system_arg(p)
     seed_only.append(p.add_argument("--history", action="store_true", help="print every line's iteration history"))
     add_meta_arg(p)
     g = p.add_argument_group("sanity checks (docs/verify.md)")
@@ -190,8 +191,8 @@ def resolve_transponder(args) -> tuple[float, float, float]:
         from . import UsageError
         raise UsageError("--transponder-id goes with --transponder-from or --pings")
     if getattr(args, "transponder_from", None):
-        from ..estimate.boxin import load_boxin_transponder
-        args.transponder = load_boxin_transponder(args.transponder_from, args.transponder_id)
+        from ..estimate.boxin import load_boxin_fix
+        args.transponder, args.transponder_given_sigma = load_boxin_fix(args.transponder_from, args.transponder_id)
         print(f"transponder {', '.join(f'{v:.3f}' for v in args.transponder)} from the box-in {args.transponder_from}")
     return args.transponder
 
@@ -318,12 +319,16 @@ def _finish(args, cal, survey, title: str) -> int:
               "survey_fingerprint": survey_fingerprint(survey), "thresholds": run_thresholds(args),
               "transponder_given": [float(v) for v in args.transponder],
               **({"fixes_form": args.fixes_form.to_dict()} if getattr(args, "fixes_form", None) else {}),
+              **({"transponder_given_sigma": list(sg)} if (sg := getattr(args, "transponder_given_sigma", None))
+                 else {}),
               "run_id": getattr(args, "run_id", None) or current_run_id(),
               "alignment": alignment_block(cal.calibration, require)}
     local = getattr(args, "local_conventions", None) or {}
     if local:
         from .export import conventions_block
         result["local_conventions"] = conventions_block(local)
+    if getattr(args, "system", None):
+        result["export_systems"] = list(args.system)
     print()
     print(f"{title}: alpha = {r.alpha_deg:.4f} deg, beta = {r.beta_deg:.4f} deg, gamma = {r.gamma_deg:.4f} deg"
           f"   [{r.convention.split(':')[0]}: see docs/conventions.md]"
@@ -332,7 +337,8 @@ def _finish(args, cal, survey, title: str) -> int:
     print(alignment_text(result["alignment"]))
     print()
     from ..report.export import export_table, export_text
-    rows = export_table(result)
+    from .export import systems_of
+    rows = export_table(result, keys=systems_of(args))
     print(export_text(rows, compact=True))
     print()
     print(positioning_table(cal.before, cal.after))
@@ -356,10 +362,14 @@ def _finish(args, cal, survey, title: str) -> int:
 
 def run_thresholds(args) -> dict:
     """The thresholds of this run as the result JSON's ``thresholds`` (docs/json-result.md):
-    ``calibration`` (QC), ``verify`` (spin, transit) and ``sanity``, every value."""
+    ``calibration`` (QC), ``verify`` (spin, transit) and ``sanity``, every value, and
+    ``set_by``: where each one this run set came from (the job file, the command line)."""
+    from ._args import threshold_origins
     return {"calibration": thresholds_of(args, CalibrationThresholds, prefix="qc_").to_dict(),
             "verify": thresholds_of(args, VerifyThresholds, prefix="th_").to_dict(),
-            "sanity": thresholds_of(args, SanityThresholds, prefix="san_").to_dict()}
+            "sanity": thresholds_of(args, SanityThresholds, prefix="san_").to_dict(),
+            "set_by": {**threshold_origins(args, CalibrationThresholds, prefix="qc_", group="calibration"),
+                       **threshold_origins(args, VerifyThresholds, prefix="th_", group="verify")}}
 
 
 def _write_report(args, result: dict, survey) -> None:

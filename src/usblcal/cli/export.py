@@ -2,7 +2,8 @@
 
 The calibration of a result JSON (``calibrate --json``) in the convention of each target
 system (docs/export.md), with its 1-sigma, whether the convention is confirmed and how;
-``--system`` limits it to some systems, ``--json`` writes the same machine-readable (to
+``--system`` limits it to some systems (default: those the result was made for, ``calibrate
+--system``), ``--json`` writes the same machine-readable (to
 standard output without a file name). ``--conventions FILE`` (from ``usblcal
 convention-check --save``) marks a system "confirmed on this system (date, file)" and uses
 the convention confirmed there. A result whose own checks say it is not a calibration is
@@ -24,6 +25,24 @@ def add_conventions_arg(p) -> None:
                    help="a local conventions file written by usblcal convention-check --save: that system's values "
                         "follow the convention confirmed on it, marked 'confirmed on this system (date, file)' "
                         "(repeatable)")
+
+
+def add_system_arg(p, *, from_result: bool = False) -> None:
+    """--system SYSTEM (repeatable): the crew's own target systems, the only ones shown.
+    ``from_result``: without it, the systems the result was made for (its
+    ``export_systems``), else all."""
+    from ..report.export import system_keys
+    default = "the result's --system, else all" if from_result else "all"
+    p.add_argument("--system", action="append", choices=system_keys(), metavar="SYSTEM",
+                   help=f"only this target system in the values to enter (repeatable; one of "
+                        f"{', '.join(system_keys())}); default: {default}")
+
+
+def systems_of(args, result: dict | None = None) -> list[str] | None:
+    """The target systems to show: --system, else the result's ``export_systems``, else
+    None (all) (:func:`usblcal.report.export.shown_systems`)."""
+    from ..report.export import shown_systems
+    return shown_systems(result or {}, getattr(args, "system", None))
 
 
 def local_conventions(args) -> dict:
@@ -94,12 +113,10 @@ def conventions_block(local: dict) -> dict:
 
 
 def register(sub):
-    from ..report.export import system_keys
     p = add_command(sub, __name__, description=__doc__)
     p.add_argument("result", type=input_result, metavar="RESULT.json",
                    help="result written by usblcal calibrate --json ('-': standard input)")
-    p.add_argument("--system", action="append", choices=system_keys(), metavar="SYSTEM",
-                   help=f"only this target system (repeatable; one of {', '.join(system_keys())}); default: all")
+    add_system_arg(p, from_result=True)
     p.add_argument("--json", type=output_text, nargs="?", const=output_text("-"), metavar="OUT",
                    help="write the values as JSON to OUT (no OUT or '-': standard output)")
     add_conventions_arg(p)
@@ -139,7 +156,7 @@ def run(args) -> int:
                          f"(alpha {a:+.4f}, beta {b:+.4f}, gamma {g:+.4f} deg) are a residual, not values to enter. "
                          "Give what the system holds: --current-alignment heading=H,pitch=P,roll=R --current-system "
                          "SYSTEM (heading=0,pitch=0,roll=0 when the fixes were uncorrected)")
-    rows = export_table(result, keys=args.system, local=local, require_deg=require, current=current)
+    rows = export_table(result, keys=systems_of(args, result), local=local, require_deg=require, current=current)
     ablock = alignment_block(cal, require)
     print(f"usblcal export: {source}: residual alpha {a:+.4f}, beta {b:+.4f}, gamma {g:+.4f} deg (usblcal's "
           "convention, docs/conventions.md)")

@@ -27,10 +27,11 @@ from ._args import (
     job_of,
     lever_arm,
     output_file,
+    threshold_origins,
     thresholds_of,
 )
 from ._commands import add_command
-from .export import add_alignment_args, add_conventions_arg
+from .export import add_alignment_args, add_conventions_arg, add_system_arg
 
 
 def register(sub):
@@ -47,6 +48,7 @@ def register(sub):
     p.add_argument("--out", type=output_file, metavar="OUT.html", help="report to write (default: RESULT with .html)")
     add_conventions_arg(p)
     add_alignment_args(p)
+    add_system_arg(p, from_result=True)
     add_meta_arg(p)
     add_threshold_args(p.add_argument_group("calibration QC thresholds (docs/verify.md)"), CalibrationThresholds,
                        prefix="qc_", from_result=True)
@@ -94,7 +96,7 @@ def run(args) -> int:
     from ..report.html import write_report
     from ._output import shown_input
     from .calibrate import read_survey_of
-    from .export import conventions_block, local_conventions
+    from .export import conventions_block, local_conventions, systems_of
     from .verify import load_result
     result = load_result(args.result)
     local = local_conventions(args)
@@ -109,14 +111,21 @@ def run(args) -> int:
     source = shown_input(args.result)
     JobInfo.from_dict(block(result, "job") or None, where=f"{source}: job")       # the file's own, named
     result["job"] = job_of(args, block(result, "job"))
+    if args.system:
+        result["export_systems"] = systems_of(args)
     stored = block(result, "thresholds")
+    set_by = block(stored, "set_by")
     result["thresholds"] = {**stored,
                             "calibration": thresholds_of(args, CalibrationThresholds, prefix="qc_",
                                                          stored=stored.get("calibration"),
                                                          where=f"{source}: thresholds.calibration").to_dict(),
                             "verify": thresholds_of(args, VerifyThresholds, prefix="th_",
                                                     stored=stored.get("verify"),
-                                                    where=f"{source}: thresholds.verify").to_dict()}
+                                                    where=f"{source}: thresholds.verify").to_dict(),
+                            "set_by": {**threshold_origins(args, CalibrationThresholds, prefix="qc_",
+                                                           group="calibration", stored=set_by),
+                                       **threshold_origins(args, VerifyThresholds, prefix="th_", group="verify",
+                                                           stored=set_by)}}
     if args.survey:
         _fixes_of_result(args, result)
     survey = read_survey_of(args, keep_columns=True) if args.survey else None
@@ -133,7 +142,7 @@ def run(args) -> int:
                      command=getattr(args, "command_line", None))
     print(alignment_text(result["alignment"]))
     print()
-    print(export_text(export_table(result)))
+    print(export_text(export_table(result, keys=systems_of(args, result))))
     print(f"\nwrote {out}" + (f", {args.pdf}" if args.pdf else ""))
     return 0
 

@@ -38,7 +38,8 @@ from .vendors import VENDOR_ALIASES, VENDORS, VendorConvention, system_keys, ven
 
 __all__ = ["VendorConvention", "ExportRow", "VENDORS", "VENDOR_ALIASES", "DOUBLE_CORRECTION_WARNING", "vendor",
            "system_keys", "export_angles", "export_table", "export_text", "REQUIRE_DEG", "NOT_DETERMINED",
-           "determination", "RESIDUAL_NOTE", "convention_of", "AFTER_ENTERING"]
+           "determination", "RESIDUAL_NOTE", "convention_of", "AFTER_ENTERING",
+           "shown_systems"]
 
 #: Shown with every export: a correction applied twice doubles the error.
 DOUBLE_CORRECTION_WARNING = (
@@ -149,7 +150,7 @@ def export_angles(alpha_deg: float, beta_deg: float, gamma_deg: float, cov_deg2=
                   keys: list[str] | None = None, local: dict | None = None,
                   require_deg: float | None = None) -> list[ExportRow]:
     """The misalignment (usblcal's alpha, beta, gamma, degrees) for each target system
-    (``keys``: these systems only, names or aliases; None: all).
+    (``keys``: these systems only, names or aliases, each system once; None: all).
 
     cov_deg2: optional 3x3 covariance of (alpha, beta, gamma) in deg^2; each system's
     1-sigma follows by first-order propagation through the exact conversion.
@@ -162,7 +163,7 @@ def export_angles(alpha_deg: float, beta_deg: float, gamma_deg: float, cov_deg2=
     cov = None if cov_deg2 is None else np.asarray(cov_deg2, dtype=float)
     local = local or {}
     rows = []
-    for entry in VENDORS if keys is None else [vendor(k) for k in keys]:
+    for entry in VENDORS if keys is None else list({v.key: v for v in map(vendor, keys)}.values()):
         here = local.get(entry.key)
         v = entry if here is None else here.convention
         vals = v.convert(*x)
@@ -196,6 +197,15 @@ def convention_of(key: str, local: dict | None = None) -> VendorConvention:
     entry = vendor(key)
     here = (local or {}).get(entry.key)
     return entry if here is None else here.convention
+
+
+def shown_systems(result: dict, systems: list[str] | None = None) -> list[str] | None:
+    """The target systems to show (names or aliases): ``systems``, else the result's
+    ``export_systems`` (the crew's own systems, ``calibrate --system``), else None (all)."""
+    if systems:
+        return list(systems)
+    stored = result.get("export_systems") if isinstance(result, dict) else None
+    return [str(k) for k in stored] if isinstance(stored, list) and stored else None
 
 
 def export_table(calibration, *, keys: list[str] | None = None, local: dict | None = None,
