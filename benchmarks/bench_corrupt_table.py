@@ -14,7 +14,7 @@ does) and prints, per kind: the peak resident memory of that subprocess (its
 Kinds: ``cr`` every line ended by CR alone (the whole file is one header line);
 ``text`` every x is ``abc``; ``ragged`` every other row has one field too many;
 ``empty`` every z is empty; ``range`` every x is 1e300; ``binary`` random bytes after a
-good header.
+good header; ``quote`` one stray quote in the first row, so every later line joins one record.
 
 ``--before REV`` also measures the package as it was at git revision REV (exported with
 ``git archive`` to a temporary folder) and prints both figures side by side.
@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-KINDS = ("cr", "text", "ragged", "empty", "range", "binary")
+KINDS = ("cr", "text", "ragged", "empty", "range", "binary", "quote")
 HEADER = "time,line,easting,northing,height,heading,pitch,roll,x,y,z"
 
 _CHILD = r"""
@@ -97,6 +97,9 @@ def write_kinds(folder: Path, mb: float, kinds) -> dict[str, Path]:
     if "range" in kinds:
         bad = set_col(block, 8, "1e300")
         emit("range", lambda b, k: bad)
+    if "quote" in kinds:
+        first = [block[0].replace(",L1,", ',"L1,', 1), *block[1:]]
+        emit("quote", lambda b, k: first if k == 0 else b)
     if "binary" in kinds:
         p = folder / "binary.csv"
         rng = np.random.default_rng(1)

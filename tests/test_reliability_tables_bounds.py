@@ -401,3 +401,19 @@ def test_bad_tables_on_standard_input_exit_2_without_a_traceback(survey_parquet,
         monkeypatch.setattr(sys, "stdin", Stdin(data))
         code, err = _cli_status(["calibrate", "-", "--transponder=0,0,-100"], capsys)
         assert code == 2 and "<stdin>" in err and "Traceback" not in err, err
+
+
+@pytest.mark.parametrize("where", [5, 99_990])
+def test_a_stray_quote_in_a_long_table_is_named_once(tmp_path, where):
+    """One stray quote joins every later line into one record: the structure scan keeps that
+    record's lines and counts their quotes line by line (it once re-counted the growing record
+    on every line: 13 s at 20,000 rows, 231 s at 80,000; now under a second, benchmarks in
+    docs/benchmarks.md), and names the line where the quote opened."""
+    from usblcal.read.survey import SurveyError, read_survey
+    rows = ["time,line,easting,northing,height,heading,pitch,roll,x,y,z"]
+    rows += [f"{i},L1,1,2,3,4,5,6,7,8,-300" for i in range(100_000)]
+    rows[where + 1] = rows[where + 1].replace("L1", '"L1')
+    p = tmp_path / "q.csv"
+    p.write_text("\n".join(rows) + "\n")
+    with pytest.raises(SurveyError, match=rf"a quoted field opened on file line {where + 2} is never closed"):
+        read_survey(p)

@@ -490,7 +490,9 @@ def scan_csv_structure(t: Table, *, want, full: bool) -> _Scan:
 
     row = -1
     lineno = 0
-    rec = None
+    rec: bytes | None = None
+    parts: list[bytes] = []
+    odd = 0
     start = 0
     assert t.path is not None   # a CSV table is a file (a stream is spooled to one first)
     try:
@@ -507,11 +509,16 @@ def scan_csv_structure(t: Table, *, want, full: bool) -> _Scan:
                     continue
                 if cp and line.startswith(cp):
                     continue
-                rec, start = line, lineno
+                rec, start, parts, odd = line, lineno, [line], line.count(b'"') % 2
             else:
-                rec = rec + b"\n" + line
-            if rec.count(b'"') % 2:
+                # the record goes on: its lines are kept and joined once it ends, and its quotes
+                # counted line by line (not the whole record again: linear in its length)
+                parts.append(line)
+                odd ^= line.count(b'"') % 2
+            if odd:
                 continue                      # inside a quoted field: the record goes on
+            if len(parts) > 1:
+                rec = b"\n".join(parts)
             row += 1
             if row in want:
                 row_lines[row] = start
