@@ -346,6 +346,34 @@ def test_zero_width_characters_around_a_label_are_stripped(tmp_path, survey_csv)
         assert got[0] == "ok" and got[1].equals(ref.to_frame())
 
 
+@pytest.mark.parametrize("kind", ["survey", "pings", "svp"])
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+@pytest.mark.parametrize("twin", ["\u200b{}", "{}\ufeff", " {} ", "\u2060{}\u200c"])
+def test_two_columns_of_one_name_once_stripped_are_refused(tmp_path, survey_csv, kind, suffix, twin):
+    """A header whose names differ only by blanks or zero-width characters names one column
+    twice: refused, whichever comes first, never one of them picked silently."""
+    read, text, _ = _tables(survey_csv)[kind]
+    rows = text.rstrip("\n").split("\n")
+    name = rows[0].split(",")[1]
+    for first in (True, False):
+        head = rows[0].split(",")
+        extra = twin.format(name)
+        head = head[:1] + [extra] + head[1:] if first else head + [extra]
+        cells = [r.split(",") for r in rows[1:]]
+        body = [c[:1] + [c[1]] + c[1:] if first else c + [c[1]] for c in cells]
+        out = "\n".join([",".join(head)] + [",".join(c) for c in body]) + "\n"
+        p = tmp_path / f"dup{suffix}"
+        if suffix == ".csv":
+            p.write_bytes(out.encode())
+            outcomes = [_outcome(read, p, True), _outcome(read, p, False)]
+            assert _same(*outcomes), outcomes
+        else:
+            pl.read_csv(out.encode(), infer_schema=False).write_parquet(p)
+            outcomes = [_outcome(read, p, True)]
+        assert outcomes[0][0] == "err", (kind, suffix, repr(extra), "read as given")
+        assert f"are one name, '{name}'" in outcomes[0][1], outcomes[0][1]
+
+
 def test_blanks_are_whitespace_and_zero_width():
     every_space = {chr(c) for c in range(sys.maxunicode + 1) if chr(c).isspace()}
     assert set(BLANKS) == every_space | set(ZERO_WIDTH)

@@ -806,6 +806,12 @@ def resolve_columns(t: Table, specs: dict, required, *, what: str, note: str) ->
         dup = next(c for c in t.header if t.header.count(c) > 1)
         raise SurveyError(f"column {quoted(dup)} appears {t.header.count(dup)} times in the header",
                           path=t.source, column=dup)
+    bare = [stripped(str(c)) for c in cols]     # names that differ only by blanks or zero-width characters
+    if len(set(bare)) != len(bare):
+        dup = next(c for c in bare if bare.count(c) > 1)
+        same = [c for c, b in zip(cols, bare) if b == dup]
+        raise SurveyError(f"columns {shown_list(same)} are one name, {quoted(dup)}, once white space and zero-width "
+                          f"characters are stripped: rename or drop all but one", path=t.source, column=same[0])
     known = list(specs)
     mapping = t.format.columns
     bad = [k for k in mapping if k not in specs]
