@@ -8,6 +8,7 @@ is empty, and the spool of standard input is private from its creation.
 """
 
 import io
+import json
 import os
 import re
 import subprocess
@@ -429,3 +430,30 @@ def test_bad_tables_on_standard_input_exit_2_without_a_traceback(survey_parquet,
         monkeypatch.setattr(sys, "stdin", Stdin(data))
         code, err = _cli_status(["calibrate", "-", "--transponder=0,0,-100"], capsys)
         assert code == 2 and "<stdin>" in err and "Traceback" not in err, err
+
+
+def test_the_ping_table_of_boxin_is_read_from_standard_input_too(tmp_path, capsys, monkeypatch):
+    """'-' is the main table of box-in as of calibrate: the same fit as from the file, and a bad
+    table on standard input exits 2 naming <stdin>, never 'file not found'."""
+
+    class Stdin:
+        def __init__(self, data):
+            self.buffer = io.BytesIO(data)
+
+        def isatty(self):
+            return False
+    p, svp = tmp_path / "p.csv", tmp_path / "svp.csv"
+    assert main(["simulate-pings", "--seed", "4", "--out", str(p), "--svp-out", str(svp), "--radii", "0,300"]) == 0
+    capsys.readouterr()
+    got = {}
+    for name, source in (("file", str(p)), ("stdin", "-")):
+        monkeypatch.setattr(sys, "stdin", Stdin(p.read_bytes()))
+        js = tmp_path / f"{name}.json"
+        code, err = _cli_status(["boxin", source, "--svp", str(svp), "--json", str(js)], capsys)
+        assert code == 0, err
+        got[name] = json.loads(js.read_text())["transponders"]
+    assert got["stdin"] == got["file"]
+    for data in (p.read_bytes().replace(b"\n", b"\r\r\n").replace(b",", b',"', 1), b"\x00" * 64, b""):
+        monkeypatch.setattr(sys, "stdin", Stdin(data))
+        code, err = _cli_status(["boxin", "-", "--svp", str(svp)], capsys)
+        assert code == 2 and "<stdin>" in err and "Traceback" not in err and "not found" not in err, err

@@ -32,7 +32,8 @@ from .._text import comma_fields, stripped
 
 __all__ = ["Parser", "NEGATIVE_NUMBERS", "StdinPath", "add_comment_arg", "comment_prefix", "add_fit_args",
            "fit_options", "number", "integer", "vector3", "line_extent", "triple", "position", "position_depth",
-           "lever_arm", "angles", "InputPath", "OutputPath", "OutputDir", "input_file", "input_table", "table_input",
+           "lever_arm", "angles", "InputPath", "OutputPath", "OutputDir", "input_file", "input_table", "shown_input",
+           "table_input",
            "output", "output_file", "output_text", "output_table", "output_dir", "as_output", "column_map",
            "add_transponder_args", "transponder_from_depth", "add_table_args", "add_ping_columns_arg", "survey_reading",
            "ping_reading", "svp_reading", "add_svp_extend_arg",
@@ -182,6 +183,11 @@ def input_table(text: str) -> InputPath:
     """argparse type: a table to read; '-' reads it from standard input (./- for a file
     called '-')."""
     return StdinPath(text) if text == "-" else InputPath(_nonempty(text))
+
+
+def shown_input(path) -> str:
+    """How messages name an input: its path, or 'standard input' for '-'."""
+    return "standard input" if getattr(path, "is_stdin", False) else str(path)
 
 
 def table_input(path):

@@ -11,13 +11,16 @@ from ._args import (
     add_table_args,
     fit_options,
     input_file,
+    input_table,
     integer,
     lever_arm,
     number,
     output_text,
     ping_reading,
     read_table,
+    shown_input,
     svp_reading,
+    table_input,
 )
 from ._commands import add_command
 from ._output import print_warnings_and_write_json
@@ -76,7 +79,8 @@ def print_profile_notes(args, svp) -> None:
 
 def register(sub):
     p = add_command(sub, __name__, description=__doc__)
-    p.add_argument("pings", type=input_file, help="ping table (CSV or Parquet, see docs/box-in.md)")
+    p.add_argument("pings", type=input_table,
+                   help="ping table (CSV or Parquet, see docs/box-in.md; '-': read it from standard input)")
     p.add_argument("--lever-arm", type=lever_arm, default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
                    help="GNSS antenna -> transducer in the body frame (x starboard, y forward, z up), m")
     add_sound_args(p)
@@ -97,14 +101,15 @@ def run(args) -> int:
     from ..estimate.boxin import BoxIn
     from ..read.pings import read_pings
     svp = read_profile(args)
-    pings = read_table(read_pings, str(args.pings), args.pings, **ping_reading(args, main=True))
+    pings = read_table(read_pings, shown_input(args.pings), table_input(args.pings), **ping_reading(args, main=True))
     est = BoxIn(model=args.model, speed_mps=args.sound_speed, fit_bias=args.turnaround, fit_scale=args.scale,
                 bias_s=args.delay,
                 fit_lever_arm=args.solve_lever_arm, sigma_travel_time_s=args.sigma_travel_time, max_iter=args.max_iter,
                 ray_table=not args.exact_rays, extend_profile=args.svp_extend, **fit_options(args))
     with bar(args, None, "box-in: pings modelled", "ping", unit_scale=True) as b:
         r = est.fit(pings, svp, args.lever_arm, args.surface_height, progress=b.update).result_
-    print(f"usblcal boxin: {args.pings}: {len(pings)} pings to {len(r.transponders)} transponder(s); model {r.model}"
+    print(f"usblcal boxin: {shown_input(args.pings)}: {len(pings)} pings to {len(r.transponders)} transponder(s); "
+          f"model {r.model}"
           + (f", profile {args.svp} ({len(svp)} samples)" if svp is not None else ""))
     print()
     head = f"{'transponder':<12} {'easting':>13} {'northing':>13} {'height':>10} {'sE mm':>7} {'sN mm':>7} " \

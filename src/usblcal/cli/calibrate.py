@@ -27,6 +27,7 @@ from ._args import (
     ping_reading,
     read_table,
     survey_reading,
+    shown_input,
     table_input,
     thresholds_of,
     vector3,
@@ -59,11 +60,6 @@ def read_survey_of(args, **extra):
     from ..read.survey import read_survey
     return read_table(read_survey, shown_input(args.survey), table_input(args.survey),
                       levelled=getattr(args, "levelled", False), **survey_reading(args, **extra))
-
-
-def shown_input(path) -> str:
-    """How messages name an input: its path, or 'standard input' for '-'."""
-    return "standard input" if getattr(path, "is_stdin", False) else str(path)
 
 
 def register(sub):
