@@ -269,6 +269,33 @@ def test_stray_quotes_name_the_lines_they_join(tmp_path, survey_csv):
     assert e.value.file_line == 4
 
 
+@pytest.mark.parametrize("kind", ["survey", "pings", "svp"])
+@pytest.mark.parametrize("quotes", [1, 2])
+def test_an_unclosed_quote_early_in_a_long_table_is_found_in_linear_time(tmp_path, survey_csv, kind, quotes):
+    """A '"' inside a field near the start of 60,000 rows puts every later line (or all up to a
+    second one) in one record: the scan that names it counts each line's quotes once (it
+    recounted the whole record a line: some 40 s of CPU here), and says where it starts."""
+    import time
+    _, text, _ = _tables(survey_csv)[kind]
+    head, *rows = text.rstrip("\n").split("\n")
+    rows = (rows * (60_000 // len(rows) + 1))[:60_000]
+    for k in (2, 50_000)[:quotes]:
+        cells = rows[k].split(",")
+        cells[1] = cells[1][:1] + '"' + cells[1][1:]
+        rows[k] = ",".join(cells)
+    p = tmp_path / "q.csv"
+    p.write_text(head + "\n" + "\n".join(rows) + "\n")
+    t0 = time.process_time()
+    with pytest.raises(SurveyError) as e:
+        _tables(survey_csv)[kind][0](p)
+    assert time.process_time() - t0 < 10.0
+    msg = str(e.value)
+    want = ("a quoted field opened on file line 4 is never closed" if quotes == 1 else
+            "the record of file lines 4 to 50002 (joined by its quotes) holds a '\"' inside a field that is not "
+            "quoted")
+    assert want in msg, msg
+
+
 # --------------------------------------------------------------------------- CSV: bounded
 
 def test_a_csv_line_longer_than_the_limit_is_refused(tmp_path, survey_csv):

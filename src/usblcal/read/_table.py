@@ -705,7 +705,8 @@ def scan_csv_structure(t: Table, *, want, full: bool) -> _Scan:
 
     row = -1
     lineno = 0
-    rec = None
+    parts: list[bytes] | None = None   # the physical lines of the record being read
+    quotes = 0                          # the quotes in them (counted once a line: linear in the file)
     start = 0
     assert t.path is not None   # a CSV table is a file (a stream is spooled to one first)
     try:
@@ -717,16 +718,19 @@ def scan_csv_structure(t: Table, *, want, full: bool) -> _Scan:
             lineno += 1
             if strip_cr and line.endswith(b"\r"):
                 line = line.rstrip(b"\r")
-            if rec is None:
+            if parts is None:
                 if lineno <= t.header_line:
                     continue
                 if cp and line.startswith(cp):
                     continue
-                rec, start = line, lineno
+                parts, start, quotes = [line], lineno, line.count(b'"')
             else:
-                rec = rec + b"\n" + line
-            if rec.count(b'"') % 2:
+                parts.append(line)
+                quotes += line.count(b'"')
+            if quotes % 2:
                 continue                      # inside a quoted field: the record goes on
+            rec = parts[0] if len(parts) == 1 else b"\n".join(parts)
+            parts = None
             row += 1
             if row in want:
                 row_lines[row] = start
@@ -734,8 +738,7 @@ def scan_csv_structure(t: Table, *, want, full: bool) -> _Scan:
                     break
             if full:
                 _check_record(rec, row, start, ncols, add, cp is None, t.delimiter)
-            rec = None
-    if full and rec is not None:
+    if full and parts is not None:
         add("unterminated quote", row + 1, start, f"a quoted field opened on file line {start} is never closed")
     probs = [Problem(reason=k, column=None, count=v[0], rows=tuple(v[1]), details=tuple(v[2]))
              for k, v in kinds.items()]
@@ -759,7 +762,10 @@ def _check_record(rec: bytes, row: int, line: int, ncols: int, add, comments_off
         span = rec.count(b"\n")
         where = (f"the record of file lines {line} to {line + span} (joined by its quotes)" if span
                  else f"file line {line}")
-        add("malformed line", row, line, f"{where} {_csv_reason(exc)}")
+        why = (_csv_reason(exc) if not (span and "new-line" in str(exc)) else
+               "holds a '\"' inside a field that is not quoted, so a line end falls inside no quoted field: "
+               "quote the whole field or remove the '\"'")
+        add("malformed line", row, line, f"{where} {why}")
         return
     if n != ncols:
         hint = ""
