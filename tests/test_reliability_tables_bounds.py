@@ -8,6 +8,7 @@ is empty, and the spool of standard input is private from its creation.
 """
 
 import io
+import json
 import os
 import re
 import subprocess
@@ -268,6 +269,30 @@ def test_stray_quotes_name_the_lines_they_join(tmp_path, survey_csv):
     assert e.value.file_line == 4
 
 
+@pytest.mark.parametrize("kind", ["survey", "pings", "svp"])
+@pytest.mark.parametrize("quotes", [1, 2])
+def test_an_unclosed_quote_early_in_a_long_table_is_named(tmp_path, survey_csv, kind, quotes):
+    """A '"' inside a field near the start of 60,000 rows puts every later line (or all up to a
+    second one) in one record: the scan names where it starts (its speed, linear in the rows:
+    benchmarks/bench_corrupt_table.py --kinds quote)."""
+    _, text, _ = _tables(survey_csv)[kind]
+    head, *rows = text.rstrip("\n").split("\n")
+    rows = (rows * (60_000 // len(rows) + 1))[:60_000]
+    for k in (2, 50_000)[:quotes]:
+        cells = rows[k].split(",")
+        cells[1] = cells[1][:1] + '"' + cells[1][1:]
+        rows[k] = ",".join(cells)
+    p = tmp_path / "q.csv"
+    p.write_text(head + "\n" + "\n".join(rows) + "\n")
+    with pytest.raises(SurveyError) as e:
+        _tables(survey_csv)[kind][0](p)
+    msg = str(e.value)
+    want = ("a quoted field opened on file line 4 is never closed" if quotes == 1 else
+            "the record of file lines 4 to 50002 (joined by its quotes) holds a '\"' inside a field that is not "
+            "quoted")
+    assert want in msg, msg
+
+
 # --------------------------------------------------------------------------- CSV: bounded
 
 def test_a_csv_line_longer_than_the_limit_is_refused(tmp_path, survey_csv):
@@ -346,6 +371,34 @@ def test_zero_width_characters_around_a_label_are_stripped(tmp_path, survey_csv)
         assert got[0] == "ok" and got[1].equals(ref.to_frame())
 
 
+@pytest.mark.parametrize("kind", ["survey", "pings", "svp"])
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+@pytest.mark.parametrize("twin", ["\u200b{}", "{}\ufeff", " {} ", "\u2060{}\u200c"])
+def test_two_columns_of_one_name_once_stripped_are_refused(tmp_path, survey_csv, kind, suffix, twin):
+    """A header whose names differ only by blanks or zero-width characters names one column
+    twice: refused, whichever comes first, never one of them picked silently."""
+    read, text, _ = _tables(survey_csv)[kind]
+    rows = text.rstrip("\n").split("\n")
+    name = rows[0].split(",")[1]
+    for first in (True, False):
+        head = rows[0].split(",")
+        extra = twin.format(name)
+        head = head[:1] + [extra] + head[1:] if first else head + [extra]
+        cells = [r.split(",") for r in rows[1:]]
+        body = [c[:1] + [c[1]] + c[1:] if first else c + [c[1]] for c in cells]
+        out = "\n".join([",".join(head)] + [",".join(c) for c in body]) + "\n"
+        p = tmp_path / f"dup{suffix}"
+        if suffix == ".csv":
+            p.write_bytes(out.encode())
+            outcomes = [_outcome(read, p, True), _outcome(read, p, False)]
+            assert _same(*outcomes), outcomes
+        else:
+            pl.read_csv(out.encode(), infer_schema=False).write_parquet(p)
+            outcomes = [_outcome(read, p, True)]
+        assert outcomes[0][0] == "err", (kind, suffix, repr(extra), "read as given")
+        assert f"are one name, '{name}'" in outcomes[0][1], outcomes[0][1]
+
+
 def test_blanks_are_whitespace_and_zero_width():
     every_space = {chr(c) for c in range(sys.maxunicode + 1) if chr(c).isspace()}
     assert set(BLANKS) == every_space | set(ZERO_WIDTH)
@@ -417,3 +470,30 @@ def test_a_stray_quote_in_a_long_table_is_named_once(tmp_path, where):
     p.write_text("\n".join(rows) + "\n")
     with pytest.raises(SurveyError, match=rf"a quoted field opened on file line {where + 2} is never closed"):
         read_survey(p)
+
+
+def test_the_ping_table_of_boxin_is_read_from_standard_input_too(tmp_path, capsys, monkeypatch):
+    """'-' is the main table of box-in as of calibrate: the same fit as from the file, and a bad
+    table on standard input exits 2 naming <stdin>, never 'file not found'."""
+
+    class Stdin:
+        def __init__(self, data):
+            self.buffer = io.BytesIO(data)
+
+        def isatty(self):
+            return False
+    p, svp = tmp_path / "p.csv", tmp_path / "svp.csv"
+    assert main(["simulate-pings", "--seed", "4", "--out", str(p), "--svp-out", str(svp), "--radii", "0,300"]) == 0
+    capsys.readouterr()
+    got = {}
+    for name, source in (("file", str(p)), ("stdin", "-")):
+        monkeypatch.setattr(sys, "stdin", Stdin(p.read_bytes()))
+        js = tmp_path / f"{name}.json"
+        code, err = _cli_status(["boxin", source, "--svp", str(svp), "--json", str(js)], capsys)
+        assert code == 0, err
+        got[name] = json.loads(js.read_text())["transponders"]
+    assert got["stdin"] == got["file"]
+    for data in (p.read_bytes().replace(b"\n", b"\r\r\n").replace(b",", b',"', 1), b"\x00" * 64, b""):
+        monkeypatch.setattr(sys, "stdin", Stdin(data))
+        code, err = _cli_status(["boxin", "-", "--svp", str(svp)], capsys)
+        assert code == 2 and "<stdin>" in err and "Traceback" not in err and "not found" not in err, err

@@ -551,7 +551,10 @@ def _check_record(rec: bytes, row: int, line: int, ncols: int, add, comments_off
         span = rec.count(b"\n")
         where = (f"the record of file lines {line} to {line + span} (joined by its quotes)" if span
                  else f"file line {line}")
-        add("malformed line", row, line, f"{where} {_csv_reason(exc)}")
+        why = (_csv_reason(exc) if not (span and "new-line" in str(exc)) else
+               "holds a '\"' inside a field that is not quoted, so a line end falls inside no quoted field: "
+               "quote the whole field or remove the '\"'")
+        add("malformed line", row, line, f"{where} {why}")
         return
     if n != ncols:
         hint = ""
