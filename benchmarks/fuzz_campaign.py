@@ -459,7 +459,7 @@ def make_case(base: Base, family: str, index: int, seed: int) -> Case:
         policy = str(rng.choice(["skip", "raise"]))
         out = str(rng.choice(["out/s.csv", "out/s.parquet"]))
         argv = ["ingest", *("{d}/" + n for n in names), "--out", "{d}/" + out, "--layout", "navipac",
-                "--epsg", "3826", "--policy", policy]
+                "--epsg", "3826", "--policy", policy, "--usbl-lever-arm", "0,0,0"]
         return Case(family, index, " ".join(muts), files, argv, [out])
     cmd = str(rng.choice(RESULT_COMMANDS))
     mutation, data = _changed(rng, base.result, lambda: _mutate_result(rng, base))

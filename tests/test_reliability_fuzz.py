@@ -44,7 +44,7 @@ def test_the_unmutated_inputs_succeed(base, tmp_path, family, cmd):
 
 def test_the_unmutated_logs_are_ingested(base, tmp_path):
     argv = ["ingest", *("{d}/" + n for n in sorted(base.logs)), "--out", "{d}/out/s.csv", "--layout", "navipac",
-            "--epsg", "3826", "--policy", "raise"]
+            "--epsg", "3826", "--policy", "raise", "--usbl-lever-arm", "0,0,0"]
     o = fc.run_case(fc.Case("logs", 0, "none", dict(base.logs), argv, ["out/s.csv"]), tmp_path / "case", 60.0)
     assert o["exit"] == 0 and o["failures"] == [], o["stderr"]
     assert "out/s.csv" in o["written"]

@@ -770,7 +770,8 @@ def test_a_refused_ingest_writes_nothing(tmp_path, capsys):
     usbl.write_text("".join(ln for ln in usbl.read_text().splitlines(keepends=True)[:3]))  # 3 fixes: no line
     out = tmp_path / "out"
     out.mkdir()
-    rc = main(["ingest", *map(str, paths), "--out", str(out / "s.csv"), "--layout", "navipac", "--epsg", "3826"])
+    rc = main(["ingest", *map(str, paths), "--out", str(out / "s.csv"), "--layout", "navipac", "--epsg", "3826",
+               "--usbl-lever-arm", "0,0,0"])
     assert rc == 2
     assert "nothing written" in capsys.readouterr().err
     assert list(out.iterdir()) == []

@@ -229,7 +229,7 @@ def test_one_glitched_stamp_costs_one_record_end_to_end(tmp_path, telegram, stam
     (tmp_path / "glitch").mkdir()
     paths, _ = simulate_logs(tmp_path / "clean", layout="navipac", t_start=T0)
     config = IngestConfig(read=ReadSettings(layout="navipac", policy="skip"),
-                          projection=ProjectionSpec("epsg", epsg=3826))
+                          projection=ProjectionSpec("epsg", epsg=3826), usbl_lever_arm=(0.0, 0.0, 0.0))
     clean = ingest(paths, config)
     glitched = []
     for p in paths:
@@ -269,7 +269,7 @@ def test_usblcal_ingest_says_what_it_decided_without_a_traceback(tmp_path, capsy
     gnss.insert(len(gnss) // 2, b"R1 1 2026:12:14:08:40:00.000 $GPGGA," + b"9," * (1 << 20))
     paths[0].write_bytes(b"\n".join(gnss))
     rc = main(["ingest", *map(str, paths), "--out", str(tmp_path / "s.csv"), "--layout", "navipac",
-               "--epsg", "3826", "--policy", policy])
+               "--epsg", "3826", "--policy", policy, "--usbl-lever-arm", "0,0,0"])
     cap = capsys.readouterr()
     assert "Traceback" not in cap.out + cap.err
     if policy == "raise":

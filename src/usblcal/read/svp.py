@@ -195,7 +195,7 @@ class SoundSpeedProfile:
         if not extend and max(above, below) > MAX_EXTRAPOLATION_M:
             z = np.asarray(depth_m, dtype=float).reshape(-1)
             z = z[np.isfinite(z)]
-            src, z0, z1 = printable(self.source, 80), self.depth_m[0], self.depth_m[-1]
+            src, z0, z1 = printable(self.source, 4096), self.depth_m[0], self.depth_m[-1]   # a path: whole
             span = f"one sample, at {z0:g} m" if len(self) == 1 else f"samples from {z0:g} to {z1:g} m deep"
             where = (f"down to {z.max():.1f} m, {below:.1f} m below its last sample" if below >= above else
                      f"up to {z.min():.1f} m, {above:.1f} m above its first sample")
