@@ -16,11 +16,10 @@ The package is laid out like the pipeline:
 - ``usblcal.simulate``  surveys with known truth
 """
 
-__version__ = "0.1.0"
-
 from typing import TYPE_CHECKING
 
 from ._lazy import lazy_exports
+from ._version import __version__
 
 #: each public name -> the module defining it, imported on first use (PEP 562), so that
 #: ``import usblcal`` does not pull polars, matplotlib, pyproj or scipy

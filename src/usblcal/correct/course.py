@@ -113,19 +113,20 @@ class _PerFixMatrices:
 class LineGeometry:
     """Per-line reference course and per-fix corrections, all in frame n or c as named.
 
-    B_n: point on the course (centroid of the horizontal transceiver track), (2,) in n.
-    theta_deg: course direction of travel, clockwise from grid north.
-    heading_deg: vessel heading per fix (grid), (N,).
-    cross_track_m: e_i, transceiver offset to starboard of the course, (N,).
-    heave_m: w_i, transceiver height minus its line mean, (N,).
-    d_m: signed offset of the course from the transponder (positive: transponder to port).
-    P_Tz_m: transponder height relative to the mean transceiver height (negative below).
-    A9: the body -> course matrices A_i = Rz(-dtheta_i) Rx(pitch_i) Ry(roll_i) stored
-        entry-major, (9, N): A9[3 a + b] is entry (a, b) of every fix (contiguous rows).
-    p_tr_n: transceiver positions in n, (N, 3) (column-major: each coordinate contiguous).
-    axis: the principal axis of the horizontal transceiver track (its extents along and
-        across the course).
-    C_nb9: the body -> n matrices of every fix, entry-major (9, N).
+    - B_n: point on the course (centroid of the horizontal transceiver track), (2,) in n.
+    - theta_deg: course direction of travel, clockwise from grid north.
+    - heading_deg: vessel heading per fix (grid), (N,).
+    - cross_track_m: e_i, transceiver offset to starboard of the course, (N,).
+    - heave_m: w_i, transceiver height minus its line mean, (N,).
+    - d_m: signed offset of the course from the transponder (positive: transponder to port).
+    - P_Tz_m: transponder height relative to the mean transceiver height (negative below).
+    - A9: the body -> course matrices A_i = Rz(-dtheta_i) Rx(pitch_i) Ry(roll_i) stored
+      entry-major, (9, N): A9[3 a + b] is entry (a, b) of every fix (contiguous rows).
+    - p_tr_n: transceiver positions in n, (N, 3) (column-major: each coordinate contiguous).
+    - axis: the principal axis of the horizontal transceiver track (its extents along and
+      across the course).
+    - C_nb9: the body -> n matrices of every fix, entry-major (9, N).
+
     (From the seed estimator, ``A9`` and ``C_nb9`` are made on first read: its fit needs
     only their sums, :func:`line_pass` with ``matrices=False``; the same doubles.)
     """

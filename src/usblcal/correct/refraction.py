@@ -89,22 +89,22 @@ def _check_speed(name: str, option: str, v: float | None) -> float | None:
 class FixModel:
     """How the USBL formed its fixes (module docstring, docs/sound-speed.md).
 
-    profile: the sound-velocity profile (depth positive down, m/s).
-    usbl_sound_speed_mps: c_r, the speed the system formed its range with (None: the
-        harmonic mean between the two depths; with ``raytraced``, the straight-line range).
-    array_sound_speed_mps: c_f, the true speed at the array face (None: the profile at the
-        transceiver's depth).
-    array_assumed_speed_mps: c_s, the speed the system assumed at the face (None: the true
-        face speed c_f; with ``raytraced`` the profile at the transceiver's depth).
-    raytraced: the system compensated ray bending itself (only the face and range models apply).
-    surface_height: grid height U of the sea surface; depth = surface_height - U.
-    tol_m: landing tolerance of the eigenray solver.
-    extend_profile: hold the profile's end speeds beyond its first and last samples for any
-        depth (default False: a transceiver or transponder more than
-        :data:`~usblcal.read.svp.MAX_EXTRAPOLATION_M` above or below the profile is refused
-        with a :class:`~usblcal.read.svp.ProfileError`). ``extended_m`` records how far
-        the fixes reached beyond it (``above``, ``below``, m; the largest over every use of
-        this model, not given by the caller), for the result's warnings.
+    - profile: the sound-velocity profile (depth positive down, m/s).
+    - usbl_sound_speed_mps: c_r, the speed the system formed its range with (None: the
+      harmonic mean between the two depths; with ``raytraced``, the straight-line range).
+    - array_sound_speed_mps: c_f, the true speed at the array face (None: the profile at the
+      transceiver's depth).
+    - array_assumed_speed_mps: c_s, the speed the system assumed at the face (None: the true
+      face speed c_f; with ``raytraced`` the profile at the transceiver's depth).
+    - raytraced: the system compensated ray bending itself (only the face and range models apply).
+    - surface_height: grid height U of the sea surface; depth = surface_height - U.
+    - tol_m: landing tolerance of the eigenray solver.
+    - extend_profile: hold the profile's end speeds beyond its first and last samples for any
+      depth (default False: a transceiver or transponder more than
+      :data:`~usblcal.read.svp.MAX_EXTRAPOLATION_M` above or below the profile is refused
+      with a :class:`~usblcal.read.svp.ProfileError`). ``extended_m`` records how far
+      the fixes reached beyond it (``above``, ``below``, m; the largest over every use of
+      this model, not given by the caller), for the result's warnings.
     """
 
     profile: SoundSpeedProfile
@@ -234,18 +234,18 @@ def _stack(T_n, p_tr_n, C_nb):
 class PredictedFixes:
     """Predicted fixes and, when asked, their derivatives (frames as named).
 
-    r_t (N, 3): the fix as the USBL forms it, in t (NaN where ``ok`` is False).
-    ok (N,): False where no direct eigenray reaches the transceiver (a shadow zone, or both at
-        one depth), or the face speeds make the direction impossible.
-    ray_parameter_s_per_m, travel_time_s (N,): the eigenray's (NaN with ``raytraced`` and no
-        system speed: no ray is traced).
-    d_transponder (N, 3, 3): d r_t / d T_n (row: r_t component, column: E, N, U).
-    d_transceiver (N, 3, 3): d r_t / d p_tr_n.
-    d_misalignment (N, 3, 3): d r_t / d (alpha, beta, gamma), per radian.
-    d_array_speed (N, 3): d r_t / d c_f, per m/s (at fixed positions).
-    d_attitude (N, 3, 3): d r_t / d w, per radian, for a small rotation w of the body frame
-        about its own axes, C_nb -> C_nb (I + [w]x), at a fixed transceiver position (what a
-        change of heading, pitch or roll does besides moving the transceiver).
+    - r_t (N, 3): the fix as the USBL forms it, in t (NaN where ``ok`` is False).
+    - ok (N,): False where no direct eigenray reaches the transceiver (a shadow zone, or both at
+      one depth), or the face speeds make the direction impossible.
+    - ray_parameter_s_per_m, travel_time_s (N,): the eigenray's (NaN with ``raytraced`` and no
+      system speed: no ray is traced).
+    - d_transponder (N, 3, 3): d r_t / d T_n (row: r_t component, column: E, N, U).
+    - d_transceiver (N, 3, 3): d r_t / d p_tr_n.
+    - d_misalignment (N, 3, 3): d r_t / d (alpha, beta, gamma), per radian.
+    - d_array_speed (N, 3): d r_t / d c_f, per m/s (at fixed positions).
+    - d_attitude (N, 3, 3): d r_t / d w, per radian, for a small rotation w of the body frame
+      about its own axes, C_nb -> C_nb (I + [w]x), at a fixed transceiver position (what a
+      change of heading, pitch or roll does besides moving the transceiver).
     """
 
     r_t: np.ndarray
@@ -395,9 +395,9 @@ def predict_fixes(model: FixModel, transponder_n: ArrayLike, p_tr_n: ArrayLike, 
 class StraightLineFixes:
     """Measured fixes turned into their straight-line equivalents.
 
-    r_t (N, 3): the geometric vector T - p_tr the fix stands for, resolved in t with the
-        misalignment given (NaN where ``ok`` is False);
-    ok (N,); reason (N,) int: a key of :data:`INVERSE_REASONS` (0 where ok).
+    - r_t (N, 3): the geometric vector T - p_tr the fix stands for, resolved in t with the
+      misalignment given (NaN where ``ok`` is False);
+    - ok (N,); reason (N,) int: a key of :data:`INVERSE_REASONS` (0 where ok).
     """
 
     r_t: np.ndarray
@@ -495,7 +495,7 @@ def straight_line_fixes(model: FixModel, r_t: ArrayLike, transponder_n: ArrayLik
 
     The inverse of :func:`predict_fixes`: the face scaling is undone, the direction is
     turned into n with C_nb C_bt, giving the ray parameter p = sin(theta) / c_f and the
-    azimuth; the travel time tau = |r_t| / c_r; the depth at which the ray of parameter p
+    azimuth; the travel time tau = ``|r_t|`` / c_r; the depth at which the ray of parameter p
     has travelled tau (Newton) and the ray's horizontal distance there give the end point.
     With ``raytraced`` the direction is straight and only the range is re-formed.
     The known transponder (n) sets only the system's default speeds (the harmonic mean

@@ -4,7 +4,7 @@ Each model gives the one-way travel time between a transducer A and a transponde
 (both in n: ENU grid, U up) and its gradient with respect to both points, for N pairs
 at once. Depth is positive down from the sea surface: z = surface_height - U.
 
-- :class:`ConstantSpeed`: straight line at one speed, tau = |B - A| / c.
+- :class:`ConstantSpeed`: straight line at one speed, tau = ``|B - A|`` / c.
 - :class:`HarmonicMean`: straight line at the harmonic mean speed of the water between
   the two depths, c_h = (z_b - z_a) / integral(dz / c). Exact for a vertical ray.
 - :class:`RayTrace`: the eigenray through the layered profile (Snell's law, p = sin(theta)/c
@@ -195,7 +195,7 @@ def _in_blocks(fn, rows: int, *arrays: np.ndarray):
 
 
 def mean_slowness(profile_or_layers, z_a, z_b) -> np.ndarray:
-    """Mean slowness (s/m) over depth between z_a and z_b: integral(dz / c) / |z_b - z_a|,
+    """Mean slowness (s/m) over depth between z_a and z_b: integral(dz / c) / ``|z_b - z_a|``,
     1 / c(z) where the depths are within 1 mm. Its inverse is the harmonic mean speed."""
     lay = _as_layers(profile_or_layers)
     z_a, z_b = np.broadcast_arrays(np.atleast_1d(np.asarray(z_a, dtype=float)),
@@ -240,7 +240,7 @@ def eigenray(profile_or_layers: SoundSpeedProfile | Layers, z_a: ArrayLike, z_b:
     where p and T are those of the limiting ray. Safeguarded Newton on X(p) - X = 0 in the
     bracket [0, 1 / c_max), vectorised over pings (in blocks of :data:`BLOCK`, fewer when
     the layers are many: at most :data:`BLOCK_CELLS` values per array); stops when
-    |X(p) - X| <= tol_m (1 + X / 1000 m).
+    ``|X(p) - X|`` <= tol_m (1 + X / 1000 m).
     """
     lay = _as_layers(profile_or_layers)
     z_a, z_b, X = np.broadcast_arrays(*(np.atleast_1d(np.asarray(v, dtype=float)) for v in (z_a, z_b, X)))
@@ -492,7 +492,7 @@ class _Ends:
 
 
 def straight_time(A_n, B_n, speed_or_slowness, slowness: bool = False) -> np.ndarray:
-    """|B - A| / c (or |B - A| * slowness)."""
+    """``|B - A|`` / c (or ``|B - A|`` * slowness)."""
     D = np.linalg.norm(np.asarray(B_n, dtype=float) - np.asarray(A_n, dtype=float), axis=-1)
     return D * speed_or_slowness if slowness else D / speed_or_slowness
 
@@ -504,7 +504,7 @@ class OneWay:
     time_s (N,); grad_a_n, grad_b_n (N, 3): d time / d A and d time / d B in n (ENU, per m);
     ok (N,): False where the model has no valid path (ray tracing: no direct eigenray; the
     time is then the harmonic-mean straight-line time, so fits stay continuous);
-    ray_parameter_s_per_m (N,) (ray tracing only, else NaN); straight_m (N,): |B - A|.
+    ray_parameter_s_per_m (N,) (ray tracing only, else NaN); straight_m (N,): ``|B - A|``.
     """
 
     time_s: np.ndarray

@@ -48,7 +48,7 @@ class StudyConfig:
     """One Monte Carlo scenario: the seed trial with changes, and the estimators to run.
 
     depth_m: transponder depth (geometry scaled, see module docstring); d_ratio: line offsets
-    |d| = d_ratio x depth with the seed's signs (None: the seed's Table 4 offsets, scaled);
+    ``|d|`` = d_ratio x depth with the seed's signs (None: the seed's Table 4 offsets, scaled);
     n_lines: the first n of the seed's eight lines; sigma_*: the USBL noise (the estimators'
     noise model is the same); outlier_fraction: gross outliers of 20-100 m; range_error:
     measured ranges are (1 + range_error) x true (a sound-speed error); latency_s: of the

@@ -208,7 +208,7 @@ class ResidualBlock:
 
     def rejection_components(self, x: np.ndarray, idx: np.ndarray
                              ) -> tuple[np.ndarray, tuple[str, ...], int, np.ndarray | None]:
-        """(Z, names, dof, bad): normalised |components| (n, c) of the items ``idx`` tested
+        """(Z, names, dof, bad): normalised ``|components|`` (n, c) of the items ``idx`` tested
         against the bound, the reason word of each component, the degrees of freedom of
         sum(Z^2) for a good item, and a mask of items the model cannot predict (or None).
         Default: the whitened norm, reason "residual"."""
@@ -313,7 +313,7 @@ def _chi2_median(dof: int) -> float:
 def robust_spread(s: np.ndarray, dof: int) -> float:
     """Robust spread of items whose squared whitened norms are ``s`` (chi-square with
     ``dof`` degrees of freedom times spread^2 for good items): sqrt(median(s) / median of
-    chi-square(dof)), 1.4826 x the median |residual| for dof = 1; never below
+    chi-square(dof)), 1.4826 x the median ``|residual|`` for dof = 1; never below
     :data:`SCALE_FLOOR`; 1 when there are no items."""
     return _spread_in_place(np.array(s, dtype=float), dof)
 
@@ -955,7 +955,7 @@ def parameter_warnings(space: ParameterSpace, free: Indices, unc: Uncertainty, *
                        warn_correlation: float = 0.95, advice: str = "fix one of them") -> list[str]:
     """Plain sentences on how well the free parameters are determined: singular normal
     equations; each 1-sigma above its kind's bound in ``warn_sigma``; each pair with
-    |correlation| above ``warn_correlation`` (with ``advice``); each parameter under a prior
+    ``|correlation|`` above ``warn_correlation`` (with ``advice``); each parameter under a prior
     (the blocks' :meth:`~ResidualBlock.priors`) whose 1-sigma is more than half the prior's."""
     ws = {**WARN_SIGMA, **(warn_sigma or {})}
     out = [SINGULAR_WARNING] if singular else []

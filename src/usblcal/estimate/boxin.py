@@ -397,7 +397,7 @@ class BoxIn(FitOptions):
     residuals (default :data:`DEFAULT_LOSS_SCALE`); reject_sigma, the rejection bound in the
     same units (None: no rejection, the robust fit is final); max_iter, tol, chunk_size;
     warn_sigma (bounds of :data:`~usblcal.estimate.backbone.WARN_SIGMA`) and
-    warn_correlation (|correlation| above which a pair is reported).
+    warn_correlation (``|correlation|`` above which a pair is reported).
 
     Fitted: ``result_`` (:class:`BoxInResult`), ``transponders_n_`` {id: (E, N, U)},
     ``covariance_`` (P, P), ``sigma_`` {name: 1-sigma}, ``used_`` (N,) bool mask,

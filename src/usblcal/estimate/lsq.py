@@ -305,7 +305,7 @@ class FixBlock(ResidualBlock):
         return u, ia
 
     def slant_ranges(self, sel) -> np.ndarray:
-        """Measured slant ranges |r_t| (m) of the rows ``sel``."""
+        """Measured slant ranges ``|r_t|`` (m) of the rows ``sel``."""
         return np.linalg.norm(self.r[sel], axis=1)
 
     def _rates(self, sl) -> tuple[np.ndarray, np.ndarray]:
@@ -513,7 +513,7 @@ class FixBlock(ResidualBlock):
         model cannot predict keeps its former ones).
 
         The measured direction carries the angular noise, and projecting the noise on it
-        biases the range residual by about |n_perp|^2 / rho (a systematic 1-2 cm at 300 m);
+        biases the range residual by about ``|n_perp|^2 / rho`` (a systematic 1-2 cm at 300 m);
         the predicted direction does not."""
         if self._u is None or self._ia is None:     # formed a block at a time from x (_whitener)
             self._wx = np.array(x, dtype=float)

@@ -379,7 +379,7 @@ def _finite_or_none(v: float | None) -> float | None:
 class SeedResult:
     """Per-line results and their combination (the seed's Tables 3 and 4).
 
-    alpha_deg, beta_deg, gamma_deg: mean over the lines used; *_std_deg: their sample
+    alpha_deg, beta_deg, gamma_deg: mean over the lines used; ``*_std_deg``: their sample
     standard deviation (None with one line); lines_used: labels in the mean.
     """
 
@@ -432,8 +432,8 @@ class SeedEstimator:
 
     Parameters: ``roll_from`` 'x' (eq 12, the default as in the seed), 'z' (eq 13) or
     'both'; ``tol_deg`` the stop criterion on all three increments; ``max_iter``;
-    ``ill_conditioned_ratio``: with roll from Z, a line where |P_Tz| exceeds this many
-    times |d| is reported as ill-conditioned (the seed's Table 4 finding); ``min_aspect``:
+    ``ill_conditioned_ratio``: with roll from Z, a line where ``|P_Tz|`` exceeds this many
+    times ``|d|`` is reported as ill-conditioned (the seed's Table 4 finding); ``min_aspect``:
     the method needs line surveys, so a leg whose transceiver track is less than this many
     times longer than it is wide (a spin, a circle, a station) is refused with its label
     (least squares, ``method="lsq"``, takes any pattern).

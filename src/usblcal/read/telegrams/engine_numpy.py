@@ -37,7 +37,7 @@ for _i, _c in enumerate(b"abcdef"):
 
 @dataclass(eq=False, kw_only=True)
 class SplitChunk(Chunk):
-    """A chunk split by numpy and polars: per line has_ck / ck_ok (a *hh checksum, matching)
+    """A chunk split by numpy and polars: per line has_ck / ck_ok (a ``*hh`` checksum, matching)
     and n_data (data fields); frame: every line's fields as text columns f0, f1, ...
     (``f{pk}`` the address; pk = 1 with a logger prefix, its stamp in f0, not read), cast:
     the columns after the address cast to numbers once."""

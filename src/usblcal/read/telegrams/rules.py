@@ -148,7 +148,7 @@ def framing_rejections(blank: np.ndarray, layout_bad: np.ndarray, stamp_bad: np.
 def sentence_rejections(t: Telegram, ok: np.ndarray, has_ck: np.ndarray, ck_ok: np.ndarray,
                         n_data: np.ndarray) -> tuple[list[tuple[str, np.ndarray]], np.ndarray]:
     """Rows of telegram t rejected before their fields are read, as (reason, row mask) pairs:
-    ``ok`` marks the candidate rows; has_ck / ck_ok / n_data: whether each row has a *hh
+    ``ok`` marks the candidate rows; has_ck / ck_ok / n_data: whether each row has a ``*hh``
     checksum, whether it matches, its data fields. Returns the pairs and the rows left."""
     out = []
     if t.checksum:

@@ -19,7 +19,7 @@ __all__ = ["checksum", "sentence", "hhmmss", "ddmm", "gga", "zda", "rmc", "hdt",
 
 
 def checksum(body: str) -> str:
-    """Two hex digits: XOR of the characters between $ and *."""
+    """Two hex digits: XOR of the characters between ``$`` and ``*``."""
     return f"{functools.reduce(operator.xor, body.encode('ascii'), 0):02X}"
 
 
