@@ -16,6 +16,9 @@ import numpy as np
 
 __all__ = ["Vector", "Indices", "Progress"]
 
+#: a 3-vector, as a sequence of numbers or an array (its frame: the argument's name)
 Vector = Sequence[float] | np.ndarray
+#: integer column or row indices, as a sequence or an array
 Indices = Sequence[int] | np.ndarray
+#: a callback ``progress(n)`` told the number of steps just done; what it returns is ignored
 Progress = Callable[[int], object]

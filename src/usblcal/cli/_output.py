@@ -43,6 +43,7 @@ def write_json(path, obj, *, stamp: bool = True) -> None:
 
 
 def write_text(path, text: str) -> None:
+    """Write ``text`` to the file ``path`` whole or not at all (``-``: to standard output)."""
     if _stdout(path):
         _emit(text)
     else:

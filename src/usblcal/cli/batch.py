@@ -69,6 +69,7 @@ def _parser():
 
 
 def register(sub):
+    """Add ``usblcal batch`` and its options to the sub-command parsers ``sub``."""
     p = add_command(sub, __name__, description=__doc__)
     p.add_argument("manifest", type=input_file, metavar="MANIFEST",
                    help="the surveys: a CSV table (a row per survey, a column per calibrate setting), a TOML file "
@@ -427,6 +428,7 @@ def _say_interrupted(entries, done: dict, exc) -> None:
 
 
 def run(args) -> int:
+    """Run ``usblcal batch``; returns the exit status."""
     from ._manifest import read_manifest
     from ._signals import Interrupted, interruptible
     entries = read_manifest(args.manifest, _parser())

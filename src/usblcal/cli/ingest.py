@@ -168,6 +168,7 @@ def _lat_lon(text: str) -> str:
 
 
 def register(sub):
+    """Add ``usblcal ingest`` and its options to the sub-command parsers ``sub``."""
     p = add_command(sub, __name__, description=__doc__,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("logs", nargs="+", type=input_file, metavar="LOG", help="logger files (text telegrams)")
@@ -322,6 +323,7 @@ def _log_bytes(paths) -> int | None:
 
 
 def run(args) -> int:
+    """Run ``usblcal ingest``; returns the exit status."""
     import polars as pl
 
     from ..align.ingest import ingest

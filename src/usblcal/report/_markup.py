@@ -12,10 +12,12 @@ __all__ = ["block", "e", "num", "table"]
 
 
 def e(v) -> str:
+    """``str(v)`` escaped for HTML text and attribute values."""
     return html.escape(str(v), quote=True)
 
 
 def num(v, fmt="{:.4f}") -> str:
+    """``v`` formatted by ``fmt``; empty for None, NaN or infinity."""
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return ""
     if isinstance(v, bool):

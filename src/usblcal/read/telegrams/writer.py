@@ -52,6 +52,7 @@ def ddmm(deg: np.ndarray, lat: bool, decimals: int = 8) -> tuple[list[str], list
 
 
 def gga(t, lat, lon, alt, sep, talker: str = "GP", quality: int = 4) -> list[str]:
+    """GGA: time, position (deg), fix quality, altitude and geoid separation (m)."""
     la, ns = ddmm(lat, True)
     lo, ew = ddmm(lon, False)
     return [sentence(f"{talker}GGA,{ts},{a},{b},{c},{d},{quality},12,0.8,{h:.3f},M,{s:.3f},M,,")
@@ -65,6 +66,7 @@ def _dmy(t) -> list[str]:
 
 
 def zda(t, talker: str = "GP") -> list[str]:
+    """ZDA: UTC time and date of each epoch ``t`` (s)."""
     return [sentence(f"{talker}ZDA,{ts},{dmy},00,00") for ts, dmy in zip(hhmmss(t), _dmy(t))]
 
 
@@ -77,10 +79,12 @@ def rmc(t, lat, lon, talker: str = "GP") -> list[str]:
 
 
 def hdt(heading, talker: str = "HE") -> list[str]:
+    """HDT: true heading, 0.01 deg."""
     return [sentence(f"{talker}HDT,{h:.2f},T") for h in np.mod(heading, 360.0)]
 
 
 def pashr(t, heading, pitch, roll, heave) -> list[str]:
+    """$PASHR: time, true heading, roll, pitch (0.01 deg) and heave (m)."""
     return [sentence(f"PASHR,{ts},{h:.2f},T,{r:.2f},{p:.2f},{hv:.2f},0.01,0.01,0.02,2,1")
             for ts, h, r, p, hv in zip(hhmmss(t, 3), np.mod(heading, 360.0), roll, pitch, heave)]
 
@@ -115,6 +119,7 @@ def psimssb(t, tp: str, x, y, depth, orientation: str = "H", coordinates: str = 
 
 
 def psimsns(t, tp: str, heading, pitch, roll, heave) -> list[str]:
+    """$PSIMSNS: time, roll, pitch, heave and heading of the vessel, tagged with ``tp``."""
     return [sentence(f"PSIMSNS,{ts},{tp},1,1,{r:.3f},{p:.3f},{hv:.2f},{h:.3f},,,,")
             for ts, r, p, hv, h in zip(hhmmss(t, 3), roll, pitch, heave, np.mod(heading, 360.0))]
 
