@@ -71,6 +71,7 @@ def _z(errors, sigmas):
 
 # ---- robust fits scaled by the data -----------------------------------------------------------
 
+@pytest.mark.slow
 def test_boxin_residuals_five_times_the_apriori_sigma_with_outliers():
     """Pings whose noise is 5 x the a-priori sigma, plus 5 % late replies. The data-scaled
     robust fit and refit rejects every late reply and reports sigmas its errors agree with,
@@ -128,6 +129,7 @@ def test_lsq_fixes_five_times_the_apriori_sigma_with_outliers():
         assert np.all((0.6 < z) & (z < 1.6)), (rs, z)
 
 
+@pytest.mark.slow
 def test_joint_fit_weights_each_observation_type_by_its_own_spread():
     """Pings 5 x noisier than their a-priori sigma, fixes as modelled: a single variance
     factor would weight the pings 25 times too much (the transponder's reported easting sigma

@@ -58,6 +58,7 @@ def _summary(out):
     return pl.read_csv(out / "summary.csv", infer_schema_length=0).select(RESULT_COLUMNS)
 
 
+@pytest.mark.slow
 def test_broken_survey_is_reported_and_the_others_finish(surveys, tmp_path, capsys):
     # a broken survey first, a good one (with its HTML report: the slow part) after it, another broken one
     rows = [("missing", "MV One", "2021-09-01", "HiPAP 502", "1234", "nowhere.csv", T, LEVER), _good_rows()[0],
@@ -93,6 +94,7 @@ def test_broken_survey_is_reported_and_the_others_finish(surveys, tmp_path, caps
     assert "nowhere.csv" in printed
 
 
+@pytest.mark.slow
 def test_serial_processes_and_dask_give_the_same_summary(surveys, tmp_path, capsys):
     distributed = pytest.importorskip("dask.distributed")
     m = _csv(surveys, _good_rows(), "good.csv")

@@ -61,6 +61,7 @@ def test_bad_triple_is_a_usage_error():
         main(["calibrate", "x.csv", "--transponder=1,2"])
 
 
+@pytest.mark.slow
 def test_demo_prints_the_seed_tables_and_writes_figures(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path / "demo")]) == 0
     out = capsys.readouterr().out

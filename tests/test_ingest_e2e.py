@@ -52,6 +52,7 @@ SURVEY_COLUMNS = ["time", "line", "easting", "northing", "height", "heading", "p
 
 @pytest.mark.parametrize("wander,crab,extra", [(4.5, 2.0, []), (3.0, 10.0, ["--course-tol", "30"])],
                          ids=["wandering", "crabbing"])
+@pytest.mark.slow
 def test_wandering_track_through_usblcal_ingest(tmp_path, capsys, wander, crab, extra):
     """Issue 12: eight passes over the transponder with a wandering (or crabbing) track,
     joined by turns, with a loiter and two runs that never pass the transponder, written as

@@ -40,6 +40,7 @@ def test_golden_logs_same_on_both_engines(name, layout, chunk):
     _same(*got)
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(lines, st.sampled_from(LAYOUTS), st.booleans())
 def test_fuzzed_lines_same_on_both_engines(ls, layout, crlf):

@@ -23,6 +23,7 @@ from usblcal.cli import main
 
 HERE = Path(__file__).parent
 TRIALS = 50
+pytestmark = pytest.mark.slow       # the module's runs take minutes (CONTRIBUTING.md, Tests)
 SEED = 20240909
 
 
@@ -124,6 +125,7 @@ def test_the_console_entry_point_cleans_up_on_a_signal(work, observed, sig):
     time.sleep(0.05)
     p.send_signal(sig)
     p.stdout.read()
+    p.stdout.close()                    # (an open pipe left to the garbage collector is a ResourceWarning)
     rc = p.wait(timeout=60)
     assert rc in (-sig, 0), rc
     assert not [n for n in os.listdir(cwd) if n.endswith(".part")]

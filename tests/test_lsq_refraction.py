@@ -225,6 +225,7 @@ def test_joint_fit_takes_the_one_profile_for_fixes_and_pings():
 
 # ---- the command line -----------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_cli_lsq_through_a_profile(tmp_path, capsys):
     svp = tmp_path / "svp.csv"
     svp.write_text("depth,speed\n0,1540\n297.09,1500\n")

@@ -130,6 +130,7 @@ def _die_on_two(x):
     return x
 
 
+@pytest.mark.slow
 def test_a_worker_that_dies_fails_only_its_task():
     out = run_tasks(_die_on_two, range(6), workers=2, on_error=lambda i, exc: f"task {i}: {type(exc).__name__}")
     assert out == [0, 1, "task 2: BrokenProcessPool", 3, 4, 5]

@@ -113,6 +113,7 @@ def test_study_scenarios():
             "transponder_error", "lines"} <= set(VARIATIONS)
 
 
+@pytest.mark.slow
 def test_seed_trial_lsq_sd_near_crb_small_sample():
     """100 trials of the seed trial: SD/CRB of each angle within 0.80-1.25 (the sampling
     error of an SD from 100 trials is 7.1 %, so this is a ~3-sigma band around the

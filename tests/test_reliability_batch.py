@@ -274,6 +274,7 @@ def manifest(surveys):
 
 @pytest.mark.parametrize("sig,group,workers", [(signal.SIGTERM, False, 2), (signal.SIGINT, False, 2),
                                                (signal.SIGINT, True, 2), (signal.SIGINT, False, 1)])
+@pytest.mark.slow
 def test_an_interrupted_batch_stops_every_process_and_resume_finishes_it(manifest, tmp_path, sig, group, workers):
     out = tmp_path / "o"
     argv = ["batch", str(manifest), "--out", str(out), "--workers", str(workers), "--no-report"]

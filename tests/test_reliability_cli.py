@@ -768,6 +768,7 @@ def test_argparse_errors_are_escaped_too(capsys):
 
 # ---- tables with comment lines: refused unless the user names a comment prefix ----------------
 
+@pytest.mark.slow
 def test_comment_prefix_is_opt_in_for_every_table_command(sim, tmp_path, capsys):
     """A '#' line is data unless --comment-prefix says otherwise (calibrate, apply, verify, report)."""
     text = (sim / "s.csv").read_text()

@@ -151,6 +151,7 @@ def test_a_dead_worker_is_an_abort_and_the_campaign_goes_on(base, tmp_path, monk
     assert (tmp_path / "keep" / "abort" / "tables-1" / "argv.txt").exists()
 
 
+@pytest.mark.slow
 def test_the_bounded_campaign_meets_the_goal(base, tmp_path):
     """Issue 20's goal on 460 seeded cases (the campaign's full size: docs/reliability.md)."""
     res = fc.run_campaign(base, COUNTS, seed=SEED, workers=1, memory_mib=4096, time_limit=30.0,

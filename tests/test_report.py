@@ -209,6 +209,7 @@ def test_range_scale_applied_in_positioning():
     assert float(m.group(1)) > 10 and float(m.group(2)) < 1e-3
 
 
+@pytest.mark.slow
 def test_cli_least_squares_report(seed_case, tmp_path):
     """calibrate --method lsq --report: the least-squares sections, from the real estimator."""
     sim, _ = seed_case

@@ -39,8 +39,9 @@ EXPECTED_FIGURES = ["fig01-before-after", "fig02-calibrated", "fig03-residuals-h
 #: The printed page's text column at 96 CSS px per inch: A4 less the report's 15 mm margins.
 PRINT_W_PX, PRINT_H_PX = 180 / 25.4 * 96, 267 / 25.4 * 96
 
-pytestmark = pytest.mark.skipif(not (os.path.exists(CHROMIUM) and os.access(CHROMIUM, os.X_OK)),
-                                reason=f"Debian chromium not installed at {CHROMIUM} (apt-get install -y chromium)")
+pytestmark = [pytest.mark.skipif(not (os.path.exists(CHROMIUM) and os.access(CHROMIUM, os.X_OK)),
+                                 reason=f"Debian chromium not installed at {CHROMIUM} (apt-get install -y chromium)"),
+              pytest.mark.slow]     # a headless browser per test (CONTRIBUTING.md, Tests)
 
 
 class PipeCDP:

@@ -403,6 +403,7 @@ def test_same_survey_is_told_by_content_file_and_times(sound, tmp_path):
                        survey_fingerprint(a)).startswith("the same file")
 
 
+@pytest.mark.slow
 def test_verify_warns_when_the_verification_survey_is_the_calibration_survey(job_dir, tmp_path, capsys):
     out = tmp_path / "r.json"
     assert main(["calibrate", str(job_dir / "survey.csv"), "--transponder-depth", "163780.57,2489603.35,297.09",

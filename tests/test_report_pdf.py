@@ -96,6 +96,7 @@ def test_page_count_reads_page_objects_not_the_page_tree():
     assert pdf_page_count(pdf) == 2
 
 
+@pytest.mark.slow
 @needs_chromium
 def test_report_calibrate_and_verify_write_the_pdf(job, tmp_path, monkeypatch):
     monkeypatch.delenv("USBLCAL_CHROMIUM", raising=False)

@@ -154,6 +154,7 @@ def test_cli_correct_input_has_no_sanity_output(files, capsys):
     assert "NOT A CALIBRATION" not in out and "[fixes-point-up]" not in out
 
 
+@pytest.mark.slow
 def test_cli_not_a_calibration_exits_3_and_says_so_first(files, tmp_path, capsys):
     import json
 
@@ -200,6 +201,7 @@ def test_cli_into_head_exits_0_and_writes_its_json(files, tmp_path):
     p1.stdout.close()
     first = p2.communicate()[0].decode()
     err = p1.stderr.read().decode()
+    p1.stderr.close()                   # (an open pipe left to the garbage collector is a ResourceWarning)
     assert p1.wait() == 0, err
     assert first.startswith("usblcal calibrate:") and "Traceback" not in err and "BrokenPipe" not in err
     assert json.loads(rj.read_text())["method"] == "seed-iterative"

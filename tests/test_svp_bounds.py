@@ -74,6 +74,7 @@ def test_a_long_smooth_profile_is_modelled_with_few_layers_within_its_tolerance(
     assert short.modelled is short                                       # a short profile is traced as given
 
 
+@pytest.mark.slow
 def test_thinned_model_gives_the_same_fixes_as_the_full_profile_to_a_millimetre():
     prof = dense(10_000)
     P, C = _fixes(300)
