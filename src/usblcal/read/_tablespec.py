@@ -23,6 +23,7 @@ __all__ = ["SurveyError", "Problem", "num", "Number", "Time", "Date", "Label", "
            "MAX_EXAMPLES", "MAX_PROBLEMS", "MAX_LABEL_CHARS", "ISO_TIME_RANGE_S", "SECONDS_RANGE_S", "DELIMITERS",
            "ANGLE_UNITS", "DEFAULT_DATE_TIME_FORMAT", "STDIN_SOURCE"]
 
+#: File name endings read as Parquet (any other is read as CSV).
 PARQUET_SUFFIXES = (".parquet", ".pq")
 #: Rows shown for one problem in a message.
 MAX_EXAMPLES = 5

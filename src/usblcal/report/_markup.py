@@ -109,6 +109,7 @@ def e(v) -> str:
 
 
 def num(v, fmt="{:.4f}") -> str:
+    """``v`` formatted by ``fmt``; empty for None, NaN or infinity."""
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return ""
     if isinstance(v, bool):

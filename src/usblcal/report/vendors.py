@@ -87,6 +87,7 @@ _ATTITUDE_STYLE = ("transceiver orientation in the vessel frame like a vessel at
 _ATTITUDE_ASSUMED = ("assumed the attitude-sensor convention (heading clockwise +, pitch bow up +, roll starboard "
                      "down +) for the transceiver's orientation; ")
 
+#: The target systems' angle conventions, as data (docs/export.md has the table).
 VENDORS: tuple[VendorConvention, ...] = (
     VendorConvention(
         key="usblcal", system="usblcal (this report)",

@@ -153,6 +153,7 @@ class ReaderOptions:
         return self.conventions.get(name, DEFAULT_CONVENTIONS.get(name, Convention()))
 
 
+#: A telegram's converter: (its fields, the reader's options, the telegram) -> (the record, its flags).
 Converter = Callable[[dict, ReaderOptions, "Telegram"], tuple[dict, dict]]
 
 
