@@ -80,8 +80,9 @@ def run(args) -> int:
                           (t["alpha_deg"], t["beta_deg"], t["gamma_deg"]))
         print(f"  roll from {k:<4}: estimate - truth = {err[0]:+.4f}, {err[1]:+.4f}, {err[2]:+.4f} deg "
               f"({sum(len(ln.warnings) for ln in c.result.lines)} line warnings)")
+    shown = alignment_block(cals["x"].calibration)      # the one the report shows too
     print()
-    print(alignment_text(alignment_block(cals["x"].calibration)) + "   (roll from X)")
+    print(alignment_text(shown) + "   (roll from X)")
     n_z = sum(1 for ln in cals["z"].result.lines if ln.warnings)
     print(f"  roll from Z: {n_z} of {len(cals['z'].result.lines)} lines flagged ill-conditioned (|d| << |P_Tz|), "
           f"as the seed's Table 4 found")
@@ -96,7 +97,7 @@ def run(args) -> int:
     for p in written:
         print(f"  {p}")
     from ..report.html import write_report
-    write_report(out / "report.html", {**cals["x"].to_dict(), "alignment": alignment_block(cals["x"].calibration),
+    write_report(out / "report.html", {**cals["x"].to_dict(), "alignment": shown,
                                        "run_id": getattr(args, "run_id", None),
                                        "job": getattr(args, "job", None) or {}}, s,
                  source=str(out / "result_roll_x.json"),
