@@ -220,6 +220,7 @@ MODULE_TESTS = {
     "usblcal.report.conventions": ["test_convention_check.py"],
     "usblcal.report.diagnostics": ["test_report_figures.py"],
     "usblcal.report.html": ["test_report.py", "test_report_browser.py"],
+    "usblcal.report.content": ["test_report.py"],
     "usblcal.report.sections": ["test_report_job.py", "test_verify.py"],
     "usblcal.report.summary": ["test_report.py", "test_report_job.py"],
     "usblcal.report.tables": ["test_report.py", "test_seed_numbers.py"],

@@ -90,6 +90,25 @@ def test_report_content_matches_result(seed_case, seed_html):
     assert f"{1608} used of {1608}" in html
 
 
+def test_report_content_decides_what_the_page_shows(seed_case):
+    """report_content decides (positioning, checks, verdicts); render_report only draws it: the
+    positioning is the survey's, the spin and transit checks are run on it as calibration QC,
+    and without a survey only the result's stored figures are shown."""
+    from usblcal.report.content import report_content
+    from usblcal.report.html import render_report
+    sim, result = seed_case
+    c = report_content(result, sim.survey)
+    cal = Calibration.from_dict(result)
+    assert c.after["drms_m"] == pytest.approx(cal.positioning(sim.survey).to_dict()["drms_m"], rel=1e-12)
+    assert c.checks_run_here and c.verification is None
+    assert any(q["check"].startswith("transit") for q in c.qc)
+    assert render_report(c, figures=False, run_id="r1") == build_report(result, sim.survey, figures=False, run_id="r1")
+    assert report_content(result, None).after == result["positioning"]["after"]   # the stored figures
+    bare = report_content({k: v for k, v in result.items() if k != "positioning"}, None)
+    assert bare.before is None and bare.after is None and not bare.checks_run_here
+    assert not any(q["check"].startswith("transit") for q in bare.qc)
+
+
 def test_least_squares_sections(seed_case):
     sim, result = seed_case
     html = build_report(_lsq(result), None)

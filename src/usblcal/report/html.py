@@ -45,7 +45,7 @@ from ._markup import block, method_words, prose, words
 from ._markup import e as _e
 from ._markup import num as _num
 from ._markup import table as _table
-from .alignment import mounting_view
+from .content import ReportContent, report_content
 from .diagnostics import RESIDUAL_AGAINST, RESIDUAL_HINT, before_after_figure, residuals_figure, spin_figure
 from .export import (
     AFTER_ENTERING,
@@ -75,7 +75,7 @@ from .summary import ANGLES, fix_accounting
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["build_report", "write_report", "report_figures", "figure_name", "data_quality"]
+__all__ = ["build_report", "render_report", "write_report", "report_figures", "figure_name", "data_quality"]
 
 _DPI = 100      # the embedded figures' resolution: 10 in wide = 1000 px
 
@@ -544,7 +544,8 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
                  thresholds: CalibrationThresholds | None = None,
                  verify_thresholds: VerifyThresholds | None = None, command: str | None = None,
                  figure_files: dict | None = None, systems: list[str] | None = None) -> str:
-    """The report as one HTML string (see module docstring).
+    """The report as one HTML string (see module docstring): :func:`.content.report_content`
+    decides what it shows, :func:`render_report` draws it.
 
     result: a usblcal result dict; survey: the survey it was computed from (figures, data
     quality, positioning; without it the result's own ``positioning`` is used if present);
@@ -564,60 +565,22 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
     (``fig01-before-after.png``). ``systems``: the target systems whose values to enter are
     shown (names or aliases; default: the result's ``export_systems``, else all).
     """
+    content = report_content(result, survey, verification=verification, run_checks=run_checks, job=job,
+                             thresholds=thresholds, verify_thresholds=verify_thresholds)
+    return render_report(content, source=source, title=title, figures=figures, run_id=run_id, command=command,
+                         figure_files=figure_files, systems=systems)
+
+
+def render_report(content: ReportContent, *, source: str | None = None, title: str | None = None,
+                  figures: bool = True, run_id: str | None = None, command: str | None = None,
+                  figure_files: dict | None = None, systems: list[str] | None = None) -> str:
+    """Draw the decided ``content`` as one HTML string (the keywords as :func:`build_report`'s)."""
     from .. import __version__
-    from ..verify import calibration_checks, verify
-    cal = Calibration.from_dict(result, source="the result")
-    if survey is not None and cal.transponder_n is None:
-        raise ValueError("the result has no transponder_n: give the transponder position")
-    stored_th = block(result, "thresholds")
-    thresholds = thresholds or from_mapping(CalibrationThresholds, stored_th.get("calibration"),
-                                            "the result's thresholds.calibration")
-    verify_thresholds = verify_thresholds or from_mapping(VerifyThresholds, stored_th.get("verify"),
-                                                          "the result's thresholds.verify")
-    if not isinstance(job, JobInfo):
-        job = JobInfo.from_dict(job if job is not None else (result.get("job") or None), where="the result's job")
-    before = after = None
-    stored = block(result, "positioning")
-    if stored and (survey is None or (stored.get("before") or {}).get("n_fixes") == len(survey)):
-        before, after = stored.get("before"), stored.get("after")
-        pos_note = "as computed by the estimator when it made the calibration (stored in the result)"
-    elif survey is not None:
-        before = cal.positioning(survey, calibrated=False).to_dict()
-        after = cal.positioning(survey).to_dict()
-        pos_note = ("computed here from the survey with the whole calibration (angles, transponder, lever arm"
-                    + (f", range scale {cal.range_scale:.5f}" if cal.range_scale != 1.0 else "")
-                    + (f", latency {cal.latency_s:.4f} s" if cal.latency_s else "")
-                    + (", the fixes through the sound-velocity profile" if cal.fix_model is not None else "")
-                    + "), over all fixes")
-    ver: list[dict] | None = None
-    vwarn: list[str] = []
-    auto = False
-    same = verification.get("same_survey_as_calibration") if verification is not None else None
-    separate = verification is not None and not same
-    # calibration QC is of the calibration's own survey: the stored positioning, or the survey
-    # given when it is that survey (not a separate verification survey)
-    own = stored.get("after") if stored else (None if separate else after)
-    limits = Limits.of(thresholds, verify_thresholds, block(stored_th, "set_by"))
-    ver_limits = (Limits.of(None, verification.get("thresholds") if isinstance(verification.get("thresholds"), dict)
-                            else {}, block(verification, "thresholds_set_by"), unknown="the verification run")
-                  if verification is not None else limits)
-    # the installation check judges the mounting (the new value when the current alignment is known)
-    qc = [c.to_dict() for c in calibration_checks(mounting_view(result), own["sd_enu_m"] if own else None,
-                                                  thresholds, own.get("mean_slant_range_m") if own else None)]
-    if verification is not None:
-        vwarn = list(verification.get("warnings", []))
-        if same:
-            # shown as QC, they keep the limits of the verification run that made them
-            qc += [{**c, "source_shown": ver_limits.source(c)} for c in verification.get("checks", [])]
-        else:
-            ver = list(verification.get("checks", []))
-    elif run_checks and survey is not None:
-        v = verify(survey, cal, verify_thresholds)
-        qc += [c.to_dict() for c in v.checks]
-        vwarn = [w for w in v.warnings if not w.startswith("no spin station")]
-        auto = True
-    verdicts = sections.verdicts(qc, ver, why_not=None if not same else
-                                 "the survey given as the verification is the calibration survey")
+    c = content
+    result, cal, survey, job, verdicts = c.result, c.cal, c.survey, c.job, c.verdicts
+    before, after = c.before, c.after
+    limits = c.limits or Limits.of(c.thresholds, c.verify_thresholds, {})
+    ver_limits = c.verification_limits or limits
     run_id = run_id or current_run_id()
     written = _dt.datetime.now(_dt.UTC).strftime('%Y-%m-%d %H:%M UTC')
     result_run = result.get("run_id") if isinstance(result.get("run_id"), str) else None
@@ -635,14 +598,15 @@ def build_report(result: dict, survey: Survey | None = None, *, verification: di
              f"{_verdict_span(verdicts['qc'], 'headline-qc')[1]}</p>",
              sections.job_section(result, cal, job, written=written, version=__version__, command=command),
              _summary(result, cal, verdicts, source), _values_to_enter(result, systems),
-             _checks_section(qc, ver, verdicts, auto, same, vwarn, limits, ver_limits),
+             _checks_section(c.qc, c.verification, verdicts, c.checks_run_here, c.same_survey,
+                             c.verification_warnings, limits, ver_limits),
              sections.record_section(result, cal, job, survey, before, after)]
     if before and after:
-        parts.append(_positioning(before, after, pos_note))
+        parts.append(_positioning(before, after, c.pos_note))
     if survey is not None:
-        parts.append(_quality(data_quality(survey, thresholds.gap_factor), survey.source))
+        parts.append(_quality(data_quality(survey, c.thresholds.gap_factor), survey.source))
         parts.append(sections.sensors_section(survey))
-    parts += [_lines(result), _history(result), _least_squares(result, cal, thresholds.correlation_flag)]
+    parts += [_lines(result), _history(result), _least_squares(result, cal, c.thresholds.correlation_flag)]
     warns = list(result.get("warnings") or [])
     if warns:
         parts.append("<h2 id=warnings>Warnings</h2><div class=warn><ul>"
