@@ -304,6 +304,13 @@ SCHEMA: tuple[tuple[str, Rule], ...] = (
     ("fixes_form.n_fixes", Rule("number", null=True, range=_COUNT)),
     ("fixes_form.thresholds", OBJECT_OR_NULL), ("fixes_form.thresholds.{}", NUM_OR_NULL),
     ("fixes_form.seconds", SIGMA_OR_NULL),
+    # the survey's map grid and the true-metre plane the fit worked in (docs/survey-table.md)
+    ("grid", Rule("object", null=True, keys=("crs", "scale_factor", "convergence_deg", "worked_in"))),
+    ("grid.crs", TEXT), ("grid.worked_in", TEXT),
+    ("grid.scale_factor", Rule("number", range=Range(0.5, 2.0))), ("grid.convergence_deg", ANGLE),
+    ("grid.centre_lat_deg", Rule("number", range=Range(-90.0, 90.0))),
+    ("grid.centre_lon_deg", Rule("number", range=Range(-180.0, 180.0))),
+    ("grid.centre_grid_m", Rule("vector", length=2)),
     ("verdict", OBJECT_OR_NULL), ("verdict.line", TEXT_OR_NULL), ("verdict.qc", OBJECTS),
     ("verdict.qc_failed", Rule("bool", null=True)), ("verdict.exit_status", Rule("number", null=True, range=_COUNT)),
 )

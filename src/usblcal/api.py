@@ -43,11 +43,16 @@ class CalibrationRun:
     calibration: CalibrationValues
     before: PositioningStats
     after: PositioningStats
+    #: the survey's map grid when one was given (``crs``): the fit worked in true metres in
+    #: the local plane about the survey; the transponder is back in the grid (None: no grid)
+    grid: Any = None
 
     def to_dict(self) -> dict:
-        """The result JSON (docs/json-result.md): the estimator's keys, positioning, and the
-        ``calibration`` block (``result_version`` 2)."""
+        """The result JSON (docs/json-result.md): the estimator's keys, positioning, the
+        ``calibration`` block (``result_version`` 2) and, with a grid, ``grid``."""
         d = self.result.to_dict()
+        if self.grid is not None:
+            d["grid"] = self.grid.describe()
         d["positioning"] = {"before": self.before.to_dict(), "after": self.after.to_dict()}
         d["calibration"] = self.calibration.to_dict()
         d["result_version"] = RESULT_VERSION
@@ -82,7 +87,7 @@ def calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector = (0.0,
               roll_from: str | None = None, tol_deg: float | None = None, max_iter: int = 50, method: str = "seed",
               refraction: FixModel | None = None,
               provenance: Provenance | None = None, current_alignment: CurrentAlignment | None = None,
-              **lsq_options: Any) -> CalibrationRun:
+              crs: int | str | None = None, **lsq_options: Any) -> CalibrationRun:
     """Estimate the misalignment of ``survey`` with the seed's line method (eqs 9-13), or with
     ``method="lsq"`` the joint least squares (``lsq_options``: :class:`LsqCalibrator` settings;
     ``transponder_n`` is then the starting value unless the transponder is fixed).
@@ -98,12 +103,57 @@ def calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector = (0.0,
     ``svp``, its profile serves the travel times too.
     ``current_alignment``: what the USBL system held when the fixes were logged
     (:func:`usblcal.report.alignment.current_alignment`); the calibration's angles are then a
-    residual, and ``run.calibration.composed()`` the values to enter (docs/export.md)."""
+    residual, and ``run.calibration.composed()`` the values to enter (docs/export.md).
+    ``crs``: the map grid of the survey's positions and ``transponder_n`` (an EPSG code or
+    ``"EPSG:code"``; None: taken as true metres). The fit then works in true metres, in the
+    local tangent plane about the survey (:class:`usblcal.align.grid.SurveyGrid`); the
+    transponder and its covariance come back in the grid, positioning and residuals are in
+    true metres, and ``run.grid`` says so (docs/survey-table.md, "Grid and true metres")."""
+    grid = None
+    if crs is not None:
+        grid, survey, transponder_n = _to_plane(crs, survey, transponder_n)
+        if lsq_options.get("pings") is not None:
+            lsq_options["pings"] = grid.pings_to_plane(lsq_options["pings"])
     run = _calibrate(survey, transponder_n, lever_arm_b, roll_from=roll_from, tol_deg=tol_deg, max_iter=max_iter,
                      method=method, refraction=refraction, provenance=provenance, **lsq_options)
     if current_alignment is not None:
         run.calibration = replace(run.calibration, current_alignment=current_alignment)
-    return run
+    return run if grid is None else _back_in_grid(run, grid)
+
+
+def _to_plane(crs: int | str, survey: Survey, transponder_n: Vector):
+    """(the survey's grid, the survey and the transponder in its local plane) for ``crs``."""
+    from .align.grid import SurveyGrid
+    transponder_n = _check.vector("transponder_n", transponder_n, _check.POSITION_N)
+    grid = SurveyGrid.about(crs, survey.p_n[:, 0], survey.p_n[:, 1])
+    return grid, grid.survey_to_plane(survey), tuple(float(v) for v in grid.to_plane(transponder_n))
+
+
+def _back_in_grid(run: CalibrationRun, grid) -> CalibrationRun:
+    """``run`` (fitted in the local plane of ``grid``) with its transponder and covariance in
+    the grid: the calibration, the estimator's result and the transponder it was given."""
+    J = grid.jacobian(run.calibration.transponder_n)
+    e, n, u = (float(v) for v in grid.to_grid(run.calibration.transponder_n))
+    T = (e, n, u)
+    cal = run.calibration
+    cal = replace(cal, transponder_n=T, covariance=grid.covariance_to_grid(cal.parameter_names, cal.covariance, J))
+    r = run.result
+    changes: dict[str, Any] = {"transponder_n": tuple(float(v) for v in grid.to_grid(r.transponder_n))}
+    if isinstance(r, LsqResult):
+        names = list(r.correlation_names)
+        cov = grid.covariance_to_grid(names, r.covariance, J)
+        params = dict(r.parameters)
+        if "transponder_e_m" in params and "transponder_n_m" in params:
+            params["transponder_e_m"], params["transponder_n_m"] = changes["transponder_n"][:2]
+        sigma = dict(r.sigma)
+        if cov is not None and cov.shape == (len(names), len(names)):
+            sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+            sigma.update({n: float(v) for n, v in zip(names, sd) if n in sigma})
+            with np.errstate(divide="ignore", invalid="ignore"):
+                corr = np.where(np.outer(sd, sd) > 0, cov / np.outer(sd, sd), 0.0)
+            changes.update(covariance=cov, correlation=corr)
+        changes.update(parameters=params, sigma=sigma)
+    return replace(run, result=replace(r, **changes), calibration=cal, grid=grid)
 
 
 def _calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector, *, roll_from: str | None,

@@ -24,7 +24,8 @@ __all__ = ["ProjectionSpec", "Projector", "make_projector", "utm_epsg"]
 @dataclass
 class ProjectionSpec:
     """kind: ``"epsg"`` (with ``epsg``), ``"utm"`` (automatic zone) or ``"local-tm"``
-    (transverse Mercator at ``origin`` = (lat, lon), default the mean GNSS position)."""
+    (transverse Mercator at ``origin`` = (lat, lon), default the mean GNSS position, its
+    longitude a circular mean)."""
 
     kind: str = "utm"
     epsg: int | None = None
@@ -79,8 +80,10 @@ class Projector:
 
 def make_projector(spec: ProjectionSpec, lat: np.ndarray, lon: np.ndarray) -> Projector:
     """The projector for ``spec``; ``lat``/``lon`` (the survey's GNSS positions) pick the UTM
-    zone or the local origin."""
-    lat0, lon0 = float(np.nanmean(lat)), float(np.nanmean(lon))
+    zone or the local origin: their mean latitude and circular mean longitude
+    (:func:`usblcal.align.grid.survey_centre`), so a survey across the antimeridian is
+    centred on it."""
+    from .grid import survey_centre
     if spec.kind == "epsg":
         assert spec.epsg is not None  # ProjectionSpec refuses kind 'epsg' without a code
         try:
@@ -90,12 +93,11 @@ def make_projector(spec: ProjectionSpec, lat: np.ndarray, lon: np.ndarray) -> Pr
         if not crs.is_projected:
             raise ValueError(f"EPSG:{spec.epsg} ({crs.name}) is not a projected CRS")
         return Projector(crs, f"EPSG:{spec.epsg} {crs.name}")
+    lat0, lon0 = survey_centre(lat, lon) if spec.origin is None or spec.kind == "utm" else spec.origin
     if spec.kind == "utm":
         code = utm_epsg(lat0, lon0)
         crs = pyproj.CRS.from_epsg(code)
         return Projector(crs, f"EPSG:{code} {crs.name} (automatic UTM)")
-    if spec.origin is not None:
-        lat0, lon0 = spec.origin
     crs = pyproj.CRS.from_proj4(f"+proj=tmerc +lat_0={lat0:.9f} +lon_0={lon0:.9f} +k=1 +x_0=0 +y_0=0 "
                                 f"+ellps=WGS84 +units=m +no_defs")
     return Projector(crs, f"local transverse Mercator at {lat0:.6f}, {lon0:.6f} (WGS 84, k=1)")

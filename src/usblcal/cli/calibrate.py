@@ -83,7 +83,8 @@ def register(sub):
     g = p.add_argument_group("sanity checks (docs/verify.md)")
     add_threshold_args(g, SanityThresholds, prefix="san_")
     g.add_argument("--crs", type=integer(_check.Range(1024, 999999, integer=True)), metavar="EPSG",
-                   help="the survey grid's projection: the grid convergence there is computed and checked")
+                   help="the survey grid's projection: the fit works in true metres about the survey (its scale "
+                        "factor and convergence taken out) and gives the transponder back in this grid")
     g.add_argument("--heading-reference", choices=("grid", "true"),
                    help="the headings are grid (as the table needs) or true (turned to grid with --crs)")
     add_threshold_args(p.add_argument_group("calibration QC thresholds of the report (docs/verify.md)"),
@@ -263,7 +264,7 @@ def _run_lsq(args, survey) -> int:
         raise UsageError("--solve-array-sound-speed needs --svp SVP.csv (the profile the fixes were formed through)")
     cal = calibrate(survey, args.transponder, args.lever_arm, method="lsq", max_iter=args.max_iter, refraction=model,
                     array_sound_speed=args.solve_array_sound_speed, **lsq_options(args), **ping_options(args, profile),
-                    provenance=provenance(args), current_alignment=args.current)
+                    provenance=provenance(args), current_alignment=args.current, crs=getattr(args, "crs", None))
     args.sanity = _result_findings(cal, args)
     r, est = cal.result, cal.estimator
     assert isinstance(r, LsqResult) and isinstance(est, LsqCalibrator)     # method="lsq"
@@ -341,6 +342,8 @@ def _finish(args, cal, survey, title: str) -> int:
     rows = export_table(result, keys=systems_of(args))
     print(export_text(rows, compact=True))
     print()
+    if cal.grid is not None:
+        print(cal.grid.summary())
     print(positioning_table(cal.before, cal.after))
     from ..verify import CalibrationThresholds, calibration_checks
     after = cal.after.to_dict()
@@ -496,7 +499,7 @@ def run(args) -> int:
     profile = _read_profile(args)
     cal = calibrate(survey, args.transponder, args.lever_arm, roll_from=args.roll_from, tol_deg=args.tol,
                     max_iter=args.max_iter, refraction=fix_model(args, profile), provenance=provenance(args),
-                    current_alignment=args.current)
+                    current_alignment=args.current, crs=getattr(args, "crs", None))
     args.sanity = _result_findings(cal, args)
     from ..estimate.seed import SeedResult
     r = cal.result

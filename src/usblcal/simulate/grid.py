@@ -1,0 +1,43 @@
+"""A simulated survey recorded in a map grid whose scale is not 1 (docs/simulate.md, "In a map grid").
+
+:func:`simulate_survey` works in true metres: its frame n is flat, true north up. A real
+survey table is in a map grid, whose point scale factor is not 1 and whose north is not
+true north. :func:`survey_in_grid` takes the simulated truth as a local tangent plane
+about the transponder (stereographic, k = 1, true north there: ``usblcal.align.grid``)
+placed at a latitude and longitude, and writes the survey as a grid would hold it: each
+position projected into the grid, each heading turned by the grid's convergence at its
+point. The fixes, attitude and heights are unchanged (they are not in the grid).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from .survey import SimulatedSurvey
+
+__all__ = ["survey_in_grid"]
+
+
+def survey_in_grid(sim: SimulatedSurvey, crs: int | str, lat_deg: float, lon_deg: float) -> SimulatedSurvey:
+    """``sim`` with its survey in the map grid ``crs`` (an EPSG code or ``EPSG:code``), its
+    transponder at latitude ``lat_deg`` and longitude ``lon_deg`` (degrees, the grid's datum).
+
+    The truth's positions (frame n, true metres) are taken about the transponder's E and N
+    in the local tangent plane there. The truth gains ``transponder_grid`` (the transponder
+    in the grid, E, N, U in m), ``transponder_true_n`` (as simulated) and ``grid`` (the
+    grid's description at the transponder: ``usblcal.align.grid.SurveyGrid.describe``);
+    its ``transponder_n`` becomes the grid position, as a user would give it."""
+    from ..align.grid import SurveyGrid  # here: importing simulate costs no pyproj
+    grid = SurveyGrid.at(crs, lat_deg, lon_deg)
+    T = np.asarray(sim.truth["transponder_n"], dtype=float)
+    s = sim.survey
+    p_plane = s.p_n - np.array([T[0], T[1], 0.0])
+    p_grid = grid.to_grid(p_plane)
+    heading = grid.heading_to_grid(s.heading, p_plane)
+    T_grid = [*grid.centre_grid, float(T[2])]
+    survey = replace(s, p_n=p_grid, heading=heading, meta={**s.meta, "simulated_grid": grid.name})
+    truth = {**sim.truth, "transponder_n": T_grid, "transponder_grid": T_grid, "transponder_true_n": list(T),
+             "grid": grid.describe()}
+    return SimulatedSurvey(survey=survey, truth=truth, outlier_mask=sim.outlier_mask)
