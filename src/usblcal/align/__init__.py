@@ -10,14 +10,16 @@ _EXPORTS = {"PING_COLUMNS": ".ingest", "IngestConfig": ".ingest", "IngestResult"
             "interp_linear": ".interp", "REASONS": ".lines", "UNASSIGNED": ".lines", "LineSplit": ".lines",
             "TrackSplit": ".lines", "line_table": ".lines", "plot_lines": ".lines", "read_windows": ".lines",
             "split_lines": ".lines", "split_track": ".lines", "windows_lines": ".lines", "ProjectionSpec": ".project",
-            "Projector": ".project", "make_projector": ".project", "utm_epsg": ".project"}
+            "Projector": ".project", "make_projector": ".project", "utm_epsg": ".project",
+            "SurveyGrid": ".grid", "WORKED_IN": ".grid", "grid_crs": ".grid", "survey_centre": ".grid"}
 
 __all__ = ["PING_COLUMNS", "IngestConfig", "IngestResult", "ingest", "ingest_data", "bracket", "interp_attitude",
            "interp_heading", "interp_linear", "REASONS", "UNASSIGNED", "LineSplit", "TrackSplit", "line_table",
            "plot_lines", "read_windows", "split_lines", "split_track", "windows_lines", "ProjectionSpec", "Projector",
-           "make_projector", "utm_epsg"]
+           "make_projector", "utm_epsg", "SurveyGrid", "WORKED_IN", "grid_crs", "survey_centre"]
 
 if TYPE_CHECKING:     # the same names for type checkers (tests/test_lazy_imports.py keeps the two equal)
+    from .grid import WORKED_IN, SurveyGrid, grid_crs, survey_centre
     from .ingest import PING_COLUMNS, IngestConfig, IngestResult, ingest, ingest_data
     from .interp import bracket, interp_attitude, interp_heading, interp_linear
     from .lines import (
