@@ -3,9 +3,10 @@
 A map grid is not the world: its point scale factor k is not 1 (UTM 0.9996 to about
 1.001, polar stereographic far more), and its north is not true north (the meridian
 convergence). The fixes are true metres. So a survey whose positions are in a grid is
-turned, for the fit, into a local tangent plane about the survey's centre: the
-stereographic projection on the grid's own ellipsoid, true scale (k = 1) and true north at
-the centre (k differs from 1 by under 1e-7 within 2 km of it). Each grid position goes
+turned, for the fit, into a local tangent plane about the survey's centre: a transverse
+Mercator projection on the grid's own ellipsoid, its central meridian and origin there, true
+scale (k = 1) and true north at the centre (k - 1 is x^2 / 2R^2 at x east or west of it:
+1.2e-8 at 1 km, 5e-8 at 2 km). Each grid position goes
 there exactly (the grid's inverse, then the plane's forward), each grid heading turns by
 the difference of the two convergences at its own point, and heights stay as they are.
 The fit's transponder goes back into the grid the same way, its covariance through the
@@ -22,7 +23,7 @@ from typing import Any
 import numpy as np
 import pyproj
 from pyproj.crs import ProjectedCRS
-from pyproj.crs.coordinate_operation import StereographicConversion
+from pyproj.crs.coordinate_operation import TransverseMercatorConversion
 
 from ..geometry import circular_stats_deg
 from ..read.pings import Pings
@@ -31,7 +32,7 @@ from ..read.survey import Survey
 __all__ = ["SurveyGrid", "WORKED_IN", "grid_crs", "survey_centre"]
 
 #: What the estimators work in when a survey's grid is known (result JSON ``grid.worked_in``).
-WORKED_IN = "local tangent plane about the survey centre (stereographic, k = 1 and true north there)"
+WORKED_IN = "local tangent plane about the survey centre (transverse Mercator, k = 1 and true north there)"
 
 
 def grid_crs(crs: int | str | pyproj.CRS) -> tuple[pyproj.CRS, str]:
@@ -118,9 +119,9 @@ class SurveyGrid:
     # ------------------------------------------------------------------ the plane
     @property
     def plane(self) -> pyproj.CRS:
-        """The local tangent plane: stereographic at the centre on the grid's datum, k = 1."""
+        """The local tangent plane: transverse Mercator at the centre on the grid's datum, k = 1."""
         return self._cache("_plane", lambda: ProjectedCRS(
-            conversion=StereographicConversion(self.centre_lat_deg, self.centre_lon_deg, 0.0, 0.0, 1.0),
+            conversion=TransverseMercatorConversion(self.centre_lat_deg, self.centre_lon_deg, 0.0, 0.0, 1.0),
             geodetic_crs=self.crs.geodetic_crs, name="usblcal local tangent plane"))
 
     def _cache(self, key: str, make):

@@ -3,7 +3,7 @@
 :func:`simulate_survey` works in true metres: its frame n is flat, true north up. A real
 survey table is in a map grid, whose point scale factor is not 1 and whose north is not
 true north. :func:`survey_in_grid` takes the simulated truth as a local tangent plane
-about the transponder (stereographic, k = 1, true north there: ``usblcal.align.grid``)
+about the transponder (transverse Mercator, k = 1, true north there: ``usblcal.align.grid``)
 placed at a latitude and longitude, and writes the survey as a grid would hold it: each
 position projected into the grid, each heading turned by the grid's convergence at its
 point. The fixes, attitude and heights are unchanged (they are not in the grid).
