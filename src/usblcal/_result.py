@@ -305,7 +305,7 @@ SCHEMA: tuple[tuple[str, Rule], ...] = (
     ("fixes_form.thresholds", OBJECT_OR_NULL), ("fixes_form.thresholds.{}", NUM_OR_NULL),
     ("fixes_form.seconds", SIGMA_OR_NULL),
     # the survey's map grid and the true-metre plane the fit worked in (docs/survey-table.md)
-    ("grid", Rule("object", null=True, keys=("crs", "scale_factor", "convergence_deg", "worked_in"))),
+    ("grid", OBJECT_OR_NULL),
     ("grid.crs", TEXT), ("grid.worked_in", TEXT),
     ("grid.scale_factor", Rule("number", range=Range(0.5, 2.0))), ("grid.convergence_deg", ANGLE),
     ("grid.centre_lat_deg", Rule("number", range=Range(-90.0, 90.0))),
