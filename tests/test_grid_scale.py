@@ -180,3 +180,27 @@ def test_cli_calibrate_crs_works_in_true_metres(tmp_path, capsys):
     assert np.allclose(d["calibration"]["transponder_n"], T, atol=0.01)
     from usblcal._result import read_result
     assert read_result(out)["grid"]["scale_factor"] == pytest.approx(0.9721, abs=1e-4)
+
+
+def test_true_headings_with_crs_turn_through_the_grid(tmp_path, capsys):
+    """--heading-reference true with --crs: true headings become grid headings (the existing
+    step), then plane headings; noise-free recovery at 84.5 N, where the convergence is 55 deg."""
+    import dataclasses
+
+    from usblcal.align.project import Projector
+    from usblcal.cli import main
+    from usblcal.read.survey import write_survey
+    sim = _survey(3413, 84.5, 10.0)
+    s, T = sim.survey, sim.truth["transponder_grid"]
+    proj = Projector(pyproj.CRS.from_epsg(3413), "EPSG:3413")
+    lat, lon = proj.inverse(s.p_n[:, 0], s.p_n[:, 1])
+    true = np.mod(s.heading + proj.convergence(lat, lon), 360.0)
+    write_survey(dataclasses.replace(s, heading=true), tmp_path / "t.csv")
+    out = tmp_path / "r.json"
+    assert main(["calibrate", str(tmp_path / "t.csv"), "--transponder", ",".join(f"{v:.4f}" for v in T),
+                 "--lever-arm", ",".join(str(v) for v in LEVER), "--crs", "3413", "--heading-reference", "true",
+                 "--json", str(out)]) == 0
+    capsys.readouterr()
+    d = json.loads(out.read_text())
+    assert np.allclose(d["calibration"]["misalignment_deg"], MIS, atol=1e-3)
+    assert d["positioning"]["after"]["drms_m"] < 0.02
