@@ -3,7 +3,7 @@
 The pages are README.md, CONTRIBUTING.md and docs/*.md. CHANGELOG.md is history and is left
 out; docs/changelog.md and docs/contributing.md only include other files.
 
-Prose is what stays after removing fenced code blocks, tables, headings, HTML comments and
+Prose is what stays after removing fenced and indented code blocks, tables, headings, HTML comments and
 display math. Each paragraph and each list item is split into sentences at ``.``, ``!`` or
 ``?`` followed by a space and a capital, a digit or markup. The end of a paragraph or list
 item ends a sentence too. A link counts as the words of its text. An inline code span or
@@ -66,6 +66,7 @@ def units(text: str) -> list[str]:
     current: list[str] = []
     fence: str | None = None
     math = False
+    indented = False
 
     def flush() -> None:
         if current:
@@ -80,6 +81,12 @@ def units(text: str) -> list[str]:
             continue
         if math:
             math = not stripped.endswith("$$")
+            continue
+        if indented:
+            indented = bool(stripped)
+            continue
+        if not current and line.startswith("    ") and not _ITEM.match(line):
+            indented = True
             continue
         m = _FENCE.match(line)
         if m:
