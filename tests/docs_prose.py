@@ -67,6 +67,7 @@ def units(text: str) -> list[str]:
     fence: str | None = None
     math = False
     indented = False
+    in_list = False
 
     def flush() -> None:
         if current:
@@ -85,9 +86,11 @@ def units(text: str) -> list[str]:
         if indented:
             indented = bool(stripped)
             continue
-        if not current and line.startswith("    ") and not _ITEM.match(line):
+        if not current and not in_list and line.startswith("    ") and not _ITEM.match(line):
             indented = True
             continue
+        if stripped:
+            in_list = bool(_ITEM.match(line)) or (in_list and line[:1] == " ")
         m = _FENCE.match(line)
         if m:
             flush()
@@ -139,7 +142,8 @@ def sentences(text: str) -> list[list[str]]:
 def measure(path: Path) -> PageProse:
     """The prose figures of one page."""
     found = sentences(path.read_text(encoding="utf-8"))
-    return PageProse(str(path.relative_to(ROOT)), len(found), sum(len(s) for s in found))
+    name = str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
+    return PageProse(name, len(found), sum(len(s) for s in found))
 
 
 def overall(results: list[PageProse]) -> float:
