@@ -30,7 +30,7 @@ def _truth_vector(sc, scale=1.0, tau=0.0):
     return x
 
 
-@pytest.mark.parametrize("lines", [seed_trial().lines[:2], [CirclePlan("C", 120.0)], cardinal_points(100.0)[:2]],
+@pytest.mark.parametrize("lines", [seed_trial().lines[:2], [CirclePlan("C", radius_m=120.0)], cardinal_points(100.0)[:2]],
                          ids=["lines", "circle", "cardinal"])
 def test_jacobian_matches_finite_differences(lines):
     sc, sim = _sim(lines, transponder_n=LOCAL_T, misalignment_deg=(3.0, -4.0, 6.0))
@@ -62,7 +62,7 @@ def test_prior_block_jacobian():
 
 PATTERNS = {
     "lines": seed_trial().lines,
-    "circles": [CirclePlan("C1", 150.0), CirclePlan("C2", 300.0, clockwise=False)],
+    "circles": [CirclePlan("C1", radius_m=150.0), CirclePlan("C2", radius_m=300.0, clockwise=False)],
     "cardinal": cardinal_points(150.0),
     "box": box(150.0),
 }

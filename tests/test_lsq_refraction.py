@@ -190,7 +190,7 @@ def test_fixes_the_model_cannot_predict_are_set_aside_and_counted():
 
 
 def test_geometry_check_of_any_pattern_judges_balance_on_lines_only():
-    sc = Scenario(lines=[LinePlan("A", 0.0, 10.0, start_m=-400.0, end_m=800.0), CirclePlan("C", 120.0)],
+    sc = Scenario(lines=[LinePlan("A", 0.0, 10.0, start_m=-400.0, end_m=800.0), CirclePlan("C", radius_m=120.0)],
                   transponder_n=(0.0, 0.0, -300.0), noise=NOISE_FREE)
     sim = simulate_survey(sc, np.random.default_rng(0))
     chk = survey_geometry_check(sim.survey, sc.transponder_n, sc.lever_arm_b)

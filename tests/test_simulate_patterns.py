@@ -274,7 +274,8 @@ def test_noise_none_and_noise_free_agree(tmp_path):
     assert main(["simulate", "--out", str(b), "--noise-free", "--pattern", "box"]) == 0
     assert pl.read_csv(a).equals(pl.read_csv(b))
     assert json.loads((tmp_path / "a.truth.json").read_text())["scenario"]["noise"] == Noise(
-        0, 0, 0, 0, 0, 0, 0, 0).__dict__
+        sigma_range_m=0, sigma_angle_deg=0, sigma_heading_deg=0, sigma_pitch_deg=0, sigma_roll_deg=0, sigma_gnss_h_m=0,
+        sigma_gnss_v_m=0, outlier_fraction=0).__dict__
 
 
 def test_circle_and_line_plans_still_simulate():

@@ -107,7 +107,7 @@ def parse_pattern(spec: str, depth_m: float, prefix: str = "") -> list:
                 for i in range(n)]
     if name == "circle":
         v = _nums(rest, spec, 1, 2, (("radius", _check.DISTANCE_M), ("turns", _check.Range(0.0, 100.0, lo_open=True))))
-        return [CirclePlan(f"{prefix}C1", v[0], turns=v[1] if len(v) > 1 else 1.0)]
+        return [CirclePlan(f"{prefix}C1", radius_m=v[0], turns=v[1] if len(v) > 1 else 1.0)]
     if name == "spin":
         v = _nums(rest, spec, 0, 1, (_FIXES,))
         return [spin(f"{prefix}SPIN", fixes_per_heading=int(v[0]) if v else 50)]
@@ -120,7 +120,7 @@ def parse_pattern(spec: str, depth_m: float, prefix: str = "") -> list:
     raise ValueError(f"unknown pattern {spec!r}: use seed, line:, lines:, circle:, spin, cardinal:, box:")
 
 
-def plan_scenario(patterns: str | Sequence[str], depth_m: float = SEED_DEPTH_M, noise: Noise | None = None,
+def plan_scenario(patterns: str | Sequence[str], depth_m: float = SEED_DEPTH_M, *, noise: Noise | None = None,
                   misalignment_deg: Sequence[float] = SEED_MISALIGNMENT_DEG,
                   lever_arm_b: Sequence[float] = (3.5, -2.0, -7.0), fix_interval_s: float | None = None) -> Scenario:
     """A scenario with the transponder at (0, 0, -depth) (local grid) and the given patterns.
@@ -184,7 +184,7 @@ class CrbResult:
                 "n_fixes": self.n_fixes, "warnings": list(self.warnings), "settings": self.settings}
 
 
-def cramer_rao(scenario: Scenario, calibrator: LsqCalibrator | None = None, seed: int = 0) -> CrbResult:
+def cramer_rao(scenario: Scenario, calibrator: LsqCalibrator | None = None, *, seed: int = 0) -> CrbResult:
     """The Cramer-Rao bound of ``calibrator``'s free parameters for ``scenario``'s pattern.
 
     The noise model is the calibrator's (sigma_range_m, sigma_angle_deg); the scenario's
@@ -217,7 +217,7 @@ def crb_table(crb: CrbResult, title: str | None = None) -> str:
     return "\n".join(rows)
 
 
-def compare_patterns(specs: Sequence[str], depth_m: float = SEED_DEPTH_M, calibrator: LsqCalibrator | None = None,
+def compare_patterns(specs: Sequence[str], depth_m: float = SEED_DEPTH_M, calibrator: LsqCalibrator | None = None, *,
                      seed: int = 0, **scenario_kw: Any) -> str:
     """Markdown table: one row per pattern spec, the bound of every free parameter and the
     number of warnings (poorly determined or inseparable parameters)."""

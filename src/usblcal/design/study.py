@@ -43,7 +43,7 @@ ANGLES = ("alpha_deg", "beta_deg", "gamma_deg")
 SEED_METHODS = tuple(f"seed (roll from {r.upper() if r != 'both' else 'X,Z'})" for r in ROLL_FROM)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class StudyConfig:
     """One Monte Carlo scenario: the seed trial with changes, and the estimators to run.
 
@@ -219,7 +219,7 @@ class StudyResult:
         return f"StudyResult({self.n_trials} trials, {len(methods)} methods: {printable(shown, 100)})"
 
 
-def run_study(cfg: StudyConfig, n_trials: int, workers: int = 1, crb: bool = True, *,
+def run_study(cfg: StudyConfig, n_trials: int, *, workers: int = 1, crb: bool = True,
               scheduler: str | None = None, progress: Progress | None = None) -> StudyResult:
     """Run trials 0..n_trials-1 of ``cfg`` on ``workers`` local processes, or on the Dask
     cluster of ``scheduler`` (``usblcal._parallel``): each trial is seeded from (seed, its

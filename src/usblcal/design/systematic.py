@@ -133,7 +133,7 @@ def parse_systematic(specs) -> tuple[tuple[str, float], ...]:
     return tuple(out)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SystematicConfig:
     """A systematic-error study: the planned survey (``scenario``; None: the seed's eight
     lines from ``plan_scenario("seed")``), the errors as (name, size) pairs, the root seed,
@@ -310,7 +310,7 @@ class SystematicResult:
         return out
 
 
-def run_systematic(cfg: SystematicConfig, n_trials: int, workers: int = 1, *, scheduler: str | None = None,
+def run_systematic(cfg: SystematicConfig, n_trials: int, *, workers: int = 1, scheduler: str | None = None,
                    progress: Progress | None = None) -> SystematicResult:
     """Trials 0..n_trials-1 of every error of ``cfg`` (its default errors when none given) on
     ``workers`` local processes or the Dask cluster of ``scheduler`` (the same result as

@@ -235,7 +235,7 @@ class PriorBlock(ResidualBlock):
     k = 1
     noun = "priors"
 
-    def __init__(self, index, mean, sigma, label: str = "prior", advice: str | None = None):
+    def __init__(self, index, mean, sigma, *, label: str = "prior", advice: str | None = None):
         self.index = np.atleast_1d(np.asarray(index, dtype=int))
         self.mean = np.atleast_1d(np.asarray(mean, dtype=float))
         self.sigma = np.atleast_1d(np.asarray(sigma, dtype=float))

@@ -220,7 +220,7 @@ class PingObservations:
     :mod:`usblcal.correct.soundspeed`.
     """
 
-    def __init__(self, pings: Pings, sound_model, surface_height: float = 0.0, origin: Vector | None = None):
+    def __init__(self, pings: Pings, sound_model, *, surface_height: float = 0.0, origin: Vector | None = None):
         self.ids = pings.transponder_ids
         lookup = {t: i for i, t in enumerate(self.ids)}
         self.tid = np.array([lookup[t] for t in pings.transponder], dtype=int)
@@ -414,7 +414,7 @@ class BoxIn(FitOptions):
     ``reject_reason_`` (N,) str ('' where used), ``residuals_s_`` (N,), ``solution_``.
     """
 
-    def __init__(self, model: str = "raytrace", speed_mps: float | None = None, fit_bias: bool = False,
+    def __init__(self, *, model: str = "raytrace", speed_mps: float | None = None, fit_bias: bool = False,
                  fit_scale: bool = False, fit_lever_arm: bool = False, sigma_travel_time_s: float = 5e-5,
                  loss: str = "huber", loss_scale: float | None = None, reject_sigma: float | None = 4.0,
                  max_iter: int = 50, tol: float = 1e-7, warn_sigma: dict | None = None, warn_correlation: float = 0.95,
@@ -526,7 +526,8 @@ class BoxIn(FitOptions):
         lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)
         surface_height = _check.number("surface_height", surface_height, _check.HEIGHT_M)
         self._sm = make_model(self.model, svp, self.speed_mps, ray_table=self.ray_table)
-        self._obs = obs = PingObservations(pings, self._sm, _check.number("surface_height", surface_height))
+        height = _check.number("surface_height", surface_height)
+        self._obs = obs = PingObservations(pings, self._sm, surface_height=height)
         self._ids, self._m, self._tid, self._origin, self._tt = obs.ids, len(obs.ids), obs.tid, obs.origin, obs.tt
         self._lever0 = np.asarray(_check.vector("lever_arm_b", lever_arm_b), dtype=float)
         self._surface = obs.surface

@@ -169,7 +169,7 @@ class FixBlock(ResidualBlock):
     reject_advice = "check the noise model (--sigma-range, --sigma-angle), the transponder start and the data"
     bad_reason = "no_eigenray"
 
-    def __init__(self, survey: Survey, sigma_range_m: float, sigma_angle_deg: float, with_rates: bool = True,
+    def __init__(self, survey: Survey, sigma_range_m: float, sigma_angle_deg: float, *, with_rates: bool = True,
                  nav_sigma: Sequence[float] | None = None, refraction: FixModel | None = None,
                  solve_array_speed: bool = False, chunk_size: int | None = DEFAULT_CHUNK):
         """nav_sigma: optional (heading, pitch, roll in deg; GNSS E, N, U in m) 1-sigmas of the

@@ -117,7 +117,8 @@ class JointCalibrator(LsqCalibrator):
         self.boxin_ = box
         self._ping_start = (rb.transponders[0].travel_time_bias_s, rb.sound_speed_scale)
         model = make_model(self.sound_model, svp, self.speed_mps)
-        self._pings_block = PingBlock(PingObservations(mine, model, surface_height), self.sigma_travel_time_s,
+        self._pings_block = PingBlock(PingObservations(mine, model, surface_height=surface_height),
+                                      self.sigma_travel_time_s,
                                       source=str(pings.source))
         start = rb.transponders[0].transponder_n if self.estimate_transponder == "free" else transponder_n
         super().fit(survey, start, lever_arm_b)

@@ -211,7 +211,7 @@ class LsqCalibrator(FitOptions):
     refraction geometry, :class:`~usblcal.correct.refraction.GeometryCheck`).
     """
 
-    def __init__(self, estimate_transponder: str = "free", transponder_sigma: float | Sequence[float] | None = None,
+    def __init__(self, *, estimate_transponder: str = "free", transponder_sigma: float | Sequence[float] | None = None,
                  range_scale: bool = False, lever_arm: bool = False,
                  lever_arm_sigma: float | Sequence[float] | None = 0.1, latency: bool = False,
                  sigma_range_m: float = 0.2, sigma_angle_deg: float = 0.25, loss: str = "huber",
@@ -336,10 +336,10 @@ class LsqCalibrator(FitOptions):
         out: list = [fb]
         if self.estimate_transponder == "prior":
             out.append(PriorBlock(np.arange(3, 6), transponder_n, _sigma3("transponder_sigma", self.transponder_sigma),
-                                  "transponder prior"))
+                                  label="transponder prior"))
         if self.lever_arm and self.lever_arm_sigma is not None:
             out.append(PriorBlock(np.arange(7, 10), lever_arm_b, _sigma3("lever_arm_sigma", self.lever_arm_sigma),
-                                  "lever-arm prior", advice="measure the lever arm instead"))
+                                  label="lever-arm prior", advice="measure the lever arm instead"))
         return out
 
     # -------------------------------------------------------------------- fit

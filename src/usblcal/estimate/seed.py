@@ -446,7 +446,7 @@ class SeedEstimator:
     can bias the result; its warnings join the result's when no profile is given).
     """
 
-    def __init__(self, roll_from: str = "x", tol_deg: float = 1e-3, max_iter: int = 50,
+    def __init__(self, *, roll_from: str = "x", tol_deg: float = 1e-3, max_iter: int = 50,
                  ill_conditioned_ratio: float = 5.0, min_aspect: float = 3.0, refraction: FixModel | None = None):
         self.roll_from = _check.choice("roll_from", roll_from, ROLL_FROM)
         self.tol_deg = _check.number("tol_deg", tol_deg, _check.TOL_DEG)

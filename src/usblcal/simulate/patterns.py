@@ -58,7 +58,7 @@ def _headings(n: int) -> tuple[float, ...]:
 def spin_pattern(headings: int = 8, station_fixes: int = STATION_FIXES, label: str = "SPIN") -> StationPlan:
     """One station over the transponder turning through ``headings`` equally spaced headings
     (0, 360 / headings, ...), ``station_fixes`` fixes at each."""
-    return StationPlan(label, (0.0, 0.0), _headings(headings), station_fixes)
+    return StationPlan(label, offset_en_m=(0.0, 0.0), headings_deg=_headings(headings), fixes_per_heading=station_fixes)
 
 
 def star(half_length_m: float, headings: int = 8, prefix: str = "S") -> list[LinePlan]:

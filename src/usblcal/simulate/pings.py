@@ -13,7 +13,7 @@ on where the vessel is when the reply arrives).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import KW_ONLY, asdict, dataclass, field
 
 import numpy as np
 
@@ -42,6 +42,7 @@ class PingScenario:
     """A box-in: circles of ``radii_m`` about each transponder (0: a spin on station)."""
 
     transponders: list
+    _: KW_ONLY
     radii_m: tuple[float, ...] = (0.0, 300.0, 800.0)
     speed_mps: float = 2.0
     ping_interval_s: float = 4.0
@@ -112,7 +113,7 @@ class _Leg:
         return np.column_stack([h, up]), np.column_stack([heading, pitch, roll])
 
 
-def simulate_pings(scenario: PingScenario, profile: SoundSpeedProfile, rng: np.random.Generator,
+def simulate_pings(scenario: PingScenario, profile: SoundSpeedProfile, rng: np.random.Generator, *,
                    model: ConstantSpeed | HarmonicMean | RayTrace | None = None) -> SimulatedPings:
     """Simulate ``scenario`` through ``profile`` (true speed = speed_scale x profile) with ``rng``."""
     if not isinstance(rng, np.random.Generator):

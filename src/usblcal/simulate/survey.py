@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import KW_ONLY, asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -56,6 +56,7 @@ class LinePlan:
     label: str
     course_deg: float
     offset_m: float
+    _: KW_ONLY
     half_length_m: float = 300.0
     speed_mps: float = 1.5
     wander_m: float = 0.0
@@ -75,7 +76,7 @@ class LinePlan:
         return a, b
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Noise:
     """One-sigma instrument noise (the seed's trial by default)."""
 
@@ -91,7 +92,8 @@ class Noise:
     outlier_max_m: float = 100.0
 
 
-NOISE_FREE = Noise(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+NOISE_FREE = Noise(sigma_range_m=0.0, sigma_angle_deg=0.0, sigma_heading_deg=0.0, sigma_pitch_deg=0.0,
+                   sigma_roll_deg=0.0, sigma_gnss_h_m=0.0, sigma_gnss_v_m=0.0, outlier_fraction=0.0)
 #: A present-day survey spread (docs/simulate.md gives each value's reason): a high-accuracy
 #: USBL (0.15 deg, 0.15 m), a GNSS-aided INS heading (0.03 deg), a motion sensor (0.01 deg),
 #: PPP GNSS (0.05 m horizontal, 0.10 m vertical).
@@ -101,7 +103,7 @@ FIELD_NOISE = Noise(sigma_range_m=0.15, sigma_angle_deg=0.15, sigma_heading_deg=
 NOISE_PRESETS = dict(zip(NOISE_NAMES, (FIELD_NOISE, Noise(), NOISE_FREE)))
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Motion:
     """Wave-driven vessel motion: amplitudes (deg, m) and periods (s)."""
 
@@ -120,6 +122,7 @@ class Scenario:
     """Everything a simulated survey needs. Angles in degrees, positions in n (ENU)."""
 
     lines: list  # LinePlan, CirclePlan or StationPlan, run in order
+    _: KW_ONLY
     transponder_n: tuple[float, float, float] = SEED_TRANSPONDER_N
     misalignment_deg: tuple[float, float, float] = SEED_MISALIGNMENT_DEG
     lever_arm_b: tuple[float, float, float] = (3.5, -2.0, -7.0)
@@ -170,6 +173,7 @@ class CirclePlan:
     """Sail a circle of ``radius_m`` about a centre offset (E, N) from the transponder."""
 
     label: str
+    _: KW_ONLY
     radius_m: float = 150.0
     center_en_m: tuple[float, float] = (0.0, 0.0)
     speed_mps: float = 1.5
@@ -185,6 +189,7 @@ class StationPlan:
     (``drift_m``). A spin check is a station at (0, 0); cardinal points are four."""
 
     label: str
+    _: KW_ONLY
     offset_en_m: tuple[float, float] = (0.0, 0.0)
     headings_deg: tuple[float, ...] = (0.0, 90.0, 180.0, 270.0)
     fixes_per_heading: int = 50
@@ -194,7 +199,8 @@ class StationPlan:
 def spin(label: str = "SPIN", headings_deg: Sequence[float] = (0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0),
          fixes_per_heading: int = 50) -> StationPlan:
     """A spin over the transponder: one station, several headings."""
-    return StationPlan(label, (0.0, 0.0), tuple(headings_deg), fixes_per_heading)
+    return StationPlan(label, offset_en_m=(0.0, 0.0), headings_deg=tuple(headings_deg),
+                       fixes_per_heading=fixes_per_heading)
 
 
 def cardinal_points(offset_m: float, headings_deg: Sequence[float] = (0.0, 90.0, 180.0, 270.0),
@@ -202,7 +208,9 @@ def cardinal_points(offset_m: float, headings_deg: Sequence[float] = (0.0, 90.0,
     """Four stations north, east, south and west of the transponder at ``offset_m``, each
     turning through ``headings_deg`` (Kongsberg APOS's pattern)."""
     pts = {"N": (0.0, offset_m), "E": (offset_m, 0.0), "S": (0.0, -offset_m), "W": (-offset_m, 0.0)}
-    return [StationPlan(f"{prefix}{k}", v, tuple(headings_deg), fixes_per_heading) for k, v in pts.items()]
+    return [StationPlan(f"{prefix}{k}", offset_en_m=v, headings_deg=tuple(headings_deg),
+                        fixes_per_heading=fixes_per_heading)
+            for k, v in pts.items()]
 
 
 def box(half_size_m: float, half_length_m: float | None = None, clockwise: bool = True,
