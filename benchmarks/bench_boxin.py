@@ -103,7 +103,8 @@ def main():
         for table in (False, True):
             calls["rays"] = 0
             t = time.perf_counter()
-            est = BoxIn(fit_bias=True, sigma_travel_time_s=2e-5, ray_table=table).fit(sim.pings, prof, sc.lever_arm_b)
+            est = BoxIn(solve_travel_time_bias=True, sigma_travel_time_s=2e-5, ray_table=table).fit(sim.pings, prof,
+                                                                                                    sc.lever_arm_b)
             fit_t[table].append(time.perf_counter() - t)
             res[table], rays[table] = est.result_, calls["rays"]
     ss.RayTrace.one_way = orig

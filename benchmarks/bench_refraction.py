@@ -62,8 +62,7 @@ FACE_SPEED = float(PROFILE.speed_at(FACE_DEPTH_M)) * 1.01
 ANGLES = ("alpha_deg", "beta_deg", "gamma_deg")
 _NZ = Noise()
 #: the least squares' noise model: the simulated one (USBL, heading, attitude, GNSS)
-NAV = dict(sigma_heading_deg=_NZ.sigma_heading_deg, sigma_pitch_deg=_NZ.sigma_pitch_deg,
-           sigma_roll_deg=_NZ.sigma_roll_deg, sigma_gnss_h_m=_NZ.sigma_gnss_h_m, sigma_gnss_v_m=_NZ.sigma_gnss_v_m)
+NAV = dict(navigation_noise=_NZ.navigation)
 
 
 def scenario(model: FixModel, fix_interval_s: float | None = None):
@@ -83,7 +82,7 @@ def seed_fit(model):
 
 def lsq_fit(model, solve_face: bool = False):
     def fit(survey, sc):
-        est = LsqCalibrator(refraction=model, array_sound_speed=solve_face, **NAV).fit(survey, sc.transponder_n,
+        est = LsqCalibrator(refraction=model, solve_array_sound_speed=solve_face, **NAV).fit(survey, sc.transponder_n,
                                                                                         sc.lever_arm_b)
         r = est.result_
         return np.array(est.misalignment_), np.array([r.sigma[a] for a in ANGLES]), r.variance_test["verdict"]

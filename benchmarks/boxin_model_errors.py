@@ -53,7 +53,8 @@ def table2():
         sim = simulate_pings(sc, PROFILE, np.random.default_rng(0))
         row = []
         for name in ("constant", "harmonic", "raytrace"):
-            r = BoxIn(model=name, fit_bias=True, fit_scale=True, reject_sigma=None).fit(sim.pings, PROFILE, sc.lever_arm_b).result_
+            r = BoxIn(sound_model=name, solve_travel_time_bias=True, solve_sound_speed_scale=True,
+                      reject_sigma=None).fit(sim.pings, PROFILE, sc.lever_arm_b).result_
             row.append(np.max(np.abs(np.subtract(r.transponders[0].transponder_n, (0.0, 0.0, -D)))) * 1e3)
         print(f"{D:>8.0f} " + " ".join(f"{v:>10.1f}" for v in row))
 

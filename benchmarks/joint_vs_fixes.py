@@ -31,7 +31,7 @@ def main(seed: int = 0):
     sim = simulate_pings(sc, prof, np.random.default_rng(seed + 1))
     start = np.add(SEED_TRANSPONDER_N, (3.0, -2.0, 5.0))
     a = LsqCalibrator().fit(survey, start, LEVER).result_
-    j = JointCalibrator(fit_bias=True, fit_sound_speed=True, sigma_travel_time_s=3e-5).fit(
+    j = JointCalibrator(solve_travel_time_bias=True, solve_sound_speed_scale=True, sigma_travel_time_s=3e-5).fit(
         survey, start, LEVER, pings=sim.pings, svp=prof).result_
     truth = dict(zip(("alpha_deg", "beta_deg", "gamma_deg"), SEED_MISALIGNMENT_DEG))
     truth.update(zip(("transponder_e_m", "transponder_n_m", "transponder_u_m"), SEED_TRANSPONDER_N))

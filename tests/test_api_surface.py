@@ -114,7 +114,7 @@ def fitted():
     pings = simulate_pings(PingScenario([PingTransponder("DEEP", (431200.0, 6780300.0, -1500.0), 0.0125,
                                                          radii_m=(0.0, 1000.0, 2000.0))], pings_per_circle=20),
                            profile, np.random.default_rng(5)).pings
-    box = BoxIn(fit_bias=True).fit(pings, profile)
+    box = BoxIn(solve_travel_time_bias=True).fit(pings, profile)
     sc = plan_scenario("seed")
     return {"survey": sim.survey, "seed": seed, "lsq": lsq, "box": box, "pings": pings, "profile": profile,
             "verify": verify(sim.survey, seed.calibration),

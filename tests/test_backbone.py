@@ -19,6 +19,7 @@ from usblcal.estimate.backbone import PriorBlock, SolveSettings, invert_informat
 from usblcal.estimate.boxin import BoxIn, PingBlock, PingObservations
 from usblcal.estimate.joint import JointCalibrator
 from usblcal.estimate.lsq import LSQ_SPACE, OUTPUT_NAMES, PARAM_NAMES, LsqCalibrator
+from usblcal.noise import NavigationNoise
 from usblcal.read.pings import write_pings
 from usblcal.simulate import SEED_MISALIGNMENT_DEG, SEED_TRANSPONDER_N, Noise, seed_trial, simulate_survey
 from usblcal.simulate.pings import PingScenario, PingTransponder, layered_profile, simulate_pings
@@ -82,7 +83,7 @@ def test_boxin_residuals_five_times_the_apriori_sigma_with_outliers():
     for seed in range(12):
         sim = _pings(5 * SIG_TT, outliers=0.05, seed=100 + seed)
         for key, kw in (("refit", {}), ("robust", {"reject_sigma": None})):
-            est = BoxIn(fit_bias=True, sigma_travel_time_s=SIG_TT, **kw).fit(sim.pings, PROFILE, LEVER)
+            est = BoxIn(solve_travel_time_bias=True, sigma_travel_time_s=SIG_TT, **kw).fit(sim.pings, PROFILE, LEVER)
             f = est.result_.transponders[0]
             errs[key].append(np.subtract(f.transponder_n, T800))
             sigs[key].append(f.sigma_n_m)
@@ -147,7 +148,7 @@ def test_joint_fit_weights_each_observation_type_by_its_own_spread():
         a, b = s.spawn(2)
         survey = simulate_survey(sc0, np.random.default_rng(a)).survey
         sim = simulate_pings(sc, PROFILE, np.random.default_rng(b))
-        est = JointCalibrator(fit_bias=True, fit_sound_speed=True, sigma_travel_time_s=3e-5).fit(
+        est = JointCalibrator(solve_travel_time_bias=True, solve_sound_speed_scale=True, sigma_travel_time_s=3e-5).fit(
             survey, SEED_TRANSPONDER_N, (3.5, -2.0, -7.0), pings=sim.pings, svp=PROFILE)
         r = est.result_
         errs.append([r.parameters[n] - t for n, t in zip(names, truth)])
@@ -166,7 +167,7 @@ def test_clean_data_results_unchanged():
     backbone (the a-priori-scaled robust stage), measured then, within 1e-3 of a sigma."""
     sc = seed_trial()
     survey = simulate_survey(sc, np.random.default_rng(2024)).survey
-    r = LsqCalibrator(range_scale=True).fit(survey, sc.transponder_n, sc.lever_arm_b).result_
+    r = LsqCalibrator(solve_range_scale=True).fit(survey, sc.transponder_n, sc.lever_arm_b).result_
     before = {"alpha_deg": 0.9986595, "beta_deg": 5.656286, "gamma_deg": 1.9669752, "transponder_e_m": 163780.5839106,
               "transponder_n_m": 2489603.365183, "transponder_u_m": -297.0788544, "range_scale": 1.0000056}
     sig = {"alpha_deg": 0.013155, "beta_deg": 0.0062359, "gamma_deg": 0.0070857, "transponder_e_m": 0.0138745,
@@ -176,7 +177,8 @@ def test_clean_data_results_unchanged():
         assert abs(r.parameters[k] - before[k]) < 1e-3 * sig[k] + 1e-7, k
         assert r.sigma[k] == pytest.approx(sig[k], rel=1e-3), k
     sim = _pings(SIG_TT, seed=2024)
-    b = BoxIn(fit_bias=True, fit_scale=True, sigma_travel_time_s=SIG_TT).fit(sim.pings, PROFILE, LEVER).result_
+    b = BoxIn(solve_travel_time_bias=True, solve_sound_speed_scale=True, sigma_travel_time_s=SIG_TT).fit(
+        sim.pings, PROFILE, LEVER).result_
     before = {"transponder_e_m": -0.000249211, "transponder_n_m": -0.002325988, "transponder_u_m": -799.959590599,
               "travel_time_bias_s": 0.01007823, "sound_speed_scale": 1.000023327}
     sig = {"transponder_e_m": 0.003096316, "transponder_n_m": 0.003096352, "transponder_u_m": 0.030706338,
@@ -208,20 +210,22 @@ def test_chunked_normal_equations_give_the_same_fit():
     final too), the box-in and the joint fit."""
     sc = seed_trial(noise=Noise(outlier_fraction=0.03))
     survey = simulate_survey(sc, np.random.default_rng(1)).survey
-    for kw in ({"range_scale": True, "latency": True, "lever_arm": True, "sigma_heading_deg": 0.1},
+    for kw in ({"solve_range_scale": True, "solve_latency": True, "solve_lever_arm": True,
+                "navigation_noise": NavigationNoise(sigma_heading_deg=0.1)},
                {"reject_sigma": None, "loss": "cauchy"}):
         a, b = (LsqCalibrator(chunk_size=c, **kw).fit(survey, sc.transponder_n, sc.lever_arm_b).result_
                 for c in (None, 97))
         assert _close(a.parameters, b.parameters) and _close(a.sigma, b.sigma)
         np.testing.assert_array_equal(a.used_mask, b.used_mask)
     sim = _pings(3e-5, outliers=0.03, seed=2)
-    a, b = (BoxIn(fit_bias=True, fit_scale=True, sigma_travel_time_s=3e-5, chunk_size=c).fit(
+    a, b = (BoxIn(solve_travel_time_bias=True, solve_sound_speed_scale=True, sigma_travel_time_s=3e-5,
+                  chunk_size=c).fit(
         sim.pings, PROFILE, LEVER).result_ for c in (None, 7))
     assert _close(a.parameters, b.parameters) and _close(a.sigma, b.sigma) and a.rejected == b.rejected
     pings = simulate_pings(PingScenario([PingTransponder("B01", SEED_TRANSPONDER_N, 0.01)],
                                         radii_m=(0.0, 150.0, 300.0), pings_per_circle=20, lever_arm_b=sc.lever_arm_b,
                                         sigma_travel_time_s=3e-5), PROFILE, np.random.default_rng(3)).pings
-    a, b = (JointCalibrator(fit_bias=True, sigma_travel_time_s=3e-5, chunk_size=c).fit(
+    a, b = (JointCalibrator(solve_travel_time_bias=True, sigma_travel_time_s=3e-5, chunk_size=c).fit(
         survey, sc.transponder_n, sc.lever_arm_b, pings=pings, svp=PROFILE).result_ for c in (None, 50))
     assert _close(a.parameters, b.parameters) and _close(a.sigma, b.sigma)
 
@@ -265,19 +269,19 @@ BAD_OPTIONS = [
     ("warn_sigma", {"angle_deg": -1.0}),
 ]
 LSQ_BAD = BAD_OPTIONS + [
-    ("sigma_range_m", 0.0), ("sigma_range_m", float("nan")), ("sigma_angle_deg", -0.25), ("sigma_heading_deg", -0.1),
-    ("sigma_pitch_deg", float("inf")), ("sigma_roll_deg", -1.0), ("sigma_gnss_h_m", -1.0), ("sigma_gnss_v_m", float("nan")),
-    ("transponder_sigma", 0.0), ("transponder_sigma", (1.0, 2.0)), ("lever_arm_sigma", -0.1),
+    ("sigma_range_m", 0.0), ("sigma_range_m", float("nan")), ("sigma_angle_deg", -0.25), ("navigation_noise", "loud"),
+    ("sigma_transponder_m", 0.0), ("sigma_transponder_m", (1.0, 2.0)), ("sigma_lever_arm_m", -0.1),
     ("start_deg", (1.0, 2.0)), ("start_deg", (0.0, float("nan"), 0.0)), ("estimate_transponder", "loose"),
-    ("range_scale", "yes"), ("lever_arm", 1), ("latency", None),
+    ("solve_range_scale", "yes"), ("solve_lever_arm", 1), ("solve_latency", None),
 ]
 BOXIN_BAD = BAD_OPTIONS + [
-    ("model", "ray"), ("speed_mps", 0.0), ("speed_mps", float("nan")), ("sigma_travel_time_s", 0.0),
+    ("sound_model", "ray"), ("speed_mps", 0.0), ("speed_mps", float("nan")), ("sigma_travel_time_s", 0.0),
     ("sigma_travel_time_s", -1e-5), ("bias_s", float("nan")), ("bias_s", {"A": float("inf")}),
-    ("initial_n", {"A": (1.0, 2.0)}), ("fit_bias", "no"), ("fit_scale", 0), ("fit_lever_arm", None),
+    ("initial_n", {"A": (1.0, 2.0)}), ("solve_travel_time_bias", "no"), ("solve_sound_speed_scale", 0),
+    ("solve_lever_arm", None),
 ]
 JOINT_BAD = [("sound_model", "ray"), ("sigma_travel_time_s", 0.0), ("bias_s", float("nan")), ("speed_mps", -1.0),
-             ("fit_bias", "yes"), ("fit_sound_speed", 1)]
+             ("solve_travel_time_bias", "yes"), ("solve_sound_speed_scale", 1)]
 
 
 @pytest.mark.parametrize("cls, option, value", [(LsqCalibrator, o, v) for o, v in LSQ_BAD]

@@ -33,7 +33,8 @@ def noise_free():
 
 def test_noise_free_raytrace_recovery_to_a_millimetre(noise_free):
     sim = noise_free
-    est = BoxIn(model="raytrace", fit_bias=True, fit_scale=True).fit(sim.pings, PROFILE, sim.truth["lever_arm_b"])
+    est = BoxIn(sound_model="raytrace", solve_travel_time_bias=True, solve_sound_speed_scale=True).fit(
+        sim.pings, PROFILE, sim.truth["lever_arm_b"])
     r = est.result_
     assert r.rejected["total"] == 0 and r.converged
     for t in sim.truth["transponders"]:
@@ -47,7 +48,8 @@ def test_noise_free_raytrace_recovery_to_a_millimetre(noise_free):
 def test_noise_free_recovery_with_lever_arm_free(noise_free):
     sim = noise_free
     lever = np.asarray(sim.truth["lever_arm_b"])
-    est = BoxIn(fit_bias=True, fit_lever_arm=True, fit_scale=True).fit(sim.pings, PROFILE, lever + [0.5, -0.4, 0.3])
+    est = BoxIn(solve_travel_time_bias=True, solve_lever_arm=True, solve_sound_speed_scale=True).fit(
+        sim.pings, PROFILE, lever + [0.5, -0.4, 0.3])
     r = est.result_
     np.testing.assert_allclose(r.lever_arm_b, lever, atol=1e-3)
     for t in sim.truth["transponders"]:
@@ -58,7 +60,7 @@ def test_straight_line_models_are_biased_on_a_layered_profile(noise_free):
     """Harmonic mean with a free scale and bias still misses the deep transponder by more
     than ray tracing (what docs/box-in.md tabulates): the models differ, the test can fail."""
     sim = noise_free
-    r = BoxIn(model="harmonic", fit_bias=True, fit_scale=True, reject_sigma=None).fit(
+    r = BoxIn(sound_model="harmonic", solve_travel_time_bias=True, solve_sound_speed_scale=True, reject_sigma=None).fit(
         sim.pings, PROFILE, sim.truth["lever_arm_b"]).result_
     err = np.abs(np.subtract(r.transponder("DEEP").transponder_n, sim.truth["transponders"][0]["transponder_n"]))
     assert err.max() > 0.01
@@ -66,7 +68,7 @@ def test_straight_line_models_are_biased_on_a_layered_profile(noise_free):
 
 def test_jacobian_matches_finite_differences(noise_free):
     sim = noise_free
-    est = BoxIn(fit_bias=True, fit_scale=True, fit_lever_arm=True)
+    est = BoxIn(solve_travel_time_bias=True, solve_sound_speed_scale=True, solve_lever_arm=True)
     est.fit(sim.pings.subset(np.arange(0, len(sim.pings), 7)), PROFILE, sim.truth["lever_arm_b"])
     rows = np.arange(len(est._tt))
     x = est._start(sim.pings, PROFILE) + 0.0
@@ -83,7 +85,8 @@ def test_jacobian_matches_finite_differences(noise_free):
 
 def test_outliers_are_rejected_and_counted():
     sim = simulate_pings(scenario(sigma_travel_time_s=20e-6, outlier_fraction=0.05), PROFILE, np.random.default_rng(5))
-    est = BoxIn(fit_bias=True, fit_scale=True, sigma_travel_time_s=20e-6, loss="cauchy", reject_sigma=4.0)
+    est = BoxIn(solve_travel_time_bias=True, solve_sound_speed_scale=True, sigma_travel_time_s=20e-6, loss="cauchy",
+                reject_sigma=4.0)
     r = est.fit(sim.pings, PROFILE, sim.truth["lever_arm_b"]).result_
     assert r.rejected["by_reason"].get("residual", 0) == sim.truth["n_outliers"] == r.rejected["total"]
     np.testing.assert_array_equal(~est.used_, sim.outlier_mask)
@@ -104,7 +107,8 @@ def test_monte_carlo_sigmas_are_honest():
     errs, sig = [], []
     for s in seeds:
         sim = simulate_pings(sc, PROFILE, np.random.default_rng(s))
-        r = BoxIn(fit_bias=True, fit_scale=True, sigma_travel_time_s=30e-6).fit(sim.pings, PROFILE, sc.lever_arm_b).result_
+        r = BoxIn(solve_travel_time_bias=True, solve_sound_speed_scale=True, sigma_travel_time_s=30e-6).fit(
+            sim.pings, PROFILE, sc.lever_arm_b).result_
         f = r.transponders[0]
         errs.append(np.r_[f.transponder_n[0], f.transponder_n[2], f.travel_time_bias_s] - truth)
         sig.append([f.sigma_n_m[0], f.sigma_n_m[2], f.travel_time_bias_sigma_s])
@@ -116,7 +120,7 @@ def test_narrow_pattern_warns_depth_scale_correlation():
     sc = scenario(radii_m=(0.0, 200.0))
     sc.transponders = [PingTransponder("DEEP", (0.0, 0.0, -1500.0), 0.01)]
     sim = simulate_pings(sc, PROFILE, np.random.default_rng(1))
-    r = BoxIn(fit_bias=True, fit_scale=True).fit(sim.pings, PROFILE, sc.lever_arm_b).result_
+    r = BoxIn(solve_travel_time_bias=True, solve_sound_speed_scale=True).fit(sim.pings, PROFILE, sc.lever_arm_b).result_
     assert any("transponder_u_m" in w and "sound_speed_scale" in w for w in r.warnings)
     assert abs(r.correlation[r.correlation_names.index("transponder_u_m"),
                              r.correlation_names.index("sound_speed_scale")]) > 0.95
@@ -124,7 +128,8 @@ def test_narrow_pattern_warns_depth_scale_correlation():
 
 def test_result_json_and_loading(noise_free, tmp_path):
     sim = noise_free
-    r = BoxIn(fit_bias=True, fit_scale=True).fit(sim.pings, PROFILE, sim.truth["lever_arm_b"]).result_
+    r = BoxIn(solve_travel_time_bias=True, solve_sound_speed_scale=True).fit(sim.pings, PROFILE,
+                                                                             sim.truth["lever_arm_b"]).result_
     d = json.loads(json.dumps(r.to_dict(), allow_nan=False))
     assert d["method"] == "boxin" and len(d["transponders"]) == 3
     assert set(d["parameters"]) == set(d["sigma"]) == set(d["correlation"]["names"])
@@ -254,14 +259,15 @@ def test_constant_model_recovers_in_uniform_water():
     prof = SoundSpeedProfile.constant(1493.0)
     sc = PingScenario([PingTransponder("C", (10.0, -20.0, -700.0), 0.005)], radii_m=(0.0, 400.0, 800.0))
     sim = simulate_pings(sc, prof, np.random.default_rng(9), model=ConstantSpeed(1493.0))
-    r = BoxIn(model="constant", speed_mps=1493.0, fit_bias=True).fit(sim.pings, None, sc.lever_arm_b).result_
+    r = BoxIn(sound_model="constant", speed_mps=1493.0, solve_travel_time_bias=True).fit(sim.pings, None,
+                                                                                         sc.lever_arm_b).result_
     assert np.max(np.abs(np.subtract(r.transponders[0].transponder_n, (10.0, -20.0, -700.0)))) < 1e-3
 
 
 def test_known_delay_is_subtracted(noise_free):
     sim = noise_free
     delays = {t["id"]: t["travel_time_bias_s"] for t in sim.truth["transponders"]}
-    r = BoxIn(fit_scale=True, bias_s=delays).fit(sim.pings, PROFILE, sim.truth["lever_arm_b"]).result_
+    r = BoxIn(solve_sound_speed_scale=True, bias_s=delays).fit(sim.pings, PROFILE, sim.truth["lever_arm_b"]).result_
     for t in sim.truth["transponders"]:
         assert np.max(np.abs(np.subtract(r.transponder(t["id"]).transponder_n, t["transponder_n"]))) < 1e-3
     assert "travel_time_bias_s" not in " ".join(r.parameters)
@@ -279,7 +285,8 @@ def test_ray_table_box_in_equals_the_exact_box_in_to_a_tenth_of_a_millimetre():
            for i, (e, n) in enumerate([(-700.0, -700.0), (700.0, 700.0)])]
     sc = PingScenario(tps, pings_per_circle=60, sigma_travel_time_s=2e-5)
     sim = simulate_pings(sc, prof, np.random.default_rng(21))
-    fits = {tab: BoxIn(fit_bias=True, sigma_travel_time_s=2e-5, ray_table=tab).fit(sim.pings, prof, sc.lever_arm_b)
+    fits = {tab: BoxIn(solve_travel_time_bias=True, sigma_travel_time_s=2e-5, ray_table=tab).fit(sim.pings, prof,
+                                                                                                 sc.lever_arm_b)
             for tab in (True, False)}
     a, b = fits[True].result_, fits[False].result_
     assert a.settings["ray_table"] and not b.settings["ray_table"]

@@ -65,7 +65,7 @@ def test_apply_verify_report_and_api_give_the_same_positions(case, monkeypatch, 
     P_api = cal.georeference(case["survey"])[0]
     # the API's calibrate() returns the same calibration
     run = calibrate(case["survey"], case["T"], tuple(np.asarray(case["sc"].lever_arm_b) + LEVER_OFF), method="lsq",
-                    range_scale=True, latency=True, lever_arm=True, lever_arm_sigma=1000.0)
+                    solve_range_scale=True, solve_latency=True, solve_lever_arm=True, sigma_lever_arm_m=1000.0)
     np.testing.assert_allclose(run.calibration.georeference(case["survey"])[0], P_api, atol=1e-7)
     # apply --out: no --transponder or --lever-arm needed, the result's are used
     out = tmp_path / "p.csv"

@@ -25,7 +25,7 @@ def data(noisy: bool, seed: int = 0):
 def test_noise_free_joint_recovery():
     survey, sim = data(False)
     T0 = np.add(SEED_TRANSPONDER_N, (3.0, -2.0, 5.0))
-    est = JointCalibrator(fit_bias=True, fit_sound_speed=True, range_scale=True)
+    est = JointCalibrator(solve_travel_time_bias=True, solve_sound_speed_scale=True, solve_range_scale=True)
     r = est.fit(survey, T0, LEVER, pings=sim.pings, svp=PROFILE, transponder_id="B01").result_
     np.testing.assert_allclose((r.alpha_deg, r.beta_deg, r.gamma_deg), SEED_MISALIGNMENT_DEG, atol=1e-6)
     np.testing.assert_allclose(r.transponder_n, SEED_TRANSPONDER_N, atol=1e-3)
@@ -57,7 +57,7 @@ def test_travel_times_tighten_the_transponder_and_outlier_pings_are_counted():
     survey, sim = data(True)
     T0 = np.add(SEED_TRANSPONDER_N, (3.0, -2.0, 5.0))
     fixes_only = LsqCalibrator().fit(survey, T0, LEVER).result_
-    joint = JointCalibrator(fit_bias=True, fit_sound_speed=True, sigma_travel_time_s=3e-5).fit(
+    joint = JointCalibrator(solve_travel_time_bias=True, solve_sound_speed_scale=True, sigma_travel_time_s=3e-5).fit(
         survey, T0, LEVER, pings=sim.pings, svp=PROFILE, transponder_id="B01")
     r = joint.result_
     for axis in ("transponder_e_m", "transponder_n_m"):
@@ -119,7 +119,7 @@ def test_joint_monte_carlo_sigmas_are_honest():
         a, b = s.spawn(2)
         survey = simulate_survey(sc0, np.random.default_rng(a)).survey
         sim = simulate_pings(sc, PROFILE, np.random.default_rng(b))
-        r = JointCalibrator(fit_bias=True, fit_sound_speed=True, sigma_travel_time_s=3e-5).fit(
+        r = JointCalibrator(solve_travel_time_bias=True, solve_sound_speed_scale=True, sigma_travel_time_s=3e-5).fit(
             survey, SEED_TRANSPONDER_N, LEVER, pings=sim.pings, svp=PROFILE).result_
         errs.append([r.parameters[n] - t for n, t in zip(names, truth)])
         sig.append([r.sigma[n] for n in names])

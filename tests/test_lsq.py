@@ -8,9 +8,19 @@ import pytest
 
 from usblcal.api import calibrate
 from usblcal.estimate.lsq import PARAM_NAMES, FixBlock, LsqCalibrator, PriorBlock
+from usblcal.noise import NavigationNoise
 from usblcal.read.survey import write_survey
-from usblcal.simulate import (NOISE_FREE, CirclePlan, LinePlan, Noise, Scenario, box, cardinal_points, seed_trial,
-                              simulate_survey)
+from usblcal.simulate import (
+    NOISE_FREE,
+    CirclePlan,
+    LinePlan,
+    Noise,
+    Scenario,
+    box,
+    cardinal_points,
+    seed_trial,
+    simulate_survey,
+)
 
 LOCAL_T = (12.0, -7.0, -250.0)   # a local origin keeps finite differences free of round-off
 
@@ -30,7 +40,8 @@ def _truth_vector(sc, scale=1.0, tau=0.0):
     return x
 
 
-@pytest.mark.parametrize("lines", [seed_trial().lines[:2], [CirclePlan("C", radius_m=120.0)], cardinal_points(100.0)[:2]],
+@pytest.mark.parametrize("lines", [seed_trial().lines[:2], [CirclePlan("C", radius_m=120.0)],
+                                   cardinal_points(100.0)[:2]],
                          ids=["lines", "circle", "cardinal"])
 def test_jacobian_matches_finite_differences(lines):
     sc, sim = _sim(lines, transponder_n=LOCAL_T, misalignment_deg=(3.0, -4.0, 6.0))
@@ -72,7 +83,7 @@ PATTERNS = {
 def test_noise_free_recovery_all_free(pattern):
     """Transponder free (started 3.7 m off), range scale, lever arm under a vague prior (started 5 cm off)."""
     sc, sim = _sim(PATTERNS[pattern])
-    est = LsqCalibrator(range_scale=True, lever_arm=True, lever_arm_sigma=1e3)
+    est = LsqCalibrator(solve_range_scale=True, solve_lever_arm=True, sigma_lever_arm_m=1e3)
     est.fit(sim.survey, np.array(sc.transponder_n) + [2.0, -3.0, 1.0], np.array(sc.lever_arm_b) + [0.05, -0.05, 0.05])
     r = est.result_
     np.testing.assert_allclose(est.misalignment_, sc.misalignment_deg, atol=1e-6, rtol=0)
@@ -92,7 +103,7 @@ def test_noise_free_recovery_with_latency_and_tight_lever_prior(pattern):
     fb = FixBlock(sim.survey, 0.2, 0.25)
     x_true = _truth_vector(sc, scale=1.01, tau=0.03)
     survey = dataclasses.replace(sim.survey, r_t=fb.predict(x_true, None, jac=False)[0])
-    est = LsqCalibrator(range_scale=True, lever_arm=True, lever_arm_sigma=0.1, latency=True)
+    est = LsqCalibrator(solve_range_scale=True, solve_lever_arm=True, sigma_lever_arm_m=0.1, solve_latency=True)
     est.fit(survey, np.array(sc.transponder_n) + [1.0, 1.0, -1.0], sc.lever_arm_b)
     np.testing.assert_allclose(est.misalignment_, sc.misalignment_deg, atol=1e-6, rtol=0)
     np.testing.assert_allclose(est.result_.transponder_n, sc.transponder_n, atol=1e-6, rtol=0)
@@ -104,7 +115,7 @@ def test_fixed_and_prior_transponder():
     sc, sim = _sim(seed_trial().lines, noise=Noise(), seed=11)
     free = LsqCalibrator().fit(sim.survey, sc.transponder_n, sc.lever_arm_b)
     fixed = LsqCalibrator(estimate_transponder="fixed").fit(sim.survey, sc.transponder_n, sc.lever_arm_b)
-    tight = LsqCalibrator(estimate_transponder="prior", transponder_sigma=1e-6).fit(sim.survey, sc.transponder_n,
+    tight = LsqCalibrator(estimate_transponder="prior", sigma_transponder_m=1e-6).fit(sim.survey, sc.transponder_n,
                                                                                   sc.lever_arm_b)
     assert "transponder_e_m" in free.parameters_ and "transponder_e_m" not in fixed.parameters_
     assert tight.result_.settings["estimate_transponder"] == "prior"
@@ -154,7 +165,7 @@ def test_single_straight_line_warns():
 
 def test_lever_arm_weakly_observable_warning():
     sc, sim = _sim(seed_trial().lines, noise=Noise(), seed=2)
-    est = LsqCalibrator(lever_arm=True, lever_arm_sigma=0.1).fit(sim.survey, sc.transponder_n, sc.lever_arm_b)
+    est = LsqCalibrator(solve_lever_arm=True, sigma_lever_arm_m=0.1).fit(sim.survey, sc.transponder_n, sc.lever_arm_b)
     assert any("weakly observable" in s for s in est.result_.warnings)
 
 
@@ -175,7 +186,7 @@ def test_coverage_of_reported_sigma_small_sample():
 
 def test_api_and_json_contract(tmp_path):
     sc, sim = _sim(seed_trial().lines, noise=Noise(outlier_fraction=0.02), seed=6)
-    cal = calibrate(sim.survey, sc.transponder_n, sc.lever_arm_b, method="lsq", range_scale=True)
+    cal = calibrate(sim.survey, sc.transponder_n, sc.lever_arm_b, method="lsq", solve_range_scale=True)
     d = cal.to_dict()
     for key in ("alpha_deg", "beta_deg", "gamma_deg", "method", "convention", "lines", "parameters", "sigma",
                 "correlation", "residuals", "rejected", "warnings", "transponder_n", "lever_arm_b", "positioning"):
@@ -188,7 +199,7 @@ def test_api_and_json_contract(tmp_path):
     json.dumps(d, allow_nan=False)
     assert cal.after.drms_m < cal.before.drms_m
     with pytest.raises(TypeError):
-        calibrate(sim.survey, sc.transponder_n, method="seed", range_scale=True)
+        calibrate(sim.survey, sc.transponder_n, method="seed", solve_range_scale=True)
 
 
 def test_cli_lsq_and_seed_paths(tmp_path, capsys):
@@ -237,8 +248,9 @@ def test_navigation_noise_in_fix_covariance():
     for k in range(5):
         np.testing.assert_allclose(emp[k, :, k, :], Sigma[k] - S_usbl[k], atol=0.05 * np.abs(Sigma[k] - S_usbl[k]).max())
     # and the fit uses it: noise-free data still recovered exactly
-    est = LsqCalibrator(sigma_heading_deg=0.1, sigma_pitch_deg=0.01, sigma_roll_deg=0.01, sigma_gnss_h_m=0.01,
-                        sigma_gnss_v_m=0.02).fit(s, np.array(sc.transponder_n) + 1.0, sc.lever_arm_b)
+    nav_noise = NavigationNoise(sigma_heading_deg=0.1, sigma_pitch_deg=0.01, sigma_roll_deg=0.01, sigma_gnss_h_m=0.01,
+                                sigma_gnss_v_m=0.02)
+    est = LsqCalibrator(navigation_noise=nav_noise).fit(s, np.array(sc.transponder_n) + 1.0, sc.lever_arm_b)
     np.testing.assert_allclose(est.misalignment_, sc.misalignment_deg, atol=1e-6)
 
 

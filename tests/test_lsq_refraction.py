@@ -16,6 +16,7 @@ from usblcal.cli import main
 from usblcal.correct.refraction import FixModel, survey_geometry_check
 from usblcal.estimate.backbone import VARIANCE_TEST_ALPHA, variance_test
 from usblcal.estimate.lsq import PARAM_NAMES, FixBlock, LsqCalibrator
+from usblcal.noise import NavigationNoise
 from usblcal.read.svp import SoundSpeedProfile
 from usblcal.simulate import NOISE_FREE, CirclePlan, LinePlan, Noise, Scenario, simulate_survey
 
@@ -115,7 +116,7 @@ def test_noise_free_recovery_through_a_strongly_layered_profile(name, solve_face
     sc = _scenario(truth)
     sim = simulate_survey(sc, np.random.default_rng(3))
     fit_model = truth if not solve_face else FixModel(LAYERED, **{**kw, "array_sound_speed_mps": 1540.0})
-    est = LsqCalibrator(refraction=fit_model, array_sound_speed=solve_face, range_scale=True, tol=1e-10)
+    est = LsqCalibrator(refraction=fit_model, solve_array_sound_speed=solve_face, solve_range_scale=True, tol=1e-10)
     est.fit(sim.survey, np.add(sc.transponder_n, (3.0, -2.0, 3.5)), sc.lever_arm_b)
     r = est.result_
     assert np.abs(np.subtract(est.misalignment_, MIS)).max() < 1e-6
@@ -132,7 +133,7 @@ def test_face_speed_and_range_scale_are_separate_unknowns():
     sc = _scenario(truth)
     sim = simulate_survey(sc, np.random.default_rng(6))
     survey = replace(sim.survey, r_t=sim.survey.r_t * 1.004)
-    est = LsqCalibrator(refraction=FixModel(LAYERED), array_sound_speed=True, range_scale=True, tol=1e-10)
+    est = LsqCalibrator(refraction=FixModel(LAYERED), solve_array_sound_speed=True, solve_range_scale=True, tol=1e-10)
     r = est.fit(survey, sc.transponder_n, sc.lever_arm_b).result_
     assert abs(r.parameters["array_sound_speed_mps"] - 1549.0) < 1e-5 and abs(r.range_scale - 1.004) < 1e-10
     assert np.abs(np.subtract(est.misalignment_, MIS)).max() < 1e-6
@@ -142,7 +143,7 @@ def test_face_speed_and_range_scale_are_separate_unknowns():
 
 def test_the_face_speed_unknown_needs_the_fix_model():
     with pytest.raises(ValueError, match="needs the fix model"):
-        LsqCalibrator(array_sound_speed=True)
+        LsqCalibrator(solve_array_sound_speed=True)
     with pytest.raises(ValueError, match="FixModel"):
         LsqCalibrator(refraction="svp.csv")
 
@@ -164,7 +165,8 @@ def test_a_fit_without_the_profile_is_flagged_and_with_it_is_consistent():
     model = FixModel(LINEAR)
     sc = _scenario(model, depth=297.09, noise=Noise())
     sim = simulate_survey(sc, np.random.default_rng(11))
-    nav = dict(sigma_heading_deg=0.1, sigma_pitch_deg=0.01, sigma_roll_deg=0.01, sigma_gnss_h_m=0.01, sigma_gnss_v_m=0.02)
+    nav = dict(navigation_noise=NavigationNoise(sigma_heading_deg=0.1, sigma_pitch_deg=0.01, sigma_roll_deg=0.01,
+                                                sigma_gnss_h_m=0.01, sigma_gnss_v_m=0.02))
     blind = LsqCalibrator(**nav).fit(sim.survey, sc.transponder_n, sc.lever_arm_b).result_
     assert blind.variance_test["verdict"] == "too_large" and blind.variance_test["p_upper"] < 1e-6
     flag = [w for w in blind.warnings if "inconsistent with the stated noise" in w]
@@ -213,7 +215,8 @@ def test_joint_fit_takes_the_one_profile_for_fixes_and_pings():
                       pings_per_circle=20, lever_arm_b=sc.lever_arm_b)
     pings = simulate_pings(ps, profile, np.random.default_rng(2)).pings
     T0 = np.add(SEED_TRANSPONDER_N, (3.0, -2.0, 5.0))
-    cal = calibrate(survey, T0, sc.lever_arm_b, method="lsq", refraction=model, pings=pings, fit_bias=True)
+    cal = calibrate(survey, T0, sc.lever_arm_b, method="lsq", refraction=model, pings=pings,
+                    solve_travel_time_bias=True)
     r = cal.result
     np.testing.assert_allclose((r.alpha_deg, r.beta_deg, r.gamma_deg), sc.misalignment_deg, atol=1e-6)
     np.testing.assert_allclose(r.transponder_n, SEED_TRANSPONDER_N, atol=1e-4)

@@ -13,6 +13,7 @@ from usblcal.estimate import fixblock
 from usblcal.estimate.backbone import ResidualBlock
 from usblcal.estimate.lsq import DEFAULT_CHUNK, PARAM_NAMES, FixBlock, LsqCalibrator
 from usblcal.frames import attitude2C_nb, attitude_sincos, sincos2C_nb9
+from usblcal.noise import NavigationNoise
 from usblcal.simulate import LinePlan, Noise, Scenario, seed_trial, simulate_survey
 
 DEG = 1e-9          # degrees: the angles and their sigmas
@@ -41,9 +42,9 @@ def _same(a, b) -> None:
     assert a.variance_factor == pytest.approx(b.variance_factor, rel=1e-9)
 
 
-@pytest.mark.parametrize("kw", [{}, {"range_scale": True, "lever_arm": True, "lever_arm_sigma": 0.1},
+@pytest.mark.parametrize("kw", [{}, {"solve_range_scale": True, "solve_lever_arm": True, "sigma_lever_arm_m": 0.1},
                                 {"loss": "cauchy"}, {"estimate_transponder": "fixed"},
-                                {"latency": True, "sigma_heading_deg": 0.05}],
+                                {"solve_latency": True, "navigation_noise": NavigationNoise(sigma_heading_deg=0.05)}],
                          ids=["default", "scale+lever", "cauchy", "fixed-transponder", "latency+nav-noise"])
 def test_blocks_of_1000_give_the_dense_one_block_fit(kw):
     """Blocks of 1000 and 777 fixes against all fixes in one block (the
@@ -109,7 +110,7 @@ def test_memory_does_not_grow_with_fixes_times_unknowns():
     sc = Scenario(lines=plans, fix_interval_s=1.0, line_gap_s=60.0, noise=Noise(outlier_fraction=0.01))
     survey = simulate_survey(sc, rng).survey
     n = len(survey)
-    est = LsqCalibrator(range_scale=True, lever_arm=True, chunk_size=2000)
+    est = LsqCalibrator(solve_range_scale=True, solve_lever_arm=True, chunk_size=2000)
     peak = _traced_peak(est.fit, survey, sc.transponder_n, sc.lever_arm_b)
     assert est.result_.rejected["total"] > 0
     assert peak / n < 450, peak / n
@@ -190,7 +191,7 @@ def test_compiled_pass_equals_the_numpy_short_cut(monkeypatch):
                 (A1, g1), (A2, g2) = got[0][1](weights), ref[0][1](weights)
                 np.testing.assert_allclose(A1, A2, rtol=1e-13, atol=1e-13 * np.abs(A2).max())
                 np.testing.assert_allclose(g1, g2, rtol=1e-13, atol=1e-13 * np.abs(g2).max())
-    for kw in ({}, {"range_scale": True, "lever_arm": True}):
+    for kw in ({}, {"solve_range_scale": True, "solve_lever_arm": True}):
         fast = LsqCalibrator(**kw).fit(survey, sc.transponder_n, sc.lever_arm_b).result_
         monkeypatch.setattr(fixblock, "_cnormal", None)
         slow = LsqCalibrator(**kw).fit(survey, sc.transponder_n, sc.lever_arm_b).result_

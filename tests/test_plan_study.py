@@ -61,7 +61,7 @@ def test_crb_reflects_geometry():
     noisy = cramer_rao(plan_scenario("seed"), LsqCalibrator(sigma_angle_deg=0.5))
     assert noisy.sigma["alpha_deg"] == pytest.approx(2 * eight.sigma["alpha_deg"], rel=0.05)
     # priors only tighten
-    prior = cramer_rao(plan_scenario("line:30,8"), LsqCalibrator(estimate_transponder="prior", transponder_sigma=0.5))
+    prior = cramer_rao(plan_scenario("line:30,8"), LsqCalibrator(estimate_transponder="prior", sigma_transponder_m=0.5))
     assert fixed.sigma["gamma_deg"] <= prior.sigma["gamma_deg"] <= one.sigma["gamma_deg"]
     d = one.to_dict()
     assert set(d["crb_sigma"]) == set(one.names)
@@ -148,7 +148,7 @@ def test_simulator_latency_and_lsq_latency():
     np.testing.assert_array_equal(b0.heading, b.heading)
     assert np.abs(b0.r_t - b.r_t).max() > 0.01
     assert simulate_survey(sc, np.random.default_rng(2)).survey.r_t.tobytes() == a.r_t.tobytes()
-    est = LsqCalibrator(latency=True).fit(b, sc.transponder_n, sc.lever_arm_b)
+    est = LsqCalibrator(solve_latency=True).fit(b, sc.transponder_n, sc.lever_arm_b)
     assert abs(est.result_.latency_s - 0.02) < 1.5e-3
     np.testing.assert_allclose(est.misalignment_, sc.misalignment_deg, atol=2e-4)
 

@@ -42,10 +42,10 @@ def test_ingest_reports_every_byte_read(tmp_path):
 def test_boxin_reports_pings_modelled(tmp_path):
     sim = _pings(tmp_path)
     seen = []
-    est = BoxIn(model="raytrace").fit(sim.pings, PROFILE, (3.5, -2.0, -7.0), progress=seen.append)
+    est = BoxIn(sound_model="raytrace").fit(sim.pings, PROFILE, (3.5, -2.0, -7.0), progress=seen.append)
     assert sum(seen) >= len(sim.pings) and all(n > 0 for n in seen)
     assert est._block.progress is None           # the callback is not kept after the fit
-    again = BoxIn(model="raytrace").fit(sim.pings, PROFILE, (3.5, -2.0, -7.0))
+    again = BoxIn(sound_model="raytrace").fit(sim.pings, PROFILE, (3.5, -2.0, -7.0))
     assert again.result_.transponders[0].transponder_n == est.result_.transponders[0].transponder_n
 
 

@@ -626,6 +626,7 @@ from usblcal.estimate.boxin import BoxIn  # noqa: E402
 from usblcal.estimate.joint import JointCalibrator  # noqa: E402
 from usblcal.estimate.lsq import LsqCalibrator  # noqa: E402
 from usblcal.estimate.seed import SeedEstimator  # noqa: E402
+from usblcal.noise import NavigationNoise  # noqa: E402
 from usblcal.verify import VerifyThresholds  # noqa: E402
 
 NAN, INF = float("nan"), float("inf")
@@ -635,24 +636,28 @@ BAD = {
                                       "ill_conditioned_ratio": [0, -1, NAN, INF],
                                       "min_aspect": [-1, NAN, INF], "refraction": ["svp.csv", 1540.0]}),
     "LsqCalibrator": (LsqCalibrator, {
-        "estimate_transponder": ["loose"], "transponder_sigma": [-1, (1, NAN, 1), (1, 2), "a"], "range_scale": ["yes"],
-        "lever_arm": ["no", 1], "lever_arm_sigma": [0, NAN, (1, 1, INF)], "latency": ["true"],
+        "estimate_transponder": ["loose"], "sigma_transponder_m": [-1, (1, NAN, 1), (1, 2), "a"],
+        "solve_range_scale": ["yes"], "solve_lever_arm": ["no", 1], "sigma_lever_arm_m": [0, NAN, (1, 1, INF)],
+        "solve_latency": ["true"],
         "sigma_range_m": [0, -0.2, NAN, INF, 1e6], "sigma_angle_deg": [0, NAN, 180], "loss": ["l2"],
         "loss_scale": [0, NAN, INF], "reject_sigma": [0, -4, NAN], "max_iter": [0, NAN, 1.5], "tol": [0, NAN, -1],
         "warn_sigma": [{"angle_deg": NAN}, {"nope": 1}, "x"], "warn_correlation": [NAN, 1.5, -0.1],
-        "start_deg": [(NAN, 0, 0), (0, 0), (1e4, 0, 0)], "sigma_heading_deg": [-1, NAN], "sigma_pitch_deg": [-1, INF],
-        "sigma_roll_deg": [NAN, 100], "sigma_gnss_h_m": [-1, NAN], "sigma_gnss_v_m": [INF, -0.1],
-        "chunk_size": [0, 2.5, NAN], "refraction": ["svp.csv", 1540.0], "array_sound_speed": ["yes", 1, True]}),
+        "start_deg": [(NAN, 0, 0), (0, 0), (1e4, 0, 0)], "navigation_noise": ["loud", (0.1, 0, 0, 0, 0)],
+        "chunk_size": [0, 2.5, NAN], "refraction": ["svp.csv", 1540.0], "solve_array_sound_speed": ["yes", 1, True]}),
     "JointCalibrator": (JointCalibrator, {
-        "sound_model": ["sonar"], "speed_mps": [NAN, 0, 15.0, 1e5], "fit_bias": ["yes"], "bias_s": [NAN, 100],
-        "fit_sound_speed": [2], "sigma_travel_time_s": [0, NAN, -1],
+        "sound_model": ["sonar"], "speed_mps": [NAN, 0, 15.0, 1e5], "solve_travel_time_bias": ["yes"],
+        "bias_s": [NAN, 100], "solve_sound_speed_scale": [2], "sigma_travel_time_s": [0, NAN, -1],
         "lsq_settings": [{"sigma_range_m": NAN}, {"bogus": 1}]}),
     "BoxIn": (BoxIn, {
-        "model": ["sonar"], "speed_mps": [NAN, 10.0], "fit_bias": ["no"], "fit_scale": [1], "fit_lever_arm": ["x"],
+        "sound_model": ["sonar"], "speed_mps": [NAN, 10.0], "solve_travel_time_bias": ["no"],
+        "solve_sound_speed_scale": [1], "solve_lever_arm": ["x"],
         "sigma_travel_time_s": [0, NAN], "loss": ["l2"], "loss_scale": [0, NAN], "reject_sigma": [0, -1, NAN],
         "max_iter": [0, NAN], "warn_correlation": [NAN, 2], "tol": [0, -1, NAN], "warn_sigma": [{"nope": 1}],
         "chunk_size": [0, 2.5], "initial_n": [{"T1": (NAN, 0, 0)}, [1, 2, 3]],
         "bias_s": [NAN, {"T1": INF}, 1e3], "ray_table": ["yes"], "extend_profile": ["yes", 1]}),
+    "NavigationNoise": (NavigationNoise, {
+        "sigma_heading_deg": [-1, NAN], "sigma_pitch_deg": [-1, INF], "sigma_roll_deg": [NAN, 100],
+        "sigma_gnss_h_m": [-1, NAN], "sigma_gnss_v_m": [INF, -0.1]}),
     "StudyConfig": (StudyConfig, {
         "name": [3], "depth_m": [0, NAN, -300, 1e6], "d_ratio": [NAN, -0.1], "n_lines": [0, 9, 2.5], "sigma_range_m": [0, NAN],
         "sigma_angle_deg": [0, INF], "outlier_fraction": [-0.1, 1.5, NAN], "range_error": [NAN, 3], "latency_s": [NAN, 1e4],
@@ -690,7 +695,7 @@ def test_the_table_lists_every_setting():
 def test_every_setting_refuses_bad_values_naming_it(name, param, value):
     fn, _ = BAD[name]
     kw = dict(value) if param == "lsq_settings" else {param: value}
-    if name == "LsqCalibrator" and param == "transponder_sigma":
+    if name == "LsqCalibrator" and param == "sigma_transponder_m":
         kw["estimate_transponder"] = "prior"
     with pytest.raises((ValueError, TypeError)) as e:
         fn(**kw)
@@ -804,6 +809,7 @@ def test_a_signal_taken_by_another_thread_does_not_cut_the_renames(tmp_path, mon
     thread run the Python handler whatever its mask: the handler then waits for the renames
     (every output new) and the signal is raised again afterwards."""
     import signal as _signal
+
     from usblcal.cli import _signals
     a, b = tmp_path / "a.json", tmp_path / "b.json"
     for f in (a, b):

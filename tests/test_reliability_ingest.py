@@ -486,7 +486,7 @@ def test_ingested_pings_are_two_way_and_box_in_recovers_the_transponder(tmp_path
     assert len(pings) == t_tx.size
     np.testing.assert_allclose(pings.travel_time, tt, atol=1e-8)            # two-way, turn-around included
     np.testing.assert_allclose(pings.time_tx, t_tx, atol=2e-6)
-    r = BoxIn(model="raytrace", fit_bias=True).fit(pings, profile, LEVER).result_
+    r = BoxIn(sound_model="raytrace", solve_travel_time_bias=True).fit(pings, profile, LEVER).result_
     f = r.transponder("7")
     assert r.rejected["total"] == 0
     np.testing.assert_allclose(f.transponder_n, T_BOX, atol=0.01)      # measured: 0.1 mm

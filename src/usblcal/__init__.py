@@ -4,6 +4,7 @@ The package is laid out like the pipeline:
 
 - ``usblcal.frames``    the one frame and rotation convention (conventions.md)
 - ``usblcal.geometry``  tracks, georeferencing, positioning and circular statistics
+- ``usblcal.noise``     the navigation noise (heading, attitude, GNSS) of simulator and estimators
 - ``usblcal.calibration`` one calibration (angles, transponder, lever arm, scale, latency,
   sound-speed model, covariance, provenance), applied the same way everywhere
 - ``usblcal.read``      survey tables and raw logs in
@@ -26,17 +27,19 @@ from ._version import __version__
 _EXPORTS = {"CONVENTION": ".frames", "Calibration": ".calibration", "CalibrationRun": ".api",
             "Provenance": ".calibration", "SeedEstimator": ".estimate.seed", "SeedResult": ".estimate.seed",
             "Survey": ".read.survey", "SurveyError": ".read.survey", "apply_calibration": ".api",
-            "calibrate": ".api", "load_calibration": ".api", "read_survey": ".read.survey",
+            "calibrate": ".api", "load_calibration": ".api", "NavigationNoise": ".noise", "read_survey": ".read.survey",
             "write_survey": ".read.survey"}
 
 __all__ = ["__version__", "CONVENTION", "Calibration", "CalibrationRun", "Provenance", "SeedEstimator", "SeedResult",
-           "Survey", "SurveyError", "apply_calibration", "calibrate", "load_calibration", "read_survey", "write_survey"]
+           "Survey", "SurveyError", "apply_calibration", "calibrate", "load_calibration", "NavigationNoise",
+           "read_survey", "write_survey"]
 
 if TYPE_CHECKING:     # the same names for type checkers (tests/test_lazy_imports.py keeps the two equal)
     from .api import CalibrationRun, apply_calibration, calibrate, load_calibration
     from .calibration import Calibration, Provenance
     from .estimate.seed import SeedEstimator, SeedResult
     from .frames import CONVENTION
+    from .noise import NavigationNoise
     from .read.survey import Survey, SurveyError, read_survey, write_survey
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

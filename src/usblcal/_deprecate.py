@@ -10,6 +10,7 @@ setting is a ``TypeError``, as is any keyword the function does not take.
 from __future__ import annotations
 
 import functools
+import sys
 import warnings
 from collections.abc import Callable, Mapping
 from typing import Any, TypeVar
@@ -19,13 +20,22 @@ __all__ = ["renamed_keywords", "rename", "warn_deprecated"]
 F = TypeVar("F", bound=Callable[..., Any])
 
 
-def warn_deprecated(old: str, new: str, where: str, stacklevel: int = 3) -> None:
-    """Warn (``DeprecationWarning``) that ``old`` given to ``where`` is now spelled ``new``."""
+#: modules whose frames a deprecation warning skips (the keyword wrappers), so that it
+#: points at the line that gave the old spelling
+_WRAPPERS = ("usblcal._deprecate", "usblcal.noise")
+
+
+def warn_deprecated(old: str, new: str, where: str) -> None:
+    """Warn (``DeprecationWarning``) that ``old`` given to ``where`` is now spelled ``new``,
+    pointing at the first caller outside the keyword wrappers."""
+    frame, level = sys._getframe(1), 2
+    while frame.f_back is not None and frame.f_globals.get("__name__") in _WRAPPERS:
+        frame, level = frame.f_back, level + 1
     warnings.warn(f"{where}: {old} is deprecated and will be removed in the next release; use {new}",
-                  DeprecationWarning, stacklevel=stacklevel)
+                  DeprecationWarning, stacklevel=level)
 
 
-def rename(kwargs: Mapping[str, Any], renames: Mapping[str, str], where: str, stacklevel: int = 4) -> dict[str, Any]:
+def rename(kwargs: Mapping[str, Any], renames: Mapping[str, str], where: str) -> dict[str, Any]:
     """``kwargs`` with every old key of ``renames`` (old -> new) under its new name, one
     ``DeprecationWarning`` per old key given. TypeError when both spellings are given."""
     out = dict(kwargs)
@@ -33,7 +43,7 @@ def rename(kwargs: Mapping[str, Any], renames: Mapping[str, str], where: str, st
         if old in out:
             if new in out:
                 raise TypeError(f"{where}: got both {old} (deprecated) and {new}; give {new} only")
-            warn_deprecated(old, new, where, stacklevel=stacklevel)
+            warn_deprecated(old, new, where)
             out[new] = out.pop(old)
     return out
 
@@ -49,7 +59,7 @@ def renamed_keywords(renames: Mapping[str, str]) -> Callable[[F], F]:
         @functools.wraps(func)
         def wrapper(*args: Any, **kwargs: Any) -> Any:
             if not table.keys().isdisjoint(kwargs):
-                kwargs = rename(kwargs, table, where, stacklevel=4)
+                kwargs = rename(kwargs, table, where)
             return func(*args, **kwargs)
 
         wrapper.__deprecated_keywords__ = dict(table)  # type: ignore[attr-defined]

@@ -101,9 +101,10 @@ def run(args) -> int:
     from ..read.pings import read_pings
     svp = read_profile(args)
     pings = read_table(read_pings, shown_input(args.pings), table_input(args.pings), **ping_reading(args, main=True))
-    est = BoxIn(model=args.model, speed_mps=args.sound_speed, fit_bias=args.turnaround, fit_scale=args.scale,
-                bias_s=args.delay,
-                fit_lever_arm=args.solve_lever_arm, sigma_travel_time_s=args.sigma_travel_time, max_iter=args.max_iter,
+    est = BoxIn(sound_model=args.model, speed_mps=args.sound_speed, solve_travel_time_bias=args.turnaround,
+                solve_sound_speed_scale=args.scale, bias_s=args.delay,
+                solve_lever_arm=args.solve_lever_arm, sigma_travel_time_s=args.sigma_travel_time,
+                max_iter=args.max_iter,
                 ray_table=not args.exact_rays, extend_profile=args.svp_extend, **fit_options(args))
     with bar(args, None, "box-in: pings modelled", "ping", unit_scale=True) as b:
         r = est.fit(pings, svp, args.lever_arm, args.surface_height, progress=b.update).result_

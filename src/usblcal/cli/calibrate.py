@@ -180,7 +180,7 @@ def ping_options(args, profile) -> dict:
     pings = read_table(read_pings, str(args.pings), args.pings, **ping_reading(args, main=False))
     return dict(pings=pings, svp=profile, surface_height=args.surface_height,
                 transponder_id=args.transponder_id, sound_model=args.model, speed_mps=args.sound_speed,
-                fit_bias=args.turnaround, bias_s=args.delay, fit_sound_speed=args.scale,
+                solve_travel_time_bias=args.turnaround, bias_s=args.delay, solve_sound_speed_scale=args.scale,
                 sigma_travel_time_s=args.sigma_travel_time)
 
 
@@ -231,16 +231,20 @@ def add_lsq_model_args(g) -> None:
 
 def lsq_options(args) -> dict:
     """LsqCalibrator settings from the parsed options."""
+    from ..noise import NavigationNoise
     if args.fix_transponder and args.transponder_sigma is not None:
         from . import UsageError
         raise UsageError("--fix-transponder and --transponder-sigma exclude each other")
     mode = "fixed" if args.fix_transponder else ("prior" if args.transponder_sigma is not None else "free")
-    return dict(estimate_transponder=mode, transponder_sigma=args.transponder_sigma, range_scale=args.range_scale,
-                lever_arm=args.lever_arm_sigma is not None, lever_arm_sigma=args.lever_arm_sigma,
-                latency=args.latency, sigma_range_m=args.sigma_range, sigma_angle_deg=args.sigma_angle,
-                sigma_heading_deg=args.sigma_heading, sigma_pitch_deg=args.sigma_pitch_roll,
-                sigma_roll_deg=args.sigma_pitch_roll, sigma_gnss_h_m=args.sigma_gnss[0],
-                sigma_gnss_v_m=args.sigma_gnss[1],
+    return dict(estimate_transponder=mode, sigma_transponder_m=args.transponder_sigma,
+                solve_range_scale=args.range_scale, solve_lever_arm=args.lever_arm_sigma is not None,
+                sigma_lever_arm_m=args.lever_arm_sigma, solve_latency=args.latency, sigma_range_m=args.sigma_range,
+                sigma_angle_deg=args.sigma_angle,
+                navigation_noise=NavigationNoise(sigma_heading_deg=args.sigma_heading,
+                                                 sigma_pitch_deg=args.sigma_pitch_roll,
+                                                 sigma_roll_deg=args.sigma_pitch_roll,
+                                                 sigma_gnss_h_m=args.sigma_gnss[0],
+                                                 sigma_gnss_v_m=args.sigma_gnss[1]),
                 **(fit_options(args) if hasattr(args, "reject_sigma") else {}))
 
 
@@ -262,7 +266,8 @@ def _run_lsq(args, survey) -> int:
     if args.solve_array_sound_speed and model is None:
         raise UsageError("--solve-array-sound-speed needs --svp SVP.csv (the profile the fixes were formed through)")
     cal = calibrate(survey, args.transponder, args.lever_arm, method="lsq", max_iter=args.max_iter, refraction=model,
-                    array_sound_speed=args.solve_array_sound_speed, **lsq_options(args), **ping_options(args, profile),
+                    solve_array_sound_speed=args.solve_array_sound_speed, **lsq_options(args), **ping_options(args,
+                                                                                                              profile),
                     provenance=provenance(args), current_alignment=args.current)
     args.sanity = _result_findings(cal, args)
     r, est = cal.result, cal.estimator

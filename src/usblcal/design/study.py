@@ -100,13 +100,8 @@ class StudyConfig:
     def noise_model(self) -> dict:
         """The least squares' noise model: the simulated USBL noise and, with
         ``model_nav_noise``, the simulated heading, pitch, roll and GNSS noise too."""
-        d = dict(sigma_range_m=self.sigma_range_m, sigma_angle_deg=self.sigma_angle_deg)
-        if self.model_nav_noise:
-            nz = Noise()
-            d.update(sigma_heading_deg=nz.sigma_heading_deg, sigma_pitch_deg=nz.sigma_pitch_deg,
-                     sigma_roll_deg=nz.sigma_roll_deg, sigma_gnss_h_m=nz.sigma_gnss_h_m,
-                     sigma_gnss_v_m=nz.sigma_gnss_v_m)
-        return d
+        d: dict = dict(sigma_range_m=self.sigma_range_m, sigma_angle_deg=self.sigma_angle_deg)
+        return d | ({"navigation_noise": Noise().navigation} if self.model_nav_noise else {})
 
     def lsq_options(self) -> list[tuple[str, dict]]:
         """(label, LsqCalibrator settings) of each least-squares fit of a trial, in order."""
@@ -324,9 +319,9 @@ def _variations() -> dict[str, list[StudyConfig]]:
     v["outliers"] = [StudyConfig(name="5 % outliers of 20-100 m", outlier_fraction=0.05,
                                  lsq=(("lsq (huber)", ()), ("lsq (cauchy)", (("loss", "cauchy"),))))]
     v["sound_speed"] = [StudyConfig(name="1 % sound-speed (range) error", range_error=0.01,
-                                    lsq=(_FREE_T, ("lsq + range scale", (("range_scale", True),))))]
+                                    lsq=(_FREE_T, ("lsq + range scale", (("solve_range_scale", True),))))]
     v["latency"] = [StudyConfig(name="20 ms latency", latency_s=0.02,
-                                lsq=(_FREE_T, ("lsq + latency", (("latency", True),))))]
+                                lsq=(_FREE_T, ("lsq + latency", (("solve_latency", True),))))]
     v["transponder_error"] = [StudyConfig(name="0.5 m transponder position error", transponder_error_m=0.5,
                                           lsq=(_FREE_T, ("lsq (transponder fixed)",
                                                          (("estimate_transponder", "fixed"),))))]

@@ -166,9 +166,7 @@ class SystematicConfig:
         """The least squares' noise model: the planned survey's USBL, heading, attitude and GNSS noise."""
         nz: Noise = self.planned().noise
         return dict(sigma_range_m=max(nz.sigma_range_m, 1e-3), sigma_angle_deg=max(nz.sigma_angle_deg, 1e-3),
-                    sigma_heading_deg=nz.sigma_heading_deg, sigma_pitch_deg=nz.sigma_pitch_deg,
-                    sigma_roll_deg=nz.sigma_roll_deg, sigma_gnss_h_m=nz.sigma_gnss_h_m,
-                    sigma_gnss_v_m=nz.sigma_gnss_v_m)
+                    navigation_noise=nz.navigation)
 
 
 def _linear_profile(depth_m: float, drop_mps: float) -> SoundSpeedProfile:
@@ -188,7 +186,7 @@ def _fits(name: str, size: float, sc: Scenario) -> tuple[Scenario, dict, dict]:
     seed: dict[str, dict] = {"without": {}}
     lsq: dict[str, dict] = {"without": {}}
     if name == "range_scale":
-        lsq["with"] = {"range_scale": True}
+        lsq["with"] = {"solve_range_scale": True}
     elif name == "refraction":
         model = FixModel(_linear_profile(depth, size))
         sc = replace(sc, refraction=model)
@@ -197,14 +195,14 @@ def _fits(name: str, size: float, sc: Scenario) -> tuple[Scenario, dict, dict]:
         face = BASE_SPEED_MPS * (1.0 + size)
         sc = replace(sc, refraction=FixModel(_UNIFORM, array_sound_speed_mps=face))
         seed["with"] = {"refraction": FixModel(_UNIFORM, array_sound_speed_mps=face)}
-        lsq["with"] = {"refraction": FixModel(_UNIFORM), "array_sound_speed": True}
+        lsq["with"] = {"refraction": FixModel(_UNIFORM), "solve_array_sound_speed": True}
     elif name == "latency":
         sc = replace(sc, latency_s=size)
-        lsq["with"] = {"latency": True}
+        lsq["with"] = {"solve_latency": True}
     elif name == "transponder":
         lsq["without"], lsq["with"] = {"estimate_transponder": "fixed"}, {}
     elif name == "lever_arm":
-        lsq["with"] = {"lever_arm": True, "lever_arm_sigma": 1.0}
+        lsq["with"] = {"solve_lever_arm": True, "sigma_lever_arm_m": 1.0}
     return sc, seed, lsq
 
 

@@ -35,6 +35,7 @@ import numpy as np
 
 from .. import _check
 from .._check import finite_or_none
+from .._deprecate import renamed_keywords
 from .._text import shown_list
 from .._types import Indices, Progress, Vector
 from ..correct.soundspeed import MODELS, OneWay, make_model, mean_slowness
@@ -385,14 +386,21 @@ class PingBlock(ResidualBlock):
                                  f"to solve (check the data or raise reject_sigma)")
 
 
+#: the old keyword spellings of :class:`BoxIn` (deprecated) -> the names of every estimator
+BOXIN_RENAMES = {"model": "sound_model", "fit_bias": "solve_travel_time_bias", "fit_scale": "solve_sound_speed_scale",
+                 "fit_lever_arm": "solve_lever_arm"}
+
+
 class BoxIn(FitOptions):
     """Box-in estimator (settings here; :meth:`fit` solves; results in ``result_``).
 
-    model: 'constant', 'harmonic' or 'raytrace'; speed_mps: for 'constant' (default the
-    profile's harmonic mean); fit_bias: a travel-time bias per transponder (turn-around
-    delay); fit_scale: a sound-speed scale; fit_lever_arm: the lever arm (needs headings
-    spread round the compass); bias_s: the known travel-time bias (s; one value, or
-    {id: value}), subtracted when fit_bias is False and the starting value when True;
+    sound_model: 'constant', 'harmonic' or 'raytrace'; speed_mps: for 'constant' (default the
+    profile's harmonic mean); solve_travel_time_bias: a travel-time bias per transponder
+    (turn-around delay); solve_sound_speed_scale: a sound-speed scale; solve_lever_arm: the
+    lever arm (needs headings spread round the compass); bias_s: the known travel-time bias
+    (s; one value, or {id: value}), subtracted when solve_travel_time_bias is False and the
+    starting value when True; the old spellings ``model``, ``fit_bias``, ``fit_scale`` and
+    ``fit_lever_arm`` are deprecated (:data:`BOXIN_RENAMES`);
     sigma_travel_time_s: a-priori two-way time sigma; initial_n: {id: (E, N, U)} starting
     positions (default: a straight-line trilateration); ray_table: with 'raytrace', find the
     eigenrays by the profile's :class:`~usblcal.correct.soundspeed.RayTable` (within its
@@ -414,8 +422,10 @@ class BoxIn(FitOptions):
     ``reject_reason_`` (N,) str ('' where used), ``residuals_s_`` (N,), ``solution_``.
     """
 
-    def __init__(self, *, model: str = "raytrace", speed_mps: float | None = None, fit_bias: bool = False,
-                 fit_scale: bool = False, fit_lever_arm: bool = False, sigma_travel_time_s: float = 5e-5,
+    @renamed_keywords(BOXIN_RENAMES)
+    def __init__(self, *, sound_model: str = "raytrace", speed_mps: float | None = None,
+                 solve_travel_time_bias: bool = False, solve_sound_speed_scale: bool = False,
+                 solve_lever_arm: bool = False, sigma_travel_time_s: float = 5e-5,
                  loss: str = "huber", loss_scale: float | None = None, reject_sigma: float | None = 4.0,
                  max_iter: int = 50, tol: float = 1e-7, warn_sigma: dict | None = None, warn_correlation: float = 0.95,
                  initial_n: dict | None = None, bias_s: float | dict = 0.0, chunk_size: int | None = None,
@@ -423,11 +433,11 @@ class BoxIn(FitOptions):
         c = _check
         self.ray_table = c.flag("ray_table", ray_table)
         self.extend_profile = c.flag("extend_profile", extend_profile)
-        self.model = c.choice("model", model, MODELS)
+        self.sound_model = c.choice("sound_model", sound_model, MODELS)
         self.speed_mps = c.optional_number("speed_mps", speed_mps, c.SOUND_SPEED_MPS)
-        self.fit_bias = c.flag("fit_bias", fit_bias)
-        self.fit_scale = c.flag("fit_scale", fit_scale)
-        self.fit_lever_arm = c.flag("fit_lever_arm", fit_lever_arm)
+        self.solve_travel_time_bias = c.flag("solve_travel_time_bias", solve_travel_time_bias)
+        self.solve_sound_speed_scale = c.flag("solve_sound_speed_scale", solve_sound_speed_scale)
+        self.solve_lever_arm = c.flag("solve_lever_arm", solve_lever_arm)
         self.sigma_travel_time_s = c.number("sigma_travel_time_s", sigma_travel_time_s, c.SIGMA_TIME_S)
         c.choice("loss", loss, LOSSES)
         self._set_fit_options(loss=loss, loss_scale=DEFAULT_LOSS_SCALE[loss] if loss_scale is None else loss_scale,
@@ -456,15 +466,15 @@ class BoxIn(FitOptions):
                 params.append(Param(f"transponder_{axis}_from_origin_m{sfx}", f"transponder_{axis}_m{sfx}",
                                     offset=float(o), kind="transponder_m", unit="m"))
         for tid in self._ids:
-            if self.fit_bias:
+            if self.solve_travel_time_bias:
                 free.append(len(params))
             params.append(Param("travel_time_bias_s" + ("" if one else f"[{tid}]"), kind="travel_time_bias_s",
                                 unit="s"))
-        if self.fit_scale:
+        if self.solve_sound_speed_scale:
             free.append(len(params))
         params.append(Param("sound_speed_scale", kind="sound_speed_scale"))
         for axis in "xyz":
-            if self.fit_lever_arm:
+            if self.solve_lever_arm:
                 free.append(len(params))
             params.append(Param(f"lever_{axis}_m", kind="lever_m", unit="m"))
         assert len(params) == 4 * m + 4
@@ -525,7 +535,7 @@ class BoxIn(FitOptions):
         """
         lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)
         surface_height = _check.number("surface_height", surface_height, _check.HEIGHT_M)
-        self._sm = make_model(self.model, svp, self.speed_mps, ray_table=self.ray_table)
+        self._sm = make_model(self.sound_model, svp, self.speed_mps, ray_table=self.ray_table)
         height = _check.number("surface_height", surface_height)
         self._obs = obs = PingObservations(pings, self._sm, surface_height=height)
         self._ids, self._m, self._tid, self._origin, self._tt = obs.ids, len(obs.ids), obs.tid, obs.origin, obs.tt
@@ -541,7 +551,7 @@ class BoxIn(FitOptions):
         n = len(pings)
         self._space_, self._free = self._space()
         names = self._names()
-        per_t = 3 + self.fit_bias
+        per_t = 3 + self.solve_travel_time_bias
         counts = np.bincount(self._tid, minlength=self._m)
         for tid, cnt in zip(self._ids, counts):
             if cnt < per_t + 2:
@@ -619,10 +629,11 @@ class BoxIn(FitOptions):
             sigma0=sol.sigma0, rms_s=float(np.sqrt(np.mean(resid[rows] ** 2))),
             rms_m=float(np.sqrt(np.mean(resid_m[rows] ** 2))), n_used=int(len(rows)),
             rejected=rejection_counts(reason), sound_speed_scale=k, lever_arm_b=_check.triple(lever),
-            surface_height_m=self._surface, model=self.model, svp=svp_info, warnings=warnings,
+            surface_height_m=self._surface, model=self.sound_model, svp=svp_info, warnings=warnings,
             converged=sol.converged, robust_spread=float(sol.spread[0]), variance_test=sol.variance_test.to_dict(),
-            settings={"model": self.model, "speed_mps": getattr(self._sm, "speed_mps", None), "fit_bias": self.fit_bias,
-                      "fit_scale": self.fit_scale, "fit_lever_arm": self.fit_lever_arm,
+            settings={"model": self.sound_model, "speed_mps": getattr(self._sm, "speed_mps", None),
+                      "fit_bias": self.solve_travel_time_bias, "fit_scale": self.solve_sound_speed_scale,
+                      "fit_lever_arm": self.solve_lever_arm,
                       "sigma_travel_time_s": self.sigma_travel_time_s, "bias_s": self.bias_s,
                       **self._ray_settings(),
                       **sol.settings.to_dict()})
@@ -632,7 +643,7 @@ class BoxIn(FitOptions):
         pings traced exactly out of its range) or exactly."""
         table = getattr(self._sm, "ray_table", None)
         if table is None:
-            return {"ray_table": False} if self.model == "raytrace" else {}
+            return {"ray_table": False} if self.sound_model == "raytrace" else {}
         return {"ray_table": True, "ray_table_error_bound_s": table.error_bound_s,
                 "ray_table_exact_rays": table.n_exact}
 
@@ -642,15 +653,15 @@ class BoxIn(FitOptions):
         profile's depths (``P_tx``, ``P_rx``: the transducers relative to the origin; a gap
         beyond the limit refused unless ``extend_profile``)."""
         out = []
-        if self.fit_scale and not 0.95 <= k <= 1.05:
+        if self.solve_sound_speed_scale and not 0.95 <= k <= 1.05:
             out.append(f"sound-speed scale {k:.4f} is outside 0.95-1.05: check the profile and its units")
-        if self.fit_lever_arm:
+        if self.solve_lever_arm:
             hd = np.concatenate([pings.attitude_tx[:, 0], pings.attitude_rx[:, 0]])
             R = abs(np.mean(np.exp(1j * np.radians(hd))))
             if R > 0.7:
                 out.append(f"headings are concentrated (mean resultant length {R:.2f}): the lever arm is "
                            f"poorly determined; sail headings round the compass")
-        if svp is not None and self.model != "constant":
+        if svp is not None and self.sound_model != "constant":
             depths = self._surface - np.concatenate([T_abs[:, 2], P_tx[:, 2] + self._origin[2],
                                                      P_rx[:, 2] + self._origin[2]])
             above, below = svp.check_coverage(depths, extend=self.extend_profile,

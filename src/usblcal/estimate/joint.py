@@ -27,6 +27,7 @@ from typing import Any, Self
 import numpy as np
 
 from .. import _check
+from .._deprecate import renamed_keywords
 from .._types import Vector
 from ..correct.soundspeed import MODELS, make_model
 from ..read.pings import Pings
@@ -41,29 +42,37 @@ __all__ = ["PingBlock", "JointCalibrator"]
 _I_B, _I_K = LSQ_SPACE.index("travel_time_bias_s"), LSQ_SPACE.index("sound_speed_scale")
 
 
+#: the old keyword spellings of :class:`JointCalibrator`'s ping settings (deprecated); the
+#: least-squares ones are :data:`~usblcal.estimate.lsq.LSQ_RENAMES`
+JOINT_RENAMES = {"fit_bias": "solve_travel_time_bias", "fit_sound_speed": "solve_sound_speed_scale"}
+
+
 class JointCalibrator(LsqCalibrator):
     """Joint least squares from fixes and travel times (module docstring).
 
     Takes every :class:`~usblcal.estimate.lsq.LsqCalibrator` setting (``loss``,
     ``loss_scale``, ``reject_sigma``, ... apply to the fixes and the pings alike), and for
     the pings: sound_model ('raytrace', 'harmonic', 'constant'), speed_mps (constant model),
-    fit_bias (a travel-time bias), bias_s (its known or starting value), fit_sound_speed
-    (a sound-speed scale), sigma_travel_time_s.
+    solve_travel_time_bias (a travel-time bias), bias_s (its known or starting value),
+    solve_sound_speed_scale (a sound-speed scale), sigma_travel_time_s. The old spellings
+    ``fit_bias`` and ``fit_sound_speed`` are deprecated (:data:`JOINT_RENAMES`).
 
     Fitted, besides the lsq attributes: ``boxin_`` (the box-in that gave the start, a fitted
     :class:`BoxIn`), ``ping_used_`` (bool mask over the given transponder's pings).
     """
 
-    def __init__(self, *, sound_model: str = "raytrace", speed_mps: float | None = None, fit_bias: bool = False,
-                 bias_s: float = 0.0, fit_sound_speed: bool = False, sigma_travel_time_s: float = 5e-5,
+    @renamed_keywords(JOINT_RENAMES)
+    def __init__(self, *, sound_model: str = "raytrace", speed_mps: float | None = None,
+                 solve_travel_time_bias: bool = False, bias_s: float = 0.0, solve_sound_speed_scale: bool = False,
+                 sigma_travel_time_s: float = 5e-5,
                  **lsq_settings: Any) -> None:
         super().__init__(**lsq_settings)
         c = _check
         self.sound_model = c.choice("sound_model", sound_model, MODELS)
         self.speed_mps = c.optional_number("speed_mps", speed_mps, c.SOUND_SPEED_MPS)
-        self.fit_bias = c.flag("fit_bias", fit_bias)
+        self.solve_travel_time_bias = c.flag("solve_travel_time_bias", solve_travel_time_bias)
         self.bias_s = c.number("bias_s", bias_s, c.TIME_BIAS_S)
-        self.fit_sound_speed = c.flag("fit_sound_speed", fit_sound_speed)
+        self.solve_sound_speed_scale = c.flag("solve_sound_speed_scale", solve_sound_speed_scale)
         self.sigma_travel_time_s = c.number("sigma_travel_time_s", sigma_travel_time_s, c.SIGMA_TIME_S)
         self._pings_block: PingBlock | None = None
         self._ping_start = (0.0, 1.0)
@@ -71,9 +80,9 @@ class JointCalibrator(LsqCalibrator):
     def free_names(self) -> list[str]:
         names = super().free_names()
         if self._pings_block is not None:
-            if self.fit_bias:
+            if self.solve_travel_time_bias:
                 names.append("travel_time_bias_s")
-            if self.fit_sound_speed:
+            if self.solve_sound_speed_scale:
                 names.append("sound_speed_scale")
         return names
 
@@ -108,8 +117,10 @@ class JointCalibrator(LsqCalibrator):
         if transponder_id not in ids:
             raise ValueError(f"{pings.source} has no transponder {transponder_id!r}; it has {', '.join(ids)}")
         mine = pings.subset(np.flatnonzero(pings.transponder == transponder_id))
-        box = BoxIn(model=self.sound_model, speed_mps=self.speed_mps, fit_bias=self.fit_bias, bias_s=self.bias_s,
-                    fit_scale=self.fit_sound_speed, sigma_travel_time_s=self.sigma_travel_time_s, loss=self.loss,
+        box = BoxIn(sound_model=self.sound_model, speed_mps=self.speed_mps,
+                    solve_travel_time_bias=self.solve_travel_time_bias, bias_s=self.bias_s,
+                    solve_sound_speed_scale=self.solve_sound_speed_scale, sigma_travel_time_s=self.sigma_travel_time_s,
+                    loss=self.loss,
                     reject_sigma=self.reject_sigma, max_iter=self.max_iter,
                     extend_profile=bool(getattr(self.refraction, "extend_profile", False))).fit(mine, svp, lever_arm_b,
                                                                                                  surface_height)
@@ -139,7 +150,7 @@ class JointCalibrator(LsqCalibrator):
                                 "robust_spread": float(self.solution_.spread[b]),
                                 "sigma0": self.solution_.block_sigma0[b]}
         R.rejected["pings"] = rejection_counts(reasons)
-        R.settings.update({"pings": True, "sound_model": self.sound_model, "fit_bias": self.fit_bias,
-                           "bias_s": self.bias_s, "fit_sound_speed": self.fit_sound_speed,
+        R.settings.update({"pings": True, "sound_model": self.sound_model, "fit_bias": self.solve_travel_time_bias,
+                           "bias_s": self.bias_s, "fit_sound_speed": self.solve_sound_speed_scale,
                            "sigma_travel_time_s": self.sigma_travel_time_s})
         R.warnings.extend(f"pings (box-in start): {w}" for w in box.model_warnings_)

@@ -38,9 +38,11 @@ import numpy as np
 
 from .. import _check
 from .._check import finite_or_none
+from .._deprecate import renamed_keywords
 from .._types import Vector
 from ..correct.refraction import FixModel, survey_geometry_check
 from ..frames import CONVENTION, attitude2C_nb, misalignment2C_bt
+from ..noise import NavigationNoise, navigation_keywords
 from ..read.survey import Survey
 from .backbone import (
     LOSSES,
@@ -75,6 +77,10 @@ __all__ = ["LSQ_SPACE", "PARAM_NAMES", "OUTPUT_NAMES", "LOSSES", "TRANSPONDER_MO
 log = logging.getLogger(__name__)
 
 TRANSPONDER_MODES = ("free", "fixed", "prior")
+#: the old keyword spellings of :class:`LsqCalibrator` (deprecated) -> the names of every estimator
+LSQ_RENAMES = {"range_scale": "solve_range_scale", "lever_arm": "solve_lever_arm", "latency": "solve_latency",
+               "array_sound_speed": "solve_array_sound_speed", "transponder_sigma": "sigma_transponder_m",
+               "lever_arm_sigma": "sigma_lever_arm_m"}
 METHOD = "lsq"
 CORRELATION_ADVICE = "add lines or headings in other directions, or fix one of them"
 
@@ -174,15 +180,15 @@ class LsqCalibrator(FitOptions):
     Parameters
     ----------
     estimate_transponder: "free" (start at the given position), "fixed" or "prior"
-        (free with the prior sigmas ``transponder_sigma`` (E, N, U) in m about the given one).
-    range_scale: estimate a range scale factor (sound-speed error).
-    lever_arm: estimate the lever arm (b) with the prior ``lever_arm_sigma`` (m, scalar or 3;
-        None: no prior, rarely determinable).
-    latency: estimate a USBL-to-navigation latency (s).
+        (free with the prior sigmas ``sigma_transponder_m`` (E, N, U) in m about the given one).
+    solve_range_scale: estimate a range scale factor (sound-speed error).
+    solve_lever_arm: estimate the lever arm (b) with the prior ``sigma_lever_arm_m`` (m, scalar
+        or 3; None: no prior, rarely determinable).
+    solve_latency: estimate a USBL-to-navigation latency (s).
     sigma_range_m, sigma_angle_deg: the USBL noise model (conventions.md).
-    sigma_heading_deg, sigma_pitch_deg, sigma_roll_deg, sigma_gnss_h_m, sigma_gnss_v_m: optional
-        navigation and attitude noise, propagated into each fix's covariance (default 0:
-        the USBL model alone, as conventions.md).
+    navigation_noise: a :class:`~usblcal.noise.NavigationNoise`, the navigation and attitude
+        noise propagated into each fix's covariance (default None: none, the USBL model alone,
+        as conventions.md); the separate ``sigma_heading_deg``, ... keywords are deprecated.
     loss: "huber", "cauchy" or "linear" (:data:`LOSSES`); loss_scale: its threshold in units of
         the robust spread of the fixes' Mahalanobis norms (a good fix has about sqrt(3)).
     reject_sigma: rejection bound on the normalised range and angular residuals, in units of
@@ -199,7 +205,7 @@ class LsqCalibrator(FitOptions):
     refraction: a :class:`~usblcal.correct.refraction.FixModel`: the fixes are predicted as the
         USBL forms them through that sound-velocity profile (docs/sound-speed.md); None:
         straight lines (the geometric vector).
-    array_sound_speed: solve the true sound speed at the array face (m/s, one for all fixes;
+    solve_array_sound_speed: solve the true sound speed at the array face (m/s, one for all fixes;
         needs ``refraction``), started at the model's ``array_sound_speed_mps`` or the
         profile's speed at the mean transceiver depth.
 
@@ -211,48 +217,47 @@ class LsqCalibrator(FitOptions):
     refraction geometry, :class:`~usblcal.correct.refraction.GeometryCheck`).
     """
 
-    def __init__(self, *, estimate_transponder: str = "free", transponder_sigma: float | Sequence[float] | None = None,
-                 range_scale: bool = False, lever_arm: bool = False,
-                 lever_arm_sigma: float | Sequence[float] | None = 0.1, latency: bool = False,
+    @navigation_keywords
+    @renamed_keywords(LSQ_RENAMES)
+    def __init__(self, *, estimate_transponder: str = "free",
+                 sigma_transponder_m: float | Sequence[float] | None = None,
+                 solve_range_scale: bool = False, solve_lever_arm: bool = False,
+                 sigma_lever_arm_m: float | Sequence[float] | None = 0.1, solve_latency: bool = False,
                  sigma_range_m: float = 0.2, sigma_angle_deg: float = 0.25, loss: str = "huber",
                  loss_scale: float = 3.0, reject_sigma: float | None = 4.0, max_iter: int = 50, tol: float = 1e-7,
                  warn_sigma: dict | None = None, warn_correlation: float = 0.95,
-                 start_deg: Sequence[float] = (0.0, 0.0, 0.0), sigma_heading_deg: float = 0.0,
-                 sigma_pitch_deg: float = 0.0, sigma_roll_deg: float = 0.0, sigma_gnss_h_m: float = 0.0,
-                 sigma_gnss_v_m: float = 0.0, chunk_size: int | None = DEFAULT_CHUNK,
-                 refraction: FixModel | None = None, array_sound_speed: bool = False):
+                 start_deg: Sequence[float] = (0.0, 0.0, 0.0), navigation_noise: NavigationNoise | None = None,
+                 chunk_size: int | None = DEFAULT_CHUNK,
+                 refraction: FixModel | None = None, solve_array_sound_speed: bool = False):
         c = _check
         self.estimate_transponder = c.choice("estimate_transponder", estimate_transponder, TRANSPONDER_MODES)
-        if estimate_transponder == "prior" and transponder_sigma is None:
-            raise ValueError("estimate_transponder='prior' needs transponder_sigma=(sE, sN, sU) in m")
-        self.transponder_sigma = _sigmas("transponder_sigma", transponder_sigma, c.PRIOR_SIGMA_M)
-        self.range_scale = c.flag("range_scale", range_scale)
-        self.lever_arm = c.flag("lever_arm", lever_arm)
-        self.lever_arm_sigma = _sigmas("lever_arm_sigma", lever_arm_sigma, c.SIGMA_M)
-        self.latency = c.flag("latency", latency)
+        if estimate_transponder == "prior" and sigma_transponder_m is None:
+            raise ValueError("estimate_transponder='prior' needs sigma_transponder_m=(sE, sN, sU) in m")
+        self.sigma_transponder_m = _sigmas("sigma_transponder_m", sigma_transponder_m, c.PRIOR_SIGMA_M)
+        self.solve_range_scale = c.flag("solve_range_scale", solve_range_scale)
+        self.solve_lever_arm = c.flag("solve_lever_arm", solve_lever_arm)
+        self.sigma_lever_arm_m = _sigmas("sigma_lever_arm_m", sigma_lever_arm_m, c.SIGMA_M)
+        self.solve_latency = c.flag("solve_latency", solve_latency)
         self.sigma_range_m = c.number("sigma_range_m", sigma_range_m, c.SIGMA_M)
         self.sigma_angle_deg = c.number("sigma_angle_deg", sigma_angle_deg, c.SIGMA_ANGLE_DEG)
-        self.sigma_heading_deg = c.number("sigma_heading_deg", sigma_heading_deg, c.NAV_SIGMA_DEG)
-        self.sigma_pitch_deg = c.number("sigma_pitch_deg", sigma_pitch_deg, c.NAV_SIGMA_DEG)
-        self.sigma_roll_deg = c.number("sigma_roll_deg", sigma_roll_deg, c.NAV_SIGMA_DEG)
-        self.sigma_gnss_h_m = c.number("sigma_gnss_h_m", sigma_gnss_h_m, c.NAV_SIGMA_M)
-        self.sigma_gnss_v_m = c.number("sigma_gnss_v_m", sigma_gnss_v_m, c.NAV_SIGMA_M)
+        if navigation_noise is not None and not isinstance(navigation_noise, NavigationNoise):
+            raise ValueError(f"navigation_noise must be a usblcal.NavigationNoise (or None), got {navigation_noise!r}")
+        self.navigation_noise = NavigationNoise() if navigation_noise is None else navigation_noise
         self._set_fit_options(loss=loss, loss_scale=loss_scale, reject_sigma=reject_sigma, max_iter=max_iter, tol=tol,
                               chunk_size=chunk_size, warn_sigma=warn_sigma, warn_correlation=warn_correlation)
         self.start_deg = c.vector("start_deg", start_deg, c.ANGLE_DEG)
         if refraction is not None and not isinstance(refraction, FixModel):
             raise ValueError("refraction must be a usblcal.correct.refraction.FixModel (or None)")
         self.refraction = refraction
-        self.array_sound_speed = c.flag("array_sound_speed", array_sound_speed)
-        if self.array_sound_speed and refraction is None:
-            raise ValueError("array_sound_speed=True (--solve-array-sound-speed) needs the fix model: a sound-velocity "
-                             "profile (refraction=FixModel(profile), --svp SVP.csv)")
+        self.solve_array_sound_speed = c.flag("solve_array_sound_speed", solve_array_sound_speed)
+        if self.solve_array_sound_speed and refraction is None:
+            raise ValueError("solve_array_sound_speed=True (--solve-array-sound-speed) needs the fix model: a "
+                             "sound-velocity profile (refraction=FixModel(profile), --svp SVP.csv)")
         self._cf_start: float | None = None
 
     def nav_sigma(self) -> tuple[float, float, float, float, float, float]:
         """(heading, pitch, roll deg; GNSS E, N, U m) 1-sigmas propagated into the fix covariance."""
-        return (self.sigma_heading_deg, self.sigma_pitch_deg, self.sigma_roll_deg,
-                self.sigma_gnss_h_m, self.sigma_gnss_h_m, self.sigma_gnss_v_m)
+        return self.navigation_noise.sigmas()
 
     # ----------------------------------------------------------------- set-up
     def free_names(self) -> list[str]:
@@ -260,13 +265,13 @@ class LsqCalibrator(FitOptions):
         names = list(OUTPUT_NAMES[:3])
         if self.estimate_transponder != "fixed":
             names += list(OUTPUT_NAMES[3:6])
-        if self.range_scale:
+        if self.solve_range_scale:
             names.append("range_scale")
-        if self.lever_arm:
+        if self.solve_lever_arm:
             names += list(OUTPUT_NAMES[7:10])
-        if self.latency:
+        if self.solve_latency:
             names.append("latency_s")
-        if self.array_sound_speed:
+        if self.solve_array_sound_speed:
             names.append("array_sound_speed_mps")
         return names
 
@@ -308,18 +313,18 @@ class LsqCalibrator(FitOptions):
         else:
             out.append("a profile that is not the water's, or fixes the USBL ray-traced itself (--fixes-raytraced) "
                        "taken as uncompensated or the other way round")
-            if not self.array_sound_speed:
+            if not self.solve_array_sound_speed:
                 out.append("a wrong array-face sound speed (--array-sound-speed, or solve it: "
                            "--solve-array-sound-speed)")
-        if not self.range_scale:
+        if not self.solve_range_scale:
             out.append("a range (sound-speed) scale error (--range-scale)")
-        if not self.latency:
+        if not self.solve_latency:
             out.append("a latency between the USBL and the navigation (--latency)")
         if self.estimate_transponder == "fixed":
             out.append("a wrong transponder position (it is held by --fix-transponder)")
-        if not self.lever_arm:
+        if not self.solve_lever_arm:
             out.append("a wrong lever arm (--lever-arm)")
-        if not any(self.nav_sigma()):
+        if not self.navigation_noise:
             out.append("heading, attitude or GNSS noise left out of the noise model (--sigma-heading, "
                        "--sigma-pitch-roll, --sigma-gnss)")
         if self.reject_sigma is None:
@@ -329,16 +334,18 @@ class LsqCalibrator(FitOptions):
 
     def blocks(self, survey: Survey, transponder_n: Vector, lever_arm_b: Vector) -> list:
         """The residual blocks of this configuration: fixes, then the priors."""
-        fb = FixBlock(survey, self.sigma_range_m, self.sigma_angle_deg, with_rates=self.latency,
-                      nav_sigma=self.nav_sigma(), refraction=self.refraction, solve_array_speed=self.array_sound_speed,
+        fb = FixBlock(survey, self.sigma_range_m, self.sigma_angle_deg, with_rates=self.solve_latency,
+                      nav_sigma=self.nav_sigma(), refraction=self.refraction,
+                      solve_array_speed=self.solve_array_sound_speed,
                       chunk_size=self.chunk_size)
         fb.misfit_causes = tuple(self.misfit_causes())
         out: list = [fb]
         if self.estimate_transponder == "prior":
-            out.append(PriorBlock(np.arange(3, 6), transponder_n, _sigma3("transponder_sigma", self.transponder_sigma),
+            out.append(PriorBlock(np.arange(3, 6), transponder_n,
+                                  _sigma3("sigma_transponder_m", self.sigma_transponder_m),
                                   label="transponder prior"))
-        if self.lever_arm and self.lever_arm_sigma is not None:
-            out.append(PriorBlock(np.arange(7, 10), lever_arm_b, _sigma3("lever_arm_sigma", self.lever_arm_sigma),
+        if self.solve_lever_arm and self.sigma_lever_arm_m is not None:
+            out.append(PriorBlock(np.arange(7, 10), lever_arm_b, _sigma3("sigma_lever_arm_m", self.sigma_lever_arm_m),
                                   label="lever-arm prior", advice="measure the lever arm instead"))
         return out
 
@@ -425,20 +432,20 @@ class LsqCalibrator(FitOptions):
             log.info(w)
         self.fix_model_ = fb.model_at(x)
         sound_speed = {"model": None if self.fix_model_ is None else self.fix_model_.describe(),
-                       "array_sound_speed_solved": self.array_sound_speed,
+                       "array_sound_speed_solved": self.solve_array_sound_speed,
                        "geometry": self.geometry_check_.to_dict()}
         vtest = sol.variance_test.to_dict()
         robust = [(blk, t) for blk, t in zip(blocks, sol.block_variance_test) if blk.robust and t is not None]
         if len(robust) > 1:
             vtest["by_type"] = {blk.label: t.to_dict() for blk, t in robust}
         settings = {"estimate_transponder": self.estimate_transponder,
-                    "transponder_sigma": _list3(self.transponder_sigma),
-                    "range_scale": self.range_scale, "lever_arm": self.lever_arm,
-                    "lever_arm_sigma": _list3(self.lever_arm_sigma),
-                    "latency": self.latency, "sigma_range_m": self.sigma_range_m,
+                    "transponder_sigma": _list3(self.sigma_transponder_m),
+                    "range_scale": self.solve_range_scale, "lever_arm": self.solve_lever_arm,
+                    "lever_arm_sigma": _list3(self.sigma_lever_arm_m),
+                    "latency": self.solve_latency, "sigma_range_m": self.sigma_range_m,
                     "sigma_angle_deg": self.sigma_angle_deg, **sol.settings.to_dict(),
                     "nav_sigma": list(self.nav_sigma()),
-                    "array_sound_speed": self.array_sound_speed}
+                    "array_sound_speed": self.solve_array_sound_speed}
         self.x_ = x
         self.free_ = names
         self.solution_ = sol

@@ -29,6 +29,7 @@ import numpy as np
 
 from ..correct.refraction import FixModel, predict_fixes
 from ..frames import attitude2C_nb, misalignment2C_bt, predict_fix, rotate
+from ..noise import NAVIGATION_FIELDS, NavigationNoise
 from ..read.survey import Survey
 from .names import NOISE_NAMES
 
@@ -78,7 +79,9 @@ class LinePlan:
 
 @dataclass(kw_only=True)
 class Noise:
-    """One-sigma instrument noise (the seed's trial by default)."""
+    """One-sigma instrument noise (the seed's trial by default): the USBL's, the navigation's
+    (:attr:`navigation`, the :class:`~usblcal.noise.NavigationNoise` the estimators take) and
+    gross outliers."""
 
     sigma_range_m: float = 0.20
     sigma_angle_deg: float = 0.25
@@ -90,6 +93,12 @@ class Noise:
     outlier_fraction: float = 0.0
     outlier_min_m: float = 20.0
     outlier_max_m: float = 100.0
+
+    @property
+    def navigation(self) -> NavigationNoise:
+        """The heading, pitch, roll and GNSS noise as the estimators take it
+        (``LsqCalibrator(navigation_noise=noise.navigation)``)."""
+        return NavigationNoise(**{k: getattr(self, k) for k in NAVIGATION_FIELDS})
 
 
 NOISE_FREE = Noise(sigma_range_m=0.0, sigma_angle_deg=0.0, sigma_heading_deg=0.0, sigma_pitch_deg=0.0,
@@ -335,11 +344,12 @@ def simulate_survey(scenario: Scenario, rng: np.random.Generator) -> SimulatedSu
         direction /= np.linalg.norm(direction, axis=1)[:, None]
         r_t[idx] += direction * rng.uniform(nz.outlier_min_m, nz.outlier_max_m, k)[:, None]
         outliers[idx] = True
-    hd = np.mod(hd + nz.sigma_heading_deg * rng.standard_normal(n), 360.0)
-    pt = pt + nz.sigma_pitch_deg * rng.standard_normal(n)
-    rl = rl + nz.sigma_roll_deg * rng.standard_normal(n)
-    p = p + np.column_stack([nz.sigma_gnss_h_m * rng.standard_normal((n, 2)),
-                             nz.sigma_gnss_v_m * rng.standard_normal(n)])
+    nav = nz.navigation
+    hd = np.mod(hd + nav.sigma_heading_deg * rng.standard_normal(n), 360.0)
+    pt = pt + nav.sigma_pitch_deg * rng.standard_normal(n)
+    rl = rl + nav.sigma_roll_deg * rng.standard_normal(n)
+    p = p + np.column_stack([nav.sigma_gnss_h_m * rng.standard_normal((n, 2)),
+                             nav.sigma_gnss_v_m * rng.standard_normal(n)])
     survey = Survey(time=t, line=label, p_n=p, heading=hd, pitch=pt, roll=rl, r_t=r_t, source="<simulated>",
                     time_is_utc=True, meta={"simulated": True})
     truth = {
