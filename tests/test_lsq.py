@@ -10,17 +10,8 @@ from usblcal.api import calibrate
 from usblcal.estimate.lsq import PARAM_NAMES, FixBlock, LsqCalibrator, PriorBlock
 from usblcal.noise import NavigationNoise
 from usblcal.read.survey import write_survey
-from usblcal.simulate import (
-    NOISE_FREE,
-    CirclePlan,
-    LinePlan,
-    Noise,
-    Scenario,
-    box,
-    cardinal_points,
-    seed_trial,
-    simulate_survey,
-)
+from usblcal.simulate import (NOISE_FREE, CirclePlan, LinePlan, Noise, Scenario, box, cardinal_points, seed_trial,
+                              simulate_survey)
 
 LOCAL_T = (12.0, -7.0, -250.0)   # a local origin keeps finite differences free of round-off
 

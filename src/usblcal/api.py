@@ -79,7 +79,8 @@ def _refuse_impossible_geometry(survey: Survey, transponder_n: Vector, lever_arm
 
 
 def calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector = (0.0, 0.0, 0.0), *,
-              roll_from: str | None = None, tol_deg: float | None = None, max_iter: int = 50, method: str = "seed",
+              roll_from: str | None = None, tol_deg: float | None = None, max_iter: int | None = None,
+              method: str = "seed",
               refraction: FixModel | None = None,
               provenance: Provenance | None = None, current_alignment: CurrentAlignment | None = None,
               **lsq_options: Any) -> CalibrationRun:
@@ -87,8 +88,11 @@ def calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector = (0.0,
     ``method="lsq"`` the joint least squares (``lsq_options``: :class:`LsqCalibrator` settings;
     ``transponder_n`` is then the starting value unless the transponder is fixed).
 
-    ``roll_from`` (default 'x') and ``tol_deg`` (default 1e-3) are the seed method's; giving
-    them with ``method="lsq"`` is an error, as is an lsq option with the seed method.
+    ``roll_from`` and ``tol_deg`` are the seed method's; giving them with ``method="lsq"`` is
+    an error, as is an lsq option with the seed method. A setting left at None (and every
+    lsq option not given) takes the estimator's own default: the defaults live in the
+    estimators' constructors only (:class:`SeedEstimator`, :class:`LsqCalibrator`,
+    :class:`~usblcal.estimate.joint.JointCalibrator`).
     transponder_n (E, N, U in the survey's grid) and lever_arm_b (body frame, m) must be
     finite and plausible (``usblcal._check``), and the transponder below the transceiver
     (ValueError before the fit otherwise).
@@ -106,8 +110,13 @@ def calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector = (0.0,
     return run
 
 
+def _given(**settings: Any) -> dict[str, Any]:
+    """The settings the caller gave (not None): the rest take the estimator's defaults."""
+    return {k: v for k, v in settings.items() if v is not None}
+
+
 def _calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector, *, roll_from: str | None,
-               tol_deg: float | None, max_iter: int, method: str, refraction: FixModel | None,
+               tol_deg: float | None, max_iter: int | None, method: str, refraction: FixModel | None,
                provenance: Provenance | None, **lsq_options: Any) -> CalibrationRun:
     """:func:`calibrate` without the current alignment."""
     _check.choice("method", method, ("seed", "lsq"))
@@ -119,20 +128,19 @@ def _calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector, *, ro
         if given:
             raise ValueError(f"{' and '.join(given)} apply to method='seed' only (the least squares' stop "
                              "criterion is its option tol)")
-        return _calibrate_lsq(survey, transponder_n, lever_arm_b, max_iter=max_iter, provenance=provenance,
-                              refraction=refraction,
-                              **lsq_options)
+        return _calibrate_lsq(survey, transponder_n, lever_arm_b, provenance=provenance,
+                              **_given(max_iter=max_iter, refraction=refraction), **lsq_options)
     if lsq_options:
         raise TypeError(f"options {sorted(lsq_options)} apply to method='lsq' only")
-    est = SeedEstimator(roll_from="x" if roll_from is None else roll_from, tol_deg=1e-3 if tol_deg is None else tol_deg,
-                        max_iter=max_iter, refraction=refraction).fit(survey, transponder_n, lever_arm_b)
+    est = SeedEstimator(**_given(roll_from=roll_from, tol_deg=tol_deg, max_iter=max_iter,
+                                 refraction=refraction)).fit(survey, transponder_n, lever_arm_b)
     cal = CalibrationValues.from_seed_result(est.result_, fix_model=refraction, provenance=provenance)
     return _run(survey, est, cal, transponder_n, lever_arm_b)
 
 
-def _calibrate_lsq(survey: Survey, transponder_n, lever_arm_b, pings=None, svp=None, surface_height: float = 0.0,
-                   transponder_id: str | None = None, provenance: Provenance | None = None,
-                   **options) -> CalibrationRun:
+def _calibrate_lsq(survey: Survey, transponder_n, lever_arm_b, pings=None, svp=None,
+                   surface_height: float | None = None, transponder_id: str | None = None,
+                   provenance: Provenance | None = None, **options) -> CalibrationRun:
     """Joint least squares; positioning after uses the whole solved calibration (transponder,
     lever arm, range scale, latency), over the fixes it kept. With ``pings`` (and ``svp``), the travel times of
     transponder ``transponder_id`` enter the fit too (:class:`~usblcal.estimate.joint.JointCalibrator`;
@@ -143,7 +151,7 @@ def _calibrate_lsq(survey: Survey, transponder_n, lever_arm_b, pings=None, svp=N
         model = options.get("refraction")
         est = JointCalibrator(**options).fit(survey, transponder_n, lever_arm_b, pings=pings,
                                              svp=svp if svp is not None or model is None else model.profile,
-                                             surface_height=surface_height, transponder_id=transponder_id)
+                                             **_given(surface_height=surface_height, transponder_id=transponder_id))
     else:
         est = LsqCalibrator(**options).fit(survey, transponder_n, lever_arm_b)
     cal = CalibrationValues.from_lsq_result(est.result_, fix_model=est.fix_model_, provenance=provenance)
