@@ -13,36 +13,71 @@ transceiver -> body, degrees); positions are in the survey's grid (frame n, U up
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from . import _check
 from ._types import Vector
-from .calibration import RESULT_VERSION, CurrentAlignment, Provenance
+from .calibration import ANGLE_NAMES, RESULT_VERSION, CurrentAlignment, Provenance
 from .calibration import Calibration as CalibrationValues
 from .correct.refraction import FixModel
 from .estimate.lsq import LsqCalibrator, LsqResult
-from .estimate.seed import SeedEstimator, SeedResult
+from .estimate.seed import LineResult, SeedEstimator, SeedResult
 from .geometry import PositioningStats
 from .read.survey import Survey
 
 __all__ = ["CalibrationRun", "calibrate", "apply_calibration", "load_calibration"]
 
 
-@dataclass
+@dataclass(kw_only=True)
 class CalibrationRun:
-    """One fit of a survey: the estimator's result (per-line tables, residuals, ...), the fitted
-    estimator, the :class:`~usblcal.calibration.Calibration` it solved (what every consumer
-    applies), and positioning before (no calibration) and after (the whole calibration, on
-    the fixes the fit used)."""
+    """One fit of a survey, with the same fields whatever the method (like scipy's
+    ``OptimizeResult``; docs/api.md, "The result of calibrate").
+
+    Method-specific: ``result`` (also ``detail``), the estimator's own result (the seed's
+    per-line tables, the least squares' residuals and rejections, ...), and ``estimator``,
+    the fitted estimator. Common: ``calibration``, the
+    :class:`~usblcal.calibration.Calibration` it solved (what every consumer applies);
+    positioning ``before`` (no calibration) and ``after`` (the whole calibration, on the
+    fixes the fit used); and the fields below.
+
+    method: the method's name as the result JSON writes it; misalignment_deg: (alpha, beta,
+    gamma); sigma_deg: their 1-sigmas (None where there is no covariance);
+    parameter_names / covariance: the calibration's named covariance (output units; None:
+    none); lines: the per-line results of the line method (:class:`LineResult`; empty for
+    least squares, whose per-line residuals are in ``result.lines``); variance_factor,
+    variance_test, residuals, rejected: the fit statistics of least squares (None for the
+    line method, which has none); iterations: the least squares' iterations, or the most
+    any line took; converged: every line converged, or the least squares did; message: one
+    line saying how the fit ended; warnings: the result's warnings.
+    """
 
     result: SeedResult | LsqResult
     estimator: SeedEstimator | LsqCalibrator
     calibration: CalibrationValues
     before: PositioningStats
     after: PositioningStats
+    method: str
+    misalignment_deg: tuple[float, float, float]
+    sigma_deg: tuple[float | None, float | None, float | None]
+    parameter_names: tuple[str, ...]
+    covariance: np.ndarray | None = field(repr=False)
+    lines: list[LineResult]
+    variance_factor: float | None
+    variance_test: dict | None
+    residuals: dict | None
+    rejected: dict | None
+    iterations: int
+    converged: bool
+    message: str
+    warnings: list[str]
+
+    @property
+    def detail(self) -> SeedResult | LsqResult:
+        """The method's own result (the same object as ``result``)."""
+        return self.result
 
     def to_dict(self) -> dict:
         """The result JSON (docs/json-result.md): the estimator's keys, positioning, and the
@@ -66,7 +101,26 @@ def _run(survey: Survey, est, cal: CalibrationValues, transponder_n, lever_arm_b
                               provenance=cal.provenance)
     before = given.positioning(survey, calibrated=False)
     after = cal.positioning(survey, mask=mask)
-    return CalibrationRun(result=est.result_, estimator=est, calibration=cal, before=before, after=after)
+    return CalibrationRun(result=est.result_, estimator=est, calibration=cal, before=before, after=after,
+                          **_common_fields(est.result_, cal))
+
+
+def _common_fields(r: SeedResult | LsqResult, cal: CalibrationValues) -> dict[str, Any]:
+    """The fields of :class:`CalibrationRun` that do not depend on the method, from the
+    method's result ``r`` and the calibration ``cal`` made of it."""
+    common = dict(method=r.method, misalignment_deg=cal.misalignment_deg,
+                  sigma_deg=tuple(cal.sigma(n) for n in ANGLE_NAMES), parameter_names=tuple(cal.parameter_names),
+                  covariance=cal.covariance, warnings=list(r.warnings))
+    if isinstance(r, LsqResult):
+        state = "converged" if r.converged else f"did not converge within max_iter {r.settings.get('max_iter')}"
+        return common | dict(lines=[], variance_factor=r.variance_factor, variance_test=r.variance_test,
+                             residuals=r.residuals, rejected=r.rejected, iterations=r.iterations,
+                             converged=r.converged, message=f"least squares {state} after {r.iterations} iterations")
+    n_ok = sum(ln.converged for ln in r.lines)
+    return common | dict(lines=list(r.lines), variance_factor=None, variance_test=None, residuals=None, rejected=None,
+                         iterations=max((ln.iterations for ln in r.lines), default=0), converged=n_ok == len(r.lines),
+                         message=f"{n_ok} of {len(r.lines)} lines converged to {r.tol_deg:g} deg within "
+                                 f"{r.max_iter} iterations; {len(r.lines_used)} in the mean")
 
 
 def _refuse_impossible_geometry(survey: Survey, transponder_n: Vector, lever_arm_b: Vector) -> None:
