@@ -58,8 +58,11 @@ SNIPPETS = {
         sc = PingScenario([PingTransponder("T", (0.0, 0.0, -1500.0), 0.01)], radii_m=(0.0, 750.0, 1500.0, 2500.0),
                           pings_per_circle=250, sigma_travel_time_s=2e-5)
         sim = simulate_pings(sc, prof, np.random.default_rng(0))
-    """, "BoxIn(solve_travel_time_bias=True, solve_sound_speed_scale=True, sigma_travel_time_s=2e-5)"
-        ".fit(sim.pings, prof, sc.lever_arm_b)"),
+        import inspect   # the settings' names of either tree (solve_* since issue 22)
+        new = "solve_travel_time_bias" in inspect.signature(BoxIn).parameters
+        kw = (dict(solve_travel_time_bias=True, solve_sound_speed_scale=True) if new else
+              dict(fit_bias=True, fit_scale=True))
+    """, "BoxIn(**kw, sigma_travel_time_s=2e-5).fit(sim.pings, prof, sc.lever_arm_b)"),
     "study": ("""
         from usblcal.design.study import StudyConfig, run_study
     """, "run_study(StudyConfig(), 40, workers=1, crb=False)"),
