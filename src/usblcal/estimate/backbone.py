@@ -334,7 +334,7 @@ def _median_in_place(a: np.ndarray) -> float:
 
 
 # --------------------------------------------------------------------------- settings
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SolveSettings:
     """The fit's options, one set of names for every estimator.
 
