@@ -5,12 +5,15 @@ from __future__ import annotations
 
 import inspect
 
+import numpy as np
 import pytest
 
+from usblcal import calibrate
 from usblcal._deprecate import rename, renamed_keywords
 from usblcal.estimate.boxin import BOXIN_RENAMES, BoxIn
 from usblcal.estimate.joint import JOINT_RENAMES, JointCalibrator
 from usblcal.estimate.lsq import LSQ_RENAMES, LsqCalibrator
+from usblcal.simulate import seed_trial, simulate_survey
 
 
 @renamed_keywords({"old": "new"})
@@ -28,6 +31,19 @@ def test_the_helper_maps_the_old_name_and_warns_naming_the_new_one():
     with pytest.raises(TypeError):
         _f(0, bogus=1)
     assert list(inspect.signature(_f).parameters) == ["a", "new", "other"]
+
+
+def test_an_old_spelling_through_calibrate_points_at_the_caller():
+    sc = seed_trial()
+    s = simulate_survey(sc, np.random.default_rng(1)).survey
+    with pytest.warns(DeprecationWarning, match="range_scale is deprecated") as rec:
+        old = calibrate(s, sc.transponder_n, sc.lever_arm_b, method="lsq", range_scale=True)
+    assert [r.filename for r in rec] == [__file__]
+    new = calibrate(s, sc.transponder_n, sc.lever_arm_b, method="lsq", solve_range_scale=True)
+    assert old.misalignment_deg == new.misalignment_deg and "range_scale" in new.result.parameters
+    with pytest.warns(DeprecationWarning) as rec:
+        JointCalibrator(latency=True)
+    assert rec[0].filename == __file__
 
 
 def test_rename_leaves_new_names_alone():

@@ -13,6 +13,7 @@ import functools
 import sys
 import warnings
 from collections.abc import Callable, Mapping
+from types import FrameType
 from typing import Any, TypeVar
 
 __all__ = ["renamed_keywords", "rename", "warn_deprecated"]
@@ -20,16 +21,17 @@ __all__ = ["renamed_keywords", "rename", "warn_deprecated"]
 F = TypeVar("F", bound=Callable[..., Any])
 
 
-#: modules whose frames a deprecation warning skips (the keyword wrappers), so that it
-#: points at the line that gave the old spelling
-_WRAPPERS = ("usblcal._deprecate", "usblcal.noise")
+def _in_usblcal(frame: FrameType) -> bool:
+    name = frame.f_globals.get("__name__", "")
+    return name == "usblcal" or name.startswith("usblcal.")
 
 
 def warn_deprecated(old: str, new: str, where: str) -> None:
     """Warn (``DeprecationWarning``) that ``old`` given to ``where`` is now spelled ``new``,
-    pointing at the first caller outside the keyword wrappers."""
+    pointing at the caller's line: the first frame outside usblcal (an old spelling passed
+    through ``calibrate(**options)`` or a subclass points at the code that gave it)."""
     frame, level = sys._getframe(1), 2
-    while frame.f_back is not None and frame.f_globals.get("__name__") in _WRAPPERS:
+    while frame.f_back is not None and _in_usblcal(frame):
         frame, level = frame.f_back, level + 1
     warnings.warn(f"{where}: {old} is deprecated and will be removed in the next release; use {new}",
                   DeprecationWarning, stacklevel=level)
