@@ -13,39 +13,74 @@ transceiver -> body, degrees); positions are in the survey's grid (frame n, U up
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from . import _check
 from ._types import Vector
-from .calibration import RESULT_VERSION, CurrentAlignment, Provenance
+from .calibration import ANGLE_NAMES, RESULT_VERSION, CurrentAlignment, Provenance
 from .calibration import Calibration as CalibrationValues
 from .correct.refraction import FixModel
 from .estimate.lsq import LsqCalibrator, LsqResult
-from .estimate.seed import SeedEstimator, SeedResult
+from .estimate.seed import LineResult, SeedEstimator, SeedResult
 from .geometry import PositioningStats
 from .read.survey import Survey
 
 __all__ = ["CalibrationRun", "calibrate", "apply_calibration", "load_calibration"]
 
 
-@dataclass
+@dataclass(kw_only=True)
 class CalibrationRun:
-    """One fit of a survey: the estimator's result (per-line tables, residuals, ...), the fitted
-    estimator, the :class:`~usblcal.calibration.Calibration` it solved (what every consumer
-    applies), and positioning before (no calibration) and after (the whole calibration, on
-    the fixes the fit used)."""
+    """One fit of a survey, with the same fields whatever the method (like scipy's
+    ``OptimizeResult``; docs/api.md, "The result of calibrate").
+
+    Method-specific: ``result`` (also ``detail``), the estimator's own result (the seed's
+    per-line tables, the least squares' residuals and rejections, ...), and ``estimator``,
+    the fitted estimator. Common: ``calibration``, the
+    :class:`~usblcal.calibration.Calibration` it solved (what every consumer applies);
+    positioning ``before`` (no calibration) and ``after`` (the whole calibration, on the
+    fixes the fit used); and the fields below.
+
+    method: the method's name as the result JSON writes it; misalignment_deg: (alpha, beta,
+    gamma); sigma_deg: their 1-sigmas (None where there is no covariance);
+    parameter_names / covariance: the calibration's named covariance (output units; None:
+    none); lines: the per-line results of the line method (:class:`LineResult`; empty for
+    least squares, whose per-line residuals are in ``result.lines``); variance_factor,
+    variance_test, residuals, rejected: the fit statistics of least squares (None for the
+    line method, which has none); iterations: the least squares' iterations, or the most
+    any line took; converged: every line converged, or the least squares did; message: one
+    line saying how the fit ended; warnings: the result's warnings.
+    """
 
     result: SeedResult | LsqResult
     estimator: SeedEstimator | LsqCalibrator
     calibration: CalibrationValues
     before: PositioningStats
     after: PositioningStats
+    method: str
+    misalignment_deg: tuple[float, float, float]
+    sigma_deg: tuple[float | None, float | None, float | None]
+    parameter_names: tuple[str, ...]
+    covariance: np.ndarray | None = field(repr=False)
+    lines: list[LineResult]
+    variance_factor: float | None
+    variance_test: dict | None
+    residuals: dict | None
+    rejected: dict | None
+    iterations: int
+    converged: bool
+    message: str
+    warnings: list[str]
     #: the survey's map grid when one was given (``crs``): the fit worked in true metres in
     #: the local plane about the survey; the transponder is back in the grid (None: no grid)
     grid: Any = None
+
+    @property
+    def detail(self) -> SeedResult | LsqResult:
+        """The method's own result (the same object as ``result``)."""
+        return self.result
 
     def to_dict(self) -> dict:
         """The result JSON (docs/json-result.md): the estimator's keys, positioning, the
@@ -71,7 +106,26 @@ def _run(survey: Survey, est, cal: CalibrationValues, transponder_n, lever_arm_b
                               provenance=cal.provenance)
     before = given.positioning(survey, calibrated=False)
     after = cal.positioning(survey, mask=mask)
-    return CalibrationRun(result=est.result_, estimator=est, calibration=cal, before=before, after=after)
+    return CalibrationRun(result=est.result_, estimator=est, calibration=cal, before=before, after=after,
+                          **_common_fields(est.result_, cal))
+
+
+def _common_fields(r: SeedResult | LsqResult, cal: CalibrationValues) -> dict[str, Any]:
+    """The fields of :class:`CalibrationRun` that do not depend on the method, from the
+    method's result ``r`` and the calibration ``cal`` made of it."""
+    common = dict(method=r.method, misalignment_deg=cal.misalignment_deg,
+                  sigma_deg=tuple(cal.sigma(n) for n in ANGLE_NAMES), parameter_names=tuple(cal.parameter_names),
+                  covariance=cal.covariance, warnings=list(r.warnings))
+    if isinstance(r, LsqResult):
+        state = "converged" if r.converged else f"did not converge within max_iter {r.settings.get('max_iter')}"
+        return common | dict(lines=[], variance_factor=r.variance_factor, variance_test=r.variance_test,
+                             residuals=r.residuals, rejected=r.rejected, iterations=r.iterations,
+                             converged=r.converged, message=f"least squares {state} after {r.iterations} iterations")
+    n_ok = sum(ln.converged for ln in r.lines)
+    return common | dict(lines=list(r.lines), variance_factor=None, variance_test=None, residuals=None, rejected=None,
+                         iterations=max((ln.iterations for ln in r.lines), default=0), converged=n_ok == len(r.lines),
+                         message=f"{n_ok} of {len(r.lines)} lines converged to {r.tol_deg:g} deg within "
+                                 f"{r.max_iter} iterations; {len(r.lines_used)} in the mean")
 
 
 def _refuse_impossible_geometry(survey: Survey, transponder_n: Vector, lever_arm_b: Vector) -> None:
@@ -84,7 +138,8 @@ def _refuse_impossible_geometry(survey: Survey, transponder_n: Vector, lever_arm
 
 
 def calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector = (0.0, 0.0, 0.0), *,
-              roll_from: str | None = None, tol_deg: float | None = None, max_iter: int = 50, method: str = "seed",
+              roll_from: str | None = None, tol_deg: float | None = None, max_iter: int | None = None,
+              method: str = "seed",
               refraction: FixModel | None = None,
               provenance: Provenance | None = None, current_alignment: CurrentAlignment | None = None,
               crs: int | str | None = None, **lsq_options: Any) -> CalibrationRun:
@@ -92,8 +147,11 @@ def calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector = (0.0,
     ``method="lsq"`` the joint least squares (``lsq_options``: :class:`LsqCalibrator` settings;
     ``transponder_n`` is then the starting value unless the transponder is fixed).
 
-    ``roll_from`` (default 'x') and ``tol_deg`` (default 1e-3) are the seed method's; giving
-    them with ``method="lsq"`` is an error, as is an lsq option with the seed method.
+    ``roll_from`` and ``tol_deg`` are the seed method's; giving them with ``method="lsq"`` is
+    an error, as is an lsq option with the seed method. A setting left at None (and every
+    lsq option not given) takes the estimator's own default: the defaults live in the
+    estimators' constructors only (:class:`SeedEstimator`, :class:`LsqCalibrator`,
+    :class:`~usblcal.estimate.joint.JointCalibrator`).
     transponder_n (E, N, U in the survey's grid) and lever_arm_b (body frame, m) must be
     finite and plausible (``usblcal._check``), and the transponder below the transceiver
     (ValueError before the fit otherwise).
@@ -153,11 +211,17 @@ def _back_in_grid(run: CalibrationRun, grid) -> CalibrationRun:
                 corr = np.where(np.outer(sd, sd) > 0, cov / np.outer(sd, sd), 0.0)
             changes.update(covariance=cov, correlation=corr)
         changes.update(parameters=params, sigma=sigma)
-    return replace(run, result=replace(r, **changes), calibration=cal, grid=grid)
+    r = replace(r, **changes)
+    return replace(run, result=r, calibration=cal, grid=grid, **_common_fields(r, cal))
+
+
+def _given(**settings: Any) -> dict[str, Any]:
+    """The settings the caller gave (not None): the rest take the estimator's defaults."""
+    return {k: v for k, v in settings.items() if v is not None}
 
 
 def _calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector, *, roll_from: str | None,
-               tol_deg: float | None, max_iter: int, method: str, refraction: FixModel | None,
+               tol_deg: float | None, max_iter: int | None, method: str, refraction: FixModel | None,
                provenance: Provenance | None, **lsq_options: Any) -> CalibrationRun:
     """:func:`calibrate` without the current alignment."""
     _check.choice("method", method, ("seed", "lsq"))
@@ -169,20 +233,19 @@ def _calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector, *, ro
         if given:
             raise ValueError(f"{' and '.join(given)} apply to method='seed' only (the least squares' stop "
                              "criterion is its option tol)")
-        return _calibrate_lsq(survey, transponder_n, lever_arm_b, max_iter=max_iter, provenance=provenance,
-                              refraction=refraction,
-                              **lsq_options)
+        return _calibrate_lsq(survey, transponder_n, lever_arm_b, provenance=provenance,
+                              **_given(max_iter=max_iter, refraction=refraction), **lsq_options)
     if lsq_options:
         raise TypeError(f"options {sorted(lsq_options)} apply to method='lsq' only")
-    est = SeedEstimator(roll_from="x" if roll_from is None else roll_from, tol_deg=1e-3 if tol_deg is None else tol_deg,
-                        max_iter=max_iter, refraction=refraction).fit(survey, transponder_n, lever_arm_b)
+    est = SeedEstimator(**_given(roll_from=roll_from, tol_deg=tol_deg, max_iter=max_iter,
+                                 refraction=refraction)).fit(survey, transponder_n, lever_arm_b)
     cal = CalibrationValues.from_seed_result(est.result_, fix_model=refraction, provenance=provenance)
     return _run(survey, est, cal, transponder_n, lever_arm_b)
 
 
-def _calibrate_lsq(survey: Survey, transponder_n, lever_arm_b, pings=None, svp=None, surface_height: float = 0.0,
-                   transponder_id: str | None = None, provenance: Provenance | None = None,
-                   **options) -> CalibrationRun:
+def _calibrate_lsq(survey: Survey, transponder_n, lever_arm_b, pings=None, svp=None,
+                   surface_height: float | None = None, transponder_id: str | None = None,
+                   provenance: Provenance | None = None, **options) -> CalibrationRun:
     """Joint least squares; positioning after uses the whole solved calibration (transponder,
     lever arm, range scale, latency), over the fixes it kept. With ``pings`` (and ``svp``), the travel times of
     transponder ``transponder_id`` enter the fit too (:class:`~usblcal.estimate.joint.JointCalibrator`;
@@ -193,7 +256,7 @@ def _calibrate_lsq(survey: Survey, transponder_n, lever_arm_b, pings=None, svp=N
         model = options.get("refraction")
         est = JointCalibrator(**options).fit(survey, transponder_n, lever_arm_b, pings=pings,
                                              svp=svp if svp is not None or model is None else model.profile,
-                                             surface_height=surface_height, transponder_id=transponder_id)
+                                             **_given(surface_height=surface_height, transponder_id=transponder_id))
     else:
         est = LsqCalibrator(**options).fit(survey, transponder_n, lever_arm_b)
     cal = CalibrationValues.from_lsq_result(est.result_, fix_model=est.fix_model_, provenance=provenance)

@@ -43,7 +43,7 @@ ANGLES = ("alpha_deg", "beta_deg", "gamma_deg")
 SEED_METHODS = tuple(f"seed (roll from {r.upper() if r != 'both' else 'X,Z'})" for r in ROLL_FROM)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class StudyConfig:
     """One Monte Carlo scenario: the seed trial with changes, and the estimators to run.
 
@@ -100,13 +100,8 @@ class StudyConfig:
     def noise_model(self) -> dict:
         """The least squares' noise model: the simulated USBL noise and, with
         ``model_nav_noise``, the simulated heading, pitch, roll and GNSS noise too."""
-        d = dict(sigma_range_m=self.sigma_range_m, sigma_angle_deg=self.sigma_angle_deg)
-        if self.model_nav_noise:
-            nz = Noise()
-            d.update(sigma_heading_deg=nz.sigma_heading_deg, sigma_pitch_deg=nz.sigma_pitch_deg,
-                     sigma_roll_deg=nz.sigma_roll_deg, sigma_gnss_h_m=nz.sigma_gnss_h_m,
-                     sigma_gnss_v_m=nz.sigma_gnss_v_m)
-        return d
+        d: dict = dict(sigma_range_m=self.sigma_range_m, sigma_angle_deg=self.sigma_angle_deg)
+        return d | ({"navigation_noise": Noise().navigation} if self.model_nav_noise else {})
 
     def lsq_options(self) -> list[tuple[str, dict]]:
         """(label, LsqCalibrator settings) of each least-squares fit of a trial, in order."""
@@ -219,7 +214,7 @@ class StudyResult:
         return f"StudyResult({self.n_trials} trials, {len(methods)} methods: {printable(shown, 100)})"
 
 
-def run_study(cfg: StudyConfig, n_trials: int, workers: int = 1, crb: bool = True, *,
+def run_study(cfg: StudyConfig, n_trials: int, *, workers: int = 1, crb: bool = True,
               scheduler: str | None = None, progress: Progress | None = None) -> StudyResult:
     """Run trials 0..n_trials-1 of ``cfg`` on ``workers`` local processes, or on the Dask
     cluster of ``scheduler`` (``usblcal._parallel``): each trial is seeded from (seed, its
@@ -324,9 +319,9 @@ def _variations() -> dict[str, list[StudyConfig]]:
     v["outliers"] = [StudyConfig(name="5 % outliers of 20-100 m", outlier_fraction=0.05,
                                  lsq=(("lsq (huber)", ()), ("lsq (cauchy)", (("loss", "cauchy"),))))]
     v["sound_speed"] = [StudyConfig(name="1 % sound-speed (range) error", range_error=0.01,
-                                    lsq=(_FREE_T, ("lsq + range scale", (("range_scale", True),))))]
+                                    lsq=(_FREE_T, ("lsq + range scale", (("solve_range_scale", True),))))]
     v["latency"] = [StudyConfig(name="20 ms latency", latency_s=0.02,
-                                lsq=(_FREE_T, ("lsq + latency", (("latency", True),))))]
+                                lsq=(_FREE_T, ("lsq + latency", (("solve_latency", True),))))]
     v["transponder_error"] = [StudyConfig(name="0.5 m transponder position error", transponder_error_m=0.5,
                                           lsq=(_FREE_T, ("lsq (transponder fixed)",
                                                          (("estimate_transponder", "fixed"),))))]
