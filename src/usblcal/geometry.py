@@ -19,6 +19,8 @@ from .frames import georeference, rotate
 from .read.survey import Survey
 
 __all__ = ["TrackAxis", "principal_axis", "axis_direction", "transceiver_track", "motion_rates", "shifted_by_latency",
+           "NOMINAL_SOUND_SPEED_MPS", "MAX_POSE_GAP_FACTOR", "NO_POSE_REASONS", "two_way_time", "interpolate_poses",
+           "transmit_poses",
            "georeference_survey", "PositioningStats", "positioning_stats", "circular_stats_deg"]
 
 
@@ -118,6 +120,86 @@ def shifted_by_latency(survey: Survey, latency_s: float) -> Survey:
     from dataclasses import replace
     return replace(survey, p_n=survey.p_n + tau * v, heading=survey.heading + tau * w[:, 0],
                    pitch=survey.pitch + tau * w[:, 1], roll=survey.roll + tau * w[:, 2])
+
+
+#: The speed (m/s) that turns a fix's slant range into its two-way travel time when the fixes'
+#: sound-speed model gives none (the simulator and the ship-motion model use the same one).
+NOMINAL_SOUND_SPEED_MPS = 1500.0
+#: A pose is interpolated between two rows at most this many times the median row interval of
+#: their line (or table) apart; across a longer gap there is none (docs/limits.md).
+MAX_POSE_GAP_FACTOR = 3.0
+#: Why :func:`interpolate_poses` has no pose for an epoch.
+NO_POSE_REASONS = ("", "before_first_pose", "after_last_pose", "pose_gap", "no_track")
+
+
+def two_way_time(r_t: np.ndarray, speed_mps: float | None = None) -> np.ndarray:
+    """Two-way travel times (N,) in s of fixes r_t (N, 3): 2 |r_t| / speed
+    (default :data:`NOMINAL_SOUND_SPEED_MPS`)."""
+    c = NOMINAL_SOUND_SPEED_MPS if speed_mps is None else float(speed_mps)
+    return 2.0 * np.linalg.norm(np.asarray(r_t, dtype=float), axis=1) / c
+
+
+def interpolate_poses(time: np.ndarray, p_n: np.ndarray, hpr_deg: np.ndarray, query: np.ndarray,
+                      max_gap_factor: float = MAX_POSE_GAP_FACTOR
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Antenna positions and attitudes at the epochs ``query`` (M,), linear between the rows
+    (``time`` (N,) increasing, s; ``p_n`` (N, 3) in n, m; ``hpr_deg`` (N, 3) heading, pitch,
+    roll in deg, heading through its shortest turn).
+
+    An epoch at most one median row interval before the first row (or after the last) is
+    extrapolated from the two end rows; an epoch further out, or between two rows more than
+    ``max_gap_factor`` median intervals apart, has no pose; so has every epoch when there
+    are fewer than two rows ("no_track"). Returns (p (M, 3), hpr (M, 3),
+    code (M,) uint8): the index of the reason in :data:`NO_POSE_REASONS` (0: a pose; the
+    others' p and hpr are NaN)."""
+    t = np.asarray(time, dtype=float)
+    q = np.asarray(query, dtype=float)
+    m = len(q)
+    p_out, a_out = np.full((m, 3), np.nan), np.full((m, 3), np.nan)
+    code = np.zeros(m, dtype=np.uint8)
+    if len(t) < 2:
+        code[:] = 4
+        return p_out, a_out, code
+    dt = np.diff(t)
+    step = float(np.median(dt))
+    j = np.clip(np.searchsorted(t, q, side="right") - 1, 0, len(t) - 2)
+    before, after = q < t[0] - step, q > t[-1] + step
+    gap = dt[j] > max_gap_factor * step
+    code[gap] = 3
+    code[before] = 1
+    code[after] = 2
+    ok = code == 0
+    j, f = j[ok], ((q[ok] - t[j[ok]]) / dt[j[ok]])[:, None]
+    p = np.asarray(p_n, dtype=float)
+    a = np.asarray(hpr_deg, dtype=float)
+    p_out[ok] = p[j] + f * (p[j + 1] - p[j])
+    da = a[j + 1] - a[j]
+    da[:, 0] = np.mod(da[:, 0] + 180.0, 360.0) - 180.0
+    a_out[ok] = a[j] + f * da
+    a_out[ok, 0] = np.mod(a_out[ok, 0], 360.0)
+    return p_out, a_out, code
+
+
+def transmit_poses(survey: Survey, two_way_s: np.ndarray,
+                   max_gap_factor: float = MAX_POSE_GAP_FACTOR) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The antenna position (N, 3) in n and attitude (N, 3) in deg at each fix's transmit
+    epoch, ``time - two_way_s``, interpolated within the fix's line from the survey's own
+    rows (:func:`interpolate_poses`; a fix's own row is its reception pose). Returns
+    (p_tx, hpr_tx, code): code as :func:`interpolate_poses` (0: a pose)."""
+    n = len(survey)
+    p_tx, a_tx = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
+    code = np.full(n, 4, dtype=np.uint8)       # "no_track" unless the line has two ordered rows
+    hpr = np.column_stack([survey.heading, survey.pitch, survey.roll])
+    tw = np.asarray(two_way_s, dtype=float)
+    for _, idx in survey.iter_line_indices():
+        t = survey.time[idx]
+        good = np.isfinite(t) & np.all(np.isfinite(survey.p_n[idx]), axis=1) & np.all(np.isfinite(hpr[idx]), axis=1)
+        rows = idx[good]
+        if len(rows) < 2 or np.any(np.diff(survey.time[rows]) <= 0):
+            continue
+        p_tx[idx], a_tx[idx], code[idx] = interpolate_poses(survey.time[rows], survey.p_n[rows], hpr[rows],
+                                                            t - tw[idx], max_gap_factor)
+    return p_tx, a_tx, code
 
 
 def georeference_survey(survey: Survey, lever_arm_b, C_bt: np.ndarray | None = None) -> np.ndarray:

@@ -29,6 +29,7 @@ import numpy as np
 
 from ..correct.refraction import FixModel, predict_fixes
 from ..frames import attitude2C_nb, misalignment2C_bt, predict_fix, rotate
+from ..geometry import NOMINAL_SOUND_SPEED_MPS
 from ..read.survey import Survey
 from .names import NOISE_NAMES
 
@@ -135,6 +136,12 @@ class Scenario:
     #: Fixes formed through a water column (ray bending, face speed, system speed;
     #: docs/sound-speed.md); None: straight lines, the exact geometric vector.
     refraction: FixModel | None = None
+    #: The ship moves during the ping: a fix's range is the mean of the transmit leg (from
+    #: the transceiver where it was at the transmit epoch, the fix's time minus its two-way
+    #: time 2 |r| / c, on the true track) and the receive leg (to it at the fix's time), the
+    #: direction the receive pose's. c: the fix model's ``usbl_sound_speed_mps``, else
+    #: NOMINAL_SOUND_SPEED_MPS. False (default, as before): both legs from the receive pose.
+    ship_motion: bool = False
 
     def to_dict(self) -> dict:
         """The scenario as plain JSON-able values (angles in deg, positions in m; the fix
@@ -289,6 +296,23 @@ def _refracted_fixes(sc: Scenario, label: str, T: np.ndarray, p: np.ndarray, C_n
     return pred.r_t
 
 
+def _two_way_speed(sc: Scenario) -> float:
+    """The speed (m/s) turning a fix's range into its two-way time (Scenario.ship_motion)."""
+    c = None if sc.refraction is None else sc.refraction.usbl_sound_speed_mps
+    return NOMINAL_SOUND_SPEED_MPS if c is None else float(c)
+
+
+def _two_leg_fixes(r_rx: np.ndarray, fixes_at, speed_mps: float) -> np.ndarray:
+    """Fixes (N, 3) in t whose range is the mean of the two legs: the receive leg |r_rx| and the
+    transmit leg |fixes_at(tw)| from the pose the two-way time tw = 2 range / c before the
+    fix; tw solved by fixed-point iteration (each step gains a factor ship speed / c)."""
+    rho_rx = np.linalg.norm(r_rx, axis=1)
+    rho = rho_rx
+    for _ in range(6):
+        rho = 0.5 * (rho_rx + np.linalg.norm(fixes_at(2.0 * rho / speed_mps), axis=1))
+    return r_rx * (rho / rho_rx)[:, None]
+
+
 def simulate_survey(scenario: Scenario, rng: np.random.Generator) -> SimulatedSurvey:
     """Simulate ``scenario`` with the generator ``rng`` (the only source of randomness)."""
     if not isinstance(rng, np.random.Generator):
@@ -300,18 +324,25 @@ def simulate_survey(scenario: Scenario, rng: np.random.Generator) -> SimulatedSu
     t0 = sc.start_time_s
     for plan in sc.lines:
         state = rng.bit_generator.state
-        t, p, hd, pt, rl, C_nb = _leg_truth(plan, sc, t0, rng)
-        if sc.latency_s:
-            # the same leg (same random phases) seen latency_s later: where the fix was measured
+
+        def twin_leg(shift, plan=plan, state=state, t0=t0):
+            # the same leg (same random phases) seen ``shift`` seconds after each epoch
             twin = np.random.Generator(type(rng.bit_generator)())
             twin.bit_generator.state = state
-            _, p_f, _, _, _, C_nb_f = _leg_truth(plan, sc, t0, twin, sc.latency_s)
-        else:
-            p_f, C_nb_f = p, C_nb
-        if sc.refraction is None:
-            r_t = predict_fix(T, p_f, C_nb_f, sc.lever_arm_b, C_bt)
-        else:
-            r_t = _refracted_fixes(sc, plan.label, T, p_f, C_nb_f)
+            _, p_s, _, _, _, C_s = _leg_truth(plan, sc, t0, twin, shift)
+            return p_s, C_s
+
+        def fixes(p_at, C_at, plan=plan):
+            if sc.refraction is None:
+                return predict_fix(T, p_at, C_at, sc.lever_arm_b, C_bt)
+            return _refracted_fixes(sc, plan.label, T, p_at, C_at)
+
+        t, p, hd, pt, rl, C_nb = _leg_truth(plan, sc, t0, rng)
+        # where the fix was measured: latency_s after its stamp
+        p_f, C_nb_f = twin_leg(sc.latency_s) if sc.latency_s else (p, C_nb)
+        r_t = fixes(p_f, C_nb_f)
+        if sc.ship_motion:
+            r_t = _two_leg_fixes(r_t, lambda tw: fixes(*twin_leg(sc.latency_s - tw)), _two_way_speed(sc))
         parts.append((plan.label, t, p, hd, pt, rl, r_t))
         t0 = t[-1] + sc.line_gap_s
     label = np.concatenate([np.full(len(q[1]), q[0]) for q in parts])
@@ -333,7 +364,7 @@ def simulate_survey(scenario: Scenario, rng: np.random.Generator) -> SimulatedSu
     p = p + np.column_stack([nz.sigma_gnss_h_m * rng.standard_normal((n, 2)),
                              nz.sigma_gnss_v_m * rng.standard_normal(n)])
     survey = Survey(time=t, line=label, p_n=p, heading=hd, pitch=pt, roll=rl, r_t=r_t, source="<simulated>",
-                    time_is_utc=True, meta={"simulated": True})
+                    time_is_utc=True, meta={"simulated": True, "ship_motion": bool(sc.ship_motion)})
     truth = {
         "alpha_deg": sc.misalignment_deg[0], "beta_deg": sc.misalignment_deg[1], "gamma_deg": sc.misalignment_deg[2],
         "transponder_n": list(sc.transponder_n), "lever_arm_b": list(sc.lever_arm_b),
