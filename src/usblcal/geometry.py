@@ -142,12 +142,14 @@ def two_way_time(r_t: np.ndarray, speed_mps: float | None = None) -> np.ndarray:
 def interpolate_poses(time: np.ndarray, p_n: np.ndarray, hpr_deg: np.ndarray, query: np.ndarray,
                       max_gap_factor: float = MAX_POSE_GAP_FACTOR
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Antenna positions and attitudes at the epochs ``query`` (M,), linear between the rows
-    (``time`` (N,) increasing, s; ``p_n`` (N, 3) in n, m; ``hpr_deg`` (N, 3) heading, pitch,
-    roll in deg, heading through its shortest turn).
+    """Antenna positions and attitudes at the epochs ``query`` (M,), a cubic Hermite curve
+    between the rows whose slopes are the central differences (Catmull-Rom; one-sided at the
+    ends), so that waves sampled at a few rows a period keep their shape (``time`` (N,)
+    increasing, s; ``p_n`` (N, 3) in n, m; ``hpr_deg`` (N, 3) heading, pitch, roll in deg,
+    heading unwrapped through its shortest turns).
 
     An epoch at most one median row interval before the first row (or after the last) is
-    extrapolated from the two end rows; an epoch further out, or between two rows more than
+    extrapolated along the end row's slope; an epoch further out, or between two rows more than
     ``max_gap_factor`` median intervals apart, has no pose; so has every epoch when there
     are fewer than two rows ("no_track"). Returns (p (M, 3), hpr (M, 3),
     code (M,) uint8): the index of the reason in :data:`NO_POSE_REASONS` (0: a pose; the
@@ -169,14 +171,21 @@ def interpolate_poses(time: np.ndarray, p_n: np.ndarray, hpr_deg: np.ndarray, qu
     code[before] = 1
     code[after] = 2
     ok = code == 0
-    j, f = j[ok], ((q[ok] - t[j[ok]]) / dt[j[ok]])[:, None]
-    p = np.asarray(p_n, dtype=float)
-    a = np.asarray(hpr_deg, dtype=float)
-    p_out[ok] = p[j] + f * (p[j + 1] - p[j])
-    da = a[j + 1] - a[j]
-    da[:, 0] = np.mod(da[:, 0] + 180.0, 360.0) - 180.0
-    a_out[ok] = a[j] + f * da
-    a_out[ok, 0] = np.mod(a_out[ok, 0], 360.0)
+    y = np.column_stack([np.asarray(p_n, dtype=float), np.asarray(hpr_deg, dtype=float)])
+    y[:, 3] = np.unwrap(y[:, 3], period=360.0)
+    slope = np.gradient(y, t, axis=0, edge_order=1) if len(t) > 2 else np.repeat((y[1:] - y[:1]) / dt[0], 2, axis=0)
+    j, qo = j[ok], q[ok]
+    h = dt[j][:, None]
+    f = ((qo - t[j])[:, None] / h)
+    inside = ((f >= 0) & (f <= 1))[:, 0]
+    f2, f3 = f * f, f * f * f
+    cubic = ((2 * f3 - 3 * f2 + 1) * y[j] + (f3 - 2 * f2 + f) * h * slope[j] + (-2 * f3 + 3 * f2) * y[j + 1]
+             + (f3 - f2) * h * slope[j + 1])
+    end = np.where(f < 0, 0, 1)[:, 0] + j          # the end row an extrapolated epoch leans on
+    line = y[end] + (qo - t[end])[:, None] * slope[end]
+    out = np.where(inside[:, None], cubic, line)
+    out[:, 3] = np.mod(out[:, 3], 360.0)
+    p_out[ok], a_out[ok] = out[:, :3], out[:, 3:]
     return p_out, a_out, code
 
 

@@ -63,7 +63,7 @@ from ..frames import (
     rotate_T,
     sincos2C_nb9,
 )
-from ..geometry import motion_rates
+from ..geometry import NO_POSE_REASONS, NOMINAL_SOUND_SPEED_MPS, motion_rates, transmit_poses, two_way_time
 from ..read.survey import Survey
 from ..read.svp import SPEED_LIMITS_MPS
 from .backbone import (
@@ -72,7 +72,8 @@ from .backbone import (
     ResidualBlock,
 )
 
-__all__ = ["LSQ_SPACE", "PARAM_NAMES", "OUTPUT_NAMES", "DEFAULT_CHUNK", "FixBlock", "fix_whitener"]
+__all__ = ["LSQ_SPACE", "PARAM_NAMES", "OUTPUT_NAMES", "DEFAULT_CHUNK", "TRANSMIT_REASONS", "FixBlock",
+           "fix_whitener"]
 
 _DEG = 180.0 / math.pi
 #: The full parameter vector of the least squares (internal units in the names: radians for
@@ -107,6 +108,10 @@ try:        # the compiled pass over straight fixes (optional: without it the nu
     from . import _normal as _cnormal
 except ImportError:         # pragma: no cover - not built (no C compiler at installation)
     _cnormal = None
+#: Why a fix has no transmit pose with the ship's motion (geometry.NO_POSE_REASONS, prefixed):
+#: its transmit epoch before its line's first row (beyond one row interval), after its last,
+#: in a gap of its line, or a line with fewer than two ordered rows.
+TRANSMIT_REASONS = tuple(f"transmit_{r}" for r in NO_POSE_REASONS[1:])
 _SCRATCH = 21       # doubles a fix the compiled pass keeps between the norms and the products (_normal.c)
 #: Fixes per block when the least squares accumulates its normal equations (and in every other
 #: pass over the fixes): the memory of the fit is of order this many fixes times the unknowns,
@@ -171,11 +176,14 @@ class FixBlock(ResidualBlock):
 
     def __init__(self, survey: Survey, sigma_range_m: float, sigma_angle_deg: float, with_rates: bool = True,
                  nav_sigma: Sequence[float] | None = None, refraction: FixModel | None = None,
-                 solve_array_speed: bool = False, chunk_size: int | None = DEFAULT_CHUNK):
+                 solve_array_speed: bool = False, chunk_size: int | None = DEFAULT_CHUNK, *,
+                 ship_motion: bool = False):
         """nav_sigma: optional (heading, pitch, roll in deg; GNSS E, N, U in m) 1-sigmas of the
         navigation and attitude, propagated into each fix's covariance (0 or None: the
         USBL noise model alone). chunk_size: fixes per block in the block's own passes over
-        all fixes (usability, rejection components, whitener; None: all at once)."""
+        all fixes (usability, rejection components, whitener; None: all at once).
+        ship_motion: a fix's range is the mean of the transmit leg, from the pose interpolated
+        at its time minus its two-way time, and the receive leg (class docstring)."""
         _check.number("sigma_range_m", sigma_range_m, _check.POSITIVE)
         _check.number("sigma_angle_deg", sigma_angle_deg, _check.POSITIVE)
         if refraction is not None and not isinstance(refraction, FixModel):
@@ -209,11 +217,26 @@ class FixBlock(ResidualBlock):
             self.sincos[:, sl] = attitude_sincos(*(a[sl] for a in self.hpr_deg))
         self.inv_r = 1.0 / self.sigma_range_m
         self.with_rates = bool(with_rates)
+        self.motion = bool(ship_motion)
+        self.p_tx: np.ndarray | None = None
+        self._tx_code: np.ndarray | None = None
+        c = None if refraction is None else refraction.usbl_sound_speed_mps
+        #: the speed (m/s) turning a fix's range into its two-way time (the ship's motion)
+        self.two_way_speed_mps = NOMINAL_SOUND_SPEED_MPS if c is None else float(c)
+        if self.motion:
+            with np.errstate(invalid="ignore"):
+                self.p_tx, hpr_tx, self._tx_code = transmit_poses(survey, two_way_time(self.r,
+                                                                                       self.two_way_speed_mps))
+            self.hpr_tx_deg = tuple(np.ascontiguousarray(a) for a in hpr_tx.T)
+            self.sincos_tx = np.full((6, self.n), np.nan)
+            ok = self._tx_code == 0
+            self.sincos_tx[:, ok] = attitude_sincos(*(a[ok] for a in self.hpr_tx_deg))
+            self._tx_cache: list[tuple[np.ndarray | None, dict]] = []
         # The whitener (u, 1 / (rho s_a)) of each fix: straight fixes without latency and
         # navigation noise (the short cut of normal_terms) form it a block at a time, from the
         # measured fixes or, after set_whitener(x), from the fixes predicted at ``_wx``; the
         # other cases keep it per fix (4 floats a fix), set_whitener updating it in place.
-        self._lean = refraction is None and not self.nav_noise and not self.with_rates
+        self._lean = refraction is None and not self.nav_noise and not self.with_rates and not self.motion
         self._wx: np.ndarray | None = None
         self._u: np.ndarray | None = None
         self._ia: np.ndarray | None = None
@@ -373,6 +396,23 @@ class FixBlock(ResidualBlock):
         self._cache = [(idx, view)] + self._cache[:2]
         return view
 
+    def _tx_view(self, idx):
+        """Per-fix arrays of the rows ``idx`` at their transmit epochs (:meth:`_view`'s keys but
+        the whitener; the rates, of the latency, are the reception's), cached like it."""
+        for key, view in self._tx_cache:
+            if key is idx or (key is not None and idx is not None and len(key) == len(idx)
+                              and np.array_equal(key, idx)):
+                return view
+        assert self.p_tx is not None  # built with the ship's motion
+        sl = slice(None) if idx is None else idx
+        C_nb = np.ascontiguousarray(sincos2C_nb9(self.sincos_tx[:, sl]).T).reshape(-1, 3, 3)
+        p = self.p_tx[sl]
+        v, w = self._rates(sl)
+        view = {"p": p, "v": v, "w": w, "att": np.deg2rad(np.column_stack([a[sl] for a in self.hpr_tx_deg])),
+                "C_nb": C_nb, "C_nbT": np.ascontiguousarray(np.transpose(C_nb, (0, 2, 1))), "C_nbT_p": _mtv(C_nb, p)}
+        self._tx_cache = [(idx, view)] + self._tx_cache[:2]
+        return view
+
     def _navigation(self, V: dict, tau: float):
         """(attitude (rad), C_nb, antenna p) at the fix epochs shifted by the latency tau."""
         if tau == 0.0:
@@ -380,14 +420,15 @@ class FixBlock(ResidualBlock):
         att = V["att"] + tau * V["w"]
         return att, attitude2C_nb(att[:, 0], att[:, 1], att[:, 2], degrees=False), V["p"] + tau * V["v"]
 
-    def _predict_model(self, x: np.ndarray, idx, derivatives: bool, view: bool = True):
+    def _predict_model(self, x: np.ndarray, idx, derivatives: bool, view: bool = True, V: dict | None = None):
         """predict_fixes of the rows ``idx`` at ``x`` (None when the model is undefined there);
+        ``V``: the per-fix arrays to predict from (default the rows' reception view);
         ``view=False``: from the recorded navigation, without the latency (the view is being built)."""
         model = self.model_at(x)
         if model is None:
             return None
         if view:
-            _, C_nb, p = self._navigation(self._view(idx), x[_I_TAU])
+            _, C_nb, p = self._navigation(self._view(idx) if V is None else V, x[_I_TAU])
         else:
             C_nb, p = self.C_nb(idx), self.p[idx]
         p_tr = p + np.einsum("nij,j->ni", C_nb, x[_I_L])
@@ -397,13 +438,37 @@ class FixBlock(ResidualBlock):
                 cols: Indices | None = None) -> tuple[np.ndarray, np.ndarray | None]:
         """Predicted fixes (n, 3) in t and, with ``jac``, their Jacobian (n, 3, P) on PARAM_NAMES
         (all P columns; with ``cols`` (indices) only those columns, in that order). NaN where
-        the fix model cannot predict a fix."""
-        if self.model is not None:
-            return self._predict_refracted(x, idx, jac, cols)
-        if not jac and x[_I_TAU] == 0.0 and idx is not None:
+        the fix model cannot predict a fix. With the ship's motion, the two-leg fix
+        (:meth:`_two_leg`)."""
+        if self.motion:
+            return self._two_leg(self._predict_at(x, self._view(idx), jac, cols),
+                                 self._predict_at(x, self._tx_view(idx), jac, cols))
+        if self.model is None and not jac and x[_I_TAU] == 0.0 and idx is not None:
             q = self._straight_parts(x, np.asarray(idx))[3]
             return x[_I_S] * np.column_stack(q), None
-        V = self._view(idx)
+        return self._predict_at(x, self._view(idx), jac, cols)
+
+    @staticmethod
+    def _two_leg(rx: tuple[np.ndarray, np.ndarray | None],
+                 tx: tuple[np.ndarray, np.ndarray | None]) -> tuple[np.ndarray, np.ndarray | None]:
+        """The fix whose range is the mean of the two legs, r = k r_rx with k = (|r_rx| + |r_tx|)
+        / (2 |r_rx|), from the fixes (n, 3) predicted from the reception and the transmit
+        poses and their Jacobians (n, 3, P): J = k J_rx + r_rx dk^T, d|r| = (r / |r|)^T J."""
+        (r_rx, J_rx), (r_tx, J_tx) = rx, tx
+        rho_rx, rho_tx = np.linalg.norm(r_rx, axis=1), np.linalg.norm(r_tx, axis=1)
+        k = 0.5 * (1.0 + rho_tx / rho_rx)
+        r = k[:, None] * r_rx
+        if J_rx is None or J_tx is None:
+            return r, None
+        d_rx = np.einsum("ni,nip->np", r_rx / rho_rx[:, None], J_rx)
+        d_tx = np.einsum("ni,nip->np", r_tx / rho_tx[:, None], J_tx)
+        dk = 0.5 * (d_tx * rho_rx[:, None] - rho_tx[:, None] * d_rx) / (rho_rx * rho_rx)[:, None]
+        return r, k[:, None, None] * J_rx + r_rx[:, :, None] * dk[:, None, :]
+
+    def _predict_at(self, x: np.ndarray, V: dict, jac: bool, cols) -> tuple[np.ndarray, np.ndarray | None]:
+        """:meth:`predict` of one leg, from the per-fix arrays ``V`` (a reception or a transmit view)."""
+        if self.model is not None:
+            return self._predict_refracted(x, V, jac, cols)
         a, b, g = x[_I_ANG]
         T, s, lev, tau = x[_I_T], x[_I_S], x[_I_L], x[_I_TAU]
         if tau != 0.0:
@@ -448,11 +513,10 @@ class FixBlock(ResidualBlock):
         dh, dp, dr = _attitude_derivatives(att, C_nb)
         return w[:, 0, None, None] * dh + w[:, 1, None, None] * dp + w[:, 2, None, None] * dr
 
-    def _predict_refracted(self, x: np.ndarray, idx, jac: bool, cols) -> tuple[np.ndarray, np.ndarray | None]:
-        """:meth:`predict` through the fix model (class docstring)."""
-        V = self._view(idx)
+    def _predict_refracted(self, x: np.ndarray, V: dict, jac: bool, cols) -> tuple[np.ndarray, np.ndarray | None]:
+        """:meth:`predict` through the fix model (class docstring), from the per-fix arrays ``V``."""
         n = len(V["p"])
-        pf = self._predict_model(x, idx, jac)
+        pf = self._predict_model(x, None, jac, V=V)
         if pf is None:
             nan = np.full((n, 3), np.nan)
             return nan, (None if not jac else np.full((n, 3, len(PARAM_NAMES) if cols is None else len(cols)), np.nan))
@@ -503,7 +567,7 @@ class FixBlock(ResidualBlock):
                   cols: Indices | None = None) -> tuple[np.ndarray, np.ndarray | None]:
         """Whitened residuals (n, 3) of measured - predicted and their Jacobian (n, 3, P)
         (P = all parameters, or the columns ``cols``)."""
-        if self.model is None and not self.nav_noise and x[_I_TAU] == 0.0 and idx is not None:
+        if self.model is None and not self.nav_noise and not self.motion and x[_I_TAU] == 0.0 and idx is not None:
             return self._straight_residuals(x, np.asarray(idx), jac, cols)
         return self._general_residuals(x, idx, jac, cols)
 
@@ -581,7 +645,7 @@ class FixBlock(ResidualBlock):
         formed: the Jacobian of d_b on the transponder is C_nb^T itself. The same sums as
         J^T W^2 J and J^T W^2 e of :meth:`residuals` (to round-off)."""
         cols = [int(c) for c in cols]
-        if self.model is not None or self.nav_noise or x[_I_TAU] != 0.0 or (jac and _I_TAU in cols):
+        if self.model is not None or self.nav_noise or self.motion or x[_I_TAU] != 0.0 or (jac and _I_TAU in cols):
             return super().normal_terms(x, idx, cols, jac)
         idx = _as_slice(np.asarray(idx))
         if self._compiled():
@@ -774,11 +838,18 @@ class FixBlock(ResidualBlock):
                 k &= np.all(np.isfinite(self.v[sl]), axis=1) & np.all(np.isfinite(self.w_deg[sl]), axis=1)
             ok[sl] = k
         codes = (~ok).astype(np.uint8)
+        words = ["", "non_finite", self.bad_reason]
+        if self.motion:         # no transmit pose: code 2 + its reason's index in NO_POSE_REASONS
+            assert self._tx_code is not None
+            words += list(TRANSMIT_REASONS)
+            none = ok & (self._tx_code != 0)
+            codes[none] = 2 + self._tx_code[none]
+            ok &= ~none
         if self.model is not None and self.x_start is not None and ok.any():
             for _, sel in self._chunks(np.flatnonzero(ok)):
                 pred, _ = self.predict(self.x_start, sel, jac=False)
                 codes[sel[~np.all(np.isfinite(pred), axis=1)]] = 2
-        self._usable = (key, ["", "non_finite", self.bad_reason], codes)
+        self._usable = (key, words, codes)
         return list(self._usable[1]), codes.copy()
 
     def prepare_final(self, x: np.ndarray, idx: np.ndarray) -> None:

@@ -117,6 +117,9 @@ class LsqResult:
     #: the fix model (FixModel.describe, None: straight lines), the solved face speed and the
     #: refraction geometry check (docs/sound-speed.md)
     sound_speed: dict | None = None
+    #: the ship-motion model: ``modelled``, ``reason`` (why not, None when modelled), the
+    #: ``sound_speed_mps`` of the two-way times, ``n_no_transmit_pose`` (docs/least-squares.md)
+    ship_motion: dict | None = None
 
     @property
     def C_bt(self) -> np.ndarray:
@@ -145,7 +148,7 @@ class LsqResult:
             "range_scale": float(self.range_scale), "latency_s": float(self.latency_s),
             "variance_factor": finite_or_none(self.variance_factor), "variance_test": self.variance_test,
             "iterations": int(self.iterations), "converged": bool(self.converged), "settings": self.settings,
-            "sound_speed": self.sound_speed,
+            "sound_speed": self.sound_speed, "ship_motion": self.ship_motion,
             "warnings": list(self.warnings), "usblcal_version": __version__, "lines": self.lines,
         }
 
@@ -202,6 +205,13 @@ class LsqCalibrator(FitOptions):
     array_sound_speed: solve the true sound speed at the array face (m/s, one for all fixes;
         needs ``refraction``), started at the model's ``array_sound_speed_mps`` or the
         profile's speed at the mean transceiver depth.
+    ship_motion: model the ship's motion during the ping (default True): a fix's range is the
+        mean of the transmit leg, from the pose interpolated within its line at its time minus
+        its two-way time 2 |r| / c, and the receive leg, to the fix's own pose (c: the fix
+        model's ``usbl_sound_speed_mps``, else 1500 m/s). A fix without a transmit pose is
+        rejected with its reason (:data:`~usblcal.estimate.fixblock.TRANSMIT_REASONS`). Not
+        applied to a survey whose ``meta["ship_motion"]`` is False (fixes formed from one
+        pose, as the simulator makes by default); ``result_.ship_motion`` says which.
 
     Fitted: ``result_`` (:class:`LsqResult`), ``parameters_`` / ``sigma_`` (dicts, output
     units), ``covariance_``, ``correlation_``, ``misalignment_``, ``C_bt_``, ``x_`` (full
@@ -220,7 +230,7 @@ class LsqCalibrator(FitOptions):
                  start_deg: Sequence[float] = (0.0, 0.0, 0.0), sigma_heading_deg: float = 0.0,
                  sigma_pitch_deg: float = 0.0, sigma_roll_deg: float = 0.0, sigma_gnss_h_m: float = 0.0,
                  sigma_gnss_v_m: float = 0.0, chunk_size: int | None = DEFAULT_CHUNK,
-                 refraction: FixModel | None = None, array_sound_speed: bool = False):
+                 refraction: FixModel | None = None, array_sound_speed: bool = False, ship_motion: bool = True):
         c = _check
         self.estimate_transponder = c.choice("estimate_transponder", estimate_transponder, TRANSPONDER_MODES)
         if estimate_transponder == "prior" and transponder_sigma is None:
@@ -248,6 +258,7 @@ class LsqCalibrator(FitOptions):
             raise ValueError("array_sound_speed=True (--solve-array-sound-speed) needs the fix model: a sound-velocity "
                              "profile (refraction=FixModel(profile), --svp SVP.csv)")
         self._cf_start: float | None = None
+        self.ship_motion = c.flag("ship_motion", ship_motion)
 
     def nav_sigma(self) -> tuple[float, float, float, float, float, float]:
         """(heading, pitch, roll deg; GNSS E, N, U m) 1-sigmas propagated into the fix covariance."""
@@ -327,11 +338,19 @@ class LsqCalibrator(FitOptions):
         out.append("--sigma-range / --sigma-angle smaller than the USBL's real noise")
         return out
 
+    def ship_motion_applies(self, survey: Survey) -> tuple[bool, str | None]:
+        """(whether the ship's motion is modelled for ``survey``, why not: None when it is)."""
+        if not self.ship_motion:
+            return False, "turned off (ship_motion=False)"
+        if survey.meta.get("ship_motion", True) is False:
+            return False, "the survey's fixes were formed from one pose (meta ship_motion False)"
+        return True, None
+
     def blocks(self, survey: Survey, transponder_n: Vector, lever_arm_b: Vector) -> list:
         """The residual blocks of this configuration: fixes, then the priors."""
         fb = FixBlock(survey, self.sigma_range_m, self.sigma_angle_deg, with_rates=self.latency,
                       nav_sigma=self.nav_sigma(), refraction=self.refraction, solve_array_speed=self.array_sound_speed,
-                      chunk_size=self.chunk_size)
+                      chunk_size=self.chunk_size, ship_motion=self.ship_motion_applies(survey)[0])
         fb.misfit_causes = tuple(self.misfit_causes())
         out: list = [fb]
         if self.estimate_transponder == "prior":
@@ -360,12 +379,14 @@ class LsqCalibrator(FitOptions):
         fb: FixBlock = blocks[0]
         fb.set_start(x0)
         _, codes = fb.usable_codes()
-        n_usable, no_ray = int((codes == 0).sum()), int((codes == 2).sum())
+        n_usable, no_ray, no_tx = int((codes == 0).sum()), int((codes == 2).sum()), int((codes > 2).sum())
         del codes
         if n_usable * 3 <= len(free):
             raise ValueError(f"{survey.source}: only {n_usable} usable fixes for {len(free)} parameters"
                              + (f" ({no_ray} fixes have no eigenray through the profile at the start: check the "
-                                f"profile, its depths, --surface-height and the transponder start)" if no_ray else ""))
+                                f"profile, its depths, --surface-height and the transponder start)" if no_ray else "")
+                             + (f" ({no_tx} fixes have no transmit pose in their line for the ship-motion model: "
+                                f"lines of two or more fixes in time order, or ship_motion=False)" if no_tx else ""))
         sol = solve(blocks, x0, free, self.solve_settings())
         self._finish(survey, blocks, sol)
         return self
@@ -431,6 +452,12 @@ class LsqCalibrator(FitOptions):
         robust = [(blk, t) for blk, t in zip(blocks, sol.block_variance_test) if blk.robust and t is not None]
         if len(robust) > 1:
             vtest["by_type"] = {blk.label: t.to_dict() for blk, t in robust}
+        applied, why_not = self.ship_motion_applies(survey)
+        _, codes = fb.usable_codes()
+        ship_motion = {"modelled": applied, "reason": why_not,
+                       "sound_speed_mps": None if not applied else fb.two_way_speed_mps,
+                       "n_no_transmit_pose": int((codes > 2).sum())}
+        del codes
         settings = {"estimate_transponder": self.estimate_transponder,
                     "transponder_sigma": _list3(self.transponder_sigma),
                     "range_scale": self.range_scale, "lever_arm": self.lever_arm,
@@ -438,7 +465,7 @@ class LsqCalibrator(FitOptions):
                     "latency": self.latency, "sigma_range_m": self.sigma_range_m,
                     "sigma_angle_deg": self.sigma_angle_deg, **sol.settings.to_dict(),
                     "nav_sigma": list(self.nav_sigma()),
-                    "array_sound_speed": self.array_sound_speed}
+                    "array_sound_speed": self.array_sound_speed, "ship_motion": self.ship_motion}
         self.x_ = x
         self.free_ = names
         self.solution_ = sol
@@ -449,7 +476,7 @@ class LsqCalibrator(FitOptions):
             range_scale=float(x[_I_S]), latency_s=float(x[_I_TAU]), residuals=residuals, rejected=rejected,
             lines=lines, warnings=warnings, iterations=sol.iterations, converged=sol.converged,
             variance_factor=sol.variance_factor, used_mask=kept, reasons=reasons, settings=settings,
-            variance_test=vtest, sound_speed=sound_speed)
+            variance_test=vtest, sound_speed=sound_speed, ship_motion=ship_motion)
         self.parameters_ = params
         self.sigma_ = unc.sigma
         self.covariance_ = unc.covariance

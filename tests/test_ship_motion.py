@@ -1,0 +1,179 @@
+"""The ship moves during the ping: the simulator's exact two-leg fixes, the least squares'
+two-leg model (its Jacobian against finite differences, noise-free recovery that fails on
+the one-pose model), the fixes without a transmit pose, and the result JSON."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from usblcal.correct.refraction import FixModel
+from usblcal.estimate.fixblock import TRANSMIT_REASONS
+from usblcal.estimate.lsq import PARAM_NAMES, FixBlock, LsqCalibrator
+from usblcal.frames import attitude2C_nb, misalignment2C_bt
+from usblcal.geometry import NOMINAL_SOUND_SPEED_MPS, interpolate_poses
+from usblcal.read.svp import SoundSpeedProfile
+from usblcal.simulate import NOISE_FREE, LinePlan, Motion, Scenario, seed_lines, simulate_survey
+
+KN = 1852.0 / 3600.0
+STILL = Motion(0.0, 6.5, 0.0, 8.0, 0.0, 7.0, 0.0, 90.0)
+MIS = (0.9908, 5.6575, 1.9697)
+
+
+def _one_way_lines(speed_mps, **kw):
+    """The Chen 2013 trial's lines L1, L3, L5, L7: no line has its reciprocal."""
+    return [replace(ln, speed_mps=speed_mps, **kw) for i, ln in enumerate(seed_lines()) if i % 2 == 0]
+
+
+def _x(sc, scale=1.0, tau=0.0, lever_off=(0.0, 0.0, 0.0)):
+    x = np.zeros(len(PARAM_NAMES))
+    x[:3] = np.deg2rad(sc.misalignment_deg)
+    x[3:6] = sc.transponder_n
+    x[6] = scale
+    x[7:10] = np.add(sc.lever_arm_b, lever_off)
+    x[10] = tau
+    x[PARAM_NAMES.index("array_sound_speed_mps")] = 1534.0
+    return x
+
+
+def test_simulated_range_is_the_mean_of_the_two_legs():
+    """A straight line at constant speed and attitude: each fix's range against the exact
+    two-leg geometry, the transmit epoch solved here by root finding."""
+    v, course, depth = 5 * KN, 30.0, 1200.0
+    plan = LinePlan("L", course, 40.0, half_length_m=600.0, speed_mps=v)
+    sc = Scenario(lines=[plan], transponder_n=(100.0, 200.0, -depth), misalignment_deg=MIS, noise=NOISE_FREE,
+                  motion=STILL, ship_motion=True)
+    s = simulate_survey(sc, np.random.default_rng(3)).survey
+    flat = simulate_survey(replace(sc, ship_motion=False), np.random.default_rng(3)).survey
+    assert s.meta["ship_motion"] is True and flat.meta["ship_motion"] is False
+    np.testing.assert_array_equal(s.p_n, flat.p_n)
+    T = np.asarray(sc.transponder_n)
+    C = attitude2C_nb(course, 0.0, 0.0)
+    P = s.p_n + C @ np.asarray(sc.lever_arm_b)          # the transceiver at reception
+    vel = v * np.array([math.sin(math.radians(course)), math.cos(math.radians(course)), 0.0])
+    c = NOMINAL_SOUND_SPEED_MPS
+    for k in range(0, len(s), 37):
+        up = np.linalg.norm(T - P[k])
+
+        def f(dt, k=k, up=up):      # two-way time dt = (down(t - dt) + up) / c
+            return dt - (np.linalg.norm(T - (P[k] - vel * dt)) + up) / c
+        dt = brentq(f, 0.0, 10.0, xtol=1e-15)
+        want = 0.5 * (np.linalg.norm(T - (P[k] - vel * dt)) + up)
+        assert np.linalg.norm(s.r_t[k]) == pytest.approx(want, abs=1e-6)     # epochs of 1e9 s: 0.2 us
+        assert np.linalg.norm(flat.r_t[k]) == pytest.approx(up, abs=1e-9)
+        # the direction is the reception pose's
+        u, u0 = s.r_t[k] / np.linalg.norm(s.r_t[k]), flat.r_t[k] / np.linalg.norm(flat.r_t[k])
+        np.testing.assert_allclose(u, u0, atol=1e-12)
+    # the two legs differ by the ship's run along the line of sight: up to v dt at the ends
+    assert np.abs(np.linalg.norm(s.r_t, axis=1) - np.linalg.norm(flat.r_t, axis=1)).max() > 1.0
+
+
+@pytest.mark.parametrize("refraction", [None, FixModel(SoundSpeedProfile(np.array([0.0, 70.0, 400.0]),
+                                                                         np.array([1541.0, 1503.0, 1499.0])),
+                                                       tol_m=1e-12, usbl_sound_speed_mps=1510.0)],
+                         ids=["straight", "refracted"])
+def test_two_leg_jacobian_matches_finite_differences(refraction):
+    sc = Scenario(lines=_one_way_lines(5 * KN, half_length_m=250.0)[:2], transponder_n=(12.0, -7.0, -300.0),
+                  misalignment_deg=(3.0, -4.0, 6.0), noise=NOISE_FREE, ship_motion=True, refraction=refraction)
+    sim = simulate_survey(sc, np.random.default_rng(4))
+    fb = FixBlock(sim.survey, 0.2, 0.25, with_rates=True, refraction=refraction,
+                  solve_array_speed=refraction is not None, ship_motion=True)
+    x = _x(sc, scale=1.004, tau=0.04, lever_off=(0.03, -0.02, 0.05))
+    fb.set_start(x)
+    idx = np.arange(0, len(sim.survey), 3)
+    _, J = fb.residuals(x, idx)
+    assert np.all(np.isfinite(J))
+    two = FixBlock(sim.survey, 0.2, 0.25, with_rates=True, refraction=refraction,
+                   solve_array_speed=refraction is not None, ship_motion=False)
+    two.set_start(x)
+    assert np.abs(fb.predict(x, idx, False)[0] - two.predict(x, idx, False)[0]).max() > 0.1   # the model differs
+    for k, name in enumerate(PARAM_NAMES):
+        if name in ("travel_time_bias_s", "sound_speed_scale") or (refraction is None and "sound_speed" in name):
+            continue
+        h = {"latency_s": 1e-4, "array_sound_speed_mps": 1e-3, "range_scale": 1e-7}.get(
+            name, 1e-4 if name.endswith("_m") else 1e-7)
+        xp, xm = x.copy(), x.copy()
+        xp[k] += h
+        xm[k] -= h
+        fd = (fb.residuals(xp, idx, False)[0] - fb.residuals(xm, idx, False)[0]) / (2 * h)
+        scale = np.abs(J[:, :, k]).max()
+        assert scale > 0, name
+        assert np.abs(fd - J[:, :, k]).max() <= 2e-6 * max(scale, 1.0), (name, np.abs(fd - J[:, :, k]).max(), scale)
+
+
+@pytest.mark.parametrize("depth, knots", [(297.09, 5.0), (1000.0, 3.0)])
+def test_noise_free_moving_ship_recovered_with_the_model_only(depth, knots):
+    lines = _one_way_lines(knots * KN, half_length_m=max(300.0, depth))
+    sc = Scenario(lines=lines, transponder_n=(163780.57, 2489603.35, -depth), misalignment_deg=MIS,
+                  noise=NOISE_FREE, fix_interval_s=1.0, ship_motion=True)
+    sim = simulate_survey(sc, np.random.default_rng(11))
+    t = sim.truth
+    errs = {}
+    for on in (True, False):
+        r = LsqCalibrator(ship_motion=on).fit(sim.survey, np.add(t["transponder_n"], (3.0, -2.0, 1.0)),
+                                              t["lever_arm_b"]).result_
+        errs[on] = np.abs(np.subtract([r.alpha_deg, r.beta_deg, r.gamma_deg], MIS))
+        assert r.ship_motion["modelled"] is on and r.to_dict()["ship_motion"] == r.ship_motion
+        if on:
+            np.testing.assert_allclose(r.transponder_n, t["transponder_n"], atol=5e-3)
+    assert errs[True].max() < 1e-4, errs[True]
+    assert errs[False].max() > 1e-2, errs[False]         # the one-pose model is biased beyond that
+
+
+def test_one_pose_survey_is_not_modelled_and_fits_as_before():
+    sc = Scenario(lines=_one_way_lines(5 * KN), misalignment_deg=MIS, noise=NOISE_FREE)
+    sim = simulate_survey(sc, np.random.default_rng(2))
+    t = sim.truth
+    r = LsqCalibrator().fit(sim.survey, t["transponder_n"], t["lever_arm_b"]).result_
+    assert r.ship_motion["modelled"] is False and "one pose" in r.ship_motion["reason"]
+    np.testing.assert_allclose([r.alpha_deg, r.beta_deg, r.gamma_deg], MIS, atol=1e-6)
+    # the same fixes read from a table (no such note) are modelled: it is the default
+    rm = LsqCalibrator().fit(replace(sim.survey, meta={}), t["transponder_n"], t["lever_arm_b"]).result_
+    assert rm.ship_motion["modelled"] is True and rm.settings["ship_motion"] is True
+
+
+def test_fixes_without_a_transmit_pose_are_counted_with_their_reason():
+    """4 km deep: the first fixes of a line were sent before its first row (5.3 s two-way at
+    2 s a fix); a gap in a line leaves the fixes sent inside it without a pose."""
+    lines = [LinePlan("A", 0.0, 300.0, half_length_m=1500.0, speed_mps=4 * KN),
+             LinePlan("B", 90.0, -400.0, half_length_m=1500.0, speed_mps=4 * KN),
+             LinePlan("C", 225.0, 200.0, half_length_m=1500.0, speed_mps=4 * KN)]
+    sc = Scenario(lines=lines, transponder_n=(0.0, 0.0, -4000.0), misalignment_deg=MIS, noise=NOISE_FREE,
+                  ship_motion=True)
+    s = simulate_survey(sc, np.random.default_rng(5)).survey
+    cut = np.flatnonzero(s.line == "B")[200:204]            # an 8 s gap inside line B
+    keep = np.setdiff1d(np.arange(len(s)), cut)
+    s = s.subset(keep)
+    t = sc.transponder_n
+    r = LsqCalibrator(sigma_range_m=0.5, sigma_angle_deg=0.1, reject_sigma=None).fit(s, t, sc.lever_arm_b).result_
+    by = r.rejected["by_reason"]
+    assert by.get("transmit_before_first_pose") == 3 * 2     # 5.3 s: two fixes beyond the one extrapolated
+    assert by.get("transmit_pose_gap", 0) >= 1
+    assert r.ship_motion["n_no_transmit_pose"] == by["transmit_before_first_pose"] + by["transmit_pose_gap"]
+    assert set(by) <= set(TRANSMIT_REASONS)
+    np.testing.assert_allclose([r.alpha_deg, r.beta_deg, r.gamma_deg], MIS, atol=1e-3)
+
+
+def test_pose_interpolation_ends_gaps_and_heading_wrap():
+    t = np.array([0.0, 2.0, 4.0, 12.0, 14.0])
+    p = np.column_stack([t, 2 * t, np.zeros(5)])
+    hpr = np.array([[358.0, 0, 0], [2.0, 1, 0], [6.0, 2, 0], [38.0, 3, 0], [42.0, 4, 0]])
+    q = np.array([1.0, -1.5, -2.5, 8.0, 15.0, 17.0])
+    pq, aq, code = interpolate_poses(t, p, hpr, q)
+    assert code.tolist() == [0, 0, 1, 3, 0, 2]
+    np.testing.assert_allclose(pq[0], [1.0, 2.0, 0.0])           # a straight run stays straight
+    assert aq[0, 0] == pytest.approx(0.0) and aq[0, 1] == pytest.approx(0.5)
+    np.testing.assert_allclose(pq[1], [-1.5, -3.0, 0.0])         # extrapolated within one interval
+    assert aq[1, 0] == pytest.approx(355.0)                      # through north
+    assert np.isnan(pq[2]).all() and np.isnan(aq[3]).all()
+    # a wave of 8 s sampled every 2 s: the cubic keeps it to a few per cent of its amplitude
+    tw = np.arange(0.0, 60.0, 2.0)
+    wave = np.column_stack([np.zeros((len(tw), 3)), np.zeros(len(tw)), np.zeros(len(tw)),
+                            3.0 * np.sin(2 * np.pi * tw / 8.0)])
+    qw = np.linspace(4.0, 50.0, 200)
+    _, aw, cw = interpolate_poses(tw, wave[:, :3], wave[:, 3:], qw)
+    assert not cw.any()
+    assert np.abs(aw[:, 2] - 3.0 * np.sin(2 * np.pi * qw / 8.0)).max() < 0.2 * 3.0
+    assert np.allclose(misalignment2C_bt(*MIS) @ misalignment2C_bt(*MIS).T, np.eye(3))
