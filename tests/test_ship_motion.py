@@ -126,12 +126,16 @@ def test_one_pose_survey_is_not_modelled_and_fits_as_before():
     sc = Scenario(lines=_one_way_lines(5 * KN), misalignment_deg=MIS, noise=NOISE_FREE)
     sim = simulate_survey(sc, np.random.default_rng(2))
     t = sim.truth
-    r = LsqCalibrator().fit(sim.survey, t["transponder_n"], t["lever_arm_b"]).result_
+    r = LsqCalibrator(ship_motion=True).fit(sim.survey, t["transponder_n"], t["lever_arm_b"]).result_
     assert r.ship_motion["modelled"] is False and "one pose" in r.ship_motion["reason"]
     np.testing.assert_allclose([r.alpha_deg, r.beta_deg, r.gamma_deg], MIS, atol=1e-6)
-    # the same fixes read from a table (no such note) are modelled: it is the default
-    rm = LsqCalibrator().fit(replace(sim.survey, meta={}), t["transponder_n"], t["lever_arm_b"]).result_
+    # the same fixes read from a table (no such note) are modelled when asked
+    rm = LsqCalibrator(ship_motion=True).fit(replace(sim.survey, meta={}), t["transponder_n"],
+                                             t["lever_arm_b"]).result_
     assert rm.ship_motion["modelled"] is True and rm.settings["ship_motion"] is True
+    off = LsqCalibrator().fit(replace(sim.survey, meta={}), t["transponder_n"], t["lever_arm_b"]).result_
+    assert off.ship_motion == {"modelled": False, "reason": "turned off (ship_motion=False)", "sound_speed_mps": None,
+                               "n_no_transmit_pose": 0}
 
 
 def test_fixes_without_a_transmit_pose_are_counted_with_their_reason():
@@ -147,7 +151,8 @@ def test_fixes_without_a_transmit_pose_are_counted_with_their_reason():
     keep = np.setdiff1d(np.arange(len(s)), cut)
     s = s.subset(keep)
     t = sc.transponder_n
-    r = LsqCalibrator(sigma_range_m=0.5, sigma_angle_deg=0.1, reject_sigma=None).fit(s, t, sc.lever_arm_b).result_
+    r = LsqCalibrator(sigma_range_m=0.5, sigma_angle_deg=0.1, reject_sigma=None, ship_motion=True).fit(
+        s, t, sc.lever_arm_b).result_
     by = r.rejected["by_reason"]
     assert by.get("transmit_before_first_pose") == 3 * 2     # 5.3 s: two fixes beyond the one extrapolated
     assert by.get("transmit_pose_gap", 0) >= 1
@@ -177,3 +182,28 @@ def test_pose_interpolation_ends_gaps_and_heading_wrap():
     assert not cw.any()
     assert np.abs(aw[:, 2] - 3.0 * np.sin(2 * np.pi * qw / 8.0)).max() < 0.2 * 3.0
     assert np.allclose(misalignment2C_bt(*MIS) @ misalignment2C_bt(*MIS).T, np.eye(3))
+
+
+def test_boxin_interpolates_the_receive_pose_of_a_transmit_only_table():
+    """A 4 km box-in whose table has transmit poses only: the receive pose interpolated from
+    them at time_tx + travel_time is the true one to the interpolation's error, and a ping
+    received in a gap of the table is rejected with its reason."""
+    from usblcal.estimate.boxin import RECEIVE_REASONS, BoxIn, receive_poses
+    from usblcal.simulate.pings import PingScenario, PingTransponder, layered_profile, simulate_pings
+    prof = layered_profile("linear", max_depth_m=4100.0)
+    sc = PingScenario([PingTransponder("T", (0.0, 0.0, -4000.0), 0.0)], radii_m=(0.0, 1500.0), speed_mps=5 * KN,
+                      pings_per_circle=400, motion=STILL)
+    p = simulate_pings(sc, prof, np.random.default_rng(2)).pings
+    one = replace(p, p_rx=p.p_tx.copy(), attitude_rx=p.attitude_tx.copy(), meta={**p.meta, "receive_pose_given": False})
+    got, why = receive_poses(one)
+    ok = why == ""
+    assert ok.sum() >= len(p) - 3 and set(why[~ok]) <= set(RECEIVE_REASONS)
+    err = np.linalg.norm(got.p_rx - p.p_rx, axis=1)[ok]
+    assert np.sort(err)[-4] < 0.05 and err.max() < 0.25      # to cm; the last, extrapolated on a circle, 0.2 m
+    assert np.abs(one.p_rx - p.p_rx).max() > 5.0                     # 5.3 s at 5 kn: the transmit pose is 13 m off
+    r = BoxIn(reject_sigma=None).fit(one, prof, sc.lever_arm_b).result_
+    assert r.settings["receive_pose"] == "interpolated"
+    assert sum(r.rejected["by_reason"].values()) == int((~ok).sum())
+    off = BoxIn(reject_sigma=None, ship_motion=False).fit(one, prof, sc.lever_arm_b).result_
+    assert off.settings["receive_pose"] == "transmit"
+    np.testing.assert_allclose(r.transponders[0].transponder_n, (0.0, 0.0, -4000.0), atol=0.01)

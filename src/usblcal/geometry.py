@@ -144,7 +144,7 @@ def interpolate_poses(time: np.ndarray, p_n: np.ndarray, hpr_deg: np.ndarray, qu
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Antenna positions and attitudes at the epochs ``query`` (M,), a cubic Hermite curve
     between the rows whose slopes are the central differences (Catmull-Rom; one-sided at the
-    ends), so that waves sampled at a few rows a period keep their shape (``time`` (N,)
+    ends and beside a gap), so that waves sampled at a few rows a period keep their shape (``time`` (N,)
     increasing, s; ``p_n`` (N, 3) in n, m; ``hpr_deg`` (N, 3) heading, pitch, roll in deg,
     heading unwrapped through its shortest turns).
 
@@ -173,7 +173,11 @@ def interpolate_poses(time: np.ndarray, p_n: np.ndarray, hpr_deg: np.ndarray, qu
     ok = code == 0
     y = np.column_stack([np.asarray(p_n, dtype=float), np.asarray(hpr_deg, dtype=float)])
     y[:, 3] = np.unwrap(y[:, 3], period=360.0)
-    slope = np.gradient(y, t, axis=0, edge_order=1) if len(t) > 2 else np.repeat((y[1:] - y[:1]) / dt[0], 2, axis=0)
+    seg = np.diff(y, axis=0) / dt[:, None]                # each interval's own slope
+    wide = dt > max_gap_factor * step
+    left, right = np.vstack([seg[:1], seg]), np.vstack([seg, seg[-1:]])
+    lw, rw = np.r_[True, wide], np.r_[wide, True]         # no usable interval on that side
+    slope = np.where((lw | rw)[:, None], np.where(lw[:, None], right, left), np.gradient(y, t, axis=0))
     j, qo = j[ok], q[ok]
     h = dt[j][:, None]
     f = ((qo - t[j])[:, None] / h)

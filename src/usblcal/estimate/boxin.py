@@ -39,6 +39,7 @@ from .._text import shown_list
 from .._types import Indices, Progress, Vector
 from ..correct.soundspeed import MODELS, OneWay, make_model, mean_slowness
 from ..frames import CONVENTION
+from ..geometry import NO_POSE_REASONS, interpolate_poses
 from ..read.pings import Pings
 from ..read.svp import SoundSpeedProfile
 from .backbone import (
@@ -54,7 +55,8 @@ from .backbone import (
     uncertainty,
 )
 
-__all__ = ["LOSSES", "DEFAULT_LOSS_SCALE", "BoxIn", "BoxInResult", "TransponderFix", "PingObservations",
+__all__ = ["LOSSES", "DEFAULT_LOSS_SCALE", "RECEIVE_REASONS", "receive_poses", "BoxIn",
+           "BoxInResult", "TransponderFix", "PingObservations",
            "PingPartials", "PingBlock", "load_boxin_transponder", "load_boxin_fix"]
 
 log = logging.getLogger(__name__)
@@ -150,6 +152,35 @@ class BoxInResult:
         return d
 
 
+
+
+#: Why a ping of a table without receive poses has none (ship_motion): its reception before
+#: the table's first ping or after its last (beyond one ping interval), in a gap of the
+#: table, or a table of fewer than two pings.
+RECEIVE_REASONS = tuple(f"receive_{r}" for r in NO_POSE_REASONS[1:])
+
+
+def receive_poses(pings: Pings) -> tuple[Pings, np.ndarray]:
+    """``pings`` with the receive pose at ``time_tx + travel_time`` interpolated from the table's
+    own transmit poses (every transponder's pings, in time order; geometry.interpolate_poses),
+    when the table gives none (``meta["receive_pose_given"]`` False); as given otherwise.
+    Returns (pings, reason (N,) object: "" or the :data:`RECEIVE_REASONS` word of a ping
+    without a receive pose, whose pose is then NaN)."""
+    n = len(pings)
+    reason = np.full(n, "", dtype=object)
+    if pings.meta.get("receive_pose_given", True) or n == 0:
+        return pings, reason
+    order = np.argsort(pings.time_tx, kind="stable")
+    t = pings.time_tx[order]
+    keep = np.concatenate([[True], np.diff(t) > 0])        # one pose per epoch (pings of several transponders)
+    rows = order[keep]
+    p_rx, a_rx, code = interpolate_poses(pings.time_tx[rows], pings.p_tx[rows], pings.attitude_tx[rows],
+                                         pings.time_tx + pings.travel_time)
+    words = np.array([""] + [f"receive_{r}" for r in NO_POSE_REASONS[1:]], dtype=object)
+    reason = words[code]
+    from dataclasses import replace
+    return replace(pings, p_rx=p_rx, attitude_rx=a_rx,
+                   meta={**pings.meta, "receive_pose_interpolated": True}), reason
 
 
 def _pick(items, transponder_id, where):
@@ -315,6 +346,8 @@ class PingBlock(ResidualBlock):
         self._x: np.ndarray | None = None
         #: progress(n): called with the number of pings each pass models (None: not reported)
         self.progress: Progress | None = None
+        #: per ping, why it has no receive pose ("" where it has one; None: every ping has one)
+        self.no_receive_pose: np.ndarray | None = None
 
     def _evaluate(self, x: np.ndarray, rows: np.ndarray):
         """Predicted times and partials of ``rows`` at x (from the cache where traced at x)."""
@@ -365,9 +398,16 @@ class PingBlock(ResidualBlock):
 
     def usable(self) -> np.ndarray:
         o = self.obs
-        ok = (np.isfinite(o.tt) & (o.tt > 0) & np.all(np.isfinite(np.column_stack([o.p_tx, o.p_rx])), axis=1)
-              & np.all(np.isfinite(o.C_tx.reshape(-1, 9)), axis=1) & np.all(np.isfinite(o.C_rx.reshape(-1, 9)), axis=1))
-        return np.where(ok, "", "non_finite").astype(object)
+        no_pose = self.no_receive_pose
+        ok = (np.isfinite(o.tt) & (o.tt > 0) & np.all(np.isfinite(o.p_tx), axis=1)
+              & np.all(np.isfinite(o.C_tx.reshape(-1, 9)), axis=1))
+        out = np.where(ok, "", "non_finite").astype(object)
+        if no_pose is not None:
+            out[ok & (no_pose != "")] = no_pose[ok & (no_pose != "")]
+            ok &= no_pose == ""
+        ok_rx = np.all(np.isfinite(o.p_rx), axis=1) & np.all(np.isfinite(o.C_rx.reshape(-1, 9)), axis=1)
+        out[ok & ~ok_rx] = "non_finite"
+        return out
 
     def rejection_components(self, x: np.ndarray,
                              idx: np.ndarray) -> tuple[np.ndarray, tuple[str, ...], int, np.ndarray]:
@@ -401,6 +441,11 @@ class BoxIn(FitOptions):
     extend_profile: hold the profile's end speeds beyond its ends (default False: a transducer
     or solved transponder more than :data:`~usblcal.read.svp.MAX_EXTRAPOLATION_M` beyond the
     profile is refused with a :class:`~usblcal.read.svp.ProfileError`; with it, a warning).
+    ship_motion: for a table without receive poses, interpolate each ping's receive pose at
+    ``time_tx + travel_time`` from the table's transmit poses (:func:`receive_poses`; a ping
+    without one is rejected with its reason, :data:`RECEIVE_REASONS`); default True. False:
+    the receive pose is the transmit pose (the ship still during the ping). A table with
+    receive poses uses them either way.
 
     The fit's options have the names of every estimator (:class:`~usblcal.estimate.backbone.SolveSettings`):
     loss ('huber', 'cauchy' or 'linear'); loss_scale, its threshold in robust spreads of the
@@ -419,8 +464,9 @@ class BoxIn(FitOptions):
                  loss: str = "huber", loss_scale: float | None = None, reject_sigma: float | None = 4.0,
                  max_iter: int = 50, tol: float = 1e-7, warn_sigma: dict | None = None, warn_correlation: float = 0.95,
                  initial_n: dict | None = None, bias_s: float | dict = 0.0, chunk_size: int | None = None,
-                 ray_table: bool = True, extend_profile: bool = False):
+                 ray_table: bool = True, extend_profile: bool = False, ship_motion: bool = True):
         c = _check
+        self.ship_motion = c.flag("ship_motion", ship_motion)
         self.ray_table = c.flag("ray_table", ray_table)
         self.extend_profile = c.flag("extend_profile", extend_profile)
         self.model = c.choice("model", model, MODELS)
@@ -486,7 +532,7 @@ class BoxIn(FitOptions):
                 continue
             rows = np.flatnonzero(self._tid == j)
             P_tx, P_rx = self._obs.transducers(self._lever0, rows)
-            P = 0.5 * (P_tx + P_rx)
+            P = 0.5 * (P_tx + np.where(np.isfinite(P_rx), P_rx, P_tx))     # (a ping without a receive pose)
             r = 0.5 * c * (self._tt[rows] - self._bias0[j])
             Ph = P[:, :2]
             A = 2.0 * (Ph - Ph.mean(axis=0))
@@ -525,6 +571,11 @@ class BoxIn(FitOptions):
         """
         lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)
         surface_height = _check.number("surface_height", surface_height, _check.HEIGHT_M)
+        no_pose = None
+        self._rx_interpolated = False
+        if self.ship_motion and not pings.meta.get("receive_pose_given", True):
+            pings, no_pose = receive_poses(pings)
+            self._rx_interpolated = True
         self._sm = make_model(self.model, svp, self.speed_mps, ray_table=self.ray_table)
         self._obs = obs = PingObservations(pings, self._sm, _check.number("surface_height", surface_height))
         self._ids, self._m, self._tid, self._origin, self._tt = obs.ids, len(obs.ids), obs.tid, obs.origin, obs.tt
@@ -554,6 +605,7 @@ class BoxIn(FitOptions):
                                 n_params=4 * m + 4, position_origin=obs.origin, min_pings=per_t + 2,
                                 source=str(pings.source))
         self._block.progress = progress
+        self._block.no_receive_pose = no_pose
         x0 = self._start_full(svp)
         self._x_fixed = x0.copy()
         try:
@@ -623,7 +675,9 @@ class BoxIn(FitOptions):
             settings={"model": self.model, "speed_mps": getattr(self._sm, "speed_mps", None), "fit_bias": self.fit_bias,
                       "fit_scale": self.fit_scale, "fit_lever_arm": self.fit_lever_arm,
                       "sigma_travel_time_s": self.sigma_travel_time_s, "bias_s": self.bias_s,
-                      **self._ray_settings(),
+                      **self._ray_settings(), "ship_motion": self.ship_motion,
+                      "receive_pose": ("interpolated" if self._rx_interpolated else
+                                       "given" if pings.meta.get("receive_pose_given", True) else "transmit"),
                       **sol.settings.to_dict()})
 
     def _ray_settings(self) -> dict:

@@ -1,0 +1,76 @@
+"""The ship moves during the ping: how far the one-pose model is off, and the two-leg model.
+
+Noise-free surveys whose fixes have the exact two-leg range (Scenario.ship_motion) at 2-5 kn:
+the Chen 2013 sea trial (eight lines over 297 m, reciprocal pairs), its four lines L1, L3,
+L5, L7 alone (no reciprocal), and a 4 km-deep box-in (simulate_pings: circles and a spin)
+whose ping table has transmit poses only. For each: the least squares with the ship-motion
+model off (the model before it) and on, the line method (which does not model it), the
+errors of the angles (deg), of the transponder (m) and the DRMS (m) of the fixes
+georeferenced with the result about the true transponder. Run:
+
+    python benchmarks/ship_motion_bias.py          (about 20 s of CPU)
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from usblcal.estimate.boxin import BoxIn
+from usblcal.estimate.lsq import LsqCalibrator
+from usblcal.estimate.seed import SeedEstimator
+from usblcal.frames import misalignment2C_bt
+from usblcal.geometry import positioning_stats
+from usblcal.simulate import NOISE_FREE, seed_lines, seed_trial, simulate_survey
+from usblcal.simulate.pings import PingScenario, PingTransponder, layered_profile, simulate_pings
+
+KN = 1852.0 / 3600.0
+
+
+def _row(name, kn, angles, truth, T, T_true, survey, lever):
+    err = np.subtract(angles, truth)
+    drms = positioning_stats(survey, T_true, lever, misalignment2C_bt(*angles)).drms_m
+    print(f"{name:<26} {kn:>3.0f} kn  d(alpha, beta, gamma) = {err[0]:+.5f} {err[1]:+.5f} {err[2]:+.5f} deg   "
+          f"|dT| = {np.linalg.norm(np.subtract(T, T_true)):.4f} m   DRMS {drms:.4f} m")
+
+
+def usbl():
+    for pattern, lines in (("chen2013", seed_lines()), ("chen2013 L1,L3,L5,L7", seed_lines()[::2])):
+        for kn in (2.0, 3.0, 4.0, 5.0):
+            sc = seed_trial(noise=NOISE_FREE, ship_motion=True, lines=[replace(ln, speed_mps=kn * KN) for ln in lines])
+            sim = simulate_survey(sc, np.random.default_rng(1))
+            s, t = sim.survey, sim.truth
+            truth = sc.misalignment_deg
+            for on in (False, True):
+                r = LsqCalibrator(ship_motion=on).fit(s, t["transponder_n"], t["lever_arm_b"]).result_
+                _row(f"{pattern} lsq " + ("two-leg" if on else "one-pose"), kn,
+                     (r.alpha_deg, r.beta_deg, r.gamma_deg), truth, r.transponder_n, t["transponder_n"], s,
+                     t["lever_arm_b"])
+            e = SeedEstimator().fit(s, t["transponder_n"], t["lever_arm_b"]).result_
+            _row(f"{pattern} line method", kn, (e.alpha_deg, e.beta_deg, e.gamma_deg), truth, t["transponder_n"],
+                 t["transponder_n"], s, t["lever_arm_b"])
+            worst = max(abs(ln.beta_deg - truth[1]) for ln in e.lines)
+            print(f"{'':<26}          line method: worst single-line beta error {worst:.4f} deg")
+
+
+def boxin():
+    prof = layered_profile("strong", max_depth_m=4100.0)
+    T = (0.0, 0.0, -4000.0)
+    for kn in (2.0, 5.0):
+        sc = PingScenario([PingTransponder("T", T, 0.0)], radii_m=(0.0, 1500.0, 3000.0), speed_mps=kn * KN,
+                          pings_per_circle=240)
+        p = simulate_pings(sc, prof, np.random.default_rng(1)).pings
+        one = replace(p, p_rx=p.p_tx.copy(), attitude_rx=p.attitude_tx.copy(),
+                      meta={**p.meta, "receive_pose_given": False})
+        for name, pings, on in (("receive poses given", p, True), ("transmit only, one pose", one, False),
+                                ("transmit only, interpolated", one, True)):
+            r = BoxIn(ship_motion=on, reject_sigma=None).fit(pings, prof, sc.lever_arm_b).result_
+            d = np.subtract(r.transponders[0].transponder_n, T)
+            print(f"box-in 4 km {name:<28} {kn:>3.0f} kn  dT (E, N, U) = {d[0]:+.4f} {d[1]:+.4f} {d[2]:+.4f} m  "
+                  f"rejected {r.rejected['by_reason']}")
+
+
+if __name__ == "__main__":
+    usbl()
+    boxin()
