@@ -42,7 +42,7 @@ def case(tmp_path_factory):
     opts = [f"--transponder={T[0]},{T[1]},{T[2]}", f"--lever-arm={L0[0]},{L0[1]},{L0[2]}"]
     rj = d / "r.json"
     assert main(["calibrate", str(path), *opts, "--method", "lsq", "--range-scale", "--latency",
-                 "--lever-arm-sigma", "1000", "--json", str(rj)]) == 0
+                 "--lever-arm-sigma", "1000", "--no-ship-motion", "--json", str(rj)]) == 0   # one-pose fixes
     return dict(dir=d, sc=sc, survey=read_survey(path), path=path, json=rj, T=T, opts=opts)
 
 
@@ -65,7 +65,7 @@ def test_apply_verify_report_and_api_give_the_same_positions(case, monkeypatch, 
     P_api = cal.georeference(case["survey"])[0]
     # the API's calibrate() returns the same calibration
     run = calibrate(case["survey"], case["T"], tuple(np.asarray(case["sc"].lever_arm_b) + LEVER_OFF), method="lsq",
-                    range_scale=True, latency=True, lever_arm=True, lever_arm_sigma=1000.0)
+                    range_scale=True, latency=True, lever_arm=True, lever_arm_sigma=1000.0, ship_motion=False)
     np.testing.assert_allclose(run.calibration.georeference(case["survey"])[0], P_api, atol=1e-7)
     # apply --out: no --transponder or --lever-arm needed, the result's are used
     out = tmp_path / "p.csv"

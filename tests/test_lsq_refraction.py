@@ -231,7 +231,7 @@ def test_cli_lsq_through_a_profile(tmp_path, capsys):
     svp.write_text("depth,speed\n0,1540\n297.09,1500\n")
     out = tmp_path / "s.csv"
     assert main(["simulate", "--out", str(out), "--seed", "3", "--svp", str(svp), "--line-extent=-400,800",
-                 "--array-sound-speed", "1555", "--noise", "seed"]) == 0   # the noise the sigmas below state
+                 "--array-sound-speed", "1555", "--noise", "seed", "--ship-motion"]) == 0   # the sigmas' noise
     truth = json.loads((tmp_path / "s.truth.json").read_text())
     args = ["calibrate", str(out), "--transponder=163780.57,2489603.35,-297.09", "--lever-arm=3.5,-2.0,-7.0",
             "--method", "lsq",

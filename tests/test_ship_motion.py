@@ -133,9 +133,13 @@ def test_one_pose_survey_is_not_modelled_and_fits_as_before():
     rm = LsqCalibrator(ship_motion=True).fit(replace(sim.survey, meta={}), t["transponder_n"],
                                              t["lever_arm_b"]).result_
     assert rm.ship_motion["modelled"] is True and rm.settings["ship_motion"] is True
-    off = LsqCalibrator().fit(replace(sim.survey, meta={}), t["transponder_n"], t["lever_arm_b"]).result_
+    assert LsqCalibrator().fit(replace(sim.survey, meta={}), t["transponder_n"],
+                               t["lever_arm_b"]).result_.ship_motion["modelled"] is True     # the default
+    off = LsqCalibrator(ship_motion=False).fit(replace(sim.survey, meta={}), t["transponder_n"],
+                                               t["lever_arm_b"]).result_
     assert off.ship_motion == {"modelled": False, "reason": "turned off (ship_motion=False)", "sound_speed_mps": None,
                                "n_no_transmit_pose": 0}
+    np.testing.assert_allclose([off.alpha_deg, off.beta_deg, off.gamma_deg], MIS, atol=1e-6)
 
 
 def test_fixes_without_a_transmit_pose_are_counted_with_their_reason():
@@ -207,3 +211,23 @@ def test_boxin_interpolates_the_receive_pose_of_a_transmit_only_table():
     off = BoxIn(reject_sigma=None, ship_motion=False).fit(one, prof, sc.lever_arm_b).result_
     assert off.settings["receive_pose"] == "transmit"
     np.testing.assert_allclose(r.transponders[0].transponder_n, (0.0, 0.0, -4000.0), atol=0.01)
+
+
+def test_cli_simulate_ship_motion_and_calibrate(tmp_path, capsys):
+    import json
+
+    from usblcal.cli import main
+    out = tmp_path / "s.csv"
+    assert main(["simulate", "--out", str(out), "--seed", "1", "--noise", "field", "--ship-motion"]) == 0
+    assert json.loads((tmp_path / "s.truth.json").read_text())["scenario"]["ship_motion"] is True
+    args = ["calibrate", str(out), "--transponder=163780.57,2489603.35,-297.09", "--lever-arm=3.5,-2.0,-7.0",
+            "--method", "lsq", "--sigma-range", "0.15", "--sigma-angle", "0.15"]
+    assert main([*args, "--json", str(tmp_path / "on.json")]) == 0
+    assert main([*args, "--no-ship-motion", "--json", str(tmp_path / "off.json")]) == 0
+    on, off = (json.loads((tmp_path / f"{k}.json").read_text()) for k in ("on", "off"))
+    assert on["ship_motion"]["modelled"] is True and on["settings"]["ship_motion"] is True
+    assert off["ship_motion"]["modelled"] is False and off["settings"]["ship_motion"] is False
+    assert on["variance_test"]["chi2"] < off["variance_test"]["chi2"]   # the two-leg ranges fit the model
+    capsys.readouterr()
+    assert main(["calibrate", str(out), "--transponder=163780.57,2489603.35,-297.09", "--no-ship-motion"]) == 2
+    assert "--no-ship-motion" in capsys.readouterr().err

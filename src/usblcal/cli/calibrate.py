@@ -203,6 +203,9 @@ def add_lsq_args(p):
     g.add_argument("--method", choices=("seed", "lsq"), default="seed",
                    help="seed: the seed's per-line method (default); lsq: joint least squares over all fixes")
     add_lsq_model_args(g)
+    g.add_argument("--no-ship-motion", action="store_true",
+                   help="lsq: take each fix's range from its reception pose alone (default: the mean of the transmit "
+                        "and receive legs, the ship moving during the ping; docs/least-squares.md)")
     add_fit_args(g, loss_scale_default="3, on the fixes' Mahalanobis norms", reject_aliases=("--reject",),
                  what="lsq: ")
     return g
@@ -240,7 +243,7 @@ def lsq_options(args) -> dict:
                 latency=args.latency, sigma_range_m=args.sigma_range, sigma_angle_deg=args.sigma_angle,
                 sigma_heading_deg=args.sigma_heading, sigma_pitch_deg=args.sigma_pitch_roll,
                 sigma_roll_deg=args.sigma_pitch_roll, sigma_gnss_h_m=args.sigma_gnss[0],
-                sigma_gnss_v_m=args.sigma_gnss[1],
+                sigma_gnss_v_m=args.sigma_gnss[1], ship_motion=not getattr(args, "no_ship_motion", False),
                 **(fit_options(args) if hasattr(args, "reject_sigma") else {}))
 
 

@@ -58,6 +58,9 @@ def register(sub):
     p.add_argument("--depth", type=number(_check.DEPTH_M), metavar="M",
                    help="transponder depth below the sea surface (default 297.09)")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", help="antenna -> transceiver, body frame (m)")
+    p.add_argument("--ship-motion", action="store_true",
+                   help="the ship moves during the ping: a fix's range is the mean of its transmit and receive legs "
+                        "(default: both legs from the receive pose; docs/least-squares.md)")
     p.add_argument("--noise", choices=NOISE_NAMES, default="field",
                    help="instrument noise: field (a present-day survey spread), seed (the seed's trial) or none "
                         "(default field; docs/simulate.md)")
@@ -136,6 +139,8 @@ def run(args) -> int:
         overrides["misalignment_deg"] = args.misalignment
     if args.lever_arm:
         overrides["lever_arm_b"] = args.lever_arm
+    if args.ship_motion:
+        overrides["ship_motion"] = True
     svp = read_table(read_svp, str(args.svp), args.svp, **svp_reading(args)) if args.svp else None
     if svp is not None:
         from .boxin import print_profile_notes

@@ -205,8 +205,8 @@ class LsqCalibrator(FitOptions):
     array_sound_speed: solve the true sound speed at the array face (m/s, one for all fixes;
         needs ``refraction``), started at the model's ``array_sound_speed_mps`` or the
         profile's speed at the mean transceiver depth.
-    ship_motion: model the ship's motion during the ping (default False, for now: see
-        docs/least-squares.md, "The ship moves during the ping"): a fix's range is the
+    ship_motion: model the ship's motion during the ping (default True; ``--no-ship-motion``
+        turns it off): a fix's range is the
         mean of the transmit leg, from the pose interpolated within its line at its time minus
         its two-way time 2 |r| / c, and the receive leg, to the fix's own pose (c: the fix
         model's ``usbl_sound_speed_mps``, else 1500 m/s). A fix without a transmit pose is
@@ -231,7 +231,7 @@ class LsqCalibrator(FitOptions):
                  start_deg: Sequence[float] = (0.0, 0.0, 0.0), sigma_heading_deg: float = 0.0,
                  sigma_pitch_deg: float = 0.0, sigma_roll_deg: float = 0.0, sigma_gnss_h_m: float = 0.0,
                  sigma_gnss_v_m: float = 0.0, chunk_size: int | None = DEFAULT_CHUNK,
-                 refraction: FixModel | None = None, array_sound_speed: bool = False, ship_motion: bool = False):
+                 refraction: FixModel | None = None, array_sound_speed: bool = False, ship_motion: bool = True):
         c = _check
         self.estimate_transponder = c.choice("estimate_transponder", estimate_transponder, TRANSPONDER_MODES)
         if estimate_transponder == "prior" and transponder_sigma is None:
