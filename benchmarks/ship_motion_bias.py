@@ -2,13 +2,16 @@
 
 Noise-free surveys whose fixes have the exact two-leg range (Scenario.ship_motion) at 2-5 kn:
 the Chen 2013 sea trial (eight lines over 297 m, reciprocal pairs), its four lines L1, L3,
-L5, L7 alone (no reciprocal), and a 4 km-deep box-in (simulate_pings: circles and a spin)
+L5, L7 alone (no reciprocal), the same at 4 km (the lines pattern scaled to the depth),
+and a 4 km-deep box-in (simulate_pings: circles and a spin)
 whose ping table has transmit poses only. For each: the least squares with the ship-motion
 model off (the model before it) and on, the line method (which does not model it), the
 errors of the angles (deg), of the transponder (m) and the DRMS (m) of the fixes
-georeferenced with the result about the true transponder. Run:
+georeferenced with the result about the true transponder. Last, 60 seeded trials with the
+Chen 2013 trial's noise on lines L1, L3, L5, L7 at 3 kn: the mean error and the spread of
+the estimates over their reported 1-sigma, for both models. Run:
 
-    python benchmarks/ship_motion_bias.py          (about 20 s of CPU)
+    python benchmarks/ship_motion_bias.py          (about 30 s)
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from usblcal.estimate.lsq import LsqCalibrator
 from usblcal.estimate.seed import SeedEstimator
 from usblcal.frames import misalignment2C_bt
 from usblcal.geometry import positioning_stats
-from usblcal.simulate import NOISE_FREE, seed_lines, seed_trial, simulate_survey
+from usblcal.simulate import NOISE_FREE, field_scenario, seed_lines, seed_trial, simulate_survey
 from usblcal.simulate.pings import PingScenario, PingTransponder, layered_profile, simulate_pings
 
 KN = 1852.0 / 3600.0
@@ -54,6 +57,22 @@ def usbl():
             print(f"{'':<26}          line method: worst single-line beta error {worst:.4f} deg")
 
 
+def usbl_4km():
+    """USBL fixes at 4 km: the lines pattern scaled to the depth (usblcal simulate --depth 4000)."""
+    for kn in (2.0, 5.0):
+        base = field_scenario("lines", 4000.0, noise="none", ship_motion=True)
+        for name, legs in (("4 km, 8 lines", base.lines), ("4 km, L1,L3,L5,L7", base.lines[::2])):
+            sc = replace(base, lines=[replace(ln, speed_mps=kn * KN) for ln in legs])
+            sim = simulate_survey(sc, np.random.default_rng(1))
+            s, t = sim.survey, sim.truth
+            for on in (False, True):
+                r = LsqCalibrator(ship_motion=on, sigma_range_m=0.5, sigma_angle_deg=0.1).fit(
+                    s, t["transponder_n"], t["lever_arm_b"]).result_
+                _row(f"{name} lsq " + ("two-leg" if on else "one-pose"), kn, (r.alpha_deg, r.beta_deg, r.gamma_deg),
+                     sc.misalignment_deg, r.transponder_n, t["transponder_n"], s, t["lever_arm_b"])
+                print(f"{'':<26}          rejected of {len(s)}: {r.rejected['by_reason']}")
+
+
 def boxin():
     prof = layered_profile("strong", max_depth_m=4100.0)
     T = (0.0, 0.0, -4000.0)
@@ -71,6 +90,26 @@ def boxin():
                   f"rejected {r.rejected['by_reason']}")
 
 
+def noisy(trials: int = 60):
+    est: dict[bool, list] = {True: [], False: []}
+    sig: dict[bool, list] = {True: [], False: []}
+    for k in range(trials):
+        sc = seed_trial(ship_motion=True, lines=[replace(ln, speed_mps=3 * KN) for ln in seed_lines()[::2]])
+        sim = simulate_survey(sc, np.random.default_rng(1000 + k))
+        t = sim.truth
+        for on in (True, False):
+            r = LsqCalibrator(ship_motion=on).fit(sim.survey, t["transponder_n"], t["lever_arm_b"]).result_
+            est[on].append(np.subtract([r.alpha_deg, r.beta_deg, r.gamma_deg], sc.misalignment_deg))
+            sig[on].append([r.sigma["alpha_deg"], r.sigma["beta_deg"], r.sigma["gamma_deg"]])
+    for on in (True, False):
+        e, s = np.array(est[on]), np.array(sig[on])
+        print(f"{trials} trials, {'two-leg' if on else 'one-pose'} model: mean error (alpha, beta, gamma) "
+              f"{np.round(e.mean(0), 4)} deg, mean 1-sigma {np.round(s.mean(0), 4)} deg, "
+              f"spread / sigma {np.round(e.std(0, ddof=1) / s.mean(0), 2)}")
+
+
 if __name__ == "__main__":
     usbl()
+    usbl_4km()
     boxin()
+    noisy()
