@@ -231,3 +231,23 @@ def test_cli_simulate_ship_motion_and_calibrate(tmp_path, capsys):
     capsys.readouterr()
     assert main(["calibrate", str(out), "--transponder=163780.57,2489603.35,-297.09", "--no-ship-motion"]) == 2
     assert "--no-ship-motion" in capsys.readouterr().err
+
+
+def test_joint_fit_with_a_transmit_only_ping_table():
+    """The joint fit (fixes and travel times) of a moving ship: two-leg fixes and a ping table
+    without receive poses, both modelled; the truth recovered."""
+    from usblcal.estimate.joint import JointCalibrator
+    from usblcal.simulate import SEED_MISALIGNMENT_DEG, SEED_TRANSPONDER_N, seed_trial
+    from usblcal.simulate.pings import PingScenario, PingTransponder, layered_profile, simulate_pings
+    prof = layered_profile("linear", max_depth_m=400.0)
+    lever = (3.5, -2.0, -7.0)
+    survey = simulate_survey(seed_trial(noise=NOISE_FREE, ship_motion=True), np.random.default_rng(0)).survey
+    sc = PingScenario([PingTransponder("B01", SEED_TRANSPONDER_N, 0.01)], radii_m=(0.0, 150.0, 300.0),
+                      pings_per_circle=200, lever_arm_b=lever, motion=STILL)
+    p = simulate_pings(sc, prof, np.random.default_rng(1)).pings
+    one = replace(p, p_rx=p.p_tx.copy(), attitude_rx=p.attitude_tx.copy(), meta={**p.meta, "receive_pose_given": False})
+    T0 = np.add(SEED_TRANSPONDER_N, (3.0, -2.0, 5.0))
+    r = JointCalibrator(fit_bias=True, reject_sigma=None).fit(survey, T0, lever, pings=one, svp=prof).result_
+    np.testing.assert_allclose((r.alpha_deg, r.beta_deg, r.gamma_deg), SEED_MISALIGNMENT_DEG, atol=1e-4)
+    np.testing.assert_allclose(r.transponder_n, SEED_TRANSPONDER_N, atol=0.01)
+    assert r.ship_motion["modelled"] is True

@@ -33,7 +33,7 @@ from ..read.pings import Pings
 from ..read.survey import Survey
 from ..read.svp import SoundSpeedProfile
 from .backbone import rejection_counts
-from .boxin import BoxIn, PingBlock, PingObservations
+from .boxin import BoxIn, PingBlock, PingObservations, receive_poses
 from .lsq import LSQ_SPACE, LsqCalibrator
 
 __all__ = ["PingBlock", "JointCalibrator"]
@@ -110,15 +110,18 @@ class JointCalibrator(LsqCalibrator):
         mine = pings.subset(np.flatnonzero(pings.transponder == transponder_id))
         box = BoxIn(model=self.sound_model, speed_mps=self.speed_mps, fit_bias=self.fit_bias, bias_s=self.bias_s,
                     fit_scale=self.fit_sound_speed, sigma_travel_time_s=self.sigma_travel_time_s, loss=self.loss,
-                    reject_sigma=self.reject_sigma, max_iter=self.max_iter,
+                    reject_sigma=self.reject_sigma, max_iter=self.max_iter, ship_motion=self.ship_motion,
                     extend_profile=bool(getattr(self.refraction, "extend_profile", False))).fit(mine, svp, lever_arm_b,
                                                                                                  surface_height)
         rb = box.result_
         self.boxin_ = box
         self._ping_start = (rb.transponders[0].travel_time_bias_s, rb.sound_speed_scale)
         model = make_model(self.sound_model, svp, self.speed_mps)
+        # a table without receive poses: interpolated from this transponder's pings (as the box-in did)
+        mine, no_pose = receive_poses(mine) if self.ship_motion else (mine, None)
         self._pings_block = PingBlock(PingObservations(mine, model, surface_height), self.sigma_travel_time_s,
                                       source=str(pings.source))
+        self._pings_block.no_receive_pose = no_pose if no_pose is not None and np.any(no_pose != "") else None
         start = rb.transponders[0].transponder_n if self.estimate_transponder == "free" else transponder_n
         super().fit(survey, start, lever_arm_b)
         self._add_ping_summary(transponder_id, box)
