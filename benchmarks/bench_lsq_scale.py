@@ -79,7 +79,7 @@ def child_fit(path: str) -> None:
     except OSError:
         reset = False
     t0, c0 = time.perf_counter(), time.process_time()
-    est = LsqCalibrator().fit(survey, d["transponder_n"], d["lever_arm_b"])
+    est = LsqCalibrator(ship_motion=False).fit(survey, d["transponder_n"], d["lever_arm_b"])   # one-pose fixes
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     r = est.result_
     print(json.dumps({"n": len(survey), "wall_s": wall, "cpu_s": cpu, "loaded_mb": loaded / 1024,
