@@ -642,7 +642,8 @@ BAD = {
         "warn_sigma": [{"angle_deg": NAN}, {"nope": 1}, "x"], "warn_correlation": [NAN, 1.5, -0.1],
         "start_deg": [(NAN, 0, 0), (0, 0), (1e4, 0, 0)], "sigma_heading_deg": [-1, NAN], "sigma_pitch_deg": [-1, INF],
         "sigma_roll_deg": [NAN, 100], "sigma_gnss_h_m": [-1, NAN], "sigma_gnss_v_m": [INF, -0.1],
-        "chunk_size": [0, 2.5, NAN], "refraction": ["svp.csv", 1540.0], "array_sound_speed": ["yes", 1, True]}),
+        "chunk_size": [0, 2.5, NAN], "refraction": ["svp.csv", 1540.0], "array_sound_speed": ["yes", 1, True],
+        "ship_motion": ["yes", 1]}),
     "JointCalibrator": (JointCalibrator, {
         "sound_model": ["sonar"], "speed_mps": [NAN, 0, 15.0, 1e5], "fit_bias": ["yes"], "bias_s": [NAN, 100],
         "fit_sound_speed": [2], "sigma_travel_time_s": [0, NAN, -1],
@@ -652,7 +653,8 @@ BAD = {
         "sigma_travel_time_s": [0, NAN], "loss": ["l2"], "loss_scale": [0, NAN], "reject_sigma": [0, -1, NAN],
         "max_iter": [0, NAN], "warn_correlation": [NAN, 2], "tol": [0, -1, NAN], "warn_sigma": [{"nope": 1}],
         "chunk_size": [0, 2.5], "initial_n": [{"T1": (NAN, 0, 0)}, [1, 2, 3]],
-        "bias_s": [NAN, {"T1": INF}, 1e3], "ray_table": ["yes"], "extend_profile": ["yes", 1]}),
+        "bias_s": [NAN, {"T1": INF}, 1e3], "ray_table": ["yes"], "extend_profile": ["yes", 1],
+        "ship_motion": ["on", 1]}),
     "StudyConfig": (StudyConfig, {
         "name": [3], "depth_m": [0, NAN, -300, 1e6], "d_ratio": [NAN, -0.1], "n_lines": [0, 9, 2.5], "sigma_range_m": [0, NAN],
         "sigma_angle_deg": [0, INF], "outlier_fraction": [-0.1, 1.5, NAN], "range_error": [NAN, 3], "latency_s": [NAN, 1e4],

@@ -643,9 +643,11 @@ class FixBlock(ResidualBlock):
         predicted fix is s C_bt^T d_b, and C_bt^T, the same rotation for every fix, changes no
         inner product) with W^2 = ia^2 I + (1 / s_r^2 - ia^2) u u^T, so that J is never
         formed: the Jacobian of d_b on the transponder is C_nb^T itself. The same sums as
-        J^T W^2 J and J^T W^2 e of :meth:`residuals` (to round-off)."""
+        J^T W^2 J and J^T W^2 e of :meth:`residuals` (to round-off). With the ship's motion the
+        predicted fix is k s C_bt^T d_b, its derivatives k M + s d_b dk (:meth:`_two_leg_parts`;
+        numpy, not the compiled pass)."""
         cols = [int(c) for c in cols]
-        if self.model is not None or self.nav_noise or self.motion or x[_I_TAU] != 0.0 or (jac and _I_TAU in cols):
+        if self.model is not None or self.nav_noise or x[_I_TAU] != 0.0 or (jac and _I_TAU in cols):
             return super().normal_terms(x, idx, cols, jac)
         idx = _as_slice(np.asarray(idx))
         if self._compiled():
@@ -659,11 +661,13 @@ class FixBlock(ResidualBlock):
         else:       # from the fixes predicted at wx (often x itself: the first pass after set_whitener)
             u, ia = self._whitener(idx, parts if np.array_equal(wx, x) else self._straight_parts(wx, idx, C9, p))
         del p, q, parts
+        two = self._two_leg_parts(x, idx, C9, d_b) if self.motion else None
+        sk = s if two is None else s * two[0]        # s k: the range scale times the two-leg factor
         r, u = self.r[idx].T, u.T
         a2 = ia * ia
         beta = self.inv_r * self.inv_r - a2
-        # in b: e_b = C_bt r - s d_b, u_b = C_bt u
-        e = [C_bt[k, 0] * r[0] + C_bt[k, 1] * r[1] + C_bt[k, 2] * r[2] - s * d_b[k] for k in range(3)]
+        # in b: e_b = C_bt r - s k d_b, u_b = C_bt u
+        e = [C_bt[k, 0] * r[0] + C_bt[k, 1] * r[1] + C_bt[k, 2] * r[2] - sk * d_b[k] for k in range(3)]
         ub = [C_bt[k, 0] * u[0] + C_bt[k, 1] * u[1] + C_bt[k, 2] * u[2] for k in range(3)]
         ue = ub[0] * e[0] + ub[1] * e[1] + ub[2] * e[2]
         sq = a2 * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) + beta * ue * ue
@@ -691,6 +695,12 @@ class FixBlock(ResidualBlock):
                 M[j, c - 7] = -s
             else:                         # travel-time parameters, the face speed: no effect on straight fixes
                 M[j] = 0.0
+        if two is not None:               # k M + s d_b dk (k depends on the transponder and the lever arm)
+            M *= two[0]
+            for j, c in enumerate(cols):
+                if c in two[1]:
+                    for k in range(3):
+                        M[j, k] += s * d_b[k] * two[1][c]
         uM = ub[0] * M[:, 0] + ub[1] * M[:, 1] + ub[2] * M[:, 2]       # (P, n)
         e3 = np.stack(e)
 
@@ -702,6 +712,28 @@ class FixBlock(ResidualBlock):
             g = -(Ms @ (e3 * np.sqrt(w1)).reshape(3 * n) + uM @ (w2 * ue))
             return A, g
         return sq, products
+
+    def _two_leg_parts(self, x: np.ndarray, idx, C9: np.ndarray, d_b: list) -> tuple[np.ndarray, dict]:
+        """(k (n,), {column: dk / d parameter (n,)}) of the two-leg factor k = (rho_rx + rho_tx) /
+        (2 rho_rx) of the rows ``idx`` at ``x`` (straight fixes, no latency): rho_rx = |d_b|,
+        rho_tx = |T - p_tx - C_nb,tx l|; k depends on the transponder (columns 3-5) and the
+        lever arm (7-9) only. ``C9``, ``d_b``: the rows' reception rotations and d_b (3 arrays)."""
+        T, lev = x[_I_T], x[_I_L]
+        assert self.p_tx is not None  # built with the ship's motion
+        Ct = sincos2C_nb9(self.sincos_tx[:, idx])
+        ptx = self.p_tx[idx].T
+        g = [T[i] - ptx[i] - (Ct[3 * i] * lev[0] + Ct[3 * i + 1] * lev[1] + Ct[3 * i + 2] * lev[2]) for i in range(3)]
+        rho_tx = np.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
+        rho_rx = np.sqrt(d_b[0] * d_b[0] + d_b[1] * d_b[1] + d_b[2] * d_b[2])
+        den = 2.0 * rho_rx * rho_rx
+        dk = {}
+        for i in range(3):      # transponder: d rho_tx = g_i / rho_tx, d rho_rx = (C_nb d_b)_i / rho_rx
+            g_rx = C9[3 * i] * d_b[0] + C9[3 * i + 1] * d_b[1] + C9[3 * i + 2] * d_b[2]
+            dk[3 + i] = (g[i] / rho_tx * rho_rx - rho_tx * g_rx / rho_rx) / den
+        for j in range(3):      # lever arm: d rho_tx = -(C_tx^T g)_j / rho_tx, d rho_rx = -d_b,j / rho_rx
+            d_tx = -(Ct[j] * g[0] + Ct[3 + j] * g[1] + Ct[6 + j] * g[2]) / rho_tx
+            dk[7 + j] = (d_tx * rho_rx + rho_tx * d_b[j] / rho_rx) / den
+        return 0.5 * (1.0 + rho_tx / rho_rx), dk
 
     # ---- the compiled pass (_normal.c) over straight fixes without latency and navigation noise
     def _compiled(self) -> bool:
