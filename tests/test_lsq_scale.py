@@ -8,6 +8,7 @@ import tracemalloc
 
 import numpy as np
 import pytest
+from normal_sums import assert_short_cut_matches
 
 from usblcal.estimate import fixblock
 from usblcal.estimate.backbone import ResidualBlock
@@ -82,14 +83,7 @@ def test_straight_short_cut_equals_the_jacobian_normal_equations(free):
     fb.set_start(x)
     idx = np.arange(3, len(survey), 2)
     w = np.random.default_rng(0).uniform(0.1, 1.0, len(idx))
-    s_fast, prod_fast = fb.normal_terms(x, idx, free)
-    s_gen, prod_gen = ResidualBlock.normal_terms(fb, x, idx, free)
-    np.testing.assert_allclose(s_fast, s_gen, rtol=1e-11)
-    for weights in (None, w):
-        A1, g1 = prod_fast(weights)
-        A2, g2 = prod_gen(weights)
-        np.testing.assert_allclose(A1, A2, rtol=1e-10, atol=1e-10 * np.abs(A2).max())
-        np.testing.assert_allclose(g1, g2, rtol=1e-10, atol=1e-10 * np.abs(g2).max())
+    s_fast = assert_short_cut_matches(fb, x, idx, free, w)
     assert np.array_equal(fb.normal_terms(x, idx, free, jac=False)[0], s_fast)
     # a whitener taken from predicted fixes (the final stage) is honoured too
     fb.set_whitener(x, idx)

@@ -258,7 +258,7 @@ def test_joint_fit_with_a_transmit_only_ping_table():
 def test_two_leg_short_cut_equals_the_jacobian_normal_equations(free):
     """FixBlock.normal_terms with the ship's motion (numpy, no J formed) gives the sums
     J^T W J, J^T W r and the squared norms of the general path, away from the truth."""
-    from usblcal.estimate.backbone import ResidualBlock
+    from normal_sums import assert_short_cut_matches
     sc = Scenario(lines=_one_way_lines(5 * KN), transponder_n=(12.0, -7.0, -300.0), misalignment_deg=MIS,
                   noise=NOISE_FREE, ship_motion=True)
     survey = simulate_survey(sc, np.random.default_rng(2)).survey
@@ -269,14 +269,7 @@ def test_two_leg_short_cut_equals_the_jacobian_normal_equations(free):
     fb.set_start(x)
     idx = np.arange(3, len(survey), 2)
     w = np.random.default_rng(0).uniform(0.1, 1.0, len(idx))
-    s_fast, prod_fast = fb.normal_terms(x, idx, free)
-    s_gen, prod_gen = ResidualBlock.normal_terms(fb, x, idx, free)
-    np.testing.assert_allclose(s_fast, s_gen, rtol=1e-11)
-    for weights in (None, w):
-        A1, g1 = prod_fast(weights)
-        A2, g2 = prod_gen(weights)
-        np.testing.assert_allclose(A1, A2, rtol=1e-10, atol=1e-10 * np.abs(A2).max())
-        np.testing.assert_allclose(g1, g2, rtol=1e-10, atol=1e-10 * np.abs(g2).max())
+    s_fast = assert_short_cut_matches(fb, x, idx, free, w)
     one = FixBlock(survey, 0.2, 0.25)
     one.set_start(x)
     assert np.abs(one.normal_terms(x, idx, free)[0] - s_fast).max() > 1.0      # the two models differ
