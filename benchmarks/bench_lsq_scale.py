@@ -42,7 +42,7 @@ def _rss_kb(field: str) -> int:
     return -1
 
 
-def child_simulate(n: int, path: str) -> None:
+def child_simulate(n: int, path: str, ship_motion: bool = False) -> None:
     import numpy as np
 
     from usblcal.simulate import LinePlan, Noise, Scenario, simulate_survey
@@ -53,7 +53,8 @@ def child_simulate(n: int, path: str) -> None:
     half = (per - 1) * dt * v / 2
     plans = [LinePlan(f"L{i + 1:04d}", float(rng.uniform(0, 360)), float(rng.uniform(-50, 50)), half_length_m=half,
                       speed_mps=v, wander_m=5.0, crab_deg=2.0) for i in range(lines)]
-    sc = Scenario(lines=plans, fix_interval_s=dt, line_gap_s=60.0, noise=Noise(outlier_fraction=0.01))
+    sc = Scenario(lines=plans, fix_interval_s=dt, line_gap_s=60.0, noise=Noise(outlier_fraction=0.01),
+                  ship_motion=ship_motion)
     s = simulate_survey(sc, rng).survey
     np.savez(path, time=s.time, line=s.line.astype(str), p_n=s.p_n, heading=s.heading, pitch=s.pitch, roll=s.roll,
              r_t=s.r_t, transponder_n=np.array(sc.transponder_n), lever_arm_b=np.array(sc.lever_arm_b))

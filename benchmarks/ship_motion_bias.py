@@ -12,6 +12,7 @@ Chen 2013 trial's noise on lines L1, L3, L5, L7 at 3 kn: the mean error and the 
 the estimates over their reported 1-sigma, for both models. Run:
 
     python benchmarks/ship_motion_bias.py          (about 30 s)
+    python benchmarks/ship_motion_bias.py --cost   (the fit's CPU and memory at 200,000 fixes)
 """
 
 from __future__ import annotations
@@ -108,7 +109,55 @@ def noisy(trials: int = 60):
               f"spread / sigma {np.round(e.std(0, ddof=1) / s.mean(0), 2)}")
 
 
+def cost(n: int = 200_000) -> None:
+    """CPU and memory of the fit on bench_lsq_scale.py's lines, each model on its own fixes
+    (one-pose fixes for the one-pose model), then the one-pose model on two-leg fixes; each
+    in a fresh process."""
+    import subprocess
+    import sys
+    for data, model in (("off", "off"), ("on", "on"), ("on", "off")):
+        out = subprocess.run([sys.executable, __file__, "--cost-child", str(n), data, model],
+                             capture_output=True, text=True, check=True).stdout
+        print(out.strip())
+
+
+def _cost_child(n: int, data_two_leg: bool, on: bool) -> None:
+    import os
+    import sys
+    import tempfile
+    import time
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from bench_lsq_scale import _rss_kb, child_simulate
+
+    from usblcal.read.survey import Survey
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "s.npz")
+        child_simulate(n, path, ship_motion=data_two_leg)
+        with np.load(path) as z:
+            d = {k: z[k] for k in z.files}
+    survey = Survey(time=d["time"], line=d["line"], p_n=d["p_n"], heading=d["heading"], pitch=d["pitch"],
+                    roll=d["roll"], r_t=d["r_t"], source="bench")
+    loaded = _rss_kb("VmRSS") / 1024
+    with open("/proc/self/clear_refs", "w") as f:      # reset the high-water mark (Linux)
+        f.write("5")
+    c0 = time.process_time()
+    r = LsqCalibrator(ship_motion=on).fit(survey, d["transponder_n"], d["lever_arm_b"]).result_
+    cpu = time.process_time() - c0
+    peak = _rss_kb("VmHWM") / 1024
+    print(f"{n} {'two-leg' if data_two_leg else 'one-pose'} fixes, {'two-leg' if on else 'one-pose'} model: "
+          f"{cpu:.1f} s of CPU, "
+          f"{r.iterations} iterations, memory {loaded:.0f} MB before the fit, peak {peak:.0f} MB, "
+          f"rejected {r.rejected['by_reason']}")
+
+
 if __name__ == "__main__":
+    import sys
+    if sys.argv[1:2] == ["--cost"]:
+        cost()
+        sys.exit(0)
+    if sys.argv[1:2] == ["--cost-child"]:
+        _cost_child(int(sys.argv[2]), sys.argv[3] == "on", sys.argv[4] == "on")
+        sys.exit(0)
     usbl()
     usbl_4km()
     boxin()
