@@ -643,7 +643,8 @@ BAD = {
         "loss_scale": [0, NAN, INF], "reject_sigma": [0, -4, NAN], "max_iter": [0, NAN, 1.5], "tol": [0, NAN, -1],
         "warn_sigma": [{"angle_deg": NAN}, {"nope": 1}, "x"], "warn_correlation": [NAN, 1.5, -0.1],
         "start_deg": [(NAN, 0, 0), (0, 0), (1e4, 0, 0)], "navigation_noise": ["loud", (0.1, 0, 0, 0, 0)],
-        "chunk_size": [0, 2.5, NAN], "refraction": ["svp.csv", 1540.0], "solve_array_sound_speed": ["yes", 1, True]}),
+        "chunk_size": [0, 2.5, NAN], "refraction": ["svp.csv", 1540.0], "solve_array_sound_speed": ["yes", 1, True],
+        "ship_motion": ["yes", 1]}),
     "JointCalibrator": (JointCalibrator, {
         "sound_model": ["sonar"], "speed_mps": [NAN, 0, 15.0, 1e5], "solve_travel_time_bias": ["yes"],
         "bias_s": [NAN, 100], "solve_sound_speed_scale": [2], "sigma_travel_time_s": [0, NAN, -1],
@@ -654,7 +655,8 @@ BAD = {
         "sigma_travel_time_s": [0, NAN], "loss": ["l2"], "loss_scale": [0, NAN], "reject_sigma": [0, -1, NAN],
         "max_iter": [0, NAN], "warn_correlation": [NAN, 2], "tol": [0, -1, NAN], "warn_sigma": [{"nope": 1}],
         "chunk_size": [0, 2.5], "initial_n": [{"T1": (NAN, 0, 0)}, [1, 2, 3]],
-        "bias_s": [NAN, {"T1": INF}, 1e3], "ray_table": ["yes"], "extend_profile": ["yes", 1]}),
+        "bias_s": [NAN, {"T1": INF}, 1e3], "ray_table": ["yes"], "extend_profile": ["yes", 1],
+        "ship_motion": ["on", 1]}),
     "NavigationNoise": (NavigationNoise, {
         "sigma_heading_deg": [-1, NAN], "sigma_pitch_deg": [-1, INF], "sigma_roll_deg": [NAN, 100],
         "sigma_gnss_h_m": [-1, NAN], "sigma_gnss_v_m": [INF, -0.1]}),

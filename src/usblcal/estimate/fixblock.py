@@ -63,7 +63,7 @@ from ..frames import (
     rotate_T,
     sincos2C_nb9,
 )
-from ..geometry import motion_rates
+from ..geometry import NO_POSE_REASONS, NOMINAL_SOUND_SPEED_MPS, motion_rates, transmit_poses, two_way_time
 from ..read.survey import Survey
 from ..read.svp import SPEED_LIMITS_MPS
 from .backbone import (
@@ -72,7 +72,8 @@ from .backbone import (
     ResidualBlock,
 )
 
-__all__ = ["LSQ_SPACE", "PARAM_NAMES", "OUTPUT_NAMES", "DEFAULT_CHUNK", "FixBlock", "fix_whitener"]
+__all__ = ["LSQ_SPACE", "PARAM_NAMES", "OUTPUT_NAMES", "DEFAULT_CHUNK", "TRANSMIT_REASONS", "FixBlock",
+           "fix_whitener"]
 
 _DEG = 180.0 / math.pi
 #: The full parameter vector of the least squares (internal units in the names: radians for
@@ -107,6 +108,10 @@ try:        # the compiled pass over straight fixes (optional: without it the nu
     from . import _normal as _cnormal
 except ImportError:         # pragma: no cover - not built (no C compiler at installation)
     _cnormal = None
+#: Why a fix has no transmit pose with the ship's motion (geometry.NO_POSE_REASONS, prefixed):
+#: its transmit epoch before its line's first row (beyond one row interval), after its last,
+#: in a gap of its line, or a line with fewer than two ordered rows.
+TRANSMIT_REASONS = tuple(f"transmit_{r}" for r in NO_POSE_REASONS[1:])
 _SCRATCH = 21       # doubles a fix the compiled pass keeps between the norms and the products (_normal.c)
 #: Fixes per block when the least squares accumulates its normal equations (and in every other
 #: pass over the fixes): the memory of the fit is of order this many fixes times the unknowns,
@@ -171,11 +176,14 @@ class FixBlock(ResidualBlock):
 
     def __init__(self, survey: Survey, sigma_range_m: float, sigma_angle_deg: float, *, with_rates: bool = True,
                  nav_sigma: Sequence[float] | None = None, refraction: FixModel | None = None,
-                 solve_array_speed: bool = False, chunk_size: int | None = DEFAULT_CHUNK):
+                 solve_array_speed: bool = False, chunk_size: int | None = DEFAULT_CHUNK,
+                 ship_motion: bool = False):
         """nav_sigma: optional (heading, pitch, roll in deg; GNSS E, N, U in m) 1-sigmas of the
         navigation and attitude, propagated into each fix's covariance (0 or None: the
         USBL noise model alone). chunk_size: fixes per block in the block's own passes over
-        all fixes (usability, rejection components, whitener; None: all at once)."""
+        all fixes (usability, rejection components, whitener; None: all at once).
+        ship_motion: a fix's range is the mean of the transmit leg, from the pose interpolated
+        at its time minus its two-way time, and the receive leg (class docstring)."""
         _check.number("sigma_range_m", sigma_range_m, _check.POSITIVE)
         _check.number("sigma_angle_deg", sigma_angle_deg, _check.POSITIVE)
         if refraction is not None and not isinstance(refraction, FixModel):
@@ -209,11 +217,26 @@ class FixBlock(ResidualBlock):
             self.sincos[:, sl] = attitude_sincos(*(a[sl] for a in self.hpr_deg))
         self.inv_r = 1.0 / self.sigma_range_m
         self.with_rates = bool(with_rates)
+        self.motion = bool(ship_motion)
+        self.p_tx: np.ndarray | None = None
+        self._tx_code: np.ndarray | None = None
+        c = None if refraction is None else refraction.usbl_sound_speed_mps
+        #: the speed (m/s) turning a fix's range into its two-way time (the ship's motion)
+        self.two_way_speed_mps = NOMINAL_SOUND_SPEED_MPS if c is None else float(c)
+        if self.motion:
+            with np.errstate(invalid="ignore"):
+                self.p_tx, hpr_tx, self._tx_code = transmit_poses(survey, two_way_time(self.r,
+                                                                                       self.two_way_speed_mps))
+            self.hpr_tx_deg = tuple(np.ascontiguousarray(a) for a in hpr_tx.T)
+            self.sincos_tx = np.full((6, self.n), np.nan)
+            ok = self._tx_code == 0
+            self.sincos_tx[:, ok] = attitude_sincos(*(a[ok] for a in self.hpr_tx_deg))
+            self._tx_cache: list[tuple[np.ndarray | None, dict]] = []
         # The whitener (u, 1 / (rho s_a)) of each fix: straight fixes without latency and
         # navigation noise (the short cut of normal_terms) form it a block at a time, from the
         # measured fixes or, after set_whitener(x), from the fixes predicted at ``_wx``; the
         # other cases keep it per fix (4 floats a fix), set_whitener updating it in place.
-        self._lean = refraction is None and not self.nav_noise and not self.with_rates
+        self._lean = refraction is None and not self.nav_noise and not self.with_rates and not self.motion
         self._wx: np.ndarray | None = None
         self._u: np.ndarray | None = None
         self._ia: np.ndarray | None = None
@@ -373,6 +396,23 @@ class FixBlock(ResidualBlock):
         self._cache = [(idx, view)] + self._cache[:2]
         return view
 
+    def _tx_view(self, idx):
+        """Per-fix arrays of the rows ``idx`` at their transmit epochs (:meth:`_view`'s keys but
+        the whitener; the rates, of the latency, are the reception's), cached like it."""
+        for key, view in self._tx_cache:
+            if key is idx or (key is not None and idx is not None and len(key) == len(idx)
+                              and np.array_equal(key, idx)):
+                return view
+        assert self.p_tx is not None  # built with the ship's motion
+        sl = slice(None) if idx is None else idx
+        C_nb = np.ascontiguousarray(sincos2C_nb9(self.sincos_tx[:, sl]).T).reshape(-1, 3, 3)
+        p = self.p_tx[sl]
+        v, w = self._rates(sl)
+        view = {"p": p, "v": v, "w": w, "att": np.deg2rad(np.column_stack([a[sl] for a in self.hpr_tx_deg])),
+                "C_nb": C_nb, "C_nbT": np.ascontiguousarray(np.transpose(C_nb, (0, 2, 1))), "C_nbT_p": _mtv(C_nb, p)}
+        self._tx_cache = [(idx, view)] + self._tx_cache[:2]
+        return view
+
     def _navigation(self, V: dict, tau: float):
         """(attitude (rad), C_nb, antenna p) at the fix epochs shifted by the latency tau."""
         if tau == 0.0:
@@ -380,14 +420,15 @@ class FixBlock(ResidualBlock):
         att = V["att"] + tau * V["w"]
         return att, attitude2C_nb(att[:, 0], att[:, 1], att[:, 2], degrees=False), V["p"] + tau * V["v"]
 
-    def _predict_model(self, x: np.ndarray, idx, derivatives: bool, view: bool = True):
+    def _predict_model(self, x: np.ndarray, idx, derivatives: bool, view: bool = True, V: dict | None = None):
         """predict_fixes of the rows ``idx`` at ``x`` (None when the model is undefined there);
+        ``V``: the per-fix arrays to predict from (default the rows' reception view);
         ``view=False``: from the recorded navigation, without the latency (the view is being built)."""
         model = self.model_at(x)
         if model is None:
             return None
         if view:
-            _, C_nb, p = self._navigation(self._view(idx), x[_I_TAU])
+            _, C_nb, p = self._navigation(self._view(idx) if V is None else V, x[_I_TAU])
         else:
             C_nb, p = self.C_nb(idx), self.p[idx]
         p_tr = p + np.einsum("nij,j->ni", C_nb, x[_I_L])
@@ -397,13 +438,37 @@ class FixBlock(ResidualBlock):
                 cols: Indices | None = None) -> tuple[np.ndarray, np.ndarray | None]:
         """Predicted fixes (n, 3) in t and, with ``jac``, their Jacobian (n, 3, P) on PARAM_NAMES
         (all P columns; with ``cols`` (indices) only those columns, in that order). NaN where
-        the fix model cannot predict a fix."""
-        if self.model is not None:
-            return self._predict_refracted(x, idx, jac, cols)
-        if not jac and x[_I_TAU] == 0.0 and idx is not None:
+        the fix model cannot predict a fix. With the ship's motion, the two-leg fix
+        (:meth:`_two_leg`)."""
+        if self.motion:
+            return self._two_leg(self._predict_at(x, self._view(idx), jac, cols),
+                                 self._predict_at(x, self._tx_view(idx), jac, cols))
+        if self.model is None and not jac and x[_I_TAU] == 0.0 and idx is not None:
             q = self._straight_parts(x, np.asarray(idx))[3]
             return x[_I_S] * np.column_stack(q), None
-        V = self._view(idx)
+        return self._predict_at(x, self._view(idx), jac, cols)
+
+    @staticmethod
+    def _two_leg(rx: tuple[np.ndarray, np.ndarray | None],
+                 tx: tuple[np.ndarray, np.ndarray | None]) -> tuple[np.ndarray, np.ndarray | None]:
+        """The fix whose range is the mean of the two legs, r = k r_rx with k = (|r_rx| + |r_tx|)
+        / (2 |r_rx|), from the fixes (n, 3) predicted from the reception and the transmit
+        poses and their Jacobians (n, 3, P): J = k J_rx + r_rx dk^T, d|r| = (r / |r|)^T J."""
+        (r_rx, J_rx), (r_tx, J_tx) = rx, tx
+        rho_rx, rho_tx = np.linalg.norm(r_rx, axis=1), np.linalg.norm(r_tx, axis=1)
+        k = 0.5 * (1.0 + rho_tx / rho_rx)
+        r = k[:, None] * r_rx
+        if J_rx is None or J_tx is None:
+            return r, None
+        d_rx = np.einsum("ni,nip->np", r_rx / rho_rx[:, None], J_rx)
+        d_tx = np.einsum("ni,nip->np", r_tx / rho_tx[:, None], J_tx)
+        dk = 0.5 * (d_tx * rho_rx[:, None] - rho_tx[:, None] * d_rx) / (rho_rx * rho_rx)[:, None]
+        return r, k[:, None, None] * J_rx + r_rx[:, :, None] * dk[:, None, :]
+
+    def _predict_at(self, x: np.ndarray, V: dict, jac: bool, cols) -> tuple[np.ndarray, np.ndarray | None]:
+        """:meth:`predict` of one leg, from the per-fix arrays ``V`` (a reception or a transmit view)."""
+        if self.model is not None:
+            return self._predict_refracted(x, V, jac, cols)
         a, b, g = x[_I_ANG]
         T, s, lev, tau = x[_I_T], x[_I_S], x[_I_L], x[_I_TAU]
         if tau != 0.0:
@@ -448,11 +513,10 @@ class FixBlock(ResidualBlock):
         dh, dp, dr = _attitude_derivatives(att, C_nb)
         return w[:, 0, None, None] * dh + w[:, 1, None, None] * dp + w[:, 2, None, None] * dr
 
-    def _predict_refracted(self, x: np.ndarray, idx, jac: bool, cols) -> tuple[np.ndarray, np.ndarray | None]:
-        """:meth:`predict` through the fix model (class docstring)."""
-        V = self._view(idx)
+    def _predict_refracted(self, x: np.ndarray, V: dict, jac: bool, cols) -> tuple[np.ndarray, np.ndarray | None]:
+        """:meth:`predict` through the fix model (class docstring), from the per-fix arrays ``V``."""
         n = len(V["p"])
-        pf = self._predict_model(x, idx, jac)
+        pf = self._predict_model(x, None, jac, V=V)
         if pf is None:
             nan = np.full((n, 3), np.nan)
             return nan, (None if not jac else np.full((n, 3, len(PARAM_NAMES) if cols is None else len(cols)), np.nan))
@@ -503,7 +567,7 @@ class FixBlock(ResidualBlock):
                   cols: Indices | None = None) -> tuple[np.ndarray, np.ndarray | None]:
         """Whitened residuals (n, 3) of measured - predicted and their Jacobian (n, 3, P)
         (P = all parameters, or the columns ``cols``)."""
-        if self.model is None and not self.nav_noise and x[_I_TAU] == 0.0 and idx is not None:
+        if self.model is None and not self.nav_noise and not self.motion and x[_I_TAU] == 0.0 and idx is not None:
             return self._straight_residuals(x, np.asarray(idx), jac, cols)
         return self._general_residuals(x, idx, jac, cols)
 
@@ -579,7 +643,9 @@ class FixBlock(ResidualBlock):
         predicted fix is s C_bt^T d_b, and C_bt^T, the same rotation for every fix, changes no
         inner product) with W^2 = ia^2 I + (1 / s_r^2 - ia^2) u u^T, so that J is never
         formed: the Jacobian of d_b on the transponder is C_nb^T itself. The same sums as
-        J^T W^2 J and J^T W^2 e of :meth:`residuals` (to round-off)."""
+        J^T W^2 J and J^T W^2 e of :meth:`residuals` (to round-off). With the ship's motion the
+        predicted fix is k s C_bt^T d_b, its derivatives k M + s d_b dk (:meth:`_two_leg_parts`;
+        numpy, not the compiled pass)."""
         cols = [int(c) for c in cols]
         if self.model is not None or self.nav_noise or x[_I_TAU] != 0.0 or (jac and _I_TAU in cols):
             return super().normal_terms(x, idx, cols, jac)
@@ -595,11 +661,13 @@ class FixBlock(ResidualBlock):
         else:       # from the fixes predicted at wx (often x itself: the first pass after set_whitener)
             u, ia = self._whitener(idx, parts if np.array_equal(wx, x) else self._straight_parts(wx, idx, C9, p))
         del p, q, parts
+        two = self._two_leg_parts(x, idx, C9, d_b) if self.motion else None
+        sk = s if two is None else s * two[0]        # s k: the range scale times the two-leg factor
         r, u = self.r[idx].T, u.T
         a2 = ia * ia
         beta = self.inv_r * self.inv_r - a2
-        # in b: e_b = C_bt r - s d_b, u_b = C_bt u
-        e = [C_bt[k, 0] * r[0] + C_bt[k, 1] * r[1] + C_bt[k, 2] * r[2] - s * d_b[k] for k in range(3)]
+        # in b: e_b = C_bt r - s k d_b, u_b = C_bt u
+        e = [C_bt[k, 0] * r[0] + C_bt[k, 1] * r[1] + C_bt[k, 2] * r[2] - sk * d_b[k] for k in range(3)]
         ub = [C_bt[k, 0] * u[0] + C_bt[k, 1] * u[1] + C_bt[k, 2] * u[2] for k in range(3)]
         ue = ub[0] * e[0] + ub[1] * e[1] + ub[2] * e[2]
         sq = a2 * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) + beta * ue * ue
@@ -627,6 +695,12 @@ class FixBlock(ResidualBlock):
                 M[j, c - 7] = -s
             else:                         # travel-time parameters, the face speed: no effect on straight fixes
                 M[j] = 0.0
+        if two is not None:               # k M + s d_b dk (k depends on the transponder and the lever arm)
+            M *= two[0]
+            for j, c in enumerate(cols):
+                if c in two[1]:
+                    for k in range(3):
+                        M[j, k] += s * d_b[k] * two[1][c]
         uM = ub[0] * M[:, 0] + ub[1] * M[:, 1] + ub[2] * M[:, 2]       # (P, n)
         e3 = np.stack(e)
 
@@ -638,6 +712,28 @@ class FixBlock(ResidualBlock):
             g = -(Ms @ (e3 * np.sqrt(w1)).reshape(3 * n) + uM @ (w2 * ue))
             return A, g
         return sq, products
+
+    def _two_leg_parts(self, x: np.ndarray, idx, C9: np.ndarray, d_b: list) -> tuple[np.ndarray, dict]:
+        """(k (n,), {column: dk / d parameter (n,)}) of the two-leg factor k = (rho_rx + rho_tx) /
+        (2 rho_rx) of the rows ``idx`` at ``x`` (straight fixes, no latency): rho_rx = |d_b|,
+        rho_tx = |T - p_tx - C_nb,tx l|; k depends on the transponder (columns 3-5) and the
+        lever arm (7-9) only. ``C9``, ``d_b``: the rows' reception rotations and d_b (3 arrays)."""
+        T, lev = x[_I_T], x[_I_L]
+        assert self.p_tx is not None  # built with the ship's motion
+        Ct = sincos2C_nb9(self.sincos_tx[:, idx])
+        ptx = self.p_tx[idx].T
+        g = [T[i] - ptx[i] - (Ct[3 * i] * lev[0] + Ct[3 * i + 1] * lev[1] + Ct[3 * i + 2] * lev[2]) for i in range(3)]
+        rho_tx = np.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
+        rho_rx = np.sqrt(d_b[0] * d_b[0] + d_b[1] * d_b[1] + d_b[2] * d_b[2])
+        den = 2.0 * rho_rx * rho_rx
+        dk = {}
+        for i in range(3):      # transponder: d rho_tx = g_i / rho_tx, d rho_rx = (C_nb d_b)_i / rho_rx
+            g_rx = C9[3 * i] * d_b[0] + C9[3 * i + 1] * d_b[1] + C9[3 * i + 2] * d_b[2]
+            dk[3 + i] = (g[i] / rho_tx * rho_rx - rho_tx * g_rx / rho_rx) / den
+        for j in range(3):      # lever arm: d rho_tx = -(C_tx^T g)_j / rho_tx, d rho_rx = -d_b,j / rho_rx
+            d_tx = -(Ct[j] * g[0] + Ct[3 + j] * g[1] + Ct[6 + j] * g[2]) / rho_tx
+            dk[7 + j] = (d_tx * rho_rx + rho_tx * d_b[j] / rho_rx) / den
+        return 0.5 * (1.0 + rho_tx / rho_rx), dk
 
     # ---- the compiled pass (_normal.c) over straight fixes without latency and navigation noise
     def _compiled(self) -> bool:
@@ -774,11 +870,18 @@ class FixBlock(ResidualBlock):
                 k &= np.all(np.isfinite(self.v[sl]), axis=1) & np.all(np.isfinite(self.w_deg[sl]), axis=1)
             ok[sl] = k
         codes = (~ok).astype(np.uint8)
+        words = ["", "non_finite", self.bad_reason]
+        if self.motion:         # no transmit pose: code 2 + its reason's index in NO_POSE_REASONS
+            assert self._tx_code is not None
+            words += list(TRANSMIT_REASONS)
+            none = ok & (self._tx_code != 0)
+            codes[none] = 2 + self._tx_code[none]
+            ok &= ~none
         if self.model is not None and self.x_start is not None and ok.any():
             for _, sel in self._chunks(np.flatnonzero(ok)):
                 pred, _ = self.predict(self.x_start, sel, jac=False)
                 codes[sel[~np.all(np.isfinite(pred), axis=1)]] = 2
-        self._usable = (key, ["", "non_finite", self.bad_reason], codes)
+        self._usable = (key, words, codes)
         return list(self._usable[1]), codes.copy()
 
     def prepare_final(self, x: np.ndarray, idx: np.ndarray) -> None:
