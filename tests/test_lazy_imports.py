@@ -12,7 +12,7 @@ import pytest
 
 HEAVY = ("matplotlib", "polars", "pyproj", "scipy")
 PACKAGES = ["usblcal", "usblcal.read", "usblcal.correct", "usblcal.estimate", "usblcal.design", "usblcal.report",
-            "usblcal.simulate", "usblcal.verify", "usblcal.align"]
+            "usblcal.simulate", "usblcal.verify", "usblcal.align", "usblcal.errors"]
 
 
 def _heavy_after(code: str) -> list[str]:

@@ -14,6 +14,7 @@ The package is laid out like the pipeline:
 - ``usblcal.verify``    spin and transit checks
 - ``usblcal.design``    survey design (Cramer-Rao) and Monte Carlo studies
 - ``usblcal.simulate``  surveys with known truth
+- ``usblcal.errors``    every exception raised for an input or output that cannot be used
 """
 
 from typing import TYPE_CHECKING
@@ -27,16 +28,34 @@ _EXPORTS = {"CONVENTION": ".frames", "Calibration": ".calibration", "Calibration
             "Provenance": ".calibration", "SeedEstimator": ".estimate.seed", "SeedResult": ".estimate.seed",
             "Survey": ".read.survey", "SurveyError": ".read.survey", "apply_calibration": ".api",
             "calibrate": ".api", "load_calibration": ".api", "read_survey": ".read.survey",
-            "write_survey": ".read.survey"}
+            "write_survey": ".read.survey",
+            "InputError": "._errors", "TableError": ".read._tablespec", "PingTableError": ".read.pings",
+            "ProfileError": ".read.svp", "ProfileTableError": ".read.svp", "WindowsTableError": ".align.lines",
+            "IngestError": ".align.ingest", "LogError": ".read.telegrams.errors", "ResultError": "._result",
+            "OutputError": "._io", "PdfError": ".report.pdf", "ChromiumNotFound": ".report.pdf",
+            "DaskUnavailable": "._parallel"}
 
 __all__ = ["__version__", "CONVENTION", "Calibration", "CalibrationRun", "Provenance", "SeedEstimator", "SeedResult",
-           "Survey", "SurveyError", "apply_calibration", "calibrate", "load_calibration", "read_survey", "write_survey"]
+           "Survey", "SurveyError", "apply_calibration", "calibrate", "load_calibration", "read_survey", "write_survey",
+           "InputError", "TableError", "PingTableError", "ProfileError", "ProfileTableError", "WindowsTableError",
+           "IngestError", "LogError", "ResultError", "OutputError", "PdfError", "ChromiumNotFound", "DaskUnavailable"]
 
 if TYPE_CHECKING:     # the same names for type checkers (tests/test_lazy_imports.py keeps the two equal)
+    from ._errors import InputError
+    from ._io import OutputError
+    from ._parallel import DaskUnavailable
+    from ._result import ResultError
+    from .align.ingest import IngestError
+    from .align.lines import WindowsTableError
     from .api import CalibrationRun, apply_calibration, calibrate, load_calibration
     from .calibration import Calibration, Provenance
     from .estimate.seed import SeedEstimator, SeedResult
     from .frames import CONVENTION
+    from .read._tablespec import TableError
+    from .read.pings import PingTableError
     from .read.survey import Survey, SurveyError, read_survey, write_survey
+    from .read.svp import ProfileError, ProfileTableError
+    from .read.telegrams.errors import LogError
+    from .report.pdf import ChromiumNotFound, PdfError
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -29,6 +29,7 @@ from typing import Any
 
 from . import _check
 from ._check import Range
+from ._errors import InputError
 from ._text import printable
 
 __all__ = ["MAX_RESULT_BYTES", "MAX_DEPTH", "RESULT_VERSIONS", "METHODS", "SCHEMA", "RELATIONS", "Rule",
@@ -48,8 +49,13 @@ _SIGMA = Range(0.0)                          # a 1-sigma or spread: finite, >= 0
 _COUNT = Range(0, integer=True)              # a count: a whole number >= 0
 
 
-class ResultError(ValueError):
-    """A result file that cannot be used: the message names the file and the key."""
+class ResultError(InputError):
+    """A result file (or another JSON input) that cannot be used: the message names the file
+    (``path``, when known) and the key (``key``, when one key is wrong)."""
+
+    def __init__(self, message: str, *, path: str | None = None, key: str | None = None):
+        self.key = key
+        super().__init__(message, path=path)
 
 
 # ---- rules ------------------------------------------------------------------------------------
@@ -468,26 +474,26 @@ def check_result(doc: Any, *, source: str = "<memory>") -> dict:
     """``doc`` (a parsed result JSON) checked against :data:`SCHEMA` and :data:`RELATIONS`;
     returned as it is. Raises :class:`ResultError` ``"{source}: {key}: {why}"``."""
     if not isinstance(doc, dict):
-        raise ResultError(f"{source}: not a usblcal result (a JSON object with a calibration block), "
-                          f"got {_kind(doc)}")
+        raise ResultError(f"not a usblcal result (a JSON object with a calibration block), "
+                          f"got {_kind(doc)}", path=source)
     for path, rule in SCHEMA:
         for where, v in _at(doc, _split(path)):
             why = rule.problem(v)
             if why is not None:
-                raise ResultError(f"{source}: {where}{'' if why.startswith('[') else ' '}{why}")
+                raise ResultError(f"{where}{'' if why.startswith('[') else ' '}{why}", path=source, key=where)
     required = REQUIRED_V2 if "calibration" in doc else REQUIRED_V1
     for key in required:
         if not _at(doc, _split(key)):
-            raise ResultError(f"{source}: not a usblcal result (missing {key!r})")
+            raise ResultError(f"not a usblcal result (missing {key!r})", path=source)
     bad = _non_finite(doc)
     if bad is not None:
-        raise ResultError(f"{source}: {bad[0]} must be a finite number, got {bad[1]!r} (a result never holds NaN "
-                          "or Infinity)")
+        raise ResultError(f"{bad[0]} must be a finite number, got {bad[1]!r} (a result never holds NaN "
+                          "or Infinity)", path=source)
     try:
         for relation in RELATIONS:
             relation(doc)
     except ResultError as exc:
-        raise ResultError(f"{source}: {exc}") from None
+        raise ResultError(str(exc), path=source, key=exc.key) from None
     return doc
 
 
@@ -539,25 +545,25 @@ def parse_json(data: bytes, *, source: str, what: str = "a result file", finite:
     decoded as UTF-8 and parsed; no NaN or infinity anywhere. Raises :class:`ResultError`
     naming ``source`` (``finite`` False: the caller checks finiteness itself)."""
     if len(data) > MAX_RESULT_BYTES:
-        raise ResultError(f"{source}: {len(data):,} bytes, larger than {what} can be "
-                          f"({MAX_RESULT_BYTES:,} bytes, docs/limits.md)")
+        raise ResultError(f"{len(data):,} bytes, larger than {what} can be "
+                          f"({MAX_RESULT_BYTES:,} bytes, docs/limits.md)", path=source)
     depth = json_depth(data)
     if depth > MAX_DEPTH:
-        raise ResultError(f"{source}: nested more than {MAX_DEPTH} deep: not {what} of usblcal (docs/limits.md)")
+        raise ResultError(f"nested more than {MAX_DEPTH} deep: not {what} of usblcal (docs/limits.md)", path=source)
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise ResultError(f"{source}: not UTF-8 text (byte {exc.start + 1})") from None
+        raise ResultError(f"not UTF-8 text (byte {exc.start + 1})", path=source) from None
     try:
         doc = json.loads(text)
     except RecursionError:          # only text that is no JSON gets past the scan so deep
-        raise ResultError(f"{source}: nested too deep: not {what} of usblcal (docs/limits.md)") from None
+        raise ResultError(f"nested too deep: not {what} of usblcal (docs/limits.md)", path=source) from None
     except ValueError as exc:
-        raise ResultError(f"{source}: not a JSON file ({printable(str(exc))})") from None
+        raise ResultError(f"not a JSON file ({printable(str(exc))})", path=source) from None
     bad = _non_finite(doc) if finite else None
     if bad is not None:
-        raise ResultError(f"{source}: {bad[0]} must be a finite number, got {bad[1]!r} (usblcal never writes NaN "
-                          "or Infinity)")
+        raise ResultError(f"{bad[0]} must be a finite number, got {bad[1]!r} (usblcal never writes NaN "
+                          "or Infinity)", path=source)
     return doc
 
 

@@ -46,7 +46,15 @@ from .interp import bracket, interp_attitude, interp_heading, interp_linear, int
 from .lines import REASONS, UNASSIGNED, LineSplit, line_table, split_track, windows_lines
 from .project import ProjectionSpec, Projector, make_projector
 
-__all__ = ["IngestConfig", "IngestResult", "ingest", "ingest_data", "PING_COLUMNS"]
+__all__ = ["IngestConfig", "IngestResult", "IngestError", "ingest", "ingest_data", "PING_COLUMNS"]
+
+
+class IngestError(SurveyError):
+    """Raw logs that do not make a survey table: no position, heading or attitude stream, no
+    fix (of the transponder asked for), fixes of several transponders, no lever arm, no fix
+    left after alignment. A bad line of a log is a ``LogError``. A subclass of
+    :class:`~usblcal.read.survey.SurveyError` for one release, so that an ``except
+    SurveyError`` written for these still catches them."""
 
 PING_COLUMNS = ("transponder", "time_tx", "time_rx", "travel_time", "easting_tx", "northing_tx", "height_tx",
                 "heading_tx", "pitch_tx", "roll_tx", "easting_rx", "northing_rx", "height_rx", "heading_rx",
@@ -140,12 +148,12 @@ class IngestResult:
 def _pick(tables: dict[str, pl.DataFrame], name: str | None, order, what: str) -> tuple[str, pl.DataFrame]:
     if name is not None:
         if name not in tables or tables[name].height == 0:
-            raise SurveyError(f"{what} source {name!r} has no records in these logs "
+            raise IngestError(f"{what} source {name!r} has no records in these logs "
                               f"(have: {sorted(k for k, v in tables.items() if v.height)})")
         return name, tables[name]
     have = [k for k in order if k in tables and tables[k].height >= 2]
     if not have:
-        raise SurveyError(f"no {what} stream in these logs (looked for {list(order)}; "
+        raise IngestError(f"no {what} stream in these logs (looked for {list(order)}; "
                           f"have: {sorted(k for k, v in tables.items() if v.height)})")
     return have[0], tables[have[0]]
 
@@ -213,7 +221,7 @@ def ingest_data(data: LogData, config: IngestConfig) -> IngestResult:
     alt, sep = pos.get_column("alt").to_numpy(), pos.get_column("sep").to_numpy()
     if config.height == "ellipsoidal":
         if pos_name == "GGA" and np.isnan(sep).any():
-            raise SurveyError(f"height 'ellipsoidal' needs the GGA geoid separation, empty in "
+            raise IngestError(f"height 'ellipsoidal' needs the GGA geoid separation, empty in "
                               f"{int(np.isnan(sep).sum())} records: use height 'geoid'")
         H = alt + np.nan_to_num(sep)
     else:
@@ -226,24 +234,24 @@ def ingest_data(data: LogData, config: IngestConfig) -> IngestResult:
     head_name, head = _pick(tables, config.heading_source, _HEADING_ORDER, "heading")
     att_name, att = _pick(tables, config.attitude_source, _ATTITUDE_ORDER, "attitude")
     if head.get_column("heading").is_nan().any():
-        raise SurveyError(f"heading source {head_name} has no heading field")
+        raise IngestError(f"heading source {head_name} has no heading field")
 
     fixes = [v.with_columns(pl.lit(k).alias("telegram")) for k, v in tables.items()
              if TELEGRAMS.get(k) is not None and TELEGRAMS[k].kind == "usbl" and v.height]
     if not fixes:
-        raise SurveyError(f"no USBL fixes in these logs ({_found(summary)})")
+        raise IngestError(f"no USBL fixes in these logs ({_found(summary)})")
     fx = pl.concat(fixes, how="diagonal_relaxed").sort("time")
     tps = fx.get_column("tp").unique().sort().to_list()
     if config.transponder is None and len(tps) > 1:
-        raise SurveyError(f"fixes of several transponders {_few(tps)}: choose one (--transponder)")
+        raise IngestError(f"fixes of several transponders {_few(tps)}: choose one (--transponder)")
     if config.transponder is not None:
         other = fx.filter(pl.col("tp") != config.transponder)
         summary.add_refused("other_transponder", other.get_column("time").to_numpy())
         fx = fx.filter(pl.col("tp") == config.transponder)
         if fx.height == 0:
-            raise SurveyError(f"no fixes of transponder {config.transponder!r} (have {_few(tps)})")
+            raise IngestError(f"no fixes of transponder {config.transponder!r} (have {_few(tps)})")
     if config.usbl_lever_arm is None:
-        raise SurveyError(_NO_LEVER_ARM.format(telegrams=", ".join(_usbl_kinds(fx))))
+        raise IngestError(_NO_LEVER_ARM.format(telegrams=", ".join(_usbl_kinds(fx))))
     t = fx.get_column("time").to_numpy()
     summary.fixes_in = t.size
     nav = _Nav(proj, t_pos, E, N, H, head_name, head, att_name, att, config)
@@ -257,7 +265,7 @@ def ingest_data(data: LogData, config: IngestConfig) -> IngestResult:
                                            pitch[valid], roll[valid], r_t[valid])
     hd_true = hd_true[valid]
     if t.size == 0:
-        raise SurveyError("no fix survived alignment: " + ", ".join(f"{k} {v}" for k, v in summary.refused.items()))
+        raise IngestError("no fix survived alignment: " + ", ".join(f"{k} {v}" for k, v in summary.refused.items()))
 
     C = attitude2C_nb(heading, pitch, roll)
     lever = np.asarray(_lever_arm(config), float)

@@ -35,9 +35,18 @@ from .._check import Range
 from .._io import atomic_path, png_metadata
 from ..frames import course2C_nc
 from ..geometry import principal_axis
+from ..read._tablespec import SurveyError
 
 __all__ = ["LineSplit", "SPLIT_RANGES", "REASONS", "TrackSplit", "split_track", "split_lines", "windows_lines",
-           "read_windows", "line_table", "plot_lines", "UNASSIGNED"]
+           "read_windows", "WindowsTableError", "line_table", "plot_lines", "UNASSIGNED"]
+
+
+class WindowsTableError(SurveyError):
+    """A line windows table (:func:`read_windows`) that cannot be used: the file, row, column
+    (the fields of :class:`~usblcal.read._tablespec.TableError`). A subclass of
+    :class:`~usblcal.read.survey.SurveyError` for one release, so that an ``except
+    SurveyError`` written for it still catches it."""
+
 
 #: Label of fixes on no line (they are left out of the survey table, and counted).
 UNASSIGNED = ""
@@ -353,14 +362,13 @@ def read_windows(path: str | os.PathLike, *, comment_prefix: str | None = None) 
 
     ``path`` is exactly one file (never a glob pattern); ``comment_prefix``: lines starting
     with it are comments (default None: every line is data)."""
-    from ..read._table import Label, SurveyError, Time, check_rows, open_table, read_columns, row_problem
-    t = open_table(path, comment_prefix=comment_prefix)
+    from ..read._table import Label, Time, check_rows, open_table, read_columns, row_problem
+    t = open_table(path, comment_prefix=comment_prefix, error=WindowsTableError)
     cols = read_columns(t, {"line": Label("line label"), "start": Time(), "end": Time()},
                         required=("line", "start", "end"), what="a line windows table", note="times of each line")
     v = cols.values
     if cols.utc["start"] != cols.utc["end"]:
-        raise SurveyError("start and end must both be seconds or both ISO-8601 date-times", path=t.source,
-                          column="end")
+        raise t.error("start and end must both be seconds or both ISO-8601 date-times", column="end")
     start, end = v["start"], v["end"]
     check_rows(t, [row_problem(end <= start, "end not after start", "end",
                                lambda r: "window end is not after its start")])

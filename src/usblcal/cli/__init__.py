@@ -112,10 +112,10 @@ def _refuse_non_finite(parser: argparse.ArgumentParser, args) -> None:
 
 
 def _expected_errors() -> tuple[type[BaseException], ...]:
+    from .._errors import InputError
     from .._parallel import DaskUnavailable
-    from ..read.survey import SurveyError
     from ._config import ConfigError
-    errors: list[type[BaseException]] = [SurveyError, UsageError, ConfigError, ValueError, OSError, DaskUnavailable]
+    errors: list[type[BaseException]] = [InputError, UsageError, ConfigError, ValueError, OSError, DaskUnavailable]
     try:
         from polars.exceptions import PanicException, PolarsError
         errors += [PolarsError, PanicException]       # a panic of polars' Rust code is a BaseException

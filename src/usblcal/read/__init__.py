@@ -9,15 +9,18 @@ _EXPORTS = {"Problem": "._table", "ColumnWarning": "._table", "TableFormat": "._
             "Pings": ".pings", "read_pings": ".pings", "write_pings": ".pings", "SoundSpeedProfile": ".svp",
             "read_svp": ".svp", "FIX_AXES": ".survey", "OPTIONAL_COLUMNS": ".survey", "REQUIRED_COLUMNS": ".survey",
             "SURVEY_COLUMNS": ".survey", "Survey": ".survey", "SurveyError": ".survey", "parse_fix_axes": ".survey",
-            "read_survey": ".survey", "survey_from_frame": ".survey", "write_survey": ".survey"}
+            "read_survey": ".survey", "survey_from_frame": ".survey", "write_survey": ".survey",
+            "TableError": "._table", "PingTableError": ".pings", "ProfileError": ".svp", "ProfileTableError": ".svp",
+            "LogError": ".telegrams"}
 
 __all__ = ["Problem", "ColumnWarning", "TableFormat", "TableLimits", "Pings", "read_pings", "write_pings",
            "SoundSpeedProfile", "read_svp", "FIX_AXES", "OPTIONAL_COLUMNS", "REQUIRED_COLUMNS", "SURVEY_COLUMNS",
-           "Survey", "SurveyError", "parse_fix_axes", "read_survey", "survey_from_frame", "write_survey"]
+           "Survey", "SurveyError", "parse_fix_axes", "read_survey", "survey_from_frame", "write_survey",
+           "TableError", "PingTableError", "ProfileError", "ProfileTableError", "LogError"]
 
 if TYPE_CHECKING:     # the same names for type checkers (tests/test_lazy_imports.py keeps the two equal)
-    from ._table import ColumnWarning, Problem, TableFormat, TableLimits
-    from .pings import Pings, read_pings, write_pings
+    from ._table import ColumnWarning, Problem, TableError, TableFormat, TableLimits
+    from .pings import Pings, PingTableError, read_pings, write_pings
     from .survey import (
         FIX_AXES,
         OPTIONAL_COLUMNS,
@@ -30,6 +33,7 @@ if TYPE_CHECKING:     # the same names for type checkers (tests/test_lazy_import
         survey_from_frame,
         write_survey,
     )
-    from .svp import SoundSpeedProfile, read_svp
+    from .svp import ProfileError, ProfileTableError, SoundSpeedProfile, read_svp
+    from .telegrams import LogError
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -20,7 +20,7 @@ Before its data are read, a file is checked against :class:`TableLimits` (docs/l
 a Parquet file's footer is decoded and bounded in Python (:mod:`._parquet`), so polars never
 allocates for a row count or a size a corrupt footer claims; a CSV file's line count and
 longest line are found in one bounded pass. Whatever polars still raises, a panic of its
-Rust code included, is a :class:`SurveyError` naming the file; so is every error of the
+Rust code included, is the table's error (a :class:`TableError`) naming the file; so is every error of the
 csv module (NUL, a bare carriage return, a stray quote, an over-long field), with its line.
 Every field is stripped of white space and zero-width characters
 (:data:`usblcal._text.BLANKS`): a field of only these is empty.
@@ -74,16 +74,17 @@ from ._tablespec import (
     Number,
     Problem,
     SurveyError,
+    TableError,
     TableFormat,
     Time,
     num,
 )
 
-__all__ = ["SurveyError", "ColumnWarning", "near_misses", "Problem", "Number", "Time", "Date", "Label", "Table",
-           "TableFormat", "Columns", "open_table", "opened_table", "frame_table", "read_columns", "resolve_columns",
-           "reading_info", "row_problem", "check_rows", "scan_csv_structure", "labels_array", "num", "PARQUET_SUFFIXES",
-           "MAX_EXAMPLES", "MAX_PROBLEMS", "MAX_LABEL_CHARS", "ISO_TIME_RANGE_S", "SECONDS_RANGE_S", "DELIMITERS",
-           "ANGLE_UNITS", "DEFAULT_DATE_TIME_FORMAT", "STDIN_SOURCE", "TableLimits", "DEFAULT_LIMITS"]
+__all__ = ["TableError", "SurveyError", "ColumnWarning", "near_misses", "Problem", "Number", "Time", "Date", "Label",
+           "Table", "TableFormat", "Columns", "open_table", "opened_table", "frame_table", "read_columns",
+           "resolve_columns", "reading_info", "row_problem", "check_rows", "scan_csv_structure", "labels_array", "num",
+           "PARQUET_SUFFIXES", "MAX_EXAMPLES", "MAX_PROBLEMS", "MAX_LABEL_CHARS", "ISO_TIME_RANGE_S", "SECONDS_RANGE_S",
+           "DELIMITERS", "ANGLE_UNITS", "DEFAULT_DATE_TIME_FORMAT", "STDIN_SOURCE", "TableLimits", "DEFAULT_LIMITS"]
 
 #: False: every table is read by polars, the plain path is never taken (tests compare the two ways).
 _PLAIN_CSV = True

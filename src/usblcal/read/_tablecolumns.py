@@ -31,7 +31,7 @@ from ._tablespec import (
     Label,
     Number,
     Problem,
-    SurveyError,
+    TableError,
     TableFormat,
     Time,
     _polars_errors,
@@ -61,7 +61,7 @@ def row_problem(mask: np.ndarray, reason: str, column: str | None, detail) -> Pr
 
 
 def check_rows(t: Table, problems) -> None:
-    """Raise one :class:`SurveyError` for all the problems that are not None."""
+    """Raise one error of the table (its ``error_type``) for all the problems that are not None."""
     found = [p for p in problems if p is not None]
     if found:
         raise t.problems_error(found)
@@ -77,27 +77,28 @@ def resolve_columns(t: Table, specs: dict, required, *, what: str, note: str) ->
     A name of ``t.format.columns`` (the mapping) is looked up first, exactly, else without
     regard to case and surrounding spaces; every other canonical name by itself, the same
     way. A table column serves one canonical name at most. Returns (canonical -> table
-    column, the columns not used, in the table's order); raises a :class:`SurveyError` for
-    a mapping that names no column or is ambiguous, and for a missing required column."""
+    column, the columns not used, in the table's order); raises the table's error (its
+    ``error_type``) for a mapping that names no column or is ambiguous, and for a missing
+    required column."""
     cols = t.column_names()
     if t.kind == "csv" and len(set(t.header)) != len(t.header):
         dup = next(c for c in t.header if t.header.count(c) > 1)
-        raise SurveyError(f"column {quoted(dup)} appears {t.header.count(dup)} times in the header",
-                          path=t.source, column=dup)
+        raise t.error_type(f"column {quoted(dup)} appears {t.header.count(dup)} times in the header",
+                           path=t.source, column=dup)
     bare = [stripped(str(c)) for c in cols]     # names that differ only by blanks or zero-width characters
     if len(set(bare)) != len(bare):
         dup = next(c for c in bare if bare.count(c) > 1)
         same = [c for c, b in zip(cols, bare) if b == dup]
-        raise SurveyError(f"columns {shown_list(same)} are one name, {quoted(dup)}, once white space and zero-width "
-                          f"characters are stripped: rename or drop all but one", path=t.source, column=same[0])
+        raise t.error_type(f"columns {shown_list(same)} are one name, {quoted(dup)}, once white space and zero-width "
+                           f"characters are stripped: rename or drop all but one", path=t.source, column=same[0])
     known = list(specs)
     mapping = t.format.columns
     bad = [k for k in mapping if k not in specs]
     if bad:
         near = difflib.get_close_matches(bad[0], known, n=1)
-        raise SurveyError(f"the column mapping names {shown_list(bad)}, which {'is' if len(bad) == 1 else 'are'} not "
-                          f"a column of {what} (its columns: {', '.join(known)})"
-                          + (f"; {quoted(bad[0])} may be {quoted(near[0])}" if near else ""), path=t.source)
+        raise t.error_type(f"the column mapping names {shown_list(bad)}, which {'is' if len(bad) == 1 else 'are'} not "
+                           f"a column of {what} (its columns: {', '.join(known)})"
+                           + (f"; {quoted(bad[0])} may be {quoted(near[0])}" if near else ""), path=t.source)
     sel: dict[str, str] = {}
     owner: dict[str, str] = {}          # table column -> canonical name
 
@@ -109,9 +110,9 @@ def resolve_columns(t: Table, specs: dict, required, *, what: str, note: str) ->
 
     def take(k: str, hits: list[str], given: str) -> None:
         if len(hits) > 1:
-            raise SurveyError(f"columns {shown_list(hits)} all match {quoted(given)} (names are matched whatever "
-                              f"their case): name the one that is {k} exactly in the column mapping", path=t.source,
-                              column=hits[0])
+            raise t.error_type(f"columns {shown_list(hits)} all match {quoted(given)} (names are matched whatever "
+                               f"their case): name the one that is {k} exactly in the column mapping", path=t.source,
+                               column=hits[0])
         if hits:
             sel[k] = hits[0]
             owner[hits[0]] = k
@@ -124,7 +125,7 @@ def resolve_columns(t: Table, specs: dict, required, *, what: str, note: str) ->
             other = [c for c in cols if _norm(c) == _norm(v)]
             why = (f"column {quoted(other[0])} is mapped to {owner[other[0]]} already" if other else
                    f"the table has no such column (its columns: {shown_list(cols)})")
-            raise SurveyError(f"the column mapping {k}={quoted(v)}: {why}", path=t.source, column=v)
+            raise t.error_type(f"the column mapping {k}={quoted(v)}: {why}", path=t.source, column=v)
         take(k, hits, v)
     for k in known:
         if k not in mapping:
@@ -153,8 +154,8 @@ def near_misses(extra, absent) -> dict[str, str]:
 def _missing_error(t: Table, cols, owner, missing, required, what: str, note: str) -> None:
     numeric = sum(_is_number(c) for c in cols)
     if t.kind == "csv" and numeric >= max(1, len(cols) // 2):
-        raise SurveyError(f"the first line {quoted(t.delimiter.join(cols), 60)} looks like data, not a header: a CSV "
-                          f"table starts with a line of column names ({', '.join(required)})", path=t.source)
+        raise t.error_type(f"the first line {quoted(t.delimiter.join(cols), 60)} looks like data, not a header: a CSV "
+                           f"table starts with a line of column names ({', '.join(required)})", path=t.source)
     hints = []
     if t.kind == "csv" and t.comment_prefix is None and cols and cols[0].lstrip().startswith("#"):
         hints.append("the first line starts with '#': if it is a comment, read the table with "
@@ -181,9 +182,9 @@ def _missing_error(t: Table, cols, owner, missing, required, what: str, note: st
     if free:
         hints.append(f"the table's other columns: {shown_list(free)}")
     hint = f"; {'; '.join(hints)}" if hints else ""
-    raise SurveyError(f"missing column(s) {missing}; {what} needs {', '.join(required)} ({note}; names are matched "
-                      f"whatever their case, other names are mapped with the column mapping){hint}",
-                      path=t.source, column=missing[0])
+    raise t.error_type(f"missing column(s) {missing}; {what} needs {', '.join(required)} ({note}; names are matched "
+                       f"whatever their case, other names are mapped with the column mapping){hint}",
+                       path=t.source, column=missing[0])
 
 
 def _is_number(s: str) -> bool:
@@ -216,10 +217,10 @@ def _kind_of(dtype) -> str:
     return "other"
 
 
-def _type_error(t: Table, c: str, dtype, need: str) -> SurveyError:
+def _type_error(t: Table, c: str, dtype, need: str) -> TableError:
     what = " (every value is empty)" if dtype == pl.Null else ""
-    return SurveyError(f"has type {printable(dtype, 60)}{what}; this column must hold {need}", path=t.source,
-                       column=c)
+    return t.error_type(f"has type {printable(dtype, 60)}{what}; this column must hold {need}", path=t.source,
+                        column=c)
 
 
 def _text(src: str, fmt: TableFormat, *, numbers: bool) -> pl.Expr:
@@ -243,15 +244,15 @@ def _time_mode(t: Table, c: str, src: str, dtype, date_src: str | None) -> str:
             return "date"
         if kind in ("text", "category") and dkind in ("text", "category", "date"):
             return "date"
-        raise SurveyError(f"with the date column {quoted(date_src)} ({printable(t.schema[date_src], 40)}), this column "
-                          f"must hold times of day (text, or a Parquet time with a Parquet date), not "
-                          f"{printable(dtype, 40)}", path=t.source, column=src)
+        raise t.error_type(f"with the date column {quoted(date_src)} ({printable(t.schema[date_src], 40)}), this "
+                           f"column must hold times of day (text, or a Parquet time with a Parquet date), not "
+                           f"{printable(dtype, 40)}", path=t.source, column=src)
     if t.format.time_format is not None and kind in ("text", "category"):
         return "format"
     if t.format.time_format is not None and kind == "number":
-        raise SurveyError(f"holds numbers, but a time format ({t.format.time_format!r}) was given: a time format is "
-                          f"for times written as text; numbers are read as seconds without it", path=t.source,
-                          column=src)
+        raise t.error_type(f"holds numbers, but a time format ({t.format.time_format!r}) was given: a time format is "
+                           f"for times written as text; numbers are read as seconds without it", path=t.source,
+                           column=src)
     return "auto"
 
 
@@ -307,8 +308,8 @@ def _exprs(t: Table, c: str, src: str, spec, dtype, date_src: str | None) -> lis
                 dt = dt.dt.convert_time_zone("UTC").dt.replace_time_zone(None)
             return [(dt.cast(pl.Datetime("us")).dt.epoch("us").cast(pl.Float64) / 1e6).alias(f"i:{c}")]
         if kind == "time":
-            raise SurveyError("holds times of day without a date: give the date column as well (named 'date', or "
-                              "mapped to it); a time of day alone is ambiguous at midnight", path=t.source, column=src)
+            raise t.error_type("holds times of day without a date: give the date column as well (named 'date', or "
+                               "mapped to it); a time of day alone is ambiguous at midnight", path=t.source, column=src)
         raise _type_error(t, src, dtype, "times: seconds (a number) or ISO-8601 date-times (text or a datetime)")
     if isinstance(spec, Label):
         if kind in ("text", "category") or _is_int(dtype):
@@ -389,7 +390,7 @@ def polars_columns(t: Table, specs: dict, sel: dict[str, str], extra: tuple[str,
     out = _collect(t, exprs) if exprs else t.lf.select(pl.len()).collect()
     n = out.height if exprs else int(out.item())
     if n == 0:
-        raise SurveyError("the table has no rows", path=t.source)
+        raise t.error_type("the table has no rows", path=t.source)
 
     def flag(name):
         return out.get_column(name).to_numpy() if name in out.columns else None

@@ -33,7 +33,7 @@ from ._tablespec import (
     PARQUET_SUFFIXES,
     STDIN_SOURCE,
     Problem,
-    SurveyError,
+    TableError,
     TableFormat,
     _polars_errors,
 )
@@ -68,6 +68,8 @@ class Table:
     _lines: dict = field(default_factory=dict, repr=False)     # data row -> file line (None: not found)
     _lf: Any = field(default=None, repr=False)
     _names: tuple[str, ...] | None = field(default=None, repr=False)   # column names known without polars
+    #: The class of the errors raised for this table (the reader's: SurveyError for a survey table, ...).
+    error_type: type[TableError] = TableError
 
     @property
     def lf(self) -> pl.LazyFrame:
@@ -90,14 +92,14 @@ class Table:
                 raise self._unreadable(exc) from None
         return self._schema
 
-    def _unreadable(self, exc: BaseException) -> SurveyError:
+    def _unreadable(self, exc: BaseException) -> TableError:
         if self.kind == "csv":
             scan = scan_csv_structure(self, want=(), full=True)
             if scan.problems:
                 return self.problems_error(scan.problems, lead="is not a well-formed CSV table")
         text = str(exc).strip().split("\n")[0]
         fmt = {"csv": "CSV", "parquet": "Parquet"}.get(self.kind, "a table")
-        return SurveyError(f"cannot be read as {fmt}: {printable(text, 200)}", path=self.source)
+        return self.error_type(f"cannot be read as {fmt}: {printable(text, 200)}", path=self.source)
 
     def file_lines(self, rows) -> dict[int, int]:
         """1-based file line where each of ``rows`` (0-based data rows) starts (CSV only)."""
@@ -112,15 +114,15 @@ class Table:
         return {r: self._lines[r] for r in rows if self._lines.get(r) is not None}
 
     def error(self, message: str, *, row: int | None = None, column: str | None = None,
-              line: str | None = None) -> SurveyError:
+              line: str | None = None) -> TableError:
         fl = self.file_lines([row]).get(row) if row is not None else None
-        return SurveyError(message, path=self.source, row=row, column=column, line=line, file_line=fl)
+        return self.error_type(message, path=self.source, row=row, column=column, line=line, file_line=fl)
 
     def where(self, row: int) -> str:
         fl = self.file_lines([row]).get(row)
         return f"file line {fl}" if fl is not None else f"row {row + 1}"
 
-    def problems_error(self, problems: list[Problem], lead: str | None = None) -> SurveyError:
+    def problems_error(self, problems: list[Problem], lead: str | None = None) -> TableError:
         """One error for every problem found: the first in full, then all counted by reason."""
         problems = list(problems)
         self.file_lines([r for p in problems[:MAX_PROBLEMS] for r in p.rows])
@@ -141,8 +143,8 @@ class Table:
                 parts.append(f"and {len(problems) - MAX_PROBLEMS} more kinds of problem")
             msg = f"{head}; {total:,} problems in all: " + "; ".join(parts)
         fl = self.file_lines([row]).get(row) if row is not None else None
-        return SurveyError(msg, path=self.source, row=row, column=first.column, file_line=fl,
-                           problems=tuple(problems))
+        return self.error_type(msg, path=self.source, row=row, column=first.column, file_line=fl,
+                               problems=tuple(problems))
 
 
 def _rows_text(t: Table, p: Problem) -> str:
@@ -156,10 +158,12 @@ def _rows_text(t: Table, p: Problem) -> str:
 
 
 def frame_table(df: pl.DataFrame | pl.LazyFrame, source: str = "<memory>",
-                table_format: TableFormat | None = None) -> Table:
+                table_format: TableFormat | None = None, *, error: type[TableError] = TableError) -> Table:
     """A DataFrame given in memory, validated like a file (``table_format``: its column
-    mapping, time format and angle units; the delimiter settings do not apply)."""
-    return Table(make_lf=df.lazy, source=str(source), kind="frame", format=table_format or TableFormat())
+    mapping, time format and angle units; the delimiter settings do not apply; ``error``: the
+    class of the errors raised for it, as in :func:`open_table`)."""
+    return Table(make_lf=df.lazy, source=str(source), kind="frame", format=table_format or TableFormat(),
+                 error_type=error)
 
 
 def _is_stream(source) -> bool:
@@ -168,13 +172,14 @@ def _is_stream(source) -> bool:
 
 @contextlib.contextmanager
 def opened_table(source, *, comment_prefix: str | None = None, table_format: TableFormat | None = None,
-                 limits: TableLimits | None = None) -> Iterator[Table]:
+                 limits: TableLimits | None = None, error: type[TableError] = TableError) -> Iterator[Table]:
     """:func:`open_table` of a path, or of a binary stream (``sys.stdin.buffer``): the stream
     is copied to a private temporary file, removed when the block ends, and named
     :data:`STDIN_SOURCE` (or the stream's ``name`` when it is text) in messages. Parquet
     is recognised in a stream by its ``PAR1`` mark."""
     if not _is_stream(source):
-        yield open_table(source, comment_prefix=comment_prefix, table_format=table_format, limits=limits)
+        yield open_table(source, comment_prefix=comment_prefix, table_format=table_format, limits=limits,
+                         error=error)
         return
     from .._io import spooled
     name = getattr(source, "name", None)
@@ -183,11 +188,12 @@ def opened_table(source, *, comment_prefix: str | None = None, table_format: Tab
         with open(tmp, "rb") as fh:
             parquet = fh.read(4) == b"PAR1"
         yield open_table(tmp, comment_prefix=comment_prefix, table_format=table_format, limits=limits,
-                         _source=shown, _parquet=parquet)
+                         error=error, _source=shown, _parquet=parquet)
 
 
 def open_table(path: str | os.PathLike, *, comment_prefix: str | None = None, table_format: TableFormat | None = None,
-               limits: TableLimits | None = None, _source: str | None = None, _parquet: bool | None = None) -> Table:
+               limits: TableLimits | None = None, error: type[TableError] = TableError, _source: str | None = None,
+               _parquet: bool | None = None) -> Table:
     """Open exactly the file ``path`` (CSV, or Parquet by the suffix .parquet / .pq).
 
     Never a glob pattern; a directory, an empty file, a compressed or UTF-16 file and other
@@ -197,7 +203,9 @@ def open_table(path: str | os.PathLike, *, comment_prefix: str | None = None, ta
     sniffed from the header among ``, ; tab |`` unless given, the column mapping, ...).
     ``limits``: the bounds on the file (:class:`TableLimits`; default :data:`DEFAULT_LIMITS`),
     checked before its data are read: a Parquet file's footer (rows, columns, row groups,
-    sizes, every offset), a CSV file's line count and longest line.
+    sizes, every offset), a CSV file's line count and longest line. ``error``: the class of
+    every error raised for the table, now and when it is read (a subclass of
+    :class:`TableError` named for the table: ``SurveyError`` for a survey table, ...).
     """
     lim = DEFAULT_LIMITS if limits is None else limits
     if not isinstance(lim, TableLimits):
@@ -213,52 +221,52 @@ def open_table(path: str | os.PathLike, *, comment_prefix: str | None = None, ta
     try:
         st = os.stat(p)
     except FileNotFoundError:
-        raise SurveyError("file not found", path=source) from None
+        raise error("file not found", path=source) from None
     except NotADirectoryError:
-        raise SurveyError("file not found (a part of the path is not a directory)", path=source) from None
+        raise error("file not found (a part of the path is not a directory)", path=source) from None
     except PermissionError:
-        raise SurveyError("cannot be opened: permission denied", path=source) from None
+        raise error("cannot be opened: permission denied", path=source) from None
     except OSError as exc:
-        raise SurveyError(f"cannot be opened: {printable(exc.strerror or exc, 200)}", path=source) from None
+        raise error(f"cannot be opened: {printable(exc.strerror or exc, 200)}", path=source) from None
     if stat.S_ISDIR(st.st_mode):
-        raise SurveyError("is a directory, not a table file: give the path of one CSV or Parquet file", path=source)
+        raise error("is a directory, not a table file: give the path of one CSV or Parquet file", path=source)
     try:
         with open(p, "rb") as f:
             head = f.read(_HEAD_BYTES)
     except PermissionError:
-        raise SurveyError("cannot be opened: permission denied", path=source) from None
+        raise error("cannot be opened: permission denied", path=source) from None
     except OSError as exc:
-        raise SurveyError(f"cannot be read: {printable(exc.strerror or exc, 200)}", path=source) from None
+        raise error(f"cannot be read: {printable(exc.strerror or exc, 200)}", path=source) from None
     # Hand polars an absolute path with globbing off: no pattern, no '~' or URL reading.
     target = str(p.absolute())
     if is_parquet:
         if head[:4] != b"PAR1":             # a Parquet mark at the start: check_parquet says what else is wrong
             found = _what_is(head) or f"it starts with {printable(repr(head[:16]))}"
-            raise SurveyError(f"is not a Parquet file ({found}); a name ending in .parquet or .pq is read as Parquet",
-                              path=source)
+            raise error(f"is not a Parquet file ({found}); a name ending in .parquet or .pq is read as Parquet",
+                        path=source)
         try:
             check_parquet(p, st.st_size, lim)
         except ParquetProblem as exc:
-            raise SurveyError(f"cannot be read as Parquet: {exc}", path=source) from None
+            raise error(f"cannot be read as Parquet: {exc}", path=source) from None
         except OSError as exc:
-            raise SurveyError(f"cannot be read: {printable(exc.strerror or exc, 200)}", path=source) from None
+            raise error(f"cannot be read: {printable(exc.strerror or exc, 200)}", path=source) from None
 
         def scan_parquet():
             try:
                 return pl.scan_parquet(target, glob=False, hive_partitioning=False)
             except _polars_errors() as exc:
-                raise SurveyError(f"cannot be read as Parquet: {printable(str(exc).strip(), 200)}",
-                                  path=source) from None
-        return Table(make_lf=scan_parquet, source=source, kind="parquet", path=p, format=fmt)
+                raise error(f"cannot be read as Parquet: {printable(str(exc).strip(), 200)}",
+                            path=source) from None
+        return Table(make_lf=scan_parquet, source=source, kind="parquet", path=p, format=fmt, error_type=error)
     eol, header_line, header, delim = _sniff_csv(head, source, comment_prefix, complete=st.st_size <= len(head),
-                                                 delimiter=fmt.delimiter)
+                                                 delimiter=fmt.delimiter, error=error)
     if fmt.decimal_comma and delim == ",":
-        raise SurveyError("decimal commas were asked for, but the table is comma-delimited: a ',' cannot be both the "
-                          "delimiter and the decimal point", path=source)
+        raise error("decimal commas were asked for, but the table is comma-delimited: a ',' cannot be both the "
+                    "delimiter and the decimal point", path=source)
     if len(header) > lim.max_columns:
-        raise SurveyError(f"the header has {len(header):,} columns, more than the {lim.max_columns:,} accepted "
-                          f"(TableLimits.max_columns)", path=source)
-    _check_csv_bounds(p, st.st_size, eol, header_line, lim, source)
+        raise error(f"the header has {len(header):,} columns, more than the {lim.max_columns:,} accepted "
+                    f"(TableLimits.max_columns)", path=source)
+    _check_csv_bounds(p, st.st_size, eol, header_line, lim, source, error)
 
     double_cr = eol == b"\n" and b"\r\r\n" in head
 
@@ -272,10 +280,11 @@ def open_table(path: str | os.PathLike, *, comment_prefix: str | None = None, ta
                 lf = lf.with_columns(pl.col(last).str.strip_chars_end("\r"))
         return lf
     return Table(make_lf=scan, source=source, kind="csv", path=p, eol=eol, comment_prefix=comment_prefix,
-                 header_line=header_line, header=tuple(header), delimiter=delim, format=fmt)
+                 header_line=header_line, header=tuple(header), delimiter=delim, format=fmt, error_type=error)
 
 
-def _check_csv_bounds(path: Path, size: int, eol: bytes, header_line: int, lim: TableLimits, source: str) -> None:
+def _check_csv_bounds(path: Path, size: int, eol: bytes, header_line: int, lim: TableLimits, source: str,
+                      error: type[TableError]) -> None:
     """Refuse a CSV file with a line longer than ``lim.max_line_bytes`` or more data lines
     than ``lim.max_rows``, in one pass of bounded memory over its bytes (a file too small
     to break either is not read)."""
@@ -308,15 +317,15 @@ def _check_csv_bounds(path: Path, size: int, eol: bytes, header_line: int, lim: 
                 if lines - header_line > lim.max_rows:
                     break
     except OSError as exc:
-        raise SurveyError(f"cannot be read: {printable(exc.strerror or exc, 200)}", path=source) from None
+        raise error(f"cannot be read: {printable(exc.strerror or exc, 200)}", path=source) from None
     if run and run <= lim.max_line_bytes and lines - header_line <= lim.max_rows:
         lines += 1                      # the last line, without a line end
     if lines - header_line > lim.max_rows:
-        raise SurveyError(f"it has more than {lim.max_rows:,} lines of data, the most accepted "
-                          f"(TableLimits.max_rows)", path=source)
+        raise error(f"it has more than {lim.max_rows:,} lines of data, the most accepted "
+                    f"(TableLimits.max_rows)", path=source)
     if run > lim.max_line_bytes:
-        raise SurveyError(f"file line {lines + 1:,} is longer than {lim.max_line_bytes:,} bytes, the most accepted "
-                          f"(TableLimits.max_line_bytes): is this a CSV table?", path=source)
+        raise error(f"file line {lines + 1:,} is longer than {lim.max_line_bytes:,} bytes, the most accepted "
+                    f"(TableLimits.max_line_bytes): is this a CSV table?", path=source)
 
 
 def _what_is(head: bytes) -> str | None:
@@ -341,16 +350,17 @@ def _what_is(head: bytes) -> str | None:
     return None
 
 
-def _sniff_csv(head: bytes, source: str, comment_prefix: str | None, *, complete: bool, delimiter: str | None = None):
+def _sniff_csv(head: bytes, source: str, comment_prefix: str | None, *, complete: bool, delimiter: str | None = None,
+               error: type[TableError] = TableError):
     """Line end, header line number, header names and delimiter, or a clear refusal."""
     if not head:
-        raise SurveyError("the file is empty (a CSV table starts with a header line of column names)", path=source)
+        raise error("the file is empty (a CSV table starts with a header line of column names)", path=source)
     found = _what_is(head)
     if found and not found.startswith("it is a Parquet"):
-        raise SurveyError(f"cannot be read as a CSV table: {found}; usblcal reads UTF-8 delimited text tables",
-                          path=source)
+        raise error(f"cannot be read as a CSV table: {found}; usblcal reads UTF-8 delimited text tables",
+                    path=source)
     if found:
-        raise SurveyError(f"cannot be read as a CSV table: {found}", path=source)
+        raise error(f"cannot be read as a CSV table: {found}", path=source)
     if head.startswith(b"\xef\xbb\xbf"):
         head = head[3:]
     # CR alone ends the lines if bare CRs outnumber LFs: a run of CRs before a LF ('\r\n', and
@@ -360,8 +370,8 @@ def _sniff_csv(head: bytes, source: str, comment_prefix: str | None, *, complete
     eol = b"\r" if bare_cr > head.count(b"\n") else b"\n"
     lines = head.split(eol)
     if len(lines) == 1 and not complete:
-        raise SurveyError(f"no line end in the first {len(head):,} bytes: this is not a CSV table with a header line",
-                          path=source)
+        raise error(f"no line end in the first {len(head):,} bytes: this is not a CSV table with a header line",
+                    path=source)
     if not complete:
         lines = lines[:-1]                  # the last piece may be cut
     cp = comment_prefix.encode() if comment_prefix else None
@@ -372,22 +382,22 @@ def _sniff_csv(head: bytes, source: str, comment_prefix: str | None, *, complete
         try:
             text = raw.decode("utf-8")
         except UnicodeDecodeError as exc:
-            raise SurveyError(f"file line {k} (the header) is not UTF-8 text (byte {exc.start + 1} is "
-                              f"0x{raw[exc.start]:02X}); usblcal reads UTF-8 tables: save the file as UTF-8",
-                              path=source) from None
+            raise error(f"file line {k} (the header) is not UTF-8 text (byte {exc.start + 1} is "
+                        f"0x{raw[exc.start]:02X}); usblcal reads UTF-8 tables: save the file as UTF-8",
+                        path=source) from None
         following = []
         for raw2 in lines[k:k + 20]:
             raw2 = raw2.rstrip(b"\r")
             if raw2.strip() and not (cp and raw2.startswith(cp)):
                 following.append(raw2.decode("utf-8", errors="replace"))
-        delim = delimiter if delimiter is not None else _sniff_delimiter(text, following, source)
+        delim = delimiter if delimiter is not None else _sniff_delimiter(text, following, source, error)
         try:
             names = _split(text, delim)
         except csv.Error as exc:
-            raise SurveyError(f"file line {k} (the header) is not a well-formed CSV line: it {_csv_reason(exc)}",
-                              path=source) from None
+            raise error(f"file line {k} (the header) is not a well-formed CSV line: it {_csv_reason(exc)}",
+                        path=source) from None
         return eol, k, names, delim
-    raise SurveyError("the file has no header line (only blank or comment lines)", path=source)
+    raise error("the file has no header line (only blank or comment lines)", path=source)
 
 
 def _split(text: str, delim: str) -> list[str]:
@@ -418,7 +428,7 @@ def _fields(text: str, d: str) -> int:
         return -1
 
 
-def _sniff_delimiter(header: str, following: list[str], source: str) -> str:
+def _sniff_delimiter(header: str, following: list[str], source: str, error: type[TableError]) -> str:
     """The delimiter among DELIMITERS that splits the header into the most fields, every
     one of the next data lines into as many; the comma when none splits the header."""
     fits = {}
@@ -430,15 +440,15 @@ def _sniff_delimiter(header: str, following: list[str], source: str) -> str:
         split = [d for d in DELIMITERS if _fields(header, d) >= 2]
         if len(split) == 1 or not split:
             return split[0] if split else ","
-        raise SurveyError(f"cannot tell the delimiter: the header {quoted(header, 60)} splits at "
-                          f"{' and at '.join(repr(d) for d in split)}, and the data lines below it agree with "
-                          f"neither; give the delimiter (delimiter=, --delimiter)", path=source)
+        raise error(f"cannot tell the delimiter: the header {quoted(header, 60)} splits at "
+                    f"{' and at '.join(repr(d) for d in split)}, and the data lines below it agree with "
+                    f"neither; give the delimiter (delimiter=, --delimiter)", path=source)
     best = max(fits.values())
     top = [d for d, n in fits.items() if n == best]
     if len(top) > 1:
-        raise SurveyError(f"cannot tell the delimiter: the header {quoted(header, 60)} splits into {best} fields at "
-                          f"{' and at '.join(repr(d) for d in top)}; give the delimiter (delimiter=, --delimiter)",
-                          path=source)
+        raise error(f"cannot tell the delimiter: the header {quoted(header, 60)} splits into {best} fields at "
+                    f"{' and at '.join(repr(d) for d in top)}; give the delimiter (delimiter=, --delimiter)",
+                    path=source)
     return top[0]
 
 

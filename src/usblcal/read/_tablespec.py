@@ -1,6 +1,6 @@
 """The vocabulary of the project's tables: how a table was exported (:class:`TableFormat`),
 what its columns must hold (:class:`Number`, :class:`Time`, :class:`Date`, :class:`Label`),
-and what is wrong with it (:class:`SurveyError`, :class:`Problem`), with the bounds of
+and what is wrong with it (:class:`TableError`, :class:`SurveyError`, :class:`Problem`), with the bounds of
 the messages (:data:`MAX_EXAMPLES`, :data:`MAX_PROBLEMS`) and of the values.
 
 The modules that open a table (:mod:`._tableopen`), read it without polars
@@ -14,14 +14,15 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from .._errors import InputError
 from .._lazy import lazy_module
-from .._text import printable, quoted
+from .._text import quoted
 
 pl = lazy_module("polars")
 
-__all__ = ["SurveyError", "Problem", "num", "Number", "Time", "Date", "Label", "TableFormat", "PARQUET_SUFFIXES",
-           "MAX_EXAMPLES", "MAX_PROBLEMS", "MAX_LABEL_CHARS", "ISO_TIME_RANGE_S", "SECONDS_RANGE_S", "DELIMITERS",
-           "ANGLE_UNITS", "DEFAULT_DATE_TIME_FORMAT", "STDIN_SOURCE"]
+__all__ = ["TableError", "SurveyError", "Problem", "num", "Number", "Time", "Date", "Label", "TableFormat",
+           "PARQUET_SUFFIXES", "MAX_EXAMPLES", "MAX_PROBLEMS", "MAX_LABEL_CHARS", "ISO_TIME_RANGE_S", "SECONDS_RANGE_S",
+           "DELIMITERS", "ANGLE_UNITS", "DEFAULT_DATE_TIME_FORMAT", "STDIN_SOURCE"]
 
 #: File name endings read as Parquet (any other is read as CSV).
 PARQUET_SUFFIXES = (".parquet", ".pq")
@@ -54,30 +55,35 @@ def _polars_errors() -> tuple[type[BaseException], ...]:
     return (pl.exceptions.PolarsError, pl.exceptions.PanicException, OSError)
 
 
-class SurveyError(ValueError):
-    """A table that cannot be used, with where: file, row, column, line label.
+class TableError(InputError):
+    """A table (CSV, Parquet or a frame in memory) that cannot be used, with where: file,
+    row, column, line label. Each reader raises the subclass named for its table
+    (:class:`SurveyError`, ``PingTableError``, ``ProfileTableError``, ``WindowsTableError``).
 
     ``row`` is the 0-based data row; ``file_line`` the 1-based line of the file where that
-    row starts (CSV only, when known); ``problems`` every :class:`Problem` found, when the
-    table was checked as a whole. Text from the file is escaped in the message
-    (:func:`usblcal._text.printable`); the attributes keep it as it was.
+    row starts (CSV only, when known); ``line`` the survey line label; ``problems`` every
+    :class:`Problem` found, when the table was checked as a whole. Text from the file is
+    escaped in the message (:func:`usblcal._text.printable`); the attributes keep it as it was.
     """
 
     def __init__(self, message: str, *, path: str | None = None, row: int | None = None,
                  column: str | None = None, line: str | None = None, file_line: int | None = None,
                  problems: tuple[Problem, ...] = ()):
-        self.path, self.row, self.column, self.line = path, row, column, line
-        self.file_line, self.problems = file_line, tuple(problems)
-        where = []
-        if path is not None:
-            where.append(printable(path, max_chars=300))
-        if row is not None:
-            where.append(f"row {row + 1} (file line {file_line})" if file_line is not None else f"row {row + 1}")
-        if column is not None:
-            where.append(f"column {quoted(column)}")
-        if line is not None:
-            where.append(f"line {quoted(line)}")
-        super().__init__(f"{', '.join(where)}: {message}" if where else message)
+        self.line, self.problems = line, tuple(problems)
+        super().__init__(message, path=path, row=row, column=column, file_line=file_line)
+
+    def _where(self) -> list[str]:
+        where = super()._where()
+        if self.line is not None:
+            where.append(f"line {quoted(self.line)}")
+        return where
+
+
+class SurveyError(TableError):
+    """A survey table, or a survey, that cannot be used (:class:`TableError`'s fields).
+
+    The errors of the other tables are its subclasses for one release, so that an
+    ``except SurveyError`` written for them still catches them (docs/api.md, "Errors")."""
 
 
 @dataclass(frozen=True)

@@ -72,8 +72,14 @@ PING_SPECS = {"transponder": Label("transponder id"), "time_tx": Time(), "time_r
               "travel_time": Number(0.0, TRAVEL_TIME_MAX_S, "s", what="travel time", lo_open=True),
               **{c: _spec(c.rsplit("_", 1)[0], what=c) for c in POSE_TX + POSE_RX}}
 
-#: The reader's errors are survey-table errors (same file/row/column wording).
-PingTableError = SurveyError
+
+class PingTableError(SurveyError):
+    """A ping table that cannot be used: the file, row, column (the fields of
+    :class:`~usblcal.read._tablespec.TableError`).
+
+    A subclass of :class:`~usblcal.read.survey.SurveyError` for one release, so that an
+    ``except SurveyError`` written for the ping table still catches it; catch it by this name
+    (or ``TableError``, ``usblcal.InputError``)."""
 
 
 @dataclass
@@ -144,7 +150,7 @@ def pings_from_frame(df: pl.DataFrame, *, source: str = "<memory>", columns: Map
     """Validate a DataFrame with the documented columns; errors name source, row and column.
     ``columns``, ``time_format``, ``angle_units``: as :func:`read_pings`."""
     fmt = TableFormat(columns=columns or {}, time_format=time_format, angle_units=angle_units)
-    return _pings(frame_table(df, source, fmt))
+    return _pings(frame_table(df, source, fmt, error=PingTableError))
 
 
 def _pings(t: Table) -> Pings:
@@ -153,16 +159,15 @@ def _pings(t: Table) -> Pings:
     rx_given = [c for c in POSE_RX if c in got.sources]
     if rx_given and len(rx_given) != len(POSE_RX):
         lack = [c for c in POSE_RX if c not in got.sources]
-        raise SurveyError(f"the receive pose needs all of {list(POSE_RX)} or none; missing {lack}",
-                          path=t.source, column=lack[0])
+        raise t.error(f"the receive pose needs all of {list(POSE_RX)} or none; missing {lack}", column=lack[0])
     v, n = got.values, got.height
     t_tx, is_utc = v["time_tx"], got.utc["time_tx"]
     if "time_rx" in v:
         t_rx = v["time_rx"]
         if got.utc["time_rx"] != is_utc:
             kinds = {True: "ISO-8601 date-times", False: "seconds"}
-            raise SurveyError(f"time_rx holds {kinds[got.utc['time_rx']]} but time_tx holds {kinds[is_utc]}: give "
-                              f"both the same way", path=t.source, column="time_rx")
+            raise t.error(f"time_rx holds {kinds[got.utc['time_rx']]} but time_tx holds {kinds[is_utc]}: give "
+                          f"both the same way", column="time_rx")
         check_rows(t, [row_problem(t_rx < t_tx, "before the transmit epoch", "time_rx",
                                    lambda r: f"receive epoch {num(t_rx[r])} is before the transmit epoch "
                                              f"{num(t_tx[r])}")])
@@ -189,7 +194,8 @@ def read_pings(path: str | os.PathLike | BinaryIO, *, comment_prefix: str | None
     (named in ``meta["reading"]``)."""
     fmt = TableFormat(columns=columns or {}, delimiter=delimiter, decimal_comma=decimal_comma,
                       time_format=time_format, angle_units=angle_units)
-    with opened_table(path, comment_prefix=comment_prefix, table_format=fmt, limits=limits) as t:
+    with opened_table(path, comment_prefix=comment_prefix, table_format=fmt, limits=limits,
+                      error=PingTableError) as t:
         return _pings(t)
 
 

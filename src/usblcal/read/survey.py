@@ -355,8 +355,8 @@ def survey_from_frame(df: pl.DataFrame, *, source: str = "<memory>", levelled: b
     """
     fmt = _table_format(columns, None, False, time_format, angle_units, keep_columns)
     form = _declared_form(fixes, levelled)
-    return _survey(frame_table(df, source, fmt), form=form, min_fixes=min_fixes, fix_axes=fix_axes,
-                   position=_position_setting(form, position_lever_arm_b, position_alignment_deg))
+    return _survey(frame_table(df, source, fmt, error=SurveyError), form=form, min_fixes=min_fixes,
+                   fix_axes=fix_axes, position=_position_setting(form, position_lever_arm_b, position_alignment_deg))
 
 
 def _declared_form(fixes: str | None, levelled: bool) -> str:
@@ -608,7 +608,8 @@ def read_survey(path: str | os.PathLike | BinaryIO, *, levelled: bool = False, m
     axes = parse_fix_axes(fix_axes)
     form = _declared_form(fixes, levelled)
     position = _position_setting(form, position_lever_arm_b, position_alignment_deg)
-    with opened_table(path, comment_prefix=comment_prefix, table_format=fmt, limits=limits) as t:
+    with opened_table(path, comment_prefix=comment_prefix, table_format=fmt, limits=limits,
+                      error=SurveyError) as t:
         return _survey(t, form=form, min_fixes=min_fixes, fix_axes=axes, position=position)
 
 

@@ -26,9 +26,21 @@ from typing import TYPE_CHECKING, BinaryIO
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .._errors import InputError
 from .._lazy import lazy_module
 from .._text import printable
-from ._table import Number, Table, TableFormat, TableLimits, frame_table, num, opened_table, read_columns, reading_info
+from ._table import (
+    Number,
+    SurveyError,
+    Table,
+    TableFormat,
+    TableLimits,
+    frame_table,
+    num,
+    opened_table,
+    read_columns,
+    reading_info,
+)
 
 if TYPE_CHECKING:
     import polars as pl
@@ -36,8 +48,8 @@ else:
     pl = lazy_module("polars")
 
 __all__ = ["SVP_COLUMNS", "SVP_SPECS", "SPEED_LIMITS_MPS", "DEPTH_LIMITS_M", "MAX_SAMPLES", "MAX_LAYERS",
-           "THIN_TOL_MPS", "MAX_THIN_TOL_MPS", "MAX_EXTRAPOLATION_M", "ProfileError", "SoundSpeedProfile", "read_svp",
-           "svp_from_frame"]
+           "THIN_TOL_MPS", "MAX_THIN_TOL_MPS", "MAX_EXTRAPOLATION_M", "ProfileError", "ProfileTableError",
+           "SoundSpeedProfile", "read_svp", "svp_from_frame"]
 
 SVP_COLUMNS = ("depth", "speed")
 #: Plausible sound speeds in sea water (m/s); values outside are refused as a unit or column mix-up.
@@ -62,9 +74,17 @@ SVP_SPECS = {"depth": Number(*DEPTH_LIMITS_M, "m", what="depth"),
              "speed": Number(*SPEED_LIMITS_MPS, "m/s", what="speed", hint="not a sound speed in sea water")}
 
 
-class ProfileError(ValueError):
-    """A profile that cannot serve as asked: too many samples, too rough to thin, or not
-    reaching the depths the models need (the message names the profile and the depths)."""
+class ProfileError(InputError):
+    """A sound-velocity profile that cannot serve as asked: too many samples, too rough to
+    thin, or not reaching the depths the models need (the message names the profile and the
+    depths). A profile table that cannot be read raises its subclass :class:`ProfileTableError`."""
+
+
+class ProfileTableError(ProfileError, SurveyError):
+    """A sound-velocity profile table that cannot be read: the file, row, column (the fields
+    of :class:`~usblcal.read._tablespec.TableError`). A :class:`ProfileError`; also a
+    :class:`~usblcal.read.survey.SurveyError` for one release, so that an ``except
+    SurveyError`` written for the profile table still catches it."""
 
 
 def _douglas_peucker(z: np.ndarray, c: np.ndarray, tol_mps: float, cap: int | None = None) -> np.ndarray | None:
@@ -216,7 +236,7 @@ def svp_from_frame(df: pl.DataFrame, *, source: str = "<memory>",
                    columns: Mapping[str, str] | None = None) -> SoundSpeedProfile:
     """Validate a DataFrame with columns depth, speed (``columns``: canonical name -> the
     frame's column); errors name the source, row and column."""
-    return _svp(frame_table(df, source, TableFormat(columns=columns or {})))
+    return _svp(frame_table(df, source, TableFormat(columns=columns or {}), error=ProfileTableError))
 
 
 def _svp(t: Table) -> SoundSpeedProfile:
@@ -245,5 +265,6 @@ def read_svp(path: str | os.PathLike | BinaryIO, *, comment_prefix: str | None =
     :func:`usblcal.read.survey.read_survey`'s; other columns are not used (named in
     ``meta["reading"]``)."""
     fmt = TableFormat(columns=columns or {}, delimiter=delimiter, decimal_comma=decimal_comma)
-    with opened_table(path, comment_prefix=comment_prefix, table_format=fmt, limits=limits) as t:
+    with opened_table(path, comment_prefix=comment_prefix, table_format=fmt, limits=limits,
+                      error=ProfileTableError) as t:
         return _svp(t)

@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..._errors import InputError
+
 __all__ = ["ErrorPolicy", "LogError", "LogWarning", "IngestSummary", "REASONS", "DECISIONS", "FIRST_N", "MAX_CODES",
            "reason_meaning", "printable"]
 
@@ -92,26 +94,27 @@ class ErrorPolicy(str, enum.Enum):
     SKIP = "skip"
 
 
-class LogError(ValueError):
+class LogError(InputError):
     """A raw log that cannot be read: names the file, the 1-based line number and the reason.
 
-    Attributes: ``path``, ``lineno`` (1-based, or None), ``reason`` (a key of
-    :data:`REASONS`), ``text`` (the offending line, shortened).
+    Attributes: ``path``, ``lineno`` (1-based, or None; also ``file_line``, the field of
+    :class:`usblcal.InputError`), ``reason`` (a key of :data:`REASONS`), ``text`` (the
+    offending line, shortened).
     """
 
     def __init__(self, message: str, *, path: str | None = None, lineno: int | None = None,
                  reason: str | None = None, text: str | None = None):
-        self.path, self.lineno, self.reason, self.text = path, lineno, reason, text
-        where = ""
-        if path is not None:
-            where = printable(path)
-            if lineno is not None:
-                where += f", line {lineno}"
-            where += ": "
+        self.reason, self.text = reason, text
         tail = f" [{printable(reason)}]" if reason else ""
         if text:
             tail += f": {text!r}"
-        super().__init__(f"{where}{message}{tail}")
+        super().__init__(f"{message}{tail}", path=path, file_line=lineno if path is not None else None)
+        self.file_line = lineno
+
+    @property
+    def lineno(self) -> int | None:
+        """The 1-based line of the file (None: the whole file)."""
+        return self.file_line
 
 
 class LogWarning(UserWarning):
