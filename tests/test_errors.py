@@ -183,6 +183,15 @@ def _exceptions() -> dict[str, type]:
     return {name: c for name, c in classes.items() if issubclass(c, BaseException) and not issubclass(c, Warning)}
 
 
+def test_a_class_named_error_is_an_exception():
+    """A name says what it is: a class called ...Error is an exception (a description of a
+    systematic error is a SystematicEffect)."""
+    import importlib
+    for name, mod in _public_classes().items():
+        if name.endswith("Error"):
+            assert issubclass(getattr(importlib.import_module(mod), name), Exception), f"{mod}.{name}"
+
+
 def test_every_public_exception_is_exported_from_usblcal():
     found = _exceptions()
     assert {"SurveyError", "PingTableError", "ProfileTableError", "LogError", "ResultError"} <= set(found)

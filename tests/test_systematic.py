@@ -8,14 +8,33 @@ import pytest
 
 from usblcal.cli import main
 from usblcal.design.plan import plan_scenario
-from usblcal.design.systematic import (SYSTEMATIC_ERRORS, SystematicConfig, parse_systematic, run_systematic,
-                                       systematic_table, systematic_trial)
+from usblcal.design.systematic import (
+    SYSTEMATIC_ERRORS,
+    SystematicConfig,
+    SystematicEffect,
+    parse_systematic,
+    run_systematic,
+    systematic_table,
+    systematic_trial,
+)
 from usblcal.simulate import NOISE_FREE
 
 
 @pytest.fixture(scope="module")
 def noise_free():
     return SystematicConfig(scenario=plan_scenario("seed", noise=NOISE_FREE))
+
+
+def test_a_systematic_effect_is_a_description_and_its_old_name_is_deprecated():
+    import usblcal.design.systematic as systematic
+    assert all(type(e) is SystematicEffect for e in SYSTEMATIC_ERRORS.values())
+    assert not issubclass(SystematicEffect, BaseException)
+    with pytest.deprecated_call(match="SystematicError is deprecated: it is named SystematicEffect"):
+        old = systematic.SystematicError
+    assert old is SystematicEffect
+    assert "SystematicError" not in systematic.__all__
+    with pytest.raises(AttributeError):
+        systematic.NoSuchName  # noqa: B018
 
 
 def test_parse_systematic_names_sizes_and_refusals():
@@ -29,6 +48,7 @@ def test_parse_systematic_names_sizes_and_refusals():
         parse_systematic(["latency=fast"])
     with pytest.raises(ValueError, match="straight fixes"):
         from dataclasses import replace
+
         from usblcal.correct.refraction import FixModel
         from usblcal.read.svp import SoundSpeedProfile
         SystematicConfig(scenario=replace(plan_scenario("seed"), refraction=FixModel(

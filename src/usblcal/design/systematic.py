@@ -46,6 +46,7 @@ biases stay.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -61,7 +62,7 @@ from ..read.svp import SoundSpeedProfile
 from ..simulate.survey import LinePlan, Noise, Scenario, simulate_survey
 from .plan import plan_scenario
 
-__all__ = ["SYSTEMATIC_ERRORS", "SystematicError", "SystematicConfig", "systematic_trial", "run_systematic",
+__all__ = ["SYSTEMATIC_ERRORS", "SystematicEffect", "SystematicConfig", "systematic_trial", "run_systematic",
            "SystematicResult", "systematic_table", "parse_systematic"]
 
 #: the speed at the transponder of the refraction profile, and of the uniform water of the
@@ -70,10 +71,11 @@ BASE_SPEED_MPS = 1500.0
 
 
 @dataclass(frozen=True)
-class SystematicError:
-    """One kind of systematic error: its name, default size, unit, range of sizes, what it
-    is, the least squares' matching unknown (None: none separates it), what the seed's method
-    can be given for it (None: nothing), and what it aliases when nothing separates it."""
+class SystematicEffect:
+    """One kind of systematic error in the data (a description, not an exception): its name,
+    default size, unit, range of sizes, what it is, the least squares' matching unknown (None:
+    none separates it), what the seed's method can be given for it (None: nothing), and what
+    it aliases when nothing separates it."""
 
     name: str
     size: float
@@ -86,25 +88,39 @@ class SystematicError:
 
 
 SYSTEMATIC_ERRORS = {e.name: e for e in (
-    SystematicError("range_scale", 0.01, "", _check.Range(-0.2, 0.2), "measured ranges x (1 + size)", "--range-scale"),
-    SystematicError("refraction", 40.0, "m/s", _check.Range(-200.0, 200.0, unit="m/s"),
-                    "fixes through a linear profile, size m/s faster at the surface than at the transponder",
-                    "--svp (the profile given)", "--svp"),
-    SystematicError("array_sound_speed", 0.01, "", _check.Range(-0.1, 0.1),
-                    "true array-face speed (1 + size) x the water's 1500 m/s", "--solve-array-sound-speed",
-                    "--array-sound-speed"),
-    SystematicError("latency", 0.02, "s", _check.Range(-5.0, 5.0, unit="s"), "fixes measured size s after their stamps",
-                    "--latency"),
-    SystematicError("transponder", 0.5, "m", _check.Range(-1000.0, 1000.0, unit="m"),
-                    "the given transponder size m east of the truth", "transponder free (without: held fixed)"),
-    SystematicError("lever_arm", 0.1, "m", _check.Range(-10.0, 10.0, unit="m"),
-                    "the given lever arm size m off in x, y and z", "--lever-arm-sigma 1"),
-    SystematicError("gyro_bias", 0.1, "deg", _check.Range(-10.0, 10.0, unit="deg"), "recorded heading + size",
-                    None, aliases="alpha (heading misalignment) one to one"),
-    SystematicError("motion_bias", 0.05, "deg", _check.Range(-10.0, 10.0, unit="deg"),
-                    "recorded pitch and roll + size", None,
-                    aliases="beta and gamma (pitch and roll misalignment) one to one"),
+    SystematicEffect("range_scale", 0.01, "", _check.Range(-0.2, 0.2), "measured ranges x (1 + size)", "--range-scale"),
+    SystematicEffect("refraction", 40.0, "m/s", _check.Range(-200.0, 200.0, unit="m/s"),
+                     "fixes through a linear profile, size m/s faster at the surface than at the transponder",
+                     "--svp (the profile given)", "--svp"),
+    SystematicEffect("array_sound_speed", 0.01, "", _check.Range(-0.1, 0.1),
+                     "true array-face speed (1 + size) x the water's 1500 m/s", "--solve-array-sound-speed",
+                     "--array-sound-speed"),
+    SystematicEffect("latency", 0.02, "s", _check.Range(-5.0, 5.0, unit="s"),
+                     "fixes measured size s after their stamps", "--latency"),
+    SystematicEffect("transponder", 0.5, "m", _check.Range(-1000.0, 1000.0, unit="m"),
+                     "the given transponder size m east of the truth", "transponder free (without: held fixed)"),
+    SystematicEffect("lever_arm", 0.1, "m", _check.Range(-10.0, 10.0, unit="m"),
+                     "the given lever arm size m off in x, y and z", "--lever-arm-sigma 1"),
+    SystematicEffect("gyro_bias", 0.1, "deg", _check.Range(-10.0, 10.0, unit="deg"), "recorded heading + size",
+                     None, aliases="alpha (heading misalignment) one to one"),
+    SystematicEffect("motion_bias", 0.05, "deg", _check.Range(-10.0, 10.0, unit="deg"),
+                     "recorded pitch and roll + size", None,
+                     aliases="beta and gamma (pitch and roll misalignment) one to one"),
 )}
+
+
+#: Old names of this module -> the new ones; the old still work, with a DeprecationWarning.
+_RENAMED = {"SystematicError": "SystematicEffect"}
+
+
+def __getattr__(name: str) -> object:
+    """The renamed names under their old spelling (:data:`_RENAMED`), with a DeprecationWarning."""
+    if name in _RENAMED:
+        new = _RENAMED[name]
+        warnings.warn(f"usblcal.design.systematic.{name} is deprecated: it is named {new} now (it describes a "
+                      f"systematic effect, it is not an exception)", DeprecationWarning, stacklevel=2)
+        return globals()[new]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def parse_systematic(specs) -> tuple[tuple[str, float], ...]:
