@@ -13,6 +13,9 @@ megabyte of text. Every message that echoes such text passes it through :func:`p
 >>> shown_list(["a", "b", "c"], max_items=2)
 "['a', 'b', ... (1 more)]"
 
+A number in a report or a table is written by :func:`number`, one placeholder
+(:data:`MISSING`) for a value that is missing or not finite.
+
 A text cell of a CSV table usblcal writes may hold text from the user's files (an error
 message, a name); :func:`formula_safe` keeps a spreadsheet from running it as a formula.
 
@@ -22,11 +25,13 @@ message, a name); :func:`formula_safe` keeps a spreadsheet from running it as a 
 
 from __future__ import annotations
 
+import math
+import numbers
 import re
 from collections.abc import Iterable
 
 __all__ = ["MAX_ECHO_CHARS", "ZERO_WIDTH", "BLANKS", "stripped", "comma_fields", "printable", "printable_lines",
-           "quoted", "shown_list", "formula_safe", "FORMULA_LEADS"]
+           "quoted", "shown_list", "formula_safe", "FORMULA_LEADS", "MISSING", "number"]
 
 #: Default bound on the characters of one echoed value.
 MAX_ECHO_CHARS = 80
@@ -146,3 +151,24 @@ def formula_safe(text: str) -> str:
     if text.startswith(FORMULA_LEADS) and not _NUMBER.fullmatch(text):
         return "'" + text
     return text
+
+
+#: What a report, a console table or a study table shows for a value that is missing, not a
+#: number or not finite (None, NaN, an infinity, a boolean): an en dash, the same everywhere.
+MISSING = "\u2013"
+
+
+def number(value: object, decimals: int = 4, *, spec: str | None = None) -> str:
+    """A number as a table or a report shows it: fixed-point with ``decimals`` decimals, or in
+    the format ``spec`` when given (e.g. ``"+.4f"``, ``".3g"``); :data:`MISSING` for a value
+    that is missing or not a finite number (None, NaN, an infinity, a boolean, text).
+
+    >>> number(1.23456), number(2, 1), number(-0.5, spec="+.2f"), number(float("nan")), number(None)
+    ('1.2346', '2.0', '-0.50', '–', '–')
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return MISSING
+    v = float(value)
+    if not math.isfinite(v):
+        return MISSING
+    return format(v, spec if spec is not None else f".{int(decimals)}f")

@@ -32,6 +32,7 @@ from contextlib import redirect_stderr, redirect_stdout
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from .._text import number
 from ..batch import (
     SurveyOutcome,
     batch_exit_status,
@@ -395,18 +396,14 @@ def _run_survey(entry) -> tuple[SurveyOutcome, bool]:
     return SurveyOutcome.failed(entry, msg, exit_status=code, log=str(log), seconds=dt), False
 
 
-def _fmt(v, f: str = "{:.4f}") -> str:
-    return "-" if v is None else f.format(v)
-
-
 def _print_summary(outcomes) -> None:
     head = f"{'#':>4}  {'name':<24} {'status':<17} {'alpha':>9} {'beta':>9} {'gamma':>9} {'DRMS before':>11} " \
            f"{'after':>8}  flags / error"
     print(head)
     for o in outcomes:
         note = o.error if o.status == "failed" else (o.flags or "-")
-        print(f"{o.index + 1:>4}  {o.name[:24]:<24} {o.status:<17} {_fmt(o.alpha_deg):>9} {_fmt(o.beta_deg):>9} "
-              f"{_fmt(o.gamma_deg):>9} {_fmt(o.drms_before_m, '{:.2f}'):>11} {_fmt(o.drms_after_m, '{:.2f}'):>8}  "
+        print(f"{o.index + 1:>4}  {o.name[:24]:<24} {o.status:<17} {number(o.alpha_deg):>9} {number(o.beta_deg):>9} "
+              f"{number(o.gamma_deg):>9} {number(o.drms_before_m, 2):>11} {number(o.drms_after_m, 2):>8}  "
               f"{note}")
 
 

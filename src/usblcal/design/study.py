@@ -28,7 +28,7 @@ import numpy as np
 
 from .. import _check
 from .._parallel import run_tasks, task_chunks
-from .._text import printable
+from .._text import MISSING, number, printable
 from .._types import Progress
 from ..correct.course import line_geometry
 from ..estimate.lsq import LsqCalibrator
@@ -297,18 +297,14 @@ def other_table(res: StudyResult) -> str:
     return "\n".join(out) if len(out) > 2 else ""
 
 
-def _fmt(v, f="{:.4f}") -> str:
-    return "-" if v is None or not math.isfinite(v) else f.format(v)
-
-
 def markdown_table(rows: list[dict]) -> str:
     """Markdown table of :func:`summarize` rows (angles in degrees)."""
     out = ["| method | angle | bias (deg) | SD (deg) | RMSE (deg) | CRB (deg) | SD/CRB | 1-sigma coverage |",
            "|---|---|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
-        cov = "-" if not math.isfinite(r["coverage"]) else f"{100 * r['coverage']:.1f} %"
-        out.append(f"| {r['method']} | {r['angle']} | {_fmt(r['bias'])} | {_fmt(r['sd'])} | {_fmt(r['rmse'])} | "
-                   f"{_fmt(r['crb'])} | {_fmt(r['sd_over_crb'], '{:.2f}')} | {cov} |")
+        cov = MISSING if not math.isfinite(r["coverage"]) else f"{number(100 * r['coverage'], 1)} %"
+        out.append(f"| {r['method']} | {r['angle']} | {number(r['bias'])} | {number(r['sd'])} | {number(r['rmse'])} | "
+                   f"{number(r['crb'])} | {number(r['sd_over_crb'], 2)} | {cov} |")
     return "\n".join(out)
 
 

@@ -53,7 +53,7 @@ import numpy as np
 
 from .. import _check
 from .._parallel import run_tasks, task_chunks
-from .._text import printable
+from .._text import MISSING, number, printable
 from .._types import Progress
 from ..correct.refraction import FixModel
 from ..estimate.lsq import LsqCalibrator
@@ -349,13 +349,13 @@ def run_systematic(cfg: SystematicConfig, n_trials: int, workers: int = 1, *, sc
 
 def _cell(side: dict | None) -> list[str]:
     if side is None:
-        return ["-", "-", "-"]
-    return [("-" if not math.isfinite(b) else f"{b:+.4f} ± {s:.4f}" if math.isfinite(s) else f"{b:+.4f}")
+        return [MISSING] * 3
+    return [number(b, spec="+.4f") + (f" ± {number(s)}" if math.isfinite(b) and math.isfinite(s) else "")
             for b, s in zip(side["bias_deg"], side["se_deg"])]
 
 
 def _flag(side: dict | None) -> str:
-    return "-" if side is None or side["flagged"] is None else f"{100 * side['flagged']:.0f} %"
+    return MISSING if side is None or side["flagged"] is None else f"{number(100 * side['flagged'], 0)} %"
 
 
 def systematic_table(res: SystematicResult) -> str:
@@ -367,7 +367,7 @@ def systematic_table(res: SystematicResult) -> str:
     out = [head, "|---|---:|---|---:|---:|---:|---:|---|---:|---:|---:|---:|"]
     for r in res.rows():
         size = f"{r['size']:g}{' ' + r['unit'] if r['unit'] else ''}"
-        unknown = r["unknown"] or (f"none: aliases {r['aliases']}" if r["aliases"] else "-")
+        unknown = r["unknown"] or (f"none: aliases {r['aliases']}" if r["aliases"] else MISSING)
         if not r["separable"] and r["method"] == "seed":
             unknown = f"none: aliases {r['aliases']}"
         out.append(f"| {r['error']} | {size} | {r['method']} | " + " | ".join(_cell(r["without"])) +

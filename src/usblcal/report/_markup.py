@@ -11,13 +11,12 @@ reader needs is in the report itself.
 from __future__ import annotations
 
 import html
-import math
 import re
 from collections.abc import Sequence
 
 import numpy as np
 
-from .._text import printable_lines
+from .._text import number, printable_lines
 
 __all__ = ["block", "e", "num", "table", "words", "prose", "METHOD_WORDS", "method_words"]
 
@@ -108,16 +107,16 @@ def e(v) -> str:
     return html.escape(printable_lines(v), quote=True)
 
 
-def num(v, fmt="{:.4f}") -> str:
-    """``v`` formatted by ``fmt``; empty for None, NaN or infinity."""
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return ""
+def num(v, decimals: int = 4) -> str:
+    """``v`` as a table cell: a number with ``decimals`` decimals (:func:`usblcal._text.number`),
+    a whole number as it is, a boolean as yes / NO, other values as escaped text, and
+    :data:`usblcal._text.MISSING` for None, NaN or an infinity."""
     if isinstance(v, bool):
         return "yes" if v else "NO"
     if isinstance(v, (int, np.integer)):
         return str(int(v))
-    if isinstance(v, (float, np.floating)):
-        return fmt.format(float(v))
+    if v is None or isinstance(v, (float, np.floating)):
+        return number(v, decimals)
     return e(v)
 
 

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import base64
 import datetime as _dt
-import math
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -35,6 +34,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .._io import current_run_id, write_text_atomic
+from .._text import number
 from ..calibration import Calibration
 from ..geometry import circular_stats_deg
 from ..read.survey import Survey
@@ -412,7 +412,7 @@ def _positioning(before: dict, after: dict, note: str) -> str:
              ["DRMS (% of slant range)", before["drms_pct_of_range"], after["drms_pct_of_range"]],
              ["mean slant range (m)", before["mean_slant_range_m"], after["mean_slant_range_m"]],
              ["fixes", before["n_fixes"], after["n_fixes"]]]
-    rows = [[r[0]] + [_num(v, "{:.3f}") if not isinstance(v, int) else v for v in r[1:]] for r in rows]
+    rows = [[r[0]] + [_num(v, 3) if not isinstance(v, int) else v for v in r[1:]] for r in rows]
     return ("<h2 id=positioning>Positioning before and after</h2><p>Transponder positions of every fix, "
             "georeferenced without and with the calibration, about the known transponder (frame n: E, N, U). "
             "SD about the mean; DRMS and 2DRMS about the known position (bias included). "
@@ -496,13 +496,11 @@ def _variance_test_text(vt: dict) -> str:
     words = {"consistent": "consistent with the stated noise", "no_redundancy": "no redundancy",
              "too_large": "INCONSISTENT: residuals larger than the stated noise allows (see the warnings)",
              "too_small": "INCONSISTENT: residuals smaller than the stated noise (sigmas pessimistic)"}
-    def g(k, fmt):      # plain text: the table escapes the cell
+    def g(k, spec):     # plain text: the table escapes the cell
         v = vt.get(k)
-        if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
-            return fmt.format(float(v))
-        return "-" if v is None else str(v)
-    return (f"chi-square {g('chi2', '{:.6g}')} on {g('dof', '{:.6g}')} degrees of freedom, P(larger) "
-            f"{g('p_upper', '{:.3g}')}, P(smaller) {g('p_lower', '{:.3g}')}: "
+        return v if isinstance(v, str) else number(v, spec=spec)
+    return (f"chi-square {g('chi2', '.6g')} on {g('dof', '.6g')} degrees of freedom, P(larger) "
+            f"{g('p_upper', '.3g')}, P(smaller) {g('p_lower', '.3g')}: "
             f"{words.get(str(vt.get('verdict')), str(vt.get('verdict')))}")
 
 

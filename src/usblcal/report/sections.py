@@ -19,6 +19,7 @@ from __future__ import annotations
 import datetime as _dt
 import math
 
+from .._text import number
 from ..calibration import Calibration
 from ._markup import block, e, table
 from .job import NOT_GIVEN, JobInfo
@@ -231,10 +232,6 @@ def _time(t: float, utc: bool) -> str:
     return f"{t:.3f} s (the table's own time scale)"
 
 
-def _f(v, fmt="{:.3f}") -> str:
-    return fmt.format(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else "—"
-
-
 def record_section(result: dict, cal: Calibration, job: JobInfo, survey, before: dict | None,
                    after: dict | None) -> str:
     """The calibration record: samples, the transponder before and after, DRMS, the average
@@ -262,23 +259,23 @@ def record_section(result: dict, cal: Calibration, job: JobInfo, survey, before:
     prior = settings.get("transponder_sigma")
     boxin = given_sigma(result)
     sd_before = (f" ± {job.transponder_sigma}" if job.transponder_sigma is not None else
-                 " ± " + ", ".join(_f(v) for v in prior) + " (the prior)" if isinstance(prior, list) and
-                 len(prior) == 3 else " ± " + ", ".join(_f(v) for v in boxin) + " (the box-in's 1-sigma)"
+                 " ± " + ", ".join(number(v, 3) for v in prior) + " (the prior)" if isinstance(prior, list) and
+                 len(prior) == 3 else " ± " + ", ".join(number(v, 3) for v in boxin) + " (the box-in's 1-sigma)"
                  if boxin is not None else " (1-sigma not given)")
-    rows.append(["transponder before (E, N, U, m)", ", ".join(_f(v) for v in given) + sd_before
+    rows.append(["transponder before (E, N, U, m)", ", ".join(number(v, 3) for v in given) + sd_before
                  if isinstance(given, list) else "not recorded (the position given to the calibration)"])
-    rows.append(["transponder after (E, N, U, m)", ", ".join(_f(v) for v in tn)
-                 + (" ± " + ", ".join(_f(v) for v in sd_after) if all(isinstance(v, (int, float)) for v in sd_after)
-                    else " (not solved: the position given)")])
-    for label, key, fmt in (("DRMS (m)", "drms_m", "{:.3f}"), ("2DRMS (m)", "two_drms_m", "{:.3f}"),
-                            ("average slant range (m)", "mean_slant_range_m", "{:.1f}")):
-        rows.append([label, ("html", "before " + _f((before or {}).get(key), fmt) + " — after "
-                             + _f((after or {}).get(key), fmt))])
+    rows.append(["transponder after (E, N, U, m)", ", ".join(number(v, 3) for v in tn)
+                 + (" ± " + ", ".join(number(v, 3) for v in sd_after)
+                    if all(isinstance(v, (int, float)) for v in sd_after) else " (not solved: the position given)")])
+    for label, key, dec in (("DRMS (m)", "drms_m", 3), ("2DRMS (m)", "two_drms_m", 3),
+                            ("average slant range (m)", "mean_slant_range_m", 1)):
+        rows.append([label, ("html", "before " + number((before or {}).get(key), dec) + " — after "
+                             + number((after or {}).get(key), dec))])
     ab, aa = angle_accuracy(before), angle_accuracy(after)
-    rows.append(["estimated angle accuracy (deg)", ("html", "before " + _f((ab or {}).get("angle_deg"), "{:.3f}")
-                                                     + " — after " + _f((aa or {}).get("angle_deg"), "{:.3f}"))])
-    rows.append(["accuracy (% of slant range)", ("html", "before " + _f((ab or {}).get("pct_of_slant_range"), "{:.3f}")
-                                                  + " — after " + _f((aa or {}).get("pct_of_slant_range"), "{:.3f}"))])
+    rows.append(["estimated angle accuracy (deg)", ("html", "before " + number((ab or {}).get("angle_deg"), 3)
+                                                     + " — after " + number((aa or {}).get("angle_deg"), 3))])
+    rows.append(["accuracy (% of slant range)", ("html", "before " + number((ab or {}).get("pct_of_slant_range"), 3)
+                                                  + " — after " + number((aa or {}).get("pct_of_slant_range"), 3))])
     lx, ly, lz = cal.lever_arm_b
     ls = [sig.get(f"lever_{a}_m") for a in "xyz"]
     solved = all(isinstance(v, (int, float)) for v in ls)
@@ -310,22 +307,23 @@ def sensors_section(survey) -> str:
     """Sensor statistics from the survey's columns; "not in the data" where it has none."""
     st = sensor_statistics(survey)
 
-    def mmm(d, fmt="{:.2f}"):
-        return " / ".join(fmt.format(d[k]) for k in ("min", "mean", "max")) + f" (SD {fmt.format(d['sd'])})"
+    def mmm(d, decimals=2):
+        return (" / ".join(number(d[k], decimals) for k in ("min", "mean", "max"))
+                + f" (SD {number(d['sd'], decimals)})")
 
     def note(key) -> str:
         return f" <span class=small>({e(st[key + '_note'])})</span>" if st.get(key + "_note") else ""
 
-    def figure(key, fmt):
-        return ("html", (e(mmm(st[key], fmt)) if st[key] else f"<i class=small>{NOT_IN_DATA}</i>") + note(key))
-    rows = [["GNSS HDOP min / mean / max", figure("hdop", "{:.2f}")],
-            ["GNSS satellites min / mean / max", figure("satellites", "{:.1f}")],
-            ["antenna height min / mean / max (m)", mmm(st["antenna_height_m"], "{:.3f}") if st["antenna_height_m"]
+    def figure(key, decimals):
+        return ("html", (e(mmm(st[key], decimals)) if st[key] else f"<i class=small>{NOT_IN_DATA}</i>") + note(key))
+    rows = [["GNSS HDOP min / mean / max", figure("hdop", 2)],
+            ["GNSS satellites min / mean / max", figure("satellites", 1)],
+            ["antenna height min / mean / max (m)", mmm(st["antenna_height_m"], 3) if st["antenna_height_m"]
              else ("html", f"<i class=small>{NOT_IN_DATA}</i> <span class=small>(the table has no height "
                            "column: 0 assumed)</span>")],
             ["pitch min / mean / max (deg)", mmm(st["pitch_deg"])],
             ["roll min / mean / max (deg)", mmm(st["roll_deg"])],
-            ["heading circular mean / SD (deg)", "{:.1f} / {:.1f}".format(*st["heading_deg"])]]
+            ["heading circular mean / SD (deg)", " / ".join(number(v, 1) for v in st["heading_deg"])]]
     return ("<h2 id=sensors>Sensor statistics</h2>" + table(["", ""], rows, left=2)
             + "<p class=small>HDOP and satellites come from a column of the survey table named <code>hdop</code> or "
               "<code>satellites</code> (also <code>SVs</code>, <code>sats</code>, <code>num_sats</code>, ...), in any "

@@ -2,14 +2,11 @@
 
 from __future__ import annotations
 
+from .._text import number
 from ..estimate.seed import LineResult, SeedResult
 from ..geometry import PositioningStats
 
 __all__ = ["iteration_table", "lines_table", "positioning_table"]
-
-
-def _f(v, fmt="{:.4f}") -> str:
-    return "" if v is None else fmt.format(v)
 
 
 def iteration_table(line: LineResult) -> str:
@@ -17,7 +14,7 @@ def iteration_table(line: LineResult) -> str:
     rows = [f"Iteration history, line {line.line} (roll from {line.roll_from.upper()})",
             f"{'k':>3} {'d_alpha':>9} {'d_beta':>9} {'d_gamma':>9} {'alpha':>9} {'beta':>9} {'gamma':>9}"]
     for h in line.history:
-        rows.append(f"{h['k']:>3} {_f(h['d_alpha']):>9} {_f(h['d_beta']):>9} {_f(h['d_gamma']):>9} "
+        rows.append(f"{h['k']:>3} {number(h['d_alpha']):>9} {number(h['d_beta']):>9} {number(h['d_gamma']):>9} "
                     f"{h['alpha']:>9.4f} {h['beta']:>9.4f} {h['gamma']:>9.4f}")
     return "\n".join(rows)
 
@@ -33,8 +30,8 @@ def lines_table(result: SeedResult, title: str | None = None) -> str:
                     f"{ln.gamma_deg:>9.4f} {ln.iterations:>5d} {('yes' if ln.converged else 'NO'):>5} {ln.n_fixes:>6d}")
     rows.append(f"{'mean':<6} {'':>8} {'':>7} {result.alpha_deg:>9.4f} {result.beta_deg:>9.4f} "
                 f"{result.gamma_deg:>9.4f}")
-    rows.append(f"{'std':<6} {'':>8} {'':>7} {_f(result.alpha_std_deg):>9} {_f(result.beta_std_deg):>9} "
-                f"{_f(result.gamma_std_deg):>9}")
+    rows.append(f"{'std':<6} {'':>8} {'':>7} {number(result.alpha_std_deg):>9} {number(result.beta_std_deg):>9} "
+                f"{number(result.gamma_std_deg):>9}")
     if len(result.lines_used) < len(result.lines):
         rows.append(f"(mean and std over {', '.join(result.lines_used)})")
     return "\n".join(rows)
@@ -48,8 +45,8 @@ def positioning_table(before: PositioningStats, after: dict[str, PositioningStat
     head = f"{'':<22}" + "".join(f"{k:>{width}}" for k in cols)
     rows = ["Transponder positioning about the known position (m)", head]
 
-    def row(name, get, fmt="{:.2f}"):
-        rows.append(f"{name:<22}" + "".join(f"{fmt.format(get(s)):>{width}}" for s in cols.values()))
+    def row(name, get, decimals=2):
+        rows.append(f"{name:<22}" + "".join(f"{number(get(s), decimals):>{width}}" for s in cols.values()))
 
     for i, ax in enumerate("ENU"):
         row(f"SD {ax}", lambda s, i=i: s.sd_enu_m[i])
@@ -57,7 +54,7 @@ def positioning_table(before: PositioningStats, after: dict[str, PositioningStat
         row(f"bias {ax}", lambda s, i=i: s.bias_enu_m[i])
     row("DRMS", lambda s: s.drms_m)
     row("2DRMS", lambda s: s.two_drms_m)
-    row("DRMS % slant range", lambda s: s.drms_pct_of_range, "{:.3f}")
-    row("mean slant range", lambda s: s.mean_slant_range_m, "{:.1f}")
-    row("fixes", lambda s: s.n_fixes, "{:d}")
+    row("DRMS % slant range", lambda s: s.drms_pct_of_range, 3)
+    row("mean slant range", lambda s: s.mean_slant_range_m, 1)
+    row("fixes", lambda s: s.n_fixes, 0)
     return "\n".join(rows)
