@@ -119,3 +119,14 @@ def test_no_other_number_formatter_with_its_own_placeholder():
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             if isinstance(node, ast.FunctionDef):
                 assert node.name not in ("_f", "_fmt", "fmt", "_format_number"), f"{path}: {node.name}"
+
+
+@pytest.mark.parametrize("value, want", [(1.5, True), (0, True), (np.float32(2.5), True), (np.int64(3), True),
+                                         (True, False), (np.bool_(False), False), (math.nan, False),
+                                         (-math.inf, False), (None, False), ("1", False)])
+def test_one_test_of_a_finite_number(value, want):
+    from usblcal._text import is_finite_number
+    from usblcal.report.summary import angle_accuracy
+    assert is_finite_number(value) is want
+    acc = angle_accuracy({"drms_m": value, "mean_slant_range_m": 100.0})
+    assert (acc is not None) is want

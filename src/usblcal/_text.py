@@ -29,9 +29,10 @@ import math
 import numbers
 import re
 from collections.abc import Iterable
+from typing import TypeGuard
 
 __all__ = ["MAX_ECHO_CHARS", "ZERO_WIDTH", "BLANKS", "stripped", "comma_fields", "printable", "printable_lines",
-           "quoted", "shown_list", "formula_safe", "FORMULA_LEADS", "MISSING", "number"]
+           "quoted", "shown_list", "formula_safe", "FORMULA_LEADS", "MISSING", "number", "is_finite_number"]
 
 #: Default bound on the characters of one echoed value.
 MAX_ECHO_CHARS = 80
@@ -158,6 +159,16 @@ def formula_safe(text: str) -> str:
 MISSING = "\u2013"
 
 
+def is_finite_number(value: object) -> TypeGuard[float]:
+    """Whether ``value`` is a finite real number: an int or a float (numpy's too), not a
+    boolean, not NaN or an infinity.
+
+    >>> is_finite_number(1.5), is_finite_number(3), is_finite_number(True), is_finite_number(float("inf"))
+    (True, True, False, False)
+    """
+    return not isinstance(value, bool) and isinstance(value, numbers.Real) and math.isfinite(value)
+
+
 def number(value: object, decimals: int = 4, *, spec: str | None = None) -> str:
     """A number as a table or a report shows it: fixed-point with ``decimals`` decimals, or in
     the format ``spec`` when given (e.g. ``"+.4f"``, ``".3g"``); :data:`MISSING` for a value
@@ -166,9 +177,6 @@ def number(value: object, decimals: int = 4, *, spec: str | None = None) -> str:
     >>> number(1.23456), number(2, 1), number(-0.5, spec="+.2f"), number(float("nan")), number(None)
     ('1.2346', '2.0', '-0.50', '–', '–')
     """
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+    if not is_finite_number(value):
         return MISSING
-    v = float(value)
-    if not math.isfinite(v):
-        return MISSING
-    return format(v, spec if spec is not None else f".{int(decimals)}f")
+    return format(float(value), spec if spec is not None else f".{int(decimals)}f")

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -35,7 +34,7 @@ import numpy as np
 
 from .. import _check
 from .._check import finite_or_none
-from .._text import shown_list
+from .._text import is_finite_number, shown_list
 from .._types import Indices, Progress, Vector
 from ..correct.soundspeed import MODELS, OneWay, make_model, mean_slowness
 from ..frames import CONVENTION
@@ -192,8 +191,7 @@ def load_boxin_fix(path: str | os.PathLike, transponder_id: str | None = None
     except (KeyError, TypeError, ValueError):
         raise ValueError(f"{path}: transponder {t.get('id')!r} has no numeric transponder_n [E, N, U]") from None
     sig = t.get("sigma_n_m")
-    ok = (isinstance(sig, list) and len(sig) == 3
-          and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in sig))
+    ok = isinstance(sig, list) and len(sig) == 3 and all(is_finite_number(v) for v in sig)
     return (E, N, U), ((float(sig[0]), float(sig[1]), float(sig[2])) if ok else None)
 
 

@@ -17,9 +17,8 @@ and colours from, so the two cannot disagree: the checks run on the calibration 
 from __future__ import annotations
 
 import datetime as _dt
-import math
 
-from .._text import number
+from .._text import is_finite_number, number
 from ..calibration import Calibration
 from ._markup import block, e, table
 from .job import NOT_GIVEN, JobInfo
@@ -129,8 +128,7 @@ def given_sigma(result: dict) -> list[float] | None:
     """The 1-sigma (E, N, U, m) of the transponder position given to the calibration, when
     the result has it (``transponder_given_sigma``: from the box-in file it was read from)."""
     v = result.get("transponder_given_sigma")
-    if isinstance(v, list) and len(v) == 3 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                                   and math.isfinite(x) for x in v):
+    if isinstance(v, list) and len(v) == 3 and all(is_finite_number(x) for x in v):
         return [float(x) for x in v]
     return None
 

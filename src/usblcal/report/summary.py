@@ -13,10 +13,10 @@ slant range it amounts to.
 from __future__ import annotations
 
 import math
-from typing import TypeGuard
 
 import numpy as np
 
+from .._text import is_finite_number
 from ..geometry import circular_stats_deg
 from ..read.survey import Survey
 
@@ -125,11 +125,6 @@ def sensor_statistics(survey: Survey) -> dict:
     return out
 
 
-def _finite(v: object) -> TypeGuard[float]:
-    """A finite int or float (not a bool)."""
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
 def angle_accuracy(positioning: dict | None) -> dict | None:
     """From a positioning block (``Positioning.to_dict()``: ``drms_m``,
     ``mean_slant_range_m``): the horizontal error as a share of the mean slant range
@@ -139,7 +134,7 @@ def angle_accuracy(positioning: dict | None) -> dict | None:
     if not isinstance(positioning, dict):
         return None
     d, r = positioning.get("drms_m"), positioning.get("mean_slant_range_m")
-    if not (_finite(d) and _finite(r)) or r <= 0:
+    if not (is_finite_number(d) and is_finite_number(r)) or r <= 0:
         return None
     return {"drms_m": float(d), "mean_slant_range_m": float(r), "pct_of_slant_range": 100.0 * float(d) / float(r),
             "angle_deg": math.degrees(math.atan2(float(d), float(r)))}
