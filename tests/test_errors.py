@@ -202,7 +202,14 @@ def test_every_public_exception_is_exported_from_usblcal():
         assert getattr(usblcal, name) is cls, name
 
 
-def test_the_reader_errors_are_exported_from_usblcal_read_too():
+def test_the_errors_are_exported_from_their_room_and_from_usblcal_errors_too():
+    import usblcal.align as a
+    import usblcal.errors as errors
     import usblcal.read as r
-    for name in ("TableError", "SurveyError", "PingTableError", "ProfileError", "ProfileTableError", "LogError"):
-        assert getattr(r, name) is getattr(usblcal, name) and name in r.__all__
+    for room, names in ((r, ("TableError", "SurveyError", "PingTableError", "ProfileError", "ProfileTableError",
+                              "LogError")), (a, ("IngestError", "WindowsTableError"))):
+        for name in names:
+            assert getattr(room, name) is getattr(usblcal, name) and name in room.__all__
+    assert set(errors.__all__) == set(_exceptions()) - {"ParquetProblem"}
+    for name in errors.__all__:
+        assert getattr(errors, name) is getattr(usblcal, name)

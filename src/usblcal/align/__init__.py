@@ -10,21 +10,23 @@ _EXPORTS = {"PING_COLUMNS": ".ingest", "IngestConfig": ".ingest", "IngestResult"
             "interp_linear": ".interp", "REASONS": ".lines", "UNASSIGNED": ".lines", "LineSplit": ".lines",
             "TrackSplit": ".lines", "line_table": ".lines", "plot_lines": ".lines", "read_windows": ".lines",
             "split_lines": ".lines", "split_track": ".lines", "windows_lines": ".lines", "ProjectionSpec": ".project",
-            "Projector": ".project", "make_projector": ".project", "utm_epsg": ".project"}
+            "Projector": ".project", "make_projector": ".project", "utm_epsg": ".project",
+            "IngestError": ".ingest", "WindowsTableError": ".lines"}
 
 __all__ = ["PING_COLUMNS", "IngestConfig", "IngestResult", "ingest", "ingest_data", "bracket", "interp_attitude",
            "interp_heading", "interp_linear", "REASONS", "UNASSIGNED", "LineSplit", "TrackSplit", "line_table",
            "plot_lines", "read_windows", "split_lines", "split_track", "windows_lines", "ProjectionSpec", "Projector",
-           "make_projector", "utm_epsg"]
+           "make_projector", "utm_epsg", "IngestError", "WindowsTableError"]
 
 if TYPE_CHECKING:     # the same names for type checkers (tests/test_lazy_imports.py keeps the two equal)
-    from .ingest import PING_COLUMNS, IngestConfig, IngestResult, ingest, ingest_data
+    from .ingest import PING_COLUMNS, IngestConfig, IngestError, IngestResult, ingest, ingest_data
     from .interp import bracket, interp_attitude, interp_heading, interp_linear
     from .lines import (
         REASONS,
         UNASSIGNED,
         LineSplit,
         TrackSplit,
+        WindowsTableError,
         line_table,
         plot_lines,
         read_windows,
