@@ -213,3 +213,29 @@ def test_the_errors_are_exported_from_their_room_and_from_usblcal_errors_too():
     assert set(errors.__all__) == set(_exceptions()) - {"ParquetProblem"}
     for name in errors.__all__:
         assert getattr(errors, name) is getattr(usblcal, name)
+
+
+def test_every_json_input_that_cannot_be_used_is_a_result_error(tmp_path):
+    """A result, a box-in result and a conventions file: each refusal names the file."""
+    import json
+
+    from usblcal.calibration import Calibration
+    from usblcal.estimate.boxin import load_boxin_transponder
+    from usblcal.report.conventions import read_conventions
+    p = tmp_path / "b.json"
+    for doc, words in (({"method": "lsq"}, "not a usblcal box-in result"),
+                       ({"method": "boxin", "transponders": [{"id": "A", "transponder_n": ["x"]}]},
+                        "transponder 'A' has no numeric transponder_n")):
+        p.write_text(json.dumps(doc))
+        e = _raised(lambda: load_boxin_transponder(p))
+        assert type(e) is ResultError and e.path == str(p) and str(e).startswith(f"{p}: {words}"), str(e)
+    p.write_text("{no json")
+    assert type(_raised(lambda: load_boxin_transponder(p))) is ResultError
+    c = tmp_path / "c.json"
+    c.write_text(json.dumps({"format": "other"}))
+    e = _raised(lambda: read_conventions(c))
+    assert type(e) is ResultError and e.path == str(c) and "not a usblcal conventions file" in str(e)
+    for doc, words in (([1, 2], "not a usblcal result"), ({"convention": "other"}, "written in convention"),
+                       ({"alpha_deg": 1.0}, "not a usblcal result (missing")):
+        e = _raised(lambda doc=doc: Calibration.from_dict(doc, source="r.json"))
+        assert type(e) is ResultError and e.path == "r.json" and str(e).startswith(f"r.json: {words}")

@@ -458,6 +458,7 @@ def test_a_transponder_not_below_the_transceiver_is_refused_before_the_fit(tmp_p
 
 def test_the_json_writers_write_a_non_finite_value_as_null_as_the_report_shows_it(tmp_path, caplog):
     from usblcal._io import json_text, write_json_atomic
+    from usblcal._text import MISSING
     from usblcal.report._markup import num
     obj = {"a": 1.5, "b": [float("inf"), 2.0], "c": {"d": float("nan")}}
     with caplog.at_level("WARNING"):
@@ -466,7 +467,7 @@ def test_the_json_writers_write_a_non_finite_value_as_null_as_the_report_shows_i
     assert "x.json: 2 value(s) not finite, written as null: b[0], c.d" in caplog.text
     write_json_atomic(tmp_path / "x.json", obj, stamp=False)
     assert json.loads((tmp_path / "x.json").read_text())["b"] == [None, 2.0]
-    assert num(float("inf")) == num(None) == ""           # the report: an empty cell for both
+    assert num(float("inf")) == num(None) == MISSING      # the report: the one placeholder for both
     # what a reader then makes of it: a null where a value is needed is refused, naming the key
     doc = {"calibration": {"misalignment_deg": [1.0, None, 2.0]}}
     with pytest.raises(ResultError, match=r"calibration\.misalignment_deg\[1\] must be a number, got null"):

@@ -27,6 +27,7 @@ import numpy as np
 
 from . import _check
 from ._check import finite_or_none
+from ._result import ResultError
 from ._types import Vector
 from .frames import CONVENTION, compose_misalignment, composition_jacobian, misalignment2C_bt
 from .geometry import PositioningStats, georeference_survey, positioning_stats, shifted_by_latency
@@ -311,10 +312,11 @@ class Calibration:
         top-level keys). Refuses another convention, and angles, positions, scales or
         latencies that are not finite and plausible, naming ``source`` and the key."""
         if not isinstance(d, dict):
-            raise ValueError(f"{source}: not a usblcal result (a JSON object with alpha_deg, beta_deg, gamma_deg)")
+            raise ResultError("not a usblcal result (a JSON object with alpha_deg, beta_deg, gamma_deg)",
+                              path=str(source))
         conv = d.get("convention", CONVENTION)
         if conv != CONVENTION:
-            raise ValueError(f"{source}: written in convention {conv!r}, expected {CONVENTION!r}")
+            raise ResultError(f"written in convention {conv!r}, expected {CONVENTION!r}", path=str(source))
         try:
             if isinstance(d.get("calibration"), dict):
                 cal = cls._from_block(d["calibration"])
@@ -329,8 +331,8 @@ class Calibration:
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             what = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
             if isinstance(exc, KeyError):
-                raise ValueError(f"{source}: not a usblcal result (missing {what!r})") from None
-            raise ValueError(f"{source}: {what}") from None
+                raise ResultError(f"not a usblcal result (missing {what!r})", path=str(source)) from None
+            raise ResultError(str(what), path=str(source)) from None
 
     @classmethod
     def _from_block(cls, c: dict) -> Calibration:

@@ -34,6 +34,7 @@ import numpy as np
 
 from .. import _check
 from .._check import finite_or_none
+from .._result import ResultError
 from .._text import is_finite_number, shown_list
 from .._types import Indices, Progress, Vector
 from ..correct.soundspeed import MODELS, OneWay, make_model, mean_slowness
@@ -180,16 +181,18 @@ def load_boxin_fix(path: str | os.PathLike, transponder_id: str | None = None
         try:
             d = json.load(fh)
         except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}: not JSON ({exc})") from None
+            raise ResultError(f"not JSON ({exc})", path=str(path)) from None
     if not isinstance(d, dict) or d.get("method") != METHOD or not isinstance(d.get("transponders"), list):
-        raise ValueError(f"{path}: not a usblcal box-in result (needs method 'boxin' and a transponders list)")
+        raise ResultError("not a usblcal box-in result (needs method 'boxin' and a transponders list)",
+                          path=str(path))
     if d.get("convention", CONVENTION) != CONVENTION:
-        raise ValueError(f"{path}: written in convention {d.get('convention')!r}, expected {CONVENTION!r}")
+        raise ResultError(f"written in convention {d.get('convention')!r}, expected {CONVENTION!r}", path=str(path))
     t = _pick(d["transponders"], transponder_id, str(path))
     try:
         E, N, U = (float(v) for v in t["transponder_n"])
     except (KeyError, TypeError, ValueError):
-        raise ValueError(f"{path}: transponder {t.get('id')!r} has no numeric transponder_n [E, N, U]") from None
+        raise ResultError(f"transponder {t.get('id')!r} has no numeric transponder_n [E, N, U]",
+                          path=str(path)) from None
     sig = t.get("sigma_n_m")
     ok = isinstance(sig, list) and len(sig) == 3 and all(is_finite_number(v) for v in sig)
     return (E, N, U), ((float(sig[0]), float(sig[1]), float(sig[2])) if ok else None)

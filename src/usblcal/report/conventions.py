@@ -490,20 +490,20 @@ def write_conventions(path: str | os.PathLike, conventions: list[LocalConvention
 def read_conventions(path: str | os.PathLike) -> dict[str, LocalConvention]:
     """{system key: LocalConvention} of a local conventions file; a file that is not one is
     refused naming the file and the field."""
-    from .._result import read_json
+    from .._result import ResultError, read_json
     doc = read_json(path, what="a conventions file")
     if not isinstance(doc, dict) or doc.get("format") != CONVENTIONS_FORMAT:
         got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
-        raise ValueError(f"{path}: not a usblcal conventions file (format {got!r}, expected {CONVENTIONS_FORMAT!r}; "
-                         "written by usblcal convention-check --save)")
+        raise ResultError(f"not a usblcal conventions file (format {got!r}, expected {CONVENTIONS_FORMAT!r}; "
+                          "written by usblcal convention-check --save)", path=str(path))
     systems = doc.get("systems")
     if not isinstance(systems, dict) or not systems:
-        raise ValueError(f"{path}: 'systems' must be an object with at least one system")
+        raise ResultError("'systems' must be an object with at least one system", path=str(path))
     out = {}
     for key, d in systems.items():
         lc = LocalConvention.from_dict(key, d, where=f"{path}: systems.{key}", file=str(path))
         if lc.key in out:
-            raise ValueError(f"{path}: systems.{key}: {lc.key} is given twice")
+            raise ResultError(f"systems.{key}: {lc.key} is given twice", path=str(path))
         out[lc.key] = lc
     return out
 
