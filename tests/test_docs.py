@@ -166,6 +166,7 @@ MODULE_TESTS = {
     "usblcal._version": ["test_docs.py"],
     "usblcal.api": ["test_calibration.py", "test_api_surface.py"],
     "usblcal.geometry": ["test_report.py", "test_reliability_tables.py"],
+    "usblcal._poses": ["test_ship_motion.py"],
     "usblcal.align": ["test_ingest_align.py", "test_ingest_pipeline.py"],
     "usblcal.align.interp": ["test_ingest_align.py"],
     "usblcal.align.lines": ["test_ingest_align.py", "test_reliability_ingest.py"],

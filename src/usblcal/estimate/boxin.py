@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -36,11 +35,12 @@ import numpy as np
 from .. import _check
 from .._check import finite_or_none
 from .._deprecate import renamed_keywords
-from .._text import shown_list
+from .._poses import NO_POSE_REASONS, interpolate_poses
+from .._result import ResultError
+from .._text import is_finite_number, shown_list
 from .._types import Indices, Progress, Vector
 from ..correct.soundspeed import MODELS, OneWay, make_model, mean_slowness
 from ..frames import CONVENTION
-from ..geometry import NO_POSE_REASONS, interpolate_poses
 from ..read.pings import Pings
 from ..read.svp import SoundSpeedProfile
 from .backbone import (
@@ -163,7 +163,7 @@ RECEIVE_REASONS = tuple(f"receive_{r}" for r in NO_POSE_REASONS[1:])
 
 def receive_poses(pings: Pings) -> tuple[Pings, np.ndarray]:
     """``pings`` with the receive pose at ``time_tx + travel_time`` interpolated from the table's
-    own transmit poses (every transponder's pings, in time order; geometry.interpolate_poses),
+    own transmit poses (every transponder's pings, in time order; _poses.interpolate_poses),
     when the table gives none (``meta["receive_pose_given"]`` False); as given otherwise.
     Returns (pings, reason (N,) object: "" or the :data:`RECEIVE_REASONS` word of a ping
     without a receive pose, whose pose is then NaN)."""
@@ -213,19 +213,20 @@ def load_boxin_fix(path: str | os.PathLike, transponder_id: str | None = None
         try:
             d = json.load(fh)
         except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}: not JSON ({exc})") from None
+            raise ResultError(f"not JSON ({exc})", path=str(path)) from None
     if not isinstance(d, dict) or d.get("method") != METHOD or not isinstance(d.get("transponders"), list):
-        raise ValueError(f"{path}: not a usblcal box-in result (needs method 'boxin' and a transponders list)")
+        raise ResultError("not a usblcal box-in result (needs method 'boxin' and a transponders list)",
+                          path=str(path))
     if d.get("convention", CONVENTION) != CONVENTION:
-        raise ValueError(f"{path}: written in convention {d.get('convention')!r}, expected {CONVENTION!r}")
+        raise ResultError(f"written in convention {d.get('convention')!r}, expected {CONVENTION!r}", path=str(path))
     t = _pick(d["transponders"], transponder_id, str(path))
     try:
         E, N, U = (float(v) for v in t["transponder_n"])
     except (KeyError, TypeError, ValueError):
-        raise ValueError(f"{path}: transponder {t.get('id')!r} has no numeric transponder_n [E, N, U]") from None
+        raise ResultError(f"transponder {t.get('id')!r} has no numeric transponder_n [E, N, U]",
+                          path=str(path)) from None
     sig = t.get("sigma_n_m")
-    ok = (isinstance(sig, list) and len(sig) == 3
-          and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in sig))
+    ok = isinstance(sig, list) and len(sig) == 3 and all(is_finite_number(v) for v in sig)
     return (E, N, U), ((float(sig[0]), float(sig[1]), float(sig[2])) if ok else None)
 
 
