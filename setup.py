@@ -1,8 +1,8 @@
 """Build hook for the compiled parts: the telegram reader's line splitter and number caster,
-the least squares' pass over straight fixes and the seed estimator's per-fix loops.
+the least squares' pass over straight fixes and the line-method estimator's per-fix loops.
 
 Everything else is in pyproject.toml. The extensions are optional: where they cannot be built
-(no C compiler), usblcal installs without them and the reader, the least squares and the seed
+(no C compiler), usblcal installs without them and the reader, the least squares and Chen (2013)
 estimator use their numpy/polars paths (same results, slower; see docs/ingest.md,
 docs/least-squares.md and docs/method.md, Speed).
 """

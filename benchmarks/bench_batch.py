@@ -1,6 +1,6 @@
 """Benchmark: ``usblcal batch`` over many simulated seed-trial surveys, 1 and 2 workers.
 
-Writes N small seed-trial surveys (the simulate room: the seed's first four lines,
+Writes N small seed-trial surveys (the simulate room: Chen's (2013) first four lines,
 +-90 m long, each survey its own seed), a CSV manifest of them, runs ``usblcal batch
 --no-report`` on 1 and on 2 local processes, checks the two summaries are identical (but
 for where the files went) and prints the throughput of each and their ratio.
@@ -29,7 +29,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "src"))
 
 from usblcal._io import write_table_atomic  # noqa: E402
 from usblcal.cli import main  # noqa: E402
-from usblcal.simulate import seed_trial, simulate_survey  # noqa: E402
+from usblcal.simulate import chen2013_trial, simulate_survey  # noqa: E402
 
 TRANSPONDER = "163780.57,2489603.35,297.09"
 LEVER = "3.5,-2,-7"
@@ -38,7 +38,7 @@ KEEP = ["index", "name", "status", "alpha_deg", "beta_deg", "gamma_deg", "sigma_
 
 
 def write_surveys(folder: pathlib.Path, n: int) -> pathlib.Path:
-    base = seed_trial()
+    base = chen2013_trial()
     sc = replace(base, lines=[replace(ln, half_length_m=90.0) for ln in base.lines[:4]])
     rows = ["name,vessel,date,survey,transponder_depth,lever_arm"]
     for i in range(n):

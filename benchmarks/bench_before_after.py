@@ -12,10 +12,10 @@ so that the machine's drift falls on both alike; the best and the median of the 
 the after/before ratio are printed, of the wall time and of the process's CPU time (the
 steadier of the two when other work shares the machine):
 
-- seed: the seed's estimator on 200,000 fixes (20 wandering, crabbing lines), one fit;
+- seed: the line-method estimator on 200,000 fixes (20 wandering, crabbing lines), one fit;
 - reader: `read_logs` on a 400,000-line NMEA log (GGA, HDT, PASHR, PSIMSSB), the default engine;
 - boxin: `BoxIn.fit` of 1,000 ray-traced pings through the strong layered profile;
-- study: 40 Monte Carlo trials of the seed trial (`run_study`, one worker, no bound).
+- study: 40 Monte Carlo trials of the Chen (2013) trial (`run_study`, one worker, no bound).
 
 Only the public API both revisions share is used.
 """
@@ -35,17 +35,20 @@ HERE = Path(__file__).resolve().parents[1]
 
 #: per workload (set-up, the timed statement); both run in a fresh interpreter of each tree
 SNIPPETS = {
-    "seed": ("""
+    "line": ("""
         import numpy as np
         from usblcal.simulate import LinePlan, Scenario, simulate_survey
-        from usblcal.estimate.seed import SeedEstimator
+        try:
+            from usblcal.estimate.line import LineMethodEstimator
+        except ImportError:                 # a tree from before the rename (usblcal 0.1.0)
+            from usblcal.estimate.seed import SeedEstimator as LineMethodEstimator
         rng = np.random.default_rng(0)
         plans = [LinePlan(f"L{i:02d}", float(rng.uniform(0, 360)), float(rng.uniform(-50, 50)), half_length_m=1500.0,
                           speed_mps=1.5, wander_m=5.0, crab_deg=2.0) for i in range(20)]
         sc = Scenario(lines=plans, fix_interval_s=0.2, line_gap_s=60.0)
         s = simulate_survey(sc, rng).survey
-        SeedEstimator().fit(s, sc.transponder_n, sc.lever_arm_b)
-    """, "SeedEstimator().fit(s, sc.transponder_n, sc.lever_arm_b)"),
+        LineMethodEstimator().fit(s, sc.transponder_n, sc.lever_arm_b)
+    """, "LineMethodEstimator().fit(s, sc.transponder_n, sc.lever_arm_b)"),
     "reader": ("""
         from usblcal.read.telegrams import read_logs
         read_logs([LOG])

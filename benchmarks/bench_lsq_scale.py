@@ -4,7 +4,7 @@ on 1 M and 10 M simulated fixes: wall time, CPU time and peak memory, each fit i
 Run on demand:
     python benchmarks/bench_lsq_scale.py [--fixes 1000000 10000000] [--old-tree DIR] [--old-max 1000000]
 
-Each survey (lines of 10,000 fixes at 5 Hz, 1.5 km long, 1 % outliers, the seed's transponder depth) is
+Each survey (lines of 10,000 fixes at 5 Hz, 1.5 km long, 1 % outliers, the transponder of Chen's (2013) trial depth) is
 simulated in a child process and saved to a temporary .npz; the fit then runs in a fresh
 process that loads it, so that the simulation's memory is not counted. That process reports:
 the resident memory with the survey loaded, the peak resident memory of the fit itself (the

@@ -1,9 +1,9 @@
-"""Monte Carlo: the seed's method and the least squares through a sound-velocity profile.
+"""Monte Carlo: the line method and the least squares through a sound-velocity profile.
 
 Run: python benchmarks/bench_refraction.py [--trials 40] [--coverage-trials 200] [--seed 2024]
      python benchmarks/bench_refraction.py --samples     (only the long-profile table, below)
 
-The seed's trial (8 lines at 297 m, the seed's offsets, misalignment and noise) with every
+The Chen (2013) sea trial (8 lines at 297 m, the offsets of Chen's (2013) trial, misalignment and noise) with every
 line run from 400 m before to 800 m past the closest approach, its fixes formed through a
 linear profile 1540 -> 1500 m/s by a USBL without ray-bending compensation
 (usblcal.correct.refraction). Cases:
@@ -12,7 +12,7 @@ linear profile 1540 -> 1500 m/s by a USBL without ray-bending compensation
   face +1 %      the same with the true speed at the array face 1 % above the profile's
                  there (the USBL reads it correctly at its face).
 
-Each case is calibrated by the seed method and by the least squares (transponder free,
+Each case is calibrated by the line method and by the least squares (transponder free,
 the simulated heading, attitude and GNSS noise in its noise model), without the profile
 (today's fit) and with it (--svp); for "face +1 %" also with the profile alone, with the
 face speed given correctly (seed: --array-sound-speed) and solved (lsq:
@@ -28,8 +28,8 @@ squares with the profile on a 4,808-fix survey (the same lines, a fix every 4/3 
 goal: under 3 s).
 
 ``--samples``: the cost of a long profile. A smooth layered cast to 320 m (mixed layer,
-thermocline, channel) sampled at 10^2 .. 10^6 depths, through which the seed trial's fixes
-are formed; per size, the thinning (samples kept, tolerance, time), then the seed method
+thermocline, channel) sampled at 10^2 .. 10^6 depths, through which the Chen (2013) trial's fixes
+are formed; per size, the thinning (samples kept, tolerance, time), then the line method
 and the least squares with that profile (wall time, and the peak of Python's allocations by
 tracemalloc in a second run), and for sizes up to 10^4 one prediction of every fix through
 the profile as given (every sample a layer, the reference) beside the same through the
@@ -49,14 +49,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from usblcal.correct.refraction import FixModel  # noqa: E402
+from usblcal.estimate.line import LineMethodEstimator  # noqa: E402
 from usblcal.estimate.lsq import LsqCalibrator  # noqa: E402
-from usblcal.estimate.seed import SeedEstimator  # noqa: E402
 from usblcal.read.svp import SoundSpeedProfile  # noqa: E402
-from usblcal.simulate import Noise, seed_trial, simulate_survey  # noqa: E402
+from usblcal.simulate import Noise, chen2013_trial, simulate_survey  # noqa: E402
 
 PROFILE = SoundSpeedProfile(np.array([0.0, 297.09]), np.array([1540.0, 1500.0]), source="<linear 1540 -> 1500 m/s>")
 EXTENT = (-400.0, 800.0)
-#: the transceiver's nominal depth in the seed trial: antenna 3 m up, lever arm z -7 m
+#: the transceiver's nominal depth in the Chen (2013) trial: antenna 3 m up, lever arm z -7 m
 FACE_DEPTH_M = 4.0
 FACE_SPEED = float(PROFILE.speed_at(FACE_DEPTH_M)) * 1.01
 ANGLES = ("alpha_deg", "beta_deg", "gamma_deg")
@@ -67,7 +67,7 @@ NAV = dict(sigma_heading_deg=_NZ.sigma_heading_deg, sigma_pitch_deg=_NZ.sigma_pi
 
 
 def scenario(model: FixModel, fix_interval_s: float | None = None):
-    sc = replace(seed_trial(), refraction=model)
+    sc = replace(chen2013_trial(), refraction=model)
     if fix_interval_s is not None:
         sc = replace(sc, fix_interval_s=fix_interval_s)
     sc.lines = [replace(ln, start_m=EXTENT[0], end_m=EXTENT[1]) for ln in sc.lines]
@@ -76,7 +76,7 @@ def scenario(model: FixModel, fix_interval_s: float | None = None):
 
 def seed_fit(model):
     def fit(survey, sc):
-        r = SeedEstimator(refraction=model).fit(survey, sc.transponder_n, sc.lever_arm_b).result_
+        r = LineMethodEstimator(refraction=model).fit(survey, sc.transponder_n, sc.lever_arm_b).result_
         return np.array([r.alpha_deg, r.beta_deg, r.gamma_deg]), None, None
     return fit
 
@@ -116,7 +116,7 @@ def trial(i: int, seed: int, truth_model: FixModel, fits: dict) -> dict:
 
 
 def _mean_table(a) -> None:
-    print(f"seed trial, lines {EXTENT[0]:+.0f} m to {EXTENT[1]:+.0f} m along track, profile {PROFILE.source}; "
+    print(f"Chen (2013) trial, lines {EXTENT[0]:+.0f} m to {EXTENT[1]:+.0f} m along track, profile {PROFILE.source}; "
           f"{a.trials} trials, seed {a.seed}; face +1 %: {FACE_SPEED:.2f} m/s at the face")
     print(f"{'case':<11} {'fit':<37} {'alpha':>16} {'beta':>16} {'gamma':>16}   within 0.01 deg   chi-square flag")
     for case, (truth_model, fits) in CASES.items():
@@ -202,11 +202,11 @@ def _samples(a) -> None:
     from usblcal.correct.refraction import predict_fixes
     from usblcal.frames import attitude2C_nb
     base = SoundSpeedProfile(np.linspace(0.0, 320.0, 321), _cast_speed(np.linspace(0.0, 320.0, 321)))
-    sc = replace(seed_trial(), refraction=FixModel(base))
+    sc = replace(chen2013_trial(), refraction=FixModel(base))
     survey = simulate_survey(sc, np.random.default_rng([a.seed, 0])).survey
     C_nb = attitude2C_nb(survey.heading, survey.pitch, survey.roll)
     p_tr = survey.p_n + np.einsum("nij,j->ni", C_nb, np.asarray(sc.lever_arm_b))
-    print(f"long profiles: the seed trial ({len(survey)} fixes, transponder at {-sc.transponder_n[2]:g} m) through "
+    print(f"long profiles: the Chen trial ({len(survey)} fixes, transponder at {-sc.transponder_n[2]:g} m) through "
           f"a smooth cast to 320 m of K samples")
     print(f"{'samples':>9} {'kept':>5} {'tol m/s':>8} {'thin s':>7} {'seed s':>7} {'seed MB':>8} {'lsq s':>7} "
           f"{'lsq MB':>8} | {'given s':>8} {'given MB':>9} {'thinned s':>9} {'thinned MB':>10} {'d mm':>8} "
@@ -220,7 +220,7 @@ def _samples(a) -> None:
         thin_s = time.perf_counter() - t0
         model = FixModel(prof)
         _, seed_s, seed_mb = _measured(
-            lambda m=model: SeedEstimator(refraction=m).fit(survey, sc.transponder_n, sc.lever_arm_b))
+            lambda m=model: LineMethodEstimator(refraction=m).fit(survey, sc.transponder_n, sc.lever_arm_b))
         _, lsq_s, lsq_mb = _measured(
             lambda m=model: LsqCalibrator(refraction=m, **NAV).fit(survey, sc.transponder_n, sc.lever_arm_b))
         tol = used.meta.get("thin_tol_mps")

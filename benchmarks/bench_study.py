@@ -1,9 +1,9 @@
-"""Benchmark and acceptance check: 1000 Monte Carlo trials of the seed's sea trial.
+"""Benchmark and acceptance check: 1000 Monte Carlo trials of the Chen (2013) sea trial.
 
 Times the study on 1 and 2 processes (same trials, the results must be identical) and
 prints, for the joint least squares, each angle's SD over its Cramer-Rao bound (required
 <= 1.10) and the coverage of the reported 1-sigma (required 60-76 %), side by side with
-the seed's estimator.
+the line-method estimator.
 
     /work/venv/bin/python benchmarks/bench_study.py [--trials 1000] [--serial]
 
@@ -33,7 +33,7 @@ def main() -> int:
     t0 = time.perf_counter()
     res = run_study(cfg, args.trials, workers=2, crb=False)
     t_par = time.perf_counter() - t0
-    print(f"{args.trials} trials of the seed trial on 2 processes: {t_par:.1f} s "
+    print(f"{args.trials} trials of the Chen (2013) trial on 2 processes: {t_par:.1f} s "
           f"({1000 * t_par / args.trials:.1f} ms per trial; goal: 1000 trials < 60 s) -> "
           f"{'PASS' if t_par * 1000 / args.trials < 60 else 'FAIL'}")
     if args.serial:

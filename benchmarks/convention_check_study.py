@@ -18,7 +18,7 @@ import numpy as np
 from usblcal.api import calibrate
 from usblcal.report.conventions import OffsetSurvey, check_convention
 from usblcal.report.export import VENDORS, vendor
-from usblcal.simulate import seed_trial, simulate_survey, system_applies
+from usblcal.simulate import chen2013_trial, simulate_survey, system_applies
 
 _K = vendor("kongsberg")
 SYSTEMS = [(v.key, v) for v in VENDORS if v.key != "usblcal"] + [
@@ -40,8 +40,8 @@ def main(trials: int = 30) -> None:
     counts = {str(o): {"right": 0, "wrong": 0, "undecided": 0} for o in OFFSETS}
     for k in range(trials):
         key, conv = SYSTEMS[k % len(SYSTEMS)]
-        z = simulate_survey(seed_trial(), np.random.default_rng(100 + k))
-        o = simulate_survey(seed_trial(), np.random.default_rng(200 + k))
+        z = simulate_survey(chen2013_trial(), np.random.default_rng(100 + k))
+        o = simulate_survey(chen2013_trial(), np.random.default_rng(200 + k))
         t = z.truth
         c0 = calibrate(z.survey, t["transponder_n"], t["lever_arm_b"]).calibration
         for ent in OFFSETS:

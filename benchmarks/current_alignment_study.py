@@ -2,7 +2,7 @@
 
 Each trial simulates a fresh seed-trial survey (default noise) and passes it through a
 simulated USBL system that applies a current alignment in its own convention (every entry
-of the vendor table in turn). The survey is calibrated with the seed's method, the result
+of the vendor table in turn). The survey is calibrated with the line method, the result
 composed with the entered values and exported in that system's convention. Per system it
 prints the largest error of the new values against the true mounting, the z-scores of those
 errors against the new values' 1-sigma (their RMS is about 1 when the propagated 1-sigma is
@@ -22,7 +22,7 @@ import numpy as np
 from usblcal.api import calibrate
 from usblcal.report.alignment import current_alignment
 from usblcal.report.export import VENDORS, export_table, vendor
-from usblcal.simulate import seed_trial, simulate_survey, system_applies
+from usblcal.simulate import chen2013_trial, simulate_survey, system_applies
 
 #: The entered alignment, in each system's own names (heading/alpha, pitch/beta, roll/gamma).
 ENTERED = (-3.0, 2.0, -2.0)
@@ -30,7 +30,7 @@ ENTERED = (-3.0, 2.0, -2.0)
 
 def _trial(v, seed: int, entered_deg) -> tuple[list[float], list[float], list[float]]:
     """(errors, z-scores, errors of the sum) of one survey through system ``v`` holding ``entered_deg``."""
-    sim = simulate_survey(seed_trial(), np.random.default_rng(seed))
+    sim = simulate_survey(chen2013_trial(), np.random.default_rng(seed))
     t = sim.truth
     truth = vendor(v.key).convert(t["alpha_deg"], t["beta_deg"], t["gamma_deg"])
     entered = dict(zip(v.names, entered_deg))

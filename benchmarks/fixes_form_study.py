@@ -3,7 +3,7 @@
 Run: .venv/bin/python benchmarks/fixes_form_study.py   (about a minute on one core)
 
 Simulated surveys (usblcal.simulate.field_scenario): the five field patterns, three seeds at
-100, 297.09 and 1000 m depth, field noise without outliers and the seed's noise with 5 %
+100, 297.09 and 1000 m depth, field noise without outliers and Chen's (2013) noise with 5 %
 gross outliers, the default vessel motion (pitch 1.5 deg, roll 3 deg amplitude). Each survey
 is written in each vector form (raw, levelled, north-up) and read back as each form; the
 check (usblcal.verify.fixes_form.check_fixes_form) gives a verdict. Printed: the verdicts of
@@ -35,7 +35,7 @@ def main() -> None:
     cost = []
     for pattern in ("lines", "spin", "cardinal", "box", "star"):
         for seed, depth in enumerate(DEPTHS):
-            for noise, outliers in (("field", 0.0), ("seed", 0.05)):
+            for noise, outliers in (("field", 0.0), ("chen2013", 0.05)):
                 sc = field_scenario(pattern, depth_m=depth, noise=noise, outlier_fraction=outliers)
                 sim = simulate_survey(sc, np.random.default_rng(seed))
                 for truth in FORM_CANDIDATES:

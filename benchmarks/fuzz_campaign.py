@@ -484,7 +484,7 @@ def _thin_csv(b: bytes, every: int) -> bytes:
 
 
 def make_base(seed: int, work: Path, thin: int = 10) -> Base:
-    """Valid inputs from the simulator: the seed's trial (every ``thin``-th fix, to keep the
+    """Valid inputs from the simulator: the Chen (2013) sea trial (every ``thin``-th fix, to keep the
     cases small), its calibration and short raw logs of a simulated survey."""
     import polars as pl
     sys.path.insert(0, str(ROOT / "tests"))

@@ -23,7 +23,7 @@ from usblcal.frames import attitude2C_nb, georeference, misalignment2C_bt, predi
 from usblcal.read.telegrams import writer as w
 from usblcal.simulate.survey import usbl_noise
 
-T_N = np.array([163780.57, 2489603.35, -297.09])   # the seed's transponder, TWD97/TM2 (EPSG:3826)
+T_N = np.array([163780.57, 2489603.35, -297.09])   # the transponder of Chen's (2013) trial, TWD97/TM2 (EPSG:3826)
 MIS = (0.9908, 5.6575, 1.9697)
 LEVER = (3.5, -2.0, -7.0)
 SEP = 20.0
@@ -196,7 +196,7 @@ def _axes(course: float) -> tuple[np.ndarray, np.ndarray]:
 @dataclass
 class Run:
     """A straight run along ``course`` at signed offset from the transponder (starboard of it
-    positive, the seed's d), from along-track ``start`` to ``end`` m (0: closest approach),
+    positive, Chen's (2013) d), from along-track ``start`` to ``end`` m (0: closest approach),
     wandering across the course by sum(a sin(2 pi s / wavelength + phase)) and crabbing."""
 
     kind: str                       # "pass" (over the transponder) or "no_pass"
@@ -264,7 +264,7 @@ def _drift(p0, duration: float, rng: np.random.Generator) -> np.ndarray:
 
 
 def track_plan(wander: float, crab: float, rng: np.random.Generator) -> list:
-    """The eight seed passes (courses and offsets of the seed's trial, 500 m each), a loiter
+    """The eight seed passes (courses and offsets of the Chen (2013) sea trial, 500 m each), a loiter
     after the fourth, then a run 400 m off the transponder and one that stops 120 m short
     of it. wander: the largest cross-track excursion (m; two sinusoids); crab: the largest
     heading offset from course (deg, changing sign and size from run to run)."""

@@ -95,18 +95,18 @@ def test_documented_and_annotated(qual, obj):
 # ---------------------------------------------------------------------------- reprs
 @pytest.fixture(scope="module")
 def fitted():
-    """Real fits of simulated data: the seed's trial by both methods, a box-in, a
+    """Real fits of simulated data: the Chen (2013) sea trial by both methods, a box-in, a
     verification, a Cramer-Rao bound and small studies."""
     from usblcal import calibrate
     from usblcal.design import SystematicConfig, cramer_rao, plan_scenario, run_systematic
     from usblcal.design.study import StudyConfig, run_study
     from usblcal.estimate import BoxIn, LsqCalibrator
-    from usblcal.simulate import seed_trial, simulate_survey
+    from usblcal.simulate import chen2013_trial, simulate_survey
     from usblcal.simulate.pings import PingScenario, PingTransponder, layered_profile, simulate_pings
     from usblcal.simulate.survey import NOISE_FREE
     from usblcal.verify import verify
 
-    sim = simulate_survey(seed_trial(), np.random.default_rng(3))
+    sim = simulate_survey(chen2013_trial(), np.random.default_rng(3))
     T, lever = sim.truth["transponder_n"], sim.truth["lever_arm_b"]
     seed = calibrate(sim.survey, T, lever)
     lsq = calibrate(sim.survey, T, lever, method="lsq")
@@ -115,17 +115,17 @@ def fitted():
                                                          radii_m=(0.0, 1000.0, 2000.0))], pings_per_circle=20),
                            profile, np.random.default_rng(5)).pings
     box = BoxIn(fit_bias=True).fit(pings, profile)
-    sc = plan_scenario("seed")
+    sc = plan_scenario("chen2013")
     return {"survey": sim.survey, "seed": seed, "lsq": lsq, "box": box, "pings": pings, "profile": profile,
             "verify": verify(sim.survey, seed.calibration),
             "crb": cramer_rao(sc, LsqCalibrator(), seed=0),
             "study": run_study(StudyConfig(n_lines=2, lsq=(("lsq", ()),)), 2, crb=False),
-            "systematic": run_systematic(SystematicConfig(scenario=plan_scenario("seed", noise=NOISE_FREE),
+            "systematic": run_systematic(SystematicConfig(scenario=plan_scenario("chen2013", noise=NOISE_FREE),
                                                           errors=(("gyro_bias", 0.1),)), 2)}
 
 
 def _results(f):
-    return {"Survey": f["survey"], "SeedResult": f["seed"].result, "LineResult": f["seed"].result.lines[0],
+    return {"Survey": f["survey"], "LineMethodResult": f["seed"].result, "LineResult": f["seed"].result.lines[0],
             "LsqResult": f["lsq"].result, "CalibrationRun": f["lsq"], "Calibration": f["lsq"].calibration,
             "BoxInResult": f["box"].result_, "Pings": f["pings"], "SoundSpeedProfile": f["profile"],
             "VerifyResult": f["verify"], "CrbResult": f["crb"], "StudyResult": f["study"],

@@ -20,7 +20,7 @@ from usblcal.estimate.boxin import BoxIn, PingBlock, PingObservations
 from usblcal.estimate.joint import JointCalibrator
 from usblcal.estimate.lsq import LSQ_SPACE, OUTPUT_NAMES, PARAM_NAMES, LsqCalibrator
 from usblcal.read.pings import write_pings
-from usblcal.simulate import SEED_MISALIGNMENT_DEG, SEED_TRANSPONDER_N, Noise, seed_trial, simulate_survey
+from usblcal.simulate import CHEN2013_MISALIGNMENT_DEG, CHEN2013_TRANSPONDER_N, Noise, chen2013_trial, simulate_survey
 from usblcal.simulate.pings import PingScenario, PingTransponder, layered_profile, simulate_pings
 
 PROFILE = layered_profile("strong")
@@ -109,7 +109,7 @@ def test_lsq_fixes_five_times_the_apriori_sigma_with_outliers():
     """Fixes with 5 x the a-priori range and angle noise and 5 % gross outliers (20-100 m):
     the estimates agree with the reported sigmas, after rejection and refit, and also as a
     robust fit without rejection (sandwich covariance)."""
-    sc = seed_trial(noise=Noise(sigma_range_m=1.0, sigma_angle_deg=1.25, outlier_fraction=0.05))
+    sc = chen2013_trial(noise=Noise(sigma_range_m=1.0, sigma_angle_deg=1.25, outlier_fraction=0.05))
     sc = dataclasses.replace(sc, lines=sc.lines[:4])
     names = ("alpha_deg", "beta_deg", "gamma_deg") + ENU
     truth = np.r_[sc.misalignment_deg, sc.transponder_n]
@@ -135,20 +135,20 @@ def test_joint_fit_weights_each_observation_type_by_its_own_spread():
     factor would weight the pings 25 times too much (the transponder's reported easting sigma
     was 3 times too small). Weighted by each type's own robust spread, the reported sigmas
     agree with the errors, and a warning says the a-priori sigmas disagree."""
-    sc0 = seed_trial(noise=Noise(outlier_fraction=0.03))
+    sc0 = chen2013_trial(noise=Noise(outlier_fraction=0.03))
     sc0 = dataclasses.replace(sc0, lines=sc0.lines[:2])
-    sc = PingScenario([PingTransponder("B01", SEED_TRANSPONDER_N, 0.01)], radii_m=(0.0, 150.0, 300.0, 450.0),
+    sc = PingScenario([PingTransponder("B01", CHEN2013_TRANSPONDER_N, 0.01)], radii_m=(0.0, 150.0, 300.0, 450.0),
                       pings_per_circle=20, lever_arm_b=(3.5, -2.0, -7.0), speed_scale=1.003,
                       sigma_travel_time_s=1.5e-4, outlier_fraction=0.05)
     names = ("transponder_e_m", "transponder_u_m", "alpha_deg", "travel_time_bias_s")
-    truth = (SEED_TRANSPONDER_N[0], SEED_TRANSPONDER_N[2], SEED_MISALIGNMENT_DEG[0], 0.01)
+    truth = (CHEN2013_TRANSPONDER_N[0], CHEN2013_TRANSPONDER_N[2], CHEN2013_MISALIGNMENT_DEG[0], 0.01)
     errs, sigs = [], []
     for s in np.random.SeedSequence(5).spawn(12):
         a, b = s.spawn(2)
         survey = simulate_survey(sc0, np.random.default_rng(a)).survey
         sim = simulate_pings(sc, PROFILE, np.random.default_rng(b))
         est = JointCalibrator(fit_bias=True, fit_sound_speed=True, sigma_travel_time_s=3e-5).fit(
-            survey, SEED_TRANSPONDER_N, (3.5, -2.0, -7.0), pings=sim.pings, svp=PROFILE)
+            survey, CHEN2013_TRANSPONDER_N, (3.5, -2.0, -7.0), pings=sim.pings, svp=PROFILE)
         r = est.result_
         errs.append([r.parameters[n] - t for n, t in zip(names, truth)])
         sigs.append([r.sigma[n] for n in names])
@@ -164,7 +164,7 @@ def test_joint_fit_weights_each_observation_type_by_its_own_spread():
 def test_clean_data_results_unchanged():
     """Seed trial (clean, as modelled) and a clean box-in: the values the fit gave before the
     backbone (the a-priori-scaled robust stage), measured then, within 1e-3 of a sigma."""
-    sc = seed_trial()
+    sc = chen2013_trial()
     survey = simulate_survey(sc, np.random.default_rng(2024)).survey
     r = LsqCalibrator(range_scale=True).fit(survey, sc.transponder_n, sc.lever_arm_b).result_
     before = {"alpha_deg": 0.9986595, "beta_deg": 5.656286, "gamma_deg": 1.9669752, "transponder_e_m": 163780.5839106,
@@ -206,7 +206,7 @@ def test_chunked_normal_equations_give_the_same_fit():
     """The normal equations accumulated a chunk of items at a time: the same estimates and
     sigmas (to 1e-9) as all at once, for lsq (latency, lever prior, navigation noise; robust
     final too), the box-in and the joint fit."""
-    sc = seed_trial(noise=Noise(outlier_fraction=0.03))
+    sc = chen2013_trial(noise=Noise(outlier_fraction=0.03))
     survey = simulate_survey(sc, np.random.default_rng(1)).survey
     for kw in ({"range_scale": True, "latency": True, "lever_arm": True, "sigma_heading_deg": 0.1},
                {"reject_sigma": None, "loss": "cauchy"}):
@@ -218,7 +218,7 @@ def test_chunked_normal_equations_give_the_same_fit():
     a, b = (BoxIn(fit_bias=True, fit_scale=True, sigma_travel_time_s=3e-5, chunk_size=c).fit(
         sim.pings, PROFILE, LEVER).result_ for c in (None, 7))
     assert _close(a.parameters, b.parameters) and _close(a.sigma, b.sigma) and a.rejected == b.rejected
-    pings = simulate_pings(PingScenario([PingTransponder("B01", SEED_TRANSPONDER_N, 0.01)],
+    pings = simulate_pings(PingScenario([PingTransponder("B01", CHEN2013_TRANSPONDER_N, 0.01)],
                                         radii_m=(0.0, 150.0, 300.0), pings_per_circle=20, lever_arm_b=sc.lever_arm_b,
                                         sigma_travel_time_s=3e-5), PROFILE, np.random.default_rng(3)).pings
     a, b = (JointCalibrator(fit_bias=True, sigma_travel_time_s=3e-5, chunk_size=c).fit(
@@ -232,7 +232,7 @@ def test_parameter_names_say_their_units():
     assert PARAM_NAMES[:3] == ("alpha_rad", "beta_rad", "gamma_rad")
     assert OUTPUT_NAMES[:3] == ("alpha_deg", "beta_deg", "gamma_deg")
     assert all(n.endswith(("_rad", "_m", "_s", "_mps", "_scale")) for n in PARAM_NAMES)
-    sc = seed_trial()
+    sc = chen2013_trial()
     est = LsqCalibrator().fit(simulate_survey(sc, np.random.default_rng(0)).survey, sc.transponder_n, sc.lever_arm_b)
     np.testing.assert_allclose(np.rad2deg(est.x_[:3]), est.misalignment_, rtol=1e-15)
     assert est.free_[:3] == ["alpha_deg", "beta_deg", "gamma_deg"]
@@ -299,7 +299,7 @@ def test_prior_block_checks_its_values():
 def test_cramer_rao_shares_the_fit_path():
     """The bound's sigmas are the fit's formula at a variance factor of 1: a noise-free
     survey fitted at the truth reports (sigma / sigma0) the bound; a singular pattern says so."""
-    sc = plan_scenario("seed")
+    sc = plan_scenario("chen2013")
     crb = cramer_rao(sc, LsqCalibrator(), seed=0)
     from usblcal.simulate import NOISE_FREE
     sim = simulate_survey(dataclasses.replace(sc, noise=NOISE_FREE), np.random.default_rng(0))
@@ -352,7 +352,7 @@ def test_cli_unified_fit_options_and_former_flags(tmp_path, capsys):
 
 def test_cli_calibrate_reject_alias(tmp_path, capsys):
     from usblcal.read.survey import write_survey
-    sc = seed_trial(noise=Noise(outlier_fraction=0.02))
+    sc = chen2013_trial(noise=Noise(outlier_fraction=0.02))
     path = write_survey(simulate_survey(sc, np.random.default_rng(8)).survey, tmp_path / "s.csv")
     T = ",".join(map(str, sc.transponder_n))
     L = ",".join(map(str, sc.lever_arm_b))

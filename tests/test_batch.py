@@ -17,9 +17,9 @@ from usblcal.batch import BatchEntry, SurveyOutcome, batch_exit_status, summary_
 from usblcal.cli import build_parser, main
 from usblcal.cli._config import ConfigError
 from usblcal.cli._manifest import read_manifest
-from usblcal.simulate import seed_trial, simulate_survey
+from usblcal.simulate import chen2013_trial, simulate_survey
 
-T = "163780.57,2489603.35,297.09"        # the seed trial's transponder, E,N,depth
+T = "163780.57,2489603.35,297.09"        # the Chen (2013) trial's transponder, E,N,depth
 LEVER = "3.5,-2,-7"
 #: Columns that are the calibration (not where this run put its files).
 RESULT_COLUMNS = ["index", "name", "status", "exit_status", "error", "vessel", "system", "date", "survey", "method",
@@ -28,7 +28,7 @@ RESULT_COLUMNS = ["index", "name", "status", "exit_status", "error", "vessel", "
 
 
 def _small_survey(path, seed: int) -> None:
-    base = seed_trial()
+    base = chen2013_trial()
     sc = replace(base, lines=[replace(ln, half_length_m=90.0) for ln in base.lines[:4]])
     write_table_atomic(simulate_survey(sc, np.random.default_rng(seed)).survey.to_frame(), path)
 
@@ -205,7 +205,7 @@ def test_csv_cells_switches_and_lists(surveys):
 
 def test_outcome_status_and_exit_status():
     e = BatchEntry(0, "x", "m.csv line 2", meta={"vessel": "V", "date": "2020-01-01"})
-    good = {"alpha_deg": 1.0, "beta_deg": 2.0, "gamma_deg": 3.0, "method": "seed-iterative",
+    good = {"alpha_deg": 1.0, "beta_deg": 2.0, "gamma_deg": 3.0, "method": "line-iterative",
             "calibration": {"parameter_names": ["alpha_deg", "beta_deg", "gamma_deg"],
                             "covariance": [[0.01, 0, 0], [0, 0.04, 0], [0, 0, 0.09]]},
             "positioning": {"before": {"drms_m": 9.0}, "after": {"drms_m": 1.0, "n_fixes": 50}},

@@ -11,7 +11,7 @@ from usblcal.estimate.boxin import BoxIn, load_boxin_transponder
 from usblcal.read.pings import Pings, read_pings, write_pings
 from usblcal.read.survey import SurveyError, write_survey
 from usblcal.read.svp import SoundSpeedProfile
-from usblcal.simulate import NOISE_FREE, SEED_TRANSPONDER_N, seed_trial, simulate_survey
+from usblcal.simulate import CHEN2013_TRANSPONDER_N, NOISE_FREE, chen2013_trial, simulate_survey
 from usblcal.simulate.pings import PingScenario, PingTransponder, layered_profile, simulate_pings
 
 PROFILE = layered_profile("strong")
@@ -188,8 +188,8 @@ def test_partial_receive_pose_is_refused(tmp_path):
 # ---- command line ---------------------------------------------------------------------------
 
 def test_cli_boxin_then_calibrate_from_it(tmp_path, capsys):
-    """Box in the seed's transponder from pings, then calibrate the seed's lines with it."""
-    T = SEED_TRANSPONDER_N
+    """Box in the transponder of Chen's (2013) trial from pings, then calibrate its lines with it."""
+    T = CHEN2013_TRANSPONDER_N
     sc = PingScenario([PingTransponder("B01", T, 0.01)], radii_m=(0.0, 150.0, 300.0, 450.0), pings_per_circle=30,
                       lever_arm_b=(3.5, -2.0, -7.0))
     sim = simulate_pings(sc, PROFILE, np.random.default_rng(2))
@@ -204,7 +204,7 @@ def test_cli_boxin_then_calibrate_from_it(tmp_path, capsys):
     d = json.loads(out.read_text())
     assert np.max(np.abs(np.subtract(d["transponder_n"], T))) < 1e-3
     survey = tmp_path / "survey.csv"
-    write_survey(simulate_survey(seed_trial(noise=NOISE_FREE), np.random.default_rng(0)).survey, survey)
+    write_survey(simulate_survey(chen2013_trial(noise=NOISE_FREE), np.random.default_rng(0)).survey, survey)
     cal = tmp_path / "cal.json"
     assert main(["calibrate", str(survey), "--transponder-from", str(out), "--lever-arm", "3.5,-2,-7",
                  "--json", str(cal)]) == 0

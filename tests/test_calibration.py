@@ -19,7 +19,7 @@ from usblcal.calibration import Provenance
 from usblcal.cli import main
 from usblcal.estimate.lsq import PARAM_NAMES, FixBlock
 from usblcal.frames import CONVENTION
-from usblcal.simulate.survey import NOISE_FREE, Scenario, cardinal_points, seed_trial, simulate_survey, spin
+from usblcal.simulate.survey import NOISE_FREE, Scenario, cardinal_points, chen2013_trial, simulate_survey, spin
 
 TRUE_SCALE, TRUE_TAU, LEVER_OFF = 1.01, 0.03, np.array([0.04, -0.03, 0.05])
 
@@ -30,7 +30,7 @@ def case(tmp_path_factory):
     a pattern of lines plus a spin and cardinal stations, calibrated by `usblcal calibrate
     --method lsq` with the scale, latency and lever arm solved (started 5 cm off)."""
     d = tmp_path_factory.mktemp("calibration")
-    base = seed_trial(noise=NOISE_FREE)
+    base = chen2013_trial(noise=NOISE_FREE)
     sc = dataclasses.replace(base, lines=base.lines + [spin()] + cardinal_points(150.0))
     sim = simulate_survey(sc, np.random.default_rng(4))
     x = np.zeros(len(PARAM_NAMES))
@@ -117,13 +117,13 @@ def test_json_round_trip_and_refusals(case, tmp_path):
 
 
 def test_a_seed_calibration_has_the_covariance_of_its_mean():
-    sim = simulate_survey(seed_trial(), np.random.default_rng(3))
-    sc = seed_trial()
+    sim = simulate_survey(chen2013_trial(), np.random.default_rng(3))
+    sc = chen2013_trial()
     run = calibrate(sim.survey, sc.transponder_n, sc.lever_arm_b)
     cov = run.calibration.angle_covariance()
     A = np.array([[ln.alpha_deg, ln.beta_deg, ln.gamma_deg] for ln in run.result.lines])
     np.testing.assert_allclose(cov, np.cov(A, rowvar=False) / len(A), rtol=1e-12)
-    assert run.calibration.method == "seed-iterative" and run.calibration.convention == CONVENTION
+    assert run.calibration.method == "line-iterative" and run.calibration.convention == CONVENTION
     assert "standard error of the mean of 8" in run.calibration.covariance_source
 
 
@@ -134,7 +134,7 @@ def test_a_calibration_through_a_profile_carries_it(tmp_path):
     from usblcal.read.svp import svp_from_frame
     prof = svp_from_frame(pl.DataFrame({"depth": [0.0, 100.0, 400.0], "speed": [1540.0, 1520.0, 1500.0]}))
     model = FixModel(prof)
-    sc = dataclasses.replace(seed_trial(noise=NOISE_FREE), refraction=model)
+    sc = dataclasses.replace(chen2013_trial(noise=NOISE_FREE), refraction=model)
     sim = simulate_survey(sc, np.random.default_rng(1))
     run = calibrate(sim.survey, sc.transponder_n, sc.lever_arm_b, refraction=model, tol_deg=1e-9, max_iter=200)
     back = Calibration.from_dict(run.to_dict())

@@ -28,7 +28,7 @@ from usblcal.report.conventions import (
     write_conventions,
 )
 from usblcal.report.export import VENDORS, export_table, vendor
-from usblcal.simulate import seed_trial, simulate_survey, system_applies
+from usblcal.simulate import chen2013_trial, simulate_survey, system_applies
 
 COMBINED = {"heading": 4.0, "pitch": 5.0, "roll": 6.0}
 
@@ -48,10 +48,10 @@ def system_rotation(conv, entered):
 
 
 def _sim(seed, **kw):
-    return simulate_survey(seed_trial(**kw), np.random.default_rng(seed))
+    return simulate_survey(chen2013_trial(**kw), np.random.default_rng(seed))
 
 
-def _fit(survey, truth, method="seed"):
+def _fit(survey, truth, method="line"):
     return calibrate(survey, truth["transponder_n"], truth["lever_arm_b"], method=method).calibration
 
 
@@ -122,7 +122,7 @@ def test_recovers_each_simulated_convention(zero, key, conv):
 
 
 def test_the_applied_rotation_is_C_offset_T_C_zero():
-    """Noise free, with the seed's 5.7 deg of pitch as the true mounting: the applied rotation
+    """Noise free, with Chen's (2013) 5.7 deg of pitch as the true mounting: the applied rotation
     is recovered exactly (C_1^T C_0, not C_1 C_0^T, which differs here by about 0.5 deg)."""
     from usblcal.simulate import NOISE_FREE
     truth = _sim(1, noise=NOISE_FREE).truth

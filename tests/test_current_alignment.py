@@ -28,7 +28,7 @@ from usblcal.frames import (
 from usblcal.read.survey import write_survey
 from usblcal.report.alignment import alignment_block, current_alignment, parse_alignment
 from usblcal.report.export import NOT_DETERMINED, VENDORS, export_table, export_text, vendor
-from usblcal.simulate import NOISE_FREE, Noise, Scenario, seed_trial, simulate_survey, spin, system_applies
+from usblcal.simulate import NOISE_FREE, Noise, Scenario, chen2013_trial, simulate_survey, spin, system_applies
 
 OLD, TRUE = (3.0, 2.0, -2.0), (0.99, 5.66, 1.97)
 
@@ -87,7 +87,7 @@ def test_composed_covariance_is_propagated():
 
 
 def _scenario(noise=NOISE_FREE):
-    return seed_trial(noise=noise)
+    return chen2013_trial(noise=noise)
 
 
 @pytest.fixture(scope="module")

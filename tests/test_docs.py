@@ -35,12 +35,12 @@ UNDOCUMENTED_CONSTANTS = {
     "usblcal.cli.batch": ["RESULT", "REPORT", "LOG"],
     "usblcal.correct.soundspeed": ["MODELS"],
     "usblcal.design": ["SYSTEMATIC_ERRORS"],
-    "usblcal.design.plan": ["SEED_DEPTH_M"],
+    "usblcal.design.plan": ["CHEN2013_DEPTH_M"],
     "usblcal.design.study": ["ANGLES"],
     "usblcal.design.systematic": ["SYSTEMATIC_ERRORS"],
     "usblcal.estimate": ["ROLL_FROM"],
     "usblcal.estimate.lsq": ["TRANSPONDER_MODES"],
-    "usblcal.estimate.seed": ["ROLL_FROM"],
+    "usblcal.estimate.line": ["ROLL_FROM"],
     "usblcal.read": ["OPTIONAL_COLUMNS", "REQUIRED_COLUMNS", "SURVEY_COLUMNS"],
     "usblcal.read.pings": ["PING_COLUMNS", "PING_SPECS", "POSE_TX", "POSE_RX"],
     "usblcal.read.survey": ["SURVEY_COLUMNS", "REQUIRED_COLUMNS", "OPTIONAL_COLUMNS", "SURVEY_SPECS"],
@@ -51,8 +51,8 @@ UNDOCUMENTED_CONSTANTS = {
     "usblcal.read.telegrams.rules": ["CHOICE_BYTES", "FLAG_LAYOUT_BAD", "FLAG_HAS_CK", "FLAG_CK_OK", "FLAGS"],
     "usblcal.read.telegrams.tables": ["FRAME_LEVELLED", "FRAME_NORTH_UP", "FRAME_GRID", "FRAME_GEODETIC"],
     "usblcal.report.summary": ["ANGLES"],
-    "usblcal.simulate": ["NOISE_FREE", "SEED_D_M", "SEED_MISALIGNMENT_DEG"],
-    "usblcal.simulate.survey": ["SEED_MISALIGNMENT_DEG", "SEED_D_M", "NOISE_FREE"],
+    "usblcal.simulate": ["NOISE_FREE", "CHEN2013_D_M", "CHEN2013_MISALIGNMENT_DEG"],
+    "usblcal.simulate.survey": ["CHEN2013_MISALIGNMENT_DEG", "CHEN2013_D_M", "NOISE_FREE"],
     "usblcal.simulate.telegrams": ["FAMILIES"],
 }
 
@@ -187,12 +187,13 @@ MODULE_TESTS = {
     "usblcal.cli.plan": ["test_plan_study.py"],
     "usblcal.cli.simulate_pings": ["test_boxin.py"],
     "usblcal.cli.study": ["test_plan_study.py"],
-    "usblcal.correct": ["test_seed_estimator.py", "test_refraction.py"],
-    "usblcal.correct.course": ["test_seed_estimator.py", "test_seed_moments.py"],
+    "usblcal.correct": ["test_line_estimator.py", "test_refraction.py"],
+    "usblcal.correct.course": ["test_line_estimator.py", "test_line_moments.py"],
     "usblcal.correct.soundspeed": ["test_soundspeed.py"],
     "usblcal.design": ["test_plan_study.py", "test_systematic.py"],
     "usblcal.design.study": ["test_plan_study.py", "test_parallel.py"],
-    "usblcal.estimate": ["test_seed_estimator.py", "test_lsq.py"],
+    "usblcal.estimate": ["test_line_estimator.py", "test_lsq.py"],
+    "usblcal.estimate.seed": ["test_renamed.py"],
     "usblcal.estimate.joint": ["test_joint.py"],
     "usblcal.read": ["test_survey_table.py", "test_reader_plain.py"],
     "usblcal.read._parquet": ["test_reliability_tables_bounds.py", "test_reliability_tables.py"],
@@ -222,11 +223,11 @@ MODULE_TESTS = {
     "usblcal.report.html": ["test_report.py", "test_report_browser.py"],
     "usblcal.report.sections": ["test_report_job.py", "test_verify.py"],
     "usblcal.report.summary": ["test_report.py", "test_report_job.py"],
-    "usblcal.report.tables": ["test_report.py", "test_seed_numbers.py"],
+    "usblcal.report.tables": ["test_report.py", "test_line_numbers.py"],
     "usblcal.simulate": ["test_simulate_patterns.py", "test_simulate_telegrams.py"],
     "usblcal.simulate.names": ["test_simulate_patterns.py", "test_simulate_telegrams.py"],
     "usblcal.simulate.pings": ["test_boxin.py", "test_joint.py"],
-    "usblcal.simulate.survey": ["test_simulate_patterns.py", "test_seed_estimator.py"],
+    "usblcal.simulate.survey": ["test_simulate_patterns.py", "test_line_estimator.py"],
     "usblcal.simulate.system": ["test_simulate_patterns.py"],
     "usblcal.verify": ["test_verify.py"],
     "usblcal.verify.checks": ["test_verify.py", "test_sanity.py"],
@@ -263,8 +264,8 @@ def test_the_tests_of_each_module_are_findable():
 
 
 def test_the_name_rule_finds_the_obvious_cases():
-    tests = ["test_seed_estimator.py", "test_report_pdf.py", "test_special.py", "test_batch.py"]
-    assert _named_by("usblcal.estimate.seed", tests) == ["test_seed_estimator.py"]
+    tests = ["test_line_estimator.py", "test_report_pdf.py", "test_special.py", "test_batch.py"]
+    assert _named_by("usblcal.estimate.line", tests) == ["test_line_estimator.py"]
     assert _named_by("usblcal.report.pdf", tests) == ["test_report_pdf.py"]
     assert _named_by("usblcal._special", tests) == ["test_special.py"]
     assert _named_by("usblcal.cli.batch", tests) == ["test_batch.py"]

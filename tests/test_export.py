@@ -12,7 +12,7 @@ from rotations import Rx, Ry, Rz
 
 from usblcal.api import calibrate
 from usblcal.report.export import DOUBLE_CORRECTION_WARNING, VENDORS, export_angles, export_table, export_text, vendor
-from usblcal.simulate import NOISE_FREE, seed_trial, simulate_survey
+from usblcal.simulate import NOISE_FREE, chen2013_trial, simulate_survey
 
 TRUTH = (3.25, -2.4, 1.7)   # alpha, beta, gamma (deg), usblcal convention
 LARGE = (8.0, -6.0, 5.0)
@@ -57,13 +57,13 @@ def truth_in(key, a, b, g):
     raise KeyError(key)
 
 
-@pytest.fixture(scope="module", params=[(TRUTH, "seed"), (LARGE, "seed"), (LARGE, "lsq")],
-                ids=["small-seed", "large-seed", "large-lsq"])
+@pytest.fixture(scope="module", params=[(TRUTH, "line"), (LARGE, "line"), (LARGE, "lsq")],
+                ids=["small-line", "large-line", "large-lsq"])
 def estimated(request):
     truth, method = request.param
-    sim = simulate_survey(seed_trial(noise=NOISE_FREE, misalignment_deg=truth), np.random.default_rng(5))
+    sim = simulate_survey(chen2013_trial(noise=NOISE_FREE, misalignment_deg=truth), np.random.default_rng(5))
     t = sim.truth
-    kw = dict(tol_deg=1e-10, max_iter=200) if method == "seed" else dict(method="lsq")
+    kw = dict(tol_deg=1e-10, max_iter=200) if method == "line" else dict(method="lsq")
     cal = calibrate(sim.survey, t["transponder_n"], t["lever_arm_b"], **kw)
     return truth, cal.to_dict()
 

@@ -333,7 +333,7 @@ def test_job_file_key_fixes(levelled_csv, tmp_path, capsys):
                                     "usbllong"])
 def test_ingest_needs_the_lever_arm(tmp_path, capsys, family):
     from usblcal.simulate.telegrams import write_telegram_log
-    sc, sim = _sim(noise="seed", seed=2)
+    sc, sim = _sim(noise="chen2013", seed=2)
     log = write_telegram_log(tmp_path / f"{family}.log", field_output(sim), family)
     args = list(log.ingest_args)
     k = args.index("--usbl-lever-arm")

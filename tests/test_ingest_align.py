@@ -44,7 +44,7 @@ def test_convergence_sign_against_projected_meridian():
     proj = make_projector(ProjectionSpec("epsg", epsg=3826), np.array([22.5]), np.array([120.0]))
     lat, lon = np.array([22.5]), np.array([120.0])
     conv = proj.convergence(lat, lon)[0]
-    assert conv == pytest.approx(-0.3827, abs=1e-3)          # about a third of a degree at the seed's site
+    assert conv == pytest.approx(-0.3827, abs=1e-3)          # about a third of a degree at the Chen trial's site
     e0, n0 = proj.forward(lat, lon)
     e1, n1 = proj.forward(lat + 1e-4, lon)
     az_true_north = np.degrees(np.arctan2(e1 - e0, n1 - n0))[0]   # grid azimuth of true north
@@ -168,7 +168,7 @@ def test_old_band_split_drops_wandering_passes():
 
 
 def test_auto_split_curves_circles_zigzags_and_short_stretches():
-    """A gently curved line is a line (the seed's method takes curved tracks); a circle is
+    """A gently curved line is a line (the line method takes curved tracks); a circle is
     cut into arcs of turn_angle (a wide one, 250 m) or is all turn (a tight one, 30 m), and
     far from the transponder none of it is a line; a zigzag is turns and short legs; a line shorter than
     min_length is 'short'. (Gaps of 100 s between them make each its own run.)"""

@@ -6,13 +6,13 @@ import pytest
 
 from ingest_sim import LEVER, MIS, SEED_COURSES, T_N, simulate_logs, simulate_track_logs
 from usblcal.align import IngestConfig, ProjectionSpec, ingest
-from usblcal.estimate.seed import SeedEstimator
+from usblcal.estimate.line import LineMethodEstimator
 from usblcal.read.survey import survey_from_frame
 from usblcal.read.telegrams import ReadSettings
 
 
 def _calibrate(df):
-    r = SeedEstimator().fit(survey_from_frame(df), T_N, LEVER).result_
+    r = LineMethodEstimator().fit(survey_from_frame(df), T_N, LEVER).result_
     return np.array([r.alpha_deg, r.beta_deg, r.gamma_deg])
 
 
@@ -42,7 +42,7 @@ def test_logs_calibrate_like_the_table(tmp_path, attitude, layout):
 
 
 def _calibrate_with_sd(df):
-    r = SeedEstimator().fit(survey_from_frame(df), T_N, LEVER).result_
+    r = LineMethodEstimator().fit(survey_from_frame(df), T_N, LEVER).result_
     return (np.array([r.alpha_deg, r.beta_deg, r.gamma_deg]),
             np.array([r.alpha_std_deg, r.beta_std_deg, r.gamma_std_deg]) / np.sqrt(len(r.lines_used)))
 

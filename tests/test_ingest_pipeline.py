@@ -57,11 +57,11 @@ def test_absolute_fixes_back_to_relative(tmp_path):
     assert n == truth.height and err < 0.06       # attitude telegram resolution (0.01 deg) at ~300 m
     assert any("relative to the alignment the USBL system applied" in s for s in res.summary.notes)
     # with no applied alignment declared, the fixes are the body-frame ones: the estimate is then ~0
-    from usblcal.estimate.seed import SeedEstimator
+    from usblcal.estimate.line import LineMethodEstimator
     from usblcal.read.survey import survey_from_frame
     cfg.usbl_alignment, cfg.lines = (0.0, 0.0, 0.0), "auto"
     s = ingest(paths, cfg).survey
-    r = SeedEstimator().fit(survey_from_frame(s), T_N, LEVER).result_
+    r = LineMethodEstimator().fit(survey_from_frame(s), T_N, LEVER).result_
     np.testing.assert_allclose([r.alpha_deg, r.beta_deg, r.gamma_deg], [0, 0, 0], atol=2e-3)
 
 

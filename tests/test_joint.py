@@ -7,7 +7,14 @@ from usblcal.estimate.joint import JointCalibrator, PingBlock
 from usblcal.estimate.boxin import PingObservations
 from usblcal.estimate.lsq import PARAM_NAMES, LsqCalibrator
 from usblcal.correct.soundspeed import RayTrace
-from usblcal.simulate import NOISE_FREE, SEED_MISALIGNMENT_DEG, SEED_TRANSPONDER_N, Noise, seed_trial, simulate_survey
+from usblcal.simulate import (
+    CHEN2013_MISALIGNMENT_DEG,
+    CHEN2013_TRANSPONDER_N,
+    NOISE_FREE,
+    Noise,
+    chen2013_trial,
+    simulate_survey,
+)
 from usblcal.simulate.pings import PingScenario, PingTransponder, layered_profile, simulate_pings
 
 PROFILE = layered_profile("strong")
@@ -15,8 +22,8 @@ LEVER = (3.5, -2.0, -7.0)
 
 
 def data(noisy: bool, seed: int = 0):
-    survey = simulate_survey(seed_trial(noise=Noise() if noisy else NOISE_FREE), np.random.default_rng(seed)).survey
-    sc = PingScenario([PingTransponder("B01", SEED_TRANSPONDER_N, 0.01), PingTransponder("OTHER", (163900.0, 2489700.0, -310.0))],
+    survey = simulate_survey(chen2013_trial(noise=Noise() if noisy else NOISE_FREE), np.random.default_rng(seed)).survey
+    sc = PingScenario([PingTransponder("B01", CHEN2013_TRANSPONDER_N, 0.01), PingTransponder("OTHER", (163900.0, 2489700.0, -310.0))],
                       radii_m=(0.0, 150.0, 300.0, 450.0), pings_per_circle=30, lever_arm_b=LEVER, speed_scale=1.003,
                       sigma_travel_time_s=3e-5 if noisy else 0.0, outlier_fraction=0.03 if noisy else 0.0)
     return survey, simulate_pings(sc, PROFILE, np.random.default_rng(seed + 1))
@@ -24,11 +31,11 @@ def data(noisy: bool, seed: int = 0):
 
 def test_noise_free_joint_recovery():
     survey, sim = data(False)
-    T0 = np.add(SEED_TRANSPONDER_N, (3.0, -2.0, 5.0))
+    T0 = np.add(CHEN2013_TRANSPONDER_N, (3.0, -2.0, 5.0))
     est = JointCalibrator(fit_bias=True, fit_sound_speed=True, range_scale=True)
     r = est.fit(survey, T0, LEVER, pings=sim.pings, svp=PROFILE, transponder_id="B01").result_
-    np.testing.assert_allclose((r.alpha_deg, r.beta_deg, r.gamma_deg), SEED_MISALIGNMENT_DEG, atol=1e-6)
-    np.testing.assert_allclose(r.transponder_n, SEED_TRANSPONDER_N, atol=1e-3)
+    np.testing.assert_allclose((r.alpha_deg, r.beta_deg, r.gamma_deg), CHEN2013_MISALIGNMENT_DEG, atol=1e-6)
+    np.testing.assert_allclose(r.transponder_n, CHEN2013_TRANSPONDER_N, atol=1e-3)
     assert abs(r.parameters["travel_time_bias_s"] - 0.01) < 1e-8
     assert abs(r.parameters["sound_speed_scale"] - 1.003) < 1e-7
     assert r.residuals["pings"]["n_used"] == 120 and r.rejected["pings"]["total"] == 0
@@ -39,7 +46,7 @@ def test_ping_block_jacobian_matches_finite_differences():
     mine = sim.pings.subset(np.flatnonzero(sim.pings.transponder == "B01")[::5])
     blk = PingBlock(PingObservations(mine, RayTrace(PROFILE)), 3e-5)
     x = np.zeros(len(PARAM_NAMES))
-    x[3:6] = np.add(SEED_TRANSPONDER_N, (2.0, -1.0, 3.0))
+    x[3:6] = np.add(CHEN2013_TRANSPONDER_N, (2.0, -1.0, 3.0))
     x[6] = 1.0
     x[7:10] = LEVER
     x[PARAM_NAMES.index("travel_time_bias_s")] = 0.01
@@ -55,14 +62,14 @@ def test_ping_block_jacobian_matches_finite_differences():
 
 def test_travel_times_tighten_the_transponder_and_outlier_pings_are_counted():
     survey, sim = data(True)
-    T0 = np.add(SEED_TRANSPONDER_N, (3.0, -2.0, 5.0))
+    T0 = np.add(CHEN2013_TRANSPONDER_N, (3.0, -2.0, 5.0))
     fixes_only = LsqCalibrator().fit(survey, T0, LEVER).result_
     joint = JointCalibrator(fit_bias=True, fit_sound_speed=True, sigma_travel_time_s=3e-5).fit(
         survey, T0, LEVER, pings=sim.pings, svp=PROFILE, transponder_id="B01")
     r = joint.result_
     for axis in ("transponder_e_m", "transponder_n_m"):
         assert r.sigma[axis] < 0.5 * fixes_only.sigma[axis]
-    err = np.subtract(r.transponder_n, SEED_TRANSPONDER_N)
+    err = np.subtract(r.transponder_n, CHEN2013_TRANSPONDER_N)
     assert np.all(np.abs(err) < 4 * np.array([r.sigma[a] for a in ("transponder_e_m", "transponder_n_m", "transponder_u_m")]))
     mine = sim.outlier_mask[sim.pings.transponder == "B01"]
     assert r.rejected["pings"]["total"] == int(mine.sum()) > 0
@@ -72,9 +79,9 @@ def test_travel_times_tighten_the_transponder_and_outlier_pings_are_counted():
 def test_which_transponder_must_be_said():
     survey, sim = data(False)
     with pytest.raises(ValueError, match="2 transponders"):
-        JointCalibrator().fit(survey, SEED_TRANSPONDER_N, LEVER, pings=sim.pings, svp=PROFILE)
+        JointCalibrator().fit(survey, CHEN2013_TRANSPONDER_N, LEVER, pings=sim.pings, svp=PROFILE)
     with pytest.raises(ValueError, match="no transponder 'X'"):
-        JointCalibrator().fit(survey, SEED_TRANSPONDER_N, LEVER, pings=sim.pings, svp=PROFILE, transponder_id="X")
+        JointCalibrator().fit(survey, CHEN2013_TRANSPONDER_N, LEVER, pings=sim.pings, svp=PROFILE, transponder_id="X")
 
 
 def test_cli_calibrate_lsq_with_pings(tmp_path, capsys):
@@ -87,7 +94,7 @@ def test_cli_calibrate_lsq_with_pings(tmp_path, capsys):
     write_survey(survey, s)
     write_pings(sim.pings, p)
     PROFILE.to_frame().write_csv(v)
-    start = ",".join(str(c) for c in np.add(SEED_TRANSPONDER_N, (3.0, -2.0, 5.0)))
+    start = ",".join(str(c) for c in np.add(CHEN2013_TRANSPONDER_N, (3.0, -2.0, 5.0)))
     # the simulated fixes are straight lines, as a USBL that ray-traced them itself logs them:
     # --svp serves the pings and (with --fixes-raytraced) the fixes' face and range models
     assert main(["calibrate", str(s), "--method", "lsq", "--transponder", start, "--lever-arm", "3.5,-2,-7",
@@ -96,8 +103,8 @@ def test_cli_calibrate_lsq_with_pings(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "travel times of B01: 120 pings used, 0 rejected" in text
     d = json.loads(out.read_text())
-    np.testing.assert_allclose(d["transponder_n"], SEED_TRANSPONDER_N, atol=1e-3)
-    np.testing.assert_allclose([d["alpha_deg"], d["beta_deg"], d["gamma_deg"]], SEED_MISALIGNMENT_DEG, atol=1e-5)
+    np.testing.assert_allclose(d["transponder_n"], CHEN2013_TRANSPONDER_N, atol=1e-3)
+    np.testing.assert_allclose([d["alpha_deg"], d["beta_deg"], d["gamma_deg"]], CHEN2013_MISALIGNMENT_DEG, atol=1e-5)
     assert {"travel_time_bias_s", "sound_speed_scale"} <= set(d["parameters"])
     assert d["residuals"]["pings"]["n_used"] == 120
     assert main(["calibrate", str(s), "--transponder", start, "--pings", str(p), "--svp", str(v)]) == 2
@@ -105,22 +112,22 @@ def test_cli_calibrate_lsq_with_pings(tmp_path, capsys):
 
 
 def test_joint_monte_carlo_sigmas_are_honest():
-    """Seeded trials (two lines of the seed's trial and a box-in): the reported sigmas of the
+    """Seeded trials (two lines of the Chen (2013) sea trial and a box-in): the reported sigmas of the
     transponder's easting and height, alpha and the delay match the spread of the estimates."""
     from dataclasses import replace
-    sc0 = seed_trial(noise=Noise())
+    sc0 = chen2013_trial(noise=Noise())
     sc0 = replace(sc0, lines=sc0.lines[:2])
-    sc = PingScenario([PingTransponder("B01", SEED_TRANSPONDER_N, 0.01)], radii_m=(0.0, 150.0, 300.0, 450.0),
+    sc = PingScenario([PingTransponder("B01", CHEN2013_TRANSPONDER_N, 0.01)], radii_m=(0.0, 150.0, 300.0, 450.0),
                       pings_per_circle=20, lever_arm_b=LEVER, speed_scale=1.003, sigma_travel_time_s=3e-5)
     errs, sig = [], []
     names = ("transponder_e_m", "transponder_u_m", "alpha_deg", "travel_time_bias_s")
-    truth = (SEED_TRANSPONDER_N[0], SEED_TRANSPONDER_N[2], SEED_MISALIGNMENT_DEG[0], 0.01)
+    truth = (CHEN2013_TRANSPONDER_N[0], CHEN2013_TRANSPONDER_N[2], CHEN2013_MISALIGNMENT_DEG[0], 0.01)
     for s in np.random.SeedSequence(5).spawn(12):
         a, b = s.spawn(2)
         survey = simulate_survey(sc0, np.random.default_rng(a)).survey
         sim = simulate_pings(sc, PROFILE, np.random.default_rng(b))
         r = JointCalibrator(fit_bias=True, fit_sound_speed=True, sigma_travel_time_s=3e-5).fit(
-            survey, SEED_TRANSPONDER_N, LEVER, pings=sim.pings, svp=PROFILE).result_
+            survey, CHEN2013_TRANSPONDER_N, LEVER, pings=sim.pings, svp=PROFILE).result_
         errs.append([r.parameters[n] - t for n, t in zip(names, truth)])
         sig.append([r.sigma[n] for n in names])
     ratio = np.sqrt(np.mean(np.square(errs), axis=0)) / np.mean(sig, axis=0)

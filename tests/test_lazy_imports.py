@@ -120,7 +120,7 @@ def _other_commands(mine: str | None) -> list[str]:
     return [f"usblcal.cli.{m}" for m in COMMANDS if m != mine]
 
 
-NOT_FOR_BOXIN = ("polars", "scipy", "matplotlib", "pyproj", "dask", "tqdm", "usblcal.estimate.seed",
+NOT_FOR_BOXIN = ("polars", "scipy", "matplotlib", "pyproj", "dask", "tqdm", "usblcal.estimate.line",
                  "usblcal.read.telegrams", "usblcal.design", "usblcal.geometry", "usblcal.correct.course",
                  "usblcal.report.html", "usblcal.report.figures")
 

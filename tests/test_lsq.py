@@ -9,7 +9,7 @@ import pytest
 from usblcal.api import calibrate
 from usblcal.estimate.lsq import PARAM_NAMES, FixBlock, LsqCalibrator, PriorBlock
 from usblcal.read.survey import write_survey
-from usblcal.simulate import (NOISE_FREE, CirclePlan, LinePlan, Noise, Scenario, box, cardinal_points, seed_trial,
+from usblcal.simulate import (NOISE_FREE, CirclePlan, LinePlan, Noise, Scenario, box, cardinal_points, chen2013_trial,
                               simulate_survey)
 
 LOCAL_T = (12.0, -7.0, -250.0)   # a local origin keeps finite differences free of round-off
@@ -30,7 +30,7 @@ def _truth_vector(sc, scale=1.0, tau=0.0):
     return x
 
 
-@pytest.mark.parametrize("lines", [seed_trial().lines[:2], [CirclePlan("C", 120.0)], cardinal_points(100.0)[:2]],
+@pytest.mark.parametrize("lines", [chen2013_trial().lines[:2], [CirclePlan("C", 120.0)], cardinal_points(100.0)[:2]],
                          ids=["lines", "circle", "cardinal"])
 def test_jacobian_matches_finite_differences(lines):
     sc, sim = _sim(lines, transponder_n=LOCAL_T, misalignment_deg=(3.0, -4.0, 6.0))
@@ -61,7 +61,7 @@ def test_prior_block_jacobian():
 
 
 PATTERNS = {
-    "lines": seed_trial().lines,
+    "lines": chen2013_trial().lines,
     "circles": [CirclePlan("C1", 150.0), CirclePlan("C2", 300.0, clockwise=False)],
     "cardinal": cardinal_points(150.0),
     "box": box(150.0),
@@ -101,7 +101,7 @@ def test_noise_free_recovery_with_latency_and_tight_lever_prior(pattern):
 
 
 def test_fixed_and_prior_transponder():
-    sc, sim = _sim(seed_trial().lines, noise=Noise(), seed=11)
+    sc, sim = _sim(chen2013_trial().lines, noise=Noise(), seed=11)
     free = LsqCalibrator().fit(sim.survey, sc.transponder_n, sc.lever_arm_b)
     fixed = LsqCalibrator(estimate_transponder="fixed").fit(sim.survey, sc.transponder_n, sc.lever_arm_b)
     tight = LsqCalibrator(estimate_transponder="prior", transponder_sigma=1e-6).fit(sim.survey, sc.transponder_n,
@@ -117,7 +117,7 @@ def test_fixed_and_prior_transponder():
 def test_outliers_rejected_and_estimates_within_three_sigma():
     noise = Noise(outlier_fraction=0.05, outlier_min_m=20.0, outlier_max_m=100.0)
     for seed in (1, 2, 3):
-        sc, sim = _sim(seed_trial().lines, noise=noise, seed=seed)
+        sc, sim = _sim(chen2013_trial().lines, noise=noise, seed=seed)
         for loss in ("huber", "cauchy"):
             est = LsqCalibrator(loss=loss).fit(sim.survey, sc.transponder_n, sc.lever_arm_b)
             r = est.result_
@@ -132,7 +132,7 @@ def test_outliers_rejected_and_estimates_within_three_sigma():
 
 
 def test_non_finite_fix_counted():
-    sc, sim = _sim(seed_trial().lines[:3], noise=Noise(), seed=4)
+    sc, sim = _sim(chen2013_trial().lines[:3], noise=Noise(), seed=4)
     r_t = sim.survey.r_t.copy()
     r_t[7] = np.nan
     est = LsqCalibrator().fit(dataclasses.replace(sim.survey, r_t=r_t), sc.transponder_n, sc.lever_arm_b)
@@ -147,13 +147,13 @@ def test_single_straight_line_warns():
     assert "not separable" in w and "gamma_deg is not separable" in w
     assert "poorly determined" in w
     # eight lines in eight directions: no such warning
-    sc, sim = _sim(seed_trial().lines, noise=Noise(), seed=9)
+    sc, sim = _sim(chen2013_trial().lines, noise=Noise(), seed=9)
     est8 = LsqCalibrator().fit(sim.survey, sc.transponder_n, sc.lever_arm_b)
     assert not any("not separable" in s or "poorly" in s for s in est8.result_.warnings)
 
 
 def test_lever_arm_weakly_observable_warning():
-    sc, sim = _sim(seed_trial().lines, noise=Noise(), seed=2)
+    sc, sim = _sim(chen2013_trial().lines, noise=Noise(), seed=2)
     est = LsqCalibrator(lever_arm=True, lever_arm_sigma=0.1).fit(sim.survey, sc.transponder_n, sc.lever_arm_b)
     assert any("weakly observable" in s for s in est.result_.warnings)
 
@@ -162,7 +162,7 @@ def test_coverage_of_reported_sigma_small_sample():
     """40 seeded trials: the reported 1-sigma covers the truth of alpha, beta, gamma in about
     68 % of 120 cases; binomial sd 4.3 %, so 50-85 % is a > 3.5-sigma band (1000-trial check
     in benchmarks/bench_study.py)."""
-    sc = seed_trial()
+    sc = chen2013_trial()
     hits = n = 0
     for i, child in enumerate(np.random.SeedSequence(2024).spawn(40)):
         sim = simulate_survey(sc, np.random.default_rng(child))
@@ -174,7 +174,7 @@ def test_coverage_of_reported_sigma_small_sample():
 
 
 def test_api_and_json_contract(tmp_path):
-    sc, sim = _sim(seed_trial().lines, noise=Noise(outlier_fraction=0.02), seed=6)
+    sc, sim = _sim(chen2013_trial().lines, noise=Noise(outlier_fraction=0.02), seed=6)
     cal = calibrate(sim.survey, sc.transponder_n, sc.lever_arm_b, method="lsq", range_scale=True)
     d = cal.to_dict()
     for key in ("alpha_deg", "beta_deg", "gamma_deg", "method", "convention", "lines", "parameters", "sigma",
@@ -188,19 +188,19 @@ def test_api_and_json_contract(tmp_path):
     json.dumps(d, allow_nan=False)
     assert cal.after.drms_m < cal.before.drms_m
     with pytest.raises(TypeError):
-        calibrate(sim.survey, sc.transponder_n, method="seed", range_scale=True)
+        calibrate(sim.survey, sc.transponder_n, method="line", range_scale=True)
 
 
 def test_cli_lsq_and_seed_paths(tmp_path, capsys):
     from usblcal.cli import main
-    sc, sim = _sim(seed_trial().lines, noise=Noise(), seed=8)
+    sc, sim = _sim(chen2013_trial().lines, noise=Noise(), seed=8)
     path = tmp_path / "s.csv"
     write_survey(sim.survey, path)
     T = ",".join(map(str, sc.transponder_n))
     L = ",".join(map(str, sc.lever_arm_b))
     assert main(["calibrate", str(path), f"--transponder={T}", f"--lever-arm={L}", "--json", str(tmp_path / "seed.json")]) == 0
     seed = json.loads((tmp_path / "seed.json").read_text())
-    assert seed["method"] == "seed-iterative" and "sigma" not in seed
+    assert seed["method"] == "line-iterative" and "sigma" not in seed
     assert main(["calibrate", str(path), f"--transponder={T}", f"--lever-arm={L}", "--method", "lsq",
                  "--range-scale", "--latency", "--sigma-angle", "0.25", "--json", str(tmp_path / "lsq.json")]) == 0
     out = capsys.readouterr().out
@@ -214,7 +214,7 @@ def test_cli_lsq_and_seed_paths(tmp_path, capsys):
 def test_navigation_noise_in_fix_covariance():
     """Heading, pitch/roll and GNSS sigmas add G S G^T + H S H^T to each fix's covariance:
     checked against a Monte Carlo of perturbed attitude and antenna positions on one fix set."""
-    sc, sim = _sim(seed_trial().lines[:1], transponder_n=LOCAL_T)
+    sc, sim = _sim(chen2013_trial().lines[:1], transponder_n=LOCAL_T)
     s = sim.survey
     nav = (0.5, 0.2, 0.3, 0.05, 0.05, 0.1)
     fb = FixBlock(s, 0.2, 0.25, nav_sigma=nav)
@@ -262,5 +262,5 @@ def test_cli_lsq_solves_the_vendor_patterns(tmp_path, pattern):
     r = json.loads(out.read_text())
     for k in ("alpha_deg", "beta_deg", "gamma_deg"):
         assert abs(r[k] - sim.truth[k]) < 1e-4, (pattern, k, r[k], sim.truth[k])
-    # the seed's method refuses the same table, naming the leg
+    # the line method refuses the same table, naming the leg
     assert main(argv[:2] + argv[4:-2]) == 2

@@ -202,21 +202,21 @@ def test_geometry_check_of_any_pattern_judges_balance_on_lines_only():
 # ---- fixes and pings through one profile ---------------------------------------------------------
 
 def test_joint_fit_takes_the_one_profile_for_fixes_and_pings():
-    from usblcal.simulate import SEED_TRANSPONDER_N, seed_trial
+    from usblcal.simulate import CHEN2013_TRANSPONDER_N, chen2013_trial
     from usblcal.simulate.pings import PingScenario, PingTransponder, layered_profile, simulate_pings
     profile = layered_profile("strong")
     model = FixModel(profile)
-    sc = replace(seed_trial(noise=NOISE_FREE), refraction=model)
+    sc = replace(chen2013_trial(noise=NOISE_FREE), refraction=model)
     sc.lines = [replace(ln, start_m=-400.0, end_m=800.0) for ln in sc.lines[:4]]
     survey = simulate_survey(sc, np.random.default_rng(1)).survey
-    ps = PingScenario([PingTransponder("B01", SEED_TRANSPONDER_N, 0.01)], radii_m=(0.0, 150.0, 300.0),
+    ps = PingScenario([PingTransponder("B01", CHEN2013_TRANSPONDER_N, 0.01)], radii_m=(0.0, 150.0, 300.0),
                       pings_per_circle=20, lever_arm_b=sc.lever_arm_b)
     pings = simulate_pings(ps, profile, np.random.default_rng(2)).pings
-    T0 = np.add(SEED_TRANSPONDER_N, (3.0, -2.0, 5.0))
+    T0 = np.add(CHEN2013_TRANSPONDER_N, (3.0, -2.0, 5.0))
     cal = calibrate(survey, T0, sc.lever_arm_b, method="lsq", refraction=model, pings=pings, fit_bias=True)
     r = cal.result
     np.testing.assert_allclose((r.alpha_deg, r.beta_deg, r.gamma_deg), sc.misalignment_deg, atol=1e-6)
-    np.testing.assert_allclose(r.transponder_n, SEED_TRANSPONDER_N, atol=1e-4)
+    np.testing.assert_allclose(r.transponder_n, CHEN2013_TRANSPONDER_N, atol=1e-4)
     assert r.residuals["pings"]["n_used"] == 60 and r.sound_speed["model"]["profile"] == profile.source
     assert set(r.variance_test["by_type"]) == {"fixes", "pings"}
     # positioning after: the straight-line equivalents with the estimate land on the transponder
@@ -231,7 +231,7 @@ def test_cli_lsq_through_a_profile(tmp_path, capsys):
     svp.write_text("depth,speed\n0,1540\n297.09,1500\n")
     out = tmp_path / "s.csv"
     assert main(["simulate", "--out", str(out), "--seed", "3", "--svp", str(svp), "--line-extent=-400,800",
-                 "--array-sound-speed", "1555", "--noise", "seed"]) == 0   # the noise the sigmas below state
+                 "--array-sound-speed", "1555", "--noise", "chen2013"]) == 0   # the noise the sigmas below state
     truth = json.loads((tmp_path / "s.truth.json").read_text())
     args = ["calibrate", str(out), "--transponder=163780.57,2489603.35,-297.09", "--lever-arm=3.5,-2.0,-7.0",
             "--method", "lsq",

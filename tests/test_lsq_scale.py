@@ -13,7 +13,7 @@ from usblcal.estimate import fixblock
 from usblcal.estimate.backbone import ResidualBlock
 from usblcal.estimate.lsq import DEFAULT_CHUNK, PARAM_NAMES, FixBlock, LsqCalibrator
 from usblcal.frames import attitude2C_nb, attitude_sincos, sincos2C_nb9
-from usblcal.simulate import LinePlan, Noise, Scenario, seed_trial, simulate_survey
+from usblcal.simulate import LinePlan, Noise, Scenario, chen2013_trial, simulate_survey
 
 DEG = 1e-9          # degrees: the angles and their sigmas
 REL = 1e-9          # the other parameters and sigmas, relative
@@ -49,7 +49,7 @@ def test_blocks_of_1000_give_the_dense_one_block_fit(kw):
     """Blocks of 1000 and 777 fixes against all fixes in one block (the
     dense normal equations), with outliers injected so that the robust loss and rejection
     act: the same estimates and sigmas to 1e-9 deg (and the same kept fixes)."""
-    sc = seed_trial(noise=Noise(outlier_fraction=0.03), fix_interval_s=1.0)
+    sc = chen2013_trial(noise=Noise(outlier_fraction=0.03), fix_interval_s=1.0)
     survey = simulate_survey(sc, np.random.default_rng(5)).survey
     assert len(survey) > 3000
     fits = [LsqCalibrator(chunk_size=c, **kw).fit(survey, sc.transponder_n, sc.lever_arm_b).result_
@@ -75,7 +75,7 @@ def test_straight_short_cut_equals_the_jacobian_normal_equations(free):
     """FixBlock.normal_terms (straight fixes: body frame, W^2, no J formed) gives the sums
     J^T W J, J^T W r and the squared norms of the general path (the Jacobian of
     FixBlock.residuals), with and without per-fix weights, away from the truth."""
-    sc = seed_trial()
+    sc = chen2013_trial()
     survey = simulate_survey(sc, np.random.default_rng(2)).survey
     fb = FixBlock(survey, 0.2, 0.25, with_rates=False)
     x = _away_from_truth(sc)
@@ -116,7 +116,7 @@ def test_memory_does_not_grow_with_fixes_times_unknowns():
 
 
 def test_chunk_size_is_checked_and_reported():
-    sc = seed_trial()
+    sc = chen2013_trial()
     survey = simulate_survey(sc, np.random.default_rng(1)).survey
     assert LsqCalibrator().chunk_size == DEFAULT_CHUNK
     est = LsqCalibrator(chunk_size=500).fit(survey, sc.transponder_n, sc.lever_arm_b)
@@ -167,7 +167,7 @@ def test_compiled_pass_equals_the_numpy_short_cut(monkeypatch):
     the truth, with the whitener from the measured and from predicted fixes: the same squared
     norms and raw residuals (the same doubles), normal equations to 1e-13, rejection
     components to 1e-13; a whole fit with both to 1e-9 deg and the same fixes kept."""
-    sc = seed_trial(noise=Noise(outlier_fraction=0.03))
+    sc = chen2013_trial(noise=Noise(outlier_fraction=0.03))
     survey = simulate_survey(sc, np.random.default_rng(2)).survey
     fb = FixBlock(survey, 0.2, 0.25, with_rates=False)
     assert fb._compiled()

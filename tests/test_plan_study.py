@@ -11,13 +11,13 @@ from usblcal.design.plan import cramer_rao, parse_pattern, plan_scenario, truth_
 from usblcal.design.study import (ANGLES, VARIATIONS, StudyConfig, StudyResult, markdown_table, run_study,
                                   study_scenario, summarize, trial)
 from usblcal.estimate.lsq import LsqCalibrator
-from usblcal.simulate import NOISE_FREE, seed_trial, simulate_survey, usbl_noise
+from usblcal.simulate import NOISE_FREE, chen2013_trial, simulate_survey, usbl_noise
 
 
 def test_parse_patterns():
-    assert len(parse_pattern("seed", 297.09)) == 8
-    assert parse_pattern("seed", 297.09)[0].offset_m == pytest.approx(8.67)
-    assert parse_pattern("seed", 594.18)[0].offset_m == pytest.approx(17.34)
+    assert len(parse_pattern("chen2013", 297.09)) == 8
+    assert parse_pattern("chen2013", 297.09)[0].offset_m == pytest.approx(8.67)
+    assert parse_pattern("chen2013", 594.18)[0].offset_m == pytest.approx(17.34)
     (ln,) = parse_pattern("line:30,8,250", 300)
     assert (ln.course_deg, ln.offset_m, ln.half_length_m) == (30.0, 8.0, 250.0)
     lines = parse_pattern("lines:4,10", 300)
@@ -37,7 +37,7 @@ def test_parse_patterns():
 def test_crb_matches_monte_carlo_on_fixed_geometry():
     """60 trials of USBL noise on one geometry: the LSQ's SD over its CRB is 1 within the
     sampling error of an SD (1/sqrt(2*59) = 9.2 %): 0.70-1.30 is a 3.3-sigma band."""
-    sc = dataclasses.replace(seed_trial(noise=NOISE_FREE), lines=seed_trial().lines[:4])
+    sc = dataclasses.replace(chen2013_trial(noise=NOISE_FREE), lines=chen2013_trial().lines[:4])
     base = simulate_survey(sc, np.random.default_rng(7)).survey
     crb = cramer_rao(sc, LsqCalibrator(), seed=7)
     rng = np.random.default_rng(11)
@@ -52,13 +52,13 @@ def test_crb_matches_monte_carlo_on_fixed_geometry():
 
 def test_crb_reflects_geometry():
     one = cramer_rao(plan_scenario("line:30,8"))
-    eight = cramer_rao(plan_scenario("seed"))
+    eight = cramer_rao(plan_scenario("chen2013"))
     assert eight.sigma["gamma_deg"] < 0.05 * one.sigma["gamma_deg"]
     assert any("not separable" in w for w in one.warnings) and not eight.warnings
     fixed = cramer_rao(plan_scenario("line:30,8"), LsqCalibrator(estimate_transponder="fixed"))
     assert fixed.sigma["gamma_deg"] < 0.1 * one.sigma["gamma_deg"]
     # twice the angular noise: twice the bound (angular noise dominates at 300 m)
-    noisy = cramer_rao(plan_scenario("seed"), LsqCalibrator(sigma_angle_deg=0.5))
+    noisy = cramer_rao(plan_scenario("chen2013"), LsqCalibrator(sigma_angle_deg=0.5))
     assert noisy.sigma["alpha_deg"] == pytest.approx(2 * eight.sigma["alpha_deg"], rel=0.05)
     # priors only tighten
     prior = cramer_rao(plan_scenario("line:30,8"), LsqCalibrator(estimate_transponder="prior", transponder_sigma=0.5))
@@ -68,7 +68,7 @@ def test_crb_reflects_geometry():
 
 
 def test_truth_vector():
-    sc = dataclasses.replace(plan_scenario("seed"), latency_s=0.02)
+    sc = dataclasses.replace(plan_scenario("chen2013"), latency_s=0.02)
     x = truth_vector(sc, 1.01)
     assert x[0] == pytest.approx(math.radians(sc.misalignment_deg[0])) and x[6] == 1.01 and x[10] == 0.02
 
@@ -104,18 +104,18 @@ def test_summarize_statistics():
 
 
 def test_study_scenarios():
-    assert study_scenario(StudyConfig()) == seed_trial()
+    assert study_scenario(StudyConfig()) == chen2013_trial()
     deep = study_scenario(StudyConfig(depth_m=2000.0))
     assert deep.transponder_n[2] == -2000.0 and deep.lines[0].half_length_m == pytest.approx(300 * 2000 / 297.09)
     assert study_scenario(StudyConfig(d_ratio=0.1)).lines[3].offset_m == pytest.approx(-29.709)
     assert len(study_scenario(StudyConfig(n_lines=1)).lines) == 1
-    assert {"seed", "depth", "d_ratio", "angular_noise", "outliers", "sound_speed", "latency",
+    assert {"chen2013", "depth", "d_ratio", "angular_noise", "outliers", "sound_speed", "latency",
             "transponder_error", "lines"} <= set(VARIATIONS)
 
 
 @pytest.mark.slow
 def test_seed_trial_lsq_sd_near_crb_small_sample():
-    """100 trials of the seed trial: SD/CRB of each angle within 0.80-1.25 (the sampling
+    """100 trials of the Chen (2013) trial: SD/CRB of each angle within 0.80-1.25 (the sampling
     error of an SD from 100 trials is 7.1 %, so this is a ~3-sigma band around the
     required <= 1.10; the 1000-trial check is in benchmarks/bench_study.py)."""
     res = run_study(StudyConfig(lsq=(("lsq", ()),)), 100, workers=2)
@@ -129,7 +129,7 @@ def test_outlier_variation_seed_vs_lsq():
     cfg = VARIATIONS["outliers"][0]
     res = run_study(dataclasses.replace(cfg, lsq=cfg.lsq[:1]), 4, workers=1, crb=False)
     lsq_err = np.abs(res.estimates["lsq (huber)"] - res.truth_deg).max()
-    seed_err = np.abs(res.estimates["seed (roll from X)"] - res.truth_deg).max()
+    seed_err = np.abs(res.estimates["line (roll from X)"] - res.truth_deg).max()
     assert lsq_err < 0.06 < seed_err
     assert res.missed["lsq (huber)"].sum() == 0
 
@@ -139,7 +139,7 @@ def test_simulator_latency_and_lsq_latency():
     only the fixes; with 0.5 s between fixes the linearised latency model recovers 20 ms
     from noise-free data to within 1.5 ms (at 2 s between fixes the finite-difference
     rates of 8 s waves are too low and it over-estimates; see docs/least-squares.md)."""
-    sc = seed_trial(noise=NOISE_FREE)
+    sc = chen2013_trial(noise=NOISE_FREE)
     a = simulate_survey(sc, np.random.default_rng(2)).survey
     lat = dataclasses.replace(sc, latency_s=0.02, fix_interval_s=0.5)
     b0 = simulate_survey(dataclasses.replace(sc, fix_interval_s=0.5), np.random.default_rng(2)).survey
@@ -155,9 +155,10 @@ def test_simulator_latency_and_lsq_latency():
 
 def test_cli_plan_and_study(tmp_path, capsys):
     from usblcal.cli import main
-    assert main(["plan", "--pattern", "seed", "--depth", "300", "--range-scale", "--json", str(tmp_path / "p.json")]) == 0
+    assert main(["plan", "--pattern", "chen2013", "--depth", "300", "--range-scale",
+                 "--json", str(tmp_path / "p.json")]) == 0
     d = json.loads((tmp_path / "p.json").read_text())
-    assert "range_scale" in d["crb_sigma"] and d["patterns"] == ["seed"]
+    assert "range_scale" in d["crb_sigma"] and d["patterns"] == ["chen2013"]
     assert main(["plan", "--pattern", "line:0,5"]) == 0
     assert "not separable" in capsys.readouterr().out
     assert main(["plan", "--pattern", "nonsense:1"]) == 2
@@ -166,4 +167,4 @@ def test_cli_plan_and_study(tmp_path, capsys):
     text = (tmp_path / "s.md").read_text()
     assert "### 1 line" in text and "### 8 lines" in text and "| lsq | gamma |" in text
     rows = json.loads((tmp_path / "s.json").read_text())["8 lines"]["rows"]
-    assert {r["method"] for r in rows} >= {"lsq", "seed (roll from X)"}
+    assert {r["method"] for r in rows} >= {"lsq", "line (roll from X)"}

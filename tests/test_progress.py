@@ -12,7 +12,7 @@ from usblcal.cli import main
 from usblcal.estimate.boxin import BoxIn
 from usblcal.read.pings import write_pings
 from usblcal.read.telegrams import ReadSettings, read_logs
-from usblcal.simulate import SEED_TRANSPONDER_N
+from usblcal.simulate import CHEN2013_TRANSPONDER_N
 from usblcal.simulate.pings import PingScenario, PingTransponder, layered_profile, simulate_pings
 
 from ingest_sim import simulate_logs
@@ -26,7 +26,7 @@ class _Tty(io.StringIO):
 
 
 def _pings(tmp_path):
-    sc = PingScenario([PingTransponder("B01", SEED_TRANSPONDER_N, 0.01)], radii_m=(0.0, 150.0, 300.0),
+    sc = PingScenario([PingTransponder("B01", CHEN2013_TRANSPONDER_N, 0.01)], radii_m=(0.0, 150.0, 300.0),
                       pings_per_circle=12, lever_arm_b=(3.5, -2.0, -7.0))
     return simulate_pings(sc, PROFILE, np.random.default_rng(2))
 

@@ -1,5 +1,5 @@
 """The sound-speed-aware fix model (correct/refraction.py) against independent truths, its
-derivatives, its inverse, the seed method with a profile, the geometry checks and the CLI."""
+derivatives, its inverse, the line method with a profile, the geometry checks and the CLI."""
 
 import json
 import math
@@ -11,10 +11,10 @@ from scipy.integrate import quad, solve_ivp
 
 from usblcal.cli import main
 from usblcal.correct.refraction import (FixModel, GeometryLimits, geometry_check, predict_fixes, straight_line_fixes)
-from usblcal.estimate.seed import SeedEstimator
+from usblcal.estimate.line import LineMethodEstimator
 from usblcal.frames import attitude2C_nb, misalignment2C_bt, predict_fix
 from usblcal.read.svp import SoundSpeedProfile
-from usblcal.simulate import NOISE_FREE, LinePlan, Scenario, seed_trial, simulate_survey
+from usblcal.simulate import NOISE_FREE, LinePlan, Scenario, chen2013_trial, simulate_survey
 
 #: three and more layers, gradients of both signs: a mixed layer, a thermocline, a minimum, a rise
 LAYERED = SoundSpeedProfile(np.array([0.0, 25.0, 70.0, 140.0, 210.0, 330.0]),
@@ -225,7 +225,7 @@ def test_settings_are_validated_with_the_option_named():
         FixModel("svp.csv")
 
 
-# ---- the seed method through a profile -------------------------------------------------------
+# ---- the line method through a profile -------------------------------------------------------
 
 def _layered_scenario(model, extent=(-400.0, 800.0), depth=300.0):
     lines = [LinePlan(f"L{i + 1}", c, d, wander_m=4.0, crab_deg=(2.0 if i % 2 == 0 else -1.5), start_m=extent[0],
@@ -242,7 +242,7 @@ def test_noise_free_recovery_through_a_strongly_layered_profile(kw, roll_from):
     model = FixModel(LAYERED, **kw)
     sc = _layered_scenario(model)
     sim = simulate_survey(sc, np.random.default_rng(3))
-    est = SeedEstimator(roll_from=roll_from, tol_deg=1e-10, max_iter=200, refraction=model).fit(
+    est = LineMethodEstimator(roll_from=roll_from, tol_deg=1e-10, max_iter=200, refraction=model).fit(
         sim.survey, sc.transponder_n, sc.lever_arm_b)
     err = np.array([[ln.alpha_deg - MIS[0], ln.beta_deg - MIS[1], ln.gamma_deg - MIS[2]] for ln in est.result_.lines])
     assert all(ln.converged for ln in est.result_.lines)
@@ -252,14 +252,15 @@ def test_noise_free_recovery_through_a_strongly_layered_profile(kw, roll_from):
 
 def test_without_the_profile_the_seed_method_is_biased_and_says_so():
     model = FixModel(LINEAR)
-    sc = replace(seed_trial(noise=NOISE_FREE), refraction=model)
+    sc = replace(chen2013_trial(noise=NOISE_FREE), refraction=model)
     sc.lines = [replace(ln, start_m=-400.0, end_m=800.0) for ln in sc.lines]
     sim = simulate_survey(sc, np.random.default_rng(1))
-    blind = SeedEstimator(tol_deg=1e-8, max_iter=100).fit(sim.survey, sc.transponder_n, sc.lever_arm_b).result_
+    blind = LineMethodEstimator(tol_deg=1e-8, max_iter=100).fit(sim.survey, sc.transponder_n, sc.lever_arm_b).result_
     assert blind.beta_deg - MIS[1] > 0.5                          # the issue's +1.0 deg of pitch
     w = " ".join(blind.warnings)
     assert "do not run as far before the transponder as past it" in w and "--svp" in w and "beyond 0.5 x" in w
-    seen = SeedEstimator(tol_deg=1e-8, max_iter=100, refraction=model).fit(sim.survey, sc.transponder_n, sc.lever_arm_b)
+    seen = LineMethodEstimator(tol_deg=1e-8, max_iter=100, refraction=model).fit(sim.survey, sc.transponder_n,
+                                                                                 sc.lever_arm_b)
     r = seen.result_
     assert abs(r.beta_deg - MIS[1]) < 1e-5 and not r.warnings
     assert r.sound_speed["model"]["fixes_raytraced"] is False and r.to_dict()["sound_speed"]["geometry"]["unbalanced"]
@@ -268,10 +269,10 @@ def test_without_the_profile_the_seed_method_is_biased_and_says_so():
 def test_refracted_path_equals_the_moment_path_for_straight_fixes():
     """The separate path (fixes re-formed every iteration) gives the moments' answer when the
     model is the identity (ray-traced fixes, no face or range error)."""
-    sim = simulate_survey(seed_trial(), np.random.default_rng(2))
+    sim = simulate_survey(chen2013_trial(), np.random.default_rng(2))
     T, lever = sim.truth["transponder_n"], sim.truth["lever_arm_b"]
-    a = SeedEstimator().fit(sim.survey, T, lever).result_
-    b = SeedEstimator(refraction=FixModel(LINEAR, raytraced=True)).fit(sim.survey, T, lever).result_
+    a = LineMethodEstimator().fit(sim.survey, T, lever).result_
+    b = LineMethodEstimator(refraction=FixModel(LINEAR, raytraced=True)).fit(sim.survey, T, lever).result_
     for la, lb in zip(a.lines, b.lines):
         assert la.iterations == lb.iterations
         assert abs(la.alpha_deg - lb.alpha_deg) < 1e-9 and abs(la.beta_deg - lb.beta_deg) < 1e-9
@@ -283,7 +284,7 @@ def test_untraceable_fixes_are_left_out_and_counted():
     sc = _layered_scenario(model, extent=(-300.0, 300.0))
     sim = simulate_survey(sc, np.random.default_rng(3))
     sim.survey.r_t[5] *= -1.0
-    est = SeedEstimator(refraction=model).fit(sim.survey, sc.transponder_n, sc.lever_arm_b)
+    est = LineMethodEstimator(refraction=model).fit(sim.survey, sc.transponder_n, sc.lever_arm_b)
     w = [w for ln in est.result_.lines for w in ln.warnings]
     assert any("1 of" in s and "no straight-line equivalent" in s for s in w)
 
@@ -295,7 +296,7 @@ def test_geometry_check_balance_offsets_and_sides():
                          LinePlan("C", 45.0, 60.0, half_length_m=100.0)],
                   transponder_n=(0.0, 0.0, -300.0), noise=NOISE_FREE)
     sim = simulate_survey(sc, np.random.default_rng(0))
-    est = SeedEstimator().fit(sim.survey, sc.transponder_n, sc.lever_arm_b)
+    est = LineMethodEstimator().fit(sim.survey, sc.transponder_n, sc.lever_arm_b)
     chk = est.geometry_check_
     by = {ln.line: ln for ln in chk.lines}
     assert abs(by["A"].past_fraction - 2 / 3) < 0.01 and abs(by["A"].past_m - 800) < 5 and abs(by["A"].before_m - 400) < 5
@@ -349,7 +350,7 @@ def test_cli_refuses_fix_options_without_a_profile(tmp_path, capsys):
     capsys.readouterr()
     assert main(["calibrate", *args, "--array-sound-speed", "1540"]) == 2
     assert "--array-sound-speed need(s) --svp" in capsys.readouterr().err
-    for method in ("seed", "lsq"):
+    for method in ("line", "lsq"):
         assert main(["calibrate", *args, "--method", method, "--fixes-raytraced"]) == 2
         assert "--fixes-raytraced need(s) --svp" in capsys.readouterr().err
     assert main(["calibrate", *args, "--method", "lsq", "--solve-array-sound-speed"]) == 2

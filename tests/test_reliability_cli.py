@@ -624,15 +624,16 @@ from usblcal.design.plan import cramer_rao, plan_scenario  # noqa: E402
 from usblcal.design.study import StudyConfig, run_study  # noqa: E402
 from usblcal.estimate.boxin import BoxIn  # noqa: E402
 from usblcal.estimate.joint import JointCalibrator  # noqa: E402
+from usblcal.estimate.line import LineMethodEstimator  # noqa: E402
 from usblcal.estimate.lsq import LsqCalibrator  # noqa: E402
-from usblcal.estimate.seed import SeedEstimator  # noqa: E402
 from usblcal.verify import VerifyThresholds  # noqa: E402
 
 NAN, INF = float("nan"), float("inf")
 # (callable, {parameter: [bad values]}); every parameter of each must be listed
 BAD = {
-    "SeedEstimator": (SeedEstimator, {"roll_from": ["nonsense", 1], "tol_deg": [-5, 0, NAN, INF, 10], "max_iter": [0, 2.5, NAN, "9"],
-                                      "ill_conditioned_ratio": [0, -1, NAN, INF],
+    "LineMethodEstimator": (LineMethodEstimator, {"roll_from": ["nonsense", 1], "tol_deg": [-5, 0, NAN, INF, 10],
+                                                  "max_iter": [0, 2.5, NAN, "9"],
+                                                  "ill_conditioned_ratio": [0, -1, NAN, INF],
                                       "min_aspect": [-1, NAN, INF], "refraction": ["svp.csv", 1540.0]}),
     "LsqCalibrator": (LsqCalibrator, {
         "estimate_transponder": ["loose"], "transponder_sigma": [-1, (1, NAN, 1), (1, 2), "a"], "range_scale": ["yes"],
@@ -664,7 +665,7 @@ BAD = {
         "transit_max_speed_kn": [0, NAN], "heading_gap_deg": [0, 400, NAN], "min_fixes_per_heading": [0, 2.5, NAN],
         "reciprocal_tol_deg": [0, 100, NAN], "station_max_extent_pct_depth": [0, NAN],
         "line_min_aspect": [-1, NAN], "reference": ["median"]}),
-    "plan_scenario": (lambda **kw: plan_scenario(**{"patterns": "seed", **kw}), {
+    "plan_scenario": (lambda **kw: plan_scenario(**{"patterns": "chen2013", **kw}), {
         "patterns": [["circle:nan"], ["line:0,0,-5"], [], [3], "lines:2.5", "spin:0", "box:inf"],
         "depth_m": [0, NAN, 1e6], "noise": ["loud"], "misalignment_deg": [(NAN, 0, 0), (1, 2)], "lever_arm_b": [(0, 0, INF), (1e6, 0, 0)],
         "fix_interval_s": [0, -1, NAN, 1e-9]}),
@@ -702,7 +703,7 @@ def test_the_defaults_are_valid():
     for name, (fn, _) in BAD.items():
         if name != "plan_scenario":
             fn()
-    plan_scenario("seed")
+    plan_scenario("chen2013")
 
 
 def test_calibrate_validates_its_options(sim):
@@ -731,7 +732,7 @@ def test_study_and_bound_runners_validate(sim):
         with pytest.raises(ValueError, match=name):
             run_study(cfg, **kw)
     with pytest.raises(ValueError, match="seed"):
-        cramer_rao(plan_scenario("seed"), seed=-1)
+        cramer_rao(plan_scenario("chen2013"), seed=-1)
 
 
 # ---- 6. what the CLI echoes is terminal-safe ------------------------------------------------------
@@ -804,6 +805,7 @@ def test_a_signal_taken_by_another_thread_does_not_cut_the_renames(tmp_path, mon
     thread run the Python handler whatever its mask: the handler then waits for the renames
     (every output new) and the signal is raised again afterwards."""
     import signal as _signal
+
     from usblcal.cli import _signals
     a, b = tmp_path / "a.json", tmp_path / "b.json"
     for f in (a, b):

@@ -18,7 +18,7 @@ from usblcal.cli import main
 from usblcal.read import read_pings, read_survey, read_svp, write_pings, write_survey
 from usblcal.read._table import MAX_EXAMPLES, MAX_PROBLEMS
 from usblcal.read.survey import SurveyError, _run_starts, survey_from_frame
-from usblcal.simulate import seed_trial, simulate_survey
+from usblcal.simulate import chen2013_trial, simulate_survey
 
 T = "163780.57,2489603.35,-297.09"
 PINGS_CSV = ("transponder,time_tx,travel_time,easting_tx,northing_tx,height_tx,heading_tx,pitch_tx,roll_tx\n"
@@ -28,7 +28,7 @@ SVP_CSV = "depth,speed\n0,1530\n50,1528.5\n400,1490\n"
 
 @pytest.fixture(scope="module")
 def sim():
-    return simulate_survey(seed_trial(), np.random.default_rng(0))
+    return simulate_survey(chen2013_trial(), np.random.default_rng(0))
 
 
 @pytest.fixture(scope="module")
@@ -378,12 +378,12 @@ def test_a_few_zero_fixes_are_refused_and_counted(tmp_path, frame):
 
 
 def test_estimators_and_statistics_refuse_zero_fixes_given_in_memory(sim):
-    from usblcal.estimate.seed import SeedEstimator
+    from usblcal.estimate.line import LineMethodEstimator
     from usblcal.geometry import positioning_stats
     s = dataclasses.replace(sim.survey, r_t=np.zeros_like(sim.survey.r_t))
     tp = sim.truth["transponder_n"]
     with pytest.raises(ValueError, match="line L1: .*do not spread"):
-        SeedEstimator().fit(s, tp)
+        LineMethodEstimator().fit(s, tp)
     with pytest.raises(ValueError, match="mean slant range"):
         positioning_stats(s, tp)
 

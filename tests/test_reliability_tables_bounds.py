@@ -24,7 +24,7 @@ from usblcal.cli import main
 from usblcal.cli._args import column_map, vector3
 from usblcal.read import TableLimits, _table, read_pings, read_survey, read_svp
 from usblcal.read.survey import SurveyError, parse_fix_axes
-from usblcal.simulate import seed_trial, simulate_survey
+from usblcal.simulate import chen2013_trial, simulate_survey
 
 PINGS_CSV = ("transponder,time_tx,travel_time,easting_tx,northing_tx,height_tx,heading_tx,pitch_tx,roll_tx\n"
              "A,0,1.2,10,20,3,90,1,-2\nA,1,1.3,11,21,3,90,1,-2\nB,2,1.1,12,22,3,90,1,-2\n")
@@ -33,7 +33,7 @@ SVP_CSV = "depth,speed\n0,1530\n50,1528.5\n400,1490\n"
 
 @pytest.fixture(scope="module")
 def survey_csv():
-    sim = simulate_survey(seed_trial(), np.random.default_rng(0))
+    sim = simulate_survey(chen2013_trial(), np.random.default_rng(0))
     return sim.survey.to_frame().head(300).write_csv()
 
 

@@ -20,12 +20,12 @@ from usblcal.report.html import build_report, data_quality, report_figures
 from usblcal.geometry import circular_stats_deg
 from usblcal.calibration import Calibration
 from usblcal.report.summary import fix_accounting
-from usblcal.simulate import NOISE_FREE, seed_trial, simulate_survey
+from usblcal.simulate import NOISE_FREE, chen2013_trial, simulate_survey
 
 
 @pytest.fixture(scope="module")
 def seed_case():
-    sim = simulate_survey(seed_trial(), np.random.default_rng(7))
+    sim = simulate_survey(chen2013_trial(), np.random.default_rng(7))
     t = sim.truth
     cal = calibrate(sim.survey, t["transponder_n"], t["lever_arm_b"])
     return sim, cal.to_dict()
@@ -33,7 +33,7 @@ def seed_case():
 
 @pytest.fixture(scope="module")
 def seed_html(seed_case, tmp_path_factory):
-    """The report written by ``usblcal calibrate --json --report`` on the seed case's survey."""
+    """The report written by ``usblcal calibrate --json --report`` on the line-method case's survey."""
     sim, result = seed_case
     t = sim.truth
     d = tmp_path_factory.mktemp("cal")
@@ -46,7 +46,7 @@ def seed_html(seed_case, tmp_path_factory):
 
 
 def _lsq(result: dict) -> dict:
-    """A least-squares result per the JSON contract (values made up around the seed's)."""
+    """A least-squares result per the JSON contract (values made up around the line method's)."""
     d = copy.deepcopy(result)
     d.pop("calibration", None)          # a version-1 result (the top-level keys only)
     d.pop("result_version", None)
@@ -76,7 +76,7 @@ def test_report_content_matches_result(seed_case, seed_html):
     assert "<script" not in html and "<link" not in html
     imgs = re.findall(r'<img [^>]*src="([^"]+)"', html)
     assert len(imgs) == 12 and all(s.startswith("data:image/png;base64,") for s in imgs)
-    # the summary's numbers are the result's, with the seed's 1-sigma (SE of the mean of 8 lines)
+    # the summary's numbers are the result's, with the line method's 1-sigma (SE of the mean of 8 lines)
     for k in ("alpha_deg", "beta_deg", "gamma_deg"):
         assert f"{result[k]:+.4f}" in html
         se = result["std_deg"][k[:-4]] / math.sqrt(8)
@@ -85,7 +85,7 @@ def test_report_content_matches_result(seed_case, seed_html):
     k = vendor("kongsberg").convert(result["alpha_deg"], result["beta_deg"], result["gamma_deg"])
     assert f"<b>{k['heading']:+.4f}</b>" in html and f"<b>{k['roll']:+.4f}</b>" in html
     assert DOUBLE_CORRECTION_WARNING.split(":")[0] in html and html.count("UNCONFIRMED") == 4
-    # the seed's reciprocal lines are checked on the survey itself
+    # the reciprocal lines of Chen's (2013) trial are checked on the survey itself
     assert "transit: lines agree" in html and "calibration: residual SD" in html
     assert f"{1608} used of {1608}" in html
 
@@ -162,7 +162,7 @@ def test_data_quality_finds_gaps(seed_case):
 
 
 def test_residuals_vanish_with_true_calibration():
-    sim = simulate_survey(seed_trial(noise=NOISE_FREE), np.random.default_rng(1))
+    sim = simulate_survey(chen2013_trial(noise=NOISE_FREE), np.random.default_rng(1))
     t = sim.truth
     cal = Calibration((t["alpha_deg"], t["beta_deg"], t["gamma_deg"]), t["transponder_n"], t["lever_arm_b"])
     T = np.asarray(t["transponder_n"])
@@ -193,7 +193,7 @@ def test_range_scale_applied_in_positioning():
     from dataclasses import replace
     from usblcal.frames import CONVENTION
     from usblcal.report.html import build_report
-    sim = simulate_survey(seed_trial(noise=NOISE_FREE), np.random.default_rng(2))
+    sim = simulate_survey(chen2013_trial(noise=NOISE_FREE), np.random.default_rng(2))
     t = sim.truth
     s = replace(sim.survey, r_t=sim.survey.r_t * 1.01)
     res = {"alpha_deg": t["alpha_deg"], "beta_deg": t["beta_deg"], "gamma_deg": t["gamma_deg"], "method": "lsq",

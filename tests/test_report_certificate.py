@@ -245,7 +245,7 @@ def _visible(page: str) -> str:
     return _text(re.sub(r'src="data:[^"]*"', "", page))
 
 
-@pytest.mark.parametrize("method", ["seed", "lsq"])
+@pytest.mark.parametrize("method", ["line", "lsq"])
 def test_no_project_words_no_docs_pointers_no_code_names(small, spun, method):
     from usblcal.api import calibrate
     sc, s = small
@@ -257,7 +257,7 @@ def test_no_project_words_no_docs_pointers_no_code_names(small, spun, method):
     heads = [_text(h).strip() for h in re.findall(r"<th[^>]*>(.*?)</th>", page, flags=re.S)]
     assert heads and not [h for h in heads if _CODE_NAME.search(h)], heads
     assert "How to read this report" in text
-    if method == "seed":
+    if method == "line":
         assert "the line method (Chen 2013)" in text
 
 
@@ -300,7 +300,7 @@ def test_a_verification_limit_set_by_its_job_file_says_so(spun, tmp_path, capsys
 def test_text_carried_in_from_the_result_loses_pointers_and_project_words():
     result = {"alpha_deg": 0.5, "beta_deg": -0.3, "gamma_deg": 0.4, "convention": CONVENTION,
               "transponder_n": list(T), "lever_arm_b": [0.0, 0.0, 0.0], "lines": [],
-              "method": "seed-iterative",
+              "method": "line-iterative",
               "warnings": ["line L3: eq 13 ill-conditioned (docs/method.md; as the seed's Table 4 found)"],
               "sanity": {"verdict": "not a calibration", "findings": [
                   {"severity": "error", "code": "fixes-point-up",

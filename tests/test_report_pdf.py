@@ -13,7 +13,7 @@ import pytest
 from usblcal.cli import main
 from usblcal.read.survey import write_survey
 from usblcal.report.pdf import ChromiumNotFound, PdfError, find_chromium, html2pdf, pdf_page_count
-from usblcal.simulate import seed_trial, simulate_survey
+from usblcal.simulate import chen2013_trial, simulate_survey
 
 try:
     find_chromium()
@@ -27,7 +27,7 @@ needs_chromium = pytest.mark.skipif(not HAVE_CHROMIUM, reason="no Chromium on PA
 def job(tmp_path_factory):
     """A calibrated seed survey: the survey CSV and its result JSON."""
     d = tmp_path_factory.mktemp("job")
-    sim = simulate_survey(seed_trial(), np.random.default_rng(5))
+    sim = simulate_survey(chen2013_trial(), np.random.default_rng(5))
     write_survey(sim.survey, d / "s.csv")
     t = sim.truth
     opts = ["--transponder=" + ",".join(map(str, t["transponder_n"])),

@@ -13,7 +13,7 @@ from usblcal.correct.refraction import FixModel
 from usblcal.read.svp import SoundSpeedProfile, svp_from_frame
 from usblcal.report.figures import profile_figure
 from usblcal.report.html import report_figures
-from usblcal.simulate import NOISE_FREE, seed_trial, simulate_survey
+from usblcal.simulate import NOISE_FREE, chen2013_trial, simulate_survey
 
 
 def _profile() -> SoundSpeedProfile:
@@ -36,7 +36,7 @@ def test_profile_figure_draws_depth_down_with_the_two_depths():
 
 def test_the_report_has_the_profile_figure_only_when_a_profile_was_used():
     model = FixModel(_profile())
-    sc = dataclasses.replace(seed_trial(noise=NOISE_FREE), refraction=model)
+    sc = dataclasses.replace(chen2013_trial(noise=NOISE_FREE), refraction=model)
     sim = simulate_survey(sc, np.random.default_rng(1))
     run = calibrate(sim.survey, sc.transponder_n, sc.lever_arm_b, refraction=model, tol_deg=1e-9, max_iter=200)
     figs = report_figures(run.to_dict(), sim.survey, run.calibration)

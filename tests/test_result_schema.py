@@ -350,7 +350,7 @@ def test_a_tampered_result_on_standard_input_is_named_so(sim):
     r = _run(["export", "-"], stdin=json.dumps(doc).encode())
     assert r.returncode == 2
     assert r.stderr.decode().strip() == ("usblcal export: error: standard input: method must be one of "
-                                         "'seed-iterative', 'lsq', 'boxin', 'given', got 'magic'")
+                                         "'line-iterative', 'lsq', 'boxin', 'given', got 'magic'")
 
 
 # ---- options given twice -----------------------------------------------------------------------
@@ -536,7 +536,7 @@ def test_the_api_refuses_a_transponder_not_below_the_transceiver_before_the_fit(
     from usblcal.read.survey import read_survey
     assert main(["simulate", "--out", str(tmp_path / "sh.csv"), "--seed", "5", "--depth", "2", "--size", "300"]) == 0
     s = read_survey(tmp_path / "sh.csv")
-    for method in ("seed", "lsq"):
+    for method in ("line", "lsq"):
         with pytest.raises(ValueError, match=r"^\[transponder-above-transceiver\] the transponder's height U = -2\.00"):
             calibrate(s, (163780.57, 2489603.35, -2.0), (3.5, -2.0, -7.0), method=method)
     run = calibrate(s, (163780.57, 2489603.35, -5.0), (3.5, -2.0, -7.0))       # 1 m below: finite
@@ -586,8 +586,8 @@ def test_a_bom_is_read(sim):
 
 def test_standard_input_is_read_once_per_run(sim, tmp_path, monkeypatch, capsys):
     """Two runs in one process each read their own standard input."""
-    for method in ("seed-iterative", "lsq"):
-        name = "r.json" if method == "seed-iterative" else "l.json"
+    for method in ("line-iterative", "lsq"):
+        name = "r.json" if method == "line-iterative" else "l.json"
         monkeypatch.setattr(sys, "stdin", io.TextIOWrapper(io.BytesIO((sim / name).read_bytes())))
         assert main(["export", "-", "--json", str(tmp_path / f"{name}.out"),
                      "--current-alignment", "heading=0,pitch=0,roll=0"]) == 0

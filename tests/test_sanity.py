@@ -1,5 +1,5 @@
 """Sanity checks: each easy mistake of a surveyor is found and said, the correct input
-passes silently; the seed's method calibrates a transceiver mounted the other way round."""
+passes silently; the line method calibrates a transceiver mounted the other way round."""
 
 from __future__ import annotations
 
@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 from usblcal import calibrate
-from usblcal.simulate.survey import NOISE_FREE, seed_trial, simulate_survey
+from usblcal.simulate.survey import NOISE_FREE, chen2013_trial, simulate_survey
 from usblcal.verify.sanity import check_inputs, check_result, errors
 
 
 @pytest.fixture(scope="module")
 def seed():
-    sc = seed_trial()
+    sc = chen2013_trial()
     return sc, simulate_survey(sc, np.random.default_rng(7)).survey
 
 
@@ -92,22 +92,22 @@ def test_worse_after_is_not_a_calibration(seed):
 
 @pytest.mark.parametrize("mounting", [(179.0, 2.0, 1.0), (-120.0, 3.0, -2.0), (45.0, 1.0, 1.0)])
 def test_seed_method_finds_any_mounting(mounting):
-    """A transceiver turned round: the closed form (SVD) finds the mounting and the seed's
+    """A transceiver turned round: the closed form (SVD) finds the mounting and Chen's (2013)
     iteration the small rest; noise-free recovery to 1e-6 deg, and with noise DRMS after
     comparable to a nominal mounting's, every line converged, and the result says so."""
-    sc = seed_trial(misalignment_deg=mounting, noise=NOISE_FREE)
+    sc = chen2013_trial(misalignment_deg=mounting, noise=NOISE_FREE)
     run = calibrate(simulate_survey(sc, np.random.default_rng(0)).survey, sc.transponder_n, sc.lever_arm_b,
                     tol_deg=1e-9, max_iter=200)
     err = (np.subtract(run.calibration.misalignment_deg, mounting) + 180.0) % 360.0 - 180.0
     assert np.abs(err).max() < 1e-6
-    sc = seed_trial(misalignment_deg=mounting)
+    sc = chen2013_trial(misalignment_deg=mounting)
     run = calibrate(simulate_survey(sc, np.random.default_rng(1)).survey, sc.transponder_n, sc.lever_arm_b)
     assert all(ln.converged for ln in run.result.lines) and run.after.drms_m < 3.0 < 100.0 < run.before.drms_m
     assert "closed-form estimate" in run.result.warnings[0] and check_result(run) == []
 
 
 def test_nominal_mounting_keeps_the_seeds_iteration(seed):
-    """Near zero the iteration starts at zero, as the seed's (Table 2 is reproduced)."""
+    """Near zero the iteration starts at zero, as in Chen (2013) (Table 2 is reproduced)."""
     sc, s = seed
     run = calibrate(s, sc.transponder_n, sc.lever_arm_b)
     h = run.result.lines[0].history
@@ -204,4 +204,4 @@ def test_cli_into_head_exits_0_and_writes_its_json(files, tmp_path):
     p1.stderr.close()                   # (an open pipe left to the garbage collector is a ResourceWarning)
     assert p1.wait() == 0, err
     assert first.startswith("usblcal calibrate:") and "Traceback" not in err and "BrokenPipe" not in err
-    assert json.loads(rj.read_text())["method"] == "seed-iterative"
+    assert json.loads(rj.read_text())["method"] == "line-iterative"

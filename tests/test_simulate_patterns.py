@@ -22,13 +22,13 @@ from usblcal.simulate import (
     Noise,
     StationPlan,
     alignment_values,
+    chen2013_trial,
     current_rotation,
     field_output,
     field_scenario,
     fixes_table,
     pattern,
     residual_misalignment,
-    seed_trial,
     simulate_survey,
     system_output,
 )
@@ -108,10 +108,10 @@ def test_cardinal_stations_north_east_south_west_at_half_the_depth():
 
 
 def test_lines_default_is_the_seed_trial_and_scales_with_depth():
-    assert field_scenario(noise="seed") == seed_trial()
+    assert field_scenario(noise="chen2013") == chen2013_trial()
     legs = pattern("lines", 2 * 297.09)
     assert [leg.half_length_m for leg in legs] == pytest.approx([600.0] * 8)
-    assert [leg.offset_m for leg in legs] == pytest.approx([2 * d.offset_m for d in seed_trial().lines])
+    assert [leg.offset_m for leg in legs] == pytest.approx([2 * d.offset_m for d in chen2013_trial().lines])
 
 
 def test_pattern_settings_it_has_no_use_for_are_refused():
@@ -136,8 +136,8 @@ def test_the_names_module_matches_the_library():
 
 # ----------------------------------------------------------------------------- recovery
 
-@pytest.mark.parametrize("name,methods", [("lines", ("seed", "lsq")), ("box", ("seed", "lsq")),
-                                          ("star", ("seed", "lsq")), ("cardinal", ("lsq",)), ("spin", ("lsq",))])
+@pytest.mark.parametrize("name,methods", [("lines", ("line", "lsq")), ("box", ("line", "lsq")),
+                                          ("star", ("line", "lsq")), ("cardinal", ("lsq",)), ("spin", ("lsq",))])
 def test_noise_free_patterns_give_back_the_truth_through_calibrate(name, methods):
     sc, sim = _sim(name, misalignment_deg=(-1.3, 2.2, 0.7))
     for method in methods:

@@ -22,7 +22,7 @@ DEPTH = 100.0
 
 @pytest.fixture(scope="module")
 def field():
-    """The seed's lines at 100 m with the default (field) noise, a Kongsberg system with an
+    """Chen's (2013) lines at 100 m with the default (field) noise, a Kongsberg system with an
     alignment entered."""
     sc = field_scenario("lines", DEPTH)
     sim = simulate_survey(sc, np.random.default_rng(21))

@@ -6,12 +6,12 @@ import pytest
 
 from usblcal.frames import raw2levelled
 from usblcal.read.survey import SurveyError, read_survey, write_survey
-from usblcal.simulate import seed_trial, simulate_survey
+from usblcal.simulate import chen2013_trial, simulate_survey
 
 
 @pytest.fixture(scope="module")
 def sim():
-    return simulate_survey(seed_trial(), np.random.default_rng(0))
+    return simulate_survey(chen2013_trial(), np.random.default_rng(0))
 
 
 @pytest.fixture()
@@ -108,8 +108,8 @@ def test_too_few_fixes_says_how_many(tmp_path, good_csv):
 
 
 def test_a_blob_is_a_table_but_not_a_line_survey(tmp_path, sim):
-    """The reader takes any pattern; the seed's method refuses a leg that is not a line."""
-    from usblcal.estimate.seed import SeedEstimator
+    """The reader takes any pattern; the line method refuses a leg that is not a line."""
+    from usblcal.estimate.line import LineMethodEstimator
     s = sim.survey.subset(sim.survey.line_indices()["L1"][:50])
     # a vessel drifting in a tight blob instead of running a line
     rng = np.random.default_rng(0)
@@ -117,7 +117,7 @@ def test_a_blob_is_a_table_but_not_a_line_survey(tmp_path, sim):
     blob = read_survey(write_survey(s, tmp_path / "blob.parquet"))
     assert len(blob) == 50
     with pytest.raises(SurveyError, match="not a line survey") as ei:
-        SeedEstimator().fit(blob, sim.truth["transponder_n"], sim.truth["lever_arm_b"])
+        LineMethodEstimator().fit(blob, sim.truth["transponder_n"], sim.truth["lever_arm_b"])
     assert ei.value.line == "L1" and "blob.parquet" in str(ei.value) and "lsq" in str(ei.value)
 
 

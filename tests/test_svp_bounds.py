@@ -86,7 +86,7 @@ def test_thinned_model_gives_the_same_fixes_as_the_full_profile_to_a_millimetre(
     assert np.max(np.linalg.norm(a.r_t - b.r_t, axis=1)) < 1e-3          # m
     assert np.max(_angle_deg(a.r_t, b.r_t)) < 1e-4                       # deg
     assert np.max(np.abs(a.travel_time_s - b.travel_time_s)) < 1e-6      # s
-    # and the inverse (the seed method's straight-line fixes)
+    # and the inverse (the line method's straight-line fixes)
     C_bt = np.eye(3)
     sa, sb = straight_line_fixes(fast, b.r_t, T_N, P, C, C_bt), straight_line_fixes(full, b.r_t, T_N, P, C, C_bt)
     assert sa.ok.all() and sb.ok.all()
@@ -206,7 +206,7 @@ def _args(truth):
 
 
 @pytest.mark.parametrize("cast", ["short.csv", "one.csv"])
-@pytest.mark.parametrize("method", ["seed", "lsq"])
+@pytest.mark.parametrize("method", ["line", "lsq"])
 def test_calibrate_refuses_a_profile_short_of_the_transponder_without_a_traceback(survey_dir, capsys, cast, method):
     d, truth = survey_dir
     rc = main(["calibrate", str(d / "s.csv"), *_args(truth), "--svp", str(d / cast), "--method", method])
@@ -216,7 +216,7 @@ def test_calibrate_refuses_a_profile_short_of_the_transponder_without_a_tracebac
     assert "below its last sample" in err and "--svp-extend" in err
 
 
-@pytest.mark.parametrize("command", ["seed", "lsq", "boxin"])
+@pytest.mark.parametrize("command", ["line", "lsq", "boxin"])
 def test_a_profile_too_rough_to_thin_stops_the_command_clearly(survey_dir, tmp_path, capsys, command):
     d, truth = survey_dir
     if command == "boxin":
@@ -292,18 +292,18 @@ def test_the_calibration_json_repeats_the_fits_model(profile, extend):
 def test_lsq_with_pings_refuses_a_short_profile_and_extends_when_asked(tmp_path, capsys):
     from usblcal.read.pings import write_pings
     from usblcal.read.survey import write_survey
-    from usblcal.simulate import NOISE_FREE, SEED_TRANSPONDER_N, seed_trial, simulate_survey
+    from usblcal.simulate import CHEN2013_TRANSPONDER_N, NOISE_FREE, chen2013_trial, simulate_survey
     from usblcal.simulate.pings import PingScenario, PingTransponder, simulate_pings
     lever = (3.5, -2.0, -7.0)
     uniform = SoundSpeedProfile(np.array([0.0, 400.0]), np.array([1500.0, 1500.0]))
-    survey = simulate_survey(seed_trial(noise=NOISE_FREE), np.random.default_rng(0)).survey
-    sc = PingScenario([PingTransponder("B01", SEED_TRANSPONDER_N, 0.0)], radii_m=(0.0, 150.0, 300.0),
+    survey = simulate_survey(chen2013_trial(noise=NOISE_FREE), np.random.default_rng(0)).survey
+    sc = PingScenario([PingTransponder("B01", CHEN2013_TRANSPONDER_N, 0.0)], radii_m=(0.0, 150.0, 300.0),
                       pings_per_circle=20, lever_arm_b=lever, sigma_travel_time_s=0.0, outlier_fraction=0.0)
     s, p, v = tmp_path / "s.csv", tmp_path / "p.csv", tmp_path / "short.csv"
     write_survey(survey, s)
     write_pings(simulate_pings(sc, uniform, np.random.default_rng(1)).pings, p)
     v.write_text("depth,speed\n0,1500\n50,1500\n")       # the same water, measured to 50 m only
-    argv = ["calibrate", str(s), "--method", "lsq", "--transponder", ",".join(map(str, SEED_TRANSPONDER_N)),
+    argv = ["calibrate", str(s), "--method", "lsq", "--transponder", ",".join(map(str, CHEN2013_TRANSPONDER_N)),
             "--lever-arm", ",".join(map(str, lever)), "--pings", str(p), "--svp", str(v), "--fixes-raytraced"]
     capsys.readouterr()
     assert main(argv) != 0
@@ -313,7 +313,7 @@ def test_lsq_with_pings_refuses_a_short_profile_and_extends_when_asked(tmp_path,
     assert main(argv + ["--svp-extend", "--json", str(out)]) == 0
     r = json.loads(out.read_text())
     assert any("extended as asked (--svp-extend)" in w for w in r["warnings"])
-    np.testing.assert_allclose(r["transponder_n"], SEED_TRANSPONDER_N, atol=1e-3)
+    np.testing.assert_allclose(r["transponder_n"], CHEN2013_TRANSPONDER_N, atol=1e-3)
 
 
 @pytest.mark.parametrize("k", [1, 2, 6, 37, 500])

@@ -18,7 +18,7 @@ from usblcal.api import calibrate
 from usblcal.read import read_pings, read_survey, read_svp
 from usblcal.read._table import TableFormat
 from usblcal.read.survey import SurveyError, parse_fix_axes, survey_from_frame, write_survey
-from usblcal.simulate import seed_trial, simulate_survey
+from usblcal.simulate import chen2013_trial, simulate_survey
 
 T = (163780.57, 2489603.35, -297.09)
 LEVER = (3.5, -2.0, -7.0)
@@ -26,7 +26,7 @@ LEVER = (3.5, -2.0, -7.0)
 
 @pytest.fixture(scope="module")
 def sim():
-    return simulate_survey(seed_trial(), np.random.default_rng(3))
+    return simulate_survey(chen2013_trial(), np.random.default_rng(3))
 
 
 @pytest.fixture(scope="module")

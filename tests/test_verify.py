@@ -18,7 +18,7 @@ from usblcal.verify import VerifyThresholds, heading_groups, reciprocal_pairs, v
 
 T = (1000.0, 2000.0, -300.0)
 MIS = (1.2, -0.8, 2.5)
-# a HiPAP-class USBL: 0.05 deg and 0.1 m (with the seed's 0.25 deg, 95 % of fixes cannot be
+# a HiPAP-class USBL: 0.05 deg and 0.1 m (with Chen's (2013) 0.25 deg, 95 % of fixes cannot be
 # within 0.3 % of slant range even with a perfect calibration: 2.45 x 0.25 deg = 1.07 %)
 NOISE = Noise(sigma_range_m=0.1, sigma_angle_deg=0.05, sigma_heading_deg=0.05)
 

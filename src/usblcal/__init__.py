@@ -9,7 +9,7 @@ The package is laid out like the pipeline:
 - ``usblcal.read``      survey tables and raw logs in
 - ``usblcal.align``     time alignment, projection, line splitting
 - ``usblcal.correct``   reference course, heading-deviation and cross-track corrections
-- ``usblcal.estimate``  misalignment estimators (the seed's iterative method, least squares)
+- ``usblcal.estimate``  misalignment estimators (the line method, least squares)
 - ``usblcal.report``    tables, figures, the HTML report, vendor export
 - ``usblcal.verify``    spin and transit checks
 - ``usblcal.design``    survey design (Cramer-Rao) and Monte Carlo studies
@@ -24,19 +24,23 @@ from ._version import __version__
 #: each public name -> the module defining it, imported on first use (PEP 562), so that
 #: ``import usblcal`` does not pull polars, matplotlib, pyproj or scipy
 _EXPORTS = {"CONVENTION": ".frames", "Calibration": ".calibration", "CalibrationRun": ".api",
-            "Provenance": ".calibration", "SeedEstimator": ".estimate.seed", "SeedResult": ".estimate.seed",
+            "Provenance": ".calibration", "LineMethodEstimator": ".estimate.line", "LineMethodResult": ".estimate.line",
             "Survey": ".read.survey", "SurveyError": ".read.survey", "apply_calibration": ".api",
             "calibrate": ".api", "load_calibration": ".api", "read_survey": ".read.survey",
             "write_survey": ".read.survey"}
 
-__all__ = ["__version__", "CONVENTION", "Calibration", "CalibrationRun", "Provenance", "SeedEstimator", "SeedResult",
+__all__ = ["__version__", "CONVENTION", "Calibration", "CalibrationRun", "Provenance", "LineMethodEstimator",
+           "LineMethodResult",
            "Survey", "SurveyError", "apply_calibration", "calibrate", "load_calibration", "read_survey", "write_survey"]
 
 if TYPE_CHECKING:     # the same names for type checkers (tests/test_lazy_imports.py keeps the two equal)
     from .api import CalibrationRun, apply_calibration, calibrate, load_calibration
     from .calibration import Calibration, Provenance
-    from .estimate.seed import SeedEstimator, SeedResult
+    from .estimate.line import LineMethodEstimator, LineMethodResult
     from .frames import CONVENTION
     from .read.survey import Survey, SurveyError, read_survey, write_survey
 
-__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+#: old names of the line method's classes, read with a DeprecationWarning
+_RENAMED = {"SeedEstimator": "LineMethodEstimator", "SeedResult": "LineMethodResult"}
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, _RENAMED)

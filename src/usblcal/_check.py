@@ -12,13 +12,14 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Iterable
+import warnings
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Literal, overload
 
 import numpy as np
 
-__all__ = ["Range", "number", "integer", "optional_number", "vector", "triple", "choice", "flag",
+__all__ = ["Range", "number", "integer", "optional_number", "vector", "triple", "choice", "renamed", "flag",
            "FINITE", "POSITIVE", "NON_NEGATIVE", "FRACTION", "CORRELATION", "ANGLE_DEG", "SIGMA_ANGLE_DEG",
            "NAV_SIGMA_DEG", "TOL_DEG", "LEVER_ARM_M", "GRID_M", "HEIGHT_M", "POSITION_N", "DEPTH_M",
            "SOUND_SPEED_MPS", "SOUND_SPEED_TOL_MPS", "SIGMA_M", "NAV_SIGMA_M", "PRIOR_SIGMA_M", "TIME_BIAS_S",
@@ -192,6 +193,17 @@ def choice(name: str, value, options) -> str:
     opts = tuple(options)
     if not isinstance(value, str) or value not in opts:
         raise ValueError(f"{name} must be one of {', '.join(map(repr, opts))}, got {value!r}")
+    return value
+
+
+def renamed(name: str, value, old: Mapping[str, str], stacklevel: int = 3):
+    """``value``, or its new spelling when it is an old one (a key of ``old``), with a
+    DeprecationWarning naming both (``method="seed"`` is ``method="line"``). ``stacklevel``
+    3 points the warning at the caller of the function that calls this."""
+    if isinstance(value, str) and value in old:
+        warnings.warn(f"{name}={value!r} is deprecated: use {name}={old[value]!r}", DeprecationWarning,
+                      stacklevel=stacklevel)
+        return old[value]
     return value
 
 

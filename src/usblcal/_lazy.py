@@ -10,9 +10,10 @@ from __future__ import annotations
 import importlib
 import sys
 import types
+import warnings
 from collections.abc import Callable, Mapping
 
-__all__ = ["lazy_exports", "lazy_module"]
+__all__ = ["lazy_exports", "lazy_module", "deprecated_names"]
 
 
 class _Package(types.ModuleType):
@@ -27,14 +28,38 @@ class _Package(types.ModuleType):
         super().__setattr__(name, value)
 
 
-def lazy_exports(package: str, where: Mapping[str, str]) -> tuple[Callable[[str], object], Callable[[], list[str]]]:
+def deprecated_names(module: str, renamed: Mapping[str, str], fallback: Callable[[str], object] | None = None,
+                     target: str | None = None) -> Callable[[str], object]:
+    """A module ``__getattr__`` (PEP 562) for the old names of ``module``: ``renamed`` maps
+    each old name to its new one in ``target`` (None: ``module`` itself; a module renamed
+    keeps its old name as a module whose every name is ``target``'s). Reading an old name
+    warns (DeprecationWarning, naming the new one) and gives the new name's value. Any other
+    name goes to ``fallback`` (None: an AttributeError). Old names stay out of ``__all__``,
+    so ``import *`` does not warn."""
+    where = target or module
+
+    def __getattr__(name: str) -> object:
+        new = renamed.get(name)
+        if new is None:
+            if fallback is not None:
+                return fallback(name)
+            raise AttributeError(f"module {module!r} has no attribute {name!r}")
+        warnings.warn(f"{module}.{name} is deprecated: use {where}.{new}", DeprecationWarning, stacklevel=2)
+        return getattr(importlib.import_module(where), new)
+
+    return __getattr__
+
+
+def lazy_exports(package: str, where: Mapping[str, str], deprecated: Mapping[str, str] | None = None,
+                 ) -> tuple[Callable[[str], object], Callable[[], list[str]]]:
     """``(__getattr__, __dir__)`` for ``package`` whose public names ``where`` maps to the
     submodule defining each (relative, e.g. ``".api"``). A name is imported once, then kept
-    in the package's namespace."""
+    in the package's namespace. ``deprecated``: old name -> new name, read with a
+    DeprecationWarning (:func:`deprecated_names`)."""
     mod = sys.modules[package]
     mod.__class__ = type("_Package", (_Package,), {"_lazy_names": frozenset(where)})
 
-    def __getattr__(name: str) -> object:
+    def exported(name: str) -> object:
         try:
             module = where[name]
         except KeyError:
@@ -42,6 +67,8 @@ def lazy_exports(package: str, where: Mapping[str, str]) -> tuple[Callable[[str]
         value = getattr(importlib.import_module(module, package), name)
         setattr(sys.modules[package], name, value)
         return value
+
+    __getattr__ = deprecated_names(package, deprecated or {}, exported)
 
     def __dir__() -> list[str]:
         return sorted(set(vars(sys.modules[package])) | set(where))

@@ -37,12 +37,15 @@ __all__ = ["MAX_RESULT_BYTES", "MAX_DEPTH", "RESULT_VERSIONS", "METHODS", "SCHEM
 
 #: The largest result file read, bytes (a result of 1,000 lines with their histories is a few MB).
 MAX_RESULT_BYTES = 64 * 1024 * 1024
-#: The deepest nesting of arrays and objects read (a seed or least-squares result nests 5 deep).
+#: The deepest nesting of arrays and objects read (a line-method or least-squares result nests 5 deep).
 MAX_DEPTH = 32
 #: The ``result_version`` values this usblcal reads.
 RESULT_VERSIONS = (1, 2)
 #: The estimators a result can come from (``method``; ``given``: angles given by hand).
-METHODS = ("seed-iterative", "lsq", "boxin", "given")
+METHODS = ("line-iterative", "lsq", "boxin", "given")
+#: old ``method`` values of a result -> their names now (``seed-iterative``: the line method's
+#: name in results of usblcal 0.1.0, still read)
+OLD_METHODS = {"seed-iterative": "line-iterative"}
 
 _SIGMA = Range(0.0)                          # a 1-sigma or spread: finite, >= 0
 _COUNT = Range(0, integer=True)              # a count: a whole number >= 0
@@ -71,7 +74,8 @@ class Rule:
 
     kind: ``number``, ``string``, ``bool``, ``object``, ``list`` or ``vector`` (a list of
     ``length`` numbers); null: None is allowed; range: the numbers' range (``_check.Range``,
-    or one per component of a vector); enum: the allowed values; items: for a list, the kind
+    or one per component of a vector); enum: the allowed values; old: old values also read
+    (not listed in the message, a result of an older usblcal); items: for a list, the kind
     of each item (``string``, ``number`` or ``object``); length: a list's or vector's length;
     null_items: a list's items may be null; keys: the keys an object must have.
     """
@@ -80,6 +84,7 @@ class Rule:
     null: bool = False
     range: Range | tuple[Range, ...] | None = None
     enum: tuple | None = None
+    old: tuple = ()
     items: str | None = None
     length: int | None = None
     null_items: bool = False
@@ -109,7 +114,7 @@ class Rule:
             if self.length is not None and len(v) != self.length:
                 return f"must have {self.length} values, got {len(v)}"
             return self._items(v)
-        if self.enum is not None and v not in self.enum:
+        if self.enum is not None and v not in self.enum and v not in self.old:
             return f"must be one of {', '.join(repr(x) for x in self.enum)}, got {printable(repr(v))}"
         return None
 
@@ -177,7 +182,7 @@ POSITIONING = Rule("object", keys=tuple(k for k, _ in _POSITIONING))
 SCHEMA: tuple[tuple[str, Rule], ...] = (
     ("result_version", Rule("number", enum=RESULT_VERSIONS)),
     ("alpha_deg", ANGLE), ("beta_deg", ANGLE), ("gamma_deg", ANGLE),
-    ("method", Rule("string", enum=METHODS)),
+    ("method", Rule("string", enum=METHODS, old=tuple(OLD_METHODS))),
     ("convention", TEXT),
     ("roll_from", Rule("string", null=True, enum=("x", "z", "both"))),
     ("std_deg", OBJECT_OR_NULL),
@@ -261,7 +266,7 @@ SCHEMA: tuple[tuple[str, Rule], ...] = (
     ("calibration.parameter_names", Rule("list", items="string", null=True)),
     ("calibration.covariance", Rule("list", null=True)),               # its rows: RELATIONS
     ("calibration.covariance_source", TEXT),
-    ("calibration.method", Rule("string", enum=METHODS)),
+    ("calibration.method", Rule("string", enum=METHODS, old=tuple(OLD_METHODS))),
     ("calibration.convention", TEXT),
     ("calibration.provenance", OBJECT_OR_NULL),
     ("calibration.provenance.usblcal_version", TEXT_OR_NULL),

@@ -23,8 +23,8 @@ from ._types import Vector
 from .calibration import RESULT_VERSION, CurrentAlignment, Provenance
 from .calibration import Calibration as CalibrationValues
 from .correct.refraction import FixModel
+from .estimate.line import OLD_METHODS, LineMethodEstimator, LineMethodResult
 from .estimate.lsq import LsqCalibrator, LsqResult
-from .estimate.seed import SeedEstimator, SeedResult
 from .geometry import PositioningStats
 from .read.survey import Survey
 
@@ -38,8 +38,8 @@ class CalibrationRun:
     applies), and positioning before (no calibration) and after (the whole calibration, on
     the fixes the fit used)."""
 
-    result: SeedResult | LsqResult
-    estimator: SeedEstimator | LsqCalibrator
+    result: LineMethodResult | LsqResult
+    estimator: LineMethodEstimator | LsqCalibrator
     calibration: CalibrationValues
     before: PositioningStats
     after: PositioningStats
@@ -79,16 +79,17 @@ def _refuse_impossible_geometry(survey: Survey, transponder_n: Vector, lever_arm
 
 
 def calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector = (0.0, 0.0, 0.0), *,
-              roll_from: str | None = None, tol_deg: float | None = None, max_iter: int = 50, method: str = "seed",
+              roll_from: str | None = None, tol_deg: float | None = None, max_iter: int = 50, method: str = "line",
               refraction: FixModel | None = None,
               provenance: Provenance | None = None, current_alignment: CurrentAlignment | None = None,
               **lsq_options: Any) -> CalibrationRun:
-    """Estimate the misalignment of ``survey`` with the seed's line method (eqs 9-13), or with
+    """Estimate the misalignment of ``survey`` with the line method (Chen 2013, eqs 9-13), or with
     ``method="lsq"`` the joint least squares (``lsq_options``: :class:`LsqCalibrator` settings;
     ``transponder_n`` is then the starting value unless the transponder is fixed).
 
-    ``roll_from`` (default 'x') and ``tol_deg`` (default 1e-3) are the seed method's; giving
-    them with ``method="lsq"`` is an error, as is an lsq option with the seed method.
+    ``roll_from`` (default 'x') and ``tol_deg`` (default 1e-3) are the line method's; giving
+    them with ``method="lsq"`` is an error, as is an lsq option with the line method.
+    ``method="seed"``, the old name of ``"line"``, works with a DeprecationWarning.
     transponder_n (E, N, U in the survey's grid) and lever_arm_b (body frame, m) must be
     finite and plausible (``usblcal._check``), and the transponder below the transceiver
     (ValueError before the fit otherwise).
@@ -99,6 +100,7 @@ def calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector = (0.0,
     ``current_alignment``: what the USBL system held when the fixes were logged
     (:func:`usblcal.report.alignment.current_alignment`); the calibration's angles are then a
     residual, and ``run.calibration.composed()`` the values to enter (docs/export.md)."""
+    method = _check.renamed("method", method, OLD_METHODS)
     run = _calibrate(survey, transponder_n, lever_arm_b, roll_from=roll_from, tol_deg=tol_deg, max_iter=max_iter,
                      method=method, refraction=refraction, provenance=provenance, **lsq_options)
     if current_alignment is not None:
@@ -110,23 +112,24 @@ def _calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector, *, ro
                tol_deg: float | None, max_iter: int, method: str, refraction: FixModel | None,
                provenance: Provenance | None, **lsq_options: Any) -> CalibrationRun:
     """:func:`calibrate` without the current alignment."""
-    _check.choice("method", method, ("seed", "lsq"))
+    _check.choice("method", method, ("line", "lsq"))
     transponder_n = _check.vector("transponder_n", transponder_n, _check.POSITION_N)
     lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)
     _refuse_impossible_geometry(survey, transponder_n, lever_arm_b)
     if method == "lsq":
         given = [k for k, v in (("roll_from", roll_from), ("tol_deg", tol_deg)) if v is not None]
         if given:
-            raise ValueError(f"{' and '.join(given)} apply to method='seed' only (the least squares' stop "
+            raise ValueError(f"{' and '.join(given)} apply to method='line' only (the least squares' stop "
                              "criterion is its option tol)")
         return _calibrate_lsq(survey, transponder_n, lever_arm_b, max_iter=max_iter, provenance=provenance,
                               refraction=refraction,
                               **lsq_options)
     if lsq_options:
         raise TypeError(f"options {sorted(lsq_options)} apply to method='lsq' only")
-    est = SeedEstimator(roll_from="x" if roll_from is None else roll_from, tol_deg=1e-3 if tol_deg is None else tol_deg,
-                        max_iter=max_iter, refraction=refraction).fit(survey, transponder_n, lever_arm_b)
-    cal = CalibrationValues.from_seed_result(est.result_, fix_model=refraction, provenance=provenance)
+    est = LineMethodEstimator(roll_from="x" if roll_from is None else roll_from,
+                              tol_deg=1e-3 if tol_deg is None else tol_deg, max_iter=max_iter,
+                              refraction=refraction).fit(survey, transponder_n, lever_arm_b)
+    cal = CalibrationValues.from_line_result(est.result_, fix_model=refraction, provenance=provenance)
     return _run(survey, est, cal, transponder_n, lever_arm_b)
 
 

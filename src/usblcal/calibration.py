@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from dataclasses import dataclass, field, replace
 from datetime import UTC
 from typing import TYPE_CHECKING, Any
@@ -27,6 +28,7 @@ import numpy as np
 
 from . import _check
 from ._check import finite_or_none
+from ._result import OLD_METHODS as _OLD_METHODS
 from ._types import Vector
 from .frames import CONVENTION, compose_misalignment, composition_jacobian, misalignment2C_bt
 from .geometry import PositioningStats, georeference_survey, positioning_stats, shifted_by_latency
@@ -136,7 +138,8 @@ class Calibration:
     (:class:`usblcal.correct.refraction.FixModel`, None: straight lines);
     parameter_names / covariance: the named parameters of ``covariance`` (P, P) in output
     units (deg, m, s; None: no covariance), ``covariance_source`` says how it was obtained;
-    method: the estimator (``seed-iterative`` or ``lsq``); convention: ``frames.CONVENTION``;
+    method: the estimator (``line-iterative`` or ``lsq``; ``seed-iterative`` is read as the first);
+    convention: ``frames.CONVENTION``;
     current_alignment: what the USBL system held when the fixes were logged
     (:class:`CurrentAlignment`; None: not given, so the angles are a residual to compose with
     whatever the system holds, :meth:`composed`).
@@ -344,7 +347,7 @@ class Calibration:
                    parameter_names=tuple(c.get("parameter_names") or ANGLE_NAMES),
                    covariance=None if cov is None else np.array([[math.nan if v is None else float(v) for v in row]
                                                                  for row in cov]),
-                   covariance_source=str(c.get("covariance_source", "none")), method=str(c.get("method", "?")),
+                   covariance_source=str(c.get("covariance_source", "none")), method=_method(c.get("method", "?")),
                    convention=str(c.get("convention", CONVENTION)),
                    provenance=Provenance.from_dict(c.get("provenance")),
                    current_alignment=None if c.get("current_alignment") is None
@@ -362,7 +365,7 @@ class Calibration:
                    tuple(d["transponder_n"]), lever_arm_b=tuple(d.get("lever_arm_b") or (0.0, 0.0, 0.0)),
                    range_scale=float(1.0 if scale is None else scale),
                    latency_s=float(d.get("latency_s", params.get("latency_s", 0.0)) or 0.0),
-                   parameter_names=names, covariance=cov, covariance_source=how, method=str(d.get("method", "?")),
+                   parameter_names=names, covariance=cov, covariance_source=how, method=_method(d.get("method", "?")),
                    provenance=Provenance(usblcal_version=str(d.get("usblcal_version", "?")), run_id=d.get("run_id")))
 
     @classmethod
@@ -377,9 +380,9 @@ class Calibration:
 
     # ------------------------------------------------------------- from fits
     @classmethod
-    def from_seed_result(cls, result: Any, *, fix_model: FixModel | None = None,
+    def from_line_result(cls, result: Any, *, fix_model: FixModel | None = None,
                          provenance: Provenance | None = None) -> Calibration:
-        """From a :class:`~usblcal.estimate.seed.SeedResult`: the mean over the lines used; its
+        """From a :class:`~usblcal.estimate.line.LineMethodResult`: the mean over the lines used; its
         covariance is the sample covariance of those lines' estimates divided by their number
         (the covariance of the mean), None with fewer than two lines. (``result`` is typed
         ``Any``: this module does not import the estimators, docs/architecture.md.)"""
@@ -396,11 +399,18 @@ class Calibration:
                    provenance=provenance or Provenance.now())
 
     @classmethod
+    def from_seed_result(cls, result: Any, **kw: Any) -> Calibration:
+        """Deprecated spelling of :meth:`from_line_result` (kept for one release)."""
+        warnings.warn("Calibration.from_seed_result is deprecated: use Calibration.from_line_result",
+                      DeprecationWarning, stacklevel=2)
+        return cls.from_line_result(result, **kw)
+
+    @classmethod
     def from_lsq_result(cls, result: Any, *, fix_model: FixModel | None = None,
                         provenance: Provenance | None = None) -> Calibration:
         """From a least-squares result (:class:`~usblcal.estimate.lsq.LsqResult`): the solved
         transponder, lever arm, range scale and latency, and the covariance of the free
-        parameters (output units). (``result`` is typed ``Any``, as for :meth:`from_seed_result`.)"""
+        parameters (output units). (``result`` is typed ``Any``, as for :meth:`from_line_result`.)"""
         names = tuple(result.correlation_names)
         cov = np.asarray(result.covariance, dtype=float) if result.covariance is not None else None
         if cov is not None and cov.shape != (len(names), len(names)):
@@ -414,6 +424,12 @@ class Calibration:
                    method=result.method, provenance=provenance or Provenance.now())
 
 
+def _method(value) -> str:
+    """A result's ``method``, an old name read as the new one (``seed-iterative`` is ``line-iterative``)."""
+    m = str(value)
+    return _OLD_METHODS.get(m, m)
+
+
 def _finite(v, name: str) -> float:
     if isinstance(v, (bool, str)) or v is None:
         raise ValueError(f"{name} must be a finite number, got {v!r}")
@@ -425,7 +441,7 @@ def _finite(v, name: str) -> float:
 
 def _v1_covariance(d: dict) -> tuple[tuple[str, ...], np.ndarray | None, str]:
     """Names, covariance and its source from a version-1 result: least squares from
-    ``sigma`` and ``correlation``; the seed method from its lines (covariance of the mean)."""
+    ``sigma`` and ``correlation``; the line method from its lines (covariance of the mean)."""
     sigma = d.get("sigma")
     if isinstance(sigma, dict) and any(k in sigma for k in ANGLE_NAMES):
         corr = d.get("correlation") or {}

@@ -49,7 +49,7 @@ class TrackAxis:
 def principal_axis(h_n: np.ndarray, time: np.ndarray | None = None) -> TrackAxis:
     """Orthogonal (total least squares) line through horizontal points h_n (N, 2) in n.
 
-    Unlike regressing northing on easting (the seed's Y = X cot(theta) + b), it works for
+    Unlike regressing northing on easting (Chen's (2013) Y = X cot(theta) + b), it works for
     north-south tracks. The direction is oriented so that the points advance with ``time``
     (row order when None).
     """

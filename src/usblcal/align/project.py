@@ -1,11 +1,11 @@
 """Projecting latitude/longitude into the survey grid, and true heading into grid heading.
 
-Three choices: an EPSG code (e.g. 3826, TWD97 / TM2 zone 121 of the seed), the UTM zone
+Three choices: an EPSG code (e.g. 3826, TWD97 / TM2 zone 121 of the Chen 2013 trial), the UTM zone
 of the survey's mean position (WGS 84), or a local transverse Mercator centred at a site
 (scale 1, false origin 0). GNSS latitude/longitude are taken as WGS 84 (EPSG:4326).
 
 Meridian convergence: pyproj's ``meridian_convergence`` is the angle from true north to
-grid north, positive when grid north lies clockwise of true north. At the seed's site
+grid north, positive when grid north lies clockwise of true north. At the site of the Chen 2013 trial
 (22.5 N, 120 E, west of TM2's 121 E central meridian) pyproj gives -0.383 deg: true north
 points 0.383 deg clockwise of grid north, so ``grid heading = true heading - convergence``
 (checked against projected meridians in tests/test_ingest_align.py).

@@ -15,12 +15,12 @@ __all__ = ["TABLE", "add_command", "command_of"]
 #: Sub-command module -> (the command's name, its one-line help), in the order
 #: ``usblcal --help`` lists them.
 TABLE: dict[str, tuple[str, str]] = {
-    "demo": ("demo", "simulate and calibrate the seed's sea trial"),
+    "demo": ("demo", "simulate and calibrate the Chen 2013 sea trial"),
     "calibrate": ("calibrate", "estimate the transceiver misalignment from a line survey"),
     "simulate": ("simulate", "simulate a survey with known truth"),
     "apply": ("apply", "georeference fixes with a calibration; positioning before/after"),
     "plan": ("plan", "Cramer-Rao bound of the calibration for a planned pattern"),
-    "study": ("study", "Monte Carlo comparison of the seed's method and the least squares"),
+    "study": ("study", "Monte Carlo comparison of the line method and the least squares"),
     "ingest": ("ingest", "turn raw telegram logs into the survey table"),
     "boxin": ("boxin", "box-in transponders from two-way travel times (docs/box-in.md)"),
     "simulate_pings": ("simulate-pings", "simulate box-in pings with known truth"),

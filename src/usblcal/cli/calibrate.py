@@ -1,10 +1,10 @@
-"""``usblcal calibrate SURVEY --transponder=E,N,U``: the seed's line-survey calibration, or
+"""``usblcal calibrate SURVEY --transponder=E,N,U``: Chen's (2013) line-survey calibration, or
 with ``--method lsq`` the joint least squares (docs/least-squares.md)."""
 
 from __future__ import annotations
 
 from .. import _check
-from ..estimate.seed import ROLL_FROM
+from ..estimate.line import OLD_METHODS, ROLL_FROM
 from ..verify import CalibrationThresholds, SanityThresholds, VerifyThresholds
 from ._args import (
     add_comment_arg,
@@ -34,6 +34,7 @@ from ._args import (
 )
 from ._commands import add_command
 from ._output import print_warnings_and_write_json, shown, shown_input
+from ._renamed import renamed_value
 
 
 def add_survey_args(p, transponder_from: bool = False, svp: bool = False) -> None:
@@ -63,12 +64,12 @@ def read_survey_of(args, **extra):
 def register(sub):
     p = add_command(sub, __name__, description=__doc__)
     add_survey_args(p, transponder_from=True, svp=True)
-    seed_only = [p.add_argument("--roll-from", choices=ROLL_FROM, help="seed method: roll from mean X (eq 12, "
+    line_only = [p.add_argument("--roll-from", choices=ROLL_FROM, help="line method: roll from mean X (eq 12, "
                                 "default), mean Z (eq 13) or both"),
                  p.add_argument("--tol", type=number(_check.TOL_DEG), metavar="DEG",
-                                help="seed method: stop when all increments are below (deg; default 0.001)")]
+                                help="line method: stop when all increments are below (deg; default 0.001)")]
     p.add_argument("--max-iter", type=integer(_check.ITERATIONS), default=50,
-                   help="iteration limit per line (seed) or per least-squares solve (lsq), default 50")
+                   help="iteration limit per line (line) or per least-squares solve (lsq), default 50")
     p.add_argument("--report", type=output_file, metavar="OUT.html",
                    help="write the HTML calibration report (docs/report.md)")
     add_pdf_arg(p)
@@ -78,7 +79,7 @@ def register(sub):
     add_conventions_arg(p)
     add_alignment_args(p)
     add_system_arg(p)
-    seed_only.append(p.add_argument("--history", action="store_true", help="print every line's iteration history"))
+    line_only.append(p.add_argument("--history", action="store_true", help="print every line's iteration history"))
     add_meta_arg(p)
     g = p.add_argument_group("sanity checks (docs/verify.md)")
     add_threshold_args(g, SanityThresholds, prefix="san_")
@@ -103,7 +104,7 @@ def register(sub):
         help="lsq: solve the true sound speed at the transceiver's face (m/s; started at --array-sound-speed or "
              "the profile's speed at the transceiver); needs --svp")
     lsq_only = add_lsq_args(p)._group_actions + add_ping_args(p)._group_actions + [solve_face]
-    p.set_defaults(_seed_only=[(a.option_strings[-1], a.dest, a.default) for a in seed_only],
+    p.set_defaults(_line_only=[(a.option_strings[-1], a.dest, a.default) for a in line_only],
                    _lsq_only=[(a.option_strings[-1], a.dest, a.default) for a in lsq_only
                               if a.dest not in ("method", "svp", "surface_height", "svp_thin", "svp_extend")])
     return p
@@ -112,14 +113,14 @@ def register(sub):
 def check_method_options(args) -> None:
     """Refuse an option of the other method (it would be silently ignored)."""
     from . import UsageError
-    lsq = getattr(args, "method", "seed") == "lsq"
-    given = [opt for opt, dest, default in getattr(args, "_seed_only" if lsq else "_lsq_only", [])
+    lsq = getattr(args, "method", "line") == "lsq"
+    given = [opt for opt, dest, default in getattr(args, "_line_only" if lsq else "_lsq_only", [])
              if getattr(args, dest, default) != default]
     if given:
         if not lsq and "--pings" in given:
-            raise UsageError("--pings needs --method lsq (the seed's method uses fixes only)")
-        raise UsageError(f"{', '.join(given)}: only for --method {'seed' if lsq else 'lsq'} "
-                         f"(this run is --method {'lsq' if lsq else 'seed'})")
+            raise UsageError("--pings needs --method lsq (the line method uses fixes only)")
+        raise UsageError(f"{', '.join(given)}: only for --method {'line' if lsq else 'lsq'} "
+                         f"(this run is --method {'lsq' if lsq else 'line'})")
 
 
 def add_fix_model_args(g) -> list:
@@ -200,8 +201,8 @@ def resolve_transponder(args) -> tuple[float, float, float]:
 def add_lsq_args(p):
     """Options of the joint least squares (``usblcal plan`` takes its model options); returns the group."""
     g = p.add_argument_group("joint least squares (--method lsq)")
-    g.add_argument("--method", choices=("seed", "lsq"), default="seed",
-                   help="seed: the seed's per-line method (default); lsq: joint least squares over all fixes")
+    g.add_argument("--method", choices=("line", "lsq"), default="line", type=renamed_value("--method", OLD_METHODS),
+                   help="line: the line method of Chen (2013) (default); lsq: joint least squares over all fixes")
     add_lsq_model_args(g)
     add_fit_args(g, loss_scale_default="3, on the fixes' Mahalanobis norms", reject_aliases=("--reject",),
                  what="lsq: ")
@@ -491,16 +492,16 @@ def run(args) -> int:
     args.current = alignment_of(args, args.local_conventions)
     resolve_transponder(args)
     survey = _checked_inputs(args, read_survey_of(args, keep_columns=bool(getattr(args, "report", None))))
-    if getattr(args, "method", "seed") == "lsq":
+    if getattr(args, "method", "line") == "lsq":
         return _run_lsq(args, survey)
     profile = _read_profile(args)
     cal = calibrate(survey, args.transponder, args.lever_arm, roll_from=args.roll_from, tol_deg=args.tol,
                     max_iter=args.max_iter, refraction=fix_model(args, profile), provenance=provenance(args),
                     current_alignment=args.current)
     args.sanity = _result_findings(cal, args)
-    from ..estimate.seed import SeedResult
+    from ..estimate.line import LineMethodResult
     r = cal.result
-    assert isinstance(r, SeedResult)        # the seed's method
+    assert isinstance(r, LineMethodResult)        # the line method
     print(f"usblcal calibrate: {shown_input(args.survey)}: {len(survey)} fixes in {len(r.lines)} line(s), method "
           f"{r.method}"
           + (f"; fixes through the profile {args.svp} ({len(profile)} samples)" if profile is not None else ""))

@@ -25,6 +25,7 @@ import argparse
 
 from .. import _check
 from .._text import comma_fields, stripped
+from ..estimate.line import OLD_METHODS
 from ._args import (
     add_comment_arg,
     add_fixes_args,
@@ -40,6 +41,7 @@ from ._args import (
 )
 from ._commands import add_command
 from ._output import shown, write_json
+from ._renamed import renamed_value
 
 #: Exit status when the surveys cannot decide the convention.
 UNDECIDED_EXIT = 3
@@ -82,8 +84,8 @@ def register(sub):
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", required=True,
                    help="GNSS antenna -> transceiver in the body frame (x starboard, y forward, z up), m")
     add_fixes_args(p, tables="the tables'")
-    p.add_argument("--method", choices=("seed", "lsq"), default="seed",
-                   help="the estimator each survey is fitted with (default seed; lsq for patterns without lines)")
+    p.add_argument("--method", choices=("line", "lsq"), default="line", type=renamed_value("--method", OLD_METHODS),
+                   help="the estimator each survey is fitted with (default line; lsq for patterns without lines)")
     p.add_argument("--k-sigma", type=number(_check.K_SIGMA), default=K_SIGMA, metavar="K",
                    help=f"two conventions are told apart when their predictions differ by K sigma "
                         f"(default {K_SIGMA:g})")

@@ -1,20 +1,23 @@
-"""``usblcal plan --pattern seed --depth 300``: the Cramer-Rao bound of each parameter for a
+"""``usblcal plan --pattern chen2013 --depth 300``: the Cramer-Rao bound of each parameter for a
 planned pattern, depth and noise model (docs/least-squares.md, "Survey design")."""
 
 from __future__ import annotations
 
 from .. import _check
+from ..simulate.names import OLD_NAMES
 from ._args import angles, integer, lever_arm, number, output_text
 from ._commands import add_command
 from ._output import shown, write_json
+from ._renamed import renamed_value
 from .calibrate import add_lsq_model_args
 
 
 def register(sub):
     p = add_command(sub, __name__, description=__doc__)
-    p.add_argument("--pattern", action="append", metavar="SPEC",
-                   help="pattern (repeatable, combined): seed | line:COURSE,OFFSET[,HALF] | lines:N[,OFFSET[,HALF]] | "
-                        "circle:RADIUS[,TURNS] | spin[:FIXES] | cardinal:OFFSET[,FIXES] | box:HALF  (default: seed)")
+    p.add_argument("--pattern", action="append", metavar="SPEC", type=renamed_value("--pattern", OLD_NAMES),
+                   help="pattern (repeatable, combined): chen2013 | line:COURSE,OFFSET[,HALF] | "
+                        "lines:N[,OFFSET[,HALF]] | circle:RADIUS[,TURNS] | spin[:FIXES] | cardinal:OFFSET[,FIXES] | "
+                        "box:HALF  (default: chen2013)")
     p.add_argument("--depth", type=number(_check.DEPTH_M), default=297.09, metavar="M",
                    help="transponder depth below the surface (m)")
     p.add_argument("--misalignment", type=angles, default=(0.9908, 5.6575, 1.9697), metavar="A,B,G",
@@ -34,7 +37,7 @@ def run(args) -> int:
     from ..design.plan import compare_patterns, cramer_rao, crb_table, plan_scenario
     from ..estimate.lsq import LsqCalibrator
     from .calibrate import lsq_options
-    patterns = args.pattern or ["seed"]
+    patterns = args.pattern or ["chen2013"]
     if args.compare:
         print(f"Cramer-Rao bound (1-sigma; deg, m) at {args.depth:g} m depth, noise {args.sigma_range:g} m / "
               f"{args.sigma_angle:g} deg\n")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from .. import _check
 from .._io import write_json_atomic, write_table_atomic
-from ..simulate.names import ATTITUDE_TELEGRAMS, FIXES_FORM_NAMES, NOISE_NAMES, PATTERNS, TELEGRAM_FAMILIES
+from ..simulate.names import ATTITUDE_TELEGRAMS, FIXES_FORM_NAMES, NOISE_NAMES, OLD_NAMES, PATTERNS, TELEGRAM_FAMILIES
 from ._args import (
     add_comment_arg,
     add_svp_extend_arg,
@@ -22,6 +22,7 @@ from ._args import (
     svp_reading,
 )
 from ._commands import add_command
+from ._renamed import renamed_value
 from .calibrate import add_fix_model_args
 
 
@@ -29,12 +30,13 @@ def register(sub):
     p = add_command(sub, __name__, description=__doc__)
     p.add_argument("--out", required=True, type=output_table, help="survey table to write (.csv or .parquet)")
     p.add_argument("--truth", type=output_file, help="truth JSON to write (default: OUT with .truth.json)")
-    p.add_argument("--scenario", choices=["seed"], default="seed",
-                   help="the seed's sea trial: its transponder, misalignment and lever arm (default)")
+    p.add_argument("--scenario", choices=["chen2013"], default="chen2013", type=renamed_value("--scenario", OLD_NAMES),
+                   help="chen2013: the Chen 2013 sea trial: its transponder, misalignment and lever arm (default)")
     g = p.add_argument_group("the pattern sailed (docs/simulate.md, 'Field patterns')")
     g.add_argument("--pattern", choices=PATTERNS, default="lines",
-                   help="lines: the seed's 8 lines; spin: one station over the transponder; cardinal: 4 stations "
-                        "N/E/S/W; box: 4 lines round the transponder; star: lines through it (default lines)")
+                   help="lines: the 8 lines of the Chen 2013 sea trial; spin: one station over the transponder; "
+                        "cardinal: 4 stations N/E/S/W; box: 4 lines round the transponder; star: lines through it "
+                        "(default lines)")
     g.add_argument("--size", type=number(_check.DISTANCE_M), metavar="M",
                    help="the pattern's size: lines' and star's half-length (default 300 m x depth / 297.09 m, and "
                         "the depth), the cardinal stations' offset and the box's half side (default depth / 2)")
@@ -58,9 +60,9 @@ def register(sub):
     p.add_argument("--depth", type=number(_check.DEPTH_M), metavar="M",
                    help="transponder depth below the sea surface (default 297.09)")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", help="antenna -> transceiver, body frame (m)")
-    p.add_argument("--noise", choices=NOISE_NAMES, default="field",
-                   help="instrument noise: field (a present-day survey spread), seed (the seed's trial) or none "
-                        "(default field; docs/simulate.md)")
+    p.add_argument("--noise", choices=NOISE_NAMES, default="field", type=renamed_value("--noise", OLD_NAMES),
+                   help="instrument noise: field (a present-day survey spread), chen2013 (the Chen 2013 sea trial's) "
+                        "or none (default field; docs/simulate.md)")
     p.add_argument("--noise-free", action="store_true", help="no instrument noise (the same as --noise none)")
     p.add_argument("--outliers", type=number(_check.FRACTION), default=0.0, metavar="FRACTION",
                    help="fraction of gross outliers")

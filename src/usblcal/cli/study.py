@@ -1,4 +1,4 @@
-"""``usblcal study``: seeded Monte Carlo trials comparing the seed's estimator (roll from X,
+"""``usblcal study``: seeded Monte Carlo trials comparing the line-method estimator (roll from X,
 Z, both) with the joint least squares: bias, SD, RMSE of each angle against the
 Cramer-Rao bound, and the coverage of the reported 1-sigma (docs/monte-carlo.md).
 ``usblcal study --systematic [NAME[=SIZE] ...]``: each systematic error in turn on the
@@ -20,16 +20,19 @@ from .. import _check
 from .._io import current_run_id
 from ..design.study import VARIATIONS
 from ..design.systematic import SYSTEMATIC_ERRORS
+from ..simulate.names import OLD_NAMES
 from ._args import add_engine_args, integer, line_extent, number, output_text
 from ._commands import add_command
 from ._output import shown, write_json, write_text
 from ._progress import bar
+from ._renamed import renamed_value
 
 
 def register(sub):
     p = add_command(sub, __name__, description=__doc__)
     p.add_argument("--variation", action="append", choices=sorted(VARIATIONS) + ["all"],
-                   help="scenario set (repeatable; default: seed, the seed's sea trial; all: every set)")
+                   type=renamed_value("--variation", OLD_NAMES),
+                   help="scenario set (repeatable; default: chen2013, the Chen 2013 sea trial; all: every set)")
     p.add_argument("--trials", type=integer(_check.Range(2, 10 ** 7)), default=200,
                    help="trials per scenario (default 200)")
     add_engine_args(p, workers_help="local processes (default 2; the results do not depend on it)")
@@ -44,8 +47,9 @@ def register(sub):
                    help="simulate the planned pattern with each systematic error in turn (alone: all at their default "
                         "sizes; names: " + ", ".join(f"{e.name} ({e.size:g}{' ' + e.unit if e.unit else ''})"
                                                      for e in SYSTEMATIC_ERRORS.values()) + ")")
-    g.add_argument("--pattern", action="append", metavar="SPEC",
-                   help="with --systematic: the planned pattern, as usblcal plan takes it (repeatable; default seed)")
+    g.add_argument("--pattern", action="append", metavar="SPEC", type=renamed_value("--pattern", OLD_NAMES),
+                   help="with --systematic: the planned pattern, as usblcal plan takes it (repeatable; default "
+                        "chen2013)")
     g.add_argument("--depth", type=number(_check.DEPTH_M), metavar="M",
                    help="with --systematic: transponder depth (m, default 297.09; the pattern scales with it)")
     g.add_argument("--line-extent", type=line_extent, metavar="START,END",
@@ -55,7 +59,7 @@ def register(sub):
 
 
 def _run_systematic(args, run_id) -> int:
-    from ..design.plan import SEED_DEPTH_M, plan_scenario
+    from ..design.plan import CHEN2013_DEPTH_M, plan_scenario
     from ..design.systematic import SystematicConfig, parse_systematic, run_systematic, systematic_table
     from ..simulate.survey import LinePlan
     from . import UsageError
@@ -63,8 +67,8 @@ def _run_systematic(args, run_id) -> int:
         raise UsageError("--systematic and --variation are separate studies: give one of them")
     try:
         errors = parse_systematic(args.systematic)
-        patterns = args.pattern or ["seed"]
-        sc = plan_scenario(patterns, args.depth if args.depth is not None else SEED_DEPTH_M)
+        patterns = args.pattern or ["chen2013"]
+        sc = plan_scenario(patterns, args.depth if args.depth is not None else CHEN2013_DEPTH_M)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if args.line_extent:
@@ -110,7 +114,7 @@ def run(args) -> int:
     if given:
         from . import UsageError
         raise UsageError(f"{', '.join(given)}: only with --systematic")
-    names = args.variation or ["seed"]
+    names = args.variation or ["chen2013"]
     if "all" in names:
         names = list(VARIATIONS)
     md, js = [], {}

@@ -1,6 +1,6 @@
-/* usblcal.correct._linepass: the seed estimator's per-fix work on a line, in compiled loops.
+/* usblcal.correct._linepass: the line-method estimator's per-fix work on a line, in compiled loops.
  *
- * The numpy path (correct/course.line_geometry, estimate/seed.line_moments, the closed-form
+ * The numpy path (correct/course.line_geometry, estimate/line.line_moments, the closed-form
  * start and refraction.geometry_check) makes a dozen passes over each line's fixes, each
  * through arrays as long as the line. Here one line is done in two loops over its fixes,
  * block by block (NB fixes at a time, the blocks' arrays in the first-level cache):
@@ -11,16 +11,16 @@
  *   p + C_nb l (into p3, (3, N)), a copy of the attitude when asked; the sums for the
  *   centroid of the track (about the first fix, so large grid coordinates lose nothing) and
  *   the closed-form start's sum of r g^T over every k-th fix (g = C_nb^T (T - p) - l,
- *   seed.SeedEstimator.start_). Then, over the stored track, the centred scatter of the
+ *   line.LineMethodEstimator.start_). Then, over the stored track, the centred scatter of the
  *   horizontal track and its covariances with time (geometry.principal_axis; Python takes
  *   the 2 x 2 eigenvector).
  * course(): given the course, per fix the body -> course matrix A = Rz(theta) C_nb (into
  *   A9, or with A9 None only block by block, for the moments), the cross-track e and heave
  *   w, the extents of the track along and across its axis, the refraction geometry check's
- *   counts, sums and extremes, and the seed's moments: the sums of the 29 features (X block
+ *   counts, sums and extremes, and Chen's (2013) moments: the sums of the 29 features (X block
  *   A_x. (x) r, Z block, e, w, Y block), of e and w times the Y features, and of the pair
  *   products that give the symmetric part of the second moments (see "moments" below;
- *   Python takes the covariances from them, seed.moments_of_sums).
+ *   Python takes the covariances from them, line.moments_of_sums).
  * moments(): the moments alone, from a line's stored A9, e, w and its fixes.
  * stats(): the iterations' five quadratic forms of the moments at one misalignment.
  *
@@ -462,7 +462,7 @@ static PyObject *attitude(PyObject *self, PyObject *args) {
  * X Y is sum over (b, k), (b', k') of A_x[b] A_y[b'] r_k r_k' C_bk C_b'k', and only the part of
  * its kernel symmetric in (b, k) <-> (b', k') counts, which depends on the pairs {b, b'} and
  * {k, k'} alone: 36 sums for each of X Y, Y Y and Z Y instead of 81, 45 and 81 (Python makes
- * the covariances of them, seed.moments_of_sums). */
+ * the covariances of them, line.moments_of_sums). */
 #define NS 29    /* feature sums */
 #define NPAIR 6  /* unordered pairs of 0..2: 00 01 02 11 12 22 */
 #define NU (3 * NPAIR) /* pair rows: X with Y, Y with Y, Z with Y */
@@ -836,7 +836,7 @@ static PyObject *moments(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
-/* stats(Q, alpha, beta, gamma) -> the five quadratic forms u^T Q_l u of seed.LineMoments, u the
+/* stats(Q, alpha, beta, gamma) -> the five quadratic forms u^T Q_l u of line.LineMoments, u the
  * entries of C_bt = Rz(alpha) Rx(beta) Ry(gamma) (radians; frames' formula) and 1 */
 static PyObject *stats(PyObject *self, PyObject *args) {
     PyObject *oQ;
@@ -888,7 +888,7 @@ static PyMethodDef methods[] = {
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_linepass",
-                                    "Compiled per-fix loops of the seed estimator.", -1, methods,
+                                    "Compiled per-fix loops of the line-method estimator.", -1, methods,
                                     NULL, NULL, NULL, NULL};
 
 PyMODINIT_FUNC PyInit__linepass(void) {

@@ -1,5 +1,5 @@
-"""Types of the compiled per-fix loops of the seed estimator (``_linepass.c``): what
-correct/course.py and estimate/seed.py use of them."""
+"""Types of the compiled per-fix loops of the line-method estimator (``_linepass.c``): what
+correct/course.py and estimate/line.py use of them."""
 
 from typing import Any
 

@@ -1,7 +1,7 @@
-"""Reference course, heading deviation (seed eq 1) and cross-track correction (seed eq 8).
+"""Reference course, heading deviation (Chen 2013 eq 1) and cross-track correction (Chen 2013 eq 8).
 
 For one line survey, from the antenna track, the attitude and the lever arm, compute the
-per-fix quantities the seed's estimator needs (steps 1-6 of conventions.md):
+per-fix quantities the line-method estimator needs (steps 1-6 of conventions.md):
 
 - the transceiver track p_tr,i = p_i + C_nb,i l_b (frame n);
 - the reference course, the straight line fitted to the horizontal transceiver track by
@@ -43,7 +43,7 @@ except ImportError:  # pragma: no cover - depends on the installation
 
 
 def compiled_available() -> bool:
-    """Whether the compiled per-fix loops of the line geometry and the seed estimator's
+    """Whether the compiled per-fix loops of the line geometry and the line-method estimator's
     moments (``_linepass.c``) were built at installation (else the numpy path is used)."""
     return _cpass is not None
 
@@ -54,7 +54,7 @@ def fit_course(h_n: np.ndarray, time: np.ndarray | None = None) -> tuple[np.ndar
     Returns (B, theta_deg): B the centroid (a point on the line, in n), theta the
     direction of travel in degrees clockwise from grid north, in [0, 360): the principal
     axis of :func:`usblcal.geometry.principal_axis`, oriented so that the points advance
-    with ``time`` (row order when None). Unlike regressing N on E (the seed's
+    with ``time`` (row order when None). Unlike regressing N on E (Chen's (2013)
     Y = X cot(theta) + b) it works for north-south tracks.
     """
     ax = principal_axis(h_n, time)
@@ -127,7 +127,7 @@ class LineGeometry:
       across the course).
     - C_nb9: the body -> n matrices of every fix, entry-major (9, N).
 
-    (From the seed estimator, ``A9`` and ``C_nb9`` are made on first read: its fit needs
+    (From the line-method estimator, ``A9`` and ``C_nb9`` are made on first read: its fit needs
     only their sums, :func:`line_pass` with ``matrices=False``; the same doubles.)
     """
 
@@ -211,8 +211,8 @@ def line_geometry(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll:
 class LinePass:
     """What the compiled loops (:func:`line_pass`) give of one line besides its geometry.
 
-    moment_sums: the raw sums of the seed estimator's moments (``_linepass.c``; None without
-    fixes), assembled by :func:`usblcal.estimate.seed.line_moments`; start_sum (3, 3): the
+    moment_sums: the raw sums of the line-method estimator's moments (``_linepass.c``; None without
+    fixes), assembled by :func:`usblcal.estimate.line.line_moments`; start_sum (3, 3): the
     closed-form start's sum of r g^T over every ``kstep``-th fix (r in t, g in b; zeros without
     fixes); balance: the refraction geometry check's sums of the line (fixes past the closest
     approach, the largest and smallest distance past it, fixes with the transponder to port,
@@ -249,7 +249,7 @@ def line_pass(p_n: np.ndarray, heading: np.ndarray, pitch: np.ndarray, roll: np.
               kstep: int = 1, matrices: bool = True, scratch: np.ndarray | None = None,
               store: np.ndarray | None = None) -> LinePass:
     """:func:`line_geometry` through the compiled loops (:func:`compiled_available` must be
-    true), and with the fixes r_t (N, 3) in t also the sums the seed estimator takes of them
+    true), and with the fixes r_t (N, 3) in t also the sums the line-method estimator takes of them
     (:class:`LinePass`), in two loops over the line's fixes (docs/method.md, Speed).
     ``matrices=False``: the loops do not store the per-fix matrices (18 of the 23 doubles a
     fix); the geometry's ``C_nb9`` and ``A9`` are made on first read, the same doubles.

@@ -7,7 +7,7 @@ speed. Given a sound-velocity profile and each fix's transceiver position, this 
 predicts the fix as such a system forms it (:func:`predict_fixes`, with analytic
 derivatives for least squares) and turns a measured fix back into its straight-line
 equivalent, the geometric vector T - p_tr resolved in t, with a current misalignment
-(:func:`straight_line_fixes`, what the seed's estimator takes). One ray model serves the
+(:func:`straight_line_fixes`, what the line-method estimator takes). One ray model serves the
 package: the eigenray of :mod:`usblcal.correct.soundspeed`.
 
 Depths are positive down from the sea surface: z = surface_height - U. Per fix, with the
@@ -687,7 +687,7 @@ class GeometryCheck:
 def geometry_check(lines: Mapping[str, LineGeometry], transponder_n: Vector, limits: GeometryLimits | None = None,
                    straight: set | None = None) -> GeometryCheck:
     """The refraction geometry of lines: ``lines`` maps labels to
-    :class:`~usblcal.correct.course.LineGeometry` (the seed estimator's ``geometry_``);
+    :class:`~usblcal.correct.course.LineGeometry` (the line-method estimator's ``geometry_``);
     transponder_n (3,) in n. Along-track positions are measured from the closest approach on
     each line's fitted course; across-track ones along its starboard axis. ``straight``: the
     labels of the legs that are lines (None: all); the others count for their offsets only."""
@@ -754,7 +754,7 @@ LINE_MIN_ASPECT = 5.0
 def survey_geometry_check(survey, transponder_n, lever_arm_b=(0.0, 0.0, 0.0),
                           limits: GeometryLimits | None = None) -> GeometryCheck:
     """:func:`geometry_check` of every leg of ``survey`` (any pattern: the least squares'):
-    each leg's course fitted as the seed method's (course.line_geometry) about the transponder
+    each leg's course fitted as the line method's (course.line_geometry) about the transponder
     ``transponder_n`` (n) with the transceiver at p + C_nb l_b; a leg counts as a line when its
     transceiver track is at least :data:`LINE_MIN_ASPECT` times longer than wide, and only
     lines are judged for their balance and side (every leg for its offsets)."""

@@ -13,9 +13,10 @@ spec also combines A and B):
 =================================  =====================================================
 spec                               pattern
 =================================  =====================================================
-``seed``                           the seed's eight lines (courses 358.5, 180, 90, 270,
-                                   45, 225, 135, 315; offsets d of its Table 4, scaled by
-                                   depth / 297.09 m; half-length = depth)
+``chen2013``                       the eight lines of the Chen 2013 sea trial (courses
+                                   358.5, 180, 90, 270, 45, 225, 135, 315; offsets d of
+                                   its Table 4, scaled by depth / 297.09 m; half-length =
+                                   depth). ``seed``, its old name, works with a warning.
 ``line:COURSE,OFFSET[,HALF]``      one line: course (deg), signed offset d (m, + the
                                    transponder to port), half-length (m, default depth)
 ``lines:N[,OFFSET[,HALF]]``        N lines on courses 360/N apart, alternating offsets +-d
@@ -34,14 +35,15 @@ from typing import Any
 
 import numpy as np
 
-from .. import _check
+from .. import _check, _lazy
 from ..estimate.backbone import invert_information, parameter_warnings, uncertainty
 from ..estimate.lsq import CORRELATION_ADVICE, LSQ_SPACE, LsqCalibrator
+from ..simulate.names import OLD_NAMES
 from ..simulate.survey import (
+    CHEN2013_COURSES_DEG,
+    CHEN2013_D_M,
+    CHEN2013_MISALIGNMENT_DEG,
     NOISE_FREE,
-    SEED_COURSES_DEG,
-    SEED_D_M,
-    SEED_MISALIGNMENT_DEG,
     CirclePlan,
     LinePlan,
     Noise,
@@ -52,10 +54,10 @@ from ..simulate.survey import (
     spin,
 )
 
-__all__ = ["SEED_DEPTH_M", "parse_pattern", "plan_scenario", "truth_vector", "CrbResult", "cramer_rao", "crb_table",
+__all__ = ["CHEN2013_DEPTH_M", "parse_pattern", "plan_scenario", "truth_vector", "CrbResult", "cramer_rao", "crb_table",
            "compare_patterns"]
 
-SEED_DEPTH_M = 297.09
+CHEN2013_DEPTH_M = 297.09
 
 
 def _nums(text: str, spec: str, lo: int, hi: int, ranges=()) -> list[float]:
@@ -85,13 +87,13 @@ _FIXES = ("fixes", _check.Range(1, 100_000, integer=True))
 def parse_pattern(spec: str, depth_m: float, prefix: str = "") -> list:
     """Survey legs (LinePlan, CirclePlan, StationPlan) of one pattern spec (module docstring)."""
     name, _, rest = spec.strip().partition(":")
-    name = name.lower()
-    scale = depth_m / SEED_DEPTH_M
-    if name == "seed":
+    name = _check.renamed("pattern", name.lower(), OLD_NAMES)
+    scale = depth_m / CHEN2013_DEPTH_M
+    if name == "chen2013":
         _nums(rest, spec, 0, 0)
         return [LinePlan(f"{prefix}L{i + 1}", c, d * scale, half_length_m=depth_m, wander_m=4.0 * scale,
                          crab_deg=(2.0 if i % 2 == 0 else -1.5))
-                for i, (c, d) in enumerate(zip(SEED_COURSES_DEG, SEED_D_M))]
+                for i, (c, d) in enumerate(zip(CHEN2013_COURSES_DEG, CHEN2013_D_M))]
     if name == "line":
         v = _nums(rest, spec, 2, 3, (_COURSE, _OFFSET, _HALF))
         return [LinePlan(f"{prefix}L1", v[0], v[1], half_length_m=v[2] if len(v) > 2 else depth_m)]
@@ -117,15 +119,15 @@ def parse_pattern(spec: str, depth_m: float, prefix: str = "") -> list:
     if name == "box":
         v = _nums(rest, spec, 1, 1, (("half-size", _check.DISTANCE_M),))
         return box(v[0], prefix=f"{prefix}B")
-    raise ValueError(f"unknown pattern {spec!r}: use seed, line:, lines:, circle:, spin, cardinal:, box:")
+    raise ValueError(f"unknown pattern {spec!r}: use chen2013, line:, lines:, circle:, spin, cardinal:, box:")
 
 
-def plan_scenario(patterns: str | Sequence[str], depth_m: float = SEED_DEPTH_M, noise: Noise | None = None,
-                  misalignment_deg: Sequence[float] = SEED_MISALIGNMENT_DEG,
+def plan_scenario(patterns: str | Sequence[str], depth_m: float = CHEN2013_DEPTH_M, noise: Noise | None = None,
+                  misalignment_deg: Sequence[float] = CHEN2013_MISALIGNMENT_DEG,
                   lever_arm_b: Sequence[float] = (3.5, -2.0, -7.0), fix_interval_s: float | None = None) -> Scenario:
     """A scenario with the transponder at (0, 0, -depth) (local grid) and the given patterns.
 
-    fix_interval_s: default 2 s at the seed's depth, scaled with depth (so a line of
+    fix_interval_s: default 2 s at the Chen 2013 trial's depth, scaled with depth (so a line of
     half-length = depth keeps about 200 fixes; deeper water also means slower pings)."""
     depth_m = _check.number("depth_m", depth_m, _check.DEPTH_M)
     misalignment_deg = _check.vector("misalignment_deg", misalignment_deg, _check.ANGLE_DEG)
@@ -142,7 +144,7 @@ def plan_scenario(patterns: str | Sequence[str], depth_m: float = SEED_DEPTH_M, 
     legs = []
     for k, sp in enumerate(specs):
         legs += parse_pattern(sp, depth_m, prefix=(f"P{k + 1}" if len(specs) > 1 else ""))
-    dt = fix_interval_s if fix_interval_s is not None else 2.0 * depth_m / SEED_DEPTH_M
+    dt = fix_interval_s if fix_interval_s is not None else 2.0 * depth_m / CHEN2013_DEPTH_M
     return Scenario(lines=legs, transponder_n=(0.0, 0.0, -float(depth_m)),
                     misalignment_deg=_check.triple(misalignment_deg), lever_arm_b=_check.triple(lever_arm_b),
                     fix_interval_s=dt, noise=noise if noise is not None else Noise())
@@ -217,7 +219,7 @@ def crb_table(crb: CrbResult, title: str | None = None) -> str:
     return "\n".join(rows)
 
 
-def compare_patterns(specs: Sequence[str], depth_m: float = SEED_DEPTH_M, calibrator: LsqCalibrator | None = None,
+def compare_patterns(specs: Sequence[str], depth_m: float = CHEN2013_DEPTH_M, calibrator: LsqCalibrator | None = None,
                      seed: int = 0, **scenario_kw: Any) -> str:
     """Markdown table: one row per pattern spec, the bound of every free parameter and the
     number of warnings (poorly determined or inseparable parameters)."""
@@ -230,3 +232,7 @@ def compare_patterns(specs: Sequence[str], depth_m: float = SEED_DEPTH_M, calibr
         rows.append(f"| {sp} | {b.n_fixes} | " + " | ".join(f"{b.sigma[n]:.4f}" for n in names)
                     + f" | {len(b.warnings)} |")
     return "\n".join(rows)
+
+
+#: old names of the Chen 2013 trial's constants, read with a DeprecationWarning
+__getattr__ = _lazy.deprecated_names(__name__, {"SEED_DEPTH_M": "CHEN2013_DEPTH_M"})

@@ -1,8 +1,8 @@
-"""Monte Carlo study: the seed's estimator against the joint least squares.
+"""Monte Carlo study: the line-method estimator against the joint least squares.
 
-Each trial ``trial(i)`` simulates one survey of a scenario (default: the seed's sea trial)
+Each trial ``trial(i)`` simulates one survey of a scenario (default: the Chen 2013 sea trial)
 with its own seed, the child ``SeedSequence(seed, spawn_key=(i,))`` (the i-th child of
-``SeedSequence(seed).spawn``), runs the seed's estimator (roll from X, from Z, from both)
+``SeedSequence(seed).spawn``), runs the line-method estimator (roll from X, from Z, from both)
 and one or more least-squares configurations on it, and returns the angle estimates
 (and the least squares' reported 1-sigma). The trials are independent of the order and
 the process they run in, so a run on several processes or on a Dask cluster
@@ -11,10 +11,10 @@ the process they run in, so a run on several processes or on a Dask cluster
 :func:`summarize` tabulates, per method and angle, the bias, standard deviation and RMSE
 against the truth, the Cramer-Rao bound of the method's parameter set, and the coverage
 of the reported 1-sigma (fraction of trials with |error| <= sigma; 68.3 % when sigma is
-right). For the seed's method the "reported sigma" is the standard error of its mean over
+right). For the line method the "reported sigma" is the standard error of its mean over
 lines, std / sqrt(n_lines) (none with a single line).
 
-Scenario variations (:data:`VARIATIONS`) scale the seed trial's geometry with depth
+Scenario variations (:data:`VARIATIONS`) scale the Chen 2013 trial's geometry with depth
 (offsets d, line half-length 300 m, track wander and the fix interval all times
 depth / 297.09 m, so every line keeps its 201 fixes).
 """
@@ -31,25 +31,25 @@ from .._parallel import run_tasks, task_chunks
 from .._text import printable
 from .._types import Progress
 from ..correct.course import line_geometry
+from ..estimate.line import ROLL_FROM, LineMethodEstimator, combine_lines, line_moments
 from ..estimate.lsq import LsqCalibrator
-from ..estimate.seed import ROLL_FROM, SeedEstimator, combine_lines, line_moments
-from ..simulate.survey import SEED_D_M, Noise, Scenario, seed_trial, simulate_survey
-from .plan import SEED_DEPTH_M, cramer_rao
+from ..simulate.survey import CHEN2013_D_M, Noise, Scenario, chen2013_trial, simulate_survey
+from .plan import CHEN2013_DEPTH_M, cramer_rao
 
 __all__ = ["StudyConfig", "VARIATIONS", "study_scenario", "trial", "run_study", "StudyResult", "summarize",
            "markdown_table", "other_table", "ANGLES"]
 
 ANGLES = ("alpha_deg", "beta_deg", "gamma_deg")
-SEED_METHODS = tuple(f"seed (roll from {r.upper() if r != 'both' else 'X,Z'})" for r in ROLL_FROM)
+LINE_METHODS = tuple(f"line (roll from {r.upper() if r != 'both' else 'X,Z'})" for r in ROLL_FROM)
 
 
 @dataclass(frozen=True)
 class StudyConfig:
-    """One Monte Carlo scenario: the seed trial with changes, and the estimators to run.
+    """One Monte Carlo scenario: the Chen 2013 trial with changes, and the estimators to run.
 
     depth_m: transponder depth (geometry scaled, see module docstring); d_ratio: line offsets
-    ``|d|`` = d_ratio x depth with the seed's signs (None: the seed's Table 4 offsets, scaled);
-    n_lines: the first n of the seed's eight lines; sigma_*: the USBL noise (the estimators'
+    ``|d|`` = d_ratio x depth with the signs of the Chen 2013 trial (None: Chen's (2013) Table 4 offsets, scaled);
+    n_lines: the first n of the eight lines of the Chen 2013 trial; sigma_*: the USBL noise (the estimators'
     noise model is the same); outlier_fraction: gross outliers of 20-100 m; range_error:
     measured ranges are (1 + range_error) x true (a sound-speed error); latency_s: of the
     fixes against the navigation; transponder_error_m: horizontal error (random direction)
@@ -58,8 +58,8 @@ class StudyConfig:
     simulated heading, pitch, roll and GNSS noise, not only the USBL's.
     """
 
-    name: str = "seed trial"
-    depth_m: float = SEED_DEPTH_M
+    name: str = "Chen 2013 sea trial"
+    depth_m: float = CHEN2013_DEPTH_M
     d_ratio: float | None = None
     n_lines: int = 8
     sigma_range_m: float = 0.20
@@ -78,7 +78,7 @@ class StudyConfig:
             raise ValueError(f"name must be a string, got {self.name!r}")
         c.number("depth_m", self.depth_m, c.DEPTH_M)
         c.optional_number("d_ratio", self.d_ratio, c.Range(0.0, 10.0))
-        c.integer("n_lines", self.n_lines, c.Range(1, len(SEED_D_M)))
+        c.integer("n_lines", self.n_lines, c.Range(1, len(CHEN2013_D_M)))
         c.number("sigma_range_m", self.sigma_range_m, c.SIGMA_M)
         c.number("sigma_angle_deg", self.sigma_angle_deg, c.SIGMA_ANGLE_DEG)
         c.number("outlier_fraction", self.outlier_fraction, c.FRACTION)
@@ -114,12 +114,12 @@ class StudyConfig:
 
 
 def study_scenario(cfg: StudyConfig) -> Scenario:
-    """The simulated scenario of ``cfg`` (the seed trial itself at the defaults)."""
-    base = seed_trial(noise=Noise(sigma_range_m=cfg.sigma_range_m, sigma_angle_deg=cfg.sigma_angle_deg,
+    """The simulated scenario of ``cfg`` (the Chen 2013 trial itself at the defaults)."""
+    base = chen2013_trial(noise=Noise(sigma_range_m=cfg.sigma_range_m, sigma_angle_deg=cfg.sigma_angle_deg,
                                   outlier_fraction=cfg.outlier_fraction))
-    s = cfg.depth_m / SEED_DEPTH_M
+    s = cfg.depth_m / CHEN2013_DEPTH_M
     lines = []
-    for ln, d in zip(base.lines[:cfg.n_lines], SEED_D_M):
+    for ln, d in zip(base.lines[:cfg.n_lines], CHEN2013_D_M):
         off = d * s if cfg.d_ratio is None else math.copysign(cfg.d_ratio * cfg.depth_m, d)
         lines.append(ln if (s == 1.0 and cfg.d_ratio is None) else
                      replace(ln, offset_m=off, half_length_m=ln.half_length_m * s, wander_m=ln.wander_m * s))
@@ -128,16 +128,16 @@ def study_scenario(cfg: StudyConfig) -> Scenario:
                    fix_interval_s=base.fix_interval_s * s)
 
 
-def _seed_estimates(survey, T, lever) -> dict:
-    """The seed's estimator with roll from X, Z and both (line geometry computed once)."""
+def _line_estimates(survey, T, lever) -> dict:
+    """The line-method estimator with roll from X, Z and both (line geometry computed once)."""
     per_line = []
     for label, idx in survey.iter_line_indices():
         geom = line_geometry(survey.p_n[idx], survey.heading[idx], survey.pitch[idx], survey.roll[idx], T, lever,
                              time=survey.time[idx])
         per_line.append((label, geom, line_moments(geom, survey.r_t[idx])))
     out: dict[str, tuple] = {}
-    for rf, name in zip(ROLL_FROM, SEED_METHODS):
-        est = SeedEstimator(roll_from=rf)
+    for rf, name in zip(ROLL_FROM, LINE_METHODS):
+        est = LineMethodEstimator(roll_from=rf)
         res = combine_lines([est.fit_line(lab, g, m) for lab, g, m in per_line], est, tuple(T), tuple(lever))
         n = len(res.lines_used)
         se = [np.nan if v is None else v / math.sqrt(n)
@@ -161,9 +161,9 @@ def trial(i: int, cfg: StudyConfig, scenario: Scenario | None = None) -> dict:
     lever = np.asarray(sc.lever_arm_b, dtype=float)
     nan3 = np.full(3, np.nan)
     try:
-        out = _seed_estimates(survey, T, lever)
+        out = _line_estimates(survey, T, lever)
     except (ValueError, np.linalg.LinAlgError):
-        out = {name: (nan3, nan3, 0, 0, {}) for name in SEED_METHODS}
+        out = {name: (nan3, nan3, 0, 0, {}) for name in LINE_METHODS}
     for label, opts in cfg.lsq_options():
         try:
             est = LsqCalibrator(**cfg.noise_model(), **opts)
@@ -247,13 +247,13 @@ def run_study(cfg: StudyConfig, n_trials: int, workers: int = 1, crb: bool = Tru
 
 
 def study_crb(cfg: StudyConfig, sc: Scenario) -> dict:
-    """Cramer-Rao bound of the angles for each method's parameter set (the seed's: the
+    """Cramer-Rao bound of the angles for each method's parameter set (Chen's (2013): the
     angles with the transponder known)."""
     out = {}
     noise = cfg.noise_model()
-    seed_bound = cramer_rao(sc, LsqCalibrator(estimate_transponder="fixed", **noise), seed=cfg.seed)
-    for m in SEED_METHODS:
-        out[m] = np.array([seed_bound.sigma[a] for a in ANGLES])
+    line_bound = cramer_rao(sc, LsqCalibrator(estimate_transponder="fixed", **noise), seed=cfg.seed)
+    for m in LINE_METHODS:
+        out[m] = np.array([line_bound.sigma[a] for a in ANGLES])
     for label, opts in cfg.lsq_options():
         b = cramer_rao(sc, LsqCalibrator(**noise, **opts), seed=cfg.seed)
         out[label] = np.array([b.sigma[a] for a in ANGLES])
@@ -316,7 +316,7 @@ _FREE_T = ("lsq", ())
 
 
 def _variations() -> dict[str, list[StudyConfig]]:
-    v: dict[str, list[StudyConfig]] = {"seed": [StudyConfig()]}
+    v: dict[str, list[StudyConfig]] = {"chen2013": [StudyConfig()]}
     v["depth"] = [StudyConfig(name=f"depth {d:g} m", depth_m=float(d)) for d in (50, 100, 300, 1000, 2000)]
     v["d_ratio"] = [StudyConfig(name=f"offset d = {r:g} x depth", d_ratio=r) for r in (0.0, 0.03, 0.1, 0.25, 0.5)]
     v["angular_noise"] = [StudyConfig(name=f"angular noise {s:g} deg", sigma_angle_deg=s)

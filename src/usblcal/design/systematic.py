@@ -2,12 +2,12 @@
 method, with and without the matching unknown solved (``usblcal study --systematic``,
 docs/monte-carlo.md).
 
-For a planned pattern (a :class:`~usblcal.simulate.Scenario`, by default the seed's eight
+For a planned pattern (a :class:`~usblcal.simulate.Scenario`, by default Chen's (2013) eight
 lines: :func:`~usblcal.design.plan.plan_scenario`), each systematic error of
 :data:`SYSTEMATIC_ERRORS` is put into the simulated data in turn, at a settable size, and
 the survey is calibrated by
 
-- the seed's method (roll from X; only when every leg is a line), as it is, and, where it
+- the line method (roll from X; only when every leg is a line), as it is, and, where it
   can take the matching quantity, given it (the profile; the face speed);
 - the joint least squares (transponder free, the simulated heading, attitude and GNSS
   noise in its noise model), without and with the matching unknown solved.
@@ -27,7 +27,7 @@ name                   put into the data                                    the 
 ``refraction``         fixes through a linear profile, size m/s faster at   the profile given (``--svp``)
                        the surface than at the transponder (1500 m/s there)
 ``array_sound_speed``  true face speed (1 + size) x 1500 m/s in uniform     ``--solve-array-sound-speed``
-                       water (the USBL reads it correctly at its face)      (seed: given)
+                       water (the USBL reads it correctly at its face)      (line method: given)
 ``latency``            fixes measured size s after their stamps             ``--latency``
 ``transponder``        the given transponder size m east of the truth       the transponder free
                                                                             (without: held)
@@ -55,8 +55,8 @@ from .._parallel import run_tasks, task_chunks
 from .._text import printable
 from .._types import Progress
 from ..correct.refraction import FixModel
+from ..estimate.line import LineMethodEstimator
 from ..estimate.lsq import LsqCalibrator
-from ..estimate.seed import SeedEstimator
 from ..read.svp import SoundSpeedProfile
 from ..simulate.survey import LinePlan, Noise, Scenario, simulate_survey
 from .plan import plan_scenario
@@ -72,7 +72,7 @@ BASE_SPEED_MPS = 1500.0
 @dataclass(frozen=True)
 class SystematicError:
     """One kind of systematic error: its name, default size, unit, range of sizes, what it
-    is, the least squares' matching unknown (None: none separates it), what the seed's method
+    is, the least squares' matching unknown (None: none separates it), what the line method
     can be given for it (None: nothing), and what it aliases when nothing separates it."""
 
     name: str
@@ -81,7 +81,7 @@ class SystematicError:
     sizes: _check.Range
     what: str
     lsq_unknown: str | None
-    seed_given: str | None = None
+    line_given: str | None = None
     aliases: str = ""
 
 
@@ -135,8 +135,8 @@ def parse_systematic(specs) -> tuple[tuple[str, float], ...]:
 
 @dataclass(frozen=True)
 class SystematicConfig:
-    """A systematic-error study: the planned survey (``scenario``; None: the seed's eight
-    lines from ``plan_scenario("seed")``), the errors as (name, size) pairs, the root seed,
+    """A systematic-error study: the planned survey (``scenario``; None: Chen's (2013) eight
+    lines from ``plan_scenario("chen2013")``), the errors as (name, size) pairs, the root seed,
     and the least squares' base options (added to every lsq fit)."""
 
     scenario: Scenario | None = None
@@ -158,9 +158,9 @@ class SystematicConfig:
             raise ValueError(f"lsq options: {exc}") from None
 
     def planned(self) -> Scenario:
-        """The scenario the errors are put into: the given one, else the seed's pattern
-        (``plan_scenario("seed")``)."""
-        return self.scenario if self.scenario is not None else plan_scenario("seed")
+        """The scenario the errors are put into: the given one, else Chen's (2013) pattern
+        (``plan_scenario("chen2013")``)."""
+        return self.scenario if self.scenario is not None else plan_scenario("chen2013")
 
     def noise_model(self) -> dict:
         """The least squares' noise model: the planned survey's USBL, heading, attitude and GNSS noise."""
@@ -181,22 +181,22 @@ _UNIFORM = SoundSpeedProfile(np.array([0.0, 12000.0]), np.array([BASE_SPEED_MPS,
 
 
 def _fits(name: str, size: float, sc: Scenario) -> tuple[Scenario, dict, dict]:
-    """The scenario with the error put in, and the (label -> options) of the seed's and the
+    """The scenario with the error put in, and the (label -> options) of Chen's (2013) and the
     least squares' fits: "without" and, where there is one, "with" the matching unknown.
-    Seed options: the SeedEstimator's ``refraction``; lsq options: LsqCalibrator settings."""
+    Line-method options: the LineMethodEstimator's ``refraction``; lsq options: LsqCalibrator settings."""
     depth = -float(sc.transponder_n[2])
-    seed: dict[str, dict] = {"without": {}}
+    line: dict[str, dict] = {"without": {}}
     lsq: dict[str, dict] = {"without": {}}
     if name == "range_scale":
         lsq["with"] = {"range_scale": True}
     elif name == "refraction":
         model = FixModel(_linear_profile(depth, size))
         sc = replace(sc, refraction=model)
-        seed["with"], lsq["with"] = {"refraction": model}, {"refraction": model}
+        line["with"], lsq["with"] = {"refraction": model}, {"refraction": model}
     elif name == "array_sound_speed":
         face = BASE_SPEED_MPS * (1.0 + size)
         sc = replace(sc, refraction=FixModel(_UNIFORM, array_sound_speed_mps=face))
-        seed["with"] = {"refraction": FixModel(_UNIFORM, array_sound_speed_mps=face)}
+        line["with"] = {"refraction": FixModel(_UNIFORM, array_sound_speed_mps=face)}
         lsq["with"] = {"refraction": FixModel(_UNIFORM), "array_sound_speed": True}
     elif name == "latency":
         sc = replace(sc, latency_s=size)
@@ -205,7 +205,7 @@ def _fits(name: str, size: float, sc: Scenario) -> tuple[Scenario, dict, dict]:
         lsq["without"], lsq["with"] = {"estimate_transponder": "fixed"}, {}
     elif name == "lever_arm":
         lsq["with"] = {"lever_arm": True, "lever_arm_sigma": 1.0}
-    return sc, seed, lsq
+    return sc, line, lsq
 
 
 def _given(name: str, size: float, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -236,22 +236,22 @@ def _all_lines(sc: Scenario) -> bool:
 
 def systematic_trial(i: int, cfg: SystematicConfig, name: str, size: float) -> dict:
     """Trial ``i`` of the error ``name`` at ``size``: {fit label: (error (3,) deg, chi-square
-    verdict or None)}; labels "seed without", "seed with", "lsq without", "lsq with" (those
+    verdict or None)}; labels "line without", "line with", "lsq without", "lsq with" (those
     that apply). A fit that fails gives NaN errors."""
     base = cfg.planned()
-    sc, seed_fits, lsq_fits = _fits(name, size, base)
+    sc, line_fits, lsq_fits = _fits(name, size, base)
     rng = np.random.default_rng(np.random.SeedSequence(cfg.seed, spawn_key=(int(i),)))
     survey = _recorded(name, size, simulate_survey(sc, rng).survey)
     T, lever = _given(name, size, base)
     truth = np.asarray(sc.misalignment_deg, dtype=float)
     out = {}
     if _all_lines(sc):
-        for label, opts in seed_fits.items():
+        for label, opts in line_fits.items():
             try:
-                r = SeedEstimator(**opts).fit(survey, T, lever).result_
-                out[f"seed {label}"] = (np.array([r.alpha_deg, r.beta_deg, r.gamma_deg]) - truth, None)
+                r = LineMethodEstimator(**opts).fit(survey, T, lever).result_
+                out[f"line {label}"] = (np.array([r.alpha_deg, r.beta_deg, r.gamma_deg]) - truth, None)
             except (ValueError, np.linalg.LinAlgError):
-                out[f"seed {label}"] = (np.full(3, np.nan), None)
+                out[f"line {label}"] = (np.full(3, np.nan), None)
     for label, opts in lsq_fits.items():
         try:
             est = LsqCalibrator(**{**cfg.noise_model(), **dict(cfg.lsq), **opts}).fit(survey, T, lever)
@@ -287,11 +287,11 @@ class SystematicResult:
         out = []
         for (name, size), fits in self.errors.items():
             e = SYSTEMATIC_ERRORS[name]
-            for method in ("seed", "lsq"):
+            for method in ("line", "lsq"):
                 if f"{method} without" not in fits:
                     continue
                 row = {"error": name, "size": size, "unit": e.unit, "method": method,
-                       "unknown": e.lsq_unknown if method == "lsq" else e.seed_given,
+                       "unknown": e.lsq_unknown if method == "lsq" else e.line_given,
                        "separable": e.lsq_unknown is not None, "aliases": e.aliases, "n_trials": self.n_trials}
                 for side in ("without", "with"):
                     E = fits.get(f"{method} {side}")
@@ -352,7 +352,7 @@ def systematic_table(res: SystematicResult) -> str:
     for r in res.rows():
         size = f"{r['size']:g}{' ' + r['unit'] if r['unit'] else ''}"
         unknown = r["unknown"] or (f"none: aliases {r['aliases']}" if r["aliases"] else "-")
-        if not r["separable"] and r["method"] == "seed":
+        if not r["separable"] and r["method"] == "line":
             unknown = f"none: aliases {r['aliases']}"
         out.append(f"| {r['error']} | {size} | {r['method']} | " + " | ".join(_cell(r["without"])) +
                    f" | {_flag(r['without'])} | {unknown} | " + " | ".join(_cell(r["with"]))

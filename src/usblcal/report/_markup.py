@@ -58,8 +58,10 @@ def words(name: str) -> str:
     return out + (f" ({unit})" if unit else "")
 
 
-#: What the report calls each method (``result["method"]``).
-METHOD_WORDS = {"seed-iterative": "the line method (Chen 2013)", "seed": "the line method (Chen 2013)",
+#: What the report calls each method (``result["method"]``; ``seed-iterative`` and ``seed``: the
+#: line method's names in results of usblcal 0.1.0).
+METHOD_WORDS = {"line-iterative": "the line method (Chen 2013)", "line": "the line method (Chen 2013)",
+                "seed-iterative": "the line method (Chen 2013)", "seed": "the line method (Chen 2013)",
                 "lsq": "least squares over all fixes jointly", "boxin": "box-in (least squares on travel times)",
                 "given": "given (not estimated)"}
 
@@ -90,8 +92,9 @@ _PROSE = (
 
 def prose(text: str) -> str:
     """Text from elsewhere (warnings, sources, notes) as the report shows it: without
-    pointers into usblcal's documents (``docs/*.md``) and with the reader's words for the
-    project's own ("the seed's method" is "the line method (Chen 2013)")."""
+    pointers into usblcal's documents (``docs/*.md``), and with the reader's words where a
+    result written by usblcal 0.1.0 has its old ones (its name of the line method becomes
+    "the line method (Chen 2013)"; its word for "quoted by others" is dropped)."""
     out = str(text)
     for pattern, repl in _PROSE:
         out = pattern.sub(repl, out)

@@ -1,7 +1,7 @@
-"""Figures of a line-survey calibration, after the seed's Figures 5-12 (PNG).
+"""Figures of a line-survey calibration, after Chen's (2013) Figures 5-12 (PNG).
 
 Each function draws on a fresh :class:`matplotlib.figure.Figure` (no pyplot global
-state) and returns it; :func:`write_seed_figures` saves a standard set into a folder.
+state) and returns it; :func:`write_line_figures` saves a standard set into a folder.
 Horizontal plots are in frame n (E, N relative to the transponder); transceiver-frame
 plots are in frame c after the corrections (X starboard of the course, Y along it, Z up).
 
@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from .. import _lazy
 from .._io import atomic_path, png_metadata
 from .._text import printable
 from ..correct.course import LineGeometry, corrected_fixes, line_geometry
@@ -29,7 +30,7 @@ from ..read.survey import Survey
 
 __all__ = ["ReportFigure", "LineFigureData", "tracks_figure", "fixes_figure", "corrections_figure", "line_figure",
            "iterations_figure", "profile_figure",
-           "write_seed_figures", "png_bytes", "save_png", "axis_limits", "plan_limits",
+           "write_line_figures", "png_bytes", "save_png", "axis_limits", "plan_limits",
            "MIN_SPAN_M", "MIN_SPAN_DEG",
            "LEGEND_FONTSIZE", "MAX_WIDTH_IN", "PRINT_WIDTH_IN"]
 
@@ -88,7 +89,7 @@ def plan_limits(ax, *points, min_span: float = MIN_SPAN_M, pad: float = 0.05) ->
 @dataclass(frozen=True)
 class LineFigureData:
     """What the line figures draw: each line's reference geometry (steps 1-6 of docs/method.md,
-    :class:`~usblcal.correct.course.LineGeometry`), its per-line result where the seed's
+    :class:`~usblcal.correct.course.LineGeometry`), its per-line result where Chen's (2013)
     method made one (the result JSON's line object: angles, ``history``, ``iterations``),
     the transponder (n, U up) and the lever arm (b)."""
 
@@ -303,8 +304,8 @@ def save_png(fig: Figure | bytes, path: str | Path, dpi: float = 110) -> Path:
     return Path(path)
 
 
-def write_seed_figures(out_dir: str | Path, survey: Survey, runs: dict, line: str | None = None) -> list[Path]:
-    """Write the standard figure set of a seed calibration; ``runs`` maps a name ('x', 'z',
+def write_line_figures(out_dir: str | Path, survey: Survey, runs: dict, line: str | None = None) -> list[Path]:
+    """Write the standard figure set of a line-method calibration; ``runs`` maps a name ('x', 'z',
     'both') to a :class:`~usblcal.api.CalibrationRun`. Returns the paths written."""
     out = Path(out_dir)            # created by the first write if missing
     first = next(iter(runs.values()))
@@ -327,3 +328,7 @@ def write_seed_figures(out_dir: str | Path, survey: Survey, runs: dict, line: st
                                         f"gamma={c.gamma_deg:.3f} deg"),
                            out / f"fig{11 + k}_calibrated_roll_{name}.png"))
     return paths
+
+
+#: old name of the line method's figures, read with a DeprecationWarning
+__getattr__ = _lazy.deprecated_names(__name__, {"write_seed_figures": "write_line_figures"})

@@ -1,7 +1,7 @@
 """The calibration report: one self-contained HTML file a party chief attaches to the job.
 
-:func:`build_report` turns a result dict (usblcal's JSON contract: the seed method's
-``SeedResult.to_dict()`` with per-line history, or a least-squares result with ``sigma``
+:func:`build_report` turns a result dict (usblcal's JSON contract: the line method's
+``LineMethodResult.to_dict()`` with per-line history, or a least-squares result with ``sigma``
 and ``correlation``) and, optionally, the survey it came from into HTML; figures are PNGs
 embedded as base64 data URIs, the style sheet is inline and there is no script, font or
 link to fetch, so the file opens anywhere without network access.
@@ -13,10 +13,10 @@ summary (angles with 1-sigma, the headline: verification of a separate survey an
 calibration QC, method, convention, fixes used and rejected by reason), values to enter
 per target system, checks (calibration QC, verification: the words and colours of the
 headline, from one function), the calibration record, positioning before/after, data
-quality, sensor statistics, per-line table (the seed's Table 3), iteration history (Table
+quality, sensor statistics, per-line table (Chen's (2013) Table 3), iteration history (Table
 2), least-squares parameters, sigmas and correlations (when present), warnings, figures,
-numbered in reading order (before/after, calibrated fixes, spins, residuals, then the
-seed's Figures 5-10), the appendix "How to read this report" and the sign-off. The style
+numbered in reading order (before/after, calibrated fixes, spins, residuals, then
+Chen's (2013) Figures 5-10), the appendix "How to read this report" and the sign-off. The style
 sheet has a print part (A4, figures and table rows kept whole, table heads repeated, two
 figures to a page, words never broken) for the PDF of :mod:`usblcal.report.pdf`. Limits are
 shown as :mod:`.limits` says; text from elsewhere goes through :func:`._markup.prose`.

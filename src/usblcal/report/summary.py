@@ -2,7 +2,7 @@
 statistics; the accuracy figures a calibration report carries.
 
 :func:`fix_accounting` works on the public JSON contract (docs/json-result.md), by the
-result's ``method``: least squares reports its ``rejected`` block; the seed method leaves
+result's ``method``: least squares reports its ``rejected`` block; the line method leaves
 whole lines out of its mean (not converged). Angles, sigmas and what they mean are the
 result's :class:`~usblcal.calibration.Calibration` (its covariance and
 ``covariance_source``). :func:`sensor_statistics` reads the survey's columns (docs/survey-
@@ -35,7 +35,7 @@ _LEFT_OUT = "line left out of the mean (not converged)"
 def fix_accounting(result: dict) -> dict:
     """{'total', 'used', 'rejected': {reason: count}} of the result's fixes.
 
-    Least squares (``method`` 'lsq'): its ``rejected`` block. The seed method: a line left
+    Least squares (``method`` 'lsq'): its ``rejected`` block. The line method: a line left
     out of the mean (not converged) counts all its fixes as rejected with that reason.
     """
     lines = [ln for ln in result.get("lines", []) if isinstance(ln, dict)]

@@ -1,8 +1,8 @@
-"""Plain-text tables of results, laid out like the seed's Tables 2-4 (angles in degrees)."""
+"""Plain-text tables of results, laid out like Chen's (2013) Tables 2-4 (angles in degrees)."""
 
 from __future__ import annotations
 
-from ..estimate.seed import LineResult, SeedResult
+from ..estimate.line import LineMethodResult, LineResult
 from ..geometry import PositioningStats
 
 __all__ = ["iteration_table", "lines_table", "positioning_table"]
@@ -13,7 +13,7 @@ def _f(v, fmt="{:.4f}") -> str:
 
 
 def iteration_table(line: LineResult) -> str:
-    """The iteration history of one line (the seed's Table 2)."""
+    """The iteration history of one line (Chen's (2013) Table 2)."""
     rows = [f"Iteration history, line {line.line} (roll from {line.roll_from.upper()})",
             f"{'k':>3} {'d_alpha':>9} {'d_beta':>9} {'d_gamma':>9} {'alpha':>9} {'beta':>9} {'gamma':>9}"]
     for h in line.history:
@@ -22,7 +22,7 @@ def iteration_table(line: LineResult) -> str:
     return "\n".join(rows)
 
 
-def lines_table(result: SeedResult, title: str | None = None) -> str:
+def lines_table(result: LineMethodResult, title: str | None = None) -> str:
     """Per-line estimates with their mean and sample standard deviation (Tables 3 and 4)."""
     eq = {"x": "eq 12 (X)", "z": "eq 13 (Z)", "both": "X and Z"}[result.roll_from]
     rows = [title or f"Per-line estimates, roll from {eq}",

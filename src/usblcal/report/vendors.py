@@ -125,7 +125,7 @@ VENDORS: tuple[VendorConvention, ...] = (
                    "roll + starboard up, in the APOS order (a correction, not the orientation)",
         axes_in_b=tuple(map(tuple, _FRD)), sequence="ZYX", names=_ORDER_HPR, signs=(-1.0, -1.0, -1.0),
         confirmed=False,
-        source="docs/field-reference.md: Qinsy's signs are the opposite of APOS's (second-hand); Qinsy's sign "
+        source="docs/field-reference.md: Qinsy's signs are reported to be the opposite of APOS's; Qinsy's sign "
                "conventions page gives heading + to starboard, pitch + bow up, roll + heeling to starboard for system "
                "offsets, without saying whether the USBL entry is the orientation or the correction",
         assumption="inherits the APOS entry's assumption (orientation, not correction) and takes 'opposite signs' "

@@ -5,7 +5,7 @@
 ========  ======================================================  =============================
 pattern   what the vessel does                                    size (``size_m``), default
 ========  ======================================================  =============================
-lines     the seed's eight lines (its courses and offsets d)       half-length of each line:
+lines     the eight lines of the Chen 2013 trial (its courses and offsets d)       half-length of each line:
                                                                   300 m x depth / 297.09 m
 spin      one station over the transponder, turning through       (none)
           ``headings`` headings (default 8)
@@ -17,8 +17,8 @@ star      ``headings`` lines (default 8) through the transponder,  half-length: 
 ========  ======================================================  =============================
 
 Stations hold ``station_fixes`` fixes at each heading (default 100: 100-200 fixes per
-heading and station is the practitioners' rule). At the seed's depth and with no size given,
-``lines`` is exactly :func:`~usblcal.simulate.survey.seed_trial`'s lines.
+heading and station is the practitioners' rule). At the depth of the Chen 2013 trial and with no size given,
+``lines`` is exactly :func:`~usblcal.simulate.survey.chen2013_trial`'s lines.
 """
 
 from __future__ import annotations
@@ -28,24 +28,24 @@ from typing import Any
 
 import numpy as np
 
-from .. import _check
-from .names import PATTERNS
+from .. import _check, _lazy
+from .names import OLD_NAMES, PATTERNS
 from .survey import (
+    CHEN2013_TRANSPONDER_N,
     NOISE_PRESETS,
-    SEED_TRANSPONDER_N,
     LinePlan,
     Noise,
     Scenario,
     StationPlan,
     box,
     cardinal_points,
-    seed_lines,
+    chen2013_lines,
 )
 
-__all__ = ["PATTERNS", "SEED_DEPTH_M", "STATION_FIXES", "pattern", "spin_pattern", "star", "field_scenario"]
+__all__ = ["PATTERNS", "CHEN2013_DEPTH_M", "STATION_FIXES", "pattern", "spin_pattern", "star", "field_scenario"]
 
-#: The seed's transponder depth (m below the sea surface).
-SEED_DEPTH_M = -SEED_TRANSPONDER_N[2]
+#: The transponder of the Chen 2013 trial depth (m below the sea surface).
+CHEN2013_DEPTH_M = -CHEN2013_TRANSPONDER_N[2]
 #: Fixes per heading at a station, by default.
 STATION_FIXES = 100
 _DEFAULT_HEADINGS = {"spin": 8, "cardinal": 4, "star": 8}
@@ -69,7 +69,7 @@ def star(half_length_m: float, headings: int = 8, prefix: str = "S") -> list[Lin
             for k, c in enumerate(_headings(headings))]
 
 
-def pattern(name: str, depth_m: float = SEED_DEPTH_M, *, size_m: float | None = None, headings: int | None = None,
+def pattern(name: str, depth_m: float = CHEN2013_DEPTH_M, *, size_m: float | None = None, headings: int | None = None,
             station_fixes: int | None = None) -> list:
     """The legs of pattern ``name`` (:data:`PATTERNS`) for a transponder ``depth_m`` below the
     sea surface; ``size_m``, ``headings`` and ``station_fixes`` as the module's table (None:
@@ -88,9 +88,9 @@ def pattern(name: str, depth_m: float = SEED_DEPTH_M, *, size_m: float | None = 
     m = _check.integer("station_fixes", station_fixes if station_fixes is not None else STATION_FIXES,
                        _check.Range(2, 100_000))
     if name == "lines":
-        scale = depth / SEED_DEPTH_M
-        half = size if size is not None else (300.0 if depth == SEED_DEPTH_M else 300.0 * scale)
-        return seed_lines(half, 1.0 if depth == SEED_DEPTH_M else scale)
+        scale = depth / CHEN2013_DEPTH_M
+        half = size if size is not None else (300.0 if depth == CHEN2013_DEPTH_M else 300.0 * scale)
+        return chen2013_lines(half, 1.0 if depth == CHEN2013_DEPTH_M else scale)
     if name == "spin":
         return [spin_pattern(n, m)]
     if name == "cardinal":
@@ -104,18 +104,19 @@ def field_scenario(pattern_name: str = "lines", depth_m: float | None = None, *,
                    headings: int | None = None, station_fixes: int | None = None, noise: str | Noise = "field",
                    line_extent_m: tuple[float, float] | None = None, outlier_fraction: float = 0.0,
                    **overrides: Any) -> Scenario:
-    """A :class:`Scenario` of pattern ``pattern_name`` (:func:`pattern`) over the seed's
-    transponder position at ``depth_m`` below the sea surface (None: the seed's 297.09 m).
+    """A :class:`Scenario` of pattern ``pattern_name`` (:func:`pattern`) over the transponder
+    position of the Chen 2013 sea trial at ``depth_m`` below the sea surface (None: its 297.09 m).
 
-    noise: a name of :data:`~usblcal.simulate.survey.NOISE_PRESETS` (``field``, ``seed``,
-    ``none``) or a :class:`Noise`; ``outlier_fraction`` of gross outliers is added to it.
+    noise: a name of :data:`~usblcal.simulate.survey.NOISE_PRESETS` (``field``, ``chen2013``,
+    ``none``; ``seed``, the old name of ``chen2013``, with a DeprecationWarning) or a
+    :class:`Noise`; ``outlier_fraction`` of gross outliers is added to it.
     line_extent_m: (start, end) m along every line from its closest approach (lines only).
     overrides: other :class:`Scenario` fields (misalignment_deg, lever_arm_b, refraction, ...).
-    At the defaults (lines, the seed's depth, ``noise="seed"``) this is
-    :func:`~usblcal.simulate.survey.seed_trial`."""
-    depth = SEED_DEPTH_M if depth_m is None else _check.number("depth_m", depth_m, _check.DEPTH_M)
+    At the defaults (lines, the trial's depth, ``noise="chen2013"``) this is
+    :func:`~usblcal.simulate.survey.chen2013_trial`."""
+    depth = CHEN2013_DEPTH_M if depth_m is None else _check.number("depth_m", depth_m, _check.DEPTH_M)
     if isinstance(noise, str):
-        nz = NOISE_PRESETS[_check.choice("noise", noise, NOISE_PRESETS)]
+        nz = NOISE_PRESETS[_check.choice("noise", _check.renamed("noise", noise, OLD_NAMES), NOISE_PRESETS)]
     elif isinstance(noise, Noise):
         nz = noise
     else:
@@ -129,5 +130,9 @@ def field_scenario(pattern_name: str = "lines", depth_m: float | None = None, *,
             raise ValueError(f"pattern {pattern_name} has no lines: a line extent does not apply")
         a, b = line_extent_m
         legs = [replace(leg, start_m=a, end_m=b) if isinstance(leg, LinePlan) else leg for leg in legs]
-    e, n, _ = SEED_TRANSPONDER_N
+    e, n, _ = CHEN2013_TRANSPONDER_N
     return replace(Scenario(lines=legs, noise=nz), **{"transponder_n": (e, n, -depth), **overrides})
+
+
+#: old names of the Chen 2013 trial's constants, read with a DeprecationWarning
+__getattr__ = _lazy.deprecated_names(__name__, {"SEED_DEPTH_M": "CHEN2013_DEPTH_M"})

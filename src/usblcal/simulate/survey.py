@@ -9,7 +9,7 @@ Survey legs are lines (:class:`LinePlan`), circles (:class:`CirclePlan`) or stat
 held at several headings (:class:`StationPlan`: spins and cardinal points); :func:`box`,
 :func:`spin` and :func:`cardinal_points` build the usual patterns. Each line is run
 along ``course_deg`` (direction of travel, clockwise from grid north) with the
-transceiver passing the transponder at the signed offset ``offset_m`` (the seed's d:
+transceiver passing the transponder at the signed offset ``offset_m`` (Chen's (2013) d:
 positive when the transponder lies to port). The track may wander across the course (a
 sinusoid), bow into an arc, and the vessel may crab (heading = track tangent + crab).
 Pitch, roll and heave follow waves with random phases.
@@ -27,22 +27,23 @@ from typing import Any
 
 import numpy as np
 
+from .. import _lazy
 from ..correct.refraction import FixModel, predict_fixes
 from ..frames import attitude2C_nb, misalignment2C_bt, predict_fix, rotate
 from ..read.survey import Survey
 from .names import NOISE_NAMES
 
 __all__ = ["LinePlan", "CirclePlan", "StationPlan", "spin", "cardinal_points", "box", "Noise", "Motion", "Scenario",
-           "SimulatedSurvey", "simulate_survey", "usbl_noise", "seed_trial", "SEED_TRANSPONDER_N",
-           "SEED_MISALIGNMENT_DEG", "SEED_D_M", "NOISE_FREE", "FIELD_NOISE", "NOISE_PRESETS", "system_applies",
-           "seed_lines"]
+           "SimulatedSurvey", "simulate_survey", "usbl_noise", "chen2013_trial", "CHEN2013_TRANSPONDER_N",
+           "CHEN2013_MISALIGNMENT_DEG", "CHEN2013_D_M", "NOISE_FREE", "FIELD_NOISE", "NOISE_PRESETS", "system_applies",
+           "chen2013_lines"]
 
-#: The seed's transponder (TWD97/TM2, U up), its Table 3 mean misalignment and Table 4 offsets d.
-SEED_TRANSPONDER_N = (163780.57, 2489603.35, -297.09)
-SEED_MISALIGNMENT_DEG = (0.9908, 5.6575, 1.9697)
-SEED_D_M = (8.67, 3.71, 13.03, -7.56, 5.38, 5.33, 4.25, 16.99)
-#: Course directions chosen for the demo (the seed gives L1's 358.5 deg; its Figure 5 the rest).
-SEED_COURSES_DEG = (358.5, 180.0, 90.0, 270.0, 45.0, 225.0, 135.0, 315.0)
+#: The transponder of the Chen 2013 trial (TWD97/TM2, U up), its Table 3 mean misalignment and Table 4 offsets d.
+CHEN2013_TRANSPONDER_N = (163780.57, 2489603.35, -297.09)
+CHEN2013_MISALIGNMENT_DEG = (0.9908, 5.6575, 1.9697)
+CHEN2013_D_M = (8.67, 3.71, 13.03, -7.56, 5.38, 5.33, 4.25, 16.99)
+#: Course directions chosen for the demo (Chen (2013) gives L1's 358.5 deg; its Figure 5 the rest).
+CHEN2013_COURSES_DEG = (358.5, 180.0, 90.0, 270.0, 45.0, 225.0, 135.0, 315.0)
 
 
 @dataclass
@@ -77,7 +78,7 @@ class LinePlan:
 
 @dataclass
 class Noise:
-    """One-sigma instrument noise (the seed's trial by default)."""
+    """One-sigma instrument noise (the Chen 2013 sea trial by default)."""
 
     sigma_range_m: float = 0.20
     sigma_angle_deg: float = 0.25
@@ -97,7 +98,7 @@ NOISE_FREE = Noise(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 #: PPP GNSS (0.05 m horizontal, 0.10 m vertical).
 FIELD_NOISE = Noise(sigma_range_m=0.15, sigma_angle_deg=0.15, sigma_heading_deg=0.03, sigma_pitch_deg=0.01,
                     sigma_roll_deg=0.01, sigma_gnss_h_m=0.05, sigma_gnss_v_m=0.10)
-#: Named noise settings: ``field`` (FIELD_NOISE), ``seed`` (the seed's trial, Noise()), ``none``.
+#: Named noise settings: ``field`` (FIELD_NOISE), ``chen2013`` (the Chen 2013 sea trial's, Noise()), ``none``.
 NOISE_PRESETS = dict(zip(NOISE_NAMES, (FIELD_NOISE, Noise(), NOISE_FREE)))
 
 
@@ -120,13 +121,13 @@ class Scenario:
     """Everything a simulated survey needs. Angles in degrees, positions in n (ENU)."""
 
     lines: list  # LinePlan, CirclePlan or StationPlan, run in order
-    transponder_n: tuple[float, float, float] = SEED_TRANSPONDER_N
-    misalignment_deg: tuple[float, float, float] = SEED_MISALIGNMENT_DEG
+    transponder_n: tuple[float, float, float] = CHEN2013_TRANSPONDER_N
+    misalignment_deg: tuple[float, float, float] = CHEN2013_MISALIGNMENT_DEG
     lever_arm_b: tuple[float, float, float] = (3.5, -2.0, -7.0)
     antenna_height_m: float = 3.0
     fix_interval_s: float = 2.0
     line_gap_s: float = 300.0
-    start_time_s: float = 1271736000.0   # 2010-04-20T04:00:00Z, the seed's trial month
+    start_time_s: float = 1271736000.0   # 2010-04-20T04:00:00Z, the Chen 2013 sea trial month
     noise: Noise = field(default_factory=Noise)
     motion: Motion = field(default_factory=Motion)
     #: USBL-to-navigation latency (s): the fix stamped t was measured where the vessel was
@@ -343,19 +344,19 @@ def simulate_survey(scenario: Scenario, rng: np.random.Generator) -> SimulatedSu
     return SimulatedSurvey(survey=survey, truth=truth, outlier_mask=outliers)
 
 
-def seed_lines(half_length_m: float = 300.0, scale: float = 1.0) -> list[LinePlan]:
-    """The seed's eight lines L1-L8: its courses, its offsets d times ``scale``, each run from
+def chen2013_lines(half_length_m: float = 300.0, scale: float = 1.0) -> list[LinePlan]:
+    """The eight lines of the Chen 2013 trial L1-L8: its courses, its offsets d times ``scale``, each run from
     -half_length_m to +half_length_m (m) about the closest approach, wandering 4 m across the
     course, the vessel crabbing (+2 deg on odd lines, -1.5 deg on even)."""
     return [LinePlan(f"L{i + 1}", c, d * scale, half_length_m=half_length_m, wander_m=4.0,
                      crab_deg=(2.0 if i % 2 == 0 else -1.5))
-            for i, (c, d) in enumerate(zip(SEED_COURSES_DEG, SEED_D_M))]
+            for i, (c, d) in enumerate(zip(CHEN2013_COURSES_DEG, CHEN2013_D_M))]
 
 
-def seed_trial(noise: Noise | None = None, **overrides: Any) -> Scenario:
-    """The seed's sea trial: eight lines L1-L8 at the Table 4 offsets d over a transponder
-    at 297.09 m depth, the Table 3 mean misalignment, the seed's instrument accuracies."""
-    sc = Scenario(lines=seed_lines(), noise=noise if noise is not None else Noise())
+def chen2013_trial(noise: Noise | None = None, **overrides: Any) -> Scenario:
+    """The Chen 2013 sea trial: eight lines L1-L8 at the Table 4 offsets d over a transponder
+    at 297.09 m depth, the Table 3 mean misalignment, the instrument accuracies of the Chen 2013 trial."""
+    sc = Scenario(lines=chen2013_lines(), noise=noise if noise is not None else Noise())
     return replace(sc, **overrides) if overrides else sc
 
 
@@ -368,3 +369,11 @@ def system_applies(survey: Survey, applied_rotation: np.ndarray | Sequence[Seque
     if C.shape != (3, 3) or not np.allclose(C @ C.T, np.eye(3), atol=1e-9):
         raise ValueError("applied_rotation must be a 3x3 rotation matrix")
     return replace(survey, r_t=rotate(C, survey.r_t), meta={**survey.meta, "system_applied": C.tolist()})
+
+
+#: old names of the Chen 2013 trial's constants, read with a DeprecationWarning
+_RENAMED = {"SEED_TRANSPONDER_N": "CHEN2013_TRANSPONDER_N", "SEED_MISALIGNMENT_DEG": "CHEN2013_MISALIGNMENT_DEG",
+            "SEED_D_M": "CHEN2013_D_M", "SEED_COURSES_DEG": "CHEN2013_COURSES_DEG", "seed_trial": "chen2013_trial",
+            "seed_lines": "chen2013_lines"}
+
+__getattr__ = _lazy.deprecated_names(__name__, _RENAMED)

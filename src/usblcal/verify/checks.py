@@ -26,7 +26,7 @@ courses,
 Each difference is measured as % of the mean slant range.
 
 Thresholds default to the practitioners' criteria quoted in docs/field-reference.md (IMCA S 017,
-second-hand) where it gives one; see :class:`VerifyThresholds` and docs/verify.md.
+as quoted in procedure notes) where it gives one; see :class:`VerifyThresholds` and docs/verify.md.
 """
 
 from __future__ import annotations
@@ -489,7 +489,7 @@ def calibration_checks(result: dict, after_sd_enu_m: Vector | None = None,
                        thresholds: CalibrationThresholds | None = None,
                        mean_slant_range_m: float | None = None) -> list[CheckResult]:
     """Calibration QC: acceptance criteria on the calibration itself (defaults: IMCA S 017
-    as quoted second-hand, docs/verify.md; each settable, :class:`CalibrationThresholds`):
+    as quoted in procedure notes, docs/verify.md; each settable, :class:`CalibrationThresholds`):
     residual SD under ``residual_sd_m`` or ``residual_sd_pct`` of ``mean_slant_range_m``
     (m), whichever is larger (the larger horizontal SD of the fixes georeferenced with the
     estimate; without a slant range, the fixed length only), misalignment under

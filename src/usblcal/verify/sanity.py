@@ -39,7 +39,7 @@ import numpy as np
 
 from .._check import Range
 from .._types import Vector
-from ..estimate.seed import SeedResult
+from ..estimate.line import LineMethodResult
 from ..frames import rotate
 from ..geometry import circular_stats_deg, transceiver_track
 from ..read.survey import Survey
@@ -75,13 +75,13 @@ class SanityThresholds:
                                   "refuse fixes whose median range differs from the distance to the transponder by "
                                   "more than this factor")
     lines_disagree_factor: float = setting(10.0, Range(1.0, 1e6, lo_open=True), USBLCAL,
-                                           "seed: lines disagree when their SD exceeds this many times what the noise "
-                                           "allows")
+                                           "line method: lines disagree when their SD exceeds this many times what "
+                                           "the noise allows")
     lines_disagree_floor_deg: float = setting(0.5, Range(0.0, 180.0, unit="deg"), USBLCAL,
-                                              "seed: lines never disagree below this between-line SD, deg")
+                                              "line method: lines never disagree below this between-line SD, deg")
     lines_noise_deg: float = setting(0.25, Range(0.0, 90.0, lo_open=True, unit="deg"),
                                      f"{USBLCAL}: the angular noise of a TrackLink-class USBL",
-                                     "seed: the angular noise of one fix the lines-disagree limit assumes, deg")
+                                     "line method: the angular noise of one fix the lines-disagree limit assumes, deg")
     worse_after_factor: float = setting(1.01, Range(1.0, 100.0), USBLCAL,
                                         "worse after: DRMS after above this factor times DRMS before ...")
     worse_after_margin_m: float = setting(0.005, Range(0.0, 1000.0, unit="m"), USBLCAL,
@@ -233,7 +233,7 @@ def check_result(run: CalibrationRun, *, spread_factor: float | None = None, spr
     """The result checks of the module docstring, on a :class:`~usblcal.api.CalibrationRun`,
     with the limits of ``thresholds`` (:class:`SanityThresholds`).
 
-    lines-disagree: a per-line standard deviation (seed method) above the larger of
+    lines-disagree: a per-line standard deviation (line method) above the larger of
     ``spread_floor_deg`` and ``spread_factor`` times what the noise allows (the angular
     noise ``lines_noise_deg`` over the square root of a line's fixes); the two keywords
     override the thresholds' ``lines_disagree_floor_deg`` and ``lines_disagree_factor``."""
@@ -242,8 +242,7 @@ def check_result(run: CalibrationRun, *, spread_factor: float | None = None, spr
     spread_floor_deg = th.lines_disagree_floor_deg if spread_floor_deg is None else spread_floor_deg
     out: list[Finding] = []
     r = run.result
-    cal = run.calibration
-    if cal.method.startswith("seed") and isinstance(r, SeedResult):
+    if isinstance(r, LineMethodResult):
         if not any(ln.converged for ln in r.lines):
             out.append(Finding("no-line-converged", "error",
                                f"no line converged in {r.max_iter} iterations: the mean over all lines is not a "

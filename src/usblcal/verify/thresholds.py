@@ -2,7 +2,7 @@
 
 A threshold is a field of a frozen dataclass made with :func:`setting`: its default, the
 range a value must lie in (``usblcal._check.Range``), one line of help and the ``source``
-of the default in words (the practitioners' criteria, IMCA S 017 as quoted second-hand in
+of the default in words (the practitioners' criteria, IMCA S 017 as quoted in
 procedure notes, or usblcal's own choice; docs/verify.md lists them). :func:`sources`,
 :func:`ranges` and :func:`helps` read them back, so that the CLI makes an option of each
 (``cli._args.add_threshold_args``) and the report prints each check's source.
@@ -25,7 +25,7 @@ __all__ = ["IMCA", "USBLCAL", "setting", "sources", "ranges", "helps", "check_se
            "from_mapping"]
 
 #: The source of a practitioners' criterion.
-IMCA = "IMCA S 017 as quoted second-hand in practitioners' procedure notes (docs/verify.md)"
+IMCA = "IMCA S 017 as quoted in practitioners' procedure notes (docs/verify.md)"
 #: The source of a default usblcal chose itself.
 USBLCAL = "usblcal's choice (docs/verify.md)"
 

@@ -1,4 +1,4 @@
-"""The seed's estimator: noise-free recovery, the one-pass moments, Monte Carlo bounds."""
+"""The line-method estimator: noise-free recovery, the one-pass moments, Monte Carlo bounds."""
 
 import math
 
@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from usblcal.correct.course import corrected_fixes, line_geometry
-from usblcal.estimate.seed import SeedEstimator, line_moments, roll_increment
+from usblcal.estimate.line import LineMethodEstimator, line_moments, roll_increment
 from usblcal.frames import misalignment2C_bt
-from usblcal.simulate import NOISE_FREE, LinePlan, Motion, Noise, Scenario, seed_trial, simulate_survey
+from usblcal.simulate import NOISE_FREE, LinePlan, Motion, Noise, Scenario, chen2013_trial, simulate_survey
 
 
 def _errors(est, mis):
@@ -32,7 +32,7 @@ def test_noise_free_recovery(mis, lines, depth, lever, roll_from):
     sc = Scenario(lines=plans, misalignment_deg=mis, transponder_n=(5000.0, 7000.0, -depth), lever_arm_b=lever,
                   noise=NOISE_FREE, motion=Motion(pitch_amp_deg=4, roll_amp_deg=6, heave_amp_m=1.5))
     sim = simulate_survey(sc, np.random.default_rng(7))
-    est = SeedEstimator(roll_from=roll_from, tol_deg=1e-9, max_iter=200).fit(sim.survey, sc.transponder_n, lever)
+    est = LineMethodEstimator(roll_from=roll_from, tol_deg=1e-9, max_iter=200).fit(sim.survey, sc.transponder_n, lever)
     assert all(ln.converged for ln in est.result_.lines)
     assert np.abs(_errors(est, mis)).max() < 1e-6
 
@@ -43,22 +43,23 @@ def test_noise_free_recovery_roll_from_z_when_well_conditioned(d_over_depth):
     plans = [LinePlan("L1", 30.0, d_over_depth * 300.0, wander_m=3.0, crab_deg=2.0)]
     sc = Scenario(lines=plans, misalignment_deg=mis, transponder_n=(0.0, 0.0, -300.0), noise=NOISE_FREE)
     sim = simulate_survey(sc, np.random.default_rng(3))
-    est = SeedEstimator(roll_from="z", tol_deg=1e-9, max_iter=200).fit(sim.survey, sc.transponder_n, sc.lever_arm_b)
+    est = LineMethodEstimator(roll_from="z", tol_deg=1e-9, max_iter=200).fit(sim.survey, sc.transponder_n,
+                                                                             sc.lever_arm_b)
     assert np.abs(_errors(est, mis)).max() < 1e-6
     assert not est.result_.lines[0].warnings
 
 
 def test_truth_is_a_fixed_point_without_cross_track_spread():
-    sim = simulate_survey(seed_trial(noise=NOISE_FREE), np.random.default_rng(1))
+    sim = simulate_survey(chen2013_trial(noise=NOISE_FREE), np.random.default_rng(1))
     s, t = sim.survey, sim.truth
-    est = SeedEstimator().fit(s, t["transponder_n"], t["lever_arm_b"])
+    est = LineMethodEstimator().fit(s, t["transponder_n"], t["lever_arm_b"])
     for lab, g in est.geometry_.items():
         q = corrected_fixes(g, s.r_t[s.line_indices()[lab]], misalignment2C_bt(t["alpha_deg"], t["beta_deg"], t["gamma_deg"]))
         assert np.allclose(q[:, 0], -g.d_m, atol=1e-8) and np.allclose(q[:, 2], g.P_Tz_m, atol=1e-8)
 
 
 def test_moments_match_direct_statistics():
-    sim = simulate_survey(seed_trial(), np.random.default_rng(11))
+    sim = simulate_survey(chen2013_trial(), np.random.default_rng(11))
     s, t = sim.survey, sim.truth
     idx = s.line_indices()["L3"]
     g = line_geometry(s.p_n[idx], s.heading[idx], s.pitch[idx], s.roll[idx], t["transponder_n"], t["lever_arm_b"])
@@ -74,8 +75,8 @@ def test_moments_match_direct_statistics():
 
 
 def test_history_obeys_eq9_and_stops_below_tolerance():
-    sim = simulate_survey(seed_trial(), np.random.default_rng(5))
-    est = SeedEstimator(tol_deg=1e-3).fit(sim.survey, sim.truth["transponder_n"], sim.truth["lever_arm_b"])
+    sim = simulate_survey(chen2013_trial(), np.random.default_rng(5))
+    est = LineMethodEstimator(tol_deg=1e-3).fit(sim.survey, sim.truth["transponder_n"], sim.truth["lever_arm_b"])
     for ln in est.result_.lines:
         h = ln.history
         assert h[0]["alpha"] == h[0]["beta"] == h[0]["gamma"] == 0.0
@@ -90,8 +91,9 @@ def test_history_obeys_eq9_and_stops_below_tolerance():
 def _trials(n, roll_from):
     out = []
     for i in range(n):
-        sim = simulate_survey(seed_trial(), np.random.default_rng([2013, i]))
-        est = SeedEstimator(roll_from=roll_from).fit(sim.survey, sim.truth["transponder_n"], sim.truth["lever_arm_b"])
+        sim = simulate_survey(chen2013_trial(), np.random.default_rng([2013, i]))
+        est = LineMethodEstimator(roll_from=roll_from).fit(sim.survey, sim.truth["transponder_n"],
+                                                           sim.truth["lever_arm_b"])
         out.append(_errors(est, sim.truth["scenario"]["misalignment_deg"]))
     return np.concatenate(out)
 
@@ -111,8 +113,8 @@ def test_monte_carlo_gamma_from_eq13_spreads_many_times_more_than_from_eq12():
 
 
 def test_eq13_in_seed_geometry_says_ill_conditioned_and_never_returns_nan():
-    sim = simulate_survey(seed_trial(), np.random.default_rng(9))
-    est = SeedEstimator(roll_from="z").fit(sim.survey, sim.truth["transponder_n"], sim.truth["lever_arm_b"])
+    sim = simulate_survey(chen2013_trial(), np.random.default_rng(9))
+    est = LineMethodEstimator(roll_from="z").fit(sim.survey, sim.truth["transponder_n"], sim.truth["lever_arm_b"])
     for ln in est.result_.lines:
         assert all(math.isfinite(v) and -180 < v <= 180 for v in (ln.alpha_deg, ln.beta_deg, ln.gamma_deg))
         assert any("ill-conditioned" in w for w in ln.warnings)
@@ -126,10 +128,10 @@ def test_eq13_without_a_real_root_is_clipped_and_flagged():
 
 
 def test_roll_from_x_lines_carry_no_warning_in_seed_geometry():
-    sim = simulate_survey(seed_trial(), np.random.default_rng(9))
-    est = SeedEstimator(roll_from="x").fit(sim.survey, sim.truth["transponder_n"], sim.truth["lever_arm_b"])
+    sim = simulate_survey(chen2013_trial(), np.random.default_rng(9))
+    est = LineMethodEstimator(roll_from="x").fit(sim.survey, sim.truth["transponder_n"], sim.truth["lever_arm_b"])
     assert not any(ln.warnings for ln in est.result_.lines)
-    # the seed's lines run 300 m either side at 297 m: balanced, but beyond half the depth, and
+    # Chen's (2013) lines run 300 m either side at 297 m: balanced, but beyond half the depth, and
     # no profile was given: the one warning is the refraction geometry's (docs/sound-speed.md)
     assert len(est.result_.warnings) == 1 and "beyond 0.5 x the water depth" in est.result_.warnings[0]
     assert not est.geometry_check_.unbalanced()
@@ -137,13 +139,14 @@ def test_roll_from_x_lines_carry_no_warning_in_seed_geometry():
 
 def test_settings_are_validated():
     with pytest.raises(ValueError, match="roll_from"):
-        SeedEstimator(roll_from="y")
+        LineMethodEstimator(roll_from="y")
     with pytest.raises(ValueError, match="tol_deg"):
-        SeedEstimator(tol_deg=0)
+        LineMethodEstimator(tol_deg=0)
 
 
 def test_non_convergence_is_reported_and_left_out_of_the_mean():
-    sim = simulate_survey(seed_trial(noise=Noise()), np.random.default_rng(1))
-    est = SeedEstimator(tol_deg=1e-12, max_iter=2).fit(sim.survey, sim.truth["transponder_n"], sim.truth["lever_arm_b"])
+    sim = simulate_survey(chen2013_trial(noise=Noise()), np.random.default_rng(1))
+    est = LineMethodEstimator(tol_deg=1e-12, max_iter=2).fit(sim.survey, sim.truth["transponder_n"],
+                                                             sim.truth["lever_arm_b"])
     assert not any(ln.converged for ln in est.result_.lines)
     assert any("no line converged" in w for w in est.result_.warnings)

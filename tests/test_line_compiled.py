@@ -1,4 +1,4 @@
-"""The seed estimator's compiled per-fix loops (correct/_linepass.c) against its numpy path:
+"""The line-method estimator's compiled per-fix loops (correct/_linepass.c) against its numpy path:
 the same surveys through both give the same geometry, moments, closed-form start, refraction
 geometry check and angles (docs/method.md, Speed). Skipped where the extension was not built."""
 
@@ -11,9 +11,9 @@ import pytest
 from usblcal.correct import course
 from usblcal.correct.course import line_geometry, line_pass
 from usblcal.correct.refraction import geometry_check
-from usblcal.estimate.seed import SeedEstimator, line_moments, moments_from_sums
+from usblcal.estimate.line import LineMethodEstimator, line_moments, moments_from_sums
 from usblcal.frames import attitude2C_nb9
-from usblcal.simulate import LinePlan, Motion, Scenario, seed_trial, simulate_survey
+from usblcal.simulate import LinePlan, Motion, Scenario, chen2013_trial, simulate_survey
 
 pytestmark = pytest.mark.skipif(not course.compiled_available(), reason="the compiled loops were not built")
 
@@ -49,9 +49,9 @@ def _interleaved(survey):
 
 
 def _fits(survey, sc, numpy_path, **kw):
-    fast = SeedEstimator(**kw).fit(survey, sc.transponder_n, sc.lever_arm_b)
+    fast = LineMethodEstimator(**kw).fit(survey, sc.transponder_n, sc.lever_arm_b)
     numpy_path()
-    slow = SeedEstimator(**kw).fit(survey, sc.transponder_n, sc.lever_arm_b)
+    slow = LineMethodEstimator(**kw).fit(survey, sc.transponder_n, sc.lever_arm_b)
     return fast, slow
 
 
@@ -102,10 +102,10 @@ def test_the_compiled_fit_is_the_numpy_fit(roll_from, numpy_path):
     _same_results(*_fits(s, sc, numpy_path, roll_from=roll_from, tol_deg=1e-7, max_iter=100))
 
 
-@pytest.mark.parametrize("case", ["interleaved lines", "no lever arm", "turned round", "seed trial"])
+@pytest.mark.parametrize("case", ["interleaved lines", "no lever arm", "turned round", "Chen (2013) trial"])
 def test_the_compiled_fit_is_the_numpy_fit_on_other_surveys(case, numpy_path):
-    if case == "seed trial":
-        sc = seed_trial()
+    if case == "Chen (2013) trial":
+        sc = chen2013_trial()
         s = simulate_survey(sc, np.random.default_rng(5)).survey
     else:
         sc, s = _curved_noisy(seed=4, lever=(0.0, 0.0, 0.0) if case == "no lever arm" else (2.0, 5.0, -3.0),
@@ -167,7 +167,7 @@ def test_the_compiled_attitude_matrices_are_the_same_doubles():
 
 
 def test_the_seed_fit_stores_no_matrices_and_makes_the_same_ones_on_first_read():
-    """line_pass(matrices=False) (the seed fit's call) keeps neither A9 nor C_nb9 per fix; read,
+    """line_pass(matrices=False) (Chen (2013) fit's call) keeps neither A9 nor C_nb9 per fix; read,
     they are the doubles the loops store with matrices=True; the sums are the same; the
     geometry pickles (a study's workers return it) and copies (dataclasses.replace)."""
     import pickle
@@ -176,7 +176,7 @@ def test_the_seed_fit_stores_no_matrices_and_makes_the_same_ones_on_first_read()
     from usblcal.correct.course import LineGeometry
     sc, s = _curved_noisy(seed=12)
     T, lever = np.asarray(sc.transponder_n), np.asarray(sc.lever_arm_b)
-    est = SeedEstimator().fit(s, T, lever)
+    est = LineMethodEstimator().fit(s, T, lever)
     for label, idx in s.line_indices().items():
         args = (s.p_n[idx], s.heading[idx], s.pitch[idx], s.roll[idx], T, lever)
         full = line_pass(*args, time=s.time[idx], r_t=s.r_t[idx], kstep=7)
@@ -207,7 +207,7 @@ def test_the_seed_fit_stores_no_matrices_and_makes_the_same_ones_on_first_read()
 
 
 def test_the_loops_place_a_line_in_the_store_and_scratch_given():
-    """line_pass with the seed fit's one store for every line and one scratch: the geometry's
+    """line_pass with Chen (2013) fit's one store for every line and one scratch: the geometry's
     arrays are views of the store, its values and sums those of a line_pass of its own; a
     store of another size or type, or a scratch too short, is refused or not used."""
     from dataclasses import fields
@@ -249,10 +249,10 @@ def test_line_geometry_takes_the_compiled_loops_and_refraction_keeps_its_path(nu
     fast = line_geometry(*args, time=s.time[idx])
     profile = SoundSpeedProfile(depth_m=np.array([0.0, 200.0, 600.0]), speed_mps=np.array([1500.0, 1490.0, 1485.0]))
     model = FixModel(profile=profile)
-    est_fast = SeedEstimator(refraction=model).fit(s, sc.transponder_n, sc.lever_arm_b)
+    est_fast = LineMethodEstimator(refraction=model).fit(s, sc.transponder_n, sc.lever_arm_b)
     numpy_path()
     slow = line_geometry(*args, time=s.time[idx])
-    est_slow = SeedEstimator(refraction=model).fit(s, sc.transponder_n, sc.lever_arm_b)
+    est_slow = LineMethodEstimator(refraction=model).fit(s, sc.transponder_n, sc.lever_arm_b)
     for k in GEOMETRY_EXACT:
         np.testing.assert_array_equal(getattr(fast, k), getattr(slow, k))
     for k in GEOMETRY_CLOSE:
@@ -304,7 +304,7 @@ def test_a_line_of_one_fix_goes_through_both_paths_alike(numpy_path):
 def test_the_compiled_quadratic_forms_are_line_moments_stats():
     """The iterations' statistics from the compiled quadratic forms (C_bt from the angles, as
     frames.misalignment2C_bt) equal LineMoments.stats for any misalignment."""
-    from usblcal.estimate.seed import _stats_of
+    from usblcal.estimate.line import _stats_of
     from usblcal.frames import misalignment2C_bt
     sc, s = _curved_noisy(seed=6)
     idx = s.line_indices()["B"]

@@ -1,12 +1,12 @@
-"""Benchmark: the seed's estimator end to end on 1,000,000 fixes (100 lines of 10,000).
+"""Benchmark: the line-method estimator end to end on 1,000,000 fixes (100 lines of 10,000).
 
-Run on demand:  python benchmarks/bench_seed.py [--lines 100] [--fixes 10000]
+Run on demand:  python benchmarks/bench_line.py [--lines 100] [--fixes 10000]
 
 Prints, measured in one run: fixes per second for reading the Parquet survey table, for
 estimating (course fit, corrections, moments, iterations), and the estimator's time as a
 ratio of one vectorised pass over all the fix arrays (a bound no estimator beats: each
 of the ten fix arrays read once and added into one accumulator), then where the
-estimator's time goes (the same public steps SeedEstimator.fit runs, timed one by one).
+estimator's time goes (the same public steps LineMethodEstimator.fit runs, timed one by one).
 The estimator and the pass are alternated round by round, by themselves; then, in rounds of
 their own, the numpy path (the compiled loops of correct/_linepass.c switched off, as where
 they were not built) and the compiled one storing every fix's matrices (matrices=True, as
@@ -33,7 +33,7 @@ from usblcal.correct import course  # noqa: E402
 from usblcal.correct.course import line_geometry, line_pass  # noqa: E402
 from usblcal.correct.refraction import geometry_check, geometry_check_of  # noqa: E402
 from usblcal.estimate import seed  # noqa: E402
-from usblcal.estimate.seed import SeedEstimator, line_moments, moments_of_sums  # noqa: E402
+from usblcal.estimate.line import LineMethodEstimator, line_moments, moments_of_sums  # noqa: E402
 from usblcal.read.survey import read_survey, write_survey  # noqa: E402
 from usblcal.simulate import LinePlan, Scenario, simulate_survey  # noqa: E402
 
@@ -81,7 +81,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as d:
         path = write_survey(sim.survey, Path(d) / "bench.parquet")
         t_read, survey = best_of(lambda: read_survey(path), a.repeat)
-    est = SeedEstimator()
+    est = LineMethodEstimator()
     s = survey
     cols = tuple(np.ascontiguousarray(c) for c in (s.time, s.p_n[:, 0], s.p_n[:, 1], s.p_n[:, 2], s.heading, s.pitch,
                                                    s.roll, s.r_t[:, 0], s.r_t[:, 1], s.r_t[:, 2]))

@@ -1,4 +1,4 @@
-"""The seed estimator's per-line moments against the per-fix evaluation, and the fast
+"""The line-method estimator's per-line moments against the per-fix evaluation, and the fast
 attitude matrices they are built from (frames.sincos_deg, frames.attitude2C_nb9)."""
 
 import math
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from usblcal.correct.course import corrected_fixes, line_geometry
-from usblcal.estimate.seed import DirectLine, SeedEstimator, line_moments
+from usblcal.estimate.line import DirectLine, LineMethodEstimator, line_moments
 from usblcal.frames import attitude2C_nb, attitude2C_nb9, misalignment2C_bt, sincos_deg
 from usblcal.simulate import LinePlan, Motion, Scenario, simulate_survey
 
@@ -24,7 +24,7 @@ def _curved_noisy_survey(seed=21):
 @pytest.mark.parametrize("roll_from", ["x", "z", "both"])
 def test_moment_fit_equals_the_per_fix_fit(roll_from):
     sc, s = _curved_noisy_survey()
-    est = SeedEstimator(roll_from=roll_from, tol_deg=1e-7, max_iter=100)
+    est = LineMethodEstimator(roll_from=roll_from, tol_deg=1e-7, max_iter=100)
     for label, idx in s.line_indices().items():
         g = line_geometry(s.p_n[idx], s.heading[idx], s.pitch[idx], s.roll[idx], sc.transponder_n, sc.lever_arm_b,
                           time=s.time[idx])

@@ -1,4 +1,4 @@
-"""The seed's worked numbers (Chen 2013, Part II, section 4.2 and Tables 2-4) and the
+"""Chen's (2013) worked numbers (Chen 2013, Part II, section 4.2 and Tables 2-4) and the
 convention checks that pin eqs 10-13 (conventions.md)."""
 
 import math
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from usblcal.correct.course import fit_course
-from usblcal.estimate.seed import LineResult, SeedEstimator, combine_lines, roll_increment
+from usblcal.estimate.line import LineMethodEstimator, LineResult, combine_lines, roll_increment
 from usblcal.frames import rot_x, rot_y, rot_z
 
 P_TZ = -297.09
@@ -55,7 +55,7 @@ def test_eqs_12_13_are_the_components_of_Ry_transposed(g, d):
     for rf, comp in (("x", v[0]), ("z", v[2])):
         dg, _, clipped = roll_increment(v[0], v[2], d, P_TZ, rf)
         if rf == "z" and abs(d) < 10:
-            continue   # two roots within a few degrees of zero: the seed's ill-conditioning
+            continue   # two roots within a few degrees of zero: Chen's (2013) ill-conditioning
         assert math.degrees(dg) == pytest.approx(g, abs=1e-9) and not clipped
     dg, _, _ = roll_increment(v[0], v[2], d, P_TZ, "both")
     assert math.degrees(dg) == pytest.approx(g, abs=1e-9)
@@ -91,6 +91,6 @@ TABLE4 = [(0.1096, 9.8339, 18.3606), (0.4212, 5.7980, 12.9649), (0.0600, 6.4025,
     (TABLE4, (0.4760, 6.4076, 9.4383), (0.5768, 1.4321, 7.1038)),
 ])
 def test_tables_3_and_4_mean_and_sample_std(table, mean, std):
-    r = combine_lines(_lines(table), SeedEstimator(), (0, 0, P_TZ), (0, 0, 0))
+    r = combine_lines(_lines(table), LineMethodEstimator(), (0, 0, P_TZ), (0, 0, 0))
     assert (r.alpha_deg, r.beta_deg, r.gamma_deg) == pytest.approx(mean, abs=6e-5)
     assert (r.alpha_std_deg, r.beta_std_deg, r.gamma_std_deg) == pytest.approx(std, abs=6e-5)
