@@ -1,6 +1,6 @@
-"""Benchmark: ``usblcal batch`` over many simulated seed-trial surveys, 1 and 2 workers.
+"""Benchmark: ``usblcal batch`` over many simulated Chen 2013 trial surveys, 1 and 2 workers.
 
-Writes N small seed-trial surveys (the simulate room: Chen's (2013) first four lines,
+Writes N small Chen 2013 trial surveys (the simulate room: Chen's (2013) first four lines,
 +-90 m long, each survey its own seed), a CSV manifest of them, runs ``usblcal batch
 --no-report`` on 1 and on 2 local processes, checks the two summaries are identical (but
 for where the files went) and prints the throughput of each and their ratio.

@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 from usblcal.correct import course  # noqa: E402
 from usblcal.correct.course import line_geometry, line_pass  # noqa: E402
 from usblcal.correct.refraction import geometry_check, geometry_check_of  # noqa: E402
-from usblcal.estimate import seed  # noqa: E402
+from usblcal.estimate import line as line_method  # noqa: E402
 from usblcal.estimate.line import LineMethodEstimator, line_moments, moments_of_sums  # noqa: E402
 from usblcal.read.survey import read_survey, write_survey  # noqa: E402
 from usblcal.simulate import LinePlan, Scenario, simulate_survey  # noqa: E402
@@ -96,15 +96,15 @@ def main() -> None:
         return est.fit(survey, sc.transponder_n, sc.lever_arm_b)
     def fit_stored():
         """fit with the loops storing every fix's matrices (matrices=True: C_nb9 and A9 written)"""
-        lean = seed.line_pass
+        lean = line_method.line_pass
 
         def stored(*args, store=None, **kw):     # (the fit's store is sized for the lean arrays: none)
             return lean(*args, **{**kw, "matrices": True})
-        seed.line_pass = stored
+        line_method.line_pass = stored
         try:
             return fit()
         finally:
-            seed.line_pass = lean
+            line_method.line_pass = lean
     runs: dict[str, list] = {"compiled": [], "stored": [], "numpy": [], "pass": []}
     # first the estimator against one pass alone, alternated, so that a change in the machine's
     # load hits both; the comparisons after, in rounds of their own: the numpy path's BLAS

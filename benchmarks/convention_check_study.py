@@ -1,6 +1,6 @@
 """How often ``convention-check`` decides, and decides right, on simulated systems.
 
-Each trial simulates a fresh pair of seed-trial surveys (default noise): one at zero
+Each trial simulates a fresh pair of Chen 2013 trial surveys (default noise): one at zero
 alignment, one through a simulated system that applies the entered offset in its own
 convention (cycling over every vendor entry and variants: the exact inverse of APOS's, a
 roll-first order, other signs). Counts right / wrong / undecided per offset size.

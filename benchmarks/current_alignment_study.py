@@ -1,6 +1,6 @@
 """The composition of the current alignment with the residual, on simulated systems.
 
-Each trial simulates a fresh seed-trial survey (default noise) and passes it through a
+Each trial simulates a fresh Chen 2013 trial survey (default noise) and passes it through a
 simulated USBL system that applies a current alignment in its own convention (every entry
 of the vendor table in turn). The survey is calibrated with the line method, the result
 composed with the entered values and exported in that system's convention. Per system it

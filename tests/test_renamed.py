@@ -169,6 +169,17 @@ def test_a_job_file_method_seed_works_and_says_so_once(survey, tmp_path, capsys)
     assert json.loads((tmp_path / "r.json").read_text())["method"] == "line-iterative"
 
 
+def test_a_batch_manifest_method_seed_works_and_says_so_in_the_entrys_log(survey, tmp_path):
+    m = tmp_path / "m.csv"
+    m.write_text(f'survey,transponder,lever_arm,method\n{survey},"163780.57,2489603.35,-100.0","3.5,-2,-7",seed\n')
+    assert main(["-q", "batch", str(m), "--out", str(tmp_path / "out")]) == 0
+    summary = (tmp_path / "out" / "summary.csv").read_text().splitlines()
+    head, row = summary[0].split(","), summary[1].split(",")
+    assert row[head.index("method")] == "line-iterative" and row[head.index("status")] == "calibration"
+    (log,) = (tmp_path / "out").glob("*/calibrate.txt")
+    _one_notice(log.read_text(), "--method", "seed", "line")
+
+
 @pytest.mark.parametrize("option", ["--scenario", "--noise"])
 def test_simulate_scenario_and_noise_seed_work_and_say_so_once(survey, tmp_path, capsys, option):
     capsys.readouterr()

@@ -1,4 +1,4 @@
-"""``usblcal calibrate SURVEY --transponder=E,N,U``: Chen's (2013) line-survey calibration, or
+"""``usblcal calibrate SURVEY --transponder=E,N,U``: the line method (Chen 2013) on a line survey, or
 with ``--method lsq`` the joint least squares (docs/least-squares.md)."""
 
 from __future__ import annotations

@@ -62,13 +62,13 @@ def run(args) -> int:
     print(f"  {len(s)} fixes on {len(s.line_labels)} lines; transponder {T[0]:.2f} E, {T[1]:.2f} N, {T[2]:.2f} U; "
           f"lever arm {lever} m (body)")
     print(f"  truth: alpha = {t['alpha_deg']:.4f}, beta = {t['beta_deg']:.4f}, gamma = {t['gamma_deg']:.4f} deg "
-          f"(Chen's (2013) Table 3 means)")
+          f"(Chen 2013, Table 3 means)")
     print()
-    print(iteration_table(cals["x"].result.lines[0]) + "   (cf. Chen's (2013) Table 2)")
+    print(iteration_table(cals["x"].result.lines[0]) + "   (cf. Chen 2013, Table 2)")
     print()
-    print(lines_table(lines["x"], "Per-line estimates, roll from X (eq 12)   (cf. Chen's (2013) Table 3)"))
+    print(lines_table(lines["x"], "Per-line estimates, roll from X (eq 12)   (cf. Chen 2013, Table 3)"))
     print()
-    print(lines_table(lines["z"], "Per-line estimates, roll from Z (eq 13)   (cf. Chen's (2013) Table 4)"))
+    print(lines_table(lines["z"], "Per-line estimates, roll from Z (eq 13)   (cf. Chen 2013, Table 4)"))
     print()
     print(lines_table(lines["both"], "Per-line estimates, roll from X and Z together"))
     print()
@@ -85,7 +85,7 @@ def run(args) -> int:
     print(alignment_text(shown) + "   (roll from X)")
     n_z = sum(1 for ln in cals["z"].result.lines if ln.warnings)
     print(f"  roll from Z: {n_z} of {len(cals['z'].result.lines)} lines flagged ill-conditioned (|d| << |P_Tz|), "
-          f"as Chen's (2013) Table 4 found")
+          f"as Chen 2013 (Table 4) found")
     write_table_atomic(s.to_frame(), out / "survey.csv")
     write_json_atomic(out / "truth.json", t)
     for k, c in cals.items():

@@ -1,4 +1,4 @@
-"""``usblcal study``: seeded Monte Carlo trials comparing the line-method estimator (roll from X,
+"""``usblcal study``: seeded Monte Carlo trials comparing the line method (roll from X,
 Z, both) with the joint least squares: bias, SD, RMSE of each angle against the
 Cramer-Rao bound, and the coverage of the reported 1-sigma (docs/monte-carlo.md).
 ``usblcal study --systematic [NAME[=SIZE] ...]``: each systematic error in turn on the

@@ -17,7 +17,7 @@
  * course(): given the course, per fix the body -> course matrix A = Rz(theta) C_nb (into
  *   A9, or with A9 None only block by block, for the moments), the cross-track e and heave
  *   w, the extents of the track along and across its axis, the refraction geometry check's
- *   counts, sums and extremes, and Chen's (2013) moments: the sums of the 29 features (X block
+ *   counts, sums and extremes, and the line method's moments: the sums of the 29 features (X block
  *   A_x. (x) r, Z block, e, w, Y block), of e and w times the Y features, and of the pair
  *   products that give the symmetric part of the second moments (see "moments" below;
  *   Python takes the covariances from them, line.moments_of_sums).

@@ -247,7 +247,7 @@ def run_study(cfg: StudyConfig, n_trials: int, workers: int = 1, crb: bool = Tru
 
 
 def study_crb(cfg: StudyConfig, sc: Scenario) -> dict:
-    """Cramer-Rao bound of the angles for each method's parameter set (Chen's (2013): the
+    """Cramer-Rao bound of the angles for each method's parameter set (the line method's: the
     angles with the transponder known)."""
     out = {}
     noise = cfg.noise_model()

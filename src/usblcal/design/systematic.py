@@ -2,8 +2,8 @@
 method, with and without the matching unknown solved (``usblcal study --systematic``,
 docs/monte-carlo.md).
 
-For a planned pattern (a :class:`~usblcal.simulate.Scenario`, by default Chen's (2013) eight
-lines: :func:`~usblcal.design.plan.plan_scenario`), each systematic error of
+For a planned pattern (a :class:`~usblcal.simulate.Scenario`, by default the eight
+lines of the Chen 2013 trial: :func:`~usblcal.design.plan.plan_scenario`), each systematic error of
 :data:`SYSTEMATIC_ERRORS` is put into the simulated data in turn, at a settable size, and
 the survey is calibrated by
 
@@ -135,7 +135,7 @@ def parse_systematic(specs) -> tuple[tuple[str, float], ...]:
 
 @dataclass(frozen=True)
 class SystematicConfig:
-    """A systematic-error study: the planned survey (``scenario``; None: Chen's (2013) eight
+    """A systematic-error study: the planned survey (``scenario``; None: the Chen 2013 trial's eight
     lines from ``plan_scenario("chen2013")``), the errors as (name, size) pairs, the root seed,
     and the least squares' base options (added to every lsq fit)."""
 
@@ -158,7 +158,7 @@ class SystematicConfig:
             raise ValueError(f"lsq options: {exc}") from None
 
     def planned(self) -> Scenario:
-        """The scenario the errors are put into: the given one, else Chen's (2013) pattern
+        """The scenario the errors are put into: the given one, else the Chen 2013 trial's pattern
         (``plan_scenario("chen2013")``)."""
         return self.scenario if self.scenario is not None else plan_scenario("chen2013")
 
@@ -181,7 +181,7 @@ _UNIFORM = SoundSpeedProfile(np.array([0.0, 12000.0]), np.array([BASE_SPEED_MPS,
 
 
 def _fits(name: str, size: float, sc: Scenario) -> tuple[Scenario, dict, dict]:
-    """The scenario with the error put in, and the (label -> options) of Chen's (2013) and the
+    """The scenario with the error put in, and the (label -> options) of the line method's and the
     least squares' fits: "without" and, where there is one, "with" the matching unknown.
     Line-method options: the LineMethodEstimator's ``refraction``; lsq options: LsqCalibrator settings."""
     depth = -float(sc.transponder_n[2])

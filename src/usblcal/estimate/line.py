@@ -606,7 +606,7 @@ class LineMethodEstimator:
         any mounting (a transceiver turned round reads alpha near 180 deg). Chen's (2013)
         increments assume a misalignment near zero (near 180 deg of heading, its pitch and
         roll steps change sign and the iteration runs away), so when an angle of C0 is more
-        than 10 deg from zero the fixes are first turned by C0 and Chen's (2013) iteration
+        than 10 deg from zero the fixes are first turned by C0 and the iteration
         estimates the small rest C_res, C_bt = C_res C0; else (the usual case) None: the
         iteration starts at zero, as Chen's (2013) does. (At most about 500 fixes of each line
         enter the closed form: it decides the start, the iteration the estimate.)"""

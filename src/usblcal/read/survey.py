@@ -347,7 +347,7 @@ def survey_from_frame(df: pl.DataFrame, *, source: str = "<memory>", levelled: b
     non-numeric, empty, NaN, infinite or implausible values (SURVEY_LIMITS,
     SLANT_RANGE_LIMITS_M; every such row counted by column and reason), times not
     increasing within a line and a line with fewer than ``min_fixes`` fixes. The pattern's
-    geometry is not the table's business: each estimator checks what it needs (Chen's (2013)
+    geometry is not the table's business: each estimator checks what it needs (the line
     method straight-ish lines, least squares nothing). Other columns are not used (named in
     ``meta["reading"]["ignored_columns"]``). ``columns``, ``time_format``, ``angle_units``,
     ``fix_axes``, ``keep_columns``, ``fixes``, ``position_lever_arm_b``,

@@ -89,7 +89,7 @@ def plan_limits(ax, *points, min_span: float = MIN_SPAN_M, pad: float = 0.05) ->
 @dataclass(frozen=True)
 class LineFigureData:
     """What the line figures draw: each line's reference geometry (steps 1-6 of docs/method.md,
-    :class:`~usblcal.correct.course.LineGeometry`), its per-line result where Chen's (2013)
+    :class:`~usblcal.correct.course.LineGeometry`), its per-line result where the line
     method made one (the result JSON's line object: angles, ``history``, ``iterations``),
     the transponder (n, U up) and the lever arm (b)."""
 

@@ -13,7 +13,7 @@ the recorded (noisy) values of the survey, in between the values interpolated fr
 fixes around (position linearly, heading along the shorter arc, pitch and roll linearly), so
 ingest's interpolation at a fix epoch gives back the recorded navigation exactly. Headings
 are written true (grid heading + the meridian convergence at the antenna), positions as WGS 84
-latitude and longitude of the ``epsg`` grid (Chen's (2013) TWD97 / TM2 by default). Telegrams
+latitude and longitude of the ``epsg`` grid (the Chen 2013 trial's TWD97 / TM2 by default). Telegrams
 with a time of their own are stamped by the logger 10 ms after it; those without (HDT, TSS1,
 $PRDID, $PHTRO, USBLLONG's modem clock) are stamped at the measurement, so no latency needs
 setting.
