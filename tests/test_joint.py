@@ -23,7 +23,8 @@ LEVER = (3.5, -2.0, -7.0)
 
 def data(noisy: bool, seed: int = 0):
     survey = simulate_survey(chen2013_trial(noise=Noise() if noisy else NOISE_FREE), np.random.default_rng(seed)).survey
-    sc = PingScenario([PingTransponder("B01", CHEN2013_TRANSPONDER_N, 0.01), PingTransponder("OTHER", (163900.0, 2489700.0, -310.0))],
+    sc = PingScenario([PingTransponder("B01", CHEN2013_TRANSPONDER_N, 0.01),
+                       PingTransponder("OTHER", (163900.0, 2489700.0, -310.0))],
                       radii_m=(0.0, 150.0, 300.0, 450.0), pings_per_circle=30, lever_arm_b=LEVER, speed_scale=1.003,
                       sigma_travel_time_s=3e-5 if noisy else 0.0, outlier_fraction=0.03 if noisy else 0.0)
     return survey, simulate_pings(sc, PROFILE, np.random.default_rng(seed + 1))
