@@ -336,5 +336,5 @@ def _variations() -> dict[str, list[StudyConfig]]:
     return v
 
 
-#: The variations of issue 3, by name (``usblcal study --variation NAME``).
+#: The study's scenario variations, by name (``usblcal study --variation NAME``).
 VARIATIONS = _variations()
