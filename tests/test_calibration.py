@@ -116,7 +116,7 @@ def test_json_round_trip_and_refusals(case, tmp_path):
     assert "lsq" in repr(cal) and "range_scale=1.01" in repr(cal)
 
 
-def test_a_seed_calibration_has_the_covariance_of_its_mean():
+def test_a_line_method_calibration_has_the_covariance_of_its_mean():
     sim = simulate_survey(chen2013_trial(), np.random.default_rng(3))
     sc = chen2013_trial()
     run = calibrate(sim.survey, sc.transponder_n, sc.lever_arm_b)

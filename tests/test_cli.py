@@ -62,7 +62,7 @@ def test_bad_triple_is_a_usage_error():
 
 
 @pytest.mark.slow
-def test_demo_prints_the_seed_tables_and_writes_figures(tmp_path, capsys):
+def test_demo_prints_the_line_method_tables_and_writes_figures(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path / "demo")]) == 0
     out = capsys.readouterr().out
     for s in ("Table 2", "Table 3", "Table 4", "before", "after, roll x", "DRMS"):

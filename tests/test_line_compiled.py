@@ -166,7 +166,7 @@ def test_the_compiled_attitude_matrices_are_the_same_doubles():
         np.testing.assert_array_equal(g.geometry.C_nb9, attitude2C_nb9(h, p, r))
 
 
-def test_the_seed_fit_stores_no_matrices_and_makes_the_same_ones_on_first_read():
+def test_the_line_method_fit_stores_no_matrices_and_makes_the_same_ones_on_first_read():
     """line_pass(matrices=False) (Chen (2013) fit's call) keeps neither A9 nor C_nb9 per fix; read,
     they are the doubles the loops store with matrices=True; the sums are the same; the
     geometry pickles (a study's workers return it) and copies (dataclasses.replace)."""

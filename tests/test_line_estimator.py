@@ -112,7 +112,7 @@ def test_monte_carlo_gamma_from_eq13_spreads_many_times_more_than_from_eq12():
     assert gz.std() > 5 * gx.std()
 
 
-def test_eq13_in_seed_geometry_says_ill_conditioned_and_never_returns_nan():
+def test_eq13_in_chen2013_geometry_says_ill_conditioned_and_never_returns_nan():
     sim = simulate_survey(chen2013_trial(), np.random.default_rng(9))
     est = LineMethodEstimator(roll_from="z").fit(sim.survey, sim.truth["transponder_n"], sim.truth["lever_arm_b"])
     for ln in est.result_.lines:
@@ -127,7 +127,7 @@ def test_eq13_without_a_real_root_is_clipped_and_flagged():
     assert clipped and ratio < -1 and math.isfinite(dg)
 
 
-def test_roll_from_x_lines_carry_no_warning_in_seed_geometry():
+def test_roll_from_x_lines_carry_no_warning_in_chen2013_geometry():
     sim = simulate_survey(chen2013_trial(), np.random.default_rng(9))
     est = LineMethodEstimator(roll_from="x").fit(sim.survey, sim.truth["transponder_n"], sim.truth["lever_arm_b"])
     assert not any(ln.warnings for ln in est.result_.lines)

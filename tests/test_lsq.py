@@ -191,7 +191,7 @@ def test_api_and_json_contract(tmp_path):
         calibrate(sim.survey, sc.transponder_n, method="line", range_scale=True)
 
 
-def test_cli_lsq_and_seed_paths(tmp_path, capsys):
+def test_cli_lsq_and_line_paths(tmp_path, capsys):
     from usblcal.cli import main
     sc, sim = _sim(chen2013_trial().lines, noise=Noise(), seed=8)
     path = tmp_path / "s.csv"

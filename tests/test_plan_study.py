@@ -114,7 +114,7 @@ def test_study_scenarios():
 
 
 @pytest.mark.slow
-def test_seed_trial_lsq_sd_near_crb_small_sample():
+def test_chen2013_trial_lsq_sd_near_crb_small_sample():
     """100 trials of the Chen (2013) trial: SD/CRB of each angle within 0.80-1.25 (the sampling
     error of an SD from 100 trials is 7.1 %, so this is a ~3-sigma band around the
     required <= 1.10; the 1000-trial check is in benchmarks/bench_study.py)."""
@@ -125,12 +125,12 @@ def test_seed_trial_lsq_sd_near_crb_small_sample():
             assert 0.55 <= r["coverage"] <= 0.82, r
 
 
-def test_outlier_variation_seed_vs_lsq():
+def test_outlier_variation_line_vs_lsq():
     cfg = VARIATIONS["outliers"][0]
     res = run_study(dataclasses.replace(cfg, lsq=cfg.lsq[:1]), 4, workers=1, crb=False)
     lsq_err = np.abs(res.estimates["lsq (huber)"] - res.truth_deg).max()
-    seed_err = np.abs(res.estimates["line (roll from X)"] - res.truth_deg).max()
-    assert lsq_err < 0.06 < seed_err
+    line_err = np.abs(res.estimates["line (roll from X)"] - res.truth_deg).max()
+    assert lsq_err < 0.06 < line_err
     assert res.missed["lsq (huber)"].sum() == 0
 
 

@@ -250,7 +250,7 @@ def test_noise_free_recovery_through_a_strongly_layered_profile(kw, roll_from):
     assert not est.result_.warnings              # the profile is given: no geometry warning
 
 
-def test_without_the_profile_the_seed_method_is_biased_and_says_so():
+def test_without_the_profile_the_line_method_is_biased_and_says_so():
     model = FixModel(LINEAR)
     sc = replace(chen2013_trial(noise=NOISE_FREE), refraction=model)
     sc.lines = [replace(ln, start_m=-400.0, end_m=800.0) for ln in sc.lines]

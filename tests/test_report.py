@@ -24,7 +24,7 @@ from usblcal.simulate import NOISE_FREE, chen2013_trial, simulate_survey
 
 
 @pytest.fixture(scope="module")
-def seed_case():
+def line_case():
     sim = simulate_survey(chen2013_trial(), np.random.default_rng(7))
     t = sim.truth
     cal = calibrate(sim.survey, t["transponder_n"], t["lever_arm_b"])
@@ -32,9 +32,9 @@ def seed_case():
 
 
 @pytest.fixture(scope="module")
-def seed_html(seed_case, tmp_path_factory):
+def line_html(line_case, tmp_path_factory):
     """The report written by ``usblcal calibrate --json --report`` on the line-method case's survey."""
-    sim, result = seed_case
+    sim, result = line_case
     t = sim.truth
     d = tmp_path_factory.mktemp("cal")
     write_survey(sim.survey, d / "s.csv")
@@ -65,9 +65,9 @@ def _lsq(result: dict) -> dict:
     return d
 
 
-def test_report_content_matches_result(seed_case, seed_html):
-    sim, result = seed_case
-    html = seed_html
+def test_report_content_matches_result(line_case, line_html):
+    sim, result = line_case
+    html = line_html
     assert html.startswith("<!DOCTYPE html>")
     for sec in ("summary", "export", "checks", "positioning", "quality", "lines", "history", "figures"):
         assert f"<h2 id={sec}>" in html
@@ -90,8 +90,8 @@ def test_report_content_matches_result(seed_case, seed_html):
     assert f"{1608} used of {1608}" in html
 
 
-def test_least_squares_sections(seed_case):
-    sim, result = seed_case
+def test_least_squares_sections(line_case):
+    sim, result = line_case
     html = build_report(_lsq(result), None)
     assert "<h2 id=lsq>" in html and "Correlations" in html and "range_scale" in html
     assert "± 0.0123" in html and "least-squares 1-sigma" in html
@@ -102,9 +102,9 @@ def test_least_squares_sections(seed_case):
     assert "poorly separated" in html
 
 
-def test_least_squares_variance_test_row(seed_case):
+def test_least_squares_variance_test_row(line_case):
     """The chi-square test in words; a result JSON's odd values are shown as text, escaped."""
-    _, result = seed_case
+    _, result = line_case
     d = _lsq(result)
     d["variance_test"] = {"chi2": 52100.0, "dof": 4812.0, "variance_factor": 10.8, "p_upper": 0.0, "p_lower": 1.0,
                           "alpha": 0.001, "verdict": "too_large", "consistent": False}
@@ -115,14 +115,14 @@ def test_least_squares_variance_test_row(seed_case):
     assert "&lt;script&gt;" in html and "<script" not in html and "&lt;b&gt;x" in html
 
 
-def test_least_squares_with_survey_has_no_iteration_figure(seed_case):
-    sim, result = seed_case
+def test_least_squares_with_survey_has_no_iteration_figure(line_case):
+    sim, result = line_case
     ids = [fid for fid, _, _ in report_figures(_lsq(result), sim.survey)]
     assert not any("iterations" in i for i in ids) and "fig07-tracks" in ids and "fig03-residuals-heading" in ids
 
 
-def test_summary_helpers(seed_case):
-    _, result = seed_case
+def test_summary_helpers(line_case):
+    _, result = line_case
     cal = Calibration.from_dict(result)
     assert cal.sigma("beta_deg") == pytest.approx(result["std_deg"]["beta"] / math.sqrt(8), rel=1e-9)
     assert "standard error of the mean of 8 line estimates" in cal.covariance_source
@@ -144,8 +144,8 @@ def test_bad_result_rejected():
         build_report({"alpha_deg": float("nan"), "beta_deg": 1.0, "gamma_deg": 1.0})
 
 
-def test_data_quality_finds_gaps(seed_case):
-    sim, _ = seed_case
+def test_data_quality_finds_gaps(line_case):
+    sim, _ = line_case
     s = sim.survey
     idx = s.line_indices()["L2"]
     t = s.time.copy()
@@ -170,8 +170,8 @@ def test_residuals_vanish_with_true_calibration():
     assert np.abs(cal.georeference(sim.survey, calibrated=False)[0] - T).max() > 10.0
 
 
-def test_cli_calibrate_and_report(seed_case, tmp_path, capsys):
-    sim, _ = seed_case
+def test_cli_calibrate_and_report(line_case, tmp_path, capsys):
+    sim, _ = line_case
     t = sim.truth
     survey = tmp_path / "s.csv"
     write_survey(sim.survey, survey)
@@ -210,9 +210,9 @@ def test_range_scale_applied_in_positioning():
 
 
 @pytest.mark.slow
-def test_cli_least_squares_report(seed_case, tmp_path):
+def test_cli_least_squares_report(line_case, tmp_path):
     """calibrate --method lsq --report: the least-squares sections, from the real estimator."""
-    sim, _ = seed_case
+    sim, _ = line_case
     t = sim.truth
     survey = tmp_path / "s.csv"
     write_survey(sim.survey, survey)

@@ -91,7 +91,7 @@ def test_worse_after_is_not_a_calibration(seed):
 
 
 @pytest.mark.parametrize("mounting", [(179.0, 2.0, 1.0), (-120.0, 3.0, -2.0), (45.0, 1.0, 1.0)])
-def test_seed_method_finds_any_mounting(mounting):
+def test_line_method_finds_any_mounting(mounting):
     """A transceiver turned round: the closed form (SVD) finds the mounting and Chen's (2013)
     iteration the small rest; noise-free recovery to 1e-6 deg, and with noise DRMS after
     comparable to a nominal mounting's, every line converged, and the result says so."""
@@ -106,7 +106,7 @@ def test_seed_method_finds_any_mounting(mounting):
     assert "closed-form estimate" in run.result.warnings[0] and check_result(run) == []
 
 
-def test_nominal_mounting_keeps_the_seeds_iteration(seed):
+def test_nominal_mounting_keeps_the_line_methods_iteration(seed):
     """Near zero the iteration starts at zero, as in Chen (2013) (Table 2 is reproduced)."""
     sc, s = seed
     run = calibrate(s, sc.transponder_n, sc.lever_arm_b)

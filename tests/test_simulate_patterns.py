@@ -107,7 +107,7 @@ def test_cardinal_stations_north_east_south_west_at_half_the_depth():
     assert pattern("cardinal", DEPTH, size_m=30.0, headings=8)[1].offset_en_m == (30.0, 0.0)
 
 
-def test_lines_default_is_the_seed_trial_and_scales_with_depth():
+def test_lines_default_is_the_chen2013_trial_and_scales_with_depth():
     assert field_scenario(noise="chen2013") == chen2013_trial()
     legs = pattern("lines", 2 * 297.09)
     assert [leg.half_length_m for leg in legs] == pytest.approx([600.0] * 8)
