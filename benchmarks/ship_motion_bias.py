@@ -23,10 +23,10 @@ import numpy as np
 
 from usblcal.estimate.boxin import BoxIn
 from usblcal.estimate.lsq import LsqCalibrator
-from usblcal.estimate.seed import SeedEstimator
+from usblcal.estimate.line import LineMethodEstimator
 from usblcal.frames import misalignment2C_bt
 from usblcal.geometry import positioning_stats
-from usblcal.simulate import NOISE_FREE, field_scenario, seed_lines, seed_trial, simulate_survey
+from usblcal.simulate import NOISE_FREE, field_scenario, chen2013_lines, chen2013_trial, simulate_survey
 from usblcal.simulate.pings import PingScenario, PingTransponder, layered_profile, simulate_pings
 
 KN = 1852.0 / 3600.0
@@ -40,9 +40,9 @@ def _row(name, kn, angles, truth, T, T_true, survey, lever):
 
 
 def usbl():
-    for pattern, lines in (("chen2013", seed_lines()), ("chen2013 L1,L3,L5,L7", seed_lines()[::2])):
+    for pattern, lines in (("chen2013", chen2013_lines()), ("chen2013 L1,L3,L5,L7", chen2013_lines()[::2])):
         for kn in (2.0, 3.0, 4.0, 5.0):
-            sc = seed_trial(noise=NOISE_FREE, ship_motion=True, lines=[replace(ln, speed_mps=kn * KN) for ln in lines])
+            sc = chen2013_trial(noise=NOISE_FREE, ship_motion=True, lines=[replace(ln, speed_mps=kn * KN) for ln in lines])
             sim = simulate_survey(sc, np.random.default_rng(1))
             s, t = sim.survey, sim.truth
             truth = sc.misalignment_deg
@@ -51,7 +51,7 @@ def usbl():
                 _row(f"{pattern} lsq " + ("two-leg" if on else "one-pose"), kn,
                      (r.alpha_deg, r.beta_deg, r.gamma_deg), truth, r.transponder_n, t["transponder_n"], s,
                      t["lever_arm_b"])
-            e = SeedEstimator().fit(s, t["transponder_n"], t["lever_arm_b"]).result_
+            e = LineMethodEstimator().fit(s, t["transponder_n"], t["lever_arm_b"]).result_
             _row(f"{pattern} line method", kn, (e.alpha_deg, e.beta_deg, e.gamma_deg), truth, t["transponder_n"],
                  t["transponder_n"], s, t["lever_arm_b"])
             worst = max(abs(ln.beta_deg - truth[1]) for ln in e.lines)
@@ -95,7 +95,7 @@ def noisy(trials: int = 60):
     est: dict[bool, list] = {True: [], False: []}
     sig: dict[bool, list] = {True: [], False: []}
     for k in range(trials):
-        sc = seed_trial(ship_motion=True, lines=[replace(ln, speed_mps=3 * KN) for ln in seed_lines()[::2]])
+        sc = chen2013_trial(ship_motion=True, lines=[replace(ln, speed_mps=3 * KN) for ln in chen2013_lines()[::2]])
         sim = simulate_survey(sc, np.random.default_rng(1000 + k))
         t = sim.truth
         for on in (True, False):

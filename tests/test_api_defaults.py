@@ -11,8 +11,8 @@ import pytest
 from usblcal import api
 from usblcal.estimate.joint import JointCalibrator
 from usblcal.estimate.lsq import LsqCalibrator
-from usblcal.estimate.seed import SeedEstimator
-from usblcal.simulate import seed_trial, simulate_survey
+from usblcal.estimate.line import LineMethodEstimator
+from usblcal.simulate import chen2013_trial, simulate_survey
 
 
 def _params(f) -> dict[str, inspect.Parameter]:
@@ -20,7 +20,7 @@ def _params(f) -> dict[str, inspect.Parameter]:
 
 
 def test_no_estimator_default_is_written_twice():
-    settings = {**_params(SeedEstimator), **_params(LsqCalibrator), **_params(JointCalibrator),
+    settings = {**_params(LineMethodEstimator), **_params(LsqCalibrator), **_params(JointCalibrator),
                 **_params(JointCalibrator.fit)}
     shared = 0
     for f in (api.calibrate, api._calibrate, api._calibrate_lsq):
@@ -35,15 +35,15 @@ def test_no_estimator_default_is_written_twice():
 
 @pytest.fixture(scope="module")
 def survey():
-    sc = seed_trial()
+    sc = chen2013_trial()
     return sc, simulate_survey(sc, np.random.default_rng(2)).survey
 
 
 def test_a_changed_estimator_default_is_what_the_api_runs(survey, monkeypatch):
     sc, s = survey
     loose = api.calibrate(s, sc.transponder_n, sc.lever_arm_b)
-    monkeypatch.setitem(SeedEstimator.__init__.__kwdefaults__, "tol_deg", 0.5)
-    monkeypatch.setitem(SeedEstimator.__init__.__kwdefaults__, "roll_from", "z")
+    monkeypatch.setitem(LineMethodEstimator.__init__.__kwdefaults__, "tol_deg", 0.5)
+    monkeypatch.setitem(LineMethodEstimator.__init__.__kwdefaults__, "roll_from", "z")
     changed = api.calibrate(s, sc.transponder_n, sc.lever_arm_b)
     assert changed.result.tol_deg == 0.5 and changed.result.roll_from == "z"
     assert loose.result.tol_deg == 1e-3 and loose.result.roll_from == "x"

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from usblcal import CalibrationRun, calibrate
-from usblcal.simulate import seed_trial, simulate_survey
+from usblcal.simulate import chen2013_trial, simulate_survey
 
 COMMON = ("calibration", "before", "after", "method", "misalignment_deg", "sigma_deg", "parameter_names",
           "covariance", "lines", "variance_factor", "variance_test", "residuals", "rejected", "iterations",
@@ -19,9 +19,9 @@ COMMON = ("calibration", "before", "after", "method", "misalignment_deg", "sigma
 
 @pytest.fixture(scope="module")
 def runs():
-    sc = seed_trial()
+    sc = chen2013_trial()
     s = simulate_survey(sc, np.random.default_rng(8)).survey
-    return sc, {m: calibrate(s, sc.transponder_n, sc.lever_arm_b, method=m) for m in ("seed", "lsq")}
+    return sc, {m: calibrate(s, sc.transponder_n, sc.lever_arm_b, method=m) for m in ("line", "lsq")}
 
 
 def test_every_method_fills_the_same_fields(runs):
@@ -38,8 +38,8 @@ def test_every_method_fills_the_same_fields(runs):
 
 def test_the_common_fields_are_the_methods_numbers(runs):
     sc, by = runs
-    seed, lsq = by["seed"], by["lsq"]
-    for run in (seed, lsq):
+    line, lsq = by["line"], by["lsq"]
+    for run in (line, lsq):
         r = run.result
         assert run.misalignment_deg == (r.alpha_deg, r.beta_deg, r.gamma_deg)
         assert run.method == r.method and run.warnings == r.warnings
@@ -50,11 +50,11 @@ def test_the_common_fields_are_the_methods_numbers(runs):
         err = np.subtract(run.misalignment_deg, sc.misalignment_deg)
         assert np.all(np.abs(err) < 4 * np.asarray(run.sigma_deg, dtype=float)), (run.method, err, run.sigma_deg)
     # the line method: its lines, no fit statistics; the least squares: no lines, its statistics
-    assert [ln.line for ln in seed.lines] == [ln.line for ln in seed.result.lines] and len(seed.lines) == 8
-    assert seed.variance_factor is None and seed.variance_test is None and seed.residuals is None
-    assert seed.rejected is None
-    assert seed.iterations == max(ln.iterations for ln in seed.result.lines)
-    assert "8 of 8 lines converged" in seed.message
+    assert [ln.line for ln in line.lines] == [ln.line for ln in line.result.lines] and len(line.lines) == 8
+    assert line.variance_factor is None and line.variance_test is None and line.residuals is None
+    assert line.rejected is None
+    assert line.iterations == max(ln.iterations for ln in line.result.lines)
+    assert "8 of 8 lines converged" in line.message
     assert lsq.lines == [] and lsq.variance_factor == lsq.result.variance_factor
     assert lsq.variance_test == lsq.result.variance_test and lsq.residuals == lsq.result.residuals
     assert lsq.rejected == lsq.result.rejected and lsq.iterations == lsq.result.iterations

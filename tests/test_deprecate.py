@@ -13,7 +13,7 @@ from usblcal._deprecate import rename, renamed_keywords
 from usblcal.estimate.boxin import BOXIN_RENAMES, BoxIn
 from usblcal.estimate.joint import JOINT_RENAMES, JointCalibrator
 from usblcal.estimate.lsq import LSQ_RENAMES, LsqCalibrator
-from usblcal.simulate import seed_trial, simulate_survey
+from usblcal.simulate import chen2013_trial, simulate_survey
 
 
 @renamed_keywords({"old": "new"})
@@ -34,7 +34,7 @@ def test_the_helper_maps_the_old_name_and_warns_naming_the_new_one():
 
 
 def test_an_old_spelling_through_calibrate_points_at_the_caller():
-    sc = seed_trial()
+    sc = chen2013_trial()
     s = simulate_survey(sc, np.random.default_rng(1)).survey
     with pytest.warns(DeprecationWarning, match="range_scale is deprecated") as rec:
         old = calibrate(s, sc.transponder_n, sc.lever_arm_b, method="lsq", range_scale=True)

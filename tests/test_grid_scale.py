@@ -95,7 +95,7 @@ def test_plane_is_true_metres_and_true_north(name, epsg, lat, lon):
     assert np.allclose(grid.to_grid(grid.to_plane(g0)), g0, atol=1e-6)
 
 
-@pytest.mark.parametrize("method", ["seed", "lsq"])
+@pytest.mark.parametrize("method", ["line", "lsq"])
 @pytest.mark.parametrize("name, epsg, lat, lon", PLACES)
 def test_noise_free_recovery_in_a_grid(name, epsg, lat, lon, method):
     """Noise-free: the angles within 1e-3 deg of the truth, DRMS after under 0.02 m (true
@@ -122,7 +122,7 @@ def test_the_issues_before_figures_are_fixed():
     sim = _survey(3413, 84.5, 10.0)
     T = sim.truth["transponder_grid"]
     assert sim.truth["grid"]["scale_factor"] == pytest.approx(0.9721, abs=1e-4)
-    for method in ("seed", "lsq"):
+    for method in ("line", "lsq"):
         old = calibrate(sim.survey, T, LEVER, method=method)
         assert old.after.drms_m > 4.0
         assert abs(old.calibration.gamma_deg - MIS[2]) > 0.01

@@ -14,7 +14,7 @@ from usblcal.design.study import StudyConfig
 from usblcal.design.systematic import SystematicConfig
 from usblcal.estimate.lsq import LsqCalibrator
 from usblcal.noise import NAVIGATION_FIELDS, NavigationNoise
-from usblcal.simulate import FIELD_NOISE, NOISE_FREE, Noise, seed_trial, simulate_survey
+from usblcal.simulate import FIELD_NOISE, NOISE_FREE, Noise, chen2013_trial, simulate_survey
 
 NAV = NavigationNoise(sigma_heading_deg=0.1, sigma_pitch_deg=0.02, sigma_roll_deg=0.03, sigma_gnss_h_m=0.04,
                       sigma_gnss_v_m=0.05)
@@ -50,7 +50,7 @@ def test_the_simulator_and_the_estimator_share_it():
 
 
 def test_the_simulated_heading_noise_is_the_one_given():
-    sc = seed_trial(noise=dataclasses.replace(NOISE_FREE, sigma_heading_deg=0.5))
+    sc = chen2013_trial(noise=dataclasses.replace(NOISE_FREE, sigma_heading_deg=0.5))
     a = simulate_survey(sc, np.random.default_rng(4)).survey
     b = simulate_survey(dataclasses.replace(sc, noise=NOISE_FREE), np.random.default_rng(4)).survey
     d = (np.asarray(a.heading) - np.asarray(b.heading) + 180.0) % 360.0 - 180.0

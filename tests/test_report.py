@@ -20,21 +20,21 @@ from usblcal.report.html import build_report, data_quality, report_figures
 from usblcal.geometry import circular_stats_deg
 from usblcal.calibration import Calibration
 from usblcal.report.summary import fix_accounting
-from usblcal.simulate import NOISE_FREE, seed_trial, simulate_survey
+from usblcal.simulate import NOISE_FREE, chen2013_trial, simulate_survey
 
 
 @pytest.fixture(scope="module")
-def seed_case():
-    sim = simulate_survey(seed_trial(), np.random.default_rng(7))
+def line_case():
+    sim = simulate_survey(chen2013_trial(), np.random.default_rng(7))
     t = sim.truth
     cal = calibrate(sim.survey, t["transponder_n"], t["lever_arm_b"])
     return sim, cal.to_dict()
 
 
 @pytest.fixture(scope="module")
-def seed_html(seed_case, tmp_path_factory):
-    """The report written by ``usblcal calibrate --json --report`` on the seed case's survey."""
-    sim, result = seed_case
+def line_html(line_case, tmp_path_factory):
+    """The report written by ``usblcal calibrate --json --report`` on the line-method case's survey."""
+    sim, result = line_case
     t = sim.truth
     d = tmp_path_factory.mktemp("cal")
     write_survey(sim.survey, d / "s.csv")
@@ -46,7 +46,7 @@ def seed_html(seed_case, tmp_path_factory):
 
 
 def _lsq(result: dict) -> dict:
-    """A least-squares result per the JSON contract (values made up around the seed's)."""
+    """A least-squares result per the JSON contract (values made up around the line method's)."""
     d = copy.deepcopy(result)
     d.pop("calibration", None)          # a version-1 result (the top-level keys only)
     d.pop("result_version", None)
@@ -65,9 +65,9 @@ def _lsq(result: dict) -> dict:
     return d
 
 
-def test_report_content_matches_result(seed_case, seed_html):
-    sim, result = seed_case
-    html = seed_html
+def test_report_content_matches_result(line_case, line_html):
+    sim, result = line_case
+    html = line_html
     assert html.startswith("<!DOCTYPE html>")
     for sec in ("summary", "export", "checks", "positioning", "quality", "lines", "history", "figures"):
         assert f"<h2 id={sec}>" in html
@@ -76,7 +76,7 @@ def test_report_content_matches_result(seed_case, seed_html):
     assert "<script" not in html and "<link" not in html
     imgs = re.findall(r'<img [^>]*src="([^"]+)"', html)
     assert len(imgs) == 12 and all(s.startswith("data:image/png;base64,") for s in imgs)
-    # the summary's numbers are the result's, with the seed's 1-sigma (SE of the mean of 8 lines)
+    # the summary's numbers are the result's, with the line method's 1-sigma (SE of the mean of 8 lines)
     for k in ("alpha_deg", "beta_deg", "gamma_deg"):
         assert f"{result[k]:+.4f}" in html
         se = result["std_deg"][k[:-4]] / math.sqrt(8)
@@ -85,18 +85,18 @@ def test_report_content_matches_result(seed_case, seed_html):
     k = vendor("kongsberg").convert(result["alpha_deg"], result["beta_deg"], result["gamma_deg"])
     assert f"<b>{k['heading']:+.4f}</b>" in html and f"<b>{k['roll']:+.4f}</b>" in html
     assert DOUBLE_CORRECTION_WARNING.split(":")[0] in html and html.count("UNCONFIRMED") == 4
-    # the seed's reciprocal lines are checked on the survey itself
+    # the reciprocal lines of Chen's (2013) trial are checked on the survey itself
     assert "transit: lines agree" in html and "calibration: residual SD" in html
     assert f"{1608} used of {1608}" in html
 
 
-def test_report_content_decides_what_the_page_shows(seed_case):
+def test_report_content_decides_what_the_page_shows(line_case):
     """report_content decides (positioning, checks, verdicts); render_report only draws it: the
     positioning is the survey's, the spin and transit checks are run on it as calibration QC,
     and without a survey only the result's stored figures are shown."""
     from usblcal.report.content import report_content
     from usblcal.report.html import render_report
-    sim, result = seed_case
+    sim, result = line_case
     c = report_content(result, sim.survey)
     cal = Calibration.from_dict(result)
     assert c.after["drms_m"] == pytest.approx(cal.positioning(sim.survey).to_dict()["drms_m"], rel=1e-12)
@@ -109,8 +109,8 @@ def test_report_content_decides_what_the_page_shows(seed_case):
     assert not any(q["check"].startswith("transit") for q in bare.qc)
 
 
-def test_least_squares_sections(seed_case):
-    sim, result = seed_case
+def test_least_squares_sections(line_case):
+    sim, result = line_case
     html = build_report(_lsq(result), None)
     assert "<h2 id=lsq>" in html and "Correlations" in html and "range_scale" in html
     assert "± 0.0123" in html and "least-squares 1-sigma" in html
@@ -121,9 +121,9 @@ def test_least_squares_sections(seed_case):
     assert "poorly separated" in html
 
 
-def test_least_squares_variance_test_row(seed_case):
+def test_least_squares_variance_test_row(line_case):
     """The chi-square test in words; a result JSON's odd values are shown as text, escaped."""
-    _, result = seed_case
+    _, result = line_case
     d = _lsq(result)
     d["variance_test"] = {"chi2": 52100.0, "dof": 4812.0, "variance_factor": 10.8, "p_upper": 0.0, "p_lower": 1.0,
                           "alpha": 0.001, "verdict": "too_large", "consistent": False}
@@ -134,14 +134,14 @@ def test_least_squares_variance_test_row(seed_case):
     assert "&lt;script&gt;" in html and "<script" not in html and "&lt;b&gt;x" in html
 
 
-def test_least_squares_with_survey_has_no_iteration_figure(seed_case):
-    sim, result = seed_case
+def test_least_squares_with_survey_has_no_iteration_figure(line_case):
+    sim, result = line_case
     ids = [fid for fid, _, _ in report_figures(_lsq(result), sim.survey)]
     assert not any("iterations" in i for i in ids) and "fig07-tracks" in ids and "fig03-residuals-heading" in ids
 
 
-def test_summary_helpers(seed_case):
-    _, result = seed_case
+def test_summary_helpers(line_case):
+    _, result = line_case
     cal = Calibration.from_dict(result)
     assert cal.sigma("beta_deg") == pytest.approx(result["std_deg"]["beta"] / math.sqrt(8), rel=1e-9)
     assert "standard error of the mean of 8 line estimates" in cal.covariance_source
@@ -163,8 +163,8 @@ def test_bad_result_rejected():
         build_report({"alpha_deg": float("nan"), "beta_deg": 1.0, "gamma_deg": 1.0})
 
 
-def test_data_quality_finds_gaps(seed_case):
-    sim, _ = seed_case
+def test_data_quality_finds_gaps(line_case):
+    sim, _ = line_case
     s = sim.survey
     idx = s.line_indices()["L2"]
     t = s.time.copy()
@@ -181,7 +181,7 @@ def test_data_quality_finds_gaps(seed_case):
 
 
 def test_residuals_vanish_with_true_calibration():
-    sim = simulate_survey(seed_trial(noise=NOISE_FREE), np.random.default_rng(1))
+    sim = simulate_survey(chen2013_trial(noise=NOISE_FREE), np.random.default_rng(1))
     t = sim.truth
     cal = Calibration((t["alpha_deg"], t["beta_deg"], t["gamma_deg"]), t["transponder_n"], t["lever_arm_b"])
     T = np.asarray(t["transponder_n"])
@@ -189,8 +189,8 @@ def test_residuals_vanish_with_true_calibration():
     assert np.abs(cal.georeference(sim.survey, calibrated=False)[0] - T).max() > 10.0
 
 
-def test_cli_calibrate_and_report(seed_case, tmp_path, capsys):
-    sim, _ = seed_case
+def test_cli_calibrate_and_report(line_case, tmp_path, capsys):
+    sim, _ = line_case
     t = sim.truth
     survey = tmp_path / "s.csv"
     write_survey(sim.survey, survey)
@@ -212,7 +212,7 @@ def test_range_scale_applied_in_positioning():
     from dataclasses import replace
     from usblcal.frames import CONVENTION
     from usblcal.report.html import build_report
-    sim = simulate_survey(seed_trial(noise=NOISE_FREE), np.random.default_rng(2))
+    sim = simulate_survey(chen2013_trial(noise=NOISE_FREE), np.random.default_rng(2))
     t = sim.truth
     s = replace(sim.survey, r_t=sim.survey.r_t * 1.01)
     res = {"alpha_deg": t["alpha_deg"], "beta_deg": t["beta_deg"], "gamma_deg": t["gamma_deg"], "method": "lsq",
@@ -229,9 +229,9 @@ def test_range_scale_applied_in_positioning():
 
 
 @pytest.mark.slow
-def test_cli_least_squares_report(seed_case, tmp_path):
+def test_cli_least_squares_report(line_case, tmp_path):
     """calibrate --method lsq --report: the least-squares sections, from the real estimator."""
-    sim, _ = seed_case
+    sim, _ = line_case
     t = sim.truth
     survey = tmp_path / "s.csv"
     write_survey(sim.survey, survey)

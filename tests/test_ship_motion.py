@@ -15,7 +15,7 @@ from usblcal.estimate.lsq import PARAM_NAMES, FixBlock, LsqCalibrator
 from usblcal.frames import attitude2C_nb, misalignment2C_bt
 from usblcal.geometry import NOMINAL_SOUND_SPEED_MPS, interpolate_poses
 from usblcal.read.svp import SoundSpeedProfile
-from usblcal.simulate import NOISE_FREE, LinePlan, Motion, Scenario, seed_lines, simulate_survey
+from usblcal.simulate import NOISE_FREE, LinePlan, Motion, Scenario, chen2013_lines, simulate_survey
 
 KN = 1852.0 / 3600.0
 STILL = Motion(pitch_amp_deg=0.0, pitch_period_s=6.5, roll_amp_deg=0.0, roll_period_s=8.0, heave_amp_m=0.0,
@@ -25,7 +25,7 @@ MIS = (0.9908, 5.6575, 1.9697)
 
 def _one_way_lines(speed_mps, **kw):
     """The Chen 2013 trial's lines L1, L3, L5, L7: no line has its reciprocal."""
-    return [replace(ln, speed_mps=speed_mps, **kw) for i, ln in enumerate(seed_lines()) if i % 2 == 0]
+    return [replace(ln, speed_mps=speed_mps, **kw) for i, ln in enumerate(chen2013_lines()) if i % 2 == 0]
 
 
 def _x(sc, scale=1.0, tau=0.0, lever_off=(0.0, 0.0, 0.0)):
@@ -238,19 +238,19 @@ def test_joint_fit_with_a_transmit_only_ping_table():
     """The joint fit (fixes and travel times) of a moving ship: two-leg fixes and a ping table
     without receive poses, both modelled; the truth recovered."""
     from usblcal.estimate.joint import JointCalibrator
-    from usblcal.simulate import SEED_MISALIGNMENT_DEG, SEED_TRANSPONDER_N, seed_trial
+    from usblcal.simulate import CHEN2013_MISALIGNMENT_DEG, CHEN2013_TRANSPONDER_N, chen2013_trial
     from usblcal.simulate.pings import PingScenario, PingTransponder, layered_profile, simulate_pings
     prof = layered_profile("linear", max_depth_m=400.0)
     lever = (3.5, -2.0, -7.0)
-    survey = simulate_survey(seed_trial(noise=NOISE_FREE, ship_motion=True), np.random.default_rng(0)).survey
-    sc = PingScenario([PingTransponder("B01", SEED_TRANSPONDER_N, 0.01)], radii_m=(0.0, 150.0, 300.0),
+    survey = simulate_survey(chen2013_trial(noise=NOISE_FREE, ship_motion=True), np.random.default_rng(0)).survey
+    sc = PingScenario([PingTransponder("B01", CHEN2013_TRANSPONDER_N, 0.01)], radii_m=(0.0, 150.0, 300.0),
                       pings_per_circle=200, lever_arm_b=lever, motion=STILL)
     p = simulate_pings(sc, prof, np.random.default_rng(1)).pings
     one = replace(p, p_rx=p.p_tx.copy(), attitude_rx=p.attitude_tx.copy(), meta={**p.meta, "receive_pose_given": False})
-    T0 = np.add(SEED_TRANSPONDER_N, (3.0, -2.0, 5.0))
+    T0 = np.add(CHEN2013_TRANSPONDER_N, (3.0, -2.0, 5.0))
     r = JointCalibrator(solve_travel_time_bias=True, reject_sigma=None).fit(survey, T0, lever, pings=one, svp=prof).result_
-    np.testing.assert_allclose((r.alpha_deg, r.beta_deg, r.gamma_deg), SEED_MISALIGNMENT_DEG, atol=1e-4)
-    np.testing.assert_allclose(r.transponder_n, SEED_TRANSPONDER_N, atol=0.01)
+    np.testing.assert_allclose((r.alpha_deg, r.beta_deg, r.gamma_deg), CHEN2013_MISALIGNMENT_DEG, atol=1e-4)
+    np.testing.assert_allclose(r.transponder_n, CHEN2013_TRANSPONDER_N, atol=0.01)
     assert r.ship_motion["modelled"] is True
 
 

@@ -23,8 +23,8 @@ from ._types import Vector
 from .calibration import ANGLE_NAMES, RESULT_VERSION, CurrentAlignment, Provenance
 from .calibration import Calibration as CalibrationValues
 from .correct.refraction import FixModel
+from .estimate.line import OLD_METHODS, LineMethodEstimator, LineMethodResult, LineResult
 from .estimate.lsq import LsqCalibrator, LsqResult
-from .estimate.seed import LineResult, SeedEstimator, SeedResult
 from .geometry import PositioningStats
 from .read.survey import Survey
 
@@ -36,7 +36,7 @@ class CalibrationRun:
     """One fit of a survey, with the same fields whatever the method (like scipy's
     ``OptimizeResult``; docs/api.md, "The result of calibrate").
 
-    Method-specific: ``result`` (also ``detail``), the estimator's own result (the seed's
+    Method-specific: ``result`` (also ``detail``), the estimator's own result (the line method's
     per-line tables, the least squares' residuals and rejections, ...), and ``estimator``,
     the fitted estimator. Common: ``calibration``, the
     :class:`~usblcal.calibration.Calibration` it solved (what every consumer applies);
@@ -54,8 +54,8 @@ class CalibrationRun:
     line saying how the fit ended; warnings: the result's warnings.
     """
 
-    result: SeedResult | LsqResult
-    estimator: SeedEstimator | LsqCalibrator
+    result: LineMethodResult | LsqResult
+    estimator: LineMethodEstimator | LsqCalibrator
     calibration: CalibrationValues
     before: PositioningStats
     after: PositioningStats
@@ -78,7 +78,7 @@ class CalibrationRun:
     grid: Any = None
 
     @property
-    def detail(self) -> SeedResult | LsqResult:
+    def detail(self) -> LineMethodResult | LsqResult:
         """The method's own result (the same object as ``result``)."""
         return self.result
 
@@ -110,7 +110,7 @@ def _run(survey: Survey, est, cal: CalibrationValues, transponder_n, lever_arm_b
                           **_common_fields(est.result_, cal))
 
 
-def _common_fields(r: SeedResult | LsqResult, cal: CalibrationValues) -> dict[str, Any]:
+def _common_fields(r: LineMethodResult | LsqResult, cal: CalibrationValues) -> dict[str, Any]:
     """The fields of :class:`CalibrationRun` that do not depend on the method, from the
     method's result ``r`` and the calibration ``cal`` made of it."""
     common = dict(method=r.method, misalignment_deg=cal.misalignment_deg,
@@ -139,19 +139,20 @@ def _refuse_impossible_geometry(survey: Survey, transponder_n: Vector, lever_arm
 
 def calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector = (0.0, 0.0, 0.0), *,
               roll_from: str | None = None, tol_deg: float | None = None, max_iter: int | None = None,
-              method: str = "seed",
+              method: str = "line",
               refraction: FixModel | None = None,
               provenance: Provenance | None = None, current_alignment: CurrentAlignment | None = None,
               crs: int | str | None = None, **lsq_options: Any) -> CalibrationRun:
-    """Estimate the misalignment of ``survey`` with the seed's line method (eqs 9-13), or with
+    """Estimate the misalignment of ``survey`` with the line method (Chen 2013, eqs 9-13), or with
     ``method="lsq"`` the joint least squares (``lsq_options``: :class:`LsqCalibrator` settings;
     ``transponder_n`` is then the starting value unless the transponder is fixed).
 
-    ``roll_from`` and ``tol_deg`` are the seed method's; giving them with ``method="lsq"`` is
-    an error, as is an lsq option with the seed method. A setting left at None (and every
+    ``roll_from`` and ``tol_deg`` are the line method's; giving them with ``method="lsq"`` is
+    an error, as is an lsq option with the line method. A setting left at None (and every
     lsq option not given) takes the estimator's own default: the defaults live in the
-    estimators' constructors only (:class:`SeedEstimator`, :class:`LsqCalibrator`,
-    :class:`~usblcal.estimate.joint.JointCalibrator`).
+    estimators' constructors only (:class:`LineMethodEstimator`, :class:`LsqCalibrator`,
+    :class:`~usblcal.estimate.joint.JointCalibrator`). ``method="seed"``, the old name of
+    ``"line"``, works with a DeprecationWarning.
     transponder_n (E, N, U in the survey's grid) and lever_arm_b (body frame, m) must be
     finite and plausible (``usblcal._check``), and the transponder below the transceiver
     (ValueError before the fit otherwise).
@@ -167,6 +168,7 @@ def calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector = (0.0,
     local tangent plane about the survey (:class:`usblcal.align.grid.SurveyGrid`); the
     transponder and its covariance come back in the grid, positioning and residuals are in
     true metres, and ``run.grid`` says so (docs/survey-table.md, "Grid and true metres")."""
+    method = _check.renamed("method", method, OLD_METHODS)
     grid = None
     if crs is not None:
         grid, survey, transponder_n = _to_plane(crs, survey, transponder_n)
@@ -224,22 +226,22 @@ def _calibrate(survey: Survey, transponder_n: Vector, lever_arm_b: Vector, *, ro
                tol_deg: float | None, max_iter: int | None, method: str, refraction: FixModel | None,
                provenance: Provenance | None, **lsq_options: Any) -> CalibrationRun:
     """:func:`calibrate` without the current alignment."""
-    _check.choice("method", method, ("seed", "lsq"))
+    _check.choice("method", method, ("line", "lsq"))
     transponder_n = _check.vector("transponder_n", transponder_n, _check.POSITION_N)
     lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)
     _refuse_impossible_geometry(survey, transponder_n, lever_arm_b)
     if method == "lsq":
         given = [k for k, v in (("roll_from", roll_from), ("tol_deg", tol_deg)) if v is not None]
         if given:
-            raise ValueError(f"{' and '.join(given)} apply to method='seed' only (the least squares' stop "
+            raise ValueError(f"{' and '.join(given)} apply to method='line' only (the least squares' stop "
                              "criterion is its option tol)")
         return _calibrate_lsq(survey, transponder_n, lever_arm_b, provenance=provenance,
                               **_given(max_iter=max_iter, refraction=refraction), **lsq_options)
     if lsq_options:
         raise TypeError(f"options {sorted(lsq_options)} apply to method='lsq' only")
-    est = SeedEstimator(**_given(roll_from=roll_from, tol_deg=tol_deg, max_iter=max_iter,
-                                 refraction=refraction)).fit(survey, transponder_n, lever_arm_b)
-    cal = CalibrationValues.from_seed_result(est.result_, fix_model=refraction, provenance=provenance)
+    est = LineMethodEstimator(**_given(roll_from=roll_from, tol_deg=tol_deg, max_iter=max_iter,
+                                       refraction=refraction)).fit(survey, transponder_n, lever_arm_b)
+    cal = CalibrationValues.from_line_result(est.result_, fix_model=refraction, provenance=provenance)
     return _run(survey, est, cal, transponder_n, lever_arm_b)
 
 
