@@ -1,7 +1,7 @@
 """The package's rooms import each other in one direction only (docs/architecture.md): no
 import cycle between rooms, counting imports inside functions too; no import cycle between
-the modules of a room either (but the allow-listed ones of cli/, which may only shrink); and
-no Python module over MAX_MODULE_LINES lines."""
+the modules of a room either; no command of cli/ importing another; and no Python module
+over MAX_MODULE_LINES lines."""
 
 from __future__ import annotations
 
@@ -64,29 +64,6 @@ def test_no_import_cycle_between_rooms():
 #: The longest Python module of src/ (lines): beyond it a module does more than one job.
 MAX_MODULE_LINES = 1100
 
-#: Import edges on a cycle between modules that are known and allowed, for now: the commands
-#: of cli/ import each other (apply -> calibrate -> export -> verify -> apply, calibrate) and
-#: the command-line package and its helpers import each other (cli/__init__ <-> _args,
-#: _preflight; _args <-> _config). They are to be taken apart when cli/ is refactored. The
-#: list may only shrink: a new edge on a cycle fails, and so does an edge listed here that is
-#: no longer on one (remove it from the list).
-ALLOWED_CYCLE_EDGES = frozenset({
-    ("usblcal.cli", "usblcal.cli._args"),
-    ("usblcal.cli", "usblcal.cli._config"),
-    ("usblcal.cli", "usblcal.cli._preflight"),
-    ("usblcal.cli._args", "usblcal.cli"),
-    ("usblcal.cli._args", "usblcal.cli._config"),
-    ("usblcal.cli._config", "usblcal.cli._args"),
-    ("usblcal.cli._preflight", "usblcal.cli"),
-    ("usblcal.cli._preflight", "usblcal.cli._args"),
-    ("usblcal.cli.apply", "usblcal.cli.calibrate"),
-    ("usblcal.cli.calibrate", "usblcal.cli.export"),
-    ("usblcal.cli.export", "usblcal.cli.verify"),
-    ("usblcal.cli.verify", "usblcal.cli.apply"),
-    ("usblcal.cli.verify", "usblcal.cli.calibrate"),
-})
-
-
 def _is_type_checking(node: ast.AST) -> bool:
     return isinstance(node, ast.If) and ast.unparse(node.test) in ("TYPE_CHECKING", "typing.TYPE_CHECKING")
 
@@ -143,11 +120,37 @@ def cycle_edges(graph: dict[str, set[str]]) -> set[tuple[str, str]]:
 
 
 def test_no_import_cycle_between_modules():
-    found = cycle_edges(module_graph())
-    new = sorted(found - ALLOWED_CYCLE_EDGES)
-    assert not new, f"import edges on a cycle between modules: {new}"
-    gone = sorted(ALLOWED_CYCLE_EDGES - found)
-    assert not gone, f"no longer on a cycle, remove them from ALLOWED_CYCLE_EDGES: {gone}"
+    found = sorted(cycle_edges(module_graph()))
+    assert not found, f"import edges on a cycle between modules: {found}"
+
+
+def command_modules() -> set[str]:
+    """The modules of the commands (those of cli/_commands.py's TABLE)."""
+    from usblcal.cli._commands import TABLE
+    return {f"usblcal.cli.{m}" for m in TABLE}
+
+
+def test_no_command_imports_another():
+    """A command's module imports the shared modules of cli/ (their names start with '_'),
+    never another command's: what two commands share lives in one of those."""
+    graph = module_graph()
+    commands = command_modules()
+    assert len(commands) >= 10 and all((ROOT / "cli" / f"{m.rsplit('.', 1)[1]}.py").is_file() for m in commands)
+    found = sorted((a, b) for a in commands for b in graph.get(a, ()) if b in commands)
+    assert not found, f"command modules import other command modules: {found}"
+
+
+def test_the_command_check_finds_a_command_importing_another(tmp_path):
+    """The check's graph sees a command that imports another inside a function."""
+    pkg = tmp_path / "pkg"
+    (pkg / "cli").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "cli" / "__init__.py").write_text("")
+    (pkg / "cli" / "one.py").write_text("def run():\n    from .two import helper\n    return helper\n")
+    (pkg / "cli" / "two.py").write_text("from ._shared import x\ndef helper():\n    return x\n")
+    (pkg / "cli" / "_shared.py").write_text("x = 1\n")
+    g = module_graph(pkg)
+    assert "pkg.cli.two" in g["pkg.cli.one"] and g["pkg.cli.two"] == {"pkg.cli._shared"}
 
 
 def test_the_cycle_check_finds_a_cycle_inside_a_room(tmp_path):

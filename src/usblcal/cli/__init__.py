@@ -42,6 +42,7 @@ from typing import TYPE_CHECKING
 
 from .. import __version__
 from ._commands import TABLE, command_of
+from ._errors import UsageError
 
 if TYPE_CHECKING:
     from ._config import JobFile
@@ -50,10 +51,6 @@ __all__ = ["main", "build_parser", "COMMANDS", "UsageError"]
 
 #: Sub-command modules, in the order ``usblcal --help`` lists them.
 COMMANDS = list(TABLE)
-
-
-class UsageError(Exception):
-    """A command-line argument that cannot be used (printed without a traceback)."""
 
 
 def _add_common_args(p, *, top: bool) -> None:

@@ -29,6 +29,7 @@ from typing import Any
 from .. import _check
 from .._check import FINITE, Range
 from .._text import comma_fields, stripped
+from ._errors import UsageError
 
 __all__ = ["Parser", "NEGATIVE_NUMBERS", "StdinPath", "add_comment_arg", "comment_prefix", "add_fit_args",
            "fit_options", "number", "integer", "vector3", "line_extent", "triple", "position", "position_depth",
@@ -38,7 +39,7 @@ __all__ = ["Parser", "NEGATIVE_NUMBERS", "StdinPath", "add_comment_arg", "commen
            "add_transponder_args", "transponder_from_depth", "add_table_args", "add_fixes_args", "fixes_reading",
            "add_ping_columns_arg", "survey_reading", "ping_reading", "svp_reading", "add_svp_extend_arg",
            "reading_note", "read_table", "add_threshold_args", "thresholds_of", "threshold_origins",
-           "add_meta_arg", "job_of", "add_engine_args", "scheduler_address"]
+           "add_engine_args", "scheduler_address"]
 
 #: A value starting with '-' that is a number or a comma-separated list of numbers
 #: (``-3.5``, ``-3.5,2,-7``, ``-1e-3``, ``-inf``): argparse keeps it as a value.
@@ -217,7 +218,6 @@ def table_input(path):
         return path
     stream = sys.stdin
     if stream is None or stream.isatty():
-        from . import UsageError
         raise UsageError("'-' reads the table from standard input, but standard input is a terminal: pipe or "
                          "redirect a table in (usblcal calibrate - ... < survey.csv)")
     return getattr(stream, "buffer", stream)
@@ -340,35 +340,6 @@ def threshold_origins(args, cls, *, prefix: str, group: str, stored: dict | None
     return out
 
 
-def _meta_item(text: str) -> tuple[str, str]:
-    """--meta KEY=VALUE: a date or time field is ISO 8601 as in a job file (``cli._config.check_iso``)."""
-    from ..report.job import parse_meta
-    from ._config import ConfigError, check_iso
-    try:
-        key, value = parse_meta(text)
-        check_iso("", key, value)
-    except (ValueError, ConfigError) as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return key, value
-
-
-def add_meta_arg(p) -> None:
-    """--meta KEY=VALUE (repeatable): a field of the job's metadata (usblcal.report.job), over
-    the job file's ``[job]``."""
-    from ..report.job import JOB_FIELDS
-    p.add_argument("--meta", action="append", type=_meta_item, metavar="KEY=VALUE",
-                   help="the job's metadata for the result and the report, over the job file's [job] "
-                        f"(repeatable; docs/job-file.md); KEY one of: {', '.join(JOB_FIELDS)}")
-
-
-def job_of(args, stored: dict | None = None) -> dict:
-    """The job's metadata of a run, as the result JSON's ``job``: ``stored`` (a result's),
-    under the job file's ``[job]``, under ``--meta`` (checked by JobInfo)."""
-    from ..report.job import JobInfo
-    job = JobInfo.from_dict({**(stored or {}), **(getattr(args, "job", None) or {})}, where="job")
-    return job.with_fields(**dict(getattr(args, "meta", None) or [])).to_dict()
-
-
 def pdf_output(text: str) -> OutputPath:
     """argparse type: the PDF of the HTML report. It is printed by headless Chromium, so a
     missing browser is refused here, before the run, naming what to install."""
@@ -454,7 +425,6 @@ def transponder_from_depth(args) -> str | None:
     u = surface - d
     why = _check.HEIGHT_M.problem(u)
     if why is not None:
-        from . import UsageError
         raise UsageError(f"--transponder-depth: the height {u:g} m (sea surface {surface:g} m - depth {d:g} m) {why}")
     args.transponder = (e, n, u)
     return (f"transponder {e:.3f}, {n:.3f} at depth {d:g} m below the sea surface (grid height {surface:g} m): "
@@ -591,7 +561,6 @@ def fixes_reading(args) -> dict:
     lever arm of --position-lever-arm, else --lever-arm, else is refused."""
     if not hasattr(args, "fixes"):
         return {}
-    from . import UsageError
     form, levelled = args.fixes, bool(getattr(args, "levelled", False))
     if levelled and form not in (None, "levelled"):
         raise UsageError(f"--levelled is --fixes levelled: it contradicts --fixes {form} (give one)")

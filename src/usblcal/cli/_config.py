@@ -31,7 +31,8 @@ from ..report.job import JOB_FIELDS, MAX_FIELD_CHARS, SYSTEM_FIELDS, JobInfo
 from ._args import InputPath, OutputDir, OutputPath
 
 __all__ = ["ConfigError", "JobFile", "JOB_FIELDS", "SYSTEM_FIELDS", "MAX_FIELD_CHARS", "NOT_SETTINGS", "load_job_file",
-           "job_metadata", "setting_keys", "parse_args", "is_date_key", "is_time_key", "check_iso"]
+           "job_metadata", "setting_keys", "parse_args", "is_date_key", "is_time_key", "check_iso",
+           "add_meta_arg", "job_of"]
 
 #: The keys of the ``[system]`` table: the alignment already in the USBL system and the job's
 #: requirement, for every command that has these options (calibrate, export, report).
@@ -363,3 +364,33 @@ def parse_args(parser: argparse.ArgumentParser, argv: list[str] | None, job: Job
     if job is not None and getattr(args, "config", None) is None:
         args.config = InputPath(str(jf.path))      # the manifest is an input: no output may overwrite it
     return args
+
+
+# ---- the job's metadata on the command line ------------------------------------------------
+
+def _meta_item(text: str) -> tuple[str, str]:
+    """--meta KEY=VALUE: a date or time field is ISO 8601 as in a job file (``cli._config.check_iso``)."""
+    from ..report.job import parse_meta
+    try:
+        key, value = parse_meta(text)
+        check_iso("", key, value)
+    except (ValueError, ConfigError) as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return key, value
+
+
+def add_meta_arg(p) -> None:
+    """--meta KEY=VALUE (repeatable): a field of the job's metadata (usblcal.report.job), over
+    the job file's ``[job]``."""
+    from ..report.job import JOB_FIELDS
+    p.add_argument("--meta", action="append", type=_meta_item, metavar="KEY=VALUE",
+                   help="the job's metadata for the result and the report, over the job file's [job] "
+                        f"(repeatable; docs/job-file.md); KEY one of: {', '.join(JOB_FIELDS)}")
+
+
+def job_of(args, stored: dict | None = None) -> dict:
+    """The job's metadata of a run, as the result JSON's ``job``: ``stored`` (a result's),
+    under the job file's ``[job]``, under ``--meta`` (checked by JobInfo)."""
+    from ..report.job import JobInfo
+    job = JobInfo.from_dict({**(stored or {}), **(getattr(args, "job", None) or {})}, where="job")
+    return job.with_fields(**dict(getattr(args, "meta", None) or [])).to_dict()

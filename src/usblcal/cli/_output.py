@@ -8,7 +8,7 @@ import sys
 from .._io import csv_safe, json_text, write_json_atomic, write_table_atomic, write_text_atomic
 
 __all__ = ["print_warnings_and_write_json", "write_json", "write_text", "write_table", "shown", "shown_input",
-           "set_data_stream"]
+           "truth_path", "set_data_stream"]
 
 _DATA = None
 
@@ -73,3 +73,8 @@ def print_warnings_and_write_json(args, warnings: list[str], result) -> None:
     if args.json:
         write_json(args.json, result if isinstance(result, dict) else result.to_dict())
         print(f"\nwrote {shown(args.json)}")
+
+
+def truth_path(out) -> str:
+    """The default truth JSON of a table OUT: OUT with .truth.json."""
+    return str(out).rsplit(".", 1)[0] + ".truth.json"

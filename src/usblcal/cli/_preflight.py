@@ -22,6 +22,7 @@ from pathlib import Path
 
 from .._io import OutputError, check_output_target, sidecar_path
 from ._args import InputPath, OutputDir, OutputPath
+from ._errors import UsageError
 
 __all__ = ["declared_paths", "check_paths", "side_files"]
 
@@ -96,7 +97,6 @@ def _check_dir(label: str, d: str) -> None:
 
 def check_paths(parser, args) -> None:
     """Raise OutputError (or UsageError) for the first path problem (module docstring)."""
-    from . import UsageError
     inputs, outputs = declared_paths(parser, args)
     files: list[tuple[str, str, str, tuple | None]] = []     # label, given path, resolved target, (dev, ino)
     to_stdout = []

@@ -23,11 +23,11 @@ from ._args import (
 )
 from ._commands import add_command
 from ._output import shown, write_table
+from ._results import calibration_of
+from ._survey import read_survey_of
 
 if TYPE_CHECKING:
     import polars as pl
-
-    from ..calibration import Calibration
 
 
 def register(sub):
@@ -49,29 +49,6 @@ def register(sub):
     add_comment_arg(p)
     add_table_args(p, main="survey")
     return p
-
-
-def calibration_of(args, path_attr: str = "calibration") -> Calibration:
-    """The calibration of --calibration RESULT.json (or --angles), with --transponder and
-    --lever-arm overriding its own; the overrides are said on the terminal."""
-    from ..api import load_calibration
-    from ..calibration import Calibration
-    from . import UsageError
-    path = getattr(args, path_attr, None)
-    if path:
-        cal = load_calibration(path)
-        for opt, given, own in (("--transponder", args.transponder, cal.transponder_n),
-                                ("--lever-arm", args.lever_arm, cal.lever_arm_b)):
-            if given is not None and own is not None and tuple(given) != tuple(own):
-                print(f"note: {opt} {','.join(f'{v:g}' for v in given)} replaces the result's "
-                      f"{','.join(f'{v:g}' for v in own)}")
-        cal = cal.with_geometry(transponder_n=args.transponder, lever_arm_b=args.lever_arm)
-    else:
-        cal = Calibration(misalignment_deg=args.angles, transponder_n=args.transponder,
-                          lever_arm_b=args.lever_arm or (0.0, 0.0, 0.0))
-    if cal.transponder_n is None:
-        raise UsageError(f"{path or '--angles'}: no transponder position; give --transponder E,N,U")
-    return cal
 
 
 #: The columns of ``apply --out`` before the survey's own columns that were carried through.
@@ -101,7 +78,6 @@ def run(args) -> int:
     import polars as pl
 
     from ..report.tables import positioning_table
-    from .calibrate import read_survey_of
     cal = calibration_of(args)
     survey = read_survey_of(args, keep_columns=bool(args.out))
     before = cal.positioning(survey, calibrated=False)

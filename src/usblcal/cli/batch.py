@@ -42,6 +42,7 @@ from ..batch import (
 from ._args import add_engine_args, as_output, input_file, output_dir, output_file, output_table
 from ._commands import add_command
 from ._config import JobFile
+from ._errors import UsageError
 from ._output import write_table
 from ._progress import bar
 
@@ -120,7 +121,6 @@ def _argv(entry) -> list[str]:
 def _parsed(entry, parser):
     """The entry's parsed options, or None when they cannot be parsed (the run then fails
     with calibrate's own message, before it writes anything)."""
-    from . import UsageError
     from ._config import ConfigError, parse_args
     try:
         with redirect_stderr(io.StringIO()), redirect_stdout(io.StringIO()):
@@ -191,7 +191,6 @@ def _plan(entries, parser, out: Path, manifest, *, allow_outside: bool) -> None:
     that it lies under ``out`` (module docstring); raise UsageError naming every collision
     (the entries and the path). Fills each runnable entry's payload with its inputs,
     outputs and settings digest."""
-    from . import UsageError
     from ._preflight import declared_paths, side_files
     # (who, label, path) of every output and input
     outputs: list[tuple[str, str, str]] = [("the batch", "--out (its summary table)", str(out / SUMMARY)),

@@ -3,77 +3,23 @@
 from __future__ import annotations
 
 from .. import _check
-from ..correct.soundspeed import MODELS
 from ._args import (
     add_comment_arg,
     add_fit_args,
-    add_svp_extend_arg,
     add_table_args,
     fit_options,
-    input_file,
     input_table,
     integer,
     lever_arm,
-    number,
     output_text,
     ping_reading,
     read_table,
-    svp_reading,
     table_input,
 )
 from ._commands import add_command
 from ._output import print_warnings_and_write_json, shown_input
 from ._progress import bar
-
-
-def add_sound_args(p) -> None:
-    """The travel-time model's options (usblcal boxin; calibrate --method lsq --pings)."""
-    p.add_argument("--svp", type=input_file, metavar="SVP.csv",
-                   help="sound-velocity profile: depth (m, down), speed (m/s)")
-    p.add_argument("--surface-height", type=number(_check.HEIGHT_M), default=0.0, metavar="U",
-                   help="grid height U of the sea surface (default 0); depth = U - transponder U")
-    p.add_argument("--svp-thin", type=number(_check.SOUND_SPEED_TOL_MPS), default=0.0, metavar="M/S",
-                   help="thin the profile to the fewest samples within M/S of it "
-                        "(speeds up dense casts; docs/box-in.md)")
-    add_svp_extend_arg(p)
-    p.add_argument("--model", choices=MODELS, default="raytrace", help="sound-speed model (default raytrace)")
-    p.add_argument("--sound-speed", type=number(_check.SOUND_SPEED_MPS), metavar="M/S",
-                   help="speed for --model constant (default: the profile's harmonic mean)")
-    p.add_argument("--turnaround", action="store_true",
-                   help="solve a travel-time bias (turn-around delay) per transponder")
-    p.add_argument("--delay", type=number(_check.TIME_BIAS_S), default=0.0, metavar="S",
-                   help="known travel-time bias (turn-around delay), s: subtracted; the start value with --turnaround")
-    p.add_argument("--scale", action="store_true", help="solve a sound-speed scale")
-    p.add_argument("--sigma-travel-time", "--sigma", dest="sigma_travel_time", type=number(_check.SIGMA_TIME_S),
-                   default=5e-5, metavar="S", help="a-priori two-way time sigma, s (default 5e-5)")
-
-
-def read_profile(args):
-    """The profile of --svp (thinned with --svp-thin), or None; checks that the model has what it needs."""
-    from ..read.svp import read_svp
-    from . import UsageError
-    if args.svp is None and not (args.model == "constant" and args.sound_speed):
-        raise UsageError("--svp is needed (or --model constant --sound-speed M/S)")
-    svp = read_table(read_svp, str(args.svp), args.svp, **svp_reading(args)) if args.svp else None
-    if svp is not None and args.svp_thin > 0:
-        n0 = len(svp)
-        svp = svp.thinned(args.svp_thin)
-        print(f"profile thinned from {n0} to {len(svp)} samples (within {args.svp_thin:g} m/s)")
-    if svp is not None:
-        print_profile_notes(args, svp)
-    return svp
-
-
-def print_profile_notes(args, svp) -> None:
-    """Say how the profile of --svp is modelled: thinned when long (docs/limits.md), and its
-    end speeds held beyond it with --svp-extend."""
-    used = svp.modelled
-    if used is not svp:
-        print(f"profile {args.svp}: {len(svp)} samples modelled as {len(used)} (thinned within "
-              f"{used.meta['thin_tol_mps']:g} m/s; docs/limits.md)")
-    if getattr(args, "svp_extend", False):
-        print(f"profile {args.svp}: its end speeds are held beyond {svp.depth_m[0]:g} and {svp.depth_m[-1]:g} m "
-              f"deep where the fixes need them (--svp-extend)")
+from ._sound import add_sound_args, read_profile
 
 
 def register(sub):

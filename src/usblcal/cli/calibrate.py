@@ -6,34 +6,42 @@ from __future__ import annotations
 from .. import _check
 from ..estimate.seed import ROLL_FROM
 from ..verify import CalibrationThresholds, SanityThresholds, VerifyThresholds
+from ._alignment import (
+    add_alignment_args,
+    add_conventions_arg,
+    add_system_arg,
+    alignment_of,
+    conventions_block,
+    local_conventions,
+    systems_of,
+)
 from ._args import (
     add_comment_arg,
     add_fit_args,
     add_fixes_args,
-    add_meta_arg,
     add_pdf_arg,
     add_ping_columns_arg,
     add_table_args,
     add_threshold_args,
     add_transponder_args,
-    fit_options,
     input_file,
     input_table,
     integer,
-    job_of,
     lever_arm,
     number,
     output_file,
     output_text,
     ping_reading,
     read_table,
-    survey_reading,
-    table_input,
     thresholds_of,
-    vector3,
 )
 from ._commands import add_command
+from ._config import add_meta_arg, job_of
+from ._errors import UsageError
+from ._lsq import add_lsq_model_args, lsq_options
 from ._output import print_warnings_and_write_json, shown, shown_input
+from ._sound import add_fix_model_args, add_sound_args, fix_model, read_profile
+from ._survey import read_survey_of
 
 
 def add_survey_args(p, transponder_from: bool = False, svp: bool = False) -> None:
@@ -53,13 +61,6 @@ def add_survey_args(p, transponder_from: bool = False, svp: bool = False) -> Non
     add_table_args(p, main="survey", svp=svp)
 
 
-def read_survey_of(args, **extra):
-    """The survey of the parsed options (SURVEY, '-': standard input; the reader's settings),
-    with a line saying how it was read when it was not the canonical table as written."""
-    from ..read.survey import read_survey
-    return read_table(read_survey, shown_input(args.survey), table_input(args.survey), **survey_reading(args, **extra))
-
-
 def register(sub):
     p = add_command(sub, __name__, description=__doc__)
     add_survey_args(p, transponder_from=True, svp=True)
@@ -74,7 +75,6 @@ def register(sub):
     add_pdf_arg(p)
     p.add_argument("--json", type=output_text, metavar="OUT",
                    help="write the result (docs/json-result.md) to OUT ('-': standard output)")
-    from .export import add_alignment_args, add_conventions_arg, add_system_arg
     add_conventions_arg(p)
     add_alignment_args(p)
     add_system_arg(p)
@@ -111,7 +111,6 @@ def register(sub):
 
 def check_method_options(args) -> None:
     """Refuse an option of the other method (it would be silently ignored)."""
-    from . import UsageError
     lsq = getattr(args, "method", "seed") == "lsq"
     given = [opt for opt, dest, default in getattr(args, "_seed_only" if lsq else "_lsq_only", [])
              if getattr(args, dest, default) != default]
@@ -122,47 +121,8 @@ def check_method_options(args) -> None:
                          f"(this run is --method {'lsq' if lsq else 'seed'})")
 
 
-def add_fix_model_args(g) -> list:
-    """How the USBL formed its fixes through the water column (calibrate, simulate); returns the actions."""
-    speed = number(_check.SOUND_SPEED_MPS)
-    return [
-        g.add_argument("--array-sound-speed", type=speed, metavar="M/S",
-                       help="true sound speed at the transceiver's face (default: the profile at the transceiver's "
-                            "depth)"),
-        g.add_argument("--usbl-sound-speed", type=speed, metavar="M/S",
-                       help="the speed the USBL formed its ranges with (default: the harmonic mean between the "
-                            "transceiver's and the transponder's depths)"),
-        g.add_argument("--usbl-array-sound-speed", type=speed, metavar="M/S",
-                       help="the speed the USBL assumed at its face, when it differs from the true one (default: the "
-                            "true face speed; with --fixes-raytraced the profile at the transceiver's depth)"),
-        g.add_argument("--fixes-raytraced", action="store_true",
-                       help="the USBL compensated ray bending itself (e.g. Kongsberg HiPAP with a profile entered): "
-                            "only the face-speed and range models apply"),
-    ]
-
-
-_FIX_OPTIONS = ("array_sound_speed", "usbl_sound_speed", "usbl_array_sound_speed", "fixes_raytraced")
-
-
-def fix_model(args, profile):
-    """The FixModel of the parsed options with ``profile`` (None without a profile; options
-    of the fix model without a profile are refused)."""
-    given = [f"--{k.replace('_', '-')}" for k in _FIX_OPTIONS if getattr(args, k, None)]
-    if profile is None:
-        if given:
-            from . import UsageError
-            raise UsageError(f"{', '.join(given)} need(s) --svp SVP.csv (the profile the fixes were formed through)")
-        return None
-    from ..correct.refraction import FixModel
-    return FixModel(profile, usbl_sound_speed_mps=args.usbl_sound_speed, array_sound_speed_mps=args.array_sound_speed,
-                    array_assumed_speed_mps=args.usbl_array_sound_speed, raytraced=args.fixes_raytraced,
-                    surface_height=getattr(args, "surface_height", 0.0),
-                    extend_profile=bool(getattr(args, "svp_extend", False)))
-
-
 def add_ping_args(p):
     """calibrate --method lsq --pings: travel times in the joint fit (docs/box-in.md); returns the group."""
-    from .boxin import add_sound_args
     g = p.add_argument_group("travel times in the joint least squares (--method lsq --pings)")
     g.add_argument("--pings", type=input_file, metavar="PINGS", help="ping table of the survey's transponder "
                    "(--transponder-id picks it when the table has several); needs --svp")
@@ -188,7 +148,6 @@ def resolve_transponder(args) -> tuple[float, float, float]:
     """--transponder E,N,U, or the position from --transponder-from BOXIN.json [--transponder-id]."""
     if getattr(args, "transponder_id", None) and not (getattr(args, "transponder_from", None)
                                                       or getattr(args, "pings", None)):
-        from . import UsageError
         raise UsageError("--transponder-id goes with --transponder-from or --pings")
     if getattr(args, "transponder_from", None):
         from ..estimate.boxin import load_boxin_fix
@@ -208,47 +167,10 @@ def add_lsq_args(p):
     return g
 
 
-def add_lsq_model_args(g) -> None:
-    """Which parameters are free and the noise model (calibrate --method lsq, plan)."""
-    g.add_argument("--transponder-sigma", type=vector3(_check.PRIOR_SIGMA_M, "sigmas SE,SN,SU (m)"), metavar="SE,SN,SU",
-                   help="lsq: a prior on the transponder position (1-sigma, m) about --transponder")
-    g.add_argument("--fix-transponder", action="store_true", help="lsq: hold the transponder at --transponder")
-    g.add_argument("--range-scale", action="store_true", help="lsq: estimate a range scale factor (sound-speed error)")
-    g.add_argument("--lever-arm-sigma", type=number(_check.SIGMA_M), metavar="M",
-                   help="lsq: estimate the lever arm with this prior 1-sigma (m) about --lever-arm (weakly observable)")
-    g.add_argument("--latency", action="store_true", help="lsq: estimate a USBL-to-navigation latency (s)")
-    g.add_argument("--sigma-range", type=number(_check.SIGMA_M), default=0.2, metavar="M",
-                   help="lsq: USBL range 1-sigma (m), default 0.2")
-    g.add_argument("--sigma-angle", type=number(_check.SIGMA_ANGLE_DEG), default=0.25, metavar="DEG",
-                   help="lsq: USBL angular 1-sigma (deg), default 0.25")
-    g.add_argument("--sigma-heading", type=number(_check.NAV_SIGMA_DEG), default=0.0, metavar="DEG",
-                   help="lsq: heading 1-sigma (deg) added to each fix's covariance (default 0: USBL noise only)")
-    g.add_argument("--sigma-pitch-roll", type=number(_check.NAV_SIGMA_DEG), default=0.0, metavar="DEG",
-                   help="lsq: pitch and roll 1-sigma (deg) added to each fix's covariance (default 0)")
-    g.add_argument("--sigma-gnss", type=number(_check.NAV_SIGMA_M), nargs=2, default=(0.0, 0.0), metavar=("H", "V"),
-                   help="lsq: GNSS horizontal and vertical 1-sigma (m) added to each fix's covariance (default 0 0)")
-
-
-def lsq_options(args) -> dict:
-    """LsqCalibrator settings from the parsed options."""
-    if args.fix_transponder and args.transponder_sigma is not None:
-        from . import UsageError
-        raise UsageError("--fix-transponder and --transponder-sigma exclude each other")
-    mode = "fixed" if args.fix_transponder else ("prior" if args.transponder_sigma is not None else "free")
-    return dict(estimate_transponder=mode, transponder_sigma=args.transponder_sigma, range_scale=args.range_scale,
-                lever_arm=args.lever_arm_sigma is not None, lever_arm_sigma=args.lever_arm_sigma,
-                latency=args.latency, sigma_range_m=args.sigma_range, sigma_angle_deg=args.sigma_angle,
-                sigma_heading_deg=args.sigma_heading, sigma_pitch_deg=args.sigma_pitch_roll,
-                sigma_roll_deg=args.sigma_pitch_roll, sigma_gnss_h_m=args.sigma_gnss[0],
-                sigma_gnss_v_m=args.sigma_gnss[1],
-                **(fit_options(args) if hasattr(args, "reject_sigma") else {}))
-
-
 def _read_profile(args):
     """The one profile of --svp (thinned with --svp-thin), None without it (and without --pings)."""
     if not (args.svp or getattr(args, "pings", None)):
         return None
-    from .boxin import read_profile
     return read_profile(args)
 
 
@@ -256,7 +178,6 @@ def _run_lsq(args, survey) -> int:
     from ..api import calibrate
     from ..estimate.lsq import LsqCalibrator, LsqResult
     from ..report.lsq import correlation_table, parameter_table, residual_table
-    from . import UsageError
     profile = _read_profile(args)
     model = fix_model(args, profile)
     if args.solve_array_sound_speed and model is None:
@@ -325,7 +246,6 @@ def _finish(args, cal, survey, title: str) -> int:
               "alignment": alignment_block(cal.calibration, require)}
     local = getattr(args, "local_conventions", None) or {}
     if local:
-        from .export import conventions_block
         result["local_conventions"] = conventions_block(local)
     if getattr(args, "system", None):
         result["export_systems"] = list(args.system)
@@ -337,7 +257,6 @@ def _finish(args, cal, survey, title: str) -> int:
     print(alignment_text(result["alignment"]))
     print()
     from ..report.export import export_table, export_text
-    from .export import systems_of
     rows = export_table(result, keys=systems_of(args))
     print(export_text(rows, compact=True))
     print()
@@ -396,7 +315,6 @@ def _checked_inputs(args, survey):
     option to fix; warnings are printed. --heading-reference true with --crs turns the
     headings to grid first."""
     from ..verify.sanity import check_inputs, errors
-    from . import UsageError
     if args.lever_arm is None:
         raise UsageError("give the lever arm: --lever-arm X,Y,Z, the GNSS antenna to the transceiver in the body frame "
                          "(x starboard, y forward, z up; m), or --lever-arm 0,0,0 when the positions are already the "
@@ -452,7 +370,6 @@ def _grid_headings(args, survey):
     import numpy as np
 
     from ..align.project import ProjectionSpec, make_projector
-    from . import UsageError
     try:
         proj = make_projector(ProjectionSpec("epsg", epsg=args.crs), np.array([0.0]), np.array([0.0]))
         lat, lon = proj.inverse(survey.p_n[:, 0], survey.p_n[:, 1])
@@ -485,7 +402,6 @@ def _result_findings(cal, args) -> list:
 def run(args) -> int:
     from ..api import calibrate
     from ..report.tables import iteration_table, lines_table
-    from .export import alignment_of, local_conventions
     check_method_options(args)
     args.local_conventions = local_conventions(args)
     args.current = alignment_of(args, args.local_conventions)

@@ -39,6 +39,7 @@ from ._args import (
     survey_reading,
 )
 from ._commands import add_command
+from ._errors import UsageError
 from ._output import shown, write_json
 
 #: Exit status when the surveys cannot decide the convention.
@@ -102,13 +103,11 @@ def _fit(args, path):
     from ..verify.fixes_form import check_fixes_form
     form = check_fixes_form(survey, args.transponder, args.lever_arm)
     if form.refused:
-        from . import UsageError
         raise UsageError(f"{path}: {form.message}")
     if form.verdict == "cannot tell apart":
         print(f"warning: {path}: {form.message}")
     run = calibrate(survey, args.transponder, args.lever_arm, method=args.method)
     from ..verify.sanity import check_result, errors
-    from . import UsageError
     found = check_result(run)
     bad = errors(found)
     if bad:
@@ -125,7 +124,6 @@ def _fit(args, path):
 
 def run(args) -> int:
     from ..report.conventions import LocalConvention, OffsetSurvey, check_convention, file_sha256, write_conventions
-    from . import UsageError
     if len(args.offset) != len(args.entered):
         raise UsageError(f"--offset given {len(args.offset)} time(s) but --entered {len(args.entered)}: give one "
                          "--entered NAME=DEG,... after each --offset FILE")

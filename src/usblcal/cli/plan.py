@@ -6,8 +6,8 @@ from __future__ import annotations
 from .. import _check
 from ._args import angles, integer, lever_arm, number, output_text
 from ._commands import add_command
+from ._lsq import add_lsq_model_args, lsq_options
 from ._output import shown, write_json
-from .calibrate import add_lsq_model_args
 
 
 def register(sub):
@@ -33,7 +33,6 @@ def register(sub):
 def run(args) -> int:
     from ..design.plan import compare_patterns, cramer_rao, crb_table, plan_scenario
     from ..estimate.lsq import LsqCalibrator
-    from .calibrate import lsq_options
     patterns = args.pattern or ["seed"]
     if args.compare:
         print(f"Cramer-Rao bound (1-sigma; deg, m) at {args.depth:g} m depth, noise {args.sigma_range:g} m / "

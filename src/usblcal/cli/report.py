@@ -12,10 +12,18 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..verify import CalibrationThresholds, VerifyThresholds
+from ._alignment import (
+    add_alignment_args,
+    add_conventions_arg,
+    add_system_arg,
+    alignment_of,
+    conventions_block,
+    local_conventions,
+    systems_of,
+)
 from ._args import (
     add_comment_arg,
     add_fixes_args,
-    add_meta_arg,
     add_pdf_arg,
     add_table_args,
     add_threshold_args,
@@ -24,14 +32,16 @@ from ._args import (
     input_file,
     input_result,
     input_table,
-    job_of,
     lever_arm,
     output_file,
     threshold_origins,
     thresholds_of,
 )
 from ._commands import add_command
-from .export import add_alignment_args, add_conventions_arg, add_system_arg
+from ._config import add_meta_arg, job_of
+from ._errors import UsageError
+from ._results import load_result
+from ._survey import read_survey_of
 
 
 def register(sub):
@@ -63,7 +73,6 @@ def register(sub):
 def prepare(args) -> None:
     """The default report path, RESULT with .html (checked before the run like --out)."""
     if not args.out and getattr(args.result, "is_stdin", False):
-        from . import UsageError
         raise UsageError("the result is read from standard input ('-'): give the report's name with --out OUT.html")
     if not args.out:
         args.out = as_output(Path(args.result).with_suffix(".html"))
@@ -73,7 +82,6 @@ def _fixes_of_result(args, result: dict) -> None:
     """--survey is the calibration survey: read its fixes in the form the calibration read them
     (said on the terminal) unless --fixes or --levelled is given; a form given that differs is
     refused."""
-    from . import UsageError
     info = (result.get("survey_reading") or {}).get("fixes") or {}
     form = info.get("form")
     given = args.fixes or ("levelled" if args.levelled else None)
@@ -95,9 +103,6 @@ def run(args) -> int:
     from ..report.export import export_table, export_text
     from ..report.html import write_report
     from ._output import shown_input
-    from .calibrate import read_survey_of
-    from .export import conventions_block, local_conventions, systems_of
-    from .verify import load_result
     result = load_result(args.result)
     local = local_conventions(args)
     if local:
@@ -155,7 +160,6 @@ def _with_alignment(args, result: dict) -> None:
     from ..report.alignment import alignment_block
     from ..report.conventions import conventions_from_result
     from ..report.export import REQUIRE_DEG
-    from .export import alignment_of
     cal = Calibration.from_dict(result, source=str(args.result))
     current = alignment_of(args, conventions_from_result(result) if result.get("local_conventions") else None,
                            cal.current_alignment)

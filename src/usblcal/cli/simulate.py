@@ -22,7 +22,8 @@ from ._args import (
     svp_reading,
 )
 from ._commands import add_command
-from .calibrate import add_fix_model_args
+from ._output import truth_path
+from ._sound import add_fix_model_args, fix_model, print_profile_notes
 
 
 def register(sub):
@@ -84,11 +85,6 @@ def register(sub):
     return p
 
 
-def truth_path(out) -> str:
-    """The default truth JSON of a table OUT: OUT with .truth.json."""
-    return str(out).rsplit(".", 1)[0] + ".truth.json"
-
-
 def log_path(out) -> str:
     """The raw log of ``--telegrams`` beside a table OUT: OUT with .log."""
     return str(out).rsplit(".", 1)[0] + ".log"
@@ -129,7 +125,6 @@ def run(args) -> int:
 
     from ..read.svp import read_svp
     from ..simulate import field_output, field_scenario, simulate_survey
-    from .calibrate import fix_model
     _check_args(args)
     overrides = {}
     if args.misalignment:
@@ -138,7 +133,6 @@ def run(args) -> int:
         overrides["lever_arm_b"] = args.lever_arm
     svp = read_table(read_svp, str(args.svp), args.svp, **svp_reading(args)) if args.svp else None
     if svp is not None:
-        from .boxin import print_profile_notes
         print_profile_notes(args, svp)
     model = fix_model(args, svp)
     if model is not None:

@@ -9,6 +9,7 @@ from .._io import write_json_atomic, write_table_atomic
 from .._text import comma_fields
 from ._args import as_output, integer, lever_arm, number, output_file, output_table, position
 from ._commands import add_command
+from ._output import truth_path
 
 _RADIUS = _check.Range(0.0, 1e5, unit="m")
 
@@ -52,7 +53,6 @@ def register(sub):
 
 
 def prepare(args) -> None:
-    from .simulate import truth_path
     if not args.truth:
         args.truth = as_output(truth_path(args.out))
 
@@ -61,7 +61,6 @@ def run(args) -> int:
     import numpy as np
 
     from ..simulate.pings import PingScenario, PingTransponder, layered_profile, simulate_pings
-    from .simulate import truth_path
     radii = tuple(args.radii)
     sc = PingScenario([PingTransponder("T1", args.transponder, args.turnaround)], radii_m=radii,
                       lever_arm_b=args.lever_arm, speed_scale=args.scale, sigma_travel_time_s=args.noise,

@@ -22,6 +22,7 @@ from ..design.study import VARIATIONS
 from ..design.systematic import SYSTEMATIC_ERRORS
 from ._args import add_engine_args, integer, line_extent, number, output_text
 from ._commands import add_command
+from ._errors import UsageError
 from ._output import shown, write_json, write_text
 from ._progress import bar
 
@@ -58,7 +59,6 @@ def _run_systematic(args, run_id) -> int:
     from ..design.plan import SEED_DEPTH_M, plan_scenario
     from ..design.systematic import SystematicConfig, parse_systematic, run_systematic, systematic_table
     from ..simulate.survey import LinePlan
-    from . import UsageError
     if args.variation:
         raise UsageError("--systematic and --variation are separate studies: give one of them")
     try:
@@ -108,7 +108,6 @@ def run(args) -> int:
                                 ("--line-extent", args.line_extent))
              if v is not None]
     if given:
-        from . import UsageError
         raise UsageError(f"{', '.join(given)}: only with --systematic")
     names = args.variation or ["seed"]
     if "all" in names:

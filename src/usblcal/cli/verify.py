@@ -26,6 +26,8 @@ from ._args import (
 )
 from ._commands import add_command
 from ._output import shown, write_json
+from ._results import calibration_of, load_result
+from ._survey import read_survey_of
 
 
 def _pair(text: str) -> tuple[str, str]:
@@ -59,22 +61,9 @@ def register(sub):
     return p
 
 
-def load_result(path) -> dict:
-    """A result JSON written by usblcal, as a dict, checked at the edge (its schema,
-    ``usblcal._result``) and as a calibration (:meth:`Calibration.from_dict`); ``-``
-    (``input_result``) is standard input."""
-    from .._result import read_result
-    from ..calibration import Calibration
-    result = read_result(path)
-    Calibration.from_dict(result, source="standard input" if getattr(path, "is_stdin", False) else str(path))
-    return result
-
-
 def run(args) -> int:
     from ..verify import verify
     from ._output import shown_input
-    from .apply import calibration_of
-    from .calibrate import read_survey_of
     cal = calibration_of(args)
     result = load_result(args.calibration)
     th = thresholds_of(args, VerifyThresholds, prefix="th_")

@@ -1,0 +1,45 @@
+"""The joint least squares' model options: what is free and the noise model (calibrate
+--method lsq, plan; docs/least-squares.md)."""
+
+from __future__ import annotations
+
+from .. import _check
+from ._args import fit_options, number, vector3
+from ._errors import UsageError
+
+__all__ = ["add_lsq_model_args", "lsq_options"]
+
+
+def add_lsq_model_args(g) -> None:
+    """Which parameters are free and the noise model (calibrate --method lsq, plan)."""
+    g.add_argument("--transponder-sigma", type=vector3(_check.PRIOR_SIGMA_M, "sigmas SE,SN,SU (m)"), metavar="SE,SN,SU",
+                   help="lsq: a prior on the transponder position (1-sigma, m) about --transponder")
+    g.add_argument("--fix-transponder", action="store_true", help="lsq: hold the transponder at --transponder")
+    g.add_argument("--range-scale", action="store_true", help="lsq: estimate a range scale factor (sound-speed error)")
+    g.add_argument("--lever-arm-sigma", type=number(_check.SIGMA_M), metavar="M",
+                   help="lsq: estimate the lever arm with this prior 1-sigma (m) about --lever-arm (weakly observable)")
+    g.add_argument("--latency", action="store_true", help="lsq: estimate a USBL-to-navigation latency (s)")
+    g.add_argument("--sigma-range", type=number(_check.SIGMA_M), default=0.2, metavar="M",
+                   help="lsq: USBL range 1-sigma (m), default 0.2")
+    g.add_argument("--sigma-angle", type=number(_check.SIGMA_ANGLE_DEG), default=0.25, metavar="DEG",
+                   help="lsq: USBL angular 1-sigma (deg), default 0.25")
+    g.add_argument("--sigma-heading", type=number(_check.NAV_SIGMA_DEG), default=0.0, metavar="DEG",
+                   help="lsq: heading 1-sigma (deg) added to each fix's covariance (default 0: USBL noise only)")
+    g.add_argument("--sigma-pitch-roll", type=number(_check.NAV_SIGMA_DEG), default=0.0, metavar="DEG",
+                   help="lsq: pitch and roll 1-sigma (deg) added to each fix's covariance (default 0)")
+    g.add_argument("--sigma-gnss", type=number(_check.NAV_SIGMA_M), nargs=2, default=(0.0, 0.0), metavar=("H", "V"),
+                   help="lsq: GNSS horizontal and vertical 1-sigma (m) added to each fix's covariance (default 0 0)")
+
+
+def lsq_options(args) -> dict:
+    """LsqCalibrator settings from the parsed options."""
+    if args.fix_transponder and args.transponder_sigma is not None:
+        raise UsageError("--fix-transponder and --transponder-sigma exclude each other")
+    mode = "fixed" if args.fix_transponder else ("prior" if args.transponder_sigma is not None else "free")
+    return dict(estimate_transponder=mode, transponder_sigma=args.transponder_sigma, range_scale=args.range_scale,
+                lever_arm=args.lever_arm_sigma is not None, lever_arm_sigma=args.lever_arm_sigma,
+                latency=args.latency, sigma_range_m=args.sigma_range, sigma_angle_deg=args.sigma_angle,
+                sigma_heading_deg=args.sigma_heading, sigma_pitch_deg=args.sigma_pitch_roll,
+                sigma_roll_deg=args.sigma_pitch_roll, sigma_gnss_h_m=args.sigma_gnss[0],
+                sigma_gnss_v_m=args.sigma_gnss[1],
+                **(fit_options(args) if hasattr(args, "reject_sigma") else {}))

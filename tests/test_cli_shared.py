@@ -1,0 +1,54 @@
+"""The modules the commands share (cli/_errors.py, cli/_results.py, cli/_survey.py): one
+error type, one reader of a result JSON and its calibration, one reader of a survey."""
+
+import argparse
+import json
+
+import pytest
+
+from usblcal.cli import UsageError, main
+from usblcal.cli._errors import UsageError as SharedUsageError
+from usblcal.cli._results import calibration_of, load_result
+
+
+@pytest.fixture(scope="module")
+def result(tmp_path_factory):
+    d = tmp_path_factory.mktemp("shared")
+    assert main(["simulate", "--out", str(d / "s.csv"), "--seed", "2", "--quiet"]) == 0
+    truth = json.loads((d / "s.truth.json").read_text())
+    tp, la = (",".join(map(str, truth[k])) for k in ("transponder_n", "lever_arm_b"))
+    assert main(["calibrate", str(d / "s.csv"), f"--transponder={tp}", f"--lever-arm={la}", "--json",
+                 str(d / "r.json"), "--quiet"]) == 0
+    return d, truth
+
+
+def test_the_usage_error_is_one_class():
+    assert UsageError is SharedUsageError
+
+
+def test_a_usage_error_is_one_line_and_exit_status_2(capsys):
+    # the --transponder-id check raises UsageError from the shared code: main prints it, one line
+    assert main(["calibrate", "x.csv", "--transponder=0,0,-100", "--lever-arm=0,0,0", "--transponder-id", "T1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("usblcal calibrate: error: --transponder-id goes with")
+
+
+def test_load_result_refuses_what_is_no_result_naming_the_file(tmp_path):
+    p = tmp_path / "not-a-result.json"
+    p.write_text('{"hello": 1}')
+    with pytest.raises(ValueError, match="not-a-result.json"):
+        load_result(p)
+
+
+def test_calibration_of_takes_the_results_geometry_and_the_overrides(result, capsys):
+    d, truth = result
+    given = argparse.Namespace(calibration=str(d / "r.json"), transponder=None, lever_arm=None)
+    cal = calibration_of(given)
+    assert cal.transponder_n == pytest.approx(truth["transponder_n"])
+    assert cal.misalignment_deg[0] == pytest.approx(truth["alpha_deg"], abs=0.05)
+    moved = argparse.Namespace(calibration=str(d / "r.json"), transponder=(1.0, 2.0, -90.0), lever_arm=None)
+    assert calibration_of(moved).transponder_n == (1.0, 2.0, -90.0)
+    assert "--transponder 1,2,-90 replaces the result's" in capsys.readouterr().out
+    with pytest.raises(UsageError, match="no transponder position"):
+        calibration_of(argparse.Namespace(calibration=None, angles=(0.0, 0.0, 0.0), transponder=None,
+                                          lever_arm=None))
