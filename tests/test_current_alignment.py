@@ -260,8 +260,8 @@ def test_cli_bad_current_alignment_and_qc_failure(tables, capsys):
     assert "missing roll" in capsys.readouterr().err
     assert main(base + ["--current-system", "apos"]) == 2
     assert "give the values too" in capsys.readouterr().err
-    rc = main(base + ["--current-alignment", "heading=0,pitch=0,roll=0", "--residual-sd-m", "0.01",
-                      "--residual-sd-pct", "0"])
+    rc = main(base + ["--current-alignment", "heading=0,pitch=0,roll=0", "--limit", "residual_sd_m=0.01",
+                      "--limit", "residual_sd_pct=0"])
     last = capsys.readouterr().out.strip().splitlines()[-1]
     assert rc == 0 and last.startswith("VERDICT: calibration QC FAILED (calibration: residual SD)")
     assert last.endswith("enter nothing")

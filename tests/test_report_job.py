@@ -340,7 +340,7 @@ def test_calibration_qc_thresholds_settable_and_kept_in_the_result(job_dir, tmp_
     out = tmp_path / "r.json"
     args = ["calibrate", str(job_dir / "survey.csv"), "--transponder-depth", "163780.57,2489603.35,297.09",
             "--lever-arm", "3.5,-2,-7", "--json", str(out)]
-    assert main(args + ["--residual-sd-m", "2.5", "--misalignment-deg", "8"]) == 0
+    assert main(args + ["--limit", "residual_sd_m=2.5", "--limit", "misalignment_deg=8"]) == 0
     r = json.loads(out.read_text())
     assert r["thresholds"]["calibration"]["residual_sd_m"] == 2.5 and r["thresholds"]["calibration"][
         "misalignment_deg"] == 8.0
@@ -350,7 +350,7 @@ def test_calibration_qc_thresholds_settable_and_kept_in_the_result(job_dir, tmp_
     assert main(["report", str(out), "--out", str(tmp_path / "a.html"), "--survey", str(job_dir / "survey.csv")]) == 0
     a = (tmp_path / "a.html").read_text()
     assert re.search(r"<span class=pass id=summary-qc>Calibration QC: (\d+) of \1 passed</span>", a)
-    assert main(["report", str(out), "--out", str(tmp_path / "b.html"), "--residual-sd-m", "0.5"]) == 0
+    assert main(["report", str(out), "--out", str(tmp_path / "b.html"), "--limit", "residual_sd_m=0.5"]) == 0
     b = (tmp_path / "b.html").read_text()
     assert "<span class=unconf id=summary-qc>" not in b and "under 0.5 m" in b
     # in the job file, as every option

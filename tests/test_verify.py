@@ -117,8 +117,8 @@ def test_cli_json_and_exit_codes(sims, tmp_path, capsys):
     assert "overall: PASS" in capsys.readouterr().out
     assert main(["verify", str(survey), "--calibration", str(bad), "--json", str(out)]) == 1
     assert json.loads(out.read_text())["passed"] is False
-    assert main(["verify", str(survey), "--calibration", str(bad), "--spin-heading-mean-pct", "3",
-                 "--spin-radius-pct", "3", "--transit-agree-pct", "5"]) == 0
+    assert main(["verify", str(survey), "--calibration", str(bad), "--limit", "spin_heading_mean_pct=3",
+                 "--limit", "spin_radius_pct=3", "--limit", "transit_agree_pct=5"]) == 0
 
 
 def test_circle_is_neither_station_nor_line():
@@ -169,6 +169,8 @@ def test_cli_help(cmd, capsys):
     assert e.value.code == 0
     out = capsys.readouterr().out
     assert "RESULT.json" in out
-    if cmd == "verify":
-        import re
-        assert "--spin-radius-pct PCT" in out and re.search(r"\(default\s+0\.3\)", out)
+    # the limits are one option, listed by `usblcal limits`; their own options are hidden
+    assert "--limit NAME=VALUE" in out and "--spin-radius-pct" not in out and "--residual-sd-m" not in out
+    assert main(["limits"]) == 0
+    row = next(ln for ln in capsys.readouterr().out.splitlines() if ln.split()[:1] == ["spin_radius_pct"])
+    assert row.split()[1:3] == ["0.3", "%"]

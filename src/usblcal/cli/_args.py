@@ -38,7 +38,9 @@ __all__ = ["Parser", "NEGATIVE_NUMBERS", "StdinPath", "add_comment_arg", "commen
            "output", "output_file", "output_text", "output_table", "output_dir", "as_output", "column_map",
            "add_transponder_args", "transponder_from_depth", "add_table_args", "add_fixes_args", "fixes_reading",
            "add_ping_columns_arg", "survey_reading", "ping_reading", "svp_reading", "add_svp_extend_arg",
-           "reading_note", "read_table", "add_threshold_args", "thresholds_of", "threshold_origins",
+           "reading_note", "read_table", "add_threshold_args", "add_limit_arg", "given_limits", "LIMIT_PREFIXES",
+           "LIMIT_COMMANDS",
+           "thresholds_of", "threshold_origins",
            "add_engine_args", "scheduler_address"]
 
 #: A value starting with '-' that is a number or a comma-separated list of numbers
@@ -277,12 +279,25 @@ def add_engine_args(p, *, workers_help: str) -> None:
                         "the dask extra: pip install 'usblcal[dask]'); the results are the same as on local processes")
 
 
+class _DeprecatedLimit(_StoreOnce):
+    """A limit's own option (``--residual-sd-m 0.8``), kept for one release: hidden from
+    --help, it still works and says once on stderr what replaces it (``--limit``)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        name = self.dest.split("_", 1)[1]
+        print(f"usblcal: {option_string} is deprecated: use --limit {name}=VALUE", file=sys.stderr)
+        super().__call__(parser, namespace, values, option_string)
+
+
 def add_threshold_args(g, cls, *, prefix: str, from_result: bool = False, skip: tuple[str, ...] = ()) -> None:
-    """One option per threshold of the dataclass ``cls`` (usblcal.verify.thresholds: its
-    range, help and source), ``--NAME`` with dest ``prefix + NAME``. ``from_result``: the
-    default is None (the result JSON's stored value, else the class default)."""
+    """The deprecated option of each threshold of the dataclass ``cls`` (usblcal.verify.thresholds:
+    its range and choices), ``--NAME`` with dest ``prefix + NAME``, hidden from --help (the
+    limits are given with :func:`add_limit_arg`'s ``--limit NAME=VALUE``; the job file's
+    ``[limits]`` sets these dests). ``from_result``: the default is None (the result JSON's
+    stored value, else the class default)."""
     import dataclasses
 
+    from ..verify.limits import CHOICES
     from ..verify.thresholds import helps, ranges
     rngs, hlp = ranges(cls), helps(cls)
     for f in dataclasses.fields(cls):
@@ -291,28 +306,72 @@ def add_threshold_args(g, cls, *, prefix: str, from_result: bool = False, skip: 
         kw: dict[str, Any]
         if f.name in rngs:
             rng = rngs[f.name]
-            unit = f.name.rsplit("_", 1)[-1]
-            kw = {"type": integer(rng) if rng.integer else number(rng),
-                  "metavar": unit.upper() if unit in ("pct", "m", "kn", "deg") else "N"}
+            kw = {"type": integer(rng) if rng.integer else number(rng)}
         else:
-            kw = {"choices": ["mean", "known"]} if f.name == "reference" else {}
+            kw = {"choices": list(CHOICES[f.name])}
         default = None if from_result else f.default
-        shown = f"default: the result's, else {f.default}" if from_result else f"default {f.default}"
         g.add_argument("--" + f.name.replace("_", "-"), dest=prefix + f.name, default=default, **kw,
-                       help=f"{hlp[f.name]} ({shown})".replace("%", "%%"))
+                       action=_DeprecatedLimit, help=argparse.SUPPRESS)
+
+
+#: The dest prefix of each group of limits (``cli._args.add_threshold_args``).
+LIMIT_PREFIXES = {"calibration": "qc_", "verify": "th_", "sanity": "san_", "fixes_form": "ff_"}
+
+#: The commands that take QC limits -> their groups of limits (usblcal.verify.limits.GROUPS).
+LIMIT_COMMANDS: dict[str, tuple[str, ...]] = {"calibrate": ("calibration", "verify", "sanity", "fixes_form"),
+                                              "verify": ("verify",), "report": ("calibration", "verify")}
+
+
+def _limit_item(groups: tuple[str, ...]) -> Callable[[str], tuple[str, Any]]:
+    """argparse type: ``NAME=VALUE``, a limit of ``groups`` (usblcal.verify.limits) and its
+    checked value."""
+    def parse(text: str) -> tuple[str, Any]:
+        from ..verify.limits import parse_limit
+        try:
+            return parse_limit(text, groups)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    parse.__name__ = "limit"
+    return parse
+
+
+def add_limit_arg(p, command: str, *, from_result: bool = False) -> None:
+    """``--limit NAME=VALUE`` (repeatable): a QC limit of the groups of ``command``
+    (:data:`LIMIT_COMMANDS`; ``usblcal limits`` lists them), over the job file's ``[limits]``;
+    and the deprecated, hidden option of each (:func:`add_threshold_args`). ``from_result``:
+    a limit not given keeps the result's."""
+    from ..verify.limits import GROUPS
+    groups = LIMIT_COMMANDS[command]
+    kept = "; unset: the result's" if from_result else ""
+    p.add_argument("--limit", action="append", type=_limit_item(groups), metavar="NAME=VALUE",
+                   help=f"set a QC limit (repeatable; 'usblcal limits' lists them{kept})")
+    for g in groups:
+        add_threshold_args(p, GROUPS[g], prefix=LIMIT_PREFIXES[g], from_result=from_result)
+
+
+def given_limits(args) -> dict[str, Any]:
+    """{name: value} of the ``--limit`` options given (a name given twice is a UsageError)."""
+    out: dict[str, Any] = {}
+    for name, value in getattr(args, "limit", None) or []:
+        if name in out and out[name] != value:
+            raise UsageError(f"--limit {name} is given twice ({out[name]!r} and {value!r}): give it once")
+        out[name] = value
+    return out
 
 
 def thresholds_of(args, cls, *, prefix: str, stored: dict | None = None, where: str = "thresholds"):
-    """``cls`` from the parsed options of :func:`add_threshold_args`: each given option, else
-    ``stored`` (a result JSON's thresholds block), else the class default. ``where``: how an
-    error names the block (e.g. ``result.json: thresholds.calibration``; the options
-    themselves were checked by their types)."""
+    """``cls`` from the parsed options of :func:`add_limit_arg`: each ``--limit`` given, else
+    the deprecated option or the job file's ``[limits]``, else ``stored`` (a result JSON's
+    thresholds block), else the class default. ``where``: how an error names the block (e.g.
+    ``result.json: thresholds.calibration``; the options themselves were checked by their
+    types)."""
     import dataclasses
 
     from ..verify.thresholds import from_mapping
     vals = dict(stored or {})
+    limits = given_limits(args)
     for f in dataclasses.fields(cls):
-        v = getattr(args, prefix + f.name, None)
+        v = limits.get(f.name, getattr(args, prefix + f.name, None))
         if v is not None:
             vals[f.name] = v
     try:
@@ -324,16 +383,19 @@ def thresholds_of(args, cls, *, prefix: str, stored: dict | None = None, where: 
 def threshold_origins(args, cls, *, prefix: str, group: str, stored: dict | None = None) -> dict[str, str]:
     """Where each threshold of ``cls`` that this run set came from, as the result JSON's
     ``thresholds.set_by`` (``{"verify.spin_radius_pct": "the job file"}``; the report
-    says it beside the limit): a key of the job file (``args.config_settings``), else an
-    option given on the command line (one whose value is not its default; with options
-    that default to None, any given). ``stored``: the result's own record, kept for the
+    says it beside the limit): a ``--limit`` given, else a key of the job file
+    (``args.config_settings``), else an option given on the command line (one whose value is
+    not its default; with options that default to None, any given). ``stored``: the result's own record, kept for the
     thresholds this run did not set."""
     import dataclasses
     job_keys = {str(k).replace("-", "_") for k in getattr(args, "config_settings", None) or []}
+    limits = given_limits(args)
     out = {k: v for k, v in (stored or {}).items() if str(k).startswith(group + ".")}
     for f in dataclasses.fields(cls):
         v = getattr(args, prefix + f.name, None)
-        if f.name in job_keys:
+        if f.name in limits:
+            out[f"{group}.{f.name}"] = "the command line"
+        elif f.name in job_keys:
             out[f"{group}.{f.name}"] = "the job file"
         elif v is not None and v != f.default:
             out[f"{group}.{f.name}"] = "the command line"

@@ -30,6 +30,7 @@ TABLE: dict[str, tuple[str, str]] = {
     "convention_check": ("convention-check", "settle a target system's alignment sign convention from a zero and "
                                              "a deliberate-offset survey"),
     "batch": ("batch", "calibrate every survey of a manifest: results, reports, one summary"),
+    "limits": ("limits", "list the QC limits of --limit NAME=VALUE and a job file's [limits]"),
 }
 
 

@@ -3,7 +3,8 @@
 A TOML file (read with the standard library's ``tomllib``) holding the job's metadata in
 ``[job]``, what the USBL system holds in ``[system]`` (:data:`SYSTEM_KEYS`: the current
 alignment, its convention and the job's requirement, for the commands that have those
-options) and, in a table named after each command (``[calibrate]``, ``[apply]``,
+options), the QC limits in ``[limits]`` (by the names of ``usblcal limits``, for every
+command that has them; :data:`LIMITS_TABLE`) and, in a table named after each command (``[calibrate]``, ``[apply]``,
 ``[verify]``, ...), that command's settings: every option of the command, by its long
 name without the dashes (``lever_arm`` or ``lever-arm``), and its positional arguments
 by name (``survey``). A repeat run is ``usblcal calibrate --config job.toml``; options on
@@ -38,6 +39,10 @@ __all__ = ["ConfigError", "JobFile", "JOB_FIELDS", "SYSTEM_FIELDS", "MAX_FIELD_C
 #: requirement, for every command that has these options (calibrate, export, report).
 SYSTEM_KEYS = ("current_alignment", "current_system", "require_deg")
 
+#: The job file's table of QC limits: ``NAME = VALUE`` (usblcal.verify.limits), under each
+#: command's own table and the command line's ``--limit``.
+LIMITS_TABLE = "limits"
+
 #: Options that are not settings of a job (help, version, the job file, how much is printed).
 NOT_SETTINGS = ("help", "version", "config", "verbose", "quiet")
 
@@ -60,6 +65,8 @@ class JobFile:
     base: Path | None = None
     #: The ``[system]`` table: what the USBL system holds (:data:`SYSTEM_KEYS`), as written.
     system: dict = field(default_factory=dict)
+    #: The ``[limits]`` table: QC limit name -> value, as written (names checked).
+    limits: dict = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -154,12 +161,14 @@ def load_job_file(path, commands) -> JobFile:
             jf.job = job_metadata(v, p)
         elif k == "system":
             jf.system = _system_table(v, p)
+        elif k == LIMITS_TABLE:
+            jf.limits = _limits_table(v, p)
         elif k in commands:
             if not isinstance(v, dict):
                 raise ConfigError(f"{_where(p)}: '{k}' must be a table ([{k}]) of that command's settings")
             jf.settings[k] = v
         elif isinstance(v, dict):
-            raise _unknown(f"{_where(p)} table [{k}]", k, ("job", "system") + tuple(commands))
+            raise _unknown(f"{_where(p)} table [{k}]", k, ("job", "system", LIMITS_TABLE) + tuple(commands))
         else:
             raise ConfigError(f"{_where(p)}: key {k!r} is outside a table: settings go in the table of their command "
                               f"([calibrate], [apply], ...), metadata in [job]")
@@ -178,6 +187,28 @@ def _system_table(raw, path) -> dict:
             raise _unknown(_where(path, "system"), k, SYSTEM_KEYS)
         if key in out:
             raise ConfigError(f"{_where(path, 'system')}: {k!r} given twice")
+        out[key] = v
+    return out
+
+
+def _limits_table(raw, path) -> dict:
+    """The ``[limits]`` table checked for its names (every limit of ``usblcal limits``; a
+    close name is offered for a misspelt one). Its values are checked by each command that
+    has the limit (:func:`parse_args`)."""
+    from ..verify.limits import close_names, limits
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{_where(path)}: '{LIMITS_TABLE}' must be a table ([{LIMITS_TABLE}]) of NAME = VALUE")
+    known = [lim.name for lim in limits()]
+    out = {}
+    for k, v in raw.items():
+        key = k.replace("-", "_")
+        if key not in known:
+            near = close_names(key, known)
+            raise ConfigError(f"{_where(path, LIMITS_TABLE)}: unknown limit {k!r}"
+                              + (f" (did you mean {' or '.join(near)}?)" if near else "")
+                              + "; 'usblcal limits' lists them")
+        if key in out:
+            raise ConfigError(f"{_where(path, LIMITS_TABLE)}: {k!r} given twice")
         out[key] = v
     return out
 
@@ -311,6 +342,9 @@ def parse_args(parser: argparse.ArgumentParser, argv: list[str] | None, job: Job
     for k, v in jf.system.items():              # [system], under the command's own table
         if k in keys and k not in own:
             provided[keys[k].dest] = (k, _convert(keys[k], _where(name, "system", k), v, base))
+    for k, v in jf.limits.items():              # [limits], the same (a limit's key is its name)
+        if k in keys and k not in own:
+            provided[keys[k].dest] = (k, _convert(keys[k], _where(name, LIMITS_TABLE, k), v, base))
     for k, v in jf.settings.get(cmd, {}).items():
         key = k.replace("-", "_")
         if key not in keys:

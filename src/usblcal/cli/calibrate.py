@@ -19,10 +19,10 @@ from ._args import (
     add_comment_arg,
     add_fit_args,
     add_fixes_args,
+    add_limit_arg,
     add_pdf_arg,
     add_ping_columns_arg,
     add_table_args,
-    add_threshold_args,
     add_transponder_args,
     input_file,
     input_table,
@@ -80,19 +80,12 @@ def register(sub):
     add_system_arg(p)
     seed_only.append(p.add_argument("--history", action="store_true", help="print every line's iteration history"))
     add_meta_arg(p)
-    g = p.add_argument_group("sanity checks (docs/verify.md)")
-    add_threshold_args(g, SanityThresholds, prefix="san_")
+    g = p.add_argument_group("QC limits and checks (docs/verify.md; 'usblcal limits' lists the limits)")
+    add_limit_arg(g, "calibrate")
     g.add_argument("--crs", type=integer(_check.Range(1024, 999999, integer=True)), metavar="EPSG",
                    help="the survey grid's projection: the grid convergence there is computed and checked")
     g.add_argument("--heading-reference", choices=("grid", "true"),
                    help="the headings are grid (as the table needs) or true (turned to grid with --crs)")
-    add_threshold_args(p.add_argument_group("calibration QC thresholds of the report (docs/verify.md)"),
-                       CalibrationThresholds, prefix="qc_")
-    from ..verify.fixes_form import FormThresholds
-    add_threshold_args(p.add_argument_group("the check of the fixes' form (docs/survey-table.md)"), FormThresholds,
-                       prefix="ff_")
-    add_threshold_args(p.add_argument_group("spin and transit checks of the report on the calibration survey "
-                                            "(docs/verify.md)"), VerifyThresholds, prefix="th_")
     fix_group = p.add_argument_group(
         "sound speed of the fixes (docs/sound-speed.md)",
         "--svp SVP.csv is the one profile: the fixes are modelled through it (ray bending, face speed, range "

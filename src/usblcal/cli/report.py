@@ -24,9 +24,9 @@ from ._alignment import (
 from ._args import (
     add_comment_arg,
     add_fixes_args,
+    add_limit_arg,
     add_pdf_arg,
     add_table_args,
-    add_threshold_args,
     add_transponder_args,
     as_output,
     input_file,
@@ -60,10 +60,7 @@ def register(sub):
     add_alignment_args(p)
     add_system_arg(p, from_result=True)
     add_meta_arg(p)
-    add_threshold_args(p.add_argument_group("calibration QC thresholds (docs/verify.md)"), CalibrationThresholds,
-                       prefix="qc_", from_result=True)
-    add_threshold_args(p.add_argument_group("spin and transit checks on the calibration survey (docs/verify.md)"),
-                       VerifyThresholds, prefix="th_", from_result=True)
+    add_limit_arg(p, "report", from_result=True)
     add_pdf_arg(p)
     add_comment_arg(p)
     add_table_args(p, main="survey")

@@ -13,9 +13,9 @@ from ..verify import VerifyThresholds
 from ._args import (
     add_comment_arg,
     add_fixes_args,
+    add_limit_arg,
     add_pdf_arg,
     add_table_args,
-    add_threshold_args,
     add_transponder_args,
     input_result,
     input_table,
@@ -51,8 +51,7 @@ def register(sub):
     p.add_argument("--spin", action="append", metavar="LEG", help="leg to use as a spin check (repeatable)")
     p.add_argument("--transit", action="append", type=_pair, metavar="A,B",
                    help="pair of reciprocal lines (repeatable)")
-    add_threshold_args(p.add_argument_group("thresholds (defaults and their sources: docs/verify.md)"),
-                       VerifyThresholds, prefix="th_")
+    add_limit_arg(p, "verify")
     p.add_argument("--json", type=output_text, metavar="OUT", help="write the checks as JSON ('-': standard output)")
     p.add_argument("--report", type=output_file, metavar="OUT.html", help="write the HTML report with the verification")
     add_pdf_arg(p)
