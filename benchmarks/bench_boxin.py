@@ -10,7 +10,7 @@ samples). Printed, each the best and the median of N rounds, the two ways altern
 
 1. ``BoxIn.fit`` in one process (the table built inside the fit), exact and by table, with
    the one-way rays traced and their rate, and the largest difference of the two solutions;
-2. the whole process of ``usblcal boxin PINGS.csv --svp SVP.csv --turnaround``, with and
+2. the whole process of ``usblcal boxin PINGS.csv --svp SVP.csv --solve-turnaround``, with and
    without ``--exact-rays`` (and, with ``--before DIR``, of another tree's ``usblcal``, run
    from DIR/src by this interpreter);
 3. the whole process of ``usblcal --version`` (this tree, and DIR's).
@@ -129,7 +129,7 @@ def main():
         write_pings(sim.pings, pings)
         prof.to_frame().write_csv(svp)
         base = ["boxin", str(pings), "--svp", str(svp), "--lever-arm", ",".join(map(str, sc.lever_arm_b)),
-                "--turnaround"]
+                "--solve-turnaround"]
         runs = {"usblcal boxin --exact-rays": (HERE, [*base, "--exact-rays"]),
                 "usblcal boxin (ray table)": (HERE, base),
                 "usblcal --version": (HERE, ["--version"])}

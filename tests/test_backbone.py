@@ -336,7 +336,7 @@ def test_cli_unified_fit_options_and_former_flags(tmp_path, capsys):
                         ("old", ["--reject-at", "4", "--sigma", str(SIG_TT)]),
                         ("none", ["--reject-sigma", "0", "--sigma", str(SIG_TT), "--max-iter", "30"])):
         out = tmp_path / f"{name}.json"
-        assert main(["boxin", str(p), "--svp", str(svp), "--lever-arm", ",".join(map(str, LEVER)), "--turnaround",
+        assert main(["boxin", str(p), "--svp", str(svp), "--lever-arm", ",".join(map(str, LEVER)), "--solve-turnaround",
                      "--json", str(out)] + flags) == 0
         outs[name] = json.loads(out.read_text())
     capsys.readouterr()

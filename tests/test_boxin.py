@@ -197,7 +197,8 @@ def test_cli_boxin_then_calibrate_from_it(tmp_path, capsys):
     svp = tmp_path / "svp.csv"
     PROFILE.to_frame().write_csv(svp)
     out = tmp_path / "boxin.json"
-    assert main(["boxin", str(pings), "--svp", str(svp), "--lever-arm", "3.5,-2,-7", "--turnaround", "--scale",
+    assert main(["boxin", str(pings), "--svp", str(svp), "--lever-arm", "3.5,-2,-7", "--solve-turnaround",
+                 "--solve-sound-speed-scale",
                  "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert "B01" in text and "rejected 0" in text
@@ -228,7 +229,7 @@ def test_cli_simulate_pings_then_boxin(tmp_path, capsys):
     assert main(["simulate-pings", "--out", str(pings), "--svp-out", str(svp), "--transponder", "100,200,-400",
                  "--radii", "0,200,400,800", "--turnaround", "0.009", "--seed", "4"]) == 0
     truth = json.loads((tmp_path / "p.truth.json").read_text())
-    assert main(["boxin", str(pings), "--svp", str(svp), "--lever-arm", "1.5,-2,-6", "--turnaround",
+    assert main(["boxin", str(pings), "--svp", str(svp), "--lever-arm", "1.5,-2,-6", "--solve-turnaround",
                  "--json", str(out)]) == 0
     d = json.loads(out.read_text())
     assert np.max(np.abs(np.subtract(d["transponder_n"], truth["transponders"][0]["transponder_n"]))) < 1e-3
@@ -303,7 +304,7 @@ def test_boxin_cli_says_how_the_eigenrays_were_found(tmp_path, capsys):
     out = {}
     for extra in ([], ["--exact-rays"]):
         js = tmp_path / f"b{len(extra)}.json"
-        assert main(["boxin", str(pings), "--svp", str(svp), "--lever-arm", "1.5,-2,-6", "--turnaround",
+        assert main(["boxin", str(pings), "--svp", str(svp), "--lever-arm", "1.5,-2,-6", "--solve-turnaround",
                      "--json", str(js), *extra]) == 0
         out[bool(extra)] = (capsys.readouterr().out, json.loads(js.read_text()))
     text, d = out[False]

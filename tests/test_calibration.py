@@ -41,8 +41,8 @@ def case(tmp_path_factory):
     T, L0 = np.asarray(sc.transponder_n), np.asarray(sc.lever_arm_b) + LEVER_OFF
     opts = [f"--transponder={T[0]},{T[1]},{T[2]}", f"--lever-arm={L0[0]},{L0[1]},{L0[2]}"]
     rj = d / "r.json"
-    assert main(["calibrate", str(path), *opts, "--method", "lsq", "--range-scale", "--latency",
-                 "--lever-arm-sigma", "1000", "--json", str(rj)]) == 0
+    assert main(["calibrate", str(path), *opts, "--method", "lsq", "--solve-range-scale", "--solve-latency",
+                 "--solve-lever-arm", "--lever-arm-sigma", "1000", "--json", str(rj)]) == 0
     return dict(dir=d, sc=sc, survey=read_survey(path), path=path, json=rj, T=T, opts=opts)
 
 

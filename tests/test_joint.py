@@ -91,8 +91,8 @@ def test_cli_calibrate_lsq_with_pings(tmp_path, capsys):
     # the simulated fixes are straight lines, as a USBL that ray-traced them itself logs them:
     # --svp serves the pings and (with --fixes-raytraced) the fixes' face and range models
     assert main(["calibrate", str(s), "--method", "lsq", "--transponder", start, "--lever-arm", "3.5,-2,-7",
-                 "--pings", str(p), "--svp", str(v), "--fixes-raytraced", "--transponder-id", "B01", "--turnaround",
-                 "--scale", "--json", str(out)]) == 0
+                 "--pings", str(p), "--svp", str(v), "--fixes-raytraced", "--transponder-id", "B01",
+                 "--solve-turnaround", "--solve-sound-speed-scale", "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert "travel times of B01: 120 pings used, 0 rejected" in text
     d = json.loads(out.read_text())

@@ -137,7 +137,7 @@ def boxin_files(tmp_path_factory):
     sim = simulate_pings(sc, prof, np.random.default_rng(4))
     pings, svp = write_pings(sim.pings, d / "pings.csv"), d / "svp.csv"
     prof.to_frame().write_csv(svp)
-    return [str(pings), "--svp", str(svp), "--turnaround"]
+    return [str(pings), "--svp", str(svp), "--solve-turnaround"]
 
 
 def test_a_boxin_run_imports_neither_scipy_figures_progress_bars_nor_other_commands(boxin_files, tmp_path):

@@ -202,7 +202,8 @@ def test_cli_lsq_and_seed_paths(tmp_path, capsys):
     seed = json.loads((tmp_path / "seed.json").read_text())
     assert seed["method"] == "seed-iterative" and "sigma" not in seed
     assert main(["calibrate", str(path), f"--transponder={T}", f"--lever-arm={L}", "--method", "lsq",
-                 "--range-scale", "--latency", "--sigma-angle", "0.25", "--json", str(tmp_path / "lsq.json")]) == 0
+                 "--solve-range-scale", "--solve-latency", "--sigma-angle", "0.25",
+                 "--json", str(tmp_path / "lsq.json")]) == 0
     out = capsys.readouterr().out
     assert "1-sigma" in out and "Correlation" in out
     d = json.loads((tmp_path / "lsq.json").read_text())

@@ -155,7 +155,7 @@ def test_simulator_latency_and_lsq_latency():
 
 def test_cli_plan_and_study(tmp_path, capsys):
     from usblcal.cli import main
-    assert main(["plan", "--pattern", "seed", "--depth", "300", "--range-scale", "--json", str(tmp_path / "p.json")]) == 0
+    assert main(["plan", "--pattern", "seed", "--depth", "300", "--solve-range-scale", "--json", str(tmp_path / "p.json")]) == 0
     d = json.loads((tmp_path / "p.json").read_text())
     assert "range_scale" in d["crb_sigma"] and d["patterns"] == ["seed"]
     assert main(["plan", "--pattern", "line:0,5"]) == 0

@@ -218,7 +218,7 @@ def test_cli_least_squares_report(seed_case, tmp_path):
     write_survey(sim.survey, survey)
     rj, rh = tmp_path / "lsq.json", tmp_path / "lsq.html"
     assert main(["calibrate", str(survey), "--transponder=" + ",".join(map(str, t["transponder_n"])),
-                 "--lever-arm=" + ",".join(map(str, t["lever_arm_b"])), "--method", "lsq", "--range-scale",
+                 "--lever-arm=" + ",".join(map(str, t["lever_arm_b"])), "--method", "lsq", "--solve-range-scale",
                  "--json", str(rj), "--report", str(rh)]) == 0
     result = json.loads(rj.read_text())
     html = rh.read_text()

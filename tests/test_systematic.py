@@ -69,7 +69,8 @@ def test_trials_are_seeded_by_index_and_workers_do_not_matter():
     rows = serial.rows()
     assert [(r["error"], r["method"]) for r in rows] == [("range_scale", "seed"), ("range_scale", "lsq")]
     lsq = rows[1]
-    assert lsq["with"]["flagged"] == 0.0 and lsq["without"]["flagged"] == 1.0 and lsq["unknown"] == "--range-scale"
+    assert lsq["with"]["flagged"] == 0.0 and lsq["without"]["flagged"] == 1.0
+    assert lsq["unknown"] == "--solve-range-scale"
 
 
 def test_cli_study_systematic(tmp_path, capsys):

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import os
 import re
 import sys
@@ -39,6 +40,7 @@ __all__ = ["Parser", "NEGATIVE_NUMBERS", "StdinPath", "add_comment_arg", "commen
            "add_transponder_args", "transponder_from_depth", "add_table_args", "add_fixes_args", "fixes_reading",
            "add_ping_columns_arg", "survey_reading", "ping_reading", "svp_reading", "add_svp_extend_arg",
            "reading_note", "read_table", "add_threshold_args", "add_limit_arg", "given_limits", "LIMIT_PREFIXES",
+           "add_switch", "deprecated",
            "LIMIT_COMMANDS",
            "thresholds_of", "threshold_origins",
            "add_engine_args", "scheduler_address"]
@@ -279,13 +281,43 @@ def add_engine_args(p, *, workers_help: str) -> None:
                         "the dask extra: pip install 'usblcal[dask]'); the results are the same as on local processes")
 
 
+def deprecated(option: str, use: str) -> str:
+    """The one line a deprecated spelling prints on stderr (``option``: as given, ``use``:
+    what replaces it)."""
+    return f"usblcal: {option} is deprecated: use {use}"
+
+
+class _DeprecatedFlag(argparse._StoreTrueAction):
+    """A switch's former name, kept for one release: hidden from --help, it sets the new
+    option's dest and prints one line on stderr (:func:`deprecated`); ``replacement``: the
+    new option."""
+
+    def __init__(self, option_strings, dest, replacement: str = "", **kwargs):
+        super().__init__(option_strings, dest, **kwargs)
+        self.replacement = replacement
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(deprecated(option_string or self.option_strings[0], self.replacement), file=sys.stderr)
+        super().__call__(parser, namespace, values, option_string)
+
+
+def add_switch(g, name: str, *, help: str, old: Sequence[str] = ()):   # noqa: A002 (the argparse word)
+    """The switch ``name`` (``--solve-latency``) and each former name of ``old``
+    (``--latency``), hidden and deprecated (:class:`_DeprecatedFlag`); returns the action."""
+    a = g.add_argument(name, action="store_true", help=help)
+    for o in old:
+        g.add_argument(o, action=functools.partial(_DeprecatedFlag, replacement=name), dest=a.dest,
+                       help=argparse.SUPPRESS)
+    return a
+
+
 class _DeprecatedLimit(_StoreOnce):
     """A limit's own option (``--residual-sd-m 0.8``), kept for one release: hidden from
     --help, it still works and says once on stderr what replaces it (``--limit``)."""
 
     def __call__(self, parser, namespace, values, option_string=None):
         name = self.dest.split("_", 1)[1]
-        print(f"usblcal: {option_string} is deprecated: use --limit {name}=VALUE", file=sys.stderr)
+        print(deprecated(option_string or self.option_strings[0], f"--limit {name}=VALUE"), file=sys.stderr)
         super().__call__(parser, namespace, values, option_string)
 
 

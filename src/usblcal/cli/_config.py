@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..report.job import JOB_FIELDS, MAX_FIELD_CHARS, SYSTEM_FIELDS, JobInfo
-from ._args import InputPath, OutputDir, OutputPath
+from ._args import InputPath, OutputDir, OutputPath, deprecated
 
 __all__ = ["ConfigError", "JobFile", "JOB_FIELDS", "SYSTEM_FIELDS", "MAX_FIELD_CHARS", "NOT_SETTINGS", "load_job_file",
            "job_metadata", "setting_keys", "parse_args", "is_date_key", "is_time_key", "check_iso",
@@ -219,13 +219,16 @@ def _key(action) -> str:
     return action.dest
 
 
-def setting_keys(sub: argparse.ArgumentParser) -> dict:
+def setting_keys(sub: argparse.ArgumentParser, *, former: bool = False) -> dict:
     """key -> action of every setting of the command ``sub`` (its options by long name
-    without dashes, '-' written '_', and its positional arguments by name)."""
+    without dashes, '-' written '_', and its positional arguments by name). ``former``: the
+    deprecated former names of switches too (``range_scale`` for ``solve_range_scale``;
+    ``cli._args.add_switch``), which a job file or a manifest may still hold."""
     out = {}
     for a in sub._actions:
         if a.dest == argparse.SUPPRESS or a.dest.startswith("_") or a.dest in NOT_SETTINGS \
-                or isinstance(a, (argparse._HelpAction, argparse._VersionAction)):
+                or isinstance(a, (argparse._HelpAction, argparse._VersionAction)) \
+                or (not former and getattr(a, "replacement", None)):
             continue
         out[_key(a)] = a
     return out
@@ -336,7 +339,7 @@ def parse_args(parser: argparse.ArgumentParser, argv: list[str] | None, job: Job
     jf = job if job is not None else load_job_file(cfg, tuple(choices))
     base = jf.base if jf.base is not None else jf.path.parent
     name = jf.name
-    keys = setting_keys(sub)
+    keys = setting_keys(sub, former=True)
     provided: dict = {}                         # dest -> (key, value)
     own = {k.replace("-", "_") for k in jf.settings.get(cmd, {})}
     for k, v in jf.system.items():              # [system], under the command's own table
@@ -350,6 +353,8 @@ def parse_args(parser: argparse.ArgumentParser, argv: list[str] | None, job: Job
         if key not in keys:
             raise _unknown(_where(name, cmd), k, list(keys))
         a = keys[key]
+        if getattr(a, "replacement", None):         # a former name (cli._args.add_switch)
+            print(deprecated(_where(name, cmd, k), a.replacement.lstrip("-").replace("-", "_")), file=sys.stderr)
         if a.dest in provided:
             raise ConfigError(f"{_where(name, cmd)}: {provided[a.dest][0]!r} and {k!r} are the same setting")
         provided[a.dest] = (k, _convert(a, _where(name, cmd, k), v, base))

@@ -3,8 +3,10 @@
 
 from __future__ import annotations
 
+import sys
+
 from .. import _check
-from ._args import fit_options, number, vector3
+from ._args import add_switch, deprecated, fit_options, number, vector3
 from ._errors import UsageError
 
 __all__ = ["add_lsq_model_args", "lsq_options"]
@@ -15,10 +17,12 @@ def add_lsq_model_args(g) -> None:
     g.add_argument("--transponder-sigma", type=vector3(_check.PRIOR_SIGMA_M, "sigmas SE,SN,SU (m)"), metavar="SE,SN,SU",
                    help="lsq: a prior on the transponder position (1-sigma, m) about --transponder")
     g.add_argument("--fix-transponder", action="store_true", help="lsq: hold the transponder at --transponder")
-    g.add_argument("--range-scale", action="store_true", help="lsq: estimate a range scale factor (sound-speed error)")
+    add_switch(g, "--solve-range-scale", old=("--range-scale",),
+               help="lsq: estimate a range scale factor (sound-speed error)")
+    add_switch(g, "--solve-lever-arm", help="lsq: estimate the lever arm, with the prior of --lever-arm-sigma")
     g.add_argument("--lever-arm-sigma", type=number(_check.SIGMA_M), metavar="M",
-                   help="lsq: estimate the lever arm with this prior 1-sigma (m) about --lever-arm (weakly observable)")
-    g.add_argument("--latency", action="store_true", help="lsq: estimate a USBL-to-navigation latency (s)")
+                   help="lsq: the lever arm's prior 1-sigma (m) about --lever-arm (default 0.1; weakly observable)")
+    add_switch(g, "--solve-latency", old=("--latency",), help="lsq: estimate a USBL-to-navigation latency (s)")
     g.add_argument("--sigma-range", type=number(_check.SIGMA_M), default=0.2, metavar="M",
                    help="lsq: USBL range 1-sigma (m), default 0.2")
     g.add_argument("--sigma-angle", type=number(_check.SIGMA_ANGLE_DEG), default=0.25, metavar="DEG",
@@ -36,9 +40,15 @@ def lsq_options(args) -> dict:
     if args.fix_transponder and args.transponder_sigma is not None:
         raise UsageError("--fix-transponder and --transponder-sigma exclude each other")
     mode = "fixed" if args.fix_transponder else ("prior" if args.transponder_sigma is not None else "free")
-    return dict(estimate_transponder=mode, transponder_sigma=args.transponder_sigma, range_scale=args.range_scale,
-                lever_arm=args.lever_arm_sigma is not None, lever_arm_sigma=args.lever_arm_sigma,
-                latency=args.latency, sigma_range_m=args.sigma_range, sigma_angle_deg=args.sigma_angle,
+    if args.lever_arm_sigma is not None and not args.solve_lever_arm:
+        print(deprecated("--lever-arm-sigma without --solve-lever-arm", "--solve-lever-arm --lever-arm-sigma M"),
+              file=sys.stderr)
+    lever = args.solve_lever_arm or args.lever_arm_sigma is not None
+    # the library's default prior when solved without a sigma; none given when not solved (as recorded before)
+    sigma = {} if lever and args.lever_arm_sigma is None else {"lever_arm_sigma": args.lever_arm_sigma}
+    return dict(estimate_transponder=mode, transponder_sigma=args.transponder_sigma,
+                range_scale=args.solve_range_scale, lever_arm=lever, **sigma,
+                latency=args.solve_latency, sigma_range_m=args.sigma_range, sigma_angle_deg=args.sigma_angle,
                 sigma_heading_deg=args.sigma_heading, sigma_pitch_deg=args.sigma_pitch_roll,
                 sigma_roll_deg=args.sigma_pitch_roll, sigma_gnss_h_m=args.sigma_gnss[0],
                 sigma_gnss_v_m=args.sigma_gnss[1],

@@ -225,7 +225,7 @@ def read_manifest(path, parser) -> list[BatchEntry]:
     Raises ConfigError for a manifest that cannot be used as a whole."""
     p = Path(path)
     choices = parser._subparsers._group_actions[0].choices
-    known = setting_keys(choices[COMMAND])
+    known = setting_keys(choices[COMMAND], former=True)
     if p.is_dir():
         jobs = _read_folder(p, known, tuple(choices))
     elif not p.exists():

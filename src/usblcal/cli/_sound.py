@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from .. import _check
 from ..correct.soundspeed import MODELS
-from ._args import add_svp_extend_arg, input_file, number, read_table, svp_reading
+from ._args import add_svp_extend_arg, add_switch, input_file, number, read_table, svp_reading
 from ._errors import UsageError
 
 __all__ = ["add_sound_args", "read_profile", "print_profile_notes", "add_fix_model_args", "fix_model"]
@@ -26,11 +26,12 @@ def add_sound_args(p) -> None:
     p.add_argument("--model", choices=MODELS, default="raytrace", help="sound-speed model (default raytrace)")
     p.add_argument("--sound-speed", type=number(_check.SOUND_SPEED_MPS), metavar="M/S",
                    help="speed for --model constant (default: the profile's harmonic mean)")
-    p.add_argument("--turnaround", action="store_true",
-                   help="solve a travel-time bias (turn-around delay) per transponder")
+    add_switch(p, "--solve-turnaround", old=("--turnaround",),
+               help="solve a travel-time bias (turn-around delay) per transponder")
     p.add_argument("--delay", type=number(_check.TIME_BIAS_S), default=0.0, metavar="S",
-                   help="known travel-time bias (turn-around delay), s: subtracted; the start value with --turnaround")
-    p.add_argument("--scale", action="store_true", help="solve a sound-speed scale")
+                   help="known travel-time bias (turn-around delay), s: subtracted; the start value with "
+                        "--solve-turnaround")
+    add_switch(p, "--solve-sound-speed-scale", old=("--scale",), help="solve a sound-speed scale")
     p.add_argument("--sigma-travel-time", "--sigma", dest="sigma_travel_time", type=number(_check.SIGMA_TIME_S),
                    default=5e-5, metavar="S", help="a-priori two-way time sigma, s (default 5e-5)")
 

@@ -139,7 +139,7 @@ def _raw_paths(entry, parser) -> tuple[list[tuple[str, str]], list[tuple[str, st
     all the same: a PDF refused here for want of a browser is a PDF on another machine."""
     from ._config import setting_keys
     from ._manifest import COMMAND
-    keys = setting_keys(parser._subparsers._group_actions[0].choices[COMMAND])
+    keys = setting_keys(parser._subparsers._group_actions[0].choices[COMMAND], former=True)
     jf = entry.payload.job
     base = Path(jf.base if jf.base is not None else jf.path.parent)
     ins: list[tuple[str, str]] = [("--config", str(jf.path))]

@@ -47,8 +47,8 @@ def run(args) -> int:
     from ..read.pings import read_pings
     svp = read_profile(args)
     pings = read_table(read_pings, shown_input(args.pings), table_input(args.pings), **ping_reading(args, main=True))
-    est = BoxIn(model=args.model, speed_mps=args.sound_speed, fit_bias=args.turnaround, fit_scale=args.scale,
-                bias_s=args.delay,
+    est = BoxIn(model=args.model, speed_mps=args.sound_speed, fit_bias=args.solve_turnaround,
+                fit_scale=args.solve_sound_speed_scale, bias_s=args.delay,
                 fit_lever_arm=args.solve_lever_arm, sigma_travel_time_s=args.sigma_travel_time, max_iter=args.max_iter,
                 ray_table=not args.exact_rays, extend_profile=args.svp_extend, **fit_options(args))
     with bar(args, None, "box-in: pings modelled", "ping", unit_scale=True) as b:
@@ -62,11 +62,11 @@ def run(args) -> int:
     print(head)
     print("-" * len(head))
     for t in r.transponders:
-        b = f"{t.travel_time_bias_s * 1e3:7.3f}" + (" " if args.turnaround else "*")
+        b = f"{t.travel_time_bias_s * 1e3:7.3f}" + (" " if args.solve_turnaround else "*")
         print(f"{t.id:<12} {t.transponder_n[0]:13.3f} {t.transponder_n[1]:13.3f} {t.transponder_n[2]:10.3f} "
               f"{t.sigma_n_m[0] * 1e3:7.1f} {t.sigma_n_m[1] * 1e3:7.1f} {t.sigma_n_m[2] * 1e3:7.1f} {b} "
               f"{t.n_used:>4}/{t.n_pings:<4} {t.rms_s * 1e6:8.1f} {t.rms_m * 1e3:7.1f}")
-    if not args.turnaround:
+    if not args.solve_turnaround:
         print("* travel-time bias given (--delay), not solved")
     print()
     if "sound_speed_scale" in r.parameters:

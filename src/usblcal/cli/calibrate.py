@@ -3,6 +3,8 @@ with ``--method lsq`` the joint least squares (docs/least-squares.md)."""
 
 from __future__ import annotations
 
+import argparse
+
 from .. import _check
 from ..estimate.seed import ROLL_FROM
 from ..verify import CalibrationThresholds, SanityThresholds, VerifyThresholds
@@ -96,6 +98,7 @@ def register(sub):
         help="lsq: solve the true sound speed at the transceiver's face (m/s; started at --array-sound-speed or "
              "the profile's speed at the transceiver); needs --svp")
     lsq_only = add_lsq_args(p)._group_actions + add_ping_args(p)._group_actions + [solve_face]
+    lsq_only = [a for a in lsq_only if a.help != argparse.SUPPRESS]      # a deprecated alias: its option's dest
     p.set_defaults(_seed_only=[(a.option_strings[-1], a.dest, a.default) for a in seed_only],
                    _lsq_only=[(a.option_strings[-1], a.dest, a.default) for a in lsq_only
                               if a.dest not in ("method", "svp", "surface_height", "svp_thin", "svp_extend")])
@@ -133,7 +136,7 @@ def ping_options(args, profile) -> dict:
     pings = read_table(read_pings, str(args.pings), args.pings, **ping_reading(args, main=False))
     return dict(pings=pings, svp=profile, surface_height=args.surface_height,
                 transponder_id=args.transponder_id, sound_model=args.model, speed_mps=args.sound_speed,
-                fit_bias=args.turnaround, bias_s=args.delay, fit_sound_speed=args.scale,
+                fit_bias=args.solve_turnaround, bias_s=args.delay, fit_sound_speed=args.solve_sound_speed_scale,
                 sigma_travel_time_s=args.sigma_travel_time)
 
 

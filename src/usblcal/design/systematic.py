@@ -23,12 +23,12 @@ Errors (size and unit; what solves it):
 =====================  ==================================================  ===========================
 name                   put into the data                                    the matching unknown
 =====================  ==================================================  ===========================
-``range_scale``        measured ranges x (1 + size)                         ``--range-scale``
+``range_scale``        measured ranges x (1 + size)                         ``--solve-range-scale``
 ``refraction``         fixes through a linear profile, size m/s faster at   the profile given (``--svp``)
                        the surface than at the transponder (1500 m/s there)
 ``array_sound_speed``  true face speed (1 + size) x 1500 m/s in uniform     ``--solve-array-sound-speed``
                        water (the USBL reads it correctly at its face)      (seed: given)
-``latency``            fixes measured size s after their stamps             ``--latency``
+``latency``            fixes measured size s after their stamps             ``--solve-latency``
 ``transponder``        the given transponder size m east of the truth       the transponder free
                                                                             (without: held)
 ``lever_arm``          the given lever arm size m off in x, y and z         the lever arm under a 1 m prior
@@ -86,7 +86,8 @@ class SystematicError:
 
 
 SYSTEMATIC_ERRORS = {e.name: e for e in (
-    SystematicError("range_scale", 0.01, "", _check.Range(-0.2, 0.2), "measured ranges x (1 + size)", "--range-scale"),
+    SystematicError("range_scale", 0.01, "", _check.Range(-0.2, 0.2), "measured ranges x (1 + size)",
+                    "--solve-range-scale"),
     SystematicError("refraction", 40.0, "m/s", _check.Range(-200.0, 200.0, unit="m/s"),
                     "fixes through a linear profile, size m/s faster at the surface than at the transponder",
                     "--svp (the profile given)", "--svp"),
@@ -94,11 +95,11 @@ SYSTEMATIC_ERRORS = {e.name: e for e in (
                     "true array-face speed (1 + size) x the water's 1500 m/s", "--solve-array-sound-speed",
                     "--array-sound-speed"),
     SystematicError("latency", 0.02, "s", _check.Range(-5.0, 5.0, unit="s"), "fixes measured size s after their stamps",
-                    "--latency"),
+                    "--solve-latency"),
     SystematicError("transponder", 0.5, "m", _check.Range(-1000.0, 1000.0, unit="m"),
                     "the given transponder size m east of the truth", "transponder free (without: held fixed)"),
     SystematicError("lever_arm", 0.1, "m", _check.Range(-10.0, 10.0, unit="m"),
-                    "the given lever arm size m off in x, y and z", "--lever-arm-sigma 1"),
+                    "the given lever arm size m off in x, y and z", "--solve-lever-arm --lever-arm-sigma 1"),
     SystematicError("gyro_bias", 0.1, "deg", _check.Range(-10.0, 10.0, unit="deg"), "recorded heading + size",
                     None, aliases="alpha (heading misalignment) one to one"),
     SystematicError("motion_bias", 0.05, "deg", _check.Range(-10.0, 10.0, unit="deg"),

@@ -282,7 +282,7 @@ class PingBlock(ResidualBlock):
                      "look bad")
     bad_reason = "no_eigenray"
     misfit_causes = ("a profile that is not the water's, or a sound-speed error (--scale)",
-                     "a turn-around delay not solved (--turnaround) or wrong (--delay)",
+                     "a turn-around delay not solved (--solve-turnaround) or wrong (--delay)",
                      "a transponder that moved, or a wrong lever arm", "multipath or late replies",
                      "--sigma-travel-time smaller than the real timing noise")
 

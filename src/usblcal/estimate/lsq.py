@@ -312,9 +312,9 @@ class LsqCalibrator(FitOptions):
                 out.append("a wrong array-face sound speed (--array-sound-speed, or solve it: "
                            "--solve-array-sound-speed)")
         if not self.range_scale:
-            out.append("a range (sound-speed) scale error (--range-scale)")
+            out.append("a range (sound-speed) scale error (--solve-range-scale)")
         if not self.latency:
-            out.append("a latency between the USBL and the navigation (--latency)")
+            out.append("a latency between the USBL and the navigation (--solve-latency)")
         if self.estimate_transponder == "fixed":
             out.append("a wrong transponder position (it is held by --fix-transponder)")
         if not self.lever_arm:
