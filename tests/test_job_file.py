@@ -179,3 +179,36 @@ def test_every_option_of_every_command_is_a_setting(tmp_path, cmd, sub):
     for dest, v in want.items():
         got = getattr(args, dest)
         assert (list(got) if isinstance(got, tuple) else got) == (list(v) if isinstance(v, tuple) else v), dest
+
+
+# ------------------------------------------------ a setting of one method, the other method run
+@pytest.fixture(scope="module")
+def sim_survey(tmp_path_factory):
+    d = tmp_path_factory.mktemp("methods")
+    assert main(["simulate", "--out", str(d / "s.csv"), "--seed", "5", "--quiet"]) == 0
+    truth = json.loads((d / "s.truth.json").read_text())
+    return d, [str(d / "s.csv"), "--transponder", ",".join(map(str, truth["transponder_n"])),
+               "--lever-arm", ",".join(map(str, truth["lever_arm_b"]))]
+
+
+def test_a_job_files_setting_of_one_method_does_not_block_the_other(sim_survey, tmp_path, capsys):
+    """roll_from and tol (the line method's) and sigma_range (the least squares') in one job
+    file: each run uses its own method's and says once, on stderr, which it did not use."""
+    d, base = sim_survey
+    job = _write(tmp_path / "job.toml", '[calibrate]\nroll_from = "both"\ntol = 0.01\nsigma_range = 0.3\n')
+    assert main(["calibrate", *base, "--config", str(job), "--method", "lsq", "--json", str(tmp_path / "l.json")]) == 0
+    err = capsys.readouterr().err
+    assert "note: the job file's roll_from, tol apply to --method seed only: not used by this --method lsq run" in err
+    assert err.count("note: the job file's") == 1
+    lsq = json.loads((tmp_path / "l.json").read_text())
+    assert lsq["method"] == "lsq" and lsq["settings"]["sigma_range_m"] == 0.3
+    assert main(["calibrate", *base, "--config", str(job), "--json", str(tmp_path / "s.json")]) == 0
+    err = capsys.readouterr().err
+    assert "note: the job file's sigma_range applies to --method lsq only: not used by this --method seed run" in err
+    seed = json.loads((tmp_path / "s.json").read_text())
+    assert seed["roll_from"] == "both" and seed["tol_deg"] == 0.01
+    # the same settings given on the command line for the other method stay a usage error
+    assert main(["calibrate", *base, "--method", "lsq", "--roll-from", "both"]) == 2
+    assert "--roll-from: only for --method seed (this run is --method lsq)" in capsys.readouterr().err
+    assert main(["calibrate", *base, "--config", str(job), "--sigma-angle", "0.3"]) == 2
+    assert "--sigma-angle: only for --method lsq" in capsys.readouterr().err

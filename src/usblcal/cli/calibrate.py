@@ -4,6 +4,7 @@ with ``--method lsq`` the joint least squares (docs/least-squares.md)."""
 from __future__ import annotations
 
 import argparse
+import sys
 
 from .. import _check
 from ..estimate.seed import ROLL_FROM
@@ -99,17 +100,32 @@ def register(sub):
              "the profile's speed at the transceiver); needs --svp")
     lsq_only = add_lsq_args(p)._group_actions + add_ping_args(p)._group_actions + [solve_face]
     lsq_only = [a for a in lsq_only if a.help != argparse.SUPPRESS]      # a deprecated alias: its option's dest
-    p.set_defaults(_seed_only=[(a.option_strings[-1], a.dest, a.default) for a in seed_only],
-                   _lsq_only=[(a.option_strings[-1], a.dest, a.default) for a in lsq_only
+    p.set_defaults(_seed_only=[(max(a.option_strings, key=len), a.dest, a.default) for a in seed_only],
+                   _lsq_only=[(max(a.option_strings, key=len), a.dest, a.default) for a in lsq_only
                               if a.dest not in ("method", "svp", "surface_height", "svp_thin", "svp_extend")])
     return p
 
 
 def check_method_options(args) -> None:
-    """Refuse an option of the other method (it would be silently ignored)."""
+    """Refuse an option of the other method given on the command line (it would be silently
+    ignored). A setting of the other method that comes from the job file (``roll_from`` for a
+    --method lsq run) is not used, and said once on stderr: one job file serves both methods."""
     lsq = getattr(args, "method", "seed") == "lsq"
-    given = [opt for opt, dest, default in getattr(args, "_seed_only" if lsq else "_lsq_only", [])
-             if getattr(args, dest, default) != default]
+    from_job = {str(k).replace("-", "_") for k in getattr(args, "config_settings", None) or []}
+    given, unused = [], []
+    for opt, dest, default in getattr(args, "_seed_only" if lsq else "_lsq_only", []):
+        if getattr(args, dest, default) == default:
+            continue
+        if opt.lstrip("-").replace("-", "_") in from_job:
+            setattr(args, dest, default)
+            unused.append(opt.lstrip("-").replace("-", "_"))
+        else:
+            given.append(opt)
+    if unused and not getattr(args, "quiet", False):
+        print(f"usblcal calibrate: note: the job file's {', '.join(unused)} "
+              f"{'applies' if len(unused) == 1 else 'apply'} to --method "
+              f"{'seed' if lsq else 'lsq'} only: not used by this --method {'lsq' if lsq else 'seed'} run",
+              file=sys.stderr)
     if given:
         if not lsq and "--pings" in given:
             raise UsageError("--pings needs --method lsq (the seed's method uses fixes only)")
