@@ -3,6 +3,7 @@ error type, one reader of a result JSON and its calibration, one reader of a sur
 
 import argparse
 import json
+import re
 
 import pytest
 
@@ -52,3 +53,30 @@ def test_calibration_of_takes_the_results_geometry_and_the_overrides(result, cap
     with pytest.raises(UsageError, match="no transponder position"):
         calibration_of(argparse.Namespace(calibration=None, angles=(0.0, 0.0, 0.0), transponder=None,
                                           lever_arm=None))
+
+
+@pytest.mark.parametrize("text, why", [
+    ("roll", "'roll' is not NAME=VALUE: expected NAME=DEG"), ("roll=x", "roll='x' is not a number"),
+    ("roll=1,Roll=2", "roll is given twice"), ("roll=400", "roll must be between -360 and 360 deg"),
+    ("", "must be NAME=VALUE items separated by commas"),
+])
+def test_one_name_value_reader_says_the_same_everywhere(text, why):
+    """--current-alignment (report.alignment.parse_alignment), convention-check --entered and
+    the simulator's and reader's alignments (_check.named_values) read NAME=DEG alike."""
+    from usblcal._check import named_values
+    from usblcal.cli.convention_check import entered_values
+    from usblcal.report.alignment import parse_alignment
+    with pytest.raises(ValueError, match=re.escape(why)):
+        parse_alignment(text)
+    with pytest.raises(argparse.ArgumentTypeError, match=re.escape(why)):
+        entered_values(text)
+    with pytest.raises(ValueError, match=re.escape(why)):
+        named_values("current alignment (apos)", text, ("heading", "pitch", "roll"))
+    assert parse_alignment(" Roll = 1.5 ") == entered_values("roll=1.5") == {"roll": 1.5}
+
+
+def test_a_limit_is_read_by_the_same_reader(capsys):
+    from usblcal.verify.limits import parse_limit
+    with pytest.raises(ValueError, match=re.escape("'residual_sd_m' is not NAME=VALUE: expected NAME=VALUE")):
+        parse_limit("residual_sd_m")
+    assert parse_limit("Residual_SD_M = 0.7") == ("residual_sd_m", 0.7)

@@ -24,7 +24,7 @@ __all__ = ["Range", "number", "integer", "optional_number", "vector", "triple", 
            "SOUND_SPEED_MPS", "SOUND_SPEED_TOL_MPS", "SIGMA_M", "NAV_SIGMA_M", "PRIOR_SIGMA_M", "TIME_BIAS_S",
            "SIGMA_TIME_S", "K_SIGMA", "REJECT_SIGMA", "RATIO", "ASPECT", "ITERATIONS", "SEED", "TOL", "FIX_INTERVAL_S",
            "DISTANCE_M", "DISTANCE_SIGNED_M", "RANGE_SCALE",
-           "LATENCY_S", "COUNT", "UNIT_FRACTION", "named_values", "finite_or_none"]
+           "LATENCY_S", "COUNT", "UNIT_FRACTION", "name_value_pairs", "named_values", "finite_or_none"]
 
 
 @dataclass(frozen=True)
@@ -202,34 +202,53 @@ def flag(name: str, value) -> bool:
     return bool(value)
 
 
-def named_values(name: str, text: str, names: Iterable[str], rng: Range = ANGLE_DEG,
-                 aliases: dict[str, str] | None = None) -> dict[str, float]:
-    """``'heading=1.5,pitch=-0.2,roll=0.3'`` -> {name: value}, each name one of ``names``
-    (or a key of ``aliases``, given under the name it stands for), each at most once, each
-    value a number inside ``rng``; a name left out is not in the result. ValueError naming
-    ``name``, the item and what was wrong."""
-    allowed = tuple(names)
-    alias = dict(aliases or {})
+def name_value_pairs(name: str, text: str, *, unit: str = "VALUE", example: str = "heading=1.5,pitch=-0.2",
+                     single: bool = False) -> list[tuple[str, str]]:
+    """``'NAME=VALUE,NAME=VALUE'`` -> [(name, value text)], the one reader of NAME=VALUE
+    items (alignments, entered values, QC limits): names lower-cased, each at most once, the
+    values left as text for the caller to check. ``single``: exactly one item (no commas).
+    ValueError naming ``name`` (its messages start with it when not empty), the item and
+    what was wrong; ``unit`` and ``example`` say what is expected (``NAME=DEG``)."""
+    head = f"{name}: " if name else ""
+    expected = f"expected NAME={unit}" + ("" if single else f"[,NAME={unit}...]") + f" (e.g. {example})"
     if not isinstance(text, str) or not text.strip():
-        raise ValueError(f"{name} must be NAME=VALUE items separated by commas (names: {', '.join(allowed)}), "
-                         f"got {text!r}")
-    out: dict[str, float] = {}
-    for item in text.split(","):
+        raise ValueError(f"{head}must be NAME=VALUE items separated by commas, got {text!r}; {expected}")
+    out: list[tuple[str, str]] = []
+    for item in [text] if single else text.split(","):
         key, eq, val = (p.strip() for p in item.partition("="))
         if not eq or not key:
-            raise ValueError(f"{name}: {item.strip()!r} is not NAME=VALUE (names: {', '.join(allowed)})")
-        k = alias.get(key.lower(), key.lower())
-        if k not in allowed:
+            raise ValueError(f"{head}{item.strip()!r} is not NAME=VALUE: {expected}")
+        k = key.lower()
+        if any(k == seen for seen, _ in out):
+            raise ValueError(f"{head}{k} is given twice")
+        out.append((k, val))
+    return out
+
+
+def named_values(name: str, text: str, names: Iterable[str] | None = None, rng: Range = ANGLE_DEG,
+                 aliases: dict[str, str] | None = None, *, unit: str = "DEG",
+                 example: str = "heading=1.5,pitch=-0.2,roll=0.3") -> dict[str, float]:
+    """``'heading=1.5,pitch=-0.2,roll=0.3'`` -> {name: value} (:func:`name_value_pairs`),
+    each name one of ``names`` (None: any; or a key of ``aliases``, given under the name it
+    stands for), each at most once, each value a number inside ``rng``; a name left out is
+    not in the result. ValueError naming ``name``, the item and what was wrong."""
+    allowed = None if names is None else tuple(names)
+    alias = dict(aliases or {})
+    out: dict[str, float] = {}
+    for key, val in name_value_pairs(name, text, unit=unit, example=example):
+        k = alias.get(key, key)
+        head = f"{name}: " if name else ""
+        if allowed is not None and k not in allowed:
             known = ", ".join(allowed) + (f" (or {', '.join(alias)})" if alias else "")
-            raise ValueError(f"{name}: no angle named {key!r}; the names are {known}")
+            raise ValueError(f"{head}no angle named {key!r}; the names are {known}")
         if k in out:
-            raise ValueError(f"{name}: {k} is given twice")
+            raise ValueError(f"{head}{k} is given twice")
         try:
             v = float(val)
         except ValueError:
-            raise ValueError(f"{name}: {key}={val!r} is not a number") from None
+            raise ValueError(f"{head}{key}={val!r} is not a number") from None
         why = rng.problem(v)
         if why is not None:
-            raise ValueError(f"{name}: {key} {why}, got {val!r}")
+            raise ValueError(f"{head}{key} {why}, got {val!r}")
         out[k] = v
     return out

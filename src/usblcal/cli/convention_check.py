@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 
 from .. import _check
-from .._text import comma_fields, stripped
 from ._args import (
     add_comment_arg,
     add_fixes_args,
@@ -47,24 +46,12 @@ UNDECIDED_EXIT = 3
 
 
 def entered_values(text: str) -> dict[str, float]:
-    """argparse type: 'roll=3' or 'heading=4,pitch=5,roll=6' (degrees)."""
-    out: dict[str, float] = {}
-    for part in comma_fields(text):
-        name, eq, value = part.partition("=")
-        name, value = stripped(name).lower(), stripped(value)
-        if not eq or not name:
-            raise argparse.ArgumentTypeError(f"expected NAME=DEG[,NAME=DEG...] (e.g. roll=3), got {text!r}")
-        try:
-            v = float(value)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}: not a number: {value.strip()!r}") from None
-        why = _check.ANGLE_DEG.problem(v)
-        if why is not None:
-            raise argparse.ArgumentTypeError(f"{name}={value.strip()}: {why}")
-        if name in out:
-            raise argparse.ArgumentTypeError(f"{name} given twice in {text!r}")
-        out[name] = v
-    return out
+    """argparse type: 'roll=3' or 'heading=4,pitch=5,roll=6' (degrees; the system's names
+    are checked with the system, ``usblcal.report.conventions``)."""
+    try:
+        return _check.named_values("", text, None, _check.ANGLE_DEG, example="roll=3")
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def register(sub):

@@ -17,8 +17,7 @@ the same side by side.
 
 from __future__ import annotations
 
-import math
-
+from .. import _check
 from ..calibration import Calibration, CurrentAlignment
 from ..frames import C_bt2misalignment
 from .export import NOT_DETERMINED, REQUIRE_DEG, RESIDUAL_NOTE, convention_of, determination, vendor
@@ -31,24 +30,10 @@ _ABG = ("alpha", "beta", "gamma")
 
 
 def parse_alignment(text: str) -> dict[str, float]:
-    """``NAME=DEG,NAME=DEG,...`` -> {name: degrees} (names in lower case), or ValueError
-    saying what is wrong."""
-    out: dict[str, float] = {}
-    for part in str(text).split(","):
-        name, sep, value = part.partition("=")
-        name = name.strip().lower()
-        if not sep or not name:
-            raise ValueError(f"{part.strip()!r}: expected NAME=DEG (e.g. heading=1.5,pitch=-0.2,roll=0.3)")
-        if name in out:
-            raise ValueError(f"{name} given twice")
-        try:
-            v = float(value)
-        except ValueError:
-            raise ValueError(f"{name}={value.strip()!r}: not a number of degrees") from None
-        if not math.isfinite(v) or abs(v) > 360.0:
-            raise ValueError(f"{name}={value.strip()}: must be a finite angle within +-360 deg")
-        out[name] = v
-    return out
+    """``NAME=DEG,NAME=DEG,...`` -> {name: degrees} (names in lower case; which names a system
+    takes is :func:`current_alignment`'s to check), or ValueError saying what is wrong
+    (``usblcal._check.named_values``, the one NAME=VALUE reader)."""
+    return _check.named_values("", str(text), None, _check.ANGLE_DEG)
 
 
 def current_alignment(system: str, values_deg: dict[str, float], *, source: str = "given",

@@ -128,7 +128,6 @@ def limit(name: str, groups: Iterable[str] | None = None) -> Limit:
 def parse_limit(text: str, groups: Iterable[str] | None = None) -> tuple[str, Any]:
     """``NAME=VALUE`` as (name, value), the value checked by its :class:`Limit`;
     ValueError saying what is wrong."""
-    name, eq, value = (p.strip() for p in str(text).partition("="))
-    if not eq or not name:
-        raise ValueError(f"expected NAME=VALUE (e.g. residual_sd_m=0.8), got {text!r}")
+    from .._check import name_value_pairs
+    ((name, value),) = name_value_pairs("", str(text), example="residual_sd_m=0.8", single=True)
     return name, limit(name, groups).parse(value)
