@@ -57,10 +57,10 @@ def _add_common_args(p, *, top: bool) -> None:
     """--version, -v and -q: on the top-level parser (defaults False) and on every command's
     (not set unless given, so either place works)."""
     default = {} if top else {"default": argparse.SUPPRESS}
-    p.add_argument("--version", action="version", version=f"usblcal {__version__}")
+    p.add_argument("--version", action="version", version=f"usblcal {__version__}",
+                   **({} if top else {"help": argparse.SUPPRESS}))   # listed by usblcal --help
     p.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr", **default)
-    p.add_argument("-q", "--quiet", action="store_true",
-                   help="print only warnings and errors (on stderr); outputs are written as always", **default)
+    p.add_argument("-q", "--quiet", action="store_true", help="print only warnings and errors", **default)
 
 
 def build_parser(commands: Iterable[str] | None = None) -> argparse.ArgumentParser:
@@ -83,9 +83,7 @@ def build_parser(commands: Iterable[str] | None = None) -> argparse.ArgumentPars
         mod = importlib.import_module(f".{name}", __name__)
         p = mod.register(sub)
         _add_common_args(p, top=False)
-        p.add_argument("--config", type=input_file, metavar="JOB.toml",
-                       help="take this command's settings and the job's metadata from a job file (docs/job-file.md); "
-                            "options given here override it")
+        p.add_argument("--config", type=input_file, metavar="JOB.toml", help="settings from a job file")
         p.set_defaults(_run=mod.run, _cmd=mod, _parser=p)
     return parser
 

@@ -19,9 +19,7 @@ __all__ = ["add_conventions_arg", "add_system_arg", "systems_of", "local_convent
 def add_conventions_arg(p) -> None:
     """--conventions FILE (repeatable): conventions confirmed on the crew's own systems."""
     p.add_argument("--conventions", type=input_file, action="append", metavar="FILE",
-                   help="a local conventions file written by usblcal convention-check --save: that system's values "
-                        "follow the convention confirmed on it, marked 'confirmed on this system (date, file)' "
-                        "(repeatable)")
+                   help="confirmed conventions (repeatable)")
 
 
 def add_system_arg(p, *, from_result: bool = False) -> None:
@@ -29,10 +27,9 @@ def add_system_arg(p, *, from_result: bool = False) -> None:
     ``from_result``: without it, the systems the result was made for (its
     ``export_systems``), else all."""
     from ..report.export import system_keys
-    default = "the result's --system, else all" if from_result else "all"
+    default = "the result's" if from_result else "all"
     p.add_argument("--system", action="append", choices=system_keys(), metavar="SYSTEM",
-                   help=f"only this target system in the values to enter (repeatable; one of "
-                        f"{', '.join(system_keys())}); default: {default}")
+                   help=f"only this target system (default {default})")
 
 
 def systems_of(args, result: dict | None = None) -> list[str] | None:
@@ -67,23 +64,20 @@ def _alignment_values(text) -> dict[str, float]:
 _alignment_values.__dict__["mapping"] = True
 
 
-def add_alignment_args(p) -> None:
+def add_alignment_args(p):
     """--current-alignment, --current-system, --require-deg (calibrate, export, report;
     docs/export.md, "The alignment already in the system")."""
     from .._check import Range
     from ..report.export import REQUIRE_DEG, system_keys
     from ._args import number
-    g = p.add_argument_group("the alignment already in the USBL system (docs/export.md)")
+    g = p.add_argument_group("the alignment in the USBL system and its targets (docs/export.md)")
     g.add_argument("--current-alignment", type=_alignment_values, metavar="NAME=DEG,...",
-                   help="the alignment entered in the USBL system when the fixes were logged, in --current-system's "
-                        "convention (e.g. heading=H,pitch=P,roll=R for apos; alpha=,beta=,gamma= for usblcal; "
-                        "heading=0,pitch=0,roll=0: the fixes are uncorrected). Without it the values are residuals "
-                        "and export gives no value to enter")
+                   help="what the system held: heading=H,...")
     g.add_argument("--current-system", choices=system_keys(), metavar="SYSTEM",
-                   help=f"the convention of --current-alignment (one of {', '.join(system_keys())}); default usblcal")
+                   help="its convention (default usblcal)")
     g.add_argument("--require-deg", type=number(Range(0.0, 10.0, lo_open=True, unit="deg")), metavar="DEG",
-                   help=f"the job's accuracy requirement (1-sigma, deg): a value less well determined is not offered "
-                        f"to enter (default: the result's, else {REQUIRE_DEG:g}, the published APOS report's accuracy)")
+                   help=f"the job's 1-sigma requirement ({REQUIRE_DEG:g})")
+    return g
 
 
 def alignment_of(args, local: dict | None = None, stored=None):

@@ -40,7 +40,7 @@ __all__ = ["Parser", "NEGATIVE_NUMBERS", "StdinPath", "add_comment_arg", "commen
            "add_transponder_args", "transponder_from_depth", "add_table_args", "add_fixes_args", "fixes_reading",
            "add_ping_columns_arg", "survey_reading", "ping_reading", "svp_reading", "add_svp_extend_arg",
            "reading_note", "read_table", "add_threshold_args", "add_limit_arg", "given_limits", "LIMIT_PREFIXES",
-           "add_switch", "deprecated",
+           "add_switch", "deprecated", "hide_options",
            "LIMIT_COMMANDS",
            "thresholds_of", "threshold_origins",
            "add_engine_args", "scheduler_address"]
@@ -301,6 +301,17 @@ class _DeprecatedFlag(argparse._StoreTrueAction):
         super().__call__(parser, namespace, values, option_string)
 
 
+def hide_options(p, options: Iterable[str]) -> None:
+    """Leave ``options`` (option strings of the parser ``p``) out of its --help: they still
+    work, and the docs list them (docs/cli.md). An option ``p`` does not have is an error."""
+    wanted = set(options)
+    for a in p._actions:
+        if wanted.intersection(a.option_strings):
+            a.help = argparse.SUPPRESS
+            wanted -= set(a.option_strings)
+    assert not wanted, f"no such options to hide: {sorted(wanted)}"
+
+
 def add_switch(g, name: str, *, help: str, old: Sequence[str] = ()):   # noqa: A002 (the argparse word)
     """The switch ``name`` (``--solve-latency``) and each former name of ``old``
     (``--latency``), hidden and deprecated (:class:`_DeprecatedFlag`); returns the action."""
@@ -374,9 +385,9 @@ def add_limit_arg(p, command: str, *, from_result: bool = False) -> None:
     a limit not given keeps the result's."""
     from ..verify.limits import GROUPS
     groups = LIMIT_COMMANDS[command]
-    kept = "; unset: the result's" if from_result else ""
+    kept = ", else the result's" if from_result else ""
     p.add_argument("--limit", action="append", type=_limit_item(groups), metavar="NAME=VALUE",
-                   help=f"set a QC limit (repeatable; 'usblcal limits' lists them{kept})")
+                   help=f"a QC limit (repeatable{kept})")
     for g in groups:
         add_threshold_args(p, GROUPS[g], prefix=LIMIT_PREFIXES[g], from_result=from_result)
 
@@ -448,8 +459,7 @@ def pdf_output(text: str) -> OutputPath:
 
 def add_pdf_arg(p) -> None:
     """--pdf OUT.pdf: the report printed to PDF as well (docs/report.md)."""
-    p.add_argument("--pdf", type=pdf_output, metavar="OUT.pdf",
-                   help="also print the HTML report to this PDF (A4, headless Chromium; docs/report.md)")
+    p.add_argument("--pdf", type=pdf_output, metavar="OUT.pdf", help="also print the report to PDF (Chromium)")
 
 
 def add_comment_arg(p) -> None:
@@ -458,8 +468,7 @@ def add_comment_arg(p) -> None:
     Off by default: a table's rows are data, and a line label like ``#3`` keeps its fixes
     (docs/survey-table.md)."""
     p.add_argument("--comment-prefix", metavar="TEXT", type=_nonempty,
-                   help="skip lines of the input tables (survey, pings, SVP, line windows) that start with TEXT "
-                        "(default: none; every row is data)")
+                   help="skip the tables' lines that start with TEXT")
 
 
 def comment_prefix(args) -> str | None:
@@ -472,15 +481,12 @@ def add_fit_args(g, *, loss_scale_default: str, reject_aliases: tuple[str, ...] 
     "How the fit runs"): --loss, --loss-scale, --reject-sigma (with the command's former
     name as an alias)."""
     from ..estimate.backbone import LOSSES
-    g.add_argument("--loss", choices=LOSSES, default="huber",
-                   help=f"{what}robust loss of the first stage (default huber)")
+    g.add_argument("--loss", choices=LOSSES, default="huber", metavar="LOSS",
+                   help=f"{what}robust loss: {', '.join(LOSSES)}")
     g.add_argument("--loss-scale", type=number(_check.K_SIGMA), default=None, metavar="K",
-                   help=f"{what}robust loss threshold, in robust spreads of the residuals "
-                        f"(default {loss_scale_default})")
+                   help=f"{what}loss threshold (default {loss_scale_default})")
     g.add_argument("--reject-sigma", *reject_aliases, dest="reject_sigma", type=number(_check.REJECT_SIGMA),
-                   default=4.0, metavar="K",
-                   help=f"{what}reject what exceeds K robust spreads of the residuals (default 4; 0: no "
-                        f"rejection, the robust fit is final)")
+                   default=4.0, metavar="K", help=f"{what}reject beyond K spreads (4; 0: none)")
 
 
 def fit_options(args) -> dict:
@@ -496,16 +502,15 @@ def fit_options(args) -> dict:
 def add_transponder_args(p, *, required: bool, transponder_from: bool = False, what: str = "") -> None:
     """--transponder E,N,U or --transponder-depth E,N,D (and, for calibrate,
     --transponder-from BOXIN.json): one of them, required or not. The depth is converted to
-    U at the command line's edge (:func:`transponder_from_depth`); the commands see E,N,U."""
+    U at the command line's edge (:func:`transponder_from_depth`); the commands see E,N,U.
+    ``what``: the end of --transponder's help (`` (default: the result's)``)."""
     g = p.add_mutually_exclusive_group(required=required)
-    g.add_argument("--transponder", type=position, metavar="E,N,U",
-                   help=f"{what}transponder position in the survey's grid, U up (negative below the surface)")
+    g.add_argument("--transponder", type=position, metavar="E,N,U", help=f"transponder in the grid, U up{what}")
     g.add_argument("--transponder-depth", type=position_depth, metavar="E,N,D",
-                   help=f"{what}the same with D the depth below the sea surface (positive down): U = sea surface "
-                        f"height - D (the sea surface at grid height 0, or --surface-height where the command has it)")
+                   help="the same, D the depth below the surface")
     if transponder_from:
         g.add_argument("--transponder-from", type=input_file, metavar="BOXIN.json",
-                       help="take the transponder position from a box-in result (usblcal boxin --json)")
+                       help="the transponder of a box-in result")
 
 
 def transponder_from_depth(args) -> str | None:
@@ -591,62 +596,56 @@ def add_ping_columns_arg(g) -> None:
     """--ping-columns: the column mapping of a ping table a command reads besides its own."""
     from ..read.pings import PING_SPECS
     g.add_argument("--ping-columns", type=column_map(PING_SPECS, "the ping table"), metavar="NAME=COLUMN,...",
-                   help="columns of the ping table named otherwise, as --columns for the survey")
+                   help="the same as --columns for the ping table")
 
 
-def add_table_args(p, *, main: str | None = "survey", pings: bool = False, svp: bool = False) -> None:
+def add_table_args(p, *, main: str | None = "survey", pings: bool = False, svp: bool = False, title: str = ""):
     """The readers' settings of a command's tables (docs/survey-table.md, "Tables as systems
     export them"): ``main`` the table its --columns maps ('survey' or 'pings'; None: no
     --columns), ``pings``: the command also reads a ping table (its --time-format and
     --angle-units apply; --ping-columns is :func:`add_ping_columns_arg`), ``svp``:
-    --svp-columns for its profile."""
+    --svp-columns for its profile. ``title``: the group's (default: the tables' layout);
+    returns the group."""
     from ..read.pings import PING_SPECS
     from ..read.survey import FIX_FORM_SPECS, SURVEY_SPECS
     from ..read.svp import SVP_SPECS
-    g = p.add_argument_group("tables as systems export them (docs/survey-table.md)")
+    g = p.add_argument_group(title or "the tables' layout (docs/survey-table.md)")
     if main is not None:
         known, what = ({**SURVEY_SPECS, **FIX_FORM_SPECS}, "the survey table") if main == "survey" else \
             (PING_SPECS, "the ping table")
         g.add_argument("--columns", type=column_map(known, what), metavar="NAME=COLUMN,...",
-                       help=f"columns of {what} named otherwise, e.g. time=UTC,heading=Gyro (names are matched "
-                            f"whatever their case; NAME= : the table has no such column); other columns are not used")
+                       help="columns named otherwise: time=UTC,...")
     if svp:
         g.add_argument("--svp-columns", type=column_map(SVP_SPECS, "a sound-velocity profile"),
-                       metavar="NAME=COLUMN,...", help="the same for the profile of --svp (depth, speed)")
-    g.add_argument("--delimiter", type=_delimiter, metavar="CHAR",
-                   help="field delimiter of the CSV tables: one character, or comma, semicolon, tab, vertical-bar "
-                        "(default: sniffed from the header)")
-    g.add_argument("--decimal-comma", action="store_true", help="numbers are written with a decimal comma (1,5)")
+                       metavar="NAME=COLUMN,...", help="the same for the profile of --svp")
+    g.add_argument("--delimiter", type=_delimiter, metavar="CHAR", help="CSV field delimiter (default: sniffed)")
+    g.add_argument("--decimal-comma", action="store_true", help="numbers have a decimal comma (1,5)")
     if main is not None or pings:
         g.add_argument("--time-format", type=_time_format, metavar="FORMAT",
-                       help="how text times are written, strftime directives with a date, e.g. '%%d/%%m/%%Y "
-                            "%%H:%%M:%%S%%.f' (with a date column: of the date and the time joined by a space); UTC "
-                            "unless it has %%z (default: seconds or ISO-8601)")
+                       help="strftime format of text times (UTC)")
         g.add_argument("--angle-units", choices=("deg", "rad"), default="deg",
-                       help="unit of the heading, pitch and roll columns (default deg); radians are converted")
+                       help="heading, pitch, roll unit (default deg)")
     if main == "survey":
         g.add_argument("--fix-axes", type=_fix_axes, metavar="AXES",
-                       help="what the x, y, z columns measure along, e.g. starboard,forward,down (z a depth) or "
-                            "FSD (x forward, y starboard, z down); default starboard,forward,up")
+                       help="fixes' axes (default starboard,forward,up)")
+    return g
 
 
-def add_fixes_args(p, *, tables: str = "the survey's") -> None:
+def add_fixes_args(p, *, tables: str = "the survey's", group=None) -> None:
     """The form of the survey table's fixes (docs/survey-table.md, "The fixes' form"):
     --fixes raw|levelled|north-up|position, --levelled (another name for --fixes levelled),
     and the position form's --position-lever-arm. The reader turns every form into fixes in
     the transceiver frame (:func:`survey_reading` passes them on). The position form keeps the
     alignment the navigation software applied in them, as a USBL system's corrected fixes do:
-    --current-alignment says what it was, and the value to enter is composed from it."""
+    --current-alignment says what it was, and the value to enter is composed from it.
+    ``group``: the argument group to add them to (default: a group of their own)."""
     from ..read.survey import FIXES_FORMS
-    g = p.add_argument_group("the form of the fixes (docs/survey-table.md)")
+    g = group if group is not None else p.add_argument_group("the fixes' form (docs/survey-table.md)")
     g.add_argument("--fixes", choices=FIXES_FORMS, metavar="FORM",
-                   help=f"what {tables} fixes are: raw (transceiver-frame x,y,z; default), levelled (head-up x,y,z: "
-                        f"pitch and roll removed), north-up (fix_east,fix_north,fix_up), position (the transponder "
-                        f"position the navigation software computed: fix_easting,fix_northing,fix_height, U up)")
-    g.add_argument("--levelled", action="store_true", help="another name for --fixes levelled")
+                   help=", ".join(f for f in FIXES_FORMS if f != "raw") + "; default raw")
+    g.add_argument("--levelled", action="store_true", help=argparse.SUPPRESS)     # --fixes levelled
     g.add_argument("--position-lever-arm", type=lever_arm, metavar="X,Y,Z",
-                   help="--fixes position: the lever arm the navigation software used, antenna -> transceiver in the "
-                        "body frame, m (default: --lever-arm where the command has it)")
+                   help="--fixes position: the software's lever arm")
 
 
 def fixes_reading(args) -> dict:
@@ -699,9 +698,7 @@ def add_svp_extend_arg(g) -> None:
     """--svp-extend: hold the profile's end speeds beyond its depths (docs/sound-speed.md)."""
     from ..read.svp import MAX_EXTRAPOLATION_M
     g.add_argument("--svp-extend", action="store_true",
-                   help=f"hold the profile's first and last speeds beyond its ends (default: refuse a transceiver "
-                        f"or transponder more than {MAX_EXTRAPOLATION_M:g} m above or below the profile; "
-                        f"docs/sound-speed.md)")
+                   help=f"hold end speeds past the profile (not {MAX_EXTRAPOLATION_M:g} m)")
 
 
 def svp_reading(args) -> dict:

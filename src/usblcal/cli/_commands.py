@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["TABLE", "add_command", "command_of"]
+__all__ = ["TABLE", "add_command", "command_of", "HelpFormatter"]
 
 #: Sub-command module -> (the command's name, its one-line help), in the order
 #: ``usblcal --help`` lists them.
@@ -34,10 +34,20 @@ TABLE: dict[str, tuple[str, str]] = {
 }
 
 
+class HelpFormatter(argparse.HelpFormatter):
+    """A command's --help: one line per option (the help column starts far enough right for
+    the longest option and its value), the detail in the docs each group names."""
+
+    def __init__(self, prog, indent_increment=2, max_help_position=36, width=None):
+        super().__init__(prog, indent_increment, max_help_position, width)
+
+
 def add_command(sub, module: str, **kwargs) -> argparse.ArgumentParser:
     """The parser of the command of ``module`` (a command module's ``__name__``), added to
-    the sub-parsers ``sub`` with its name and help line from :data:`TABLE`."""
+    the sub-parsers ``sub`` with its name and help line from :data:`TABLE`, its help laid
+    out by :class:`HelpFormatter`."""
     name, help_line = TABLE[module.rsplit(".", 1)[-1]]
+    kwargs.setdefault("formatter_class", HelpFormatter)
     return sub.add_parser(name, help=help_line, **kwargs)
 
 

@@ -421,10 +421,8 @@ def _meta_item(text: str) -> tuple[str, str]:
 def add_meta_arg(p) -> None:
     """--meta KEY=VALUE (repeatable): a field of the job's metadata (usblcal.report.job), over
     the job file's ``[job]``."""
-    from ..report.job import JOB_FIELDS
     p.add_argument("--meta", action="append", type=_meta_item, metavar="KEY=VALUE",
-                   help="the job's metadata for the result and the report, over the job file's [job] "
-                        f"(repeatable; docs/job-file.md); KEY one of: {', '.join(JOB_FIELDS)}")
+                   help="a field of the job's metadata (repeatable)")
 
 
 def job_of(args, stored: dict | None = None) -> dict:

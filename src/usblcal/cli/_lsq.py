@@ -15,24 +15,23 @@ __all__ = ["add_lsq_model_args", "lsq_options"]
 def add_lsq_model_args(g) -> None:
     """Which parameters are free and the noise model (calibrate --method lsq, plan)."""
     g.add_argument("--transponder-sigma", type=vector3(_check.PRIOR_SIGMA_M, "sigmas SE,SN,SU (m)"), metavar="SE,SN,SU",
-                   help="lsq: a prior on the transponder position (1-sigma, m) about --transponder")
-    g.add_argument("--fix-transponder", action="store_true", help="lsq: hold the transponder at --transponder")
-    add_switch(g, "--solve-range-scale", old=("--range-scale",),
-               help="lsq: estimate a range scale factor (sound-speed error)")
-    add_switch(g, "--solve-lever-arm", help="lsq: estimate the lever arm, with the prior of --lever-arm-sigma")
+                   help="lsq: transponder prior 1-sigma, m")
+    g.add_argument("--fix-transponder", action="store_true", help="lsq: hold the transponder fixed")
+    add_switch(g, "--solve-range-scale", old=("--range-scale",), help="lsq: solve a range scale factor")
+    add_switch(g, "--solve-lever-arm", help="lsq: solve the lever arm (weak)")
     g.add_argument("--lever-arm-sigma", type=number(_check.SIGMA_M), metavar="M",
-                   help="lsq: the lever arm's prior 1-sigma (m) about --lever-arm (default 0.1; weakly observable)")
-    add_switch(g, "--solve-latency", old=("--latency",), help="lsq: estimate a USBL-to-navigation latency (s)")
+                   help="lsq: its prior 1-sigma, m (default 0.1)")
+    add_switch(g, "--solve-latency", old=("--latency",), help="lsq: solve the USBL-navigation latency")
     g.add_argument("--sigma-range", type=number(_check.SIGMA_M), default=0.2, metavar="M",
-                   help="lsq: USBL range 1-sigma (m), default 0.2")
+                   help="lsq: range 1-sigma, m (default 0.2)")
     g.add_argument("--sigma-angle", type=number(_check.SIGMA_ANGLE_DEG), default=0.25, metavar="DEG",
-                   help="lsq: USBL angular 1-sigma (deg), default 0.25")
+                   help="lsq: angle 1-sigma, deg (default 0.25)")
     g.add_argument("--sigma-heading", type=number(_check.NAV_SIGMA_DEG), default=0.0, metavar="DEG",
-                   help="lsq: heading 1-sigma (deg) added to each fix's covariance (default 0: USBL noise only)")
+                   help="lsq: heading 1-sigma, deg (default 0)")
     g.add_argument("--sigma-pitch-roll", type=number(_check.NAV_SIGMA_DEG), default=0.0, metavar="DEG",
-                   help="lsq: pitch and roll 1-sigma (deg) added to each fix's covariance (default 0)")
+                   help="lsq: pitch, roll 1-sigma, deg (default 0)")
     g.add_argument("--sigma-gnss", type=number(_check.NAV_SIGMA_M), nargs=2, default=(0.0, 0.0), metavar=("H", "V"),
-                   help="lsq: GNSS horizontal and vertical 1-sigma (m) added to each fix's covariance (default 0 0)")
+                   help="lsq: GNSS 1-sigma H, V, m (default 0 0)")
 
 
 def lsq_options(args) -> dict:

@@ -15,25 +15,23 @@ __all__ = ["add_sound_args", "read_profile", "print_profile_notes", "add_fix_mod
 
 def add_sound_args(p) -> None:
     """The travel-time model's options (usblcal boxin; calibrate --method lsq --pings)."""
-    p.add_argument("--svp", type=input_file, metavar="SVP.csv",
-                   help="sound-velocity profile: depth (m, down), speed (m/s)")
+    p.add_argument("--svp", type=input_file, metavar="SVP.csv", help="sound-velocity profile: depth, speed")
     p.add_argument("--surface-height", type=number(_check.HEIGHT_M), default=0.0, metavar="U",
-                   help="grid height U of the sea surface (default 0); depth = U - transponder U")
+                   help="grid height of the sea surface (default 0)")
     p.add_argument("--svp-thin", type=number(_check.SOUND_SPEED_TOL_MPS), default=0.0, metavar="M/S",
-                   help="thin the profile to the fewest samples within M/S of it "
-                        "(speeds up dense casts; docs/box-in.md)")
+                   help="thin the profile to within M/S of it")
     add_svp_extend_arg(p)
-    p.add_argument("--model", choices=MODELS, default="raytrace", help="sound-speed model (default raytrace)")
+    p.add_argument("--model", choices=MODELS, default="raytrace", metavar="MODEL",
+                   help=f"{', '.join(m for m in MODELS if m != 'raytrace')} or raytrace (default)")
     p.add_argument("--sound-speed", type=number(_check.SOUND_SPEED_MPS), metavar="M/S",
-                   help="speed for --model constant (default: the profile's harmonic mean)")
+                   help="the speed of --model constant")
     add_switch(p, "--solve-turnaround", old=("--turnaround",),
-               help="solve a travel-time bias (turn-around delay) per transponder")
+               help="solve a travel-time bias per transponder")
     p.add_argument("--delay", type=number(_check.TIME_BIAS_S), default=0.0, metavar="S",
-                   help="known travel-time bias (turn-around delay), s: subtracted; the start value with "
-                        "--solve-turnaround")
+                   help="known travel-time bias, s (default 0)")
     add_switch(p, "--solve-sound-speed-scale", old=("--scale",), help="solve a sound-speed scale")
     p.add_argument("--sigma-travel-time", "--sigma", dest="sigma_travel_time", type=number(_check.SIGMA_TIME_S),
-                   default=5e-5, metavar="S", help="a-priori two-way time sigma, s (default 5e-5)")
+                   default=5e-5, metavar="S", help="two-way time 1-sigma, s (default 5e-5)")
 
 
 def read_profile(args):
@@ -68,17 +66,13 @@ def add_fix_model_args(g) -> list:
     speed = number(_check.SOUND_SPEED_MPS)
     return [
         g.add_argument("--array-sound-speed", type=speed, metavar="M/S",
-                       help="true sound speed at the transceiver's face (default: the profile at the transceiver's "
-                            "depth)"),
+                       help="true speed at the transceiver's face"),
         g.add_argument("--usbl-sound-speed", type=speed, metavar="M/S",
-                       help="the speed the USBL formed its ranges with (default: the harmonic mean between the "
-                            "transceiver's and the transponder's depths)"),
+                       help="the speed the USBL formed ranges with"),
         g.add_argument("--usbl-array-sound-speed", type=speed, metavar="M/S",
-                       help="the speed the USBL assumed at its face, when it differs from the true one (default: the "
-                            "true face speed; with --fixes-raytraced the profile at the transceiver's depth)"),
+                       help="the face speed the USBL assumed"),
         g.add_argument("--fixes-raytraced", action="store_true",
-                       help="the USBL compensated ray bending itself (e.g. Kongsberg HiPAP with a profile entered): "
-                            "only the face-speed and range models apply"),
+                       help="the USBL ray-traced its fixes itself"),
     ]
 
 

@@ -39,7 +39,7 @@ def register(sub):
                    help="a result written by usblcal calibrate --json ('-': standard input)")
     g.add_argument("--angles", type=angles, metavar="A,B,G", help="alpha,beta,gamma in degrees (conventions.md) "
                    "with --transponder and --lever-arm (no scale, latency or profile)")
-    add_transponder_args(p, required=False, what="(default: the result's) ")
+    add_transponder_args(p, required=False, what=" (default: the result's)")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z",
                    help="GNSS antenna -> transceiver in the body frame, m (default: the result's; 0,0,0 with --angles)")
     add_fixes_args(p)

@@ -3,7 +3,6 @@ with ``--method lsq`` the joint least squares (docs/least-squares.md)."""
 
 from __future__ import annotations
 
-import argparse
 import sys
 
 from .. import _check
@@ -27,6 +26,7 @@ from ._args import (
     add_ping_columns_arg,
     add_table_args,
     add_transponder_args,
+    hide_options,
     input_file,
     input_table,
     integer,
@@ -50,59 +50,62 @@ from ._survey import read_survey_of
 def add_survey_args(p, transponder_from: bool = False, svp: bool = False) -> None:
     """The survey table and its geometry (calibrate, apply): SURVEY ('-': standard input),
     the transponder (E,N,U or E,N,D), the lever arm, the fixes' form (--fixes) and the reader's settings."""
-    p.add_argument("survey", type=input_table,
-                   help="survey table (CSV or Parquet, see docs/survey-table.md; '-': read it from standard input)")
-    add_transponder_args(p, required=True, transponder_from=transponder_from, what="known ")
+    p.add_argument("survey", type=input_table, help="survey table, CSV or Parquet ('-': stdin)")
+    add_transponder_args(p, required=True, transponder_from=transponder_from)
     if transponder_from:
-        p.add_argument("--transponder-id", metavar="ID",
-                       help="with --transponder-from: which transponder of the box-in")
+        p.add_argument("--transponder-id", metavar="ID", help="which transponder of the box-in or pings")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z",
-                   help="GNSS antenna -> transceiver in the body frame (x starboard, y forward, z up), m; required "
-                        "(--lever-arm 0,0,0 when the positions are already the transceiver's)")
-    add_fixes_args(p)
+                   help="antenna -> transceiver, body frame, m")
     add_comment_arg(p)
-    add_table_args(p, main="survey", svp=svp)
+    tables = add_table_args(p, main="survey", svp=svp, title="the tables and the fixes' form (docs/survey-table.md)")
+    add_fixes_args(p, group=tables)
+
+
+#: What ``calibrate --help`` shows on its first line (argparse's would list every option).
+USAGE = "usblcal calibrate SURVEY --transponder E,N,U --lever-arm X,Y,Z [options]"
+
+#: calibrate's options that ``--help`` does not list (docs/cli.md lists them; they work).
+HIDDEN = ("--svp-columns", "--ping-columns", "--usbl-array-sound-speed", "--svp-thin", "--sigma-heading",
+          "--sigma-pitch-roll", "--sigma-gnss", "--loss-scale", "--sound-speed", "--comment-prefix", "--history",
+          "--sigma-travel-time")
 
 
 def register(sub):
-    p = add_command(sub, __name__, description=__doc__)
+    p = add_command(sub, __name__, usage=USAGE,
+                    description="Estimate the transceiver's misalignment: docs/method.md, docs/least-squares.md.")
     add_survey_args(p, transponder_from=True, svp=True)
-    seed_only = [p.add_argument("--roll-from", choices=ROLL_FROM, help="seed method: roll from mean X (eq 12, "
-                                "default), mean Z (eq 13) or both"),
-                 p.add_argument("--tol", type=number(_check.TOL_DEG), metavar="DEG",
-                                help="seed method: stop when all increments are below (deg; default 0.001)")]
-    p.add_argument("--max-iter", type=integer(_check.ITERATIONS), default=50,
-                   help="iteration limit per line (seed) or per least-squares solve (lsq), default 50")
-    p.add_argument("--report", type=output_file, metavar="OUT.html",
-                   help="write the HTML calibration report (docs/report.md)")
+    p.add_argument("--json", type=output_text, metavar="OUT", help="write the result JSON ('-': stdout)")
+    p.add_argument("--report", type=output_file, metavar="OUT.html", help="write the HTML report")
     add_pdf_arg(p)
-    p.add_argument("--json", type=output_text, metavar="OUT",
-                   help="write the result (docs/json-result.md) to OUT ('-': standard output)")
-    add_conventions_arg(p)
-    add_alignment_args(p)
-    add_system_arg(p)
-    seed_only.append(p.add_argument("--history", action="store_true", help="print every line's iteration history"))
     add_meta_arg(p)
-    g = p.add_argument_group("QC limits and checks (docs/verify.md; 'usblcal limits' lists the limits)")
+    m = p.add_argument_group("the method (docs/method.md)")
+    m.add_argument("--method", choices=("seed", "lsq"), default="seed",
+                   help="seed: per line (default); lsq: all fixes")
+    seed_only = [m.add_argument("--roll-from", choices=ROLL_FROM, help="seed: roll from mean X (default), Z, both"),
+                 m.add_argument("--tol", type=number(_check.TOL_DEG), metavar="DEG",
+                                help="seed: stop below this step (0.001 deg)")]
+    m.add_argument("--max-iter", type=integer(_check.ITERATIONS), default=50, metavar="N",
+                   help="iterations per line or solve (default 50)")
+    seed_only.append(m.add_argument("--history", action="store_true", help="seed: print each line's iterations"))
+    a = add_alignment_args(p)
+    add_conventions_arg(a)
+    add_system_arg(a)
+    g = p.add_argument_group("QC limits and checks (docs/verify.md; usblcal limits)")
     add_limit_arg(g, "calibrate")
     g.add_argument("--crs", type=integer(_check.Range(1024, 999999, integer=True)), metavar="EPSG",
-                   help="the survey grid's projection: the grid convergence there is computed and checked")
+                   help="the grid's EPSG: check its convergence")
     g.add_argument("--heading-reference", choices=("grid", "true"),
-                   help="the headings are grid (as the table needs) or true (turned to grid with --crs)")
-    fix_group = p.add_argument_group(
-        "sound speed of the fixes (docs/sound-speed.md)",
-        "--svp SVP.csv is the one profile: the fixes are modelled through it (ray bending, face speed, range "
-        "speed) by either method, and with --method lsq --pings it serves the travel times too")
+                   help="headings are grid (default) or true")
+    fix_group = p.add_argument_group("sound speed of the fixes (docs/sound-speed.md)")
     add_fix_model_args(fix_group)
-    solve_face = fix_group.add_argument(
-        "--solve-array-sound-speed", action="store_true",
-        help="lsq: solve the true sound speed at the transceiver's face (m/s; started at --array-sound-speed or "
-             "the profile's speed at the transceiver); needs --svp")
+    solve_face = fix_group.add_argument("--solve-array-sound-speed", action="store_true",
+                                        help="lsq: solve the face speed (needs --svp)")
     lsq_only = add_lsq_args(p)._group_actions + add_ping_args(p)._group_actions + [solve_face]
-    lsq_only = [a for a in lsq_only if a.help != argparse.SUPPRESS]      # a deprecated alias: its option's dest
+    lsq_only = [a for a in lsq_only if not getattr(a, "replacement", None)]      # a former name: its option's dest
     p.set_defaults(_seed_only=[(max(a.option_strings, key=len), a.dest, a.default) for a in seed_only],
                    _lsq_only=[(max(a.option_strings, key=len), a.dest, a.default) for a in lsq_only
                               if a.dest not in ("method", "svp", "surface_height", "svp_thin", "svp_extend")])
+    hide_options(p, HIDDEN)
     return p
 
 
@@ -135,9 +138,8 @@ def check_method_options(args) -> None:
 
 def add_ping_args(p):
     """calibrate --method lsq --pings: travel times in the joint fit (docs/box-in.md); returns the group."""
-    g = p.add_argument_group("travel times in the joint least squares (--method lsq --pings)")
-    g.add_argument("--pings", type=input_file, metavar="PINGS", help="ping table of the survey's transponder "
-                   "(--transponder-id picks it when the table has several); needs --svp")
+    g = p.add_argument_group("travel times in the least squares (--pings; docs/box-in.md)")
+    g.add_argument("--pings", type=input_file, metavar="PINGS", help="lsq: the transponder's pings (needs --svp)")
     add_ping_columns_arg(g)
     add_sound_args(g)
     return g
@@ -170,9 +172,7 @@ def resolve_transponder(args) -> tuple[float, float, float]:
 
 def add_lsq_args(p):
     """Options of the joint least squares (``usblcal plan`` takes its model options); returns the group."""
-    g = p.add_argument_group("joint least squares (--method lsq)")
-    g.add_argument("--method", choices=("seed", "lsq"), default="seed",
-                   help="seed: the seed's per-line method (default); lsq: joint least squares over all fixes")
+    g = p.add_argument_group("joint least squares (--method lsq; docs/least-squares.md)")
     add_lsq_model_args(g)
     add_fit_args(g, loss_scale_default="3, on the fixes' Mahalanobis norms", reject_aliases=("--reject",),
                  what="lsq: ")

@@ -66,7 +66,7 @@ def register(sub):
                    help="survey table logged with a deliberate offset entered (repeatable, each with its --entered)")
     p.add_argument("--entered", required=True, type=entered_values, action="append", metavar="NAME=DEG,...",
                    help="the values entered in the system for the --offset survey at the same position (degrees)")
-    add_transponder_args(p, required=True, what="known ")
+    add_transponder_args(p, required=True)
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", required=True,
                    help="GNSS antenna -> transceiver in the body frame (x starboard, y forward, z up), m")
     add_fixes_args(p, tables="the tables'")

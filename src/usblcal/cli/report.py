@@ -50,7 +50,7 @@ def register(sub):
                    help="result written by usblcal calibrate --json ('-': standard input)")
     p.add_argument("--survey", type=input_table,
                    help="the calibration survey table (for figures and data quality; '-': standard input)")
-    add_transponder_args(p, required=False, what="override the result's transponder_n: ")
+    add_transponder_args(p, required=False, what=" (default: the result's)")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", help="override the result's lever_arm_b")
     add_fixes_args(p)
     p.add_argument("--verification", type=input_file, metavar="CHECKS.json",

@@ -44,7 +44,7 @@ def register(sub):
                    help="verification survey table (CSV or Parquet, docs/survey-table.md; '-': standard input)")
     p.add_argument("--calibration", required=True, type=input_result, metavar="RESULT.json",
                    help="result written by usblcal calibrate --json ('-': standard input)")
-    add_transponder_args(p, required=False, what="(default: the result's) ")
+    add_transponder_args(p, required=False, what=" (default: the result's)")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z",
                    help="antenna -> transceiver in the body frame (default: the result's)")
     add_fixes_args(p)
