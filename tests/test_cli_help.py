@@ -26,8 +26,6 @@ def test_help_fits_in_80_lines_one_line_an_option(cmd, columns, capsys, monkeypa
     lines = _help(cmd, capsys)
     assert len(lines) < 80, f"{cmd} --help is {len(lines)} lines at {columns} columns"
     assert all(len(ln) <= int(columns) for ln in lines)
-    if cmd != "calibrate":
-        return
     # an option's help never runs on to a line of its own (one line per option)
     body = lines[lines.index(""):]                  # after the usage lines
     run_on = [ln for ln in body if re.match(r"^ {20,}\S", ln)]

@@ -27,9 +27,9 @@ def add_system_arg(p, *, from_result: bool = False) -> None:
     ``from_result``: without it, the systems the result was made for (its
     ``export_systems``), else all."""
     from ..report.export import system_keys
-    default = "the result's" if from_result else "all"
+    default = "or the result's" if from_result else "default all"
     p.add_argument("--system", action="append", choices=system_keys(), metavar="SYSTEM",
-                   help=f"only this target system (default {default})")
+                   help=f"only this target system ({default})")
 
 
 def systems_of(args, result: dict | None = None) -> list[str] | None:

@@ -468,7 +468,7 @@ def add_comment_arg(p) -> None:
     Off by default: a table's rows are data, and a line label like ``#3`` keeps its fixes
     (docs/survey-table.md)."""
     p.add_argument("--comment-prefix", metavar="TEXT", type=_nonempty,
-                   help="skip the tables' lines that start with TEXT")
+                   help="skip lines that start with TEXT")
 
 
 def comment_prefix(args) -> str | None:
@@ -484,7 +484,7 @@ def add_fit_args(g, *, loss_scale_default: str, reject_aliases: tuple[str, ...] 
     g.add_argument("--loss", choices=LOSSES, default="huber", metavar="LOSS",
                    help=f"{what}robust loss: {', '.join(LOSSES)}")
     g.add_argument("--loss-scale", type=number(_check.K_SIGMA), default=None, metavar="K",
-                   help=f"{what}loss threshold (default {loss_scale_default})")
+                   help=f"{what}loss threshold ({loss_scale_default})")
     g.add_argument("--reject-sigma", *reject_aliases, dest="reject_sigma", type=number(_check.REJECT_SIGMA),
                    default=4.0, metavar="K", help=f"{what}reject beyond K spreads (4; 0: none)")
 
@@ -505,7 +505,8 @@ def add_transponder_args(p, *, required: bool, transponder_from: bool = False, w
     U at the command line's edge (:func:`transponder_from_depth`); the commands see E,N,U.
     ``what``: the end of --transponder's help (`` (default: the result's)``)."""
     g = p.add_mutually_exclusive_group(required=required)
-    g.add_argument("--transponder", type=position, metavar="E,N,U", help=f"transponder in the grid, U up{what}")
+    g.add_argument("--transponder", type=position, metavar="E,N,U",
+                   help=f"transponder, U up{what}" if what else "transponder in the grid, U up")
     g.add_argument("--transponder-depth", type=position_depth, metavar="E,N,D",
                    help="the same, D the depth below the surface")
     if transponder_from:

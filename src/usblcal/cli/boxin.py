@@ -25,18 +25,18 @@ from ._sound import add_sound_args, read_profile
 def register(sub):
     p = add_command(sub, __name__, description=__doc__)
     p.add_argument("pings", type=input_table,
-                   help="ping table (CSV or Parquet, see docs/box-in.md; '-': read it from standard input)")
+                   help="ping table, CSV or Parquet ('-': stdin)")
     p.add_argument("--lever-arm", type=lever_arm, default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
-                   help="GNSS antenna -> transducer in the body frame (x starboard, y forward, z up), m")
+                   help="antenna -> transducer, body frame, m")
     add_sound_args(p)
-    p.add_argument("--solve-lever-arm", action="store_true", help="solve the lever arm (needs headings all round)")
+    p.add_argument("--solve-lever-arm", action="store_true", help="solve the lever arm (headings all round)")
     p.add_argument("--exact-rays", action="store_true",
-                   help="trace every eigenray exactly, not by the profile's ray table (slower; docs/box-in.md)")
-    add_fit_args(p, loss_scale_default="1.345 Huber, 2.385 Cauchy", reject_aliases=("--reject-at",))
+                   help="trace each eigenray exactly (slower)")
+    add_fit_args(p, loss_scale_default="1.345; Cauchy 2.385", reject_aliases=("--reject-at",))
     p.add_argument("--max-iter", type=integer(_check.ITERATIONS), default=50, metavar="N",
-                   help="Levenberg-Marquardt iterations per solve (default 50)")
+                   help="iterations per solve (default 50)")
     p.add_argument("--json", type=output_text, metavar="OUT",
-                   help="write the box-in result JSON to OUT ('-': standard output)")
+                   help="write the result JSON ('-': stdout)")
     add_comment_arg(p)
     add_table_args(p, main="pings", svp=True)
     return p

@@ -174,7 +174,7 @@ def add_lsq_args(p):
     """Options of the joint least squares (``usblcal plan`` takes its model options); returns the group."""
     g = p.add_argument_group("joint least squares (--method lsq; docs/least-squares.md)")
     add_lsq_model_args(g)
-    add_fit_args(g, loss_scale_default="3, on the fixes' Mahalanobis norms", reject_aliases=("--reject",),
+    add_fit_args(g, loss_scale_default="3", reject_aliases=("--reject",),
                  what="lsq: ")
     return g
 

@@ -13,19 +13,18 @@ from ._output import shown, write_json
 def register(sub):
     p = add_command(sub, __name__, description=__doc__)
     p.add_argument("--pattern", action="append", metavar="SPEC",
-                   help="pattern (repeatable, combined): seed | line:COURSE,OFFSET[,HALF] | lines:N[,OFFSET[,HALF]] | "
-                        "circle:RADIUS[,TURNS] | spin[:FIXES] | cardinal:OFFSET[,FIXES] | box:HALF  (default: seed)")
+                   help="a planned pattern (repeatable; default seed)")
     p.add_argument("--depth", type=number(_check.DEPTH_M), default=297.09, metavar="M",
                    help="transponder depth below the surface (m)")
     p.add_argument("--misalignment", type=angles, default=(0.9908, 5.6575, 1.9697), metavar="A,B,G",
-                   help="misalignment assumed for the bound (deg; it matters little)")
+                   help="misalignment assumed, deg (matters little)")
     p.add_argument("--lever-arm", type=lever_arm, default=(3.5, -2.0, -7.0), metavar="X,Y,Z", help="lever arm (b, m)")
     p.add_argument("--fix-interval", type=number(_check.FIX_INTERVAL_S), metavar="S",
-                   help="seconds between fixes (default 2 s x depth/297 m)")
+                   help="seconds between fixes (2 s x depth/297 m)")
     p.add_argument("--seed", type=integer(_check.SEED), default=0, help="seed of the simulated vessel motion")
     p.add_argument("--json", type=output_text, metavar="OUT", help="write the bound as JSON ('-': standard output)")
     p.add_argument("--compare", action="store_true",
-                   help="evaluate each --pattern on its own and print one Markdown table row per pattern")
+                   help="one Markdown table row per --pattern")
     add_lsq_model_args(p.add_argument_group("parameters and noise model"))
     return p
 

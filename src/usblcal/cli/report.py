@@ -47,15 +47,15 @@ from ._survey import read_survey_of
 def register(sub):
     p = add_command(sub, __name__, description=__doc__)
     p.add_argument("result", type=input_result, metavar="RESULT.json",
-                   help="result written by usblcal calibrate --json ('-': standard input)")
+                   help="a calibrate --json result ('-': stdin)")
     p.add_argument("--survey", type=input_table,
-                   help="the calibration survey table (for figures and data quality; '-': standard input)")
+                   help="the survey, for figures ('-': stdin)")
     add_transponder_args(p, required=False, what=" (default: the result's)")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", help="override the result's lever_arm_b")
     add_fixes_args(p)
     p.add_argument("--verification", type=input_file, metavar="CHECKS.json",
                    help="checks written by usblcal verify --json")
-    p.add_argument("--out", type=output_file, metavar="OUT.html", help="report to write (default: RESULT with .html)")
+    p.add_argument("--out", type=output_file, metavar="OUT.html", help="report to write (default RESULT.html)")
     add_conventions_arg(p)
     add_alignment_args(p)
     add_system_arg(p, from_result=True)

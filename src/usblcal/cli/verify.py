@@ -41,12 +41,12 @@ def _pair(text: str) -> tuple[str, str]:
 def register(sub):
     p = add_command(sub, __name__, description=__doc__)
     p.add_argument("survey", type=input_table,
-                   help="verification survey table (CSV or Parquet, docs/survey-table.md; '-': standard input)")
+                   help="verification survey, CSV or Parquet ('-': stdin)")
     p.add_argument("--calibration", required=True, type=input_result, metavar="RESULT.json",
-                   help="result written by usblcal calibrate --json ('-': standard input)")
+                   help="a calibrate --json result ('-': stdin)")
     add_transponder_args(p, required=False, what=" (default: the result's)")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z",
-                   help="antenna -> transceiver in the body frame (default: the result's)")
+                   help="antenna -> transceiver (default: the result's)")
     add_fixes_args(p)
     p.add_argument("--spin", action="append", metavar="LEG", help="leg to use as a spin check (repeatable)")
     p.add_argument("--transit", action="append", type=_pair, metavar="A,B",
