@@ -260,3 +260,36 @@ def test_no_output_of_a_batch_overwrites_an_input(surveys, tmp_path, capsys):
     assert main(["batch", str(m2), "--out", str(out), "--no-report"]) == 2
     assert "it is the input" in capsys.readouterr().err
     assert table.read_bytes() == (surveys / "s0.csv").read_bytes()
+
+
+def test_a_toml_manifests_limits_reach_every_survey(surveys):
+    """A top-level [limits] is each survey's, under its own [survey.limits]; a misspelt
+    limit refuses the manifest, naming it."""
+    from usblcal.cli._config import parse_args
+    (surveys / "lim.toml").write_text(f"""
+[limits]
+residual_sd_m = 0.7
+spin_radius_pct = 1.5
+[calibrate]
+transponder_depth = [{T}]
+lever_arm = [3.5, -2.0, -7.0]
+
+[[survey]]
+[survey.calibrate]
+survey = "s0.csv"
+
+[[survey]]
+[survey.limits]
+residual_sd_m = 0.9
+[survey.calibrate]
+survey = "s1.csv"
+""")
+    parser = build_parser()
+    jobs = read_manifest(surveys / "lim.toml", parser)
+    assert [j.payload.limits for j in jobs] == [{"residual_sd_m": 0.7, "spin_radius_pct": 1.5},
+                                                {"residual_sd_m": 0.9, "spin_radius_pct": 1.5}]
+    args = [parse_args(parser, ["calibrate"], job=j.payload) for j in jobs]
+    assert [a.qc_residual_sd_m for a in args] == [0.7, 0.9] and args[1].th_spin_radius_pct == 1.5
+    (surveys / "bad.toml").write_text("[limits]\nresidual_sd = 1\n[[survey]]\n[survey.calibrate]\nsurvey = 's0.csv'\n")
+    with pytest.raises(ConfigError, match=r"bad.toml: \[limits\]: unknown limit 'residual_sd' \(did you mean"):
+        read_manifest(surveys / "bad.toml", parser)

@@ -32,7 +32,17 @@ import tomllib
 from pathlib import Path
 
 from ..batch import BatchEntry
-from ._config import JOB_FIELDS, ConfigError, JobFile, _unknown, job_metadata, load_job_file, setting_keys
+from ._config import (
+    JOB_FIELDS,
+    LIMITS_TABLE,
+    ConfigError,
+    JobFile,
+    _limits_table,
+    _unknown,
+    job_metadata,
+    load_job_file,
+    setting_keys,
+)
 
 __all__ = ["read_manifest", "META_COLUMNS", "BATCH_OWNS", "COMMAND"]
 
@@ -129,9 +139,10 @@ def _read_csv(path: Path, known: dict) -> list[BatchEntry]:
     return jobs
 
 
-def _job(i: int, name: str, label: str, path: Path, raw_meta: dict, settings: dict, base: Path | None = None
-         ) -> BatchEntry:
-    """A BatchEntry of checked metadata and settings as written (errors kept on the job)."""
+def _job(i: int, name: str, label: str, path: Path, raw_meta: dict, settings: dict, base: Path | None = None,
+         limits: dict | None = None) -> BatchEntry:
+    """A BatchEntry of checked metadata and settings as written (errors kept on the job);
+    ``limits``: its QC limits (a TOML manifest's ``[limits]``, names checked)."""
     survey = settings.get("survey")
     default = f"{i + 1:03d}" + (f"-{Path(str(survey)).stem}" if isinstance(survey, str) and survey else "")
     job = BatchEntry(i, _safe_name(name) or default, label, survey=str(survey or ""))
@@ -147,7 +158,7 @@ def _job(i: int, name: str, label: str, path: Path, raw_meta: dict, settings: di
         job.error = str(exc)
         return job
     job.payload = JobFile(path=path, job=job.meta, settings={COMMAND: settings}, label=label,
-                          base=base if base is not None else path.absolute().parent)
+                          base=base if base is not None else path.absolute().parent, limits=dict(limits or {}))
     return job
 
 
@@ -166,8 +177,9 @@ def _read_toml(path: Path, known: dict) -> list[BatchEntry]:
     except UnicodeDecodeError:
         raise ConfigError(f"{path}: not UTF-8 text (a TOML file is UTF-8)") from None
     for k in raw:
-        if k not in ("job", COMMAND, "survey"):
-            raise _unknown(f"{path}: table [{k}]", k, ("job", COMMAND, "survey"))
+        if k not in ("job", COMMAND, "survey", LIMITS_TABLE):
+            raise _unknown(f"{path}: table [{k}]", k, ("job", COMMAND, "survey", LIMITS_TABLE))
+    limits = _limits_table(raw.get(LIMITS_TABLE, {}), path)
     entries = raw.get("survey")
     if not isinstance(entries, list) or not entries or not all(isinstance(e, dict) for e in entries):
         raise ConfigError(f"{path}: no [[survey]] entries (one per survey, each with [survey.calibrate] settings); "
@@ -180,9 +192,10 @@ def _read_toml(path: Path, known: dict) -> list[BatchEntry]:
     jobs = []
     for i, e in enumerate(entries):
         label = f"{path} [[survey]] {i + 1}" + (f" ({e['name']})" if isinstance(e.get("name"), str) else "")
-        extra = [k for k in e if k not in ("name", "job", COMMAND)]
+        extra = [k for k in e if k not in ("name", "job", COMMAND, LIMITS_TABLE)]
         if extra:
-            raise _unknown(label, extra[0], ("name", "job", COMMAND))
+            raise _unknown(label, extra[0], ("name", "job", COMMAND, LIMITS_TABLE))
+        own_limits = _limits_table(e.get(LIMITS_TABLE, {}), label)
         settings, meta = e.get(COMMAND, {}), e.get("job", {})
         if not isinstance(settings, dict) or not isinstance(meta, dict):
             raise ConfigError(f"{label}: job and {COMMAND} must be tables ([survey.job], [survey.{COMMAND}])")
@@ -190,7 +203,8 @@ def _read_toml(path: Path, known: dict) -> list[BatchEntry]:
         name = e.get("name", "")
         if not isinstance(name, str):
             raise ConfigError(f"{label}: name must be text, got {name!r}")
-        jobs.append(_job(i, name, label, path, {**meta_defaults, **meta}, _merged(defaults, settings)))
+        jobs.append(_job(i, name, label, path, {**meta_defaults, **meta}, _merged(defaults, settings),
+                         limits={**limits, **own_limits}))
     return jobs
 
 
