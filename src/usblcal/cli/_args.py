@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import os
 import re
 import sys
@@ -29,6 +30,7 @@ from typing import Any
 from .. import _check
 from .._check import FINITE, Range
 from .._text import comma_fields, stripped
+from ._errors import UsageError
 
 __all__ = ["Parser", "NEGATIVE_NUMBERS", "StdinPath", "add_comment_arg", "comment_prefix", "add_fit_args",
            "fit_options", "number", "integer", "vector3", "line_extent", "triple", "position", "position_depth",
@@ -37,8 +39,11 @@ __all__ = ["Parser", "NEGATIVE_NUMBERS", "StdinPath", "add_comment_arg", "commen
            "output", "output_file", "output_text", "output_table", "output_dir", "as_output", "column_map",
            "add_transponder_args", "transponder_from_depth", "add_table_args", "add_fixes_args", "fixes_reading",
            "add_ping_columns_arg", "survey_reading", "ping_reading", "svp_reading", "add_svp_extend_arg",
-           "reading_note", "read_table", "add_threshold_args", "thresholds_of", "threshold_origins",
-           "add_meta_arg", "job_of", "add_engine_args", "scheduler_address"]
+           "reading_note", "read_table", "add_threshold_args", "add_limit_arg", "given_limits", "LIMIT_PREFIXES",
+           "add_switch", "deprecated", "hide_options",
+           "LIMIT_COMMANDS",
+           "thresholds_of", "threshold_origins",
+           "add_engine_args", "scheduler_address"]
 
 #: A value starting with '-' that is a number or a comma-separated list of numbers
 #: (``-3.5``, ``-3.5,2,-7``, ``-1e-3``, ``-inf``): argparse keeps it as a value.
@@ -217,7 +222,6 @@ def table_input(path):
         return path
     stream = sys.stdin
     if stream is None or stream.isatty():
-        from . import UsageError
         raise UsageError("'-' reads the table from standard input, but standard input is a terminal: pipe or "
                          "redirect a table in (usblcal calibrate - ... < survey.csv)")
     return getattr(stream, "buffer", stream)
@@ -277,12 +281,66 @@ def add_engine_args(p, *, workers_help: str) -> None:
                         "the dask extra: pip install 'usblcal[dask]'); the results are the same as on local processes")
 
 
+def deprecated(option: str, use: str) -> str:
+    """The one line a deprecated spelling prints on stderr (``option``: as given, ``use``:
+    what replaces it)."""
+    return f"usblcal: {option} is deprecated: use {use}"
+
+
+class _DeprecatedFlag(argparse._StoreTrueAction):
+    """A switch's former name, kept for one release: hidden from --help, it sets the new
+    option's dest and prints one line on stderr (:func:`deprecated`); ``replacement``: the
+    new option."""
+
+    def __init__(self, option_strings, dest, replacement: str = "", **kwargs):
+        super().__init__(option_strings, dest, **kwargs)
+        self.replacement = replacement
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(deprecated(option_string or self.option_strings[0], self.replacement), file=sys.stderr)
+        super().__call__(parser, namespace, values, option_string)
+
+
+def hide_options(p, options: Iterable[str]) -> None:
+    """Leave ``options`` (option strings of the parser ``p``) out of its --help: they still
+    work, and the docs list them (docs/cli.md). An option ``p`` does not have is an error."""
+    wanted = set(options)
+    for a in p._actions:
+        if wanted.intersection(a.option_strings):
+            a.help = argparse.SUPPRESS
+            wanted -= set(a.option_strings)
+    assert not wanted, f"no such options to hide: {sorted(wanted)}"
+
+
+def add_switch(g, name: str, *, help: str, old: Sequence[str] = ()):   # noqa: A002 (the argparse word)
+    """The switch ``name`` (``--solve-latency``) and each former name of ``old``
+    (``--latency``), hidden and deprecated (:class:`_DeprecatedFlag`); returns the action."""
+    a = g.add_argument(name, action="store_true", help=help)
+    for o in old:
+        g.add_argument(o, action=functools.partial(_DeprecatedFlag, replacement=name), dest=a.dest,
+                       help=argparse.SUPPRESS)
+    return a
+
+
+class _DeprecatedLimit(_StoreOnce):
+    """A limit's own option (``--residual-sd-m 0.8``), kept for one release: hidden from
+    --help, it still works and says once on stderr what replaces it (``--limit``)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        name = self.dest.split("_", 1)[1]
+        print(deprecated(option_string or self.option_strings[0], f"--limit {name}=VALUE"), file=sys.stderr)
+        super().__call__(parser, namespace, values, option_string)
+
+
 def add_threshold_args(g, cls, *, prefix: str, from_result: bool = False, skip: tuple[str, ...] = ()) -> None:
-    """One option per threshold of the dataclass ``cls`` (usblcal.verify.thresholds: its
-    range, help and source), ``--NAME`` with dest ``prefix + NAME``. ``from_result``: the
-    default is None (the result JSON's stored value, else the class default)."""
+    """The deprecated option of each threshold of the dataclass ``cls`` (usblcal.verify.thresholds:
+    its range and choices), ``--NAME`` with dest ``prefix + NAME``, hidden from --help (the
+    limits are given with :func:`add_limit_arg`'s ``--limit NAME=VALUE``; the job file's
+    ``[limits]`` sets these dests). ``from_result``: the default is None (the result JSON's
+    stored value, else the class default)."""
     import dataclasses
 
+    from ..verify.limits import CHOICES
     from ..verify.thresholds import helps, ranges
     rngs, hlp = ranges(cls), helps(cls)
     for f in dataclasses.fields(cls):
@@ -291,28 +349,72 @@ def add_threshold_args(g, cls, *, prefix: str, from_result: bool = False, skip: 
         kw: dict[str, Any]
         if f.name in rngs:
             rng = rngs[f.name]
-            unit = f.name.rsplit("_", 1)[-1]
-            kw = {"type": integer(rng) if rng.integer else number(rng),
-                  "metavar": unit.upper() if unit in ("pct", "m", "kn", "deg") else "N"}
+            kw = {"type": integer(rng) if rng.integer else number(rng)}
         else:
-            kw = {"choices": ["mean", "known"]} if f.name == "reference" else {}
+            kw = {"choices": list(CHOICES[f.name])}
         default = None if from_result else f.default
-        shown = f"default: the result's, else {f.default}" if from_result else f"default {f.default}"
         g.add_argument("--" + f.name.replace("_", "-"), dest=prefix + f.name, default=default, **kw,
-                       help=f"{hlp[f.name]} ({shown})".replace("%", "%%"))
+                       action=_DeprecatedLimit, help=argparse.SUPPRESS)
+
+
+#: The dest prefix of each group of limits (``cli._args.add_threshold_args``).
+LIMIT_PREFIXES = {"calibration": "qc_", "verify": "th_", "sanity": "san_", "fixes_form": "ff_"}
+
+#: The commands that take QC limits -> their groups of limits (usblcal.verify.limits.GROUPS).
+LIMIT_COMMANDS: dict[str, tuple[str, ...]] = {"calibrate": ("calibration", "verify", "sanity", "fixes_form"),
+                                              "verify": ("verify",), "report": ("calibration", "verify")}
+
+
+def _limit_item(groups: tuple[str, ...]) -> Callable[[str], tuple[str, Any]]:
+    """argparse type: ``NAME=VALUE``, a limit of ``groups`` (usblcal.verify.limits) and its
+    checked value."""
+    def parse(text: str) -> tuple[str, Any]:
+        from ..verify.limits import parse_limit
+        try:
+            return parse_limit(text, groups)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    parse.__name__ = "limit"
+    return parse
+
+
+def add_limit_arg(p, command: str, *, from_result: bool = False) -> None:
+    """``--limit NAME=VALUE`` (repeatable): a QC limit of the groups of ``command``
+    (:data:`LIMIT_COMMANDS`; ``usblcal limits`` lists them), over the job file's ``[limits]``;
+    and the deprecated, hidden option of each (:func:`add_threshold_args`). ``from_result``:
+    a limit not given keeps the result's."""
+    from ..verify.limits import GROUPS
+    groups = LIMIT_COMMANDS[command]
+    kept = ", else the result's" if from_result else ""
+    p.add_argument("--limit", action="append", type=_limit_item(groups), metavar="NAME=VALUE",
+                   help=f"a QC limit (repeatable{kept})")
+    for g in groups:
+        add_threshold_args(p, GROUPS[g], prefix=LIMIT_PREFIXES[g], from_result=from_result)
+
+
+def given_limits(args) -> dict[str, Any]:
+    """{name: value} of the ``--limit`` options given (a name given twice is a UsageError)."""
+    out: dict[str, Any] = {}
+    for name, value in getattr(args, "limit", None) or []:
+        if name in out and out[name] != value:
+            raise UsageError(f"--limit {name} is given twice ({out[name]!r} and {value!r}): give it once")
+        out[name] = value
+    return out
 
 
 def thresholds_of(args, cls, *, prefix: str, stored: dict | None = None, where: str = "thresholds"):
-    """``cls`` from the parsed options of :func:`add_threshold_args`: each given option, else
-    ``stored`` (a result JSON's thresholds block), else the class default. ``where``: how an
-    error names the block (e.g. ``result.json: thresholds.calibration``; the options
-    themselves were checked by their types)."""
+    """``cls`` from the parsed options of :func:`add_limit_arg`: each ``--limit`` given, else
+    the deprecated option or the job file's ``[limits]``, else ``stored`` (a result JSON's
+    thresholds block), else the class default. ``where``: how an error names the block (e.g.
+    ``result.json: thresholds.calibration``; the options themselves were checked by their
+    types)."""
     import dataclasses
 
     from ..verify.thresholds import from_mapping
     vals = dict(stored or {})
+    limits = given_limits(args)
     for f in dataclasses.fields(cls):
-        v = getattr(args, prefix + f.name, None)
+        v = limits.get(f.name, getattr(args, prefix + f.name, None))
         if v is not None:
             vals[f.name] = v
     try:
@@ -324,49 +426,23 @@ def thresholds_of(args, cls, *, prefix: str, stored: dict | None = None, where: 
 def threshold_origins(args, cls, *, prefix: str, group: str, stored: dict | None = None) -> dict[str, str]:
     """Where each threshold of ``cls`` that this run set came from, as the result JSON's
     ``thresholds.set_by`` (``{"verify.spin_radius_pct": "the job file"}``; the report
-    says it beside the limit): a key of the job file (``args.config_settings``), else an
-    option given on the command line (one whose value is not its default; with options
-    that default to None, any given). ``stored``: the result's own record, kept for the
+    says it beside the limit): a ``--limit`` given, else a key of the job file
+    (``args.config_settings``), else an option given on the command line (one whose value is
+    not its default; with options that default to None, any given). ``stored``: the result's own record, kept for the
     thresholds this run did not set."""
     import dataclasses
     job_keys = {str(k).replace("-", "_") for k in getattr(args, "config_settings", None) or []}
+    limits = given_limits(args)
     out = {k: v for k, v in (stored or {}).items() if str(k).startswith(group + ".")}
     for f in dataclasses.fields(cls):
         v = getattr(args, prefix + f.name, None)
-        if f.name in job_keys:
+        if f.name in limits:
+            out[f"{group}.{f.name}"] = "the command line"
+        elif f.name in job_keys:
             out[f"{group}.{f.name}"] = "the job file"
         elif v is not None and v != f.default:
             out[f"{group}.{f.name}"] = "the command line"
     return out
-
-
-def _meta_item(text: str) -> tuple[str, str]:
-    """--meta KEY=VALUE: a date or time field is ISO 8601 as in a job file (``cli._config.check_iso``)."""
-    from ..report.job import parse_meta
-    from ._config import ConfigError, check_iso
-    try:
-        key, value = parse_meta(text)
-        check_iso("", key, value)
-    except (ValueError, ConfigError) as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return key, value
-
-
-def add_meta_arg(p) -> None:
-    """--meta KEY=VALUE (repeatable): a field of the job's metadata (usblcal.report.job), over
-    the job file's ``[job]``."""
-    from ..report.job import JOB_FIELDS
-    p.add_argument("--meta", action="append", type=_meta_item, metavar="KEY=VALUE",
-                   help="the job's metadata for the result and the report, over the job file's [job] "
-                        f"(repeatable; docs/job-file.md); KEY one of: {', '.join(JOB_FIELDS)}")
-
-
-def job_of(args, stored: dict | None = None) -> dict:
-    """The job's metadata of a run, as the result JSON's ``job``: ``stored`` (a result's),
-    under the job file's ``[job]``, under ``--meta`` (checked by JobInfo)."""
-    from ..report.job import JobInfo
-    job = JobInfo.from_dict({**(stored or {}), **(getattr(args, "job", None) or {})}, where="job")
-    return job.with_fields(**dict(getattr(args, "meta", None) or [])).to_dict()
 
 
 def pdf_output(text: str) -> OutputPath:
@@ -383,8 +459,7 @@ def pdf_output(text: str) -> OutputPath:
 
 def add_pdf_arg(p) -> None:
     """--pdf OUT.pdf: the report printed to PDF as well (docs/report.md)."""
-    p.add_argument("--pdf", type=pdf_output, metavar="OUT.pdf",
-                   help="also print the HTML report to this PDF (A4, headless Chromium; docs/report.md)")
+    p.add_argument("--pdf", type=pdf_output, metavar="OUT.pdf", help="also print the report to PDF (Chromium)")
 
 
 def add_comment_arg(p) -> None:
@@ -393,8 +468,7 @@ def add_comment_arg(p) -> None:
     Off by default: a table's rows are data, and a line label like ``#3`` keeps its fixes
     (docs/survey-table.md)."""
     p.add_argument("--comment-prefix", metavar="TEXT", type=_nonempty,
-                   help="skip lines of the input tables (survey, pings, SVP, line windows) that start with TEXT "
-                        "(default: none; every row is data)")
+                   help="skip lines that start with TEXT")
 
 
 def comment_prefix(args) -> str | None:
@@ -407,15 +481,12 @@ def add_fit_args(g, *, loss_scale_default: str, reject_aliases: tuple[str, ...] 
     "How the fit runs"): --loss, --loss-scale, --reject-sigma (with the command's former
     name as an alias)."""
     from ..estimate.backbone import LOSSES
-    g.add_argument("--loss", choices=LOSSES, default="huber",
-                   help=f"{what}robust loss of the first stage (default huber)")
+    g.add_argument("--loss", choices=LOSSES, default="huber", metavar="LOSS",
+                   help=f"{what}robust loss: {', '.join(LOSSES)}")
     g.add_argument("--loss-scale", type=number(_check.K_SIGMA), default=None, metavar="K",
-                   help=f"{what}robust loss threshold, in robust spreads of the residuals "
-                        f"(default {loss_scale_default})")
+                   help=f"{what}loss threshold ({loss_scale_default})")
     g.add_argument("--reject-sigma", *reject_aliases, dest="reject_sigma", type=number(_check.REJECT_SIGMA),
-                   default=4.0, metavar="K",
-                   help=f"{what}reject what exceeds K robust spreads of the residuals (default 4; 0: no "
-                        f"rejection, the robust fit is final)")
+                   default=4.0, metavar="K", help=f"{what}reject beyond K spreads (4; 0: none)")
 
 
 def fit_options(args) -> dict:
@@ -431,16 +502,16 @@ def fit_options(args) -> dict:
 def add_transponder_args(p, *, required: bool, transponder_from: bool = False, what: str = "") -> None:
     """--transponder E,N,U or --transponder-depth E,N,D (and, for calibrate,
     --transponder-from BOXIN.json): one of them, required or not. The depth is converted to
-    U at the command line's edge (:func:`transponder_from_depth`); the commands see E,N,U."""
+    U at the command line's edge (:func:`transponder_from_depth`); the commands see E,N,U.
+    ``what``: the end of --transponder's help (`` (default: the result's)``)."""
     g = p.add_mutually_exclusive_group(required=required)
     g.add_argument("--transponder", type=position, metavar="E,N,U",
-                   help=f"{what}transponder position in the survey's grid, U up (negative below the surface)")
+                   help=f"transponder, U up{what}" if what else "transponder in the grid, U up")
     g.add_argument("--transponder-depth", type=position_depth, metavar="E,N,D",
-                   help=f"{what}the same with D the depth below the sea surface (positive down): U = sea surface "
-                        f"height - D (the sea surface at grid height 0, or --surface-height where the command has it)")
+                   help="the same, D the depth below the surface")
     if transponder_from:
         g.add_argument("--transponder-from", type=input_file, metavar="BOXIN.json",
-                       help="take the transponder position from a box-in result (usblcal boxin --json)")
+                       help="the transponder of a box-in result")
 
 
 def transponder_from_depth(args) -> str | None:
@@ -454,7 +525,6 @@ def transponder_from_depth(args) -> str | None:
     u = surface - d
     why = _check.HEIGHT_M.problem(u)
     if why is not None:
-        from . import UsageError
         raise UsageError(f"--transponder-depth: the height {u:g} m (sea surface {surface:g} m - depth {d:g} m) {why}")
     args.transponder = (e, n, u)
     return (f"transponder {e:.3f}, {n:.3f} at depth {d:g} m below the sea surface (grid height {surface:g} m): "
@@ -527,62 +597,56 @@ def add_ping_columns_arg(g) -> None:
     """--ping-columns: the column mapping of a ping table a command reads besides its own."""
     from ..read.pings import PING_SPECS
     g.add_argument("--ping-columns", type=column_map(PING_SPECS, "the ping table"), metavar="NAME=COLUMN,...",
-                   help="columns of the ping table named otherwise, as --columns for the survey")
+                   help="the same as --columns for the ping table")
 
 
-def add_table_args(p, *, main: str | None = "survey", pings: bool = False, svp: bool = False) -> None:
+def add_table_args(p, *, main: str | None = "survey", pings: bool = False, svp: bool = False, title: str = ""):
     """The readers' settings of a command's tables (docs/survey-table.md, "Tables as systems
     export them"): ``main`` the table its --columns maps ('survey' or 'pings'; None: no
     --columns), ``pings``: the command also reads a ping table (its --time-format and
     --angle-units apply; --ping-columns is :func:`add_ping_columns_arg`), ``svp``:
-    --svp-columns for its profile."""
+    --svp-columns for its profile. ``title``: the group's (default: the tables' layout);
+    returns the group."""
     from ..read.pings import PING_SPECS
     from ..read.survey import FIX_FORM_SPECS, SURVEY_SPECS
     from ..read.svp import SVP_SPECS
-    g = p.add_argument_group("tables as systems export them (docs/survey-table.md)")
+    g = p.add_argument_group(title or "the tables' layout (docs/survey-table.md)")
     if main is not None:
         known, what = ({**SURVEY_SPECS, **FIX_FORM_SPECS}, "the survey table") if main == "survey" else \
             (PING_SPECS, "the ping table")
         g.add_argument("--columns", type=column_map(known, what), metavar="NAME=COLUMN,...",
-                       help=f"columns of {what} named otherwise, e.g. time=UTC,heading=Gyro (names are matched "
-                            f"whatever their case; NAME= : the table has no such column); other columns are not used")
+                       help="columns named otherwise: time=UTC,...")
     if svp:
         g.add_argument("--svp-columns", type=column_map(SVP_SPECS, "a sound-velocity profile"),
-                       metavar="NAME=COLUMN,...", help="the same for the profile of --svp (depth, speed)")
-    g.add_argument("--delimiter", type=_delimiter, metavar="CHAR",
-                   help="field delimiter of the CSV tables: one character, or comma, semicolon, tab, vertical-bar "
-                        "(default: sniffed from the header)")
-    g.add_argument("--decimal-comma", action="store_true", help="numbers are written with a decimal comma (1,5)")
+                       metavar="NAME=COLUMN,...", help="the same for the profile of --svp")
+    g.add_argument("--delimiter", type=_delimiter, metavar="CHAR", help="CSV field delimiter (default: sniffed)")
+    g.add_argument("--decimal-comma", action="store_true", help="numbers have a decimal comma (1,5)")
     if main is not None or pings:
         g.add_argument("--time-format", type=_time_format, metavar="FORMAT",
-                       help="how text times are written, strftime directives with a date, e.g. '%%d/%%m/%%Y "
-                            "%%H:%%M:%%S%%.f' (with a date column: of the date and the time joined by a space); UTC "
-                            "unless it has %%z (default: seconds or ISO-8601)")
+                       help="strftime format of text times (UTC)")
         g.add_argument("--angle-units", choices=("deg", "rad"), default="deg",
-                       help="unit of the heading, pitch and roll columns (default deg); radians are converted")
+                       help="heading, pitch, roll unit (default deg)")
     if main == "survey":
         g.add_argument("--fix-axes", type=_fix_axes, metavar="AXES",
-                       help="what the x, y, z columns measure along, e.g. starboard,forward,down (z a depth) or "
-                            "FSD (x forward, y starboard, z down); default starboard,forward,up")
+                       help="fixes' axes (default starboard,forward,up)")
+    return g
 
 
-def add_fixes_args(p, *, tables: str = "the survey's") -> None:
+def add_fixes_args(p, *, tables: str = "the survey's", group=None) -> None:
     """The form of the survey table's fixes (docs/survey-table.md, "The fixes' form"):
     --fixes raw|levelled|north-up|position, --levelled (another name for --fixes levelled),
     and the position form's --position-lever-arm. The reader turns every form into fixes in
     the transceiver frame (:func:`survey_reading` passes them on). The position form keeps the
     alignment the navigation software applied in them, as a USBL system's corrected fixes do:
-    --current-alignment says what it was, and the value to enter is composed from it."""
+    --current-alignment says what it was, and the value to enter is composed from it.
+    ``group``: the argument group to add them to (default: a group of their own)."""
     from ..read.survey import FIXES_FORMS
-    g = p.add_argument_group("the form of the fixes (docs/survey-table.md)")
+    g = group if group is not None else p.add_argument_group("the fixes' form (docs/survey-table.md)")
     g.add_argument("--fixes", choices=FIXES_FORMS, metavar="FORM",
-                   help=f"what {tables} fixes are: raw (transceiver-frame x,y,z; default), levelled (head-up x,y,z: "
-                        f"pitch and roll removed), north-up (fix_east,fix_north,fix_up), position (the transponder "
-                        f"position the navigation software computed: fix_easting,fix_northing,fix_height, U up)")
-    g.add_argument("--levelled", action="store_true", help="another name for --fixes levelled")
+                   help=", ".join(f for f in FIXES_FORMS if f != "raw") + "; default raw")
+    g.add_argument("--levelled", action="store_true", help=argparse.SUPPRESS)     # --fixes levelled
     g.add_argument("--position-lever-arm", type=lever_arm, metavar="X,Y,Z",
-                   help="--fixes position: the lever arm the navigation software used, antenna -> transceiver in the "
-                        "body frame, m (default: --lever-arm where the command has it)")
+                   help="--fixes position: the software's lever arm")
 
 
 def fixes_reading(args) -> dict:
@@ -591,7 +655,6 @@ def fixes_reading(args) -> dict:
     lever arm of --position-lever-arm, else --lever-arm, else is refused."""
     if not hasattr(args, "fixes"):
         return {}
-    from . import UsageError
     form, levelled = args.fixes, bool(getattr(args, "levelled", False))
     if levelled and form not in (None, "levelled"):
         raise UsageError(f"--levelled is --fixes levelled: it contradicts --fixes {form} (give one)")
@@ -636,9 +699,7 @@ def add_svp_extend_arg(g) -> None:
     """--svp-extend: hold the profile's end speeds beyond its depths (docs/sound-speed.md)."""
     from ..read.svp import MAX_EXTRAPOLATION_M
     g.add_argument("--svp-extend", action="store_true",
-                   help=f"hold the profile's first and last speeds beyond its ends (default: refuse a transceiver "
-                        f"or transponder more than {MAX_EXTRAPOLATION_M:g} m above or below the profile; "
-                        f"docs/sound-speed.md)")
+                   help=f"hold end speeds past the profile (not {MAX_EXTRAPOLATION_M:g} m)")
 
 
 def svp_reading(args) -> dict:

@@ -3,7 +3,8 @@
 A TOML file (read with the standard library's ``tomllib``) holding the job's metadata in
 ``[job]``, what the USBL system holds in ``[system]`` (:data:`SYSTEM_KEYS`: the current
 alignment, its convention and the job's requirement, for the commands that have those
-options) and, in a table named after each command (``[calibrate]``, ``[apply]``,
+options), the QC limits in ``[limits]`` (by the names of ``usblcal limits``, for every
+command that has them; :data:`LIMITS_TABLE`) and, in a table named after each command (``[calibrate]``, ``[apply]``,
 ``[verify]``, ...), that command's settings: every option of the command, by its long
 name without the dashes (``lever_arm`` or ``lever-arm``), and its positional arguments
 by name (``survey``). A repeat run is ``usblcal calibrate --config job.toml``; options on
@@ -28,14 +29,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..report.job import JOB_FIELDS, MAX_FIELD_CHARS, SYSTEM_FIELDS, JobInfo
-from ._args import InputPath, OutputDir, OutputPath
+from ._args import InputPath, OutputDir, OutputPath, deprecated
 
 __all__ = ["ConfigError", "JobFile", "JOB_FIELDS", "SYSTEM_FIELDS", "MAX_FIELD_CHARS", "NOT_SETTINGS", "load_job_file",
-           "job_metadata", "setting_keys", "parse_args", "is_date_key", "is_time_key", "check_iso"]
+           "job_metadata", "setting_keys", "parse_args", "is_date_key", "is_time_key", "check_iso",
+           "add_meta_arg", "job_of"]
 
 #: The keys of the ``[system]`` table: the alignment already in the USBL system and the job's
 #: requirement, for every command that has these options (calibrate, export, report).
 SYSTEM_KEYS = ("current_alignment", "current_system", "require_deg")
+
+#: The job file's table of QC limits: ``NAME = VALUE`` (usblcal.verify.limits), under each
+#: command's own table and the command line's ``--limit``.
+LIMITS_TABLE = "limits"
 
 #: Options that are not settings of a job (help, version, the job file, how much is printed).
 NOT_SETTINGS = ("help", "version", "config", "verbose", "quiet")
@@ -59,6 +65,8 @@ class JobFile:
     base: Path | None = None
     #: The ``[system]`` table: what the USBL system holds (:data:`SYSTEM_KEYS`), as written.
     system: dict = field(default_factory=dict)
+    #: The ``[limits]`` table: QC limit name -> value, as written (names checked).
+    limits: dict = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -153,12 +161,14 @@ def load_job_file(path, commands) -> JobFile:
             jf.job = job_metadata(v, p)
         elif k == "system":
             jf.system = _system_table(v, p)
+        elif k == LIMITS_TABLE:
+            jf.limits = _limits_table(v, p)
         elif k in commands:
             if not isinstance(v, dict):
                 raise ConfigError(f"{_where(p)}: '{k}' must be a table ([{k}]) of that command's settings")
             jf.settings[k] = v
         elif isinstance(v, dict):
-            raise _unknown(f"{_where(p)} table [{k}]", k, ("job", "system") + tuple(commands))
+            raise _unknown(f"{_where(p)} table [{k}]", k, ("job", "system", LIMITS_TABLE) + tuple(commands))
         else:
             raise ConfigError(f"{_where(p)}: key {k!r} is outside a table: settings go in the table of their command "
                               f"([calibrate], [apply], ...), metadata in [job]")
@@ -181,19 +191,44 @@ def _system_table(raw, path) -> dict:
     return out
 
 
+def _limits_table(raw, path) -> dict:
+    """The ``[limits]`` table checked for its names (every limit of ``usblcal limits``; a
+    close name is offered for a misspelt one). Its values are checked by each command that
+    has the limit (:func:`parse_args`)."""
+    from ..verify.limits import close_names, limits
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{_where(path)}: '{LIMITS_TABLE}' must be a table ([{LIMITS_TABLE}]) of NAME = VALUE")
+    known = [lim.name for lim in limits()]
+    out = {}
+    for k, v in raw.items():
+        key = k.replace("-", "_")
+        if key not in known:
+            near = close_names(key, known)
+            raise ConfigError(f"{_where(path, LIMITS_TABLE)}: unknown limit {k!r}"
+                              + (f" (did you mean {' or '.join(near)}?)" if near else "")
+                              + "; 'usblcal limits' lists them")
+        if key in out:
+            raise ConfigError(f"{_where(path, LIMITS_TABLE)}: {k!r} given twice")
+        out[key] = v
+    return out
+
+
 def _key(action) -> str:
     if action.option_strings:
         return max(action.option_strings, key=len).lstrip("-").replace("-", "_")
     return action.dest
 
 
-def setting_keys(sub: argparse.ArgumentParser) -> dict:
+def setting_keys(sub: argparse.ArgumentParser, *, former: bool = False) -> dict:
     """key -> action of every setting of the command ``sub`` (its options by long name
-    without dashes, '-' written '_', and its positional arguments by name)."""
+    without dashes, '-' written '_', and its positional arguments by name). ``former``: the
+    deprecated former names of switches too (``range_scale`` for ``solve_range_scale``;
+    ``cli._args.add_switch``), which a job file or a manifest may still hold."""
     out = {}
     for a in sub._actions:
         if a.dest == argparse.SUPPRESS or a.dest.startswith("_") or a.dest in NOT_SETTINGS \
-                or isinstance(a, (argparse._HelpAction, argparse._VersionAction)):
+                or isinstance(a, (argparse._HelpAction, argparse._VersionAction)) \
+                or (not former and getattr(a, "replacement", None)):
             continue
         out[_key(a)] = a
     return out
@@ -304,17 +339,22 @@ def parse_args(parser: argparse.ArgumentParser, argv: list[str] | None, job: Job
     jf = job if job is not None else load_job_file(cfg, tuple(choices))
     base = jf.base if jf.base is not None else jf.path.parent
     name = jf.name
-    keys = setting_keys(sub)
+    keys = setting_keys(sub, former=True)
     provided: dict = {}                         # dest -> (key, value)
     own = {k.replace("-", "_") for k in jf.settings.get(cmd, {})}
     for k, v in jf.system.items():              # [system], under the command's own table
         if k in keys and k not in own:
             provided[keys[k].dest] = (k, _convert(keys[k], _where(name, "system", k), v, base))
+    for k, v in jf.limits.items():              # [limits], the same (a limit's key is its name)
+        if k in keys and k not in own:
+            provided[keys[k].dest] = (k, _convert(keys[k], _where(name, LIMITS_TABLE, k), v, base))
     for k, v in jf.settings.get(cmd, {}).items():
         key = k.replace("-", "_")
         if key not in keys:
             raise _unknown(_where(name, cmd), k, list(keys))
         a = keys[key]
+        if getattr(a, "replacement", None):         # a former name (cli._args.add_switch)
+            print(deprecated(_where(name, cmd, k), a.replacement.lstrip("-").replace("-", "_")), file=sys.stderr)
         if a.dest in provided:
             raise ConfigError(f"{_where(name, cmd)}: {provided[a.dest][0]!r} and {k!r} are the same setting")
         provided[a.dest] = (k, _convert(a, _where(name, cmd, k), v, base))
@@ -363,3 +403,31 @@ def parse_args(parser: argparse.ArgumentParser, argv: list[str] | None, job: Job
     if job is not None and getattr(args, "config", None) is None:
         args.config = InputPath(str(jf.path))      # the manifest is an input: no output may overwrite it
     return args
+
+
+# ---- the job's metadata on the command line ------------------------------------------------
+
+def _meta_item(text: str) -> tuple[str, str]:
+    """--meta KEY=VALUE: a date or time field is ISO 8601 as in a job file (``cli._config.check_iso``)."""
+    from ..report.job import parse_meta
+    try:
+        key, value = parse_meta(text)
+        check_iso("", key, value)
+    except (ValueError, ConfigError) as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return key, value
+
+
+def add_meta_arg(p) -> None:
+    """--meta KEY=VALUE (repeatable): a field of the job's metadata (usblcal.report.job), over
+    the job file's ``[job]``."""
+    p.add_argument("--meta", action="append", type=_meta_item, metavar="KEY=VALUE",
+                   help="a field of the job's metadata (repeatable)")
+
+
+def job_of(args, stored: dict | None = None) -> dict:
+    """The job's metadata of a run, as the result JSON's ``job``: ``stored`` (a result's),
+    under the job file's ``[job]``, under ``--meta`` (checked by JobInfo)."""
+    from ..report.job import JobInfo
+    job = JobInfo.from_dict({**(stored or {}), **(getattr(args, "job", None) or {})}, where="job")
+    return job.with_fields(**dict(getattr(args, "meta", None) or [])).to_dict()

@@ -43,6 +43,7 @@ from ..batch import (
 from ._args import add_engine_args, as_output, input_file, output_dir, output_file, output_table
 from ._commands import add_command
 from ._config import JobFile
+from ._errors import UsageError
 from ._output import write_table
 from ._progress import bar
 
@@ -121,7 +122,6 @@ def _argv(entry) -> list[str]:
 def _parsed(entry, parser):
     """The entry's parsed options, or None when they cannot be parsed (the run then fails
     with calibrate's own message, before it writes anything)."""
-    from . import UsageError
     from ._config import ConfigError, parse_args
     try:
         with redirect_stderr(io.StringIO()), redirect_stdout(io.StringIO()):
@@ -140,7 +140,7 @@ def _raw_paths(entry, parser) -> tuple[list[tuple[str, str]], list[tuple[str, st
     all the same: a PDF refused here for want of a browser is a PDF on another machine."""
     from ._config import setting_keys
     from ._manifest import COMMAND
-    keys = setting_keys(parser._subparsers._group_actions[0].choices[COMMAND])
+    keys = setting_keys(parser._subparsers._group_actions[0].choices[COMMAND], former=True)
     jf = entry.payload.job
     base = Path(jf.base if jf.base is not None else jf.path.parent)
     ins: list[tuple[str, str]] = [("--config", str(jf.path))]
@@ -192,7 +192,6 @@ def _plan(entries, parser, out: Path, manifest, *, allow_outside: bool) -> None:
     that it lies under ``out`` (module docstring); raise UsageError naming every collision
     (the entries and the path). Fills each runnable entry's payload with its inputs,
     outputs and settings digest."""
-    from . import UsageError
     from ._preflight import declared_paths, side_files
     # (who, label, path) of every output and input
     outputs: list[tuple[str, str, str]] = [("the batch", "--out (its summary table)", str(out / SUMMARY)),

@@ -3,94 +3,40 @@
 from __future__ import annotations
 
 from .. import _check
-from ..correct.soundspeed import MODELS
 from ._args import (
     add_comment_arg,
     add_fit_args,
-    add_svp_extend_arg,
     add_table_args,
     fit_options,
-    input_file,
     input_table,
     integer,
     lever_arm,
-    number,
     output_text,
     ping_reading,
     read_table,
-    svp_reading,
     table_input,
 )
 from ._commands import add_command
 from ._output import print_warnings_and_write_json, shown_input
 from ._progress import bar
-
-
-def add_sound_args(p) -> None:
-    """The travel-time model's options (usblcal boxin; calibrate --method lsq --pings)."""
-    p.add_argument("--svp", type=input_file, metavar="SVP.csv",
-                   help="sound-velocity profile: depth (m, down), speed (m/s)")
-    p.add_argument("--surface-height", type=number(_check.HEIGHT_M), default=0.0, metavar="U",
-                   help="grid height U of the sea surface (default 0); depth = U - transponder U")
-    p.add_argument("--svp-thin", type=number(_check.SOUND_SPEED_TOL_MPS), default=0.0, metavar="M/S",
-                   help="thin the profile to the fewest samples within M/S of it "
-                        "(speeds up dense casts; docs/box-in.md)")
-    add_svp_extend_arg(p)
-    p.add_argument("--model", choices=MODELS, default="raytrace", help="sound-speed model (default raytrace)")
-    p.add_argument("--sound-speed", type=number(_check.SOUND_SPEED_MPS), metavar="M/S",
-                   help="speed for --model constant (default: the profile's harmonic mean)")
-    p.add_argument("--turnaround", action="store_true",
-                   help="solve a travel-time bias (turn-around delay) per transponder")
-    p.add_argument("--delay", type=number(_check.TIME_BIAS_S), default=0.0, metavar="S",
-                   help="known travel-time bias (turn-around delay), s: subtracted; the start value with --turnaround")
-    p.add_argument("--scale", action="store_true", help="solve a sound-speed scale")
-    p.add_argument("--sigma-travel-time", "--sigma", dest="sigma_travel_time", type=number(_check.SIGMA_TIME_S),
-                   default=5e-5, metavar="S", help="a-priori two-way time sigma, s (default 5e-5)")
-
-
-def read_profile(args):
-    """The profile of --svp (thinned with --svp-thin), or None; checks that the model has what it needs."""
-    from ..read.svp import read_svp
-    from . import UsageError
-    if args.svp is None and not (args.model == "constant" and args.sound_speed):
-        raise UsageError("--svp is needed (or --model constant --sound-speed M/S)")
-    svp = read_table(read_svp, str(args.svp), args.svp, **svp_reading(args)) if args.svp else None
-    if svp is not None and args.svp_thin > 0:
-        n0 = len(svp)
-        svp = svp.thinned(args.svp_thin)
-        print(f"profile thinned from {n0} to {len(svp)} samples (within {args.svp_thin:g} m/s)")
-    if svp is not None:
-        print_profile_notes(args, svp)
-    return svp
-
-
-def print_profile_notes(args, svp) -> None:
-    """Say how the profile of --svp is modelled: thinned when long (docs/limits.md), and its
-    end speeds held beyond it with --svp-extend."""
-    used = svp.modelled
-    if used is not svp:
-        print(f"profile {args.svp}: {len(svp)} samples modelled as {len(used)} (thinned within "
-              f"{used.meta['thin_tol_mps']:g} m/s; docs/limits.md)")
-    if getattr(args, "svp_extend", False):
-        print(f"profile {args.svp}: its end speeds are held beyond {svp.depth_m[0]:g} and {svp.depth_m[-1]:g} m "
-              f"deep where the fixes need them (--svp-extend)")
+from ._sound import add_sound_args, read_profile
 
 
 def register(sub):
     p = add_command(sub, __name__, description=__doc__)
     p.add_argument("pings", type=input_table,
-                   help="ping table (CSV or Parquet, see docs/box-in.md; '-': read it from standard input)")
+                   help="ping table, CSV or Parquet ('-': stdin)")
     p.add_argument("--lever-arm", type=lever_arm, default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
-                   help="GNSS antenna -> transducer in the body frame (x starboard, y forward, z up), m")
+                   help="antenna -> transducer, body frame, m")
     add_sound_args(p)
-    p.add_argument("--solve-lever-arm", action="store_true", help="solve the lever arm (needs headings all round)")
+    p.add_argument("--solve-lever-arm", action="store_true", help="solve the lever arm (headings all round)")
     p.add_argument("--exact-rays", action="store_true",
-                   help="trace every eigenray exactly, not by the profile's ray table (slower; docs/box-in.md)")
-    add_fit_args(p, loss_scale_default="1.345 Huber, 2.385 Cauchy", reject_aliases=("--reject-at",))
+                   help="trace each eigenray exactly (slower)")
+    add_fit_args(p, loss_scale_default="1.345; Cauchy 2.385", reject_aliases=("--reject-at",))
     p.add_argument("--max-iter", type=integer(_check.ITERATIONS), default=50, metavar="N",
-                   help="Levenberg-Marquardt iterations per solve (default 50)")
+                   help="iterations per solve (default 50)")
     p.add_argument("--json", type=output_text, metavar="OUT",
-                   help="write the box-in result JSON to OUT ('-': standard output)")
+                   help="write the result JSON ('-': stdout)")
     add_comment_arg(p)
     add_table_args(p, main="pings", svp=True)
     return p
@@ -101,8 +47,8 @@ def run(args) -> int:
     from ..read.pings import read_pings
     svp = read_profile(args)
     pings = read_table(read_pings, shown_input(args.pings), table_input(args.pings), **ping_reading(args, main=True))
-    est = BoxIn(sound_model=args.model, speed_mps=args.sound_speed, solve_travel_time_bias=args.turnaround,
-                solve_sound_speed_scale=args.scale, bias_s=args.delay,
+    est = BoxIn(sound_model=args.model, speed_mps=args.sound_speed, solve_travel_time_bias=args.solve_turnaround,
+                solve_sound_speed_scale=args.solve_sound_speed_scale, bias_s=args.delay,
                 solve_lever_arm=args.solve_lever_arm, sigma_travel_time_s=args.sigma_travel_time,
                 max_iter=args.max_iter,
                 ray_table=not args.exact_rays, extend_profile=args.svp_extend, **fit_options(args))
@@ -117,11 +63,11 @@ def run(args) -> int:
     print(head)
     print("-" * len(head))
     for t in r.transponders:
-        b = f"{t.travel_time_bias_s * 1e3:7.3f}" + (" " if args.turnaround else "*")
+        b = f"{t.travel_time_bias_s * 1e3:7.3f}" + (" " if args.solve_turnaround else "*")
         print(f"{t.id:<12} {t.transponder_n[0]:13.3f} {t.transponder_n[1]:13.3f} {t.transponder_n[2]:10.3f} "
               f"{t.sigma_n_m[0] * 1e3:7.1f} {t.sigma_n_m[1] * 1e3:7.1f} {t.sigma_n_m[2] * 1e3:7.1f} {b} "
               f"{t.n_used:>4}/{t.n_pings:<4} {t.rms_s * 1e6:8.1f} {t.rms_m * 1e3:7.1f}")
-    if not args.turnaround:
+    if not args.solve_turnaround:
         print("* travel-time bias given (--delay), not solved")
     print()
     if "sound_speed_scale" in r.parameters:

@@ -3,120 +3,133 @@ with ``--method lsq`` the joint least squares (docs/least-squares.md)."""
 
 from __future__ import annotations
 
+import sys
+
 from .. import _check
 from ..estimate.line import OLD_METHODS, ROLL_FROM
 from ..verify import CalibrationThresholds, SanityThresholds, VerifyThresholds
+from ._alignment import (
+    add_alignment_args,
+    add_conventions_arg,
+    add_system_arg,
+    alignment_of,
+    conventions_block,
+    local_conventions,
+    systems_of,
+)
 from ._args import (
     add_comment_arg,
     add_fit_args,
     add_fixes_args,
-    add_meta_arg,
+    add_limit_arg,
     add_pdf_arg,
     add_ping_columns_arg,
     add_table_args,
-    add_threshold_args,
     add_transponder_args,
-    fit_options,
+    hide_options,
     input_file,
     input_table,
     integer,
-    job_of,
     lever_arm,
     number,
     output_file,
     output_text,
     ping_reading,
     read_table,
-    survey_reading,
-    table_input,
     thresholds_of,
-    vector3,
 )
 from ._commands import add_command
+from ._config import add_meta_arg, job_of
+from ._errors import UsageError
+from ._lsq import add_lsq_model_args, lsq_options
 from ._output import print_warnings_and_write_json, shown, shown_input
 from ._renamed import renamed_value
+from ._sound import add_fix_model_args, add_sound_args, fix_model, read_profile
+from ._survey import read_survey_of
 
 
 def add_survey_args(p, transponder_from: bool = False, svp: bool = False) -> None:
     """The survey table and its geometry (calibrate, apply): SURVEY ('-': standard input),
     the transponder (E,N,U or E,N,D), the lever arm, the fixes' form (--fixes) and the reader's settings."""
-    p.add_argument("survey", type=input_table,
-                   help="survey table (CSV or Parquet, see docs/survey-table.md; '-': read it from standard input)")
-    add_transponder_args(p, required=True, transponder_from=transponder_from, what="known ")
+    p.add_argument("survey", type=input_table, help="survey table, CSV or Parquet ('-': stdin)")
+    add_transponder_args(p, required=True, transponder_from=transponder_from)
     if transponder_from:
-        p.add_argument("--transponder-id", metavar="ID",
-                       help="with --transponder-from: which transponder of the box-in")
+        p.add_argument("--transponder-id", metavar="ID", help="which transponder of the box-in or pings")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z",
-                   help="GNSS antenna -> transceiver in the body frame (x starboard, y forward, z up), m; required "
-                        "(--lever-arm 0,0,0 when the positions are already the transceiver's)")
-    add_fixes_args(p)
+                   help="antenna -> transceiver, body frame, m")
     add_comment_arg(p)
-    add_table_args(p, main="survey", svp=svp)
+    tables = add_table_args(p, main="survey", svp=svp, title="the tables and the fixes' form (docs/survey-table.md)")
+    add_fixes_args(p, group=tables)
 
 
-def read_survey_of(args, **extra):
-    """The survey of the parsed options (SURVEY, '-': standard input; the reader's settings),
-    with a line saying how it was read when it was not the canonical table as written."""
-    from ..read.survey import read_survey
-    return read_table(read_survey, shown_input(args.survey), table_input(args.survey), **survey_reading(args, **extra))
+#: What ``calibrate --help`` shows on its first line (argparse's would list every option).
+USAGE = "usblcal calibrate SURVEY --transponder E,N,U --lever-arm X,Y,Z [options]"
+
+#: calibrate's options that ``--help`` does not list (docs/cli.md lists them; they work).
+HIDDEN = ("--svp-columns", "--ping-columns", "--usbl-array-sound-speed", "--svp-thin", "--sigma-heading",
+          "--sigma-pitch-roll", "--sigma-gnss", "--loss-scale", "--sound-speed", "--comment-prefix", "--history",
+          "--sigma-travel-time")
 
 
 def register(sub):
-    p = add_command(sub, __name__, description=__doc__)
+    p = add_command(sub, __name__, usage=USAGE,
+                    description="Estimate the transceiver's misalignment: docs/method.md, docs/least-squares.md.")
     add_survey_args(p, transponder_from=True, svp=True)
-    line_only = [p.add_argument("--roll-from", choices=ROLL_FROM, help="line method: roll from mean X (eq 12, "
-                                "default), mean Z (eq 13) or both"),
-                 p.add_argument("--tol", type=number(_check.TOL_DEG), metavar="DEG",
-                                help="line method: stop when all increments are below (deg; default 0.001)")]
-    p.add_argument("--max-iter", type=integer(_check.ITERATIONS), default=50,
-                   help="iteration limit per line (line) or per least-squares solve (lsq), default 50")
-    p.add_argument("--report", type=output_file, metavar="OUT.html",
-                   help="write the HTML calibration report (docs/report.md)")
+    p.add_argument("--json", type=output_text, metavar="OUT", help="write the result JSON ('-': stdout)")
+    p.add_argument("--report", type=output_file, metavar="OUT.html", help="write the HTML report")
     add_pdf_arg(p)
-    p.add_argument("--json", type=output_text, metavar="OUT",
-                   help="write the result (docs/json-result.md) to OUT ('-': standard output)")
-    from .export import add_alignment_args, add_conventions_arg, add_system_arg
-    add_conventions_arg(p)
-    add_alignment_args(p)
-    add_system_arg(p)
-    line_only.append(p.add_argument("--history", action="store_true", help="print every line's iteration history"))
     add_meta_arg(p)
-    g = p.add_argument_group("sanity checks (docs/verify.md)")
-    add_threshold_args(g, SanityThresholds, prefix="san_")
+    m = p.add_argument_group("the method (docs/method.md)")
+    m.add_argument("--method", choices=("line", "lsq"), default="line", type=renamed_value("--method", OLD_METHODS),
+                   help="line (Chen 2013, default) or lsq")
+    line_only = [m.add_argument("--roll-from", choices=ROLL_FROM, help="line: roll from mean X (default), Z, both"),
+                 m.add_argument("--tol", type=number(_check.TOL_DEG), metavar="DEG",
+                                help="line: stop below this step (0.001 deg)")]
+    m.add_argument("--max-iter", type=integer(_check.ITERATIONS), default=50, metavar="N",
+                   help="iterations per line or solve (default 50)")
+    line_only.append(m.add_argument("--history", action="store_true", help="line: print each line's iterations"))
+    a = add_alignment_args(p)
+    add_conventions_arg(a)
+    add_system_arg(a)
+    g = p.add_argument_group("QC limits and checks (docs/verify.md; usblcal limits)")
+    add_limit_arg(g, "calibrate")
     g.add_argument("--crs", type=integer(_check.Range(1024, 999999, integer=True)), metavar="EPSG",
-                   help="the survey grid's projection: the fit works in true metres about the survey (its scale "
-                        "factor and convergence taken out) and gives the transponder back in this grid")
+                   help="the grid's EPSG: fit in true metres")
     g.add_argument("--heading-reference", choices=("grid", "true"),
-                   help="the headings are grid (as the table needs) or true (turned to grid with --crs)")
-    add_threshold_args(p.add_argument_group("calibration QC thresholds of the report (docs/verify.md)"),
-                       CalibrationThresholds, prefix="qc_")
-    from ..verify.fixes_form import FormThresholds
-    add_threshold_args(p.add_argument_group("the check of the fixes' form (docs/survey-table.md)"), FormThresholds,
-                       prefix="ff_")
-    add_threshold_args(p.add_argument_group("spin and transit checks of the report on the calibration survey "
-                                            "(docs/verify.md)"), VerifyThresholds, prefix="th_")
-    fix_group = p.add_argument_group(
-        "sound speed of the fixes (docs/sound-speed.md)",
-        "--svp SVP.csv is the one profile: the fixes are modelled through it (ray bending, face speed, range "
-        "speed) by either method, and with --method lsq --pings it serves the travel times too")
+                   help="headings are grid (default) or true")
+    fix_group = p.add_argument_group("sound speed of the fixes (docs/sound-speed.md)")
     add_fix_model_args(fix_group)
-    solve_face = fix_group.add_argument(
-        "--solve-array-sound-speed", action="store_true",
-        help="lsq: solve the true sound speed at the transceiver's face (m/s; started at --array-sound-speed or "
-             "the profile's speed at the transceiver); needs --svp")
+    solve_face = fix_group.add_argument("--solve-array-sound-speed", action="store_true",
+                                        help="lsq: solve the face speed (needs --svp)")
     lsq_only = add_lsq_args(p)._group_actions + add_ping_args(p)._group_actions + [solve_face]
-    p.set_defaults(_line_only=[(a.option_strings[-1], a.dest, a.default) for a in line_only],
-                   _lsq_only=[(a.option_strings[-1], a.dest, a.default) for a in lsq_only
+    lsq_only = [a for a in lsq_only if not getattr(a, "replacement", None)]      # a former name: its option's dest
+    p.set_defaults(_line_only=[(max(a.option_strings, key=len), a.dest, a.default) for a in line_only],
+                   _lsq_only=[(max(a.option_strings, key=len), a.dest, a.default) for a in lsq_only
                               if a.dest not in ("method", "svp", "surface_height", "svp_thin", "svp_extend")])
+    hide_options(p, HIDDEN)
     return p
 
 
 def check_method_options(args) -> None:
-    """Refuse an option of the other method (it would be silently ignored)."""
-    from . import UsageError
+    """Refuse an option of the other method given on the command line (it would be silently
+    ignored). A setting of the other method that comes from the job file (``roll_from`` for a
+    --method lsq run) is not used, and said once on stderr: one job file serves both methods."""
     lsq = getattr(args, "method", "line") == "lsq"
-    given = [opt for opt, dest, default in getattr(args, "_line_only" if lsq else "_lsq_only", [])
-             if getattr(args, dest, default) != default]
+    from_job = {str(k).replace("-", "_") for k in getattr(args, "config_settings", None) or []}
+    given, unused = [], []
+    for opt, dest, default in getattr(args, "_line_only" if lsq else "_lsq_only", []):
+        if getattr(args, dest, default) == default:
+            continue
+        if opt.lstrip("-").replace("-", "_") in from_job:
+            setattr(args, dest, default)
+            unused.append(opt.lstrip("-").replace("-", "_"))
+        else:
+            given.append(opt)
+    if unused and not getattr(args, "quiet", False):
+        print(f"usblcal calibrate: note: the job file's {', '.join(unused)} "
+              f"{'applies' if len(unused) == 1 else 'apply'} to --method "
+              f"{'line' if lsq else 'lsq'} only: not used by this --method {'lsq' if lsq else 'line'} run",
+              file=sys.stderr)
     if given:
         if not lsq and "--pings" in given:
             raise UsageError("--pings needs --method lsq (the line method uses fixes only)")
@@ -124,50 +137,10 @@ def check_method_options(args) -> None:
                          f"(this run is --method {'lsq' if lsq else 'line'})")
 
 
-def add_fix_model_args(g) -> list:
-    """How the USBL formed its fixes through the water column (calibrate, simulate); returns the actions."""
-    speed = number(_check.SOUND_SPEED_MPS)
-    return [
-        g.add_argument("--array-sound-speed", type=speed, metavar="M/S",
-                       help="true sound speed at the transceiver's face (default: the profile at the transceiver's "
-                            "depth)"),
-        g.add_argument("--usbl-sound-speed", type=speed, metavar="M/S",
-                       help="the speed the USBL formed its ranges with (default: the harmonic mean between the "
-                            "transceiver's and the transponder's depths)"),
-        g.add_argument("--usbl-array-sound-speed", type=speed, metavar="M/S",
-                       help="the speed the USBL assumed at its face, when it differs from the true one (default: the "
-                            "true face speed; with --fixes-raytraced the profile at the transceiver's depth)"),
-        g.add_argument("--fixes-raytraced", action="store_true",
-                       help="the USBL compensated ray bending itself (e.g. Kongsberg HiPAP with a profile entered): "
-                            "only the face-speed and range models apply"),
-    ]
-
-
-_FIX_OPTIONS = ("array_sound_speed", "usbl_sound_speed", "usbl_array_sound_speed", "fixes_raytraced")
-
-
-def fix_model(args, profile):
-    """The FixModel of the parsed options with ``profile`` (None without a profile; options
-    of the fix model without a profile are refused)."""
-    given = [f"--{k.replace('_', '-')}" for k in _FIX_OPTIONS if getattr(args, k, None)]
-    if profile is None:
-        if given:
-            from . import UsageError
-            raise UsageError(f"{', '.join(given)} need(s) --svp SVP.csv (the profile the fixes were formed through)")
-        return None
-    from ..correct.refraction import FixModel
-    return FixModel(profile, usbl_sound_speed_mps=args.usbl_sound_speed, array_sound_speed_mps=args.array_sound_speed,
-                    array_assumed_speed_mps=args.usbl_array_sound_speed, raytraced=args.fixes_raytraced,
-                    surface_height=getattr(args, "surface_height", 0.0),
-                    extend_profile=bool(getattr(args, "svp_extend", False)))
-
-
 def add_ping_args(p):
     """calibrate --method lsq --pings: travel times in the joint fit (docs/box-in.md); returns the group."""
-    from .boxin import add_sound_args
-    g = p.add_argument_group("travel times in the joint least squares (--method lsq --pings)")
-    g.add_argument("--pings", type=input_file, metavar="PINGS", help="ping table of the survey's transponder "
-                   "(--transponder-id picks it when the table has several); needs --svp")
+    g = p.add_argument_group("travel times in the least squares (--pings; docs/box-in.md)")
+    g.add_argument("--pings", type=input_file, metavar="PINGS", help="lsq: the transponder's pings (needs --svp)")
     add_ping_columns_arg(g)
     add_sound_args(g)
     return g
@@ -182,7 +155,8 @@ def ping_options(args, profile) -> dict:
     pings = read_table(read_pings, str(args.pings), args.pings, **ping_reading(args, main=False))
     return dict(pings=pings, svp=profile, surface_height=args.surface_height,
                 transponder_id=args.transponder_id, sound_model=args.model, speed_mps=args.sound_speed,
-                solve_travel_time_bias=args.turnaround, bias_s=args.delay, solve_sound_speed_scale=args.scale,
+                solve_travel_time_bias=args.solve_turnaround, bias_s=args.delay,
+                solve_sound_speed_scale=args.solve_sound_speed_scale,
                 sigma_travel_time_s=args.sigma_travel_time)
 
 
@@ -190,7 +164,6 @@ def resolve_transponder(args) -> tuple[float, float, float]:
     """--transponder E,N,U, or the position from --transponder-from BOXIN.json [--transponder-id]."""
     if getattr(args, "transponder_id", None) and not (getattr(args, "transponder_from", None)
                                                       or getattr(args, "pings", None)):
-        from . import UsageError
         raise UsageError("--transponder-id goes with --transponder-from or --pings")
     if getattr(args, "transponder_from", None):
         from ..estimate.boxin import load_boxin_fix
@@ -201,64 +174,19 @@ def resolve_transponder(args) -> tuple[float, float, float]:
 
 def add_lsq_args(p):
     """Options of the joint least squares (``usblcal plan`` takes its model options); returns the group."""
-    g = p.add_argument_group("joint least squares (--method lsq)")
-    g.add_argument("--method", choices=("line", "lsq"), default="line", type=renamed_value("--method", OLD_METHODS),
-                   help="line: the line method of Chen (2013) (default); lsq: joint least squares over all fixes")
+    g = p.add_argument_group("joint least squares (--method lsq; docs/least-squares.md)")
     add_lsq_model_args(g)
     g.add_argument("--no-ship-motion", action="store_true",
-                   help="lsq: take each fix's range from its reception pose alone (default: the mean of the transmit "
-                        "and receive legs, the ship moving during the ping; docs/least-squares.md)")
-    add_fit_args(g, loss_scale_default="3, on the fixes' Mahalanobis norms", reject_aliases=("--reject",),
+                   help="lsq: range from the reception pose only")
+    add_fit_args(g, loss_scale_default="3", reject_aliases=("--reject",),
                  what="lsq: ")
     return g
-
-
-def add_lsq_model_args(g) -> None:
-    """Which parameters are free and the noise model (calibrate --method lsq, plan)."""
-    g.add_argument("--transponder-sigma", type=vector3(_check.PRIOR_SIGMA_M, "sigmas SE,SN,SU (m)"), metavar="SE,SN,SU",
-                   help="lsq: a prior on the transponder position (1-sigma, m) about --transponder")
-    g.add_argument("--fix-transponder", action="store_true", help="lsq: hold the transponder at --transponder")
-    g.add_argument("--range-scale", action="store_true", help="lsq: estimate a range scale factor (sound-speed error)")
-    g.add_argument("--lever-arm-sigma", type=number(_check.SIGMA_M), metavar="M",
-                   help="lsq: estimate the lever arm with this prior 1-sigma (m) about --lever-arm (weakly observable)")
-    g.add_argument("--latency", action="store_true", help="lsq: estimate a USBL-to-navigation latency (s)")
-    g.add_argument("--sigma-range", type=number(_check.SIGMA_M), default=0.2, metavar="M",
-                   help="lsq: USBL range 1-sigma (m), default 0.2")
-    g.add_argument("--sigma-angle", type=number(_check.SIGMA_ANGLE_DEG), default=0.25, metavar="DEG",
-                   help="lsq: USBL angular 1-sigma (deg), default 0.25")
-    g.add_argument("--sigma-heading", type=number(_check.NAV_SIGMA_DEG), default=0.0, metavar="DEG",
-                   help="lsq: heading 1-sigma (deg) added to each fix's covariance (default 0: USBL noise only)")
-    g.add_argument("--sigma-pitch-roll", type=number(_check.NAV_SIGMA_DEG), default=0.0, metavar="DEG",
-                   help="lsq: pitch and roll 1-sigma (deg) added to each fix's covariance (default 0)")
-    g.add_argument("--sigma-gnss", type=number(_check.NAV_SIGMA_M), nargs=2, default=(0.0, 0.0), metavar=("H", "V"),
-                   help="lsq: GNSS horizontal and vertical 1-sigma (m) added to each fix's covariance (default 0 0)")
-
-
-def lsq_options(args) -> dict:
-    """LsqCalibrator settings from the parsed options."""
-    from ..noise import NavigationNoise
-    if args.fix_transponder and args.transponder_sigma is not None:
-        from . import UsageError
-        raise UsageError("--fix-transponder and --transponder-sigma exclude each other")
-    mode = "fixed" if args.fix_transponder else ("prior" if args.transponder_sigma is not None else "free")
-    return dict(estimate_transponder=mode, sigma_transponder_m=args.transponder_sigma,
-                solve_range_scale=args.range_scale, solve_lever_arm=args.lever_arm_sigma is not None,
-                sigma_lever_arm_m=args.lever_arm_sigma, solve_latency=args.latency, sigma_range_m=args.sigma_range,
-                sigma_angle_deg=args.sigma_angle,
-                navigation_noise=NavigationNoise(sigma_heading_deg=args.sigma_heading,
-                                                 sigma_pitch_deg=args.sigma_pitch_roll,
-                                                 sigma_roll_deg=args.sigma_pitch_roll,
-                                                 sigma_gnss_h_m=args.sigma_gnss[0],
-                                                 sigma_gnss_v_m=args.sigma_gnss[1]),
-                ship_motion=not getattr(args, "no_ship_motion", False),
-                **(fit_options(args) if hasattr(args, "reject_sigma") else {}))
 
 
 def _read_profile(args):
     """The one profile of --svp (thinned with --svp-thin), None without it (and without --pings)."""
     if not (args.svp or getattr(args, "pings", None)):
         return None
-    from .boxin import read_profile
     return read_profile(args)
 
 
@@ -266,7 +194,6 @@ def _run_lsq(args, survey) -> int:
     from ..api import calibrate
     from ..estimate.lsq import LsqCalibrator, LsqResult
     from ..report.lsq import correlation_table, parameter_table, residual_table
-    from . import UsageError
     profile = _read_profile(args)
     model = fix_model(args, profile)
     if args.solve_array_sound_speed and model is None:
@@ -336,7 +263,6 @@ def _finish(args, cal, survey, title: str) -> int:
               "alignment": alignment_block(cal.calibration, require)}
     local = getattr(args, "local_conventions", None) or {}
     if local:
-        from .export import conventions_block
         result["local_conventions"] = conventions_block(local)
     if getattr(args, "system", None):
         result["export_systems"] = list(args.system)
@@ -348,7 +274,6 @@ def _finish(args, cal, survey, title: str) -> int:
     print(alignment_text(result["alignment"]))
     print()
     from ..report.export import export_table, export_text
-    from .export import systems_of
     rows = export_table(result, keys=systems_of(args))
     print(export_text(rows, compact=True))
     print()
@@ -409,7 +334,6 @@ def _checked_inputs(args, survey):
     option to fix; warnings are printed. --heading-reference true with --crs turns the
     headings to grid first."""
     from ..verify.sanity import check_inputs, errors
-    from . import UsageError
     if args.lever_arm is None:
         raise UsageError("give the lever arm: --lever-arm X,Y,Z, the GNSS antenna to the transceiver in the body frame "
                          "(x starboard, y forward, z up; m), or --lever-arm 0,0,0 when the positions are already the "
@@ -465,7 +389,6 @@ def _grid_headings(args, survey):
     import numpy as np
 
     from ..align.project import ProjectionSpec, make_projector
-    from . import UsageError
     try:
         proj = make_projector(ProjectionSpec("epsg", epsg=args.crs), np.array([0.0]), np.array([0.0]))
         lat, lon = proj.inverse(survey.p_n[:, 0], survey.p_n[:, 1])
@@ -498,7 +421,6 @@ def _result_findings(cal, args) -> list:
 def run(args) -> int:
     from ..api import calibrate
     from ..report.tables import iteration_table, lines_table
-    from .export import alignment_of, local_conventions
     check_method_options(args)
     args.local_conventions = local_conventions(args)
     args.current = alignment_of(args, args.local_conventions)

@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 
 from .. import _check
-from .._text import comma_fields, stripped
 from ..estimate.line import OLD_METHODS
 from ._args import (
     add_comment_arg,
@@ -40,6 +39,7 @@ from ._args import (
     survey_reading,
 )
 from ._commands import add_command
+from ._errors import UsageError
 from ._output import shown, write_json
 from ._renamed import renamed_value
 
@@ -48,24 +48,12 @@ UNDECIDED_EXIT = 3
 
 
 def entered_values(text: str) -> dict[str, float]:
-    """argparse type: 'roll=3' or 'heading=4,pitch=5,roll=6' (degrees)."""
-    out: dict[str, float] = {}
-    for part in comma_fields(text):
-        name, eq, value = part.partition("=")
-        name, value = stripped(name).lower(), stripped(value)
-        if not eq or not name:
-            raise argparse.ArgumentTypeError(f"expected NAME=DEG[,NAME=DEG...] (e.g. roll=3), got {text!r}")
-        try:
-            v = float(value)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}: not a number: {value.strip()!r}") from None
-        why = _check.ANGLE_DEG.problem(v)
-        if why is not None:
-            raise argparse.ArgumentTypeError(f"{name}={value.strip()}: {why}")
-        if name in out:
-            raise argparse.ArgumentTypeError(f"{name} given twice in {text!r}")
-        out[name] = v
-    return out
+    """argparse type: 'roll=3' or 'heading=4,pitch=5,roll=6' (degrees; the system's names
+    are checked with the system, ``usblcal.report.conventions``)."""
+    try:
+        return _check.named_values("", text, None, _check.ANGLE_DEG, example="roll=3")
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def register(sub):
@@ -80,7 +68,7 @@ def register(sub):
                    help="survey table logged with a deliberate offset entered (repeatable, each with its --entered)")
     p.add_argument("--entered", required=True, type=entered_values, action="append", metavar="NAME=DEG,...",
                    help="the values entered in the system for the --offset survey at the same position (degrees)")
-    add_transponder_args(p, required=True, what="known ")
+    add_transponder_args(p, required=True)
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", required=True,
                    help="GNSS antenna -> transceiver in the body frame (x starboard, y forward, z up), m")
     add_fixes_args(p, tables="the tables'")
@@ -104,13 +92,11 @@ def _fit(args, path):
     from ..verify.fixes_form import check_fixes_form
     form = check_fixes_form(survey, args.transponder, args.lever_arm)
     if form.refused:
-        from . import UsageError
         raise UsageError(f"{path}: {form.message}")
     if form.verdict == "cannot tell apart":
         print(f"warning: {path}: {form.message}")
     run = calibrate(survey, args.transponder, args.lever_arm, method=args.method)
     from ..verify.sanity import check_result, errors
-    from . import UsageError
     found = check_result(run)
     bad = errors(found)
     if bad:
@@ -127,7 +113,6 @@ def _fit(args, path):
 
 def run(args) -> int:
     from ..report.conventions import LocalConvention, OffsetSurvey, check_convention, file_sha256, write_conventions
-    from . import UsageError
     if len(args.offset) != len(args.entered):
         raise UsageError(f"--offset given {len(args.offset)} time(s) but --entered {len(args.entered)}: give one "
                          "--entered NAME=DEG,... after each --offset FILE")

@@ -12,48 +12,55 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..verify import CalibrationThresholds, VerifyThresholds
+from ._alignment import (
+    add_alignment_args,
+    add_conventions_arg,
+    add_system_arg,
+    alignment_of,
+    conventions_block,
+    local_conventions,
+    systems_of,
+)
 from ._args import (
     add_comment_arg,
     add_fixes_args,
-    add_meta_arg,
+    add_limit_arg,
     add_pdf_arg,
     add_table_args,
-    add_threshold_args,
     add_transponder_args,
     as_output,
     input_file,
     input_result,
     input_table,
-    job_of,
     lever_arm,
     output_file,
     threshold_origins,
     thresholds_of,
 )
 from ._commands import add_command
-from .export import add_alignment_args, add_conventions_arg, add_system_arg
+from ._config import add_meta_arg, job_of
+from ._errors import UsageError
+from ._results import load_result
+from ._survey import read_survey_of
 
 
 def register(sub):
     p = add_command(sub, __name__, description=__doc__)
     p.add_argument("result", type=input_result, metavar="RESULT.json",
-                   help="result written by usblcal calibrate --json ('-': standard input)")
+                   help="a calibrate --json result ('-': stdin)")
     p.add_argument("--survey", type=input_table,
-                   help="the calibration survey table (for figures and data quality; '-': standard input)")
-    add_transponder_args(p, required=False, what="override the result's transponder_n: ")
+                   help="the survey, for figures ('-': stdin)")
+    add_transponder_args(p, required=False, what=" (default: the result's)")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", help="override the result's lever_arm_b")
     add_fixes_args(p)
     p.add_argument("--verification", type=input_file, metavar="CHECKS.json",
                    help="checks written by usblcal verify --json")
-    p.add_argument("--out", type=output_file, metavar="OUT.html", help="report to write (default: RESULT with .html)")
+    p.add_argument("--out", type=output_file, metavar="OUT.html", help="report to write (default RESULT.html)")
     add_conventions_arg(p)
     add_alignment_args(p)
     add_system_arg(p, from_result=True)
     add_meta_arg(p)
-    add_threshold_args(p.add_argument_group("calibration QC thresholds (docs/verify.md)"), CalibrationThresholds,
-                       prefix="qc_", from_result=True)
-    add_threshold_args(p.add_argument_group("spin and transit checks on the calibration survey (docs/verify.md)"),
-                       VerifyThresholds, prefix="th_", from_result=True)
+    add_limit_arg(p, "report", from_result=True)
     add_pdf_arg(p)
     add_comment_arg(p)
     add_table_args(p, main="survey")
@@ -63,7 +70,6 @@ def register(sub):
 def prepare(args) -> None:
     """The default report path, RESULT with .html (checked before the run like --out)."""
     if not args.out and getattr(args.result, "is_stdin", False):
-        from . import UsageError
         raise UsageError("the result is read from standard input ('-'): give the report's name with --out OUT.html")
     if not args.out:
         args.out = as_output(Path(args.result).with_suffix(".html"))
@@ -73,7 +79,6 @@ def _fixes_of_result(args, result: dict) -> None:
     """--survey is the calibration survey: read its fixes in the form the calibration read them
     (said on the terminal) unless --fixes or --levelled is given; a form given that differs is
     refused."""
-    from . import UsageError
     info = (result.get("survey_reading") or {}).get("fixes") or {}
     form = info.get("form")
     given = args.fixes or ("levelled" if args.levelled else None)
@@ -95,9 +100,6 @@ def run(args) -> int:
     from ..report.export import export_table, export_text
     from ..report.html import write_report
     from ._output import shown_input
-    from .calibrate import read_survey_of
-    from .export import conventions_block, local_conventions, systems_of
-    from .verify import load_result
     result = load_result(args.result)
     local = local_conventions(args)
     if local:
@@ -155,7 +157,6 @@ def _with_alignment(args, result: dict) -> None:
     from ..report.alignment import alignment_block
     from ..report.conventions import conventions_from_result
     from ..report.export import REQUIRE_DEG
-    from .export import alignment_of
     cal = Calibration.from_dict(result, source=str(args.result))
     current = alignment_of(args, conventions_from_result(result) if result.get("local_conventions") else None,
                            cal.current_alignment)

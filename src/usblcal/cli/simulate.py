@@ -22,8 +22,9 @@ from ._args import (
     svp_reading,
 )
 from ._commands import add_command
+from ._output import truth_path
 from ._renamed import renamed_value
-from .calibrate import add_fix_model_args
+from ._sound import add_fix_model_args, fix_model, print_profile_notes
 
 
 def register(sub):
@@ -89,11 +90,6 @@ def register(sub):
     return p
 
 
-def truth_path(out) -> str:
-    """The default truth JSON of a table OUT: OUT with .truth.json."""
-    return str(out).rsplit(".", 1)[0] + ".truth.json"
-
-
 def log_path(out) -> str:
     """The raw log of ``--telegrams`` beside a table OUT: OUT with .log."""
     return str(out).rsplit(".", 1)[0] + ".log"
@@ -134,7 +130,6 @@ def run(args) -> int:
 
     from ..read.svp import read_svp
     from ..simulate import field_output, field_scenario, simulate_survey
-    from .calibrate import fix_model
     _check_args(args)
     overrides = {}
     if args.misalignment:
@@ -145,7 +140,6 @@ def run(args) -> int:
         overrides["ship_motion"] = True
     svp = read_table(read_svp, str(args.svp), args.svp, **svp_reading(args)) if args.svp else None
     if svp is not None:
-        from .boxin import print_profile_notes
         print_profile_notes(args, svp)
     model = fix_model(args, svp)
     if model is not None:

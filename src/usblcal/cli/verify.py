@@ -13,9 +13,9 @@ from ..verify import VerifyThresholds
 from ._args import (
     add_comment_arg,
     add_fixes_args,
+    add_limit_arg,
     add_pdf_arg,
     add_table_args,
-    add_threshold_args,
     add_transponder_args,
     input_result,
     input_table,
@@ -26,6 +26,8 @@ from ._args import (
 )
 from ._commands import add_command
 from ._output import shown, write_json
+from ._results import calibration_of, load_result
+from ._survey import read_survey_of
 
 
 def _pair(text: str) -> tuple[str, str]:
@@ -39,18 +41,17 @@ def _pair(text: str) -> tuple[str, str]:
 def register(sub):
     p = add_command(sub, __name__, description=__doc__)
     p.add_argument("survey", type=input_table,
-                   help="verification survey table (CSV or Parquet, docs/survey-table.md; '-': standard input)")
+                   help="verification survey, CSV or Parquet ('-': stdin)")
     p.add_argument("--calibration", required=True, type=input_result, metavar="RESULT.json",
-                   help="result written by usblcal calibrate --json ('-': standard input)")
-    add_transponder_args(p, required=False, what="(default: the result's) ")
+                   help="a calibrate --json result ('-': stdin)")
+    add_transponder_args(p, required=False, what=" (default: the result's)")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z",
-                   help="antenna -> transceiver in the body frame (default: the result's)")
+                   help="antenna -> transceiver (default: the result's)")
     add_fixes_args(p)
     p.add_argument("--spin", action="append", metavar="LEG", help="leg to use as a spin check (repeatable)")
     p.add_argument("--transit", action="append", type=_pair, metavar="A,B",
                    help="pair of reciprocal lines (repeatable)")
-    add_threshold_args(p.add_argument_group("thresholds (defaults and their sources: docs/verify.md)"),
-                       VerifyThresholds, prefix="th_")
+    add_limit_arg(p, "verify")
     p.add_argument("--json", type=output_text, metavar="OUT", help="write the checks as JSON ('-': standard output)")
     p.add_argument("--report", type=output_file, metavar="OUT.html", help="write the HTML report with the verification")
     add_pdf_arg(p)
@@ -59,22 +60,9 @@ def register(sub):
     return p
 
 
-def load_result(path) -> dict:
-    """A result JSON written by usblcal, as a dict, checked at the edge (its schema,
-    ``usblcal._result``) and as a calibration (:meth:`Calibration.from_dict`); ``-``
-    (``input_result``) is standard input."""
-    from .._result import read_result
-    from ..calibration import Calibration
-    result = read_result(path)
-    Calibration.from_dict(result, source="standard input" if getattr(path, "is_stdin", False) else str(path))
-    return result
-
-
 def run(args) -> int:
     from ..verify import verify
     from ._output import shown_input
-    from .apply import calibration_of
-    from .calibrate import read_survey_of
     cal = calibration_of(args)
     result = load_result(args.calibration)
     th = thresholds_of(args, VerifyThresholds, prefix="th_")

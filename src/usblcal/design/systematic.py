@@ -23,12 +23,12 @@ Errors (size and unit; what solves it):
 =====================  ==================================================  ===========================
 name                   put into the data                                    the matching unknown
 =====================  ==================================================  ===========================
-``range_scale``        measured ranges x (1 + size)                         ``--range-scale``
+``range_scale``        measured ranges x (1 + size)                         ``--solve-range-scale``
 ``refraction``         fixes through a linear profile, size m/s faster at   the profile given (``--svp``)
                        the surface than at the transponder (1500 m/s there)
 ``array_sound_speed``  true face speed (1 + size) x 1500 m/s in uniform     ``--solve-array-sound-speed``
                        water (the USBL reads it correctly at its face)      (line method: given)
-``latency``            fixes measured size s after their stamps             ``--latency``
+``latency``            fixes measured size s after their stamps             ``--solve-latency``
 ``transponder``        the given transponder size m east of the truth       the transponder free
                                                                             (without: held)
 ``lever_arm``          the given lever arm size m off in x, y and z         the lever arm under a 1 m prior
@@ -88,7 +88,8 @@ class SystematicEffect:
 
 
 SYSTEMATIC_ERRORS = {e.name: e for e in (
-    SystematicEffect("range_scale", 0.01, "", _check.Range(-0.2, 0.2), "measured ranges x (1 + size)", "--range-scale"),
+    SystematicEffect("range_scale", 0.01, "", _check.Range(-0.2, 0.2), "measured ranges x (1 + size)",
+                     "--solve-range-scale"),
     SystematicEffect("refraction", 40.0, "m/s", _check.Range(-200.0, 200.0, unit="m/s"),
                      "fixes through a linear profile, size m/s faster at the surface than at the transponder",
                      "--svp (the profile given)", "--svp"),
@@ -96,11 +97,11 @@ SYSTEMATIC_ERRORS = {e.name: e for e in (
                      "true array-face speed (1 + size) x the water's 1500 m/s", "--solve-array-sound-speed",
                      "--array-sound-speed"),
     SystematicEffect("latency", 0.02, "s", _check.Range(-5.0, 5.0, unit="s"),
-                     "fixes measured size s after their stamps", "--latency"),
+                     "fixes measured size s after their stamps", "--solve-latency"),
     SystematicEffect("transponder", 0.5, "m", _check.Range(-1000.0, 1000.0, unit="m"),
                      "the given transponder size m east of the truth", "transponder free (without: held fixed)"),
     SystematicEffect("lever_arm", 0.1, "m", _check.Range(-10.0, 10.0, unit="m"),
-                     "the given lever arm size m off in x, y and z", "--lever-arm-sigma 1"),
+                     "the given lever arm size m off in x, y and z", "--solve-lever-arm --lever-arm-sigma 1"),
     SystematicEffect("gyro_bias", 0.1, "deg", _check.Range(-10.0, 10.0, unit="deg"), "recorded heading + size",
                      None, aliases="alpha (heading misalignment) one to one"),
     SystematicEffect("motion_bias", 0.05, "deg", _check.Range(-10.0, 10.0, unit="deg"),
