@@ -147,10 +147,8 @@ def _back_in_grid(run: CalibrationRun, grid) -> CalibrationRun:
             params["transponder_e_m"], params["transponder_n_m"] = changes["transponder_n"][:2]
         sigma = dict(r.sigma)
         if cov is not None and cov.shape == (len(names), len(names)):
-            sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+            sd, corr = grid.sigma_and_correlation(cov)
             sigma.update({n: float(v) for n, v in zip(names, sd) if n in sigma})
-            with np.errstate(divide="ignore", invalid="ignore"):
-                corr = np.where(np.outer(sd, sd) > 0, cov / np.outer(sd, sd), 0.0)
             changes.update(covariance=cov, correlation=corr)
         changes.update(parameters=params, sigma=sigma)
     return replace(run, result=replace(r, **changes), calibration=cal, grid=grid)

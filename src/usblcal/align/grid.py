@@ -190,20 +190,32 @@ class SurveyGrid:
         return np.column_stack(cols)
 
     @staticmethod
-    def covariance_to_grid(names: Sequence[str], cov: np.ndarray | None, J: np.ndarray) -> np.ndarray | None:
+    def covariance_to_grid(names: Sequence[str], cov: np.ndarray | None, J: np.ndarray,
+                           suffix: str = "") -> np.ndarray | None:
         """A covariance over ``names`` with its ``transponder_e_m``/``transponder_n_m`` rows
-        and columns taken through the 2x2 Jacobian ``J`` (:meth:`jacobian`) into the grid;
+        and columns (each name followed by ``suffix``, e.g. ``"[B1]"`` for one of several
+        transponders) taken through the 2x2 Jacobian ``J`` (:meth:`jacobian`) into the grid;
         as given when it has not both (or is None)."""
         if cov is None:
             return None
         names = list(names)
         C = np.array(cov, dtype=float)
-        if "transponder_e_m" not in names or "transponder_n_m" not in names or C.shape != (len(names),) * 2:
+        e, n = f"transponder_e_m{suffix}", f"transponder_n_m{suffix}"
+        if e not in names or n not in names or C.shape != (len(names),) * 2:
             return C
         A = np.eye(len(names))
-        i = [names.index("transponder_e_m"), names.index("transponder_n_m")]
+        i = [names.index(e), names.index(n)]
         A[np.ix_(i, i)] = J
         return A @ C @ A.T
+
+    @staticmethod
+    def sigma_and_correlation(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(1-sigma, correlation matrix) of a covariance (a zero sigma gives zero correlations)."""
+        C = np.asarray(cov, dtype=float)
+        sd = np.sqrt(np.clip(np.diag(C), 0.0, None))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            corr = np.where(np.outer(sd, sd) > 0, C / np.outer(sd, sd), 0.0)
+        return sd, corr
 
     # ------------------------------------------------------------------ surveys
     def survey_to_plane(self, survey: Survey) -> Survey:
@@ -229,12 +241,13 @@ class SurveyGrid:
         return dataclasses.replace(pings, p_tx=self.to_plane(pings.p_tx), p_rx=self.to_plane(pings.p_rx),
                                    attitude_tx=att_tx, attitude_rx=att_rx, meta={**pings.meta, "grid": self.describe()})
 
-    def summary(self) -> str:
-        """One line for the console: the grid, its scale and convergence, what the fit worked in."""
+    def summary(self, what: str = "transponder") -> str:
+        """One line for the console: the grid, its scale and convergence, what the fit worked
+        in, and that ``what`` came back in the grid."""
         return (f"grid {self.name}: point scale factor {self.scale_factor:.6f}, convergence "
                 f"{self.convergence_deg:+.4f} deg at the survey centre ({self.centre_lat_deg:.5f}, "
                 f"{self.centre_lon_deg:.5f}); worked in the {WORKED_IN}: positioning in true metres, the "
-                f"transponder back in {self.name}")
+                f"{what} back in {self.name}")
 
     def describe(self) -> dict[str, Any]:
         """The result JSON's ``grid`` block (docs/json-result.md)."""

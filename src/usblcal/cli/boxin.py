@@ -84,6 +84,9 @@ def register(sub):
                    help="GNSS antenna -> transducer in the body frame (x starboard, y forward, z up), m")
     add_sound_args(p)
     p.add_argument("--solve-lever-arm", action="store_true", help="solve the lever arm (needs headings all round)")
+    p.add_argument("--crs", type=integer(_check.Range(1024, 999999, integer=True)), metavar="EPSG",
+                   help="the ping table's map grid: the box-in works in true metres about the pings (the grid's "
+                        "scale factor and convergence taken out) and gives the transponders back in this grid")
     p.add_argument("--exact-rays", action="store_true",
                    help="trace every eigenray exactly, not by the profile's ray table (slower; docs/box-in.md)")
     add_fit_args(p, loss_scale_default="1.345 Huber, 2.385 Cauchy", reject_aliases=("--reject-at",))
@@ -106,10 +109,12 @@ def run(args) -> int:
                 fit_lever_arm=args.solve_lever_arm, sigma_travel_time_s=args.sigma_travel_time, max_iter=args.max_iter,
                 ray_table=not args.exact_rays, extend_profile=args.svp_extend, **fit_options(args))
     with bar(args, None, "box-in: pings modelled", "ping", unit_scale=True) as b:
-        r = est.fit(pings, svp, args.lever_arm, args.surface_height, progress=b.update).result_
+        r = est.fit(pings, svp, args.lever_arm, args.surface_height, progress=b.update, crs=args.crs).result_
     print(f"usblcal boxin: {shown_input(args.pings)}: {len(pings)} pings to {len(r.transponders)} transponder(s); "
           f"model {r.model}"
           + (f", profile {args.svp} ({len(svp)} samples)" if svp is not None else ""))
+    if est.grid_ is not None:
+        print(est.grid_.summary(what="transponders"))
     print()
     head = f"{'transponder':<12} {'easting':>13} {'northing':>13} {'height':>10} {'sE mm':>7} {'sN mm':>7} " \
            f"{'sU mm':>7} {'bias ms':>8} {'used':>9} {'rms us':>8} {'rms mm':>7}"

@@ -30,6 +30,7 @@ import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -53,6 +54,9 @@ from .backbone import (
     solve,
     uncertainty,
 )
+
+if TYPE_CHECKING:
+    from ..align.grid import SurveyGrid
 
 __all__ = ["LOSSES", "DEFAULT_LOSS_SCALE", "BoxIn", "BoxInResult", "TransponderFix", "PingObservations",
            "PingPartials", "PingBlock", "load_boxin_transponder", "load_boxin_fix"]
@@ -117,6 +121,9 @@ class BoxInResult:
     convention: str = CONVENTION
     #: the chi-square test of the variance factor (backbone.VarianceTest.to_dict)
     variance_test: dict | None = None
+    #: the pings' map grid (``crs``; ``usblcal.align.grid.SurveyGrid.describe``): fitted in
+    #: true metres about the pings, the transponders back in that grid (None: no grid)
+    grid: dict | None = None
 
     def __repr__(self) -> str:
         ids = shown_list([t.id for t in self.transponders], max_items=3, max_chars=20)
@@ -147,6 +154,8 @@ class BoxInResult:
         }
         if len(self.transponders) == 1:
             d["transponder_n"] = list(self.transponders[0].transponder_n)
+        if self.grid is not None:
+            d["grid"] = dict(self.grid)
         return d
 
 
@@ -412,6 +421,7 @@ class BoxIn(FitOptions):
     Fitted: ``result_`` (:class:`BoxInResult`), ``transponders_n_`` {id: (E, N, U)},
     ``covariance_`` (P, P), ``sigma_`` {name: 1-sigma}, ``used_`` (N,) bool mask,
     ``reject_reason_`` (N,) str ('' where used), ``residuals_s_`` (N,), ``solution_``.
+    ``grid_``: the pings' :class:`~usblcal.align.grid.SurveyGrid` when fitted with ``crs`` (else None).
     """
 
     def __init__(self, model: str = "raytrace", speed_mps: float | None = None, fit_bias: bool = False,
@@ -515,14 +525,21 @@ class BoxIn(FitOptions):
 
     # ---- fit -----------------------------------------------------------------------------
     def fit(self, pings: Pings, svp: SoundSpeedProfile | None = None, lever_arm_b: Vector = (0.0, 0.0, 0.0),
-            surface_height: float = 0.0, progress: Progress | None = None) -> BoxIn:
+            surface_height: float = 0.0, progress: Progress | None = None, *, crs: int | str | None = None) -> BoxIn:
         """Solve the transponders of ``pings`` (antenna poses in n) through the profile ``svp``.
 
         lever_arm_b: antenna -> transducer in b (x starboard, y forward, z up), m; the
         starting value when the lever arm is free. surface_height: the grid height U of the
         sea surface (depth = surface_height - U). progress(n): called with the number of
-        pings modelled (ray-traced) at each evaluation, for a progress bar.
+        pings modelled (ray-traced) at each evaluation, for a progress bar. crs: the map grid
+        of the pings' positions (EPSG code or ``EPSG:code``; None: taken as true metres): the
+        fit then works in true metres about the pings and gives the transponders, their
+        covariance and ``initial_n`` in the grid (:func:`usblcal.estimate.boxin_grid.fit_in_grid`).
         """
+        if crs is not None:
+            from .boxin_grid import fit_in_grid
+            return fit_in_grid(self, pings, crs, svp, lever_arm_b, surface_height, progress)
+        self.grid_: SurveyGrid | None = None
         lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)
         surface_height = _check.number("surface_height", surface_height, _check.HEIGHT_M)
         self._sm = make_model(self.model, svp, self.speed_mps, ray_table=self.ray_table)

@@ -18,7 +18,7 @@ _EXPORTS = {"PingScenario": ".pings", "PingTransponder": ".pings", "SimulatedPin
             ".system", "residual_misalignment": ".system", "fixes_table": ".system", "fix_columns":
             ".system", "FieldOutput": ".system", "field_output": ".system",
             "TelegramLog": ".telegrams", "telegram_log": ".telegrams", "write_telegram_log": ".telegrams",
-            "survey_in_grid": ".grid"}
+            "survey_in_grid": ".grid", "pings_in_grid": ".grid"}
 
 __all__ = ["PingScenario", "PingTransponder", "SimulatedPings", "layered_profile", "simulate_pings", "NOISE_FREE",
            "SEED_D_M", "SEED_MISALIGNMENT_DEG", "SEED_TRANSPONDER_N", "CirclePlan", "LinePlan", "Motion",
@@ -27,10 +27,10 @@ __all__ = ["PingScenario", "PingTransponder", "SimulatedPings", "layered_profile
            "seed_lines", "PATTERNS", "pattern", "field_scenario", "spin_pattern", "star", "FIXES_FORMS",
            "alignment_values", "current_rotation", "system_output", "residual_misalignment", "fixes_table",
            "fix_columns", "FieldOutput", "field_output",
-           "TelegramLog", "telegram_log", "write_telegram_log", "survey_in_grid"]
+           "TelegramLog", "telegram_log", "write_telegram_log", "survey_in_grid", "pings_in_grid"]
 
 if TYPE_CHECKING:     # the same names for type checkers (tests/test_lazy_imports.py keeps the two equal)
-    from .grid import survey_in_grid
+    from .grid import pings_in_grid, survey_in_grid
     from .patterns import PATTERNS, field_scenario, pattern, spin_pattern, star
     from .pings import PingScenario, PingTransponder, SimulatedPings, layered_profile, simulate_pings
     from .survey import (

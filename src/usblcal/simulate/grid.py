@@ -7,6 +7,7 @@ about the transponder (transverse Mercator, k = 1, true north there: ``usblcal.a
 placed at a latitude and longitude, and writes the survey as a grid would hold it: each
 position projected into the grid, each heading turned by the grid's convergence at its
 point. The fixes, attitude and heights are unchanged (they are not in the grid).
+:func:`pings_in_grid` does the same for a box-in's pings (travel times unchanged).
 """
 
 from __future__ import annotations
@@ -15,9 +16,10 @@ from dataclasses import replace
 
 import numpy as np
 
+from .pings import SimulatedPings
 from .survey import SimulatedSurvey
 
-__all__ = ["survey_in_grid"]
+__all__ = ["survey_in_grid", "pings_in_grid"]
 
 
 def survey_in_grid(sim: SimulatedSurvey, crs: int | str, lat_deg: float, lon_deg: float) -> SimulatedSurvey:
@@ -41,3 +43,28 @@ def survey_in_grid(sim: SimulatedSurvey, crs: int | str, lat_deg: float, lon_deg
     truth = {**sim.truth, "transponder_n": T_grid, "transponder_grid": T_grid, "transponder_true_n": list(T),
              "grid": grid.describe()}
     return SimulatedSurvey(survey=survey, truth=truth, outlier_mask=sim.outlier_mask)
+
+
+def pings_in_grid(sim: SimulatedPings, crs: int | str, lat_deg: float, lon_deg: float) -> SimulatedPings:
+    """``sim`` with its pings in the map grid ``crs`` (an EPSG code or ``EPSG:code``), the
+    middle of its transponders (the mean of their E and N) at latitude ``lat_deg`` and
+    longitude ``lon_deg`` (degrees, the grid's datum).
+
+    The simulated positions (true metres) are taken as the local tangent plane there; the
+    antenna positions at transmit and receive go to the grid, their headings turn by the
+    grid's convergence at each point. Each truth transponder's ``transponder_n`` becomes its
+    grid position (``transponder_true_n``: as simulated); the truth gains ``grid``."""
+    from ..align.grid import SurveyGrid  # here: importing simulate costs no pyproj
+    grid = SurveyGrid.at(crs, lat_deg, lon_deg)
+    tps = sim.truth["transponders"]
+    c = np.array([*np.mean([t["transponder_n"][:2] for t in tps], axis=0), 0.0])
+    p = sim.pings
+    att_tx, att_rx = np.array(p.attitude_tx, float), np.array(p.attitude_rx, float)
+    att_tx[:, 0] = grid.heading_to_grid(att_tx[:, 0], p.p_tx - c)
+    att_rx[:, 0] = grid.heading_to_grid(att_rx[:, 0], p.p_rx - c)
+    pings = replace(p, p_tx=grid.to_grid(p.p_tx - c), p_rx=grid.to_grid(p.p_rx - c), attitude_tx=att_tx,
+                    attitude_rx=att_rx, meta={**p.meta, "simulated_grid": grid.name})
+    truth_tps = [{**t, "transponder_n": [float(v) for v in grid.to_grid(np.asarray(t["transponder_n"], float) - c)],
+                  "transponder_true_n": list(t["transponder_n"])} for t in tps]
+    truth = {**sim.truth, "transponders": truth_tps, "grid": grid.describe()}
+    return SimulatedPings(pings=pings, truth=truth, outlier_mask=sim.outlier_mask)
