@@ -11,18 +11,13 @@ import json
 
 import numpy as np
 import pytest
+from grid_places import PLACES
 
 from usblcal.correct.soundspeed import ConstantSpeed
 from usblcal.estimate.boxin import BoxIn
 from usblcal.simulate.grid import pings_in_grid
 from usblcal.simulate.pings import PingScenario, PingTransponder, simulate_pings
 
-#: (name, EPSG, latitude, longitude): the equator, across the antimeridian, 84.5 N in polar
-#: stereographic (k 0.972), and a UTM zone's edge (k about 1.0008).
-PLACES = [("equator", 32631, 0.0, 3.0),
-          ("antimeridian", 32760, -10.0, 179.995),
-          ("84N", 3413, 84.5, 10.0),
-          ("zone edge", 32651, 22.5, 120.03)]
 SPEED = 1490.0
 LEVER = (1.5, -2.0, -6.0)
 

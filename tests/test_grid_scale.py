@@ -13,22 +13,13 @@ import math
 import numpy as np
 import pyproj
 import pytest
+from grid_places import LEVER, MIS, PLACES
 
 from usblcal.align.grid import SurveyGrid, survey_centre
 from usblcal.align.project import ProjectionSpec, make_projector
 from usblcal.api import calibrate
 from usblcal.simulate.grid import survey_in_grid
 from usblcal.simulate.survey import NOISE_FREE, LinePlan, Scenario, simulate_survey
-
-MIS = (0.9908, 5.6575, 1.9697)
-LEVER = (3.5, -2.0, -7.0)
-
-#: (name, EPSG, latitude, longitude): the equator, across the antimeridian (also a UTM
-#: zone's edge), 84.5 N in polar stereographic, and a UTM zone's edge (k about 1.0008).
-PLACES = [("equator", 32631, 0.0, 3.0),
-          ("antimeridian", 32760, -10.0, 179.995),
-          ("84N", 3413, 84.5, 10.0),
-          ("zone edge", 32651, 22.5, 120.03)]
 
 
 def _lines():
@@ -173,6 +164,7 @@ def test_cli_calibrate_crs_works_in_true_metres(tmp_path, capsys):
     assert main(args) == 0
     text = capsys.readouterr().out
     assert "grid EPSG:3413: point scale factor 0.97" in text and "true metres" in text
+    assert "courses and d are in the local plane: true metres, clockwise from true north" in text
     d = json.loads(out.read_text())
     assert d["grid"]["crs"] == "EPSG:3413"
     assert d["positioning"]["after"]["drms_m"] < 0.02
@@ -204,3 +196,34 @@ def test_true_headings_with_crs_turn_through_the_grid(tmp_path, capsys):
     d = json.loads(out.read_text())
     assert np.allclose(d["calibration"]["misalignment_deg"], MIS, atol=1e-3)
     assert d["positioning"]["after"]["drms_m"] < 0.02
+
+
+@pytest.mark.parametrize("name, epsg, lat, lon", PLACES)
+def test_position_fixes_in_a_grid_go_to_the_plane_first(name, epsg, lat, lon, tmp_path):
+    """--fixes position in a grid: the navigation software's transponder positions are grid
+    positions (true positions projected). Taken to the plane with the antenna before they
+    are made fixes again, they give back the true raw fixes (within 1e-6 m), and the
+    calibration its truth; formed in the grid (the old way), the fixes carry the grid's k."""
+    import polars as pl
+
+    from usblcal.frames import attitude2C_nb, georeference
+    from usblcal.read.survey import read_survey, write_survey
+    sim = _survey(epsg, lat, lon)
+    s, T = sim.survey, np.asarray(sim.truth["transponder_grid"])
+    made = SurveyGrid.at(epsg, lat, lon)            # the plane the simulation was made in
+    plane = made.survey_to_plane(s)
+    T_i = made.to_grid(georeference(plane.p_n, attitude2C_nb(plane.heading, plane.pitch, plane.roll), s.r_t,
+                                    LEVER))          # an uncorrected system: no alignment applied
+    write_survey(s, tmp_path / "raw.csv")
+    df = pl.read_csv(tmp_path / "raw.csv").drop(["x", "y", "z"]).with_columns(
+        pl.Series("fix_easting", T_i[:, 0]), pl.Series("fix_northing", T_i[:, 1]), pl.Series("fix_height", T_i[:, 2]))
+    df.write_csv(tmp_path / "pos.csv")
+    pos = read_survey(tmp_path / "pos.csv", fixes="position", position_lever_arm_b=LEVER)
+    grid = SurveyGrid.about(epsg, pos.p_n[:, 0], pos.p_n[:, 1])
+    back = grid.survey_to_plane(pos)
+    assert np.max(np.abs(back.r_t - s.r_t)) < 1e-6
+    if name == "84N":
+        assert np.max(np.abs(pos.r_t - s.r_t)) > 1.0          # formed in the grid: 2.8 % of each reach
+    run = calibrate(pos, T, LEVER, crs=epsg)
+    assert np.allclose(run.calibration.misalignment_deg, MIS, atol=1e-3)
+    assert run.after.drms_m < 0.02

@@ -143,6 +143,7 @@ def test_cli_ingest_then_calibrate(tmp_path, capsys):
     assert rc == 0 and out.exists()
     assert (tmp_path / "survey.lines.csv").exists() and (tmp_path / "survey.lines.png").exists()
     assert "records kept per telegram" in text and "PSIMSSB" in text
+    assert "the table is in grid EPSG:3826 (point scale factor 0.9999" in text and "give --crs 3826" in text
     df = pl.read_parquet(out)
     assert df.columns == ["time", "line", "easting", "northing", "height", "heading", "pitch", "roll", "x", "y", "z",
                           "hdop", "satellites"]
@@ -150,6 +151,10 @@ def test_cli_ingest_then_calibrate(tmp_path, capsys):
                ",".join(map(str, LEVER))])
     text = capsys.readouterr().out
     assert rc == 0 and "alpha = 0.99" in text
+    rc = main(["calibrate", str(out), "--transponder", ",".join(map(str, T_N)), "--lever-arm",
+               ",".join(map(str, LEVER)), "--crs", "3826"])
+    text = capsys.readouterr().out
+    assert rc == 0 and "alpha = 0.99" in text and "grid EPSG:3826: point scale factor" in text
     # under the default policy (warn), bad lines are warned about on stderr, once per reason
     noisy = tmp_path / "noisy.log"
     noisy.write_text(paths[2].read_text() + "R1 9 2026:12:14:00:00:00.000 $GPGGA,1*00\n")

@@ -136,7 +136,8 @@ def _back_in_grid(run: CalibrationRun, grid) -> CalibrationRun:
     e, n, u = (float(v) for v in grid.to_grid(run.calibration.transponder_n))
     T = (e, n, u)
     cal = run.calibration
-    cal = replace(cal, transponder_n=T, covariance=grid.covariance_to_grid(cal.parameter_names, cal.covariance, J))
+    cal = replace(cal, transponder_n=T, covariance=grid.covariance_to_grid(cal.parameter_names, cal.covariance, J),
+                  grid=grid.describe())
     r = run.result
     changes: dict[str, Any] = {"transponder_n": tuple(float(v) for v in grid.to_grid(r.transponder_n))}
     if isinstance(r, LsqResult):

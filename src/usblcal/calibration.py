@@ -139,7 +139,7 @@ class Calibration:
     method: the estimator (``seed-iterative`` or ``lsq``); convention: ``frames.CONVENTION``;
     current_alignment: what the USBL system held when the fixes were logged
     (:class:`CurrentAlignment`; None: not given, so the angles are a residual to compose with
-    whatever the system holds, :meth:`composed`).
+    whatever the system holds, :meth:`composed`); grid: the survey's map grid (see the field).
     """
 
     misalignment_deg: tuple[float, float, float]
@@ -155,6 +155,11 @@ class Calibration:
     convention: str = CONVENTION
     provenance: Provenance = field(default_factory=lambda: Provenance.now())
     current_alignment: CurrentAlignment | None = None
+    #: the survey's map grid the calibration was made in (the result JSON's ``grid`` block,
+    #: ``usblcal.align.grid.SurveyGrid.describe``): ``transponder_n`` is in that grid, and
+    #: fixes are georeferenced in true metres about the survey (None: the grid is taken as
+    #: true metres)
+    grid: dict | None = None
 
     def __post_init__(self) -> None:
         c = _check
@@ -253,6 +258,43 @@ class Calibration:
         return (f"Calibration({self.method}: alpha={a:.4f}, beta={b:.4f}, gamma={g:.4f} deg"
                 + (", " + ", ".join(extra) if extra else "") + ")")
 
+    # ------------------------------------------------------------ the map grid
+    def survey_grid(self) -> Any:
+        """The :class:`usblcal.align.grid.SurveyGrid` of ``grid`` (its local plane centred where
+        the calibration's was), or None without a grid."""
+        if self.grid is None:
+            return None
+        from .align.grid import SurveyGrid  # here: a calibration without a grid imports no pyproj
+        g = self.grid
+        return SurveyGrid.at(str(g["crs"]), float(g["centre_lat_deg"]), float(g["centre_lon_deg"]))
+
+    def with_grid(self, crs: int | str | None, survey: Survey) -> Calibration:
+        """This calibration with the map grid ``crs`` (EPSG code or ``EPSG:code``) of
+        ``survey``'s positions and its transponder, the local plane about ``survey``
+        (``--crs`` of apply, verify and report). ``crs`` None, or the grid it has already:
+        unchanged. A calibration made in another grid is refused (ValueError)."""
+        if crs is None:
+            return self
+        from .align.grid import SurveyGrid, grid_crs
+        name = grid_crs(crs)[1]
+        if self.grid is not None:
+            if self.grid.get("crs") != name:
+                raise ValueError(f"the calibration was made in grid {self.grid.get('crs')}, not {name}: its "
+                                 f"transponder is in {self.grid.get('crs')}")
+            return self
+        return replace(self, grid=SurveyGrid.about(crs, survey.p_n[:, 0], survey.p_n[:, 1]).describe())
+
+    def in_plane(self, survey: Survey) -> tuple[Calibration, Survey]:
+        """(this calibration, ``survey``) in the local plane of ``grid``: the transponder and
+        the survey's positions and headings in true metres about the survey
+        (:meth:`usblcal.align.grid.SurveyGrid.survey_to_plane`), the calibration without a
+        grid. Without a grid, or for a survey already in a plane (``meta["grid"]``): as given."""
+        g = self.survey_grid()
+        if g is None or "grid" in survey.meta:
+            return self, survey
+        T = None if self.transponder_n is None else _check.triple(g.to_plane(self.transponder_n))
+        return replace(self, transponder_n=T, grid=None), g.survey_to_plane(survey)
+
     # ------------------------------------------------------------ applying it
     def georeference(self, survey: Survey, *, calibrated: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Transponder position of every fix of ``survey`` in n, (N, 3), and the mask (N,) of the
@@ -260,7 +302,17 @@ class Calibration:
         attitude, the range scale divides the fixes, the fix model turns each fix into its
         straight-line equivalent (through the profile; needs ``transponder_n`` for its depth),
         then T_i = p_i + C_nb,i (l_b + C_bt r_i). ``calibrated=False``: the same fixes with no
-        misalignment, scale, latency or profile applied (the "before" of a report)."""
+        misalignment, scale, latency or profile applied (the "before" of a report).
+        With a ``grid``, the fixes are georeferenced in true metres in its local plane and
+        the positions given back in the grid (:meth:`in_plane`)."""
+        g = self.survey_grid()
+        if g is not None and "grid" not in survey.meta:
+            cal, plane = self.in_plane(survey)
+            P, ok = cal.georeference(plane, calibrated=calibrated)
+            P = np.array(P, dtype=float)
+            fin = np.isfinite(P).all(axis=1)
+            P[fin] = g.to_grid(P[fin])
+            return P, ok
         if not calibrated:
             P = georeference_survey(survey, self.lever_arm_b, None)
             return P, np.ones(len(survey), dtype=bool)
@@ -281,7 +333,13 @@ class Calibration:
                     mask: np.ndarray | None = None) -> PositioningStats:
         """Scatter of the fixes georeferenced with (or, ``calibrated=False``, without) this
         calibration about ``transponder_n`` (default the calibration's), over ``mask`` and the
-        fixes that have a position."""
+        fixes that have a position. With a ``grid``: in true metres, in its local plane
+        (``transponder_n`` given in the grid)."""
+        g = self.survey_grid()
+        if g is not None and "grid" not in survey.meta:
+            cal, plane = self.in_plane(survey)
+            T_p = None if transponder_n is None else _check.triple(g.to_plane(transponder_n))
+            return cal.positioning(plane, calibrated=calibrated, transponder_n=T_p, mask=mask)
         T = self.transponder_n if transponder_n is None else tuple(transponder_n)
         if T is None:
             raise ValueError("positioning needs the transponder's position (--transponder E,N,U)")
@@ -316,21 +374,28 @@ class Calibration:
         if conv != CONVENTION:
             raise ValueError(f"{source}: written in convention {conv!r}, expected {CONVENTION!r}")
         try:
-            if isinstance(d.get("calibration"), dict):
-                cal = cls._from_block(d["calibration"])
-                top = [d.get(k) for k in ANGLE_NAMES]
-                if any(v is not None for v in top):       # the flat keys must say the same as the block
-                    vals = tuple(_finite(v, k) for k, v in zip(ANGLE_NAMES, top))
-                    if max(abs(a - b) for a, b in zip(vals, cal.misalignment_deg)) > 1e-9:
-                        raise ValueError(f"alpha_deg, beta_deg, gamma_deg {vals} disagree with the calibration block's "
-                                         f"{cal.misalignment_deg}: the file was edited or mixed")
-                return cal
-            return cls._from_v1(d)
+            cal = cls._from_result(d)
+            grid = d.get("grid")
+            return cal if grid is None else replace(cal, grid=_grid_block(grid))
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             what = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
             if isinstance(exc, KeyError):
                 raise ValueError(f"{source}: not a usblcal result (missing {what!r})") from None
             raise ValueError(f"{source}: {what}") from None
+
+    @classmethod
+    def _from_result(cls, d: dict) -> Calibration:
+        """The calibration of a result object (version 2: its block; version 1: the top level)."""
+        if isinstance(d.get("calibration"), dict):
+            cal = cls._from_block(d["calibration"])
+            top = [d.get(k) for k in ANGLE_NAMES]
+            if any(v is not None for v in top):       # the flat keys must say the same as the block
+                vals = tuple(_finite(v, k) for k, v in zip(ANGLE_NAMES, top))
+                if max(abs(a - b) for a, b in zip(vals, cal.misalignment_deg)) > 1e-9:
+                    raise ValueError(f"alpha_deg, beta_deg, gamma_deg {vals} disagree with the calibration block's "
+                                     f"{cal.misalignment_deg}: the file was edited or mixed")
+            return cal
+        return cls._from_v1(d)
 
     @classmethod
     def _from_block(cls, c: dict) -> Calibration:
@@ -412,6 +477,16 @@ class Calibration:
                    covariance_source="least-squares 1-sigma (from the normal equations, scaled by the a-posteriori "
                                      "variance factor)",
                    method=result.method, provenance=provenance or Provenance.now())
+
+
+def _grid_block(g) -> dict:
+    """The result's ``grid`` block, checked for what :meth:`Calibration.survey_grid` needs."""
+    if not isinstance(g, dict) or not isinstance(g.get("crs"), str):
+        raise ValueError(f"grid must be an object with its crs (docs/json-result.md), got {g!r}")
+    for k, lim in (("centre_lat_deg", 90.0), ("centre_lon_deg", 180.0)):
+        if abs(_finite(g.get(k), f"grid.{k}")) > lim:
+            raise ValueError(f"grid.{k} {g[k]!r} is outside +-{lim:g} deg")
+    return dict(g)
 
 
 def _finite(v, name: str) -> float:

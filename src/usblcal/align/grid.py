@@ -25,6 +25,7 @@ import pyproj
 from pyproj.crs import ProjectedCRS
 from pyproj.crs.coordinate_operation import TransverseMercatorConversion
 
+from ..frames import attitude2C_nb, georeference, misalignment2C_bt, predict_fix
 from ..geometry import circular_stats_deg
 from ..read.pings import Pings
 from ..read.survey import Survey
@@ -220,16 +221,37 @@ class SurveyGrid:
     # ------------------------------------------------------------------ surveys
     def survey_to_plane(self, survey: Survey) -> Survey:
         """``survey`` with its positions and headings in the local plane (a copy;
-        ``meta["grid"]`` says so); everything else as it was."""
+        ``meta["grid"]`` says so); everything else as it was, but fixes read from transponder
+        positions (``fixes="position"``, the reader's ``meta["reading"]["fixes"]``): those
+        positions are grid positions too, so each fix is formed again in the plane
+        (:meth:`position_fixes_to_plane`)."""
         p = self.to_plane(survey.p_n)
         hd = self.heading_to_plane(survey.heading, survey.p_n)
-        return dataclasses.replace(survey, p_n=p, heading=hd, meta={**survey.meta, "grid": self.describe()})
+        r_t = self.position_fixes_to_plane(survey, p, hd)
+        return dataclasses.replace(survey, p_n=p, heading=hd, r_t=r_t, meta={**survey.meta, "grid": self.describe()})
+
+    def position_fixes_to_plane(self, survey: Survey, p_plane: np.ndarray, heading_plane: np.ndarray) -> np.ndarray:
+        """The fixes of ``survey`` for its antenna at ``p_plane`` with ``heading_plane`` (the
+        plane's): those read from transponder positions in the grid (``fixes="position"``)
+        are turned back into those positions with the reader's lever arm and alignment, taken
+        to the plane and made fixes again there; other forms' fixes are returned as they are
+        (they are not in the grid)."""
+        info = ((survey.meta.get("reading") or {}).get("fixes") or {})
+        if info.get("form") != "position":
+            return survey.r_t
+        lever = np.asarray(info.get("lever_arm_b", (0.0, 0.0, 0.0)), dtype=float)
+        a = info.get("alignment_deg") or {}
+        C_bt = misalignment2C_bt(float(a.get("alpha", 0.0)), float(a.get("beta", 0.0)), float(a.get("gamma", 0.0)))
+        T_grid = georeference(survey.p_n, attitude2C_nb(survey.heading, survey.pitch, survey.roll), survey.r_t,
+                              lever, C_bt)
+        return predict_fix(self.to_plane(T_grid), p_plane, attitude2C_nb(heading_plane, survey.pitch, survey.roll),
+                           lever, C_bt)
 
     def survey_to_grid(self, survey: Survey) -> Survey:
         """A survey whose positions and headings are in the local plane, in the grid (a copy)."""
         p = self.to_grid(survey.p_n)
         hd = self.heading_to_grid(survey.heading, survey.p_n)
-        meta = {k: v for k, v in survey.meta.items() if k != "grid"}
+        meta = {k: v for k, v in survey.meta.items() if k != "grid"}   # its fixes: as in the plane
         return dataclasses.replace(survey, p_n=p, heading=hd, meta=meta)
 
     def pings_to_plane(self, pings: Pings) -> Pings:
@@ -248,6 +270,11 @@ class SurveyGrid:
                 f"{self.convergence_deg:+.4f} deg at the survey centre ({self.centre_lat_deg:.5f}, "
                 f"{self.centre_lon_deg:.5f}); worked in the {WORKED_IN}: positioning in true metres, the "
                 f"{what} back in {self.name}")
+
+    def lines_note(self) -> str:
+        """One line for the console under the per-line table: where its courses and d are."""
+        return (f"courses and d are in the local plane: true metres, clockwise from true north at the survey "
+                f"centre ({self.centre_lat_deg:.5f}, {self.centre_lon_deg:.5f}), not from {self.name}'s grid north")
 
     def describe(self) -> dict[str, Any]:
         """The result JSON's ``grid`` block (docs/json-result.md)."""

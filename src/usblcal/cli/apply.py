@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from .. import _check
 from ._args import (
     add_comment_arg,
     add_fixes_args,
@@ -18,6 +19,7 @@ from ._args import (
     angles,
     input_result,
     input_table,
+    integer,
     lever_arm,
     output,
 )
@@ -43,6 +45,9 @@ def register(sub):
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z",
                    help="GNSS antenna -> transceiver in the body frame, m (default: the result's; 0,0,0 with --angles)")
     add_fixes_args(p)
+    p.add_argument("--crs", type=integer(_check.Range(1024, 999999, integer=True)), metavar="EPSG",
+                   help="the survey's map grid when the result has none: fixes are georeferenced in true metres "
+                        "about the survey and given back in this grid (default: the result's grid block)")
     p.add_argument("--out", type=output(stdout=True, table=True),
                    help="write the georeferenced transponder positions (CSV or Parquet; '-': CSV to standard output), "
                         "with the survey's columns not used carried through after them")
@@ -78,6 +83,14 @@ def calibration_of(args, path_attr: str = "calibration") -> Calibration:
 OUT_COLUMNS = ("time", "line", "easting", "northing", "height")
 
 
+def print_grid(cal: Calibration, what: str) -> None:
+    """Say on the terminal that ``cal``'s fixes are georeferenced in true metres about the
+    survey, and ``what`` is back in its grid (nothing without a grid)."""
+    g = cal.survey_grid()
+    if g is not None:
+        print(g.summary(what=what))
+
+
 def with_extra_columns(df: pl.DataFrame, survey) -> pl.DataFrame:
     """``df`` (one row per fix of ``survey``) with the survey table's columns that were not
     used appended as read; one whose name is taken (whatever the case) is written as
@@ -104,9 +117,11 @@ def run(args) -> int:
     from .calibrate import read_survey_of
     cal = calibration_of(args)
     survey = read_survey_of(args, keep_columns=bool(args.out))
+    cal = cal.with_grid(args.crs, survey)
     before = cal.positioning(survey, calibrated=False)
     after = cal.positioning(survey)
     print(f"usblcal apply: {cal!r} to {len(survey)} fixes")
+    print_grid(cal, "positions")
     print(positioning_table(before, after))
     if args.out:
         P, ok = cal.georeference(survey)

@@ -513,5 +513,7 @@ def run(args) -> int:
             print(iteration_table(ln))
             print()
     print(lines_table(r))
+    if cal.grid is not None:
+        print(cal.grid.lines_note())
     _print_geometry(cal.estimator.geometry_check_, profile is not None)
     return _finish(args, cal, survey, "Calibration (mean over lines)")

@@ -325,6 +325,19 @@ def _log_bytes(paths) -> int | None:
         return None
 
 
+def crs_hint(projector, p) -> str:
+    """The line that tells which --crs the ingested table needs (its grid's EPSG code and
+    point scale factor at the middle of the track ``p``, E and N), or "" for a projection
+    with no EPSG code (--local-tm: true scale at its origin)."""
+    code = projector.crs.to_epsg()
+    if code is None or len(p) == 0:
+        return ""
+    from ..align.grid import SurveyGrid
+    k = SurveyGrid.about(code, p[:, 0], p[:, 1]).scale_factor
+    return (f"the table is in grid EPSG:{code} (point scale factor {k:.6f} at the survey): give --crs {code} to "
+            f"calibrate, boxin, apply and verify it, so they work in true metres (docs/survey-table.md)")
+
+
 def run(args) -> int:
     """Run ``usblcal ingest``; returns the exit status."""
     import polars as pl
@@ -368,6 +381,9 @@ def run(args) -> int:
                           f"the lines found are listed above: {exc}") from None
     write_table(res.survey, out)
     print(f"wrote {out} ({res.survey.height} fixes), {lt}, {lp}")
+    hint = crs_hint(res.projector, p)
+    if hint:
+        print(hint)
     if args.pings:
         if res.pings is None:
             print("no travel-time telegrams: no ping table written")

@@ -22,6 +22,7 @@ from ._args import (
     svp_reading,
 )
 from ._commands import add_command
+from ._grid import add_grid_args, grid_place_of
 from .calibrate import add_fix_model_args
 
 
@@ -53,6 +54,7 @@ def register(sub):
                    help="the fixes' form in the table: raw transceiver-frame x,y,z; levelled head-up x,y,z; "
                         "north-up fix_east,fix_north,fix_up; or the transponder position fix_easting,fix_northing,"
                         "fix_height (default raw)")
+    add_grid_args(g, "the table", "calibrate it with --crs EPSG (fixes raw, levelled or position)")
     p.add_argument("--seed", type=integer(_check.SEED), default=0, help="random seed (numpy Generator)")
     p.add_argument("--misalignment", type=angles, metavar="A,B,G", help="true alpha,beta,gamma (deg)")
     p.add_argument("--depth", type=number(_check.DEPTH_M), metavar="M",
@@ -122,6 +124,9 @@ def _check_args(args) -> None:
         raise ValueError("--current-system says how to read --current-alignment: give the alignment too")
     if args.attitude_telegrams and not args.telegrams:
         raise ValueError("--attitude-telegrams says which attitude telegrams the raw log holds: give --telegrams too")
+    if args.crs is not None and args.telegrams:
+        raise ValueError("--crs and --telegrams: a raw log holds latitude and longitude, not a grid (ingest projects "
+                         "it: docs/ingest.md); give one")
 
 
 def run(args) -> int:
@@ -147,7 +152,13 @@ def run(args) -> int:
                         station_fixes=args.station_fixes, noise="none" if args.noise_free else args.noise,
                         line_extent_m=args.line_extent, outlier_fraction=args.outliers, **overrides)
     sim = simulate_survey(sc, np.random.default_rng(args.seed))
-    out = field_output(sim, current_alignment=args.current_alignment, system=args.current_system, fixes=args.fixes)
+    place = grid_place_of(args)
+    if place is None:
+        out = field_output(sim, current_alignment=args.current_alignment, system=args.current_system, fixes=args.fixes)
+    else:
+        from ..simulate.grid import field_output_in_grid
+        out = field_output_in_grid(sim, args.crs, *place, current_alignment=args.current_alignment,
+                                   system=args.current_system, fixes=args.fixes)
     write_table_atomic(out.table, args.out)
     truth = args.truth or truth_path(args.out)
     write_json_atomic(truth, out.truth)

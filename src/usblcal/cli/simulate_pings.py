@@ -9,6 +9,7 @@ from .._io import write_json_atomic, write_table_atomic
 from .._text import comma_fields
 from ._args import as_output, integer, lever_arm, number, output_file, output_table, position
 from ._commands import add_command
+from ._grid import add_grid_args, grid_place_of
 
 _RADIUS = _check.Range(0.0, 1e5, unit="m")
 
@@ -47,6 +48,7 @@ def register(sub):
                    help="two-way time noise sigma, s")
     p.add_argument("--outliers", type=number(_check.FRACTION), default=0.0, metavar="FRACTION",
                    help="fraction of late (multipath) replies")
+    add_grid_args(p, "the pings", "box them in with boxin --crs EPSG")
     p.add_argument("--seed", type=integer(_check.SEED), default=0, help="random seed (numpy Generator)")
     return p
 
@@ -69,6 +71,10 @@ def run(args) -> int:
     depth = max(2500.0, 1.2 * (-args.transponder[2]))
     profile = layered_profile("strong", max_depth_m=depth)
     sim = simulate_pings(sc, profile, np.random.default_rng(args.seed))
+    place = grid_place_of(args)
+    if place is not None:
+        from ..simulate.grid import pings_in_grid
+        sim = pings_in_grid(sim, args.crs, *place)
     write_table_atomic(sim.pings.to_frame(), args.out)
     write_table_atomic(profile.to_frame(), args.svp_out)
     truth = args.truth or truth_path(args.out)

@@ -8,6 +8,7 @@ check passes, 1 when any fails (or nothing could be checked), 2 on bad input.
 
 from __future__ import annotations
 
+from .. import _check
 from .._text import comma_fields
 from ..verify import VerifyThresholds
 from ._args import (
@@ -19,6 +20,7 @@ from ._args import (
     add_transponder_args,
     input_result,
     input_table,
+    integer,
     lever_arm,
     output_file,
     output_text,
@@ -46,6 +48,9 @@ def register(sub):
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z",
                    help="antenna -> transceiver in the body frame (default: the result's)")
     add_fixes_args(p)
+    p.add_argument("--crs", type=integer(_check.Range(1024, 999999, integer=True)), metavar="EPSG",
+                   help="the survey's map grid when the result has none: the checks work in true metres about the "
+                        "survey (default: the result's grid block)")
     p.add_argument("--spin", action="append", metavar="LEG", help="leg to use as a spin check (repeatable)")
     p.add_argument("--transit", action="append", type=_pair, metavar="A,B",
                    help="pair of reciprocal lines (repeatable)")
@@ -73,15 +78,19 @@ def load_result(path) -> dict:
 def run(args) -> int:
     from ..verify import verify
     from ._output import shown_input
-    from .apply import calibration_of
+    from .apply import calibration_of, print_grid
     from .calibrate import read_survey_of
     cal = calibration_of(args)
     result = load_result(args.calibration)
     th = thresholds_of(args, VerifyThresholds, prefix="th_")
     survey = read_survey_of(args, keep_columns=bool(args.report))
+    cal = cal.with_grid(args.crs, survey)
+    if cal.grid is not None and result.get("grid") is None:
+        result = {**result, "grid": cal.grid}        # the report of --report draws in the same plane
     res = verify(survey, cal, th, spin_legs=args.spin, transit_pairs=args.transit,
                  calibration_survey=result.get("survey_fingerprint"))
     print(f"usblcal verify: {shown_input(args.survey)} ({len(survey)} fixes) with {cal!r} from {args.calibration}")
+    print_grid(cal, "transponder")
     print(res.table())
     from ._args import threshold_origins
     checked = {**res.to_dict(), "result_run_id": result.get("run_id"),

@@ -308,7 +308,8 @@ def write_seed_figures(out_dir: str | Path, survey: Survey, runs: dict, line: st
     'both') to a :class:`~usblcal.api.CalibrationRun`. Returns the paths written."""
     out = Path(out_dir)            # created by the first write if missing
     first = next(iter(runs.values()))
-    cal = first.calibration
+    grid_survey = survey
+    cal, survey = first.calibration.in_plane(grid_survey)     # a map grid: drawn in true metres
     T = np.asarray(cal.transponder_n, dtype=float)
     data = LineFigureData.of(survey, T, cal.lever_arm_b, line_results=[ln.to_dict() for ln in first.result.lines])
     line = line or next(iter(data.geometry))
@@ -321,7 +322,7 @@ def write_seed_figures(out_dir: str | Path, survey: Survey, runs: dict, line: st
              save_png(iterations_figure(survey, data, line), out / f"fig10_iterations_{line}.png")]
     for k, (name, run) in enumerate(runs.items()):
         eq = {"x": "eq 12 (X)", "z": "eq 13 (Z)", "both": "X and Z"}[run.result.roll_from]
-        c = run.calibration
+        c = run.calibration.in_plane(grid_survey)[0]
         paths.append(save_png(fixes_figure(survey, c.georeference(survey)[0] - T,
                                         f"Calibrated, roll from {eq}: alpha={c.alpha_deg:.3f}, beta={c.beta_deg:.3f}, "
                                         f"gamma={c.gamma_deg:.3f} deg"),

@@ -119,9 +119,11 @@ def report_figures(result: dict, survey: Survey, cal: Calibration | None = None,
     :func:`figure_name` (``fig01-before-after``), the caption starts ``Figure 1.``. Positions
     are georeferenced with the whole calibration (:meth:`Calibration.georeference`), as
     ``apply`` and ``verify`` do. ``limits``: the limits in force (default: the result's
-    ``thresholds``), drawn in the spin figures and named in their captions."""
+    ``thresholds``), drawn in the spin figures and named in their captions. With a map
+    grid (the result's ``grid``), everything is drawn in true metres in its local plane
+    (true north at the survey centre: :meth:`Calibration.in_plane`)."""
     from ..verify import classify_legs
-    cal = cal or Calibration.from_dict(result)
+    cal, survey = (cal or Calibration.from_dict(result)).in_plane(survey)
     if limits is None:
         stored = block(result, "thresholds")
         limits = Limits.of(from_mapping(CalibrationThresholds, stored.get("calibration")),
@@ -400,7 +402,20 @@ def _checks_section(qc: list[dict], ver: list[dict] | None, verdicts: dict, auto
     return "\n".join(out)
 
 
-def _positioning(before: dict, after: dict, note: str) -> str:
+def _grid_note(result: dict, what: str) -> str:
+    """A sentence saying that ``what`` is in true metres in the local plane of the result's
+    map grid (its ``grid`` block), or "" without one."""
+    g = result.get("grid")
+    if not isinstance(g, dict):
+        return ""
+    k, c = g.get("scale_factor"), g.get("convergence_deg")
+    at = (f" (point scale factor {k:.6f}, convergence {c:+.4f} deg there)"
+          if isinstance(k, (int, float)) and isinstance(c, (int, float)) else "")
+    return (f" {what} true metres, in the local tangent plane about the survey centre, north the true north "
+            f"there; the survey's grid is {g.get('crs')}{at}.")
+
+
+def _positioning(before: dict, after: dict, note: str, grid_note: str = "") -> str:
     rows = []
     for i, ax in enumerate("ENU"):
         rows.append([f"SD {ax} (m)", before["sd_enu_m"][i], after["sd_enu_m"][i]])
@@ -416,7 +431,7 @@ def _positioning(before: dict, after: dict, note: str) -> str:
     return ("<h2 id=positioning>Positioning before and after</h2><p>Transponder positions of every fix, "
             "georeferenced without and with the calibration, about the known transponder (frame n: E, N, U). "
             "SD about the mean; DRMS and 2DRMS about the known position (bias included). "
-            f"After: {_e(note)}.</p>"
+            f"After: {_e(note)}.{_e(grid_note)}</p>"
             + _table(["", "before", "after"], rows))
 
 
@@ -470,9 +485,11 @@ def _lines(result: dict) -> str:
         if std:
             rows.append(["std"] + [std.get(k[:-4]) if k in ANGLES else None for k in keys[1:]])
         intro = ("<h2 id=lines>Per-line estimates</h2><p>As Chen (2013), Table 3 (degrees; d: the course's offset "
-                 "from the transponder, positive with the transponder to port).</p>")
+                 "from the transponder, positive with the transponder to port)."
+                 + _e(_grid_note(result, "Each course and offset d is in")) + "</p>")
     else:
-        intro = "<h2 id=lines>Per-leg summary</h2><p>What the result reports for each line or leg.</p>"
+        intro = ("<h2 id=lines>Per-leg summary</h2><p>What the result reports for each line or leg."
+                 + _e(_grid_note(result, "Each course and offset is in")) + "</p>")
     return intro + _table(keys, rows)
 
 
@@ -602,7 +619,8 @@ def render_report(content: ReportContent, *, source: str | None = None, title: s
                              c.verification_warnings, limits, ver_limits),
              sections.record_section(result, cal, job, survey, before, after)]
     if before and after:
-        parts.append(_positioning(before, after, c.pos_note))
+        parts.append(_positioning(before, after, c.pos_note,
+                                  _grid_note(result, "The positions and their spread are in")))
     if survey is not None:
         parts.append(_quality(data_quality(survey, c.thresholds.gap_factor), survey.source))
         parts.append(sections.sensors_section(survey))

@@ -7,7 +7,8 @@ about the transponder (transverse Mercator, k = 1, true north there: ``usblcal.a
 placed at a latitude and longitude, and writes the survey as a grid would hold it: each
 position projected into the grid, each heading turned by the grid's convergence at its
 point. The fixes, attitude and heights are unchanged (they are not in the grid).
-:func:`pings_in_grid` does the same for a box-in's pings (travel times unchanged).
+:func:`pings_in_grid` does the same for a box-in's pings (travel times unchanged), and
+:func:`field_output_in_grid` for the table ``usblcal simulate --crs`` writes.
 """
 
 from __future__ import annotations
@@ -18,8 +19,13 @@ import numpy as np
 
 from .pings import SimulatedPings
 from .survey import SimulatedSurvey
+from .system import FieldOutput, field_output
 
-__all__ = ["survey_in_grid", "pings_in_grid"]
+__all__ = ["survey_in_grid", "pings_in_grid", "field_output_in_grid", "GRID_FORMS", "grid_place"]
+
+#: The fixes' forms ``field_output_in_grid`` writes: the north-up form is turned by a heading,
+#: which a grid survey holds as grid heading but a system turns by true heading (docs/limits.md).
+GRID_FORMS = ("raw", "levelled", "position")
 
 
 def survey_in_grid(sim: SimulatedSurvey, crs: int | str, lat_deg: float, lon_deg: float) -> SimulatedSurvey:
@@ -68,3 +74,51 @@ def pings_in_grid(sim: SimulatedPings, crs: int | str, lat_deg: float, lon_deg: 
                   "transponder_true_n": list(t["transponder_n"])} for t in tps]
     truth = {**sim.truth, "transponders": truth_tps, "grid": grid.describe()}
     return SimulatedPings(pings=pings, truth=truth, outlier_mask=sim.outlier_mask)
+
+
+def field_output_in_grid(sim: SimulatedSurvey, crs: int | str, lat_deg: float, lon_deg: float, *,
+                         current_alignment: str | dict | None = None, system: str = "usblcal",
+                         fixes: str = "raw") -> FieldOutput:
+    """:func:`usblcal.simulate.system.field_output` of ``sim`` written in the map grid ``crs``,
+    its transponder at ``lat_deg``, ``lon_deg`` (as :func:`survey_in_grid`).
+
+    The system's output is formed in true metres; then the table's antenna positions go to
+    the grid, its headings turn by the convergence at each, and the position form's
+    transponder positions are the true ones projected into the grid. ``fixes``: one of
+    :data:`GRID_FORMS` (ValueError for another)."""
+    import polars as pl
+
+    from ..align.grid import SurveyGrid  # here: importing simulate costs no pyproj
+    if fixes not in GRID_FORMS:
+        raise ValueError(f"fixes {fixes!r} in a map grid: the simulator writes {', '.join(GRID_FORMS)} "
+                         f"(north-up fixes turn by true heading, which the table does not hold)")
+    out = field_output(sim, current_alignment=current_alignment, system=system, fixes=fixes)
+    grid = SurveyGrid.at(crs, lat_deg, lon_deg)
+    T = np.asarray(sim.truth["transponder_n"], dtype=float)
+    t = out.table
+    p = np.column_stack([t["easting"].to_numpy() - T[0], t["northing"].to_numpy() - T[1]])
+    g = grid.to_grid(p)
+    cols = [pl.Series("easting", g[:, 0]), pl.Series("northing", g[:, 1]),
+            pl.Series("heading", grid.heading_to_grid(t["heading"].to_numpy(), p))]
+    if fixes == "position":
+        q = grid.to_grid(np.column_stack([t["fix_easting"].to_numpy() - T[0], t["fix_northing"].to_numpy() - T[1]]))
+        cols += [pl.Series("fix_easting", q[:, 0]), pl.Series("fix_northing", q[:, 1])]
+    in_grid = survey_in_grid(sim, crs, lat_deg, lon_deg)
+    truth = {**out.truth, **{k: in_grid.truth[k] for k in ("transponder_n", "transponder_grid", "transponder_true_n",
+                                                             "grid")}}
+    return replace(out, simulated=in_grid, table=t.with_columns(*cols), truth=truth)
+
+
+def grid_place(crs: int | str) -> tuple[float, float]:
+    """(latitude, longitude) in degrees of the middle of the map grid ``crs``'s area of use
+    (pyproj's ``area_of_use``; across the antimeridian, its middle there), where
+    ``usblcal simulate --crs`` places the transponder when ``--at`` is not given. ValueError
+    when the CRS has no area of use."""
+    from ..align.grid import grid_crs
+    c, name = grid_crs(crs)
+    a = c.area_of_use
+    if a is None:
+        raise ValueError(f"{name} has no area of use: say where the transponder is (--at LAT,LON)")
+    east = a.east if a.east >= a.west else a.east + 360.0
+    lon = (0.5 * (a.west + east) + 180.0) % 360.0 - 180.0
+    return 0.5 * (a.south + a.north), lon

@@ -417,12 +417,16 @@ def verify(survey: Survey, calibration: Calibration, thresholds: VerifyThreshold
     every fix is georeferenced with all of it (:meth:`Calibration.georeference`: angles,
     lever arm, range scale, latency, sound-speed model), exactly as ``apply`` and the
     report do. Legs are found automatically (stations are spins, lines on opposite courses
-    are transit pairs) unless ``spin_legs`` / ``transit_pairs`` name them.
+    are transit pairs) unless ``spin_legs`` / ``transit_pairs`` name them. A calibration with
+    a map grid is checked in true metres, in its local plane about the survey
+    (:meth:`Calibration.in_plane`): every distance and spread is true metres.
     """
+    same = same_survey(survey, calibration_survey)      # of the survey as given, before the plane
+    T_given = calibration.transponder_n                 # the result says it as given (in the grid)
+    calibration, survey = calibration.in_plane(survey)
     if calibration.transponder_n is None:
         raise ValueError("verification needs the transponder's position (the calibration has none: give it)")
     th = thresholds or VerifyThresholds()
-    same = same_survey(survey, calibration_survey)
     T = triple(calibration.transponder_n, "transponder_n")
     lever = triple(calibration.lever_arm_b, "lever_arm_b")
     ang = triple(calibration.misalignment_deg, "misalignment_deg")
@@ -466,8 +470,8 @@ def verify(survey: Survey, calibration: Calibration, thresholds: VerifyThreshold
                         + (", no reciprocal line" if legs[lab] == "line" else "") + ")" for lab in unchecked))
     if not checks:
         warnings.append("no spin station and no reciprocal line pair found: nothing was checked")
-    return VerifyResult(checks=checks, misalignment_deg=ang, transponder_n=T, lever_arm_b=lever, thresholds=th,
-                        legs=legs, warnings=warnings, range_scale=float(range_scale), same_survey=same)
+    return VerifyResult(checks=checks, misalignment_deg=ang, transponder_n=triple(T_given or T), lever_arm_b=lever,
+                        thresholds=th, legs=legs, warnings=warnings, range_scale=float(range_scale), same_survey=same)
 
 
 def _form_row(form: dict) -> CheckResult:
