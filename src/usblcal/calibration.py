@@ -255,6 +255,8 @@ class Calibration:
             extra.append("through a sound-velocity profile")
         if self.current_alignment is not None:
             extra.append(f"residual to the {self.current_alignment.system} alignment in the system")
+        if self.grid is not None:
+            extra.append(f"in grid {self.grid.get('crs')}, applied in true metres")
         return (f"Calibration({self.method}: alpha={a:.4f}, beta={b:.4f}, gamma={g:.4f} deg"
                 + (", " + ", ".join(extra) if extra else "") + ")")
 
