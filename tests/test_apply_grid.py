@@ -134,3 +134,10 @@ def test_cli_apply_verify_report_in_a_grid(tmp_path, capsys):
     page = rep.read_text(encoding="utf-8")
     assert "are in true metres, in the local tangent plane about the survey centre" in page
     assert "Each course and offset d is in true metres" in page and "grid is EPSG:3413" in page
+    # report: the result's grid, or --crs with --survey for a result without one
+    rep2 = tmp_path / "rep2.html"
+    assert main(["report", str(bare), "--survey", str(s), "--crs", "3413", "--out", str(rep2)]) == 0
+    capsys.readouterr()
+    assert "grid is EPSG:3413" in rep2.read_text(encoding="utf-8")
+    assert main(["report", str(bare), "--crs", "3413", "--out", str(rep2)]) == 2
+    assert "give --survey SURVEY too" in capsys.readouterr().err

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .. import _check
 from ..verify import CalibrationThresholds, VerifyThresholds
 from ._args import (
     add_comment_arg,
@@ -24,6 +25,7 @@ from ._args import (
     input_file,
     input_result,
     input_table,
+    integer,
     job_of,
     lever_arm,
     output_file,
@@ -43,6 +45,9 @@ def register(sub):
     add_transponder_args(p, required=False, what="override the result's transponder_n: ")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", help="override the result's lever_arm_b")
     add_fixes_args(p)
+    p.add_argument("--crs", type=integer(_check.Range(1024, 999999, integer=True)), metavar="EPSG",
+                   help="with --survey, the survey's map grid when the result has none: positioning and figures in "
+                        "true metres about the survey (default: the result's grid block)")
     p.add_argument("--verification", type=input_file, metavar="CHECKS.json",
                    help="checks written by usblcal verify --json")
     p.add_argument("--out", type=output_file, metavar="OUT.html", help="report to write (default: RESULT with .html)")
@@ -129,6 +134,11 @@ def run(args) -> int:
     if args.survey:
         _fixes_of_result(args, result)
     survey = read_survey_of(args, keep_columns=True) if args.survey else None
+    if args.crs is not None:
+        if survey is None:
+            raise ValueError("--crs says the grid of the survey's positions: give --survey SURVEY too")
+        from ..calibration import Calibration
+        result["grid"] = Calibration.from_dict(result, source=source).with_grid(args.crs, survey).grid
     verification = None
     if args.verification:
         from .._result import read_json
