@@ -125,3 +125,27 @@ def test_pings_in_grid_are_geodesic_true_metres(name, epsg, lat, lon):
     d_true = np.hypot(true.p_tx[:, 0] - 100.0, true.p_tx[:, 1] + 50.0)
     far = d_true > 100.0
     assert np.allclose(dist[far], d_true[far], rtol=1e-6)
+
+
+def test_two_transponders_in_a_grid_each_back_with_its_covariance():
+    """Two transponders 3 km apart at a UTM zone's edge: each comes back in the grid within
+    1 cm, and each one's horizontal covariance is turned by the map's Jacobian at it."""
+    sc = PingScenario([PingTransponder("A", (-1500.0, 0.0, -300.0), 0.008),
+                       PingTransponder("B", (1500.0, 200.0, -500.0), 0.006)], radii_m=(0.0, 300.0, 600.0),
+                      pings_per_circle=30, lever_arm_b=LEVER)
+    sim = simulate_pings(sc, None, np.random.default_rng(2), model=ConstantSpeed(SPEED))
+    rng = np.random.default_rng(4)
+    sim.pings.travel_time[:] += 2e-5 * rng.standard_normal(len(sim.pings))
+    sim = pings_in_grid(sim, 32651, 22.5, 120.03)
+    est = _fit(sim, crs=32651)
+    plane = BoxIn(model="constant", speed_mps=SPEED, fit_bias=True).fit(est.grid_.pings_to_plane(sim.pings), None,
+                                                                        LEVER)
+    names = list(est.result_.correlation_names)
+    for t in sim.truth["transponders"]:
+        f = est.result_.transponder(t["id"])
+        assert np.max(np.abs(np.subtract(f.transponder_n, t["transponder_n"]))) < 0.01
+        i = [names.index(f"transponder_e_m[{t['id']}]"), names.index(f"transponder_n_m[{t['id']}]")]
+        J = est.grid_.jacobian(plane.result_.transponder(t["id"]).transponder_n)
+        C_p = plane.covariance_[np.ix_(i, i)]
+        assert np.allclose(est.covariance_[np.ix_(i, i)], J @ C_p @ J.T, rtol=1e-6, atol=1e-12)
+        assert est.result_.parameters[f"transponder_e_m[{t['id']}]"] == pytest.approx(f.transponder_n[0], abs=1e-9)

@@ -1,5 +1,6 @@
-"""The map-grid options of the simulators (``simulate --crs``, ``simulate-pings --crs``):
-write the table in a grid, the transponder at a latitude and longitude."""
+"""The map-grid options: the ``--crs EPSG`` type of every command, and the simulators'
+``--crs`` and ``--at`` (``simulate``, ``simulate-pings``: write the table in a grid, the
+transponder at a latitude and longitude)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,10 @@ import math
 from .. import _check
 from .._text import comma_fields
 from ._args import integer
+
+#: argparse type of a ``--crs EPSG`` option: an EPSG code (``usblcal.align.grid.grid_crs``
+#: checks it is a known projected CRS when it is used).
+epsg_code = integer(_check.Range(1024, 999999, integer=True))
 
 
 def lat_lon(text: str) -> tuple[float, float]:
@@ -26,7 +31,7 @@ def lat_lon(text: str) -> tuple[float, float]:
 
 def add_grid_args(p, what: str, then: str) -> None:
     """--crs EPSG and --at LAT,LON of simulate and simulate-pings: write ``what`` in a map grid."""
-    p.add_argument("--crs", type=integer(_check.Range(1024, 999999, integer=True)), metavar="EPSG",
+    p.add_argument("--crs", type=epsg_code, metavar="EPSG",
                    help=f"write {what} in this map grid (positions projected, headings turned by the convergence): "
                         f"{then}")
     p.add_argument("--at", type=lat_lon, metavar="LAT,LON",

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from .. import _check
 from ._args import (
     add_comment_arg,
     add_fixes_args,
@@ -19,11 +18,11 @@ from ._args import (
     angles,
     input_result,
     input_table,
-    integer,
     lever_arm,
     output,
 )
 from ._commands import add_command
+from ._grid import epsg_code
 from ._output import shown, write_table
 
 if TYPE_CHECKING:
@@ -45,7 +44,7 @@ def register(sub):
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z",
                    help="GNSS antenna -> transceiver in the body frame, m (default: the result's; 0,0,0 with --angles)")
     add_fixes_args(p)
-    p.add_argument("--crs", type=integer(_check.Range(1024, 999999, integer=True)), metavar="EPSG",
+    p.add_argument("--crs", type=epsg_code, metavar="EPSG",
                    help="the survey's map grid when the result has none: fixes are georeferenced in true metres "
                         "about the survey and given back in this grid (default: the result's grid block)")
     p.add_argument("--out", type=output(stdout=True, table=True),

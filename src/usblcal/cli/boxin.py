@@ -22,6 +22,7 @@ from ._args import (
     table_input,
 )
 from ._commands import add_command
+from ._grid import epsg_code
 from ._output import print_warnings_and_write_json, shown_input
 from ._progress import bar
 
@@ -84,7 +85,7 @@ def register(sub):
                    help="GNSS antenna -> transducer in the body frame (x starboard, y forward, z up), m")
     add_sound_args(p)
     p.add_argument("--solve-lever-arm", action="store_true", help="solve the lever arm (needs headings all round)")
-    p.add_argument("--crs", type=integer(_check.Range(1024, 999999, integer=True)), metavar="EPSG",
+    p.add_argument("--crs", type=epsg_code, metavar="EPSG",
                    help="the ping table's map grid: the box-in works in true metres about the pings (the grid's "
                         "scale factor and convergence taken out) and gives the transponders back in this grid")
     p.add_argument("--exact-rays", action="store_true",

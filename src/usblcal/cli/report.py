@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .. import _check
 from ..verify import CalibrationThresholds, VerifyThresholds
 from ._args import (
     add_comment_arg,
@@ -25,7 +24,6 @@ from ._args import (
     input_file,
     input_result,
     input_table,
-    integer,
     job_of,
     lever_arm,
     output_file,
@@ -33,6 +31,7 @@ from ._args import (
     thresholds_of,
 )
 from ._commands import add_command
+from ._grid import epsg_code
 from .export import add_alignment_args, add_conventions_arg, add_system_arg
 
 
@@ -45,7 +44,7 @@ def register(sub):
     add_transponder_args(p, required=False, what="override the result's transponder_n: ")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", help="override the result's lever_arm_b")
     add_fixes_args(p)
-    p.add_argument("--crs", type=integer(_check.Range(1024, 999999, integer=True)), metavar="EPSG",
+    p.add_argument("--crs", type=epsg_code, metavar="EPSG",
                    help="with --survey, the survey's map grid when the result has none: positioning and figures in "
                         "true metres about the survey (default: the result's grid block)")
     p.add_argument("--verification", type=input_file, metavar="CHECKS.json",

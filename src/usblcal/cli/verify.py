@@ -8,7 +8,6 @@ check passes, 1 when any fails (or nothing could be checked), 2 on bad input.
 
 from __future__ import annotations
 
-from .. import _check
 from .._text import comma_fields
 from ..verify import VerifyThresholds
 from ._args import (
@@ -20,13 +19,13 @@ from ._args import (
     add_transponder_args,
     input_result,
     input_table,
-    integer,
     lever_arm,
     output_file,
     output_text,
     thresholds_of,
 )
 from ._commands import add_command
+from ._grid import epsg_code
 from ._output import shown, write_json
 
 
@@ -48,7 +47,7 @@ def register(sub):
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z",
                    help="antenna -> transceiver in the body frame (default: the result's)")
     add_fixes_args(p)
-    p.add_argument("--crs", type=integer(_check.Range(1024, 999999, integer=True)), metavar="EPSG",
+    p.add_argument("--crs", type=epsg_code, metavar="EPSG",
                    help="the survey's map grid when the result has none: the checks work in true metres about the "
                         "survey (default: the result's grid block)")
     p.add_argument("--spin", action="append", metavar="LEG", help="leg to use as a spin check (repeatable)")
