@@ -165,6 +165,9 @@ def test_cli_calibrate_crs_works_in_true_metres(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "grid EPSG:3413: point scale factor 0.97" in text and "true metres" in text
     assert "courses and d are in the local plane: true metres, clockwise from true north" in text
+    import re
+    # the fixes' form check fits in true metres too (4.74 m RMS when it fitted the grid as metres)
+    assert re.search(r"^raw +0\.00\d +0\.000 ", text, re.M), text
     d = json.loads(out.read_text())
     assert d["grid"]["crs"] == "EPSG:3413"
     assert d["positioning"]["after"]["drms_m"] < 0.02

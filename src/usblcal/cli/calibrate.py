@@ -430,7 +430,12 @@ def _check_fixes_form(args, survey) -> None:
     """Fit the survey as each form its table could be (usblcal.verify.fixes_form): kept in
     ``args.fixes_form`` for the result's findings, the JSON and :func:`_print_fixes_form`."""
     from ..verify.fixes_form import FormThresholds, check_fixes_form
-    args.fixes_form = check_fixes_form(survey, args.transponder, args.lever_arm,
+    transponder = args.transponder
+    if getattr(args, "crs", None) is not None and transponder is not None:   # in true metres, as the fit
+        from ..align.grid import SurveyGrid
+        g = SurveyGrid.about(args.crs, survey.p_n[:, 0], survey.p_n[:, 1])
+        survey, transponder = g.survey_to_plane(survey), tuple(g.to_plane(transponder))
+    args.fixes_form = check_fixes_form(survey, transponder, args.lever_arm,
                                        thresholds=thresholds_of(args, FormThresholds, prefix="ff_"))
 
 
