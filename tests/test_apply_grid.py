@@ -131,6 +131,7 @@ def test_cli_apply_verify_report_in_a_grid(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "grid EPSG:3413" in text
     assert np.allclose(json.loads(v.read_text())["transponder_n"], T)
+    assert json.loads(v.read_text())["grid"]["crs"] == "EPSG:3413"
     page = rep.read_text(encoding="utf-8")
     assert "are in true metres, in the local tangent plane about the survey centre" in page
     assert "Each course and offset d is in true metres" in page and "grid is EPSG:3413" in page
@@ -141,3 +142,26 @@ def test_cli_apply_verify_report_in_a_grid(tmp_path, capsys):
     assert "grid is EPSG:3413" in rep2.read_text(encoding="utf-8")
     assert main(["report", str(bare), "--crs", "3413", "--out", str(rep2)]) == 2
     assert "give --survey SURVEY too" in capsys.readouterr().err
+
+
+def test_verify_spin_in_a_grid_centre_back_in_the_grid():
+    """A spin over the transponder at 84.5 N: its radii and offsets are true metres (as in
+    the plane), its centre is back in the grid, near the transponder's grid position."""
+    from usblcal.simulate.survey import spin
+    from usblcal.verify import VerifyThresholds, verify
+    sc = Scenario(lines=[spin(fixes_per_heading=40)], noise=dataclasses.replace(NOISE_FREE, sigma_range_m=0.05),
+                  transponder_n=(0.0, 0.0, -297.09), misalignment_deg=MIS, lever_arm_b=LEVER)
+    sim = survey_in_grid(simulate_survey(sc, np.random.default_rng(3)), 3413, 84.5, 10.0)
+    T = np.asarray(sim.truth["transponder_grid"])
+    cal = Calibration(misalignment_deg=MIS, transponder_n=tuple(T), lever_arm_b=LEVER).with_grid(3413, sim.survey)
+    res = verify(sim.survey, cal, VerifyThresholds())
+    cal_p, plane = cal.in_plane(sim.survey)
+    ref = verify(plane, cal_p, VerifyThresholds())
+    spin_checks = [c for c in res.checks if c.check.startswith("spin")]
+    assert spin_checks and res.passed
+    for c, r in zip(res.checks, ref.checks):
+        assert c.measured == pytest.approx(r.measured, rel=1e-9)
+        if "centre_e_n" in c.detail:
+            assert np.hypot(*(np.subtract(c.detail["centre_e_n"], T[:2]))) < 0.05
+            assert np.hypot(*(np.subtract(r.detail["centre_e_n"], cal_p.transponder_n[:2]))) < 0.05   # the plane's
+            assert np.hypot(*(np.subtract(r.detail["centre_e_n"], T[:2]))) > 1000.0

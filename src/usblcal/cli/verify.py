@@ -92,7 +92,8 @@ def run(args) -> int:
     print_grid(cal, "transponder")
     print(res.table())
     from ._args import threshold_origins
-    checked = {**res.to_dict(), "result_run_id": result.get("run_id"),
+    checked = {**res.to_dict(), **({"grid": cal.grid} if cal.grid is not None else {}),
+               "result_run_id": result.get("run_id"),
                "thresholds_set_by": threshold_origins(args, VerifyThresholds, prefix="th_", group="verify")}
     if args.json:
         write_json(args.json, checked)

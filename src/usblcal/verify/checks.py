@@ -423,6 +423,7 @@ def verify(survey: Survey, calibration: Calibration, thresholds: VerifyThreshold
     """
     same = same_survey(survey, calibration_survey)      # of the survey as given, before the plane
     T_given = calibration.transponder_n                 # the result says it as given (in the grid)
+    grid = calibration.survey_grid() if "grid" not in survey.meta else None
     calibration, survey = calibration.in_plane(survey)
     if calibration.transponder_n is None:
         raise ValueError("verification needs the transponder's position (the calibration has none: give it)")
@@ -470,6 +471,11 @@ def verify(survey: Survey, calibration: Calibration, thresholds: VerifyThreshold
                         + (", no reciprocal line" if legs[lab] == "line" else "") + ")" for lab in unchecked))
     if not checks:
         warnings.append("no spin station and no reciprocal line pair found: nothing was checked")
+    if grid is not None:          # a position goes back in the grid; radii and offsets stay true metres
+        for chk in checks:
+            centre = chk.detail.get("centre_e_n")
+            if centre is not None:
+                chk.detail["centre_e_n"] = [float(v) for v in grid.to_grid(np.array(centre, dtype=float))[:2]]
     return VerifyResult(checks=checks, misalignment_deg=ang, transponder_n=triple(T_given or T), lever_arm_b=lever,
                         thresholds=th, legs=legs, warnings=warnings, range_scale=float(range_scale), same_survey=same)
 
