@@ -106,6 +106,8 @@ def test_cli_boxin_crs(tmp_path, capsys):
     assert main(args) == 0                     # the grid taken as metres: k - 1 = 7.8e-4 of 600 m
     capsys.readouterr()
     assert "grid" not in json.loads(out.read_text())
+    assert main([*args, "--crs", "4326"]) == 2                # a geographic CRS is no map grid
+    assert "not a projected CRS" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("name, epsg, lat, lon", PLACES)
