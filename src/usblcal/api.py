@@ -196,7 +196,8 @@ def _back_in_grid(run: CalibrationRun, grid) -> CalibrationRun:
     e, n, u = (float(v) for v in grid.to_grid(run.calibration.transponder_n))
     T = (e, n, u)
     cal = run.calibration
-    cal = replace(cal, transponder_n=T, covariance=grid.covariance_to_grid(cal.parameter_names, cal.covariance, J))
+    cal = replace(cal, transponder_n=T, covariance=grid.covariance_to_grid(cal.parameter_names, cal.covariance, J),
+                  grid=grid.describe())
     r = run.result
     changes: dict[str, Any] = {"transponder_n": tuple(float(v) for v in grid.to_grid(r.transponder_n))}
     if isinstance(r, LsqResult):
@@ -207,10 +208,8 @@ def _back_in_grid(run: CalibrationRun, grid) -> CalibrationRun:
             params["transponder_e_m"], params["transponder_n_m"] = changes["transponder_n"][:2]
         sigma = dict(r.sigma)
         if cov is not None and cov.shape == (len(names), len(names)):
-            sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+            sd, corr = grid.sigma_and_correlation(cov)
             sigma.update({n: float(v) for n, v in zip(names, sd) if n in sigma})
-            with np.errstate(divide="ignore", invalid="ignore"):
-                corr = np.where(np.outer(sd, sd) > 0, cov / np.outer(sd, sd), 0.0)
             changes.update(covariance=cov, correlation=corr)
         changes.update(parameters=params, sigma=sigma)
     r = replace(r, **changes)

@@ -22,6 +22,7 @@ from ._args import (
     output,
 )
 from ._commands import add_command
+from ._grid import epsg_code, print_grid
 from ._output import shown, write_table
 from ._results import calibration_of
 from ._survey import read_survey_of
@@ -43,6 +44,8 @@ def register(sub):
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z",
                    help="GNSS antenna -> transceiver in the body frame, m (default: the result's; 0,0,0 with --angles)")
     add_fixes_args(p)
+    p.add_argument("--crs", type=epsg_code, metavar="EPSG",
+                   help="the survey's grid EPSG (default: result's)")
     p.add_argument("--out", type=output(stdout=True, table=True),
                    help="write the georeferenced transponder positions (CSV or Parquet; '-': CSV to standard output), "
                         "with the survey's columns not used carried through after them")
@@ -80,9 +83,11 @@ def run(args) -> int:
     from ..report.tables import positioning_table
     cal = calibration_of(args)
     survey = read_survey_of(args, keep_columns=bool(args.out))
+    cal = cal.with_grid(args.crs, survey)
     before = cal.positioning(survey, calibrated=False)
     after = cal.positioning(survey)
     print(f"usblcal apply: {cal!r} to {len(survey)} fixes")
+    print_grid(cal, "positions")
     print(positioning_table(before, after))
     if args.out:
         P, ok = cal.georeference(survey)

@@ -17,6 +17,7 @@ from ._args import (
     table_input,
 )
 from ._commands import add_command
+from ._grid import epsg_code
 from ._output import print_warnings_and_write_json, shown_input
 from ._progress import bar
 from ._sound import add_sound_args, read_profile
@@ -30,6 +31,7 @@ def register(sub):
                    help="antenna -> transducer, body frame, m")
     add_sound_args(p)
     p.add_argument("--solve-lever-arm", action="store_true", help="solve the lever arm (headings all round)")
+    p.add_argument("--crs", type=epsg_code, metavar="EPSG", help="the pings' grid EPSG: fit in true metres")
     p.add_argument("--exact-rays", action="store_true",
                    help="trace each eigenray exactly (slower)")
     add_fit_args(p, loss_scale_default="1.345; Cauchy 2.385", reject_aliases=("--reject-at",))
@@ -53,10 +55,12 @@ def run(args) -> int:
                 max_iter=args.max_iter,
                 ray_table=not args.exact_rays, extend_profile=args.svp_extend, **fit_options(args))
     with bar(args, None, "box-in: pings modelled", "ping", unit_scale=True) as b:
-        r = est.fit(pings, svp, args.lever_arm, args.surface_height, progress=b.update).result_
+        r = est.fit(pings, svp, args.lever_arm, args.surface_height, progress=b.update, crs=args.crs).result_
     print(f"usblcal boxin: {shown_input(args.pings)}: {len(pings)} pings to {len(r.transponders)} transponder(s); "
           f"model {r.model}"
           + (f", profile {args.svp} ({len(svp)} samples)" if svp is not None else ""))
+    if est.grid_ is not None:
+        print(est.grid_.summary(what="transponders"))
     print()
     head = f"{'transponder':<12} {'easting':>13} {'northing':>13} {'height':>10} {'sE mm':>7} {'sN mm':>7} " \
            f"{'sU mm':>7} {'bias ms':>8} {'used':>9} {'rms us':>8} {'rms mm':>7}"

@@ -40,6 +40,7 @@ from ._args import (
 from ._commands import add_command
 from ._config import add_meta_arg, job_of
 from ._errors import UsageError
+from ._grid import epsg_code
 from ._results import load_result
 from ._survey import read_survey_of
 
@@ -53,6 +54,8 @@ def register(sub):
     add_transponder_args(p, required=False, what=" (default: the result's)")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", help="override the result's lever_arm_b")
     add_fixes_args(p)
+    p.add_argument("--crs", type=epsg_code, metavar="EPSG",
+                   help="the survey's grid EPSG (default: result's)")
     p.add_argument("--verification", type=input_file, metavar="CHECKS.json",
                    help="checks written by usblcal verify --json")
     p.add_argument("--out", type=output_file, metavar="OUT.html", help="report to write (default RESULT.html)")
@@ -131,6 +134,11 @@ def run(args) -> int:
     if args.survey:
         _fixes_of_result(args, result)
     survey = read_survey_of(args, keep_columns=True) if args.survey else None
+    if args.crs is not None:
+        if survey is None:
+            raise ValueError("--crs says the grid of the survey's positions: give --survey SURVEY too")
+        from ..calibration import Calibration
+        result["grid"] = Calibration.from_dict(result, source=source).with_grid(args.crs, survey).grid
     verification = None
     if args.verification:
         from .._result import read_json

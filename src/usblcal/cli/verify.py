@@ -25,6 +25,7 @@ from ._args import (
     thresholds_of,
 )
 from ._commands import add_command
+from ._grid import epsg_code, print_grid
 from ._output import shown, write_json
 from ._results import calibration_of, load_result
 from ._survey import read_survey_of
@@ -48,6 +49,8 @@ def register(sub):
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z",
                    help="antenna -> transceiver (default: the result's)")
     add_fixes_args(p)
+    p.add_argument("--crs", type=epsg_code, metavar="EPSG",
+                   help="the survey's grid EPSG (default: result's)")
     p.add_argument("--spin", action="append", metavar="LEG", help="leg to use as a spin check (repeatable)")
     p.add_argument("--transit", action="append", type=_pair, metavar="A,B",
                    help="pair of reciprocal lines (repeatable)")
@@ -67,12 +70,17 @@ def run(args) -> int:
     result = load_result(args.calibration)
     th = thresholds_of(args, VerifyThresholds, prefix="th_")
     survey = read_survey_of(args, keep_columns=bool(args.report))
+    cal = cal.with_grid(args.crs, survey)
+    if cal.grid is not None and result.get("grid") is None:
+        result = {**result, "grid": cal.grid}        # the report of --report draws in the same plane
     res = verify(survey, cal, th, spin_legs=args.spin, transit_pairs=args.transit,
                  calibration_survey=result.get("survey_fingerprint"))
     print(f"usblcal verify: {shown_input(args.survey)} ({len(survey)} fixes) with {cal!r} from {args.calibration}")
+    print_grid(cal, "transponder")
     print(res.table())
     from ._args import threshold_origins
-    checked = {**res.to_dict(), "result_run_id": result.get("run_id"),
+    checked = {**res.to_dict(), **({"grid": cal.grid} if cal.grid is not None else {}),
+               "result_run_id": result.get("run_id"),
                "thresholds_set_by": threshold_origins(args, VerifyThresholds, prefix="th_", group="verify")}
     if args.json:
         write_json(args.json, checked)
