@@ -83,7 +83,8 @@ __all__ = ["SurveyError", "ColumnWarning", "near_misses", "Problem", "Number", "
            "TableFormat", "Columns", "open_table", "opened_table", "frame_table", "read_columns", "resolve_columns",
            "reading_info", "row_problem", "check_rows", "scan_csv_structure", "labels_array", "num", "PARQUET_SUFFIXES",
            "MAX_EXAMPLES", "MAX_PROBLEMS", "MAX_LABEL_CHARS", "ISO_TIME_RANGE_S", "SECONDS_RANGE_S", "DELIMITERS",
-           "ANGLE_UNITS", "DEFAULT_DATE_TIME_FORMAT", "STDIN_SOURCE", "TableLimits", "DEFAULT_LIMITS"]
+           "ANGLE_UNITS", "DEFAULT_DATE_TIME_FORMAT", "STDIN_SOURCE", "TableLimits", "DEFAULT_LIMITS",
+           "check_increasing"]
 
 #: False: every table is read by polars, the plain path is never taken (tests compare the two ways).
 _PLAIN_CSV = True
@@ -112,3 +113,15 @@ def read_columns(t: Table, specs: dict, *, required, what: str, note: str) -> Co
         return Columns(values=plain[0], utc=dict.fromkeys(plain[1], False), height=plain[2], sources=sel, extra=extra,
                        time_kinds=plain[1], near_misses=near)
     return polars_columns(t, specs, sel, extra, present, near)
+
+
+def check_increasing(t: Table, x, column: str, unit: str, fix: str) -> None:
+    """Refuse a column ``x`` of ``t`` that does not strictly increase, naming its first row,
+    the value, the previous one and how many such rows; ``fix`` says what to do."""
+    import numpy as np
+    bad = np.flatnonzero(np.diff(x) <= 0)
+    if bad.size:
+        r = int(bad[0]) + 1
+        more = f" ({bad.size} such rows)" if bad.size > 1 else ""
+        raise t.error(f"{column} {num(x[r])}{unit} does not increase (previous row {num(x[r - 1])}{unit}){more}; {fix}",
+                      row=r, column=column)

@@ -28,7 +28,17 @@ from numpy.typing import ArrayLike
 
 from .._lazy import lazy_module
 from .._text import printable
-from ._table import Number, Table, TableFormat, TableLimits, frame_table, num, opened_table, read_columns, reading_info
+from ._table import (
+    Number,
+    Table,
+    TableFormat,
+    TableLimits,
+    check_increasing,
+    frame_table,
+    opened_table,
+    read_columns,
+    reading_info,
+)
 
 if TYPE_CHECKING:
     import polars as pl
@@ -223,14 +233,8 @@ def _svp(t: Table) -> SoundSpeedProfile:
     got = read_columns(t, SVP_SPECS, required=SVP_COLUMNS, what="a sound-velocity profile",
                        note="depth m down, speed m/s")
     z, c = got.values["depth"], got.values["speed"]
-    dz = np.diff(z)
-    if np.any(dz <= 0):
-        bad = np.flatnonzero(dz <= 0)
-        r = int(bad[0]) + 1
-        more = f" ({bad.size} such rows)" if bad.size > 1 else ""
-        raise t.error(f"depth {num(z[r])} m does not increase (previous row {num(z[r - 1])} m){more}; sort the "
-                      f"profile and drop repeated depths (a down- and an up-cast must be separate files)",
-                      row=r, column="depth")
+    check_increasing(t, z, "depth", " m", "sort the profile and drop repeated depths (a down- and an up-cast must be "
+                     "separate files)")
     return SoundSpeedProfile(z, c, source=t.source, meta={"reading": reading_info(t, got)})
 
 

@@ -103,6 +103,29 @@ class CalibrationThresholds:
     correlation_flag: float = setting(0.9, Range(0.0, 1.0, lo_open=True, unit=""), USBLCAL,
                                       "least squares: mark correlations above this (poorly separated parameters)")
 
+    residual_variance_p_min: float = setting(
+        0.001, Range(0.0, 1.0, unit=""),
+        f"{USBLCAL}: a false alarm in 1,000 calibrations; an advisory (the data's noise, not the calibration)",
+        "diagnostics: smallest p-value of the equal-spread test of the residuals between heading sectors and "
+        "between lines")
+    min_fixes_per_group: int = setting(20, Range(2, 10 ** 9, integer=True), USBLCAL,
+                                       "diagnostics: fewest fixes of a heading sector, line or time block tested")
+    solved_vs_given_sigmas: float = setting(
+        3.0, Range(0.0, 1e6, lo_open=True, unit="sigma"), f"{USBLCAL}: 3 sigma, a false alarm in about 370",
+        "diagnostics: largest difference of a solved lever arm, range scale or face speed from its given value, "
+        "in sigmas of the solved value")
+    gnss_height_drift_m_per_h: float = setting(
+        0.5, Range(0.0, 1e6, lo_open=True, unit="m/h"),
+        f"{USBLCAL}: half a metre an hour, under a spring tide's fastest rate in most waters; an advisory",
+        "diagnostics: largest drift of the GNSS height (less the tide when a table is given), m per hour")
+    gnss_height_sd_m: float = setting(
+        1.0, Range(0.0, 1e6, lo_open=True, unit="m"),
+        f"{USBLCAL}: heave of a metre's swell and a GNSS vertical fix; an advisory",
+        "diagnostics: largest SD of the GNSS height about its drift, m")
+    misalignment_constancy_p_min: float = setting(
+        0.001, Range(0.0, 1.0, unit=""), f"{USBLCAL}: a false alarm in 1,000 calibrations",
+        "diagnostics: smallest p-value of the chi-square test that the angles refitted per leg or hour agree")
+
     def __post_init__(self):
         check_settings(self)
         if not self.scale_min < self.scale_max:
