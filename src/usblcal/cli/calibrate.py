@@ -71,6 +71,8 @@ def register(sub):
                    help="iteration limit per line (seed) or per least-squares solve (lsq), default 50")
     p.add_argument("--report", type=output_file, metavar="OUT.html",
                    help="write the HTML calibration report (docs/report.md)")
+    p.add_argument("--tide", type=input_file, metavar="TIDE.csv",
+                   help="tide table (time, height m; docs/verify.md): the GNSS height is checked against it")
     add_pdf_arg(p)
     p.add_argument("--json", type=output_text, metavar="OUT",
                    help="write the result (docs/json-result.md) to OUT ('-': standard output)")
@@ -253,6 +255,14 @@ def _read_profile(args):
     return read_profile(args)
 
 
+def _read_tide(args):
+    """The tide table of --tide (None without it)."""
+    if getattr(args, "tide", None) is None:
+        return None
+    from ..read.tide import read_tide
+    return read_table(read_tide, str(args.tide), args.tide)
+
+
 def _run_lsq(args, survey) -> int:
     from ..api import calibrate
     from ..estimate.lsq import LsqCalibrator, LsqResult
@@ -350,6 +360,12 @@ def _finish(args, cal, survey, title: str) -> int:
     qc = [c.to_dict() for c in calibration_checks(mounting_view(result), after["sd_enu_m"],
                                                   thresholds_of(args, CalibrationThresholds, prefix="qc_"),
                                                   after.get("mean_slant_range_m"))]
+    diag = _diagnostics(args, cal, survey)
+    if diag is not None:
+        print()
+        print(diag.table())
+        result["diagnostics"] = diag.to_dict()
+        qc += [c.to_dict() for c in diag.checks]
     line, qc_failed = verdict_line(qc, [f.code for f in bad], rows, current)
     result["verdict"] = {"line": line, "qc": qc, "qc_failed": qc_failed,
                          "exit_status": NOT_A_CALIBRATION_EXIT if bad else 0}
@@ -361,6 +377,19 @@ def _finish(args, cal, survey, title: str) -> int:
     print()
     print(line)
     return NOT_A_CALIBRATION_EXIT if bad else 0
+
+
+def _diagnostics(args, cal, survey):
+    """The diagnostics of the calibration on its survey (usblcal.verify.diagnostics): with
+    --tide the GNSS height against it; None without a transponder."""
+    from ..verify import CalibrationThresholds
+    from ..verify.diagnostics import diagnostics, given_values
+    if cal.calibration.transponder_n is None:
+        return None
+    face = getattr(cal.estimator, "face_speed_start", None)
+    given = given_values(args.lever_arm, face(survey, args.lever_arm) if callable(face) else None)
+    return diagnostics(survey, cal.calibration, thresholds_of(args, CalibrationThresholds, prefix="qc_"),
+                       given=given, tide=getattr(args, "tide_table", None))
 
 
 def run_thresholds(args) -> dict:
@@ -494,6 +523,7 @@ def run(args) -> int:
     args.current = alignment_of(args, args.local_conventions)
     resolve_transponder(args)
     survey = _checked_inputs(args, read_survey_of(args, keep_columns=bool(getattr(args, "report", None))))
+    args.tide_table = _read_tide(args)
     if getattr(args, "method", "seed") == "lsq":
         return _run_lsq(args, survey)
     profile = _read_profile(args)

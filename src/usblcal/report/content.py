@@ -39,7 +39,9 @@ class ReportContent:
     the spin and transit checks were run on the calibration survey by the report itself;
     same_survey: why the verification given is the calibration survey (None when it is not); verdicts: the headline
     words of :func:`.sections.verdicts`; limits, verification_limits: how each limit is
-    shown (:class:`.limits.Limits`)."""
+    shown (:class:`.limits.Limits`); diagnostics: the ``figures`` of the diagnostics read
+    after a calibration (:mod:`usblcal.verify.diagnostics`: stored in the result, or computed
+    here on the survey), None without them."""
 
     result: dict
     cal: Calibration
@@ -58,6 +60,7 @@ class ReportContent:
     verdicts: dict = field(default_factory=dict)
     limits: Limits | None = None
     verification_limits: Limits | None = None
+    diagnostics: dict | None = None
 
 
 def _positioning(result: dict, survey: Survey | None, cal: Calibration) -> tuple[dict | None, dict | None, str]:
@@ -75,6 +78,22 @@ def _positioning(result: dict, survey: Survey | None, cal: Calibration) -> tuple
             + (", the fixes through the sound-velocity profile" if cal.fix_model is not None else "")
             + "), over all fixes")
     return (cal.positioning(survey, calibrated=False).to_dict(), cal.positioning(survey).to_dict(), note)
+
+
+def _diagnostics(result: dict, survey: Survey | None, cal: Calibration, thresholds: CalibrationThresholds
+                 ) -> tuple[list[dict], dict | None]:
+    """The diagnostics' QC rows and figures: the result's stored ``diagnostics`` (made by
+    ``calibrate`` with its given values and tide table), else computed here on the survey
+    (without a tide table or given values), else none."""
+    stored = block(result, "diagnostics")
+    rows = stored.get("checks")
+    if isinstance(rows, list):
+        return [r for r in rows if isinstance(r, dict)], block(stored, "figures") or None
+    if survey is None or cal.transponder_n is None:
+        return [], None
+    from ..verify.diagnostics import diagnostics
+    d = diagnostics(survey, cal, thresholds)
+    return [c.to_dict() for c in d.checks], d.figures
 
 
 def report_content(result: dict, survey: Survey | None = None, *, verification: dict | None = None,
@@ -113,6 +132,8 @@ def report_content(result: dict, survey: Survey | None = None, *, verification: 
     # the installation check judges the mounting (the new value when the current alignment is known)
     qc = [c.to_dict() for c in calibration_checks(mounting_view(result), own["sd_enu_m"] if own else None,
                                                   thresholds, own.get("mean_slant_range_m") if own else None)]
+    diag_rows, diag_figures = _diagnostics(result, survey, cal, thresholds)
+    qc += diag_rows
     if verification is not None:
         vwarn = list(verification.get("warnings", []))
         if same:
@@ -130,4 +151,5 @@ def report_content(result: dict, survey: Survey | None = None, *, verification: 
     return ReportContent(result=result, cal=cal, survey=survey, job=job, thresholds=thresholds,
                          verify_thresholds=verify_thresholds, before=before, after=after, pos_note=pos_note,
                          qc=qc, verification=ver, verification_warnings=vwarn, checks_run_here=auto,
-                         same_survey=same, verdicts=verdicts, limits=limits, verification_limits=ver_limits)
+                         same_survey=same, verdicts=verdicts, limits=limits, verification_limits=ver_limits,
+                         diagnostics=diag_figures)

@@ -114,12 +114,14 @@ def _png(data: bytes) -> str:
 
 
 def report_figures(result: dict, survey: Survey, cal: Calibration | None = None,
-                   limits: Limits | None = None) -> list[tuple[str, str, Figure]]:
+                   limits: Limits | None = None, diagnostics: dict | None = None) -> list[tuple[str, str, Figure]]:
     """[(id, caption, Figure)] of the report in reading order, numbered from 1: the id is
     :func:`figure_name` (``fig01-before-after``), the caption starts ``Figure 1.``. Positions
     are georeferenced with the whole calibration (:meth:`Calibration.georeference`), as
     ``apply`` and ``verify`` do. ``limits``: the limits in force (default: the result's
-    ``thresholds``), drawn in the spin figures and named in their captions."""
+    ``thresholds``), drawn in the spin figures and named in their captions. ``diagnostics``:
+    the diagnostics' figures block (:mod:`usblcal.verify.diagnostics`; default: the result's
+    stored ``diagnostics.figures``), drawn last (:mod:`.qcfigures`)."""
     from ..verify import classify_legs
     cal = cal or Calibration.from_dict(result)
     if limits is None:
@@ -190,6 +192,9 @@ def report_figures(result: dict, survey: Survey, cal: Calibration | None = None,
     if line is not None and line in with_history:
         figs.append((f"iterations-{_slug(line)}", f"The iterative fits of line {line} (X-Y plane: heading, eq 10; "
                      "Y-Z plane: pitch, eq 11) (as Chen 2013, Figure 10).", iterations_figure(survey, data, line)))
+    from .qcfigures import diagnostic_figures
+    figs += diagnostic_figures(diagnostics if diagnostics is not None else block(block(result, "diagnostics"),
+                                                                                  "figures"))
     figs = [f for f in figs if f[2] is not None]
     return [(figure_name(n, kind), f"Figure {n}. {cap}", fig) for n, (kind, cap, fig) in enumerate(figs, 1)]
 
@@ -374,7 +379,8 @@ def _checks_section(qc: list[dict], ver: list[dict] | None, verdicts: dict, auto
     out = ["<h2 id=checks>Checks</h2>", "<h3>Calibration QC</h3>",
            f"<p class=big>{_verdict_span(verdicts['qc'], 'checks-qc')[1]}</p>",
            "<p>Checks on the calibration survey itself: the acceptance criteria on the calibration (residual SD, "
-           "scale factor) and the installation advisory (misalignment)"
+           "scale factor), the installation advisory (misalignment) and the diagnostics (noise by heading sector "
+           "and line, solved values against measured ones, GNSS height, misalignment per block)"
            + (", and the spin and transit checks where the calibration survey has spin stations or reciprocal "
               "lines" if auto else "")
            + (f", and the checks of the survey given as the verification, which is the calibration survey "
@@ -612,7 +618,7 @@ def render_report(content: ReportContent, *, source: str | None = None, title: s
         parts.append("<h2 id=warnings>Warnings</h2><div class=warn><ul>"
                      + "".join(f"<li>{_e(prose(w))}</li>" for w in warns) + "</ul></div>")
     if survey is not None and figures:
-        parts.append(_figures_section(result, survey, cal, figure_files, limits))
+        parts.append(_figures_section(result, survey, cal, figure_files, limits, c.diagnostics))
     parts.append(sections.appendix_section(limits))
     parts.append(sections.signoff_section(job))
     meta = "".join(f'<meta name="{k}" content="{_e(v)}">' for k, v in (("usblcal-run-id", run_id),
@@ -624,10 +630,10 @@ def render_report(content: ReportContent, *, source: str | None = None, title: s
 
 
 def _figures_section(result: dict, survey: Survey, cal: Calibration, files: dict | None,
-                     limits: Limits | None = None) -> str:
+                     limits: Limits | None = None, diagnostics: dict | None = None) -> str:
     """The figures, numbered in reading order; each ``<figure id>`` is its file's stem."""
     out = ["<h2 id=figures>Figures</h2>"]
-    for fid, cap, fig in report_figures(result, survey, cal, limits):
+    for fid, cap, fig in report_figures(result, survey, cal, limits, diagnostics or {}):
         data = png_bytes(fig, dpi=_DPI)
         if files is not None:
             files[f"{fid}.png"] = data

@@ -17,6 +17,7 @@ import dataclasses
 import math
 
 from ..verify.checks import VerifyThresholds
+from ..verify.diagnostics import GIVEN_PARAMETERS
 from ..verify.thresholds import CalibrationThresholds, from_mapping, ranges, sources
 
 __all__ = ["CHECK_LIMITS", "Limits", "limit_number", "limit_text", "default_basis"]
@@ -32,6 +33,12 @@ CHECK_LIMITS: dict[str, tuple[str, tuple[str, ...]]] = {
     "spin: heading means": ("verify", ("spin_heading_mean_pct",)),
     "transit: lines agree": ("verify", ("transit_agree_pct",)),
     "transit: two sides agree": ("verify", ("transit_agree_pct",)),
+    "residual noise: heading sectors": ("calibration", ("residual_variance_p_min", "min_fixes_per_group")),
+    "residual noise: lines": ("calibration", ("residual_variance_p_min", "min_fixes_per_group")),
+    **{f"solved: {words}": ("calibration", ("solved_vs_given_sigmas",)) for _, words in GIVEN_PARAMETERS.values()},
+    "GNSS height: drift": ("calibration", ("gnss_height_drift_m_per_h",)),
+    "GNSS height: spread": ("calibration", ("gnss_height_sd_m",)),
+    "misalignment: constant": ("calibration", ("misalignment_constancy_p_min", "min_fixes_per_group")),
 }
 
 def limit_number(v: float) -> str:

@@ -382,6 +382,12 @@ READING_GUIDE: tuple[tuple[str, str], ...] = (
      "A spin is a station over the transponder turned through several headings: the calibrated fixes must "
      "stay within a circle of a share of the slant range, and each heading's mean close to the centre. "
      "Transit lines are run in opposite directions: their mean positions must agree."),
+    ("Diagnostics",
+     "Four checks follow the calibration QC. Is the noise alike in every heading sector and on every line? "
+     "Noise of its own in one sector is often aeration under astern propulsion. Does each solved lever arm, "
+     "range scale or face speed agree with its measured value, in sigmas? Does the GNSS height follow the "
+     "tide (or, without a tide table, hold steady)? Do the angles refitted on each leg or hour agree? A step "
+     "is a pole that moved or a transceiver that slipped. The noise and GNSS height checks are advisory."),
     ("The residual figures",
      "A residual is a calibrated position minus the known transponder. A sinusoid against heading is roll or "
      "pitch left over. A trend with slant range is a sound-speed or range-scale error. A step or drift in time "
@@ -425,6 +431,12 @@ _LIMIT_WORDS = {
     "surface_error_m": "allowance for the surface (GNSS, lever arm) error, added to the radius",
     "spin_heading_mean_pct": "largest offset of a heading's mean, share of slant range",
     "transit_agree_pct": "largest difference of the mean positions, share of slant range",
+    "residual_variance_p_min": "smallest p-value of the test that the noise is alike in every group",
+    "min_fixes_per_group": "fewest fixes of a heading sector, line or block tested",
+    "solved_vs_given_sigmas": "largest difference of a solved value from the measured one, in sigmas",
+    "gnss_height_drift_m_per_h": "largest drift of the GNSS height (less the tide), per hour",
+    "gnss_height_sd_m": "largest spread of the GNSS height about its drift",
+    "misalignment_constancy_p_min": "smallest p-value of the test that the angles per block agree",
 }
 
 

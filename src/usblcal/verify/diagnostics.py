@@ -38,8 +38,8 @@ if TYPE_CHECKING:
     from ..calibration import Calibration
     from ..read.tide import TideTable
 
-__all__ = ["SECTOR_DEG", "Diagnostics", "diagnostics", "heading_sectors", "equal_spread", "block_misalignment",
-           "solved_against_given", "gnss_height"]
+__all__ = ["SECTOR_DEG", "GIVEN_PARAMETERS", "Diagnostics", "diagnostics", "heading_sectors", "equal_spread",
+           "block_misalignment", "time_blocks", "solved_against_given", "given_values", "gnss_height"]
 
 #: The width of a heading sector (deg): 8 sectors centred on 0, 45, ..., 315 deg.
 SECTOR_DEG = 45.0
@@ -69,6 +69,35 @@ class Diagnostics:
     def to_dict(self) -> dict:
         """The checks and figures as plain JSON-able values."""
         return {"checks": [c.to_dict() for c in self.checks], "figures": self.figures}
+
+    def table(self) -> str:
+        """Plain-text table: each check's figure against its limit, and its words."""
+        rows = ["Diagnostics (docs/verify.md): noise by heading sector and line, solved against given, GNSS height, "
+                "misalignment per block",
+                f"{'check':<34} {'measured':>10} {'limit':>10} {'unit':<8} result"]
+        for c in self.checks:
+            verdict = "PASS" if c.passed else ("look" if c.advisory else "FAIL")
+            rows.append(f"{c.check:<34} {_fig(c.measured):>10} {_fig(c.threshold):>10} {c.unit:<8} {verdict}")
+            rows.append(f"  {c.criterion}")
+        if not self.checks:
+            rows.append("(no diagnostic could be run)")
+        return "\n".join(rows)
+
+
+def _fig(v: float) -> str:
+    """A figure of the table: 4 significant digits (a p-value as small as it is)."""
+    return f"{v:.4g}" if math.isfinite(v) else "n/a"
+
+
+def given_values(lever_arm_b, face_speed_mps: float | None = None) -> dict[str, float]:
+    """The given values the solved ones are checked against: the measured lever arm (b, m),
+    a range scale of 1 (the ranges as the system measured them) and the array-face sound
+    speed given or read from the profile (m/s; None: not checked)."""
+    x, y, z = (float(v) for v in lever_arm_b)
+    out = {"lever_x_m": x, "lever_y_m": y, "lever_z_m": z, "range_scale": 1.0}
+    if face_speed_mps is not None:
+        out["array_sound_speed_mps"] = float(face_speed_mps)
+    return out
 
 
 def heading_sectors(heading_deg: np.ndarray) -> np.ndarray:
@@ -145,7 +174,7 @@ def _spread_check(name: str, what: str, groups: np.ndarray, rel_h: np.ndarray, r
     worst = max(fig["groups"], key=lambda d: d["sd_pct"])
     best = min(fig["groups"], key=lambda d: d["sd_pct"])
     ok = p >= th.residual_variance_p_min
-    crit = (f"residual noise alike in every {what} (Brown-Forsythe p >= {th.residual_variance_p_min:g}); "
+    crit = (f"residual noise alike in every {what} (Brown-Forsythe p = {p:.3g}, limit {th.residual_variance_p_min:g}); "
             f"largest SD {worst['sd_pct']:.3f} % of slant range ({worst['group']}) is {res['sd_ratio']:.2f} x the "
             f"smallest ({best['group']})" + ("" if ok else f": {hint}"))
     return CheckResult(name, "all", p, th.residual_variance_p_min, "p-value", ok, crit,
@@ -169,9 +198,10 @@ def solved_against_given(cal: Calibration, given: Mapping[str, float], th: Calib
         u = f" {unit}" if unit else ""
         rows.append(CheckResult(
             f"solved: {words}", "all", z, th.solved_vs_given_sigmas, "sigma", ok,
-            f"solved {v:.4f}{u} against given {float(given[name]):.4f}{u}: within {th.solved_vs_given_sigmas:g} "
-            f"sigma ({s:.4f}{u})" + ("" if ok else ": the measured value or the solution is wrong; check the "
-                                                 "measurement or the survey's geometry"),
+            f"solved {v:.4f}{u} against given {float(given[name]):.4f}{u}: {z:.2f} sigma ({s:.4f}{u}), "
+            f"{'within' if ok else 'over'} {th.solved_vs_given_sigmas:g}"
+            + ("" if ok else ": the measured value or the solution is wrong; check the measurement or the survey's "
+                             "geometry"),
             {"solved": v, "given": float(given[name]), "sigma": s, "unit": unit}, src))
     return rows
 
@@ -216,12 +246,14 @@ def gnss_height(survey: Survey, th: CalibrationThresholds, tide: TideTable | Non
     ok_d = abs(slope) <= th.gnss_height_drift_m_per_h
     ok_s = sd <= th.gnss_height_sd_m
     return [CheckResult("GNSS height: drift", "all", abs(slope), th.gnss_height_drift_m_per_h, "m/h", ok_d,
-                        f"{what} drifts {slope:+.3f} m/h over {np.ptp(hours):.2f} h: within "
-                        f"{th.gnss_height_drift_m_per_h:g} m/h" + ("" if ok_d else f" ({hint})"),
+                        f"{what} drifts {slope:+.3f} m/h over {np.ptp(hours):.2f} h: "
+                        f"{'within' if ok_d else 'over'} {th.gnss_height_drift_m_per_h:g} m/h"
+                        + ("" if ok_d else f" ({hint})"),
                         {"drift_m_per_h": slope, "tide": fig["tide"]}, src["gnss_height_drift_m_per_h"],
                         advisory=True),
             CheckResult("GNSS height: spread", "all", sd, th.gnss_height_sd_m, "m", ok_s,
-                        f"{what}: SD {sd:.3f} m about its drift (heave included) within {th.gnss_height_sd_m:g} m"
+                        f"{what}: SD {sd:.3f} m about its drift (heave included), "
+                        f"{'within' if ok_s else 'over'} {th.gnss_height_sd_m:g} m"
                         + ("" if ok_s else " (GNSS height jumps or a poor vertical fix?)"),
                         {"sd_m": sd, "tide": fig["tide"]}, src["gnss_height_sd_m"], advisory=True)], fig
 
@@ -331,7 +363,8 @@ def block_misalignment(survey: Survey, cal: Calibration, th: CalibrationThreshol
     ok_ = p >= th.misalignment_constancy_p_min
     unit = "leg" if by == "line" else "hour"
     crit = (f"one misalignment over the survey: the angles refitted per {unit} ({len(per)} blocks) agree within their "
-            f"sigmas (chi-square {chi2:.1f} on {dof} degrees of freedom, p >= {th.misalignment_constancy_p_min:g}); "
+            f"sigmas (chi-square {chi2:.1f} on {dof} degrees of freedom, p = {p:.3g}, limit "
+            f"{th.misalignment_constancy_p_min:g}); "
             f"their range: alpha {spread[0]:.3f}, beta {spread[1]:.3f}, gamma {spread[2]:.3f} deg"
             + ("" if ok_ else ": the misalignment changed during the survey (a pole that moved, a transceiver that "
                               "slipped?)"))
