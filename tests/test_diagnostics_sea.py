@@ -206,3 +206,55 @@ def test_bad_tide_tables_are_refused_naming_file_row_and_column(tmp_path, text, 
     with pytest.raises(SurveyError, match=match):
         read_tide(f)
     assert f.read_bytes() == before
+
+
+@pytest.fixture(scope="module")
+def sea(tmp_path_factory):
+    """The simulated Chen 2013 sea trial as a table, its truth, and a tide table riding it."""
+    import json
+
+    from usblcal.cli import main
+    d = tmp_path_factory.mktemp("sea")
+    assert main(["simulate", "--out", str(d / "s.csv"), "--seed", "4"]) == 0
+    truth = json.loads((d / "s.truth.json").read_text())
+    t0 = 1271736000.0
+    rows = "".join(f"{t0 + k * 600.0:.0f},{0.2 * k:.3f}\n" for k in range(-1, 20))      # rising 1.2 m/h
+    (d / "tide.csv").write_text("time,height\n" + rows)
+    return d, truth
+
+
+def test_calibrate_shows_the_diagnostics_in_console_json_and_report(sea, capsys):
+    import json
+
+    from usblcal.cli import main
+    d, truth = sea
+    tp, la = ",".join(map(str, truth["transponder_n"])), ",".join(map(str, truth["lever_arm_b"]))
+    rc = main(["calibrate", str(d / "s.csv"), f"--transponder={tp}", f"--lever-arm={la}", "--tide",
+               str(d / "tide.csv"), "--json", str(d / "r.json"), "--report", str(d / "r.html")])
+    out = capsys.readouterr().out
+    assert rc == 0 and "Diagnostics" in out and "residual noise: heading sectors" in out
+    r = json.loads((d / "r.json").read_text())
+    names = [c["check"] for c in r["diagnostics"]["checks"]]
+    assert names == ["residual noise: heading sectors", "residual noise: lines", "GNSS height: drift",
+                     "GNSS height: spread", "misalignment: constant"]
+    assert set(names) <= {c["check"] for c in r["verdict"]["qc"]}
+    # the survey's heights do not follow this table (it rises 1.2 m/h, the sea did not): flagged, advisory
+    drift = r["diagnostics"]["checks"][2]
+    assert not drift["passed"] and drift["advisory"] and drift["measured"] == pytest.approx(1.2, abs=0.05)
+    assert r["diagnostics"]["figures"]["gnss_height"]["tide"].endswith("tide.csv")
+    assert r["verdict"]["exit_status"] == 0 and "only advisory failed" in r["verdict"]["line"]
+    page = (d / "r.html").read_text()
+    for fig in ("noise-by-sector", "gnss-height", "misalignment-blocks"):
+        assert f'-{fig}"' in page
+    assert "misalignment: constant" in page and "gnss_height_drift_m_per_h" not in page.split("id=checks")[0]
+
+
+def test_a_bad_tide_table_is_refused_before_the_fit_naming_its_row(sea, capsys):
+    from usblcal.cli import main
+    d, truth = sea
+    bad = d / "bad_tide.csv"
+    bad.write_text("time,height\n1271736000,0.1\n1271736600,abc\n")
+    tp, la = ",".join(map(str, truth["transponder_n"])), ",".join(map(str, truth["lever_arm_b"]))
+    rc = main(["calibrate", str(d / "s.csv"), f"--transponder={tp}", f"--lever-arm={la}", "--tide", str(bad)])
+    err = capsys.readouterr().err
+    assert rc != 0 and "bad_tide.csv" in err and "row 2" in err and "Traceback" not in err

@@ -75,7 +75,7 @@ def test_report_content_matches_result(seed_case, seed_html):
     assert not re.search(r"""(src|href)\s*=\s*["']?(https?:|//)""", html)
     assert "<script" not in html and "<link" not in html
     imgs = re.findall(r'<img [^>]*src="([^"]+)"', html)
-    assert len(imgs) == 12 and all(s.startswith("data:image/png;base64,") for s in imgs)
+    assert len(imgs) == 15 and all(s.startswith("data:image/png;base64,") for s in imgs)
     # the summary's numbers are the result's, with the seed's 1-sigma (SE of the mean of 8 lines)
     for k in ("alpha_deg", "beta_deg", "gamma_deg"):
         assert f"{result[k]:+.4f}" in html
@@ -244,4 +244,4 @@ def test_cli_least_squares_report(seed_case, tmp_path):
     assert "<h2 id=lsq>" in html and "Correlations" in html and "least-squares 1-sigma" in html
     assert f"± {result['sigma']['alpha_deg']:.4f}" in html
     assert "calibration: range_scale" in html and "as computed by the estimator" in html
-    assert html.count("<img alt=") == 11              # no iteration history: no iterations figure
+    assert html.count("<img alt=") == 14              # no iteration history: no iterations figure (3 of the diagnostics)

@@ -35,7 +35,8 @@ FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-
 #: The demo report's figures in reading order (no spin station in the demo's survey).
 EXPECTED_FIGURES = ["fig01-before-after", "fig02-calibrated", "fig03-residuals-heading", "fig04-residuals-time",
                     "fig05-residuals-slant-range", "fig06-residuals-offset-depth", "fig07-tracks", "fig08-raw",
-                    "fig09-line-L1", "fig10-corrections-L1", "fig11-corrections-all", "fig12-iterations-L1"]
+                    "fig09-line-L1", "fig10-corrections-L1", "fig11-corrections-all", "fig12-iterations-L1",
+                    "fig13-noise-by-sector", "fig14-gnss-height", "fig15-misalignment-blocks"]
 #: The printed page's text column at 96 CSS px per inch: A4 less the report's 15 mm margins.
 PRINT_W_PX, PRINT_H_PX = 180 / 25.4 * 96, 267 / 25.4 * 96
 

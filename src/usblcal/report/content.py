@@ -132,7 +132,8 @@ def report_content(result: dict, survey: Survey | None = None, *, verification: 
     # the installation check judges the mounting (the new value when the current alignment is known)
     qc = [c.to_dict() for c in calibration_checks(mounting_view(result), own["sd_enu_m"] if own else None,
                                                   thresholds, own.get("mean_slant_range_m") if own else None)]
-    diag_rows, diag_figures = _diagnostics(result, survey, cal, thresholds)
+    # the diagnostics are of the calibration survey: never computed on a separate verification survey
+    diag_rows, diag_figures = _diagnostics(result, None if separate else survey, cal, thresholds)
     qc += diag_rows
     if verification is not None:
         vwarn = list(verification.get("warnings", []))

@@ -121,7 +121,7 @@ def report_figures(result: dict, survey: Survey, cal: Calibration | None = None,
     ``apply`` and ``verify`` do. ``limits``: the limits in force (default: the result's
     ``thresholds``), drawn in the spin figures and named in their captions. ``diagnostics``:
     the diagnostics' figures block (:mod:`usblcal.verify.diagnostics`; default: the result's
-    stored ``diagnostics.figures``), drawn last (:mod:`.qcfigures`)."""
+    stored ``diagnostics.figures``, else computed on ``survey``), drawn last (:mod:`.qcfigures`)."""
     from ..verify import classify_legs
     cal = cal or Calibration.from_dict(result)
     if limits is None:
@@ -193,8 +193,12 @@ def report_figures(result: dict, survey: Survey, cal: Calibration | None = None,
         figs.append((f"iterations-{_slug(line)}", f"The iterative fits of line {line} (X-Y plane: heading, eq 10; "
                      "Y-Z plane: pitch, eq 11) (as Chen 2013, Figure 10).", iterations_figure(survey, data, line)))
     from .qcfigures import diagnostic_figures
-    figs += diagnostic_figures(diagnostics if diagnostics is not None else block(block(result, "diagnostics"),
-                                                                                  "figures"))
+    if diagnostics is None:         # the result's, else computed here on the survey (as the report's QC rows)
+        diagnostics = block(block(result, "diagnostics"), "figures")
+        if not block(result, "diagnostics"):
+            from ..verify.diagnostics import diagnostics as run_diagnostics
+            diagnostics = run_diagnostics(survey, cal, limits.calibration).figures
+    figs += diagnostic_figures(diagnostics)
     figs = [f for f in figs if f[2] is not None]
     return [(figure_name(n, kind), f"Figure {n}. {cap}", fig) for n, (kind, cap, fig) in enumerate(figs, 1)]
 

@@ -160,12 +160,14 @@ def _inliers(rel: np.ndarray) -> np.ndarray:
     return d <= OUTLIER_SDS * max(scale, 1e-12) * (1.0 if rel.shape[1] == 2 else 1.4)
 
 
-def _spread_check(name: str, what: str, groups: np.ndarray, rel_h: np.ndarray, rho: np.ndarray,
+def _spread_check(name: str, what: str, groups: np.ndarray, rel_h: np.ndarray, rho: np.ndarray, t: np.ndarray,
                   th: CalibrationThresholds, src: str, hint: str, label_of) -> tuple[CheckResult | None, dict]:
     res = equal_spread(rel_h, groups, th.min_fixes_per_group)
     mean_rho = float(rho.mean())
-    fig = {"groups": [{"group": label_of(k), "n_fixes": int((groups.astype(str) == k).sum()),
-                       "sd_pct": 100.0 * v, "sd_m_at_mean_range": v * mean_rho} for k, v in res["sd"].items()],
+    g = groups.astype(str)
+    fig = {"groups": [{"group": label_of(k), "n_fixes": int((g == k).sum()), "sd_pct": 100.0 * v,
+                       "sd_m_at_mean_range": v * mean_rho, "time_s": float(np.mean(t[g == k]) - t.min())}
+                      for k, v in res["sd"].items()],
            "left_out": {label_of(k): n for k, n in res["left_out"].items()}, "p_value": res["p_value"],
            "sd_ratio": res["sd_ratio"], "mean_slant_range_m": mean_rho}
     if not math.isfinite(res["p_value"]):
@@ -397,13 +399,14 @@ def diagnostics(survey: Survey, calibration: Calibration, thresholds: Calibratio
     figures: dict = {"outliers_left_out": int((ok & ~keep).sum()), "no_position": int((~ok).sum())}
     sectors = heading_sectors(survey.heading)
     c, figures["heading_sectors"] = _spread_check(
-        "residual noise: heading sectors", "heading sector", sectors[keep].astype(str), rel_h[keep], rho[keep], th,
+        "residual noise: heading sectors", "heading sector", sectors[keep].astype(str), rel_h[keep], rho[keep],
+        survey.time[keep], th,
         src["residual_variance_p_min"], "residual noise differs between heading sectors (astern: aeration?)",
         lambda k: f"{int(k) * SECTOR_DEG:03.0f} deg")
     checks += [c] if c else []
     c, figures["lines"] = _spread_check(
         "residual noise: lines", "line or station", np.asarray(survey.line)[keep].astype(str), rel_h[keep],
-        rho[keep], th, src["residual_variance_p_min"],
+        rho[keep], survey.time[keep], th, src["residual_variance_p_min"],
         "residual noise differs between lines or stations (aeration, a noisy leg, a moving pole?)", str)
     checks += [c] if c else []
     checks += solved_against_given(calibration, given or {}, th)
