@@ -139,13 +139,14 @@ def test_solved_lever_arm_and_range_scale_against_given_in_sigmas():
     assert set(rows) == {"solved: lever arm x (starboard)", "solved: lever arm y (forward)",
                          "solved: lever arm z (up)", "solved: range scale"}
     y = rows["solved: lever arm y (forward)"]
-    assert y.measured == pytest.approx(0.3 / 0.05) and not y.passed and y.unit == "sigma"
+    assert y.measured == pytest.approx(0.3 / 0.05) and not y.passed and y.unit == "sigma" and not y.advisory
     assert rows["solved: lever arm x (starboard)"].measured == pytest.approx(0.0) and rows[
         "solved: lever arm x (starboard)"].passed
     assert rows["solved: range scale"].measured == pytest.approx(3.0, rel=1e-6)
     assert rows["solved: range scale"].passed              # 3 sigma: at the limit, not over it
     tight = diagnostics(s, cal, CalibrationThresholds(solved_vs_given_sigmas=2.5), given=given)
-    assert not next(c for c in tight.checks if c.check == "solved: range scale").passed
+    scale = next(c for c in tight.checks if c.check == "solved: range scale")
+    assert not scale.passed and scale.advisory and "sound speed" in scale.criterion
     # not solved (no covariance), or no given value: no row
     assert not [c for c in diagnostics(s, replace(cal, covariance=None), given=given).checks
                 if c.check.startswith("solved")]
@@ -258,3 +259,20 @@ def test_a_bad_tide_table_is_refused_before_the_fit_naming_its_row(sea, capsys):
     rc = main(["calibrate", str(d / "s.csv"), f"--transponder={tp}", f"--lever-arm={la}", "--tide", str(bad)])
     err = capsys.readouterr().err
     assert rc != 0 and "bad_tide.csv" in err and "row 2" in err and "Traceback" not in err
+
+
+def test_a_solved_face_speed_against_the_given_one():
+    from usblcal.correct.refraction import FixModel
+    from usblcal.read.svp import SoundSpeedProfile
+    from usblcal.verify.diagnostics import given_values, solved_against_given
+    names = ("alpha_deg", "beta_deg", "gamma_deg", "array_sound_speed_mps")
+    cal = Calibration(misalignment_deg=(1.0, 2.0, 3.0), transponder_n=(0.0, 0.0, -300.0),
+                      fix_model=FixModel(SoundSpeedProfile.constant(1500.0), array_sound_speed_mps=1507.0),
+                      parameter_names=names, covariance=np.diag([1e-4, 1e-4, 1e-4, 2.0 ** 2]))
+    th = CalibrationThresholds()
+    (row,) = solved_against_given(cal, given_values((0.0, 0.0, 0.0), 1500.0), th)
+    assert row.check == "solved: array-face sound speed" and row.measured == pytest.approx(3.5)
+    assert not row.passed and row.advisory and row.detail["given"] == 1500.0
+    (row,) = solved_against_given(cal, given_values((0.0, 0.0, 0.0), 1505.0), th)
+    assert row.passed and row.measured == pytest.approx(1.0)
+    assert solved_against_given(cal, given_values((0.0, 0.0, 0.0)), th) == []     # no given face speed

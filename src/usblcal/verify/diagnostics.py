@@ -51,6 +51,13 @@ _RAYLEIGH_MEDIAN = math.sqrt(2.0 * math.log(2.0))
 GIVEN_PARAMETERS = {"lever_x_m": ("m", "lever arm x (starboard)"), "lever_y_m": ("m", "lever arm y (forward)"),
                     "lever_z_m": ("m", "lever arm z (up)"), "range_scale": ("", "range scale"),
                     "array_sound_speed_mps": ("m/s", "array-face sound speed")}
+#: What a solved value away from its given one asks for. The lever arm's rows fail; the range
+#: scale's and face speed's are advisories (a sound speed to check, the calibration may hold).
+_GIVEN_HINTS = {"lever": "the measured lever arm or the solution is wrong; check the measurement or the survey's "
+                         "geometry",
+                "range_scale": "the ranges are scaled: check the sound speed the USBL system uses",
+                "array_sound_speed_mps": "the face speed differs from the one given or read from the profile: check "
+                                         "the probe at the transceiver"}
 
 
 @dataclass
@@ -187,7 +194,8 @@ def _spread_check(name: str, what: str, groups: np.ndarray, rel_h: np.ndarray, r
 def solved_against_given(cal: Calibration, given: Mapping[str, float], th: CalibrationThresholds
                          ) -> list[CheckResult]:
     """A row per solved parameter of :data:`GIVEN_PARAMETERS` that has a given value: its
-    difference from it in sigmas of the solved value (limit ``solved_vs_given_sigmas``)."""
+    difference from it in sigmas of the solved value (limit ``solved_vs_given_sigmas``). The
+    lever arm's rows fail; the range scale's and face speed's are advisories."""
     src = sources(th)["solved_vs_given_sigmas"]
     rows = []
     for name, (unit, words) in GIVEN_PARAMETERS.items():
@@ -202,9 +210,9 @@ def solved_against_given(cal: Calibration, given: Mapping[str, float], th: Calib
             f"solved: {words}", "all", z, th.solved_vs_given_sigmas, "sigma", ok,
             f"solved {v:.4f}{u} against given {float(given[name]):.4f}{u}: {z:.2f} sigma ({s:.4f}{u}), "
             f"{'within' if ok else 'over'} {th.solved_vs_given_sigmas:g}"
-            + ("" if ok else ": the measured value or the solution is wrong; check the measurement or the survey's "
-                             "geometry"),
-            {"solved": v, "given": float(given[name]), "sigma": s, "unit": unit}, src))
+            + ("" if ok else ": " + _GIVEN_HINTS["lever" if name.startswith("lever_") else name]),
+            {"solved": v, "given": float(given[name]), "sigma": s, "unit": unit}, src,
+            advisory=not name.startswith("lever_")))
     return rows
 
 
