@@ -276,3 +276,20 @@ def test_a_solved_face_speed_against_the_given_one():
     (row,) = solved_against_given(cal, given_values((0.0, 0.0, 0.0), 1505.0), th)
     assert row.passed and row.measured == pytest.approx(1.0)
     assert solved_against_given(cal, given_values((0.0, 0.0, 0.0)), th) == []     # no given face speed
+
+
+def test_the_diagnostic_figures_draw_what_was_measured():
+    from usblcal.report.qcfigures import blocks_figure, diagnostic_figures, gnss_height_figure
+    s, cal = _survey(2, "slip", 2)
+    d = diagnostics(s, cal)
+    kinds = [k for k, _, _ in diagnostic_figures(d.figures)]
+    assert kinds == ["noise-by-sector", "gnss-height", "misalignment-blocks"]
+    fig = blocks_figure(d.figures["misalignment_blocks"])
+    gamma = fig.axes[2]
+    y = np.asarray(gamma.lines[0].get_ydata(), float)                  # the points drawn: the blocks' gamma
+    assert np.allclose(y, [b["gamma_deg"] for b in d.figures["misalignment_blocks"]["blocks"]])
+    assert y[4:].mean() - y[:4].mean() == pytest.approx(0.3, abs=0.06)
+    # a figures block whose series disagree in length draws nothing (never a traceback)
+    g = dict(d.figures["gnss_height"], height_m=d.figures["gnss_height"]["height_m"][:-1])
+    assert gnss_height_figure(g) is None
+    assert diagnostic_figures({}) == []

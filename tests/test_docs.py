@@ -147,6 +147,8 @@ def test_ci_runs_the_readmes_test_command():
 #: test files that exercise each. Every other module ``usblcal.<room>.<name>`` has
 #: ``tests/test_<name>*.py`` or ``tests/test_<room>_<name>*.py``.
 MODULE_TESTS = {
+    "usblcal.read.tide": ["test_diagnostics_sea.py"],
+    "usblcal.report.qcfigures": ["test_diagnostics_sea.py", "test_report_figures.py"],
     "usblcal.estimate.fixblock": ["test_lsq.py", "test_lsq_scale.py"],
     "usblcal.read._tablecolumns": ["test_table_exports.py", "test_survey_table.py"],
     "usblcal.read._tableopen": ["test_reliability_tables_bounds.py", "test_reader_plain.py"],

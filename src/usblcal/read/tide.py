@@ -36,6 +36,7 @@ from ._table import (
 
 __all__ = ["TIDE_COLUMNS", "TIDE_SPECS", "TideTable", "read_tide"]
 
+#: The columns a tide table must have.
 TIDE_COLUMNS = ("time", "height")
 #: Plausible tide heights (m): the largest tidal range is under 17 m; a datum may add some.
 TIDE_SPECS = {"time": Time(), "height": Number(-50.0, 50.0, "m", what="tide height",
