@@ -161,10 +161,15 @@ def _residuals(survey: Survey, cal: Calibration) -> tuple[np.ndarray, np.ndarray
 
 
 def _inliers(rel: np.ndarray) -> np.ndarray:
-    """The fixes whose relative residual (N, k) lies within OUTLIER_SDS robust SDs of the median."""
-    d = np.linalg.norm(rel - np.median(rel, axis=0), axis=1)
-    scale = float(np.median(d)) / _RAYLEIGH_MEDIAN if rel.shape[1] == 2 else float(np.median(d))
-    return d <= OUTLIER_SDS * max(scale, 1e-12) * (1.0 if rel.shape[1] == 2 else 1.4)
+    """The fixes whose relative residual (N, 2) or (N, 3) lies within OUTLIER_SDS robust SDs of
+    the median: horizontally, the distance over the SD its median gives for round normal noise
+    (median / sqrt(2 ln 2)); vertically, 1.4826 x the median absolute deviation."""
+    d = np.linalg.norm(rel[:, :2] - np.median(rel[:, :2], axis=0), axis=1)
+    keep = d <= OUTLIER_SDS * max(float(np.median(d)) / _RAYLEIGH_MEDIAN, 1e-12)
+    if rel.shape[1] > 2:
+        z = np.abs(rel[:, 2] - np.median(rel[:, 2]))
+        keep &= z <= OUTLIER_SDS * max(1.4826 * float(np.median(z)), 1e-12)
+    return keep
 
 
 def _spread_check(name: str, what: str, groups: np.ndarray, rel_h: np.ndarray, rho: np.ndarray, t: np.ndarray,
