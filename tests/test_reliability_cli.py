@@ -77,9 +77,9 @@ def sim(tmp_path_factory):
 # its required outputs (given a fresh name unless the case names them).
 INPUTS = {
     "calibrate": (["calibrate", "{survey}", "{tfrom}", "--pings", "{pings}", "--svp", "{svp}", "--method", "lsq",
-                   "--conventions", "{conv}"],
+                   "--conventions", "{conv}", "--tide", "{tide}"],
                   {"survey": "SURVEY", "tfrom": "--transponder-from", "pings": "--pings", "svp": "--svp",
-                   "conv": "--conventions"}),
+                   "conv": "--conventions", "tide": "--tide"}),
     "apply": (["apply", "{survey}", TP, "--calibration", "{cal}"], {"survey": "SURVEY", "cal": "--calibration"}),
     "boxin": (["boxin", "{pings}", "--svp", "{svp}"], {"pings": "PINGS", "svp": "--svp"}),
     "verify": (["verify", "{survey}", "--calibration", "{cal}"], {"survey": "SURVEY", "cal": "--calibration"}),
@@ -286,12 +286,12 @@ def test_dash_writes_the_positions_as_csv(sim, capsys):
 
 @pytest.fixture
 def tiny_fs(tmp_path):
-    """A 32 kB tmpfs (disk full for real) when this machine lets us mount one."""
+    """A 64 kB tmpfs (disk full for real) when this machine lets us mount one."""
     d = tmp_path / "tiny"
     d.mkdir()
     if shutil.which("mount") is None or os.geteuid() != 0:
         pytest.skip("cannot mount a tmpfs here")
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=48k", "tmpfs", str(d)], capture_output=True)
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(d)], capture_output=True)
     if r.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {r.stderr.decode().strip()}")
     try:
@@ -301,7 +301,7 @@ def tiny_fs(tmp_path):
 
 
 def test_disk_full_on_a_real_file_system(sim, tiny_fs, capsys, no_figures):
-    """The JSON (29 kB) fits, the report (25 kB) does not: neither is written."""
+    """The JSON (about 53 kB with the diagnostics) fits, the report (28 kB) does not: neither is written."""
     old = tiny_fs / "r.json"
     old.write_text('{"old": true}\n')
     assert main(["calibrate", str(sim / "s.csv"), TP, LA, "--json", str(old), "--report", str(tiny_fs / "r.html")]) == 2

@@ -45,6 +45,12 @@ __all__ = ["SECTOR_DEG", "GIVEN_PARAMETERS", "Diagnostics", "diagnostics", "head
 SECTOR_DEG = 45.0
 #: A rejected fix: its whitened residual over this many robust SDs (an outlier, counted).
 OUTLIER_SDS = 5.0
+#: The GNSS height series kept for its figure: at most this many fixes, evenly spread (hours to
+#: 5 decimals, heights to the millimetre), so the result JSON stays small.
+SERIES_POINTS = 60
+#: The resolution of the tests, relative to slant range (0.03 mm at 300 m, 1e-7 rad): residuals
+#: below it are numerical noise (noise-free data), and no spread is compared there.
+RESOLUTION = 1e-7
 #: The median of the distance of a 2-D standard normal point from its centre (sqrt(2 ln 2)).
 _RAYLEIGH_MEDIAN = math.sqrt(2.0 * math.log(2.0))
 #: The parameters a fit may solve that have a given or measured value: name, unit, words.
@@ -182,7 +188,8 @@ def _spread_check(name: str, what: str, groups: np.ndarray, rel_h: np.ndarray, r
                       for k, v in res["sd"].items()],
            "left_out": {label_of(k): n for k, n in res["left_out"].items()}, "p_value": res["p_value"],
            "sd_ratio": res["sd_ratio"], "mean_slant_range_m": mean_rho}
-    if not math.isfinite(res["p_value"]):
+    if not math.isfinite(res["p_value"]) or max(res["sd"].values()) < RESOLUTION:
+        fig["below_resolution"] = bool(res["sd"]) and max(res["sd"].values()) < RESOLUTION
         return None, fig
     p = float(res["p_value"])
     worst = max(fig["groups"], key=lambda d: d["sd_pct"])
@@ -251,10 +258,12 @@ def gnss_height(survey: Survey, th: CalibrationThresholds, tide: TideTable | Non
     resid = y - A @ coef
     slope = float(coef[1])
     sd = float(np.sqrt(resid @ resid / max(len(y) - 2, 1)))
-    step = max(1, len(t) // 500)
+    pick = np.unique(np.linspace(0, len(t) - 1, min(len(t), SERIES_POINTS)).round().astype(int))
+
+    def series(v: np.ndarray, digits: int) -> list[float]:
+        return [round(float(x), digits) for x in v[pick]]
     fig.update(drift_m_per_h=slope, sd_m=sd, duration_h=float(np.ptp(hours)), mean_m=float(y.mean()),
-               hours=[float(v) for v in hours[::step]], height_m=[float(v) for v in h[::step]],
-               tide_m=None if tide_h is None else [float(v) for v in tide_h[::step]])
+               hours=series(hours, 5), height_m=series(h, 3), tide_m=None if tide_h is None else series(tide_h, 3))
     what = "GNSS height less the tide" if tide is not None else "GNSS height (no tide table)"
     hint = ("the antenna height does not follow the tide table: check the GNSS height, its datum or the table"
             if tide is not None else "a tide or a GNSS height error: give a tide table (--tide FILE) to tell")
@@ -357,6 +366,7 @@ def block_misalignment(survey: Survey, cal: Calibration, th: CalibrationThreshol
         bread = np.linalg.pinv(A.T @ A)
         g = np.einsum("nij,ni->nj", Ai, r)
         cov = bread @ (g.T @ g) * (n / max(n - rank, 1)) @ bread
+        cov += math.degrees(RESOLUTION) ** 2 * np.eye(3)                 # angles within the resolution agree
         N = np.linalg.pinv(cov)
         est.append(a0 + d)
         info.append(N)
