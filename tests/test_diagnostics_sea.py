@@ -293,3 +293,15 @@ def test_the_diagnostic_figures_draw_what_was_measured():
     g = dict(d.figures["gnss_height"], height_m=d.figures["gnss_height"]["height_m"][:-1])
     assert gnss_height_figure(g) is None
     assert diagnostic_figures({}) == []
+
+
+def test_noise_free_data_pass_and_compare_no_spread():
+    from usblcal.simulate.survey import NOISE_FREE
+    sim = simulate_survey(replace(seed_trial(), noise=NOISE_FREE), np.random.default_rng(1))
+    t = sim.truth
+    cal = Calibration(misalignment_deg=(t["alpha_deg"], t["beta_deg"], t["gamma_deg"]),
+                      transponder_n=tuple(t["transponder_n"]), lever_arm_b=tuple(t["lever_arm_b"]))
+    d = diagnostics(sim.survey, cal)
+    names = [c.check for c in d.checks]
+    assert "residual noise: heading sectors" not in names and d.figures["heading_sectors"]["below_resolution"]
+    assert _row(d, "misalignment: constant").passed
