@@ -90,13 +90,13 @@ def gnss_height_figure(block: dict) -> Figure | None:
     t, h = 3600.0 * np.asarray(hours, dtype=float), np.asarray(h, dtype=float)
     fig = Figure(figsize=(10, 3.8))
     ax = fig.add_subplot(1, 1, 1)
-    ax.plot(t, h, ".", ms=2, color="tab:blue", label="GNSS antenna height")
+    ax.plot(t, h, ".", ms=4, color="tab:blue", label="GNSS antenna height")
     y, shown = h, [h]
     if tide:
         tide_a = np.asarray(tide, dtype=float)
         ax.plot(t, tide_a, "-", color="tab:green", label=f"tide ({block.get('tide')})")
         y = h - tide_a
-        ax.plot(t, y, ".", ms=2, color="tab:orange", label="height less the tide")
+        ax.plot(t, y, ".", ms=4, color="tab:orange", label="height less the tide")
         shown += [tide_a, y]
     slope = float(block.get("drift_m_per_h") or 0.0)
     trend = float(np.mean(y)) + slope * (t - float(np.mean(t))) / 3600.0
@@ -105,7 +105,7 @@ def gnss_height_figure(block: dict) -> Figure | None:
     ax.set_xlabel(_TIME_LABEL)
     ax.set_ylabel("height, up (m)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=LEGEND_FONTSIZE, loc="best", markerscale=2.5)
+    ax.legend(fontsize=LEGEND_FONTSIZE, loc="best", markerscale=1)
     fig.tight_layout()
     return fig
 
