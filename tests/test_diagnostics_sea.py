@@ -305,3 +305,20 @@ def test_noise_free_data_pass_and_compare_no_spread():
     names = [c.check for c in d.checks]
     assert "residual noise: heading sectors" not in names and d.figures["heading_sectors"]["below_resolution"]
     assert _row(d, "misalignment: constant").passed
+
+
+def test_with_least_squares_own_fit_faults_are_flagged_and_clean_surveys_not():
+    """The same checks on the calibration least squares fitted (its transponder and angles,
+    not the truth): 10 clean seeds pass the default limits; aeration and a slip are flagged."""
+    from usblcal import calibrate
+    th = CalibrationThresholds()
+
+    def fitted(seed, fault="", angle=2):
+        s, cal = _survey(seed, fault, angle)
+        assert cal.transponder_n is not None
+        return s, calibrate(s, cal.transponder_n, cal.lever_arm_b, method="lsq").calibration
+    for seed in range(10):
+        d = diagnostics(*fitted(seed), th)
+        assert _row(d, "residual noise: heading sectors").passed and _row(d, "misalignment: constant").passed
+    assert not _row(diagnostics(*fitted(11, "aerated"), th), "residual noise: heading sectors").passed
+    assert not _row(diagnostics(*fitted(12, "slip", 1), th), "misalignment: constant").passed
