@@ -322,3 +322,16 @@ def test_with_least_squares_own_fit_faults_are_flagged_and_clean_surveys_not():
         assert _row(d, "residual noise: heading sectors").passed and _row(d, "misalignment: constant").passed
     assert not _row(diagnostics(*fitted(11, "aerated"), th), "residual noise: heading sectors").passed
     assert not _row(diagnostics(*fitted(12, "slip", 1), th), "misalignment: constant").passed
+
+
+def test_with_the_line_method_own_fit_a_slip_is_flagged_and_clean_surveys_not():
+    from usblcal import calibrate          # the default method: the line method (Chen 2013)
+    th = CalibrationThresholds()
+
+    def fitted(seed, fault=""):
+        s, cal = _survey(seed, fault)
+        assert cal.transponder_n is not None
+        return s, calibrate(s, cal.transponder_n, cal.lever_arm_b).calibration
+    for seed in range(5):
+        assert _row(diagnostics(*fitted(seed), th), "misalignment: constant").passed
+    assert not _row(diagnostics(*fitted(13, "slip"), th), "misalignment: constant").passed
