@@ -325,7 +325,8 @@ def test_with_least_squares_own_fit_faults_are_flagged_and_clean_surveys_not():
 
 
 def test_with_the_line_method_own_fit_a_slip_is_flagged_and_clean_surveys_not():
-    from usblcal import calibrate          # the default method: the line method (Chen 2013)
+    """The default method: the line method (Chen 2013)."""
+    from usblcal import calibrate
     th = CalibrationThresholds()
 
     def fitted(seed, fault=""):

@@ -244,4 +244,4 @@ def test_cli_least_squares_report(seed_case, tmp_path):
     assert "<h2 id=lsq>" in html and "Correlations" in html and "least-squares 1-sigma" in html
     assert f"± {result['sigma']['alpha_deg']:.4f}" in html
     assert "calibration: range_scale" in html and "as computed by the estimator" in html
-    assert html.count("<img alt=") == 14              # no iteration history: no iterations figure (3 of the diagnostics)
+    assert html.count("<img alt=") == 14      # no iterations figure (no history); 3 of the diagnostics
