@@ -32,7 +32,7 @@ def test_every_threshold_is_a_limit_once_with_its_default_and_unit():
     assert GROUPS == classes
     want = [(g, f.name, f.default) for g, cls in classes.items() for f in dataclasses.fields(cls)]
     got = [(lim.group, lim.name, lim.default) for lim in limits()]
-    assert got == want and len({n for _, n, _ in got}) == len(got) == 33
+    assert got == want and len({n for _, n, _ in got}) == len(got) == 39
     assert limit("residual_sd_m").unit == "m" and limit("spin_radius_pct").unit == "%"
     assert limit("transit_max_speed_kn").unit == "kn" and limit("form_max_fixes").unit == ""
     assert [lim.group for lim in limits(["verify"])] == ["verify"] * len(dataclasses.fields(VerifyThresholds))

@@ -31,7 +31,8 @@ _EXPORTS = {"CONVENTION": ".frames", "Calibration": ".calibration", "Calibration
             "calibrate": ".api", "load_calibration": ".api", "NavigationNoise": ".noise", "read_survey": ".read.survey",
             "write_survey": ".read.survey",
             "InputError": "._errors", "TableError": ".read._tablespec", "PingTableError": ".read.pings",
-            "ProfileError": ".read.svp", "ProfileTableError": ".read.svp", "WindowsTableError": ".align.lines",
+            "ProfileError": ".read.svp", "ProfileTableError": ".read.svp", "TideTableError": ".read.tide",
+            "WindowsTableError": ".align.lines",
             "IngestError": ".align.ingest", "LogError": ".read.telegrams.errors", "ResultError": "._result",
             "OutputError": "._io", "PdfError": ".report.pdf", "ChromiumNotFound": ".report.pdf",
             "DaskUnavailable": "._parallel"}
@@ -40,7 +41,8 @@ __all__ = ["__version__", "CONVENTION", "Calibration", "CalibrationRun", "Proven
            "LineMethodResult",
            "Survey", "SurveyError", "apply_calibration", "calibrate", "load_calibration", "NavigationNoise",
            "read_survey", "write_survey",
-           "InputError", "TableError", "PingTableError", "ProfileError", "ProfileTableError", "WindowsTableError",
+           "InputError", "TableError", "PingTableError", "ProfileError", "ProfileTableError", "TideTableError",
+           "WindowsTableError",
            "IngestError", "LogError", "ResultError", "OutputError", "PdfError", "ChromiumNotFound", "DaskUnavailable"]
 
 if TYPE_CHECKING:     # the same names for type checkers (tests/test_lazy_imports.py keeps the two equal)
@@ -60,6 +62,7 @@ if TYPE_CHECKING:     # the same names for type checkers (tests/test_lazy_import
     from .read.survey import Survey, SurveyError, read_survey, write_survey
     from .read.svp import ProfileError, ProfileTableError
     from .read.telegrams.errors import LogError
+    from .read.tide import TideTableError
     from .report.pdf import ChromiumNotFound, PdfError
 
 #: old names of the line method's classes, read with a DeprecationWarning

@@ -14,11 +14,13 @@ from .._lazy import lazy_exports
 #: each public name -> the module defining it, imported on first use (usblcal._lazy)
 _EXPORTS = {"InputError": ".._errors", "TableError": "..read._tablespec", "SurveyError": "..read._tablespec",
             "PingTableError": "..read.pings", "ProfileError": "..read.svp", "ProfileTableError": "..read.svp",
+            "TideTableError": "..read.tide",
             "WindowsTableError": "..align.lines", "IngestError": "..align.ingest",
             "LogError": "..read.telegrams.errors", "ResultError": ".._result", "OutputError": ".._io",
             "PdfError": "..report.pdf", "ChromiumNotFound": "..report.pdf", "DaskUnavailable": ".._parallel"}
 
 __all__ = ["InputError", "TableError", "SurveyError", "PingTableError", "ProfileError", "ProfileTableError",
+           "TideTableError",
            "WindowsTableError", "IngestError", "LogError", "ResultError", "OutputError", "PdfError",
            "ChromiumNotFound", "DaskUnavailable"]
 
@@ -33,6 +35,7 @@ if TYPE_CHECKING:     # the same names for type checkers (tests/test_lazy_import
     from ..read.pings import PingTableError
     from ..read.svp import ProfileError, ProfileTableError
     from ..read.telegrams.errors import LogError
+    from ..read.tide import TideTableError
     from ..report.pdf import ChromiumNotFound, PdfError
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
