@@ -21,7 +21,7 @@ NO_POSE_REASONS = ("", "before_first_pose", "after_last_pose", "pose_gap", "no_t
 
 
 def two_way_time(r_t: np.ndarray, speed_mps: float | None = None) -> np.ndarray:
-    """Two-way travel times (N,) in s of fixes r_t (N, 3): 2 |r_t| / speed
+    """Two-way travel times (N,) in s of fixes r_t (N, 3): 2 ‖r_t‖ / speed
     (default :data:`NOMINAL_SOUND_SPEED_MPS`)."""
     c = NOMINAL_SOUND_SPEED_MPS if speed_mps is None else float(speed_mps)
     return 2.0 * np.linalg.norm(np.asarray(r_t, dtype=float), axis=1) / c

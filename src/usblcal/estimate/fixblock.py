@@ -451,9 +451,9 @@ class FixBlock(ResidualBlock):
     @staticmethod
     def _two_leg(rx: tuple[np.ndarray, np.ndarray | None],
                  tx: tuple[np.ndarray, np.ndarray | None]) -> tuple[np.ndarray, np.ndarray | None]:
-        """The fix whose range is the mean of the two legs, r = k r_rx with k = (|r_rx| + |r_tx|)
-        / (2 |r_rx|), from the fixes (n, 3) predicted from the reception and the transmit
-        poses and their Jacobians (n, 3, P): J = k J_rx + r_rx dk^T, d|r| = (r / |r|)^T J."""
+        """The fix whose range is the mean of the two legs, r = k r_rx with k = (‖r_rx‖ + ‖r_tx‖)
+        / (2 ‖r_rx‖), from the fixes (n, 3) predicted from the reception and the transmit
+        poses and their Jacobians (n, 3, P): J = k J_rx + r_rx dk^T, d‖r‖ = (r / ‖r‖)^T J."""
         (r_rx, J_rx), (r_tx, J_tx) = rx, tx
         rho_rx, rho_tx = np.linalg.norm(r_rx, axis=1), np.linalg.norm(r_tx, axis=1)
         k = 0.5 * (1.0 + rho_tx / rho_rx)

@@ -202,7 +202,7 @@ class LsqCalibrator(FitOptions):
         equations and in every other pass over the fixes, so that the memory of the fit is this
         many fixes times the unknowns besides a few numbers per fix (None: all fixes in one
         block, the dense normal equations; the same estimates to round-off).
-    warn_sigma: overrides of :data:`WARN_SIGMA`; warn_correlation: |r| above which a
+    warn_sigma: overrides of :data:`WARN_SIGMA`; warn_correlation: abs(r) above which a
         pair of parameters is reported as not separable.
     start_deg: starting (alpha, beta, gamma).
     refraction: a :class:`~usblcal.correct.refraction.FixModel`: the fixes are predicted as the
@@ -214,7 +214,7 @@ class LsqCalibrator(FitOptions):
     ship_motion: model the ship's motion during the ping (default True; ``--no-ship-motion``
         turns it off): a fix's range is the
         mean of the transmit leg, from the pose interpolated within its line at its time minus
-        its two-way time 2 |r| / c, and the receive leg, to the fix's own pose (c: the fix
+        its two-way time 2 ‖r‖ / c, and the receive leg, to the fix's own pose (c: the fix
         model's ``usbl_sound_speed_mps``, else 1500 m/s). A fix without a transmit pose is
         rejected with its reason (:data:`~usblcal.estimate.fixblock.TRANSMIT_REASONS`). Not
         applied to a survey whose ``meta["ship_motion"]`` is False (fixes formed from one

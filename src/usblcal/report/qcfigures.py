@@ -61,7 +61,8 @@ def spread_figure(sectors: dict, lines: dict) -> Figure | None:
     ax.bar(centre, sd, width=36.0, color="tab:blue")
     ax.set_xlim(-25.0, 340.0)
     ax.set_xticks(range(0, 360, 45))
-    ax.set_ylim(0.0, 1.15 * max(sd) if sd else 1.0)
+    top = max(sd, default=0.0)
+    ax.set_ylim(0.0, 1.15 * top if top > 0 else 1.0)       # noise-free: all zero
     ax.set_xlabel("heading sector centre (deg)")
     ax.set_ylabel(_SD_LABEL)
     ax.set_title(_p_title("(a) per heading sector", sectors.get("p_value")))
@@ -71,7 +72,7 @@ def spread_figure(sectors: dict, lines: dict) -> Figure | None:
         y = np.array([float(g["sd_pct"]) for g in lg])
         _labelled_points(ax, np.array([float(g.get("time_s", k)) for k, g in enumerate(lg)]), y,
                          [g["group"] for g in lg])
-        ax.set_ylim(0.0, 1.2 * float(y.max()))
+        ax.set_ylim(0.0, 1.2 * float(y.max()) if y.max() > 0 else 1.0)
     ax.set_xlabel(_TIME_LABEL)
     ax.set_ylabel(_SD_LABEL)
     ax.set_title(_p_title("(b) per line or station", lines.get("p_value")))

@@ -151,7 +151,7 @@ class Scenario:
     refraction: FixModel | None = None
     #: The ship moves during the ping: a fix's range is the mean of the transmit leg (from
     #: the transceiver where it was at the transmit epoch, the fix's time minus its two-way
-    #: time 2 |r| / c, on the true track) and the receive leg (to it at the fix's time), the
+    #: time 2 ‖r‖ / c, on the true track) and the receive leg (to it at the fix's time), the
     #: direction the receive pose's. c: the fix model's ``usbl_sound_speed_mps``, else
     #: NOMINAL_SOUND_SPEED_MPS. False (default, as before): both legs from the receive pose.
     ship_motion: bool = False
@@ -321,8 +321,8 @@ def _two_way_speed(sc: Scenario) -> float:
 
 
 def _two_leg_fixes(r_rx: np.ndarray, fixes_at, speed_mps: float) -> np.ndarray:
-    """Fixes (N, 3) in t whose range is the mean of the two legs: the receive leg |r_rx| and the
-    transmit leg |fixes_at(tw)| from the pose the two-way time tw = 2 range / c before the
+    """Fixes (N, 3) in t whose range is the mean of the two legs: the receive leg ‖r_rx‖ and the
+    transmit leg ‖fixes_at(tw)‖ from the pose the two-way time tw = 2 range / c before the
     fix; tw solved by fixed-point iteration (each step gains a factor ship speed / c)."""
     rho_rx = np.linalg.norm(r_rx, axis=1)
     rho = rho_rx
