@@ -197,6 +197,7 @@ MODULE_TESTS = {
     "usblcal.correct": ["test_line_estimator.py", "test_refraction.py"],
     "usblcal.correct.course": ["test_line_estimator.py", "test_line_moments.py"],
     "usblcal.correct.soundspeed": ["test_soundspeed.py"],
+    "usblcal.correct.timed": ["test_svp_time.py"],
     "usblcal.design": ["test_plan_study.py", "test_systematic.py"],
     "usblcal.design.study": ["test_plan_study.py", "test_parallel.py"],
     "usblcal.estimate": ["test_line_estimator.py", "test_lsq.py"],

@@ -272,6 +272,7 @@ SCHEMA: tuple[tuple[str, Rule], ...] = (
     ("calibration.sound_speed.array_assumed_speed_mps", Rule("number", null=True, range=_check.SOUND_SPEED_MPS)),
     ("calibration.sound_speed.fixes_raytraced", Rule("bool", null=True)),
     ("calibration.sound_speed.surface_height", NUM_OR_NULL),
+    ("calibration.sound_speed.casts", OBJECTS),
     ("calibration.parameter_names", Rule("list", items="string", null=True)),
     ("calibration.covariance", Rule("list", null=True)),               # its rows: RELATIONS
     ("calibration.covariance_source", TEXT),

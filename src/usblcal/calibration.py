@@ -542,25 +542,42 @@ def _fix_model_to_dict(m) -> dict:
     """A FixModel with the samples its models traced through (the profile's ``modelled``
     form: itself, or thinned when it is long), so the result JSON alone applies it the same."""
     used = m.profile.modelled
-    return {**m.describe(), "uniform": m.profile.uniform, "depth_m": [float(v) for v in used.depth_m],
-            "speed_mps": [float(v) for v in used.speed_mps]}
+    out = {**m.describe(), "uniform": m.profile.uniform, "depth_m": [float(v) for v in used.depth_m],
+           "speed_mps": [float(v) for v in used.speed_mps]}
+    if m.casts is not None:     # each cast with its samples, so apply and verify trace the same water in time
+        out["casts"] = [{**c, "depth_m": [float(v) for v in p.modelled.depth_m],
+                         "speed_mps": [float(v) for v in p.modelled.speed_mps]}
+                        for c, p in zip(m.casts.describe(), m.casts.profiles)]
+    return out
 
 
-def _fix_model_from_dict(d: dict | None):
-    if not d:
-        return None
+def _profile_of(d: dict, what: str):
+    """The profile of a result's samples ``d["depth_m"]``, ``d["speed_mps"]`` (``what``: whose, for errors)."""
     if "depth_m" not in d or "speed_mps" not in d:
-        raise ValueError("sound_speed has no profile samples (depth_m, speed_mps): the fix model cannot be applied")
+        raise ValueError(f"{what} has no profile samples (depth_m, speed_mps): the fix model cannot be applied")
     import polars as pl
 
-    from .correct.refraction import FixModel
     from .read.svp import SoundSpeedProfile, svp_from_frame
     prof = svp_from_frame(pl.DataFrame({"depth": [float(v) for v in d["depth_m"]],
                                         "speed": [float(v) for v in d["speed_mps"]]}),
                           source=str(d.get("profile", "<result JSON>")))
     if d.get("uniform"):
         prof = SoundSpeedProfile(prof.depth_m, prof.speed_mps, source=prof.source, meta={"uniform": True})
-    return FixModel(prof, usbl_sound_speed_mps=d.get("usbl_sound_speed_mps"),
+    return prof
+
+
+def _fix_model_from_dict(d: dict | None):
+    if not d:
+        return None
+    from .correct.refraction import FixModel
+    prof = _profile_of(d, "sound_speed")
+    casts = None
+    if d.get("casts"):
+        from .correct.timed import DEFAULT_TIME_BINS, TimedProfiles
+        casts = TimedProfiles.of([(float(c["time_s"]), _profile_of(c, f"sound_speed.casts[{i}]"))
+                                  for i, c in enumerate(d["casts"])],
+                                 n_bins=int(d.get("time_bins", DEFAULT_TIME_BINS)))
+    return FixModel(prof, casts=casts, usbl_sound_speed_mps=d.get("usbl_sound_speed_mps"),
                     extend_profile=bool(d.get("extend_profile")),
                     array_sound_speed_mps=d.get("array_sound_speed_mps"),
                     array_assumed_speed_mps=d.get("array_assumed_speed_mps"), raytraced=bool(d.get("fixes_raytraced")),

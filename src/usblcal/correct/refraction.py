@@ -45,7 +45,7 @@ All functions are vectorised over fixes (no Python loop runs over fixes).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
 
 import numpy as np
@@ -56,6 +56,7 @@ from ..frames import misalignment2C_bt, misalignment_derivatives, rotate, rotate
 from ..read.svp import SPEED_LIMITS_MPS, SoundSpeedProfile
 from .course import LineGeometry
 from .soundspeed import Layers, eigenray, layers_of, mean_slowness_gradient, ray_distance_time, speed_gradient
+from .timed import TimedProfiles
 
 __all__ = ["FixModel", "PredictedFixes", "StraightLineFixes", "predict_fixes", "straight_line_fixes",
            "INVERSE_REASONS", "GeometryLimits", "LineBalance", "GeometryCheck", "geometry_check",
@@ -115,9 +116,13 @@ class FixModel:
     surface_height: float = 0.0
     tol_m: float = 1e-9
     extend_profile: bool = False
+    #: several casts with their times (:class:`~usblcal.correct.timed.TimedProfiles`): each
+    #: fix is traced through the profile of its time bin (None: ``profile`` for every fix)
+    casts: TimedProfiles | None = None
     #: how far the fixes reached beyond the profile (m; kept by :meth:`check_depths`, shared
     #: by the copies ``dataclasses.replace`` makes)
     extended_m: dict = field(default_factory=lambda: {"above": 0.0, "below": 0.0}, compare=False, repr=False)
+    _bin_models: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
     def __post_init__(self):
         if not isinstance(self.profile, SoundSpeedProfile):
@@ -134,6 +139,32 @@ class FixModel:
             raise ValueError(f"surface_height must be finite, got {self.surface_height}")
         if not self.tol_m > 0:
             raise ValueError(f"tol_m must be positive, got {self.tol_m}")
+        if self.casts is not None and not isinstance(self.casts, TimedProfiles):
+            raise TypeError("casts must be a TimedProfiles (usblcal.correct.timed) or None")
+
+    @classmethod
+    def timed(cls, casts: TimedProfiles, **settings) -> FixModel:
+        """A fix model through several casts in time (``casts``); ``profile`` is the first
+        cast (what a single-profile use, such as its coverage, reads); ``settings``: the
+        other fields."""
+        return cls(casts.profiles[0], casts=casts, **settings)
+
+    def in_time_bins(self, time_s: ArrayLike | None, n: int) -> list[tuple[FixModel, np.ndarray]]:
+        """The fix models, each with the rows (indices of n fixes) it traces: this model for
+        every row without ``casts``; with them, one model per time bin of ``time_s`` (s, (n,)),
+        through that bin's profile (:meth:`TimedProfiles.bin_of`)."""
+        if self.casts is None:
+            return [(self, np.arange(n))]
+        if time_s is None:
+            raise ValueError("a fix model with casts in time needs the fixes' times (time_s)")
+        k = self.casts.bin_of(np.broadcast_to(np.asarray(time_s, dtype=float), (n,)))
+        out = []
+        for b in np.unique(k):
+            b = int(b)
+            if b not in self._bin_models:
+                self._bin_models[b] = replace(self, profile=self.casts.bin_profile(b), casts=None)
+            out.append((self._bin_models[b], np.flatnonzero(k == b)))
+        return out
 
     @cached_property
     def layers(self) -> Layers:
@@ -178,7 +209,14 @@ class FixModel:
                 "extended_m": dict(self.extended_m) if self.extend_profile else None,
                 "usbl_sound_speed_mps": self.usbl_sound_speed_mps, "array_sound_speed_mps": self.array_sound_speed_mps,
                 "array_assumed_speed_mps": self.array_assumed_speed_mps, "fixes_raytraced": self.raytraced,
-                "surface_height": self.surface_height}
+                "surface_height": self.surface_height,
+                **({} if self.casts is None else {"casts": self.casts.describe(), "time_bins": self.casts.n_bins})}
+
+    def notes(self) -> list[str]:
+        """The sentences a result warns with: the profile's extension (:meth:`extension_note`)
+        and fixes outside the casts' times (:meth:`TimedProfiles.outside_note`)."""
+        notes = [self.extension_note()] + ([] if self.casts is None else [self.casts.outside_note()])
+        return [w for w in notes if w]
 
 
 @dataclass
@@ -228,6 +266,22 @@ def _stack(T_n, p_tr_n, C_nb):
     T = np.broadcast_to(np.asarray(T_n, dtype=float), P.shape)
     C = np.broadcast_to(np.asarray(C_nb, dtype=float), P.shape + (3,))
     return T, P, C
+
+
+def _merged(cls, n: int, parts: list):
+    """One ``cls`` (PredictedFixes, StraightLineFixes) of n fixes from its parts, each (the
+    rows' indices, that result for them): every per-fix array put back in the rows' order."""
+    out: dict[str, np.ndarray | None] = {}
+    for f in fields(cls):
+        vals = [getattr(res, f.name) for _, res in parts]
+        if vals[0] is None:
+            out[f.name] = None
+            continue
+        full = np.empty((n,) + np.shape(vals[0])[1:], dtype=np.asarray(vals[0]).dtype)
+        for (idx, _), v in zip(parts, vals):
+            full[idx] = v
+        out[f.name] = full
+    return cls(**out)
 
 
 @dataclass
@@ -293,16 +347,22 @@ def _eigenray_gradients(model, sp, z_a, z_b, p, sgn, G_X, G_za, G_zb):
 
 
 def predict_fixes(model: FixModel, transponder_n: ArrayLike, p_tr_n: ArrayLike, C_nb: ArrayLike,
-                  misalignment_deg: Vector = (0.0, 0.0, 0.0), derivatives: bool = False) -> PredictedFixes:
+                  misalignment_deg: Vector = (0.0, 0.0, 0.0), derivatives: bool = False,
+                  time_s: ArrayLike | None = None) -> PredictedFixes:
     """The fixes (t frame) a USBL forms through the water column of ``model``.
 
     transponder_n: T in n (3,) or (N, 3); p_tr_n: the transceiver (acoustic centre) in n,
     (N, 3) (the antenna plus C_nb l_b); C_nb (N, 3, 3) or (3, 3): body -> n;
     misalignment_deg: (alpha, beta, gamma) of C_bt = Rz(alpha) Rx(beta) Ry(gamma),
     transceiver -> body (conventions.md). With ``derivatives`` the analytic derivatives of
-    :class:`PredictedFixes` are filled in.
+    :class:`PredictedFixes` are filled in. ``time_s`` (N,): the fixes' times (s), needed
+    when the model has casts in time (:meth:`FixModel.in_time_bins`).
     """
     T, P, Cn = _stack(transponder_n, p_tr_n, C_nb)
+    if model.casts is not None and len(P):
+        return _merged(PredictedFixes, len(P), [
+            (idx, predict_fixes(m, T[idx], P[idx], Cn[idx], misalignment_deg, derivatives))
+            for m, idx in model.in_time_bins(time_s, len(P))])
     n = len(P)
     C_bt = misalignment2C_bt(*misalignment_deg)
     M = Cn @ C_bt                                          # t -> n
@@ -489,7 +549,7 @@ def _distance_for_time(model: FixModel, z_a, e, tau, D0):
 
 
 def straight_line_fixes(model: FixModel, r_t: ArrayLike, transponder_n: ArrayLike, p_tr_n: ArrayLike, C_nb: ArrayLike,
-                        C_bt: ArrayLike) -> StraightLineFixes:
+                        C_bt: ArrayLike, time_s: ArrayLike | None = None) -> StraightLineFixes:
     """Turn measured fixes (t) into the straight-line vectors T - p_tr they stand for,
     resolved in t with the misalignment ``C_bt`` (3, 3), transceiver -> body.
 
@@ -500,9 +560,15 @@ def straight_line_fixes(model: FixModel, r_t: ArrayLike, transponder_n: ArrayLik
     With ``raytraced`` the direction is straight and only the range is re-formed.
     The known transponder (n) sets only the system's default speeds (the harmonic mean
     between the depths) and which way is down; the end point comes from the fix itself.
+    ``time_s`` (N,): the fixes' times (s), needed when the model has casts in time.
     """
     T, P, Cn = _stack(transponder_n, p_tr_n, C_nb)
     r = np.asarray(r_t, dtype=float)
+    if model.casts is not None and len(P):
+        r = np.broadcast_to(r, P.shape)
+        return _merged(StraightLineFixes, len(P), [
+            (idx, straight_line_fixes(m, r[idx], T[idx], P[idx], Cn[idx], C_bt))
+            for m, idx in model.in_time_bins(time_s, len(P))])
     n = len(P)
     M = Cn @ np.asarray(C_bt, dtype=float)
     z_a = model.surface_height - P[:, 2]
@@ -790,5 +856,6 @@ def straight_line_survey(model: FixModel, survey, transponder_n, lever_arm_b=(0.
     from ..frames import attitude2C_nb
     C_nb = attitude2C_nb(survey.heading, survey.pitch, survey.roll)
     p_tr = survey.p_n + rotate(C_nb, np.asarray(lever_arm_b, dtype=float))
-    sl = straight_line_fixes(model, survey.r_t, transponder_n, p_tr, C_nb, np.eye(3) if C_bt is None else C_bt)
+    sl = straight_line_fixes(model, survey.r_t, transponder_n, p_tr, C_nb, np.eye(3) if C_bt is None else C_bt,
+                             time_s=survey.time)
     return replace(survey, r_t=sl.r_t), sl

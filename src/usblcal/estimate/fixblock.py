@@ -210,6 +210,8 @@ class FixBlock(ResidualBlock):
         self.hpr_deg = tuple(np.asarray(a, dtype=float) for a in (survey.heading, survey.pitch, survey.roll))
         self.r = np.asarray(survey.r_t, dtype=float)
         self.n = len(self.r)
+        #: the fixes' times (s): the fix model's casts in time take each fix's profile by it
+        self.time = np.asarray(survey.time, dtype=float)
         self.sigma_range_m = float(sigma_range_m)
         self.sigma_angle_rad = math.radians(sigma_angle_deg)
         self.sincos = np.empty((6, self.n))
@@ -392,7 +394,7 @@ class FixBlock(ResidualBlock):
         v, w = self._rates(sl)
         view = {"p": p, "v": v, "w": w, "att": np.deg2rad(self.att_deg(sl)),
                 "C_nb": C_nb, "C_nbT": C_nbT, "C_nbT_p": _mtv(C_nb, p),
-                "r": self.r[sl], "W": W}
+                "r": self.r[sl], "W": W, "t": self.time[sl]}
         self._cache = [(idx, view)] + self._cache[:2]
         return view
 
@@ -409,7 +411,8 @@ class FixBlock(ResidualBlock):
         p = self.p_tx[sl]
         v, w = self._rates(sl)
         view = {"p": p, "v": v, "w": w, "att": np.deg2rad(np.column_stack([a[sl] for a in self.hpr_tx_deg])),
-                "C_nb": C_nb, "C_nbT": np.ascontiguousarray(np.transpose(C_nb, (0, 2, 1))), "C_nbT_p": _mtv(C_nb, p)}
+                "C_nb": C_nb, "C_nbT": np.ascontiguousarray(np.transpose(C_nb, (0, 2, 1))), "C_nbT_p": _mtv(C_nb, p),
+                "t": self.time[sl]}
         self._tx_cache = [(idx, view)] + self._tx_cache[:2]
         return view
 
@@ -428,11 +431,13 @@ class FixBlock(ResidualBlock):
         if model is None:
             return None
         if view:
-            _, C_nb, p = self._navigation(self._view(idx) if V is None else V, x[_I_TAU])
+            V = self._view(idx) if V is None else V
+            _, C_nb, p = self._navigation(V, x[_I_TAU])
+            t = V["t"]
         else:
-            C_nb, p = self.C_nb(idx), self.p[idx]
+            C_nb, p, t = self.C_nb(idx), self.p[idx], self.time[idx]
         p_tr = p + np.einsum("nij,j->ni", C_nb, x[_I_L])
-        return predict_fixes(model, x[_I_T], p_tr, C_nb, np.degrees(x[_I_ANG]), derivatives=derivatives)
+        return predict_fixes(model, x[_I_T], p_tr, C_nb, np.degrees(x[_I_ANG]), derivatives=derivatives, time_s=t)
 
     def predict(self, x: np.ndarray, idx: np.ndarray | None = None, jac: bool = True,
                 cols: Indices | None = None) -> tuple[np.ndarray, np.ndarray | None]:

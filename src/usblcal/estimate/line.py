@@ -266,9 +266,10 @@ class RefractedLine(DirectLine):
     ``rejected`` holds the counts by reason of the latest call.
     """
 
-    def __init__(self, geom: LineGeometry, r_t: np.ndarray, C_nb: np.ndarray, transponder_n, model: FixModel):
+    def __init__(self, geom: LineGeometry, r_t: np.ndarray, C_nb: np.ndarray, transponder_n, model: FixModel,
+                 time_s: np.ndarray | None = None):
         super().__init__(geom, r_t)
-        self.C_nb, self.model = C_nb, model
+        self.C_nb, self.model, self.time_s = C_nb, model, time_s
         self.T = np.asarray(transponder_n, dtype=float)
 
     def _too_few(self) -> str:
@@ -277,7 +278,7 @@ class RefractedLine(DirectLine):
 
     def corrected(self, C: np.ndarray) -> np.ndarray:
         """q_i (N_ok, 3) in c of the fixes that have a straight-line equivalent under C."""
-        sl = straight_line_fixes(self.model, self.r_t, self.T, self.geom.p_tr_n, self.C_nb, C)
+        sl = straight_line_fixes(self.model, self.r_t, self.T, self.geom.p_tr_n, self.C_nb, C, time_s=self.time_s)
         self.rejected = sl.rejected()
         ok = sl.ok
         return np.einsum("nij,nj->ni", self._A[ok], sl.r_t[ok] @ C.T) + self._o[ok]
@@ -571,7 +572,7 @@ class LineMethodEstimator:
                     results.append(self.fit_line(label, geom, mom))
                     continue
                 C_nb = attitude2C_nb(survey.heading[idx], survey.pitch[idx], survey.roll[idx])
-                line = RefractedLine(geom, survey.r_t[idx], C_nb, T, self.refraction)
+                line = RefractedLine(geom, survey.r_t[idx], C_nb, T, self.refraction, time_s=survey.time[idx])
                 res = self.fit_line(label, geom, line)
             except ValueError as exc:
                 raise ValueError(f"line {printable(label)}: {exc}") from None
@@ -589,7 +590,7 @@ class LineMethodEstimator:
                                                if passes else geometry_check(geoms, T))
         self.result_.warnings.extend(self.geometry_check_.warnings(profile_given=self.refraction is not None))
         self.result_.warnings.extend([] if self.refraction is None else
-                                     [w for w in [self.refraction.extension_note()] if w])
+                                     self.refraction.notes())
         self.result_.sound_speed = {"model": None if self.refraction is None else self.refraction.describe(),
                                     "geometry": self.geometry_check_.to_dict()}
         self.misalignment_ = (self.result_.alpha_deg, self.result_.beta_deg, self.result_.gamma_deg)

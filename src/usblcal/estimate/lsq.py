@@ -450,7 +450,7 @@ class LsqCalibrator(FitOptions):
                                 warn_correlation=self.warn_correlation, advice=CORRELATION_ADVICE)
         self.geometry_check_ = survey_geometry_check(survey, x[_I_T], x[_I_L])
         warnings += self.geometry_check_.warnings(profile_given=self.refraction is not None)
-        warnings += [] if self.refraction is None else [w for w in [self.refraction.extension_note()] if w]
+        warnings += [] if self.refraction is None else self.refraction.notes()
         for w in warnings:
             log.info(w)
         self.fix_model_ = fb.model_at(x)

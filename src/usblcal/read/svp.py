@@ -35,6 +35,7 @@ from ._table import (
     Table,
     TableFormat,
     TableLimits,
+    Time,
     check_increasing,
     frame_table,
     opened_table,
@@ -49,7 +50,7 @@ else:
 
 __all__ = ["SVP_COLUMNS", "SVP_SPECS", "SPEED_LIMITS_MPS", "DEPTH_LIMITS_M", "MAX_SAMPLES", "MAX_LAYERS",
            "THIN_TOL_MPS", "MAX_THIN_TOL_MPS", "MAX_EXTRAPOLATION_M", "ProfileError", "ProfileTableError",
-           "SoundSpeedProfile", "read_svp", "svp_from_frame"]
+           "SoundSpeedProfile", "read_svp", "svp_from_frame", "Cast", "read_svp_casts", "SVP_CAST_SPECS"]
 
 SVP_COLUMNS = ("depth", "speed")
 #: Plausible sound speeds in sea water (m/s); values outside are refused as a unit or column mix-up.
@@ -72,6 +73,9 @@ MAX_THIN_TOL_MPS = 0.256
 MAX_EXTRAPOLATION_M = 5.0
 SVP_SPECS = {"depth": Number(*DEPTH_LIMITS_M, "m", what="depth"),
              "speed": Number(*SPEED_LIMITS_MPS, "m/s", what="speed", hint="not a sound speed in sea water")}
+#: The columns of a table of several casts: a ``time`` column (s or ISO-8601 with a date, as the
+#: survey's) says which cast each row belongs to (one cast per distinct time).
+SVP_CAST_SPECS = {**SVP_SPECS, "time": Time()}
 
 
 class ProfileError(InputError):
@@ -240,12 +244,73 @@ def svp_from_frame(df: pl.DataFrame, *, source: str = "<memory>",
 
 
 def _svp(t: Table) -> SoundSpeedProfile:
-    got = read_columns(t, SVP_SPECS, required=SVP_COLUMNS, what="a sound-velocity profile",
+    got = read_columns(t, SVP_CAST_SPECS, required=SVP_COLUMNS, what="a sound-velocity profile",
                        note="depth m down, speed m/s")
+    if "time" in got.values:
+        casts = _casts(t, got)
+        if len(casts) > 1:
+            raise t.error(f"the table holds {len(casts)} casts (its time column has {len(casts)} distinct times): "
+                          f"read it with read_svp_casts, or give it to calibrate as --svp FILE (docs/sound-speed.md)")
+        return casts[0].profile
     z, c = got.values["depth"], got.values["speed"]
     check_increasing(t, z, "depth", " m", "sort the profile and drop repeated depths (a down- and an up-cast must be "
                      "separate files)")
     return SoundSpeedProfile(z, c, source=t.source, meta={"reading": reading_info(t, got)})
+
+
+@dataclass(frozen=True)
+class Cast:
+    """One cast of a table of several: ``time_s`` (s, as the survey's times) and its profile.
+    ``time_is_utc``: the time was a date-time (UTC epoch seconds)."""
+
+    time_s: float
+    profile: SoundSpeedProfile
+    time_is_utc: bool = False
+
+
+def _casts(t: Table, got) -> list[Cast]:
+    """The casts of a table with a time column: one per run of rows with one time; the runs
+    must be in increasing time, and each cast's depths must increase strictly."""
+    time = np.asarray(got.values["time"], dtype=float)
+    z, c = got.values["depth"], got.values["speed"]
+    utc = got.time_kinds.get("time", "seconds") != "seconds"
+    starts = np.flatnonzero(np.r_[True, time[1:] != time[:-1]])
+    ends = np.r_[starts[1:], len(time)]
+    back = np.flatnonzero(np.diff(time[starts]) <= 0)
+    if back.size:
+        r = int(starts[back[0] + 1])
+        raise t.error(f"a cast at time {time[r]:.3f} s after one at {time[starts[back[0]]]:.3f} s: "
+                      f"give each cast's rows together, the casts in increasing time", row=r, column="time")
+    info = reading_info(t, got)
+    out = []
+    for i, j in zip(starts, ends):
+        bad = np.flatnonzero(np.diff(z[i:j]) <= 0)
+        if bad.size:
+            r = int(i + bad[0] + 1)
+            raise t.error(f"depth {z[r]:g} m does not increase within the cast at time {time[i]:.3f} s "
+                          f"(previous {z[r - 1]:g} m): sort each cast by depth and drop repeated depths",
+                          row=r, column="depth")
+        out.append(Cast(float(time[i]), SoundSpeedProfile(z[i:j], c[i:j], source=f"{t.source} at {time[i]:.3f} s",
+                                                          meta={"reading": info, "rows": [int(i), int(j)]}),
+                        time_is_utc=utc))
+    return out
+
+
+def read_svp_casts(path: str | os.PathLike | BinaryIO, *, comment_prefix: str | None = None,
+                   columns: Mapping[str, str] | None = None, delimiter: str | None = None,
+                   decimal_comma: bool = False, limits: TableLimits | None = None) -> list[Cast]:
+    """Read a table of several casts: columns depth, speed and time (s or ISO-8601 with a
+    date, as the survey's times). The rows of one time are one cast, the casts in increasing
+    time. A table without a time column is one cast at time NaN (its time given otherwise,
+    e.g. ``--svp FILE@TIME``). Options as :func:`read_svp`'s."""
+    fmt = TableFormat(columns=columns or {}, delimiter=delimiter, decimal_comma=decimal_comma)
+    with opened_table(path, comment_prefix=comment_prefix, table_format=fmt, limits=limits,
+                      error=ProfileTableError) as t:
+        got = read_columns(t, SVP_CAST_SPECS, required=SVP_COLUMNS, what="a sound-velocity profile",
+                           note="depth m down, speed m/s, time s")
+        if "time" in got.values:
+            return _casts(t, got)
+        return [Cast(float("nan"), _svp(t))]
 
 
 def read_svp(path: str | os.PathLike | BinaryIO, *, comment_prefix: str | None = None,

@@ -302,11 +302,13 @@ def _leg_truth(plan, sc: Scenario, t0: float, rng: np.random.Generator, shift: f
     return t, p, heading, pitch, roll, C_nb
 
 
-def _refracted_fixes(sc: Scenario, label: str, T: np.ndarray, p: np.ndarray, C_nb: np.ndarray) -> np.ndarray:
-    """Fixes of one leg formed through ``sc.refraction`` (the transceiver at p + C_nb l)."""
+def _refracted_fixes(sc: Scenario, label: str, T: np.ndarray, p: np.ndarray, C_nb: np.ndarray,
+                     t: np.ndarray) -> np.ndarray:
+    """Fixes of one leg formed through ``sc.refraction`` (the transceiver at p + C_nb l; ``t``
+    the fixes' times, s, for a fix model with casts in time)."""
     assert sc.refraction is not None  # called only for a scenario with a fix model
     p_tr = p + C_nb @ np.asarray(sc.lever_arm_b, dtype=float)
-    pred = predict_fixes(sc.refraction, T, p_tr, C_nb, sc.misalignment_deg)
+    pred = predict_fixes(sc.refraction, T, p_tr, C_nb, sc.misalignment_deg, time_s=t)
     if not pred.ok.all():
         raise ValueError(f"leg {label}: {int((~pred.ok).sum())} of {len(p)} fixes have no direct ray through the "
                          f"profile (a shadow zone or an impossible direction at the face); shorten the leg or change "
@@ -350,17 +352,20 @@ def simulate_survey(scenario: Scenario, rng: np.random.Generator) -> SimulatedSu
             _, p_s, _, _, _, C_s = _leg_truth(plan, sc, t0, twin, shift)
             return p_s, C_s
 
-        def fixes(p_at, C_at, plan=plan):
+        def fixes(p_at, C_at, t_at, plan=plan):
             if sc.refraction is None:
                 return predict_fix(T, p_at, C_at, sc.lever_arm_b, C_bt)
-            return _refracted_fixes(sc, plan.label, T, p_at, C_at)
+            return _refracted_fixes(sc, plan.label, T, p_at, C_at, t_at)
 
         t, p, hd, pt, rl, C_nb = _leg_truth(plan, sc, t0, rng)
         # where the fix was measured: latency_s after its stamp
         p_f, C_nb_f = twin_leg(sc.latency_s) if sc.latency_s else (p, C_nb)
-        r_t = fixes(p_f, C_nb_f)
+        r_t = fixes(p_f, C_nb_f, t)
         if sc.ship_motion:
-            r_t = _two_leg_fixes(r_t, lambda tw: fixes(*twin_leg(sc.latency_s - tw)), _two_way_speed(sc))
+            def moved(tw, t=t):
+                p_s, C_s = twin_leg(sc.latency_s - tw)
+                return fixes(p_s, C_s, t)
+            r_t = _two_leg_fixes(r_t, moved, _two_way_speed(sc))
         parts.append((plan.label, t, p, hd, pt, rl, r_t))
         t0 = t[-1] + sc.line_gap_s
     label = np.concatenate([np.full(len(q[1]), q[0]) for q in parts])
