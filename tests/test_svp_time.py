@@ -141,3 +141,75 @@ def test_the_casts_in_time_survive_the_result_json(warming):
     np.testing.assert_allclose(back.fix_model.casts.profiles[1].speed_mps, C * WARMING)
     # apply: the same fixes georeferenced through the casts in time, from the result alone
     np.testing.assert_allclose(back.georeference(survey)[0], run.calibration.georeference(survey)[0], atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def warming_files(warming, tmp_path_factory):
+    from usblcal.read.survey import write_survey
+    sc, survey, first, casts = warming
+    d = tmp_path_factory.mktemp("warm")
+    write_survey(survey, d / "s.csv")
+    for i, (_, p) in enumerate(casts):
+        _csv(d / f"c{i}.csv", ["depth,speed"] + [f"{z!r},{c!r}" for z, c in zip(p.depth_m.tolist(),
+                                                                                p.speed_mps.tolist())])
+    _csv(d / "both.csv", ["time,depth,speed"] + [f"{t!r},{z!r},{c!r}" for t, p in casts
+                                                 for z, c in zip(p.depth_m.tolist(), p.speed_mps.tolist())])
+    T, la = (",".join(repr(float(v)) for v in x) for x in (sc.transponder_n, sc.lever_arm_b))
+    opts = [str(d / "s.csv"), f"--transponder={T}", f"--lever-arm={la}", "--usbl-sound-speed", "1541",
+            "--usbl-array-sound-speed", "1541"]
+    return sc, d, casts, opts
+
+
+def _cli_error(d, opts, svp, method="line"):
+    import json
+
+    from usblcal.cli import main
+    js = d / f"r{abs(hash(tuple(svp)))}.json"
+    # 0, or 3 when a noise-free survey fails a QC test of the noise (the numbers are what is checked)
+    assert main(["calibrate", *opts, *svp, "--method", method, "--json", str(js)]) in (0, 3)
+    r = json.loads(js.read_text())
+    got = np.array([r[k] for k in ("alpha_deg", "beta_deg", "gamma_deg")])
+    return np.abs(got - np.array(CHEN2013)).max(), r
+
+
+CHEN2013 = chen2013_trial().misalignment_deg
+
+
+@pytest.mark.parametrize("method", ["line", "lsq"])
+def test_calibrate_takes_casts_as_file_at_time_or_as_a_table_with_times(warming_files, method, capsys):
+    sc, d, casts, opts = warming_files
+    (t0, _), (t1, _) = casts
+    one, _ = _cli_error(d, opts, ["--svp", str(d / "c0.csv")], method)
+    assert one > 0.01
+    at, r = _cli_error(d, opts, ["--svp", f"{d / 'c0.csv'}@{t0!r}", "--svp", f"{d / 'c1.csv'}@{t1!r}"], method)
+    assert at < 0.001
+    assert [c["time_s"] for c in r["sound_speed"]["model"]["casts"]] == [t0, t1]
+    table, r2 = _cli_error(d, opts, ["--svp", str(d / "both.csv")], method)
+    assert table < 0.001 and r2["sound_speed"]["model"]["time_bins"] == 20
+    assert "2 casts in time" in capsys.readouterr().out
+
+
+def test_casts_given_by_iso_time_and_outside_the_survey_are_warned(warming_files):
+    import datetime as dt
+    sc, d, casts, opts = warming_files
+    iso = [dt.datetime.fromtimestamp(t, dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ") for t, _ in casts]
+    late = dt.datetime.fromtimestamp(casts[1][0] + 3600, dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    err, r = _cli_error(d, opts, ["--svp", f"{d / 'c0.csv'}@{iso[0]}", "--svp", f"{d / 'c1.csv'}@{iso[1]}"])
+    assert err < 0.001 and not any("cast" in w for w in r["warnings"])
+    _, r = _cli_error(d, opts, ["--svp", f"{d / 'c0.csv'}@{late}", "--svp", f"{d / 'c1.csv'}@2099-01-01T00:00:00Z"])
+    span = casts[1][0] - casts[0][0] + 3600
+    assert any(f"fixes up to {span:.0f} s before the first cast" in w and "nearest cast" in w for w in r["warnings"])
+
+
+@pytest.mark.parametrize("svp, words", [
+    (["c0.csv", "c1.csv"], "give each cast as FILE@TIME"),
+    (["both.csv@100", "c1.csv@200"], "has a time column of its own"),
+    (["c1.csv@200", "c0.csv@200"], "increase strictly"),
+])
+def test_bad_casts_on_the_command_line_are_one_line_errors(warming_files, svp, words, capsys):
+    from usblcal.cli import main
+    sc, d, casts, opts = warming_files
+    args = [a for s in svp for a in ("--svp", str(d / s))]
+    assert main(["calibrate", *opts, *args]) != 0
+    err = capsys.readouterr().err
+    assert words in err and "Traceback" not in err

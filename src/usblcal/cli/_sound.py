@@ -5,17 +5,57 @@ its fixes through the water column (calibrate, simulate: :func:`add_fix_model_ar
 
 from __future__ import annotations
 
+import argparse
+
 from .. import _check
 from ..correct.soundspeed import MODELS
 from ._args import add_svp_extend_arg, add_switch, input_file, number, read_table, svp_reading
 from ._errors import UsageError
 
-__all__ = ["add_sound_args", "read_profile", "print_profile_notes", "add_fix_model_args", "fix_model"]
+__all__ = ["add_sound_args", "read_profile", "print_profile_notes", "add_fix_model_args", "fix_model",
+           "cast_time", "SvpAction"]
+
+
+def cast_time(text: str) -> float | None:
+    """The time of ``FILE@TIME`` as the survey table takes it: seconds, or an ISO-8601
+    date-time with a date (UTC epoch seconds; no zone: UTC). None when ``text`` is neither."""
+    import datetime as dt
+    import math
+    try:
+        v = float(text)
+        return v if math.isfinite(v) else None
+    except ValueError:
+        pass
+    try:
+        t = dt.datetime.fromisoformat(text.strip().replace("Z", "+00:00"))
+    except ValueError:
+        return None
+    if "T" not in text and " " not in text.strip():
+        return None                      # a date alone is no time of a cast
+    return (t if t.tzinfo else t.replace(tzinfo=dt.UTC)).timestamp()
+
+
+class SvpAction(argparse.Action):
+    """``--svp FILE`` or ``--svp FILE@TIME``, given once or several times: ``args.svp`` is the
+    first file (as before), ``args.svp_casts`` every (file, time or None) in order. A name
+    whose part after its last '@' is no time is a file name as it stands."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        text = str(values)
+        name, at, when = text.rpartition("@")
+        t = cast_time(when) if at and name else None
+        path = input_file(name if t is not None else text)
+        casts = list(getattr(namespace, "svp_casts", None) or [])
+        casts.append((path, t))
+        namespace.svp_casts = casts
+        if getattr(namespace, self.dest, None) is None:
+            setattr(namespace, self.dest, path)
 
 
 def add_sound_args(p) -> None:
     """The travel-time model's options (usblcal boxin; calibrate --method lsq --pings)."""
-    p.add_argument("--svp", type=input_file, metavar="SVP.csv", help="sound-velocity profile: depth, speed")
+    p.add_argument("--svp", action=SvpAction, metavar="SVP.csv",
+                   help="sound-velocity profile; casts: FILE@TIME")
     p.add_argument("--surface-height", type=number(_check.HEIGHT_M), default=0.0, metavar="U",
                    help="grid height of the sea surface (default 0)")
     p.add_argument("--svp-thin", type=number(_check.SOUND_SPEED_TOL_MPS), default=0.0, metavar="M/S",
@@ -34,13 +74,57 @@ def add_sound_args(p) -> None:
                    default=5e-5, metavar="S", help="two-way time 1-sigma, s (default 5e-5)")
 
 
-def read_profile(args):
-    """The profile of --svp (thinned with --svp-thin), or None; checks that the model has what it needs."""
+def read_casts(args):
+    """The casts in time of --svp (docs/sound-speed.md, "Sound speed that changes in time"):
+    a :class:`~usblcal.correct.timed.TimedProfiles` when --svp gave several casts (a table with
+    a time column, or several FILE@TIME), else None (one profile)."""
+    import math
+    entries = list(getattr(args, "svp_casts", None) or [])
+    if not entries or (len(entries) == 1 and entries[0][1] is not None):
+        return None
+    from ..correct.timed import TimedProfiles
+    from ..read.svp import read_svp_casts
+    if len(entries) > 1 and any(t is None for _, t in entries):
+        raise UsageError(f"--svp given {len(entries)} times: give each cast as FILE@TIME (TIME in the survey's "
+                         f"time: seconds or an ISO-8601 date-time), or one table with a time column")
+    casts = []
+    for path, t in entries:
+        got = read_table(read_svp_casts, str(path), path, **svp_reading(args))
+        if t is None:
+            casts += [(c.time_s, c.profile) for c in got]
+        elif len(got) > 1 or not math.isnan(got[0].time_s):    # the file has its own time column
+            raise UsageError(f"--svp {path}@{t:g}: the file has a time column of its own; give it without @TIME")
+        else:
+            casts.append((t, got[0].profile))
+    if len(casts) < 2:
+        return None
+    if args.svp_thin > 0:
+        casts = [(t, p.thinned(args.svp_thin)) for t, p in casts]
+    try:
+        return TimedProfiles.of(casts)
+    except ValueError as exc:
+        raise UsageError(f"--svp: {exc}") from None
+
+
+def read_profile(args, casts: bool = False):
+    """The profile of --svp (thinned with --svp-thin), or None; checks that the model has what it
+    needs. ``casts``: several casts in time are taken (``args.svp_timed``, :func:`read_casts`;
+    the profile returned is the first cast); without it they are refused."""
     from ..read.svp import read_svp
     if args.svp is None and not (args.model == "constant" and args.sound_speed):
         raise UsageError("--svp is needed (or --model constant --sound-speed M/S)")
-    svp = read_table(read_svp, str(args.svp), args.svp, **svp_reading(args)) if args.svp else None
-    if svp is not None and args.svp_thin > 0:
+    timed = read_casts(args) if args.svp else None
+    if timed is not None and not casts:
+        raise UsageError("several casts in time (--svp FILE@TIME, or a time column) serve the fixes' model of "
+                         "calibrate only: give one profile here")
+    args.svp_timed = timed
+    if timed is not None:
+        svp = timed.profiles[0]
+    else:
+        entries = list(getattr(args, "svp_casts", None) or [])
+        path = entries[0][0] if entries else args.svp
+        svp = read_table(read_svp, str(path), path, **svp_reading(args)) if args.svp else None
+    if svp is not None and args.svp_thin > 0 and timed is None:   # casts in time: each thinned by read_casts
         n0 = len(svp)
         svp = svp.thinned(args.svp_thin)
         print(f"profile thinned from {n0} to {len(svp)} samples (within {args.svp_thin:g} m/s)")
@@ -88,7 +172,12 @@ def fix_model(args, profile):
             raise UsageError(f"{', '.join(given)} need(s) --svp SVP.csv (the profile the fixes were formed through)")
         return None
     from ..correct.refraction import FixModel
-    return FixModel(profile, usbl_sound_speed_mps=args.usbl_sound_speed, array_sound_speed_mps=args.array_sound_speed,
+    timed = getattr(args, "svp_timed", None)
+    if timed is not None:
+        print(f"sound speed in time: {len(timed)} casts from {timed.times_s[0]:.3f} to {timed.times_s[-1]:.3f} s, "
+              f"each fix through the water of its time ({timed.n_bins} time bins; docs/sound-speed.md)")
+    return FixModel(profile, casts=timed, usbl_sound_speed_mps=args.usbl_sound_speed,
+                    array_sound_speed_mps=args.array_sound_speed,
                     array_assumed_speed_mps=args.usbl_array_sound_speed, raytraced=args.fixes_raytraced,
                     surface_height=getattr(args, "surface_height", 0.0),
                     extend_profile=bool(getattr(args, "svp_extend", False)))

@@ -188,7 +188,18 @@ def _read_profile(args):
     """The one profile of --svp (thinned with --svp-thin), None without it (and without --pings)."""
     if not (args.svp or getattr(args, "pings", None)):
         return None
-    return read_profile(args)
+    profile = read_profile(args, casts=True)
+    if getattr(args, "svp_timed", None) is not None and getattr(args, "pings", None):
+        raise UsageError("--pings with several casts in time: the pings' travel times take one profile; give one")
+    return profile
+
+
+def _profile_words(args, profile) -> str:
+    """What the fixes went through, for the run's first line: the profile, or the casts in time."""
+    timed = getattr(args, "svp_timed", None)
+    if timed is not None:
+        return f"; fixes through {len(timed)} casts in time (--svp)"
+    return f"; fixes through the profile {args.svp} ({len(profile)} samples)"
 
 
 def _read_tide(args):
@@ -216,7 +227,7 @@ def _run_lsq(args, survey) -> int:
     assert isinstance(r, LsqResult) and isinstance(est, LsqCalibrator)     # method="lsq"
     print(f"usblcal calibrate: {shown_input(args.survey)}: {len(survey)} fixes in {len(r.lines)} line(s), "
           f"method {r.method}"
-          + (f"; fixes through the profile {args.svp} ({len(profile)} samples)" if model is not None else ""))
+          + (_profile_words(args, profile) if model is not None else ""))
     print()
     print(parameter_table(r.parameters, r.sigma))
     print(f"a-posteriori variance factor {r.variance_factor:.3f}, {r.iterations} iterations")
@@ -472,7 +483,7 @@ def run(args) -> int:
     assert isinstance(r, LineMethodResult)        # the line method
     print(f"usblcal calibrate: {shown_input(args.survey)}: {len(survey)} fixes in {len(r.lines)} line(s), method "
           f"{r.method}"
-          + (f"; fixes through the profile {args.svp} ({len(profile)} samples)" if profile is not None else ""))
+          + (_profile_words(args, profile) if profile is not None else ""))
     print()
     if args.history:
         for ln in r.lines:

@@ -49,8 +49,7 @@ class TimedProfiles:
     times_s: np.ndarray
     profiles: tuple
     n_bins: int = DEFAULT_TIME_BINS
-    outside_s: dict = field(default_factory=lambda: {"before": 0.0, "after": 0.0, "n_before": 0, "n_after": 0},
-                            compare=False, repr=False)
+    outside_s: dict = field(default_factory=lambda: {"before": 0.0, "after": 0.0}, compare=False, repr=False)
     _bins: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self):
@@ -127,10 +126,8 @@ class TimedProfiles:
         o = self.outside_s
         if before.any():
             o["before"] = max(o["before"], float(T0 - t.min()))
-            o["n_before"] = max(o["n_before"], int(before.sum()))
         if after.any():
             o["after"] = max(o["after"], float(t.max() - T1))
-            o["n_after"] = max(o["n_after"], int(after.sum()))
         if len(self.times_s) == 1:
             return np.zeros(len(t), dtype=int)
         k = np.floor((t - T0) / (T1 - T0) * self.n_bins).astype(int)
@@ -156,10 +153,10 @@ class TimedProfiles:
         """A sentence saying that, and how far, fixes lay before the first cast or after the
         last (each modelled through that cast); None when none did."""
         o = self.outside_s
-        parts = ([f"{o['n_before']} fix(es) up to {o['before']:.0f} s before the first cast "
-                  f"({self.times_s[0]:.3f} s)"] if o["before"] > 0 else []) + \
-                ([f"{o['n_after']} fix(es) up to {o['after']:.0f} s after the last cast "
-                  f"({self.times_s[-1]:.3f} s)"] if o["after"] > 0 else [])
+        parts = ([f"fixes up to {o['before']:.0f} s before the first cast ({self.times_s[0]:.3f} s)"]
+                 if o["before"] > 0 else []) + \
+                ([f"fixes up to {o['after']:.0f} s after the last cast ({self.times_s[-1]:.3f} s)"]
+                 if o["after"] > 0 else [])
         if not parts:
             return None
         return ("sound-velocity casts in time: " + " and ".join(parts)
