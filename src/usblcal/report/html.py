@@ -172,8 +172,9 @@ def report_figures(result: dict, survey: Survey, cal: Calibration | None = None,
         from ..geometry import transceiver_track
         z0 = model.surface_height
         z_tr = float(z0 - np.mean(transceiver_track(survey, cal.lever_arm_b)[:, 2]))
+        casts = "" if model.casts is None else f", the first of {len(model.casts)} casts in time"
         figs.append(("sound-velocity-profile", "The sound-velocity profile the fixes went through "
-                     f"({model.profile.source}): speed against depth, with the transceiver's mean depth and "
+                     f"({model.profile.source}{casts}): speed against depth, with the transceiver's mean depth and "
                      "the transponder's depth.",
                      profile_figure(model.profile.depth_m, model.profile.speed_mps, str(model.profile.source),
                                     transceiver_depth_m=z_tr, transponder_depth_m=float(z0 - T[2]))))
