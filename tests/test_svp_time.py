@@ -213,3 +213,21 @@ def test_bad_casts_on_the_command_line_are_one_line_errors(warming_files, svp, w
     assert main(["calibrate", *opts, *args]) != 0
     err = capsys.readouterr().err
     assert words in err and "Traceback" not in err
+
+
+def test_casts_in_parquet_and_columns_named_otherwise(tmp_path):
+    import polars as pl
+    df = pl.DataFrame({"UTC": ["2026-01-02T10:00:00Z"] * 2 + ["2026-01-02T11:00:00Z"] * 2,
+                       "Depth (m)": [0.0, 80.0, 0.0, 80.0], "SV": [1500.0, 1490.0, 1503.0, 1492.0]})
+    df.write_parquet(tmp_path / "c.parquet")
+    casts = read_svp_casts(tmp_path / "c.parquet", columns={"time": "UTC", "depth": "Depth (m)", "speed": "SV"})
+    assert [c.time_s for c in casts] == [1767348000.0, 1767351600.0]
+    np.testing.assert_array_equal(casts[1].profile.speed_mps, [1503.0, 1492.0])
+
+
+def test_calibrate_reads_a_cast_table_with_its_columns_named_otherwise(warming_files):
+    sc, d, casts, opts = warming_files
+    rows = (d / "both.csv").read_text().replace("time,depth,speed", "UTC;Depth;SV").replace(",", ";")
+    (d / "named.csv").write_text(rows)
+    err, r = _cli_error(d, opts, ["--svp", str(d / "named.csv"), "--svp-columns", "time=UTC,depth=Depth,speed=SV"])
+    assert err < 0.001 and len(r["sound_speed"]["model"]["casts"]) == 2

@@ -609,7 +609,7 @@ def add_table_args(p, *, main: str | None = "survey", pings: bool = False, svp: 
     returns the group."""
     from ..read.pings import PING_SPECS
     from ..read.survey import FIX_FORM_SPECS, SURVEY_SPECS
-    from ..read.svp import SVP_SPECS
+    from ..read.svp import SVP_CAST_SPECS
     g = p.add_argument_group(title or "the tables' layout (docs/survey-table.md)")
     if main is not None:
         known, what = ({**SURVEY_SPECS, **FIX_FORM_SPECS}, "the survey table") if main == "survey" else \
@@ -617,7 +617,7 @@ def add_table_args(p, *, main: str | None = "survey", pings: bool = False, svp: 
         g.add_argument("--columns", type=column_map(known, what), metavar="NAME=COLUMN,...",
                        help="columns named otherwise: time=UTC,...")
     if svp:
-        g.add_argument("--svp-columns", type=column_map(SVP_SPECS, "a sound-velocity profile"),
+        g.add_argument("--svp-columns", type=column_map(SVP_CAST_SPECS, "a sound-velocity profile"),
                        metavar="NAME=COLUMN,...", help="the same for the profile of --svp")
     g.add_argument("--delimiter", type=_delimiter, metavar="CHAR", help="CSV field delimiter (default: sniffed)")
     g.add_argument("--decimal-comma", action="store_true", help="numbers have a decimal comma (1,5)")
