@@ -50,7 +50,7 @@ class TimedProfiles:
     profiles: tuple
     n_bins: int = DEFAULT_TIME_BINS
     outside_s: dict = field(default_factory=lambda: {"before": 0.0, "after": 0.0}, compare=False, repr=False)
-    _bins: dict = field(default_factory=dict, compare=False, repr=False)
+    _bins: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
     def __post_init__(self):
         t = np.asarray(self.times_s, dtype=float).reshape(-1)
