@@ -248,6 +248,7 @@ def test_pings_without_a_direct_ray_are_rejected_and_counted():
     far = sim.pings.subset(np.arange(3))
     far.p_tx = far.p_tx + [1500.0, 0.0, 0.0]     # 1.5 km off: beyond the limiting ray at 60 m
     far.p_rx = far.p_rx + [1500.0, 0.0, 0.0]
+    far.time_tx = far.time_tx + 0.5             # later pings, not duplicate replies of the first three
     both = Pings(*(np.concatenate([getattr(sim.pings, f), getattr(far, f)]) for f in
                    ("transponder", "time_tx", "time_rx", "travel_time", "p_tx", "attitude_tx", "p_rx", "attitude_rx")))
     est = BoxIn(reject_sigma=None).fit(both, prof, sc.lever_arm_b)

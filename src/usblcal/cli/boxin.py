@@ -32,6 +32,8 @@ def register(sub):
     add_sound_args(p)
     p.add_argument("--solve-lever-arm", action="store_true", help="solve the lever arm (headings all round)")
     p.add_argument("--crs", type=epsg_code, metavar="EPSG", help="the pings' grid EPSG: fit in true metres")
+    p.add_argument("--duplicates", choices=("first", "drop", "keep"), default="first",
+                   help="same-time replies (default first)")
     p.add_argument("--exact-rays", action="store_true",
                    help="trace each eigenray exactly (slower)")
     add_fit_args(p, loss_scale_default="1.345; Cauchy 2.385", reject_aliases=("--reject-at",))
@@ -52,14 +54,18 @@ def run(args) -> int:
     est = BoxIn(sound_model=args.model, speed_mps=args.sound_speed, solve_travel_time_bias=args.solve_turnaround,
                 solve_sound_speed_scale=args.solve_sound_speed_scale, bias_s=args.delay,
                 solve_lever_arm=args.solve_lever_arm, sigma_travel_time_s=args.sigma_travel_time,
-                max_iter=args.max_iter,
+                max_iter=args.max_iter, duplicates=args.duplicates,
                 ray_table=not args.exact_rays, extend_profile=args.svp_extend, **fit_options(args))
     with bar(args, None, "box-in: pings modelled", "ping", unit_scale=True) as b:
         r = est.fit(pings, svp, args.lever_arm, args.surface_height, progress=b.update, crs=args.crs).result_
     print(f"usblcal boxin: {shown_input(args.pings)}: {len(pings)} pings to {len(r.transponders)} transponder(s); "
           f"model {r.model}"
           + (f", profile {args.svp} ({len(svp)} samples)" if svp is not None else ""))
-    if est.grid_ is not None:
+    if r.projection is not None:
+        pr = r.projection
+        print(f"latitude and longitude projected into {pr['crs']}" + (" (no --crs: at the data's centre)" if
+              pr["kind"] == "local-tm" else "") + "; heights as the table gives them")
+    elif est.grid_ is not None:
         print(est.grid_.summary(what="transponders"))
     print()
     head = f"{'transponder':<12} {'easting':>13} {'northing':>13} {'height':>10} {'sE mm':>7} {'sN mm':>7} " \
@@ -73,6 +79,11 @@ def run(args) -> int:
               f"{t.n_used:>4}/{t.n_pings:<4} {t.rms_s * 1e6:8.1f} {t.rms_m * 1e3:7.1f}")
     if not args.solve_turnaround:
         print("* travel-time bias given (--delay), not solved")
+    for t in r.transponders:
+        if t.latitude_deg is not None:
+            print(f"{t.id:<12} latitude {t.latitude_deg:.9f}, longitude {t.longitude_deg:.9f} (WGS 84)")
+    if r.settings.get("attitude") != "given":
+        print("no attitude columns: attitude taken as 0 (the lever arm is zero)")
     print()
     if "sound_speed_scale" in r.parameters:
         print(f"sound-speed scale {r.sound_speed_scale:.6f} +- {r.sigma['sound_speed_scale']:.6f}")

@@ -56,6 +56,7 @@ from .backbone import (
     solve,
     uncertainty,
 )
+from .boxin_pings import DUPLICATE_POLICIES, DUPLICATE_REASON, DUPLICATE_TOLERANCE_S, duplicate_replies, pings_block
 
 if TYPE_CHECKING:
     from ..align.grid import SurveyGrid
@@ -88,9 +89,14 @@ class TransponderFix:
     rms_s: float
     rms_m: float
     horizontal_offset_m: tuple[float, float]
+    #: WGS 84 latitude and longitude (deg) of a box-in from latitude and longitude, else None
+    latitude_deg: float | None = None
+    longitude_deg: float | None = None
 
     def to_dict(self) -> dict:
-        return {"id": self.id, "transponder_n": list(self.transponder_n), "sigma_n_m": list(self.sigma_n_m),
+        geo = {} if self.latitude_deg is None else {"latitude_deg": self.latitude_deg,
+                                                    "longitude_deg": self.longitude_deg}
+        return {**geo, "id": self.id, "transponder_n": list(self.transponder_n), "sigma_n_m": list(self.sigma_n_m),
                 "depth_m": self.depth_m, "travel_time_bias_s": self.travel_time_bias_s,
                 "travel_time_bias_sigma_s": self.travel_time_bias_sigma_s, "n_pings": self.n_pings,
                 "n_used": self.n_used, "rms_s": self.rms_s, "rms_m": self.rms_m,
@@ -127,6 +133,11 @@ class BoxInResult:
     #: the pings' map grid (``crs``; ``usblcal.align.grid.SurveyGrid.describe``): fitted in
     #: true metres about the pings, the transponders back in that grid (None: no grid)
     grid: dict | None = None
+    #: which pings were used and why each other was not, the duplicate replies
+    #: (:func:`usblcal.estimate.boxin_pings.pings_block`)
+    pings: dict | None = None
+    #: how latitude and longitude were projected (None: the table gave easting and northing)
+    projection: dict | None = None
 
     def __repr__(self) -> str:
         ids = shown_list([t.id for t in self.transponders], max_items=3, max_chars=20)
@@ -159,6 +170,10 @@ class BoxInResult:
             d["transponder_n"] = list(self.transponders[0].transponder_n)
         if self.grid is not None:
             d["grid"] = dict(self.grid)
+        if self.pings is not None:
+            d["pings"] = self.pings
+        if self.projection is not None:
+            d["projection"] = dict(self.projection)
         return d
 
 
@@ -464,6 +479,10 @@ class BoxIn(FitOptions):
     without one is rejected with its reason, :data:`RECEIVE_REASONS`); default True. False:
     the receive pose is the transmit pose (the ship still during the ping). A table with
     receive poses uses them either way.
+    duplicates: what becomes of duplicate replies, pings of one transponder whose transmit
+    times are within ``duplicate_tolerance_s`` (default 1 ms): 'first' (default) keeps the
+    first and rejects the others (reason ``duplicate_reply``), 'drop' rejects them all,
+    'keep' uses them all (:mod:`usblcal.estimate.boxin_pings`).
 
     The fit's options have the names of every estimator (:class:`~usblcal.estimate.backbone.SolveSettings`):
     loss ('huber', 'cauchy' or 'linear'); loss_scale, its threshold in robust spreads of the
@@ -485,8 +504,11 @@ class BoxIn(FitOptions):
                  loss: str = "huber", loss_scale: float | None = None, reject_sigma: float | None = 4.0,
                  max_iter: int = 50, tol: float = 1e-7, warn_sigma: dict | None = None, warn_correlation: float = 0.95,
                  initial_n: dict | None = None, bias_s: float | dict = 0.0, chunk_size: int | None = None,
-                 ray_table: bool = True, extend_profile: bool = False, ship_motion: bool = True):
+                 ray_table: bool = True, extend_profile: bool = False, ship_motion: bool = True,
+                 duplicates: str = "first", duplicate_tolerance_s: float = DUPLICATE_TOLERANCE_S):
         c = _check
+        self.duplicates = c.choice("duplicates", duplicates, DUPLICATE_POLICIES)
+        self.duplicate_tolerance_s = c.number("duplicate_tolerance_s", duplicate_tolerance_s, c.Range(0.0, 1.0))
         self.ship_motion = c.flag("ship_motion", ship_motion)
         self.ray_table = c.flag("ray_table", ray_table)
         self.extend_profile = c.flag("extend_profile", extend_profile)
@@ -593,11 +615,15 @@ class BoxIn(FitOptions):
         fit then works in true metres about the pings and gives the transponders, their
         covariance and ``initial_n`` in the grid (:func:`usblcal.estimate.boxin_grid.fit_in_grid`).
         """
+        if pings.latlon_tx is not None:
+            from .boxin_grid import fit_geodetic
+            return fit_geodetic(self, pings, crs, svp, lever_arm_b, surface_height, progress)
         if crs is not None:
             from .boxin_grid import fit_in_grid
             return fit_in_grid(self, pings, crs, svp, lever_arm_b, surface_height, progress)
         self.grid_: SurveyGrid | None = None
         lever_arm_b = _check.vector("lever_arm_b", lever_arm_b, _check.LEVER_ARM_M)
+        self._check_attitude(pings, lever_arm_b)
         surface_height = _check.number("surface_height", surface_height, _check.HEIGHT_M)
         no_pose = None
         self._rx_interpolated = False
@@ -634,6 +660,10 @@ class BoxIn(FitOptions):
                                 n_params=4 * m + 4, position_origin=obs.origin, min_pings=per_t + 2,
                                 source=str(pings.source))
         self._block.progress = progress
+        dup, self._duplicates = duplicate_replies(pings.transponder, pings.time_tx, self.duplicates,
+                                                  self.duplicate_tolerance_s)
+        if dup.any():
+            no_pose = np.where(dup, DUPLICATE_REASON, "" if no_pose is None else no_pose).astype(object)
         self._block.no_receive_pose = no_pose
         x0 = self._start_full(svp)
         self._x_fixed = x0.copy()
@@ -680,7 +710,7 @@ class BoxIn(FitOptions):
         warnings = fit_warnings(sol, space, [blk], unc, warn_sigma=self.warn_sigma,
                                 warn_correlation=self.warn_correlation, advice=CORRELATION_ADVICE)
         self.model_warnings_ = self._model_warnings(pings, svp, k, T_abs, P_tx, P_rx)
-        warnings += self.model_warnings_
+        warnings += self.model_warnings_ + self._duplicate_warnings()
         for w in warnings:
             log.info(w)
         self.used_ = used
@@ -701,6 +731,7 @@ class BoxIn(FitOptions):
             rejected=rejection_counts(reason), sound_speed_scale=k, lever_arm_b=_check.triple(lever),
             surface_height_m=self._surface, model=self.sound_model, svp=svp_info, warnings=warnings,
             converged=sol.converged, robust_spread=float(sol.spread[0]), variance_test=sol.variance_test.to_dict(),
+            pings=pings_block(reason, self._duplicates),
             settings={"model": self.sound_model, "speed_mps": getattr(self._sm, "speed_mps", None),
                       "fit_bias": self.solve_travel_time_bias, "fit_scale": self.solve_sound_speed_scale,
                       "fit_lever_arm": self.solve_lever_arm,
@@ -708,7 +739,32 @@ class BoxIn(FitOptions):
                       **self._ray_settings(), "ship_motion": self.ship_motion,
                       "receive_pose": ("interpolated" if self._rx_interpolated else
                                        "given" if pings.meta.get("receive_pose_given", True) else "transmit"),
+                      "duplicates": self.duplicates, "duplicate_tolerance_s": self.duplicate_tolerance_s,
+                      "attitude": "given" if pings.meta.get("attitude_given", True) else "absent, taken as 0",
                       **sol.settings.to_dict()})
+
+    def _check_attitude(self, pings: Pings, lever_arm_b: Vector) -> None:
+        """Refuse pings without attitude when the lever arm matters (not zero, or solved)."""
+        if pings.meta.get("attitude_given", True):
+            return
+        if self.solve_lever_arm or any(float(v) != 0.0 for v in lever_arm_b):
+            from ..read.pings import POSE_TX, PingTableError
+            what = "the lever arm is solved" if self.solve_lever_arm else f"the lever arm is {list(lever_arm_b)} m"
+            raise PingTableError(f"the table has no attitude columns ({', '.join(POSE_TX[3:])} missing) but "
+                                 f"{what}: the transducer's position needs the attitude; give those columns or a "
+                                 f"zero lever arm", path=str(pings.source), column=POSE_TX[3])
+
+    def _duplicate_warnings(self) -> list[str]:
+        d = self._duplicates
+        if not d["groups"]:
+            return []
+        ex = "; ".join(f"{e['transponder']} at {e['time_tx']:.3f} s rows {', '.join(map(str, e['rows']))}"
+                       for e in d["examples"][:3])
+        what = {"first": f"the first of each kept, {d['rejected']} rejected ({DUPLICATE_REASON})",
+                "drop": f"all {d['rejected']} rejected ({DUPLICATE_REASON})",
+                "keep": "all used (policy keep): a late or echoed reply biases the fix; 'first' is safer"}
+        return [f"{d['pings']} duplicate replies in {d['groups']} groups (transmit times within "
+                f"{d['tolerance_s'] * 1e3:g} ms), e.g. {ex}: {what[d['policy']]}"]
 
     def _ray_settings(self) -> dict:
         """How the eigenrays were found: by the profile's table (its error bound, s, and the

@@ -1,0 +1,269 @@
+"""Box-in from a real ranging log (issue 23, section 5): latitude and longitude, no attitude,
+duplicate replies, and the pings used and rejected in the result.
+
+Truths: the simulated pings are true metres about a site; they are written in latitude and
+longitude by pyproj's inverse of a transverse Mercator (k = 1) at that site, so the true
+transponder's latitude and longitude are that inverse of its simulated position."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pyproj
+import pytest
+
+from usblcal.correct.soundspeed import ConstantSpeed
+from usblcal.estimate.boxin import BoxIn
+from usblcal.estimate.boxin_pings import duplicate_replies, row_ranges
+from usblcal.read.pings import PingTableError, read_pings, write_pings
+from usblcal.simulate.pings import PingScenario, PingTransponder, simulate_pings
+
+SPEED = 1490.0
+SITE = (22.5, 120.25)          # the site of the simulated pings' origin (lat, lon)
+M_PER_DEG = 111_000.0          # metres per degree of latitude (about; for a tolerance)
+
+
+def _site_tm(lat0: float, lon0: float) -> pyproj.Transformer:
+    tm = pyproj.CRS.from_proj4(f"+proj=tmerc +lat_0={lat0} +lon_0={lon0} +k=1 +x_0=0 +y_0=0 +ellps=WGS84")
+    return pyproj.Transformer.from_crs(tm, "EPSG:4326", always_xy=True)
+
+
+def _latlon_sim(seed: int = 3, site=SITE):
+    """Simulated pings (zero lever arm, no noise) in latitude and longitude without attitude,
+    and the true transponder's (lat, lon, U)."""
+    sc = PingScenario([PingTransponder("B1", (100.0, -50.0, -300.0), 0.008)], radii_m=(0.0, 300.0, 600.0),
+                      pings_per_circle=36, lever_arm_b=(0.0, 0.0, 0.0))
+    sim = simulate_pings(sc, None, np.random.default_rng(seed), model=ConstantSpeed(SPEED))
+    inv = _site_tm(*site)
+    p = sim.pings
+
+    def ll(q):
+        lon, lat = inv.transform(q[:, 0], q[:, 1])
+        return np.column_stack([lat, lon])
+
+    nan = np.full_like(p.p_tx, np.nan)
+    nan[:, 2] = p.p_tx[:, 2]
+    nan_rx = np.full_like(p.p_rx, np.nan)
+    nan_rx[:, 2] = p.p_rx[:, 2]
+    pings = replace(p, p_tx=nan, p_rx=nan_rx, attitude_tx=np.zeros_like(p.attitude_tx),
+                    attitude_rx=np.zeros_like(p.attitude_rx), latlon_tx=ll(p.p_tx),
+                    latlon_rx=ll(p.p_rx) if p.meta.get("receive_pose_given", True) else None,
+                    meta={**p.meta, "attitude_given": False})
+    T = np.asarray(sim.truth["transponders"][0]["transponder_n"], float)
+    lon, lat = inv.transform(T[0], T[1])
+    return pings, (float(lat), float(lon), float(T[2])), sim.truth["transponders"][0]["travel_time_bias_s"]
+
+
+def _fit(pings, **kw):
+    return BoxIn(sound_model="constant", speed_mps=SPEED, solve_travel_time_bias=True, **kw)
+
+
+def _table(tmp_path, pings, name="log.csv"):
+    path = tmp_path / name
+    write_pings(pings, path)
+    return path
+
+
+def _error_m(fix, truth) -> float:
+    lat, lon, _ = truth
+    dn = (fix.latitude_deg - lat) * M_PER_DEG
+    de = (fix.longitude_deg - lon) * M_PER_DEG * np.cos(np.radians(lat))
+    return float(np.hypot(de, dn))
+
+
+def test_a_ranging_log_in_latitude_and_longitude_without_attitude_recovers_the_transponder(tmp_path):
+    """Noise-free: the transponder within 1 mm in latitude and longitude, its height within
+    1 mm, the local plane at the data's centre said in the result."""
+    pings, truth, bias = _latlon_sim()
+    path = _table(tmp_path, pings)
+    header = path.read_text().splitlines()[0].split(",")
+    assert "latitude_tx" in header and "easting_tx" not in header and "heading_tx" not in header
+    got = read_pings(path)
+    assert got.latlon_tx is not None and not got.meta["attitude_given"]
+    est = _fit(got).fit(got, None)
+    r = est.result_
+    f = r.transponder("B1")
+    assert _error_m(f, truth) < 1e-3
+    assert abs(f.transponder_n[2] - truth[2]) < 1e-3
+    assert abs(f.travel_time_bias_s - bias) < 1e-7
+    assert r.projection["kind"] == "local-tm" and "transverse Mercator" in r.projection["crs"]
+    lat0 = r.projection["centre_lat_deg"]
+    assert lat0 == pytest.approx(np.mean(got.latlon_tx[:, 0]), abs=0.01)
+    assert r.settings["attitude"].startswith("absent")
+    d = json.loads(json.dumps(r.to_dict()))
+    assert d["transponders"][0]["latitude_deg"] == pytest.approx(truth[0], abs=1e-8)
+    assert d["projection"]["heights"].startswith("height_tx as the table gives it")
+    # the plane's position of the transponder is the local projection of its latitude/longitude
+    x, y = pyproj.Transformer.from_crs("EPSG:4326", est.grid_.crs, always_xy=True).transform(truth[1], truth[0])
+    assert np.hypot(x - f.transponder_n[0], y - f.transponder_n[1]) < 1e-3
+
+
+def test_the_circular_mean_centres_a_log_across_the_antimeridian(tmp_path):
+    pings, truth, _ = _latlon_sim(site=(-16.0, 179.999))
+    assert (pings.latlon_tx[:, 1] > 180.0).any() or (pings.latlon_tx[:, 1] < -179.0).any()
+    r = _fit(pings).fit(pings, None).result_
+    assert abs(abs(r.projection["centre_lon_deg"]) - 180.0) < 0.01
+    f = r.transponder("B1")
+    lon_true = (truth[1] + 180.0) % 360.0 - 180.0
+    assert _error_m(f, (truth[0], lon_true, truth[2])) < 1e-3
+
+
+def test_a_ranging_log_projected_with_crs(tmp_path):
+    """--crs 3826 (TWD97 TM2): the transponder in that grid is pyproj's projection of the
+    truth (1 mm), and its latitude and longitude within 1 mm too."""
+    pings, truth, _ = _latlon_sim()
+    got = read_pings(_table(tmp_path, pings))
+    est = _fit(got).fit(got, None, crs=3826)
+    r = est.result_
+    f = r.transponder("B1")
+    e, n = pyproj.Transformer.from_crs("EPSG:4326", "EPSG:3826", always_xy=True).transform(truth[1], truth[0])
+    assert np.hypot(f.transponder_n[0] - e, f.transponder_n[1] - n) < 1e-3
+    assert _error_m(f, truth) < 1e-3
+    assert r.projection["kind"] == "epsg" and r.projection["crs"].startswith("EPSG:3826")
+    assert r.grid["crs"] == "EPSG:3826"
+
+
+def test_the_cli_says_the_projection_and_writes_the_ping_lists(tmp_path, capsys):
+    from usblcal.cli import main
+    pings, truth, _ = _latlon_sim()
+    path = _table(tmp_path, pings)
+    out = tmp_path / "r.json"
+    assert main(["boxin", str(path), "--model", "constant", "--sound-speed", str(SPEED), "--solve-turnaround",
+                 "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "latitude and longitude projected into local transverse Mercator" in text
+    assert "attitude taken as 0" in text and "latitude 22." in text
+    d = json.loads(out.read_text())
+    assert d["pings"]["used"] == f"1-{len(pings)}" and d["pings"]["rejected"] == []
+
+
+def _with_duplicates(pings, rows, shift_s=0.0004, extra_s=0.002):
+    """``pings`` with a second reply after each of ``rows`` (same transmit time + shift_s, a
+    travel time extra_s longer: a late echo)."""
+    idx = np.sort(np.r_[np.arange(len(pings)), rows])
+    dup = pings.subset(idx)
+    second = np.flatnonzero(np.r_[False, np.diff(idx) == 0])
+    dup.time_tx[second] += shift_s
+    dup.travel_time[second] += extra_s
+    return dup, second
+
+
+@pytest.mark.parametrize("policy", ["first", "drop", "keep"])
+def test_duplicate_replies_under_each_policy(tmp_path, policy):
+    pings, truth, _ = _latlon_sim()
+    rows = np.array([5, 17, 40])
+    dup, second = _with_duplicates(pings, rows)
+    got = read_pings(_table(tmp_path, dup))
+    est = _fit(got, duplicates=policy, reject_sigma=None if policy == "keep" else 4.0).fit(got, None)
+    r = est.result_
+    d = r.pings["duplicates"]
+    assert d["groups"] == 3 and d["pings"] == 6 and d["policy"] == policy
+    assert d["examples"][0]["rows"] == [int(second[0]), int(second[0]) + 1]      # 1-based rows
+    assert any("duplicate replies in 3 groups" in w for w in r.warnings)
+    n_dup = r.rejected["by_reason"].get("duplicate_reply", 0)
+    if policy == "first":
+        assert n_dup == 3 and set(np.flatnonzero(est.reject_reason_ == "duplicate_reply")) == set(second)
+        assert _error_m(r.transponder("B1"), truth) < 1e-3
+    elif policy == "drop":
+        assert n_dup == 6 and set(np.flatnonzero(est.reject_reason_ == "duplicate_reply")) == \
+            set(second) | set(second - 1)
+        assert _error_m(r.transponder("B1"), truth) < 1e-3
+    else:
+        assert n_dup == 0 and r.n_used == len(dup)       # both used: the echoes bias the fix
+        assert r.rms_m > 0.1                               # the echoes' 2 ms: 1.5 m two-way, spread
+        assert any("policy keep" in w for w in r.warnings)
+
+
+def test_replies_further_apart_than_the_tolerance_are_not_duplicates():
+    ids = np.array(["A", "A", "A", "B", "A"])
+    t = np.array([10.0, 10.0009, 10.0025, 10.0, 20.0])
+    rej, rep = duplicate_replies(ids, t, "first")
+    assert rep["groups"] == 1 and rep["pings"] == 2 and rej.tolist() == [False, True, False, False, False]
+    rej, rep = duplicate_replies(ids, t, "drop", tolerance_s=0.002)
+    assert rep["groups"] == 1 and rep["pings"] == 3 and rej.tolist() == [True, True, True, False, False]
+    with pytest.raises(ValueError, match="first, drop, keep"):
+        duplicate_replies(ids, t, "last")
+
+
+def test_the_result_lists_the_used_and_rejected_pings(tmp_path):
+    """Outliers and duplicates: every rejected ping listed with its row and reason, the used
+    ones in compact ranges, the lists adding up to the table."""
+    pings, truth, _ = _latlon_sim()
+    pings.travel_time[[3, 30]] += 0.01          # late replies: rejected by their residuals
+    dup, second = _with_duplicates(pings, np.array([50]))
+    r = _fit(dup).fit(dup, None).result_
+    b = r.pings
+    rejected = {e["row"]: e["reason"] for e in b["rejected"]}
+    shift = lambda i: i + (i >= second[0])      # noqa: E731 (row after the inserted duplicate)
+    assert rejected == {shift(3) + 1: "residual", shift(30) + 1: "residual", int(second[0]) + 1: "duplicate_reply"}
+    used = set()
+    for part in b["used"].split(","):
+        a, _, z = part.partition("-")
+        used |= set(range(int(a), int(z or a) + 1))
+    assert used.isdisjoint(rejected) and len(used) + len(rejected) == len(dup) == b["n_pings"]
+    assert b["n_used"] == r.n_used and b["rejected_not_listed"] == 0
+    assert row_ranges(np.array([0, 1, 2, 4, 6, 7])) == "1-3,5,7-8" and row_ranges(np.array([], int)) == ""
+
+
+def test_the_rejected_list_is_bounded(monkeypatch):
+    from usblcal.estimate import boxin_pings
+    monkeypatch.setattr(boxin_pings, "MAX_REJECTED_LISTED", 2)
+    b = boxin_pings.pings_block(np.array(["", "residual", "", "duplicate_reply", "residual"], dtype=object), None)
+    assert [e["row"] for e in b["rejected"]] == [2, 4] and b["rejected_not_listed"] == 1 and b["used"] == "1,3"
+
+
+def _csv(tmp_path, text: str, name="bad.csv"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+HEAD = "transponder,time_tx,travel_time,latitude_tx,longitude_tx,height_tx\n"
+
+
+def test_a_latitude_out_of_range_is_refused_naming_file_row_and_column(tmp_path):
+    p = _csv(tmp_path, HEAD + "B1,0,0.5,22.5,120.2,3\nB1,4,0.5,95.0,120.2,3\n")
+    with pytest.raises(PingTableError) as e:
+        read_pings(p)
+    assert e.value.column == "latitude_tx" and e.value.row == 1 and "bad.csv" in str(e.value)
+
+
+def test_both_latitude_and_easting_are_refused(tmp_path):
+    p = _csv(tmp_path, "transponder,time_tx,travel_time,latitude_tx,longitude_tx,easting_tx,northing_tx,height_tx\n"
+                       "B1,0,0.5,22.5,120.2,1,2,3\n")
+    with pytest.raises(PingTableError, match="not both") as e:
+        read_pings(p)
+    assert "bad.csv" in str(e.value)
+
+
+@pytest.mark.parametrize("head, says", [
+    ("transponder,time_tx,travel_time,latitude_tx,height_tx\n", "all of .*longitude_tx"),
+    ("transponder,time_tx,travel_time,height_tx\n", "found neither"),
+    ("transponder,time_tx,travel_time,latitude_tx,longitude_tx,height_tx,heading_tx\n", "pitch_tx"),
+])
+def test_half_a_pair_is_refused(tmp_path, head, says):
+    n = head.count(",") + 1
+    p = _csv(tmp_path, head + ",".join(["B1"] + ["1"] * (n - 1)) + "\n")
+    with pytest.raises(PingTableError, match=says):
+        read_pings(p)
+
+
+@pytest.mark.parametrize("lever, solve", [((0.0, 0.0, -2.0), False), ((0.0, 0.0, 0.0), True)])
+def test_no_attitude_with_a_lever_arm_is_refused_naming_the_file_and_columns(tmp_path, lever, solve):
+    pings, _, _ = _latlon_sim()
+    got = read_pings(_table(tmp_path, pings))
+    with pytest.raises(PingTableError) as e:
+        _fit(got, solve_lever_arm=solve).fit(got, None, lever)
+    msg = str(e.value)
+    assert "log.csv" in msg and "heading_tx, pitch_tx, roll_tx" in msg and e.value.column == "heading_tx"
+
+
+def test_no_attitude_with_a_lever_arm_is_one_line_on_the_cli(tmp_path, capsys):
+    from usblcal.cli import main
+    pings, _, _ = _latlon_sim()
+    path = _table(tmp_path, pings)
+    rc = main(["boxin", str(path), "--model", "constant", "--sound-speed", str(SPEED), "--lever-arm", "0,0,-2"])
+    err = capsys.readouterr().err
+    assert rc != 0 and "log.csv" in err and "heading_tx" in err and "Traceback" not in err
