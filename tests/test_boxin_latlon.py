@@ -267,3 +267,14 @@ def test_no_attitude_with_a_lever_arm_is_one_line_on_the_cli(tmp_path, capsys):
     rc = main(["boxin", str(path), "--model", "constant", "--sound-speed", str(SPEED), "--lever-arm", "0,0,-2"])
     err = capsys.readouterr().err
     assert rc != 0 and "log.csv" in err and "heading_tx" in err and "Traceback" not in err
+
+
+def test_the_joint_fit_refuses_pings_in_latitude_and_longitude(tmp_path):
+    from usblcal.estimate.joint import JointCalibrator
+    from usblcal.simulate import CHEN2013_TRANSPONDER_N, NOISE_FREE, chen2013_trial, simulate_survey
+    pings, _, _ = _latlon_sim()
+    got = read_pings(_table(tmp_path, pings))
+    survey = simulate_survey(chen2013_trial(noise=NOISE_FREE), np.random.default_rng(0)).survey
+    with pytest.raises(PingTableError, match="easting and northing") as e:
+        JointCalibrator().fit(survey, CHEN2013_TRANSPONDER_N, pings=got)
+    assert "log.csv" in str(e.value) and e.value.column == "latitude_tx"

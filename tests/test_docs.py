@@ -201,6 +201,7 @@ MODULE_TESTS = {
     "usblcal.design.study": ["test_plan_study.py", "test_parallel.py"],
     "usblcal.estimate": ["test_line_estimator.py", "test_lsq.py"],
     "usblcal.estimate.seed": ["test_renamed.py"],
+    "usblcal.estimate.boxin_pings": ["test_boxin_latlon.py"],
     "usblcal.estimate.joint": ["test_joint.py"],
     "usblcal.read": ["test_survey_table.py", "test_reader_plain.py"],
     "usblcal.read._parquet": ["test_reliability_tables_bounds.py", "test_reliability_tables.py"],

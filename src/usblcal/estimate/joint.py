@@ -108,6 +108,11 @@ class JointCalibrator(LsqCalibrator):
         self._ping_start = (self.bias_s, 1.0)
         if pings is None:
             return super().fit(survey, transponder_n, lever_arm_b)
+        if pings.latlon_tx is not None:
+            from ..read.pings import PingTableError
+            raise PingTableError("the ping table gives latitude and longitude: the joint fit needs the pings in the "
+                                 "survey's easting and northing (only usblcal boxin projects them)",
+                                 path=str(pings.source), column="latitude_tx")
         ids = pings.transponder_ids
         if transponder_id is None:
             if len(ids) != 1:
