@@ -30,27 +30,38 @@ def _site_tm(lat0: float, lon0: float) -> pyproj.Transformer:
     return pyproj.Transformer.from_crs(tm, "EPSG:4326", always_xy=True)
 
 
-def _latlon_sim(seed: int = 3, site=SITE):
-    """Simulated pings (zero lever arm, no noise) in latitude and longitude without attitude,
-    and the true transponder's (lat, lon, U)."""
+def _latlon_sim(seed: int = 3, site=SITE, lever=(0.0, 0.0, 0.0)):
+    """Simulated pings (no noise) in latitude and longitude, and the true transponder's
+    (lat, lon, U). Zero lever arm: without attitude; else with true headings (the plane's
+    heading plus its meridian convergence at each point)."""
     sc = PingScenario([PingTransponder("B1", (100.0, -50.0, -300.0), 0.008)], radii_m=(0.0, 300.0, 600.0),
-                      pings_per_circle=36, lever_arm_b=(0.0, 0.0, 0.0))
+                      pings_per_circle=36, lever_arm_b=lever)
     sim = simulate_pings(sc, None, np.random.default_rng(seed), model=ConstantSpeed(SPEED))
     inv = _site_tm(*site)
     p = sim.pings
+    attitude = any(v != 0.0 for v in lever)
+    plane = pyproj.Proj(inv.source_crs)
 
     def ll(q):
         lon, lat = inv.transform(q[:, 0], q[:, 1])
         return np.column_stack([lat, lon])
 
+    def true_attitude(a, q):
+        if not attitude:
+            return np.zeros_like(a)
+        g = ll(q)
+        a = np.array(a, float)
+        a[:, 0] = np.mod(a[:, 0] + plane.get_factors(g[:, 1], g[:, 0]).meridian_convergence, 360.0)
+        return a
+
     nan = np.full_like(p.p_tx, np.nan)
     nan[:, 2] = p.p_tx[:, 2]
     nan_rx = np.full_like(p.p_rx, np.nan)
     nan_rx[:, 2] = p.p_rx[:, 2]
-    pings = replace(p, p_tx=nan, p_rx=nan_rx, attitude_tx=np.zeros_like(p.attitude_tx),
-                    attitude_rx=np.zeros_like(p.attitude_rx), latlon_tx=ll(p.p_tx),
+    pings = replace(p, p_tx=nan, p_rx=nan_rx, attitude_tx=true_attitude(p.attitude_tx, p.p_tx),
+                    attitude_rx=true_attitude(p.attitude_rx, p.p_rx), latlon_tx=ll(p.p_tx),
                     latlon_rx=ll(p.p_rx) if p.meta.get("receive_pose_given", True) else None,
-                    meta={**p.meta, "attitude_given": False})
+                    meta={**p.meta, "attitude_given": attitude})
     T = np.asarray(sim.truth["transponders"][0]["transponder_n"], float)
     lon, lat = inv.transform(T[0], T[1])
     return pings, (float(lat), float(lon), float(T[2])), sim.truth["transponders"][0]["travel_time_bias_s"]
@@ -137,6 +148,24 @@ def test_the_cli_says_the_projection_and_writes_the_ping_lists(tmp_path, capsys)
     assert "attitude taken as 0" in text and "latitude 22." in text
     d = json.loads(out.read_text())
     assert d["pings"]["used"] == f"1-{len(pings)}" and d["pings"]["rejected"] == []
+
+
+def test_the_cli_takes_crs_and_a_duplicates_policy(tmp_path, capsys):
+    from usblcal.cli import main
+    pings, truth, _ = _latlon_sim()
+    dup, second = _with_duplicates(pings, np.array([7]))
+    path = _table(tmp_path, dup)
+    out = tmp_path / "r.json"
+    assert main(["boxin", str(path), "--model", "constant", "--sound-speed", str(SPEED), "--solve-turnaround",
+                 "--crs", "3826", "--duplicates", "drop", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "projected into EPSG:3826" in text and "grid EPSG:3826: point scale factor" in text
+    assert "duplicate_reply: 2" in text
+    d = json.loads(out.read_text())
+    rows = [int(second[0]), int(second[0]) + 1]
+    assert [e["row"] for e in d["pings"]["rejected"]] == rows and d["pings"]["duplicates"]["policy"] == "drop"
+    assert d["projection"]["kind"] == "epsg" and d["settings"]["duplicates"] == "drop"
+    assert abs(d["transponders"][0]["latitude_deg"] - truth[0]) * M_PER_DEG < 1e-3
 
 
 def _with_duplicates(pings, rows, shift_s=0.0004, extra_s=0.002):
@@ -278,3 +307,32 @@ def test_the_joint_fit_refuses_pings_in_latitude_and_longitude(tmp_path):
     with pytest.raises(PingTableError, match="easting and northing") as e:
         JointCalibrator().fit(survey, CHEN2013_TRANSPONDER_N, pings=got)
     assert "log.csv" in str(e.value) and e.value.column == "latitude_tx"
+
+
+@pytest.mark.parametrize("crs", [None, 3826])
+def test_true_headings_are_turned_into_the_grid(tmp_path, crs):
+    """With a lever arm of 6 m and attitude: true headings turned by the grid's convergence
+    (TM2 at 120.25 E: about -0.29 deg; not turned, the residual RMS is 1.2 mm, measured);
+    the residual RMS under 0.01 mm and the transponder within 1 mm in latitude and longitude."""
+    lever = (1.5, -2.0, -6.0)
+    pings, truth, _ = _latlon_sim(lever=lever)
+    got = read_pings(_table(tmp_path, pings))
+    assert got.meta["attitude_given"]
+    r = _fit(got).fit(got, None, lever, crs=crs).result_
+    assert r.rms_m < 1e-5
+    assert _error_m(r.transponder("B1"), truth) < 1e-3
+    assert abs(r.transponder("B1").transponder_n[2] - truth[2]) < 1e-3
+
+
+def test_a_log_with_transmit_positions_only(tmp_path):
+    """No receive columns: the table is written and read so, and the receive pose is
+    interpolated from the projected transmit ones (the transponder within 1 cm)."""
+    pings, truth, _ = _latlon_sim()
+    tx_only = replace(pings, latlon_rx=None, p_rx=pings.p_tx.copy(), meta={**pings.meta, "receive_pose_given": False})
+    path = _table(tmp_path, tx_only)
+    assert "latitude_rx" not in path.read_text().splitlines()[0]
+    got = read_pings(path)
+    assert not got.meta["receive_pose_given"] and np.array_equal(got.latlon_rx, got.latlon_tx)   # as for E, N
+    r = _fit(got).fit(got, None).result_
+    assert r.settings["receive_pose"] == "interpolated"
+    assert _error_m(r.transponder("B1"), truth) < 0.01

@@ -65,7 +65,7 @@ def run(args) -> int:
         pr = r.projection
         print(f"latitude and longitude projected into {pr['crs']}" + (" (no --crs: at the data's centre)" if
               pr["kind"] == "local-tm" else "") + "; heights as the table gives them")
-    elif est.grid_ is not None:
+    if est.grid_ is not None and (r.projection is None or r.projection["kind"] == "epsg"):
         print(est.grid_.summary(what="transponders"))
     print()
     head = f"{'transponder':<12} {'easting':>13} {'northing':>13} {'height':>10} {'sE mm':>7} {'sN mm':>7} " \

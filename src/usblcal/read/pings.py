@@ -151,7 +151,8 @@ class Pings:
     def to_frame(self) -> pl.DataFrame:
         """The pings as a table (the columns of the ping table, docs/box-in.md; times in s, positions
         E, N, U in n in m, attitude in deg; latitude and longitude instead of E, N when the
-        pings hold them; no attitude columns when the table had none)."""
+        pings hold them, and no receive pose when they have none at receive; no attitude
+        columns when the table had none)."""
         cols = {"transponder": self.transponder.astype(str), "time_tx": self.time_tx}
         if np.all(np.isfinite(self.time_rx)):
             cols["time_rx"] = self.time_rx
@@ -159,6 +160,8 @@ class Pings:
         attitude = self.meta.get("attitude_given", True)
         for names, p, a, ll in ((POSE_TX, self.p_tx, self.attitude_tx, self.latlon_tx),
                                 (POSE_RX, self.p_rx, self.attitude_rx, self.latlon_rx)):
+            if ll is None and self.latlon_tx is not None:
+                continue                                   # latitude/longitude without a receive pose
             for k, name in enumerate(names):
                 if ll is not None and k < 2:
                     cols[("latitude", "longitude")[k] + name[-3:]] = ll[:, k]
