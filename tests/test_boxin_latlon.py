@@ -336,3 +336,20 @@ def test_a_log_with_transmit_positions_only(tmp_path):
     r = _fit(got).fit(got, None).result_
     assert r.settings["receive_pose"] == "interpolated"
     assert _error_m(r.transponder("B1"), truth) < 0.01
+
+
+@pytest.mark.parametrize("head, row, says, column", [
+    (HEAD, "B1,4,0.5,22.5,400,3", "outside the plausible range", "longitude_tx"),
+    (HEAD.strip() + ",latitude_rx,longitude_rx,height_rx\n", "B1,4,0.5,22.5,120.2,3,-91,120.2,3",
+     "outside the plausible range", "latitude_rx"),
+    (HEAD.strip() + ",easting_rx,northing_rx,height_rx\n", "B1,4,0.5,22.5,120.2,3,1,2,3", "the same way",
+     "easting_rx"),
+    (HEAD.strip() + ",latitude_rx,longitude_rx\n", "B1,4,0.5,22.5,120.2,3,22.5,120.2", "height_rx", "height_rx"),
+    (HEAD.strip() + ",heading_rx,pitch_rx,roll_rx,latitude_rx,longitude_rx,height_rx\n",
+     "B1,4,0.5,22.5,120.2,3,0,0,0,22.5,120.2,3", "attitude at receive as at transmit", "heading_rx"),
+])
+def test_other_bad_position_columns_are_refused(tmp_path, head, row, says, column):
+    p = _csv(tmp_path, head + row + "\n")
+    with pytest.raises(PingTableError, match=says) as e:
+        read_pings(p)
+    assert e.value.column == column and "bad.csv" in str(e.value)
