@@ -353,3 +353,25 @@ def test_other_bad_position_columns_are_refused(tmp_path, head, row, says, colum
     with pytest.raises(PingTableError, match=says) as e:
         read_pings(p)
     assert e.value.column == column and "bad.csv" in str(e.value)
+
+
+def test_the_joint_fit_rejects_the_duplicates_its_box_in_start_rejected():
+    """calibrate --method lsq --pings: the duplicate replies are rejected in the joint fit's
+    ping block too (reason duplicate_reply), and said in its warnings."""
+    from usblcal.estimate.joint import JointCalibrator
+    from usblcal.simulate import CHEN2013_TRANSPONDER_N, NOISE_FREE, chen2013_trial, simulate_survey
+    from usblcal.simulate.pings import layered_profile
+    profile = layered_profile("strong")
+    lever = (3.5, -2.0, -7.0)
+    survey = simulate_survey(chen2013_trial(noise=NOISE_FREE), np.random.default_rng(0)).survey
+    sc = PingScenario([PingTransponder("B01", CHEN2013_TRANSPONDER_N, 0.01)], radii_m=(0.0, 150.0, 300.0, 450.0),
+                      pings_per_circle=30, lever_arm_b=lever)
+    pings = simulate_pings(sc, profile, np.random.default_rng(1)).pings
+    dup, second = _with_duplicates(pings, np.array([4, 50]))
+    est = JointCalibrator(solve_travel_time_bias=True).fit(survey, CHEN2013_TRANSPONDER_N, lever, pings=dup,
+                                                            svp=profile)
+    r = est.result_
+    assert r.rejected["pings"]["by_reason"] == {"duplicate_reply": 2}
+    assert set(np.flatnonzero(~est.ping_used_)) == set(second)
+    assert any("duplicate replies in 2 groups" in w for w in r.warnings)
+    np.testing.assert_allclose(r.transponder_n, CHEN2013_TRANSPONDER_N, atol=1e-3)

@@ -56,7 +56,14 @@ from .backbone import (
     solve,
     uncertainty,
 )
-from .boxin_pings import DUPLICATE_POLICIES, DUPLICATE_REASON, DUPLICATE_TOLERANCE_S, duplicate_replies, pings_block
+from .boxin_pings import (
+    DUPLICATE_POLICIES,
+    DUPLICATE_REASON,
+    DUPLICATE_TOLERANCE_S,
+    duplicate_replies,
+    pings_block,
+    with_duplicates,
+)
 
 if TYPE_CHECKING:
     from ..align.grid import SurveyGrid
@@ -493,7 +500,8 @@ class BoxIn(FitOptions):
 
     Fitted: ``result_`` (:class:`BoxInResult`), ``transponders_n_`` {id: (E, N, U)},
     ``covariance_`` (P, P), ``sigma_`` {name: 1-sigma}, ``used_`` (N,) bool mask,
-    ``reject_reason_`` (N,) str ('' where used), ``residuals_s_`` (N,), ``solution_``.
+    ``reject_reason_`` (N,) str ('' where used), ``residuals_s_`` (N,), ``solution_``,
+    ``duplicate_warnings_`` (the warning on duplicate replies, if any).
     ``grid_``: the pings' :class:`~usblcal.align.grid.SurveyGrid` when fitted with ``crs`` (else None).
     """
 
@@ -662,9 +670,7 @@ class BoxIn(FitOptions):
         self._block.progress = progress
         dup, self._duplicates = duplicate_replies(pings.transponder, pings.time_tx, self.duplicates,
                                                   self.duplicate_tolerance_s)
-        if dup.any():
-            no_pose = np.where(dup, DUPLICATE_REASON, "" if no_pose is None else no_pose).astype(object)
-        self._block.no_receive_pose = no_pose
+        self._block.no_receive_pose = with_duplicates(no_pose, dup)
         x0 = self._start_full(svp)
         self._x_fixed = x0.copy()
         try:
@@ -710,7 +716,8 @@ class BoxIn(FitOptions):
         warnings = fit_warnings(sol, space, [blk], unc, warn_sigma=self.warn_sigma,
                                 warn_correlation=self.warn_correlation, advice=CORRELATION_ADVICE)
         self.model_warnings_ = self._model_warnings(pings, svp, k, T_abs, P_tx, P_rx)
-        warnings += self.model_warnings_ + self._duplicate_warnings()
+        self.duplicate_warnings_ = self._duplicate_warnings()
+        warnings += self.model_warnings_ + self.duplicate_warnings_
         for w in warnings:
             log.info(w)
         self.used_ = used

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["DUPLICATE_POLICIES", "DUPLICATE_REASON", "DUPLICATE_TOLERANCE_S", "MAX_DUPLICATE_EXAMPLES",
-           "MAX_REJECTED_LISTED", "duplicate_replies", "row_ranges", "pings_block"]
+           "MAX_REJECTED_LISTED", "duplicate_replies", "with_duplicates", "row_ranges", "pings_block"]
 
 #: What becomes of duplicate replies: keep the first, drop them all, or keep them all.
 DUPLICATE_POLICIES = ("first", "drop", "keep")
@@ -63,6 +63,15 @@ def duplicate_replies(transponder: np.ndarray, time_tx: np.ndarray, policy: str 
     report = {"policy": policy, "tolerance_s": float(tolerance_s), "groups": int(np.sum(size > 1)),
               "pings": int(dup_sorted.sum()), "rejected": int(reject.sum()), "examples": examples}
     return reject, report
+
+
+def with_duplicates(reason: np.ndarray | None, duplicate: np.ndarray) -> np.ndarray | None:
+    """Per-ping reasons to reject before a fit (``""``: none; None: no ping has one) with
+    :data:`DUPLICATE_REASON` where ``duplicate`` (N,) bool is set; as given when none is."""
+    duplicate = np.asarray(duplicate, dtype=bool)
+    if not duplicate.any():
+        return reason
+    return np.where(duplicate, DUPLICATE_REASON, "" if reason is None else reason).astype(object)
 
 
 def row_ranges(rows: np.ndarray) -> str:

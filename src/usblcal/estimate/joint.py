@@ -35,6 +35,7 @@ from ..read.survey import Survey
 from ..read.svp import SoundSpeedProfile
 from .backbone import rejection_counts
 from .boxin import BoxIn, PingBlock, PingObservations, receive_poses
+from .boxin_pings import DUPLICATE_REASON, with_duplicates
 from .lsq import LSQ_SPACE, LsqCalibrator
 
 __all__ = ["PingBlock", "JointCalibrator"]
@@ -138,6 +139,7 @@ class JointCalibrator(LsqCalibrator):
         self._pings_block = PingBlock(PingObservations(mine, model, surface_height=surface_height),
                                       self.sigma_travel_time_s,
                                       source=str(pings.source))
+        no_pose = with_duplicates(no_pose, box.reject_reason_ == DUPLICATE_REASON)   # as the box-in's policy
         self._pings_block.no_receive_pose = no_pose if no_pose is not None and np.any(no_pose != "") else None
         start = rb.transponders[0].transponder_n if self.estimate_transponder == "free" else transponder_n
         super().fit(survey, start, lever_arm_b)
@@ -161,4 +163,4 @@ class JointCalibrator(LsqCalibrator):
         R.settings.update({"pings": True, "sound_model": self.sound_model, "fit_bias": self.solve_travel_time_bias,
                            "bias_s": self.bias_s, "fit_sound_speed": self.solve_sound_speed_scale,
                            "sigma_travel_time_s": self.sigma_travel_time_s})
-        R.warnings.extend(f"pings (box-in start): {w}" for w in box.model_warnings_)
+        R.warnings.extend(f"pings (box-in start): {w}" for w in box.model_warnings_ + box.duplicate_warnings_)
