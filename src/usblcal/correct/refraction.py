@@ -47,6 +47,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -143,7 +144,7 @@ class FixModel:
             raise TypeError("casts must be a TimedProfiles (usblcal.correct.timed) or None")
 
     @classmethod
-    def timed(cls, casts: TimedProfiles, **settings) -> FixModel:
+    def timed(cls, casts: TimedProfiles, **settings: Any) -> FixModel:
         """A fix model through several casts in time (``casts``); ``profile`` is the first
         cast (what a single-profile use, such as its coverage, reads); ``settings``: the
         other fields."""
