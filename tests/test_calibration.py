@@ -135,7 +135,8 @@ def test_a_calibration_through_a_profile_carries_it(tmp_path):
     from usblcal.read.svp import svp_from_frame
     prof = svp_from_frame(pl.DataFrame({"depth": [0.0, 100.0, 400.0], "speed": [1540.0, 1520.0, 1500.0]}))
     model = FixModel(prof)
-    sc = dataclasses.replace(chen2013_trial(noise=NOISE_FREE), refraction=model)
+    # one pose a fix: the georeferencing takes the range as it is (the two-leg error stays in it)
+    sc = dataclasses.replace(chen2013_trial(noise=NOISE_FREE, ship_motion=False), refraction=model)
     sim = simulate_survey(sc, np.random.default_rng(1))
     run = calibrate(sim.survey, sc.transponder_n, sc.lever_arm_b, refraction=model, tol_deg=1e-9, max_iter=200)
     back = Calibration.from_dict(run.to_dict())

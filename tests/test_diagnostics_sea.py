@@ -297,7 +297,8 @@ def test_the_diagnostic_figures_draw_what_was_measured():
 
 def test_noise_free_data_pass_and_compare_no_spread():
     from usblcal.simulate.survey import NOISE_FREE
-    sim = simulate_survey(replace(chen2013_trial(), noise=NOISE_FREE), np.random.default_rng(1))
+    # one pose a fix: georeferenced two-leg fixes keep up to 0.3 m of the ship's motion
+    sim = simulate_survey(replace(chen2013_trial(), noise=NOISE_FREE, ship_motion=False), np.random.default_rng(1))
     t = sim.truth
     cal = Calibration(misalignment_deg=(t["alpha_deg"], t["beta_deg"], t["gamma_deg"]),
                       transponder_n=tuple(t["transponder_n"]), lever_arm_b=tuple(t["lever_arm_b"]))

@@ -30,7 +30,8 @@ CASES = [
 def test_noise_free_recovery(mis, lines, depth, lever, roll_from):
     plans = [LinePlan(f"L{i}", c, d, wander_m=w, arc_sagitta_m=s, crab_deg=k) for i, (c, d, w, s, k) in enumerate(lines)]
     sc = Scenario(lines=plans, misalignment_deg=mis, transponder_n=(5000.0, 7000.0, -depth), lever_arm_b=lever,
-                  noise=NOISE_FREE, motion=Motion(pitch_amp_deg=4, roll_amp_deg=6, heave_amp_m=1.5))
+                  noise=NOISE_FREE, motion=Motion(pitch_amp_deg=4, roll_amp_deg=6, heave_amp_m=1.5),
+                  ship_motion=False)     # the method's geometry: one pose a fix (it does not model the motion)
     sim = simulate_survey(sc, np.random.default_rng(7))
     est = LineMethodEstimator(roll_from=roll_from, tol_deg=1e-9, max_iter=200).fit(sim.survey, sc.transponder_n, lever)
     assert all(ln.converged for ln in est.result_.lines)
@@ -41,7 +42,8 @@ def test_noise_free_recovery(mis, lines, depth, lever, roll_from):
 def test_noise_free_recovery_roll_from_z_when_well_conditioned(d_over_depth):
     mis = (2.0, -3.0, 4.0)
     plans = [LinePlan("L1", 30.0, d_over_depth * 300.0, wander_m=3.0, crab_deg=2.0)]
-    sc = Scenario(lines=plans, misalignment_deg=mis, transponder_n=(0.0, 0.0, -300.0), noise=NOISE_FREE)
+    sc = Scenario(lines=plans, misalignment_deg=mis, transponder_n=(0.0, 0.0, -300.0), noise=NOISE_FREE,
+                  ship_motion=False)
     sim = simulate_survey(sc, np.random.default_rng(3))
     est = LineMethodEstimator(roll_from="z", tol_deg=1e-9, max_iter=200).fit(sim.survey, sc.transponder_n,
                                                                              sc.lever_arm_b)
@@ -50,7 +52,7 @@ def test_noise_free_recovery_roll_from_z_when_well_conditioned(d_over_depth):
 
 
 def test_truth_is_a_fixed_point_without_cross_track_spread():
-    sim = simulate_survey(chen2013_trial(noise=NOISE_FREE), np.random.default_rng(1))
+    sim = simulate_survey(chen2013_trial(noise=NOISE_FREE, ship_motion=False), np.random.default_rng(1))
     s, t = sim.survey, sim.truth
     est = LineMethodEstimator().fit(s, t["transponder_n"], t["lever_arm_b"])
     for lab, g in est.geometry_.items():
@@ -91,7 +93,8 @@ def test_history_obeys_eq9_and_stops_below_tolerance():
 def _trials(n, roll_from):
     out = []
     for i in range(n):
-        sim = simulate_survey(chen2013_trial(), np.random.default_rng([2013, i]))
+        # one pose a fix: the method does not model the ship's motion (+0.03 deg of beta at 3 kn)
+        sim = simulate_survey(chen2013_trial(ship_motion=False), np.random.default_rng([2013, i]))
         est = LineMethodEstimator(roll_from=roll_from).fit(sim.survey, sim.truth["transponder_n"],
                                                            sim.truth["lever_arm_b"])
         out.append(_errors(est, sim.truth["scenario"]["misalignment_deg"]))

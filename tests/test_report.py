@@ -181,7 +181,8 @@ def test_data_quality_finds_gaps(line_case):
 
 
 def test_residuals_vanish_with_true_calibration():
-    sim = simulate_survey(chen2013_trial(noise=NOISE_FREE), np.random.default_rng(1))
+    # one pose a fix: the georeferencing keeps a fix's two-leg error (docs/least-squares.md)
+    sim = simulate_survey(chen2013_trial(noise=NOISE_FREE, ship_motion=False), np.random.default_rng(1))
     t = sim.truth
     cal = Calibration((t["alpha_deg"], t["beta_deg"], t["gamma_deg"]), t["transponder_n"], t["lever_arm_b"])
     T = np.asarray(t["transponder_n"])
@@ -212,7 +213,8 @@ def test_range_scale_applied_in_positioning():
     from dataclasses import replace
     from usblcal.frames import CONVENTION
     from usblcal.report.html import build_report
-    sim = simulate_survey(chen2013_trial(noise=NOISE_FREE), np.random.default_rng(2))
+    # one pose a fix: the georeferencing keeps a fix's two-leg error (docs/least-squares.md)
+    sim = simulate_survey(chen2013_trial(noise=NOISE_FREE, ship_motion=False), np.random.default_rng(2))
     t = sim.truth
     s = replace(sim.survey, r_t=sim.survey.r_t * 1.01)
     res = {"alpha_deg": t["alpha_deg"], "beta_deg": t["beta_deg"], "gamma_deg": t["gamma_deg"], "method": "lsq",

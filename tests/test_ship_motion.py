@@ -124,7 +124,7 @@ def test_noise_free_moving_ship_recovered_with_the_model_only(depth, knots):
 
 
 def test_one_pose_survey_is_not_modelled_and_fits_as_before():
-    sc = Scenario(lines=_one_way_lines(5 * KN), misalignment_deg=MIS, noise=NOISE_FREE)
+    sc = Scenario(lines=_one_way_lines(5 * KN), misalignment_deg=MIS, noise=NOISE_FREE, ship_motion=False)
     sim = simulate_survey(sc, np.random.default_rng(2))
     t = sim.truth
     r = LsqCalibrator(ship_motion=True).fit(sim.survey, t["transponder_n"], t["lever_arm_b"]).result_
@@ -219,8 +219,10 @@ def test_cli_simulate_ship_motion_and_calibrate(tmp_path, capsys):
 
     from usblcal.cli import main
     out = tmp_path / "s.csv"
-    assert main(["simulate", "--out", str(out), "--seed", "1", "--noise", "field", "--ship-motion"]) == 0
+    assert main(["simulate", "--out", str(out), "--seed", "1", "--noise", "field"]) == 0   # two legs: the default
     assert json.loads((tmp_path / "s.truth.json").read_text())["scenario"]["ship_motion"] is True
+    assert main(["simulate", "--out", str(tmp_path / "one.csv"), "--seed", "1", "--no-ship-motion"]) == 0
+    assert json.loads((tmp_path / "one.truth.json").read_text())["scenario"]["ship_motion"] is False
     args = ["calibrate", str(out), "--transponder=163780.57,2489603.35,-297.09", "--lever-arm=3.5,-2.0,-7.0",
             "--method", "lsq", "--sigma-range", "0.15", "--sigma-angle", "0.15"]
     assert main([*args, "--json", str(tmp_path / "on.json")]) == 0
@@ -232,6 +234,28 @@ def test_cli_simulate_ship_motion_and_calibrate(tmp_path, capsys):
     capsys.readouterr()
     assert main(["calibrate", str(out), "--transponder=163780.57,2489603.35,-297.09", "--no-ship-motion"]) == 2
     assert "--no-ship-motion" in capsys.readouterr().err
+
+
+def test_a_simulated_file_rehearses_the_real_fit_without_bias(tmp_path):
+    """A simulated survey written to a file and read back (which loses ``meta``) is fitted
+    by the default least squares (two legs) as the simulator made it (two legs, the default):
+    on lines without their reciprocal, one-pose fixes biased beta by -0.043 deg (6 sigma)."""
+    from usblcal.read.survey import read_survey, write_survey
+    from usblcal.simulate import field_scenario
+    base = field_scenario("lines", 297.09, noise="none")
+    assert base.ship_motion is True
+    sc = replace(base, lines=base.lines[::2])                 # L1, L3, L5, L7: no reciprocal pairs
+    sim = simulate_survey(sc, np.random.default_rng(4))
+    t = sim.truth
+    back = read_survey(write_survey(sim.survey, tmp_path / "s.csv"))
+    assert "ship_motion" not in back.meta
+    r = LsqCalibrator().fit(back, t["transponder_n"], t["lever_arm_b"]).result_
+    assert r.ship_motion["modelled"] is True
+    np.testing.assert_allclose((r.alpha_deg, r.beta_deg, r.gamma_deg), sc.misalignment_deg, atol=5e-4)
+    one = simulate_survey(replace(sc, ship_motion=False), np.random.default_rng(4)).survey
+    r1 = LsqCalibrator().fit(read_survey(write_survey(one, tmp_path / "one.csv")), t["transponder_n"],
+                             t["lever_arm_b"]).result_
+    assert r1.beta_deg - sc.misalignment_deg[1] < -0.02      # the mismatch the default avoids
 
 
 def test_joint_fit_with_a_transmit_only_ping_table():

@@ -270,6 +270,10 @@ def _convert(action, where: str, value, base: Path):
         if not isinstance(value, bool):
             raise ConfigError(f"{where}: is a switch: true or false, got {value!r}")
         return action.const if value else not action.const
+    if isinstance(action, argparse.BooleanOptionalAction):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: is a switch: true or false, got {value!r}")
+        return value
     if isinstance(action, argparse._AppendAction) or action.nargs in ("+", "*"):
         items = value if isinstance(value, list) else [value]
         if action.nargs == "+" and not items:

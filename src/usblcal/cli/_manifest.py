@@ -75,7 +75,7 @@ def _check_keys(where: str, keys, known: dict) -> None:
 def _cell(action, text: str):
     """A CSV cell as the job file would have it (a switch's bool, several values a list)."""
     import argparse
-    if isinstance(action, (argparse._StoreTrueAction, argparse._StoreFalseAction)):
+    if isinstance(action, (argparse._StoreTrueAction, argparse._StoreFalseAction, argparse.BooleanOptionalAction)):
         low = text.strip().lower()
         return True if low in _TRUE else False if low in _FALSE else text
     if isinstance(action, argparse._AppendAction):

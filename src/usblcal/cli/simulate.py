@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+
 from .. import _check
 from .._io import write_json_atomic, write_table_atomic
 from ..simulate.names import ATTITUDE_TELEGRAMS, FIXES_FORM_NAMES, NOISE_NAMES, OLD_NAMES, PATTERNS, TELEGRAM_FAMILIES
@@ -63,9 +65,10 @@ def register(sub):
     p.add_argument("--depth", type=number(_check.DEPTH_M), metavar="M",
                    help="transponder depth below the sea surface (default 297.09)")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", help="antenna -> transceiver, body frame (m)")
-    p.add_argument("--ship-motion", action="store_true",
+    p.add_argument("--ship-motion", action=argparse.BooleanOptionalAction, default=True,
                    help="the ship moves during the ping: a fix's range is the mean of its transmit and receive legs "
-                        "(default: both legs from the receive pose; docs/least-squares.md)")
+                        "(default, as a real USBL; --no-ship-motion: both legs from the receive pose, one-pose fixes "
+                        "to calibrate with --no-ship-motion; docs/simulate.md)")
     p.add_argument("--noise", choices=NOISE_NAMES, default="field", type=renamed_value("--noise", OLD_NAMES),
                    help="instrument noise: field (a present-day survey spread), chen2013 (the Chen 2013 sea trial's) "
                         "or none (default field; docs/simulate.md)")
@@ -141,8 +144,7 @@ def run(args) -> int:
         overrides["misalignment_deg"] = args.misalignment
     if args.lever_arm:
         overrides["lever_arm_b"] = args.lever_arm
-    if args.ship_motion:
-        overrides["ship_motion"] = True
+    overrides["ship_motion"] = bool(args.ship_motion)
     svp = read_table(read_svp, str(args.svp), args.svp, **svp_reading(args)) if args.svp else None
     if svp is not None:
         print_profile_notes(args, svp)
