@@ -102,6 +102,26 @@ def test_clean_surveys_are_not_flagged_false_alarm_rate():
         assert np.mean(p < th.residual_variance_p_min) <= 0.05
 
 
+def test_misalignment_check_false_alarms_near_nominal_over_200_clean_surveys():
+    """The F reference (each block's covariance estimated from its own fixes) keeps the rate
+    near nominal. On these seeds the chi-square reference gave 2.5 % below p = 0.01; the F
+    reference gives 1.5 % (0.5 % below 0.001: one survey, seed 32, all 200 surveys resolve)."""
+    from usblcal._special import regularized_gamma
+    th = CalibrationThresholds()
+    p, p_chi2 = [], []
+    for seed in range(200):
+        s, cal = _survey(seed)
+        row, fig = block_misalignment(s, cal, th)
+        assert row is not None and fig["dof_covariance"] >= 100
+        p.append(row.measured)
+        p_chi2.append(regularized_gamma(fig["dof"] / 2.0, fig["chi2"] / 2.0)[1])
+    p, p_chi2 = np.array(p), np.array(p_chi2)
+    assert np.mean(p < 0.01) <= 3 * 0.01 and np.sum(p < 0.001) <= 1
+    assert np.mean(p < 0.05) == pytest.approx(0.05, abs=0.035)      # not made blind: near 5 % at 5 %
+    tail = p_chi2 < 0.05
+    assert tail.any() and np.all(p[tail] >= p_chi2[tail])             # F's tail is the heavier one
+
+
 @pytest.mark.parametrize("angle", [0, 1, 2])
 def test_a_transceiver_that_slips_03_deg_halfway_is_flagged(angle):
     s, cal = _survey(2, "slip", angle)

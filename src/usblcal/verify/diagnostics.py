@@ -29,7 +29,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .._special import regularized_gamma
 from ..read.survey import Survey
 from .checks import CheckResult
 from .thresholds import CalibrationThresholds, sources
@@ -333,10 +332,13 @@ def block_misalignment(survey: Survey, cal: Calibration, th: CalibrationThreshol
     covariance; a block's angles are one Gauss-Newton step from the calibration's, their
     covariance the block's own variance factor times the inverse normal matrix. The test:
     chi2 = sum_k (a_k - a)^T N_k (a_k - a), a the information-weighted mean, on
-    (sum of the blocks' ranks) - 3 degrees of freedom; p below ``misalignment_constancy_p_min``
-    fails (a pole that moved, a transceiver that slipped). Outliers (whitened residual over
-    OUTLIER_SDS robust SDs) and blocks with fewer than ``min_fixes_per_group`` fixes are left
-    out, counted."""
+    dof = (sum of the blocks' ranks) - 3 degrees of freedom. Each N_k is estimated from the
+    block's own residuals, so chi2 / dof is referred to F(dof, nu), nu the fewest fixes of a
+    block less its rank (as Hotelling's T^2 is), not to a chi-square: a chi-square's tail is
+    too thin (clean surveys fell below p = 0.001 up to 8 times too often). p below
+    ``misalignment_constancy_p_min`` fails (a pole that moved, a transceiver that slipped).
+    Outliers (whitened residual over OUTLIER_SDS robust SDs) and blocks with fewer than
+    ``min_fixes_per_group`` fixes are left out, counted."""
     R, ok = _res if _res is not None else _residuals(survey, cal)
     rho = np.linalg.norm(survey.r_t, axis=1)
     blocks = time_blocks(survey, by)
@@ -350,6 +352,7 @@ def block_misalignment(survey: Survey, cal: Calibration, th: CalibrationThreshol
     info: list[np.ndarray] = []
     per: list[dict] = []
     ranks: list[int] = []
+    spare: list[int] = []                                              # a block's fixes less its rank
     left_out: dict[str, int] = {}
     for b in dict.fromkeys(blocks):
         m = keep & (blocks == b)
@@ -371,6 +374,7 @@ def block_misalignment(survey: Survey, cal: Calibration, th: CalibrationThreshol
         est.append(a0 + d)
         info.append(N)
         ranks.append(int(rank))
+        spare.append(n - int(rank))
         per.append({"block": str(b), "n_fixes": n, "alpha_deg": float(a0[0] + d[0]), "beta_deg": float(a0[1] + d[1]),
                     "gamma_deg": float(a0[2] + d[2]),
                     "sigma_deg": [float(math.sqrt(max(cov[i, i], 0.0))) for i in range(3)], "rank": int(rank),
@@ -382,19 +386,20 @@ def block_misalignment(survey: Survey, cal: Calibration, th: CalibrationThreshol
     Ns = sum(info)
     mean = np.linalg.solve(Ns, sum(N @ a for N, a in zip(info, est)))
     chi2 = float(sum((a - mean) @ N @ (a - mean) for N, a in zip(info, est)))
-    p = regularized_gamma(dof / 2.0, chi2 / 2.0)[1]
+    nu = max(min(spare), 1)
+    p = _f_sf(chi2 / dof, dof, nu)
     spread = [float(np.ptp([x[k] for x in est])) for k in range(3)]
-    fig.update(chi2=chi2, dof=dof, p_value=p, mean_deg=[float(v) for v in mean], range_deg=spread)
+    fig.update(chi2=chi2, dof=dof, dof_covariance=nu, p_value=p, mean_deg=[float(v) for v in mean], range_deg=spread)
     ok_ = p >= th.misalignment_constancy_p_min
     unit = "leg" if by == "line" else "hour"
     crit = (f"one misalignment over the survey: the angles refitted per {unit} ({len(per)} blocks) agree within their "
-            f"sigmas (chi-square {chi2:.1f} on {dof} degrees of freedom, p = {p:.3g}, limit "
+            f"sigmas (chi-square {chi2:.1f} on {dof} degrees of freedom, F-test on {dof} and {nu}, p = {p:.3g}, limit "
             f"{th.misalignment_constancy_p_min:g}); "
             f"their range: alpha {spread[0]:.3f}, beta {spread[1]:.3f}, gamma {spread[2]:.3f} deg"
             + ("" if ok_ else ": the misalignment changed during the survey (a pole that moved, a transceiver that "
                               "slipped?)"))
     return CheckResult("misalignment: constant", "all", p, th.misalignment_constancy_p_min, "p-value", ok_, crit,
-                       {"chi2": chi2, "dof": dof, "blocks": len(per), "range_deg": spread},
+                       {"chi2": chi2, "dof": dof, "dof_covariance": nu, "blocks": len(per), "range_deg": spread},
                        sources(th)["misalignment_constancy_p_min"]), fig
 
 
