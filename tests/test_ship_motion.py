@@ -219,7 +219,7 @@ def test_cli_simulate_ship_motion_and_calibrate(tmp_path, capsys):
 
     from usblcal.cli import main
     out = tmp_path / "s.csv"
-    assert main(["simulate", "--out", str(out), "--seed", "1", "--noise", "field"]) == 0   # two legs: the default
+    assert main(["simulate", "--out", str(out), "--seed", "1", "--noise", "field", "--ship-motion"]) == 0
     assert json.loads((tmp_path / "s.truth.json").read_text())["scenario"]["ship_motion"] is True
     assert main(["simulate", "--out", str(tmp_path / "one.csv"), "--seed", "1", "--no-ship-motion"]) == 0
     assert json.loads((tmp_path / "one.truth.json").read_text())["scenario"]["ship_motion"] is False
@@ -236,26 +236,40 @@ def test_cli_simulate_ship_motion_and_calibrate(tmp_path, capsys):
     assert "--no-ship-motion" in capsys.readouterr().err
 
 
-def test_a_simulated_file_rehearses_the_real_fit_without_bias(tmp_path):
-    """A simulated survey written to a file and read back (which loses ``meta``) is fitted
-    by the default least squares (two legs) as the simulator made it (two legs, the default):
-    on lines without their reciprocal, one-pose fixes biased beta by -0.043 deg (6 sigma)."""
+def test_a_job_file_sets_the_simulators_switch(tmp_path, capsys):
+    import json
+
+    from usblcal.cli import main
+    job = tmp_path / "job.toml"
+    job.write_text("[simulate]\nship_motion = true\n")
+    assert main(["simulate", "--out", str(tmp_path / "s.csv"), "--config", str(job), "-q"]) == 0
+    assert json.loads((tmp_path / "s.truth.json").read_text())["scenario"]["ship_motion"] is True
+    job.write_text('[simulate]\nship_motion = "no"\n')
+    assert main(["simulate", "--out", str(tmp_path / "t.csv"), "--config", str(job), "-q"]) == 2
+    assert "ship_motion" in capsys.readouterr().err and not (tmp_path / "t.csv").exists()
+
+
+def test_one_pose_fixes_through_a_file_bias_the_default_fit(tmp_path):
+    """A simulated survey written to a file and read back loses ``meta["ship_motion"]``. Its
+    two-leg fixes (``ship_motion=True``) fit the default least squares; one-pose fixes (the
+    simulator's default) on lines without their reciprocal bias beta unless the fit is told
+    (``ship_motion=False``, ``--no-ship-motion``): docs/least-squares.md."""
     from usblcal.read.survey import read_survey, write_survey
     from usblcal.simulate import field_scenario
     base = field_scenario("lines", 297.09, noise="none")
-    assert base.ship_motion is True
     sc = replace(base, lines=base.lines[::2])                 # L1, L3, L5, L7: no reciprocal pairs
-    sim = simulate_survey(sc, np.random.default_rng(4))
-    t = sim.truth
-    back = read_survey(write_survey(sim.survey, tmp_path / "s.csv"))
-    assert "ship_motion" not in back.meta
-    r = LsqCalibrator().fit(back, t["transponder_n"], t["lever_arm_b"]).result_
-    assert r.ship_motion["modelled"] is True
-    np.testing.assert_allclose((r.alpha_deg, r.beta_deg, r.gamma_deg), sc.misalignment_deg, atol=5e-4)
-    one = simulate_survey(replace(sc, ship_motion=False), np.random.default_rng(4)).survey
-    r1 = LsqCalibrator().fit(read_survey(write_survey(one, tmp_path / "one.csv")), t["transponder_n"],
-                             t["lever_arm_b"]).result_
-    assert r1.beta_deg - sc.misalignment_deg[1] < -0.02      # the mismatch the default avoids
+    truth = np.asarray(sc.misalignment_deg)
+    fits = {}
+    for legs in (True, False):
+        sim = simulate_survey(replace(sc, ship_motion=legs), np.random.default_rng(4))
+        back = read_survey(write_survey(sim.survey, tmp_path / f"{legs}.csv"))
+        assert "ship_motion" not in back.meta
+        for model in (True, False):
+            r = LsqCalibrator(ship_motion=model).fit(back, sim.truth["transponder_n"], sim.truth["lever_arm_b"]).result_
+            fits[legs, model] = np.subtract((r.alpha_deg, r.beta_deg, r.gamma_deg), truth)
+    np.testing.assert_allclose(fits[True, True], 0.0, atol=5e-4)
+    np.testing.assert_allclose(fits[False, False], 0.0, atol=1e-6)
+    assert fits[False, True][1] < -0.02                            # the default fit of one-pose fixes
 
 
 def test_joint_fit_with_a_transmit_only_ping_table():

@@ -214,6 +214,8 @@ def _limits_table(raw, path) -> dict:
 
 
 def _key(action) -> str:
+    if isinstance(action, argparse.BooleanOptionalAction):      # --x/--no-x: the key x, true or false
+        return action.option_strings[0].lstrip("-").replace("-", "_")
     if action.option_strings:
         return max(action.option_strings, key=len).lstrip("-").replace("-", "_")
     return action.dest

@@ -65,10 +65,9 @@ def register(sub):
     p.add_argument("--depth", type=number(_check.DEPTH_M), metavar="M",
                    help="transponder depth below the sea surface (default 297.09)")
     p.add_argument("--lever-arm", type=lever_arm, metavar="X,Y,Z", help="antenna -> transceiver, body frame (m)")
-    p.add_argument("--ship-motion", action=argparse.BooleanOptionalAction, default=True,
+    p.add_argument("--ship-motion", action=argparse.BooleanOptionalAction, default=False,
                    help="the ship moves during the ping: a fix's range is the mean of its transmit and receive legs "
-                        "(default, as a real USBL; --no-ship-motion: both legs from the receive pose, one-pose fixes "
-                        "to calibrate with --no-ship-motion; docs/simulate.md)")
+                        "(default --no-ship-motion: both legs from the receive pose; docs/simulate.md)")
     p.add_argument("--noise", choices=NOISE_NAMES, default="field", type=renamed_value("--noise", OLD_NAMES),
                    help="instrument noise: field (a present-day survey spread), chen2013 (the Chen 2013 sea trial's) "
                         "or none (default field; docs/simulate.md)")

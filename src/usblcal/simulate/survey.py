@@ -153,9 +153,9 @@ class Scenario:
     #: the transceiver where it was at the transmit epoch, the fix's time minus its two-way
     #: time 2 |r| / c, on the true track) and the receive leg (to it at the fix's time), the
     #: direction the receive pose's. c: the fix model's ``usbl_sound_speed_mps``, else
-    #: NOMINAL_SOUND_SPEED_MPS. True (default): the physical fix, as a real USBL logs it and
-    #: as the least squares models it. False: both legs from the receive pose (one pose).
-    ship_motion: bool = True
+    #: NOMINAL_SOUND_SPEED_MPS. False (default, as before): both legs from the receive pose
+    #: (``meta["ship_motion"]`` says so; a file written from it does not).
+    ship_motion: bool = False
 
     def to_dict(self) -> dict:
         """The scenario as plain JSON-able values (angles in deg, positions in m; the fix
