@@ -249,27 +249,49 @@ def test_a_job_file_sets_the_simulators_switch(tmp_path, capsys):
     assert "ship_motion" in capsys.readouterr().err and not (tmp_path / "t.csv").exists()
 
 
-def test_one_pose_fixes_through_a_file_bias_the_default_fit(tmp_path):
-    """A simulated survey written to a file and read back loses ``meta["ship_motion"]``. Its
-    two-leg fixes (``ship_motion=True``) fit the default least squares; one-pose fixes (the
-    simulator's default) on lines without their reciprocal bias beta unless the fit is told
-    (``ship_motion=False``, ``--no-ship-motion``): docs/least-squares.md."""
+def test_a_simulated_table_says_how_its_fixes_were_formed(tmp_path):
+    """write_survey (and usblcal simulate) write ``fix_range_legs`` (1 or 2) and read_survey
+    reads it into ``meta["ship_motion"]``, so the default fit of a simulated file models
+    what the simulator made. Without the column, one-pose fixes on lines without their
+    reciprocal bias the default fit's beta (docs/least-squares.md)."""
+    import polars as pl
+
     from usblcal.read.survey import read_survey, write_survey
     from usblcal.simulate import field_scenario
     base = field_scenario("lines", 297.09, noise="none")
     sc = replace(base, lines=base.lines[::2])                 # L1, L3, L5, L7: no reciprocal pairs
     truth = np.asarray(sc.misalignment_deg)
-    fits = {}
+
+    def fit(survey):
+        r = LsqCalibrator().fit(survey, sc.transponder_n, sc.lever_arm_b).result_
+        return np.subtract((r.alpha_deg, r.beta_deg, r.gamma_deg), truth), r.ship_motion["modelled"]
+
     for legs in (True, False):
         sim = simulate_survey(replace(sc, ship_motion=legs), np.random.default_rng(4))
-        back = read_survey(write_survey(sim.survey, tmp_path / f"{legs}.csv"))
-        assert "ship_motion" not in back.meta
-        for model in (True, False):
-            r = LsqCalibrator(ship_motion=model).fit(back, sim.truth["transponder_n"], sim.truth["lever_arm_b"]).result_
-            fits[legs, model] = np.subtract((r.alpha_deg, r.beta_deg, r.gamma_deg), truth)
-    np.testing.assert_allclose(fits[True, True], 0.0, atol=5e-4)
-    np.testing.assert_allclose(fits[False, False], 0.0, atol=1e-6)
-    assert fits[False, True][1] < -0.02                            # the default fit of one-pose fixes
+        path = write_survey(sim.survey, tmp_path / f"{legs}.csv")
+        assert set(pl.read_csv(path)["fix_range_legs"].to_list()) == {2 if legs else 1}
+        back = read_survey(path)
+        assert back.meta["ship_motion"] is legs
+        err, modelled = fit(back)
+        assert modelled is legs
+        np.testing.assert_allclose(err, 0.0, atol=5e-4 if legs else 1e-6)
+    bare = tmp_path / "bare.csv"                               # the column dropped: a real USBL's table
+    pl.read_csv(path).drop("fix_range_legs").write_csv(bare)
+    err, modelled = fit(read_survey(bare))
+    assert modelled is True and err[1] < -0.02                 # one-pose fixes, two-leg model: biased
+
+
+@pytest.mark.parametrize("cell, words", [("1.5", "fix_range_legs = 1.5: 1 (one pose) or 2"),
+                                         ("2", "the first row's 1: one table")])
+def test_a_bad_fix_range_legs_is_refused_naming_its_row(tmp_path, cell, words):
+    from usblcal.read.survey import SurveyError, read_survey, write_survey
+    sim = simulate_survey(Scenario(lines=_one_way_lines(2.0)[:1], noise=NOISE_FREE), np.random.default_rng(1))
+    lines = write_survey(sim.survey, tmp_path / "s.csv").read_text().splitlines()
+    lines[5] = lines[5].rsplit(",", 1)[0] + "," + cell
+    (tmp_path / "b.csv").write_text("\n".join(lines) + "\n")
+    with pytest.raises(SurveyError, match="file line 6") as ei:
+        read_survey(tmp_path / "b.csv")
+    assert words in str(ei.value)
 
 
 def test_joint_fit_with_a_transmit_only_ping_table():

@@ -126,7 +126,11 @@ def _spec(name: str, limits: dict = SURVEY_LIMITS, what: str | None = None) -> N
 
 
 SURVEY_SPECS = {"time": Time(), "date": Date(), "line": Label("line label"),
-                **{c: _spec(c) for c in SURVEY_COLUMNS if c not in ("time", "line")}}
+                **{c: _spec(c) for c in SURVEY_COLUMNS if c not in ("time", "line")},
+                #: how a fix's range was formed (a simulated table): 1 from the reception pose, 2 the
+                #: mean of the transmit and receive legs; read into ``meta["ship_motion"]``
+                "fix_range_legs": Number(1.0, 2.0, "legs", what="fix_range_legs",
+                                         hint="1 (one pose) or 2 (transmit and receive legs)")}
 
 #: The forms the fixes of a survey table come in (module docstring, docs/survey-table.md).
 FIXES_FORMS = ("raw", "levelled", "north-up", "position")
@@ -325,13 +329,18 @@ class Survey:
                       self.roll[idx], self.r_t[idx], self.source, self.time_is_utc, meta)
 
     def to_frame(self) -> pl.DataFrame:
-        """The survey as a polars DataFrame with the documented columns (raw fixes)."""
-        return pl.DataFrame({
+        """The survey as a polars DataFrame with the documented columns (raw fixes), and
+        ``fix_range_legs`` (1 or 2) when ``meta["ship_motion"]`` says how the fixes were formed."""
+        cols = {
             "time": self.time, "line": self.line.astype(str),
             "easting": self.p_n[:, 0], "northing": self.p_n[:, 1], "height": self.p_n[:, 2],
             "heading": self.heading, "pitch": self.pitch, "roll": self.roll,
             "x": self.r_t[:, 0], "y": self.r_t[:, 1], "z": self.r_t[:, 2],
-        })
+        }
+        legs = self.meta.get("ship_motion")
+        if isinstance(legs, bool):
+            cols["fix_range_legs"] = np.full(len(self.time), 2 if legs else 1, dtype=np.int64)
+        return pl.DataFrame(cols)
 
 
 def survey_from_frame(df: pl.DataFrame, *, source: str = "<memory>", levelled: bool = False,
@@ -529,6 +538,8 @@ def _survey(t: Table, *, form: str, min_fixes: int, fix_axes: str | Sequence[str
     line = v["line"] if "line" in v else np.full(n, "L1")
     meta = {"levelled_input": form == "levelled",
             "reading": {**reading_info(t, cols), "fix_axes": list(axes), "fixes": info}}
+    if "fix_range_legs" in v:
+        meta["ship_motion"] = _range_legs(t, np.asarray(v["fix_range_legs"], dtype=float))
     if cols.extra_frame is not None:
         meta["_extra_columns"] = cols.extra_frame        # row-aligned: not carried into a subset
     survey = Survey(time=v["time"], line=line, p_n=np.column_stack([v["easting"], v["northing"], height]),
@@ -536,6 +547,19 @@ def _survey(t: Table, *, form: str, min_fixes: int, fix_axes: str | Sequence[str
                     time_is_utc=cols.utc["time"], meta=meta)
     _validate_lines(survey, t, min_fixes=min_fixes)
     return survey
+
+
+def _range_legs(t: Table, legs: np.ndarray) -> bool:
+    """``meta["ship_motion"]`` from the column ``fix_range_legs``: every row 2 (True) or every
+    row 1 (False); a row with another value, or a table of both, is refused naming the row."""
+    check_rows(t, [
+        row_problem((legs != 1.0) & (legs != 2.0), "fix_range_legs not 1 or 2", "fix_range_legs",
+                    lambda r: f"fix_range_legs = {num(legs[r])}: 1 (one pose) or 2 (transmit and receive legs)"),
+        row_problem(legs != legs[0], "fix_range_legs differs from the first row's", "fix_range_legs",
+                    lambda r: f"fix_range_legs = {num(legs[r])}, the first row's {num(legs[0])}: one table, "
+                              f"one way of forming its fixes"),
+    ])
+    return bool(legs[0] == 2.0)
 
 
 def _validate_lines(s: Survey, t: Table, *, min_fixes: int) -> None:
