@@ -308,7 +308,8 @@ def test_joint_fit_with_a_transmit_only_ping_table():
     p = simulate_pings(sc, prof, np.random.default_rng(1)).pings
     one = replace(p, p_rx=p.p_tx.copy(), attitude_rx=p.attitude_tx.copy(), meta={**p.meta, "receive_pose_given": False})
     T0 = np.add(CHEN2013_TRANSPONDER_N, (3.0, -2.0, 5.0))
-    r = JointCalibrator(solve_travel_time_bias=True, reject_sigma=None).fit(survey, T0, lever, pings=one, svp=prof).result_
+    r = JointCalibrator(solve_travel_time_bias=True, reject_sigma=None).fit(survey, T0, lever, pings=one,
+                                                                             svp=prof).result_
     np.testing.assert_allclose((r.alpha_deg, r.beta_deg, r.gamma_deg), CHEN2013_MISALIGNMENT_DEG, atol=1e-4)
     np.testing.assert_allclose(r.transponder_n, CHEN2013_TRANSPONDER_N, atol=0.01)
     assert r.ship_motion["modelled"] is True
