@@ -124,7 +124,7 @@ def test_noise_free_moving_ship_recovered_with_the_model_only(depth, knots):
 
 
 def test_one_pose_survey_is_not_modelled_and_fits_as_before():
-    sc = Scenario(lines=_one_way_lines(5 * KN), misalignment_deg=MIS, noise=NOISE_FREE)
+    sc = Scenario(lines=_one_way_lines(5 * KN), misalignment_deg=MIS, noise=NOISE_FREE, ship_motion=False)
     sim = simulate_survey(sc, np.random.default_rng(2))
     t = sim.truth
     r = LsqCalibrator(ship_motion=True).fit(sim.survey, t["transponder_n"], t["lever_arm_b"]).result_
@@ -221,6 +221,8 @@ def test_cli_simulate_ship_motion_and_calibrate(tmp_path, capsys):
     out = tmp_path / "s.csv"
     assert main(["simulate", "--out", str(out), "--seed", "1", "--noise", "field", "--ship-motion"]) == 0
     assert json.loads((tmp_path / "s.truth.json").read_text())["scenario"]["ship_motion"] is True
+    assert main(["simulate", "--out", str(tmp_path / "one.csv"), "--seed", "1", "--no-ship-motion"]) == 0
+    assert json.loads((tmp_path / "one.truth.json").read_text())["scenario"]["ship_motion"] is False
     args = ["calibrate", str(out), "--transponder=163780.57,2489603.35,-297.09", "--lever-arm=3.5,-2.0,-7.0",
             "--method", "lsq", "--sigma-range", "0.15", "--sigma-angle", "0.15"]
     assert main([*args, "--json", str(tmp_path / "on.json")]) == 0
@@ -232,6 +234,64 @@ def test_cli_simulate_ship_motion_and_calibrate(tmp_path, capsys):
     capsys.readouterr()
     assert main(["calibrate", str(out), "--transponder=163780.57,2489603.35,-297.09", "--no-ship-motion"]) == 2
     assert "--no-ship-motion" in capsys.readouterr().err
+
+
+def test_a_job_file_sets_the_simulators_switch(tmp_path, capsys):
+    import json
+
+    from usblcal.cli import main
+    job = tmp_path / "job.toml"
+    job.write_text("[simulate]\nship_motion = true\n")
+    assert main(["simulate", "--out", str(tmp_path / "s.csv"), "--config", str(job), "-q"]) == 0
+    assert json.loads((tmp_path / "s.truth.json").read_text())["scenario"]["ship_motion"] is True
+    job.write_text('[simulate]\nship_motion = "no"\n')
+    assert main(["simulate", "--out", str(tmp_path / "t.csv"), "--config", str(job), "-q"]) == 2
+    assert "ship_motion" in capsys.readouterr().err and not (tmp_path / "t.csv").exists()
+
+
+def test_a_simulated_table_says_how_its_fixes_were_formed(tmp_path):
+    """write_survey (and usblcal simulate) write ``fix_range_legs`` (1 or 2) and read_survey
+    reads it into ``meta["ship_motion"]``, so the default fit of a simulated file models
+    what the simulator made. Without the column, one-pose fixes on lines without their
+    reciprocal bias the default fit's beta (docs/least-squares.md)."""
+    import polars as pl
+
+    from usblcal.read.survey import read_survey, write_survey
+    from usblcal.simulate import field_scenario
+    base = field_scenario("lines", 297.09, noise="none")
+    sc = replace(base, lines=base.lines[::2])                 # L1, L3, L5, L7: no reciprocal pairs
+    truth = np.asarray(sc.misalignment_deg)
+
+    def fit(survey):
+        r = LsqCalibrator().fit(survey, sc.transponder_n, sc.lever_arm_b).result_
+        return np.subtract((r.alpha_deg, r.beta_deg, r.gamma_deg), truth), r.ship_motion["modelled"]
+
+    for legs in (True, False):
+        sim = simulate_survey(replace(sc, ship_motion=legs), np.random.default_rng(4))
+        path = write_survey(sim.survey, tmp_path / f"{legs}.csv")
+        assert set(pl.read_csv(path)["fix_range_legs"].to_list()) == {2 if legs else 1}
+        back = read_survey(path)
+        assert back.meta["ship_motion"] is legs
+        err, modelled = fit(back)
+        assert modelled is legs
+        np.testing.assert_allclose(err, 0.0, atol=5e-4 if legs else 1e-6)
+    bare = tmp_path / "bare.csv"                               # the column dropped: a real USBL's table
+    pl.read_csv(path).drop("fix_range_legs").write_csv(bare)
+    err, modelled = fit(read_survey(bare))
+    assert modelled is True and err[1] < -0.02                 # one-pose fixes, two-leg model: biased
+
+
+@pytest.mark.parametrize("cell, words", [("1.5", "fix_range_legs = 1.5: 1 (one pose) or 2"),
+                                         ("2", "the first row's 1: one table")])
+def test_a_bad_fix_range_legs_is_refused_naming_its_row(tmp_path, cell, words):
+    from usblcal.read.survey import SurveyError, read_survey, write_survey
+    sim = simulate_survey(Scenario(lines=_one_way_lines(2.0)[:1], noise=NOISE_FREE), np.random.default_rng(1))
+    lines = write_survey(sim.survey, tmp_path / "s.csv").read_text().splitlines()
+    lines[5] = lines[5].rsplit(",", 1)[0] + "," + cell
+    (tmp_path / "b.csv").write_text("\n".join(lines) + "\n")
+    with pytest.raises(SurveyError, match="file line 6") as ei:
+        read_survey(tmp_path / "b.csv")
+    assert words in str(ei.value)
 
 
 def test_joint_fit_with_a_transmit_only_ping_table():
@@ -248,7 +308,8 @@ def test_joint_fit_with_a_transmit_only_ping_table():
     p = simulate_pings(sc, prof, np.random.default_rng(1)).pings
     one = replace(p, p_rx=p.p_tx.copy(), attitude_rx=p.attitude_tx.copy(), meta={**p.meta, "receive_pose_given": False})
     T0 = np.add(CHEN2013_TRANSPONDER_N, (3.0, -2.0, 5.0))
-    r = JointCalibrator(solve_travel_time_bias=True, reject_sigma=None).fit(survey, T0, lever, pings=one, svp=prof).result_
+    r = JointCalibrator(solve_travel_time_bias=True, reject_sigma=None).fit(survey, T0, lever, pings=one,
+                                                                             svp=prof).result_
     np.testing.assert_allclose((r.alpha_deg, r.beta_deg, r.gamma_deg), CHEN2013_MISALIGNMENT_DEG, atol=1e-4)
     np.testing.assert_allclose(r.transponder_n, CHEN2013_TRANSPONDER_N, atol=0.01)
     assert r.ship_motion["modelled"] is True

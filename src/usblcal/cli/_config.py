@@ -214,6 +214,8 @@ def _limits_table(raw, path) -> dict:
 
 
 def _key(action) -> str:
+    if isinstance(action, argparse.BooleanOptionalAction):      # --x/--no-x: the key x, true or false
+        return action.option_strings[0].lstrip("-").replace("-", "_")
     if action.option_strings:
         return max(action.option_strings, key=len).lstrip("-").replace("-", "_")
     return action.dest
@@ -270,6 +272,10 @@ def _convert(action, where: str, value, base: Path):
         if not isinstance(value, bool):
             raise ConfigError(f"{where}: is a switch: true or false, got {value!r}")
         return action.const if value else not action.const
+    if isinstance(action, argparse.BooleanOptionalAction):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: is a switch: true or false, got {value!r}")
+        return value
     if isinstance(action, argparse._AppendAction) or action.nargs in ("+", "*"):
         items = value if isinstance(value, list) else [value]
         if action.nargs == "+" and not items:
