@@ -30,6 +30,7 @@ import pytest
 from usblcal import _io
 from usblcal.cli import build_parser, main
 from usblcal.cli._args import input_file, input_result, input_table, output_dir
+from usblcal.cli._sound import svp_file
 from usblcal.cli._sanitize import printable
 
 TP = "--transponder=163780.57,2489603.35,-297.09"
@@ -45,7 +46,7 @@ def _output_actions(name: str) -> list:
 
 
 def _input_actions(name: str) -> list:
-    return [a for a in _sub(name)._actions if a.type in (input_file, input_table, input_result)]
+    return [a for a in _sub(name)._actions if a.type in (input_file, input_table, input_result, svp_file)]
 
 
 def _opt(a) -> str:
@@ -658,7 +659,7 @@ BAD = {
         "max_iter": [0, NAN], "warn_correlation": [NAN, 2], "tol": [0, -1, NAN], "warn_sigma": [{"nope": 1}],
         "chunk_size": [0, 2.5], "initial_n": [{"T1": (NAN, 0, 0)}, [1, 2, 3]],
         "bias_s": [NAN, {"T1": INF}, 1e3], "ray_table": ["yes"], "extend_profile": ["yes", 1],
-        "ship_motion": ["on", 1]}),
+        "ship_motion": ["on", 1], "duplicates": ["last", 1], "duplicate_tolerance_s": [NAN, -1, 2.0]}),
     "NavigationNoise": (NavigationNoise, {
         "sigma_heading_deg": [-1, NAN], "sigma_pitch_deg": [-1, INF], "sigma_roll_deg": [NAN, 100],
         "sigma_gnss_h_m": [-1, NAN], "sigma_gnss_v_m": [INF, -0.1]}),

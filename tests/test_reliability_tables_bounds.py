@@ -100,7 +100,7 @@ def survey_parquet(tmp_path_factory, survey_csv):
 
 @pytest.mark.parametrize("limit, value, words", [
     ("max_rows", 299, "it has 300 rows, more than the 299 accepted"),
-    ("max_columns", 10, "it has 11 columns, more than the 10 accepted"),
+    ("max_columns", 11, "it has 12 columns, more than the 11 accepted"),     # with fix_range_legs
     ("max_row_groups", 2, "it has 3 row groups, more than the 2 accepted"),
     ("max_uncompressed_bytes", 5_000, "its data decompress to more than 5,000 bytes"),
     ("max_footer_bytes", 200, "its footer is"),

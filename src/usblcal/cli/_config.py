@@ -250,6 +250,14 @@ def _as_text(where: str, value) -> str:
     raise ConfigError(f"{where}: cannot be {type(value).__name__} {value!r}")
 
 
+def _rebased(out, base: Path):
+    """``out`` (a relative input or output path) taken from ``base``, with its attributes
+    (e.g. the ``cast_time`` of ``--svp FILE@TIME``)."""
+    new = type(out)(str(base / str(out)))
+    new.__dict__.update(out.__dict__)
+    return new
+
+
 def _one(action, where: str, value, base: Path):
     try:
         if isinstance(value, dict) and getattr(action.type, "mapping", False):
@@ -262,7 +270,7 @@ def _one(action, where: str, value, base: Path):
     if action.choices is not None and out not in action.choices:
         raise ConfigError(f"{where}: {out!r} is not one of {', '.join(map(repr, action.choices))}")
     if isinstance(out, (InputPath, OutputPath, OutputDir)) and str(out) != "-" and not os.path.isabs(out):
-        out = type(out)(str(base / str(out)))
+        out = type(out)(str(base / str(out))) if not hasattr(out, "__dict__") else _rebased(out, base)
     return out
 
 

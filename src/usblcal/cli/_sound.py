@@ -9,11 +9,11 @@ import argparse
 
 from .. import _check
 from ..correct.soundspeed import MODELS
-from ._args import add_svp_extend_arg, add_switch, input_file, number, read_table, svp_reading
+from ._args import InputPath, add_svp_extend_arg, add_switch, input_file, number, read_table, svp_reading
 from ._errors import UsageError
 
 __all__ = ["add_sound_args", "read_profile", "print_profile_notes", "add_fix_model_args", "fix_model",
-           "cast_time", "SvpAction"]
+           "cast_time", "svp_file", "SvpAction"]
 
 
 def cast_time(text: str) -> float | None:
@@ -35,18 +35,27 @@ def cast_time(text: str) -> float | None:
     return (t if t.tzinfo else t.replace(tzinfo=dt.UTC)).timestamp()
 
 
+def svp_file(text: str) -> InputPath:
+    """argparse type of ``--svp``: a profile file to read, or ``FILE@TIME`` (one cast of
+    several; :func:`cast_time`). Returns the file as an input path (so that no output may
+    overwrite it, and a job file's relative path is taken from the job file's folder) whose
+    ``cast_time`` is the time in s, or None. A name whose part after its last '@' is no
+    time is a file name as it stands."""
+    name, at, when = str(text).rpartition("@")
+    t = cast_time(when) if at and name else None
+    path = input_file(name if t is not None else text)
+    path.cast_time = t          # type: ignore[attr-defined]
+    return path
+
+
 class SvpAction(argparse.Action):
-    """``--svp FILE`` or ``--svp FILE@TIME``, given once or several times: ``args.svp`` is the
-    first file (as before), ``args.svp_casts`` every (file, time or None) in order. A name
-    whose part after its last '@' is no time is a file name as it stands."""
+    """``--svp FILE`` or ``--svp FILE@TIME``, repeatable: ``args.svp`` is the first file (as
+    before), ``args.svp_casts`` every (file, time or None) in order."""
 
     def __call__(self, parser, namespace, values, option_string=None):
-        text = str(values)
-        name, at, when = text.rpartition("@")
-        t = cast_time(when) if at and name else None
-        path = input_file(name if t is not None else text)
+        path = values if isinstance(values, InputPath) else svp_file(str(values))
         casts = list(getattr(namespace, "svp_casts", None) or [])
-        casts.append((path, t))
+        casts.append((path, getattr(path, "cast_time", None)))
         namespace.svp_casts = casts
         if getattr(namespace, self.dest, None) is None:
             setattr(namespace, self.dest, path)
@@ -54,7 +63,7 @@ class SvpAction(argparse.Action):
 
 def add_sound_args(p) -> None:
     """The travel-time model's options (usblcal boxin; calibrate --method lsq --pings)."""
-    p.add_argument("--svp", action=SvpAction, metavar="SVP.csv",
+    p.add_argument("--svp", action=SvpAction, type=svp_file, metavar="SVP.csv",
                    help="sound-velocity profile; casts: FILE@TIME")
     p.add_argument("--surface-height", type=number(_check.HEIGHT_M), default=0.0, metavar="U",
                    help="grid height of the sea surface (default 0)")
@@ -80,6 +89,8 @@ def read_casts(args):
     a time column, or several FILE@TIME), else None (one profile)."""
     import math
     entries = list(getattr(args, "svp_casts", None) or [])
+    if not entries and getattr(args, "svp", None) is not None:       # a job file's svp: one entry
+        entries = [(args.svp, getattr(args.svp, "cast_time", None))]
     if not entries or (len(entries) == 1 and entries[0][1] is not None):
         return None
     from ..correct.timed import TimedProfiles
