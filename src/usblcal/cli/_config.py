@@ -270,7 +270,7 @@ def _one(action, where: str, value, base: Path):
     if action.choices is not None and out not in action.choices:
         raise ConfigError(f"{where}: {out!r} is not one of {', '.join(map(repr, action.choices))}")
     if isinstance(out, (InputPath, OutputPath, OutputDir)) and str(out) != "-" and not os.path.isabs(out):
-        out = type(out)(str(base / str(out))) if not hasattr(out, "__dict__") else _rebased(out, base)
+        out = _rebased(out, base)
     return out
 
 

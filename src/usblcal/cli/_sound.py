@@ -84,15 +84,16 @@ def add_sound_args(p) -> None:
 
 
 def read_casts(args):
-    """The casts in time of --svp (docs/sound-speed.md, "Sound speed that changes in time"):
-    a :class:`~usblcal.correct.timed.TimedProfiles` when --svp gave several casts (a table with
-    a time column, or several FILE@TIME), else None (one profile)."""
+    """(casts, profile) of --svp (docs/sound-speed.md, "Sound speed that changes in time"):
+    casts, a :class:`~usblcal.correct.timed.TimedProfiles` when --svp gave several casts (a
+    table with a time column, or several FILE@TIME), else None; profile, the one profile
+    already read when --svp gave one file without a time (not thinned), else None."""
     import math
     entries = list(getattr(args, "svp_casts", None) or [])
     if not entries and getattr(args, "svp", None) is not None:       # a job file's svp: one entry
         entries = [(args.svp, getattr(args.svp, "cast_time", None))]
     if not entries or (len(entries) == 1 and entries[0][1] is not None):
-        return None
+        return None, None
     from ..correct.timed import TimedProfiles
     from ..read.svp import read_svp_casts
     if len(entries) > 1 and any(t is None for _, t in entries):
@@ -108,11 +109,11 @@ def read_casts(args):
         else:
             casts.append((t, got[0].profile))
     if len(casts) < 2:
-        return None
+        return None, (casts[0][1] if casts else None)
     if args.svp_thin > 0:
         casts = [(t, p.thinned(args.svp_thin)) for t, p in casts]
     try:
-        return TimedProfiles.of(casts)
+        return TimedProfiles.of(casts), None
     except ValueError as exc:
         raise UsageError(f"--svp: {exc}") from None
 
@@ -124,13 +125,15 @@ def read_profile(args, casts: bool = False):
     from ..read.svp import read_svp
     if args.svp is None and not (args.model == "constant" and args.sound_speed):
         raise UsageError("--svp is needed (or --model constant --sound-speed M/S)")
-    timed = read_casts(args) if args.svp else None
+    timed, one = read_casts(args) if args.svp else (None, None)
     if timed is not None and not casts:
         raise UsageError("several casts in time (--svp FILE@TIME, or a time column) serve the fixes' model of "
                          "calibrate only: give one profile here")
     args.svp_timed = timed
     if timed is not None:
         svp = timed.profiles[0]
+    elif one is not None:
+        svp = one
     else:
         entries = list(getattr(args, "svp_casts", None) or [])
         path = entries[0][0] if entries else args.svp

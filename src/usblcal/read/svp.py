@@ -244,8 +244,12 @@ def svp_from_frame(df: pl.DataFrame, *, source: str = "<memory>",
 
 
 def _svp(t: Table) -> SoundSpeedProfile:
-    got = read_columns(t, SVP_CAST_SPECS, required=SVP_COLUMNS, what="a sound-velocity profile",
-                       note="depth m down, speed m/s")
+    return _profile(t, read_columns(t, SVP_CAST_SPECS, required=SVP_COLUMNS, what="a sound-velocity profile",
+                                    note="depth m down, speed m/s"))
+
+
+def _profile(t: Table, got) -> SoundSpeedProfile:
+    """The one profile of table ``t``'s resolved columns ``got`` (one cast when it has times)."""
     if "time" in got.values:
         casts = _casts(t, got)
         if len(casts) > 1:
@@ -310,7 +314,7 @@ def read_svp_casts(path: str | os.PathLike | BinaryIO, *, comment_prefix: str | 
                            note="depth m down, speed m/s, time s")
         if "time" in got.values:
             return _casts(t, got)
-        return [Cast(float("nan"), _svp(t))]
+        return [Cast(float("nan"), _profile(t, got))]
 
 
 def read_svp(path: str | os.PathLike | BinaryIO, *, comment_prefix: str | None = None,

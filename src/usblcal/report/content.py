@@ -63,10 +63,10 @@ class ReportContent:
     diagnostics: dict | None = None
 
 
-def _positioning(result: dict, survey: Survey | None, cal: Calibration) -> tuple[dict | None, dict | None, str]:
-    """Before, after and how they were obtained: the result's stored positioning when it is
-    of this survey (or there is no survey), else computed here with the whole calibration."""
-    stored = block(result, "positioning")
+def _positioning(stored: dict, survey: Survey | None, cal: Calibration) -> tuple[dict | None, dict | None, str]:
+    """Before, after and how they were obtained: the result's stored positioning ``stored``
+    when it is of this survey (or there is no survey), else computed here with the whole
+    calibration."""
     if stored and (survey is None or (stored.get("before") or {}).get("n_fixes") == len(survey)):
         return (stored.get("before"), stored.get("after"),
                 "as computed by the estimator when it made the calibration (stored in the result)")
@@ -115,8 +115,8 @@ def report_content(result: dict, survey: Survey | None = None, *, verification: 
                                                           "the result's thresholds.verify")
     if not isinstance(job, JobInfo):
         job = JobInfo.from_dict(job if job is not None else (result.get("job") or None), where="the result's job")
-    before, after, pos_note = _positioning(result, survey, cal)
     stored = block(result, "positioning")
+    before, after, pos_note = _positioning(stored, survey, cal)
     ver: list[dict] | None = None
     vwarn: list[str] = []
     auto = False
